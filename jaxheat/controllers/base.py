@@ -1,0 +1,80 @@
+"""The one controller interface shared by every controller.
+
+A controller is a pytree (a ``flax.struct`` dataclass) with
+
+* ``act(params, state, key) -> action``: one episode's int32 action (0 off, 1 on) from
+  the env state (``jaxheat.observe(params, state)`` gives the observation); pure, so
+  the evaluator can ``vmap`` it over a batch and ``lax.scan`` it over time;
+* ``prepare(params, num_steps) -> controller``: called once per evaluation (outside the
+  time loop) for work that depends only on params, e.g. the optimum's value table.
+  The default returns the controller unchanged.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from jaxheat.env import EnvState
+from jaxheat.params import HeaterParams
+
+
+@runtime_checkable
+class Controller(Protocol):
+    def act(self, params: HeaterParams, state: EnvState, key: jax.Array) -> jax.Array: ...
+
+    def prepare(self, params: HeaterParams, num_steps: int) -> "Controller": ...
+
+
+class Stateless:
+    """Mixin: ``prepare`` is a no-op."""
+
+    def prepare(self, params: HeaterParams, num_steps: int):
+        return self
+
+
+@struct.dataclass
+class BangBang(Stateless):
+    """The paper's baseline: full power until T >= target, then a thermostat that turns on
+    again whenever T drops below target - band (``band_c``; None uses ``params.band_c``).
+    Between the two thresholds it keeps the relay state (``state.last_action``).
+    """
+
+    band_c: float | None = struct.field(pytree_node=False, default=None)
+
+    def act(self, params, state, key):
+        band = params.band_c if self.band_c is None else self.band_c
+        below_target = state.temp_c < state.target_c
+        below_band = state.temp_c < state.target_c - band
+        hysteresis = jnp.where(below_target, jnp.where(below_band, 1, state.last_action), 0)
+        return jnp.where(state.time_step == 0, below_target.astype(jnp.int32), hysteresis).astype(jnp.int32)
+
+
+@struct.dataclass
+class Constant(Stateless):
+    """Always the same action (0: always off, 1: always on)."""
+
+    action: int = struct.field(pytree_node=False, default=1)
+
+    def act(self, params, state, key):
+        return jnp.full(jnp.shape(state.temp_c), self.action, jnp.int32)
+
+
+@struct.dataclass
+class ActionSequence(Stateless):
+    """Open loop: action ``actions[t]`` at step t (0 after the sequence ends)."""
+
+    actions: jax.Array
+
+    @classmethod
+    def from_string(cls, bits: str) -> "ActionSequence":
+        if not bits or set(bits) - {"0", "1"}:
+            raise ValueError(f"actions must be a non-empty string of 0s and 1s, got {bits!r}")
+        return cls(actions=jnp.array([int(b) for b in bits], jnp.int32))
+
+    def act(self, params, state, key):
+        n = self.actions.shape[-1]
+        return jnp.where(state.time_step < n, self.actions[jnp.minimum(state.time_step, n - 1)], 0).astype(jnp.int32)

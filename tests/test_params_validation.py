@@ -1,0 +1,68 @@
+import math
+
+import jax
+import numpy as np
+import pytest
+
+import jaxheat
+from jaxheat import HeaterParams, Task
+from jaxheat.evaluate import evaluate
+from jaxheat.controllers import BangBang
+
+
+@pytest.mark.parametrize(
+    "field, value, message",
+    [
+        ("mass_kg", 0.0, "mass_kg must be > 0"),
+        ("mass_kg", -3.0, "mass_kg must be > 0"),
+        ("cp_j_per_kg_k", 0.0, "cp_j_per_kg_k must be > 0"),
+        ("dt_s", -1.0, "dt_s must be > 0"),
+        ("power_on_w", 0.0, "power_on_w must be > 0"),
+        ("eta", 0.0, "eta must be in (0, 1]"),
+        ("eta", 1.2, "eta must be in (0, 1]"),
+        ("mass_kg", math.nan, "mass_kg must be finite"),
+        ("ambient_c", math.inf, "ambient_c must be finite"),
+        ("h_w_per_m2_k", -1.0, "h_w_per_m2_k must be >= 0"),
+        ("dt_s", 3000.0, "loss factor"),  # 75*3000/(50*4184) > 1: explicit Euler unstable
+    ],
+)
+def test_bad_params_raise_value_error_naming_the_field(field, value, message):
+    params = HeaterParams().replace(**{field: value})
+    with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)").replace("*", r"\*")):
+        jaxheat.reset(jax.random.key(0), params, Task())
+
+
+@pytest.mark.parametrize(
+    "task, message",
+    [
+        (Task(t0_c=math.nan), "t0_c must be finite"),
+        (Task(target_c=math.inf), "target_c must be finite"),
+        (Task(deadline_steps=0), "deadline_steps must be an integer >= 1"),
+        (Task(deadline_steps=-5), "deadline_steps must be an integer >= 1"),
+        (Task(deadline_steps=2.5), "deadline_steps must be an integer >= 1"),
+        (Task(t0_c=-300.0), "t0_c must be in"),
+    ],
+)
+def test_bad_tasks_raise_value_error_naming_the_field(task, message):
+    with pytest.raises(ValueError, match=message):
+        jaxheat.reset(jax.random.key(0), HeaterParams(), task)
+
+
+def test_evaluate_validates_batched_fields_and_reports_the_bad_values():
+    tasks = Task(t0_c=np.array([20.0, 20.0]), target_c=60.0, deadline_steps=np.array([30, 0]))
+    with pytest.raises(ValueError, match="deadline_steps"):
+        evaluate(BangBang(), HeaterParams(), tasks)
+    with pytest.raises(ValueError, match="mass_kg"):
+        evaluate(BangBang(), HeaterParams(mass_kg=np.array([50.0, -1.0])), Task())
+
+
+def test_validation_is_skipped_under_jit_so_reset_stays_jittable():
+    state, obs = jax.jit(lambda k, p: jaxheat.reset(k, p))(jax.random.key(0), HeaterParams())
+    assert obs.shape == (4,)
+
+
+def test_task_distribution_rejects_bad_ranges():
+    with pytest.raises(ValueError, match="deadline_steps"):
+        jaxheat.TaskDistribution(deadline_steps=(0, 10))
+    with pytest.raises(ValueError, match="t0_c"):
+        jaxheat.TaskDistribution(t0_c=(30.0, 10.0))

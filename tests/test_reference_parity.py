@@ -1,0 +1,65 @@
+"""The JAX core, the Gymnasium adapter and the NumPy reference agree step by step.
+
+Tolerance: the JAX core runs in float32, the reference in float64. Temperatures are
+O(100) degC, where float32 spacing is ~8e-6, and each step's rounding error is damped
+by (1 - loss factor), so over 90 steps the drift stays well under 1e-4 degC; we allow
+2e-4 degC on temperatures and 1e-5 (absolute) on rewards.
+"""
+
+import jax
+import numpy as np
+from hypothesis import given
+from hypothesis import strategies as st
+
+import jaxheat
+from jaxheat import HeaterParams, Task
+from jaxheat.gym import HeaterEnv
+from jaxheat.reference import ReferenceHeaterEnv
+
+physics = st.fixed_dictionaries(
+    dict(
+        mass_kg=st.floats(20.0, 300.0),
+        h_w_per_m2_k=st.floats(0.0, 80.0),
+        area_m2=st.floats(0.5, 3.0),
+        dt_s=st.floats(30.0, 300.0),
+        eta=st.floats(0.5, 1.0),
+        power_on_w=st.floats(1000.0, 9000.0),
+        ambient_c=st.floats(0.0, 30.0),
+    )
+)
+tasks = st.tuples(st.floats(5.0, 40.0), st.floats(35.0, 85.0), st.integers(1, 90))
+
+
+@given(physics, tasks, st.integers(0, 2**31 - 1))
+def test_core_adapter_and_reference_agree_on_every_step(phys, task, seed):
+    t0, target, deadline = task
+    params = HeaterParams(**phys)
+    if float(params.loss_factor) >= 1:
+        return
+    actions = np.random.default_rng(seed).integers(0, 2, deadline)
+    ref = ReferenceHeaterEnv(t0_c=t0, target_c=target, deadline_steps=deadline, **phys)
+    adapter = HeaterEnv(**phys, t0_c=t0, target_c=target, deadline_steps=deadline)
+    ref_obs, _ = ref.reset(seed=0)
+    ad_obs, _ = adapter.reset(seed=0)
+    state, core_obs = jaxheat.reset(jax.random.key(0), params, Task(t0, target, deadline))
+    np.testing.assert_allclose(core_obs, ref_obs, atol=1e-4)
+    step = jax.jit(jaxheat.step)
+    for a in actions:
+        r_obs, r_rew, r_term, _, r_info = ref.step(int(a))
+        a_obs, a_rew, a_term, _, a_info = adapter.step(int(a))
+        state, c_obs, c_rew, c_term, c_info = step(params, state, int(a))
+        for obs in (a_obs, np.asarray(c_obs)):
+            np.testing.assert_allclose(obs[0], ref.temp, atol=2e-4)
+            np.testing.assert_allclose(obs[1:], r_obs[1:], atol=1e-4)
+        np.testing.assert_allclose([a_rew, float(c_rew)], r_rew, atol=1e-5)
+        assert r_term == a_term == bool(c_term)
+        np.testing.assert_allclose(float(c_info["heat_wh"]), r_info["heat_wh"], rtol=1e-5)
+    assert r_term
+
+
+def test_paper_fixed_point_in_the_reference():
+    env = ReferenceHeaterEnv(t0_c=20.0, target_c=60.0, deadline_steps=60)
+    env.reset(seed=0)
+    for t in range(60):
+        _, _, terminated, _, info = env.step(int(t >= 43))
+    assert terminated and abs(env.temp - 60.01) < 0.01 and info["on_target"]
