@@ -1,0 +1,55 @@
+import jax
+import numpy as np
+import pytest
+
+from jaxheat import HeaterParams, Task, TaskDistribution
+from jaxheat.controllers import ActionSequence, BangBang, Optimal
+from jaxheat.evaluate import evaluate
+
+
+def test_any_batch_shape_of_tasks_and_params_broadcasts():
+    tasks = Task(t0_c=np.array([[10.0], [20.0]]), target_c=60.0, deadline_steps=np.array([30, 45, 60]))
+    ev = evaluate(BangBang(), HeaterParams(ambient_c=np.array([15.0, 20.0, 25.0])), tasks)
+    assert ev["heat_wh"].shape == (2, 3)
+    assert ev["regret"].shape == (2, 3)
+
+
+def test_mixed_deadlines_in_one_batch_equal_separate_runs():
+    tasks = TaskDistribution().sample(jax.random.key(0), (50,))
+    batch = evaluate(BangBang(), HeaterParams(), tasks, with_optimum=False)
+    for i in range(0, 50, 10):
+        single = evaluate(BangBang(), HeaterParams(), Task(tasks.t0_c[i], tasks.target_c[i], tasks.deadline_steps[i]), with_optimum=False)
+        for name in ("episode_return", "heat_wh", "final_temp_c", "on_steps"):
+            np.testing.assert_allclose(batch[name][i], single[name], rtol=1e-6)
+
+
+def test_trajectory_records_temperatures_actions_and_a_valid_mask():
+    ev = evaluate(ActionSequence.from_string("0011"), HeaterParams(), Task(20.0, 30.0, np.array([3, 4])), trajectory=True)
+    traj = ev.trajectory
+    assert traj["temp_c"].shape == (2, 5) and traj["action"].shape == (2, 4)
+    np.testing.assert_array_equal(traj["valid"], [[1, 1, 1, 0], [1, 1, 1, 1]])
+    np.testing.assert_array_equal(traj["action"], [[0, 0, 1, 0], [0, 0, 1, 1]])
+    np.testing.assert_allclose(traj["temp_c"][:, 0], 20.0)
+    np.testing.assert_allclose(traj["reward"].sum(-1), ev["episode_return"], rtol=1e-6)
+    assert ev["on_steps"].tolist() == [1, 2]
+
+
+def test_metrics_are_consistent_with_each_other():
+    tasks = TaskDistribution().sample(jax.random.key(5), (500,))
+    ev = evaluate(BangBang(), HeaterParams(), tasks)
+    np.testing.assert_allclose(ev["heat_wh"], 190.0 * ev["on_steps"], rtol=1e-6)
+    np.testing.assert_allclose(ev["elec_wh"], 200.0 * ev["on_steps"], rtol=1e-6)
+    np.testing.assert_allclose(ev["regret"], ev["optimal_return"] - ev["episode_return"], rtol=1e-6)
+    np.testing.assert_allclose(ev["excess_heat_wh"], ev["heat_wh"] - ev["optimal_heat_wh"])
+    np.testing.assert_array_equal(ev["on_target"], np.abs(ev["terminal_error_c"]) <= 1.0)
+    summary = ev.summary()
+    assert summary["episodes"] == 500 and 0 <= summary["on_target_rate"] <= 1
+
+
+def test_same_key_same_result_and_bad_controller_is_rejected():
+    tasks = TaskDistribution().sample(jax.random.key(2), (20,))
+    a = evaluate(Optimal(), HeaterParams(), tasks, jax.random.key(4))
+    b = evaluate(Optimal(), HeaterParams(), tasks, jax.random.key(4))
+    np.testing.assert_array_equal(a["episode_return"], b["episode_return"])
+    with pytest.raises(TypeError, match="controller"):
+        evaluate(object(), HeaterParams(), tasks)
