@@ -1,0 +1,40 @@
+"""A trained PPO actor-critic as a controller (greedy action) and as a critic."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax.numpy as jnp
+from flax import struct
+
+from jaxheat.controllers.base import Stateless
+from jaxheat.env import observe
+
+
+@struct.dataclass
+class PPOPolicy(Stateless):
+    """Greedy (argmax) action of the actor; ``value`` is the critic's estimate."""
+
+    network: Any  # flax params of train.networks.ActorCritic
+    hidden: tuple[int, ...] = struct.field(pytree_node=False, default=(64, 64))
+
+    def _module(self):
+        from train.networks import ActorCritic
+
+        return ActorCritic(hidden=tuple(self.hidden))
+
+    def logits(self, params, state):
+        module = self._module()
+        return module.apply(self.network, observe(params, state), method=module.logits)
+
+    def act(self, params, state, key):
+        return jnp.argmax(self.logits(params, state), axis=-1).astype(jnp.int32)
+
+    def value(self, params, state):
+        """Critic estimate of the return still to come from ``state``."""
+        module = self._module()
+        return module.apply(self.network, observe(params, state), method=module.value)
+
+    def critic(self):
+        """``value_fn(params, state)`` for the MCTS ``value`` leaf evaluator."""
+        return self.value

@@ -1,0 +1,67 @@
+"""Run an exported policy with NumPy alone (no JAX), e.g. on a small device.
+
+    policy = NumpyPolicy.load("policy.npz")
+    action = policy.act([temp_c, target_c, ambient_c, steps_left])   # 0 or 1
+
+``export_policy`` (``jaxheat export``) writes the actor's weights as plain arrays.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+FORMAT = "jaxheat-policy/1"
+
+
+def export_policy(policy, path) -> Path:
+    """Write a PPOPolicy's actor and the observation normalisation to ``path`` (.npz)."""
+    from train.networks import OBS_CENTER, OBS_SCALE
+
+    path = Path(path)
+    if path.suffix != ".npz":
+        raise ValueError(f"export path must end in .npz, got {path}")
+    actor = policy.network["params"]["actor"]
+    layers = sorted(actor, key=lambda name: int(name.split("_")[-1]))
+    arrays = {"format": np.array(FORMAT), "obs_center": OBS_CENTER, "obs_scale": OBS_SCALE}
+    for i, name in enumerate(layers):
+        arrays[f"kernel_{i}"] = np.asarray(actor[name]["kernel"], np.float32)
+        arrays[f"bias_{i}"] = np.asarray(actor[name]["bias"], np.float32)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}.npz")
+    np.savez(tmp, **arrays)
+    os.replace(tmp, path)
+    return path
+
+
+class NumpyPolicy:
+    """The greedy actor as a NumPy MLP: tanh hidden layers, argmax of the logits."""
+
+    def __init__(self, kernels: list[np.ndarray], biases: list[np.ndarray], obs_center, obs_scale):
+        self.kernels, self.biases = kernels, biases
+        self.obs_center, self.obs_scale = np.asarray(obs_center, np.float32), np.asarray(obs_scale, np.float32)
+
+    @classmethod
+    def load(cls, path) -> "NumpyPolicy":
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                if str(data.get("format", "")) != FORMAT:
+                    raise ValueError(f"{path} is not a jaxheat policy export (format {FORMAT})")
+                n = sum(1 for k in data.files if k.startswith("kernel_"))
+                return cls([data[f"kernel_{i}"] for i in range(n)], [data[f"bias_{i}"] for i in range(n)],
+                           data["obs_center"], data["obs_scale"])
+        except (OSError, KeyError, EOFError) as err:
+            raise ValueError(f"cannot read policy {path}: {err}") from None
+
+    def logits(self, obs) -> np.ndarray:
+        x = (np.asarray(obs, np.float32) - self.obs_center) / self.obs_scale
+        for kernel, bias in zip(self.kernels[:-1], self.biases[:-1]):
+            x = np.tanh(x @ kernel + bias)
+        return x @ self.kernels[-1] + self.biases[-1]
+
+    def act(self, obs) -> np.ndarray | int:
+        """Action(s) for one observation [T, T_target, Ta, D - t] or a batch of them."""
+        actions = np.argmax(self.logits(obs), axis=-1)
+        return int(actions) if np.ndim(actions) == 0 else actions.astype(np.int64)

@@ -1,0 +1,114 @@
+import json
+
+import jax
+import numpy as np
+import pytest
+
+import jaxheat
+from jaxheat.controllers.ppo import PPOPolicy
+from jaxheat.deploy import NumpyPolicy, export_policy
+from jaxheat.evaluate import evaluate
+from train import PPOConfig, checkpoint, make_train
+from train.loop import train_run
+
+TINY = PPOConfig(total_timesteps=3 * 2 * 32 * 8, num_envs=32, num_steps=8, num_minibatches=4,
+                 update_epochs=2, chunk_updates=2, eval_tasks=16, eval_every_chunks=2, hidden=(16, 16))
+
+
+def leaves(tree):
+    return [np.asarray(x) for x in jax.tree.leaves(tree)]
+
+
+def test_same_seed_and_config_give_bit_identical_metrics():
+    _, _, train, _ = make_train(TINY)
+    a_state, a_metrics = jax.jit(train)(jax.random.key(3))
+    b_state, b_metrics = jax.jit(train)(jax.random.key(3))
+    for x, y in zip(leaves((a_state.network, a_metrics)), leaves((b_state.network, b_metrics))):
+        np.testing.assert_array_equal(x, y)
+    c_state, _ = jax.jit(train)(jax.random.key(4))
+    assert any(not np.array_equal(x, y) for x, y in zip(leaves(a_state.network), leaves(c_state.network)))
+
+
+def test_chunked_run_equals_the_single_jitted_train(tmp_path):
+    _, _, train, _ = make_train(TINY)
+    whole, _ = jax.jit(train)(jax.random.key(TINY.seed))
+    train_run(TINY, tmp_path / "run", progress=False)
+    _, state_dict = checkpoint.read(tmp_path / "run")
+    saved = jax.tree.leaves(state_dict["network"])
+    for x, y in zip(leaves(whole.network), sorted_like(whole.network, state_dict["network"])):
+        np.testing.assert_array_equal(x, y)
+    assert len(saved) == len(jax.tree.leaves(whole.network))
+
+
+def sorted_like(template, state_dict):
+    from flax import serialization
+
+    return leaves(serialization.from_state_dict(template, state_dict))
+
+
+def test_resume_after_interruption_ends_with_the_same_parameters(tmp_path):
+    train_run(TINY, tmp_path / "full", progress=False)
+    out = train_run(TINY, tmp_path / "cut", progress=False, stop_after_chunks=1)
+    assert out["interrupted"]
+    meta, _ = checkpoint.read(tmp_path / "cut")
+    assert meta["update"] == TINY.chunk_updates and not meta["finished"]
+    train_run(TINY, tmp_path / "cut", resume=True, progress=False)
+    _, full = checkpoint.read(tmp_path / "full")
+    _, cut = checkpoint.read(tmp_path / "cut")
+    for x, y in zip(jax.tree.leaves(full), jax.tree.leaves(cut)):
+        np.testing.assert_array_equal(x, y)
+    rows = (tmp_path / "cut" / "metrics.csv").read_text().strip().splitlines()
+    assert len(rows) == 1 + TINY.num_chunks  # header + one row per chunk, none duplicated
+    assert json.loads((tmp_path / "cut" / "final_eval.json").read_text())["seeds"]
+
+
+def test_a_finished_run_is_not_overwritten(tmp_path):
+    train_run(TINY, tmp_path / "run", progress=False)
+    with pytest.raises(FileExistsError, match="--resume"):
+        train_run(TINY, tmp_path / "run", progress=False)
+
+
+def test_bad_checkpoint_paths_give_clear_errors(tmp_path):
+    with pytest.raises(checkpoint.CheckpointError, match="no checkpoint"):
+        checkpoint.load_policy(tmp_path / "missing")
+    train_run(TINY, tmp_path / "run", progress=False)
+    file = tmp_path / "run" / checkpoint.CHECKPOINT_NAME
+    data = file.read_bytes()
+    file.write_bytes(data[: len(data) // 2])
+    with pytest.raises(checkpoint.CheckpointError, match="truncated or corrupted"):
+        checkpoint.load_policy(tmp_path / "run")
+    flipped = bytearray(data)
+    flipped[-100] ^= 0xFF
+    file.write_bytes(bytes(flipped))
+    with pytest.raises(checkpoint.CheckpointError, match="corrupted"):
+        checkpoint.load_policy(tmp_path / "run")
+    (tmp_path / "junk.msgpack").write_bytes(b"not a checkpoint")
+    with pytest.raises(checkpoint.CheckpointError):
+        checkpoint.load_policy(tmp_path / "junk.msgpack")
+
+
+def test_exported_numpy_policy_acts_exactly_like_the_jax_policy(tmp_path):
+    train_run(TINY, tmp_path / "run", progress=False)
+    policy = checkpoint.load_policy(tmp_path / "run")
+    path = export_policy(policy, tmp_path / "policy.npz")
+    numpy_policy = NumpyPolicy.load(path)
+    tasks = jaxheat.TaskDistribution().sample(jax.random.key(0), (256,))
+    ev = evaluate(policy, jaxheat.HeaterParams(), tasks, trajectory=True, with_optimum=False)
+    traj = ev.trajectory
+    steps = traj["action"].shape[1]
+    temps = traj["temp_c"][:, :steps]
+    steps_left = np.asarray(tasks.deadline_steps)[:, None] - np.arange(steps)[None]
+    obs = np.stack([temps, np.broadcast_to(np.asarray(tasks.target_c)[:, None], temps.shape),
+                    np.full(temps.shape, 20.0), steps_left.astype(np.float32)], -1).astype(np.float32)
+    valid = traj["valid"].astype(bool)
+    np.testing.assert_array_equal(numpy_policy.act(obs)[valid], traj["action"][valid])
+    assert numpy_policy.act(obs[0, 0]) in (0, 1)
+
+
+def test_config_rejects_bad_values():
+    with pytest.raises(ValueError, match="num_minibatches"):
+        PPOConfig(num_envs=10, num_steps=3, num_minibatches=4)
+    with pytest.raises(ValueError, match="learning_rate"):
+        PPOConfig(learning_rate=0.0)
+    with pytest.raises(ValueError, match="unknown config key"):
+        PPOConfig.from_dict({"lr": 1})

@@ -1,0 +1,94 @@
+"""``jaxheat train`` and ``jaxheat export`` (also ``python -m train``)."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+from train.config import PPOConfig
+
+
+def add_train_parser(sub) -> None:
+    p = sub.add_parser("train", help="train PPO in pure JAX (progress bar, metrics.csv, checkpoints)")
+    p.add_argument("--config", help="JSON file of PPOConfig fields (flags override it)")
+    p.add_argument("--name", default=None, help="run name (default: ppo-seed<seed>)")
+    p.add_argument("--runs-dir", default="runs", help="parent folder of run folders")
+    p.add_argument("--resume", metavar="RUN_DIR", help="continue an interrupted run from its last checkpoint")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    for field in dataclasses.fields(PPOConfig):
+        flag = "--" + field.name.replace("_", "-")
+        if field.type in ("bool", bool):
+            p.add_argument(flag, type=lambda s: s.lower() in ("1", "true", "yes"), default=None, metavar="BOOL")
+        elif field.name == "hidden":
+            p.add_argument(flag, type=lambda s: tuple(int(x) for x in s.split(",")), default=None, metavar="W1,W2")
+        else:
+            kind = {"int": int, "float": float}.get(str(field.type), float)
+            p.add_argument(flag, type=lambda s, kind=kind: kind(float(s)) if kind is int else kind(s), default=None)
+    p.set_defaults(func=cmd_train)
+
+
+def config_from_args(args) -> PPOConfig:
+    base = PPOConfig.from_file(args.config).to_dict() if args.config else PPOConfig().to_dict()
+    for field in dataclasses.fields(PPOConfig):
+        value = getattr(args, field.name, None)
+        if value is not None:
+            base[field.name] = value
+    return PPOConfig.from_dict(base)
+
+
+def cmd_train(args) -> int:
+    from train import checkpoint
+    from train.loop import train_run
+
+    try:
+        if args.resume:
+            meta, _ = checkpoint.read(args.resume)
+            config = PPOConfig.from_dict(meta["config"])
+            if meta.get("finished"):
+                print(f"{args.resume} has already finished ({meta['update']} updates); nothing to do")
+                return 0
+            run_dir = Path(args.resume)
+            print(f"resuming {run_dir} from update {meta['update']} of {config.num_chunks * config.chunk_updates}")
+        else:
+            config = config_from_args(args)
+            run_dir = Path(args.runs_dir) / (args.name or f"ppo-seed{config.seed}")
+        final = train_run(config, run_dir, resume=bool(args.resume), progress=not args.no_progress)
+    except (ValueError, FileExistsError) as err:
+        raise SystemExit(f"error: {err}") from None
+    except KeyboardInterrupt:
+        return 130
+    for s in final["seeds"]:
+        print(f"seed {s['seed']}: held-out regret {s['regret_mean']:.4f}, on_target {s['on_target_rate']:.3f}, "
+              f"heat {s['heat_wh_mean']:.0f} Wh; T0=20, target 60, D=30..90 on-steps {s['canonical_on_steps']}")
+    print(f"{final['env_steps']:,} env steps in {final['wall_s']:.1f} s; checkpoint and metrics in {run_dir}")
+    return 0
+
+
+def add_export_parser(sub) -> None:
+    p = sub.add_parser("export", help="write a trained policy as plain arrays (.npz) for jaxheat.deploy")
+    p.add_argument("--checkpoint", required=True, help="run folder or checkpoint file")
+    p.add_argument("--out", required=True, help="output .npz path")
+    p.add_argument("--seed-index", type=int, default=0, help="which seed of a multi-seed run")
+    p.set_defaults(func=cmd_export)
+
+
+def cmd_export(args) -> int:
+    from jaxheat.deploy import export_policy
+    from train.checkpoint import CheckpointError, load_policy
+
+    try:
+        policy = load_policy(args.checkpoint, args.seed_index)
+        path = export_policy(policy, args.out)
+    except (CheckpointError, ValueError) as err:
+        raise SystemExit(f"error: {err}") from None
+    print(f"wrote {path} (actor MLP {list(policy.hidden)}; load with jaxheat.deploy.NumpyPolicy.load)")
+    return 0
+
+
+def main(argv=None) -> int:
+    from jaxheat.cli import main as jaxheat_main
+
+    return jaxheat_main(["train", *(sys.argv[1:] if argv is None else argv)])

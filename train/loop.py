@@ -1,0 +1,163 @@
+"""The Python loop around jitted chunks: progress bar, metrics.csv, evaluation, checkpoints."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxheat.controllers.ppo import PPOPolicy
+from jaxheat.evaluate import evaluate
+from jaxheat.params import HeaterParams, Task, TaskDistribution
+from train import checkpoint
+from train.config import PPOConfig
+from train.trainer import METRIC_NAMES, make_train
+
+EVAL_SEED = 10_007  # held-out tasks: a key the training never uses
+CANONICAL = Task(t0_c=20.0, target_c=60.0, deadline_steps=np.array([30, 45, 60, 75, 90]))
+CSV_FIELDS = ("update", "env_steps", "seed", "wall_s", "steps_per_s", *METRIC_NAMES,
+              "eval_regret", "eval_on_target", "eval_heat_wh")
+
+
+def held_out_tasks(n: int) -> Task:
+    return TaskDistribution().sample(jax.random.key(EVAL_SEED), (n,))
+
+
+def evaluate_policy(network, config: PPOConfig, params: HeaterParams, tasks: Task) -> dict:
+    """Greedy-policy metrics on held-out tasks and the paper's canonical case."""
+    policy = PPOPolicy(network=network, hidden=tuple(config.hidden))
+    summary = evaluate(policy, params, tasks).summary()
+    canonical = evaluate(policy, params, CANONICAL, with_optimum=False)
+    return dict(
+        regret_mean=summary["regret_mean"], on_target_rate=summary["on_target_rate"],
+        heat_wh_mean=summary["heat_wh_mean"], excess_heat_wh_mean=summary["excess_heat_wh_mean"],
+        canonical_on_steps=[int(x) for x in canonical["on_steps"]],
+        canonical_on_target=[bool(x) for x in canonical["on_target"]],
+    )
+
+
+def _seed_keys(config: PPOConfig):
+    return jax.random.split(jax.random.key(config.seed), config.num_seeds) if config.num_seeds > 1 else None
+
+
+class Trainer:
+    """Builds the jitted init/chunk functions for a config (batched over seeds if asked)."""
+
+    def __init__(self, config: PPOConfig, params: HeaterParams = HeaterParams()):
+        self.config, self.params = config, params
+        init, run_chunk, _, _ = make_train(config, params)
+        if config.num_seeds > 1:
+            self.init = jax.jit(lambda: jax.vmap(init)(jax.random.split(jax.random.key(config.seed), config.num_seeds)))
+            self.chunk = jax.jit(jax.vmap(run_chunk))
+        else:
+            self.init = jax.jit(lambda: init(jax.random.key(config.seed)))
+            self.chunk = jax.jit(run_chunk)
+
+    def networks(self, runner):
+        """One network per seed."""
+        if self.config.num_seeds == 1:
+            return [runner.network]
+        return [jax.tree.map(lambda x: x[i], runner.network) for i in range(self.config.num_seeds)]
+
+
+def _read_csv(path: Path, max_update: int) -> list[dict]:
+    if not path.exists():
+        return []
+    with path.open() as fh:
+        return [row for row in csv.DictReader(fh) if int(row["update"]) <= max_update]
+
+
+def _write_csv(path: Path, rows: list[dict]) -> None:
+    import io
+
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=CSV_FIELDS)
+    writer.writeheader()
+    writer.writerows(rows)
+    checkpoint.atomic_write_text(path, buf.getvalue())
+
+
+def train_run(config: PPOConfig, run_dir: str | Path, resume: bool = False, progress: bool = True,
+              params: HeaterParams = HeaterParams(), stop_after_chunks: int | None = None) -> dict:
+    """Train (or continue) the run in ``run_dir``; returns the final evaluation summary.
+
+    ``stop_after_chunks`` ends early after that many chunks of this call (as an
+    interruption would); the checkpoint lets ``resume=True`` finish the run.
+    """
+    from tqdm.auto import tqdm
+
+    run_dir = Path(run_dir)
+    ckpt = run_dir / checkpoint.CHECKPOINT_NAME
+    trainer = Trainer(config, params)
+    runner = trainer.init()
+    rows: list[dict] = []
+    if resume:
+        meta, state_dict = checkpoint.read(run_dir)
+        runner = checkpoint.restore(runner, state_dict, ckpt)
+        rows = _read_csv(run_dir / "metrics.csv", int(meta["update"]))
+    elif ckpt.exists():
+        raise FileExistsError(f"{run_dir} already holds a run; continue it with --resume or choose another --name")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    checkpoint.atomic_write_text(run_dir / "config.json", json.dumps(config.to_dict(), indent=1))
+    eval_tasks = held_out_tasks(config.eval_tasks)
+
+    done_updates = int(np.ravel(jax.device_get(runner.update))[0])
+    if done_updates % config.chunk_updates:
+        raise checkpoint.CheckpointError(f"checkpoint at update {done_updates} is not on a chunk boundary of {config.chunk_updates}")
+    first_chunk = done_updates // config.chunk_updates
+    total_updates = config.num_chunks * config.chunk_updates
+    bar = tqdm(total=total_updates * config.batch_size, initial=done_updates * config.batch_size, unit="step",
+               unit_scale=True, disable=not progress, desc=run_dir.name, dynamic_ncols=True)
+    start = time.time()
+    chunks_run = 0
+    try:
+        for chunk in range(first_chunk, config.num_chunks):
+            t0 = time.time()
+            runner, metrics = trainer.chunk(runner)
+            metrics = jax.device_get(metrics)
+            elapsed = time.time() - t0
+            update = (chunk + 1) * config.chunk_updates
+            evals = None
+            if (chunk + 1) % config.eval_every_chunks == 0 or chunk + 1 == config.num_chunks:
+                evals = [evaluate_policy(net, config, params, eval_tasks) for net in trainer.networks(runner)]
+            for s in range(config.num_seeds):
+                m = {k: np.asarray(v).reshape(config.num_seeds, -1)[s] if config.num_seeds > 1 else np.asarray(v)
+                     for k, v in metrics.items()}
+                row = dict(update=update, env_steps=update * config.batch_size, seed=config.seed + s if config.num_seeds == 1 else s,
+                           wall_s=round(time.time() - start, 3),
+                           steps_per_s=round(config.chunk_updates * config.batch_size * config.num_seeds / elapsed, 1),
+                           **{k: float(m[k][-1]) for k in METRIC_NAMES},
+                           eval_regret="", eval_on_target="", eval_heat_wh="")
+                if evals is not None:
+                    row.update(eval_regret=evals[s]["regret_mean"], eval_on_target=evals[s]["on_target_rate"],
+                               eval_heat_wh=evals[s]["heat_wh_mean"])
+                rows.append(row)
+            _write_csv(run_dir / "metrics.csv", rows)
+            checkpoint.save(ckpt, runner, dict(update=update, config=config.to_dict(),
+                                               params=dataclasses.asdict(params), finished=chunk + 1 == config.num_chunks))
+            last = rows[-1]
+            postfix = dict(ret=f"{last['episode_return']:.4f}", heat_wh=f"{last['episode_heat_wh']:.0f}",
+                           sps=f"{last['steps_per_s']:.3g}")
+            if evals is not None:
+                postfix.update(regret=f"{evals[0]['regret_mean']:.4f}", on_target=f"{evals[0]['on_target_rate']:.3f}")
+            bar.set_postfix(postfix)
+            bar.update(config.chunk_updates * config.batch_size)
+            chunks_run += 1
+            if stop_after_chunks is not None and chunks_run >= stop_after_chunks and chunk + 1 < config.num_chunks:
+                bar.close()
+                return {"interrupted": True, "update": update}
+    except KeyboardInterrupt:
+        bar.close()
+        print(f"\ninterrupted; the last finished chunk is saved. Continue with: jaxheat train --resume {run_dir}")
+        raise
+    bar.close()
+    final = dict(seeds=[dict(seed=i, **e) for i, e in enumerate(evals)], wall_s=time.time() - start,
+                 env_steps=total_updates * config.batch_size * config.num_seeds)
+    checkpoint.atomic_write_text(run_dir / "final_eval.json", json.dumps(final, indent=1))
+    return final
