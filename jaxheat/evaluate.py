@@ -20,10 +20,10 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from jaxheat.controllers.base import Controller, Stateless
+from jaxheat.controllers.base import Controller, Stateless, batched_act
 from jaxheat.controllers.optimal import Optimal
 from jaxheat.env import init_state, step
-from jaxheat.params import HeaterParams, Task, validate_params, validate_task
+from jaxheat.params import HeaterParams, Task, batch_axes, validate_params, validate_task
 
 METRICS = ("episode_return", "heat_wh", "elec_wh", "on_steps", "final_temp_c", "terminal_error_c", "on_target")
 
@@ -57,44 +57,46 @@ class Evaluation:
         return out
 
 
-def _episode(controller: Controller, params: HeaterParams, task: Task, key: jax.Array, num_steps: int, record: bool):
-    """Scan one episode for ``num_steps`` steps; returns (metrics, trajectory or None)."""
-    state0 = init_state(task)
+def _run(controller: Controller, params: HeaterParams, tasks: Task, keys: jax.Array, num_steps: int,
+         record: bool, params_batched: bool):
+    """Scan a batch of episodes for ``num_steps`` steps; returns (metrics, trajectory or None)."""
+    axes = batch_axes(params) if params_batched else None
+    states0 = init_state(tasks)
+    keys = jax.vmap(jax.random.wrap_key_data)(keys)
+    fold_keys = jax.vmap(jax.random.fold_in, in_axes=(0, None))
+    batch_step = jax.vmap(step, in_axes=(axes, 0, 0))
 
     def body(carry, t):
-        state, ret, heat, elec, on_steps = carry
-        action = controller.act(params, state, jax.random.fold_in(key, t))
-        valid = state.time_step < state.deadline_steps
-        new_state, _, reward, _, info = step(params, state, action)
-        taken = (action != 0) & valid
-        carry = (new_state, ret + reward, heat + info["heat_wh"], elec + info["elec_wh"], on_steps + taken)
-        out = (new_state.temp_c, taken.astype(jnp.int32), reward, valid) if record else None
+        states, ret, heat, elec, on_steps = carry
+        # Deterministic controllers skip the per-step key (XLA does not remove unused
+        # threefry calls, which would cost more than the whole step).
+        step_keys = fold_keys(keys, t) if getattr(controller, "stochastic", True) else keys
+        actions = batched_act(controller, params, states, step_keys)
+        valid = states.time_step < states.deadline_steps
+        new_states, _, reward, _, info = batch_step(params, states, actions)
+        taken = (actions != 0) & valid
+        carry = (new_states, ret + reward, heat + info["heat_wh"], elec + info["elec_wh"], on_steps + taken)
+        out = (new_states.temp_c, taken.astype(jnp.int32), reward, valid) if record else None
         return carry, out
 
-    zero = jnp.zeros((), jnp.float32)
-    carry0 = (state0, zero, zero, zero, jnp.zeros((), jnp.int32))
-    key = jax.random.wrap_key_data(key)
-    (state, ret, heat, elec, on_steps), ys = jax.lax.scan(body, carry0, jnp.arange(num_steps))
-    error = state.temp_c - state.target_c
+    zero = jnp.zeros(tasks.t0_c.shape, jnp.float32)
+    carry0 = (states0, zero, zero, zero, jnp.zeros(tasks.t0_c.shape, jnp.int32))
+    (states, ret, heat, elec, on_steps), ys = jax.lax.scan(body, carry0, jnp.arange(num_steps))
+    error = states.temp_c - states.target_c
     metrics = dict(
         episode_return=ret, heat_wh=heat, elec_wh=elec, on_steps=on_steps,
-        final_temp_c=state.temp_c, terminal_error_c=error,
+        final_temp_c=states.temp_c, terminal_error_c=error,
         on_target=jnp.abs(error) <= params.band_c,
     )
     trajectory = None
     if record:
-        temps, actions, rewards, valid = ys
-        trajectory = dict(temp_c=jnp.concatenate([state0.temp_c[None], temps]), action=actions, reward=rewards, valid=valid)
+        temps, actions, rewards, valid = (jnp.moveaxis(y, 0, 1) for y in ys)
+        trajectory = dict(temp_c=jnp.concatenate([states0.temp_c[:, None], temps], axis=1),
+                          action=actions, reward=rewards, valid=valid)
     return metrics, trajectory
 
 
-@partial(jax.jit, static_argnames=("num_steps", "record", "params_batched"))
-def _run(controller, params, tasks, keys, num_steps: int, record: bool, params_batched: bool):
-    if params_batched:
-        fn = lambda p, task, k: _episode(controller, p, task, k, num_steps, record)
-        return jax.vmap(fn)(params, tasks, keys)
-    fn = lambda task, k: _episode(controller, params, task, k, num_steps, record)
-    return jax.vmap(fn)(tasks, keys)
+_run = partial(jax.jit, static_argnames=("num_steps", "record", "params_batched"))(_run)
 
 
 @partial(jax.jit, static_argnames=("num_steps",))

@@ -10,8 +10,8 @@ import numpy as np
 
 # Fixed from the known observation bounds [T, T_target, Ta, D - t] of the training
 # distribution (not running statistics, which would break determinism and deployment).
-OBS_CENTER = np.array([50.0, 60.0, 20.0, 45.0], np.float32)
-OBS_SCALE = np.array([50.0, 20.0, 20.0, 45.0], np.float32)
+OBS_CENTER = np.array([45.0, 60.0, 20.0, 45.0], np.float32)
+OBS_SCALE = np.array([15.0, 15.0, 10.0, 30.0], np.float32)
 
 
 def normalize(obs):

@@ -8,6 +8,13 @@ A controller is a pytree (a ``flax.struct`` dataclass) with
 * ``prepare(params, num_steps) -> controller``: called once per evaluation (outside the
   time loop) for work that depends only on params, e.g. the optimum's value table.
   The default returns the controller unchanged.
+
+A controller that ignores ``key`` sets the class attribute ``stochastic = False`` so the
+evaluator does not derive a fresh key per step.
+
+The evaluator calls ``act_batch(params, states, keys)`` on the whole batch each step;
+the default (``batched_act``) is ``vmap`` of ``act``. A controller that batches better
+natively (the mctx planner searches all episodes in one call) overrides ``act_batch``.
 """
 
 from __future__ import annotations
@@ -19,7 +26,15 @@ import jax.numpy as jnp
 from flax import struct
 
 from jaxheat.env import EnvState
-from jaxheat.params import HeaterParams
+from jaxheat.params import HeaterParams, batch_axes
+
+
+def batched_act(controller, params: HeaterParams, states: EnvState, keys: jax.Array) -> jax.Array:
+    """Actions for a batch of states; params may be shared or batched along the same axis."""
+    native = getattr(controller, "act_batch", None)
+    if native is not None:
+        return native(params, states, keys)
+    return jax.vmap(controller.act, in_axes=(batch_axes(params), 0, 0))(params, states, keys)
 
 
 @runtime_checkable
@@ -31,6 +46,8 @@ class Controller(Protocol):
 
 class Stateless:
     """Mixin: ``prepare`` is a no-op."""
+
+    stochastic = False
 
     def prepare(self, params: HeaterParams, num_steps: int):
         return self
@@ -78,3 +95,23 @@ class ActionSequence(Stateless):
     def act(self, params, state, key):
         n = self.actions.shape[-1]
         return jnp.where(state.time_step < n, self.actions[jnp.minimum(state.time_step, n - 1)], 0).astype(jnp.int32)
+
+
+@struct.dataclass
+class LatestStart(Stateless):
+    """Model-based "optimal start" heuristic: stay off while full power could still reach
+    the target in the steps left after this one; then heat. It switches on only when the
+    shortfall from waiting is over half of what this on-step would deliver, so it does
+    not overshoot by a whole step. Fast and close to optimal; also the default MCTS rollout.
+    """
+
+    def act(self, params, state, key):
+        g = 1.0 - params.loss_factor
+        q = params.heat_rise_c
+        steps_left = jnp.maximum(state.deadline_steps - state.time_step, 1).astype(jnp.float32)
+        heat_needed = (state.target_c - params.ambient_c) - g ** steps_left * (state.temp_c - params.ambient_c)
+        # heat deliverable by full power in the steps after this one: q * sum_{j<s-1} g^j
+        later = jnp.where(params.loss_factor > 0, q * (1.0 - g ** (steps_left - 1.0)) / jnp.maximum(params.loss_factor, 1e-12),
+                          q * (steps_left - 1.0))
+        this_step = q * g ** (steps_left - 1.0)
+        return (heat_needed - later > 0.5 * this_step).astype(jnp.int32)

@@ -73,6 +73,7 @@ def heat_needed(params: HeaterParams, temp_c, target_c, steps_left):
 class Optimal:
     """Closed-loop exact optimum. ``prepare`` builds the value table for given params."""
 
+    stochastic = False
     grid_size: int = struct.field(pytree_node=False, default=65536)
     values: jax.Array | None = None
     y_top: jax.Array | None = None
