@@ -11,7 +11,7 @@ from pathlib import Path
 class PPOConfig:
     """PPO hyperparameters. ``total_timesteps`` is rounded up to whole updates."""
 
-    total_timesteps: int = 2_500_000
+    total_timesteps: int = 5_000_000
     num_envs: int = 256
     num_steps: int = 32  # rollout length per env per update
     update_epochs: int = 4
@@ -20,9 +20,9 @@ class PPOConfig:
     anneal_lr: bool = True
     max_grad_norm: float = 0.5
     gamma: float = 1.0  # the task is finite-horizon and the objective undiscounted
-    gae_lambda: float = 0.95
+    gae_lambda: float = 0.99
     clip_eps: float = 0.2
-    ent_coef: float = 0.003
+    ent_coef: float = 0.001
     vf_coef: float = 0.5
     reward_scale: float = 10.0  # rewards are ~1e-2 per step; scaled for the critic's sake
     hidden: tuple[int, ...] = (64, 64)
