@@ -25,7 +25,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/env_throughput.py
 	$(BIN)/python bench/evaluator.py
 	$(BIN)/python bench/mcts_speed.py
-	$(BIN)/python bench/ppo_speed.py
+	$(BIN)/python bench/ppo_vs_sb3.py
 
 clean:
 	rm -rf $(VENV) results runs .pytest_cache .hypothesis

@@ -58,7 +58,7 @@ class Evaluation:
 
 
 def _run(controller: Controller, params: HeaterParams, tasks: Task, keys: jax.Array, num_steps: int,
-         record: bool, params_batched: bool):
+         record: bool, params_batched: bool, unroll: int = 1):
     """Scan a batch of episodes for ``num_steps`` steps; returns (metrics, trajectory or None)."""
     axes = batch_axes(params) if params_batched else None
     states0 = init_state(tasks)
@@ -67,21 +67,23 @@ def _run(controller: Controller, params: HeaterParams, tasks: Task, keys: jax.Ar
     batch_step = jax.vmap(step, in_axes=(axes, 0, 0))
 
     def body(carry, t):
-        states, ret, heat, elec, on_steps = carry
+        states, ret, on_steps = carry
         # Deterministic controllers skip the per-step key (XLA does not remove unused
         # threefry calls, which would cost more than the whole step).
         step_keys = fold_keys(keys, t) if getattr(controller, "stochastic", True) else keys
         actions = batched_act(controller, params, states, step_keys)
         valid = states.time_step < states.deadline_steps
-        new_states, _, reward, _, info = batch_step(params, states, actions)
+        new_states, _, reward, _, _ = batch_step(params, states, actions)
         taken = (actions != 0) & valid
-        carry = (new_states, ret + reward, heat + info["heat_wh"], elec + info["elec_wh"], on_steps + taken)
+        carry = (new_states, ret + reward, on_steps + taken)
         out = (new_states.temp_c, taken.astype(jnp.int32), reward, valid) if record else None
         return carry, out
 
-    zero = jnp.zeros(tasks.t0_c.shape, jnp.float32)
-    carry0 = (states0, zero, zero, zero, jnp.zeros(tasks.t0_c.shape, jnp.int32))
-    (states, ret, heat, elec, on_steps), ys = jax.lax.scan(body, carry0, jnp.arange(num_steps))
+    carry0 = (states0, jnp.zeros(tasks.t0_c.shape, jnp.float32), jnp.zeros(tasks.t0_c.shape, jnp.int32))
+    (states, ret, on_steps), ys = jax.lax.scan(body, carry0, jnp.arange(num_steps), unroll=unroll)
+    # Energy per on-step is a params constant, so totals follow from the on-step count.
+    heat = on_steps * params.step_heat_wh
+    elec = on_steps * params.step_elec_wh
     error = states.temp_c - states.target_c
     metrics = dict(
         episode_return=ret, heat_wh=heat, elec_wh=elec, on_steps=on_steps,
@@ -96,7 +98,7 @@ def _run(controller: Controller, params: HeaterParams, tasks: Task, keys: jax.Ar
     return metrics, trajectory
 
 
-_run = partial(jax.jit, static_argnames=("num_steps", "record", "params_batched"))(_run)
+_run = partial(jax.jit, static_argnames=("num_steps", "record", "params_batched", "unroll"))(_run)
 
 
 @partial(jax.jit, static_argnames=("num_steps",))

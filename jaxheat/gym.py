@@ -91,16 +91,19 @@ class HeaterEnv(gym.Env):
             self._key = jax.random.key(seed)
         self._key, key = jax.random.split(self._key)
         self._state, obs = self._reset(key, self.params)
-        return np.asarray(obs), {}
+        obs = np.asarray(obs)
+        self._steps_left = int(obs[3])  # tracked on the host: no device round trip per step
+        return obs, {}
 
     def step(self, action):
         if self._state is None:
             raise RuntimeError("call reset() before step()")
-        if int(self._state.time_step) >= int(self._state.deadline_steps):
+        if self._steps_left <= 0:
             raise RuntimeError("episode is over: call reset()")
         action = _check_actions(action)
         self._state, obs, reward, terminated, info = self._step(self.params, self._state, action)
         obs, reward, terminated, info = jax.device_get((obs, reward, terminated, info))
+        self._steps_left -= 1
         return np.asarray(obs), float(reward), bool(terminated), False, _info(info)
 
     @property

@@ -1,0 +1,74 @@
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from jaxheat import HeaterParams
+from jaxheat.controllers import BangBang, Optimal
+from jaxheat.evaluate import evaluate
+from jaxheat.sweeps import PAPER_SWEEPS, grid, paper_points, parse_range
+
+
+def test_paper_presets_hold_the_papers_fifteen_points():
+    tasks, labels = paper_points()
+    assert len(labels) == 15
+    t0 = [float(tasks.t0_c[i]) for i, l in enumerate(labels) if l["sweep"] == "t0"]
+    d = [int(tasks.deadline_steps[i]) for i, l in enumerate(labels) if l["sweep"] == "deadline"]
+    target = [float(tasks.target_c[i]) for i, l in enumerate(labels) if l["sweep"] == "target"]
+    assert t0 == [10, 15, 20, 25, 30] and d == [30, 45, 60, 75, 90] and target == [40, 50, 60, 70, 80]
+    assert set(tasks.target_c[:5]) == {60.0} and set(tasks.deadline_steps[:5]) == {60}
+
+
+def test_parse_range_is_inclusive_and_rejects_nonsense():
+    np.testing.assert_allclose(parse_range("30:300:10"), np.arange(30, 301, 10))
+    np.testing.assert_allclose(parse_range("1,2,5"), [1, 2, 5])
+    with pytest.raises(ValueError, match="START:STOP:STEP"):
+        parse_range("3:1:1")
+    with pytest.raises(ValueError, match="START:STOP:STEP"):
+        parse_range("a:b")
+
+
+def test_grid_over_task_and_params_fields_evaluates_in_one_call():
+    tasks, params, coords = grid(t0_c="10:30:10", mass_kg=[40.0, 80.0])
+    ev = evaluate(Optimal(), params, tasks)
+    assert ev["heat_wh"].shape == (3, 2)
+    assert np.all(ev["heat_wh"][0] >= ev["heat_wh"][2]) and ev["heat_wh"][0, 1] > ev["heat_wh"][2, 1]  # colder start: more heat
+    assert np.all(ev["heat_wh"][:, 1] > ev["heat_wh"][:, 0])  # a heavier tank needs more heat
+    with pytest.raises(ValueError, match="unknown sweep field"):
+        grid(masss=[1.0])
+
+
+def test_table_figures_equal_design_numbers():
+    tasks, labels = paper_points()
+    bb = evaluate(BangBang(), HeaterParams(), tasks)
+    opt = evaluate(Optimal(), HeaterParams(), tasks)
+    d = {int(tasks.deadline_steps[i]): i for i, l in enumerate(labels) if l["sweep"] == "deadline"}
+    assert bb["heat_wh"][d[30]] == 4370 and bb["heat_wh"][d[90]] == 10450
+    assert all(opt["heat_wh"][i] == 3230 for i in d.values())
+
+
+SHARDED = """
+import jax, numpy as np, jaxheat
+from jaxheat.controllers import BangBang, Optimal
+from jaxheat.evaluate import evaluate
+assert jax.device_count() == 2, jax.devices()
+tasks = jaxheat.TaskDistribution().sample(jax.random.key(0), (37,))
+for c in (BangBang(), Optimal()):
+    ev = evaluate(c, jaxheat.HeaterParams(), tasks)
+    np.savez(f"{OUT}/{type(c).__name__}.npz", **ev.metrics)
+"""
+
+
+def test_sharded_evaluation_equals_the_single_device_run(tmp_path):
+    for devices in (1, 2):
+        out = tmp_path / str(devices)
+        out.mkdir()
+        env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={devices}", JAX_PLATFORMS="cpu")
+        code = SHARDED.replace("{OUT}", str(out)).replace("== 2", f"== {devices}")
+        subprocess.run([sys.executable, "-c", code], check=True, env=env)
+    for name in ("BangBang", "Optimal"):
+        a, b = np.load(tmp_path / "1" / f"{name}.npz"), np.load(tmp_path / "2" / f"{name}.npz")
+        for k in a.files:
+            np.testing.assert_array_equal(a[k], b[k], err_msg=f"{name} {k}")
