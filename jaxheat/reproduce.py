@@ -28,7 +28,7 @@ def add_reproduce_parser(sub) -> None:
     p.add_argument("--ppo-steps", type=int, default=None, help="PPO env steps (default: the PPOConfig default)")
     p.add_argument("--ucb-simulations", type=int, default=1000,
                    help="simulations per decision of the paper's UCB1 MCTS (the paper used 25000)")
-    p.add_argument("--mcts-simulations", type=int, default=64, help="simulations per decision of the mctx planner")
+    p.add_argument("--mcts-simulations", type=int, default=256, help="simulations per decision of the mctx planner")
     p.add_argument("--no-ucb", action="store_true", help="skip the (slow, plain-Python) UCB1 planner")
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=cmd_reproduce)
