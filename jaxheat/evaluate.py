@@ -106,7 +106,7 @@ def _prepare(controller, params, num_steps: int):
     return controller.prepare(params, num_steps)
 
 
-def _shard(tree, n: int):
+def _shard(tree):
     """Put the leading (episode) axis of every leaf on a 1-D mesh over all devices."""
     devices = jax.devices()
     if len(devices) == 1:
@@ -152,11 +152,11 @@ def _run_flat(controller, params, tasks, keys, num_steps, record, batched):
     if not batched:
         prepared = _prepare(controller, params, num_steps)
         (tasks_p, keys_p), _ = _pad((tasks, keys), n, multiple)
-        out = _run(prepared, params, _shard(tasks_p, n), _shard(keys_p, n), num_steps, record, False)
+        out = _run(prepared, params, _shard(tasks_p), _shard(keys_p), num_steps, record, False)
         return jax.tree.map(lambda x: np.asarray(x)[:n], out)
     if isinstance(controller, Stateless):
         (params_p, tasks_p, keys_p), _ = _pad((params, tasks, keys), n, multiple)
-        out = _run(controller, _shard(params_p, n), _shard(tasks_p, n), _shard(keys_p, n), num_steps, record, True)
+        out = _run(controller, _shard(params_p), _shard(tasks_p), _shard(keys_p), num_steps, record, True)
         return jax.tree.map(lambda x: np.asarray(x)[:n], out)
     # A controller with per-params preparation: one prepared controller per distinct params,
     # each run on its episodes (padded to one size so this compiles once).
@@ -171,8 +171,8 @@ def _run_flat(controller, params, tasks, keys, num_steps, record, batched):
         sel = np.concatenate([idx, np.repeat(idx[-1:], size - idx.size)])
         p = HeaterParams(*[np.float32(v) for v in row])
         sub_tasks = jax.tree.map(lambda x: x[sel], tasks)
-        out = _run(_prepare(controller, p, num_steps), p, _shard(sub_tasks, size),
-                   _shard(keys[sel], size), num_steps, record, False)
+        out = _run(_prepare(controller, p, num_steps), p, _shard(sub_tasks),
+                   _shard(keys[sel]), num_steps, record, False)
         out = jax.tree.map(lambda x: np.asarray(x)[: idx.size], out)
         if result is None:
             result = jax.tree.map(lambda x: np.zeros((n,) + x.shape[1:], x.dtype), out)

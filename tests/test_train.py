@@ -112,3 +112,13 @@ def test_config_rejects_bad_values():
         PPOConfig(learning_rate=0.0)
     with pytest.raises(ValueError, match="unknown config key"):
         PPOConfig.from_dict({"lr": 1})
+
+
+def test_loaded_critic_is_in_return_units_not_training_units(tmp_path):
+    train_run(TINY, tmp_path / "run", progress=False)
+    policy = checkpoint.load_policy(tmp_path / "run")
+    assert policy.reward_scale == TINY.reward_scale
+    state, _ = jaxheat.reset(jax.random.key(0), jaxheat.HeaterParams(), jaxheat.Task())
+    module = policy._module()
+    raw = module.apply(policy.network, jaxheat.observe(jaxheat.HeaterParams(), state), method=module.value)
+    np.testing.assert_allclose(float(policy.value(jaxheat.HeaterParams(), state)), float(raw) / TINY.reward_scale, rtol=1e-6)

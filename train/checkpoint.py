@@ -119,4 +119,4 @@ def load_policy(path: str | Path, seed_index: int = 0):
     if num_seeds > 1:
         network = jax.tree.map(lambda x: np.asarray(x)[seed_index], network)
     network = jax.tree.map(lambda x: jax.numpy.asarray(x, jax.numpy.float32), network)
-    return PPOPolicy(network=network, hidden=hidden)
+    return PPOPolicy(network=network, hidden=hidden, reward_scale=float(meta["config"].get("reward_scale", 1.0)))

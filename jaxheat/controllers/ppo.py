@@ -17,6 +17,7 @@ class PPOPolicy(Stateless):
 
     network: Any  # flax params of train.networks.ActorCritic
     hidden: tuple[int, ...] = struct.field(pytree_node=False, default=(64, 64))
+    reward_scale: float = struct.field(pytree_node=False, default=1.0)  # the trainer's; undone in value()
 
     def _module(self):
         from train.networks import ActorCritic
@@ -33,7 +34,7 @@ class PPOPolicy(Stateless):
     def value(self, params, state):
         """Critic estimate of the return still to come from ``state``."""
         module = self._module()
-        return module.apply(self.network, observe(params, state), method=module.value)
+        return module.apply(self.network, observe(params, state), method=module.value) / self.reward_scale
 
     def critic(self):
         """``value_fn(params, state)`` for the MCTS ``value`` leaf evaluator."""
