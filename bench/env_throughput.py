@@ -123,7 +123,6 @@ def main():
     sizes = (1_000, 16_000) if args.quick else (1_000, 16_000, 128_000)
     print(f"machine: {platform.machine()}, {jax.device_count()} x {jax.devices()[0].platform}, jax {jax.__version__}, "
           f"{__import__('os').cpu_count()} cpus; episodes of {STEPS} steps")
-    rows = []
     for rule in (True, False):
         work = "bang-bang rule in the loop" if rule else "precomputed actions"
         ref = bench_gym_loop(lambda: ReferenceHeaterEnv(t0_c=T0, target_c=TARGET, deadline_steps=STEPS), 20, rule)
@@ -136,11 +135,10 @@ def main():
         if rule:
             results += [("bare lax.scan, temperature only (ceiling)", 16_000, bench_bare_scan(16_000))]
         print(f"\n## {work}\n")
-        print(f"| path | tanks | tank-steps/s | x reference | x vectorised NumPy |")
+        print("| path | tanks | tank-steps/s | x reference | x vectorised NumPy |")
         print("|---|---:|---:|---:|---:|")
         for name, n, rate in results:
             print(f"| {name} | {n:,} | {rate:.3g} | {rate / ref:,.0f} | {rate / vec_np:.2f} |")
-            rows.append((work, name, n, rate))
 
 
 if __name__ == "__main__":

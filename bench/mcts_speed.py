@@ -12,6 +12,7 @@ import jax
 import numpy as np
 
 import jaxheat
+from jaxheat.controllers import mcts as mcts_module
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner
 from jaxheat.controllers.ucb_mcts import UcbMcts
 from jaxheat.evaluate import evaluate
@@ -22,6 +23,8 @@ def main():
     parser.add_argument("--budgets", default="16,64,256,1024")
     parser.add_argument("--batch", type=int, default=15)
     parser.add_argument("--leaves", default="zero,rollout,random")
+    parser.add_argument("--compare-backup", default="256,1024",
+                        help="budgets at which to time mctx's own vmapped backup against jaxheat's batched one")
     args = parser.parse_args()
     params = jaxheat.HeaterParams()
     tasks = jaxheat.Task(20.0, 60.0, np.full(args.batch, 60))
@@ -35,6 +38,24 @@ def main():
     s = time.perf_counter() - start
     print(f"| UCB1, plain Python | random | {ucb_sims} | {s / 60 * 1000:.1f} (batch 1) | {ucb_sims * 60 / s:.3g} | "
           f"{int(ev['on_steps'])} | {float(ev['regret']):.4f} |")
+    for sims in (int(b) for b in args.compare_backup.split(",") if b):
+        planner = MctsPlanner.create(MctsConfig(num_simulations=sims, leaf="zero"))
+        times = {}
+        for name, backup in (("mctx vmapped backup", mcts_module.mctx_search.backward),
+                             ("jaxheat batched backup", mcts_module.batched_backward)):
+            saved, mcts_module.batched_backward = mcts_module.batched_backward, backup
+            jax.clear_caches()  # the jitted evaluator must retrace with this backup
+            try:
+                evaluate(planner, params, tasks, with_optimum=False)  # compile
+                start = time.perf_counter()
+                evaluate(planner, params, tasks, jax.random.key(1), with_optimum=False)
+                times[name] = time.perf_counter() - start
+            finally:
+                mcts_module.batched_backward = saved
+                jax.clear_caches()
+        for name, s in times.items():
+            print(f"| mctx gumbel, {name} | zero | {sims} | {s / 60 * 1000:.1f} | {sims * 60 * args.batch / s:.3g} | | |")
+        print(f"| (batched backup speed-up at {sims}) | | | {times['mctx vmapped backup'] / times['jaxheat batched backup']:.2f}x | | | |")
     for leaf in args.leaves.split(","):
         for sims in (int(b) for b in args.budgets.split(",")):
             planner = MctsPlanner.create(MctsConfig(num_simulations=sims, leaf=leaf))
@@ -44,6 +65,19 @@ def main():
             s = time.perf_counter() - start
             print(f"| mctx gumbel | {leaf} | {sims} | {s / 60 * 1000:.1f} | {sims * 60 * args.batch / s:.3g} | "
                   f"{int(np.median(ev['on_steps']))} | {float(ev['regret'].mean()):.4f} |", flush=True)
+    for sims in (256, 1024):
+        search_memory(params, args.batch, sims)
+
+
+def search_memory(params, batch: int, sims: int) -> None:
+    """XLA's own account of one search call's buffers (arguments, outputs, temporaries)."""
+    planner = MctsPlanner.create(MctsConfig(num_simulations=sims, leaf="rollout")).prepare(params, 60)
+    states = jaxheat.env.init_state(jaxheat.Task(np.full(batch, 20.0, np.float32), 60.0, 60))
+    compiled = jax.jit(lambda s, k: planner.search(params, s, k)).lower(states, jax.random.key(0)).compile()
+    mem = compiled.memory_analysis()
+    total = mem.argument_size_in_bytes + mem.output_size_in_bytes + mem.temp_size_in_bytes
+    print(f"\nsearch memory, batch {batch}, {sims} simulations, rollout leaf: {total / 2**20:.2f} MiB "
+          f"(temporaries {mem.temp_size_in_bytes / 2**20:.2f} MiB, outputs incl. the tree {mem.output_size_in_bytes / 2**20:.2f} MiB)")
 
 
 if __name__ == "__main__":

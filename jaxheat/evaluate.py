@@ -1,8 +1,9 @@
 """One batched evaluator for every controller.
 
 ``evaluate(controller, params, tasks, key)`` runs a batch of tasks (any batch shape of
-the task fields and of the params fields, broadcast together) with ``vmap`` over
-episodes and ``lax.scan`` over steps up to the batch's longest deadline; finished
+the task fields and of the params fields, broadcast together): one ``lax.scan`` over
+steps up to the batch's longest deadline, each step acting and stepping the whole batch
+(``act_batch``, ``vmap`` of ``step``); finished
 episodes are frozen by ``step`` itself. It returns per-episode metrics, by default with
 the gap to the exact optimum (``regret``, ``excess_heat_wh``), and optionally the
 trajectories for plots. The batch is sharded over ``jax.devices()`` when there are
@@ -13,7 +14,6 @@ from __future__ import annotations
 
 import dataclasses
 from functools import partial
-from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -24,9 +24,6 @@ from jaxheat.controllers.base import Controller, Stateless, batched_act
 from jaxheat.controllers.optimal import Optimal
 from jaxheat.env import init_state, step
 from jaxheat.params import HeaterParams, Task, batch_axes, validate_params, validate_task
-
-METRICS = ("episode_return", "heat_wh", "elec_wh", "on_steps", "final_temp_c", "terminal_error_c", "on_target")
-
 
 @dataclasses.dataclass
 class Evaluation:
@@ -58,7 +55,7 @@ class Evaluation:
 
 
 def _run(controller: Controller, params: HeaterParams, tasks: Task, keys: jax.Array, num_steps: int,
-         record: bool, params_batched: bool, unroll: int = 1):
+         record: bool, params_batched: bool):
     """Scan a batch of episodes for ``num_steps`` steps; returns (metrics, trajectory or None)."""
     axes = batch_axes(params) if params_batched else None
     states0 = init_state(tasks)
@@ -80,7 +77,7 @@ def _run(controller: Controller, params: HeaterParams, tasks: Task, keys: jax.Ar
         return carry, out
 
     carry0 = (states0, jnp.zeros(tasks.t0_c.shape, jnp.float32), jnp.zeros(tasks.t0_c.shape, jnp.int32))
-    (states, ret, on_steps), ys = jax.lax.scan(body, carry0, jnp.arange(num_steps), unroll=unroll)
+    (states, ret, on_steps), ys = jax.lax.scan(body, carry0, jnp.arange(num_steps))
     # Energy per on-step is a params constant, so totals follow from the on-step count.
     heat = on_steps * params.step_heat_wh
     elec = on_steps * params.step_elec_wh
@@ -98,7 +95,7 @@ def _run(controller: Controller, params: HeaterParams, tasks: Task, keys: jax.Ar
     return metrics, trajectory
 
 
-_run = partial(jax.jit, static_argnames=("num_steps", "record", "params_batched", "unroll"))(_run)
+_run = partial(jax.jit, static_argnames=("num_steps", "record", "params_batched"))(_run)
 
 
 @partial(jax.jit, static_argnames=("num_steps",))
@@ -106,22 +103,21 @@ def _prepare(controller, params, num_steps: int):
     return controller.prepare(params, num_steps)
 
 
-def _shard(tree):
-    """Put the leading (episode) axis of every leaf on a 1-D mesh over all devices."""
+def _run_on_devices(controller, params, tasks, keys, num_steps: int, record: bool, params_batched: bool):
+    """Pad the episode axis to a multiple of the device count, shard it over a 1-D mesh of
+    all devices, run, and return NumPy results for the real episodes only."""
+    n = tasks.t0_c.shape[0]
     devices = jax.devices()
-    if len(devices) == 1:
-        return tree
-    mesh = Mesh(np.array(devices), ("batch",))
-    sharding = NamedSharding(mesh, PartitionSpec("batch"))
-    return jax.device_put(tree, sharding)
-
-
-def _pad(tree, n: int, multiple: int):
-    """Pad the leading axis to a multiple (repeating the last entry); returns (tree, n_padded)."""
-    n_pad = -(-n // multiple) * multiple
-    if n_pad == n:
-        return tree, n
-    return jax.tree.map(lambda x: np.concatenate([x, np.repeat(x[-1:], n_pad - n, axis=0)]), tree), n_pad
+    batch = (params, tasks, keys) if params_batched else (tasks, keys)
+    n_pad = -(-n // len(devices)) * len(devices)
+    if n_pad != n:  # repeat the last episode; its results are dropped below
+        batch = jax.tree.map(lambda x: np.concatenate([x, np.repeat(x[-1:], n_pad - n, axis=0)]), batch)
+    if len(devices) > 1:
+        batch = jax.device_put(batch, NamedSharding(Mesh(np.array(devices), ("batch",)), PartitionSpec("batch")))
+    if not params_batched:
+        batch = (params, *batch)
+    out = _run(controller, *batch, num_steps, record, params_batched)
+    return jax.tree.map(lambda x: np.asarray(x)[:n], out)
 
 
 def _flatten_batch(params: HeaterParams, tasks: Task):
@@ -147,37 +143,29 @@ def _flatten_batch(params: HeaterParams, tasks: Task):
 
 def _run_flat(controller, params, tasks, keys, num_steps, record, batched):
     """Run N episodes, preparing the controller once per distinct params."""
-    n = tasks.t0_c.shape[0]
-    multiple = len(jax.devices())
     if not batched:
-        prepared = _prepare(controller, params, num_steps)
-        (tasks_p, keys_p), _ = _pad((tasks, keys), n, multiple)
-        out = _run(prepared, params, _shard(tasks_p), _shard(keys_p), num_steps, record, False)
-        return jax.tree.map(lambda x: np.asarray(x)[:n], out)
+        return _run_on_devices(_prepare(controller, params, num_steps), params, tasks, keys, num_steps, record, False)
     if isinstance(controller, Stateless):
-        (params_p, tasks_p, keys_p), _ = _pad((params, tasks, keys), n, multiple)
-        out = _run(controller, _shard(params_p), _shard(tasks_p), _shard(keys_p), num_steps, record, True)
-        return jax.tree.map(lambda x: np.asarray(x)[:n], out)
-    # A controller with per-params preparation: one prepared controller per distinct params,
-    # each run on its episodes (padded to one size so this compiles once).
+        return _run_on_devices(controller, params, tasks, keys, num_steps, record, True)
+    # A controller with per-params preparation (the optimum's table): one prepared
+    # controller per distinct params, each run on its episodes, padded to one size so
+    # this compiles once.
+    n = tasks.t0_c.shape[0]
     rows = np.stack([np.asarray(getattr(params, f.name)) for f in dataclasses.fields(HeaterParams)], axis=1)
     unique, group = np.unique(rows, axis=0, return_inverse=True)
     group = group.reshape(-1)
     size = int(np.bincount(group).max())
-    size = -(-size // multiple) * multiple
     result = None
     for u, row in enumerate(unique):
         idx = np.flatnonzero(group == u)
         sel = np.concatenate([idx, np.repeat(idx[-1:], size - idx.size)])
         p = HeaterParams(*[np.float32(v) for v in row])
-        sub_tasks = jax.tree.map(lambda x: x[sel], tasks)
-        out = _run(_prepare(controller, p, num_steps), p, _shard(sub_tasks),
-                   _shard(keys[sel]), num_steps, record, False)
-        out = jax.tree.map(lambda x: np.asarray(x)[: idx.size], out)
+        out = _run_on_devices(_prepare(controller, p, num_steps), p, jax.tree.map(lambda x: x[sel], tasks),
+                              keys[sel], num_steps, record, False)
         if result is None:
             result = jax.tree.map(lambda x: np.zeros((n,) + x.shape[1:], x.dtype), out)
         for dst, src in zip(jax.tree.leaves(result), jax.tree.leaves(out)):
-            dst[idx] = src
+            dst[idx] = src[: idx.size]
     return result
 
 

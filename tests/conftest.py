@@ -1,11 +1,5 @@
-import os
-
-import jax
-import pytest
-
-jax.config.update("jax_default_prng_impl", "threefry2x32")
-
 from hypothesis import settings
 
+# Deterministic property tests: same examples on every run and machine.
 settings.register_profile("ci", max_examples=25, deadline=None, derandomize=True)
 settings.load_profile("ci")

@@ -8,7 +8,7 @@ import pytest
 from jaxheat import HeaterParams
 from jaxheat.controllers import BangBang, Optimal
 from jaxheat.evaluate import evaluate
-from jaxheat.sweeps import PAPER_SWEEPS, grid, paper_points, parse_range
+from jaxheat.sweeps import grid, paper_points, parse_range
 
 
 def test_paper_presets_hold_the_papers_fifteen_points():

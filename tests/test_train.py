@@ -5,7 +5,6 @@ import numpy as np
 import pytest
 
 import jaxheat
-from jaxheat.controllers.ppo import PPOPolicy
 from jaxheat.deploy import NumpyPolicy, export_policy
 from jaxheat.evaluate import evaluate
 from train import PPOConfig, checkpoint, make_train

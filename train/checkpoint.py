@@ -7,7 +7,6 @@ plus metadata: config, heater params, versions, update count, a SHA-256 of the s
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 import os

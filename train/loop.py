@@ -9,7 +9,6 @@ import time
 from pathlib import Path
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from jaxheat.controllers.ppo import PPOPolicy
@@ -21,7 +20,8 @@ from train.trainer import METRIC_NAMES, make_train
 
 EVAL_SEED = 10_007  # held-out tasks: a key the training never uses
 CANONICAL = Task(t0_c=20.0, target_c=60.0, deadline_steps=np.array([30, 45, 60, 75, 90]))
-CSV_FIELDS = ("update", "env_steps", "seed", "wall_s", "steps_per_s", *METRIC_NAMES,
+CSV_FIELDS = ("update", "env_steps", "seed",  # seed: index of the seed within the run (0 unless --num-seeds)
+ "wall_s", "steps_per_s", *METRIC_NAMES,
               "eval_regret", "eval_on_target", "eval_heat_wh")
 
 
@@ -31,7 +31,7 @@ def held_out_tasks(n: int) -> Task:
 
 def evaluate_policy(network, config: PPOConfig, params: HeaterParams, tasks: Task) -> dict:
     """Greedy-policy metrics on held-out tasks and the paper's canonical case."""
-    policy = PPOPolicy(network=network, hidden=tuple(config.hidden))
+    policy = PPOPolicy(network=network, hidden=tuple(config.hidden), reward_scale=config.reward_scale)
     summary = evaluate(policy, params, tasks).summary()
     canonical = evaluate(policy, params, CANONICAL, with_optimum=False)
     return dict(
@@ -40,10 +40,6 @@ def evaluate_policy(network, config: PPOConfig, params: HeaterParams, tasks: Tas
         canonical_on_steps=[int(x) for x in canonical["on_steps"]],
         canonical_on_target=[bool(x) for x in canonical["on_target"]],
     )
-
-
-def _seed_keys(config: PPOConfig):
-    return jax.random.split(jax.random.key(config.seed), config.num_seeds) if config.num_seeds > 1 else None
 
 
 class Trainer:
@@ -127,9 +123,8 @@ def train_run(config: PPOConfig, run_dir: str | Path, resume: bool = False, prog
             if (chunk + 1) % config.eval_every_chunks == 0 or chunk + 1 == config.num_chunks:
                 evals = [evaluate_policy(net, config, params, eval_tasks) for net in trainer.networks(runner)]
             for s in range(config.num_seeds):
-                m = {k: np.asarray(v).reshape(config.num_seeds, -1)[s] if config.num_seeds > 1 else np.asarray(v)
-                     for k, v in metrics.items()}
-                row = dict(update=update, env_steps=update * config.batch_size, seed=config.seed + s if config.num_seeds == 1 else s,
+                m = {k: np.asarray(v).reshape(config.num_seeds, -1)[s] for k, v in metrics.items()}
+                row = dict(update=update, env_steps=update * config.batch_size, seed=s,
                            wall_s=round(time.time() - start, 3),
                            steps_per_s=round(config.chunk_updates * config.batch_size * config.num_seeds / elapsed, 1),
                            **{k: float(m[k][-1]) for k in METRIC_NAMES},
@@ -157,6 +152,8 @@ def train_run(config: PPOConfig, run_dir: str | Path, resume: bool = False, prog
         print(f"\ninterrupted; the last finished chunk is saved. Continue with: jaxheat train --resume {run_dir}")
         raise
     bar.close()
+    if chunks_run == 0:  # resumed a run that had already finished
+        evals = [evaluate_policy(net, config, params, eval_tasks) for net in trainer.networks(runner)]
     final = dict(seeds=[dict(seed=i, **e) for i, e in enumerate(evals)], wall_s=time.time() - start,
                  env_steps=total_updates * config.batch_size * config.num_seeds)
     checkpoint.atomic_write_text(run_dir / "final_eval.json", json.dumps(final, indent=1))
