@@ -38,7 +38,14 @@ def parse_params(items: list[str] | None):
 
 
 def build_controller(args):
-    """A controller object from the command-line choice."""
+    """A controller object from the command-line choice; bad options exit with their error."""
+    try:
+        return _build_controller(args)
+    except ValueError as err:
+        raise SystemExit(f"error: {err}") from None
+
+
+def _build_controller(args):
     from jaxheat import controllers
 
     name = args.controller
@@ -163,6 +170,8 @@ def cmd_evaluate(args) -> int:
 
     if args.n_tasks < 1:
         raise SystemExit(f"error: --n-tasks must be >= 1, got {args.n_tasks}")
+    if args.out and Path(args.out).suffix not in (".csv", ".json"):
+        raise SystemExit(f"error: --out must end in .csv or .json, got {args.out}")
     params = parse_params(args.param)
     tasks = TaskDistribution().sample(jax.random.key(args.seed), (args.n_tasks,))
     controller = build_controller(args)

@@ -115,7 +115,7 @@ def _values(name: str, value) -> np.ndarray:
 def _check(name: str, ok: np.ndarray, allowed: str, value) -> None:
     if not np.all(ok):
         bad = np.asarray(value)
-        shown = bad if bad.ndim == 0 else bad[~np.asarray(ok)][:3]
+        shown = bad.item() if bad.ndim == 0 else bad[~np.broadcast_to(ok, bad.shape)][:3]
         raise ValueError(f"{name} must be {allowed}, got {shown!r}")
 
 

@@ -123,18 +123,31 @@ class MctsPlanner:
 
     # -- leaf evaluation -------------------------------------------------------------
     def _rollout_return(self, params, states, key, controller):
+        """Return of rolling every state out to its deadline (``controller`` None: uniform random).
+
+        Runs only as many steps as the longest remaining episode needs (a while loop), not
+        the full horizon: deep in the tree most leaves are a few steps from the deadline.
+        """
         batch_step = jax.vmap(step, in_axes=(batch_axes(params), 0, 0))
+        n = states.temp_c.shape[0]
+        keys = jax.random.split(key, n)
+        fold = jax.vmap(jax.random.fold_in, in_axes=(0, None))
 
-        def body(carry, t):
-            states, ret = carry
+        def active(states):
+            return states.time_step < states.deadline_steps
+
+        def body(carry):
+            states, ret, t = carry
             if controller is None:
-                actions = jax.random.bernoulli(jax.random.fold_in(key, t), 0.5, states.temp_c.shape).astype(jnp.int32)
+                actions = jax.random.bernoulli(jax.random.fold_in(key, t), 0.5, (n,)).astype(jnp.int32)
             else:
-                actions = batched_act(controller, params, states, jax.random.split(key, states.temp_c.shape[0]))
+                step_keys = fold(keys, t) if getattr(controller, "stochastic", True) else keys
+                actions = batched_act(controller, params, states, step_keys)
             states, _, reward, _, _ = batch_step(params, states, actions)
-            return (states, ret + reward), None
+            return states, ret + reward, t + 1
 
-        (_, ret), _ = jax.lax.scan(body, (states, jnp.zeros(states.temp_c.shape)), jnp.arange(self.horizon))
+        carry = (states, jnp.zeros(n), jnp.zeros((), jnp.int32))
+        _, ret, _ = jax.lax.while_loop(lambda c: jnp.any(active(c[0])) & (c[2] < self.horizon), body, carry)
         return ret
 
     def leaf_value(self, params, states, key):

@@ -91,14 +91,14 @@ class UcbMcts:
     def evaluate(self, params: HeaterParams, tasks: Task, trajectory: bool = False, progress=None):
         """Plan every task (Python loop), then score the action sequences with the JAX evaluator."""
         from jaxheat.controllers.base import ActionSequence
-        from jaxheat.evaluate import Evaluation, evaluate
+        from jaxheat.evaluate import Evaluation, _flatten_batch, evaluate
 
         validate_params(params)
         validate_task(tasks)
-        shape = np.broadcast_shapes(*(np.shape(getattr(tasks, f)) for f in ("t0_c", "target_c", "deadline_steps")))
-        t0 = np.broadcast_to(tasks.t0_c, shape).ravel()
-        target = np.broadcast_to(tasks.target_c, shape).ravel()
-        deadline = np.broadcast_to(tasks.deadline_steps, shape).ravel().astype(int)
+        _, flat, shape, params_batched = _flatten_batch(params, tasks)
+        if params_batched:
+            raise ValueError("UcbMcts.evaluate takes scalar HeaterParams fields (one tank); sweep params in a Python loop")
+        t0, target, deadline = flat.t0_c, flat.target_c, flat.deadline_steps.astype(int)
         horizon = int(deadline.max())
         parts = []
         for i in range(t0.size):
