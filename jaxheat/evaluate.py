@@ -63,8 +63,16 @@ def _run(controller: Controller, params: HeaterParams, tasks: Task, keys: jax.Ar
     fold_keys = jax.vmap(jax.random.fold_in, in_axes=(0, None))
     batch_step = jax.vmap(step, in_axes=(axes, 0, 0))
 
+    # Only what changes is carried: every episode starts at t = 0, so its step count is
+    # min(t, D), and target and deadline are constants. (Carrying the whole EnvState makes
+    # XLA split the step into more loop fusions and copies; this is ~2x faster.)
+    def state_at(temp, last_action, t):
+        return states0.replace(temp_c=temp, last_action=last_action,
+                               time_step=jnp.minimum(t, states0.deadline_steps))
+
     def body(carry, t):
-        states, ret, on_steps = carry
+        temp, last_action, ret, on_steps = carry
+        states = state_at(temp, last_action, t)
         # Deterministic controllers skip the per-step key (XLA does not remove unused
         # threefry calls, which would cost more than the whole step).
         step_keys = fold_keys(keys, t) if getattr(controller, "stochastic", True) else keys
@@ -72,12 +80,14 @@ def _run(controller: Controller, params: HeaterParams, tasks: Task, keys: jax.Ar
         valid = states.time_step < states.deadline_steps
         new_states, _, reward, _, _ = batch_step(params, states, actions)
         taken = (actions != 0) & valid
-        carry = (new_states, ret + reward, on_steps + taken)
+        carry = (new_states.temp_c, new_states.last_action, ret + reward, on_steps + taken)
         out = (new_states.temp_c, taken.astype(jnp.int32), reward, valid) if record else None
         return carry, out
 
-    carry0 = (states0, jnp.zeros(tasks.t0_c.shape, jnp.float32), jnp.zeros(tasks.t0_c.shape, jnp.int32))
-    (states, ret, on_steps), ys = jax.lax.scan(body, carry0, jnp.arange(num_steps))
+    zeros = jnp.zeros(tasks.t0_c.shape, jnp.float32)
+    carry0 = (states0.temp_c, states0.last_action, zeros, jnp.zeros(tasks.t0_c.shape, jnp.int32))
+    (temp, last_action, ret, on_steps), ys = jax.lax.scan(body, carry0, jnp.arange(num_steps))
+    states = state_at(temp, last_action, num_steps)
     # Energy per on-step is a params constant, so totals follow from the on-step count.
     heat = on_steps * params.step_heat_wh
     elec = on_steps * params.step_elec_wh
