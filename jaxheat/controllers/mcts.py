@@ -40,30 +40,33 @@ def batched_backward(tree: Tree, leaf_index: jax.Array) -> Tree:
     root = Tree.ROOT_INDEX
 
     def cond(state):
-        return jnp.any(state[2] != root)
+        return jnp.any(state[-1] != root)
 
     def body(state):
-        tree, leaf_value, index = state
+        tree, leaf_value, child_value, index = state
         active = index != root
         parent = jnp.where(active, tree.parents[rows, index], root)
         action = jnp.where(active, tree.action_from_parent[rows, index], 0)
         count = tree.node_visits[rows, parent]
+        old_parent_value = tree.node_values[rows, parent]
         value = tree.children_rewards[rows, parent, action] + tree.children_discounts[rows, parent, action] * leaf_value
-        parent_value = (tree.node_values[rows, parent] * count + value) / (count + 1.0)
-        child_value = tree.node_values[rows, index]
-        keep = lambda new, old: jnp.where(active, new, old)
+        parent_value = jnp.where(active, (old_parent_value * count + value) / (count + 1.0), old_parent_value)
+        old_child_value = tree.children_values[rows, parent, action]
+        child_visits = tree.children_visits[rows, parent, action]
         tree = tree.replace(
-            node_values=tree.node_values.at[rows, parent].set(keep(parent_value, tree.node_values[rows, parent])),
-            node_visits=tree.node_visits.at[rows, parent].set(keep(count + 1, count)),
+            node_values=tree.node_values.at[rows, parent].set(parent_value),
+            node_visits=tree.node_visits.at[rows, parent].set(count + active.astype(count.dtype)),
             children_values=tree.children_values.at[rows, parent, action].set(
-                keep(child_value, tree.children_values[rows, parent, action])),
-            children_visits=tree.children_visits.at[rows, parent, action].set(
-                keep(tree.children_visits[rows, parent, action] + 1, tree.children_visits[rows, parent, action])),
+                jnp.where(active, child_value, old_child_value)),
+            children_visits=tree.children_visits.at[rows, parent, action].set(child_visits + active.astype(child_visits.dtype)),
         )
-        return tree, keep(value, leaf_value), keep(parent, index)
+        # The node we climb to is the parent just updated: its value is parent_value, so
+        # the next step needs no read of node_values at the child (which made XLA copy it).
+        return tree, jnp.where(active, value, leaf_value), parent_value, jnp.where(active, parent, index)
 
     leaf_index = jnp.asarray(leaf_index, jnp.int32)
-    tree, _, _ = jax.lax.while_loop(cond, body, (tree, tree.node_values[rows, leaf_index], leaf_index))
+    leaf_value = tree.node_values[rows, leaf_index]
+    tree, _, _, _ = jax.lax.while_loop(cond, body, (tree, leaf_value, leaf_value, leaf_index))
     return tree
 
 
