@@ -85,3 +85,17 @@ def test_latest_start_heuristic_is_close_to_optimal():
     tasks = jaxheat.TaskDistribution().sample(jax.random.key(0), (500,))
     ev = evaluate(LatestStart(), HeaterParams(), tasks)
     assert ev["regret"].mean() < 0.02 and ev["on_target"].mean() > 0.9
+
+
+@pytest.mark.parametrize("policy", ["gumbel", "muzero"])
+def test_batched_backup_builds_the_same_tree_as_mctx_own_backup(policy, monkeypatch):
+    from jaxheat.controllers import mcts
+
+    planner = MctsPlanner.create(MctsConfig(num_simulations=48, policy=policy, leaf="rollout")).prepare(HeaterParams(), 20)
+    states = jaxheat.env.init_state(Task(np.array([20.0, 35.0, 10.0], np.float32), 50.0, np.array([20, 9, 14])))
+    ours = planner.search(HeaterParams(), states, jax.random.key(1)).search_tree
+    monkeypatch.setattr(mcts, "batched_backward", mcts.mctx_search.backward)
+    theirs = planner.search(HeaterParams(), states, jax.random.key(1)).search_tree
+    for name in ("node_visits", "node_values", "children_visits", "children_values", "parents", "children_index"):
+        np.testing.assert_allclose(np.asarray(getattr(ours, name)), np.asarray(getattr(theirs, name)), rtol=1e-5, atol=1e-6,
+                                   err_msg=name)
