@@ -121,3 +121,13 @@ def test_loaded_critic_is_in_return_units_not_training_units(tmp_path):
     module = policy._module()
     raw = module.apply(policy.network, jaxheat.observe(jaxheat.HeaterParams(), state), method=module.value)
     np.testing.assert_allclose(float(policy.value(jaxheat.HeaterParams(), state)), float(raw) / TINY.reward_scale, rtol=1e-6)
+
+
+def test_learning_rate_anneals_to_zero_and_never_goes_negative():
+    config = PPOConfig(**{**TINY.to_dict(), "hidden": TINY.hidden, "total_timesteps": 5 * 256 * 2 - 7})
+    _, _, train, _ = make_train(config)
+    _, metrics = jax.jit(train)(jax.random.key(0))
+    lr = np.asarray(metrics["learning_rate"])
+    assert lr.shape == (config.num_updates,) and config.num_updates % config.chunk_updates == 0
+    assert lr.min() > 0 and lr[0] == pytest.approx(config.learning_rate)
+    assert np.all(np.diff(lr) < 0) and lr[-1] <= config.learning_rate / config.num_updates + 1e-9

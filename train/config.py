@@ -9,7 +9,7 @@ from pathlib import Path
 
 @dataclasses.dataclass(frozen=True)
 class PPOConfig:
-    """PPO hyperparameters. ``total_timesteps`` is rounded up to whole updates."""
+    """PPO hyperparameters. ``total_timesteps`` is rounded up to whole chunks of updates."""
 
     total_timesteps: int = 5_000_000
     num_envs: int = 256
@@ -53,12 +53,13 @@ class PPOConfig:
         return self.num_envs * self.num_steps
 
     @property
-    def num_updates(self) -> int:
-        return -(-self.total_timesteps // self.batch_size)
+    def num_chunks(self) -> int:
+        return -(-self.total_timesteps // (self.batch_size * self.chunk_updates))
 
     @property
-    def num_chunks(self) -> int:
-        return -(-self.num_updates // self.chunk_updates)
+    def num_updates(self) -> int:
+        """Updates actually run: whole chunks, so the one-call ``train`` and the chunked loop agree."""
+        return self.num_chunks * self.chunk_updates
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)

@@ -55,7 +55,7 @@ def make_train(config: PPOConfig, params: HeaterParams = HeaterParams(), distrib
 
     def schedule(count):
         steps_per_update = config.update_epochs * config.num_minibatches
-        frac = 1.0 - (count // steps_per_update) / num_updates
+        frac = jnp.maximum(1.0 - (count // steps_per_update) / num_updates, 0.0)
         return config.learning_rate * (frac if config.anneal_lr else 1.0)
 
     optimizer = optax.chain(optax.clip_by_global_norm(config.max_grad_norm), optax.adam(schedule, eps=1e-5))
