@@ -18,14 +18,13 @@ FORMAT = "jaxheat-policy/1"
 
 def export_policy(policy, path) -> Path:
     """Write a PPOPolicy's actor and the observation normalisation to ``path`` (.npz)."""
-    from train.networks import OBS_CENTER, OBS_SCALE
-
     path = Path(path)
     if path.suffix != ".npz":
         raise ValueError(f"export path must end in .npz, got {path}")
     actor = policy.network["params"]["actor"]
     layers = sorted(actor, key=lambda name: int(name.split("_")[-1]))
-    arrays = {"format": np.array(FORMAT), "obs_center": OBS_CENTER, "obs_scale": OBS_SCALE}
+    arrays = {"format": np.array(FORMAT), "obs_center": np.asarray(policy.obs_center, np.float32),
+              "obs_scale": np.asarray(policy.obs_scale, np.float32)}
     for i, name in enumerate(layers):
         arrays[f"kernel_{i}"] = np.asarray(actor[name]["kernel"], np.float32)
         arrays[f"bias_{i}"] = np.asarray(actor[name]["bias"], np.float32)

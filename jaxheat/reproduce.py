@@ -221,7 +221,7 @@ def figures(out: Path, results: dict, trajectories: dict, labels: list[dict]) ->
 def write_summary(out: Path, rows, results, ppo_note, args, timings, wall_s) -> None:
     from train.checkpoint import atomic_write_text
 
-    def heat(name, sweep, value):
+    def row_at(name, sweep, value):
         for r in rows:
             if r["controller"] == name and r["sweep"] == sweep and r[{"t0": "t0_c", "deadline": "deadline_steps", "target": "target_c"}[sweep]] == value:
                 return r
@@ -233,8 +233,8 @@ def write_summary(out: Path, rows, results, ppo_note, args, timings, wall_s) -> 
              f"mctx planner: {args.mcts_simulations} simulations, latest-start rollout leaf.", "",
              "Energy is delivered heat (eta * P * dt, 190 Wh per on-step), the paper's unit; `elec_wh` in the "
              "table is the metered energy (200 Wh per on-step). Regret is the optimum's return minus the "
-             "controller's.", "", "## What reproduced", ""]
-    bb30, bb90 = heat("bang-bang", "deadline", 30), heat("bang-bang", "deadline", 90)
+             "controller's.", "", "## Results", ""]
+    bb30, bb90 = row_at("bang-bang", "deadline", 30), row_at("bang-bang", "deadline", 90)
     lines.append(f"- Bang-bang at T0 = 20, target 60: {bb30['heat_wh']:.0f} Wh at D = 30 and {bb90['heat_wh']:.0f} Wh "
                  f"at D = 90 (paper: 4370 and 10450).")
     opt = [r["heat_wh"] for r in rows if r["controller"] == "optimum" and r["sweep"] == "deadline"]
@@ -245,20 +245,30 @@ def write_summary(out: Path, rows, results, ppo_note, args, timings, wall_s) -> 
         lines.append(f"- Our PPO: {', '.join(str(r['heat_wh']) for r in ppo if r['sweep'] == 'deadline')} Wh on the "
                      f"deadline sweep; mean regret over the 15 points {np.mean([r['regret'] for r in ppo]):.4f}, "
                      f"on target at {sum(r['on_target'] for r in ppo)}/15.")
+    missed = []
     if "mcts-ucb1" in results:
         ucb = [r for r in rows if r["controller"] == "mcts-ucb1" and r["sweep"] == "deadline"]
+        bang = {r["deadline_steps"]: r["heat_wh"] for r in rows if r["controller"] == "bang-bang" and r["sweep"] == "deadline"}
+        inside = sum(r["deviation_wh"] == "within" for r in ucb)
+        below_bang = sum(r["heat_wh"] < bang[r["deadline_steps"]] for r in ucb)
         lines.append(f"- Paper-style UCB1 MCTS on the deadline sweep: {', '.join(str(r['heat_wh']) for r in ucb)} Wh "
-                     "(paper: 4180-6460). Replanned every step with random rollouts it heats too early, "
-                     "as the paper found; it stays between bang-bang and the optimum.")
+                     f"(paper: 4180-6460): {inside}/5 inside the paper's range, below bang-bang at {below_bang}/5. "
+                     "Replanned every step with uniform random rollouts it heats too early, as the paper found.")
+        if inside < 5 or below_bang < 5:
+            missed.append(f"- UCB1 MCTS leaves the paper's range at {5 - inside}/5 deadlines and does not beat "
+                          f"bang-bang at {5 - below_bang}/5. Its result depends on the budget "
+                          f"({args.ucb_simulations} here, 25,000 in the paper) and on rollout details the paper "
+                          "does not give, so individual points are not expected to match.")
     mc = [r for r in rows if r["controller"] == "mcts-mctx"]
     lines.append(f"- mctx planner with a latest-start rollout leaf: mean regret {np.mean([r['regret'] for r in mc]):.4f}, "
                  f"on target at {sum(r['on_target'] for r in mc)}/15.")
-    lines += ["", "## What did not, and why", "",
-              "- The paper's MCTS numbers depend on its (unpublished) rollout code and budget; with uniform random "
-              "rollouts our UCB1 lands in or near its range, but we cannot match individual points.",
-              "- The paper reports PPO as exactly 3230 Wh everywhere; a learned policy is close to but not always "
-              "at the optimum (see the regret column).", "",
-              "Files: `table.md`, `table.csv`, `trajectory.png`, `energy_vs_t0.png`, `energy_vs_deadline.png`, "
+    if "ppo" in results:
+        off = [r for r in rows if r["controller"] == "ppo" and r["regret"] > 1e-4]
+        if off:
+            missed.append(f"- The paper reports PPO at 3230 Wh on the whole deadline sweep; our PPO is not at the "
+                          f"optimum at {len(off)}/15 points (regret > 1e-4; see the table).")
+    lines += ["", "## What did not, and why", ""] + (missed or ["- Everything above matched."])
+    lines += ["", "Files: `table.md`, `table.csv`, `trajectory.png`, `energy_vs_t0.png`, `energy_vs_deadline.png`, "
               "`energy_vs_target.png`.", ""]
     atomic_write_text(out / "README.md", "\n".join(lines))
     atomic_write_text(out / "timings.json", json.dumps({k: round(v, 2) for k, v in timings.items()}, indent=1))

@@ -131,3 +131,14 @@ def test_learning_rate_anneals_to_zero_and_never_goes_negative():
     assert lr.shape == (config.num_updates,) and config.num_updates % config.chunk_updates == 0
     assert lr.min() > 0 and lr[0] == pytest.approx(config.learning_rate)
     assert np.all(np.diff(lr) < 0) and lr[-1] <= config.learning_rate / config.num_updates + 1e-9
+
+
+def test_a_run_keeps_its_observation_normalisation(tmp_path):
+    config = PPOConfig(**{**TINY.to_dict(), "hidden": TINY.hidden, "obs_scale": (20.0, 20.0, 20.0, 40.0)})
+    train_run(config, tmp_path / "run", progress=False)
+    policy = checkpoint.load_policy(tmp_path / "run")
+    assert policy.obs_scale == (20.0, 20.0, 20.0, 40.0) and policy.obs_center == tuple(config.obs_center)
+    numpy_policy = NumpyPolicy.load(export_policy(policy, tmp_path / "p.npz"))
+    np.testing.assert_array_equal(numpy_policy.obs_scale, [20.0, 20.0, 20.0, 40.0])
+    with pytest.raises(ValueError, match="obs_scale"):
+        PPOConfig(obs_scale=(1.0, 0.0, 1.0, 1.0))

@@ -109,13 +109,18 @@ def load_policy(path: str | Path, seed_index: int = 0):
     """A :class:`jaxheat.controllers.ppo.PPOPolicy` from a run folder or checkpoint file."""
     from jaxheat.controllers.ppo import PPOPolicy
 
+    from train.config import PPOConfig
+
     meta, state_dict = read(path)
-    hidden = tuple(int(h) for h in meta["config"]["hidden"])
+    try:
+        config = PPOConfig.from_dict(meta["config"])
+    except (KeyError, TypeError, ValueError) as err:
+        raise CheckpointError(f"checkpoint {checkpoint_file(path)} has no usable config ({err})") from None
     network = state_dict["network"]
-    num_seeds = int(meta["config"].get("num_seeds", 1))
+    num_seeds = config.num_seeds
     if not 0 <= seed_index < num_seeds:
         raise CheckpointError(f"seed_index must be in [0, {num_seeds}), got {seed_index}")
     if num_seeds > 1:
         network = jax.tree.map(lambda x: np.asarray(x)[seed_index], network)
     network = jax.tree.map(lambda x: jax.numpy.asarray(x, jax.numpy.float32), network)
-    return PPOPolicy(network=network, hidden=hidden, reward_scale=float(meta["config"].get("reward_scale", 1.0)))
+    return PPOPolicy.from_config(network, config)

@@ -6,7 +6,7 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from train.config import PPOConfig
+from train.config import TUPLE_FIELDS, PPOConfig
 
 
 def add_train_parser(sub) -> None:
@@ -20,8 +20,10 @@ def add_train_parser(sub) -> None:
         flag = "--" + field.name.replace("_", "-")
         if field.type in ("bool", bool):
             p.add_argument(flag, type=lambda s: s.lower() in ("1", "true", "yes"), default=None, metavar="BOOL")
-        elif field.name == "hidden":
-            p.add_argument(flag, type=lambda s: tuple(int(x) for x in s.split(",")), default=None, metavar="W1,W2")
+        elif field.name in TUPLE_FIELDS:
+            kind = TUPLE_FIELDS[field.name]
+            p.add_argument(flag, type=lambda s, kind=kind: tuple(kind(x) for x in s.split(",")), default=None,
+                           metavar="A,B,...")
         else:
             kind = {"int": int, "float": float}.get(str(field.type), float)
             p.add_argument(flag, type=lambda s, kind=kind: kind(float(s)) if kind is int else kind(s), default=None)

@@ -6,6 +6,13 @@ import dataclasses
 import json
 from pathlib import Path
 
+import numpy as np
+
+from train.networks import OBS_CENTER, OBS_SCALE
+
+
+TUPLE_FIELDS = {"hidden": int, "obs_center": float, "obs_scale": float}
+
 
 @dataclasses.dataclass(frozen=True)
 class PPOConfig:
@@ -26,6 +33,8 @@ class PPOConfig:
     vf_coef: float = 0.5
     reward_scale: float = 10.0  # rewards are ~1e-2 per step; scaled for the critic's sake
     hidden: tuple[int, ...] = (64, 64)
+    obs_center: tuple[float, ...] = OBS_CENTER  # observation normalisation:
+    obs_scale: tuple[float, ...] = OBS_SCALE  # (obs - center) / scale
     chunk_updates: int = 20  # updates per jitted chunk (progress, logs, checkpoints)
     eval_tasks: int = 1000  # held-out tasks for the periodic evaluation
     eval_every_chunks: int = 5
@@ -45,6 +54,12 @@ class PPOConfig:
             v = getattr(self, name)
             if not lo < v <= hi:
                 raise ValueError(f"PPOConfig.{name} must be in ({lo}, {hi}], got {v}")
+        for name in ("obs_center", "obs_scale"):
+            v = getattr(self, name)
+            if len(v) != 4 or not all(np.isfinite(x) for x in v):
+                raise ValueError(f"PPOConfig.{name} must be 4 finite numbers (T, target, Ta, steps left), got {v}")
+        if any(x <= 0 for x in self.obs_scale):
+            raise ValueError(f"PPOConfig.obs_scale must be > 0, got {self.obs_scale}")
         if not self.hidden or any(int(h) < 1 for h in self.hidden):
             raise ValueError(f"PPOConfig.hidden must be a non-empty list of layer widths >= 1, got {self.hidden}")
 
@@ -63,7 +78,8 @@ class PPOConfig:
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
-        d["hidden"] = list(self.hidden)
+        for name in TUPLE_FIELDS:
+            d[name] = list(d[name])
         return d
 
     @classmethod
@@ -73,8 +89,9 @@ class PPOConfig:
         if unknown:
             raise ValueError(f"unknown config key(s) {sorted(unknown)}; allowed: {sorted(fields)}")
         d = dict(d)
-        if "hidden" in d:
-            d["hidden"] = tuple(int(h) for h in d["hidden"])
+        for name, kind in TUPLE_FIELDS.items():
+            if name in d:
+                d[name] = tuple(kind(x) for x in d[name])
         return cls(**d)
 
     @classmethod

@@ -49,7 +49,7 @@ METRIC_NAMES = ("episode_return", "episode_heat_wh", "episodes", "policy_loss", 
 
 def make_train(config: PPOConfig, params: HeaterParams = HeaterParams(), distribution: TaskDistribution = TaskDistribution()):
     """Return ``(init, run_chunk, train, network)`` for this config."""
-    network = ActorCritic(hidden=tuple(config.hidden))
+    network = ActorCritic(hidden=tuple(config.hidden), obs_center=tuple(config.obs_center), obs_scale=tuple(config.obs_scale))
     num_updates = config.num_updates
     minibatch_size = config.batch_size // config.num_minibatches
 

@@ -9,6 +9,7 @@ from flax import struct
 
 from jaxheat.controllers.base import Stateless
 from jaxheat.env import observe
+from train.networks import OBS_CENTER, OBS_SCALE, ActorCritic
 
 
 @struct.dataclass
@@ -18,11 +19,17 @@ class PPOPolicy(Stateless):
     network: Any  # flax params of train.networks.ActorCritic
     hidden: tuple[int, ...] = struct.field(pytree_node=False, default=(64, 64))
     reward_scale: float = struct.field(pytree_node=False, default=1.0)  # the trainer's; undone in value()
+    obs_center: tuple[float, ...] = struct.field(pytree_node=False, default=OBS_CENTER)
+    obs_scale: tuple[float, ...] = struct.field(pytree_node=False, default=OBS_SCALE)
+
+    @classmethod
+    def from_config(cls, network, config) -> "PPOPolicy":
+        """The policy of a trained network, with the architecture and scales of its PPOConfig."""
+        return cls(network=network, hidden=tuple(config.hidden), reward_scale=float(config.reward_scale),
+                   obs_center=tuple(config.obs_center), obs_scale=tuple(config.obs_scale))
 
     def _module(self):
-        from train.networks import ActorCritic
-
-        return ActorCritic(hidden=tuple(self.hidden))
+        return ActorCritic(hidden=tuple(self.hidden), obs_center=tuple(self.obs_center), obs_scale=tuple(self.obs_scale))
 
     def logits(self, params, state):
         module = self._module()
