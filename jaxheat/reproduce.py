@@ -118,6 +118,7 @@ def cmd_reproduce(args) -> int:
     write_tables(out, rows)
     t = _stage(5, n_stages, f"figures -> {out}/*.png")
     figures(out, results, trajectories, labels)
+    heatmaps(out, {"bang-bang": fast["bang-bang"], "ppo": ppo, "latest-start": fast["latest-start"]})
     write_summary(out, rows, results, ppo_note, args, timings, time.time() - start)
     print(f"wrote {out}/ in {time.time() - start:.1f} s")
     return 0
@@ -181,6 +182,7 @@ def figures(out: Path, results: dict, trajectories: dict, labels: list[dict]) ->
         ax_t.plot(minutes, traj["temp_c"], color=color, lw=2 if name == "optimum" else 1.5,
                   ls="--" if name == "optimum" else "-", label=f"{name}: {float(m['heat_wh']):.0f} Wh")
         on = traj["action"].astype(float)
+        on = np.append(on, on[-1])  # hold the last step's state until the deadline
         ax_a.step(np.arange(on.size) * dt_min, on * 0.8 + i, where="post", color=color)
     for ax in (ax_t, ax_a):
         ax.axvline(deadline * dt_min, color="k", ls=":", lw=1)
@@ -216,6 +218,38 @@ def figures(out: Path, results: dict, trajectories: dict, labels: list[dict]) ->
         fig.tight_layout()
         fig.savefig(out / f"energy_vs_{sweep}.png", dpi=120)
         plt.close(fig)
+
+
+def heatmaps(out: Path, controllers: dict) -> None:
+    """Dense T0 x D sweep (41 x 61 tasks, target 60): the optimum's heat and each controller's excess."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from jaxheat.evaluate import evaluate
+    from jaxheat.params import HeaterParams
+    from jaxheat.sweeps import grid
+
+    tasks, params, coords = grid(t0_c="10:30:0.5", deadline_steps="30:90:1")
+    t0, deadline = coords["t0_c"], coords["deadline_steps"]
+    evals = {name: evaluate(c, params, tasks) for name, c in controllers.items()}
+    panels = [("optimum: delivered heat (Wh)", next(iter(evals.values()))["optimal_heat_wh"], "viridis")]
+    panels += [(f"{name}: heat minus the optimum's (Wh)", ev["excess_heat_wh"], "RdBu_r") for name, ev in evals.items()]
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.6 * len(panels), 4.2), sharey=True)
+    extent = (deadline[0], deadline[-1], t0[0], t0[-1])
+    for ax, (title, values, cmap) in zip(np.atleast_1d(axes), panels):
+        limit = float(np.abs(values).max()) or 1.0  # diverging maps centred on 0 (blue: less heat)
+        scale = dict(vmin=-limit, vmax=limit) if cmap == "RdBu_r" else {}
+        image = ax.imshow(values, origin="lower", aspect="auto", extent=extent, cmap=cmap, **scale)
+        fig.colorbar(image, ax=ax)
+        ax.set_title(title, fontsize=9)
+        ax.set_xlabel("deadline D (steps of 2 min)")
+    np.atleast_1d(axes)[0].set_ylabel("initial temperature T0 (°C)")
+    fig.suptitle(f"T0 x D sweep, target 60 °C ({t0.size} x {deadline.size} tasks, {HeaterParams().mass_kg:.0f} kg)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(out / "energy_heatmap.png", dpi=110)
+    plt.close(fig)
 
 
 def write_summary(out: Path, rows, results, ppo_note, args, timings, wall_s) -> None:
@@ -269,6 +303,6 @@ def write_summary(out: Path, rows, results, ppo_note, args, timings, wall_s) -> 
                           f"optimum at {len(off)}/15 points (regret > 1e-4; see the table).")
     lines += ["", "## What did not, and why", ""] + (missed or ["- Everything above matched."])
     lines += ["", "Files: `table.md`, `table.csv`, `trajectory.png`, `energy_vs_t0.png`, `energy_vs_deadline.png`, "
-              "`energy_vs_target.png`.", ""]
+              "`energy_vs_target.png`, `energy_heatmap.png` (41 x 61 T0 x D sweep).", ""]
     atomic_write_text(out / "README.md", "\n".join(lines))
     atomic_write_text(out / "timings.json", json.dumps({k: round(v, 2) for k, v in timings.items()}, indent=1))

@@ -1,0 +1,21 @@
+import csv
+
+from jaxheat.cli import main
+from train.loop import train_run
+from tests.test_train import TINY
+
+
+def test_reproduce_writes_the_table_figures_and_summary(tmp_path):
+    train_run(TINY, tmp_path / "run", progress=False)
+    out = tmp_path / "results"
+    assert main(["reproduce", "--checkpoint", str(tmp_path / "run"), "--no-ucb", "--mcts-simulations", "8",
+                 "--out", str(out)]) == 0
+    for name in ("table.md", "table.csv", "README.md", "trajectory.png", "energy_vs_t0.png",
+                 "energy_vs_deadline.png", "energy_vs_target.png", "energy_heatmap.png"):
+        assert (out / name).stat().st_size > 0, name
+    rows = list(csv.DictReader((out / "table.csv").open()))
+    assert len(rows) == 15 * 5  # bang-bang, mctx, latest-start, ppo, optimum on the 15 points
+    bang = {int(r["deadline_steps"]): r for r in rows if r["controller"] == "bang-bang" and r["sweep"] == "deadline"}
+    assert float(bang[30]["heat_wh"]) == 4370 and bang[30]["deviation_wh"] == "+0"
+    assert float(bang[90]["heat_wh"]) == 10450 and bang[90]["paper_heat_wh"] == "10450"
+    assert all(float(r["heat_wh"]) == 3230 for r in rows if r["controller"] == "optimum" and r["sweep"] == "deadline")
