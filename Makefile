@@ -22,10 +22,7 @@ test-all: $(STAMP)
 	$(BIN)/python -m pytest -q -m ""
 
 bench: $(STAMP)
-	$(BIN)/python bench/env_throughput.py
-	$(BIN)/python bench/evaluator.py
-	$(BIN)/python bench/mcts_speed.py
-	$(BIN)/python bench/ppo_vs_sb3.py
+	$(BIN)/python bench/run_all.py
 
 clean:
 	rm -rf $(VENV) results runs .pytest_cache .hypothesis

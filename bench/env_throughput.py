@@ -139,6 +139,12 @@ def main():
         print("|---|---:|---:|---:|---:|")
         for name, n, rate in results:
             print(f"| {name} | {n:,} | {rate:.3g} | {rate / ref:,.0f} | {rate / vec_np:.2f} |")
+        if rule:
+            best = max(rate for name, n, rate in results if name.startswith("JAX") and n >= 16_000)
+            print(f"\nissue 2 targets (full step, N >= 16k, bang-bang in the loop): >= 2e9 tank-steps/s: "
+                  f"{best:.3g} ({'met' if best >= 2e9 else 'not met'}); >= 4x vectorised NumPy: {best / vec_np:.1f}x "
+                  f"({'met' if best >= 4 * vec_np else 'not met'}); >= 10,000x the reference loop: {best / ref:,.0f}x "
+                  f"({'met' if best >= 1e4 * ref else 'not met'})")
 
 
 if __name__ == "__main__":

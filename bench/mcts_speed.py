@@ -65,6 +65,10 @@ def main():
             s = time.perf_counter() - start
             print(f"| mctx gumbel | {leaf} | {sims} | {s / 60 * 1000:.1f} | {sims * 60 * args.batch / s:.3g} | "
                   f"{int(np.median(ev['on_steps']))} | {float(ev['regret'].mean()):.4f} |", flush=True)
+            if sims == 1024 and leaf == "rollout" and args.batch == 15:
+                rate = sims * 60 * args.batch / s
+                print(f"| issue 4 target: >= 2.5e5 simulations/s at 1,024 and batch 15: {rate:.3g} "
+                      f"({'met' if rate >= 2.5e5 else 'not met'}) | | | | | | |")
     for sims in (256, 1024):
         search_memory(params, args.batch, sims)
 

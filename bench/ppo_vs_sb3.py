@@ -78,6 +78,9 @@ def main():
         return
     print(f"SB3 PPO, 1 env: {sb3_1:,.0f} steps/s; 8 envs: {sb3_8:,.0f} steps/s ({args.sb3_steps:,} steps each)")
     print(f"ratio ours / SB3 1 env: {rate / sb3_1:,.0f}x; ours / SB3 8 envs: {rate / sb3_8:,.0f}x")
+    print(f"issue 5 targets: >= 100x SB3's one-env steps/s: {rate / sb3_1:,.0f}x ({'met' if rate >= 100 * sb3_1 else 'not met'}); "
+          f"2.5M steps in < 30 s after compile: {2.5e6 / rate:.1f} s ({'met' if 2.5e6 / rate < 30 else 'not met'}); "
+          f"quality target in < 60 s wall: {'met' if reached and reached < 60 else 'not met'}")
 
 
 if __name__ == "__main__":

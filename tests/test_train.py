@@ -142,3 +142,15 @@ def test_a_run_keeps_its_observation_normalisation(tmp_path):
     np.testing.assert_array_equal(numpy_policy.obs_scale, [20.0, 20.0, 20.0, 40.0])
     with pytest.raises(ValueError, match="obs_scale"):
         PPOConfig(obs_scale=(1.0, 0.0, 1.0, 1.0))
+
+
+def test_multi_seed_run_trains_every_seed_and_each_can_be_loaded(tmp_path):
+    config = PPOConfig(**{**TINY.to_dict(), "hidden": TINY.hidden, "num_seeds": 2})
+    final = train_run(config, tmp_path / "run", progress=False)
+    assert [s["seed"] for s in final["seeds"]] == [0, 1]
+    a, b = (checkpoint.load_policy(tmp_path / "run", i) for i in (0, 1))
+    assert any(not np.array_equal(x, y) for x, y in zip(leaves(a.network), leaves(b.network)))
+    with pytest.raises(checkpoint.CheckpointError, match="seed_index"):
+        checkpoint.load_policy(tmp_path / "run", 2)
+    rows = (tmp_path / "run" / "metrics.csv").read_text().strip().splitlines()
+    assert len(rows) == 1 + 2 * config.num_chunks

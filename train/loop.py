@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from jaxheat.controllers.ppo import PPOPolicy
@@ -49,7 +50,11 @@ class Trainer:
         self.config, self.params = config, params
         init, run_chunk, _, _ = make_train(config, params)
         if config.num_seeds > 1:
-            self.init = jax.jit(lambda: jax.vmap(init)(jax.random.split(jax.random.key(config.seed), config.num_seeds)))
+            # One jitted init per seed, stacked: a vmapped init (orthogonal-init QR next to the
+            # task draw) stalls the XLA CPU runtime of jax 0.10 more often than not.
+            init_one = jax.jit(init)
+            keys = jax.random.split(jax.random.key(config.seed), config.num_seeds)
+            self.init = lambda: jax.tree.map(lambda *xs: jnp.stack(xs), *[init_one(k) for k in keys])
             self.chunk = jax.jit(jax.vmap(run_chunk))
         else:
             self.init = jax.jit(lambda: init(jax.random.key(config.seed)))
