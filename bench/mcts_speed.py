@@ -25,6 +25,8 @@ def main():
     parser.add_argument("--leaves", default="zero,rollout,random")
     parser.add_argument("--compare-backup", default="256,1024",
                         help="budgets at which to time mctx's own vmapped backup against jaxheat's batched one")
+    parser.add_argument("--no-study", dest="study", action="store_false",
+                        help="skip the quality study on the paper's points and random tasks")
     args = parser.parse_args()
     params = jaxheat.HeaterParams()
     tasks = jaxheat.Task(20.0, 60.0, np.full(args.batch, 60))
@@ -71,6 +73,31 @@ def main():
                       f"({'met' if rate >= 2.5e5 else 'not met'}) | | | | | | |")
     for sims in (256, 1024):
         search_memory(params, args.batch, sims)
+    if args.study:
+        study(params, (16, 64, 256), ("rollout", "random", "zero"))
+
+
+def study(params, budgets, leaves):
+    """Gap to the optimum on the paper's 15 sweep points and on 50 random tasks."""
+    from jaxheat.sweeps import paper_points
+
+    points, _ = paper_points()
+    random_tasks = jaxheat.TaskDistribution().sample(jax.random.key(7), (50,))
+    print("\nstudy: the paper's 15 sweep points and 50 random training-distribution tasks")
+    print("| leaf | simulations | 15 points: mean regret | on-steps minus optimum | on target | "
+          "random: mean regret | on target | ms per decision (batch 15) |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|")
+    for leaf in leaves:
+        for sims in budgets:
+            planner = MctsPlanner.create(MctsConfig(num_simulations=sims, leaf=leaf))
+            evaluate(planner, params, points)  # compile
+            start = time.perf_counter()
+            ev = evaluate(planner, params, points, jax.random.key(2))
+            per_decision = (time.perf_counter() - start) / int(np.max(points.deadline_steps)) * 1000
+            extra = ev["on_steps"] - np.round(ev["optimal_heat_wh"] / float(params.step_heat_wh)).astype(int)
+            rand = evaluate(planner, params, random_tasks, jax.random.key(3))
+            print(f"| {leaf} | {sims} | {ev['regret'].mean():.4f} | {int(extra.min()):+d}..{int(extra.max()):+d} | {int(ev['on_target'].sum())}/15 | "
+                  f"{rand['regret'].mean():.4f} | {int(rand['on_target'].sum())}/50 | {per_decision:.1f} |", flush=True)
 
 
 def search_memory(params, batch: int, sims: int) -> None:
