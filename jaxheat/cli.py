@@ -107,7 +107,7 @@ def _add_controller_args(p: argparse.ArgumentParser, default: str) -> None:
     p.add_argument("--actions", help="for --controller actions: a 0/1 string, one per step")
     p.add_argument("--band", type=float, default=None, help="bang-bang dead band in degC (default: params.band_c)")
     p.add_argument("--checkpoint", help="PPO run folder or checkpoint file (ppo, mcts --leaf value)")
-    p.add_argument("--simulations", type=int, default=64, help="MCTS simulations per decision")
+    p.add_argument("--simulations", type=int, default=256, help="MCTS simulations per decision")
     p.add_argument("--mcts-policy", choices=("gumbel", "muzero"), default="gumbel")
     p.add_argument("--leaf", choices=("random", "rollout", "value", "zero"), default="rollout",
                    help="MCTS leaf evaluator")
