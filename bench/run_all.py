@@ -17,6 +17,7 @@ BENCHES = [
     ["bench/evaluator.py"],
     ["bench/mcts_speed.py"],
     ["bench/ppo_vs_sb3.py", "--sb3-steps", "10000"],
+    ["bench/ppo_features.py"],
 ]
 
 

@@ -105,17 +105,34 @@ def restore(template: Any, state_dict: dict, file: str | Path = "checkpoint") ->
     return restored
 
 
+def config_of(meta: dict, file: str | Path = "checkpoint"):
+    """The PPOConfig a checkpoint was trained with (checkpoints from before the physics
+    input features were added trained on the raw observation)."""
+    from train.config import PPOConfig
+
+    try:
+        return PPOConfig.from_dict({"features": "raw", **meta["config"]})
+    except (KeyError, TypeError, ValueError) as err:
+        raise CheckpointError(f"checkpoint {file} has no usable config ({err})") from None
+
+
+def params_of(meta: dict, file: str | Path = "checkpoint"):
+    """The HeaterParams of the tank a checkpoint was trained on."""
+    from jaxheat.params import HeaterParams, validate_params
+
+    try:
+        return validate_params(HeaterParams(**meta.get("params", {})))
+    except (TypeError, ValueError) as err:
+        raise CheckpointError(f"checkpoint {file} has unusable heater params ({err})") from None
+
+
 def load_policy(path: str | Path, seed_index: int = 0):
     """A :class:`jaxheat.controllers.ppo.PPOPolicy` from a run folder or checkpoint file."""
     from jaxheat.controllers.ppo import PPOPolicy
 
-    from train.config import PPOConfig
-
     meta, state_dict = read(path)
-    try:
-        config = PPOConfig.from_dict(meta["config"])
-    except (KeyError, TypeError, ValueError) as err:
-        raise CheckpointError(f"checkpoint {checkpoint_file(path)} has no usable config ({err})") from None
+    file = checkpoint_file(path)
+    config, params = config_of(meta, file), params_of(meta, file)
     network = state_dict["network"]
     num_seeds = config.num_seeds
     if not 0 <= seed_index < num_seeds:
@@ -123,4 +140,4 @@ def load_policy(path: str | Path, seed_index: int = 0):
     if num_seeds > 1:
         network = jax.tree.map(lambda x: np.asarray(x)[seed_index], network)
     network = jax.tree.map(lambda x: jax.numpy.asarray(x, jax.numpy.float32), network)
-    return PPOPolicy.from_config(network, config)
+    return PPOPolicy.from_config(network, config, params)

@@ -6,6 +6,7 @@ import dataclasses
 import sys
 from pathlib import Path
 
+from jaxheat.features import FEATURE_SETS
 from train.config import TUPLE_FIELDS, PPOConfig
 
 
@@ -18,14 +19,17 @@ def add_train_parser(sub) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     for field in dataclasses.fields(PPOConfig):
         flag = "--" + field.name.replace("_", "-")
-        if field.type in ("bool", bool):
+        if field.name == "features":
+            p.add_argument(flag, choices=FEATURE_SETS, default=None,
+                           help="network inputs: the raw observation, or plus physics features (default physics)")
+        elif field.type in ("bool", bool):
             p.add_argument(flag, type=lambda s: s.lower() in ("1", "true", "yes"), default=None, metavar="BOOL")
         elif field.name in TUPLE_FIELDS:
             kind = TUPLE_FIELDS[field.name]
             p.add_argument(flag, type=lambda s, kind=kind: tuple(kind(x) for x in s.split(",")), default=None,
                            metavar="A,B,...")
         else:
-            kind = {"int": int, "float": float}.get(str(field.type), float)
+            kind = {"int": int, "float": float, "str": str}.get(str(field.type), float)
             p.add_argument(flag, type=lambda s, kind=kind: kind(float(s)) if kind is int else kind(s), default=None)
     p.set_defaults(func=cmd_train)
 
@@ -46,7 +50,7 @@ def cmd_train(args) -> int:
     try:
         if args.resume:
             meta, _ = checkpoint.read(args.resume)
-            config = PPOConfig.from_dict(meta["config"])
+            config = checkpoint.config_of(meta, args.resume)
             if meta.get("finished"):
                 print(f"{args.resume} has already finished ({meta['update']} updates); nothing to do")
                 return 0
@@ -61,7 +65,8 @@ def cmd_train(args) -> int:
     except KeyboardInterrupt:
         return 130
     for s in final["seeds"]:
-        print(f"seed {s['seed']}: held-out regret {s['regret_mean']:.4f}, on_target {s['on_target_rate']:.3f}, "
+        label = f"seed {config.seed}" if config.num_seeds == 1 else f"seed {config.seed} (run {s['seed']} of {config.num_seeds})"
+        print(f"{label}: held-out regret {s['regret_mean']:.4f}, on_target {s['on_target_rate']:.3f}, "
               f"heat {s['heat_wh_mean']:.0f} Wh; T0=20, target 60, D=30..90 on-steps {s['canonical_on_steps']}")
     print(f"{final['env_steps']:,} env steps in {final['wall_s']:.1f} s; checkpoint and metrics in {run_dir}")
     return 0

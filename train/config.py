@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from jaxheat.features import FEATURE_SETS
 from train.networks import OBS_CENTER, OBS_SCALE
 
 
@@ -35,6 +36,7 @@ class PPOConfig:
     hidden: tuple[int, ...] = (64, 64)
     obs_center: tuple[float, ...] = OBS_CENTER  # observation normalisation:
     obs_scale: tuple[float, ...] = OBS_SCALE  # (obs - center) / scale
+    features: str = "physics"  # network inputs: "raw" observation, or plus physics features (jaxheat.features)
     chunk_updates: int = 20  # updates per jitted chunk (progress, logs, checkpoints)
     eval_tasks: int = 1000  # held-out tasks for the periodic evaluation
     eval_every_chunks: int = 5
@@ -60,6 +62,8 @@ class PPOConfig:
                 raise ValueError(f"PPOConfig.{name} must be 4 finite numbers (T, target, Ta, steps left), got {v}")
         if any(x <= 0 for x in self.obs_scale):
             raise ValueError(f"PPOConfig.obs_scale must be > 0, got {self.obs_scale}")
+        if self.features not in FEATURE_SETS:
+            raise ValueError(f"PPOConfig.features must be one of {FEATURE_SETS}, got {self.features!r}")
         if not self.hidden or any(int(h) < 1 for h in self.hidden):
             raise ValueError(f"PPOConfig.hidden must be a non-empty list of layer widths >= 1, got {self.hidden}")
 

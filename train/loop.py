@@ -32,7 +32,7 @@ def held_out_tasks(n: int) -> Task:
 
 def evaluate_policy(network, config: PPOConfig, params: HeaterParams, tasks: Task) -> dict:
     """Greedy-policy metrics on held-out tasks and the paper's canonical case."""
-    policy = PPOPolicy.from_config(network, config)
+    policy = PPOPolicy.from_config(network, config, params)
     summary = evaluate(policy, params, tasks).summary()
     canonical = evaluate(policy, params, CANONICAL, with_optimum=False)
     return dict(

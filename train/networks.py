@@ -8,6 +8,11 @@ import flax.linen as nn
 import jax.numpy as jnp
 import numpy as np
 
+from jaxheat.features import policy_inputs
+from jaxheat.params import HeaterParams
+
+_DEFAULT_PARAMS = HeaterParams()
+
 # Default normalisation of [T, T_target, Ta, D - t], fixed from the training distribution's
 # known bounds (not running statistics, which would break determinism and deployment).
 # A run records the values it used (PPOConfig.obs_center / obs_scale) in its checkpoint.
@@ -28,14 +33,20 @@ class MLP(nn.Module):
 
 
 class ActorCritic(nn.Module):
-    """Separate actor (2 logits) and critic (1 value) MLPs on the normalised observation."""
+    """Separate actor (2 logits) and critic (1 value) MLPs on the network inputs of
+    :func:`jaxheat.features.policy_inputs` (the normalised observation, plus physics
+    features computed with the training tank's ``loss_factor`` and ``heat_rise_c``)."""
 
     hidden: Sequence[int] = (64, 64)
     obs_center: Sequence[float] = OBS_CENTER
     obs_scale: Sequence[float] = OBS_SCALE
+    features: str = "physics"
+    loss_factor: float = float(_DEFAULT_PARAMS.loss_factor)
+    heat_rise_c: float = float(_DEFAULT_PARAMS.heat_rise_c)
 
     def normalize(self, obs):
-        return (obs - jnp.asarray(self.obs_center, jnp.float32)) / jnp.asarray(self.obs_scale, jnp.float32)
+        return policy_inputs(obs, features=self.features, obs_center=self.obs_center, obs_scale=self.obs_scale,
+                             loss_factor=self.loss_factor, heat_rise_c=self.heat_rise_c, xp=jnp)
 
     def setup(self):
         self.actor = MLP(self.hidden, 2, out_scale=0.01)
@@ -50,3 +61,13 @@ class ActorCritic(nn.Module):
 
     def value(self, obs):
         return self.critic(self.normalize(obs))[..., 0]
+
+
+def make_network(config, params: HeaterParams = _DEFAULT_PARAMS) -> ActorCritic:
+    """The ActorCritic of a PPOConfig for a tank (whose constants the physics features use)."""
+    loss_factor, heat_rise_c = np.asarray(params.loss_factor), np.asarray(params.heat_rise_c)
+    if loss_factor.ndim or heat_rise_c.ndim:
+        raise ValueError("PPO trains a policy for one tank: HeaterParams fields must be scalars, not batches")
+    return ActorCritic(hidden=tuple(config.hidden), obs_center=tuple(config.obs_center),
+                       obs_scale=tuple(config.obs_scale), features=config.features,
+                       loss_factor=float(loss_factor), heat_rise_c=float(heat_rise_c))

@@ -19,7 +19,7 @@ from jaxheat.env import EnvState, init_state, observe, step
 from jaxheat.params import HeaterParams, TaskDistribution
 from train.config import PPOConfig
 from train.losses import gae, ppo_loss
-from train.networks import ActorCritic
+from train.networks import make_network
 
 
 @struct.dataclass
@@ -49,7 +49,7 @@ METRIC_NAMES = ("episode_return", "episode_heat_wh", "episodes", "policy_loss", 
 
 def make_train(config: PPOConfig, params: HeaterParams = HeaterParams(), distribution: TaskDistribution = TaskDistribution()):
     """Return ``(init, run_chunk, train, network)`` for this config."""
-    network = ActorCritic(hidden=tuple(config.hidden), obs_center=tuple(config.obs_center), obs_scale=tuple(config.obs_scale))
+    network = make_network(config, params)
     num_updates = config.num_updates
     minibatch_size = config.batch_size // config.num_minibatches
 

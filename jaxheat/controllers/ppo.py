@@ -9,27 +9,40 @@ from flax import struct
 
 from jaxheat.controllers.base import Stateless
 from jaxheat.env import observe
-from train.networks import OBS_CENTER, OBS_SCALE, ActorCritic
+from jaxheat.params import HeaterParams
+from train.networks import OBS_CENTER, OBS_SCALE, ActorCritic, make_network
+
+_DEFAULT = ActorCritic()
 
 
 @struct.dataclass
 class PPOPolicy(Stateless):
-    """Greedy (argmax) action of the actor; ``value`` is the critic's estimate."""
+    """Greedy (argmax) action of the actor; ``value`` is the critic's estimate.
+
+    ``loss_factor`` and ``heat_rise_c`` are those of the tank the policy was trained on
+    (its physics input features use them, whatever tank it is evaluated on).
+    """
 
     network: Any  # flax params of train.networks.ActorCritic
     hidden: tuple[int, ...] = struct.field(pytree_node=False, default=(64, 64))
     reward_scale: float = struct.field(pytree_node=False, default=1.0)  # the trainer's; undone in value()
     obs_center: tuple[float, ...] = struct.field(pytree_node=False, default=OBS_CENTER)
     obs_scale: tuple[float, ...] = struct.field(pytree_node=False, default=OBS_SCALE)
+    features: str = struct.field(pytree_node=False, default="physics")
+    loss_factor: float = struct.field(pytree_node=False, default=_DEFAULT.loss_factor)
+    heat_rise_c: float = struct.field(pytree_node=False, default=_DEFAULT.heat_rise_c)
 
     @classmethod
-    def from_config(cls, network, config) -> "PPOPolicy":
-        """The policy of a trained network, with the architecture and scales of its PPOConfig."""
-        return cls(network=network, hidden=tuple(config.hidden), reward_scale=float(config.reward_scale),
-                   obs_center=tuple(config.obs_center), obs_scale=tuple(config.obs_scale))
+    def from_config(cls, network, config, params: HeaterParams = HeaterParams()) -> "PPOPolicy":
+        """The policy of a network trained with this PPOConfig on the tank ``params``."""
+        module = make_network(config, params)
+        return cls(network=network, hidden=tuple(module.hidden), reward_scale=float(config.reward_scale),
+                   obs_center=tuple(module.obs_center), obs_scale=tuple(module.obs_scale), features=module.features,
+                   loss_factor=module.loss_factor, heat_rise_c=module.heat_rise_c)
 
     def _module(self):
-        return ActorCritic(hidden=tuple(self.hidden), obs_center=tuple(self.obs_center), obs_scale=tuple(self.obs_scale))
+        return ActorCritic(hidden=tuple(self.hidden), obs_center=tuple(self.obs_center), obs_scale=tuple(self.obs_scale),
+                           features=self.features, loss_factor=self.loss_factor, heat_rise_c=self.heat_rise_c)
 
     def logits(self, params, state):
         module = self._module()
