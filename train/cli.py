@@ -17,6 +17,8 @@ def add_train_parser(sub) -> None:
     p.add_argument("--runs-dir", default="runs", help="parent folder of run folders")
     p.add_argument("--resume", metavar="RUN_DIR", help="continue an interrupted run from its last checkpoint")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--param", action="append", metavar="NAME=VALUE",
+                   help="train for another tank: override a HeaterParams field (repeatable)")
     for field in dataclasses.fields(PPOConfig):
         flag = "--" + field.name.replace("_", "-")
         if field.name == "features":
@@ -44,13 +46,17 @@ def config_from_args(args) -> PPOConfig:
 
 
 def cmd_train(args) -> int:
+    from jaxheat.cli import parse_params
     from train import checkpoint
     from train.loop import train_run
 
     try:
         if args.resume:
+            if args.param:
+                raise ValueError("--param cannot change the tank of a run being resumed; it keeps the one it started with")
             meta, _ = checkpoint.read(args.resume)
             config = checkpoint.config_of(meta, args.resume)
+            params = checkpoint.params_of(meta, args.resume)
             if meta.get("finished"):
                 print(f"{args.resume} has already finished ({meta['update']} updates); nothing to do")
                 return 0
@@ -58,8 +64,9 @@ def cmd_train(args) -> int:
             print(f"resuming {run_dir} from update {meta['update']} of {config.num_chunks * config.chunk_updates}")
         else:
             config = config_from_args(args)
+            params = parse_params(args.param)
             run_dir = Path(args.runs_dir) / (args.name or f"ppo-seed{config.seed}")
-        final = train_run(config, run_dir, resume=bool(args.resume), progress=not args.no_progress)
+        final = train_run(config, run_dir, resume=bool(args.resume), progress=not args.no_progress, params=params)
     except (ValueError, FileExistsError) as err:
         raise SystemExit(f"error: {err}") from None
     except KeyboardInterrupt:
