@@ -59,7 +59,7 @@ def train_or_load_ppo(args):
     except CheckpointError:
         resume = False
     train_run(config, run_dir, resume=resume, progress=True)
-    return load_policy(run_dir), f"trained {config.total_timesteps:,} steps into {run_dir}"
+    return load_policy(run_dir), f"trained {config.num_updates * config.batch_size:,} steps into {run_dir}"
 
 
 def cmd_reproduce(args) -> int:
@@ -278,7 +278,8 @@ def write_summary(out: Path, rows, results, ppo_note, args, timings, wall_s) -> 
         ppo = [r for r in rows if r["controller"] == "ppo"]
         lines.append(f"- Our PPO: {', '.join(str(r['heat_wh']) for r in ppo if r['sweep'] == 'deadline')} Wh on the "
                      f"deadline sweep; mean regret over the 15 points {np.mean([r['regret'] for r in ppo]):.4f}, "
-                     f"on target at {sum(r['on_target'] for r in ppo)}/15.")
+                     f"on target at {sum(r['on_target'] for r in ppo)}/15, equal to the optimum (regret <= 1e-4) at "
+                     f"{sum(r['regret'] <= 1e-4 for r in ppo)}/15, largest regret {max(r['regret'] for r in ppo):.4f}.")
     missed = []
     if "mcts-ucb1" in results:
         ucb = [r for r in rows if r["controller"] == "mcts-ucb1" and r["sweep"] == "deadline"]
@@ -289,18 +290,19 @@ def write_summary(out: Path, rows, results, ppo_note, args, timings, wall_s) -> 
                      f"(paper: 4180-6460): {inside}/5 inside the paper's range, below bang-bang at {below_bang}/5. "
                      "Replanned every step with uniform random rollouts it heats too early, as the paper found.")
         if inside < 5 or below_bang < 5:
-            missed.append(f"- UCB1 MCTS leaves the paper's range at {5 - inside}/5 deadlines and does not beat "
-                          f"bang-bang at {5 - below_bang}/5. Its result depends on the budget "
+            failures = ([f"leaves the paper's range at {5 - inside}/5 deadlines"] if inside < 5 else []) + \
+                       ([f"does not beat bang-bang at {5 - below_bang}/5"] if below_bang < 5 else [])
+            missed.append(f"- UCB1 MCTS {' and '.join(failures)}. Its result depends on the budget "
                           f"({args.ucb_simulations} here, 25,000 in the paper) and on rollout details the paper "
                           "does not give, so individual points are not expected to match.")
     mc = [r for r in rows if r["controller"] == "mcts-mctx"]
     lines.append(f"- mctx planner with a latest-start rollout leaf: mean regret {np.mean([r['regret'] for r in mc]):.4f}, "
                  f"on target at {sum(r['on_target'] for r in mc)}/15.")
     if "ppo" in results:
-        off = [r for r in rows if r["controller"] == "ppo" and r["regret"] > 1e-4]
-        if off:
-            missed.append(f"- The paper reports PPO at 3230 Wh on the whole deadline sweep; our PPO is not at the "
-                          f"optimum at {len(off)}/15 points (regret > 1e-4; see the table).")
+        differ = [r for r in rows if r["controller"] == "ppo" and r["sweep"] == "deadline" and abs(r["heat_wh"] - 3230) > 0.5]
+        if differ:
+            missed.append(f"- The paper reports PPO at 3230 Wh on the whole deadline sweep; ours differs at D = "
+                          f"{', '.join(str(int(r['deadline_steps'])) for r in differ)} (see the table).")
     lines += ["", "## What did not, and why", ""] + (missed or ["- Everything above matched."])
     lines += ["", "Files: `table.md`, `table.csv`, `trajectory.png`, `energy_vs_t0.png`, `energy_vs_deadline.png`, "
               "`energy_vs_target.png`, `energy_heatmap.png` (41 x 61 T0 x D sweep).", ""]

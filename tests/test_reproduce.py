@@ -19,3 +19,11 @@ def test_reproduce_writes_the_table_figures_and_summary(tmp_path):
     assert float(bang[30]["heat_wh"]) == 4370 and bang[30]["deviation_wh"] == "+0"
     assert float(bang[90]["heat_wh"]) == 10450 and bang[90]["paper_heat_wh"] == "10450"
     assert all(float(r["heat_wh"]) == 3230 for r in rows if r["controller"] == "optimum" and r["sweep"] == "deadline")
+    summary = (out / "README.md").read_text()  # names only what did not match
+    ppo = [r for r in rows if r["controller"] == "ppo" and r["sweep"] == "deadline"]
+    off = [int(r["deadline_steps"]) for r in ppo if abs(float(r["heat_wh"]) - 3230) > 0.5]
+    if off:
+        assert f"ours differs at D = {', '.join(map(str, off))}" in summary
+    else:
+        assert "Everything above matched." in summary
+    assert "at 0/5" not in summary
