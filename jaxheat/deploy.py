@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxheat.features import policy_inputs
+from jaxheat.features import check_features, policy_inputs
 
 FORMAT = "jaxheat-policy/2"
 OLD_FORMAT = "jaxheat-policy/1"  # raw-observation policies, before the physics features
@@ -45,10 +45,14 @@ class NumpyPolicy:
     """The greedy actor as a NumPy MLP: tanh hidden layers, argmax of the logits."""
 
     def __init__(self, kernels: list[np.ndarray], biases: list[np.ndarray], obs_center, obs_scale,
-                 features: str = "physics", loss_factor: float = 0.0, heat_rise_c: float = 1.0):
+                 features: str = "raw", loss_factor: float | None = None, heat_rise_c: float | None = None):
         self.kernels, self.biases = kernels, biases
         self.obs_center, self.obs_scale = np.asarray(obs_center, np.float32), np.asarray(obs_scale, np.float32)
-        self.features, self.loss_factor, self.heat_rise_c = str(features), float(loss_factor), float(heat_rise_c)
+        self.features = check_features(str(features))
+        if self.features != "raw" and (loss_factor is None or heat_rise_c is None):
+            raise ValueError(f"features={self.features!r} needs the training tank's loss_factor and heat_rise_c")
+        self.loss_factor = 0.0 if loss_factor is None else float(loss_factor)
+        self.heat_rise_c = 1.0 if heat_rise_c is None else float(heat_rise_c)
 
     @classmethod
     def load(cls, path) -> "NumpyPolicy":

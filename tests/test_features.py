@@ -84,3 +84,11 @@ def test_old_policy_exports_still_load_and_act_on_the_raw_observation(tmp_path):
     policy = NumpyPolicy.load(tmp_path / "old.npz")
     obs = rng.normal(size=(16, 4)).astype(np.float32)
     np.testing.assert_array_equal(policy.act(obs), np.argmax(np.tanh(obs @ kernels[0]) @ kernels[1], -1))
+
+
+def test_a_physics_policy_needs_its_tank_constants():
+    kernels, biases = [np.zeros((8, 2), np.float32)], [np.zeros(2, np.float32)]
+    with pytest.raises(ValueError, match="loss_factor and heat_rise_c"):
+        NumpyPolicy(kernels, biases, np.zeros(4), np.ones(4), features="physics")
+    with pytest.raises(ValueError, match="features must be one of"):
+        NumpyPolicy(kernels, biases, np.zeros(4), np.ones(4), features="fourier")

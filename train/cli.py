@@ -31,7 +31,7 @@ def add_train_parser(sub) -> None:
             p.add_argument(flag, type=lambda s, kind=kind: tuple(kind(x) for x in s.split(",")), default=None,
                            metavar="A,B,...")
         else:
-            kind = {"int": int, "float": float, "str": str}.get(str(field.type), float)
+            kind = {"int": int, "float": float}.get(str(field.type), float)
             p.add_argument(flag, type=lambda s, kind=kind: kind(float(s)) if kind is int else kind(s), default=None)
     p.set_defaults(func=cmd_train)
 
