@@ -72,7 +72,7 @@ def cmd_train(args) -> int:
     except KeyboardInterrupt:
         return 130
     for s in final["seeds"]:
-        label = f"seed {config.seed}" if config.num_seeds == 1 else f"seed {config.seed} (run {s['seed']} of {config.num_seeds})"
+        label = f"seed {config.seed}" if config.num_seeds == 1 else f"seed {config.seed}, --seed-index {s['seed']}"
         print(f"{label}: held-out regret {s['regret_mean']:.4f}, on_target {s['on_target_rate']:.3f}, "
               f"heat {s['heat_wh_mean']:.0f} Wh; T0=20, target 60, D=30..90 on-steps {s['canonical_on_steps']}")
     print(f"{final['env_steps']:,} env steps in {final['wall_s']:.1f} s; checkpoint and metrics in {run_dir}")
