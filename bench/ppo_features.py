@@ -17,6 +17,7 @@ import jaxheat
 from jaxheat.controllers import Optimal
 from jaxheat.controllers.base import LatestStart
 from jaxheat.evaluate import evaluate
+from jaxheat.physics import heat_needed_c
 from train import PPOConfig
 from train.loop import Trainer, evaluate_policy, held_out_tasks
 
@@ -29,7 +30,7 @@ def best_blocks(params, tasks):
     t0, target, deadline = (np.asarray(x, np.float64) for x in (tasks.t0_c, tasks.target_c, tasks.deadline_steps))
     at_deadline, anywhere = [], []
     for T, tgt, d in zip(t0, target, deadline.astype(int)):
-        y = (tgt - ambient) - g ** d * (T - ambient)  # heat needed, measured at the deadline
+        y = heat_needed_c(T, tgt, ambient, d, float(params.loss_factor))
         n = np.arange(1, d + 1)[:, None]  # block length
         m = np.arange(0, d)[None, :]  # steps between the block's end and the deadline
         heat = q * g ** m * (1 - g ** n) / (1 - g)

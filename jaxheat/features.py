@@ -24,6 +24,8 @@ from typing import Sequence
 
 import numpy as np
 
+from jaxheat.physics import heat_needed_c
+
 FEATURE_SETS = ("raw", "physics")
 
 
@@ -40,9 +42,7 @@ def check_features(features: str) -> str:
 
 def steps_needed(obs, loss_factor: float, heat_rise_c: float, xp=np):
     """n: steps of full power, ending at the deadline, that bring T to the target."""
-    temp, target, ambient, steps_left = (obs[..., i] for i in range(4))
-    g = 1.0 - loss_factor
-    heat_units = ((target - ambient) - g ** steps_left * (temp - ambient)) / heat_rise_c
+    heat_units = heat_needed_c(obs[..., 0], obs[..., 1], obs[..., 2], obs[..., 3], loss_factor) / heat_rise_c
     if loss_factor == 0.0:
         return heat_units
     # cap(n) = (1 - g^n) / (1 - g) = u  ->  n = log1p(-u*lf) / log1p(-lf); heat beyond what

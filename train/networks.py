@@ -63,6 +63,10 @@ class ActorCritic(nn.Module):
         return self.critic(self.normalize(obs))[..., 0]
 
 
+# The module fields that define a trained network's function (stored with a policy).
+NETWORK_FIELDS = ("hidden", "obs_center", "obs_scale", "features", "loss_factor", "heat_rise_c")
+
+
 def make_network(config, params: HeaterParams = _DEFAULT_PARAMS) -> ActorCritic:
     """The ActorCritic of a PPOConfig for a tank (whose constants the physics features use)."""
     loss_factor, heat_rise_c = np.asarray(params.loss_factor), np.asarray(params.heat_rise_c)

@@ -27,6 +27,7 @@ from flax import struct
 
 from jaxheat.env import EnvState
 from jaxheat.params import HeaterParams, batch_axes
+from jaxheat.physics import heat_needed_c
 
 
 def batched_act(controller, params: HeaterParams, states: EnvState, keys: jax.Array) -> jax.Array:
@@ -109,7 +110,7 @@ class LatestStart(Stateless):
         g = 1.0 - params.loss_factor
         q = params.heat_rise_c
         steps_left = jnp.maximum(state.deadline_steps - state.time_step, 1).astype(jnp.float32)
-        heat_needed = (state.target_c - params.ambient_c) - g ** steps_left * (state.temp_c - params.ambient_c)
+        heat_needed = heat_needed_c(state.temp_c, state.target_c, params.ambient_c, steps_left, params.loss_factor)
         # heat deliverable by full power in the steps after this one: q * sum_{j<s-1} g^j
         later = jnp.where(params.loss_factor > 0, q * (1.0 - g ** (steps_left - 1.0)) / jnp.maximum(params.loss_factor, 1e-12),
                           q * (steps_left - 1.0))

@@ -25,6 +25,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from jaxheat.params import HeaterParams
+from jaxheat.physics import heat_needed_c
 
 
 def _lookup(values, row, y, y_top, beta):
@@ -65,8 +66,7 @@ def value_table(params: HeaterParams, num_steps: int, grid_size: int):
 
 def heat_needed(params: HeaterParams, temp_c, target_c, steps_left):
     """y: the temperature still to be added, as measured at the deadline."""
-    g = 1.0 - params.loss_factor
-    return (target_c - params.ambient_c) - g ** steps_left.astype(jnp.float32) * (temp_c - params.ambient_c)
+    return heat_needed_c(temp_c, target_c, params.ambient_c, steps_left.astype(jnp.float32), params.loss_factor)
 
 
 @struct.dataclass

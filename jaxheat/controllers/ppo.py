@@ -10,7 +10,7 @@ from flax import struct
 from jaxheat.controllers.base import Stateless
 from jaxheat.env import observe
 from jaxheat.params import HeaterParams
-from train.networks import OBS_CENTER, OBS_SCALE, ActorCritic, make_network
+from train.networks import NETWORK_FIELDS, OBS_CENTER, OBS_SCALE, ActorCritic, make_network
 
 _DEFAULT = ActorCritic()
 
@@ -36,13 +36,11 @@ class PPOPolicy(Stateless):
     def from_config(cls, network, config, params: HeaterParams = HeaterParams()) -> "PPOPolicy":
         """The policy of a network trained with this PPOConfig on the tank ``params``."""
         module = make_network(config, params)
-        return cls(network=network, hidden=tuple(module.hidden), reward_scale=float(config.reward_scale),
-                   obs_center=tuple(module.obs_center), obs_scale=tuple(module.obs_scale), features=module.features,
-                   loss_factor=module.loss_factor, heat_rise_c=module.heat_rise_c)
+        return cls(network=network, reward_scale=float(config.reward_scale),
+                   **{name: getattr(module, name) for name in NETWORK_FIELDS})
 
     def _module(self):
-        return ActorCritic(hidden=tuple(self.hidden), obs_center=tuple(self.obs_center), obs_scale=tuple(self.obs_scale),
-                           features=self.features, loss_factor=self.loss_factor, heat_rise_c=self.heat_rise_c)
+        return ActorCritic(**{name: getattr(self, name) for name in NETWORK_FIELDS})
 
     def logits(self, params, state):
         module = self._module()
