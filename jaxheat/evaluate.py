@@ -23,6 +23,8 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from jaxheat.controllers.base import Controller, Stateless, batched_act
 from jaxheat.controllers.optimal import Optimal
 from jaxheat.env import init_state, step
+from jaxheat.rollout import Step, rollout
+from jaxheat.wrappers import tally, tally_step
 from jaxheat.params import HeaterParams, Task, batch_axes, validate_params, validate_task
 
 @dataclasses.dataclass
@@ -56,44 +58,29 @@ class Evaluation:
 
 def _run(controller: Controller, params: HeaterParams, tasks: Task, keys: jax.Array, num_steps: int,
          record: bool, params_batched: bool):
-    """Scan a batch of episodes for ``num_steps`` steps; returns (metrics, trajectory or None)."""
-    axes = batch_axes(params) if params_batched else None
-    states0 = init_state(tasks)
+    """Roll a batch of episodes out for ``num_steps`` steps; returns (metrics, trajectory or None)."""
     keys = jax.vmap(jax.random.wrap_key_data)(keys)
-    fold_keys = jax.vmap(jax.random.fold_in, in_axes=(0, None))
-    batch_step = jax.vmap(step, in_axes=(axes, 0, 0))
+    # Deterministic controllers get no per-step key (XLA does not remove unused threefry
+    # calls, which would cost more than the whole step).
+    stochastic = getattr(controller, "stochastic", True)
 
-    # Only what changes is carried: every episode starts at t = 0, so its step count is
-    # min(t, D), and target and deadline are constants. (Carrying the whole EnvState makes
-    # XLA split the step into more loop fusions and copies; this is ~2x faster.)
-    def state_at(temp, last_action, t):
-        return states0.replace(temp_c=temp, last_action=last_action,
-                               time_step=jnp.minimum(t, states0.deadline_steps))
+    def policy(state, step_keys):
+        return batched_act(controller, params, state.env_state, keys if step_keys is None else step_keys)
 
-    def body(carry, t):
-        temp, last_action, ret, on_steps = carry
-        states = state_at(temp, last_action, t)
-        # Deterministic controllers skip the per-step key (XLA does not remove unused
-        # threefry calls, which would cost more than the whole step).
-        step_keys = fold_keys(keys, t) if getattr(controller, "stochastic", True) else keys
-        actions = batched_act(controller, params, states, step_keys)
-        valid = states.time_step < states.deadline_steps
-        new_states, _, reward, _, _ = batch_step(params, states, actions)
-        taken = (actions != 0) & valid
-        carry = (new_states.temp_c, new_states.last_action, ret + reward, on_steps + taken)
-        out = (new_states.temp_c, taken.astype(jnp.int32), reward, valid) if record else None
-        return carry, out
+    def trajectory_step(s: Step):
+        return (s.next_state.env_state.temp_c, s.next_state.on_steps - s.state.on_steps, s.reward,
+                s.state.env_state.time_step < s.state.env_state.deadline_steps)
 
-    zeros = jnp.zeros(tasks.t0_c.shape, jnp.float32)
-    carry0 = (states0.temp_c, states0.last_action, zeros, jnp.zeros(tasks.t0_c.shape, jnp.int32))
-    (temp, last_action, ret, on_steps), ys = jax.lax.scan(body, carry0, jnp.arange(num_steps))
-    states = state_at(temp, last_action, num_steps)
+    states0 = init_state(tasks)
+    final, ys = rollout(params, tally(states0), policy, num_steps, keys if stochastic else None,
+                        step_fn=tally_step(step), record=trajectory_step if record else None)
+    states, on_steps = final.env_state, final.on_steps
     # Energy per on-step is a params constant, so totals follow from the on-step count.
     heat = on_steps * params.step_heat_wh
     elec = on_steps * params.step_elec_wh
     error = states.temp_c - states.target_c
     metrics = dict(
-        episode_return=ret, heat_wh=heat, elec_wh=elec, on_steps=on_steps,
+        episode_return=final.episode_return, heat_wh=heat, elec_wh=elec, on_steps=on_steps,
         final_temp_c=states.temp_c, terminal_error_c=error,
         on_target=jnp.abs(error) <= params.band_c,
     )

@@ -88,14 +88,28 @@ def test_latest_start_heuristic_is_close_to_optimal():
 
 
 @pytest.mark.parametrize("policy", ["gumbel", "muzero"])
-def test_batched_backup_builds_the_same_tree_as_mctx_own_backup(policy, monkeypatch):
+def test_search_builds_exactly_the_tree_and_action_of_the_installed_mctx(policy):
+    """Our search (mctx's public API, batched backup) against mctx's own policy functions.
+
+    If a new mctx release changes its search, this fails: pin mctx or follow the change.
+    """
+    import mctx
+
     from jaxheat.controllers import mcts
 
-    planner = MctsPlanner.create(MctsConfig(num_simulations=48, policy=policy, leaf="rollout")).prepare(HeaterParams(), 20)
+    planner = MctsPlanner.create(MctsConfig(num_simulations=48, policy=policy, leaf="rollout",
+                                            gumbel_scale=1.0)).prepare(HeaterParams(), 20)
     states = jaxheat.env.init_state(Task(np.array([20.0, 35.0, 10.0], np.float32), 50.0, np.array([20, 9, 14])))
-    ours = planner.search(HeaterParams(), states, jax.random.key(1)).search_tree
-    monkeypatch.setattr(mcts, "batched_backward", mcts.mctx_search.backward)
-    theirs = planner.search(HeaterParams(), states, jax.random.key(1)).search_tree
-    for name in ("node_visits", "node_values", "children_visits", "children_values", "parents", "children_index"):
-        np.testing.assert_allclose(np.asarray(getattr(ours, name)), np.asarray(getattr(theirs, name)), rtol=1e-5, atol=1e-6,
-                                   err_msg=name)
+    root, recurrent_fn, key = planner.problem(HeaterParams(), states, jax.random.key(1))
+    if policy == "gumbel":
+        ours = mcts.gumbel_policy(HeaterParams(), key, root, recurrent_fn, 48, gumbel_scale=1.0)
+        theirs = mctx.gumbel_muzero_policy(HeaterParams(), key, root, recurrent_fn, 48, gumbel_scale=1.0)
+    else:
+        ours = mcts.muzero_policy(HeaterParams(), key, root, recurrent_fn, 48)
+        theirs = mctx.muzero_policy(HeaterParams(), key, root, recurrent_fn, 48, temperature=0.0, dirichlet_fraction=0.0)
+    for name in ("node_visits", "node_values", "children_visits", "children_values", "children_rewards",
+                 "parents", "children_index", "action_from_parent", "raw_values"):
+        np.testing.assert_allclose(np.asarray(getattr(ours.search_tree, name)), np.asarray(getattr(theirs.search_tree, name)),
+                                   rtol=1e-5, atol=1e-6, err_msg=name)
+    np.testing.assert_array_equal(np.asarray(ours.action), np.asarray(theirs.action))
+    np.testing.assert_allclose(np.asarray(ours.action_weights), np.asarray(theirs.action_weights), rtol=1e-5, atol=1e-6)

@@ -1,4 +1,11 @@
-"""MCTS planner on mctx over the exact simulator, batched over episodes, replanning every step.
+"""MCTS planner over the exact simulator, batched over episodes, replanning every step.
+
+The search is written here on mctx's public API (``mctx.Tree``, its action-selection
+functions and q-transforms, ``Tree.summary``); no mctx internals are touched. It builds
+exactly the tree of ``mctx.gumbel_muzero_policy`` / ``mctx.muzero_policy`` (a test checks
+this against the installed mctx), with one change: the backup runs for the whole batch at
+once (:func:`batched_backward`) instead of mctx's ``vmap`` of a ``while_loop``, which
+copies the whole tree on every backup step and makes search time quadratic in the budget.
 
 The embedding is the env state (five scalars per node); terminal transitions have
 discount 0. Leaf evaluators: ``zero``; ``random`` (mean return of K uniform-random
@@ -9,32 +16,34 @@ The prior is uniform.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
+import functools
 from typing import Any
 
 import jax
 import jax.numpy as jnp
 import mctx
-import mctx._src.search as mctx_search
 from flax import struct
-from mctx._src.tree import Tree
+from mctx import Tree
 
 from jaxheat.controllers.base import LatestStart, batched_act
 from jaxheat.env import step
 from jaxheat.params import batch_axes
+from jaxheat.rollout import rollout
+from jaxheat.wrappers import tally, tally_step
 
 POLICIES = ("gumbel", "muzero")
+NUM_ACTIONS = 2
 
 
 def batched_backward(tree: Tree, leaf_index: jax.Array) -> Tree:
-    """mctx's ``backward`` for the whole batch at once, without ``vmap``.
+    """The backup of mctx's search for the whole batch at once, without ``vmap``.
 
     mctx vmaps a ``while_loop`` that carries the whole tree; with a batched predicate
     JAX then selects between old and new tree *arrays* on every iteration, i.e. copies
-    O(batch x num_simulations) per backup step, and search time grows quadratically
-    with the budget. Here the loop runs while any episode is still climbing and
-    finished episodes write back their current values, so each step touches O(batch).
+    O(batch x num_simulations) per backup step. Here the loop runs while any episode is
+    still climbing and finished episodes write back their current values, so each step
+    touches O(batch).
     """
     rows = jnp.arange(leaf_index.shape[0])
     root = Tree.ROOT_INDEX
@@ -70,15 +79,132 @@ def batched_backward(tree: Tree, leaf_index: jax.Array) -> Tree:
     return tree
 
 
-@contextlib.contextmanager
-def _linear_time_backward():
-    """Use :func:`batched_backward` inside mctx while tracing a search."""
-    original = mctx_search.backward
-    mctx_search.backward = batched_backward
-    try:
-        yield
-    finally:
-        mctx_search.backward = original
+# -- the search, on mctx's public API ----------------------------------------------------
+
+def _set(x, values, *indices):
+    return x.at[indices].set(values)
+
+
+_batch_set = jax.vmap(_set)
+
+
+def _write_node(tree: Tree, node, prior_logits, value, embedding) -> Tree:
+    rows = jnp.arange(node.shape[0])
+    return tree.replace(
+        children_prior_logits=_batch_set(tree.children_prior_logits, prior_logits, node),
+        raw_values=_batch_set(tree.raw_values, value, node),
+        node_values=_batch_set(tree.node_values, value, node),
+        node_visits=_batch_set(tree.node_visits, tree.node_visits[rows, node] + 1, node),
+        embeddings=jax.tree.map(lambda t, s: _batch_set(t, s, node), tree.embeddings, embedding))
+
+
+def _new_tree(root: mctx.RootFnOutput, num_simulations: int, extra_data) -> Tree:
+    batch = root.value.shape[0]
+    nodes = (batch, num_simulations + 1)
+    edges = nodes + (NUM_ACTIONS,)
+    dtype = root.value.dtype
+    tree = Tree(
+        node_visits=jnp.zeros(nodes, jnp.int32), raw_values=jnp.zeros(nodes, dtype),
+        node_values=jnp.zeros(nodes, dtype), parents=jnp.full(nodes, Tree.NO_PARENT, jnp.int32),
+        action_from_parent=jnp.full(nodes, Tree.NO_PARENT, jnp.int32),
+        children_index=jnp.full(edges, Tree.UNVISITED, jnp.int32),
+        children_prior_logits=jnp.zeros(edges, root.prior_logits.dtype), children_values=jnp.zeros(edges, dtype),
+        children_visits=jnp.zeros(edges, jnp.int32), children_rewards=jnp.zeros(edges, dtype),
+        children_discounts=jnp.zeros(edges, dtype),
+        embeddings=jax.tree.map(lambda x: jnp.zeros(nodes + x.shape[1:], x.dtype), root.embedding),
+        root_invalid_actions=jnp.zeros_like(root.prior_logits), extra_data=extra_data)
+    return _write_node(tree, jnp.full([batch], Tree.ROOT_INDEX), root.prior_logits, root.value, root.embedding)
+
+
+def _simulate(key, tree: Tree, select, max_depth: int):
+    """Walk one episode's tree from the root to an unexpanded edge (or ``max_depth``)."""
+
+    def body(state):
+        key, _, _, node, depth, _ = state
+        key, select_key = jax.random.split(key)
+        action = select(select_key, tree, node, depth)
+        child = tree.children_index[node, action]
+        depth = depth + 1
+        return key, node, action, child, depth, (child != Tree.UNVISITED) & (depth < max_depth)
+
+    start = (key, jnp.int32(Tree.NO_PARENT), jnp.int32(Tree.NO_PARENT), jnp.int32(Tree.ROOT_INDEX),
+             jnp.zeros((), tree.children_prior_logits.dtype), jnp.array(True))
+    _, node, action, _, _, _ = jax.lax.while_loop(lambda s: s[-1], body, start)
+    return node, action
+
+
+def run_search(params, key, root: mctx.RootFnOutput, recurrent_fn, num_simulations: int, root_select,
+               interior_select, max_depth: int | None = None, extra_data=None) -> Tree:
+    """mctx's search loop (simulate, expand, back up), with the batched backup."""
+    batch = root.value.shape[0]
+    rows = jnp.arange(batch)
+    max_depth = num_simulations if max_depth is None else max_depth
+
+    def select(key, tree, node, depth):
+        return jax.lax.cond(depth == 0, lambda x: root_select(*x[:3]), lambda x: interior_select(*x),
+                            (key, tree, node, depth))
+
+    simulate = jax.vmap(_simulate, in_axes=(0, 0, None, None))
+
+    def body(sim, carry):
+        key, tree = carry
+        key, simulate_key, expand_key = jax.random.split(key, 3)
+        parent, action = simulate(jax.random.split(simulate_key, batch), tree, select, max_depth)
+        child = tree.children_index[rows, parent, action]
+        child = jnp.where(child == Tree.UNVISITED, sim + 1, child)
+        embedding = jax.tree.map(lambda x: x[rows, parent], tree.embeddings)
+        out, embedding = recurrent_fn(params, expand_key, action, embedding)
+        tree = _write_node(tree, child, out.prior_logits, out.value, embedding)
+        tree = tree.replace(
+            children_index=_batch_set(tree.children_index, child, parent, action),
+            children_rewards=_batch_set(tree.children_rewards, out.reward, parent, action),
+            children_discounts=_batch_set(tree.children_discounts, out.discount, parent, action),
+            parents=_batch_set(tree.parents, parent, child),
+            action_from_parent=_batch_set(tree.action_from_parent, action, child))
+        return key, batched_backward(tree, child)
+
+    _, tree = jax.lax.fori_loop(0, num_simulations, body, (key, _new_tree(root, num_simulations, extra_data)))
+    return tree
+
+
+def gumbel_policy(params, key, root, recurrent_fn, num_simulations: int, max_depth=None, gumbel_scale=1.0,
+                  max_num_considered_actions: int = 16) -> mctx.PolicyOutput:
+    """``mctx.gumbel_muzero_policy`` (no invalid actions) on :func:`run_search`."""
+    qtransform = mctx.qtransform_completed_by_mix_value
+    key, gumbel_key = jax.random.split(key)
+    gumbel = gumbel_scale * jax.random.gumbel(gumbel_key, root.prior_logits.shape, root.prior_logits.dtype)
+    tree = run_search(
+        params, key, root, recurrent_fn, num_simulations,
+        functools.partial(mctx.gumbel_muzero_root_action_selection, num_simulations=num_simulations,
+                          max_num_considered_actions=max_num_considered_actions, qtransform=qtransform),
+        functools.partial(mctx.gumbel_muzero_interior_action_selection, qtransform=qtransform),
+        max_depth, extra_data=mctx.GumbelMuZeroExtraData(root_gumbel=gumbel))
+    visits = tree.summary().visit_counts
+    qvalues = jax.vmap(qtransform, in_axes=[0, None])(tree, Tree.ROOT_INDEX)
+    # Sequential halving's final choice: the best gumbel + logits + q among the most visited.
+    logits = root.prior_logits - jnp.max(root.prior_logits, axis=-1, keepdims=True)
+    penalty = jnp.where(visits == jnp.max(visits, axis=-1, keepdims=True), 0, -jnp.inf)
+    score = jnp.maximum(-1e9, gumbel + logits + qvalues) + penalty
+    action = jnp.argmax(score, axis=-1).astype(jnp.int32)
+    return mctx.PolicyOutput(action=action, action_weights=jax.nn.softmax(root.prior_logits + qvalues), search_tree=tree)
+
+
+def muzero_policy(params, key, root, recurrent_fn, num_simulations: int, max_depth=None) -> mctx.PolicyOutput:
+    """``mctx.muzero_policy`` with no Dirichlet noise and temperature 0, on :func:`run_search`."""
+    key, noise_key, search_key = jax.random.split(key, 3)
+    del noise_key  # mctx draws its Dirichlet noise here; with fraction 0 it has no effect
+    tiny = jnp.finfo(root.prior_logits.dtype).tiny
+    root = root.replace(prior_logits=jnp.log(jnp.maximum(jax.nn.softmax(root.prior_logits), tiny)))
+    select = functools.partial(mctx.muzero_action_selection, pb_c_base=19652, pb_c_init=1.25,
+                               qtransform=mctx.qtransform_by_parent_and_siblings)
+    tree = run_search(params, search_key, root, recurrent_fn, num_simulations,
+                      functools.partial(select, depth=0), select, max_depth)
+    weights = tree.summary().visit_probs
+    logits = jnp.log(jnp.maximum(weights, tiny))
+    logits = (logits - jnp.max(logits, axis=-1, keepdims=True)) / tiny  # temperature 0
+    return mctx.PolicyOutput(action=jax.random.categorical(key, logits), action_weights=weights, search_tree=tree)
+
+
 LEAVES = ("zero", "random", "rollout", "value")
 
 
@@ -131,27 +257,18 @@ class MctsPlanner:
         Runs only as many steps as the longest remaining episode needs (a while loop), not
         the full horizon: deep in the tree most leaves are a few steps from the deadline.
         """
-        batch_step = jax.vmap(step, in_axes=(batch_axes(params), 0, 0))
         n = states.temp_c.shape[0]
-        keys = jax.random.split(key, n)
-        fold = jax.vmap(jax.random.fold_in, in_axes=(0, None))
-
-        def active(states):
-            return states.time_step < states.deadline_steps
-
-        def body(carry):
-            states, ret, t = carry
-            if controller is None:
-                actions = jax.random.bernoulli(jax.random.fold_in(key, t), 0.5, (n,)).astype(jnp.int32)
-            else:
-                step_keys = fold(keys, t) if getattr(controller, "stochastic", True) else keys
-                actions = batched_act(controller, params, states, step_keys)
-            states, _, reward, _, _ = batch_step(params, states, actions)
-            return states, ret + reward, t + 1
-
-        carry = (states, jnp.zeros(n), jnp.zeros((), jnp.int32))
-        _, ret, _ = jax.lax.while_loop(lambda c: jnp.any(active(c[0])) & (c[2] < self.horizon), body, carry)
-        return ret
+        if controller is None:
+            policy = lambda s, k: jax.random.bernoulli(k, 0.5, (n,)).astype(jnp.int32)  # noqa: E731
+            policy_key = key
+        else:
+            keys = jax.random.split(key, n)
+            stochastic = getattr(controller, "stochastic", True)
+            policy = lambda s, k: batched_act(controller, params, s.env_state, keys if k is None else k)  # noqa: E731
+            policy_key = keys if stochastic else None
+        done = lambda s: ~jnp.any(s.env_state.time_step < s.env_state.deadline_steps)  # noqa: E731
+        final, _ = rollout(params, tally(states), policy, self.horizon, policy_key, step_fn=tally_step(step), stop=done)
+        return final.episode_return
 
     def leaf_value(self, params, states, key):
         leaf = self.config.leaf
@@ -169,8 +286,8 @@ class MctsPlanner:
         return returns.reshape(-1, k).mean(axis=1)
 
     # -- search ----------------------------------------------------------------------
-    def search(self, params, states, key):
-        """The mctx policy output for a batch of states."""
+    def problem(self, params, states, key):
+        """``(root, recurrent_fn, search_key)``: the search problem, as mctx's policies take it."""
         batch = states.temp_c.shape[0]
         batch_step = jax.vmap(step, in_axes=(batch_axes(params), 0, 0))
         uniform = jnp.zeros((batch, 2))
@@ -184,13 +301,16 @@ class MctsPlanner:
 
         k_root, k_search = jax.random.split(key)
         root = mctx.RootFnOutput(prior_logits=uniform, value=self.leaf_value(params, states, k_root), embedding=states)
+        return root, recurrent_fn, k_search
+
+    def search(self, params, states, key) -> mctx.PolicyOutput:
+        """The search's policy output for a batch of states."""
+        root, recurrent_fn, k_search = self.problem(params, states, key)
         cfg = self.config
-        with _linear_time_backward():
-            if cfg.policy == "gumbel":
-                return mctx.gumbel_muzero_policy(params, k_search, root, recurrent_fn, cfg.num_simulations,
-                                                 max_depth=cfg.max_depth, gumbel_scale=cfg.gumbel_scale)
-            return mctx.muzero_policy(params, k_search, root, recurrent_fn, cfg.num_simulations,
-                                      max_depth=cfg.max_depth, temperature=0.0, dirichlet_fraction=0.0)
+        if cfg.policy == "gumbel":
+            return gumbel_policy(params, k_search, root, recurrent_fn, cfg.num_simulations,
+                                 max_depth=cfg.max_depth, gumbel_scale=cfg.gumbel_scale)
+        return muzero_policy(params, k_search, root, recurrent_fn, cfg.num_simulations, max_depth=cfg.max_depth)
 
     def act_batch(self, params, states, keys):
         actions = self.search(params, states, keys[0]).action.astype(jnp.int32)

@@ -1,0 +1,87 @@
+"""Step-function wrappers for batches of episodes (functional, Jumanji-style).
+
+A wrapped step keeps the signature ``step(params, state, actions) -> (state, obs, reward,
+terminated, info)``; the wrapper's state holds the inner one as ``env_state``.
+
+* :func:`tally_step` keeps each episode's running return and on-step count
+  (:class:`TallyState`), so a rollout needs no per-step records to score episodes.
+* :func:`auto_reset` starts a new episode wherever one terminated, in the same step
+  (Gymnasium's SAME_STEP mode). The observation returned there is the new episode's
+  first; the finished episode's last observation and state are in ``info["final_obs"]``
+  and ``info["final_state"]``. The key for the new episodes is carried in the state.
+  Used by the Gymnasium vector env and the PPO trainer.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from jaxheat.env import EnvState
+from jaxheat.env import step as env_step
+
+
+@struct.dataclass
+class TallyState:
+    env_state: EnvState
+    episode_return: jax.Array  # float32, sum of the rewards so far
+    on_steps: jax.Array  # int32, steps taken with the heater on
+
+
+def tally(state: EnvState) -> TallyState:
+    """Start the totals of a batch of episodes at zero."""
+    shape = jnp.shape(state.temp_c)
+    return TallyState(state, jnp.zeros(shape, jnp.float32), jnp.zeros(shape, jnp.int32))
+
+
+def tally_step(step_fn: Callable = env_step) -> Callable:
+    """``step_fn`` that also adds each step's reward and on-step to the episode's totals."""
+
+    def step(params, state: TallyState, actions):
+        inner = state.env_state
+        taken = (actions != 0) & (inner.time_step < inner.deadline_steps)
+        new_inner, obs, reward, terminated, info = step_fn(params, inner, actions)
+        new_state = TallyState(new_inner, state.episode_return + reward, state.on_steps + taken)
+        return new_state, obs, reward, terminated, info
+
+    return step
+
+
+@struct.dataclass
+class AutoResetState:
+    env_state: Any
+    key: jax.Array  # raw uint32 key data (serialisable), split at every step
+
+
+def _where(mask, new, old):
+    """Per-episode select over a pytree whose leaves have the batch as their first axis."""
+    def pick(a, b):
+        return jnp.where(jnp.reshape(mask, mask.shape + (1,) * (jnp.ndim(a) - mask.ndim)), a, b)
+
+    return jax.tree.map(pick, new, old)
+
+
+def auto_reset(reset_fn: Callable, step_fn: Callable = env_step) -> Callable:
+    """``step_fn`` that restarts finished episodes with ``reset_fn(key, params) -> (state, obs)``.
+
+    ``reset_fn`` draws a fresh state for the whole batch; it is used where ``terminated``.
+    """
+
+    def step(params, state: AutoResetState, actions):
+        key, reset_key = jax.random.split(jax.random.wrap_key_data(state.key))
+        inner, obs, reward, terminated, info = step_fn(params, state.env_state, actions)
+        fresh, fresh_obs = reset_fn(reset_key, params)
+        new_state = AutoResetState(_where(terminated, fresh, inner), jax.random.key_data(key))
+        info = dict(info, final_obs=obs, final_state=inner)
+        return new_state, _where(terminated, fresh_obs, obs), reward, terminated, info
+
+    return step
+
+
+def auto_reset_state(state, key: jax.Array) -> AutoResetState:
+    """Wrap a batch state for :func:`auto_reset` with the key its new episodes are drawn from."""
+    key = key if key.dtype == jnp.uint32 else jax.random.key_data(key)
+    return AutoResetState(state, key)
