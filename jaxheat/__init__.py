@@ -1,14 +1,48 @@
-"""jaxheat: deadline-aware, energy-efficient control of immersion water heaters in JAX."""
+"""jaxheat: deadline-aware, energy-efficient control of immersion water heaters in JAX.
+
+The names below load on first use, so ``import jaxheat.deploy`` needs NumPy alone.
+Importing jaxheat registers ``jaxheat/ImmersionHeater-v0`` with Gymnasium (when it is
+installed) by name only: the env module loads when an env is made.
+"""
+
+from __future__ import annotations
+
+import importlib
 
 __version__ = "0.1.0"
 
-from jaxheat.params import HeaterParams, Task, TaskDistribution, batch_axes, validate_params, validate_task
-from jaxheat.env import EnvState, observe, reset, step
-from jaxheat import gym as _gym
+ENV_ID = "jaxheat/ImmersionHeater-v0"
 
-_gym.register()
+_LAZY = {
+    "HeaterParams": "jaxheat.params", "Task": "jaxheat.params", "TaskDistribution": "jaxheat.params",
+    "batch_axes": "jaxheat.params", "validate_params": "jaxheat.params", "validate_task": "jaxheat.params",
+    "params_from_overrides": "jaxheat.params",
+    "EnvState": "jaxheat.env", "reset": "jaxheat.env", "step": "jaxheat.env", "observe": "jaxheat.env",
+    "init_state": "jaxheat.env", "rollout": "jaxheat.rollout", "Step": "jaxheat.rollout",
+}
 
-__all__ = [
-    "HeaterParams", "Task", "TaskDistribution", "EnvState",
-    "reset", "step", "observe", "batch_axes", "validate_params", "validate_task", "__version__",
-]
+__all__ = [*_LAZY, "ENV_ID", "__version__"]
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'jaxheat' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))
+
+
+def _register_with_gymnasium() -> None:
+    try:
+        import gymnasium
+    except ImportError:  # a NumPy-only deployment
+        return
+    if ENV_ID not in gymnasium.registry:
+        gymnasium.register(id=ENV_ID, entry_point="jaxheat.gym:HeaterEnv", vector_entry_point="jaxheat.gym:HeaterVectorEnv")
+
+
+_register_with_gymnasium()

@@ -9,12 +9,12 @@ the observation normalisation and the tank constants of the input features.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 
 from jaxheat.features import check_features, policy_inputs
+from jaxheat.io import atomic_write
 
 FORMAT = "jaxheat-policy/2"
 OLD_FORMAT = "jaxheat-policy/1"  # raw-observation policies, before the physics features
@@ -34,11 +34,7 @@ def export_policy(policy, path) -> Path:
     for i, name in enumerate(layers):
         arrays[f"kernel_{i}"] = np.asarray(actor[name]["kernel"], np.float32)
         arrays[f"bias_{i}"] = np.asarray(actor[name]["bias"], np.float32)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}.npz")
-    np.savez(tmp, **arrays)
-    os.replace(tmp, path)
-    return path
+    return atomic_write(path, lambda fh: np.savez(fh, **arrays))
 
 
 class NumpyPolicy:

@@ -18,12 +18,10 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
+from jaxheat import ENV_ID
 from jaxheat import env as core
-from jaxheat.params import HeaterParams, Task, TaskDistribution, validate_params, validate_task
-
-ENV_ID = "jaxheat/ImmersionHeater-v0"
-TASK_FIELDS = ("t0_c", "target_c", "deadline_steps")
-PARAM_FIELDS = tuple(f.name for f in dataclasses.fields(HeaterParams))
+from jaxheat.params import PARAM_FIELDS, TASK_FIELDS, HeaterParams, Task, TaskDistribution, validate_params, validate_task
+from jaxheat.wrappers import auto_reset, auto_reset_state
 
 
 def split_overrides(params: HeaterParams | None, overrides: dict[str, Any]) -> tuple[HeaterParams, dict]:
@@ -138,14 +136,17 @@ class HeaterVectorEnv(VectorEnv):
         def reset_all(key, p):
             return core.reset(key, p, _draw_task(key, dist, fixed, (n,)))
 
-        def step_all(key, p, state, actions):
-            state, obs, reward, terminated, info = core.step(p, state, actions)
-            fresh, fresh_obs = reset_all(key, p)
-            new_state = jax.tree.map(lambda a, b: jnp.where(terminated, a, b), fresh, state)
-            new_obs = jnp.where(terminated[:, None], fresh_obs, obs)
-            return new_state, new_obs, obs, reward, terminated, info
+        def start(key, p):
+            key, reset_key = jax.random.split(key)
+            state, obs = reset_all(reset_key, p)
+            return auto_reset_state(state, key), obs
 
-        self._reset_all = jax.jit(reset_all)
+        def step_all(p, state, actions):
+            state, obs, reward, terminated, info = auto_reset(reset_all)(p, state, actions)
+            info = {k: v for k, v in info.items() if k != "final_state"}
+            return state, obs, reward, terminated, info
+
+        self._reset_all = jax.jit(start)
         self._step_all = jax.jit(step_all)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -161,16 +162,11 @@ class HeaterVectorEnv(VectorEnv):
         actions = _check_actions(actions)
         if actions.shape != (self.num_envs,):
             raise ValueError(f"actions must have shape ({self.num_envs},), got {actions.shape}")
-        self._key, key = jax.random.split(self._key)
-        self._state, obs, final_obs, reward, terminated, info = self._step_all(key, self.params, self._state, actions)
-        obs, final_obs, reward, terminated, info = jax.device_get((obs, final_obs, reward, terminated, info))
+        self._state, obs, reward, terminated, info = self._step_all(self.params, self._state, actions)
+        obs, reward, terminated, info = jax.device_get((obs, reward, terminated, info))
+        final_obs = info.pop("final_obs")
         infos = _info(info)
         if terminated.any():
             infos["final_obs"], infos["_final_obs"] = np.asarray(final_obs), np.asarray(terminated)
         return (np.asarray(obs), np.asarray(reward), np.asarray(terminated),
                 np.zeros(self.num_envs, bool), infos)
-
-
-def register() -> None:
-    if ENV_ID not in gym.registry:
-        gym.register(id=ENV_ID, entry_point="jaxheat.gym:HeaterEnv", vector_entry_point="jaxheat.gym:HeaterVectorEnv")

@@ -67,6 +67,10 @@ class Task:
     deadline_steps: Any = 60
 
 
+PARAM_FIELDS = tuple(HeaterParams.__dataclass_fields__)
+TASK_FIELDS = tuple(Task.__dataclass_fields__)
+
+
 @struct.dataclass
 class TaskDistribution:
     """Uniform ranges tasks are drawn from (the training distribution); bounds inclusive."""
@@ -152,6 +156,26 @@ def validate_task(task: Task) -> Task:
     _check("Task.deadline_steps", (deadline >= 1) & (deadline == np.round(deadline)), "an integer >= 1", deadline)
     _check("Task.deadline_steps", deadline <= 100_000, "<= 100000", deadline)
     return task
+
+
+def params_from_overrides(items, base: HeaterParams | None = None) -> HeaterParams:
+    """``["mass_kg=80", "ambient_c=15"]`` (or a dict) -> validated HeaterParams; ``ValueError`` names the field."""
+    fields = [f for f in HeaterParams.__dataclass_fields__]
+    pairs = list(items.items()) if isinstance(items, dict) else []
+    for item in ([] if isinstance(items, dict) else (items or [])):
+        name, sep, value = str(item).partition("=")
+        if not sep:
+            raise ValueError(f"a params override is NAME=VALUE with NAME one of {fields}, got {item!r}")
+        pairs.append((name.strip(), value.strip()))
+    values = {}
+    for name, value in pairs:
+        if name not in fields:
+            raise ValueError(f"a params override is NAME=VALUE with NAME one of {fields}, got unknown {name!r}")
+        try:
+            values[name] = float(value)
+        except (TypeError, ValueError):
+            raise ValueError(f"HeaterParams.{name} needs a number, got {value!r}") from None
+    return validate_params((base or HeaterParams()).replace(**values))
 
 
 def as_task(task: Task) -> Task:

@@ -8,14 +8,9 @@ The paper's three one-dimensional sweeps and its representative trajectory are p
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 
-from jaxheat.params import HeaterParams, Task
-
-TASK_FIELDS = ("t0_c", "target_c", "deadline_steps")
-PARAM_FIELDS = tuple(f.name for f in dataclasses.fields(HeaterParams))
+from jaxheat.params import PARAM_FIELDS, TASK_FIELDS, HeaterParams, Task
 
 # name -> (swept field, values, fixed task fields); paper section "Evaluation protocol".
 PAPER_SWEEPS = {

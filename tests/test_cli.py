@@ -3,7 +3,7 @@ import json
 import pytest
 
 from jaxheat import __version__
-from jaxheat.cli import main
+from jaxheat.apps.cli import main
 
 
 def test_version(capsys):

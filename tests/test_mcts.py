@@ -77,7 +77,8 @@ def test_ucb1_reference_picks_the_clearly_better_first_action(t0, target):
     params = HeaterParams()
     best = brute_first_action_values(params, t0, target, 4)
     assert abs(best[0] - best[1]) > 0.01  # the gap is large
-    action = UcbMcts(num_simulations=400, seed=0).plan(params, t0, target, 4, random.Random(0))
+    physics = tuple(float(x) for x in UcbMcts.physics(params))
+    action = UcbMcts(num_simulations=400, seed=0).plan(physics, t0, target, 4, random.Random(0))
     assert action == max(best, key=best.get)
 
 
@@ -113,3 +114,12 @@ def test_search_builds_exactly_the_tree_and_action_of_the_installed_mctx(policy)
                                    rtol=1e-5, atol=1e-6, err_msg=name)
     np.testing.assert_array_equal(np.asarray(ours.action), np.asarray(theirs.action))
     np.testing.assert_allclose(np.asarray(ours.action_weights), np.asarray(theirs.action_weights), rtol=1e-5, atol=1e-6)
+
+
+def test_ucb1_is_a_controller_the_evaluator_runs_reproducibly():
+    tasks = Task(np.array([20.0, 30.0]), 45.0, np.array([6, 4]))
+    a = evaluate(UcbMcts(num_simulations=200), HeaterParams(), tasks, jax.random.key(5), trajectory=True)
+    b = evaluate(UcbMcts(num_simulations=200), HeaterParams(), tasks, jax.random.key(5), trajectory=True)
+    np.testing.assert_array_equal(a.trajectory["action"], b.trajectory["action"])
+    assert np.all(a.trajectory["action"][1, 4:] == 0)  # nothing planned after the deadline
+    assert np.all(a["regret"] >= -1e-4)

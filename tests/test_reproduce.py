@@ -1,6 +1,6 @@
 import csv
 
-from jaxheat.cli import main
+from jaxheat.apps.cli import main
 from train.loop import train_run
 from tests.test_train import TINY
 

@@ -19,7 +19,7 @@ def leaves(tree):
 
 
 def test_same_seed_and_config_give_bit_identical_metrics():
-    _, _, train, _ = make_train(TINY)
+    train = make_train(TINY)
     a_state, a_metrics = jax.jit(train)(jax.random.key(3))
     b_state, b_metrics = jax.jit(train)(jax.random.key(3))
     for x, y in zip(leaves((a_state.network, a_metrics)), leaves((b_state.network, b_metrics))):
@@ -29,7 +29,7 @@ def test_same_seed_and_config_give_bit_identical_metrics():
 
 
 def test_chunked_run_equals_the_single_jitted_train(tmp_path):
-    _, _, train, _ = make_train(TINY)
+    train = make_train(TINY)
     whole, _ = jax.jit(train)(jax.random.key(TINY.seed))
     train_run(TINY, tmp_path / "run", progress=False)
     _, state_dict = checkpoint.read(tmp_path / "run")
@@ -125,7 +125,7 @@ def test_loaded_critic_is_in_return_units_not_training_units(tmp_path):
 
 def test_learning_rate_anneals_to_zero_and_never_goes_negative():
     config = PPOConfig(**{**TINY.to_dict(), "hidden": TINY.hidden, "total_timesteps": 5 * 256 * 2 - 7})
-    _, _, train, _ = make_train(config)
+    train = make_train(config)
     _, metrics = jax.jit(train)(jax.random.key(0))
     lr = np.asarray(metrics["learning_rate"])
     assert lr.shape == (config.num_updates,) and config.num_updates % config.chunk_updates == 0

@@ -3,7 +3,7 @@ import json
 import numpy as np
 import pytest
 
-from jaxheat.cli import main
+from jaxheat.apps.cli import main
 from jaxheat.deploy import NumpyPolicy
 from train import checkpoint
 

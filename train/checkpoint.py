@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import platform
 from pathlib import Path
 from typing import Any
@@ -18,6 +17,15 @@ import jax
 import msgpack
 import numpy as np
 from flax import serialization
+
+import flax
+import optax
+
+import jaxheat
+from jaxheat.controllers.ppo import PPOPolicy
+from jaxheat.io import atomic_write_bytes
+from jaxheat.params import HeaterParams, validate_params
+from train.config import PPOConfig
 
 FORMAT = "jaxheat-ppo-checkpoint/1"
 CHECKPOINT_NAME = "checkpoint.msgpack"
@@ -28,29 +36,8 @@ class CheckpointError(ValueError):
 
 
 def versions() -> dict[str, str]:
-    import flax
-    import optax
-
-    import jaxheat
-
     return {"jaxheat": jaxheat.__version__, "jax": jax.__version__, "flax": flax.__version__,
             "optax": optax.__version__, "numpy": np.__version__, "python": platform.python_version()}
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write to a temp file beside ``path``, fsync, then rename over it."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    atomic_write_bytes(path, text.encode())
 
 
 def checkpoint_file(path: str | Path) -> Path:
@@ -108,8 +95,6 @@ def restore(template: Any, state_dict: dict, file: str | Path = "checkpoint") ->
 def config_of(meta: dict, file: str | Path = "checkpoint"):
     """The PPOConfig a checkpoint was trained with (checkpoints from before the physics
     input features were added trained on the raw observation)."""
-    from train.config import PPOConfig
-
     try:
         return PPOConfig.from_dict({"features": "raw", **meta["config"]})
     except (KeyError, TypeError, ValueError) as err:
@@ -118,8 +103,6 @@ def config_of(meta: dict, file: str | Path = "checkpoint"):
 
 def params_of(meta: dict, file: str | Path = "checkpoint"):
     """The HeaterParams of the tank a checkpoint was trained on."""
-    from jaxheat.params import HeaterParams, validate_params
-
     try:
         return validate_params(HeaterParams(**meta.get("params", {})))
     except (TypeError, ValueError) as err:
@@ -128,8 +111,6 @@ def params_of(meta: dict, file: str | Path = "checkpoint"):
 
 def load_policy(path: str | Path, seed_index: int = 0):
     """A :class:`jaxheat.controllers.ppo.PPOPolicy` from a run folder or checkpoint file."""
-    from jaxheat.controllers.ppo import PPOPolicy
-
     meta, state_dict = read(path)
     file = checkpoint_file(path)
     config, params = config_of(meta, file), params_of(meta, file)

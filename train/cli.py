@@ -2,12 +2,18 @@
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import sys
 from pathlib import Path
 
+from jaxheat.deploy import export_policy
 from jaxheat.features import FEATURE_SETS
+from jaxheat.params import params_from_overrides
+from train import checkpoint
+from train.checkpoint import CheckpointError, load_policy
 from train.config import TUPLE_FIELDS, PPOConfig
+from train.loop import train_run
 
 
 def add_train_parser(sub) -> None:
@@ -46,10 +52,6 @@ def config_from_args(args) -> PPOConfig:
 
 
 def cmd_train(args) -> int:
-    from jaxheat.cli import parse_params
-    from train import checkpoint
-    from train.loop import train_run
-
     try:
         if args.resume:
             if args.param:
@@ -64,7 +66,7 @@ def cmd_train(args) -> int:
             print(f"resuming {run_dir} from update {meta['update']} of {config.num_chunks * config.chunk_updates}")
         else:
             config = config_from_args(args)
-            params = parse_params(args.param)
+            params = params_from_overrides(args.param or [])
             run_dir = Path(args.runs_dir) / (args.name or f"ppo-seed{config.seed}")
         final = train_run(config, run_dir, resume=bool(args.resume), progress=not args.no_progress, params=params)
     except (ValueError, FileExistsError) as err:
@@ -88,9 +90,6 @@ def add_export_parser(sub) -> None:
 
 
 def cmd_export(args) -> int:
-    from jaxheat.deploy import export_policy
-    from train.checkpoint import CheckpointError, load_policy
-
     try:
         policy = load_policy(args.checkpoint, args.seed_index)
         path = export_policy(policy, args.out)
@@ -101,6 +100,9 @@ def cmd_export(args) -> int:
 
 
 def main(argv=None) -> int:
-    from jaxheat.cli import main as jaxheat_main
-
-    return jaxheat_main(["train", *(sys.argv[1:] if argv is None else argv)])
+    """``python -m train``: the ``jaxheat train`` command on its own."""
+    parser = argparse.ArgumentParser(prog="python -m train", description="Train PPO in pure JAX.")
+    sub = parser.add_subparsers(dest="command")
+    add_train_parser(sub)
+    args = parser.parse_args(["train", *(sys.argv[1:] if argv is None else argv)])
+    return int(args.func(args) or 0)

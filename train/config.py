@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxheat.features import FEATURE_SETS
-from train.networks import OBS_CENTER, OBS_SCALE
+from jaxheat.networks import OBS_CENTER, OBS_SCALE
 
 
 TUPLE_FIELDS = {"hidden": int, "obs_center": float, "obs_scale": float}

@@ -15,9 +15,10 @@ import numpy as np
 from jaxheat.controllers.ppo import PPOPolicy
 from jaxheat.evaluate import evaluate
 from jaxheat.params import HeaterParams, Task, TaskDistribution
+from jaxheat.io import atomic_write_text, write_table
 from train import checkpoint
 from train.config import PPOConfig
-from train.trainer import METRIC_NAMES, make_train
+from train.trainer import METRIC_NAMES, make_trainer
 
 EVAL_SEED = 10_007  # held-out tasks: a key the training never uses
 CANONICAL = Task(t0_c=20.0, target_c=60.0, deadline_steps=np.array([30, 45, 60, 75, 90]))
@@ -48,7 +49,7 @@ class Trainer:
 
     def __init__(self, config: PPOConfig, params: HeaterParams = HeaterParams()):
         self.config, self.params = config, params
-        init, run_chunk, _, _ = make_train(config, params)
+        init, run_chunk, _ = make_trainer(config, params)
         if config.num_seeds > 1:
             # One jitted init per seed, stacked: a vmapped init (orthogonal-init QR next to the
             # task draw) stalls the XLA CPU runtime of jax 0.10 more often than not.
@@ -75,13 +76,7 @@ def _read_csv(path: Path, max_update: int) -> list[dict]:
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:
-    import io
-
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=CSV_FIELDS)
-    writer.writeheader()
-    writer.writerows(rows)
-    checkpoint.atomic_write_text(path, buf.getvalue())
+    write_table(path, rows, CSV_FIELDS)
 
 
 def train_run(config: PPOConfig, run_dir: str | Path, resume: bool = False, progress: bool = True,
@@ -105,7 +100,7 @@ def train_run(config: PPOConfig, run_dir: str | Path, resume: bool = False, prog
     elif ckpt.exists():
         raise FileExistsError(f"{run_dir} already holds a run; continue it with --resume or choose another --name")
     run_dir.mkdir(parents=True, exist_ok=True)
-    checkpoint.atomic_write_text(run_dir / "config.json", json.dumps(config.to_dict(), indent=1))
+    atomic_write_text(run_dir / "config.json", json.dumps(config.to_dict(), indent=1))
     eval_tasks = held_out_tasks(config.eval_tasks)
 
     done_updates = int(np.ravel(jax.device_get(runner.update))[0])
@@ -161,5 +156,5 @@ def train_run(config: PPOConfig, run_dir: str | Path, resume: bool = False, prog
         evals = [evaluate_policy(net, config, params, eval_tasks) for net in trainer.networks(runner)]
     final = dict(seeds=[dict(seed=i, **e) for i, e in enumerate(evals)], wall_s=time.time() - start,
                  env_steps=total_updates * config.batch_size * config.num_seeds)
-    checkpoint.atomic_write_text(run_dir / "final_eval.json", json.dumps(final, indent=1))
+    atomic_write_text(run_dir / "final_eval.json", json.dumps(final, indent=1))
     return final

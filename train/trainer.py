@@ -1,9 +1,12 @@
-"""PPO in pure JAX: ``make_train(config)`` returns pure, jittable functions.
+"""PPO in pure JAX (PureJaxRL's shape): ``make_train(config)`` returns a pure ``train(key)``.
 
-``train(key)`` is the whole run as one jitted function (``vmap`` it over keys for many
-seeds). The command line instead calls ``init(key)`` once and ``run_chunk(state)``
-repeatedly (``config.chunk_updates`` updates each) for progress, logs and checkpoints;
-both paths run the same update and give identical parameters.
+``train(key) -> (runner, metrics)`` is the whole run as one jittable function (``vmap``
+it over keys for many seeds). Beside it, ``make_trainer(config)`` gives the pieces it is
+made of, :class:`TrainerFns` (``init(key)``, ``run_chunk(runner)``, ``network``): the
+command line calls ``init`` once and ``run_chunk`` repeatedly (``config.chunk_updates``
+updates each) for progress, logs and checkpoints. Both paths run the same update and
+give identical parameters. The envs are stepped by :func:`jaxheat.rollout` with the
+library's auto-reset and tally wrappers: a new task is drawn wherever an episode ends.
 """
 
 from __future__ import annotations
@@ -15,11 +18,13 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from jaxheat.env import EnvState, init_state, observe, step
+from jaxheat.env import init_state, observe, step
+from jaxheat.networks import ActorCritic, make_network
 from jaxheat.params import HeaterParams, TaskDistribution
+from jaxheat.rollout import Step, rollout
+from jaxheat.wrappers import AutoResetState, auto_reset, auto_reset_state, tally, tally_step
 from train.config import PPOConfig
 from train.losses import gae, ppo_loss
-from train.networks import make_network
 
 
 @struct.dataclass
@@ -28,9 +33,7 @@ class RunnerState:
 
     network: Any  # flax params of ActorCritic
     opt_state: Any
-    env_state: EnvState
-    episode_return: jax.Array  # running return of each env's current episode
-    episode_heat_wh: jax.Array
+    env_state: AutoResetState  # of a TallyState: each env's episode and its running totals
     key: jax.Array  # raw uint32 key data (serialisable)
     update: jax.Array  # int32 number of updates done
 
@@ -47,8 +50,27 @@ class Transition(NamedTuple):
 METRIC_NAMES = ("episode_return", "episode_heat_wh", "episodes", "policy_loss", "value_loss", "entropy", "learning_rate")
 
 
+class TrainerFns(NamedTuple):
+    """The pieces of a run: ``init(key) -> runner``, ``run_chunk(runner) -> (runner, metrics)``."""
+
+    init: Any
+    run_chunk: Any
+    network: ActorCritic
+
+
 def make_train(config: PPOConfig, params: HeaterParams = HeaterParams(), distribution: TaskDistribution = TaskDistribution()):
-    """Return ``(init, run_chunk, train, network)`` for this config."""
+    """The whole run as a pure function: ``train(key) -> (final runner state, per-update metrics)``."""
+    fns = make_trainer(config, params, distribution)
+
+    def train(key: jax.Array):
+        return fns.run_chunk(fns.init(key), config.num_updates)
+
+    return train
+
+
+def make_trainer(config: PPOConfig, params: HeaterParams = HeaterParams(),
+                 distribution: TaskDistribution = TaskDistribution()) -> TrainerFns:
+    """``init`` and ``run_chunk`` for this config (what ``make_train``'s ``train`` is made of)."""
     network = make_network(config, params)
     num_updates = config.num_updates
     minibatch_size = config.batch_size // config.num_minibatches
@@ -60,47 +82,50 @@ def make_train(config: PPOConfig, params: HeaterParams = HeaterParams(), distrib
 
     optimizer = optax.chain(optax.clip_by_global_norm(config.max_grad_norm), optax.adam(schedule, eps=1e-5))
 
-    def reset_envs(key, n):
-        return init_state(distribution.sample(key, (n,)))
+    n = config.num_envs
+
+    def reset_envs(key, params):
+        state = init_state(distribution.sample(key, (n,)))
+        return tally(state), observe(params, state)
+
+    env_step = auto_reset(reset_envs, tally_step(step))
 
     def init(key: jax.Array) -> RunnerState:
         key = jax.random.wrap_key_data(key) if key.dtype == jnp.uint32 else key
         k_net, k_env, k_run = jax.random.split(key, 3)
         net_params = network.init(k_net, jnp.zeros((1, 4), jnp.float32))
-        n = config.num_envs
+        k_first, k_later = jax.random.split(k_env)
         return RunnerState(
             network=net_params,
             opt_state=optimizer.init(net_params),
-            env_state=reset_envs(k_env, n),
-            episode_return=jnp.zeros(n, jnp.float32),
-            episode_heat_wh=jnp.zeros(n, jnp.float32),
+            env_state=auto_reset_state(reset_envs(k_first, params)[0], k_later),
             key=jax.random.key_data(k_run),
             update=jnp.zeros((), jnp.int32),
         )
 
-    def env_step(carry, _):
-        runner, key = carry
-        key, k_act, k_reset = jax.random.split(key, 3)
-        obs = observe(params, runner.env_state)
-        logits, value = network.apply(runner.network, obs)
-        action = jax.random.categorical(k_act, logits)
-        log_prob = jnp.take_along_axis(jax.nn.log_softmax(logits), action[:, None], axis=-1)[:, 0]
-        env_state, _, reward, done, info = step(params, runner.env_state, action)
-        fresh = reset_envs(k_reset, config.num_envs)
-        env_state = jax.tree.map(lambda a, b: jnp.where(done, a, b), fresh, env_state)
-        ep_return = runner.episode_return + reward
-        ep_heat = runner.episode_heat_wh + info["heat_wh"]
-        stats = (jnp.sum(ep_return * done), jnp.sum(ep_heat * done), jnp.sum(done))
-        runner = runner.replace(env_state=env_state, episode_return=jnp.where(done, 0.0, ep_return),
-                                episode_heat_wh=jnp.where(done, 0.0, ep_heat))
-        transition = Transition(obs, action, log_prob, value, reward * config.reward_scale, done.astype(jnp.float32))
-        return (runner, key), (transition, stats)
-
     def update(runner: RunnerState, _):
         key = jax.random.wrap_key_data(runner.key)
         key, k_roll, k_perm = jax.random.split(key, 3)
-        (runner, _), (traj, stats) = jax.lax.scan(env_step, (runner, k_roll), None, config.num_steps)
-        last_value = network.apply(runner.network, observe(params, runner.env_state))[1]
+
+        def policy(state, k):
+            obs = observe(params, state.env_state.env_state)
+            logits, value = network.apply(runner.network, obs)
+            action = jax.random.categorical(k, logits)
+            log_prob = jnp.take_along_axis(jax.nn.log_softmax(logits), action[:, None], axis=-1)[:, 0]
+            return action, (obs, log_prob, value)
+
+        def record(s: Step):
+            obs, log_prob, value = s.extras
+            done, ended = s.terminated, s.info["final_state"]  # totals of the episodes that ended here
+            stats = (jnp.sum(jnp.where(done, ended.episode_return, 0.0)),
+                     jnp.sum(jnp.where(done, ended.on_steps, 0)) * params.step_heat_wh, jnp.sum(done))
+            transition = Transition(obs, s.action, log_prob, value, s.reward * config.reward_scale, done.astype(jnp.float32))
+            return transition, stats
+
+        env_state, (traj, stats) = rollout(params, runner.env_state, policy, config.num_steps, k_roll,
+                                           step_fn=env_step, record=record)
+        runner = runner.replace(env_state=env_state)
+        last_value = network.apply(runner.network, observe(params, env_state.env_state.env_state))[1]
         advantages, returns = gae(traj.reward, traj.value, traj.done, last_value, config.gamma, config.gae_lambda)
 
         def epoch(carry, k):
@@ -146,8 +171,4 @@ def make_train(config: PPOConfig, params: HeaterParams = HeaterParams(), distrib
         """``num_updates_in_chunk`` updates; metrics are one scalar per update."""
         return jax.lax.scan(update, runner, None, num_updates_in_chunk)
 
-    def train(key: jax.Array):
-        """The whole run, pure: key -> (final runner state, per-update metrics)."""
-        return jax.lax.scan(update, init(key), None, num_updates)
-
-    return init, run_chunk, train, network
+    return TrainerFns(init, run_chunk, network)

@@ -210,7 +210,7 @@ LEAVES = ("zero", "random", "rollout", "value")
 
 @dataclasses.dataclass(frozen=True)
 class MctsConfig:
-    num_simulations: int = 64
+    num_simulations: int = 256  # the recommended budget (README: Planning with MCTS)
     policy: str = "gumbel"
     leaf: str = "rollout"
     num_rollouts: int = 4  # for leaf="random"

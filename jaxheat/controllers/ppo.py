@@ -10,7 +10,7 @@ from flax import struct
 from jaxheat.controllers.base import Stateless
 from jaxheat.env import observe
 from jaxheat.params import HeaterParams
-from train.networks import NETWORK_FIELDS, OBS_CENTER, OBS_SCALE, ActorCritic, make_network
+from jaxheat.networks import NETWORK_FIELDS, OBS_CENTER, OBS_SCALE, ActorCritic, make_network
 
 _DEFAULT = ActorCritic()
 
@@ -23,7 +23,7 @@ class PPOPolicy(Stateless):
     (its physics input features use them, whatever tank it is evaluated on).
     """
 
-    network: Any  # flax params of train.networks.ActorCritic
+    network: Any  # flax params of jaxheat.networks.ActorCritic
     hidden: tuple[int, ...] = struct.field(pytree_node=False, default=(64, 64))
     reward_scale: float = struct.field(pytree_node=False, default=1.0)  # the trainer's; undone in value()
     obs_center: tuple[float, ...] = struct.field(pytree_node=False, default=OBS_CENTER)

@@ -12,9 +12,13 @@ import math
 import random
 from dataclasses import dataclass, field
 
+import jax
+import jax.numpy as jnp
 import numpy as np
+from flax import struct
 
-from jaxheat.params import HeaterParams, Task, validate_params, validate_task
+from jaxheat.env import observe
+from jaxheat.params import HeaterParams
 
 
 @dataclass
@@ -25,25 +29,35 @@ class _Node:
     value_sum: float = 0.0
 
 
+@struct.dataclass
 class UcbMcts:
-    """Plain-Python UCB1 MCTS; ``evaluate`` runs episodes and reports like the JAX evaluator."""
+    """Plain-Python UCB1 MCTS as a controller: ``evaluate`` runs it like any other.
 
-    def __init__(self, num_simulations: int = 25_000, c: float = math.sqrt(2.0), seed: int = 0):
-        if int(num_simulations) < 1:
-            raise ValueError(f"num_simulations must be >= 1, got {num_simulations}")
-        self.num_simulations, self.c, self.seed = int(num_simulations), float(c), int(seed)
+    Each step, the whole batch is handed to the host (``jax.pure_callback``) and every
+    unfinished episode is planned in Python. Its random numbers come from the episode's
+    step key (and ``seed``), so results are reproducible and independent of the batch.
+    """
+
+    num_simulations: int = struct.field(pytree_node=False, default=25_000)
+    c: float = struct.field(pytree_node=False, default=math.sqrt(2.0))
+    seed: int = struct.field(pytree_node=False, default=0)
+    stochastic = True
+
+    def __post_init__(self):
+        if int(self.num_simulations) < 1:
+            raise ValueError(f"UcbMcts.num_simulations must be >= 1, got {self.num_simulations}")
+
+    def prepare(self, params: HeaterParams, num_steps: int) -> "UcbMcts":
+        return self
 
     @staticmethod
-    def _physics(params: HeaterParams) -> tuple[float, ...]:
-        p = {k: float(np.asarray(getattr(params, k))) for k in params.__dataclass_fields__}
-        k = p["h_w_per_m2_k"] * p["area_m2"] * p["dt_s"] / (p["mass_kg"] * p["cp_j_per_kg_k"])
-        q = p["eta"] * p["power_on_w"] * p["dt_s"] / (p["mass_kg"] * p["cp_j_per_kg_k"])
-        cost = p["alpha_per_j"] * p["eta"] * p["power_on_w"] * p["dt_s"]
-        return k, q, cost, p["ambient_c"], p["beta_per_c"]
+    def physics(params: HeaterParams) -> tuple:
+        """(loss factor, heat rise, energy cost per on-step, ambient, beta) of the tank."""
+        return params.loss_factor, params.heat_rise_c, params.step_energy_cost, params.ambient_c, params.beta_per_c
 
-    def plan(self, params: HeaterParams, temp_c: float, target_c: float, steps_left: int, rng: random.Random) -> int:
+    def plan(self, physics: tuple, temp_c: float, target_c: float, steps_left: int, rng: random.Random) -> int:
         """Most-visited root action after ``num_simulations`` simulations."""
-        k, q, cost, ambient, beta = self._physics(params)
+        k, q, cost, ambient, beta = physics
 
         def transition(temp, action, steps):
             temp = temp + q * action - k * (temp - ambient)
@@ -77,44 +91,22 @@ class UcbMcts:
                 n.value_sum += ret
         return max(root.children, key=lambda a: root.children[a].visits)
 
-    def actions_for(self, params: HeaterParams, t0_c: float, target_c: float, deadline: int) -> list[int]:
-        """Closed-loop episode: replan every step on the exact (deterministic) dynamics."""
-        k, q, _, ambient, _ = self._physics(params)
-        rng = random.Random(self.seed)
-        temp, actions = float(t0_c), []
-        for t in range(int(deadline)):
-            a = self.plan(params, temp, float(target_c), int(deadline) - t, rng)
-            actions.append(a)
-            temp = temp + q * a - k * (temp - ambient)
+    def plan_batch(self, physics: np.ndarray, obs: np.ndarray, key_data: np.ndarray) -> np.ndarray:
+        """Host side: one plan per observation ``[T, target, Ta, steps_left]`` (0 where finished)."""
+        actions = np.zeros(obs.shape[0], np.int32)
+        for i, (temp, target, _, steps_left) in enumerate(np.asarray(obs, np.float64)):
+            if steps_left >= 1:
+                rng = random.Random(int.from_bytes(np.asarray(key_data[i], np.uint32).tobytes(), "little") ^ self.seed)
+                actions[i] = self.plan(tuple(float(x) for x in physics), float(temp), float(target), int(steps_left), rng)
         return actions
 
-    def evaluate(self, params: HeaterParams, tasks: Task, trajectory: bool = False, progress=None):
-        """Plan every task (Python loop), then score the action sequences with the JAX evaluator."""
-        from jaxheat.controllers.base import ActionSequence
-        from jaxheat.evaluate import Evaluation, _flatten_batch, evaluate
+    def act_batch(self, params, states, keys):
+        """Plans every episode of the batch in plain Python (``jax.pure_callback``), one key each."""
+        physics = jnp.stack([jnp.asarray(x, jnp.float32) for x in self.physics(params)])
+        obs = observe(params, states)
+        return jax.pure_callback(self.plan_batch, jax.ShapeDtypeStruct(states.temp_c.shape, jnp.int32),
+                                 physics, obs, jax.random.key_data(keys))
 
-        validate_params(params)
-        validate_task(tasks)
-        _, flat, shape, params_batched = _flatten_batch(params, tasks)
-        if params_batched:
-            raise ValueError("UcbMcts.evaluate takes scalar HeaterParams fields (one tank); sweep params in a Python loop")
-        t0, target, deadline = flat.t0_c, flat.target_c, flat.deadline_steps.astype(int)
-        horizon = int(deadline.max())
-        parts = []
-        for i in range(t0.size):
-            seq = np.zeros(horizon, np.int32)
-            seq[: deadline[i]] = self.actions_for(params, t0[i], target[i], deadline[i])
-            task = Task(float(t0[i]), float(target[i]), int(deadline[i]))
-            parts.append(evaluate(ActionSequence(actions=seq), params, task, trajectory=trajectory))
-            if progress is not None:
-                progress(i + 1, t0.size)
-        metrics = {k: np.stack([p.metrics[k] for p in parts]).reshape(shape) for k in parts[0].metrics}
-        traj = None
-        if trajectory:
-            traj = {}
-            for k in parts[0].trajectory:
-                width = max(p.trajectory[k].shape[-1] for p in parts)
-                padded = [np.pad(p.trajectory[k], (0, width - p.trajectory[k].shape[-1]), mode="edge" if k == "temp_c" else "constant")
-                          for p in parts]
-                traj[k] = np.stack(padded).reshape(shape + (width,))
-        return Evaluation(metrics=metrics, trajectory=traj)
+    def act(self, params, state, key):
+        one = jax.tree.map(lambda x: x[None], state)
+        return self.act_batch(params, one, key[None])[0]

@@ -151,8 +151,7 @@ def table_rows(results: dict, labels: list[dict], tasks) -> list[dict]:
 
 
 def write_tables(out: Path, rows: list[dict]) -> None:
-    from jaxheat.cli import write_table
-    from train.checkpoint import atomic_write_text
+    from jaxheat.io import atomic_write_text, write_table
 
     write_table(out / "table.csv", rows)
     cols = list(rows[0])
@@ -253,7 +252,7 @@ def heatmaps(out: Path, controllers: dict) -> None:
 
 
 def write_summary(out: Path, rows, results, ppo_note, args, timings, wall_s) -> None:
-    from train.checkpoint import atomic_write_text
+    from jaxheat.io import atomic_write_text
 
     def row_at(name, sweep, value):
         for r in rows:

@@ -1,0 +1,1 @@
+"""The apps on top of the library and train/: the command line and reproduce."""

@@ -1,0 +1,95 @@
+"""The one controller registry: name -> constructor and the options it reads.
+
+The command line builds its ``--controller`` choices and option flags from here, and the
+option defaults come from the controllers' own configs (``MctsConfig``), so the two cannot
+drift apart.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any, Callable
+
+from jaxheat import controllers
+from jaxheat.controllers.mcts import LEAVES, POLICIES, MctsConfig, MctsPlanner
+from jaxheat.controllers.ucb_mcts import UcbMcts
+from train.checkpoint import load_policy
+
+_MCTS = {f.name: f.default for f in dataclasses.fields(MctsConfig)}
+
+
+@dataclass(frozen=True)
+class Option:
+    """A controller option: its flag, type, default and help (argparse's vocabulary)."""
+
+    flag: str
+    type: Any
+    default: Any
+    help: str
+    choices: tuple | None = None
+
+    @property
+    def dest(self) -> str:
+        return self.flag.lstrip("-").replace("-", "_")
+
+
+OPTIONS = {option.dest: option for option in (
+    Option("--actions", str, None, "for --controller actions: a 0/1 string, one action per step"),
+    Option("--band", float, None, "bang-bang dead band in degC (default: the params' band_c)"),
+    Option("--checkpoint", str, None, "PPO run folder or checkpoint file (ppo, and mcts --leaf value)"),
+    Option("--seed-index", int, 0, "which seed of a multi-seed PPO run"),
+    Option("--simulations", int, _MCTS["num_simulations"], "MCTS simulations per decision (mcts, ucb-mcts)"),
+    Option("--mcts-policy", str, _MCTS["policy"], "mctx search policy", POLICIES),
+    Option("--leaf", str, _MCTS["leaf"], "MCTS leaf evaluator", LEAVES),
+    Option("--rollouts", int, _MCTS["num_rollouts"], "random rollouts per leaf (--leaf random)"),
+    Option("--max-depth", int, _MCTS["max_depth"], "MCTS maximum search depth (default: no limit)"),
+)}
+
+
+@dataclass(frozen=True)
+class Entry:
+    build: Callable[[dict], Any]  # option values (by dest) -> controller; ValueError on bad options
+    options: tuple[str, ...]
+    help: str
+
+
+def _ppo(options: dict):
+    if not options.get("checkpoint"):
+        raise ValueError("this controller needs --checkpoint (a run folder from `jaxheat train` or a checkpoint file)")
+    return load_policy(options["checkpoint"], options.get("seed_index", 0))
+
+
+def _actions(options: dict):
+    if not options.get("actions"):
+        raise ValueError("--controller actions needs --actions, e.g. --actions 000111")
+    return controllers.ActionSequence.from_string(options["actions"])
+
+
+def _mcts(options: dict):
+    config = MctsConfig(num_simulations=options["simulations"], policy=options["mcts_policy"], leaf=options["leaf"],
+                        num_rollouts=options["rollouts"], max_depth=options["max_depth"])
+    critic = _ppo(options).critic() if config.leaf == "value" else None
+    return MctsPlanner.create(config, value_fn=critic)
+
+
+CONTROLLERS: dict[str, Entry] = {
+    "bang-bang": Entry(lambda o: controllers.BangBang(band_c=o.get("band")), ("band",), "the paper's baseline"),
+    "optimal": Entry(lambda o: controllers.Optimal(), (), "the exact optimum (DP)"),
+    "latest-start": Entry(lambda o: controllers.LatestStart(), (), "heat as late as full power allows"),
+    "always-on": Entry(lambda o: controllers.Constant(1), (), "heater always on"),
+    "always-off": Entry(lambda o: controllers.Constant(0), (), "heater always off"),
+    "actions": Entry(_actions, ("actions",), "a fixed open-loop action string"),
+    "mcts": Entry(_mcts, ("simulations", "mcts_policy", "leaf", "rollouts", "max_depth", "checkpoint", "seed_index"),
+                  "mctx planner over the exact simulator"),
+    "ucb-mcts": Entry(lambda o: UcbMcts(num_simulations=o["simulations"], seed=o.get("seed", 0)), ("simulations",),
+                      "the paper's plain-Python UCB1 MCTS"),
+    "ppo": Entry(_ppo, ("checkpoint", "seed_index"), "a trained PPO policy"),
+}
+
+
+def build(name: str, options: dict):
+    """The controller ``name`` with these option values (by dest); ``ValueError`` names what is wrong."""
+    if name not in CONTROLLERS:
+        raise ValueError(f"unknown controller {name!r}; choose from {', '.join(CONTROLLERS)}")
+    return CONTROLLERS[name].build(options)
