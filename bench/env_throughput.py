@@ -1,8 +1,12 @@
 """Tank-steps per second of every way to run the env, on the same work, in one run.
 
-Work: 90-step episodes (T0 = 20, target 60, D = 90) driven by (a) the bang-bang rule
-computed from the state every step, (b) the same precomputed action sequence. Prints
-each path's rate and its ratio to the reference loop and to vectorised NumPy.
+Work: 90-step episodes (T0 = 20, target 60, D = 90), the bang-bang rule with its 1 degC
+band computed every step. Every path does the whole step: the on-mask, the temperature,
+the time step and termination, the reward with its terminal penalty, the relay state,
+and the return. The README pattern (copied below verbatim, as the README shows it) and
+``jaxheat.rollout`` run beside vectorised NumPy doing the same work, which also builds
+the 4-wide observation and the info values every step. In JAX an observation is built
+where it is read (XLA skips the fields nobody reads); that is the point of the pattern.
 
     python bench/env_throughput.py [--quick]
 """
@@ -10,6 +14,7 @@ each path's rate and its ratio to the reference loop and to vectorised NumPy.
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import time
 
@@ -18,22 +23,15 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxheat
-from jaxheat.controllers import ActionSequence, BangBang
-from jaxheat.evaluate import _run
 from jaxheat.gym import HeaterEnv, HeaterVectorEnv
 from jaxheat.reference import ReferenceHeaterEnv
+from jaxheat.wrappers import tally, tally_step
 
 STEPS, T0, TARGET, BAND = 90, 20.0, 60.0, 1.0
 PARAMS = jaxheat.HeaterParams()
-ACTIONS = (np.arange(STEPS) >= STEPS - 17).astype(np.int32)
 
 
-def bang_bang_np(temp, target, last, t):
-    hysteresis = np.where(temp < target, np.where(temp < target - BAND, 1, last), 0)
-    return np.where(t == 0, (temp < target).astype(np.int32), hysteresis)
-
-
-def timed(fn, min_time=0.3):
+def timed(fn, min_time=0.5):
     fn()  # warm up / compile
     n, start = 0, time.perf_counter()
     while True:
@@ -44,7 +42,85 @@ def timed(fn, min_time=0.3):
             return elapsed / n
 
 
-def bench_gym_loop(make_env, episodes, rule):
+def bang_bang_np(temp, target, last, t):
+    hysteresis = np.where(temp < target, np.where(temp < target - BAND, 1, last), 0)
+    return np.where(t == 0, (temp < target).astype(np.int32), hysteresis)
+
+
+def readme_pattern(n: int):
+    """The README's quick-start loop, verbatim but for the batch size."""
+    params = jaxheat.HeaterParams()
+    keys = jax.random.split(jax.random.key(1), n)
+    states, obs = jax.vmap(lambda k: jaxheat.reset(k, params, jaxheat.Task(20.0, 60.0, 90)))(keys)
+
+    def body(carry, _):
+        states, ret = carry
+        obs = jaxheat.observe(params, states)  # [T, target, Ta, D - t], built where it is read
+        temp, target = obs[:, 0], obs[:, 1]
+        on = jnp.where(temp < target - 1.0, 1, jnp.where(temp < target, states.last_action, 0))  # bang-bang
+        states, obs, reward, terminated, info = jaxheat.step(params, states, on)
+        return (states, ret + reward), None
+
+    run = jax.jit(lambda s: jax.lax.scan(body, (s, jnp.zeros(n)), None, length=90)[0])
+    return lambda: jax.block_until_ready(run(states))
+
+
+def rollout_path(n: int, unroll: int = 1):
+    """``jaxheat.rollout`` with running totals (the loop ``evaluate`` runs)."""
+    states = jaxheat.init_state(jaxheat.Task(jnp.full(n, T0), TARGET, STEPS))
+
+    def bang_bang(state, key):
+        s = state.env_state
+        return jnp.where(s.temp_c < s.target_c - BAND, 1, jnp.where(s.temp_c < s.target_c, s.last_action, 0))
+
+    run = jax.jit(lambda s: jaxheat.rollout(PARAMS, tally(s), bang_bang, STEPS, step_fn=tally_step(), unroll=unroll)[0])
+    return lambda: jax.block_until_ready(run(states))
+
+
+def numpy_path(n: int):
+    k, q = float(PARAMS.loss_factor), float(PARAMS.heat_rise_c)
+    cost, beta, ambient = float(PARAMS.step_energy_cost), float(PARAMS.beta_per_c), float(PARAMS.ambient_c)
+    heat_wh, elec_wh = float(PARAMS.step_heat_wh), float(PARAMS.step_elec_wh)
+
+    def run():
+        temp = np.full(n, T0, np.float32)
+        target = np.full(n, TARGET, np.float32)
+        deadline = np.full(n, STEPS, np.int32)
+        t = np.zeros(n, np.int32)
+        last = np.zeros(n, np.int32)
+        ret = np.zeros(n, np.float32)
+        for _ in range(STEPS):
+            action = np.where(temp < target - BAND, 1, np.where(temp < target, last, 0))
+            active = t < deadline
+            on = ((action != 0) & active).astype(np.float32)
+            temp = np.where(active, temp + q * on - k * (temp - ambient), temp).astype(np.float32)
+            t = t + active
+            terminal = active & (t >= deadline)
+            reward = -cost * on - np.where(terminal, beta * np.abs(target - temp), 0.0)
+            last = np.where(active, action, last)
+            obs = np.stack([temp, target, np.full(n, ambient, np.float32), (deadline - t).astype(np.float32)], -1)
+            info = {"heat_wh": on * heat_wh, "elec_wh": on * elec_wh}
+            ret += reward.astype(np.float32)
+        return obs, info, ret
+    return run
+
+
+def bare_scan(n: int):
+    k, q, ambient = PARAMS.loss_factor, PARAMS.heat_rise_c, PARAMS.ambient_c
+
+    @jax.jit
+    def run(temp):
+        def body(carry, _):
+            temp, last = carry
+            a = jnp.where(temp < TARGET - BAND, 1, jnp.where(temp < TARGET, last, 0))
+            return (temp + q * a - k * (temp - ambient), a), None
+        return jax.lax.scan(body, (temp, jnp.zeros(n, jnp.int32)), None, length=STEPS)[0]
+
+    temp = jnp.full(n, T0)
+    return lambda: jax.block_until_ready(run(temp))
+
+
+def python_loop(make_env, episodes):
     env = make_env()
 
     def run():
@@ -52,99 +128,59 @@ def bench_gym_loop(make_env, episodes, rule):
             obs, _ = env.reset(seed=0)
             last = 0
             for t in range(STEPS):
-                a = int(bang_bang_np(obs[0], TARGET, last, t)) if rule else int(ACTIONS[t])
-                obs, _, terminated, _, _ = env.step(a)
+                a = int(bang_bang_np(obs[0], TARGET, last, t))
+                obs, *_ = env.step(a)
                 last = a
-    return episodes * STEPS / timed(run)
+    return run
 
 
-def bench_vector_env(n, rule):
+def vector_env_loop(n):
     env = HeaterVectorEnv(num_envs=n, t0_c=T0, target_c=TARGET, deadline_steps=STEPS)
 
     def run():
         obs, _ = env.reset(seed=0)
         last = np.zeros(n, np.int32)
         for t in range(STEPS):
-            a = bang_bang_np(obs[:, 0], TARGET, last, t) if rule else np.full(n, ACTIONS[t])
+            a = bang_bang_np(obs[:, 0], TARGET, last, t)
             obs, *_ = env.step(a)
             last = a
-    return n * STEPS / timed(run)
+    return run
 
 
-def bench_numpy(n, rule):
-    k, q = float(PARAMS.loss_factor), float(PARAMS.heat_rise_c)
-    cost, beta, ambient = float(PARAMS.step_energy_cost), float(PARAMS.beta_per_c), float(PARAMS.ambient_c)
-
-    def run():
-        temp = np.full(n, T0, np.float32)
-        target = np.full(n, TARGET, np.float32)
-        last = np.zeros(n, np.int32)
-        ret = np.zeros(n, np.float32)
-        for t in range(STEPS):
-            a = bang_bang_np(temp, target, last, t) if rule else np.full(n, ACTIONS[t], np.int32)
-            temp = temp + q * a - k * (temp - ambient)
-            obs = np.stack([temp, target, np.full(n, ambient, np.float32), np.full(n, STEPS - t - 1, np.float32)], -1)
-            ret += -cost * a - (beta * np.abs(target - temp) if t == STEPS - 1 else 0.0)
-            last = a
-        return obs, ret
-    return n * STEPS / timed(run)
-
-
-def bench_jax(n, rule):
-    controller = BangBang() if rule else ActionSequence(actions=jnp.asarray(ACTIONS))
-    tasks = jaxheat.Task(jnp.full(n, T0), jnp.full(n, TARGET), jnp.full(n, STEPS, jnp.int32))
-    keys = jax.random.key_data(jax.random.split(jax.random.key(0), n))
-
-    def run():
-        jax.block_until_ready(_run(controller, PARAMS, tasks, keys, STEPS, False, False))
-    return n * STEPS / timed(run)
-
-
-def bench_bare_scan(n):
-    k, q, ambient = PARAMS.loss_factor, PARAMS.heat_rise_c, PARAMS.ambient_c
-
-    @jax.jit
-    def run(temp):
-        def body(carry, t):
-            temp, last = carry
-            a = jnp.where(temp < TARGET, jnp.where(temp < TARGET - BAND, 1, last), 0)
-            a = jnp.where(t == 0, (temp < TARGET).astype(jnp.int32), a)
-            return (temp + q * a - k * (temp - ambient), a), None
-        return jax.lax.scan(body, (temp, jnp.zeros(n, jnp.int32)), jnp.arange(STEPS))[0]
-
-    temp = jnp.full(n, T0)
-    return n * STEPS / timed(lambda: jax.block_until_ready(run(temp)))
+def rate(n, fn):
+    return n * STEPS / timed(fn)
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--quick", action="store_true", help="smaller N (a smoke run)")
+    parser.add_argument("--quick", action="store_true", help="only N = 16k (a smoke run)")
     args = parser.parse_args()
-    sizes = (1_000, 16_000) if args.quick else (1_000, 16_000, 128_000)
+    sizes = (16_384,) if args.quick else (16_384, 1_048_576)
     print(f"machine: {platform.machine()}, {jax.device_count()} x {jax.devices()[0].platform}, jax {jax.__version__}, "
-          f"{__import__('os').cpu_count()} cpus; episodes of {STEPS} steps")
-    for rule in (True, False):
-        work = "bang-bang rule in the loop" if rule else "precomputed actions"
-        ref = bench_gym_loop(lambda: ReferenceHeaterEnv(t0_c=T0, target_c=TARGET, deadline_steps=STEPS), 20, rule)
-        vec_np = bench_numpy(16_000, rule)
-        results = [("reference env, Python loop", 1, ref),
-                   ("Gymnasium adapter, Python loop", 1, bench_gym_loop(lambda: HeaterEnv(t0_c=T0, target_c=TARGET, deadline_steps=STEPS), 3, rule)),
-                   ("vector env (jitted), Python loop", 1024, bench_vector_env(1024, rule)),
-                   ("vectorised NumPy", 16_000, vec_np)]
-        results += [("JAX step, jit+vmap+scan", n, bench_jax(n, rule)) for n in sizes]
-        if rule:
-            results += [("bare lax.scan, temperature only (ceiling)", 16_000, bench_bare_scan(16_000))]
-        print(f"\n## {work}\n")
-        print("| path | tanks | tank-steps/s | x reference | x vectorised NumPy |")
-        print("|---|---:|---:|---:|---:|")
-        for name, n, rate in results:
-            print(f"| {name} | {n:,} | {rate:.3g} | {rate / ref:,.0f} | {rate / vec_np:.2f} |")
-        if rule:
-            best = max(rate for name, n, rate in results if name.startswith("JAX") and n >= 16_000)
-            print(f"\nissue 2 targets (full step, N >= 16k, bang-bang in the loop): >= 2e9 tank-steps/s: "
-                  f"{best:.3g} ({'met' if best >= 2e9 else 'not met'}); >= 4x vectorised NumPy: {best / vec_np:.1f}x "
-                  f"({'met' if best >= 4 * vec_np else 'not met'}); >= 10,000x the reference loop: {best / ref:,.0f}x "
-                  f"({'met' if best >= 1e4 * ref else 'not met'})")
+          f"{os.cpu_count()} cpus; episodes of {STEPS} steps, bang-bang rule in the loop")
+    ref = rate(1, python_loop(lambda: ReferenceHeaterEnv(t0_c=T0, target_c=TARGET, deadline_steps=STEPS), 20))
+    print("\n| path | tanks | tank-steps/s | x reference loop | x vectorised NumPy (same N) |")
+    print("|---|---:|---:|---:|---:|")
+    print(f"| reference env, Python loop | 1 | {ref:.3g} | 1 | |")
+    print(f"| Gymnasium adapter, Python loop | 1 | {rate(1, python_loop(lambda: HeaterEnv(t0_c=T0, target_c=TARGET, deadline_steps=STEPS), 3)):.3g} | | |")
+    print(f"| vector env (jitted), Python loop | 1,024 | {rate(1024, vector_env_loop(1024)):.3g} | | |")
+    found = {}
+    for n in sizes:
+        vec_np = rate(n, numpy_path(n))
+        rows = [("vectorised NumPy, same work", vec_np), ("README pattern (jaxheat.step in lax.scan)", rate(n, readme_pattern(n)))]
+        rows += [(f"jaxheat.rollout, unroll {u}", rate(n, rollout_path(n, u))) for u in (1, 4)]
+        rows += [("bare lax.scan, temperature only (ceiling)", rate(n, bare_scan(n)))]
+        for name, r in rows:
+            print(f"| {name} | {n:,} | {r:.3g} | {r / ref:,.0f} | {r / vec_np:.2f} |", flush=True)
+            found[name, n] = (r, r / vec_np)
+    print("\nissue 10 targets:")
+    for n, want in ((16_384, 4), (1_048_576, 2)):
+        if ("README pattern (jaxheat.step in lax.scan)", n) in found:
+            r, x = found["README pattern (jaxheat.step in lax.scan)", n]
+            print(f"- README pattern >= {want}x vectorised NumPy at N = {n:,}: {x:.1f}x ({'met' if x >= want else 'not met'})")
+    best = max(found[f"jaxheat.rollout, unroll {u}", 16_384][0] for u in (1, 4))
+    print(f"- rollout >= 2e9 tank-steps/s at N = 16,384: {best:.3g} ({'met' if best >= 2e9 else 'not met'}); "
+          f"ceiling on this machine {found['bare lax.scan, temperature only (ceiling)', 16_384][0]:.3g}")
 
 
 if __name__ == "__main__":

@@ -12,7 +12,9 @@ import jax
 import numpy as np
 
 import jaxheat
-from jaxheat.controllers import mcts as mcts_module
+import mctx
+
+from jaxheat.controllers import mcts
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner
 from jaxheat.controllers.ucb_mcts import UcbMcts
 from jaxheat.evaluate import evaluate
@@ -34,30 +36,31 @@ def main():
     print("| planner | leaf | simulations | ms per decision (batch) | simulations/s | on-steps | regret |")
     print("|---|---|---:|---:|---:|---:|---:|")
     ucb_sims = 2000
-    ucb = UcbMcts(num_simulations=ucb_sims)
     start = time.perf_counter()
-    ev = ucb.evaluate(params, jaxheat.Task(20.0, 60.0, 60))
+    ev = evaluate(UcbMcts(num_simulations=ucb_sims), params, jaxheat.Task(20.0, 60.0, 60))
     s = time.perf_counter() - start
     print(f"| UCB1, plain Python | random | {ucb_sims} | {s / 60 * 1000:.1f} (batch 1) | {ucb_sims * 60 / s:.3g} | "
           f"{int(ev['on_steps'])} | {float(ev['regret']):.4f} |")
+    states = jaxheat.init_state(jaxheat.Task(np.full(args.batch, 20.0, np.float32), 60.0, 60))
     for sims in (int(b) for b in args.compare_backup.split(",") if b):
-        planner = MctsPlanner.create(MctsConfig(num_simulations=sims, leaf="zero"))
+        planner = MctsPlanner.create(MctsConfig(num_simulations=sims, leaf="zero")).prepare(params, 60)
+        root, recurrent_fn, key = planner.problem(params, states, jax.random.key(1))
+        searches = {  # one search (a single decision for the batch), mctx's own against ours, same inputs
+            "mctx.gumbel_muzero_policy (vmapped backup)": jax.jit(
+                lambda k: mctx.gumbel_muzero_policy(params, k, root, recurrent_fn, sims, gumbel_scale=0.0).action),
+            "jaxheat gumbel_policy (batched backup)": jax.jit(
+                lambda k: mcts.gumbel_policy(params, k, root, recurrent_fn, sims, gumbel_scale=0.0).action),
+        }
         times = {}
-        for name, backup in (("mctx vmapped backup", mcts_module.mctx_search.backward),
-                             ("jaxheat batched backup", mcts_module.batched_backward)):
-            saved, mcts_module.batched_backward = mcts_module.batched_backward, backup
-            jax.clear_caches()  # the jitted evaluator must retrace with this backup
-            try:
-                evaluate(planner, params, tasks, with_optimum=False)  # compile
-                start = time.perf_counter()
-                evaluate(planner, params, tasks, jax.random.key(1), with_optimum=False)
-                times[name] = time.perf_counter() - start
-            finally:
-                mcts_module.batched_backward = saved
-                jax.clear_caches()
-        for name, s in times.items():
-            print(f"| mctx gumbel, {name} | zero | {sims} | {s / 60 * 1000:.1f} | {sims * 60 * args.batch / s:.3g} | | |")
-        print(f"| (batched backup speed-up at {sims}) | | | {times['mctx vmapped backup'] / times['jaxheat batched backup']:.2f}x | | | |")
+        for name, search in searches.items():
+            jax.block_until_ready(search(key))  # compile
+            start = time.perf_counter()
+            for _ in range(5):
+                jax.block_until_ready(search(key))
+            times[name] = (time.perf_counter() - start) / 5
+            print(f"| {name} | zero | {sims} | {times[name] * 1000:.1f} | {sims * args.batch / times[name]:.3g} | | |")
+        mine, theirs = times["jaxheat gumbel_policy (batched backup)"], times["mctx.gumbel_muzero_policy (vmapped backup)"]
+        print(f"| (batched backup speed-up at {sims}) | | | {theirs / mine:.2f}x | | | |")
     for leaf in args.leaves.split(","):
         for sims in (int(b) for b in args.budgets.split(",")):
             planner = MctsPlanner.create(MctsConfig(num_simulations=sims, leaf=leaf))
@@ -103,7 +106,7 @@ def study(params, budgets, leaves):
 def search_memory(params, batch: int, sims: int) -> None:
     """XLA's own account of one search call's buffers (arguments, outputs, temporaries)."""
     planner = MctsPlanner.create(MctsConfig(num_simulations=sims, leaf="rollout")).prepare(params, 60)
-    states = jaxheat.env.init_state(jaxheat.Task(np.full(batch, 20.0, np.float32), 60.0, 60))
+    states = jaxheat.init_state(jaxheat.Task(np.full(batch, 20.0, np.float32), 60.0, 60))
     compiled = jax.jit(lambda s, k: planner.search(params, s, k)).lower(states, jax.random.key(0)).compile()
     mem = compiled.memory_analysis()
     total = mem.argument_size_in_bytes + mem.output_size_in_bytes + mem.temp_size_in_bytes
