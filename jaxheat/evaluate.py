@@ -25,7 +25,7 @@ from jaxheat.controllers.optimal import Optimal
 from jaxheat.env import init_state, step
 from jaxheat.rollout import Step, rollout
 from jaxheat.wrappers import tally, tally_step
-from jaxheat.params import HeaterParams, Task, batch_axes, validate_params, validate_task
+from jaxheat.params import HeaterParams, Task, validate_params, validate_task
 
 @dataclasses.dataclass
 class Evaluation:
