@@ -18,7 +18,7 @@ _LAZY = {
     "batch_axes": "jaxheat.params", "validate_params": "jaxheat.params", "validate_task": "jaxheat.params",
     "params_from_overrides": "jaxheat.params",
     "EnvState": "jaxheat.env", "reset": "jaxheat.env", "step": "jaxheat.env", "observe": "jaxheat.env",
-    "init_state": "jaxheat.env", "rollout": "jaxheat.rollout", "Step": "jaxheat.rollout",
+    "init_state": "jaxheat.env", "rollout": "jaxheat.loop", "Step": "jaxheat.loop",
 }
 
 __all__ = [*_LAZY, "ENV_ID", "__version__"]

@@ -20,12 +20,11 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from jaxheat.controllers.base import Controller, Stateless, batched_act
+from jaxheat.controllers.base import Controller, Stateless, rollout_controller
 from jaxheat.controllers.optimal import Optimal
-from jaxheat.env import init_state, step
-from jaxheat.rollout import Step, rollout
-from jaxheat.wrappers import tally, tally_step
+from jaxheat.env import init_state
 from jaxheat.params import HeaterParams, Task, validate_params, validate_task
+from jaxheat.loop import Step
 
 @dataclasses.dataclass
 class Evaluation:
@@ -59,21 +58,13 @@ class Evaluation:
 def _run(controller: Controller, params: HeaterParams, tasks: Task, keys: jax.Array, num_steps: int,
          record: bool, params_batched: bool):
     """Roll a batch of episodes out for ``num_steps`` steps; returns (metrics, trajectory or None)."""
-    keys = jax.vmap(jax.random.wrap_key_data)(keys)
-    # Deterministic controllers get no per-step key (XLA does not remove unused threefry
-    # calls, which would cost more than the whole step).
-    stochastic = getattr(controller, "stochastic", True)
-
-    def policy(state, step_keys):
-        return batched_act(controller, params, state.env_state, keys if step_keys is None else step_keys)
-
     def trajectory_step(s: Step):
         return (s.next_state.env_state.temp_c, s.next_state.on_steps - s.state.on_steps, s.reward,
                 s.state.env_state.time_step < s.state.env_state.deadline_steps)
 
     states0 = init_state(tasks)
-    final, ys = rollout(params, tally(states0), policy, num_steps, keys if stochastic else None,
-                        step_fn=tally_step(step), record=trajectory_step if record else None)
+    final, ys = rollout_controller(controller, params, states0, jax.vmap(jax.random.wrap_key_data)(keys), num_steps,
+                                   record=trajectory_step if record else None)
     states, on_steps = final.env_state, final.on_steps
     # Energy per on-step is a params constant, so totals follow from the on-step count.
     heat = on_steps * params.step_heat_wh

@@ -21,7 +21,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from jaxheat import ENV_ID
 from jaxheat import env as core
 from jaxheat.params import PARAM_FIELDS, TASK_FIELDS, HeaterParams, Task, TaskDistribution, validate_params, validate_task
-from jaxheat.wrappers import auto_reset, auto_reset_state
+from jaxheat.wrappers import auto_reset, start_auto_reset
 
 
 def split_overrides(params: HeaterParams | None, overrides: dict[str, Any]) -> tuple[HeaterParams, dict]:
@@ -136,17 +136,12 @@ class HeaterVectorEnv(VectorEnv):
         def reset_all(key, p):
             return core.reset(key, p, _draw_task(key, dist, fixed, (n,)))
 
-        def start(key, p):
-            key, reset_key = jax.random.split(key)
-            state, obs = reset_all(reset_key, p)
-            return auto_reset_state(state, key), obs
-
         def step_all(p, state, actions):
             state, obs, reward, terminated, info = auto_reset(reset_all)(p, state, actions)
             info = {k: v for k, v in info.items() if k != "final_state"}
             return state, obs, reward, terminated, info
 
-        self._reset_all = jax.jit(start)
+        self._reset_all = jax.jit(lambda key, p: start_auto_reset(reset_all, key, p))
         self._step_all = jax.jit(step_all)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):

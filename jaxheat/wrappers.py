@@ -81,7 +81,11 @@ def auto_reset(reset_fn: Callable, step_fn: Callable = env_step) -> Callable:
     return step
 
 
-def auto_reset_state(state, key: jax.Array) -> AutoResetState:
-    """Wrap a batch state for :func:`auto_reset` with the key its new episodes are drawn from."""
-    key = key if key.dtype == jnp.uint32 else jax.random.key_data(key)
-    return AutoResetState(state, key)
+def start_auto_reset(reset_fn: Callable, key: jax.Array, params) -> tuple[AutoResetState, jax.Array]:
+    """First episodes of the batch for :func:`auto_reset`: ``(state, obs)``.
+
+    ``key`` splits into the key of these episodes and the one carried for the later ones.
+    """
+    first, later = jax.random.split(key)
+    state, obs = reset_fn(first, params)
+    return AutoResetState(state, jax.random.key_data(later)), obs

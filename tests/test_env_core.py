@@ -65,3 +65,22 @@ def test_step_is_jittable_and_vmappable_over_a_thousand_tanks():
     step = jax.jit(jax.vmap(jaxheat.step, in_axes=(None, 0, 0)))
     states, obs, reward, terminated, info = step(params, states, jnp.ones(1000, jnp.int32))
     assert obs.shape == (1000, 4) and reward.shape == (1000,) and info["elec_wh"][0] == 200.0
+
+
+def test_rollout_matches_a_hand_written_scan_and_checks_its_counts():
+    import pytest
+
+    params = HeaterParams()
+    state, _ = jaxheat.reset(jax.random.key(0), params, Task(jnp.array([20.0, 30.0]), 60.0, jnp.array([5, 3])))
+    final, rewards = jaxheat.rollout(params, state, lambda s, k: jnp.ones_like(s.time_step), 6,
+                                     record=lambda step: step.reward)
+    manual = state
+    for _ in range(6):
+        manual, _, reward, _, _ = jaxheat.step(params, manual, jnp.ones(2, jnp.int32))
+    np.testing.assert_allclose(final.temp_c, manual.temp_c, rtol=1e-6)  # jitted vs op by op: FMA may differ by an ulp
+    assert rewards.shape == (6, 2) and np.all(rewards[5:] == 0) and np.all(rewards[3:, 1] == 0)
+    for bad, kind in ((2.5, TypeError), (-1, ValueError)):
+        with pytest.raises(kind, match="num_steps"):
+            jaxheat.rollout(params, state, lambda s, k: s.time_step, bad)
+    with pytest.raises(ValueError, match="unroll"):
+        jaxheat.rollout(params, state, lambda s, k: s.time_step, 3, unroll=0)

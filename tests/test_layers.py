@@ -14,7 +14,7 @@ PACKAGES = ("jaxheat", "train")
 
 # Layer of each library module, bottom (0) to top; a module may import only its own
 # layer or lower ones. train/ sits above the library; the apps above everything.
-CORE = ("jaxheat", "jaxheat.params", "jaxheat.physics", "jaxheat.env", "jaxheat.rollout", "jaxheat.wrappers",
+CORE = ("jaxheat", "jaxheat.params", "jaxheat.physics", "jaxheat.env", "jaxheat.loop", "jaxheat.wrappers",
         "jaxheat.reference", "jaxheat.features", "jaxheat.networks", "jaxheat.gym", "jaxheat.io", "jaxheat.deploy")
 
 
@@ -135,3 +135,14 @@ print(obs.tolist())
     result = run_python(code)
     assert result.returncode == 0, result.stderr
     assert result.stdout.startswith("[20.0, 60.0, 20.0, 5.0]")
+
+
+def test_the_top_level_names_stay_functions_after_every_module_is_loaded():
+    code = """
+import types, jaxheat, jaxheat.evaluate, jaxheat.sweeps, jaxheat.controllers.mcts, train.trainer
+bad = [n for n in jaxheat.__all__ if isinstance(getattr(jaxheat, n), types.ModuleType)]
+print(bad)
+"""
+    result = run_python(code)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "[]"

@@ -13,13 +13,12 @@ import platform
 from pathlib import Path
 from typing import Any
 
+import flax
 import jax
 import msgpack
 import numpy as np
-from flax import serialization
-
-import flax
 import optax
+from flax import serialization
 
 import jaxheat
 from jaxheat.controllers.ppo import PPOPolicy

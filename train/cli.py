@@ -101,7 +101,7 @@ def cmd_export(args) -> int:
 
 def main(argv=None) -> int:
     """``python -m train``: the ``jaxheat train`` command on its own."""
-    parser = argparse.ArgumentParser(prog="python -m train", description="Train PPO in pure JAX.")
+    parser = argparse.ArgumentParser(prog="python -m", description="Train PPO in pure JAX.")  # usage: python -m train
     sub = parser.add_subparsers(dest="command")
     add_train_parser(sub)
     args = parser.parse_args(["train", *(sys.argv[1:] if argv is None else argv)])

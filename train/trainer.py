@@ -21,8 +21,8 @@ from flax import struct
 from jaxheat.env import init_state, observe, step
 from jaxheat.networks import ActorCritic, make_network
 from jaxheat.params import HeaterParams, TaskDistribution
-from jaxheat.rollout import Step, rollout
-from jaxheat.wrappers import AutoResetState, auto_reset, auto_reset_state, tally, tally_step
+from jaxheat.loop import Step, rollout
+from jaxheat.wrappers import AutoResetState, auto_reset, start_auto_reset, tally, tally_step
 from train.config import PPOConfig
 from train.losses import gae, ppo_loss
 
@@ -94,11 +94,10 @@ def make_trainer(config: PPOConfig, params: HeaterParams = HeaterParams(),
         key = jax.random.wrap_key_data(key) if key.dtype == jnp.uint32 else key
         k_net, k_env, k_run = jax.random.split(key, 3)
         net_params = network.init(k_net, jnp.zeros((1, 4), jnp.float32))
-        k_first, k_later = jax.random.split(k_env)
         return RunnerState(
             network=net_params,
             opt_state=optimizer.init(net_params),
-            env_state=auto_reset_state(reset_envs(k_first, params)[0], k_later),
+            env_state=start_auto_reset(reset_envs, k_env, params)[0],
             key=jax.random.key_data(k_run),
             update=jnp.zeros((), jnp.int32),
         )

@@ -40,7 +40,7 @@ def build_controller(args):
 
 def _add_controller_args(p: argparse.ArgumentParser, default: str) -> None:
     p.add_argument("--controller", choices=CONTROLLERS, default=default,
-                   help="; ".join(f"{name}: {entry.help}" for name, entry in registry.CONTROLLERS.items()))
+                   help="; ".join(registry.describe(name) for name in CONTROLLERS))
     for option in registry.OPTIONS.values():
         p.add_argument(option.flag, type=option.type, default=option.default, choices=option.choices, help=option.help)
     p.add_argument("--param", action="append", metavar="NAME=VALUE", help="override a HeaterParams field (repeatable)")

@@ -88,6 +88,13 @@ CONTROLLERS: dict[str, Entry] = {
 }
 
 
+def describe(name: str) -> str:
+    """One line of help for a controller: what it is and the options it reads."""
+    entry = CONTROLLERS[name]
+    flags = ", ".join(OPTIONS[dest].flag for dest in entry.options)
+    return f"{name}: {entry.help}" + (f" ({flags})" if flags else "")
+
+
 def build(name: str, options: dict):
     """The controller ``name`` with these option values (by dest); ``ValueError`` names what is wrong."""
     if name not in CONTROLLERS:

@@ -25,9 +25,11 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxheat.env import EnvState
+from jaxheat.env import EnvState, step
 from jaxheat.params import HeaterParams, batch_axes
 from jaxheat.physics import heat_needed_c
+from jaxheat.loop import rollout
+from jaxheat.wrappers import TallyState, tally, tally_step
 
 
 def batched_act(controller, params: HeaterParams, states: EnvState, keys: jax.Array) -> jax.Array:
@@ -36,6 +38,25 @@ def batched_act(controller, params: HeaterParams, states: EnvState, keys: jax.Ar
     if native is not None:
         return native(params, states, keys)
     return jax.vmap(controller.act, in_axes=(batch_axes(params), 0, 0))(params, states, keys)
+
+
+def rollout_controller(controller, params: HeaterParams, states: EnvState, keys: jax.Array, num_steps: int, *,
+                       record=None, stop=None) -> tuple[TallyState, object]:
+    """Roll ``controller`` out from a batch of states with running totals (:func:`jaxheat.rollout`).
+
+    ``keys`` holds one key per episode; a stochastic controller gets ``fold_in(key, t)``
+    at step t. A deterministic one (``stochastic = False``) gets the keys unchanged, so no
+    per-step key is derived (XLA does not remove unused threefry calls, which would cost
+    more than the whole step). ``record`` and ``stop`` are passed to the rollout, whose
+    state is a :class:`jaxheat.wrappers.TallyState`.
+    """
+
+    def policy(state, step_keys):
+        return batched_act(controller, params, state.env_state, keys if step_keys is None else step_keys)
+
+    stochastic = getattr(controller, "stochastic", True)
+    return rollout(params, tally(states), policy, num_steps, keys if stochastic else None,
+                   step_fn=tally_step(step), record=record, stop=stop)
 
 
 @runtime_checkable

@@ -26,10 +26,10 @@ import mctx
 from flax import struct
 from mctx import Tree
 
-from jaxheat.controllers.base import LatestStart, batched_act
+from jaxheat.controllers.base import LatestStart, rollout_controller
 from jaxheat.env import step
 from jaxheat.params import batch_axes
-from jaxheat.rollout import rollout
+from jaxheat.loop import rollout
 from jaxheat.wrappers import tally, tally_step
 
 POLICIES = ("gumbel", "muzero")
@@ -258,16 +258,17 @@ class MctsPlanner:
         the full horizon: deep in the tree most leaves are a few steps from the deadline.
         """
         n = states.temp_c.shape[0]
+
+        def done(state):
+            return ~jnp.any(state.env_state.time_step < state.env_state.deadline_steps)
+
         if controller is None:
-            policy = lambda s, k: jax.random.bernoulli(k, 0.5, (n,)).astype(jnp.int32)  # noqa: E731
-            policy_key = key
+            def uniform(state, step_key):
+                return jax.random.bernoulli(step_key, 0.5, (n,)).astype(jnp.int32)
+
+            final, _ = rollout(params, tally(states), uniform, self.horizon, key, step_fn=tally_step(step), stop=done)
         else:
-            keys = jax.random.split(key, n)
-            stochastic = getattr(controller, "stochastic", True)
-            policy = lambda s, k: batched_act(controller, params, s.env_state, keys if k is None else k)  # noqa: E731
-            policy_key = keys if stochastic else None
-        done = lambda s: ~jnp.any(s.env_state.time_step < s.env_state.deadline_steps)  # noqa: E731
-        final, _ = rollout(params, tally(states), policy, self.horizon, policy_key, step_fn=tally_step(step), stop=done)
+            final, _ = rollout_controller(controller, params, states, jax.random.split(key, n), self.horizon, stop=done)
         return final.episode_return
 
     def leaf_value(self, params, states, key):

@@ -93,11 +93,12 @@ class UcbMcts:
 
     def plan_batch(self, physics: np.ndarray, obs: np.ndarray, key_data: np.ndarray) -> np.ndarray:
         """Host side: one plan per observation ``[T, target, Ta, steps_left]`` (0 where finished)."""
+        physics = tuple(float(x) for x in physics)
         actions = np.zeros(obs.shape[0], np.int32)
         for i, (temp, target, _, steps_left) in enumerate(np.asarray(obs, np.float64)):
             if steps_left >= 1:
                 rng = random.Random(int.from_bytes(np.asarray(key_data[i], np.uint32).tobytes(), "little") ^ self.seed)
-                actions[i] = self.plan(tuple(float(x) for x in physics), float(temp), float(target), int(steps_left), rng)
+                actions[i] = self.plan(physics, float(temp), float(target), int(steps_left), rng)
         return actions
 
     def act_batch(self, params, states, keys):

@@ -25,6 +25,7 @@ hoisted out of the loop by JAX, and an observation nobody reads is never built.
 
 from __future__ import annotations
 
+import operator
 from typing import Any, Callable, NamedTuple
 
 import jax
@@ -54,13 +55,21 @@ def step_keys(key, t):
     return jax.vmap(jax.random.fold_in, in_axes=(0, None))(key, t)
 
 
+def _count(name: str, value, low: int) -> int:
+    try:
+        value = operator.index(value)
+    except TypeError:
+        raise TypeError(f"rollout: {name} must be an integer >= {low}, got {value!r}") from None
+    if value < low:
+        raise ValueError(f"rollout: {name} must be an integer >= {low}, got {value}")
+    return value
+
+
 def rollout(params, state, policy: Callable, num_steps: int, key: jax.Array | None = None, *,
             step_fn: Callable = env_step, record: Callable[[Step], Any] | None = None,
             stop: Callable[[Any], jax.Array] | None = None, unroll: int = 1) -> tuple[Any, Any]:
     """Step the batch ``num_steps`` times; return ``(final_state, steps)``."""
-    num_steps = int(num_steps)
-    if num_steps < 0:
-        raise ValueError(f"num_steps must be >= 0, got {num_steps}")
+    num_steps, unroll = _count("num_steps", num_steps, 0), _count("unroll", unroll, 1)
     if stop is not None and record is not None:
         raise ValueError("rollout: record and stop do not go together (a stopped loop has no fixed length)")
 
@@ -86,4 +95,4 @@ def rollout(params, state, policy: Callable, num_steps: int, key: jax.Array | No
         new_state, transition = advance(state, t)
         return new_state, (None if record is None else record(transition))
 
-    return jax.lax.scan(scan_body, state, jnp.arange(num_steps), unroll=max(int(unroll), 1))
+    return jax.lax.scan(scan_body, state, jnp.arange(num_steps), unroll=unroll)
