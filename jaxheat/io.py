@@ -26,6 +26,7 @@ def atomic_write(path: str | Path, write: Callable, mode: str = "wb") -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        os.chmod(tmp, _new_file_mode())  # mkstemp makes 0600; a plain open() would honour the umask
         with os.fdopen(fd, mode) as fh:
             write(fh)
             fh.flush()
@@ -36,6 +37,12 @@ def atomic_write(path: str | Path, write: Callable, mode: str = "wb") -> Path:
             os.unlink(tmp)
         raise
     return path
+
+
+def _new_file_mode() -> int:
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
