@@ -94,7 +94,7 @@ def step(
     active = state.time_step < state.deadline_steps
     on = ((action != 0) & active).astype(jnp.float32)
     temp = jnp.where(active, transition_temp(params, state.temp_c, on), state.temp_c)
-    time_step = jnp.minimum(state.time_step + 1, state.deadline_steps)
+    time_step = state.time_step + active.astype(jnp.int32)
     terminated = time_step >= state.deadline_steps
     is_last = active & terminated
     terminal_penalty = jnp.where(is_last, params.beta_per_c * jnp.abs(state.target_c - temp), 0.0)

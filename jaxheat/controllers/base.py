@@ -41,14 +41,14 @@ def batched_act(controller, params: HeaterParams, states: EnvState, keys: jax.Ar
 
 
 def rollout_controller(controller, params: HeaterParams, states: EnvState, keys: jax.Array, num_steps: int, *,
-                       record=None, stop=None) -> tuple[TallyState, object]:
+                       record=None, stop=None, count_on_steps: bool = True) -> tuple[TallyState, object]:
     """Roll ``controller`` out from a batch of states with running totals (:func:`jaxheat.rollout`).
 
     ``keys`` holds one key per episode; a stochastic controller gets ``fold_in(key, t)``
     at step t. A deterministic one (``stochastic = False``) gets the keys unchanged, so no
     per-step key is derived (XLA does not remove unused threefry calls, which would cost
     more than the whole step). ``record`` and ``stop`` are passed to the rollout, whose
-    state is a :class:`jaxheat.wrappers.TallyState`.
+    state is a :class:`jaxheat.wrappers.TallyState` (``count_on_steps``: see ``tally_step``).
     """
 
     def policy(state, step_keys):
@@ -56,7 +56,7 @@ def rollout_controller(controller, params: HeaterParams, states: EnvState, keys:
 
     stochastic = getattr(controller, "stochastic", True)
     return rollout(params, tally(states), policy, num_steps, keys if stochastic else None,
-                   step_fn=tally_step(step), record=record, stop=stop)
+                   step_fn=tally_step(step, count_on_steps=count_on_steps), record=record, stop=stop)
 
 
 @runtime_checkable

@@ -266,9 +266,11 @@ class MctsPlanner:
             def uniform(state, step_key):
                 return jax.random.bernoulli(step_key, 0.5, (n,)).astype(jnp.int32)
 
-            final, _ = rollout(params, tally(states), uniform, self.horizon, key, step_fn=tally_step(step), stop=done)
+            final, _ = rollout(params, tally(states), uniform, self.horizon, key,
+                               step_fn=tally_step(step, count_on_steps=False), stop=done)
         else:
-            final, _ = rollout_controller(controller, params, states, jax.random.split(key, n), self.horizon, stop=done)
+            final, _ = rollout_controller(controller, params, states, jax.random.split(key, n), self.horizon, stop=done,
+                                          count_on_steps=False)
         return final.episode_return
 
     def leaf_value(self, params, states, key):
