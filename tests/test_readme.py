@@ -1,0 +1,20 @@
+"""The README's quick start runs as printed, and prints what its comments say."""
+
+import contextlib
+import io
+import re
+from pathlib import Path
+
+import numpy as np
+
+README = Path(__file__).resolve().parent.parent / "README.md"
+
+
+def test_the_quick_start_block_runs_and_agrees_with_itself():
+    code = re.search(r"## Quick start \(Python\)\n\n```python\n(.*?)```", README.read_text(), re.S).group(1)
+    scope: dict = {}
+    with contextlib.redirect_stdout(io.StringIO()) as out:
+        exec(compile(code, "README.md", "exec"), scope)
+    np.testing.assert_array_equal(scope["final"].episode_return, scope["returns"])
+    assert np.all(np.asarray(scope["final"].on_steps) == 55)
+    assert "[ 4370. 10450.]" in out.getvalue()
