@@ -6,12 +6,14 @@ Standard library only, so ``jaxheat.deploy`` keeps running on NumPy alone.
 from __future__ import annotations
 
 import csv
+import errno
 import io
 import json
 import os
 import tempfile
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Callable, Iterator, Sequence
 
 TABLE_SUFFIXES = (".csv", ".json", ".md")
 
@@ -23,6 +25,8 @@ def atomic_write(path: str | Path, write: Callable, mode: str = "wb") -> Path:
     removed if ``write`` fails.
     """
     path = Path(path)
+    if path.is_dir():
+        raise IsADirectoryError(errno.EISDIR, "is a directory, not a file name", str(path))
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
@@ -37,6 +41,69 @@ def atomic_write(path: str | Path, write: Callable, mode: str = "wb") -> Path:
             os.unlink(tmp)
         raise
     return path
+
+
+def os_error_text(err: OSError) -> str:
+    """An OS error as one line that names the path: ``cannot write out/x.csv: Permission denied``."""
+    path = err.filename2 if getattr(err, "filename2", None) is not None else err.filename
+    reason = err.strerror or str(err)
+    return f"{path}: {reason}" if path is not None else reason
+
+
+class FolderInUse(RuntimeError):
+    """Another process holds the lock on a folder."""
+
+
+LOCK_NAME = ".lock"
+
+
+@contextmanager
+def folder_lock(folder: str | Path, what: str = "folder") -> Iterator[Path]:
+    """Hold an exclusive, non-blocking lock on ``folder`` (its ``.lock`` file) for the block.
+
+    A second holder, in this process or another, gets :class:`FolderInUse` at once. The
+    operating system drops the lock when the process dies, so a killed run never leaves
+    its folder locked.
+    """
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    fh = open(folder / LOCK_NAME, "a+")
+    try:
+        try:
+            _lock(fh)
+        except OSError:
+            fh.seek(0)
+            holder = fh.read().strip() or "unknown"
+            raise FolderInUse(f"{what} {folder} is in use by another process (pid {holder}); "
+                              f"wait for it to finish or choose another folder") from None
+        fh.seek(0)
+        fh.truncate()
+        fh.write(str(os.getpid()))
+        fh.flush()
+        yield folder
+    finally:
+        fh.close()  # closing the file releases the lock
+
+
+def _lock(fh) -> None:
+    try:
+        import fcntl
+    except ImportError:  # Windows
+        import msvcrt
+        fh.seek(0)
+        msvcrt.locking(fh.fileno(), msvcrt.LK_NBLCK, 1)
+        return
+    fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+
+
+def remove_stale_temp_files(folder: str | Path) -> list[Path]:
+    """Remove temp files that :func:`atomic_write` left behind when a process was killed
+    mid-write. Call it only while holding the folder's lock."""
+    removed = []
+    for tmp in Path(folder).glob(".*.tmp"):
+        tmp.unlink(missing_ok=True)
+        removed.append(tmp)
+    return removed
 
 
 def _new_file_mode() -> int:

@@ -57,7 +57,9 @@ def test_resume_after_interruption_ends_with_the_same_parameters(tmp_path):
     for x, y in zip(jax.tree.leaves(full), jax.tree.leaves(cut)):
         np.testing.assert_array_equal(x, y)
     rows = (tmp_path / "cut" / "metrics.csv").read_text().strip().splitlines()
-    assert len(rows) == 1 + TINY.num_chunks  # header + one row per chunk, none duplicated
+    assert len(rows) == 1 + TINY.num_updates  # header + one row per update, none duplicated
+    updates = [int(r.split(",")[0]) for r in rows[1:]]
+    assert updates == list(range(1, TINY.num_updates + 1))
     assert json.loads((tmp_path / "cut" / "final_eval.json").read_text())["seeds"]
 
 
@@ -147,10 +149,11 @@ def test_a_run_keeps_its_observation_normalisation(tmp_path):
 def test_multi_seed_run_trains_every_seed_and_each_can_be_loaded(tmp_path):
     config = PPOConfig(**{**TINY.to_dict(), "hidden": TINY.hidden, "num_seeds": 2})
     final = train_run(config, tmp_path / "run", progress=False)
-    assert [s["seed"] for s in final["seeds"]] == [0, 1]
+    assert [s["seed_index"] for s in final["seeds"]] == [0, 1]
     a, b = (checkpoint.load_policy(tmp_path / "run", i) for i in (0, 1))
     assert any(not np.array_equal(x, y) for x, y in zip(leaves(a.network), leaves(b.network)))
     with pytest.raises(checkpoint.CheckpointError, match="seed_index"):
         checkpoint.load_policy(tmp_path / "run", 2)
     rows = (tmp_path / "run" / "metrics.csv").read_text().strip().splitlines()
-    assert len(rows) == 1 + 2 * config.num_chunks
+    assert len(rows) == 1 + 2 * config.num_updates
+    assert {r.split(",")[2] for r in rows[1:]} == {"0", "1"}  # seed_index

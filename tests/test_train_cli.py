@@ -50,7 +50,7 @@ def test_resume_keeps_the_tank_it_started_with(tmp_path):
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["train", "--features", "fourier"], "invalid choice"),
+    (["train", "--features", "fourier"], "--features (PPOConfig.features) must be one of raw, physics"),
     (["train", "--num-envs", "0"], "num_envs"),
     (["train", "--param", "eta=2"], "eta"),
     (["train", "--resume", "no/such/run"], "no/such/run"),

@@ -1,8 +1,13 @@
 """Checkpoints: one msgpack file (no pickle, cannot run code when loaded), written atomically.
 
 Layout of a run folder ``runs/<name>/``: ``checkpoint.msgpack`` (the whole runner state
-plus metadata: config, heater params, versions, update count, a SHA-256 of the state),
-``config.json``, ``metrics.csv``, ``final_eval.json`` when the run has finished.
+plus metadata: config, heater params, versions, update count), ``config.json``,
+``metrics.csv``, ``final_eval.json`` when the run has finished, and ``.lock`` (held while
+a process trains in the folder).
+
+The file is a msgpack map ``{"meta": JSON text, "state": bytes, "sha256": hex}``, where the
+SHA-256 covers the metadata and the state together, so a changed bit anywhere is caught
+(format 2; format 1 files, whose digest covered the state only, still load).
 """
 
 from __future__ import annotations
@@ -26,7 +31,8 @@ from jaxheat.io import atomic_write_bytes
 from jaxheat.params import HeaterParams, validate_params
 from train.config import PPOConfig
 
-FORMAT = "jaxheat-ppo-checkpoint/1"
+FORMAT = "jaxheat-ppo-checkpoint/2"
+OLD_FORMATS = ("jaxheat-ppo-checkpoint/1",)  # digest of the state only, stored inside meta
 CHECKPOINT_NAME = "checkpoint.msgpack"
 
 
@@ -44,18 +50,32 @@ def checkpoint_file(path: str | Path) -> Path:
     path = Path(path)
     if path.is_dir():
         path = path / CHECKPOINT_NAME
-    if not path.exists():
+    if not path.is_file():
         raise CheckpointError(f"no checkpoint at {path} (expected a run folder from `jaxheat train` "
                               f"or its {CHECKPOINT_NAME})")
     return path
 
 
+def run_folder(path: str | Path) -> Path:
+    """The run folder of a run folder or of its ``checkpoint.msgpack`` (what ``--resume`` takes)."""
+    file = checkpoint_file(path)
+    if file.name != CHECKPOINT_NAME:
+        raise CheckpointError(f"--resume takes a run folder or its {CHECKPOINT_NAME}, got {path}; "
+                              f"a run continues in the folder it was started in")
+    return file.parent
+
+
 def save(path: str | Path, state: Any, meta: dict) -> None:
     """Serialise ``state`` (a pytree of arrays) with ``meta`` into one file, atomically."""
     state_bytes = serialization.msgpack_serialize(serialization.to_state_dict(jax.device_get(state)))
-    meta = dict(meta, format=FORMAT, sha256=hashlib.sha256(state_bytes).hexdigest(), versions=versions())
-    payload = msgpack.packb({"meta": json.dumps(meta), "state": state_bytes}, use_bin_type=True)
+    meta_text = json.dumps(dict(meta, format=FORMAT, versions=versions()))
+    payload = msgpack.packb({"meta": meta_text, "state": state_bytes, "sha256": _digest(meta_text, state_bytes)},
+                            use_bin_type=True)
     atomic_write_bytes(Path(path), payload)
+
+
+def _digest(meta_text: str, state_bytes: bytes) -> str:
+    return hashlib.sha256(meta_text.encode() + b"\0" + state_bytes).hexdigest()
 
 
 def read(path: str | Path) -> tuple[dict, dict]:
@@ -63,14 +83,22 @@ def read(path: str | Path) -> tuple[dict, dict]:
     file = checkpoint_file(path)
     try:
         payload = msgpack.unpackb(file.read_bytes(), raw=False)
-        meta = json.loads(payload["meta"])
-        state_bytes = payload["state"]
+        meta_text, state_bytes = payload["meta"], payload["state"]
+        meta = json.loads(meta_text)
+        if not isinstance(meta, dict) or not isinstance(state_bytes, bytes):
+            raise TypeError("unexpected layout")
+    except OSError as err:
+        raise CheckpointError(f"cannot read checkpoint {file}: {err.strerror or err}") from None
     except Exception as err:  # msgpack raises several types on truncated input
         raise CheckpointError(f"checkpoint {file} is truncated or corrupted ({type(err).__name__}: {err})") from None
-    if meta.get("format") != FORMAT:
+    if meta.get("format") == FORMAT:
+        intact = payload.get("sha256") == _digest(meta_text, state_bytes)
+    elif meta.get("format") in OLD_FORMATS:
+        intact = hashlib.sha256(state_bytes).hexdigest() == meta.get("sha256")
+    else:
         raise CheckpointError(f"checkpoint {file} has format {meta.get('format')!r}, expected {FORMAT!r}")
-    if hashlib.sha256(state_bytes).hexdigest() != meta.get("sha256"):
-        raise CheckpointError(f"checkpoint {file} is corrupted: its state does not match its SHA-256")
+    if not intact:
+        raise CheckpointError(f"checkpoint {file} is corrupted: its contents do not match their SHA-256")
     try:
         state_dict = serialization.msgpack_restore(state_bytes)
     except Exception as err:

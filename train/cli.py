@@ -8,81 +8,141 @@ import sys
 from pathlib import Path
 
 from jaxheat.deploy import export_policy
-from jaxheat.features import FEATURE_SETS
+from jaxheat.io import FolderInUse, os_error_text
 from jaxheat.params import params_from_overrides
 from train import checkpoint
 from train.checkpoint import CheckpointError, load_policy
-from train.config import TUPLE_FIELDS, PPOConfig
+from train.config import SPECS, PPOConfig, parse_field, read_config_file
 from train.loop import train_run
 
 
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows each flag's default, except where there is none to show."""
+
+    def _get_help_string(self, action):
+        if action.default in (None, False) or action.default is argparse.SUPPRESS or "(default" in (action.help or ""):
+            return action.help
+        return super()._get_help_string(action)
+
+
+def _flag(name: str) -> str:
+    return "--" + name.replace("_", "-")
+
+
 def add_train_parser(sub) -> None:
-    p = sub.add_parser("train", help="train PPO in pure JAX (progress bar, metrics.csv, checkpoints)")
+    p = sub.add_parser("train", help="train PPO in pure JAX (progress bar, metrics.csv, checkpoints)",
+                       description="Train PPO in pure JAX. Every PPOConfig field is a flag; values are checked "
+                                   "before training starts.", formatter_class=HelpFormatter)
     p.add_argument("--config", help="JSON file of PPOConfig fields (flags override it)")
     p.add_argument("--name", default=None, help="run name (default: ppo-seed<seed>)")
     p.add_argument("--runs-dir", default="runs", help="parent folder of run folders")
-    p.add_argument("--resume", metavar="RUN_DIR", help="continue an interrupted run from its last checkpoint")
+    p.add_argument("--resume", metavar="RUN_DIR",
+                   help="continue an interrupted run (its folder or its checkpoint.msgpack) with its own config; "
+                        "other flags must be left out or agree with it")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--param", action="append", metavar="NAME=VALUE",
                    help="train for another tank: override a HeaterParams field (repeatable)")
+    defaults = PPOConfig()
     for field in dataclasses.fields(PPOConfig):
-        flag = "--" + field.name.replace("_", "-")
-        if field.name == "features":
-            p.add_argument(flag, choices=FEATURE_SETS, default=None,
-                           help="network inputs: the raw observation, or plus physics features (default physics)")
-        elif field.type in ("bool", bool):
-            p.add_argument(flag, type=lambda s: s.lower() in ("1", "true", "yes"), default=None, metavar="BOOL")
-        elif field.name in TUPLE_FIELDS:
-            kind = TUPLE_FIELDS[field.name]
-            p.add_argument(flag, type=lambda s, kind=kind: tuple(kind(x) for x in s.split(",")), default=None,
-                           metavar="A,B,...")
-        else:
-            kind = {"int": int, "float": float}.get(str(field.type), float)
-            p.add_argument(flag, type=lambda s, kind=kind: kind(float(s)) if kind is int else kind(s), default=None)
+        spec = SPECS[field.name]
+        default = getattr(defaults, field.name)
+        shown = ",".join(map(str, default)) if isinstance(default, tuple) else str(default).lower() if isinstance(default, bool) else default
+        metavar = ("BOOL" if spec.kind is bool else "A,B,..." if isinstance(spec.kind, tuple)
+                   else "{" + ",".join(spec.choices) + "}" if spec.choices else None)
+        # Strings here; PPOConfig checks and converts every field in one place (train.config.parse_field).
+        p.add_argument(_flag(field.name), type=str, default=None, metavar=metavar,
+                       help=f"{spec.help}; {spec.allowed()} (default {shown})")
     p.set_defaults(func=cmd_train)
 
 
-def config_from_args(args) -> PPOConfig:
-    base = PPOConfig.from_file(args.config).to_dict() if args.config else PPOConfig().to_dict()
+def _given_fields(args) -> dict:
+    """PPOConfig fields set on the command line (by flag or by --config file)."""
+    given = read_config_file(args.config) if args.config else {}
     for field in dataclasses.fields(PPOConfig):
         value = getattr(args, field.name, None)
         if value is not None:
-            base[field.name] = value
-    return PPOConfig.from_dict(base)
+            given[field.name] = value
+    return given
+
+
+def config_from_args(args) -> PPOConfig:
+    given = _given_fields(args)
+    try:
+        return PPOConfig.from_dict(given)
+    except ValueError as err:
+        raise ValueError(_with_flag_names(str(err))) from None
+
+
+def _with_flag_names(message: str) -> str:
+    """``PPOConfig.num_envs must ...`` -> ``--num-envs (PPOConfig.num_envs) must ...``."""
+    for name in SPECS:
+        if message.startswith(f"PPOConfig.{name} "):
+            return f"{_flag(name)} (PPOConfig.{name}) " + message[len(f"PPOConfig.{name} "):]
+    return message
+
+
+def _check_resume_flags(args, config: PPOConfig, params, run_dir: Path) -> None:
+    """Refuse flags that disagree with the run being resumed, naming them."""
+    given = _given_fields(args)
+    for name, value in given.items():
+        try:
+            value = parse_field(name, value)
+        except ValueError as err:
+            raise ValueError(_with_flag_names(str(err))) from None
+        if value != getattr(config, name):
+            differ = [n for n, v in given.items() if parse_field(n, v) != getattr(config, n)]
+            raise ValueError(
+                f"--resume continues {run_dir} with its own config, but "
+                + ", ".join(f"{_flag(n)} {given[n]!r} (the run has {getattr(config, n)!r})" for n in differ)
+                + " differ; leave those flags out, or start a new run with another --name")
+    if args.param:
+        asked = params_from_overrides(args.param, base=params)
+        if asked != params:
+            raise ValueError("--param cannot change the tank of a run being resumed; it keeps the one it started "
+                             f"with ({', '.join(args.param)} differ from {run_dir}'s params)")
+    if args.name is not None:
+        raise ValueError("--name names a new run; --resume continues the run in its own folder, so leave --name out")
 
 
 def cmd_train(args) -> int:
     try:
         if args.resume:
-            if args.param:
-                raise ValueError("--param cannot change the tank of a run being resumed; it keeps the one it started with")
-            meta, _ = checkpoint.read(args.resume)
-            config = checkpoint.config_of(meta, args.resume)
-            params = checkpoint.params_of(meta, args.resume)
+            run_dir = checkpoint.run_folder(args.resume)
+            meta, _ = checkpoint.read(run_dir)
+            config = checkpoint.config_of(meta, run_dir)
+            params = checkpoint.params_of(meta, run_dir)
+            _check_resume_flags(args, config, params, run_dir)
             if meta.get("finished"):
-                print(f"{args.resume} has already finished ({meta['update']} updates); nothing to do")
+                print(f"{run_dir} has already finished ({meta['update']} updates); nothing to do")
                 return 0
-            run_dir = Path(args.resume)
-            print(f"resuming {run_dir} from update {meta['update']} of {config.num_chunks * config.chunk_updates}")
+            print(f"resuming {run_dir} from update {meta['update']} of {config.num_updates}")
         else:
             config = config_from_args(args)
             params = params_from_overrides(args.param or [])
             run_dir = Path(args.runs_dir) / (args.name or f"ppo-seed{config.seed}")
+            rounded = (f" ({config.total_timesteps:,} asked, rounded up to whole chunks of "
+                       f"{config.chunk_updates * config.batch_size:,})" if config.env_steps != config.total_timesteps else "")
+            print(f"training {config.env_steps:,} env steps per seed{rounded} into {run_dir}")
         final = train_run(config, run_dir, resume=bool(args.resume), progress=not args.no_progress, params=params)
-    except (ValueError, FileExistsError) as err:
+    except (ValueError, FileExistsError, FolderInUse) as err:
         raise SystemExit(f"error: {err}") from None
+    except OSError as err:
+        raise SystemExit(f"error: {os_error_text(err)}") from None
     except KeyboardInterrupt:
         return 130
     for s in final["seeds"]:
-        label = f"seed {config.seed}" if config.num_seeds == 1 else f"seed {config.seed}, --seed-index {s['seed']}"
+        label = f"seed {config.seed}" if config.num_seeds == 1 else f"seed {config.seed}, seed index {s['seed_index']}"
         print(f"{label}: held-out regret {s['regret_mean']:.4f}, on_target {s['on_target_rate']:.3f}, "
               f"heat {s['heat_wh_mean']:.0f} Wh; T0=20, target 60, D=30..90 on-steps {s['canonical_on_steps']}")
+    if config.num_seeds > 1:
+        print(f"evaluate or export one seed with --seed-index 0..{config.num_seeds - 1}")
     print(f"{final['env_steps']:,} env steps in {final['wall_s']:.1f} s; checkpoint and metrics in {run_dir}")
     return 0
 
 
 def add_export_parser(sub) -> None:
-    p = sub.add_parser("export", help="write a trained policy as plain arrays (.npz) for jaxheat.deploy")
+    p = sub.add_parser("export", help="write a trained policy as plain arrays (.npz) for jaxheat.deploy",
+                       formatter_class=HelpFormatter)
     p.add_argument("--checkpoint", required=True, help="run folder or checkpoint file")
     p.add_argument("--out", required=True, help="output .npz path")
     p.add_argument("--seed-index", type=int, default=0, help="which seed of a multi-seed run")
@@ -95,13 +155,16 @@ def cmd_export(args) -> int:
         path = export_policy(policy, args.out)
     except (CheckpointError, ValueError) as err:
         raise SystemExit(f"error: {err}") from None
+    except OSError as err:
+        raise SystemExit(f"error: {os_error_text(err)}") from None
     print(f"wrote {path} (actor MLP {list(policy.hidden)}; load with jaxheat.deploy.NumpyPolicy.load)")
     return 0
 
 
 def main(argv=None) -> int:
     """``python -m train``: the ``jaxheat train`` command on its own."""
-    parser = argparse.ArgumentParser(prog="python -m", description="Train PPO in pure JAX.")  # usage: python -m train
+    parser = argparse.ArgumentParser(prog="python -m", description="Train PPO in pure JAX.",
+                                     formatter_class=HelpFormatter)  # usage: python -m train
     sub = parser.add_subparsers(dest="command")
     add_train_parser(sub)
     args = parser.parse_args(["train", *(sys.argv[1:] if argv is None else argv)])

@@ -1,71 +1,171 @@
-"""Training configuration: one frozen dataclass, settable from flags or a JSON file."""
+"""Training configuration: one frozen dataclass, settable from flags or a JSON file.
+
+Every field is checked in one place, :func:`parse_field`, whether it comes from the
+constructor, a ``--flag`` (a string) or a ``--config`` file (a JSON value): integers
+must be whole numbers, floats finite and in range, booleans one of true/false/1/0/yes/no.
+A bad value raises ``ValueError`` naming the field and what it allows.
+"""
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import math
+from dataclasses import dataclass
 from pathlib import Path
-
-import numpy as np
+from typing import Any
 
 from jaxheat.features import FEATURE_SETS
 from jaxheat.networks import OBS_CENTER, OBS_SCALE
 
 
-TUPLE_FIELDS = {"hidden": int, "obs_center": float, "obs_scale": float}
+@dataclass(frozen=True)
+class Spec:
+    """What a field holds: ``kind`` (int, float, bool, str or a tuple of int/float), its
+    range ``[lo, hi]`` (``open_lo``: lo itself excluded), and a line of help."""
+
+    kind: Any
+    help: str
+    lo: float | None = None
+    hi: float | None = None
+    open_lo: bool = False
+    length: int | None = None  # tuples: exact length
+    choices: tuple | None = None
+
+    def allowed(self) -> str:
+        if self.choices:
+            return "one of " + ", ".join(self.choices)
+        what = {int: "an integer", float: "a finite number", bool: "true or false", str: "a string"}.get(self.kind, "")
+        if isinstance(self.kind, tuple):
+            item = "integers" if self.kind[0] is int else "finite numbers"
+            what = f"{self.length} comma-separated {item}" if self.length else f"a non-empty list of {item}"
+        if self.lo is not None and self.hi not in (None, math.inf):
+            what += f" in {'(' if self.open_lo else '['}{_num(self.lo)}, {_num(self.hi)}]"
+        elif self.lo is not None:
+            what += f" {'>' if self.open_lo else '>='} {_num(self.lo)}"
+        return what
 
 
-@dataclasses.dataclass(frozen=True)
+def _num(x: float) -> str:
+    return f"{int(x):,}" if float(x).is_integer() else f"{x:g}"
+
+
+_TRUE, _FALSE = ("true", "1", "yes"), ("false", "0", "no")
+
+SPECS: dict[str, Spec] = {
+    "total_timesteps": Spec(int, "env steps per seed; run in whole chunks of updates (the real number is printed)", 1),
+    "num_envs": Spec(int, "parallel envs", 1, 2**20),
+    "num_steps": Spec(int, "rollout length per env per update", 1, 10_000),
+    "update_epochs": Spec(int, "passes over each batch", 1, 1_000),
+    "num_minibatches": Spec(int, "minibatches per epoch (must divide num_envs*num_steps)", 1),
+    "learning_rate": Spec(float, "Adam learning rate", 0, 1, open_lo=True),
+    "anneal_lr": Spec(bool, "decay the learning rate linearly to 0"),
+    "max_grad_norm": Spec(float, "global gradient-norm clip", 0, math.inf, open_lo=True),
+    "gamma": Spec(float, "discount (1: the task is finite-horizon and undiscounted)", 0, 1, open_lo=True),
+    "gae_lambda": Spec(float, "GAE lambda", 0, 1),
+    "clip_eps": Spec(float, "PPO ratio clip", 0, 1, open_lo=True),
+    "ent_coef": Spec(float, "entropy bonus weight", 0, math.inf),
+    "vf_coef": Spec(float, "value-loss weight", 0, math.inf),
+    "reward_scale": Spec(float, "reward multiplier for the critic (rewards are ~1e-2 per step)", 0, math.inf, open_lo=True),
+    "hidden": Spec((int,), "hidden layer widths, e.g. 64,64", 1, 65_536),
+    "obs_center": Spec((float,), "observation normalisation (obs - center) / scale: center of T, target, Ta, steps left",
+                       length=4),
+    "obs_scale": Spec((float,), "scale of T, target, Ta, steps left (> 0)", 0, math.inf, open_lo=True, length=4),
+    "features": Spec(str, "network inputs: the raw observation, or plus physics features", choices=FEATURE_SETS),
+    "chunk_updates": Spec(int, "updates per jitted chunk (progress, checkpoints)", 1),
+    "eval_tasks": Spec(int, "held-out tasks of the periodic evaluation", 1, 1_000_000),
+    "eval_every_chunks": Spec(int, "evaluate every this many chunks", 1),
+    "seed": Spec(int, "random seed", 0, 2**32 - 1),
+    "num_seeds": Spec(int, "seeds trained at once (vmapped)", 1, 1_024),
+}
+
+
+def _scalar(name: str, spec: Spec, kind, value):
+    bad = ValueError(f"PPOConfig.{name} must be {spec.allowed()}, got {value!r}")
+    if kind is bool:
+        if isinstance(value, bool):
+            return value
+        if isinstance(value, str) and value.strip().lower() in _TRUE + _FALSE:
+            return value.strip().lower() in _TRUE
+        raise bad
+    if kind is str:
+        if not isinstance(value, str) or (spec.choices and value not in spec.choices):
+            raise bad
+        return value
+    if isinstance(value, bool):  # True is an int to Python, never to a config
+        raise bad
+    if isinstance(value, str):
+        try:
+            value = float(value.strip())
+        except ValueError:
+            raise bad from None
+    if not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise bad
+    if kind is int:
+        if value != int(value):
+            raise bad
+        value = int(value)
+    else:
+        value = float(value)
+    if spec.lo is not None and (value < spec.lo or (spec.open_lo and value == spec.lo)):
+        raise bad
+    if spec.hi is not None and value > spec.hi:
+        raise bad
+    return value
+
+
+def parse_field(name: str, value):
+    """The value of field ``name`` checked and converted (strings are parsed as flags are)."""
+    spec = SPECS[name]
+    if not isinstance(spec.kind, tuple):
+        return _scalar(name, spec, spec.kind, value)
+    items = value.split(",") if isinstance(value, str) else value
+    if not isinstance(items, (list, tuple)) or not items or (spec.length and len(items) != spec.length):
+        raise ValueError(f"PPOConfig.{name} must be {spec.allowed()}, got {value!r}")
+    try:
+        return tuple(_scalar(name, spec, spec.kind[0], x) for x in items)
+    except ValueError:
+        raise ValueError(f"PPOConfig.{name} must be {spec.allowed()}, got {value!r}") from None
+
+
+@dataclass(frozen=True)
 class PPOConfig:
-    """PPO hyperparameters. ``total_timesteps`` is rounded up to whole chunks of updates."""
+    """PPO hyperparameters (``SPECS`` gives each field's meaning and range).
+
+    ``total_timesteps`` is rounded up to whole chunks of updates: ``env_steps`` is the
+    number actually run per seed.
+    """
 
     total_timesteps: int = 5_000_000
     num_envs: int = 256
-    num_steps: int = 32  # rollout length per env per update
+    num_steps: int = 32
     update_epochs: int = 4
     num_minibatches: int = 8
     learning_rate: float = 1e-3
     anneal_lr: bool = True
     max_grad_norm: float = 0.5
-    gamma: float = 1.0  # the task is finite-horizon and the objective undiscounted
+    gamma: float = 1.0
     gae_lambda: float = 0.99
     clip_eps: float = 0.2
     ent_coef: float = 0.001
     vf_coef: float = 0.5
-    reward_scale: float = 10.0  # rewards are ~1e-2 per step; scaled for the critic's sake
+    reward_scale: float = 10.0
     hidden: tuple[int, ...] = (64, 64)
-    obs_center: tuple[float, ...] = OBS_CENTER  # observation normalisation:
-    obs_scale: tuple[float, ...] = OBS_SCALE  # (obs - center) / scale
-    features: str = "physics"  # network inputs: "raw" observation, or plus physics features (jaxheat.features)
-    chunk_updates: int = 20  # updates per jitted chunk (progress, logs, checkpoints)
-    eval_tasks: int = 1000  # held-out tasks for the periodic evaluation
+    obs_center: tuple[float, ...] = OBS_CENTER
+    obs_scale: tuple[float, ...] = OBS_SCALE
+    features: str = "physics"
+    chunk_updates: int = 20
+    eval_tasks: int = 1000
     eval_every_chunks: int = 5
     seed: int = 0
     num_seeds: int = 1
 
     def __post_init__(self):
-        positive = ("total_timesteps", "num_envs", "num_steps", "update_epochs", "num_minibatches",
-                    "chunk_updates", "eval_tasks", "eval_every_chunks", "num_seeds")
-        for name in positive:
-            if int(getattr(self, name)) < 1:
-                raise ValueError(f"PPOConfig.{name} must be >= 1, got {getattr(self, name)}")
-        if (self.num_envs * self.num_steps) % self.num_minibatches:
+        for field in dataclasses.fields(self):
+            object.__setattr__(self, field.name, parse_field(field.name, getattr(self, field.name)))
+        if self.batch_size % self.num_minibatches:
             raise ValueError(f"PPOConfig.num_minibatches ({self.num_minibatches}) must divide num_envs*num_steps "
-                             f"({self.num_envs * self.num_steps})")
-        for name, lo, hi in (("learning_rate", 0, 1), ("gamma", 0, 1), ("gae_lambda", 0, 1), ("clip_eps", 0, 1)):
-            v = getattr(self, name)
-            if not lo < v <= hi:
-                raise ValueError(f"PPOConfig.{name} must be in ({lo}, {hi}], got {v}")
-        for name in ("obs_center", "obs_scale"):
-            v = getattr(self, name)
-            if len(v) != 4 or not all(np.isfinite(x) for x in v):
-                raise ValueError(f"PPOConfig.{name} must be 4 finite numbers (T, target, Ta, steps left), got {v}")
-        if any(x <= 0 for x in self.obs_scale):
-            raise ValueError(f"PPOConfig.obs_scale must be > 0, got {self.obs_scale}")
-        if self.features not in FEATURE_SETS:
-            raise ValueError(f"PPOConfig.features must be one of {FEATURE_SETS}, got {self.features!r}")
-        if not self.hidden or any(int(h) < 1 for h in self.hidden):
-            raise ValueError(f"PPOConfig.hidden must be a non-empty list of layer widths >= 1, got {self.hidden}")
+                             f"({self.batch_size})")
 
     @property
     def batch_size(self) -> int:
@@ -80,27 +180,44 @@ class PPOConfig:
         """Updates actually run: whole chunks, so the one-call ``train`` and the chunked loop agree."""
         return self.num_chunks * self.chunk_updates
 
+    @property
+    def env_steps(self) -> int:
+        """Env steps actually run per seed (``total_timesteps`` rounded up to whole chunks)."""
+        return self.num_updates * self.batch_size
+
     def to_dict(self) -> dict:
-        d = dataclasses.asdict(self)
-        for name in TUPLE_FIELDS:
-            d[name] = list(d[name])
-        return d
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
 
     @classmethod
     def from_dict(cls, d: dict) -> "PPOConfig":
-        fields = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(d) - fields
+        if not isinstance(d, dict):
+            raise ValueError(f"a PPO config is a JSON object of PPOConfig fields, got {type(d).__name__}")
+        unknown = set(d) - set(SPECS)
         if unknown:
-            raise ValueError(f"unknown config key(s) {sorted(unknown)}; allowed: {sorted(fields)}")
-        d = dict(d)
-        for name, kind in TUPLE_FIELDS.items():
-            if name in d:
-                d[name] = tuple(kind(x) for x in d[name])
+            raise ValueError(f"unknown config key(s) {sorted(unknown)}; allowed: {sorted(SPECS)}")
         return cls(**d)
 
     @classmethod
     def from_file(cls, path: str | Path) -> "PPOConfig":
-        try:
-            return cls.from_dict(json.loads(Path(path).read_text()))
-        except (OSError, json.JSONDecodeError) as err:
-            raise ValueError(f"cannot read config file {path}: {err}") from None
+        return cls(**read_config_file(path))
+
+    def differences(self, other: "PPOConfig") -> list[str]:
+        """Names of the fields whose values differ."""
+        return [f.name for f in dataclasses.fields(self) if getattr(self, f.name) != getattr(other, f.name)]
+
+
+def read_config_file(path: str | Path) -> dict:
+    """The fields a JSON config file sets, each checked; ``ValueError`` names the file and the field."""
+    try:
+        d = json.loads(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ValueError(f"cannot read config file {path}: {getattr(err, 'strerror', None) or err}") from None
+    if not isinstance(d, dict):
+        raise ValueError(f"config file {path} must hold a JSON object of PPOConfig fields, got {type(d).__name__}")
+    unknown = set(d) - set(SPECS)
+    if unknown:
+        raise ValueError(f"config file {path}: unknown key(s) {sorted(unknown)}; allowed: {sorted(SPECS)}")
+    try:
+        return {name: parse_field(name, value) for name, value in d.items()}
+    except ValueError as err:
+        raise ValueError(f"config file {path}: {err}") from None

@@ -15,16 +15,23 @@ import numpy as np
 from jaxheat.controllers.ppo import PPOPolicy
 from jaxheat.evaluate import evaluate
 from jaxheat.params import HeaterParams, Task, TaskDistribution
-from jaxheat.io import atomic_write_text, write_table
+from jaxheat.io import atomic_write_text, folder_lock, remove_stale_temp_files, write_table
 from train import checkpoint
 from train.config import PPOConfig
 from train.trainer import METRIC_NAMES, make_trainer
 
 EVAL_SEED = 10_007  # held-out tasks: a key the training never uses
 CANONICAL = Task(t0_c=20.0, target_c=60.0, deadline_steps=np.array([30, 45, 60, 75, 90]))
-CSV_FIELDS = ("update", "env_steps", "seed",  # seed: index of the seed within the run (0 unless --num-seeds)
- "wall_s", "steps_per_s", *METRIC_NAMES,
+# One row per update and seed. seed_index: which seed of the run (0 unless --num-seeds);
+# wall_s: training seconds at the end of the update's chunk, summed over resumes; the
+# eval_* columns are filled in the last row of every evaluated chunk.
+CSV_FIELDS = ("update", "env_steps", "seed_index", "wall_s", "steps_per_s", *METRIC_NAMES,
               "eval_regret", "eval_on_target", "eval_heat_wh")
+LOSS_NAMES = ("policy_loss", "value_loss", "entropy")
+
+
+class TrainingDiverged(ValueError):
+    """A loss or a network parameter became NaN or infinite."""
 
 
 def held_out_tasks(n: int) -> Task:
@@ -69,10 +76,31 @@ class Trainer:
 
 
 def _read_csv(path: Path, max_update: int) -> list[dict]:
+    """The rows of a run's metrics.csv up to its checkpoint (older runs named seed_index "seed")."""
     if not path.exists():
         return []
     with path.open() as fh:
-        return [row for row in csv.DictReader(fh) if int(row["update"]) <= max_update]
+        rows = [row for row in csv.DictReader(fh) if int(row["update"]) <= max_update]
+    for row in rows:
+        if "seed" in row:
+            row["seed_index"] = row.pop("seed")
+    return [{k: row.get(k, "") for k in CSV_FIELDS} for row in rows]
+
+
+def _first_non_finite(metrics: dict, networks: list, first_update: int) -> str | None:
+    """What became non-finite in a chunk whose first update is ``first_update``: a loss
+    (with its update) or a seed's parameters."""
+    last_update = first_update + np.asarray(metrics[LOSS_NAMES[0]]).reshape(len(networks), -1).shape[1] - 1
+    for name in LOSS_NAMES:
+        values = np.asarray(metrics[name]).reshape(len(networks), -1)
+        for seed_index, row in enumerate(values):
+            bad = np.flatnonzero(~np.isfinite(row))
+            if bad.size:
+                return f"{name} (seed index {seed_index}) became non-finite at update {first_update + int(bad[0])}"
+    for seed_index, net in enumerate(networks):
+        if not all(np.all(np.isfinite(np.asarray(x))) for x in jax.tree.leaves(net)):
+            return f"the network parameters (seed index {seed_index}) became non-finite by update {last_update}"
+    return None
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:
@@ -83,24 +111,41 @@ def train_run(config: PPOConfig, run_dir: str | Path, resume: bool = False, prog
               params: HeaterParams = HeaterParams(), stop_after_chunks: int | None = None) -> dict:
     """Train (or continue) the run in ``run_dir``; returns the final evaluation summary.
 
-    ``stop_after_chunks`` ends early after that many chunks of this call (as an
-    interruption would); the checkpoint lets ``resume=True`` finish the run.
+    The folder is locked for the whole call (:func:`jaxheat.io.folder_lock`): a second
+    process training into it gets ``FolderInUse``. Training stops with
+    :class:`TrainingDiverged` the first time a loss or a parameter is non-finite, before
+    that chunk is saved, so the last good checkpoint stays. ``stop_after_chunks`` ends
+    early after that many chunks of this call (as an interruption would); the checkpoint
+    lets ``resume=True`` finish the run.
     """
+    run_dir = Path(run_dir)
+    with folder_lock(run_dir, "run folder"):
+        remove_stale_temp_files(run_dir)
+        return _train_locked(config, run_dir, resume, progress, params, stop_after_chunks)
+
+
+def _train_locked(config: PPOConfig, run_dir: Path, resume: bool, progress: bool, params: HeaterParams,
+                  stop_after_chunks: int | None) -> dict:
     from tqdm.auto import tqdm
 
-    run_dir = Path(run_dir)
     ckpt = run_dir / checkpoint.CHECKPOINT_NAME
     trainer = Trainer(config, params)
     runner = trainer.init()
     rows: list[dict] = []
     if resume:
         meta, state_dict = checkpoint.read(run_dir)
+        differ = config.differences(checkpoint.config_of(meta, ckpt))
+        if differ:
+            raise ValueError(f"{run_dir} was started with another config ({', '.join(differ)} differ); "
+                             f"resume it with its own config, or start a new run")
+        if checkpoint.params_of(meta, ckpt) != params:
+            raise ValueError(f"{run_dir} was started for another tank (its params differ); resume it with its own params")
         runner = checkpoint.restore(runner, state_dict, ckpt)
         rows = _read_csv(run_dir / "metrics.csv", int(meta["update"]))
     elif ckpt.exists():
         raise FileExistsError(f"{run_dir} already holds a run; continue it with --resume or choose another --name")
-    run_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_text(run_dir / "config.json", json.dumps(config.to_dict(), indent=1))
+    wall_before = max((float(row["wall_s"]) for row in rows), default=0.0)  # earlier sessions of this run
     eval_tasks = held_out_tasks(config.eval_tasks)
 
     done_updates = int(np.ravel(jax.device_get(runner.update))[0])
@@ -119,20 +164,29 @@ def train_run(config: PPOConfig, run_dir: str | Path, resume: bool = False, prog
             metrics = jax.device_get(metrics)
             elapsed = time.time() - t0
             update = (chunk + 1) * config.chunk_updates
+            bad = _first_non_finite(metrics, trainer.networks(runner), chunk * config.chunk_updates + 1)
+            if bad is not None:
+                kept = (f"the last good checkpoint (update {chunk * config.chunk_updates}) is kept in {run_dir}"
+                        if chunk > 0 else "no checkpoint was saved")
+                raise TrainingDiverged(
+                    f"training diverged: {bad}; {kept}. "
+                    f"Try a lower --learning-rate, --reward-scale or --max-grad-norm")
             evals = None
             if (chunk + 1) % config.eval_every_chunks == 0 or chunk + 1 == config.num_chunks:
                 evals = [evaluate_policy(net, config, params, eval_tasks) for net in trainer.networks(runner)]
-            for s in range(config.num_seeds):
-                m = {k: np.asarray(v).reshape(config.num_seeds, -1)[s] for k, v in metrics.items()}
-                row = dict(update=update, env_steps=update * config.batch_size, seed=s,
-                           wall_s=round(time.time() - start, 3),
-                           steps_per_s=round(config.chunk_updates * config.batch_size * config.num_seeds / elapsed, 1),
-                           **{k: float(m[k][-1]) for k in METRIC_NAMES},
-                           eval_regret="", eval_on_target="", eval_heat_wh="")
-                if evals is not None:
-                    row.update(eval_regret=evals[s]["regret_mean"], eval_on_target=evals[s]["on_target_rate"],
-                               eval_heat_wh=evals[s]["heat_wh_mean"])
-                rows.append(row)
+            wall_s = round(wall_before + time.time() - start, 3)
+            steps_per_s = round(config.chunk_updates * config.batch_size * config.num_seeds / elapsed, 1)
+            for i in range(config.chunk_updates):
+                u = chunk * config.chunk_updates + i + 1
+                for s in range(config.num_seeds):
+                    m = {k: np.asarray(v).reshape(config.num_seeds, -1)[s] for k, v in metrics.items()}
+                    row = dict(update=u, env_steps=u * config.batch_size, seed_index=s, wall_s=wall_s,
+                               steps_per_s=steps_per_s, **{k: float(m[k][i]) for k in METRIC_NAMES},
+                               eval_regret="", eval_on_target="", eval_heat_wh="")
+                    if evals is not None and u == update:
+                        row.update(eval_regret=evals[s]["regret_mean"], eval_on_target=evals[s]["on_target_rate"],
+                                   eval_heat_wh=evals[s]["heat_wh_mean"])
+                    rows.append(row)
             _write_csv(run_dir / "metrics.csv", rows)
             checkpoint.save(ckpt, runner, dict(update=update, config=config.to_dict(),
                                                params=dataclasses.asdict(params), finished=chunk + 1 == config.num_chunks))
@@ -154,7 +208,8 @@ def train_run(config: PPOConfig, run_dir: str | Path, resume: bool = False, prog
     bar.close()
     if chunks_run == 0:  # resumed a run that had already finished
         evals = [evaluate_policy(net, config, params, eval_tasks) for net in trainer.networks(runner)]
-    final = dict(seeds=[dict(seed=i, **e) for i, e in enumerate(evals)], wall_s=time.time() - start,
-                 env_steps=total_updates * config.batch_size * config.num_seeds)
+    final = dict(seeds=[dict(seed_index=i, **e) for i, e in enumerate(evals)],
+                 wall_s=wall_before + time.time() - start, env_steps_per_seed=config.env_steps,
+                 env_steps=config.env_steps * config.num_seeds, total_timesteps_asked=config.total_timesteps)
     atomic_write_text(run_dir / "final_eval.json", json.dumps(final, indent=1))
     return final
