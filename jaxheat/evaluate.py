@@ -13,12 +13,14 @@ several.
 from __future__ import annotations
 
 import dataclasses
+import os
 from functools import partial
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
+from tqdm.auto import tqdm
 
 from jaxheat.controllers.base import Controller, Stateless, rollout_controller
 from jaxheat.controllers.optimal import Optimal
@@ -91,13 +93,22 @@ def _prepare(controller, params, num_steps: int):
     return controller.prepare(params, num_steps)
 
 
+# Episodes are run in whole blocks of BLOCK per device (padded with copies of the last).
+# XLA's CPU code computes a batch in vector blocks and the remainder with scalar code,
+# whose rounding differs (FMA) by up to one float32 ulp; with whole blocks every episode
+# takes the vector path, so results do not depend on the batch size, the chunking or the
+# number of devices (tests/test_cli_hardening.py, tests/test_evaluate.py).
+BLOCK = 16
+
+
 def _run_on_devices(controller, params, tasks, keys, num_steps: int, record: bool, params_batched: bool):
-    """Pad the episode axis to a multiple of the device count, shard it over a 1-D mesh of
-    all devices, run, and return NumPy results for the real episodes only."""
+    """Pad the episode axis to whole blocks of ``BLOCK`` episodes per device, shard it over a
+    1-D mesh of all devices, run, and return NumPy results for the real episodes only."""
     n = tasks.t0_c.shape[0]
     devices = jax.devices()
     batch = (params, tasks, keys) if params_batched else (tasks, keys)
-    n_pad = -(-n // len(devices)) * len(devices)
+    block = len(devices) * BLOCK
+    n_pad = -(-n // block) * block
     if n_pad != n:  # repeat the last episode; its results are dropped below
         batch = jax.tree.map(lambda x: np.concatenate([x, np.repeat(x[-1:], n_pad - n, axis=0)]), batch)
     if len(devices) > 1:
@@ -106,6 +117,116 @@ def _run_on_devices(controller, params, tasks, keys, num_steps: int, record: boo
         batch = (params, *batch)
     out = _run(controller, *batch, num_steps, record, params_batched)
     return jax.tree.map(lambda x: np.asarray(x)[:n], out)
+
+
+def _run_chunked(controller, params, tasks, keys, num_steps: int, record: bool, params_batched: bool,
+                 chunk_size: int, bar) -> tuple:
+    """:func:`_run_on_devices` over chunks of ``chunk_size`` episodes (the last one padded to
+    the same size, so it compiles once), written into preallocated NumPy results."""
+    n = tasks.t0_c.shape[0]
+    if n <= chunk_size:
+        out = _run_on_devices(controller, params, tasks, keys, num_steps, record, params_batched)
+        bar.update(n)
+        return out
+    batch = (params, tasks, keys) if params_batched else (tasks, keys)
+    result = None
+    for start in range(0, n, chunk_size):
+        stop = min(start + chunk_size, n)
+        sel = np.minimum(np.arange(start, start + chunk_size), n - 1)
+        part = jax.tree.map(lambda x: x[sel], batch)
+        part = part if params_batched else (params, *part)
+        out = _run_on_devices(controller, *part, num_steps, record, params_batched)
+        if result is None:
+            result = jax.tree.map(lambda x: np.empty((n,) + x.shape[1:], x.dtype), out)
+        for dst, src in zip(jax.tree.leaves(result), jax.tree.leaves(out)):
+            dst[start:stop] = src[: stop - start]
+        bar.update(stop - start)
+    return result
+
+
+# ----------------------------------------------------------------------------------
+# Memory: what an evaluation needs, checked before it starts.
+# ----------------------------------------------------------------------------------
+
+EPISODE_BYTES = 1024  # working memory of one episode in the rollout: state, keys, totals, XLA temporaries
+RESULT_BYTES = 256  # inputs and NumPy results of one episode, kept for the whole batch
+TRAJECTORY_BYTES_PER_STEP = 32  # temperature, action, reward, valid (kept) and their scan stacks
+DEFAULT_CHUNK = 65_536  # episodes per jitted call: large enough to keep the CPU busy
+MEMORY_ENV = "JAXHEAT_MEMORY_BYTES"  # overrides the budget (bytes), e.g. for a shared machine
+
+
+def memory_budget_bytes() -> int:
+    """Bytes an evaluation may use: ``$JAXHEAT_MEMORY_BYTES``, else half the memory available now."""
+    if os.environ.get(MEMORY_ENV):
+        try:
+            return int(float(os.environ[MEMORY_ENV]))
+        except ValueError:
+            raise ValueError(f"${MEMORY_ENV} must be a number of bytes, got {os.environ[MEMORY_ENV]!r}") from None
+    try:
+        with open("/proc/meminfo") as fh:
+            info = {line.split(":")[0]: line.split()[1] for line in fh}
+        return int(info["MemAvailable"]) * 1024 // 2
+    except (OSError, KeyError, IndexError, ValueError):
+        try:
+            return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") // 2
+        except (AttributeError, ValueError, OSError):
+            return 4 * 2**30
+
+
+def _gb(n: float) -> str:
+    return f"{n / 1e9:.3g} GB" if n >= 1e8 else f"{n / 1e6:.3g} MB"
+
+
+@dataclasses.dataclass(frozen=True)
+class MemoryPlan:
+    """How an evaluation fits in memory: ``shared_bytes`` once (the optimum's table),
+    ``episode_bytes`` per episode of a chunk while it runs, ``result_bytes`` per episode
+    for the whole batch; ``chunk_size`` episodes run per jitted call."""
+
+    episodes: int
+    num_steps: int
+    chunk_size: int
+    shared_bytes: int
+    episode_bytes: int
+    result_bytes: int
+    budget_bytes: int
+
+    @property
+    def peak_bytes(self) -> int:
+        return self.shared_bytes + self.chunk_size * self.episode_bytes + self.episodes * self.result_bytes
+
+
+def _controller_memory(controller, num_steps: int) -> tuple[int, int]:
+    """(bytes once per distinct params, bytes per episode) the controller adds."""
+    estimate = getattr(controller, "memory_bytes", None)
+    return tuple(int(x) for x in estimate(num_steps)) if estimate is not None else (0, 0)
+
+
+def memory_plan(controller, num_episodes: int, num_steps: int, *, trajectory: bool = False,
+                with_optimum: bool = True, chunk_size: int | None = None) -> MemoryPlan:
+    """The chunking of an evaluation, or ``ValueError`` with the estimate when it cannot fit."""
+    if chunk_size is not None and (int(chunk_size) != chunk_size or chunk_size < 1):
+        raise ValueError(f"chunk_size must be an integer >= 1, got {chunk_size}")
+    budget = memory_budget_bytes()
+    shared, per_episode = _controller_memory(controller, num_steps)
+    if with_optimum:
+        opt_shared, opt_episode = _controller_memory(Optimal(), num_steps)
+        shared, per_episode = max(shared, opt_shared), max(per_episode, opt_episode)
+    per_episode += EPISODE_BYTES + (TRAJECTORY_BYTES_PER_STEP * (num_steps + 1) if trajectory else 0)
+    result = RESULT_BYTES + (16 * (num_steps + 1) if trajectory else 0)
+    fixed = shared + num_episodes * result
+    if fixed + per_episode > budget:
+        parts = [(num_episodes * result, f"{num_episodes:,} episodes' inputs and results need {_gb(num_episodes * result)}"),
+                 (shared, f"the optimum's table for {num_steps:,} steps needs {_gb(shared)}"),
+                 (per_episode, f"one episode needs {_gb(per_episode)} while it runs")]
+        parts = [text for size, text in parts if size > budget / 10] or [text for _, text in parts]
+        raise ValueError(f"this evaluation does not fit in memory: {'; '.join(parts)}, against a budget of "
+                         f"{_gb(budget)} (half the memory available, or ${MEMORY_ENV}). Use fewer tasks, a "
+                         f"shorter deadline, fewer simulations, or leave out the optimum "
+                         f"(with_optimum=False, --no-optimum)")
+    fits = max(1, (budget - fixed) // per_episode)
+    chunk = int(min(num_episodes, chunk_size or DEFAULT_CHUNK, fits))
+    return MemoryPlan(num_episodes, num_steps, chunk, shared, per_episode, result, budget)
 
 
 def _flatten_batch(params: HeaterParams, tasks: Task):
@@ -129,12 +250,13 @@ def _flatten_batch(params: HeaterParams, tasks: Task):
     return flat_params, flat_task, shape, batched
 
 
-def _run_flat(controller, params, tasks, keys, num_steps, record, batched):
-    """Run N episodes, preparing the controller once per distinct params."""
+def _run_flat(controller, params, tasks, keys, num_steps, record, batched, chunk_size: int, bar):
+    """Run N episodes in chunks, preparing the controller once per distinct params."""
     if not batched:
-        return _run_on_devices(_prepare(controller, params, num_steps), params, tasks, keys, num_steps, record, False)
+        return _run_chunked(_prepare(controller, params, num_steps), params, tasks, keys, num_steps, record, False,
+                            chunk_size, bar)
     if isinstance(controller, Stateless):
-        return _run_on_devices(controller, params, tasks, keys, num_steps, record, True)
+        return _run_chunked(controller, params, tasks, keys, num_steps, record, True, chunk_size, bar)
     # A controller with per-params preparation (the optimum's table): one prepared
     # controller per distinct params, each run on its episodes, padded to one size so
     # this compiles once.
@@ -142,14 +264,14 @@ def _run_flat(controller, params, tasks, keys, num_steps, record, batched):
     rows = np.stack([np.asarray(getattr(params, f.name)) for f in dataclasses.fields(HeaterParams)], axis=1)
     unique, group = np.unique(rows, axis=0, return_inverse=True)
     group = group.reshape(-1)
-    size = int(np.bincount(group).max())
+    size = min(int(np.bincount(group).max()), chunk_size)
     result = None
     for u, row in enumerate(unique):
         idx = np.flatnonzero(group == u)
-        sel = np.concatenate([idx, np.repeat(idx[-1:], size - idx.size)])
+        sel = np.concatenate([idx, np.repeat(idx[-1:], max(size - idx.size, 0))])
         p = HeaterParams(*[np.float32(v) for v in row])
-        out = _run_on_devices(_prepare(controller, p, num_steps), p, jax.tree.map(lambda x: x[sel], tasks),
-                              keys[sel], num_steps, record, False)
+        out = _run_chunked(_prepare(controller, p, num_steps), p, jax.tree.map(lambda x: x[sel], tasks),
+                           keys[sel], num_steps, record, False, size, bar)
         if result is None:
             result = jax.tree.map(lambda x: np.zeros((n,) + x.shape[1:], x.dtype), out)
         for dst, src in zip(jax.tree.leaves(result), jax.tree.leaves(out)):
@@ -174,12 +296,20 @@ def evaluate(
     trajectory: bool = False,
     with_optimum: bool = True,
     optimum: Controller | None = None,
+    chunk_size: int | None = None,
+    progress: bool | None = False,
 ) -> Evaluation:
     """Run ``controller`` on every task; return per-episode metrics (and trajectories).
 
     ``tasks`` and ``params`` fields may be scalars or arrays that broadcast together.
     With ``with_optimum`` the metrics also hold ``optimal_return``, ``optimal_heat_wh``,
     ``regret = optimal_return - episode_return`` and ``excess_heat_wh``.
+
+    Large batches run in chunks of at most ``chunk_size`` episodes (default 65,536, fewer
+    if memory asks for it; see :func:`memory_plan`), with the same results as one batch:
+    episode i always gets key ``split(key, N)[i]``. Work that cannot fit in memory is
+    refused before it starts, with the estimate. ``progress`` shows a bar over episodes
+    (``None``: only on a terminal).
     """
     validate_params(params)
     validate_task(tasks)
@@ -191,14 +321,21 @@ def evaluate(
     if n == 0:
         raise ValueError("tasks is an empty batch")
     num_steps = int(flat_tasks.deadline_steps.max())
-    keys = np.asarray(jax.random.key_data(jax.random.split(_typed_key(key), n)))
-    metrics, traj = _run_flat(controller, flat_params, flat_tasks, keys, num_steps, trajectory, batched)
+    reference = None
     if with_optimum:
         reference = optimum if optimum is not None else (controller if isinstance(controller, Optimal) else Optimal())
+    plan = memory_plan(controller, n, num_steps, trajectory=trajectory, with_optimum=with_optimum, chunk_size=chunk_size)
+    keys = np.asarray(jax.random.key_data(jax.random.split(_typed_key(key), n)))
+    runs = 1 if reference is None or reference is controller else 2
+    with tqdm(total=n * runs, unit="episode", disable=None if progress is None else not progress,
+              desc=f"evaluate {type(controller).__name__}", leave=False) as bar:
+        metrics, traj = _run_flat(controller, flat_params, flat_tasks, keys, num_steps, trajectory, batched,
+                                  plan.chunk_size, bar)
+        if reference is not None and reference is not controller:
+            best, _ = _run_flat(reference, flat_params, flat_tasks, keys, num_steps, False, batched, plan.chunk_size, bar)
+    if with_optimum:
         if reference is controller:
             best = metrics
-        else:
-            best, _ = _run_flat(reference, flat_params, flat_tasks, keys, num_steps, False, batched)
         metrics = dict(metrics)
         metrics["optimal_return"] = best["episode_return"]
         metrics["optimal_heat_wh"] = best["heat_wh"]

@@ -27,8 +27,16 @@ def atomic_write(path: str | Path, write: Callable, mode: str = "wb") -> Path:
     path = Path(path)
     if path.is_dir():
         raise IsADirectoryError(errno.EISDIR, "is a directory, not a file name", str(path))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise NotADirectoryError(errno.ENOTDIR, f"{parent} is a file, not a folder", str(path))
+            break
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as err:  # name the file asked for, not the temp file
+        raise type(err)(err.errno, err.strerror, str(path)) from None
     try:
         os.chmod(tmp, _new_file_mode())  # mkstemp makes 0600; a plain open() would honour the umask
         with os.fdopen(fd, mode) as fh:
@@ -36,9 +44,11 @@ def atomic_write(path: str | Path, write: Callable, mode: str = "wb") -> Path:
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as err:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        if isinstance(err, OSError) and err.errno is not None:  # a full disk, say: the old file is kept
+            raise type(err)(err.errno, err.strerror, str(path)) from None
         raise
     return path
 

@@ -55,13 +55,18 @@ from jaxheat.controllers import BangBang, Optimal
 from jaxheat.evaluate import evaluate
 assert jax.device_count() == 2, jax.devices()
 tasks = jaxheat.TaskDistribution().sample(jax.random.key(0), (37,))
+masses = jaxheat.HeaterParams(mass_kg=np.linspace(30, 300, 1001).astype(np.float32))  # a tank per episode
 for c in (BangBang(), Optimal()):
-    ev = evaluate(c, jaxheat.HeaterParams(), tasks)
-    np.savez(f"{OUT}/{type(c).__name__}.npz", **ev.metrics)
+    ev = evaluate(c, jaxheat.HeaterParams(), tasks, trajectory=True)
+    sweep = evaluate(c, masses, jaxheat.Task(20.0, 60.0, 60), trajectory=isinstance(c, BangBang))
+    np.savez(f"{OUT}/{type(c).__name__}.npz", **ev.metrics, **ev.trajectory,
+             **{"sweep_" + k: v for k, v in {**sweep.metrics, **(sweep.trajectory or {})}.items()})
 """
 
 
-def test_sharded_evaluation_equals_the_single_device_run(tmp_path):
+def test_sharded_evaluation_equals_the_single_device_run_bit_for_bit(tmp_path):
+    # Including per-episode params (a 1,001-tank mass sweep) and per-step trajectories: each
+    # device runs whole blocks of episodes, so no episode takes XLA's scalar remainder path.
     for devices in (1, 2):
         out = tmp_path / str(devices)
         out.mkdir()

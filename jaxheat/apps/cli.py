@@ -12,10 +12,10 @@ import numpy as np
 from jaxheat import __version__
 from jaxheat.apps import registry
 from jaxheat.apps.reproduce import add_reproduce_parser
-from jaxheat.evaluate import evaluate
-from jaxheat.io import write_table
-from jaxheat.params import Task, TaskDistribution, params_from_overrides, validate_task
-from train.cli import add_export_parser, add_train_parser
+from jaxheat.evaluate import evaluate, memory_plan
+from jaxheat.io import os_error_text, write_table
+from jaxheat.params import PARAM_FIELDS, Task, TaskDistribution, params_from_overrides, validate_task
+from train.cli import HelpFormatter, add_export_parser, add_train_parser
 
 CONTROLLERS = tuple(registry.CONTROLLERS)
 
@@ -43,8 +43,20 @@ def _add_controller_args(p: argparse.ArgumentParser, default: str) -> None:
                    help="; ".join(registry.describe(name) for name in CONTROLLERS))
     for option in registry.OPTIONS.values():
         p.add_argument(option.flag, type=option.type, default=option.default, choices=option.choices, help=option.help)
-    p.add_argument("--param", action="append", metavar="NAME=VALUE", help="override a HeaterParams field (repeatable)")
+    p.add_argument("--param", action="append", metavar="NAME=VALUE",
+                   help=f"override a HeaterParams field (repeatable): {', '.join(PARAM_FIELDS)}")
     p.add_argument("--seed", type=int, default=0, help="random seed")
+    p.add_argument("--no-optimum", action="store_true",
+                   help="skip the exact optimum (no regret column); for deadlines too long for its table")
+
+
+def trajectory_rows(ev, deadline: int) -> list[dict]:
+    """One row per step of a single-episode trajectory, and the final temperature."""
+    traj = ev.trajectory
+    rows = [dict(step=t, steps_left=deadline - t, temp_c=float(traj["temp_c"][t]), action=int(traj["action"][t]),
+                 reward=float(traj["reward"][t])) for t in range(deadline)]
+    rows.append(dict(step=deadline, steps_left=0, temp_c=float(traj["temp_c"][deadline]), action="", reward=""))
+    return rows
 
 
 def cmd_simulate(args) -> int:
@@ -54,13 +66,22 @@ def cmd_simulate(args) -> int:
         validate_task(task)
     except ValueError as err:
         raise SystemExit(f"error: {err}") from None
+    if args.out and Path(args.out).suffix not in (".csv", ".json"):
+        raise SystemExit(f"error: --out must end in .csv or .json, got {args.out}")
+    if args.controller == "actions" and args.actions and len(args.actions) != args.deadline:
+        extra = len(args.actions) - args.deadline
+        what = (f"the last {extra} are ignored" if extra > 0 else f"the heater is off for the last {-extra} steps")
+        print(f"warning: --actions has {len(args.actions)} actions but --deadline is {args.deadline}; {what}",
+              file=sys.stderr)
     controller = build_controller(args)
-    ev = evaluate(controller, params, task, jax.random.key(args.seed), trajectory=True)
-    traj, m = ev.trajectory, ev.metrics
+    ev = evaluate(controller, params, task, jax.random.key(args.seed), trajectory=True,
+                  with_optimum=not args.no_optimum)
+    m = ev.metrics
+    rows = trajectory_rows(ev, int(args.deadline))
     print(f"{'step':>4} {'steps_left':>10} {'temp_c':>8} {'action':>6} {'reward':>9}")
-    for t in range(int(args.deadline)):
-        print(f"{t:>4} {args.deadline - t:>10} {traj['temp_c'][t]:>8.3f} {int(traj['action'][t]):>6} {traj['reward'][t]:>9.5f}")
-    print(f"{args.deadline:>4} {0:>10} {traj['temp_c'][args.deadline]:>8.3f}")
+    for row in rows[:-1]:
+        print(f"{row['step']:>4} {row['steps_left']:>10} {row['temp_c']:>8.3f} {row['action']:>6} {row['reward']:>9.5f}")
+    print(f"{args.deadline:>4} {0:>10} {rows[-1]['temp_c']:>8.3f}")
     print()
     print(f"controller      {args.controller}")
     print(f"on_steps        {int(m['on_steps'])}")
@@ -71,6 +92,9 @@ def cmd_simulate(args) -> int:
     print(f"on_target       {bool(m['on_target'])}")
     if "regret" in m:
         print(f"regret          {float(m['regret']):.5f}   (optimum: {float(m['optimal_heat_wh']):.0f} Wh)")
+    if args.out:
+        write_table(Path(args.out), rows)
+        print(f"wrote {args.out}")
     return 0
 
 
@@ -80,13 +104,19 @@ def cmd_evaluate(args) -> int:
     if args.out and Path(args.out).suffix not in (".csv", ".json"):
         raise SystemExit(f"error: --out must end in .csv or .json, got {args.out}")
     params = parse_params(args.param)
-    tasks = TaskDistribution().sample(jax.random.key(args.seed), (args.n_tasks,))
+    distribution = TaskDistribution()
     controller = build_controller(args)
-    ev = evaluate(controller, params, tasks, jax.random.key(args.seed + 1))
+    # Refuse work that cannot fit before drawing a single task (the estimate names what is too big).
+    memory_plan(controller, args.n_tasks, distribution.max_deadline, with_optimum=not args.no_optimum)
+    tasks = distribution.sample(jax.random.key(args.seed), (args.n_tasks,))
+    ev = evaluate(controller, params, tasks, jax.random.key(args.seed + 1), with_optimum=not args.no_optimum,
+                  progress=None if not args.no_progress else False)
     summary = ev.summary()
     print(f"controller {args.controller} on {args.n_tasks} tasks (seed {args.seed}) drawn from T0 10-30 C, target 40-80 C, D 30-90")
     print(f"{'metric':<16} {'mean':>10} {'median':>10} {'p95':>10}")
     for name in ("heat_wh", "elec_wh", "on_steps", "episode_return", "regret", "excess_heat_wh"):
+        if name + "_mean" not in summary:
+            continue
         print(f"{name:<16} {summary[name + '_mean']:>10.4g} {summary[name + '_median']:>10.4g} {summary[name + '_p95']:>10.4g}")
     print(f"on_target rate   {summary['on_target_rate']:.3f}")
     if args.out:
@@ -103,32 +133,42 @@ def cmd_evaluate(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="jaxheat", description=__doc__)
+    parser = argparse.ArgumentParser(prog="jaxheat", description=__doc__, formatter_class=HelpFormatter)
     parser.add_argument("--version", action="version", version=f"jaxheat {__version__}")
     sub = parser.add_subparsers(dest="command")
 
-    p = sub.add_parser("simulate", help="run one episode and print its trajectory and totals")
+    p = sub.add_parser("simulate", help="run one episode and print its trajectory and totals",
+                       description="Run one episode and print its trajectory and totals.", formatter_class=HelpFormatter)
     _add_controller_args(p, "bang-bang")
     p.add_argument("--t0", type=float, default=20.0, help="start temperature, degC")
     p.add_argument("--target", type=float, default=60.0, help="target temperature, degC")
-    p.add_argument("--deadline", type=int, default=60, help="deadline, steps of dt_s")
+    p.add_argument("--deadline", type=int, default=60, help="deadline, steps of dt_s (at most 100000)")
+    p.add_argument("--out", help="write the trajectory (.csv or .json): step, steps_left, temp_c, action, reward")
     p.set_defaults(func=cmd_simulate)
 
-    p = sub.add_parser("evaluate", help="evaluate a controller on random tasks, with the gap to the optimum")
+    p = sub.add_parser("evaluate", help="evaluate a controller on random tasks, with the gap to the optimum",
+                       description="Evaluate a controller on random tasks (T0 10-30 degC, target 40-80 degC, "
+                                   "D 30-90 steps) with the gap to the exact optimum.", formatter_class=HelpFormatter)
     _add_controller_args(p, "bang-bang")
-    p.add_argument("--n-tasks", type=int, default=1000)
+    p.add_argument("--n-tasks", type=int, default=1000, help="number of random tasks")
     p.add_argument("--out", help="write per-task metrics (.csv) or the summary (.json)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (shown on a terminal otherwise)")
     p.set_defaults(func=cmd_evaluate)
 
     add_train_parser(sub)
     add_export_parser(sub)
-    add_reproduce_parser(sub)
+    add_reproduce_parser(sub, HelpFormatter)
 
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()
         return 0
-    return int(args.func(args) or 0)
+    try:
+        return int(args.func(args) or 0)
+    except OSError as err:  # unreadable or unwritable paths, a full disk: one line naming the path
+        raise SystemExit(f"error: {os_error_text(err)}") from None
+    except ValueError as err:  # checks of the library's inputs, which name the field and its range
+        raise SystemExit(f"error: {err}") from None
 
 
 if __name__ == "__main__":

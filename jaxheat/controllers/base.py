@@ -26,7 +26,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from jaxheat.env import EnvState, step
-from jaxheat.params import HeaterParams, batch_axes
+from jaxheat.params import HeaterParams, batch_axes, validate_params
 from jaxheat.physics import heat_needed_c
 from jaxheat.loop import rollout
 from jaxheat.wrappers import TallyState, tally, tally_step
@@ -83,6 +83,13 @@ class BangBang(Stateless):
     """
 
     band_c: float | None = struct.field(pytree_node=False, default=None)
+
+    def __post_init__(self):
+        if self.band_c is not None:  # the one check of a band, as for HeaterParams.band_c
+            try:
+                validate_params(HeaterParams(band_c=self.band_c))
+            except (TypeError, ValueError) as err:
+                raise ValueError(f"BangBang.band_c: {err}") from None
 
     def act(self, params, state, key):
         band = params.band_c if self.band_c is None else self.band_c

@@ -208,6 +208,9 @@ def muzero_policy(params, key, root, recurrent_fn, num_simulations: int, max_dep
 LEAVES = ("zero", "random", "rollout", "value")
 
 
+MAX_SIMULATIONS = 1_000_000  # per decision; the tree alone is ~400 MB per episode there
+
+
 @dataclasses.dataclass(frozen=True)
 class MctsConfig:
     num_simulations: int = 256  # the recommended budget (README: Planning with MCTS)
@@ -218,8 +221,9 @@ class MctsConfig:
     gumbel_scale: float = 0.0  # 0: deterministic sequential halving
 
     def __post_init__(self):
-        if int(self.num_simulations) < 1:
-            raise ValueError(f"MctsConfig.num_simulations must be >= 1, got {self.num_simulations}")
+        if int(self.num_simulations) != self.num_simulations or not 1 <= self.num_simulations <= MAX_SIMULATIONS:
+            raise ValueError(f"MctsConfig.num_simulations must be an integer in [1, {MAX_SIMULATIONS:,}], "
+                             f"got {self.num_simulations}")
         if self.policy not in POLICIES:
             raise ValueError(f"MctsConfig.policy must be one of {POLICIES}, got {self.policy!r}")
         if self.leaf not in LEAVES:
@@ -249,6 +253,11 @@ class MctsPlanner:
 
     def prepare(self, params, num_steps: int):
         return self.replace(horizon=int(num_steps))
+
+    def memory_bytes(self, num_steps: int) -> tuple[int, int]:
+        """(nothing shared, the search tree per episode): about 100 bytes per node (mctx's
+        node and child arrays plus the embedded state), counted 4x for XLA's copies."""
+        return 0, 400 * (self.config.num_simulations + 1)
 
     # -- leaf evaluation -------------------------------------------------------------
     def _rollout_return(self, params, states, key, controller):

@@ -84,6 +84,10 @@ class Optimal:
         values, y_top = value_table(params, int(num_steps), self.grid_size)
         return self.replace(values=values, y_top=y_top)
 
+    def memory_bytes(self, num_steps: int) -> tuple[int, int]:
+        """(bytes of the value table and its build, once per params; nothing per episode)."""
+        return 3 * 4 * (int(num_steps) + 1) * self.grid_size, 0
+
     def _require(self):
         if self.values is None:
             raise ValueError("Optimal controller is not prepared: call .prepare(params, num_steps) first "

@@ -44,8 +44,8 @@ class UcbMcts:
     stochastic = True
 
     def __post_init__(self):
-        if int(self.num_simulations) < 1:
-            raise ValueError(f"UcbMcts.num_simulations must be >= 1, got {self.num_simulations}")
+        if int(self.num_simulations) != self.num_simulations or not 1 <= self.num_simulations <= 10_000_000:
+            raise ValueError(f"UcbMcts.num_simulations must be an integer in [1, 10,000,000], got {self.num_simulations}")
 
     def prepare(self, params: HeaterParams, num_steps: int) -> "UcbMcts":
         return self

@@ -26,8 +26,11 @@ from train.config import PPOConfig
 from train.loop import train_run
 
 
-def add_reproduce_parser(sub) -> None:
-    p = sub.add_parser("reproduce", help="reproduce the paper's table and figures into results/")
+def add_reproduce_parser(sub, formatter_class=None) -> None:
+    p = sub.add_parser("reproduce", help="reproduce the paper's table and figures into results/",
+                       description="Reproduce the paper's table and figures: train (or reuse) PPO, run every "
+                                   "controller through the one evaluator, write the table, figures and a report.",
+                       **({"formatter_class": formatter_class} if formatter_class else {}))
     p.add_argument("--out", default="results", help="output folder")
     p.add_argument("--checkpoint", help="use this trained PPO run instead of training one")
     p.add_argument("--runs-dir", default="runs", help="where the PPO run is trained (and reused)")
@@ -36,7 +39,7 @@ def add_reproduce_parser(sub) -> None:
                    help="simulations per decision of the paper's UCB1 MCTS (the paper used 25000)")
     p.add_argument("--mcts-simulations", type=int, default=256, help="simulations per decision of the mctx planner")
     p.add_argument("--no-ucb", action="store_true", help="skip the (slow, plain-Python) UCB1 planner")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of the PPO run and of the planners")
     p.set_defaults(func=cmd_reproduce)
 
 
@@ -45,11 +48,32 @@ def _stage(i: int, n: int, text: str) -> float:
     return time.time()
 
 
-def train_or_load_ppo(args):
-    """Reuse a finished run (or --checkpoint); otherwise train the default config."""
-    if args.checkpoint:
-        return load_policy(args.checkpoint), f"loaded {args.checkpoint}"
-    config = PPOConfig(seed=args.seed, **({"total_timesteps": args.ppo_steps} if args.ppo_steps else {}))
+def check_options(args) -> dict:
+    """Every option checked before the first stage starts: the configs and planners it
+    builds, the checkpoint it loads and the folder it writes. ``ValueError`` names the flag."""
+    built = {}
+    for flag, build in (
+        ("--ppo-steps", lambda: PPOConfig(seed=args.seed, **({} if args.ppo_steps is None
+                                                             else {"total_timesteps": args.ppo_steps}))),
+        ("--mcts-simulations", lambda: MctsConfig(num_simulations=args.mcts_simulations, leaf="rollout")),
+        ("--ucb-simulations", lambda: None if args.no_ucb else UcbMcts(num_simulations=args.ucb_simulations,
+                                                                          seed=args.seed)),
+        ("--checkpoint", lambda: load_policy(args.checkpoint) if args.checkpoint else None),
+    ):
+        try:
+            built[flag] = build()
+        except ValueError as err:
+            raise ValueError(f"{flag}: {err}") from None
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out} is a file; give a folder")
+    return built
+
+
+def train_or_load_ppo(args, config: PPOConfig, policy=None):
+    """Reuse a finished run (or the loaded --checkpoint ``policy``); otherwise train ``config``."""
+    if policy is not None:
+        return policy, f"loaded {args.checkpoint}"
     run_dir = Path(args.runs_dir) / f"reproduce-ppo-seed{args.seed}"
     try:
         meta, _ = read(run_dir)
@@ -76,6 +100,7 @@ def run_controllers(named: dict, params, tasks, seed: int):
 
 
 def cmd_reproduce(args) -> int:
+    built = check_options(args)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     params = HeaterParams()
@@ -84,7 +109,7 @@ def cmd_reproduce(args) -> int:
     start = time.time()
 
     t = _stage(1, n_stages, "PPO policy (pure-JAX trainer)")
-    ppo, ppo_note = train_or_load_ppo(args)
+    ppo, ppo_note = train_or_load_ppo(args, built["--ppo-steps"], built["--checkpoint"])
     print(f"      {ppo_note} ({time.time() - t:.1f} s)")
 
     fast = {
@@ -92,7 +117,7 @@ def cmd_reproduce(args) -> int:
         "optimum": controllers.Optimal(),
         "latest-start": controllers.LatestStart(),
         "ppo": ppo,
-        "mcts-mctx": MctsPlanner.create(MctsConfig(num_simulations=args.mcts_simulations, leaf="rollout")),
+        "mcts-mctx": MctsPlanner.create(built["--mcts-simulations"]),
     }
     t = _stage(2, n_stages, f"JAX controllers on the 15 sweep points and the trajectory: {', '.join(fast)}")
     results, trajectories, timings = run_controllers(fast, params, tasks, args.seed)
@@ -100,7 +125,7 @@ def cmd_reproduce(args) -> int:
 
     if not args.no_ucb:
         t = _stage(3, n_stages, f"paper's UCB1 MCTS, {args.ucb_simulations} simulations per decision (plain Python)")
-        ucb = {"mcts-ucb1": UcbMcts(num_simulations=args.ucb_simulations, seed=args.seed)}
+        ucb = {"mcts-ucb1": built["--ucb-simulations"]}
         for part, into in zip(run_controllers(ucb, params, tasks, args.seed), (results, trajectories, timings)):
             into.update(part)
         print(f"      done ({time.time() - t:.1f} s)")

@@ -1,0 +1,138 @@
+"""Command-line inputs: work too large to run, paths that cannot be written, help (issue #14)."""
+
+import errno
+
+import jax
+import numpy as np
+import pytest
+
+import jaxheat
+from jaxheat.apps.cli import main
+from jaxheat.controllers import BangBang, Optimal
+from jaxheat.controllers.mcts import MctsConfig, MctsPlanner
+from jaxheat.evaluate import evaluate, memory_plan
+from jaxheat.io import atomic_write, write_table
+
+
+def _error(argv, capsys) -> str:
+    with pytest.raises(SystemExit) as exit_info:
+        main(argv)
+    return str(exit_info.value) + capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["simulate", "--deadline", "100000"], "the optimum's table for 100,000 steps needs 78.6 GB"),
+    (["evaluate", "--n-tasks", str(10**9)], "1,000,000,000 episodes' inputs and results need 256 GB"),
+    (["evaluate", "--n-tasks", str(10**13)], "does not fit in memory"),
+    (["evaluate", "--controller", "mcts", "--simulations", str(10**7)], "MctsConfig.num_simulations must be an integer in [1, 1,000,000]"),
+    (["evaluate", "--controller", "ucb-mcts", "--simulations", "0"], "UcbMcts.num_simulations"),
+    (["simulate", "--band", "nan"], "BangBang.band_c: HeaterParams.band_c must be finite"),
+    (["simulate", "--band", "-1"], "BangBang.band_c: HeaterParams.band_c must be >= 0"),
+])
+def test_work_that_cannot_run_is_refused_up_front_with_the_estimate(argv, message, capsys, monkeypatch):
+    monkeypatch.setenv("JAXHEAT_MEMORY_BYTES", str(12 * 10**9))  # the same budget on every machine
+    text = _error(argv, capsys)
+    assert text.startswith("error: ") and message in text
+
+
+def test_a_long_deadline_runs_without_the_optimum(capsys):
+    assert main(["simulate", "--deadline", "20000", "--no-optimum"]) == 0
+    out = capsys.readouterr().out
+    assert "final_temp_c" in out and "regret" not in out and out.count("\n") > 20000
+
+
+def test_chunked_evaluation_equals_one_batch_bit_for_bit():
+    params = jaxheat.HeaterParams()
+    tasks = jaxheat.TaskDistribution().sample(jax.random.key(0), (257,))
+    many_tanks = params.replace(mass_kg=np.linspace(40, 60, 257).astype(np.float32))
+    for controller, p in ((BangBang(), params), (Optimal(), params), (Optimal(), many_tanks),
+                          (MctsPlanner.create(MctsConfig(num_simulations=8)), params)):
+        whole = evaluate(controller, p, tasks, jax.random.key(3))
+        chunked = evaluate(controller, p, tasks, jax.random.key(3), chunk_size=64)
+        for name in whole.metrics:
+            np.testing.assert_array_equal(whole[name], chunked[name], err_msg=f"{type(controller).__name__} {name}")
+    traj = evaluate(BangBang(), params, tasks, trajectory=True).trajectory
+    traj_chunked = evaluate(BangBang(), params, tasks, trajectory=True, chunk_size=100).trajectory
+    for name in traj:
+        np.testing.assert_array_equal(traj[name], traj_chunked[name])
+
+
+def test_memory_plan_chunks_to_fit_the_budget(monkeypatch):
+    monkeypatch.setenv("JAXHEAT_MEMORY_BYTES", str(2 * 10**9))
+    plan = memory_plan(MctsPlanner.create(MctsConfig(num_simulations=100_000)), 10_000, 90)
+    assert 1 <= plan.chunk_size < 10_000 and plan.peak_bytes <= 2 * 10**9
+    assert memory_plan(BangBang(), 10, 90).chunk_size == 10
+    assert memory_plan(BangBang(), 10**6, 90).chunk_size == 65_536
+    with pytest.raises(ValueError, match="chunk_size must be an integer >= 1"):
+        memory_plan(BangBang(), 10, 90, chunk_size=0)
+
+
+def test_evaluate_shows_progress_when_asked(capsys):
+    tasks = jaxheat.TaskDistribution().sample(jax.random.key(0), (100,))
+    evaluate(BangBang(), jaxheat.HeaterParams(), tasks, chunk_size=50, progress=True)
+    err = capsys.readouterr().err
+    assert "evaluate BangBang" in err and "150/200" in err  # the controller's 100 episodes, then the optimum's
+
+
+def test_paths_that_cannot_be_written_are_error_lines_naming_the_path(tmp_path, capsys):
+    (tmp_path / "a_file").write_text("x")
+    (tmp_path / "dir.csv").mkdir()
+    text = _error(["evaluate", "--n-tasks", "4", "--out", str(tmp_path / "dir.csv")], capsys)
+    assert text == f"error: {tmp_path / 'dir.csv'}: is a directory, not a file name"
+    text = _error(["simulate", "--out", str(tmp_path / "a_file" / "t.csv")], capsys)
+    assert text == f"error: {tmp_path / 'a_file' / 't.csv'}: {tmp_path / 'a_file'} is a file, not a folder"
+    text = _error(["export", "--checkpoint", str(tmp_path), "--out", str(tmp_path / "p.npz")], capsys)
+    assert text.startswith("error: no checkpoint at")
+    text = _error(["reproduce", "--out", str(tmp_path / "a_file")], capsys)
+    assert text == f"error: --out {tmp_path / 'a_file'} is a file; give a folder"
+
+
+def test_a_full_disk_keeps_the_old_file_and_names_it(tmp_path):
+    path = tmp_path / "table.csv"
+    write_table(path, [{"a": 1}])
+
+    def full_disk(fh):
+        fh.write(b"half")
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    with pytest.raises(OSError, match="No space left on device") as err:
+        atomic_write(path, full_disk)
+    assert err.value.filename == str(path)
+    assert path.read_text() == "a\n1\n" and list(tmp_path.iterdir()) == [path]
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["reproduce", "--ppo-steps", "0", "--out", "{tmp}/r"], "--ppo-steps: PPOConfig.total_timesteps must be an integer >= 1, got 0"),
+    (["reproduce", "--mcts-simulations", "0", "--out", "{tmp}/r"], "--mcts-simulations: MctsConfig.num_simulations"),
+    (["reproduce", "--ucb-simulations", "-5", "--out", "{tmp}/r"], "--ucb-simulations: UcbMcts.num_simulations"),
+    (["reproduce", "--checkpoint", "{tmp}/nope", "--out", "{tmp}/r"], "--checkpoint: no checkpoint at"),
+])
+def test_reproduce_checks_every_option_before_it_starts(argv, message, tmp_path, capsys):
+    text = _error([a.replace("{tmp}", str(tmp_path)) for a in argv], capsys)
+    assert message in text
+    assert "[1/5]" not in capsys.readouterr().out and not (tmp_path / "r").exists()
+
+
+def test_every_flag_has_help_and_shows_its_default(capsys):
+    for command in ("simulate", "evaluate", "train", "export", "reproduce"):
+        with pytest.raises(SystemExit):
+            main([command, "--help"])
+        text = capsys.readouterr().out
+        assert "show this help message" in text
+        if command == "train":
+            for flag, default in (("--num-envs", "256"), ("--anneal-lr", "true"), ("--hidden", "64,64"),
+                                  ("--learning-rate", "0.001"), ("--features", "physics")):
+                line = text[text.index("\n  " + flag + " "):]
+                assert f"(default {default})" in " ".join(line[:400].split()), flag
+        if command == "evaluate":
+            assert "(default: 1000)" in text and "(default: bang-bang)" in text and "(default: 0)" in text
+
+
+def test_action_strings_of_another_length_warn_and_simulate_writes_the_trajectory(tmp_path, capsys):
+    out = tmp_path / "traj.csv"
+    assert main(["simulate", "--controller", "actions", "--actions", "0011", "--deadline", "6", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "warning: --actions has 4 actions but --deadline is 6; the heater is off for the last 2 steps" in err
+    rows = out.read_text().strip().splitlines()
+    assert rows[0] == "step,steps_left,temp_c,action,reward" and len(rows) == 1 + 7
+    assert [r.split(",")[3] for r in rows[1:7]] == ["0", "0", "1", "1", "0", "0"]
