@@ -9,11 +9,12 @@ the observation normalisation and the tank constants of the input features.
 
 from __future__ import annotations
 
+import zipfile
 from pathlib import Path
 
 import numpy as np
 
-from jaxheat.features import check_features, policy_inputs
+from jaxheat.features import check_features, num_inputs, policy_inputs
 from jaxheat.io import atomic_write
 
 FORMAT = "jaxheat-policy/2"
@@ -38,37 +39,76 @@ def export_policy(policy, path) -> Path:
 
 
 class NumpyPolicy:
-    """The greedy actor as a NumPy MLP: tanh hidden layers, argmax of the logits."""
+    """The greedy actor as a NumPy MLP: tanh hidden layers, argmax of the logits.
+
+    The constructor checks what it is given (shapes that chain from the input width of
+    the feature set to 2 logits, finite weights, a positive scale), so a damaged export
+    fails at load time with the array it concerns, not at the first action.
+    """
 
     def __init__(self, kernels: list[np.ndarray], biases: list[np.ndarray], obs_center, obs_scale,
                  features: str = "raw", loss_factor: float | None = None, heat_rise_c: float | None = None):
-        self.kernels, self.biases = kernels, biases
-        self.obs_center, self.obs_scale = np.asarray(obs_center, np.float32), np.asarray(obs_scale, np.float32)
         self.features = check_features(str(features))
         if self.features != "raw" and (loss_factor is None or heat_rise_c is None):
             raise ValueError(f"features={self.features!r} needs the training tank's loss_factor and heat_rise_c")
-        self.loss_factor = 0.0 if loss_factor is None else float(loss_factor)
-        self.heat_rise_c = 1.0 if heat_rise_c is None else float(heat_rise_c)
+        self.kernels = [_finite(f"kernel_{i}", k, 2) for i, k in enumerate(kernels)]
+        self.biases = [_finite(f"bias_{i}", b, 1) for i, b in enumerate(biases)]
+        if not self.kernels or len(self.kernels) != len(self.biases):
+            raise ValueError(f"a policy needs as many biases as kernels (at least one), got {len(self.kernels)} "
+                             f"kernels and {len(self.biases)} biases")
+        width = num_inputs(self.features)
+        for i, (kernel, bias) in enumerate(zip(self.kernels, self.biases)):
+            if kernel.shape[0] != width or bias.shape != (kernel.shape[1],):
+                raise ValueError(f"kernel_{i} of shape {kernel.shape} and bias_{i} of shape {bias.shape} do not "
+                                 f"follow a layer of width {width} (expected ({width}, k) and (k,))")
+            width = kernel.shape[1]
+        if width != 2:
+            raise ValueError(f"the last layer must give 2 logits (off, on), got {width}")
+        self.obs_center = _finite("obs_center", obs_center, 1, (4,))
+        self.obs_scale = _finite("obs_scale", obs_scale, 1, (4,))
+        if np.any(self.obs_scale <= 0):
+            raise ValueError(f"obs_scale must be > 0, got {self.obs_scale}")
+        self.loss_factor = 0.0 if loss_factor is None else float(_finite("loss_factor", loss_factor, 0))
+        self.heat_rise_c = 1.0 if heat_rise_c is None else float(_finite("heat_rise_c", heat_rise_c, 0))
+        if not 0 <= self.loss_factor < 1 or self.heat_rise_c <= 0:
+            raise ValueError(f"loss_factor must be in [0, 1) and heat_rise_c > 0, got {self.loss_factor}, "
+                             f"{self.heat_rise_c}")
 
     @classmethod
     def load(cls, path) -> "NumpyPolicy":
+        """Read an export of ``jaxheat export``; ``ValueError`` says what is wrong with the file."""
         try:
             with np.load(path, allow_pickle=False) as data:
-                fmt = str(data.get("format", ""))
-                if fmt == OLD_FORMAT:
-                    extra = dict(features="raw")
-                elif fmt == FORMAT:
-                    extra = dict(features=str(data["features"]), loss_factor=float(data["loss_factor"]),
-                                 heat_rise_c=float(data["heat_rise_c"]))
-                else:
+                fmt = str(data["format"]) if "format" in data.files else ""
+                if fmt not in (FORMAT, OLD_FORMAT):
                     raise ValueError(f"{path} is not a jaxheat policy export (format {FORMAT})")
                 n = sum(1 for k in data.files if k.startswith("kernel_"))
+                required = ["obs_center", "obs_scale", *(f"{a}_{i}" for i in range(n) for a in ("kernel", "bias"))]
+                required += ["features", "loss_factor", "heat_rise_c"] if fmt == FORMAT else []
+                missing = [name for name in required if name not in data.files]
+                if missing:
+                    raise KeyError(", ".join(repr(name) for name in missing))
+                extra = (dict(features="raw") if fmt == OLD_FORMAT else
+                         dict(features=str(data["features"]), loss_factor=data["loss_factor"],
+                              heat_rise_c=data["heat_rise_c"]))
                 return cls([data[f"kernel_{i}"] for i in range(n)], [data[f"bias_{i}"] for i in range(n)],
                            data["obs_center"], data["obs_scale"], **extra)
-        except (OSError, KeyError, EOFError) as err:
-            raise ValueError(f"cannot read policy {path}: {err}") from None
+        except ValueError as err:
+            if str(err).startswith(str(path)):
+                raise
+            raise ValueError(f"policy {path}: {err}") from None
+        except KeyError as err:
+            raise ValueError(f"policy {path} lacks the array {err.args[0]}; export it again with `jaxheat export`") from None
+        except (OSError, EOFError, zipfile.BadZipFile) as err:
+            raise ValueError(f"cannot read policy {path}: {getattr(err, 'strerror', None) or err} "
+                             f"(expected the .npz of `jaxheat export`)") from None
 
     def logits(self, obs) -> np.ndarray:
+        obs = np.asarray(obs, np.float32)
+        if obs.shape[-1:] != (4,):
+            raise ValueError(f"an observation is [T, T_target, Ta, D - t] (last axis 4), got shape {obs.shape}")
+        if not np.all(np.isfinite(obs)):
+            raise ValueError(f"observations must be finite (a sensor fault?), got {obs[~np.isfinite(obs).all(-1)][:3]}")
         x = policy_inputs(obs, features=self.features, obs_center=self.obs_center, obs_scale=self.obs_scale,
                           loss_factor=self.loss_factor, heat_rise_c=self.heat_rise_c)
         for kernel, bias in zip(self.kernels[:-1], self.biases[:-1]):
@@ -79,3 +119,16 @@ class NumpyPolicy:
         """Action(s) for one observation [T, T_target, Ta, D - t] or a batch of them."""
         actions = np.argmax(self.logits(obs), axis=-1)
         return int(actions) if np.ndim(actions) == 0 else actions.astype(np.int64)
+
+
+def _finite(name: str, value, ndim: int, shape: tuple | None = None) -> np.ndarray:
+    try:
+        arr = np.asarray(value, np.float64 if ndim == 0 else np.float32)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be numbers, got {type(value).__name__}") from None
+    if arr.ndim != ndim or (shape is not None and arr.shape != shape):
+        raise ValueError(f"{name} must have {'shape ' + str(shape) if shape else str(ndim) + ' dimensions'}, "
+                         f"got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got non-finite values")
+    return arr

@@ -101,6 +101,18 @@ def _prepare(controller, params, num_steps: int):
 BLOCK = 16
 
 
+def _padded(batch: tuple, size: int) -> tuple:
+    """``(…, tasks, keys)`` padded to ``size`` episodes with copies of the last one that are
+    finished from the start (deadline 0): the step leaves them alone and a host-side
+    controller (UCB1, a HostPolicy) is not asked to plan for them."""
+    n = batch[-1].shape[0]
+    batch = jax.tree.map(lambda x: np.concatenate([x, np.repeat(x[-1:], size - n, axis=0)]), batch)
+    tasks = batch[-2]
+    deadline = np.asarray(tasks.deadline_steps).copy()
+    deadline[n:] = 0
+    return (*batch[:-2], tasks.replace(deadline_steps=deadline), batch[-1])
+
+
 def _run_on_devices(controller, params, tasks, keys, num_steps: int, record: bool, params_batched: bool):
     """Pad the episode axis to whole blocks of ``BLOCK`` episodes per device, shard it over a
     1-D mesh of all devices, run, and return NumPy results for the real episodes only."""
@@ -109,8 +121,8 @@ def _run_on_devices(controller, params, tasks, keys, num_steps: int, record: boo
     batch = (params, tasks, keys) if params_batched else (tasks, keys)
     block = len(devices) * BLOCK
     n_pad = -(-n // block) * block
-    if n_pad != n:  # repeat the last episode; its results are dropped below
-        batch = jax.tree.map(lambda x: np.concatenate([x, np.repeat(x[-1:], n_pad - n, axis=0)]), batch)
+    if n_pad != n:  # padding episodes: dropped below
+        batch = _padded(batch, n_pad)
     if len(devices) > 1:
         batch = jax.device_put(batch, NamedSharding(Mesh(np.array(devices), ("batch",)), PartitionSpec("batch")))
     if not params_batched:
@@ -132,8 +144,9 @@ def _run_chunked(controller, params, tasks, keys, num_steps: int, record: bool, 
     result = None
     for start in range(0, n, chunk_size):
         stop = min(start + chunk_size, n)
-        sel = np.minimum(np.arange(start, start + chunk_size), n - 1)
-        part = jax.tree.map(lambda x: x[sel], batch)
+        part = jax.tree.map(lambda x: x[start:stop], batch)
+        if stop - start < chunk_size:
+            part = _padded(part, chunk_size)
         part = part if params_batched else (params, *part)
         out = _run_on_devices(controller, *part, num_steps, record, params_batched)
         if result is None:
@@ -279,6 +292,27 @@ def _run_flat(controller, params, tasks, keys, num_steps, record, batched, chunk
     return result
 
 
+CONTROLLER_HELP = (
+    "a controller is a JAX pytree (a flax.struct dataclass) with act(params, state, key) -> int32 action "
+    "(0 off, 1 on) and prepare(params, num_steps) -> controller (see jaxheat.controllers.base); to score a "
+    "Python function, a NumPy policy or a Stable-Baselines3 model, wrap it: "
+    "jaxheat.controllers.HostPolicy(fn) or HostPolicy.from_sb3(model)")
+
+
+def check_controller(controller) -> None:
+    """``TypeError`` that explains what a controller must be, before anything is traced."""
+    name = type(controller).__name__
+    if callable(getattr(controller, "predict", None)) and not callable(getattr(controller, "act", None)):
+        raise TypeError(f"{name} looks like a Stable-Baselines3 model: wrap it with "
+                        f"jaxheat.controllers.HostPolicy.from_sb3(model); {CONTROLLER_HELP}")
+    if not callable(getattr(controller, "act", None)) or not callable(getattr(controller, "prepare", None)):
+        raise TypeError(f"{name} is not a controller: {CONTROLLER_HELP}")
+    leaves = jax.tree.leaves(controller)
+    if any(not isinstance(leaf, (jax.Array, np.ndarray, np.generic, int, float, bool)) for leaf in leaves):
+        raise TypeError(f"{name} has act and prepare but is not a JAX pytree, so it cannot be traced: "
+                        f"{CONTROLLER_HELP}")
+
+
 def _typed_key(key) -> jax.Array:
     """Accept new-style typed keys and legacy uint32 ``PRNGKey`` arrays alike."""
     key = jnp.asarray(key) if not isinstance(key, jax.Array) else key
@@ -313,8 +347,7 @@ def evaluate(
     """
     validate_params(params)
     validate_task(tasks)
-    if not callable(getattr(controller, "act", None)) or not callable(getattr(controller, "prepare", None)):
-        raise TypeError(f"controller must have act(params, state, key) and prepare(params, num_steps), got {type(controller).__name__}")
+    check_controller(controller)
     key = jax.random.key(0) if key is None else key
     flat_params, flat_tasks, shape, batched = _flatten_batch(params, tasks)
     n = flat_tasks.t0_c.shape[0]

@@ -4,11 +4,20 @@
 where overrides are any :class:`HeaterParams` field (``mass_kg=80``) and any task field
 (``t0_c``, ``target_c``, ``deadline_steps``); task fields left out are drawn from the
 training distribution at every reset.
+
+Gymnasium's conventions hold: ``reset()`` without a seed draws fresh entropy (the first
+time; later resets continue the env's own stream), ``reset(seed=s)`` repeats exactly,
+``reset(options={"t0_c": 15.0, ...})`` fixes task fields for that reset (others are an
+error), ``render_mode`` is ``None``, ``"ansi"`` (the trajectory table) or ``"rgb_array"``
+(the trajectory figure). The vector env reports ``final_obs``/``final_info`` with their
+``_``-masks. ``vectorization_mode="async"`` needs ``vector_kwargs={"context": "spawn"}``:
+JAX cannot run in a process forked from one that has started it.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import os
 from typing import Any
 
 import gymnasium as gym
@@ -16,6 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from gymnasium import spaces
+from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 from jaxheat import ENV_ID
@@ -53,7 +63,45 @@ def observation_space(params: HeaterParams, distribution: TaskDistribution, fixe
 
 def _draw_task(key, distribution: TaskDistribution, fixed: dict, shape) -> Task:
     task = distribution.sample(key, shape)
-    return task.replace(**{k: jnp.full(shape, v, jnp.int32 if k == "deadline_steps" else jnp.float32) for k, v in fixed.items()})
+    return task.replace(**{k: jnp.broadcast_to(jnp.asarray(v, jnp.int32 if k == "deadline_steps" else jnp.float32), shape)
+                           for k, v in fixed.items()})
+
+
+def _reset_options(options: dict | None, fixed: dict, shape=()) -> dict:
+    """Task fields for this reset: the env's fixed ones, updated by ``options`` (checked)."""
+    if options is None:
+        return dict(fixed)
+    if not isinstance(options, dict):
+        raise TypeError(f"reset options must be a dict of task fields {TASK_FIELDS}, got {type(options).__name__}")
+    unknown = set(options) - set(TASK_FIELDS)
+    if unknown:
+        raise ValueError(f"unknown reset option(s) {sorted(unknown)}; allowed: task fields {list(TASK_FIELDS)}")
+    values = {k: np.asarray(v) for k, v in options.items()}
+    for k, v in values.items():
+        if v.shape not in ((), shape):
+            raise ValueError(f"reset option {k} must be a scalar or of shape {shape}, got shape {v.shape}")
+    validate_task(Task(**{**dataclasses.asdict(Task()), **values}))
+    return {**fixed, **values}
+
+
+_FORKED_AFTER_JAX = False
+
+
+def _note_fork() -> None:
+    global _FORKED_AFTER_JAX
+    _FORKED_AFTER_JAX = True
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_note_fork)  # registered when this module (and so JAX) is loaded
+
+
+def _refuse_forked() -> None:
+    if _FORKED_AFTER_JAX:
+        raise RuntimeError(
+            "jaxheat envs cannot run in a process forked from one that has started JAX (it deadlocks). With "
+            "gymnasium.make_vec(..., vectorization_mode='async') pass vector_kwargs={'context': 'spawn'}, or use "
+            "vectorization_mode='vector_entry_point' (jaxheat.gym.HeaterVectorEnv: all tanks in one jitted call)")
 
 
 def _check_actions(actions: np.ndarray) -> np.ndarray:
@@ -67,30 +115,52 @@ def _info(info: dict) -> dict:
     return {k: np.asarray(v) for k, v in info.items()}
 
 
+RENDER_MODES = ("ansi", "rgb_array")
+
+
+def _check_render_mode(render_mode) -> str | None:
+    if render_mode is not None and render_mode not in RENDER_MODES:
+        raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}")
+    return render_mode
+
+
+def _first_key(np_random: np.random.Generator) -> jax.Array:
+    """A JAX key from the env's NumPy generator (fresh entropy unless seeded)."""
+    return jax.random.key(int(np_random.integers(2**32, dtype=np.uint64)))
+
+
 class HeaterEnv(gym.Env):
     """Single tank over the jitted JAX ``step``; the JAX key lives on the host side."""
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 4}
 
-    def __init__(self, params: HeaterParams | None = None, distribution: TaskDistribution = TaskDistribution(), **overrides):
+    def __init__(self, params: HeaterParams | None = None, distribution: TaskDistribution = TaskDistribution(),
+                 render_mode: str | None = None, **overrides):
+        _refuse_forked()
+        self.render_mode = _check_render_mode(render_mode)
         self.params, self._fixed = split_overrides(params, overrides)
         self.distribution = distribution
         self.observation_space = observation_space(self.params, distribution, self._fixed)
         self.action_space = spaces.Discrete(2)
-        self._key = jax.random.key(0)
+        self._key = None  # set at the first reset: from its seed, or fresh entropy
         self._state = None
-        fixed, dist = self._fixed, distribution
-        self._reset = jax.jit(lambda key, p: core.reset(key, p, _draw_task(key, dist, fixed, ())))
+        self._history: list[tuple] = []  # (temp_c, action, reward) per step, for render()
+        dist = distribution
+        self._reset = jax.jit(lambda key, p, fixed: core.reset(key, p, _draw_task(key, dist, fixed, ())))
         self._step = jax.jit(core.step)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
+        fixed = _reset_options(options, self._fixed)
         if seed is not None:
             self._key = jax.random.key(seed)
+        elif self._key is None:
+            self._key = _first_key(self.np_random)
         self._key, key = jax.random.split(self._key)
-        self._state, obs = self._reset(key, self.params)
+        self._state, obs = self._reset(key, self.params, fixed)
         obs = np.asarray(obs)
         self._steps_left = int(obs[3])  # tracked on the host: no device round trip per step
+        self._history = [(float(obs[0]), None, None)]
         return obs, {}
 
     def step(self, action):
@@ -102,11 +172,58 @@ class HeaterEnv(gym.Env):
         self._state, obs, reward, terminated, info = self._step(self.params, self._state, action)
         obs, reward, terminated, info = jax.device_get((obs, reward, terminated, info))
         self._steps_left -= 1
+        if self.render_mode is not None:
+            self._history.append((float(obs[0]), int(action), float(reward)))
         return np.asarray(obs), float(reward), bool(terminated), False, _info(info)
+
+    def render(self):
+        """``"ansi"``: the episode so far as a table; ``"rgb_array"``: its figure (H x W x 3 uint8)."""
+        if self.render_mode is None:
+            return None
+        if self._state is None:
+            raise RuntimeError("call reset() before render()")
+        target, deadline = float(self._state.target_c), int(self._state.deadline_steps)
+        if self.render_mode == "ansi":
+            lines = [f"{'step':>4} {'steps_left':>10} {'temp_c':>8} {'action':>6} {'reward':>9}"]
+            for t, (temp, action, reward) in enumerate(self._history):
+                tail = "" if action is None else f" {action:>6} {reward:>9.5f}"
+                lines.append(f"{t:>4} {deadline - t:>10} {temp:>8.3f}{tail}")
+            return "\n".join(lines) + f"\ntarget {target:.1f} degC at step {deadline}\n"
+        return _trajectory_image(self._history, target, deadline, float(self.params.dt_s))
 
     @property
     def state(self) -> core.EnvState:
         return self._state
+
+
+def _trajectory_image(history, target_c: float, deadline: int, dt_s: float) -> np.ndarray:
+    """The episode so far: temperature and relay against time, as an RGB array."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    minutes = np.arange(len(history)) * dt_s / 60.0
+    fig = Figure(figsize=(6, 4), dpi=80)
+    canvas = FigureCanvasAgg(fig)
+    ax_t, ax_a = fig.subplots(2, 1, sharex=True, gridspec_kw=dict(height_ratios=[3, 1]))
+    ax_t.plot(minutes, [h[0] for h in history], color="tab:blue")
+    ax_t.axhline(target_c, color="green", ls="--", lw=1, label=f"target {target_c:.0f} °C")
+    for ax in (ax_t, ax_a):
+        ax.axvline(deadline * dt_s / 60.0, color="k", ls=":", lw=1)
+        ax.set_xlim(0, deadline * dt_s / 60.0)
+    ax_t.set_ylabel("water temperature (°C)")
+    ax_t.legend(loc="upper left", fontsize=8)
+    actions = [h[1] for h in history[1:]]
+    if actions:
+        ax_a.step(minutes[:-1], actions, where="post", color="tab:red")
+    ax_a.set_ylim(-0.1, 1.1)
+    ax_a.set_yticks([0, 1], ["off", "on"])
+    ax_a.set_xlabel("time (min)")
+    fig.tight_layout()
+    canvas.draw()
+    return np.asarray(canvas.buffer_rgba())[..., :3].copy()
 
 
 class HeaterVectorEnv(VectorEnv):
@@ -119,7 +236,12 @@ class HeaterVectorEnv(VectorEnv):
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.SAME_STEP}
 
     def __init__(self, num_envs: int = 8, params: HeaterParams | None = None,
-                 distribution: TaskDistribution = TaskDistribution(), **overrides):
+                 distribution: TaskDistribution = TaskDistribution(), render_mode: str | None = None, **overrides):
+        _refuse_forked()
+        if render_mode is not None:
+            raise ValueError(f"HeaterVectorEnv has no render modes (got {render_mode!r}); render a single "
+                             f"jaxheat/ImmersionHeater-v0 with render_mode='ansi' or 'rgb_array'")
+        self.render_mode = None
         if int(num_envs) < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         self.num_envs = int(num_envs)
@@ -129,26 +251,33 @@ class HeaterVectorEnv(VectorEnv):
         self.single_action_space = spaces.Discrete(2)
         self.observation_space = observation_space(self.params, distribution, self._fixed, (self.num_envs,))
         self.action_space = spaces.MultiDiscrete(np.full(self.num_envs, 2))
-        self._key = jax.random.key(0)
+        self._key = None  # set at the first reset: from its seed, or fresh entropy
         self._state = None
         n, fixed, dist = self.num_envs, self._fixed, distribution
 
-        def reset_all(key, p):
-            return core.reset(key, p, _draw_task(key, dist, fixed, (n,)))
+        def reset_with(fixed_now):
+            return lambda key, p: core.reset(key, p, _draw_task(key, dist, fixed_now, (n,)))
 
         def step_all(p, state, actions):
-            state, obs, reward, terminated, info = auto_reset(reset_all)(p, state, actions)
+            state, obs, reward, terminated, info = auto_reset(reset_with(fixed))(p, state, actions)
             info = {k: v for k, v in info.items() if k != "final_state"}
             return state, obs, reward, terminated, info
 
-        self._reset_all = jax.jit(lambda key, p: start_auto_reset(reset_all, key, p))
+        # The first episodes take this reset's options; later ones (auto-reset) the env's own fixed fields.
+        self._reset_all = jax.jit(lambda key, p, fixed_now: start_auto_reset(reset_with(fixed_now), key, p))
         self._step_all = jax.jit(step_all)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if seed is not None and not isinstance(seed, (int, np.integer)):
+            raise TypeError(f"seed must be an int or None (one seed for all {self.num_envs} tanks), got {seed!r}")
+        fixed = _reset_options(options, self._fixed, (self.num_envs,))
         if seed is not None:
-            self._key = jax.random.key(seed)
+            self._np_random, self._np_random_seed = seeding.np_random(int(seed))
+            self._key = jax.random.key(int(seed))
+        elif self._key is None:
+            self._key = _first_key(self.np_random)
         self._key, key = jax.random.split(self._key)
-        self._state, obs = self._reset_all(key, self.params)
+        self._state, obs = self._reset_all(key, self.params, fixed)
         return np.asarray(obs), {}
 
     def step(self, actions):
@@ -159,9 +288,19 @@ class HeaterVectorEnv(VectorEnv):
             raise ValueError(f"actions must have shape ({self.num_envs},), got {actions.shape}")
         self._state, obs, reward, terminated, info = self._step_all(self.params, self._state, actions)
         obs, reward, terminated, info = jax.device_get((obs, reward, terminated, info))
-        final_obs = info.pop("final_obs")
-        infos = _info(info)
+        final_obs = np.asarray(info.pop("final_obs"))
+        terminated = np.asarray(terminated)
+        # Gymnasium's SAME_STEP layout: a finished tank's step info moves to final_info and its
+        # top-level entries (those of the new episode's reset, which has none) are masked off.
+        step_info = _info(info)
+        infos = {}
+        for k, v in step_info.items():
+            infos[k], infos["_" + k] = v, ~terminated
         if terminated.any():
-            infos["final_obs"], infos["_final_obs"] = np.asarray(final_obs), np.asarray(terminated)
-        return (np.asarray(obs), np.asarray(reward), np.asarray(terminated),
-                np.zeros(self.num_envs, bool), infos)
+            final = np.full(self.num_envs, None, dtype=object)
+            for i in np.flatnonzero(terminated):
+                final[i] = final_obs[i]
+            infos["final_obs"], infos["_final_obs"] = final, terminated.copy()
+            infos["final_info"] = {k2: v2 for k, v in step_info.items() for k2, v2 in ((k, v), ("_" + k, terminated.copy()))}
+            infos["_final_info"] = terminated.copy()
+        return np.asarray(obs), np.asarray(reward), terminated, np.zeros(self.num_envs, bool), infos

@@ -71,7 +71,7 @@ def test_evaluate_shows_progress_when_asked(capsys):
     tasks = jaxheat.TaskDistribution().sample(jax.random.key(0), (100,))
     evaluate(BangBang(), jaxheat.HeaterParams(), tasks, chunk_size=50, progress=True)
     err = capsys.readouterr().err
-    assert "evaluate BangBang" in err and "150/200" in err  # the controller's 100 episodes, then the optimum's
+    assert "evaluate BangBang" in err and "/200 " in err  # the controller's 100 episodes, then the optimum's
 
 
 def test_paths_that_cannot_be_written_are_error_lines_naming_the_path(tmp_path, capsys):

@@ -27,3 +27,28 @@ def test_reproduce_writes_the_table_figures_and_summary(tmp_path):
     else:
         assert "Everything above matched." in summary
     assert "at 0/5" not in summary
+    assert "and 5 figures: `trajectory.png`, `energy_vs_t0.png`" in summary
+
+
+def test_sweep_figures_mark_missed_targets_and_carry_readable_titles(tmp_path):
+    import jax
+    import matplotlib.image as mpimg
+    import numpy as np
+
+    from jaxheat import HeaterParams
+    from jaxheat.apps.reproduce.figures import figures, fixed_text, heatmaps
+    from jaxheat.controllers import Constant, LatestStart, Optimal
+    from jaxheat.evaluate import evaluate
+    from jaxheat.sweeps import TRAJECTORY, paper_points
+
+    assert fixed_text({"t0_c": 20.0, "deadline_steps": 60}, 120.0) == "T0 = 20 °C, D = 60 steps (120 min)"
+    tasks, labels = paper_points()
+    named = {"latest-start": LatestStart(), "bang-bang": Constant(0), "optimum": Optimal()}  # always off: misses all
+    results = {k: evaluate(c, HeaterParams(), tasks) for k, c in named.items()}
+    trajectories = {k: evaluate(c, HeaterParams(), TRAJECTORY, trajectory=True) for k, c in named.items()}
+    written = figures(tmp_path, results, trajectories, labels) + heatmaps(tmp_path, {"always-off": Constant(0)})
+    assert written == ["trajectory.png", "energy_vs_t0.png", "energy_vs_deadline.png", "energy_vs_target.png",
+                       "energy_heatmap.png"]
+    assert not results["bang-bang"]["on_target"].any()  # every marker of this controller is drawn hollow
+    for name in written:
+        assert mpimg.imread(tmp_path / name).std() > 0

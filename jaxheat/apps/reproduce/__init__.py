@@ -136,8 +136,9 @@ def cmd_reproduce(args) -> int:
     rows = table_rows(results, labels, tasks)
     write_tables(out, rows)
     t = _stage(5, n_stages, f"figures -> {out}/*.png")
-    figures(out, results, trajectories, labels)
-    heatmaps(out, {"bang-bang": fast["bang-bang"], "ppo": ppo, "latest-start": fast["latest-start"]})
-    write_summary(out, rows, results, ppo_note, args, timings, time.time() - start)
+    written = figures(out, results, trajectories, labels)
+    written += heatmaps(out, {"bang-bang": fast["bang-bang"], "ppo": ppo, "latest-start": fast["latest-start"]})
+    print(f"      {len(written)} figures: {', '.join(written)}")
+    write_summary(out, rows, results, ppo_note, args, timings, time.time() - start, written)
     print(f"wrote {out}/ in {time.time() - start:.1f} s")
     return 0

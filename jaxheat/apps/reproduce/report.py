@@ -11,7 +11,7 @@ from jaxheat.apps.reproduce.paper import BANG_BANG_WH, PPO_WH, UCB_RANGE_WH, UCB
 from jaxheat.io import atomic_write_text
 
 
-def write_summary(out: Path, rows, results, ppo_note, args, timings, wall_s) -> None:
+def write_summary(out: Path, rows, results, ppo_note, args, timings, wall_s, figures: list[str]) -> None:
     def row_at(name, sweep, value):
         for r in rows:
             if r["controller"] == name and r["sweep"] == sweep and r[{"t0": "t0_c", "deadline": "deadline_steps", "target": "target_c"}[sweep]] == value:
@@ -61,7 +61,10 @@ def write_summary(out: Path, rows, results, ppo_note, args, timings, wall_s) -> 
             missed.append(f"- The paper reports PPO at {PPO_WH:.0f} Wh on the whole deadline sweep; ours differs at D = "
                           f"{', '.join(str(int(r['deadline_steps'])) for r in differ)} (see the table).")
     lines += ["", "## What did not, and why", ""] + (missed or ["- Everything above matched."])
-    lines += ["", "Files: `table.md`, `table.csv`, `trajectory.png`, `energy_vs_t0.png`, `energy_vs_deadline.png`, "
-              "`energy_vs_target.png`, `energy_heatmap.png` (41 x 61 T0 x D sweep).", ""]
+    lines += ["", f"Files: `table.md`, `table.csv` and {len(figures)} figures: "
+              + ", ".join(f"`{name}`" for name in figures)
+              + ". On the sweeps a hollow marker is an episode that missed the target; the deadline sweep also "
+                "shows the paper's own values. The heat map (41 x 61 T0 x D tasks) gives each controller's regret, "
+                "with missed targets hatched.", ""]
     atomic_write_text(out / "README.md", "\n".join(lines))
     atomic_write_text(out / "timings.json", json.dumps({k: round(v, 2) for k, v in timings.items()}, indent=1))

@@ -1,0 +1,77 @@
+"""The NumPy-only policy: what it refuses at load time and at act time (issue #14)."""
+
+import numpy as np
+import pytest
+
+from jaxheat.deploy import FORMAT, NumpyPolicy
+
+rng = np.random.default_rng(0)
+
+
+def _arrays(**changes):
+    arrays = {"format": np.array(FORMAT), "features": np.array("physics"),
+              "obs_center": np.array([40.0, 60.0, 20.0, 60.0], np.float32),
+              "obs_scale": np.array([15.0, 15.0, 10.0, 30.0], np.float32),
+              "loss_factor": np.array(0.0574), "heat_rise_c": np.array(3.27),
+              "kernel_0": rng.normal(size=(8, 16)).astype(np.float32), "bias_0": np.zeros(16, np.float32),
+              "kernel_1": rng.normal(size=(16, 2)).astype(np.float32), "bias_1": np.zeros(2, np.float32)}
+    arrays.update(changes)
+    return {k: v for k, v in arrays.items() if v is not None}
+
+
+def _save(tmp_path, **changes):
+    path = tmp_path / "policy.npz"
+    np.savez(path, **_arrays(**changes))
+    return path
+
+
+def test_a_well_formed_export_loads_and_acts(tmp_path):
+    policy = NumpyPolicy.load(_save(tmp_path))
+    assert policy.act([20.0, 60.0, 20.0, 30.0]) in (0, 1)
+    assert policy.act(np.zeros((5, 4)) + [20.0, 60.0, 20.0, 30.0]).shape == (5,)
+
+
+@pytest.mark.parametrize("changes, message", [
+    (dict(kernel_0=np.zeros((4, 16), np.float32)), "kernel_0 of shape (4, 16) and bias_0 of shape (16,) do not follow a layer of width 8"),
+    (dict(bias_1=np.zeros(3, np.float32)), "bias_1 of shape (3,)"),
+    (dict(kernel_1=np.zeros((16, 3), np.float32), bias_1=np.zeros(3, np.float32)), "must give 2 logits"),
+    (dict(kernel_0=np.zeros(8, np.float32)), "kernel_0 must have 2 dimensions"),
+    (dict(obs_scale=np.array([1.0, 0.0, 1.0, 1.0], np.float32)), "obs_scale must be > 0"),
+    (dict(obs_center=np.zeros(3, np.float32)), "obs_center must have shape (4,)"),
+    (dict(kernel_1=np.full((16, 2), np.nan, np.float32)), "kernel_1 must be finite"),
+    (dict(loss_factor=np.array(np.inf)), "loss_factor must be finite"),
+    (dict(bias_1=None), "lacks the array 'bias_1'"),
+    (dict(heat_rise_c=None), "lacks the array 'heat_rise_c'"),
+    (dict(format=np.array("something/else")), "is not a jaxheat policy export"),
+    (dict(features=np.array("fourier")), "features must be one of"),
+])
+def test_damaged_exports_are_refused_at_load_time_naming_the_array(tmp_path, changes, message):
+    with pytest.raises(ValueError, match="policy") as err:
+        NumpyPolicy.load(_save(tmp_path, **changes))
+    assert message in str(err.value)
+
+
+def test_files_that_are_not_exports_give_a_clear_error(tmp_path):
+    not_zip = tmp_path / "policy.npz"
+    not_zip.write_bytes(b"PK\x03\x04 this is not really a zip file")
+    with pytest.raises(ValueError, match="cannot read policy"):
+        NumpyPolicy.load(not_zip)
+    truncated = _save(tmp_path)
+    truncated.write_bytes(truncated.read_bytes()[:200])
+    with pytest.raises(ValueError, match="policy"):
+        NumpyPolicy.load(truncated)
+    with pytest.raises(ValueError, match="cannot read policy"):
+        NumpyPolicy.load(tmp_path / "missing.npz")
+    pickled = tmp_path / "pickled.npz"
+    np.savez(pickled, **_arrays(kernel_0=np.array([object()], dtype=object)))
+    with pytest.raises(ValueError, match="policy"):
+        NumpyPolicy.load(pickled)
+
+
+@pytest.mark.parametrize("obs", [[np.nan, 60.0, 20.0, 30.0], [20.0, 60.0, np.inf, 30.0]])
+def test_non_finite_observations_are_refused_not_answered_with_off(tmp_path, obs):
+    policy = NumpyPolicy.load(_save(tmp_path))
+    with pytest.raises(ValueError, match="observations must be finite"):
+        policy.act(obs)
+    with pytest.raises(ValueError, match="last axis 4"):
+        policy.act([20.0, 60.0, 20.0])

@@ -1,0 +1,101 @@
+"""Scoring any Python policy (or a Stable-Baselines3 model) with the one evaluator (issue #14)."""
+
+import re
+
+import jax
+import numpy as np
+import pytest
+
+import jaxheat
+from jaxheat.controllers import BangBang, HostPolicy
+from jaxheat.evaluate import evaluate
+
+
+def numpy_bang_bang(obs):
+    """The paper's baseline written against the Gymnasium observation, with no hysteresis state."""
+    return (obs[:, 0] < obs[:, 1]).astype(np.int64)
+
+
+def test_a_python_function_is_scored_like_a_jax_controller():
+    params = jaxheat.HeaterParams()
+    tasks = jaxheat.TaskDistribution().sample(jax.random.key(0), (50,))
+    ours = evaluate(HostPolicy(numpy_bang_bang), params, tasks)
+    rule = evaluate(BangBang(band_c=0.0), params, tasks)  # T < target: on, else off
+    np.testing.assert_array_equal(ours["on_steps"], rule["on_steps"])
+    np.testing.assert_array_equal(ours["regret"], rule["regret"])
+
+
+class FakeSB3Model:
+    """What Stable-Baselines3's predict looks like: (actions, state) for a batch of observations."""
+
+    def __init__(self):
+        self.calls = 0
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=False):
+        assert deterministic
+        self.calls += 1
+        steps_left, heat_c = observation[:, 3], observation[:, 1] - observation[:, 0]
+        return (heat_c > 3.0 * steps_left).astype(np.int64), None
+
+
+def test_an_sb3_style_model_gets_a_regret_and_is_only_asked_about_unfinished_episodes():
+    model = FakeSB3Model()
+    tasks = jaxheat.Task(20.0, 60.0, np.array([10, 30]))
+    ev = evaluate(HostPolicy.from_sb3(model), jaxheat.HeaterParams(), tasks)
+    assert model.calls == 1 + 30  # the probe, then one call per step (the padding is never asked)
+    assert ev["regret"].shape == (2,) and np.all(ev["regret"] >= -1e-6)
+
+
+def test_a_real_sb3_model_if_installed():
+    sb3 = pytest.importorskip("stable_baselines3")
+    import gymnasium as gym
+
+    model = sb3.PPO("MlpPolicy", gym.make("jaxheat/ImmersionHeater-v0"), n_steps=64, batch_size=32, seed=0, device="cpu")
+    model.learn(64)
+    ev = evaluate(HostPolicy.from_sb3(model), jaxheat.HeaterParams(), jaxheat.Task(20.0, 60.0, 30))
+    assert np.isfinite(ev["regret"]).all()
+
+
+@pytest.mark.parametrize("fn, message", [
+    (lambda obs: np.zeros(3), "one action per observation row"),
+    (lambda obs: np.full(len(obs), 2), "actions 0 (off) or 1 (on)"),
+    (42, "needs a callable"),
+])
+def test_policies_that_return_the_wrong_thing_fail_at_construction(fn, message):
+    with pytest.raises((TypeError, ValueError), match=re.escape(message)):
+        HostPolicy(fn)
+
+
+class PlainObject:
+    def act(self, obs):
+        return 1
+
+    def prepare(self, params, num_steps):
+        return self
+
+
+@pytest.mark.parametrize("controller, message", [
+    (PlainObject(), "has act and prepare but is not a JAX pytree"),
+    (FakeSB3Model(), "looks like a Stable-Baselines3 model: wrap it with jaxheat.controllers.HostPolicy.from_sb3"),
+    (numpy_bang_bang, "is not a controller"),
+])
+def test_things_that_are_not_controllers_get_an_explanation(controller, message):
+    with pytest.raises(TypeError, match=message) as err:
+        evaluate(controller, jaxheat.HeaterParams(), jaxheat.Task())
+    assert "HostPolicy(fn)" in str(err.value)
+
+
+def test_ucb_and_host_policies_do_not_plan_for_the_evaluators_padding():
+    seen = []
+
+    def record(obs):
+        seen.append(len(obs))
+        return LatestStartNumpy()(obs)
+
+    evaluate(HostPolicy(record), jaxheat.HeaterParams(), jaxheat.Task(20.0, 60.0, 5), with_optimum=False)
+    assert seen[1:] == [1] * 5  # one real episode, though the batch is padded to a block of 16
+
+
+class LatestStartNumpy:
+    def __call__(self, obs):
+        return (obs[:, 1] - obs[:, 0] > 3.0 * (obs[:, 3] - 1)).astype(np.int64)
