@@ -136,3 +136,15 @@ def test_action_strings_of_another_length_warn_and_simulate_writes_the_trajector
     rows = out.read_text().strip().splitlines()
     assert rows[0] == "step,steps_left,temp_c,action,reward" and len(rows) == 1 + 7
     assert [r.split(",")[3] for r in rows[1:7]] == ["0", "0", "1", "1", "0", "0"]
+
+
+def test_every_flag_of_every_command_has_a_description():
+    import argparse
+
+    from jaxheat.apps.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    assert set(sub.choices) == {"simulate", "evaluate", "train", "export", "reproduce"}
+    for command, parser in sub.choices.items():
+        for action in parser._actions:
+            assert action.help, f"jaxheat {command} {action.option_strings} has no help"

@@ -132,7 +132,8 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
+    """The ``jaxheat`` parser with every subcommand."""
     parser = argparse.ArgumentParser(prog="jaxheat", description=__doc__, formatter_class=HelpFormatter)
     parser.add_argument("--version", action="version", version=f"jaxheat {__version__}")
     sub = parser.add_subparsers(dest="command")
@@ -158,7 +159,11 @@ def main(argv: list[str] | None = None) -> int:
     add_train_parser(sub)
     add_export_parser(sub)
     add_reproduce_parser(sub, HelpFormatter)
+    return parser
 
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()
