@@ -238,7 +238,12 @@ def memory_plan(controller, num_episodes: int, num_steps: int, *, trajectory: bo
                          f"shorter deadline, fewer simulations, or leave out the optimum "
                          f"(with_optimum=False, --no-optimum)")
     fits = max(1, (budget - fixed) // per_episode)
-    chunk = int(min(num_episodes, chunk_size or DEFAULT_CHUNK, fits))
+    largest = int(min(num_episodes, chunk_size or DEFAULT_CHUNK, fits))
+    # Equal chunks (in whole blocks) rather than full ones and a padded remainder: no wasted work.
+    num_chunks = -(-num_episodes // largest)
+    chunk = -(-num_episodes // num_chunks)
+    if num_chunks > 1:
+        chunk = min(largest, -(-chunk // BLOCK) * BLOCK) if largest >= BLOCK else chunk
     return MemoryPlan(num_episodes, num_steps, chunk, shared, per_episode, result, budget)
 
 

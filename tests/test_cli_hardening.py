@@ -62,7 +62,7 @@ def test_memory_plan_chunks_to_fit_the_budget(monkeypatch):
     plan = memory_plan(MctsPlanner.create(MctsConfig(num_simulations=100_000)), 10_000, 90)
     assert 1 <= plan.chunk_size < 10_000 and plan.peak_bytes <= 2 * 10**9
     assert memory_plan(BangBang(), 10, 90).chunk_size == 10
-    assert memory_plan(BangBang(), 10**6, 90).chunk_size == 65_536
+    assert memory_plan(BangBang(), 10**6, 90).chunk_size == 62_512  # 16 equal chunks of at most 65,536
     with pytest.raises(ValueError, match="chunk_size must be an integer >= 1"):
         memory_plan(BangBang(), 10, 90, chunk_size=0)
 
