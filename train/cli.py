@@ -84,17 +84,16 @@ def _with_flag_names(message: str) -> str:
 def _check_resume_flags(args, config: PPOConfig, params, run_dir: Path) -> None:
     """Refuse flags that disagree with the run being resumed, naming them."""
     given = _given_fields(args)
-    for name, value in given.items():
-        try:
-            value = parse_field(name, value)
-        except ValueError as err:
-            raise ValueError(_with_flag_names(str(err))) from None
-        if value != getattr(config, name):
-            differ = [n for n, v in given.items() if parse_field(n, v) != getattr(config, n)]
-            raise ValueError(
-                f"--resume continues {run_dir} with its own config, but "
-                + ", ".join(f"{_flag(n)} {given[n]!r} (the run has {getattr(config, n)!r})" for n in differ)
-                + " differ; leave those flags out, or start a new run with another --name")
+    try:
+        parsed = {name: parse_field(name, value) for name, value in given.items()}
+    except ValueError as err:
+        raise ValueError(_with_flag_names(str(err))) from None
+    differ = [name for name, value in parsed.items() if value != getattr(config, name)]
+    if differ:
+        raise ValueError(
+            f"--resume continues {run_dir} with its own config, but "
+            + ", ".join(f"{_flag(n)} {given[n]!r} (the run has {getattr(config, n)!r})" for n in differ)
+            + " differ; leave those flags out, or start a new run with another --name")
     if args.param:
         asked = params_from_overrides(args.param, base=params)
         if asked != params:
