@@ -133,13 +133,10 @@ def _run_on_devices(controller, params, tasks, keys, num_steps: int, record: boo
 
 def _run_chunked(controller, params, tasks, keys, num_steps: int, record: bool, params_batched: bool,
                  chunk_size: int, bar) -> tuple:
-    """:func:`_run_on_devices` over chunks of ``chunk_size`` episodes (the last one padded to
-    the same size, so it compiles once), written into preallocated NumPy results."""
+    """:func:`_run_on_devices` over chunks of ``chunk_size`` episodes, a shorter one padded to
+    that size (with finished episodes, so it compiles once and costs host planners nothing),
+    written into preallocated NumPy results."""
     n = tasks.t0_c.shape[0]
-    if n <= chunk_size:
-        out = _run_on_devices(controller, params, tasks, keys, num_steps, record, params_batched)
-        bar.update(n)
-        return out
     batch = (params, tasks, keys) if params_batched else (tasks, keys)
     result = None
     for start in range(0, n, chunk_size):
@@ -276,7 +273,7 @@ def _run_flat(controller, params, tasks, keys, num_steps, record, batched, chunk
     if isinstance(controller, Stateless):
         return _run_chunked(controller, params, tasks, keys, num_steps, record, True, chunk_size, bar)
     # A controller with per-params preparation (the optimum's table): one prepared
-    # controller per distinct params, each run on its episodes, padded to one size so
+    # controller per distinct params, each run on its episodes in chunks of one size so
     # this compiles once.
     n = tasks.t0_c.shape[0]
     rows = np.stack([np.asarray(getattr(params, f.name)) for f in dataclasses.fields(HeaterParams)], axis=1)
@@ -286,14 +283,13 @@ def _run_flat(controller, params, tasks, keys, num_steps, record, batched, chunk
     result = None
     for u, row in enumerate(unique):
         idx = np.flatnonzero(group == u)
-        sel = np.concatenate([idx, np.repeat(idx[-1:], max(size - idx.size, 0))])
         p = HeaterParams(*[np.float32(v) for v in row])
-        out = _run_chunked(_prepare(controller, p, num_steps), p, jax.tree.map(lambda x: x[sel], tasks),
-                           keys[sel], num_steps, record, False, size, bar)
+        out = _run_chunked(_prepare(controller, p, num_steps), p, jax.tree.map(lambda x: x[idx], tasks),
+                           keys[idx], num_steps, record, False, size, bar)
         if result is None:
             result = jax.tree.map(lambda x: np.zeros((n,) + x.shape[1:], x.dtype), out)
         for dst, src in zip(jax.tree.leaves(result), jax.tree.leaves(out)):
-            dst[idx] = src[: idx.size]
+            dst[idx] = src
     return result
 
 

@@ -31,6 +31,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from jaxheat import ENV_ID
 from jaxheat import env as core
 from jaxheat.params import PARAM_FIELDS, TASK_FIELDS, HeaterParams, Task, TaskDistribution, validate_params, validate_task
+from jaxheat.io import trajectory_text
 from jaxheat.wrappers import auto_reset, start_auto_reset
 
 
@@ -124,9 +125,14 @@ def _check_render_mode(render_mode) -> str | None:
     return render_mode
 
 
-def _first_key(np_random: np.random.Generator) -> jax.Array:
-    """A JAX key from the env's NumPy generator (fresh entropy unless seeded)."""
-    return jax.random.key(int(np_random.integers(2**32, dtype=np.uint64)))
+def _reset_key(key, seed, np_random: np.random.Generator) -> tuple[jax.Array, jax.Array]:
+    """``(carried key, this reset's key)``: from ``seed`` if given; else the carried key, or at
+    the first reset one drawn from the env's NumPy generator (fresh entropy unless seeded)."""
+    if seed is not None:
+        key = jax.random.key(int(seed))
+    elif key is None:
+        key = jax.random.key(int(np_random.integers(2**32, dtype=np.uint64)))
+    return tuple(jax.random.split(key))
 
 
 class HeaterEnv(gym.Env):
@@ -152,11 +158,7 @@ class HeaterEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         fixed = _reset_options(options, self._fixed)
-        if seed is not None:
-            self._key = jax.random.key(seed)
-        elif self._key is None:
-            self._key = _first_key(self.np_random)
-        self._key, key = jax.random.split(self._key)
+        self._key, key = _reset_key(self._key, seed, self.np_random)
         self._state, obs = self._reset(key, self.params, fixed)
         obs = np.asarray(obs)
         self._steps_left = int(obs[3])  # tracked on the host: no device round trip per step
@@ -184,11 +186,12 @@ class HeaterEnv(gym.Env):
             raise RuntimeError("call reset() before render()")
         target, deadline = float(self._state.target_c), int(self._state.deadline_steps)
         if self.render_mode == "ansi":
-            lines = [f"{'step':>4} {'steps_left':>10} {'temp_c':>8} {'action':>6} {'reward':>9}"]
-            for t, (temp, action, reward) in enumerate(self._history):
-                tail = "" if action is None else f" {action:>6} {reward:>9.5f}"
-                lines.append(f"{t:>4} {deadline - t:>10} {temp:>8.3f}{tail}")
-            return "\n".join(lines) + f"\ntarget {target:.1f} degC at step {deadline}\n"
+            # The table `jaxheat simulate` prints: each row the state, then the action taken in it.
+            temps = [h[0] for h in self._history]
+            acted = [h[1:] for h in self._history[1:]] + [(None, None)]
+            rows = [dict(step=t, steps_left=deadline - t, temp_c=temp, action=a, reward=r)
+                    for t, (temp, (a, r)) in enumerate(zip(temps, acted))]
+            return trajectory_text(rows) + f"target {target:.1f} degC at step {deadline}\n"
         return _trajectory_image(self._history, target, deadline, float(self.params.dt_s))
 
     @property
@@ -273,10 +276,7 @@ class HeaterVectorEnv(VectorEnv):
         fixed = _reset_options(options, self._fixed, (self.num_envs,))
         if seed is not None:
             self._np_random, self._np_random_seed = seeding.np_random(int(seed))
-            self._key = jax.random.key(int(seed))
-        elif self._key is None:
-            self._key = _first_key(self.np_random)
-        self._key, key = jax.random.split(self._key)
+        self._key, key = _reset_key(self._key, seed, self.np_random)
         self._state, obs = self._reset_all(key, self.params, fixed)
         return np.asarray(obs), {}
 

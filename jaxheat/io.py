@@ -148,6 +148,16 @@ def table_text(rows: Sequence[dict], fmt: str, columns: Sequence[str] | None = N
     raise ValueError(f"table format must be one of csv, json, md, got {fmt!r}")
 
 
+def trajectory_text(rows: Sequence[dict]) -> str:
+    """One episode as a fixed-width table: rows of ``step, steps_left, temp_c, action, reward``
+    (the last row, the state at the deadline, has ``action`` and ``reward`` None)."""
+    lines = [f"{'step':>4} {'steps_left':>10} {'temp_c':>8} {'action':>6} {'reward':>9}"]
+    for row in rows:
+        tail = "" if row["action"] is None else f" {row['action']:>6} {row['reward']:>9.5f}"
+        lines.append(f"{row['step']:>4} {row['steps_left']:>10} {row['temp_c']:>8.3f}{tail}")
+    return "\n".join(lines) + "\n"
+
+
 def write_table(path: str | Path, rows: Sequence[dict], columns: Sequence[str] | None = None) -> Path:
     """Atomically write rows as CSV, JSON or Markdown, chosen by the suffix of ``path``."""
     path = Path(path)

@@ -13,7 +13,7 @@ from jaxheat import __version__
 from jaxheat.apps import registry
 from jaxheat.apps.reproduce import add_reproduce_parser
 from jaxheat.evaluate import evaluate, memory_plan
-from jaxheat.io import os_error_text, write_table
+from jaxheat.io import os_error_text, trajectory_text, write_table
 from jaxheat.params import PARAM_FIELDS, Task, TaskDistribution, params_from_overrides, validate_task
 from train.cli import HelpFormatter, add_export_parser, add_train_parser
 
@@ -55,7 +55,7 @@ def trajectory_rows(ev, deadline: int) -> list[dict]:
     traj = ev.trajectory
     rows = [dict(step=t, steps_left=deadline - t, temp_c=float(traj["temp_c"][t]), action=int(traj["action"][t]),
                  reward=float(traj["reward"][t])) for t in range(deadline)]
-    rows.append(dict(step=deadline, steps_left=0, temp_c=float(traj["temp_c"][deadline]), action="", reward=""))
+    rows.append(dict(step=deadline, steps_left=0, temp_c=float(traj["temp_c"][deadline]), action=None, reward=None))
     return rows
 
 
@@ -78,11 +78,7 @@ def cmd_simulate(args) -> int:
                   with_optimum=not args.no_optimum)
     m = ev.metrics
     rows = trajectory_rows(ev, int(args.deadline))
-    print(f"{'step':>4} {'steps_left':>10} {'temp_c':>8} {'action':>6} {'reward':>9}")
-    for row in rows[:-1]:
-        print(f"{row['step']:>4} {row['steps_left']:>10} {row['temp_c']:>8.3f} {row['action']:>6} {row['reward']:>9.5f}")
-    print(f"{args.deadline:>4} {0:>10} {rows[-1]['temp_c']:>8.3f}")
-    print()
+    print(trajectory_text(rows))
     print(f"controller      {args.controller}")
     print(f"on_steps        {int(m['on_steps'])}")
     print(f"heat_wh         {float(m['heat_wh']):.1f}   (delivered, eta*P*dt)")
@@ -92,8 +88,8 @@ def cmd_simulate(args) -> int:
     print(f"on_target       {bool(m['on_target'])}")
     if "regret" in m:
         print(f"regret          {float(m['regret']):.5f}   (optimum: {float(m['optimal_heat_wh']):.0f} Wh)")
-    if args.out:
-        write_table(Path(args.out), rows)
+    if args.out:  # the deadline row has no action or reward: empty cells
+        write_table(Path(args.out), [{k: "" if v is None else v for k, v in row.items()} for row in rows])
         print(f"wrote {args.out}")
     return 0
 

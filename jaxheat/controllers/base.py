@@ -40,6 +40,12 @@ def batched_act(controller, params: HeaterParams, states: EnvState, keys: jax.Ar
     return jax.vmap(controller.act, in_axes=(batch_axes(params), 0, 0))(params, states, keys)
 
 
+def act_one(controller, params: HeaterParams, state: EnvState, key) -> jax.Array:
+    """``act`` for a controller that works on batches (``act_batch``): a batch of one."""
+    one = jax.tree.map(lambda x: x[None], state)
+    return controller.act_batch(params, one, None if key is None else key[None])[0]
+
+
 def rollout_controller(controller, params: HeaterParams, states: EnvState, keys: jax.Array, num_steps: int, *,
                        record=None, stop=None, count_on_steps: bool = True) -> tuple[TallyState, object]:
     """Roll ``controller`` out from a batch of states with running totals (:func:`jaxheat.rollout`).

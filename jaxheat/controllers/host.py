@@ -17,6 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
+from jaxheat.controllers.base import act_one
 from jaxheat.env import observe
 
 PROBE = np.array([[20.0, 60.0, 20.0, 60.0], [55.0, 60.0, 20.0, 5.0]], np.float32)
@@ -75,5 +76,4 @@ class HostPolicy:
         return jax.pure_callback(self._host_actions, jax.ShapeDtypeStruct(states.temp_c.shape, jnp.int32), obs)
 
     def act(self, params, state, key):
-        one = jax.tree.map(lambda x: x[None], state)
-        return self.act_batch(params, one, None)[0]
+        return act_one(self, params, state, None)

@@ -26,7 +26,7 @@ import mctx
 from flax import struct
 from mctx import Tree
 
-from jaxheat.controllers.base import LatestStart, rollout_controller
+from jaxheat.controllers.base import LatestStart, act_one, rollout_controller
 from jaxheat.env import step
 from jaxheat.params import batch_axes
 from jaxheat.loop import rollout
@@ -329,5 +329,4 @@ class MctsPlanner:
         return jnp.where(states.time_step < states.deadline_steps, actions, 0)
 
     def act(self, params, state, key):
-        one = jax.tree.map(lambda x: x[None], state)
-        return self.act_batch(params, one, key[None])[0]
+        return act_one(self, params, state, key)

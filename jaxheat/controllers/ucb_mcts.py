@@ -17,6 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
+from jaxheat.controllers.base import act_one
 from jaxheat.env import observe
 from jaxheat.params import HeaterParams
 
@@ -109,5 +110,4 @@ class UcbMcts:
                                  physics, obs, jax.random.key_data(keys))
 
     def act(self, params, state, key):
-        one = jax.tree.map(lambda x: x[None], state)
-        return self.act_batch(params, one, key[None])[0]
+        return act_one(self, params, state, key)
