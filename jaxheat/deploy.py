@@ -3,6 +3,13 @@
     policy = NumpyPolicy.load("policy.npz")
     action = policy.act([temp_c, target_c, ambient_c, steps_left])   # 0 or 1
 
+A policy trained over many tanks (``jaxheat train --tanks wide``, input features "tank")
+takes the tank at act time, as HeaterParams fields (e.g. the ``params`` of the JSON that
+``jaxheat identify`` writes):
+
+    tank = json.load(open("tank.json"))["params"]
+    action = policy.act([temp_c, target_c, tank["ambient_c"], steps_left], tank=tank)
+
 ``export_policy`` (``jaxheat export``) writes the actor's weights as plain arrays, with
 the observation normalisation and the tank constants of the input features.
 """
@@ -14,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxheat.features import check_features, num_inputs, policy_inputs
+from jaxheat.features import TANK_CONSTANTS, check_features, num_inputs, policy_inputs, tank_constants, tank_observation
 from jaxheat.io import atomic_write
 
 FORMAT = "jaxheat-policy/2"
@@ -49,7 +56,7 @@ class NumpyPolicy:
     def __init__(self, kernels: list[np.ndarray], biases: list[np.ndarray], obs_center, obs_scale,
                  features: str = "raw", loss_factor: float | None = None, heat_rise_c: float | None = None):
         self.features = check_features(str(features))
-        if self.features != "raw" and (loss_factor is None or heat_rise_c is None):
+        if self.features == "physics" and (loss_factor is None or heat_rise_c is None):
             raise ValueError(f"features={self.features!r} needs the training tank's loss_factor and heat_rise_c")
         self.kernels = [_finite(f"kernel_{i}", k, 2) for i, k in enumerate(kernels)]
         self.biases = [_finite(f"bias_{i}", b, 1) for i, b in enumerate(biases)]
@@ -103,21 +110,42 @@ class NumpyPolicy:
             raise ValueError(f"cannot read policy {path}: {getattr(err, 'strerror', None) or err} "
                              f"(expected the .npz of `jaxheat export`)") from None
 
-    def logits(self, obs) -> np.ndarray:
+    def logits(self, obs, tank=None) -> np.ndarray:
         obs = np.asarray(obs, np.float32)
         if obs.shape[-1:] != (4,):
             raise ValueError(f"an observation is [T, T_target, Ta, D - t] (last axis 4), got shape {obs.shape}")
         if not np.all(np.isfinite(obs)):
             raise ValueError(f"observations must be finite (a sensor fault?), got {obs[~np.isfinite(obs).all(-1)][:3]}")
+        if self.features == "tank":
+            obs = tank_observation(obs, self._tank(tank))
+        elif tank is not None:
+            raise ValueError(f"this policy was trained on one tank (features {self.features!r}); it takes no tank=")
         x = policy_inputs(obs, features=self.features, obs_center=self.obs_center, obs_scale=self.obs_scale,
                           loss_factor=self.loss_factor, heat_rise_c=self.heat_rise_c)
         for kernel, bias in zip(self.kernels[:-1], self.biases[:-1]):
             x = np.tanh(x @ kernel + bias)
         return x @ self.kernels[-1] + self.biases[-1]
 
-    def act(self, obs) -> np.ndarray | int:
-        """Action(s) for one observation [T, T_target, Ta, D - t] or a batch of them."""
-        actions = np.argmax(self.logits(obs), axis=-1)
+    def _tank(self, tank) -> tuple:
+        if tank is None:
+            raise ValueError("this policy serves any tank (features 'tank'): give the tank, act(obs, tank=params), "
+                             "with params a dict of HeaterParams fields such as the 'params' of `jaxheat identify`")
+        try:
+            constants = tank_constants(tank)
+        except KeyError as err:
+            raise ValueError(f"tank lacks the HeaterParams field {err.args[0]!r}") from None
+        except (TypeError, AttributeError, ZeroDivisionError) as err:
+            raise ValueError(f"tank must map HeaterParams fields to numbers ({err})") from None
+        values = dict(zip(TANK_CONSTANTS, (np.asarray(c, np.float64) for c in constants)))
+        if not all(np.all(np.isfinite(v)) for v in values.values()) or np.any(values["heat_rise_c"] <= 0) \
+                or np.any(values["step_cost_c"] < 0) or np.any((values["loss_factor"] < 0) | (values["loss_factor"] >= 1)):
+            raise ValueError(f"tank gives {values}: needs a loss_factor in [0, 1), heat_rise_c > 0 and step_cost_c >= 0")
+        return constants
+
+    def act(self, obs, tank=None) -> np.ndarray | int:
+        """Action(s) for one observation [T, T_target, Ta, D - t] or a batch of them; ``tank``
+        (HeaterParams fields) for a policy that serves any tank."""
+        actions = np.argmax(self.logits(obs, tank), axis=-1)
         return int(actions) if np.ndim(actions) == 0 else actions.astype(np.int64)
 
 

@@ -330,7 +330,7 @@ def evaluate(
     *,
     trajectory: bool = False,
     with_optimum: bool = True,
-    optimum: Controller | None = None,
+    optimum: "Controller | Evaluation | None" = None,
     chunk_size: int | None = None,
     progress: bool | None = False,
 ) -> Evaluation:
@@ -338,7 +338,10 @@ def evaluate(
 
     ``tasks`` and ``params`` fields may be scalars or arrays that broadcast together.
     With ``with_optimum`` the metrics also hold ``optimal_return``, ``optimal_heat_wh``,
-    ``regret = optimal_return - episode_return`` and ``excess_heat_wh``.
+    ``regret = optimal_return - episode_return`` and ``excess_heat_wh``. ``optimum`` is the
+    reference controller (default :class:`Optimal`), or the :class:`Evaluation` of one on
+    the same params and tasks, computed once to score many controllers (the optimum's
+    table is built per distinct tank, ~20 ms each on a CPU).
 
     Large batches run in chunks of at most ``chunk_size`` episodes (default 65,536, fewer
     if memory asks for it; see :func:`memory_plan`), with the same results as one batch:
@@ -356,9 +359,19 @@ def evaluate(
         raise ValueError("tasks is an empty batch")
     num_steps = int(flat_tasks.deadline_steps.max())
     reference = None
-    if with_optimum:
+    if isinstance(optimum, Evaluation):
+        if not with_optimum:
+            raise ValueError("optimum= is given but with_optimum=False")
+        if np.shape(optimum["episode_return"]) != shape:
+            raise ValueError(f"optimum= holds results of batch shape {np.shape(optimum['episode_return'])}, "
+                             f"these params and tasks have {shape}: evaluate the optimum on the same batch")
+        best = {name: np.asarray(optimum[name]).reshape(-1) for name in ("episode_return", "heat_wh")}
+    elif with_optimum:
         reference = optimum if optimum is not None else (controller if isinstance(controller, Optimal) else Optimal())
-    plan = memory_plan(controller, n, num_steps, trajectory=trajectory, with_optimum=with_optimum, chunk_size=chunk_size)
+        if optimum is not None:
+            check_controller(optimum)
+    plan = memory_plan(controller, n, num_steps, trajectory=trajectory, with_optimum=reference is not None,
+                       chunk_size=chunk_size)
     keys = np.asarray(jax.random.key_data(jax.random.split(_typed_key(key), n)))
     runs = 1 if reference is None or reference is controller else 2
     with tqdm(total=n * runs, unit="episode", disable=None if progress is None else not progress,

@@ -14,6 +14,13 @@ where the optimum puts its early short pulses. With these inputs PPO learns thos
 on the raw observation alone it stops at the "heat as late as possible" block (see the
 README's PPO section for the measured difference).
 
+The ``"tank"`` inputs serve any tank: the same physics inputs, computed with the
+episode's own ``loss_factor`` and ``heat_rise_c``, plus the two constants themselves
+(``log10(loss_factor)`` and ``log(heat_rise_c)``, centred), with ``n`` clipped to
+``[-20, s + 20]`` (beyond, the target is out of reach or far below). The network then reads
+``[T, T_target, Ta, D - t, loss_factor, heat_rise_c]`` (:func:`tank_observation`), so one
+trained policy acts on tanks it never saw, given their constants at act time.
+
 This module imports no JAX, so ``jaxheat.deploy`` can run a policy with NumPy alone.
 """
 
@@ -26,12 +33,45 @@ import numpy as np
 
 from jaxheat.physics import heat_needed_c
 
-FEATURE_SETS = ("raw", "physics")
+FEATURE_SETS = ("raw", "physics", "tank")
+
+
+TANK_CONSTANTS = ("loss_factor", "heat_rise_c", "step_cost_c")
 
 
 def num_inputs(features: str) -> int:
     """Width of the network input for a feature set."""
-    return {"raw": 4, "physics": 8}[check_features(features)]
+    return {"raw": 4, "physics": 8, "tank": 12}[check_features(features)]
+
+
+def observation_width(features: str) -> int:
+    """Width of what the network reads: the observation, plus the tank's constants for "tank"."""
+    return 4 + len(TANK_CONSTANTS) if check_features(features) == "tank" else 4
+
+
+def tank_constants(params) -> tuple:
+    """``(loss_factor, heat_rise_c, step_cost_c)`` of a tank: ``params`` is a HeaterParams or a
+    mapping of its fields (the JSON of ``jaxheat identify``); ``KeyError`` names a missing one.
+
+    ``step_cost_c = alpha*eta*P*dt / beta``: the reward cost of one on-step, in degC of
+    terminal error; an on-step j steps before the deadline is worth it only while
+    ``heat_rise_c * g^j > step_cost_c``.
+    """
+    get = params.__getitem__ if isinstance(params, dict) else lambda name: getattr(params, name)
+    heat_capacity = get("mass_kg") * get("cp_j_per_kg_k")
+    loss_factor = get("h_w_per_m2_k") * get("area_m2") * get("dt_s") / heat_capacity
+    heat_rise_c = get("eta") * get("power_on_w") * get("dt_s") / heat_capacity
+    step_cost_c = get("alpha_per_j") * get("eta") * get("power_on_w") * get("dt_s") / get("beta_per_c")
+    return loss_factor, heat_rise_c, step_cost_c
+
+
+def tank_observation(obs, constants, xp=np):
+    """``[..., 7]``: the observation ``[..., 4]`` and the tank's :func:`tank_constants`
+    (scalars or arrays of the batch shape)."""
+    obs = xp.asarray(obs, xp.float32)
+    shape = obs.shape[:-1]
+    consts = [xp.broadcast_to(xp.asarray(c, xp.float32), shape) for c in constants]
+    return xp.concatenate([obs, xp.stack(consts, axis=-1)], axis=-1)
 
 
 def check_features(features: str) -> str:
@@ -43,25 +83,42 @@ def check_features(features: str) -> str:
 def steps_needed(obs, loss_factor: float, heat_rise_c: float, xp=np):
     """n: steps of full power, ending at the deadline, that bring T to the target."""
     heat_units = heat_needed_c(obs[..., 0], obs[..., 1], obs[..., 2], obs[..., 3], loss_factor) / heat_rise_c
-    if loss_factor == 0.0:
-        return heat_units
     # cap(n) = (1 - g^n) / (1 - g) = u  ->  n = log1p(-u*lf) / log1p(-lf); heat beyond what
     # infinitely many steps could deliver saturates instead of giving NaN.
-    return xp.log1p(-xp.minimum(heat_units * loss_factor, 1.0 - 1e-6)) / math.log1p(-loss_factor)
+    if isinstance(loss_factor, (int, float)):  # one tank fixed at training time
+        if loss_factor == 0.0:
+            return heat_units
+        return xp.log1p(-xp.minimum(heat_units * loss_factor, 1.0 - 1e-6)) / math.log1p(-loss_factor)
+    lossy = loss_factor > 1e-9  # per-episode constants (arrays)
+    safe = xp.where(lossy, loss_factor, 0.5)
+    n = xp.log1p(-xp.minimum(heat_units * safe, 1.0 - 1e-6)) / xp.log1p(-safe)
+    return xp.where(lossy, n, heat_units)
 
 
 def policy_inputs(obs, *, features: str, obs_center: Sequence[float], obs_scale: Sequence[float],
                   loss_factor: float, heat_rise_c: float, xp=np):
-    """Network input ``[..., num_inputs(features)]`` for observations ``[..., 4]``.
+    """Network input ``[..., num_inputs(features)]`` for ``[..., observation_width(features)]``.
 
-    ``xp`` is ``numpy`` or ``jax.numpy``; the tank constants are plain floats fixed at
-    training time (stored with the checkpoint and the export).
+    ``xp`` is ``numpy`` or ``jax.numpy``. For "physics" the tank constants are plain
+    floats fixed at training time (stored with the checkpoint and the export); for "tank"
+    they are the last two columns of ``obs`` (:func:`tank_observation`) and the two
+    arguments are unused.
     """
     obs = xp.asarray(obs, xp.float32)
+    if check_features(features) == "tank":
+        loss_factor, heat_rise_c, step_cost_c, obs = obs[..., 4], obs[..., 5], obs[..., 6], obs[..., :4]
     normalised = (obs - xp.asarray(obs_center, xp.float32)) / xp.asarray(obs_scale, xp.float32)
     if check_features(features) == "raw":
         return normalised
     n = steps_needed(obs, loss_factor, heat_rise_c, xp).astype(xp.float32)
+    if features == "tank":  # a target out of reach (n > steps left) or far below: the excess does not matter
+        n = xp.clip(n, -20.0, obs[..., 3] + 20.0)
     phase = (2.0 * math.pi) * n
-    extra = xp.stack([n / 10.0, (obs[..., 3] - n) / 10.0, xp.sin(phase), xp.cos(phase)], axis=-1)
-    return xp.concatenate([normalised, extra.astype(xp.float32)], axis=-1)
+    extra = [n / 10.0, (obs[..., 3] - n) / 10.0, xp.sin(phase), xp.cos(phase)]
+    if features == "tank":
+        # worth = log(q / cost): an on-step j steps before the deadline pays while j < worth / -log(g)
+        worth = xp.log(heat_rise_c / xp.maximum(step_cost_c, 1e-9))
+        paying_steps = worth / xp.maximum(-xp.log1p(-loss_factor), 1e-9)
+        extra += [xp.log10(xp.maximum(loss_factor, 1e-6)) + 2.0, xp.log(heat_rise_c), worth - 2.0,
+                  xp.clip((obs[..., 3] - paying_steps) / 10.0, -10.0, 10.0)]
+    return xp.concatenate([normalised, xp.stack(extra, axis=-1).astype(xp.float32)], axis=-1)

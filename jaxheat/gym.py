@@ -30,7 +30,9 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 
 from jaxheat import ENV_ID
 from jaxheat import env as core
-from jaxheat.params import PARAM_FIELDS, TASK_FIELDS, HeaterParams, Task, TaskDistribution, validate_params, validate_task
+from jaxheat.features import tank_constants, tank_observation
+from jaxheat.params import (PARAM_FIELDS, TASK_FIELDS, HeaterParams, Task, TankDistribution, TaskDistribution,
+                            tank_distribution, validate_params, validate_task)
 from jaxheat.io import trajectory_text
 from jaxheat.wrappers import auto_reset, start_auto_reset
 
@@ -60,6 +62,23 @@ def observation_space(params: HeaterParams, distribution: TaskDistribution, fixe
     high = np.array([max(t0[1], ambient) + d_max * rise + 1.0, target[1], ambient, float(d_max)], np.float32)
     high = np.maximum(high, low + 1.0)  # a fixed task or ambient still gets a non-empty box
     return spaces.Box(np.broadcast_to(low, shape + (4,)), np.broadcast_to(high, shape + (4,)), dtype=np.float32)
+
+
+def tank_observation_space(tanks: TankDistribution, params: HeaterParams, distribution: TaskDistribution,
+                           fixed: dict) -> spaces.Box:
+    """Bounds of ``[T, T_target, Ta, D - t, loss_factor, heat_rise_c, step_cost_c]`` over every tank
+    the distribution can draw (``params`` gives dt, cp and the reward weights)."""
+    area = float(params.area_m2)
+    extremes = [params.replace(mass_kg=m, h_w_per_m2_k=h / area, power_on_w=p, eta=e)
+                for m in tanks.mass_kg for h in tanks.loss_w_per_k for p in tanks.power_on_w for e in tanks.eta]
+    consts = np.array([[float(c) for c in tank_constants(x)] for x in extremes])
+    widest = max(extremes, key=lambda x: float(x.heat_rise_c))
+    low_amb, high_amb = tanks.ambient_c
+    box = observation_space(widest.replace(ambient_c=low_amb), distribution, fixed)
+    box_hi = observation_space(widest.replace(ambient_c=high_amb), distribution, fixed)
+    low = np.concatenate([np.minimum(box.low, box_hi.low), consts.min(0)]).astype(np.float32)
+    high = np.concatenate([np.maximum(box.high, box_hi.high), consts.max(0)]).astype(np.float32)
+    return spaces.Box(low, np.maximum(high, low + 1e-6), dtype=np.float32)
 
 
 def _draw_task(key, distribution: TaskDistribution, fixed: dict, shape) -> Task:
@@ -136,17 +155,35 @@ def _reset_key(key, seed, np_random: np.random.Generator) -> tuple[jax.Array, ja
 
 
 class HeaterEnv(gym.Env):
-    """Single tank over the jitted JAX ``step``; the JAX key lives on the host side."""
+    """Single tank over the jitted JAX ``step``; the JAX key lives on the host side.
+
+    The observation is ``[T, T_target, Ta, D - t]``. With ``tanks="wide"`` (or a
+    :class:`jaxheat.TankDistribution`) every reset draws a tank, with ``params`` giving dt,
+    cp and the reward weights, and the observation adds that tank's constants:
+    ``[T, T_target, Ta, D - t, loss_factor, heat_rise_c, step_cost_c]`` (see
+    :func:`jaxheat.features.tank_constants`); ``info["params"]`` at reset holds its fields.
+    """
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 4}
 
     def __init__(self, params: HeaterParams | None = None, distribution: TaskDistribution = TaskDistribution(),
-                 render_mode: str | None = None, **overrides):
+                 render_mode: str | None = None, tanks: "str | TankDistribution | None" = None, **overrides):
         _refuse_forked()
         self.render_mode = _check_render_mode(render_mode)
         self.params, self._fixed = split_overrides(params, overrides)
         self.distribution = distribution
-        self.observation_space = observation_space(self.params, distribution, self._fixed)
+        if isinstance(tanks, str):
+            tanks = None if tanks == "paper" else tank_distribution(tanks)
+        if tanks is not None and not isinstance(tanks, TankDistribution):
+            raise TypeError(f"tanks must be 'paper', 'wide' or a jaxheat.TankDistribution, got {type(tanks).__name__}")
+        self.tanks = tanks
+        self._episode_params = self.params
+        if tanks is None:
+            self.observation_space = observation_space(self.params, distribution, self._fixed)
+        else:
+            tanks.check_base(self.params)
+            self.observation_space = tank_observation_space(tanks, self.params, distribution, self._fixed)
+            self._draw_tank = jax.jit(lambda key, base: tanks.sample(key, (), base=base))
         self.action_space = spaces.Discrete(2)
         self._key = None  # set at the first reset: from its seed, or fresh entropy
         self._state = None
@@ -159,11 +196,20 @@ class HeaterEnv(gym.Env):
         super().reset(seed=seed)
         fixed = _reset_options(options, self._fixed)
         self._key, key = _reset_key(self._key, seed, self.np_random)
-        self._state, obs = self._reset(key, self.params, fixed)
-        obs = np.asarray(obs)
+        info = {}
+        if self.tanks is not None:
+            self._episode_params = self._draw_tank(jax.random.fold_in(key, 1), self.params)
+            info["params"] = {name: float(getattr(self._episode_params, name)) for name in PARAM_FIELDS}
+        self._state, obs = self._reset(key, self._episode_params, fixed)
+        obs = self._observation(obs)
         self._steps_left = int(obs[3])  # tracked on the host: no device round trip per step
         self._history = [(float(obs[0]), None, None)]
-        return obs, {}
+        return obs, info
+
+    def _observation(self, obs) -> np.ndarray:
+        if self.tanks is None:
+            return np.asarray(obs)
+        return tank_observation(np.asarray(obs), [float(c) for c in tank_constants(self._episode_params)])
 
     def step(self, action):
         if self._state is None:
@@ -171,12 +217,12 @@ class HeaterEnv(gym.Env):
         if self._steps_left <= 0:
             raise RuntimeError("episode is over: call reset()")
         action = _check_actions(action)
-        self._state, obs, reward, terminated, info = self._step(self.params, self._state, action)
+        self._state, obs, reward, terminated, info = self._step(self._episode_params, self._state, action)
         obs, reward, terminated, info = jax.device_get((obs, reward, terminated, info))
         self._steps_left -= 1
         if self.render_mode is not None:
             self._history.append((float(obs[0]), int(action), float(reward)))
-        return np.asarray(obs), float(reward), bool(terminated), False, _info(info)
+        return self._observation(obs), float(reward), bool(terminated), False, _info(info)
 
     def render(self):
         """``"ansi"``: the episode so far as a table; ``"rgb_array"``: its figure (H x W x 3 uint8)."""
@@ -193,6 +239,11 @@ class HeaterEnv(gym.Env):
                     for t, (temp, (a, r)) in enumerate(zip(temps, acted))]
             return trajectory_text(rows) + f"target {target:.1f} degC at step {deadline}\n"
         return _trajectory_image(self._history, target, deadline, float(self.params.dt_s))
+
+    @property
+    def episode_params(self) -> HeaterParams:
+        """The tank of the current episode (``params`` itself unless ``tanks`` draws one per reset)."""
+        return self._episode_params
 
     @property
     def state(self) -> core.EnvState:

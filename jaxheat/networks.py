@@ -8,7 +8,7 @@ import flax.linen as nn
 import jax.numpy as jnp
 import numpy as np
 
-from jaxheat.features import policy_inputs
+from jaxheat.features import observation_width, policy_inputs, tank_constants, tank_observation
 from jaxheat.params import HeaterParams
 
 _DEFAULT_PARAMS = HeaterParams()
@@ -34,8 +34,10 @@ class MLP(nn.Module):
 
 class ActorCritic(nn.Module):
     """Separate actor (2 logits) and critic (1 value) MLPs on the network inputs of
-    :func:`jaxheat.features.policy_inputs` (the normalised observation, plus physics
-    features computed with the training tank's ``loss_factor`` and ``heat_rise_c``)."""
+    :func:`jaxheat.features.policy_inputs`: the normalised observation, plus physics
+    features computed with the training tank's ``loss_factor`` and ``heat_rise_c``
+    ("physics") or with the episode's own, which it reads with the observation ("tank":
+    see :func:`network_observation`)."""
 
     hidden: Sequence[int] = (64, 64)
     obs_center: Sequence[float] = OBS_CENTER
@@ -67,8 +69,25 @@ class ActorCritic(nn.Module):
 NETWORK_FIELDS = ("hidden", "obs_center", "obs_scale", "features", "loss_factor", "heat_rise_c")
 
 
+def network_observation(features: str, params: HeaterParams, obs):
+    """What the network reads: the observation, and for "tank" features the episode's
+    :func:`jaxheat.features.tank_constants` beside it (``[..., 7]``)."""
+    if features == "tank":
+        return tank_observation(obs, tank_constants(params), xp=jnp)
+    return obs
+
+
+def init_network(network: ActorCritic, key):
+    """Initial flax params of ``network`` for its observation width."""
+    return network.init(key, jnp.zeros((1, observation_width(network.features)), jnp.float32))
+
+
 def make_network(config, params: HeaterParams = _DEFAULT_PARAMS) -> ActorCritic:
-    """The ActorCritic of a PPOConfig for a tank (whose constants the physics features use)."""
+    """The ActorCritic of a PPOConfig for a tank (whose constants the "physics" features use;
+    "tank" features read each episode's own, so any params serve, batched or not)."""
+    if config.features == "tank":
+        return ActorCritic(hidden=tuple(config.hidden), obs_center=tuple(config.obs_center),
+                           obs_scale=tuple(config.obs_scale), features="tank")
     loss_factor, heat_rise_c = np.asarray(params.loss_factor), np.asarray(params.heat_rise_c)
     if loss_factor.ndim or heat_rise_c.ndim:
         raise ValueError("PPO trains a policy for one tank: HeaterParams fields must be scalars, not batches")

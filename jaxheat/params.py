@@ -101,6 +101,86 @@ class TaskDistribution:
         return int(self.deadline_steps[1])
 
 
+@struct.dataclass
+class TankDistribution:
+    """Ranges tanks are drawn from: ``sample`` gives ``HeaterParams`` with batched leaves.
+
+    Bounds are inclusive. ``loss_w_per_k`` (h*A) is drawn log-uniform, since tank losses
+    span two orders of magnitude (1-3 W/K for a well-insulated tank, the paper's 75 W/K);
+    the others uniform. It sets ``h_w_per_m2_k = loss_w_per_k / base.area_m2``; every field
+    not drawn (dt, cp, the reward weights, the band) is the ``base`` params' value. The
+    default ranges are wide and realistic; :meth:`paper` is the paper's tank alone.
+    """
+
+    mass_kg: tuple[float, float] = struct.field(pytree_node=False, default=(30.0, 300.0))
+    loss_w_per_k: tuple[float, float] = struct.field(pytree_node=False, default=(0.5, 150.0))
+    power_on_w: tuple[float, float] = struct.field(pytree_node=False, default=(1000.0, 6000.0))
+    ambient_c: tuple[float, float] = struct.field(pytree_node=False, default=(0.0, 30.0))
+    eta: tuple[float, float] = struct.field(pytree_node=False, default=(0.8, 1.0))
+
+    def __post_init__(self):
+        for name in TANK_FIELDS:
+            value = getattr(self, name)
+            try:
+                lo, hi = (float(v) for v in value)
+            except (TypeError, ValueError):
+                raise ValueError(f"TankDistribution.{name} must be a (low, high) pair of numbers, got {value!r}") from None
+            if not (np.isfinite(lo) and np.isfinite(hi)) or lo > hi:
+                raise ValueError(f"TankDistribution.{name} must be a finite (low, high) with low <= high, got {value!r}")
+        for name in ("mass_kg", "loss_w_per_k", "power_on_w"):
+            if getattr(self, name)[0] <= 0:
+                raise ValueError(f"TankDistribution.{name} must have low > 0, got {getattr(self, name)!r}")
+        if not (0 < self.eta[0] and self.eta[1] <= 1):
+            raise ValueError(f"TankDistribution.eta must lie in (0, 1], got {self.eta!r}")
+        if not (-273.15 < self.ambient_c[0] and self.ambient_c[1] < 1000):
+            raise ValueError(f"TankDistribution.ambient_c must lie in (-273.15, 1000) degC, got {self.ambient_c!r}")
+
+    @classmethod
+    def paper(cls, base: "HeaterParams | None" = None) -> "TankDistribution":
+        """The one tank of ``base`` (default: the paper's), as a distribution."""
+        base = base or HeaterParams()
+        one = lambda v: (float(v), float(v))  # noqa: E731
+        return cls(mass_kg=one(base.mass_kg), loss_w_per_k=one(base.h_w_per_m2_k * base.area_m2),
+                   power_on_w=one(base.power_on_w), ambient_c=one(base.ambient_c), eta=one(base.eta))
+
+    def check_base(self, base: HeaterParams) -> HeaterParams:
+        """Validate ``base`` and that the extreme tank (lightest, leakiest) is stable with its dt."""
+        validate_params(base)
+        worst = base.replace(mass_kg=self.mass_kg[0], h_w_per_m2_k=self.loss_w_per_k[1] / float(base.area_m2))
+        try:
+            validate_params(worst)
+        except ValueError as err:
+            raise ValueError(f"TankDistribution: its lightest, leakiest tank is invalid ({err})") from None
+        return base
+
+    def sample(self, key: jax.Array, shape: tuple[int, ...] = (), base: HeaterParams | None = None) -> HeaterParams:
+        """Draw tanks of the given batch shape; every leaf of the result has that shape."""
+        base = HeaterParams() if base is None else base
+        keys = dict(zip(TANK_FIELDS, jax.random.split(key, len(TANK_FIELDS))))
+
+        def uniform(name):
+            lo, hi = getattr(self, name)
+            return jax.random.uniform(keys[name], shape, minval=lo, maxval=hi) if lo < hi else jnp.full(shape, lo, jnp.float32)
+
+        lo, hi = self.loss_w_per_k
+        loss = (jnp.exp(jax.random.uniform(keys["loss_w_per_k"], shape, minval=np.log(lo), maxval=np.log(hi)))
+                if lo < hi else jnp.full(shape, lo, jnp.float32))
+        drawn = dict(mass_kg=uniform("mass_kg"), h_w_per_m2_k=loss / base.area_m2, power_on_w=uniform("power_on_w"),
+                     ambient_c=uniform("ambient_c"), eta=uniform("eta"))
+        return jax.tree.map(lambda x: jnp.broadcast_to(jnp.asarray(x, jnp.float32), shape), base.replace(**drawn))
+
+
+TANK_FIELDS = ("mass_kg", "loss_w_per_k", "power_on_w", "ambient_c", "eta")
+TANK_PRESETS = ("paper", "wide")
+
+
+def tank_distribution(name: str, base: HeaterParams | None = None) -> TankDistribution:
+    """A named preset: ``"wide"`` (the default ranges) or ``"paper"`` (the one ``base`` tank)."""
+    if name not in TANK_PRESETS:
+        raise ValueError(f"tanks must be one of {TANK_PRESETS}, got {name!r}")
+    return TankDistribution() if name == "wide" else TankDistribution.paper(base)
+
+
 # ----------------------------------------------------------------------------------
 # Validation (host side, on concrete values; silently skipped under tracing).
 # ----------------------------------------------------------------------------------
@@ -176,6 +256,42 @@ def params_from_overrides(items, base: HeaterParams | None = None) -> HeaterPara
         except (TypeError, ValueError):
             raise ValueError(f"HeaterParams.{name} needs a number, got {value!r}") from None
     return validate_params((base or HeaterParams()).replace(**values))
+
+
+def read_param_file(path) -> dict:
+    """``{field: value}`` from a JSON file of HeaterParams fields: a flat object, or the
+    ``{"params": {...}}`` that ``jaxheat identify`` writes. ``ValueError`` names the file."""
+    import json
+    from pathlib import Path
+
+    try:
+        data = json.loads(Path(path).read_text())
+    except OSError as err:
+        raise ValueError(f"cannot read param file {path}: {err.strerror or err}") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ValueError(f"param file {path} is not JSON ({err})") from None
+    if isinstance(data, dict) and isinstance(data.get("params"), dict):
+        data = data["params"]
+    if not isinstance(data, dict):
+        raise ValueError(f"param file {path} must hold a JSON object of HeaterParams fields, got {type(data).__name__}")
+    unknown = sorted(set(data) - set(PARAM_FIELDS))
+    if unknown:
+        raise ValueError(f"param file {path}: unknown field(s) {unknown}; allowed: {list(PARAM_FIELDS)}")
+    bad = [name for name, value in data.items() if isinstance(value, bool) or not isinstance(value, (int, float))]
+    if bad:
+        raise ValueError(f"param file {path}: HeaterParams.{bad[0]} needs a number, got {data[bad[0]]!r}")
+    return data
+
+
+def load_params(param_file=None, overrides=None) -> HeaterParams:
+    """HeaterParams from defaults, then a JSON ``param_file``, then ``NAME=VALUE`` overrides; validated."""
+    base = HeaterParams()
+    if param_file:
+        try:
+            base = validate_params(base.replace(**{k: float(v) for k, v in read_param_file(param_file).items()}))
+        except ValueError as err:
+            raise ValueError(str(err) if str(err).startswith("param file") else f"param file {param_file}: {err}") from None
+    return params_from_overrides(overrides or [], base=base)
 
 
 def as_task(task: Task) -> Task:

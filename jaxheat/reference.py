@@ -48,19 +48,9 @@ class ReferenceHeaterEnv(gym.Env):
         unknown = set(physics) - set(DEFAULTS)
         if unknown:
             raise TypeError(f"unknown parameter(s): {sorted(unknown)}")
-        self.p = {**DEFAULTS, **{k: float(v) for k, v in physics.items()}}
-        for k, v in self.p.items():
-            if not math.isfinite(v):
-                raise ValueError(f"{k} must be finite, got {v}")
-        for k in ("mass_kg", "cp_j_per_kg_k", "dt_s", "power_on_w"):
-            if self.p[k] <= 0:
-                raise ValueError(f"{k} must be > 0, got {self.p[k]}")
-        if not 0 < self.p["eta"] <= 1:
-            raise ValueError(f"eta must be in (0, 1], got {self.p['eta']}")
+        self.p = self._checked({**DEFAULTS, **{k: float(v) for k, v in physics.items()}})
         p = self.p
         self.cooling = p["h_w_per_m2_k"] * p["area_m2"] * p["dt_s"] / (p["mass_kg"] * p["cp_j_per_kg_k"])
-        if self.cooling >= 1:
-            raise ValueError(f"loss factor hA*dt/(m*cp) must be < 1 for explicit Euler, got {self.cooling}")
         self.fixed = (t0_c, target_c, deadline_steps)
         self.ranges = (tuple(t0_range_c), tuple(target_range_c), tuple(int(d) for d in deadline_range))
         if deadline_steps is not None and (int(deadline_steps) != deadline_steps or deadline_steps < 1):
@@ -80,11 +70,39 @@ class ReferenceHeaterEnv(gym.Env):
         self.temp = self.target = None
         self.deadline = self.t = 0
 
+    @staticmethod
+    def _checked(p: dict) -> dict:
+        for k, v in p.items():
+            if not math.isfinite(v):
+                raise ValueError(f"{k} must be finite, got {v}")
+        for k in ("mass_kg", "cp_j_per_kg_k", "dt_s", "power_on_w"):
+            if p[k] <= 0:
+                raise ValueError(f"{k} must be > 0, got {p[k]}")
+        if not 0 < p["eta"] <= 1:
+            raise ValueError(f"eta must be in (0, 1], got {p['eta']}")
+        cooling = p["h_w_per_m2_k"] * p["area_m2"] * p["dt_s"] / (p["mass_kg"] * p["cp_j_per_kg_k"])
+        if cooling >= 1:
+            raise ValueError(f"loss factor hA*dt/(m*cp) must be < 1 for explicit Euler, got {cooling}")
+        return p
+
     def _obs(self) -> np.ndarray:
         return np.array([self.temp, self.target, self.p["ambient_c"], self.deadline - self.t], np.float32)
 
     def reset(self, *, seed=None, options=None):
+        """``options={"tank": {field: value}}`` sets the tank of this episode (any fields of
+        DEFAULTS; the others keep the env's values), as the JAX env's per-episode params."""
         super().reset(seed=seed)
+        options = options or {}
+        unknown = set(options) - {"tank"}
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; allowed: ['tank']")
+        if "tank" in options:
+            bad = set(options["tank"]) - set(DEFAULTS)
+            if bad:
+                raise TypeError(f"unknown parameter(s): {sorted(bad)}")
+            self.p = self._checked({**self.p, **{k: float(v) for k, v in options["tank"].items()}})
+            p = self.p
+            self.cooling = p["h_w_per_m2_k"] * p["area_m2"] * p["dt_s"] / (p["mass_kg"] * p["cp_j_per_kg_k"])
         t0, target, deadline = self.fixed
         r = self.np_random
         self.temp = float(t0) if t0 is not None else float(r.uniform(*self.ranges[0]))

@@ -10,6 +10,9 @@ terminated, info)``; the wrapper's state holds the inner one as ``env_state``.
   first; the finished episode's last observation and state are in ``info["final_obs"]``
   and ``info["final_state"]``. The key for the new episodes is carried in the state.
   Used by the Gymnasium vector env and the PPO trainer.
+* :func:`episode_params_step` steps each episode with its own params, carried in the
+  state (:class:`EpisodeParamsState`), so an auto-reset can draw a new tank with the new
+  task (the PPO trainer's ``--tanks wide``).
 """
 
 from __future__ import annotations
@@ -51,6 +54,22 @@ def tally_step(step_fn: Callable = env_step, *, count_on_steps: bool = True) -> 
         on_steps = state.on_steps + taken if count_on_steps else state.on_steps
         new_state = TallyState(new_inner, state.episode_return + reward, on_steps)
         return new_state, obs, reward, terminated, info
+
+    return step
+
+
+@struct.dataclass
+class EpisodeParamsState:
+    env_state: Any
+    params: Any  # HeaterParams of each episode: every leaf has the batch axis first
+
+
+def episode_params_step(step_fn: Callable = env_step) -> Callable:
+    """``step_fn`` run with the params carried in the state (the ``params`` argument is unused)."""
+
+    def step(params, state: EpisodeParamsState, actions):
+        inner, obs, reward, terminated, info = step_fn(state.params, state.env_state, actions)
+        return EpisodeParamsState(inner, state.params), obs, reward, terminated, info
 
     return step
 

@@ -8,7 +8,7 @@ by (1 - loss factor), so over 90 steps the drift stays well under 1e-4 degC; we 
 
 import jax
 import numpy as np
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import jaxheat
@@ -63,3 +63,45 @@ def test_paper_fixed_point_in_the_reference():
     for t in range(60):
         _, _, terminated, _, info = env.step(int(t >= 43))
     assert terminated and abs(env.temp - 60.01) < 0.01 and info["on_target"]
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_per_episode_tanks_agree_with_the_reference_given_each_tank(seed):
+    """gym.make(..., tanks="wide") draws a tank per reset; the reference env, given that tank
+    at reset, steps identically; so do the JAX core's per-episode params in one batch."""
+    env = HeaterEnv(tanks="wide")
+    ref = ReferenceHeaterEnv()
+    rng = np.random.default_rng(seed)
+    episodes = []
+    for episode in range(3):
+        obs, info = env.reset(seed=seed + episode)
+        tank = info["params"]
+        ref_obs, _ = ref.reset(options={"tank": tank})
+        ref.temp, ref.target, ref.deadline = float(obs[0]), float(obs[1]), int(obs[3])
+        np.testing.assert_allclose(obs[6], float(jaxheat.HeaterParams(**tank).step_energy_cost / tank["beta_per_c"]),
+                                   rtol=1e-5)
+        actions = rng.integers(0, 2, int(obs[3]))
+        temps = []
+        for a in actions:
+            r_obs, r_rew, r_term, _, _ = ref.step(int(a))
+            e_obs, e_rew, e_term, _, _ = env.step(int(a))
+            np.testing.assert_allclose(e_obs[0], ref.temp, atol=2e-4)
+            np.testing.assert_allclose(e_obs[2], tank["ambient_c"], atol=1e-5)
+            np.testing.assert_allclose(e_rew, r_rew, atol=1e-5)
+            assert e_term == r_term
+            temps.append(ref.temp)
+        episodes.append((tank, float(obs[0]), float(obs[1]), actions, temps))
+    # The same three tanks as one batch of per-episode params in the functional core.
+    n, longest = len(episodes), max(len(e[3]) for e in episodes)
+    params = HeaterParams(**{k: np.array([e[0][k] for e in episodes], np.float32) for k in episodes[0][0]})
+    state, _ = jaxheat.reset(jax.random.key(0), params, Task(np.array([e[1] for e in episodes]),
+                                                             np.array([e[2] for e in episodes]),
+                                                             np.array([len(e[3]) for e in episodes])))
+    for t in range(longest):
+        actions = np.array([e[3][t] if t < len(e[3]) else 0 for e in episodes])
+        state, _, _, _, _ = jaxheat.step(params, state, actions)
+        for i, e in enumerate(episodes):
+            if t < len(e[3]):
+                np.testing.assert_allclose(float(state.temp_c[i]), e[4][t], atol=2e-4)
+    assert n == 3

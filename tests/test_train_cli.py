@@ -45,7 +45,7 @@ def test_resume_keeps_the_tank_it_started_with(tmp_path):
     assert main(["train", "--resume", str(tmp_path / "run"), "--no-progress"]) == 0
     meta, _ = checkpoint.read(tmp_path / "run")
     assert meta["finished"] and meta["params"]["mass_kg"] == 80.0
-    with pytest.raises(SystemExit, match="--param cannot change the tank"):
+    with pytest.raises(SystemExit, match="--param and --param-file cannot change the tank"):
         main(["train", "--resume", str(tmp_path / "run"), "--param", "mass_kg=50"])
 
 

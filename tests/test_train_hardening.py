@@ -163,7 +163,7 @@ def test_resume_refuses_flags_that_differ_from_the_run_naming_them(tmp_path, cap
     train_run(TINY, run, progress=False, stop_after_chunks=1)
     with pytest.raises(SystemExit, match=r"--num-envs '64' \(the run has 32\).*--learning-rate '0.01' \(the run has 0.001\) differ"):
         main(["train", "--resume", str(run), "--num-envs", "64", "--learning-rate", "0.01"])
-    with pytest.raises(SystemExit, match="--param cannot change the tank"):
+    with pytest.raises(SystemExit, match="--param and --param-file cannot change the tank"):
         main(["train", "--resume", str(run), "--param", "mass_kg=80"])
     with pytest.raises(ValueError, match="num_envs differ"):  # the API refuses too
         train_run(PPOConfig(**{**TINY.to_dict(), "num_envs": 64}), run, resume=True, progress=False)

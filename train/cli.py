@@ -9,7 +9,7 @@ from pathlib import Path
 
 from jaxheat.deploy import export_policy
 from jaxheat.io import FolderInUse, os_error_text
-from jaxheat.params import params_from_overrides
+from jaxheat.params import load_params, params_from_overrides
 from train import checkpoint
 from train.checkpoint import CheckpointError, load_policy
 from train.config import SPECS, PPOConfig, parse_field, read_config_file
@@ -41,7 +41,11 @@ def add_train_parser(sub) -> None:
                         "other flags must be left out or agree with it")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--param", action="append", metavar="NAME=VALUE",
-                   help="train for another tank: override a HeaterParams field (repeatable)")
+                   help="train for another tank (with --tanks wide: the dt and reward weights of the drawn tanks): "
+                        "override a HeaterParams field (repeatable)")
+    p.add_argument("--param-file", metavar="JSON",
+                   help="HeaterParams fields from a JSON file, e.g. the tank.json of `jaxheat identify` "
+                        "(--param overrides it)")
     defaults = PPOConfig()
     for field in dataclasses.fields(PPOConfig):
         spec = SPECS[field.name]
@@ -94,11 +98,13 @@ def _check_resume_flags(args, config: PPOConfig, params, run_dir: Path) -> None:
             f"--resume continues {run_dir} with its own config, but "
             + ", ".join(f"{_flag(n)} {given[n]!r} (the run has {getattr(config, n)!r})" for n in differ)
             + " differ; leave those flags out, or start a new run with another --name")
-    if args.param:
-        asked = params_from_overrides(args.param, base=params)
+    if args.param or args.param_file:
+        asked = (load_params(args.param_file, args.param) if args.param_file
+                 else params_from_overrides(args.param, base=params))
         if asked != params:
-            raise ValueError("--param cannot change the tank of a run being resumed; it keeps the one it started "
-                             f"with ({', '.join(args.param)} differ from {run_dir}'s params)")
+            given = ", ".join([*(["--param-file " + args.param_file] if args.param_file else []), *(args.param or [])])
+            raise ValueError("--param and --param-file cannot change the tank of a run being resumed; it keeps the one "
+                             f"it started with ({given} differ from {run_dir}'s params)")
     if args.name is not None:
         raise ValueError("--name names a new run; --resume continues the run in its own folder, so leave --name out")
 
@@ -117,7 +123,7 @@ def cmd_train(args) -> int:
             print(f"resuming {run_dir} from update {meta['update']} of {config.num_updates}")
         else:
             config = config_from_args(args)
-            params = params_from_overrides(args.param or [])
+            params = load_params(args.param_file, args.param)
             run_dir = Path(args.runs_dir) / (args.name or f"ppo-seed{config.seed}")
             rounded = (f" ({config.total_timesteps:,} asked, rounded up to whole chunks of "
                        f"{config.chunk_updates * config.batch_size:,})" if config.env_steps != config.total_timesteps else "")

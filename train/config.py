@@ -17,6 +17,7 @@ from typing import Any
 
 from jaxheat.features import FEATURE_SETS
 from jaxheat.networks import OBS_CENTER, OBS_SCALE
+from jaxheat.params import TANK_PRESETS
 
 
 @dataclass(frozen=True)
@@ -71,7 +72,11 @@ SPECS: dict[str, Spec] = {
     "obs_center": Spec((float,), "observation normalisation (obs - center) / scale: center of T, target, Ta, steps left",
                        length=4),
     "obs_scale": Spec((float,), "scale of T, target, Ta, steps left (> 0)", 0, math.inf, open_lo=True, length=4),
-    "features": Spec(str, "network inputs: the raw observation, or plus physics features", choices=FEATURE_SETS),
+    "features": Spec(str, "network inputs: the raw observation, plus physics features of the training tank, or "
+                          "plus those of each episode's own tank ('tank'); auto: tank with --tanks wide, else physics",
+                     choices=FEATURE_SETS + ("auto",)),
+    "tanks": Spec(str, "tank of each episode: paper (the one tank of the params, as before) or wide (a tank drawn "
+                       "per env at every reset from jaxheat.TankDistribution())", choices=TANK_PRESETS),
     "chunk_updates": Spec(int, "updates per jitted chunk (progress, checkpoints)", 1),
     "eval_tasks": Spec(int, "held-out tasks of the periodic evaluation", 1, 1_000_000),
     "eval_every_chunks": Spec(int, "evaluate every this many chunks", 1),
@@ -153,7 +158,8 @@ class PPOConfig:
     hidden: tuple[int, ...] = (64, 64)
     obs_center: tuple[float, ...] = OBS_CENTER
     obs_scale: tuple[float, ...] = OBS_SCALE
-    features: str = "physics"
+    features: str = "auto"
+    tanks: str = "paper"
     chunk_updates: int = 20
     eval_tasks: int = 1000
     eval_every_chunks: int = 5
@@ -163,6 +169,8 @@ class PPOConfig:
     def __post_init__(self):
         for field in dataclasses.fields(self):
             object.__setattr__(self, field.name, parse_field(field.name, getattr(self, field.name)))
+        if self.features == "auto":
+            object.__setattr__(self, "features", "tank" if self.tanks == "wide" else "physics")
         if self.batch_size % self.num_minibatches:
             raise ValueError(f"PPOConfig.num_minibatches ({self.num_minibatches}) must divide num_envs*num_steps "
                              f"({self.batch_size})")

@@ -13,12 +13,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxheat.controllers.ppo import PPOPolicy
-from jaxheat.evaluate import evaluate
+from jaxheat.controllers.optimal import Optimal
+from jaxheat.evaluate import Evaluation, evaluate
 from jaxheat.params import HeaterParams, Task, TaskDistribution
 from jaxheat.io import atomic_write_text, folder_lock, remove_stale_temp_files, write_table
 from train import checkpoint
 from train.config import PPOConfig
-from train.trainer import METRIC_NAMES, make_trainer
+from train.trainer import METRIC_NAMES, make_trainer, training_tanks
 
 EVAL_SEED = 10_007  # held-out tasks: a key the training never uses
 CANONICAL = Task(t0_c=20.0, target_c=60.0, deadline_steps=np.array([30, 45, 60, 75, 90]))
@@ -38,10 +39,20 @@ def held_out_tasks(n: int) -> Task:
     return TaskDistribution().sample(jax.random.key(EVAL_SEED), (n,))
 
 
-def evaluate_policy(network, config: PPOConfig, params: HeaterParams, tasks: Task) -> dict:
-    """Greedy-policy metrics on held-out tasks and the paper's canonical case."""
+def held_out_tanks(config: PPOConfig, params: HeaterParams, n: int) -> HeaterParams:
+    """The params of the held-out evaluation: ``params`` itself, or with a tank distribution
+    one held-out tank per task (drawn with a key the training never uses)."""
+    tanks = training_tanks(config, params)
+    return params if tanks is None else tanks.sample(jax.random.key(EVAL_SEED + 1), (n,), base=params)
+
+
+def evaluate_policy(network, config: PPOConfig, params: HeaterParams, tasks: Task,
+                    eval_params: HeaterParams | None = None, optimum: Evaluation | None = None) -> dict:
+    """Greedy-policy metrics on held-out tasks (on ``eval_params``, default ``params``; against
+    ``optimum``, the optimum's Evaluation there, computed if not given) and on the paper's
+    canonical case (on ``params``)."""
     policy = PPOPolicy.from_config(network, config, params)
-    summary = evaluate(policy, params, tasks).summary()
+    summary = evaluate(policy, params if eval_params is None else eval_params, tasks, optimum=optimum).summary()
     canonical = evaluate(policy, params, CANONICAL, with_optimum=False)
     return dict(
         regret_mean=summary["regret_mean"], on_target_rate=summary["on_target_rate"],
@@ -147,6 +158,13 @@ def _train_locked(config: PPOConfig, run_dir: Path, resume: bool, progress: bool
     atomic_write_text(run_dir / "config.json", json.dumps(config.to_dict(), indent=1))
     wall_before = max((float(row["wall_s"]) for row in rows), default=0.0)  # earlier sessions of this run
     eval_tasks = held_out_tasks(config.eval_tasks)
+    eval_params = held_out_tanks(config, params, config.eval_tasks)
+    if progress and eval_params is not params:
+        print(f"scoring the exact optimum on the {config.eval_tasks:,} held-out tanks and tasks (once per run)")
+    optimum = evaluate(Optimal(), eval_params, eval_tasks, with_optimum=False)
+
+    def evaluations():
+        return [evaluate_policy(net, config, params, eval_tasks, eval_params, optimum) for net in trainer.networks(runner)]
 
     done_updates = int(np.ravel(jax.device_get(runner.update))[0])
     if done_updates % config.chunk_updates:
@@ -173,7 +191,7 @@ def _train_locked(config: PPOConfig, run_dir: Path, resume: bool, progress: bool
                     f"Try a lower --learning-rate, --reward-scale or --max-grad-norm")
             evals = None
             if (chunk + 1) % config.eval_every_chunks == 0 or chunk + 1 == config.num_chunks:
-                evals = [evaluate_policy(net, config, params, eval_tasks) for net in trainer.networks(runner)]
+                evals = evaluations()
             wall_s = round(wall_before + time.time() - start, 3)
             steps_per_s = round(config.chunk_updates * config.batch_size * config.num_seeds / elapsed, 1)
             for i in range(config.chunk_updates):
@@ -207,7 +225,7 @@ def _train_locked(config: PPOConfig, run_dir: Path, resume: bool, progress: bool
         raise
     bar.close()
     if chunks_run == 0:  # resumed a run that had already finished
-        evals = [evaluate_policy(net, config, params, eval_tasks) for net in trainer.networks(runner)]
+        evals = evaluations()
     final = dict(seeds=[dict(seed_index=i, **e) for i, e in enumerate(evals)],
                  wall_s=wall_before + time.time() - start, env_steps_per_seed=config.env_steps,
                  env_steps=config.env_steps * config.num_seeds, total_timesteps_asked=config.total_timesteps)

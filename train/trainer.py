@@ -7,6 +7,8 @@ command line calls ``init`` once and ``run_chunk`` repeatedly (``config.chunk_up
 updates each) for progress, logs and checkpoints. Both paths run the same update and
 give identical parameters. The envs are stepped by :func:`jaxheat.rollout` with the
 library's auto-reset and tally wrappers: a new task is drawn wherever an episode ends.
+With a tank distribution (``config.tanks == "wide"``, or ``tanks=``) a new tank is drawn
+with it, and each env steps with its own params (``jaxheat.wrappers.episode_params_step``).
 """
 
 from __future__ import annotations
@@ -19,10 +21,11 @@ import optax
 from flax import struct
 
 from jaxheat.env import init_state, observe, step
-from jaxheat.networks import ActorCritic, make_network
-from jaxheat.params import HeaterParams, TaskDistribution
+from jaxheat.networks import ActorCritic, init_network, make_network, network_observation
+from jaxheat.params import HeaterParams, TankDistribution, TaskDistribution, tank_distribution
 from jaxheat.loop import Step, rollout
-from jaxheat.wrappers import AutoResetState, auto_reset, start_auto_reset, tally, tally_step
+from jaxheat.wrappers import (AutoResetState, EpisodeParamsState, auto_reset, episode_params_step, start_auto_reset,
+                              tally, tally_step)
 from train.config import PPOConfig
 from train.losses import gae, ppo_loss
 
@@ -33,7 +36,8 @@ class RunnerState:
 
     network: Any  # flax params of ActorCritic
     opt_state: Any
-    env_state: AutoResetState  # of a TallyState: each env's episode and its running totals
+    env_state: AutoResetState  # of a TallyState (each env's episode and its running totals), inside an
+    # EpisodeParamsState (with each env's tank) when tanks are drawn
     key: jax.Array  # raw uint32 key data (serialisable)
     update: jax.Array  # int32 number of updates done
 
@@ -58,9 +62,10 @@ class TrainerFns(NamedTuple):
     network: ActorCritic
 
 
-def make_train(config: PPOConfig, params: HeaterParams = HeaterParams(), distribution: TaskDistribution = TaskDistribution()):
+def make_train(config: PPOConfig, params: HeaterParams = HeaterParams(), distribution: TaskDistribution = TaskDistribution(),
+               tanks: TankDistribution | None = None):
     """The whole run as a pure function: ``train(key) -> (final runner state, per-update metrics)``."""
-    fns = make_trainer(config, params, distribution)
+    fns = make_trainer(config, params, distribution, tanks)
 
     def train(key: jax.Array):
         return fns.run_chunk(fns.init(key), config.num_updates)
@@ -68,9 +73,22 @@ def make_train(config: PPOConfig, params: HeaterParams = HeaterParams(), distrib
     return train
 
 
+def training_tanks(config: PPOConfig, params: HeaterParams) -> TankDistribution | None:
+    """The tank distribution of a run: ``None`` for the one tank ``params`` (``tanks="paper"``)."""
+    return None if config.tanks == "paper" else tank_distribution(config.tanks, params)
+
+
 def make_trainer(config: PPOConfig, params: HeaterParams = HeaterParams(),
-                 distribution: TaskDistribution = TaskDistribution()) -> TrainerFns:
-    """``init`` and ``run_chunk`` for this config (what ``make_train``'s ``train`` is made of)."""
+                 distribution: TaskDistribution = TaskDistribution(), tanks: TankDistribution | None = None) -> TrainerFns:
+    """``init`` and ``run_chunk`` for this config (what ``make_train``'s ``train`` is made of).
+
+    ``params`` is the tank (``config.tanks == "paper"``), or with a tank distribution
+    (``tanks``, default the config's preset) the base of the drawn tanks: dt, cp and the
+    reward weights.
+    """
+    tanks = tanks if tanks is not None else training_tanks(config, params)
+    if tanks is not None:
+        tanks.check_base(params)
     network = make_network(config, params)
     num_updates = config.num_updates
     minibatch_size = config.batch_size // config.num_minibatches
@@ -84,16 +102,33 @@ def make_trainer(config: PPOConfig, params: HeaterParams = HeaterParams(),
 
     n = config.num_envs
 
-    def reset_envs(key, params):
-        state = init_state(distribution.sample(key, (n,)))
-        return tally(state), observe(params, state)
+    if tanks is None:
+        def reset_envs(key, params):
+            state = init_state(distribution.sample(key, (n,)))
+            return tally(state), observe(params, state)
 
-    env_step = auto_reset(reset_envs, tally_step(step))
+        env_step = auto_reset(reset_envs, tally_step(step))
+    else:
+        def reset_envs(key, params):
+            k_task, k_tank = jax.random.split(key)
+            tank = tanks.sample(k_tank, (n,), base=params)
+            state = init_state(distribution.sample(k_task, (n,)))
+            return EpisodeParamsState(tally(state), tank), observe(tank, state)
+
+        env_step = auto_reset(reset_envs, episode_params_step(tally_step(step)))
+
+    def split_env(state):
+        """``(TallyState, params)`` of the envs' episodes."""
+        return (state, params) if tanks is None else (state.env_state, state.params)
+
+    def network_obs(state):
+        episodes, env_params = split_env(state)
+        return network_observation(network.features, env_params, observe(env_params, episodes.env_state))
 
     def init(key: jax.Array) -> RunnerState:
         key = jax.random.wrap_key_data(key) if key.dtype == jnp.uint32 else key
         k_net, k_env, k_run = jax.random.split(key, 3)
-        net_params = network.init(k_net, jnp.zeros((1, 4), jnp.float32))
+        net_params = init_network(network, k_net)
         return RunnerState(
             network=net_params,
             opt_state=optimizer.init(net_params),
@@ -107,7 +142,7 @@ def make_trainer(config: PPOConfig, params: HeaterParams = HeaterParams(),
         key, k_roll, k_perm = jax.random.split(key, 3)
 
         def policy(state, k):
-            obs = observe(params, state.env_state.env_state)
+            obs = network_obs(state.env_state)
             logits, value = network.apply(runner.network, obs)
             action = jax.random.categorical(k, logits)
             log_prob = jnp.take_along_axis(jax.nn.log_softmax(logits), action[:, None], axis=-1)[:, 0]
@@ -115,16 +150,17 @@ def make_trainer(config: PPOConfig, params: HeaterParams = HeaterParams(),
 
         def record(s: Step):
             obs, log_prob, value = s.extras
-            done, ended = s.terminated, s.info["final_state"]  # totals of the episodes that ended here
+            done = s.terminated
+            ended, ended_params = split_env(s.info["final_state"])  # totals of the episodes that ended here
             stats = (jnp.sum(jnp.where(done, ended.episode_return, 0.0)),
-                     jnp.sum(jnp.where(done, ended.on_steps, 0)) * params.step_heat_wh, jnp.sum(done))
+                     jnp.sum(jnp.where(done, ended.on_steps * ended_params.step_heat_wh, 0.0)), jnp.sum(done))
             transition = Transition(obs, s.action, log_prob, value, s.reward * config.reward_scale, done.astype(jnp.float32))
             return transition, stats
 
         env_state, (traj, stats) = rollout(params, runner.env_state, policy, config.num_steps, k_roll,
                                            step_fn=env_step, record=record)
         runner = runner.replace(env_state=env_state)
-        last_value = network.apply(runner.network, observe(params, env_state.env_state.env_state))[1]
+        last_value = network.apply(runner.network, network_obs(env_state.env_state))[1]
         advantages, returns = gae(traj.reward, traj.value, traj.done, last_value, config.gamma, config.gae_lambda)
 
         def epoch(carry, k):

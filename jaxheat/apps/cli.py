@@ -1,8 +1,9 @@
-"""The ``jaxheat`` command line: simulate, evaluate, train, export, reproduce."""
+"""The ``jaxheat`` command line: simulate, evaluate, identify, train, export, reproduce."""
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -13,17 +14,19 @@ from jaxheat import __version__
 from jaxheat.apps import registry
 from jaxheat.apps.reproduce import add_reproduce_parser
 from jaxheat.evaluate import evaluate, memory_plan
-from jaxheat.io import os_error_text, trajectory_text, write_table
-from jaxheat.params import PARAM_FIELDS, Task, TaskDistribution, params_from_overrides, validate_task
+from jaxheat.identify import identify, read_trace
+from jaxheat.io import atomic_write_text, os_error_text, trajectory_text, write_table
+from jaxheat.params import PARAM_FIELDS, TANK_PRESETS, Task, TaskDistribution, load_params, tank_distribution, validate_params, validate_task
 from train.cli import HelpFormatter, add_export_parser, add_train_parser
 
 CONTROLLERS = tuple(registry.CONTROLLERS)
+TANK_COLUMNS = ("mass_kg", "h_w_per_m2_k", "power_on_w", "ambient_c", "eta")  # per-task tanks in evaluate --out
 
 
-def parse_params(items: list[str] | None):
-    """``--param NAME=VALUE`` items -> validated HeaterParams; bad ones exit with ``error:``."""
+def parse_params(args):
+    """``--param-file`` then ``--param NAME=VALUE`` items -> validated HeaterParams; bad ones exit with ``error:``."""
     try:
-        return params_from_overrides(items or [])
+        return load_params(getattr(args, "param_file", None), args.param)
     except ValueError as err:
         raise SystemExit(f"error: {err}") from None
 
@@ -45,6 +48,9 @@ def _add_controller_args(p: argparse.ArgumentParser, default: str) -> None:
         p.add_argument(option.flag, type=option.type, default=option.default, choices=option.choices, help=option.help)
     p.add_argument("--param", action="append", metavar="NAME=VALUE",
                    help=f"override a HeaterParams field (repeatable): {', '.join(PARAM_FIELDS)}")
+    p.add_argument("--param-file", metavar="JSON",
+                   help="HeaterParams fields from a JSON file, e.g. the tank.json of `jaxheat identify` "
+                        "(--param overrides it)")
     p.add_argument("--seed", type=int, default=0, help="random seed")
     p.add_argument("--no-optimum", action="store_true",
                    help="skip the exact optimum (no regret column); for deadlines too long for its table")
@@ -60,7 +66,7 @@ def trajectory_rows(ev, deadline: int) -> list[dict]:
 
 
 def cmd_simulate(args) -> int:
-    params = parse_params(args.param)
+    params = parse_params(args)
     task = Task(args.t0, args.target, args.deadline)
     try:
         validate_task(task)
@@ -99,16 +105,22 @@ def cmd_evaluate(args) -> int:
         raise SystemExit(f"error: --n-tasks must be >= 1, got {args.n_tasks}")
     if args.out and Path(args.out).suffix not in (".csv", ".json"):
         raise SystemExit(f"error: --out must end in .csv or .json, got {args.out}")
-    params = parse_params(args.param)
+    params = parse_params(args)
     distribution = TaskDistribution()
     controller = build_controller(args)
     # Refuse work that cannot fit before drawing a single task (the estimate names what is too big).
     memory_plan(controller, args.n_tasks, distribution.max_deadline, with_optimum=not args.no_optimum)
     tasks = distribution.sample(jax.random.key(args.seed), (args.n_tasks,))
+    if args.tanks != "paper":  # a tank per task, with the given params' dt and reward weights
+        tanks = tank_distribution(args.tanks)
+        params = tanks.sample(jax.random.fold_in(jax.random.key(args.seed), 1), (args.n_tasks,),
+                              base=tanks.check_base(params))
     ev = evaluate(controller, params, tasks, jax.random.key(args.seed + 1), with_optimum=not args.no_optimum,
                   progress=None if not args.no_progress else False)
     summary = ev.summary()
-    print(f"controller {args.controller} on {args.n_tasks} tasks (seed {args.seed}) drawn from T0 10-30 C, target 40-80 C, D 30-90")
+    tanks = " on a tank each from jaxheat.TankDistribution()" if args.tanks == "wide" else ""
+    print(f"controller {args.controller} on {args.n_tasks} tasks (seed {args.seed}) drawn from T0 10-30 C, target 40-80 C, "
+          f"D 30-90{tanks}")
     print(f"{'metric':<16} {'mean':>10} {'median':>10} {'p95':>10}")
     for name in ("heat_wh", "elec_wh", "on_steps", "episode_return", "regret", "excess_heat_wh"):
         if name + "_mean" not in summary:
@@ -122,9 +134,35 @@ def cmd_evaluate(args) -> int:
             n = args.n_tasks
             rows = [dict(t0_c=float(tasks.t0_c[i]), target_c=float(tasks.target_c[i]),
                          deadline_steps=int(tasks.deadline_steps[i]),
+                         **({name: float(getattr(params, name)[i]) for name in TANK_COLUMNS} if args.tanks != "paper" else {}),
                          **{k: np.asarray(v).reshape(n)[i].item() for k, v in ev.metrics.items()}) for i in range(n)]
             write_table(Path(args.out), rows)
         print(f"wrote {args.out}")
+    return 0
+
+
+def cmd_identify(args) -> int:
+    base = parse_params(args)
+    try:
+        base = validate_params(base.replace(power_on_w=args.power_w, eta=args.eta))
+    except ValueError as err:
+        raise ValueError(f"--power-w / --eta: {err}") from None
+    trace = read_trace(args.trace, args.dt_s)
+    ambient = args.ambient_c if args.ambient_c is not None else trace["ambient_c"]
+    fit = identify(trace["temp_c"], trace["relay"], dt_s=trace["dt_s"], ambient_c=ambient)
+    params = fit.params(base)
+    print(f"identified from {args.trace}: {fit.samples} valid samples in {fit.segments} stretch(es), dt {fit.dt_s:g} s, "
+          f"residual std {fit.residual_std_c:.3f} C")
+    print(f"loss_factor     {fit.loss_factor:.6g} +- {fit.loss_factor_se:.2g}   (hA*dt/(m*cp) per step)")
+    print(f"heat_rise_c     {fit.heat_rise_c:.6g} +- {fit.heat_rise_c_se:.2g}   (C per on-step)")
+    print(f"ambient_c       {fit.ambient_c:.4g}" + ("   (given)" if fit.ambient_given else f" +- {fit.ambient_c_se:.2g}"))
+    print(f"HeaterParams with the rated power {args.power_w:g} W and eta {args.eta:g}: mass_kg {float(params.mass_kg):.4g} "
+          f"(effective), h_w_per_m2_k {float(params.h_w_per_m2_k):.4g} (area {float(params.area_m2):g} m2), "
+          f"time constant {float(params.dt_s) / fit.loss_factor / 3600:.1f} h")
+    out = {"params": {name: float(getattr(params, name)) for name in PARAM_FIELDS}, "fit": fit.summary(),
+           "trace": str(args.trace)}
+    atomic_write_text(Path(args.out), json.dumps(out, indent=1) + "\n")
+    print(f"wrote {args.out} (use it with --param-file in simulate, evaluate and train)")
     return 0
 
 
@@ -148,9 +186,28 @@ def build_parser() -> argparse.ArgumentParser:
                                    "D 30-90 steps) with the gap to the exact optimum.", formatter_class=HelpFormatter)
     _add_controller_args(p, "bang-bang")
     p.add_argument("--n-tasks", type=int, default=1000, help="number of random tasks")
+    p.add_argument("--tanks", choices=TANK_PRESETS, default="paper",
+                   help="paper: every task on the params' tank; wide: each on a tank drawn from "
+                        "jaxheat.TankDistribution() (mass 30-300 kg, hA 0.5-150 W/K, 1-6 kW, ambient 0-30 C)")
     p.add_argument("--out", help="write per-task metrics (.csv) or the summary (.json)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (shown on a terminal otherwise)")
     p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser("identify", help="fit a tank's loss factor, heat rise and ambient from a logged trace",
+                       description="Fit loss_factor, heat_rise_c and (unless given) ambient_c from a CSV trace of "
+                                   "temperature samples and relay states at a fixed dt (jaxheat.identify), and write "
+                                   "HeaterParams for --param-file.", formatter_class=HelpFormatter)
+    p.add_argument("trace", help="CSV with a header: temp_c, relay (0/1), optional ambient_c and time_s; "
+                                 "empty or nan cells are missing samples")
+    p.add_argument("--dt-s", type=float, default=None, help="sample interval, s (default: from time_s, else 120)")
+    p.add_argument("--ambient-c", type=float, default=None,
+                   help="known ambient temperature, degC (default: the ambient_c column, else fitted)")
+    p.add_argument("--power-w", type=float, default=6000.0, help="the heater's rated power, W (its label)")
+    p.add_argument("--eta", type=float, default=0.95, help="share of the power that heats the water")
+    p.add_argument("--param", action="append", metavar="NAME=VALUE",
+                   help="other HeaterParams fields of the written params (reward weights, band)")
+    p.add_argument("--out", default="tank.json", help="JSON of the fitted HeaterParams and the fit")
+    p.set_defaults(func=cmd_identify)
 
     add_train_parser(sub)
     add_export_parser(sub)

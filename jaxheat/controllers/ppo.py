@@ -10,7 +10,7 @@ from flax import struct
 from jaxheat.controllers.base import Stateless
 from jaxheat.env import observe
 from jaxheat.params import HeaterParams
-from jaxheat.networks import NETWORK_FIELDS, OBS_CENTER, OBS_SCALE, ActorCritic, make_network
+from jaxheat.networks import NETWORK_FIELDS, OBS_CENTER, OBS_SCALE, ActorCritic, make_network, network_observation
 
 _DEFAULT = ActorCritic()
 
@@ -19,8 +19,10 @@ _DEFAULT = ActorCritic()
 class PPOPolicy(Stateless):
     """Greedy (argmax) action of the actor; ``value`` is the critic's estimate.
 
-    ``loss_factor`` and ``heat_rise_c`` are those of the tank the policy was trained on
-    (its physics input features use them, whatever tank it is evaluated on).
+    With ``features="physics"``, ``loss_factor`` and ``heat_rise_c`` are those of the tank
+    the policy was trained on (its input features use them, whatever tank it acts on).
+    With ``features="tank"`` it reads the constants of the params it is given at act time,
+    so one policy serves any tank (per-episode params in :func:`jaxheat.evaluate`).
     """
 
     network: Any  # flax params of jaxheat.networks.ActorCritic
@@ -42,9 +44,12 @@ class PPOPolicy(Stateless):
     def _module(self):
         return ActorCritic(**{name: getattr(self, name) for name in NETWORK_FIELDS})
 
+    def _observation(self, params, state):
+        return network_observation(self.features, params, observe(params, state))
+
     def logits(self, params, state):
         module = self._module()
-        return module.apply(self.network, observe(params, state), method=module.logits)
+        return module.apply(self.network, self._observation(params, state), method=module.logits)
 
     def act(self, params, state, key):
         return jnp.argmax(self.logits(params, state), axis=-1).astype(jnp.int32)
@@ -52,7 +57,7 @@ class PPOPolicy(Stateless):
     def value(self, params, state):
         """Critic estimate of the return still to come from ``state``."""
         module = self._module()
-        return module.apply(self.network, observe(params, state), method=module.value) / self.reward_scale
+        return module.apply(self.network, self._observation(params, state), method=module.value) / self.reward_scale
 
     def critic(self):
         """``value_fn(params, state)`` for the MCTS ``value`` leaf evaluator."""
