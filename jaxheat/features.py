@@ -15,11 +15,15 @@ on the raw observation alone it stops at the "heat as late as possible" block (s
 README's PPO section for the measured difference).
 
 The ``"tank"`` inputs serve any tank: the same physics inputs, computed with the
-episode's own ``loss_factor`` and ``heat_rise_c``, plus the two constants themselves
-(``log10(loss_factor)`` and ``log(heat_rise_c)``, centred), with ``n`` clipped to
-``[-20, s + 20]`` (beyond, the target is out of reach or far below). The network then reads
-``[T, T_target, Ta, D - t, loss_factor, heat_rise_c]`` (:func:`tank_observation`), so one
-trained policy acts on tanks it never saw, given their constants at act time.
+episode's own ``loss_factor`` and ``heat_rise_c``, with ``n`` clipped to ``[-20, s + 20]``
+(beyond, the target is out of reach or far below), plus the constants themselves
+(``log10(loss_factor)``, ``log(heat_rise_c)``) and what an on-step is worth: with
+``c = step_cost_c`` (the reward cost of an on-step in degC of terminal error), an on-step
+j steps before the deadline pays while ``q g^j > c``, so the inputs add
+``w = log(q / c)`` and ``(s - w / -log(g)) / 10`` (where a target out of reach starts to
+be heated). The network reads ``[T, T_target, Ta, D - t, loss_factor, heat_rise_c,
+step_cost_c]`` (:func:`tank_observation`), so one trained policy acts on tanks it never
+saw, given their constants at act time.
 
 This module imports no JAX, so ``jaxheat.deploy`` can run a policy with NumPy alone.
 """

@@ -15,9 +15,11 @@ squares and ``g`` by a one-dimensional search (variable projection). Standard er
 from the Jacobian at the optimum, ``cov = s^2 (J^T J)^-1`` with ``s^2`` the residual
 variance.
 
-Missing samples are NaN rows: a NaN temperature drops out of the sum; a NaN relay state
-(or ambient, when logged per step) leaves the state unknown, so the trace is cut there and
-the next segment gets its own start temperature. Quantisation (e.g. 0.5 degC steps) is
+Missing samples are NaN rows: a NaN temperature drops out of the sum. A gap of up to
+``FILL_RELAY_GAP`` relay states between two equal known ones is filled with that state (a
+relay that switched off and on again within a few steps is unlikely); a longer gap, or
+one across a switch, leaves the state unknown, so the trace is cut there and the next
+segment gets its own start temperature. A per-step ambient is interpolated over gaps. Quantisation (e.g. 0.5 degC steps) is
 noise of standard deviation step/sqrt(12) to this fit.
 
 Only the two ratios are identifiable from temperatures: ``loss_factor = hA dt/(m cp)`` and
@@ -38,6 +40,7 @@ import numpy as np
 
 from jaxheat.params import HeaterParams, validate_params
 
+FILL_RELAY_GAP = 3  # missing relay states between two equal known ones that are filled in
 MIN_SAMPLES = 30  # valid temperature samples a fit needs, at least
 MAX_RELATIVE_ERROR = 0.5  # a constant whose standard error exceeds this share of it is not identified
 TRACE_COLUMNS = ("temp_c", "relay", "ambient_c", "time_s")
@@ -70,6 +73,16 @@ class Identification:
 
     def summary(self) -> dict:
         return dataclasses.asdict(self)
+
+
+def _fill_relay(u: np.ndarray, max_gap: int = FILL_RELAY_GAP) -> np.ndarray:
+    """Fill runs of NaN of at most ``max_gap`` steps whose known neighbours agree."""
+    u = u.copy()
+    known = np.flatnonzero(np.isfinite(u))
+    for left, right in zip(known[:-1], known[1:]):
+        if 1 < right - left <= max_gap + 1 and u[left] == u[right]:
+            u[left + 1:right] = u[left]
+    return u
 
 
 def _segments(valid_inputs: np.ndarray) -> list[tuple[int, int]]:
@@ -157,10 +170,16 @@ def identify(temp_c, relay, *, dt_s: float = 120.0, ambient_c=None) -> Identific
         raise ValueError(f"relay must be 0 (off) or 1 (on) at every step (NaN: unknown), got {bad}")
     if np.any(np.isinf(y)):
         raise ValueError("temp_c must be finite or NaN (missing), got inf")
+    u = _fill_relay(u)
+    known_u = np.isfinite(u)
     fit_ambient = ambient_c is None
     ambient = np.zeros_like(y) if fit_ambient else np.broadcast_to(np.asarray(ambient_c, np.float64), y.shape).copy()
     if not fit_ambient and np.any(np.isinf(ambient)):
         raise ValueError("ambient_c must be finite or NaN (missing), got inf")
+    if not fit_ambient and np.isfinite(ambient).any() and not np.isfinite(ambient).all():
+        idx = np.arange(len(ambient))
+        ok = np.isfinite(ambient)
+        ambient = np.interp(idx, idx[ok], ambient[ok])
     known_inputs = known_u & (fit_ambient | np.isfinite(ambient))
     relay0 = np.where(known_u, u, 0.0)
     ambient = np.where(np.isfinite(ambient), ambient, 0.0)

@@ -150,3 +150,35 @@ class LatestStart(Stateless):
                           q * (steps_left - 1.0))
         this_step = q * g ** (steps_left - 1.0)
         return (heat_needed - later > 0.5 * this_step).astype(jnp.int32)
+
+
+@struct.dataclass
+class PlanWith:
+    """``controller`` acting as if the tank were ``params`` (e.g. identified from a log),
+    while the evaluator steps the true tank: how a controller fares on a model that is
+    not quite right. ``params`` must be one tank (scalar leaves)."""
+
+    controller: object
+    params: HeaterParams
+
+    def __post_init__(self):
+        validate_params(self.params)
+        if any(jnp.ndim(leaf) for leaf in jax.tree.leaves(self.params)):
+            raise ValueError("PlanWith.params must be one tank (scalar fields), not a batch")
+
+    @property
+    def stochastic(self) -> bool:
+        return getattr(self.controller, "stochastic", True)
+
+    def memory_bytes(self, num_steps: int):
+        estimate = getattr(self.controller, "memory_bytes", None)
+        return estimate(num_steps) if estimate is not None else (0, 0)
+
+    def prepare(self, params: HeaterParams, num_steps: int) -> "PlanWith":
+        return self.replace(controller=self.controller.prepare(self.params, num_steps))
+
+    def act(self, params, state, key):
+        return self.controller.act(self.params, state, key)
+
+    def act_batch(self, params, states, keys):
+        return batched_act(self.controller, self.params, states, keys)
