@@ -18,6 +18,7 @@ BENCHES = [
     ["bench/mcts_speed.py"],
     ["bench/ppo_vs_sb3.py", "--sb3-steps", "10000"],
     ["bench/ppo_features.py"],
+    ["bench/any_tank.py"],
 ]
 
 

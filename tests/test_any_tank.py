@@ -52,7 +52,7 @@ def test_bad_tank_ranges_name_the_field(kwargs, field):
 
 def test_an_unstable_extreme_tank_is_refused_for_its_dt():
     with pytest.raises(ValueError, match="lightest, leakiest tank"):
-        TankDistribution(mass_kg=(1.0, 10.0)).check_base(jaxheat.HeaterParams(dt_s=3600.0))
+        TankDistribution(mass_kg=(1.0, 10.0)).check_base(jaxheat.HeaterParams(dt_s=3600.0, mass_kg=300.0))
 
 
 def test_training_draws_a_tank_per_env_and_a_new_one_at_each_reset():
