@@ -28,8 +28,7 @@ from jaxheat.controllers import BangBang, LatestStart, Optimal, PlanWith
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner
 from jaxheat.controllers.ppo import PPOPolicy
 from jaxheat.evaluate import evaluate
-from jaxheat.identify import identify
-from jaxheat.reference import ReferenceHeaterEnv
+from jaxheat.identify import identify, thermostat_log
 from train import PPOConfig
 from train.loop import Trainer, held_out_tasks
 
@@ -52,23 +51,6 @@ def scores(ev, optimum):
     best = np.abs(np.asarray(optimum["episode_return"], np.float64))
     return dict(regret=regret.mean() / best.mean(), p95=np.percentile(regret / np.maximum(best, 1e-9), 95),
                 on_target=float(np.mean(ev["on_target"])))
-
-
-def thermostat_trace(tank: dict, seed: int, steps=720):
-    env = ReferenceHeaterEnv(t0_c=15.0, target_c=60.0, deadline_steps=steps, **tank)
-    env.reset(seed=seed)
-    temps, relay, on = [], [], 0
-    for _ in range(steps):
-        temps.append(env.temp)
-        on = 1 if env.temp < 55.0 else 0 if env.temp > 60.0 else on
-        relay.append(on)
-        env.step(on)
-    rng = np.random.default_rng(seed)
-    y = np.round((np.array(temps) + rng.normal(0, 0.3, steps)) / 0.5) * 0.5
-    u = np.array(relay, float)
-    gone = rng.random(steps) < 0.05
-    y[gone], u[gone] = np.nan, np.nan
-    return y, u
 
 
 def main():
@@ -124,7 +106,8 @@ def main():
     for i in range(n):
         tank = {f: float(getattr(id_tanks, f)[i]) for f in TANK_FIELDS}
         true = jaxheat.HeaterParams(**tank)
-        y, u = thermostat_trace(tank, seed=i)
+        log = thermostat_log(tank, seed=i)
+        y, u = log["temp_c"], log["relay"]
         for known in (True, False):
             try:
                 fit = identify(y, u, dt_s=120.0, ambient_c=tank["ambient_c"] if known else None)

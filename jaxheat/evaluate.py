@@ -22,7 +22,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from tqdm.auto import tqdm
 
-from jaxheat.controllers.base import Controller, Stateless, rollout_controller
+from jaxheat.controllers.base import Controller, rollout_controller
 from jaxheat.controllers.optimal import Optimal
 from jaxheat.env import init_state
 from jaxheat.params import HeaterParams, Task, validate_params, validate_task
@@ -270,8 +270,9 @@ def _run_flat(controller, params, tasks, keys, num_steps, record, batched, chunk
     if not batched:
         return _run_chunked(_prepare(controller, params, num_steps), params, tasks, keys, num_steps, record, False,
                             chunk_size, bar)
-    if isinstance(controller, Stateless):
-        return _run_chunked(controller, params, tasks, keys, num_steps, record, True, chunk_size, bar)
+    if not getattr(controller, "per_params_prepare", True):  # one preparation serves every tank
+        return _run_chunked(_prepare(controller, params, num_steps), params, tasks, keys, num_steps, record, True,
+                            chunk_size, bar)
     # A controller with per-params preparation (the optimum's table): one prepared
     # controller per distinct params, each run on its episodes in chunks of one size so
     # this compiles once.

@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxheat.params import HeaterParams, validate_params
+from jaxheat.params import PARAM_FIELDS, HeaterParams, validate_params
 
 FILL_RELAY_GAP = 3  # missing relay states between two equal known ones that are filled in
 MIN_SAMPLES = 30  # valid temperature samples a fit needs, at least
@@ -289,3 +289,36 @@ def read_trace(path: str | Path, dt_s: float | None = None) -> dict:
         dt_s = float(np.mean(steps))
     return dict(temp_c=values["temp_c"], relay=values["relay"], ambient_c=values.get("ambient_c"),
                 dt_s=120.0 if dt_s is None else float(dt_s))
+
+
+def thermostat_log(tank: dict, *, steps: int = 720, t0_c: float = 15.0, low_c: float = 55.0, high_c: float = 60.0,
+                   noise_c: float = 0.3, quantum_c: float = 0.5, missing: float = 0.05, seed: int = 0) -> dict:
+    """A synthetic log to try :func:`identify` on: a thermostat (on below ``low_c``, off above
+    ``high_c``) run for ``steps`` on the NumPy reference env with the tank ``tank`` (HeaterParams
+    fields), read by a sensor with Gaussian noise ``noise_c``, rounding to ``quantum_c`` and a
+    share ``missing`` of rows lost (temperature and relay NaN).
+
+    Returns ``dict(temp_c, relay, true_temp_c)`` as arrays of length ``steps``.
+    """
+    from jaxheat.reference import ReferenceHeaterEnv
+
+    unknown = set(tank) - set(PARAM_FIELDS)
+    if unknown:
+        raise ValueError(f"unknown HeaterParams field(s) {sorted(unknown)}")
+    env = ReferenceHeaterEnv(t0_c=t0_c, target_c=high_c, deadline_steps=steps, **tank)
+    env.reset(seed=seed)
+    temps, relay, on = [], [], 0
+    for _ in range(steps):
+        temps.append(env.temp)
+        on = 1 if env.temp < low_c else 0 if env.temp > high_c else on
+        relay.append(on)
+        env.step(on)
+    rng = np.random.default_rng(seed)
+    true_temp = np.array(temps)
+    y = true_temp + rng.normal(0.0, noise_c, steps) if noise_c > 0 else true_temp.copy()
+    if quantum_c > 0:
+        y = np.round(y / quantum_c) * quantum_c
+    u = np.array(relay, float)
+    gone = rng.random(steps) < missing
+    y[gone], u[gone] = np.nan, np.nan
+    return dict(temp_c=y, relay=u, true_temp_c=true_temp)

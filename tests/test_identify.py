@@ -8,32 +8,18 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from jaxheat.apps.cli import main
-from jaxheat.identify import identify, read_trace
+from jaxheat.identify import identify, read_trace, thermostat_log
 from jaxheat.params import HeaterParams
-from jaxheat.reference import ReferenceHeaterEnv
 
 DT = 120.0
 
 
-def thermostat_trace(tank: dict, steps=720, t0=15.0, low_c=55.0, high_c=60.0, seed=0, noise_c=0.3, quantum_c=0.5,
-                     missing=0.05):
+def thermostat_trace(tank: dict, seed=0, **sensor):
     """One day of a thermostat (on below 55, off above 60) on the reference env, logged by a
     noisy, quantised sensor with missing rows. Returns (temp_c, relay, loss_factor, heat_rise_c)."""
-    env = ReferenceHeaterEnv(t0_c=t0, target_c=high_c, deadline_steps=steps, **tank)
-    env.reset(seed=seed)
-    temps, relay, on = [], [], 0
-    for _ in range(steps):
-        temps.append(env.temp)
-        on = 1 if env.temp < low_c else 0 if env.temp > high_c else on
-        relay.append(on)
-        env.step(on)
-    rng = np.random.default_rng(seed)
-    y = np.round((np.array(temps) + rng.normal(0.0, noise_c, steps)) / quantum_c) * quantum_c
-    u = np.array(relay, float)
-    gone = rng.random(steps) < missing
-    y[gone], u[gone] = np.nan, np.nan
+    log = thermostat_log(tank, seed=seed, **sensor)
     p = HeaterParams(**tank)
-    return y, u, float(p.loss_factor), float(p.heat_rise_c)
+    return log["temp_c"], log["relay"], float(p.loss_factor), float(p.heat_rise_c)
 
 
 def random_tank(rng, loss_w_per_k=(5.0, 150.0)):
@@ -82,7 +68,7 @@ def test_unknown_ambient_is_fitted_on_a_leaky_tank():
 
 def test_identified_params_reproduce_the_dynamics():
     tank = dict(mass_kg=150.0, h_w_per_m2_k=20.0, power_on_w=3000.0, ambient_c=18.0, eta=0.9)
-    y, u, loss_factor, heat_rise = thermostat_trace(tank, noise_c=1e-9, quantum_c=1e-9, missing=0.0)
+    y, u, loss_factor, heat_rise = thermostat_trace(tank, noise_c=0.0, quantum_c=0.0, missing=0.0)
     params = identify(y, u, dt_s=DT, ambient_c=18.0).params(HeaterParams(power_on_w=3000.0, eta=0.9))
     np.testing.assert_allclose([float(params.loss_factor), float(params.heat_rise_c)], [loss_factor, heat_rise], rtol=1e-5)
     np.testing.assert_allclose(float(params.mass_kg), 150.0, rtol=1e-5)  # power and eta given: the mass itself

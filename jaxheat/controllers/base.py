@@ -10,7 +10,10 @@ A controller is a pytree (a ``flax.struct`` dataclass) with
   The default returns the controller unchanged.
 
 A controller that ignores ``key`` sets the class attribute ``stochastic = False`` so the
-evaluator does not derive a fresh key per step.
+evaluator does not derive a fresh key per step. One whose ``prepare`` does not read the
+params' values (it may read ``num_steps``) and whose ``act`` takes per-episode params sets
+``per_params_prepare = False``, so the evaluator runs a batch of different tanks in one
+call instead of preparing it once per distinct tank (as it must for the optimum's table).
 
 The evaluator calls ``act_batch(params, states, keys)`` on the whole batch each step;
 the default (``batched_act``) is ``vmap`` of ``act``. A controller that batches better
@@ -76,6 +79,7 @@ class Stateless:
     """Mixin: ``prepare`` is a no-op."""
 
     stochastic = False
+    per_params_prepare = False
 
     def prepare(self, params: HeaterParams, num_steps: int):
         return self
@@ -165,6 +169,8 @@ class PlanWith:
         validate_params(self.params)
         if any(jnp.ndim(leaf) for leaf in jax.tree.leaves(self.params)):
             raise ValueError("PlanWith.params must be one tank (scalar fields), not a batch")
+
+    per_params_prepare = False  # prepares with its own params, whatever tank it acts on
 
     @property
     def stochastic(self) -> bool:

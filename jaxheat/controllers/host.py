@@ -42,6 +42,7 @@ class HostPolicy:
     name: str = struct.field(pytree_node=False, default="policy")
     probed: bool = struct.field(pytree_node=False, default=False)  # set once fn has passed the probe
     stochastic = False  # fn gets no key; a random policy draws from its own generator
+    per_params_prepare = False  # it sees each episode's observation, whatever its tank
 
     def __post_init__(self):
         if self.probed:  # JAX rebuilds the pytree while tracing: probe only when a user builds one

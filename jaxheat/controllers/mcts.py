@@ -243,6 +243,7 @@ class MctsPlanner:
     critic: Any = None  # an object with value(params, state), e.g. PPOPolicy
     horizon: int = struct.field(pytree_node=False, default=90)
     stochastic = True
+    per_params_prepare = False  # prepare sets the horizon only; the search takes per-episode params
 
     @classmethod
     def create(cls, config: MctsConfig = MctsConfig(), rollout_controller=None, value_fn=None):
