@@ -34,7 +34,7 @@ from jaxheat.features import tank_constants, tank_observation
 from jaxheat.params import (PARAM_FIELDS, TASK_FIELDS, HeaterParams, Task, TankDistribution, TaskDistribution,
                             tank_distribution, validate_params, validate_task)
 from jaxheat.io import trajectory_text
-from jaxheat.wrappers import auto_reset, start_auto_reset
+from jaxheat.wrappers import EpisodeParamsState, auto_reset, start_auto_reset
 
 
 def split_overrides(params: HeaterParams | None, overrides: dict[str, Any]) -> tuple[HeaterParams, dict]:
@@ -62,6 +62,18 @@ def observation_space(params: HeaterParams, distribution: TaskDistribution, fixe
     high = np.array([max(t0[1], ambient) + d_max * rise + 1.0, target[1], ambient, float(d_max)], np.float32)
     high = np.maximum(high, low + 1.0)  # a fixed task or ambient still gets a non-empty box
     return spaces.Box(np.broadcast_to(low, shape + (4,)), np.broadcast_to(high, shape + (4,)), dtype=np.float32)
+
+
+def _tank_distribution(tanks, params: HeaterParams) -> TankDistribution | None:
+    """``tanks`` ("paper", "wide", a TankDistribution or None) as a distribution checked against
+    ``params`` (which give dt, cp and the reward weights); None for the one tank ``params``."""
+    if isinstance(tanks, str):
+        tanks = None if tanks == "paper" else tank_distribution(tanks)
+    if tanks is not None and not isinstance(tanks, TankDistribution):
+        raise TypeError(f"tanks must be 'paper', 'wide' or a jaxheat.TankDistribution, got {type(tanks).__name__}")
+    if tanks is not None:
+        tanks.check_base(params)
+    return tanks
 
 
 def tank_observation_space(tanks: TankDistribution, params: HeaterParams, distribution: TaskDistribution,
@@ -172,16 +184,11 @@ class HeaterEnv(gym.Env):
         self.render_mode = _check_render_mode(render_mode)
         self.params, self._fixed = split_overrides(params, overrides)
         self.distribution = distribution
-        if isinstance(tanks, str):
-            tanks = None if tanks == "paper" else tank_distribution(tanks)
-        if tanks is not None and not isinstance(tanks, TankDistribution):
-            raise TypeError(f"tanks must be 'paper', 'wide' or a jaxheat.TankDistribution, got {type(tanks).__name__}")
-        self.tanks = tanks
+        self.tanks = tanks = _tank_distribution(tanks, self.params)
         self._episode_params = self.params
         if tanks is None:
             self.observation_space = observation_space(self.params, distribution, self._fixed)
         else:
-            tanks.check_base(self.params)
             self.observation_space = tank_observation_space(tanks, self.params, distribution, self._fixed)
             self._draw_tank = jax.jit(lambda key, base: tanks.sample(key, (), base=base))
         self.action_space = spaces.Discrete(2)
@@ -285,12 +292,15 @@ class HeaterVectorEnv(VectorEnv):
 
     The observation returned for a finished tank is its new episode's first one; the last
     observation of the finished episode is in ``infos["final_obs"]`` (mask ``"_final_obs"``).
+    ``tanks`` as for :class:`HeaterEnv`: every new episode draws its own tank, and the
+    observations add its constants (``episode_params`` holds the current tanks).
     """
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.SAME_STEP}
 
     def __init__(self, num_envs: int = 8, params: HeaterParams | None = None,
-                 distribution: TaskDistribution = TaskDistribution(), render_mode: str | None = None, **overrides):
+                 distribution: TaskDistribution = TaskDistribution(), render_mode: str | None = None,
+                 tanks: "str | TankDistribution | None" = None, **overrides):
         _refuse_forked()
         if render_mode is not None:
             raise ValueError(f"HeaterVectorEnv has no render modes (got {render_mode!r}); render a single "
@@ -301,19 +311,39 @@ class HeaterVectorEnv(VectorEnv):
         self.num_envs = int(num_envs)
         self.params, self._fixed = split_overrides(params, overrides)
         self.distribution = distribution
-        self.single_observation_space = observation_space(self.params, distribution, self._fixed)
+        self.tanks = _tank_distribution(tanks, self.params)
+        if self.tanks is None:
+            single = observation_space(self.params, distribution, self._fixed)
+        else:
+            single = tank_observation_space(self.tanks, self.params, distribution, self._fixed)
+        self.single_observation_space = single
         self.single_action_space = spaces.Discrete(2)
-        self.observation_space = observation_space(self.params, distribution, self._fixed, (self.num_envs,))
+        self.observation_space = spaces.Box(np.broadcast_to(single.low, (self.num_envs,) + single.shape),
+                                            np.broadcast_to(single.high, (self.num_envs,) + single.shape), dtype=np.float32)
         self.action_space = spaces.MultiDiscrete(np.full(self.num_envs, 2))
         self._key = None  # set at the first reset: from its seed, or fresh entropy
         self._state = None
-        n, fixed, dist = self.num_envs, self._fixed, distribution
+        n, fixed, dist, tank_dist = self.num_envs, self._fixed, distribution, self.tanks
 
         def reset_with(fixed_now):
-            return lambda key, p: core.reset(key, p, _draw_task(key, dist, fixed_now, (n,)))
+            if tank_dist is None:
+                return lambda key, p: core.reset(key, p, _draw_task(key, dist, fixed_now, (n,)))
+
+            def reset_tanks(key, p):
+                tank = tank_dist.sample(jax.random.fold_in(key, 1), (n,), base=p)
+                state, obs = core.reset(key, tank, _draw_task(key, dist, fixed_now, (n,)))
+                return EpisodeParamsState(state, tank), tank_observation(obs, tank_constants(tank), xp=jnp)
+            return reset_tanks
+
+        def tank_step(p, state, actions):  # each env with its own tank; observations with its constants
+            inner, obs, reward, terminated, info = core.step(state.params, state.env_state, actions)
+            obs = tank_observation(obs, tank_constants(state.params), xp=jnp)
+            return EpisodeParamsState(inner, state.params), obs, reward, terminated, info
+
+        step_fn = core.step if tank_dist is None else tank_step
 
         def step_all(p, state, actions):
-            state, obs, reward, terminated, info = auto_reset(reset_with(fixed))(p, state, actions)
+            state, obs, reward, terminated, info = auto_reset(reset_with(fixed), step_fn)(p, state, actions)
             info = {k: v for k, v in info.items() if k != "final_state"}
             return state, obs, reward, terminated, info
 
@@ -355,3 +385,10 @@ class HeaterVectorEnv(VectorEnv):
             infos["final_info"] = {k2: v2 for k, v in step_info.items() for k2, v2 in ((k, v), ("_" + k, terminated.copy()))}
             infos["_final_info"] = terminated.copy()
         return np.asarray(obs), np.asarray(reward), terminated, np.zeros(self.num_envs, bool), infos
+
+    @property
+    def episode_params(self) -> HeaterParams:
+        """Each env's tank now (``params`` itself unless ``tanks`` draws one per episode)."""
+        if self.tanks is None or self._state is None:
+            return self.params
+        return self._state.env_state.params

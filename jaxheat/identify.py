@@ -174,8 +174,9 @@ def identify(temp_c, relay, *, dt_s: float = 120.0, ambient_c=None) -> Identific
     known_u = np.isfinite(u)
     fit_ambient = ambient_c is None
     ambient = np.zeros_like(y) if fit_ambient else np.broadcast_to(np.asarray(ambient_c, np.float64), y.shape).copy()
-    if not fit_ambient and np.any(np.isinf(ambient)):
-        raise ValueError("ambient_c must be finite or NaN (missing), got inf")
+    if not fit_ambient and (np.any(np.isinf(ambient)) or not np.isfinite(ambient).any()):
+        raise ValueError("ambient_c must be finite or NaN (missing) and have a value somewhere, got "
+                         f"{'inf' if np.any(np.isinf(ambient)) else 'no value'}")
     if not fit_ambient and np.isfinite(ambient).any() and not np.isfinite(ambient).all():
         idx = np.arange(len(ambient))
         ok = np.isfinite(ambient)
@@ -203,7 +204,7 @@ def identify(temp_c, relay, *, dt_s: float = 120.0, ambient_c=None) -> Identific
     def sse(log_a):
         return _solve(1.0 - math.exp(log_a), y0, mask, relay0, ambient, segments, fit_ambient)[0]
 
-    grid = np.linspace(math.log(1e-7), math.log(0.5), 48)
+    grid = np.linspace(math.log(1e-7), math.log(0.99), 48)  # loss factors the explicit step allows
     values = [sse(v) for v in grid]
     i = int(np.argmin(values))
     log_a = _golden(sse, grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)])
@@ -237,8 +238,6 @@ def identify(temp_c, relay, *, dt_s: float = 120.0, ambient_c=None) -> Identific
                     "range of temperatures" if fit_ambient and name == "loss_factor" else
                     ": log a longer trace with more heating and cooling")
             raise ValueError(f"the trace cannot identify {name}: fitted {value:.4g} with standard error {err:.2g}{hint}")
-    if not 0 < a < 1:
-        raise ValueError(f"the fitted loss factor {a:.4g} is outside (0, 1): check dt_s and the relay column")
     return result
 
 

@@ -7,6 +7,8 @@ initial temperature of a task.
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
 from typing import Any
 
 import jax
@@ -101,6 +103,9 @@ class TaskDistribution:
         return int(self.deadline_steps[1])
 
 
+TANK_FIELDS = ("mass_kg", "loss_w_per_k", "power_on_w", "ambient_c", "eta")  # the ranges of a TankDistribution
+
+
 @struct.dataclass
 class TankDistribution:
     """Ranges tanks are drawn from: ``sample`` gives ``HeaterParams`` with batched leaves.
@@ -170,7 +175,6 @@ class TankDistribution:
         return jax.tree.map(lambda x: jnp.broadcast_to(jnp.asarray(x, jnp.float32), shape), base.replace(**drawn))
 
 
-TANK_FIELDS = ("mass_kg", "loss_w_per_k", "power_on_w", "ambient_c", "eta")
 TANK_PRESETS = ("paper", "wide")
 
 
@@ -261,9 +265,6 @@ def params_from_overrides(items, base: HeaterParams | None = None) -> HeaterPara
 def read_param_file(path) -> dict:
     """``{field: value}`` from a JSON file of HeaterParams fields: a flat object, or the
     ``{"params": {...}}`` that ``jaxheat identify`` writes. ``ValueError`` names the file."""
-    import json
-    from pathlib import Path
-
     try:
         data = json.loads(Path(path).read_text())
     except OSError as err:

@@ -161,3 +161,27 @@ def test_the_general_policy_meets_its_targets_on_held_out_tanks(tmp_path):
     assert ppo["regret"].mean() / scale <= 0.005
     assert ppo["regret"].mean() < latest["regret"].mean()
     assert abs(ppo["on_target"].mean() - optimum["on_target"].mean()) <= 0.01
+
+
+def test_the_vector_env_draws_a_tank_per_episode_and_steps_each_with_its_own():
+    from jaxheat.gym import HeaterVectorEnv
+    from jaxheat.reference import ReferenceHeaterEnv
+
+    env = HeaterVectorEnv(num_envs=4, tanks="wide")
+    obs, _ = env.reset(seed=1)
+    assert obs.shape == (4, 7) and env.observation_space.contains(obs)
+    tanks = env.episode_params
+    refs = []
+    for i in range(4):
+        ref = ReferenceHeaterEnv()
+        ref.reset(options={"tank": {k: float(getattr(tanks, k)[i]) for k in jaxheat.params.PARAM_FIELDS}})
+        ref.temp, ref.target, ref.deadline = float(obs[i, 0]), float(obs[i, 1]), int(obs[i, 3])
+        refs.append(ref)
+    obs, reward, terminated, _, _ = env.step(np.ones(4, int))
+    for i, ref in enumerate(refs):
+        _, r, _, _, _ = ref.step(1)
+        np.testing.assert_allclose(obs[i, 0], ref.temp, atol=2e-4)
+        np.testing.assert_allclose(reward[i], r, atol=1e-5)
+    for _ in range(100):  # every episode has ended by now (D <= 90): new tanks
+        env.step(np.zeros(4, int))
+    assert np.all(np.asarray(env.episode_params.mass_kg) != np.asarray(tanks.mass_kg))

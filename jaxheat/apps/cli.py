@@ -118,9 +118,9 @@ def cmd_evaluate(args) -> int:
     ev = evaluate(controller, params, tasks, jax.random.key(args.seed + 1), with_optimum=not args.no_optimum,
                   progress=None if not args.no_progress else False)
     summary = ev.summary()
-    tanks = " on a tank each from jaxheat.TankDistribution()" if args.tanks == "wide" else ""
+    on_tanks = " on a tank each from jaxheat.TankDistribution()" if args.tanks == "wide" else ""
     print(f"controller {args.controller} on {args.n_tasks} tasks (seed {args.seed}) drawn from T0 10-30 C, target 40-80 C, "
-          f"D 30-90{tanks}")
+          f"D 30-90{on_tanks}")
     print(f"{'metric':<16} {'mean':>10} {'median':>10} {'p95':>10}")
     for name in ("heat_wh", "elec_wh", "on_steps", "episode_return", "regret", "excess_heat_wh"):
         if name + "_mean" not in summary:
