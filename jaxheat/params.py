@@ -110,9 +110,9 @@ TANK_FIELDS = ("mass_kg", "loss_w_per_k", "power_on_w", "ambient_c", "eta")  # t
 class TankDistribution:
     """Ranges tanks are drawn from: ``sample`` gives ``HeaterParams`` with batched leaves.
 
-    Bounds are inclusive. ``loss_w_per_k`` (h*A) is drawn log-uniform, since tank losses
-    span two orders of magnitude (1-3 W/K for a well-insulated tank, the paper's 75 W/K);
-    the others uniform. It sets ``h_w_per_m2_k = loss_w_per_k / base.area_m2``; every field
+    Bounds are inclusive. The fields named in ``log_uniform`` are drawn log-uniform, by
+    default ``loss_w_per_k`` (h*A), since tank losses span two orders of magnitude (1-3 W/K
+    for a well-insulated tank, the paper's 75 W/K); the others uniform. It sets ``h_w_per_m2_k = loss_w_per_k / base.area_m2``; every field
     not drawn (dt, cp, the reward weights, the band) is the ``base`` params' value. The
     default ranges are wide and realistic; :meth:`paper` is the paper's tank alone.
     """
@@ -122,8 +122,13 @@ class TankDistribution:
     power_on_w: tuple[float, float] = struct.field(pytree_node=False, default=(1000.0, 6000.0))
     ambient_c: tuple[float, float] = struct.field(pytree_node=False, default=(0.0, 30.0))
     eta: tuple[float, float] = struct.field(pytree_node=False, default=(0.8, 1.0))
+    log_uniform: tuple[str, ...] = struct.field(pytree_node=False, default=("loss_w_per_k",))
 
     def __post_init__(self):
+        unknown = set(self.log_uniform) - {"mass_kg", "loss_w_per_k", "power_on_w"}
+        if unknown:
+            raise ValueError(f"TankDistribution.log_uniform may name mass_kg, loss_w_per_k and power_on_w, "
+                             f"got {sorted(unknown)}")
         for name in TANK_FIELDS:
             value = getattr(self, name)
             try:
@@ -163,15 +168,16 @@ class TankDistribution:
         base = HeaterParams() if base is None else base
         keys = dict(zip(TANK_FIELDS, jax.random.split(key, len(TANK_FIELDS))))
 
-        def uniform(name):
+        def draw(name):
             lo, hi = getattr(self, name)
-            return jax.random.uniform(keys[name], shape, minval=lo, maxval=hi) if lo < hi else jnp.full(shape, lo, jnp.float32)
+            if lo == hi:
+                return jnp.full(shape, lo, jnp.float32)
+            if name in self.log_uniform:
+                return jnp.exp(jax.random.uniform(keys[name], shape, minval=np.log(lo), maxval=np.log(hi)))
+            return jax.random.uniform(keys[name], shape, minval=lo, maxval=hi)
 
-        lo, hi = self.loss_w_per_k
-        loss = (jnp.exp(jax.random.uniform(keys["loss_w_per_k"], shape, minval=np.log(lo), maxval=np.log(hi)))
-                if lo < hi else jnp.full(shape, lo, jnp.float32))
-        drawn = dict(mass_kg=uniform("mass_kg"), h_w_per_m2_k=loss / base.area_m2, power_on_w=uniform("power_on_w"),
-                     ambient_c=uniform("ambient_c"), eta=uniform("eta"))
+        drawn = dict(mass_kg=draw("mass_kg"), h_w_per_m2_k=draw("loss_w_per_k") / base.area_m2,
+                     power_on_w=draw("power_on_w"), ambient_c=draw("ambient_c"), eta=draw("eta"))
         return jax.tree.map(lambda x: jnp.broadcast_to(jnp.asarray(x, jnp.float32), shape), base.replace(**drawn))
 
 

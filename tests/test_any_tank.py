@@ -35,6 +35,13 @@ def test_wide_tanks_lie_in_their_ranges_and_are_valid():
     assert np.all(np.asarray(tanks.dt_s) == 120.0)
 
 
+def test_log_uniform_fields_are_denser_at_the_low_end():
+    uniform = np.asarray(TankDistribution().sample(jax.random.key(2), (20_000,)).mass_kg)
+    log = np.asarray(TankDistribution(log_uniform=("mass_kg",)).sample(jax.random.key(2), (20_000,)).mass_kg)
+    assert 30.0 <= log.min() and log.max() <= 300.0
+    assert abs(np.median(log) - np.sqrt(30.0 * 300.0)) < 3.0 and abs(np.median(uniform) - 165.0) < 3.0
+
+
 def test_the_paper_preset_is_the_paper_tank():
     tank = TankDistribution.paper().sample(jax.random.key(1), (3,))
     np.testing.assert_allclose(tank.loss_factor, float(jaxheat.HeaterParams().loss_factor), rtol=1e-6)
@@ -44,6 +51,7 @@ def test_the_paper_preset_is_the_paper_tank():
 @pytest.mark.parametrize("kwargs, field", [
     (dict(mass_kg=(300.0, 30.0)), "mass_kg"), (dict(loss_w_per_k=(0.0, 5.0)), "loss_w_per_k"),
     (dict(eta=(0.5, 1.2)), "eta"), (dict(ambient_c=(float("nan"), 3.0)), "ambient_c"), (dict(power_on_w=5), "power_on_w"),
+    (dict(log_uniform=("eta",)), "log_uniform"),
 ])
 def test_bad_tank_ranges_name_the_field(kwargs, field):
     with pytest.raises(ValueError, match=f"TankDistribution.{field}"):
@@ -144,12 +152,12 @@ def test_cli_train_wide_then_evaluate_and_deploy_on_a_given_tank(tmp_path, capsy
 
 @pytest.mark.slow
 def test_the_general_policy_meets_its_targets_on_held_out_tanks(tmp_path):
-    """The README's `jaxheat train --tanks wide --total-timesteps 15e6 --learning-rate 2e-3`
+    """The README's `jaxheat train --tanks wide --total-timesteps 15e6 --learning-rate 3e-3`
     (about 3 minutes on 2 cores): regret <= 0.5% of mean |R*| and below latest-start on 1,000
     held-out (tank, task) pairs, on_target within 0.01 of the optimum's."""
     from train.loop import train_run
 
-    config = PPOConfig(tanks="wide", total_timesteps=15_000_000, learning_rate=2e-3)
+    config = PPOConfig(tanks="wide", total_timesteps=15_000_000, learning_rate=3e-3)
     train_run(config, tmp_path / "run", progress=False)
     policy = load_policy(tmp_path / "run")
     tanks = TankDistribution().sample(jax.random.key(31), (1000,))

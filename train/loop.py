@@ -15,11 +15,11 @@ import numpy as np
 from jaxheat.controllers.ppo import PPOPolicy
 from jaxheat.controllers.optimal import Optimal
 from jaxheat.evaluate import Evaluation, evaluate
-from jaxheat.params import HeaterParams, Task, TaskDistribution
+from jaxheat.params import HeaterParams, Task, TaskDistribution, tank_distribution
 from jaxheat.io import atomic_write_text, folder_lock, remove_stale_temp_files, write_table
 from train import checkpoint
 from train.config import PPOConfig
-from train.trainer import METRIC_NAMES, make_trainer, training_tanks
+from train.trainer import METRIC_NAMES, make_trainer
 
 EVAL_SEED = 10_007  # held-out tasks: a key the training never uses
 CANONICAL = Task(t0_c=20.0, target_c=60.0, deadline_steps=np.array([30, 45, 60, 75, 90]))
@@ -42,8 +42,9 @@ def held_out_tasks(n: int) -> Task:
 def held_out_tanks(config: PPOConfig, params: HeaterParams, n: int) -> HeaterParams:
     """The params of the held-out evaluation: ``params`` itself, or with a tank distribution
     one held-out tank per task (drawn with a key the training never uses)."""
-    tanks = training_tanks(config, params)
-    return params if tanks is None else tanks.sample(jax.random.key(EVAL_SEED + 1), (n,), base=params)
+    if config.tanks == "paper":
+        return params
+    return tank_distribution(config.tanks, params).sample(jax.random.key(EVAL_SEED + 1), (n,), base=params)
 
 
 def evaluate_policy(network, config: PPOConfig, params: HeaterParams, tasks: Task,

@@ -13,6 +13,7 @@ with it, and each env steps with its own params (``jaxheat.wrappers.episode_para
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, NamedTuple
 
 import jax
@@ -73,9 +74,20 @@ def make_train(config: PPOConfig, params: HeaterParams = HeaterParams(), distrib
     return train
 
 
+# Training on "wide" tanks draws mass and power log-uniform over the same ranges (and hA, as
+# TankDistribution() does): more of the small, strong tanks whose large heat rise per step
+# makes the last pulses hardest. Measured in one run each, lr 2e-3 / 15M steps, on 1,000 pairs
+# from TankDistribution(): regret 0.14% -> 0.09% of mean |R*|, per-pair p95 2.7% -> 1.7%; on the
+# paper tank 1.75% -> 1.16%. The held-out evaluation stays on TankDistribution() itself.
+TRAINING_LOG_UNIFORM = ("loss_w_per_k", "mass_kg", "power_on_w")
+
+
 def training_tanks(config: PPOConfig, params: HeaterParams) -> TankDistribution | None:
-    """The tank distribution of a run: ``None`` for the one tank ``params`` (``tanks="paper"``)."""
-    return None if config.tanks == "paper" else tank_distribution(config.tanks, params)
+    """The tank distribution of a run: ``None`` for the one tank ``params`` (``tanks="paper"``);
+    for ``"wide"`` the ranges of ``TankDistribution()``, with ``TRAINING_LOG_UNIFORM``."""
+    if config.tanks == "paper":
+        return None
+    return dataclasses.replace(tank_distribution(config.tanks, params), log_uniform=TRAINING_LOG_UNIFORM)
 
 
 def make_trainer(config: PPOConfig, params: HeaterParams = HeaterParams(),
