@@ -15,7 +15,7 @@ ENV_ID = "jaxheat/ImmersionHeater-v0"
 
 _LAZY = {
     "HeaterParams": "jaxheat.params", "Task": "jaxheat.params", "TaskDistribution": "jaxheat.params",
-    "TankDistribution": "jaxheat.params",
+    "TankDistribution": "jaxheat.params", "home_tank": "jaxheat.params", "SignalBank": "jaxheat.signals",
     "batch_axes": "jaxheat.params", "validate_params": "jaxheat.params", "validate_task": "jaxheat.params",
     "params_from_overrides": "jaxheat.params",
     "EnvState": "jaxheat.env", "reset": "jaxheat.env", "step": "jaxheat.env", "observe": "jaxheat.env",

@@ -25,7 +25,8 @@ from tqdm.auto import tqdm
 from jaxheat.controllers.base import Controller, rollout_controller
 from jaxheat.controllers.optimal import Optimal
 from jaxheat.env import init_state
-from jaxheat.params import HeaterParams, Task, validate_params, validate_task
+from jaxheat.params import (PARAM_FIELDS, SIGNAL_FIELDS, TASK_FIELDS, HeaterParams, Task, validate_params,
+                            validate_task)
 from jaxheat.loop import Step
 
 @dataclasses.dataclass
@@ -74,6 +75,7 @@ def _run(controller: Controller, params: HeaterParams, tasks: Task, keys: jax.Ar
     error = states.temp_c - states.target_c
     metrics = dict(
         episode_return=final.episode_return, heat_wh=heat, elec_wh=elec, on_steps=on_steps,
+        cost=final.cost, carbon_g=final.carbon_g, peak_w=jnp.where(on_steps > 0, params.power_on_w, 0.0),
         final_temp_c=states.temp_c, terminal_error_c=error,
         on_target=jnp.abs(error) <= params.band_c,
     )
@@ -206,21 +208,28 @@ class MemoryPlan:
         return self.shared_bytes + self.chunk_size * self.episode_bytes + self.episodes * self.result_bytes
 
 
-def _controller_memory(controller, num_steps: int) -> tuple[int, int]:
-    """(bytes once per distinct params, bytes per episode) the controller adds."""
+def _controller_memory(controller, num_steps: int, signals: bool = False) -> tuple[int, int]:
+    """(bytes once per distinct params, bytes per episode) the controller adds; ``signals``:
+    the tasks carry signals over time (what planning on them adds, where it says)."""
     estimate = getattr(controller, "memory_bytes", None)
-    return tuple(int(x) for x in estimate(num_steps)) if estimate is not None else (0, 0)
+    shared, per_episode = (int(x) for x in estimate(num_steps)) if estimate is not None else (0, 0)
+    extra = getattr(controller, "signal_memory_bytes", None)
+    if signals and extra is not None:
+        more_shared, more_episode = extra(num_steps)
+        shared, per_episode = shared + int(more_shared), per_episode + int(more_episode)
+    return shared, per_episode
 
 
 def memory_plan(controller, num_episodes: int, num_steps: int, *, trajectory: bool = False,
-                with_optimum: bool = True, chunk_size: int | None = None) -> MemoryPlan:
-    """The chunking of an evaluation, or ``ValueError`` with the estimate when it cannot fit."""
+                with_optimum: bool = True, chunk_size: int | None = None, signals: bool = False) -> MemoryPlan:
+    """The chunking of an evaluation, or ``ValueError`` with the estimate when it cannot fit.
+    ``signals``: the tasks' price or carbon vary over time (the optimum plans per task)."""
     if chunk_size is not None and (int(chunk_size) != chunk_size or chunk_size < 1):
         raise ValueError(f"chunk_size must be an integer >= 1, got {chunk_size}")
     budget = memory_budget_bytes()
-    shared, per_episode = _controller_memory(controller, num_steps)
+    shared, per_episode = _controller_memory(controller, num_steps, signals)
     if with_optimum:
-        opt_shared, opt_episode = _controller_memory(Optimal(), num_steps)
+        opt_shared, opt_episode = _controller_memory(Optimal(), num_steps, signals)
         shared, per_episode = max(shared, opt_shared), max(per_episode, opt_episode)
     per_episode += EPISODE_BYTES + (TRAJECTORY_BYTES_PER_STEP * (num_steps + 1) if trajectory else 0)
     result = RESULT_BYTES + (16 * (num_steps + 1) if trajectory else 0)
@@ -245,23 +254,36 @@ def memory_plan(controller, num_episodes: int, num_steps: int, *, trajectory: bo
 
 
 def _flatten_batch(params: HeaterParams, tasks: Task):
-    """Broadcast task and params leaves to one batch shape; flatten to (N,)."""
-    task_leaves = {f.name: np.asarray(getattr(tasks, f.name)) for f in dataclasses.fields(Task)}
-    param_leaves = {f.name: np.asarray(getattr(params, f.name), np.float32) for f in dataclasses.fields(HeaterParams)}
+    """Broadcast task and params leaves to one batch shape; flatten to (N,) (signals to (N, H),
+    with H = 1 when both are scalars: flat)."""
+    task_leaves = {name: np.asarray(getattr(tasks, name)) for name in TASK_FIELDS}
+    signals = {name: np.asarray(0.0 if getattr(tasks, name) is None else getattr(tasks, name), np.float32)
+               for name in SIGNAL_FIELDS}
+    param_leaves = {name: np.asarray(getattr(params, name), np.float32) for name in PARAM_FIELDS}
     try:
-        shape = np.broadcast_shapes(*(v.shape for v in task_leaves.values()), *(v.shape for v in param_leaves.values()))
+        shape = np.broadcast_shapes(*(v.shape for v in task_leaves.values()), *(v.shape for v in param_leaves.values()),
+                                    *(v.shape[:-1] for v in signals.values() if v.ndim))
     except ValueError as err:
-        raise ValueError(f"task and params fields must broadcast to one batch shape: {err}") from None
+        raise ValueError(f"task and params fields must broadcast to one batch shape (a signal's last axis is "
+                         f"time): {err}") from None
+    horizon = max([1] + [v.shape[-1] for v in signals.values() if v.ndim])
+
+    def flat_signal(v):
+        v = v[..., None] if v.ndim == 0 else v
+        return np.broadcast_to(v, shape + (v.shape[-1] if v.shape[-1] > 1 else horizon,)).reshape(-1, horizon)
+
     flat_task = Task(
         t0_c=np.broadcast_to(task_leaves["t0_c"], shape).reshape(-1).astype(np.float32),
         target_c=np.broadcast_to(task_leaves["target_c"], shape).reshape(-1).astype(np.float32),
         deadline_steps=np.broadcast_to(task_leaves["deadline_steps"], shape).reshape(-1).astype(np.int32),
+        price=flat_signal(signals["price"]), carbon=flat_signal(signals["carbon"]),
     )
     batched = any(v.ndim > 0 for v in param_leaves.values())
+    static = {"forecast_steps": params.forecast_steps}
     if batched:
-        flat_params = HeaterParams(**{k: np.broadcast_to(v, shape).reshape(-1) for k, v in param_leaves.items()})
+        flat_params = HeaterParams(**{k: np.broadcast_to(v, shape).reshape(-1) for k, v in param_leaves.items()}, **static)
     else:
-        flat_params = HeaterParams(**{k: v for k, v in param_leaves.items()})
+        flat_params = HeaterParams(**param_leaves, **static)
     return flat_params, flat_task, shape, batched
 
 
@@ -277,14 +299,15 @@ def _run_flat(controller, params, tasks, keys, num_steps, record, batched, chunk
     # controller per distinct params, each run on its episodes in chunks of one size so
     # this compiles once.
     n = tasks.t0_c.shape[0]
-    rows = np.stack([np.asarray(getattr(params, f.name)) for f in dataclasses.fields(HeaterParams)], axis=1)
+    rows = np.stack([np.asarray(getattr(params, name)) for name in PARAM_FIELDS], axis=1)
     unique, group = np.unique(rows, axis=0, return_inverse=True)
     group = group.reshape(-1)
     size = min(int(np.bincount(group).max()), chunk_size)
     result = None
     for u, row in enumerate(unique):
         idx = np.flatnonzero(group == u)
-        p = HeaterParams(*[np.float32(v) for v in row])
+        p = HeaterParams(**{name: np.float32(v) for name, v in zip(PARAM_FIELDS, row)},
+                         forecast_steps=params.forecast_steps)
         out = _run_chunked(_prepare(controller, p, num_steps), p, jax.tree.map(lambda x: x[idx], tasks),
                            keys[idx], num_steps, record, False, size, bar)
         if result is None:
@@ -354,11 +377,13 @@ def evaluate(
     validate_task(tasks)
     check_controller(controller)
     key = jax.random.key(0) if key is None else key
+    if np.size(tasks.deadline_steps) == 0:
+        raise ValueError("tasks is an empty batch")
+    num_steps = int(np.max(tasks.deadline_steps))
     flat_params, flat_tasks, shape, batched = _flatten_batch(params, tasks)
     n = flat_tasks.t0_c.shape[0]
     if n == 0:
         raise ValueError("tasks is an empty batch")
-    num_steps = int(flat_tasks.deadline_steps.max())
     reference = None
     if isinstance(optimum, Evaluation):
         if not with_optimum:
@@ -372,7 +397,7 @@ def evaluate(
         if optimum is not None:
             check_controller(optimum)
     plan = memory_plan(controller, n, num_steps, trajectory=trajectory, with_optimum=reference is not None,
-                       chunk_size=chunk_size)
+                       chunk_size=chunk_size, signals=flat_tasks.price.shape[-1] > 1)
     keys = np.asarray(jax.random.key_data(jax.random.split(_typed_key(key), n)))
     runs = 1 if reference is None or reference is controller else 2
     with tqdm(total=n * runs, unit="episode", disable=None if progress is None else not progress,

@@ -31,28 +31,55 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from jaxheat import ENV_ID
 from jaxheat import env as core
 from jaxheat.features import tank_constants, tank_observation
-from jaxheat.params import (PARAM_FIELDS, TASK_FIELDS, HeaterParams, Task, TankDistribution, TaskDistribution,
+from jaxheat.params import (PARAM_FIELDS, SIGNAL_FIELDS, TASK_FIELDS, HeaterParams, Task, TankDistribution, TaskDistribution,
                             tank_distribution, validate_params, validate_task)
 from jaxheat.io import trajectory_text
 from jaxheat.wrappers import EpisodeParamsState, auto_reset, start_auto_reset
 
 
+OPTION_FIELDS = TASK_FIELDS + SIGNAL_FIELDS  # what a keyword or a reset option may fix
+
+
 def split_overrides(params: HeaterParams | None, overrides: dict[str, Any]) -> tuple[HeaterParams, dict]:
     """Apply keyword overrides to params; return (params, fixed task fields)."""
-    unknown = set(overrides) - set(PARAM_FIELDS) - set(TASK_FIELDS)
+    allowed = PARAM_FIELDS + ("forecast_steps",) + OPTION_FIELDS
+    unknown = set(overrides) - set(allowed)
     if unknown:
-        raise TypeError(f"unknown keyword(s) {sorted(unknown)}; allowed: {PARAM_FIELDS + TASK_FIELDS}")
+        raise TypeError(f"unknown keyword(s) {sorted(unknown)}; allowed: {allowed}")
     params = params if params is not None else HeaterParams()
     params = params.replace(**{k: float(v) for k, v in overrides.items() if k in PARAM_FIELDS})
+    if "forecast_steps" in overrides:
+        params = params.replace(forecast_steps=overrides["forecast_steps"])
     validate_params(params)
-    fixed = {k: v for k, v in overrides.items() if k in TASK_FIELDS and v is not None}
+    fixed = {k: v for k, v in overrides.items() if k in OPTION_FIELDS and v is not None}
     if fixed:
-        validate_task(Task(**{**dataclasses.asdict(Task()), **fixed}))
+        validate_task(Task(**{**dataclasses.asdict(Task(deadline_steps=1)), **fixed}))
     return params, fixed
 
 
+def _check_signals(fixed: dict, distribution: TaskDistribution) -> dict:
+    """Fixed signals must cover the longest deadline the env can have (``ValueError`` names them)."""
+    longest = int(np.max(fixed.get("deadline_steps", distribution.max_deadline)))
+    validate_task(Task(**{**{name: fixed[name] for name in SIGNAL_FIELDS if name in fixed},
+                          "deadline_steps": longest}))
+    return fixed
+
+
+def _signal_bounds(params: HeaterParams, distribution: TaskDistribution, fixed: dict) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds of the forecast part of the observation (``forecast_steps`` of price, then carbon)."""
+    k = params.forecast_steps
+    bank = distribution.signals
+    lows, highs = [], []
+    for name in SIGNAL_FIELDS:
+        values = np.asarray(fixed[name] if name in fixed else (getattr(bank, name) if bank is not None else 0.0))
+        lows.append(np.full(k, values.min(), np.float32))
+        highs.append(np.full(k, values.max(), np.float32))
+    return np.concatenate(lows), np.concatenate(highs)
+
+
 def observation_space(params: HeaterParams, distribution: TaskDistribution, fixed: dict, shape=()) -> spaces.Box:
-    """Tight bounds: temperatures stay within [min(T0, Ta), max(T0, Ta) + D * heat_rise]."""
+    """Tight bounds: temperatures stay within [min(T0, Ta), max(T0, Ta) + D * heat_rise]; a
+    forecast lies within the signals' range."""
     t0 = (fixed["t0_c"],) * 2 if "t0_c" in fixed else distribution.t0_c
     target = (fixed["target_c"],) * 2 if "target_c" in fixed else distribution.target_c
     d_max = fixed.get("deadline_steps", distribution.deadline_steps[1])
@@ -61,7 +88,11 @@ def observation_space(params: HeaterParams, distribution: TaskDistribution, fixe
     low = np.array([min(t0[0], ambient) - 1.0, target[0], ambient, 0.0], np.float32)
     high = np.array([max(t0[1], ambient) + d_max * rise + 1.0, target[1], ambient, float(d_max)], np.float32)
     high = np.maximum(high, low + 1.0)  # a fixed task or ambient still gets a non-empty box
-    return spaces.Box(np.broadcast_to(low, shape + (4,)), np.broadcast_to(high, shape + (4,)), dtype=np.float32)
+    if params.forecast_steps:
+        sig_low, sig_high = _signal_bounds(params, distribution, fixed)
+        low, high = np.concatenate([low, sig_low]), np.concatenate([high, np.maximum(sig_high, sig_low + 1e-6)])
+    width = low.shape[0]
+    return spaces.Box(np.broadcast_to(low, shape + (width,)), np.broadcast_to(high, shape + (width,)), dtype=np.float32)
 
 
 def _tank_distribution(tanks, params: HeaterParams) -> TankDistribution | None:
@@ -73,6 +104,9 @@ def _tank_distribution(tanks, params: HeaterParams) -> TankDistribution | None:
         raise TypeError(f"tanks must be 'paper', 'wide' or a jaxheat.TankDistribution, got {type(tanks).__name__}")
     if tanks is not None:
         tanks.check_base(params)
+        if params.forecast_steps:
+            raise ValueError("tanks= and forecast_steps > 0 do not go together yet: the observation holds either "
+                             "the tank's constants or the signals' forecast")
     return tanks
 
 
@@ -95,8 +129,14 @@ def tank_observation_space(tanks: TankDistribution, params: HeaterParams, distri
 
 def _draw_task(key, distribution: TaskDistribution, fixed: dict, shape) -> Task:
     task = distribution.sample(key, shape)
-    return task.replace(**{k: jnp.broadcast_to(jnp.asarray(v, jnp.int32 if k == "deadline_steps" else jnp.float32), shape)
-                           for k, v in fixed.items()})
+
+    def fixed_leaf(name, value):
+        value = jnp.asarray(value, jnp.int32 if name == "deadline_steps" else jnp.float32)
+        if name in SIGNAL_FIELDS and value.ndim:
+            return jnp.broadcast_to(value, shape + value.shape[-1:])
+        return jnp.broadcast_to(value, shape)
+
+    return task.replace(**{k: fixed_leaf(k, v) for k, v in fixed.items()})
 
 
 def _reset_options(options: dict | None, fixed: dict, shape=()) -> dict:
@@ -104,15 +144,19 @@ def _reset_options(options: dict | None, fixed: dict, shape=()) -> dict:
     if options is None:
         return dict(fixed)
     if not isinstance(options, dict):
-        raise TypeError(f"reset options must be a dict of task fields {TASK_FIELDS}, got {type(options).__name__}")
-    unknown = set(options) - set(TASK_FIELDS)
+        raise TypeError(f"reset options must be a dict of task fields {OPTION_FIELDS}, got {type(options).__name__}")
+    unknown = set(options) - set(OPTION_FIELDS)
     if unknown:
-        raise ValueError(f"unknown reset option(s) {sorted(unknown)}; allowed: task fields {list(TASK_FIELDS)}")
+        raise ValueError(f"unknown reset option(s) {sorted(unknown)}; allowed: task fields {list(OPTION_FIELDS)}")
     values = {k: np.asarray(v) for k, v in options.items()}
     for k, v in values.items():
-        if v.shape not in ((), shape):
+        if k in SIGNAL_FIELDS:
+            if v.ndim and v.shape[:-1] not in ((), shape):
+                raise ValueError(f"reset option {k} must be a scalar, a sequence over the steps or of shape "
+                                 f"{shape} + (steps,), got shape {v.shape}")
+        elif v.shape not in ((), shape):
             raise ValueError(f"reset option {k} must be a scalar or of shape {shape}, got shape {v.shape}")
-    validate_task(Task(**{**dataclasses.asdict(Task()), **values}))
+    validate_task(Task(**{**dataclasses.asdict(Task(deadline_steps=1)), **values}))
     return {**fixed, **values}
 
 
@@ -169,7 +213,10 @@ def _reset_key(key, seed, np_random: np.random.Generator) -> tuple[jax.Array, ja
 class HeaterEnv(gym.Env):
     """Single tank over the jitted JAX ``step``; the JAX key lives on the host side.
 
-    The observation is ``[T, T_target, Ta, D - t]``. With ``tanks="wide"`` (or a
+    The observation is ``[T, T_target, Ta, D - t]``, with ``forecast_steps=k`` followed by
+    ``price[t:t+k]`` and ``carbon[t:t+k]``; ``price``/``carbon`` (per-step arrays) fix the
+    task's signals, ``distribution=TaskDistribution(signals=bank)`` draws them per reset, and
+    ``info`` reports each step's ``cost`` and ``carbon_g``. With ``tanks="wide"`` (or a
     :class:`jaxheat.TankDistribution`) every reset draws a tank, with ``params`` giving dt,
     cp and the reward weights, and the observation adds that tank's constants:
     ``[T, T_target, Ta, D - t, loss_factor, heat_rise_c, step_cost_c]`` (see
@@ -184,6 +231,7 @@ class HeaterEnv(gym.Env):
         self.render_mode = _check_render_mode(render_mode)
         self.params, self._fixed = split_overrides(params, overrides)
         self.distribution = distribution
+        _check_signals(self._fixed, distribution)
         self.tanks = tanks = _tank_distribution(tanks, self.params)
         self._episode_params = self.params
         if tanks is None:
@@ -201,7 +249,7 @@ class HeaterEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        fixed = _reset_options(options, self._fixed)
+        fixed = _check_signals(_reset_options(options, self._fixed), self.distribution)
         self._key, key = _reset_key(self._key, seed, self.np_random)
         info = {}
         if self.tanks is not None:
@@ -311,6 +359,7 @@ class HeaterVectorEnv(VectorEnv):
         self.num_envs = int(num_envs)
         self.params, self._fixed = split_overrides(params, overrides)
         self.distribution = distribution
+        _check_signals(self._fixed, distribution)
         self.tanks = _tank_distribution(tanks, self.params)
         if self.tanks is None:
             single = observation_space(self.params, distribution, self._fixed)
@@ -354,7 +403,7 @@ class HeaterVectorEnv(VectorEnv):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         if seed is not None and not isinstance(seed, (int, np.integer)):
             raise TypeError(f"seed must be an int or None (one seed for all {self.num_envs} tanks), got {seed!r}")
-        fixed = _reset_options(options, self._fixed, (self.num_envs,))
+        fixed = _check_signals(_reset_options(options, self._fixed, (self.num_envs,)), self.distribution)
         if seed is not None:
             self._np_random, self._np_random_seed = seeding.np_random(int(seed))
         self._key, key = _reset_key(self._key, seed, self.np_random)

@@ -32,6 +32,15 @@ class HeaterParams:
     alpha_per_j: Any = 1.86e-8
     beta_per_c: Any = 0.03
     band_c: Any = 1.0
+    # Weights of the step cost (DESIGN.md section 4): energy (the alpha term), money at the
+    # task's price signal, emissions at its carbon signal. The defaults are the paper's reward.
+    w_energy: Any = 1.0
+    w_cost: Any = 0.0  # reward units per currency unit
+    w_carbon: Any = 0.0  # reward units per gCO2
+    # Steps of price and carbon forecast in the observation (static: it sets the shape).
+    # 0 keeps the paper's observation [T, T_target, Ta, D - t]; k > 0 appends
+    # price[t .. t+k-1] and carbon[t .. t+k-1].
+    forecast_steps: int = struct.field(pytree_node=False, default=0)
 
     # Derived quantities (plain functions of the fields, jit-friendly).
     @property
@@ -59,27 +68,62 @@ class HeaterParams:
         """Reward penalty of one on-step, alpha*eta*P*dt (0.0127 at defaults)."""
         return self.alpha_per_j * self.eta * self.power_on_w * self.dt_s
 
+    @property
+    def step_kwh(self):
+        """Metered energy of one on-step, P*dt/3.6e6, in kWh: what price and carbon are per."""
+        return self.power_on_w * self.dt_s / 3.6e6
+
 
 @struct.dataclass
 class Task:
-    """One episode: start temperature, target temperature and deadline (in steps)."""
+    """One episode: start temperature, target temperature and deadline (in steps), and the
+    signals over its horizon, indexed by the step t along their last axis:
+
+    * ``price``: currency per kWh of metered electricity (negative prices are allowed);
+    * ``carbon``: gCO2 per kWh of metered electricity.
+
+    A signal is None (the default: 0 at every step), a scalar (flat) or an array whose last
+    axis is time, of length >= the deadline; the leading axes batch like the other fields,
+    so a ``(H,)`` price is shared by every task of a batch and ``(N, H)`` gives one per task.
+    """
 
     t0_c: Any = 20.0
     target_c: Any = 60.0
     deadline_steps: Any = 60
+    price: Any = None
+    carbon: Any = None
 
 
-PARAM_FIELDS = tuple(HeaterParams.__dataclass_fields__)
-TASK_FIELDS = tuple(Task.__dataclass_fields__)
+HOME_TANK = dict(mass_kg=150.0, h_w_per_m2_k=2.0 / 1.5, power_on_w=3000.0)  # h*A = 2 W/K with the 1.5 m2 area
+
+
+def home_tank(base: "HeaterParams | None" = None, **overrides) -> "HeaterParams":
+    """A realistic domestic cylinder for long horizons: 150 L (150 kg), h*A = 2 W/K, 3 kW.
+
+    It loses heat with a time constant m*cp/(h*A) of 87 h (the paper's tank: 46 min), so
+    it can store heat bought early; 0.55 degC per on-step of 120 s, 0.1 kWh metered.
+    Other fields are ``base``'s (default: the paper's), then ``overrides``.
+    """
+    return validate_params((base or HeaterParams()).replace(**{**HOME_TANK, **overrides}))
+
+
+PARAM_FIELDS = tuple(name for name, f in HeaterParams.__dataclass_fields__.items()
+                     if f.metadata.get("pytree_node", True))  # the float leaves; forecast_steps is static
+MAX_FORECAST_STEPS = 10_000
+TASK_FIELDS = ("t0_c", "target_c", "deadline_steps")  # the scalar fields of a task
+SIGNAL_FIELDS = ("price", "carbon")  # the per-step fields of a task (time on the last axis)
 
 
 @struct.dataclass
 class TaskDistribution:
-    """Uniform ranges tasks are drawn from (the training distribution); bounds inclusive."""
+    """Uniform ranges tasks are drawn from (the training distribution); bounds inclusive.
+    With ``signals`` (a :class:`jaxheat.signals.SignalBank`) each task also gets a random row
+    of its price and carbon."""
 
     t0_c: tuple[float, float] = struct.field(pytree_node=False, default=(10.0, 30.0))
     target_c: tuple[float, float] = struct.field(pytree_node=False, default=(40.0, 80.0))
     deadline_steps: tuple[int, int] = struct.field(pytree_node=False, default=(30, 90))
+    signals: Any = struct.field(pytree_node=False, default=None)  # a jaxheat.signals.SignalBank to draw from
 
     def __post_init__(self):
         for name in ("t0_c", "target_c", "deadline_steps"):
@@ -89,6 +133,14 @@ class TaskDistribution:
         lo, hi = self.deadline_steps
         if int(lo) != lo or int(hi) != hi or lo < 1:
             raise ValueError(f"TaskDistribution.deadline_steps must be integers >= 1, got {(lo, hi)}")
+        if self.signals is not None:
+            horizon = getattr(self.signals, "horizon", None)
+            if horizon is None or not callable(getattr(self.signals, "sample", None)):
+                raise TypeError(f"TaskDistribution.signals must be a jaxheat.signals.SignalBank, got "
+                                f"{type(self.signals).__name__}")
+            if hi > horizon:
+                raise ValueError(f"TaskDistribution.signals covers {horizon} steps, fewer than the longest "
+                                 f"deadline {int(hi)}")
 
     def sample(self, key: jax.Array, shape: tuple[int, ...] = ()) -> Task:
         """Draw tasks of the given batch shape."""
@@ -96,7 +148,10 @@ class TaskDistribution:
         t0 = jax.random.uniform(k0, shape, minval=self.t0_c[0], maxval=self.t0_c[1])
         target = jax.random.uniform(k1, shape, minval=self.target_c[0], maxval=self.target_c[1])
         deadline = jax.random.randint(k2, shape, int(self.deadline_steps[0]), int(self.deadline_steps[1]) + 1)
-        return Task(t0_c=t0, target_c=target, deadline_steps=deadline)
+        if self.signals is None:
+            return Task(t0_c=t0, target_c=target, deadline_steps=deadline)
+        price, carbon = self.signals.sample(jax.random.fold_in(key, 3), shape)
+        return Task(t0_c=t0, target_c=target, deadline_steps=deadline, price=price, carbon=carbon)
 
     @property
     def max_deadline(self) -> int:
@@ -219,11 +274,16 @@ def validate_params(params: HeaterParams) -> HeaterParams:
         raise TypeError(f"params must be a jaxheat.HeaterParams, got {type(params).__name__}")
     if _is_traced(params):
         return params
-    v = {name: _values(f"HeaterParams.{name}", getattr(params, name)) for name in params.__dataclass_fields__}
+    v = {name: _values(f"HeaterParams.{name}", getattr(params, name)) for name in PARAM_FIELDS}
     for name in ("mass_kg", "cp_j_per_kg_k", "dt_s", "power_on_w"):
         _check(f"HeaterParams.{name}", v[name] > 0, "> 0", v[name])
     for name in ("h_w_per_m2_k", "area_m2", "alpha_per_j", "beta_per_c", "band_c"):
         _check(f"HeaterParams.{name}", v[name] >= 0, ">= 0", v[name])
+    for name in ("w_energy", "w_cost", "w_carbon"):
+        _check(f"HeaterParams.{name}", v[name] >= 0, ">= 0", v[name])
+    k = params.forecast_steps
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 0 <= k <= MAX_FORECAST_STEPS:
+        raise ValueError(f"HeaterParams.forecast_steps must be an integer in [0, {MAX_FORECAST_STEPS}], got {k!r}")
     _check("HeaterParams.eta", (v["eta"] > 0) & (v["eta"] <= 1), "in (0, 1]", v["eta"])
     _check("HeaterParams.ambient_c", (v["ambient_c"] > -273.15) & (v["ambient_c"] < 1000), "in (-273.15, 1000) degC", v["ambient_c"])
     loss = v["h_w_per_m2_k"] * v["area_m2"] * v["dt_s"] / (v["mass_kg"] * v["cp_j_per_kg_k"])
@@ -245,7 +305,30 @@ def validate_task(task: Task) -> Task:
     _check("Task.target_c", (target > -273.15) & (target < 1000), "in (-273.15, 1000) degC", target)
     _check("Task.deadline_steps", (deadline >= 1) & (deadline == np.round(deadline)), "an integer >= 1", deadline)
     _check("Task.deadline_steps", deadline <= 100_000, "<= 100000", deadline)
+    shapes = [np.shape(task.t0_c), np.shape(task.target_c), np.shape(task.deadline_steps)]
+    for name in SIGNAL_FIELDS:
+        if getattr(task, name) is None:
+            continue
+        signal = _values(f"Task.{name}", getattr(task, name))
+        if signal.ndim == 0:
+            continue
+        if signal.shape[-1] < deadline.max():
+            raise ValueError(f"Task.{name} must be a scalar or have a last (time) axis of length >= the deadline "
+                             f"({int(deadline.max())} steps), got shape {signal.shape}")
+        shapes.append(signal.shape[:-1])
+    try:
+        np.broadcast_shapes(*shapes)
+    except ValueError:
+        raise ValueError(f"Task fields must broadcast to one batch shape (a signal's last axis is time): got "
+                         f"t0_c {shapes[0]}, target_c {shapes[1]}, deadline_steps {shapes[2]}, "
+                         f"price {np.shape(task.price)}, carbon {np.shape(task.carbon)}") from None
     return task
+
+
+def signal_horizon(task: Task) -> int:
+    """Length H of the task's signals' time axis (1 when both are flat scalars)."""
+    return max([1] + [np.shape(getattr(task, name))[-1] for name in SIGNAL_FIELDS
+                      if getattr(task, name) is not None and np.ndim(getattr(task, name))])
 
 
 def params_from_overrides(items, base: HeaterParams | None = None) -> HeaterParams:
@@ -308,6 +391,8 @@ def as_task(task: Task) -> Task:
         t0_c=jnp.asarray(task.t0_c, jnp.float32),
         target_c=jnp.asarray(task.target_c, jnp.float32),
         deadline_steps=jnp.asarray(task.deadline_steps, jnp.int32),
+        price=None if task.price is None else jnp.asarray(task.price, jnp.float32),
+        carbon=None if task.carbon is None else jnp.asarray(task.carbon, jnp.float32),
     )
 
 

@@ -32,27 +32,34 @@ class TallyState:
     env_state: EnvState
     episode_return: jax.Array  # float32, sum of the rewards so far
     on_steps: jax.Array  # int32, steps taken with the heater on
+    cost: jax.Array  # float32, money spent at the task's price signal
+    carbon_g: jax.Array  # float32, gCO2 emitted at the task's carbon signal
 
 
 def tally(state: EnvState) -> TallyState:
     """Start the totals of a batch of episodes at zero."""
     shape = jnp.shape(state.temp_c)
-    return TallyState(state, jnp.zeros(shape, jnp.float32), jnp.zeros(shape, jnp.int32))
+    zero = jnp.zeros(shape, jnp.float32)
+    return TallyState(state, zero, jnp.zeros(shape, jnp.int32), zero, zero)
 
 
 def tally_step(step_fn: Callable = env_step, *, count_on_steps: bool = True) -> Callable:
-    """``step_fn`` that also adds each step's reward (and on-step) to the episode's totals.
+    """``step_fn`` that also adds each step's reward (and on-step, cost, carbon) to the
+    episode's totals.
 
-    ``count_on_steps=False`` leaves the count at 0: when only the return is wanted (the
-    MCTS rollout leaf) the loop then carries one array less, which there is ~30% faster.
+    ``count_on_steps=False`` leaves the on-step, cost and carbon totals at 0: when only the
+    return is wanted (the MCTS rollout leaf) the loop then carries fewer arrays, which
+    there is ~30% faster.
     """
 
     def step(params, state: TallyState, actions):
         inner = state.env_state
         taken = (actions != 0) & (inner.time_step < inner.deadline_steps)
         new_inner, obs, reward, terminated, info = step_fn(params, inner, actions)
-        on_steps = state.on_steps + taken if count_on_steps else state.on_steps
-        new_state = TallyState(new_inner, state.episode_return + reward, on_steps)
+        new_state = state.replace(env_state=new_inner, episode_return=state.episode_return + reward)
+        if count_on_steps:
+            new_state = new_state.replace(on_steps=state.on_steps + taken, cost=state.cost + info["cost"],
+                                          carbon_g=state.carbon_g + info["carbon_g"])
         return new_state, obs, reward, terminated, info
 
     return step

@@ -8,6 +8,9 @@ A controller is a pytree (a ``flax.struct`` dataclass) with
 * ``prepare(params, num_steps) -> controller``: called once per evaluation (outside the
   time loop) for work that depends only on params, e.g. the optimum's value table.
   The default returns the controller unchanged.
+* optionally ``prepare_episodes(params, states, num_steps) -> controller``: called at the
+  start of every rollout with the batch's first states, for work per episode (the optimum
+  plans each task whose signals vary over time); its ``act_batch`` then acts on that batch.
 
 A controller that ignores ``key`` sets the class attribute ``stochastic = False`` so the
 evaluator does not derive a fresh key per step. One whose ``prepare`` does not read the
@@ -59,6 +62,10 @@ def rollout_controller(controller, params: HeaterParams, states: EnvState, keys:
     more than the whole step). ``record`` and ``stop`` are passed to the rollout, whose
     state is a :class:`jaxheat.wrappers.TallyState` (``count_on_steps``: see ``tally_step``).
     """
+
+    prepare_episodes = getattr(controller, "prepare_episodes", None)
+    if prepare_episodes is not None:  # per-episode planning (the optimum with time-varying costs)
+        controller = prepare_episodes(params, states, num_steps)
 
     def policy(state, step_keys):
         return batched_act(controller, params, state.env_state, keys if step_keys is None else step_keys)
@@ -154,6 +161,42 @@ class LatestStart(Stateless):
                           q * (steps_left - 1.0))
         this_step = q * g ** (steps_left - 1.0)
         return (heat_needed - later > 0.5 * this_step).astype(jnp.int32)
+
+
+@struct.dataclass
+class CheapestSteps(Stateless):
+    """Price-aware heuristic: heat in the cheapest steps left before the deadline.
+
+    Each step it ranks the steps left (this one included) by their reward cost ``c_u``
+    (energy, price and carbon at their weights; ties go to the later step, which loses
+    less heat) and switches on when the steps cheaper than this one cannot deliver the
+    heat still needed: ``y - sum_{u cheaper} q g^(D-1-u) > half of this step's heat``,
+    and only while the step is worth its cost (``c_t < beta * q g^(D-1-t)``). With flat
+    costs it is :class:`LatestStart`. It reads the whole signal to the deadline (a perfect
+    forecast), as the optimum does.
+    """
+
+    def act(self, params, state, key):
+        g = 1.0 - params.loss_factor
+        q = params.heat_rise_c
+        t, deadline = state.time_step, state.deadline_steps
+        horizon = state.price.shape[-1]
+        u = jnp.arange(max(horizon, 1))
+        costs = jnp.broadcast_to(params.w_energy * params.step_energy_cost
+                                 + (params.w_cost * state.price + params.w_carbon * state.carbon) * params.step_kwh,
+                                 (horizon,))
+        if horizon == 1:  # flat: every step costs the same; the later ones are the cheaper
+            return LatestStart().act(params, state, key)
+        ahead = (u >= t) & (u < deadline)
+        heat = q * g ** jnp.maximum(deadline - 1 - u, 0).astype(jnp.float32)
+        cost_now = costs[jnp.clip(t, 0, horizon - 1)]
+        cheaper = ahead & (u != t) & ((costs < cost_now) | ((costs == cost_now) & (u > t)))
+        heat_cheaper = jnp.sum(jnp.where(cheaper, heat, 0.0))
+        steps_left = jnp.maximum(deadline - t, 1).astype(jnp.float32)
+        needed = heat_needed_c(state.temp_c, state.target_c, params.ambient_c, steps_left, params.loss_factor)
+        heat_now = q * g ** (steps_left - 1.0)
+        worth = cost_now < params.beta_per_c * heat_now
+        return ((needed - heat_cheaper > 0.5 * heat_now) & worth & (t < deadline)).astype(jnp.int32)
 
 
 @struct.dataclass

@@ -16,6 +16,26 @@ with c = alpha*eta*P*dt. V depends on params only, not on the task: one table of
 ``V_s(y) = beta*y`` for y <= 0 (heating only hurts) and slope -beta above the largest
 reachable heat. The closed-loop controller compares the two actions' values at the
 exact current state, so its true return is that of a feasible action sequence.
+
+Time-varying costs (a task's price and carbon signals, DESIGN.md section 4) make the cost
+of an on-step depend on the step: ``c_t = w_energy*alpha*eta*P*dt + (w_cost*price[t] +
+w_carbon*carbon[t]) * P*dt/3.6e6``. The same recursion holds with ``c_{D-s}`` in place of
+c, so the table becomes one per task (its signal and deadline). For each episode,
+:func:`signal_plan` builds it on a grid over [0, y0] only (y never grows, so no lookup
+leaves it from above), with the exact closed form below the grid,
+
+    V_s(y) = beta*y + sum_{r<=s} max(0, -c_{D-r} - beta*q*g^(r-1))   for y <= 0
+
+(every on-step now adds to the overshoot; it pays only at a price below -beta*q*g^(r-1)),
+and then follows the table forward from the exact start to a plan of actions. Episodes
+are planned a few at a time, so memory stays bounded by ``signal_batch`` tables.
+
+With costs that vary, the heat of a plan, ``sum_t a_t q g^(D-1-t)``, can be tuned finely
+by the choice of steps (a subset-sum), below the grid's spacing; linear interpolation
+then misses part of that (about beta * spacing per step). So the grid's plan is polished
+by exact moves (:func:`polish_plan`), and ``bench/tariff_optimum.py`` measures how far
+plans on the default grid are from ones on a grid 8x finer. For D <= 14 the result is
+the brute-force optimum (``tests/test_optimal_signals.py``).
 """
 
 from __future__ import annotations
@@ -24,7 +44,8 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxheat.params import HeaterParams
+from jaxheat.env import EnvState, signal_at
+from jaxheat.params import HeaterParams, batch_axes
 from jaxheat.physics import heat_needed_c
 
 
@@ -43,11 +64,12 @@ def _lookup(values, row, y, y_top, beta):
     return jnp.where(y <= 0.0, beta * y, jnp.where(y >= y_top, above, inside))
 
 
-def value_table(params: HeaterParams, num_steps: int, grid_size: int):
-    """Return ``(values [num_steps+1, grid_size], y_top)`` for scalar params."""
+def value_table(params: HeaterParams, num_steps: int, grid_size: int, step_cost=None):
+    """Return ``(values [num_steps+1, grid_size], y_top)`` for scalar params; ``step_cost`` is
+    c (default: the energy term ``w_energy*alpha*eta*P*dt``)."""
     g = 1.0 - params.loss_factor
     q = params.heat_rise_c
-    c = params.step_energy_cost
+    c = params.w_energy * params.step_energy_cost if step_cost is None else step_cost
     beta = params.beta_per_c
     # Largest heat reachable with num_steps on-steps, plus one step of margin.
     y_top = q * (jnp.sum(g ** jnp.arange(num_steps + 1, dtype=jnp.float32)))
@@ -69,14 +91,167 @@ def heat_needed(params: HeaterParams, temp_c, target_c, steps_left):
     return heat_needed_c(temp_c, target_c, params.ambient_c, steps_left.astype(jnp.float32), params.loss_factor)
 
 
+def step_costs(params: HeaterParams, state: EnvState) -> jax.Array:
+    """c_t of one episode: the reward cost of an on-step at every step t of its signals, [H]."""
+    return (params.w_energy * params.step_energy_cost
+            + (params.w_cost * state.price + params.w_carbon * state.carbon) * params.step_kwh)
+
+
+def signal_plan(params: HeaterParams, state: EnvState, num_steps: int, grid_size: int) -> jax.Array:
+    """The optimal actions of one episode with time-varying costs, from ``state`` on:
+    ``plan[j]`` is the action at step ``state.time_step + j``, for j < num_steps (int8)."""
+    g = 1.0 - params.loss_factor
+    q = params.heat_rise_c
+    beta = params.beta_per_c
+    costs = step_costs(params, state)
+    t_start = state.time_step
+    steps_left0 = jnp.maximum(state.deadline_steps - t_start, 0)
+    y0 = heat_needed_c(state.temp_c, state.target_c, params.ambient_c, steps_left0.astype(jnp.float32),
+                       params.loss_factor)
+    y_top = jnp.maximum(y0, 1e-3)
+    delta = y_top / (grid_size - 1)
+    grid = jnp.arange(grid_size, dtype=jnp.float32) * delta
+
+    def cost_at(s):  # the cost with s steps left, and whether that step is in this episode
+        t = state.deadline_steps - s
+        return costs[jnp.clip(t, 0, costs.shape[0] - 1)], (t >= t_start) & (s >= 1)
+
+    def lookup(v_row, bonus, y):
+        """V(y) from one row, exact (beta*y + bonus) below the grid; y <= y_top."""
+        pos = jnp.clip(y / delta, 0.0, grid_size - 1.0)
+        lo = jnp.minimum(jnp.floor(pos).astype(jnp.int32), grid_size - 2)
+        frac = pos - lo
+        inside = v_row[lo] * (1.0 - frac) + v_row[lo + 1] * frac
+        return jnp.where(y <= 0.0, beta * y + bonus, inside)
+
+    def backup(carry, s):
+        v_prev, bonus_prev = carry
+        cost, valid = cost_at(s)
+        shift = q * g ** (s - 1).astype(jnp.float32)
+        # V_{s-1}(y_i - shift) for every grid point: a shifted copy of the row, by linear
+        # interpolation, with the closed form below the grid (a left extension of the row).
+        m = shift / delta
+        k = jnp.ceil(m)
+        frac = k - m
+        below = beta * (jnp.arange(-grid_size, 0, dtype=jnp.float32) * delta) + bonus_prev
+        ext = jnp.concatenate([below, v_prev])
+        start = jnp.clip(grid_size - k.astype(jnp.int32), 0, grid_size)
+        lo = jax.lax.dynamic_slice(ext, (start,), (grid_size,))
+        hi = jax.lax.dynamic_slice(jnp.concatenate([ext, v_prev[-1:]]), (start + 1,), (grid_size,))
+        shifted = jnp.where(k >= grid_size, beta * (grid - shift) + bonus_prev, lo * (1.0 - frac) + hi * frac)
+        v = jnp.maximum(v_prev, -cost + shifted)
+        bonus = bonus_prev + jnp.maximum(0.0, -cost - beta * shift)
+        v, bonus = jnp.where(valid, v, v_prev), jnp.where(valid, bonus, bonus_prev)
+        return (v, bonus), (v_prev, bonus_prev)  # row s-1, what step s looks up
+
+    v0 = -beta * grid
+    _, (rows, bonuses) = jax.lax.scan(backup, (v0, jnp.zeros((), jnp.float32)), jnp.arange(1, num_steps + 1))
+
+    def forward(y, j):
+        s = steps_left0 - j
+        row = jnp.clip(s - 1, 0, num_steps - 1)
+        cost, valid = cost_at(s)
+        shift = q * g ** (s - 1).astype(jnp.float32)
+        v_off = lookup(rows[row], bonuses[row], y)
+        v_on = -cost + lookup(rows[row], bonuses[row], y - shift)
+        on = valid & (v_on > v_off)
+        return jnp.where(on, y - shift, y), on.astype(jnp.int8)
+
+    _, plan = jax.lax.scan(forward, y0, jnp.arange(num_steps))
+    return plan
+
+
+def plan_terms(params: HeaterParams, state: EnvState, num_steps: int):
+    """Per planned step j (time ``state.time_step + j``): its cost c, the heat w it adds at
+    the deadline (q g^(steps left - 1)), whether it is before the deadline; and y0."""
+    g = 1.0 - params.loss_factor
+    t = state.time_step + jnp.arange(num_steps)
+    costs = step_costs(params, state)
+    cost = costs[jnp.clip(t, 0, costs.shape[0] - 1)]
+    valid = t < state.deadline_steps
+    heat = jnp.where(valid, params.heat_rise_c * g ** jnp.maximum(state.deadline_steps - 1 - t, 0).astype(jnp.float32), 0.0)
+    steps_left0 = jnp.maximum(state.deadline_steps - state.time_step, 0).astype(jnp.float32)
+    y0 = heat_needed_c(state.temp_c, state.target_c, params.ambient_c, steps_left0, params.loss_factor)
+    return jnp.where(valid, cost, 0.0), heat, valid, y0
+
+
+def polish_plan(params: HeaterParams, state: EnvState, plan, num_steps: int, rounds: int):
+    """Improve a plan by exact moves: the best single flip (add or drop an on-step) or swap
+    (drop one, add another) while one raises the return, at most ``rounds`` times."""
+    cost, heat, valid, y0 = plan_terms(params, state, num_steps)
+    beta = params.beta_per_c
+
+    def gain(a):
+        r = y0 - jnp.sum(jnp.where(a, heat, 0.0))  # heat still missing at the deadline
+        on = a & valid
+        off = ~a & valid
+        flip = jnp.where(on, cost - beta * (jnp.abs(r + heat) - jnp.abs(r)),
+                         -cost - beta * (jnp.abs(r - heat) - jnp.abs(r)))
+        flip = jnp.where(valid, flip, -jnp.inf)
+        swap = (cost[:, None] - cost[None, :]
+                - beta * (jnp.abs(r + heat[:, None] - heat[None, :]) - jnp.abs(r)))  # drop i, add j
+        swap = jnp.where(on[:, None] & off[None, :], swap, -jnp.inf)
+        return flip, swap
+
+    def body(carry):
+        a, _, k = carry
+        flip, swap = gain(a)
+        best_flip, best_swap = jnp.max(flip), jnp.max(swap)
+        i_flip = jnp.argmax(flip)
+        i, j = jnp.unravel_index(jnp.argmax(swap), swap.shape)
+        use_swap = best_swap > best_flip
+        improves = jnp.maximum(best_flip, best_swap) > 1e-7
+        new = jnp.where(use_swap, a.at[i].set(False).at[j].set(True), a.at[i_flip].set(~a[i_flip]))
+        return jnp.where(improves, new, a), improves, k + 1
+
+    a0 = (plan != 0) & valid
+    a, _, _ = jax.lax.while_loop(lambda c: c[1] & (c[2] < rounds), body, (a0, jnp.array(True), 0))
+    return a.astype(jnp.int8)
+
+
+def signal_bound(params: HeaterParams, state: EnvState, num_steps: int, grid_size: int):
+    """An upper bound on the best return of one episode with time-varying costs.
+
+    V has slopes +-beta only, so between grid points V(y) <= min(V_i + beta (y - y_i),
+    V_{i+1} + beta (y_{i+1} - y)); backing that bound up (and the exact closed form below
+    the grid) bounds V from above at every step. The gap between it and a plan's return
+    certifies how far the plan can be from the optimum."""
+    cost, heat, valid, y0 = plan_terms(params, state, num_steps)
+    beta = params.beta_per_c
+    y_top = jnp.maximum(y0, 1e-3)
+    delta = y_top / (grid_size - 1)
+    grid = jnp.arange(grid_size, dtype=jnp.float32) * delta
+
+    def backup(carry, j):  # planned steps from the last to the first
+        v_prev, bonus_prev = carry
+        c, w, ok = cost[j], heat[j], valid[j]
+        z = grid - w
+        pos = jnp.clip(z / delta, 0.0, grid_size - 1.0)
+        lo = jnp.minimum(jnp.floor(pos).astype(jnp.int32), grid_size - 2)
+        upper = jnp.minimum(v_prev[lo] + beta * (z - lo * delta), v_prev[lo + 1] + beta * ((lo + 1) * delta - z))
+        shifted = jnp.where(z <= 0.0, beta * z + bonus_prev, upper)
+        v = jnp.maximum(v_prev, -c + shifted)
+        bonus = bonus_prev + jnp.maximum(0.0, -c - beta * w)
+        return (jnp.where(ok, v, v_prev), jnp.where(ok, bonus, bonus_prev)), None
+
+    (v, _), _ = jax.lax.scan(backup, (-beta * grid, jnp.zeros((), jnp.float32)), jnp.arange(num_steps)[::-1])
+    return jnp.where(y0 <= 0.0, beta * y0 + jnp.sum(jnp.where(valid, jnp.maximum(0.0, -cost - beta * heat), 0.0)),
+                     v[-1])
+
+
 @struct.dataclass
 class Optimal:
     """Closed-loop exact optimum. ``prepare`` builds the value table for given params."""
 
     stochastic = False
     grid_size: int = struct.field(pytree_node=False, default=65536)
+    signal_grid_size: int = struct.field(pytree_node=False, default=8192)  # per task, over [0, y0]
+    signal_batch: int = struct.field(pytree_node=False, default=8)  # episodes planned at once
+    polish_rounds: int = struct.field(pytree_node=False, default=32)  # exact improving moves after the grid
     values: jax.Array | None = None
     y_top: jax.Array | None = None
+    plan: jax.Array | None = None  # [N, num_steps] int8 per-episode actions (time-varying costs)
+    plan_start: jax.Array | None = None  # [N] the time step plan[:, 0] is for
 
     def prepare(self, params: HeaterParams, num_steps: int) -> "Optimal":
         if self.grid_size < 16:
@@ -84,9 +259,42 @@ class Optimal:
         values, y_top = value_table(params, int(num_steps), self.grid_size)
         return self.replace(values=values, y_top=y_top)
 
+    def prepare_episodes(self, params: HeaterParams, states: EnvState, num_steps: int) -> "Optimal":
+        """For a batch of states whose signals vary over time (H > 1): plan each episode
+        (:func:`signal_plan`). Flat signals (H = 1: scalars, shared by the batch) add a constant
+        to c, so one params table serves them, built here with that c (with a zero signal, the
+        table of :meth:`prepare`, bit for bit)."""
+        if states.price.shape[-1] == 1:
+            if self.values is None:
+                return self
+            flat_cost = jnp.reshape(step_costs(params, jax.tree.map(lambda x: x.reshape(-1, x.shape[-1])[0], states)), ())
+            values, y_top = value_table(params, int(self.values.shape[0]) - 1, self.grid_size, flat_cost)
+            return self.replace(values=values, y_top=y_top)
+        if self.signal_grid_size < 16 or self.signal_batch < 1:
+            raise ValueError(f"Optimal.signal_grid_size must be >= 16 and signal_batch >= 1, got "
+                             f"{self.signal_grid_size} and {self.signal_batch}")
+        batched = jax.tree.map(lambda x: jnp.ndim(x) > 0, params)
+        per_episode = (params, states) if any(jax.tree.leaves(batched)) else states
+
+        def plan_one(xs):
+            p, state = xs if isinstance(xs, tuple) else (params, xs)
+            plan = signal_plan(p, state, int(num_steps), self.signal_grid_size)
+            return polish_plan(p, state, plan, int(num_steps), self.polish_rounds)
+
+        plan = jax.lax.map(plan_one, per_episode, batch_size=self.signal_batch)
+        return self.replace(plan=plan, plan_start=states.time_step)
+
     def memory_bytes(self, num_steps: int) -> tuple[int, int]:
         """(bytes of the value table and its build, once per params; nothing per episode)."""
         return 3 * 4 * (int(num_steps) + 1) * self.grid_size, 0
+
+    def signal_memory_bytes(self, num_steps: int) -> tuple[int, int]:
+        """What planning tasks with signals adds: (the per-task tables being built at once,
+        the plan per episode and its exact-move search)."""
+        steps = int(num_steps) + 1
+        tables = 2 * 4 * self.signal_batch * steps * self.signal_grid_size
+        moves = 3 * 4 * self.signal_batch * steps ** 2  # the swap gains of the exact-move search
+        return tables + moves, steps
 
     def _require(self):
         if self.values is None:
@@ -100,8 +308,18 @@ class Optimal:
         y = heat_needed(params, temp_c, target_c, steps_left)
         return _lookup(self.values, steps_left, y, self.y_top, params.beta_per_c)
 
+    def act_batch(self, params, states, keys):
+        if self.plan is None:
+            return jax.vmap(self.act, in_axes=(batch_axes(params), 0, 0))(params, states, keys)
+        j = jnp.clip(states.time_step - self.plan_start, 0, self.plan.shape[1] - 1)
+        planned = jnp.take_along_axis(self.plan, j[:, None], axis=1)[:, 0].astype(jnp.int32)
+        return jnp.where(states.time_step < states.deadline_steps, planned, 0)
+
     def act(self, params, state, key):
         self._require()
+        if state.price.shape[-1] > 1:
+            raise ValueError("Optimal.act plans one episode at a time only for flat signals; with price or "
+                             "carbon signals run it through jaxheat.evaluate (it plans each episode)")
         steps_left = jnp.clip(state.deadline_steps - state.time_step, 1, self.values.shape[0] - 1)
         y = heat_needed(params, state.temp_c, state.target_c, steps_left)
         g = 1.0 - params.loss_factor
@@ -109,5 +327,5 @@ class Optimal:
         beta = params.beta_per_c
         y_on = y - params.heat_rise_c * g ** row.astype(jnp.float32)
         v_off = _lookup(self.values, row, y, self.y_top, beta)
-        v_on = -params.step_energy_cost + _lookup(self.values, row, y_on, self.y_top, beta)
+        v_on = -step_costs(params, state)[0] + _lookup(self.values, row, y_on, self.y_top, beta)
         return (v_on > v_off).astype(jnp.int32)

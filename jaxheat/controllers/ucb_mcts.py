@@ -54,7 +54,8 @@ class UcbMcts:
     @staticmethod
     def physics(params: HeaterParams) -> tuple:
         """(loss factor, heat rise, energy cost per on-step, ambient, beta) of the tank."""
-        return params.loss_factor, params.heat_rise_c, params.step_energy_cost, params.ambient_c, params.beta_per_c
+        return (params.loss_factor, params.heat_rise_c, params.w_energy * params.step_energy_cost, params.ambient_c,
+                params.beta_per_c)
 
     def plan(self, physics: tuple, temp_c: float, target_c: float, steps_left: int, rng: random.Random) -> int:
         """Most-visited root action after ``num_simulations`` simulations."""
