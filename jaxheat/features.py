@@ -25,6 +25,15 @@ be heated). The network reads ``[T, T_target, Ta, D - t, loss_factor, heat_rise_
 step_cost_c]`` (:func:`tank_observation`), so one trained policy acts on tanks it never
 saw, given their constants at act time.
 
+The ``"tariff"`` inputs serve one tank under time-varying prices. The observation then
+ends with a forecast of k steps of price and carbon (``HeaterParams.forecast_steps``);
+with the step costs ``c_j = energy + w_price*price_j + w_carbon*carbon_j`` of the training
+params (:func:`cost_terms`) over the forecast steps before the deadline, the inputs add
+to the "physics" ones what the cheapest-steps rule turns on: the heat still needed that
+the steps cheaper than now cannot deliver, ``(y - sum_{c_j <= c_0, j > 0} q g^(s-1-j)) /
+(q g^(s-1)) - 1/2`` (heat now while it is > 0), the share of those cheaper steps, the
+current cost's z-score over the forecast and its worth ``1 - c_0 / (beta q g^(s-1))``.
+
 This module imports no JAX, so ``jaxheat.deploy`` can run a policy with NumPy alone.
 """
 
@@ -37,7 +46,7 @@ import numpy as np
 
 from jaxheat.physics import heat_needed_c
 
-FEATURE_SETS = ("raw", "physics", "tank")
+FEATURE_SETS = ("raw", "physics", "tank", "tariff")
 
 
 TANK_CONSTANTS = ("loss_factor", "heat_rise_c", "step_cost_c")
@@ -45,12 +54,24 @@ TANK_CONSTANTS = ("loss_factor", "heat_rise_c", "step_cost_c")
 
 def num_inputs(features: str) -> int:
     """Width of the network input for a feature set."""
-    return {"raw": 4, "physics": 8, "tank": 12}[check_features(features)]
+    return {"raw": 4, "physics": 8, "tank": 12, "tariff": 12}[check_features(features)]
 
 
-def observation_width(features: str) -> int:
-    """Width of what the network reads: the observation, plus the tank's constants for "tank"."""
-    return 4 + len(TANK_CONSTANTS) if check_features(features) == "tank" else 4
+def observation_width(features: str, forecast_steps: int = 0) -> int:
+    """Width of what the network reads: the observation (with its forecast of
+    ``forecast_steps``), plus the tank's constants for "tank"."""
+    if check_features(features) == "tank":
+        return 4 + len(TANK_CONSTANTS)
+    return 4 + 2 * int(forecast_steps)
+
+
+def cost_terms(params) -> tuple:
+    """``(energy, w_price, w_carbon, beta)`` of params: the reward cost of an on-step is
+    ``energy + w_price * price + w_carbon * carbon``, with ``energy = w_energy*alpha*eta*P*dt``
+    and ``w_price = w_cost * E``, ``w_carbon = w_carbon * E`` (E: kWh per on-step)."""
+    kwh = params.power_on_w * params.dt_s / 3.6e6
+    return (params.w_energy * params.alpha_per_j * params.eta * params.power_on_w * params.dt_s,
+            params.w_cost * kwh, params.w_carbon * kwh, params.beta_per_c)
 
 
 def tank_constants(params) -> tuple:
@@ -65,7 +86,8 @@ def tank_constants(params) -> tuple:
     heat_capacity = get("mass_kg") * get("cp_j_per_kg_k")
     loss_factor = get("h_w_per_m2_k") * get("area_m2") * get("dt_s") / heat_capacity
     heat_rise_c = get("eta") * get("power_on_w") * get("dt_s") / heat_capacity
-    step_cost_c = get("alpha_per_j") * get("eta") * get("power_on_w") * get("dt_s") / get("beta_per_c")
+    w_energy = params.get("w_energy", 1.0) if isinstance(params, dict) else params.w_energy
+    step_cost_c = w_energy * get("alpha_per_j") * get("eta") * get("power_on_w") * get("dt_s") / get("beta_per_c")
     return loss_factor, heat_rise_c, step_cost_c
 
 
@@ -99,18 +121,46 @@ def steps_needed(obs, loss_factor: float, heat_rise_c: float, xp=np):
     return xp.where(lossy, n, heat_units)
 
 
+def tariff_inputs(obs, forecast_steps: int, loss_factor: float, heat_rise_c: float, costs: Sequence[float], xp=np):
+    """The four "tariff" inputs (see the module docstring) for ``[..., 4 + 2k]`` observations."""
+    k = int(forecast_steps)
+    energy, w_price, w_carbon, beta = (float(c) for c in costs)
+    base, price, carbon = obs[..., :4], obs[..., 4:4 + k], obs[..., 4 + k:4 + 2 * k]
+    steps_left = base[..., 3:4]
+    j = xp.arange(k, dtype=xp.float32)
+    valid = j < steps_left
+    heat = heat_rise_c * (1.0 - loss_factor) ** xp.maximum(steps_left - 1.0 - j, 0.0)
+    cost = energy + w_price * price + w_carbon * carbon
+    now = cost[..., :1]
+    cheaper = valid & (j > 0) & (cost <= now)  # ties: a later step loses less heat, so it counts as cheaper
+    needed = heat_needed_c(base[..., 0], base[..., 1], base[..., 2], base[..., 3], loss_factor)
+    heat_now = heat[..., 0]
+    shortfall = (needed - xp.sum(xp.where(cheaper, heat, 0.0), axis=-1)) / heat_now - 0.5
+    count = xp.maximum(xp.sum(valid, axis=-1), 1)
+    mean = xp.sum(xp.where(valid, cost, 0.0), axis=-1) / count
+    spread = xp.sqrt(xp.sum(xp.where(valid, (cost - mean[..., None]) ** 2, 0.0), axis=-1) / count)
+    z = (now[..., 0] - mean) / (spread + 1e-6 * (xp.abs(mean) + 1e-6))
+    worth = 1.0 - now[..., 0] / xp.maximum(beta * heat_now, 1e-9)
+    return [xp.clip(shortfall, -10.0, 10.0) / 2.0, xp.sum(cheaper, axis=-1) / count,
+            xp.clip(z, -5.0, 5.0) / 2.0, xp.clip(worth, -5.0, 1.0)]
+
+
 def policy_inputs(obs, *, features: str, obs_center: Sequence[float], obs_scale: Sequence[float],
-                  loss_factor: float, heat_rise_c: float, xp=np):
+                  loss_factor: float, heat_rise_c: float, xp=np, forecast_steps: int = 0,
+                  costs: Sequence[float] = (0.0, 0.0, 0.0, 1.0)):
     """Network input ``[..., num_inputs(features)]`` for ``[..., observation_width(features)]``.
 
-    ``xp`` is ``numpy`` or ``jax.numpy``. For "physics" the tank constants are plain
-    floats fixed at training time (stored with the checkpoint and the export); for "tank"
+    ``xp`` is ``numpy`` or ``jax.numpy``. For "tariff", ``forecast_steps`` and ``costs``
+    (:func:`cost_terms` of the training params) are fixed at training time too. For
+    "physics" the tank constants are plain floats fixed at training time (stored with the checkpoint and the export); for "tank"
     they are the last two columns of ``obs`` (:func:`tank_observation`) and the two
     arguments are unused.
     """
     obs = xp.asarray(obs, xp.float32)
+    full = obs
     if check_features(features) == "tank":
         loss_factor, heat_rise_c, step_cost_c, obs = obs[..., 4], obs[..., 5], obs[..., 6], obs[..., :4]
+    obs = obs[..., :4]
     normalised = (obs - xp.asarray(obs_center, xp.float32)) / xp.asarray(obs_scale, xp.float32)
     if check_features(features) == "raw":
         return normalised
@@ -118,7 +168,10 @@ def policy_inputs(obs, *, features: str, obs_center: Sequence[float], obs_scale:
     if features == "tank":  # a target out of reach (n > steps left) or far below: the excess does not matter
         n = xp.clip(n, -20.0, obs[..., 3] + 20.0)
     phase = (2.0 * math.pi) * n
-    extra = [n / 10.0, (obs[..., 3] - n) / 10.0, xp.sin(phase), xp.cos(phase)]
+    steps_scale = 10.0 if features != "tariff" else 60.0  # tariff deadlines are ~6x longer (360 steps)
+    extra = [n / steps_scale, (obs[..., 3] - n) / steps_scale, xp.sin(phase), xp.cos(phase)]
+    if features == "tariff":
+        extra += tariff_inputs(full, forecast_steps, loss_factor, heat_rise_c, costs, xp)
     if features == "tank":
         # worth = log(q / cost): an on-step j steps before the deadline pays while j < worth / -log(g)
         worth = xp.log(heat_rise_c / xp.maximum(step_cost_c, 1e-9))

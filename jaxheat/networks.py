@@ -8,7 +8,7 @@ import flax.linen as nn
 import jax.numpy as jnp
 import numpy as np
 
-from jaxheat.features import observation_width, policy_inputs, tank_constants, tank_observation
+from jaxheat.features import cost_terms, observation_width, policy_inputs, tank_constants, tank_observation
 from jaxheat.params import HeaterParams
 
 _DEFAULT_PARAMS = HeaterParams()
@@ -45,10 +45,13 @@ class ActorCritic(nn.Module):
     features: str = "physics"
     loss_factor: float = float(_DEFAULT_PARAMS.loss_factor)
     heat_rise_c: float = float(_DEFAULT_PARAMS.heat_rise_c)
+    forecast_steps: int = 0  # "tariff": steps of price and carbon the observation ends with
+    costs: Sequence[float] = (0.0, 0.0, 0.0, 1.0)  # "tariff": jaxheat.features.cost_terms of the training params
 
     def normalize(self, obs):
         return policy_inputs(obs, features=self.features, obs_center=self.obs_center, obs_scale=self.obs_scale,
-                             loss_factor=self.loss_factor, heat_rise_c=self.heat_rise_c, xp=jnp)
+                             loss_factor=self.loss_factor, heat_rise_c=self.heat_rise_c, xp=jnp,
+                             forecast_steps=self.forecast_steps, costs=self.costs)
 
     def setup(self):
         self.actor = MLP(self.hidden, 2, out_scale=0.01)
@@ -66,7 +69,8 @@ class ActorCritic(nn.Module):
 
 
 # The module fields that define a trained network's function (stored with a policy).
-NETWORK_FIELDS = ("hidden", "obs_center", "obs_scale", "features", "loss_factor", "heat_rise_c")
+NETWORK_FIELDS = ("hidden", "obs_center", "obs_scale", "features", "loss_factor", "heat_rise_c", "forecast_steps",
+                  "costs")
 
 
 def network_observation(features: str, params: HeaterParams, obs):
@@ -79,7 +83,7 @@ def network_observation(features: str, params: HeaterParams, obs):
 
 def init_network(network: ActorCritic, key):
     """Initial flax params of ``network`` for its observation width."""
-    return network.init(key, jnp.zeros((1, observation_width(network.features)), jnp.float32))
+    return network.init(key, jnp.zeros((1, observation_width(network.features, network.forecast_steps)), jnp.float32))
 
 
 def make_network(config, params: HeaterParams = _DEFAULT_PARAMS) -> ActorCritic:
@@ -91,6 +95,11 @@ def make_network(config, params: HeaterParams = _DEFAULT_PARAMS) -> ActorCritic:
     loss_factor, heat_rise_c = np.asarray(params.loss_factor), np.asarray(params.heat_rise_c)
     if loss_factor.ndim or heat_rise_c.ndim:
         raise ValueError("PPO trains a policy for one tank: HeaterParams fields must be scalars, not batches")
+    tariff = {}
+    if config.features == "tariff":
+        if params.forecast_steps < 1:
+            raise ValueError("features 'tariff' need a price forecast: HeaterParams.forecast_steps >= 1")
+        tariff = dict(forecast_steps=int(params.forecast_steps), costs=tuple(float(c) for c in cost_terms(params)))
     return ActorCritic(hidden=tuple(config.hidden), obs_center=tuple(config.obs_center),
                        obs_scale=tuple(config.obs_scale), features=config.features,
-                       loss_factor=float(loss_factor), heat_rise_c=float(heat_rise_c))
+                       loss_factor=float(loss_factor), heat_rise_c=float(heat_rise_c), **tariff)

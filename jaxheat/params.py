@@ -373,9 +373,10 @@ def read_param_file(path) -> dict:
     return data
 
 
-def load_params(param_file=None, overrides=None) -> HeaterParams:
-    """HeaterParams from defaults, then a JSON ``param_file``, then ``NAME=VALUE`` overrides; validated."""
-    base = HeaterParams()
+def load_params(param_file=None, overrides=None, base: HeaterParams | None = None) -> HeaterParams:
+    """HeaterParams from ``base`` (default: the paper's), then a JSON ``param_file``, then
+    ``NAME=VALUE`` overrides; validated."""
+    base = HeaterParams() if base is None else base
     if param_file:
         try:
             base = validate_params(base.replace(**{k: float(v) for k, v in read_param_file(param_file).items()}))

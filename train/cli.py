@@ -13,6 +13,7 @@ from jaxheat.params import load_params, params_from_overrides
 from train import checkpoint
 from train.checkpoint import CheckpointError, load_policy
 from train.config import SPECS, PPOConfig, parse_field, read_config_file
+from train.trainer import scenario_params
 from train.loop import train_run
 
 
@@ -99,7 +100,7 @@ def _check_resume_flags(args, config: PPOConfig, params, run_dir: Path) -> None:
             + ", ".join(f"{_flag(n)} {given[n]!r} (the run has {getattr(config, n)!r})" for n in differ)
             + " differ; leave those flags out, or start a new run with another --name")
     if args.param or args.param_file:
-        asked = (load_params(args.param_file, args.param) if args.param_file
+        asked = (scenario_params(config, args.param_file, args.param) if args.param_file
                  else params_from_overrides(args.param, base=params))
         if asked != params:
             given = ", ".join([*(["--param-file " + args.param_file] if args.param_file else []), *(args.param or [])])
@@ -123,7 +124,7 @@ def cmd_train(args) -> int:
             print(f"resuming {run_dir} from update {meta['update']} of {config.num_updates}")
         else:
             config = config_from_args(args)
-            params = load_params(args.param_file, args.param)
+            params = scenario_params(config, args.param_file, args.param)
             run_dir = Path(args.runs_dir) / (args.name or f"ppo-seed{config.seed}")
             rounded = (f" ({config.total_timesteps:,} asked, rounded up to whole chunks of "
                        f"{config.chunk_updates * config.batch_size:,})" if config.env_steps != config.total_timesteps else "")
@@ -137,8 +138,10 @@ def cmd_train(args) -> int:
         return 130
     for s in final["seeds"]:
         label = f"seed {config.seed}" if config.num_seeds == 1 else f"seed {config.seed}, seed index {s['seed_index']}"
+        tail = (f"T0=20, target 60, D=30..90 on-steps {s['canonical_on_steps']}" if config.scenario == "paper" else
+                f"{100 * s['regret_share']:.2f}% of the optimum's mean |return| on the held-out nights")
         print(f"{label}: held-out regret {s['regret_mean']:.4f}, on_target {s['on_target_rate']:.3f}, "
-              f"heat {s['heat_wh_mean']:.0f} Wh; T0=20, target 60, D=30..90 on-steps {s['canonical_on_steps']}")
+              f"heat {s['heat_wh_mean']:.0f} Wh; {tail}")
     if config.num_seeds > 1:
         print(f"evaluate or export one seed with --seed-index 0..{config.num_seeds - 1}")
     print(f"{final['env_steps']:,} env steps in {final['wall_s']:.1f} s; checkpoint and metrics in {run_dir}")

@@ -19,6 +19,11 @@ from jaxheat.features import FEATURE_SETS
 from jaxheat.networks import OBS_CENTER, OBS_SCALE
 from jaxheat.params import TANK_PRESETS
 
+SCENARIOS = ("paper", "tariff")
+# Normalisation of [T, T_target, Ta, D - t] for the tariff scenario (T0 25-45, target 55-60, D 360).
+TARIFF_OBS_CENTER = (40.0, 57.5, 20.0, 180.0)
+TARIFF_OBS_SCALE = (12.0, 2.5, 10.0, 180.0)
+
 
 @dataclass(frozen=True)
 class Spec:
@@ -75,6 +80,13 @@ SPECS: dict[str, Spec] = {
     "features": Spec(str, "network inputs: the raw observation, plus physics features of the training tank, or "
                           "plus those of each episode's own tank ('tank'); auto: tank with --tanks wide, else physics",
                      choices=FEATURE_SETS + ("auto",)),
+    "scenario": Spec(str, "what the run trains on: paper (the paper's tasks) or tariff (the home tank overnight "
+                          "on random real price nights of 2018, with the prices to 07:00 in the observation; "
+                          "jaxheat.tariff)", choices=SCENARIOS),
+    "shaping": Spec(str, "reward shaping for the learner: none, or heat (add Phi(s') - Phi(s) with Phi = -beta*|heat "
+                         "still needed|, the terminal penalty if nothing more were heated: the same optimal policy, "
+                         "a signal at every step on long horizons); auto: heat for the tariff scenario, else none",
+                    choices=("auto", "none", "heat")),
     "tanks": Spec(str, "tank of each episode: paper (the one tank of the params, as before) or wide (a tank drawn "
                        "per env at every reset from jaxheat.TankDistribution())", choices=TANK_PRESETS),
     "chunk_updates": Spec(int, "updates per jitted chunk (progress, checkpoints)", 1),
@@ -159,6 +171,8 @@ class PPOConfig:
     obs_center: tuple[float, ...] = OBS_CENTER
     obs_scale: tuple[float, ...] = OBS_SCALE
     features: str = "auto"
+    scenario: str = "paper"
+    shaping: str = "auto"
     tanks: str = "paper"
     chunk_updates: int = 20
     eval_tasks: int = 1000
@@ -169,8 +183,21 @@ class PPOConfig:
     def __post_init__(self):
         for field in dataclasses.fields(self):
             object.__setattr__(self, field.name, parse_field(field.name, getattr(self, field.name)))
+        if self.scenario == "tariff":
+            if self.tanks != "paper":
+                raise ValueError("PPOConfig.scenario 'tariff' trains on its one home tank: leave tanks at 'paper'")
+            if self.features not in ("auto", "tariff"):
+                raise ValueError(f"PPOConfig.scenario 'tariff' needs features 'tariff' (or auto), got {self.features!r}")
+            if self.obs_center == OBS_CENTER and self.obs_scale == OBS_SCALE:  # the defaults: the scenario's own
+                object.__setattr__(self, "obs_center", TARIFF_OBS_CENTER)
+                object.__setattr__(self, "obs_scale", TARIFF_OBS_SCALE)
+        elif self.features == "tariff":
+            raise ValueError("PPOConfig.features 'tariff' go with scenario 'tariff'")
+        if self.shaping == "auto":
+            object.__setattr__(self, "shaping", "heat" if self.scenario == "tariff" else "none")
         if self.features == "auto":
-            object.__setattr__(self, "features", "tank" if self.tanks == "wide" else "physics")
+            object.__setattr__(self, "features", "tariff" if self.scenario == "tariff" else
+                               "tank" if self.tanks == "wide" else "physics")
         if self.batch_size % self.num_minibatches:
             raise ValueError(f"PPOConfig.num_minibatches ({self.num_minibatches}) must divide num_envs*num_steps "
                              f"({self.batch_size})")

@@ -12,6 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxheat import tariff
 from jaxheat.controllers.ppo import PPOPolicy
 from jaxheat.controllers.optimal import Optimal
 from jaxheat.evaluate import Evaluation, evaluate
@@ -19,7 +20,7 @@ from jaxheat.params import HeaterParams, Task, TaskDistribution, tank_distributi
 from jaxheat.io import atomic_write_text, folder_lock, remove_stale_temp_files, write_table
 from train import checkpoint
 from train.config import PPOConfig
-from train.trainer import METRIC_NAMES, make_trainer
+from train.trainer import METRIC_NAMES, make_trainer, scenario_distribution
 
 EVAL_SEED = 10_007  # held-out tasks: a key the training never uses
 CANONICAL = Task(t0_c=20.0, target_c=60.0, deadline_steps=np.array([30, 45, 60, 75, 90]))
@@ -35,7 +36,11 @@ class TrainingDiverged(ValueError):
     """A loss or a network parameter became NaN or infinite."""
 
 
-def held_out_tasks(n: int) -> Task:
+def held_out_tasks(n: int, config: PPOConfig | None = None) -> Task:
+    """The tasks of the periodic evaluation: drawn with a key the training never uses, or
+    for the tariff scenario its held-out nights (n tasks, cycling over the 73 nights)."""
+    if config is not None and config.scenario == "tariff":
+        return tariff.held_out_tasks(n)
     return TaskDistribution().sample(jax.random.key(EVAL_SEED), (n,))
 
 
@@ -54,6 +59,11 @@ def evaluate_policy(network, config: PPOConfig, params: HeaterParams, tasks: Tas
     canonical case (on ``params``)."""
     policy = PPOPolicy.from_config(network, config, params)
     summary = evaluate(policy, params if eval_params is None else eval_params, tasks, optimum=optimum).summary()
+    if config.scenario != "paper":  # the paper's canonical case is the paper scenario's
+        return dict(regret_mean=summary["regret_mean"], on_target_rate=summary["on_target_rate"],
+                    heat_wh_mean=summary["heat_wh_mean"], excess_heat_wh_mean=summary["excess_heat_wh_mean"],
+                    regret_share=summary["regret_mean"] / max(abs(float(np.mean(optimum["episode_return"]))), 1e-12)
+                    if optimum is not None else None, canonical_on_steps=[], canonical_on_target=[])
     canonical = evaluate(policy, params, CANONICAL, with_optimum=False)
     return dict(
         regret_mean=summary["regret_mean"], on_target_rate=summary["on_target_rate"],
@@ -68,7 +78,7 @@ class Trainer:
 
     def __init__(self, config: PPOConfig, params: HeaterParams = HeaterParams()):
         self.config, self.params = config, params
-        init, run_chunk, _ = make_trainer(config, params)
+        init, run_chunk, _ = make_trainer(config, params, scenario_distribution(config))
         if config.num_seeds > 1:
             # One jitted init per seed, stacked: a vmapped init (orthogonal-init QR next to the
             # task draw) stalls the XLA CPU runtime of jax 0.10 more often than not.
@@ -158,7 +168,7 @@ def _train_locked(config: PPOConfig, run_dir: Path, resume: bool, progress: bool
         raise FileExistsError(f"{run_dir} already holds a run; continue it with --resume or choose another --name")
     atomic_write_text(run_dir / "config.json", json.dumps(config.to_dict(), indent=1))
     wall_before = max((float(row["wall_s"]) for row in rows), default=0.0)  # earlier sessions of this run
-    eval_tasks = held_out_tasks(config.eval_tasks)
+    eval_tasks = held_out_tasks(config.eval_tasks, config)
     eval_params = held_out_tanks(config, params, config.eval_tasks)
     if progress and eval_params is not params:
         print(f"scoring the exact optimum on the {config.eval_tasks:,} held-out tanks and tasks (once per run)")

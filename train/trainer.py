@@ -23,8 +23,10 @@ from flax import struct
 
 from jaxheat.env import init_state, observe, step
 from jaxheat.networks import ActorCritic, init_network, make_network, network_observation
-from jaxheat.params import HeaterParams, TankDistribution, TaskDistribution, tank_distribution
+from jaxheat import tariff
+from jaxheat.params import HeaterParams, TankDistribution, TaskDistribution, load_params, tank_distribution
 from jaxheat.loop import Step, rollout
+from jaxheat.physics import heat_needed_c
 from jaxheat.wrappers import (AutoResetState, EpisodeParamsState, auto_reset, episode_params_step, start_auto_reset,
                               tally, tally_step)
 from train.config import PPOConfig
@@ -55,6 +57,15 @@ class Transition(NamedTuple):
 METRIC_NAMES = ("episode_return", "episode_heat_wh", "episodes", "policy_loss", "value_loss", "entropy", "learning_rate")
 
 
+def heat_potential(params: HeaterParams, state) -> jax.Array:
+    """Phi(s) = -beta * |y|: the terminal penalty if nothing more were heated (y, the heat still
+    needed at the deadline, is unchanged by an off-step). Shaping with it adds
+    ``-beta (|y'| - |y|)`` to each step: what the step did to the final error, at once."""
+    steps_left = (state.deadline_steps - state.time_step).astype(jnp.float32)
+    y = heat_needed_c(state.temp_c, state.target_c, params.ambient_c, steps_left, params.loss_factor)
+    return -params.beta_per_c * jnp.abs(y)
+
+
 class TrainerFns(NamedTuple):
     """The pieces of a run: ``init(key) -> runner``, ``run_chunk(runner) -> (runner, metrics)``."""
 
@@ -80,6 +91,19 @@ def make_train(config: PPOConfig, params: HeaterParams = HeaterParams(), distrib
 # from TankDistribution(): regret 0.14% -> 0.09% of mean |R*|, per-pair p95 2.7% -> 1.7%; on the
 # paper tank 1.75% -> 1.16%. The held-out evaluation stays on TankDistribution() itself.
 TRAINING_LOG_UNIFORM = ("loss_w_per_k", "mass_kg", "power_on_w")
+
+
+def scenario_params(config: PPOConfig, param_file=None, overrides=None) -> HeaterParams:
+    """The params a run trains with: the paper's (``scenario="paper"``) or the tariff
+    scenario's home tank and reward (:func:`jaxheat.tariff.scenario_params`), then a JSON
+    ``param_file``, then ``NAME=VALUE`` overrides."""
+    base = tariff.scenario_params() if config.scenario == "tariff" else None
+    return load_params(param_file, overrides, base=base)
+
+
+def scenario_distribution(config: PPOConfig) -> TaskDistribution:
+    """The training tasks: the paper's distribution, or random training nights (tariff)."""
+    return tariff.training_distribution() if config.scenario == "tariff" else TaskDistribution()
 
 
 def training_tanks(config: PPOConfig, params: HeaterParams) -> TankDistribution | None:
@@ -166,7 +190,13 @@ def make_trainer(config: PPOConfig, params: HeaterParams = HeaterParams(),
             ended, ended_params = split_env(s.info["final_state"])  # totals of the episodes that ended here
             stats = (jnp.sum(jnp.where(done, ended.episode_return, 0.0)),
                      jnp.sum(jnp.where(done, ended.on_steps * ended_params.step_heat_wh, 0.0)), jnp.sum(done))
-            transition = Transition(obs, s.action, log_prob, value, s.reward * config.reward_scale, done.astype(jnp.float32))
+            reward = s.reward
+            if config.shaping == "heat":  # Phi(terminal) = 0: the shaped return is the return + beta*|y0|
+                before, before_params = split_env(s.state.env_state)
+                after, _ = split_env(s.next_state.env_state)
+                reward = reward + jnp.where(done, 0.0, heat_potential(before_params, after.env_state)) \
+                    - heat_potential(before_params, before.env_state)
+            transition = Transition(obs, s.action, log_prob, value, reward * config.reward_scale, done.astype(jnp.float32))
             return transition, stats
 
         env_state, (traj, stats) = rollout(params, runner.env_state, policy, config.num_steps, k_roll,

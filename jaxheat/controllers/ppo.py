@@ -23,6 +23,8 @@ class PPOPolicy(Stateless):
     the policy was trained on (its input features use them, whatever tank it acts on).
     With ``features="tank"`` it reads the constants of the params it is given at act time,
     so one policy serves any tank (per-episode params in :func:`jaxheat.evaluate`).
+    With ``features="tariff"`` it reads a forecast of ``forecast_steps`` of the task's
+    signals and weighs them by the ``costs`` of the params it was trained with.
     """
 
     network: Any  # flax params of jaxheat.networks.ActorCritic
@@ -33,6 +35,8 @@ class PPOPolicy(Stateless):
     features: str = struct.field(pytree_node=False, default="physics")
     loss_factor: float = struct.field(pytree_node=False, default=_DEFAULT.loss_factor)
     heat_rise_c: float = struct.field(pytree_node=False, default=_DEFAULT.heat_rise_c)
+    forecast_steps: int = struct.field(pytree_node=False, default=0)
+    costs: tuple[float, ...] = struct.field(pytree_node=False, default=_DEFAULT.costs)
 
     @classmethod
     def from_config(cls, network, config, params: HeaterParams = HeaterParams()) -> "PPOPolicy":
@@ -45,6 +49,8 @@ class PPOPolicy(Stateless):
         return ActorCritic(**{name: getattr(self, name) for name in NETWORK_FIELDS})
 
     def _observation(self, params, state):
+        if params.forecast_steps != self.forecast_steps:  # the forecast the policy was trained with
+            params = params.replace(forecast_steps=self.forecast_steps)
         return network_observation(self.features, params, observe(params, state))
 
     def logits(self, params, state):
