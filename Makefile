@@ -14,6 +14,7 @@ $(STAMP): pyproject.toml
 
 demo: $(STAMP)
 	$(BIN)/jaxheat reproduce
+	$(BIN)/jaxheat reproduce --scenario tariff
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

@@ -12,7 +12,8 @@ from pathlib import Path
 
 import jax
 
-from jaxheat import controllers
+from jaxheat import controllers, tariff
+from jaxheat.apps.reproduce.tariff_scenario import PPO_STEPS, run_tariff
 from jaxheat.apps.reproduce.figures import figures, heatmaps
 from jaxheat.apps.reproduce.report import write_summary
 from jaxheat.apps.reproduce.tables import table_rows, write_tables
@@ -31,13 +32,19 @@ def add_reproduce_parser(sub, formatter_class=None) -> None:
                        description="Reproduce the paper's table and figures: train (or reuse) PPO, run every "
                                    "controller through the one evaluator, write the table, figures and a report.",
                        **({"formatter_class": formatter_class} if formatter_class else {}))
-    p.add_argument("--out", default="results", help="output folder")
+    p.add_argument("--scenario", choices=("paper", "tariff"), default="paper",
+                   help="paper: the paper's table and figures; tariff: cost and carbon overnight on real 2018 prices "
+                        "(jaxheat.tariff)")
+    p.add_argument("--out", default=None, help="output folder (default: results, or results/tariff)")
+    p.add_argument("--mcts-nights", type=int, default=24,
+                   help="tariff: held-out nights the mctx planner is scored on (it replans 360 steps a night)")
     p.add_argument("--checkpoint", help="use this trained PPO run instead of training one")
     p.add_argument("--runs-dir", default="runs", help="where the PPO run is trained (and reused)")
     p.add_argument("--ppo-steps", type=int, default=None, help="PPO env steps (default: the PPOConfig default)")
     p.add_argument("--ucb-simulations", type=int, default=1000,
                    help="simulations per decision of the paper's UCB1 MCTS (the paper used 25000)")
-    p.add_argument("--mcts-simulations", type=int, default=256, help="simulations per decision of the mctx planner")
+    p.add_argument("--mcts-simulations", type=int, default=None,
+                   help="simulations per decision of the mctx planner (default: 256; tariff: 32)")
     p.add_argument("--no-ucb", action="store_true", help="skip the (slow, plain-Python) UCB1 planner")
     p.add_argument("--seed", type=int, default=0, help="seed of the PPO run and of the planners")
     p.set_defaults(func=cmd_reproduce)
@@ -51,10 +58,19 @@ def _stage(i: int, n: int, text: str) -> float:
 def check_options(args) -> dict:
     """Every option checked before the first stage starts: the configs and planners it
     builds, the checkpoint it loads and the folder it writes. ``ValueError`` names the flag."""
+    tariff_run = args.scenario == "tariff"
+    if args.out is None:
+        args.out = "results/tariff" if tariff_run else "results"
+    if args.mcts_simulations is None:
+        args.mcts_simulations = 32 if tariff_run else 256
+    if tariff_run and (int(args.mcts_nights) != args.mcts_nights or not 1 <= args.mcts_nights <= 73):
+        raise ValueError(f"--mcts-nights must be an integer in [1, 73] (the held-out nights), got {args.mcts_nights}")
+    steps = {} if args.ppo_steps is None else {"total_timesteps": args.ppo_steps}
+    if tariff_run:
+        steps = {"total_timesteps": PPO_STEPS, **steps, "scenario": "tariff"}
     built = {}
     for flag, build in (
-        ("--ppo-steps", lambda: PPOConfig(seed=args.seed, **({} if args.ppo_steps is None
-                                                             else {"total_timesteps": args.ppo_steps}))),
+        ("--ppo-steps", lambda: PPOConfig(seed=args.seed, **steps)),
         ("--mcts-simulations", lambda: MctsConfig(num_simulations=args.mcts_simulations, leaf="rollout")),
         ("--ucb-simulations", lambda: None if args.no_ucb else UcbMcts(num_simulations=args.ucb_simulations,
                                                                           seed=args.seed)),
@@ -70,11 +86,12 @@ def check_options(args) -> dict:
     return built
 
 
-def train_or_load_ppo(args, config: PPOConfig, policy=None):
+def train_or_load_ppo(args, config: PPOConfig, policy=None, params: HeaterParams = HeaterParams()):
     """Reuse a finished run (or the loaded --checkpoint ``policy``); otherwise train ``config``."""
     if policy is not None:
         return policy, f"loaded {args.checkpoint}"
-    run_dir = Path(args.runs_dir) / f"reproduce-ppo-seed{args.seed}"
+    scenario = "" if config.scenario == "paper" else f"{config.scenario}-"
+    run_dir = Path(args.runs_dir) / f"reproduce-{scenario}ppo-seed{args.seed}"
     try:
         meta, _ = read(run_dir)
         if meta.get("finished") and meta["config"] == config.to_dict():
@@ -84,7 +101,7 @@ def train_or_load_ppo(args, config: PPOConfig, policy=None):
             raise SystemExit(f"error: {run_dir} holds a run of another config; remove it or pass --checkpoint")
     except CheckpointError:
         resume = False
-    train_run(config, run_dir, resume=resume, progress=True)
+    train_run(config, run_dir, resume=resume, progress=True, params=params)
     return load_policy(run_dir), f"trained {config.num_updates * config.batch_size:,} steps into {run_dir}"
 
 
@@ -101,6 +118,8 @@ def run_controllers(named: dict, params, tasks, seed: int):
 
 def cmd_reproduce(args) -> int:
     built = check_options(args)
+    if args.scenario == "tariff":
+        return cmd_reproduce_tariff(args, built)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     params = HeaterParams()
@@ -142,3 +161,15 @@ def cmd_reproduce(args) -> int:
     write_summary(out, rows, results, ppo_note, args, timings, time.time() - start, written)
     print(f"wrote {out}/ in {time.time() - start:.1f} s")
     return 0
+
+
+def cmd_reproduce_tariff(args, built) -> int:
+    """``--scenario tariff``: PPO on random real price nights, then :func:`run_tariff`."""
+    t = _stage(1, 5, "PPO policy on random 2018 training nights (pure-JAX trainer, scenario tariff)")
+    policy = built["--checkpoint"]
+    if policy is not None and policy.features != "tariff":
+        raise SystemExit(f"error: --checkpoint {args.checkpoint} was not trained with --scenario tariff "
+                         f"(its features are {policy.features!r})")
+    ppo, ppo_note = train_or_load_ppo(args, built["--ppo-steps"], policy, tariff.scenario_params())
+    print(f"      {ppo_note} ({time.time() - t:.1f} s)")
+    return run_tariff(args, ppo, ppo_note)
