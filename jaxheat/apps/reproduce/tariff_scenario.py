@@ -232,7 +232,7 @@ def write_readme(out: Path, rows: list[dict], ppo_note: str, args, wall_s: float
         f"- The optimum (the ceiling): cost saving {opt['cost_saving_vs_bang_bang_pct']:.1f}% against bang-bang, "
         f"{opt['cost_saving_vs_latest_start_pct']:.1f}% against latest-start.",
         f"- Cheapest-steps heuristic (perfect forecast): regret {cheap['regret_pct']:.2f}%; mctx MCTS "
-        f"({args.mcts_simulations} simulations, cheapest-steps rollouts, {mcts["tasks"]} nights): "
+        f"({args.mcts_simulations} simulations, cheapest-steps rollouts, {mcts['tasks']} nights): "
         f"regret {mcts['regret_pct']:.2f}%.",
     ]
     for preset in ("two_rate_night", "peak_window"):
