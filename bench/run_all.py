@@ -19,6 +19,7 @@ BENCHES = [
     ["bench/ppo_vs_sb3.py", "--sb3-steps", "10000"],
     ["bench/ppo_features.py"],
     ["bench/any_tank.py"],
+    ["bench/tariff.py"],
 ]
 
 

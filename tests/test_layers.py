@@ -15,7 +15,8 @@ PACKAGES = ("jaxheat", "train")
 # Layer of each library module, bottom (0) to top; a module may import only its own
 # layer or lower ones. train/ sits above the library; the apps above everything.
 CORE = ("jaxheat", "jaxheat.params", "jaxheat.physics", "jaxheat.env", "jaxheat.loop", "jaxheat.wrappers",
-        "jaxheat.reference", "jaxheat.features", "jaxheat.networks", "jaxheat.gym", "jaxheat.io", "jaxheat.deploy", "jaxheat.identify")
+        "jaxheat.reference", "jaxheat.features", "jaxheat.networks", "jaxheat.gym", "jaxheat.io", "jaxheat.deploy", "jaxheat.identify",
+        "jaxheat.signals", "jaxheat.tariff", "jaxheat.data.derive_de_signals")
 
 
 def layer(module: str) -> int:
