@@ -18,3 +18,13 @@ def test_the_quick_start_block_runs_and_agrees_with_itself():
     np.testing.assert_array_equal(scope["final"].episode_return, scope["returns"])
     assert np.all(np.asarray(scope["final"].on_steps) == 55)
     assert "[ 4370. 10450.]" in out.getvalue()
+
+
+def test_the_prices_block_runs_and_the_price_aware_controller_is_cheapest():
+    code = re.search(r"## Prices and carbon\n.*?```python\n(.*?)```", README.read_text(), re.S).group(1)
+    scope: dict = {}
+    with contextlib.redirect_stdout(io.StringIO()) as out:
+        exec(compile(code, "README.md", "exec"), scope)
+    costs = {line.split()[0]: line for line in out.getvalue().splitlines()}
+    assert set(costs) == {"BangBang", "LatestStart", "CheapestSteps"}
+    assert np.all(scope["ev"]["cost"] < scope["optimum"]["cost"] * 1.01)  # CheapestSteps, the last one
