@@ -47,7 +47,7 @@ class Evaluation:
     def summary(self) -> dict[str, float]:
         """Mean, median and p95 of heat and regret, and rates, as plain floats."""
         out: dict[str, float] = {"episodes": float(np.size(self.metrics["heat_wh"]))}
-        for name in ("heat_wh", "elec_wh", "on_steps", "episode_return", "regret", "excess_heat_wh"):
+        for name in ("heat_wh", "elec_wh", "on_steps", "cost", "carbon_g", "episode_return", "regret", "excess_heat_wh"):
             if name in self.metrics:
                 values = np.asarray(self.metrics[name], np.float64).ravel()
                 out[f"{name}_mean"] = float(values.mean())

@@ -99,3 +99,18 @@ def test_the_tariff_ppo_recipe_meets_two_percent_regret_on_held_out_nights(tmp_p
     config = PPOConfig(scenario="tariff", total_timesteps=PPO_STEPS)
     final = train_run(config, tmp_path / "run", progress=False, params=tariff.scenario_params())
     assert final["seeds"][0]["regret_share"] <= 0.02
+
+
+def test_cli_evaluates_and_trains_on_the_tariff_scenario(tmp_path, capsys):
+    assert main(["evaluate", "--scenario", "tariff", "--controller", "cheapest-steps", "--n-tasks", "8",
+                 "--no-progress", "--out", str(tmp_path / "cs.csv")]) == 0
+    text = capsys.readouterr().out
+    assert "held-out 2018 nights" in text and "cost" in text and "regret / mean |optimal return|" in text
+    rows = list(csv.DictReader((tmp_path / "cs.csv").open()))
+    assert len(rows) == 8 and float(rows[0]["cost"]) > 0 and float(rows[0]["carbon_g"]) > 0
+    assert main(["train", "--scenario", "tariff", "--total-timesteps", "512", "--num-envs", "16", "--num-steps", "8",
+                 "--num-minibatches", "2", "--chunk-updates", "2", "--eval-tasks", "8", "--hidden", "8,8",
+                 "--no-progress", "--runs-dir", str(tmp_path), "--name", "t"]) == 0
+    assert "of the optimum's mean |return| on the held-out nights" in capsys.readouterr().out
+    with pytest.raises(SystemExit, match="evaluate it with --scenario tariff"):
+        main(["evaluate", "--controller", "ppo", "--checkpoint", str(tmp_path / "t"), "--n-tasks", "4"])

@@ -12,6 +12,7 @@ import numpy as np
 
 from jaxheat import __version__
 from jaxheat.apps import registry
+from jaxheat import tariff
 from jaxheat.apps.reproduce import add_reproduce_parser
 from jaxheat.evaluate import evaluate, memory_plan
 from jaxheat.identify import identify, read_trace
@@ -105,12 +106,23 @@ def cmd_evaluate(args) -> int:
         raise SystemExit(f"error: --n-tasks must be >= 1, got {args.n_tasks}")
     if args.out and Path(args.out).suffix not in (".csv", ".json"):
         raise SystemExit(f"error: --out must end in .csv or .json, got {args.out}")
-    params = parse_params(args)
+    priced = args.scenario == "tariff"
+    if priced and args.tanks != "paper":
+        raise SystemExit("error: --scenario tariff runs on its home tank; leave --tanks at paper")
+    try:
+        params = load_params(args.param_file, args.param, base=tariff.scenario_params() if priced else None)
+    except ValueError as err:
+        raise SystemExit(f"error: {err}") from None
     distribution = TaskDistribution()
     controller = build_controller(args)
+    if getattr(controller, "features", None) == "tariff" and not priced:
+        raise SystemExit("error: this PPO policy was trained with --scenario tariff (it reads a price forecast); "
+                         "evaluate it with --scenario tariff")
     # Refuse work that cannot fit before drawing a single task (the estimate names what is too big).
-    memory_plan(controller, args.n_tasks, distribution.max_deadline, with_optimum=not args.no_optimum)
-    tasks = distribution.sample(jax.random.key(args.seed), (args.n_tasks,))
+    memory_plan(controller, args.n_tasks, tariff.DEADLINE_STEPS if priced else distribution.max_deadline,
+                with_optimum=not args.no_optimum, signals=priced)
+    tasks = (tariff.held_out_tasks(args.n_tasks) if priced
+             else distribution.sample(jax.random.key(args.seed), (args.n_tasks,)))
     if args.tanks != "paper":  # a tank per task, with the given params' dt and reward weights
         tanks = tank_distribution(args.tanks)
         params = tanks.sample(jax.random.fold_in(jax.random.key(args.seed), 1), (args.n_tasks,),
@@ -119,13 +131,20 @@ def cmd_evaluate(args) -> int:
                   progress=None if not args.no_progress else False)
     summary = ev.summary()
     on_tanks = " on a tank each from jaxheat.TankDistribution()" if args.tanks == "wide" else ""
-    print(f"controller {args.controller} on {args.n_tasks} tasks (seed {args.seed}) drawn from T0 10-30 C, target 40-80 C, "
-          f"D 30-90{on_tanks}")
+    if priced:
+        print(f"controller {args.controller} on {args.n_tasks} tasks on the held-out 2018 nights of the tariff scenario "
+              f"(home tank, 19:00 to 07:00, T0 25-45 C, target 55-60 C; jaxheat.tariff)")
+    else:
+        print(f"controller {args.controller} on {args.n_tasks} tasks (seed {args.seed}) drawn from T0 10-30 C, "
+              f"target 40-80 C, D 30-90{on_tanks}")
     print(f"{'metric':<16} {'mean':>10} {'median':>10} {'p95':>10}")
-    for name in ("heat_wh", "elec_wh", "on_steps", "episode_return", "regret", "excess_heat_wh"):
+    for name in ("heat_wh", "elec_wh", "on_steps", "episode_return", "regret", "excess_heat_wh") + \
+            (("cost", "carbon_g") if priced else ()):
         if name + "_mean" not in summary:
             continue
         print(f"{name:<16} {summary[name + '_mean']:>10.4g} {summary[name + '_median']:>10.4g} {summary[name + '_p95']:>10.4g}")
+    if priced and "regret_mean" in summary:
+        print(f"regret / mean |optimal return|: {100 * summary['regret_mean'] / abs(float(np.mean(ev['optimal_return']))):.2f}%")
     print(f"on_target rate   {summary['on_target_rate']:.3f}")
     if args.out:
         if Path(args.out).suffix == ".json":
@@ -186,6 +205,9 @@ def build_parser() -> argparse.ArgumentParser:
                                    "D 30-90 steps) with the gap to the exact optimum.", formatter_class=HelpFormatter)
     _add_controller_args(p, "bang-bang")
     p.add_argument("--n-tasks", type=int, default=1000, help="number of random tasks")
+    p.add_argument("--scenario", choices=("paper", "tariff"), default="paper",
+                   help="paper: the paper's tasks; tariff: the held-out 2018 price nights of jaxheat.tariff (home "
+                        "tank, reward in EUR; --param overrides its params), with cost and carbon")
     p.add_argument("--tanks", choices=TANK_PRESETS, default="paper",
                    help="paper: every task on the params' tank; wide: each on a tank drawn from "
                         "jaxheat.TankDistribution() (mass 30-300 kg, hA 0.5-150 W/K, 1-6 kW, ambient 0-30 C)")

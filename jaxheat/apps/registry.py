@@ -77,6 +77,8 @@ CONTROLLERS: dict[str, Entry] = {
     "bang-bang": Entry(lambda o: controllers.BangBang(band_c=o.get("band")), ("band",), "the paper's baseline"),
     "optimal": Entry(lambda o: controllers.Optimal(), (), "the exact optimum (DP)"),
     "latest-start": Entry(lambda o: controllers.LatestStart(), (), "heat as late as full power allows"),
+    "cheapest-steps": Entry(lambda o: controllers.CheapestSteps(), (),
+                            "heat in the cheapest steps left that can still deliver the heat (price-aware)"),
     "always-on": Entry(lambda o: controllers.Constant(1), (), "heater always on"),
     "always-off": Entry(lambda o: controllers.Constant(0), (), "heater always off"),
     "actions": Entry(_actions, ("actions",), "a fixed open-loop action string"),
