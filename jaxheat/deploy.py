@@ -10,8 +10,13 @@ takes the tank at act time, as HeaterParams fields (e.g. the ``params`` of the J
     tank = json.load(open("tank.json"))["params"]
     action = policy.act([temp_c, target_c, tank["ambient_c"], steps_left], tank=tank)
 
+A policy trained on prices (``jaxheat train --scenario tariff``, features "tariff") reads
+the observation with its forecast: ``[T, T_target, Ta, D - t, price[t:t+k], carbon[t:t+k]]``
+with the k of its export (``policy.forecast_steps``), e.g. from the day-ahead prices.
+
 ``export_policy`` (``jaxheat export``) writes the actor's weights as plain arrays, with
-the observation normalisation and the tank constants of the input features.
+the observation normalisation and the tank constants of the input features (and for
+"tariff" the forecast length and the cost weights).
 """
 
 from __future__ import annotations
@@ -39,6 +44,9 @@ def export_policy(policy, path) -> Path:
               "obs_scale": np.asarray(policy.obs_scale, np.float32), "features": np.array(policy.features),
               "loss_factor": np.array(policy.loss_factor, np.float64),
               "heat_rise_c": np.array(policy.heat_rise_c, np.float64)}
+    if policy.features == "tariff":
+        arrays.update(forecast_steps=np.array(int(policy.forecast_steps), np.int64),
+                      costs=np.asarray(policy.costs, np.float64))
     for i, name in enumerate(layers):
         arrays[f"kernel_{i}"] = np.asarray(actor[name]["kernel"], np.float32)
         arrays[f"bias_{i}"] = np.asarray(actor[name]["bias"], np.float32)
@@ -54,10 +62,15 @@ class NumpyPolicy:
     """
 
     def __init__(self, kernels: list[np.ndarray], biases: list[np.ndarray], obs_center, obs_scale,
-                 features: str = "raw", loss_factor: float | None = None, heat_rise_c: float | None = None):
+                 features: str = "raw", loss_factor: float | None = None, heat_rise_c: float | None = None,
+                 forecast_steps: int = 0, costs=(0.0, 0.0, 0.0, 1.0)):
         self.features = check_features(str(features))
-        if self.features == "physics" and (loss_factor is None or heat_rise_c is None):
+        if self.features in ("physics", "tariff") and (loss_factor is None or heat_rise_c is None):
             raise ValueError(f"features={self.features!r} needs the training tank's loss_factor and heat_rise_c")
+        self.forecast_steps = int(forecast_steps) if self.features == "tariff" else 0
+        if self.features == "tariff" and self.forecast_steps < 1:
+            raise ValueError(f"features 'tariff' need forecast_steps >= 1, got {forecast_steps}")
+        self.costs = tuple(float(c) for c in _finite("costs", costs, 1, (4,)))
         self.kernels = [_finite(f"kernel_{i}", k, 2) for i, k in enumerate(kernels)]
         self.biases = [_finite(f"bias_{i}", b, 1) for i, b in enumerate(biases)]
         if not self.kernels or len(self.kernels) != len(self.biases):
@@ -98,6 +111,11 @@ class NumpyPolicy:
                 extra = (dict(features="raw") if fmt == OLD_FORMAT else
                          dict(features=str(data["features"]), loss_factor=data["loss_factor"],
                               heat_rise_c=data["heat_rise_c"]))
+                if extra["features"] == "tariff":
+                    for name in ("forecast_steps", "costs"):
+                        if name not in data.files:
+                            raise KeyError(repr(name))
+                    extra.update(forecast_steps=int(data["forecast_steps"]), costs=data["costs"])
                 return cls([data[f"kernel_{i}"] for i in range(n)], [data[f"bias_{i}"] for i in range(n)],
                            data["obs_center"], data["obs_scale"], **extra)
         except ValueError as err:
@@ -112,8 +130,11 @@ class NumpyPolicy:
 
     def logits(self, obs, tank=None) -> np.ndarray:
         obs = np.asarray(obs, np.float32)
-        if obs.shape[-1:] != (4,):
-            raise ValueError(f"an observation is [T, T_target, Ta, D - t] (last axis 4), got shape {obs.shape}")
+        width = 4 + 2 * self.forecast_steps
+        if obs.shape[-1:] != (width,):
+            what = ("[T, T_target, Ta, D - t]" if not self.forecast_steps else
+                    f"[T, T_target, Ta, D - t, price[t:t+{self.forecast_steps}], carbon[t:t+{self.forecast_steps}]]")
+            raise ValueError(f"an observation is {what} (last axis {width}), got shape {obs.shape}")
         if not np.all(np.isfinite(obs)):
             raise ValueError(f"observations must be finite (a sensor fault?), got {obs[~np.isfinite(obs).all(-1)][:3]}")
         if self.features == "tank":
@@ -121,7 +142,8 @@ class NumpyPolicy:
         elif tank is not None:
             raise ValueError(f"this policy was trained on one tank (features {self.features!r}); it takes no tank=")
         x = policy_inputs(obs, features=self.features, obs_center=self.obs_center, obs_scale=self.obs_scale,
-                          loss_factor=self.loss_factor, heat_rise_c=self.heat_rise_c)
+                          loss_factor=self.loss_factor, heat_rise_c=self.heat_rise_c,
+                          forecast_steps=self.forecast_steps, costs=self.costs)
         for kernel, bias in zip(self.kernels[:-1], self.biases[:-1]):
             x = np.tanh(x @ kernel + bias)
         return x @ self.kernels[-1] + self.biases[-1]

@@ -114,3 +114,23 @@ def test_cli_evaluates_and_trains_on_the_tariff_scenario(tmp_path, capsys):
     assert "of the optimum's mean |return| on the held-out nights" in capsys.readouterr().out
     with pytest.raises(SystemExit, match="evaluate it with --scenario tariff"):
         main(["evaluate", "--controller", "ppo", "--checkpoint", str(tmp_path / "t"), "--n-tasks", "4"])
+
+
+def test_an_exported_tariff_policy_acts_as_the_jax_policy_with_numpy(tmp_path):
+    from jaxheat.deploy import NumpyPolicy, export_policy
+    from jaxheat.env import init_state, observe, step
+    from train.checkpoint import load_policy
+
+    train_run(TINY_TARIFF, tmp_path / "run", progress=False, params=tariff.scenario_params())
+    policy = load_policy(tmp_path / "run")
+    numpy_policy = NumpyPolicy.load(export_policy(policy, tmp_path / "p.npz"))
+    params = tariff.scenario_params()
+    state = init_state(jax.tree.map(lambda x: x[:4], tariff.held_out_tasks()))
+    for t in range(0, 360, 7):
+        obs = np.asarray(observe(params, state))
+        jax_actions = np.asarray(jax.vmap(policy.act, in_axes=(None, 0, None))(params, state, jax.random.key(0)))
+        np.testing.assert_array_equal(numpy_policy.act(obs), jax_actions)
+        for _ in range(7):
+            state, *_ = step(params, state, jax_actions)
+    with pytest.raises(ValueError, match="last axis 724"):
+        numpy_policy.act(np.zeros(4))
