@@ -87,3 +87,16 @@ def test_a_flat_price_costs_its_price_per_kwh_and_plans_as_the_paper_does():
     assert int(flat["on_steps"]) == int(paper["on_steps"]) == 17
     assert float(flat["cost"]) == pytest.approx(17 * 0.2 * 0.3, rel=1e-6)  # 0.2 kWh per on-step
     assert float(flat["episode_return"]) == pytest.approx(float(paper["episode_return"]) - 0.5 * 17 * 0.2 * 0.3, abs=1e-5)
+
+
+def test_plan_with_believed_params_plans_priced_tasks_with_its_own_tank():
+    from jaxheat.controllers import PlanWith
+
+    rng = np.random.default_rng(8)
+    true, believed = HeaterParams(w_cost=1.0), HeaterParams(w_cost=1.0, mass_kg=55.0)
+    price = rng.uniform(0, 0.5, (3, 10)).astype(np.float32)
+    tasks = Task(t0_c=np.array([20.0, 25, 30]), target_c=np.array([40.0, 45, 50]), deadline_steps=10, price=price)
+    exact = evaluate(PlanWith(Optimal(), true), true, tasks)
+    np.testing.assert_allclose(exact["regret"], 0.0, atol=1e-6)  # believing the truth is the optimum
+    off = evaluate(PlanWith(Optimal(), believed), true, tasks)
+    assert np.all(off["regret"] >= -1e-6)

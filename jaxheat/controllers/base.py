@@ -226,6 +226,10 @@ class PlanWith:
     def prepare(self, params: HeaterParams, num_steps: int) -> "PlanWith":
         return self.replace(controller=self.controller.prepare(self.params, num_steps))
 
+    def prepare_episodes(self, params: HeaterParams, states: EnvState, num_steps: int) -> "PlanWith":
+        inner = getattr(self.controller, "prepare_episodes", None)
+        return self if inner is None else self.replace(controller=inner(self.params, states, num_steps))
+
     def act(self, params, state, key):
         return self.controller.act(self.params, state, key)
 

@@ -267,8 +267,12 @@ class Optimal:
         if states.price.shape[-1] == 1:
             if self.values is None:
                 return self
-            flat_cost = jnp.reshape(step_costs(params, jax.tree.map(lambda x: x.reshape(-1, x.shape[-1])[0], states)), ())
-            values, y_top = value_table(params, int(self.values.shape[0]) - 1, self.grid_size, flat_cost)
+            first = jax.tree.map(lambda x: x.reshape(-1, x.shape[-1])[0], states)
+            flat_cost = jnp.reshape(step_costs(params, first), ())
+            signal_cost = (params.w_cost * first.price[0] + params.w_carbon * first.carbon[0]) * params.step_kwh
+            values, y_top = jax.lax.cond(  # rebuilt only when the signal costs something (not under vmap: once)
+                signal_cost == 0, lambda: (self.values, self.y_top),
+                lambda: value_table(params, int(self.values.shape[0]) - 1, self.grid_size, flat_cost))
             return self.replace(values=values, y_top=y_top)
         if self.signal_grid_size < 16 or self.signal_batch < 1:
             raise ValueError(f"Optimal.signal_grid_size must be >= 16 and signal_batch >= 1, got "

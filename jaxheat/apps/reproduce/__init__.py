@@ -22,7 +22,7 @@ from jaxheat.controllers.ucb_mcts import UcbMcts
 from jaxheat.evaluate import evaluate
 from jaxheat.params import HeaterParams
 from jaxheat.sweeps import TRAJECTORY, paper_points
-from train.checkpoint import CheckpointError, load_policy, read
+from train.checkpoint import CheckpointError, config_of, load_policy, read
 from train.config import PPOConfig
 from train.loop import train_run
 
@@ -94,9 +94,10 @@ def train_or_load_ppo(args, config: PPOConfig, policy=None, params: HeaterParams
     run_dir = Path(args.runs_dir) / f"reproduce-{scenario}ppo-seed{args.seed}"
     try:
         meta, _ = read(run_dir)
-        if meta.get("finished") and meta["config"] == config.to_dict():
+        same = config_of(meta, run_dir) == config  # fields added since the run was saved take their defaults
+        if meta.get("finished") and same:
             return load_policy(run_dir), f"reused finished run {run_dir}"
-        resume = not meta.get("finished") and meta["config"] == config.to_dict()
+        resume = not meta.get("finished") and same
         if not resume:
             raise SystemExit(f"error: {run_dir} holds a run of another config; remove it or pass --checkpoint")
     except CheckpointError:
