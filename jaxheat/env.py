@@ -26,7 +26,7 @@ from flax import struct
 
 from jaxheat.params import HeaterParams, Task, TaskDistribution, as_task, validate_params
 
-OBS_SIZE = 4  # [temp_c, target_c, ambient_c, steps_left]; see obs_size for a forecast
+OBS_SIZE = 4  # [temp_c, target_c, ambient_c, steps_left]; plus 2 * params.forecast_steps with a forecast
 NUM_ACTIONS = 2  # 0: off, 1: on at params.power_on_w
 
 
@@ -41,11 +41,6 @@ class EnvState:
     last_action: Any  # int32 previous action (the relay state), 0 at reset
     price: Any  # float32 [..., H] the task's price per kWh at every step (H = 1: flat)
     carbon: Any  # float32 [..., H] the task's gCO2 per kWh at every step
-
-
-def obs_size(params: HeaterParams) -> int:
-    """Width of the observation: 4, plus price and carbon for ``forecast_steps`` steps."""
-    return OBS_SIZE + 2 * params.forecast_steps
 
 
 def _time_axis(signal, shape, horizon: int):

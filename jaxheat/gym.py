@@ -2,8 +2,9 @@
 
 ``import jaxheat`` registers ``gymnasium.make("jaxheat/ImmersionHeater-v0", **overrides)``,
 where overrides are any :class:`HeaterParams` field (``mass_kg=80``) and any task field
-(``t0_c``, ``target_c``, ``deadline_steps``); task fields left out are drawn from the
-training distribution at every reset.
+(``t0_c``, ``target_c``, ``deadline_steps``, and the per-step ``price`` and ``carbon``), and
+``forecast_steps`` (price and carbon ahead in the observation); task fields left out are
+drawn from the training distribution at every reset.
 
 Gymnasium's conventions hold: ``reset()`` without a seed draws fresh entropy (the first
 time; later resets continue the env's own stream), ``reset(seed=s)`` repeats exactly,

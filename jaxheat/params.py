@@ -325,12 +325,6 @@ def validate_task(task: Task) -> Task:
     return task
 
 
-def signal_horizon(task: Task) -> int:
-    """Length H of the task's signals' time axis (1 when both are flat scalars)."""
-    return max([1] + [np.shape(getattr(task, name))[-1] for name in SIGNAL_FIELDS
-                      if getattr(task, name) is not None and np.ndim(getattr(task, name))])
-
-
 def params_from_overrides(items, base: HeaterParams | None = None) -> HeaterParams:
     """``["mass_kg=80", "ambient_c=15"]`` (or a dict) -> validated HeaterParams; ``ValueError`` names the field."""
     fields = [f for f in HeaterParams.__dataclass_fields__]

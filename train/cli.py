@@ -9,7 +9,7 @@ from pathlib import Path
 
 from jaxheat.deploy import export_policy
 from jaxheat.io import FolderInUse, os_error_text
-from jaxheat.params import load_params, params_from_overrides
+from jaxheat.params import params_from_overrides
 from train import checkpoint
 from train.checkpoint import CheckpointError, load_policy
 from train.config import SPECS, PPOConfig, parse_field, read_config_file

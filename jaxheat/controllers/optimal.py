@@ -33,7 +33,7 @@ are planned a few at a time, so memory stays bounded by ``signal_batch`` tables.
 With costs that vary, the heat of a plan, ``sum_t a_t q g^(D-1-t)``, can be tuned finely
 by the choice of steps (a subset-sum), below the grid's spacing; linear interpolation
 then misses part of that (about beta * spacing per step). So the grid's plan is polished
-by exact moves (:func:`polish_plan`), and ``bench/tariff_optimum.py`` measures how far
+by exact moves (:func:`polish_plan`), and ``bench/tariff.py`` measures how far
 plans on the default grid are from ones on a grid 8x finer. For D <= 14 the result is
 the brute-force optimum (``tests/test_optimal_signals.py``).
 """
@@ -44,7 +44,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxheat.env import EnvState, signal_at
+from jaxheat.env import EnvState
 from jaxheat.params import HeaterParams, batch_axes
 from jaxheat.physics import heat_needed_c
 
@@ -207,36 +207,6 @@ def polish_plan(params: HeaterParams, state: EnvState, plan, num_steps: int, rou
     a0 = (plan != 0) & valid
     a, _, _ = jax.lax.while_loop(lambda c: c[1] & (c[2] < rounds), body, (a0, jnp.array(True), 0))
     return a.astype(jnp.int8)
-
-
-def signal_bound(params: HeaterParams, state: EnvState, num_steps: int, grid_size: int):
-    """An upper bound on the best return of one episode with time-varying costs.
-
-    V has slopes +-beta only, so between grid points V(y) <= min(V_i + beta (y - y_i),
-    V_{i+1} + beta (y_{i+1} - y)); backing that bound up (and the exact closed form below
-    the grid) bounds V from above at every step. The gap between it and a plan's return
-    certifies how far the plan can be from the optimum."""
-    cost, heat, valid, y0 = plan_terms(params, state, num_steps)
-    beta = params.beta_per_c
-    y_top = jnp.maximum(y0, 1e-3)
-    delta = y_top / (grid_size - 1)
-    grid = jnp.arange(grid_size, dtype=jnp.float32) * delta
-
-    def backup(carry, j):  # planned steps from the last to the first
-        v_prev, bonus_prev = carry
-        c, w, ok = cost[j], heat[j], valid[j]
-        z = grid - w
-        pos = jnp.clip(z / delta, 0.0, grid_size - 1.0)
-        lo = jnp.minimum(jnp.floor(pos).astype(jnp.int32), grid_size - 2)
-        upper = jnp.minimum(v_prev[lo] + beta * (z - lo * delta), v_prev[lo + 1] + beta * ((lo + 1) * delta - z))
-        shifted = jnp.where(z <= 0.0, beta * z + bonus_prev, upper)
-        v = jnp.maximum(v_prev, -c + shifted)
-        bonus = bonus_prev + jnp.maximum(0.0, -c - beta * w)
-        return (jnp.where(ok, v, v_prev), jnp.where(ok, bonus, bonus_prev)), None
-
-    (v, _), _ = jax.lax.scan(backup, (-beta * grid, jnp.zeros((), jnp.float32)), jnp.arange(num_steps)[::-1])
-    return jnp.where(y0 <= 0.0, beta * y0 + jnp.sum(jnp.where(valid, jnp.maximum(0.0, -cost - beta * heat), 0.0)),
-                     v[-1])
 
 
 @struct.dataclass

@@ -243,7 +243,7 @@ def write_readme(out: Path, rows: list[dict], ppo_note: str, args, wall_s: float
     lines.append(f"- Carbon objective (100 EUR/t, no price): the optimum cuts carbon by "
                  f"{oc['carbon_saving_vs_bang_bang_pct']:.1f}% against bang-bang "
                  f"({oc['carbon_saving_vs_latest_start_pct']:.1f}% against latest-start).")
-    lines += ["", f"Files: `table.md`, `table.csv` (every tariff, objective and controller) and "
+    lines += ["", "Files: `table.md`, `table.csv` (every tariff, objective and controller) and "
               + ", ".join(f"`{f}`" for f in figures) + ".", ""]
     atomic_write_text(out / "README.md", "\n".join(lines))
     atomic_write_text(out / "summary.json", json.dumps(rows, indent=1))
