@@ -136,6 +136,7 @@ def regret_figure(path: Path, held_out: dict) -> None:
         patch.set_facecolor(STYLE.get(name, "white"))
         patch.set_alpha(0.5)
     ax.set_yscale("symlog", linthresh=1.0)
+    ax.set_ylim(bottom=0.0)  # no controller beats the optimum
     ax.set_ylabel("regret / |optimal return| per night (%)")
     ax.axhline(2.0, color="k", ls=":", lw=1)
     ax.text(0.55, 2.1, "2% (the PPO target)", fontsize=8)
