@@ -61,6 +61,10 @@ class ActorCritic(nn.Module):
         x = self.normalize(obs)
         return self.actor(x), self.critic(x)[..., 0]
 
+    def from_inputs(self, x):
+        """``(logits, value)`` of network inputs already computed by :meth:`normalize`."""
+        return self.actor(x), self.critic(x)[..., 0]
+
     def logits(self, obs):
         return self.actor(self.normalize(obs))
 

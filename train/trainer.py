@@ -157,9 +157,18 @@ def make_trainer(config: PPOConfig, params: HeaterParams = HeaterParams(),
         """``(TallyState, params)`` of the envs' episodes."""
         return (state, params) if tanks is None else (state.env_state, state.params)
 
+    # "tariff" inputs read a 360-step forecast: computed once per env step and kept in the
+    # batch (12 numbers, not the 724-wide observation), instead of again in every epoch.
+    precompute = config.features == "tariff"
+
     def network_obs(state):
         episodes, env_params = split_env(state)
-        return network_observation(network.features, env_params, observe(env_params, episodes.env_state))
+        obs = network_observation(network.features, env_params, observe(env_params, episodes.env_state))
+        return network.normalize(obs) if precompute else obs
+
+    def heads(net, x):
+        """(logits, value) of what ``network_obs`` gave."""
+        return network.apply(net, x, method=ActorCritic.from_inputs) if precompute else network.apply(net, x)
 
     def init(key: jax.Array) -> RunnerState:
         key = jax.random.wrap_key_data(key) if key.dtype == jnp.uint32 else key
@@ -179,7 +188,7 @@ def make_trainer(config: PPOConfig, params: HeaterParams = HeaterParams(),
 
         def policy(state, k):
             obs = network_obs(state.env_state)
-            logits, value = network.apply(runner.network, obs)
+            logits, value = heads(runner.network, obs)
             action = jax.random.categorical(k, logits)
             log_prob = jnp.take_along_axis(jax.nn.log_softmax(logits), action[:, None], axis=-1)[:, 0]
             return action, (obs, log_prob, value)
@@ -202,7 +211,7 @@ def make_trainer(config: PPOConfig, params: HeaterParams = HeaterParams(),
         env_state, (traj, stats) = rollout(params, runner.env_state, policy, config.num_steps, k_roll,
                                            step_fn=env_step, record=record)
         runner = runner.replace(env_state=env_state)
-        last_value = network.apply(runner.network, network_obs(env_state.env_state))[1]
+        last_value = heads(runner.network, network_obs(env_state.env_state))[1]
         advantages, returns = gae(traj.reward, traj.value, traj.done, last_value, config.gamma, config.gae_lambda)
 
         def epoch(carry, k):
@@ -217,7 +226,7 @@ def make_trainer(config: PPOConfig, params: HeaterParams = HeaterParams(),
                 obs, action, old_logp, old_value, adv, ret = mb
 
                 def loss_fn(net):
-                    logits, value = network.apply(net, obs)
+                    logits, value = heads(net, obs)
                     return ppo_loss(logits, value, action, old_logp, old_value, adv, ret,
                                     config.clip_eps, config.vf_coef, config.ent_coef)
 
