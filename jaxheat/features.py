@@ -121,6 +121,17 @@ def steps_needed(obs, loss_factor: float, heat_rise_c: float, xp=np):
     return xp.where(lossy, n, heat_units)
 
 
+def cheaper_shortfall(needed, cost, heat, valid, xp=np):
+    """The cheapest-steps rule over the steps from now on (index 0 of the last axis is now):
+    ``(needed - heat of the steps cheaper than now) / heat now - 1/2`` (heat now while it is
+    > 0), and the mask of those steps. A later step of equal cost counts as cheaper: it
+    loses less heat. ``cost``, ``heat`` (at the deadline) and ``valid`` are ``[..., k]``."""
+    j = xp.arange(cost.shape[-1])
+    cheaper = valid & (j > 0) & (cost <= cost[..., :1])
+    shortfall = (needed - xp.sum(xp.where(cheaper, heat, 0.0), axis=-1)) / heat[..., 0] - 0.5
+    return shortfall, cheaper
+
+
 def tariff_inputs(obs, forecast_steps: int, loss_factor: float, heat_rise_c: float, costs: Sequence[float], xp=np):
     """The four "tariff" inputs (see the module docstring) for ``[..., 4 + 2k]`` observations."""
     k = int(forecast_steps)
@@ -132,10 +143,9 @@ def tariff_inputs(obs, forecast_steps: int, loss_factor: float, heat_rise_c: flo
     heat = heat_rise_c * (1.0 - loss_factor) ** xp.maximum(steps_left - 1.0 - j, 0.0)
     cost = energy + w_price * price + w_carbon * carbon
     now = cost[..., :1]
-    cheaper = valid & (j > 0) & (cost <= now)  # ties: a later step loses less heat, so it counts as cheaper
     needed = heat_needed_c(base[..., 0], base[..., 1], base[..., 2], base[..., 3], loss_factor)
     heat_now = heat[..., 0]
-    shortfall = (needed - xp.sum(xp.where(cheaper, heat, 0.0), axis=-1)) / heat_now - 0.5
+    shortfall, cheaper = cheaper_shortfall(needed, cost, heat, valid, xp)
     count = xp.maximum(xp.sum(valid, axis=-1), 1)
     mean = xp.sum(xp.where(valid, cost, 0.0), axis=-1) / count
     spread = xp.sqrt(xp.sum(xp.where(valid, (cost - mean[..., None]) ** 2, 0.0), axis=-1) / count)

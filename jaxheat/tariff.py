@@ -14,11 +14,10 @@ for evaluation (73 nights), PPO trains on the other 291.
 
 from __future__ import annotations
 
-import jax
 import numpy as np
 
 from jaxheat.params import HeaterParams, Task, TaskDistribution, home_tank
-from jaxheat.signals import SignalBank, daily_starts, load_de_2018, peak_window, two_rate_night, windows
+from jaxheat.signals import TARIFF_PRESETS, SignalBank, daily_starts, load_de_2018, windows
 
 START_HOUR = 19  # 19:00
 DEADLINE_STEPS = 360  # 07:00 with steps of 120 s
@@ -81,14 +80,9 @@ def held_out_tasks(n: int | None = None) -> Task:
 
 def preset_tasks(name: str, n: int = 64, seed: int = EVAL_SEED) -> Task:
     """``n`` tasks on a synthetic tariff ("two_rate_night" or "peak_window"), 19:00 to 07:00."""
-    make = {"two_rate_night": two_rate_night, "peak_window": peak_window}.get(name)
+    make = TARIFF_PRESETS.get(name)
     if make is None:
-        raise ValueError(f"preset must be two_rate_night or peak_window, got {name!r}")
+        raise ValueError(f"preset must be one of {sorted(TARIFF_PRESETS)}, got {name!r}")
     price = make(DEADLINE_STEPS, 120.0, START_HOUR)
     bank = SignalBank(np.broadcast_to(price, (n, DEADLINE_STEPS)))
     return night_tasks(bank, seed)
-
-
-def sample_tasks(key: jax.Array, n: int, bank: SignalBank | None = None) -> Task:
-    """``n`` tasks on random training nights (as the trainer draws them)."""
-    return training_distribution(bank).sample(key, (n,))

@@ -31,7 +31,8 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxheat.env import EnvState, step
+from jaxheat.env import EnvState, signal_window, step
+from jaxheat.features import cheaper_shortfall
 from jaxheat.params import HeaterParams, batch_axes, validate_params
 from jaxheat.physics import heat_needed_c
 from jaxheat.loop import rollout
@@ -177,26 +178,22 @@ class CheapestSteps(Stateless):
     """
 
     def act(self, params, state, key):
-        g = 1.0 - params.loss_factor
-        q = params.heat_rise_c
-        t, deadline = state.time_step, state.deadline_steps
         horizon = state.price.shape[-1]
-        u = jnp.arange(max(horizon, 1))
-        costs = jnp.broadcast_to(params.w_energy * params.step_energy_cost
-                                 + (params.w_cost * state.price + params.w_carbon * state.carbon) * params.step_kwh,
-                                 (horizon,))
         if horizon == 1:  # flat: every step costs the same; the later ones are the cheaper
             return LatestStart().act(params, state, key)
-        ahead = (u >= t) & (u < deadline)
-        heat = q * g ** jnp.maximum(deadline - 1 - u, 0).astype(jnp.float32)
-        cost_now = costs[jnp.clip(t, 0, horizon - 1)]
-        cheaper = ahead & (u != t) & ((costs < cost_now) | ((costs == cost_now) & (u > t)))
-        heat_cheaper = jnp.sum(jnp.where(cheaper, heat, 0.0))
-        steps_left = jnp.maximum(deadline - t, 1).astype(jnp.float32)
-        needed = heat_needed_c(state.temp_c, state.target_c, params.ambient_c, steps_left, params.loss_factor)
-        heat_now = q * g ** (steps_left - 1.0)
-        worth = cost_now < params.beta_per_c * heat_now
-        return ((needed - heat_cheaper > 0.5 * heat_now) & worth & (t < deadline)).astype(jnp.int32)
+        g = 1.0 - params.loss_factor
+        t, deadline = state.time_step, state.deadline_steps
+        j = jnp.arange(horizon)  # the steps from now on
+        steps_left = jnp.maximum(deadline - t, 1)
+        cost = (params.w_energy * params.step_energy_cost
+                + (params.w_cost * signal_window(state.price, t, horizon)
+                   + params.w_carbon * signal_window(state.carbon, t, horizon)) * params.step_kwh)
+        heat = params.heat_rise_c * g ** jnp.maximum(steps_left - 1 - j, 0).astype(jnp.float32)
+        needed = heat_needed_c(state.temp_c, state.target_c, params.ambient_c, steps_left.astype(jnp.float32),
+                               params.loss_factor)
+        shortfall, _ = cheaper_shortfall(needed, cost, heat, j < deadline - t, jnp)
+        worth = cost[0] < params.beta_per_c * heat[0]
+        return ((shortfall > 0) & worth & (t < deadline)).astype(jnp.int32)
 
 
 @struct.dataclass

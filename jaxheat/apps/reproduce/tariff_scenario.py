@@ -36,8 +36,8 @@ COLUMNS = ("tariff", "objective", "controller", "tasks", "cost_eur", "carbon_g",
            "carbon_saving_vs_bang_bang_pct", "carbon_saving_vs_latest_start_pct")
 
 
-def _subset(tasks: Task, n: int) -> Task:
-    return jax.tree.map(lambda x: x[:n], tasks)
+def _rows(tasks: Task, start: int, stop: int) -> Task:
+    return jax.tree.map(lambda x: x[start:stop], tasks)
 
 
 def score(named: dict, params, tasks: Task, seed: int, optimum: Evaluation | None = None) -> dict:
@@ -161,7 +161,7 @@ def run_tariff(args, ppo, ppo_note: str) -> int:
     t = _stage(2, n_stages, f"held-out nights ({len(held_tasks.t0_c)}): every controller, cost objective; "
                             f"MCTS on {args.mcts_nights} of them")
     held = score({**price_blind, **planners, "ppo": ppo}, params, held_tasks, args.seed)
-    mcts_tasks = _subset(held_tasks, args.mcts_nights)
+    mcts_tasks = _rows(held_tasks, 0, args.mcts_nights)
     mcts = MctsPlanner.create(MctsConfig(num_simulations=args.mcts_simulations),
                               rollout_controller=controllers.CheapestSteps())
     mcts_run = score({"mcts-mctx": mcts}, params, mcts_tasks, args.seed,
@@ -187,19 +187,15 @@ def run_tariff(args, ppo, ppo_note: str) -> int:
     write_table(out / "table.csv", rows, COLUMNS)
     write_table(out / "table.md", rows, COLUMNS)
     t = _stage(5, n_stages, f"figures -> {out}/*.png")
-    day = int(np.argmax(np.ptp(bank.price[tariff.HELD_OUT_EVERY * np.arange(len(held_tasks.t0_c))], axis=1)))
+    day = int(np.argmax(np.ptp(held_tasks.price, axis=1)))  # the held-out night with the widest prices
     day_figure(out / "tariff_day.png", {**price_blind, "cheapest-steps": planners["cheapest-steps"], "ppo": ppo,
-                                        "optimum": planners["optimum"]}, params, _pick(held_tasks, day), args.seed)
+                                        "optimum": planners["optimum"]}, params, _rows(held_tasks, day, day + 1), args.seed)
     savings_figure(out / "tariff_savings.png", year, held)
     regret_figure(out / "tariff_regret.png", held_with_mcts)
     written = ["tariff_day.png", "tariff_savings.png", "tariff_regret.png"]
     write_readme(out, rows, ppo_note, args, time.time() - start, written)
     print(f"wrote {out}/ in {time.time() - start:.1f} s")
     return 0
-
-
-def _pick(tasks: Task, i: int) -> Task:
-    return jax.tree.map(lambda x: x[i:i + 1], tasks)
 
 
 def _stage(i: int, n: int, text: str) -> float:
