@@ -23,7 +23,7 @@ import numpy as np
 
 import jaxheat
 from jaxheat import controllers, tariff
-from jaxheat.apps.reproduce.tariff_scenario import PPO_STEPS, rows_of, score
+from jaxheat.apps.reproduce.tariff_scenario import PPO_STEPS, first_episodes, rows_of, score
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner
 from jaxheat.controllers.ppo import PPOPolicy
 from jaxheat.evaluate import evaluate, memory_plan
@@ -91,7 +91,8 @@ def scenario(skip_ppo: bool) -> None:
     mcts_tasks = jax.tree.map(lambda x: x[:24], held)
     mcts = MctsPlanner.create(MctsConfig(num_simulations=32), rollout_controller=controllers.CheapestSteps())
     start = time.time()
-    mcts_result = score({"mcts-mctx (24 nights)": mcts}, params, mcts_tasks, 0)["mcts-mctx (24 nights)"]
+    mcts_result = score({"mcts-mctx (24 nights)": mcts}, params, mcts_tasks, 0,
+                        optimum=first_episodes(results["optimum"], 24))["mcts-mctx (24 nights)"]
     mcts_s = time.time() - start
     rows = rows_of({**results, "mcts-mctx (24 nights)": mcts_result}, "de-2018-held-out", "cost")
     print("| controller | regret / mean abs(R*) | cost EUR | carbon g | saving vs bang-bang (cost, carbon) | "

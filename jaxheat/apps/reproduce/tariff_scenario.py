@@ -47,6 +47,11 @@ def score(named: dict, params, tasks: Task, seed: int, optimum: Evaluation | Non
                    evaluate(c, params, tasks, jax.random.key(seed), optimum=optimum)) for name, c in named.items()}
 
 
+def first_episodes(ev: Evaluation, n: int) -> Evaluation:
+    """The first ``n`` episodes of a 1-D evaluation (the optimum of a subset, without rerunning it)."""
+    return Evaluation(metrics={k: np.asarray(v)[:n] for k, v in ev.metrics.items()})
+
+
 def rows_of(results: dict, tariff_name: str, objective: str) -> list[dict]:
     """One table row per controller: means over the nights, regret as a share of the mean
     |optimal return|, and savings in % of the baseline's mean cost or carbon (on the same
@@ -165,7 +170,7 @@ def run_tariff(args, ppo, ppo_note: str) -> int:
     mcts = MctsPlanner.create(MctsConfig(num_simulations=args.mcts_simulations),
                               rollout_controller=controllers.CheapestSteps())
     mcts_run = score({"mcts-mctx": mcts}, params, mcts_tasks, args.seed,
-                     optimum=evaluate(controllers.Optimal(), params, mcts_tasks, with_optimum=False))["mcts-mctx"]
+                     optimum=first_episodes(held["optimum"], args.mcts_nights))["mcts-mctx"]
     held_with_mcts = {**held, "mcts-mctx": mcts_run}
     rows = rows_of(held_with_mcts, "de-2018-held-out", "cost")
     print(f"      done ({time.time() - t:.1f} s)")
