@@ -121,14 +121,13 @@ def steps_needed(obs, loss_factor: float, heat_rise_c: float, xp=np):
     return xp.where(lossy, n, heat_units)
 
 
-def cheaper_shortfall(needed, cost, heat, valid, xp=np):
-    """The cheapest-steps rule over the steps from now on (index 0 of the last axis is now):
-    ``(needed - heat of the steps cheaper than now) / heat now - 1/2`` (heat now while it is
-    > 0), and the mask of those steps. A later step of equal cost counts as cheaper: it
-    loses less heat. ``cost``, ``heat`` (at the deadline) and ``valid`` are ``[..., k]``."""
-    j = xp.arange(cost.shape[-1])
-    cheaper = valid & (j > 0) & (cost <= cost[..., :1])
-    shortfall = (needed - xp.sum(xp.where(cheaper, heat, 0.0), axis=-1)) / heat[..., 0] - 0.5
+def cheaper_shortfall(needed, cost, heat, later, cost_now, heat_now, xp=np):
+    """The cheapest-steps rule: ``(needed - heat of the later steps no dearer than now) / heat
+    now - 1/2`` (heat now while it is > 0), and the mask of those steps. A later step of equal
+    cost counts as cheaper: it loses less heat. ``cost``, ``heat`` (at the deadline) and
+    ``later`` (the steps after now, before the deadline) are ``[..., k]``."""
+    cheaper = later & (cost <= cost_now[..., None])
+    shortfall = (needed - xp.sum(xp.where(cheaper, heat, 0.0), axis=-1)) / heat_now - 0.5
     return shortfall, cheaper
 
 
@@ -145,7 +144,7 @@ def tariff_inputs(obs, forecast_steps: int, loss_factor: float, heat_rise_c: flo
     now = cost[..., :1]
     needed = heat_needed_c(base[..., 0], base[..., 1], base[..., 2], base[..., 3], loss_factor)
     heat_now = heat[..., 0]
-    shortfall, cheaper = cheaper_shortfall(needed, cost, heat, valid, xp)
+    shortfall, cheaper = cheaper_shortfall(needed, cost, heat, valid & (j > 0), now[..., 0], heat_now, xp)
     count = xp.maximum(xp.sum(valid, axis=-1), 1)
     mean = xp.sum(xp.where(valid, cost, 0.0), axis=-1) / count
     spread = xp.sqrt(xp.sum(xp.where(valid, (cost - mean[..., None]) ** 2, 0.0), axis=-1) / count)

@@ -31,7 +31,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxheat.env import EnvState, signal_window, step
+from jaxheat.env import EnvState, step
 from jaxheat.features import cheaper_shortfall
 from jaxheat.params import HeaterParams, batch_axes, validate_params
 from jaxheat.physics import heat_needed_c
@@ -183,16 +183,15 @@ class CheapestSteps(Stateless):
             return LatestStart().act(params, state, key)
         g = 1.0 - params.loss_factor
         t, deadline = state.time_step, state.deadline_steps
-        j = jnp.arange(horizon)  # the steps from now on
-        steps_left = jnp.maximum(deadline - t, 1)
+        u = jnp.arange(horizon)  # absolute steps: masks, not gathers (this runs in every MCTS rollout step)
         cost = (params.w_energy * params.step_energy_cost
-                + (params.w_cost * signal_window(state.price, t, horizon)
-                   + params.w_carbon * signal_window(state.carbon, t, horizon)) * params.step_kwh)
-        heat = params.heat_rise_c * g ** jnp.maximum(steps_left - 1 - j, 0).astype(jnp.float32)
-        needed = heat_needed_c(state.temp_c, state.target_c, params.ambient_c, steps_left.astype(jnp.float32),
-                               params.loss_factor)
-        shortfall, _ = cheaper_shortfall(needed, cost, heat, j < deadline - t, jnp)
-        worth = cost[0] < params.beta_per_c * heat[0]
+                + (params.w_cost * state.price + params.w_carbon * state.carbon) * params.step_kwh)
+        heat = params.heat_rise_c * g ** jnp.maximum(deadline - 1 - u, 0).astype(jnp.float32)
+        now = jnp.clip(t, 0, horizon - 1)
+        steps_left = jnp.maximum(deadline - t, 1).astype(jnp.float32)
+        needed = heat_needed_c(state.temp_c, state.target_c, params.ambient_c, steps_left, params.loss_factor)
+        shortfall, _ = cheaper_shortfall(needed, cost, heat, (u > t) & (u < deadline), cost[now], heat[now], jnp)
+        worth = cost[now] < params.beta_per_c * heat[now]
         return ((shortfall > 0) & worth & (t < deadline)).astype(jnp.int32)
 
 
