@@ -1,8 +1,8 @@
 """jaxheat: deadline-aware, energy-efficient control of immersion water heaters in JAX.
 
 The names below load on first use, so ``import jaxheat.deploy`` needs NumPy alone.
-Importing jaxheat registers ``jaxheat/ImmersionHeater-v0`` with Gymnasium (when it is
-installed) by name only: the env module loads when an env is made.
+Importing jaxheat registers ``jaxheat/ImmersionHeater-v0`` and ``jaxheat/DailyHeater-v0``
+with Gymnasium (when it is installed) by name only: the env module loads when an env is made.
 """
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ import importlib
 __version__ = "0.1.0"
 
 ENV_ID = "jaxheat/ImmersionHeater-v0"
+DAILY_ENV_ID = "jaxheat/DailyHeater-v0"
 
 _LAZY = {
     "HeaterParams": "jaxheat.params", "Task": "jaxheat.params", "TaskDistribution": "jaxheat.params",
@@ -20,9 +21,10 @@ _LAZY = {
     "params_from_overrides": "jaxheat.params",
     "EnvState": "jaxheat.env", "reset": "jaxheat.env", "step": "jaxheat.env", "observe": "jaxheat.env",
     "init_state": "jaxheat.env", "rollout": "jaxheat.loop", "Step": "jaxheat.loop",
+    "DrawGenerator": "jaxheat.draws", "DrawBank": "jaxheat.draws",
 }
 
-__all__ = [*_LAZY, "ENV_ID", "__version__"]
+__all__ = [*_LAZY, "ENV_ID", "DAILY_ENV_ID", "__version__"]
 
 
 def __getattr__(name: str):
@@ -44,6 +46,9 @@ def _register_with_gymnasium() -> None:
         return
     if ENV_ID not in gymnasium.registry:
         gymnasium.register(id=ENV_ID, entry_point="jaxheat.gym:HeaterEnv", vector_entry_point="jaxheat.gym:HeaterVectorEnv")
+    if DAILY_ENV_ID not in gymnasium.registry:
+        gymnasium.register(id=DAILY_ENV_ID, entry_point="jaxheat.gym:daily_env",
+                           vector_entry_point="jaxheat.gym:daily_vector_env")
 
 
 _register_with_gymnasium()

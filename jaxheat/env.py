@@ -14,6 +14,20 @@ with ``E = P*dt/3.6e6`` kWh the step's metered energy (0 for an off-step), plus,
 terminal one, ``-beta*|target - T[D]|``. The defaults (w_energy 1, the others 0, flat
 signals) are the paper's reward. Stepping a finished episode is a no-op (zero reward,
 state unchanged), so batches of different deadlines can be scanned to the longest one.
+
+Hot-water draws (``Task.draw_l[t]`` litres in step t) act after heating and losses:
+
+    T' = T1 - (V/m) * (T1 - T_mains),   T1 the Euler step above, V = draw_l[t]
+
+and are served at the temperature before the step, T[t]: ``V * max(0, t_min - T[t])`` is
+the step's degree-litre deficit, ``V`` counts as cold litres when ``T[t] < t_min``. The
+tank disinfects when it has stayed at ``T >= legionella_c`` for ``legionella_hold_s``;
+the time since then is ``legionella_age_s``, overdue beyond ``legionella_period_s``.
+A continuing task (``params.continuing``) has no deadline penalty and is truncated,
+not terminated, at its horizon ``deadline_steps``; its heater cuts out at
+``max_temp_c``; its reward adds ``-w_comfort * deficit - w_cold_l * cold litres -
+w_legionella * overdue hours``.
+With no draws a continuing day steps the temperature exactly as the deadline task.
 """
 
 from __future__ import annotations
@@ -24,9 +38,10 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxheat.params import HeaterParams, Task, TaskDistribution, as_task, validate_params
+from jaxheat.params import HeaterParams, Task, TaskDistribution, as_task, validate_draws, validate_params
 
 OBS_SIZE = 4  # [temp_c, target_c, ambient_c, steps_left]; plus 2 * params.forecast_steps with a forecast
+DAY_S = 86400.0
 NUM_ACTIONS = 2  # 0: off, 1: on at params.power_on_w
 
 
@@ -41,6 +56,9 @@ class EnvState:
     last_action: Any  # int32 previous action (the relay state), 0 at reset
     price: Any  # float32 [..., H] the task's price per kWh at every step (H = 1: flat)
     carbon: Any  # float32 [..., H] the task's gCO2 per kWh at every step
+    draw_l: Any  # float32 [..., H] the task's litres drawn at every step
+    legionella_age_s: Any  # float32 time since the tank last disinfected
+    hot_s: Any  # float32 time the tank has stayed at >= legionella_c so far
 
 
 def _time_axis(signal, shape, horizon: int):
@@ -52,9 +70,11 @@ def _time_axis(signal, shape, horizon: int):
 
 def init_state(task: Task) -> EnvState:
     """State at t = 0 for a (possibly batched) task; no validation, jit-friendly."""
-    signals = [jnp.asarray(0.0 if getattr(task, name) is None else getattr(task, name)) for name in ("price", "carbon")]
+    signals = [jnp.asarray(0.0 if getattr(task, name) is None else getattr(task, name))
+               for name in ("price", "carbon", "draw_l")]
+    age = jnp.asarray(0.0 if task.legionella_age_s is None else task.legionella_age_s, jnp.float32)
     shape = jnp.broadcast_shapes(jnp.shape(task.t0_c), jnp.shape(task.target_c), jnp.shape(task.deadline_steps),
-                                 *(s.shape[:-1] for s in signals if s.ndim))
+                                 age.shape, *(s.shape[:-1] for s in signals if s.ndim))
     horizon = max([1] + [s.shape[-1] for s in signals if s.ndim])
     t0 = jnp.broadcast_to(jnp.asarray(task.t0_c, jnp.float32), shape)
     return EnvState(
@@ -65,6 +85,9 @@ def init_state(task: Task) -> EnvState:
         last_action=jnp.zeros(shape, jnp.int32),
         price=_time_axis(signals[0], shape, horizon),
         carbon=_time_axis(signals[1], shape, horizon),
+        draw_l=_time_axis(signals[2], shape, horizon),
+        legionella_age_s=jnp.broadcast_to(age, shape),
+        hot_s=jnp.zeros(shape, jnp.float32),
     )
 
 
@@ -82,19 +105,38 @@ def signal_window(signal, time_step, num_steps: int):
     return jnp.take_along_axis(jnp.broadcast_to(signal, t.shape[:-1] + signal.shape[-1:]), t, axis=-1)
 
 
+def draw_forecast(params: HeaterParams, state: EnvState) -> jax.Array:
+    """Litres to be drawn in each of the next ``draw_forecast_bins`` bins of ``draw_bin_steps``
+    steps from t on (0 past the episode's horizon), shape ``(..., bins)``."""
+    bins, width = params.draw_forecast_bins, params.draw_bin_steps
+    t = state.time_step[..., None] + jnp.arange(bins * width)
+    inside = t < state.deadline_steps[..., None]
+    window = jnp.where(inside, signal_window(state.draw_l, state.time_step, bins * width), 0.0)
+    return window.reshape(window.shape[:-1] + (bins, width)).sum(-1)
+
+
 def observe(params: HeaterParams, state: EnvState) -> jax.Array:
-    """Observation ``[T, T_target, Ta, D - t]`` as float32, shape ``(..., 4)``; with
-    ``params.forecast_steps = k > 0`` also ``price[t:t+k]`` and ``carbon[t:t+k]``
-    (shape ``(..., 4 + 2k)``; past the signal's end its last value repeats)."""
+    """Observation ``[T, T_target, Ta, D - t]`` as float32, shape ``(..., 4)``; then
+
+    * with ``params.draw_forecast_bins = b > 0``: ``sin, cos(2 pi time of day)`` (the
+      episode starts at midnight), the days since the last disinfection and the litres
+      to be drawn in each of the next b bins (:func:`draw_forecast`): ``3 + b`` more;
+    * with ``params.forecast_steps = k > 0``: ``price[t:t+k]`` and ``carbon[t:t+k]``
+      (past the signal's end its last value repeats): ``2k`` more.
+    """
     temp = state.temp_c
     ambient = jnp.broadcast_to(jnp.asarray(params.ambient_c, jnp.float32), jnp.shape(temp))
     steps_left = (state.deadline_steps - state.time_step).astype(jnp.float32)
-    obs = jnp.stack([temp, state.target_c, ambient, steps_left], axis=-1)
+    parts = [jnp.stack([temp, state.target_c, ambient, steps_left], axis=-1)]
+    if params.draw_forecast_bins:
+        phase = (2.0 * jnp.pi / DAY_S) * jnp.mod(state.time_step * params.dt_s, DAY_S)
+        age_days = state.legionella_age_s / DAY_S
+        parts += [jnp.stack([jnp.sin(phase), jnp.cos(phase), age_days], axis=-1).astype(jnp.float32),
+                  draw_forecast(params, state)]
     k = params.forecast_steps
-    if k == 0:
-        return obs
-    return jnp.concatenate([obs, signal_window(state.price, state.time_step, k),
-                            signal_window(state.carbon, state.time_step, k)], axis=-1)
+    if k:
+        parts += [signal_window(state.price, state.time_step, k), signal_window(state.carbon, state.time_step, k)]
+    return parts[0] if len(parts) == 1 else jnp.concatenate(parts, axis=-1)
 
 
 def step_signal_cost(params: HeaterParams, state: EnvState):
@@ -118,6 +160,7 @@ def reset(
         task = distribution.sample(key)
     else:
         task = as_task(task)
+        validate_draws(params, task)
     state = init_state(task)
     return state, observe(params, state)
 
@@ -134,30 +177,59 @@ def step(
 ) -> tuple[EnvState, jax.Array, jax.Array, jax.Array, dict[str, jax.Array]]:
     """Apply one action. Returns ``(state, obs, reward, terminated, info)``.
 
-    ``action`` is 0 (off) or 1 (on); any nonzero value counts as on. ``info`` holds the
-    step's delivered heat ``heat_wh``, metered ``elec_wh``, its ``cost`` (currency) and
-    ``carbon_g`` at the task's signals. Pure and jittable.
+    ``action`` is 0 (off) or 1 (on); any nonzero value counts as on (a continuing task's
+    cut-out ignores it at ``T >= max_temp_c``). ``info`` holds the step's delivered heat
+    ``heat_wh``, metered ``elec_wh``, its ``cost`` (currency) and ``carbon_g`` at the task's
+    signals, the litres drawn ``draw_l``, served cold ``cold_l`` and the ``deficit_cl``
+    (degree-litres below ``t_min_c``), ``overdue_s`` (time past the legionella period) and
+    ``truncated`` (a continuing task reached its horizon). Pure and jittable.
     """
     action = jnp.asarray(action, jnp.int32)
     active = state.time_step < state.deadline_steps
-    on = ((action != 0) & active).astype(jnp.float32)
-    temp = jnp.where(active, transition_temp(params, state.temp_c, on), state.temp_c)
+    wants_on = (action != 0) & active
+    if params.continuing:
+        wants_on = wants_on & (state.temp_c < params.max_temp_c)
+    on = wants_on.astype(jnp.float32)
+    heated = transition_temp(params, state.temp_c, on)
+    draw = jnp.where(active, signal_at(state.draw_l, state.time_step), 0.0)
+    mixed = heated - (draw / params.mass_kg) * (heated - params.mains_c)
+    temp = jnp.where(active, mixed, state.temp_c).astype(jnp.float32)
     time_step = state.time_step + active.astype(jnp.int32)
-    terminated = time_step >= state.deadline_steps
+    ended = time_step >= state.deadline_steps
+    terminated = ended & (not params.continuing)
+    truncated = ended & bool(params.continuing)
     is_last = active & terminated
     terminal_penalty = jnp.where(is_last, params.beta_per_c * jnp.abs(state.target_c - temp), 0.0)
+    # comfort: the draw is served at the temperature before the step
+    deficit = draw * jnp.maximum(params.t_min_c - state.temp_c, 0.0)
+    cold = jnp.where(state.temp_c < params.t_min_c, draw, 0.0)
+    # legionella: a hold of legionella_hold_s at >= legionella_c resets the age
+    dt = jnp.where(active, params.dt_s, 0.0)
+    hot = jnp.where(temp >= params.legionella_c, state.hot_s + dt, jnp.where(active, 0.0, state.hot_s))
+    age = jnp.where(hot >= params.legionella_hold_s, 0.0, state.legionella_age_s + dt)
+    overdue = jnp.clip(age - params.legionella_period_s, 0.0, dt)
     step_cost = params.w_energy * params.step_energy_cost + step_signal_cost(params, state)
-    reward = (-step_cost * on - terminal_penalty).astype(jnp.float32)
+    reward = -step_cost * on - terminal_penalty
+    if params.continuing:
+        reward = reward - params.w_comfort * deficit - params.w_cold_l * cold - params.w_legionella * overdue / 3600.0
     new_state = state.replace(
-        temp_c=temp.astype(jnp.float32),
+        temp_c=temp,
         time_step=time_step,
         last_action=jnp.where(active, (action != 0).astype(jnp.int32), state.last_action),
+        legionella_age_s=age.astype(jnp.float32),
+        hot_s=hot.astype(jnp.float32),
     )
     kwh = on * params.step_kwh
+    f32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
     info = {
-        "heat_wh": (on * params.step_heat_wh).astype(jnp.float32),
-        "elec_wh": (on * params.step_elec_wh).astype(jnp.float32),
-        "cost": (kwh * signal_at(state.price, state.time_step)).astype(jnp.float32),
-        "carbon_g": (kwh * signal_at(state.carbon, state.time_step)).astype(jnp.float32),
+        "heat_wh": f32(on * params.step_heat_wh),
+        "elec_wh": f32(on * params.step_elec_wh),
+        "cost": f32(kwh * signal_at(state.price, state.time_step)),
+        "carbon_g": f32(kwh * signal_at(state.carbon, state.time_step)),
+        "draw_l": f32(draw),
+        "cold_l": f32(cold),
+        "deficit_cl": f32(deficit),
+        "overdue_s": f32(overdue),
+        "truncated": truncated,
     }
-    return new_state, observe(params, new_state), reward, terminated, info
+    return new_state, observe(params, new_state), reward.astype(jnp.float32), terminated, info

@@ -25,8 +25,8 @@ from tqdm.auto import tqdm
 from jaxheat.controllers.base import Controller, rollout_controller
 from jaxheat.controllers.optimal import Optimal
 from jaxheat.env import init_state
-from jaxheat.params import (PARAM_FIELDS, SIGNAL_FIELDS, TASK_FIELDS, HeaterParams, Task, validate_params,
-                            validate_task)
+from jaxheat.params import (PARAM_FIELDS, SIGNAL_FIELDS, TASK_FIELDS, HeaterParams, Task, static_fields,
+                            validate_draws, validate_params, validate_task)
 from jaxheat.loop import Step
 
 @dataclasses.dataclass
@@ -47,7 +47,8 @@ class Evaluation:
     def summary(self) -> dict[str, float]:
         """Mean, median and p95 of heat and regret, and rates, as plain floats."""
         out: dict[str, float] = {"episodes": float(np.size(self.metrics["heat_wh"]))}
-        for name in ("heat_wh", "elec_wh", "on_steps", "cost", "carbon_g", "episode_return", "regret", "excess_heat_wh"):
+        for name in ("heat_wh", "elec_wh", "on_steps", "cost", "carbon_g", "episode_return", "regret", "excess_heat_wh",
+                     "net_heat_wh", "draw_l", "cold_l", "deficit_cl", "served_hot_share", "legionella_overdue_h"):
             if name in self.metrics:
                 values = np.asarray(self.metrics[name], np.float64).ravel()
                 out[f"{name}_mean"] = float(values.mean())
@@ -55,6 +56,8 @@ class Evaluation:
                 out[f"{name}_p95"] = float(np.percentile(values, 95))
         out["on_target_rate"] = float(np.mean(self.metrics["on_target"]))
         out["abs_terminal_error_c_mean"] = float(np.mean(np.abs(self.metrics["terminal_error_c"])))
+        if "legionella_ok" in self.metrics:
+            out["legionella_ok_rate"] = float(np.mean(self.metrics["legionella_ok"]))
         return out
 
 
@@ -73,11 +76,16 @@ def _run(controller: Controller, params: HeaterParams, tasks: Task, keys: jax.Ar
     heat = on_steps * params.step_heat_wh
     elec = on_steps * params.step_elec_wh
     error = states.temp_c - states.target_c
+    stored = (states.temp_c - states0.temp_c) * params.mass_kg * params.cp_j_per_kg_k / 3600.0  # Wh kept in the tank
     metrics = dict(
         episode_return=final.episode_return, heat_wh=heat, elec_wh=elec, on_steps=on_steps,
         cost=final.cost, carbon_g=final.carbon_g, peak_w=jnp.where(on_steps > 0, params.power_on_w, 0.0),
         final_temp_c=states.temp_c, terminal_error_c=error,
         on_target=jnp.abs(error) <= params.band_c,
+        stored_heat_wh=stored, net_heat_wh=heat - stored,
+        draw_l=final.draw_l, cold_l=final.cold_l, deficit_cl=final.deficit_cl,
+        served_hot_share=jnp.where(final.draw_l > 0, 1.0 - final.cold_l / jnp.maximum(final.draw_l, 1e-9), 1.0),
+        legionella_overdue_h=final.overdue_s / 3600.0, legionella_ok=final.overdue_s == 0,
     )
     trajectory = None
     if record:
@@ -257,6 +265,7 @@ def _flatten_batch(params: HeaterParams, tasks: Task):
     """Broadcast task and params leaves to one batch shape; flatten to (N,) (signals to (N, H),
     with H = 1 when both are scalars: flat)."""
     task_leaves = {name: np.asarray(getattr(tasks, name)) for name in TASK_FIELDS}
+    task_leaves["legionella_age_s"] = np.asarray(0.0 if tasks.legionella_age_s is None else tasks.legionella_age_s)
     signals = {name: np.asarray(0.0 if getattr(tasks, name) is None else getattr(tasks, name), np.float32)
                for name in SIGNAL_FIELDS}
     param_leaves = {name: np.asarray(getattr(params, name), np.float32) for name in PARAM_FIELDS}
@@ -266,9 +275,16 @@ def _flatten_batch(params: HeaterParams, tasks: Task):
     except ValueError as err:
         raise ValueError(f"task and params fields must broadcast to one batch shape (a signal's last axis is "
                          f"time): {err}") from None
-    horizon = max([1] + [v.shape[-1] for v in signals.values() if v.ndim])
+    # price and carbon share one horizon (H = 1 when both are scalars: flat); draws keep
+    # their own, 1 when there are none, else the longest deadline at least (a constant
+    # draw is spread over the steps, so the optimum plans it as draws)
+    horizon = max([1] + [v.shape[-1] for name, v in signals.items() if v.ndim and name != "draw_l"])
+    draws = signals["draw_l"]
+    if draws.ndim == 0 and draws != 0:
+        draws = np.full(int(np.max(task_leaves["deadline_steps"])), draws, np.float32)
+    draw_horizon = draws.shape[-1] if draws.ndim else 1
 
-    def flat_signal(v):
+    def flat_signal(v, horizon=horizon):
         v = v[..., None] if v.ndim == 0 else v
         return np.broadcast_to(v, shape + (v.shape[-1] if v.shape[-1] > 1 else horizon,)).reshape(-1, horizon)
 
@@ -276,10 +292,12 @@ def _flatten_batch(params: HeaterParams, tasks: Task):
         t0_c=np.broadcast_to(task_leaves["t0_c"], shape).reshape(-1).astype(np.float32),
         target_c=np.broadcast_to(task_leaves["target_c"], shape).reshape(-1).astype(np.float32),
         deadline_steps=np.broadcast_to(task_leaves["deadline_steps"], shape).reshape(-1).astype(np.int32),
+        legionella_age_s=np.broadcast_to(task_leaves["legionella_age_s"], shape).reshape(-1).astype(np.float32),
         price=flat_signal(signals["price"]), carbon=flat_signal(signals["carbon"]),
+        draw_l=flat_signal(draws, draw_horizon),
     )
     batched = any(v.ndim > 0 for v in param_leaves.values())
-    static = {"forecast_steps": params.forecast_steps}
+    static = static_fields(params)
     if batched:
         flat_params = HeaterParams(**{k: np.broadcast_to(v, shape).reshape(-1) for k, v in param_leaves.items()}, **static)
     else:
@@ -306,8 +324,7 @@ def _run_flat(controller, params, tasks, keys, num_steps, record, batched, chunk
     result = None
     for u, row in enumerate(unique):
         idx = np.flatnonzero(group == u)
-        p = HeaterParams(**{name: np.float32(v) for name, v in zip(PARAM_FIELDS, row)},
-                         forecast_steps=params.forecast_steps)
+        p = HeaterParams(**{name: np.float32(v) for name, v in zip(PARAM_FIELDS, row)}, **static_fields(params))
         out = _run_chunked(_prepare(controller, p, num_steps), p, jax.tree.map(lambda x: x[idx], tasks),
                            keys[idx], num_steps, record, False, size, bar)
         if result is None:
@@ -375,6 +392,7 @@ def evaluate(
     """
     validate_params(params)
     validate_task(tasks)
+    validate_draws(params, tasks)
     check_controller(controller)
     key = jax.random.key(0) if key is None else key
     if np.size(tasks.deadline_steps) == 0:
@@ -397,7 +415,7 @@ def evaluate(
         if optimum is not None:
             check_controller(optimum)
     plan = memory_plan(controller, n, num_steps, trajectory=trajectory, with_optimum=reference is not None,
-                       chunk_size=chunk_size, signals=flat_tasks.price.shape[-1] > 1)
+                       chunk_size=chunk_size, signals=max(flat_tasks.price.shape[-1], flat_tasks.draw_l.shape[-1]) > 1)
     keys = np.asarray(jax.random.key_data(jax.random.split(_typed_key(key), n)))
     runs = 1 if reference is None or reference is controller else 2
     with tqdm(total=n * runs, unit="episode", disable=None if progress is None else not progress,

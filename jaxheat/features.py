@@ -34,6 +34,15 @@ the steps cheaper than now cannot deliver, ``(y - sum_{c_j <= c_0, j > 0} q g^(s
 (q g^(s-1)) - 1/2`` (heat now while it is > 0), the share of those cheaper steps, the
 current cost's z-score over the forecast and its worth ``1 - c_0 / (beta q g^(s-1))``.
 
+The ``"daily"`` inputs serve a continuing day with hot-water draws: the observation then
+continues with ``[sin, cos(time of day), days since disinfection]`` and the litres to be
+drawn in each of the next b bins (``HeaterParams.draw_forecast_bins``, kept as the
+policy's ``forecast_steps``), and the task's target is the comfort minimum. The inputs are
+``(T - 50)/10``, the margin ``clip((T - target)/3, -3, 3)``, ``(Ta - 20)/10``, the clock,
+``min(age/7 days, 2)``, the litres per bin over 30, and the just-in-time shortfall
+(:func:`draw_shortfall`, over 3 degC, clipped to [-5, 5]) with the training tank's
+constants (:func:`daily_constants`, kept as the policy's ``costs``).
+
 This module imports no JAX, so ``jaxheat.deploy`` can run a policy with NumPy alone.
 """
 
@@ -46,23 +55,62 @@ import numpy as np
 
 from jaxheat.physics import heat_needed_c
 
-FEATURE_SETS = ("raw", "physics", "tank", "tariff")
+FEATURE_SETS = ("raw", "physics", "tank", "tariff", "daily")
+FORECAST_FEATURES = ("tariff", "daily")  # the sets whose observation has a forecast (its length: forecast_steps)
 
 
 TANK_CONSTANTS = ("loss_factor", "heat_rise_c", "step_cost_c")
 
 
-def num_inputs(features: str) -> int:
-    """Width of the network input for a feature set."""
-    return {"raw": 4, "physics": 8, "tank": 12, "tariff": 12}[check_features(features)]
+def num_inputs(features: str, forecast_steps: int = 0) -> int:
+    """Width of the network input for a feature set ("daily": with its ``forecast_steps`` bins)."""
+    if check_features(features) == "daily":
+        return 7 + int(forecast_steps)
+    return {"raw": 4, "physics": 8, "tank": 12, "tariff": 12}[features]
 
 
 def observation_width(features: str, forecast_steps: int = 0) -> int:
     """Width of what the network reads: the observation (with its forecast of
-    ``forecast_steps``), plus the tank's constants for "tank"."""
+    ``forecast_steps``: steps of price and carbon, or "daily" bins of draws), plus the
+    tank's constants for "tank"."""
     if check_features(features) == "tank":
         return 4 + len(TANK_CONSTANTS)
+    if features == "daily":
+        return 7 + int(forecast_steps)
     return 4 + 2 * int(forecast_steps)
+
+
+def daily_constants(params) -> tuple:
+    """``(mass_kg, mains_c, draw_bin_steps, 0)`` of params: what :func:`draw_shortfall` needs
+    besides the observation and the heat rise (a "daily" policy keeps them as its ``costs``)."""
+    return (params.mass_kg, params.mains_c, float(params.draw_bin_steps), 0.0)
+
+
+def draw_shortfall(temp_c, t_min_c, bins_l, mass_kg, mains_c, heat_rise_c, bin_steps, xp=np):
+    """How much hotter (degC) the tank must be now for the draws forecast in ``bins_l`` (litres
+    per bin of ``bin_steps`` steps, the first starting now) to be served at >= ``t_min_c``.
+
+    Drawing V litres in small parts leaves ``T_mains + (T - T_mains) exp(-V/m)``, so serving
+    the last litre of bin k hot needs ``T >= T_mains + (t_min - T_mains) exp(V_k/m)`` with V_k
+    the litres to the end of bin k, less the heat that full power adds before bin k starts
+    (``heat_rise_c`` per step, losses neglected). The shortfall is the largest of these over
+    the bins with draws, minus T; ``-inf``-like (-100) when nothing is drawn. Positive: heat now.
+    """
+    cumulative = xp.cumsum(bins_l, axis=-1)
+    start_steps = xp.arange(bins_l.shape[-1]) * bin_steps
+    need = mains_c + (t_min_c[..., None] - mains_c) * xp.exp(cumulative / mass_kg) - heat_rise_c * start_steps
+    need = xp.where(cumulative > 0, need, -1e9)
+    return xp.maximum(xp.max(need, axis=-1) - temp_c, -100.0)
+
+
+def daily_inputs(obs, heat_rise_c: float, constants: Sequence[float], xp=np):
+    """The "daily" network inputs of ``[T, t_min, Ta, steps left, sin, cos, age days, litres per bin...]``."""
+    temp, t_min, ambient = obs[..., 0], obs[..., 1], obs[..., 2]
+    mass, mains, bin_steps = constants[0], constants[1], constants[2]
+    short = draw_shortfall(temp, t_min, obs[..., 7:], mass, mains, heat_rise_c, bin_steps, xp)
+    head = [(temp - 50.0) / 10.0, xp.clip((temp - t_min) / 3.0, -3.0, 3.0), (ambient - 20.0) / 10.0,
+            obs[..., 4], obs[..., 5], xp.minimum(obs[..., 6] / 7.0, 2.0), xp.clip(short / 3.0, -5.0, 5.0)]
+    return xp.concatenate([xp.stack(head, axis=-1), obs[..., 7:] / 30.0], axis=-1).astype(xp.float32)
 
 
 def cost_terms(params) -> tuple:
@@ -167,7 +215,9 @@ def policy_inputs(obs, *, features: str, obs_center: Sequence[float], obs_scale:
     """
     obs = xp.asarray(obs, xp.float32)
     full = obs
-    if check_features(features) == "tank":
+    if check_features(features) == "daily":
+        return daily_inputs(obs, heat_rise_c, costs, xp)
+    if features == "tank":
         loss_factor, heat_rise_c, step_cost_c, obs = obs[..., 4], obs[..., 5], obs[..., 6], obs[..., :4]
     obs = obs[..., :4]
     normalised = (obs - xp.asarray(obs_center, xp.float32)) / xp.asarray(obs_scale, xp.float32)

@@ -2,9 +2,15 @@
 
 ``import jaxheat`` registers ``gymnasium.make("jaxheat/ImmersionHeater-v0", **overrides)``,
 where overrides are any :class:`HeaterParams` field (``mass_kg=80``) and any task field
-(``t0_c``, ``target_c``, ``deadline_steps``, and the per-step ``price`` and ``carbon``), and
-``forecast_steps`` (price and carbon ahead in the observation); task fields left out are
-drawn from the training distribution at every reset.
+(``t0_c``, ``target_c``, ``deadline_steps``, ``legionella_age_s``, and the per-step ``price``,
+``carbon`` and ``draw_l``), and the static fields ``forecast_steps`` (price and carbon ahead
+in the observation), ``continuing``, ``draw_forecast_bins`` and ``draw_bin_steps``; task
+fields left out are drawn from the training distribution at every reset.
+
+``gymnasium.make("jaxheat/DailyHeater-v0")`` is the daily scenario (:mod:`jaxheat.daily`):
+the home tank run from midnight for a day of random draws, ``truncated`` (not terminated)
+at midnight, with the time of day, the days since the last disinfection and 6 hours of
+draws ahead in the observation.
 
 Gymnasium's conventions hold: ``reset()`` without a seed draws fresh entropy (the first
 time; later resets continue the env's own stream), ``reset(seed=s)`` repeats exactly,
@@ -32,25 +38,24 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from jaxheat import ENV_ID
 from jaxheat import env as core
 from jaxheat.features import tank_constants, tank_observation
-from jaxheat.params import (PARAM_FIELDS, SIGNAL_FIELDS, TASK_FIELDS, HeaterParams, Task, TankDistribution, TaskDistribution,
-                            tank_distribution, validate_params, validate_task)
+from jaxheat.params import (PARAM_FIELDS, SIGNAL_FIELDS, STATIC_FIELDS, TASK_FIELDS, HeaterParams, Task, TankDistribution,
+                            TaskDistribution, tank_distribution, validate_params, validate_task)
 from jaxheat.io import trajectory_text
 from jaxheat.wrappers import EpisodeParamsState, auto_reset, start_auto_reset
 
 
-OPTION_FIELDS = TASK_FIELDS + SIGNAL_FIELDS  # what a keyword or a reset option may fix
+OPTION_FIELDS = TASK_FIELDS + ("legionella_age_s",) + SIGNAL_FIELDS  # what a keyword or a reset option may fix
 
 
 def split_overrides(params: HeaterParams | None, overrides: dict[str, Any]) -> tuple[HeaterParams, dict]:
     """Apply keyword overrides to params; return (params, fixed task fields)."""
-    allowed = PARAM_FIELDS + ("forecast_steps",) + OPTION_FIELDS
+    allowed = PARAM_FIELDS + STATIC_FIELDS + OPTION_FIELDS
     unknown = set(overrides) - set(allowed)
     if unknown:
         raise TypeError(f"unknown keyword(s) {sorted(unknown)}; allowed: {allowed}")
     params = params if params is not None else HeaterParams()
     params = params.replace(**{k: float(v) for k, v in overrides.items() if k in PARAM_FIELDS})
-    if "forecast_steps" in overrides:
-        params = params.replace(forecast_steps=overrides["forecast_steps"])
+    params = params.replace(**{k: v for k, v in overrides.items() if k in STATIC_FIELDS})
     validate_params(params)
     fixed = {k: v for k, v in overrides.items() if k in OPTION_FIELDS and v is not None}
     if fixed:
@@ -71,7 +76,7 @@ def _signal_bounds(params: HeaterParams, distribution: TaskDistribution, fixed: 
     k = params.forecast_steps
     bank = distribution.signals
     lows, highs = [], []
-    for name in SIGNAL_FIELDS:
+    for name in ("price", "carbon"):
         values = np.asarray(fixed[name] if name in fixed else (getattr(bank, name) if bank is not None else 0.0))
         lows.append(np.full(k, values.min(), np.float32))
         highs.append(np.full(k, values.max(), np.float32))
@@ -89,6 +94,16 @@ def observation_space(params: HeaterParams, distribution: TaskDistribution, fixe
     low = np.array([min(t0[0], ambient) - 1.0, target[0], ambient, 0.0], np.float32)
     high = np.array([max(t0[1], ambient) + d_max * rise + 1.0, target[1], ambient, float(d_max)], np.float32)
     high = np.maximum(high, low + 1.0)  # a fixed task or ambient still gets a non-empty box
+    if params.continuing:  # the cut-out bounds the temperature, and draws cool towards the mains
+        low[0] = min(low[0], float(params.mains_c) - 1.0)
+        high[0] = max(t0[1], ambient, float(params.max_temp_c) + rise) + 1.0
+    elif "draw_l" in fixed or distribution.draws is not None:
+        low[0] = min(low[0], float(params.mains_c) - 1.0)
+    if params.draw_forecast_bins:  # sin, cos, days since disinfection, litres per bin
+        bins = params.draw_forecast_bins
+        litres_max = float(params.mass_kg) * params.draw_bin_steps
+        low = np.concatenate([low, [-1.0, -1.0, 0.0], np.zeros(bins)]).astype(np.float32)
+        high = np.concatenate([high, [1.0, 1.0, 1000.0], np.full(bins, litres_max)]).astype(np.float32)
     if params.forecast_steps:
         sig_low, sig_high = _signal_bounds(params, distribution, fixed)
         low, high = np.concatenate([low, sig_low]), np.concatenate([high, np.maximum(sig_high, sig_low + 1e-6)])
@@ -278,7 +293,9 @@ class HeaterEnv(gym.Env):
         self._steps_left -= 1
         if self.render_mode is not None:
             self._history.append((float(obs[0]), int(action), float(reward)))
-        return self._observation(obs), float(reward), bool(terminated), False, _info(info)
+        info = _info(info)
+        truncated = bool(info.pop("truncated"))
+        return self._observation(obs), float(reward), bool(terminated), truncated, info
 
     def render(self):
         """``"ansi"``: the episode so far as a table; ``"rgb_array"``: its figure (H x W x 3 uint8)."""
@@ -334,6 +351,25 @@ def _trajectory_image(history, target_c: float, deadline: int, dt_s: float) -> n
     fig.tight_layout()
     canvas.draw()
     return np.asarray(canvas.buffer_rgba())[..., :3].copy()
+
+
+def daily_env(render_mode: str | None = None, **overrides) -> HeaterEnv:
+    """``jaxheat/DailyHeater-v0``: the daily scenario's home tank and random draw days; any
+    keyword as for :class:`HeaterEnv` (``distribution=`` replaces the random days)."""
+    from jaxheat import daily
+
+    distribution = overrides.pop("distribution", None) or daily.training_distribution()
+    params = overrides.pop("params", None) or daily.scenario_params()
+    return HeaterEnv(params=params, distribution=distribution, render_mode=render_mode, **overrides)
+
+
+def daily_vector_env(num_envs: int = 8, **overrides) -> "HeaterVectorEnv":
+    """The vector form of ``jaxheat/DailyHeater-v0``."""
+    from jaxheat import daily
+
+    distribution = overrides.pop("distribution", None) or daily.training_distribution()
+    params = overrides.pop("params", None) or daily.scenario_params()
+    return HeaterVectorEnv(num_envs=num_envs, params=params, distribution=distribution, **overrides)
 
 
 class HeaterVectorEnv(VectorEnv):
@@ -421,20 +457,22 @@ class HeaterVectorEnv(VectorEnv):
         obs, reward, terminated, info = jax.device_get((obs, reward, terminated, info))
         final_obs = np.asarray(info.pop("final_obs"))
         terminated = np.asarray(terminated)
+        truncated = np.asarray(info.pop("truncated"))
+        ended = terminated | truncated
         # Gymnasium's SAME_STEP layout: a finished tank's step info moves to final_info and its
         # top-level entries (those of the new episode's reset, which has none) are masked off.
         step_info = _info(info)
         infos = {}
         for k, v in step_info.items():
-            infos[k], infos["_" + k] = v, ~terminated
-        if terminated.any():
+            infos[k], infos["_" + k] = v, ~ended
+        if ended.any():
             final = np.full(self.num_envs, None, dtype=object)
-            for i in np.flatnonzero(terminated):
+            for i in np.flatnonzero(ended):
                 final[i] = final_obs[i]
-            infos["final_obs"], infos["_final_obs"] = final, terminated.copy()
-            infos["final_info"] = {k2: v2 for k, v in step_info.items() for k2, v2 in ((k, v), ("_" + k, terminated.copy()))}
-            infos["_final_info"] = terminated.copy()
-        return np.asarray(obs), np.asarray(reward), terminated, np.zeros(self.num_envs, bool), infos
+            infos["final_obs"], infos["_final_obs"] = final, ended.copy()
+            infos["final_info"] = {k2: v2 for k, v in step_info.items() for k2, v2 in ((k, v), ("_" + k, ended.copy()))}
+            infos["_final_info"] = ended.copy()
+        return np.asarray(obs), np.asarray(reward), terminated, truncated, infos
 
     @property
     def episode_params(self) -> HeaterParams:

@@ -8,7 +8,7 @@ import flax.linen as nn
 import jax.numpy as jnp
 import numpy as np
 
-from jaxheat.features import cost_terms, observation_width, policy_inputs, tank_constants, tank_observation
+from jaxheat.features import cost_terms, daily_constants, observation_width, policy_inputs, tank_constants, tank_observation
 from jaxheat.params import HeaterParams
 
 _DEFAULT_PARAMS = HeaterParams()
@@ -45,8 +45,8 @@ class ActorCritic(nn.Module):
     features: str = "physics"
     loss_factor: float = float(_DEFAULT_PARAMS.loss_factor)
     heat_rise_c: float = float(_DEFAULT_PARAMS.heat_rise_c)
-    forecast_steps: int = 0  # "tariff": steps of price and carbon the observation ends with
-    costs: Sequence[float] = (0.0, 0.0, 0.0, 1.0)  # "tariff": jaxheat.features.cost_terms of the training params
+    forecast_steps: int = 0  # "tariff": steps of price and carbon the observation ends with; "daily": bins of draws
+    costs: Sequence[float] = (0.0, 0.0, 0.0, 1.0)  # "tariff": features.cost_terms, "daily": features.daily_constants
 
     def normalize(self, obs):
         return policy_inputs(obs, features=self.features, obs_center=self.obs_center, obs_scale=self.obs_scale,
@@ -100,6 +100,12 @@ def make_network(config, params: HeaterParams = _DEFAULT_PARAMS) -> ActorCritic:
     if loss_factor.ndim or heat_rise_c.ndim:
         raise ValueError("PPO trains a policy for one tank: HeaterParams fields must be scalars, not batches")
     tariff = {}
+    if config.features == "daily":
+        if params.draw_forecast_bins < 1 or not params.continuing:
+            raise ValueError("features 'daily' need a continuing day with a draw forecast: HeaterParams.continuing "
+                             "and draw_forecast_bins >= 1 (jaxheat.daily.scenario_params)")
+        tariff = dict(forecast_steps=int(params.draw_forecast_bins),
+                      costs=tuple(float(c) for c in daily_constants(params)))
     if config.features == "tariff":
         if params.forecast_steps < 1:
             raise ValueError("features 'tariff' need a price forecast: HeaterParams.forecast_steps >= 1")

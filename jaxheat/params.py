@@ -37,10 +37,27 @@ class HeaterParams:
     w_energy: Any = 1.0
     w_cost: Any = 0.0  # reward units per currency unit
     w_carbon: Any = 0.0  # reward units per gCO2
+    # Hot-water draws and continuing operation (DESIGN.md section 4; jaxheat.daily).
+    mains_c: Any = 10.0  # cold mains water that replaces each litre drawn
+    t_min_c: Any = 45.0  # a draw served below this is unmet demand (comfort)
+    w_comfort: Any = 0.0  # reward units per degree-litre served below t_min_c
+    w_cold_l: Any = 0.0  # reward units per litre served below t_min_c (however little below)
+    legionella_c: Any = 60.0  # the tank disinfects when held at >= this ...
+    legionella_hold_s: Any = 3600.0  # ... for this long without a break
+    legionella_period_s: Any = 7 * 86400.0  # and must do so at least once per this period
+    w_legionella: Any = 0.0  # reward units per hour overdue
+    max_temp_c: Any = 85.0  # continuing tasks: the heater's safety cut-out (on is ignored at or above it)
     # Steps of price and carbon forecast in the observation (static: it sets the shape).
     # 0 keeps the paper's observation [T, T_target, Ta, D - t]; k > 0 appends
     # price[t .. t+k-1] and carbon[t .. t+k-1].
     forecast_steps: int = struct.field(pytree_node=False, default=0)
+    # Continuing operation (static): no deadline penalty, the episode is truncated at its horizon
+    # (the task's deadline_steps) and the safety cut-out applies. ``draw_forecast_bins = b > 0``
+    # appends [sin, cos of the time of day, days since the last disinfection] and the litres to be
+    # drawn in each of the next b bins of ``draw_bin_steps`` steps to the observation.
+    continuing: bool = struct.field(pytree_node=False, default=False)
+    draw_forecast_bins: int = struct.field(pytree_node=False, default=0)
+    draw_bin_steps: int = struct.field(pytree_node=False, default=30)
 
     # Derived quantities (plain functions of the fields, jit-friendly).
     @property
@@ -80,7 +97,10 @@ class Task:
     signals over its horizon, indexed by the step t along their last axis:
 
     * ``price``: currency per kWh of metered electricity (negative prices are allowed);
-    * ``carbon``: gCO2 per kWh of metered electricity.
+    * ``carbon``: gCO2 per kWh of metered electricity;
+    * ``draw_l``: litres of hot water drawn during the step (>= 0; replaced by mains water).
+
+    ``legionella_age_s`` is the time since the tank last disinfected, at the start (None: 0).
 
     A signal is None (the default: 0 at every step), a scalar (flat) or an array whose last
     axis is time, of length >= the deadline; the leading axes batch like the other fields,
@@ -92,6 +112,8 @@ class Task:
     deadline_steps: Any = 60
     price: Any = None
     carbon: Any = None
+    draw_l: Any = None
+    legionella_age_s: Any = None  # None: 0 (just disinfected)
 
 
 HOME_TANK = dict(mass_kg=150.0, h_w_per_m2_k=2.0 / 1.5, power_on_w=3000.0)  # h*A = 2 W/K with the 1.5 m2 area
@@ -109,21 +131,31 @@ def home_tank(base: "HeaterParams | None" = None, **overrides) -> "HeaterParams"
 
 PARAM_FIELDS = tuple(name for name, f in HeaterParams.__dataclass_fields__.items()
                      if f.metadata.get("pytree_node", True))  # the float leaves; forecast_steps is static
+STATIC_FIELDS = tuple(name for name in HeaterParams.__dataclass_fields__ if name not in PARAM_FIELDS)
 MAX_FORECAST_STEPS = 10_000
-TASK_FIELDS = ("t0_c", "target_c", "deadline_steps")  # the scalar fields of a task
-SIGNAL_FIELDS = ("price", "carbon")  # the per-step fields of a task (time on the last axis)
+
+
+def static_fields(params: HeaterParams) -> dict:
+    """The static (shape-setting) fields of params, as keywords: forecast lengths, continuing."""
+    return {name: getattr(params, name) for name in STATIC_FIELDS}
+TASK_FIELDS = ("t0_c", "target_c", "deadline_steps")  # the scalar fields of a task (and legionella_age_s, None: 0)
+SIGNAL_FIELDS = ("price", "carbon", "draw_l")  # the per-step fields of a task (time on the last axis)
 
 
 @struct.dataclass
 class TaskDistribution:
     """Uniform ranges tasks are drawn from (the training distribution); bounds inclusive.
     With ``signals`` (a :class:`jaxheat.signals.SignalBank`) each task also gets a random row
-    of its price and carbon."""
+    of its price and carbon; with ``draws`` (a :class:`jaxheat.draws.DrawGenerator` or
+    :class:`jaxheat.draws.DrawBank`) a random series of draws, and with ``legionella_age_s``
+    a uniform age of its last disinfection."""
 
     t0_c: tuple[float, float] = struct.field(pytree_node=False, default=(10.0, 30.0))
     target_c: tuple[float, float] = struct.field(pytree_node=False, default=(40.0, 80.0))
     deadline_steps: tuple[int, int] = struct.field(pytree_node=False, default=(30, 90))
     signals: Any = struct.field(pytree_node=False, default=None)  # a jaxheat.signals.SignalBank to draw from
+    draws: Any = struct.field(pytree_node=False, default=None)  # a draw generator or bank: sample(key, shape), horizon
+    legionella_age_s: tuple[float, float] = struct.field(pytree_node=False, default=(0.0, 0.0))
 
     def __post_init__(self):
         for name in ("t0_c", "target_c", "deadline_steps"):
@@ -141,6 +173,17 @@ class TaskDistribution:
             if hi > horizon:
                 raise ValueError(f"TaskDistribution.signals covers {horizon} steps, fewer than the longest "
                                  f"deadline {int(hi)}")
+        if self.draws is not None:
+            horizon = getattr(self.draws, "horizon", None)
+            if horizon is None or not callable(getattr(self.draws, "sample", None)):
+                raise TypeError(f"TaskDistribution.draws must be a jaxheat.draws.DrawGenerator or DrawBank, got "
+                                f"{type(self.draws).__name__}")
+            if hi > horizon:
+                raise ValueError(f"TaskDistribution.draws covers {horizon} steps, fewer than the longest deadline {int(hi)}")
+        lo_age, hi_age = self.legionella_age_s
+        if not (np.isfinite(lo_age) and np.isfinite(hi_age)) or not 0 <= lo_age <= hi_age:
+            raise ValueError(f"TaskDistribution.legionella_age_s must be a finite (low, high) with 0 <= low <= high, "
+                             f"got {self.legionella_age_s}")
 
     def sample(self, key: jax.Array, shape: tuple[int, ...] = ()) -> Task:
         """Draw tasks of the given batch shape."""
@@ -148,10 +191,17 @@ class TaskDistribution:
         t0 = jax.random.uniform(k0, shape, minval=self.t0_c[0], maxval=self.t0_c[1])
         target = jax.random.uniform(k1, shape, minval=self.target_c[0], maxval=self.target_c[1])
         deadline = jax.random.randint(k2, shape, int(self.deadline_steps[0]), int(self.deadline_steps[1]) + 1)
-        if self.signals is None:
-            return Task(t0_c=t0, target_c=target, deadline_steps=deadline)
-        price, carbon = self.signals.sample(jax.random.fold_in(key, 3), shape)
-        return Task(t0_c=t0, target_c=target, deadline_steps=deadline, price=price, carbon=carbon)
+        task = Task(t0_c=t0, target_c=target, deadline_steps=deadline)
+        if self.signals is not None:
+            price, carbon = self.signals.sample(jax.random.fold_in(key, 3), shape)
+            task = task.replace(price=price, carbon=carbon)
+        if self.draws is not None:
+            task = task.replace(draw_l=self.draws.sample(jax.random.fold_in(key, 4), shape))
+        lo_age, hi_age = self.legionella_age_s
+        if hi_age > 0:
+            task = task.replace(legionella_age_s=jax.random.uniform(jax.random.fold_in(key, 5), shape,
+                                                                    minval=lo_age, maxval=hi_age))
+        return task
 
     @property
     def max_deadline(self) -> int:
@@ -279,11 +329,19 @@ def validate_params(params: HeaterParams) -> HeaterParams:
         _check(f"HeaterParams.{name}", v[name] > 0, "> 0", v[name])
     for name in ("h_w_per_m2_k", "area_m2", "alpha_per_j", "beta_per_c", "band_c"):
         _check(f"HeaterParams.{name}", v[name] >= 0, ">= 0", v[name])
-    for name in ("w_energy", "w_cost", "w_carbon"):
+    for name in ("w_energy", "w_cost", "w_carbon", "w_comfort", "w_cold_l", "w_legionella"):
         _check(f"HeaterParams.{name}", v[name] >= 0, ">= 0", v[name])
-    k = params.forecast_steps
-    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 0 <= k <= MAX_FORECAST_STEPS:
-        raise ValueError(f"HeaterParams.forecast_steps must be an integer in [0, {MAX_FORECAST_STEPS}], got {k!r}")
+    for name, hi in (("forecast_steps", MAX_FORECAST_STEPS), ("draw_forecast_bins", 1000), ("draw_bin_steps", 10_000)):
+        k = getattr(params, name)
+        lo = 1 if name == "draw_bin_steps" else 0
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not lo <= k <= hi:
+            raise ValueError(f"HeaterParams.{name} must be an integer in [{lo}, {hi}], got {k!r}")
+    if not isinstance(params.continuing, (bool, np.bool_)):
+        raise ValueError(f"HeaterParams.continuing must be True or False, got {params.continuing!r}")
+    for name in ("mains_c", "t_min_c", "legionella_c", "max_temp_c"):
+        _check(f"HeaterParams.{name}", (v[name] > -273.15) & (v[name] < 1000), "in (-273.15, 1000) degC", v[name])
+    for name in ("legionella_hold_s", "legionella_period_s"):
+        _check(f"HeaterParams.{name}", v[name] > 0, "> 0", v[name])
     _check("HeaterParams.eta", (v["eta"] > 0) & (v["eta"] <= 1), "in (0, 1]", v["eta"])
     _check("HeaterParams.ambient_c", (v["ambient_c"] > -273.15) & (v["ambient_c"] < 1000), "in (-273.15, 1000) degC", v["ambient_c"])
     loss = v["h_w_per_m2_k"] * v["area_m2"] * v["dt_s"] / (v["mass_kg"] * v["cp_j_per_kg_k"])
@@ -305,11 +363,15 @@ def validate_task(task: Task) -> Task:
     _check("Task.target_c", (target > -273.15) & (target < 1000), "in (-273.15, 1000) degC", target)
     _check("Task.deadline_steps", (deadline >= 1) & (deadline == np.round(deadline)), "an integer >= 1", deadline)
     _check("Task.deadline_steps", deadline <= 100_000, "<= 100000", deadline)
-    shapes = [np.shape(task.t0_c), np.shape(task.target_c), np.shape(task.deadline_steps)]
+    age = _values("Task.legionella_age_s", 0.0 if task.legionella_age_s is None else task.legionella_age_s)
+    _check("Task.legionella_age_s", age >= 0, ">= 0 s", age)
+    shapes = [np.shape(task.t0_c), np.shape(task.target_c), np.shape(task.deadline_steps), age.shape]
     for name in SIGNAL_FIELDS:
         if getattr(task, name) is None:
             continue
         signal = _values(f"Task.{name}", getattr(task, name))
+        if name == "draw_l":
+            _check("Task.draw_l", signal >= 0, ">= 0 litres per step", signal)
         if signal.ndim == 0:
             continue
         if signal.shape[-1] < deadline.max():
@@ -321,8 +383,24 @@ def validate_task(task: Task) -> Task:
     except ValueError:
         raise ValueError(f"Task fields must broadcast to one batch shape (a signal's last axis is time): got "
                          f"t0_c {shapes[0]}, target_c {shapes[1]}, deadline_steps {shapes[2]}, "
-                         f"price {np.shape(task.price)}, carbon {np.shape(task.carbon)}") from None
+                         f"legionella_age_s {shapes[3]}, price {np.shape(task.price)}, carbon {np.shape(task.carbon)}, "
+                         f"draw_l {np.shape(task.draw_l)}") from None
     return task
+
+
+def validate_draws(params: HeaterParams, task: Task) -> None:
+    """Raise ``ValueError`` if a step draws more than the tank holds (``draw_l > mass_kg``,
+    1 litre taken as 1 kg). Validates nothing under tracing."""
+    if task.draw_l is None or _is_traced((params, task)):
+        return
+    draw = np.asarray(task.draw_l, np.float64)
+    mass = np.asarray(params.mass_kg, np.float64)
+    mass = mass[..., None] if mass.ndim and draw.ndim else mass
+    try:
+        ok = draw <= mass
+    except ValueError:
+        return  # shapes that do not line up are refused by the batch checks
+    _check("Task.draw_l", ok, f"<= the tank's HeaterParams.mass_kg ({float(np.min(mass)):g} litres) in every step", draw)
 
 
 def params_from_overrides(items, base: HeaterParams | None = None) -> HeaterParams:
@@ -388,6 +466,8 @@ def as_task(task: Task) -> Task:
         deadline_steps=jnp.asarray(task.deadline_steps, jnp.int32),
         price=None if task.price is None else jnp.asarray(task.price, jnp.float32),
         carbon=None if task.carbon is None else jnp.asarray(task.carbon, jnp.float32),
+        draw_l=None if task.draw_l is None else jnp.asarray(task.draw_l, jnp.float32),
+        legionella_age_s=None if task.legionella_age_s is None else jnp.asarray(task.legionella_age_s, jnp.float32),
     )
 
 

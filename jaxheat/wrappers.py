@@ -5,7 +5,8 @@ terminated, info)``; the wrapper's state holds the inner one as ``env_state``.
 
 * :func:`tally_step` keeps each episode's running return and on-step count
   (:class:`TallyState`), so a rollout needs no per-step records to score episodes.
-* :func:`auto_reset` starts a new episode wherever one terminated, in the same step
+* :func:`auto_reset` starts a new episode wherever one ended (terminated, or truncated:
+  ``info["truncated"]``), in the same step
   (Gymnasium's SAME_STEP mode). The observation returned there is the new episode's
   first; the finished episode's last observation and state are in ``info["final_obs"]``
   and ``info["final_state"]``. The key for the new episodes is carried in the state.
@@ -34,32 +35,36 @@ class TallyState:
     on_steps: jax.Array  # int32, steps taken with the heater on
     cost: jax.Array  # float32, money spent at the task's price signal
     carbon_g: jax.Array  # float32, gCO2 emitted at the task's carbon signal
+    draw_l: jax.Array  # float32, litres drawn
+    cold_l: jax.Array  # float32, litres served below t_min_c
+    deficit_cl: jax.Array  # float32, degree-litres served below t_min_c
+    overdue_s: jax.Array  # float32, time spent past the legionella period
 
 
 def tally(state: EnvState) -> TallyState:
     """Start the totals of a batch of episodes at zero."""
     shape = jnp.shape(state.temp_c)
     zero = jnp.zeros(shape, jnp.float32)
-    return TallyState(state, zero, jnp.zeros(shape, jnp.int32), zero, zero)
+    return TallyState(state, zero, jnp.zeros(shape, jnp.int32), zero, zero, zero, zero, zero, zero)
 
 
 def tally_step(step_fn: Callable = env_step, *, count_on_steps: bool = True) -> Callable:
-    """``step_fn`` that also adds each step's reward (and on-step, cost, carbon) to the
-    episode's totals.
+    """``step_fn`` that also adds each step's reward (and on-step, cost, carbon, draws,
+    comfort and legionella) to the episode's totals.
 
-    ``count_on_steps=False`` leaves the on-step, cost and carbon totals at 0: when only the
+    ``count_on_steps=False`` leaves all totals but the return at 0: when only the
     return is wanted (the MCTS rollout leaf) the loop then carries fewer arrays, which
     there is ~30% faster.
     """
 
     def step(params, state: TallyState, actions):
         inner = state.env_state
-        taken = (actions != 0) & (inner.time_step < inner.deadline_steps)
         new_inner, obs, reward, terminated, info = step_fn(params, inner, actions)
         new_state = state.replace(env_state=new_inner, episode_return=state.episode_return + reward)
         if count_on_steps:
-            new_state = new_state.replace(on_steps=state.on_steps + taken, cost=state.cost + info["cost"],
-                                          carbon_g=state.carbon_g + info["carbon_g"])
+            totals = {name: getattr(state, name) + info[name]
+                      for name in ("cost", "carbon_g", "draw_l", "cold_l", "deficit_cl", "overdue_s")}
+            new_state = new_state.replace(on_steps=state.on_steps + (info["elec_wh"] > 0), **totals)
         return new_state, obs, reward, terminated, info
 
     return step
@@ -98,16 +103,18 @@ def _where(mask, new, old):
 def auto_reset(reset_fn: Callable, step_fn: Callable = env_step) -> Callable:
     """``step_fn`` that restarts finished episodes with ``reset_fn(key, params) -> (state, obs)``.
 
-    ``reset_fn`` draws a fresh state for the whole batch; it is used where ``terminated``.
+    ``reset_fn`` draws a fresh state for the whole batch; it is used where ``terminated``
+    or ``info["truncated"]``.
     """
 
     def step(params, state: AutoResetState, actions):
         key, reset_key = jax.random.split(jax.random.wrap_key_data(state.key))
         inner, obs, reward, terminated, info = step_fn(params, state.env_state, actions)
+        ended = terminated | info["truncated"]
         fresh, fresh_obs = reset_fn(reset_key, params)
-        new_state = AutoResetState(_where(terminated, fresh, inner), jax.random.key_data(key))
+        new_state = AutoResetState(_where(ended, fresh, inner), jax.random.key_data(key))
         info = dict(info, final_obs=obs, final_state=inner)
-        return new_state, _where(terminated, fresh_obs, obs), reward, terminated, info
+        return new_state, _where(ended, fresh_obs, obs), reward, terminated, info
 
     return step
 

@@ -16,7 +16,8 @@ PACKAGES = ("jaxheat", "train")
 # layer or lower ones. train/ sits above the library; the apps above everything.
 CORE = ("jaxheat", "jaxheat.params", "jaxheat.physics", "jaxheat.env", "jaxheat.loop", "jaxheat.wrappers",
         "jaxheat.reference", "jaxheat.features", "jaxheat.networks", "jaxheat.gym", "jaxheat.io", "jaxheat.deploy", "jaxheat.identify",
-        "jaxheat.signals", "jaxheat.tariff", "jaxheat.data.derive_de_signals")
+        "jaxheat.signals", "jaxheat.tariff", "jaxheat.data.derive_de_signals", "jaxheat.draws", "jaxheat.daily",
+        "jaxheat.data.derive_vdi_draws")
 
 
 def layer(module: str) -> int:

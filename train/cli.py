@@ -138,8 +138,9 @@ def cmd_train(args) -> int:
         return 130
     for s in final["seeds"]:
         label = f"seed {config.seed}" if config.num_seeds == 1 else f"seed {config.seed}, seed index {s['seed_index']}"
+        held_out = "nights" if config.scenario == "tariff" else "real draw days"
         tail = (f"T0=20, target 60, D=30..90 on-steps {s['canonical_on_steps']}" if config.scenario == "paper" else
-                f"{100 * s['regret_share']:.2f}% of the optimum's mean |return| on the held-out nights")
+                f"{100 * s['regret_share']:.2f}% of the optimum's mean |return| on the held-out {held_out}")
         print(f"{label}: held-out regret {s['regret_mean']:.4f}, on_target {s['on_target_rate']:.3f}, "
               f"heat {s['heat_wh_mean']:.0f} Wh; {tail}")
     if config.num_seeds > 1:

@@ -19,7 +19,8 @@ from jaxheat.features import FEATURE_SETS
 from jaxheat.networks import OBS_CENTER, OBS_SCALE
 from jaxheat.params import TANK_PRESETS
 
-SCENARIOS = ("paper", "tariff")
+SCENARIOS = ("paper", "tariff", "daily")
+DAILY_GAMMA = 0.995  # a continuing day is discounted: about 200 steps (6.7 h) ahead, the draw forecast's reach
 # Normalisation of [T, T_target, Ta, D - t] for the tariff scenario (T0 25-45, target 55-60, D 360).
 TARIFF_OBS_CENTER = (40.0, 57.5, 20.0, 180.0)
 TARIFF_OBS_SCALE = (12.0, 2.5, 10.0, 180.0)
@@ -80,13 +81,17 @@ SPECS: dict[str, Spec] = {
     "features": Spec(str, "network inputs: the raw observation, plus physics features of the training tank, or "
                           "plus those of each episode's own tank ('tank'); auto: tank with --tanks wide, else physics",
                      choices=FEATURE_SETS + ("auto",)),
-    "scenario": Spec(str, "what the run trains on: paper (the paper's tasks) or tariff (the home tank overnight "
+    "scenario": Spec(str, "what the run trains on: paper (the paper's tasks), tariff (the home tank overnight "
                           "on random real price nights of 2018, with the prices to 07:00 in the observation; "
-                          "jaxheat.tariff)", choices=SCENARIOS),
+                          "jaxheat.tariff) or daily (the home tank run all day on random draw days, with the "
+                          "time of day and 6 hours of draws ahead in the observation; jaxheat.daily)",
+                     choices=SCENARIOS),
     "shaping": Spec(str, "reward shaping for the learner: none, or heat (add Phi(s') - Phi(s) with Phi = -beta*|heat "
                          "still needed|, the terminal penalty if nothing more were heated: the same optimal policy, "
-                         "a signal at every step on long horizons); auto: heat for the tariff scenario, else none",
-                    choices=("auto", "none", "heat")),
+                         "a signal at every step on long horizons), or draws (daily: add gamma*Phi(s') - Phi(s) with "
+                         "Phi = -30 L * w_comfort * the just-in-time shortfall, degC the tank lacks for the draws "
+                         "ahead); auto: heat for the tariff scenario, draws for the daily one, else none",
+                    choices=("auto", "none", "heat", "draws")),
     "tanks": Spec(str, "tank of each episode: paper (the one tank of the params, as before) or wide (a tank drawn "
                        "per env at every reset from jaxheat.TankDistribution())", choices=TANK_PRESETS),
     "chunk_updates": Spec(int, "updates per jitted chunk (progress, checkpoints)", 1),
@@ -193,11 +198,23 @@ class PPOConfig:
                 object.__setattr__(self, "obs_scale", TARIFF_OBS_SCALE)
         elif self.features == "tariff":
             raise ValueError("PPOConfig.features 'tariff' go with scenario 'tariff'")
+        if self.scenario == "daily":
+            if self.tanks != "paper":
+                raise ValueError("PPOConfig.scenario 'daily' trains on its one home tank: leave tanks at 'paper'")
+            if self.features not in ("auto", "daily"):
+                raise ValueError(f"PPOConfig.scenario 'daily' needs features 'daily' (or auto), got {self.features!r}")
+            if self.shaping == "heat":
+                raise ValueError("PPOConfig.shaping 'heat' is for deadline tasks; a daily run takes draws or none")
+            if self.gamma == 1.0:  # the default: a continuing day must be discounted
+                object.__setattr__(self, "gamma", DAILY_GAMMA)
+        elif self.features == "daily" or self.shaping == "draws":
+            raise ValueError(f"PPOConfig.features 'daily' and shaping 'draws' go with scenario 'daily', got "
+                             f"features {self.features!r}, shaping {self.shaping!r}")
         if self.shaping == "auto":
-            object.__setattr__(self, "shaping", "heat" if self.scenario == "tariff" else "none")
+            object.__setattr__(self, "shaping", {"tariff": "heat", "daily": "draws"}.get(self.scenario, "none"))
         if self.features == "auto":
             object.__setattr__(self, "features", "tariff" if self.scenario == "tariff" else
-                               "tank" if self.tanks == "wide" else "physics")
+                               "daily" if self.scenario == "daily" else "tank" if self.tanks == "wide" else "physics")
         if self.batch_size % self.num_minibatches:
             raise ValueError(f"PPOConfig.num_minibatches ({self.num_minibatches}) must divide num_envs*num_steps "
                              f"({self.batch_size})")

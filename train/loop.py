@@ -12,7 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxheat import tariff
+from jaxheat import daily, tariff
 from jaxheat.controllers.ppo import PPOPolicy
 from jaxheat.controllers.optimal import Optimal
 from jaxheat.evaluate import Evaluation, evaluate
@@ -38,9 +38,12 @@ class TrainingDiverged(ValueError):
 
 def held_out_tasks(n: int, config: PPOConfig | None = None) -> Task:
     """The tasks of the periodic evaluation: drawn with a key the training never uses, or
-    for the tariff scenario its held-out nights (n tasks, cycling over the 73 nights)."""
+    for the tariff scenario its held-out nights (n tasks, cycling over the 73 nights), for
+    the daily one the real VDI 4655 days (cycling over the 150)."""
     if config is not None and config.scenario == "tariff":
         return tariff.held_out_tasks(n)
+    if config is not None and config.scenario == "daily":
+        return daily.held_out_tasks(n)
     return TaskDistribution().sample(jax.random.key(EVAL_SEED), (n,))
 
 

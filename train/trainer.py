@@ -21,9 +21,10 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from jaxheat.env import init_state, observe, step
+from jaxheat.env import draw_forecast, init_state, observe, step
+from jaxheat.features import draw_shortfall
 from jaxheat.networks import ActorCritic, init_network, make_network, network_observation
-from jaxheat import tariff
+from jaxheat import daily, tariff
 from jaxheat.params import HeaterParams, TankDistribution, TaskDistribution, load_params, tank_distribution
 from jaxheat.loop import Step, rollout
 from jaxheat.physics import heat_needed_c
@@ -66,6 +67,19 @@ def heat_potential(params: HeaterParams, state) -> jax.Array:
     return -params.beta_per_c * jnp.abs(y)
 
 
+SHORTFALL_LITRES = 30.0  # the draw potential weighs each degC of shortfall as this many litres served that much cold
+
+
+def draw_potential(params: HeaterParams, state) -> jax.Array:
+    """Phi(s) = -30 L * w_comfort * max(0, shortfall): the comfort penalty of a typical draw
+    served the just-in-time shortfall (:func:`jaxheat.features.draw_shortfall`) too cold.
+    Heating while the tank lacks heat for the draws ahead then pays at once; shaping with
+    ``gamma*Phi(s') - Phi(s)`` keeps the optimal policy."""
+    short = draw_shortfall(state.temp_c, state.target_c, draw_forecast(params, state), params.mass_kg,
+                           params.mains_c, params.heat_rise_c, params.draw_bin_steps, jnp)
+    return -SHORTFALL_LITRES * params.w_comfort * jnp.maximum(short, 0.0)
+
+
 class TrainerFns(NamedTuple):
     """The pieces of a run: ``init(key) -> runner``, ``run_chunk(runner) -> (runner, metrics)``."""
 
@@ -97,13 +111,16 @@ def scenario_params(config: PPOConfig, param_file=None, overrides=None) -> Heate
     """The params a run trains with: the paper's (``scenario="paper"``) or the tariff
     scenario's home tank and reward (:func:`jaxheat.tariff.scenario_params`), then a JSON
     ``param_file``, then ``NAME=VALUE`` overrides."""
-    base = tariff.scenario_params() if config.scenario == "tariff" else None
+    base = {"tariff": tariff.scenario_params, "daily": daily.scenario_params}.get(config.scenario, lambda: None)()
     return load_params(param_file, overrides, base=base)
 
 
 def scenario_distribution(config: PPOConfig) -> TaskDistribution:
-    """The training tasks: the paper's distribution, or random training nights (tariff)."""
-    return tariff.training_distribution() if config.scenario == "tariff" else TaskDistribution()
+    """The training tasks: the paper's distribution, random training nights (tariff) or
+    random days of the draw generator (daily)."""
+    if config.scenario == "tariff":
+        return tariff.training_distribution()
+    return daily.training_distribution() if config.scenario == "daily" else TaskDistribution()
 
 
 def training_tanks(config: PPOConfig, params: HeaterParams) -> TankDistribution | None:
@@ -157,6 +174,7 @@ def make_trainer(config: PPOConfig, params: HeaterParams = HeaterParams(),
         """``(TallyState, params)`` of the envs' episodes."""
         return (state, params) if tanks is None else (state.env_state, state.params)
 
+    continuing = bool(params.continuing)
     # "tariff" inputs read a 360-step forecast: computed once per env step and kept in the
     # batch (12 numbers, not the 724-wide observation), instead of again in every epoch.
     precompute = config.features == "tariff"
@@ -195,7 +213,8 @@ def make_trainer(config: PPOConfig, params: HeaterParams = HeaterParams(),
 
         def record(s: Step):
             obs, log_prob, value = s.extras
-            done = s.terminated
+            truncated = s.info["truncated"]
+            done = s.terminated | truncated
             ended, ended_params = split_env(s.info["final_state"])  # totals of the episodes that ended here
             stats = (jnp.sum(jnp.where(done, ended.episode_return, 0.0)),
                      jnp.sum(jnp.where(done, ended.on_steps * ended_params.step_heat_wh, 0.0)), jnp.sum(done))
@@ -205,7 +224,16 @@ def make_trainer(config: PPOConfig, params: HeaterParams = HeaterParams(),
                 after, _ = split_env(s.next_state.env_state)
                 reward = reward + jnp.where(done, 0.0, heat_potential(before_params, after.env_state)) \
                     - heat_potential(before_params, before.env_state)
-            transition = Transition(obs, s.action, log_prob, value, reward * config.reward_scale, done.astype(jnp.float32))
+            if config.shaping == "draws":  # Phi of the state the step reached (before any reset)
+                before, before_params = split_env(s.state.env_state)
+                reached, _ = split_env(s.info["final_state"])
+                reward = reward + config.gamma * draw_potential(before_params, reached.env_state) \
+                    - draw_potential(before_params, before.env_state)
+            reward = reward * config.reward_scale
+            if continuing:  # a day cut at its horizon goes on: bootstrap from its last state's value
+                last_value = heads(runner.network, network_obs(s.info["final_state"]))[1]
+                reward = reward + jnp.where(truncated, config.gamma * last_value, 0.0)
+            transition = Transition(obs, s.action, log_prob, value, reward, done.astype(jnp.float32))
             return transition, stats
 
         env_state, (traj, stats) = rollout(params, runner.env_state, policy, config.num_steps, k_roll,

@@ -12,7 +12,7 @@ import numpy as np
 
 from jaxheat import __version__
 from jaxheat.apps import registry
-from jaxheat import tariff
+from jaxheat import daily, tariff
 from jaxheat.apps.reproduce import add_reproduce_parser
 from jaxheat.evaluate import evaluate, memory_plan
 from jaxheat.identify import identify, read_trace
@@ -106,22 +106,24 @@ def cmd_evaluate(args) -> int:
         raise SystemExit(f"error: --n-tasks must be >= 1, got {args.n_tasks}")
     if args.out and Path(args.out).suffix not in (".csv", ".json"):
         raise SystemExit(f"error: --out must end in .csv or .json, got {args.out}")
-    priced = args.scenario == "tariff"
-    if priced and args.tanks != "paper":
-        raise SystemExit("error: --scenario tariff runs on its home tank; leave --tanks at paper")
+    priced, home = args.scenario == "tariff", args.scenario == "daily"
+    if args.scenario != "paper" and args.tanks != "paper":
+        raise SystemExit(f"error: --scenario {args.scenario} runs on its home tank; leave --tanks at paper")
+    base = tariff.scenario_params() if priced else daily.scenario_params() if home else None
     try:
-        params = load_params(args.param_file, args.param, base=tariff.scenario_params() if priced else None)
+        params = load_params(args.param_file, args.param, base=base)
     except ValueError as err:
         raise SystemExit(f"error: {err}") from None
     distribution = TaskDistribution()
     controller = build_controller(args)
-    if getattr(controller, "features", None) == "tariff" and not priced:
-        raise SystemExit("error: this PPO policy was trained with --scenario tariff (it reads a price forecast); "
-                         "evaluate it with --scenario tariff")
+    trained_on = getattr(controller, "features", None)
+    if trained_on in ("tariff", "daily") and args.scenario != trained_on:
+        raise SystemExit(f"error: this PPO policy was trained with --scenario {trained_on} (it reads its forecast); "
+                         f"evaluate it with --scenario {trained_on}")
     # Refuse work that cannot fit before drawing a single task (the estimate names what is too big).
-    memory_plan(controller, args.n_tasks, tariff.DEADLINE_STEPS if priced else distribution.max_deadline,
-                with_optimum=not args.no_optimum, signals=priced)
-    tasks = (tariff.held_out_tasks(args.n_tasks) if priced
+    horizon = tariff.DEADLINE_STEPS if priced else daily.DAY_STEPS if home else distribution.max_deadline
+    memory_plan(controller, args.n_tasks, horizon, with_optimum=not args.no_optimum, signals=priced or home)
+    tasks = (tariff.held_out_tasks(args.n_tasks) if priced else daily.held_out_tasks(args.n_tasks) if home
              else distribution.sample(jax.random.key(args.seed), (args.n_tasks,)))
     if args.tanks != "paper":  # a tank per task, with the given params' dt and reward weights
         tanks = tank_distribution(args.tanks)
@@ -134,18 +136,25 @@ def cmd_evaluate(args) -> int:
     if priced:
         print(f"controller {args.controller} on {args.n_tasks} tasks on the held-out 2018 nights of the tariff scenario "
               f"(home tank, 19:00 to 07:00, T0 25-45 C, target 55-60 C; jaxheat.tariff)")
+    elif home:
+        print(f"controller {args.controller} on {args.n_tasks} real VDI 4655 draw days of the daily scenario (home "
+              f"tank from 55 C at midnight, 720 steps, comfort below 45 C; jaxheat.daily)")
     else:
         print(f"controller {args.controller} on {args.n_tasks} tasks (seed {args.seed}) drawn from T0 10-30 C, "
               f"target 40-80 C, D 30-90{on_tanks}")
     print(f"{'metric':<16} {'mean':>10} {'median':>10} {'p95':>10}")
     for name in ("heat_wh", "elec_wh", "on_steps", "episode_return", "regret", "excess_heat_wh") + \
-            (("cost", "carbon_g") if priced else ()):
+            (("cost", "carbon_g") if priced else ()) + \
+            (("net_heat_wh", "draw_l", "cold_l", "deficit_cl", "served_hot_share") if home else ()):
         if name + "_mean" not in summary:
             continue
         print(f"{name:<16} {summary[name + '_mean']:>10.4g} {summary[name + '_median']:>10.4g} {summary[name + '_p95']:>10.4g}")
-    if priced and "regret_mean" in summary:
+    if (priced or home) and "regret_mean" in summary:
         print(f"regret / mean |optimal return|: {100 * summary['regret_mean'] / abs(float(np.mean(ev['optimal_return']))):.2f}%")
-    print(f"on_target rate   {summary['on_target_rate']:.3f}")
+    if home:
+        print(f"legionella_ok    {summary['legionella_ok_rate']:.3f}")
+    else:
+        print(f"on_target rate   {summary['on_target_rate']:.3f}")
     if args.out:
         if Path(args.out).suffix == ".json":
             write_table(Path(args.out), [summary])
@@ -205,9 +214,10 @@ def build_parser() -> argparse.ArgumentParser:
                                    "D 30-90 steps) with the gap to the exact optimum.", formatter_class=HelpFormatter)
     _add_controller_args(p, "bang-bang")
     p.add_argument("--n-tasks", type=int, default=1000, help="number of random tasks")
-    p.add_argument("--scenario", choices=("paper", "tariff"), default="paper",
+    p.add_argument("--scenario", choices=("paper", "tariff", "daily"), default="paper",
                    help="paper: the paper's tasks; tariff: the held-out 2018 price nights of jaxheat.tariff (home "
-                        "tank, reward in EUR; --param overrides its params), with cost and carbon")
+                        "tank, reward in EUR; --param overrides its params), with cost and carbon; daily: the real "
+                        "VDI 4655 draw days of jaxheat.daily, with comfort and legionella")
     p.add_argument("--tanks", choices=TANK_PRESETS, default="paper",
                    help="paper: every task on the params' tank; wide: each on a tank drawn from "
                         "jaxheat.TankDistribution() (mass 30-300 kg, hA 0.5-150 W/K, 1-6 kW, ambient 0-30 C)")

@@ -25,14 +25,16 @@ natively (the mctx planner searches all episodes in one call) overrides ``act_ba
 
 from __future__ import annotations
 
+import math
+
 from typing import Protocol, runtime_checkable
 
 import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxheat.env import EnvState, step
-from jaxheat.features import cheaper_shortfall
+from jaxheat.env import EnvState, draw_forecast, step
+from jaxheat.features import cheaper_shortfall, draw_shortfall
 from jaxheat.params import HeaterParams, batch_axes, validate_params
 from jaxheat.physics import heat_needed_c
 from jaxheat.loop import rollout
@@ -193,6 +195,59 @@ class CheapestSteps(Stateless):
         shortfall, _ = cheaper_shortfall(needed, cost, heat, (u > t) & (u < deadline), cost[now], heat[now], jnp)
         worth = cost[now] < params.beta_per_c * heat[now]
         return ((shortfall > 0) & worth & (t < deadline)).astype(jnp.int32)
+
+
+@struct.dataclass
+class Thermostat(Stateless):
+    """What homes run today: heat when the tank falls below ``setpoint_c - deadband_c``,
+    stop at ``setpoint_c``, and in between keep the relay as it was (hysteresis).
+
+    With ``legionella_boost`` it also raises the setpoint to ``params.legionella_c + 1``
+    once the last disinfection is ``boost_lead_s`` from overdue, and holds it until the
+    tank has disinfected (``params.legionella_hold_s`` at >= ``legionella_c``).
+    """
+
+    setpoint_c: float = 60.0
+    deadband_c: float = 5.0
+    legionella_boost: bool = struct.field(pytree_node=False, default=False)
+    boost_lead_s: float = 86400.0
+
+    def __post_init__(self):
+        for name in ("setpoint_c", "deadband_c", "boost_lead_s"):
+            value = getattr(self, name)
+            if isinstance(value, (int, float)) and not math.isfinite(value):
+                raise ValueError(f"Thermostat.{name} must be finite, got {value}")
+        if isinstance(self.deadband_c, (int, float)) and self.deadband_c < 0:
+            raise ValueError(f"Thermostat.deadband_c must be >= 0, got {self.deadband_c}")
+
+    def act(self, params, state, key):
+        setpoint = jnp.asarray(self.setpoint_c, jnp.float32)
+        if self.legionella_boost:
+            due = state.legionella_age_s >= params.legionella_period_s - self.boost_lead_s
+            setpoint = jnp.where(due, jnp.maximum(setpoint, params.legionella_c + 1.0), setpoint)
+        low = jnp.where(setpoint > self.setpoint_c, setpoint - 0.5, setpoint - self.deadband_c)
+        on = (state.temp_c < low) | ((state.last_action != 0) & (state.temp_c < setpoint))
+        return (on & (state.time_step < state.deadline_steps)).astype(jnp.int32)
+
+
+@struct.dataclass
+class JustInTime(Stateless):
+    """Draw-aware heuristic for a day with a draw forecast: heat only while the draws of the
+    next hours (the observation's ``draw_forecast_bins``) need a hotter tank than now, by
+    :func:`jaxheat.features.draw_shortfall` (each bin's draws taken at its start; the task's
+    ``target_c`` is the temperature they need, ``margin_c`` more). It plans for what it can
+    see, so it needs ``params.draw_forecast_bins >= 1``.
+    """
+
+    margin_c: float = 0.5
+
+    def act(self, params, state, key):
+        if params.draw_forecast_bins < 1:
+            raise ValueError("JustInTime needs a draw forecast: HeaterParams.draw_forecast_bins >= 1 "
+                             "(jaxheat.daily.scenario_params has 12 bins of 30 min)")
+        short = draw_shortfall(state.temp_c, state.target_c + self.margin_c, draw_forecast(params, state),
+                               params.mass_kg, params.mains_c, params.heat_rise_c, params.draw_bin_steps, jnp)
+        return ((short > 0) & (state.time_step < state.deadline_steps)).astype(jnp.int32)
 
 
 @struct.dataclass

@@ -7,8 +7,8 @@ this against the installed mctx), with one change: the backup runs for the whole
 once (:func:`batched_backward`) instead of mctx's ``vmap`` of a ``while_loop``, which
 copies the whole tree on every backup step and makes search time quadratic in the budget.
 
-The embedding is the env state (five scalars per node; a task's price and carbon signals
-are kept once per episode, outside the tree); terminal transitions have
+The embedding is the env state (seven scalars per node; a task's price, carbon and draw
+signals are kept once per episode, outside the tree); terminal transitions have
 discount 0. Leaf evaluators: ``zero``; ``random`` (mean return of K uniform-random
 rollouts to the deadline, the paper's choice); ``rollout`` (return of a controller's
 rollout, by default :class:`LatestStart`); ``value`` (a learned critic, e.g. the PPO one).
@@ -307,13 +307,13 @@ class MctsPlanner:
         uniform = jnp.zeros((batch, 2))
         # The signals are the same at every node of an episode's tree: kept once per episode
         # here, not in each node's embedding (H floats per node and signal otherwise).
-        price, carbon = states.price, states.carbon
+        price, carbon, draw_l = states.price, states.carbon, states.draw_l
 
         def node(full):
-            return full.replace(price=full.price[:, :1], carbon=full.carbon[:, :1])
+            return full.replace(price=full.price[:, :1], carbon=full.carbon[:, :1], draw_l=full.draw_l[:, :1])
 
         def recurrent_fn(params, rng, action, embedding):
-            full = embedding.replace(price=price, carbon=carbon)
+            full = embedding.replace(price=price, carbon=carbon, draw_l=draw_l)
             new_states, _, reward, terminated, _ = batch_step(params, full, action)
             value = jnp.where(terminated, 0.0, self.leaf_value(params, new_states, rng))
             out = mctx.RecurrentFnOutput(reward=reward, discount=jnp.where(terminated, 0.0, 1.0),

@@ -36,6 +36,9 @@ then misses part of that (about beta * spacing per step). So the grid's plan is 
 by exact moves (:func:`polish_plan`), and ``bench/tariff.py`` measures how far
 plans on the default grid are from ones on a grid 8x finer. For D <= 14 the result is
 the brute-force optimum (``tests/test_optimal_signals.py``).
+
+Hot-water draws and continuing tasks break the heat-needed structure; their episodes are
+planned by a DP over temperature instead (:mod:`jaxheat.controllers.temperature_dp`).
 """
 
 from __future__ import annotations
@@ -44,6 +47,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from jaxheat.controllers.temperature_dp import plan_memory_bytes, temperature_plan
 from jaxheat.env import EnvState
 from jaxheat.params import HeaterParams, batch_axes
 from jaxheat.physics import heat_needed_c
@@ -218,6 +222,8 @@ class Optimal:
     signal_grid_size: int = struct.field(pytree_node=False, default=8192)  # per task, over [0, y0]
     signal_batch: int = struct.field(pytree_node=False, default=8)  # episodes planned at once
     polish_rounds: int = struct.field(pytree_node=False, default=32)  # exact improving moves after the grid
+    draw_grid_size: int = struct.field(pytree_node=False, default=4096)  # temperature grid (draws, continuing)
+    comfort_margin_c: float = struct.field(pytree_node=False, default=0.05)  # planned above t_min_c by this
     values: jax.Array | None = None
     y_top: jax.Array | None = None
     plan: jax.Array | None = None  # [N, num_steps] int8 per-episode actions (time-varying costs)
@@ -233,8 +239,10 @@ class Optimal:
         """For a batch of states whose signals vary over time (H > 1): plan each episode
         (:func:`signal_plan`). Flat signals (H = 1: scalars, shared by the batch) add a constant
         to c, so one params table serves them, built here with that c (with a zero signal, the
-        table of :meth:`prepare`, bit for bit)."""
-        if states.price.shape[-1] == 1:
+        table of :meth:`prepare`, bit for bit). Episodes with draws (or continuing) are
+        planned by the temperature DP (:func:`temperature_plan`)."""
+        by_temperature = params.continuing or states.draw_l.shape[-1] > 1
+        if states.price.shape[-1] == 1 and states.carbon.shape[-1] == 1 and not by_temperature:
             if self.values is None:
                 return self
             first = jax.tree.map(lambda x: x.reshape(-1, x.shape[-1])[0], states)
@@ -250,8 +258,13 @@ class Optimal:
         batched = jax.tree.map(lambda x: jnp.ndim(x) > 0, params)
         per_episode = (params, states) if any(jax.tree.leaves(batched)) else states
 
+        if self.draw_grid_size < 16:
+            raise ValueError(f"Optimal.draw_grid_size must be >= 16, got {self.draw_grid_size}")
+
         def plan_one(xs):
             p, state = xs if isinstance(xs, tuple) else (params, xs)
+            if by_temperature:
+                return temperature_plan(p, state, int(num_steps), self.draw_grid_size, self.comfort_margin_c)
             plan = signal_plan(p, state, int(num_steps), self.signal_grid_size)
             return polish_plan(p, state, plan, int(num_steps), self.polish_rounds)
 
@@ -268,7 +281,8 @@ class Optimal:
         steps = int(num_steps) + 1
         tables = 2 * 4 * self.signal_batch * steps * self.signal_grid_size
         moves = 3 * 4 * self.signal_batch * steps ** 2  # the swap gains of the exact-move search
-        return tables + moves, steps
+        draws = plan_memory_bytes(num_steps, self.draw_grid_size, self.signal_batch)
+        return max(tables + moves, draws), steps
 
     def _require(self):
         if self.values is None:
@@ -291,7 +305,7 @@ class Optimal:
 
     def act(self, params, state, key):
         self._require()
-        if state.price.shape[-1] > 1:
+        if state.price.shape[-1] > 1 or state.carbon.shape[-1] > 1 or state.draw_l.shape[-1] > 1:
             raise ValueError("Optimal.act plans one episode at a time only for flat signals; with price or "
                              "carbon signals run it through jaxheat.evaluate (it plans each episode)")
         steps_left = jnp.clip(state.deadline_steps - state.time_step, 1, self.values.shape[0] - 1)

@@ -49,8 +49,11 @@ class PPOPolicy(Stateless):
         return ActorCritic(**{name: getattr(self, name) for name in NETWORK_FIELDS})
 
     def _observation(self, params, state):
-        if params.forecast_steps != self.forecast_steps:  # the forecast the policy was trained with
-            params = params.replace(forecast_steps=self.forecast_steps)
+        if self.features == "daily":  # the draw forecast the policy was trained with
+            if params.draw_forecast_bins != self.forecast_steps or params.forecast_steps:
+                params = params.replace(draw_forecast_bins=self.forecast_steps, forecast_steps=0)
+        elif params.forecast_steps != self.forecast_steps or params.draw_forecast_bins:
+            params = params.replace(forecast_steps=self.forecast_steps, draw_forecast_bins=0)
         return network_observation(self.features, params, observe(params, state))
 
     def logits(self, params, state):

@@ -12,7 +12,8 @@ from pathlib import Path
 
 import jax
 
-from jaxheat import controllers, tariff
+from jaxheat import controllers, daily, tariff
+from jaxheat.apps.reproduce import daily_scenario
 from jaxheat.apps.reproduce.tariff_scenario import PPO_STEPS, run_tariff
 from jaxheat.apps.reproduce.figures import figures, heatmaps
 from jaxheat.apps.reproduce.report import write_summary
@@ -32,12 +33,14 @@ def add_reproduce_parser(sub, formatter_class=None) -> None:
                        description="Reproduce the paper's table and figures: train (or reuse) PPO, run every "
                                    "controller through the one evaluator, write the table, figures and a report.",
                        **({"formatter_class": formatter_class} if formatter_class else {}))
-    p.add_argument("--scenario", choices=("paper", "tariff"), default="paper",
+    p.add_argument("--scenario", choices=("paper", "tariff", "daily"), default="paper",
                    help="paper: the paper's table and figures; tariff: cost and carbon overnight on real 2018 prices "
-                        "(jaxheat.tariff)")
-    p.add_argument("--out", default=None, help="output folder (default: results, or results/tariff)")
+                        "(jaxheat.tariff); daily: a day in a real home, with hot-water draws (jaxheat.daily)")
+    p.add_argument("--out", default=None, help="output folder (default: results, results/tariff or results/daily)")
     p.add_argument("--mcts-nights", type=int, default=24,
                    help="tariff: held-out nights the mctx planner is scored on (it replans 360 steps a night)")
+    p.add_argument("--mcts-days", type=int, default=8,
+                   help="daily: real days the mctx planner is scored on (it replans 720 steps a day)")
     p.add_argument("--checkpoint", help="use this trained PPO run instead of training one")
     p.add_argument("--runs-dir", default="runs", help="where the PPO run is trained (and reused)")
     p.add_argument("--ppo-steps", type=int, default=None, help="PPO env steps (default: the PPOConfig default)")
@@ -58,16 +61,20 @@ def _stage(i: int, n: int, text: str) -> float:
 def check_options(args) -> dict:
     """Every option checked before the first stage starts: the configs and planners it
     builds, the checkpoint it loads and the folder it writes. ``ValueError`` names the flag."""
-    tariff_run = args.scenario == "tariff"
+    tariff_run, daily_run = args.scenario == "tariff", args.scenario == "daily"
     if args.out is None:
-        args.out = "results/tariff" if tariff_run else "results"
+        args.out = {"tariff": "results/tariff", "daily": "results/daily"}.get(args.scenario, "results")
     if args.mcts_simulations is None:
-        args.mcts_simulations = 32 if tariff_run else 256
+        args.mcts_simulations = 32 if tariff_run else 16 if daily_run else 256
     if tariff_run and (int(args.mcts_nights) != args.mcts_nights or not 1 <= args.mcts_nights <= 73):
         raise ValueError(f"--mcts-nights must be an integer in [1, 73] (the held-out nights), got {args.mcts_nights}")
+    if daily_run and (int(args.mcts_days) != args.mcts_days or not 1 <= args.mcts_days <= 150):
+        raise ValueError(f"--mcts-days must be an integer in [1, 150] (the real days), got {args.mcts_days}")
     steps = {} if args.ppo_steps is None else {"total_timesteps": args.ppo_steps}
     if tariff_run:
         steps = {"total_timesteps": PPO_STEPS, **steps, "scenario": "tariff"}
+    if daily_run:
+        steps = {"total_timesteps": daily_scenario.PPO_STEPS, **steps, "scenario": "daily"}
     built = {}
     for flag, build in (
         ("--ppo-steps", lambda: PPOConfig(seed=args.seed, **steps)),
@@ -119,8 +126,8 @@ def run_controllers(named: dict, params, tasks, seed: int):
 
 def cmd_reproduce(args) -> int:
     built = check_options(args)
-    if args.scenario == "tariff":
-        return cmd_reproduce_tariff(args, built)
+    if args.scenario in ("tariff", "daily"):
+        return cmd_reproduce_scenario(args, built)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     params = HeaterParams()
@@ -164,13 +171,17 @@ def cmd_reproduce(args) -> int:
     return 0
 
 
-def cmd_reproduce_tariff(args, built) -> int:
-    """``--scenario tariff``: PPO on random real price nights, then :func:`run_tariff`."""
-    t = _stage(1, 5, "PPO policy on random 2018 training nights (pure-JAX trainer, scenario tariff)")
+def cmd_reproduce_scenario(args, built) -> int:
+    """``--scenario tariff`` (PPO on random real price nights, then :func:`run_tariff`) or
+    ``daily`` (PPO on generated draw days, then :func:`daily_scenario.run_daily`)."""
+    scenario = args.scenario
+    what = "random 2018 training nights" if scenario == "tariff" else "generated draw days"
+    t = _stage(1, 5, f"PPO policy on {what} (pure-JAX trainer, scenario {scenario})")
     policy = built["--checkpoint"]
-    if policy is not None and policy.features != "tariff":
-        raise SystemExit(f"error: --checkpoint {args.checkpoint} was not trained with --scenario tariff "
+    if policy is not None and policy.features != scenario:
+        raise SystemExit(f"error: --checkpoint {args.checkpoint} was not trained with --scenario {scenario} "
                          f"(its features are {policy.features!r})")
-    ppo, ppo_note = train_or_load_ppo(args, built["--ppo-steps"], policy, tariff.scenario_params())
+    params = tariff.scenario_params() if scenario == "tariff" else daily.scenario_params()
+    ppo, ppo_note = train_or_load_ppo(args, built["--ppo-steps"], policy, params)
     print(f"      {ppo_note} ({time.time() - t:.1f} s)")
-    return run_tariff(args, ppo, ppo_note)
+    return (run_tariff if scenario == "tariff" else daily_scenario.run_daily)(args, ppo, ppo_note)

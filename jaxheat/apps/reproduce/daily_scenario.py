@@ -1,0 +1,188 @@
+"""``jaxheat reproduce --scenario daily``: a day in a real home, against the thermostat and the optimum.
+
+The scenario is :mod:`jaxheat.daily` (the home tank run from midnight, with hot-water
+draws it does not choose). Every controller runs through the one evaluator on the 150
+real VDI 4655 days (held out: PPO trains on the stochastic generator), on 150 generated
+days, and on one real winter week. It writes ``table.md``/``table.csv`` (energy, the
+energy net of the heat left in the tank, peak, unmet demand, comfort, legionella, regret
+and the savings against the thermostat), the week figure and a README.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import jax
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from jaxheat import controllers, daily  # noqa: E402
+from jaxheat.apps.reproduce.tariff_scenario import first_episodes, score  # noqa: E402
+from jaxheat.controllers.mcts import MctsConfig, MctsPlanner  # noqa: E402
+from jaxheat.evaluate import Evaluation, evaluate  # noqa: E402
+from jaxheat.io import atomic_write_text, write_table  # noqa: E402
+
+STYLE = {"thermostat": "tab:red", "thermostat-50": "tab:orange", "just-in-time": "tab:green", "ppo": "tab:blue",
+         "mcts-mctx": "tab:purple", "optimum": "black"}
+PPO_STEPS = 8_000_000
+COLUMNS = ("days", "controller", "tasks", "heat_kwh", "net_heat_kwh", "elec_kwh", "peak_w", "drawn_l", "cold_l",
+           "deficit_cl", "served_hot_pct", "legionella_ok", "regret_pct", "net_saving_vs_thermostat_pct",
+           "heat_saving_vs_thermostat_pct")
+TARGET_SAVING_PCT = 10.0
+
+
+def baselines() -> dict:
+    """What homes run: a thermostat at 60 degC with a 5 K deadband, and one set down to 50 degC."""
+    return {"thermostat": controllers.Thermostat(60.0, 5.0), "thermostat-50": controllers.Thermostat(50.0, 5.0)}
+
+
+def rows_of(results: dict, days: str) -> list[dict]:
+    """One row per controller: per-day means (per-episode for the week), regret as a share of
+    the optimum's mean |return|, savings in % of the thermostat's on the same tasks."""
+    base = results.get("thermostat")
+    rows = []
+    for name, ev in results.items():
+        n = np.size(ev["heat_wh"])
+
+        def saving(metric):
+            if base is None:
+                return ""
+            reference = float(np.asarray(base[metric]).ravel()[:n].mean())
+            return round(100.0 * (1.0 - float(np.mean(ev[metric])) / reference), 2) if reference else ""
+
+        drawn = float(np.mean(ev["draw_l"]))
+        rows.append(dict(
+            days=days, controller=name, tasks=int(n),
+            heat_kwh=round(float(np.mean(ev["heat_wh"])) / 1000, 3),
+            net_heat_kwh=round(float(np.mean(ev["net_heat_wh"])) / 1000, 3),
+            elec_kwh=round(float(np.mean(ev["elec_wh"])) / 1000, 3), peak_w=round(float(np.max(ev["peak_w"])), 1),
+            drawn_l=round(drawn, 1), cold_l=round(float(np.mean(ev["cold_l"])), 2),
+            deficit_cl=round(float(np.mean(ev["deficit_cl"])), 2),
+            served_hot_pct=round(100.0 * (1.0 - float(np.mean(ev["cold_l"])) / drawn), 2) if drawn else 100.0,
+            legionella_ok=round(float(np.mean(ev["legionella_ok"])), 3),
+            regret_pct=round(100.0 * float(np.mean(ev["regret"])) / abs(float(np.mean(ev["optimal_return"]))), 2)
+            if "regret" in ev.metrics else 0.0,
+            net_saving_vs_thermostat_pct=saving("net_heat_wh"), heat_saving_vs_thermostat_pct=saving("heat_wh")))
+    return rows
+
+
+def week_figure(path: Path, named: dict, params, task, seed: int) -> dict:
+    """The week of ``task``: draws, then per controller the temperature (45 and 60 degC lines)
+    and the relay. Returns the controllers' evaluations of the week."""
+    runs = {name: evaluate(c, params, task, jax.random.key(seed), trajectory=True, with_optimum=False)
+            for name, c in named.items()}
+    hours = np.arange(task.draw_l.shape[-1]) * float(params.dt_s) / 3600.0
+    fig, axes = plt.subplots(1 + len(runs), 1, figsize=(12, 2.0 + 1.9 * len(runs)), sharex=True)
+    axes[0].bar(hours, task.draw_l[0], width=float(params.dt_s) / 3600.0, color="tab:cyan")
+    axes[0].set_ylabel("draw (L/step)")
+    axes[0].set_title("A real winter week (VDI 4655, single-family house, region 4): draws, tank temperature, relay")
+    for ax, (name, ev) in zip(axes[1:], runs.items()):
+        temp = ev.trajectory["temp_c"][0]
+        ax.plot(np.append(hours, hours[-1] + hours[1]), temp, color=STYLE.get(name, "tab:gray"), lw=1.0)
+        ax.axhline(float(params.t_min_c), color="tab:blue", ls="--", lw=0.8)
+        ax.axhline(float(params.legionella_c), color="tab:red", ls=":", lw=0.8)
+        relay = ax.twinx()
+        relay.fill_between(hours, 0, ev.trajectory["action"][0], step="post", color="tab:gray", alpha=0.25, lw=0)
+        relay.set_ylim(0, 4)
+        relay.set_yticks([])
+        ax.set_ylabel("°C")
+        ax.set_title(f"{name}: {float(ev['heat_wh'][0]) / 1000:.1f} kWh, {float(ev['cold_l'][0]):.0f} L below "
+                     f"{float(params.t_min_c):.0f} °C", fontsize=9, loc="left")
+    for day in range(1, 7):
+        for ax in axes:
+            ax.axvline(24 * day, color="k", lw=0.4, alpha=0.3)
+    axes[-1].set_xlabel("hours from Monday 00:00")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return runs
+
+
+def run_daily(args, ppo, ppo_note: str) -> int:
+    """The scenario's stages after PPO: score, tables, figure, README (into ``args.out``)."""
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.time()
+    params = daily.scenario_params()
+    n_stages = 5
+    named = {**baselines(), "just-in-time": controllers.JustInTime(), "ppo": ppo, "optimum": controllers.Optimal()}
+
+    real = daily.held_out_tasks()
+    t = _stage(2, n_stages, f"{len(real.t0_c)} real VDI 4655 days (held out): every controller; MCTS on "
+                            f"{args.mcts_days} of them")
+    held = score(named, params, real, args.seed)
+    mcts = MctsPlanner.create(MctsConfig(num_simulations=args.mcts_simulations, leaf="value"), value_fn=ppo.value)
+    mcts_tasks = jax.tree.map(lambda x: x[:args.mcts_days], real)
+    held["mcts-mctx"] = score({"mcts-mctx": mcts}, params, mcts_tasks, args.seed,
+                              optimum=first_episodes(held["optimum"], args.mcts_days))["mcts-mctx"]
+    rows = rows_of(held, "vdi-4655-real")
+    print(f"      done ({time.time() - t:.1f} s)")
+
+    t = _stage(3, n_stages, "150 generated days (the training generator, a held-out seed); a real week")
+    rows += rows_of(score(named, params, daily.generated_tasks(150), args.seed), "generated")
+    week_task = daily.week_task()
+    week = score(named, params, week_task, args.seed)
+    rows += rows_of(week, "vdi-4655-week")
+    print(f"      done ({time.time() - t:.1f} s)")
+
+    t = _stage(4, n_stages, f"table -> {out / 'table.md'}, {out / 'table.csv'}")
+    write_table(out / "table.csv", rows, COLUMNS)
+    write_table(out / "table.md", rows, COLUMNS)
+    t = _stage(5, n_stages, f"figure -> {out}/daily_week.png")
+    week_figure(out / "daily_week.png", {"thermostat": named["thermostat"], "ppo": ppo, "optimum": named["optimum"]},
+                params, week_task, args.seed)
+    write_readme(out, rows, ppo_note, args, time.time() - start)
+    print(f"wrote {out}/ in {time.time() - start:.1f} s")
+    return 0
+
+
+def _stage(i: int, n: int, text: str) -> float:
+    print(f"[{i}/{n}] {text}", flush=True)
+    return time.time()
+
+
+def targets(rows: list[dict], days: str = "vdi-4655-real") -> dict:
+    """The issue's targets on ``days``: PPO's net-energy saving against the thermostat (>= 10%)
+    with no more unmet demand (litres below 45 degC); the optimum's saving as the ceiling."""
+    row = {r["controller"]: r for r in rows if r["days"] == days}
+    ppo, thermostat, optimum = row["ppo"], row["thermostat"], row["optimum"]
+    return dict(saving_pct=ppo["net_saving_vs_thermostat_pct"], cold_l=ppo["cold_l"],
+                thermostat_cold_l=thermostat["cold_l"], ceiling_pct=optimum["net_saving_vs_thermostat_pct"],
+                regret_pct=ppo["regret_pct"],
+                met=ppo["net_saving_vs_thermostat_pct"] >= TARGET_SAVING_PCT and ppo["cold_l"] <= thermostat["cold_l"])
+
+
+def write_readme(out: Path, rows: list[dict], ppo_note: str, args, wall_s: float) -> None:
+    goal = targets(rows)
+    mcts = next(r for r in rows if r["days"] == "vdi-4655-real" and r["controller"] == "mcts-mctx")
+    week = {r["controller"]: r for r in rows if r["days"] == "vdi-4655-week"}
+    lines = [
+        "# Daily scenario: a day in a real home", "",
+        f"Made by `jaxheat reproduce --scenario daily` in {wall_s:.0f} s (after PPO: {ppo_note}).", "",
+        "The home tank (150 L, h*A 2 W/K, 3 kW, mains at 10 °C) runs from midnight for a day of 720 steps of "
+        "120 s, truncated at midnight. Hot water is drawn at times the controller does not choose; a draw is "
+        "served at the tank's temperature and replaced by mains water. The reward is the energy term "
+        "(alpha per J delivered) and 0.01 per degree-litre served below 45 °C. The held-out days are the "
+        "150 VDI 4655 typical days of a single-family house with 4 persons (15 climate regions x 10 day "
+        "types; VDI 4655 via demandlib, MIT); PPO trains on the stochastic, DHWcalc-like generator only. "
+        "Every day starts at 55 °C. `net_heat` is the heat delivered minus the heat left in the tank "
+        "against its start (a controller that ends the day colder has borrowed that heat).", "",
+        "## Targets", "",
+        f"- PPO on the held-out real days: net energy {goal['saving_pct']:.1f}% below the thermostat (target >= "
+        f"{TARGET_SAVING_PCT:.0f}%), {goal['cold_l']:.2f} L a day below 45 °C against the thermostat's "
+        f"{goal['thermostat_cold_l']:.2f} L (target: no more): **{'met' if goal['met'] else 'NOT met'}**. "
+        f"Regret against the optimum: {goal['regret_pct']:.1f}% of its mean |return|.",
+        f"- The optimum (known draws; the ceiling): {goal['ceiling_pct']:.1f}% below the thermostat.",
+        f"- mctx MCTS ({args.mcts_simulations} simulations, PPO's critic at the leaves, {mcts['tasks']} days): "
+        f"regret {mcts['regret_pct']:.1f}%, {mcts['cold_l']:.2f} L below 45 °C.",
+        f"- The winter week: thermostat {week['thermostat']['heat_kwh']:.1f} kWh, PPO {week['ppo']['heat_kwh']:.1f} "
+        f"kWh, optimum {week['optimum']['heat_kwh']:.1f} kWh (`daily_week.png`).",
+        "- Legionella (>= 60 °C held for an hour once in 7 days) is reported (`legionella_ok`) but not rewarded.",
+        "", "Files: `table.md`, `table.csv`, `daily_week.png`.", ""]
+    atomic_write_text(out / "README.md", "\n".join(lines))
+    atomic_write_text(out / "summary.json", json.dumps({"rows": rows, "targets": goal}, indent=1))

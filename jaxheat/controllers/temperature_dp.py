@@ -1,0 +1,140 @@
+"""The optimum with hot-water draws: backward DP over a temperature grid, per episode.
+
+With draws the heat-needed trick of :mod:`jaxheat.controllers.optimal` no longer holds (a
+draw removes a share of the tank's heat, not a fixed amount), but each step is still
+affine in T with coefficients that vary with t (DESIGN.md section 4):
+
+    T1 = T + k (eta P a - hA (T - Ta)),  k = dt/(m cp)        (heating and losses)
+    f_t(T, a) = T1 - (v_t/m) (T1 - T_mains)                    (the draw v_t litres)
+
+and the reward of step t is ``r_t(T, a) = -c_t a - v_t (w_comfort max(0, t_min - T) + w_cold
+[T < t_min])`` (the draw is served at T before the step; ``c_t`` the on-step's energy, price
+and carbon cost).
+So on a uniform grid over the reachable temperatures,
+
+    V_t(T) = max_a  r_t(T, a) + V_{t+1}(f_t(T, a)),   a = 1 only below the cut-out,
+
+with ``V_{t+1}`` interpolated linearly (extrapolated past the grid's ends), and a step at
+or past the episode's deadline a no-op (``V_t = V_{t+1}``). The end value is
+
+* a deadline task: ``V_D(T) = -beta |target - T|``;
+* a continuing task: ``V_H(T) = -(mean_t c_t / q) max(0, T_0 - T)``: heat borrowed from
+  the tank's start is paid back at the horizon's mean on-step cost (q = heat_rise_c), so
+  the plan does not drain the tank at the end of the day and call that a saving.
+
+The plan follows the table forward from the exact start with the exact dynamics (which
+action's one-step return plus interpolated V_{t+1} is larger), so its true return is that
+of a feasible action sequence. The grid's spacing limits how finely the plan rides the
+comfort kink at t_min; ``comfort_margin_c`` plans as if t_min were that much higher, so
+draws land just above t_min, not a rounding error below it. The legionella term is not
+planned (it needs the hold time as a second state); its metric is reported as for any
+controller. ``tests/test_optimal_draws.py`` checks the plan against brute force for
+horizons up to 12 steps.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from jaxheat.env import EnvState, transition_temp
+from jaxheat.params import HeaterParams
+
+
+def mixed_temp(params: HeaterParams, heated_c, draw_l):
+    """The draw of ``draw_l`` litres after heating and losses: ``T1 - (v/m)(T1 - T_mains)``."""
+    return heated_c - (draw_l / params.mass_kg) * (heated_c - params.mains_c)
+
+
+def temperature_bounds(params: HeaterParams, state: EnvState, num_steps: int):
+    """``(lo, hi)`` degC holding every temperature an episode can reach.
+
+    T never falls below min(T0, Ta, T_mains) (each step mixes towards Ta and T_mains); with
+    the cut-out it never rises above max_temp_c + one step's rise. A deadline task has no
+    cut-out: its grid reaches four rises past max(T0, Ta, target) and extrapolates beyond.
+    """
+    rise = params.heat_rise_c
+    lo = jnp.minimum(jnp.minimum(state.temp_c, params.ambient_c), params.mains_c) - 0.5
+    top = params.max_temp_c if params.continuing else jnp.maximum(state.target_c, state.temp_c) + 3.0 * rise
+    hi = jnp.maximum(jnp.maximum(top, state.temp_c), params.ambient_c) + rise + 0.5
+    return lo, hi
+
+
+def _interp(values, lo, spacing, x):
+    """Linear interpolation of ``values`` on the uniform grid ``lo + i*spacing``, extrapolated
+    with the end segments outside it."""
+    n = values.shape[-1]
+    pos = (x - lo) / spacing
+    i = jnp.clip(jnp.floor(pos).astype(jnp.int32), 0, n - 2)
+    frac = pos - i
+    return values[i] * (1.0 - frac) + values[i + 1] * frac
+
+
+def plan_steps(params: HeaterParams, state: EnvState, num_steps: int):
+    """``(cost, draw, active)`` of the planned steps ``state.time_step + j``, j < num_steps."""
+    steps = state.time_step + jnp.arange(num_steps)
+    active = steps < state.deadline_steps
+
+    def at(signal):
+        return signal[jnp.clip(steps, 0, signal.shape[-1] - 1)]
+
+    cost = (params.w_energy * params.step_energy_cost
+            + (params.w_cost * at(state.price) + params.w_carbon * at(state.carbon)) * params.step_kwh)
+    return cost, jnp.where(active, at(state.draw_l), 0.0), active
+
+
+def end_value(params: HeaterParams, state: EnvState, temp_c, num_steps: int):
+    """The planner's value of ending the horizon at ``temp_c`` (module docstring): the
+    deadline penalty, or for a continuing task the heat below the start paid back."""
+    cost, _, active = plan_steps(params, state, num_steps)
+    if not params.continuing:
+        return -params.beta_per_c * jnp.abs(state.target_c - temp_c)
+    mean_cost = jnp.sum(jnp.where(active, cost, 0.0)) / jnp.maximum(jnp.sum(active), 1)
+    return -(mean_cost / params.heat_rise_c) * jnp.maximum(state.temp_c - temp_c, 0.0)
+
+
+def temperature_plan(params: HeaterParams, state: EnvState, num_steps: int, grid_size: int,
+                     comfort_margin_c: float = 0.0) -> jax.Array:
+    """The optimal actions ``[num_steps]`` (int8) of one episode (scalar params and state, its
+    signals over their last axis), by the DP of the module docstring."""
+    t_grid = jnp.arange(num_steps)
+    cost, draw, active = plan_steps(params, state, num_steps)
+    comfort_w = params.w_comfort if params.continuing else 0.0
+    cold_w = params.w_cold_l if params.continuing else 0.0
+    t_min = params.t_min_c + comfort_margin_c
+
+    lo, hi = temperature_bounds(params, state, num_steps)
+    spacing = (hi - lo) / (grid_size - 1)
+    temps = lo + spacing * jnp.arange(grid_size, dtype=jnp.float32)
+    v_end = end_value(params, state, temps, num_steps)
+
+    def q_values(v_next, temp, j):
+        """(Q_off, Q_on) at temperatures ``temp`` for plan step j."""
+        comfort = draw[j] * (comfort_w * jnp.maximum(t_min - temp, 0.0) + cold_w * (temp < t_min))
+        q = []
+        for on in (0.0, 1.0):
+            nxt = mixed_temp(params, transition_temp(params, temp, on), draw[j])
+            q.append(-cost[j] * on - comfort + _interp(v_next, lo, spacing, nxt))
+        allowed = (temp < params.max_temp_c) if params.continuing else jnp.ones_like(temp, bool)
+        return q[0], jnp.where(allowed, q[1], -jnp.inf)
+
+    def backup(v_next, j):
+        q_off, q_on = q_values(v_next, temps, j)
+        v = jnp.where(active[j], jnp.maximum(q_off, q_on), v_next)
+        return v, v_next
+
+    _, v_after = jax.lax.scan(backup, v_end, t_grid, reverse=True)  # v_after[j] = V_{j+1}
+
+    def forward(temp, j):
+        q_off, q_on = q_values(v_after[j], temp, j)
+        on = active[j] & (q_on > q_off)
+        nxt = mixed_temp(params, transition_temp(params, temp, on.astype(jnp.float32)), draw[j])
+        return jnp.where(active[j], nxt, temp), on.astype(jnp.int8)
+
+    _, plan = jax.lax.scan(forward, state.temp_c, t_grid)
+    return plan
+
+
+def plan_memory_bytes(num_steps: int, grid_size: int, batch: int) -> int:
+    """Bytes of the value tables of ``batch`` episodes planned at once (V for every step)."""
+    return 2 * 4 * batch * (int(num_steps) + 1) * grid_size

@@ -1,0 +1,103 @@
+"""The daily scenario: a home's tank run all day, with hot-water draws it does not choose.
+
+A day is 720 steps of 120 s from midnight, on :func:`jaxheat.params.home_tank` (150 L,
+h*A 2 W/K, 3 kW), as a continuing task (``HeaterParams.continuing``): truncated at
+midnight, the heater's cut-out at 85 degC. Draws come from the stochastic
+:class:`jaxheat.draws.DrawGenerator` for training and from the real VDI 4655 days
+(:func:`jaxheat.draws.load_vdi_4655`, 150 days, never trained on) for evaluation.
+
+The reward is the energy term (``w_energy = 1``: alpha per J delivered, 0.0064 per on-step)
+minus ``w_comfort = 0.01`` per degree-litre served below 45 degC (about 130 times what the
+missing heat itself costs) and ``w_cold_l = 0.002`` per litre served below it (so that
+10 litres served just below 45 degC weigh as much as heating the whole tank by 1.7 K): a
+controller does not save energy by serving lukewarm water. The observation adds the time of day, the days since the last disinfection and the
+litres to be drawn in each half hour of the next 6 hours (a forecast from the task's own
+draws). A
+task's ``target_c`` is set to the comfort minimum, so the observation shows it.
+Legionella is reported (held at >= 60 degC for an hour, once in 7 days) but not rewarded
+(``w_legionella = 0``): a day-long episode starts just disinfected.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+from jaxheat.draws import DrawBank, DrawGenerator, load_vdi_4655, vdi_week
+from jaxheat.params import HeaterParams, Task, TaskDistribution, home_tank
+
+DAY_STEPS = 720  # 24 h of 120 s
+WEEK_STEPS = 7 * DAY_STEPS
+FORECAST_BINS = 12  # bins of draws ahead in the observation: 6 hours ...
+BIN_STEPS = 15  # ... of 30 minutes
+T0_RANGE_C = (45.0, 60.0)  # the tank at midnight
+EVAL_T0_C = 55.0
+W_COMFORT = 0.01  # reward per degree-litre below t_min_c
+W_COLD_L = 0.002  # and per litre below it: a litre served cold is unmet demand, however little below
+EVAL_SEED = 4655
+
+
+def scenario_params(base: HeaterParams | None = None, **overrides) -> HeaterParams:
+    """The home tank as a continuing day: comfort-weighted reward, draw forecast of 6 hours in half hours."""
+    settings = dict(continuing=True, draw_forecast_bins=FORECAST_BINS, draw_bin_steps=BIN_STEPS, w_comfort=W_COMFORT,
+                    w_cold_l=W_COLD_L)
+    return home_tank(base, **{**settings, **overrides})
+
+
+TRAINING_DAYS = 8192  # generated once (seed TRAINING_SEED) and drawn from at every reset
+TRAINING_SEED = 0
+
+
+@lru_cache(maxsize=2)
+def training_days(num_days: int = TRAINING_DAYS, seed: int = TRAINING_SEED) -> DrawBank:
+    """A bank of ``num_days`` days of the stochastic generator: drawing a row at each reset
+    is far cheaper inside the training loop than generating a day (which resets every step
+    of the batch and keeps the envs that ended)."""
+    import jax
+
+    return DrawBank(np.asarray(DrawGenerator().sample(jax.random.key(seed), (num_days,))))
+
+
+def training_distribution(draws=None) -> TaskDistribution:
+    """Random days (default: of :func:`training_days`), from a tank at 45-60 degC at midnight."""
+    t_min = float(HeaterParams().t_min_c)
+    return TaskDistribution(t0_c=T0_RANGE_C, target_c=(t_min, t_min), deadline_steps=(DAY_STEPS, DAY_STEPS),
+                            draws=draws if draws is not None else training_days())
+
+
+def day_tasks(draws, t0_c: float = EVAL_T0_C) -> Task:
+    """One continuing task per row of ``draws`` ([N, H] litres per step), from ``t0_c``."""
+    draws = np.asarray(draws, np.float32)
+    n, horizon = draws.shape
+    t_min = float(HeaterParams().t_min_c)
+    return Task(t0_c=np.full(n, t0_c, np.float32), target_c=np.full(n, t_min, np.float32),
+                deadline_steps=np.full(n, horizon, np.int32), draw_l=draws)
+
+
+def held_out_tasks(n: int | None = None) -> Task:
+    """The evaluation days: the 150 real VDI 4655 days (15 regions x 10 day types), or ``n``
+    of them cycling over those days; each from 55 degC at midnight."""
+    draws, _ = load_vdi_4655()
+    if n is not None:
+        if int(n) != n or n < 1:
+            raise ValueError(f"n must be an integer >= 1, got {n}")
+        draws = draws[np.arange(int(n)) % len(draws)]
+    return day_tasks(draws)
+
+
+def generated_tasks(n: int, seed: int = EVAL_SEED) -> Task:
+    """``n`` days of the stochastic generator (the training distribution's draws), from 55 degC."""
+    import jax
+
+    return day_tasks(np.asarray(DrawGenerator().sample(jax.random.key(seed), (n,))))
+
+
+def week_task(region: int = 4, season: str = "W") -> Task:
+    """One real week (Monday to Sunday of :func:`jaxheat.draws.vdi_week`) from 55 degC."""
+    return day_tasks(vdi_week(region=region, season=season)[None])
+
+
+def real_draw_bank() -> DrawBank:
+    """The 150 real days as a :class:`DrawBank` (for a TaskDistribution)."""
+    return DrawBank(load_vdi_4655()[0])

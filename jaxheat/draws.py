@@ -1,0 +1,180 @@
+"""Hot-water draw series: litres drawn in each step, for ``Task.draw_l``.
+
+* :class:`DrawGenerator`: a stochastic, DHWcalc-like generator (Jordan & Vajen 2001):
+  draws of a few types (a short tap, a medium tap, a shower, a bath), each with a flow in
+  litres per minute and a duration, a Poisson number of each per day, and start times
+  drawn from an hourly profile with morning and evening peaks. Pure JAX, so the PPO
+  trainer draws a new day at every reset inside jit.
+* :func:`load_vdi_4655`: real profiles: the VDI 4655 typical days of a single-family
+  house (10 day types: winter/transition/summer, workday/Sunday, clear/cloudy), at 2-minute
+  resolution, scaled to litres with the standard's own daily DHW energy in each of its 15
+  climate regions (150 days). Shipped as ``jaxheat/data/vdi4655_dhw_efh.csv`` (derived
+  from the tables of the ``demandlib`` package, MIT; see ``jaxheat/data/README.md``).
+* :class:`DrawBank`: fixed rows of draws to sample from (e.g. the real days).
+
+Every series is in litres per step of ``dt_s`` (120 s by default) from midnight; a draw's
+volume is counted at the tank's temperature (no mixing valve is modelled).
+"""
+
+from __future__ import annotations
+
+import csv
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+DATA_FILE = Path(__file__).parent / "data" / "vdi4655_dhw_efh.csv"
+DAY_S = 86400
+VDI_DAY_TYPES = ("UWH", "UWB", "USH", "USB", "SWX", "SSX", "WWH", "WWB", "WSH", "WSB")
+
+# Hourly start-time weights from midnight: a morning peak (6-9 h), a smaller midday and an
+# evening peak (18-22 h), the shape of DHWcalc's default single-family profile.
+HOURLY_WEIGHTS = (0.2, 0.1, 0.1, 0.1, 0.2, 1.0, 3.0, 4.0, 3.0, 1.5, 1.0, 1.0,
+                  1.2, 1.0, 0.8, 0.8, 1.0, 1.5, 2.5, 3.0, 2.5, 1.8, 1.0, 0.5)
+# (name, draws per day, flow L/min, minutes): about 126 litres a day on average.
+DRAW_TYPES = (("short", 16.0, 1.0, 1.0), ("medium", 8.0, 6.0, 1.0), ("shower", 1.2, 8.0, 5.0), ("bath", 0.1, 14.0, 10.0))
+
+
+@struct.dataclass
+class DrawGenerator:
+    """Random days of draws. ``sample(key, shape) -> [*shape, days * 86400 / dt_s]`` litres
+    per step; each day is drawn on its own. ``scale`` multiplies every volume."""
+
+    days: int = struct.field(pytree_node=False, default=1)
+    dt_s: float = struct.field(pytree_node=False, default=120.0)
+    scale: float = struct.field(pytree_node=False, default=1.0)
+    draw_types: tuple = struct.field(pytree_node=False, default=DRAW_TYPES)
+    hourly_weights: tuple = struct.field(pytree_node=False, default=HOURLY_WEIGHTS)
+
+    def __post_init__(self):
+        if isinstance(self.days, bool) or not isinstance(self.days, (int, np.integer)) or not 1 <= self.days <= 366:
+            raise ValueError(f"DrawGenerator.days must be an integer in [1, 366], got {self.days!r}")
+        if not (np.isfinite(self.dt_s) and self.dt_s > 0 and (DAY_S / self.dt_s).is_integer()):
+            raise ValueError(f"DrawGenerator.dt_s must divide a day (86400 s) into whole steps, got {self.dt_s!r}")
+        if not (np.isfinite(self.scale) and self.scale >= 0):
+            raise ValueError(f"DrawGenerator.scale must be a finite number >= 0, got {self.scale!r}")
+        weights = np.asarray(self.hourly_weights, float)
+        if weights.shape != (24,) or not np.all(np.isfinite(weights)) or np.any(weights < 0) or weights.sum() <= 0:
+            raise ValueError("DrawGenerator.hourly_weights must be 24 finite weights >= 0, not all 0")
+        for item in self.draw_types:
+            if len(item) != 4 or not all(np.isfinite(v) and v >= 0 for v in item[1:]):
+                raise ValueError(f"DrawGenerator.draw_types holds (name, per day, L/min, minutes) with numbers >= 0, "
+                                 f"got {item!r}")
+
+    @property
+    def steps_per_day(self) -> int:
+        return int(DAY_S / self.dt_s)
+
+    @property
+    def horizon(self) -> int:
+        return self.days * self.steps_per_day
+
+    @property
+    def mean_daily_l(self) -> float:
+        """Expected litres per day."""
+        return self.scale * sum(n * flow * minutes for _, n, flow, minutes in self.draw_types)
+
+    def _day(self, key):
+        """One day: litres per step [steps_per_day]."""
+        steps = self.steps_per_day
+        log_weights = jnp.log(jnp.asarray(self.hourly_weights, jnp.float32) + 1e-30)
+        day = jnp.zeros(steps, jnp.float32)
+        for k, (_, per_day, flow, minutes) in enumerate(self.draw_types):
+            if per_day == 0 or flow == 0 or minutes == 0:
+                continue
+            slots = int(np.ceil(per_day + 5 * np.sqrt(per_day) + 2))
+            k_n, k_h, k_u = jax.random.split(jax.random.fold_in(key, k), 3)
+            count = jax.random.poisson(k_n, per_day)
+            hour = jax.random.categorical(k_h, log_weights, shape=(slots,))
+            start = ((hour + jax.random.uniform(k_u, (slots,))) * (3600.0 / self.dt_s)).astype(jnp.int32)
+            length = max(1, int(np.ceil(minutes * 60.0 / self.dt_s)))
+            per_step = self.scale * flow * minutes / length
+            live = jnp.arange(slots) < count
+            idx = (start[:, None] + jnp.arange(length)[None, :]) % steps  # a late draw wraps to the morning
+            day = day.at[idx.reshape(-1)].add(jnp.repeat(jnp.where(live, per_step, 0.0), length))
+        return day
+
+    def sample(self, key: jax.Array, shape: tuple[int, ...] = ()) -> jax.Array:
+        n = int(np.prod(shape)) if shape else 1
+        keys = jax.random.split(key, n * self.days)
+        days = jax.vmap(self._day)(keys).reshape(n, self.horizon)
+        return days.reshape(tuple(shape) + (self.horizon,))
+
+
+@struct.dataclass
+class DrawBank:
+    """Rows of draws ``[R, H]`` litres per step; ``sample`` picks rows uniformly."""
+
+    draws: Any  # [R, H] float32
+
+    @property
+    def horizon(self) -> int:
+        return int(np.shape(self.draws)[-1])
+
+    def __post_init__(self):
+        draws = np.asarray(self.draws, np.float64)
+        if draws.ndim != 2 or draws.shape[0] < 1 or not np.all(np.isfinite(draws)) or np.any(draws < 0):
+            raise ValueError(f"DrawBank.draws must be a finite [rows, steps] array of litres >= 0, got shape "
+                             f"{draws.shape}")
+
+    def sample(self, key: jax.Array, shape: tuple[int, ...] = ()) -> jax.Array:
+        rows = jax.random.randint(key, shape, 0, np.shape(self.draws)[0])
+        return jnp.asarray(self.draws, jnp.float32)[rows]
+
+
+@lru_cache(maxsize=1)
+def _vdi_table():
+    with DATA_FILE.open() as f:
+        rows = list(csv.reader(f))
+    header, body = rows[0], rows[1:]
+    regions = sum(1 for name in header if name.startswith("f_try"))
+    day_types = tuple(r[0] for r in body)
+    factors = np.array([[float(x) for x in r[1:1 + regions]] for r in body])  # [day type, region]
+    shares = np.array([[float(x) for x in r[1 + regions:]] for r in body])  # [day type, 720]
+    return day_types, factors, shares
+
+
+def load_vdi_4655(persons: int = 4, kwh_per_person_year: float = 500.0, delta_c: float = 45.0):
+    """The VDI 4655 single-family typical days as litres per 2-minute step.
+
+    Returns ``(draws [150, 720], labels)``: every (climate region 1-15, day type) pair, with
+    the day's DHW energy ``Q = persons * kwh_per_person_year * (1/365 + persons * F_TWW_TT)``
+    (VDI 4655 eq. 6.4; 500 kWh per person and year is its default) turned into litres of
+    water heated by ``delta_c`` (default 45 K: 10 -> 55 degC). ``labels`` are
+    ``"TRY01-WWB"``-style names (region, then W/U/S season, W/S workday/Sunday, H/B clear/
+    cloudy, X either).
+    """
+    if isinstance(persons, bool) or not isinstance(persons, (int, np.integer)) or not 1 <= persons <= 12:
+        raise ValueError(f"persons must be an integer in [1, 12] (VDI 4655's range for a house), got {persons!r}")
+    for name, value in (("kwh_per_person_year", kwh_per_person_year), ("delta_c", delta_c)):
+        if not (np.isfinite(value) and value > 0):
+            raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    day_types, factors, shares = _vdi_table()
+    annual_kwh = persons * kwh_per_person_year
+    daily_kwh = np.maximum(annual_kwh * (1.0 / 365.0 + persons * factors), 0.0)  # [day type, region]
+    litres_per_kwh = 3.6e6 / (4184.0 * delta_c)
+    draws, labels = [], []
+    for region in range(factors.shape[1]):
+        for d, day in enumerate(day_types):
+            draws.append(shares[d] * daily_kwh[d, region] * litres_per_kwh)
+            labels.append(f"TRY{region + 1:02d}-{day}")
+    return np.asarray(draws, np.float32), labels
+
+
+def vdi_week(persons: int = 4, region: int = 4, season: str = "W"):
+    """Seven consecutive VDI days (Monday first) of one region and season (W, U or S):
+    workdays alternate cloudy and clear, Saturday and Sunday are the Sunday type; [5040]."""
+    if season not in ("W", "U", "S"):
+        raise ValueError(f"season must be W (winter), U (transition) or S (summer), got {season!r}")
+    draws, labels = load_vdi_4655(persons)
+    by_label = dict(zip(labels, draws))
+    if season == "S":
+        workdays, sundays = ["SWX"] * 5, ["SSX"] * 2
+    else:
+        workdays, sundays = [f"{season}WB", f"{season}WH"] * 2 + [f"{season}WB"], [f"{season}SH", f"{season}SB"]
+    return np.concatenate([by_label[f"TRY{region:02d}-{day}"] for day in workdays + sundays])

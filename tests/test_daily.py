@@ -1,0 +1,133 @@
+"""The daily scenario end to end: the Gymnasium env, the heuristics, PPO with its draw
+forecast (trained, exported, run with NumPy), the command line and the reproduction."""
+
+import csv
+import json
+
+import gymnasium as gym
+import jax
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import jaxheat
+from jaxheat import daily
+from jaxheat.apps.cli import main
+from jaxheat.controllers import Constant, JustInTime, Optimal, Thermostat
+from jaxheat.evaluate import evaluate
+from train.config import PPOConfig
+from train.loop import train_run
+
+TINY_DAILY = PPOConfig(scenario="daily", total_timesteps=2 * 2 * 16 * 8, num_envs=16, num_steps=8, num_minibatches=2,
+                       update_epochs=1, chunk_updates=2, eval_tasks=4, eval_every_chunks=1, hidden=(8, 8))
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    run = tmp_path_factory.mktemp("daily") / "run"
+    train_run(TINY_DAILY, run, progress=False, params=daily.scenario_params())
+    return run
+
+
+def test_the_daily_env_is_registered_truncates_at_midnight_and_passes_the_checker():
+    env = gym.make(jaxheat.DAILY_ENV_ID)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (4 + 3 + daily.FORECAST_BINS,) and env.observation_space.contains(obs)
+    steps, terminated, truncated = 0, False, False
+    while not (terminated or truncated):
+        obs, reward, terminated, truncated, info = env.step(int(obs[0] < 50.0))
+        steps += 1
+    assert (steps, terminated, truncated) == (daily.DAY_STEPS, False, True)
+    assert {"draw_l", "cold_l", "deficit_cl", "overdue_s"} <= set(info)
+    check_env(env.unwrapped, skip_render_check=True)
+    vec = gym.make_vec(jaxheat.DAILY_ENV_ID, num_envs=3, vectorization_mode="vector_entry_point")
+    vec.reset(seed=1)
+    for _ in range(daily.DAY_STEPS):
+        _, _, terminated, truncated, infos = vec.step(np.ones(3, int))
+    assert truncated.all() and not terminated.any() and infos["_final_obs"].all()
+
+
+def test_the_observation_holds_the_clock_and_the_draws_ahead():
+    params = daily.scenario_params()
+    draws = np.zeros(daily.DAY_STEPS, np.float32)
+    draws[40:45] = 6.0  # 30 litres in the third half hour
+    state, obs = jaxheat.reset(jax.random.key(0), params, daily.day_tasks(draws[None]))
+    obs = np.asarray(obs)[0]
+    np.testing.assert_allclose(obs[4:7], [0.0, 1.0, 0.0], atol=1e-6)  # midnight, just disinfected
+    np.testing.assert_allclose(obs[7:10], [0.0, 0.0, 30.0])
+    for _ in range(180):  # six hours later
+        state, obs, *_ = jaxheat.step(params, state, 0)
+    np.testing.assert_allclose(np.asarray(obs)[0, 4:6], [1.0, 0.0], atol=1e-5)
+
+
+def test_just_in_time_serves_the_draws_with_less_energy_than_the_thermostat():
+    params = daily.scenario_params()
+    tasks = daily.held_out_tasks(30)
+    optimum = evaluate(Optimal(), params, tasks, with_optimum=False)
+    runs = {name: evaluate(c, params, tasks, optimum=optimum) for name, c in
+            (("off", Constant(0)), ("thermostat", Thermostat()), ("jit", JustInTime()))}
+    assert runs["jit"]["cold_l"].mean() < runs["thermostat"]["cold_l"].mean() < runs["off"]["cold_l"].mean()
+    assert runs["jit"]["net_heat_wh"].mean() < runs["thermostat"]["net_heat_wh"].mean()
+    for ev in runs.values():  # the optimum is the best return of them all
+        assert np.all(ev["regret"] >= -1e-5)
+    with pytest.raises(ValueError, match="draw forecast"):
+        evaluate(JustInTime(), jaxheat.home_tank(), tasks, with_optimum=False)
+
+
+def test_a_daily_policy_acts_the_same_exported_to_numpy(tiny_run, tmp_path):
+    from jaxheat.deploy import NumpyPolicy, export_policy
+    from jaxheat.env import init_state, observe, step
+    from train.checkpoint import load_policy
+
+    policy = load_policy(tiny_run)
+    assert policy.features == "daily" and policy.forecast_steps == daily.FORECAST_BINS
+    numpy_policy = NumpyPolicy.load(export_policy(policy, tmp_path / "p.npz"))
+    params = daily.scenario_params()
+    state = init_state(daily.held_out_tasks(4))
+    for _ in range(0, daily.DAY_STEPS, 9):
+        obs = np.asarray(observe(params, state))
+        actions = np.asarray(jax.vmap(policy.act, in_axes=(None, 0, None))(params, state, jax.random.key(0)))
+        np.testing.assert_array_equal(numpy_policy.act(obs), actions)
+        for _ in range(9):
+            state, *_ = step(params, state, actions)
+    with pytest.raises(ValueError, match="bins of litres"):
+        numpy_policy.act(np.zeros(4))
+
+
+def test_cli_evaluates_and_trains_on_the_daily_scenario(tiny_run, tmp_path, capsys):
+    assert main(["evaluate", "--scenario", "daily", "--controller", "thermostat", "--n-tasks", "6", "--no-progress",
+                 "--out", str(tmp_path / "t.csv")]) == 0
+    text = capsys.readouterr().out
+    assert "VDI 4655" in text and "cold_l" in text and "legionella_ok" in text
+    rows = list(csv.DictReader((tmp_path / "t.csv").open()))
+    assert len(rows) == 6 and float(rows[0]["draw_l"]) > 0
+    assert main(["train", "--scenario", "daily", "--total-timesteps", "512", "--num-envs", "16", "--num-steps", "8",
+                 "--num-minibatches", "2", "--chunk-updates", "2", "--eval-tasks", "4", "--hidden", "8,8",
+                 "--no-progress", "--runs-dir", str(tmp_path), "--name", "d"]) == 0
+    assert "on the held-out real draw days" in capsys.readouterr().out
+    with pytest.raises(SystemExit, match="evaluate it with --scenario daily"):
+        main(["evaluate", "--controller", "ppo", "--checkpoint", str(tmp_path / "d"), "--n-tasks", "4"])
+
+
+def test_daily_training_refuses_what_does_not_fit():
+    with pytest.raises(ValueError, match="features 'daily'"):
+        PPOConfig(scenario="daily", features="physics")
+    with pytest.raises(ValueError, match="go with scenario 'daily'"):
+        PPOConfig(features="daily")
+    assert PPOConfig(scenario="daily").gamma < 1.0
+
+
+@pytest.mark.slow
+def test_daily_reproduction_writes_its_table_week_figure_and_readme(tiny_run, tmp_path):
+    out = tmp_path / "daily"
+    assert main(["reproduce", "--scenario", "daily", "--checkpoint", str(tiny_run), "--mcts-days", "1",
+                 "--mcts-simulations", "4", "--out", str(out)]) == 0
+    for name in ("table.md", "table.csv", "README.md", "daily_week.png", "summary.json"):
+        assert (out / name).stat().st_size > 0
+    rows = list(csv.DictReader((out / "table.csv").open()))
+    assert {r["days"] for r in rows} == {"vdi-4655-real", "generated", "vdi-4655-week"}
+    real = {r["controller"]: r for r in rows if r["days"] == "vdi-4655-real"}
+    assert {"thermostat", "thermostat-50", "just-in-time", "ppo", "optimum", "mcts-mctx"} <= set(real)
+    assert float(real["optimum"]["regret_pct"]) == 0.0 and float(real["thermostat"]["regret_pct"]) > 0
+    assert json.loads((out / "summary.json").read_text())["targets"]["ceiling_pct"] > 0
+    assert "Targets" in (out / "README.md").read_text()
