@@ -15,6 +15,7 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/jaxheat reproduce
 	$(BIN)/jaxheat reproduce --scenario tariff
+	$(BIN)/jaxheat reproduce --scenario daily
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

@@ -20,6 +20,7 @@ BENCHES = [
     ["bench/ppo_features.py"],
     ["bench/any_tank.py"],
     ["bench/tariff.py"],
+    ["bench/daily.py"],
 ]
 
 

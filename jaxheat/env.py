@@ -56,7 +56,7 @@ class EnvState:
     last_action: Any  # int32 previous action (the relay state), 0 at reset
     price: Any  # float32 [..., H] the task's price per kWh at every step (H = 1: flat)
     carbon: Any  # float32 [..., H] the task's gCO2 per kWh at every step
-    draw_l: Any  # float32 [..., H] the task's litres drawn at every step
+    draw_l: Any  # float32 [..., H] the task's litres drawn at every step (H = 0: no draws)
     legionella_age_s: Any  # float32 time since the tank last disinfected
     hot_s: Any  # float32 time the tank has stayed at >= legionella_c so far
 
@@ -69,7 +69,9 @@ def _time_axis(signal, shape, horizon: int):
 
 
 def init_state(task: Task) -> EnvState:
-    """State at t = 0 for a (possibly batched) task; no validation, jit-friendly."""
+    """State at t = 0 for a (possibly batched) task; no validation, jit-friendly. A task
+    without draws (``draw_l`` None) gets a ``draw_l`` of no steps, ``[..., 0]``: the step then
+    knows statically that there is nothing to mix in."""
     signals = [jnp.asarray(0.0 if getattr(task, name) is None else getattr(task, name))
                for name in ("price", "carbon", "draw_l")]
     age = jnp.asarray(0.0 if task.legionella_age_s is None else task.legionella_age_s, jnp.float32)
@@ -85,7 +87,8 @@ def init_state(task: Task) -> EnvState:
         last_action=jnp.zeros(shape, jnp.int32),
         price=_time_axis(signals[0], shape, horizon),
         carbon=_time_axis(signals[1], shape, horizon),
-        draw_l=_time_axis(signals[2], shape, horizon),
+        draw_l=(jnp.zeros(shape + (0,), jnp.float32) if task.draw_l is None
+                else _time_axis(signals[2], shape, signals[2].shape[-1] if signals[2].ndim else horizon)),
         legionella_age_s=jnp.broadcast_to(age, shape),
         hot_s=jnp.zeros(shape, jnp.float32),
     )
@@ -109,6 +112,8 @@ def draw_forecast(params: HeaterParams, state: EnvState) -> jax.Array:
     """Litres to be drawn in each of the next ``draw_forecast_bins`` bins of ``draw_bin_steps``
     steps from t on (0 past the episode's horizon), shape ``(..., bins)``."""
     bins, width = params.draw_forecast_bins, params.draw_bin_steps
+    if state.draw_l.shape[-1] == 0:
+        return jnp.zeros(state.temp_c.shape + (bins,), jnp.float32)
     t = state.time_step[..., None] + jnp.arange(bins * width)
     inside = t < state.deadline_steps[..., None]
     window = jnp.where(inside, signal_window(state.draw_l, state.time_step, bins * width), 0.0)
@@ -191,9 +196,12 @@ def step(
         wants_on = wants_on & (state.temp_c < params.max_temp_c)
     on = wants_on.astype(jnp.float32)
     heated = transition_temp(params, state.temp_c, on)
-    draw = jnp.where(active, signal_at(state.draw_l, state.time_step), 0.0)
-    mixed = heated - (draw / params.mass_kg) * (heated - params.mains_c)
-    temp = jnp.where(active, mixed, state.temp_c).astype(jnp.float32)
+    has_draws = state.draw_l.shape[-1] > 0  # static: a task without draws steps as the paper's, op for op
+    zero = jnp.zeros_like(state.temp_c)
+    draw = jnp.where(active, signal_at(state.draw_l, state.time_step), 0.0) if has_draws else zero
+    if has_draws:
+        heated = heated - (draw / params.mass_kg) * (heated - params.mains_c)
+    temp = jnp.where(active, heated, state.temp_c).astype(jnp.float32)
     time_step = state.time_step + active.astype(jnp.int32)
     ended = time_step >= state.deadline_steps
     terminated = ended & (not params.continuing)
@@ -201,13 +209,15 @@ def step(
     is_last = active & terminated
     terminal_penalty = jnp.where(is_last, params.beta_per_c * jnp.abs(state.target_c - temp), 0.0)
     # comfort: the draw is served at the temperature before the step
-    deficit = draw * jnp.maximum(params.t_min_c - state.temp_c, 0.0)
-    cold = jnp.where(state.temp_c < params.t_min_c, draw, 0.0)
-    # legionella: a hold of legionella_hold_s at >= legionella_c resets the age
-    dt = jnp.where(active, params.dt_s, 0.0)
-    hot = jnp.where(temp >= params.legionella_c, state.hot_s + dt, jnp.where(active, 0.0, state.hot_s))
-    age = jnp.where(hot >= params.legionella_hold_s, 0.0, state.legionella_age_s + dt)
-    overdue = jnp.clip(age - params.legionella_period_s, 0.0, dt)
+    deficit = draw * jnp.maximum(params.t_min_c - state.temp_c, 0.0) if has_draws else zero
+    cold = jnp.where(state.temp_c < params.t_min_c, draw, 0.0) if has_draws else zero
+    # legionella (continuing tasks): a hold of legionella_hold_s at >= legionella_c resets the age
+    hot, age, overdue = state.hot_s, state.legionella_age_s, zero
+    if params.continuing:
+        dt = jnp.where(active, params.dt_s, 0.0)
+        hot = jnp.where(temp >= params.legionella_c, state.hot_s + dt, jnp.where(active, 0.0, state.hot_s))
+        age = jnp.where(hot >= params.legionella_hold_s, 0.0, state.legionella_age_s + dt)
+        overdue = jnp.clip(age - params.legionella_period_s, 0.0, dt)
     step_cost = params.w_energy * params.step_energy_cost + step_signal_cost(params, state)
     reward = -step_cost * on - terminal_penalty
     if params.continuing:

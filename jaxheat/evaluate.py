@@ -280,13 +280,16 @@ def _flatten_batch(params: HeaterParams, tasks: Task):
     # draw is spread over the steps, so the optimum plans it as draws)
     horizon = max([1] + [v.shape[-1] for name, v in signals.items() if v.ndim and name != "draw_l"])
     draws = signals["draw_l"]
-    if draws.ndim == 0 and draws != 0:
+    if tasks.draw_l is None:  # no draws: a time axis of no steps (the step then skips them statically)
+        draws = np.zeros((0,), np.float32)
+    elif draws.ndim == 0:  # a constant draw: every step of the longest deadline
         draws = np.full(int(np.max(task_leaves["deadline_steps"])), draws, np.float32)
-    draw_horizon = draws.shape[-1] if draws.ndim else 1
+    draw_horizon = draws.shape[-1]
 
     def flat_signal(v, horizon=horizon):
         v = v[..., None] if v.ndim == 0 else v
-        return np.broadcast_to(v, shape + (v.shape[-1] if v.shape[-1] > 1 else horizon,)).reshape(-1, horizon)
+        steps = v.shape[-1] if v.shape[-1] != 1 else horizon
+        return np.broadcast_to(v, shape + (steps,)).reshape(int(np.prod(shape)), steps)
 
     flat_task = Task(
         t0_c=np.broadcast_to(task_leaves["t0_c"], shape).reshape(-1).astype(np.float32),

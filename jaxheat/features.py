@@ -40,7 +40,8 @@ drawn in each of the next b bins (``HeaterParams.draw_forecast_bins``, kept as t
 policy's ``forecast_steps``), and the task's target is the comfort minimum. The inputs are
 ``(T - 50)/10``, the margin ``clip((T - target)/3, -3, 3)``, ``(Ta - 20)/10``, the clock,
 ``min(age/7 days, 2)``, the litres per bin over 30, and the just-in-time shortfall
-(:func:`draw_shortfall`, over 3 degC, clipped to [-5, 5]) with the training tank's
+(:func:`draw_shortfall`, over 3 degC clipped to [-5, 5], and over 0.3 degC clipped to
+[-3, 3] for the last tenths of a degree) with the training tank's
 constants (:func:`daily_constants`, kept as the policy's ``costs``).
 
 This module imports no JAX, so ``jaxheat.deploy`` can run a policy with NumPy alone.
@@ -65,7 +66,7 @@ TANK_CONSTANTS = ("loss_factor", "heat_rise_c", "step_cost_c")
 def num_inputs(features: str, forecast_steps: int = 0) -> int:
     """Width of the network input for a feature set ("daily": with its ``forecast_steps`` bins)."""
     if check_features(features) == "daily":
-        return 7 + int(forecast_steps)
+        return 8 + int(forecast_steps)
     return {"raw": 4, "physics": 8, "tank": 12, "tariff": 12}[features]
 
 
@@ -109,7 +110,8 @@ def daily_inputs(obs, heat_rise_c: float, constants: Sequence[float], xp=np):
     mass, mains, bin_steps = constants[0], constants[1], constants[2]
     short = draw_shortfall(temp, t_min, obs[..., 7:], mass, mains, heat_rise_c, bin_steps, xp)
     head = [(temp - 50.0) / 10.0, xp.clip((temp - t_min) / 3.0, -3.0, 3.0), (ambient - 20.0) / 10.0,
-            obs[..., 4], obs[..., 5], xp.minimum(obs[..., 6] / 7.0, 2.0), xp.clip(short / 3.0, -5.0, 5.0)]
+            obs[..., 4], obs[..., 5], xp.minimum(obs[..., 6] / 7.0, 2.0), xp.clip(short / 3.0, -5.0, 5.0),
+            xp.clip(short / 0.3, -3.0, 3.0)]
     return xp.concatenate([xp.stack(head, axis=-1), obs[..., 7:] / 30.0], axis=-1).astype(xp.float32)
 
 

@@ -209,10 +209,12 @@ class ReferenceHeaterEnv(gym.Env):
         kwh = power * p["dt_s"] / 3.6e6
         price, carbon = self._at("price", self.t), self._at("carbon", self.t)
         self.t += 1
-        # legionella: held at >= legionella_c for legionella_hold_s resets the age
-        self.hot = self.hot + p["dt_s"] if self.temp >= p["legionella_c"] else 0.0
-        self.age = 0.0 if self.hot >= p["legionella_hold_s"] else self.age + p["dt_s"]
-        overdue_s = min(max(self.age - p["legionella_period_s"], 0.0), p["dt_s"])
+        # legionella (continuing only): held at >= legionella_c for legionella_hold_s resets the age
+        overdue_s = 0.0
+        if self.continuing:
+            self.hot = self.hot + p["dt_s"] if self.temp >= p["legionella_c"] else 0.0
+            self.age = 0.0 if self.hot >= p["legionella_hold_s"] else self.age + p["dt_s"]
+            overdue_s = min(max(self.age - p["legionella_period_s"], 0.0), p["dt_s"])
         deficit = litres * max(p["t_min_c"] - served_c, 0.0)
         cold_l = litres if served_c < p["t_min_c"] else 0.0
         reward = -(p["w_energy"] * p["alpha_per_j"] * p["eta"] * power * p["dt_s"]

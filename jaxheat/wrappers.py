@@ -62,8 +62,10 @@ def tally_step(step_fn: Callable = env_step, *, count_on_steps: bool = True) -> 
         new_inner, obs, reward, terminated, info = step_fn(params, inner, actions)
         new_state = state.replace(env_state=new_inner, episode_return=state.episode_return + reward)
         if count_on_steps:
-            totals = {name: getattr(state, name) + info[name]
-                      for name in ("cost", "carbon_g", "draw_l", "cold_l", "deficit_cl", "overdue_s")}
+            counted = ("cost", "carbon_g")  # what a step can have: draws only with draws, legionella only continuing
+            counted += ("draw_l", "cold_l", "deficit_cl") if inner.draw_l.shape[-1] else ()
+            counted += ("overdue_s",) if params.continuing else ()
+            totals = {name: getattr(state, name) + info[name] for name in counted}
             new_state = new_state.replace(on_steps=state.on_steps + (info["elec_wh"] > 0), **totals)
         return new_state, obs, reward, terminated, info
 

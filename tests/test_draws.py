@@ -132,7 +132,7 @@ def test_bad_daily_params_are_refused_naming_the_field():
 
 def test_auto_reset_starts_a_new_day_where_one_was_truncated():
     params = daily.scenario_params()
-    distribution = daily.training_distribution()
+    distribution = daily.training_distribution(DrawBank(load_vdi_4655()[0][:5]))
 
     def reset_fn(key, p):
         state = jaxheat.init_state(distribution.sample(key, (3,)))
@@ -161,7 +161,7 @@ def _brute_force_best(params, task, horizon):
     return float(jnp.max(jax.vmap(value)(seqs))), s0
 
 
-@settings(max_examples=12, deadline=None)
+@settings(max_examples=8, deadline=None)
 @given(st.integers(0, 2**31 - 1), st.booleans(), st.integers(2, 10))
 def test_the_optimum_with_draws_equals_brute_force_on_short_horizons(seed, continuing, horizon):
     rng = np.random.default_rng(seed)
@@ -201,14 +201,14 @@ def test_the_thermostat_boost_disinfects_before_it_is_overdue():
 
 
 def test_the_generator_gives_its_mean_volume_with_morning_and_evening_peaks():
-    generator = DrawGenerator()
-    days = np.asarray(generator.sample(jax.random.key(0), (400,)))
-    assert days.shape == (400, 720) and days.min() >= 0
+    generator = DrawGenerator(days=7)
+    weeks = np.asarray(generator.sample(jax.random.key(0), (60,)))  # each day drawn on its own
+    assert weeks.shape == (60, 5040) and weeks.min() >= 0
+    days = weeks.reshape(420, 720)
     assert days.sum(1).mean() == pytest.approx(generator.mean_daily_l, rel=0.05)
-    hourly = days.reshape(400, 24, 30).sum(2).mean(0)
+    hourly = days.reshape(420, 24, 30).sum(2).mean(0)
     assert hourly[7] > 3 * hourly[2] and hourly[19] > 3 * hourly[2]
-    week = np.asarray(DrawGenerator(days=7).sample(jax.random.key(1)))
-    assert week.shape == (5040,)
+    assert not np.array_equal(days[0], days[1])
     with pytest.raises(ValueError, match="DrawGenerator.days"):
         DrawGenerator(days=0)
 

@@ -28,3 +28,15 @@ def test_the_prices_block_runs_and_the_price_aware_controller_is_cheapest():
     costs = {line.split()[0]: line for line in out.getvalue().splitlines()}
     assert set(costs) == {"BangBang", "LatestStart", "CheapestSteps"}
     assert np.all(scope["ev"]["cost"] < scope["optimum"]["cost"] * 1.01)  # CheapestSteps, the last one
+
+
+def test_the_daily_block_runs_and_just_in_time_serves_more_hot_water_on_less_energy():
+    code = re.search(r"## A day in a real home\n.*?```python\n(.*?)```", README.read_text(), re.S).group(1)
+    scope: dict = {}
+    with contextlib.redirect_stdout(io.StringIO()) as out:
+        exec(compile(code, "README.md", "exec"), scope)
+    lines = {line.split()[0]: line.split() for line in out.getvalue().splitlines()}
+    assert set(lines) == {"Thermostat", "JustInTime"}
+    assert float(lines["JustInTime"][1]) < float(lines["Thermostat"][1])  # net Wh
+    assert float(lines["JustInTime"][3]) <= float(lines["Thermostat"][3])  # litres below 45 C
+    assert scope["obs"].shape == (19,)

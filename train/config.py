@@ -78,8 +78,8 @@ SPECS: dict[str, Spec] = {
     "obs_center": Spec((float,), "observation normalisation (obs - center) / scale: center of T, target, Ta, steps left",
                        length=4),
     "obs_scale": Spec((float,), "scale of T, target, Ta, steps left (> 0)", 0, math.inf, open_lo=True, length=4),
-    "features": Spec(str, "network inputs: the raw observation, plus physics features of the training tank, or "
-                          "plus those of each episode's own tank ('tank'); auto: tank with --tanks wide, else physics",
+    "features": Spec(str, "network inputs (jaxheat.features); auto: the scenario's, tank with --tanks wide, "
+                          "else physics",
                      choices=FEATURE_SETS + ("auto",)),
     "scenario": Spec(str, "what the run trains on: paper (the paper's tasks), tariff (the home tank overnight "
                           "on random real price nights of 2018, with the prices to 07:00 in the observation; "

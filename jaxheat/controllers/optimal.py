@@ -241,11 +241,11 @@ class Optimal:
         to c, so one params table serves them, built here with that c (with a zero signal, the
         table of :meth:`prepare`, bit for bit). Episodes with draws (or continuing) are
         planned by the temperature DP (:func:`temperature_plan`)."""
-        by_temperature = params.continuing or states.draw_l.shape[-1] > 1
+        by_temperature = params.continuing or states.draw_l.shape[-1] > 0
         if states.price.shape[-1] == 1 and states.carbon.shape[-1] == 1 and not by_temperature:
             if self.values is None:
                 return self
-            first = jax.tree.map(lambda x: x.reshape(-1, x.shape[-1])[0], states)
+            first = jax.tree.map(lambda x: x if x.size == 0 else x.reshape(-1, x.shape[-1])[0], states)
             flat_cost = jnp.reshape(step_costs(params, first), ())
             signal_cost = (params.w_cost * first.price[0] + params.w_carbon * first.carbon[0]) * params.step_kwh
             values, y_top = jax.lax.cond(  # rebuilt only when the signal costs something (not under vmap: once)
@@ -305,7 +305,7 @@ class Optimal:
 
     def act(self, params, state, key):
         self._require()
-        if state.price.shape[-1] > 1 or state.carbon.shape[-1] > 1 or state.draw_l.shape[-1] > 1:
+        if state.price.shape[-1] > 1 or state.carbon.shape[-1] > 1 or state.draw_l.shape[-1] > 0 or params.continuing:
             raise ValueError("Optimal.act plans one episode at a time only for flat signals; with price or "
                              "carbon signals run it through jaxheat.evaluate (it plans each episode)")
         steps_left = jnp.clip(state.deadline_steps - state.time_step, 1, self.values.shape[0] - 1)

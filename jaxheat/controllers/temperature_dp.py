@@ -80,7 +80,8 @@ def plan_steps(params: HeaterParams, state: EnvState, num_steps: int):
 
     cost = (params.w_energy * params.step_energy_cost
             + (params.w_cost * at(state.price) + params.w_carbon * at(state.carbon)) * params.step_kwh)
-    return cost, jnp.where(active, at(state.draw_l), 0.0), active
+    draw = jnp.where(active, at(state.draw_l), 0.0) if state.draw_l.shape[-1] else jnp.zeros(num_steps)
+    return cost, draw, active
 
 
 def end_value(params: HeaterParams, state: EnvState, temp_c, num_steps: int):

@@ -39,7 +39,7 @@ def add_reproduce_parser(sub, formatter_class=None) -> None:
     p.add_argument("--out", default=None, help="output folder (default: results, results/tariff or results/daily)")
     p.add_argument("--mcts-nights", type=int, default=24,
                    help="tariff: held-out nights the mctx planner is scored on (it replans 360 steps a night)")
-    p.add_argument("--mcts-days", type=int, default=8,
+    p.add_argument("--mcts-days", type=int, default=4,
                    help="daily: real days the mctx planner is scored on (it replans 720 steps a day)")
     p.add_argument("--checkpoint", help="use this trained PPO run instead of training one")
     p.add_argument("--runs-dir", default="runs", help="where the PPO run is trained (and reused)")
@@ -47,7 +47,7 @@ def add_reproduce_parser(sub, formatter_class=None) -> None:
     p.add_argument("--ucb-simulations", type=int, default=1000,
                    help="simulations per decision of the paper's UCB1 MCTS (the paper used 25000)")
     p.add_argument("--mcts-simulations", type=int, default=None,
-                   help="simulations per decision of the mctx planner (default: 256; tariff: 32)")
+                   help="simulations per decision of the mctx planner (default: 256; tariff: 32; daily: 4)")
     p.add_argument("--no-ucb", action="store_true", help="skip the (slow, plain-Python) UCB1 planner")
     p.add_argument("--seed", type=int, default=0, help="seed of the PPO run and of the planners")
     p.set_defaults(func=cmd_reproduce)
@@ -65,16 +65,18 @@ def check_options(args) -> dict:
     if args.out is None:
         args.out = {"tariff": "results/tariff", "daily": "results/daily"}.get(args.scenario, "results")
     if args.mcts_simulations is None:
-        args.mcts_simulations = 32 if tariff_run else 16 if daily_run else 256
+        args.mcts_simulations = 32 if tariff_run else 4 if daily_run else 256
     if tariff_run and (int(args.mcts_nights) != args.mcts_nights or not 1 <= args.mcts_nights <= 73):
         raise ValueError(f"--mcts-nights must be an integer in [1, 73] (the held-out nights), got {args.mcts_nights}")
     if daily_run and (int(args.mcts_days) != args.mcts_days or not 1 <= args.mcts_days <= 150):
         raise ValueError(f"--mcts-days must be an integer in [1, 150] (the real days), got {args.mcts_days}")
     steps = {} if args.ppo_steps is None else {"total_timesteps": args.ppo_steps}
+    # The scenarios' periodic evaluations score their held-out set once each (73 nights, 150 days),
+    # not 1,000 tasks cycling over it: the same information in a fraction of the time.
     if tariff_run:
-        steps = {"total_timesteps": PPO_STEPS, **steps, "scenario": "tariff"}
+        steps = {"total_timesteps": PPO_STEPS, "eval_tasks": 73, **steps, "scenario": "tariff"}
     if daily_run:
-        steps = {"total_timesteps": daily_scenario.PPO_STEPS, **steps, "scenario": "daily"}
+        steps = {"total_timesteps": daily_scenario.PPO_STEPS, "eval_tasks": 150, **steps, "scenario": "daily"}
     built = {}
     for flag, build in (
         ("--ppo-steps", lambda: PPOConfig(seed=args.seed, **steps)),

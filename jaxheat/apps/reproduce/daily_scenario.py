@@ -2,8 +2,8 @@
 
 The scenario is :mod:`jaxheat.daily` (the home tank run from midnight, with hot-water
 draws it does not choose). Every controller runs through the one evaluator on the 150
-real VDI 4655 days (held out: PPO trains on the stochastic generator), on 150 generated
-days, and on one real winter week. It writes ``table.md``/``table.csv`` (energy, the
+real VDI 4655 days (held out: PPO trains on the stochastic generator), on generated
+days (150), and on one real winter week. It writes ``table.md``/``table.csv`` (energy, the
 energy net of the heat left in the tank, peak, unmet demand, comfort, legionella, regret
 and the savings against the thermostat), the week figure and a README.
 """
@@ -29,11 +29,12 @@ from jaxheat.io import atomic_write_text, write_table  # noqa: E402
 
 STYLE = {"thermostat": "tab:red", "thermostat-50": "tab:orange", "just-in-time": "tab:green", "ppo": "tab:blue",
          "mcts-mctx": "tab:purple", "optimum": "black"}
-PPO_STEPS = 8_000_000
+PPO_STEPS = 4_000_000  # the recipe (bench/daily.py): the targets met on the held-out real days
 COLUMNS = ("days", "controller", "tasks", "heat_kwh", "net_heat_kwh", "elec_kwh", "peak_w", "drawn_l", "cold_l",
            "deficit_cl", "served_hot_pct", "legionella_ok", "regret_pct", "net_saving_vs_thermostat_pct",
            "heat_saving_vs_thermostat_pct")
 TARGET_SAVING_PCT = 10.0
+GENERATED_DAYS = 150  # as many as the real days: the same shapes, so nothing compiles again
 
 
 def baselines() -> dict:
@@ -71,11 +72,17 @@ def rows_of(results: dict, days: str) -> list[dict]:
     return rows
 
 
-def week_figure(path: Path, named: dict, params, task, seed: int) -> dict:
-    """The week of ``task``: draws, then per controller the temperature (45 and 60 degC lines)
-    and the relay. Returns the controllers' evaluations of the week."""
-    runs = {name: evaluate(c, params, task, jax.random.key(seed), trajectory=True, with_optimum=False)
+def week_runs(named: dict, params, task, seed: int) -> dict:
+    """Every controller on one week, with trajectories, against the optimum's run of it."""
+    optimum = evaluate(controllers.Optimal(), params, task, trajectory=True, with_optimum=False)
+    return {name: optimum if isinstance(c, controllers.Optimal) else
+            evaluate(c, params, task, jax.random.key(seed), trajectory=True, optimum=optimum)
             for name, c in named.items()}
+
+
+def week_figure(path: Path, runs: dict, params, task) -> None:
+    """The week of ``task``: draws, then per controller (``runs``: their evaluations with
+    trajectories) the temperature with the 45 and 60 degC lines, and the relay."""
     hours = np.arange(task.draw_l.shape[-1]) * float(params.dt_s) / 3600.0
     fig, axes = plt.subplots(1 + len(runs), 1, figsize=(12, 2.0 + 1.9 * len(runs)), sharex=True)
     axes[0].bar(hours, task.draw_l[0], width=float(params.dt_s) / 3600.0, color="tab:cyan")
@@ -100,7 +107,6 @@ def week_figure(path: Path, named: dict, params, task, seed: int) -> dict:
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
-    return runs
 
 
 def run_daily(args, ppo, ppo_note: str) -> int:
@@ -116,17 +122,17 @@ def run_daily(args, ppo, ppo_note: str) -> int:
     t = _stage(2, n_stages, f"{len(real.t0_c)} real VDI 4655 days (held out): every controller; MCTS on "
                             f"{args.mcts_days} of them")
     held = score(named, params, real, args.seed)
-    mcts = MctsPlanner.create(MctsConfig(num_simulations=args.mcts_simulations, leaf="value"), value_fn=ppo.value)
+    mcts = MctsPlanner.create(MctsConfig(num_simulations=args.mcts_simulations), rollout_controller=controllers.JustInTime())
     mcts_tasks = jax.tree.map(lambda x: x[:args.mcts_days], real)
     held["mcts-mctx"] = score({"mcts-mctx": mcts}, params, mcts_tasks, args.seed,
                               optimum=first_episodes(held["optimum"], args.mcts_days))["mcts-mctx"]
     rows = rows_of(held, "vdi-4655-real")
     print(f"      done ({time.time() - t:.1f} s)")
 
-    t = _stage(3, n_stages, "150 generated days (the training generator, a held-out seed); a real week")
-    rows += rows_of(score(named, params, daily.generated_tasks(150), args.seed), "generated")
+    t = _stage(3, n_stages, f"{GENERATED_DAYS} generated days (the training generator, a held-out seed); a real week")
+    rows += rows_of(score(named, params, daily.generated_tasks(GENERATED_DAYS), args.seed), "generated")
     week_task = daily.week_task()
-    week = score(named, params, week_task, args.seed)
+    week = week_runs(named, params, week_task, args.seed)
     rows += rows_of(week, "vdi-4655-week")
     print(f"      done ({time.time() - t:.1f} s)")
 
@@ -134,8 +140,8 @@ def run_daily(args, ppo, ppo_note: str) -> int:
     write_table(out / "table.csv", rows, COLUMNS)
     write_table(out / "table.md", rows, COLUMNS)
     t = _stage(5, n_stages, f"figure -> {out}/daily_week.png")
-    week_figure(out / "daily_week.png", {"thermostat": named["thermostat"], "ppo": ppo, "optimum": named["optimum"]},
-                params, week_task, args.seed)
+    week_figure(out / "daily_week.png", {name: week[name] for name in ("thermostat", "ppo", "optimum")}, params,
+                week_task)
     write_readme(out, rows, ppo_note, args, time.time() - start)
     print(f"wrote {out}/ in {time.time() - start:.1f} s")
     return 0
@@ -178,7 +184,7 @@ def write_readme(out: Path, rows: list[dict], ppo_note: str, args, wall_s: float
         f"{goal['thermostat_cold_l']:.2f} L (target: no more): **{'met' if goal['met'] else 'NOT met'}**. "
         f"Regret against the optimum: {goal['regret_pct']:.1f}% of its mean |return|.",
         f"- The optimum (known draws; the ceiling): {goal['ceiling_pct']:.1f}% below the thermostat.",
-        f"- mctx MCTS ({args.mcts_simulations} simulations, PPO's critic at the leaves, {mcts['tasks']} days): "
+        f"- mctx MCTS on the known model ({args.mcts_simulations} simulations, just-in-time rollouts, {mcts['tasks']} days): "
         f"regret {mcts['regret_pct']:.1f}%, {mcts['cold_l']:.2f} L below 45 °C.",
         f"- The winter week: thermostat {week['thermostat']['heat_kwh']:.1f} kWh, PPO {week['ppo']['heat_kwh']:.1f} "
         f"kWh, optimum {week['optimum']['heat_kwh']:.1f} kWh (`daily_week.png`).",
