@@ -45,18 +45,23 @@ def scenario_params(base: HeaterParams | None = None, **overrides) -> HeaterPara
     return home_tank(base, **{**settings, **overrides})
 
 
-TRAINING_DAYS = 8192  # generated once (seed TRAINING_SEED) and drawn from at every reset
+TRAINING_DAYS = 8192  # generated once (seed TRAINING_SEED) and drawn from at every reset ...
+GENERATED_HELD_OUT = 150  # ... and these days after them, never trained on
 TRAINING_SEED = 0
 
 
-@lru_cache(maxsize=2)
-def training_days(num_days: int = TRAINING_DAYS, seed: int = TRAINING_SEED) -> DrawBank:
-    """A bank of ``num_days`` days of the stochastic generator: drawing a row at each reset
-    is far cheaper inside the training loop than generating a day (which resets every step
-    of the batch and keeps the envs that ended)."""
+@lru_cache(maxsize=1)
+def _generated_days() -> np.ndarray:
     import jax
 
-    return DrawBank(np.asarray(DrawGenerator().sample(jax.random.key(seed), (num_days,))))
+    return np.asarray(DrawGenerator().sample(jax.random.key(TRAINING_SEED), (TRAINING_DAYS + GENERATED_HELD_OUT,)))
+
+
+def training_days() -> DrawBank:
+    """A bank of 8,192 days of the stochastic generator: drawing a row at each reset is far
+    cheaper inside the training loop than generating a day (which resets every step of the
+    batch and keeps the envs that ended)."""
+    return DrawBank(_generated_days()[:TRAINING_DAYS])
 
 
 def training_distribution(draws=None) -> TaskDistribution:
@@ -86,11 +91,12 @@ def held_out_tasks(n: int | None = None) -> Task:
     return day_tasks(draws)
 
 
-def generated_tasks(n: int, seed: int = EVAL_SEED) -> Task:
-    """``n`` days of the stochastic generator (the training distribution's draws), from 55 degC."""
-    import jax
-
-    return day_tasks(np.asarray(DrawGenerator().sample(jax.random.key(seed), (n,))))
+def generated_tasks(n: int = GENERATED_HELD_OUT) -> Task:
+    """``n`` (<= 150) days of the stochastic generator that training never draws (generated
+    with its bank, after its days), from 55 degC."""
+    if int(n) != n or not 1 <= n <= GENERATED_HELD_OUT:
+        raise ValueError(f"n must be an integer in [1, {GENERATED_HELD_OUT}], got {n}")
+    return day_tasks(_generated_days()[TRAINING_DAYS:TRAINING_DAYS + int(n)])
 
 
 def week_task(region: int = 4, season: str = "W") -> Task:

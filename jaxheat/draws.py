@@ -19,7 +19,7 @@ volume is counted at the tank's temperature (no mixing valve is modelled).
 from __future__ import annotations
 
 import csv
-from functools import lru_cache
+from functools import lru_cache, partial
 from pathlib import Path
 from typing import Any
 
@@ -100,10 +100,16 @@ class DrawGenerator:
         return day
 
     def sample(self, key: jax.Array, shape: tuple[int, ...] = ()) -> jax.Array:
-        n = int(np.prod(shape)) if shape else 1
-        keys = jax.random.split(key, n * self.days)
-        days = jax.vmap(self._day)(keys).reshape(n, self.horizon)
-        return days.reshape(tuple(shape) + (self.horizon,))
+        return _sample(self, key, tuple(int(n) for n in shape))
+
+
+@partial(jax.jit, static_argnames=("shape",))
+def _sample(generator: DrawGenerator, key: jax.Array, shape: tuple[int, ...]) -> jax.Array:
+    """``generator``'s days for a batch ``shape``, jitted (op by op it is several times slower)."""
+    n = int(np.prod(shape)) if shape else 1
+    keys = jax.random.split(key, n * generator.days)
+    days = jax.vmap(generator._day)(keys).reshape(n, generator.horizon)
+    return days.reshape(shape + (generator.horizon,))
 
 
 @struct.dataclass

@@ -72,11 +72,12 @@ def check_options(args) -> dict:
         raise ValueError(f"--mcts-days must be an integer in [1, 150] (the real days), got {args.mcts_days}")
     steps = {} if args.ppo_steps is None else {"total_timesteps": args.ppo_steps}
     # The scenarios' periodic evaluations score their held-out set once each (73 nights, 150 days),
-    # not 1,000 tasks cycling over it: the same information in a fraction of the time.
+    # not 1,000 tasks cycling over it, every 10 chunks: the same information in a fraction of the time.
+    scored = {"eval_every_chunks": 10}
     if tariff_run:
-        steps = {"total_timesteps": PPO_STEPS, "eval_tasks": 73, **steps, "scenario": "tariff"}
+        steps = {"total_timesteps": PPO_STEPS, "eval_tasks": 73, **scored, **steps, "scenario": "tariff"}
     if daily_run:
-        steps = {"total_timesteps": daily_scenario.PPO_STEPS, "eval_tasks": 150, **steps, "scenario": "daily"}
+        steps = {"total_timesteps": daily_scenario.PPO_STEPS, "eval_tasks": 150, **scored, **steps, "scenario": "daily"}
     built = {}
     for flag, build in (
         ("--ppo-steps", lambda: PPOConfig(seed=args.seed, **steps)),

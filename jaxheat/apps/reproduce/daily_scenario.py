@@ -35,6 +35,7 @@ COLUMNS = ("days", "controller", "tasks", "heat_kwh", "net_heat_kwh", "elec_kwh"
            "heat_saving_vs_thermostat_pct")
 TARGET_SAVING_PCT = 10.0
 GENERATED_DAYS = 150  # as many as the real days: the same shapes, so nothing compiles again
+WEEK_CONTROLLERS = ("thermostat", "ppo", "optimum")  # the week's rows and figure
 
 
 def baselines() -> dict:
@@ -129,10 +130,10 @@ def run_daily(args, ppo, ppo_note: str) -> int:
     rows = rows_of(held, "vdi-4655-real")
     print(f"      done ({time.time() - t:.1f} s)")
 
-    t = _stage(3, n_stages, f"{GENERATED_DAYS} generated days (the training generator, a held-out seed); a real week")
+    t = _stage(3, n_stages, f"{GENERATED_DAYS} generated days (never trained on); a real week")
     rows += rows_of(score(named, params, daily.generated_tasks(GENERATED_DAYS), args.seed), "generated")
     week_task = daily.week_task()
-    week = week_runs(named, params, week_task, args.seed)
+    week = week_runs({name: named[name] for name in WEEK_CONTROLLERS}, params, week_task, args.seed)
     rows += rows_of(week, "vdi-4655-week")
     print(f"      done ({time.time() - t:.1f} s)")
 
@@ -140,8 +141,7 @@ def run_daily(args, ppo, ppo_note: str) -> int:
     write_table(out / "table.csv", rows, COLUMNS)
     write_table(out / "table.md", rows, COLUMNS)
     t = _stage(5, n_stages, f"figure -> {out}/daily_week.png")
-    week_figure(out / "daily_week.png", {name: week[name] for name in ("thermostat", "ppo", "optimum")}, params,
-                week_task)
+    week_figure(out / "daily_week.png", week, params, week_task)
     write_readme(out, rows, ppo_note, args, time.time() - start)
     print(f"wrote {out}/ in {time.time() - start:.1f} s")
     return 0
