@@ -39,7 +39,7 @@ from jaxheat import ENV_ID
 from jaxheat import env as core
 from jaxheat.features import tank_constants, tank_observation
 from jaxheat.params import (PARAM_FIELDS, SIGNAL_FIELDS, STATIC_FIELDS, TASK_FIELDS, HeaterParams, Task, TankDistribution,
-                            TaskDistribution, tank_distribution, validate_params, validate_task)
+                            TaskDistribution, tank_distribution, validate_draws, validate_params, validate_task)
 from jaxheat.io import trajectory_text
 from jaxheat.wrappers import EpisodeParamsState, auto_reset, start_auto_reset
 
@@ -63,11 +63,14 @@ def split_overrides(params: HeaterParams | None, overrides: dict[str, Any]) -> t
     return params, fixed
 
 
-def _check_signals(fixed: dict, distribution: TaskDistribution) -> dict:
-    """Fixed signals must cover the longest deadline the env can have (``ValueError`` names them)."""
+def _check_signals(fixed: dict, distribution: TaskDistribution, params: HeaterParams | None = None) -> dict:
+    """Fixed signals must cover the longest deadline the env can have, and fixed draws must fit
+    the tank of ``params`` (``ValueError`` names them)."""
     longest = int(np.max(fixed.get("deadline_steps", distribution.max_deadline)))
-    validate_task(Task(**{**{name: fixed[name] for name in SIGNAL_FIELDS if name in fixed},
-                          "deadline_steps": longest}))
+    task = Task(**{**{name: fixed[name] for name in SIGNAL_FIELDS if name in fixed}, "deadline_steps": longest})
+    validate_task(task)
+    if params is not None:
+        validate_draws(params, task)
     return fixed
 
 
@@ -247,7 +250,7 @@ class HeaterEnv(gym.Env):
         self.render_mode = _check_render_mode(render_mode)
         self.params, self._fixed = split_overrides(params, overrides)
         self.distribution = distribution
-        _check_signals(self._fixed, distribution)
+        _check_signals(self._fixed, distribution, self.params)
         self.tanks = tanks = _tank_distribution(tanks, self.params)
         self._episode_params = self.params
         if tanks is None:
@@ -271,6 +274,7 @@ class HeaterEnv(gym.Env):
         if self.tanks is not None:
             self._episode_params = self._draw_tank(jax.random.fold_in(key, 1), self.params)
             info["params"] = {name: float(getattr(self._episode_params, name)) for name in PARAM_FIELDS}
+        _check_signals(fixed, self.distribution, self._episode_params)
         self._state, obs = self._reset(key, self._episode_params, fixed)
         obs = self._observation(obs)
         self._steps_left = int(obs[3])  # tracked on the host: no device round trip per step
@@ -396,7 +400,7 @@ class HeaterVectorEnv(VectorEnv):
         self.num_envs = int(num_envs)
         self.params, self._fixed = split_overrides(params, overrides)
         self.distribution = distribution
-        _check_signals(self._fixed, distribution)
+        _check_signals(self._fixed, distribution, self.params)
         self.tanks = _tank_distribution(tanks, self.params)
         if self.tanks is None:
             single = observation_space(self.params, distribution, self._fixed)
@@ -440,7 +444,8 @@ class HeaterVectorEnv(VectorEnv):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         if seed is not None and not isinstance(seed, (int, np.integer)):
             raise TypeError(f"seed must be an int or None (one seed for all {self.num_envs} tanks), got {seed!r}")
-        fixed = _check_signals(_reset_options(options, self._fixed, (self.num_envs,)), self.distribution)
+        smallest = self.params if self.tanks is None else self.params.replace(mass_kg=self.tanks.mass_kg[0])
+        fixed = _check_signals(_reset_options(options, self._fixed, (self.num_envs,)), self.distribution, smallest)
         if seed is not None:
             self._np_random, self._np_random_seed = seeding.np_random(int(seed))
         self._key, key = _reset_key(self._key, seed, self.np_random)

@@ -47,6 +47,13 @@ def test_the_daily_env_is_registered_truncates_at_midnight_and_passes_the_checke
     assert truncated.all() and not terminated.any() and infos["_final_obs"].all()
 
 
+def test_the_gym_env_refuses_draws_larger_than_its_tank():
+    with pytest.raises(ValueError, match="Task.draw_l"):
+        gym.make(jaxheat.DAILY_ENV_ID).reset(options={"draw_l": np.full(daily.DAY_STEPS, 500.0)})
+    with pytest.raises(ValueError, match="Task.draw_l"):
+        gym.make(jaxheat.DAILY_ENV_ID, draw_l=np.full(daily.DAY_STEPS, -1.0))
+
+
 def test_the_observation_holds_the_clock_and_the_draws_ahead():
     params = daily.scenario_params()
     draws = np.zeros(daily.DAY_STEPS, np.float32)

@@ -306,8 +306,9 @@ class Optimal:
     def act(self, params, state, key):
         self._require()
         if state.price.shape[-1] > 1 or state.carbon.shape[-1] > 1 or state.draw_l.shape[-1] > 0 or params.continuing:
-            raise ValueError("Optimal.act plans one episode at a time only for flat signals; with price or "
-                             "carbon signals run it through jaxheat.evaluate (it plans each episode)")
+            raise ValueError("Optimal.act plans one episode at a time only for flat signals and no draws; with "
+                             "price, carbon or draw signals, or a continuing task, run it through jaxheat.evaluate "
+                             "(it plans each episode)")
         steps_left = jnp.clip(state.deadline_steps - state.time_step, 1, self.values.shape[0] - 1)
         y = heat_needed(params, state.temp_c, state.target_c, steps_left)
         g = 1.0 - params.loss_factor
