@@ -24,10 +24,9 @@ import jaxheat
 from jaxheat import controllers, daily
 from jaxheat.apps.reproduce.daily_scenario import PPO_STEPS, baselines, rows_of, targets
 from jaxheat.apps.reproduce.tariff_scenario import score
-from jaxheat.controllers.ppo import PPOPolicy
 from jaxheat.evaluate import evaluate
+from common import train_timed
 from train import PPOConfig
-from train.loop import Trainer
 
 
 def step_throughput(n: int = 4096) -> None:
@@ -72,15 +71,8 @@ def scenario(skip_ppo: bool) -> None:
     named = {**baselines(), "just-in-time": controllers.JustInTime(), "optimum": controllers.Optimal()}
     if not skip_ppo:
         config = PPOConfig(scenario="daily", total_timesteps=PPO_STEPS)
-        trainer = Trainer(config, params)
-        runner = trainer.init()
-        start = time.time()
-        for _ in range(config.num_chunks):
-            runner, _ = trainer.chunk(runner)
-        jax.block_until_ready(runner.network)
-        print(f"## Daily scenario: PPO trained {config.env_steps:,} steps on generated draw days in "
-              f"{time.time() - start:.0f} s\n")
-        named["ppo"] = PPOPolicy.from_config(runner.network, config, params)
+        named["ppo"], seconds = train_timed(config, params)
+        print(f"## Daily scenario: PPO trained {config.env_steps:,} steps on generated draw days in {seconds:.0f} s\n")
     rows = rows_of(score(named, params, daily.held_out_tasks(), 0), "vdi-4655-real")
     print("| controller | net heat kWh/day | heat kWh/day | litres below 45 °C | degree-litres | served hot | "
           "regret / mean abs(R*) | net saving vs thermostat |")

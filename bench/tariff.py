@@ -25,11 +25,10 @@ import jaxheat
 from jaxheat import controllers, tariff
 from jaxheat.apps.reproduce.tariff_scenario import PPO_STEPS, first_episodes, rows_of, score
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner
-from jaxheat.controllers.ppo import PPOPolicy
 from jaxheat.evaluate import evaluate, memory_plan
 from jaxheat.signals import load_de_2018, windows
+from common import train_timed
 from train import PPOConfig
-from train.loop import Trainer
 
 DAY = 720
 
@@ -77,15 +76,8 @@ def scenario(skip_ppo: bool) -> None:
              "cheapest-steps": controllers.CheapestSteps(), "optimum": controllers.Optimal()}
     if not skip_ppo:
         config = PPOConfig(scenario="tariff", total_timesteps=PPO_STEPS)
-        trainer = Trainer(config, params)
-        runner = trainer.init()
-        start = time.time()
-        for _ in range(config.num_chunks):
-            runner, _ = trainer.chunk(runner)
-        jax.block_until_ready(runner.network)
-        print(f"## Tariff scenario: PPO trained {config.env_steps:,} steps on random 2018 training nights in "
-              f"{time.time() - start:.0f} s\n")
-        named["ppo"] = PPOPolicy.from_config(runner.network, config, params)
+        named["ppo"], seconds = train_timed(config, params)
+        print(f"## Tariff scenario: PPO trained {config.env_steps:,} steps on random 2018 training nights in {seconds:.0f} s\n")
     held = tariff.held_out_tasks()
     results = score(named, params, held, 0)
     mcts_tasks = jax.tree.map(lambda x: x[:24], held)

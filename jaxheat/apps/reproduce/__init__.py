@@ -16,7 +16,7 @@ from jaxheat import controllers, daily, tariff
 from jaxheat.apps.reproduce import daily_scenario
 from jaxheat.apps.reproduce.tariff_scenario import PPO_STEPS, run_tariff
 from jaxheat.apps.reproduce.figures import figures, heatmaps
-from jaxheat.apps.reproduce.report import write_summary
+from jaxheat.apps.reproduce.report import stage, write_summary
 from jaxheat.apps.reproduce.tables import table_rows, write_tables
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner
 from jaxheat.controllers.ucb_mcts import UcbMcts
@@ -51,11 +51,6 @@ def add_reproduce_parser(sub, formatter_class=None) -> None:
     p.add_argument("--no-ucb", action="store_true", help="skip the (slow, plain-Python) UCB1 planner")
     p.add_argument("--seed", type=int, default=0, help="seed of the PPO run and of the planners")
     p.set_defaults(func=cmd_reproduce)
-
-
-def _stage(i: int, n: int, text: str) -> float:
-    print(f"[{i}/{n}] {text}", flush=True)
-    return time.time()
 
 
 def check_options(args) -> dict:
@@ -138,7 +133,7 @@ def cmd_reproduce(args) -> int:
     n_stages = 5
     start = time.time()
 
-    t = _stage(1, n_stages, "PPO policy (pure-JAX trainer)")
+    t = stage(1, n_stages, "PPO policy (pure-JAX trainer)")
     ppo, ppo_note = train_or_load_ppo(args, built["--ppo-steps"], built["--checkpoint"])
     print(f"      {ppo_note} ({time.time() - t:.1f} s)")
 
@@ -149,23 +144,23 @@ def cmd_reproduce(args) -> int:
         "ppo": ppo,
         "mcts-mctx": MctsPlanner.create(built["--mcts-simulations"]),
     }
-    t = _stage(2, n_stages, f"JAX controllers on the 15 sweep points and the trajectory: {', '.join(fast)}")
+    t = stage(2, n_stages, f"JAX controllers on the 15 sweep points and the trajectory: {', '.join(fast)}")
     results, trajectories, timings = run_controllers(fast, params, tasks, args.seed)
     print(f"      done ({time.time() - t:.1f} s)")
 
     if not args.no_ucb:
-        t = _stage(3, n_stages, f"paper's UCB1 MCTS, {args.ucb_simulations} simulations per decision (plain Python)")
+        t = stage(3, n_stages, f"paper's UCB1 MCTS, {args.ucb_simulations} simulations per decision (plain Python)")
         ucb = {"mcts-ucb1": built["--ucb-simulations"]}
         for part, into in zip(run_controllers(ucb, params, tasks, args.seed), (results, trajectories, timings)):
             into.update(part)
         print(f"      done ({time.time() - t:.1f} s)")
     else:
-        _stage(3, n_stages, "UCB1 MCTS skipped (--no-ucb)")
+        stage(3, n_stages, "UCB1 MCTS skipped (--no-ucb)")
 
-    t = _stage(4, n_stages, f"table -> {out / 'table.md'}, {out / 'table.csv'}")
+    t = stage(4, n_stages, f"table -> {out / 'table.md'}, {out / 'table.csv'}")
     rows = table_rows(results, labels, tasks)
     write_tables(out, rows)
-    t = _stage(5, n_stages, f"figures -> {out}/*.png")
+    t = stage(5, n_stages, f"figures -> {out}/*.png")
     written = figures(out, results, trajectories, labels)
     written += heatmaps(out, {"bang-bang": fast["bang-bang"], "ppo": ppo, "latest-start": fast["latest-start"]})
     print(f"      {len(written)} figures: {', '.join(written)}")
@@ -179,7 +174,7 @@ def cmd_reproduce_scenario(args, built) -> int:
     ``daily`` (PPO on generated draw days, then :func:`daily_scenario.run_daily`)."""
     scenario = args.scenario
     what = "random 2018 training nights" if scenario == "tariff" else "generated draw days"
-    t = _stage(1, 5, f"PPO policy on {what} (pure-JAX trainer, scenario {scenario})")
+    t = stage(1, 5, f"PPO policy on {what} (pure-JAX trainer, scenario {scenario})")
     policy = built["--checkpoint"]
     if policy is not None and policy.features != scenario:
         raise SystemExit(f"error: --checkpoint {args.checkpoint} was not trained with --scenario {scenario} "

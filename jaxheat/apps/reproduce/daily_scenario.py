@@ -22,6 +22,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from jaxheat import controllers, daily  # noqa: E402
+from jaxheat.apps.reproduce.report import stage  # noqa: E402
 from jaxheat.apps.reproduce.tariff_scenario import first_episodes, score  # noqa: E402
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner  # noqa: E402
 from jaxheat.evaluate import Evaluation, evaluate  # noqa: E402
@@ -120,7 +121,7 @@ def run_daily(args, ppo, ppo_note: str) -> int:
     named = {**baselines(), "just-in-time": controllers.JustInTime(), "ppo": ppo, "optimum": controllers.Optimal()}
 
     real = daily.held_out_tasks()
-    t = _stage(2, n_stages, f"{len(real.t0_c)} real VDI 4655 days (held out): every controller; MCTS on "
+    t = stage(2, n_stages, f"{len(real.t0_c)} real VDI 4655 days (held out): every controller; MCTS on "
                             f"{args.mcts_days} of them")
     held = score(named, params, real, args.seed)
     mcts = MctsPlanner.create(MctsConfig(num_simulations=args.mcts_simulations), rollout_controller=controllers.JustInTime())
@@ -130,26 +131,21 @@ def run_daily(args, ppo, ppo_note: str) -> int:
     rows = rows_of(held, "vdi-4655-real")
     print(f"      done ({time.time() - t:.1f} s)")
 
-    t = _stage(3, n_stages, f"{GENERATED_DAYS} generated days (never trained on); a real week")
+    t = stage(3, n_stages, f"{GENERATED_DAYS} generated days (never trained on); a real week")
     rows += rows_of(score(named, params, daily.generated_tasks(GENERATED_DAYS), args.seed), "generated")
     week_task = daily.week_task()
     week = week_runs({name: named[name] for name in WEEK_CONTROLLERS}, params, week_task, args.seed)
     rows += rows_of(week, "vdi-4655-week")
     print(f"      done ({time.time() - t:.1f} s)")
 
-    t = _stage(4, n_stages, f"table -> {out / 'table.md'}, {out / 'table.csv'}")
+    t = stage(4, n_stages, f"table -> {out / 'table.md'}, {out / 'table.csv'}")
     write_table(out / "table.csv", rows, COLUMNS)
     write_table(out / "table.md", rows, COLUMNS)
-    t = _stage(5, n_stages, f"figure -> {out}/daily_week.png")
+    t = stage(5, n_stages, f"figure -> {out}/daily_week.png")
     week_figure(out / "daily_week.png", week, params, week_task)
     write_readme(out, rows, ppo_note, args, time.time() - start)
     print(f"wrote {out}/ in {time.time() - start:.1f} s")
     return 0
-
-
-def _stage(i: int, n: int, text: str) -> float:
-    print(f"[{i}/{n}] {text}", flush=True)
-    return time.time()
 
 
 def targets(rows: list[dict], days: str = "vdi-4655-real") -> dict:

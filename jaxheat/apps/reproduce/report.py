@@ -3,12 +3,19 @@
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 
 import numpy as np
 
 from jaxheat.apps.reproduce.paper import BANG_BANG_WH, PPO_WH, UCB_RANGE_WH, UCB_SIMULATIONS
 from jaxheat.io import atomic_write_text
+
+
+def stage(i: int, n: int, text: str) -> float:
+    """Print ``[i/n] text`` (a pipeline stage starting) and return the time it starts."""
+    print(f"[{i}/{n}] {text}", flush=True)
+    return time.time()
 
 
 def write_summary(out: Path, rows, results, ppo_note, args, timings, wall_s, figures: list[str]) -> None:

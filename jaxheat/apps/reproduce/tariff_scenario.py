@@ -24,6 +24,7 @@ import numpy as np  # noqa: E402
 from jaxheat import controllers, tariff  # noqa: E402
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner  # noqa: E402
 from jaxheat.evaluate import Evaluation, evaluate  # noqa: E402
+from jaxheat.apps.reproduce.report import stage  # noqa: E402
 from jaxheat.io import atomic_write_text, write_table  # noqa: E402
 from jaxheat.params import Task  # noqa: E402
 from jaxheat.signals import SignalBank  # noqa: E402
@@ -163,7 +164,7 @@ def run_tariff(args, ppo, ppo_note: str) -> int:
     price_blind = {"bang-bang": controllers.BangBang(), "latest-start": controllers.LatestStart()}
     planners = {"cheapest-steps": controllers.CheapestSteps(), "optimum": controllers.Optimal()}
 
-    t = _stage(2, n_stages, f"held-out nights ({len(held_tasks.t0_c)}): every controller, cost objective; "
+    t = stage(2, n_stages, f"held-out nights ({len(held_tasks.t0_c)}): every controller, cost objective; "
                             f"MCTS on {args.mcts_nights} of them")
     held = score({**price_blind, **planners, "ppo": ppo}, params, held_tasks, args.seed)
     mcts_tasks = _rows(held_tasks, 0, args.mcts_nights)
@@ -175,7 +176,7 @@ def run_tariff(args, ppo, ppo_note: str) -> int:
     rows = rows_of(held_with_mcts, "de-2018-held-out", "cost")
     print(f"      done ({time.time() - t:.1f} s)")
 
-    t = _stage(3, n_stages, "carbon objective (100 EUR/t CO2, no price) on the held-out nights; synthetic tariffs; "
+    t = stage(3, n_stages, "carbon objective (100 EUR/t CO2, no price) on the held-out nights; synthetic tariffs; "
                             "all 364 nights")
     carbon_params = tariff.scenario_params("carbon")
     rows += rows_of(score({**price_blind, **planners}, carbon_params, held_tasks, args.seed), "de-2018-held-out",
@@ -188,10 +189,10 @@ def run_tariff(args, ppo, ppo_note: str) -> int:
     rows += rows_of(year, "de-2018-all-nights", "cost")
     print(f"      done ({time.time() - t:.1f} s)")
 
-    t = _stage(4, n_stages, f"table -> {out / 'table.md'}, {out / 'table.csv'}")
+    t = stage(4, n_stages, f"table -> {out / 'table.md'}, {out / 'table.csv'}")
     write_table(out / "table.csv", rows, COLUMNS)
     write_table(out / "table.md", rows, COLUMNS)
-    t = _stage(5, n_stages, f"figures -> {out}/*.png")
+    t = stage(5, n_stages, f"figures -> {out}/*.png")
     day = int(np.argmax(np.ptp(held_tasks.price, axis=1)))  # the held-out night with the widest prices
     day_figure(out / "tariff_day.png", {**price_blind, "cheapest-steps": planners["cheapest-steps"], "ppo": ppo,
                                         "optimum": planners["optimum"]}, params, _rows(held_tasks, day, day + 1), args.seed)
@@ -201,11 +202,6 @@ def run_tariff(args, ppo, ppo_note: str) -> int:
     write_readme(out, rows, ppo_note, args, time.time() - start, written)
     print(f"wrote {out}/ in {time.time() - start:.1f} s")
     return 0
-
-
-def _stage(i: int, n: int, text: str) -> float:
-    print(f"[{i}/{n}] {text}", flush=True)
-    return time.time()
 
 
 def write_readme(out: Path, rows: list[dict], ppo_note: str, args, wall_s: float, figures: list[str]) -> None:
