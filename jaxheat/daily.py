@@ -28,14 +28,12 @@ from jaxheat.draws import DrawBank, DrawGenerator, load_vdi_4655, vdi_week
 from jaxheat.params import HeaterParams, Task, TaskDistribution, home_tank
 
 DAY_STEPS = 720  # 24 h of 120 s
-WEEK_STEPS = 7 * DAY_STEPS
 FORECAST_BINS = 12  # bins of draws ahead in the observation: 6 hours ...
 BIN_STEPS = 15  # ... of 30 minutes
 T0_RANGE_C = (45.0, 60.0)  # the tank at midnight
 EVAL_T0_C = 55.0
 W_COMFORT = 0.01  # reward per degree-litre below t_min_c
 W_COLD_L = 0.002  # and per litre below it: a litre served cold is unmet demand, however little below
-EVAL_SEED = 4655
 
 
 def scenario_params(base: HeaterParams | None = None, **overrides) -> HeaterParams:
@@ -102,8 +100,3 @@ def generated_tasks(n: int = GENERATED_HELD_OUT) -> Task:
 def week_task(region: int = 4, season: str = "W") -> Task:
     """One real week (Monday to Sunday of :func:`jaxheat.draws.vdi_week`) from 55 degC."""
     return day_tasks(vdi_week(region=region, season=season)[None])
-
-
-def real_draw_bank() -> DrawBank:
-    """The 150 real days as a :class:`DrawBank` (for a TaskDistribution)."""
-    return DrawBank(load_vdi_4655()[0])

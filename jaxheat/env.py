@@ -177,6 +177,11 @@ def transition_temp(params: HeaterParams, temp_c, on) -> jax.Array:
     return temp_c + dt * (params.eta * params.power_on_w * on - loss_w)
 
 
+def mix_draw(params: HeaterParams, temp_c, draw_l) -> jax.Array:
+    """A draw of ``draw_l`` litres replaced by mains water: ``T - (V/m)(T - T_mains)`` (1 L as 1 kg)."""
+    return temp_c - (draw_l / params.mass_kg) * (temp_c - params.mains_c)
+
+
 def step(
     params: HeaterParams, state: EnvState, action
 ) -> tuple[EnvState, jax.Array, jax.Array, jax.Array, dict[str, jax.Array]]:
@@ -200,7 +205,7 @@ def step(
     zero = jnp.zeros_like(state.temp_c)
     draw = jnp.where(active, signal_at(state.draw_l, state.time_step), 0.0) if has_draws else zero
     if has_draws:
-        heated = heated - (draw / params.mass_kg) * (heated - params.mains_c)
+        heated = mix_draw(params, heated, draw)
     temp = jnp.where(active, heated, state.temp_c).astype(jnp.float32)
     time_step = state.time_step + active.astype(jnp.int32)
     ended = time_step >= state.deadline_steps

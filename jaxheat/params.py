@@ -165,21 +165,17 @@ class TaskDistribution:
         lo, hi = self.deadline_steps
         if int(lo) != lo or int(hi) != hi or lo < 1:
             raise ValueError(f"TaskDistribution.deadline_steps must be integers >= 1, got {(lo, hi)}")
-        if self.signals is not None:
-            horizon = getattr(self.signals, "horizon", None)
-            if horizon is None or not callable(getattr(self.signals, "sample", None)):
-                raise TypeError(f"TaskDistribution.signals must be a jaxheat.signals.SignalBank, got "
-                                f"{type(self.signals).__name__}")
+        for name, kind in (("signals", "a jaxheat.signals.SignalBank"),
+                           ("draws", "a jaxheat.draws.DrawGenerator or DrawBank")):
+            bank = getattr(self, name)
+            if bank is None:
+                continue
+            horizon = getattr(bank, "horizon", None)
+            if horizon is None or not callable(getattr(bank, "sample", None)):
+                raise TypeError(f"TaskDistribution.{name} must be {kind}, got {type(bank).__name__}")
             if hi > horizon:
-                raise ValueError(f"TaskDistribution.signals covers {horizon} steps, fewer than the longest "
+                raise ValueError(f"TaskDistribution.{name} covers {horizon} steps, fewer than the longest "
                                  f"deadline {int(hi)}")
-        if self.draws is not None:
-            horizon = getattr(self.draws, "horizon", None)
-            if horizon is None or not callable(getattr(self.draws, "sample", None)):
-                raise TypeError(f"TaskDistribution.draws must be a jaxheat.draws.DrawGenerator or DrawBank, got "
-                                f"{type(self.draws).__name__}")
-            if hi > horizon:
-                raise ValueError(f"TaskDistribution.draws covers {horizon} steps, fewer than the longest deadline {int(hi)}")
         lo_age, hi_age = self.legionella_age_s
         if not (np.isfinite(lo_age) and np.isfinite(hi_age)) or not 0 <= lo_age <= hi_age:
             raise ValueError(f"TaskDistribution.legionella_age_s must be a finite (low, high) with 0 <= low <= high, "

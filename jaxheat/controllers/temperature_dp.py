@@ -37,16 +37,11 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from jaxheat.env import EnvState, transition_temp
+from jaxheat.env import EnvState, mix_draw, transition_temp
 from jaxheat.params import HeaterParams
 
 
-def mixed_temp(params: HeaterParams, heated_c, draw_l):
-    """The draw of ``draw_l`` litres after heating and losses: ``T1 - (v/m)(T1 - T_mains)``."""
-    return heated_c - (draw_l / params.mass_kg) * (heated_c - params.mains_c)
-
-
-def temperature_bounds(params: HeaterParams, state: EnvState, num_steps: int):
+def temperature_bounds(params: HeaterParams, state: EnvState):
     """``(lo, hi)`` degC holding every temperature an episode can reach.
 
     T never falls below min(T0, Ta, T_mains) (each step mixes towards Ta and T_mains); with
@@ -104,7 +99,7 @@ def temperature_plan(params: HeaterParams, state: EnvState, num_steps: int, grid
     cold_w = params.w_cold_l if params.continuing else 0.0
     t_min = params.t_min_c + comfort_margin_c
 
-    lo, hi = temperature_bounds(params, state, num_steps)
+    lo, hi = temperature_bounds(params, state)
     spacing = (hi - lo) / (grid_size - 1)
     temps = lo + spacing * jnp.arange(grid_size, dtype=jnp.float32)
     v_end = end_value(params, state, temps, num_steps)
@@ -114,7 +109,7 @@ def temperature_plan(params: HeaterParams, state: EnvState, num_steps: int, grid
         comfort = draw[j] * (comfort_w * jnp.maximum(t_min - temp, 0.0) + cold_w * (temp < t_min))
         q = []
         for on in (0.0, 1.0):
-            nxt = mixed_temp(params, transition_temp(params, temp, on), draw[j])
+            nxt = mix_draw(params, transition_temp(params, temp, on), draw[j])
             q.append(-cost[j] * on - comfort + _interp(v_next, lo, spacing, nxt))
         allowed = (temp < params.max_temp_c) if params.continuing else jnp.ones_like(temp, bool)
         return q[0], jnp.where(allowed, q[1], -jnp.inf)
@@ -129,7 +124,7 @@ def temperature_plan(params: HeaterParams, state: EnvState, num_steps: int, grid
     def forward(temp, j):
         q_off, q_on = q_values(v_after[j], temp, j)
         on = active[j] & (q_on > q_off)
-        nxt = mixed_temp(params, transition_temp(params, temp, on.astype(jnp.float32)), draw[j])
+        nxt = mix_draw(params, transition_temp(params, temp, on.astype(jnp.float32)), draw[j])
         return jnp.where(active[j], nxt, temp), on.astype(jnp.int8)
 
     _, plan = jax.lax.scan(forward, state.temp_c, t_grid)
