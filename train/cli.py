@@ -141,7 +141,9 @@ def cmd_train(args) -> int:
         held_out = "nights" if config.scenario == "tariff" else "real draw days"
         tail = (f"T0=20, target 60, D=30..90 on-steps {s['canonical_on_steps']}" if config.scenario == "paper" else
                 f"{100 * s['regret_share']:.2f}% of the optimum's mean |return| on the held-out {held_out}")
-        print(f"{label}: held-out regret {s['regret_mean']:.4f}, on_target {s['on_target_rate']:.3f}, "
+        service = (f"{s['cold_l_mean']:.2f} L below 45 C a day" if config.scenario == "daily" else
+                   f"on_target {s['on_target_rate']:.3f}")  # a continuing day has no target to end on
+        print(f"{label}: held-out regret {s['regret_mean']:.4f}, {service}, "
               f"heat {s['heat_wh_mean']:.0f} Wh; {tail}")
     if config.num_seeds > 1:
         print(f"evaluate or export one seed with --seed-index 0..{config.num_seeds - 1}")

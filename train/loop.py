@@ -66,7 +66,8 @@ def evaluate_policy(network, config: PPOConfig, params: HeaterParams, tasks: Tas
         return dict(regret_mean=summary["regret_mean"], on_target_rate=summary["on_target_rate"],
                     heat_wh_mean=summary["heat_wh_mean"], excess_heat_wh_mean=summary["excess_heat_wh_mean"],
                     regret_share=summary["regret_mean"] / max(abs(float(np.mean(optimum["episode_return"]))), 1e-12)
-                    if optimum is not None else None, canonical_on_steps=[], canonical_on_target=[])
+                    if optimum is not None else None, cold_l_mean=summary["cold_l_mean"],
+                    canonical_on_steps=[], canonical_on_target=[])
     canonical = evaluate(policy, params, CANONICAL, with_optimum=False)
     return dict(
         regret_mean=summary["regret_mean"], on_target_rate=summary["on_target_rate"],
