@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-all bench clean
+.PHONY: demo demo-all test test-all bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -12,16 +12,20 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
+# The scenarios the registry marks for the demo (jaxheat.scenarios), each with its demo recipe.
 demo: $(STAMP)
-	$(BIN)/jaxheat reproduce
-	$(BIN)/jaxheat reproduce --scenario tariff
-	$(BIN)/jaxheat reproduce --scenario daily
+	$(BIN)/jaxheat reproduce --demo
 
+# Every registered scenario's full recipe, and how long each took.
+demo-all: $(STAMP)
+	$(BIN)/jaxheat reproduce --all
+
+# Two workers: the machine has two cores (tests/README.md says what is where).
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 2
 
 test-all: $(STAMP)
-	$(BIN)/python -m pytest -q -m ""
+	$(BIN)/python -m pytest -q -n 2 -m ""
 
 bench: $(STAMP)
 	$(BIN)/python bench/run_all.py

@@ -22,7 +22,7 @@ import numpy as np
 
 import jaxheat
 from jaxheat import controllers, daily
-from jaxheat.apps.reproduce.daily_scenario import PPO_STEPS, baselines, rows_of, targets
+from jaxheat.apps.reproduce.daily_scenario import baselines, rows_of, targets
 from jaxheat.apps.reproduce.tariff_scenario import score
 from jaxheat.evaluate import evaluate
 from common import train_timed
@@ -70,7 +70,7 @@ def scenario(skip_ppo: bool) -> None:
     params = daily.scenario_params()
     named = {**baselines(), "just-in-time": controllers.JustInTime(), "optimum": controllers.Optimal()}
     if not skip_ppo:
-        config = PPOConfig(scenario="daily", total_timesteps=PPO_STEPS)
+        config = PPOConfig(scenario="daily")  # its recipe (jaxheat.scenarios)
         named["ppo"], seconds = train_timed(config, params)
         print(f"## Daily scenario: PPO trained {config.env_steps:,} steps on generated draw days in {seconds:.0f} s\n")
     rows = rows_of(score(named, params, daily.held_out_tasks(), 0), "vdi-4655-real")

@@ -23,7 +23,7 @@ import numpy as np
 
 import jaxheat
 from jaxheat import controllers, tariff
-from jaxheat.apps.reproduce.tariff_scenario import PPO_STEPS, first_episodes, rows_of, score
+from jaxheat.apps.reproduce.tariff_scenario import first_episodes, rows_of, score
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner
 from jaxheat.evaluate import evaluate, memory_plan
 from jaxheat.signals import load_de_2018, windows
@@ -75,7 +75,7 @@ def scenario(skip_ppo: bool) -> None:
     named = {"bang-bang": controllers.BangBang(), "latest-start": controllers.LatestStart(),
              "cheapest-steps": controllers.CheapestSteps(), "optimum": controllers.Optimal()}
     if not skip_ppo:
-        config = PPOConfig(scenario="tariff", total_timesteps=PPO_STEPS)
+        config = PPOConfig(scenario="tariff")  # its recipe (jaxheat.scenarios)
         named["ppo"], seconds = train_timed(config, params)
         print(f"## Tariff scenario: PPO trained {config.env_steps:,} steps on random 2018 training nights in {seconds:.0f} s\n")
     held = tariff.held_out_tasks()

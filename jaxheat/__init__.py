@@ -1,7 +1,8 @@
 """jaxheat: deadline-aware, energy-efficient control of immersion water heaters in JAX.
 
 The names below load on first use, so ``import jaxheat.deploy`` needs NumPy alone.
-Importing jaxheat registers ``jaxheat/ImmersionHeater-v0`` and ``jaxheat/DailyHeater-v0``
+Importing jaxheat registers ``jaxheat/ImmersionHeater-v0`` and every registered scenario's
+Gymnasium id (``jaxheat/DailyHeater-v0``, ``jaxheat/TariffHeater-v0``; :mod:`jaxheat.scenarios`)
 with Gymnasium (when it is installed) by name only: the env module loads when an env is made.
 """
 
@@ -44,11 +45,14 @@ def _register_with_gymnasium() -> None:
         import gymnasium
     except ImportError:  # a NumPy-only deployment
         return
+    from jaxheat import scenarios  # the registry alone: no scenario (and no JAX) is loaded
+
     if ENV_ID not in gymnasium.registry:
         gymnasium.register(id=ENV_ID, entry_point="jaxheat.gym:HeaterEnv", vector_entry_point="jaxheat.gym:HeaterVectorEnv")
-    if DAILY_ENV_ID not in gymnasium.registry:
-        gymnasium.register(id=DAILY_ENV_ID, entry_point="jaxheat.gym:daily_env",
-                           vector_entry_point="jaxheat.gym:daily_vector_env")
+    for gym_id, scenario in scenarios.gym_ids().items():
+        if gym_id not in gymnasium.registry:
+            gymnasium.register(id=gym_id, entry_point="jaxheat.gym:scenario_env",
+                               vector_entry_point="jaxheat.gym:scenario_vector_env", kwargs={"scenario": scenario})
 
 
 _register_with_gymnasium()

@@ -26,8 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxheat.features import (FORECAST_FEATURES, TANK_CONSTANTS, check_features, num_inputs, observation_width,
-                              policy_inputs, tank_constants, tank_observation)
+from jaxheat.features import DEFAULT_COSTS, TANK_CONSTANTS, feature_set, policy_inputs, tank_constants, tank_observation
 from jaxheat.io import atomic_write
 
 FORMAT = "jaxheat-policy/2"
@@ -45,7 +44,7 @@ def export_policy(policy, path) -> Path:
               "obs_scale": np.asarray(policy.obs_scale, np.float32), "features": np.array(policy.features),
               "loss_factor": np.array(policy.loss_factor, np.float64),
               "heat_rise_c": np.array(policy.heat_rise_c, np.float64)}
-    if policy.features in FORECAST_FEATURES:
+    if feature_set(policy.features).forecast_field is not None:
         arrays.update(forecast_steps=np.array(int(policy.forecast_steps), np.int64),
                       costs=np.asarray(policy.costs, np.float64))
     for i, name in enumerate(layers):
@@ -64,12 +63,14 @@ class NumpyPolicy:
 
     def __init__(self, kernels: list[np.ndarray], biases: list[np.ndarray], obs_center, obs_scale,
                  features: str = "raw", loss_factor: float | None = None, heat_rise_c: float | None = None,
-                 forecast_steps: int = 0, costs=(0.0, 0.0, 0.0, 1.0)):
-        self.features = check_features(str(features))
-        if self.features in ("physics", "tariff") and (loss_factor is None or heat_rise_c is None):
+                 forecast_steps: int = 0, costs=DEFAULT_COSTS):
+        self.feature_set = feature_set(str(features))
+        self.features = self.feature_set.name
+        if self.feature_set.training_tank and (loss_factor is None or heat_rise_c is None):
             raise ValueError(f"features={self.features!r} needs the training tank's loss_factor and heat_rise_c")
-        self.forecast_steps = int(forecast_steps) if self.features in FORECAST_FEATURES else 0
-        if self.features in FORECAST_FEATURES and self.forecast_steps < 1:
+        forecast = self.feature_set.forecast_field is not None
+        self.forecast_steps = int(forecast_steps) if forecast else 0
+        if forecast and self.forecast_steps < 1:
             raise ValueError(f"features {self.features!r} need forecast_steps >= 1, got {forecast_steps}")
         self.costs = tuple(float(c) for c in _finite("costs", costs, 1, (4,)))
         self.kernels = [_finite(f"kernel_{i}", k, 2) for i, k in enumerate(kernels)]
@@ -77,7 +78,7 @@ class NumpyPolicy:
         if not self.kernels or len(self.kernels) != len(self.biases):
             raise ValueError(f"a policy needs as many biases as kernels (at least one), got {len(self.kernels)} "
                              f"kernels and {len(self.biases)} biases")
-        width = num_inputs(self.features, self.forecast_steps)
+        width = self.feature_set.num_inputs(self.forecast_steps)
         for i, (kernel, bias) in enumerate(zip(self.kernels, self.biases)):
             if kernel.shape[0] != width or bias.shape != (kernel.shape[1],):
                 raise ValueError(f"kernel_{i} of shape {kernel.shape} and bias_{i} of shape {bias.shape} do not "
@@ -112,7 +113,7 @@ class NumpyPolicy:
                 extra = (dict(features="raw") if fmt == OLD_FORMAT else
                          dict(features=str(data["features"]), loss_factor=data["loss_factor"],
                               heat_rise_c=data["heat_rise_c"]))
-                if extra["features"] in FORECAST_FEATURES:
+                if feature_set(extra["features"]).forecast_field is not None:
                     for name in ("forecast_steps", "costs"):
                         if name not in data.files:
                             raise KeyError(repr(name))
@@ -131,16 +132,13 @@ class NumpyPolicy:
 
     def logits(self, obs, tank=None) -> np.ndarray:
         obs = np.asarray(obs, np.float32)
-        width = 4 if self.features == "tank" else observation_width(self.features, self.forecast_steps)
+        width = self.feature_set.sensor_width(self.forecast_steps)
         if obs.shape[-1:] != (width,):
-            k = self.forecast_steps
-            what = ("[T, T_target, Ta, D - t]" if not k else
-                    f"[T, t_min, Ta, steps left, sin, cos, age days, {k} bins of litres]" if self.features == "daily" else
-                    f"[T, T_target, Ta, D - t, price[t:t+{k}], carbon[t:t+{k}]]")
-            raise ValueError(f"an observation is {what} (last axis {width}), got shape {obs.shape}")
+            raise ValueError(f"an observation is {self.feature_set.describe(self.forecast_steps)} (last axis {width}), "
+                             f"got shape {obs.shape}")
         if not np.all(np.isfinite(obs)):
             raise ValueError(f"observations must be finite (a sensor fault?), got {obs[~np.isfinite(obs).all(-1)][:3]}")
-        if self.features == "tank":
+        if self.feature_set.episode_tank:
             obs = tank_observation(obs, self._tank(tank))
         elif tank is not None:
             raise ValueError(f"this policy was trained on one tank (features {self.features!r}); it takes no tank=")

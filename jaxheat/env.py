@@ -38,6 +38,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from jaxheat import reward as reward_terms
 from jaxheat.params import HeaterParams, Task, TaskDistribution, as_task, validate_draws, validate_params
 
 OBS_SIZE = 4  # [temp_c, target_c, ambient_c, steps_left]; plus 2 * params.forecast_steps with a forecast
@@ -144,10 +145,10 @@ def observe(params: HeaterParams, state: EnvState) -> jax.Array:
     return parts[0] if len(parts) == 1 else jnp.concatenate(parts, axis=-1)
 
 
-def step_signal_cost(params: HeaterParams, state: EnvState):
-    """Reward weight of the signals for one on-step now: (w_cost*price[t] + w_carbon*carbon[t]) * E."""
-    return (params.w_cost * signal_at(state.price, state.time_step)
-            + params.w_carbon * signal_at(state.carbon, state.time_step)) * params.step_kwh
+def step_cost(params: HeaterParams, state: EnvState):
+    """The reward cost of an on-step now, at the task's signals (:func:`jaxheat.reward.on_step_cost`)."""
+    return reward_terms.params_step_cost(params, signal_at(state.price, state.time_step),
+                                         signal_at(state.carbon, state.time_step))
 
 
 def reset(
@@ -212,7 +213,7 @@ def step(
     terminated = ended & (not params.continuing)
     truncated = ended & bool(params.continuing)
     is_last = active & terminated
-    terminal_penalty = jnp.where(is_last, params.beta_per_c * jnp.abs(state.target_c - temp), 0.0)
+    terminal_penalty = jnp.where(is_last, reward_terms.deadline_penalty(params, state.target_c, temp, jnp), 0.0)
     # comfort: the draw is served at the temperature before the step
     deficit = draw * jnp.maximum(params.t_min_c - state.temp_c, 0.0) if has_draws else zero
     cold = jnp.where(state.temp_c < params.t_min_c, draw, 0.0) if has_draws else zero
@@ -223,10 +224,10 @@ def step(
         hot = jnp.where(temp >= params.legionella_c, state.hot_s + dt, jnp.where(active, 0.0, state.hot_s))
         age = jnp.where(hot >= params.legionella_hold_s, 0.0, state.legionella_age_s + dt)
         overdue = jnp.clip(age - params.legionella_period_s, 0.0, dt)
-    step_cost = params.w_energy * params.step_energy_cost + step_signal_cost(params, state)
-    reward = -step_cost * on - terminal_penalty
+    reward = -step_cost(params, state) * on - terminal_penalty
     if params.continuing:
-        reward = reward - params.w_comfort * deficit - params.w_cold_l * cold - params.w_legionella * overdue / 3600.0
+        comfort, cold_litres, legionella = reward_terms.continuing_penalties(params, deficit, cold, overdue)
+        reward = reward - comfort - cold_litres - legionella
     new_state = state.replace(
         temp_c=temp,
         time_step=time_step,

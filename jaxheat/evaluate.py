@@ -22,7 +22,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from tqdm.auto import tqdm
 
-from jaxheat.controllers.base import Controller, rollout_controller
+from jaxheat.controllers.base import Controller, as_controller, check_requirements, rollout_controller
 from jaxheat.controllers.optimal import Optimal
 from jaxheat.env import init_state
 from jaxheat.params import (PARAM_FIELDS, SIGNAL_FIELDS, TASK_FIELDS, HeaterParams, Task, static_fields,
@@ -219,11 +219,10 @@ class MemoryPlan:
 def _controller_memory(controller, num_steps: int, signals: bool = False) -> tuple[int, int]:
     """(bytes once per distinct params, bytes per episode) the controller adds; ``signals``:
     the tasks carry signals over time (what planning on them adds, where it says)."""
-    estimate = getattr(controller, "memory_bytes", None)
-    shared, per_episode = (int(x) for x in estimate(num_steps)) if estimate is not None else (0, 0)
-    extra = getattr(controller, "signal_memory_bytes", None)
-    if signals and extra is not None:
-        more_shared, more_episode = extra(num_steps)
+    controller = as_controller(controller)
+    shared, per_episode = (int(x) for x in controller.memory_bytes(num_steps))
+    if signals:
+        more_shared, more_episode = controller.signal_memory_bytes(num_steps)
         shared, per_episode = shared + int(more_shared), per_episode + int(more_episode)
     return shared, per_episode
 
@@ -313,7 +312,7 @@ def _run_flat(controller, params, tasks, keys, num_steps, record, batched, chunk
     if not batched:
         return _run_chunked(_prepare(controller, params, num_steps), params, tasks, keys, num_steps, record, False,
                             chunk_size, bar)
-    if not getattr(controller, "per_params_prepare", True):  # one preparation serves every tank
+    if not controller.per_params_prepare:  # one preparation serves every tank
         return _run_chunked(_prepare(controller, params, num_steps), params, tasks, keys, num_steps, record, True,
                             chunk_size, bar)
     # A controller with per-params preparation (the optimum's table): one prepared
@@ -344,8 +343,9 @@ CONTROLLER_HELP = (
     "jaxheat.controllers.HostPolicy(fn) or HostPolicy.from_sb3(model)")
 
 
-def check_controller(controller) -> None:
-    """``TypeError`` that explains what a controller must be, before anything is traced."""
+def check_controller(controller):
+    """The controller with its declared hooks (:func:`jaxheat.controllers.base.as_controller`), or
+    ``TypeError`` that explains what a controller must be, before anything is traced."""
     name = type(controller).__name__
     if callable(getattr(controller, "predict", None)) and not callable(getattr(controller, "act", None)):
         raise TypeError(f"{name} looks like a Stable-Baselines3 model: wrap it with "
@@ -356,6 +356,7 @@ def check_controller(controller) -> None:
     if any(not isinstance(leaf, (jax.Array, np.ndarray, np.generic, int, float, bool)) for leaf in leaves):
         raise TypeError(f"{name} has act and prepare but is not a JAX pytree, so it cannot be traced: "
                         f"{CONTROLLER_HELP}")
+    return as_controller(controller)
 
 
 def _typed_key(key) -> jax.Array:
@@ -396,7 +397,8 @@ def evaluate(
     validate_params(params)
     validate_task(tasks)
     validate_draws(params, tasks)
-    check_controller(controller)
+    controller = check_controller(controller)
+    check_requirements(controller, params)
     key = jax.random.key(0) if key is None else key
     if np.size(tasks.deadline_steps) == 0:
         raise ValueError("tasks is an empty batch")
@@ -416,7 +418,7 @@ def evaluate(
     elif with_optimum:
         reference = optimum if optimum is not None else (controller if isinstance(controller, Optimal) else Optimal())
         if optimum is not None:
-            check_controller(optimum)
+            reference = check_controller(optimum)
     plan = memory_plan(controller, n, num_steps, trajectory=trajectory, with_optimum=reference is not None,
                        chunk_size=chunk_size, signals=max(flat_tasks.price.shape[-1], flat_tasks.draw_l.shape[-1]) > 1)
     keys = np.asarray(jax.random.key_data(jax.random.split(_typed_key(key), n)))

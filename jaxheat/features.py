@@ -55,31 +55,15 @@ from typing import Sequence
 import numpy as np
 
 from jaxheat.physics import heat_needed_c
-
-FEATURE_SETS = ("raw", "physics", "tank", "tariff", "daily")
-FORECAST_FEATURES = ("tariff", "daily")  # the sets whose observation has a forecast (its length: forecast_steps)
-
+from jaxheat.reward import energy_cost, on_step_cost
 
 TANK_CONSTANTS = ("loss_factor", "heat_rise_c", "step_cost_c")
+DEFAULT_COSTS = (0.0, 0.0, 0.0, 1.0)
 
 
-def num_inputs(features: str, forecast_steps: int = 0) -> int:
-    """Width of the network input for a feature set ("daily": with its ``forecast_steps`` bins)."""
-    if check_features(features) == "daily":
-        return 8 + int(forecast_steps)
-    return {"raw": 4, "physics": 8, "tank": 12, "tariff": 12}[features]
-
-
-def observation_width(features: str, forecast_steps: int = 0) -> int:
-    """Width of what the network reads: the observation (with its forecast of
-    ``forecast_steps``: steps of price and carbon, or "daily" bins of draws), plus the
-    tank's constants for "tank"."""
-    if check_features(features) == "tank":
-        return 4 + len(TANK_CONSTANTS)
-    if features == "daily":
-        return 7 + int(forecast_steps)
-    return 4 + 2 * int(forecast_steps)
-
+# ----------------------------------------------------------------------------------
+# The arithmetic of the inputs (NumPy or JAX through ``xp``).
+# ----------------------------------------------------------------------------------
 
 def daily_constants(params) -> tuple:
     """``(mass_kg, mains_c, draw_bin_steps, 0)`` of params: what :func:`draw_shortfall` needs
@@ -117,27 +101,25 @@ def daily_inputs(obs, heat_rise_c: float, constants: Sequence[float], xp=np):
 
 def cost_terms(params) -> tuple:
     """``(energy, w_price, w_carbon, beta)`` of params: the reward cost of an on-step is
-    ``energy + w_price * price + w_carbon * carbon``, with ``energy = w_energy*alpha*eta*P*dt``
-    and ``w_price = w_cost * E``, ``w_carbon = w_carbon * E`` (E: kWh per on-step)."""
+    :func:`jaxheat.reward.on_step_cost` with ``energy`` its energy term, and the weights per
+    kWh folded in: ``w_price = w_cost * E``, ``w_carbon = w_carbon * E`` (E: kWh per on-step)."""
     kwh = params.power_on_w * params.dt_s / 3.6e6
-    return (params.w_energy * params.alpha_per_j * params.eta * params.power_on_w * params.dt_s,
-            params.w_cost * kwh, params.w_carbon * kwh, params.beta_per_c)
+    return (energy_cost(params), params.w_cost * kwh, params.w_carbon * kwh, params.beta_per_c)
 
 
 def tank_constants(params) -> tuple:
     """``(loss_factor, heat_rise_c, step_cost_c)`` of a tank: ``params`` is a HeaterParams or a
     mapping of its fields (the JSON of ``jaxheat identify``); ``KeyError`` names a missing one.
 
-    ``step_cost_c = alpha*eta*P*dt / beta``: the reward cost of one on-step, in degC of
-    terminal error; an on-step j steps before the deadline is worth it only while
-    ``heat_rise_c * g^j > step_cost_c``.
+    ``step_cost_c = energy_cost / beta`` (:func:`jaxheat.reward.energy_cost`): the reward cost
+    of one on-step, in degC of terminal error; an on-step j steps before the deadline is
+    worth it only while ``heat_rise_c * g^j > step_cost_c``.
     """
     get = params.__getitem__ if isinstance(params, dict) else lambda name: getattr(params, name)
     heat_capacity = get("mass_kg") * get("cp_j_per_kg_k")
     loss_factor = get("h_w_per_m2_k") * get("area_m2") * get("dt_s") / heat_capacity
     heat_rise_c = get("eta") * get("power_on_w") * get("dt_s") / heat_capacity
-    w_energy = params.get("w_energy", 1.0) if isinstance(params, dict) else params.w_energy
-    step_cost_c = w_energy * get("alpha_per_j") * get("eta") * get("power_on_w") * get("dt_s") / get("beta_per_c")
+    step_cost_c = energy_cost(params) / get("beta_per_c")
     return loss_factor, heat_rise_c, step_cost_c
 
 
@@ -148,12 +130,6 @@ def tank_observation(obs, constants, xp=np):
     shape = obs.shape[:-1]
     consts = [xp.broadcast_to(xp.asarray(c, xp.float32), shape) for c in constants]
     return xp.concatenate([obs, xp.stack(consts, axis=-1)], axis=-1)
-
-
-def check_features(features: str) -> str:
-    if features not in FEATURE_SETS:
-        raise ValueError(f"features must be one of {FEATURE_SETS}, got {features!r}")
-    return features
 
 
 def steps_needed(obs, loss_factor: float, heat_rise_c: float, xp=np):
@@ -190,7 +166,7 @@ def tariff_inputs(obs, forecast_steps: int, loss_factor: float, heat_rise_c: flo
     j = xp.arange(k, dtype=xp.float32)
     valid = j < steps_left
     heat = heat_rise_c * (1.0 - loss_factor) ** xp.maximum(steps_left - 1.0 - j, 0.0)
-    cost = energy + w_price * price + w_carbon * carbon
+    cost = on_step_cost_per_kwh_folded(energy, w_price, w_carbon, price, carbon)
     now = cost[..., :1]
     needed = heat_needed_c(base[..., 0], base[..., 1], base[..., 2], base[..., 3], loss_factor)
     heat_now = heat[..., 0]
@@ -204,39 +180,241 @@ def tariff_inputs(obs, forecast_steps: int, loss_factor: float, heat_rise_c: flo
             xp.clip(z, -5.0, 5.0) / 2.0, xp.clip(worth, -5.0, 1.0)]
 
 
-def policy_inputs(obs, *, features: str, obs_center: Sequence[float], obs_scale: Sequence[float],
-                  loss_factor: float, heat_rise_c: float, xp=np, forecast_steps: int = 0,
-                  costs: Sequence[float] = (0.0, 0.0, 0.0, 1.0)):
-    """Network input ``[..., num_inputs(features)]`` for ``[..., observation_width(features)]``.
+def on_step_cost_per_kwh_folded(energy, w_price, w_carbon, price, carbon):
+    """:func:`jaxheat.reward.on_step_cost` with the kWh already folded into the weights
+    (the ``costs`` a policy keeps, :func:`cost_terms`)."""
+    return on_step_cost(energy, w_price, w_carbon, 1.0, price, carbon)
 
-    ``xp`` is ``numpy`` or ``jax.numpy``. For "tariff", ``forecast_steps`` and ``costs``
-    (:func:`cost_terms` of the training params) are fixed at training time too. For
-    "physics" the tank constants are plain floats fixed at training time (stored with the checkpoint and the export); for "tank"
-    they are the last two columns of ``obs`` (:func:`tank_observation`) and the two
-    arguments are unused.
-    """
-    obs = xp.asarray(obs, xp.float32)
-    full = obs
-    if check_features(features) == "daily":
-        return daily_inputs(obs, heat_rise_c, costs, xp)
-    if features == "tank":
-        loss_factor, heat_rise_c, step_cost_c, obs = obs[..., 4], obs[..., 5], obs[..., 6], obs[..., :4]
-    obs = obs[..., :4]
-    normalised = (obs - xp.asarray(obs_center, xp.float32)) / xp.asarray(obs_scale, xp.float32)
-    if check_features(features) == "raw":
-        return normalised
+
+def physics_inputs(obs, loss_factor, heat_rise_c, steps_scale: float, xp=np, clip_n: bool = False) -> list:
+    """``[n/scale, (s - n)/scale, sin, cos(2 pi n)]`` of ``[..., 4]`` observations (module docstring);
+    ``clip_n`` keeps n in ``[-20, s + 20]`` (a target out of reach or far below)."""
     n = steps_needed(obs, loss_factor, heat_rise_c, xp).astype(xp.float32)
-    if features == "tank":  # a target out of reach (n > steps left) or far below: the excess does not matter
+    if clip_n:
         n = xp.clip(n, -20.0, obs[..., 3] + 20.0)
     phase = (2.0 * math.pi) * n
-    steps_scale = 10.0 if features != "tariff" else 60.0  # tariff deadlines are ~6x longer (360 steps)
-    extra = [n / steps_scale, (obs[..., 3] - n) / steps_scale, xp.sin(phase), xp.cos(phase)]
-    if features == "tariff":
-        extra += tariff_inputs(full, forecast_steps, loss_factor, heat_rise_c, costs, xp)
-    if features == "tank":
+    return [n / steps_scale, (obs[..., 3] - n) / steps_scale, xp.sin(phase), xp.cos(phase)]
+
+
+# ----------------------------------------------------------------------------------
+# Feature sets: registered parts. A policy records its set's name and its constants
+# (obs_center, obs_scale, loss_factor, heat_rise_c, forecast_steps, costs).
+# ----------------------------------------------------------------------------------
+
+class FeatureSet:
+    """What a policy's network reads, and how it is computed from the observation.
+
+    * ``training_tank``: the inputs use the training tank's ``loss_factor`` and
+      ``heat_rise_c``, kept with the policy;
+    * ``episode_tank``: the network reads the episode's :func:`tank_constants` beside the
+      observation (one policy for any tank);
+    * ``forecast_field``: the ``HeaterParams`` field whose value is the length of the
+      forecast the observation ends with (kept as the policy's ``forecast_steps``), or None;
+    * ``precompute``: the trainer computes the inputs once per env step (long forecasts).
+    """
+
+    name: str = ""
+    help: str = ""
+    training_tank = True
+    episode_tank = False
+    forecast_field: str | None = None
+    precompute = False
+
+    def num_inputs(self, forecast_steps: int = 0) -> int:
+        raise NotImplementedError
+
+    def sensor_width(self, forecast_steps: int = 0) -> int:
+        """Width of the env's observation the set reads (before any tank constants)."""
+        return 4
+
+    def observation_width(self, forecast_steps: int = 0) -> int:
+        """Width of what the network reads: the observation, with the tank constants if
+        ``episode_tank``."""
+        return self.sensor_width(forecast_steps) + (len(TANK_CONSTANTS) if self.episode_tank else 0)
+
+    def describe(self, forecast_steps: int = 0) -> str:
+        """The observation the set reads, in words (for errors)."""
+        return "[T, T_target, Ta, D - t]"
+
+    def constants(self, params) -> dict:
+        """What the policy keeps from its training params besides the tank: ``forecast_steps``, ``costs``."""
+        return {}
+
+    def observation_params(self, params, forecast_steps: int):
+        """``params`` with the static observation fields this policy was trained with."""
+        want = {"forecast_steps": 0, "draw_forecast_bins": 0}
+        if self.forecast_field is not None:
+            want[self.forecast_field] = int(forecast_steps)
+        if all(getattr(params, name) == value for name, value in want.items()):
+            return params
+        return params.replace(**want)
+
+    def inputs(self, obs, *, obs_center, obs_scale, loss_factor, heat_rise_c, forecast_steps, costs, xp):
+        raise NotImplementedError
+
+    @staticmethod
+    def normalised(obs, obs_center, obs_scale, xp):
+        return (obs[..., :4] - xp.asarray(obs_center, xp.float32)) / xp.asarray(obs_scale, xp.float32)
+
+
+class RawFeatures(FeatureSet):
+    name = "raw"
+    help = "the normalised observation alone"
+    training_tank = False
+
+    def num_inputs(self, forecast_steps=0):
+        return 4
+
+    def inputs(self, obs, *, obs_center, obs_scale, xp, **_):
+        return self.normalised(obs, obs_center, obs_scale, xp)
+
+
+class PhysicsFeatures(FeatureSet):
+    name = "physics"
+    help = "the observation and the steps of full power the task needs, with the training tank's constants"
+
+    def num_inputs(self, forecast_steps=0):
+        return 8
+
+    def inputs(self, obs, *, obs_center, obs_scale, loss_factor, heat_rise_c, xp, **_):
+        obs = obs[..., :4]
+        extra = physics_inputs(obs, loss_factor, heat_rise_c, 10.0, xp)
+        return xp.concatenate([self.normalised(obs, obs_center, obs_scale, xp), xp.stack(extra, axis=-1).astype(xp.float32)],
+                              axis=-1)
+
+
+class TankFeatures(FeatureSet):
+    name = "tank"
+    help = "the physics inputs with the episode's own tank constants, and what an on-step is worth: any tank"
+    training_tank = False
+    episode_tank = True
+
+    def num_inputs(self, forecast_steps=0):
+        return 12
+
+    def inputs(self, obs, *, obs_center, obs_scale, xp, **_):
+        loss_factor, heat_rise_c, step_cost_c, obs = obs[..., 4], obs[..., 5], obs[..., 6], obs[..., :4]
+        extra = physics_inputs(obs, loss_factor, heat_rise_c, 10.0, xp, clip_n=True)
         # worth = log(q / cost): an on-step j steps before the deadline pays while j < worth / -log(g)
         worth = xp.log(heat_rise_c / xp.maximum(step_cost_c, 1e-9))
         paying_steps = worth / xp.maximum(-xp.log1p(-loss_factor), 1e-9)
         extra += [xp.log10(xp.maximum(loss_factor, 1e-6)) + 2.0, xp.log(heat_rise_c), worth - 2.0,
                   xp.clip((obs[..., 3] - paying_steps) / 10.0, -10.0, 10.0)]
-    return xp.concatenate([normalised, xp.stack(extra, axis=-1).astype(xp.float32)], axis=-1)
+        return xp.concatenate([self.normalised(obs, obs_center, obs_scale, xp), xp.stack(extra, axis=-1).astype(xp.float32)],
+                              axis=-1)
+
+
+class TariffFeatures(FeatureSet):
+    name = "tariff"
+    help = "the physics inputs and the cheapest-steps rule over a forecast of price and carbon"
+    forecast_field = "forecast_steps"
+    precompute = True  # a 360-step forecast: computed once per env step, not in every epoch
+
+    def num_inputs(self, forecast_steps=0):
+        return 12
+
+    def sensor_width(self, forecast_steps=0):
+        return 4 + 2 * int(forecast_steps)
+
+    def describe(self, forecast_steps=0):
+        k = int(forecast_steps)
+        return f"[T, T_target, Ta, D - t, price[t:t+{k}], carbon[t:t+{k}]]"
+
+    def constants(self, params):
+        if params.forecast_steps < 1:
+            raise ValueError("features 'tariff' need a price forecast: HeaterParams.forecast_steps >= 1")
+        return dict(forecast_steps=int(params.forecast_steps), costs=tuple(float(c) for c in cost_terms(params)))
+
+    def inputs(self, obs, *, obs_center, obs_scale, loss_factor, heat_rise_c, forecast_steps, costs, xp):
+        base = obs[..., :4]
+        extra = physics_inputs(base, loss_factor, heat_rise_c, 60.0, xp)  # deadlines ~6x the paper's (360 steps)
+        extra += tariff_inputs(obs, forecast_steps, loss_factor, heat_rise_c, costs, xp)
+        return xp.concatenate([self.normalised(base, obs_center, obs_scale, xp), xp.stack(extra, axis=-1).astype(xp.float32)],
+                              axis=-1)
+
+
+class DailyFeatures(FeatureSet):
+    name = "daily"
+    help = "the clock, the draws ahead in bins and the just-in-time shortfall: a continuing day"
+    forecast_field = "draw_forecast_bins"
+
+    def num_inputs(self, forecast_steps=0):
+        return 8 + int(forecast_steps)
+
+    def sensor_width(self, forecast_steps=0):
+        return 7 + int(forecast_steps)
+
+    def describe(self, forecast_steps=0):
+        return f"[T, t_min, Ta, steps left, sin, cos, age days, {int(forecast_steps)} bins of litres]"
+
+    def constants(self, params):
+        if params.draw_forecast_bins < 1 or not params.continuing:
+            raise ValueError("features 'daily' need a continuing day with a draw forecast: HeaterParams.continuing "
+                             "and draw_forecast_bins >= 1 (jaxheat.daily.scenario_params)")
+        return dict(forecast_steps=int(params.draw_forecast_bins),
+                    costs=tuple(float(c) for c in daily_constants(params)))
+
+    def inputs(self, obs, *, heat_rise_c, costs, xp, **_):
+        return daily_inputs(obs, heat_rise_c, costs, xp)
+
+
+_FEATURE_SETS: dict[str, FeatureSet] = {}
+
+
+def register_feature_set(features: FeatureSet) -> FeatureSet:
+    """Add a feature set (a :class:`FeatureSet` instance with a ``name``); returns it."""
+    if not isinstance(features, FeatureSet) or not features.name:
+        raise TypeError(f"register_feature_set takes a named jaxheat.features.FeatureSet, got {features!r}")
+    _FEATURE_SETS[features.name] = features
+    return features
+
+
+for _set in (RawFeatures(), PhysicsFeatures(), TankFeatures(), TariffFeatures(), DailyFeatures()):
+    register_feature_set(_set)
+
+
+def feature_set_names() -> tuple[str, ...]:
+    return tuple(_FEATURE_SETS)
+
+
+FEATURE_SETS = feature_set_names()  # the built-in sets (register_feature_set adds more)
+
+
+def feature_set(features: "str | FeatureSet") -> FeatureSet:
+    """The registered set of that name; ``ValueError`` lists the names."""
+    if isinstance(features, FeatureSet):
+        return features
+    found = _FEATURE_SETS.get(features) if isinstance(features, str) else None
+    if found is None:
+        raise ValueError(f"features must be one of {feature_set_names()}, got {features!r}")
+    return found
+
+
+def check_features(features: str) -> str:
+    return feature_set(features).name
+
+
+def num_inputs(features: str, forecast_steps: int = 0) -> int:
+    """Width of the network input for a feature set (with its forecast of ``forecast_steps``)."""
+    return feature_set(features).num_inputs(forecast_steps)
+
+
+def observation_width(features: str, forecast_steps: int = 0) -> int:
+    """Width of what the network reads (:meth:`FeatureSet.observation_width`)."""
+    return feature_set(features).observation_width(forecast_steps)
+
+
+def policy_inputs(obs, *, features: str, obs_center: Sequence[float], obs_scale: Sequence[float],
+                  loss_factor: float, heat_rise_c: float, xp=np, forecast_steps: int = 0,
+                  costs: Sequence[float] = DEFAULT_COSTS):
+    """Network input ``[..., num_inputs(features)]`` for ``[..., observation_width(features)]``.
+
+    ``xp`` is ``numpy`` or ``jax.numpy``. For "tariff", ``forecast_steps`` and ``costs``
+    (:func:`cost_terms` of the training params) are fixed at training time too. For
+    "physics" the tank constants are plain floats fixed at training time (stored with the checkpoint and the export); for "tank"
+    they are the last columns of ``obs`` (:func:`tank_observation`) and the two
+    arguments are unused.
+    """
+    obs = xp.asarray(obs, xp.float32)
+    return feature_set(features).inputs(obs, obs_center=obs_center, obs_scale=obs_scale, loss_factor=loss_factor,
+                                        heat_rise_c=heat_rise_c, forecast_steps=forecast_steps, costs=costs, xp=xp)

@@ -39,7 +39,7 @@ from jaxheat import ENV_ID
 from jaxheat import env as core
 from jaxheat.features import tank_constants, tank_observation
 from jaxheat.params import (PARAM_FIELDS, SIGNAL_FIELDS, STATIC_FIELDS, TASK_FIELDS, HeaterParams, Task, TankDistribution,
-                            TaskDistribution, tank_distribution, validate_draws, validate_params, validate_task)
+                            TaskDistribution, validate_draws, validate_params, validate_task)
 from jaxheat.io import trajectory_text
 from jaxheat.wrappers import EpisodeParamsState, auto_reset, start_auto_reset
 
@@ -118,7 +118,9 @@ def _tank_distribution(tanks, params: HeaterParams) -> TankDistribution | None:
     """``tanks`` ("paper", "wide", a TankDistribution or None) as a distribution checked against
     ``params`` (which give dt, cp and the reward weights); None for the one tank ``params``."""
     if isinstance(tanks, str):
-        tanks = None if tanks == "paper" else tank_distribution(tanks)
+        from jaxheat import scenarios
+
+        tanks = scenarios.tank_set(tanks).distribution(params)
     if tanks is not None and not isinstance(tanks, TankDistribution):
         raise TypeError(f"tanks must be 'paper', 'wide' or a jaxheat.TankDistribution, got {type(tanks).__name__}")
     if tanks is not None:
@@ -357,22 +359,25 @@ def _trajectory_image(history, target_c: float, deadline: int, dt_s: float) -> n
     return np.asarray(canvas.buffer_rgba())[..., :3].copy()
 
 
-def daily_env(render_mode: str | None = None, **overrides) -> HeaterEnv:
-    """``jaxheat/DailyHeater-v0``: the daily scenario's home tank and random draw days; any
-    keyword as for :class:`HeaterEnv` (``distribution=`` replaces the random days)."""
-    from jaxheat import daily
+def scenario_env(scenario: str, render_mode: str | None = None, **overrides) -> HeaterEnv:
+    """A registered scenario's Gymnasium env (its id, e.g. ``jaxheat/DailyHeater-v0``): its
+    params and random training tasks; any keyword as for :class:`HeaterEnv` (``params=`` and
+    ``distribution=`` replace the scenario's)."""
+    from jaxheat import scenarios
 
-    distribution = overrides.pop("distribution", None) or daily.training_distribution()
-    params = overrides.pop("params", None) or daily.scenario_params()
+    found = scenarios.make(scenario)
+    distribution = overrides.pop("distribution", None) or found.training_tasks()
+    params = overrides.pop("params", None) or found.params()
     return HeaterEnv(params=params, distribution=distribution, render_mode=render_mode, **overrides)
 
 
-def daily_vector_env(num_envs: int = 8, **overrides) -> "HeaterVectorEnv":
-    """The vector form of ``jaxheat/DailyHeater-v0``."""
-    from jaxheat import daily
+def scenario_vector_env(scenario: str, num_envs: int = 8, **overrides) -> "HeaterVectorEnv":
+    """The vector form of a scenario's env."""
+    from jaxheat import scenarios
 
-    distribution = overrides.pop("distribution", None) or daily.training_distribution()
-    params = overrides.pop("params", None) or daily.scenario_params()
+    found = scenarios.make(scenario)
+    distribution = overrides.pop("distribution", None) or found.training_tasks()
+    params = overrides.pop("params", None) or found.params()
     return HeaterVectorEnv(num_envs=num_envs, params=params, distribution=distribution, **overrides)
 
 

@@ -8,7 +8,7 @@ import flax.linen as nn
 import jax.numpy as jnp
 import numpy as np
 
-from jaxheat.features import cost_terms, daily_constants, observation_width, policy_inputs, tank_constants, tank_observation
+from jaxheat.features import DEFAULT_COSTS, feature_set, observation_width, policy_inputs, tank_constants, tank_observation
 from jaxheat.params import HeaterParams
 
 _DEFAULT_PARAMS = HeaterParams()
@@ -46,7 +46,7 @@ class ActorCritic(nn.Module):
     loss_factor: float = float(_DEFAULT_PARAMS.loss_factor)
     heat_rise_c: float = float(_DEFAULT_PARAMS.heat_rise_c)
     forecast_steps: int = 0  # "tariff": steps of price and carbon the observation ends with; "daily": bins of draws
-    costs: Sequence[float] = (0.0, 0.0, 0.0, 1.0)  # "tariff": features.cost_terms, "daily": features.daily_constants
+    costs: Sequence[float] = DEFAULT_COSTS  # a forecast set's constants (FeatureSet.constants)
 
     def normalize(self, obs):
         return policy_inputs(obs, features=self.features, obs_center=self.obs_center, obs_scale=self.obs_scale,
@@ -78,9 +78,9 @@ NETWORK_FIELDS = ("hidden", "obs_center", "obs_scale", "features", "loss_factor"
 
 
 def network_observation(features: str, params: HeaterParams, obs):
-    """What the network reads: the observation, and for "tank" features the episode's
-    :func:`jaxheat.features.tank_constants` beside it (``[..., 7]``)."""
-    if features == "tank":
+    """What the network reads: the observation, and for a set that reads the episode's tank
+    ("tank") its :func:`jaxheat.features.tank_constants` beside it (``[..., 7]``)."""
+    if feature_set(features).episode_tank:
         return tank_observation(obs, tank_constants(params), xp=jnp)
     return obs
 
@@ -91,25 +91,15 @@ def init_network(network: ActorCritic, key):
 
 
 def make_network(config, params: HeaterParams = _DEFAULT_PARAMS) -> ActorCritic:
-    """The ActorCritic of a PPOConfig for a tank (whose constants the "physics" features use;
-    "tank" features read each episode's own, so any params serve, batched or not)."""
-    if config.features == "tank":
-        return ActorCritic(hidden=tuple(config.hidden), obs_center=tuple(config.obs_center),
-                           obs_scale=tuple(config.obs_scale), features="tank")
+    """The ActorCritic of a PPOConfig for a tank (whose constants a ``training_tank`` feature
+    set uses; an ``episode_tank`` set reads each episode's own, so any params serve, batched or not)."""
+    features = feature_set(config.features)
+    common = dict(hidden=tuple(config.hidden), obs_center=tuple(config.obs_center), obs_scale=tuple(config.obs_scale),
+                  features=features.name)
+    if features.episode_tank:
+        return ActorCritic(**common, **features.constants(params))
     loss_factor, heat_rise_c = np.asarray(params.loss_factor), np.asarray(params.heat_rise_c)
     if loss_factor.ndim or heat_rise_c.ndim:
         raise ValueError("PPO trains a policy for one tank: HeaterParams fields must be scalars, not batches")
-    tariff = {}
-    if config.features == "daily":
-        if params.draw_forecast_bins < 1 or not params.continuing:
-            raise ValueError("features 'daily' need a continuing day with a draw forecast: HeaterParams.continuing "
-                             "and draw_forecast_bins >= 1 (jaxheat.daily.scenario_params)")
-        tariff = dict(forecast_steps=int(params.draw_forecast_bins),
-                      costs=tuple(float(c) for c in daily_constants(params)))
-    if config.features == "tariff":
-        if params.forecast_steps < 1:
-            raise ValueError("features 'tariff' need a price forecast: HeaterParams.forecast_steps >= 1")
-        tariff = dict(forecast_steps=int(params.forecast_steps), costs=tuple(float(c) for c in cost_terms(params)))
-    return ActorCritic(hidden=tuple(config.hidden), obs_center=tuple(config.obs_center),
-                       obs_scale=tuple(config.obs_scale), features=config.features,
-                       loss_factor=float(loss_factor), heat_rise_c=float(heat_rise_c), **tariff)
+    return ActorCritic(**common, loss_factor=float(loss_factor), heat_rise_c=float(heat_rise_c),
+                       **features.constants(params))

@@ -282,16 +282,6 @@ class TankDistribution:
         return jax.tree.map(lambda x: jnp.broadcast_to(jnp.asarray(x, jnp.float32), shape), base.replace(**drawn))
 
 
-TANK_PRESETS = ("paper", "wide")
-
-
-def tank_distribution(name: str, base: HeaterParams | None = None) -> TankDistribution:
-    """A named preset: ``"wide"`` (the default ranges) or ``"paper"`` (the one ``base`` tank)."""
-    if name not in TANK_PRESETS:
-        raise ValueError(f"tanks must be one of {TANK_PRESETS}, got {name!r}")
-    return TankDistribution() if name == "wide" else TankDistribution.paper(base)
-
-
 # ----------------------------------------------------------------------------------
 # Validation (host side, on concrete values; silently skipped under tracing).
 # ----------------------------------------------------------------------------------

@@ -11,6 +11,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+TANK_OPTION = "tank"  # reset option: HeaterParams fields of the next episode's tank
+RESET_OPTIONS = (TANK_OPTION, "price", "carbon", "draw_l")
+
 DEFAULTS = dict(
     mass_kg=50.0,
     cp_j_per_kg_k=4184.0,
@@ -163,17 +166,18 @@ class ReferenceHeaterEnv(gym.Env):
         DEFAULTS; the others keep the env's values), as the JAX env's per-episode params."""
         super().reset(seed=seed)
         options = options or {}
-        unknown = set(options) - {"tank", "price", "carbon", "draw_l"}
+        unknown = set(options) - set(RESET_OPTIONS)
         if unknown:
-            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; allowed: ['tank', 'price', 'carbon', 'draw_l']")
+            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; allowed: {list(RESET_OPTIONS)}")
         for name in ("price", "carbon"):
             if name in options:
                 self.signals[name] = self._signal(name, options[name])
-        if "tank" in options:
-            bad = set(options["tank"]) - set(DEFAULTS)
+        tank = options.get(TANK_OPTION)
+        if tank is not None:
+            bad = set(tank) - set(DEFAULTS)
             if bad:
                 raise TypeError(f"unknown parameter(s): {sorted(bad)}")
-            self.p = self._checked({**self.p, **{k: float(v) for k, v in options["tank"].items()}})
+            self.p = self._checked({**self.p, **{k: float(v) for k, v in tank.items()}})
             p = self.p
             self.cooling = p["h_w_per_m2_k"] * p["area_m2"] * p["dt_s"] / (p["mass_kg"] * p["cp_j_per_kg_k"])
         if "draw_l" in options:

@@ -123,7 +123,7 @@ def test_every_flag_has_help_and_shows_its_default(capsys):
             for flag, default in (("--num-envs", "256"), ("--anneal-lr", "true"), ("--hidden", "64,64"),
                                   ("--learning-rate", "0.001"), ("--features", "physics")):
                 line = text[text.index("\n  " + flag + " "):]
-                assert f"(default {default})" in " ".join(line[:400].split()), flag
+                assert f"(default {default}" in " ".join(line[:400].split()), flag
         if command == "evaluate":
             assert "(default: 1000)" in text and "(default: bang-bang)" in text and "(default: 0)" in text
 
@@ -144,7 +144,7 @@ def test_every_flag_of_every_command_has_a_description():
     from jaxheat.apps.cli import build_parser
 
     sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
-    assert set(sub.choices) == {"simulate", "evaluate", "identify", "train", "export", "reproduce"}
+    assert set(sub.choices) == {"simulate", "evaluate", "identify", "train", "export", "reproduce", "scenarios"}
     for command, parser in sub.choices.items():
         for action in parser._actions:
             assert action.help, f"jaxheat {command} {action.option_strings} has no help"

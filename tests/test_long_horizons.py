@@ -94,9 +94,8 @@ def test_reproduce_refuses_a_paper_checkpoint_for_the_tariff_scenario(tmp_path, 
 
 @pytest.mark.slow
 def test_the_tariff_ppo_recipe_meets_two_percent_regret_on_held_out_nights(tmp_path):
-    from jaxheat.apps.reproduce.tariff_scenario import PPO_STEPS
 
-    config = PPOConfig(scenario="tariff", total_timesteps=PPO_STEPS)
+    config = PPOConfig(scenario="tariff")
     final = train_run(config, tmp_path / "run", progress=False, params=tariff.scenario_params())
     assert final["seeds"][0]["regret_share"] <= 0.02
 

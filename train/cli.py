@@ -7,12 +7,13 @@ import dataclasses
 import sys
 from pathlib import Path
 
+from jaxheat import scenarios
 from jaxheat.deploy import export_policy
 from jaxheat.io import FolderInUse, os_error_text
 from jaxheat.params import params_from_overrides
 from train import checkpoint
 from train.checkpoint import CheckpointError, load_policy
-from train.config import SPECS, PPOConfig, parse_field, read_config_file
+from train.config import BASE_DEFAULTS, SPECS, PPOConfig, parse_field, read_config_file, scenario_defaults
 from train.trainer import scenario_params
 from train.loop import train_run
 
@@ -47,17 +48,39 @@ def add_train_parser(sub) -> None:
     p.add_argument("--param-file", metavar="JSON",
                    help="HeaterParams fields from a JSON file, e.g. the tank.json of `jaxheat identify` "
                         "(--param overrides it)")
-    defaults = PPOConfig()
+    recipes = recipe_defaults()
     for field in dataclasses.fields(PPOConfig):
         spec = SPECS[field.name]
-        default = getattr(defaults, field.name)
-        shown = ",".join(map(str, default)) if isinstance(default, tuple) else str(default).lower() if isinstance(default, bool) else default
         metavar = ("BOOL" if spec.kind is bool else "A,B,..." if isinstance(spec.kind, tuple)
                    else "{" + ",".join(spec.choices) + "}" if spec.choices else None)
         # Strings here; PPOConfig checks and converts every field in one place (train.config.parse_field).
         p.add_argument(_flag(field.name), type=str, default=None, metavar=metavar,
-                       help=f"{spec.help}; {spec.allowed()} (default {shown})")
+                       help=f"{spec.help}; {spec.allowed()} (default {recipes[field.name]})")
     p.set_defaults(func=cmd_train)
+
+
+def _shown(value) -> str:
+    if isinstance(value, (tuple, list)):
+        return ",".join(map(str, value))
+    return str(value).lower() if isinstance(value, bool) else f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def recipe_defaults() -> dict[str, str]:
+    """Each field's default as ``--help`` shows it: the paper's value, then where a registered
+    scenario's recipe (or its tank set's) differs, that one (``tariff: 4000000``)."""
+    base = scenario_defaults(BASE_DEFAULTS["scenario"])
+    shown = {name: _shown(value) for name, value in base.items()}
+    for name in scenarios.names():
+        try:
+            scenario = scenarios.make(name)
+        except ValueError:  # an entry point that does not load: `jaxheat scenarios` says why
+            continue
+        for tanks in scenario.tank_sets:
+            label = name if tanks == scenario.tank_sets[0] else f"{name} --tanks {tanks}"
+            for field, value in scenario_defaults(name, tanks).items():
+                if field not in ("scenario", "tanks") and value != base[field]:
+                    shown[field] += f"; {label}: {_shown(value)}"
+    return shown
 
 
 def _given_fields(args) -> dict:
@@ -138,10 +161,11 @@ def cmd_train(args) -> int:
         return 130
     for s in final["seeds"]:
         label = f"seed {config.seed}" if config.num_seeds == 1 else f"seed {config.seed}, seed index {s['seed_index']}"
-        held_out = "nights" if config.scenario == "tariff" else "real draw days"
-        tail = (f"T0=20, target 60, D=30..90 on-steps {s['canonical_on_steps']}" if config.scenario == "paper" else
-                f"{100 * s['regret_share']:.2f}% of the optimum's mean |return| on the held-out {held_out}")
-        service = (f"{s['cold_l_mean']:.2f} L below 45 C a day" if config.scenario == "daily" else
+        scenario = scenarios.make(config.scenario)
+        tail = (f"T0=20, target 60, D=30..90 on-steps {s['canonical_on_steps']}" if s["canonical_on_steps"] else
+                f"{100 * s['regret_share']:.2f}% of the optimum's mean |return| on the held-out "
+                f"{scenario.held_out_label}")
+        service = (f"{s['cold_l_mean']:.2f} L below 45 C a day" if scenario.continuing else
                    f"on_target {s['on_target_rate']:.3f}")  # a continuing day has no target to end on
         print(f"{label}: held-out regret {s['regret_mean']:.4f}, {service}, "
               f"heat {s['heat_wh_mean']:.0f} Wh; {tail}")

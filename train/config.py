@@ -4,6 +4,11 @@ Every field is checked in one place, :func:`parse_field`, whether it comes from 
 constructor, a ``--flag`` (a string) or a ``--config`` file (a JSON value): integers
 must be whole numbers, floats finite and in range, booleans one of true/false/1/0/yes/no.
 A bad value raises ``ValueError`` naming the field and what it allows.
+
+Every field defaults to "not given" (:data:`NOT_GIVEN`): a value the user gives always
+wins, and the rest come from the scenario's recipe (:meth:`jaxheat.scenarios.Scenario.ppo_defaults`,
+for its tank set), then from :data:`BASE_DEFAULTS`. A config holds resolved values only,
+so two configs compare equal when they train the same run.
 """
 
 from __future__ import annotations
@@ -15,15 +20,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from jaxheat.features import FEATURE_SETS
+from jaxheat import scenarios
+from jaxheat.features import feature_set, feature_set_names
 from jaxheat.networks import OBS_CENTER, OBS_SCALE
-from jaxheat.params import TANK_PRESETS
 
-SCENARIOS = ("paper", "tariff", "daily")
-DAILY_GAMMA = 0.995  # a continuing day is discounted: about 200 steps (6.7 h) ahead, the draw forecast's reach
-# Normalisation of [T, T_target, Ta, D - t] for the tariff scenario (T0 25-45, target 55-60, D 360).
-TARIFF_OBS_CENTER = (40.0, 57.5, 20.0, 180.0)
-TARIFF_OBS_SCALE = (12.0, 2.5, 10.0, 180.0)
+SHAPINGS = ("none", "heat", "draws")
 
 
 @dataclass(frozen=True)
@@ -78,22 +79,18 @@ SPECS: dict[str, Spec] = {
     "obs_center": Spec((float,), "observation normalisation (obs - center) / scale: center of T, target, Ta, steps left",
                        length=4),
     "obs_scale": Spec((float,), "scale of T, target, Ta, steps left (> 0)", 0, math.inf, open_lo=True, length=4),
-    "features": Spec(str, "network inputs (jaxheat.features); auto: the scenario's, tank with --tanks wide, "
-                          "else physics",
-                     choices=FEATURE_SETS + ("auto",)),
-    "scenario": Spec(str, "what the run trains on: paper (the paper's tasks), tariff (the home tank overnight "
-                          "on random real price nights of 2018, with the prices to 07:00 in the observation; "
-                          "jaxheat.tariff) or daily (the home tank run all day on random draw days, with the "
-                          "time of day and 6 hours of draws ahead in the observation; jaxheat.daily)",
-                     choices=SCENARIOS),
+    "features": Spec(str, "network inputs (jaxheat.features); auto: the scenario's (tank with --tanks wide)",
+                     choices=feature_set_names() + ("auto",)),
+    "scenario": Spec(str, "what the run trains on: a registered scenario (`jaxheat scenarios` lists them) or "
+                          "package.module:NAME"),
     "shaping": Spec(str, "reward shaping for the learner: none, or heat (add Phi(s') - Phi(s) with Phi = -beta*|heat "
                          "still needed|, the terminal penalty if nothing more were heated: the same optimal policy, "
-                         "a signal at every step on long horizons), or draws (daily: add gamma*Phi(s') - Phi(s) with "
-                         "Phi = -30 L * w_comfort * the just-in-time shortfall, degC the tank lacks for the draws "
-                         "ahead); auto: heat for the tariff scenario, draws for the daily one, else none",
-                    choices=("auto", "none", "heat", "draws")),
-    "tanks": Spec(str, "tank of each episode: paper (the one tank of the params, as before) or wide (a tank drawn "
-                       "per env at every reset from jaxheat.TankDistribution())", choices=TANK_PRESETS),
+                         "a signal at every step on long horizons), or draws (continuing days: add gamma*Phi(s') - "
+                         "Phi(s) with Phi = -30 L * w_comfort * the just-in-time shortfall, degC the tank lacks for the "
+                         "draws ahead); auto: the scenario's", choices=("auto",) + SHAPINGS),
+    "tanks": Spec(str, "tank of each episode: paper (the one tank of the params) or wide (a tank drawn per env at "
+                       "every reset from jaxheat.TankDistribution()); the scenario's first by default",
+                  choices=scenarios.tank_set_names()),
     "chunk_updates": Spec(int, "updates per jitted chunk (progress, checkpoints)", 1),
     "eval_tasks": Spec(int, "held-out tasks of the periodic evaluation", 1, 1_000_000),
     "eval_every_chunks": Spec(int, "evaluate every this many chunks", 1),
@@ -150,74 +147,111 @@ def parse_field(name: str, value):
         raise ValueError(f"PPOConfig.{name} must be {spec.allowed()}, got {value!r}") from None
 
 
+class _NotGiven:
+    """The default of every PPOConfig field: resolved from the scenario's recipe."""
+
+    def __repr__(self) -> str:
+        return "NOT_GIVEN"
+
+
+NOT_GIVEN: Any = _NotGiven()
+
+# The recipe when the scenario sets nothing (the paper's: its README numbers come from it).
+BASE_DEFAULTS: dict[str, Any] = dict(
+    total_timesteps=5_000_000, num_envs=256, num_steps=32, update_epochs=4, num_minibatches=8, learning_rate=1e-3,
+    anneal_lr=True, max_grad_norm=0.5, gamma=1.0, gae_lambda=0.99, clip_eps=0.2, ent_coef=0.001, vf_coef=0.5,
+    reward_scale=10.0, hidden=(64, 64), obs_center=OBS_CENTER, obs_scale=OBS_SCALE, features="auto", scenario="paper",
+    shaping="auto", tanks=None, chunk_updates=20, eval_tasks=1000, eval_every_chunks=5, seed=0, num_seeds=1)
+
+
+def scenario_defaults(scenario: str = "paper", tanks: str | None = None) -> dict:
+    """Every field's default for a scenario and tank set: its recipe over :data:`BASE_DEFAULTS`."""
+    found = scenarios.make(scenario)
+    tanks = found.check_tanks(found.tank_sets[0] if tanks is None else tanks)
+    return {**BASE_DEFAULTS, **found.ppo_defaults(tanks), "scenario": scenario, "tanks": tanks}
+
+
 @dataclass(frozen=True)
 class PPOConfig:
     """PPO hyperparameters (``SPECS`` gives each field's meaning and range).
 
-    ``total_timesteps`` is rounded up to whole chunks of updates: ``env_steps`` is the
-    number actually run per seed.
+    Fields left out take the scenario's recipe (module docstring); ``PPOConfig()`` is the
+    paper's. ``total_timesteps`` is rounded up to whole chunks of updates: ``env_steps``
+    is the number actually run per seed.
     """
 
-    total_timesteps: int = 5_000_000
-    num_envs: int = 256
-    num_steps: int = 32
-    update_epochs: int = 4
-    num_minibatches: int = 8
-    learning_rate: float = 1e-3
-    anneal_lr: bool = True
-    max_grad_norm: float = 0.5
-    gamma: float = 1.0
-    gae_lambda: float = 0.99
-    clip_eps: float = 0.2
-    ent_coef: float = 0.001
-    vf_coef: float = 0.5
-    reward_scale: float = 10.0
-    hidden: tuple[int, ...] = (64, 64)
-    obs_center: tuple[float, ...] = OBS_CENTER
-    obs_scale: tuple[float, ...] = OBS_SCALE
-    features: str = "auto"
-    scenario: str = "paper"
-    shaping: str = "auto"
-    tanks: str = "paper"
-    chunk_updates: int = 20
-    eval_tasks: int = 1000
-    eval_every_chunks: int = 5
-    seed: int = 0
-    num_seeds: int = 1
+    total_timesteps: int = NOT_GIVEN
+    num_envs: int = NOT_GIVEN
+    num_steps: int = NOT_GIVEN
+    update_epochs: int = NOT_GIVEN
+    num_minibatches: int = NOT_GIVEN
+    learning_rate: float = NOT_GIVEN
+    anneal_lr: bool = NOT_GIVEN
+    max_grad_norm: float = NOT_GIVEN
+    gamma: float = NOT_GIVEN
+    gae_lambda: float = NOT_GIVEN
+    clip_eps: float = NOT_GIVEN
+    ent_coef: float = NOT_GIVEN
+    vf_coef: float = NOT_GIVEN
+    reward_scale: float = NOT_GIVEN
+    hidden: tuple[int, ...] = NOT_GIVEN
+    obs_center: tuple[float, ...] = NOT_GIVEN
+    obs_scale: tuple[float, ...] = NOT_GIVEN
+    features: str = NOT_GIVEN
+    scenario: str = NOT_GIVEN
+    shaping: str = NOT_GIVEN
+    tanks: str = NOT_GIVEN
+    chunk_updates: int = NOT_GIVEN
+    eval_tasks: int = NOT_GIVEN
+    eval_every_chunks: int = NOT_GIVEN
+    seed: int = NOT_GIVEN
+    num_seeds: int = NOT_GIVEN
 
     def __post_init__(self):
+        given = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if getattr(self, f.name) is not NOT_GIVEN}
+        scenario_name = parse_field("scenario", given.get("scenario", BASE_DEFAULTS["scenario"]))
+        try:
+            scenario = scenarios.make(scenario_name)
+        except ValueError as err:
+            raise ValueError(f"PPOConfig.scenario: {err}") from None
+        tanks = parse_field("tanks", given["tanks"]) if "tanks" in given else None
+        try:
+            defaults = scenario_defaults(scenario_name, tanks)
+        except ValueError as err:
+            raise ValueError(f"PPOConfig.tanks: {err}") from None
         for field in dataclasses.fields(self):
-            object.__setattr__(self, field.name, parse_field(field.name, getattr(self, field.name)))
-        if self.scenario == "tariff":
-            if self.tanks != "paper":
-                raise ValueError("PPOConfig.scenario 'tariff' trains on its one home tank: leave tanks at 'paper'")
-            if self.features not in ("auto", "tariff"):
-                raise ValueError(f"PPOConfig.scenario 'tariff' needs features 'tariff' (or auto), got {self.features!r}")
-            if self.obs_center == OBS_CENTER and self.obs_scale == OBS_SCALE:  # the defaults: the scenario's own
-                object.__setattr__(self, "obs_center", TARIFF_OBS_CENTER)
-                object.__setattr__(self, "obs_scale", TARIFF_OBS_SCALE)
-        elif self.features == "tariff":
-            raise ValueError("PPOConfig.features 'tariff' go with scenario 'tariff'")
-        if self.scenario == "daily":
-            if self.tanks != "paper":
-                raise ValueError("PPOConfig.scenario 'daily' trains on its one home tank: leave tanks at 'paper'")
-            if self.features not in ("auto", "daily"):
-                raise ValueError(f"PPOConfig.scenario 'daily' needs features 'daily' (or auto), got {self.features!r}")
-            if self.shaping == "heat":
-                raise ValueError("PPOConfig.shaping 'heat' is for deadline tasks; a daily run takes draws or none")
-            if self.gamma == 1.0:  # the default: a continuing day must be discounted
-                object.__setattr__(self, "gamma", DAILY_GAMMA)
-        elif self.features == "daily" or self.shaping == "draws":
-            raise ValueError(f"PPOConfig.features 'daily' and shaping 'draws' go with scenario 'daily', got "
-                             f"features {self.features!r}, shaping {self.shaping!r}")
-        if self.shaping == "auto":
-            object.__setattr__(self, "shaping", {"tariff": "heat", "daily": "draws"}.get(self.scenario, "none"))
-        if self.features == "auto":
-            object.__setattr__(self, "features", "tariff" if self.scenario == "tariff" else
-                               "daily" if self.scenario == "daily" else "tank" if self.tanks == "wide" else "physics")
+            value = given.get(field.name, defaults[field.name])
+            if field.name in ("features", "shaping") and value == "auto":
+                value = scenario.ppo_defaults(defaults["tanks"])[field.name]
+            object.__setattr__(self, field.name, parse_field(field.name, value))
+        self._check_scenario(scenario)
         if self.batch_size % self.num_minibatches:
             raise ValueError(f"PPOConfig.num_minibatches ({self.num_minibatches}) must divide num_envs*num_steps "
                              f"({self.batch_size})")
+
+    def _check_scenario(self, scenario) -> None:
+        """The features, shaping and discount must suit the scenario's observation and episodes."""
+        params = scenario.params()
+        features = feature_set(self.features)
+        forecasts = {name for name in ("forecast_steps", "draw_forecast_bins") if getattr(params, name)}
+        if forecasts != ({features.forecast_field} - {None}):
+            if features.forecast_field is not None and features.forecast_field not in forecasts:
+                owners = " or ".join(repr(name) for name in scenarios.with_features(self.features)) or "one with it"
+                raise ValueError(f"PPOConfig.features {self.features!r} read a forecast ({features.forecast_field}) "
+                                 f"that scenario {scenario.name!r} does not show: they go with scenario {owners}")
+            shown = ", ".join(sorted(forecasts)) or "no forecast"
+            raise ValueError(f"PPOConfig.scenario {scenario.name!r} needs features {scenario.features!r} (its "
+                             f"observation has {shown}), got features {self.features!r}")
+        if self.shaping == "heat" and params.continuing:
+            raise ValueError(f"PPOConfig.shaping 'heat' is for deadline tasks; scenario {scenario.name!r} is a "
+                             f"continuing day: use draws or none")
+        if self.shaping == "draws" and not (params.continuing and params.draw_forecast_bins):
+            raise ValueError(f"PPOConfig.shaping 'draws' needs a continuing day with a draw forecast; scenario "
+                             f"{scenario.name!r} has none: use heat or none")
+        if params.continuing and self.gamma >= 1.0:
+            raise ValueError(f"PPOConfig.gamma must be < 1 for scenario {scenario.name!r}: its days are truncated, "
+                             f"not ended, so the return is bootstrapped (its recipe uses "
+                             f"{scenario.ppo_defaults().get('gamma', 'a discount')})")
 
     @property
     def batch_size(self) -> int:

@@ -12,18 +12,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxheat import daily, tariff
+from jaxheat import scenarios
 from jaxheat.controllers.ppo import PPOPolicy
 from jaxheat.controllers.optimal import Optimal
 from jaxheat.evaluate import Evaluation, evaluate
-from jaxheat.params import HeaterParams, Task, TaskDistribution, tank_distribution
+from jaxheat.params import HeaterParams, Task
 from jaxheat.io import atomic_write_text, folder_lock, remove_stale_temp_files, write_table
 from train import checkpoint
 from train.config import PPOConfig
 from train.trainer import METRIC_NAMES, make_trainer, scenario_distribution
 
-EVAL_SEED = 10_007  # held-out tasks: a key the training never uses
-CANONICAL = Task(t0_c=20.0, target_c=60.0, deadline_steps=np.array([30, 45, 60, 75, 90]))
+EVAL_SEED = 10_007  # held-out tanks: a key the training never uses (the +1 of the tasks' key)
 # One row per update and seed. seed_index: which seed of the run (0 unless --num-seeds);
 # wall_s: training seconds at the end of the update's chunk, summed over resumes; the
 # eval_* columns are filled in the last row of every evaluated chunk.
@@ -37,22 +36,15 @@ class TrainingDiverged(ValueError):
 
 
 def held_out_tasks(n: int, config: PPOConfig | None = None) -> Task:
-    """The tasks of the periodic evaluation: drawn with a key the training never uses, or
-    for the tariff scenario its held-out nights (n tasks, cycling over the 73 nights), for
-    the daily one the real VDI 4655 days (cycling over the 150)."""
-    if config is not None and config.scenario == "tariff":
-        return tariff.held_out_tasks(n)
-    if config is not None and config.scenario == "daily":
-        return daily.held_out_tasks(n)
-    return TaskDistribution().sample(jax.random.key(EVAL_SEED), (n,))
+    """The tasks of the periodic evaluation: the scenario's held-out tasks (``n`` of them;
+    the paper's are drawn with a key the training never uses)."""
+    return scenarios.make((config or PPOConfig()).scenario).held_out_tasks(n)
 
 
 def held_out_tanks(config: PPOConfig, params: HeaterParams, n: int) -> HeaterParams:
-    """The params of the held-out evaluation: ``params`` itself, or with a tank distribution
-    one held-out tank per task (drawn with a key the training never uses)."""
-    if config.tanks == "paper":
-        return params
-    return tank_distribution(config.tanks, params).sample(jax.random.key(EVAL_SEED + 1), (n,), base=params)
+    """The params of the held-out evaluation: ``params`` itself, or with a tank set that draws
+    one per episode, one held-out tank per task (drawn with a key the training never uses)."""
+    return scenarios.tank_set(config.tanks).sample(jax.random.key(EVAL_SEED + 1), n, params)
 
 
 def evaluate_policy(network, config: PPOConfig, params: HeaterParams, tasks: Task,
@@ -62,13 +54,14 @@ def evaluate_policy(network, config: PPOConfig, params: HeaterParams, tasks: Tas
     canonical case (on ``params``)."""
     policy = PPOPolicy.from_config(network, config, params)
     summary = evaluate(policy, params if eval_params is None else eval_params, tasks, optimum=optimum).summary()
-    if config.scenario != "paper":  # the paper's canonical case is the paper scenario's
+    canonical_tasks = scenarios.make(config.scenario).canonical_tasks
+    if canonical_tasks is None:  # the paper's canonical case is the paper scenario's
         return dict(regret_mean=summary["regret_mean"], on_target_rate=summary["on_target_rate"],
                     heat_wh_mean=summary["heat_wh_mean"], excess_heat_wh_mean=summary["excess_heat_wh_mean"],
                     regret_share=summary["regret_mean"] / max(abs(float(np.mean(optimum["episode_return"]))), 1e-12)
                     if optimum is not None else None, cold_l_mean=summary["cold_l_mean"],
                     canonical_on_steps=[], canonical_on_target=[])
-    canonical = evaluate(policy, params, CANONICAL, with_optimum=False)
+    canonical = evaluate(policy, params, canonical_tasks(), with_optimum=False)
     return dict(
         regret_mean=summary["regret_mean"], on_target_rate=summary["on_target_rate"],
         heat_wh_mean=summary["heat_wh_mean"], excess_heat_wh_mean=summary["excess_heat_wh_mean"],

@@ -7,8 +7,11 @@ command line calls ``init`` once and ``run_chunk`` repeatedly (``config.chunk_up
 updates each) for progress, logs and checkpoints. Both paths run the same update and
 give identical parameters. The envs are stepped by :func:`jaxheat.rollout` with the
 library's auto-reset and tally wrappers: a new task is drawn wherever an episode ends.
-With a tank distribution (``config.tanks == "wide"``, or ``tanks=``) a new tank is drawn
-with it, and each env steps with its own params (``jaxheat.wrappers.episode_params_step``).
+With a tank set that draws a tank per episode (``config.tanks``, e.g. "wide", or
+``tanks=``) a new tank is drawn with it, and each env steps with its own params
+(``jaxheat.wrappers.episode_params_step``). The scenario (``config.scenario``, from
+:mod:`jaxheat.scenarios`) gives the params, the tasks and the tank set; the trainer knows
+none by name.
 """
 
 from __future__ import annotations
@@ -22,10 +25,10 @@ import optax
 from flax import struct
 
 from jaxheat.env import draw_forecast, init_state, observe, step
-from jaxheat.features import draw_shortfall
+from jaxheat.features import draw_shortfall, feature_set
 from jaxheat.networks import ActorCritic, init_network, make_network, network_observation
-from jaxheat import daily, tariff
-from jaxheat.params import HeaterParams, TankDistribution, TaskDistribution, load_params, tank_distribution
+from jaxheat import scenarios
+from jaxheat.params import HeaterParams, TankDistribution, TaskDistribution, load_params
 from jaxheat.loop import Step, rollout
 from jaxheat.physics import heat_needed_c
 from jaxheat.wrappers import (AutoResetState, EpisodeParamsState, auto_reset, episode_params_step, start_auto_reset,
@@ -99,36 +102,21 @@ def make_train(config: PPOConfig, params: HeaterParams = HeaterParams(), distrib
     return train
 
 
-# Training on "wide" tanks draws mass and power log-uniform over the same ranges (and hA, as
-# TankDistribution() does): more of the small, strong tanks whose large heat rise per step
-# makes the last pulses hardest. Measured in one run each, lr 2e-3 / 15M steps, on 1,000 pairs
-# from TankDistribution(): regret 0.14% -> 0.09% of mean |R*|, per-pair p95 2.7% -> 1.7%; on the
-# paper tank 1.75% -> 1.16%. The held-out evaluation stays on TankDistribution() itself.
-TRAINING_LOG_UNIFORM = ("loss_w_per_k", "mass_kg", "power_on_w")
-
-
 def scenario_params(config: PPOConfig, param_file=None, overrides=None) -> HeaterParams:
-    """The params a run trains with: the paper's (``scenario="paper"``) or the tariff
-    scenario's home tank and reward (:func:`jaxheat.tariff.scenario_params`), then a JSON
+    """The params a run trains with: its scenario's (:mod:`jaxheat.scenarios`), then a JSON
     ``param_file``, then ``NAME=VALUE`` overrides."""
-    base = {"tariff": tariff.scenario_params, "daily": daily.scenario_params}.get(config.scenario, lambda: None)()
-    return load_params(param_file, overrides, base=base)
+    return load_params(param_file, overrides, base=scenarios.make(config.scenario).params())
 
 
 def scenario_distribution(config: PPOConfig) -> TaskDistribution:
-    """The training tasks: the paper's distribution, random training nights (tariff) or
-    random days of the draw generator (daily)."""
-    if config.scenario == "tariff":
-        return tariff.training_distribution()
-    return daily.training_distribution() if config.scenario == "daily" else TaskDistribution()
+    """The training tasks of the run's scenario."""
+    return scenarios.make(config.scenario).training_tasks()
 
 
 def training_tanks(config: PPOConfig, params: HeaterParams) -> TankDistribution | None:
-    """The tank distribution of a run: ``None`` for the one tank ``params`` (``tanks="paper"``);
-    for ``"wide"`` the ranges of ``TankDistribution()``, with ``TRAINING_LOG_UNIFORM``."""
-    if config.tanks == "paper":
-        return None
-    return dataclasses.replace(tank_distribution(config.tanks, params), log_uniform=TRAINING_LOG_UNIFORM)
+    """The tank distribution of a run: ``None`` for the one tank ``params``, else its tank
+    set's training distribution (:class:`jaxheat.scenarios.TankSet`)."""
+    return scenarios.tank_set(config.tanks).training_distribution(params)
 
 
 def make_trainer(config: PPOConfig, params: HeaterParams = HeaterParams(),
@@ -177,7 +165,7 @@ def make_trainer(config: PPOConfig, params: HeaterParams = HeaterParams(),
     continuing = bool(params.continuing)
     # "tariff" inputs read a 360-step forecast: computed once per env step and kept in the
     # batch (12 numbers, not the 724-wide observation), instead of again in every epoch.
-    precompute = config.features == "tariff"
+    precompute = feature_set(config.features).precompute
 
     def network_obs(state):
         episodes, env_params = split_env(state)

@@ -10,14 +10,14 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from jaxheat import __version__
+from jaxheat import __version__, scenarios
 from jaxheat.apps import registry
-from jaxheat import daily, tariff
 from jaxheat.apps.reproduce import add_reproduce_parser
 from jaxheat.evaluate import evaluate, memory_plan
 from jaxheat.identify import identify, read_trace
 from jaxheat.io import atomic_write_text, os_error_text, trajectory_text, write_table
-from jaxheat.params import PARAM_FIELDS, TANK_PRESETS, Task, TaskDistribution, load_params, tank_distribution, validate_params, validate_task
+from jaxheat.features import feature_set
+from jaxheat.params import PARAM_FIELDS, Task, load_params, validate_params, validate_task
 from train.cli import HelpFormatter, add_export_parser, add_train_parser
 
 CONTROLLERS = tuple(registry.CONTROLLERS)
@@ -55,6 +55,32 @@ def _add_controller_args(p: argparse.ArgumentParser, default: str) -> None:
     p.add_argument("--seed", type=int, default=0, help="random seed")
     p.add_argument("--no-optimum", action="store_true",
                    help="skip the exact optimum (no regret column); for deadlines too long for its table")
+
+
+def add_scenario_args(p: argparse.ArgumentParser) -> None:
+    """``--scenario`` and ``--tanks``, their choices and help from the registry."""
+    p.add_argument("--scenario", default="paper", metavar="NAME",
+                   help="a registered scenario (`jaxheat scenarios` lists them) or package.module:NAME: "
+                        + "; ".join(f"{name}: {scenarios.summary(name)}" for name in scenarios.names())
+                        + " (--param overrides its params)")
+    p.add_argument("--tanks", choices=scenarios.tank_set_names(), default="paper",
+                   help="; ".join(f"{name}: {scenarios.tank_set(name).help}" for name in scenarios.tank_set_names()))
+
+
+def cmd_scenarios(args) -> int:
+    """``jaxheat scenarios``: the registered scenarios, their tank sets and recipes."""
+    for name in scenarios.names():
+        try:
+            scenario = scenarios.make(name)
+        except (ValueError, TypeError) as err:
+            print(f"{name:<10} cannot be loaded: {err}")
+            continue
+        demo = " (make demo)" if name in scenarios.demo_names() else ""
+        print(f"{name:<10} {scenario.summary}{demo}")
+        print(f"{'':<10} tanks {', '.join(scenario.tank_sets)}; features {scenario.features}; shaping "
+              f"{scenario.shaping}; horizon {scenario.horizon_steps} steps"
+              + (f"; gym id {scenario.gym_id}" if scenario.gym_id else ""))
+    return 0
 
 
 def trajectory_rows(ev, deadline: int) -> list[dict]:
@@ -106,52 +132,41 @@ def cmd_evaluate(args) -> int:
         raise SystemExit(f"error: --n-tasks must be >= 1, got {args.n_tasks}")
     if args.out and Path(args.out).suffix not in (".csv", ".json"):
         raise SystemExit(f"error: --out must end in .csv or .json, got {args.out}")
-    priced, home = args.scenario == "tariff", args.scenario == "daily"
-    if args.scenario != "paper" and args.tanks != "paper":
-        raise SystemExit(f"error: --scenario {args.scenario} runs on its home tank; leave --tanks at paper")
-    base = tariff.scenario_params() if priced else daily.scenario_params() if home else None
+    scenario = scenarios.make(args.scenario)
+    tank_set = scenarios.tank_set(args.tanks)
     try:
-        params = load_params(args.param_file, args.param, base=base)
+        scenario.check_tanks(args.tanks)
+        params = load_params(args.param_file, args.param, base=scenario.params())
     except ValueError as err:
         raise SystemExit(f"error: {err}") from None
-    distribution = TaskDistribution()
     controller = build_controller(args)
     trained_on = getattr(controller, "features", None)
-    if trained_on in ("tariff", "daily") and args.scenario != trained_on:
-        raise SystemExit(f"error: this PPO policy was trained with --scenario {trained_on} (it reads its forecast); "
-                         f"evaluate it with --scenario {trained_on}")
+    if trained_on is not None and feature_set(trained_on).forecast_field is not None and trained_on != scenario.features:
+        owners = " or ".join(f"--scenario {name}" for name in scenarios.with_features(trained_on)) or \
+            "the scenario it was trained on"
+        raise SystemExit(f"error: this PPO policy was trained with features {trained_on!r} (it reads their forecast), "
+                         f"which scenario {scenario.name!r} does not show; evaluate it with {owners}")
     # Refuse work that cannot fit before drawing a single task (the estimate names what is too big).
-    horizon = tariff.DEADLINE_STEPS if priced else daily.DAY_STEPS if home else distribution.max_deadline
-    memory_plan(controller, args.n_tasks, horizon, with_optimum=not args.no_optimum, signals=priced or home)
-    tasks = (tariff.held_out_tasks(args.n_tasks) if priced else daily.held_out_tasks(args.n_tasks) if home
-             else distribution.sample(jax.random.key(args.seed), (args.n_tasks,)))
-    if args.tanks != "paper":  # a tank per task, with the given params' dt and reward weights
-        tanks = tank_distribution(args.tanks)
-        params = tanks.sample(jax.random.fold_in(jax.random.key(args.seed), 1), (args.n_tasks,),
-                              base=tanks.check_base(params))
+    memory_plan(controller, args.n_tasks, scenario.horizon_steps, with_optimum=not args.no_optimum,
+                signals=scenario.signals)
+    tasks = scenario.tasks_for_evaluation(args.n_tasks, args.seed)
+    per_task_tanks = tank_set.per_episode
+    if per_task_tanks:  # a tank per task, with the given params' dt and reward weights
+        params = tank_set.sample(jax.random.fold_in(jax.random.key(args.seed), 1), args.n_tasks, params)
     ev = evaluate(controller, params, tasks, jax.random.key(args.seed + 1), with_optimum=not args.no_optimum,
                   progress=None if not args.no_progress else False)
     summary = ev.summary()
-    on_tanks = " on a tank each from jaxheat.TankDistribution()" if args.tanks == "wide" else ""
-    if priced:
-        print(f"controller {args.controller} on {args.n_tasks} tasks on the held-out 2018 nights of the tariff scenario "
-              f"(home tank, 19:00 to 07:00, T0 25-45 C, target 55-60 C; jaxheat.tariff)")
-    elif home:
-        print(f"controller {args.controller} on {args.n_tasks} real VDI 4655 draw days of the daily scenario (home "
-              f"tank from 55 C at midnight, 720 steps, comfort below 45 C; jaxheat.daily)")
-    else:
-        print(f"controller {args.controller} on {args.n_tasks} tasks (seed {args.seed}) drawn from T0 10-30 C, "
-              f"target 40-80 C, D 30-90{on_tanks}")
+    print(f"controller {args.controller} on {scenario.tasks_help.format(n=args.n_tasks, seed=args.seed)}"
+          f"{tank_set.evaluate_note}")
     print(f"{'metric':<16} {'mean':>10} {'median':>10} {'p95':>10}")
     for name in ("heat_wh", "elec_wh", "on_steps", "episode_return", "regret", "excess_heat_wh") + \
-            (("cost", "carbon_g") if priced else ()) + \
-            (("net_heat_wh", "draw_l", "cold_l", "deficit_cl", "served_hot_share") if home else ()):
+            scenario.summary_metrics:
         if name + "_mean" not in summary:
             continue
         print(f"{name:<16} {summary[name + '_mean']:>10.4g} {summary[name + '_median']:>10.4g} {summary[name + '_p95']:>10.4g}")
-    if (priced or home) and "regret_mean" in summary:
+    if scenario.regret_as_share and "regret_mean" in summary:
         print(f"regret / mean |optimal return|: {100 * summary['regret_mean'] / abs(float(np.mean(ev['optimal_return']))):.2f}%")
-    if home:
+    if scenario.continuing:
         print(f"legionella_ok    {summary['legionella_ok_rate']:.3f}")
     else:
         print(f"on_target rate   {summary['on_target_rate']:.3f}")
@@ -162,7 +177,7 @@ def cmd_evaluate(args) -> int:
             n = args.n_tasks
             rows = [dict(t0_c=float(tasks.t0_c[i]), target_c=float(tasks.target_c[i]),
                          deadline_steps=int(tasks.deadline_steps[i]),
-                         **({name: float(getattr(params, name)[i]) for name in TANK_COLUMNS} if args.tanks != "paper" else {}),
+                         **({name: float(getattr(params, name)[i]) for name in TANK_COLUMNS} if per_task_tanks else {}),
                          **{k: np.asarray(v).reshape(n)[i].item() for k, v in ev.metrics.items()}) for i in range(n)]
             write_table(Path(args.out), rows)
         print(f"wrote {args.out}")
@@ -214,13 +229,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "D 30-90 steps) with the gap to the exact optimum.", formatter_class=HelpFormatter)
     _add_controller_args(p, "bang-bang")
     p.add_argument("--n-tasks", type=int, default=1000, help="number of random tasks")
-    p.add_argument("--scenario", choices=("paper", "tariff", "daily"), default="paper",
-                   help="paper: the paper's tasks; tariff: the held-out 2018 price nights of jaxheat.tariff (home "
-                        "tank, reward in EUR; --param overrides its params), with cost and carbon; daily: the real "
-                        "VDI 4655 draw days of jaxheat.daily, with comfort and legionella")
-    p.add_argument("--tanks", choices=TANK_PRESETS, default="paper",
-                   help="paper: every task on the params' tank; wide: each on a tank drawn from "
-                        "jaxheat.TankDistribution() (mass 30-300 kg, hA 0.5-150 W/K, 1-6 kW, ambient 0-30 C)")
+    add_scenario_args(p)
     p.add_argument("--out", help="write per-task metrics (.csv) or the summary (.json)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (shown on a terminal otherwise)")
     p.set_defaults(func=cmd_evaluate)
@@ -240,6 +249,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="other HeaterParams fields of the written params (reward weights, band)")
     p.add_argument("--out", default="tank.json", help="JSON of the fitted HeaterParams and the fit")
     p.set_defaults(func=cmd_identify)
+
+    p = sub.add_parser("scenarios", help="list the registered scenarios (jaxheat.scenarios)",
+                       description="List the registered scenarios: built-in, from entry points in the group "
+                                   "jaxheat.scenarios, or registered at run time.", formatter_class=HelpFormatter)
+    p.set_defaults(func=cmd_scenarios)
 
     add_train_parser(sub)
     add_export_parser(sub)

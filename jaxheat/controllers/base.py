@@ -7,20 +7,29 @@ A controller is a pytree (a ``flax.struct`` dataclass) with
   the evaluator can ``vmap`` it over a batch and ``lax.scan`` it over time;
 * ``prepare(params, num_steps) -> controller``: called once per evaluation (outside the
   time loop) for work that depends only on params, e.g. the optimum's value table.
-  The default returns the controller unchanged.
-* optionally ``prepare_episodes(params, states, num_steps) -> controller``: called at the
-  start of every rollout with the batch's first states, for work per episode (the optimum
-  plans each task whose signals vary over time); its ``act_batch`` then acts on that batch.
 
-A controller that ignores ``key`` sets the class attribute ``stochastic = False`` so the
-evaluator does not derive a fresh key per step. One whose ``prepare`` does not read the
-params' values (it may read ``num_steps``) and whose ``act`` takes per-episode params sets
-``per_params_prepare = False``, so the evaluator runs a batch of different tanks in one
-call instead of preparing it once per distinct tank (as it must for the optimum's table).
+Every other hook is declared by :class:`ControllerBase`, with its meaning and default; a
+controller subclasses it (directly or through :class:`Stateless`) and overrides what it
+needs. The evaluator reads these declarations and nothing else:
 
-The evaluator calls ``act_batch(params, states, keys)`` on the whole batch each step;
-the default (``batched_act``) is ``vmap`` of ``act``. A controller that batches better
-natively (the mctx planner searches all episodes in one call) overrides ``act_batch``.
+========================  =======================================================  ==============
+hook                      meaning                                                  default
+========================  =======================================================  ==============
+``stochastic``            ``act`` reads its key (a fresh key per step is derived)  True
+``per_params_prepare``    ``prepare`` reads the params' values, so a batch of       True
+                          tanks is prepared once per distinct tank
+``requires``              capabilities of the params it needs (:data:`REQUIREMENTS`)  ()
+``prepare_episodes``      per-episode work at the start of a rollout (the optimum   returns self
+                          plans each task whose signals vary)
+``act_batch``             actions of a whole batch (the mctx planner searches all   vmap of act
+                          episodes in one call)
+``memory_bytes``          (bytes once per params, bytes per episode) it needs       (0, 0)
+``signal_memory_bytes``   more of both when the tasks carry signals                 (0, 0)
+========================  =======================================================  ==============
+
+A pytree with ``act`` and ``prepare`` that does not subclass it is wrapped by
+:func:`as_controller`, with every default. Asking a controller for what it cannot do
+(:func:`check_requirements`) fails before anything is traced, naming it and what it lacks.
 """
 
 from __future__ import annotations
@@ -37,16 +46,72 @@ from jaxheat.env import EnvState, draw_forecast, step
 from jaxheat.features import cheaper_shortfall, draw_shortfall
 from jaxheat.params import HeaterParams, batch_axes, validate_params
 from jaxheat.physics import heat_needed_c
+from jaxheat.reward import params_step_cost
 from jaxheat.loop import rollout
 from jaxheat.wrappers import TallyState, tally, tally_step
 
 
+# Capabilities a controller may require of the params: name -> (test, what it means).
+REQUIREMENTS = {
+    "draw_forecast": (lambda params: params.draw_forecast_bins >= 1,
+                      "a draw forecast in the observation (HeaterParams.draw_forecast_bins >= 1; "
+                      "the daily scenario's params have 12 bins of 30 min)"),
+}
+
+
+class ControllerBase:
+    """The optional hooks of a controller with their defaults (see the module docstring)."""
+
+    stochastic = True
+    per_params_prepare = True
+    requires: tuple = ()
+
+    def prepare(self, params: HeaterParams, num_steps: int):
+        return self
+
+    def prepare_episodes(self, params: HeaterParams, states: EnvState, num_steps: int):
+        return self
+
+    def act_batch(self, params: HeaterParams, states: EnvState, keys: jax.Array) -> jax.Array:
+        return jax.vmap(self.act, in_axes=(batch_axes(params), 0, 0))(params, states, keys)
+
+    def memory_bytes(self, num_steps: int) -> tuple[int, int]:
+        return (0, 0)
+
+    def signal_memory_bytes(self, num_steps: int) -> tuple[int, int]:
+        return (0, 0)
+
+
+@struct.dataclass
+class _Adapted(ControllerBase):
+    """A controller that only has ``act`` and ``prepare``, with every other hook's default."""
+
+    inner: object
+
+    def prepare(self, params, num_steps):
+        return self.replace(inner=self.inner.prepare(params, num_steps))
+
+    def act(self, params, state, key):
+        return self.inner.act(params, state, key)
+
+
+def as_controller(controller) -> ControllerBase:
+    """``controller`` itself when it declares its hooks (:class:`ControllerBase`), else wrapped
+    with the defaults."""
+    return controller if isinstance(controller, ControllerBase) else _Adapted(controller)
+
+
+def check_requirements(controller, params: HeaterParams) -> None:
+    """``ValueError`` naming the controller and the capability it needs that ``params`` lack."""
+    for need in as_controller(controller).requires:
+        test, meaning = REQUIREMENTS[need]
+        if not test(params):
+            raise ValueError(f"{type(controller).__name__} cannot run here: it needs {meaning}")
+
+
 def batched_act(controller, params: HeaterParams, states: EnvState, keys: jax.Array) -> jax.Array:
     """Actions for a batch of states; params may be shared or batched along the same axis."""
-    native = getattr(controller, "act_batch", None)
-    if native is not None:
-        return native(params, states, keys)
-    return jax.vmap(controller.act, in_axes=(batch_axes(params), 0, 0))(params, states, keys)
+    return as_controller(controller).act_batch(params, states, keys)
 
 
 def act_one(controller, params: HeaterParams, state: EnvState, key) -> jax.Array:
@@ -65,34 +130,30 @@ def rollout_controller(controller, params: HeaterParams, states: EnvState, keys:
     more than the whole step). ``record`` and ``stop`` are passed to the rollout, whose
     state is a :class:`jaxheat.wrappers.TallyState` (``count_on_steps``: see ``tally_step``).
     """
-
-    prepare_episodes = getattr(controller, "prepare_episodes", None)
-    if prepare_episodes is not None:  # per-episode planning (the optimum with time-varying costs)
-        controller = prepare_episodes(params, states, num_steps)
+    controller = as_controller(controller).prepare_episodes(params, states, num_steps)
 
     def policy(state, step_keys):
-        return batched_act(controller, params, state.env_state, keys if step_keys is None else step_keys)
+        return controller.act_batch(params, state.env_state, keys if step_keys is None else step_keys)
 
-    stochastic = getattr(controller, "stochastic", True)
-    return rollout(params, tally(states), policy, num_steps, keys if stochastic else None,
+    return rollout(params, tally(states), policy, num_steps, keys if controller.stochastic else None,
                    step_fn=tally_step(step, count_on_steps=count_on_steps), record=record, stop=stop)
 
 
 @runtime_checkable
 class Controller(Protocol):
+    """What the evaluator needs of any controller; :class:`ControllerBase` declares the rest."""
+
     def act(self, params: HeaterParams, state: EnvState, key: jax.Array) -> jax.Array: ...
 
     def prepare(self, params: HeaterParams, num_steps: int) -> "Controller": ...
 
 
-class Stateless:
-    """Mixin: ``prepare`` is a no-op."""
+class Stateless(ControllerBase):
+    """A deterministic controller whose ``prepare`` is a no-op (so it serves a batch of tanks
+    as one)."""
 
     stochastic = False
     per_params_prepare = False
-
-    def prepare(self, params: HeaterParams, num_steps: int):
-        return self
 
 
 @struct.dataclass
@@ -186,8 +247,7 @@ class CheapestSteps(Stateless):
         g = 1.0 - params.loss_factor
         t, deadline = state.time_step, state.deadline_steps
         u = jnp.arange(horizon)  # absolute steps: masks, not gathers (this runs in every MCTS rollout step)
-        cost = (params.w_energy * params.step_energy_cost
-                + (params.w_cost * state.price + params.w_carbon * state.carbon) * params.step_kwh)
+        cost = params_step_cost(params, state.price, state.carbon)
         heat = params.heat_rise_c * g ** jnp.maximum(deadline - 1 - u, 0).astype(jnp.float32)
         now = jnp.clip(t, 0, horizon - 1)
         steps_left = jnp.maximum(deadline - t, 1).astype(jnp.float32)
@@ -240,18 +300,17 @@ class JustInTime(Stateless):
     """
 
     margin_c: float = 0.5
+    requires = ("draw_forecast",)
 
     def act(self, params, state, key):
-        if params.draw_forecast_bins < 1:
-            raise ValueError("JustInTime needs a draw forecast: HeaterParams.draw_forecast_bins >= 1 "
-                             "(jaxheat.daily.scenario_params has 12 bins of 30 min)")
+        check_requirements(self, params)  # static fields: also refused under tracing
         short = draw_shortfall(state.temp_c, state.target_c + self.margin_c, draw_forecast(params, state),
                                params.mass_kg, params.mains_c, params.heat_rise_c, params.draw_bin_steps, jnp)
         return ((short > 0) & (state.time_step < state.deadline_steps)).astype(jnp.int32)
 
 
 @struct.dataclass
-class PlanWith:
+class PlanWith(ControllerBase):
     """``controller`` acting as if the tank were ``params`` (e.g. identified from a log),
     while the evaluator steps the true tank: how a controller fares on a model that is
     not quite right. ``params`` must be one tank (scalar leaves)."""
@@ -263,26 +322,32 @@ class PlanWith:
         validate_params(self.params)
         if any(jnp.ndim(leaf) for leaf in jax.tree.leaves(self.params)):
             raise ValueError("PlanWith.params must be one tank (scalar fields), not a batch")
+        object.__setattr__(self, "controller", as_controller(self.controller))
 
     per_params_prepare = False  # prepares with its own params, whatever tank it acts on
 
     @property
     def stochastic(self) -> bool:
-        return getattr(self.controller, "stochastic", True)
+        return self.controller.stochastic
+
+    @property
+    def requires(self) -> tuple:
+        return self.controller.requires
 
     def memory_bytes(self, num_steps: int):
-        estimate = getattr(self.controller, "memory_bytes", None)
-        return estimate(num_steps) if estimate is not None else (0, 0)
+        return self.controller.memory_bytes(num_steps)
+
+    def signal_memory_bytes(self, num_steps: int):
+        return self.controller.signal_memory_bytes(num_steps)
 
     def prepare(self, params: HeaterParams, num_steps: int) -> "PlanWith":
         return self.replace(controller=self.controller.prepare(self.params, num_steps))
 
     def prepare_episodes(self, params: HeaterParams, states: EnvState, num_steps: int) -> "PlanWith":
-        inner = getattr(self.controller, "prepare_episodes", None)
-        return self if inner is None else self.replace(controller=inner(self.params, states, num_steps))
+        return self.replace(controller=self.controller.prepare_episodes(self.params, states, num_steps))
 
     def act(self, params, state, key):
         return self.controller.act(self.params, state, key)
 
     def act_batch(self, params, states, keys):
-        return batched_act(self.controller, self.params, states, keys)
+        return self.controller.act_batch(self.params, states, keys)

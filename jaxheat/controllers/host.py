@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from jaxheat.controllers.base import act_one
+from jaxheat.controllers.base import ControllerBase, act_one
 from jaxheat.env import observe
 
 PROBE = np.array([[20.0, 60.0, 20.0, 60.0], [55.0, 60.0, 20.0, 5.0]], np.float32)
@@ -35,7 +35,7 @@ def _checked_actions(out, rows: int, name: str) -> np.ndarray:
 
 
 @struct.dataclass
-class HostPolicy:
+class HostPolicy(ControllerBase):
     """A Python callable ``fn(obs [B, 4] float32) -> actions [B]`` run on the host each step."""
 
     fn: Callable[[np.ndarray], Any] = struct.field(pytree_node=False)

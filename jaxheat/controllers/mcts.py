@@ -27,7 +27,7 @@ import mctx
 from flax import struct
 from mctx import Tree
 
-from jaxheat.controllers.base import LatestStart, act_one, rollout_controller
+from jaxheat.controllers.base import ControllerBase, LatestStart, act_one, rollout_controller
 from jaxheat.env import step
 from jaxheat.params import batch_axes
 from jaxheat.loop import rollout
@@ -236,7 +236,7 @@ class MctsConfig:
 
 
 @struct.dataclass
-class MctsPlanner:
+class MctsPlanner(ControllerBase):
     """mctx search from every state of the batch at once (``act_batch``)."""
 
     config: MctsConfig = struct.field(pytree_node=False, default=MctsConfig())

@@ -47,10 +47,12 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from jaxheat.controllers.base import ControllerBase
 from jaxheat.controllers.temperature_dp import plan_memory_bytes, temperature_plan
 from jaxheat.env import EnvState
 from jaxheat.params import HeaterParams, batch_axes
 from jaxheat.physics import heat_needed_c
+from jaxheat.reward import energy_cost, on_step_cost, params_step_cost
 
 
 def _lookup(values, row, y, y_top, beta):
@@ -73,7 +75,7 @@ def value_table(params: HeaterParams, num_steps: int, grid_size: int, step_cost=
     c (default: the energy term ``w_energy*alpha*eta*P*dt``)."""
     g = 1.0 - params.loss_factor
     q = params.heat_rise_c
-    c = params.w_energy * params.step_energy_cost if step_cost is None else step_cost
+    c = energy_cost(params) if step_cost is None else step_cost
     beta = params.beta_per_c
     # Largest heat reachable with num_steps on-steps, plus one step of margin.
     y_top = q * (jnp.sum(g ** jnp.arange(num_steps + 1, dtype=jnp.float32)))
@@ -97,8 +99,7 @@ def heat_needed(params: HeaterParams, temp_c, target_c, steps_left):
 
 def step_costs(params: HeaterParams, state: EnvState) -> jax.Array:
     """c_t of one episode: the reward cost of an on-step at every step t of its signals, [H]."""
-    return (params.w_energy * params.step_energy_cost
-            + (params.w_cost * state.price + params.w_carbon * state.carbon) * params.step_kwh)
+    return params_step_cost(params, state.price, state.carbon)
 
 
 def signal_plan(params: HeaterParams, state: EnvState, num_steps: int, grid_size: int) -> jax.Array:
@@ -214,7 +215,7 @@ def polish_plan(params: HeaterParams, state: EnvState, plan, num_steps: int, rou
 
 
 @struct.dataclass
-class Optimal:
+class Optimal(ControllerBase):
     """Closed-loop exact optimum. ``prepare`` builds the value table for given params."""
 
     stochastic = False
@@ -247,7 +248,8 @@ class Optimal:
                 return self
             first = jax.tree.map(lambda x: x if x.size == 0 else x.reshape(-1, x.shape[-1])[0], states)
             flat_cost = jnp.reshape(step_costs(params, first), ())
-            signal_cost = (params.w_cost * first.price[0] + params.w_carbon * first.carbon[0]) * params.step_kwh
+            signal_cost = on_step_cost(0.0, params.w_cost, params.w_carbon, params.step_kwh, first.price[0],
+                                       first.carbon[0])  # the signals' part of c
             values, y_top = jax.lax.cond(  # rebuilt only when the signal costs something (not under vmap: once)
                 signal_cost == 0, lambda: (self.values, self.y_top),
                 lambda: value_table(params, int(self.values.shape[0]) - 1, self.grid_size, flat_cost))

@@ -9,6 +9,7 @@ from flax import struct
 
 from jaxheat.controllers.base import Stateless
 from jaxheat.env import observe
+from jaxheat.features import feature_set
 from jaxheat.params import HeaterParams
 from jaxheat.networks import NETWORK_FIELDS, OBS_CENTER, OBS_SCALE, ActorCritic, make_network, network_observation
 
@@ -49,11 +50,7 @@ class PPOPolicy(Stateless):
         return ActorCritic(**{name: getattr(self, name) for name in NETWORK_FIELDS})
 
     def _observation(self, params, state):
-        if self.features == "daily":  # the draw forecast the policy was trained with
-            if params.draw_forecast_bins != self.forecast_steps or params.forecast_steps:
-                params = params.replace(draw_forecast_bins=self.forecast_steps, forecast_steps=0)
-        elif params.forecast_steps != self.forecast_steps or params.draw_forecast_bins:
-            params = params.replace(forecast_steps=self.forecast_steps, draw_forecast_bins=0)
+        params = feature_set(self.features).observation_params(params, self.forecast_steps)  # the forecast it was trained with
         return network_observation(self.features, params, observe(params, state))
 
     def logits(self, params, state):

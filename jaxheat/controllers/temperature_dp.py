@@ -39,6 +39,7 @@ import jax.numpy as jnp
 
 from jaxheat.env import EnvState, mix_draw, transition_temp
 from jaxheat.params import HeaterParams
+from jaxheat.reward import params_step_cost
 
 
 def temperature_bounds(params: HeaterParams, state: EnvState):
@@ -73,8 +74,7 @@ def plan_steps(params: HeaterParams, state: EnvState, num_steps: int):
     def at(signal):
         return signal[jnp.clip(steps, 0, signal.shape[-1] - 1)]
 
-    cost = (params.w_energy * params.step_energy_cost
-            + (params.w_cost * at(state.price) + params.w_carbon * at(state.carbon)) * params.step_kwh)
+    cost = params_step_cost(params, at(state.price), at(state.carbon))
     draw = jnp.where(active, at(state.draw_l), 0.0) if state.draw_l.shape[-1] else jnp.zeros(num_steps)
     return cost, draw, active
 

@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from jaxheat.controllers.base import act_one
+from jaxheat.controllers.base import ControllerBase, act_one
 from jaxheat.env import observe
 from jaxheat.params import HeaterParams
 
@@ -31,7 +31,7 @@ class _Node:
 
 
 @struct.dataclass
-class UcbMcts:
+class UcbMcts(ControllerBase):
     """Plain-Python UCB1 MCTS as a controller: ``evaluate`` runs it like any other.
 
     Each step, the whole batch is handed to the host (``jax.pure_callback``) and every

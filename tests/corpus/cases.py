@@ -24,7 +24,9 @@ METRICS = ("episode_return", "heat_wh", "elec_wh", "on_steps", "cost", "carbon_g
 TINY = dict(num_envs=16, num_steps=8, num_minibatches=2, update_epochs=2, hidden=(16, 16), chunk_updates=3,
             eval_tasks=8, eval_every_chunks=1)
 # (name, scenario config fields): the saved policies and the PPO-update cases.
-RUNS = {"paper": dict(), "tariff": dict(scenario="tariff"), "daily": dict(scenario="daily"), "wide": dict(tanks="wide")}
+# "wide" gives its learning rate: the corpus was built when its recipe (3e-3 since) was not the default.
+RUNS = {"paper": dict(), "tariff": dict(scenario="tariff"), "daily": dict(scenario="daily"),
+        "wide": dict(tanks="wide", learning_rate=1e-3)}
 
 
 def scenario_setup(name: str):

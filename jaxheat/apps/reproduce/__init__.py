@@ -7,14 +7,14 @@ report (``tables``, ``figures``, ``report``).
 
 from __future__ import annotations
 
+import argparse
+import importlib
 import time
 from pathlib import Path
 
 import jax
 
-from jaxheat import controllers, daily, tariff
-from jaxheat.apps.reproduce import daily_scenario
-from jaxheat.apps.reproduce.tariff_scenario import PPO_STEPS, run_tariff
+from jaxheat import controllers, scenarios
 from jaxheat.apps.reproduce.figures import figures, heatmaps
 from jaxheat.apps.reproduce.report import stage, write_summary
 from jaxheat.apps.reproduce.tables import table_rows, write_tables
@@ -33,21 +33,25 @@ def add_reproduce_parser(sub, formatter_class=None) -> None:
                        description="Reproduce the paper's table and figures: train (or reuse) PPO, run every "
                                    "controller through the one evaluator, write the table, figures and a report.",
                        **({"formatter_class": formatter_class} if formatter_class else {}))
-    p.add_argument("--scenario", choices=("paper", "tariff", "daily"), default="paper",
-                   help="paper: the paper's table and figures; tariff: cost and carbon overnight on real 2018 prices "
-                        "(jaxheat.tariff); daily: a day in a real home, with hot-water draws (jaxheat.daily)")
-    p.add_argument("--out", default=None, help="output folder (default: results, results/tariff or results/daily)")
+    p.add_argument("--scenario", default="paper", metavar="NAME",
+                   help="a registered scenario (`jaxheat scenarios` lists them) or package.module:NAME: "
+                        + "; ".join(f"{name}: {scenarios.summary(name)}" for name in scenarios.names()))
+    p.add_argument("--demo", action="store_true",
+                   help="run every scenario `make demo` runs (the registry marks them), each with its demo recipe")
+    p.add_argument("--all", action="store_true",
+                   help="run every registered scenario's full recipe, and print how long each took")
+    p.add_argument("--out", default=None, help="output folder (default: the scenario's, e.g. results or results/tariff)")
     p.add_argument("--mcts-nights", type=int, default=24,
                    help="tariff: held-out nights the mctx planner is scored on (it replans 360 steps a night)")
     p.add_argument("--mcts-days", type=int, default=4,
                    help="daily: real days the mctx planner is scored on (it replans 720 steps a day)")
     p.add_argument("--checkpoint", help="use this trained PPO run instead of training one")
     p.add_argument("--runs-dir", default="runs", help="where the PPO run is trained (and reused)")
-    p.add_argument("--ppo-steps", type=int, default=None, help="PPO env steps (default: the PPOConfig default)")
+    p.add_argument("--ppo-steps", type=int, default=None, help="PPO env steps (default: the scenario's recipe)")
     p.add_argument("--ucb-simulations", type=int, default=1000,
                    help="simulations per decision of the paper's UCB1 MCTS (the paper used 25000)")
     p.add_argument("--mcts-simulations", type=int, default=None,
-                   help="simulations per decision of the mctx planner (default: 256; tariff: 32; daily: 4)")
+                   help="simulations per decision of the mctx planner (default: the scenario's, e.g. 256)")
     p.add_argument("--no-ucb", action="store_true", help="skip the (slow, plain-Python) UCB1 planner")
     p.add_argument("--seed", type=int, default=0, help="seed of the PPO run and of the planners")
     p.set_defaults(func=cmd_reproduce)
@@ -56,23 +60,18 @@ def add_reproduce_parser(sub, formatter_class=None) -> None:
 def check_options(args) -> dict:
     """Every option checked before the first stage starts: the configs and planners it
     builds, the checkpoint it loads and the folder it writes. ``ValueError`` names the flag."""
-    tariff_run, daily_run = args.scenario == "tariff", args.scenario == "daily"
+    scenario = scenarios.make(args.scenario)
+    spec = scenario.reproduce
+    if spec is None:
+        raise ValueError(f"--scenario {args.scenario} has no report (its Scenario.reproduce is None)")
     if args.out is None:
-        args.out = {"tariff": "results/tariff", "daily": "results/daily"}.get(args.scenario, "results")
+        args.out = spec.out_dir
     if args.mcts_simulations is None:
-        args.mcts_simulations = 32 if tariff_run else 4 if daily_run else 256
-    if tariff_run and (int(args.mcts_nights) != args.mcts_nights or not 1 <= args.mcts_nights <= 73):
-        raise ValueError(f"--mcts-nights must be an integer in [1, 73] (the held-out nights), got {args.mcts_nights}")
-    if daily_run and (int(args.mcts_days) != args.mcts_days or not 1 <= args.mcts_days <= 150):
-        raise ValueError(f"--mcts-days must be an integer in [1, 150] (the real days), got {args.mcts_days}")
+        args.mcts_simulations = spec.mcts_simulations
+    if spec.check is not None:
+        spec.check(args)
     steps = {} if args.ppo_steps is None else {"total_timesteps": args.ppo_steps}
-    # The scenarios' periodic evaluations score their held-out set once each (73 nights, 150 days),
-    # not 1,000 tasks cycling over it, every 10 chunks: the same information in a fraction of the time.
-    scored = {"eval_every_chunks": 10}
-    if tariff_run:
-        steps = {"total_timesteps": PPO_STEPS, "eval_tasks": 73, **scored, **steps, "scenario": "tariff"}
-    if daily_run:
-        steps = {"total_timesteps": daily_scenario.PPO_STEPS, "eval_tasks": 150, **scored, **steps, "scenario": "daily"}
+    steps = {**spec.ppo, **steps, "scenario": args.scenario}
     built = {}
     for flag, build in (
         ("--ppo-steps", lambda: PPOConfig(seed=args.seed, **steps)),
@@ -92,10 +91,11 @@ def check_options(args) -> dict:
 
 
 def train_or_load_ppo(args, config: PPOConfig, policy=None, params: HeaterParams = HeaterParams()):
-    """Reuse a finished run (or the loaded --checkpoint ``policy``); otherwise train ``config``."""
+    """Reuse a finished run (or the loaded --checkpoint ``policy``) whose resolved config is
+    this one; otherwise train ``config``."""
     if policy is not None:
         return policy, f"loaded {args.checkpoint}"
-    scenario = "" if config.scenario == "paper" else f"{config.scenario}-"
+    scenario = "" if config.scenario == PPOConfig().scenario else f"{config.scenario}-"
     run_dir = Path(args.runs_dir) / f"reproduce-{scenario}ppo-seed{args.seed}"
     try:
         meta, _ = read(run_dir)
@@ -123,20 +123,62 @@ def run_controllers(named: dict, params, tasks, seed: int):
 
 
 def cmd_reproduce(args) -> int:
+    """One scenario's report, or with ``--demo`` / ``--all`` every one the registry names."""
+    if args.demo or args.all:
+        return reproduce_many(args)
     built = check_options(args)
-    if args.scenario in ("tariff", "daily"):
-        return cmd_reproduce_scenario(args, built)
+    scenario = scenarios.make(args.scenario)
+    spec = scenario.reproduce
+    t = stage(1, 5, f"PPO policy on {spec.trains_on} (pure-JAX trainer, scenario {scenario.name})")
+    policy = built["--checkpoint"]
+    if policy is not None and policy.features != scenario.features:
+        raise SystemExit(f"error: --checkpoint {args.checkpoint} was not trained with --scenario {scenario.name} "
+                         f"(its features are {policy.features!r})")
+    ppo, ppo_note = train_or_load_ppo(args, built["--ppo-steps"], policy, scenario.params())
+    print(f"      {ppo_note} ({time.time() - t:.1f} s)")
+    module_name, _, function = spec.run.partition(":")
+    return getattr(importlib.import_module(module_name), function)(args, ppo, ppo_note, built)
+
+
+def reproduce_many(args) -> int:
+    """``--demo``: the scenarios marked for ``make demo``; ``--all``: every registered one, each
+    into its own folder, then how long each took."""
+    if args.demo and args.all:
+        raise ValueError("--demo and --all: choose one")
+    if args.out is not None or args.checkpoint is not None or args.ppo_steps is not None:
+        raise ValueError("--demo and --all run each scenario's own recipe into its own folder: leave out --out, "
+                         "--checkpoint and --ppo-steps")
+    names = scenarios.demo_names() if args.demo else scenarios.names()
+    timings = {}
+    for name in names:
+        spec = scenarios.make(name).reproduce
+        if spec is None:
+            continue
+        one = argparse.Namespace(**{**vars(args), "scenario": name, "demo": False, "all": False, "out": None,
+                                    "mcts_simulations": args.mcts_simulations})
+        if args.demo:
+            for key, value in spec.demo_args.items():
+                setattr(one, key, value)
+        start = time.time()
+        print(f"== scenario {name} ==")
+        code = cmd_reproduce(one)
+        timings[name] = time.time() - start
+        if code:
+            return code
+    total = sum(timings.values())
+    print("took " + ", ".join(f"{name} {seconds:.0f} s" for name, seconds in timings.items()) + f"; {total:.0f} s in all")
+    return 0
+
+
+def run_paper(args, ppo, ppo_note: str, built: dict) -> int:
+    """The paper scenario's report: every controller on the paper's 15 sweep points and its
+    trajectory, the table, the figures and the README."""
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     params = HeaterParams()
     tasks, labels = paper_points()
     n_stages = 5
     start = time.time()
-
-    t = stage(1, n_stages, "PPO policy (pure-JAX trainer)")
-    ppo, ppo_note = train_or_load_ppo(args, built["--ppo-steps"], built["--checkpoint"])
-    print(f"      {ppo_note} ({time.time() - t:.1f} s)")
-
     fast = {
         "bang-bang": controllers.BangBang(),
         "optimum": controllers.Optimal(),
@@ -168,18 +210,3 @@ def cmd_reproduce(args) -> int:
     print(f"wrote {out}/ in {time.time() - start:.1f} s")
     return 0
 
-
-def cmd_reproduce_scenario(args, built) -> int:
-    """``--scenario tariff`` (PPO on random real price nights, then :func:`run_tariff`) or
-    ``daily`` (PPO on generated draw days, then :func:`daily_scenario.run_daily`)."""
-    scenario = args.scenario
-    what = "random 2018 training nights" if scenario == "tariff" else "generated draw days"
-    t = stage(1, 5, f"PPO policy on {what} (pure-JAX trainer, scenario {scenario})")
-    policy = built["--checkpoint"]
-    if policy is not None and policy.features != scenario:
-        raise SystemExit(f"error: --checkpoint {args.checkpoint} was not trained with --scenario {scenario} "
-                         f"(its features are {policy.features!r})")
-    params = tariff.scenario_params() if scenario == "tariff" else daily.scenario_params()
-    ppo, ppo_note = train_or_load_ppo(args, built["--ppo-steps"], policy, params)
-    print(f"      {ppo_note} ({time.time() - t:.1f} s)")
-    return (run_tariff if scenario == "tariff" else daily_scenario.run_daily)(args, ppo, ppo_note)

@@ -30,7 +30,6 @@ from jaxheat.io import atomic_write_text, write_table  # noqa: E402
 
 STYLE = {"thermostat": "tab:red", "thermostat-50": "tab:orange", "just-in-time": "tab:green", "ppo": "tab:blue",
          "mcts-mctx": "tab:purple", "optimum": "black"}
-PPO_STEPS = 4_000_000  # the recipe (bench/daily.py): the targets met on the held-out real days
 COLUMNS = ("days", "controller", "tasks", "heat_kwh", "net_heat_kwh", "elec_kwh", "peak_w", "drawn_l", "cold_l",
            "deficit_cl", "served_hot_pct", "legionella_ok", "regret_pct", "net_saving_vs_thermostat_pct",
            "heat_saving_vs_thermostat_pct")
@@ -111,7 +110,7 @@ def week_figure(path: Path, runs: dict, params, task) -> None:
     plt.close(fig)
 
 
-def run_daily(args, ppo, ppo_note: str) -> int:
+def run_daily(args, ppo, ppo_note: str, built: dict | None = None) -> int:
     """The scenario's stages after PPO: score, tables, figure, README (into ``args.out``)."""
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

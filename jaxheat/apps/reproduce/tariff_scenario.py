@@ -31,7 +31,6 @@ from jaxheat.signals import SignalBank  # noqa: E402
 
 STYLE = {"bang-bang": "tab:red", "latest-start": "tab:gray", "cheapest-steps": "tab:green", "ppo": "tab:blue",
          "mcts-mctx": "tab:purple", "optimum": "black"}
-PPO_STEPS = 4_000_000  # the recipe: 1.84% regret on the held-out nights (bench/tariff.py)
 COLUMNS = ("tariff", "objective", "controller", "tasks", "cost_eur", "carbon_g", "elec_wh", "peak_w", "on_target",
            "regret_pct", "cost_saving_vs_bang_bang_pct", "cost_saving_vs_latest_start_pct",
            "carbon_saving_vs_bang_bang_pct", "carbon_saving_vs_latest_start_pct")
@@ -152,7 +151,7 @@ def regret_figure(path: Path, held_out: dict) -> None:
     plt.close(fig)
 
 
-def run_tariff(args, ppo, ppo_note: str) -> int:
+def run_tariff(args, ppo, ppo_note: str, built: dict | None = None) -> int:
     """The scenario's stages after PPO: score, tables, figures, README (into ``args.out``)."""
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

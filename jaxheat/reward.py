@@ -1,0 +1,55 @@
+"""The reward, as a sum of named terms with one weight each (``DESIGN.md`` section 4).
+
+Per transition, with ``on`` the relay (0/1) and ``E = P*dt/3.6e6`` the kWh an on-step meters:
+
+    r = -c_t * on                                   energy, cost and carbon of the step
+        - beta * |target - T[D]|                    deadline: the terminal transition of a deadline task
+        - w_comfort * deficit - w_cold_l * cold     comfort: continuing tasks, draws served below t_min_c
+        - w_legionella * overdue_h                  legionella: continuing tasks, hours past the period
+
+    c_t = w_energy*alpha*eta*P*dt + (w_cost*price[t] + w_carbon*carbon[t]) * E
+
+``c_t`` is written once, here (:func:`on_step_cost`): the env's step, the optimum, the
+heuristics and the PPO inputs call it. Plain arithmetic on floats, NumPy or JAX arrays
+(no imports), so the NumPy-only deployment uses it too. The NumPy reference env and the
+plain-Python UCB1 planner keep their own copies on purpose: they are the second opinion.
+"""
+
+from __future__ import annotations
+
+TERMS = ("energy", "cost", "carbon", "deadline", "comfort", "cold_litres", "legionella")
+WEIGHTS = {"energy": "w_energy", "cost": "w_cost", "carbon": "w_carbon", "deadline": "beta_per_c",
+           "comfort": "w_comfort", "cold_litres": "w_cold_l", "legionella": "w_legionella"}
+
+
+def _field(params, name: str):
+    return params[name] if isinstance(params, dict) else getattr(params, name)
+
+
+def energy_cost(params):
+    """The energy term of an on-step: ``w_energy * alpha*eta*P*dt`` (the paper's 0.0127 at
+    defaults). ``params`` is a HeaterParams or a mapping of its fields (``w_energy`` 1 if absent)."""
+    get = lambda name: _field(params, name)  # noqa: E731
+    w_energy = params.get("w_energy", 1.0) if isinstance(params, dict) else params.w_energy
+    return w_energy * (get("alpha_per_j") * get("eta") * get("power_on_w") * get("dt_s"))
+
+
+def on_step_cost(energy, w_cost, w_carbon, kwh, price, carbon):
+    """c_t = energy + (w_cost*price + w_carbon*carbon) * kwh: the reward cost of an on-step."""
+    return energy + (w_cost * price + w_carbon * carbon) * kwh
+
+
+def params_step_cost(params, price, carbon):
+    """:func:`on_step_cost` with the weights of a HeaterParams, at a step's price and carbon."""
+    return on_step_cost(energy_cost(params), params.w_cost, params.w_carbon, params.step_kwh, price, carbon)
+
+
+def deadline_penalty(params, target_c, temp_c, xp):
+    """beta * |target - T|: the deadline term, paid on a deadline task's terminal transition."""
+    return params.beta_per_c * xp.abs(target_c - temp_c)
+
+
+def continuing_penalties(params, deficit_cl, cold_l, overdue_s) -> tuple:
+    """The comfort, cold-litre and legionella terms of a continuing task's step (each >= 0,
+    subtracted from the reward in this order)."""
+    return params.w_comfort * deficit_cl, params.w_cold_l * cold_l, params.w_legionella * overdue_s / 3600.0

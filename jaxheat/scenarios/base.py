@@ -1,0 +1,136 @@
+"""The parts a scenario is made of: :class:`Scenario`, :class:`TankSet` and :class:`ReproduceSpec`.
+
+A scenario is data and small functions, in the Jumanji way: its task generator (a
+``TaskDistribution``) and its params (whose reward weights are its reward terms,
+:mod:`jaxheat.reward`) are injected, and everything above the core reads them from here
+instead of comparing names.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping
+
+from jaxheat.params import HeaterParams, Task, TankDistribution, TaskDistribution
+
+
+@dataclass(frozen=True)
+class TankSet:
+    """Which tank each episode runs on.
+
+    ``build(base)`` gives a :class:`jaxheat.TankDistribution` to draw a tank per episode
+    from (with ``base``'s dt, cp and reward weights), or None: every episode on ``base``.
+    Training may draw some fields log-uniform (``training_log_uniform``); the held-out
+    evaluation draws from ``build(base)`` itself, with a key training never uses.
+    """
+
+    name: str
+    help: str
+    build: Callable[[HeaterParams], TankDistribution | None]
+    training_log_uniform: tuple[str, ...] | None = None
+    evaluate_note: str = ""  # appended to evaluate's description of its tasks
+
+    def distribution(self, base: HeaterParams) -> TankDistribution | None:
+        return self.build(base)
+
+    @property
+    def per_episode(self) -> bool:
+        return self.build(HeaterParams()) is not None
+
+    def training_distribution(self, base: HeaterParams) -> TankDistribution | None:
+        tanks = self.build(base)
+        if tanks is not None and self.training_log_uniform is not None:
+            tanks = dataclasses.replace(tanks, log_uniform=self.training_log_uniform)
+        return tanks
+
+    def sample(self, key, n: int, base: HeaterParams) -> HeaterParams:
+        """``n`` tanks (batched params), or ``base`` itself for a set of one tank."""
+        tanks = self.build(base)
+        if tanks is None:
+            return base
+        return tanks.sample(key, (n,), base=tanks.check_base(base))
+
+
+@dataclass(frozen=True)
+class ReproduceSpec:
+    """What ``jaxheat reproduce --scenario S`` runs after training (or loading) PPO.
+
+    ``run`` is ``"module:function"`` (the apps layer loads it): ``function(args, ppo, note)``
+    writes the report into ``args.out`` and returns the exit code. ``ppo`` adds to the
+    scenario's PPO recipe for the reproduction (e.g. how often to evaluate);
+    ``check(args)`` validates scenario-specific flags before anything runs.
+    """
+
+    run: str
+    out_dir: str
+    mcts_simulations: int = 256
+    ppo: Mapping[str, Any] = field(default_factory=dict)
+    check: Callable[[Any], None] | None = None
+    trains_on: str = "the training tasks"  # what the stage line says PPO trains on
+    demo_args: Mapping[str, Any] = field(default_factory=dict)  # reproduce options of the demo-sized run (make demo)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A registered scenario (see :mod:`jaxheat.scenarios`).
+
+    * ``params()``: its HeaterParams (tank, reward weights, observation fields);
+    * ``training_tasks()``: the TaskDistribution PPO trains on;
+    * ``held_out_tasks(n)``: the fixed tasks of the periodic evaluation (``n`` of them);
+    * ``evaluation_tasks(n, seed)``: what ``jaxheat evaluate`` scores (default: the held-out
+      tasks);
+    * ``tank_sets``: the tank sets it allows (the first is its default);
+    * ``features`` and ``shaping``: PPO's default inputs and reward shaping;
+    * ``ppo``: its PPO recipe (PPOConfig fields); ``ppo_by_tanks``: more per tank set;
+    * ``horizon_steps``: the longest deadline of its tasks; ``signals``: they carry price,
+      carbon or draws over time;
+    * ``summary_metrics``: what ``evaluate`` prints besides heat, energy and regret;
+      ``regret_as_share``: also the regret as a share of the optimum's mean |return|;
+    * ``canonical_tasks``: the paper's fixed case (its on-steps are printed after training),
+      or None;
+    * ``reproduce``: its report (:class:`ReproduceSpec`); ``gym_id``: a Gymnasium id.
+    """
+
+    name: str
+    summary: str
+    params: Callable[[], HeaterParams]
+    training_tasks: Callable[[], TaskDistribution]
+    held_out_tasks: Callable[[int | None], Task]
+    tasks_help: str  # evaluate's description of its tasks; {n} and {seed} are filled in
+    held_out_label: str = "tasks"
+    evaluation_tasks: Callable[[int, int], Task] | None = None
+    tank_sets: tuple[str, ...] = ("paper",)
+    features: str = "physics"
+    shaping: str = "none"
+    ppo: Mapping[str, Any] = field(default_factory=dict)
+    ppo_by_tanks: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    horizon_steps: int = 90
+    signals: bool = False
+    summary_metrics: tuple[str, ...] = ()
+    regret_as_share: bool = False
+    canonical_tasks: Callable[[], Task] | None = None
+    reproduce: ReproduceSpec | None = None
+    gym_id: str | None = None
+
+    @property
+    def continuing(self) -> bool:
+        """Its episodes are continuing days (truncated, never terminated)."""
+        return bool(self.params().continuing)
+
+    def ppo_defaults(self, tanks: str | None = None) -> dict:
+        """Its PPO recipe for a tank set (default: its first): the PPOConfig fields it sets."""
+        tanks = self.tank_sets[0] if tanks is None else tanks
+        return {"features": self.features, "shaping": self.shaping, "tanks": self.tank_sets[0], **self.ppo,
+                **self.ppo_by_tanks.get(tanks, {})}
+
+    def check_tanks(self, tanks: str) -> str:
+        if tanks not in self.tank_sets:
+            raise ValueError(f"scenario {self.name!r} runs on the tank set(s) {', '.join(self.tank_sets)}, "
+                             f"not {tanks!r}")
+        return tanks
+
+    def tasks_for_evaluation(self, n: int, seed: int) -> Task:
+        if self.evaluation_tasks is not None:
+            return self.evaluation_tasks(n, seed)
+        return self.held_out_tasks(n)
