@@ -25,7 +25,7 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q -n 2
 
 test-all: $(STAMP)
-	$(BIN)/python -m pytest -q -n 2 -m ""
+	JAXHEAT_HYPOTHESIS=full $(BIN)/python -m pytest -q -n 2 -m ""
 
 bench: $(STAMP)
 	$(BIN)/python bench/run_all.py

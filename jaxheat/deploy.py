@@ -21,6 +21,7 @@ the observation normalisation and the tank constants of the input features (and 
 
 from __future__ import annotations
 
+import json
 import zipfile
 from pathlib import Path
 
@@ -29,8 +30,42 @@ import numpy as np
 from jaxheat.features import DEFAULT_COSTS, TANK_CONSTANTS, feature_set, policy_inputs, tank_constants, tank_observation
 from jaxheat.io import atomic_write
 
-FORMAT = "jaxheat-policy/2"
-OLD_FORMAT = "jaxheat-policy/1"  # raw-observation policies, before the physics features
+FORMAT = "jaxheat-policy/3"
+OLD_FORMATS = ("jaxheat-policy/2", "jaxheat-policy/1")  # 2: no spec; 1: raw-observation policies, before the features
+SPEC_VERSION = 3
+
+
+def policy_spec(policy) -> dict:
+    """The spec an export carries (its ``spec`` entry, JSON), format 3:
+
+    * ``feature_spec``: the feature set, its inputs' order and width, their normalisation
+      (``obs_center``, ``obs_scale``) and what they need from the task (``forecast_steps``
+      of ``forecast_field``) and from the training tank (``loss_factor``, ``heat_rise_c``,
+      ``costs``);
+    * ``information``: what the policy reads of the future (:class:`jaxheat.features.FeatureSet`);
+    * ``history``: what a stateful policy keeps between steps (None: it keeps nothing);
+    * ``domain``: what it was trained on: the scenario, the tank set and the tank's fields.
+
+    Later versions add fields; readers ignore the ones they do not know.
+    """
+    features = feature_set(policy.features)
+    trained = getattr(policy, "trained_params", None)
+    return {
+        "spec_version": SPEC_VERSION,
+        "feature_spec": {"name": features.name, "observation": features.describe(policy.forecast_steps),
+                         "observation_width": features.sensor_width(policy.forecast_steps),
+                         "inputs": features.num_inputs(policy.forecast_steps),
+                         "obs_center": [float(x) for x in policy.obs_center],
+                         "obs_scale": [float(x) for x in policy.obs_scale],
+                         "forecast_field": features.forecast_field, "forecast_steps": int(policy.forecast_steps),
+                         "training_tank": features.training_tank, "episode_tank": features.episode_tank,
+                         "loss_factor": float(policy.loss_factor), "heat_rise_c": float(policy.heat_rise_c),
+                         "costs": [float(c) for c in policy.costs]},
+        "information": features.information,
+        "history": None,
+        "domain": {"scenario": getattr(policy, "scenario", None), "tanks": getattr(policy, "tanks", None),
+                   "tank": dict(trained) if trained else None},
+    }
 
 
 def export_policy(policy, path) -> Path:
@@ -40,7 +75,8 @@ def export_policy(policy, path) -> Path:
         raise ValueError(f"export path must end in .npz, got {path}")
     actor = policy.network["params"]["actor"]
     layers = sorted(actor, key=lambda name: int(name.split("_")[-1]))
-    arrays = {"format": np.array(FORMAT), "obs_center": np.asarray(policy.obs_center, np.float32),
+    arrays = {"format": np.array(FORMAT), "spec": np.array(json.dumps(policy_spec(policy))),
+              "obs_center": np.asarray(policy.obs_center, np.float32),
               "obs_scale": np.asarray(policy.obs_scale, np.float32), "features": np.array(policy.features),
               "loss_factor": np.array(policy.loss_factor, np.float64),
               "heat_rise_c": np.array(policy.heat_rise_c, np.float64)}
@@ -102,24 +138,28 @@ class NumpyPolicy:
         try:
             with np.load(path, allow_pickle=False) as data:
                 fmt = str(data["format"]) if "format" in data.files else ""
-                if fmt not in (FORMAT, OLD_FORMAT):
+                if fmt not in (FORMAT, *OLD_FORMATS):
                     raise ValueError(f"{path} is not a jaxheat policy export (format {FORMAT})")
+                first = fmt == OLD_FORMATS[-1]
                 n = sum(1 for k in data.files if k.startswith("kernel_"))
                 required = ["obs_center", "obs_scale", *(f"{a}_{i}" for i in range(n) for a in ("kernel", "bias"))]
-                required += ["features", "loss_factor", "heat_rise_c"] if fmt == FORMAT else []
+                required += [] if first else ["features", "loss_factor", "heat_rise_c"]
                 missing = [name for name in required if name not in data.files]
                 if missing:
                     raise KeyError(", ".join(repr(name) for name in missing))
-                extra = (dict(features="raw") if fmt == OLD_FORMAT else
+                extra = (dict(features="raw") if first else
                          dict(features=str(data["features"]), loss_factor=data["loss_factor"],
                               heat_rise_c=data["heat_rise_c"]))
+                spec = _read_spec(data["spec"]) if "spec" in data.files else None
                 if feature_set(extra["features"]).forecast_field is not None:
                     for name in ("forecast_steps", "costs"):
                         if name not in data.files:
                             raise KeyError(repr(name))
                     extra.update(forecast_steps=int(data["forecast_steps"]), costs=data["costs"])
-                return cls([data[f"kernel_{i}"] for i in range(n)], [data[f"bias_{i}"] for i in range(n)],
-                           data["obs_center"], data["obs_scale"], **extra)
+                policy = cls([data[f"kernel_{i}"] for i in range(n)], [data[f"bias_{i}"] for i in range(n)],
+                             data["obs_center"], data["obs_scale"], **extra)
+                policy.spec = spec
+                return policy
         except ValueError as err:
             if str(err).startswith(str(path)):
                 raise
@@ -129,6 +169,18 @@ class NumpyPolicy:
         except (OSError, EOFError, zipfile.BadZipFile) as err:
             raise ValueError(f"cannot read policy {path}: {getattr(err, 'strerror', None) or err} "
                              f"(expected the .npz of `jaxheat export`)") from None
+
+    spec: dict | None = None  # format 3: the export's spec (policy_spec); None for older files
+
+    @property
+    def information(self) -> str:
+        """What the policy reads of the future ("present", "forecast" or "oracle")."""
+        return self.feature_set.information
+
+    @property
+    def domain(self) -> dict | None:
+        """The scenario, tank set and tank it was trained on (None for exports before format 3)."""
+        return None if self.spec is None else self.spec.get("domain")
 
     def logits(self, obs, tank=None) -> np.ndarray:
         obs = np.asarray(obs, np.float32)
@@ -170,6 +222,16 @@ class NumpyPolicy:
         (HeaterParams fields) for a policy that serves any tank."""
         actions = np.argmax(self.logits(obs, tank), axis=-1)
         return int(actions) if np.ndim(actions) == 0 else actions.astype(np.int64)
+
+
+def _read_spec(value) -> dict:
+    try:
+        spec = json.loads(str(value))
+    except json.JSONDecodeError as err:
+        raise ValueError(f"its spec is not JSON ({err})") from None
+    if not isinstance(spec, dict) or not isinstance(spec.get("spec_version"), int):
+        raise ValueError("its spec has no spec_version")
+    return spec
 
 
 def _finite(name: str, value, ndim: int, shape: tuple | None = None) -> np.ndarray:

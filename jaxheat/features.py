@@ -210,11 +210,16 @@ class FeatureSet:
       observation (one policy for any tank);
     * ``forecast_field``: the ``HeaterParams`` field whose value is the length of the
       forecast the observation ends with (kept as the policy's ``forecast_steps``), or None;
-    * ``precompute``: the trainer computes the inputs once per env step (long forecasts).
+    * ``precompute``: the trainer computes the inputs once per env step (long forecasts);
+    * ``information``: what the observation tells of the future besides the task's own
+      target and deadline: ``"present"`` (nothing), ``"forecast"`` (a published forecast,
+      such as day-ahead prices) or ``"oracle"`` (the task's own future, such as the draws it
+      will have: fine in simulation, not known in a home).
     """
 
     name: str = ""
     help: str = ""
+    information = "present"
     training_tank = True
     episode_tank = False
     forecast_field: str | None = None
@@ -308,6 +313,7 @@ class TariffFeatures(FeatureSet):
     name = "tariff"
     help = "the physics inputs and the cheapest-steps rule over a forecast of price and carbon"
     forecast_field = "forecast_steps"
+    information = "forecast"  # day-ahead prices are published the day before
     precompute = True  # a 360-step forecast: computed once per env step, not in every epoch
 
     def num_inputs(self, forecast_steps=0):
@@ -337,6 +343,7 @@ class DailyFeatures(FeatureSet):
     name = "daily"
     help = "the clock, the draws ahead in bins and the just-in-time shortfall: a continuing day"
     forecast_field = "draw_forecast_bins"
+    information = "oracle"  # the litres ahead come from the task's own draws
 
     def num_inputs(self, forecast_steps=0):
         return 8 + int(forecast_steps)

@@ -44,7 +44,7 @@ def test_a_long_deadline_runs_without_the_optimum(capsys):
 def test_chunked_evaluation_equals_one_batch_bit_for_bit():
     params = jaxheat.HeaterParams()
     tasks = jaxheat.TaskDistribution().sample(jax.random.key(0), (257,))
-    many_tanks = params.replace(mass_kg=np.linspace(40, 60, 257).astype(np.float32))
+    many_tanks = params.replace(mass_kg=np.round(np.linspace(40, 60, 257) / 2.5).astype(np.float32) * 2.5)  # 9 tanks
     for controller, p in ((BangBang(), params), (Optimal(), params), (Optimal(), many_tanks),
                           (MctsPlanner.create(MctsConfig(num_simulations=8)), params)):
         whole = evaluate(controller, p, tasks, jax.random.key(3))

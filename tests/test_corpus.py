@@ -17,7 +17,9 @@ def saved():
         return {k: data[k] for k in data.files}
 
 
-@pytest.mark.parametrize("group", sorted(cases.CASES))
+# The saved policies run in the fast tier; every controller and the PPO updates (90 s) in `make test-all`.
+@pytest.mark.parametrize("group", [pytest.param(g, marks=[] if g == "policies" else [pytest.mark.slow])
+                                   for g in sorted(cases.CASES)])
 def test_results_equal_the_saved_corpus_bit_for_bit(saved, group):
     now = cases.CASES[group]()
     expected = {k: v for k, v in saved.items() if k.split("/")[0].startswith(_prefixes(group))}

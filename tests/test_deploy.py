@@ -75,3 +75,35 @@ def test_non_finite_observations_are_refused_not_answered_with_off(tmp_path, obs
         policy.act(obs)
     with pytest.raises(ValueError, match="last axis 4"):
         policy.act([20.0, 60.0, 20.0])
+
+
+def test_an_export_carries_its_spec_and_older_formats_still_load(tmp_path):
+    import json
+
+    from jaxheat.deploy import NumpyPolicy, export_policy
+    from tests.corpus.cases import POLICIES
+    from train.checkpoint import load_policy
+
+    for name, information in (("paper", "present"), ("tariff", "forecast"), ("daily", "oracle"), ("wide", "present")):
+        policy = load_policy(POLICIES / f"{name}.msgpack")  # format-2 checkpoints of the corpus
+        path = export_policy(policy, tmp_path / f"{name}.npz")
+        loaded = NumpyPolicy.load(path)
+        assert loaded.spec["spec_version"] == 3 and loaded.information == information
+        assert loaded.spec["feature_spec"]["name"] == policy.features
+        assert loaded.spec["feature_spec"]["inputs"] == loaded.kernels[0].shape[0]
+        assert loaded.domain["scenario"] == policy.scenario and loaded.domain["tanks"] == policy.tanks
+        assert loaded.spec["history"] is None
+        # a format-2 file (no spec) loads as before, with an unknown domain
+        with np.load(path) as data:
+            arrays = {k: data[k] for k in data.files if k != "spec"}
+        arrays["format"] = np.array("jaxheat-policy/2")
+        old = tmp_path / f"{name}-2.npz"
+        np.savez(old, **arrays)
+        assert NumpyPolicy.load(old).domain is None
+    with np.load(path) as data:
+        broken = {k: data[k] for k in data.files}
+    broken["spec"] = np.array("{not json")
+    np.savez(tmp_path / "broken.npz", **broken)
+    with pytest.raises(ValueError, match="spec is not JSON"):
+        NumpyPolicy.load(tmp_path / "broken.npz")
+    assert json.loads(str(np.load(path)["spec"]))["domain"]["tanks"] == "wide"

@@ -67,6 +67,7 @@ def test_ppo_trains_and_acts_on_day_long_priced_episodes():
     assert ev["on_steps"].shape == (4,) and np.all(np.isfinite(ev["regret"]))
 
 
+@pytest.mark.slow  # 46 s; the tariff scenario's fast quality test is in tests/test_quality.py
 def test_tariff_reproduction_writes_its_table_figures_and_readme(tmp_path):
     train_run(TINY_TARIFF, tmp_path / "run", progress=False, params=tariff.scenario_params())
     out = tmp_path / "tariff"

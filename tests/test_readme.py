@@ -40,3 +40,18 @@ def test_the_daily_block_runs_and_just_in_time_serves_more_hot_water_on_less_ene
     assert float(lines["JustInTime"][1]) < float(lines["Thermostat"][1])  # net Wh
     assert float(lines["JustInTime"][3]) <= float(lines["Thermostat"][3])  # litres below 45 C
     assert scope["obs"].shape == (19,)
+
+
+def test_the_adding_a_scenario_block_registers_a_scenario_the_command_line_evaluates(capsys):
+    from jaxheat import scenarios
+    from jaxheat.apps.cli import main
+
+    code = re.search(r"## Adding a scenario, a controller or a feature set\n.*?```python\n(.*?)```", README.read_text(),
+                     re.S).group(1)
+    try:
+        exec(compile(code, "README.md", "exec"), {})
+        assert main(["evaluate", "--scenario", "small", "--controller", "latest-start", "--n-tasks", "16",
+                     "--no-progress"]) == 0
+        assert "16 small-tank tasks" in capsys.readouterr().out
+    finally:
+        scenarios.unregister("small")

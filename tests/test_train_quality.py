@@ -1,9 +1,12 @@
 """The issue's quality promise, end to end: the default config trains to the target.
 
-About 45 s on 2 CPU cores; it guards the defaults (features, schedule, scales) as a whole.
+About 65 s on 2 CPU cores, so it is marked slow (``make test-all``); it guards the defaults
+(features, schedule, scales) as a whole. ``tests/test_quality.py`` keeps a short quality test
+of every scenario in the fast tier.
 """
 
 import numpy as np
+import pytest
 
 import jaxheat
 from jaxheat.controllers import Optimal
@@ -12,6 +15,7 @@ from train import PPOConfig
 from train.loop import held_out_tasks, train_run
 
 
+@pytest.mark.slow
 def test_default_config_reaches_the_quality_target(tmp_path):
     config = PPOConfig()
     final = train_run(config, tmp_path / "run", progress=False)

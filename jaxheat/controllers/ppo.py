@@ -5,12 +5,13 @@ from __future__ import annotations
 from typing import Any
 
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
 
 from jaxheat.controllers.base import Stateless
 from jaxheat.env import observe
 from jaxheat.features import feature_set
-from jaxheat.params import HeaterParams
+from jaxheat.params import PARAM_FIELDS, HeaterParams
 from jaxheat.networks import NETWORK_FIELDS, OBS_CENTER, OBS_SCALE, ActorCritic, make_network, network_observation
 
 _DEFAULT = ActorCritic()
@@ -38,12 +39,19 @@ class PPOPolicy(Stateless):
     heat_rise_c: float = struct.field(pytree_node=False, default=_DEFAULT.heat_rise_c)
     forecast_steps: int = struct.field(pytree_node=False, default=0)
     costs: tuple[float, ...] = struct.field(pytree_node=False, default=_DEFAULT.costs)
+    # The training domain (written into an export's spec): scenario, tank set and the tank's fields.
+    scenario: str | None = struct.field(pytree_node=False, default=None)
+    tanks: str | None = struct.field(pytree_node=False, default=None)
+    trained_params: tuple | None = struct.field(pytree_node=False, default=None)  # ((field, value), ...)
 
     @classmethod
     def from_config(cls, network, config, params: HeaterParams = HeaterParams()) -> "PPOPolicy":
         """The policy of a network trained with this PPOConfig on the tank ``params``."""
         module = make_network(config, params)
-        return cls(network=network, reward_scale=float(config.reward_scale),
+        fields = tuple((name, float(np.asarray(getattr(params, name)))) for name in PARAM_FIELDS
+                       if np.ndim(getattr(params, name)) == 0)
+        return cls(network=network, reward_scale=float(config.reward_scale), scenario=str(config.scenario),
+                   tanks=str(config.tanks), trained_params=fields,
                    **{name: getattr(module, name) for name in NETWORK_FIELDS})
 
     def _module(self):

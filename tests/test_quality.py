@@ -1,0 +1,42 @@
+"""A short quality test per scenario (the fast tier): 200k PPO steps, about 10-15 s each.
+
+The thresholds are loose, several times what these runs reach (measured: regret 3.7% of the
+optimum's mean |return| on the paper's tasks, 8.7% on the tariff nights, 12.7% on the real
+draw days), but far below what a trainer that does not learn gives: the paper's bang-bang
+is at 112%, the tariff's bang-bang at 22%, the daily thermostat at 104%. The full recipes,
+with the targets the README reports, are the slow tests.
+"""
+
+import jax
+import numpy as np
+import pytest
+
+from jaxheat import scenarios
+from jaxheat.controllers.ppo import PPOPolicy
+from jaxheat.evaluate import evaluate
+from train import PPOConfig
+from train.trainer import make_train, scenario_distribution, scenario_params
+
+SHORT = dict(num_envs=64, num_steps=32, num_minibatches=4, chunk_updates=10, total_timesteps=200_000)
+# scenario -> (held-out tasks scored, largest regret share, smallest on_target rate or None, most cold litres a day)
+LIMITS = {"paper": (64, 0.15, 0.7, None), "tariff": (16, 0.15, None, None), "daily": (8, 0.4, None, 5.0)}
+
+
+@pytest.mark.parametrize("name", sorted(LIMITS))
+def test_a_short_run_of_every_scenario_learns(name):
+    n_tasks, max_regret_share, min_on_target, max_cold_l = LIMITS[name]
+    config = PPOConfig(scenario=name, **SHORT)
+    params = scenario_params(config)
+    runner, _ = jax.jit(make_train(config, params, scenario_distribution(config)))(jax.random.key(0))
+    policy = PPOPolicy.from_config(runner.network, config, params)
+    ev = evaluate(policy, params, scenarios.make(name).held_out_tasks(n_tasks))
+    regret_share = float(np.mean(ev["regret"])) / abs(float(np.mean(ev["optimal_return"])))
+    assert regret_share <= max_regret_share, f"{name}: regret {regret_share:.3f} of the optimum's |return|"
+    if min_on_target is not None:
+        assert np.mean(ev["on_target"]) >= min_on_target
+    if max_cold_l is not None:
+        assert np.mean(ev["cold_l"]) <= max_cold_l
+
+
+def test_every_registered_builtin_scenario_has_a_quality_test():
+    assert set(scenarios.demo_names()) <= set(LIMITS)
