@@ -32,6 +32,7 @@ from jaxheat.io import atomic_write
 
 FORMAT = "jaxheat-policy/3"
 OLD_FORMATS = ("jaxheat-policy/2", "jaxheat-policy/1")  # 2: no spec; 1: raw-observation policies, before the features
+OLD_FORMAT = OLD_FORMATS[-1]
 SPEC_VERSION = 3
 
 
@@ -44,7 +45,8 @@ def policy_spec(policy) -> dict:
       ``costs``);
     * ``information``: what the policy reads of the future (:class:`jaxheat.features.FeatureSet`);
     * ``history``: what a stateful policy keeps between steps (None: it keeps nothing);
-    * ``domain``: what it was trained on: the scenario, the tank set and the tank's fields.
+    * ``domain``: what it was trained on: the ``scenario``, the tank set (``tanks``) and the
+      training tank's fields (``params``).
 
     Later versions add fields; readers ignore the ones they do not know.
     """
@@ -64,7 +66,7 @@ def policy_spec(policy) -> dict:
         "information": features.information,
         "history": None,
         "domain": {"scenario": getattr(policy, "scenario", None), "tanks": getattr(policy, "tanks", None),
-                   "tank": dict(trained) if trained else None},
+                   "params": dict(trained) if trained else None},
     }
 
 

@@ -261,6 +261,12 @@ class FeatureSet:
     def normalised(obs, obs_center, obs_scale, xp):
         return (obs[..., :4] - xp.asarray(obs_center, xp.float32)) / xp.asarray(obs_scale, xp.float32)
 
+    @classmethod
+    def with_normalised(cls, obs, extra: list, obs_center, obs_scale, xp):
+        """``[normalised observation, extra inputs]`` as one float32 array."""
+        return xp.concatenate([cls.normalised(obs, obs_center, obs_scale, xp), xp.stack(extra, axis=-1).astype(xp.float32)],
+                              axis=-1)
+
 
 class RawFeatures(FeatureSet):
     name = "raw"
@@ -284,8 +290,7 @@ class PhysicsFeatures(FeatureSet):
     def inputs(self, obs, *, obs_center, obs_scale, loss_factor, heat_rise_c, xp, **_):
         obs = obs[..., :4]
         extra = physics_inputs(obs, loss_factor, heat_rise_c, 10.0, xp)
-        return xp.concatenate([self.normalised(obs, obs_center, obs_scale, xp), xp.stack(extra, axis=-1).astype(xp.float32)],
-                              axis=-1)
+        return self.with_normalised(obs, extra, obs_center, obs_scale, xp)
 
 
 class TankFeatures(FeatureSet):
@@ -305,8 +310,7 @@ class TankFeatures(FeatureSet):
         paying_steps = worth / xp.maximum(-xp.log1p(-loss_factor), 1e-9)
         extra += [xp.log10(xp.maximum(loss_factor, 1e-6)) + 2.0, xp.log(heat_rise_c), worth - 2.0,
                   xp.clip((obs[..., 3] - paying_steps) / 10.0, -10.0, 10.0)]
-        return xp.concatenate([self.normalised(obs, obs_center, obs_scale, xp), xp.stack(extra, axis=-1).astype(xp.float32)],
-                              axis=-1)
+        return self.with_normalised(obs, extra, obs_center, obs_scale, xp)
 
 
 class TariffFeatures(FeatureSet):
@@ -335,8 +339,7 @@ class TariffFeatures(FeatureSet):
         base = obs[..., :4]
         extra = physics_inputs(base, loss_factor, heat_rise_c, 60.0, xp)  # deadlines ~6x the paper's (360 steps)
         extra += tariff_inputs(obs, forecast_steps, loss_factor, heat_rise_c, costs, xp)
-        return xp.concatenate([self.normalised(base, obs_center, obs_scale, xp), xp.stack(extra, axis=-1).astype(xp.float32)],
-                              axis=-1)
+        return self.with_normalised(base, extra, obs_center, obs_scale, xp)
 
 
 class DailyFeatures(FeatureSet):

@@ -129,6 +129,7 @@ def test_plan_with_the_true_params_is_the_controller_itself_and_with_wrong_ones_
         PlanWith(Optimal(), TankDistribution().sample(jax.random.key(0), (2,)))
 
 
+@pytest.mark.slow  # 20 s; the corpus and the wide quality runs cover the path
 def test_cli_train_wide_then_evaluate_and_deploy_on_a_given_tank(tmp_path, capsys):
     runs = tmp_path / "runs"
     assert main(["train", "--tanks", "wide", "--total-timesteps", "8192", "--chunk-updates", "1",

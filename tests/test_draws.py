@@ -8,6 +8,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from hypothesis import given, settings
+
+from tests.budget import examples
 from hypothesis import strategies as st
 
 import jaxheat
@@ -54,7 +56,7 @@ physics = st.fixed_dictionaries(dict(
     legionella_period_s=st.floats(600.0, 6000.0), max_temp_c=st.floats(55.0, 90.0)))
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=examples(25), deadline=None)
 @given(physics, st.floats(20.0, 70.0), st.integers(1, 60), st.booleans(), st.integers(0, 3), st.integers(0, 2**31 - 1))
 def test_draws_continuing_days_and_their_metrics_agree_with_the_reference(phys, t0, horizon, continuing, bins, seed):
     rng = np.random.default_rng(seed)

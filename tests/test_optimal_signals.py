@@ -5,6 +5,8 @@ import itertools
 import numpy as np
 import pytest
 from hypothesis import given, settings
+
+from tests.budget import examples
 from hypothesis import strategies as st
 
 from jaxheat import HeaterParams, Task
@@ -28,7 +30,7 @@ def brute_force(params: HeaterParams, t0, target, deadline, price, carbon):
     return best
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=examples(25), deadline=None)
 @given(st.integers(1, 12), st.integers(0, 2**31 - 1))
 def test_optimum_equals_brute_force_on_random_prices_and_carbon(deadline, seed):
     rng = np.random.default_rng(seed)

@@ -9,6 +9,8 @@ by (1 - loss factor), so over 90 steps the drift stays well under 1e-4 degC; we 
 import jax
 import numpy as np
 from hypothesis import given, settings
+
+from tests.budget import examples
 from hypothesis import strategies as st
 
 import jaxheat
@@ -65,7 +67,7 @@ def test_paper_fixed_point_in_the_reference():
     assert terminated and abs(env.temp - 60.01) < 0.01 and info["on_target"]
 
 
-@settings(max_examples=20, deadline=None)
+@settings(max_examples=examples(20), deadline=None)
 @given(st.integers(0, 2**31 - 1))
 def test_per_episode_tanks_agree_with_the_reference_given_each_tank(seed):
     """gym.make(..., tanks="wide") draws a tank per reset; the reference env, given that tank

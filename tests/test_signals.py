@@ -5,6 +5,8 @@ import jax
 import numpy as np
 import pytest
 from hypothesis import given, settings
+
+from tests.budget import examples
 from hypothesis import strategies as st
 
 import jaxheat
@@ -98,7 +100,7 @@ signal_params = st.fixed_dictionaries(dict(
     w_energy=st.floats(0.0, 2.0), w_cost=st.floats(0.0, 3.0), w_carbon=st.floats(0.0, 1e-3)))
 
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=examples(30), deadline=None)
 @given(signal_params, st.integers(1, 40), st.integers(0, 4), st.integers(0, 2**31 - 1))
 def test_core_gym_and_reference_agree_with_signals_and_forecast(phys, deadline, k, seed):
     rng = np.random.default_rng(seed)

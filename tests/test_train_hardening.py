@@ -176,6 +176,7 @@ def test_resume_refuses_flags_that_differ_from_the_run_naming_them(tmp_path, cap
         main(["train", "--resume", str(other)])
 
 
+@pytest.mark.slow  # 24 s: three trainings
 def test_the_real_step_count_is_printed_and_wall_time_adds_up_over_resumes(tmp_path, capsys):
     runs = tmp_path / "runs"
     flags = [f if f != "1536" else "1100" for f in TINY_FLAGS]  # 1100 asked: 3 chunks of 512 run
