@@ -166,7 +166,7 @@ def tariff_inputs(obs, forecast_steps: int, loss_factor: float, heat_rise_c: flo
     j = xp.arange(k, dtype=xp.float32)
     valid = j < steps_left
     heat = heat_rise_c * (1.0 - loss_factor) ** xp.maximum(steps_left - 1.0 - j, 0.0)
-    cost = on_step_cost_per_kwh_folded(energy, w_price, w_carbon, price, carbon)
+    cost = on_step_cost(energy, w_price, w_carbon, 1.0, price, carbon)  # the kWh is folded into the weights
     now = cost[..., :1]
     needed = heat_needed_c(base[..., 0], base[..., 1], base[..., 2], base[..., 3], loss_factor)
     heat_now = heat[..., 0]
@@ -178,12 +178,6 @@ def tariff_inputs(obs, forecast_steps: int, loss_factor: float, heat_rise_c: flo
     worth = 1.0 - now[..., 0] / xp.maximum(beta * heat_now, 1e-9)
     return [xp.clip(shortfall, -10.0, 10.0) / 2.0, xp.sum(cheaper, axis=-1) / count,
             xp.clip(z, -5.0, 5.0) / 2.0, xp.clip(worth, -5.0, 1.0)]
-
-
-def on_step_cost_per_kwh_folded(energy, w_price, w_carbon, price, carbon):
-    """:func:`jaxheat.reward.on_step_cost` with the kWh already folded into the weights
-    (the ``costs`` a policy keeps, :func:`cost_terms`)."""
-    return on_step_cost(energy, w_price, w_carbon, 1.0, price, carbon)
 
 
 def physics_inputs(obs, loss_factor, heat_rise_c, steps_scale: float, xp=np, clip_n: bool = False) -> list:
@@ -398,10 +392,6 @@ def feature_set(features: "str | FeatureSet") -> FeatureSet:
     if found is None:
         raise ValueError(f"features must be one of {feature_set_names()}, got {features!r}")
     return found
-
-
-def check_features(features: str) -> str:
-    return feature_set(features).name
 
 
 def num_inputs(features: str, forecast_steps: int = 0) -> int:

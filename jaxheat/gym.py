@@ -359,25 +359,26 @@ def _trajectory_image(history, target_c: float, deadline: int, dt_s: float) -> n
     return np.asarray(canvas.buffer_rgba())[..., :3].copy()
 
 
-def scenario_env(scenario: str, render_mode: str | None = None, **overrides) -> HeaterEnv:
-    """A registered scenario's Gymnasium env (its id, e.g. ``jaxheat/DailyHeater-v0``): its
-    params and random training tasks; any keyword as for :class:`HeaterEnv` (``params=`` and
-    ``distribution=`` replace the scenario's)."""
+def _scenario_parts(scenario: str, overrides: dict) -> tuple:
+    """``(params, distribution)`` of a registered scenario, unless ``overrides`` gives them."""
     from jaxheat import scenarios
 
     found = scenarios.make(scenario)
     distribution = overrides.pop("distribution", None) or found.training_tasks()
-    params = overrides.pop("params", None) or found.params()
+    return overrides.pop("params", None) or found.params(), distribution
+
+
+def scenario_env(scenario: str, render_mode: str | None = None, **overrides) -> HeaterEnv:
+    """A registered scenario's Gymnasium env (its id, e.g. ``jaxheat/DailyHeater-v0``): its
+    params and random training tasks; any keyword as for :class:`HeaterEnv` (``params=`` and
+    ``distribution=`` replace the scenario's)."""
+    params, distribution = _scenario_parts(scenario, overrides)
     return HeaterEnv(params=params, distribution=distribution, render_mode=render_mode, **overrides)
 
 
 def scenario_vector_env(scenario: str, num_envs: int = 8, **overrides) -> "HeaterVectorEnv":
     """The vector form of a scenario's env."""
-    from jaxheat import scenarios
-
-    found = scenarios.make(scenario)
-    distribution = overrides.pop("distribution", None) or found.training_tasks()
-    params = overrides.pop("params", None) or found.params()
+    params, distribution = _scenario_parts(scenario, overrides)
     return HeaterVectorEnv(num_envs=num_envs, params=params, distribution=distribution, **overrides)
 
 

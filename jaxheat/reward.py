@@ -17,10 +17,6 @@ plain-Python UCB1 planner keep their own copies on purpose: they are the second 
 
 from __future__ import annotations
 
-TERMS = ("energy", "cost", "carbon", "deadline", "comfort", "cold_litres", "legionella")
-WEIGHTS = {"energy": "w_energy", "cost": "w_cost", "carbon": "w_carbon", "deadline": "beta_per_c",
-           "comfort": "w_comfort", "cold_litres": "w_cold_l", "legionella": "w_legionella"}
-
 
 def _field(params, name: str):
     return params[name] if isinstance(params, dict) else getattr(params, name)

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from jaxheat import scenarios
-from jaxheat.features import feature_set, feature_set_names
+from jaxheat.features import feature_set_names
 from jaxheat.networks import OBS_CENTER, OBS_SCALE
 
 SHAPINGS = ("none", "heat", "draws")
@@ -231,17 +231,11 @@ class PPOConfig:
 
     def _check_scenario(self, scenario) -> None:
         """The features, shaping and discount must suit the scenario's observation and episodes."""
+        try:
+            scenario.check_features(self.features)
+        except ValueError as err:
+            raise ValueError(f"PPOConfig.{err}") from None
         params = scenario.params()
-        features = feature_set(self.features)
-        forecasts = {name for name in ("forecast_steps", "draw_forecast_bins") if getattr(params, name)}
-        if forecasts != ({features.forecast_field} - {None}):
-            if features.forecast_field is not None and features.forecast_field not in forecasts:
-                owners = " or ".join(repr(name) for name in scenarios.with_features(self.features)) or "one with it"
-                raise ValueError(f"PPOConfig.features {self.features!r} read a forecast ({features.forecast_field}) "
-                                 f"that scenario {scenario.name!r} does not show: they go with scenario {owners}")
-            shown = ", ".join(sorted(forecasts)) or "no forecast"
-            raise ValueError(f"PPOConfig.scenario {scenario.name!r} needs features {scenario.features!r} (its "
-                             f"observation has {shown}), got features {self.features!r}")
         if self.shaping == "heat" and params.continuing:
             raise ValueError(f"PPOConfig.shaping 'heat' is for deadline tasks; scenario {scenario.name!r} is a "
                              f"continuing day: use draws or none")

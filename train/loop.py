@@ -19,7 +19,7 @@ from jaxheat.evaluate import Evaluation, evaluate
 from jaxheat.params import HeaterParams, Task
 from jaxheat.io import atomic_write_text, folder_lock, remove_stale_temp_files, write_table
 from train import checkpoint
-from train.config import PPOConfig
+from train.config import BASE_DEFAULTS, PPOConfig
 from train.trainer import METRIC_NAMES, make_trainer, scenario_distribution
 
 EVAL_SEED = 10_007  # held-out tanks: a key the training never uses (the +1 of the tasks' key)
@@ -38,7 +38,7 @@ class TrainingDiverged(ValueError):
 def held_out_tasks(n: int, config: PPOConfig | None = None) -> Task:
     """The tasks of the periodic evaluation: the scenario's held-out tasks (``n`` of them;
     the paper's are drawn with a key the training never uses)."""
-    return scenarios.make((config or PPOConfig()).scenario).held_out_tasks(n)
+    return scenarios.make(BASE_DEFAULTS["scenario"] if config is None else config.scenario).held_out_tasks(n)
 
 
 def held_out_tanks(config: PPOConfig, params: HeaterParams, n: int) -> HeaterParams:

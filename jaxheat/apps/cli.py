@@ -16,7 +16,6 @@ from jaxheat.apps.reproduce import add_reproduce_parser
 from jaxheat.evaluate import evaluate, memory_plan
 from jaxheat.identify import identify, read_trace
 from jaxheat.io import atomic_write_text, os_error_text, trajectory_text, write_table
-from jaxheat.features import feature_set
 from jaxheat.params import PARAM_FIELDS, Task, load_params, validate_params, validate_task
 from train.cli import HelpFormatter, add_export_parser, add_train_parser
 
@@ -140,12 +139,12 @@ def cmd_evaluate(args) -> int:
     except ValueError as err:
         raise SystemExit(f"error: {err}") from None
     controller = build_controller(args)
-    trained_on = getattr(controller, "features", None)
-    if trained_on is not None and feature_set(trained_on).forecast_field is not None and trained_on != scenario.features:
-        owners = " or ".join(f"--scenario {name}" for name in scenarios.with_features(trained_on)) or \
-            "the scenario it was trained on"
-        raise SystemExit(f"error: this PPO policy was trained with features {trained_on!r} (it reads their forecast), "
-                         f"which scenario {scenario.name!r} does not show; evaluate it with {owners}")
+    trained_on = getattr(controller, "features", None)  # a PPO policy reads what it was trained on
+    if trained_on is not None:
+        try:
+            scenario.check_features(trained_on)
+        except ValueError as err:
+            raise SystemExit(f"error: this PPO policy cannot run on scenario {scenario.name!r}: its {err}") from None
     # Refuse work that cannot fit before drawing a single task (the estimate names what is too big).
     memory_plan(controller, args.n_tasks, scenario.horizon_steps, with_optimum=not args.no_optimum,
                 signals=scenario.signals)

@@ -121,8 +121,26 @@ class Scenario:
     def ppo_defaults(self, tanks: str | None = None) -> dict:
         """Its PPO recipe for a tank set (default: its first): the PPOConfig fields it sets."""
         tanks = self.tank_sets[0] if tanks is None else tanks
-        return {"features": self.features, "shaping": self.shaping, "tanks": self.tank_sets[0], **self.ppo,
-                **self.ppo_by_tanks.get(tanks, {})}
+        return {"features": self.features, "shaping": self.shaping, **self.ppo, **self.ppo_by_tanks.get(tanks, {})}
+
+    def check_features(self, features: str) -> str:
+        """``ValueError`` unless the feature set ``features`` reads this scenario's observation:
+        the forecast it shows (price and carbon, or draws) is the one the set reads, if any."""
+        from jaxheat import scenarios
+        from jaxheat.features import feature_set
+
+        found, params = feature_set(features), self.params()
+        shown = {name for name in ("forecast_steps", "draw_forecast_bins") if getattr(params, name)}
+        if shown == ({found.forecast_field} - {None}):
+            return features
+        if found.forecast_field is not None and found.forecast_field not in shown:
+            owners = scenarios.with_features(features)
+            where = " or ".join(repr(name) for name in owners) or "one that shows it"
+            how = f" (train and evaluate it with --scenario {owners[0]})" if owners else ""
+            raise ValueError(f"features {features!r} read a forecast ({found.forecast_field}) that scenario "
+                             f"{self.name!r} does not show: they go with scenario {where}{how}")
+        raise ValueError(f"features {features!r} do not read the observation of scenario {self.name!r} "
+                         f"({', '.join(sorted(shown)) or 'no forecast'}): it needs features {self.features!r}")
 
     def check_tanks(self, tanks: str) -> str:
         if tanks not in self.tank_sets:

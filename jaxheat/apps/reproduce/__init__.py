@@ -24,7 +24,7 @@ from jaxheat.evaluate import evaluate
 from jaxheat.params import HeaterParams
 from jaxheat.sweeps import TRAJECTORY, paper_points
 from train.checkpoint import CheckpointError, config_of, load_policy, read
-from train.config import PPOConfig
+from train.config import BASE_DEFAULTS, PPOConfig
 from train.loop import train_run
 
 
@@ -95,7 +95,7 @@ def train_or_load_ppo(args, config: PPOConfig, policy=None, params: HeaterParams
     this one; otherwise train ``config``."""
     if policy is not None:
         return policy, f"loaded {args.checkpoint}"
-    scenario = "" if config.scenario == PPOConfig().scenario else f"{config.scenario}-"
+    scenario = "" if config.scenario == BASE_DEFAULTS["scenario"] else f"{config.scenario}-"
     run_dir = Path(args.runs_dir) / f"reproduce-{scenario}ppo-seed{args.seed}"
     try:
         meta, _ = read(run_dir)
@@ -131,9 +131,12 @@ def cmd_reproduce(args) -> int:
     spec = scenario.reproduce
     t = stage(1, 5, f"PPO policy on {spec.trains_on} (pure-JAX trainer, scenario {scenario.name})")
     policy = built["--checkpoint"]
-    if policy is not None and policy.features != scenario.features:
-        raise SystemExit(f"error: --checkpoint {args.checkpoint} was not trained with --scenario {scenario.name} "
-                         f"(its features are {policy.features!r})")
+    if policy is not None:
+        try:
+            scenario.check_features(policy.features)
+        except ValueError as err:
+            raise SystemExit(f"error: --checkpoint {args.checkpoint} was not trained with --scenario {scenario.name}: "
+                             f"its {err}") from None
     ppo, ppo_note = train_or_load_ppo(args, built["--ppo-steps"], policy, scenario.params())
     print(f"      {ppo_note} ({time.time() - t:.1f} s)")
     module_name, _, function = spec.run.partition(":")
@@ -154,8 +157,7 @@ def reproduce_many(args) -> int:
         spec = scenarios.make(name).reproduce
         if spec is None:
             continue
-        one = argparse.Namespace(**{**vars(args), "scenario": name, "demo": False, "all": False, "out": None,
-                                    "mcts_simulations": args.mcts_simulations})
+        one = argparse.Namespace(**{**vars(args), "scenario": name, "demo": False, "all": False})
         if args.demo:
             for key, value in spec.demo_args.items():
                 setattr(one, key, value)
