@@ -173,3 +173,14 @@ def test_every_registered_scenario_builds_its_parts():
         assert int(np.max(tasks.deadline_steps)) <= scenario.horizon_steps
         assert isinstance(scenario.training_tasks(), TaskDistribution)
         assert scenario.continuing == bool(params.continuing)
+
+
+def test_a_policy_is_refused_on_a_scenario_whose_observation_it_does_not_read():
+    from tests.corpus.cases import POLICIES
+
+    for policy, scenario, says in (("paper", "tariff", "needs features 'tariff'"),
+                                   ("daily", "paper", "go with scenario 'daily'"),
+                                   ("wide", "daily", "needs features 'daily'")):
+        with pytest.raises(SystemExit, match=f"cannot run on scenario '{scenario}': its .*{says}"):
+            main(["evaluate", "--scenario", scenario, "--controller", "ppo", "--checkpoint",
+                  str(POLICIES / f"{policy}.msgpack"), "--n-tasks", "2", "--no-progress"])
