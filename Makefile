@@ -31,4 +31,4 @@ bench: $(STAMP)
 	$(BIN)/python bench/run_all.py
 
 clean:
-	rm -rf $(VENV) results runs .pytest_cache .hypothesis
+	rm -rf $(VENV) results runs .pytest_cache .hypothesis .jax_cache
