@@ -2,8 +2,8 @@
 
     python bench/any_tank.py [--pairs 2000] [--identify-tanks 40]
 
-1. Trains the general policy as the README shows (`jaxheat train --tanks wide
-   --total-timesteps 15e6 --learning-rate 3e-3`, here through train.loop.Trainer) and the
+1. Trains the general policy as the README shows (`jaxheat train --tanks wide`: the tank
+   set's recipe, 15M steps at lr 3e-3, here through train.loop.Trainer) and the
    paper-tank specialist (the default config), timing each.
 2. Scores on held-out (tank, task) pairs from jaxheat.TankDistribution() (a key neither
    training uses): general PPO, the specialist, latest-start, MCTS 256 and bang-bang,
@@ -32,7 +32,7 @@ from jaxheat.identify import identify, thermostat_log
 from train import PPOConfig
 from train.loop import Trainer, held_out_tasks
 
-GENERAL = PPOConfig(tanks="wide", total_timesteps=15_000_000, learning_rate=3e-3)
+GENERAL = PPOConfig(tanks="wide")  # the tank set's recipe (15M steps, lr 3e-3): what `jaxheat train --tanks wide` runs
 TANK_FIELDS = ("mass_kg", "h_w_per_m2_k", "power_on_w", "ambient_c", "eta")
 
 
