@@ -28,6 +28,10 @@ not terminated, at its horizon ``deadline_steps``; its heater cuts out at
 ``max_temp_c``; its reward adds ``-w_comfort * deficit - w_cold_l * cold litres -
 w_legionella * overdue hours``.
 With no draws a continuing day steps the temperature exactly as the deadline task.
+
+The tank's physics is a plant model (:mod:`jaxheat.plant`, chosen by the params' class;
+the lumped tank above for :class:`HeaterParams`): this module keeps the episode around it
+(time, deadline, truncation, cut-out, signals and the reward's terms) for any model.
 """
 
 from __future__ import annotations
@@ -36,21 +40,22 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
 
 from jaxheat import reward as reward_terms
 from jaxheat.params import HeaterParams, Task, TaskDistribution, as_task, validate_draws, validate_params
+from jaxheat.plant import plant_for
 
 OBS_SIZE = 4  # [temp_c, target_c, ambient_c, steps_left]; plus 2 * params.forecast_steps with a forecast
 DAY_S = 86400.0
-NUM_ACTIONS = 2  # 0: off, 1: on at params.power_on_w
 
 
 @struct.dataclass
 class EnvState:
     """Everything needed to continue an episode (all array leaves)."""
 
-    temp_c: Any  # float32 water temperature
+    plant: Any  # the plant model's state (jaxheat.plant); its temp_c is the tank's temperature
     target_c: Any  # float32 target temperature at the deadline
     deadline_steps: Any  # int32 D
     time_step: Any  # int32 t, number of actions taken so far
@@ -61,6 +66,11 @@ class EnvState:
     legionella_age_s: Any  # float32 time since the tank last disinfected
     hot_s: Any  # float32 time the tank has stayed at >= legionella_c so far
 
+    @property
+    def temp_c(self):
+        """The temperature the plant shows its sensor: what the observation and the deadline read."""
+        return self.plant.temp_c
+
 
 def _time_axis(signal, shape, horizon: int):
     """A signal as float32 of shape ``shape + (horizon,)`` (a scalar is flat over time)."""
@@ -69,10 +79,11 @@ def _time_axis(signal, shape, horizon: int):
     return jnp.broadcast_to(signal, shape + (horizon,))
 
 
-def init_state(task: Task) -> EnvState:
-    """State at t = 0 for a (possibly batched) task; no validation, jit-friendly. A task
-    without draws (``draw_l`` None) gets a ``draw_l`` of no steps, ``[..., 0]``: the step then
-    knows statically that there is nothing to mix in."""
+def init_state(task: Task, params: HeaterParams | None = None) -> EnvState:
+    """State at t = 0 for a (possibly batched) task, in the plant model of ``params``
+    (:func:`jaxheat.plant.plant_for`; None: the lumped tank); no validation, jit-friendly. A
+    task without draws (``draw_l`` None) gets a ``draw_l`` of no steps, ``[..., 0]``: the step
+    then knows statically that there is nothing to mix in."""
     signals = [jnp.asarray(0.0 if getattr(task, name) is None else getattr(task, name))
                for name in ("price", "carbon", "draw_l")]
     age = jnp.asarray(0.0 if task.legionella_age_s is None else task.legionella_age_s, jnp.float32)
@@ -81,7 +92,7 @@ def init_state(task: Task) -> EnvState:
     horizon = max([1] + [s.shape[-1] for s in signals if s.ndim])
     t0 = jnp.broadcast_to(jnp.asarray(task.t0_c, jnp.float32), shape)
     return EnvState(
-        temp_c=t0,
+        plant=plant_for(HeaterParams() if params is None else params).init(params, t0),
         target_c=jnp.broadcast_to(jnp.asarray(task.target_c, jnp.float32), shape),
         deadline_steps=jnp.broadcast_to(jnp.asarray(task.deadline_steps, jnp.int32), shape),
         time_step=jnp.zeros(shape, jnp.int32),
@@ -93,6 +104,22 @@ def init_state(task: Task) -> EnvState:
         legionella_age_s=jnp.broadcast_to(age, shape),
         hot_s=jnp.zeros(shape, jnp.float32),
     )
+
+
+def upgrade_state_dict(saved):
+    """A saved state dict (``flax.serialization.to_state_dict``) in today's layout, so the
+    checkpoints of earlier runs resume: an ``EnvState`` of before the plant models (a
+    ``temp_c`` field, no ``plant``) gets its plant, and a ``TallyState`` without the heat and
+    energy totals gets them at 0 (in-flight episodes' totals then start at the resume)."""
+    if not isinstance(saved, dict):
+        return saved
+    saved = {name: upgrade_state_dict(value) for name, value in saved.items()}
+    if "temp_c" in saved and "plant" not in saved and "time_step" in saved and "deadline_steps" in saved:
+        saved["plant"] = {"temp_c": saved.pop("temp_c")}
+    if "on_steps" in saved and "episode_return" in saved:  # a TallyState: totals added since start at 0
+        for name in ("heat_wh", "elec_wh", "peak_elec_wh"):
+            saved.setdefault(name, np.zeros_like(saved["episode_return"]))
+    return saved
 
 
 def signal_at(signal, time_step):
@@ -145,12 +172,6 @@ def observe(params: HeaterParams, state: EnvState) -> jax.Array:
     return parts[0] if len(parts) == 1 else jnp.concatenate(parts, axis=-1)
 
 
-def step_cost(params: HeaterParams, state: EnvState):
-    """The reward cost of an on-step now, at the task's signals (:func:`jaxheat.reward.on_step_cost`)."""
-    return reward_terms.params_step_cost(params, signal_at(state.price, state.time_step),
-                                         signal_at(state.carbon, state.time_step))
-
-
 def reset(
     key: jax.Array,
     params: HeaterParams,
@@ -167,20 +188,8 @@ def reset(
     else:
         task = as_task(task)
         validate_draws(params, task)
-    state = init_state(task)
+    state = init_state(task, params)
     return state, observe(params, state)
-
-
-def transition_temp(params: HeaterParams, temp_c, on) -> jax.Array:
-    """One forward-Euler step of the lumped tank; ``on`` is 0/1 (float)."""
-    dt = params.dt_s / (params.mass_kg * params.cp_j_per_kg_k)
-    loss_w = params.h_w_per_m2_k * params.area_m2 * (temp_c - params.ambient_c)
-    return temp_c + dt * (params.eta * params.power_on_w * on - loss_w)
-
-
-def mix_draw(params: HeaterParams, temp_c, draw_l) -> jax.Array:
-    """A draw of ``draw_l`` litres replaced by mains water: ``T - (V/m)(T - T_mains)`` (1 L as 1 kg)."""
-    return temp_c - (draw_l / params.mass_kg) * (temp_c - params.mains_c)
 
 
 def step(
@@ -195,19 +204,18 @@ def step(
     (degree-litres below ``t_min_c``), ``overdue_s`` (time past the legionella period) and
     ``truncated`` (a continuing task reached its horizon). Pure and jittable.
     """
+    model = plant_for(params)
     action = jnp.asarray(action, jnp.int32)
     active = state.time_step < state.deadline_steps
     wants_on = (action != 0) & active
     if params.continuing:
         wants_on = wants_on & (state.temp_c < params.max_temp_c)
-    on = wants_on.astype(jnp.float32)
-    heated = transition_temp(params, state.temp_c, on)
     has_draws = state.draw_l.shape[-1] > 0  # static: a task without draws steps as the paper's, op for op
     zero = jnp.zeros_like(state.temp_c)
     draw = jnp.where(active, signal_at(state.draw_l, state.time_step), 0.0) if has_draws else zero
-    if has_draws:
-        heated = mix_draw(params, heated, draw)
-    temp = jnp.where(active, heated, state.temp_c).astype(jnp.float32)
+    plant, out = model.step(params, state.plant, jnp.where(wants_on, action, 0), draw if has_draws else None)
+    plant = jax.tree.map(lambda new, old: jnp.where(active, new, old), plant, state.plant)
+    temp = plant.temp_c
     time_step = state.time_step + active.astype(jnp.int32)
     ended = time_step >= state.deadline_steps
     terminated = ended & (not params.continuing)
@@ -215,8 +223,8 @@ def step(
     is_last = active & terminated
     terminal_penalty = jnp.where(is_last, reward_terms.deadline_penalty(params, state.target_c, temp, jnp), 0.0)
     # comfort: the draw is served at the temperature before the step
-    deficit = draw * jnp.maximum(params.t_min_c - state.temp_c, 0.0) if has_draws else zero
-    cold = jnp.where(state.temp_c < params.t_min_c, draw, 0.0) if has_draws else zero
+    deficit = draw * jnp.maximum(params.t_min_c - out.served_c, 0.0) if has_draws else zero
+    cold = jnp.where(out.served_c < params.t_min_c, draw, 0.0) if has_draws else zero
     # legionella (continuing tasks): a hold of legionella_hold_s at >= legionella_c resets the age
     hot, age, overdue = state.hot_s, state.legionella_age_s, zero
     if params.continuing:
@@ -224,22 +232,23 @@ def step(
         hot = jnp.where(temp >= params.legionella_c, state.hot_s + dt, jnp.where(active, 0.0, state.hot_s))
         age = jnp.where(hot >= params.legionella_hold_s, 0.0, state.legionella_age_s + dt)
         overdue = jnp.clip(age - params.legionella_period_s, 0.0, dt)
-    reward = -step_cost(params, state) * on - terminal_penalty
+    reward = -model.step_cost(params, out, signal_at(state.price, state.time_step),
+                              signal_at(state.carbon, state.time_step)) - terminal_penalty
     if params.continuing:
         comfort, cold_litres, legionella = reward_terms.continuing_penalties(params, deficit, cold, overdue)
         reward = reward - comfort - cold_litres - legionella
     new_state = state.replace(
-        temp_c=temp,
+        plant=plant,
         time_step=time_step,
         last_action=jnp.where(active, (action != 0).astype(jnp.int32), state.last_action),
         legionella_age_s=age.astype(jnp.float32),
         hot_s=hot.astype(jnp.float32),
     )
-    kwh = on * params.step_kwh
+    kwh = out.elec_kwh
     f32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
     info = {
-        "heat_wh": f32(on * params.step_heat_wh),
-        "elec_wh": f32(on * params.step_elec_wh),
+        "heat_wh": out.heat_wh,
+        "elec_wh": out.elec_wh,
         "cost": f32(kwh * signal_at(state.price, state.time_step)),
         "carbon_g": f32(kwh * signal_at(state.carbon, state.time_step)),
         "draw_l": f32(draw),

@@ -25,7 +25,8 @@ from tqdm.auto import tqdm
 from jaxheat.controllers.base import Controller, as_controller, check_requirements, rollout_controller
 from jaxheat.controllers.optimal import Optimal
 from jaxheat.env import init_state
-from jaxheat.params import (PARAM_FIELDS, SIGNAL_FIELDS, TASK_FIELDS, HeaterParams, Task, static_fields,
+from jaxheat.plant import plant_for
+from jaxheat.params import (SIGNAL_FIELDS, TASK_FIELDS, HeaterParams, Task, leaf_fields, static_fields,
                             validate_draws, validate_params, validate_task)
 from jaxheat.loop import Step
 
@@ -68,18 +69,17 @@ def _run(controller: Controller, params: HeaterParams, tasks: Task, keys: jax.Ar
         return (s.next_state.env_state.temp_c, s.next_state.on_steps - s.state.on_steps, s.reward,
                 s.state.env_state.time_step < s.state.env_state.deadline_steps)
 
-    states0 = init_state(tasks)
+    states0 = init_state(tasks, params)
     final, ys = rollout_controller(controller, params, states0, jax.vmap(jax.random.wrap_key_data)(keys), num_steps,
                                    record=trajectory_step if record else None)
     states, on_steps = final.env_state, final.on_steps
-    # Energy per on-step is a params constant, so totals follow from the on-step count.
-    heat = on_steps * params.step_heat_wh
-    elec = on_steps * params.step_elec_wh
+    model = plant_for(params)
+    heat, elec = final.heat_wh, final.elec_wh  # the plant's own delivered heat and metered energy, summed
     error = states.temp_c - states.target_c
-    stored = (states.temp_c - states0.temp_c) * params.mass_kg * params.cp_j_per_kg_k / 3600.0  # Wh kept in the tank
+    stored = model.stored_heat_change_wh(params, states0.plant, states.plant)  # Wh kept in the tank
     metrics = dict(
         episode_return=final.episode_return, heat_wh=heat, elec_wh=elec, on_steps=on_steps,
-        cost=final.cost, carbon_g=final.carbon_g, peak_w=jnp.where(on_steps > 0, params.power_on_w, 0.0),
+        cost=final.cost, carbon_g=final.carbon_g, peak_w=final.peak_elec_wh * (3600.0 / params.dt_s),
         final_temp_c=states.temp_c, terminal_error_c=error,
         on_target=jnp.abs(error) <= params.band_c,
         stored_heat_wh=stored, net_heat_wh=heat - stored,
@@ -267,7 +267,7 @@ def _flatten_batch(params: HeaterParams, tasks: Task):
     task_leaves["legionella_age_s"] = np.asarray(0.0 if tasks.legionella_age_s is None else tasks.legionella_age_s)
     signals = {name: np.asarray(0.0 if getattr(tasks, name) is None else getattr(tasks, name), np.float32)
                for name in SIGNAL_FIELDS}
-    param_leaves = {name: np.asarray(getattr(params, name), np.float32) for name in PARAM_FIELDS}
+    param_leaves = {name: np.asarray(getattr(params, name), np.float32) for name in leaf_fields(params)}
     try:
         shape = np.broadcast_shapes(*(v.shape for v in task_leaves.values()), *(v.shape for v in param_leaves.values()),
                                     *(v.shape[:-1] for v in signals.values() if v.ndim))
@@ -301,9 +301,9 @@ def _flatten_batch(params: HeaterParams, tasks: Task):
     batched = any(v.ndim > 0 for v in param_leaves.values())
     static = static_fields(params)
     if batched:
-        flat_params = HeaterParams(**{k: np.broadcast_to(v, shape).reshape(-1) for k, v in param_leaves.items()}, **static)
+        flat_params = type(params)(**{k: np.broadcast_to(v, shape).reshape(-1) for k, v in param_leaves.items()}, **static)
     else:
-        flat_params = HeaterParams(**param_leaves, **static)
+        flat_params = type(params)(**param_leaves, **static)
     return flat_params, flat_task, shape, batched
 
 
@@ -319,14 +319,15 @@ def _run_flat(controller, params, tasks, keys, num_steps, record, batched, chunk
     # controller per distinct params, each run on its episodes in chunks of one size so
     # this compiles once.
     n = tasks.t0_c.shape[0]
-    rows = np.stack([np.asarray(getattr(params, name)) for name in PARAM_FIELDS], axis=1)
+    fields = leaf_fields(params)
+    rows = np.stack([np.asarray(getattr(params, name)) for name in fields], axis=1)
     unique, group = np.unique(rows, axis=0, return_inverse=True)
     group = group.reshape(-1)
     size = min(int(np.bincount(group).max()), chunk_size)
     result = None
     for u, row in enumerate(unique):
         idx = np.flatnonzero(group == u)
-        p = HeaterParams(**{name: np.float32(v) for name, v in zip(PARAM_FIELDS, row)}, **static_fields(params))
+        p = type(params)(**{name: np.float32(v) for name, v in zip(fields, row)}, **static_fields(params))
         out = _run_chunked(_prepare(controller, p, num_steps), p, jax.tree.map(lambda x: x[idx], tasks),
                            keys[idx], num_steps, record, False, size, bar)
         if result is None:
@@ -419,6 +420,11 @@ def evaluate(
         reference = optimum if optimum is not None else (controller if isinstance(controller, Optimal) else Optimal())
         if optimum is not None:
             reference = check_controller(optimum)
+        try:
+            check_requirements(reference, params)
+        except ValueError as err:
+            raise ValueError(f"the regret's reference {err}; evaluate with with_optimum=False "
+                             "(jaxheat evaluate --no-optimum) to score without it") from None
     plan = memory_plan(controller, n, num_steps, trajectory=trajectory, with_optimum=reference is not None,
                        chunk_size=chunk_size, signals=max(flat_tasks.price.shape[-1], flat_tasks.draw_l.shape[-1]) > 1)
     keys = np.asarray(jax.random.key_data(jax.random.split(_typed_key(key), n)))

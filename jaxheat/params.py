@@ -135,9 +135,15 @@ STATIC_FIELDS = tuple(name for name in HeaterParams.__dataclass_fields__ if name
 MAX_FORECAST_STEPS = 10_000
 
 
+def leaf_fields(params: HeaterParams) -> tuple[str, ...]:
+    """The float leaves of params' own class (a plant model's params may add fields)."""
+    return tuple(name for name, f in type(params).__dataclass_fields__.items() if f.metadata.get("pytree_node", True))
+
+
 def static_fields(params: HeaterParams) -> dict:
     """The static (shape-setting) fields of params, as keywords: forecast lengths, continuing."""
-    return {name: getattr(params, name) for name in STATIC_FIELDS}
+    leaves = leaf_fields(params)
+    return {name: getattr(params, name) for name in type(params).__dataclass_fields__ if name not in leaves}
 TASK_FIELDS = ("t0_c", "target_c", "deadline_steps")  # the scalar fields of a task (and legionella_age_s, None: 0)
 SIGNAL_FIELDS = ("price", "carbon", "draw_l")  # the per-step fields of a task (time on the last axis)
 

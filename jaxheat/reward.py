@@ -35,6 +35,13 @@ def on_step_cost(energy, w_cost, w_carbon, kwh, price, carbon):
     return energy + (w_cost * price + w_carbon * carbon) * kwh
 
 
+def metered_step_cost(params, heat_wh, elec_kwh, price, carbon):
+    """The same terms from a step's delivered heat and metered kWh, for any plant:
+    ``w_energy*alpha*heat_J + (w_cost*price + w_carbon*carbon) * kWh``; for the lumped tank
+    it equals ``c_t * on``."""
+    return params.w_energy * params.alpha_per_j * heat_wh * 3600.0 + (params.w_cost * price + params.w_carbon * carbon) * elec_kwh
+
+
 def params_step_cost(params, price, carbon):
     """:func:`on_step_cost` with the weights of a HeaterParams, at a step's price and carbon."""
     return on_step_cost(energy_cost(params), params.w_cost, params.w_carbon, params.step_kwh, price, carbon)

@@ -33,6 +33,9 @@ class TallyState:
     env_state: EnvState
     episode_return: jax.Array  # float32, sum of the rewards so far
     on_steps: jax.Array  # int32, steps taken with the heater on
+    heat_wh: jax.Array  # float32, heat the plant delivered
+    elec_wh: jax.Array  # float32, electricity the plant metered
+    peak_elec_wh: jax.Array  # float32, the most electricity metered in one step
     cost: jax.Array  # float32, money spent at the task's price signal
     carbon_g: jax.Array  # float32, gCO2 emitted at the task's carbon signal
     draw_l: jax.Array  # float32, litres drawn
@@ -45,12 +48,12 @@ def tally(state: EnvState) -> TallyState:
     """Start the totals of a batch of episodes at zero."""
     shape = jnp.shape(state.temp_c)
     zero = jnp.zeros(shape, jnp.float32)
-    return TallyState(state, zero, jnp.zeros(shape, jnp.int32), zero, zero, zero, zero, zero, zero)
+    return TallyState(state, zero, jnp.zeros(shape, jnp.int32), zero, zero, zero, zero, zero, zero, zero, zero, zero)
 
 
 def tally_step(step_fn: Callable = env_step, *, count_on_steps: bool = True) -> Callable:
-    """``step_fn`` that also adds each step's reward (and on-step, cost, carbon, draws,
-    comfort and legionella) to the episode's totals.
+    """``step_fn`` that also adds each step's reward (and on-step, delivered heat, metered
+    energy and its peak, cost, carbon, draws, comfort and legionella) to the episode's totals.
 
     ``count_on_steps=False`` leaves all totals but the return at 0: when only the
     return is wanted (the MCTS rollout leaf) the loop then carries fewer arrays, which
@@ -62,11 +65,12 @@ def tally_step(step_fn: Callable = env_step, *, count_on_steps: bool = True) -> 
         new_inner, obs, reward, terminated, info = step_fn(params, inner, actions)
         new_state = state.replace(env_state=new_inner, episode_return=state.episode_return + reward)
         if count_on_steps:
-            counted = ("cost", "carbon_g")  # what a step can have: draws only with draws, legionella only continuing
+            counted = ("heat_wh", "elec_wh", "cost", "carbon_g")  # what a step can have: draws only with draws, legionella only continuing
             counted += ("draw_l", "cold_l", "deficit_cl") if inner.draw_l.shape[-1] else ()
             counted += ("overdue_s",) if params.continuing else ()
             totals = {name: getattr(state, name) + info[name] for name in counted}
-            new_state = new_state.replace(on_steps=state.on_steps + (info["elec_wh"] > 0), **totals)
+            new_state = new_state.replace(on_steps=state.on_steps + (info["elec_wh"] > 0),
+                                          peak_elec_wh=jnp.maximum(state.peak_elec_wh, info["elec_wh"]), **totals)
         return new_state, obs, reward, terminated, info
 
     return step

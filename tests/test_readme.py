@@ -46,7 +46,7 @@ def test_the_adding_a_scenario_block_registers_a_scenario_the_command_line_evalu
     from jaxheat import scenarios
     from jaxheat.apps.cli import main
 
-    code = re.search(r"## Adding a scenario, a controller or a feature set\n.*?```python\n(.*?)```", README.read_text(),
+    code = re.search(r"## Adding a scenario, a controller, a feature set or a tank model\n.*?```python\n(.*?)```", README.read_text(),
                      re.S).group(1)
     try:
         exec(compile(code, "README.md", "exec"), {})

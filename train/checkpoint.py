@@ -27,6 +27,7 @@ from flax import serialization
 
 import jaxheat
 from jaxheat.controllers.ppo import PPOPolicy
+from jaxheat.env import upgrade_state_dict
 from jaxheat.io import atomic_write_bytes
 from jaxheat.params import HeaterParams, validate_params
 from train.config import PPOConfig
@@ -109,7 +110,7 @@ def read(path: str | Path) -> tuple[dict, dict]:
 def restore(template: Any, state_dict: dict, file: str | Path = "checkpoint") -> Any:
     """Fill ``template`` (same structure) with the saved arrays, checking shapes."""
     try:
-        restored = serialization.from_state_dict(template, state_dict)
+        restored = serialization.from_state_dict(template, upgrade_state_dict(state_dict))
     except Exception as err:
         raise CheckpointError(f"checkpoint {file} does not match this config ({type(err).__name__}: {err})") from None
     for saved, want in zip(jax.tree.leaves(restored), jax.tree.leaves(template)):

@@ -145,7 +145,7 @@ def make_trainer(config: PPOConfig, params: HeaterParams = HeaterParams(),
 
     if tanks is None:
         def reset_envs(key, params):
-            state = init_state(distribution.sample(key, (n,)))
+            state = init_state(distribution.sample(key, (n,)), params)
             return tally(state), observe(params, state)
 
         env_step = auto_reset(reset_envs, tally_step(step))
@@ -153,7 +153,7 @@ def make_trainer(config: PPOConfig, params: HeaterParams = HeaterParams(),
         def reset_envs(key, params):
             k_task, k_tank = jax.random.split(key)
             tank = tanks.sample(k_tank, (n,), base=params)
-            state = init_state(distribution.sample(k_task, (n,)))
+            state = init_state(distribution.sample(k_task, (n,)), tank)
             return EpisodeParamsState(tally(state), tank), observe(tank, state)
 
         env_step = auto_reset(reset_envs, episode_params_step(tally_step(step)))
@@ -205,7 +205,7 @@ def make_trainer(config: PPOConfig, params: HeaterParams = HeaterParams(),
             done = s.terminated | truncated
             ended, ended_params = split_env(s.info["final_state"])  # totals of the episodes that ended here
             stats = (jnp.sum(jnp.where(done, ended.episode_return, 0.0)),
-                     jnp.sum(jnp.where(done, ended.on_steps * ended_params.step_heat_wh, 0.0)), jnp.sum(done))
+                     jnp.sum(jnp.where(done, ended.heat_wh, 0.0)), jnp.sum(done))
             reward = s.reward
             if config.shaping == "heat":  # Phi(terminal) = 0: the shaped return is the return + beta*|y0|
                 before, before_params = split_env(s.state.env_state)

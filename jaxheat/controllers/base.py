@@ -46,6 +46,7 @@ from jaxheat.env import EnvState, draw_forecast, step
 from jaxheat.features import cheaper_shortfall, draw_shortfall
 from jaxheat.params import HeaterParams, batch_axes, validate_params
 from jaxheat.physics import heat_needed_c
+from jaxheat.plant import plant_for
 from jaxheat.reward import params_step_cost
 from jaxheat.loop import rollout
 from jaxheat.wrappers import TallyState, tally, tally_step
@@ -53,6 +54,9 @@ from jaxheat.wrappers import TallyState, tally, tally_step
 
 # Capabilities a controller may require of the params: name -> (test, what it means).
 REQUIREMENTS = {
+    "closed_form": (lambda params: "closed_form" in plant_for(params).capabilities,
+                    "a plant model with the one-node closed form of jaxheat.physics (the lumped tank, "
+                    "HeaterParams); this plant is "),
     "draw_forecast": (lambda params: params.draw_forecast_bins >= 1,
                       "a draw forecast in the observation (HeaterParams.draw_forecast_bins >= 1; "
                       "the daily scenario's params have 12 bins of 30 min)"),
@@ -106,6 +110,8 @@ def check_requirements(controller, params: HeaterParams) -> None:
     for need in as_controller(controller).requires:
         test, meaning = REQUIREMENTS[need]
         if not test(params):
+            if meaning.endswith("this plant is "):
+                meaning += type(plant_for(params)).__name__
             raise ValueError(f"{type(controller).__name__} cannot run here: it needs {meaning}")
 
 
@@ -215,6 +221,8 @@ class LatestStart(Stateless):
     not overshoot by a whole step. Fast and close to optimal; also the default MCTS rollout.
     """
 
+    requires = ("closed_form",)
+
     def act(self, params, state, key):
         g = 1.0 - params.loss_factor
         q = params.heat_rise_c
@@ -239,6 +247,8 @@ class CheapestSteps(Stateless):
     costs it is :class:`LatestStart`. It reads the whole signal to the deadline (a perfect
     forecast), as the optimum does.
     """
+
+    requires = ("closed_form",)
 
     def act(self, params, state, key):
         horizon = state.price.shape[-1]
@@ -300,7 +310,7 @@ class JustInTime(Stateless):
     """
 
     margin_c: float = 0.5
-    requires = ("draw_forecast",)
+    requires = ("draw_forecast", "closed_form")
 
     def act(self, params, state, key):
         check_requirements(self, params)  # static fields: also refused under tracing
@@ -332,7 +342,8 @@ class PlanWith(ControllerBase):
 
     @property
     def requires(self) -> tuple:
-        return self.controller.requires
+        """What the inner controller needs and its own planning params do not give."""
+        return tuple(need for need in self.controller.requires if not REQUIREMENTS[need][0](self.params))
 
     def memory_bytes(self, num_steps: int):
         return self.controller.memory_bytes(num_steps)

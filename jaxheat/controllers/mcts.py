@@ -27,8 +27,9 @@ import mctx
 from flax import struct
 from mctx import Tree
 
-from jaxheat.controllers.base import ControllerBase, LatestStart, act_one, rollout_controller
+from jaxheat.controllers.base import ControllerBase, LatestStart, act_one, as_controller, rollout_controller
 from jaxheat.env import step
+from jaxheat.plant import plant_for
 from jaxheat.params import batch_axes
 from jaxheat.loop import rollout
 from jaxheat.wrappers import tally, tally_step
@@ -253,6 +254,12 @@ class MctsPlanner(ControllerBase):
         critic = getattr(value_fn, "__self__", value_fn)
         return cls(config=config, rollout_controller=rollout_controller or LatestStart(), critic=critic)
 
+    @property
+    def requires(self) -> tuple:
+        """The search steps the env itself; only the rollout controller may need more."""
+        rollout = self.rollout_controller
+        return () if self.config.leaf != "rollout" or rollout is None else as_controller(rollout).requires
+
     def prepare(self, params, num_steps: int):
         return self.replace(horizon=int(num_steps))
 
@@ -304,7 +311,7 @@ class MctsPlanner(ControllerBase):
         """``(root, recurrent_fn, search_key)``: the search problem, as mctx's policies take it."""
         batch = states.temp_c.shape[0]
         batch_step = jax.vmap(step, in_axes=(batch_axes(params), 0, 0))
-        uniform = jnp.zeros((batch, 2))
+        uniform = jnp.zeros((batch, plant_for(params).num_actions))
         # The signals are the same at every node of an episode's tree: kept once per episode
         # here, not in each node's embedding (H floats per node and signal otherwise).
         price, carbon, draw_l = states.price, states.carbon, states.draw_l

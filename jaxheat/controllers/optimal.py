@@ -219,6 +219,7 @@ class Optimal(ControllerBase):
     """Closed-loop exact optimum. ``prepare`` builds the value table for given params."""
 
     stochastic = False
+    requires = ("closed_form",)  # the DP is over the lumped tank's heat still needed
     grid_size: int = struct.field(pytree_node=False, default=65536)
     signal_grid_size: int = struct.field(pytree_node=False, default=8192)  # per task, over [0, y0]
     signal_batch: int = struct.field(pytree_node=False, default=8)  # episodes planned at once

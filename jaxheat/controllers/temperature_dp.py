@@ -37,7 +37,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from jaxheat.env import EnvState, mix_draw, transition_temp
+from jaxheat.env import EnvState
+from jaxheat.plant import mix_draw, transition_temp
 from jaxheat.params import HeaterParams
 from jaxheat.reward import params_step_cost
 

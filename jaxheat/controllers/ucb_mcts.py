@@ -43,6 +43,7 @@ class UcbMcts(ControllerBase):
     c: float = struct.field(pytree_node=False, default=math.sqrt(2.0))
     seed: int = struct.field(pytree_node=False, default=0)
     stochastic = True
+    requires = ("closed_form",)  # its Python model is the lumped tank's
 
     def __post_init__(self):
         if int(self.num_simulations) != self.num_simulations or not 1 <= self.num_simulations <= 10_000_000:

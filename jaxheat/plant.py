@@ -1,0 +1,147 @@
+"""Plant models: the tank and heater an episode steps, as registered parts.
+
+A plant model owns the physics of one step; the episode around it (time, deadline,
+truncation, the reward's weights, the signals, totals) is :mod:`jaxheat.env`'s and
+wraps any model. A model is an object with
+
+* ``num_actions``: its action space, ``0 .. num_actions - 1`` (0 is off);
+* ``capabilities``: what controllers may rely on (``"closed_form"``: the one-node
+  facts of :mod:`jaxheat.physics` hold, so the optimum and the heuristics solve it);
+* ``init(params, t0_c) -> state``: its state, a pytree batched like ``t0_c``; the
+  state's ``temp_c`` is the one temperature it shows a sensor, the thermostat and the
+  observation read and the deadline penalty scores;
+* ``step(params, state, action, draw_l) -> (state, PlantStep)``: one step of ``dt_s``
+  with ``action`` (int, already 0 when the episode is over or the safety cut-out holds)
+  and ``draw_l`` litres drawn in the step (None: a task without draws, stepped op for
+  op as the paper's);
+* ``stored_heat_change_wh(params, start, end)``: the heat the water gained in store
+  between two states, for net heat;
+* ``step_cost(params, out, price, carbon)``: the step's energy, cost and carbon terms of
+  the reward (:mod:`jaxheat.reward`), from the step's delivered heat and metered energy.
+
+``PlantStep`` holds a step's delivered heat ``heat_wh``, metered ``elec_wh`` (and the
+same in ``elec_kwh``, what prices are per), ``served_c``, the temperature its draw
+was served at, which the comfort terms read, and ``duty``, the share of its rated input. Metered energy and heat are the model's
+own, not on-steps times a constant, so a heat pump's COP fits the same protocol.
+
+Which model steps a params pytree is registered by its type (:func:`register_plant`,
+:func:`plant_for`): :class:`jaxheat.params.HeaterParams` is the lumped tank's.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from jaxheat import reward as reward_terms
+from jaxheat.params import HeaterParams
+
+
+@struct.dataclass
+class PlantStep:
+    """What one step of a plant delivered and metered (float32, batched like its state)."""
+
+    heat_wh: Any  # heat delivered into the water
+    elec_wh: Any  # electricity metered
+    elec_kwh: Any  # the same in kWh: what price and carbon are per
+    served_c: Any  # temperature the step's draw was served at
+    duty: Any  # the share of its rated input it ran at: 0 or 1 for an element
+
+
+class PlantModel:
+    """Base of the plant protocol (see the module docstring); subclasses define the physics."""
+
+    num_actions: ClassVar[int] = 2
+    capabilities: ClassVar[frozenset[str]] = frozenset()
+
+    def init(self, params, t0_c) -> Any:
+        raise NotImplementedError
+
+    def step(self, params, state, action, draw_l) -> tuple[Any, PlantStep]:
+        raise NotImplementedError
+
+    def stored_heat_change_wh(self, params, start, end):
+        """Heat the water gained in store from state ``start`` to ``end`` (Wh; net heat is the
+        delivered heat less this)."""
+        raise NotImplementedError
+
+    def step_cost(self, params, out: PlantStep, price, carbon):
+        """``w_energy*alpha*heat + (w_cost*price + w_carbon*carbon) * kWh`` of the step."""
+        return reward_terms.metered_step_cost(params, out.heat_wh, out.elec_kwh, price, carbon)
+
+
+@struct.dataclass
+class LumpedState:
+    """The lumped tank's state: the whole tank at one temperature."""
+
+    temp_c: Any  # float32 water temperature
+
+
+def transition_temp(params: HeaterParams, temp_c, on) -> jax.Array:
+    """One forward-Euler step of the lumped tank (``DESIGN.md`` section 1); ``on`` is 0/1 (float):
+
+        T' = T + dt/(m*cp) * (eta*P*on - hA*(T - Ta))
+    """
+    dt = params.dt_s / (params.mass_kg * params.cp_j_per_kg_k)
+    loss_w = params.h_w_per_m2_k * params.area_m2 * (temp_c - params.ambient_c)
+    return temp_c + dt * (params.eta * params.power_on_w * on - loss_w)
+
+
+def mix_draw(params: HeaterParams, temp_c, draw_l) -> jax.Array:
+    """A draw of ``draw_l`` litres replaced by mains water: ``T - (V/m)(T - T_mains)`` (1 L as 1 kg)."""
+    return temp_c - (draw_l / params.mass_kg) * (temp_c - params.mains_c)
+
+
+class LumpedTank(PlantModel):
+    """The paper's one-node tank: heating and losses by :func:`transition_temp`, then the
+    step's draw mixed in by :func:`mix_draw`, served at the temperature before the step.
+    An on-step delivers ``eta*P*dt`` and meters ``P*dt``."""
+
+    capabilities = frozenset({"closed_form"})
+
+    def init(self, params, t0_c) -> LumpedState:
+        return LumpedState(temp_c=jnp.asarray(t0_c, jnp.float32))
+
+    def step(self, params, state: LumpedState, action, draw_l) -> tuple[LumpedState, PlantStep]:
+        on = (jnp.asarray(action) != 0).astype(jnp.float32)
+        temp = transition_temp(params, state.temp_c, on)
+        if draw_l is not None:
+            temp = mix_draw(params, temp, draw_l)
+        f32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
+        out = PlantStep(heat_wh=f32(on * params.step_heat_wh), elec_wh=f32(on * params.step_elec_wh),
+                        elec_kwh=on * params.step_kwh, served_c=state.temp_c, duty=on)
+        return LumpedState(temp_c=temp.astype(jnp.float32)), out
+
+    def stored_heat_change_wh(self, params, start: LumpedState, end: LumpedState):
+        """``(T_end - T_start) * m*cp`` in Wh."""
+        return (end.temp_c - start.temp_c) * params.mass_kg * params.cp_j_per_kg_k / 3600.0
+
+    def step_cost(self, params, out: PlantStep, price, carbon):
+        """``c_t * on`` (:func:`jaxheat.reward.params_step_cost`): equal to the metered form,
+        with the on-step cost ``c_t`` factored out as the optimum and the heuristics use it."""
+        return reward_terms.params_step_cost(params, price, carbon) * out.duty
+
+
+_PLANTS: dict[type, PlantModel] = {}
+
+
+def register_plant(params_type: type, model: PlantModel) -> None:
+    """Step params of ``params_type`` (and its subclasses, unless they register their own) with ``model``."""
+    if not isinstance(model, PlantModel):
+        raise TypeError(f"a plant model must be a jaxheat.plant.PlantModel, got {type(model).__name__}")
+    _PLANTS[params_type] = model
+
+
+def plant_for(params) -> PlantModel:
+    """The plant model registered for ``type(params)`` (or the nearest base class)."""
+    for cls in type(params).__mro__:
+        if cls in _PLANTS:
+            return _PLANTS[cls]
+    raise TypeError(f"no plant model is registered for params of type {type(params).__name__}; "
+                    "use jaxheat.plant.register_plant(ParamsType, model)")
+
+
+register_plant(HeaterParams, LumpedTank())
