@@ -32,6 +32,7 @@ controller then see exactly the identified dynamics.
 from __future__ import annotations
 
 import csv
+import io
 import dataclasses
 import math
 from pathlib import Path
@@ -44,6 +45,7 @@ FILL_RELAY_GAP = 3  # missing relay states between two equal known ones that are
 MIN_SAMPLES = 30  # valid temperature samples a fit needs, at least
 MAX_RELATIVE_ERROR = 0.5  # a constant whose standard error exceeds this share of it is not identified
 TRACE_COLUMNS = ("temp_c", "relay", "ambient_c", "time_s")
+GOLDEN_ITERS = 48  # golden-section steps on log(loss_factor) after the grid: the bracket shrinks 0.618^48 ~ 1e-10
 
 
 @dataclasses.dataclass(frozen=True)
@@ -85,55 +87,101 @@ def _fill_relay(u: np.ndarray, max_gap: int = FILL_RELAY_GAP) -> np.ndarray:
     return u
 
 
-def _segments(valid_inputs: np.ndarray) -> list[tuple[int, int]]:
-    """``[(start, stop)]``: runs of samples whose transitions all have known inputs.
-
-    Sample t+1 follows sample t when the relay (and ambient) of step t is known."""
-    cuts = [0]
-    for t in range(len(valid_inputs) - 1):
-        if not valid_inputs[t]:
-            cuts.append(t + 1)
-    cuts.append(len(valid_inputs))
-    return [(a, b) for a, b in zip(cuts[:-1], cuts[1:]) if b > a]
+def _segment_starts(valid_inputs: np.ndarray) -> np.ndarray:
+    """Where a new stretch starts: sample 0, and sample t+1 when the relay (or ambient) of
+    step t is unknown (sample t+1 then does not follow from sample t)."""
+    starts = np.zeros(len(valid_inputs), bool)
+    starts[0] = True
+    starts[1:] = ~valid_inputs[:-1]
+    return starts
 
 
-def _basis(g: float, relay, ambient, segments, fit_ambient: bool):
-    """Columns of the simulated temperature, linear in the parameters for this ``g``.
-
-    Returns ``(columns [N, p], offset [N])`` with ``T = columns @ theta + offset`` and
-    ``theta = (q, [Ta], start temperature of each segment)``.
-    """
-    n = len(relay)
-    p = 1 + fit_ambient + len(segments)
-    cols = np.zeros((n, p))
-    offset = np.zeros(n)
-    for k, (start, stop) in enumerate(segments):
-        state = np.zeros(p)
-        state[1 + fit_ambient + k] = 1.0
-        off = 0.0
-        for t in range(start, stop):
-            cols[t], offset[t] = state, off
-            if t + 1 < stop:
-                drive = np.zeros(p)
-                drive[0] = relay[t]
-                if fit_ambient:
-                    drive[1] = 1.0 - g
-                    off = g * off
-                else:
-                    off = g * off + (1.0 - g) * ambient[t]
-                state = g * state + drive
-    return cols, offset
+def _decay_sum(g: float, drive: np.ndarray, starts: np.ndarray) -> np.ndarray:
+    """``z[t] = sum_{s <= j < t} g^(t-1-j) drive[j]`` with ``s`` the start of t's stretch:
+    the recursion ``z[t+1] = g z[t] + drive[t]``, ``z[s] = 0``, as a parallel prefix scan
+    (log2(n) passes of array arithmetic; only products with factors <= 1, so it is stable)."""
+    mult = np.where(starts, 0.0, g)
+    add = np.where(starts, 0.0, np.concatenate([[0.0], drive[:-1]]))
+    k = 1
+    while k < len(add):
+        add[k:] = add[k:] + mult[k:] * add[:-k]
+        mult[k:] = mult[k:] * mult[:-k]
+        k *= 2
+    return add
 
 
-def _solve(g, y, mask, relay, ambient, segments, fit_ambient):
-    cols, offset = _basis(g, relay, ambient, segments, fit_ambient)
-    a, b = cols[mask], y[mask] - offset[mask]
+@dataclasses.dataclass(frozen=True)
+class _Trace:
+    """A trace prepared for the fit: valid-sample mask, stretches and the inputs."""
+
+    y: np.ndarray  # temperatures, 0 where missing
+    mask: np.ndarray  # valid temperature samples
+    relay: np.ndarray  # 0/1, 0 where unknown
+    ambient: np.ndarray  # known per-step ambient (unused when it is fitted)
+    starts: np.ndarray  # first sample of each stretch
+    segment: np.ndarray  # stretch index of each sample
+    age: np.ndarray  # steps since the start of the sample's stretch
+    fit_ambient: bool
+
+    @property
+    def num_segments(self) -> int:
+        return int(self.segment[-1]) + 1
+
+
+@dataclasses.dataclass(frozen=True)
+class _Model:
+    """For one ``g``: the simulated temperature ``T = columns @ theta + offset + start * x``,
+    ``theta = (q, [Ta])`` and ``x`` the start temperature of each stretch."""
+
+    columns: np.ndarray  # [n, 1 or 2]
+    offset: np.ndarray  # [n]
+    start: np.ndarray  # [n]: g^(age), the weight of the stretch's start temperature
+
+
+def _model(g: float, tr: _Trace) -> _Model:
+    start = g ** tr.age
+    columns = [_decay_sum(g, tr.relay, tr.starts)]
+    if tr.fit_ambient:
+        columns.append(1.0 - start)  # (1-g) sum g^j over the stretch so far
+        offset = np.zeros_like(start)
+    else:
+        offset = _decay_sum(g, (1.0 - g) * tr.ambient, tr.starts)
+    return _Model(np.column_stack(columns), offset, start)
+
+
+def _project(values: np.ndarray, model: _Model, tr: _Trace) -> np.ndarray:
+    """Columns (or a vector) less their least-squares fit by each stretch's start weight,
+    over the valid samples: what is left once the start temperatures are solved for."""
+    w = np.where(tr.mask, model.start, 0.0)
+    den = np.bincount(tr.segment, weights=w * w, minlength=tr.num_segments)
+    vals = values if values.ndim == 2 else values[:, None]
+    coef = np.stack([np.bincount(tr.segment, weights=w * v, minlength=tr.num_segments) for v in vals.T], axis=1)
+    coef = np.where(den[:, None] > 0, coef / np.where(den > 0, den, 1.0)[:, None], 0.0)
+    out = vals - model.start[:, None] * coef[tr.segment]
+    return out if values.ndim == 2 else out[:, 0]
+
+
+def _solve(g: float, tr: _Trace):
+    """``(sse, theta, starts, model)`` of the least-squares fit for this ``g``."""
+    model = _model(g, tr)
+    target = tr.y - model.offset
+    a = _project(model.columns, model, tr)[tr.mask]
+    b = _project(target, model, tr)[tr.mask]
     theta, *_ = np.linalg.lstsq(a, b, rcond=None)
     residual = b - a @ theta
-    return float(residual @ residual), theta, cols, offset
+    rest = np.where(tr.mask, target - model.columns @ theta, 0.0)
+    w = np.where(tr.mask, model.start, 0.0)
+    den = np.bincount(tr.segment, weights=w * w, minlength=tr.num_segments)
+    starts = np.bincount(tr.segment, weights=w * rest, minlength=tr.num_segments) / np.where(den > 0, den, 1.0)
+    return float(residual @ residual), theta, starts, model
 
 
-def _golden(f, lo: float, hi: float, iters: int = 60) -> float:
+def _simulate(g: float, theta, starts, tr: _Trace) -> np.ndarray:
+    model = _model(g, tr)
+    return model.columns @ theta + model.offset + model.start * starts[tr.segment]
+
+
+def _golden(f, lo: float, hi: float, iters: int) -> float:
     phi = (math.sqrt(5) - 1) / 2
     a, b = lo, hi
     c, d = b - phi * (b - a), a + phi * (b - a)
@@ -150,13 +198,48 @@ def _golden(f, lo: float, hi: float, iters: int = 60) -> float:
     return (a + b) / 2
 
 
-def identify(temp_c, relay, *, dt_s: float = 120.0, ambient_c=None) -> Identification:
+def sensor_noise_c(temp_c) -> float:
+    """The sensor's noise, read from the trace alone (no model): the robust spread of the
+    second differences ``y[t+1] - 2 y[t] + y[t-1]`` (std 6^0.5 sigma for white noise on a
+    smooth signal; the median absolute deviation ignores the kinks at relay switches), and
+    at least the quantisation's ``step/12^0.5``."""
+    y = np.asarray(temp_c, np.float64)
+    second = y[2:] - 2.0 * y[1:-1] + y[:-2]
+    second = second[np.isfinite(second)]
+    spread = 1.4826 * float(np.median(np.abs(second - np.median(second)))) / math.sqrt(6.0) if second.size else 0.0
+    levels = np.unique(y[np.isfinite(y)])
+    gaps = np.diff(levels)
+    step = float(gaps[gaps > 1e-9].min()) if np.any(gaps > 1e-9) else 0.0
+    return max(spread, step / math.sqrt(12.0))
+
+
+def check_temperatures(temp_c, name: str = "temp_c") -> None:
+    """Water in a tank is liquid: a trace whose temperatures leave (-10, 100) degC is in
+    another unit, and the error says which one it looks like."""
+    y = np.asarray(temp_c, np.float64)
+    y = y[np.isfinite(y)]
+    if not y.size:
+        return
+    lo, hi, mid = float(y.min()), float(y.max()), float(np.median(y))
+    if lo > -10.0 and hi < 100.0:
+        return
+    guess = ("kelvin (pass --temp-unit K)" if 230.0 < lo and hi < 400.0 and mid > 250.0 else
+             "degrees Fahrenheit (pass --temp-unit F)" if -10.0 < lo and hi < 215.0 else "no unit of water temperature")
+    raise ValueError(f"{name} ranges from {lo:g} to {hi:g}, outside the (-10, 100) degC of water in a tank: "
+                     f"it looks like {guess}")
+
+
+def identify(temp_c, relay, *, dt_s: float = 120.0, ambient_c=None, check_fit: bool = True,
+             progress: bool = False) -> Identification:
     """Fit ``loss_factor``, ``heat_rise_c`` and (when ``ambient_c`` is None) the ambient.
 
-    ``temp_c[t]`` is the water temperature sampled at the start of step t (NaN: missing),
-    ``relay[t]`` the heater state during step t (0 or 1; NaN: unknown), ``ambient_c`` a
-    known constant, a per-step array, or None to fit it. ``ValueError`` says which
-    constant a trace cannot identify and why.
+    ``temp_c[t]`` is the water temperature sampled at the start of step t in degC (NaN:
+    missing), ``relay[t]`` the heater state during step t (0 or 1; NaN: unknown), ``ambient_c``
+    a known constant, a per-step array, or None to fit it. ``ValueError`` says which
+    constant a trace cannot identify and why, and names the likely mistake: temperatures
+    in another unit, an inverted relay, or (``check_fit``) a residual far above the
+    sensor's own noise (:func:`sensor_noise_c`), which a wrong relay column gives.
+    ``progress`` shows a bar over the fit's evaluations (for traces of a million samples).
     """
     y = np.asarray(temp_c, np.float64).ravel()
     u = np.asarray(relay, np.float64).ravel()
@@ -170,6 +253,7 @@ def identify(temp_c, relay, *, dt_s: float = 120.0, ambient_c=None) -> Identific
         raise ValueError(f"relay must be 0 (off) or 1 (on) at every step (NaN: unknown), got {bad}")
     if np.any(np.isinf(y)):
         raise ValueError("temp_c must be finite or NaN (missing), got inf")
+    check_temperatures(y)
     u = _fill_relay(u)
     known_u = np.isfinite(u)
     fit_ambient = ambient_c is None
@@ -177,6 +261,8 @@ def identify(temp_c, relay, *, dt_s: float = 120.0, ambient_c=None) -> Identific
     if not fit_ambient and (np.any(np.isinf(ambient)) or not np.isfinite(ambient).any()):
         raise ValueError("ambient_c must be finite or NaN (missing) and have a value somewhere, got "
                          f"{'inf' if np.any(np.isinf(ambient)) else 'no value'}")
+    if not fit_ambient:
+        check_temperatures(ambient, "ambient_c")
     if not fit_ambient and np.isfinite(ambient).any() and not np.isfinite(ambient).all():
         idx = np.arange(len(ambient))
         ok = np.isfinite(ambient)
@@ -185,7 +271,6 @@ def identify(temp_c, relay, *, dt_s: float = 120.0, ambient_c=None) -> Identific
     relay0 = np.where(known_u, u, 0.0)
     ambient = np.where(np.isfinite(ambient), ambient, 0.0)
     mask = np.isfinite(y)
-    segments = [(a, b) for a, b in _segments(known_inputs) if mask[a:b].any()]  # others tell nothing
     samples = int(mask.sum())
     if samples < MIN_SAMPLES:
         raise ValueError(f"the trace has {samples} valid temperature samples; identification needs at least {MIN_SAMPLES}")
@@ -199,95 +284,227 @@ def identify(temp_c, relay, *, dt_s: float = 120.0, ambient_c=None) -> Identific
     if not fit_ambient and np.nanmax(np.abs(y - ambient)) < 2.0:
         raise ValueError("the temperature never moves more than 2 degC away from ambient: the loss factor cannot "
                          "be identified (log a stretch with the tank hot)")
-    y0 = np.where(mask, y, 0.0)
+    starts = _segment_starts(known_inputs)
+    segment = np.cumsum(starts) - 1
+    first = np.flatnonzero(starts)
+    age = np.arange(len(y)) - first[segment]
+    trace = _Trace(np.where(mask, y, 0.0), mask, relay0, ambient, starts, segment, age.astype(np.float64), fit_ambient)
+    fit = _fit(trace, dt_s, samples, progress)
+    if fit.heat_rise_c <= 0 and not (np.all(relay0[:-1][steps_used] > 0) or not np.any(relay0[:-1][steps_used] < 1)):
+        flipped = _fit(dataclasses.replace(trace, relay=np.where(known_u, 1.0 - relay0, 0.0)), dt_s, samples, False)
+        if flipped.heat_rise_c > 0 and flipped.residual_std_c < fit.residual_std_c:
+            raise ValueError(f"the relay looks inverted (1 = off): the tank warms while it reads 0 (heat rise "
+                             f"{flipped.heat_rise_c:.3g} C per step with the relay flipped, {fit.heat_rise_c:.3g} as "
+                             f"logged); flip the column, or pass --invert-relay")
+    noise = sensor_noise_c(y)
+    if check_fit and fit.residual_std_c > 3.0 * noise + 0.05:
+        raise ValueError(f"the model does not fit the trace: the residual std is {fit.residual_std_c:.3g} C against "
+                         f"a sensor noise of {noise:.2g} C read from the trace itself. The relay column is likely not "
+                         f"the heater's state (or the log holds hot-water draws); check it, or pass --no-fit-check "
+                         f"(check_fit=False) to accept the fit")
+    for name, value, err in (("heat_rise_c", fit.heat_rise_c, fit.heat_rise_c_se), ("loss_factor", fit.loss_factor,
+                                                                                   fit.loss_factor_se)):
+        if not (value > 0 and np.isfinite(err) and err <= MAX_RELATIVE_ERROR * value):
+            hint = (" with the ambient unknown: give ambient_c (--ambient-c), or log the tank cooling over a wider "
+                    "range of temperatures" if fit_ambient and name == "loss_factor" else
+                    ": log a longer trace with more heating and cooling")
+            raise ValueError(f"the trace cannot identify {name}: fitted {value:.4g} with standard error {err:.2g}{hint}")
+    return fit
 
-    def sse(log_a):
-        return _solve(1.0 - math.exp(log_a), y0, mask, relay0, ambient, segments, fit_ambient)[0]
 
-    grid = np.linspace(math.log(1e-7), math.log(0.99), 48)  # loss factors the explicit step allows
-    values = [sse(v) for v in grid]
-    i = int(np.argmin(values))
-    log_a = _golden(sse, grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)])
+def _fit(tr: _Trace, dt_s: float, samples: int, progress: bool) -> Identification:
+    """The output-error fit of a prepared trace (variable projection: ``g`` by a search,
+    the rest by least squares), with standard errors from the Jacobian."""
+    from tqdm.auto import tqdm
+
+    grid = np.linspace(math.log(1e-7), math.log(0.99), 40)  # loss factors the explicit step allows
+    with tqdm(total=len(grid) + GOLDEN_ITERS + 2, desc="identify", unit="fit", disable=not progress, leave=False) as bar:
+        def sse(log_a):
+            bar.update(1)
+            return _solve(1.0 - math.exp(log_a), tr)[0]
+
+        values = [sse(v) for v in grid]
+        i = int(np.argmin(values))
+        log_a = _golden(sse, grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)], GOLDEN_ITERS)
     a = math.exp(log_a)
-    total, theta, cols, offset = _solve(1.0 - a, y0, mask, relay0, ambient, segments, fit_ambient)
-    dof = samples - (len(theta) + 1)
+    g = 1.0 - a
+    total, theta, starts, model = _solve(g, tr)
+    used = int(np.unique(tr.segment[tr.mask]).size)  # stretches with a valid sample (the others tell nothing)
+    unknowns = 1 + len(theta) + used
+    dof = samples - unknowns
     if dof < 1:
-        raise ValueError(f"the trace has {samples} valid samples for {len(theta) + 1} unknowns (one start temperature "
+        raise ValueError(f"the trace has {samples} valid samples for {unknowns} unknowns (one start temperature "
                          f"per stretch between missing relay states): log a longer trace or with fewer gaps")
-    # Jacobian of the simulated temperatures in (a, theta); d/da by a central difference.
+    # Jacobian in (a, theta), the start temperatures projected out; d/da by a central difference.
     h = a * 1e-4
-    plus = _basis(1.0 - (a + h), relay0, ambient, segments, fit_ambient)
-    minus = _basis(1.0 - (a - h), relay0, ambient, segments, fit_ambient)
-    d_a = ((plus[0] @ theta + plus[1]) - (minus[0] @ theta + minus[1])) / (2 * h)
-    jac = np.column_stack([d_a, cols])[mask]
+    d_a = (_simulate(1.0 - (a + h), theta, starts, tr) - _simulate(1.0 - (a - h), theta, starts, tr)) / (2 * h)
+    jac = _project(np.column_stack([d_a, model.columns]), model, tr)[tr.mask]
     s2 = total / dof
     try:
         cov = s2 * np.linalg.inv(jac.T @ jac)
     except np.linalg.LinAlgError:
         cov = np.full((jac.shape[1],) * 2, np.inf)
     se = np.sqrt(np.abs(np.diag(cov)))
-    q = float(theta[0])
-    result = Identification(
-        loss_factor=a, loss_factor_se=float(se[0]), heat_rise_c=q, heat_rise_c_se=float(se[1]),
-        ambient_c=float(theta[1]) if fit_ambient else float(np.mean(ambient)),
-        ambient_c_se=float(se[2]) if fit_ambient else 0.0, ambient_given=not fit_ambient, dt_s=float(dt_s),
-        residual_std_c=math.sqrt(s2), samples=samples, segments=len(segments))
-    for name, value, err in (("heat_rise_c", q, se[1]), ("loss_factor", a, se[0])):
-        if not (value > 0 and np.isfinite(err) and err <= MAX_RELATIVE_ERROR * value):
-            hint = (" with the ambient unknown: give ambient_c (--ambient-c), or log the tank cooling over a wider "
-                    "range of temperatures" if fit_ambient and name == "loss_factor" else
-                    ": log a longer trace with more heating and cooling")
-            raise ValueError(f"the trace cannot identify {name}: fitted {value:.4g} with standard error {err:.2g}{hint}")
-    return result
+    return Identification(
+        loss_factor=a, loss_factor_se=float(se[0]), heat_rise_c=float(theta[0]), heat_rise_c_se=float(se[1]),
+        ambient_c=float(theta[1]) if tr.fit_ambient else float(np.mean(tr.ambient)),
+        ambient_c_se=float(se[2]) if tr.fit_ambient else 0.0, ambient_given=not tr.fit_ambient, dt_s=float(dt_s),
+        residual_std_c=math.sqrt(s2), samples=samples, segments=used)
 
 
-def read_trace(path: str | Path, dt_s: float | None = None) -> dict:
-    """Read a trace CSV with a header: ``temp_c`` and ``relay`` columns, optional ``ambient_c``
-    and ``time_s`` (equally spaced; gives dt). Empty cells and ``nan`` are missing values.
+TEMP_UNITS = {"C": lambda t: t, "F": lambda t: (t - 32.0) * (5.0 / 9.0), "K": lambda t: t - 273.15}
+TIME_UNITS = {"s": 1.0, "min": 60.0, "ms": 1e-3}
+TIME_NAMES = ("time_s", "time", "timestamp", "datetime", "date_time")  # the time column, any of these (any case)
+MAX_JITTER = 0.1  # a timestamp may sit this share of dt off the sampling grid; it is snapped to the grid
 
-    Returns ``dict(temp_c, relay, ambient_c or None, dt_s)``; ``ValueError`` names the file,
-    the row and the column of a bad cell.
+
+def _cells(rows: list[list[str]], index: int) -> np.ndarray:
+    return np.array([row[index].strip() if index < len(row) else "" for row in rows], dtype=str)
+
+
+def _numbers(cells: np.ndarray, path: Path, name: str, lines: np.ndarray, decimal_comma: bool) -> np.ndarray:
+    """Cells as float64 (empty or ``nan``: NaN), parsed in one NumPy call; a bad cell is named."""
+    cells = np.char.replace(cells, ",", ".") if decimal_comma else cells
+    cells = np.where((cells == "") | (np.char.lower(cells) == "nan"), "nan", cells)
+    try:
+        return cells.astype(np.float64)
+    except ValueError:
+        for offset, cell in enumerate(cells):
+            try:
+                float(cell)
+            except ValueError:
+                raise ValueError(f"trace {path} row {lines[offset]} column {name}: {cell!r} is not a number") from None
+        raise
+
+
+def _timestamps(cells: np.ndarray, path: Path, name: str, lines: np.ndarray, unit_s: float, decimal_comma: bool):
+    """Seconds from the first sample: numbers in ``unit_s`` seconds, or ISO 8601 timestamps."""
+    import datetime
+
+    try:
+        return _numbers(cells, path, name, lines, decimal_comma) * unit_s, False
+    except ValueError:
+        pass
+    stamps = []
+    for offset, cell in enumerate(cells):
+        try:
+            stamps.append(datetime.datetime.fromisoformat(cell.replace("Z", "+00:00")) if cell else None)
+        except ValueError:
+            raise ValueError(f"trace {path} row {lines[offset]} column {name}: {cell!r} is neither a number "
+                             f"nor an ISO 8601 timestamp") from None
+    known = [t for t in stamps if t is not None]
+    if not known:
+        return np.full(len(cells), np.nan), True
+    if len({t.tzinfo is None for t in known}) > 1:
+        raise ValueError(f"trace {path} column {name}: some timestamps have a time zone and some do not")
+    origin = known[0]
+    return np.array([np.nan if t is None else (t - origin).total_seconds() for t in stamps]), True
+
+
+def _onto_grid(time_s: np.ndarray, path: Path, dt_s: float | None, lines: np.ndarray):
+    """Sample indices on a fixed grid: the median step (or ``dt_s``) refined by a fit of the
+    times on their indices; every time must lie within ``MAX_JITTER * dt`` of its grid
+    point, and no two samples may share one. Returns ``(index, dt_s)``."""
+    if np.any(~np.isfinite(time_s)):
+        row = lines[int(np.flatnonzero(~np.isfinite(time_s))[0])]
+        raise ValueError(f"trace {path}: the time column must be given in every row (row {row} has none); a missing "
+                         f"sample is a row with its time and empty values, or no row at all")
+    steps = np.diff(time_s)
+    if time_s.size < 2 or np.any(steps <= 0):
+        bad = lines[int(np.flatnonzero(steps <= 0)[0]) + 1] if np.any(steps <= 0) else lines[0] if lines.size else 2
+        raise ValueError(f"trace {path}: times must increase from row to row (row {bad} does not)")
+    step = float(np.median(steps)) if dt_s is None else float(dt_s)
+    index = np.round((time_s - time_s[0]) / step)
+    if index[-1] > 0:  # the clock's own rate: a least-squares slope of time on index
+        step = float(np.polyfit(index, time_s - time_s[0], 1)[0]) if dt_s is None else step
+        index = np.round((time_s - time_s[0]) / step)
+    off = np.abs(time_s - time_s[0] - index * step)
+    if np.any(off > MAX_JITTER * step) or np.any(np.diff(index) < 1):
+        row = lines[int(np.argmax(off))]
+        raise ValueError(f"trace {path}: the samples are not on a fixed interval (row {row} is {off.max():.3g} s off the "
+                         f"grid of dt {step:g} s; at most {MAX_JITTER:.0%} of dt is snapped): time_s must increase in "
+                         f"equal steps (dt); resample the log to a fixed interval first")
+    return index.astype(np.int64), step
+
+
+def read_trace(path: str | Path, dt_s: float | None = None, *, temp_unit: str | None = None,
+               time_unit: str | None = None) -> dict:
+    """Read a logged trace: a CSV with a header holding ``temp_c`` and ``relay`` columns, and
+    optionally ``ambient_c`` and a time column (``time_s``, ``time``, ``timestamp``: numbers
+    or ISO 8601 timestamps). Headers match in any case; the separator is ``,``, ``;`` or a
+    tab, and with ``;`` or a tab a decimal comma is read as a point.
+
+    * A row with empty cells (or ``nan``) is a missing sample; a blank line is ignored.
+    * With a time column, the times are put on a fixed grid of the median step: jitter of
+      up to ``MAX_JITTER`` of dt is snapped, a gap of whole steps becomes missing samples,
+      and irregular sampling is refused with the row.
+    * ``temp_unit`` (``C``, ``F``, ``K``) and ``time_unit`` (``s``, ``min``, ``ms``) convert
+      other loggers' units. Left unset, temperatures outside water's (-10, 100) degC and a dt
+      under 5 s (minutes?) or over 6 h (milliseconds?) are refused with the flag to pass.
+
+    Returns ``dict(temp_c, relay, ambient_c or None, dt_s, missing)``; ``ValueError`` names the
+    file, the row and the column of a bad cell.
     """
     path = Path(path)
+    if temp_unit is not None and temp_unit not in TEMP_UNITS:
+        raise ValueError(f"temp_unit must be one of {sorted(TEMP_UNITS)}, got {temp_unit!r}")
+    if time_unit is not None and time_unit not in TIME_UNITS:
+        raise ValueError(f"time_unit must be one of {list(TIME_UNITS)}, got {time_unit!r}")
     try:
         with path.open(newline="") as fh:
-            rows = list(csv.reader(fh))
+            text = fh.read()
     except OSError as err:
         raise ValueError(f"cannot read trace {path}: {err.strerror or err}") from None
     except UnicodeDecodeError:
         raise ValueError(f"trace {path} is not a text CSV file") from None
-    if not rows:
+    head = text[:4096]
+    first_line = head.splitlines()[0] if head.strip() else ""
+    delimiter = max((";", "\t", ","), key=lambda d: (first_line.count(d), d == ","))
+    rows = list(csv.reader(io.StringIO(text), delimiter=delimiter))
+    numbered = [(n, row) for n, row in enumerate(rows, start=1)
+                if row and not (len(row) == 1 and not row[0].strip())]  # a blank line is ignored
+    if not numbered:
         raise ValueError(f"trace {path} is empty; expected a header with temp_c,relay[,ambient_c][,time_s]")
-    header = [h.strip() for h in rows[0]]
+    header = [h.strip().lower() for h in numbered[0][1]]
     missing = [c for c in ("temp_c", "relay") if c not in header]
     if missing:
-        raise ValueError(f"trace {path} lacks the column(s) {missing}; its header is {header} "
-                         f"(expected temp_c,relay[,ambient_c][,time_s])")
-    columns = {name: [] for name in TRACE_COLUMNS if name in header}
-    for number, row in enumerate(rows[1:], start=2):
-        if not any(cell.strip() for cell in row):
-            continue
-        for name in columns:
-            cell = row[header.index(name)].strip() if header.index(name) < len(row) else ""
-            try:
-                columns[name].append(float(cell) if cell else math.nan)
-            except ValueError:
-                raise ValueError(f"trace {path} row {number} column {name}: {cell!r} is not a number") from None
-    values = {name: np.asarray(v) for name, v in columns.items()}
-    if "time_s" in values:
-        time = values["time_s"]
-        if np.any(~np.isfinite(time)):
-            raise ValueError(f"trace {path}: time_s must be given in every row (a missing sample is a row with "
-                             f"its time and empty values)")
-        steps = np.diff(time)
-        if time.size < 2 or np.any(steps <= 0) or np.ptp(steps) > 0.01 * np.mean(steps):
-            raise ValueError(f"trace {path}: time_s must increase in equal steps (dt), got steps from "
-                             f"{steps.min() if steps.size else 0:g} to {steps.max() if steps.size else 0:g} s")
-        if dt_s is not None and abs(dt_s - float(np.mean(steps))) > 0.01 * dt_s:
-            raise ValueError(f"trace {path}: time_s has steps of {np.mean(steps):g} s, but dt_s {dt_s:g} was given")
-        dt_s = float(np.mean(steps))
+        raise ValueError(f"trace {path} lacks the column(s) {missing}; its header is {numbered[0][1]} "
+                         f"(expected temp_c,relay[,ambient_c][,time_s], in any case, separated by , ; or a tab)")
+    body = [row for _, row in numbered[1:]]  # a row of empty cells stays: it is a missing sample
+    first = np.array([n for n, _ in numbered[1:]], np.int64)  # each row's line in the file, for errors
+    decimal_comma = delimiter != ","
+    values = {name: _numbers(_cells(body, header.index(name)), path, name, first, decimal_comma)
+              for name in ("temp_c", "relay", "ambient_c") if name in header}
+    to_c = TEMP_UNITS[temp_unit or "C"]
+    for name in ("temp_c", "ambient_c"):
+        if name in values:
+            values[name] = to_c(values[name])
+            if temp_unit is None:
+                try:
+                    check_temperatures(values[name], name)
+                except ValueError as err:
+                    raise ValueError(f"trace {path}: {err}") from None
+    time_name = next((name for name in TIME_NAMES if name in header), None)
+    count = len(body)
+    if time_name is not None:
+        unit_s = TIME_UNITS[time_unit or "s"]
+        time_s, iso = _timestamps(_cells(body, header.index(time_name)), path, time_name, first, unit_s, decimal_comma)
+        index, step = _onto_grid(time_s, path, dt_s, first)
+        if dt_s is not None and abs(dt_s - step) > 0.01 * dt_s:
+            raise ValueError(f"trace {path}: {time_name} has steps of {step:g} s, but dt_s {dt_s:g} was given")
+        if time_unit is None and not iso and not 5.0 <= step <= 6 * 3600.0:
+            guess = "minutes (pass --time-unit min)" if step < 5.0 else "milliseconds (pass --time-unit ms)"
+            raise ValueError(f"trace {path}: {time_name} steps by {step:g}, which as seconds is an unusual sampling "
+                             f"interval: it looks like {guess}; pass --time-unit s if it is seconds")
+        count = int(index[-1]) + 1
+        for name, column in values.items():
+            full = np.full(count, np.nan)
+            full[index] = column
+            values[name] = full
+        dt_s = step
     return dict(temp_c=values["temp_c"], relay=values["relay"], ambient_c=values.get("ambient_c"),
-                dt_s=120.0 if dt_s is None else float(dt_s))
+                dt_s=120.0 if dt_s is None else float(dt_s),
+                missing=int(count - np.sum(np.isfinite(values["temp_c"]))))
 
 
 def thermostat_log(tank: dict, *, steps: int = 720, t0_c: float = 15.0, low_c: float = 55.0, high_c: float = 60.0,

@@ -138,3 +138,116 @@ def test_param_file_errors_name_the_file_and_field(tmp_path):
     f.write_text('{"volume": 3}')
     with pytest.raises(SystemExit, match="unknown field"):
         main(["simulate", "--param-file", str(f)])
+
+
+# --- what real loggers write, and the mistakes identify names (hardening round two) ---
+
+TANK = dict(mass_kg=150.0, h_w_per_m2_k=20.0, power_on_w=3000.0, ambient_c=18.0, eta=0.95)
+
+
+def _write(path, header, rows, sep=","):
+    path.write_text("\n".join([sep.join(header)] + [sep.join(row) for row in rows]) + "\n")
+    return path
+
+
+def _cell(x, fmt="{:.4f}"):
+    return "" if np.isnan(x) else fmt.format(x)
+
+
+def _log(**sensor):
+    log = thermostat_log(TANK, seed=3, **sensor)
+    return log["temp_c"], log["relay"]
+
+
+def _fit_of(trace, **kw):
+    return identify(trace["temp_c"], trace["relay"], dt_s=trace["dt_s"], ambient_c=18.0, **kw)
+
+
+def test_empty_rows_are_missing_samples_and_blank_lines_are_ignored(tmp_path):
+    y, u = _log()
+    rows = [[_cell(a), _cell(b, "{:.0f}")] for a, b in zip(y, u)]
+    lines = ["temp_c,relay"] + [",".join(r) for r in rows]
+    lines.insert(100, "")  # a blank line: no sample
+    (tmp_path / "t.csv").write_text("\n".join(lines) + "\n")
+    trace = read_trace(tmp_path / "t.csv")
+    assert trace["temp_c"].size == y.size and trace["missing"] == int(np.isnan(y).sum())
+    expected = identify(np.round(y, 4), u, dt_s=DT, ambient_c=18.0)
+    assert _fit_of(trace).loss_factor == pytest.approx(expected.loss_factor, rel=1e-9)
+
+
+@pytest.mark.parametrize("unit, convert", [("K", lambda c: c + 273.15), ("F", lambda c: c * 9 / 5 + 32)])
+def test_temperatures_in_another_unit_are_refused_by_name_and_converted_by_flag(tmp_path, unit, convert):
+    y, u = _log()
+    path = _write(tmp_path / "t.csv", ["temp_c", "relay"], [[_cell(convert(a)), _cell(b, "{:.0f}")] for a, b in zip(y, u)])
+    with pytest.raises(ValueError, match=f"--temp-unit {unit}"):
+        read_trace(path)
+    with pytest.raises(ValueError, match="outside the"):
+        identify(convert(y), u, dt_s=DT)  # the API checks the same
+    converted = read_trace(path, temp_unit=unit)
+    np.testing.assert_allclose(converted["temp_c"], y, atol=1e-3)
+    assert _fit_of(converted).loss_factor == pytest.approx(identify(y, u, dt_s=DT, ambient_c=18.0).loss_factor, rel=2e-3)
+
+
+@pytest.mark.parametrize("unit, scale", [("min", 1 / 60), ("ms", 1000.0)])
+def test_times_in_minutes_or_milliseconds_are_refused_by_name_and_read_by_flag(tmp_path, unit, scale):
+    y, u = _log()
+    rows = [[f"{i * DT * scale:g}", _cell(a), _cell(b, "{:.0f}")] for i, (a, b) in enumerate(zip(y, u))]
+    path = _write(tmp_path / "t.csv", ["time_s", "temp_c", "relay"], rows)
+    with pytest.raises(ValueError, match=f"--time-unit {unit}"):
+        read_trace(path)
+    assert read_trace(path, time_unit=unit)["dt_s"] == pytest.approx(DT)
+
+
+def test_a_wrong_relay_column_is_named_by_the_residual_and_can_be_accepted():
+    y, u = _log()
+    wrong = np.where(np.isnan(u), np.nan, 1.0)
+    with pytest.raises(ValueError, match="relay column is likely not the heater's state"):
+        identify(y, wrong, dt_s=DT, ambient_c=18.0)
+    fit = identify(y, wrong, dt_s=DT, ambient_c=18.0, check_fit=False)
+    assert fit.residual_std_c > 3 * identify(y, u, dt_s=DT, ambient_c=18.0).residual_std_c
+
+
+def test_an_inverted_relay_is_named_and_the_flag_fixes_it(tmp_path, capsys):
+    y, u = _log()
+    with pytest.raises(ValueError, match="relay looks inverted"):
+        identify(y, 1.0 - u, dt_s=DT, ambient_c=18.0)
+    path = _write(tmp_path / "t.csv", ["temp_c", "relay"], [[_cell(a), _cell(1 - b, "{:.0f}")] for a, b in zip(y, u)])
+    with pytest.raises(SystemExit, match="relay looks inverted"):
+        main(["identify", str(path), "--ambient-c", "18", "--power-w", "3000", "--out", str(tmp_path / "x.json")])
+    assert main(["identify", str(path), "--ambient-c", "18", "--power-w", "3000", "--invert-relay",
+                 "--out", str(tmp_path / "tank.json")]) == 0
+    saved = json.loads((tmp_path / "tank.json").read_text())
+    assert saved["params"]["mass_kg"] == pytest.approx(150.0, rel=0.05)
+
+
+def test_real_logger_output_reads_as_the_clean_trace(tmp_path):
+    """±1 s jitter, ISO timestamps, ';' with decimal commas and a 'Temp_C' header, and a gap
+    of whole steps: each reads as the same trace on a 120 s grid."""
+    import datetime
+
+    y, u = _log(missing=0.0)
+    rng = np.random.default_rng(0)
+    keep = np.ones(y.size, bool)
+    keep[200:203] = False  # three samples never logged
+    start = datetime.datetime(2026, 3, 1, 0, 0, 0)
+    rows = []
+    for i in np.flatnonzero(keep):
+        stamp = start + datetime.timedelta(seconds=i * DT + float(rng.uniform(-1, 1)))
+        rows.append([stamp.isoformat(timespec="seconds"), f"{y[i]:.4f}".replace(".", ","), f"{u[i]:.0f}"])
+    path = _write(tmp_path / "logger.csv", ["Timestamp", "Temp_C", "Relay"], rows, sep=";")
+    trace = read_trace(path)
+    assert trace["dt_s"] == pytest.approx(DT, rel=1e-3) and trace["temp_c"].size == y.size
+    assert np.all(np.isnan(trace["temp_c"][200:203])) and trace["missing"] == 3
+    expected = np.round(y, 4)
+    expected[200:203] = np.nan
+    np.testing.assert_allclose(trace["temp_c"], expected, atol=1e-9)
+
+
+def test_irregular_sampling_is_refused_with_the_row(tmp_path):
+    y, u = _log(missing=0.0)
+    times = np.arange(y.size) * DT
+    times[50:] += 40.0  # the clock jumps by a third of a step
+    path = _write(tmp_path / "t.csv", ["time_s", "temp_c", "relay"],
+                  [[f"{t:g}", _cell(a), _cell(b, "{:.0f}")] for t, a, b in zip(times, y, u)])
+    with pytest.raises(ValueError, match="not on a fixed interval .*row 52"):
+        read_trace(path)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from pathlib import Path
 
 import jax
@@ -189,12 +190,20 @@ def cmd_identify(args) -> int:
         base = validate_params(base.replace(power_on_w=args.power_w, eta=args.eta))
     except ValueError as err:
         raise ValueError(f"--power-w / --eta: {err}") from None
-    trace = read_trace(args.trace, args.dt_s)
+    started = time.time()
+    trace = read_trace(args.trace, args.dt_s, temp_unit=args.temp_unit, time_unit=args.time_unit)
+    rows = trace["temp_c"].size
+    if rows >= 100_000 and not args.no_progress:
+        print(f"read {rows:,} samples from {args.trace} in {time.time() - started:.1f} s; fitting")
+    relay = trace["relay"]
+    if args.invert_relay:
+        relay = 1.0 - relay
     ambient = args.ambient_c if args.ambient_c is not None else trace["ambient_c"]
-    fit = identify(trace["temp_c"], trace["relay"], dt_s=trace["dt_s"], ambient_c=ambient)
+    fit = identify(trace["temp_c"], relay, dt_s=trace["dt_s"], ambient_c=ambient, check_fit=not args.no_fit_check,
+                   progress=rows >= 100_000 and not args.no_progress)
     params = fit.params(base)
-    print(f"identified from {args.trace}: {fit.samples} valid samples in {fit.segments} stretch(es), dt {fit.dt_s:g} s, "
-          f"residual std {fit.residual_std_c:.3f} C")
+    print(f"identified from {args.trace}: {fit.samples} valid samples ({trace['missing']} missing) in {fit.segments} "
+          f"stretch(es), dt {fit.dt_s:g} s, residual std {fit.residual_std_c:.3f} C, {time.time() - started:.1f} s")
     print(f"loss_factor     {fit.loss_factor:.6g} +- {fit.loss_factor_se:.2g}   (hA*dt/(m*cp) per step)")
     print(f"heat_rise_c     {fit.heat_rise_c:.6g} +- {fit.heat_rise_c_se:.2g}   (C per on-step)")
     print(f"ambient_c       {fit.ambient_c:.4g}" + ("   (given)" if fit.ambient_given else f" +- {fit.ambient_c_se:.2g}"))
@@ -237,9 +246,20 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Fit loss_factor, heat_rise_c and (unless given) ambient_c from a CSV trace of "
                                    "temperature samples and relay states at a fixed dt (jaxheat.identify), and write "
                                    "HeaterParams for --param-file.", formatter_class=HelpFormatter)
-    p.add_argument("trace", help="CSV with a header: temp_c, relay (0/1), optional ambient_c and time_s; "
-                                 "empty or nan cells are missing samples")
+    p.add_argument("trace", help="CSV with a header: temp_c, relay (0/1), optional ambient_c and time_s (seconds "
+                                 "or ISO 8601 timestamps); separated by , ; or a tab; empty or nan cells are "
+                                 "missing samples")
     p.add_argument("--dt-s", type=float, default=None, help="sample interval, s (default: from time_s, else 120)")
+    p.add_argument("--temp-unit", choices=("C", "F", "K"), default=None,
+                   help="unit of temp_c and ambient_c in the file (default C; temperatures outside water's range "
+                        "are refused with the unit they look like)")
+    p.add_argument("--time-unit", choices=("s", "min", "ms"), default=None,
+                   help="unit of a numeric time column (default s; a step under 5 s or over 6 h is refused "
+                        "with the unit it looks like)")
+    p.add_argument("--invert-relay", action="store_true", help="the relay column logs 1 for off and 0 for on")
+    p.add_argument("--no-fit-check", action="store_true",
+                   help="accept a fit whose residual is far above the sensor noise (a log with draws in it)")
+    p.add_argument("--no-progress", action="store_true", help="no progress on large traces")
     p.add_argument("--ambient-c", type=float, default=None,
                    help="known ambient temperature, degC (default: the ambient_c column, else fitted)")
     p.add_argument("--power-w", type=float, default=6000.0, help="the heater's rated power, W (its label)")
