@@ -85,7 +85,9 @@ def main():
                    ("MCTS 256 (true model)", MctsPlanner.create(MctsConfig(num_simulations=256))),
                    ("bang-bang", BangBang())]
     for name, controller in controllers:
-        s = scores(evaluate(controller, tanks, tasks, optimum=optimum), optimum)
+        # the specialist runs outside the one tank it was trained on, on purpose: that is its row
+        s = scores(evaluate(controller, tanks, tasks, optimum=optimum, allow_outside_domain=controller is specialist),
+                   optimum)
         print(f"| {name} | {s['regret']:.2%} | {s['p95']:.2%} | {s['on_target']:.3f} |")
 
     paper_tasks = held_out_tasks(1000)

@@ -22,12 +22,14 @@ the observation normalisation and the tank constants of the input features (and 
 from __future__ import annotations
 
 import json
+import warnings
 import zipfile
 from pathlib import Path
 
 import numpy as np
 
 from jaxheat.features import DEFAULT_COSTS, TANK_CONSTANTS, feature_set, policy_inputs, tank_constants, tank_observation
+from jaxheat.domain import FIX, outside_domain
 from jaxheat.io import atomic_write
 
 FORMAT = "jaxheat-policy/3"
@@ -45,8 +47,9 @@ def policy_spec(policy) -> dict:
       ``costs``);
     * ``information``: what the policy reads of the future (:class:`jaxheat.features.FeatureSet`);
     * ``history``: what a stateful policy keeps between steps (None: it keeps nothing);
-    * ``domain``: what it was trained on: the ``scenario``, the tank set (``tanks``) and the
-      training tank's fields (``params``).
+    * ``domain``: what it was trained on: the ``scenario``, the tank set (``tanks``), the
+      training tank's fields (``params``) and, for a tank per episode, the tanks' range
+      (``tank_range``: field -> [low, high]); :mod:`jaxheat.domain` checks a tank against it.
 
     Later versions add fields; readers ignore the ones they do not know.
     """
@@ -65,8 +68,9 @@ def policy_spec(policy) -> dict:
                          "costs": [float(c) for c in policy.costs]},
         "information": features.information,
         "history": None,
-        "domain": {"scenario": getattr(policy, "scenario", None), "tanks": getattr(policy, "tanks", None),
-                   "params": dict(trained) if trained else None},
+        "domain": getattr(policy, "domain", None) or {"scenario": getattr(policy, "scenario", None),
+                                                       "tanks": getattr(policy, "tanks", None),
+                                                       "params": dict(trained) if trained else None},
     }
 
 
@@ -135,8 +139,25 @@ class NumpyPolicy:
                              f"{self.heat_rise_c}")
 
     @classmethod
-    def load(cls, path) -> "NumpyPolicy":
-        """Read an export of ``jaxheat export``; ``ValueError`` says what is wrong with the file."""
+    def load(cls, path, *, allow_outside_domain: bool = False) -> "NumpyPolicy":
+        """Read an export of ``jaxheat export``; ``ValueError`` says what is wrong with the file.
+
+        ``act(obs, tank=...)`` then refuses a tank outside the policy's training domain
+        (:mod:`jaxheat.domain`), unless ``allow_outside_domain`` (it warns once per tank)."""
+        try:
+            with open(path, "rb") as fh:
+                magic = fh.read(4)
+        except OSError as err:
+            raise ValueError(f"cannot read policy {path}: {err.strerror or err} (expected the .npz of `jaxheat export`)") from None
+        if magic != b"PK\x03\x04":
+            raise ValueError(f"{path} is not a policy export (an .npz file): a training checkpoint is exported with "
+                             f"`jaxheat export --checkpoint RUN --out policy.npz`")
+        policy = cls._load(path)
+        policy.allow_outside_domain = bool(allow_outside_domain)
+        return policy
+
+    @classmethod
+    def _load(cls, path) -> "NumpyPolicy":
         try:
             with np.load(path, allow_pickle=False) as data:
                 fmt = str(data["format"]) if "format" in data.files else ""
@@ -173,6 +194,31 @@ class NumpyPolicy:
                              f"(expected the .npz of `jaxheat export`)") from None
 
     spec: dict | None = None  # format 3: the export's spec (policy_spec); None for older files
+    allow_outside_domain: bool = False
+    _checked_tanks: dict | None = None  # tank -> why it is outside the domain (or None), per distinct tank
+
+    def outside_domain(self, tank) -> str | None:
+        """Why ``tank`` (HeaterParams fields; missing ones are the training tank's) lies
+        outside the policy's training domain (:func:`jaxheat.domain.outside_domain`), or None."""
+        trained = (self.domain or {}).get("params") or {}
+        fields = {**trained, **dict(tank)} if isinstance(tank, dict) else tank
+        return outside_domain(self.domain, fields)
+
+    def check_tank(self, tank) -> None:
+        """``ValueError`` with the reason and the fix when ``tank`` is outside the domain (a
+        warning instead with ``allow_outside_domain``); each distinct tank is checked once."""
+        key = tuple(sorted((k, np.asarray(v, np.float64).tobytes()) for k, v in dict(tank).items())) \
+            if isinstance(tank, dict) else id(tank)
+        if self._checked_tanks is None:
+            self._checked_tanks = {}
+        if key in self._checked_tanks:
+            return
+        reason = self.outside_domain(tank)
+        if reason is not None and not self.allow_outside_domain:
+            raise ValueError(f"this policy would act outside its training domain: {reason}; {FIX}")
+        if reason is not None:
+            warnings.warn(f"this policy acts outside its training domain: {reason}", stacklevel=3)
+        self._checked_tanks[key] = reason
 
     @property
     def information(self) -> str:
@@ -193,7 +239,9 @@ class NumpyPolicy:
         if not np.all(np.isfinite(obs)):
             raise ValueError(f"observations must be finite (a sensor fault?), got {obs[~np.isfinite(obs).all(-1)][:3]}")
         if self.feature_set.episode_tank:
-            obs = tank_observation(obs, self._tank(tank))
+            constants = self._tank(tank)
+            self.check_tank(tank)
+            obs = tank_observation(obs, constants)
         elif tank is not None:
             raise ValueError(f"this policy was trained on one tank (features {self.features!r}); it takes no tank=")
         x = policy_inputs(obs, features=self.features, obs_center=self.obs_center, obs_scale=self.obs_scale,

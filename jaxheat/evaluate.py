@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import warnings
 from functools import partial
 
 import jax
@@ -24,6 +25,7 @@ from tqdm.auto import tqdm
 
 from jaxheat.controllers.base import Controller, as_controller, check_requirements, rollout_controller
 from jaxheat.controllers.optimal import Optimal
+from jaxheat.domain import FIX
 from jaxheat.env import init_state
 from jaxheat.plant import plant_for
 from jaxheat.params import (SIGNAL_FIELDS, TASK_FIELDS, HeaterParams, Task, leaf_fields, static_fields,
@@ -41,12 +43,14 @@ class Evaluation:
 
     metrics: dict[str, np.ndarray]
     trajectory: dict[str, np.ndarray] | None = None
+    outside_domain: str | None = None  # why the controller ran outside its training domain (allowed), else None
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.metrics[name]
 
-    def summary(self) -> dict[str, float]:
-        """Mean, median and p95 of heat and regret, and rates, as plain floats."""
+    def summary(self) -> dict[str, float | str]:
+        """Mean, median and p95 of heat and regret, and rates, as plain floats (and
+        ``outside_domain``, the reason, when the controller ran outside its domain)."""
         out: dict[str, float] = {"episodes": float(np.size(self.metrics["heat_wh"]))}
         for name in ("heat_wh", "elec_wh", "on_steps", "cost", "carbon_g", "episode_return", "regret", "excess_heat_wh",
                      "net_heat_wh", "draw_l", "cold_l", "deficit_cl", "served_hot_share", "legionella_overdue_h"):
@@ -59,6 +63,8 @@ class Evaluation:
         out["abs_terminal_error_c_mean"] = float(np.mean(np.abs(self.metrics["terminal_error_c"])))
         if "legionella_ok" in self.metrics:
             out["legionella_ok_rate"] = float(np.mean(self.metrics["legionella_ok"]))
+        if self.outside_domain is not None:
+            out["outside_domain"] = self.outside_domain
         return out
 
 
@@ -379,6 +385,7 @@ def evaluate(
     optimum: "Controller | Evaluation | None" = None,
     chunk_size: int | None = None,
     progress: bool | None = False,
+    allow_outside_domain: bool = False,
 ) -> Evaluation:
     """Run ``controller`` on every task; return per-episode metrics (and trajectories).
 
@@ -394,12 +401,21 @@ def evaluate(
     episode i always gets key ``split(key, N)[i]``. Work that cannot fit in memory is
     refused before it starts, with the estimate. ``progress`` shows a bar over episodes
     (``None``: only on a terminal).
+
+    A controller trained on a domain (a PPO policy: :mod:`jaxheat.domain`) is refused on
+    params outside it, with the reason and the fix; ``allow_outside_domain`` runs it with
+    a warning, and the result's ``outside_domain`` (and its summary) says why.
     """
     validate_params(params)
     validate_task(tasks)
     validate_draws(params, tasks)
     controller = check_controller(controller)
     check_requirements(controller, params)
+    outside = controller.outside_domain(params)
+    if outside is not None:
+        if not allow_outside_domain:
+            raise ValueError(f"{type(controller).__name__} would act outside its training domain: {outside}; {FIX}")
+        warnings.warn(f"{type(controller).__name__} runs outside its training domain: {outside}", stacklevel=2)
     key = jax.random.key(0) if key is None else key
     if np.size(tasks.deadline_steps) == 0:
         raise ValueError("tasks is an empty batch")
@@ -446,7 +462,7 @@ def evaluate(
     metrics = {k: np.asarray(v).reshape(shape) for k, v in metrics.items()}
     if traj is not None:
         traj = {k: np.asarray(v).reshape(shape + v.shape[1:]) for k, v in traj.items()}
-    return Evaluation(metrics=metrics, trajectory=traj)
+    return Evaluation(metrics=metrics, trajectory=traj, outside_domain=outside)
 
 
 def optimal_return(params: HeaterParams, tasks: Task) -> np.ndarray:

@@ -30,7 +30,10 @@ def test_train_export_and_evaluate_from_the_command_line(tmp_path, capsys):
     policy = NumpyPolicy.load(npz)
     assert policy.features == "raw" and policy.act(np.array([20.0, 60.0, 20.0, 30.0], np.float32)) in (0, 1)
 
-    assert main(["evaluate", "--controller", "ppo", "--checkpoint", str(tmp_path / "runs" / "a"), "--n-tasks", "8"]) == 0
+    evaluate = ["evaluate", "--controller", "ppo", "--checkpoint", str(tmp_path / "runs" / "a"), "--n-tasks", "8"]
+    assert main(evaluate + ["--param", "mass_kg=80"]) == 0  # on the tank it was trained for
+    with pytest.raises(SystemExit, match="outside its training domain"):
+        main(evaluate)  # the paper's tank is not it
 
 
 def test_resume_keeps_the_tank_it_started_with(tmp_path):

@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import jax
@@ -55,6 +56,9 @@ def _add_controller_args(p: argparse.ArgumentParser, default: str) -> None:
     p.add_argument("--seed", type=int, default=0, help="random seed")
     p.add_argument("--no-optimum", action="store_true",
                    help="skip the exact optimum (no regret column); for deadlines too long for its table")
+    p.add_argument("--allow-outside-domain", action="store_true",
+                   help="run a trained policy on a tank or reward outside what it was trained on (refused "
+                        "otherwise, with the reason); the output says so")
 
 
 def add_scenario_args(p: argparse.ArgumentParser) -> None:
@@ -92,6 +96,18 @@ def trajectory_rows(ev, deadline: int) -> list[dict]:
     return rows
 
 
+def _evaluate_noting_domain(controller, params, tasks, key, args, **kwargs):
+    """``evaluate`` with the command's --no-optimum and --allow-outside-domain; a run outside
+    the domain is said on stderr (its output file says it too: ``outside_domain``)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # said once below, not as a Python warning
+        ev = evaluate(controller, params, tasks, key, with_optimum=not args.no_optimum,
+                      allow_outside_domain=args.allow_outside_domain, **kwargs)
+    if ev.outside_domain is not None:
+        print(f"warning: the controller runs outside its training domain: {ev.outside_domain}", file=sys.stderr)
+    return ev
+
+
 def cmd_simulate(args) -> int:
     params = parse_params(args)
     task = Task(args.t0, args.target, args.deadline)
@@ -107,8 +123,7 @@ def cmd_simulate(args) -> int:
         print(f"warning: --actions has {len(args.actions)} actions but --deadline is {args.deadline}; {what}",
               file=sys.stderr)
     controller = build_controller(args)
-    ev = evaluate(controller, params, task, jax.random.key(args.seed), trajectory=True,
-                  with_optimum=not args.no_optimum)
+    ev = _evaluate_noting_domain(controller, params, task, jax.random.key(args.seed), args, trajectory=True)
     m = ev.metrics
     rows = trajectory_rows(ev, int(args.deadline))
     print(trajectory_text(rows))
@@ -122,7 +137,8 @@ def cmd_simulate(args) -> int:
     if "regret" in m:
         print(f"regret          {float(m['regret']):.5f}   (optimum: {float(m['optimal_heat_wh']):.0f} Wh)")
     if args.out:  # the deadline row has no action or reward: empty cells
-        write_table(Path(args.out), [{k: "" if v is None else v for k, v in row.items()} for row in rows])
+        note = {} if ev.outside_domain is None else {"outside_domain": ev.outside_domain}
+        write_table(Path(args.out), [{k: "" if v is None else v for k, v in row.items()} | note for row in rows])
         print(f"wrote {args.out}")
     return 0
 
@@ -153,8 +169,8 @@ def cmd_evaluate(args) -> int:
     per_task_tanks = tank_set.per_episode
     if per_task_tanks:  # a tank per task, with the given params' dt and reward weights
         params = tank_set.sample(jax.random.fold_in(jax.random.key(args.seed), 1), args.n_tasks, params)
-    ev = evaluate(controller, params, tasks, jax.random.key(args.seed + 1), with_optimum=not args.no_optimum,
-                  progress=None if not args.no_progress else False)
+    ev = _evaluate_noting_domain(controller, params, tasks, jax.random.key(args.seed + 1), args,
+                                 progress=None if not args.no_progress else False)
     summary = ev.summary()
     print(f"controller {args.controller} on {scenario.tasks_help.format(n=args.n_tasks, seed=args.seed)}"
           f"{tank_set.evaluate_note}")
@@ -178,7 +194,9 @@ def cmd_evaluate(args) -> int:
             rows = [dict(t0_c=float(tasks.t0_c[i]), target_c=float(tasks.target_c[i]),
                          deadline_steps=int(tasks.deadline_steps[i]),
                          **({name: float(getattr(params, name)[i]) for name in TANK_COLUMNS} if per_task_tanks else {}),
-                         **{k: np.asarray(v).reshape(n)[i].item() for k, v in ev.metrics.items()}) for i in range(n)]
+                         **{k: np.asarray(v).reshape(n)[i].item() for k, v in ev.metrics.items()},
+                         **({} if ev.outside_domain is None else {"outside_domain": ev.outside_domain}))
+                    for i in range(n)]
             write_table(Path(args.out), rows)
         print(f"wrote {args.out}")
     return 0

@@ -25,6 +25,8 @@ hook                      meaning                                               
                           episodes in one call)
 ``memory_bytes``          (bytes once per params, bytes per episode) it needs       (0, 0)
 ``signal_memory_bytes``   more of both when the tasks carry signals                 (0, 0)
+``outside_domain``        why ``params`` lie outside what it was trained on           None
+                          (:mod:`jaxheat.domain`), or None
 ========================  =======================================================  ==============
 
 A pytree with ``act`` and ``prepare`` that does not subclass it is wrapped by
@@ -84,6 +86,9 @@ class ControllerBase:
 
     def signal_memory_bytes(self, num_steps: int) -> tuple[int, int]:
         return (0, 0)
+
+    def outside_domain(self, params: HeaterParams) -> str | None:
+        return None
 
 
 @struct.dataclass
@@ -347,6 +352,9 @@ class PlanWith(ControllerBase):
 
     def memory_bytes(self, num_steps: int):
         return self.controller.memory_bytes(num_steps)
+
+    def outside_domain(self, params):
+        return self.controller.outside_domain(self.params)  # it acts on its own params
 
     def signal_memory_bytes(self, num_steps: int):
         return self.controller.signal_memory_bytes(num_steps)

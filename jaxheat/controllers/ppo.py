@@ -9,6 +9,8 @@ import numpy as np
 from flax import struct
 
 from jaxheat.controllers.base import Stateless
+from jaxheat import scenarios
+from jaxheat.domain import RANGE_FIELDS, outside_domain
 from jaxheat.env import observe
 from jaxheat.features import feature_set
 from jaxheat.params import PARAM_FIELDS, HeaterParams
@@ -43,6 +45,19 @@ class PPOPolicy(Stateless):
     scenario: str | None = struct.field(pytree_node=False, default=None)
     tanks: str | None = struct.field(pytree_node=False, default=None)
     trained_params: tuple | None = struct.field(pytree_node=False, default=None)  # ((field, value), ...)
+    tank_range: tuple | None = struct.field(pytree_node=False, default=None)  # ((field, low, high), ...): a tank set's
+
+    @property
+    def domain(self) -> dict | None:
+        """What it was trained on (:mod:`jaxheat.domain`): scenario, tank set, the training
+        params and, for a tank per episode, the tanks' range; None when it does not say."""
+        if self.trained_params is None:
+            return None
+        return {"scenario": self.scenario, "tanks": self.tanks, "params": dict(self.trained_params),
+                "tank_range": None if self.tank_range is None else {n: [lo, hi] for n, lo, hi in self.tank_range}}
+
+    def outside_domain(self, params) -> str | None:
+        return outside_domain(self.domain, params)
 
     @classmethod
     def from_config(cls, network, config, params: HeaterParams = HeaterParams()) -> "PPOPolicy":
@@ -50,8 +65,11 @@ class PPOPolicy(Stateless):
         module = make_network(config, params)
         fields = tuple((name, float(np.asarray(getattr(params, name)))) for name in PARAM_FIELDS
                        if np.ndim(getattr(params, name)) == 0)
+        tanks = scenarios.tank_set(str(config.tanks)).distribution(params)
+        tank_range = None if tanks is None else tuple((name, float(getattr(tanks, name)[0]), float(getattr(tanks, name)[1]))
+                                                      for name in RANGE_FIELDS)
         return cls(network=network, reward_scale=float(config.reward_scale), scenario=str(config.scenario),
-                   tanks=str(config.tanks), trained_params=fields,
+                   tanks=str(config.tanks), trained_params=fields, tank_range=tank_range,
                    **{name: getattr(module, name) for name in NETWORK_FIELDS})
 
     def _module(self):
