@@ -206,6 +206,10 @@ def step(
     """
     model = plant_for(params)
     action = jnp.asarray(action, jnp.int32)
+    batch = jnp.shape(state.time_step)
+    if action.shape != () and jnp.broadcast_shapes(action.shape, batch) != batch:  # static: checked while tracing
+        raise ValueError(f"action must be one per episode, of the state's batch shape {batch} (or a scalar for all), "
+                         f"got shape {action.shape}")
     active = state.time_step < state.deadline_steps
     wants_on = (action != 0) & active
     if params.continuing:

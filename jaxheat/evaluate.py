@@ -181,22 +181,69 @@ DEFAULT_CHUNK = 65_536  # episodes per jitted call: large enough to keep the CPU
 MEMORY_ENV = "JAXHEAT_MEMORY_BYTES"  # overrides the budget (bytes), e.g. for a shared machine
 
 
-def memory_budget_bytes() -> int:
-    """Bytes an evaluation may use: ``$JAXHEAT_MEMORY_BYTES``, else half the memory available now."""
-    if os.environ.get(MEMORY_ENV):
-        try:
-            return int(float(os.environ[MEMORY_ENV]))
-        except ValueError:
-            raise ValueError(f"${MEMORY_ENV} must be a number of bytes, got {os.environ[MEMORY_ENV]!r}") from None
+def _read_int(path: str) -> int | None:
+    try:
+        with open(path) as fh:
+            text = fh.read().strip()
+    except OSError:
+        return None
+    return int(text) if text.isdigit() else None
+
+
+def memory_limits() -> list[tuple[str, int]]:
+    """What this process may still allocate, by each limit that applies: the machine's
+    available memory, the address-space limit (``ulimit -v``, RLIMIT_AS) less the process's
+    size now, and its cgroup's ``memory.max`` (v2; ``memory.limit_in_bytes`` in v1) less
+    its usage."""
+    limits = []
     try:
         with open("/proc/meminfo") as fh:
             info = {line.split(":")[0]: line.split()[1] for line in fh}
-        return int(info["MemAvailable"]) * 1024 // 2
+        limits.append(("the memory available", int(info["MemAvailable"]) * 1024))
     except (OSError, KeyError, IndexError, ValueError):
         try:
-            return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") // 2
+            limits.append(("the machine's memory", os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")))
         except (AttributeError, ValueError, OSError):
-            return 4 * 2**30
+            limits.append(("an assumed 8 GB", 8 * 2**30))
+    try:
+        import resource
+
+        soft = resource.getrlimit(resource.RLIMIT_AS)[0]
+        soft = None if soft == resource.RLIM_INFINITY else soft
+    except (ImportError, OSError, ValueError):  # not on this platform
+        soft = None
+    if soft is not None and soft > 0:
+        size = 0
+        try:
+            with open("/proc/self/status") as fh:
+                size = next(int(line.split()[1]) * 1024 for line in fh if line.startswith("VmSize:"))
+        except (OSError, StopIteration, ValueError):
+            pass
+        limits.append(("the address-space limit (ulimit -v) less this process's size", max(soft - size, 0)))
+    for limit_path, usage_path in (("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
+                                   ("/sys/fs/cgroup/memory/memory.limit_in_bytes",
+                                    "/sys/fs/cgroup/memory/memory.usage_in_bytes")):
+        limit = _read_int(limit_path)
+        if limit is not None and limit < 2**60:
+            limits.append(("the cgroup's memory limit less its usage", max(limit - (_read_int(usage_path) or 0), 0)))
+            break
+    return limits
+
+
+def memory_budget_bytes() -> int:
+    """Bytes an evaluation may use: ``$JAXHEAT_MEMORY_BYTES``, else half of the tightest of
+    :func:`memory_limits`."""
+    return _memory_budget()[0]
+
+
+def _memory_budget() -> tuple[int, str]:
+    if os.environ.get(MEMORY_ENV):
+        try:
+            return int(float(os.environ[MEMORY_ENV])), f"${MEMORY_ENV}"
+        except ValueError:
+            raise ValueError(f"${MEMORY_ENV} must be a number of bytes, got {os.environ[MEMORY_ENV]!r}") from None
+    name, free = min(memory_limits(), key=lambda item: item[1])
+    return free // 2, f"half of {name}, or ${MEMORY_ENV}"
 
 
 def _gb(n: float) -> str:
@@ -239,7 +286,7 @@ def memory_plan(controller, num_episodes: int, num_steps: int, *, trajectory: bo
     ``signals``: the tasks' price or carbon vary over time (the optimum plans per task)."""
     if chunk_size is not None and (int(chunk_size) != chunk_size or chunk_size < 1):
         raise ValueError(f"chunk_size must be an integer >= 1, got {chunk_size}")
-    budget = memory_budget_bytes()
+    budget, source = _memory_budget()
     shared, per_episode = _controller_memory(controller, num_steps, signals)
     if with_optimum:
         opt_shared, opt_episode = _controller_memory(Optimal(), num_steps, signals)
@@ -253,7 +300,7 @@ def memory_plan(controller, num_episodes: int, num_steps: int, *, trajectory: bo
                  (per_episode, f"one episode needs {_gb(per_episode)} while it runs")]
         parts = [text for size, text in parts if size > budget / 10] or [text for _, text in parts]
         raise ValueError(f"this evaluation does not fit in memory: {'; '.join(parts)}, against a budget of "
-                         f"{_gb(budget)} (half the memory available, or ${MEMORY_ENV}). Use fewer tasks, a "
+                         f"{_gb(budget)} ({source}). Use fewer tasks, a "
                          f"shorter deadline, fewer simulations, or leave out the optimum "
                          f"(with_optimum=False, --no-optimum)")
     fits = max(1, (budget - fixed) // per_episode)
@@ -447,8 +494,15 @@ def evaluate(
     runs = 1 if reference is None or reference is controller else 2
     with tqdm(total=n * runs, unit="episode", disable=None if progress is None else not progress,
               desc=f"evaluate {type(controller).__name__}", leave=False) as bar:
-        metrics, traj = _run_flat(controller, flat_params, flat_tasks, keys, num_steps, trajectory, batched,
-                                  plan.chunk_size, bar)
+        try:
+            metrics, traj = _run_flat(controller, flat_params, flat_tasks, keys, num_steps, trajectory, batched,
+                                      plan.chunk_size, bar)
+        except jax.errors.JaxRuntimeError:
+            failed = controller.failure()
+            if failed is None:
+                raise
+            raise RuntimeError(f"{type(controller).__name__} failed during the rollout: its host code raised "
+                               f"{type(failed).__name__}: {failed}") from None
         if reference is not None and reference is not controller:
             best, _ = _run_flat(reference, flat_params, flat_tasks, keys, num_steps, False, batched, plan.chunk_size, bar)
     if with_optimum:

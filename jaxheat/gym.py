@@ -201,8 +201,11 @@ def _refuse_forked() -> None:
             "vectorization_mode='vector_entry_point' (jaxheat.gym.HeaterVectorEnv: all tanks in one jitted call)")
 
 
-def _check_actions(actions: np.ndarray) -> np.ndarray:
+def _check_actions(actions: np.ndarray, shape: tuple | None = None) -> np.ndarray:
     actions = np.asarray(actions)
+    if shape == () and actions.shape != ():
+        raise ValueError(f"action must be one int, 0 (off) or 1 (on) (the Discrete(2) space), got an array of shape "
+                         f"{actions.shape}")
     if not np.all((actions == 0) | (actions == 1)):
         raise ValueError(f"action must be 0 (off) or 1 (on), got {actions!r}")
     return actions.astype(np.int32)
@@ -293,7 +296,7 @@ class HeaterEnv(gym.Env):
             raise RuntimeError("call reset() before step()")
         if self._steps_left <= 0:
             raise RuntimeError("episode is over: call reset()")
-        action = _check_actions(action)
+        action = _check_actions(action, ())
         self._state, obs, reward, terminated, info = self._step(self._episode_params, self._state, action)
         obs, reward, terminated, info = jax.device_get((obs, reward, terminated, info))
         self._steps_left -= 1

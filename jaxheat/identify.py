@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxheat.params import PARAM_FIELDS, HeaterParams, validate_params
+from jaxheat.params import AMBIENT_C, PARAM_FIELDS, HeaterParams, validate_params
 
 FILL_RELAY_GAP = 3  # missing relay states between two equal known ones that are filled in
 MIN_SAMPLES = 30  # valid temperature samples a fit needs, at least
@@ -214,18 +214,21 @@ def sensor_noise_c(temp_c) -> float:
 
 
 def check_temperatures(temp_c, name: str = "temp_c") -> None:
-    """Water in a tank is liquid: a trace whose temperatures leave (-10, 100) degC is in
-    another unit, and the error says which one it looks like."""
+    """Water in a tank is liquid, and a tank stands where people live: a trace whose water
+    temperatures leave (-10, 100) degC, or whose ambient leaves ``AMBIENT_C`` (-40, 60), is
+    in another unit, and the error says which one it looks like."""
     y = np.asarray(temp_c, np.float64)
     y = y[np.isfinite(y)]
     if not y.size:
         return
     lo, hi, mid = float(y.min()), float(y.max()), float(np.median(y))
-    if lo > -10.0 and hi < 100.0:
+    low, high = AMBIENT_C if name == "ambient_c" else (-10.0, 100.0)
+    if lo > low and hi < high:
         return
     guess = ("kelvin (pass --temp-unit K)" if 230.0 < lo and hi < 400.0 and mid > 250.0 else
-             "degrees Fahrenheit (pass --temp-unit F)" if -10.0 < lo and hi < 215.0 else "no unit of water temperature")
-    raise ValueError(f"{name} ranges from {lo:g} to {hi:g}, outside the (-10, 100) degC of water in a tank: "
+             "degrees Fahrenheit (pass --temp-unit F)" if -10.0 < lo and hi < 215.0 else "no temperature unit: check the column")
+    where = "where a tank stands" if name == "ambient_c" else "of water in a tank"
+    raise ValueError(f"{name} ranges from {lo:g} to {hi:g}, outside the ({low:g}, {high:g}) degC {where}: "
                      f"it looks like {guess}")
 
 

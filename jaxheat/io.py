@@ -53,6 +53,20 @@ def atomic_write(path: str | Path, write: Callable, mode: str = "wb") -> Path:
     return path
 
 
+def check_output_path(path: str | Path) -> Path:
+    """An output file a user named (``--out``): its folder must exist (it is not created, so a
+    typo never makes folders, at the file system's root or anywhere) and it is not a folder."""
+    path = Path(path)
+    if path.is_dir():
+        raise IsADirectoryError(errno.EISDIR, "is a directory, not a file name", str(path))
+    parent = path.parent
+    if not parent.exists():
+        raise FileNotFoundError(errno.ENOENT, f"its folder {parent} does not exist (create it first)", str(path))
+    if not parent.is_dir():
+        raise NotADirectoryError(errno.ENOTDIR, f"{parent} is a file, not a folder", str(path))
+    return path
+
+
 def os_error_text(err: OSError) -> str:
     """An OS error as one line that names the path: ``cannot write out/x.csv: Permission denied``."""
     path = err.filename2 if getattr(err, "filename2", None) is not None else err.filename

@@ -8,6 +8,7 @@ initial temperature of a task.
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -133,6 +134,13 @@ PARAM_FIELDS = tuple(name for name, f in HeaterParams.__dataclass_fields__.items
                      if f.metadata.get("pytree_node", True))  # the float leaves; forecast_steps is static
 STATIC_FIELDS = tuple(name for name in HeaterParams.__dataclass_fields__ if name not in PARAM_FIELDS)
 MAX_FORECAST_STEPS = 10_000
+# Physical plausibility (README "Inputs, runs and files"): what a domestic tank can be.
+AMBIENT_C = (-40.0, 60.0)  # where a tank stands, degC (exclusive)
+WATER_C = (0.0, 100.0)  # liquid water: start, target, mains, cut-out and comfort temperatures (exclusive)
+WATER_FIELDS = ("mains_c", "t_min_c", "legionella_c", "max_temp_c")
+MAX_W_PER_LITRE = 500.0  # heater power per litre (kg) of water
+MAX_LOSS_FACTOR = 0.2  # dt_s at most this share of the loss time constant m*cp/(h*A)
+STATIC_RANGES = {"forecast_steps": (0, MAX_FORECAST_STEPS), "draw_forecast_bins": (0, 1000), "draw_bin_steps": (1, 10_000)}
 
 
 def leaf_fields(params: HeaterParams) -> tuple[str, ...]:
@@ -249,8 +257,9 @@ class TankDistribution:
                 raise ValueError(f"TankDistribution.{name} must have low > 0, got {getattr(self, name)!r}")
         if not (0 < self.eta[0] and self.eta[1] <= 1):
             raise ValueError(f"TankDistribution.eta must lie in (0, 1], got {self.eta!r}")
-        if not (-273.15 < self.ambient_c[0] and self.ambient_c[1] < 1000):
-            raise ValueError(f"TankDistribution.ambient_c must lie in (-273.15, 1000) degC, got {self.ambient_c!r}")
+        if not (AMBIENT_C[0] < self.ambient_c[0] and self.ambient_c[1] < AMBIENT_C[1]):
+            raise ValueError(f"TankDistribution.ambient_c must lie in ({AMBIENT_C[0]:g}, {AMBIENT_C[1]:g}) degC, "
+                             f"got {self.ambient_c!r}")
 
     @classmethod
     def paper(cls, base: "HeaterParams | None" = None) -> "TankDistribution":
@@ -261,13 +270,15 @@ class TankDistribution:
                    power_on_w=one(base.power_on_w), ambient_c=one(base.ambient_c), eta=one(base.eta))
 
     def check_base(self, base: HeaterParams) -> HeaterParams:
-        """Validate ``base`` and that the extreme tank (lightest, leakiest) is stable with its dt."""
+        """Validate ``base`` and that the extreme tank (lightest, leakiest, strongest) is valid
+        with its dt: stable, and at most 500 W per litre."""
         validate_params(base)
-        worst = base.replace(mass_kg=self.mass_kg[0], h_w_per_m2_k=self.loss_w_per_k[1] / float(base.area_m2))
+        worst = base.replace(mass_kg=self.mass_kg[0], h_w_per_m2_k=self.loss_w_per_k[1] / float(base.area_m2),
+                             power_on_w=self.power_on_w[1])
         try:
             validate_params(worst)
         except ValueError as err:
-            raise ValueError(f"TankDistribution: its lightest, leakiest tank is invalid ({err})") from None
+            raise ValueError(f"TankDistribution: its lightest, leakiest, strongest tank is invalid ({err})") from None
         return base
 
     def sample(self, key: jax.Array, shape: tuple[int, ...] = (), base: HeaterParams | None = None) -> HeaterParams:
@@ -323,22 +334,28 @@ def validate_params(params: HeaterParams) -> HeaterParams:
         _check(f"HeaterParams.{name}", v[name] >= 0, ">= 0", v[name])
     for name in ("w_energy", "w_cost", "w_carbon", "w_comfort", "w_cold_l", "w_legionella"):
         _check(f"HeaterParams.{name}", v[name] >= 0, ">= 0", v[name])
-    for name, hi in (("forecast_steps", MAX_FORECAST_STEPS), ("draw_forecast_bins", 1000), ("draw_bin_steps", 10_000)):
+    for name, (lo, hi) in STATIC_RANGES.items():
         k = getattr(params, name)
-        lo = 1 if name == "draw_bin_steps" else 0
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not lo <= k <= hi:
-            raise ValueError(f"HeaterParams.{name} must be an integer in [{lo}, {hi}], got {k!r}")
+            raise ValueError(f"HeaterParams.{name} must be an integer in [{lo}, {hi}], got {k!r} "
+                             f"(a static field: it sets the observation's shape)")
     if not isinstance(params.continuing, (bool, np.bool_)):
-        raise ValueError(f"HeaterParams.continuing must be True or False, got {params.continuing!r}")
-    for name in ("mains_c", "t_min_c", "legionella_c", "max_temp_c"):
-        _check(f"HeaterParams.{name}", (v[name] > -273.15) & (v[name] < 1000), "in (-273.15, 1000) degC", v[name])
+        raise ValueError(f"HeaterParams.continuing must be true or false (or 1 or 0), got {params.continuing!r}")
+    for name in WATER_FIELDS:
+        _check(f"HeaterParams.{name}", (v[name] > WATER_C[0]) & (v[name] < WATER_C[1]),
+               f"in ({WATER_C[0]:g}, {WATER_C[1]:g}) degC (liquid water in a tank)", v[name])
     for name in ("legionella_hold_s", "legionella_period_s"):
         _check(f"HeaterParams.{name}", v[name] > 0, "> 0", v[name])
     _check("HeaterParams.eta", (v["eta"] > 0) & (v["eta"] <= 1), "in (0, 1]", v["eta"])
-    _check("HeaterParams.ambient_c", (v["ambient_c"] > -273.15) & (v["ambient_c"] < 1000), "in (-273.15, 1000) degC", v["ambient_c"])
+    _check("HeaterParams.ambient_c", (v["ambient_c"] > AMBIENT_C[0]) & (v["ambient_c"] < AMBIENT_C[1]),
+           f"in ({AMBIENT_C[0]:g}, {AMBIENT_C[1]:g}) degC (where a tank stands)", v["ambient_c"])
+    per_litre = v["power_on_w"] / v["mass_kg"]
+    _check("HeaterParams.power_on_w per litre (power_on_w / mass_kg)", per_litre <= MAX_W_PER_LITRE,
+           f"<= {MAX_W_PER_LITRE:g} W per litre (1 kg); a heater that strong boils the water in a step", per_litre)
     loss = v["h_w_per_m2_k"] * v["area_m2"] * v["dt_s"] / (v["mass_kg"] * v["cp_j_per_kg_k"])
-    _check("HeaterParams loss factor h_w_per_m2_k*area_m2*dt_s/(mass_kg*cp_j_per_kg_k)", loss < 1,
-           "< 1 (explicit Euler is unstable otherwise; use a smaller dt_s or a larger mass_kg)", loss)
+    _check("HeaterParams.dt_s as a share of the loss time constant mass_kg*cp_j_per_kg_k/(h_w_per_m2_k*area_m2) "
+           "(the loss factor)", loss <= MAX_LOSS_FACTOR,
+           f"<= {MAX_LOSS_FACTOR:g} (the explicit step is inaccurate beyond; use a smaller dt_s)", loss)
     return params
 
 
@@ -351,8 +368,9 @@ def validate_task(task: Task) -> Task:
     t0 = _values("Task.t0_c", task.t0_c)
     target = _values("Task.target_c", task.target_c)
     deadline = _values("Task.deadline_steps", task.deadline_steps)
-    _check("Task.t0_c", (t0 > -273.15) & (t0 < 1000), "in (-273.15, 1000) degC", t0)
-    _check("Task.target_c", (target > -273.15) & (target < 1000), "in (-273.15, 1000) degC", target)
+    water = f"in ({WATER_C[0]:g}, {WATER_C[1]:g}) degC (liquid water in a tank)"
+    _check("Task.t0_c", (t0 > WATER_C[0]) & (t0 < WATER_C[1]), water, t0)
+    _check("Task.target_c", (target > WATER_C[0]) & (target < WATER_C[1]), water, target)
     _check("Task.deadline_steps", (deadline >= 1) & (deadline == np.round(deadline)), "an integer >= 1", deadline)
     _check("Task.deadline_steps", deadline <= 100_000, "<= 100000", deadline)
     age = _values("Task.legionella_age_s", 0.0 if task.legionella_age_s is None else task.legionella_age_s)
@@ -370,6 +388,11 @@ def validate_task(task: Task) -> Task:
             raise ValueError(f"Task.{name} must be a scalar or have a last (time) axis of length >= the deadline "
                              f"({int(deadline.max())} steps), got shape {signal.shape}")
         shapes.append(signal.shape[:-1])
+    lengths = {name: np.shape(getattr(task, name))[-1] for name in ("price", "carbon")
+               if getattr(task, name) is not None and np.ndim(getattr(task, name)) and np.shape(getattr(task, name))[-1] > 1}
+    if len(set(lengths.values())) > 1:
+        raise ValueError(f"Task.price and Task.carbon must cover the same steps (one time axis), got "
+                         f"{lengths['price']} and {lengths['carbon']} steps; give both for the same hours")
     try:
         np.broadcast_shapes(*shapes)
     except ValueError:
@@ -395,8 +418,43 @@ def validate_draws(params: HeaterParams, task: Task) -> None:
     _check("Task.draw_l", ok, f"<= the tank's HeaterParams.mass_kg ({float(np.min(mass)):g} litres) in every step", draw)
 
 
+TRUE_WORDS, FALSE_WORDS = ("true", "1", "yes", "on"), ("false", "0", "no", "off")
+
+
+def field_value(name: str, value):
+    """A HeaterParams field's value from text or JSON: a number for the float fields, an
+    integer (``4``, ``"4"``, ``4.0``) for the forecast lengths, true or false (or 1/0) for
+    ``continuing``; ``ValueError`` in one form: the field, what it must be, what it got."""
+    text = value.strip() if isinstance(value, str) else value
+    if name == "continuing":
+        word = str(text).lower() if isinstance(text, (str, bool, int, float)) else None
+        if isinstance(text, bool):
+            return text
+        if word in TRUE_WORDS or (not isinstance(text, str) and text == 1):
+            return True
+        if word in FALSE_WORDS or (not isinstance(text, str) and text == 0):
+            return False
+        raise ValueError(f"HeaterParams.continuing must be true or false (or 1 or 0), got {value!r}")
+    if name in STATIC_RANGES:
+        lo, hi = STATIC_RANGES[name]
+        try:
+            number = float(text)
+        except (TypeError, ValueError):
+            number = math.nan
+        if isinstance(text, bool) or not (number == round(number) and lo <= number <= hi):
+            raise ValueError(f"HeaterParams.{name} must be an integer in [{lo}, {hi}], got {value!r}")
+        return int(number)
+    if isinstance(text, bool):
+        raise ValueError(f"HeaterParams.{name} must be a number, got {value!r}")
+    try:
+        return float(text)
+    except (TypeError, ValueError):
+        raise ValueError(f"HeaterParams.{name} must be a number, got {value!r}") from None
+
+
 def params_from_overrides(items, base: HeaterParams | None = None) -> HeaterParams:
-    """``["mass_kg=80", "ambient_c=15"]`` (or a dict) -> validated HeaterParams; ``ValueError`` names the field."""
+    """``["mass_kg=80", "forecast_steps=4"]`` (or a dict) -> validated HeaterParams; any field,
+    static ones included (:func:`field_value`); ``ValueError`` names the field."""
     fields = [f for f in HeaterParams.__dataclass_fields__]
     pairs = list(items.items()) if isinstance(items, dict) else []
     for item in ([] if isinstance(items, dict) else (items or [])):
@@ -408,10 +466,7 @@ def params_from_overrides(items, base: HeaterParams | None = None) -> HeaterPara
     for name, value in pairs:
         if name not in fields:
             raise ValueError(f"a params override is NAME=VALUE with NAME one of {fields}, got unknown {name!r}")
-        try:
-            values[name] = float(value)
-        except (TypeError, ValueError):
-            raise ValueError(f"HeaterParams.{name} needs a number, got {value!r}") from None
+        values[name] = field_value(name, value)
     return validate_params((base or HeaterParams()).replace(**values))
 
 
@@ -428,13 +483,14 @@ def read_param_file(path) -> dict:
         data = data["params"]
     if not isinstance(data, dict):
         raise ValueError(f"param file {path} must hold a JSON object of HeaterParams fields, got {type(data).__name__}")
-    unknown = sorted(set(data) - set(PARAM_FIELDS))
+    allowed = list(HeaterParams.__dataclass_fields__)
+    unknown = sorted(set(data) - set(allowed))
     if unknown:
-        raise ValueError(f"param file {path}: unknown field(s) {unknown}; allowed: {list(PARAM_FIELDS)}")
-    bad = [name for name, value in data.items() if isinstance(value, bool) or not isinstance(value, (int, float))]
-    if bad:
-        raise ValueError(f"param file {path}: HeaterParams.{bad[0]} needs a number, got {data[bad[0]]!r}")
-    return data
+        raise ValueError(f"param file {path}: unknown field(s) {unknown}; allowed: {allowed}")
+    try:
+        return {name: field_value(name, value) for name, value in data.items()}
+    except ValueError as err:
+        raise ValueError(f"param file {path}: {err}") from None
 
 
 def load_params(param_file=None, overrides=None, base: HeaterParams | None = None) -> HeaterParams:
@@ -443,7 +499,7 @@ def load_params(param_file=None, overrides=None, base: HeaterParams | None = Non
     base = HeaterParams() if base is None else base
     if param_file:
         try:
-            base = validate_params(base.replace(**{k: float(v) for k, v in read_param_file(param_file).items()}))
+            base = validate_params(base.replace(**read_param_file(param_file)))
         except ValueError as err:
             raise ValueError(str(err) if str(err).startswith("param file") else f"param file {param_file}: {err}") from None
     return params_from_overrides(overrides or [], base=base)

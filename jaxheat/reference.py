@@ -199,8 +199,8 @@ class ReferenceHeaterEnv(gym.Env):
             raise RuntimeError("call reset() before step()")
         if self.t >= self.deadline:
             raise RuntimeError("episode is over: call reset()")
-        if action not in (0, 1):
-            raise ValueError(f"action must be 0 or 1, got {action!r}")
+        if np.ndim(action) != 0 or action not in (0, 1):
+            raise ValueError(f"action must be one int, 0 or 1, got {action!r}")
         p = self.p
         served_c = self.temp
         cut_out = self.continuing and self.temp >= p["max_temp_c"]

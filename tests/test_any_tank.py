@@ -59,8 +59,19 @@ def test_bad_tank_ranges_name_the_field(kwargs, field):
 
 
 def test_an_unstable_extreme_tank_is_refused_for_its_dt():
-    with pytest.raises(ValueError, match="lightest, leakiest tank"):
-        TankDistribution(mass_kg=(1.0, 10.0)).check_base(jaxheat.HeaterParams(dt_s=3600.0, mass_kg=300.0))
+    with pytest.raises(ValueError, match="lightest, leakiest, strongest tank"):
+        TankDistribution(mass_kg=(1.0, 10.0)).check_base(jaxheat.HeaterParams(dt_s=1800.0, mass_kg=300.0))
+
+
+def test_the_wide_tanks_lie_inside_the_plausibility_bounds():
+    """The extremes of jaxheat.TankDistribution() at the paper's dt pass validate_params."""
+    tanks = TankDistribution()
+    for mass in tanks.mass_kg:
+        for loss in tanks.loss_w_per_k:
+            for power in tanks.power_on_w:
+                for ambient in tanks.ambient_c:
+                    jaxheat.validate_params(jaxheat.HeaterParams(mass_kg=mass, h_w_per_m2_k=loss / 1.5,
+                                                                 power_on_w=power, ambient_c=ambient))
 
 
 def test_training_draws_a_tank_per_env_and_a_new_one_at_each_reset():

@@ -1,6 +1,8 @@
 """Command-line inputs: work too large to run, paths that cannot be written, help (issue #14)."""
 
 import errno
+import subprocess
+import sys
 
 import jax
 import numpy as np
@@ -102,7 +104,7 @@ def test_a_full_disk_keeps_the_old_file_and_names_it(tmp_path):
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["reproduce", "--ppo-steps", "0", "--out", "{tmp}/r"], "--ppo-steps: PPOConfig.total_timesteps must be an integer >= 1, got 0"),
+    (["reproduce", "--ppo-steps", "0", "--out", "{tmp}/r"], "--ppo-steps: PPOConfig.total_timesteps must be an integer in [1, 10,000,000,000,000], got 0"),
     (["reproduce", "--mcts-simulations", "0", "--out", "{tmp}/r"], "--mcts-simulations: MctsConfig.num_simulations"),
     (["reproduce", "--ucb-simulations", "-5", "--out", "{tmp}/r"], "--ucb-simulations: UcbMcts.num_simulations"),
     (["reproduce", "--checkpoint", "{tmp}/nope", "--out", "{tmp}/r"], "--checkpoint: no checkpoint at"),
@@ -148,3 +150,35 @@ def test_every_flag_of_every_command_has_a_description():
     for command, parser in sub.choices.items():
         for action in parser._actions:
             assert action.help, f"jaxheat {command} {action.option_strings} has no help"
+
+
+def test_an_output_file_in_a_missing_folder_is_an_error_and_no_folder_is_made(tmp_path, capsys):
+    missing = tmp_path / "no" / "such"
+    for argv in (["evaluate", "--n-tasks", "4", "--out", str(missing / "e.csv")],
+                 ["simulate", "--out", str(missing / "s.csv")],
+                 ["export", "--checkpoint", str(tmp_path), "--out", str(missing / "p.npz")],
+                 ["identify", str(tmp_path / "trace.csv"), "--out", str(missing / "tank.json")]):
+        text = _error(argv, capsys)
+        assert text.startswith(f"error: {missing}") and "does not exist (create it first)" in text, text
+    assert not (tmp_path / "no").exists()
+
+
+def _limited(kib: int, code: str) -> subprocess.CompletedProcess:
+    """``code`` run by this Python under ``ulimit -v kib`` (address space, KiB)."""
+    return subprocess.run(["bash", "-c", f"ulimit -v {kib}; exec {sys.executable} -c \"$0\"", code],
+                          capture_output=True, text=True, timeout=300)
+
+
+def test_the_memory_budget_honours_the_address_space_limit():
+    free = _limited(3_000_000, "from jaxheat.evaluate import memory_limits, memory_budget_bytes; "
+                               "print(memory_budget_bytes()); print(memory_limits())")
+    assert free.returncode == 0, free.stderr
+    budget, limits = free.stdout.splitlines()
+    assert int(budget) < 1.5e9 and "ulimit -v" in limits
+
+
+def test_a_limit_too_tight_for_jax_is_one_error_line_before_jax_loads():
+    run = _limited(300_000, "import sys; from jaxheat.apps.launch import main; sys.argv=['jaxheat']; "
+                            "main(['evaluate', '--n-tasks', '4'])")
+    assert run.returncode == 1
+    assert run.stderr.strip().startswith("error: the address-space limit (ulimit -v) is 293 MiB") and "Traceback" not in run.stderr

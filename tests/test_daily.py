@@ -138,3 +138,11 @@ def test_daily_reproduction_writes_its_table_week_figure_and_readme(tiny_run, tm
     assert float(real["optimum"]["regret_pct"]) == 0.0 and float(real["thermostat"]["regret_pct"]) > 0
     assert json.loads((out / "summary.json").read_text())["targets"]["ceiling_pct"] > 0
     assert "Targets" in (out / "README.md").read_text()
+
+
+def test_more_days_than_the_real_ones_are_described_as_taken_in_turn(capsys):
+    from jaxheat.apps.cli import main
+
+    assert main(["evaluate", "--scenario", "daily", "--controller", "thermostat", "--n-tasks", "300", "--no-optimum",
+                 "--no-progress"]) == 0
+    assert "300 days taken in turn from the 150 real VDI 4655 draw days" in capsys.readouterr().out

@@ -84,3 +84,17 @@ def test_rollout_matches_a_hand_written_scan_and_checks_its_counts():
             jaxheat.rollout(params, state, lambda s, k: s.time_step, bad)
     with pytest.raises(ValueError, match="unroll"):
         jaxheat.rollout(params, state, lambda s, k: s.time_step, 3, unroll=0)
+
+
+def test_an_action_of_another_batch_shape_is_refused_naming_both_shapes():
+    import jax
+    import numpy as np
+    import pytest
+
+    import jaxheat
+
+    params = jaxheat.HeaterParams()
+    state, _ = jaxheat.reset(jax.random.key(0), params, jaxheat.Task())
+    with pytest.raises(ValueError, match=r"of the state's batch shape \(\) .*got shape \(1,\)"):
+        jaxheat.step(params, state, np.array([1]))
+    assert float(jaxheat.step(params, state, 1)[2]) == float(jaxheat.step(params, state, np.int32(1))[2])

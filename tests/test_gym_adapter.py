@@ -159,3 +159,14 @@ def test_async_vector_env_works_with_spawn_and_fork_is_refused_clearly(tmp_path)
     assert spawned.returncode == 0 and "stepped" in spawned.stdout, spawned.stderr
     forked = subprocess.run([sys.executable, str(script), "fork"], capture_output=True, text=True, timeout=240)
     assert forked.returncode != 0 and "vector_kwargs={'context': 'spawn'}" in forked.stderr
+
+
+def test_a_one_element_action_array_is_refused_for_the_single_env():
+    import gymnasium as gym
+    import numpy as np
+    import pytest
+
+    env = gym.make("jaxheat/ImmersionHeater-v0")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"action must be one int.*shape \(1,\)"):
+        env.step(np.array([1]))

@@ -99,3 +99,23 @@ def test_ucb_and_host_policies_do_not_plan_for_the_evaluators_padding():
 class LatestStartNumpy:
     def __call__(self, obs):
         return (obs[:, 1] - obs[:, 0] > 3.0 * (obs[:, 3] - 1)).astype(np.int64)
+
+
+def test_a_host_function_that_fails_mid_run_is_reported_as_its_own_error():
+    import jax
+
+    from jaxheat.evaluate import evaluate
+    from jaxheat.params import HeaterParams, TaskDistribution
+
+    calls = []
+
+    def flaky(obs):
+        calls.append(len(obs))
+        if len(calls) > 5:  # the probe and a few steps pass
+            raise ZeroDivisionError("the sensor bus is gone")
+        return (obs[:, 0] < obs[:, 1]).astype(int)
+
+    policy = HostPolicy(flaky)
+    with pytest.raises(RuntimeError, match="HostPolicy failed during the rollout: its host code raised "
+                                           "ZeroDivisionError: the sensor bus is gone"):
+        evaluate(policy, HeaterParams(), TaskDistribution().sample(jax.random.key(0), (4,)), with_optimum=False)

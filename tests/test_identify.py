@@ -251,3 +251,9 @@ def test_irregular_sampling_is_refused_with_the_row(tmp_path):
                   [[f"{t:g}", _cell(a), _cell(b, "{:.0f}")] for t, a, b in zip(times, y, u)])
     with pytest.raises(ValueError, match="not on a fixed interval .*row 52"):
         read_trace(path)
+
+
+def test_an_absurd_ambient_is_a_range_error_not_a_heat_rise_failure(tmp_path):
+    y, u = _log()
+    with pytest.raises(ValueError, match=r"ambient_c ranges from 1e\+09 to 1e\+09, outside the \(-40, 60\) degC"):
+        identify(y, u, dt_s=DT, ambient_c=1e9)

@@ -55,3 +55,43 @@ def test_the_adding_a_scenario_block_registers_a_scenario_the_command_line_evalu
         assert "16 small-tank tasks" in capsys.readouterr().out
     finally:
         scenarios.unregister("small")
+
+
+def test_the_deploy_block_runs_as_printed(tmp_path, monkeypatch):
+    """'Your own tank' step 5: an exported any-tank policy and an identified tank.json."""
+    import json
+
+    from jaxheat.deploy import export_policy
+    from jaxheat.params import PARAM_FIELDS, HeaterParams
+    from tests.corpus import cases
+    from train.checkpoint import load_policy
+
+    code = re.search(r"5\. \*\*Deploy\*\*.*?```python\n(.*?)```", README.read_text(), re.S).group(1)
+    export_policy(load_policy(cases.POLICIES / "wide.msgpack"), tmp_path / "any-tank.npz")
+    home = HeaterParams(mass_kg=150.0, h_w_per_m2_k=2.0 / 1.5, power_on_w=3000.0, ambient_c=18.0)
+    (tmp_path / "tank.json").write_text(json.dumps({"params": {n: float(getattr(home, n)) for n in PARAM_FIELDS}}))
+    monkeypatch.chdir(tmp_path)
+    scope: dict = {}
+    exec(compile(code, "README.md", "exec"), scope)
+    assert scope["relay"] in (0, 1)
+
+
+def test_the_export_examples_write_distinct_files():
+    outs = re.findall(r"jaxheat export --checkpoint \S+ --out (\S+?)`?\s", README.read_text())
+    assert len(outs) >= 2 and len(set(outs)) == len(outs), outs
+
+
+def test_your_own_tank_step_3_scores_a_home_tank_on_home_tasks(tmp_path, capsys):
+    import json
+
+    from jaxheat.apps.cli import main
+    from jaxheat.params import PARAM_FIELDS, HeaterParams
+
+    home = HeaterParams(mass_kg=150.0, h_w_per_m2_k=2.0 / 1.5, power_on_w=3000.0, ambient_c=18.0)
+    (tmp_path / "tank.json").write_text(json.dumps({"params": {n: float(getattr(home, n)) for n in PARAM_FIELDS}}))
+    command = re.search(r"3\. \*\*Evaluate\*\*.*?`(jaxheat evaluate [^`]+)`", README.read_text(), re.S).group(1)
+    args = command.split()[1:] + ["--n-tasks", "100", "--no-progress"]
+    args[args.index("tank.json")] = str(tmp_path / "tank.json")
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "tariff scenario" in out and float(out.split("on_target rate")[1].split()[0]) >= 0.99

@@ -191,7 +191,10 @@ def test_the_real_step_count_is_printed_and_wall_time_adds_up_over_resumes(tmp_p
     assert walls == sorted(walls) and walls[-1] > first_wall
     capsys.readouterr()
     assert main(["train", *flags, "--runs-dir", str(runs), "--name", "b"]) == 0
-    assert "training 1,536 env steps per seed (1,100 asked, rounded up to whole chunks of 512)" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "training 1,536 env steps per seed (1,100 asked, rounded up to whole chunks of 512)" in out
+    optimum_s = json.loads((runs / "b" / "final_eval.json").read_text())["optimum_s"]
+    assert optimum_s > 0 and f"and {optimum_s:.1f} s scoring the exact optimum on the held-out tasks" in out
     rows = (runs / "b" / "metrics.csv").read_text().splitlines()
     assert len(rows) == 1 + 6  # one row per update (every 256 steps here), not one per chunk
 
@@ -205,3 +208,36 @@ def test_multi_seed_results_are_labelled_by_seed_index_and_evaluate_picks_one(tm
                  "--n-tasks", "4"]) == 0
     with pytest.raises(SystemExit, match="seed_index must be in \\[0, 2\\)"):
         main(["evaluate", "--controller", "ppo", "--checkpoint", str(runs / "m"), "--seed-index", "2", "--n-tasks", "4"])
+
+
+def test_an_absurd_step_count_is_a_range_error_and_leaves_no_run_folder(tmp_path):
+    with pytest.raises(SystemExit, match=r"--total-timesteps \(PPOConfig.total_timesteps\) must be an integer in"):
+        main(["train", "--runs-dir", str(tmp_path), "--total-timesteps", "1e20"])
+    with pytest.raises(SystemExit, match="more than the 2,147,483,647 the optimiser counts"):
+        main(["train", "--runs-dir", str(tmp_path), "--total-timesteps", "1e12", "--num-envs", "1", "--num-steps", "1",
+              "--num-minibatches", "1"])
+    assert not any(tmp_path.iterdir())
+
+
+def test_a_run_name_cannot_leave_the_runs_folder(tmp_path):
+    for name in ("x/../../../tmp/y", "..", "a/b"):
+        with pytest.raises(SystemExit, match="--name must be a plain folder name"):
+            main(["train", "--runs-dir", str(tmp_path / "runs"), "--name", name, *TINY_FLAGS])
+    assert not (tmp_path / "runs").exists()
+
+
+def test_ctrl_c_before_the_first_chunk_says_there_is_nothing_to_resume(tmp_path, capsys, monkeypatch):
+    from train import loop
+
+    built = loop.Trainer.__init__
+
+    def interrupted_at_the_first_chunk(self, *args, **kwargs):
+        built(self, *args, **kwargs)
+        self.chunk = lambda runner: (_ for _ in ()).throw(KeyboardInterrupt())  # Ctrl-C inside the first chunk
+
+    monkeypatch.setattr(loop.Trainer, "__init__", interrupted_at_the_first_chunk)
+    with pytest.raises(KeyboardInterrupt):
+        train_run(TINY, tmp_path / "run", progress=False)
+    out = capsys.readouterr().out
+    assert "nothing to resume" in out and "--resume" not in out
+    assert not (tmp_path / "run").exists()  # no half-made run folder

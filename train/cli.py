@@ -9,7 +9,7 @@ from pathlib import Path
 
 from jaxheat import scenarios
 from jaxheat.deploy import export_policy
-from jaxheat.io import FolderInUse, os_error_text
+from jaxheat.io import FolderInUse, check_output_path, os_error_text
 from jaxheat.params import params_from_overrides
 from train import checkpoint
 from train.checkpoint import CheckpointError, load_policy
@@ -133,6 +133,14 @@ def _check_resume_flags(args, config: PPOConfig, params, run_dir: Path) -> None:
         raise ValueError("--name names a new run; --resume continues the run in its own folder, so leave --name out")
 
 
+def check_run_name(name: str) -> str:
+    """A run name is one folder inside --runs-dir: no path separators, not '.' or '..'."""
+    if not name or name in (".", "..") or any(sep in name for sep in ("/", "\\")) or name != name.strip():
+        raise ValueError(f"--name must be a plain folder name inside --runs-dir (no '/', '\\', '.' or '..'), "
+                         f"got {name!r}; use --runs-dir to train elsewhere")
+    return name
+
+
 def cmd_train(args) -> int:
     try:
         if args.resume:
@@ -148,7 +156,7 @@ def cmd_train(args) -> int:
         else:
             config = config_from_args(args)
             params = scenario_params(config, args.param_file, args.param)
-            run_dir = Path(args.runs_dir) / (args.name or f"ppo-seed{config.seed}")
+            run_dir = Path(args.runs_dir) / check_run_name(args.name or f"ppo-seed{config.seed}")
             rounded = (f" ({config.total_timesteps:,} asked, rounded up to whole chunks of "
                        f"{config.chunk_updates * config.batch_size:,})" if config.env_steps != config.total_timesteps else "")
             print(f"training {config.env_steps:,} env steps per seed{rounded} into {run_dir}")
@@ -171,7 +179,9 @@ def cmd_train(args) -> int:
               f"heat {s['heat_wh_mean']:.0f} Wh; {tail}")
     if config.num_seeds > 1:
         print(f"evaluate or export one seed with --seed-index 0..{config.num_seeds - 1}")
-    print(f"{final['env_steps']:,} env steps in {final['wall_s']:.1f} s; checkpoint and metrics in {run_dir}")
+    print(f"{final['env_steps']:,} env steps in {final['wall_s']:.1f} s of training (and "
+          f"{final.get('optimum_s', 0.0):.1f} s scoring the exact optimum on the held-out tasks, once); "
+          f"checkpoint and metrics in {run_dir}")
     return 0
 
 
@@ -186,6 +196,7 @@ def add_export_parser(sub) -> None:
 
 def cmd_export(args) -> int:
     try:
+        check_output_path(args.out)
         policy = load_policy(args.checkpoint, args.seed_index)
         path = export_policy(policy, args.out)
     except (CheckpointError, ValueError) as err:

@@ -59,9 +59,12 @@ def _num(x: float) -> str:
 
 
 _TRUE, _FALSE = ("true", "1", "yes"), ("false", "0", "no")
+MAX_TIMESTEPS = 10**13  # env steps per seed (years of this machine's time), beyond which nothing is meant
+MAX_UPDATES = 2**31 - 1  # the optimiser counts updates in int32
 
 SPECS: dict[str, Spec] = {
-    "total_timesteps": Spec(int, "env steps per seed; run in whole chunks of updates (the real number is printed)", 1),
+    "total_timesteps": Spec(int, "env steps per seed; run in whole chunks of updates (the real number is printed)", 1,
+                            MAX_TIMESTEPS),
     "num_envs": Spec(int, "parallel envs", 1, 2**20),
     "num_steps": Spec(int, "rollout length per env per update", 1, 10_000),
     "update_epochs": Spec(int, "passes over each batch", 1, 1_000),
@@ -228,6 +231,10 @@ class PPOConfig:
         if self.batch_size % self.num_minibatches:
             raise ValueError(f"PPOConfig.num_minibatches ({self.num_minibatches}) must divide num_envs*num_steps "
                              f"({self.batch_size})")
+        if self.num_updates * self.update_epochs * self.num_minibatches > MAX_UPDATES:
+            raise ValueError(f"PPOConfig.total_timesteps {self.total_timesteps:,} needs {self.num_updates:,} updates of "
+                             f"{self.batch_size:,} steps, {self.update_epochs * self.num_minibatches} optimiser steps "
+                             f"each: more than the {MAX_UPDATES:,} the optimiser counts; use fewer steps or more envs")
 
     def _check_scenario(self, scenario) -> None:
         """The features, shaping and discount must suit the scenario's observation and episodes."""

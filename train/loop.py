@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import shutil
 import time
 from pathlib import Path
 
@@ -138,9 +139,16 @@ def train_run(config: PPOConfig, run_dir: str | Path, resume: bool = False, prog
     lets ``resume=True`` finish the run.
     """
     run_dir = Path(run_dir)
-    with folder_lock(run_dir, "run folder"):
-        remove_stale_temp_files(run_dir)
-        return _train_locked(config, run_dir, resume, progress, params, stop_after_chunks)
+    new_folder = not run_dir.exists()
+    try:
+        with folder_lock(run_dir, "run folder"):
+            remove_stale_temp_files(run_dir)
+            return _train_locked(config, run_dir, resume, progress, params, stop_after_chunks)
+    except BaseException:
+        # A new run that fails or is interrupted before its first checkpoint leaves nothing behind.
+        if new_folder and not resume and run_dir.is_dir() and not (run_dir / checkpoint.CHECKPOINT_NAME).exists():
+            shutil.rmtree(run_dir, ignore_errors=True)
+        raise
 
 
 def _train_locked(config: PPOConfig, run_dir: Path, resume: bool, progress: bool, params: HeaterParams,
@@ -169,7 +177,9 @@ def _train_locked(config: PPOConfig, run_dir: Path, resume: bool, progress: bool
     eval_params = held_out_tanks(config, params, config.eval_tasks)
     if progress and eval_params is not params:
         print(f"scoring the exact optimum on the {config.eval_tasks:,} held-out tanks and tasks (once per run)")
+    scoring_started = time.time()
     optimum = evaluate(Optimal(), eval_params, eval_tasks, with_optimum=False)
+    optimum_s = time.time() - scoring_started
 
     def evaluations():
         return [evaluate_policy(net, config, params, eval_tasks, eval_params, optimum) for net in trainer.networks(runner)]
@@ -229,13 +239,16 @@ def _train_locked(config: PPOConfig, run_dir: Path, resume: bool, progress: bool
                 return {"interrupted": True, "update": update}
     except KeyboardInterrupt:
         bar.close()
-        print(f"\ninterrupted; the last finished chunk is saved. Continue with: jaxheat train --resume {run_dir}")
+        if ckpt.exists():
+            print(f"\ninterrupted; the last finished chunk is saved. Continue with: jaxheat train --resume {run_dir}")
+        else:
+            print("\ninterrupted before the first chunk was saved: there is nothing to resume; start the run again")
         raise
     bar.close()
     if chunks_run == 0:  # resumed a run that had already finished
         evals = evaluations()
     final = dict(seeds=[dict(seed_index=i, **e) for i, e in enumerate(evals)],
-                 wall_s=wall_before + time.time() - start, env_steps_per_seed=config.env_steps,
+                 wall_s=wall_before + time.time() - start, optimum_s=optimum_s, env_steps_per_seed=config.env_steps,
                  env_steps=config.env_steps * config.num_seeds, total_timesteps_asked=config.total_timesteps)
     atomic_write_text(run_dir / "final_eval.json", json.dumps(final, indent=1))
     return final

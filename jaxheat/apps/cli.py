@@ -14,10 +14,11 @@ import numpy as np
 
 from jaxheat import __version__, scenarios
 from jaxheat.apps import registry
+from jaxheat.apps.registry import count
 from jaxheat.apps.reproduce import add_reproduce_parser
-from jaxheat.evaluate import evaluate, memory_plan
+from jaxheat.evaluate import MEMORY_ENV, evaluate, memory_plan
 from jaxheat.identify import identify, read_trace
-from jaxheat.io import atomic_write_text, os_error_text, trajectory_text, write_table
+from jaxheat.io import atomic_write_text, check_output_path, os_error_text, trajectory_text, write_table
 from jaxheat.params import PARAM_FIELDS, Task, load_params, validate_params, validate_task
 from train.cli import HelpFormatter, add_export_parser, add_train_parser
 
@@ -53,7 +54,7 @@ def _add_controller_args(p: argparse.ArgumentParser, default: str) -> None:
     p.add_argument("--param-file", metavar="JSON",
                    help="HeaterParams fields from a JSON file, e.g. the tank.json of `jaxheat identify` "
                         "(--param overrides it)")
-    p.add_argument("--seed", type=int, default=0, help="random seed")
+    p.add_argument("--seed", type=count, default=0, help="random seed")
     p.add_argument("--no-optimum", action="store_true",
                    help="skip the exact optimum (no regret column); for deadlines too long for its table")
     p.add_argument("--allow-outside-domain", action="store_true",
@@ -117,6 +118,8 @@ def cmd_simulate(args) -> int:
         raise SystemExit(f"error: {err}") from None
     if args.out and Path(args.out).suffix not in (".csv", ".json"):
         raise SystemExit(f"error: --out must end in .csv or .json, got {args.out}")
+    if args.out:
+        check_output_path(args.out)
     if args.controller == "actions" and args.actions and len(args.actions) != args.deadline:
         extra = len(args.actions) - args.deadline
         what = (f"the last {extra} are ignored" if extra > 0 else f"the heater is off for the last {-extra} steps")
@@ -148,6 +151,8 @@ def cmd_evaluate(args) -> int:
         raise SystemExit(f"error: --n-tasks must be >= 1, got {args.n_tasks}")
     if args.out and Path(args.out).suffix not in (".csv", ".json"):
         raise SystemExit(f"error: --out must end in .csv or .json, got {args.out}")
+    if args.out:
+        check_output_path(args.out)
     scenario = scenarios.make(args.scenario)
     tank_set = scenarios.tank_set(args.tanks)
     try:
@@ -203,6 +208,7 @@ def cmd_evaluate(args) -> int:
 
 
 def cmd_identify(args) -> int:
+    check_output_path(args.out)
     base = parse_params(args)
     try:
         base = validate_params(base.replace(power_on_w=args.power_w, eta=args.eta))
@@ -246,7 +252,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_controller_args(p, "bang-bang")
     p.add_argument("--t0", type=float, default=20.0, help="start temperature, degC")
     p.add_argument("--target", type=float, default=60.0, help="target temperature, degC")
-    p.add_argument("--deadline", type=int, default=60, help="deadline, steps of dt_s (at most 100000)")
+    p.add_argument("--deadline", type=count, default=60, help="deadline, steps of dt_s (at most 100000)")
     p.add_argument("--out", help="write the trajectory (.csv or .json): step, steps_left, temp_c, action, reward")
     p.set_defaults(func=cmd_simulate)
 
@@ -254,7 +260,7 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Evaluate a controller on random tasks (T0 10-30 degC, target 40-80 degC, "
                                    "D 30-90 steps) with the gap to the exact optimum.", formatter_class=HelpFormatter)
     _add_controller_args(p, "bang-bang")
-    p.add_argument("--n-tasks", type=int, default=1000, help="number of random tasks")
+    p.add_argument("--n-tasks", type=count, default=1000, help="number of random tasks")
     add_scenario_args(p)
     p.add_argument("--out", help="write per-task metrics (.csv) or the summary (.json)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (shown on a terminal otherwise)")
@@ -310,6 +316,10 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit(f"error: {os_error_text(err)}") from None
     except ValueError as err:  # checks of the library's inputs, which name the field and its range
         raise SystemExit(f"error: {err}") from None
+    except MemoryError:
+        raise SystemExit(f"error: out of memory: the work did not fit in what this process may use "
+                         f"(ulimit -v, the container's limit, the machine's memory); use fewer tasks, or set "
+                         f"${MEMORY_ENV} lower so the evaluation runs in smaller chunks") from None
 
 
 if __name__ == "__main__":

@@ -7,7 +7,9 @@ drift apart.
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -34,16 +36,28 @@ class Option:
         return self.flag.lstrip("-").replace("-", "_")
 
 
+def count(text: str) -> int:
+    """A whole number from the command line, in any notation: ``1000``, ``1e6``, ``2.0``
+    (as --total-timesteps takes it); argparse names the flag when it is not one."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number (1000 or 1e6), got {text!r}") from None
+    if not math.isfinite(value) or value != int(value):
+        raise argparse.ArgumentTypeError(f"must be a whole number (1000 or 1e6), got {text!r}")
+    return int(value)
+
+
 OPTIONS = {option.dest: option for option in (
     Option("--actions", str, None, "for --controller actions: a 0/1 string, one action per step"),
     Option("--band", float, None, "bang-bang dead band in degC (default: the params' band_c)"),
     Option("--checkpoint", str, None, "PPO run folder or checkpoint file (ppo, and mcts --leaf value)"),
-    Option("--seed-index", int, 0, "which seed of a multi-seed PPO run"),
-    Option("--simulations", int, _MCTS["num_simulations"], "MCTS simulations per decision (mcts, ucb-mcts)"),
+    Option("--seed-index", count, 0, "which seed of a multi-seed PPO run"),
+    Option("--simulations", count, _MCTS["num_simulations"], "MCTS simulations per decision (mcts, ucb-mcts)"),
     Option("--mcts-policy", str, _MCTS["policy"], "mctx search policy", POLICIES),
     Option("--leaf", str, _MCTS["leaf"], "MCTS leaf evaluator", LEAVES),
-    Option("--rollouts", int, _MCTS["num_rollouts"], "random rollouts per leaf (--leaf random)"),
-    Option("--max-depth", int, _MCTS["max_depth"], "MCTS maximum search depth (default: no limit)"),
+    Option("--rollouts", count, _MCTS["num_rollouts"], "random rollouts per leaf (--leaf random)"),
+    Option("--max-depth", count, _MCTS["max_depth"], "MCTS maximum search depth (default: no limit)"),
 )}
 
 

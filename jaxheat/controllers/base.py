@@ -27,6 +27,8 @@ hook                      meaning                                               
 ``signal_memory_bytes``   more of both when the tasks carry signals                 (0, 0)
 ``outside_domain``        why ``params`` lie outside what it was trained on           None
                           (:mod:`jaxheat.domain`), or None
+``failure``               the exception its host code raised during a rollout        None
+                          (``HostPolicy``), reported instead of XLA's runtime error
 ========================  =======================================================  ==============
 
 A pytree with ``act`` and ``prepare`` that does not subclass it is wrapped by
@@ -88,6 +90,9 @@ class ControllerBase:
         return (0, 0)
 
     def outside_domain(self, params: HeaterParams) -> str | None:
+        return None
+
+    def failure(self) -> BaseException | None:
         return None
 
 
@@ -355,6 +360,9 @@ class PlanWith(ControllerBase):
 
     def outside_domain(self, params):
         return self.controller.outside_domain(self.params)  # it acts on its own params
+
+    def failure(self):
+        return self.controller.failure()
 
     def signal_memory_bytes(self, num_steps: int):
         return self.controller.signal_memory_bytes(num_steps)

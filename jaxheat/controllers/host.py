@@ -34,6 +34,15 @@ def _checked_actions(out, rows: int, name: str) -> np.ndarray:
     return actions.astype(np.int32)
 
 
+class _Failures:
+    """Where a host call's exception is kept (by the call, read by the evaluator): the
+    callback's own error reaches the caller only as an XLA runtime error with its traceback
+    in the text."""
+
+    def __init__(self):
+        self.first: BaseException | None = None
+
+
 @struct.dataclass
 class HostPolicy(ControllerBase):
     """A Python callable ``fn(obs [B, 4] float32) -> actions [B]`` run on the host each step."""
@@ -41,6 +50,7 @@ class HostPolicy(ControllerBase):
     fn: Callable[[np.ndarray], Any] = struct.field(pytree_node=False)
     name: str = struct.field(pytree_node=False, default="policy")
     probed: bool = struct.field(pytree_node=False, default=False)  # set once fn has passed the probe
+    failures: _Failures = struct.field(pytree_node=False, default_factory=_Failures)
     stochastic = False  # fn gets no key; a random policy draws from its own generator
     per_params_prepare = False  # it sees each episode's observation, whatever its tank
 
@@ -69,8 +79,18 @@ class HostPolicy(ControllerBase):
         actions = np.zeros(obs.shape[0], np.int32)
         active = obs[:, 3] >= 1  # finished episodes (and the evaluator's padding) are not asked
         if active.any():
-            actions[active] = _checked_actions(self.fn(obs[active]), int(active.sum()), self.name)
+            try:
+                actions[active] = _checked_actions(self.fn(obs[active]), int(active.sum()), self.name)
+            except Exception as err:
+                if self.failures.first is None:
+                    self.failures.first = err
+                raise
         return actions
+
+    def failure(self) -> BaseException | None:
+        """The first exception ``fn`` raised during a rollout (the evaluator reports it), then clears it."""
+        err, self.failures.first = self.failures.first, None
+        return err
 
     def act_batch(self, params, states, keys):
         obs = observe(params, states)

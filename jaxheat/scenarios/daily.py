@@ -22,8 +22,8 @@ SCENARIO = Scenario(
     params=daily.scenario_params,
     training_tasks=daily.training_distribution,
     held_out_tasks=daily.held_out_tasks,
-    tasks_help="{n} real VDI 4655 draw days of the daily scenario (home tank from 55 C at midnight, 720 steps, "
-               "comfort below 45 C; jaxheat.daily)",
+    tasks_help="{n} days taken in turn from the 150 real VDI 4655 draw days of the daily scenario (home tank from "
+               "55 C at midnight, 720 steps, comfort below 45 C; jaxheat.daily)",
     held_out_label="real draw days",
     features="daily",
     shaping="draws",

@@ -15,6 +15,7 @@ from pathlib import Path
 import jax
 
 from jaxheat import controllers, scenarios
+from jaxheat.apps.registry import count
 from jaxheat.apps.reproduce.figures import figures, heatmaps
 from jaxheat.apps.reproduce.report import stage, write_summary
 from jaxheat.apps.reproduce.tables import table_rows, write_tables
@@ -41,19 +42,19 @@ def add_reproduce_parser(sub, formatter_class=None) -> None:
     p.add_argument("--all", action="store_true",
                    help="run every registered scenario's full recipe, and print how long each took")
     p.add_argument("--out", default=None, help="output folder (default: the scenario's, e.g. results or results/tariff)")
-    p.add_argument("--mcts-nights", type=int, default=24,
+    p.add_argument("--mcts-nights", type=count, default=24,
                    help="tariff: held-out nights the mctx planner is scored on (it replans 360 steps a night)")
-    p.add_argument("--mcts-days", type=int, default=4,
+    p.add_argument("--mcts-days", type=count, default=4,
                    help="daily: real days the mctx planner is scored on (it replans 720 steps a day)")
     p.add_argument("--checkpoint", help="use this trained PPO run instead of training one")
     p.add_argument("--runs-dir", default="runs", help="where the PPO run is trained (and reused)")
-    p.add_argument("--ppo-steps", type=int, default=None, help="PPO env steps (default: the scenario's recipe)")
-    p.add_argument("--ucb-simulations", type=int, default=1000,
+    p.add_argument("--ppo-steps", type=count, default=None, help="PPO env steps (default: the scenario's recipe)")
+    p.add_argument("--ucb-simulations", type=count, default=1000,
                    help="simulations per decision of the paper's UCB1 MCTS (the paper used 25000)")
-    p.add_argument("--mcts-simulations", type=int, default=None,
+    p.add_argument("--mcts-simulations", type=count, default=None,
                    help="simulations per decision of the mctx planner (default: the scenario's, e.g. 256)")
     p.add_argument("--no-ucb", action="store_true", help="skip the (slow, plain-Python) UCB1 planner")
-    p.add_argument("--seed", type=int, default=0, help="seed of the PPO run and of the planners")
+    p.add_argument("--seed", type=count, default=0, help="seed of the PPO run and of the planners")
     p.set_defaults(func=cmd_reproduce)
 
 
