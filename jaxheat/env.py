@@ -236,8 +236,8 @@ def step(
         hot = jnp.where(temp >= params.legionella_c, state.hot_s + dt, jnp.where(active, 0.0, state.hot_s))
         age = jnp.where(hot >= params.legionella_hold_s, 0.0, state.legionella_age_s + dt)
         overdue = jnp.clip(age - params.legionella_period_s, 0.0, dt)
-    reward = -model.step_cost(params, out, signal_at(state.price, state.time_step),
-                              signal_at(state.carbon, state.time_step)) - terminal_penalty
+    reward = -model.step_cost(params, state.plant, signal_at(state.price, state.time_step),
+                              signal_at(state.carbon, state.time_step)) * out.duty - terminal_penalty
     if params.continuing:
         comfort, cold_litres, legionella = reward_terms.continuing_penalties(params, deficit, cold, overdue)
         reward = reward - comfort - cold_litres - legionella

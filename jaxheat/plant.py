@@ -16,8 +16,10 @@ wraps any model. A model is an object with
   op as the paper's);
 * ``stored_heat_change_wh(params, start, end)``: the heat the water gained in store
   between two states, for net heat;
-* ``step_cost(params, out, price, carbon)``: the step's energy, cost and carbon terms of
-  the reward (:mod:`jaxheat.reward`), from the step's delivered heat and metered energy.
+* ``full_duty(params, state)``: the heat and kWh of a step at full duty, and
+  ``step_cost(params, state, price, carbon)``: that step's energy, cost and carbon terms of
+  the reward (:mod:`jaxheat.reward`); a step costs this times its ``duty`` (costs are linear
+  in the duty within a step).
 
 ``PlantStep`` holds a step's delivered heat ``heat_wh``, metered ``elec_wh`` (and the
 same in ``elec_kwh``, what prices are per), ``served_c``, the temperature its draw
@@ -68,9 +70,16 @@ class PlantModel:
         delivered heat less this)."""
         raise NotImplementedError
 
-    def step_cost(self, params, out: PlantStep, price, carbon):
-        """``w_energy*alpha*heat + (w_cost*price + w_carbon*carbon) * kWh`` of the step."""
-        return reward_terms.metered_step_cost(params, out.heat_wh, out.elec_kwh, price, carbon)
+    def full_duty(self, params, state) -> tuple[Any, Any]:
+        """``(heat_wh, elec_kwh)`` a step at full duty would deliver and meter from ``state``."""
+        raise NotImplementedError
+
+    def step_cost(self, params, state, price, carbon):
+        """The reward cost of a step at full duty, ``w_energy*alpha*heat_J + (w_cost*price +
+        w_carbon*carbon) * kWh`` (:func:`jaxheat.reward.metered_step_cost`); a step costs this
+        times its duty."""
+        heat_wh, elec_kwh = self.full_duty(params, state)
+        return reward_terms.metered_step_cost(params, heat_wh, elec_kwh, price, carbon)
 
 
 @struct.dataclass
@@ -119,10 +128,13 @@ class LumpedTank(PlantModel):
         """``(T_end - T_start) * m*cp`` in Wh."""
         return (end.temp_c - start.temp_c) * params.mass_kg * params.cp_j_per_kg_k / 3600.0
 
-    def step_cost(self, params, out: PlantStep, price, carbon):
-        """``c_t * on`` (:func:`jaxheat.reward.params_step_cost`): equal to the metered form,
-        with the on-step cost ``c_t`` factored out as the optimum and the heuristics use it."""
-        return reward_terms.params_step_cost(params, price, carbon) * out.duty
+    def full_duty(self, params, state: LumpedState):
+        return params.step_heat_wh, params.step_kwh
+
+    def step_cost(self, params, state: LumpedState, price, carbon):
+        """The on-step cost ``c_t`` (:func:`jaxheat.reward.params_step_cost`), as the optimum and
+        the heuristics use it: equal to the metered form of :meth:`PlantModel.step_cost`."""
+        return reward_terms.params_step_cost(params, price, carbon)
 
 
 _PLANTS: dict[type, PlantModel] = {}

@@ -52,6 +52,9 @@ class ConvectiveTank(PlantModel):
     def stored_heat_change_wh(self, params, start, end):
         return (end.temp_c - start.temp_c) * params.mass_kg * params.cp_j_per_kg_k / 3600.0
 
+    def full_duty(self, params, state):
+        return params.eta * params.power_on_w * params.dt_s / 3600.0, params.power_on_w * params.dt_s / 3.6e6
+
 
 register_plant(ConvectiveParams, ConvectiveTank())
 TASKS = Task(t0_c=jnp.array([20.0, 40.0, 55.0]), target_c=60.0, deadline_steps=jnp.array([60, 30, 10]))
@@ -70,10 +73,13 @@ def test_heater_params_step_with_the_lumped_tank():
        carbon=st.floats(0.0, 800.0), w_cost=st.floats(0.0, 50.0), w_carbon=st.floats(0.0, 0.01), on=st.integers(0, 1))
 def test_the_lumped_tanks_factored_cost_is_the_metered_cost(power, eta, price, carbon, w_cost, w_carbon, on):
     params = HeaterParams(power_on_w=power, eta=eta, w_cost=w_cost, w_carbon=w_carbon)
-    _, out = LumpedTank().step(params, LumpedTank().init(params, 40.0), jnp.int32(on), None)
-    factored = LumpedTank().step_cost(params, out, price, carbon)
+    state = LumpedTank().init(params, 40.0)
+    _, out = LumpedTank().step(params, state, jnp.int32(on), None)
+    factored = LumpedTank().step_cost(params, state, price, carbon) * out.duty
     metered = reward.metered_step_cost(params, out.heat_wh, out.elec_kwh, price, carbon)
     np.testing.assert_allclose(float(factored), float(metered), rtol=1e-5, atol=1e-9)
+    assert float(PlantModel.step_cost(LumpedTank(), params, state, price, carbon)) == pytest.approx(
+        float(LumpedTank().step_cost(params, state, price, carbon)), rel=1e-5)
 
 
 def test_a_new_plant_model_steps_and_is_scored_without_editing_the_env():
