@@ -438,6 +438,9 @@ def read_trace(path: str | Path, dt_s: float | None = None, *, temp_unit: str | 
     tab, and with ``;`` or a tab a decimal comma is read as a point.
 
     * A row with empty cells (or ``nan``) is a missing sample; a blank line is ignored.
+    * With a ``litres`` column (the trace of ``jaxheat control`` with a flow sensor), the
+      steps with a draw are left out of the fit (their relay is taken as unknown): the model
+      has no draw term, so only the draw-free stretches are fitted.
     * With a time column, the times are put on a fixed grid of the median step: jitter of
       up to ``MAX_JITTER`` of dt is snapped, a gap of whole steps becomes missing samples,
       and irregular sampling is refused with the row.
@@ -477,7 +480,10 @@ def read_trace(path: str | Path, dt_s: float | None = None, *, temp_unit: str | 
     first = np.array([n for n, _ in numbered[1:]], np.int64)  # each row's line in the file, for errors
     decimal_comma = delimiter != ","
     values = {name: _numbers(_cells(body, header.index(name)), path, name, first, decimal_comma)
-              for name in ("temp_c", "relay", "ambient_c") if name in header}
+              for name in ("temp_c", "relay", "ambient_c", "litres") if name in header}
+    if "litres" in values:  # a step with a draw does not follow the model (it has no draw term): not fitted
+        drawn = np.nan_to_num(values.pop("litres"), nan=0.0) > 0
+        values["relay"] = np.where(drawn, np.nan, values["relay"])
     to_c = TEMP_UNITS[temp_unit or "C"]
     for name in ("temp_c", "ambient_c"):
         if name in values:

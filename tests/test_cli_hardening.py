@@ -146,8 +146,11 @@ def test_every_flag_of_every_command_has_a_description():
     from jaxheat.apps.cli import build_parser
 
     sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
-    assert set(sub.choices) == {"simulate", "evaluate", "identify", "train", "export", "reproduce", "scenarios"}
-    for command, parser in sub.choices.items():
+    assert set(sub.choices) == {"simulate", "evaluate", "identify", "train", "export", "reproduce", "scenarios",
+                                "control"}
+    from jaxheat.apps.home.cli import build_parser as control_parser
+
+    for command, parser in {**sub.choices, "control": control_parser()}.items():
         for action in parser._actions:
             assert action.help, f"jaxheat {command} {action.option_strings} has no help"
 

@@ -257,3 +257,16 @@ def test_an_absurd_ambient_is_a_range_error_not_a_heat_rise_failure(tmp_path):
     y, u = _log()
     with pytest.raises(ValueError, match=r"ambient_c ranges from 1e\+09 to 1e\+09, outside the \(-40, 60\) degC"):
         identify(y, u, dt_s=DT, ambient_c=1e9)
+
+
+def test_steps_with_a_draw_are_left_out_of_the_fit(tmp_path):
+    """The home service's trace has a litres column: a drawn step has no model, so its
+    transition is not fitted (the same as an unknown relay)."""
+    y, u = _log(missing=0.0)
+    litres = np.zeros(y.size)
+    litres[100:110] = 5.0
+    rows = [[f"{i * DT:g}", _cell(a), _cell(b, "{:.0f}"), f"{v:g}"] for i, (a, b, v) in enumerate(zip(y, u, litres))]
+    trace = read_trace(_write(tmp_path / "t.csv", ["time_s", "temp_c", "relay", "litres"], rows))
+    assert np.all(np.isnan(trace["relay"][100:110])) and not np.any(np.isnan(trace["relay"][:100]))
+    cut = np.where(litres > 0, np.nan, u)
+    assert _fit_of(trace).loss_factor == pytest.approx(identify(np.round(y, 4), cut, dt_s=DT, ambient_c=18.0).loss_factor)

@@ -293,6 +293,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="tank.json", help="JSON of the fitted HeaterParams and the fit")
     p.set_defaults(func=cmd_identify)
 
+    sub.add_parser("control", help="run a controller in a home: an MQTT service seen by Home Assistant, with a "
+                                   "safety guard (jaxheat control --help; NumPy and paho-mqtt only)", add_help=False)
+
     p = sub.add_parser("scenarios", help="list the registered scenarios (jaxheat.scenarios)",
                        description="List the registered scenarios: built-in, from entry points in the group "
                                    "jaxheat.scenarios, or registered at run time.", formatter_class=HelpFormatter)
@@ -305,6 +308,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["control"]:
+        from jaxheat.apps.home.cli import main as control_main
+
+        return control_main(argv[1:])
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:

@@ -20,6 +20,11 @@ def _address_space_limit() -> int | None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["control"]:  # the home service runs on NumPy alone: no JAX is imported for it
+        from jaxheat.apps.home.cli import main as control_main
+
+        return control_main(argv[1:])
     limit = _address_space_limit()
     if limit is not None and limit < MIN_ADDRESS_SPACE_BYTES:
         raise SystemExit(f"error: the address-space limit (ulimit -v) is {limit / 2**20:.0f} MiB; JAX needs about "

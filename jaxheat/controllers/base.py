@@ -49,7 +49,7 @@ from flax import struct
 from jaxheat.env import EnvState, draw_forecast, step
 from jaxheat.features import cheaper_shortfall, draw_shortfall
 from jaxheat.params import HeaterParams, batch_axes, validate_params
-from jaxheat.physics import heat_needed_c
+from jaxheat.physics import heat_needed_c, latest_start_on
 from jaxheat.plant import plant_for
 from jaxheat.reward import params_step_cost
 from jaxheat.loop import rollout
@@ -234,15 +234,9 @@ class LatestStart(Stateless):
     requires = ("closed_form",)
 
     def act(self, params, state, key):
-        g = 1.0 - params.loss_factor
-        q = params.heat_rise_c
         steps_left = jnp.maximum(state.deadline_steps - state.time_step, 1).astype(jnp.float32)
-        heat_needed = heat_needed_c(state.temp_c, state.target_c, params.ambient_c, steps_left, params.loss_factor)
-        # heat deliverable by full power in the steps after this one: q * sum_{j<s-1} g^j
-        later = jnp.where(params.loss_factor > 0, q * (1.0 - g ** (steps_left - 1.0)) / jnp.maximum(params.loss_factor, 1e-12),
-                          q * (steps_left - 1.0))
-        this_step = q * g ** (steps_left - 1.0)
-        return (heat_needed - later > 0.5 * this_step).astype(jnp.int32)
+        return latest_start_on(state.temp_c, state.target_c, params.ambient_c, steps_left, params.loss_factor,
+                               params.heat_rise_c, jnp).astype(jnp.int32)
 
 
 @struct.dataclass

@@ -1,0 +1,122 @@
+"""``jaxheat control``: run the home service, or replay a trace through its decisions.
+
+    jaxheat control --config home.toml                    # live, over MQTT
+    jaxheat control --config home.toml --replay trace.csv --out decisions.csv
+
+The command loads no JAX (the entry point routes it here before the library's command line
+is imported), so it runs where only NumPy and paho-mqtt are installed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import logging
+import math
+import sys
+from pathlib import Path
+
+from jaxheat.apps.home.config import ConfigError, ServiceConfig, load_config
+from jaxheat.apps.home.control import ControlState, Controller, read_tank
+from jaxheat.io import atomic_write_text, check_output_path
+
+
+def build_controller(config: ServiceConfig, live: bool) -> Controller:
+    """The configured controller; a policy is checked for what the service can give it."""
+    policy = None
+    tank = read_tank(config.tank)
+    if config.controller == "policy":
+        from jaxheat.deploy import NumpyPolicy
+
+        policy = NumpyPolicy.load(config.policy, allow_outside_domain=config.allow_outside_domain)
+        if live and policy.information == "oracle":
+            raise ValueError(f"policy {config.policy} reads the future of the task itself (information 'oracle': "
+                             f"{policy.feature_set.describe(policy.forecast_steps)}); no home knows that live. It runs "
+                             f"in replay (--replay); live, use a policy that reads the present or a published forecast")
+        if policy.feature_set.sensor_width(policy.forecast_steps) != 4:
+            raise ValueError(f"policy {config.policy} reads {policy.feature_set.describe(policy.forecast_steps)}; the "
+                             f"service gives [T, target, Ta, steps left] only (no price or draw forecast yet)")
+        if tank is not None:
+            policy.check_tank({k: v for k, v in tank.items()})
+        elif policy.feature_set.episode_tank:
+            raise ValueError(f"policy {config.policy} serves any tank and needs the tank's constants: set [controller] "
+                             f"tank to the tank.json of `jaxheat identify`")
+    return Controller(config, policy=policy, tank=tank)
+
+
+def replay(config: ServiceConfig, trace_path: str | Path) -> list[dict]:
+    """Open loop: each row of a trace (``time_s``, ``temp_c``; the service's own or any
+    ``jaxheat identify`` trace) through the controller and its guard, as if read live."""
+    controller = build_controller(config, live=False)
+    text = Path(trace_path).read_text()
+    rows = list(csv.DictReader(io.StringIO(text)))
+    if not rows or not {"time_s", "temp_c"} <= set(rows[0]):
+        raise ValueError(f"trace {trace_path} needs the columns time_s and temp_c")
+    state, out = ControlState(), []
+    for number, row in enumerate(rows, start=2):
+        try:
+            now = float(row["time_s"])
+            temp = float(row["temp_c"]) if row["temp_c"].strip() else None
+        except ValueError:
+            raise ValueError(f"trace {trace_path} row {number}: time_s and temp_c must be numbers") from None
+        if not math.isfinite(now):
+            raise ValueError(f"trace {trace_path} row {number}: time_s must be finite")
+        decision = controller.step(state, now, temp, None if temp is None else now)
+        out.append({"time_s": row["time_s"], "temp_c": row["temp_c"], "target_c": decision.target_c,
+                    "steps_left": decision.steps_left, "proposed": "" if decision.proposed is None else decision.proposed,
+                    "relay": decision.relay, "reason": decision.reason})
+    return out
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="jaxheat control", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--config", required=True, help="the service's TOML file (README: Run it in your home)")
+    parser.add_argument("--replay", metavar="TRACE", help="decide on a recorded trace instead of running live")
+    parser.add_argument("--out", help="with --replay: write the decisions (.csv)")
+    parser.add_argument("--steps", type=int, default=None, help="live: stop after this many steps (default: run on)")
+    parser.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"),
+                        help="what it logs (warnings: ignored payloads, fallbacks, a lost connection)")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=args.log_level, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    try:
+        config = load_config(args.config)
+        if args.replay:
+            if args.out:
+                check_output_path(args.out)
+            rows = replay(config, args.replay)
+            on = sum(int(r["relay"]) for r in rows)
+            fallbacks = sum(r["reason"].startswith("fallback") for r in rows)
+            print(f"replayed {len(rows)} step(s) of {args.replay}: relay on for {on}, {fallbacks} fallback step(s)")
+            if args.out:
+                buffer = io.StringIO()
+                writer = csv.DictWriter(buffer, fieldnames=list(rows[0]))
+                writer.writeheader()
+                writer.writerows(rows)
+                atomic_write_text(Path(args.out), buffer.getvalue())
+                print(f"wrote {args.out}")
+            return 0
+        from jaxheat.apps.home.service import ControlService
+
+        service = ControlService(config, build_controller(config, live=True))
+        service.connect()
+        try:
+            service.run(args.steps)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            service.close()
+        return 0
+    except (ConfigError, ValueError) as err:
+        raise SystemExit(f"error: {err}") from None
+    except OSError as err:
+        raise SystemExit(f"error: {err.filename or ''}: {err.strerror or err}") from None
+
+
+if __name__ == "__main__":
+    sys.exit(main())
