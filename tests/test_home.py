@@ -371,3 +371,21 @@ def test_the_readme_config_and_commands_run_as_printed(tmp_path, broker, capsys,
     assert jaxheat_main(command[1:]) == 0 and "replayed 1 step(s)" in capsys.readouterr().out
     refit = re.search(r"\n    (jaxheat identify jaxheat-home/trace.csv [^\n]+)", section).group(1).split()
     assert refit[2] == "jaxheat-home/trace.csv" and "--out" in refit
+
+
+def test_day_ahead_prices_from_a_file_price_each_step_and_todays_cost(tmp_path):
+    from jaxheat.apps.home.service import read_prices
+
+    (tmp_path / "prices.csv").write_text("time,price\n00:00,0.10\n07:00,0.30\n19:00,0.20\n")
+    config = _config(tmp_path, 1883)
+    config = type(config)(**{**config.__dict__, "prices_file": str(tmp_path / "prices.csv")})
+    service = ControlService(config, build_controller(config, live=True), clock=FakeClock(START), client=mqtt.Client(
+        mqtt.CallbackAPIVersion.VERSION2, client_id="unused"))
+    assert read_prices(config.prices_file) == {0: 0.10, 7 * 3600: 0.30, 19 * 3600: 0.20}
+    assert service.price_now(START + 3600) == 0.10 and service.price_now(START + 8 * 3600) == 0.30
+    state = service.state
+    service.controller.account(state, START + 8 * 3600, 1, service.price_now(START + 8 * 3600))
+    assert state.energy_today_wh == pytest.approx(3000 * 120 / 3600) and state.cost_today == pytest.approx(0.1 * 0.30)
+    (tmp_path / "bad.csv").write_text("when,price\n7am,0.3\n")
+    with pytest.raises(ValueError, match="row 2: needs time"):
+        read_prices(tmp_path / "bad.csv")

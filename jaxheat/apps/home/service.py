@@ -182,23 +182,18 @@ class ControlService:
 
     def _on_message(self, client, userdata, message):
         topic, payload, now = message.topic, bytes(message.payload), self.clock.now()
+        readings = {self.config.topics.temperature: ("temperature", parse_reading),
+                    self.config.topics.price: ("price", parse_number), self.config.topics.power: ("power", parse_number)}
         with self._lock:
-            if topic == self.config.topics.temperature:
-                value = parse_reading(payload)
+            if topic in readings:  # the latest value of each, with when it came
+                kind, parse = readings[topic]
+                value = parse(payload)
                 if value is not None:
-                    self.latest["temperature"] = (value, now)
+                    self.latest[kind] = (value, now)
             elif topic == self.config.topics.litres:
                 value = parse_number(payload)
                 if value is not None and value >= 0:
                     self.litres += value
-            elif topic == self.config.topics.price:
-                value = parse_number(payload)
-                if value is not None:
-                    self.latest["price"] = (value, now)
-            elif topic == self.config.topics.power:
-                value = parse_number(payload)
-                if value is not None:
-                    self.latest["power"] = (value, now)
             elif topic == self.topics["mode/set"]:
                 mode = payload.decode("utf-8", "replace").strip()
                 if mode in MODES:
