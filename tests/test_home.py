@@ -374,7 +374,7 @@ def test_the_readme_config_and_commands_run_as_printed(tmp_path, broker, capsys,
 
 
 def test_day_ahead_prices_from_a_file_price_each_step_and_todays_cost(tmp_path):
-    from jaxheat.apps.home.service import read_prices
+    from jaxheat.apps.home.control import read_prices
 
     (tmp_path / "prices.csv").write_text("time,price\n00:00,0.10\n07:00,0.30\n19:00,0.20\n")
     config = _config(tmp_path, 1883)
@@ -389,3 +389,19 @@ def test_day_ahead_prices_from_a_file_price_each_step_and_todays_cost(tmp_path):
     (tmp_path / "bad.csv").write_text("when,price\n7am,0.3\n")
     with pytest.raises(ValueError, match="row 2: needs time"):
         read_prices(tmp_path / "bad.csv")
+
+
+def test_cheapest_steps_heats_in_the_cheap_hours_and_meets_the_target(tmp_path):
+    (tmp_path / "prices.csv").write_text("time,price\n00:00,0.30\n02:00,0.10\n05:00,0.30\n")
+    config = _config(tmp_path, 1883)
+    config = type(config)(**{**config.__dict__, "controller": "cheapest-steps", "prices_file": str(tmp_path / "prices.csv"),
+                             "safety": type(config.safety)(**{**config.safety.__dict__, "min_on_s": 0.0, "min_off_s": 0.0})})
+    env = ReferenceHeaterEnv(t0_c=45.0, target_c=60.0, deadline_steps=10_000,
+                             **{n: float(getattr(HOME, n)) for n in ("mass_kg", "h_w_per_m2_k", "power_on_w",
+                                                                      "ambient_c", "eta", "dt_s")})
+    env.reset(seed=0)
+    decisions, _ = closed_loop(build_controller(config, live=True), env, START, 210)  # 00:00 to 07:00
+    on = np.array([d.relay for d in decisions])
+    hour = np.arange(210) * DT / 3600.0
+    assert on.sum() > 20 and np.all(on[(hour < 2) | (hour >= 5)] == 0)  # only in the cheap hours
+    assert abs(float(env.temp) - 60.0) < 1.0  # on target at 07:00

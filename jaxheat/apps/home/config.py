@@ -11,7 +11,7 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-CONTROLLERS = ("policy", "thermostat", "latest-start")
+CONTROLLERS = ("policy", "thermostat", "latest-start", "cheapest-steps")
 MODES = ("eco", "performance", "off")  # Home Assistant's water_heater modes: jaxheat's control, the thermostat, off
 
 
@@ -168,8 +168,8 @@ def parse_config(data: dict[str, Any], base_dir: Path = Path(".")) -> ServiceCon
     _no_rest(control, "controller")
     if kind == "policy" and policy is None:
         raise ConfigError("[controller] policy (the policy.npz of `jaxheat export`) is required with kind = \"policy\"")
-    if kind == "latest-start" and tank is None:
-        raise ConfigError("[controller] tank (the tank.json of `jaxheat identify`) is required with kind = \"latest-start\"")
+    if kind in ("latest-start", "cheapest-steps") and tank is None:
+        raise ConfigError(f"[controller] tank (the tank.json of `jaxheat identify`) is required with kind = {kind!r}")
     schedule = []
     entries = data.pop("schedule", [])
     if not isinstance(entries, list):
@@ -183,7 +183,7 @@ def parse_config(data: dict[str, Any], base_dir: Path = Path(".")) -> ServiceCon
             raise ConfigError(f"[{where}] ready_by must be a time of day \"HH:MM\", got {time!r}")
         schedule.append(ReadyBy(time, _take(entry, where, "target_c", float, lo=(30.0, False), hi=90.0)))
         _no_rest(entry, where)
-    if kind in ("policy", "latest-start") and not schedule:
+    if kind in ("policy", "latest-start", "cheapest-steps") and not schedule:
         raise ConfigError(f"[[schedule]] is required with kind = {kind!r}: a deadline controller needs ready-by "
                           f"times and targets (ready_by = \"07:00\", target_c = 60)")
     safety_table = _section(data, "safety")
@@ -209,6 +209,8 @@ def parse_config(data: dict[str, Any], base_dir: Path = Path(".")) -> ServiceCon
     expiry = _take(data, "", "command_expiry_s", float, 0.0, (0.0, False), 86400.0)
     prices = _take(data, "", "prices_file", str, None)
     _no_rest(data, "")
+    if kind == "cheapest-steps" and prices is None:
+        raise ConfigError("prices_file (a CSV of time HH:MM and price) is required with kind = \"cheapest-steps\"")
 
     def resolve(path):
         return None if path is None else str(path if Path(path).is_absolute() else base_dir / path)

@@ -7,7 +7,8 @@ Every step of ``dt_s`` it takes the latest tank reading and decides the relay:
    none.
 2. **The controller** proposes on or off: an exported policy (``NumpyPolicy`` on the
    observation ``[T, target, Ta, steps to the next ready-by time]``), latest-start on the
-   identified tank's constants (:func:`jaxheat.physics.latest_start_on`) or the thermostat.
+   identified tank's constants (:func:`jaxheat.physics.latest_start_on`), cheapest-steps at
+   the day-ahead prices (:func:`jaxheat.features.cheaper_shortfall`) or the thermostat.
    Home Assistant's mode picks it: ``eco`` the configured controller, ``performance`` the
    thermostat at the target, ``off`` off.
 3. **The guard**, in this order: when the controller raised, the fallback thermostat on
@@ -23,8 +24,10 @@ pure given it, so the service, the open-loop replay and the closed-loop replay s
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import datetime
+import io
 import json
 import math
 from pathlib import Path
@@ -32,8 +35,8 @@ from pathlib import Path
 import numpy as np
 
 from jaxheat.apps.home.config import ServiceConfig
-from jaxheat.features import tank_constants
-from jaxheat.physics import latest_start_on
+from jaxheat.features import cheaper_shortfall, tank_constants
+from jaxheat.physics import heat_needed_c, latest_start_on
 
 PLAUSIBLE_C = (-10.0, 100.0)  # a water temperature a sensor can report
 DEFAULT_AMBIENT_C = 20.0
@@ -76,6 +79,27 @@ class Decision:
     fallback: bool  # the thermostat fallback decided
 
 
+def read_prices(path: str | None) -> dict[int, float] | None:
+    """Day-ahead prices: a CSV with ``time`` (``HH:MM``) and ``price`` columns; the price of a
+    step is that of the last row at or before its time of day."""
+    if path is None:
+        return None
+    try:
+        rows = list(csv.DictReader(io.StringIO(Path(path).read_text())))
+    except OSError as err:
+        raise ValueError(f"cannot read prices {path}: {err.strerror or err}") from None
+    prices = {}
+    for number, row in enumerate(rows, start=2):
+        try:
+            hours, minutes = str(row["time"]).split(":")
+            prices[int(hours) * 3600 + int(minutes) * 60] = float(row["price"])
+        except (KeyError, ValueError):
+            raise ValueError(f"prices {path} row {number}: needs time (HH:MM) and price, got {row}") from None
+    if not prices:
+        raise ValueError(f"prices {path} has no rows")
+    return prices
+
+
 def read_tank(path: str | None) -> dict | None:
     """The ``params`` of a ``jaxheat identify`` tank.json (or a flat JSON of HeaterParams fields)."""
     if path is None:
@@ -112,8 +136,25 @@ class Controller:
             self.constants = (float(loss), float(rise))
         if config.controller == "policy" and policy is None:
             raise ValueError("the policy controller needs a policy")
-        if config.controller == "latest-start" and self.constants is None:
-            raise ValueError("latest-start needs the tank's constants ([controller] tank)")
+        if config.controller in ("latest-start", "cheapest-steps") and self.constants is None:
+            raise ValueError(f"{config.controller} needs the tank's constants ([controller] tank)")
+        self.prices = read_prices(config.prices_file)
+        if config.controller == "cheapest-steps" and self.prices is None:
+            raise ValueError("cheapest-steps needs the day-ahead prices (prices_file)")
+
+    def price_at(self, at_s: float) -> float | None:
+        """The day-ahead file's price at a moment: the last row at or before its local time of day."""
+        return None if self.prices is None else float(self.prices_ahead(at_s, 1)[0])
+
+    def prices_ahead(self, now_s: float, num_steps: int) -> np.ndarray:
+        """The day-ahead prices of the next ``num_steps`` steps from ``now_s`` (the time of day
+        moves on by ``dt_s`` a step; a change of clock within them is not followed)."""
+        times = np.array(sorted(self.prices), np.float64)
+        values = np.array([self.prices[t] for t in sorted(self.prices)], np.float64)
+        local = datetime.datetime.fromtimestamp(now_s).astimezone()
+        start = local.hour * 3600 + local.minute * 60 + local.second + local.microsecond * 1e-6
+        seconds = np.mod(start + np.arange(num_steps) * self.config.dt_s, 86400.0)
+        return values[np.searchsorted(times, seconds, side="right") - 1]  # before the first row: the last (wraps)
 
     @property
     def ambient_c(self) -> float:
@@ -161,7 +202,7 @@ class Controller:
             return f"implausible jump {state.last_temp_c:g} -> {temp_c:g} C"
         return None
 
-    def propose(self, temp_c: float, target_c: float, steps_left: int, state: ControlState) -> int:
+    def propose(self, temp_c: float, target_c: float, steps_left: int, state: ControlState, now_s: float = 0.0) -> int:
         """The configured controller's action for a valid reading (may raise)."""
         kind = self.config.controller if state.mode == "eco" else "thermostat"
         if kind == "thermostat":
@@ -169,8 +210,22 @@ class Controller:
         if kind == "latest-start":
             loss, rise = self.constants
             return int(latest_start_on(temp_c, target_c, self.ambient_c, float(steps_left), loss, rise, np))
+        if kind == "cheapest-steps":
+            return int(self._cheapest_steps(temp_c, target_c, steps_left, now_s))
         obs = np.array([temp_c, target_c, self.ambient_c, float(steps_left)], np.float32)
         return int(self.policy.act(obs, tank=self.tank) if self.policy.feature_set.episode_tank else self.policy.act(obs))
+
+    def _cheapest_steps(self, temp_c: float, target_c: float, steps_left: int, now_s: float) -> bool:
+        """Meet the target, heating in the cheapest steps before the deadline: on when the
+        cheaper later steps (:func:`jaxheat.features.cheaper_shortfall`, at the day-ahead
+        prices) cannot deliver the heat still needed, less half of this step's."""
+        loss, rise = self.constants
+        j = np.arange(steps_left)
+        price = self.prices_ahead(now_s, steps_left)
+        heat = rise * (1.0 - loss) ** (steps_left - 1.0 - j)  # at the deadline
+        needed = heat_needed_c(temp_c, target_c, self.ambient_c, float(steps_left), loss)
+        shortfall, _ = cheaper_shortfall(needed, price, heat, j > 0, price[0], heat[0], np)
+        return bool(shortfall > 0)
 
     def _thermostat(self, temp_c: float, low_c: float, high_c: float, state: ControlState) -> bool:
         if temp_c < low_c:
@@ -196,7 +251,7 @@ class Controller:
             want, reason = 1, f"fallback: {problem}; the heater's own thermostat regulates"
         else:
             try:
-                proposed = self.propose(temp, target, steps_left, state)
+                proposed = self.propose(temp, target, steps_left, state, now_s)
                 want, reason = proposed, "controller"
             except Exception as err:  # a policy that fails must not stop the heating
                 fallback = True
@@ -239,7 +294,7 @@ class Controller:
         shadow = dataclasses.replace(state)
         for k in range(steps_left):
             try:
-                on = self.propose(temp, target, steps_left - k, shadow)
+                on = self.propose(temp, target, steps_left - k, shadow, now_s + k * self.config.dt_s)
             except Exception:
                 return None
             if on:

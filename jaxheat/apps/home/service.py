@@ -23,7 +23,6 @@ row to its trace (``trace.csv``, the ``jaxheat identify`` format) and saves its 
 from __future__ import annotations
 
 import csv
-import io
 import json
 import logging
 import math
@@ -88,27 +87,6 @@ def _ignored(payload: bytes, why: str) -> None:
     return None
 
 
-def read_prices(path: str | None) -> dict[int, float] | None:
-    """Day-ahead prices: a CSV with ``time`` (``HH:MM``) and ``price`` columns; the price of a
-    step is that of the last row at or before its time of day."""
-    if path is None:
-        return None
-    try:
-        rows = list(csv.DictReader(io.StringIO(Path(path).read_text())))
-    except OSError as err:
-        raise ValueError(f"cannot read prices {path}: {err.strerror or err}") from None
-    prices = {}
-    for number, row in enumerate(rows, start=2):
-        try:
-            hours, minutes = str(row["time"]).split(":")
-            prices[int(hours) * 3600 + int(minutes) * 60] = float(row["price"])
-        except (KeyError, ValueError):
-            raise ValueError(f"prices {path} row {number}: needs time (HH:MM) and price, got {row}") from None
-    if not prices:
-        raise ValueError(f"prices {path} has no rows")
-    return prices
-
-
 class ControlService:
     """The service (see the module docstring). ``client`` is a paho-mqtt ``Client`` (made
     from the config when None); ``clock`` gives the time."""
@@ -121,7 +99,6 @@ class ControlService:
         self.state_dir.mkdir(parents=True, exist_ok=True)
         state_file = self.state_dir / STATE_NAME
         self.state = ControlState.from_json(state_file.read_text()) if state_file.exists() else ControlState()
-        self.prices = read_prices(config.prices_file)
         self._lock = threading.Lock()
         self.latest: dict[str, tuple[float, float]] = {}  # topic kind -> (value, received at)
         self.litres = 0.0
@@ -209,14 +186,10 @@ class ControlService:
 
     # -- one step ----------------------------------------------------------------------
     def price_now(self, now_s: float) -> float | None:
+        """The price now: the price topic's latest value, else the day-ahead file's."""
         if "price" in self.latest:
             return self.latest["price"][0]
-        if self.prices is None:
-            return None
-        local = time.localtime(now_s)
-        second = local.tm_hour * 3600 + local.tm_min * 60 + local.tm_sec
-        earlier = [t for t in self.prices if t <= second]
-        return self.prices[max(earlier) if earlier else max(self.prices)]
+        return self.controller.price_at(now_s)
 
     def step(self) -> Decision:
         """One control step at the clock's time now (see the module docstring)."""
