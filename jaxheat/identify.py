@@ -412,8 +412,11 @@ def _onto_grid(time_s: np.ndarray, path: Path, dt_s: float | None, lines: np.nda
         row = lines[int(np.flatnonzero(~np.isfinite(time_s))[0])]
         raise ValueError(f"trace {path}: the time column must be given in every row (row {row} has none); a missing "
                          f"sample is a row with its time and empty values, or no row at all")
+    if time_s.size < 2:
+        raise ValueError(f"trace {path} has {time_s.size} sample(s); a trace needs at least two (and identify at "
+                         f"least {MIN_SAMPLES} valid ones)")
     steps = np.diff(time_s)
-    if time_s.size < 2 or np.any(steps <= 0):
+    if np.any(steps <= 0):
         bad = lines[int(np.flatnonzero(steps <= 0)[0]) + 1] if np.any(steps <= 0) else lines[0] if lines.size else 2
         raise ValueError(f"trace {path}: times must increase from row to row (row {bad} does not)")
     step = float(np.median(steps)) if dt_s is None else float(dt_s)

@@ -38,7 +38,10 @@ def build_controller(config: ServiceConfig, live: bool) -> Controller:
             raise ValueError(f"policy {config.policy} reads {policy.feature_set.describe(policy.forecast_steps)}; the "
                              f"service gives [T, target, Ta, steps left] only (no price or draw forecast yet)")
         if tank is not None:
-            policy.check_tank({k: v for k, v in tank.items()})
+            try:
+                policy.check_tank(dict(tank))
+            except ValueError as err:
+                raise ValueError(f"{err} (for the service: [controller] allow_outside_domain = true)") from None
         elif policy.feature_set.episode_tank:
             raise ValueError(f"policy {config.policy} serves any tank and needs the tank's constants: set [controller] "
                              f"tank to the tank.json of `jaxheat identify`")
@@ -105,6 +108,10 @@ def main(argv: list[str] | None = None) -> int:
 
         service = ControlService(config, build_controller(config, live=True))
         service.connect()
+        if not service.connected.wait(5.0):
+            logging.getLogger("jaxheat.control").warning(
+                "not connected to the MQTT broker at %s:%s yet; it keeps trying, and until then no command "
+                "reaches the relay (check [mqtt] host, port and credentials)", config.mqtt.host, config.mqtt.port)
         try:
             service.run(args.steps)
         except KeyboardInterrupt:
