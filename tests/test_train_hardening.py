@@ -241,3 +241,12 @@ def test_ctrl_c_before_the_first_chunk_says_there_is_nothing_to_resume(tmp_path,
     out = capsys.readouterr().out
     assert "nothing to resume" in out and "--resume" not in out
     assert not (tmp_path / "run").exists()  # no half-made run folder
+
+
+def test_the_progress_bar_never_shows_nan_for_chunks_without_a_finished_episode(tmp_path, capsys):
+    config = PPOConfig(**{**TINY.to_dict(), "scenario": "tariff", "features": "tariff", "shaping": "none"})
+    from train.trainer import scenario_params
+
+    train_run(config, tmp_path / "run", progress=True, params=scenario_params(config))
+    err = capsys.readouterr().err
+    assert "sps=" in err and "nan" not in err  # 360-step nights end in no 24-step chunk here: no ret is shown

@@ -226,9 +226,14 @@ def _train_locked(config: PPOConfig, run_dir: Path, resume: bool, progress: bool
             _write_csv(run_dir / "metrics.csv", rows)
             checkpoint.save(ckpt, runner, dict(update=update, config=config.to_dict(),
                                                params=dataclasses.asdict(params), finished=chunk + 1 == config.num_chunks))
-            last = rows[-1]
-            postfix = dict(ret=f"{last['episode_return']:.4f}", heat_wh=f"{last['episode_heat_wh']:.0f}",
-                           sps=f"{last['steps_per_s']:.3g}")
+            # The episodes that ended in this chunk (seed index 0): a long episode may end in
+            # none of a chunk's single updates, so the last update alone often has none.
+            ended = [r for r in rows[-config.chunk_updates * config.num_seeds:] if r["seed_index"] == 0 and r["episodes"] > 0]
+            count = sum(r["episodes"] for r in ended)
+            postfix = {} if not count else dict(
+                ret=f"{sum(r['episode_return'] * r['episodes'] for r in ended) / count:.4f}",
+                heat_wh=f"{sum(r['episode_heat_wh'] * r['episodes'] for r in ended) / count:.0f}")
+            postfix["sps"] = f"{rows[-1]['steps_per_s']:.3g}"
             if evals is not None:
                 postfix.update(regret=f"{evals[0]['regret_mean']:.4f}", on_target=f"{evals[0]['on_target_rate']:.3f}")
             bar.set_postfix(postfix)
