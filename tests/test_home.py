@@ -175,7 +175,7 @@ def test_a_simulated_day_through_the_broker_equals_the_closed_loop(tmp_path, bro
                              **{n: float(getattr(HOME, n)) for n in ("mass_kg", "h_w_per_m2_k", "power_on_w",
                                                                       "ambient_c", "eta", "dt_s")})
     env.reset(seed=0)
-    decisions, state = closed_loop(build_controller(config, live=True), env, START + 3 * 3600.0, steps)
+    decisions, state, _ = closed_loop(build_controller(config, live=True), env, START + 3 * 3600.0, steps)
     assert relays == [d.relay for d in decisions]
     assert float(tank.env.temp) == float(env.temp)  # bit for bit: the temperatures travelled as repr
     assert (service.state.day, service.state.energy_today_wh) == (state.day, state.energy_today_wh)  # today's totals
@@ -400,8 +400,47 @@ def test_cheapest_steps_heats_in_the_cheap_hours_and_meets_the_target(tmp_path):
                              **{n: float(getattr(HOME, n)) for n in ("mass_kg", "h_w_per_m2_k", "power_on_w",
                                                                       "ambient_c", "eta", "dt_s")})
     env.reset(seed=0)
-    decisions, _ = closed_loop(build_controller(config, live=True), env, START, 210)  # 00:00 to 07:00
+    decisions, _, _ = closed_loop(build_controller(config, live=True), env, START, 210)  # 00:00 to 07:00
     on = np.array([d.relay for d in decisions])
     hour = np.arange(210) * DT / 3600.0
     assert on.sum() > 20 and np.all(on[(hour < 2) | (hour >= 5)] == 0)  # only in the cheap hours
     assert abs(float(env.temp) - 60.0) < 1.0  # on target at 07:00
+
+
+def test_a_replayed_vdi_week_equals_evaluate_of_the_same_guarded_policy(tmp_path, capsys):
+    """`jaxheat control --replay-week 4:W` with the exported daily policy (oracle: allowed in
+    replay) runs the closed loop on the reference env; `evaluate` of the same policy behind
+    the same guard (through HostPolicy) on the JAX env's same week meters the same energy
+    and serves the same cold litres (to float32's precision)."""
+    pytest.importorskip("jax")
+    from jaxheat import daily
+    from jaxheat.apps.home.cli import replay_week
+    from jaxheat.apps.home.control import ControlState
+    from jaxheat.controllers import HostPolicy
+    from jaxheat.deploy import export_policy
+    from jaxheat.evaluate import evaluate
+    from tests.corpus import cases
+    from train.checkpoint import load_policy
+
+    export_policy(load_policy(cases.POLICIES / "daily.msgpack"), tmp_path / "daily.npz")
+    (tmp_path / "week.toml").write_text(f'state_dir = "{tmp_path / "st"}"\n[controller]\nkind = "policy"\n'
+                                        f'policy = "daily.npz"\n[[schedule]]\nready_by = "07:00"\ntarget_c = 60\n')
+    assert main(["--config", str(tmp_path / "week.toml"), "--replay-week", "4:W"]) == 0
+    printed = capsys.readouterr().out
+    config = load_config(tmp_path / "week.toml")
+    decisions, totals = replay_week(config, 4, "W")
+    assert f"{totals['elec_wh'] / 1000:.3f} kWh metered" in printed and f"{totals['cold_l']:.2f} L served" in printed
+
+    controller = build_controller(config, live=False, simulated=True)
+    start, run = time.mktime((2026, 1, 5, 0, 0, 0, 0, 0, -1)), {"k": 0, "state": ControlState()}
+
+    def guarded(obs):  # one episode: the guard steps once per call, at its own time
+        now = start + run["k"] * config.dt_s
+        run["k"] += 1
+        return np.array([controller.step(run["state"], now, float(row[0]), now, row).relay for row in obs])
+
+    policy = HostPolicy(guarded)
+    run.update(k=0, state=ControlState())  # forget the probe call
+    ev = evaluate(policy, daily.scenario_params(), daily.week_task(4, "W"), with_optimum=False)
+    assert float(ev["elec_wh"][0]) == totals["elec_wh"] and int(ev["on_steps"][0]) == sum(d.relay for d in decisions)
+    assert float(ev["cold_l"][0]) == pytest.approx(totals["cold_l"], rel=1e-6)

@@ -15,15 +15,19 @@ import io
 import logging
 import math
 import sys
+import time
 from pathlib import Path
+
+import numpy as np
 
 from jaxheat.apps.home.config import ConfigError, ServiceConfig, load_config
 from jaxheat.apps.home.control import ControlState, Controller, read_tank
 from jaxheat.io import atomic_write_text, check_output_path
 
 
-def build_controller(config: ServiceConfig, live: bool) -> Controller:
-    """The configured controller; a policy is checked for what the service can give it."""
+def build_controller(config: ServiceConfig, live: bool, simulated: bool = False) -> Controller:
+    """The configured controller; a policy is checked for what the service can give it
+    (``simulated``: a simulated tank's whole observation, in a closed-loop replay)."""
     policy = None
     tank = read_tank(config.tank)
     if config.controller == "policy":
@@ -34,7 +38,7 @@ def build_controller(config: ServiceConfig, live: bool) -> Controller:
             raise ValueError(f"policy {config.policy} reads the future of the task itself (information 'oracle': "
                              f"{policy.feature_set.describe(policy.forecast_steps)}); no home knows that live. It runs "
                              f"in replay (--replay); live, use a policy that reads the present or a published forecast")
-        if policy.feature_set.sensor_width(policy.forecast_steps) != 4:
+        if policy.feature_set.sensor_width(policy.forecast_steps) != 4 and not simulated:
             raise ValueError(f"policy {config.policy} reads {policy.feature_set.describe(policy.forecast_steps)}; the "
                              f"service gives [T, target, Ta, steps left] only (no price or draw forecast yet)")
         if tank is not None:
@@ -78,10 +82,37 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--config", required=True, help="the service's TOML file (README: Run it in your home)")
     parser.add_argument("--replay", metavar="TRACE", help="decide on a recorded trace instead of running live")
     parser.add_argument("--out", help="with --replay: write the decisions (.csv)")
+    parser.add_argument("--replay-week", metavar="REGION:SEASON",
+                        help="closed loop over a real VDI 4655 week (region 1-15, season W, U or S, e.g. 4:W) on the "
+                             "reference env: prints the energy and the litres served cold")
     parser.add_argument("--steps", type=int, default=None, help="live: stop after this many steps (default: run on)")
     parser.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"),
                         help="what it logs (warnings: ignored payloads, fallbacks, a lost connection)")
     return parser
+
+
+def replay_week(config: ServiceConfig, region: int, season: str):
+    """Closed loop over a real VDI 4655 week (Monday 00:00 to Sunday 24:00; draws from the
+    library's data, so this loads JAX) on the NumPy reference env: the daily scenario's home
+    tank from 55 degC with its 6-hour draw forecast, and the tank of ``[controller] tank``
+    when given. Returns ``(decisions, totals)``."""
+    from jaxheat import daily
+    from jaxheat.apps.home.control import closed_loop
+    from jaxheat.draws import vdi_week
+    from jaxheat.params import PARAM_FIELDS
+    from jaxheat.reference import DEFAULTS, ReferenceHeaterEnv
+
+    params = daily.scenario_params()
+    fields = {name: float(getattr(params, name)) for name in PARAM_FIELDS if name in DEFAULTS}
+    fields.update({k: v for k, v in (read_tank(config.tank) or {}).items() if k in DEFAULTS})
+    draws = np.asarray(vdi_week(region=region, season=season), np.float64)
+    env = ReferenceHeaterEnv(t0_c=float(daily.EVAL_T0_C), target_c=float(params.t_min_c), deadline_steps=len(draws),
+                             draw_l=draws, continuing=True, draw_forecast_bins=params.draw_forecast_bins,
+                             draw_bin_steps=params.draw_bin_steps, **fields)
+    controller = build_controller(config, live=False, simulated=True)
+    start = time.mktime((2026, 1, 5, 0, 0, 0, 0, 0, -1))  # a Monday, local midnight
+    decisions, _, totals = closed_loop(controller, env, start, len(draws), observed=True)
+    return decisions, totals
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -89,6 +120,18 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=args.log_level, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     try:
         config = load_config(args.config)
+        if args.replay_week:
+            region, _, season = args.replay_week.partition(":")
+            if not region.isdigit() or not 1 <= int(region) <= 15 or season not in ("W", "U", "S"):
+                raise ValueError(f"--replay-week must be REGION:SEASON with a region 1-15 and a season W, U or S, "
+                                 f"got {args.replay_week!r}")
+            decisions, totals = replay_week(config, int(region), season)
+            fallbacks = sum(d.fallback for d in decisions)
+            print(f"a VDI 4655 week (region {region}, season {season}), {len(decisions)} steps: "
+                  f"{totals['elec_wh'] / 1000:.3f} kWh metered, {totals['heat_wh'] / 1000:.3f} kWh delivered, "
+                  f"{totals['draw_l']:.1f} L drawn, {totals['cold_l']:.2f} L served below t_min_c, "
+                  f"{fallbacks} fallback step(s)")
+            return 0
         if args.replay:
             if args.out:
                 check_output_path(args.out)

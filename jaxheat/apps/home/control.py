@@ -202,8 +202,11 @@ class Controller:
             return f"implausible jump {state.last_temp_c:g} -> {temp_c:g} C"
         return None
 
-    def propose(self, temp_c: float, target_c: float, steps_left: int, state: ControlState, now_s: float = 0.0) -> int:
-        """The configured controller's action for a valid reading (may raise)."""
+    def propose(self, temp_c: float, target_c: float, steps_left: int, state: ControlState, now_s: float = 0.0,
+                observation=None) -> int:
+        """The configured controller's action for a valid reading (may raise). ``observation``:
+        a policy's whole observation where it reads more than ``[T, target, Ta, steps left]``
+        (a simulated tank's, in replay: the daily policy's draw forecast)."""
         kind = self.config.controller if state.mode == "eco" else "thermostat"
         if kind == "thermostat":
             return int(self._thermostat(temp_c, target_c - 5.0, target_c, state))
@@ -212,7 +215,8 @@ class Controller:
             return int(latest_start_on(temp_c, target_c, self.ambient_c, float(steps_left), loss, rise, np))
         if kind == "cheapest-steps":
             return int(self._cheapest_steps(temp_c, target_c, steps_left, now_s))
-        obs = np.array([temp_c, target_c, self.ambient_c, float(steps_left)], np.float32)
+        obs = (np.array([temp_c, target_c, self.ambient_c, float(steps_left)], np.float32) if observation is None
+               else np.asarray(observation, np.float32))
         return int(self.policy.act(obs, tank=self.tank) if self.policy.feature_set.episode_tank else self.policy.act(obs))
 
     def _cheapest_steps(self, temp_c: float, target_c: float, steps_left: int, now_s: float) -> bool:
@@ -234,9 +238,9 @@ class Controller:
             state.thermostat_on = False
         return state.thermostat_on
 
-    def step(self, state: ControlState, now_s: float, temp_c, at_s: float | None) -> Decision:
+    def step(self, state: ControlState, now_s: float, temp_c, at_s: float | None, observation=None) -> Decision:
         """Decide the relay for the step starting at ``now_s`` from the latest reading
-        (``temp_c`` received at ``at_s``); updates ``state``."""
+        (``temp_c`` received at ``at_s``; ``observation`` see :meth:`propose`); updates ``state``."""
         safety = self.config.safety
         target, steps_left = self.deadline(now_s, state)
         problem = self.reading_problem(state, temp_c, at_s, now_s)
@@ -251,7 +255,7 @@ class Controller:
             want, reason = 1, f"fallback: {problem}; the heater's own thermostat regulates"
         else:
             try:
-                proposed = self.propose(temp, target, steps_left, state, now_s)
+                proposed = self.propose(temp, target, steps_left, state, now_s, observation)
                 want, reason = proposed, "controller"
             except Exception as err:  # a policy that fails must not stop the heating
                 fallback = True
@@ -303,16 +307,25 @@ class Controller:
         return None
 
 
-def closed_loop(controller: Controller, env, start_s: float, steps: int) -> tuple[list[Decision], ControlState]:
+def closed_loop(controller: Controller, env, start_s: float, steps: int, *,
+                observed: bool = False) -> tuple[list[Decision], ControlState, dict]:
     """The controller and its guard against a simulated tank, without MQTT: ``env`` is a
-    :class:`jaxheat.reference.ReferenceHeaterEnv` after ``reset`` (its ``temp`` is read as the
-    sensor at the start of each step). What the service does through the broker, step for step."""
+    :class:`jaxheat.reference.ReferenceHeaterEnv` with a fixed task (it is reset here); its
+    temperature is read as the sensor at the start of each step, and with ``observed`` its
+    whole observation goes to the policy (a draw forecast, in replay). Returns the
+    decisions, the state and the totals ``elec_wh``, ``heat_wh``, ``draw_l``, ``cold_l``
+    and ``deficit_cl``: what the service does through the broker, step for step."""
+    obs, _ = env.reset(seed=0)
     state, decisions = ControlState(), []
+    totals = dict.fromkeys(("elec_wh", "heat_wh", "draw_l", "cold_l", "deficit_cl"), 0.0)
     for k in range(steps):
         now = start_s + k * controller.config.dt_s
-        decision = controller.step(state, now, float(env.temp), now)
+        decision = controller.step(state, now, float(env.temp), now, obs if observed else None)
         controller.account(state, now, decision.relay, None)
         decisions.append(decision)
-        env.step(decision.relay)
-    return decisions, state
-
+        obs, _, terminated, truncated, info = env.step(decision.relay)
+        for name in totals:
+            totals[name] += float(info.get(name, 0.0))
+        if terminated or truncated:
+            break
+    return decisions, state, totals
