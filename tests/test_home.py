@@ -444,3 +444,35 @@ def test_a_replayed_vdi_week_equals_evaluate_of_the_same_guarded_policy(tmp_path
     ev = evaluate(policy, daily.scenario_params(), daily.week_task(4, "W"), with_optimum=False)
     assert float(ev["elec_wh"][0]) == totals["elec_wh"] and int(ev["on_steps"][0]) == sum(d.relay for d in decisions)
     assert float(ev["cold_l"][0]) == pytest.approx(totals["cold_l"], rel=1e-6)
+
+
+def test_kill_9_and_restart_resumes_its_history_and_totals(tmp_path, broker):
+    """The service as a process (`jaxheat control`, 1 s steps, real time) is killed with
+    SIGKILL mid-run; its state file is whole and a restart carries on from it."""
+    import os
+    import signal
+
+    config = _config(tmp_path, broker.port, min_on_s=0, min_off_s=0)
+    text = (tmp_path / "home.toml").read_text().replace(f"dt_s = {DT}", "dt_s = 1.0").replace(
+        'kind = "latest-start"', 'kind = "thermostat"')
+    (tmp_path / "home.toml").write_text(text)
+    (tmp_path / "tank.json").write_text(json.dumps({"params": {**{n: float(getattr(HOME, n)) for n in PARAM_FIELDS},
+                                                               "dt_s": 1.0}}))
+    config = load_config(tmp_path / "home.toml")
+    publisher = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2, client_id="sensor")
+    publisher.connect("127.0.0.1", broker.port)
+    publisher.loop_start()
+    publisher.publish(config.topics.temperature, "40.5", qos=1, retain=True).wait_for_publish(5)
+    proc = subprocess.Popen([sys.executable, "-m", "jaxheat.apps.launch", "control", "--config", str(tmp_path / "home.toml"),
+                             "--log-level", "ERROR"])
+    state_file = Path(config.state_dir) / "state.json"
+    _until(lambda: state_file.exists() and json.loads(state_file.read_text())["steps"] >= 3, timeout=60)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    saved = json.loads(state_file.read_text())  # whole: written atomically at every step
+    assert saved["steps"] >= 3 and saved["energy_today_wh"] > 0 and saved["relay"] == 1  # 40.5 C: the thermostat heats
+    again = ControlService(config, build_controller(config, live=True), clock=FakeClock(time.time()))
+    assert again.state.steps == saved["steps"] and again.state.energy_today_wh == saved["energy_today_wh"]
+    rows = (Path(config.state_dir) / "trace.csv").read_text().splitlines()
+    assert len(rows) - 1 >= saved["steps"] and all(len(r.split(",")) >= 7 for r in rows)
+    publisher.loop_stop()
