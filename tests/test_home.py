@@ -476,3 +476,10 @@ def test_kill_9_and_restart_resumes_its_history_and_totals(tmp_path, broker):
     rows = (Path(config.state_dir) / "trace.csv").read_text().splitlines()
     assert len(rows) - 1 >= saved["steps"] and all(len(r.split(",")) >= 7 for r in rows)
     publisher.loop_stop()
+
+
+def test_a_tank_file_without_the_constants_is_refused_naming_them(tmp_path):
+    config = _config(tmp_path, 1883)
+    (tmp_path / "tank.json").write_text(json.dumps({"params": {"mass_kg": 150.0, "power_on_w": 3000.0}}))
+    with pytest.raises(ValueError, match=r"lacks \['cp_j_per_kg_k', 'h_w_per_m2_k'.*jaxheat identify"):
+        build_controller(config, live=True)

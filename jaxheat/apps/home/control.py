@@ -39,6 +39,9 @@ from jaxheat.features import cheaper_shortfall, tank_constants
 from jaxheat.physics import heat_needed_c, latest_start_on
 
 PLAUSIBLE_C = (-10.0, 100.0)  # a water temperature a sensor can report
+# What the service reads of a tank: its constants (jaxheat.features.tank_constants), ambient and power.
+TANK_FIELDS = ("mass_kg", "cp_j_per_kg_k", "h_w_per_m2_k", "area_m2", "dt_s", "eta", "power_on_w", "ambient_c",
+               "alpha_per_j", "beta_per_c")
 DEFAULT_AMBIENT_C = 20.0
 
 
@@ -125,10 +128,10 @@ class Controller:
         self.tank = tank
         self.constants = None
         if tank is not None:
-            defaults = {"mass_kg": 50.0, "cp_j_per_kg_k": 4184.0, "h_w_per_m2_k": 50.0, "area_m2": 1.5, "dt_s": config.dt_s,
-                        "eta": 0.95, "power_on_w": 6000.0, "ambient_c": DEFAULT_AMBIENT_C, "alpha_per_j": 1.86e-8,
-                        "beta_per_c": 0.03, "w_energy": 1.0}
-            self.tank = {**defaults, **tank}
+            missing = [name for name in TANK_FIELDS if name not in tank]
+            if missing:
+                raise ValueError(f"the tank ({config.tank}) lacks {missing}: use the tank.json that `jaxheat identify` "
+                                 f"writes, which holds every HeaterParams field")
             if abs(self.tank["dt_s"] - config.dt_s) > 1e-9:
                 raise ValueError(f"the tank's dt_s ({self.tank['dt_s']:g} s) is not the service's [controller] dt_s "
                                  f"({config.dt_s:g} s): identify the tank at the service's step")
