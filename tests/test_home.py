@@ -142,8 +142,19 @@ def _lockstep(service, tank, clock, steps):
     relays = []
     for _ in range(steps):
         temp = float(tank.env.temp)
+
+        sent = [time.time()]
         tank.publish()
-        _until(lambda: service.latest.get("temperature", (None, None))[0] == temp)
+
+        def delivered():  # QoS 0: sent again after half a second without it (a reconnect may drop one)
+            if service.latest.get("temperature", (None, None))[0] == temp:
+                return True
+            if time.time() - sent[0] > 0.5:
+                sent[0] = time.time()
+                tank.publish()
+            return False
+
+        _until(delivered)
         before = len(tank.commands)
         decision = service.step()
         if service.connected.is_set():
@@ -203,8 +214,10 @@ def test_a_broker_outage_is_survived_and_marked_in_the_trace(tmp_path, broker):
     seen_before = len(tank.seen)
     broker.start()
     _until(service.connected.is_set, timeout=40)
-    tank.client.reconnect()
-    time.sleep(0.5)
+    if not tank.client.is_connected():
+        tank.client.reconnect()
+    _until(tank.client.is_connected, timeout=40)
+    time.sleep(0.5)  # its subscriptions, made on connect
     _lockstep(service, tank, clock, 5)
     service.close()
     rows = [line.split(",") for line in (Path(config.state_dir) / "trace.csv").read_text().splitlines()[1:]]
