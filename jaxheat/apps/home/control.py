@@ -187,10 +187,6 @@ class Controller:
         return (state.target_override_c or target), steps
 
     # -- one step --------------------------------------------------------------------
-    def valid_reading(self, state: ControlState, temp_c, at_s: float | None, now_s: float) -> float | None:
-        """The reading if it can be believed now, else None (and why is :meth:`reading_problem`)."""
-        return None if self.reading_problem(state, temp_c, at_s, now_s) else float(temp_c)
-
     def reading_problem(self, state: ControlState, temp_c, at_s: float | None, now_s: float) -> str | None:
         safety = self.config.safety
         if temp_c is None or at_s is None:
