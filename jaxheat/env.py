@@ -122,6 +122,11 @@ def upgrade_state_dict(saved):
     return saved
 
 
+def _along(mask, leaf):
+    """``mask`` (the batch's shape) with trailing axes for a leaf that has more (a tank's nodes)."""
+    return mask.reshape(mask.shape + (1,) * (jnp.ndim(leaf) - mask.ndim))
+
+
 def signal_at(signal, time_step):
     """``signal[..., t]`` per episode, with t clipped to the last step of the signal."""
     if signal.shape[-1] == 1:
@@ -218,7 +223,7 @@ def step(
     zero = jnp.zeros_like(state.temp_c)
     draw = jnp.where(active, signal_at(state.draw_l, state.time_step), 0.0) if has_draws else zero
     plant, out = model.step(params, state.plant, jnp.where(wants_on, action, 0), draw if has_draws else None)
-    plant = jax.tree.map(lambda new, old: jnp.where(active, new, old), plant, state.plant)
+    plant = jax.tree.map(lambda new, old: jnp.where(_along(active, new), new, old), plant, state.plant)
     temp = plant.temp_c
     time_step = state.time_step + active.astype(jnp.int32)
     ended = time_step >= state.deadline_steps

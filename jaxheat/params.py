@@ -60,6 +60,10 @@ class HeaterParams:
     draw_forecast_bins: int = struct.field(pytree_node=False, default=0)
     draw_bin_steps: int = struct.field(pytree_node=False, default=30)
 
+    def validate_extension(self) -> None:
+        """Checks of a subclass's own fields (a plant model's params), run last by
+        :func:`validate_params` on concrete values; raise ``ValueError`` naming the field."""
+
     # Derived quantities (plain functions of the fields, jit-friendly).
     @property
     def loss_factor(self):
@@ -356,6 +360,7 @@ def validate_params(params: HeaterParams) -> HeaterParams:
     _check("HeaterParams.dt_s as a share of the loss time constant mass_kg*cp_j_per_kg_k/(h_w_per_m2_k*area_m2) "
            "(the loss factor)", loss <= MAX_LOSS_FACTOR,
            f"<= {MAX_LOSS_FACTOR:g} (the explicit step is inaccurate beyond; use a smaller dt_s)", loss)
+    params.validate_extension()
     return params
 
 

@@ -104,6 +104,20 @@ def mix_draw(params: HeaterParams, temp_c, draw_l) -> jax.Array:
     return temp_c - (draw_l / params.mass_kg) * (temp_c - params.mains_c)
 
 
+def tempered_litres(params, draw_l, outlet_c):
+    """The tank's litres a draw of ``draw_l`` litres at the tap takes through a tempering
+    valve set to ``params.tap_c``: ``V (tap_c - mains_c) / (T_out - mains_c)`` when the
+    outlet ``T_out`` is hotter than the tap (mains water makes up the rest), else all ``V``
+    (OCHRE's rule, with the outlet read before the step). Params without a valve
+    (``tap_c`` absent or ``<= mains_c``): ``draw_l`` itself."""
+    tap = getattr(params, "tap_c", None)
+    if tap is None:
+        return draw_l
+    valve = (tap > params.mains_c) & (outlet_c > tap)
+    share = (tap - params.mains_c) / jnp.where(valve, outlet_c - params.mains_c, 1.0)
+    return jnp.where(valve, draw_l * share, draw_l)
+
+
 class LumpedTank(PlantModel):
     """The paper's one-node tank: heating and losses by :func:`transition_temp`, then the
     step's draw mixed in by :func:`mix_draw`, served at the temperature before the step.

@@ -78,6 +78,7 @@ class ReferenceHeaterEnv(gym.Env):
         continuing: bool = False,
         draw_forecast_bins: int = 0,
         draw_bin_steps: int = 30,
+        plant=None,
         **physics,
     ):
         unknown = set(physics) - set(DEFAULTS)
@@ -115,6 +116,7 @@ class ReferenceHeaterEnv(gym.Env):
         self.action_space = spaces.Discrete(2)
         self.temp = self.target = None
         self.deadline = self.t = 0
+        self.plant = plant  # None: the lumped tank below; else e.g. a ReferenceStratifiedTank
 
     @staticmethod
     def _checked(p: dict) -> dict:
@@ -192,6 +194,9 @@ class ReferenceHeaterEnv(gym.Env):
             if len(values) > 1 and len(values) < self.deadline:
                 raise ValueError(f"{name} has {len(values)} steps, fewer than the deadline {self.deadline}")
         self.t = 0
+        if self.plant is not None:
+            self.plant.reset(self.temp)
+            self.temp = self.plant.temp_c
         return self._obs(), {}
 
     def step(self, action):
@@ -205,11 +210,15 @@ class ReferenceHeaterEnv(gym.Env):
         served_c = self.temp
         cut_out = self.continuing and self.temp >= p["max_temp_c"]
         power = 0.0 if cut_out else p["power_on_w"] * int(action)
-        heated = self.temp + p["dt_s"] / (p["mass_kg"] * p["cp_j_per_kg_k"]) * (
-            p["eta"] * power - p["h_w_per_m2_k"] * p["area_m2"] * (self.temp - p["ambient_c"])
-        )
         litres = self._at("draw_l", self.t)
-        self.temp = heated - litres / p["mass_kg"] * (heated - p["mains_c"])
+        if self.plant is not None:
+            served_c, _ = self.plant.step(p, power > 0, litres)
+            self.temp = self.plant.temp_c
+        else:
+            heated = self.temp + p["dt_s"] / (p["mass_kg"] * p["cp_j_per_kg_k"]) * (
+                p["eta"] * power - p["h_w_per_m2_k"] * p["area_m2"] * (self.temp - p["ambient_c"])
+            )
+            self.temp = heated - litres / p["mass_kg"] * (heated - p["mains_c"])
         kwh = power * p["dt_s"] / 3.6e6
         price, carbon = self._at("price", self.t), self._at("carbon", self.t)
         self.t += 1
@@ -243,3 +252,121 @@ class ReferenceHeaterEnv(gym.Env):
         if terminated:
             info["on_target"] = abs(self.temp - self.target) <= p["band_c"]
         return self._obs(), float(reward), terminated, truncated, info
+
+
+class ReferenceStratifiedTank:
+    """A stratified tank in float64, written from ``docs/plants.md`` alone: ``nodes`` equal
+    volumes, node 0 at the top; pass it as ``ReferenceHeaterEnv(plant=...)``, whose constants
+    (mass, UA, power, ambient, mains, dt) it steps with.
+
+    One step: the draw is served from the top at the state before the step; heat, losses
+    by surface share and conduction take an Euler step; the draw's litres move up as plug
+    flow (volume bookkeeping over the node boundaries) with mains water entering below; then
+    inverted blocks mix (pool adjacent violators, from the top).
+    """
+
+    def __init__(self, nodes=12, height_m=0.8, conductivity_w_per_m_k=0.6406, lower_element_height=0.1,
+                 upper_element_height=None, sensor_height=0.25, upper_on_below_c=45.0, upper_off_c=50.0, tap_c=0.0):
+        self.n = int(nodes)
+        self.height_m, self.k = float(height_m), float(conductivity_w_per_m_k)
+        self.lower = self._node_at(lower_element_height)
+        self.upper = None if upper_element_height is None else self._node_at(upper_element_height)
+        self.sensor_height = float(sensor_height)
+        self.upper_on_below_c, self.upper_off_c, self.tap_c = float(upper_on_below_c), float(upper_off_c), float(tap_c)
+        self.nodes_c = None
+        self.upper_running = False
+
+    def _node_at(self, height):
+        from_bottom = min(int(math.floor(height * self.n)), self.n - 1)
+        return self.n - 1 - from_bottom
+
+    @property
+    def temp_c(self) -> float:
+        """The sensor: linear between the centres of the nodes around ``sensor_height``."""
+        centres = [(self.n - 1 - i + 0.5) / self.n for i in range(self.n)]  # height of each node's centre
+        h = self.sensor_height
+        if h >= centres[0]:
+            return self.nodes_c[0]
+        if h <= centres[-1]:
+            return self.nodes_c[-1]
+        for i in range(self.n - 1):
+            if centres[i + 1] <= h <= centres[i]:
+                w_up = (h - centres[i + 1]) / (centres[i] - centres[i + 1])
+                return w_up * self.nodes_c[i] + (1 - w_up) * self.nodes_c[i + 1]
+        raise AssertionError("unreachable")
+
+    def reset(self, temp_c: float) -> None:
+        self.nodes_c = [float(temp_c)] * self.n
+        self.upper_running = False
+
+    def hot_litres(self, p, litres) -> float:
+        top = self.nodes_c[0]
+        if self.tap_c > p["mains_c"] and top > self.tap_c:
+            return litres * (self.tap_c - p["mains_c"]) / (top - p["mains_c"])
+        return litres
+
+    def step(self, p, on: bool, litres: float):
+        """Advance one step; returns ``(served_c, heat_wh)`` (the element's delivered heat)."""
+        n, old = self.n, list(self.nodes_c)
+        node_l = p["mass_kg"] / n
+        hot = self.hot_litres(p, litres)
+        # served: the top `hot` litres, node by node, mains past the bottom
+        left, heat = hot, 0.0
+        for temp in old:
+            take = min(left, node_l)
+            heat, left = heat + take * temp, left - take
+        heat += left * p["mains_c"]
+        served = old[0] if hot <= node_l else heat / hot
+        # which element
+        element = None
+        if on:
+            element = self.lower
+            if self.upper is not None:
+                t_up = old[self.upper]
+                if t_up < self.upper_on_below_c or (self.upper_running and t_up < self.upper_off_c):
+                    element = self.upper
+        self.upper_running = element is not None and element == self.upper
+        # Euler: heat, losses by surface share, conduction
+        cap = node_l * p["cp_j_per_kg_k"]
+        ua = p["h_w_per_m2_k"] * p["area_m2"]
+        if n == 1:
+            losses = [ua]
+            g = 0.0
+        else:
+            top_area = p["mass_kg"] / 1000.0 / self.height_m
+            radius = math.sqrt(top_area / math.pi)
+            side = 2 * math.pi * radius * self.height_m
+            surfaces = [side / n + (top_area if i == 0 else 0.0) + (top_area if i == n - 1 else 0.0) for i in range(n)]
+            losses = [ua * s / sum(surfaces) for s in surfaces]
+            g = self.k * top_area / (self.height_m / n)
+        new = []
+        for i in range(n):
+            watts = (p["eta"] * p["power_on_w"] if i == element else 0.0) - losses[i] * (old[i] - p["ambient_c"])
+            if i > 0:
+                watts += g * (old[i - 1] - old[i])
+            if i < n - 1:
+                watts += g * (old[i + 1] - old[i])
+            new.append(old[i] + p["dt_s"] * watts / cap)
+        # plug flow: after the step, node i holds what lay between depths (i*v - hot, (i+1)*v - hot)
+        # measured from the top before it (water above depth 0 is gone; below the tank, mains)
+        def water_between(top_depth, bottom_depth):
+            heat_l = 0.0
+            for j in range(n + 1):
+                lo, hi = j * node_l, (j + 1) * node_l if j < n else math.inf
+                overlap = min(bottom_depth, hi) - max(top_depth, lo)
+                if overlap > 0:
+                    heat_l += overlap * (new[j] if j < n else p["mains_c"])
+            return heat_l / (bottom_depth - top_depth)
+        if hot > 0:
+            new = [water_between(i * node_l + hot, (i + 1) * node_l + hot) for i in range(n)]
+        # inversion mixing: merge from the top any block warmer below than above
+        blocks = []  # [mean, count]
+        for temp in new:
+            blocks.append([temp, 1])
+            while len(blocks) > 1 and blocks[-1][0] > blocks[-2][0]:
+                mean, count = blocks.pop()
+                blocks[-1] = [(blocks[-1][0] * blocks[-1][1] + mean * count) / (blocks[-1][1] + count),
+                              blocks[-1][1] + count]
+        self.nodes_c = [mean for mean, count in blocks for _ in range(count)]
+        heat_wh = p["eta"] * p["power_on_w"] * p["dt_s"] / 3600.0 if element is not None else 0.0
+        return served, heat_wh
