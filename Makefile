@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo demo-all test test-all bench clean
+.PHONY: demo demo-all test test-all bench ochre validate-ochre clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -30,5 +30,18 @@ test-all: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python bench/run_all.py
 
+# NREL's OCHRE in a venv of its own (it pins NumPy 1.x, which jax does not take), for
+# bench/validate_ochre.py; never in .venv.
+OCHRE_VENV := .venv-ochre
+$(OCHRE_VENV)/.installed:
+	test -x $(OCHRE_VENV)/bin/python || $(PYTHON) -m venv $(OCHRE_VENV)
+	$(OCHRE_VENV)/bin/python -m pip install --quiet 'ochre-nrel==0.9.2' 'pyarrow<19'
+	touch $@
+
+ochre: $(OCHRE_VENV)/.installed
+
+validate-ochre: $(STAMP) ochre
+	$(BIN)/python bench/validate_ochre.py --ochre-python $(OCHRE_VENV)/bin/python
+
 clean:
-	rm -rf $(VENV) results runs .pytest_cache .hypothesis .jax_cache
+	rm -rf $(VENV) $(OCHRE_VENV) results runs .pytest_cache .hypothesis .jax_cache

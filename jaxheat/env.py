@@ -205,7 +205,8 @@ def step(
     ``action`` is 0 (off) or 1 (on); any nonzero value counts as on (a continuing task's
     cut-out ignores it at ``T >= max_temp_c``). ``info`` holds the step's delivered heat
     ``heat_wh``, metered ``elec_wh``, its ``cost`` (currency) and ``carbon_g`` at the task's
-    signals, the litres drawn ``draw_l``, served cold ``cold_l`` and the ``deficit_cl``
+    signals, the litres drawn ``draw_l``, the temperature they were served at ``served_c``
+    (the tank's outlet), served cold ``cold_l`` and the ``deficit_cl``
     (degree-litres below ``t_min_c``), ``overdue_s`` (time past the legionella period) and
     ``truncated`` (a continuing task reached its horizon). Pure and jittable.
     """
@@ -261,6 +262,7 @@ def step(
         "cost": f32(kwh * signal_at(state.price, state.time_step)),
         "carbon_g": f32(kwh * signal_at(state.carbon, state.time_step)),
         "draw_l": f32(draw),
+        "served_c": f32(out.served_c),
         "cold_l": f32(cold),
         "deficit_cl": f32(deficit),
         "overdue_s": f32(overdue),

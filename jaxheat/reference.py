@@ -212,7 +212,7 @@ class ReferenceHeaterEnv(gym.Env):
         power = 0.0 if cut_out else p["power_on_w"] * int(action)
         litres = self._at("draw_l", self.t)
         if self.plant is not None:
-            served_c, _ = self.plant.step(p, power > 0, litres)
+            served_c, heat_wh, elec_wh, heating = self.plant.step(p, power > 0, litres)
             self.temp = self.plant.temp_c
         else:
             heated = self.temp + p["dt_s"] / (p["mass_kg"] * p["cp_j_per_kg_k"]) * (
@@ -230,8 +230,15 @@ class ReferenceHeaterEnv(gym.Env):
             overdue_s = min(max(self.age - p["legionella_period_s"], 0.0), p["dt_s"])
         deficit = litres * max(p["t_min_c"] - served_c, 0.0)
         cold_l = litres if served_c < p["t_min_c"] else 0.0
-        reward = -(p["w_energy"] * p["alpha_per_j"] * p["eta"] * power * p["dt_s"]
-                   + (p["w_cost"] * price + p["w_carbon"] * carbon) * kwh)
+        if self.plant is None:
+            heat_wh, elec_wh = p["eta"] * power * p["dt_s"] / 3600.0, power * p["dt_s"] / 3600.0
+            reward = -(p["w_energy"] * p["alpha_per_j"] * p["eta"] * power * p["dt_s"]
+                       + (p["w_cost"] * price + p["w_carbon"] * carbon) * kwh)
+        else:  # the plant's own heat and metered energy; standby (metered while not heating) is not in the reward
+            kwh = elec_wh / 1000.0
+            heating_kwh = kwh if heating else 0.0
+            reward = -(p["w_energy"] * p["alpha_per_j"] * heat_wh * 3600.0
+                       + (p["w_cost"] * price + p["w_carbon"] * carbon) * heating_kwh)
         ended = self.t == self.deadline
         terminated, truncated = ended and not self.continuing, ended and self.continuing
         if terminated:
@@ -239,12 +246,13 @@ class ReferenceHeaterEnv(gym.Env):
         if self.continuing:
             reward -= p["w_comfort"] * deficit + p["w_cold_l"] * cold_l + p["w_legionella"] * overdue_s / 3600.0
         info = {
-            "heat_wh": p["eta"] * power * p["dt_s"] / 3600.0,
-            "elec_wh": power * p["dt_s"] / 3600.0,
+            "heat_wh": heat_wh,
+            "elec_wh": elec_wh,
             "temp_c": self.temp,
             "cost": price * kwh,
             "carbon_g": carbon * kwh,
             "draw_l": litres,
+            "served_c": served_c,
             "cold_l": cold_l,
             "deficit_cl": deficit,
             "overdue_s": overdue_s,
@@ -306,7 +314,7 @@ class ReferenceStratifiedTank:
         return litres
 
     def step(self, p, on: bool, litres: float):
-        """Advance one step; returns ``(served_c, heat_wh)`` (the element's delivered heat)."""
+        """Advance one step; returns ``(served_c, heat_wh, elec_wh, heating)``."""
         n, old = self.n, list(self.nodes_c)
         node_l = p["mass_kg"] / n
         hot = self.hot_litres(p, litres)
@@ -318,13 +326,11 @@ class ReferenceStratifiedTank:
         heat += left * p["mains_c"]
         served = old[0] if hot <= node_l else heat / hot
         # which element
-        element = None
-        if on:
-            element = self.lower
-            if self.upper is not None:
-                t_up = old[self.upper]
-                if t_up < self.upper_on_below_c or (self.upper_running and t_up < self.upper_off_c):
-                    element = self.upper
+        element = self.lower if on else None
+        if self.upper is not None:  # its own thermostat runs the upper element, whatever the action
+            t_up = old[self.upper]
+            if t_up < self.upper_on_below_c or (self.upper_running and t_up < self.upper_off_c):
+                element = self.upper
         self.upper_running = element is not None and element == self.upper
         # Euler: heat, losses by surface share, conduction
         cap = node_l * p["cp_j_per_kg_k"]
@@ -368,5 +374,6 @@ class ReferenceStratifiedTank:
                 blocks[-1] = [(blocks[-1][0] * blocks[-1][1] + mean * count) / (blocks[-1][1] + count),
                               blocks[-1][1] + count]
         self.nodes_c = [mean for mean, count in blocks for _ in range(count)]
-        heat_wh = p["eta"] * p["power_on_w"] * p["dt_s"] / 3600.0 if element is not None else 0.0
-        return served, heat_wh
+        heating = element is not None
+        return served, p["eta"] * p["power_on_w"] * p["dt_s"] / 3600.0 * heating, \
+            p["power_on_w"] * p["dt_s"] / 3600.0 * heating, heating

@@ -27,9 +27,10 @@ One step of ``dt`` (the order of the lumped tank's, ``DESIGN.md`` section 1):
 
 **Elements** sit at heights (0 bottom, 1 top; the node that holds that height): one near the
 bottom (many UK cylinders), or an upper and a lower one with the usual US priority logic:
-when the controller heats, the upper element runs while the upper node is below
-``upper_on_below_c`` (and, once on, until it reaches ``upper_off_c``); else the lower one.
-Never both: each delivers ``eta P`` and meters ``P``.
+the upper element has its own thermostat, which runs it while the upper node is below
+``upper_on_below_c`` (and, once on, until it reaches ``upper_off_c``) whatever the
+controller says; the controller's heat goes to the lower element when the upper one is
+satisfied. Never both: each delivers ``eta P`` and meters ``P``.
 
 **The sensor** reads the tank at ``sensor_height`` (linear between node centres; OCHRE's
 lower thermostat, the mean of the lower element's node and the one above, is height 0.25 at
@@ -229,6 +230,31 @@ def mix_inversions(node_c):
     return jnp.min(jnp.where(b >= a, best_below, jnp.inf), axis=-2)
 
 
+def advance(params: StratifiedParams, node_c, heat_w, draw_l):
+    """Steps 1-4 of the module docstring for ``n > 1`` nodes, with ``heat_w`` (``[..., n]``)
+    delivered into each node; returns the new profile (float32) and the draw's ``served_c``."""
+    n = params.nodes
+    capacity = node_capacity_j_per_k(params)
+    g = conductance_w_per_k(params)
+    ua = node_loss_w_per_k(params)
+    flows = []
+    for i in range(n):
+        w = heat_w[..., i] - ua[i] * (node_c[..., i] - params.ambient_c)
+        if i > 0:
+            w = w + g * (node_c[..., i - 1] - node_c[..., i])
+        if i < n - 1:
+            w = w + g * (node_c[..., i + 1] - node_c[..., i])
+        flows.append(w)
+    heated = node_c + (params.dt_s / capacity) * jnp.stack(flows, axis=-1)
+    served = node_c[..., 0]
+    if draw_l is not None:
+        node_l = params.mass_kg / n
+        hot = plant_models.tempered_litres(params, draw_l, node_c[..., 0])
+        served = served_temp_c(node_c, hot, node_l, params.mains_c)
+        heated = plug_flow(heated, hot, node_l, params.mains_c)
+    return mix_inversions(heated).astype(jnp.float32), served
+
+
 class StratifiedTank(plant_models.PlantModel):
     """The ``n``-node tank of the module docstring; actions 0 (off) and 1 (heat)."""
 
@@ -245,20 +271,20 @@ class StratifiedTank(plant_models.PlantModel):
         return sum(float(weights[i]) * node_c[..., i] for i in used).astype(jnp.float32)
 
     def element_heat(self, params: StratifiedParams, state: StratifiedState, on):
-        """Per node, the share of ``eta P`` each element gets this step, and the upper element's state."""
+        """``(share, upper_on, heating)``: per node, the share of ``eta P`` it gets this step;
+        whether the upper element runs; whether any does (0/1 float)."""
         n = params.nodes
         lower = np.zeros(n, np.float32)
         lower[element_node(params, params.lower_element_height)] = 1.0
         if params.upper_element_height is None:
-            return on[..., None] * lower, jnp.zeros_like(state.upper_on)
+            return on[..., None] * lower, jnp.zeros_like(state.upper_on), on
         upper_node = element_node(params, params.upper_element_height)
         upper = np.zeros(n, np.float32)
         upper[upper_node] = 1.0
         top = state.node_c[..., upper_node]
-        wants_upper = (top < params.upper_on_below_c) | ((state.upper_on != 0) & (top < params.upper_off_c))
-        upper_on = (on > 0) & wants_upper
-        share = jnp.where(upper_on[..., None], upper, lower)
-        return on[..., None] * share, upper_on.astype(jnp.int32)
+        upper_on = (top < params.upper_on_below_c) | ((state.upper_on != 0) & (top < params.upper_off_c))
+        heating = jnp.maximum(on, upper_on.astype(jnp.float32))
+        return heating[..., None] * jnp.where(upper_on[..., None], upper, lower), upper_on.astype(jnp.int32), heating
 
     def step(self, params: StratifiedParams, state: StratifiedState, action, draw_l):
         on = (jnp.asarray(action) != 0).astype(jnp.float32)
@@ -268,28 +294,8 @@ class StratifiedTank(plant_models.PlantModel):
                                                          hot)
             new = lumped.temp_c[..., None]
             return StratifiedState(node_c=new, temp_c=lumped.temp_c, upper_on=state.upper_on), out
-        n = params.nodes
-        temps = state.node_c
-        share, upper_on = self.element_heat(params, state, on)
-        node_l = params.mass_kg / n
-        capacity = node_capacity_j_per_k(params)
-        g = conductance_w_per_k(params)
-        ua = node_loss_w_per_k(params)
-        flows = []
-        for i in range(n):
-            w = params.eta * params.power_on_w * share[..., i] - ua[i] * (temps[..., i] - params.ambient_c)
-            if i > 0:
-                w = w + g * (temps[..., i - 1] - temps[..., i])
-            if i < n - 1:
-                w = w + g * (temps[..., i + 1] - temps[..., i])
-            flows.append(w)
-        heated = temps + (params.dt_s / capacity) * jnp.stack(flows, axis=-1)
-        served = temps[..., 0]
-        if draw_l is not None:
-            hot = plant_models.tempered_litres(params, draw_l, temps[..., 0])
-            served = served_temp_c(temps, hot, node_l, params.mains_c)
-            heated = plug_flow(heated, hot, node_l, params.mains_c)
-        mixed = mix_inversions(heated).astype(jnp.float32)
+        share, upper_on, on = self.element_heat(params, state, on)
+        mixed, served = advance(params, state.node_c, params.eta * params.power_on_w * share, draw_l)
         f32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
         out = plant_models.PlantStep(heat_wh=f32(on * params.step_heat_wh), elec_wh=f32(on * params.step_elec_wh),
                                      elec_kwh=on * params.step_kwh, served_c=f32(served), duty=on)

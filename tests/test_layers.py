@@ -17,7 +17,7 @@ PACKAGES = ("jaxheat", "train")
 CORE = ("jaxheat", "jaxheat.params", "jaxheat.physics", "jaxheat.env", "jaxheat.loop", "jaxheat.wrappers",
         "jaxheat.reference", "jaxheat.features", "jaxheat.networks", "jaxheat.gym", "jaxheat.io", "jaxheat.deploy", "jaxheat.identify",
         "jaxheat.signals", "jaxheat.tariff", "jaxheat.data.derive_de_signals", "jaxheat.draws", "jaxheat.daily",
-        "jaxheat.data.derive_vdi_draws", "jaxheat.reward", "jaxheat.plant", "jaxheat.stratified", "jaxheat.domain", "jaxheat.scenarios", "jaxheat.scenarios.base",
+        "jaxheat.data.derive_vdi_draws", "jaxheat.reward", "jaxheat.plant", "jaxheat.stratified", "jaxheat.heatpump", "jaxheat.domain", "jaxheat.scenarios", "jaxheat.scenarios.base",
         "jaxheat.scenarios.tanks", "jaxheat.scenarios.paper", "jaxheat.scenarios.tariff", "jaxheat.scenarios.daily")
 
 
@@ -26,7 +26,7 @@ def layer(module: str) -> int:
         return 4
     if module == "train" or module.startswith("train."):
         return 3
-    if module in ("jaxheat.evaluate", "jaxheat.sweeps"):
+    if module in ("jaxheat.evaluate", "jaxheat.sweeps", "jaxheat.versus_ochre"):
         return 2
     if module.startswith("jaxheat.controllers"):
         return 1

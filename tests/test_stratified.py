@@ -114,7 +114,7 @@ def test_heat_in_is_heat_stored_plus_losses_and_a_draw_takes_what_it_serves(tank
         stored_j = float(np.sum(np.asarray(state.node_c, np.float64) - before)) * node_j_per_k
         lost_j = params.dt_s * float(np.sum(ua * (before - params.ambient_c)))
         assert abs(float(out.heat_wh) * 3600 - lost_j - stored_j) <= 2e-5 * node_j_per_k * params.nodes
-    sealed = params.replace(h_w_per_m2_k=0.0, conductivity_w_per_m_k=0.0)
+    sealed = params.replace(h_w_per_m2_k=0.0, conductivity_w_per_m_k=0.0, upper_on_below_c=1.0, upper_off_c=1.0)
     for litres in rng.choice([1.0, 7.0, 30.0, 90.0], size=12):  # no losses: a draw takes the heat it serves
         before = np.asarray(state.node_c, np.float64)
         state, out = model.step(sealed, state, 0, jnp.float32(litres))
