@@ -14,7 +14,8 @@ the device, as OCHRE's ``HeatPumpWaterHeater`` does:
   ``(1.1332, 0.063, -0.0000979, -0.00972, -0.0000214, -0.000686)``. Once started it runs
   at least ``min_on_s``, whatever the action (a unit honours its minimum run time).
 * **upper element** (backup, ``power_on_w``) while the upper node is far below the
-  setpoint: on below ``upper_on_below_c``, held until ``upper_off_c``; then the **lower
+  setpoint: on below ``upper_on_below_c``, held until ``upper_off_c``, by its own
+  thermostat whatever the action (as the stratified tank's upper element); then the **lower
   element** while the element ran last and the lower node is below ``lower_backup_below_c``.
 * **elements only** when the ambient is outside ``[lockout_low_c, lockout_high_c]``
   (the compressor is locked out): the upper one with the priority above, else the lower one.
@@ -72,11 +73,11 @@ class HeatPumpParams(stratified.StratifiedParams):
     sensor_upper_weight: float = struct.field(pytree_node=False, default=0.75)
 
     def validate_extension(self) -> None:
-        super().validate_extension()
         name = type(self).__name__
-        if self.nodes < 2:
+        if isinstance(self.nodes, (int, np.integer)) and self.nodes < 2:
             raise ValueError(f"{name}.nodes must be >= 2 (the condenser and the backup element sit apart), "
                              f"got {self.nodes}")
+        super().validate_extension()
         if self.upper_element_height is None:
             raise ValueError(f"{name}.upper_element_height must be a height in [0, 1]: the backup element")
         if not 0.0 <= self.sensor_upper_weight <= 1.0:
@@ -184,7 +185,7 @@ class HeatPumpWaterHeater(plant_models.PlantModel):
     def step(self, params: HeatPumpParams, state: HeatPumpState, action, draw_l):
         device_on = self.device_if_heating(params, state)
         runs_on = (state.device == COMPRESSOR) & (state.compressor_s < params.min_on_s)
-        heating = (jnp.asarray(action) != 0) | runs_on
+        heating = (jnp.asarray(action) != 0) | runs_on | (device_on == UPPER)  # the backup's own thermostat
         device = jnp.where(heating, device_on, OFF).astype(jnp.int32)
         per_node, heat_w, elec_w = self._device_energy(params, state.node_c, device)
         mixed, served = stratified.advance(params, state.node_c, per_node, draw_l)

@@ -315,6 +315,20 @@ class ReferenceStratifiedTank:
 
     def step(self, p, on: bool, litres: float):
         """Advance one step; returns ``(served_c, heat_wh, elec_wh, heating)``."""
+        element = self.lower if on else None
+        if self.upper is not None:  # its own thermostat runs the upper element, whatever the action
+            t_up = self.nodes_c[self.upper]
+            if t_up < self.upper_on_below_c or (self.upper_running and t_up < self.upper_off_c):
+                element = self.upper
+        self.upper_running = element is not None and element == self.upper
+        heat_w = [p["eta"] * p["power_on_w"] if i == element else 0.0 for i in range(self.n)]
+        served = self.advance(p, heat_w, litres)
+        heating = element is not None
+        return served, p["eta"] * p["power_on_w"] * p["dt_s"] / 3600.0 * heating, \
+            p["power_on_w"] * p["dt_s"] / 3600.0 * heating, heating
+
+    def advance(self, p, heat_w, litres: float) -> float:
+        """One step of the tank with ``heat_w[i]`` W into node i; returns the draw's served temperature."""
         n, old = self.n, list(self.nodes_c)
         node_l = p["mass_kg"] / n
         hot = self.hot_litres(p, litres)
@@ -325,13 +339,6 @@ class ReferenceStratifiedTank:
             heat, left = heat + take * temp, left - take
         heat += left * p["mains_c"]
         served = old[0] if hot <= node_l else heat / hot
-        # which element
-        element = self.lower if on else None
-        if self.upper is not None:  # its own thermostat runs the upper element, whatever the action
-            t_up = old[self.upper]
-            if t_up < self.upper_on_below_c or (self.upper_running and t_up < self.upper_off_c):
-                element = self.upper
-        self.upper_running = element is not None and element == self.upper
         # Euler: heat, losses by surface share, conduction
         cap = node_l * p["cp_j_per_kg_k"]
         ua = p["h_w_per_m2_k"] * p["area_m2"]
@@ -347,14 +354,14 @@ class ReferenceStratifiedTank:
             g = self.k * top_area / (self.height_m / n)
         new = []
         for i in range(n):
-            watts = (p["eta"] * p["power_on_w"] if i == element else 0.0) - losses[i] * (old[i] - p["ambient_c"])
+            watts = heat_w[i] - losses[i] * (old[i] - p["ambient_c"])
             if i > 0:
                 watts += g * (old[i - 1] - old[i])
             if i < n - 1:
                 watts += g * (old[i + 1] - old[i])
             new.append(old[i] + p["dt_s"] * watts / cap)
-        # plug flow: after the step, node i holds what lay between depths (i*v - hot, (i+1)*v - hot)
-        # measured from the top before it (water above depth 0 is gone; below the tank, mains)
+        # plug flow: after the step, node i holds what lay between depths (i*v + hot, (i+1)*v + hot)
+        # measured from the top before it (the top `hot` litres are gone; below the tank, mains)
         def water_between(top_depth, bottom_depth):
             heat_l = 0.0
             for j in range(n + 1):
@@ -374,6 +381,81 @@ class ReferenceStratifiedTank:
                 blocks[-1] = [(blocks[-1][0] * blocks[-1][1] + mean * count) / (blocks[-1][1] + count),
                               blocks[-1][1] + count]
         self.nodes_c = [mean for mean, count in blocks for _ in range(count)]
-        heating = element is not None
-        return served, p["eta"] * p["power_on_w"] * p["dt_s"] / 3600.0 * heating, \
-            p["power_on_w"] * p["dt_s"] / 3600.0 * heating, heating
+        return served
+
+
+class ReferenceHeatPump(ReferenceStratifiedTank):
+    """A heat pump water heater in float64, written from ``docs/plants.md``: the stratified
+    tank above with a compressor that heats the condenser's nodes by OCHRE's weights, and
+    the backup elements' logic."""
+
+    CAPACITY = (0.563, 0.0437, 0.000039, 0.0055, -0.000148, -0.000145)
+    COP = (1.1332, 0.063, -0.0000979, -0.00972, -0.0000214, -0.000686)
+    WEIGHTS_12 = (0, 0, 0, 0, 0, 5, 10, 15, 20, 25, 30, 5)  # top first
+
+    def __init__(self, nodes=12, compressor_w=500.0, cop_nominal=3.5, fan_w=35.0, parasitic_w=1.0, wetbulb_c=15.0,
+                 lockout_low_c=7.222, lockout_high_c=43.333, min_on_s=600.0, lower_backup_below_c=40.0,
+                 sensor_upper_weight=0.75, upper_on_below_c=42.0, upper_off_c=55.0, lower_element_height=0.2,
+                 upper_element_height=0.8, **tank):
+        super().__init__(nodes=nodes, lower_element_height=lower_element_height,
+                         upper_element_height=upper_element_height, upper_on_below_c=upper_on_below_c,
+                         upper_off_c=upper_off_c, **tank)
+        self.compressor_w, self.cop_nominal, self.fan_w, self.parasitic_w = compressor_w, cop_nominal, fan_w, parasitic_w
+        self.wetbulb_c, self.lockout = wetbulb_c, (lockout_low_c, lockout_high_c)
+        self.min_on_s, self.lower_backup_below_c, self.w_upper = min_on_s, lower_backup_below_c, sensor_upper_weight
+        # the 12-node weights are a density over the height: each node gets what lies in its span
+        n = self.n
+        weights = []
+        for i in range(n):  # node i from the top spans depths [i/n, (i+1)/n]
+            share = 0.0
+            for j, w in enumerate(self.WEIGHTS_12):
+                share += w * max(0.0, min((i + 1) / n, (j + 1) / 12) - max(i / n, j / 12))
+            weights.append(share)
+        self.condenser = [w / sum(weights) for w in weights]
+
+    @property
+    def temp_c(self) -> float:
+        return self.w_upper * self.nodes_c[self.upper] + (1 - self.w_upper) * self.nodes_c[self.lower]
+
+    def reset(self, temp_c: float) -> None:
+        super().reset(temp_c)
+        self.device, self.run_s = "off", 0.0
+
+    @staticmethod
+    def _curve(c, wb, tc):
+        return c[0] + c[1] * wb + c[2] * wb * wb + c[3] * tc + c[4] * tc * tc + c[5] * tc * wb
+
+    def step(self, p, on: bool, litres: float):
+        old = list(self.nodes_c)
+        t_up, t_low = old[self.upper], old[self.lower]
+        starting = self.device == "compressor" and self.run_s < self.min_on_s
+        upper = t_up < self.upper_on_below_c or (self.device == "upper" and t_up < self.upper_off_c)
+        after_element = self.device in ("upper", "lower") and t_low < self.lower_backup_below_c
+        locked = not self.lockout[0] <= p["ambient_c"] <= self.lockout[1]
+        if starting:
+            device = "compressor"
+        elif upper:
+            device = "upper"
+        elif after_element or locked:
+            device = "lower"
+        else:
+            device = "compressor"
+        if not (on or starting or device == "upper"):
+            device = "off"
+        heat_w = [0.0] * self.n
+        if device == "compressor":
+            tc = sum(w * t for w, t in zip(self.condenser, old))
+            capacity = self.compressor_w * self.cop_nominal * self._curve(self.CAPACITY, self.wetbulb_c, tc)
+            cop = self.cop_nominal * self._curve(self.COP, self.wetbulb_c, tc)
+            heat_w = [w * capacity for w in self.condenser]
+            heat, elec = capacity, capacity / cop + self.fan_w
+        elif device in ("upper", "lower"):
+            heat_w[self.upper if device == "upper" else self.lower] = p["eta"] * p["power_on_w"]
+            heat, elec = p["eta"] * p["power_on_w"], p["power_on_w"]
+        else:
+            heat, elec = 0.0, self.parasitic_w
+        self.run_s = (self.run_s + p["dt_s"] if self.device == "compressor" else p["dt_s"]) \
+            if device == "compressor" else 0.0
+        self.device = device
+        served = self.advance(p, heat_w, litres)
+        return served, heat * p["dt_s"] / 3600.0, elec * p["dt_s"] / 3600.0, device != "off"

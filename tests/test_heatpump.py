@@ -1,0 +1,128 @@
+"""The heat pump water heater (jaxheat.heatpump): parity with the float64 reference, the
+unit's own logic (minimum run time, backup, lockout), COP that depends on the tank, and
+metered energy that the evaluator and the cost follow."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from jaxheat.controllers import LatestStart, Thermostat
+from jaxheat.env import init_state, reset, step
+from jaxheat.evaluate import evaluate
+from jaxheat.heatpump import COMPRESSOR, LOWER, UPPER, HeatPumpParams, condenser_weights
+from jaxheat.params import Task, validate_params
+from jaxheat.plant import plant_for
+from jaxheat.reference import ReferenceHeaterEnv, ReferenceHeatPump
+from tests.budget import examples
+
+units = st.fixed_dictionaries(dict(
+    nodes=st.sampled_from([4, 6, 12]),
+    ambient_c=st.floats(0.0, 30.0),
+    wetbulb_drop=st.floats(0.0, 8.0),
+    min_on_s=st.sampled_from([0.0, 300.0, 600.0]),
+    cop_nominal=st.floats(2.5, 4.5),
+    tap_c=st.sampled_from([0.0, 40.0]),
+))
+
+
+@settings(max_examples=examples(30), deadline=None)
+@given(units, st.floats(15.0, 55.0), st.integers(0, 2**31 - 1))
+def test_the_heat_pump_agrees_with_the_reference_on_every_step(unit, t0, seed):
+    wetbulb = unit["ambient_c"] - unit["wetbulb_drop"]
+    own = dict(nodes=unit["nodes"], wetbulb_c=wetbulb, min_on_s=unit["min_on_s"], cop_nominal=unit["cop_nominal"],
+               tap_c=unit["tap_c"])
+    params = validate_params(HeatPumpParams(ambient_c=unit["ambient_c"], continuing=True, **own))
+    constants = {k: float(getattr(params, k)) for k in ("mass_kg", "h_w_per_m2_k", "power_on_w", "dt_s", "ambient_c",
+                                                        "mains_c", "eta", "area_m2")}
+    rng = np.random.default_rng(seed)
+    horizon = 120
+    draws = rng.choice([0.0, 0.0, 0.0, 0.0, 3.0, 12.0], size=horizon)
+    actions = rng.integers(0, 2, horizon)
+    ref = ReferenceHeaterEnv(t0_c=t0, target_c=55.0, deadline_steps=horizon, continuing=True, draw_l=draws,
+                             plant=ReferenceHeatPump(height_m=float(params.height_m), **own), **constants)
+    ref_obs, _ = ref.reset(seed=0)
+    state, obs = reset(jax.random.key(0), params, Task(t0, 55.0, horizon, draw_l=jnp.asarray(draws, jnp.float32)))
+    np.testing.assert_allclose(np.asarray(obs), ref_obs, atol=1e-4)
+    jit_step = jax.jit(step)
+    devices = {"off": 0, "compressor": COMPRESSOR, "lower": LOWER, "upper": UPPER}
+    for action in actions:
+        _, r_rew, _, _, r_info = ref.step(int(action))
+        state, obs, reward, _, info = jit_step(params, state, int(action))
+        assert int(state.plant.device) == devices[ref.plant.device]
+        np.testing.assert_allclose(np.asarray(state.plant.node_c), ref.plant.nodes_c, atol=2e-3)
+        np.testing.assert_allclose(float(reward), r_rew, atol=1e-5)
+        for name in ("heat_wh", "elec_wh", "cold_l"):
+            np.testing.assert_allclose(float(info[name]), r_info[name], rtol=1e-4, atol=1e-3, err_msg=name)
+
+
+def test_condenser_weights_are_ochres_at_12_nodes_and_sum_to_one():
+    np.testing.assert_allclose(condenser_weights(12), np.array([0, 0, 0, 0, 0, 5, 10, 15, 20, 25, 30, 5]) / 110,
+                               atol=1e-12)
+    for n in (2, 3, 7, 24):
+        weights = condenser_weights(n)
+        assert weights.sum() == pytest.approx(1.0) and weights[: n // 2].sum() < 0.1  # into the lower half
+
+
+def run(params, action, steps, t0=30.0, draws=None):
+    task = Task(t0_c=t0, target_c=55.0, deadline_steps=steps, draw_l=draws)
+    state = init_state(task, params)
+    infos = []
+    for a in np.broadcast_to(action, (steps,)):
+        state, _, _, _, info = step(params, state, int(a))
+        infos.append({k: float(v) for k, v in info.items()})
+    return state, infos
+
+
+def test_the_compressor_runs_its_minimum_time_whatever_the_action():
+    params = validate_params(HeatPumpParams(continuing=True, min_on_s=600.0))
+    state, infos = run(params, [1] + [0] * 14, 15, t0=45.0)
+    on = [i["heat_wh"] > 0 for i in infos]
+    assert on == [True] * 10 + [False] * 5  # 600 s at 60 s steps
+
+
+def test_a_cold_tank_gets_the_backup_element_and_a_locked_out_compressor_the_lower_one():
+    params = validate_params(HeatPumpParams(continuing=True))
+    state, infos = run(params, 1, 3, t0=20.0)  # upper node far below setpoint: the backup element
+    assert int(state.plant.device) == UPPER and infos[0]["elec_wh"] == pytest.approx(4500 / 60)
+    cold_room = validate_params(HeatPumpParams(continuing=True, ambient_c=2.0, wetbulb_c=1.0))
+    state, infos = run(cold_room, 1, 3, t0=50.0)
+    assert int(state.plant.device) == LOWER
+    state, infos = run(params, 1, 3, t0=50.0)
+    assert int(state.plant.device) == COMPRESSOR and 5.0 < infos[0]["elec_wh"] < 15.0
+
+
+def test_the_cop_falls_as_the_tank_warms_so_an_hour_of_heating_costs_more_when_it_is_hot():
+    params = validate_params(HeatPumpParams(continuing=True, upper_on_below_c=5.0, lower_backup_below_c=5.0))
+    _, cool = run(params, 1, 10, t0=25.0)
+    _, hot = run(params, 1, 10, t0=55.0)
+    cop = lambda infos: sum(i["heat_wh"] for i in infos) / sum(i["elec_wh"] for i in infos)  # noqa: E731
+    assert cop(cool) > cop(hot) + 0.5
+    assert 2.0 < cop(hot) < cop(cool) < 6.0
+
+
+def test_the_evaluator_meters_the_heat_pumps_own_energy_and_refuses_closed_form_controllers():
+    params = validate_params(HeatPumpParams(continuing=True))
+    draws = jnp.zeros(1440).at[420:430].set(10.0)
+    tasks = Task(t0_c=50.0, target_c=55.0, deadline_steps=1440, draw_l=draws)
+    ev = evaluate(Thermostat(setpoint_c=55.0, deadband_c=8.0), params, tasks, with_optimum=False)
+    heat, elec = float(ev.metrics["heat_wh"]), float(ev.metrics["elec_wh"])
+    assert 2.0 < heat / elec < 4.5  # COP, with the fan and standby in the meter
+    assert float(ev.metrics["cold_l"]) == 0.0
+    with pytest.raises(ValueError, match="LatestStart cannot run here.*HeatPumpWaterHeater"):
+        evaluate(LatestStart(), params, tasks, with_optimum=False)
+    assert plant_for(params).num_actions == 2
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("nodes", 1, r"HeatPumpParams.nodes must be >= 2"),
+    ("cop_nominal", 0.0, r"HeatPumpParams.cop_nominal must be > 0"),
+    ("wetbulb_c", 30.0, r"HeatPumpParams.wetbulb_c must be <= ambient_c"),
+    ("lockout_high_c", 0.0, r"HeatPumpParams.lockout_high_c must be > lockout_low_c"),
+    ("upper_element_height", None, r"HeatPumpParams.upper_element_height must be a height"),
+])
+def test_bad_heat_pump_fields_are_refused_by_name(field, value, message):
+    with pytest.raises(ValueError, match=message):
+        validate_params(HeatPumpParams(**{field: value}))
