@@ -103,10 +103,15 @@ class HeatPumpState:
     """The tank's nodes (top first), the sensor, the device that ran last step and how long
     the compressor has run without a stop."""
 
-    node_c: Any  # float32 [..., n]
+    node_c: Any  # tuple of n float32 arrays, top first
     temp_c: Any  # float32: the thermostat's reading
     device: Any  # int32: OFF, COMPRESSOR, LOWER or UPPER
     compressor_s: Any  # float32: run time of the compressor's current start (0 when off)
+
+    @property
+    def profile_c(self):
+        """The nodes as one array ``[..., n]``, top first."""
+        return jnp.stack(self.node_c, axis=-1)
 
 
 def condenser_weights(nodes: int) -> np.ndarray:
@@ -134,29 +139,29 @@ class HeatPumpWaterHeater(plant_models.PlantModel):
 
     def init(self, params: HeatPumpParams, t0_c) -> HeatPumpState:
         t0 = jnp.asarray(t0_c, jnp.float32)
-        nodes = jnp.broadcast_to(t0[..., None], t0.shape + (params.nodes,))
+        nodes = (t0,) * params.nodes
         return HeatPumpState(node_c=nodes, temp_c=self.sensor(params, nodes), device=jnp.zeros(t0.shape, jnp.int32),
                              compressor_s=jnp.zeros(t0.shape, jnp.float32))
 
     def sensor(self, params: HeatPumpParams, node_c):
         """``w T_upper + (1 - w) T_lower`` at the elements' nodes (OCHRE's control temperature)."""
         w = params.sensor_upper_weight
-        upper = node_c[..., stratified.element_node(params, params.upper_element_height)]
-        lower = node_c[..., stratified.element_node(params, params.lower_element_height)]
+        upper = node_c[stratified.element_node(params, params.upper_element_height)]
+        lower = node_c[stratified.element_node(params, params.lower_element_height)]
         return (w * upper + (1.0 - w) * lower).astype(jnp.float32)
 
     def compressor(self, params: HeatPumpParams, node_c):
         """``(heat_w, elec_w)`` of the compressor at the tank's condenser temperature."""
         weights = condenser_weights(params.nodes)
-        condenser_c = sum(float(weights[i]) * node_c[..., i] for i in np.flatnonzero(weights))
+        condenser_c = sum(float(weights[i]) * node_c[i] for i in np.flatnonzero(weights))
         capacity = params.compressor_w * params.cop_nominal * biquadratic(CAPACITY_COEFFS, params.wetbulb_c, condenser_c)
         cop = params.cop_nominal * biquadratic(COP_COEFFS, params.wetbulb_c, condenser_c)
         return capacity, capacity / cop + params.fan_w
 
     def device_if_heating(self, params: HeatPumpParams, state: HeatPumpState):
         """Which device runs when the unit heats from ``state`` (module docstring)."""
-        upper_c = state.node_c[..., stratified.element_node(params, params.upper_element_height)]
-        lower_c = state.node_c[..., stratified.element_node(params, params.lower_element_height)]
+        upper_c = state.node_c[stratified.element_node(params, params.upper_element_height)]
+        lower_c = state.node_c[stratified.element_node(params, params.lower_element_height)]
         starting = (state.device == COMPRESSOR) & (state.compressor_s < params.min_on_s)
         upper = (upper_c < params.upper_on_below_c) | ((state.device == UPPER) & (upper_c < params.upper_off_c))
         after_element = ((state.device == UPPER) | (state.device == LOWER)) & (lower_c < params.lower_backup_below_c)
@@ -165,19 +170,17 @@ class HeatPumpWaterHeater(plant_models.PlantModel):
                                                                                   COMPRESSOR)))
 
     def _device_energy(self, params, node_c, device):
-        """``(heat_w per node, heat_w, elec_w)`` of ``device`` running a whole step."""
+        """``(heat_w per node (a list), heat_w, elec_w)`` of ``device`` running a whole step."""
         hp_heat, hp_elec = self.compressor(params, node_c)
         element_w = params.eta * params.power_on_w
-        n = params.nodes
-        weights = jnp.asarray(condenser_weights(n), jnp.float32)
-        lower = np.zeros(n, np.float32)
-        lower[stratified.element_node(params, params.lower_element_height)] = 1.0
-        upper = np.zeros(n, np.float32)
-        upper[stratified.element_node(params, params.upper_element_height)] = 1.0
-        d = device[..., None]
-        per_node = jnp.where(d == COMPRESSOR, hp_heat[..., None] * weights,
-                             jnp.where(d == UPPER, element_w * upper, jnp.where(d == LOWER, element_w * lower, 0.0)))
+        weights = condenser_weights(params.nodes)
+        lower = stratified.element_node(params, params.lower_element_height)
+        upper = stratified.element_node(params, params.upper_element_height)
         heat_w = jnp.where(device == COMPRESSOR, hp_heat, jnp.where(device == OFF, 0.0, element_w))
+        per_node = []
+        for i, weight in enumerate(weights):
+            element = (((device == UPPER) & (i == upper)) | ((device == LOWER) & (i == lower))) * element_w
+            per_node.append(jnp.where(device == COMPRESSOR, hp_heat * float(weight), element))
         elec_w = jnp.where(device == COMPRESSOR, hp_elec, jnp.where(device == OFF, params.parasitic_w,
                                                                       params.power_on_w))
         return per_node, heat_w, elec_w

@@ -129,9 +129,14 @@ def _require(field: str, ok, allowed: str, value) -> None:
 class StratifiedState:
     """The tank's node temperatures, top first, and what its sensor reads."""
 
-    node_c: Any  # float32 [..., n]
+    node_c: Any  # tuple of n float32 arrays, top first (one leaf a node: the step fuses)
     temp_c: Any  # float32: the sensor (module docstring)
     upper_on: Any  # int32: the upper element ran last step (its thermostat's hysteresis)
+
+    @property
+    def profile_c(self):
+        """The nodes as one array ``[..., n]``, top first."""
+        return jnp.stack(self.node_c, axis=-1)
 
 
 def element_node(params: StratifiedParams, height: float) -> int:
@@ -183,76 +188,95 @@ def conductance_w_per_k(params: StratifiedParams):
     return params.conductivity_w_per_m_k * top_area * params.nodes / params.height_m
 
 
-def served_temp_c(node_c, hot_l, node_l, mains_c):
-    """Volume-weighted mean of the top ``hot_l`` litres of a tank of nodes of ``node_l``
-    litres (top first, mains below the bottom); the top node's own temperature when the
-    draw fits in it (or there is none)."""
-    n = node_c.shape[-1]
+def _nodes(node_c) -> list:
+    """A profile ``[..., n]`` as the list of its n nodes."""
+    return [node_c[..., i] for i in range(node_c.shape[-1])]
+
+
+def _served(nodes: list, hot_l, node_l, mains_c):
+    shift = hot_l / node_l
+    heat = sum(temp * jnp.clip(shift - j, 0.0, 1.0) for j, temp in enumerate(nodes))
+    heat = heat + mains_c * jnp.maximum(shift - len(nodes), 0.0)
+    return jnp.where(shift <= 1.0, nodes[0], heat / jnp.maximum(shift, 1e-30))
+
+
+def _plug(nodes: list, hot_l, node_l, mains_c) -> list:
+    n = len(nodes)
     shift = hot_l / node_l
     whole = jnp.clip(jnp.floor(shift), 0, n).astype(jnp.int32)
     frac = shift - whole
-    padded = jnp.concatenate([node_c, jnp.broadcast_to(jnp.asarray(mains_c, node_c.dtype)[..., None],
-                                                       node_c.shape[:-1] + (1,))], axis=-1)
-    cumulative = jnp.concatenate([jnp.zeros_like(node_c[..., :1]), jnp.cumsum(node_c, axis=-1)], axis=-1)
-    above = jnp.take_along_axis(cumulative, whole[..., None], axis=-1)[..., 0]
-    at = jnp.take_along_axis(padded, whole[..., None], axis=-1)[..., 0]
-    mean = (above + frac * at) / jnp.maximum(shift, 1e-30)
-    return jnp.where(whole == 0, node_c[..., 0], mean)
+    mains = jnp.broadcast_to(jnp.asarray(mains_c, jnp.float32), jnp.shape(nodes[0]))
+    nodes = [here - frac * (here - under) for here, under in zip(nodes, nodes[1:] + [mains])]
+    bit = 1
+    while bit <= n:
+        moves = (whole & bit) != 0
+        nodes = [jnp.where(moves, nodes[i + bit] if i + bit < n else mains, nodes[i]) for i in range(n)]
+        bit *= 2
+    return nodes
+
+
+def _mix(nodes: list) -> list:
+    n = len(nodes)
+    mixed = [None] * n
+    for a in range(n):
+        running, means = 0.0, [nodes[a]]
+        for b in range(a + 1, n):
+            running = running + (nodes[b] - nodes[a])
+            means.append(nodes[a] + running / (b - a + 1))  # mean(T_a..T_b)
+        best_below = means[-1]
+        for i in range(n - 1, a - 1, -1):  # max over b >= i, then min over the starts a <= i
+            best_below = jnp.maximum(best_below, means[i - a])
+            mixed[i] = best_below if mixed[i] is None else jnp.minimum(mixed[i], best_below)
+    return mixed
+
+
+def served_temp_c(node_c, hot_l, node_l, mains_c):
+    """Volume-weighted mean of the top ``hot_l`` litres of a profile ``[..., n]`` of nodes of
+    ``node_l`` litres (top first, mains below the bottom): node ``j`` gives ``clip(s - j, 0,
+    1)`` of its volume, ``s = hot_l / node_l``; the top node's own when the draw fits in it."""
+    return _served(_nodes(node_c), hot_l, node_l, mains_c)
 
 
 def plug_flow(node_c, hot_l, node_l, mains_c):
-    """The profile after ``hot_l`` litres left the top and mains water came in at the bottom
-    (step 3 of the module docstring)."""
-    n = node_c.shape[-1]
-    shift = hot_l / node_l
-    whole = jnp.clip(jnp.floor(shift), 0, n).astype(jnp.int32)
-    frac = shift - whole
-    mains = jnp.broadcast_to(jnp.asarray(mains_c, node_c.dtype)[..., None], node_c.shape[:-1] + (n + 1,))
-    padded = jnp.concatenate([node_c, mains], axis=-1)
-    source = whole[..., None] + jnp.arange(n)
-    here = jnp.take_along_axis(padded, source, axis=-1)
-    below = jnp.take_along_axis(padded, source + 1, axis=-1)
-    return here - frac[..., None] * (here - below)
+    """The profile ``[..., n]`` after ``hot_l`` litres left the top and mains water came in at
+    the bottom (step 3 of the module docstring): the fractional shift ``f`` between
+    neighbours, then the whole ``k`` nodes, one binary digit of ``k`` at a time."""
+    return jnp.stack(_plug(_nodes(node_c), hot_l, node_l, mains_c), axis=-1)
 
 
 def mix_inversions(node_c):
-    """Inversion mixing (step 4): the non-increasing profile (top first) that mixes each
-    inverted block to its mean, ``T_i = min_{a<=i} max_{b>=i} mean(T_a..T_b)``. Each block's
-    mean is taken as ``T_a + mean(T_j - T_a)``, so a stable profile comes back unchanged, bit
-    for bit, and rounding scales with the differences, not the temperatures."""
-    n = node_c.shape[-1]
-    a = np.arange(n)[:, None]
-    b = np.arange(n)[None, :]
-    above_start = jnp.where(b >= a, node_c[..., None, :] - node_c[..., :, None], 0.0)  # [..., a, j]: T_j - T_a
-    means = node_c[..., :, None] + jnp.cumsum(above_start, axis=-1) / np.maximum(b - a + 1, 1)
-    means = jnp.where(b >= a, means, -jnp.inf)  # [..., a, b]: mean(T_a..T_b)
-    best_below = jax.lax.cummax(means, axis=means.ndim - 1, reverse=True)  # [a, i]: max over b >= i
-    return jnp.min(jnp.where(b >= a, best_below, jnp.inf), axis=-2)
+    """Inversion mixing (step 4) of a profile ``[..., n]``: the non-increasing profile (top
+    first) that mixes each inverted block to its mean, ``T_i = min_{a<=i} max_{b>=i}
+    mean(T_a..T_b)``. Each block's mean is taken as ``T_a + mean(T_j - T_a)``, so a stable
+    profile comes back unchanged, bit for bit, and rounding scales with the differences."""
+    return jnp.stack(_mix(_nodes(node_c)), axis=-1)
 
 
-def advance(params: StratifiedParams, node_c, heat_w, draw_l):
-    """Steps 1-4 of the module docstring for ``n > 1`` nodes, with ``heat_w`` (``[..., n]``)
-    delivered into each node; returns the new profile (float32) and the draw's ``served_c``."""
+def advance(params: StratifiedParams, nodes, heat_w, draw_l):
+    """Steps 1-4 of the module docstring for ``n > 1`` nodes (a tuple of arrays, top first),
+    with ``heat_w[i]`` W delivered into node i; returns the new nodes (a tuple, float32) and
+    the draw's ``served_c``. The step is written node by node (``n`` is static) and the
+    nodes are separate leaves, so that XLA fuses it into elementwise work over the batch."""
     n = params.nodes
     capacity = node_capacity_j_per_k(params)
     g = conductance_w_per_k(params)
     ua = node_loss_w_per_k(params)
-    flows = []
+    temps = list(nodes)
+    heated = []
     for i in range(n):
-        w = heat_w[..., i] - ua[i] * (node_c[..., i] - params.ambient_c)
+        w = heat_w[i] - ua[i] * (temps[i] - params.ambient_c)
         if i > 0:
-            w = w + g * (node_c[..., i - 1] - node_c[..., i])
+            w = w + g * (temps[i - 1] - temps[i])
         if i < n - 1:
-            w = w + g * (node_c[..., i + 1] - node_c[..., i])
-        flows.append(w)
-    heated = node_c + (params.dt_s / capacity) * jnp.stack(flows, axis=-1)
-    served = node_c[..., 0]
+            w = w + g * (temps[i + 1] - temps[i])
+        heated.append(temps[i] + (params.dt_s / capacity) * w)
+    served = temps[0]
     if draw_l is not None:
         node_l = params.mass_kg / n
-        hot = plant_models.tempered_litres(params, draw_l, node_c[..., 0])
-        served = served_temp_c(node_c, hot, node_l, params.mains_c)
-        heated = plug_flow(heated, hot, node_l, params.mains_c)
-    return mix_inversions(heated).astype(jnp.float32), served
+        hot = plant_models.tempered_litres(params, draw_l, temps[0])
+        served = _served(temps, hot, node_l, params.mains_c)
+        heated = _plug(heated, hot, node_l, params.mains_c)
+    return tuple(t.astype(jnp.float32) for t in _mix(heated)), served
 
 
 class StratifiedTank(plant_models.PlantModel):
@@ -260,42 +284,42 @@ class StratifiedTank(plant_models.PlantModel):
 
     def init(self, params: StratifiedParams, t0_c) -> StratifiedState:
         t0 = jnp.asarray(t0_c, jnp.float32)
-        nodes = jnp.broadcast_to(t0[..., None], t0.shape + (params.nodes,))
+        nodes = (t0,) * params.nodes
         return StratifiedState(node_c=nodes, temp_c=self.sensor(params, nodes), upper_on=jnp.zeros(t0.shape, jnp.int32))
 
-    def sensor(self, params: StratifiedParams, node_c):
+    def sensor(self, params: StratifiedParams, nodes):
+        """The reading at ``sensor_height`` (:func:`sensor_weights`) of the nodes (a tuple)."""
         if params.nodes == 1:
-            return node_c[..., 0]
+            return nodes[0]
         weights = sensor_weights(params)
-        used = np.flatnonzero(weights)
-        return sum(float(weights[i]) * node_c[..., i] for i in used).astype(jnp.float32)
+        return sum(float(weights[i]) * nodes[i] for i in np.flatnonzero(weights)).astype(jnp.float32)
 
     def element_heat(self, params: StratifiedParams, state: StratifiedState, on):
-        """``(share, upper_on, heating)``: per node, the share of ``eta P`` it gets this step;
-        whether the upper element runs; whether any does (0/1 float)."""
+        """``(heat_w, upper_on, heating)``: the watts into each node this step (a list); whether
+        the upper element runs; whether any does (0/1 float)."""
         n = params.nodes
-        lower = np.zeros(n, np.float32)
-        lower[element_node(params, params.lower_element_height)] = 1.0
+        lower_node = element_node(params, params.lower_element_height)
+        element_w = params.eta * params.power_on_w
+        zero = jnp.zeros_like(on)
         if params.upper_element_height is None:
-            return on[..., None] * lower, jnp.zeros_like(state.upper_on), on
+            return [on * element_w if i == lower_node else zero for i in range(n)], jnp.zeros_like(state.upper_on), on
         upper_node = element_node(params, params.upper_element_height)
-        upper = np.zeros(n, np.float32)
-        upper[upper_node] = 1.0
-        top = state.node_c[..., upper_node]
+        top = state.node_c[upper_node]
         upper_on = (top < params.upper_on_below_c) | ((state.upper_on != 0) & (top < params.upper_off_c))
-        heating = jnp.maximum(on, upper_on.astype(jnp.float32))
-        return heating[..., None] * jnp.where(upper_on[..., None], upper, lower), upper_on.astype(jnp.int32), heating
+        upper = upper_on.astype(jnp.float32)
+        heating = jnp.maximum(on, upper)
+        heat_w = [upper * element_w if i == upper_node else (heating - upper) * element_w if i == lower_node else zero
+                  for i in range(n)]
+        return heat_w, upper_on.astype(jnp.int32), heating
 
     def step(self, params: StratifiedParams, state: StratifiedState, action, draw_l):
         on = (jnp.asarray(action) != 0).astype(jnp.float32)
         if params.nodes == 1:
-            hot = None if draw_l is None else plant_models.tempered_litres(params, draw_l, state.node_c[..., 0])
-            lumped, out = plant_models.LumpedTank().step(params, plant_models.LumpedState(state.node_c[..., 0]), on,
-                                                         hot)
-            new = lumped.temp_c[..., None]
-            return StratifiedState(node_c=new, temp_c=lumped.temp_c, upper_on=state.upper_on), out
-        share, upper_on, on = self.element_heat(params, state, on)
-        mixed, served = advance(params, state.node_c, params.eta * params.power_on_w * share, draw_l)
+            hot = None if draw_l is None else plant_models.tempered_litres(params, draw_l, state.node_c[0])
+            lumped, out = plant_models.LumpedTank().step(params, plant_models.LumpedState(state.node_c[0]), on, hot)
+            return StratifiedState(node_c=(lumped.temp_c,), temp_c=lumped.temp_c, upper_on=state.upper_on), out
+        heat_w, upper_on, on = self.element_heat(params, state, on)
+        mixed, served = advance(params, state.node_c, heat_w, draw_l)
         f32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
         out = plant_models.PlantStep(heat_wh=f32(on * params.step_heat_wh), elec_wh=f32(on * params.step_elec_wh),
                                      elec_kwh=on * params.step_kwh, served_c=f32(served), duty=on)
@@ -303,7 +327,7 @@ class StratifiedTank(plant_models.PlantModel):
 
     def stored_heat_change_wh(self, params, start: StratifiedState, end: StratifiedState):
         """``sum_i (T_i,end - T_i,start) * C`` in Wh."""
-        gained = jnp.sum(end.node_c - start.node_c, axis=-1)
+        gained = sum(b - a for a, b in zip(start.node_c, end.node_c))
         return gained * params.mass_kg * params.cp_j_per_kg_k / params.nodes / 3600.0  # at 1 node: the lumped form
 
     def full_duty(self, params, state):

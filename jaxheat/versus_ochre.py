@@ -131,7 +131,7 @@ def run_ours(case: Case, model: str, nodes: int) -> dict:
     state = init_state(task, params)
 
     def record(s):
-        return s.info["elec_wh"], s.info["served_c"], s.info["heat_wh"], jnp.mean(s.next_state.env_state.plant.node_c, -1)
+        return s.info["elec_wh"], s.info["served_c"], s.info["heat_wh"], jnp.mean(s.next_state.env_state.plant.profile_c, -1)
 
     _, (elec_wh, outlet_c, heat_wh, mean_c) = jax.jit(lambda st: rollout_controller(
         controller, params, st, jax.random.split(jax.random.key(0), 1), steps, record=record))(state)
