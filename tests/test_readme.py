@@ -95,3 +95,12 @@ def test_your_own_tank_step_3_scores_a_home_tank_on_home_tasks(tmp_path, capsys)
     assert main(args) == 0
     out = capsys.readouterr().out
     assert "tariff scenario" in out and float(out.split("on_target rate")[1].split()[0]) >= 0.99
+
+
+def test_the_stratified_block_runs_and_prints_what_the_readme_says():
+    text = README.read_text()
+    code = re.search(r"## Tanks that stratify, and heat pumps\n.*?```python\n(.*?)```", text, re.S).group(1)
+    printed = re.search(r"## Tanks that stratify, and heat pumps\n.*?```\n\nprints\n\n((?:    [^\n]*\n)+)", text, re.S).group(1)
+    with contextlib.redirect_stdout(io.StringIO()) as out:
+        exec(compile(code, "README.md", "exec"), {})
+    assert out.getvalue().splitlines() == [line[4:] for line in printed.splitlines()]
