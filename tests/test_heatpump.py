@@ -70,8 +70,9 @@ def run(params, action, steps, t0=30.0, draws=None):
     task = Task(t0_c=t0, target_c=55.0, deadline_steps=steps, draw_l=draws)
     state = init_state(task, params)
     infos = []
+    jit_step = jax.jit(step)
     for a in np.broadcast_to(action, (steps,)):
-        state, _, _, _, info = step(params, state, int(a))
+        state, _, _, _, info = jit_step(params, state, int(a))
         infos.append({k: float(v) for k, v in info.items()})
     return state, infos
 

@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 import jaxheat
 from jaxheat import HeaterParams, Task
 from jaxheat.gym import HeaterEnv
+from jaxheat.params import MAX_LOSS_FACTOR
 from jaxheat.reference import ReferenceHeaterEnv
 
 physics = st.fixed_dictionaries(
@@ -36,7 +37,7 @@ tasks = st.tuples(st.floats(5.0, 40.0), st.floats(35.0, 85.0), st.integers(1, 90
 def test_core_adapter_and_reference_agree_on_every_step(phys, task, seed):
     t0, target, deadline = task
     params = HeaterParams(**phys)
-    if float(params.loss_factor) >= 1:
+    if float(params.loss_factor) > MAX_LOSS_FACTOR:  # a tank the explicit step refuses
         return
     actions = np.random.default_rng(seed).integers(0, 2, deadline)
     ref = ReferenceHeaterEnv(t0_c=t0, target_c=target, deadline_steps=deadline, **phys)

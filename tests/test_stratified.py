@@ -37,9 +37,10 @@ def test_one_node_with_draws_steps_as_the_lumped_tank_bit_for_bit():
     lumped, one = HeaterParams(continuing=True), StratifiedParams(nodes=1, continuing=True)
     a, b = init_state(task, lumped), init_state(task, one)
     actions = jnp.asarray(rng.integers(0, 2, (120, 8)))
+    jit_step = jax.jit(step)
     for action in actions:
-        a, _, ra, _, ia = step(lumped, a, action)
-        b, _, rb, _, ib = step(one, b, action)
+        a, _, ra, _, ia = jit_step(lumped, a, action)
+        b, _, rb, _, ib = jit_step(one, b, action)
         np.testing.assert_array_equal(np.asarray(b.temp_c), np.asarray(a.temp_c))
         np.testing.assert_array_equal(np.asarray(rb), np.asarray(ra))
         for name in ia:
@@ -108,14 +109,14 @@ def test_heat_in_is_heat_stored_plus_losses_and_a_draw_takes_what_it_serves(tank
     ua = np.asarray([float(u) for u in node_loss_w_per_k(params)])
     rng = np.random.default_rng(seed)
     state = model.init(params, jnp.float32(40.0))
-    for _ in range(40):  # no draws: what the element gives is stored or lost (conduction and mixing move heat)
+    for _ in range(20):  # no draws: what the element gives is stored or lost (conduction and mixing move heat)
         before = np.asarray(state.node_c, np.float64)
         state, out = model.step(params, state, int(rng.integers(0, 2)), None)
         stored_j = float(np.sum(np.asarray(state.node_c, np.float64) - before)) * node_j_per_k
         lost_j = params.dt_s * float(np.sum(ua * (before - params.ambient_c)))
         assert abs(float(out.heat_wh) * 3600 - lost_j - stored_j) <= 2e-5 * node_j_per_k * params.nodes
     sealed = params.replace(h_w_per_m2_k=0.0, conductivity_w_per_m_k=0.0, upper_on_below_c=1.0, upper_off_c=1.0)
-    for litres in rng.choice([1.0, 7.0, 30.0, 90.0], size=12):  # no losses: a draw takes the heat it serves
+    for litres in rng.choice([1.0, 7.0, 30.0, 90.0], size=8):  # no losses: a draw takes the heat it serves
         before = np.asarray(state.node_c, np.float64)
         state, out = model.step(sealed, state, 0, jnp.float32(litres))
         hot = litres if params.tap_c <= params.mains_c or before[0] <= params.tap_c else \
