@@ -428,7 +428,7 @@ def evaluate(
     key: jax.Array | None = None,
     *,
     trajectory: bool = False,
-    with_optimum: bool = True,
+    with_optimum: bool | None = None,
     optimum: "Controller | Evaluation | None" = None,
     chunk_size: int | None = None,
     progress: bool | None = False,
@@ -438,7 +438,10 @@ def evaluate(
 
     ``tasks`` and ``params`` fields may be scalars or arrays that broadcast together.
     With ``with_optimum`` the metrics also hold ``optimal_return``, ``optimal_heat_wh``,
-    ``regret = optimal_return - episode_return`` and ``excess_heat_wh``. ``optimum`` is the
+    ``regret = optimal_return - episode_return`` and ``excess_heat_wh``; ``None`` (the
+    default) means "when the reference can run on these params": on a plant without the
+    one-node closed form (a stratified tank, a heat pump) it is skipped with a warning that
+    says why, and ``True`` makes that an error. ``optimum`` is the
     reference controller (default :class:`Optimal`), or the :class:`Evaluation` of one on
     the same params and tasks, computed once to score many controllers (the optimum's
     table is built per distinct tank, ~20 ms each on a CPU).
@@ -472,6 +475,14 @@ def evaluate(
     if n == 0:
         raise ValueError("tasks is an empty batch")
     reference = None
+    if with_optimum is None:
+        with_optimum = optimum is not None
+        if optimum is None:
+            try:
+                check_requirements(Optimal(), params)
+                with_optimum = True
+            except ValueError as err:
+                warnings.warn(f"no regret in these results: the regret's reference {err}", stacklevel=2)
     if isinstance(optimum, Evaluation):
         if not with_optimum:
             raise ValueError("optimum= is given but with_optimum=False")

@@ -109,7 +109,10 @@ def test_closed_form_controllers_refuse_a_plant_without_it_naming_both():
         with pytest.raises(ValueError, match=f"{type(controller).__name__} cannot run here.*closed form.*ConvectiveTank"):
             evaluate(controller, params, TASKS, with_optimum=False)
     with pytest.raises(ValueError, match="regret's reference Optimal.*with_optimum=False"):
-        evaluate(BangBang(), params, TASKS)
+        evaluate(BangBang(), params, TASKS, with_optimum=True)
+    with pytest.warns(UserWarning, match="no regret in these results: the regret's reference Optimal cannot run"):
+        ev = evaluate(BangBang(), params, TASKS)  # the default: skipped, with the reason
+    assert "regret" not in ev.metrics
     check_requirements(PlanWith(LatestStart(), HeaterParams()), params)  # it plans on a lumped model: allowed
 
 

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from jaxheat import scenarios
+from jaxheat.controllers import Thermostat
 from jaxheat.controllers.ppo import PPOPolicy
 from jaxheat.evaluate import evaluate
 from train import PPOConfig
@@ -40,3 +41,27 @@ def test_a_short_run_of_every_scenario_learns(name):
 
 def test_every_registered_builtin_scenario_has_a_quality_test():
     assert set(scenarios.demo_names()) <= set(LIMITS)
+
+
+# plant scenario -> (the energy it saves on: net heat or metered electricity, largest share of
+# the 60 C thermostat's, most cold litres a day). A 100k-step run measured 0.83x of the
+# thermostat's net heat and 0 L on the stratified tank, 0.44x of its electricity and 0 L on
+# the heat pump; never heating serves 14.6 L and 3.1 L cold a day, always heating 1.6x and 4x the energy.
+PLANT_LIMITS = {"daily-stratified": ("net_heat_wh", 0.95, 2.0), "daily-heat-pump": ("elec_wh", 0.8, 1.5)}
+
+
+@pytest.mark.parametrize("name", sorted(PLANT_LIMITS))
+def test_a_short_run_learns_on_each_plant_scenario(name):
+    """The plants have no exact optimum: PPO is held to the 60 C thermostat instead."""
+    energy, max_share, max_cold_l = PLANT_LIMITS[name]
+    config = PPOConfig(scenario=name, **{**SHORT, "total_timesteps": 100_000})
+    params = scenario_params(config)
+    runner, _ = jax.jit(make_train(config, params, scenario_distribution(config)))(jax.random.key(0))
+    tasks = scenarios.make(name).held_out_tasks(8)
+    with pytest.warns(UserWarning, match="no regret in these results"):  # no optimum solves this plant
+        ev = evaluate(PPOPolicy.from_config(runner.network, config, params), params, tasks)
+    thermostat = evaluate(Thermostat(60.0, 5.0), params, tasks, with_optimum=False)
+    assert "regret" not in ev.metrics
+    share = float(np.mean(ev[energy])) / float(np.mean(thermostat[energy]))
+    assert share <= max_share, f"{name}: {energy} {share:.2f} of the thermostat's"
+    assert float(np.mean(ev["cold_l"])) <= max_cold_l

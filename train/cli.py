@@ -172,10 +172,12 @@ def cmd_train(args) -> int:
         scenario = scenarios.make(config.scenario)
         tail = (f"T0=20, target 60, D=30..90 on-steps {s['canonical_on_steps']}" if s["canonical_on_steps"] else
                 f"{100 * s['regret_share']:.2f}% of the optimum's mean |return| on the held-out "
-                f"{scenario.held_out_label}")
+                f"{scenario.held_out_label}" if s["regret_share"] is not None else
+                f"no regret: the exact optimum does not solve this plant (held-out {scenario.held_out_label})")
+        regret = "n/a" if s["regret_mean"] is None else f"{s['regret_mean']:.4f}"
         service = (f"{s['cold_l_mean']:.2f} L below 45 C a day" if scenario.continuing else
                    f"on_target {s['on_target_rate']:.3f}")  # a continuing day has no target to end on
-        print(f"{label}: held-out regret {s['regret_mean']:.4f}, {service}, "
+        print(f"{label}: held-out regret {regret}, {service}, "
               f"heat {s['heat_wh_mean']:.0f} Wh; {tail}")
     if config.num_seeds > 1:
         print(f"evaluate or export one seed with --seed-index 0..{config.num_seeds - 1}")

@@ -15,6 +15,7 @@ import numpy as np
 
 from jaxheat import scenarios
 from jaxheat.controllers.ppo import PPOPolicy
+from jaxheat.controllers.base import check_requirements
 from jaxheat.controllers.optimal import Optimal
 from jaxheat.evaluate import Evaluation, evaluate
 from jaxheat.params import HeaterParams, Task
@@ -48,24 +49,36 @@ def held_out_tanks(config: PPOConfig, params: HeaterParams, n: int) -> HeaterPar
     return scenarios.tank_set(config.tanks).sample(jax.random.key(EVAL_SEED + 1), n, params)
 
 
+def has_optimum(params: HeaterParams) -> bool:
+    """The exact optimum solves this plant (the one-node closed form): the regret exists."""
+    try:
+        check_requirements(Optimal(), params)
+    except ValueError:
+        return False
+    return True
+
+
 def evaluate_policy(network, config: PPOConfig, params: HeaterParams, tasks: Task,
                     eval_params: HeaterParams | None = None, optimum: Evaluation | None = None) -> dict:
     """Greedy-policy metrics on held-out tasks (on ``eval_params``, default ``params``; against
     ``optimum``, the optimum's Evaluation there, computed if not given) and on the paper's
     canonical case (on ``params``)."""
     policy = PPOPolicy.from_config(network, config, params)
-    summary = evaluate(policy, params if eval_params is None else eval_params, tasks, optimum=optimum).summary()
+    eval_params = params if eval_params is None else eval_params
+    summary = evaluate(policy, eval_params, tasks, optimum=optimum,
+                       with_optimum=True if optimum is not None else has_optimum(eval_params)).summary()
+    regret = summary.get("regret_mean")  # None on a plant the optimum cannot solve
     canonical_tasks = scenarios.make(config.scenario).canonical_tasks
     if canonical_tasks is None:  # the paper's canonical case is the paper scenario's
-        return dict(regret_mean=summary["regret_mean"], on_target_rate=summary["on_target_rate"],
-                    heat_wh_mean=summary["heat_wh_mean"], excess_heat_wh_mean=summary["excess_heat_wh_mean"],
-                    regret_share=summary["regret_mean"] / max(abs(float(np.mean(optimum["episode_return"]))), 1e-12)
+        return dict(regret_mean=regret, on_target_rate=summary["on_target_rate"],
+                    heat_wh_mean=summary["heat_wh_mean"], excess_heat_wh_mean=summary.get("excess_heat_wh_mean"),
+                    regret_share=regret / max(abs(float(np.mean(optimum["episode_return"]))), 1e-12)
                     if optimum is not None else None, cold_l_mean=summary["cold_l_mean"],
                     canonical_on_steps=[], canonical_on_target=[])
     canonical = evaluate(policy, params, canonical_tasks(), with_optimum=False)
     return dict(
-        regret_mean=summary["regret_mean"], on_target_rate=summary["on_target_rate"],
-        heat_wh_mean=summary["heat_wh_mean"], excess_heat_wh_mean=summary["excess_heat_wh_mean"],
+        regret_mean=regret, on_target_rate=summary["on_target_rate"],
+        heat_wh_mean=summary["heat_wh_mean"], excess_heat_wh_mean=summary.get("excess_heat_wh_mean"),
         canonical_on_steps=[int(x) for x in canonical["on_steps"]],
         canonical_on_target=[bool(x) for x in canonical["on_target"]],
     )
@@ -178,7 +191,7 @@ def _train_locked(config: PPOConfig, run_dir: Path, resume: bool, progress: bool
     if progress and eval_params is not params:
         print(f"scoring the exact optimum on the {config.eval_tasks:,} held-out tanks and tasks (once per run)")
     scoring_started = time.time()
-    optimum = evaluate(Optimal(), eval_params, eval_tasks, with_optimum=False)
+    optimum = evaluate(Optimal(), eval_params, eval_tasks, with_optimum=False) if has_optimum(eval_params) else None
     optimum_s = time.time() - scoring_started
 
     def evaluations():
@@ -220,7 +233,8 @@ def _train_locked(config: PPOConfig, run_dir: Path, resume: bool, progress: bool
                                steps_per_s=steps_per_s, **{k: float(m[k][i]) for k in METRIC_NAMES},
                                eval_regret="", eval_on_target="", eval_heat_wh="")
                     if evals is not None and u == update:
-                        row.update(eval_regret=evals[s]["regret_mean"], eval_on_target=evals[s]["on_target_rate"],
+                        regret = evals[s]["regret_mean"]
+                        row.update(eval_regret="" if regret is None else regret, eval_on_target=evals[s]["on_target_rate"],
                                    eval_heat_wh=evals[s]["heat_wh_mean"])
                     rows.append(row)
             _write_csv(run_dir / "metrics.csv", rows)
@@ -235,7 +249,9 @@ def _train_locked(config: PPOConfig, run_dir: Path, resume: bool, progress: bool
                 heat_wh=f"{sum(r['episode_heat_wh'] * r['episodes'] for r in ended) / count:.0f}")
             postfix["sps"] = f"{rows[-1]['steps_per_s']:.3g}"
             if evals is not None:
-                postfix.update(regret=f"{evals[0]['regret_mean']:.4f}", on_target=f"{evals[0]['on_target_rate']:.3f}")
+                if evals[0]["regret_mean"] is not None:
+                    postfix["regret"] = f"{evals[0]['regret_mean']:.4f}"
+                postfix["on_target"] = f"{evals[0]['on_target_rate']:.3f}"
             bar.set_postfix(postfix)
             bar.update(config.chunk_updates * config.batch_size)
             chunks_run += 1

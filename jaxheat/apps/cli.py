@@ -56,7 +56,8 @@ def _add_controller_args(p: argparse.ArgumentParser, default: str) -> None:
                         "(--param overrides it)")
     p.add_argument("--seed", type=count, default=0, help="random seed")
     p.add_argument("--no-optimum", action="store_true",
-                   help="skip the exact optimum (no regret column); for deadlines too long for its table")
+                   help="skip the exact optimum (no regret column); for deadlines too long for its table "
+                        "(on a plant it cannot solve, a stratified tank or a heat pump, it is skipped anyway)")
     p.add_argument("--allow-outside-domain", action="store_true",
                    help="run a trained policy on a tank or reward outside what it was trained on (refused "
                         "otherwise, with the reason); the output says so")
@@ -100,10 +101,13 @@ def trajectory_rows(ev, deadline: int) -> list[dict]:
 def _evaluate_noting_domain(controller, params, tasks, key, args, **kwargs):
     """``evaluate`` with the command's --no-optimum and --allow-outside-domain; a run outside
     the domain is said on stderr (its output file says it too: ``outside_domain``)."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # said once below, not as a Python warning
-        ev = evaluate(controller, params, tasks, key, with_optimum=not args.no_optimum,
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")  # said once below, not as Python warnings
+        ev = evaluate(controller, params, tasks, key, with_optimum=False if args.no_optimum else None,
                       allow_outside_domain=args.allow_outside_domain, **kwargs)
+    for warning in caught:
+        if str(warning.message).startswith("no regret"):  # the plant has no exact optimum
+            print(f"note: {warning.message}", file=sys.stderr)
     if ev.outside_domain is not None:
         print(f"warning: the controller runs outside its training domain: {ev.outside_domain}", file=sys.stderr)
     return ev

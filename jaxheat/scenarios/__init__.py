@@ -197,6 +197,10 @@ register("tariff", "jaxheat.scenarios.tariff:SCENARIO", demo=True, gym_id="jaxhe
 register("daily", "jaxheat.scenarios.daily:SCENARIO", demo=True, gym_id="jaxheat/DailyHeater-v0",
          summary="the home tank run all day on hot-water draw days, with the time of day and 6 hours of draws "
                  "ahead in the observation; comfort below 45 C (jaxheat.daily)")
+register("daily-stratified", "jaxheat.scenarios.daily:STRATIFIED",
+         summary="the daily scenario on a 12-node stratified home tank (jaxheat.stratified)")
+register("daily-heat-pump", "jaxheat.scenarios.daily:HEAT_PUMP",
+         summary="the daily scenario on a heat pump water heater (jaxheat.heatpump)")
 register_tank_set("paper", "jaxheat.scenarios.tanks:ONE_TANK",
                   summary="every episode on the one tank of the params")
 register_tank_set("wide", "jaxheat.scenarios.tanks:WIDE",

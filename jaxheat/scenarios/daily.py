@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 from jaxheat import daily
 from jaxheat.scenarios.base import ReproduceSpec, Scenario
 
@@ -37,3 +39,32 @@ SCENARIO = Scenario(
                             check=check_reproduce, trains_on="generated draw days"),
     gym_id="jaxheat/DailyHeater-v0",
 )
+
+
+def stratified_params(base=None, **overrides):
+    """The daily scenario's home tank as a 12-node stratified tank, 1.2 m tall, its one 3 kW
+    element near the bottom and its thermostat at a quarter of the height (jaxheat.stratified)."""
+    from jaxheat.stratified import StratifiedParams
+
+    return daily.scenario_params(base or StratifiedParams(nodes=12, height_m=1.2), **overrides)
+
+
+def heat_pump_params(base=None, **overrides):
+    """The daily scenario's home tank as a heat pump water heater on that 12-node tank: a
+    500 W compressor at a nominal COP of 3.5, its 3 kW elements as backup (jaxheat.heatpump)."""
+    from jaxheat.heatpump import HeatPumpParams
+
+    return daily.scenario_params(base or HeatPumpParams(nodes=12, height_m=1.2, dt_s=120.0), **overrides)
+
+
+def _on_plant(name: str, summary: str, params) -> Scenario:
+    """The daily scenario on another plant: the same days, observation, reward and recipe.
+    No optimum solves these plants, so evaluate scores them without regret."""
+    return dataclasses.replace(SCENARIO, name=name, summary=summary, params=params, reproduce=None, gym_id=None,
+                               regret_as_share=False)
+
+
+STRATIFIED = _on_plant("daily-stratified", "the daily scenario on a 12-node stratified home tank (jaxheat.stratified)",
+                       stratified_params)
+HEAT_PUMP = _on_plant("daily-heat-pump", "the daily scenario on a heat pump water heater (jaxheat.heatpump)",
+                      heat_pump_params)
