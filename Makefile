@@ -20,12 +20,13 @@ demo: $(STAMP)
 demo-all: $(STAMP)
 	$(BIN)/jaxheat reproduce --all
 
-# Two workers: the machine has two cores (tests/README.md says what is where).
+# Two workers: the machine has two cores (tests/README.md says what is where); a worker that
+# runs out of tests takes some of the other's, so the run does not end on one long tail.
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -n 2
+	$(BIN)/python -m pytest -q -n 2 --dist worksteal
 
 test-all: $(STAMP)
-	JAXHEAT_HYPOTHESIS=full $(BIN)/python -m pytest -q -n 2 -m ""
+	JAXHEAT_HYPOTHESIS=full $(BIN)/python -m pytest -q -n 2 --dist worksteal -m ""
 
 bench: $(STAMP)
 	$(BIN)/python bench/run_all.py

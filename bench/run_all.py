@@ -21,6 +21,9 @@ BENCHES = [
     ["bench/any_tank.py"],
     ["bench/tariff.py"],
     ["bench/daily.py"],
+    ["bench/validate_ochre.py"],
+    ["bench/plant_speed.py"],
+    ["bench/stratified_daily.py"],
 ]
 
 

@@ -32,7 +32,11 @@ def cases(reference):
             "bath": vs.bath_day_case()}
 
 
-@pytest.mark.parametrize("case_name, model, nodes", list(MEASURED))
+FAST = ("standard day",)  # one case per model in the fast tier; the week and the bath run with -m slow
+
+
+@pytest.mark.parametrize("case_name, model, nodes", [
+    pytest.param(*key, marks=() if key[0] in FAST else pytest.mark.slow) for key in MEASURED])
 def test_agreement_with_ochre_is_as_measured(reference, case_name, model, nodes):
     case = cases(reference)[case_name]
     key = f"{case_name}|{model}|{nodes}"
