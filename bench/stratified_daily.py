@@ -18,6 +18,8 @@ VDI 4655 days, with comfort counted at the tank's outlet (litres served below 45
   draws (``PlanWith``; the plant's sensor is the one-node model's temperature). Its loss
   against the best stratified-aware controller is the plant-model mismatch.
 
+Then the heat pump on a two-rate tariff: the thermostat's cost against MCTS on the true plant.
+
 No exact optimum solves these plants, so there is no regret: the best controller known on a
 subset is named instead. Savings: net heat (delivered less stored) for the resistance tank,
 metered electricity for the heat pump.
@@ -38,6 +40,7 @@ from jaxheat.evaluate import evaluate
 from jaxheat.heatpump import HeatPumpParams
 from jaxheat.identify import identify
 from jaxheat.params import HeaterParams, Task
+from jaxheat.signals import two_rate_night
 from train import PPOConfig
 
 SETPOINTS_C = np.arange(45.0, 75.01, 0.5)
@@ -137,6 +140,32 @@ def run_plant(name: str, mcts_days: int, mcts_simulations: int) -> None:
           f"{rows['thermostat 60']['cold_l']:.2f} L)\n")
 
 
+def heat_pump_tariff(days: int, simulations: int) -> None:
+    """The heat pump on a two-rate tariff (0.22 a kWh 23:00-06:00, 0.34 otherwise): the
+    thermostat's cost against MCTS on the true plant, which sees the prices in its rewards.
+    The reward is the daily scenario's with its energy term priced: ``w_energy = 0`` and
+    ``w_cost`` = 0.24 per currency unit, what a kWh at 0.28 weighs in the alpha term."""
+    params = scenarios.make("daily-heat-pump").params().replace(w_energy=0.0, w_cost=0.24)
+    price = two_rate_night(daily.DAY_STEPS, float(params.dt_s), start_hour=0)
+    tasks = jax.tree.map(lambda x: x[:days], daily.held_out_tasks())
+    tasks = tasks.replace(price=np.broadcast_to(price, (days, daily.DAY_STEPS)).astype(np.float32))
+    named = {"thermostat 60": controllers.Thermostat(60.0, 5.0),
+             "thermostat 55": controllers.Thermostat(55.0, 5.0),
+             "mcts (true plant)": MctsPlanner.create(MctsConfig(num_simulations=simulations),
+                                                     rollout_controller=controllers.Thermostat(60.0, 5.0))}
+    print(f"## daily-heat-pump on a two-rate tariff: {days} real days\n")
+    print("| controller | cost a day | electricity kWh/day | litres below 45 C |\n|---|---|---|---|")
+    costs = {}
+    for label, controller in named.items():
+        ev = evaluate(controller, params, tasks, with_optimum=False)
+        costs[label] = float(np.mean(ev["cost"]))
+        print(f"| {label} | {costs[label]:.3f} | {float(np.mean(ev['elec_wh'])) / 1000:.3f} | "
+              f"{float(np.mean(ev['cold_l'])):.2f} |")
+    best = min(costs, key=costs.get)
+    print(f"\nthe cheapest ({best}) costs {100 * (1 - costs[best] / costs['thermostat 60']):.1f}% less than the 60 C "
+          f"thermostat\n")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--plants", nargs="+", default=["daily-stratified", "daily-heat-pump"])
@@ -145,6 +174,7 @@ def main() -> None:
     args = parser.parse_args()
     for name in args.plants:
         run_plant(name, args.mcts_days, args.mcts_simulations)
+    heat_pump_tariff(args.mcts_days, args.mcts_simulations)
 
 
 if __name__ == "__main__":

@@ -86,11 +86,11 @@ def test_tariff_reproduction_writes_its_table_figures_and_readme(tmp_path):
 
 
 def test_reproduce_refuses_a_paper_checkpoint_for_the_tariff_scenario(tmp_path, capsys):
-    from tests.test_train import TINY
+    from tests.corpus import cases
 
-    train_run(TINY, tmp_path / "run", progress=False)
+    paper_checkpoint = cases.POLICIES / "paper.msgpack"  # a tiny paper run, saved in the corpus
     with pytest.raises(SystemExit, match="was not trained with --scenario tariff"):
-        main(["reproduce", "--scenario", "tariff", "--checkpoint", str(tmp_path / "run"), "--out", str(tmp_path / "o")])
+        main(["reproduce", "--scenario", "tariff", "--checkpoint", str(paper_checkpoint), "--out", str(tmp_path / "o")])
 
 
 @pytest.mark.slow

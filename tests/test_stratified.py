@@ -21,13 +21,14 @@ from jaxheat.stratified import (StratifiedParams, mix_inversions, node_capacity_
 from tests.budget import examples
 
 
-def test_one_node_is_the_lumped_tank_bit_for_bit_on_the_papers_tasks():
+@pytest.mark.parametrize("controller", [BangBang(), pytest.param(PlanWith(Optimal(), HeaterParams()),
+                                                                    marks=pytest.mark.slow, id="optimum")])
+def test_one_node_is_the_lumped_tank_bit_for_bit_on_the_papers_tasks(controller):
     tasks = paper.held_out_tasks()
-    for controller in (BangBang(), PlanWith(Optimal(), HeaterParams())):
-        lumped = evaluate(controller, HeaterParams(), tasks, with_optimum=False)
-        one_node = evaluate(controller, StratifiedParams(nodes=1), tasks, with_optimum=False)
-        for name, value in lumped.metrics.items():
-            np.testing.assert_array_equal(np.asarray(one_node.metrics[name]), np.asarray(value), err_msg=name)
+    lumped = evaluate(controller, HeaterParams(), tasks, with_optimum=False)
+    one_node = evaluate(controller, StratifiedParams(nodes=1), tasks, with_optimum=False)
+    for name, value in lumped.metrics.items():
+        np.testing.assert_array_equal(np.asarray(one_node.metrics[name]), np.asarray(value), err_msg=name)
 
 
 def test_one_node_with_draws_steps_as_the_lumped_tank_bit_for_bit():

@@ -32,11 +32,12 @@ def cases(reference):
             "bath": vs.bath_day_case()}
 
 
-FAST = ("standard day",)  # one case per model in the fast tier; the week and the bath run with -m slow
+# the fast tier: the standard day on the 12-node resistance tank and the heat pump; the rest with -m slow
+FAST = (("standard day", "resistance", 12), ("standard day", "heat-pump", 12))
 
 
 @pytest.mark.parametrize("case_name, model, nodes", [
-    pytest.param(*key, marks=() if key[0] in FAST else pytest.mark.slow) for key in MEASURED])
+    pytest.param(*key, marks=() if key in FAST else pytest.mark.slow) for key in MEASURED])
 def test_agreement_with_ochre_is_as_measured(reference, case_name, model, nodes):
     case = cases(reference)[case_name]
     key = f"{case_name}|{model}|{nodes}"
