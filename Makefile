@@ -20,14 +20,13 @@ demo: $(STAMP)
 demo-all: $(STAMP)
 	$(BIN)/jaxheat reproduce --all
 
-# Three workers on the machine's two cores: some tests wait (on a broker, a subprocess), and a
-# third worker fills that time; a worker that runs out of tests takes some of another's, so
-# the run does not end on one long tail (tests/README.md says what is where).
+# Two workers: the machine has two cores; a worker that runs out of tests takes some of the
+# other's, so the run does not end on one long tail (tests/README.md says what is where).
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -n 3 --dist worksteal
+	$(BIN)/python -m pytest -q -n 2 --dist worksteal
 
 test-all: $(STAMP)
-	JAXHEAT_HYPOTHESIS=full $(BIN)/python -m pytest -q -n 3 --dist worksteal -m ""
+	JAXHEAT_HYPOTHESIS=full $(BIN)/python -m pytest -q -n 2 --dist worksteal -m ""
 
 bench: $(STAMP)
 	$(BIN)/python bench/run_all.py
