@@ -25,12 +25,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+import jaxheat
 from jaxheat import versus_ochre as vs
 from jaxheat.controllers import Thermostat
-from jaxheat.controllers.base import rollout_controller
 from jaxheat.draws import load_vdi_4655
 from jaxheat.env import init_state
 from jaxheat.params import Task
+from jaxheat.wrappers import tally, tally_step
 
 ROOT = Path(__file__).resolve().parents[1]
 STEPS_PER_DAY = 1440
@@ -48,14 +49,16 @@ def throughput(nodes: int, heaters: int, days: int, bank: jax.Array) -> float:
     params, controller = vs.our_setup("resistance", nodes, None)
     thermostat = Thermostat(setpoint_c=vs.SETPOINT_C, deadband_c=vs.RESISTANCE_DEADBAND_C)
     assert controller == thermostat
-    keys = jax.random.split(jax.random.key(0), heaters)
+
+    def policy(state, key):  # the README's pattern: jaxheat.rollout with totals, a controller's act
+        return thermostat.act(params, state.env_state, key)
 
     @jax.jit
     def run_day(plant, last_action, day_index):
         task = Task(t0_c=jnp.full(heaters, vs.SETPOINT_C), target_c=vs.SETPOINT_C, deadline_steps=STEPS_PER_DAY,
                     draw_l=bank[day_index])
         state = init_state(task, params).replace(plant=plant, last_action=last_action)
-        final, _ = rollout_controller(thermostat, params, state, keys, STEPS_PER_DAY)
+        final, _ = jaxheat.rollout(params, tally(state), policy, STEPS_PER_DAY, step_fn=tally_step())
         return final.env_state.plant, final.env_state.last_action
 
     start_state = init_state(Task(t0_c=jnp.full(heaters, vs.SETPOINT_C - 0.5), target_c=vs.SETPOINT_C,

@@ -134,10 +134,11 @@ def run_plant(name: str, mcts_days: int, mcts_simulations: int) -> None:
         print(f"\nmismatch: the one-node MPC uses {loss:+.1f}% {energy} against the best stratified-aware controller "
               f"at no more cold litres (+0.5 L) on these days")
     goal_saving = 100 * (1 - rows["ppo"][energy] / base)
-    met = goal_saving >= 10.0 and rows["ppo"]["cold_l"] <= rows["thermostat 60"]["cold_l"]
+    met = reached and goal_saving >= 10.0 and rows["ppo"]["cold_l"] <= rows["thermostat 60"]["cold_l"]
+    verdict = "met" if met else "NOT met" if reached else "not measured (no comfort-matched thermostat in the sweep)"
     print(f"\nPPO target ({energy} >= 10% below the comfort-matched thermostat, no more cold litres than the 60 C "
-          f"thermostat): {'met' if met else 'NOT met'} ({goal_saving:.1f}%, {rows['ppo']['cold_l']:.2f} L against "
-          f"{rows['thermostat 60']['cold_l']:.2f} L)\n")
+          f"thermostat): {verdict} ({goal_saving:.1f}% below the {setpoint:.1f} C row, {rows['ppo']['cold_l']:.2f} L "
+          f"against the 60 C thermostat's {rows['thermostat 60']['cold_l']:.2f} L)\n")
 
 
 def heat_pump_tariff(days: int, simulations: int) -> None:
