@@ -163,7 +163,7 @@ def _brute_force_best(params, task, horizon):
     return float(jnp.max(jax.vmap(value)(seqs))), s0
 
 
-@settings(max_examples=8, deadline=None)
+@settings(max_examples=examples(12), deadline=None)  # 4 in the fast tier, 12 in make test-all
 @given(st.integers(0, 2**31 - 1), st.booleans(), st.integers(2, 10))
 def test_the_optimum_with_draws_equals_brute_force_on_short_horizons(seed, continuing, horizon):
     rng = np.random.default_rng(seed)
