@@ -34,7 +34,7 @@ from flax import struct
 
 from jaxheat import plant as plant_models
 from jaxheat import stratified
-from jaxheat.params import WATER_C
+from jaxheat.params import WATER_C, check_range, finite_values
 
 CAPACITY_COEFFS = (0.563, 0.0437, 0.000039, 0.0055, -0.000148, -0.000145)  # OCHRE 0.9.2, WaterHeater.py
 COP_COEFFS = (1.1332, 0.063, -0.0000979, -0.00972, -0.0000214, -0.000686)
@@ -82,18 +82,18 @@ class HeatPumpParams(stratified.StratifiedParams):
             raise ValueError(f"{name}.upper_element_height must be a height in [0, 1]: the backup element")
         if not 0.0 <= self.sensor_upper_weight <= 1.0:
             raise ValueError(f"{name}.sensor_upper_weight must be in [0, 1], got {self.sensor_upper_weight!r}")
-        values = {f: np.asarray(getattr(self, f), np.float64) for f in
+        values = {f: finite_values(f"{name}.{f}", getattr(self, f)) for f in
                   ("compressor_w", "cop_nominal", "fan_w", "parasitic_w", "wetbulb_c", "lockout_low_c",
                    "lockout_high_c", "min_on_s", "lower_backup_below_c")}
         for field in ("compressor_w", "cop_nominal"):
-            stratified._require(f"{name}.{field}", values[field] > 0, "> 0", values[field])
+            check_range(f"{name}.{field}", values[field] > 0, "> 0", values[field])
         for field in ("fan_w", "parasitic_w", "min_on_s"):
-            stratified._require(f"{name}.{field}", values[field] >= 0, ">= 0", values[field])
-        stratified._require(f"{name}.wetbulb_c", values["wetbulb_c"] <= np.asarray(self.ambient_c) + 1e-9,
+            check_range(f"{name}.{field}", values[field] >= 0, ">= 0", values[field])
+        check_range(f"{name}.wetbulb_c", values["wetbulb_c"] <= np.asarray(self.ambient_c) + 1e-9,
                             "<= ambient_c (a wet bulb is never warmer than the dry bulb)", values["wetbulb_c"])
-        stratified._require(f"{name}.lockout_high_c", values["lockout_high_c"] > values["lockout_low_c"],
+        check_range(f"{name}.lockout_high_c", values["lockout_high_c"] > values["lockout_low_c"],
                             "> lockout_low_c", values["lockout_high_c"])
-        stratified._require(f"{name}.lower_backup_below_c", (values["lower_backup_below_c"] > WATER_C[0]) &
+        check_range(f"{name}.lower_backup_below_c", (values["lower_backup_below_c"] > WATER_C[0]) &
                             (values["lower_backup_below_c"] < WATER_C[1]), f"in ({WATER_C[0]:g}, {WATER_C[1]:g}) degC",
                             values["lower_backup_below_c"])
 

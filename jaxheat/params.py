@@ -311,14 +311,16 @@ def _is_traced(tree) -> bool:
     return any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree.leaves(tree))
 
 
-def _values(name: str, value) -> np.ndarray:
+def finite_values(name: str, value) -> np.ndarray:
+    """``value`` as float64, or ``ValueError`` naming ``name`` when any of it is not finite."""
     arr = np.asarray(value, dtype=np.float64)
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite, got {value!r}")
     return arr
 
 
-def _check(name: str, ok: np.ndarray, allowed: str, value) -> None:
+def check_range(name: str, ok: np.ndarray, allowed: str, value) -> None:
+    """``ValueError`` "``name`` must be ``allowed``, got ..." (the first bad values) unless ``ok`` holds everywhere."""
     if not np.all(ok):
         bad = np.asarray(value)
         shown = bad.item() if bad.ndim == 0 else bad[~np.broadcast_to(ok, bad.shape)][:3]
@@ -331,13 +333,13 @@ def validate_params(params: HeaterParams) -> HeaterParams:
         raise TypeError(f"params must be a jaxheat.HeaterParams, got {type(params).__name__}")
     if _is_traced(params):
         return params
-    v = {name: _values(f"HeaterParams.{name}", getattr(params, name)) for name in PARAM_FIELDS}
+    v = {name: finite_values(f"HeaterParams.{name}", getattr(params, name)) for name in PARAM_FIELDS}
     for name in ("mass_kg", "cp_j_per_kg_k", "dt_s", "power_on_w"):
-        _check(f"HeaterParams.{name}", v[name] > 0, "> 0", v[name])
+        check_range(f"HeaterParams.{name}", v[name] > 0, "> 0", v[name])
     for name in ("h_w_per_m2_k", "area_m2", "alpha_per_j", "beta_per_c", "band_c"):
-        _check(f"HeaterParams.{name}", v[name] >= 0, ">= 0", v[name])
+        check_range(f"HeaterParams.{name}", v[name] >= 0, ">= 0", v[name])
     for name in ("w_energy", "w_cost", "w_carbon", "w_comfort", "w_cold_l", "w_legionella"):
-        _check(f"HeaterParams.{name}", v[name] >= 0, ">= 0", v[name])
+        check_range(f"HeaterParams.{name}", v[name] >= 0, ">= 0", v[name])
     for name, (lo, hi) in STATIC_RANGES.items():
         k = getattr(params, name)
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not lo <= k <= hi:
@@ -346,18 +348,18 @@ def validate_params(params: HeaterParams) -> HeaterParams:
     if not isinstance(params.continuing, (bool, np.bool_)):
         raise ValueError(f"HeaterParams.continuing must be true or false (or 1 or 0), got {params.continuing!r}")
     for name in WATER_FIELDS:
-        _check(f"HeaterParams.{name}", (v[name] > WATER_C[0]) & (v[name] < WATER_C[1]),
+        check_range(f"HeaterParams.{name}", (v[name] > WATER_C[0]) & (v[name] < WATER_C[1]),
                f"in ({WATER_C[0]:g}, {WATER_C[1]:g}) degC (liquid water in a tank)", v[name])
     for name in ("legionella_hold_s", "legionella_period_s"):
-        _check(f"HeaterParams.{name}", v[name] > 0, "> 0", v[name])
-    _check("HeaterParams.eta", (v["eta"] > 0) & (v["eta"] <= 1), "in (0, 1]", v["eta"])
-    _check("HeaterParams.ambient_c", (v["ambient_c"] > AMBIENT_C[0]) & (v["ambient_c"] < AMBIENT_C[1]),
+        check_range(f"HeaterParams.{name}", v[name] > 0, "> 0", v[name])
+    check_range("HeaterParams.eta", (v["eta"] > 0) & (v["eta"] <= 1), "in (0, 1]", v["eta"])
+    check_range("HeaterParams.ambient_c", (v["ambient_c"] > AMBIENT_C[0]) & (v["ambient_c"] < AMBIENT_C[1]),
            f"in ({AMBIENT_C[0]:g}, {AMBIENT_C[1]:g}) degC (where a tank stands)", v["ambient_c"])
     per_litre = v["power_on_w"] / v["mass_kg"]
-    _check("HeaterParams.power_on_w per litre (power_on_w / mass_kg)", per_litre <= MAX_W_PER_LITRE,
+    check_range("HeaterParams.power_on_w per litre (power_on_w / mass_kg)", per_litre <= MAX_W_PER_LITRE,
            f"<= {MAX_W_PER_LITRE:g} W per litre (1 kg); a heater that strong boils the water in a step", per_litre)
     loss = v["h_w_per_m2_k"] * v["area_m2"] * v["dt_s"] / (v["mass_kg"] * v["cp_j_per_kg_k"])
-    _check("HeaterParams.dt_s as a share of the loss time constant mass_kg*cp_j_per_kg_k/(h_w_per_m2_k*area_m2) "
+    check_range("HeaterParams.dt_s as a share of the loss time constant mass_kg*cp_j_per_kg_k/(h_w_per_m2_k*area_m2) "
            "(the loss factor)", loss <= MAX_LOSS_FACTOR,
            f"<= {MAX_LOSS_FACTOR:g} (the explicit step is inaccurate beyond; use a smaller dt_s)", loss)
     params.validate_extension()
@@ -370,23 +372,23 @@ def validate_task(task: Task) -> Task:
         raise TypeError(f"task must be a jaxheat.Task, got {type(task).__name__}")
     if _is_traced(task):
         return task
-    t0 = _values("Task.t0_c", task.t0_c)
-    target = _values("Task.target_c", task.target_c)
-    deadline = _values("Task.deadline_steps", task.deadline_steps)
+    t0 = finite_values("Task.t0_c", task.t0_c)
+    target = finite_values("Task.target_c", task.target_c)
+    deadline = finite_values("Task.deadline_steps", task.deadline_steps)
     water = f"in ({WATER_C[0]:g}, {WATER_C[1]:g}) degC (liquid water in a tank)"
-    _check("Task.t0_c", (t0 > WATER_C[0]) & (t0 < WATER_C[1]), water, t0)
-    _check("Task.target_c", (target > WATER_C[0]) & (target < WATER_C[1]), water, target)
-    _check("Task.deadline_steps", (deadline >= 1) & (deadline == np.round(deadline)), "an integer >= 1", deadline)
-    _check("Task.deadline_steps", deadline <= 100_000, "<= 100000", deadline)
-    age = _values("Task.legionella_age_s", 0.0 if task.legionella_age_s is None else task.legionella_age_s)
-    _check("Task.legionella_age_s", age >= 0, ">= 0 s", age)
+    check_range("Task.t0_c", (t0 > WATER_C[0]) & (t0 < WATER_C[1]), water, t0)
+    check_range("Task.target_c", (target > WATER_C[0]) & (target < WATER_C[1]), water, target)
+    check_range("Task.deadline_steps", (deadline >= 1) & (deadline == np.round(deadline)), "an integer >= 1", deadline)
+    check_range("Task.deadline_steps", deadline <= 100_000, "<= 100000", deadline)
+    age = finite_values("Task.legionella_age_s", 0.0 if task.legionella_age_s is None else task.legionella_age_s)
+    check_range("Task.legionella_age_s", age >= 0, ">= 0 s", age)
     shapes = [np.shape(task.t0_c), np.shape(task.target_c), np.shape(task.deadline_steps), age.shape]
     for name in SIGNAL_FIELDS:
         if getattr(task, name) is None:
             continue
-        signal = _values(f"Task.{name}", getattr(task, name))
+        signal = finite_values(f"Task.{name}", getattr(task, name))
         if name == "draw_l":
-            _check("Task.draw_l", signal >= 0, ">= 0 litres per step", signal)
+            check_range("Task.draw_l", signal >= 0, ">= 0 litres per step", signal)
         if signal.ndim == 0:
             continue
         if signal.shape[-1] < deadline.max():
@@ -420,7 +422,7 @@ def validate_draws(params: HeaterParams, task: Task) -> None:
         ok = draw <= mass
     except ValueError:
         return  # shapes that do not line up are refused by the batch checks
-    _check("Task.draw_l", ok, f"<= the tank's HeaterParams.mass_kg ({float(np.min(mass)):g} litres) in every step", draw)
+    check_range("Task.draw_l", ok, f"<= the tank's HeaterParams.mass_kg ({float(np.min(mass)):g} litres) in every step", draw)
 
 
 TRUE_WORDS, FALSE_WORDS = ("true", "1", "yes", "on"), ("false", "0", "no", "off")

@@ -59,7 +59,7 @@ import numpy as np
 from flax import struct
 
 from jaxheat import plant as plant_models
-from jaxheat.params import MAX_LOSS_FACTOR, WATER_C, HeaterParams
+from jaxheat.params import MAX_LOSS_FACTOR, WATER_C, HeaterParams, check_range, finite_values
 
 WATER_CONDUCTIVITY_W_PER_M_K = 0.6406  # OCHRE's Models/Water.py
 MAX_NODES = 64
@@ -98,31 +98,25 @@ class StratifiedParams(HeaterParams):
                 element_node(self, self.lower_element_height):
             raise ValueError(f"{name}.upper_element_height {self.upper_element_height} puts the upper element in the "
                              f"lower element's node at {n} nodes; give it a height above the lower one's node")
-        values = {f: np.asarray(getattr(self, f), np.float64) for f in
+        values = {f: finite_values(f"{name}.{f}", getattr(self, f)) for f in
                   ("height_m", "conductivity_w_per_m_k", "upper_on_below_c", "upper_off_c", "tap_c")}
-        _require(f"{name}.height_m", values["height_m"] > 0, "> 0 m", values["height_m"])
-        _require(f"{name}.conductivity_w_per_m_k", values["conductivity_w_per_m_k"] >= 0, ">= 0",
+        check_range(f"{name}.height_m", values["height_m"] > 0, "> 0 m", values["height_m"])
+        check_range(f"{name}.conductivity_w_per_m_k", values["conductivity_w_per_m_k"] >= 0, ">= 0",
                  values["conductivity_w_per_m_k"])
         for field in ("upper_on_below_c", "upper_off_c"):
-            _require(f"{name}.{field}", (values[field] > WATER_C[0]) & (values[field] < WATER_C[1]),
+            check_range(f"{name}.{field}", (values[field] > WATER_C[0]) & (values[field] < WATER_C[1]),
                      f"in ({WATER_C[0]:g}, {WATER_C[1]:g}) degC", values[field])
-        _require(f"{name}.upper_off_c", values["upper_off_c"] >= values["upper_on_below_c"],
+        check_range(f"{name}.upper_off_c", values["upper_off_c"] >= values["upper_on_below_c"],
                  ">= upper_on_below_c", values["upper_off_c"])
-        _require(f"{name}.tap_c", values["tap_c"] < WATER_C[1], f"< {WATER_C[1]:g} degC", values["tap_c"])
+        check_range(f"{name}.tap_c", values["tap_c"] < WATER_C[1], f"< {WATER_C[1]:g} degC", values["tap_c"])
         if n > 1:
             conduction = np.asarray(conductance_w_per_k(self) * self.dt_s / node_capacity_j_per_k(self))
-            _require(f"{name}.dt_s as a share of a node's conduction time constant C/G (G dt / C)",
+            check_range(f"{name}.dt_s as a share of a node's conduction time constant C/G (G dt / C)",
                      conduction <= MAX_CONDUCTION_FACTOR, f"<= {MAX_CONDUCTION_FACTOR:g} (use a smaller dt_s or "
                      "fewer nodes)", conduction)
             top_loss = np.asarray(node_loss_w_per_k(self)[0] * self.dt_s / node_capacity_j_per_k(self))
-            _require(f"{name}.dt_s as a share of the top node's loss time constant C/UA_0", top_loss <= MAX_LOSS_FACTOR,
+            check_range(f"{name}.dt_s as a share of the top node's loss time constant C/UA_0", top_loss <= MAX_LOSS_FACTOR,
                      f"<= {MAX_LOSS_FACTOR:g} (use a smaller dt_s or fewer nodes)", top_loss)
-
-
-def _require(field: str, ok, allowed: str, value) -> None:
-    if not np.all(ok):
-        bad = np.asarray(value)[~np.asarray(ok)] if np.ndim(value) else value
-        raise ValueError(f"{field} must be {allowed}, got {np.ravel(bad)[0] if np.ndim(bad) else float(bad):g}")
 
 
 @struct.dataclass
