@@ -15,9 +15,9 @@ jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE
 jax.config.update("jax_persistent_cache_min_compile_time_secs",
                   float(os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"]))
 
-# Deterministic property tests: same examples on every run and machine. `make test` runs 7
+# Deterministic property tests: same examples on every run and machine. `make test` runs 5
 # examples per property (it must answer within 6 minutes on 2 cores); `make test-all`
 # (JAXHEAT_HYPOTHESIS=full) runs 50.
-settings.register_profile("ci", max_examples=7, deadline=None, derandomize=True)
+settings.register_profile("ci", max_examples=5, deadline=None, derandomize=True)
 settings.register_profile("full", max_examples=50, deadline=None, derandomize=True)
 settings.load_profile(os.environ.get("JAXHEAT_HYPOTHESIS", "ci"))

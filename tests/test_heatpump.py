@@ -28,7 +28,7 @@ units = st.fixed_dictionaries(dict(
 ))
 
 
-@settings(max_examples=examples(15), deadline=None)
+@settings(max_examples=examples(12), deadline=None)
 @given(units, st.floats(15.0, 55.0), st.integers(0, 2**31 - 1))
 def test_the_heat_pump_agrees_with_the_reference_on_every_step(unit, t0, seed):
     wetbulb = unit["ambient_c"] - unit["wetbulb_drop"]

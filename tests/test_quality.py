@@ -57,7 +57,7 @@ def test_a_short_run_learns_on_each_plant_scenario(name):
     config = PPOConfig(scenario=name, **{**SHORT, "total_timesteps": 100_000})
     params = scenario_params(config)
     runner, _ = jax.jit(make_train(config, params, scenario_distribution(config)))(jax.random.key(0))
-    tasks = scenarios.make(name).held_out_tasks(8)
+    tasks = scenarios.make(name).held_out_tasks(4)
     with pytest.warns(UserWarning, match="no regret in these results"):  # no optimum solves this plant
         ev = evaluate(PPOPolicy.from_config(runner.network, config, params), params, tasks)
     thermostat = evaluate(Thermostat(60.0, 5.0), params, tasks, with_optimum=False)

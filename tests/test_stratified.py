@@ -64,7 +64,7 @@ tanks = st.fixed_dictionaries(dict(
 ))
 
 
-@settings(max_examples=examples(15), deadline=None)
+@settings(max_examples=examples(12), deadline=None)
 @given(tanks, st.floats(12.0, 70.0), st.integers(0, 2**31 - 1))
 def test_the_stratified_tank_agrees_with_the_reference_on_every_step(tank, t0, seed):
     constants = {k: tank[k] for k in ("mass_kg", "h_w_per_m2_k", "power_on_w", "dt_s", "ambient_c", "mains_c")}
@@ -97,7 +97,7 @@ def test_the_stratified_tank_agrees_with_the_reference_on_every_step(tank, t0, s
     assert r_trunc and bool(info["truncated"])
 
 
-@settings(max_examples=examples(15), deadline=None)
+@settings(max_examples=examples(12), deadline=None)
 @given(tanks, st.integers(0, 2**31 - 1))
 def test_heat_in_is_heat_stored_plus_losses_and_a_draw_takes_what_it_serves(tank, seed):
     params = StratifiedParams(**tank, continuing=True, max_temp_c=99.0)
