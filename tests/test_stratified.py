@@ -204,3 +204,11 @@ def test_bad_stratified_fields_are_refused_by_name(field, value, message):
 def test_too_many_nodes_for_the_step_is_refused_with_the_remedy():
     with pytest.raises(ValueError, match=r"conduction time constant.*use a smaller dt_s or fewer nodes"):
         validate_params(StratifiedParams(mass_kg=300.0, nodes=64, height_m=0.3, dt_s=600.0, h_w_per_m2_k=0.1))
+
+
+def test_mcts_with_a_closed_form_rollout_is_refused_with_what_runs_instead():
+    from jaxheat.controllers.mcts import MctsPlanner
+
+    with pytest.raises(ValueError, match=r"MctsPlanner cannot run here.*StratifiedTank \(for its rollout leaf, "
+                                         r"LatestStart\); a 'random' or 'zero' leaf"):
+        evaluate(MctsPlanner.create(), StratifiedParams(), Task(40.0, 60.0, 4), with_optimum=False)

@@ -19,6 +19,7 @@ hook                      meaning                                               
 ``per_params_prepare``    ``prepare`` reads the params' values, so a batch of       True
                           tanks is prepared once per distinct tank
 ``requires``              capabilities of the params it needs (:data:`REQUIREMENTS`)  ()
+``requirement_note``      why it needs one, and what to run instead (for the error)  ""
 ``prepare_episodes``      per-episode work at the start of a rollout (the optimum   returns self
                           plans each task whose signals vary)
 ``act_batch``             actions of a whole batch (the mctx planner searches all   vmap of act
@@ -95,6 +96,9 @@ class ControllerBase:
     def failure(self) -> BaseException | None:
         return None
 
+    def requirement_note(self, need: str) -> str:
+        return ""
+
 
 @struct.dataclass
 class _Adapted(ControllerBase):
@@ -117,12 +121,14 @@ def as_controller(controller) -> ControllerBase:
 
 def check_requirements(controller, params: HeaterParams) -> None:
     """``ValueError`` naming the controller and the capability it needs that ``params`` lack."""
-    for need in as_controller(controller).requires:
+    adapted = as_controller(controller)
+    for need in adapted.requires:
         test, meaning = REQUIREMENTS[need]
         if not test(params):
             if meaning.endswith("this plant is "):
                 meaning += type(plant_for(params)).__name__
-            raise ValueError(f"{type(controller).__name__} cannot run here: it needs {meaning}")
+            raise ValueError(f"{type(controller).__name__} cannot run here: it needs {meaning}"
+                             f"{adapted.requirement_note(need)}")
 
 
 def batched_act(controller, params: HeaterParams, states: EnvState, keys: jax.Array) -> jax.Array:

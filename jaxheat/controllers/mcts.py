@@ -260,6 +260,12 @@ class MctsPlanner(ControllerBase):
         rollout = self.rollout_controller
         return () if self.config.leaf != "rollout" or rollout is None else as_controller(rollout).requires
 
+    def requirement_note(self, need: str) -> str:
+        """Only its rollout leaf needs anything: say which, and what runs on any plant."""
+        return (f" (for its rollout leaf, {type(self.rollout_controller).__name__}); a 'random' or 'zero' leaf "
+                "(jaxheat evaluate --leaf random), or a rollout controller that reads only the sensor such as "
+                "Thermostat, runs on any plant")
+
     def prepare(self, params, num_steps: int):
         return self.replace(horizon=int(num_steps))
 
