@@ -27,7 +27,6 @@ import numpy as np
 
 import jaxheat
 from jaxheat import versus_ochre as vs
-from jaxheat.controllers import Thermostat
 from jaxheat.draws import load_vdi_4655
 from jaxheat.env import init_state
 from jaxheat.params import Task
@@ -46,9 +45,7 @@ def day_bank() -> np.ndarray:
 
 def throughput(nodes: int, heaters: int, days: int, bank: jax.Array) -> float:
     """Tank-steps per second of ``heaters`` tanks for ``days`` days back to back."""
-    params, controller = vs.our_setup("resistance", nodes, None)
-    thermostat = Thermostat(setpoint_c=vs.SETPOINT_C, deadband_c=vs.RESISTANCE_DEADBAND_C)
-    assert controller == thermostat
+    params, thermostat = vs.our_setup("resistance", nodes, None)  # OCHRE's tank and thermostat
 
     def policy(state, key):  # the README's pattern: jaxheat.rollout with totals, a controller's act
         return thermostat.act(params, state.env_state, key)

@@ -106,7 +106,7 @@ def main(argv=None) -> int:
         if case.name == "standard day":
             saved["standard day|litres"] = case.litres
         figures = vs.agreement(case, vs.run_ours(case, model, nodes), theirs)
-        for name, value, target, met in vs.rows(case, model, nodes, theirs):
+        for name, value, target, met in vs.rows(figures, model):
             table.append((case.name, f"{model} {nodes}", name, value, target, met))
         print(f"{case.name:14s} {model:10s} {nodes:2d} nodes: ours {figures['ours_kwh_per_day']:.3f} "
               f"OCHRE {figures['ochre_kwh_per_day']:.3f} kWh/day; heat the draws and losses took: "

@@ -162,14 +162,12 @@ def agreement(case: Case, ours: dict, theirs: dict) -> dict:
     return out
 
 
-def rows(case: Case, model: str, nodes: int, theirs: dict) -> list[tuple[str, float, float, bool]]:
-    """``(figure, value, target, met)`` for one case and model."""
-    figures = agreement(case, run_ours(case, model, nodes), theirs)
-    energy_target = TARGETS["heat_pump_energy_pct" if model == "heat-pump" else "energy_pct"]
-    out = [("energy_pct", figures["energy_pct"], energy_target, abs(figures["energy_pct"]) <= energy_target),
-           ("outlet_rmse_c", figures["outlet_rmse_c"], TARGETS["outlet_rmse_c"],
-            figures["outlet_rmse_c"] <= TARGETS["outlet_rmse_c"])]
-    if "bath_min_outlet_c" in figures:
-        out.append(("bath_min_outlet_c", figures["bath_min_outlet_c"], TARGETS["bath_min_outlet_c"],
-                    abs(figures["bath_min_outlet_c"]) <= TARGETS["bath_min_outlet_c"]))
-    return out
+def target(figure: str, model: str) -> float:
+    """The target of an agreement figure (:data:`TARGETS`): the heat pump's energy has its own."""
+    return TARGETS["heat_pump_energy_pct" if figure == "energy_pct" and model == "heat-pump" else figure]
+
+
+def rows(figures: dict, model: str) -> list[tuple[str, float, float, bool]]:
+    """``(figure, value, target, met)`` of :func:`agreement`'s figures for one case and model."""
+    return [(name, figures[name], target(name, model), abs(figures[name]) <= target(name, model))
+            for name in ("energy_pct", "outlet_rmse_c", "bath_min_outlet_c") if name in figures]

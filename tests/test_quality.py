@@ -44,7 +44,7 @@ def test_every_registered_builtin_scenario_has_a_quality_test():
 
 
 # plant scenario -> (the energy it saves on: net heat or metered electricity, largest share of
-# the 60 C thermostat's, most cold litres a day). A 100k-step run measured 0.83x of the
+# the 60 C thermostat's, most cold litres a day). On 8 held-out days a 100k-step run measured 0.83x of the
 # thermostat's net heat and 0 L on the stratified tank, 0.44x of its electricity and 0 L on
 # the heat pump; never heating serves 14.6 L and 3.1 L cold a day, always heating 1.6x and 4x the energy.
 PLANT_LIMITS = {"daily-stratified": ("net_heat_wh", 0.95, 2.0), "daily-heat-pump": ("elec_wh", 0.8, 1.5)}

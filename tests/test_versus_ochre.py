@@ -53,6 +53,5 @@ def test_the_targets_met_are_the_ones_reported(reference):
     """Every figure meets its target but the bath day's energy at 12 nodes (docs/plants.md says why)."""
     unmet = [(case, model, nodes, name) for (case, model, nodes), figures in MEASURED.items()
              for name, value in figures.items()
-             if abs(value) > vs.TARGETS["heat_pump_energy_pct" if (name == "energy_pct" and model == "heat-pump")
-                                        else name]]
+             if abs(value) > vs.target(name, model)]
     assert unmet == [("bath", "resistance", 12, "energy_pct")]
