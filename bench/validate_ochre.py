@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxheat import versus_ochre as vs
+from jaxheat.draws import read_draws_csv
 
 ROOT = Path(__file__).resolve().parents[1]
 SIDE = ROOT / "bench" / "ochre_side.py"
@@ -46,24 +47,11 @@ def run_ochre(python: Path, case: vs.Case, model: str, nodes: int) -> dict:
             return {name: data[name] for name in data.files}
 
 
-def read_draws(path: Path) -> np.ndarray:
-    with path.open(newline="") as f:
-        reader = csv.DictReader(f)
-        if reader.fieldnames is None or "litres" not in reader.fieldnames:
-            raise SystemExit(f"{path}: needs a header with a 'litres' column (one row per minute), "
-                             f"got {reader.fieldnames}")
-        litres = []
-        for line, row in enumerate(reader, start=2):
-            try:
-                value = float(row["litres"])
-            except ValueError:
-                raise SystemExit(f"{path}:{line}: litres must be a number, got {row['litres']!r}") from None
-            if not np.isfinite(value) or value < 0:
-                raise SystemExit(f"{path}:{line}: litres must be a finite number >= 0, got {value}")
-            litres.append(value)
-    if not litres:
-        raise SystemExit(f"{path}: no rows")
-    return np.asarray(litres)
+def draws_or_exit(path: Path) -> np.ndarray:
+    try:
+        return read_draws_csv(path)  # one row per minute here
+    except ValueError as err:
+        raise SystemExit(f"error: {err}") from None
 
 
 def standard_day(python: Path) -> vs.Case:
@@ -93,7 +81,7 @@ def main(argv=None) -> int:
             raise SystemExit(f"--nodes must be >= 1, got {args.nodes}")
         if args.tempered is not None and not 0 < args.tempered < 100:
             raise SystemExit(f"--tempered must be in (0, 100) degC, got {args.tempered}")
-        cases = [(vs.Case(args.draws.name, read_draws(args.draws), tempered_c=args.tempered), args.model, args.nodes)]
+        cases = [(vs.Case(args.draws.name, draws_or_exit(args.draws), tempered_c=args.tempered), args.model, args.nodes)]
     else:
         built_in = [standard_day(args.ochre_python), vs.vdi_week_case(), vs.bath_day_case()]
         cases = [(case, model, nodes) for case in built_in for model, nodes in RUNS]

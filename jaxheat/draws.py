@@ -172,6 +172,32 @@ def load_vdi_4655(persons: int = 4, kwh_per_person_year: float = 500.0, delta_c:
     return np.asarray(draws, np.float32), labels
 
 
+def read_draws_csv(path) -> np.ndarray:
+    """A draw schedule from a CSV with a ``litres`` column: the litres drawn in each step,
+    one row per step (``ValueError`` naming the row when a value is not a number >= 0)."""
+    path = Path(path)
+    try:
+        with path.open(newline="") as f:
+            reader = csv.DictReader(f)
+            if reader.fieldnames is None or "litres" not in reader.fieldnames:
+                raise ValueError(f"{path}: needs a header with a 'litres' column (one row per step), "
+                                 f"got {reader.fieldnames}")
+            litres = []
+            for line, row in enumerate(reader, start=2):
+                try:
+                    value = float(row["litres"])
+                except (TypeError, ValueError):
+                    raise ValueError(f"{path}:{line}: litres must be a number, got {row['litres']!r}") from None
+                if not np.isfinite(value) or value < 0:
+                    raise ValueError(f"{path}:{line}: litres must be a finite number >= 0, got {value}")
+                litres.append(value)
+    except OSError as err:
+        raise ValueError(f"cannot read draws {path}: {err.strerror or err}") from None
+    if not litres:
+        raise ValueError(f"{path}: no rows")
+    return np.asarray(litres)
+
+
 def vdi_week(persons: int = 4, region: int = 4, season: str = "W"):
     """Seven consecutive VDI days (Monday first) of one region and season (W, U or S):
     workdays alternate cloudy and clear, Saturday and Sunday are the Sunday type; [5040]."""

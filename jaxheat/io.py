@@ -178,3 +178,10 @@ def write_table(path: str | Path, rows: Sequence[dict], columns: Sequence[str] |
     if path.suffix not in TABLE_SUFFIXES:
         raise ValueError(f"table path must end in {', '.join(TABLE_SUFFIXES)}, got {path}")
     return atomic_write_text(path, table_text(rows, path.suffix[1:], columns))
+
+
+def totals_text(elec_wh: float, heat_wh: float, draw_l: float, cold_l: float) -> str:
+    """One run's totals as ``jaxheat evaluate --tasks`` and ``jaxheat control --replay-week``
+    both print them, so that the two can be compared as printed."""
+    return (f"{elec_wh / 1000:.3f} kWh metered, {heat_wh / 1000:.3f} kWh delivered, {draw_l:.1f} L drawn, "
+            f"{cold_l:.2f} L served below t_min_c")

@@ -40,8 +40,29 @@ def test_evaluate_writes_csv_and_json(tmp_path, capsys):
     (["simulate", "--controller", "ppo"], "--checkpoint"),
     (["evaluate", "--n-tasks", "0"], "--n-tasks"),
     (["evaluate", "--out", "x.txt"], ".csv or .json"),
+    (["evaluate", "--tasks", "week:4:W"], "scenario 'paper' names no tasks"),
+    (["evaluate", "--scenario", "daily", "--tasks", "week:16:W"], "region 1-15"),
+    (["evaluate", "--scenario", "daily", "--tasks", "month:1"], "draws:FILE.csv"),
+    (["evaluate", "--scenario", "daily", "--tasks", "draws:/no/such.csv"], "cannot read draws /no/such.csv"),
+    (["evaluate", "--scenario", "daily", "--tasks", "week:4:W", "--n-tasks", "3"], "not both"),
+    (["evaluate", "--controller", "exported"], "--policy"),
 ])
 def test_bad_command_lines_exit_with_a_clear_error(argv, message):
     with pytest.raises(SystemExit) as exit_info:
         main(argv)
     assert message in str(exit_info.value)
+
+
+def test_evaluate_runs_your_own_draws_as_one_continuing_task(tmp_path, capsys):
+    """``--tasks draws:FILE.csv``: a CSV of litres per step is one task, as long as the file;
+    the totals line sums it (what ``jaxheat control --replay-week`` prints too)."""
+    litres = [0.0] * 30
+    litres[5], litres[20] = 12.0, 30.0
+    (tmp_path / "mine.csv").write_text("litres\n" + "".join(f"{v}\n" for v in litres))
+    assert main(["evaluate", "--scenario", "daily", "--controller", "thermostat", "--tasks",
+                 f"draws:{tmp_path / 'mine.csv'}", "--no-optimum", "--no-progress"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert "1 task(s) of 30 steps" in out[0] and ", 42.0 L drawn, " in out[1]
+    (tmp_path / "bad.csv").write_text("litres\n1\n-2\n")
+    with pytest.raises(SystemExit, match=r"bad.csv:3: litres must be a finite number >= 0"):
+        main(["evaluate", "--scenario", "daily", "--tasks", f"draws:{tmp_path / 'bad.csv'}"])

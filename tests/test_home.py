@@ -41,11 +41,11 @@ def _free_port() -> int:
 class Broker:
     """amqtt in a subprocess: it can be killed and restarted on the same port."""
 
-    def __init__(self):
-        self.port, self.proc = _free_port(), None
+    def __init__(self, options=()):
+        self.port, self.proc, self.options = _free_port(), None, list(options)
 
     def start(self):
-        self.proc = subprocess.Popen([sys.executable, str(HERE / "mqtt_broker.py"), str(self.port)],
+        self.proc = subprocess.Popen([sys.executable, str(HERE / "mqtt_broker.py"), str(self.port), *self.options],
                                      stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
         assert self.proc.stdout.readline().strip() == "ready"
 
@@ -73,7 +73,7 @@ class FakeClock:
         self.t += max(seconds, 0.0)
 
 
-def _config(tmp_path, port, kind="latest-start", **safety):
+def _config(tmp_path, port, kind="latest-start", mqtt_lines="", **safety):
     tank = tmp_path / "tank.json"
     tank.write_text(json.dumps({"params": {n: float(getattr(HOME, n)) for n in PARAM_FIELDS}}))
     text = f"""
@@ -83,6 +83,7 @@ state_dir = "{tmp_path / 'state'}"
 host = "127.0.0.1"
 port = {port}
 client_id = "jaxheat-test"
+{mqtt_lines}
 [topics]
 temperature = "home/tank/temperature"
 relay = "home/tank/relay/set"
@@ -227,6 +228,51 @@ def test_a_broker_outage_is_survived_and_marked_in_the_trace(tmp_path, broker):
     assert notes[10:15] == ["broker down"] * 5 and all(n == "" for n in notes[:10] + notes[15:])
     assert all(r[2] == "" for r in rows[10:15])  # the relay's state is unknown there
     assert ("jaxheat/tank/availability", "online") in tank.seen[seen_before:]  # announced again once back
+
+
+def test_tls_and_credentials_connect_and_a_wrong_password_is_refused(tmp_path, caplog):
+    """[mqtt] tls, ca_file, username and password against a broker that serves only TLS and
+    only its users: the service connects and commands the relay; a wrong password is
+    refused (logged) and then nothing is sent."""
+    from pwdlib import PasswordHash
+    from pwdlib.hashers.argon2 import Argon2Hasher
+
+    certs = HERE / "data" / "tls"
+    (tmp_path / "passwd").write_text(f"jaxheat:{PasswordHash((Argon2Hasher(),)).hash('s3cret')}\n"
+                                     f"tank:{PasswordHash((Argon2Hasher(),)).hash('tank')}\n")
+    broker = Broker(["--tls", str(certs), "--password-file", str(tmp_path / "passwd")])
+    broker.start()
+    try:
+        lines = f'username = "jaxheat"\npassword = "s3cret"\ntls = true\nca_file = "{certs / "ca.pem"}"'
+        config = _config(tmp_path, broker.port, mqtt_lines=lines)
+        assert config.mqtt.tls and config.mqtt.username == "jaxheat"
+        tank = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2, client_id="tank")
+        tank.username_pw_set("tank", "tank")
+        tank.tls_set(ca_certs=str(certs / "ca.pem"))
+        commands = []
+        tank.on_message = lambda c, u, m: commands.append(m.payload.decode())
+        tank.on_connect = lambda c, *a: c.subscribe(config.topics.relay, qos=1)
+        tank.connect("127.0.0.1", broker.port)
+        tank.loop_start()
+        clock = FakeClock(START + 3 * 3600.0)
+        service = _connected_service(config, clock)
+        tank.publish(config.topics.temperature, "45.0", qos=1).wait_for_publish(5)
+        _until(lambda: "temperature" in service.latest)
+        decision = service.step()
+        _until(lambda: commands and commands[-1] == ("ON" if decision.relay else "OFF"))
+        service.close()
+        tank.loop_stop()
+
+        wrong = _config(tmp_path, broker.port, mqtt_lines=lines.replace("s3cret", "wrong"))
+        refused = ControlService(wrong, build_controller(wrong, live=True), clock=clock)
+        refused.connect()
+        _until(lambda: "MQTT connection refused" in caplog.text)
+        assert not refused.connected.is_set()
+        refused.step()  # nothing reaches the relay: the step is marked
+        refused.close()
+        assert (Path(wrong.state_dir) / "trace.csv").read_text().splitlines()[-1].endswith("broker down")
+    finally:
+        broker.kill()
 
 
 @pytest.mark.parametrize("payload", [b"hot", b"nan", b"1e9", b"", b"{\"temp\": ", b"{\"temperature\": \"x\"}"])
@@ -457,6 +503,20 @@ def test_a_replayed_vdi_week_equals_evaluate_of_the_same_guarded_policy(tmp_path
     assert float(ev["elec_wh"][0]) == totals["elec_wh"] and int(ev["on_steps"][0]) == sum(d.relay for d in decisions)
     assert float(ev["cold_l"][0]) == pytest.approx(totals["cold_l"], rel=1e-6)
 
+    # As printed: with a guard that overrides nothing (no hold times, the hard maximum above the
+    # policy's), the replay's totals line is `jaxheat evaluate --tasks week:4:W`'s, character for character.
+    (tmp_path / "neutral.toml").write_text((tmp_path / "week.toml").read_text()
+                                           + "[safety]\nmax_temp_c = 90\nmin_on_s = 0\nmin_off_s = 0\n")
+    assert main(["--config", str(tmp_path / "neutral.toml"), "--replay-week", "4:W"]) == 0
+    replayed = capsys.readouterr().out.splitlines()
+    assert replayed[-1] == "the guard overrode none of the 5040 decisions"
+    from jaxheat.apps.cli import main as jaxheat_main
+
+    assert jaxheat_main(["evaluate", "--scenario", "daily", "--controller", "exported", "--policy",
+                         str(tmp_path / "daily.npz"), "--tasks", "week:4:W", "--no-progress", "--no-optimum"]) == 0
+    evaluated = capsys.readouterr().out.splitlines()
+    assert "L served below t_min_c" in replayed[1] and evaluated[1] == replayed[1]
+
 
 def test_kill_9_and_restart_resumes_its_history_and_totals(tmp_path, broker):
     """The service as a process (`jaxheat control`, 1 s steps, real time) is killed with
@@ -495,3 +555,21 @@ def test_a_tank_file_without_the_constants_is_refused_naming_them(tmp_path):
     (tmp_path / "tank.json").write_text(json.dumps({"params": {"mass_kg": 150.0, "power_on_w": 3000.0}}))
     with pytest.raises(ValueError, match=r"lacks \['cp_j_per_kg_k', 'h_w_per_m2_k'.*jaxheat identify"):
         build_controller(config, live=True)
+
+
+def test_a_jump_is_refused_once_and_a_confirmed_level_is_accepted(tmp_path):
+    """A spike up or down is implausible for one step and does not latch the fallback; a fall
+    as fast as a big draw makes is plausible; a new level that the next reading confirms is
+    taken (max_rise_c 10, max_fall_c 40 by default)."""
+    config = _config(tmp_path, 1883, kind="thermostat", min_on_s=0, min_off_s=0)
+    assert (config.safety.max_rise_c, config.safety.max_fall_c) == (10.0, 40.0)
+    controller = build_controller(config, live=True)
+    from jaxheat.apps.home.control import ControlState
+
+    state = ControlState()
+    readings = [60.0, 35.0, 95.0, 36.0, -8.0, 36.5, 52.0, 52.5, 53.0]
+    fallbacks = [controller.step(state, START + k * DT, x, START + k * DT).fallback for k, x in enumerate(readings)]
+    assert fallbacks == [False, False, True, False, True, False, True, False, False]
+    assert state.last_temp_c == 53.0
+    old = _config(tmp_path, 1883, max_jump_c=5)  # the older key sets both
+    assert (old.safety.max_rise_c, old.safety.max_fall_c) == (5.0, 5.0)

@@ -119,3 +119,22 @@ def test_a_host_function_that_fails_mid_run_is_reported_as_its_own_error():
     with pytest.raises(RuntimeError, match="HostPolicy failed during the rollout: its host code raised "
                                            "ZeroDivisionError: the sensor bus is gone"):
         evaluate(policy, HeaterParams(), TaskDistribution().sample(jax.random.key(0), (4,)), with_optimum=False)
+
+
+def test_an_exported_policy_on_numpy_acts_as_its_jax_checkpoint(tmp_path):
+    """``HostPolicy.from_numpy`` (``--controller exported``): the export of a PPO checkpoint
+    makes the checkpoint's decisions, and it carries the checkpoint's training domain."""
+    from jaxheat.deploy import NumpyPolicy, export_policy
+    from tests.corpus import cases
+    from train.checkpoint import load_policy
+
+    checkpoint = load_policy(cases.POLICIES / "paper.msgpack")
+    exported = HostPolicy.from_numpy(NumpyPolicy.load(export_policy(checkpoint, tmp_path / "paper.npz")))
+    assert exported.features == checkpoint.features and exported.obs_width == 4
+    params = jaxheat.HeaterParams()
+    tasks = jaxheat.TaskDistribution().sample(jax.random.key(3), (40,))
+    ours, theirs = evaluate(exported, params, tasks), evaluate(checkpoint, params, tasks)
+    np.testing.assert_array_equal(ours["on_steps"], theirs["on_steps"])
+    np.testing.assert_array_equal(ours["episode_return"], theirs["episode_return"])
+    with pytest.raises(ValueError, match="outside its training domain: it was trained on one tank"):
+        evaluate(exported, params.replace(mass_kg=80.0), tasks)

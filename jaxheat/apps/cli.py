@@ -18,7 +18,7 @@ from jaxheat.apps.registry import count
 from jaxheat.apps.reproduce import add_reproduce_parser
 from jaxheat.evaluate import MEMORY_ENV, evaluate, memory_plan
 from jaxheat.identify import identify, read_trace
-from jaxheat.io import atomic_write_text, check_output_path, os_error_text, trajectory_text, write_table
+from jaxheat.io import atomic_write_text, check_output_path, os_error_text, totals_text, trajectory_text, write_table
 from jaxheat.params import PARAM_FIELDS, Task, load_params, validate_params, validate_task
 from train.cli import HelpFormatter, add_export_parser, add_train_parser
 
@@ -34,10 +34,12 @@ def parse_params(args):
         raise SystemExit(f"error: {err}") from None
 
 
-def build_controller(args):
-    """The controller the command line names, from the registry; bad options exit with their error."""
+def build_controller(args, tank=None):
+    """The controller the command line names, from the registry; bad options exit with their
+    error. ``tank``: the one tank evaluated (HeaterParams), for an exported any-tank policy."""
     options = {dest: getattr(args, dest, None) for dest in registry.OPTIONS}
-    options["seed"] = args.seed
+    options.update(seed=args.seed, allow_outside_domain=args.allow_outside_domain,
+                   one_tank=None if tank is None else {name: float(getattr(tank, name)) for name in PARAM_FIELDS})
     try:
         return registry.build(args.controller, options)
     except ValueError as err:
@@ -86,6 +88,8 @@ def cmd_scenarios(args) -> int:
         print(f"{'':<10} tanks {', '.join(scenario.tank_sets)}; features {scenario.features}; shaping "
               f"{scenario.shaping}; horizon {scenario.horizon_steps} steps"
               + (f"; gym id {scenario.gym_id}" if scenario.gym_id else ""))
+        if scenario.named_tasks_help:
+            print(f"{'':<10} evaluate --tasks " + "; ".join(scenario.named_tasks_help))
     return 0
 
 
@@ -151,6 +155,8 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_evaluate(args) -> int:
+    if args.tasks is not None and getattr(args, "n_tasks_given", False):
+        raise SystemExit("error: --tasks names the tasks; give it or --n-tasks, not both")
     if args.n_tasks < 1:
         raise SystemExit(f"error: --n-tasks must be >= 1, got {args.n_tasks}")
     if args.out and Path(args.out).suffix not in (".csv", ".json"):
@@ -164,7 +170,13 @@ def cmd_evaluate(args) -> int:
         params = load_params(args.param_file, args.param, base=scenario.params())
     except ValueError as err:
         raise SystemExit(f"error: {err}") from None
-    controller = build_controller(args)
+    try:
+        named = None if args.tasks is None else scenario.tasks_named(args.tasks)
+    except ValueError as err:
+        raise SystemExit(f"error: --tasks: {err}") from None
+    if named is not None:
+        args.n_tasks = int(np.size(named.t0_c))
+    controller = build_controller(args, tank=None if tank_set.per_episode else params)
     trained_on = getattr(controller, "features", None)  # a PPO policy reads what it was trained on
     if trained_on is not None:
         try:
@@ -172,17 +184,21 @@ def cmd_evaluate(args) -> int:
         except ValueError as err:
             raise SystemExit(f"error: this PPO policy cannot run on scenario {scenario.name!r}: its {err}") from None
     # Refuse work that cannot fit before drawing a single task (the estimate names what is too big).
-    memory_plan(controller, args.n_tasks, scenario.horizon_steps, with_optimum=not args.no_optimum,
-                signals=scenario.signals)
-    tasks = scenario.tasks_for_evaluation(args.n_tasks, args.seed)
+    horizon = scenario.horizon_steps if named is None else int(np.max(named.deadline_steps))
+    memory_plan(controller, args.n_tasks, horizon, with_optimum=not args.no_optimum, signals=scenario.signals)
+    tasks = scenario.tasks_for_evaluation(args.n_tasks, args.seed) if named is None else named
     per_task_tanks = tank_set.per_episode
     if per_task_tanks:  # a tank per task, with the given params' dt and reward weights
         params = tank_set.sample(jax.random.fold_in(jax.random.key(args.seed), 1), args.n_tasks, params)
     ev = _evaluate_noting_domain(controller, params, tasks, jax.random.key(args.seed + 1), args,
                                  progress=None if not args.no_progress else False)
     summary = ev.summary()
-    print(f"controller {args.controller} on {scenario.tasks_help.format(n=args.n_tasks, seed=args.seed)}"
-          f"{tank_set.evaluate_note}")
+    described = (scenario.tasks_help.format(n=args.n_tasks, seed=args.seed) if named is None else
+                 f"--tasks {args.tasks} of scenario {scenario.name!r}: {args.n_tasks} task(s) of {horizon} steps")
+    print(f"controller {args.controller} on {described}{tank_set.evaluate_note}")
+    if named is not None and args.n_tasks == 1:
+        print(totals_text(*(float(np.sum(ev.metrics.get(name, 0.0))) for name in ("elec_wh", "heat_wh", "draw_l",
+                                                                                 "cold_l"))))
     print(f"{'metric':<16} {'mean':>10} {'median':>10} {'p95':>10}")
     for name in ("heat_wh", "elec_wh", "on_steps", "episode_return", "regret", "excess_heat_wh") + \
             scenario.summary_metrics:
@@ -245,6 +261,14 @@ def cmd_identify(args) -> int:
     return 0
 
 
+class _Given(argparse.Action):
+    """Stores the value and notes that it was given (``<dest>_given``), unlike its default."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        setattr(namespace, self.dest, values)
+        setattr(namespace, f"{self.dest}_given", True)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``jaxheat`` parser with every subcommand."""
     parser = argparse.ArgumentParser(prog="jaxheat", description=__doc__, formatter_class=HelpFormatter)
@@ -264,8 +288,11 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Evaluate a controller on random tasks (T0 10-30 degC, target 40-80 degC, "
                                    "D 30-90 steps) with the gap to the exact optimum.", formatter_class=HelpFormatter)
     _add_controller_args(p, "bang-bang")
-    p.add_argument("--n-tasks", type=count, default=1000, help="number of random tasks")
+    p.add_argument("--n-tasks", type=count, default=1000, action=_Given, help="number of random tasks")
     add_scenario_args(p)
+    p.add_argument("--tasks", metavar="SPEC", default=None,
+                   help="tasks the scenario names, instead of --n-tasks random ones (`jaxheat scenarios` lists "
+                        "them), e.g. --scenario daily --tasks week:4:W (a real VDI 4655 week) or draws:FILE.csv")
     p.add_argument("--out", help="write per-task metrics (.csv) or the summary (.json)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (shown on a terminal otherwise)")
     p.set_defaults(func=cmd_evaluate)

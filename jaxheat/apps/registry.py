@@ -52,6 +52,7 @@ OPTIONS = {option.dest: option for option in (
     Option("--actions", str, None, "for --controller actions: a 0/1 string, one action per step"),
     Option("--band", float, None, "bang-bang dead band in degC (default: the params' band_c)"),
     Option("--checkpoint", str, None, "PPO run folder or checkpoint file (ppo, and mcts --leaf value)"),
+    Option("--policy", str, None, "for --controller exported: a policy.npz of `jaxheat export`"),
     Option("--seed-index", count, 0, "which seed of a multi-seed PPO run"),
     Option("--simulations", count, _MCTS["num_simulations"], "MCTS simulations per decision (mcts, ucb-mcts)"),
     Option("--mcts-policy", str, _MCTS["policy"], "mctx search policy", POLICIES),
@@ -72,6 +73,22 @@ def _ppo(options: dict):
     if not options.get("checkpoint"):
         raise ValueError("this controller needs --checkpoint (a run folder from `jaxheat train` or a checkpoint file)")
     return load_policy(options["checkpoint"], options.get("seed_index", 0))
+
+
+def _exported(options: dict):
+    """An exported policy on NumPy, as ``jaxheat control`` runs it (through HostPolicy). One
+    that serves any tank reads the evaluated params as its tank (``options["one_tank"]``)."""
+    from jaxheat.deploy import NumpyPolicy
+
+    if not options.get("policy"):
+        raise ValueError("--controller exported needs --policy, a policy.npz written by `jaxheat export`")
+    policy = NumpyPolicy.load(options["policy"], allow_outside_domain=bool(options.get("allow_outside_domain")))
+    tank = options.get("one_tank") if policy.feature_set.episode_tank else None
+    if policy.feature_set.episode_tank and tank is None:
+        raise ValueError(f"{options['policy']} serves any tank; on NumPy it reads one tank, so it cannot score a tank "
+                         f"per task (--tanks wide): evaluate it on one tank (without --tanks, or with --param-file "
+                         f"tank.json), or score the tank set with --controller ppo --checkpoint")
+    return controllers.HostPolicy.from_numpy(policy, tank=tank)
 
 
 def _actions(options: dict):
@@ -105,6 +122,7 @@ CONTROLLERS: dict[str, Entry] = {
     "ucb-mcts": Entry(lambda o: UcbMcts(num_simulations=o["simulations"], seed=o.get("seed", 0)), ("simulations",),
                       "the paper's plain-Python UCB1 MCTS"),
     "ppo": Entry(_ppo, ("checkpoint", "seed_index"), "a trained PPO policy"),
+    "exported": Entry(_exported, ("policy",), "an exported policy.npz run on NumPy, as `jaxheat control` runs it"),
 }
 
 

@@ -6,6 +6,10 @@ actions are 0 (off) or 1 (on), one per row. Each step the evaluator hands the ba
 unfinished episodes to the host (``jax.pure_callback``), so ``fn`` may be anything: a
 NumPy rule, a PyTorch network, ``NumpyPolicy.act``, or a Stable-Baselines3 model
 (``HostPolicy.from_sb3(model)``, which calls ``model.predict(obs, deterministic=True)``).
+A policy that reads more than those four (an exported daily policy reads the time of day
+and the draws ahead) gets the scenario's whole observation, ``[B, obs_width]``:
+``HostPolicy.from_numpy(NumpyPolicy.load("policy.npz"))`` runs an export as the home
+service runs it, with its feature set and training domain checked as a PPO policy's are.
 """
 
 from __future__ import annotations
@@ -23,11 +27,11 @@ from jaxheat.env import observe
 PROBE = np.array([[20.0, 60.0, 20.0, 60.0], [55.0, 60.0, 20.0, 5.0]], np.float32)
 
 
-def _checked_actions(out, rows: int, name: str) -> np.ndarray:
+def _checked_actions(out, rows: int, name: str, width: int = 4) -> np.ndarray:
     actions = np.asarray(out)
     if actions.shape not in ((rows,), (rows, 1)):
         raise ValueError(f"{name} must return one action per observation row: shape ({rows},) for "
-                         f"observations of shape ({rows}, 4), got shape {actions.shape}")
+                         f"observations of shape ({rows}, {width}), got shape {actions.shape}")
     actions = actions.reshape(rows)
     if not np.all((actions == 0) | (actions == 1)):
         raise ValueError(f"{name} must return actions 0 (off) or 1 (on), got {np.unique(actions)[:5]}")
@@ -51,6 +55,8 @@ class HostPolicy(ControllerBase):
     name: str = struct.field(pytree_node=False, default="policy")
     probed: bool = struct.field(pytree_node=False, default=False)  # set once fn has passed the probe
     failures: _Failures = struct.field(pytree_node=False, default_factory=_Failures)
+    obs_width: int = struct.field(pytree_node=False, default=4)  # the observation's last axis that fn reads
+    source: Any = struct.field(pytree_node=False, default=None)  # the NumpyPolicy behind fn (from_numpy), or None
     stochastic = False  # fn gets no key; a random policy draws from its own generator
     per_params_prepare = False  # it sees each episode's observation, whatever its tank
 
@@ -61,8 +67,31 @@ class HostPolicy(ControllerBase):
             raise TypeError(f"HostPolicy needs a callable fn(observations [B, 4]) -> actions [B], got "
                             f"{type(self.fn).__name__}")
         # One probe call now, so a wrong signature or output fails here and not inside a JAX callback.
-        _checked_actions(self.fn(PROBE.copy()), len(PROBE), self.name)
+        probe = np.zeros((len(PROBE), self.obs_width), np.float32)
+        probe[:, :4] = PROBE
+        _checked_actions(self.fn(probe), len(PROBE), self.name, self.obs_width)
         object.__setattr__(self, "probed", True)
+
+    @classmethod
+    def from_numpy(cls, policy, tank=None) -> "HostPolicy":
+        """An exported policy (:class:`jaxheat.deploy.NumpyPolicy`) on the host, reading the
+        whole observation it was trained on; ``tank`` (HeaterParams fields) for a policy that
+        serves any tank. Its training domain is checked by the evaluator (``outside_domain``)."""
+        if policy.feature_set.episode_tank and tank is None:
+            raise ValueError("this exported policy serves any tank: give its tank, HostPolicy.from_numpy(policy, "
+                             "tank=params), with one tank (not a tank per episode)")
+        tank = None if tank is None else {name: float(np.asarray(value)) for name, value in dict(tank).items()}
+        fn = (lambda obs: policy.act(obs, tank=tank)) if tank is not None else policy.act
+        return cls(fn=fn, name=f"NumpyPolicy({policy.features})", source=policy,
+                   obs_width=policy.feature_set.sensor_width(policy.forecast_steps))
+
+    @property
+    def features(self) -> str | None:
+        """The feature set of an exported policy behind ``fn`` (None for any other callable)."""
+        return None if self.source is None else self.source.features
+
+    def outside_domain(self, params) -> str | None:
+        return None if self.source is None else self.source.outside_domain(params)
 
     @classmethod
     def from_sb3(cls, model, deterministic: bool = True) -> "HostPolicy":
@@ -80,7 +109,7 @@ class HostPolicy(ControllerBase):
         active = obs[:, 3] >= 1  # finished episodes (and the evaluator's padding) are not asked
         if active.any():
             try:
-                actions[active] = _checked_actions(self.fn(obs[active]), int(active.sum()), self.name)
+                actions[active] = _checked_actions(self.fn(obs[active]), int(active.sum()), self.name, obs.shape[1])
             except Exception as err:
                 if self.failures.first is None:
                     self.failures.first = err

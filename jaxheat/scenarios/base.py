@@ -89,7 +89,9 @@ class Scenario:
       ``regret_as_share``: also the regret as a share of the optimum's mean |return|;
     * ``canonical_tasks``: the paper's fixed case (its on-steps are printed after training),
       or None;
-    * ``reproduce``: its report (:class:`ReproduceSpec`); ``gym_id``: a Gymnasium id.
+    * ``reproduce``: its report (:class:`ReproduceSpec`); ``gym_id``: a Gymnasium id;
+    * ``named_tasks(spec)``: tasks it can name (``jaxheat evaluate --tasks SPEC``, e.g. the
+      daily scenario's ``week:4:W``), described by ``named_tasks_help``; None: none.
     """
 
     name: str
@@ -112,6 +114,8 @@ class Scenario:
     canonical_tasks: Callable[[], Task] | None = None
     reproduce: ReproduceSpec | None = None
     gym_id: str | None = None
+    named_tasks: Callable[[str], Task] | None = None
+    named_tasks_help: tuple[str, ...] = ()
 
     @property
     def continuing(self) -> bool:
@@ -147,6 +151,12 @@ class Scenario:
             raise ValueError(f"scenario {self.name!r} runs on the tank set(s) {', '.join(self.tank_sets)}, "
                              f"not {tanks!r}")
         return tanks
+
+    def tasks_named(self, spec: str) -> Task:
+        """The tasks ``spec`` names (``ValueError`` when it names none, or the scenario names none)."""
+        if self.named_tasks is None:
+            raise ValueError(f"scenario {self.name!r} names no tasks (--tasks); it scores random tasks (--n-tasks)")
+        return self.named_tasks(spec)
 
     def tasks_for_evaluation(self, n: int, seed: int) -> Task:
         if self.evaluation_tasks is not None:

@@ -38,6 +38,8 @@ SCENARIO = Scenario(
                             mcts_simulations=4, ppo=dict(eval_tasks=REAL_DAYS, eval_every_chunks=10),
                             check=check_reproduce, trains_on="generated draw days"),
     gym_id="jaxheat/DailyHeater-v0",
+    named_tasks=daily.tasks_from_spec,
+    named_tasks_help=daily.TASK_SPECS,
 )
 
 

@@ -22,7 +22,7 @@ import numpy as np
 
 from jaxheat.apps.home.config import ConfigError, ServiceConfig, load_config
 from jaxheat.apps.home.control import ControlState, Controller, read_tank
-from jaxheat.io import atomic_write_text, check_output_path
+from jaxheat.io import atomic_write_text, check_output_path, totals_text
 
 
 def build_controller(config: ServiceConfig, live: bool, simulated: bool = False) -> Controller:
@@ -115,6 +115,19 @@ def replay_week(config: ServiceConfig, region: int, season: str):
     return decisions, totals
 
 
+def guard_summary(decisions) -> str:
+    """How often the guard overrode the controller, and why (none: the controller's own run)."""
+    overridden = {}
+    for d in decisions:
+        if d.reason != "controller":
+            why = d.reason.split(" (")[0].split(";")[0]
+            overridden[why] = overridden.get(why, 0) + 1
+    if not overridden:
+        return f"the guard overrode none of the {len(decisions)} decisions"
+    return (f"the guard overrode {sum(overridden.values())} of {len(decisions)} decisions: "
+            + ", ".join(f"{why} {n}" for why, n in sorted(overridden.items(), key=lambda kv: -kv[1])))
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=args.log_level, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
@@ -126,11 +139,10 @@ def main(argv: list[str] | None = None) -> int:
                 raise ValueError(f"--replay-week must be REGION:SEASON with a region 1-15 and a season W, U or S, "
                                  f"got {args.replay_week!r}")
             decisions, totals = replay_week(config, int(region), season)
-            fallbacks = sum(d.fallback for d in decisions)
-            print(f"a VDI 4655 week (region {region}, season {season}), {len(decisions)} steps: "
-                  f"{totals['elec_wh'] / 1000:.3f} kWh metered, {totals['heat_wh'] / 1000:.3f} kWh delivered, "
-                  f"{totals['draw_l']:.1f} L drawn, {totals['cold_l']:.2f} L served below t_min_c, "
-                  f"{fallbacks} fallback step(s)")
+            print(f"a VDI 4655 week (region {region}, season {season}), {len(decisions)} steps, closed loop on the "
+                  f"reference env:")
+            print(totals_text(totals["elec_wh"], totals["heat_wh"], totals["draw_l"], totals["cold_l"]))
+            print(guard_summary(decisions))
             return 0
         if args.replay:
             if args.out:

@@ -59,7 +59,8 @@ class Safety:
     min_on_s: float = 240.0  # the relay stays on at least this long once switched on (but the hard cut)
     min_off_s: float = 240.0  # and off at least this long once switched off
     stale_steps: int = 3  # no valid reading for this many steps of dt: the thermostat fallback
-    max_jump_c: float = 10.0  # a reading that moves more than this in one step is implausible
+    max_rise_c: float = 10.0  # a reading more than this above the last in a step: implausible (no element heats so fast)
+    max_fall_c: float = 40.0  # more than this below: implausible (a draw does cool a sensor fast, so this is wide)
     fallback_low_c: float = 50.0  # the fallback thermostat: on below this
     fallback_high_c: float = 60.0  # off above this
 
@@ -187,12 +188,17 @@ def parse_config(data: dict[str, Any], base_dir: Path = Path(".")) -> ServiceCon
         raise ConfigError(f"[[schedule]] is required with kind = {kind!r}: a deadline controller needs ready-by "
                           f"times and targets (ready_by = \"07:00\", target_c = 60)")
     safety_table = _section(data, "safety")
+    # max_jump_c (before max_rise_c and max_fall_c existed) sets both
+    jump = _take(safety_table, "safety", "max_jump_c", float, None, (0.0, True), 100.0)
     safety = Safety(
         max_temp_c=_take(safety_table, "safety", "max_temp_c", float, Safety.max_temp_c, (40.0, True), 95.0),
         min_on_s=_take(safety_table, "safety", "min_on_s", float, Safety.min_on_s, (0.0, False), 3600.0),
         min_off_s=_take(safety_table, "safety", "min_off_s", float, Safety.min_off_s, (0.0, False), 3600.0),
         stale_steps=_take(safety_table, "safety", "stale_steps", int, Safety.stale_steps, (1, False), 1000),
-        max_jump_c=_take(safety_table, "safety", "max_jump_c", float, Safety.max_jump_c, (0.0, True), 100.0),
+        max_rise_c=_take(safety_table, "safety", "max_rise_c", float, Safety.max_rise_c if jump is None else jump,
+                         (0.0, True), 100.0),
+        max_fall_c=_take(safety_table, "safety", "max_fall_c", float, Safety.max_fall_c if jump is None else jump,
+                         (0.0, True), 100.0),
         fallback_low_c=_take(safety_table, "safety", "fallback_low_c", float, Safety.fallback_low_c, (20.0, False), 90.0),
         fallback_high_c=_take(safety_table, "safety", "fallback_high_c", float, Safety.fallback_high_c, (20.0, False),
                               90.0))

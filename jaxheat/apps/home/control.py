@@ -2,9 +2,11 @@
 
 Every step of ``dt_s`` it takes the latest tank reading and decides the relay:
 
-1. **The reading** is valid when it is finite, inside (-10, 100) degC and within
-   ``max_jump_c`` of the last valid one; a reading older than ``stale_steps * dt`` counts as
-   none.
+1. **The reading** is valid when it is finite, inside (-10, 100) degC and no more than
+   ``max_rise_c`` above nor ``max_fall_c`` below the last valid reading or the reading just
+   before it (a step of the sensor's level that the next reading confirms is accepted, so
+   one bad reading never latches the fallback); a reading older than ``stale_steps * dt``
+   counts as none.
 2. **The controller** proposes on or off: an exported policy (``NumpyPolicy`` on the
    observation ``[T, target, Ta, steps to the next ready-by time]``), latest-start on the
    identified tank's constants (:func:`jaxheat.physics.latest_start_on`), cheapest-steps at
@@ -53,6 +55,7 @@ class ControlState:
     switched_at_s: float | None = None  # when the relay last changed
     last_temp_c: float | None = None  # the last valid reading
     last_valid_at_s: float | None = None
+    last_reading_c: float | None = None  # the reading before this one, valid or not (when finite)
     thermostat_on: bool = False  # the hysteresis of the (fallback) thermostat
     mode: str = "eco"  # Home Assistant's mode: eco, performance, off
     target_override_c: float | None = None  # a target set from Home Assistant
@@ -197,8 +200,12 @@ class Controller:
             return f"implausible reading {temp_c!r}"
         if not PLAUSIBLE_C[0] < temp_c < PLAUSIBLE_C[1]:
             return f"implausible reading {temp_c:g} C"
-        if state.last_temp_c is not None and abs(temp_c - state.last_temp_c) > safety.max_jump_c:
-            return f"implausible jump {state.last_temp_c:g} -> {temp_c:g} C"
+        before, state.last_reading_c = state.last_reading_c, float(temp_c)
+        if state.last_temp_c is not None and not any(
+                -safety.max_fall_c <= temp_c - ref <= safety.max_rise_c for ref in (state.last_temp_c, before)
+                if ref is not None):
+            return (f"implausible jump {state.last_temp_c:g} -> {temp_c:g} C (more than [safety] max_rise_c "
+                    f"{safety.max_rise_c:g} up or max_fall_c {safety.max_fall_c:g} down in a step)")
         return None
 
     def propose(self, temp_c: float, target_c: float, steps_left: int, state: ControlState, now_s: float = 0.0,
