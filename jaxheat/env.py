@@ -44,7 +44,8 @@ import numpy as np
 from flax import struct
 
 from jaxheat import reward as reward_terms
-from jaxheat.params import HeaterParams, Task, TaskDistribution, as_task, validate_draws, validate_params
+from jaxheat.params import (HeaterParams, Task, TaskDistribution, as_task, task_conditions, validate_conditions,
+                            validate_draws, validate_params)
 from jaxheat.plant import plant_for
 
 OBS_SIZE = 4  # [temp_c, target_c, ambient_c, steps_left]; plus 2 * params.forecast_steps with a forecast
@@ -65,6 +66,9 @@ class EnvState:
     draw_l: Any  # float32 [..., H] the task's litres drawn at every step (H = 0: no draws)
     legionella_age_s: Any  # float32 time since the tank last disinfected
     hot_s: Any  # float32 time the tank has stayed at >= legionella_c so far
+    # float32 [..., H] per condition the task carries (Task.ambient_c, Task.wetbulb_c): the
+    # params field of that name at every step; {} (the default) when it carries none
+    conditions: Any = struct.field(default_factory=dict)
 
     @property
     def temp_c(self):
@@ -86,9 +90,11 @@ def init_state(task: Task, params: HeaterParams | None = None) -> EnvState:
     then knows statically that there is nothing to mix in."""
     signals = [jnp.asarray(0.0 if getattr(task, name) is None else getattr(task, name))
                for name in ("price", "carbon", "draw_l")]
+    conditions = {name: jnp.asarray(getattr(task, name), jnp.float32) for name in task_conditions(task)}
     age = jnp.asarray(0.0 if task.legionella_age_s is None else task.legionella_age_s, jnp.float32)
     shape = jnp.broadcast_shapes(jnp.shape(task.t0_c), jnp.shape(task.target_c), jnp.shape(task.deadline_steps),
-                                 age.shape, *(s.shape[:-1] for s in signals if s.ndim))
+                                 age.shape, *(s.shape[:-1] for s in signals if s.ndim),
+                                 *(c.shape[:-1] for c in conditions.values() if c.ndim))
     horizon = max([1] + [s.shape[-1] for s in signals if s.ndim])
     t0 = jnp.broadcast_to(jnp.asarray(task.t0_c, jnp.float32), shape)
     return EnvState(
@@ -103,6 +109,7 @@ def init_state(task: Task, params: HeaterParams | None = None) -> EnvState:
                 else _time_axis(signals[2], shape, signals[2].shape[-1] if signals[2].ndim else horizon)),
         legionella_age_s=jnp.broadcast_to(age, shape),
         hot_s=jnp.zeros(shape, jnp.float32),
+        conditions={name: _time_axis(c, shape, c.shape[-1] if c.ndim else 1) for name, c in conditions.items()},
     )
 
 
@@ -116,6 +123,8 @@ def upgrade_state_dict(saved):
     saved = {name: upgrade_state_dict(value) for name, value in saved.items()}
     if "temp_c" in saved and "plant" not in saved and "time_step" in saved and "deadline_steps" in saved:
         saved["plant"] = {"temp_c": saved.pop("temp_c")}
+    if "plant" in saved and "time_step" in saved and "hot_s" in saved:  # an EnvState of before the conditions
+        saved.setdefault("conditions", {})
     if "on_steps" in saved and "episode_return" in saved:  # a TallyState: totals added since start at 0
         for name in ("heat_wh", "elec_wh", "peak_elec_wh"):
             saved.setdefault(name, np.zeros_like(saved["episode_return"]))
@@ -141,6 +150,14 @@ def signal_window(signal, time_step, num_steps: int):
     return jnp.take_along_axis(jnp.broadcast_to(signal, t.shape[:-1] + signal.shape[-1:]), t, axis=-1)
 
 
+def params_now(params: HeaterParams, state: EnvState) -> HeaterParams:
+    """``params`` with the task's conditions at step t (``Task.ambient_c``, ``wetbulb_c``) in
+    place of the fields of their names; ``params`` itself when the task carries none."""
+    if not state.conditions:
+        return params
+    return params.replace(**{name: signal_at(values, state.time_step) for name, values in state.conditions.items()})
+
+
 def draw_forecast(params: HeaterParams, state: EnvState) -> jax.Array:
     """Litres to be drawn in each of the next ``draw_forecast_bins`` bins of ``draw_bin_steps``
     steps from t on (0 past the episode's horizon), shape ``(..., bins)``."""
@@ -163,7 +180,7 @@ def observe(params: HeaterParams, state: EnvState) -> jax.Array:
       (past the signal's end its last value repeats): ``2k`` more.
     """
     temp = state.temp_c
-    ambient = jnp.broadcast_to(jnp.asarray(params.ambient_c, jnp.float32), jnp.shape(temp))
+    ambient = jnp.broadcast_to(jnp.asarray(params_now(params, state).ambient_c, jnp.float32), jnp.shape(temp))
     steps_left = (state.deadline_steps - state.time_step).astype(jnp.float32)
     parts = [jnp.stack([temp, state.target_c, ambient, steps_left], axis=-1)]
     if params.draw_forecast_bins:
@@ -193,6 +210,7 @@ def reset(
     else:
         task = as_task(task)
         validate_draws(params, task)
+        validate_conditions(params, task)
     state = init_state(task, params)
     return state, observe(params, state)
 
@@ -223,7 +241,8 @@ def step(
     has_draws = state.draw_l.shape[-1] > 0  # static: a task without draws steps as the paper's, op for op
     zero = jnp.zeros_like(state.temp_c)
     draw = jnp.where(active, signal_at(state.draw_l, state.time_step), 0.0) if has_draws else zero
-    plant, out = model.step(params, state.plant, jnp.where(wants_on, action, 0), draw if has_draws else None)
+    now = params_now(params, state)  # params itself when the task carries no conditions
+    plant, out = model.step(now, state.plant, jnp.where(wants_on, action, 0), draw if has_draws else None)
     plant = jax.tree.map(lambda new, old: jnp.where(_along(active, new), new, old), plant, state.plant)
     temp = plant.temp_c
     time_step = state.time_step + active.astype(jnp.int32)
@@ -242,7 +261,7 @@ def step(
         hot = jnp.where(temp >= params.legionella_c, state.hot_s + dt, jnp.where(active, 0.0, state.hot_s))
         age = jnp.where(hot >= params.legionella_hold_s, 0.0, state.legionella_age_s + dt)
         overdue = jnp.clip(age - params.legionella_period_s, 0.0, dt)
-    reward = -model.step_cost(params, state.plant, signal_at(state.price, state.time_step),
+    reward = -model.step_cost(now, state.plant, signal_at(state.price, state.time_step),
                               signal_at(state.carbon, state.time_step)) * out.duty - terminal_penalty
     if params.continuing:
         comfort, cold_litres, legionella = reward_terms.continuing_penalties(params, deficit, cold, overdue)

@@ -28,8 +28,8 @@ from jaxheat.controllers.optimal import Optimal
 from jaxheat.domain import FIX
 from jaxheat.env import init_state
 from jaxheat.plant import plant_for
-from jaxheat.params import (SIGNAL_FIELDS, TASK_FIELDS, HeaterParams, Task, leaf_fields, static_fields,
-                            validate_draws, validate_params, validate_task)
+from jaxheat.params import (CONDITION_FIELDS, SIGNAL_FIELDS, TASK_FIELDS, HeaterParams, Task, leaf_fields, static_fields,
+                            task_conditions, validate_conditions, validate_draws, validate_params, validate_task)
 from jaxheat.loop import Step
 
 @dataclasses.dataclass
@@ -319,11 +319,12 @@ def _flatten_batch(params: HeaterParams, tasks: Task):
     task_leaves = {name: np.asarray(getattr(tasks, name)) for name in TASK_FIELDS}
     task_leaves["legionella_age_s"] = np.asarray(0.0 if tasks.legionella_age_s is None else tasks.legionella_age_s)
     signals = {name: np.asarray(0.0 if getattr(tasks, name) is None else getattr(tasks, name), np.float32)
-               for name in SIGNAL_FIELDS}
+               for name in SIGNAL_FIELDS if name not in CONDITION_FIELDS}
+    conditions = {name: np.asarray(getattr(tasks, name), np.float32) for name in task_conditions(tasks)}
     param_leaves = {name: np.asarray(getattr(params, name), np.float32) for name in leaf_fields(params)}
     try:
         shape = np.broadcast_shapes(*(v.shape for v in task_leaves.values()), *(v.shape for v in param_leaves.values()),
-                                    *(v.shape[:-1] for v in signals.values() if v.ndim))
+                                    *(v.shape[:-1] for v in (*signals.values(), *conditions.values()) if v.ndim))
     except ValueError as err:
         raise ValueError(f"task and params fields must broadcast to one batch shape (a signal's last axis is "
                          f"time): {err}") from None
@@ -350,6 +351,7 @@ def _flatten_batch(params: HeaterParams, tasks: Task):
         legionella_age_s=np.broadcast_to(task_leaves["legionella_age_s"], shape).reshape(-1).astype(np.float32),
         price=flat_signal(signals["price"]), carbon=flat_signal(signals["carbon"]),
         draw_l=flat_signal(draws, draw_horizon),
+        **{name: flat_signal(v, 1) for name, v in conditions.items()},  # each keeps its own steps (1: constant)
     )
     batched = any(v.ndim > 0 for v in param_leaves.values())
     static = static_fields(params)
@@ -459,8 +461,9 @@ def evaluate(
     validate_params(params)
     validate_task(tasks)
     validate_draws(params, tasks)
+    validate_conditions(params, tasks)
     controller = check_controller(controller)
-    check_requirements(controller, params)
+    check_requirements(controller, params, tasks)
     outside = controller.outside_domain(params)
     if outside is not None:
         if not allow_outside_domain:
@@ -479,7 +482,7 @@ def evaluate(
         with_optimum = optimum is not None
         if optimum is None:
             try:
-                check_requirements(Optimal(), params)
+                check_requirements(Optimal(), params, tasks)
                 with_optimum = True
             except ValueError as err:
                 warnings.warn(f"no regret in these results: the regret's reference {err}", stacklevel=2)
@@ -495,7 +498,7 @@ def evaluate(
         if optimum is not None:
             reference = check_controller(optimum)
         try:
-            check_requirements(reference, params)
+            check_requirements(reference, params, tasks)
         except ValueError as err:
             raise ValueError(f"the regret's reference {err}; evaluate with with_optimum=False "
                              "(jaxheat evaluate --no-optimum) to score without it") from None

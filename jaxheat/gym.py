@@ -38,13 +38,15 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from jaxheat import ENV_ID
 from jaxheat import env as core
 from jaxheat.features import tank_constants, tank_observation
-from jaxheat.params import (PARAM_FIELDS, SIGNAL_FIELDS, STATIC_FIELDS, TASK_FIELDS, HeaterParams, Task, TankDistribution,
+from jaxheat.params import (CONDITION_FIELDS, PARAM_FIELDS, SIGNAL_FIELDS, STATIC_FIELDS, TASK_FIELDS, HeaterParams, Task, TankDistribution,
                             TaskDistribution, validate_draws, validate_params, validate_task)
 from jaxheat.io import trajectory_text
 from jaxheat.wrappers import EpisodeParamsState, auto_reset, start_auto_reset
 
 
-OPTION_FIELDS = TASK_FIELDS + ("legionella_age_s",) + SIGNAL_FIELDS  # what a keyword or a reset option may fix
+# What a keyword or a reset option may fix: the task's fields and signals, but its conditions
+# (Task.ambient_c, wetbulb_c), whose keyword names the params field of a constant ambient here.
+OPTION_FIELDS = TASK_FIELDS + ("legionella_age_s",) + tuple(f for f in SIGNAL_FIELDS if f not in CONDITION_FIELDS)
 
 
 def split_overrides(params: HeaterParams | None, overrides: dict[str, Any]) -> tuple[HeaterParams, dict]:

@@ -103,7 +103,15 @@ class Task:
 
     * ``price``: currency per kWh of metered electricity (negative prices are allowed);
     * ``carbon``: gCO2 per kWh of metered electricity;
-    * ``draw_l``: litres of hot water drawn during the step (>= 0; replaced by mains water).
+    * ``draw_l``: litres of hot water drawn during the step (>= 0; replaced by mains water);
+    * ``ambient_c``: the air around the tank in that step, degC, in place of
+      ``HeaterParams.ambient_c`` (a garage through a winter week; the observation shows it);
+    * ``wetbulb_c``: the wet-bulb temperature of that air, degC, in place of a heat pump's
+      ``HeatPumpParams.wetbulb_c`` (its capacity and COP read it; at most ``ambient_c``).
+
+    The last two are *conditions* (:data:`CONDITION_FIELDS`): each replaces the params field
+    of its name for the step. The one-node closed form (the optimum, latest-start, ...)
+    plans with a constant ambient, so it refuses tasks that carry them.
 
     ``legionella_age_s`` is the time since the tank last disinfected, at the start (None: 0).
 
@@ -119,6 +127,8 @@ class Task:
     carbon: Any = None
     draw_l: Any = None
     legionella_age_s: Any = None  # None: 0 (just disinfected)
+    ambient_c: Any = None  # None: params.ambient_c at every step
+    wetbulb_c: Any = None  # None: params.wetbulb_c (a heat pump's) at every step
 
 
 HOME_TANK = dict(mass_kg=150.0, h_w_per_m2_k=2.0 / 1.5, power_on_w=3000.0)  # h*A = 2 W/K with the 1.5 m2 area
@@ -157,7 +167,13 @@ def static_fields(params: HeaterParams) -> dict:
     leaves = leaf_fields(params)
     return {name: getattr(params, name) for name in type(params).__dataclass_fields__ if name not in leaves}
 TASK_FIELDS = ("t0_c", "target_c", "deadline_steps")  # the scalar fields of a task (and legionella_age_s, None: 0)
-SIGNAL_FIELDS = ("price", "carbon", "draw_l")  # the per-step fields of a task (time on the last axis)
+CONDITION_FIELDS = ("ambient_c", "wetbulb_c")  # per-step task fields that replace the params field of their name
+SIGNAL_FIELDS = ("price", "carbon", "draw_l") + CONDITION_FIELDS  # the per-step fields of a task (time on the last axis)
+
+
+def task_conditions(task: Task) -> tuple[str, ...]:
+    """The condition signals a task carries (:data:`CONDITION_FIELDS` that are not None)."""
+    return tuple(name for name in CONDITION_FIELDS if getattr(task, name, None) is not None)
 
 
 @struct.dataclass
@@ -389,6 +405,9 @@ def validate_task(task: Task) -> Task:
         signal = finite_values(f"Task.{name}", getattr(task, name))
         if name == "draw_l":
             check_range("Task.draw_l", signal >= 0, ">= 0 litres per step", signal)
+        if name in CONDITION_FIELDS:
+            check_range(f"Task.{name}", (signal > AMBIENT_C[0]) & (signal < AMBIENT_C[1]),
+                        f"in ({AMBIENT_C[0]:g}, {AMBIENT_C[1]:g}) degC (the air where a tank stands)", signal)
         if signal.ndim == 0:
             continue
         if signal.shape[-1] < deadline.max():
@@ -406,8 +425,29 @@ def validate_task(task: Task) -> Task:
         raise ValueError(f"Task fields must broadcast to one batch shape (a signal's last axis is time): got "
                          f"t0_c {shapes[0]}, target_c {shapes[1]}, deadline_steps {shapes[2]}, "
                          f"legionella_age_s {shapes[3]}, price {np.shape(task.price)}, carbon {np.shape(task.carbon)}, "
-                         f"draw_l {np.shape(task.draw_l)}") from None
+                         f"draw_l {np.shape(task.draw_l)}, ambient_c {np.shape(task.ambient_c)}, "
+                         f"wetbulb_c {np.shape(task.wetbulb_c)}") from None
     return task
+
+
+def validate_conditions(params: HeaterParams, task: Task) -> None:
+    """``ValueError`` when a task's condition signal names a field the params lack (wet bulb
+    on a tank that is not a heat pump) or a wet bulb lies above its ambient. Validates
+    nothing under tracing."""
+    if _is_traced((params, task)):
+        return
+    for name in task_conditions(task):
+        if not hasattr(params, name):
+            raise ValueError(f"Task.{name} is a condition of {name} in the params, which "
+                             f"{type(params).__name__} does not have (it is a heat pump's: HeatPumpParams)")
+    if task.wetbulb_c is not None:
+        ambient = task.ambient_c if task.ambient_c is not None else params.ambient_c
+        try:
+            ok = np.asarray(task.wetbulb_c, np.float64) <= np.asarray(ambient, np.float64) + 1e-9
+        except ValueError:
+            return  # shapes that do not line up are refused by the batch checks
+        check_range("Task.wetbulb_c", ok, "<= the ambient (Task.ambient_c, or HeaterParams.ambient_c) in every step",
+                    task.wetbulb_c)
 
 
 def validate_draws(params: HeaterParams, task: Task) -> None:
@@ -523,6 +563,7 @@ def as_task(task: Task) -> Task:
         carbon=None if task.carbon is None else jnp.asarray(task.carbon, jnp.float32),
         draw_l=None if task.draw_l is None else jnp.asarray(task.draw_l, jnp.float32),
         legionella_age_s=None if task.legionella_age_s is None else jnp.asarray(task.legionella_age_s, jnp.float32),
+        **{name: jnp.asarray(getattr(task, name), jnp.float32) for name in task_conditions(task)},
     )
 
 

@@ -51,7 +51,9 @@ class ReferenceHeaterEnv(gym.Env):
     (gCO2 per kWh) are per-step sequences (default: 0 at every step), and so is ``draw_l``
     (litres drawn in each step, mixed in with mains water after heating and losses, served
     at the temperature before the step); ``reset(options={"price": ..., "carbon": ...,
-    "draw_l": ...})`` sets them for one episode.
+    "draw_l": ...})`` sets them for one episode. ``conditions={"ambient_c": [...],
+    "wetbulb_c": [...]}`` are per-step values of those fields (as ``Task.ambient_c`` and
+    ``Task.wetbulb_c``): each step runs with them, and the observation shows the ambient.
 
     ``continuing=True``: no deadline penalty, ``truncated`` (not terminated) at the horizon,
     the heater cut out at ``max_temp_c``, and comfort and legionella terms in the reward.
@@ -79,6 +81,7 @@ class ReferenceHeaterEnv(gym.Env):
         draw_forecast_bins: int = 0,
         draw_bin_steps: int = 30,
         plant=None,
+        conditions=None,
         **physics,
     ):
         unknown = set(physics) - set(DEFAULTS)
@@ -93,6 +96,11 @@ class ReferenceHeaterEnv(gym.Env):
         self.forecast_steps = int(forecast_steps)
         self.signals = {"price": self._signal("price", price), "carbon": self._signal("carbon", carbon),
                         "draw_l": self._draws(draw_l)}
+        # per-step values of params fields ({"ambient_c": [...], "wetbulb_c": [...]}), as Task's conditions
+        self.conditions = {name: self._signal(name, values) for name, values in (conditions or {}).items()}
+        unknown = set(self.conditions) - {"ambient_c", "wetbulb_c"}
+        if unknown:
+            raise TypeError(f"unknown condition(s): {sorted(unknown)}; allowed: ambient_c, wetbulb_c")
         self.continuing = bool(continuing)
         self.bins, self.bin_steps = int(draw_forecast_bins), int(draw_bin_steps)
         self.age0 = float(legionella_age_s)
@@ -107,8 +115,10 @@ class ReferenceHeaterEnv(gym.Env):
         rise = p["eta"] * p["power_on_w"] * p["dt_s"] / (p["mass_kg"] * p["cp_j_per_kg_k"])
         temp_lo = min(t0_lo, p["ambient_c"]) - 1.0
         temp_hi = max(t0_hi, p["ambient_c"]) + d_hi * rise + 1.0
-        low = np.array([temp_lo, tg[0], p["ambient_c"], 0.0], np.float32)
-        high = np.array([temp_hi, tg[1], p["ambient_c"], float(d_hi)], np.float32)
+        air = self.conditions.get("ambient_c", np.array([p["ambient_c"]]))
+        temp_lo, temp_hi = min(temp_lo, float(np.min(air)) - 1.0), max(temp_hi, float(np.max(air)) + 1.0)
+        low = np.array([temp_lo, tg[0], float(np.min(air)), 0.0], np.float32)
+        high = np.array([temp_hi, tg[1], float(np.max(air)), float(d_hi)], np.float32)
         k = self.forecast_steps + (3 + self.bins if self.bins else 0) / 2
         low = np.concatenate([low, np.full(int(2 * k), -np.inf, np.float32)])
         high = np.concatenate([high, np.full(int(2 * k), np.inf, np.float32)])
@@ -150,8 +160,13 @@ class ReferenceHeaterEnv(gym.Env):
         values = self.signals[name]
         return float(values[min(t, len(values) - 1)])
 
+    def _p_now(self) -> dict:
+        """The params of step t: the conditions' values there in place of their fields."""
+        t = self.t
+        return {**self.p, **{name: float(v[min(t, len(v) - 1)]) for name, v in self.conditions.items()}}
+
     def _obs(self) -> np.ndarray:
-        base = [self.temp, self.target, self.p["ambient_c"], self.deadline - self.t]
+        base = [self.temp, self.target, self._p_now()["ambient_c"], self.deadline - self.t]
         if self.bins:
             hour_angle = 2 * math.pi * ((self.t * self.p["dt_s"]) % 86400.0) / 86400.0
             def drawn(t):  # litres in step t, 0 past the horizon
@@ -206,7 +221,7 @@ class ReferenceHeaterEnv(gym.Env):
             raise RuntimeError("episode is over: call reset()")
         if np.ndim(action) != 0 or action not in (0, 1):
             raise ValueError(f"action must be one int, 0 or 1, got {action!r}")
-        p = self.p
+        p = self._p_now()
         served_c = self.temp
         cut_out = self.continuing and self.temp >= p["max_temp_c"]
         power = 0.0 if cut_out else p["power_on_w"] * int(action)
@@ -445,8 +460,9 @@ class ReferenceHeatPump(ReferenceStratifiedTank):
         heat_w = [0.0] * self.n
         if device == "compressor":
             tc = sum(w * t for w, t in zip(self.condenser, old))
-            capacity = self.compressor_w * self.cop_nominal * self._curve(self.CAPACITY, self.wetbulb_c, tc)
-            cop = self.cop_nominal * self._curve(self.COP, self.wetbulb_c, tc)
+            wetbulb = p.get("wetbulb_c", self.wetbulb_c)  # a per-step condition, else the constant
+            capacity = self.compressor_w * self.cop_nominal * self._curve(self.CAPACITY, wetbulb, tc)
+            cop = self.cop_nominal * self._curve(self.COP, wetbulb, tc)
             heat_w = [w * capacity for w in self.condenser]
             heat, elec = capacity, capacity / cop + self.fan_w
         elif device in ("upper", "lower"):

@@ -53,3 +53,29 @@ def test_same_key_same_result_and_bad_controller_is_rejected():
     np.testing.assert_array_equal(a["episode_return"], b["episode_return"])
     with pytest.raises(TypeError, match="controller"):
         evaluate(object(), HeaterParams(), tasks)
+
+
+def test_a_per_step_ambient_is_refused_by_the_closed_form_and_planned_through_a_model():
+    """Task.ambient_c: the one-node closed form plans with a constant ambient, so the
+    optimum and latest-start refuse it by name and the regret is skipped with a note; a
+    PlanWith on a constant-ambient model runs, and a colder night costs bang-bang more heat."""
+    import warnings
+
+    from jaxheat.controllers import LatestStart, PlanWith
+
+    params = HeaterParams()
+    tasks = Task(t0_c=20.0, target_c=60.0, deadline_steps=60)
+    cold = tasks.replace(ambient_c=np.full(60, 5.0, np.float32))
+    with pytest.raises(ValueError, match=r"LatestStart cannot run here: its one-node closed form plans with the "
+                                         r"params' constant ambient_c"):
+        evaluate(LatestStart(), params, cold)
+    with pytest.raises(ValueError, match="the regret's reference Optimal cannot run here"):
+        evaluate(BangBang(), params, cold, with_optimum=True)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        ev_cold = evaluate(BangBang(), params, cold)
+    assert "regret" not in ev_cold.metrics and any("no regret" in str(w.message) for w in caught)
+    ev_room = evaluate(BangBang(), params, tasks, with_optimum=False)
+    assert float(ev_cold["heat_wh"]) > float(ev_room["heat_wh"])
+    planned = evaluate(PlanWith(LatestStart(), params), params, cold)
+    assert 0 < int(planned["on_steps"]) <= 60

@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from jaxheat.controllers import LatestStart, Thermostat
-from jaxheat.env import init_state, reset, step
+from jaxheat.env import init_state, observe, reset, step
 from jaxheat.evaluate import evaluate
 from jaxheat.heatpump import COMPRESSOR, LOWER, UPPER, HeatPumpParams, condenser_weights
 from jaxheat.params import Task, validate_params
@@ -29,8 +29,10 @@ units = st.fixed_dictionaries(dict(
 
 
 @settings(max_examples=examples(12), deadline=None)
-@given(units, st.floats(15.0, 55.0), st.integers(0, 2**31 - 1))
-def test_the_heat_pump_agrees_with_the_reference_on_every_step(unit, t0, seed):
+@given(units, st.floats(15.0, 55.0), st.integers(0, 2**31 - 1), st.booleans())
+def test_the_heat_pump_agrees_with_the_reference_on_every_step(unit, t0, seed, weather):
+    """... also with the ambient and wet bulb as per-step conditions (``weather``): a garage
+    whose air wanders across the compressor's lockout limits."""
     wetbulb = unit["ambient_c"] - unit["wetbulb_drop"]
     own = dict(nodes=unit["nodes"], wetbulb_c=wetbulb, min_on_s=unit["min_on_s"], cop_nominal=unit["cop_nominal"],
                tap_c=unit["tap_c"])
@@ -41,21 +43,29 @@ def test_the_heat_pump_agrees_with_the_reference_on_every_step(unit, t0, seed):
     horizon = 120
     draws = rng.choice([0.0, 0.0, 0.0, 0.0, 3.0, 12.0], size=horizon)
     actions = rng.integers(0, 2, horizon)
+    conditions = {}
+    if weather:
+        ambient = np.clip(unit["ambient_c"] + np.cumsum(rng.normal(0.0, 2.0, horizon)), -5.0, 45.0)
+        conditions = dict(ambient_c=ambient.astype(np.float32),
+                          wetbulb_c=(ambient - unit["wetbulb_drop"]).astype(np.float32))
     ref = ReferenceHeaterEnv(t0_c=t0, target_c=55.0, deadline_steps=horizon, continuing=True, draw_l=draws,
-                             plant=ReferenceHeatPump(height_m=float(params.height_m), **own), **constants)
+                             plant=ReferenceHeatPump(height_m=float(params.height_m), **own), conditions=conditions,
+                             **constants)
     ref_obs, _ = ref.reset(seed=0)
-    state, obs = reset(jax.random.key(0), params, Task(t0, 55.0, horizon, draw_l=jnp.asarray(draws, jnp.float32)))
+    state, obs = reset(jax.random.key(0), params, Task(t0, 55.0, horizon, draw_l=jnp.asarray(draws, jnp.float32),
+                                                       **conditions))
     np.testing.assert_allclose(np.asarray(obs), ref_obs, atol=1e-4)
     jit_step = jax.jit(step)
     devices = {"off": 0, "compressor": COMPRESSOR, "lower": LOWER, "upper": UPPER}
     for action in actions:
-        _, r_rew, _, _, r_info = ref.step(int(action))
+        r_obs, r_rew, _, _, r_info = ref.step(int(action))
         state, obs, reward, _, info = jit_step(params, state, int(action))
         assert int(state.plant.device) == devices[ref.plant.device]
         np.testing.assert_allclose(np.asarray(state.plant.node_c), ref.plant.nodes_c, atol=2e-3)
         np.testing.assert_allclose(float(reward), r_rew, atol=1e-5)
         for name in ("heat_wh", "elec_wh", "cold_l"):
             np.testing.assert_allclose(float(info[name]), r_info[name], rtol=1e-4, atol=1e-3, err_msg=name)
+        np.testing.assert_allclose(np.asarray(obs)[:4], r_obs[:4], rtol=1e-5, atol=2e-3)  # the ambient it shows
 
 
 def test_condenser_weights_are_ochres_at_12_nodes_and_sum_to_one():
@@ -115,6 +125,30 @@ def test_the_evaluator_meters_the_heat_pumps_own_energy_and_refuses_closed_form_
     with pytest.raises(ValueError, match="LatestStart cannot run here.*HeatPumpWaterHeater"):
         evaluate(LatestStart(), params, tasks, with_optimum=False)
     assert plant_for(params).num_actions == 2
+
+
+def test_a_cold_garage_locks_the_compressor_out_and_the_element_meters_the_heat():
+    """Per-step conditions (Task.ambient_c, wetbulb_c): the same day in a 20 C room and in
+    a garage that falls to 2 C at night: locked out (below 7.2 C), the unit heats with its
+    element, at a COP of about 1, and meters far more electricity."""
+    params = validate_params(HeatPumpParams(continuing=True))
+    draws = jnp.zeros(720).at[200:210].set(10.0).at[560:570].set(10.0)
+    hour = np.arange(720) * 120.0 / 3600.0
+    garage = (10.0 + 8.0 * np.cos(2 * np.pi * (hour - 15.0) / 24.0)).astype(np.float32)  # 2 C at 03:00, 18 C at 15:00
+    room = Task(t0_c=50.0, target_c=45.0, deadline_steps=720, draw_l=draws)
+    cold = room.replace(ambient_c=garage, wetbulb_c=garage - 2.0)
+    thermostat = Thermostat(setpoint_c=55.0, deadband_c=8.0)
+    ev_room, ev_cold = (evaluate(thermostat, params, task) for task in (room, cold))  # no regret: a heat pump
+    cop = lambda ev: float(ev["heat_wh"]) / float(ev["elec_wh"])  # noqa: E731
+    assert cop(ev_room) > 2.0 > cop(ev_cold) and float(ev_cold["elec_wh"]) > 1.5 * float(ev_room["elec_wh"])
+    state, _ = reset(jax.random.key(0), params, cold)
+    assert float(observe(params, state)[2]) == pytest.approx(float(garage[0]))  # the observation shows the air
+    with pytest.raises(ValueError, match=r"Task.wetbulb_c must be <= the ambient"):
+        evaluate(thermostat, params, cold.replace(wetbulb_c=garage + 1.0))
+    from jaxheat.stratified import StratifiedParams
+
+    with pytest.raises(ValueError, match=r"Task.wetbulb_c is a condition .* StratifiedParams does not have"):
+        evaluate(thermostat, StratifiedParams(continuing=True), cold)
 
 
 @pytest.mark.parametrize("field, value, message", [

@@ -108,3 +108,27 @@ def test_per_episode_tanks_agree_with_the_reference_given_each_tank(seed):
             if t < len(e[3]):
                 np.testing.assert_allclose(float(state.temp_c[i]), e[4][t], atol=2e-4)
     assert n == 3
+
+
+@settings(max_examples=examples(12), deadline=None)
+@given(physics, tasks, st.integers(0, 2**31 - 1))
+def test_a_per_step_ambient_agrees_with_the_reference(phys, task, seed):
+    """``Task.ambient_c`` (a condition): each step loses heat to that step's air, and the
+    observation shows it, in the JAX env as in the reference."""
+    t0, target, deadline = task
+    params = HeaterParams(**phys)
+    if float(params.loss_factor) > MAX_LOSS_FACTOR:
+        return
+    rng = np.random.default_rng(seed)
+    actions, ambient = rng.integers(0, 2, deadline), rng.uniform(-30.0, 50.0, deadline).astype(np.float32)
+    ref = ReferenceHeaterEnv(t0_c=t0, target_c=target, deadline_steps=deadline, conditions={"ambient_c": ambient},
+                             **phys)
+    r_obs, _ = ref.reset(seed=0)
+    state, c_obs = jaxheat.reset(jax.random.key(0), params, Task(t0, target, deadline, ambient_c=ambient))
+    step = jax.jit(jaxheat.step)
+    for a in actions:
+        np.testing.assert_allclose(np.asarray(c_obs), r_obs, atol=2e-4)
+        r_obs, r_rew, _, _, _ = ref.step(int(a))
+        state, c_obs, c_rew, _, _ = step(params, state, int(a))
+        np.testing.assert_allclose(float(c_rew), r_rew, atol=1e-5)
+    np.testing.assert_allclose(float(state.temp_c), ref.temp, atol=2e-4)

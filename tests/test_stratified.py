@@ -65,8 +65,9 @@ tanks = st.fixed_dictionaries(dict(
 
 
 @settings(max_examples=examples(12), deadline=None)
-@given(tanks, st.floats(12.0, 70.0), st.integers(0, 2**31 - 1))
-def test_the_stratified_tank_agrees_with_the_reference_on_every_step(tank, t0, seed):
+@given(tanks, st.floats(12.0, 70.0), st.integers(0, 2**31 - 1), st.booleans())
+def test_the_stratified_tank_agrees_with_the_reference_on_every_step(tank, t0, seed, weather):
+    """... also with the ambient as a per-step condition (``weather``, Task.ambient_c)."""
     constants = {k: tank[k] for k in ("mass_kg", "h_w_per_m2_k", "power_on_w", "dt_s", "ambient_c", "mains_c")}
     shape = {k: tank[k] for k in ("nodes", "height_m", "lower_element_height", "upper_element_height",
                                   "sensor_height", "tap_c")}
@@ -79,10 +80,12 @@ def test_the_stratified_tank_agrees_with_the_reference_on_every_step(tank, t0, s
     horizon = 90
     draws = rng.choice([0.0, 0.0, 0.0, 2.0, 8.0, 30.0], size=horizon)  # some larger than a node
     actions = rng.integers(0, 2, horizon)
+    conditions = {"ambient_c": rng.uniform(-20.0, 40.0, horizon).astype(np.float32)} if weather else {}
     ref = ReferenceHeaterEnv(t0_c=t0, target_c=60.0, deadline_steps=horizon, continuing=True, max_temp_c=95.0,
-                             draw_l=draws, plant=ReferenceStratifiedTank(**shape), **constants)
+                             draw_l=draws, plant=ReferenceStratifiedTank(**shape), conditions=conditions, **constants)
     ref_obs, _ = ref.reset(seed=0)
-    state, obs = reset(jax.random.key(0), params, Task(t0, 60.0, horizon, draw_l=jnp.asarray(draws, jnp.float32)))
+    state, obs = reset(jax.random.key(0), params, Task(t0, 60.0, horizon, draw_l=jnp.asarray(draws, jnp.float32),
+                                                       **conditions))
     np.testing.assert_allclose(np.asarray(obs), ref_obs, atol=1e-4)
     jit_step = jax.jit(step)
     for action in actions:
@@ -94,6 +97,7 @@ def test_the_stratified_tank_agrees_with_the_reference_on_every_step(tank, t0, s
         for name in ("heat_wh", "elec_wh", "cold_l", "draw_l"):
             np.testing.assert_allclose(float(info[name]), r_info[name], rtol=1e-5, atol=1e-4, err_msg=name)
         np.testing.assert_allclose(float(info["deficit_cl"]), r_info["deficit_cl"], rtol=1e-4, atol=0.05)
+        np.testing.assert_allclose(np.asarray(obs), r_obs, rtol=1e-5, atol=2e-3)
     assert r_trunc and bool(info["truncated"])
 
 

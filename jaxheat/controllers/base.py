@@ -49,7 +49,7 @@ from flax import struct
 
 from jaxheat.env import EnvState, draw_forecast, step
 from jaxheat.features import cheaper_shortfall, draw_shortfall
-from jaxheat.params import HeaterParams, batch_axes, validate_params
+from jaxheat.params import HeaterParams, batch_axes, task_conditions, validate_params
 from jaxheat.physics import heat_needed_c, latest_start_on
 from jaxheat.plant import plant_for
 from jaxheat.reward import params_step_cost
@@ -119,8 +119,9 @@ def as_controller(controller) -> ControllerBase:
     return controller if isinstance(controller, ControllerBase) else _Adapted(controller)
 
 
-def check_requirements(controller, params: HeaterParams) -> None:
-    """``ValueError`` naming the controller and the capability it needs that ``params`` lack."""
+def check_requirements(controller, params: HeaterParams, tasks=None) -> None:
+    """``ValueError`` naming the controller and the capability it needs that ``params`` (or
+    ``tasks``: the closed form plans with a constant ambient, so no condition signals) lack."""
     adapted = as_controller(controller)
     for need in adapted.requires:
         test, meaning = REQUIREMENTS[need]
@@ -129,6 +130,12 @@ def check_requirements(controller, params: HeaterParams) -> None:
                 meaning += type(plant_for(params)).__name__
             raise ValueError(f"{type(controller).__name__} cannot run here: it needs {meaning}"
                              f"{adapted.requirement_note(need)}")
+        carried = () if tasks is None else task_conditions(tasks)
+        if need == "closed_form" and carried:
+            raise ValueError(f"{type(controller).__name__} cannot run here: its one-node closed form plans with the "
+                             f"params' constant {', '.join(carried)}, and these tasks carry {', '.join(carried)} "
+                             f"per step (Task.{carried[0]}); plan with a model of constant conditions "
+                             f"(PlanWith(controller, params)), or run a controller that reads the sensor")
 
 
 def batched_act(controller, params: HeaterParams, states: EnvState, keys: jax.Array) -> jax.Array:

@@ -320,13 +320,14 @@ class MctsPlanner(ControllerBase):
         uniform = jnp.zeros((batch, plant_for(params).num_actions))
         # The signals are the same at every node of an episode's tree: kept once per episode
         # here, not in each node's embedding (H floats per node and signal otherwise).
-        price, carbon, draw_l = states.price, states.carbon, states.draw_l
+        price, carbon, draw_l, conditions = states.price, states.carbon, states.draw_l, states.conditions
 
         def node(full):
-            return full.replace(price=full.price[:, :1], carbon=full.carbon[:, :1], draw_l=full.draw_l[:, :1])
+            return full.replace(price=full.price[:, :1], carbon=full.carbon[:, :1], draw_l=full.draw_l[:, :1],
+                                conditions={name: c[:, :1] for name, c in full.conditions.items()})
 
         def recurrent_fn(params, rng, action, embedding):
-            full = embedding.replace(price=price, carbon=carbon, draw_l=draw_l)
+            full = embedding.replace(price=price, carbon=carbon, draw_l=draw_l, conditions=conditions)
             new_states, _, reward, terminated, _ = batch_step(params, full, action)
             value = jnp.where(terminated, 0.0, self.leaf_value(params, new_states, rng))
             out = mctx.RecurrentFnOutput(reward=reward, discount=jnp.where(terminated, 0.0, 1.0),
