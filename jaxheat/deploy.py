@@ -99,7 +99,7 @@ class NumpyPolicy:
     """The greedy actor as a NumPy MLP: tanh hidden layers, argmax of the logits.
 
     The constructor checks what it is given (shapes that chain from the input width of
-    the feature set to 2 logits, finite weights, a positive scale), so a damaged export
+    the feature set to 2 logits, or 3 for a heat pump's device modes, finite weights, a positive scale), so a damaged export
     fails at load time with the array it concerns, not at the first action.
     """
 
@@ -126,8 +126,10 @@ class NumpyPolicy:
                 raise ValueError(f"kernel_{i} of shape {kernel.shape} and bias_{i} of shape {bias.shape} do not "
                                  f"follow a layer of width {width} (expected ({width}, k) and (k,))")
             width = kernel.shape[1]
-        if width != 2:
-            raise ValueError(f"the last layer must give 2 logits (off, on), got {width}")
+        if width not in (2, 3):
+            raise ValueError(f"the last layer must give 2 logits (off, on) or 3 (off, heat pump, element: "
+                             f"HeatPumpModeParams), got {width}")
+        self.num_actions = width
         self.obs_center = _finite("obs_center", obs_center, 1, (4,))
         self.obs_scale = _finite("obs_scale", obs_scale, 1, (4,))
         if np.any(self.obs_scale <= 0):

@@ -261,8 +261,11 @@ def step(
         hot = jnp.where(temp >= params.legionella_c, state.hot_s + dt, jnp.where(active, 0.0, state.hot_s))
         age = jnp.where(hot >= params.legionella_hold_s, 0.0, state.legionella_age_s + dt)
         overdue = jnp.clip(age - params.legionella_period_s, 0.0, dt)
-    reward = -model.step_cost(now, state.plant, signal_at(state.price, state.time_step),
-                              signal_at(state.carbon, state.time_step)) * out.duty - terminal_penalty
+    price_now, carbon_now = signal_at(state.price, state.time_step), signal_at(state.carbon, state.time_step)
+    if model.cost_by_step:  # static: the action picked the device, so the step prices itself
+        reward = -model.heating_cost(now, state.plant, out, price_now, carbon_now) - terminal_penalty
+    else:
+        reward = -model.step_cost(now, state.plant, price_now, carbon_now) * out.duty - terminal_penalty
     if params.continuing:
         comfort, cold_litres, legionella = reward_terms.continuing_penalties(params, deficit, cold, overdue)
         reward = reward - comfort - cold_litres - legionella

@@ -41,6 +41,7 @@ from jaxheat.features import tank_constants, tank_observation
 from jaxheat.params import (CONDITION_FIELDS, PARAM_FIELDS, SIGNAL_FIELDS, STATIC_FIELDS, TASK_FIELDS, HeaterParams, Task, TankDistribution,
                             TaskDistribution, validate_draws, validate_params, validate_task)
 from jaxheat.io import trajectory_text
+from jaxheat.plant import plant_for
 from jaxheat.wrappers import EpisodeParamsState, auto_reset, start_auto_reset
 
 
@@ -203,13 +204,14 @@ def _refuse_forked() -> None:
             "vectorization_mode='vector_entry_point' (jaxheat.gym.HeaterVectorEnv: all tanks in one jitted call)")
 
 
-def _check_actions(actions: np.ndarray, shape: tuple | None = None) -> np.ndarray:
+def _check_actions(actions: np.ndarray, shape: tuple | None = None, num_actions: int = 2) -> np.ndarray:
     actions = np.asarray(actions)
+    allowed = "0 (off) or 1 (on)" if num_actions == 2 else f"0 to {num_actions - 1}"
     if shape == () and actions.shape != ():
-        raise ValueError(f"action must be one int, 0 (off) or 1 (on) (the Discrete(2) space), got an array of shape "
-                         f"{actions.shape}")
-    if not np.all((actions == 0) | (actions == 1)):
-        raise ValueError(f"action must be 0 (off) or 1 (on), got {actions!r}")
+        raise ValueError(f"action must be one int, {allowed} (the Discrete({num_actions}) space), got an array of "
+                         f"shape {actions.shape}")
+    if not np.all((actions >= 0) & (actions < num_actions) & (actions == np.round(actions))):
+        raise ValueError(f"action must be {allowed}, got {actions!r}")
     return actions.astype(np.int32)
 
 
@@ -265,7 +267,7 @@ class HeaterEnv(gym.Env):
         else:
             self.observation_space = tank_observation_space(tanks, self.params, distribution, self._fixed)
             self._draw_tank = jax.jit(lambda key, base: tanks.sample(key, (), base=base))
-        self.action_space = spaces.Discrete(2)
+        self.action_space = spaces.Discrete(plant_for(self.params).num_actions)
         self._key = None  # set at the first reset: from its seed, or fresh entropy
         self._state = None
         self._history: list[tuple] = []  # (temp_c, action, reward) per step, for render()
@@ -298,7 +300,7 @@ class HeaterEnv(gym.Env):
             raise RuntimeError("call reset() before step()")
         if self._steps_left <= 0:
             raise RuntimeError("episode is over: call reset()")
-        action = _check_actions(action, ())
+        action = _check_actions(action, (), self.action_space.n)
         self._state, obs, reward, terminated, info = self._step(self._episode_params, self._state, action)
         obs, reward, terminated, info = jax.device_get((obs, reward, terminated, info))
         self._steps_left -= 1
@@ -418,10 +420,10 @@ class HeaterVectorEnv(VectorEnv):
         else:
             single = tank_observation_space(self.tanks, self.params, distribution, self._fixed)
         self.single_observation_space = single
-        self.single_action_space = spaces.Discrete(2)
+        self.single_action_space = spaces.Discrete(plant_for(self.params).num_actions)
         self.observation_space = spaces.Box(np.broadcast_to(single.low, (self.num_envs,) + single.shape),
                                             np.broadcast_to(single.high, (self.num_envs,) + single.shape), dtype=np.float32)
-        self.action_space = spaces.MultiDiscrete(np.full(self.num_envs, 2))
+        self.action_space = spaces.MultiDiscrete(np.full(self.num_envs, self.single_action_space.n))
         self._key = None  # set at the first reset: from its seed, or fresh entropy
         self._state = None
         n, fixed, dist, tank_dist = self.num_envs, self._fixed, distribution, self.tanks
@@ -466,7 +468,7 @@ class HeaterVectorEnv(VectorEnv):
     def step(self, actions):
         if self._state is None:
             raise RuntimeError("call reset() before step()")
-        actions = _check_actions(actions)
+        actions = _check_actions(actions, None, self.single_action_space.n)
         if actions.shape != (self.num_envs,):
             raise ValueError(f"actions must have shape ({self.num_envs},), got {actions.shape}")
         self._state, obs, reward, terminated, info = self._step_all(self.params, self._state, actions)

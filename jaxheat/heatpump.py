@@ -33,6 +33,7 @@ import numpy as np
 from flax import struct
 
 from jaxheat import plant as plant_models
+from jaxheat import reward as reward_terms
 from jaxheat import stratified
 from jaxheat.params import WATER_C, check_range, finite_values
 
@@ -158,16 +159,24 @@ class HeatPumpWaterHeater(plant_models.PlantModel):
         cop = params.cop_nominal * biquadratic(COP_COEFFS, params.wetbulb_c, condenser_c)
         return capacity, capacity / cop + params.fan_w
 
+    def upper_needed(self, params: HeatPumpParams, state: HeatPumpState):
+        """The backup upper element's own thermostat: on below ``upper_on_below_c``, held to ``upper_off_c``."""
+        upper_c = state.node_c[stratified.element_node(params, params.upper_element_height)]
+        return (upper_c < params.upper_on_below_c) | ((state.device == UPPER) & (upper_c < params.upper_off_c))
+
+    @staticmethod
+    def locked_out(params: HeatPumpParams):
+        """The compressor may not run at this ambient (outside ``[lockout_low_c, lockout_high_c]``)."""
+        return (params.ambient_c < params.lockout_low_c) | (params.ambient_c > params.lockout_high_c)
+
     def device_if_heating(self, params: HeatPumpParams, state: HeatPumpState):
         """Which device runs when the unit heats from ``state`` (module docstring)."""
-        upper_c = state.node_c[stratified.element_node(params, params.upper_element_height)]
         lower_c = state.node_c[stratified.element_node(params, params.lower_element_height)]
         starting = (state.device == COMPRESSOR) & (state.compressor_s < params.min_on_s)
-        upper = (upper_c < params.upper_on_below_c) | ((state.device == UPPER) & (upper_c < params.upper_off_c))
         after_element = ((state.device == UPPER) | (state.device == LOWER)) & (lower_c < params.lower_backup_below_c)
-        locked = (params.ambient_c < params.lockout_low_c) | (params.ambient_c > params.lockout_high_c)
-        return jnp.where(starting, COMPRESSOR, jnp.where(upper, UPPER, jnp.where(after_element | locked, LOWER,
-                                                                                  COMPRESSOR)))
+        return jnp.where(starting, COMPRESSOR, jnp.where(self.upper_needed(params, state), UPPER,
+                                                         jnp.where(after_element | self.locked_out(params), LOWER,
+                                                                   COMPRESSOR)))
 
     def _device_energy(self, params, node_c, device):
         """``(heat_w per node (a list), heat_w, elec_w)`` of ``device`` running a whole step."""
@@ -185,11 +194,17 @@ class HeatPumpWaterHeater(plant_models.PlantModel):
                                                                       params.power_on_w))
         return per_node, heat_w, elec_w
 
-    def step(self, params: HeatPumpParams, state: HeatPumpState, action, draw_l):
+    def choose_device(self, params: HeatPumpParams, state: HeatPumpState, action):
+        """The device that runs this step: the unit's own choice when the action allows
+        heating (or its minimum run time, or the backup's thermostat, holds it on), else off."""
         device_on = self.device_if_heating(params, state)
         runs_on = (state.device == COMPRESSOR) & (state.compressor_s < params.min_on_s)
         heating = (jnp.asarray(action) != 0) | runs_on | (device_on == UPPER)  # the backup's own thermostat
-        device = jnp.where(heating, device_on, OFF).astype(jnp.int32)
+        return jnp.where(heating, device_on, OFF).astype(jnp.int32)
+
+    def step(self, params: HeatPumpParams, state: HeatPumpState, action, draw_l):
+        device = self.choose_device(params, state, action)
+        heating = device != OFF
         per_node, heat_w, elec_w = self._device_energy(params, state.node_c, device)
         mixed, served = stratified.advance(params, state.node_c, per_node, draw_l)
         compressor_s = jnp.where(device == COMPRESSOR, jnp.where(state.device == COMPRESSOR, state.compressor_s, 0.0)
@@ -213,3 +228,39 @@ class HeatPumpWaterHeater(plant_models.PlantModel):
 
 
 plant_models.register_plant(HeatPumpParams, HeatPumpWaterHeater())
+
+
+@struct.dataclass
+class HeatPumpModeParams(HeatPumpParams):
+    """A heat pump water heater whose controller picks the device (three actions, for PPO):
+    0 off, 1 the compressor (nothing runs while it is locked out), 2 the lower element. The
+    unit still holds the compressor's minimum run time and the upper element's own
+    thermostat, whatever the action (:class:`HeatPumpModes`)."""
+
+
+class HeatPumpModes(HeatPumpWaterHeater):
+    """:class:`HeatPumpWaterHeater` with three actions (:class:`HeatPumpModeParams`). A step
+    costs what its device meters (``reward.metered_step_cost`` of the step's own heat and
+    kWh while heating), since the action, not the state, picks the device."""
+
+    num_actions = 3
+    cost_by_step = True
+
+    def choose_device(self, params, state, action):
+        action = jnp.asarray(action)
+        runs_on = (state.device == COMPRESSOR) & (state.compressor_s < params.min_on_s)
+        asked = jnp.where(action == 1, jnp.where(self.locked_out(params), OFF, COMPRESSOR),
+                          jnp.where(action == 2, LOWER, OFF))
+        return jnp.where(runs_on, COMPRESSOR, jnp.where(self.upper_needed(params, state), UPPER, asked)).astype(jnp.int32)
+
+    def full_duty(self, params, state: HeatPumpState):
+        """The compressor's heat and kWh from ``state`` (what action 1 buys; the step's own
+        cost is :meth:`heating_cost`)."""
+        heat_w, elec_w = self.compressor(params, state.node_c)
+        return heat_w * params.dt_s / 3600.0, elec_w * params.dt_s / 3.6e6
+
+    def heating_cost(self, params, state, out, price, carbon):
+        return reward_terms.metered_step_cost(params, out.heat_wh, out.elec_kwh * out.duty, price, carbon)
+
+
+plant_models.register_plant(HeatPumpModeParams, HeatPumpModes())

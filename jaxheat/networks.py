@@ -9,6 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxheat.features import DEFAULT_COSTS, feature_set, observation_width, policy_inputs, tank_constants, tank_observation
+from jaxheat.plant import plant_for
 from jaxheat.params import HeaterParams
 
 _DEFAULT_PARAMS = HeaterParams()
@@ -33,7 +34,7 @@ class MLP(nn.Module):
 
 
 class ActorCritic(nn.Module):
-    """Separate actor (2 logits) and critic (1 value) MLPs on the network inputs of
+    """Separate actor (``num_actions`` logits: the plant's, 2 for on/off) and critic (1 value) MLPs on the network inputs of
     :func:`jaxheat.features.policy_inputs`: the normalised observation, plus physics
     features computed with the training tank's ``loss_factor`` and ``heat_rise_c``
     ("physics") or with the episode's own, which it reads with the observation ("tank":
@@ -47,6 +48,7 @@ class ActorCritic(nn.Module):
     heat_rise_c: float = float(_DEFAULT_PARAMS.heat_rise_c)
     forecast_steps: int = 0  # "tariff": steps of price and carbon the observation ends with; "daily": bins of draws
     costs: Sequence[float] = DEFAULT_COSTS  # a forecast set's constants (FeatureSet.constants)
+    num_actions: int = 2  # the plant's action space (jaxheat.plant.PlantModel.num_actions)
 
     def normalize(self, obs):
         return policy_inputs(obs, features=self.features, obs_center=self.obs_center, obs_scale=self.obs_scale,
@@ -54,7 +56,7 @@ class ActorCritic(nn.Module):
                              forecast_steps=self.forecast_steps, costs=self.costs)
 
     def setup(self):
-        self.actor = MLP(self.hidden, 2, out_scale=0.01)
+        self.actor = MLP(self.hidden, self.num_actions, out_scale=0.01)
         self.critic = MLP(self.hidden, 1, out_scale=1.0)
 
     def __call__(self, obs):
@@ -74,7 +76,7 @@ class ActorCritic(nn.Module):
 
 # The module fields that define a trained network's function (stored with a policy).
 NETWORK_FIELDS = ("hidden", "obs_center", "obs_scale", "features", "loss_factor", "heat_rise_c", "forecast_steps",
-                  "costs")
+                  "costs", "num_actions")
 
 
 def network_observation(features: str, params: HeaterParams, obs):
@@ -95,7 +97,7 @@ def make_network(config, params: HeaterParams = _DEFAULT_PARAMS) -> ActorCritic:
     set uses; an ``episode_tank`` set reads each episode's own, so any params serve, batched or not)."""
     features = feature_set(config.features)
     common = dict(hidden=tuple(config.hidden), obs_center=tuple(config.obs_center), obs_scale=tuple(config.obs_scale),
-                  features=features.name)
+                  features=features.name, num_actions=plant_for(params).num_actions)
     if features.episode_tank:
         return ActorCritic(**common, **features.constants(params))
     loss_factor, heat_rise_c = np.asarray(params.loss_factor), np.asarray(params.heat_rise_c)

@@ -58,6 +58,9 @@ class PlantModel:
 
     num_actions: ClassVar[int] = 2
     capabilities: ClassVar[frozenset[str]] = frozenset()
+    # False: a step costs step_cost(state) times its duty (the action only sets how much of
+    # it runs); True: the action picks what runs, and heating_cost prices the step itself
+    cost_by_step: ClassVar[bool] = False
 
     def init(self, params, t0_c) -> Any:
         raise NotImplementedError
@@ -80,6 +83,10 @@ class PlantModel:
         times its duty."""
         heat_wh, elec_kwh = self.full_duty(params, state)
         return reward_terms.metered_step_cost(params, heat_wh, elec_kwh, price, carbon)
+
+    def heating_cost(self, params, state, out: PlantStep, price, carbon):
+        """The reward cost of the step that ran (``out``), for a model with ``cost_by_step``."""
+        raise NotImplementedError
 
 
 @struct.dataclass
@@ -159,6 +166,27 @@ def register_plant(params_type: type, model: PlantModel) -> None:
     if not isinstance(model, PlantModel):
         raise TypeError(f"a plant model must be a jaxheat.plant.PlantModel, got {type(model).__name__}")
     _PLANTS[params_type] = model
+
+
+def params_class_name(params_type: type) -> str:
+    """``"module:QualName"`` of a params class, as a checkpoint records the tank it trained on."""
+    return f"{params_type.__module__}:{params_type.__qualname__}"
+
+
+def params_class(name: str) -> type:
+    """The registered params class named ``"module:QualName"`` (:func:`params_class_name`).
+    Only the library's own modules (``jaxheat.``) are imported for it; a class of another
+    package is found once that package has registered it (``register_plant``)."""
+    module, _, qualname = str(name).partition(":")
+    if module.startswith("jaxheat.") or module == "jaxheat":
+        import importlib
+
+        importlib.import_module(module)
+    for params_type in _PLANTS:
+        if params_class_name(params_type) == name:
+            return params_type
+    raise ValueError(f"no plant model is registered for params class {name!r}; import the package that registers it "
+                     f"(jaxheat.plant.register_plant) first")
 
 
 def plant_for(params) -> PlantModel:

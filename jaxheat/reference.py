@@ -219,15 +219,16 @@ class ReferenceHeaterEnv(gym.Env):
             raise RuntimeError("call reset() before step()")
         if self.t >= self.deadline:
             raise RuntimeError("episode is over: call reset()")
-        if np.ndim(action) != 0 or action not in (0, 1):
-            raise ValueError(f"action must be one int, 0 or 1, got {action!r}")
+        actions = getattr(self.plant, "num_actions", 2)
+        if np.ndim(action) != 0 or action not in range(actions):
+            raise ValueError(f"action must be one int, 0 to {actions - 1}, got {action!r}")
         p = self._p_now()
         served_c = self.temp
         cut_out = self.continuing and self.temp >= p["max_temp_c"]
         power = 0.0 if cut_out else p["power_on_w"] * int(action)
         litres = self._at("draw_l", self.t)
         if self.plant is not None:
-            served_c, heat_wh, elec_wh, heating = self.plant.step(p, power > 0, litres)
+            served_c, heat_wh, elec_wh, heating = self.plant.step(p, 0 if cut_out else int(action), litres)
             self.temp = self.plant.temp_c
         else:
             heated = self.temp + p["dt_s"] / (p["mass_kg"] * p["cp_j_per_kg_k"]) * (
@@ -411,7 +412,13 @@ class ReferenceHeatPump(ReferenceStratifiedTank):
     def __init__(self, nodes=12, compressor_w=500.0, cop_nominal=3.5, fan_w=35.0, parasitic_w=1.0, wetbulb_c=15.0,
                  lockout_low_c=7.222, lockout_high_c=43.333, min_on_s=600.0, lower_backup_below_c=40.0,
                  sensor_upper_weight=0.75, upper_on_below_c=42.0, upper_off_c=55.0, lower_element_height=0.2,
-                 upper_element_height=0.8, **tank):
+                 upper_element_height=0.8, num_actions=2, **tank):
+        """``num_actions=3``: the controller picks the device (0 off, 1 compressor, 2 lower
+        element), as ``HeatPumpModeParams``; the minimum run and the upper element's own
+        thermostat still hold whatever the action."""
+        if num_actions not in (2, 3):
+            raise ValueError(f"num_actions must be 2 or 3, got {num_actions!r}")
+        self.num_actions = num_actions
         super().__init__(nodes=nodes, lower_element_height=lower_element_height,
                          upper_element_height=upper_element_height, upper_on_below_c=upper_on_below_c,
                          upper_off_c=upper_off_c, **tank)
@@ -440,7 +447,7 @@ class ReferenceHeatPump(ReferenceStratifiedTank):
     def _curve(c, wb, tc):
         return c[0] + c[1] * wb + c[2] * wb * wb + c[3] * tc + c[4] * tc * tc + c[5] * tc * wb
 
-    def step(self, p, on: bool, litres: float):
+    def step(self, p, on: int, litres: float):
         old = list(self.nodes_c)
         t_up, t_low = old[self.upper], old[self.lower]
         starting = self.device == "compressor" and self.run_s < self.min_on_s
@@ -451,11 +458,13 @@ class ReferenceHeatPump(ReferenceStratifiedTank):
             device = "compressor"
         elif upper:
             device = "upper"
+        elif self.num_actions == 3:  # the action picks: 1 the compressor (if not locked out), 2 the lower element
+            device = {1: "off" if locked else "compressor", 2: "lower"}.get(int(on), "off")
         elif after_element or locked:
             device = "lower"
         else:
             device = "compressor"
-        if not (on or starting or device == "upper"):
+        if self.num_actions == 2 and not (on or starting or device == "upper"):
             device = "off"
         heat_w = [0.0] * self.n
         if device == "compressor":

@@ -34,7 +34,7 @@ def test_a_well_formed_export_loads_and_acts(tmp_path):
 @pytest.mark.parametrize("changes, message", [
     (dict(kernel_0=np.zeros((4, 16), np.float32)), "kernel_0 of shape (4, 16) and bias_0 of shape (16,) do not follow a layer of width 8"),
     (dict(bias_1=np.zeros(3, np.float32)), "bias_1 of shape (3,)"),
-    (dict(kernel_1=np.zeros((16, 3), np.float32), bias_1=np.zeros(3, np.float32)), "must give 2 logits"),
+    (dict(kernel_1=np.zeros((16, 5), np.float32), bias_1=np.zeros(5, np.float32)), "must give 2 logits"),
     (dict(kernel_0=np.zeros(8, np.float32)), "kernel_0 must have 2 dimensions"),
     (dict(obs_scale=np.array([1.0, 0.0, 1.0, 1.0], np.float32)), "obs_scale must be > 0"),
     (dict(obs_center=np.zeros(3, np.float32)), "obs_center must have shape (4,)"),

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from jaxheat.controllers import LatestStart, Thermostat
 from jaxheat.env import init_state, observe, reset, step
 from jaxheat.evaluate import evaluate
-from jaxheat.heatpump import COMPRESSOR, LOWER, UPPER, HeatPumpParams, condenser_weights
+from jaxheat.heatpump import COMPRESSOR, LOWER, UPPER, HeatPumpModeParams, HeatPumpParams, condenser_weights
 from jaxheat.params import Task, validate_params
 from jaxheat.plant import plant_for
 from jaxheat.reference import ReferenceHeaterEnv, ReferenceHeatPump
@@ -29,27 +29,31 @@ units = st.fixed_dictionaries(dict(
 
 
 @settings(max_examples=examples(12), deadline=None)
-@given(units, st.floats(15.0, 55.0), st.integers(0, 2**31 - 1), st.booleans())
-def test_the_heat_pump_agrees_with_the_reference_on_every_step(unit, t0, seed, weather):
+@given(units, st.floats(15.0, 55.0), st.integers(0, 2**31 - 1), st.booleans(), st.sampled_from([2, 3]))
+def test_the_heat_pump_agrees_with_the_reference_on_every_step(unit, t0, seed, weather, num_actions):
     """... also with the ambient and wet bulb as per-step conditions (``weather``): a garage
-    whose air wanders across the compressor's lockout limits."""
+    whose air wanders across the compressor's lockout limits; and in the three-action mode
+    (``HeatPumpModeParams``), where the controller picks the device."""
     wetbulb = unit["ambient_c"] - unit["wetbulb_drop"]
     own = dict(nodes=unit["nodes"], wetbulb_c=wetbulb, min_on_s=unit["min_on_s"], cop_nominal=unit["cop_nominal"],
                tap_c=unit["tap_c"])
-    params = validate_params(HeatPumpParams(ambient_c=unit["ambient_c"], continuing=True, **own))
+    kind = HeatPumpParams if num_actions == 2 else HeatPumpModeParams
+    params = validate_params(kind(ambient_c=unit["ambient_c"], continuing=True, **own))
+    assert plant_for(params).num_actions == num_actions
     constants = {k: float(getattr(params, k)) for k in ("mass_kg", "h_w_per_m2_k", "power_on_w", "dt_s", "ambient_c",
                                                         "mains_c", "eta", "area_m2")}
     rng = np.random.default_rng(seed)
     horizon = 120
     draws = rng.choice([0.0, 0.0, 0.0, 0.0, 3.0, 12.0], size=horizon)
-    actions = rng.integers(0, 2, horizon)
+    actions = rng.integers(0, num_actions, horizon)
     conditions = {}
     if weather:
         ambient = np.clip(unit["ambient_c"] + np.cumsum(rng.normal(0.0, 2.0, horizon)), -5.0, 45.0)
         conditions = dict(ambient_c=ambient.astype(np.float32),
                           wetbulb_c=(ambient - unit["wetbulb_drop"]).astype(np.float32))
     ref = ReferenceHeaterEnv(t0_c=t0, target_c=55.0, deadline_steps=horizon, continuing=True, draw_l=draws,
-                             plant=ReferenceHeatPump(height_m=float(params.height_m), **own), conditions=conditions,
+                             plant=ReferenceHeatPump(height_m=float(params.height_m), num_actions=num_actions, **own),
+                             conditions=conditions,
                              **constants)
     ref_obs, _ = ref.reset(seed=0)
     state, obs = reset(jax.random.key(0), params, Task(t0, 55.0, horizon, draw_l=jnp.asarray(draws, jnp.float32),
@@ -103,6 +107,50 @@ def test_a_cold_tank_gets_the_backup_element_and_a_locked_out_compressor_the_low
     assert int(state.plant.device) == LOWER
     state, infos = run(params, 1, 3, t0=50.0)
     assert int(state.plant.device) == COMPRESSOR and 5.0 < infos[0]["elec_wh"] < 15.0
+
+
+def test_in_the_three_action_mode_the_controller_picks_the_device_and_pays_for_it(tmp_path):
+    """HeatPumpModeParams: 1 runs the compressor, 2 the lower element; locked out, 1 runs
+    nothing; the minimum run holds the compressor; a step's reward is its own device's cost,
+    so an element step costs about COP times a compressor step. The policy stack takes three
+    actions: PPO's network has three logits, and its export runs on NumPy and in Gymnasium."""
+    params = validate_params(HeatPumpModeParams(continuing=True, min_on_s=0.0))
+    assert plant_for(params).num_actions == 3
+    rewards = {}
+    for action, device in ((1, COMPRESSOR), (2, LOWER), (0, 0)):
+        state = init_state(Task(t0_c=50.0, target_c=55.0, deadline_steps=5), params)
+        state, _, reward, _, info = step(params, state, action)
+        assert int(state.plant.device) == device
+        rewards[action] = float(reward)
+    assert rewards[0] == 0.0 and 2.0 < rewards[2] / rewards[1] < 6.0
+    cold = validate_params(HeatPumpModeParams(continuing=True, ambient_c=2.0, wetbulb_c=1.0))
+    state, infos = run(cold, 1, 2, t0=50.0)
+    assert int(state.plant.device) == 0 and infos[0]["heat_wh"] == 0.0  # locked out: the compressor may not run
+    held = validate_params(HeatPumpModeParams(continuing=True, min_on_s=600.0))
+    state, infos = run(held, [1, 2, 0, 0], 4, t0=50.0)
+    assert int(state.plant.device) == COMPRESSOR  # its minimum run, whatever the action
+
+    from jaxheat import scenarios
+    from jaxheat.controllers import HostPolicy
+    from jaxheat.controllers.ppo import PPOPolicy
+    from jaxheat.deploy import NumpyPolicy, export_policy
+    from jaxheat.gym import HeaterEnv
+    from jaxheat.networks import init_network, make_network
+    from train import PPOConfig
+
+    config = PPOConfig(scenario="jaxheat.scenarios.daily:HEAT_PUMP_MODES")
+    home = scenarios.make(config.scenario).params()
+    network = make_network(config, home)
+    weights = init_network(network, jax.random.key(0))
+    assert network.num_actions == 3 and weights["params"]["actor"]["Dense_2"]["kernel"].shape[-1] == 3
+    policy = PPOPolicy.from_config(weights, config, home)
+    exported = NumpyPolicy.load(export_policy(policy, tmp_path / "modes.npz"))
+    assert exported.num_actions == 3
+    tasks = Task(t0_c=50.0, target_c=45.0, deadline_steps=30, draw_l=jnp.zeros(30))
+    ours = evaluate(HostPolicy.from_numpy(exported), home, tasks, trajectory=True)
+    theirs = evaluate(policy, home, tasks, trajectory=True)
+    np.testing.assert_array_equal(ours.trajectory["action"], theirs.trajectory["action"])
+    assert HeaterEnv(params=HeatPumpModeParams()).action_space.n == 3
 
 
 def test_the_cop_falls_as_the_tank_warms_so_an_hour_of_heating_costs_more_when_it_is_hot():

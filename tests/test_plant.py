@@ -131,3 +131,24 @@ def test_checkpoints_saved_before_the_plant_models_resume():
                                   saved["env_state"]["env_state"]["env_state"]["temp_c"])
     assert np.all(np.asarray(tally_state.heat_wh) == 0)
     assert jax.tree.structure(runner) == jax.tree.structure(Trainer(config, scenario_params(config)).init())
+
+
+def test_a_checkpoint_gives_back_the_plant_it_was_trained_on():
+    """A run records its params class (``params_class``), so `jaxheat evaluate --checkpoint`
+    of a heat pump's run scores a heat pump; a run from before it was recorded gets its
+    scenario's params class when the fields match; an unknown class is refused by name."""
+    import dataclasses
+
+    import pytest
+
+    from jaxheat.heatpump import HeatPumpModeParams, HeatPumpParams
+    from jaxheat.plant import params_class_name
+    from train.checkpoint import CheckpointError, params_of
+
+    saved = dataclasses.asdict(HeatPumpModeParams(nodes=6))
+    got = params_of({"params": saved, "params_class": params_class_name(HeatPumpModeParams)})
+    assert type(got) is HeatPumpModeParams and got.nodes == 6
+    older = params_of({"params": dataclasses.asdict(HeatPumpParams()), "config": {"scenario": "daily-heat-pump"}})
+    assert type(older) is HeatPumpParams
+    with pytest.raises(CheckpointError, match="no plant model is registered for params class 'mine:Tank'"):
+        params_of({"params": saved, "params_class": "mine:Tank"})

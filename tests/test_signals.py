@@ -10,6 +10,7 @@ from tests.budget import examples
 from hypothesis import strategies as st
 
 import jaxheat
+import jaxheat.gym  # noqa: F401  (jaxheat.gym.HeaterVectorEnv below; gymnasium.make imports it only lazily)
 from jaxheat import HeaterParams, Task, TaskDistribution
 from jaxheat.controllers import BangBang, LatestStart, Optimal
 from jaxheat.evaluate import evaluate

@@ -12,6 +12,7 @@ SHA-256 covers the metadata and the state together, so a changed bit anywhere is
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import platform
@@ -26,10 +27,12 @@ import optax
 from flax import serialization
 
 import jaxheat
+from jaxheat import scenarios
 from jaxheat.controllers.ppo import PPOPolicy
 from jaxheat.env import upgrade_state_dict
 from jaxheat.io import atomic_write_bytes
 from jaxheat.params import HeaterParams, validate_params
+from jaxheat.plant import params_class
 from train.config import PPOConfig
 
 FORMAT = "jaxheat-ppo-checkpoint/2"
@@ -130,9 +133,25 @@ def config_of(meta: dict, file: str | Path = "checkpoint"):
 
 
 def params_of(meta: dict, file: str | Path = "checkpoint"):
-    """The HeaterParams of the tank a checkpoint was trained on."""
+    """The params of the tank a checkpoint was trained on, of the class it records
+    (``params_class``: a stratified tank, a heat pump); a checkpoint from before that was
+    recorded has the class of its scenario's params when their fields are the ones it
+    saved, else ``HeaterParams``."""
+    fields = meta.get("params", {})
     try:
-        return validate_params(HeaterParams(**meta.get("params", {})))
+        if meta.get("params_class"):
+            kind = params_class(meta["params_class"])
+        else:
+            kind = HeaterParams
+            scenario = (meta.get("config") or {}).get("scenario")
+            if scenario:
+                try:
+                    base = type(scenarios.make(str(scenario)).params())
+                except (ValueError, TypeError, ImportError):
+                    base = HeaterParams
+                if set(fields) == {f.name for f in dataclasses.fields(base)}:
+                    kind = base
+        return validate_params(kind(**fields))
     except (TypeError, ValueError) as err:
         raise CheckpointError(f"checkpoint {file} has unusable heater params ({err})") from None
 

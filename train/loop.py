@@ -19,6 +19,7 @@ from jaxheat.controllers.base import check_requirements
 from jaxheat.controllers.optimal import Optimal
 from jaxheat.evaluate import Evaluation, evaluate
 from jaxheat.params import HeaterParams, Task
+from jaxheat.plant import params_class_name
 from jaxheat.io import atomic_write_text, folder_lock, remove_stale_temp_files, write_table
 from train import checkpoint
 from train.config import BASE_DEFAULTS, PPOConfig
@@ -239,7 +240,8 @@ def _train_locked(config: PPOConfig, run_dir: Path, resume: bool, progress: bool
                     rows.append(row)
             _write_csv(run_dir / "metrics.csv", rows)
             checkpoint.save(ckpt, runner, dict(update=update, config=config.to_dict(),
-                                               params=dataclasses.asdict(params), finished=chunk + 1 == config.num_chunks))
+                                               params=dataclasses.asdict(params), params_class=params_class_name(type(params)),
+                                               finished=chunk + 1 == config.num_chunks))
             # The episodes that ended in this chunk (seed index 0): a long episode may end in
             # none of a chunk's single updates, so the last update alone often has none.
             ended = [r for r in rows[-config.chunk_updates * config.num_seeds:] if r["seed_index"] == 0 and r["episodes"] > 0]

@@ -27,14 +27,15 @@ from jaxheat.env import observe
 PROBE = np.array([[20.0, 60.0, 20.0, 60.0], [55.0, 60.0, 20.0, 5.0]], np.float32)
 
 
-def _checked_actions(out, rows: int, name: str, width: int = 4) -> np.ndarray:
+def _checked_actions(out, rows: int, name: str, width: int = 4, num_actions: int = 2) -> np.ndarray:
     actions = np.asarray(out)
     if actions.shape not in ((rows,), (rows, 1)):
         raise ValueError(f"{name} must return one action per observation row: shape ({rows},) for "
                          f"observations of shape ({rows}, {width}), got shape {actions.shape}")
     actions = actions.reshape(rows)
-    if not np.all((actions == 0) | (actions == 1)):
-        raise ValueError(f"{name} must return actions 0 (off) or 1 (on), got {np.unique(actions)[:5]}")
+    if not np.all((actions >= 0) & (actions < num_actions) & (actions == np.round(actions))):
+        allowed = "0 (off) or 1 (on)" if num_actions == 2 else f"0 to {num_actions - 1}"
+        raise ValueError(f"{name} must return actions {allowed}, got {np.unique(actions)[:5]}")
     return actions.astype(np.int32)
 
 
@@ -57,6 +58,7 @@ class HostPolicy(ControllerBase):
     failures: _Failures = struct.field(pytree_node=False, default_factory=_Failures)
     obs_width: int = struct.field(pytree_node=False, default=4)  # the observation's last axis that fn reads
     source: Any = struct.field(pytree_node=False, default=None)  # the NumpyPolicy behind fn (from_numpy), or None
+    num_actions: int = struct.field(pytree_node=False, default=2)  # the actions fn may return: 0 .. num_actions - 1
     stochastic = False  # fn gets no key; a random policy draws from its own generator
     per_params_prepare = False  # it sees each episode's observation, whatever its tank
 
@@ -69,7 +71,7 @@ class HostPolicy(ControllerBase):
         # One probe call now, so a wrong signature or output fails here and not inside a JAX callback.
         probe = np.zeros((len(PROBE), self.obs_width), np.float32)
         probe[:, :4] = PROBE
-        _checked_actions(self.fn(probe), len(PROBE), self.name, self.obs_width)
+        _checked_actions(self.fn(probe), len(PROBE), self.name, self.obs_width, self.num_actions)
         object.__setattr__(self, "probed", True)
 
     @classmethod
@@ -83,7 +85,7 @@ class HostPolicy(ControllerBase):
         tank = None if tank is None else {name: float(np.asarray(value)) for name, value in dict(tank).items()}
         fn = (lambda obs: policy.act(obs, tank=tank)) if tank is not None else policy.act
         return cls(fn=fn, name=f"NumpyPolicy({policy.features})", source=policy,
-                   obs_width=policy.feature_set.sensor_width(policy.forecast_steps))
+                   obs_width=policy.feature_set.sensor_width(policy.forecast_steps), num_actions=policy.num_actions)
 
     @property
     def features(self) -> str | None:
@@ -109,7 +111,8 @@ class HostPolicy(ControllerBase):
         active = obs[:, 3] >= 1  # finished episodes (and the evaluator's padding) are not asked
         if active.any():
             try:
-                actions[active] = _checked_actions(self.fn(obs[active]), int(active.sum()), self.name, obs.shape[1])
+                actions[active] = _checked_actions(self.fn(obs[active]), int(active.sum()), self.name, obs.shape[1],
+                                                   self.num_actions)
             except Exception as err:
                 if self.failures.first is None:
                     self.failures.first = err

@@ -41,6 +41,7 @@ class PPOPolicy(Stateless):
     heat_rise_c: float = struct.field(pytree_node=False, default=_DEFAULT.heat_rise_c)
     forecast_steps: int = struct.field(pytree_node=False, default=0)
     costs: tuple[float, ...] = struct.field(pytree_node=False, default=_DEFAULT.costs)
+    num_actions: int = struct.field(pytree_node=False, default=2)  # the plant's (3: a heat pump's device modes)
     # The training domain (written into an export's spec): scenario, tank set and the tank's fields.
     scenario: str | None = struct.field(pytree_node=False, default=None)
     tanks: str | None = struct.field(pytree_node=False, default=None)

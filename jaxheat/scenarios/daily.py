@@ -59,6 +59,14 @@ def heat_pump_params(base=None, **overrides):
     return daily.scenario_params(base or HeatPumpParams(nodes=12, height_m=1.2, dt_s=120.0), **overrides)
 
 
+def heat_pump_modes_params(base=None, **overrides):
+    """:func:`heat_pump_params` with three actions: the controller picks off, the compressor
+    or the lower element (jaxheat.heatpump.HeatPumpModeParams)."""
+    from jaxheat.heatpump import HeatPumpModeParams
+
+    return heat_pump_params(base or HeatPumpModeParams(nodes=12, height_m=1.2, dt_s=120.0), **overrides)
+
+
 def _on_plant(name: str, summary: str, params) -> Scenario:
     """The daily scenario on another plant: the same days, observation, reward and recipe.
     No optimum solves these plants, so evaluate scores them without regret."""
@@ -70,3 +78,7 @@ STRATIFIED = _on_plant("daily-stratified", "the daily scenario on a 12-node stra
                        stratified_params)
 HEAT_PUMP = _on_plant("daily-heat-pump", "the daily scenario on a heat pump water heater (jaxheat.heatpump)",
                       heat_pump_params)
+# Not registered (no short run learns it yet: README "Tanks that stratify, and heat pumps");
+# train it with --scenario jaxheat.scenarios.daily:HEAT_PUMP_MODES.
+HEAT_PUMP_MODES = _on_plant("daily-heat-pump-modes", "the daily heat pump with three actions: off, compressor, element "
+                            "(jaxheat.heatpump.HeatPumpModeParams)", heat_pump_modes_params)

@@ -34,6 +34,9 @@ def build_controller(config: ServiceConfig, live: bool, simulated: bool = False)
         from jaxheat.deploy import NumpyPolicy
 
         policy = NumpyPolicy.load(config.policy, allow_outside_domain=config.allow_outside_domain)
+        if policy.num_actions != 2:
+            raise ValueError(f"policy {config.policy} picks one of {policy.num_actions} devices (a heat pump's modes); "
+                             f"the service switches one relay: use a policy with two actions (off, on)")
         if live and policy.information == "oracle":
             raise ValueError(f"policy {config.policy} reads the future of the task itself (information 'oracle': "
                              f"{policy.feature_set.describe(policy.forecast_steps)}); no home knows that live. It runs "
