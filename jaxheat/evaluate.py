@@ -28,6 +28,7 @@ from jaxheat.controllers.optimal import Optimal
 from jaxheat.domain import FIX
 from jaxheat.env import init_state
 from jaxheat.plant import plant_for
+from jaxheat.pytrees import type_signature
 from jaxheat.params import (CONDITION_FIELDS, SIGNAL_FIELDS, TASK_FIELDS, HeaterParams, Task, leaf_fields, static_fields,
                             task_conditions, validate_conditions, validate_draws, validate_params, validate_task)
 from jaxheat.loop import Step
@@ -69,8 +70,10 @@ class Evaluation:
 
 
 def _run(controller: Controller, params: HeaterParams, tasks: Task, keys: jax.Array, num_steps: int,
-         record: bool, params_batched: bool):
-    """Roll a batch of episodes out for ``num_steps`` steps; returns (metrics, trajectory or None)."""
+         record: bool, params_batched: bool, kinds: tuple = ()):
+    """Roll a batch of episodes out for ``num_steps`` steps; returns (metrics, trajectory or None).
+    ``kinds``: :func:`jaxheat.pytrees.type_signature` of the controller and params (static),
+    so that two classes of the same fields never share a compiled run."""
     def trajectory_step(s: Step):
         return (s.next_state.env_state.temp_c, s.next_state.on_steps - s.state.on_steps, s.reward,
                 s.state.env_state.time_step < s.state.env_state.deadline_steps)
@@ -101,12 +104,16 @@ def _run(controller: Controller, params: HeaterParams, tasks: Task, keys: jax.Ar
     return metrics, trajectory
 
 
-_run = partial(jax.jit, static_argnames=("num_steps", "record", "params_batched"))(_run)
+_run = partial(jax.jit, static_argnames=("num_steps", "record", "params_batched", "kinds"))(_run)
 
 
-@partial(jax.jit, static_argnames=("num_steps",))
-def _prepare(controller, params, num_steps: int):
+@partial(jax.jit, static_argnames=("num_steps", "kinds"))
+def _prepare_jit(controller, params, num_steps: int, kinds: tuple):
     return controller.prepare(params, num_steps)
+
+
+def _prepare(controller, params, num_steps: int):
+    return _prepare_jit(controller, params, num_steps, type_signature((controller, params)))
 
 
 # Episodes are run in whole blocks of BLOCK per device (padded with copies of the last).
@@ -143,7 +150,7 @@ def _run_on_devices(controller, params, tasks, keys, num_steps: int, record: boo
         batch = jax.device_put(batch, NamedSharding(Mesh(np.array(devices), ("batch",)), PartitionSpec("batch")))
     if not params_batched:
         batch = (params, *batch)
-    out = _run(controller, *batch, num_steps, record, params_batched)
+    out = _run(controller, *batch, num_steps, record, params_batched, type_signature((controller, params)))
     return jax.tree.map(lambda x: np.asarray(x)[:n], out)
 
 

@@ -237,6 +237,16 @@ class HeatPumpModeParams(HeatPumpParams):
     unit still holds the compressor's minimum run time and the upper element's own
     thermostat, whatever the action (:class:`HeatPumpModes`)."""
 
+    # Its action space. A static field, so that its tree structure differs from
+    # HeatPumpParams' (jax compares dataclass trees by their fields alone: jaxheat.pytrees).
+    actions: int = struct.field(pytree_node=False, default=3)
+
+    def validate_extension(self) -> None:
+        super().validate_extension()
+        if self.actions != 3:
+            raise ValueError(f"{type(self).__name__}.actions must be 3 (off, compressor, element), got {self.actions!r}; "
+                             f"for two actions use HeatPumpParams")
+
 
 class HeatPumpModes(HeatPumpWaterHeater):
     """:class:`HeatPumpWaterHeater` with three actions (:class:`HeatPumpModeParams`). A step

@@ -79,3 +79,35 @@ def test_a_per_step_ambient_is_refused_by_the_closed_form_and_planned_through_a_
     assert float(ev_cold["heat_wh"]) > float(ev_room["heat_wh"])
     planned = evaluate(PlanWith(LatestStart(), params), params, cold)
     assert 0 < int(planned["on_steps"]) <= 60
+
+
+def test_controllers_whose_fields_line_up_are_told_apart():
+    """jax compares two flax.struct trees with the same fields as equal, whatever their
+    classes; the evaluator passes the classes (jaxheat.pytrees.type_signature) to its jit as
+    a static argument, so that such controllers never share a compiled run."""
+    from jaxheat.controllers import CheapestSteps, LatestStart, PlanWith
+    from jaxheat.pytrees import type_signature
+
+    assert type_signature(LatestStart()) != type_signature(CheapestSteps())
+    params = HeaterParams()
+    assert type_signature(PlanWith(LatestStart(), params)) != type_signature(PlanWith(CheapestSteps(), params))
+    assert type_signature((LatestStart(), params)) == type_signature((LatestStart(), params.replace(mass_kg=9.0)))
+
+
+@pytest.mark.slow
+def test_many_controllers_of_one_shape_each_run_their_own_code():
+    """24 field-less controllers, each on for its own number of first steps, evaluated one
+    after another in one process: without the static classes, 2 of them ran another's code."""
+    import jax.numpy as jnp
+    from flax import struct
+
+    from jaxheat.controllers import Stateless
+
+    def first_steps(i):
+        def act(self, params, state, key):
+            return jnp.asarray(state.time_step < i, jnp.int32)
+        return struct.dataclass(type(f"FirstSteps{i}", (Stateless,), {"act": act, "__annotations__": {}}))
+
+    tasks = Task(t0_c=20.0, target_c=60.0, deadline_steps=30)
+    got = [int(evaluate(first_steps(i)(), HeaterParams(), tasks, with_optimum=False)["on_steps"]) for i in range(1, 25)]
+    assert got == [min(i, 30) for i in range(1, 25)]

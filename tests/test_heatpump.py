@@ -130,7 +130,7 @@ def test_in_the_three_action_mode_the_controller_picks_the_device_and_pays_for_i
     state, infos = run(held, [1, 2, 0, 0], 4, t0=50.0)
     assert int(state.plant.device) == COMPRESSOR  # its minimum run, whatever the action
 
-    from jaxheat import scenarios
+    from jaxheat import daily, scenarios
     from jaxheat.controllers import HostPolicy
     from jaxheat.controllers.ppo import PPOPolicy
     from jaxheat.deploy import NumpyPolicy, export_policy
@@ -139,7 +139,8 @@ def test_in_the_three_action_mode_the_controller_picks_the_device_and_pays_for_i
     from train import PPOConfig
 
     config = PPOConfig(scenario="jaxheat.scenarios.daily:HEAT_PUMP_MODES")
-    home = scenarios.make(config.scenario).params()
+    assert type(scenarios.make(config.scenario).params()) is HeatPumpModeParams
+    home = daily.scenario_params(HeatPumpModeParams(nodes=4, dt_s=120.0))  # its tank, on 4 nodes (quicker to compile)
     network = make_network(config, home)
     weights = init_network(network, jax.random.key(0))
     assert network.num_actions == 3 and weights["params"]["actor"]["Dense_2"]["kernel"].shape[-1] == 3
