@@ -62,8 +62,9 @@ def test_the_observation_holds_the_clock_and_the_draws_ahead():
     obs = np.asarray(obs)[0]
     np.testing.assert_allclose(obs[4:7], [0.0, 1.0, 0.0], atol=1e-6)  # midnight, just disinfected
     np.testing.assert_allclose(obs[7:10], [0.0, 0.0, 30.0])
-    for _ in range(180):  # six hours later
-        state, obs, *_ = jaxheat.step(params, state, 0)
+    six_hours = jax.jit(lambda s: jax.lax.fori_loop(0, 180, lambda _, s: jaxheat.step(params, s, 0)[0], s))
+    state = six_hours(state)
+    obs = jaxheat.observe(params, state)
     np.testing.assert_allclose(np.asarray(obs)[0, 4:6], [1.0, 0.0], atol=1e-5)
 
 
@@ -91,12 +92,13 @@ def test_a_daily_policy_acts_the_same_exported_to_numpy(tiny_run, tmp_path):
     numpy_policy = NumpyPolicy.load(export_policy(policy, tmp_path / "p.npz"))
     params = daily.scenario_params()
     state = init_state(daily.held_out_tasks(4))
+    act = jax.jit(jax.vmap(policy.act, in_axes=(None, 0, None)))
+    nine_steps = jax.jit(lambda s, a: jax.lax.fori_loop(0, 9, lambda _, s: step(params, s, a)[0], s))
     for _ in range(0, daily.DAY_STEPS, 9):
         obs = np.asarray(observe(params, state))
-        actions = np.asarray(jax.vmap(policy.act, in_axes=(None, 0, None))(params, state, jax.random.key(0)))
+        actions = np.asarray(act(params, state, jax.random.key(0)))
         np.testing.assert_array_equal(numpy_policy.act(obs), actions)
-        for _ in range(9):
-            state, *_ = step(params, state, actions)
+        state = nine_steps(state, actions)
     with pytest.raises(ValueError, match="bins of litres"):
         numpy_policy.act(np.zeros(4))
 

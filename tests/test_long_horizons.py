@@ -121,16 +121,18 @@ def test_an_exported_tariff_policy_acts_as_the_jax_policy_with_numpy(tmp_path):
     from jaxheat.env import init_state, observe, step
     from train.checkpoint import load_policy
 
-    train_run(TINY_TARIFF, tmp_path / "run", progress=False, params=tariff.scenario_params())
-    policy = load_policy(tmp_path / "run")
+    from tests.corpus import cases
+
+    policy = load_policy(cases.POLICIES / "tariff.msgpack")  # the corpus's tiny tariff run (its own checkpoint)
     numpy_policy = NumpyPolicy.load(export_policy(policy, tmp_path / "p.npz"))
     params = tariff.scenario_params()
     state = init_state(jax.tree.map(lambda x: x[:4], tariff.held_out_tasks()))
+    act = jax.jit(jax.vmap(policy.act, in_axes=(None, 0, None)))
+    seven_steps = jax.jit(lambda s, a: jax.lax.fori_loop(0, 7, lambda _, s: step(params, s, a)[0], s))
     for t in range(0, 360, 7):
         obs = np.asarray(observe(params, state))
-        jax_actions = np.asarray(jax.vmap(policy.act, in_axes=(None, 0, None))(params, state, jax.random.key(0)))
+        jax_actions = np.asarray(act(params, state, jax.random.key(0)))
         np.testing.assert_array_equal(numpy_policy.act(obs), jax_actions)
-        for _ in range(7):
-            state, *_ = step(params, state, jax_actions)
+        state = seven_steps(state, jax_actions)
     with pytest.raises(ValueError, match="last axis 724"):
         numpy_policy.act(np.zeros(4))

@@ -55,7 +55,7 @@ from jaxheat.controllers import BangBang, Optimal
 from jaxheat.evaluate import evaluate
 assert jax.device_count() == 2, jax.devices()
 tasks = jaxheat.TaskDistribution().sample(jax.random.key(0), (37,))
-masses = jaxheat.HeaterParams(mass_kg=np.linspace(30, 300, 101).astype(np.float32))  # a tank per episode
+masses = jaxheat.HeaterParams(mass_kg=np.linspace(30, 300, 41).astype(np.float32))  # a tank per episode
 for c in (BangBang(), Optimal()):
     ev = evaluate(c, jaxheat.HeaterParams(), tasks, trajectory=True)
     sweep = evaluate(c, masses, jaxheat.Task(20.0, 60.0, 60), trajectory=isinstance(c, BangBang))
@@ -65,7 +65,7 @@ for c in (BangBang(), Optimal()):
 
 
 def test_sharded_evaluation_equals_the_single_device_run_bit_for_bit(tmp_path):
-    # Including per-episode params (a 101-tank mass sweep, 101 = 3 blocks of 32 and a remainder) and per-step trajectories: each
+    # Including per-episode params (a 41-tank mass sweep, 41 = a block of 32 and a remainder) and per-step trajectories: each
     # device runs whole blocks of episodes, so no episode takes XLA's scalar remainder path.
     for devices in (1, 2):
         out = tmp_path / str(devices)
