@@ -41,6 +41,7 @@ def test_a_short_run_of_every_scenario_learns(name):
 
 def test_every_registered_builtin_scenario_has_a_quality_test():
     assert set(scenarios.demo_names()) <= set(LIMITS)
+    assert set(scenarios.names()) <= set(LIMITS) | set(PLANT_LIMITS) | set(TARIFF_PLANT_LIMITS)
 
 
 # plant scenario -> (the energy it saves on: net heat or metered electricity, largest share of
@@ -65,3 +66,28 @@ def test_a_short_run_learns_on_each_plant_scenario(name):
     share = float(np.mean(ev[energy])) / float(np.mean(thermostat[energy]))
     assert share <= max_share, f"{name}: {energy} {share:.2f} of the thermostat's"
     assert float(np.mean(ev["cold_l"])) <= max_cold_l
+
+
+# tariff plant scenario -> the one-node model a model-based cheapest-steps plans with (the home
+# tank's, with the element's power; for the heat pump, about what its compressor delivers)
+# and the largest share of bang-bang's cost. Measured on 8 held-out nights: 0.82x on the
+# stratified tank and 0.74x on the heat pump, every night on target.
+TARIFF_PLANT_LIMITS = {"tariff-stratified": (3000.0, 0.9), "tariff-heat-pump": (1800.0, 0.85)}
+
+
+@pytest.mark.parametrize("name", sorted(TARIFF_PLANT_LIMITS))
+def test_a_price_aware_controller_is_cheaper_than_bang_bang_on_each_tariff_plant(name):
+    """No optimum solves these plants: cheapest-steps on a one-node model of the plant
+    (PlanWith, MPC) is held to bang-bang, on the same nights and targets."""
+    from jaxheat import tariff
+    from jaxheat.controllers import BangBang, CheapestSteps, PlanWith
+
+    power_w, max_share = TARIFF_PLANT_LIMITS[name]
+    scenario = scenarios.make(name)
+    params, tasks = scenario.params(), scenario.held_out_tasks(8)
+    model = tariff.scenario_params().replace(power_on_w=power_w)
+    baseline = evaluate(BangBang(), params, tasks, with_optimum=False)
+    planned = evaluate(PlanWith(CheapestSteps(), model), params, tasks, with_optimum=False)
+    share = float(np.mean(planned["cost"])) / float(np.mean(baseline["cost"]))
+    assert share <= max_share, f"{name}: cost {share:.2f} of bang-bang's"
+    assert float(np.mean(planned["on_target"])) >= 7 / 8

@@ -201,6 +201,10 @@ register("daily-stratified", "jaxheat.scenarios.daily:STRATIFIED",
          summary="the daily scenario on a 12-node stratified home tank (jaxheat.stratified)")
 register("daily-heat-pump", "jaxheat.scenarios.daily:HEAT_PUMP",
          summary="the daily scenario on a heat pump water heater (jaxheat.heatpump)")
+register("tariff-stratified", "jaxheat.scenarios.tariff:STRATIFIED",
+         summary="the tariff scenario on a 12-node stratified home tank (jaxheat.stratified)")
+register("tariff-heat-pump", "jaxheat.scenarios.tariff:HEAT_PUMP",
+         summary="the tariff scenario on a heat pump water heater (jaxheat.heatpump)")
 register_tank_set("paper", "jaxheat.scenarios.tanks:ONE_TANK",
                   summary="every episode on the one tank of the params")
 register_tank_set("wide", "jaxheat.scenarios.tanks:WIDE",

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 from jaxheat import tariff
 from jaxheat.scenarios.base import ReproduceSpec, Scenario
 
@@ -41,3 +43,32 @@ SCENARIO = Scenario(
                             check=check_reproduce, trains_on="random 2018 training nights"),
     gym_id="jaxheat/TariffHeater-v0",
 )
+
+
+def stratified_params(base=None, **overrides):
+    """The tariff scenario's home tank as a 12-node stratified tank, 1.2 m tall, its one 3 kW
+    element near the bottom and its thermostat sensor at a quarter of the height."""
+    from jaxheat.stratified import StratifiedParams
+
+    return tariff.scenario_params(base=base or StratifiedParams(nodes=12, height_m=1.2), **overrides)
+
+
+def heat_pump_params(base=None, **overrides):
+    """The tariff scenario's home tank as a heat pump water heater on that 12-node tank: a
+    500 W compressor at a nominal COP of 3.5, its 3 kW elements as backup."""
+    from jaxheat.heatpump import HeatPumpParams
+
+    return tariff.scenario_params(base=base or HeatPumpParams(nodes=12, height_m=1.2, dt_s=120.0), **overrides)
+
+
+def _on_plant(name: str, summary: str, params) -> Scenario:
+    """The tariff scenario on another plant: the same nights, prices, observation, reward and
+    recipe. No optimum solves these plants, so evaluate scores them without regret."""
+    return dataclasses.replace(SCENARIO, name=name, summary=summary, params=params, reproduce=None, gym_id=None,
+                               regret_as_share=False)
+
+
+STRATIFIED = _on_plant("tariff-stratified", "the tariff scenario on a 12-node stratified home tank (jaxheat.stratified)",
+                       stratified_params)
+HEAT_PUMP = _on_plant("tariff-heat-pump", "the tariff scenario on a heat pump water heater (jaxheat.heatpump)",
+                      heat_pump_params)
