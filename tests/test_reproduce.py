@@ -1,5 +1,8 @@
 import csv
 
+import pytest
+
+from jaxheat import scenarios
 from jaxheat.apps.cli import main
 from train.loop import train_run
 from tests.test_train import TINY
@@ -52,3 +55,28 @@ def test_sweep_figures_mark_missed_targets_and_carry_readable_titles(tmp_path):
     assert not results["bang-bang"]["on_target"].any()  # every marker of this controller is drawn hollow
     for name in written:
         assert mpimg.imread(tmp_path / name).std() > 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["tariff-heat-pump", "daily-stratified"])
+def test_a_plant_scenario_reproduces_its_table_without_regret(tmp_path, name):
+    """`jaxheat reproduce --scenario <plant>`: the baseline, PPO, the one-node MPC and MCTS on
+    the true plant, with their changes against the baseline and the MPC's mismatch loss."""
+    import json
+
+    from train import PPOConfig
+
+    config = PPOConfig(scenario=name, total_timesteps=2 * 16 * 8, num_envs=16, num_steps=8, num_minibatches=2,
+                       update_epochs=1, chunk_updates=1, eval_tasks=4, eval_every_chunks=1, hidden=(8, 8))
+    train_run(config, tmp_path / "run", progress=False, params=scenarios.make(name).params())
+    out = tmp_path / "results"
+    assert main(["reproduce", "--scenario", name, "--checkpoint", str(tmp_path / "run"), "--mcts-simulations", "2",
+                 "--mcts-days", "1", "--mcts-nights", "1", "--out", str(out)]) == 0
+    rows = list(csv.DictReader((out / "table.csv").open()))
+    held = {r["controller"]: r for r in rows if r["tasks"].startswith("held-out")}
+    assert set(held) == {"baseline", "ppo", "one-node MPC"} and held["baseline"]["net_heat_vs_baseline_pct"] == "0.0"
+    first = {r["controller"] for r in rows if r["tasks"] == "first 1"}
+    assert "mcts (true plant)" in first and len(first) == 4
+    summary = json.loads((out / "summary.json").read_text())
+    assert "regret" not in (out / "table.csv").read_text() and "mismatch" in summary
+    assert "No exact optimum solves this plant" in (out / "README.md").read_text()

@@ -70,7 +70,10 @@ def heat_pump_modes_params(base=None, **overrides):
 def _on_plant(name: str, summary: str, params) -> Scenario:
     """The daily scenario on another plant: the same days, observation, reward and recipe.
     No optimum solves these plants, so evaluate scores them without regret."""
-    return dataclasses.replace(SCENARIO, name=name, summary=summary, params=params, reproduce=None, gym_id=None,
+    report = ReproduceSpec(run="jaxheat.apps.reproduce.plant_scenario:run_daily_plant", out_dir=f"results/{name}",
+                           mcts_simulations=4, ppo=dict(eval_tasks=REAL_DAYS, eval_every_chunks=10),
+                           check=check_reproduce, trains_on="generated draw days")
+    return dataclasses.replace(SCENARIO, name=name, summary=summary, params=params, reproduce=report, gym_id=None,
                                regret_as_share=False)
 
 

@@ -64,7 +64,10 @@ def heat_pump_params(base=None, **overrides):
 def _on_plant(name: str, summary: str, params) -> Scenario:
     """The tariff scenario on another plant: the same nights, prices, observation, reward and
     recipe. No optimum solves these plants, so evaluate scores them without regret."""
-    return dataclasses.replace(SCENARIO, name=name, summary=summary, params=params, reproduce=None, gym_id=None,
+    report = ReproduceSpec(run="jaxheat.apps.reproduce.plant_scenario:run_tariff_plant", out_dir=f"results/{name}",
+                           mcts_simulations=16, ppo=dict(eval_tasks=HELD_OUT_NIGHTS, eval_every_chunks=10),
+                           check=check_reproduce, trains_on="random 2018 training nights")
+    return dataclasses.replace(SCENARIO, name=name, summary=summary, params=params, reproduce=report, gym_id=None,
                                regret_as_share=False)
 
 

@@ -1,0 +1,201 @@
+"""``jaxheat reproduce --scenario daily-stratified`` (and ``daily-heat-pump``, ``tariff-stratified``,
+``tariff-heat-pump``): the daily or tariff scenario on a plant that no optimum solves.
+
+Every controller runs through the one evaluator on the scenario's held-out tasks (the 150
+real VDI 4655 days, or the 73 held-out 2018 nights), reading the plant's own sensor:
+
+* the baseline that homes run (daily: the 60 degC thermostat with a 5 K deadband; tariff:
+  bang-bang on the sensor to the target);
+* PPO, trained on the plant with the scenario's recipe;
+* the one-node MPC: the one-node tank that :func:`jaxheat.identify.identify` fits to the
+  plant's own thermostat log of a day without draws, planned by the exact optimum (daily,
+  the day's draws known) or by cheapest-steps (tariff) through ``PlanWith``;
+* MCTS on the true plant (the baseline as its rollout), on the first ``--mcts-days`` days or
+  ``--mcts-nights`` nights, beside the others on those tasks.
+
+There is no regret (no optimum solves these plants): the table gives each controller's net
+heat, metered electricity, cost and cold litres (at the outlet), its change against the
+baseline, and the one-node MPC's mismatch loss against the best controller that knows the
+plant (PPO or MCTS) on the MCTS subset. It writes ``table.md``/``table.csv``, ``summary.json``
+and a README.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from jaxheat import controllers, scenarios
+from jaxheat.apps.reproduce.report import stage
+from jaxheat.controllers.mcts import MctsConfig, MctsPlanner
+from jaxheat.evaluate import evaluate
+from jaxheat.identify import identify
+from jaxheat.io import atomic_write_text, write_table
+from jaxheat.params import HeaterParams, Task
+
+COLUMNS = ("tasks", "controller", "count", "heat_kwh", "net_heat_kwh", "elec_kwh", "cost", "cold_l", "on_target",
+           "net_heat_vs_baseline_pct", "elec_vs_baseline_pct", "cost_vs_baseline_pct")
+
+
+@dataclasses.dataclass(frozen=True)
+class Report:
+    """What one kind of plant report runs: its baseline, the planner of its one-node MPC and
+    the flag that says on how many tasks MCTS runs."""
+
+    kind: str  # "daily" or "tariff": the words of the README
+    baseline: controllers.ControllerBase
+    planner: controllers.ControllerBase
+    mcts_flag: str  # "mcts_days" or "mcts_nights"
+
+
+DAILY = Report("daily", controllers.Thermostat(60.0, 5.0), controllers.Optimal(), "mcts_days")
+TARIFF = Report("tariff", controllers.BangBang(), controllers.CheapestSteps(), "mcts_nights")
+
+
+def lumped_like(params) -> HeaterParams:
+    """The one-node tank with every HeaterParams field of ``params`` (its tank, reward, day)."""
+    names = [f.name for f in dataclasses.fields(HeaterParams)]
+    return HeaterParams(**{name: getattr(params, name) for name in names})
+
+
+def thermostat_log(params, steps: int = 720) -> tuple[np.ndarray, np.ndarray]:
+    """The plant's sensor and relay under a thermostat (55-60 degC) for a day without draws, from 15 degC."""
+    task = Task(t0_c=15.0, target_c=60.0, deadline_steps=steps)
+    ev = evaluate(controllers.Thermostat(60.0, 5.0), params, task, trajectory=True, with_optimum=False)
+    return np.asarray(ev.trajectory["temp_c"])[:-1], np.asarray(ev.trajectory["action"], np.float64)
+
+
+def one_node_model(params):
+    """``(model, fit)``: the one-node tank identified from the plant's thermostat log, with the
+    plant's element, reward and observation. The simulated sensor has no noise, so the fit
+    check (which refuses model error) is off: the model error is what the MPC measures."""
+    temp_c, relay = thermostat_log(params)
+    fit = identify(temp_c, relay, dt_s=float(params.dt_s), ambient_c=float(params.ambient_c), check_fit=False)
+    return fit.params(lumped_like(params)), fit
+
+
+def means(ev, n: int | None = None) -> dict:
+    """Per-task means (kWh, currency, litres) of an evaluation's first ``n`` tasks."""
+    m = {k: np.asarray(v)[slice(None) if n is None else slice(0, n)] for k, v in ev.metrics.items()}
+    return dict(count=int(m["heat_wh"].size), heat_kwh=round(float(m["heat_wh"].mean()) / 1000, 3),
+                net_heat_kwh=round(float(m["net_heat_wh"].mean()) / 1000, 3),
+                elec_kwh=round(float(m["elec_wh"].mean()) / 1000, 3), cost=round(float(m["cost"].mean()), 4),
+                cold_l=round(float(m["cold_l"].mean()), 2), on_target=round(float(m["on_target"].mean()), 3))
+
+
+def rows_of(results: dict, tasks: str) -> list[dict]:
+    """One row per controller, with its change in % against the baseline's on the same tasks."""
+    base = results["baseline"]
+    rows = []
+    for name, row in results.items():
+        def change(metric):
+            return round(100.0 * (row[metric] / base[metric] - 1.0), 2) if base[metric] else ""
+        rows.append(dict(tasks=tasks, controller=name, **row, net_heat_vs_baseline_pct=change("net_heat_kwh"),
+                         elec_vs_baseline_pct=change("elec_kwh"), cost_vs_baseline_pct=change("cost")))
+    return rows
+
+
+def run_plant(args, ppo, ppo_note: str, built: dict, report: Report) -> int:
+    """The report's stages after PPO (into ``args.out``)."""
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.time()
+    scenario = scenarios.make(args.scenario)
+    params = scenario.params()
+    tasks = scenario.held_out_tasks(None)
+    n_mcts = int(getattr(args, report.mcts_flag))
+    n_stages = 5
+
+    t = stage(2, n_stages, "the one-node model, identified from the plant's own thermostat log")
+    model, fit = one_node_model(params)
+    mpc = controllers.PlanWith(report.planner, model)
+    print(f"      {float(model.mass_kg):.1f} kg, UA {float(model.h_w_per_m2_k * model.area_m2):.2f} W/K, "
+          f"residual {fit.residual_std_c:.3f} C ({time.time() - t:.1f} s)")
+
+    named = {"baseline": report.baseline, "ppo": ppo, "one-node MPC": mpc}
+    count = int(np.size(tasks.t0_c))
+    t = stage(3, n_stages, f"{count} held-out tasks: {', '.join(named)}")
+    runs = {name: evaluate(c, params, tasks, jax.random.key(args.seed), with_optimum=False) for name, c in named.items()}
+    rows = rows_of({name: means(ev) for name, ev in runs.items()}, f"held-out ({count})")
+    print(f"      done ({time.time() - t:.1f} s)")
+
+    t = stage(4, n_stages, f"MCTS on the true plant ({args.mcts_simulations} simulations, the baseline's "
+                           f"rollouts) on the first {n_mcts} tasks")
+    mcts = MctsPlanner.create(MctsConfig(num_simulations=args.mcts_simulations), rollout_controller=report.baseline)
+    subset = jax.tree.map(lambda x: x[:n_mcts], tasks)
+    small = {name: means(ev, n_mcts) for name, ev in runs.items()}
+    small["mcts (true plant)"] = means(evaluate(mcts, params, subset, jax.random.key(args.seed), with_optimum=False))
+    rows += rows_of(small, f"first {n_mcts}")
+    print(f"      done ({time.time() - t:.1f} s)")
+
+    stage(5, n_stages, f"table -> {out / 'table.md'}, {out / 'table.csv'}; README")
+    write_table(out / "table.csv", rows, COLUMNS)
+    write_table(out / "table.md", rows, COLUMNS)
+    summary = mismatch(small, report)
+    write_readme(out, rows, summary, report, scenario, ppo_note, model, fit, time.time() - start)
+    atomic_write_text(out / "summary.json", json.dumps({"rows": rows, "mismatch": summary}, indent=1))
+    print(f"wrote {out}/ in {time.time() - start:.1f} s")
+    return 0
+
+
+def mismatch(small: dict, report: Report) -> dict:
+    """The one-node MPC against the best controller that knows the plant (PPO or MCTS) on the
+    MCTS subset, in the report's own measure (daily: net heat and electricity at no more cold
+    litres than the MPC's + 0.5 L; tariff: cost at no fewer nights on target)."""
+    mpc = small["one-node MPC"]
+    aware = {name: small[name] for name in ("ppo", "mcts (true plant)")}
+    if report.kind == "daily":
+        fair = {n: r for n, r in aware.items() if r["cold_l"] <= mpc["cold_l"] + 0.5}
+        metrics = ("net_heat_kwh", "elec_kwh")
+    else:
+        fair = {n: r for n, r in aware.items() if r["on_target"] >= mpc["on_target"]}
+        metrics = ("cost",)
+    if not fair:
+        return {"against": None, "note": "no controller that knows the plant serves as well as the one-node MPC"}
+    best = min(fair, key=lambda n: fair[n][metrics[0]])
+    return {"against": best, **{f"{m}_loss_pct": round(100.0 * (mpc[m] / fair[best][m] - 1.0), 2)
+                                for m in metrics if fair[best][m]}}
+
+
+def write_readme(out: Path, rows, summary, report: Report, scenario, ppo_note, model, fit, wall_s) -> None:
+    held = {r["controller"]: r for r in rows if r["tasks"].startswith("held-out")}
+    measure = "net heat and metered electricity" if report.kind == "daily" else "cost"
+    lines = [f"# {scenario.name}: {scenario.summary}", "",
+             f"Made by `jaxheat reproduce --scenario {scenario.name}` in {wall_s:.0f} s (after PPO: {ppo_note}).", "",
+             "No exact optimum solves this plant, so there is no regret. Every controller reads the plant's own "
+             f"sensor. The baseline is {type(report.baseline).__name__} "
+             f"({'the 60 °C thermostat, 5 K deadband' if report.kind == 'daily' else 'on until the target'}). "
+             f"The one-node MPC plans with {type(report.planner).__name__} on the one-node tank identified from "
+             f"the plant's own thermostat log ({float(model.mass_kg):.1f} kg, UA "
+             f"{float(model.h_w_per_m2_k * model.area_m2):.2f} W/K, fit residual {fit.residual_std_c:.3f} °C).", "",
+             "## On the held-out tasks", ""]
+    for name, r in held.items():
+        lines.append(f"- {name}: net heat {r['net_heat_kwh']:.3f} kWh, electricity {r['elec_kwh']:.3f} kWh, cost "
+                     f"{r['cost']:.4f}, {r['cold_l']:.2f} L below t_min_c, on target {r['on_target']:.3f}"
+                     + ("" if name == "baseline" else " (" + ", ".join(
+                         f"{label} {r[key]:+.1f}%" for label, key in (("net heat", "net_heat_vs_baseline_pct"),
+                                                                      ("electricity", "elec_vs_baseline_pct"),
+                                                                      ("cost", "cost_vs_baseline_pct"))
+                         if r[key] != "") + " against the baseline)"))
+    lines += ["", "## Plant-model mismatch", ""]
+    if summary.get("against") is None:
+        lines.append(f"- {summary['note']}, so the mismatch is not measured.")
+    else:
+        losses = ", ".join(f"{key.removesuffix('_loss_pct').replace('_', ' ')} {value:+.1f}%"
+                           for key, value in summary.items() if key.endswith("_loss_pct"))
+        lines.append(f"- On the MCTS subset the one-node MPC's {measure} against {summary['against']}: {losses}.")
+    lines += ["", "Files: `table.md`, `table.csv`, `summary.json`.", ""]
+    atomic_write_text(out / "README.md", "\n".join(lines))
+
+
+def run_daily_plant(args, ppo, ppo_note: str, built: dict) -> int:
+    return run_plant(args, ppo, ppo_note, built, DAILY)
+
+
+def run_tariff_plant(args, ppo, ppo_note: str, built: dict) -> int:
+    return run_plant(args, ppo, ppo_note, built, TARIFF)
