@@ -26,6 +26,7 @@ import dataclasses
 import json
 import time
 from pathlib import Path
+from typing import Callable
 
 import jax
 import numpy as np
@@ -44,17 +45,24 @@ COLUMNS = ("tasks", "controller", "count", "heat_kwh", "net_heat_kwh", "elec_kwh
 
 @dataclasses.dataclass(frozen=True)
 class Report:
-    """What one kind of plant report runs: its baseline, the planner of its one-node MPC and
-    the flag that says on how many tasks MCTS runs."""
+    """What one kind of plant report runs: its baseline, the planner of its one-node MPC, the
+    flag that says on how many tasks MCTS runs, and how the mismatch is measured: in
+    ``metrics``, against controllers that serve as well (``serves_as_well(row, mpc_row)``)."""
 
-    kind: str  # "daily" or "tariff": the words of the README
     baseline: controllers.ControllerBase
+    baseline_text: str
     planner: controllers.ControllerBase
     mcts_flag: str  # "mcts_days" or "mcts_nights"
+    metrics: tuple[str, ...]
+    serves_as_well: Callable[[dict, dict], bool]
+    fairness_text: str
 
 
-DAILY = Report("daily", controllers.Thermostat(60.0, 5.0), controllers.Optimal(), "mcts_days")
-TARIFF = Report("tariff", controllers.BangBang(), controllers.CheapestSteps(), "mcts_nights")
+DAILY = Report(controllers.Thermostat(60.0, 5.0), "the 60 °C thermostat, 5 K deadband", controllers.Optimal(),
+               "mcts_days", ("net_heat_kwh", "elec_kwh"), lambda row, mpc: row["cold_l"] <= mpc["cold_l"] + 0.5,
+               "at no more cold litres than the MPC's + 0.5 L")
+TARIFF = Report(controllers.BangBang(), "on until the target", controllers.CheapestSteps(), "mcts_nights", ("cost",),
+                lambda row, mpc: row["on_target"] >= mpc["on_target"], "on target on at least as many nights")
 
 
 def lumped_like(params) -> HeaterParams:
@@ -145,31 +153,22 @@ def run_plant(args, ppo, ppo_note: str, built: dict, report: Report) -> int:
 
 def mismatch(small: dict, report: Report) -> dict:
     """The one-node MPC against the best controller that knows the plant (PPO or MCTS) on the
-    MCTS subset, in the report's own measure (daily: net heat and electricity at no more cold
-    litres than the MPC's + 0.5 L; tariff: cost at no fewer nights on target)."""
+    MCTS subset, in the report's ``metrics``, among those that serve as well as the MPC."""
     mpc = small["one-node MPC"]
-    aware = {name: small[name] for name in ("ppo", "mcts (true plant)")}
-    if report.kind == "daily":
-        fair = {n: r for n, r in aware.items() if r["cold_l"] <= mpc["cold_l"] + 0.5}
-        metrics = ("net_heat_kwh", "elec_kwh")
-    else:
-        fair = {n: r for n, r in aware.items() if r["on_target"] >= mpc["on_target"]}
-        metrics = ("cost",)
+    fair = {name: small[name] for name in ("ppo", "mcts (true plant)") if report.serves_as_well(small[name], mpc)}
     if not fair:
-        return {"against": None, "note": "no controller that knows the plant serves as well as the one-node MPC"}
-    best = min(fair, key=lambda n: fair[n][metrics[0]])
+        return {"against": None, "note": f"no controller that knows the plant is {report.fairness_text}"}
+    best = min(fair, key=lambda n: fair[n][report.metrics[0]])
     return {"against": best, **{f"{m}_loss_pct": round(100.0 * (mpc[m] / fair[best][m] - 1.0), 2)
-                                for m in metrics if fair[best][m]}}
+                                for m in report.metrics if fair[best][m]}}
 
 
 def write_readme(out: Path, rows, summary, report: Report, scenario, ppo_note, model, fit, wall_s) -> None:
     held = {r["controller"]: r for r in rows if r["tasks"].startswith("held-out")}
-    measure = "net heat and metered electricity" if report.kind == "daily" else "cost"
     lines = [f"# {scenario.name}: {scenario.summary}", "",
              f"Made by `jaxheat reproduce --scenario {scenario.name}` in {wall_s:.0f} s (after PPO: {ppo_note}).", "",
              "No exact optimum solves this plant, so there is no regret. Every controller reads the plant's own "
-             f"sensor. The baseline is {type(report.baseline).__name__} "
-             f"({'the 60 °C thermostat, 5 K deadband' if report.kind == 'daily' else 'on until the target'}). "
+             f"sensor. The baseline is {type(report.baseline).__name__} ({report.baseline_text}). "
              f"The one-node MPC plans with {type(report.planner).__name__} on the one-node tank identified from "
              f"the plant's own thermostat log ({float(model.mass_kg):.1f} kg, UA "
              f"{float(model.h_w_per_m2_k * model.area_m2):.2f} W/K, fit residual {fit.residual_std_c:.3f} °C).", "",
@@ -188,7 +187,8 @@ def write_readme(out: Path, rows, summary, report: Report, scenario, ppo_note, m
     else:
         losses = ", ".join(f"{key.removesuffix('_loss_pct').replace('_', ' ')} {value:+.1f}%"
                            for key, value in summary.items() if key.endswith("_loss_pct"))
-        lines.append(f"- On the MCTS subset the one-node MPC's {measure} against {summary['against']}: {losses}.")
+        lines.append(f"- On the MCTS subset, against {summary['against']} ({report.fairness_text}), the one-node "
+                     f"MPC uses: {losses}.")
     lines += ["", "Files: `table.md`, `table.csv`, `summary.json`.", ""]
     atomic_write_text(out / "README.md", "\n".join(lines))
 
