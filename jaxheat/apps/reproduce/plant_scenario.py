@@ -56,13 +56,15 @@ class Report:
     metrics: tuple[str, ...]
     serves_as_well: Callable[[dict, dict], bool]
     fairness_text: str
+    shown: tuple[str, ...]  # what the README says of each controller (the table has every column)
 
 
 DAILY = Report(controllers.Thermostat(60.0, 5.0), "the 60 °C thermostat, 5 K deadband", controllers.Optimal(),
                "mcts_days", ("net_heat_kwh", "elec_kwh"), lambda row, mpc: row["cold_l"] <= mpc["cold_l"] + 0.5,
-               "at no more cold litres than the MPC's + 0.5 L")
+               "at no more cold litres than the MPC's + 0.5 L", ("net_heat_kwh", "elec_kwh", "cold_l"))
 TARIFF = Report(controllers.BangBang(), "on until the target", controllers.CheapestSteps(), "mcts_nights", ("cost",),
-                lambda row, mpc: row["on_target"] >= mpc["on_target"], "on target on at least as many nights")
+                lambda row, mpc: row["on_target"] >= mpc["on_target"], "on target on at least as many nights",
+                ("cost", "elec_kwh", "on_target"))
 
 
 def lumped_like(params) -> HeaterParams:
@@ -173,19 +175,21 @@ def write_readme(out: Path, rows, summary, report: Report, scenario, ppo_note, m
              f"the plant's own thermostat log ({float(model.mass_kg):.1f} kg, UA "
              f"{float(model.h_w_per_m2_k * model.area_m2):.2f} W/K, fit residual {fit.residual_std_c:.3f} °C).", "",
              "## On the held-out tasks", ""]
+    words = {"net_heat_kwh": ("net heat", "{:.3f} kWh", "net_heat_vs_baseline_pct"),
+             "elec_kwh": ("electricity", "{:.3f} kWh", "elec_vs_baseline_pct"),
+             "cost": ("cost", "{:.4f}", "cost_vs_baseline_pct"), "cold_l": ("below t_min_c", "{:.2f} L", None),
+             "on_target": ("on target", "{:.3f}", None)}
     for name, r in held.items():
-        lines.append(f"- {name}: net heat {r['net_heat_kwh']:.3f} kWh, electricity {r['elec_kwh']:.3f} kWh, cost "
-                     f"{r['cost']:.4f}, {r['cold_l']:.2f} L below t_min_c, on target {r['on_target']:.3f}"
-                     + ("" if name == "baseline" else " (" + ", ".join(
-                         f"{label} {r[key]:+.1f}%" for label, key in (("net heat", "net_heat_vs_baseline_pct"),
-                                                                      ("electricity", "elec_vs_baseline_pct"),
-                                                                      ("cost", "cost_vs_baseline_pct"))
-                         if r[key] != "") + " against the baseline)"))
+        said = ", ".join(f"{words[m][0]} {words[m][1].format(r[m])}" for m in report.shown)
+        changes = ", ".join(f"{words[m][0]} {r[words[m][2]]:+.1f}%" for m in report.shown
+                            if words[m][2] and r[words[m][2]] != "")
+        lines.append(f"- {name}: {said}" + ("" if name == "baseline" or not changes else
+                                            f" ({changes} against the baseline)"))
     lines += ["", "## Plant-model mismatch", ""]
     if summary.get("against") is None:
         lines.append(f"- {summary['note']}, so the mismatch is not measured.")
     else:
-        losses = ", ".join(f"{key.removesuffix('_loss_pct').replace('_', ' ')} {value:+.1f}%"
+        losses = ", ".join(f"{words[key.removesuffix('_loss_pct')][0]} {value:+.1f}%"
                            for key, value in summary.items() if key.endswith("_loss_pct"))
         lines.append(f"- On the MCTS subset, against {summary['against']} ({report.fairness_text}), the one-node "
                      f"MPC uses: {losses}.")
