@@ -24,7 +24,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from jaxheat.draws import DrawBank, DrawGenerator, load_vdi_4655, read_draws_csv, vdi_week
+from jaxheat.draws import DrawBank, DrawGenerator, load_vdi_4655, read_step_csv, vdi_week
 from jaxheat.params import HeaterParams, Task, TaskDistribution, home_tank
 
 DAY_STEPS = 720  # 24 h of 120 s
@@ -103,13 +103,15 @@ def week_task(region: int = 4, season: str = "W") -> Task:
 
 
 TASK_SPECS = ("week:REGION:SEASON (a real VDI 4655 week, Monday to Sunday: region 1-15, season W, U or S, "
-              "e.g. week:4:W)", "draws:FILE.csv (your own draws: a 'litres' column, one row per 120 s step)")
+              "e.g. week:4:W)", "draws:FILE.csv (your own draws: a 'litres' column, one row per 120 s step, and "
+              "optionally the air's 'ambient_c' and 'wetbulb_c' in each step)")
 
 
 def tasks_from_spec(spec: str) -> Task:
     """One continuing task from 55 degC named by ``spec`` (see :data:`TASK_SPECS`):
     ``week:4:W`` is :func:`week_task`; ``draws:FILE.csv`` runs the draws of a CSV, as long
-    as it is (a day, a week, a year), with the state carried from step to step."""
+    as it is (a day, a week, a year), with the state carried from step to step, and its
+    ``ambient_c`` and ``wetbulb_c`` columns, where it has them, as the task's conditions."""
     kind, _, rest = str(spec).partition(":")
     if kind == "week":
         region, _, season = rest.partition(":")
@@ -117,5 +119,7 @@ def tasks_from_spec(spec: str) -> Task:
             raise ValueError(f"tasks week:REGION:SEASON need a region 1-15 and a season W, U or S, got {spec!r}")
         return week_task(int(region), season)
     if kind == "draws" and rest:
-        return day_tasks(read_draws_csv(rest)[None])
+        columns = read_step_csv(rest)
+        task = day_tasks(columns.pop("litres")[None])
+        return task.replace(**{name: values[None].astype(np.float32) for name, values in columns.items()})
     raise ValueError(f"tasks {spec!r}: give one of {'; '.join(TASK_SPECS)}")

@@ -172,9 +172,10 @@ def load_vdi_4655(persons: int = 4, kwh_per_person_year: float = 500.0, delta_c:
     return np.asarray(draws, np.float32), labels
 
 
-def read_draws_csv(path) -> np.ndarray:
-    """A draw schedule from a CSV with a ``litres`` column: the litres drawn in each step,
-    one row per step (``ValueError`` naming the row when a value is not a number >= 0)."""
+def read_step_csv(path, optional: tuple[str, ...] = ("ambient_c", "wetbulb_c")) -> dict[str, np.ndarray]:
+    """Per-step columns of a CSV, one row per step: ``litres`` (the litres drawn in the step,
+    >= 0) and any of ``optional`` that its header has (e.g. the air's ``ambient_c`` and
+    ``wetbulb_c``, degC, as ``Task`` conditions). ``ValueError`` names the row and column."""
     path = Path(path)
     try:
         with path.open(newline="") as f:
@@ -182,20 +183,28 @@ def read_draws_csv(path) -> np.ndarray:
             if reader.fieldnames is None or "litres" not in reader.fieldnames:
                 raise ValueError(f"{path}: needs a header with a 'litres' column (one row per step), "
                                  f"got {reader.fieldnames}")
-            litres = []
+            names = ["litres"] + [name for name in optional if name in reader.fieldnames]
+            columns = {name: [] for name in names}
             for line, row in enumerate(reader, start=2):
-                try:
-                    value = float(row["litres"])
-                except (TypeError, ValueError):
-                    raise ValueError(f"{path}:{line}: litres must be a number, got {row['litres']!r}") from None
-                if not np.isfinite(value) or value < 0:
-                    raise ValueError(f"{path}:{line}: litres must be a finite number >= 0, got {value}")
-                litres.append(value)
+                for name in names:
+                    try:
+                        value = float(row[name])
+                    except (TypeError, ValueError):
+                        raise ValueError(f"{path}:{line}: {name} must be a number, got {row[name]!r}") from None
+                    if not np.isfinite(value) or (name == "litres" and value < 0):
+                        raise ValueError(f"{path}:{line}: {name} must be a finite number"
+                                         f"{' >= 0' if name == 'litres' else ''}, got {value}")
+                    columns[name].append(value)
     except OSError as err:
         raise ValueError(f"cannot read draws {path}: {err.strerror or err}") from None
-    if not litres:
+    if not columns["litres"]:
         raise ValueError(f"{path}: no rows")
-    return np.asarray(litres)
+    return {name: np.asarray(values) for name, values in columns.items()}
+
+
+def read_draws_csv(path) -> np.ndarray:
+    """The ``litres`` column of :func:`read_step_csv`: the litres drawn in each step."""
+    return read_step_csv(path, optional=())["litres"]
 
 
 def vdi_week(persons: int = 4, region: int = 4, season: str = "W"):

@@ -63,6 +63,16 @@ def test_evaluate_runs_your_own_draws_as_one_continuing_task(tmp_path, capsys):
                  f"draws:{tmp_path / 'mine.csv'}", "--no-optimum", "--no-progress"]) == 0
     out = capsys.readouterr().out.splitlines()
     assert "1 task(s) of 30 steps" in out[0] and ", 42.0 L drawn, " in out[1]
+    cold = "".join(f"{v},-5.0\n" for v in litres)  # an ambient_c column: the task's conditions, step by step
+    (tmp_path / "cold.csv").write_text("litres,ambient_c\n" + cold)
+    for name in ("mine", "cold"):
+        assert main(["evaluate", "--scenario", "daily", "--controller", "thermostat", "--tasks",
+                     f"draws:{tmp_path / f'{name}.csv'}", "--no-progress", "--no-optimum",
+                     "--out", str(tmp_path / f"{name}.json")]) == 0
+    ends = {name: json.loads((tmp_path / f"{name}.json").read_text())[0]["net_heat_wh_mean"] for name in ("mine", "cold")}
+    assert ends["cold"] > ends["mine"]  # at -5 C the tank loses more: less of its heat is still in it
+    with pytest.raises(SystemExit, match="its one-node closed form plans with the params' constant ambient_c"):
+        main(["evaluate", "--scenario", "daily", "--controller", "latest-start", "--tasks", f"draws:{tmp_path / 'cold.csv'}"])
     (tmp_path / "bad.csv").write_text("litres\n1\n-2\n")
     with pytest.raises(SystemExit, match=r"bad.csv:3: litres must be a finite number >= 0"):
         main(["evaluate", "--scenario", "daily", "--tasks", f"draws:{tmp_path / 'bad.csv'}"])
