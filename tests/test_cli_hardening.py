@@ -47,10 +47,12 @@ def test_chunked_evaluation_equals_one_batch_bit_for_bit():
     params = jaxheat.HeaterParams()
     tasks = jaxheat.TaskDistribution().sample(jax.random.key(0), (257,))
     many_tanks = params.replace(mass_kg=np.round(np.linspace(40, 60, 257) / 2.5).astype(np.float32) * 2.5)  # 9 tanks
-    for controller, p in ((BangBang(), params), (Optimal(), params), (Optimal(), many_tanks),
-                          (MctsPlanner.create(MctsConfig(num_simulations=8)), params)):
-        whole = evaluate(controller, p, tasks, jax.random.key(3))
-        chunked = evaluate(controller, p, tasks, jax.random.key(3), chunk_size=64)
+    # the regret's reference is chunked with bang-bang's run; MCTS is scored without it
+    for controller, p, optimum in ((BangBang(), params, True), (Optimal(), params, False),
+                                   (Optimal(), many_tanks, False),
+                                   (MctsPlanner.create(MctsConfig(num_simulations=8)), params, False)):
+        whole = evaluate(controller, p, tasks, jax.random.key(3), with_optimum=optimum)
+        chunked = evaluate(controller, p, tasks, jax.random.key(3), chunk_size=64, with_optimum=optimum)
         for name in whole.metrics:
             np.testing.assert_array_equal(whole[name], chunked[name], err_msg=f"{type(controller).__name__} {name}")
     traj = evaluate(BangBang(), params, tasks, trajectory=True).trajectory

@@ -56,10 +56,10 @@ from jaxheat.evaluate import evaluate
 assert jax.device_count() == 2, jax.devices()
 tasks = jaxheat.TaskDistribution().sample(jax.random.key(0), (37,))
 masses = jaxheat.HeaterParams(mass_kg=np.linspace(30, 300, 41).astype(np.float32))  # a tank per episode
-for c in (BangBang(), Optimal()):
-    ev = evaluate(c, jaxheat.HeaterParams(), tasks, trajectory=True)
-    sweep = evaluate(c, masses, jaxheat.Task(20.0, 60.0, 60), trajectory=isinstance(c, BangBang))
-    np.savez(f"{OUT}/{type(c).__name__}.npz", **ev.metrics, **ev.trajectory,
+for c in (BangBang(), Optimal()):  # bang-bang: trajectories, with the optimum as its regret's reference
+    ev = evaluate(c, jaxheat.HeaterParams(), tasks, trajectory=isinstance(c, BangBang), with_optimum=isinstance(c, BangBang))
+    sweep = evaluate(c, masses, jaxheat.Task(20.0, 60.0, 60), trajectory=isinstance(c, BangBang), with_optimum=False)
+    np.savez(f"{OUT}/{type(c).__name__}.npz", **ev.metrics, **(ev.trajectory or {}),
              **{"sweep_" + k: v for k, v in {**sweep.metrics, **(sweep.trajectory or {})}.items()})
 """
 
