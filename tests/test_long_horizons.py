@@ -46,6 +46,7 @@ def test_a_day_long_deadline_on_the_paper_reward_and_on_prices(day_tasks):
     assert np.all(evaluate(CheapestSteps(), home, day_tasks, optimum=opt)["cost"] < opt["cost"] * 1.1)
 
 
+@pytest.mark.slow  # 10 s cold; MCTS with prices on the tariff nights is in the corpus's controller group (slow too)
 def test_mcts_plans_a_day_with_prices_in_its_rewards(day_tasks):
     home = jaxheat.home_tank(w_energy=0.0, w_cost=1.0, beta_per_c=0.1)
     tasks = jax.tree.map(lambda x: x[:2], day_tasks)
@@ -101,13 +102,21 @@ def test_the_tariff_ppo_recipe_meets_two_percent_regret_on_held_out_nights(tmp_p
     assert final["seeds"][0]["regret_share"] <= 0.02
 
 
-def test_cli_evaluates_and_trains_on_the_tariff_scenario(tmp_path, capsys):
+def test_cli_evaluates_on_the_tariff_scenario_and_refuses_its_policy_elsewhere(tmp_path, capsys):
+    from tests.corpus import cases
+
     assert main(["evaluate", "--scenario", "tariff", "--controller", "cheapest-steps", "--n-tasks", "8",
                  "--no-progress", "--out", str(tmp_path / "cs.csv")]) == 0
     text = capsys.readouterr().out
     assert "held-out 2018 nights" in text and "cost" in text and "regret / mean |optimal return|" in text
     rows = list(csv.DictReader((tmp_path / "cs.csv").open()))
     assert len(rows) == 8 and float(rows[0]["cost"]) > 0 and float(rows[0]["carbon_g"]) > 0
+    with pytest.raises(SystemExit, match="evaluate it with --scenario tariff"):  # the corpus's tiny tariff run
+        main(["evaluate", "--controller", "ppo", "--checkpoint", str(cases.POLICIES / "tariff.msgpack"), "--n-tasks", "4"])
+
+
+@pytest.mark.slow  # a tariff PPO compiles here; the fast tier trains the tariff recipe in tests/test_quality.py
+def test_cli_trains_on_the_tariff_scenario(tmp_path, capsys):
     assert main(["train", "--scenario", "tariff", "--total-timesteps", "512", "--num-envs", "16", "--num-steps", "8",
                  "--num-minibatches", "2", "--chunk-updates", "2", "--eval-tasks", "8", "--hidden", "8,8",
                  "--no-progress", "--runs-dir", str(tmp_path), "--name", "t"]) == 0
