@@ -152,6 +152,15 @@ class Scenario:
                              f"not {tanks!r}")
         return tanks
 
+    def on_plant(self, name: str, summary: str, params: Callable[[], HeaterParams],
+                 report: ReproduceSpec | None) -> "Scenario":
+        """This scenario on another plant (``params`` makes a plant's params): the same tasks,
+        observation, reward and recipe, with ``report`` written to ``results/<name>``. No
+        optimum solves such plants, so evaluate scores them without regret."""
+        report = None if report is None else dataclasses.replace(report, out_dir=f"results/{name}")
+        return dataclasses.replace(self, name=name, summary=summary, params=params, reproduce=report, gym_id=None,
+                                   regret_as_share=False)
+
     def tasks_named(self, spec: str) -> Task:
         """The tasks ``spec`` names (``ValueError`` when it names none, or the scenario names none)."""
         if self.named_tasks is None:

@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 from jaxheat import daily
+from jaxheat.scenarios import tanks
 from jaxheat.scenarios.base import ReproduceSpec, Scenario
 
 PPO_STEPS = 4_000_000  # the recipe (bench/daily.py): the targets met on the held-out real days
@@ -46,17 +45,13 @@ SCENARIO = Scenario(
 def stratified_params(base=None, **overrides):
     """The daily scenario's home tank as a 12-node stratified tank, 1.2 m tall, its one 3 kW
     element near the bottom and its thermostat at a quarter of the height (jaxheat.stratified)."""
-    from jaxheat.stratified import StratifiedParams
-
-    return daily.scenario_params(base or StratifiedParams(nodes=12, height_m=1.2), **overrides)
+    return daily.scenario_params(base or tanks.stratified_home(), **overrides)
 
 
 def heat_pump_params(base=None, **overrides):
     """The daily scenario's home tank as a heat pump water heater on that 12-node tank: a
     500 W compressor at a nominal COP of 3.5, its 3 kW elements as backup (jaxheat.heatpump)."""
-    from jaxheat.heatpump import HeatPumpParams
-
-    return daily.scenario_params(base or HeatPumpParams(nodes=12, height_m=1.2, dt_s=120.0), **overrides)
+    return daily.scenario_params(base or tanks.heat_pump_home(), **overrides)
 
 
 def heat_pump_modes_params(base=None, **overrides):
@@ -64,24 +59,20 @@ def heat_pump_modes_params(base=None, **overrides):
     or the lower element (jaxheat.heatpump.HeatPumpModeParams)."""
     from jaxheat.heatpump import HeatPumpModeParams
 
-    return heat_pump_params(base or HeatPumpModeParams(nodes=12, height_m=1.2, dt_s=120.0), **overrides)
+    return heat_pump_params(base or tanks.heat_pump_home(HeatPumpModeParams), **overrides)
 
 
-def _on_plant(name: str, summary: str, params) -> Scenario:
-    """The daily scenario on another plant: the same days, observation, reward and recipe.
-    No optimum solves these plants, so evaluate scores them without regret."""
-    report = ReproduceSpec(run="jaxheat.apps.reproduce.plant_scenario:run_daily_plant", out_dir=f"results/{name}",
-                           mcts_simulations=4, ppo=dict(eval_tasks=REAL_DAYS, eval_every_chunks=10),
-                           check=check_reproduce, trains_on="generated draw days")
-    return dataclasses.replace(SCENARIO, name=name, summary=summary, params=params, reproduce=report, gym_id=None,
-                               regret_as_share=False)
+# The plant scenarios' report (jaxheat reproduce --scenario daily-stratified, ...).
+PLANT_REPORT = ReproduceSpec(run="jaxheat.apps.reproduce.plant_scenario:run_daily_plant", out_dir="results",
+                             mcts_simulations=4, ppo=dict(eval_tasks=REAL_DAYS, eval_every_chunks=10),
+                             check=check_reproduce, trains_on="generated draw days")
 
 
-STRATIFIED = _on_plant("daily-stratified", "the daily scenario on a 12-node stratified home tank (jaxheat.stratified)",
-                       stratified_params)
-HEAT_PUMP = _on_plant("daily-heat-pump", "the daily scenario on a heat pump water heater (jaxheat.heatpump)",
-                      heat_pump_params)
+STRATIFIED = SCENARIO.on_plant("daily-stratified", "the daily scenario on a 12-node stratified home tank "
+                               "(jaxheat.stratified)", stratified_params, PLANT_REPORT)
+HEAT_PUMP = SCENARIO.on_plant("daily-heat-pump", "the daily scenario on a heat pump water heater (jaxheat.heatpump)",
+                              heat_pump_params, PLANT_REPORT)
 # Not registered (no short run learns it yet: README "Tanks that stratify, and heat pumps");
 # train it with --scenario jaxheat.scenarios.daily:HEAT_PUMP_MODES.
-HEAT_PUMP_MODES = _on_plant("daily-heat-pump-modes", "the daily heat pump with three actions: off, compressor, element "
-                            "(jaxheat.heatpump.HeatPumpModeParams)", heat_pump_modes_params)
+HEAT_PUMP_MODES = SCENARIO.on_plant("daily-heat-pump-modes", "the daily heat pump with three actions: off, compressor, "
+                                    "element (jaxheat.heatpump.HeatPumpModeParams)", heat_pump_modes_params, PLANT_REPORT)

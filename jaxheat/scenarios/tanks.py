@@ -18,3 +18,24 @@ WIDE = TankSet("wide", "a tank per episode from jaxheat.TankDistribution() (mass
                        "1-6 kW, ambient 0-30 C)",
                lambda base: TankDistribution(), training_log_uniform=TRAINING_LOG_UNIFORM,
                evaluate_note=" on a tank each from jaxheat.TankDistribution()")
+
+
+# The home plants of the plant scenarios (daily-* and tariff-*): the home tank's shape. The
+# scenario's own params function puts the home tank's volume, loss and element on them.
+HOME_NODES, HOME_HEIGHT_M = 12, 1.2
+
+
+def stratified_home():
+    """A 12-node stratified tank, 1.2 m tall, its one element near the bottom and its
+    thermostat sensor at a quarter of the height (jaxheat.stratified)."""
+    from jaxheat.stratified import StratifiedParams
+
+    return StratifiedParams(nodes=HOME_NODES, height_m=HOME_HEIGHT_M)
+
+
+def heat_pump_home(params_type=None):
+    """A heat pump water heater on that tank at 120 s steps, a 500 W compressor at a nominal
+    COP of 3.5 (jaxheat.heatpump); ``params_type``: HeatPumpModeParams for three actions."""
+    from jaxheat.heatpump import HeatPumpParams
+
+    return (params_type or HeatPumpParams)(nodes=HOME_NODES, height_m=HOME_HEIGHT_M, dt_s=120.0)

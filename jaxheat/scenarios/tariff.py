@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 from jaxheat import tariff
+from jaxheat.scenarios import tanks
 from jaxheat.scenarios.base import ReproduceSpec, Scenario
 
 # Normalisation of [T, T_target, Ta, D - t] for its tasks (T0 25-45, target 55-60, D 360).
@@ -48,30 +47,22 @@ SCENARIO = Scenario(
 def stratified_params(base=None, **overrides):
     """The tariff scenario's home tank as a 12-node stratified tank, 1.2 m tall, its one 3 kW
     element near the bottom and its thermostat sensor at a quarter of the height."""
-    from jaxheat.stratified import StratifiedParams
-
-    return tariff.scenario_params(base=base or StratifiedParams(nodes=12, height_m=1.2), **overrides)
+    return tariff.scenario_params(base=base or tanks.stratified_home(), **overrides)
 
 
 def heat_pump_params(base=None, **overrides):
     """The tariff scenario's home tank as a heat pump water heater on that 12-node tank: a
     500 W compressor at a nominal COP of 3.5, its 3 kW elements as backup."""
-    from jaxheat.heatpump import HeatPumpParams
-
-    return tariff.scenario_params(base=base or HeatPumpParams(nodes=12, height_m=1.2, dt_s=120.0), **overrides)
+    return tariff.scenario_params(base=base or tanks.heat_pump_home(), **overrides)
 
 
-def _on_plant(name: str, summary: str, params) -> Scenario:
-    """The tariff scenario on another plant: the same nights, prices, observation, reward and
-    recipe. No optimum solves these plants, so evaluate scores them without regret."""
-    report = ReproduceSpec(run="jaxheat.apps.reproduce.plant_scenario:run_tariff_plant", out_dir=f"results/{name}",
-                           mcts_simulations=16, ppo=dict(eval_tasks=HELD_OUT_NIGHTS, eval_every_chunks=10),
-                           check=check_reproduce, trains_on="random 2018 training nights")
-    return dataclasses.replace(SCENARIO, name=name, summary=summary, params=params, reproduce=report, gym_id=None,
-                               regret_as_share=False)
+# The plant scenarios' report (jaxheat reproduce --scenario tariff-stratified, ...).
+PLANT_REPORT = ReproduceSpec(run="jaxheat.apps.reproduce.plant_scenario:run_tariff_plant", out_dir="results",
+                             mcts_simulations=16, ppo=dict(eval_tasks=HELD_OUT_NIGHTS, eval_every_chunks=10),
+                             check=check_reproduce, trains_on="random 2018 training nights")
 
 
-STRATIFIED = _on_plant("tariff-stratified", "the tariff scenario on a 12-node stratified home tank (jaxheat.stratified)",
-                       stratified_params)
-HEAT_PUMP = _on_plant("tariff-heat-pump", "the tariff scenario on a heat pump water heater (jaxheat.heatpump)",
-                      heat_pump_params)
+STRATIFIED = SCENARIO.on_plant("tariff-stratified", "the tariff scenario on a 12-node stratified home tank "
+                               "(jaxheat.stratified)", stratified_params, PLANT_REPORT)
+HEAT_PUMP = SCENARIO.on_plant("tariff-heat-pump", "the tariff scenario on a heat pump water heater (jaxheat.heatpump)",
+                              heat_pump_params, PLANT_REPORT)
