@@ -41,7 +41,7 @@ from jaxheat.features import tank_constants, tank_observation
 from jaxheat.params import (CONDITION_FIELDS, PARAM_FIELDS, SIGNAL_FIELDS, STATIC_FIELDS, TASK_FIELDS, HeaterParams, Task, TankDistribution,
                             TaskDistribution, validate_draws, validate_params, validate_task)
 from jaxheat.io import trajectory_text
-from jaxheat.plant import plant_for
+from jaxheat.plant import actions_text, plant_for
 from jaxheat.wrappers import EpisodeParamsState, auto_reset, start_auto_reset
 
 
@@ -206,7 +206,7 @@ def _refuse_forked() -> None:
 
 def _check_actions(actions: np.ndarray, shape: tuple | None = None, num_actions: int = 2) -> np.ndarray:
     actions = np.asarray(actions)
-    allowed = "0 (off) or 1 (on)" if num_actions == 2 else f"0 to {num_actions - 1}"
+    allowed = actions_text(num_actions)
     if shape == () and actions.shape != ():
         raise ValueError(f"action must be one int, {allowed} (the Discrete({num_actions}) space), got an array of "
                          f"shape {actions.shape}")

@@ -165,6 +165,11 @@ class HeatPumpWaterHeater(plant_models.PlantModel):
         return (upper_c < params.upper_on_below_c) | ((state.device == UPPER) & (upper_c < params.upper_off_c))
 
     @staticmethod
+    def min_run_holds(params: HeatPumpParams, state: HeatPumpState):
+        """The compressor has started and not yet run ``min_on_s``: it runs on, whatever the action."""
+        return (state.device == COMPRESSOR) & (state.compressor_s < params.min_on_s)
+
+    @staticmethod
     def locked_out(params: HeatPumpParams):
         """The compressor may not run at this ambient (outside ``[lockout_low_c, lockout_high_c]``)."""
         return (params.ambient_c < params.lockout_low_c) | (params.ambient_c > params.lockout_high_c)
@@ -172,7 +177,7 @@ class HeatPumpWaterHeater(plant_models.PlantModel):
     def device_if_heating(self, params: HeatPumpParams, state: HeatPumpState):
         """Which device runs when the unit heats from ``state`` (module docstring)."""
         lower_c = state.node_c[stratified.element_node(params, params.lower_element_height)]
-        starting = (state.device == COMPRESSOR) & (state.compressor_s < params.min_on_s)
+        starting = self.min_run_holds(params, state)
         after_element = ((state.device == UPPER) | (state.device == LOWER)) & (lower_c < params.lower_backup_below_c)
         return jnp.where(starting, COMPRESSOR, jnp.where(self.upper_needed(params, state), UPPER,
                                                          jnp.where(after_element | self.locked_out(params), LOWER,
@@ -198,7 +203,7 @@ class HeatPumpWaterHeater(plant_models.PlantModel):
         """The device that runs this step: the unit's own choice when the action allows
         heating (or its minimum run time, or the backup's thermostat, holds it on), else off."""
         device_on = self.device_if_heating(params, state)
-        runs_on = (state.device == COMPRESSOR) & (state.compressor_s < params.min_on_s)
+        runs_on = self.min_run_holds(params, state)
         heating = (jnp.asarray(action) != 0) | runs_on | (device_on == UPPER)  # the backup's own thermostat
         return jnp.where(heating, device_on, OFF).astype(jnp.int32)
 
@@ -258,7 +263,7 @@ class HeatPumpModes(HeatPumpWaterHeater):
 
     def choose_device(self, params, state, action):
         action = jnp.asarray(action)
-        runs_on = (state.device == COMPRESSOR) & (state.compressor_s < params.min_on_s)
+        runs_on = self.min_run_holds(params, state)
         asked = jnp.where(action == 1, jnp.where(self.locked_out(params), OFF, COMPRESSOR),
                           jnp.where(action == 2, LOWER, OFF))
         return jnp.where(runs_on, COMPRESSOR, jnp.where(self.upper_needed(params, state), UPPER, asked)).astype(jnp.int32)

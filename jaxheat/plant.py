@@ -168,6 +168,11 @@ def register_plant(params_type: type, model: PlantModel) -> None:
     _PLANTS[params_type] = model
 
 
+def actions_text(num_actions: int) -> str:
+    """The actions a plant of ``num_actions`` takes, for error messages: "0 (off) or 1 (on)", "0 to 2"."""
+    return "0 (off) or 1 (on)" if num_actions == 2 else f"0 to {num_actions - 1}"
+
+
 def params_class_name(params_type: type) -> str:
     """``"module:QualName"`` of a params class, as a checkpoint records the tank it trained on."""
     return f"{params_type.__module__}:{params_type.__qualname__}"

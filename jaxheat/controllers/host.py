@@ -23,6 +23,7 @@ from flax import struct
 
 from jaxheat.controllers.base import ControllerBase, act_one
 from jaxheat.env import observe
+from jaxheat.plant import actions_text
 
 PROBE = np.array([[20.0, 60.0, 20.0, 60.0], [55.0, 60.0, 20.0, 5.0]], np.float32)
 
@@ -34,7 +35,7 @@ def _checked_actions(out, rows: int, name: str, width: int = 4, num_actions: int
                          f"observations of shape ({rows}, {width}), got shape {actions.shape}")
     actions = actions.reshape(rows)
     if not np.all((actions >= 0) & (actions < num_actions) & (actions == np.round(actions))):
-        allowed = "0 (off) or 1 (on)" if num_actions == 2 else f"0 to {num_actions - 1}"
+        allowed = actions_text(num_actions)
         raise ValueError(f"{name} must return actions {allowed}, got {np.unique(actions)[:5]}")
     return actions.astype(np.int32)
 
