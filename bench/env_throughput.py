@@ -65,15 +65,18 @@ def readme_pattern(n: int):
     return lambda: jax.block_until_ready(run(states))
 
 
-def rollout_path(n: int, unroll: int = 1):
-    """``jaxheat.rollout`` with running totals (the loop ``evaluate`` runs)."""
+def rollout_path(n: int, unroll: int = 1, block_size="auto"):
+    """``jaxheat.rollout`` with running totals (the loop ``evaluate`` runs); ``block_size``
+    "auto" (the default: blocks that stay in cache at large N), None (one pass over the
+    whole batch at every step: the plain scan) or a number of episodes."""
     states = jaxheat.init_state(jaxheat.Task(jnp.full(n, T0), TARGET, STEPS))
 
     def bang_bang(state, key):
         s = state.env_state
         return jnp.where(s.temp_c < s.target_c - BAND, 1, jnp.where(s.temp_c < s.target_c, s.last_action, 0))
 
-    run = jax.jit(lambda s: jaxheat.rollout(PARAMS, tally(s), bang_bang, STEPS, step_fn=tally_step(), unroll=unroll)[0])
+    run = jax.jit(lambda s: jaxheat.rollout(PARAMS, tally(s), bang_bang, STEPS, step_fn=tally_step(), unroll=unroll,
+                                            block_size=block_size)[0])
     return lambda: jax.block_until_ready(run(states))
 
 
@@ -169,6 +172,8 @@ def main():
         vec_np = rate(n, numpy_path(n))
         rows = [("vectorised NumPy, same work", vec_np), ("README pattern (jaxheat.step in lax.scan)", rate(n, readme_pattern(n)))]
         rows += [(f"jaxheat.rollout, unroll {u}", rate(n, rollout_path(n, u))) for u in (1, 4)]
+        rows += [("jaxheat.rollout, block_size=None (plain scan)", rate(n, rollout_path(n, 1, None))),
+                 ("jaxheat.rollout, blocks of 4,096", rate(n, rollout_path(n, 1, 4096)))]
         rows += [("bare lax.scan, temperature only (ceiling)", rate(n, bare_scan(n)))]
         for name, r in rows:
             print(f"| {name} | {n:,} | {r:.3g} | {r / ref:,.0f} | {r / vec_np:.2f} |", flush=True)
@@ -178,6 +183,15 @@ def main():
         if ("README pattern (jaxheat.step in lax.scan)", n) in found:
             r, x = found["README pattern (jaxheat.step in lax.scan)", n]
             print(f"- README pattern >= {want}x vectorised NumPy at N = {n:,}: {x:.1f}x ({'met' if x >= want else 'not met'})")
+    print("\nissue 24 targets (the default blocked rollout against the plain scan, block_size=None):")
+    for n, want in ((16_384, 1.2), (1_048_576, 2.0)):
+        if ("jaxheat.rollout, unroll 1", n) in found:
+            blocked, plain = found["jaxheat.rollout, unroll 1", n][0], found["jaxheat.rollout, block_size=None (plain scan)", n][0]
+            bare = found["bare lax.scan, temperature only (ceiling)", n][0]
+            print(f"- default rollout >= {want}x the plain scan at N = {n:,}: {blocked / plain:.2f}x "
+                  f"({'met' if blocked / plain >= want else 'not met'}); blocks of 4,096: "
+                  f"{found['jaxheat.rollout, blocks of 4,096', n][0] / plain:.2f}x; the bare scan is "
+                  f"{bare / blocked:.1f}x the default")
     best = max(found[f"jaxheat.rollout, unroll {u}", 16_384][0] for u in (1, 4))
     print(f"- rollout >= 2e9 tank-steps/s at N = 16,384: {best:.3g} ({'met' if best >= 2e9 else 'not met'}); "
           f"ceiling on this machine {found['bare lax.scan, temperature only (ceiling)', 16_384][0]:.3g}")

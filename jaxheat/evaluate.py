@@ -70,7 +70,7 @@ class Evaluation:
 
 
 def _run(controller: Controller, params: HeaterParams, tasks: Task, keys: jax.Array, num_steps: int,
-         record: bool, params_batched: bool, kinds: tuple = ()):
+         record: bool, params_batched: bool, kinds: tuple = (), block_size: int | str | None = "auto"):
     """Roll a batch of episodes out for ``num_steps`` steps; returns (metrics, trajectory or None).
     ``kinds``: :func:`jaxheat.pytrees.type_signature` of the controller and params (static),
     so that two classes of the same fields never share a compiled run."""
@@ -80,7 +80,7 @@ def _run(controller: Controller, params: HeaterParams, tasks: Task, keys: jax.Ar
 
     states0 = init_state(tasks, params)
     final, ys = rollout_controller(controller, params, states0, jax.vmap(jax.random.wrap_key_data)(keys), num_steps,
-                                   record=trajectory_step if record else None)
+                                   record=trajectory_step if record else None, block_size=block_size)
     states, on_steps = final.env_state, final.on_steps
     model = plant_for(params)
     heat, elec = final.heat_wh, final.elec_wh  # the plant's own delivered heat and metered energy, summed
@@ -104,7 +104,7 @@ def _run(controller: Controller, params: HeaterParams, tasks: Task, keys: jax.Ar
     return metrics, trajectory
 
 
-_run = partial(jax.jit, static_argnames=("num_steps", "record", "params_batched", "kinds"))(_run)
+_run = partial(jax.jit, static_argnames=("num_steps", "record", "params_batched", "kinds", "block_size"))(_run)
 
 
 @partial(jax.jit, static_argnames=("num_steps", "kinds"))
@@ -136,9 +136,11 @@ def _padded(batch: tuple, size: int) -> tuple:
     return (*batch[:-2], tasks.replace(deadline_steps=deadline), batch[-1])
 
 
-def _run_on_devices(controller, params, tasks, keys, num_steps: int, record: bool, params_batched: bool):
+def _run_on_devices(controller, params, tasks, keys, num_steps: int, record: bool, params_batched: bool,
+                    block_size="auto"):
     """Pad the episode axis to whole blocks of ``BLOCK`` episodes per device, shard it over a
-    1-D mesh of all devices, run, and return NumPy results for the real episodes only."""
+    1-D mesh of all devices, run, and return NumPy results for the real episodes only. On one
+    device the rollout runs in cache-sized blocks (``block_size``, :mod:`jaxheat.loop`)."""
     n = tasks.t0_c.shape[0]
     devices = jax.devices()
     batch = (params, tasks, keys) if params_batched else (tasks, keys)
@@ -150,12 +152,13 @@ def _run_on_devices(controller, params, tasks, keys, num_steps: int, record: boo
         batch = jax.device_put(batch, NamedSharding(Mesh(np.array(devices), ("batch",)), PartitionSpec("batch")))
     if not params_batched:
         batch = (params, *batch)
-    out = _run(controller, *batch, num_steps, record, params_batched, type_signature((controller, params)))
+    out = _run(controller, *batch, num_steps, record, params_batched, type_signature((controller, params)),
+               block_size if len(devices) == 1 else None)
     return jax.tree.map(lambda x: np.asarray(x)[:n], out)
 
 
 def _run_chunked(controller, params, tasks, keys, num_steps: int, record: bool, params_batched: bool,
-                 chunk_size: int, bar) -> tuple:
+                 chunk_size: int, bar, block_size="auto") -> tuple:
     """:func:`_run_on_devices` over chunks of ``chunk_size`` episodes, a shorter one padded to
     that size (with finished episodes, so it compiles once and costs host planners nothing),
     written into preallocated NumPy results."""
@@ -168,7 +171,7 @@ def _run_chunked(controller, params, tasks, keys, num_steps: int, record: bool, 
         if stop - start < chunk_size:
             part = _padded(part, chunk_size)
         part = part if params_batched else (params, *part)
-        out = _run_on_devices(controller, *part, num_steps, record, params_batched)
+        out = _run_on_devices(controller, *part, num_steps, record, params_batched, block_size)
         if result is None:
             result = jax.tree.map(lambda x: np.empty((n,) + x.shape[1:], x.dtype), out)
         for dst, src in zip(jax.tree.leaves(result), jax.tree.leaves(out)):
@@ -369,14 +372,15 @@ def _flatten_batch(params: HeaterParams, tasks: Task):
     return flat_params, flat_task, shape, batched
 
 
-def _run_flat(controller, params, tasks, keys, num_steps, record, batched, chunk_size: int, bar):
+def _run_flat(controller, params, tasks, keys, num_steps, record, batched, chunk_size: int, bar,
+              block_size="auto"):
     """Run N episodes in chunks, preparing the controller once per distinct params."""
     if not batched:
         return _run_chunked(_prepare(controller, params, num_steps), params, tasks, keys, num_steps, record, False,
-                            chunk_size, bar)
+                            chunk_size, bar, block_size)
     if not controller.per_params_prepare:  # one preparation serves every tank
         return _run_chunked(_prepare(controller, params, num_steps), params, tasks, keys, num_steps, record, True,
-                            chunk_size, bar)
+                            chunk_size, bar, block_size)
     # A controller with per-params preparation (the optimum's table): one prepared
     # controller per distinct params, each run on its episodes in chunks of one size so
     # this compiles once.
@@ -391,7 +395,7 @@ def _run_flat(controller, params, tasks, keys, num_steps, record, batched, chunk
         idx = np.flatnonzero(group == u)
         p = type(params)(**{name: np.float32(v) for name, v in zip(fields, row)}, **static_fields(params))
         out = _run_chunked(_prepare(controller, p, num_steps), p, jax.tree.map(lambda x: x[idx], tasks),
-                           keys[idx], num_steps, record, False, size, bar)
+                           keys[idx], num_steps, record, False, size, bar, block_size)
         if result is None:
             result = jax.tree.map(lambda x: np.zeros((n,) + x.shape[1:], x.dtype), out)
         for dst, src in zip(jax.tree.leaves(result), jax.tree.leaves(out)):
@@ -442,6 +446,7 @@ def evaluate(
     chunk_size: int | None = None,
     progress: bool | None = False,
     allow_outside_domain: bool = False,
+    block_size: int | str | None = "auto",
 ) -> Evaluation:
     """Run ``controller`` on every task; return per-episode metrics (and trajectories).
 
@@ -464,6 +469,10 @@ def evaluate(
     A controller trained on a domain (a PPO policy: :mod:`jaxheat.domain`) is refused on
     params outside it, with the reason and the fix; ``allow_outside_domain`` runs it with
     a warning, and the result's ``outside_domain`` (and its summary) says why.
+
+    ``block_size``: the rollout runs a chunk's episodes in blocks that stay in cache
+    (:mod:`jaxheat.loop`; ``"auto"`` blocks chunks of at least 32,768 episodes, ``None``
+    never); the results are the same bit for bit.
     """
     validate_params(params)
     validate_task(tasks)
@@ -476,6 +485,10 @@ def evaluate(
         if not allow_outside_domain:
             raise ValueError(f"{type(controller).__name__} would act outside its training domain: {outside}; {FIX}")
         warnings.warn(f"{type(controller).__name__} runs outside its training domain: {outside}", stacklevel=2)
+    if not (block_size is None or block_size == "auto" or (isinstance(block_size, (int, np.integer))
+                                                           and not isinstance(block_size, bool) and block_size >= 1)):
+        raise ValueError(f"block_size must be 'auto', None or an integer >= 1, got {block_size!r}")
+    block_size = int(block_size) if isinstance(block_size, (int, np.integer)) else block_size
     key = jax.random.key(0) if key is None else key
     if np.size(tasks.deadline_steps) == 0:
         raise ValueError("tasks is an empty batch")
@@ -517,7 +530,7 @@ def evaluate(
               desc=f"evaluate {type(controller).__name__}", leave=False) as bar:
         try:
             metrics, traj = _run_flat(controller, flat_params, flat_tasks, keys, num_steps, trajectory, batched,
-                                      plan.chunk_size, bar)
+                                      plan.chunk_size, bar, block_size)
         except jax.errors.JaxRuntimeError:
             failed = controller.failure()
             if failed is None:
@@ -525,7 +538,8 @@ def evaluate(
             raise RuntimeError(f"{type(controller).__name__} failed during the rollout: its host code raised "
                                f"{type(failed).__name__}: {failed}") from None
         if reference is not None and reference is not controller:
-            best, _ = _run_flat(reference, flat_params, flat_tasks, keys, num_steps, False, batched, plan.chunk_size, bar)
+            best, _ = _run_flat(reference, flat_params, flat_tasks, keys, num_steps, False, batched, plan.chunk_size, bar,
+                                block_size)
     if with_optimum:
         if reference is controller:
             best = metrics

@@ -225,7 +225,8 @@ def make_trainer(config: PPOConfig, params: HeaterParams = HeaterParams(),
             return transition, stats
 
         env_state, (traj, stats) = rollout(params, runner.env_state, policy, config.num_steps, k_roll,
-                                           step_fn=env_step, record=record)
+                                           step_fn=env_step, record=record,
+                                           block_size=None)  # auto-reset draws and samples for the whole batch
         runner = runner.replace(env_state=env_state)
         last_value = heads(runner.network, network_obs(env_state.env_state))[1]
         advantages, returns = gae(traj.reward, traj.value, traj.done, last_value, config.gamma, config.gae_lambda)

@@ -30,6 +30,10 @@ hook                      meaning                                               
                           (:mod:`jaxheat.domain`), or None
 ``failure``               the exception its host code raised during a rollout        None
                           (``HostPolicy``), reported instead of XLA's runtime error
+``blockable``             its episodes may run in blocks (:mod:`jaxheat.loop`):      True
+                          each episode's actions do not depend on the others'
+                          (False: host code, which sees whole steps; the mctx
+                          search)
 ========================  =======================================================  ==============
 
 A pytree with ``act`` and ``prepare`` that does not subclass it is wrapped by
@@ -53,7 +57,7 @@ from jaxheat.params import HeaterParams, batch_axes, task_conditions, validate_p
 from jaxheat.physics import heat_needed_c, latest_start_on
 from jaxheat.plant import plant_for
 from jaxheat.reward import params_step_cost
-from jaxheat.loop import rollout
+from jaxheat.loop import map_blocks, resolve_block_size, rollout
 from jaxheat.wrappers import TallyState, tally, tally_step
 
 
@@ -73,6 +77,7 @@ class ControllerBase:
 
     stochastic = True
     per_params_prepare = True
+    blockable = True
     requires: tuple = ()
 
     def prepare(self, params: HeaterParams, num_steps: int):
@@ -150,7 +155,8 @@ def act_one(controller, params: HeaterParams, state: EnvState, key) -> jax.Array
 
 
 def rollout_controller(controller, params: HeaterParams, states: EnvState, keys: jax.Array, num_steps: int, *,
-                       record=None, stop=None, count_on_steps: bool = True) -> tuple[TallyState, object]:
+                       record=None, stop=None, count_on_steps: bool = True,
+                       block_size: int | str | None = "auto") -> tuple[TallyState, object]:
     """Roll ``controller`` out from a batch of states with running totals (:func:`jaxheat.rollout`).
 
     ``keys`` holds one key per episode; a stochastic controller gets ``fold_in(key, t)``
@@ -158,14 +164,27 @@ def rollout_controller(controller, params: HeaterParams, states: EnvState, keys:
     per-step key is derived (XLA does not remove unused threefry calls, which would cost
     more than the whole step). ``record`` and ``stop`` are passed to the rollout, whose
     state is a :class:`jaxheat.wrappers.TallyState` (``count_on_steps``: see ``tally_step``).
+    ``block_size`` (:mod:`jaxheat.loop`): episodes run in blocks, each prepared
+    (``prepare_episodes``) and rolled out on its own, unless the controller is not
+    ``blockable``; the results are the same bit for bit.
     """
-    controller = as_controller(controller).prepare_episodes(params, states, num_steps)
+    controller = as_controller(controller)
+    block = (resolve_block_size(block_size, (states, keys)) if controller.blockable and stop is None else None)
 
-    def policy(state, step_keys):
-        return controller.act_batch(params, state.env_state, keys if step_keys is None else step_keys)
+    def run(params, batch):
+        states, keys = batch
+        prepared = controller.prepare_episodes(params, states, num_steps)
 
-    return rollout(params, tally(states), policy, num_steps, keys if controller.stochastic else None,
-                   step_fn=tally_step(step, count_on_steps=count_on_steps), record=record, stop=stop)
+        def policy(state, step_keys):
+            return prepared.act_batch(params, state.env_state, keys if step_keys is None else step_keys)
+
+        return rollout(params, tally(states), policy, num_steps, keys if prepared.stochastic else None,
+                       step_fn=tally_step(step, count_on_steps=count_on_steps), record=record, stop=stop,
+                       block_size=None)
+
+    if block is None:
+        return run(params, (states, keys))
+    return map_blocks(run, params, (states, keys), block)
 
 
 @runtime_checkable
@@ -356,6 +375,10 @@ class PlanWith(ControllerBase):
     @property
     def stochastic(self) -> bool:
         return self.controller.stochastic
+
+    @property
+    def blockable(self) -> bool:
+        return self.controller.blockable
 
     @property
     def requires(self) -> tuple:

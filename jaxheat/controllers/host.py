@@ -62,6 +62,7 @@ class HostPolicy(ControllerBase):
     num_actions: int = struct.field(pytree_node=False, default=2)  # the actions fn may return: 0 .. num_actions - 1
     stochastic = False  # fn gets no key; a random policy draws from its own generator
     per_params_prepare = False  # it sees each episode's observation, whatever its tank
+    blockable = False  # its host function sees whole steps of the batch, in order
 
     def __post_init__(self):
         if self.probed:  # JAX rebuilds the pytree while tracing: probe only when a user builds one

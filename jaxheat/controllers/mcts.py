@@ -246,6 +246,7 @@ class MctsPlanner(ControllerBase):
     horizon: int = struct.field(pytree_node=False, default=90)
     stochastic = True
     per_params_prepare = False  # prepare sets the horizon only; the search takes per-episode params
+    blockable = False  # one mctx search per step serves the whole batch
 
     @classmethod
     def create(cls, config: MctsConfig = MctsConfig(), rollout_controller=None, value_fn=None):

@@ -43,6 +43,7 @@ class UcbMcts(ControllerBase):
     c: float = struct.field(pytree_node=False, default=math.sqrt(2.0))
     seed: int = struct.field(pytree_node=False, default=0)
     stochastic = True
+    blockable = False  # its host-side search sees whole steps of the batch
     requires = ("closed_form",)  # its Python model is the lumped tank's
 
     def __post_init__(self):

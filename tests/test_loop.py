@@ -1,0 +1,80 @@
+"""The rollout's blocks: independent episodes run block after block give the same results, bit for bit."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxheat
+from jaxheat.controllers import BangBang, CheapestSteps, JustInTime, Optimal
+from jaxheat.daily import held_out_tasks, scenario_params
+from jaxheat.evaluate import evaluate
+from jaxheat.loop import block_size_for, rollout
+from jaxheat.wrappers import tally, tally_step
+
+
+def _same(a, b):
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+def _bang_bang(state, key):
+    s = state.env_state
+    return jnp.where(s.temp_c < s.target_c - 1.0, 1, jnp.where(s.temp_c < s.target_c, s.last_action, 0))
+
+
+def test_a_blocked_rollout_keeps_every_total_and_record_of_the_unblocked_one():
+    n = 37  # blocks of 16 pad the last one
+    t0 = jnp.linspace(10.0, 30.0, n)
+    params = jaxheat.HeaterParams(mass_kg=jnp.linspace(30.0, 90.0, n))  # per-episode tanks are blocked too
+    state = tally(jaxheat.init_state(jaxheat.Task(t0, 60.0, 40), params))
+    keys = jax.random.split(jax.random.key(3), n)
+
+    def noisy(state, key):  # a stochastic policy reads its episode's key
+        return jnp.where(jax.vmap(jax.random.uniform)(key) < 0.2, 1, _bang_bang(state, key))
+
+    def record(step):
+        return step.next_state.env_state.temp_c, step.action
+
+    run = lambda b: rollout(params, state, noisy, 40, keys, step_fn=tally_step(), record=record, block_size=b)  # noqa: E731
+    whole, blocked = run(None), run(16)
+    assert blocked[1][0].shape == (40, n)
+    _same(whole, blocked)
+
+
+@pytest.mark.parametrize("controller", [BangBang(), CheapestSteps(), Optimal()], ids=lambda c: type(c).__name__)
+def test_evaluate_in_blocks_gives_the_results_of_one_pass(controller):
+    n = 50
+    rng = np.random.default_rng(0)
+    price = rng.uniform(0.1, 0.4, (n, 60)).astype(np.float32)  # the optimum plans each episode in its block
+    tasks = jaxheat.Task(t0_c=rng.uniform(10, 30, n).astype(np.float32), target_c=60.0,
+                         deadline_steps=rng.integers(30, 61, n).astype(np.int32), price=price)
+    params = jaxheat.HeaterParams(w_energy=0.0, w_cost=1.0)
+    whole = evaluate(controller, params, tasks, trajectory=True, with_optimum=False, block_size=None)
+    blocked = evaluate(controller, params, tasks, trajectory=True, with_optimum=False, block_size=16)
+    _same(whole.metrics, blocked.metrics)
+    _same(whole.trajectory, blocked.trajectory)
+
+
+def test_a_day_with_draws_runs_in_blocks_as_in_one_pass():
+    params = scenario_params()
+    tasks = held_out_tasks(40)
+    whole = evaluate(JustInTime(), params, tasks, with_optimum=False, block_size=None)
+    blocked = evaluate(JustInTime(), params, tasks, with_optimum=False, block_size=16)
+    _same(whole.metrics, blocked.metrics)
+
+
+def test_the_default_block_tiles_large_batches_in_whole_vectors_and_leaves_small_ones_alone():
+    assert block_size_for(16_384) is None
+    for n in (32_768, 65_536, 100_003, 1_048_576):
+        block = block_size_for(n)
+        blocks = -(-n // block)
+        assert block % 16 == 0 and 4_096 <= block <= 8_192 + 16 and blocks * block - n < 16 * blocks
+
+
+def test_a_bad_block_size_is_refused_with_the_allowed_values():
+    state = tally(jaxheat.init_state(jaxheat.Task(jnp.full(4, 20.0), 60.0, 5)))
+    with pytest.raises(ValueError, match="block_size must be an integer >= 1"):
+        rollout(jaxheat.HeaterParams(), state, _bang_bang, 5, step_fn=tally_step(), block_size=0)
+    with pytest.raises(ValueError, match="block_size must be 'auto', None or an integer"):
+        evaluate(BangBang(), jaxheat.HeaterParams(), jaxheat.Task(20.0, 60.0, 5), block_size="big")
