@@ -1,4 +1,4 @@
-"""The ``jaxheat`` command line: simulate, evaluate, identify, train, export, reproduce."""
+"""The ``jaxheat`` command line: simulate, evaluate, identify, fleet, train, export, reproduce."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ import numpy as np
 
 from jaxheat import __version__, scenarios
 from jaxheat.apps import registry
+from jaxheat.apps.fleet_cli import add_fleet_parser
 from jaxheat.apps.registry import count
 from jaxheat.apps.reproduce import add_reproduce_parser
 from jaxheat.evaluate import MEMORY_ENV, evaluate, memory_plan
@@ -332,6 +333,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "jaxheat.scenarios, or registered at run time.", formatter_class=HelpFormatter)
     p.set_defaults(func=cmd_scenarios)
 
+    add_fleet_parser(sub, HelpFormatter)
     add_train_parser(sub)
     add_export_parser(sub)
     add_reproduce_parser(sub, HelpFormatter)

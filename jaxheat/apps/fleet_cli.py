@@ -1,0 +1,201 @@
+"""``jaxheat fleet``: a fleet of homes behind one feeder, its load against a limit and events.
+
+    jaxheat fleet --homes 100000 --days 2 --event shed@41:2 --out fleet/
+
+runs the baseline (every home's own thermostat) and then each controller of
+``--controllers`` on the same homes and days, with the feeder limit of ``--limit-share``
+times the baseline's evening peak in the ``--limit-hours`` of every day (outside them the
+limit is the baseline's own peak: the feeder's rating), and writes ``fleet.csv`` (the load
+of every run per step, the limit, the tank temperature percentiles of the last run),
+``fleet.png`` (that figure) and ``summary.json``, and prints the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from jaxheat.fleet import (BANDS, CONTROLLERS, compare_runs, fleet_signals, make_fleet, parse_event, run_fleet)
+from jaxheat.io import atomic_write, atomic_write_text, check_output_path
+
+
+def _hours(text: str) -> tuple[float, float]:
+    try:
+        start, stop = (float(x) for x in text.split(":"))
+        if not 0 <= start < stop <= 24:
+            raise ValueError
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"hours are START:STOP within a day (0 <= START < STOP <= 24), "
+                                         f"e.g. 16:22, got {text!r}") from None
+    return start, stop
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+        if value < 1:
+            raise ValueError
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}") from None
+    return value
+
+
+def _share(text: str) -> float:
+    try:
+        value = float(text)
+        if not 0 < value <= 10:
+            raise ValueError
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a share in (0, 10], got {text!r}") from None
+    return value
+
+
+def add_fleet_parser(sub, formatter) -> None:
+    p = sub.add_parser("fleet", help="a fleet of homes behind one feeder: its load against a limit and "
+                                     "demand-response events, controllers side by side (jaxheat.fleet)",
+                       description=__doc__, formatter_class=formatter)
+    p.add_argument("--homes", type=_positive_int, default=10_000, help="number of homes")
+    p.add_argument("--days", type=_positive_int, default=2, help="continuing days, the tanks' state carried")
+    p.add_argument("--seed", type=int, default=0, help="the fleet's seed (its homes, tanks and draws)")
+    p.add_argument("--groups", type=_positive_int, default=1, help="event groups the homes are split into")
+    p.add_argument("--dt-s", type=float, default=120.0, help="step, s (must divide 120 s or be a multiple)")
+    p.add_argument("--event", action="append", default=[], metavar="KIND@START_H:DURATION_H[:GROUP]",
+                   help="a CTA-2045-style event (repeatable), hours from the first midnight: shed@41:2, "
+                        "load_up@39:2, advanced_load_up@39:2 (kinds: shed, load_up, advanced_load_up)")
+    p.add_argument("--limit-share", type=_share, default=0.6,
+                   help="the feeder limit in --limit-hours, as a share of the baseline's evening peak")
+    p.add_argument("--limit-hours", type=_hours, default=(16.0, 22.0), metavar="START:STOP",
+                   help="the hours of every day the limit applies (outside them: the baseline's own peak)")
+    p.add_argument("--controllers", default="event,coordinated",
+                   help=f"comma list run after the thermostat baseline, of {', '.join(CONTROLLERS)}")
+    p.add_argument("--out", default="fleet", help="folder for fleet.csv, fleet.png and summary.json")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars (shown on a terminal otherwise)")
+    p.set_defaults(func=cmd_fleet)
+
+
+def limit_schedule(baseline, share: float, hours: tuple[float, float]) -> np.ndarray:
+    """W per step: ``share`` of the baseline's evening peak in ``hours`` of each day, else its own peak."""
+    per_day = int(round(86400.0 / baseline.dt_s))
+    limit = np.full(baseline.load_w.shape, baseline.load_w.max())
+    for day in range(baseline.days):
+        window = baseline.window(hours[0], hours[1] - hours[0])
+        limit[day * per_day:][window] = share * baseline.evening_peak_w(hours[0], hours[1] - hours[0])
+    return limit
+
+
+def cmd_fleet(args) -> int:
+    names = [n.strip() for n in args.controllers.split(",") if n.strip()]
+    unknown = [n for n in names if n not in CONTROLLERS]
+    if unknown:
+        raise ValueError(f"--controllers: unknown {unknown}; choose from {', '.join(CONTROLLERS)}")
+    events = [parse_event(text) for text in args.event]
+    out = Path(args.out)
+    check_output_path(out.parent / (out.name or "."))  # its parent folder must exist; the folder is made
+    out.mkdir(exist_ok=True)
+    progress = None if not args.no_progress else False
+    fleet = make_fleet(args.homes, seed=args.seed, groups=args.groups, dt_s=args.dt_s)
+    days = args.days
+    for e in events:
+        if e.start_h + e.duration_h > 24 * days:
+            raise ValueError(f"--event {e.kind}@{e.start_h:g}:{e.duration_h:g} ends after the run's {days} days")
+    mean_element_kw = float(np.mean(fleet.params.power_on_w)) / 1e3
+    started = time.time()
+    baseline = run_fleet(fleet, CONTROLLERS["thermostat"](), fleet_signals(fleet, days), days, progress=progress)
+    print(f"baseline: {args.homes:,} homes' own thermostats for {days} day(s) in {time.time() - started:.1f} s")
+    limit = limit_schedule(baseline, args.limit_share, args.limit_hours)
+    signals = fleet_signals(fleet, days, limit_w=limit, events=events)
+    runs = {"thermostat": baseline}
+    rows = [dict(controller="thermostat", **compare_runs(baseline, baseline, (), mean_element_kw))]
+    for name in names:
+        started = time.time()
+        run = run_fleet(fleet, CONTROLLERS[name](), signals, days, progress=progress)
+        runs[name] = run
+        rows.append(dict(controller=name, **compare_runs(run, baseline, events, mean_element_kw)))
+        print(f"{name}: {time.time() - started:.1f} s")
+    print()
+    print(table_text(rows, events, limit, args))
+    last = list(runs)[-1]
+    write_csv(out / "fleet.csv", runs, limit, last)
+    write_figure(out / "fleet.png", runs, limit, last, args)
+    summary = dict(homes=args.homes, days=days, seed=args.seed, dt_s=args.dt_s, limit_share=args.limit_share,
+                   limit_hours=list(args.limit_hours), events=[e.__dict__ for e in events], runs=rows)
+    atomic_write_text(out / "summary.json", json.dumps(summary, indent=1) + "\n")
+    print(f"\nwrote {out / 'fleet.csv'}, {out / 'fleet.png'} and {out / 'summary.json'}")
+    return 0
+
+
+def table_text(rows, events, limit, args) -> str:
+    """The markdown table of the runs."""
+    lines = [f"feeder limit {args.limit_share:g} x the baseline's evening peak in {args.limit_hours[0]:g}-"
+             f"{args.limit_hours[1]:g} h ({np.min(limit) / 1e3:,.0f} kW), its own peak outside",
+             "", "| controller | peak kW | evening peak kW | reduction | kWh/home/day | cold L/home/day (p95) | "
+             "cold L increase | steps over limit | energy shifted kWh |" + "".join(
+                 f" {e.kind} {e.start_h:g} h: kW/heater | " + ("rebound / baseline peak |" if e.kind == "shed" else "")
+                 for e in events),
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|" + "".join(
+                 "---:|" + ("---:|" if e.kind == "shed" else "") for e in events)]
+    for r in rows:
+        cells = [r["controller"], f"{r['peak_kw']:,.0f}", f"{r['evening_peak_kw']:,.0f}",
+                 f"{100 * r['evening_peak_reduction']:.1f}%", f"{r['kwh_per_home_day']:.2f}",
+                 f"{r['cold_l_per_home_day_mean']:.2f} ({r['cold_l_per_home_day_p95']:.1f})",
+                 f"{r['cold_l_per_home_day_increase']:+.2f}", f"{r['steps_over_limit']:.0f}",
+                 f"{r['energy_shifted_kwh']:,.0f}"]
+        for i, e in enumerate(events):
+            cells.append(f"{r.get(f'event{i}_{e.kind}_kw_per_heater', float('nan')):.2f}")
+            if e.kind == "shed":
+                cells.append(f"{r.get(f'event{i}_rebound_vs_baseline_peak', float('nan')):.2f}")
+        lines.append("| " + " | ".join(cells) + " |")
+    if rows and "pnnl_shed_kw_scaled" in rows[0]:
+        lines.append(f"\nPNNL's 1.64 kW shed per 4.5 kW resistance heater, scaled to these elements "
+                     f"(mean {rows[0]['pnnl_shed_kw_scaled'] * 4.5 / 1.64:.2f} kW): {rows[0]['pnnl_shed_kw_scaled']:.2f} kW")
+    return "\n".join(lines)
+
+
+def write_csv(path: Path, runs, limit, last: str) -> None:
+    first = next(iter(runs.values()))
+    bands = runs[last].bands_c()
+    header = ["step", "time_h", "limit_kw"] + [f"{name}_kw" for name in runs] + [f"{last}_temp_p{p}_c" for p in BANDS]
+    columns = [np.arange(first.load_w.size), np.arange(first.load_w.size) * first.dt_s / 3600.0, limit / 1e3]
+    columns += [run.load_w / 1e3 for run in runs.values()] + [bands[:, i] for i in range(len(BANDS))]
+    table = np.stack(columns, axis=1)
+
+    def write(fh):
+        fh.write(",".join(header) + "\n")
+        for row in table:
+            fh.write(",".join(f"{v:.6g}" for v in row) + "\n")
+
+    atomic_write(path, write, mode="w")
+
+
+def write_figure(path: Path, runs, limit, last: str, args) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    first = next(iter(runs.values()))
+    hours = np.arange(first.load_w.size) * first.dt_s / 3600.0
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(11, 7), sharex=True, gridspec_kw=dict(height_ratios=(3, 2)))
+    top.plot(hours, runs["thermostat"].load_w / 1e6, color="0.55", lw=1.0, label="baseline: own thermostats")
+    for name, run in runs.items():
+        if name != "thermostat":
+            top.plot(hours, run.load_w / 1e6, lw=1.2, label=name)
+    top.step(hours, limit / 1e6, where="post", color="crimson", lw=1.0, ls="--", label="feeder limit")
+    top.set_ylabel("fleet load, MW")
+    top.set_title(f"{first.num_homes:,} homes, {first.days} day(s): the fleet's load against the limit")
+    top.legend(loc="upper left", fontsize=8)
+    bands = runs[last].bands_c()
+    bottom.fill_between(hours, bands[:, 0], bands[:, 4], color="tab:blue", alpha=0.2, label="p5-p95")
+    bottom.fill_between(hours, bands[:, 1], bands[:, 3], color="tab:blue", alpha=0.4, label="p25-p75")
+    bottom.plot(hours, bands[:, 2], color="tab:blue", lw=1.0, label="median")
+    bottom.set_ylabel(f"tank temperature, degC\n({last})")
+    bottom.set_xlabel("hours from the first midnight")
+    bottom.legend(loc="lower left", fontsize=8)
+    fig.tight_layout()
+
+    atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=110))
+    plt.close(fig)

@@ -1,0 +1,642 @@
+"""Fleets: many homes' tanks behind one feeder, stepped together, day after day.
+
+    fleet = make_fleet(100_000, seed=0)                        # homes, tanks and draws
+    signals = fleet_signals(fleet, days=1, limit_w=150e6,     # a feeder limit (W) ...
+                            events=[Event("shed", 17.0, 2.0)])  # ... and CTA-2045-style events
+    run = run_fleet(fleet, Coordinated(), signals, days=1)
+    run.load_w        # [S] the fleet's load at every step, W
+    run.summary()     # peak, energy, cold litres per home and day, ...
+
+**Homes.** Home ``i`` (its global index, so a fleet split over processes is the same
+fleet) draws its tank from a home-tank distribution with a counter-based hash of
+``(seed, i)``: volume 80-300 L, h*A 1-4 W/K, element 1.5-4.5 kW in 100 W steps, starting
+at 55-60 degC (inside the thermostat's deadband, so they do not all start heating at once), continuing days of ``dt_s`` (default 120 s). Its draws come from a bank of
+days (default: the 150 VDI 4655 days), one row per (home, day) by the same hash, shifted
+by up to ``shift_minutes`` (+-30 min) and scaled by ``volume_scale`` (0.7-1.3) per home:
+no ``N x steps`` array is ever built, so a million homes' draws cost one gather per step.
+Days follow each other with the tank's state carried (one continuing task).
+
+**Load.** The fleet's load at a step is the sum of the homes' element powers where the
+element is on, in integer units of :data:`UNIT_W` (10 W; every element is a whole number
+of them). Integer sums are the same in any order, so blocks, processes and the
+coordinator's decisions all see the same total, bit for bit.
+
+**Signals** (:class:`FleetSignals`): a feeder limit per step and events per group of
+homes, each ``Event(kind, start_h, duration_h, group)`` with ``kind`` one of
+:data:`EVENT_KINDS`. The homes' response to them is the controllers' (below).
+
+**Controllers** act on the whole fleet at once, ``act(params, state, now) -> actions``:
+
+* :class:`Thermostats`: every home's own thermostat (setpoint 60 degC, 5 K deadband),
+  deaf to events: the baseline.
+* :class:`EventResponse`: a CTA-2045 device's response, per home (offsets below).
+* :class:`Coordinated`: the homes' requests (from ``inner``, an EventResponse by
+  default) projected at every step onto the feeder limit by a priority rule: the
+  emptiest tanks (lowest state of charge) first. The limit holds at every step.
+
+Event responses (:class:`EventResponse`). CTA-2045 names the commands; what a device does
+on them is the maker's. We take: *shed*: the element is locked out while the tank is at
+or above ``t_min_c`` (45 degC), and heats it back to ``t_min_c + 2 K`` below that (our
+comfort floor); *load up* ("basic load add"): the setpoint stays and the deadband closes
+to 1 K, so the tank tops off (as EnergyPlus issue 11397, NREL, describes the command);
+*advanced load up* ("advanced load add", for tanks with a tempering valve): the setpoint
+rises by 10 K (capped 1 K below the cut-out), deadband 1 K.
+
+Independent controllers run in cache-sized blocks of homes (:mod:`jaxheat.loop`);
+coupled ones (a coordinator) see the whole fleet at every step and cannot be blocked.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Callable, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+from jaxheat.env import init_state
+from jaxheat.loop import block_size_for, map_blocks, rollout
+from jaxheat.params import HeaterParams, Task, validate_params
+from jaxheat.wrappers import TallyState, tally, tally_step
+
+UNIT_W = 10  # the fleet's load is summed in integer units of this many watts
+DAY_S = 86400.0
+EVENT_KINDS = ("shed", "load_up", "advanced_load_up")  # event codes 1, 2, 3 (0: no event)
+TEMP_EDGES_C = np.arange(0.0, 100.5, 0.5)  # the per-step histogram of tank temperatures: 200 bins of 0.5 K
+BANDS = (5, 25, 50, 75, 95)  # the percentiles of tank temperature a run reports per step
+AREA_M2 = 1.5  # every home tank's loss area; h is set so that h*A is the home's loss in W/K
+HOME_RANGES = dict(volume_l=(80.0, 300.0), loss_w_per_k=(1.0, 4.0), power_w=(1500.0, 4500.0), t0_c=(55.0, 60.0))
+
+
+# ----------------------------------------------------------------------------------
+# A counter-based hash: the same numbers for home i wherever and in whatever batch it runs.
+# ----------------------------------------------------------------------------------
+
+def _mix(x, xp):
+    """A 32-bit integer finaliser (lowbias32), in NumPy or jax.numpy uint32 arithmetic."""
+    x = x ^ (x >> xp.uint32(16))
+    x = x * xp.uint32(0x7FEB352D)
+    x = x ^ (x >> xp.uint32(15))
+    x = x * xp.uint32(0x846CA68B)
+    return x ^ (x >> xp.uint32(16))
+
+
+def home_hash(seed: int, home, stream, xp=np):
+    """uint32 hash of ``(seed, home, stream)`` (arrays broadcast)."""
+    home = xp.asarray(home).astype(xp.uint32)
+    stream = xp.asarray(stream).astype(xp.uint32)
+    h = _mix(home * xp.uint32(0x9E3779B1) + xp.uint32(seed & 0xFFFFFFFF), xp)
+    return _mix(h ^ (stream * xp.uint32(0x85EBCA77) + xp.uint32(0x27D4EB2F)), xp)
+
+
+def home_uniform(seed: int, home, stream: int) -> np.ndarray:
+    """Uniform [0, 1) per home from :func:`home_hash` (float64, NumPy)."""
+    return home_hash(seed, home, stream).astype(np.float64) / 2.0**32
+
+
+# ----------------------------------------------------------------------------------
+# Homes
+# ----------------------------------------------------------------------------------
+
+@struct.dataclass
+class Homes:
+    """What each home brings besides its tank (arrays of the fleet's homes, ``(N,)``)."""
+
+    home_id: Any  # int32 global index of the home (the hash's counter)
+    group: Any  # int32 event group
+    shift_steps: Any  # int32 the home's draws come this many steps late (negative: early)
+    volume_scale: Any  # float32 its draws' volumes are the bank's times this
+    power_units: Any  # int32 the element's power in UNIT_W units
+    weight: Any  # int32 1 for a home, 0 for padding (counted nowhere)
+
+
+@struct.dataclass
+class Fleet:
+    """N homes: their tanks (``params``, per-home leaves), starting temperatures, their
+    :class:`Homes` data, and the bank of days their draws come from."""
+
+    params: HeaterParams
+    t0_c: Any  # float32 [N]
+    homes: Homes
+    bank: Any  # float32 [days in the bank, steps per day] litres per step
+    seed: int = struct.field(pytree_node=False, default=0)
+    num_groups: int = struct.field(pytree_node=False, default=1)
+
+    @property
+    def num_homes(self) -> int:
+        return int(np.shape(self.t0_c)[0])
+
+    @property
+    def steps_per_day(self) -> int:
+        return int(np.shape(self.bank)[1])
+
+    def slice(self, start: int, stop: int) -> "Fleet":
+        """Homes ``start:stop`` (one process's share of a fleet)."""
+        cut = lambda x: x[start:stop] if np.ndim(x) else x  # noqa: E731
+        return self.replace(params=jax.tree.map(cut, self.params), t0_c=self.t0_c[start:stop],
+                            homes=jax.tree.map(cut, self.homes))
+
+
+def default_bank(dt_s: float = 120.0) -> np.ndarray:
+    """The 150 VDI 4655 days (4 persons; :func:`jaxheat.draws.load_vdi_4655`) as litres per
+    step of ``dt_s``: a step of 120 s split evenly into shorter steps, or summed into longer."""
+    from jaxheat.draws import load_vdi_4655
+
+    return resample_bank(load_vdi_4655()[0], 120.0, dt_s)
+
+
+def resample_bank(bank, bank_dt_s: float, dt_s: float) -> np.ndarray:
+    """Days of litres per ``bank_dt_s`` step as litres per ``dt_s`` step (one divides the other)."""
+    bank = np.asarray(bank, np.float64)
+    if bank.ndim != 2 or not np.all(np.isfinite(bank)) or np.any(bank < 0):
+        raise ValueError(f"a bank of days must be a finite [days, steps] array of litres >= 0, got shape {bank.shape}")
+    ratio = bank_dt_s / dt_s
+    if ratio >= 1 and abs(ratio - round(ratio)) < 1e-9:
+        out = np.repeat(bank / round(ratio), round(ratio), axis=1)
+    elif ratio < 1 and abs(1 / ratio - round(1 / ratio)) < 1e-9 and bank.shape[1] % round(1 / ratio) == 0:
+        out = bank.reshape(bank.shape[0], -1, round(1 / ratio)).sum(-1)
+    else:
+        raise ValueError(f"dt_s must divide the bank's step of {bank_dt_s:g} s or be a whole multiple of it "
+                         f"(that divides its day), got {dt_s:g}")
+    if abs(out.shape[1] * dt_s - DAY_S) > 1e-6:
+        raise ValueError(f"a bank's row must be one day: {out.shape[1]} steps of {dt_s:g} s is not 86400 s")
+    return out.astype(np.float32)
+
+
+def _check(name: str, ok: bool, allowed: str, got) -> None:
+    if not ok:
+        raise ValueError(f"make_fleet: {name} must be {allowed}, got {got!r}")
+
+
+def make_fleet(num_homes: int, *, seed: int = 0, first_home: int = 0, groups: int = 1, dt_s: float = 120.0,
+               bank=None, shift_minutes: float = 30.0, volume_scale: tuple[float, float] = (0.7, 1.3),
+               base: HeaterParams | None = None) -> Fleet:
+    """Homes ``first_home .. first_home + num_homes - 1`` of the fleet ``seed`` (see the module
+    docstring for their distribution). ``base``: the fields every tank shares (mains, comfort
+    minimum, cut-out; default the paper's with ``continuing=True``). ``bank``: days of litres
+    per step of ``dt_s`` ([days, 86400 / dt_s]; default :func:`default_bank`)."""
+    _check("num_homes", isinstance(num_homes, (int, np.integer)) and not isinstance(num_homes, bool)
+           and num_homes >= 1, "an integer >= 1", num_homes)
+    _check("first_home", isinstance(first_home, (int, np.integer)) and 0 <= first_home and
+           first_home + num_homes <= 2**31 - 1, "an integer >= 0 (with num_homes, below 2**31)", first_home)
+    _check("groups", isinstance(groups, (int, np.integer)) and 1 <= groups <= 1024, "an integer in [1, 1024]", groups)
+    _check("seed", isinstance(seed, (int, np.integer)) and 0 <= seed < 2**32, "an integer in [0, 2**32)", seed)
+    _check("shift_minutes", np.isfinite(shift_minutes) and 0 <= shift_minutes <= 720, "in [0, 720] minutes",
+           shift_minutes)
+    lo, hi = (float(v) for v in volume_scale)
+    _check("volume_scale", np.isfinite(lo) and np.isfinite(hi) and 0 <= lo <= hi <= 10, "(low, high) with "
+           "0 <= low <= high <= 10", volume_scale)
+    _check("dt_s", np.isfinite(dt_s) and 0 < dt_s <= 3600, "in (0, 3600] s", dt_s)
+    bank = default_bank(dt_s) if bank is None else resample_bank(bank, dt_s, dt_s)
+    ids = np.arange(first_home, first_home + num_homes, dtype=np.int64)
+    u = [home_uniform(seed, ids, k) for k in range(7)]
+    (v_lo, v_hi), (l_lo, l_hi), (p_lo, p_hi), (t_lo, t_hi) = (HOME_RANGES[k] for k in
+                                                              ("volume_l", "loss_w_per_k", "power_w", "t0_c"))
+    volume = v_lo + (v_hi - v_lo) * u[0]
+    loss = l_lo + (l_hi - l_lo) * u[1]
+    power = p_lo + 100.0 * np.floor((p_hi - p_lo) / 100.0 * u[2] + 0.5)
+    t0 = t_lo + (t_hi - t_lo) * u[3]
+    shift = np.round((2.0 * u[4] - 1.0) * shift_minutes * 60.0 / dt_s)
+    base = HeaterParams(continuing=True) if base is None else base.replace(continuing=True)
+    params = base.replace(mass_kg=volume.astype(np.float32), h_w_per_m2_k=(loss / AREA_M2).astype(np.float32),
+                          area_m2=np.float32(AREA_M2), power_on_w=power.astype(np.float32), dt_s=np.float32(dt_s))
+    validate_params(params)
+    homes = Homes(home_id=ids.astype(np.int32), group=np.floor(groups * u[6]).astype(np.int32),
+                  shift_steps=shift.astype(np.int32), volume_scale=(lo + (hi - lo) * u[5]).astype(np.float32),
+                  power_units=(power / UNIT_W).astype(np.int32), weight=np.ones(num_homes, np.int32))
+    return Fleet(params=params, t0_c=t0.astype(np.float32), homes=homes, bank=bank, seed=int(seed),
+                 num_groups=int(groups))
+
+
+def draws_at(bank, seed: int, homes: Homes, time_step):
+    """Litres each home draws in step ``time_step`` (per home, int32): row ``hash(seed, home,
+    day)`` of the bank at the step's place in the (shifted) day, times the home's scale."""
+    bank = jnp.asarray(bank)
+    days, steps = bank.shape
+    local = time_step - homes.shift_steps
+    day = jnp.floor_divide(local, steps)
+    row = (home_hash(seed, homes.home_id, day + 4096, xp=jnp) % jnp.uint32(days)).astype(jnp.int32)
+    return bank[row, local - day * steps] * homes.volume_scale
+
+
+# ----------------------------------------------------------------------------------
+# Signals
+# ----------------------------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class Event:
+    """A demand-response event: ``kind`` (:data:`EVENT_KINDS`) from ``start_h`` hours after
+    the run's first midnight for ``duration_h`` hours, to ``group`` (None: every home)."""
+
+    kind: str
+    start_h: float
+    duration_h: float
+    group: int | None = None
+
+    def __post_init__(self):
+        if self.kind not in EVENT_KINDS:
+            raise ValueError(f"Event.kind must be one of {EVENT_KINDS}, got {self.kind!r}")
+        if not (np.isfinite(self.start_h) and self.start_h >= 0):
+            raise ValueError(f"Event.start_h must be >= 0 hours, got {self.start_h!r}")
+        if not (np.isfinite(self.duration_h) and self.duration_h > 0):
+            raise ValueError(f"Event.duration_h must be > 0 hours, got {self.duration_h!r}")
+
+
+@struct.dataclass
+class FleetSignals:
+    """Per step: the feeder limit in UNIT_W units (int32 [S]; a huge number: none) and the
+    event code per group (int32 [S, groups]; 0 none, else 1 + the index in EVENT_KINDS)."""
+
+    limit_units: Any
+    event: Any
+
+    @property
+    def num_steps(self) -> int:
+        return int(np.shape(self.limit_units)[0])
+
+
+NO_LIMIT_UNITS = 2**31 - 1
+
+
+def parse_event(text: str, group: int | None = None) -> Event:
+    """``KIND@START_H:DURATION_H`` (``shed@17:2``), optionally ``...:GROUP``."""
+    try:
+        kind, _, times = text.partition("@")
+        parts = times.split(":")
+        start, duration = float(parts[0]), float(parts[1])
+        grp = int(parts[2]) if len(parts) > 2 else group
+        if len(parts) > 3:
+            raise ValueError
+    except (ValueError, IndexError):
+        raise ValueError(f"an event is KIND@START_H:DURATION_H[:GROUP] (kind one of {EVENT_KINDS}), "
+                         f"e.g. shed@17:2, got {text!r}") from None
+    return Event(kind, start, duration, grp)
+
+
+def fleet_signals(fleet: Fleet, days: int, *, limit_w=None, events: Sequence[Event] = ()) -> FleetSignals:
+    """The fleet's signals over ``days`` days: ``limit_w`` (W: None for none, a number, or one
+    per step, ``inf`` where there is none) and ``events`` (later events override earlier ones where they overlap)."""
+    dt = float(np.asarray(fleet.params.dt_s))
+    steps = int(days) * fleet.steps_per_day
+    if limit_w is None:
+        limit = np.full(steps, NO_LIMIT_UNITS, np.int64)
+    else:
+        limit_w = np.broadcast_to(np.asarray(limit_w, np.float64), (steps,))
+        if np.any(np.isnan(limit_w)) or np.any(limit_w < 0):
+            raise ValueError(f"limit_w must be a number of W >= 0 (inf: no limit), or one per step of the "
+                             f"{steps}, got {limit_w[np.isnan(limit_w) | (limit_w < 0)][:3]}")
+        limit = np.where(np.isinf(limit_w), NO_LIMIT_UNITS, np.minimum(np.floor(limit_w / UNIT_W), NO_LIMIT_UNITS))
+    event = np.zeros((steps, fleet.num_groups), np.int32)
+    for e in events:
+        if e.group is not None and not 0 <= e.group < fleet.num_groups:
+            raise ValueError(f"Event.group must be in [0, {fleet.num_groups}) for a fleet of {fleet.num_groups} "
+                             f"groups (or None: all), got {e.group}")
+        first = int(round(e.start_h * 3600.0 / dt))
+        last = min(steps, first + max(1, int(round(e.duration_h * 3600.0 / dt))))
+        cols = slice(None) if e.group is None else slice(e.group, e.group + 1)
+        event[first:last, cols] = 1 + EVENT_KINDS.index(e.kind)
+    return FleetSignals(limit_units=limit.astype(np.int32), event=event)
+
+
+@struct.dataclass
+class Now:
+    """What a fleet controller reads of the signals at a step."""
+
+    limit_units: Any  # int32 scalar
+    event: Any  # int32 per home: the event code of its group
+    time_step: Any  # int32 scalar
+
+
+def signals_now(signals: FleetSignals, homes: Homes, time_step) -> Now:
+    t = jnp.clip(time_step, 0, signals.num_steps - 1)
+    return Now(limit_units=jnp.asarray(signals.limit_units)[t], event=jnp.asarray(signals.event)[t][homes.group],
+               time_step=time_step)
+
+
+# ----------------------------------------------------------------------------------
+# The fleet's state and step
+# ----------------------------------------------------------------------------------
+
+@struct.dataclass
+class FleetState:
+    """The homes' tanks with their running totals (:class:`TallyState`) and their data."""
+
+    tally: TallyState
+    homes: Homes
+
+    @property
+    def env_state(self):
+        return self.tally.env_state
+
+
+def init_fleet_state(fleet: Fleet, num_steps: int) -> FleetState:
+    """Every home at its ``t0_c`` at the first midnight, as one continuing task of ``num_steps``."""
+    n = fleet.num_homes
+    task = Task(t0_c=jnp.asarray(fleet.t0_c), target_c=jnp.asarray(fleet.params.t_min_c, jnp.float32),
+                deadline_steps=jnp.full(n, num_steps, jnp.int32), draw_l=jnp.zeros((n, 1), jnp.float32))
+    return FleetState(tally=tally(init_state(task, fleet.params)), homes=fleet.homes)
+
+
+def fleet_step(bank, seed: int) -> Callable:
+    """The step of :func:`jaxheat.wrappers.tally_step` with each home's draw of the step from the bank."""
+    inner = tally_step()
+
+    def step(params, state: FleetState, actions):
+        env = state.tally.env_state
+        draw = draws_at(bank, seed, state.homes, env.time_step)
+        tallied = state.tally.replace(env_state=env.replace(draw_l=draw[:, None]))
+        new, obs, reward, terminated, info = inner(params, tallied, actions)
+        return state.replace(tally=new), obs, reward, terminated, info
+
+    return step
+
+
+def heating_units(state: FleetState, info) -> jax.Array:
+    """Each home's load in the step, in UNIT_W units (int32): its element where it was on."""
+    return jnp.where(info["elec_wh"] > 0, state.homes.power_units * state.homes.weight, 0)
+
+
+def temp_histogram(temp_c, weight) -> jax.Array:
+    """Counts of homes per :data:`TEMP_EDGES_C` bin (int32 [200]; below and above go to the ends)."""
+    bins = len(TEMP_EDGES_C) - 1
+    index = jnp.clip(jnp.floor((temp_c - TEMP_EDGES_C[0]) / 0.5), 0, bins - 1).astype(jnp.int32)
+    return jax.ops.segment_sum(weight, index, num_segments=bins)
+
+
+# ----------------------------------------------------------------------------------
+# Controllers
+# ----------------------------------------------------------------------------------
+
+def _thermostat(temp, setpoint, deadband, last):
+    """On below ``setpoint - deadband``, off at ``setpoint``, the relay's state between."""
+    return jnp.where(temp < setpoint - deadband, 1, jnp.where(temp < setpoint, last, 0)).astype(jnp.int32)
+
+
+@struct.dataclass
+class Thermostats:
+    """Every home's own thermostat, deaf to the fleet's signals: the baseline."""
+
+    setpoint_c: float = struct.field(pytree_node=False, default=60.0)
+    deadband_c: float = struct.field(pytree_node=False, default=5.0)
+    coupled = False
+
+    def act(self, params, state: FleetState, now: Now):
+        env = state.env_state
+        return _thermostat(env.temp_c, self.setpoint_c, self.deadband_c, env.last_action)
+
+
+@struct.dataclass
+class EventResponse:
+    """Each home's CTA-2045-style response to its group's event (see the module docstring):
+    shed locks the element out down to the comfort floor, load up closes the deadband,
+    advanced load up raises the setpoint by ``advanced_rise_c``."""
+
+    setpoint_c: float = struct.field(pytree_node=False, default=60.0)
+    deadband_c: float = struct.field(pytree_node=False, default=5.0)
+    shed_floor_band_c: float = struct.field(pytree_node=False, default=2.0)
+    load_up_deadband_c: float = struct.field(pytree_node=False, default=1.0)
+    advanced_rise_c: float = struct.field(pytree_node=False, default=10.0)
+    coupled = False
+
+    def setpoints(self, params, now: Now):
+        """(setpoint, deadband) per home at this step."""
+        code = now.event
+        floor = params.t_min_c + self.shed_floor_band_c
+        advanced = jnp.minimum(self.setpoint_c + self.advanced_rise_c, params.max_temp_c - 1.0)
+        setpoint = jnp.select([code == 1, code == 3], [floor, advanced], self.setpoint_c)
+        deadband = jnp.select([code == 1, code >= 2], [self.shed_floor_band_c, self.load_up_deadband_c],
+                              self.deadband_c)
+        return setpoint, deadband
+
+    def act(self, params, state: FleetState, now: Now):
+        env = state.env_state
+        setpoint, deadband = self.setpoints(params, now)
+        return _thermostat(env.temp_c, setpoint, deadband, env.last_action)
+
+
+PRIORITY_BINS = 1024  # the coordinator ranks homes by state of charge in this many bins
+
+
+def state_of_charge(params, temp_c, setpoint_c):
+    """Share of the heat above the mains that the tank holds, of what it holds at its setpoint."""
+    return (temp_c - params.mains_c) / jnp.maximum(setpoint_c - params.mains_c, 1.0)
+
+
+def project_onto_limit(requests, units, priority_bin, limit_units, axis_name: str | None = None):
+    """The requests granted under the limit, emptiest first: every request in a priority bin
+    whose cumulative load (over bins in order) fits, and in the first bin that does not fit,
+    the homes in index order while their running load fits. Integer arithmetic: exact, and
+    with ``axis_name`` the same across processes (homes ordered by process, then index)."""
+    load = jnp.where(requests != 0, units, 0)
+    hist = jax.ops.segment_sum(load, priority_bin, num_segments=PRIORITY_BINS)
+    if axis_name is not None:
+        hist = jax.lax.psum(hist, axis_name)
+    cumulative = jnp.cumsum(hist)
+    fits = cumulative <= limit_units
+    edge = jnp.argmin(fits)  # the first bin that does not fit (0 when all fit: then unused)
+    room = limit_units - jnp.where(edge > 0, cumulative[jnp.maximum(edge - 1, 0)], 0)
+    in_edge = (priority_bin == edge) & (requests != 0)
+    edge_load = jnp.where(in_edge, units, 0)
+    running = jnp.cumsum(edge_load)
+    if axis_name is not None:  # the loads in the edge bin of the processes before this one
+        totals = jax.lax.all_gather(running[-1], axis_name)
+        running = running + jnp.sum(jnp.where(jnp.arange(totals.shape[0]) < jax.lax.axis_index(axis_name), totals, 0))
+    granted_bin = fits[priority_bin]
+    granted_edge = in_edge & (running <= room)
+    return jnp.where((requests != 0) & (granted_bin | granted_edge), requests, 0).astype(jnp.int32)
+
+
+@struct.dataclass
+class Coordinated:
+    """The homes' own requests (``inner``) held under the feeder limit at every step, the
+    emptiest tanks first (:func:`project_onto_limit` by :func:`state_of_charge` against
+    the home's setpoint of the step)."""
+
+    inner: Any = struct.field(pytree_node=False, default_factory=EventResponse)
+    axis_name: str | None = struct.field(pytree_node=False, default=None)
+    coupled = True
+
+    def act(self, params, state: FleetState, now: Now):
+        requests = self.inner.act(params, state, now)
+        env = state.env_state
+        setpoint = self.inner.setpoints(params, now)[0] if hasattr(self.inner, "setpoints") else self.inner.setpoint_c
+        soc = state_of_charge(params, env.temp_c, setpoint)
+        priority = jnp.clip(jnp.floor(soc * (PRIORITY_BINS / 1.25)), 0, PRIORITY_BINS - 1).astype(jnp.int32)
+        units = state.homes.power_units * state.homes.weight
+        return project_onto_limit(requests, units, priority, now.limit_units, self.axis_name)
+
+
+CONTROLLERS = {"thermostat": Thermostats, "event": EventResponse, "coordinated": Coordinated}
+
+
+# ----------------------------------------------------------------------------------
+# Running a fleet
+# ----------------------------------------------------------------------------------
+
+@dataclasses.dataclass
+class FleetRun:
+    """What a run gives: per step the fleet's load and the homes' temperature histogram,
+    per home the totals (NumPy), and the run's description."""
+
+    load_units: np.ndarray  # int64 [S]
+    temp_hist: np.ndarray  # int64 [S, 200] homes per 0.5 K bin of tank temperature after the step
+    limit_units: np.ndarray  # int64 [S]
+    per_home: dict[str, np.ndarray]  # cold_l, draw_l, elec_wh, heat_wh per home
+    dt_s: float
+    num_homes: int
+    days: int
+
+    @property
+    def load_w(self) -> np.ndarray:
+        return self.load_units.astype(np.float64) * UNIT_W
+
+    @property
+    def limit_w(self) -> np.ndarray:
+        return np.where(self.limit_units >= NO_LIMIT_UNITS, np.inf, self.limit_units.astype(np.float64) * UNIT_W)
+
+    def bands_c(self, percentiles: Sequence[float] = BANDS) -> np.ndarray:
+        """Tank temperature percentiles per step from the histograms, [S, len(percentiles)]
+        (each the upper edge of the bin where the share is reached)."""
+        share = np.cumsum(self.temp_hist, axis=1) / np.maximum(self.temp_hist.sum(1, keepdims=True), 1)
+        edges = TEMP_EDGES_C[1:]
+        return np.stack([edges[np.argmax(share >= p / 100.0, axis=1)] for p in percentiles], axis=1)
+
+    def window(self, start_h: float, hours: float) -> slice:
+        first = int(round(start_h * 3600.0 / self.dt_s))
+        return slice(first, first + int(round(hours * 3600.0 / self.dt_s)))
+
+    def evening_peak_w(self, start_h: float = 16.0, hours: float = 6.0) -> float:
+        """The largest load in the evening window of any day (16:00-22:00 by default)."""
+        per_day = int(round(DAY_S / self.dt_s))
+        return float(max(self.load_w[d * per_day:][self.window(start_h, hours)].max() for d in range(self.days)))
+
+    def summary(self) -> dict[str, float]:
+        load = self.load_w
+        cold_per_day = self.per_home["cold_l"] / self.days
+        limit = self.limit_w
+        return dict(
+            homes=float(self.num_homes), days=float(self.days),
+            peak_kw=float(load.max() / 1e3), evening_peak_kw=self.evening_peak_w() / 1e3,
+            energy_kwh=float(load.sum() * self.dt_s / 3.6e6),
+            kwh_per_home_day=float(load.sum() * self.dt_s / 3.6e6 / self.num_homes / self.days),
+            cold_l_per_home_day_mean=float(cold_per_day.mean()),
+            cold_l_per_home_day_p95=float(np.percentile(cold_per_day, 95)),
+            steps_over_limit=float(np.sum(load > limit)),
+        )
+
+
+def _pad_homes(state: FleetState, params, size: int):
+    """Pad to ``size`` homes with copies of the last whose weight is 0 (counted nowhere)."""
+    n = state.homes.weight.shape[0]
+    if size == n:
+        return state, params
+    pad = lambda x: jnp.concatenate([x, jnp.repeat(x[-1:], size - n, axis=0)])  # noqa: E731
+    state = jax.tree.map(pad, state)
+    state = state.replace(homes=state.homes.replace(weight=state.homes.weight.at[n:].set(0)))
+    params = jax.tree.map(lambda x: pad(x) if jnp.ndim(x) else x, params)
+    return state, params
+
+
+def _day_runner(fleet: Fleet, controller, signals: FleetSignals, steps: int, block: int | None,
+                axis_name: str | None = None):
+    """``(params, state) -> (state, (load_units [steps], hist [steps, 200]))``: ``steps`` steps
+    of the fleet from its state; with ``block``, in blocks of that many homes (their
+    integer totals summed in block order: the same as one pass); with ``axis_name``,
+    the totals are over every process's homes (``psum``)."""
+    step_fn = fleet_step(fleet.bank, fleet.seed)
+
+    def run(params, state):
+        def policy(s, key):
+            now = signals_now(signals, s.homes, s.env_state.time_step[0])
+            return controller.act(params, s, now)
+
+        def record(step):
+            load = jnp.sum(heating_units(step.state, step.info))
+            hist = temp_histogram(step.next_state.env_state.temp_c, step.next_state.homes.weight)
+            if axis_name is not None:
+                load, hist = jax.lax.psum(load, axis_name), jax.lax.psum(hist, axis_name)
+            return load, hist
+
+        return rollout(params, state, policy, steps, None, step_fn=step_fn, record=record, block_size=None)
+
+    if block is None:
+        return run
+    return lambda params, state: map_blocks(run, params, state, block, sum_steps=True)
+
+
+def run_fleet(fleet: Fleet, controller, signals: FleetSignals, days: int, *, block_size: int | str | None = "auto",
+              progress: bool | None = False) -> FleetRun:
+    """Run the fleet for ``days`` continuing days under ``controller`` and ``signals``, one
+    jitted day at a time (so a long run compiles once and shows progress per day)."""
+    from tqdm.auto import tqdm
+
+    if not isinstance(days, (int, np.integer)) or isinstance(days, bool) or days < 1:
+        raise ValueError(f"days must be an integer >= 1, got {days!r}")
+    per_day = fleet.steps_per_day
+    if signals.num_steps < days * per_day:
+        raise ValueError(f"signals cover {signals.num_steps} steps, the run needs {days * per_day} "
+                         f"({days} days of {per_day}): make them with fleet_signals(fleet, days={days})")
+    if signals.event.shape[1] != fleet.num_groups:
+        raise ValueError(f"signals have events for {signals.event.shape[1]} groups, the fleet has {fleet.num_groups}")
+    n = fleet.num_homes
+    coupled = bool(getattr(controller, "coupled", True))
+    block = None if coupled or block_size is None else (block_size_for(n) if block_size == "auto" else int(block_size))
+    state = init_fleet_state(fleet, days * per_day)
+    params = fleet.params
+    size = n if block is None else -(-n // block) * block
+    state, params = _pad_homes(state, params, size)
+    day = jax.jit(_day_runner(fleet, controller, signals, per_day, block))
+    loads, hists = [], []
+    for _ in tqdm(range(days), desc="fleet days", unit="day", disable=None if progress is None else not progress):
+        state, (load, hist) = day(params, state)
+        loads.append(np.asarray(load, np.int64))
+        hists.append(np.asarray(hist, np.int64))
+    totals = state.tally
+    per_home = {name: np.asarray(getattr(totals, name))[:n] for name in ("cold_l", "draw_l", "elec_wh", "heat_wh",
+                                                                         "deficit_cl")}
+    per_home["final_temp_c"] = np.asarray(totals.env_state.temp_c)[:n]
+    per_home["group"] = np.asarray(fleet.homes.group)
+    return FleetRun(load_units=np.concatenate(loads), temp_hist=np.concatenate(hists),
+                    limit_units=np.asarray(signals.limit_units[:days * per_day], np.int64), per_home=per_home,
+                    dt_s=float(np.asarray(fleet.params.dt_s)), num_homes=n, days=int(days))
+
+
+PNNL_SHED_KW = 1.64  # per resistance heater, PNNL's CTA-2045 lab tests, for 4.5 kW US elements
+PNNL_ELEMENT_KW = 4.5
+REBOUND_HOURS = 4.0  # the rebound is the largest load in this many hours after a shed ends
+
+
+def compare_runs(run: FleetRun, baseline: FleetRun, events: Sequence[Event] = (),
+                 mean_element_kw: float | None = None) -> dict[str, float]:
+    """A run's fleet metrics against the baseline's on the same homes and days: peak and
+    evening peak (kW) and their reduction, the energy shifted (half the summed absolute
+    difference of the loads, kWh), cold litres per home and day (mean, p95, and the mean's
+    increase), and per event the per-heater shed or load-up (kW, the mean load difference
+    over the event per home it was sent to) and, after a shed, the rebound peak (the
+    largest load in the 4 hours after it) against the baseline's own peak. ``mean_element_kw`` scales
+    PNNL's 1.64 kW per 4.5 kW heater to our elements."""
+    if run.load_w.shape != baseline.load_w.shape or run.num_homes != baseline.num_homes:
+        raise ValueError("compare_runs needs the run and its baseline on the same homes and days")
+    out = {f"{k}": v for k, v in run.summary().items()}
+    base_peak = float(baseline.load_w.max())
+    out["baseline_peak_kw"] = base_peak / 1e3
+    out["baseline_evening_peak_kw"] = baseline.evening_peak_w() / 1e3
+    out["evening_peak_reduction"] = 1.0 - run.evening_peak_w() / max(baseline.evening_peak_w(), 1e-9)
+    out["energy_shifted_kwh"] = float(0.5 * np.abs(run.load_w - baseline.load_w).sum() * run.dt_s / 3.6e6)
+    base_cold = baseline.per_home["cold_l"] / baseline.days
+    out["baseline_cold_l_per_home_day_mean"] = float(base_cold.mean())
+    out["cold_l_per_home_day_increase"] = out["cold_l_per_home_day_mean"] - float(base_cold.mean())
+    if mean_element_kw is not None:
+        out["pnnl_shed_kw_scaled"] = PNNL_SHED_KW * mean_element_kw / PNNL_ELEMENT_KW
+    for i, e in enumerate(events):
+        window = run.window(e.start_h, e.duration_h)
+        homes = run.num_homes if e.group is None else int(np.sum(run.per_home["group"] == e.group))
+        diff_kw = (baseline.load_w[window] - run.load_w[window]).mean() / 1e3 / max(homes, 1)
+        out[f"event{i}_{e.kind}_kw_per_heater"] = float(diff_kw if e.kind == "shed" else -diff_kw)
+        if e.kind == "shed":
+            after = run.window(e.start_h + e.duration_h, REBOUND_HOURS)
+            out[f"event{i}_rebound_peak_kw"] = float(run.load_w[after].max() / 1e3)
+            out[f"event{i}_rebound_vs_baseline_peak"] = float(run.load_w[after].max() / base_peak)
+    return out
