@@ -18,7 +18,8 @@ CORE = ("jaxheat", "jaxheat.params", "jaxheat.physics", "jaxheat.env", "jaxheat.
         "jaxheat.reference", "jaxheat.features", "jaxheat.networks", "jaxheat.gym", "jaxheat.io", "jaxheat.deploy", "jaxheat.identify", "jaxheat.pytrees",
         "jaxheat.signals", "jaxheat.tariff", "jaxheat.data.derive_de_signals", "jaxheat.draws", "jaxheat.daily",
         "jaxheat.data.derive_vdi_draws", "jaxheat.reward", "jaxheat.plant", "jaxheat.stratified", "jaxheat.heatpump", "jaxheat.domain", "jaxheat.scenarios", "jaxheat.scenarios.base",
-        "jaxheat.scenarios.tanks", "jaxheat.scenarios.paper", "jaxheat.scenarios.tariff", "jaxheat.scenarios.daily")
+        "jaxheat.scenarios.tanks", "jaxheat.scenarios.paper", "jaxheat.scenarios.tariff", "jaxheat.scenarios.daily",
+        "jaxheat.fleet", "jaxheat.fleet_reference")
 
 
 def layer(module: str) -> int:

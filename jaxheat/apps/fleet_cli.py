@@ -13,6 +13,7 @@ of every run per step, the limit, the tank temperature percentiles of the last r
 from __future__ import annotations
 
 import argparse
+import errno
 import json
 import time
 from pathlib import Path
@@ -94,8 +95,9 @@ def cmd_fleet(args) -> int:
         raise ValueError(f"--controllers: unknown {unknown}; choose from {', '.join(CONTROLLERS)}")
     events = [parse_event(text) for text in args.event]
     out = Path(args.out)
-    check_output_path(out.parent / (out.name or "."))  # its parent folder must exist; the folder is made
-    out.mkdir(exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise NotADirectoryError(errno.ENOTDIR, "is a file, not a folder (--out names a folder)", str(out))
+    check_output_path(out / "fleet.csv" if out.is_dir() else out)  # its folder's parent must exist
     progress = None if not args.no_progress else False
     fleet = make_fleet(args.homes, seed=args.seed, groups=args.groups, dt_s=args.dt_s)
     days = args.days
@@ -118,6 +120,7 @@ def cmd_fleet(args) -> int:
         print(f"{name}: {time.time() - started:.1f} s")
     print()
     print(table_text(rows, events, limit, args))
+    out.mkdir(exist_ok=True)
     last = list(runs)[-1]
     write_csv(out / "fleet.csv", runs, limit, last)
     write_figure(out / "fleet.png", runs, limit, last, args)

@@ -1,0 +1,100 @@
+"""Fleets: the same homes wherever they run, blocks bit for bit, the limit at every step, parity
+with the NumPy reference, events, and the command line."""
+
+import json
+
+import jax
+import numpy as np
+import pytest
+
+from jaxheat.apps.cli import main
+from jaxheat.fleet import (Coordinated, Event, EventResponse, Thermostats, compare_runs, fleet_signals, make_fleet,
+                           parse_event, run_fleet)
+from jaxheat.fleet_reference import reference_fleet_run
+
+
+@pytest.fixture(scope="module")
+def small_fleet():
+    return make_fleet(48, seed=3, groups=2)
+
+
+def test_a_home_is_the_same_home_in_any_share_of_the_fleet():
+    whole, part = make_fleet(100, seed=5), make_fleet(60, seed=5, first_home=40)
+    for a, b in zip(jax.tree.leaves(whole.slice(40, 100)), jax.tree.leaves(part)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    p = whole.params
+    assert 80 <= p.mass_kg.min() and p.mass_kg.max() <= 300
+    assert 1.0 <= (p.h_w_per_m2_k * p.area_m2).min() and (p.h_w_per_m2_k * p.area_m2).max() <= 4.0
+    assert np.all(p.power_on_w % 100 == 0) and 1500 <= p.power_on_w.min() and p.power_on_w.max() <= 4500
+
+
+def test_homes_in_blocks_give_the_fleet_of_one_pass_bit_for_bit():
+    fleet = make_fleet(100, seed=1)  # 4 blocks of 32 pad 28 homes that count nowhere
+    signals = fleet_signals(fleet, 2, events=[Event("shed", 17.0, 2.0)])
+    whole = run_fleet(fleet, EventResponse(), signals, 2, block_size=None)
+    blocked = run_fleet(fleet, EventResponse(), signals, 2, block_size=32)
+    np.testing.assert_array_equal(whole.load_units, blocked.load_units)
+    np.testing.assert_array_equal(whole.temp_hist, blocked.temp_hist)
+    assert whole.temp_hist.sum(1).tolist() == [100] * 1440
+    for name in whole.per_home:
+        np.testing.assert_array_equal(whole.per_home[name], blocked.per_home[name])
+
+
+def test_the_coordinator_holds_the_limit_at_every_step_and_matches_the_numpy_reference(small_fleet):
+    baseline = run_fleet(small_fleet, Thermostats(), fleet_signals(small_fleet, 1), 1)
+    limit = np.full(720, 0.5 * baseline.load_w.max())
+    events = [Event("shed", 17.0, 2.0, group=1), Event("advanced_load_up", 14.0, 2.0, group=0)]
+    signals = fleet_signals(small_fleet, 1, limit_w=limit, events=events)
+    for controller in (EventResponse(), Coordinated()):
+        run = run_fleet(small_fleet, controller, signals, 1)
+        loads, _, temps, cold = reference_fleet_run(small_fleet, controller, signals, 1)
+        assert np.mean(loads == run.load_units) >= 0.99  # a float32 tie may flip a decision, rarely
+        assert np.sum(np.abs(temps - run.per_home["final_temp_c"]) > 1e-3) <= 1
+        np.testing.assert_allclose(cold, run.per_home["cold_l"], atol=0.5)
+    assert np.all(run.load_w <= run.limit_w) and np.all(loads <= signals.limit_units)
+    assert np.any(baseline.load_w > limit)  # the limit binds
+
+
+def test_a_shed_cuts_the_fleets_load_and_its_rebound_is_reported():
+    fleet = make_fleet(400, seed=2)
+    baseline = run_fleet(fleet, Thermostats(), fleet_signals(fleet, 1), 1)
+    events = [Event("shed", 17.0, 2.0)]
+    run = run_fleet(fleet, EventResponse(), fleet_signals(fleet, 1, events=events), 1)
+    shed = run.window(17.0, 2.0)
+    assert run.load_w[shed].mean() < 0.3 * baseline.load_w[shed].mean()
+    metrics = compare_runs(run, baseline, events, mean_element_kw=3.0)
+    assert metrics["event0_shed_kw_per_heater"] > 0.2
+    assert metrics["event0_rebound_vs_baseline_peak"] > 1.0  # the thermostats all come back at once
+    assert metrics["pnnl_shed_kw_scaled"] == pytest.approx(1.64 * 3.0 / 4.5)
+
+
+def test_bad_fleet_inputs_are_refused_with_the_field_and_range(small_fleet):
+    with pytest.raises(ValueError, match="Event.kind must be one of"):
+        Event("dim", 1.0, 1.0)
+    with pytest.raises(ValueError, match="Event.group must be in \\[0, 2\\)"):
+        fleet_signals(small_fleet, 1, events=[Event("shed", 1.0, 1.0, group=5)])
+    with pytest.raises(ValueError, match="limit_w must be a number of W >= 0"):
+        fleet_signals(small_fleet, 1, limit_w=np.nan)
+    with pytest.raises(ValueError, match="KIND@START_H:DURATION_H"):
+        parse_event("shed17")
+    with pytest.raises(ValueError, match="num_homes must be an integer >= 1"):
+        make_fleet(0)
+    with pytest.raises(ValueError, match="signals cover 720 steps, the run needs 1440"):
+        run_fleet(small_fleet, Thermostats(), fleet_signals(small_fleet, 1), 2)
+
+
+def test_the_fleet_command_writes_its_table_figure_and_csv(tmp_path, capsys):
+    out = tmp_path / "fleet"
+    assert main(["fleet", "--homes", "64", "--days", "1", "--event", "shed@17:2", "--out", str(out),
+                 "--no-progress"]) == 0
+    text = capsys.readouterr().out
+    assert "| coordinated |" in text and "| thermostat |" in text and "rebound / baseline peak" in text
+    header = (out / "fleet.csv").read_text().splitlines()[0].split(",")
+    assert header[:4] == ["step", "time_h", "limit_kw", "thermostat_kw"] and "coordinated_temp_p50_c" in header
+    assert len((out / "fleet.csv").read_text().splitlines()) == 721
+    assert (out / "fleet.png").read_bytes()[:4] == b"\x89PNG"
+    runs = json.loads((out / "summary.json").read_text())["runs"]
+    assert [r["controller"] for r in runs] == ["thermostat", "event", "coordinated"]
+    assert runs[2]["steps_over_limit"] == 0
+    with pytest.raises(SystemExit, match="ends after the run's 1 days"):
+        main(["fleet", "--homes", "8", "--days", "1", "--event", "shed@23:2", "--out", str(out)])
