@@ -569,7 +569,12 @@ def _day_runner(fleet: Fleet, controller, signals: FleetSignals, steps: int, blo
 def run_fleet(fleet: Fleet, controller, signals: FleetSignals, days: int, *, block_size: int | str | None = "auto",
               progress: bool | None = False) -> FleetRun:
     """Run the fleet for ``days`` continuing days under ``controller`` and ``signals``, one
-    jitted day at a time (so a long run compiles once and shows progress per day)."""
+    jitted day at a time (so a long run compiles once and shows progress per day).
+
+    Under ``jax.distributed`` (``jax.process_count() > 1``) every process runs its share of
+    the homes (contiguous, in process order) and the fleet's totals, the coordinator's
+    included, are summed over processes in integers (``psum``): the same run, bit for bit,
+    as one process; every process gets the whole :class:`FleetRun`."""
     from tqdm.auto import tqdm
 
     if not isinstance(days, (int, np.integer)) or isinstance(days, bool) or days < 1:
@@ -580,6 +585,8 @@ def run_fleet(fleet: Fleet, controller, signals: FleetSignals, days: int, *, blo
                          f"({days} days of {per_day}): make them with fleet_signals(fleet, days={days})")
     if signals.event.shape[1] != fleet.num_groups:
         raise ValueError(f"signals have events for {signals.event.shape[1]} groups, the fleet has {fleet.num_groups}")
+    if jax.process_count() > 1:
+        return _run_fleet_processes(fleet, controller, signals, days, progress)
     n = fleet.num_homes
     coupled = bool(getattr(controller, "coupled", True))
     block = None if coupled or block_size is None else (block_size_for(n) if block_size == "auto" else int(block_size))
@@ -640,3 +647,62 @@ def compare_runs(run: FleetRun, baseline: FleetRun, events: Sequence[Event] = ()
             out[f"event{i}_rebound_peak_kw"] = float(run.load_w[after].max() / 1e3)
             out[f"event{i}_rebound_vs_baseline_peak"] = float(run.load_w[after].max() / base_peak)
     return out
+
+
+def _split_params(params):
+    """(per-home leaves, rebuild(per-home leaves) -> params): scalars stay closed over."""
+    leaves, tree = jax.tree.flatten(params)
+    per_home = [np.ndim(x) > 0 for x in leaves]
+
+    def rebuild(home_leaves):
+        it = iter(home_leaves)
+        return tree.unflatten([next(it) if p else x for x, p in zip(leaves, per_home)])
+
+    return [x for x, p in zip(leaves, per_home) if p], rebuild
+
+
+def _run_fleet_processes(fleet: Fleet, controller, signals: FleetSignals, days: int, progress) -> FleetRun:
+    """:func:`run_fleet` with the homes sharded over every device of every process."""
+    from jax.experimental import multihost_utils
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+    from tqdm.auto import tqdm
+
+    devices = jax.devices()
+    mine = [i for i, d in enumerate(devices) if d.process_index == jax.process_index()]
+    if mine != list(range(mine[0], mine[0] + len(mine))):
+        raise RuntimeError("jaxheat.fleet needs each process's devices next to each other in jax.devices()")
+    n, per_day = fleet.num_homes, fleet.steps_per_day
+    share = -(-n // len(devices))  # homes per device, the last ones padded with homes of weight 0
+    start, stop = min(n, mine[0] * share), min(n, (mine[-1] + 1) * share)
+    if start >= stop:
+        raise ValueError(f"a fleet of {n} homes cannot be shared by {len(devices)} devices: give every one a home")
+    local = fleet.slice(start, stop)
+    state, params = _pad_homes(init_fleet_state(local, days * per_day), local.params, share * len(mine))
+    mesh = Mesh(np.array(devices), ("homes",))
+    sharding = NamedSharding(mesh, PartitionSpec("homes"))
+    to_global = lambda x: jax.make_array_from_process_local_data(sharding, np.asarray(x))  # noqa: E731
+    home_leaves, rebuild = _split_params(params)
+    home_leaves, state = [to_global(x) for x in home_leaves], jax.tree.map(to_global, state)
+    if hasattr(controller, "axis_name"):
+        controller = controller.replace(axis_name="homes")
+    day = _day_runner(fleet, controller, signals, per_day, None, axis_name="homes")
+    homes = PartitionSpec("homes")
+    run = jax.jit(jax.shard_map(lambda leaves, s: day(rebuild(leaves), s), mesh=mesh,
+                                in_specs=([homes] * len(home_leaves), homes), out_specs=(homes, PartitionSpec())))
+    loads, hists = [], []
+    for _ in tqdm(range(days), desc="fleet days", unit="day",
+                  disable=(None if progress is None else not progress) or jax.process_index() != 0):
+        state, (load, hist) = run(home_leaves, state)
+        loads.append(np.asarray(load.addressable_data(0), np.int64))
+        hists.append(np.asarray(hist.addressable_data(0), np.int64))
+    totals = state.tally
+    gathered = {name: getattr(totals, name) for name in ("cold_l", "draw_l", "elec_wh", "heat_wh", "deficit_cl")}
+    gathered["final_temp_c"] = totals.env_state.temp_c
+    gathered["weight"] = state.homes.weight
+    gathered = jax.tree.map(lambda x: np.asarray(multihost_utils.process_allgather(x, tiled=True)), gathered)
+    real = gathered.pop("weight") > 0
+    per_home = {name: values[real] for name, values in gathered.items()}
+    per_home["group"] = np.asarray(fleet.homes.group)
+    return FleetRun(load_units=np.concatenate(loads), temp_hist=np.concatenate(hists),
+                    limit_units=np.asarray(signals.limit_units[:days * per_day], np.int64), per_home=per_home,
+                    dt_s=float(np.asarray(fleet.params.dt_s)), num_homes=n, days=int(days))

@@ -90,7 +90,7 @@ def test_the_fleet_command_writes_its_table_figure_and_csv(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "| coordinated |" in text and "| thermostat |" in text and "rebound / baseline peak" in text
     header = (out / "fleet.csv").read_text().splitlines()[0].split(",")
-    assert header[:4] == ["step", "time_h", "limit_kw", "thermostat_kw"] and "coordinated_temp_p50_c" in header
+    assert header[:4] == ["step", "time_h", "limit_w", "thermostat_w"] and "coordinated_temp_p50_c" in header
     assert len((out / "fleet.csv").read_text().splitlines()) == 721
     assert (out / "fleet.png").read_bytes()[:4] == b"\x89PNG"
     runs = json.loads((out / "summary.json").read_text())["runs"]

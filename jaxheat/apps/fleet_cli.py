@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxheat.fleet import (BANDS, CONTROLLERS, compare_runs, fleet_signals, make_fleet, parse_event, run_fleet)
+from jaxheat.fleet import (BANDS, CONTROLLERS, UNIT_W, compare_runs, fleet_signals, make_fleet, parse_event, run_fleet)
 from jaxheat.io import atomic_write, atomic_write_text, check_output_path
 
 
@@ -75,7 +75,32 @@ def add_fleet_parser(sub, formatter) -> None:
                    help=f"comma list run after the thermostat baseline, of {', '.join(CONTROLLERS)}")
     p.add_argument("--out", default="fleet", help="folder for fleet.csv, fleet.png and summary.json")
     p.add_argument("--no-progress", action="store_true", help="no progress bars (shown on a terminal otherwise)")
+    p.add_argument("--coordinator", metavar="HOST:PORT", default=None,
+                   help="run on several processes or hosts (jax.distributed): the address of process 0; with "
+                        "--num-processes and --process-id (under SLURM all three may be left out)")
+    p.add_argument("--num-processes", type=_positive_int, default=None, help="processes in all (jax.distributed)")
+    p.add_argument("--process-id", type=int, default=None, help="this process's index, 0 to --num-processes - 1")
+    p.add_argument("--slurm", action="store_true", help="take the processes from SLURM's environment (srun)")
     p.set_defaults(func=cmd_fleet)
+
+
+def start_processes(args) -> None:
+    """``jax.distributed.initialize`` from the flags (or SLURM's environment), on CPU
+    collectives (gloo), before anything else touches JAX's backends."""
+    if args.coordinator is None and not args.slurm:
+        if args.num_processes is not None or args.process_id is not None:
+            raise ValueError("--num-processes and --process-id need --coordinator HOST:PORT (or --slurm)")
+        return
+    import jax
+
+    jax.config.update("jax_cpu_collectives_implementation", "gloo")
+    if args.slurm:
+        jax.distributed.initialize()
+        return
+    if args.num_processes is None or args.process_id is None or not 0 <= args.process_id < args.num_processes:
+        raise ValueError(f"--coordinator needs --num-processes N and --process-id in [0, N), got "
+                         f"{args.num_processes} and {args.process_id}")
+    jax.distributed.initialize(args.coordinator, num_processes=args.num_processes, process_id=args.process_id)
 
 
 def limit_schedule(baseline, share: float, hours: tuple[float, float]) -> np.ndarray:
@@ -89,15 +114,20 @@ def limit_schedule(baseline, share: float, hours: tuple[float, float]) -> np.nda
 
 
 def cmd_fleet(args) -> int:
+    start_processes(args)
+    import jax
+
+    lead = jax.process_index() == 0  # the one process that prints and writes
     names = [n.strip() for n in args.controllers.split(",") if n.strip()]
     unknown = [n for n in names if n not in CONTROLLERS]
     if unknown:
         raise ValueError(f"--controllers: unknown {unknown}; choose from {', '.join(CONTROLLERS)}")
     events = [parse_event(text) for text in args.event]
     out = Path(args.out)
-    if out.exists() and not out.is_dir():
+    if lead and out.exists() and not out.is_dir():
         raise NotADirectoryError(errno.ENOTDIR, "is a file, not a folder (--out names a folder)", str(out))
-    check_output_path(out / "fleet.csv" if out.is_dir() else out)  # its folder's parent must exist
+    if lead:
+        check_output_path(out / "fleet.csv" if out.is_dir() else out)  # its folder's parent must exist
     progress = None if not args.no_progress else False
     fleet = make_fleet(args.homes, seed=args.seed, groups=args.groups, dt_s=args.dt_s)
     days = args.days
@@ -107,7 +137,9 @@ def cmd_fleet(args) -> int:
     mean_element_kw = float(np.mean(fleet.params.power_on_w)) / 1e3
     started = time.time()
     baseline = run_fleet(fleet, CONTROLLERS["thermostat"](), fleet_signals(fleet, days), days, progress=progress)
-    print(f"baseline: {args.homes:,} homes' own thermostats for {days} day(s) in {time.time() - started:.1f} s")
+    say = print if lead else (lambda *a, **k: None)
+    say(f"baseline: {args.homes:,} homes' own thermostats for {days} day(s) in {time.time() - started:.1f} s"
+        + (f" on {jax.process_count()} processes" if jax.process_count() > 1 else ""))
     limit = limit_schedule(baseline, args.limit_share, args.limit_hours)
     signals = fleet_signals(fleet, days, limit_w=limit, events=events)
     runs = {"thermostat": baseline}
@@ -117,7 +149,9 @@ def cmd_fleet(args) -> int:
         run = run_fleet(fleet, CONTROLLERS[name](), signals, days, progress=progress)
         runs[name] = run
         rows.append(dict(controller=name, **compare_runs(run, baseline, events, mean_element_kw)))
-        print(f"{name}: {time.time() - started:.1f} s")
+        say(f"{name}: {time.time() - started:.1f} s")
+    if not lead:
+        return 0
     print()
     print(table_text(rows, events, limit, args))
     out.mkdir(exist_ok=True)
@@ -161,15 +195,15 @@ def table_text(rows, events, limit, args) -> str:
 def write_csv(path: Path, runs, limit, last: str) -> None:
     first = next(iter(runs.values()))
     bands = runs[last].bands_c()
-    header = ["step", "time_h", "limit_kw"] + [f"{name}_kw" for name in runs] + [f"{last}_temp_p{p}_c" for p in BANDS]
-    columns = [np.arange(first.load_w.size), np.arange(first.load_w.size) * first.dt_s / 3600.0, limit / 1e3]
-    columns += [run.load_w / 1e3 for run in runs.values()] + [bands[:, i] for i in range(len(BANDS))]
-    table = np.stack(columns, axis=1)
+    header = ["step", "time_h", "limit_w"] + [f"{name}_w" for name in runs] + [f"{last}_temp_p{p}_c" for p in BANDS]
+    steps = np.arange(first.load_w.size)
 
     def write(fh):
         fh.write(",".join(header) + "\n")
-        for row in table:
-            fh.write(",".join(f"{v:.6g}" for v in row) + "\n")
+        for t in steps:  # loads in whole watts (exact: the fleet sums integers)
+            cells = [str(t), f"{t * first.dt_s / 3600.0:.6g}", f"{limit[t]:.0f}"]
+            cells += [str(int(run.load_units[t]) * UNIT_W) for run in runs.values()]
+            fh.write(",".join(cells + [f"{v:g}" for v in bands[t]]) + "\n")
 
     atomic_write(path, write, mode="w")
 
