@@ -149,7 +149,7 @@ def test_every_flag_of_every_command_has_a_description():
 
     sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
     assert set(sub.choices) == {"simulate", "evaluate", "identify", "train", "export", "reproduce", "scenarios",
-                                "control"}
+                                "control", "fleet"}
     from jaxheat.apps.home.cli import build_parser as control_parser
 
     for command, parser in {**sub.choices, "control": control_parser()}.items():

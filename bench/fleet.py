@@ -1,0 +1,94 @@
+"""Fleet targets of issue 24, measured in one run: a million one-node homes for a day under
+thermostats, heater-years per second at 60 s steps against OCHRE's one process (side by
+side), and a coordinated fleet of 100,000 homes under a feeder limit and a 2-hour shed.
+
+    python bench/fleet.py [--homes 1048576] [--coordinated 100000] [--ochre-python .venv-ochre/bin/python]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from jaxheat.apps.fleet_cli import limit_schedule
+from jaxheat.fleet import Coordinated, Event, EventResponse, Thermostats, compare_runs, fleet_signals, make_fleet, run_fleet
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "bench"))
+from plant_speed import STEPS_PER_YEAR, day_bank, ochre_seconds_per_year  # noqa: E402
+
+
+def timed(fn):
+    began = time.perf_counter()
+    out = fn()
+    return out, time.perf_counter() - began
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--homes", type=int, default=1_048_576)
+    parser.add_argument("--coordinated", type=int, default=100_000)
+    parser.add_argument("--year-homes", type=int, default=65_536)
+    parser.add_argument("--year-days", type=int, default=7)
+    parser.add_argument("--ochre-days", type=int, default=7)
+    parser.add_argument("--ochre-python", type=Path, default=ROOT / ".venv-ochre" / "bin" / "python")
+    args = parser.parse_args(argv)
+    print(f"{jax.devices()[0].platform} x {jax.device_count()}, jax {jax.__version__}")
+
+    # 1. a million homes, one day of 720 steps, thermostats, draws from the bank
+    (fleet, t_make) = timed(lambda: make_fleet(args.homes, seed=0))
+    signals = fleet_signals(fleet, 1)
+    run, t_first = timed(lambda: run_fleet(fleet, Thermostats(), signals, 1))
+    _, t_again = timed(lambda: run_fleet(fleet, Thermostats(), signals, 1))
+    _, t_plain = timed(lambda: run_fleet(fleet, Thermostats(), signals, 1, block_size=None))
+    total = t_make + t_first
+    print(f"\n1. {args.homes:,} homes x 720 steps under thermostats: make_fleet {t_make:.1f} s, first run (compile "
+          f"included) {t_first:.1f} s, again {t_again:.1f} s ({args.homes * 720 / t_again / 1e6:.0f} M tank-steps/s; "
+          f"in one pass, block_size=None: {t_plain:.1f} s); target <= 60 s: {total:.1f} s "
+          f"({'met' if total <= 60 else 'NOT met'})")
+    print(f"   {run.summary()['kwh_per_home_day']:.2f} kWh per home and day, peak {run.summary()['peak_kw'] / 1e3:.0f} MW")
+
+    # 2. heater-years per second at 60 s steps, against OCHRE's one process
+    year_fleet = make_fleet(args.year_homes, seed=1, dt_s=60.0)
+    year_signals = fleet_signals(year_fleet, args.year_days)
+    run_fleet(year_fleet, Thermostats(), fleet_signals(year_fleet, 1), 1)  # compile the day
+    _, t_year = timed(lambda: run_fleet(year_fleet, Thermostats(), year_signals, args.year_days))
+    rate = args.year_homes * args.year_days * 1440 / t_year
+    print(f"\n2. one-node homes at 60 s with draws: {rate / 1e6:.0f} M tank-steps/s = {rate / STEPS_PER_YEAR:,.0f} "
+          f"heater-years/s ({args.year_homes:,} homes x {args.year_days} days)")
+    if args.ochre_python.exists():
+        ochre_year_s = ochre_seconds_per_year(args.ochre_python, args.ochre_days, day_bank())
+        ratio = rate / STEPS_PER_YEAR * ochre_year_s
+        print(f"   OCHRE, one process (12-node resistance tank, {args.ochre_days} days timed): {ochre_year_s:.1f} s per "
+              f"heater-year; ratio {ratio:,.0f}x (target 5,000x: {'met' if ratio >= 5000 else 'NOT met'})")
+    else:
+        print(f"   OCHRE: {args.ochre_python} not found (make ochre); no ratio")
+
+    # 3. a coordinated fleet under 60% of the evening peak, with a 2-hour shed on day 2
+    fleet = make_fleet(args.coordinated, seed=2)
+    baseline, t_base = timed(lambda: run_fleet(fleet, Thermostats(), fleet_signals(fleet, 2), 2))
+    events = [Event("shed", 41.0, 2.0)]
+    signals = fleet_signals(fleet, 2, limit_w=limit_schedule(baseline, 0.6, (16.0, 22.0)), events=events)
+    kw = float(np.mean(fleet.params.power_on_w)) / 1e3
+    print(f"\n3. {args.coordinated:,} homes, 2 days, limit 0.6 x the evening peak in 16-22 h (the baseline's peak "
+          f"outside), shed 17-19 h on day 2:")
+    for name, controller in (("event response", EventResponse()), ("coordinated", Coordinated())):
+        run, t = timed(lambda: run_fleet(fleet, controller, signals, 2))
+        m = compare_runs(run, baseline, events, kw)
+        print(f"   {name}: {t:.1f} s ({args.coordinated * 1440 / t / 1e6:.0f} M tank-steps/s; the baseline in blocks "
+              f"{t_base:.1f} s); steps over the limit {m['steps_over_limit']:.0f}; evening peak "
+              f"{m['evening_peak_kw'] / 1e3:.1f} MW vs {m['baseline_evening_peak_kw'] / 1e3:.1f} MW; cold litres per "
+              f"home and day {m['cold_l_per_home_day_mean']:.2f} (p95 {m['cold_l_per_home_day_p95']:.1f}) vs "
+              f"{m['baseline_cold_l_per_home_day_mean']:.2f}: {m['cold_l_per_home_day_increase']:+.2f} (target <= +0.5); "
+              f"shed {m['event0_shed_kw_per_heater']:.2f} kW per heater (PNNL scaled: {m['pnnl_shed_kw_scaled']:.2f}); "
+              f"rebound {m['event0_rebound_vs_baseline_peak']:.2f} x the baseline's peak (target <= 1.1)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
