@@ -170,12 +170,30 @@ def _check(name: str, ok: bool, allowed: str, got) -> None:
         raise ValueError(f"make_fleet: {name} must be {allowed}, got {got!r}")
 
 
+def _check_plant(base) -> None:
+    """The fleet sums each home's element power where it is on: a plant whose metered power is
+    the element's, and that heats only when told to (the lumped tank; a stratified tank with
+    its one element)."""
+    from jaxheat.stratified import StratifiedParams
+
+    if base is None or type(base) is HeaterParams:
+        return
+    if type(base) is StratifiedParams and base.upper_element_height is None:
+        return
+    raise ValueError(f"make_fleet: base must be a HeaterParams (the lumped tank) or a StratifiedParams with one "
+                     f"element (upper_element_height None), got {type(base).__name__}"
+                     + ("" if type(base) is not StratifiedParams else " with an upper element") +
+                     ": its own thermostat heats whatever the fleet's controller says, so a feeder limit could not "
+                     "hold (heat pumps and two-element tanks in fleets are not built yet)")
+
+
 def make_fleet(num_homes: int, *, seed: int = 0, first_home: int = 0, groups: int = 1, dt_s: float = 120.0,
                bank=None, shift_minutes: float = 30.0, volume_scale: tuple[float, float] = (0.7, 1.3),
                base: HeaterParams | None = None) -> Fleet:
     """Homes ``first_home .. first_home + num_homes - 1`` of the fleet ``seed`` (see the module
     docstring for their distribution). ``base``: the fields every tank shares (mains, comfort
-    minimum, cut-out; default the paper's with ``continuing=True``). ``bank``: days of litres
+    minimum, cut-out; default the paper's with ``continuing=True``; a one-element
+    :class:`jaxheat.stratified.StratifiedParams` makes every home a stratified tank). ``bank``: days of litres
     per step of ``dt_s`` ([days, 86400 / dt_s]; default :func:`default_bank`)."""
     _check("num_homes", isinstance(num_homes, (int, np.integer)) and not isinstance(num_homes, bool)
            and num_homes >= 1, "an integer >= 1", num_homes)
@@ -199,6 +217,7 @@ def make_fleet(num_homes: int, *, seed: int = 0, first_home: int = 0, groups: in
     power = p_lo + 100.0 * np.floor((p_hi - p_lo) / 100.0 * u[2] + 0.5)
     t0 = t_lo + (t_hi - t_lo) * u[3]
     shift = np.round((2.0 * u[4] - 1.0) * shift_minutes * 60.0 / dt_s)
+    _check_plant(base)
     base = HeaterParams(continuing=True) if base is None else base.replace(continuing=True)
     params = base.replace(mass_kg=volume.astype(np.float32), h_w_per_m2_k=(loss / AREA_M2).astype(np.float32),
                           area_m2=np.float32(AREA_M2), power_on_w=power.astype(np.float32), dt_s=np.float32(dt_s))

@@ -98,3 +98,20 @@ def test_the_fleet_command_writes_its_table_figure_and_csv(tmp_path, capsys):
     assert runs[2]["steps_over_limit"] == 0
     with pytest.raises(SystemExit, match="ends after the run's 1 days"):
         main(["fleet", "--homes", "8", "--days", "1", "--event", "shed@23:2", "--out", str(out)])
+
+
+@pytest.mark.slow
+def test_a_fleet_of_stratified_tanks_holds_the_limit():
+    from jaxheat.scenarios.tanks import stratified_home
+
+    fleet = make_fleet(64, seed=4, base=stratified_home())
+    baseline = run_fleet(fleet, Thermostats(), fleet_signals(fleet, 1), 1)
+    run = run_fleet(fleet, Coordinated(), fleet_signals(fleet, 1, limit_w=0.5 * baseline.load_w.max()), 1)
+    assert np.all(run.load_w <= run.limit_w) and run.load_w.max() < baseline.load_w.max()
+
+
+def test_a_heat_pump_fleet_is_refused_until_its_own_thermostat_can_be_held():
+    from jaxheat.scenarios.tanks import heat_pump_home
+
+    with pytest.raises(ValueError, match="base must be a HeaterParams .* got HeatPumpParams"):
+        make_fleet(4, base=heat_pump_home())
