@@ -57,7 +57,7 @@ import numpy as np
 from flax import struct
 
 from jaxheat.env import init_state
-from jaxheat.loop import block_size_for, map_blocks, rollout
+from jaxheat.loop import block_size_for, map_blocks, rollout, split_per_episode
 from jaxheat.params import HeaterParams, Task, validate_params
 from jaxheat.wrappers import TallyState, tally, tally_step
 
@@ -668,18 +668,6 @@ def compare_runs(run: FleetRun, baseline: FleetRun, events: Sequence[Event] = ()
     return out
 
 
-def _split_params(params):
-    """(per-home leaves, rebuild(per-home leaves) -> params): scalars stay closed over."""
-    leaves, tree = jax.tree.flatten(params)
-    per_home = [np.ndim(x) > 0 for x in leaves]
-
-    def rebuild(home_leaves):
-        it = iter(home_leaves)
-        return tree.unflatten([next(it) if p else x for x, p in zip(leaves, per_home)])
-
-    return [x for x, p in zip(leaves, per_home) if p], rebuild
-
-
 def _run_fleet_processes(fleet: Fleet, controller, signals: FleetSignals, days: int, progress) -> FleetRun:
     """:func:`run_fleet` with the homes sharded over every device of every process."""
     from jax.experimental import multihost_utils
@@ -700,7 +688,7 @@ def _run_fleet_processes(fleet: Fleet, controller, signals: FleetSignals, days: 
     mesh = Mesh(np.array(devices), ("homes",))
     sharding = NamedSharding(mesh, PartitionSpec("homes"))
     to_global = lambda x: jax.make_array_from_process_local_data(sharding, np.asarray(x))  # noqa: E731
-    home_leaves, rebuild = _split_params(params)
+    home_leaves, rebuild = split_per_episode(params)
     home_leaves, state = [to_global(x) for x in home_leaves], jax.tree.map(to_global, state)
     if hasattr(controller, "axis_name"):
         controller = controller.replace(axis_name="homes")

@@ -84,6 +84,19 @@ def block_size_for(num_episodes: int) -> int | None:
     return -(-(-(-num_episodes // blocks)) // VECTOR_EPISODES) * VECTOR_EPISODES
 
 
+def split_per_episode(params):
+    """``(per-episode leaves, rebuild)``: the leaves of ``params`` with ``ndim > 0`` (one per
+    episode), and ``rebuild(leaves) -> params`` with the scalar leaves closed over."""
+    leaves, tree = jax.tree.flatten(params)
+    per_episode = [jnp.ndim(x) > 0 for x in leaves]
+
+    def rebuild(episode_leaves):
+        it = iter(episode_leaves)
+        return tree.unflatten([next(it) if p else x for x, p in zip(leaves, per_episode)])
+
+    return [x for x, p in zip(leaves, per_episode) if p], rebuild
+
+
 def map_blocks(fn: Callable, params, batched, block_size: int, *, sum_steps: bool = False):
     """``fn(params_block, batched_block) -> (final, steps)`` over consecutive blocks of
     ``block_size`` episodes, one after another, with the episode axis put back.
@@ -107,16 +120,13 @@ def map_blocks(fn: Callable, params, batched, block_size: int, *, sum_steps: boo
             x = jnp.concatenate([x, jnp.repeat(x[-1:], pad, axis=0)])
         return x.reshape((blocks, block_size) + x.shape[1:])
 
-    param_leaves, param_tree = jax.tree.flatten(params)
-    per_episode = [jnp.ndim(x) > 0 for x in param_leaves]
+    episode_leaves, rebuild = split_per_episode(params)
 
     def run_block(block):
         blocked_params, blocked = block
-        it = iter(blocked_params)
-        params_block = param_tree.unflatten([next(it) if p else x for x, p in zip(param_leaves, per_episode)])
-        return fn(params_block, blocked)
+        return fn(rebuild(blocked_params), blocked)
 
-    mapped = ([split(x) for x, p in zip(param_leaves, per_episode) if p], jax.tree.map(split, batched))
+    mapped = ([split(x) for x in episode_leaves], jax.tree.map(split, batched))
     final, steps = jax.lax.map(run_block, mapped)
     final = jax.tree.map(lambda x: x.reshape((blocks * block_size,) + x.shape[2:])[:n], final)
     if sum_steps:
