@@ -16,7 +16,8 @@ import jax
 import numpy as np
 
 from jaxheat.apps.fleet_cli import limit_schedule
-from jaxheat.fleet import Coordinated, Event, EventResponse, Thermostats, compare_runs, fleet_signals, make_fleet, run_fleet
+from jaxheat.fleet import (Thermostats, build_controller, cold_litres_bound, compare_runs, Event, fleet_signals,
+                           make_fleet, run_fleet)
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "bench"))
@@ -77,16 +78,22 @@ def main(argv=None) -> int:
     kw = float(np.mean(fleet.params.power_on_w)) / 1e3
     print(f"\n3. {args.coordinated:,} homes, 2 days, limit 0.6 x the evening peak in 16-22 h (the baseline's peak "
           f"outside), shed 17-19 h on day 2:")
-    for name, controller in (("event response", EventResponse()), ("coordinated", Coordinated())):
-        run, t = timed(lambda: run_fleet(fleet, controller, signals, 2))
+    for name in ("event", "coordinated", "price-aware", "shadow-price"):
+        (controller, run_signals), t_prep = timed(lambda: build_controller(name, fleet, signals, 2))
+        run, t = timed(lambda: run_fleet(fleet, controller, run_signals, 2))
         m = compare_runs(run, baseline, events, kw)
         print(f"   {name}: {t:.1f} s ({args.coordinated * 1440 / t / 1e6:.0f} M tank-steps/s; the baseline in blocks "
-              f"{t_base:.1f} s); steps over the limit {m['steps_over_limit']:.0f}; evening peak "
-              f"{m['evening_peak_kw'] / 1e3:.1f} MW vs {m['baseline_evening_peak_kw'] / 1e3:.1f} MW; cold litres per "
-              f"home and day {m['cold_l_per_home_day_mean']:.2f} (p95 {m['cold_l_per_home_day_p95']:.1f}) vs "
+              f"{t_base:.1f} s" + (f"; its dual ascent {t_prep:.1f} s" if t_prep > 0.5 else "") + f"); steps over the "
+              f"limit {m['steps_over_limit']:.0f}; evening peak {m['evening_peak_kw'] / 1e3:.1f} MW vs "
+              f"{m['baseline_evening_peak_kw'] / 1e3:.1f} MW; {m['kwh_per_home_day']:.2f} kWh per home and day vs "
+              f"{baseline.summary()['kwh_per_home_day']:.2f}; cold litres per home and day "
+              f"{m['cold_l_per_home_day_mean']:.2f} (p95 {m['cold_l_per_home_day_p95']:.1f}) vs "
               f"{m['baseline_cold_l_per_home_day_mean']:.2f}: {m['cold_l_per_home_day_increase']:+.2f} (target <= +0.5); "
               f"shed {m['event0_shed_kw_per_heater']:.2f} kW per heater (PNNL scaled: {m['pnnl_shed_kw_scaled']:.2f}); "
               f"rebound {m['event0_rebound_vs_baseline_peak']:.2f} x the baseline's peak (target <= 1.1)")
+    bound, t_bound = timed(lambda: cold_litres_bound(fleet, 2))
+    print(f"   bound: no controller under any limit serves fewer than {bound.mean() / 2:.2f} cold litres per home and day "
+          f"(always on, cut-out removed; {t_bound:.1f} s for {args.coordinated:,} homes)")
     return 0
 
 

@@ -265,11 +265,14 @@ class Event:
 
 @struct.dataclass
 class FleetSignals:
-    """Per step: the feeder limit in UNIT_W units (int32 [S]; a huge number: none) and the
-    event code per group (int32 [S, groups]; 0 none, else 1 + the index in EVENT_KINDS)."""
+    """Per step: the feeder limit in UNIT_W units (int32 [S]; a huge number: none), the
+    event code per group (int32 [S, groups]; 0 none, else 1 + the index in EVENT_KINDS) and
+    the price broadcast to every home (float32 [S] per kWh: a tariff, or a coordinator's
+    shadow price; 0 by default)."""
 
     limit_units: Any
     event: Any
+    price: Any = None
 
     @property
     def num_steps(self) -> int:
@@ -294,9 +297,10 @@ def parse_event(text: str, group: int | None = None) -> Event:
     return Event(kind, start, duration, grp)
 
 
-def fleet_signals(fleet: Fleet, days: int, *, limit_w=None, events: Sequence[Event] = ()) -> FleetSignals:
+def fleet_signals(fleet: Fleet, days: int, *, limit_w=None, events: Sequence[Event] = (), price=None) -> FleetSignals:
     """The fleet's signals over ``days`` days: ``limit_w`` (W: None for none, a number, or one
-    per step, ``inf`` where there is none) and ``events`` (later events override earlier ones where they overlap)."""
+    per step, ``inf`` where there is none), ``events`` (later events override earlier ones
+    where they overlap) and ``price`` (per kWh, a number or one per step; default 0)."""
     dt = float(np.asarray(fleet.params.dt_s))
     steps = int(days) * fleet.steps_per_day
     if limit_w is None:
@@ -316,7 +320,10 @@ def fleet_signals(fleet: Fleet, days: int, *, limit_w=None, events: Sequence[Eve
         last = min(steps, first + max(1, int(round(e.duration_h * 3600.0 / dt))))
         cols = slice(None) if e.group is None else slice(e.group, e.group + 1)
         event[first:last, cols] = 1 + EVENT_KINDS.index(e.kind)
-    return FleetSignals(limit_units=limit.astype(np.int32), event=event)
+    price = np.broadcast_to(np.asarray(0.0 if price is None else price, np.float64), (steps,))
+    if not np.all(np.isfinite(price)):
+        raise ValueError("price must be finite at every step")
+    return FleetSignals(limit_units=limit.astype(np.int32), event=event, price=price.astype(np.float32))
 
 
 @struct.dataclass
@@ -326,12 +333,14 @@ class Now:
     limit_units: Any  # int32 scalar
     event: Any  # int32 per home: the event code of its group
     time_step: Any  # int32 scalar
+    price: Any = None  # float32 [S] the whole price signal (a controller looks ahead from time_step)
 
 
 def signals_now(signals: FleetSignals, homes: Homes, time_step) -> Now:
     t = jnp.clip(time_step, 0, signals.num_steps - 1)
+    price = jnp.zeros(signals.num_steps, jnp.float32) if signals.price is None else jnp.asarray(signals.price)
     return Now(limit_units=jnp.asarray(signals.limit_units)[t], event=jnp.asarray(signals.event)[t][homes.group],
-               time_step=time_step)
+               time_step=time_step, price=price)
 
 
 # ----------------------------------------------------------------------------------
@@ -487,7 +496,163 @@ class Coordinated:
         return project_onto_limit(requests, units, priority, now.limit_units, self.axis_name)
 
 
-CONTROLLERS = {"thermostat": Thermostats, "event": EventResponse, "coordinated": Coordinated}
+@struct.dataclass
+class PriceAware:
+    """Cheapest-steps for continuing days: each home heats in the cheapest steps of the next
+    ``horizon_steps`` that cover what it expects to need there, from its own mean day.
+
+    At step t a home with tank temperature T expects to need, over the horizon,
+    ``D = V * cp * (T - T_mains) + UA * (T - Ta) * H * dt`` (J), with V the litres of its
+    prior forecast: the bank's mean day at the home's clock, times its volume scale (no
+    oracle: the day's own draws are never read). It holds ``S = m * cp * (T - floor_c)``
+    above its comfort floor, so it needs ``k = ceil((D - S) / (eta * P * dt))`` on-steps.
+    It heats now when the price now is at most the k-th smallest price of the horizon (ties
+    go to the earliest step: on a flat price it heats as soon as it expects a shortfall),
+    always below ``floor_c``, never at or above ``ceiling_c``. Only the order of the prices
+    in the horizon matters, not their size."""
+
+    mean_day_l: Any  # float32 [steps per day] litres per step of the homes' prior day
+    floor_c: float = struct.field(pytree_node=False, default=50.0)
+    ceiling_c: float = struct.field(pytree_node=False, default=70.0)
+    horizon_steps: int = struct.field(pytree_node=False, default=180)
+    coupled = False
+
+    @classmethod
+    def for_fleet(cls, fleet: "Fleet", **options) -> "PriceAware":
+        """With the fleet's bank's mean day as every home's prior forecast."""
+        return cls(mean_day_l=np.asarray(fleet.bank, np.float32).mean(0), **options)
+
+    def setpoints(self, params, now: Now):
+        return jnp.full(jnp.shape(now.event), self.floor_c), None
+
+    def act(self, params, state: FleetState, now: Now):
+        env, homes = state.env_state, state.homes
+        per_day, h = self.mean_day_l.shape[0], self.horizon_steps
+        cumulative = jnp.concatenate([jnp.zeros(1), jnp.cumsum(jnp.tile(self.mean_day_l, 1 + -(-h // per_day) + 1))])
+        clock = jnp.mod(now.time_step - homes.shift_steps, per_day)
+        litres = (cumulative[clock + h] - cumulative[clock]) * homes.volume_scale
+        temp, dt = env.temp_c, params.dt_s
+        need_j = litres * params.cp_j_per_kg_k * (temp - params.mains_c) + \
+            params.h_w_per_m2_k * params.area_m2 * (temp - params.ambient_c) * h * dt
+        stored_j = params.mass_kg * params.cp_j_per_kg_k * (temp - self.floor_c)
+        steps = jnp.clip(jnp.ceil((need_j - stored_j) / (params.eta * params.power_on_w * dt)), 0, h).astype(jnp.int32)
+        window = jax.lax.dynamic_slice(jnp.concatenate([now.price, jnp.full(h, now.price[-1])]),
+                                       (jnp.clip(now.time_step, 0, now.price.shape[0]),), (h,))
+        kth = jnp.sort(window)[jnp.maximum(steps - 1, 0)]
+        cheap = (steps > 0) & (window[0] <= kth)
+        return ((cheap | (temp < self.floor_c)) & (temp < self.ceiling_c)).astype(jnp.int32)
+
+
+@struct.dataclass
+class ShadowPrice:
+    """Homes answering a broadcast shadow price (``inner``, :class:`PriceAware` by default,
+    on ``signals.price``, set by :func:`shadow_prices`), held under the limit at every step
+    by the same projection as :class:`Coordinated`."""
+
+    inner: Any
+    axis_name: str | None = struct.field(pytree_node=False, default=None)
+    coupled = True
+
+    def act(self, params, state: FleetState, now: Now):
+        return Coordinated(inner=self.inner, axis_name=self.axis_name).act(params, state, now)
+
+
+def shadow_prices(fleet: Fleet, homes_controller, signals: FleetSignals, days: int, *, iterations: int = 12,
+                  step_size: float = 0.5, progress: bool | None = False) -> tuple[FleetSignals, list[float]]:
+    """Dual ascent on the feeder limit: the price broadcast to the homes rises where their
+    load (uncoordinated, so a run in blocks) is over the limit and falls, to 0 at least,
+    where it is under: ``lambda_t <- max(0, lambda_t + a_i * (load_t - limit_t) / limit_t)``
+    with the diminishing step ``a_i = step_size / (1 + i)``. Returns the signals with the
+    prices of the iterate with the fewest steps over the limit and, per iteration, those
+    steps. Measured (``bench/fleet.py``): for :class:`PriceAware` homes, which answer the
+    order of prices only, it does not converge: the homes herd from the priced steps into
+    the next cheapest ones together, and the steps over the limit rise over iterations. The
+    per-step projection of :class:`ShadowPrice` holds the limit regardless."""
+    base_price = np.zeros(signals.num_steps, np.float32) if signals.price is None else np.asarray(signals.price)
+    limit = np.asarray(signals.limit_units, np.float64)
+    has_limit = limit < NO_LIMIT_UNITS
+    shadow = np.zeros(signals.num_steps)
+    over, best = [], (np.inf, shadow.copy())
+    for i in range(int(iterations)):
+        trial = signals.replace(price=(base_price + shadow).astype(np.float32))
+        load = run_fleet(fleet, homes_controller, trial, days, progress=progress).load_units.astype(np.float64)
+        excess = np.where(has_limit[:load.size], (load - limit[:load.size]) / np.maximum(limit[:load.size], 1.0), 0.0)
+        over.append(float(np.sum(excess > 0)))
+        if over[-1] < best[0]:
+            best = (over[-1], shadow.copy())
+        shadow[:load.size] = np.maximum(0.0, shadow[:load.size] + step_size / (1.0 + i) * excess)
+    return signals.replace(price=(base_price + best[1]).astype(np.float32)), over
+
+
+CONTROLLERS = {"thermostat": "every home's own 60 degC thermostat (the baseline)",
+               "event": "CTA-2045-style event response per home (EventResponse)",
+               "coordinated": "event response held under the limit, emptiest tanks first (Coordinated)",
+               "price-aware": "cheapest-steps for continuing days on the broadcast price, from the mean day (PriceAware)",
+               "shadow-price": "price-aware homes on a shadow price from dual ascent on the limit, held under it "
+                               "(shadow_prices, ShadowPrice)"}
+
+
+def build_controller(name: str, fleet: Fleet, signals: FleetSignals, days: int, progress: bool | None = False):
+    """``(controller, signals)`` for a name of :data:`CONTROLLERS` (the shadow price's
+    signals carry the prices its dual ascent found)."""
+    if name == "thermostat":
+        return Thermostats(), signals
+    if name == "event":
+        return EventResponse(), signals
+    if name == "coordinated":
+        return Coordinated(), signals
+    if name == "price-aware":
+        return PriceAware.for_fleet(fleet), signals
+    if name == "shadow-price":
+        homes = PriceAware.for_fleet(fleet)
+        priced, _ = shadow_prices(fleet, homes, signals, days, progress=progress)
+        return ShadowPrice(homes), priced
+    raise ValueError(f"unknown fleet controller {name!r}; choose from {', '.join(CONTROLLERS)}")
+
+
+# ----------------------------------------------------------------------------------
+# A bound: the cold litres no coordinator can avoid
+# ----------------------------------------------------------------------------------
+
+def cold_litres_bound(fleet: Fleet, days: int) -> np.ndarray:
+    """Per home, litres served below ``t_min_c`` over ``days`` that no controller of any fleet,
+    under any limit, can avoid: those of the element on at every step with the cut-out
+    removed (a relaxation), on the home's own draws.
+
+    Why it is a bound (one-node tank): the step is ``T' = g(T + u*q - k*(T - Ta))`` with
+    ``g(x) = x - (V/m)*(x - T_mains)``, ``0 <= k < 1`` and ``V <= m`` (the draws check), so
+    ``T'`` rises with ``T`` and with ``u``. By induction the always-on trajectory ``M`` has
+    ``M_t >= T_t`` at every step for every sequence of actions of the relaxed tank, and every
+    policy of the real one (where the cut-out forces ``u = 0``) is one of those. A draw is
+    cold when the tank is below ``t_min_c`` before its step, so the always-on tank's cold
+    steps are a subset of any policy's, with the same litres. It is the Lagrangian dual at
+    zero price on the feeder limit: it drops the coupling, so it bounds what the limit
+    costs from below by 0, and what the homes' tanks and draws cost by their unavoidable part.
+    """
+    from jaxheat.plant import plant_for
+
+    if type(fleet.params) is not HeaterParams:
+        raise ValueError(f"cold_litres_bound holds for the one-node tank (HeaterParams), not {type(fleet.params).__name__}")
+    largest = float(np.max(fleet.bank)) * float(np.max(fleet.homes.volume_scale))
+    if largest > float(np.min(fleet.params.mass_kg)):
+        raise ValueError(f"cold_litres_bound needs every step's draw within its tank (V <= m): a draw of {largest:.1f} L "
+                         f"meets a tank of {float(np.min(fleet.params.mass_kg)):.0f} L")
+    model = plant_for(fleet.params)
+    params, homes, bank = fleet.params, fleet.homes, jnp.asarray(fleet.bank)
+
+    @jax.jit
+    def run(t0):
+        def body(carry, t):
+            plant, cold = carry
+            draw = draws_at(bank, fleet.seed, homes, jnp.full(t0.shape, t, jnp.int32))
+            plant, out = model.step(params, plant, jnp.ones(t0.shape, jnp.int32), draw)
+            return (plant, cold + jnp.where(out.served_c < params.t_min_c, draw, 0.0)), None
+
+        (_, cold), _ = jax.lax.scan(body, (model.init(params, t0), jnp.zeros_like(t0)),
+                                    jnp.arange(int(days) * fleet.steps_per_day))
+        return cold
+
+    return np.asarray(run(jnp.asarray(fleet.t0_c)))
 
 
 # ----------------------------------------------------------------------------------

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from jaxheat.apps.cli import main
-from jaxheat.fleet import (Coordinated, Event, EventResponse, Thermostats, compare_runs, fleet_signals, make_fleet,
+from jaxheat.fleet import (Coordinated, Event, EventResponse, PriceAware, ShadowPrice, Thermostats, cold_litres_bound,
+                           compare_runs, fleet_signals, make_fleet, shadow_prices,
                            parse_event, run_fleet)
 from jaxheat.fleet_reference import reference_fleet_run
 
@@ -66,6 +67,10 @@ def test_a_shed_cuts_the_fleets_load_and_its_rebound_is_reported():
     assert metrics["event0_shed_kw_per_heater"] > 0.2
     assert metrics["event0_rebound_vs_baseline_peak"] > 1.0  # the thermostats all come back at once
     assert metrics["pnnl_shed_kw_scaled"] == pytest.approx(1.64 * 3.0 / 4.5)
+    bound = cold_litres_bound(fleet, 1)  # no controller serves fewer cold litres, home by home
+    for r in (baseline, run):
+        assert np.all(bound <= r.per_home["cold_l"] + 1e-3)
+    assert bound.sum() < baseline.per_home["cold_l"].sum()
 
 
 def test_bad_fleet_inputs_are_refused_with_the_field_and_range(small_fleet):
@@ -115,3 +120,23 @@ def test_a_heat_pump_fleet_is_refused_until_its_own_thermostat_can_be_held():
 
     with pytest.raises(ValueError, match="base must be a HeaterParams .* got HeatPumpParams"):
         make_fleet(4, base=heat_pump_home())
+
+
+def test_price_aware_homes_move_their_heating_out_of_a_priced_window_and_the_shadow_price_holds_the_limit():
+    fleet = make_fleet(300, seed=6)
+    price = np.zeros(720)
+    price[480:600] = 1.0  # 16-20 h
+    calm = run_fleet(fleet, PriceAware.for_fleet(fleet), fleet_signals(fleet, 1), 1)
+    priced = run_fleet(fleet, PriceAware.for_fleet(fleet), fleet_signals(fleet, 1, price=price), 1)
+    inside, after = slice(480, 600), slice(600, 720)
+    assert priced.load_w[inside].sum() < 0.5 * calm.load_w[inside].sum()
+    assert priced.load_w[after].sum() > calm.load_w[after].sum()
+    assert priced.load_w.sum() == pytest.approx(calm.load_w.sum(), rel=0.1)
+    limit = np.full(720, np.inf)
+    limit[480:660] = 0.6 * calm.load_w[480:660].max()
+    signals = fleet_signals(fleet, 1, limit_w=limit)
+    homes = PriceAware.for_fleet(fleet)
+    shadowed, over = shadow_prices(fleet, homes, signals, 1, iterations=3)
+    assert len(over) == 3 and np.all(shadowed.price >= 0) and shadowed.price[480:660].max() > 0
+    run = run_fleet(fleet, ShadowPrice(homes), shadowed, 1)
+    assert np.all(run.load_w <= run.limit_w)

@@ -13,6 +13,7 @@ of every run per step, the limit, the tank temperature percentiles of the last r
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import errno
 import json
 import time
@@ -20,7 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxheat.fleet import (BANDS, CONTROLLERS, UNIT_W, compare_runs, fleet_signals, make_fleet, parse_event, run_fleet)
+from jaxheat.fleet import (BANDS, CONTROLLERS, UNIT_W, build_controller, cold_litres_bound, compare_runs,
+                           fleet_signals, make_fleet, parse_event, run_fleet)
 from jaxheat.io import atomic_write, atomic_write_text, check_output_path
 
 
@@ -72,7 +74,8 @@ def add_fleet_parser(sub, formatter) -> None:
     p.add_argument("--limit-hours", type=_hours, default=(16.0, 22.0), metavar="START:STOP",
                    help="the hours of every day the limit applies (outside them: the baseline's own peak)")
     p.add_argument("--controllers", default="event,coordinated",
-                   help=f"comma list run after the thermostat baseline, of {', '.join(CONTROLLERS)}")
+                   help="comma list run after the thermostat baseline, of: "
+                        + "; ".join(f"{name}: {text}" for name, text in CONTROLLERS.items()))
     p.add_argument("--out", default="fleet", help="folder for fleet.csv, fleet.png and summary.json")
     p.add_argument("--no-progress", action="store_true", help="no progress bars (shown on a terminal otherwise)")
     p.add_argument("--coordinator", metavar="HOST:PORT", default=None,
@@ -113,62 +116,102 @@ def limit_schedule(baseline, share: float, hours: tuple[float, float]) -> np.nda
     return limit
 
 
+@dataclasses.dataclass(frozen=True)
+class FleetReport:
+    """What a fleet report runs (``jaxheat fleet``'s flags; ``jaxheat reproduce --fleet``'s recipe)."""
+
+    homes: int = 10_000
+    days: int = 2
+    seed: int = 0
+    groups: int = 1
+    dt_s: float = 120.0
+    events: tuple[str, ...] = ()
+    limit_share: float = 0.6
+    limit_hours: tuple[float, float] = (16.0, 22.0)
+    controllers: tuple[str, ...] = ("event", "coordinated")
+
+
+# The fleet report of `jaxheat reproduce` (make demo runs the small one; make demo-all the large one)
+REPRODUCE = FleetReport(homes=100_000, days=2, events=("shed@41:2",),
+                        controllers=("event", "coordinated", "price-aware", "shadow-price"))
+REPRODUCE_DEMO = dataclasses.replace(REPRODUCE, homes=10_000)
+
+
 def cmd_fleet(args) -> int:
     start_processes(args)
+    names = tuple(n.strip() for n in args.controllers.split(",") if n.strip())
+    report = FleetReport(homes=args.homes, days=args.days, seed=args.seed, groups=args.groups, dt_s=args.dt_s,
+                         events=tuple(args.event), limit_share=args.limit_share, limit_hours=tuple(args.limit_hours),
+                         controllers=names)
+    return fleet_report(report, Path(args.out), progress=None if not args.no_progress else False)
+
+
+def fleet_report(report: FleetReport, out: Path, progress: bool | None = None) -> int:
+    """Run the baseline and the report's controllers, print the table, and (on process 0)
+    write ``fleet.csv``, ``fleet.png``, ``summary.json`` and ``README.md`` into ``out``."""
     import jax
 
     lead = jax.process_index() == 0  # the one process that prints and writes
-    names = [n.strip() for n in args.controllers.split(",") if n.strip()]
-    unknown = [n for n in names if n not in CONTROLLERS]
+    unknown = [n for n in report.controllers if n not in CONTROLLERS]
     if unknown:
         raise ValueError(f"--controllers: unknown {unknown}; choose from {', '.join(CONTROLLERS)}")
-    events = [parse_event(text) for text in args.event]
-    out = Path(args.out)
+    events = [parse_event(text) for text in report.events]
     if lead and out.exists() and not out.is_dir():
         raise NotADirectoryError(errno.ENOTDIR, "is a file, not a folder (--out names a folder)", str(out))
     if lead:
         check_output_path(out / "fleet.csv" if out.is_dir() else out)  # its folder's parent must exist
-    progress = None if not args.no_progress else False
-    fleet = make_fleet(args.homes, seed=args.seed, groups=args.groups, dt_s=args.dt_s)
-    days = args.days
+    fleet = make_fleet(report.homes, seed=report.seed, groups=report.groups, dt_s=report.dt_s)
+    days = report.days
     for e in events:
         if e.start_h + e.duration_h > 24 * days:
             raise ValueError(f"--event {e.kind}@{e.start_h:g}:{e.duration_h:g} ends after the run's {days} days")
     mean_element_kw = float(np.mean(fleet.params.power_on_w)) / 1e3
     started = time.time()
-    baseline = run_fleet(fleet, CONTROLLERS["thermostat"](), fleet_signals(fleet, days), days, progress=progress)
+    calm = fleet_signals(fleet, days)
+    baseline = run_fleet(fleet, build_controller("thermostat", fleet, calm, days)[0], calm, days, progress=progress)
     say = print if lead else (lambda *a, **k: None)
-    say(f"baseline: {args.homes:,} homes' own thermostats for {days} day(s) in {time.time() - started:.1f} s"
+    say(f"baseline: {report.homes:,} homes' own thermostats for {days} day(s) in {time.time() - started:.1f} s"
         + (f" on {jax.process_count()} processes" if jax.process_count() > 1 else ""))
-    limit = limit_schedule(baseline, args.limit_share, args.limit_hours)
+    limit = limit_schedule(baseline, report.limit_share, report.limit_hours)
     signals = fleet_signals(fleet, days, limit_w=limit, events=events)
     runs = {"thermostat": baseline}
     rows = [dict(controller="thermostat", **compare_runs(baseline, baseline, (), mean_element_kw))]
-    for name in names:
+    for name in report.controllers:
         started = time.time()
-        run = run_fleet(fleet, CONTROLLERS[name](), signals, days, progress=progress)
+        controller, run_signals = build_controller(name, fleet, signals, days, progress)
+        run = run_fleet(fleet, controller, run_signals, days, progress=progress)
         runs[name] = run
         rows.append(dict(controller=name, **compare_runs(run, baseline, events, mean_element_kw)))
         say(f"{name}: {time.time() - started:.1f} s")
+    bound = float(cold_litres_bound(fleet, days).mean() / days)
+    for row in rows:
+        row["cold_l_bound_per_home_day"] = bound
+        row["cold_l_gap_to_bound"] = row["cold_l_per_home_day_mean"] - bound
     if not lead:
         return 0
+    text = table_text(rows, events, limit, report) + (
+        f"\n\nbound: no controller, under any limit, serves fewer than {bound:.2f} cold litres per home and day "
+        f"(the element on at every step, cut-out removed; jaxheat.fleet.cold_litres_bound); gap: "
+        + ", ".join(f"{r['controller']} {r['cold_l_gap_to_bound']:+.2f}" for r in rows))
     print()
-    print(table_text(rows, events, limit, args))
+    print(text)
     out.mkdir(exist_ok=True)
     last = list(runs)[-1]
     write_csv(out / "fleet.csv", runs, limit, last)
-    write_figure(out / "fleet.png", runs, limit, last, args)
-    summary = dict(homes=args.homes, days=days, seed=args.seed, dt_s=args.dt_s, limit_share=args.limit_share,
-                   limit_hours=list(args.limit_hours), events=[e.__dict__ for e in events], runs=rows)
+    write_figure(out / "fleet.png", runs, limit, last)
+    summary = dict(dataclasses.asdict(report), events=[e.__dict__ for e in events], runs=rows)
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=1) + "\n")
-    print(f"\nwrote {out / 'fleet.csv'}, {out / 'fleet.png'} and {out / 'summary.json'}")
+    atomic_write_text(out / "README.md", f"# A fleet of {report.homes:,} homes for {days} day(s)\n\n"
+                      f"Made by `jaxheat fleet` (jaxheat.fleet, docs/fleet.md); the figure is fleet.png, the loads "
+                      f"per step fleet.csv.\n\n{text}\n")
+    print(f"\nwrote {out / 'fleet.csv'}, {out / 'fleet.png'}, {out / 'summary.json'} and {out / 'README.md'}")
     return 0
 
 
-def table_text(rows, events, limit, args) -> str:
+def table_text(rows, events, limit, report) -> str:
     """The markdown table of the runs."""
-    lines = [f"feeder limit {args.limit_share:g} x the baseline's evening peak in {args.limit_hours[0]:g}-"
-             f"{args.limit_hours[1]:g} h ({np.min(limit) / 1e3:,.0f} kW), its own peak outside",
+    lines = [f"feeder limit {report.limit_share:g} x the baseline's evening peak in {report.limit_hours[0]:g}-"
+             f"{report.limit_hours[1]:g} h ({np.min(limit) / 1e3:,.0f} kW), its own peak outside",
              "", "| controller | peak kW | evening peak kW | reduction | kWh/home/day | cold L/home/day (p95) | "
              "cold L increase | steps over limit | energy shifted kWh |" + "".join(
                  f" {e.kind} {e.start_h:g} h: kW/heater | " + ("rebound / baseline peak |" if e.kind == "shed" else "")
@@ -208,7 +251,7 @@ def write_csv(path: Path, runs, limit, last: str) -> None:
     atomic_write(path, write, mode="w")
 
 
-def write_figure(path: Path, runs, limit, last: str, args) -> None:
+def write_figure(path: Path, runs, limit, last: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")

@@ -41,6 +41,10 @@ def add_reproduce_parser(sub, formatter_class=None) -> None:
                    help="run every scenario `make demo` runs (the registry marks them), each with its demo recipe")
     p.add_argument("--all", action="store_true",
                    help="run every registered scenario's full recipe, and print how long each took")
+    p.add_argument("--fleet", action="store_true",
+                   help="the fleet report only (jaxheat fleet's baseline, event response, coordinator, price-aware "
+                        "homes and shadow price, with a shed, into results/fleet); --demo and --all include it "
+                        "(10,000 homes in the demo, 100,000 in --all)")
     p.add_argument("--out", default=None, help="output folder (default: the scenario's, e.g. results or results/tariff)")
     p.add_argument("--mcts-nights", type=count, default=24,
                    help="tariff: held-out nights the mctx planner is scored on (it replans 360 steps a night)")
@@ -123,8 +127,22 @@ def run_controllers(named: dict, params, tasks, seed: int):
     return results, trajectories, timings
 
 
+def reproduce_fleet(args, demo: bool = False) -> int:
+    """The fleet report (:mod:`jaxheat.apps.fleet_cli`) into ``results/fleet`` (or ``--out``)."""
+    from jaxheat.apps.fleet_cli import REPRODUCE, REPRODUCE_DEMO, fleet_report
+
+    out = Path(getattr(args, "out", None) or "results/fleet")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    return fleet_report(REPRODUCE_DEMO if demo else REPRODUCE, out)
+
+
 def cmd_reproduce(args) -> int:
-    """One scenario's report, or with ``--demo`` / ``--all`` every one the registry names."""
+    """One scenario's report, or with ``--demo`` / ``--all`` every one the registry names and
+    the fleet report; ``--fleet``: the fleet report alone."""
+    if args.fleet:
+        if args.demo or args.all:
+            raise ValueError("--fleet runs the fleet report alone; --demo and --all include it")
+        return reproduce_fleet(args)
     if args.demo or args.all:
         return reproduce_many(args)
     built = check_options(args)
@@ -168,6 +186,12 @@ def reproduce_many(args) -> int:
         timings[name] = time.time() - start
         if code:
             return code
+    start = time.time()
+    print("== fleet ==")
+    code = reproduce_fleet(args, demo=bool(args.demo))
+    timings["fleet"] = time.time() - start
+    if code:
+        return code
     total = sum(timings.values())
     print("took " + ", ".join(f"{name} {seconds:.0f} s" for name, seconds in timings.items()) + f"; {total:.0f} s in all")
     return 0
