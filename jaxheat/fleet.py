@@ -273,6 +273,7 @@ class FleetSignals:
     limit_units: Any
     event: Any
     price: Any = None
+    target_units: Any = None  # int32 [S] a target load shape in UNIT_W units (NO_LIMIT_UNITS: none), or None
 
     @property
     def num_steps(self) -> int:
@@ -297,20 +298,17 @@ def parse_event(text: str, group: int | None = None) -> Event:
     return Event(kind, start, duration, grp)
 
 
-def fleet_signals(fleet: Fleet, days: int, *, limit_w=None, events: Sequence[Event] = (), price=None) -> FleetSignals:
+def fleet_signals(fleet: Fleet, days: int, *, limit_w=None, events: Sequence[Event] = (), price=None,
+                  target_w=None) -> FleetSignals:
     """The fleet's signals over ``days`` days: ``limit_w`` (W: None for none, a number, or one
     per step, ``inf`` where there is none), ``events`` (later events override earlier ones
-    where they overlap) and ``price`` (per kWh, a number or one per step; default 0)."""
+    where they overlap), ``price`` (per kWh, a number or one per step; default 0) and
+    ``target_w`` (a load shape to follow, W per step, ``inf`` where there is none; see
+    :class:`Tracking`)."""
     dt = float(np.asarray(fleet.params.dt_s))
     steps = int(days) * fleet.steps_per_day
-    if limit_w is None:
-        limit = np.full(steps, NO_LIMIT_UNITS, np.int64)
-    else:
-        limit_w = np.broadcast_to(np.asarray(limit_w, np.float64), (steps,))
-        if np.any(np.isnan(limit_w)) or np.any(limit_w < 0):
-            raise ValueError(f"limit_w must be a number of W >= 0 (inf: no limit), or one per step of the "
-                             f"{steps}, got {limit_w[np.isnan(limit_w) | (limit_w < 0)][:3]}")
-        limit = np.where(np.isinf(limit_w), NO_LIMIT_UNITS, np.minimum(np.floor(limit_w / UNIT_W), NO_LIMIT_UNITS))
+    limit = _units_per_step("limit_w", limit_w, steps)
+    target = None if target_w is None else _units_per_step("target_w", target_w, steps).astype(np.int32)
     event = np.zeros((steps, fleet.num_groups), np.int32)
     for e in events:
         if e.group is not None and not 0 <= e.group < fleet.num_groups:
@@ -323,7 +321,23 @@ def fleet_signals(fleet: Fleet, days: int, *, limit_w=None, events: Sequence[Eve
     price = np.broadcast_to(np.asarray(0.0 if price is None else price, np.float64), (steps,))
     if not np.all(np.isfinite(price)):
         raise ValueError("price must be finite at every step")
-    return FleetSignals(limit_units=limit.astype(np.int32), event=event, price=price.astype(np.float32))
+    return FleetSignals(limit_units=limit.astype(np.int32), event=event, price=price.astype(np.float32),
+                        target_units=target)
+
+
+def _units_per_step(name: str, watts, steps: int) -> np.ndarray:
+    """W (a number or one per step; None or inf: none) as whole UNIT_W units per step (int64)."""
+    if watts is None:
+        return np.full(steps, NO_LIMIT_UNITS, np.int64)
+    try:
+        watts = np.broadcast_to(np.asarray(watts, np.float64), (steps,))
+    except ValueError:
+        raise ValueError(f"{name} must be a number of W or one per step of the {steps}, got shape "
+                         f"{np.shape(watts)}") from None
+    if np.any(np.isnan(watts)) or np.any(watts < 0):
+        raise ValueError(f"{name} must be a number of W >= 0 (inf: none), or one per step of the {steps}, got "
+                         f"{watts[np.isnan(watts) | (watts < 0)][:3]}")
+    return np.where(np.isinf(watts), NO_LIMIT_UNITS, np.minimum(np.floor(watts / UNIT_W), NO_LIMIT_UNITS)).astype(np.int64)
 
 
 @struct.dataclass
@@ -334,13 +348,15 @@ class Now:
     event: Any  # int32 per home: the event code of its group
     time_step: Any  # int32 scalar
     price: Any = None  # float32 [S] the whole price signal (a controller looks ahead from time_step)
+    target_units: Any = None  # int32 scalar, the target load now (NO_LIMIT_UNITS: none)
 
 
 def signals_now(signals: FleetSignals, homes: Homes, time_step) -> Now:
     t = jnp.clip(time_step, 0, signals.num_steps - 1)
     price = jnp.zeros(signals.num_steps, jnp.float32) if signals.price is None else jnp.asarray(signals.price)
+    target = (jnp.int32(NO_LIMIT_UNITS) if signals.target_units is None else jnp.asarray(signals.target_units)[t])
     return Now(limit_units=jnp.asarray(signals.limit_units)[t], event=jnp.asarray(signals.event)[t][homes.group],
-               time_step=time_step, price=price)
+               time_step=time_step, price=price, target_units=target)
 
 
 # ----------------------------------------------------------------------------------
@@ -452,6 +468,12 @@ def state_of_charge(params, temp_c, setpoint_c):
     return (temp_c - params.mains_c) / jnp.maximum(setpoint_c - params.mains_c, 1.0)
 
 
+def priority_bins(params, temp_c, setpoint_c):
+    """The coordinator's rank of each home: its :func:`state_of_charge` in PRIORITY_BINS bins over [0, 1.25]."""
+    soc = state_of_charge(params, temp_c, setpoint_c)
+    return jnp.clip(jnp.floor(soc * (PRIORITY_BINS / 1.25)), 0, PRIORITY_BINS - 1).astype(jnp.int32)
+
+
 def project_onto_limit(requests, units, priority_bin, limit_units, axis_name: str | None = None):
     """The requests granted under the limit, emptiest first: every request in a priority bin
     whose cumulative load (over bins in order) fits, and in the first bin that does not fit,
@@ -490,8 +512,7 @@ class Coordinated:
         requests = self.inner.act(params, state, now)
         env = state.env_state
         setpoint = self.inner.setpoints(params, now)[0] if hasattr(self.inner, "setpoints") else self.inner.setpoint_c
-        soc = state_of_charge(params, env.temp_c, setpoint)
-        priority = jnp.clip(jnp.floor(soc * (PRIORITY_BINS / 1.25)), 0, PRIORITY_BINS - 1).astype(jnp.int32)
+        priority = priority_bins(params, env.temp_c, setpoint)
         units = state.homes.power_units * state.homes.weight
         return project_onto_limit(requests, units, priority, now.limit_units, self.axis_name)
 
@@ -555,6 +576,36 @@ class ShadowPrice:
 
     def act(self, params, state: FleetState, now: Now):
         return Coordinated(inner=self.inner, axis_name=self.axis_name).act(params, state, now)
+
+
+@struct.dataclass
+class Tracking:
+    """Follow a target load shape (``signals.target_units``) under the limit: the homes' own
+    requests (``inner``) are granted up to ``min(limit, target)``, emptiest first; where they
+    fall short of the target, homes that did not ask and sit below ``ceiling_c`` are switched
+    on too, emptiest first, up to it (a load-up by the coordinator). Where there is no
+    target, it is :class:`Coordinated`."""
+
+    inner: Any = struct.field(pytree_node=False, default_factory=EventResponse)
+    ceiling_c: float = struct.field(pytree_node=False, default=70.0)
+    axis_name: str | None = struct.field(pytree_node=False, default=None)
+    coupled = True
+
+    def act(self, params, state: FleetState, now: Now):
+        env, homes = state.env_state, state.homes
+        requests = self.inner.act(params, state, now)
+        setpoint = self.inner.setpoints(params, now)[0] if hasattr(self.inner, "setpoints") else self.inner.setpoint_c
+        priority = priority_bins(params, env.temp_c, setpoint)
+        units = homes.power_units * homes.weight
+        cap = jnp.minimum(now.limit_units, now.target_units)
+        granted = project_onto_limit(requests, units, priority, cap, self.axis_name)
+        load = jnp.sum(jnp.where(granted != 0, units, 0))
+        if self.axis_name is not None:
+            load = jax.lax.psum(load, self.axis_name)
+        room = jnp.where(now.target_units < NO_LIMIT_UNITS, jnp.minimum(now.limit_units, now.target_units) - load, 0)
+        spare = ((granted == 0) & (env.temp_c < self.ceiling_c)).astype(jnp.int32)
+        extra = project_onto_limit(spare, units, priority, jnp.maximum(room, 0), self.axis_name)
+        return jnp.maximum(granted, extra)
 
 
 def shadow_prices(fleet: Fleet, homes_controller, signals: FleetSignals, days: int, *, iterations: int = 12,

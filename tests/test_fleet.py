@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from jaxheat.apps.cli import main
-from jaxheat.fleet import (Coordinated, Event, EventResponse, PriceAware, ShadowPrice, Thermostats, cold_litres_bound,
+from jaxheat.fleet import (Coordinated, Event, EventResponse, PriceAware, ShadowPrice, Thermostats, Tracking,
+                           cold_litres_bound,
                            compare_runs, fleet_signals, make_fleet, shadow_prices,
                            parse_event, run_fleet)
 from jaxheat.fleet_reference import reference_fleet_run
@@ -140,3 +141,16 @@ def test_price_aware_homes_move_their_heating_out_of_a_priced_window_and_the_sha
     assert len(over) == 3 and np.all(shadowed.price >= 0) and shadowed.price[480:660].max() > 0
     run = run_fleet(fleet, ShadowPrice(homes), shadowed, 1)
     assert np.all(run.load_w <= run.limit_w)
+
+
+def test_tracking_follows_a_target_load_within_one_element_and_never_above_it():
+    fleet = make_fleet(200, seed=7)
+    target = np.full(720, np.inf)
+    target[300:420] = 300e3  # 10-14 h: 300 kW, about twice what the homes ask for then
+    run = run_fleet(fleet, Tracking(), fleet_signals(fleet, 1, target_w=target), 1)
+    window = run.load_w[300:420]
+    assert np.all(window <= 300e3)
+    assert np.mean(window >= 300e3 - fleet.params.power_on_w.max()) >= 0.9
+    calm = run_fleet(fleet, EventResponse(), fleet_signals(fleet, 1), 1)
+    assert window.mean() > 1.5 * calm.load_w[300:420].mean()  # it loads the fleet up to the target
+    np.testing.assert_array_equal(run.load_w[:300], calm.load_w[:300])  # no target: the homes' own requests
