@@ -57,7 +57,7 @@ import numpy as np
 from flax import struct
 
 from jaxheat.env import init_state
-from jaxheat.loop import block_size_for, map_blocks, rollout, split_per_episode
+from jaxheat.loop import VECTOR_EPISODES, block_size_for, map_blocks, rollout, split_per_episode
 from jaxheat.params import HeaterParams, Task, validate_params
 from jaxheat.wrappers import TallyState, tally, tally_step
 
@@ -762,6 +762,13 @@ class FleetRun:
         )
 
 
+def _whole_vectors(n: int) -> int:
+    """``n`` homes rounded up to whole vectors of 16: XLA's CPU code computes a remainder with
+    scalar code that rounds differently (one float32 ulp, see jaxheat.evaluate.BLOCK), so a
+    home's float totals would depend on how many homes share its array."""
+    return -(-n // VECTOR_EPISODES) * VECTOR_EPISODES
+
+
 def _pad_homes(state: FleetState, params, size: int):
     """Pad to ``size`` homes with copies of the last whose weight is 0 (counted nowhere)."""
     n = state.homes.weight.shape[0]
@@ -808,8 +815,9 @@ def run_fleet(fleet: Fleet, controller, signals: FleetSignals, days: int, *, blo
 
     Under ``jax.distributed`` (``jax.process_count() > 1``) every process runs its share of
     the homes (contiguous, in process order) and the fleet's totals, the coordinator's
-    included, are summed over processes in integers (``psum``): the same run, bit for bit,
-    as one process; every process gets the whole :class:`FleetRun`."""
+    included, are summed over processes in integers (``psum``): the same loads, histograms,
+    decisions and per-home litres and temperatures, bit for bit, as one process (per-home
+    energy sums to float32 rounding); every process gets the whole :class:`FleetRun`."""
     from tqdm.auto import tqdm
 
     if not isinstance(days, (int, np.integer)) or isinstance(days, bool) or days < 1:
@@ -827,7 +835,7 @@ def run_fleet(fleet: Fleet, controller, signals: FleetSignals, days: int, *, blo
     block = None if coupled or block_size is None else (block_size_for(n) if block_size == "auto" else int(block_size))
     state = init_fleet_state(fleet, days * per_day)
     params = fleet.params
-    size = n if block is None else -(-n // block) * block
+    size = _whole_vectors(n) if block is None else -(-n // block) * block
     state, params = _pad_homes(state, params, size)
     day = jax.jit(_day_runner(fleet, controller, signals, per_day, block))
     loads, hists = [], []
@@ -895,7 +903,7 @@ def _run_fleet_processes(fleet: Fleet, controller, signals: FleetSignals, days: 
     if mine != list(range(mine[0], mine[0] + len(mine))):
         raise RuntimeError("jaxheat.fleet needs each process's devices next to each other in jax.devices()")
     n, per_day = fleet.num_homes, fleet.steps_per_day
-    share = -(-n // len(devices))  # homes per device, the last ones padded with homes of weight 0
+    share = _whole_vectors(-(-n // len(devices)))  # homes per device, the last ones padded with homes of weight 0
     start, stop = min(n, mine[0] * share), min(n, (mine[-1] + 1) * share)
     if start >= stop:
         raise ValueError(f"a fleet of {n} homes cannot be shared by {len(devices)} devices: give every one a home")

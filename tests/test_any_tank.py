@@ -74,6 +74,7 @@ def test_the_wide_tanks_lie_inside_the_plausibility_bounds():
                                                                  power_on_w=power, ambient_c=ambient))
 
 
+@pytest.mark.slow  # test budget: the vector env test draws a tank per episode in the fast tier
 def test_training_draws_a_tank_per_env_and_a_new_one_at_each_reset():
     config = PPOConfig(tanks="wide", num_envs=64, num_steps=32, total_timesteps=64 * 32 * 20)
     fns = make_trainer(config)

@@ -43,18 +43,27 @@ def test_a_long_deadline_runs_without_the_optimum(capsys):
     assert "final_temp_c" in out and "regret" not in out and out.count("\n") > 20000
 
 
+def _chunks_equal_one_batch(controller, params, tasks, with_optimum: bool) -> None:
+    whole = evaluate(controller, params, tasks, jax.random.key(3), with_optimum=with_optimum)
+    chunked = evaluate(controller, params, tasks, jax.random.key(3), chunk_size=64, with_optimum=with_optimum)
+    for name in whole.metrics:
+        np.testing.assert_array_equal(whole[name], chunked[name], err_msg=f"{type(controller).__name__} {name}")
+
+
+@pytest.mark.slow  # test budget: the planner's chunks
+def test_chunked_mcts_evaluation_equals_one_batch_bit_for_bit():
+    tasks = jaxheat.TaskDistribution().sample(jax.random.key(0), (257,))
+    _chunks_equal_one_batch(MctsPlanner.create(MctsConfig(num_simulations=8)), jaxheat.HeaterParams(), tasks, False)
+
+
 def test_chunked_evaluation_equals_one_batch_bit_for_bit():
     params = jaxheat.HeaterParams()
     tasks = jaxheat.TaskDistribution().sample(jax.random.key(0), (257,))
     many_tanks = params.replace(mass_kg=np.round(np.linspace(40, 60, 257) / 2.5).astype(np.float32) * 2.5)  # 9 tanks
     # the regret's reference is chunked with bang-bang's run; MCTS is scored without it
     for controller, p, optimum in ((BangBang(), params, True), (Optimal(), params, False),
-                                   (Optimal(), many_tanks, False),
-                                   (MctsPlanner.create(MctsConfig(num_simulations=8)), params, False)):
-        whole = evaluate(controller, p, tasks, jax.random.key(3), with_optimum=optimum)
-        chunked = evaluate(controller, p, tasks, jax.random.key(3), chunk_size=64, with_optimum=optimum)
-        for name in whole.metrics:
-            np.testing.assert_array_equal(whole[name], chunked[name], err_msg=f"{type(controller).__name__} {name}")
+                                   (Optimal(), many_tanks, False)):
+        _chunks_equal_one_batch(controller, p, tasks, optimum)
     traj = evaluate(BangBang(), params, tasks, trajectory=True).trajectory
     traj_chunked = evaluate(BangBang(), params, tasks, trajectory=True, chunk_size=100).trajectory
     for name in traj:

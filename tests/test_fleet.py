@@ -154,3 +154,15 @@ def test_tracking_follows_a_target_load_within_one_element_and_never_above_it():
     calm = run_fleet(fleet, EventResponse(), fleet_signals(fleet, 1), 1)
     assert window.mean() > 1.5 * calm.load_w[300:420].mean()  # it loads the fleet up to the target
     np.testing.assert_array_equal(run.load_w[:300], calm.load_w[:300])  # no target: the homes' own requests
+
+
+@pytest.mark.slow
+def test_reproduce_writes_the_fleet_report(tmp_path, capsys):
+    out = tmp_path / "fleet"
+    assert main(["reproduce", "--fleet", "--out", str(out)]) == 0
+    assert "| shadow-price |" in capsys.readouterr().out
+    runs = {r["controller"]: r for r in json.loads((out / "summary.json").read_text())["runs"]}
+    assert runs["coordinated"]["steps_over_limit"] == 0 and runs["shadow-price"]["steps_over_limit"] == 0
+    assert runs["coordinated"]["cold_l_per_home_day_increase"] <= 0.5
+    assert runs["coordinated"]["event0_rebound_vs_baseline_peak"] <= 1.1
+    assert "| coordinated |" in (out / "README.md").read_text()

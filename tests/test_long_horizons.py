@@ -56,6 +56,7 @@ def test_mcts_plans_a_day_with_prices_in_its_rewards(day_tasks):
     assert np.all(ev["regret"] < 0.2 * np.abs(ev["optimal_return"]))
 
 
+@pytest.mark.slow  # test budget: the tariff quality test trains on priced days in the fast tier
 def test_ppo_trains_and_acts_on_day_long_priced_episodes():
     params = tariff.scenario_params(forecast_steps=DAY)
     bank = SignalBank(np.stack([peak_window(DAY, start_hour=h) for h in (0, 6, 12)]))

@@ -12,8 +12,9 @@ from jaxheat.controllers.ucb_mcts import UcbMcts
 from jaxheat.evaluate import evaluate
 
 
-@pytest.mark.parametrize("leaf", ["zero", "random", "rollout"])
-@pytest.mark.parametrize("policy", ["gumbel", "muzero"])
+@pytest.mark.parametrize("policy, leaf", [("gumbel", "random"), ("gumbel", "rollout")] + [  # the rest: test budget
+    pytest.param(p, leaf, marks=pytest.mark.slow) for p, leaf in (("gumbel", "zero"), ("muzero", "zero"),
+                                                                  ("muzero", "random"), ("muzero", "rollout"))])
 def test_planner_returns_valid_actions_and_never_steps_past_the_deadline(policy, leaf):
     planner = MctsPlanner.create(MctsConfig(num_simulations=8, policy=policy, leaf=leaf, num_rollouts=2))
     tasks = Task(np.array([20.0, 25.0, 15.0]), 40.0, np.array([3, 7, 5]))

@@ -125,6 +125,7 @@ def test_loaded_critic_is_in_return_units_not_training_units(tmp_path):
     np.testing.assert_allclose(float(policy.value(jaxheat.HeaterParams(), state)), float(raw) / TINY.reward_scale, rtol=1e-6)
 
 
+@pytest.mark.slow  # test budget
 def test_learning_rate_anneals_to_zero_and_never_goes_negative():
     config = PPOConfig(**{**TINY.to_dict(), "hidden": TINY.hidden, "total_timesteps": 5 * 256 * 2 - 7})
     train = make_train(config)
@@ -135,6 +136,7 @@ def test_learning_rate_anneals_to_zero_and_never_goes_negative():
     assert np.all(np.diff(lr) < 0) and lr[-1] <= config.learning_rate / config.num_updates + 1e-9
 
 
+@pytest.mark.slow  # test budget
 def test_a_run_keeps_its_observation_normalisation(tmp_path):
     config = PPOConfig(**{**TINY.to_dict(), "hidden": TINY.hidden, "obs_scale": (20.0, 20.0, 20.0, 40.0)})
     train_run(config, tmp_path / "run", progress=False)
@@ -146,6 +148,7 @@ def test_a_run_keeps_its_observation_normalisation(tmp_path):
         PPOConfig(obs_scale=(1.0, 0.0, 1.0, 1.0))
 
 
+@pytest.mark.slow  # test budget: test_train_hardening runs --num-seeds in the fast tier
 def test_multi_seed_run_trains_every_seed_and_each_can_be_loaded(tmp_path):
     config = PPOConfig(**{**TINY.to_dict(), "hidden": TINY.hidden, "num_seeds": 2})
     final = train_run(config, tmp_path / "run", progress=False)

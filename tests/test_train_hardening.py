@@ -243,6 +243,7 @@ def test_ctrl_c_before_the_first_chunk_says_there_is_nothing_to_resume(tmp_path,
     assert not (tmp_path / "run").exists()  # no half-made run folder
 
 
+@pytest.mark.slow  # test budget
 def test_the_progress_bar_never_shows_nan_for_chunks_without_a_finished_episode(tmp_path, capsys):
     config = PPOConfig(**{**TINY.to_dict(), "scenario": "tariff", "features": "tariff", "shaping": "none"})
     from train.trainer import scenario_params
