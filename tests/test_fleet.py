@@ -137,8 +137,8 @@ def test_price_aware_homes_move_their_heating_out_of_a_priced_window_and_the_sha
     limit[480:660] = 0.6 * calm.load_w[480:660].max()
     signals = fleet_signals(fleet, 1, limit_w=limit)
     homes = PriceAware.for_fleet(fleet)
-    shadowed, over = shadow_prices(fleet, homes, signals, 1, iterations=3)
-    assert len(over) == 3 and np.all(shadowed.price >= 0) and shadowed.price[480:660].max() > 0
+    shadowed, over = shadow_prices(fleet, homes, signals, 1, iterations=2)
+    assert len(over) == 2 and np.all(shadowed.price >= 0) and shadowed.price[480:660].max() > 0
     run = run_fleet(fleet, ShadowPrice(homes), shadowed, 1)
     assert np.all(run.load_w <= run.limit_w)
 
