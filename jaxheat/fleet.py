@@ -49,6 +49,7 @@ coupled ones (a coordinator) see the whole fleet at every step and cannot be blo
 from __future__ import annotations
 
 import dataclasses
+from functools import partial
 from typing import Any, Callable, Sequence
 
 import jax
@@ -59,6 +60,7 @@ from flax import struct
 from jaxheat.env import init_state
 from jaxheat.loop import VECTOR_EPISODES, block_size_for, map_blocks, rollout, split_per_episode
 from jaxheat.params import HeaterParams, Task, validate_params
+from jaxheat.pytrees import type_signature
 from jaxheat.wrappers import TallyState, tally, tally_step
 
 UNIT_W = 10  # the fleet's load is summed in integer units of this many watts
@@ -781,15 +783,13 @@ def _pad_homes(state: FleetState, params, size: int):
     return state, params
 
 
-def _day_runner(fleet: Fleet, controller, signals: FleetSignals, steps: int, block: int | None,
-                axis_name: str | None = None):
-    """``(params, state) -> (state, (load_units [steps], hist [steps, 200]))``: ``steps`` steps
-    of the fleet from its state; with ``block``, in blocks of that many homes (their
-    integer totals summed in block order: the same as one pass); with ``axis_name``,
-    the totals are over every process's homes (``psum``)."""
-    step_fn = fleet_step(fleet.bank, fleet.seed)
+def _day_runner(seed: int, steps: int, block: int | None, axis_name: str | None = None):
+    """``(params, state, controller, signals, bank) -> (state, (load_units [steps], hist [steps,
+    200]))``: ``steps`` steps of the fleet from its state; with ``block``, in blocks of that
+    many homes (their integer totals summed in block order: the same as one pass); with
+    ``axis_name``, the totals are over every process's homes (``psum``)."""
 
-    def run(params, state):
+    def run(params, state, controller, signals, bank):
         def policy(s, key):
             now = signals_now(signals, s.homes, s.env_state.time_step[0])
             return controller.act(params, s, now)
@@ -801,11 +801,21 @@ def _day_runner(fleet: Fleet, controller, signals: FleetSignals, steps: int, blo
                 load, hist = jax.lax.psum(load, axis_name), jax.lax.psum(hist, axis_name)
             return load, hist
 
-        return rollout(params, state, policy, steps, None, step_fn=step_fn, record=record, block_size=None)
+        return rollout(params, state, policy, steps, None, step_fn=fleet_step(bank, seed), record=record,
+                       block_size=None)
 
     if block is None:
         return run
-    return lambda params, state: map_blocks(run, params, state, block, sum_steps=True)
+    return lambda params, state, controller, signals, bank: map_blocks(
+        lambda p, s: run(p, s, controller, signals, bank), params, state, block, sum_steps=True)
+
+
+@partial(jax.jit, static_argnames=("seed", "steps", "block", "kinds"))
+def _run_day(params, state, controller, signals, bank, seed: int, steps: int, block: int | None, kinds: tuple):
+    """One jitted day; the controller, the signals and the bank are arguments, so a run of
+    other signals (the dual ascent's prices) or another fleet of the same size reuses it.
+    ``kinds``: the controller's classes (:func:`jaxheat.pytrees.type_signature`)."""
+    return _day_runner(seed, steps, block)(params, state, controller, signals, bank)
 
 
 def run_fleet(fleet: Fleet, controller, signals: FleetSignals, days: int, *, block_size: int | str | None = "auto",
@@ -837,7 +847,9 @@ def run_fleet(fleet: Fleet, controller, signals: FleetSignals, days: int, *, blo
     params = fleet.params
     size = _whole_vectors(n) if block is None else -(-n // block) * block
     state, params = _pad_homes(state, params, size)
-    day = jax.jit(_day_runner(fleet, controller, signals, per_day, block))
+    kinds = type_signature(controller)
+    day = lambda p, st: _run_day(p, st, controller, signals, jnp.asarray(fleet.bank), fleet.seed, per_day, block,  # noqa: E731
+                                 kinds)
     loads, hists = [], []
     for _ in tqdm(range(days), desc="fleet days", unit="day", disable=None if progress is None else not progress):
         state, (load, hist) = day(params, state)
@@ -916,9 +928,9 @@ def _run_fleet_processes(fleet: Fleet, controller, signals: FleetSignals, days: 
     home_leaves, state = [to_global(x) for x in home_leaves], jax.tree.map(to_global, state)
     if hasattr(controller, "axis_name"):
         controller = controller.replace(axis_name="homes")
-    day = _day_runner(fleet, controller, signals, per_day, None, axis_name="homes")
+    day = _day_runner(fleet.seed, per_day, None, axis_name="homes")
     homes = PartitionSpec("homes")
-    run = jax.jit(jax.shard_map(lambda leaves, s: day(rebuild(leaves), s), mesh=mesh,
+    run = jax.jit(jax.shard_map(lambda leaves, s: day(rebuild(leaves), s, controller, signals, fleet.bank), mesh=mesh,
                                 in_specs=([homes] * len(home_leaves), homes), out_specs=(homes, PartitionSpec())))
     loads, hists = [], []
     for _ in tqdm(range(days), desc="fleet days", unit="day",

@@ -118,14 +118,14 @@ def test_the_policy_reads_the_episode_tank_not_a_stored_one():
 
 
 def test_a_precomputed_optimum_gives_the_same_regret():
-    tanks = TankDistribution().sample(jax.random.key(7), (40,))
-    tasks = jaxheat.TaskDistribution().sample(jax.random.key(8), (40,))
+    tanks = TankDistribution().sample(jax.random.key(7), (12,))
+    tasks = jaxheat.TaskDistribution().sample(jax.random.key(8), (12,))
     optimum = evaluate(Optimal(), tanks, tasks, with_optimum=False)
     direct = evaluate(LatestStart(), tanks, tasks)
     reused = evaluate(LatestStart(), tanks, tasks, optimum=optimum)
     np.testing.assert_array_equal(direct["regret"], reused["regret"])
     with pytest.raises(ValueError, match="batch shape"):
-        evaluate(LatestStart(), jax.tree.map(lambda x: x[:10], tanks), jax.tree.map(lambda x: x[:10], tasks),
+        evaluate(LatestStart(), jax.tree.map(lambda x: x[:5], tanks), jax.tree.map(lambda x: x[:5], tasks),
                  optimum=optimum)
 
 

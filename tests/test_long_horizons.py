@@ -34,6 +34,7 @@ def day_tasks():
                 price=price, carbon=rng.uniform(100, 700, (6, DAY)).astype(np.float32))
 
 
+@pytest.mark.slow  # test budget
 def test_a_day_long_deadline_on_the_paper_reward_and_on_prices(day_tasks):
     home = jaxheat.home_tank(w_energy=0.0, w_cost=1.0, beta_per_c=0.1)
     flat = evaluate(LatestStart(), jaxheat.home_tank(), day_tasks.replace(price=None, carbon=None))

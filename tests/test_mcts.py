@@ -25,6 +25,7 @@ def test_planner_returns_valid_actions_and_never_steps_past_the_deadline(policy,
     assert np.all(ev["regret"] >= -1e-4)
 
 
+@pytest.mark.slow  # test budget: the corpus pins the planner bit for bit in the fast tier
 def test_planner_is_reproducible_for_a_fixed_key():
     planner = MctsPlanner.create(MctsConfig(num_simulations=16, leaf="random", gumbel_scale=1.0))
     tasks = Task(np.array([20.0, 22.0]), 50.0, 12)

@@ -36,6 +36,7 @@ def test_train_export_and_evaluate_from_the_command_line(tmp_path, capsys):
         main(evaluate)  # the paper's tank is not it
 
 
+@pytest.mark.slow  # test budget: resuming is tested in the fast tier (test_train.py)
 def test_resume_keeps_the_tank_it_started_with(tmp_path):
     from train.config import PPOConfig
     from train.loop import train_run
