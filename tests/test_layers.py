@@ -19,7 +19,7 @@ CORE = ("jaxheat", "jaxheat.params", "jaxheat.physics", "jaxheat.env", "jaxheat.
         "jaxheat.signals", "jaxheat.tariff", "jaxheat.data.derive_de_signals", "jaxheat.draws", "jaxheat.daily",
         "jaxheat.data.derive_vdi_draws", "jaxheat.reward", "jaxheat.plant", "jaxheat.stratified", "jaxheat.heatpump", "jaxheat.domain", "jaxheat.scenarios", "jaxheat.scenarios.base",
         "jaxheat.scenarios.tanks", "jaxheat.scenarios.paper", "jaxheat.scenarios.tariff", "jaxheat.scenarios.daily",
-        "jaxheat.fleet", "jaxheat.fleet_reference")
+        "jaxheat.fleet", "jaxheat.fleet_reference", "jaxheat.forecast")
 
 
 def layer(module: str) -> int:
