@@ -43,9 +43,8 @@ def generator_prior(generator=None) -> np.ndarray:
     from jaxheat.draws import DrawGenerator
 
     g = DrawGenerator() if generator is None else generator
-    litres_per_day = g.scale * sum(count * flow * minutes for _, count, flow, minutes in g.draw_types)
     weights = np.repeat(np.asarray(g.hourly_weights, np.float64), 2) / 2.0
-    return (litres_per_day * weights / weights.sum()).astype(np.float32)
+    return (g.mean_daily_l * weights / weights.sum()).astype(np.float32)
 
 
 def bin_litres(draw_l, steps_per_bin: int) -> np.ndarray:

@@ -103,6 +103,7 @@ def test_a_daily_policy_acts_the_same_exported_to_numpy(tiny_run, tmp_path):
         numpy_policy.act(np.zeros(4))
 
 
+@pytest.mark.slow  # test budget: the CLI trains and evaluates in the fast tier on the paper (test_train_cli) and a toy scenario (test_scenarios)
 def test_cli_evaluates_and_trains_on_the_daily_scenario(tiny_run, tmp_path, capsys):
     assert main(["evaluate", "--scenario", "daily", "--controller", "thermostat", "--n-tasks", "6", "--no-progress",
                  "--out", str(tmp_path / "t.csv")]) == 0
@@ -136,10 +137,12 @@ def test_daily_reproduction_writes_its_table_week_figure_and_readme(tiny_run, tm
     rows = list(csv.DictReader((out / "table.csv").open()))
     assert {r["days"] for r in rows} == {"vdi-4655-real", "generated", "vdi-4655-week"}
     real = {r["controller"]: r for r in rows if r["days"] == "vdi-4655-real"}
-    assert {"thermostat", "thermostat-50", "just-in-time", "ppo", "optimum", "mcts-mctx"} <= set(real)
+    assert {"thermostat", "thermostat-50", "thermostat-matched", "just-in-time", "ppo", "optimum", "mcts-mctx"} <= set(real)
+    assert float(real["thermostat-matched"]["cold_l"]) <= float(real["ppo"]["cold_l"])  # the comfort-matched baseline
     assert float(real["optimum"]["regret_pct"]) == 0.0 and float(real["thermostat"]["regret_pct"]) > 0
     assert json.loads((out / "summary.json").read_text())["targets"]["ceiling_pct"] > 0
-    assert "Targets" in (out / "README.md").read_text()
+    readme = (out / "README.md").read_text()
+    assert "Targets" in readme and "comfort-matched thermostat" in readme
 
 
 def test_more_days_than_the_real_ones_are_described_as_taken_in_turn(capsys):
@@ -148,3 +151,20 @@ def test_more_days_than_the_real_ones_are_described_as_taken_in_turn(capsys):
     assert main(["evaluate", "--scenario", "daily", "--controller", "thermostat", "--n-tasks", "300", "--no-optimum",
                  "--no-progress"]) == 0
     assert "300 days taken in turn from the 150 real VDI 4655 draw days" in capsys.readouterr().out
+
+
+def test_the_comfort_matched_thermostat_is_the_lowest_setpoint_that_serves_as_little_cold_water():
+    from jaxheat.comfort import comfort_matched_thermostat
+
+    params, tasks = daily.scenario_params(mass_kg=100.0), daily.held_out_tasks(12)  # a small tank: cold water at 60
+    cold = lambda setpoint: float(np.mean(evaluate(Thermostat(setpoint, 5.0), params, tasks,  # noqa: E731
+                                                   with_optimum=False)["cold_l"]))
+    target = cold(62.0)  # a controller that serves what the 62 degC thermostat serves
+    match = comfort_matched_thermostat(params, tasks, target, grid_c=(55.0, 70.0, 0.5))
+    assert match.matched and match.setpoint_c <= 62.0 and cold(match.setpoint_c) <= target
+    assert cold(match.setpoint_c - 0.5) > target  # the grid point below serves more
+    assert match.label == f"thermostat matched at {match.setpoint_c:g} degC"
+    unmatched = comfort_matched_thermostat(params, tasks, 1.0, grid_c=(78.0, 80.0, 1.0))  # 80 degC still serves ~7 L
+    assert (unmatched.matched, unmatched.setpoint_c) == (False, 80.0) and "unmatched" in unmatched.label
+    with pytest.raises(ValueError, match="cold_l must be a number of litres >= 0"):
+        comfort_matched_thermostat(params, tasks, -1.0)

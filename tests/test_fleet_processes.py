@@ -9,7 +9,6 @@ import sys
 import numpy as np
 import pytest
 
-from jaxheat.apps.cli import main
 from jaxheat.fleet import Coordinated, Event, fleet_signals, make_fleet, run_fleet
 
 # One process's part: the coordinated fleet of 97 homes (shares of 49 and 48) under a limit
@@ -70,6 +69,8 @@ def test_two_processes_run_the_coordinated_fleet_of_one_bit_for_bit(tmp_path):
 
 @pytest.mark.slow  # test budget: the command line's launch on 2 processes (the library's is in the fast tier)
 def test_the_fleet_command_on_two_processes_writes_the_files_of_one(tmp_path):
+    from jaxheat.apps.cli import main
+
     args = ["fleet", "--homes", "97", "--days", "1", "--event", "shed@17:2", "--controllers", "coordinated",
             "--no-progress"]
     port = _free_port()

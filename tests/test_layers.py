@@ -27,7 +27,7 @@ def layer(module: str) -> int:
         return 4
     if module == "train" or module.startswith("train."):
         return 3
-    if module in ("jaxheat.evaluate", "jaxheat.sweeps", "jaxheat.versus_ochre"):
+    if module in ("jaxheat.evaluate", "jaxheat.sweeps", "jaxheat.versus_ochre", "jaxheat.comfort"):
         return 2
     if module.startswith("jaxheat.controllers"):
         return 1

@@ -90,7 +90,7 @@ def test_latest_start_heuristic_is_close_to_optimal():
     assert ev["regret"].mean() < 0.02 and ev["on_target"].mean() > 0.9
 
 
-@pytest.mark.parametrize("policy", ["gumbel", "muzero"])
+@pytest.mark.parametrize("policy", ["gumbel", pytest.param("muzero", marks=pytest.mark.slow)])  # test budget
 def test_search_builds_exactly_the_tree_and_action_of_the_installed_mctx(policy):
     """Our search (mctx's public API, batched backup) against mctx's own policy functions.
 

@@ -24,10 +24,12 @@ import numpy as np  # noqa: E402
 from jaxheat import controllers, daily  # noqa: E402
 from jaxheat.apps.reproduce.report import stage  # noqa: E402
 from jaxheat.apps.reproduce.tariff_scenario import first_episodes, score  # noqa: E402
+from jaxheat.comfort import comfort_matched_thermostat  # noqa: E402
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner  # noqa: E402
 from jaxheat.evaluate import Evaluation, evaluate  # noqa: E402
 from jaxheat.io import atomic_write_text, write_table  # noqa: E402
 
+MATCHED = "thermostat-matched"  # the comfort-matched thermostat's row (jaxheat.comfort)
 STYLE = {"thermostat": "tab:red", "thermostat-50": "tab:orange", "just-in-time": "tab:green", "ppo": "tab:blue",
          "mcts-mctx": "tab:purple", "optimum": "black"}
 COLUMNS = ("days", "controller", "tasks", "heat_kwh", "net_heat_kwh", "elec_kwh", "peak_w", "drawn_l", "cold_l",
@@ -127,6 +129,8 @@ def run_daily(args, ppo, ppo_note: str, built: dict | None = None) -> int:
     mcts_tasks = jax.tree.map(lambda x: x[:args.mcts_days], real)
     held["mcts-mctx"] = score({"mcts-mctx": mcts}, params, mcts_tasks, args.seed,
                               optimum=first_episodes(held["optimum"], args.mcts_days))["mcts-mctx"]
+    match = comfort_matched_thermostat(params, real, float(np.mean(held["ppo"]["cold_l"])), key=jax.random.key(args.seed))
+    held[MATCHED] = match.evaluation  # the baseline of a fair saving: the thermostat that serves PPO's comfort
     rows = rows_of(held, "vdi-4655-real")
     print(f"      done ({time.time() - t:.1f} s)")
 
@@ -142,7 +146,7 @@ def run_daily(args, ppo, ppo_note: str, built: dict | None = None) -> int:
     write_table(out / "table.md", rows, COLUMNS)
     t = stage(5, n_stages, f"figure -> {out}/daily_week.png")
     week_figure(out / "daily_week.png", week, params, week_task)
-    write_readme(out, rows, ppo_note, args, time.time() - start)
+    write_readme(out, rows, ppo_note, args, time.time() - start, match)
     print(f"wrote {out}/ in {time.time() - start:.1f} s")
     return 0
 
@@ -158,8 +162,16 @@ def targets(rows: list[dict], days: str = "vdi-4655-real") -> dict:
                 met=ppo["net_saving_vs_thermostat_pct"] >= TARGET_SAVING_PCT and ppo["cold_l"] <= thermostat["cold_l"])
 
 
-def write_readme(out: Path, rows: list[dict], ppo_note: str, args, wall_s: float) -> None:
+def matched_saving(rows: list[dict], days: str = "vdi-4655-real") -> float:
+    """PPO's net-energy saving in % of the comfort-matched thermostat's, on ``days``."""
+    row = {r["controller"]: r for r in rows if r["days"] == days}
+    return round(100.0 * (1.0 - row["ppo"]["net_heat_kwh"] / row[MATCHED]["net_heat_kwh"]), 2)
+
+
+def write_readme(out: Path, rows: list[dict], ppo_note: str, args, wall_s: float, match) -> None:
     goal = targets(rows)
+    goal["matched_setpoint_c"], goal["matched"] = match.setpoint_c, match.matched
+    goal["saving_vs_matched_pct"] = matched_saving(rows)
     mcts = next(r for r in rows if r["days"] == "vdi-4655-real" and r["controller"] == "mcts-mctx")
     week = {r["controller"]: r for r in rows if r["days"] == "vdi-4655-week"}
     lines = [
@@ -178,6 +190,9 @@ def write_readme(out: Path, rows: list[dict], ppo_note: str, args, wall_s: float
         f"{TARGET_SAVING_PCT:.0f}%), {goal['cold_l']:.2f} L a day below 45 °C against the thermostat's "
         f"{goal['thermostat_cold_l']:.2f} L (target: no more): **{'met' if goal['met'] else 'NOT met'}**. "
         f"Regret against the optimum: {goal['regret_pct']:.1f}% of its mean |return|.",
+        f"- Against the comfort-matched thermostat (the lowest setpoint on a 0.5 °C grid, deadband 5 K, that "
+        f"serves no more litres below 45 °C than PPO; `{MATCHED}`, {match.label}): PPO's net energy is "
+        f"{goal['saving_vs_matched_pct']:.1f}% below it. PPO reads the day's own draws ahead (a perfect forecast).",
         f"- The optimum (known draws; the ceiling): {goal['ceiling_pct']:.1f}% below the thermostat.",
         f"- mctx MCTS on the known model ({args.mcts_simulations} simulations, just-in-time rollouts, {mcts['tasks']} days): "
         f"regret {mcts['regret_pct']:.1f}%, {mcts['cold_l']:.2f} L below 45 °C.",
