@@ -130,7 +130,8 @@ def run_daily(args, ppo, ppo_note: str, built: dict | None = None) -> int:
     held["mcts-mctx"] = score({"mcts-mctx": mcts}, params, mcts_tasks, args.seed,
                               optimum=first_episodes(held["optimum"], args.mcts_days))["mcts-mctx"]
     match = comfort_matched_thermostat(params, real, float(np.mean(held["ppo"]["cold_l"])), key=jax.random.key(args.seed))
-    held[MATCHED] = match.evaluation  # the baseline of a fair saving: the thermostat that serves PPO's comfort
+    held[MATCHED] = evaluate(controllers.Thermostat(match.setpoint_c, 5.0), params, real, jax.random.key(args.seed),
+                             optimum=held["optimum"])  # the baseline of a fair saving: PPO's comfort, with regret
     rows = rows_of(held, "vdi-4655-real")
     print(f"      done ({time.time() - t:.1f} s)")
 
