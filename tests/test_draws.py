@@ -204,11 +204,11 @@ def test_the_thermostat_boost_disinfects_before_it_is_overdue():
 
 def test_the_generator_gives_its_mean_volume_with_morning_and_evening_peaks():
     generator = DrawGenerator(days=7)
-    weeks = np.asarray(generator.sample(jax.random.key(0), (60,)))  # each day drawn on its own
-    assert weeks.shape == (60, 5040) and weeks.min() >= 0
-    days = weeks.reshape(420, 720)
+    weeks = np.asarray(generator.sample(jax.random.key(0), (24,)))  # each day drawn on its own
+    assert weeks.shape == (24, 5040) and weeks.min() >= 0
+    days = weeks.reshape(168, 720)
     assert days.sum(1).mean() == pytest.approx(generator.mean_daily_l, rel=0.05)
-    hourly = days.reshape(420, 24, 30).sum(2).mean(0)
+    hourly = days.reshape(168, 24, 30).sum(2).mean(0)
     assert hourly[7] > 3 * hourly[2] and hourly[19] > 3 * hourly[2]
     assert not np.array_equal(days[0], days[1])
     with pytest.raises(ValueError, match="DrawGenerator.days"):

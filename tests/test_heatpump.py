@@ -109,6 +109,7 @@ def test_a_cold_tank_gets_the_backup_element_and_a_locked_out_compressor_the_low
     assert int(state.plant.device) == COMPRESSOR and 5.0 < infos[0]["elec_wh"] < 15.0
 
 
+@pytest.mark.slow  # test budget: test_plant.py steps a three-action tank in the fast tier
 def test_in_the_three_action_mode_the_controller_picks_the_device_and_pays_for_it(tmp_path):
     """HeatPumpModeParams: 1 runs the compressor, 2 the lower element; locked out, 1 runs
     nothing; the minimum run holds the compressor; a step's reward is its own device's cost,

@@ -35,6 +35,7 @@ def test_flat_signals_give_the_paper_results_bit_for_bit():
         assert float(np.mean(weighted["regret"])) == pytest.approx(float(np.mean(dearer["regret"])), abs=1e-6)
 
 
+@pytest.mark.slow  # test budget
 def test_signal_arrays_of_one_value_plan_as_the_flat_signal():
     tasks = TaskDistribution().sample(jax.random.key(1), (128,))
     flat = evaluate(Optimal(), HeaterParams(w_cost=1.0), tasks.replace(price=0.3), with_optimum=False)

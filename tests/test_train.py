@@ -28,6 +28,7 @@ def test_same_seed_and_config_give_bit_identical_metrics():
     assert any(not np.array_equal(x, y) for x, y in zip(leaves(a_state.network), leaves(c_state.network)))
 
 
+@pytest.mark.slow  # test budget: the corpus pins the first PPO updates bit for bit in the fast tier
 def test_chunked_run_equals_the_single_jitted_train(tmp_path):
     train = make_train(TINY)
     whole, _ = jax.jit(train)(jax.random.key(TINY.seed))
@@ -148,7 +149,6 @@ def test_a_run_keeps_its_observation_normalisation(tmp_path):
         PPOConfig(obs_scale=(1.0, 0.0, 1.0, 1.0))
 
 
-@pytest.mark.slow  # test budget: test_train_hardening runs --num-seeds in the fast tier
 def test_multi_seed_run_trains_every_seed_and_each_can_be_loaded(tmp_path):
     config = PPOConfig(**{**TINY.to_dict(), "hidden": TINY.hidden, "num_seeds": 2})
     final = train_run(config, tmp_path / "run", progress=False)

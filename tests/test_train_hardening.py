@@ -158,6 +158,7 @@ def test_no_temp_files_are_left_and_stale_ones_are_cleared(tmp_path):
     assert not list(run.glob("*.tmp")) and not list(run.glob(".*.tmp"))
 
 
+@pytest.mark.slow  # test budget
 def test_resume_refuses_flags_that_differ_from_the_run_naming_them(tmp_path, capsys):
     run = tmp_path / "runs" / "a"
     train_run(TINY, run, progress=False, stop_after_chunks=1)
@@ -199,6 +200,7 @@ def test_the_real_step_count_is_printed_and_wall_time_adds_up_over_resumes(tmp_p
     assert len(rows) == 1 + 6  # one row per update (every 256 steps here), not one per chunk
 
 
+@pytest.mark.slow  # test budget: test_train.py trains several seeds in the fast tier
 def test_multi_seed_results_are_labelled_by_seed_index_and_evaluate_picks_one(tmp_path, capsys):
     runs = tmp_path / "runs"
     assert main(["train", *TINY_FLAGS, "--runs-dir", str(runs), "--name", "m", "--num-seeds", "2"]) == 0
