@@ -428,6 +428,10 @@ class Thermostats:
     deadband_c: float = struct.field(pytree_node=False, default=5.0)
     coupled = False
 
+    def setpoints(self, params, now: Now):
+        """(setpoint, deadband) per home at this step: its own, whatever the signals."""
+        return jnp.full(jnp.shape(now.event), self.setpoint_c), jnp.full(jnp.shape(now.event), self.deadband_c)
+
     def act(self, params, state: FleetState, now: Now):
         env = state.env_state
         return _thermostat(env.temp_c, self.setpoint_c, self.deadband_c, env.last_action)
@@ -513,7 +517,7 @@ class Coordinated:
     def act(self, params, state: FleetState, now: Now):
         requests = self.inner.act(params, state, now)
         env = state.env_state
-        setpoint = self.inner.setpoints(params, now)[0] if hasattr(self.inner, "setpoints") else self.inner.setpoint_c
+        setpoint = self.inner.setpoints(params, now)[0]
         priority = priority_bins(params, env.temp_c, setpoint)
         units = state.homes.power_units * state.homes.weight
         return project_onto_limit(requests, units, priority, now.limit_units, self.axis_name)
@@ -596,7 +600,7 @@ class Tracking:
     def act(self, params, state: FleetState, now: Now):
         env, homes = state.env_state, state.homes
         requests = self.inner.act(params, state, now)
-        setpoint = self.inner.setpoints(params, now)[0] if hasattr(self.inner, "setpoints") else self.inner.setpoint_c
+        setpoint = self.inner.setpoints(params, now)[0]
         priority = priority_bins(params, env.temp_c, setpoint)
         units = homes.power_units * homes.weight
         cap = jnp.minimum(now.limit_units, now.target_units)
@@ -828,7 +832,6 @@ def run_fleet(fleet: Fleet, controller, signals: FleetSignals, days: int, *, blo
     included, are summed over processes in integers (``psum``): the same loads, histograms,
     decisions and per-home litres and temperatures, bit for bit, as one process (per-home
     energy sums to float32 rounding); every process gets the whole :class:`FleetRun`."""
-    from tqdm.auto import tqdm
 
     if not isinstance(days, (int, np.integer)) or isinstance(days, bool) or days < 1:
         raise ValueError(f"days must be an integer >= 1, got {days!r}")
@@ -850,19 +853,8 @@ def run_fleet(fleet: Fleet, controller, signals: FleetSignals, days: int, *, blo
     kinds = type_signature(controller)
     day = lambda p, st: _run_day(p, st, controller, signals, jnp.asarray(fleet.bank), fleet.seed, per_day, block,  # noqa: E731
                                  kinds)
-    loads, hists = [], []
-    for _ in tqdm(range(days), desc="fleet days", unit="day", disable=None if progress is None else not progress):
-        state, (load, hist) = day(params, state)
-        loads.append(np.asarray(load, np.int64))
-        hists.append(np.asarray(hist, np.int64))
-    totals = state.tally
-    per_home = {name: np.asarray(getattr(totals, name))[:n] for name in ("cold_l", "draw_l", "elec_wh", "heat_wh",
-                                                                         "deficit_cl")}
-    per_home["final_temp_c"] = np.asarray(totals.env_state.temp_c)[:n]
-    per_home["group"] = np.asarray(fleet.homes.group)
-    return FleetRun(load_units=np.concatenate(loads), temp_hist=np.concatenate(hists),
-                    limit_units=np.asarray(signals.limit_units[:days * per_day], np.int64), per_home=per_home,
-                    dt_s=float(np.asarray(fleet.params.dt_s)), num_homes=n, days=int(days))
+    state, loads, hists = _run_days(lambda st: day(params, st), state, days, progress)
+    return _fleet_run(fleet, signals, days, loads, hists, jax.tree.map(np.asarray, _per_home_totals(state)))
 
 
 PNNL_SHED_KW = 1.64  # per resistance heater, PNNL's CTA-2045 lab tests, for 4.5 kW US elements
@@ -904,11 +896,39 @@ def compare_runs(run: FleetRun, baseline: FleetRun, events: Sequence[Event] = ()
     return out
 
 
+def _run_days(day, state, days: int, progress):
+    """``day(state) -> (state, (load, hist))`` for ``days`` days, with a bar; the records as int64 NumPy."""
+    from tqdm.auto import tqdm
+
+    loads, hists = [], []
+    for _ in tqdm(range(days), desc="fleet days", unit="day", disable=None if progress is None else not progress):
+        state, (load, hist) = day(state)
+        loads.append(np.asarray(load.addressable_data(0), np.int64))  # a replicated result: this process's copy
+        hists.append(np.asarray(hist.addressable_data(0), np.int64))
+    return state, loads, hists
+
+
+def _per_home_totals(state: FleetState) -> dict:
+    """What a run reports per home (with each home's weight, to drop the padding)."""
+    totals = state.tally
+    out = {name: getattr(totals, name) for name in ("cold_l", "draw_l", "elec_wh", "heat_wh", "deficit_cl")}
+    return {**out, "final_temp_c": totals.env_state.temp_c, "weight": state.homes.weight}
+
+
+def _fleet_run(fleet: Fleet, signals: FleetSignals, days: int, loads, hists, totals: dict) -> FleetRun:
+    real = np.asarray(totals.pop("weight")) > 0
+    per_home = {name: np.asarray(values)[real] for name, values in totals.items()}
+    per_home["group"] = np.asarray(fleet.homes.group)
+    return FleetRun(load_units=np.concatenate(loads), temp_hist=np.concatenate(hists),
+                    limit_units=np.asarray(signals.limit_units[:days * fleet.steps_per_day], np.int64),
+                    per_home=per_home, dt_s=float(np.asarray(fleet.params.dt_s)), num_homes=fleet.num_homes,
+                    days=int(days))
+
+
 def _run_fleet_processes(fleet: Fleet, controller, signals: FleetSignals, days: int, progress) -> FleetRun:
     """:func:`run_fleet` with the homes sharded over every device of every process."""
     from jax.experimental import multihost_utils
     from jax.sharding import Mesh, NamedSharding, PartitionSpec
-    from tqdm.auto import tqdm
 
     devices = jax.devices()
     mine = [i for i, d in enumerate(devices) if d.process_index == jax.process_index()]
@@ -932,20 +952,8 @@ def _run_fleet_processes(fleet: Fleet, controller, signals: FleetSignals, days: 
     homes = PartitionSpec("homes")
     run = jax.jit(jax.shard_map(lambda leaves, s: day(rebuild(leaves), s, controller, signals, fleet.bank), mesh=mesh,
                                 in_specs=([homes] * len(home_leaves), homes), out_specs=(homes, PartitionSpec())))
-    loads, hists = [], []
-    for _ in tqdm(range(days), desc="fleet days", unit="day",
-                  disable=(None if progress is None else not progress) or jax.process_index() != 0):
-        state, (load, hist) = run(home_leaves, state)
-        loads.append(np.asarray(load.addressable_data(0), np.int64))
-        hists.append(np.asarray(hist.addressable_data(0), np.int64))
-    totals = state.tally
-    gathered = {name: getattr(totals, name) for name in ("cold_l", "draw_l", "elec_wh", "heat_wh", "deficit_cl")}
-    gathered["final_temp_c"] = totals.env_state.temp_c
-    gathered["weight"] = state.homes.weight
-    gathered = jax.tree.map(lambda x: np.asarray(multihost_utils.process_allgather(x, tiled=True)), gathered)
-    real = gathered.pop("weight") > 0
-    per_home = {name: values[real] for name, values in gathered.items()}
-    per_home["group"] = np.asarray(fleet.homes.group)
-    return FleetRun(load_units=np.concatenate(loads), temp_hist=np.concatenate(hists),
-                    limit_units=np.asarray(signals.limit_units[:days * per_day], np.int64), per_home=per_home,
-                    dt_s=float(np.asarray(fleet.params.dt_s)), num_homes=n, days=int(days))
+    state, loads, hists = _run_days(lambda st: run(home_leaves, st), state, days,
+                                    False if jax.process_index() != 0 else progress)
+    gathered = jax.tree.map(lambda x: np.asarray(multihost_utils.process_allgather(x, tiled=True)),
+                            _per_home_totals(state))
+    return _fleet_run(fleet, signals, days, loads, hists, gathered)

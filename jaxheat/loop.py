@@ -75,9 +75,9 @@ def block_size_for(num_episodes: int) -> int | None:
     """The default block for a batch of ``num_episodes``: ``None`` (one pass) for fewer than
     ``4 * BLOCK_EPISODES``, else the multiple of 16 nearest above ``num_episodes / k`` for
     the ``k`` blocks of about ``BLOCK_EPISODES`` each (so padding is at most 15 per block).
-    Measured in ``bench/env_throughput.py``: at 1M tanks blocks of 4k-16k run about 1.7-1.9x
-    the unblocked scan; at 16k the batch's state sits in cache anyway, and blocks only add
-    loop overhead."""
+    Measured on 2 cores (``bench/env_throughput.py``): at 1M tanks blocks of 8k-16k ran 1.4-1.9x
+    the unblocked scan across runs (1.55x in the last benchmark); at 16k the batch's state
+    sits in cache anyway, and blocks only add loop overhead."""
     if num_episodes < 4 * BLOCK_EPISODES:
         return None
     blocks = -(-num_episodes // BLOCK_EPISODES)
