@@ -24,6 +24,8 @@ BENCHES = [
     ["bench/validate_ochre.py"],
     ["bench/plant_speed.py"],
     ["bench/stratified_daily.py"],
+    ["bench/fleet.py"],
+    ["bench/forecasters.py"],
 ]
 
 
