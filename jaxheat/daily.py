@@ -104,14 +104,34 @@ def week_task(region: int = 4, season: str = "W") -> Task:
 
 TASK_SPECS = ("week:REGION:SEASON (a real VDI 4655 week, Monday to Sunday: region 1-15, season W, U or S, "
               "e.g. week:4:W)", "draws:FILE.csv (your own draws: a 'litres' column, one row per 120 s step, and "
-              "optionally the air's 'ambient_c' and 'wetbulb_c' in each step)")
+              "optionally the air's 'ambient_c' and 'wetbulb_c' in each step)",
+              "minutes:FILE.csv (a household's draws as litres per minute, one row per minute, the format of the "
+              "OCHRE validation; summed into steps of dt_s; jaxheat evaluate --draws FILE.csv)")
+MINUTE_S = 60.0
+
+
+def minutes_to_steps(litres_per_minute, dt_s: float = 120.0) -> np.ndarray:
+    """Litres drawn in each minute as litres in each step of ``dt_s`` (a whole number of
+    minutes): the sum over the step's minutes. ``ValueError`` if the minutes do not fill
+    whole steps."""
+    litres = np.asarray(litres_per_minute, np.float64)
+    per_step = dt_s / MINUTE_S
+    if per_step < 1 or abs(per_step - round(per_step)) > 1e-9:
+        raise ValueError(f"minutes sum into steps of whole minutes: dt_s {dt_s:g} s is not")
+    per_step = int(round(per_step))
+    if litres.size == 0 or litres.size % per_step:
+        raise ValueError(f"{litres.size} minutes of draws are not a whole number of {dt_s:g} s steps "
+                         f"({per_step} minutes each): give whole steps")
+    return litres.reshape(-1, per_step).sum(1).astype(np.float32)
 
 
 def tasks_from_spec(spec: str) -> Task:
     """One continuing task from 55 degC named by ``spec`` (see :data:`TASK_SPECS`):
     ``week:4:W`` is :func:`week_task`; ``draws:FILE.csv`` runs the draws of a CSV, as long
     as it is (a day, a week, a year), with the state carried from step to step, and its
-    ``ambient_c`` and ``wetbulb_c`` columns, where it has them, as the task's conditions."""
+    ``ambient_c`` and ``wetbulb_c`` columns, where it has them, as the task's conditions;
+    ``minutes:FILE.csv`` a household's litres per minute summed into 120 s steps
+    (:func:`minutes_to_steps`)."""
     kind, _, rest = str(spec).partition(":")
     if kind == "week":
         region, _, season = rest.partition(":")
@@ -122,4 +142,6 @@ def tasks_from_spec(spec: str) -> Task:
         columns = read_step_csv(rest)
         task = day_tasks(columns.pop("litres")[None])
         return task.replace(**{name: values[None].astype(np.float32) for name, values in columns.items()})
+    if kind == "minutes" and rest:
+        return day_tasks(minutes_to_steps(read_step_csv(rest, optional=())["litres"], float(HeaterParams().dt_s))[None])
     raise ValueError(f"tasks {spec!r}: give one of {'; '.join(TASK_SPECS)}")

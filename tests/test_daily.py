@@ -168,3 +168,22 @@ def test_the_comfort_matched_thermostat_is_the_lowest_setpoint_that_serves_as_li
     assert (unmatched.matched, unmatched.setpoint_c) == (False, 80.0) and "unmatched" in unmatched.label
     with pytest.raises(ValueError, match="cold_l must be a number of litres >= 0"):
         comfort_matched_thermostat(params, tasks, -1.0)
+
+
+def test_a_households_draws_per_minute_run_as_one_continuing_task(tmp_path, capsys):
+    minutes = np.zeros(1440)
+    minutes[[420, 421, 422, 1200]] = [8.0, 8.0, 8.0, 5.5]  # a 3-minute shower at 07:00 and a tap at 20:00
+    path = tmp_path / "home.csv"
+    path.write_text("litres\n" + "\n".join(f"{v:g}" for v in minutes) + "\n")
+    steps = daily.minutes_to_steps(minutes)
+    assert steps.shape == (720,) and steps[210] == 16.0 and steps[211] == 8.0 and steps.sum() == minutes.sum()
+    out = tmp_path / "t.json"
+    assert main(["evaluate", "--scenario", "daily", "--controller", "thermostat", "--draws", str(path), "--no-optimum",
+                 "--no-progress", "--out", str(out)]) == 0
+    assert "29.5 L drawn" in capsys.readouterr().out  # the one task's totals line
+    assert json.loads(out.read_text())[0]["draw_l_mean"] == pytest.approx(29.5)
+    path.write_text("litres\n" + "\n".join(["1"] * 1441) + "\n")
+    with pytest.raises(SystemExit, match="1441 minutes of draws are not a whole number of 120 s steps"):
+        main(["evaluate", "--scenario", "daily", "--draws", str(path), "--no-optimum"])
+    with pytest.raises(SystemExit, match="--draws FILE is --tasks minutes:FILE; give one of them"):
+        main(["evaluate", "--scenario", "daily", "--draws", str(path), "--tasks", "week:4:W"])

@@ -156,6 +156,10 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_evaluate(args) -> int:
+    if getattr(args, "draws", None) is not None:
+        if args.tasks is not None:
+            raise SystemExit("error: --draws FILE is --tasks minutes:FILE; give one of them")
+        args.tasks = f"minutes:{args.draws}"
     if args.tasks is not None and getattr(args, "n_tasks_given", False):
         raise SystemExit("error: --tasks names the tasks; give it or --n-tasks, not both")
     if args.n_tasks < 1:
@@ -294,6 +298,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tasks", metavar="SPEC", default=None,
                    help="tasks the scenario names, instead of --n-tasks random ones (`jaxheat scenarios` lists "
                         "them), e.g. --scenario daily --tasks week:4:W (a real VDI 4655 week) or draws:FILE.csv")
+    p.add_argument("--draws", metavar="FILE.csv", default=None,
+                   help="a household's draws as litres per minute (a 'litres' column, one row per minute, the "
+                        "OCHRE validation's format), summed into the scenario's steps and run as one continuing "
+                        "task: --tasks minutes:FILE.csv (daily scenarios)")
     p.add_argument("--out", help="write per-task metrics (.csv) or the summary (.json)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (shown on a terminal otherwise)")
     p.set_defaults(func=cmd_evaluate)
