@@ -92,15 +92,21 @@ class DrawGenerator:
             count = jax.random.poisson(k_n, per_day)
             hour = jax.random.categorical(k_h, log_weights, shape=(slots,))
             start = ((hour + jax.random.uniform(k_u, (slots,))) * (3600.0 / self.dt_s)).astype(jnp.int32)
-            length = max(1, int(np.ceil(minutes * 60.0 / self.dt_s)))
-            per_step = self.scale * flow * minutes / length
-            live = jnp.arange(slots) < count
-            idx = (start[:, None] + jnp.arange(length)[None, :]) % steps  # a late draw wraps to the morning
-            day = day.at[idx.reshape(-1)].add(jnp.repeat(jnp.where(live, per_step, 0.0), length))
+            day = place_draws(day, start, jnp.arange(slots) < count, self.scale * flow, minutes, self.dt_s)
         return day
 
     def sample(self, key: jax.Array, shape: tuple[int, ...] = ()) -> jax.Array:
         return _sample(self, key, tuple(int(n) for n in shape))
+
+
+def place_draws(day, start, live, flow_l_per_min, minutes: float, dt_s: float):
+    """``day`` (litres per step) with a draw of ``flow * minutes`` litres spread evenly over
+    its steps from each ``start`` step where ``live``; a late draw wraps to the morning."""
+    steps = day.shape[-1]
+    length = max(1, int(np.ceil(minutes * 60.0 / dt_s)))
+    per_step = flow_l_per_min * minutes / length
+    idx = (start[:, None] + jnp.arange(length)[None, :]) % steps
+    return day.at[idx.reshape(-1)].add(jnp.repeat(jnp.where(live, per_step, 0.0), length))
 
 
 @partial(jax.jit, static_argnames=("shape",))
@@ -110,6 +116,75 @@ def _sample(generator: DrawGenerator, key: jax.Array, shape: tuple[int, ...]) ->
     keys = jax.random.split(key, n * generator.days)
     days = jax.vmap(generator._day)(keys).reshape(n, generator.horizon)
     return days.reshape(shape + (generator.horizon,))
+
+
+@struct.dataclass
+class HouseholdGenerator:
+    """Weeks of households whose habits persist, so that a home's history tells about its
+    next days (the VDI weeks repeat exactly; :class:`DrawGenerator`'s days are independent).
+
+    A household is drawn once: its clock (its draws come ``shift_h`` hours from the
+    generator's profile, uniform in +-1.5 h), its volume factor (uniform 0.6-1.4 on every
+    draw type's count), its showers a day (uniform 0.5-2.0, in place of the generator's 1.2)
+    and its bath days (each day of the week with probability 0.2; a bath those days at its
+    evening peak, 19 h + its shift). Each day then draws the generator's draw types with
+    those counts (Poisson), at times from the generator's hourly profile moved by the
+    household's shift, plus that day's own noise (normal, 0.25 h, the same for the day's
+    draws). ``sample(key, shape) -> [*shape, weeks * 7 * 86400 / dt_s]``; week 1 starts on
+    a Monday."""
+
+    weeks: int = struct.field(pytree_node=False, default=1)
+    dt_s: float = struct.field(pytree_node=False, default=120.0)
+
+    def __post_init__(self):
+        if isinstance(self.weeks, bool) or not isinstance(self.weeks, (int, np.integer)) or not 1 <= self.weeks <= 52:
+            raise ValueError(f"HouseholdGenerator.weeks must be an integer in [1, 52], got {self.weeks!r}")
+        if not (np.isfinite(self.dt_s) and self.dt_s > 0 and (DAY_S / self.dt_s).is_integer()):
+            raise ValueError(f"HouseholdGenerator.dt_s must divide a day (86400 s) into whole steps, got {self.dt_s!r}")
+
+    def sample(self, key: jax.Array, shape: tuple[int, ...] = ()) -> jax.Array:
+        return _households(self, key, tuple(int(n) for n in shape))
+
+    def household_week(self, key):
+        """One household: litres per step over its weeks."""
+        base = DrawGenerator(dt_s=self.dt_s)
+        steps = int(DAY_S / self.dt_s)
+        k_shift, k_volume, k_showers, k_bath, k_days = jax.random.split(key, 5)
+        shift_h = jax.random.uniform(k_shift, (), minval=-1.5, maxval=1.5)
+        volume = jax.random.uniform(k_volume, (), minval=0.6, maxval=1.4)
+        showers = jax.random.uniform(k_showers, (), minval=0.5, maxval=2.0)
+        bath_days = jax.random.bernoulli(k_bath, 0.2, (7,))
+        log_weights = jnp.log(jnp.asarray(base.hourly_weights, jnp.float32) + 1e-30)
+        per_step_h = 3600.0 / self.dt_s
+
+        def one_day(day_key, weekday):
+            k_noise, k_types, k_bath_time = jax.random.split(day_key, 3)
+            offset_h = shift_h + 0.25 * jax.random.normal(k_noise, ())
+            day = jnp.zeros(steps, jnp.float32)
+            for k, (name, per_day, flow, minutes) in enumerate(base.draw_types):
+                if name == "bath":
+                    continue  # baths come on the household's bath days only
+                rate = volume * (showers if name == "shower" else per_day)
+                slots = int(np.ceil(2.0 * 1.4 * per_day + 5 * np.sqrt(2.0 * 1.4 * per_day) + 2))
+                k_n, k_h, k_u = jax.random.split(jax.random.fold_in(k_types, k), 3)
+                hour = jax.random.categorical(k_h, log_weights, shape=(slots,))
+                start = jnp.mod((hour + jax.random.uniform(k_u, (slots,)) + offset_h) * per_step_h, steps)
+                day = place_draws(day, start.astype(jnp.int32), jnp.arange(slots) < jax.random.poisson(k_n, rate),
+                                  flow, minutes, self.dt_s)
+            _, _, bath_flow, bath_minutes = next(t for t in base.draw_types if t[0] == "bath")
+            bath_start = jnp.mod((19.0 + offset_h + 0.5 * jax.random.uniform(k_bath_time, (1,))) * per_step_h, steps)
+            return place_draws(day, bath_start.astype(jnp.int32), bath_days[weekday][None], bath_flow, bath_minutes,
+                               self.dt_s)
+
+        days = 7 * self.weeks
+        return jax.vmap(one_day)(jax.random.split(k_days, days), jnp.arange(days) % 7).reshape(-1)
+
+
+@partial(jax.jit, static_argnames=("shape",))
+def _households(generator: HouseholdGenerator, key: jax.Array, shape: tuple[int, ...]) -> jax.Array:
+    n = int(np.prod(shape)) if shape else 1
+    weeks = jax.vmap(generator.household_week)(jax.random.split(key, n))
+    return weeks.reshape(shape + (weeks.shape[-1],))
 
 
 @struct.dataclass

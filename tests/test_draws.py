@@ -227,3 +227,20 @@ def test_the_real_vdi_days_are_whole_days_of_litres():
     assert DrawBank(draws).sample(jax.random.key(0), (5,)).shape == (5, 720)
     with pytest.raises(ValueError, match="persons"):
         load_vdi_4655(persons=0)
+
+
+@pytest.mark.slow  # test budget: compiling the household generator takes about 5 s
+def test_a_household_keeps_its_habits_from_week_to_week():
+    from jaxheat.draws import HouseholdGenerator
+
+    weeks = np.asarray(HouseholdGenerator(weeks=2).sample(jax.random.key(0), (24,)))
+    assert weeks.shape == (24, 2 * 5040) and weeks.min() >= 0
+    hourly = weeks.reshape(24, 14, 24, 30).sum(3)
+    first, second = hourly[:, :7].mean(1), hourly[:, 7:].mean(1)
+    within = np.mean([np.corrcoef(first[h], second[h])[0, 1] for h in range(24)])
+    across = np.mean([np.corrcoef(first[h], second[(h + 1) % 24])[0, 1] for h in range(24)])
+    assert within > across + 0.1  # its own second week looks more like its first than another home's does
+    daily_l = weeks.reshape(24, 14, 720).sum(2)
+    assert 60 < daily_l.mean() < 250 and not np.array_equal(daily_l[0, 0], daily_l[0, 1])
+    with pytest.raises(ValueError, match="HouseholdGenerator.weeks must be an integer in \\[1, 52\\]"):
+        HouseholdGenerator(weeks=0)
