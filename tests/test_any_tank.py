@@ -94,6 +94,7 @@ def tank_policy():
     return PPOPolicy.from_config(init_network(network, jax.random.key(3)), config)
 
 
+@pytest.mark.slow  # test budget: test_train.py checks the NumPy export in the fast tier
 def test_numpy_export_acts_like_the_policy_on_every_tank(tmp_path):
     policy = tank_policy()
     tanks = TankDistribution().sample(jax.random.key(5), (256,))

@@ -12,9 +12,10 @@ from jaxheat.controllers.ucb_mcts import UcbMcts
 from jaxheat.evaluate import evaluate
 
 
-@pytest.mark.parametrize("policy, leaf", [("gumbel", "random"), ("gumbel", "rollout")] + [  # the rest: test budget
-    pytest.param(p, leaf, marks=pytest.mark.slow) for p, leaf in (("gumbel", "zero"), ("muzero", "zero"),
-                                                                  ("muzero", "random"), ("muzero", "rollout"))])
+@pytest.mark.parametrize("policy, leaf", [("gumbel", "rollout")] + [  # the rest: test budget
+    pytest.param(p, leaf, marks=pytest.mark.slow) for p, leaf in (("gumbel", "zero"), ("gumbel", "random"),
+                                                                  ("muzero", "zero"), ("muzero", "random"),
+                                                                  ("muzero", "rollout"))])
 def test_planner_returns_valid_actions_and_never_steps_past_the_deadline(policy, leaf):
     planner = MctsPlanner.create(MctsConfig(num_simulations=8, policy=policy, leaf=leaf, num_rollouts=2))
     tasks = Task(np.array([20.0, 25.0, 15.0]), 40.0, np.array([3, 7, 5]))
@@ -34,6 +35,7 @@ def test_planner_is_reproducible_for_a_fixed_key():
     np.testing.assert_array_equal(a.trajectory["action"], b.trajectory["action"])
 
 
+@pytest.mark.slow  # test budget: the exact-tree test pins the search in the fast tier
 def test_terminal_transitions_have_discount_zero_in_the_search():
     planner = MctsPlanner.create(MctsConfig(num_simulations=6, leaf="zero")).prepare(HeaterParams(), 1)
     state, _ = jaxheat.reset(jax.random.key(0), HeaterParams(), Task(20.0, 60.0, 1))

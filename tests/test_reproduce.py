@@ -33,6 +33,7 @@ def test_reproduce_writes_the_table_figures_and_summary(tmp_path):
     assert "and 5 figures: `trajectory.png`, `energy_vs_t0.png`" in summary
 
 
+@pytest.mark.slow  # test budget: the reproduce test writes every figure in the fast tier
 def test_sweep_figures_mark_missed_targets_and_carry_readable_titles(tmp_path):
     import jax
     import matplotlib.image as mpimg

@@ -67,12 +67,14 @@ for c in (BangBang(), Optimal()):  # bang-bang: trajectories, with the optimum a
 def test_sharded_evaluation_equals_the_single_device_run_bit_for_bit(tmp_path):
     # Including per-episode params (a 41-tank mass sweep, 41 = a block of 32 and a remainder) and per-step trajectories: each
     # device runs whole blocks of episodes, so no episode takes XLA's scalar remainder path.
-    for devices in (1, 2):
+    runs = []
+    for devices in (1, 2):  # the two runs side by side (each process is mostly compiling)
         out = tmp_path / str(devices)
         out.mkdir()
         env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={devices}", JAX_PLATFORMS="cpu")
         code = SHARDED.replace("{OUT}", str(out)).replace("== 2", f"== {devices}")
-        subprocess.run([sys.executable, "-c", code], check=True, env=env)
+        runs.append(subprocess.Popen([sys.executable, "-c", code], env=env))
+    assert [run.wait(timeout=300) for run in runs] == [0, 0]
     for name in ("BangBang", "Optimal"):
         a, b = np.load(tmp_path / "1" / f"{name}.npz"), np.load(tmp_path / "2" / f"{name}.npz")
         for k in a.files:
