@@ -47,7 +47,8 @@ def test_every_registered_builtin_scenario_has_a_quality_test():
 # plant scenario -> (the energy it saves on: net heat or metered electricity, largest share of
 # the 60 C thermostat's, most cold litres a day). On 8 held-out days a 100k-step run measured 0.83x of the
 # thermostat's net heat and 0 L on the stratified tank, 0.44x of its electricity and 0 L on
-# the heat pump; never heating serves 14.6 L and 3.1 L cold a day, always heating 1.6x and 4x the energy.
+# the heat pump; the test's 50k-step run measured 0.86x and 0 L, 0.44x and 0 L on its 4 days;
+# never heating serves 14.6 L and 3.1 L cold a day, always heating 1.6x and 4x the energy.
 PLANT_LIMITS = {"daily-stratified": ("net_heat_wh", 0.95, 2.0), "daily-heat-pump": ("elec_wh", 0.8, 1.5)}
 
 
@@ -55,7 +56,7 @@ PLANT_LIMITS = {"daily-stratified": ("net_heat_wh", 0.95, 2.0), "daily-heat-pump
 def test_a_short_run_learns_on_each_plant_scenario(name):
     """The plants have no exact optimum: PPO is held to the 60 C thermostat instead."""
     energy, max_share, max_cold_l = PLANT_LIMITS[name]
-    config = PPOConfig(scenario=name, **{**SHORT, "total_timesteps": 100_000})
+    config = PPOConfig(scenario=name, **{**SHORT, "total_timesteps": 50_000})  # 100k measured too: see above
     params = scenario_params(config)
     runner, _ = jax.jit(make_train(config, params, scenario_distribution(config)))(jax.random.key(0))
     tasks = scenarios.make(name).held_out_tasks(4)
