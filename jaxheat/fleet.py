@@ -515,12 +515,15 @@ class Coordinated:
     coupled = True
 
     def act(self, params, state: FleetState, now: Now):
-        requests = self.inner.act(params, state, now)
-        env = state.env_state
+        return self.granted(params, state, now, now.limit_units)[0]
+
+    def granted(self, params, state: FleetState, now: Now, cap_units):
+        """``(actions, priority bins, units)``: the requests granted under ``cap_units``."""
         setpoint = self.inner.setpoints(params, now)[0]
-        priority = priority_bins(params, env.temp_c, setpoint)
+        priority = priority_bins(params, state.env_state.temp_c, setpoint)
         units = state.homes.power_units * state.homes.weight
-        return project_onto_limit(requests, units, priority, now.limit_units, self.axis_name)
+        requests = self.inner.act(params, state, now)
+        return project_onto_limit(requests, units, priority, cap_units, self.axis_name), priority, units
 
 
 @struct.dataclass
@@ -570,18 +573,10 @@ class PriceAware:
         return ((cheap | (temp < self.floor_c)) & (temp < self.ceiling_c)).astype(jnp.int32)
 
 
-@struct.dataclass
-class ShadowPrice:
-    """Homes answering a broadcast shadow price (``inner``, :class:`PriceAware` by default,
-    on ``signals.price``, set by :func:`shadow_prices`), held under the limit at every step
-    by the same projection as :class:`Coordinated`."""
-
-    inner: Any
-    axis_name: str | None = struct.field(pytree_node=False, default=None)
-    coupled = True
-
-    def act(self, params, state: FleetState, now: Now):
-        return Coordinated(inner=self.inner, axis_name=self.axis_name).act(params, state, now)
+# Homes answering a broadcast shadow price (a PriceAware ``inner``, on ``signals.price`` as
+# :func:`shadow_prices` sets it), held under the limit at every step: the coordinator's own
+# projection, so the same class.
+ShadowPrice = Coordinated
 
 
 @struct.dataclass
@@ -598,18 +593,13 @@ class Tracking:
     coupled = True
 
     def act(self, params, state: FleetState, now: Now):
-        env, homes = state.env_state, state.homes
-        requests = self.inner.act(params, state, now)
-        setpoint = self.inner.setpoints(params, now)[0]
-        priority = priority_bins(params, env.temp_c, setpoint)
-        units = homes.power_units * homes.weight
         cap = jnp.minimum(now.limit_units, now.target_units)
-        granted = project_onto_limit(requests, units, priority, cap, self.axis_name)
+        granted, priority, units = Coordinated(self.inner, self.axis_name).granted(params, state, now, cap)
         load = jnp.sum(jnp.where(granted != 0, units, 0))
         if self.axis_name is not None:
             load = jax.lax.psum(load, self.axis_name)
-        room = jnp.where(now.target_units < NO_LIMIT_UNITS, jnp.minimum(now.limit_units, now.target_units) - load, 0)
-        spare = ((granted == 0) & (env.temp_c < self.ceiling_c)).astype(jnp.int32)
+        room = jnp.where(now.target_units < NO_LIMIT_UNITS, cap - load, 0)
+        spare = ((granted == 0) & (state.env_state.temp_c < self.ceiling_c)).astype(jnp.int32)
         extra = project_onto_limit(spare, units, priority, jnp.maximum(room, 0), self.axis_name)
         return jnp.maximum(granted, extra)
 
