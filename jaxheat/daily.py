@@ -34,12 +34,14 @@ T0_RANGE_C = (45.0, 60.0)  # the tank at midnight
 EVAL_T0_C = 55.0
 W_COMFORT = 0.01  # reward per degree-litre below t_min_c
 W_COLD_L = 0.002  # and per litre below it: a litre served cold is unmet demand, however little below
+TAP_C = 40.0  # draws are litres at the tap at 40 degC, mixed down by a tempering valve (tap_c)
 
 
 def scenario_params(base: HeaterParams | None = None, **overrides) -> HeaterParams:
-    """The home tank as a continuing day: comfort-weighted reward, draw forecast of 6 hours in half hours."""
+    """The home tank as a continuing day: comfort-weighted reward, draw forecast of 6 hours in half
+    hours, tempered draws (litres at a 40 degC tap; ``tap_c=0`` for litres at the tank's temperature)."""
     settings = dict(continuing=True, draw_forecast_bins=FORECAST_BINS, draw_bin_steps=BIN_STEPS, w_comfort=W_COMFORT,
-                    w_cold_l=W_COLD_L)
+                    w_cold_l=W_COLD_L, tap_c=TAP_C)
     return home_tank(base, **{**settings, **overrides})
 
 

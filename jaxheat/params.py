@@ -43,6 +43,10 @@ class HeaterParams:
     t_min_c: Any = 45.0  # a draw served below this is unmet demand (comfort)
     w_comfort: Any = 0.0  # reward units per degree-litre served below t_min_c
     w_cold_l: Any = 0.0  # reward units per litre served below t_min_c (however little below)
+    # A tempering valve at the tap (jaxheat.plant.tempered_litres): a draw is litres at tap_c,
+    # mixed down from the tank's outlet with mains water; <= mains_c (the default 0): none, a
+    # draw takes its litres from the tank whatever its temperature.
+    tap_c: Any = 0.0
     legionella_c: Any = 60.0  # the tank disinfects when held at >= this ...
     legionella_hold_s: Any = 3600.0  # ... for this long without a break
     legionella_period_s: Any = 7 * 86400.0  # and must do so at least once per this period
@@ -368,6 +372,8 @@ def validate_params(params: HeaterParams) -> HeaterParams:
                f"in ({WATER_C[0]:g}, {WATER_C[1]:g}) degC (liquid water in a tank)", v[name])
     for name in ("legionella_hold_s", "legionella_period_s"):
         check_range(f"HeaterParams.{name}", v[name] > 0, "> 0", v[name])
+    check_range("HeaterParams.tap_c", (v["tap_c"] >= 0) & (v["tap_c"] < WATER_C[1]),
+                f"in [0, {WATER_C[1]:g}) degC (0, or at most mains_c: no tempering valve)", v["tap_c"])
     check_range("HeaterParams.eta", (v["eta"] > 0) & (v["eta"] <= 1), "in (0, 1]", v["eta"])
     check_range("HeaterParams.ambient_c", (v["ambient_c"] > AMBIENT_C[0]) & (v["ambient_c"] < AMBIENT_C[1]),
            f"in ({AMBIENT_C[0]:g}, {AMBIENT_C[1]:g}) degC (where a tank stands)", v["ambient_c"])

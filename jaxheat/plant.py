@@ -116,18 +116,23 @@ def tempered_litres(params, draw_l, outlet_c):
     valve set to ``params.tap_c``: ``V (tap_c - mains_c) / (T_out - mains_c)`` when the
     outlet ``T_out`` is hotter than the tap (mains water makes up the rest), else all ``V``
     (OCHRE's rule, with the outlet read before the step). Params without a valve
-    (``tap_c`` absent or ``<= mains_c``): ``draw_l`` itself."""
-    tap = getattr(params, "tap_c", None)
-    if tap is None:
-        return draw_l
+    (``tap_c <= mains_c``): ``draw_l`` itself. The one tempering formula of every plant."""
+    tap = params.tap_c
     valve = (tap > params.mains_c) & (outlet_c > tap)
     share = (tap - params.mains_c) / jnp.where(valve, outlet_c - params.mains_c, 1.0)
     return jnp.where(valve, draw_l * share, draw_l)
 
 
+def lumped_next_temp(params, temp_c, on, draw_l):
+    """The lumped tank one step on from ``temp_c``: :func:`transition_temp`, then the draw's
+    tank litres (:func:`tempered_litres`, at the outlet before the step) mixed in."""
+    return mix_draw(params, transition_temp(params, temp_c, on), tempered_litres(params, draw_l, temp_c))
+
+
 class LumpedTank(PlantModel):
     """The paper's one-node tank: heating and losses by :func:`transition_temp`, then the
-    step's draw mixed in by :func:`mix_draw`, served at the temperature before the step.
+    step's draw (its tank litres through the valve, :func:`tempered_litres`) mixed in by
+    :func:`mix_draw`, served at the temperature before the step.
     An on-step delivers ``eta*P*dt`` and meters ``P*dt``."""
 
     capabilities = frozenset({"closed_form"})
@@ -137,9 +142,8 @@ class LumpedTank(PlantModel):
 
     def step(self, params, state: LumpedState, action, draw_l) -> tuple[LumpedState, PlantStep]:
         on = (jnp.asarray(action) != 0).astype(jnp.float32)
-        temp = transition_temp(params, state.temp_c, on)
-        if draw_l is not None:
-            temp = mix_draw(params, temp, draw_l)
+        temp = (transition_temp(params, state.temp_c, on) if draw_l is None
+                else lumped_next_temp(params, state.temp_c, on, draw_l))
         f32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
         out = PlantStep(heat_wh=f32(on * params.step_heat_wh), elec_wh=f32(on * params.step_elec_wh),
                         elec_kwh=on * params.step_kwh, served_c=state.temp_c, duty=on)

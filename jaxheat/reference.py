@@ -33,6 +33,7 @@ DEFAULTS = dict(
     t_min_c=45.0,
     w_comfort=0.0,
     w_cold_l=0.0,
+    tap_c=0.0,
     legionella_c=60.0,
     legionella_hold_s=3600.0,
     legionella_period_s=7 * 86400.0,
@@ -50,7 +51,8 @@ class ReferenceHeaterEnv(gym.Env):
     drawn uniformly from its ``*_range`` at every reset. ``price`` (per kWh) and ``carbon``
     (gCO2 per kWh) are per-step sequences (default: 0 at every step), and so is ``draw_l``
     (litres drawn in each step, mixed in with mains water after heating and losses, served
-    at the temperature before the step); ``reset(options={"price": ..., "carbon": ...,
+    at the temperature before the step; with ``tap_c > mains_c`` litres at the tap, of
+    which the tank gives ``V (tap_c - mains_c) / (T - mains_c)`` when T > tap_c); ``reset(options={"price": ..., "carbon": ...,
     "draw_l": ...})`` sets them for one episode. ``conditions={"ambient_c": [...],
     "wetbulb_c": [...]}`` are per-step values of those fields (as ``Task.ambient_c`` and
     ``Task.wetbulb_c``): each step runs with them, and the observation shows the ambient.
@@ -234,7 +236,10 @@ class ReferenceHeaterEnv(gym.Env):
             heated = self.temp + p["dt_s"] / (p["mass_kg"] * p["cp_j_per_kg_k"]) * (
                 p["eta"] * power - p["h_w_per_m2_k"] * p["area_m2"] * (self.temp - p["ambient_c"])
             )
-            self.temp = heated - litres / p["mass_kg"] * (heated - p["mains_c"])
+            tank_l = litres
+            if p["tap_c"] > p["mains_c"] and served_c > p["tap_c"]:  # a tempering valve: mains makes up the rest
+                tank_l = litres * (p["tap_c"] - p["mains_c"]) / (served_c - p["mains_c"])
+            self.temp = heated - tank_l / p["mass_kg"] * (heated - p["mains_c"])
         kwh = power * p["dt_s"] / 3.6e6
         price, carbon = self._at("price", self.t), self._at("carbon", self.t)
         self.t += 1

@@ -75,7 +75,6 @@ class StratifiedParams(HeaterParams):
     conductivity_w_per_m_k: Any = WATER_CONDUCTIVITY_W_PER_M_K
     upper_on_below_c: Any = 45.0  # the upper element's thermostat: on below this ...
     upper_off_c: Any = 50.0  # ... and, once on, until the upper node reaches this
-    tap_c: Any = 0.0  # tempering valve's outlet temperature; <= mains_c: none (draws are hot litres)
     nodes: int = struct.field(pytree_node=False, default=12)
     lower_element_height: float = struct.field(pytree_node=False, default=0.1)
     upper_element_height: float | None = struct.field(pytree_node=False, default=None)  # None: one element
@@ -98,7 +97,7 @@ class StratifiedParams(HeaterParams):
             raise ValueError(f"{name}.upper_element_height {self.upper_element_height} puts the upper element in the "
                              f"lower element's node at {n} nodes; give it a height above the lower one's node")
         values = {f: finite_values(f"{name}.{f}", getattr(self, f)) for f in
-                  ("height_m", "conductivity_w_per_m_k", "upper_on_below_c", "upper_off_c", "tap_c")}
+                  ("height_m", "conductivity_w_per_m_k", "upper_on_below_c", "upper_off_c")}
         check_range(f"{name}.height_m", values["height_m"] > 0, "> 0 m", values["height_m"])
         check_range(f"{name}.conductivity_w_per_m_k", values["conductivity_w_per_m_k"] >= 0, ">= 0",
                  values["conductivity_w_per_m_k"])
@@ -107,7 +106,6 @@ class StratifiedParams(HeaterParams):
                      f"in ({WATER_C[0]:g}, {WATER_C[1]:g}) degC", values[field])
         check_range(f"{name}.upper_off_c", values["upper_off_c"] >= values["upper_on_below_c"],
                  ">= upper_on_below_c", values["upper_off_c"])
-        check_range(f"{name}.tap_c", values["tap_c"] < WATER_C[1], f"< {WATER_C[1]:g} degC", values["tap_c"])
         if n > 1:
             conduction = np.asarray(conductance_w_per_k(self) * self.dt_s / node_capacity_j_per_k(self))
             check_range(f"{name}.dt_s as a share of a node's conduction time constant C/G (G dt / C)",

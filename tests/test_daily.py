@@ -156,7 +156,7 @@ def test_more_days_than_the_real_ones_are_described_as_taken_in_turn(capsys):
 def test_the_comfort_matched_thermostat_is_the_lowest_setpoint_that_serves_as_little_cold_water():
     from jaxheat.comfort import comfort_matched_thermostat
 
-    params, tasks = daily.scenario_params(mass_kg=100.0), daily.held_out_tasks(12)  # a small tank: cold water at 60
+    params, tasks = daily.scenario_params(mass_kg=100.0, tap_c=0.0), daily.held_out_tasks(12)  # small, untempered: cold at 60
     cold = lambda setpoint: float(np.mean(evaluate(Thermostat(setpoint, 5.0), params, tasks,  # noqa: E731
                                                    with_optimum=False)["cold_l"]))
     target = cold(62.0)  # a controller that serves what the 62 degC thermostat serves

@@ -51,7 +51,7 @@ def test_a_zero_draw_day_steps_exactly_as_the_deadline_task():
 physics = st.fixed_dictionaries(dict(
     mass_kg=st.floats(30.0, 300.0), h_w_per_m2_k=st.floats(0.5, 40.0), power_on_w=st.floats(1000.0, 6000.0),
     mains_c=st.floats(2.0, 20.0), t_min_c=st.floats(35.0, 55.0), w_comfort=st.floats(0.0, 0.1),
-    w_cold_l=st.floats(0.0, 0.01),
+    w_cold_l=st.floats(0.0, 0.01), tap_c=st.sampled_from([0.0, 40.0]),
     w_legionella=st.floats(0.0, 1.0), legionella_c=st.floats(50.0, 65.0), legionella_hold_s=st.floats(120.0, 1200.0),
     legionella_period_s=st.floats(600.0, 6000.0), max_temp_c=st.floats(55.0, 90.0)))
 
@@ -169,7 +169,8 @@ def test_the_optimum_with_draws_equals_brute_force_on_short_horizons(seed, conti
     rng = np.random.default_rng(seed)
     params = HeaterParams(mass_kg=float(rng.uniform(30, 100)), continuing=continuing,
                           w_comfort=float(rng.uniform(0.001, 0.05)), max_temp_c=float(rng.uniform(50, 70)),
-                          w_cost=float(rng.uniform(0, 0.05)), w_cold_l=float(rng.uniform(0, 0.005)))
+                          w_cost=float(rng.uniform(0, 0.05)), w_cold_l=float(rng.uniform(0, 0.005)),
+                          tap_c=float(rng.choice([0.0, 40.0])))
     draws = (rng.uniform(0, 10, horizon) * (rng.uniform(size=horizon) < 0.5)).astype(np.float32)
     task = Task(float(rng.uniform(40, 55)), float(rng.uniform(45, 60)), horizon, draw_l=draws,
                 price=rng.uniform(-0.1, 0.5, horizon).astype(np.float32))

@@ -38,7 +38,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxheat.env import EnvState
-from jaxheat.plant import mix_draw, transition_temp
+from jaxheat.plant import lumped_next_temp
 from jaxheat.params import HeaterParams
 from jaxheat.reward import params_step_cost
 
@@ -110,7 +110,7 @@ def temperature_plan(params: HeaterParams, state: EnvState, num_steps: int, grid
         comfort = draw[j] * (comfort_w * jnp.maximum(t_min - temp, 0.0) + cold_w * (temp < t_min))
         q = []
         for on in (0.0, 1.0):
-            nxt = mix_draw(params, transition_temp(params, temp, on), draw[j])
+            nxt = lumped_next_temp(params, temp, on, draw[j])
             q.append(-cost[j] * on - comfort + _interp(v_next, lo, spacing, nxt))
         allowed = (temp < params.max_temp_c) if params.continuing else jnp.ones_like(temp, bool)
         return q[0], jnp.where(allowed, q[1], -jnp.inf)
@@ -125,7 +125,7 @@ def temperature_plan(params: HeaterParams, state: EnvState, num_steps: int, grid
     def forward(temp, j):
         q_off, q_on = q_values(v_after[j], temp, j)
         on = active[j] & (q_on > q_off)
-        nxt = mix_draw(params, transition_temp(params, temp, on.astype(jnp.float32)), draw[j])
+        nxt = lumped_next_temp(params, temp, on.astype(jnp.float32), draw[j])
         return jnp.where(active[j], nxt, temp), on.astype(jnp.int8)
 
     _, plan = jax.lax.scan(forward, state.temp_c, t_grid)
