@@ -147,3 +147,76 @@ def tasks_from_spec(spec: str) -> Task:
     if kind == "minutes" and rest:
         return day_tasks(minutes_to_steps(read_step_csv(rest, optional=())["litres"], float(HeaterParams().dt_s))[None])
     raise ValueError(f"tasks {spec!r}: give one of {'; '.join(TASK_SPECS)}")
+
+
+# ----------------------------------------------------------------------------------
+# Weeks in a row (the "weeks" scenario): what a controller in a home can know.
+# ----------------------------------------------------------------------------------
+
+WEEKS = 2  # an evaluation runs two weeks back to back, the state and the history carried
+WEEK_STEPS = 7 * DAY_STEPS
+TRAINING_HOUSEHOLDS = 1024  # generated once (seed HOUSEHOLD_SEED), a household's two weeks per row ...
+HELD_OUT_HOUSEHOLDS = 150  # ... and these households after them, never trained on
+HOUSEHOLD_SEED = 1
+
+
+def weeks_params(base: HeaterParams | None = None, **overrides) -> HeaterParams:
+    """The daily scenario's params (tempered draws) under ``draw_information = "history"``:
+    the observation holds the past draws only (:func:`jaxheat.env.observe`)."""
+    return scenario_params(base, **{"draw_information": "history", **overrides})
+
+
+@lru_cache(maxsize=1)
+def _household_weeks() -> np.ndarray:
+    import jax
+
+    from jaxheat.draws import HouseholdGenerator
+
+    generator = HouseholdGenerator(weeks=WEEKS)
+    return np.asarray(generator.sample(jax.random.key(HOUSEHOLD_SEED), (TRAINING_HOUSEHOLDS + HELD_OUT_HOUSEHOLDS,)))
+
+
+def household_training_distribution() -> TaskDistribution:
+    """Two weeks of a generated household (:class:`jaxheat.draws.HouseholdGenerator`, 1,024
+    of them) from Monday midnight, from a tank at 45-60 degC."""
+    t_min = float(HeaterParams().t_min_c)
+    return TaskDistribution(t0_c=T0_RANGE_C, target_c=(t_min, t_min), deadline_steps=(WEEKS * WEEK_STEPS,) * 2,
+                            draws=DrawBank(_household_weeks()[:TRAINING_HOUSEHOLDS]))
+
+
+def held_out_households(n: int | None = None) -> Task:
+    """Two weeks of each of ``n`` (default all 150) generated households that training never
+    sees (cycled past 150), from 55 degC on a Monday midnight."""
+    rows = _household_weeks()[TRAINING_HOUSEHOLDS:]
+    if n is not None:
+        if int(n) != n or n < 1:
+            raise ValueError(f"n must be an integer >= 1, got {n}")
+        rows = rows[np.arange(int(n)) % len(rows)]
+    return day_tasks(rows)
+
+
+VDI_REGIONS, VDI_SEASONS = range(1, 16), ("W", "U", "S")
+
+
+def vdi_weeks_tasks() -> Task:
+    """The 45 real VDI 4655 weeks (15 regions x 3 seasons, :func:`jaxheat.draws.vdi_week`),
+    each run twice back to back, from 55 degC: labelled synthetic, since every week repeats
+    (so "a week ago" is an oracle there)."""
+    weeks = [vdi_week(region=r, season=s) for r in VDI_REGIONS for s in VDI_SEASONS]
+    return day_tasks(np.stack([np.tile(w, WEEKS) for w in weeks]))
+
+
+WEEKS_TASK_SPECS = ("vdi-weeks (the 45 real VDI 4655 weeks, each twice in a row: synthetic, they repeat)",
+                    "households:N (N held-out generated households, two weeks each)") + TASK_SPECS
+
+
+def weeks_tasks_from_spec(spec: str) -> Task:
+    """``vdi-weeks``, ``households:N`` or any of :data:`TASK_SPECS`."""
+    kind, _, rest = str(spec).partition(":")
+    if spec == "vdi-weeks":
+        return vdi_weeks_tasks()
+    if kind == "households":
+        if not rest.isdigit() or int(rest) < 1:
+            raise ValueError(f"tasks households:N need a whole number N >= 1, got {spec!r}")
+        return held_out_households(int(rest))
+    return tasks_from_spec(spec)

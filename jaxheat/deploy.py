@@ -10,6 +10,14 @@ takes the tank at act time, as HeaterParams fields (e.g. the ``params`` of the J
     tank = json.load(open("tank.json"))["params"]
     action = policy.act([temp_c, target_c, tank["ambient_c"], steps_left], tank=tank)
 
+A policy trained on the past draws alone (``jaxheat train --scenario weeks``, features
+"daily-history" or "clock") keeps its own history, as a home's controller would: call ``step``
+once per control step, from a Monday midnight, with the sensor and the litres drawn since
+the last call, and it returns the relay:
+
+    policy.reset_history()                                  # a Monday, midnight
+    relay = policy.step(temp_c, litres_since_last)          # every dt_s
+
 A policy trained on prices (``jaxheat train --scenario tariff``, features "tariff") reads
 the observation with its forecast: ``[T, T_target, Ta, D - t, price[t:t+k], carbon[t:t+k]]``
 with the k of its export (``policy.forecast_steps``), e.g. from the day-ahead prices.
@@ -67,11 +75,31 @@ def policy_spec(policy) -> dict:
                          "loss_factor": float(policy.loss_factor), "heat_rise_c": float(policy.heat_rise_c),
                          "costs": [float(c) for c in policy.costs]},
         "information": features.information,
-        "history": None,
+        "history": history_spec(policy),
         "domain": getattr(policy, "domain", None) or {"scenario": getattr(policy, "scenario", None),
                                                        "tanks": getattr(policy, "tanks", None),
                                                        "params": dict(trained) if trained else None},
     }
+
+
+def history_spec(policy) -> dict | None:
+    """What a policy on the past draws keeps between steps (None for the others): the step
+    ``dt_s``, the half hour's ``bin_steps``, a week of half hours, the prior it starts from
+    (``prior_l``, the generator's mean day) and the legionella hold it tracks, with the
+    comfort minimum and the room the observation shows by default (the training tank's)."""
+    if feature_set(policy.features).draw_information != "history":
+        return None
+    from jaxheat.env import HISTORY_DAY_BINS, WEEK_BINS
+    from jaxheat.forecast import generator_prior
+
+    trained = dict(getattr(policy, "trained_params", None) or ())
+    needed = ("dt_s", "legionella_c", "legionella_hold_s", "t_min_c", "ambient_c")
+    if any(name not in trained for name in needed):
+        raise ValueError(f"a {policy.features!r} policy exports its history with its training params "
+                         f"({', '.join(needed)}); this one has none: train it with jaxheat train")
+    return {"dt_s": trained["dt_s"], "bin_steps": int(round(1800.0 / trained["dt_s"])), "week_bins": WEEK_BINS,
+            "past_bins": HISTORY_DAY_BINS, "prior_l": [float(x) for x in generator_prior()],
+            **{name: trained[name] for name in needed[1:]}}
 
 
 def export_policy(policy, path) -> Path:
@@ -252,6 +280,73 @@ class NumpyPolicy:
         for kernel, bias in zip(self.kernels[:-1], self.biases[:-1]):
             x = np.tanh(x @ kernel + bias)
         return x @ self.kernels[-1] + self.biases[-1]
+
+    # ------------------------------------------------------------------------------
+    # A policy on the past draws: its own history (spec["history"]), as jaxheat.env keeps it.
+    # ------------------------------------------------------------------------------
+
+    def reset_history(self, age_s: float = 0.0) -> None:
+        """Start the history at a Monday midnight, from the prior (the generator's mean day in
+        every half hour of the week before), ``age_s`` since the tank last disinfected."""
+        spec = self._history_spec()
+        f32 = np.float32
+        self._history = {"t": 0, "binned_l": np.tile(np.asarray(spec["prior_l"], f32), 7), "bin_l": f32(0.0),
+                         "hot_s": f32(0.0), "age_s": f32(age_s)}
+
+    def _history_spec(self) -> dict:
+        spec = (self.spec or {}).get("history")
+        if spec is None:
+            raise ValueError(f"step() keeps the history of a policy on the past draws (features 'daily-history' or 'clock', "
+                             f"jaxheat train --scenario weeks); this one (features {self.features!r}) reads "
+                             f"{self.feature_set.describe(self.forecast_steps)}: call act(obs)")
+        return spec
+
+    def step(self, temp_c: float, litres_since_last: float = 0.0, *, ambient_c: float | None = None,
+             t_min_c: float | None = None) -> int:
+        """The relay (0 or 1) for now, after the last step drew ``litres_since_last`` litres
+        and left the tank at ``temp_c`` (the sensor). Updates the history first: the litres
+        join the half hour under way, a half hour that ended goes into the week's record,
+        and the legionella hold follows ``temp_c``. ``ambient_c`` and ``t_min_c`` default
+        to the training tank's. The first call (after :meth:`reset_history`) takes no litres."""
+        spec = self._history_spec()
+        if getattr(self, "_history", None) is None:
+            self.reset_history()
+        h, f32 = self._history, np.float32
+        for name, value in (("temp_c", temp_c), ("litres_since_last", litres_since_last)):
+            if not np.isfinite(value):
+                raise ValueError(f"{name} must be finite (a sensor fault?), got {value!r}")
+        if litres_since_last < 0:
+            raise ValueError(f"litres_since_last must be >= 0, got {litres_since_last!r}")
+        temp, dt, bin_steps = f32(temp_c), f32(spec["dt_s"]), int(spec["bin_steps"])
+        if h["t"] > 0:  # what the last step did: its litres, and the legionella hold at the temperature it left
+            h["bin_l"] = f32(h["bin_l"] + f32(litres_since_last))
+            if h["t"] % bin_steps == 0:
+                h["binned_l"][(h["t"] // bin_steps - 1) % spec["week_bins"]] = h["bin_l"]
+                h["bin_l"] = f32(0.0)
+            h["hot_s"] = f32(h["hot_s"] + dt) if temp >= f32(spec["legionella_c"]) else f32(0.0)
+            h["age_s"] = f32(0.0) if h["hot_s"] >= f32(spec["legionella_hold_s"]) else f32(h["age_s"] + dt)
+        elif litres_since_last:
+            raise ValueError("the first step after reset_history() has no litres since the last one; give 0")
+        obs = self.history_observation(temp, spec["t_min_c"] if t_min_c is None else t_min_c,
+                                       spec["ambient_c"] if ambient_c is None else ambient_c)
+        h["t"] += 1
+        return self.act(obs)
+
+    def history_observation(self, temp_c, t_min_c, ambient_c) -> np.ndarray:
+        """The observation :func:`jaxheat.env.observe` shows under ``draw_information =
+        "history"`` at the history's step (the steps left: 0, which the inputs do not read)."""
+        spec, h = self._history_spec(), self._history
+        f32, t, bin_steps, week_bins = np.float32, h["t"], int(spec["bin_steps"]), int(spec["week_bins"])
+        day_s, week_s = f32(86400.0), f32(7 * 86400.0)
+        elapsed = f32(t) * f32(spec["dt_s"])
+        phase = f32(2.0 * np.pi / 86400.0) * np.mod(elapsed, day_s)
+        week = f32(2.0 * np.pi / (7 * 86400.0)) * np.mod(elapsed, week_s)
+        now = t // bin_steps
+        past = h["binned_l"][(now - spec["past_bins"] + np.arange(spec["past_bins"])) % week_bins]
+        week_ago = h["binned_l"][(now - week_bins + np.arange(self.forecast_steps)) % week_bins]
+        head = [temp_c, t_min_c, ambient_c, 0.0, np.sin(phase), np.cos(phase), h["age_s"] / day_s, np.sin(week),
+                np.cos(week), h["bin_l"]]
+        return np.concatenate([np.asarray(head, f32), past, week_ago]).astype(f32)
 
     def _tank(self, tank) -> tuple:
         if tank is None:

@@ -44,12 +44,15 @@ import numpy as np
 from flax import struct
 
 from jaxheat import reward as reward_terms
+from jaxheat.forecast import BINS_PER_DAY, DAYS_PER_WEEK, HistoricalQuantile, generator_prior
 from jaxheat.params import (HeaterParams, Task, TaskDistribution, as_task, task_conditions, validate_conditions,
                             validate_draws, validate_params)
 from jaxheat.plant import plant_for
 
 OBS_SIZE = 4  # [temp_c, target_c, ambient_c, steps_left]; plus 2 * params.forecast_steps with a forecast
 DAY_S = 86400.0
+WEEK_BINS = DAYS_PER_WEEK * BINS_PER_DAY  # the history a home keeps: a week of half hours
+HISTORY_FORECASTER = HistoricalQuantile(quantile=0.5)  # "forecast" information: the median by weekday and half hour
 
 
 @struct.dataclass
@@ -69,6 +72,9 @@ class EnvState:
     # float32 [..., H] per condition the task carries (Task.ambient_c, Task.wetbulb_c): the
     # params field of that name at every step; {} (the default) when it carries none
     conditions: Any = struct.field(default_factory=dict)
+    # What a controller in a home keeps of the draws (params.draw_information "history" or
+    # "forecast"; {} under "oracle"): see init_history
+    history: Any = struct.field(default_factory=dict)
 
     @property
     def temp_c(self):
@@ -110,7 +116,81 @@ def init_state(task: Task, params: HeaterParams | None = None) -> EnvState:
         legionella_age_s=jnp.broadcast_to(age, shape),
         hot_s=jnp.zeros(shape, jnp.float32),
         conditions={name: _time_axis(c, shape, c.shape[-1] if c.ndim else 1) for name, c in conditions.items()},
+        history=init_history(params, shape),
     )
+
+
+def init_history(params: HeaterParams | None, shape) -> dict:
+    """What a home's controller keeps of the draws, before it has seen any (``{}`` under
+    ``draw_information = "oracle"``). An episode starts at midnight on a Monday; its history is
+
+    * ``binned_l`` ``[..., 336]``: litres in each of the last 336 whole half hours, the
+      half hour of absolute index b (from the start) in slot ``b mod 336``;
+    * ``bin_l``: litres drawn so far in the half hour now under way;
+    * ``forecaster``: the state of :data:`HISTORY_FORECASTER` (:mod:`jaxheat.forecast`).
+
+    Before the start it is the documented prior: the generator's mean day
+    (:func:`jaxheat.forecast.generator_prior`) on every day."""
+    if params is None or params.draw_information == "oracle":
+        return {}
+    prior = jnp.asarray(generator_prior(), jnp.float32)
+    grow = lambda x: jnp.broadcast_to(x, tuple(shape) + x.shape)  # noqa: E731
+    return {"binned_l": grow(jnp.tile(prior, DAYS_PER_WEEK)), "bin_l": jnp.zeros(shape, jnp.float32),
+            "forecaster": jax.tree.map(grow, HISTORY_FORECASTER.init(prior))}
+
+
+def _per_episode(fn, batch_shape, *args):
+    """``fn`` of one episode mapped over the batch (leading axes ``batch_shape``) of ``args``."""
+    size = int(np.prod(batch_shape, dtype=np.int64))
+    flat = jax.tree.map(lambda x: jnp.reshape(x, (size,) + jnp.shape(x)[len(batch_shape):]), args)
+    out = jax.vmap(fn)(*flat)
+    return jax.tree.map(lambda x: jnp.reshape(x, tuple(batch_shape) + jnp.shape(x)[1:]), out)
+
+
+def _clock_bin(params: HeaterParams, time_step):
+    """(absolute half hour since the start, its day of the week, its half hour of the day) of step t."""
+    b = time_step // params.draw_bin_steps
+    return b, jnp.mod(b // BINS_PER_DAY, DAYS_PER_WEEK), jnp.mod(b, BINS_PER_DAY)
+
+
+def advance_history(params: HeaterParams, history: dict, time_step, draw_l, active) -> dict:
+    """The history after step ``time_step`` drew ``draw_l`` litres: the litres join the half
+    hour under way; when the step ends it, that half hour goes into its slot and the
+    forecaster sees it."""
+    if not history:
+        return history
+    bin_l = history["bin_l"] + jnp.where(active, draw_l, 0.0)
+    closes = active & (jnp.mod(time_step + 1, params.draw_bin_steps) == 0)
+    b, weekday, bin_ = _clock_bin(params, time_step)
+    slot = jnp.mod(b, WEEK_BINS)
+    binned = jnp.where(closes[..., None] & (jnp.arange(WEEK_BINS) == slot[..., None]), bin_l[..., None],
+                       history["binned_l"])
+    seen = _per_episode(HISTORY_FORECASTER.update, jnp.shape(time_step), history["forecaster"], weekday, bin_, bin_l)
+    forecaster = jax.tree.map(lambda new, old: jnp.where(_along(closes, new), new, old), seen, history["forecaster"])
+    return {"binned_l": binned, "bin_l": jnp.where(closes, 0.0, bin_l), "forecaster": forecaster}
+
+
+def history_forecast(params: HeaterParams, state: EnvState) -> jax.Array:
+    """The forecaster's litres for the next ``draw_forecast_bins`` half hours of the clock,
+    from its history alone: the first is the half hour under way, less what it has drawn so
+    far (at least 0), ``(..., bins)``."""
+    b, weekday, bin_ = _clock_bin(params, state.time_step)
+    before_day = jnp.where(bin_ == 0, jnp.mod(weekday - 1, DAYS_PER_WEEK), weekday)
+    predict = lambda f, day, half_hour: HISTORY_FORECASTER.predict(  # noqa: E731
+        f, day, half_hour, params.draw_forecast_bins)
+    ahead = _per_episode(predict, jnp.shape(state.time_step), state.history["forecaster"], before_day,
+                         jnp.mod(bin_ - 1, BINS_PER_DAY))
+    first = jnp.maximum(ahead[..., 0] - state.history["bin_l"], 0.0)
+    return jnp.concatenate([first[..., None], ahead[..., 1:]], axis=-1)
+
+
+def history_window(params: HeaterParams, state: EnvState, start: int, num_bins: int) -> jax.Array:
+    """Litres of the whole half hours ``b + start, ..., b + start + num_bins - 1``, oldest
+    first (b: the half hour under way; ``-336 <= start <= -num_bins``, so all are past),
+    ``(..., num_bins)``."""
+    b = state.time_step // params.draw_bin_steps
+    slots = jnp.mod(b[..., None] + start + jnp.arange(num_bins), WEEK_BINS)
+    return jnp.take_along_axis(state.history["binned_l"], slots, axis=-1)
 
 
 def upgrade_state_dict(saved):
@@ -170,12 +250,46 @@ def draw_forecast(params: HeaterParams, state: EnvState) -> jax.Array:
     return window.reshape(window.shape[:-1] + (bins, width)).sum(-1)
 
 
+def observed_draw_forecast(params: HeaterParams, state: EnvState) -> jax.Array:
+    """The draws ahead as the controller knows them: the task's own (:func:`draw_forecast`)
+    under ``draw_information = "oracle"``, else the forecaster's from the history alone
+    (:func:`history_forecast`)."""
+    if params.draw_information == "oracle":
+        return draw_forecast(params, state)
+    _check_history(params, state)
+    return history_forecast(params, state)
+
+
+def _check_history(params: HeaterParams, state: EnvState) -> None:
+    if not state.history:
+        raise ValueError(f"HeaterParams.draw_information {params.draw_information!r} needs the state's history: start "
+                         f"the episode with jaxheat.reset(key, params, task) or init_state(task, params)")
+
+
+HISTORY_DAY_BINS = BINS_PER_DAY  # the history observation's past: the last 24 h ...
+
+
+def history_width(bins: int) -> int:
+    """Width of the "history" observation's draw part: sin, cos(day of the week), the half
+    hour under way, the last 48 half hours and ``bins`` half hours a week ago."""
+    return 3 + HISTORY_DAY_BINS + int(bins)
+
+
 def observe(params: HeaterParams, state: EnvState) -> jax.Array:
     """Observation ``[T, T_target, Ta, D - t]`` as float32, shape ``(..., 4)``; then
 
     * with ``params.draw_forecast_bins = b > 0``: ``sin, cos(2 pi time of day)`` (the
-      episode starts at midnight), the days since the last disinfection and the litres
-      to be drawn in each of the next b bins (:func:`draw_forecast`): ``3 + b`` more;
+      episode starts at midnight), the days since the last disinfection, and what the
+      controller knows of the draws (``params.draw_information``):
+
+      - ``"oracle"``: the litres to be drawn in each of the next b bins
+        (:func:`draw_forecast`), ``3 + b`` more in all;
+      - ``"forecast"``: the forecaster's litres for the next b half hours of the clock
+        (:func:`history_forecast`), ``3 + b``;
+      - ``"history"``: ``sin, cos(2 pi day of the week)`` (the episode starts on a
+        Monday), the litres drawn so far in the half hour under way, in each of the last
+        48 whole half hours (oldest first) and in the b half hours a week before the one
+        under way and after it (:func:`history_window`): ``3 + 3 + 48 + b``;
     * with ``params.forecast_steps = k > 0``: ``price[t:t+k]`` and ``carbon[t:t+k]``
       (past the signal's end its last value repeats): ``2k`` more.
     """
@@ -186,8 +300,15 @@ def observe(params: HeaterParams, state: EnvState) -> jax.Array:
     if params.draw_forecast_bins:
         phase = (2.0 * jnp.pi / DAY_S) * jnp.mod(state.time_step * params.dt_s, DAY_S)
         age_days = state.legionella_age_s / DAY_S
-        parts += [jnp.stack([jnp.sin(phase), jnp.cos(phase), age_days], axis=-1).astype(jnp.float32),
-                  draw_forecast(params, state)]
+        parts.append(jnp.stack([jnp.sin(phase), jnp.cos(phase), age_days], axis=-1).astype(jnp.float32))
+        if params.draw_information == "history":
+            _check_history(params, state)
+            week = (2.0 * jnp.pi / (DAYS_PER_WEEK * DAY_S)) * jnp.mod(state.time_step * params.dt_s, DAYS_PER_WEEK * DAY_S)
+            parts += [jnp.stack([jnp.sin(week), jnp.cos(week), state.history["bin_l"]], axis=-1).astype(jnp.float32),
+                      history_window(params, state, -HISTORY_DAY_BINS, HISTORY_DAY_BINS),
+                      history_window(params, state, -WEEK_BINS, params.draw_forecast_bins)]
+        else:
+            parts.append(observed_draw_forecast(params, state))
     k = params.forecast_steps
     if k:
         parts += [signal_window(state.price, state.time_step, k), signal_window(state.carbon, state.time_step, k)]
@@ -275,6 +396,7 @@ def step(
         last_action=jnp.where(active, (action != 0).astype(jnp.int32), state.last_action),
         legionella_age_s=age.astype(jnp.float32),
         hot_s=hot.astype(jnp.float32),
+        history=advance_history(params, state.history, state.time_step, draw, active),
     )
     kwh = out.elec_kwh
     f32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731

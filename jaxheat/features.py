@@ -214,6 +214,8 @@ class FeatureSet:
     name: str = ""
     help: str = ""
     information = "present"
+    draw_information: str | None = None  # the HeaterParams.draw_information it reads (None: it reads no draws)
+    information_variants: dict = {}  # draw information -> the registered set that reads it with these inputs
     training_tank = True
     episode_tank = False
     forecast_field: str | None = None
@@ -241,12 +243,18 @@ class FeatureSet:
 
     def observation_params(self, params, forecast_steps: int):
         """``params`` with the static observation fields this policy was trained with."""
-        want = {"forecast_steps": 0, "draw_forecast_bins": 0}
+        want = {"forecast_steps": 0, "draw_forecast_bins": 0, "draw_information": self.draw_information or "oracle"}
         if self.forecast_field is not None:
             want[self.forecast_field] = int(forecast_steps)
         if all(getattr(params, name) == value for name, value in want.items()):
             return params
         return params.replace(**want)
+
+    def with_information(self, params):
+        """``params`` with the draw information the set reads (itself if it reads no draws)."""
+        if self.draw_information is None or params.draw_information == self.draw_information:
+            return params
+        return params.replace(draw_information=self.draw_information)
 
     def inputs(self, obs, *, obs_center, obs_scale, loss_factor, heat_rise_c, forecast_steps, costs, xp):
         raise NotImplementedError
@@ -336,11 +344,16 @@ class TariffFeatures(FeatureSet):
         return self.with_normalised(base, extra, obs_center, obs_scale, xp)
 
 
+DRAW_VARIANTS = {"oracle": "daily", "forecast": "daily-forecast", "history": "daily-history"}
+
+
 class DailyFeatures(FeatureSet):
     name = "daily"
     help = "the clock, the draws ahead in bins and the just-in-time shortfall: a continuing day"
     forecast_field = "draw_forecast_bins"
     information = "oracle"  # the litres ahead come from the task's own draws
+    draw_information = "oracle"
+    information_variants = DRAW_VARIANTS
 
     def num_inputs(self, forecast_steps=0):
         return 8 + int(forecast_steps)
@@ -362,6 +375,75 @@ class DailyFeatures(FeatureSet):
         return daily_inputs(obs, heat_rise_c, costs, xp)
 
 
+class ForecastFeatures(DailyFeatures):
+    name = "daily-forecast"
+    help = "the daily inputs on a forecaster's draws from the history alone (draw_information forecast)"
+    information = "forecast"  # of the draws: computed from the past only
+    draw_information = "forecast"
+
+    def describe(self, forecast_steps=0):
+        return (f"[T, t_min, Ta, steps left, sin, cos, age days, {int(forecast_steps)} half hours of litres forecast "
+                f"from the history]")
+
+
+HISTORY_PAST_BINS = 48  # the history observation's last 24 h (jaxheat.env.history_width)
+
+
+def history_inputs(obs, heat_rise_c: float, constants: Sequence[float], xp=np, clock_only: bool = False):
+    """The "history" inputs of ``[T, t_min, Ta, steps left, sin, cos, age days, sin, cos(day of
+    the week), litres of the half hour under way, 48 past half hours, b half hours a week
+    ago]``: the daily head, the week's clock, and unless ``clock_only`` the litres (over 30)
+    and the just-in-time shortfall (:func:`draw_shortfall`) of two guesses of the draws ahead
+    made from the past alone: yesterday's and last week's from the half hour under way on,
+    less what it has drawn so far."""
+    temp, t_min, ambient = obs[..., 0], obs[..., 1], obs[..., 2]
+    head = [(temp - 50.0) / 10.0, xp.clip((temp - t_min) / 3.0, -3.0, 3.0), (ambient - 20.0) / 10.0,
+            obs[..., 4], obs[..., 5], xp.minimum(obs[..., 6] / 7.0, 2.0), obs[..., 7], obs[..., 8]]
+    if clock_only:
+        return xp.stack(head, axis=-1).astype(xp.float32)
+    under_way = obs[..., 9]
+    past = obs[..., 10:10 + HISTORY_PAST_BINS]
+    week_ago = obs[..., 10 + HISTORY_PAST_BINS:]
+    bins = week_ago.shape[-1]
+    mass, mains, bin_steps = constants[0], constants[1], constants[2]
+    for guess in (past[..., :bins], week_ago):
+        rest = xp.maximum(guess[..., :1] - under_way[..., None], 0.0)
+        short = draw_shortfall(temp, t_min, xp.concatenate([rest, guess[..., 1:]], axis=-1), mass, mains, heat_rise_c,
+                               bin_steps, xp)
+        head += [xp.clip(short / 3.0, -5.0, 5.0), xp.clip(short / 0.3, -3.0, 3.0)]
+    head.append(under_way / 30.0)
+    return xp.concatenate([xp.stack(head, axis=-1), past / 30.0, week_ago / 30.0], axis=-1).astype(xp.float32)
+
+
+class HistoryFeatures(DailyFeatures):
+    name = "daily-history"
+    help = ("the clock, the week's clock and the past draws (the last 24 h and a week ago in half hours), with the "
+            "just-in-time shortfall of yesterday's and last week's draws: no oracle (draw_information history)")
+    information = "history"  # of the draws: the past only
+    draw_information = "history"
+    clock_only = False
+
+    def num_inputs(self, forecast_steps=0):
+        return 8 if self.clock_only else 13 + HISTORY_PAST_BINS + int(forecast_steps)
+
+    def sensor_width(self, forecast_steps=0):
+        return 10 + HISTORY_PAST_BINS + int(forecast_steps)
+
+    def describe(self, forecast_steps=0):
+        return (f"[T, t_min, Ta, steps left, sin, cos, age days, sin, cos (day of the week), litres this half hour, "
+                f"{HISTORY_PAST_BINS} past half hours, {int(forecast_steps)} half hours a week ago]")
+
+    def inputs(self, obs, *, heat_rise_c, costs, xp, **_):
+        return history_inputs(obs, heat_rise_c, costs, xp, clock_only=self.clock_only)
+
+
+class ClockFeatures(HistoryFeatures):
+    name = "clock"
+    help = "the history observation's clocks alone (time of day, day of the week): the ablation of the history"
+    clock_only = True
+    information_variants = {"history": "clock"}
+
+
 _FEATURE_SETS: dict[str, FeatureSet] = {}
 
 
@@ -373,7 +455,8 @@ def register_feature_set(features: FeatureSet) -> FeatureSet:
     return features
 
 
-for _set in (RawFeatures(), PhysicsFeatures(), TankFeatures(), TariffFeatures(), DailyFeatures()):
+for _set in (RawFeatures(), PhysicsFeatures(), TankFeatures(), TariffFeatures(), DailyFeatures(), ForecastFeatures(),
+             HistoryFeatures(), ClockFeatures()):
     register_feature_set(_set)
 
 
@@ -392,6 +475,20 @@ def feature_set(features: "str | FeatureSet") -> FeatureSet:
     if found is None:
         raise ValueError(f"features must be one of {feature_set_names()}, got {features!r}")
     return found
+
+
+def features_for_information(features: str, information: str) -> str:
+    """The registered set that reads what ``features`` reads, under ``information`` (a
+    :data:`jaxheat.params.DRAW_INFORMATION` mode); ``ValueError`` when it has none."""
+    found = feature_set(features)
+    if found.draw_information == information:
+        return found.name
+    variant = found.information_variants.get(information)
+    if variant is None:
+        modes = sorted(set(found.information_variants) | {found.draw_information} - {None})
+        raise ValueError(f"features {found.name!r} read no draws under information {information!r}"
+                         + (f"; they serve {', '.join(modes)}" if modes else " (they read no draws at all)"))
+    return variant
 
 
 def num_inputs(features: str, forecast_steps: int = 0) -> int:

@@ -63,6 +63,10 @@ class HeaterParams:
     continuing: bool = struct.field(pytree_node=False, default=False)
     draw_forecast_bins: int = struct.field(pytree_node=False, default=0)
     draw_bin_steps: int = struct.field(pytree_node=False, default=30)
+    # What the observation tells of the draws (static; DRAW_INFORMATION, jaxheat.env.observe):
+    # "oracle" the task's own draws ahead, "history" only the past (the last 24 h and a week
+    # ago, in half hours), "forecast" a forecaster's output from the past alone.
+    draw_information: str = struct.field(pytree_node=False, default="oracle")
 
     def validate_extension(self) -> None:
         """Checks of a subclass's own fields (a plant model's params), run last by
@@ -158,6 +162,8 @@ WATER_C = (0.0, 100.0)  # liquid water: start, target, mains, cut-out and comfor
 WATER_FIELDS = ("mains_c", "t_min_c", "legionella_c", "max_temp_c")
 MAX_W_PER_LITRE = 500.0  # heater power per litre (kg) of water
 MAX_LOSS_FACTOR = 0.2  # dt_s at most this share of the loss time constant m*cp/(h*A)
+DRAW_INFORMATION = ("oracle", "history", "forecast")
+HISTORY_BIN_S = 1800.0  # the history is kept in half hours (jaxheat.forecast.BINS_PER_DAY)
 STATIC_RANGES = {"forecast_steps": (0, MAX_FORECAST_STEPS), "draw_forecast_bins": (0, 1000), "draw_bin_steps": (1, 10_000)}
 
 
@@ -347,6 +353,22 @@ def check_range(name: str, ok: np.ndarray, allowed: str, value) -> None:
         raise ValueError(f"{name} must be {allowed}, got {shown!r}")
 
 
+def validate_information(params: HeaterParams, dt_s) -> None:
+    """``draw_information`` is one of :data:`DRAW_INFORMATION`; past-only information needs a
+    continuing day with draw bins of half an hour (the history's bins)."""
+    mode = params.draw_information
+    if mode not in DRAW_INFORMATION:
+        raise ValueError(f"HeaterParams.draw_information must be one of {', '.join(DRAW_INFORMATION)}, got {mode!r}")
+    if mode == "oracle":
+        return
+    if not params.continuing or params.draw_forecast_bins < 1:
+        raise ValueError(f"HeaterParams.draw_information {mode!r} needs a continuing day with draw bins: continuing "
+                         f"and draw_forecast_bins >= 1 (jaxheat.daily.scenario_params)")
+    bin_s = np.asarray(dt_s, np.float64) * params.draw_bin_steps
+    check_range(f"HeaterParams.draw_bin_steps * dt_s under draw_information {mode!r}",
+                np.abs(bin_s - HISTORY_BIN_S) < 1e-6, f"{HISTORY_BIN_S:g} s (the history's half hours)", bin_s)
+
+
 def validate_params(params: HeaterParams) -> HeaterParams:
     """Raise ``ValueError`` naming the field and its allowed range; return params unchanged."""
     if not isinstance(params, HeaterParams):
@@ -367,6 +389,7 @@ def validate_params(params: HeaterParams) -> HeaterParams:
                              f"(a static field: it sets the observation's shape)")
     if not isinstance(params.continuing, (bool, np.bool_)):
         raise ValueError(f"HeaterParams.continuing must be true or false (or 1 or 0), got {params.continuing!r}")
+    validate_information(params, v["dt_s"])
     for name in WATER_FIELDS:
         check_range(f"HeaterParams.{name}", (v[name] > WATER_C[0]) & (v[name] < WATER_C[1]),
                f"in ({WATER_C[0]:g}, {WATER_C[1]:g}) degC (liquid water in a tank)", v[name])
@@ -479,6 +502,11 @@ def field_value(name: str, value):
     integer (``4``, ``"4"``, ``4.0``) for the forecast lengths, true or false (or 1/0) for
     ``continuing``; ``ValueError`` in one form: the field, what it must be, what it got."""
     text = value.strip() if isinstance(value, str) else value
+    if name == "draw_information":
+        if text not in DRAW_INFORMATION:
+            raise ValueError(f"HeaterParams.draw_information must be one of {', '.join(DRAW_INFORMATION)}, "
+                             f"got {value!r}")
+        return text
     if name == "continuing":
         word = str(text).lower() if isinstance(text, (str, bool, int, float)) else None
         if isinstance(text, bool):

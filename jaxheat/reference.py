@@ -61,7 +61,8 @@ class ReferenceHeaterEnv(gym.Env):
     the heater cut out at ``max_temp_c``, and comfort and legionella terms in the reward.
     ``draw_forecast_bins = b > 0`` inserts ``[sin, cos(time of day), days since the last
     disinfection]`` and the litres drawn in each of the next b bins of ``draw_bin_steps``
-    steps after the first four entries.
+    steps after the first four entries; with ``draw_information="history"`` (half-hour
+    bins) the past in their place, as :func:`jaxheat.env.observe` shows it.
     """
 
     metadata = {"render_modes": []}
@@ -82,6 +83,7 @@ class ReferenceHeaterEnv(gym.Env):
         continuing: bool = False,
         draw_forecast_bins: int = 0,
         draw_bin_steps: int = 30,
+        draw_information: str = "oracle",
         plant=None,
         conditions=None,
         **physics,
@@ -105,6 +107,9 @@ class ReferenceHeaterEnv(gym.Env):
             raise TypeError(f"unknown condition(s): {sorted(unknown)}; allowed: ambient_c, wetbulb_c")
         self.continuing = bool(continuing)
         self.bins, self.bin_steps = int(draw_forecast_bins), int(draw_bin_steps)
+        if draw_information not in ("oracle", "history"):
+            raise ValueError(f"draw_information must be 'oracle' or 'history' here, got {draw_information!r}")
+        self.information = draw_information
         self.age0 = float(legionella_age_s)
         self.ranges = (tuple(t0_range_c), tuple(target_range_c), tuple(int(d) for d in deadline_range))
         if deadline_steps is not None and (int(deadline_steps) != deadline_steps or deadline_steps < 1):
@@ -121,7 +126,8 @@ class ReferenceHeaterEnv(gym.Env):
         temp_lo, temp_hi = min(temp_lo, float(np.min(air)) - 1.0), max(temp_hi, float(np.max(air)) + 1.0)
         low = np.array([temp_lo, tg[0], float(np.min(air)), 0.0], np.float32)
         high = np.array([temp_hi, tg[1], float(np.max(air)), float(d_hi)], np.float32)
-        k = self.forecast_steps + (3 + self.bins if self.bins else 0) / 2
+        history = 3 + 48 if self.bins and self.information == "history" else 0
+        k = self.forecast_steps + (3 + self.bins + history if self.bins else 0) / 2
         low = np.concatenate([low, np.full(int(2 * k), -np.inf, np.float32)])
         high = np.concatenate([high, np.full(int(2 * k), np.inf, np.float32)])
         self.observation_space = spaces.Box(low, np.where(high > low, high, low + 1.0), dtype=np.float32)
@@ -175,10 +181,30 @@ class ReferenceHeaterEnv(gym.Env):
                 return 0.0 if t >= self.deadline else self._at("draw_l", t)
             bins = [sum(drawn(t) for t in range(self.t + b * self.bin_steps, self.t + (b + 1) * self.bin_steps))
                     for b in range(self.bins)]
-            base += [math.sin(hour_angle), math.cos(hour_angle), self.age / 86400.0] + bins
+            base += [math.sin(hour_angle), math.cos(hour_angle), self.age / 86400.0]
+            base += self._history() if self.information == "history" else bins
         ahead = range(self.t, self.t + self.forecast_steps)
         forecast = [self._at("price", t) for t in ahead] + [self._at("carbon", t) for t in ahead]
         return np.array(base + forecast, np.float32)
+
+    def _history(self) -> list:
+        """The "history" information: the week's clock, the litres of the half hour under way,
+        of the last 48 whole half hours and of the bins a week ago from the one under way on;
+        before the episode's start, the generator's mean day (jaxheat.forecast.generator_prior)."""
+        from jaxheat.forecast import generator_prior
+
+        prior, width = [float(x) for x in generator_prior()], self.bin_steps
+        now = self.t // width
+
+        def past(half_hour):
+            if half_hour < 0:
+                return prior[half_hour % 48]
+            return sum(self._at("draw_l", t) for t in range(half_hour * width, (half_hour + 1) * width))
+
+        week_angle = 2 * math.pi * ((self.t * self.p["dt_s"]) % (7 * 86400.0)) / (7 * 86400.0)
+        under_way = sum(self._at("draw_l", t) for t in range(now * width, self.t))
+        return ([math.sin(week_angle), math.cos(week_angle), under_way] + [past(now - 48 + k) for k in range(48)]
+                + [past(now - 336 + k) for k in range(self.bins)])
 
     def reset(self, *, seed=None, options=None):
         """``options={"tank": {field: value}}`` sets the tank of this episode (any fields of

@@ -1,9 +1,14 @@
-"""The NumPy-only policy: what it refuses at load time and at act time (issue #14)."""
+"""The NumPy-only policy: what it refuses at load time and at act time (issue #14), and the
+history a policy on the past draws keeps for itself (issue #23)."""
+
+import json
 
 import numpy as np
 import pytest
 
-from jaxheat.deploy import FORMAT, NumpyPolicy
+import jaxheat
+from jaxheat.deploy import FORMAT, NumpyPolicy, export_policy
+from jaxheat.evaluate import evaluate
 
 rng = np.random.default_rng(0)
 
@@ -107,3 +112,41 @@ def test_an_export_carries_its_spec_and_older_formats_still_load(tmp_path):
     with pytest.raises(ValueError, match="spec is not JSON"):
         NumpyPolicy.load(tmp_path / "broken.npz")
     assert json.loads(str(np.load(path)["spec"]))["domain"]["tanks"] == "wide"
+
+
+def test_a_history_policy_keeps_its_own_history_and_acts_as_the_jax_policy_over_a_week(tmp_path):
+    """Open loop on the JAX run's sensor and draws: the same actions; closed loop, the NumPy
+    policy driving the tank for the week: at least 99.9% of the JAX policy's own actions."""
+    import jax
+
+    from jaxheat import daily, scenarios
+    from jaxheat.controllers.ppo import PPOPolicy
+    from jaxheat.draws import vdi_week
+    from jaxheat.networks import init_network, make_network
+    from train.config import PPOConfig
+
+    config = PPOConfig(scenario="weeks", hidden=(32,))
+    params = scenarios.make("weeks").params()
+    policy = PPOPolicy.from_config(init_network(make_network(config, params), jax.random.key(5)), config, params)
+    path = export_policy(policy, tmp_path / "history.npz")
+    numpy_policy = NumpyPolicy.load(path)
+    draws = vdi_week(region=7, season="U")
+    task = daily.day_tasks(draws[None])
+    ev = evaluate(policy, params, task, trajectory=True, with_optimum=False)
+    temps, actions = np.asarray(ev.trajectory["temp_c"][0]), np.asarray(ev.trajectory["action"][0])
+    assert 0.05 < actions.mean() < 0.95  # it acts on what it sees
+    numpy_policy.reset_history()
+    open_loop = [numpy_policy.step(float(temps[t]), float(draws[t - 1]) if t else 0.0) for t in range(draws.size)]
+    assert np.array_equal(open_loop, actions)
+    step = jax.jit(jaxheat.step)
+    state, _ = jaxheat.reset(jax.random.key(0), params, task)
+    numpy_policy.reset_history()
+    closed = []
+    for t in range(draws.size):
+        closed.append(numpy_policy.step(float(state.temp_c[0]), float(draws[t - 1]) if t else 0.0))
+        state, *_ = step(params, state, np.int32([closed[-1]]))
+    assert np.mean(np.asarray(closed) == actions) >= 0.999
+    with pytest.raises(ValueError, match="litres_since_last must be >= 0"):
+        numpy_policy.step(50.0, -1.0)
+    assert export_policy(policy, tmp_path / "again.npz") and json.loads(
+        str(np.load(tmp_path / "again.npz")["spec"]))["history"]["bin_steps"] == 15

@@ -194,7 +194,7 @@ def test_the_thermostat_keeps_its_deadband():
 
 
 def test_the_thermostat_boost_disinfects_before_it_is_overdue():
-    params = daily.scenario_params()
+    params = daily.scenario_params(tap_c=0.0)  # untempered: the hotter tank costs heat the draws take
     week = daily.week_task()
     week = week.replace(legionella_age_s=np.float32([3 * 86400.0]))
     plain = evaluate(Thermostat(), params, week, with_optimum=False)
@@ -245,3 +245,32 @@ def test_a_household_keeps_its_habits_from_week_to_week():
     assert 60 < daily_l.mean() < 250 and not np.array_equal(daily_l[0, 0], daily_l[0, 1])
     with pytest.raises(ValueError, match="HouseholdGenerator.weeks must be an integer in \\[1, 52\\]"):
         HouseholdGenerator(weeks=0)
+
+
+@settings(max_examples=examples(8), deadline=None)
+@given(st.integers(0, 2**31 - 1), st.sampled_from([0.0, 40.0]))
+def test_the_history_a_controller_sees_agrees_with_the_reference(seed, tap_c):
+    """The "history" observation (the last 24 h and a week ago, in half hours) equals the
+    NumPy reference's, computed there from the past draws directly, over 8 days of 10-minute steps."""
+    rng = np.random.default_rng(seed)
+    day = 144
+    horizon = day * 8
+    draws = (rng.uniform(0, 30, horizon) * (rng.uniform(size=horizon) < 0.2)).astype(np.float32)
+    params = daily.scenario_params(draw_information="history", tap_c=tap_c, dt_s=600.0, draw_bin_steps=3)
+    phys = {name: float(getattr(params, name)) for name in ("mass_kg", "h_w_per_m2_k", "area_m2", "power_on_w",
+                                                           "tap_c", "w_comfort", "w_cold_l", "dt_s")}
+    ref = ReferenceHeaterEnv(t0_c=55.0, target_c=45.0, deadline_steps=horizon, draw_l=draws, continuing=True,
+                             draw_forecast_bins=params.draw_forecast_bins, draw_bin_steps=params.draw_bin_steps,
+                             draw_information="history", **phys)
+    r_obs, _ = ref.reset(seed=0)
+    state, obs = jaxheat.reset(jax.random.key(0), params, Task(55.0, 45.0, horizon, draw_l=draws))
+    assert obs.shape == r_obs.shape == (7 + 3 + 48 + 12,)
+    actions = rng.uniform(size=horizon) < 0.3
+    week = 7 * day
+    checked = set(rng.integers(0, horizon, 40)) | {0, 1, 2, 3, day - 1, day, week - 1, week, week + 1, horizon - 1}
+    for t, a in enumerate(actions):
+        if t in checked:
+            np.testing.assert_allclose(np.asarray(obs)[7:], r_obs[7:], atol=2e-3)
+            np.testing.assert_allclose(obs[0], ref.temp, atol=2e-3)
+        r_obs, *_ = ref.step(int(a))
+        state, obs, *_ = step(params, state, int(a))

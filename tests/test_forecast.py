@@ -3,7 +3,9 @@
 import numpy as np
 import pytest
 
+from jaxheat import daily, scenarios
 from jaxheat.draws import DrawGenerator, vdi_week
+from jaxheat.evaluate import evaluate
 from jaxheat.forecast import (BINS_PER_DAY, HistoricalMean, HistoricalQuantile, Persistence, bin_litres,
                               forecast_errors, forecast_run, generator_prior)
 
@@ -67,3 +69,55 @@ def test_bad_forecaster_settings_are_refused():
         HistoricalQuantile(1.0)
     with pytest.raises(ValueError, match="not whole bins of 15 steps"):
         bin_litres(np.zeros(100), 15)
+
+
+def _daily_policy(information: str):
+    import jax
+
+    from jaxheat.controllers.ppo import PPOPolicy
+    from jaxheat.networks import init_network, make_network
+    from train.config import PPOConfig
+
+    config = PPOConfig(scenario="weeks", information=information, hidden=(16,))
+    params = scenarios.make("weeks").params()
+    network = init_network(make_network(config, params), jax.random.key(3))
+    return PPOPolicy.from_config(network, config, params), params
+
+
+@pytest.mark.parametrize("information", ["history", "forecast"])
+def test_a_policy_on_the_past_alone_never_acts_on_the_draws_to_come(information):
+    """Changing the draws after step t changes no action before t (an untrained network
+    reads every input, so a leak would show)."""
+    policy, params = _daily_policy(information)
+    assert policy.knows(params) == information
+    days = vdi_week(region=4, season="W")[:720]
+    cut = 400
+    changed = days.copy()
+    changed[cut:] = np.random.default_rng(0).uniform(0, 20, days.size - cut) * (np.arange(days.size - cut) % 7 == 0)
+    tasks = daily.day_tasks(np.stack([days, changed]))
+    ev = evaluate(policy, params, tasks, trajectory=True, with_optimum=False)
+    actions = np.asarray(ev.trajectory["action"])
+    assert np.array_equal(actions[0, :cut + 1], actions[1, :cut + 1])  # the draw at cut is seen after its step
+    assert not np.array_equal(actions[0], actions[1])  # and the policy does read the draws it has seen
+    oracle, oracle_params = _daily_policy("oracle")
+    ev = evaluate(oracle, oracle_params, tasks, trajectory=True, with_optimum=False)
+    assert not np.array_equal(ev.trajectory["action"][0, :cut], ev.trajectory["action"][1, :cut])  # it looks ahead
+
+
+def test_the_forecast_information_is_the_forecasters_own_run():
+    """Under "forecast" the observation's draws ahead at each half hour's start are what
+    forecast_run predicts from the same history (the env keeps the forecaster's state)."""
+    import jax
+
+    import jaxheat
+    from jaxheat.env import HISTORY_FORECASTER
+
+    params = daily.scenario_params(draw_information="forecast")
+    draws = np.tile(vdi_week(region=2, season="U"), 2)
+    state, obs = jaxheat.reset(jax.random.key(0), params, daily.day_tasks(draws[None]))
+    step = jax.jit(jaxheat.step)
+    ahead, _ = forecast_run(HISTORY_FORECASTER, bin_litres(draws, 15).reshape(14, 48), 0, generator_prior(), 12)
+    for t in range(9 * 720):
+        if t % 15 == 0 and (t // 15) % 37 == 0:
+            np.testing.assert_allclose(np.asarray(obs)[0, 7:], ahead[t // 15], rtol=1e-5, atol=1e-5)
+        state, obs, *_ = step(params, state, 0)

@@ -175,7 +175,7 @@ def cmd_train(args) -> int:
                 f"{scenario.held_out_label}" if s["regret_share"] is not None else
                 f"no regret: the exact optimum does not solve this plant (held-out {scenario.held_out_label})")
         regret = "n/a" if s["regret_mean"] is None else f"{s['regret_mean']:.4f}"
-        service = (f"{s['cold_l_mean']:.2f} L below 45 C a day" if scenario.continuing else
+        service = (f"{s['cold_l_mean']:.2f} L below 45 C per task" if scenario.continuing else
                    f"on_target {s['on_target_rate']:.3f}")  # a continuing day has no target to end on
         print(f"{label}: held-out regret {regret}, {service}, "
               f"heat {s['heat_wh_mean']:.0f} Wh; {tail}")

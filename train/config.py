@@ -21,7 +21,8 @@ from pathlib import Path
 from typing import Any
 
 from jaxheat import scenarios
-from jaxheat.features import feature_set_names
+from jaxheat.features import feature_set, feature_set_names, features_for_information
+from jaxheat.params import DRAW_INFORMATION
 from jaxheat.networks import OBS_CENTER, OBS_SCALE
 
 SHAPINGS = ("none", "heat", "draws")
@@ -84,6 +85,10 @@ SPECS: dict[str, Spec] = {
     "obs_scale": Spec((float,), "scale of T, target, Ta, steps left (> 0)", 0, math.inf, open_lo=True, length=4),
     "features": Spec(str, "network inputs (jaxheat.features); auto: the scenario's (tank with --tanks wide)",
                      choices=feature_set_names() + ("auto",)),
+    "information": Spec(str, "what the policy knows of the draws: oracle (the task's own draws ahead: a bound), history "
+                             "(the past only: the last 24 h and a week ago in half hours) or forecast (a forecaster's "
+                             "draws ahead from the past alone); it picks the features' variant that reads it; auto: "
+                             "what the features read", choices=("auto",) + DRAW_INFORMATION),
     "scenario": Spec(str, "what the run trains on: a registered scenario (`jaxheat scenarios` lists them) or "
                           "package.module:NAME"),
     "shaping": Spec(str, "reward shaping for the learner: none, or heat (add Phi(s') - Phi(s) with Phi = -beta*|heat "
@@ -163,7 +168,7 @@ NOT_GIVEN: Any = _NotGiven()
 BASE_DEFAULTS: dict[str, Any] = dict(
     total_timesteps=5_000_000, num_envs=256, num_steps=32, update_epochs=4, num_minibatches=8, learning_rate=1e-3,
     anneal_lr=True, max_grad_norm=0.5, gamma=1.0, gae_lambda=0.99, clip_eps=0.2, ent_coef=0.001, vf_coef=0.5,
-    reward_scale=10.0, hidden=(64, 64), obs_center=OBS_CENTER, obs_scale=OBS_SCALE, features="auto", scenario="paper",
+    reward_scale=10.0, hidden=(64, 64), obs_center=OBS_CENTER, obs_scale=OBS_SCALE, features="auto", information="auto", scenario="paper",
     shaping="auto", tanks=None, chunk_updates=20, eval_tasks=1000, eval_every_chunks=5, seed=0, num_seeds=1)
 
 
@@ -201,6 +206,7 @@ class PPOConfig:
     obs_center: tuple[float, ...] = NOT_GIVEN
     obs_scale: tuple[float, ...] = NOT_GIVEN
     features: str = NOT_GIVEN
+    information: str = NOT_GIVEN
     scenario: str = NOT_GIVEN
     shaping: str = NOT_GIVEN
     tanks: str = NOT_GIVEN
@@ -227,6 +233,7 @@ class PPOConfig:
             if field.name in ("features", "shaping") and value == "auto":
                 value = scenario.ppo_defaults(defaults["tanks"])[field.name]
             object.__setattr__(self, field.name, parse_field(field.name, value))
+        self._resolve_information()
         self._check_scenario(scenario)
         if self.batch_size % self.num_minibatches:
             raise ValueError(f"PPOConfig.num_minibatches ({self.num_minibatches}) must divide num_envs*num_steps "
@@ -235,6 +242,16 @@ class PPOConfig:
             raise ValueError(f"PPOConfig.total_timesteps {self.total_timesteps:,} needs {self.num_updates:,} updates of "
                              f"{self.batch_size:,} steps, {self.update_epochs * self.num_minibatches} optimiser steps "
                              f"each: more than the {MAX_UPDATES:,} the optimiser counts; use fewer steps or more envs")
+
+    def _resolve_information(self) -> None:
+        """``information`` picks the features' variant that reads it (``daily`` under history:
+        ``history``), and is then what the features read ("auto" for features that read no draws)."""
+        if self.information != "auto":
+            try:
+                object.__setattr__(self, "features", features_for_information(self.features, self.information))
+            except ValueError as err:
+                raise ValueError(f"PPOConfig.information: {err}") from None
+        object.__setattr__(self, "information", feature_set(self.features).draw_information or "auto")
 
     def _check_scenario(self, scenario) -> None:
         """The features, shaping and discount must suit the scenario's observation and episodes."""

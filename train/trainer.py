@@ -127,6 +127,7 @@ def make_trainer(config: PPOConfig, params: HeaterParams = HeaterParams(),
     (``tanks``, default the config's preset) the base of the drawn tanks: dt, cp and the
     reward weights.
     """
+    params = feature_set(config.features).with_information(params)  # what its observation shows of the draws
     tanks = tanks if tanks is not None else training_tanks(config, params)
     if tanks is not None:
         tanks.check_base(params)

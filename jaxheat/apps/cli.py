@@ -20,7 +20,8 @@ from jaxheat.apps.reproduce import add_reproduce_parser
 from jaxheat.evaluate import MEMORY_ENV, evaluate, memory_plan
 from jaxheat.identify import identify, read_trace
 from jaxheat.io import atomic_write_text, check_output_path, os_error_text, totals_text, trajectory_text, write_table
-from jaxheat.params import PARAM_FIELDS, Task, load_params, validate_params, validate_task
+from jaxheat.controllers.base import as_controller
+from jaxheat.params import DRAW_INFORMATION, PARAM_FIELDS, Task, load_params, validate_params, validate_task
 from train.cli import HelpFormatter, add_export_parser, add_train_parser
 
 CONTROLLERS = tuple(registry.CONTROLLERS)
@@ -155,6 +156,10 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+KNOWS = {"present": "nothing (the sensor and the clock)", "oracle": "the task's own draws ahead (oracle: a bound)",
+         "history": "the past draws only (history)", "forecast": "a forecast from the past draws only (forecast)"}
+
+
 def cmd_evaluate(args) -> int:
     if getattr(args, "draws", None) is not None:
         if args.tasks is not None:
@@ -181,6 +186,11 @@ def cmd_evaluate(args) -> int:
         raise SystemExit(f"error: --tasks: {err}") from None
     if named is not None:
         args.n_tasks = int(np.size(named.t0_c))
+    if getattr(args, "information", None) is not None:
+        try:
+            params = validate_params(params.replace(draw_information=args.information))
+        except ValueError as err:
+            raise SystemExit(f"error: --information {args.information}: {err}") from None
     controller = build_controller(args, tank=None if tank_set.per_episode else params)
     trained_on = getattr(controller, "features", None)  # a PPO policy reads what it was trained on
     if trained_on is not None:
@@ -188,6 +198,11 @@ def cmd_evaluate(args) -> int:
             scenario.check_features(trained_on)
         except ValueError as err:
             raise SystemExit(f"error: this PPO policy cannot run on scenario {scenario.name!r}: its {err}") from None
+    knows = as_controller(controller).knows(params)
+    if getattr(args, "information", None) is not None and trained_on is not None and knows != args.information:
+        raise SystemExit(f"error: --information {args.information}: this PPO policy was trained on information "
+                         f"{knows!r} (features {trained_on!r}) and reads only that; train one with "
+                         f"jaxheat train --information {args.information}")
     # Refuse work that cannot fit before drawing a single task (the estimate names what is too big).
     horizon = scenario.horizon_steps if named is None else int(np.max(named.deadline_steps))
     memory_plan(controller, args.n_tasks, horizon, with_optimum=not args.no_optimum, signals=scenario.signals)
@@ -204,6 +219,8 @@ def cmd_evaluate(args) -> int:
     if named is not None and args.n_tasks == 1:
         print(totals_text(*(float(np.sum(ev.metrics.get(name, 0.0))) for name in ("elec_wh", "heat_wh", "draw_l",
                                                                                  "cold_l"))))
+    if params.continuing:
+        print(f"what it knew of the draws: {KNOWS[knows]}")
     print(f"{'metric':<16} {'mean':>10} {'median':>10} {'p95':>10}")
     for name in ("heat_wh", "elec_wh", "on_steps", "episode_return", "regret", "excess_heat_wh") + \
             scenario.summary_metrics:
@@ -302,6 +319,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a household's draws as litres per minute (a 'litres' column, one row per minute, the "
                         "OCHRE validation's format), summed into the scenario's steps and run as one continuing "
                         "task: --tasks minutes:FILE.csv (daily scenarios)")
+    p.add_argument("--information", choices=DRAW_INFORMATION, default=None,
+                   help="what the heuristics know of the draws (daily scenarios): oracle (the task's own draws ahead, "
+                        "a bound), history or forecast (a forecaster's draws from the past alone); a PPO policy reads "
+                        "what it was trained on (default: the scenario's)")
     p.add_argument("--out", help="write per-task metrics (.csv) or the summary (.json)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (shown on a terminal otherwise)")
     p.set_defaults(func=cmd_evaluate)

@@ -30,6 +30,11 @@ hook                      meaning                                               
                           (:mod:`jaxheat.domain`), or None
 ``failure``               the exception its host code raised during a rollout        None
                           (``HostPolicy``), reported instead of XLA's runtime error
+``knows``                 what it knows of the draws, for the tables:               "oracle"
+                          ``knows(params)`` is "present" (none: it reads the
+                          sensor), "oracle" (the task's own draws ahead: all an
+                          undeclared controller could read), "history" or
+                          "forecast" (:data:`jaxheat.params.DRAW_INFORMATION`)
 ``blockable``             its episodes may run in blocks (:mod:`jaxheat.loop`):      True
                           each episode's actions do not depend on the others'
                           (False: host code, which sees whole steps; the mctx
@@ -51,7 +56,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxheat.env import EnvState, draw_forecast, step
+from jaxheat.env import EnvState, observed_draw_forecast, step
 from jaxheat.features import cheaper_shortfall, draw_shortfall
 from jaxheat.params import HeaterParams, batch_axes, task_conditions, validate_params
 from jaxheat.physics import heat_needed_c, latest_start_on
@@ -92,7 +97,7 @@ class ControllerBase:
     def memory_bytes(self, num_steps: int) -> tuple[int, int]:
         return (0, 0)
 
-    def signal_memory_bytes(self, num_steps: int) -> tuple[int, int]:
+    def signal_memory_bytes(self, num_steps: int, draws_only: bool = False) -> tuple[int, int]:
         return (0, 0)
 
     def outside_domain(self, params: HeaterParams) -> str | None:
@@ -103,6 +108,9 @@ class ControllerBase:
 
     def requirement_note(self, need: str) -> str:
         return ""
+
+    def knows(self, params: HeaterParams) -> str:
+        return "oracle"
 
 
 @struct.dataclass
@@ -198,10 +206,13 @@ class Controller(Protocol):
 
 class Stateless(ControllerBase):
     """A deterministic controller whose ``prepare`` is a no-op (so it serves a batch of tanks
-    as one)."""
+    as one); it reads no draws ("present") unless it says so."""
 
     stochastic = False
     per_params_prepare = False
+
+    def knows(self, params: HeaterParams) -> str:
+        return "present"
 
 
 @struct.dataclass
@@ -342,15 +353,20 @@ class JustInTime(Stateless):
     next hours (the observation's ``draw_forecast_bins``) need a hotter tank than now, by
     :func:`jaxheat.features.draw_shortfall` (each bin's draws taken at its start; the task's
     ``target_c`` is the temperature they need, ``margin_c`` more). It plans for what it can
-    see, so it needs ``params.draw_forecast_bins >= 1``.
+    see, so it needs ``params.draw_forecast_bins >= 1``: the task's own draws under
+    ``draw_information = "oracle"``, else the forecaster's from the history alone
+    (:func:`jaxheat.env.observed_draw_forecast`).
     """
 
     margin_c: float = 0.5
     requires = ("draw_forecast", "closed_form")
 
+    def knows(self, params):
+        return params.draw_information
+
     def act(self, params, state, key):
         check_requirements(self, params)  # static fields: also refused under tracing
-        short = draw_shortfall(state.temp_c, state.target_c + self.margin_c, draw_forecast(params, state),
+        short = draw_shortfall(state.temp_c, state.target_c + self.margin_c, observed_draw_forecast(params, state),
                                params.mass_kg, params.mains_c, params.heat_rise_c, params.draw_bin_steps, jnp)
         return ((short > 0) & (state.time_step < state.deadline_steps)).astype(jnp.int32)
 
@@ -394,8 +410,11 @@ class PlanWith(ControllerBase):
     def failure(self):
         return self.controller.failure()
 
-    def signal_memory_bytes(self, num_steps: int):
-        return self.controller.signal_memory_bytes(num_steps)
+    def knows(self, params):
+        return self.controller.knows(self.params)
+
+    def signal_memory_bytes(self, num_steps: int, draws_only: bool = False):
+        return self.controller.signal_memory_bytes(num_steps, draws_only)
 
     def prepare(self, params: HeaterParams, num_steps: int) -> "PlanWith":
         return self.replace(controller=self.controller.prepare(self.params, num_steps))

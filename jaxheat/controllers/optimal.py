@@ -278,10 +278,13 @@ class Optimal(ControllerBase):
         """(bytes of the value table and its build, once per params; nothing per episode)."""
         return 3 * 4 * (int(num_steps) + 1) * self.grid_size, 0
 
-    def signal_memory_bytes(self, num_steps: int) -> tuple[int, int]:
+    def signal_memory_bytes(self, num_steps: int, draws_only: bool = False) -> tuple[int, int]:
         """What planning tasks with signals adds: (the per-task tables being built at once,
-        the plan per episode and its exact-move search)."""
+        the plan per episode and its exact-move search); with ``draws_only`` (flat prices)
+        the temperature DP's alone."""
         steps = int(num_steps) + 1
+        if draws_only:
+            return plan_memory_bytes(num_steps, self.draw_grid_size, self.signal_batch), steps
         tables = 2 * 4 * self.signal_batch * steps * self.signal_grid_size
         moves = 3 * 4 * self.signal_batch * steps ** 2  # the swap gains of the exact-move search
         draws = plan_memory_bytes(num_steps, self.draw_grid_size, self.signal_batch)

@@ -60,6 +60,9 @@ class PPOPolicy(Stateless):
     def outside_domain(self, params) -> str | None:
         return outside_domain(self.domain, params)
 
+    def knows(self, params) -> str:
+        return feature_set(self.features).draw_information or "present"
+
     @classmethod
     def from_config(cls, network, config, params: HeaterParams = HeaterParams()) -> "PPOPolicy":
         """The policy of a network trained with this PPOConfig on the tank ``params``."""

@@ -197,6 +197,9 @@ register("tariff", "jaxheat.scenarios.tariff:SCENARIO", demo=True, gym_id="jaxhe
 register("daily", "jaxheat.scenarios.daily:SCENARIO", demo=True, gym_id="jaxheat/DailyHeater-v0",
          summary="the home tank run all day on hot-water draw days, with the time of day and 6 hours of draws "
                  "ahead in the observation; comfort below 45 C (jaxheat.daily)")
+register("weeks", "jaxheat.scenarios.daily:WEEKS",
+         summary="the home tank for two weeks of a household in a row, with only the past draws in the observation "
+                 "(the last 24 h and a week ago); tempered draws (jaxheat.daily)")
 register("daily-stratified", "jaxheat.scenarios.daily:STRATIFIED",
          summary="the daily scenario on a 12-node stratified home tank (jaxheat.stratified)")
 register("daily-heat-pump", "jaxheat.scenarios.daily:HEAT_PUMP",

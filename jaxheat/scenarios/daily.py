@@ -30,7 +30,7 @@ SCENARIO = Scenario(
     shaping="draws",
     ppo=dict(total_timesteps=PPO_STEPS, gamma=GAMMA),
     horizon_steps=daily.DAY_STEPS,
-    signals=True,
+    signals="draws",
     summary_metrics=("net_heat_wh", "draw_l", "cold_l", "deficit_cl", "served_hot_share"),
     regret_as_share=True,
     reproduce=ReproduceSpec(run="jaxheat.apps.reproduce.daily_scenario:run_daily", out_dir="results/daily",
@@ -39,6 +39,29 @@ SCENARIO = Scenario(
     gym_id="jaxheat/DailyHeater-v0",
     named_tasks=daily.tasks_from_spec,
     named_tasks_help=daily.TASK_SPECS,
+)
+
+
+WEEKS = Scenario(
+    name="weeks",
+    summary="the home tank for two weeks of a household in a row, tempered draws, and only the past draws in the "
+            "observation (the last 24 h and a week ago): what a controller in a home can know (jaxheat.daily)",
+    params=daily.weeks_params,
+    training_tasks=daily.household_training_distribution,
+    held_out_tasks=daily.held_out_households,
+    tasks_help="{n} held-out generated households, two weeks each (home tank from 55 C on a Monday midnight, "
+               "tempered draws, the past draws only; jaxheat.daily)",
+    held_out_label="households (two weeks each)",
+    features="daily-history",
+    shaping="draws",
+    ppo=dict(total_timesteps=PPO_STEPS, gamma=GAMMA, eval_tasks=8),
+    horizon_steps=daily.WEEKS * daily.WEEK_STEPS,
+    signals="draws",
+    summary_metrics=SCENARIO.summary_metrics,
+    regret_as_share=True,
+    gym_id=None,
+    named_tasks=daily.weeks_tasks_from_spec,
+    named_tasks_help=daily.WEEKS_TASK_SPECS,
 )
 
 
