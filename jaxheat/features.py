@@ -44,6 +44,11 @@ policy's ``forecast_steps``), and the task's target is the comfort minimum. The 
 [-3, 3] for the last tenths of a degree) with the training tank's
 constants (:func:`daily_constants`, kept as the policy's ``costs``).
 
+Under ``draw_information`` "forecast" the same inputs read a forecaster's bins
+(``"daily-forecast"``); under "history" the ``"daily-history"`` inputs read the past draws
+(:func:`history_inputs`), and ``"clock"`` only the clocks (the ablation): see
+``docs/information.md``.
+
 This module imports no JAX, so ``jaxheat.deploy`` can run a policy with NumPy alone.
 """
 

@@ -60,6 +60,8 @@ WEEKS = Scenario(
     summary_metrics=SCENARIO.summary_metrics,
     regret_as_share=True,
     gym_id=None,
+    reproduce=ReproduceSpec(run="jaxheat.apps.reproduce.weeks_scenario:run_weeks", out_dir="results/weeks",
+                            ppo=dict(num_seeds=3), trains_on="generated households (3 seeds)"),
     named_tasks=daily.weeks_tasks_from_spec,
     named_tasks_help=daily.WEEKS_TASK_SPECS,
 )

@@ -95,13 +95,24 @@ def check_options(args) -> dict:
     return built
 
 
-def train_or_load_ppo(args, config: PPOConfig, policy=None, params: HeaterParams = HeaterParams()):
+def run_dir_of(args, config: PPOConfig, tag: str = "") -> Path:
+    """The run folder of a reproduction's PPO (``tag`` names a second run of the same report)."""
+    scenario = "" if config.scenario == BASE_DEFAULTS["scenario"] else f"{config.scenario}-"
+    return Path(args.runs_dir) / f"reproduce-{scenario}ppo{'-' + tag if tag else ''}-seed{args.seed}"
+
+
+def load_seeds(args, config: PPOConfig, params: HeaterParams, tag: str = "") -> list:
+    """Every seed's policy of the finished run of ``config`` (trained first if it is not)."""
+    train_or_load_ppo(args, config, None, params, tag=tag)
+    return [load_policy(run_dir_of(args, config, tag), i) for i in range(config.num_seeds)]
+
+
+def train_or_load_ppo(args, config: PPOConfig, policy=None, params: HeaterParams = HeaterParams(), tag: str = ""):
     """Reuse a finished run (or the loaded --checkpoint ``policy``) whose resolved config is
     this one; otherwise train ``config``."""
     if policy is not None:
         return policy, f"loaded {args.checkpoint}"
-    scenario = "" if config.scenario == BASE_DEFAULTS["scenario"] else f"{config.scenario}-"
-    run_dir = Path(args.runs_dir) / f"reproduce-{scenario}ppo-seed{args.seed}"
+    run_dir = run_dir_of(args, config, tag)
     try:
         meta, _ = read(run_dir)
         same = config_of(meta, run_dir) == config  # fields added since the run was saved take their defaults

@@ -1,0 +1,180 @@
+"""``jaxheat reproduce --scenario weeks``: what a controller in a home can know, and what it costs.
+
+The scenario is :mod:`jaxheat.daily`'s weeks: the home tank for two weeks of a household
+in a row, with tempered draws (litres at a 40 degC tap). Every controller runs through the
+one evaluator on two sets it never trained on:
+
+* ``households``: 150 generated households (:class:`jaxheat.draws.HouseholdGenerator`,
+  after the training ones), two weeks each: their habits persist, so the past informs;
+* ``vdi-weeks``: the 45 real VDI 4655 weeks, each twice in a row: labelled synthetic, since
+  a VDI week repeats (so "a week ago" is an oracle there).
+
+Each row says what the controller knew of the draws (``knows``). Energy is net of the heat
+left in the tank, per day. The baseline of every saving is the comfort-matched thermostat
+(:mod:`jaxheat.comfort`): the lowest 0.5 degC setpoint that serves no more litres below
+45 degC than the controller does, matched per controller and per set; the 60 degC
+thermostat is reported beside it. PPO on the history is trained with 3 seeds (mean and
+worst reported); PPO on the clock alone is the ablation that prices the history, PPO with
+the oracle and the optimum (known draws) price not knowing.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from jaxheat import controllers, daily, scenarios
+from jaxheat.apps.reproduce.report import stage
+from jaxheat.apps.reproduce.tariff_scenario import score
+from jaxheat.comfort import comfort_matched_thermostat
+from jaxheat.controllers.base import as_controller
+from jaxheat.evaluate import evaluate
+from jaxheat.io import atomic_write_text, write_table
+
+DAYS_PER_TASK = 7 * daily.WEEKS
+TARGET_MEAN_PCT, TARGET_WORST_PCT = 8.0, 5.0  # history PPO below the comfort-matched thermostat
+COLUMNS = ("days", "controller", "knows", "tasks", "net_heat_kwh_day", "heat_kwh_day", "cold_l_day", "matched_setpoint_c",
+           "saving_vs_matched_pct", "saving_vs_thermostat_pct", "regret_pct")
+KNOWS = {"present": "sensor and clock", "oracle": "the draws ahead (oracle)", "history": "the past draws",
+         "forecast": "a forecast from the past"}
+
+
+def evaluation_sets(n_households: int | None = None) -> dict:
+    """The two held-out sets: ``households`` (generated, 150 unless ``n_households``) and ``vdi-weeks``."""
+    return {"households": daily.held_out_households(n_households), "vdi-weeks": daily.vdi_weeks_tasks()}
+
+
+def heuristics() -> dict:
+    """The controllers that need no training: the 60 degC thermostat, just-in-time on the
+    oracle and on the forecaster, and the optimum (known draws)."""
+    return {"thermostat": controllers.Thermostat(60.0, 5.0), "just-in-time (oracle)": controllers.JustInTime(),
+            "just-in-time (forecast)": controllers.JustInTime(), "optimum": controllers.Optimal()}
+
+
+def knows_params(name: str, controller, params):
+    """The params a controller runs with: a heuristic named ``(oracle)`` or ``(forecast)``
+    gets that draw information (a PPO policy sets its own)."""
+    for mode in ("oracle", "forecast"):
+        if name.endswith(f"({mode})"):
+            return params.replace(draw_information=mode)
+    return params
+
+
+def score_weeks(named: dict, params, tasks, seed: int = 0, with_optimum: bool = True) -> tuple[list[dict], dict]:
+    """Rows (one per controller) on ``tasks`` and the evaluations: each controller against
+    one run of the optimum (unless not ``with_optimum``: no regret), with its
+    comfort-matched thermostat."""
+    optimum = score({"optimum": controllers.Optimal()}, params, tasks, seed)["optimum"] if with_optimum else None
+    results = {name: optimum if isinstance(c, controllers.Optimal) else
+               evaluate(c, knows_params(name, c, params), tasks, jax.random.key(seed), optimum=optimum,
+                        with_optimum=with_optimum)
+               for name, c in named.items()}
+    thermostat = results.get("thermostat")
+    rows = []
+    for name, ev in results.items():
+        cold = float(np.mean(ev["cold_l"]))
+        match = comfort_matched_thermostat(params, tasks, cold, key=jax.random.key(seed))
+        net = float(np.mean(ev["net_heat_wh"]))
+        knows = as_controller(named[name]).knows(knows_params(name, named[name], params))
+        rows.append(dict(
+            controller=name, knows=knows, tasks=int(np.size(ev["heat_wh"])),
+            net_heat_kwh_day=round(net / 1000 / DAYS_PER_TASK, 3),
+            heat_kwh_day=round(float(np.mean(ev["heat_wh"])) / 1000 / DAYS_PER_TASK, 3),
+            cold_l_day=round(cold / DAYS_PER_TASK, 2),
+            matched_setpoint_c=match.setpoint_c if match.matched else f"unmatched ({match.setpoint_c:g})",
+            saving_vs_matched_pct=round(100.0 * (1.0 - net / float(np.mean(match.evaluation["net_heat_wh"]))), 2),
+            saving_vs_thermostat_pct=round(100.0 * (1.0 - net / float(np.mean(thermostat["net_heat_wh"]))), 2)
+            if thermostat is not None else "",
+            regret_pct=round(100.0 * float(np.mean(ev["regret"])) / abs(float(np.mean(optimum["episode_return"]))), 2)
+            if "regret" in ev.metrics else 0.0))
+    return rows, results
+
+
+def targets(rows: list[dict], seeds: list[str]) -> dict:
+    """Per set: history PPO's saving against its comfort-matched thermostat, mean and worst
+    of ``seeds`` (>= 8% and >= 5%), and its cold litres against the 60 degC thermostat's."""
+    out = {}
+    for days in sorted({r["days"] for r in rows}):
+        row = {r["controller"]: r for r in rows if r["days"] == days}
+        savings = [row[s]["saving_vs_matched_pct"] for s in seeds]
+        colds = [row[s]["cold_l_day"] for s in seeds]
+        out[days] = dict(mean_pct=round(float(np.mean(savings)), 2), worst_pct=round(float(np.min(savings)), 2),
+                         cold_l_day_worst=max(colds), thermostat_cold_l_day=row["thermostat"]["cold_l_day"])
+        out[days]["met"] = bool(out[days]["mean_pct"] >= TARGET_MEAN_PCT and out[days]["worst_pct"] >= TARGET_WORST_PCT
+                                and out[days]["cold_l_day_worst"] <= out[days]["thermostat_cold_l_day"])
+    return out
+
+
+def trained_policies(args, built: dict, ppo) -> tuple[dict, list[str], list[str]]:
+    """PPO on the history (every seed of the reproduction's run), on the clock alone and on
+    the oracle, each trained (or reused) like the first."""
+    from jaxheat.apps.reproduce import load_seeds, train_or_load_ppo
+
+    config = built["--ppo-steps"]
+    params = scenarios.make(config.scenario).params()
+    seeds = load_seeds(args, config, params) if config.num_seeds > 1 else [ppo]
+    named = {f"ppo history seed {config.seed + i}": policy for i, policy in enumerate(seeds)}
+    notes = []
+    for tag, change in (("clock", dict(features="clock")), ("oracle", dict(information="oracle"))):
+        fields = {**{k: v for k, v in config.to_dict().items() if k not in ("features", "information")}, **change,
+                  "num_seeds": 1}
+        policy, note = train_or_load_ppo(args, type(config).from_dict(fields), None, params, tag=tag)
+        named[f"ppo {tag}"] = policy
+        notes.append(f"{tag}: {note}")
+    return named, list(named)[:len(seeds)], notes
+
+
+def run_weeks(args, ppo, ppo_note: str, built: dict | None = None) -> int:
+    """The scenario's stages after PPO: the ablations, both sets, the table and a README."""
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.time()
+    params = daily.weeks_params()
+    t = stage(2, 4, "PPO on the clock alone (the ablation) and on the oracle (the bound)")
+    policies, seeds, notes = trained_policies(args, built, ppo)
+    print(f"      done ({time.time() - t:.1f} s)")
+    named = {**heuristics(), **policies}
+    rows, n_households = [], getattr(args, "households", None)
+    for days, tasks in evaluation_sets(n_households).items():
+        t = stage(3, 4, f"{days}: {int(np.size(tasks.t0_c))} two-week tasks, every controller and its comfort match")
+        set_rows, _ = score_weeks(named, params, tasks, args.seed)
+        rows += [{"days": days, **r} for r in set_rows]
+        print(f"      done ({time.time() - t:.1f} s)")
+    stage(4, 4, f"table and README -> {out}")
+    write_table(out / "table.csv", rows, COLUMNS)
+    write_table(out / "table.md", rows, COLUMNS)
+    goal = targets(rows, seeds)
+    (out / "targets.json").write_text(json.dumps(goal, indent=2) + "\n")
+    write_readme(out, rows, goal, [ppo_note] + notes, time.time() - start)
+    for days, g in goal.items():
+        print(f"      {days}: history PPO {g['mean_pct']:.1f}% below its comfort-matched thermostat on the mean of "
+              f"{len(seeds)} seeds (worst {g['worst_pct']:.1f}%), {g['cold_l_day_worst']:.2f} L/day below 45 C at "
+              f"worst against the 60 C thermostat's {g['thermostat_cold_l_day']:.2f}: "
+              f"{'met' if g['met'] else 'NOT met'} (targets >= 8%, >= 5%, no more cold litres)")
+    print(f"wrote {out}/ in {time.time() - start:.1f} s")
+    return 0
+
+
+def write_readme(out: Path, rows: list[dict], goal: dict, notes: list[str], wall_s: float) -> None:
+    lines = ["# Weeks: what a controller in a home can know", "",
+             f"Made by `jaxheat reproduce --scenario weeks` in {wall_s:.0f} s after training ({'; '.join(notes)}).", "",
+             "Two weeks of a household in a row, tempered draws (litres at a 40 °C tap), the tank from 55 °C on a "
+             "Monday midnight. Energy is net of the heat left in the tank, per day. `knows`: what the controller knew "
+             "of the draws. Every saving is against the comfort-matched thermostat (the lowest 0.5 °C setpoint "
+             "serving no more litres below 45 °C), matched per controller and set; the 60 °C thermostat beside it.",
+             "", "| set | controller | knows | net kWh/day | L/day below 45 °C | matched at °C | saving vs matched | "
+             "saving vs 60 °C | regret |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['days']} | {r['controller']} | {KNOWS.get(r['knows'], r['knows'])} | "
+                     f"{r['net_heat_kwh_day']:.3f} | {r['cold_l_day']:.2f} | {r['matched_setpoint_c']} | "
+                     f"{r['saving_vs_matched_pct']:.1f}% | {r['saving_vs_thermostat_pct']}% | {r['regret_pct']:.1f}% |")
+    lines += ["", "Targets (history PPO, mean of its seeds >= 8% below the comfort-matched thermostat, worst >= 5%, "
+                  "no more litres below 45 °C than the 60 °C thermostat):", ""]
+    for days, g in goal.items():
+        lines.append(f"- {days}: mean {g['mean_pct']:.1f}%, worst {g['worst_pct']:.1f}%, cold {g['cold_l_day_worst']:.2f}"
+                     f" L/day against {g['thermostat_cold_l_day']:.2f}: {'met' if g['met'] else 'NOT met'}")
+    atomic_write_text(out / "README.md", "\n".join(lines) + "\n")
