@@ -26,6 +26,7 @@ BENCHES = [
     ["bench/stratified_daily.py"],
     ["bench/fleet.py"],
     ["bench/forecasters.py"],
+    ["bench/weeks.py", "--runs-dir", "runs/bench"],
 ]
 
 

@@ -220,6 +220,7 @@ class FeatureSet:
     help: str = ""
     information = "present"
     draw_information: str | None = None  # the HeaterParams.draw_information it reads (None: it reads no draws)
+    draws_known: str | None = None  # what it knows of the draws, if not that mode ("present": none)
     information_variants: dict = {}  # draw information -> the registered set that reads it with these inputs
     training_tank = True
     episode_tank = False
@@ -446,6 +447,7 @@ class ClockFeatures(HistoryFeatures):
     name = "clock"
     help = "the history observation's clocks alone (time of day, day of the week): the ablation of the history"
     clock_only = True
+    draws_known = "present"  # it reads the history's observation, but none of its litres
     information_variants = {"history": "clock"}
 
 

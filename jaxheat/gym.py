@@ -110,6 +110,10 @@ def observation_space(params: HeaterParams, distribution: TaskDistribution, fixe
         litres_max = float(params.mass_kg) * params.draw_bin_steps
         low = np.concatenate([low, [-1.0, -1.0, 0.0], np.zeros(bins)]).astype(np.float32)
         high = np.concatenate([high, [1.0, 1.0, 1000.0], np.full(bins, litres_max)]).astype(np.float32)
+        if params.draw_information == "history":  # the week's clock, this half hour, the last 24 h
+            past = core.HISTORY_DAY_BINS + 1
+            low = np.concatenate([low[:-bins], [-1.0, -1.0], np.zeros(past), low[-bins:]]).astype(np.float32)
+            high = np.concatenate([high[:-bins], [1.0, 1.0], np.full(past, litres_max), high[-bins:]]).astype(np.float32)
     if params.forecast_steps:
         sig_low, sig_high = _signal_bounds(params, distribution, fixed)
         low, high = np.concatenate([low, sig_low]), np.concatenate([high, np.maximum(sig_high, sig_low + 1e-6)])

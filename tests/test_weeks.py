@@ -56,3 +56,16 @@ def test_evaluate_runs_two_real_weeks_on_the_past_alone_and_refuses_a_policy_of_
     tasks = daily.vdi_weeks_tasks()
     assert tasks.draw_l.shape == (45, 2 * 5040)
     np.testing.assert_array_equal(tasks.draw_l[3, :5040], vdi_week(region=2, season="W"))
+
+
+def test_the_gym_env_shows_the_history_in_a_space_that_holds_it():
+    import gymnasium as gym
+
+    import jaxheat  # noqa: F401  (registers the envs)
+
+    env = gym.make("jaxheat/DailyHeater-v0", draw_information="history")
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space.shape == obs.shape == (7 + 3 + 48 + 12,)
+    for _ in range(40):
+        obs, *_ = env.step(1)
+    assert env.observation_space.contains(obs)

@@ -61,7 +61,8 @@ class PPOPolicy(Stateless):
         return outside_domain(self.domain, params)
 
     def knows(self, params) -> str:
-        return feature_set(self.features).draw_information or "present"
+        found = feature_set(self.features)
+        return found.draws_known or found.draw_information or "present"
 
     @classmethod
     def from_config(cls, network, config, params: HeaterParams = HeaterParams()) -> "PPOPolicy":

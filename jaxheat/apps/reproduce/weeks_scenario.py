@@ -39,7 +39,7 @@ DAYS_PER_TASK = 7 * daily.WEEKS
 TARGET_MEAN_PCT, TARGET_WORST_PCT = 8.0, 5.0  # history PPO below the comfort-matched thermostat
 COLUMNS = ("days", "controller", "knows", "tasks", "net_heat_kwh_day", "heat_kwh_day", "cold_l_day", "matched_setpoint_c",
            "saving_vs_matched_pct", "saving_vs_thermostat_pct", "regret_pct")
-KNOWS = {"present": "sensor and clock", "oracle": "the draws ahead (oracle)", "history": "the past draws",
+KNOWS = {"present": "the sensor and the clock", "oracle": "the draws ahead (oracle)", "history": "the past draws",
          "forecast": "a forecast from the past"}
 
 
@@ -134,17 +134,17 @@ def run_weeks(args, ppo, ppo_note: str, built: dict | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     start = time.time()
     params = daily.weeks_params()
-    t = stage(2, 4, "PPO on the clock alone (the ablation) and on the oracle (the bound)")
+    t = stage(2, 5, "PPO on the clock alone (the ablation) and on the oracle (the bound)")
     policies, seeds, notes = trained_policies(args, built, ppo)
     print(f"      done ({time.time() - t:.1f} s)")
     named = {**heuristics(), **policies}
     rows, n_households = [], getattr(args, "households", None)
-    for days, tasks in evaluation_sets(n_households).items():
-        t = stage(3, 4, f"{days}: {int(np.size(tasks.t0_c))} two-week tasks, every controller and its comfort match")
+    for number, (days, tasks) in enumerate(evaluation_sets(n_households).items(), start=3):
+        t = stage(number, 5, f"{days}: {int(np.size(tasks.t0_c))} two-week tasks, every controller and its comfort match")
         set_rows, _ = score_weeks(named, params, tasks, args.seed)
         rows += [{"days": days, **r} for r in set_rows]
         print(f"      done ({time.time() - t:.1f} s)")
-    stage(4, 4, f"table and README -> {out}")
+    stage(5, 5, f"table and README -> {out}")
     write_table(out / "table.csv", rows, COLUMNS)
     write_table(out / "table.md", rows, COLUMNS)
     goal = targets(rows, seeds)
