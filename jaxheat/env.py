@@ -196,7 +196,7 @@ def history_window(params: HeaterParams, state: EnvState, start: int, num_bins: 
 def upgrade_state_dict(saved):
     """A saved state dict (``flax.serialization.to_state_dict``) in today's layout, so the
     checkpoints of earlier runs resume: an ``EnvState`` of before the plant models (a
-    ``temp_c`` field, no ``plant``) gets its plant, and a ``TallyState`` without the heat and
+    ``temp_c`` field, no ``plant``) gets its plant, one of before the history an empty one, and a ``TallyState`` without the heat and
     energy totals gets them at 0 (in-flight episodes' totals then start at the resume)."""
     if not isinstance(saved, dict):
         return saved
@@ -205,6 +205,7 @@ def upgrade_state_dict(saved):
         saved["plant"] = {"temp_c": saved.pop("temp_c")}
     if "plant" in saved and "time_step" in saved and "hot_s" in saved:  # an EnvState of before the conditions
         saved.setdefault("conditions", {})
+        saved.setdefault("history", {})  # and before the history (a run on the oracle keeps none)
     if "on_steps" in saved and "episode_return" in saved:  # a TallyState: totals added since start at 0
         for name in ("heat_wh", "elec_wh", "peak_elec_wh"):
             saved.setdefault(name, np.zeros_like(saved["episode_return"]))

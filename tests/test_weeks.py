@@ -21,6 +21,8 @@ def test_information_picks_the_features_that_read_it_and_refuses_what_cannot():
         PPOConfig(scenario="paper", information="history")
     with pytest.raises(ValueError, match="PPOConfig.information must be one of auto, oracle, history, forecast"):
         PPOConfig(scenario="weeks", information="psychic")
+    with pytest.raises(ValueError, match="Informed.information must be one of oracle, history, forecast"):
+        controllers.Informed(controllers.JustInTime(), "psychic")
     with pytest.raises(ValueError, match="HeaterParams.draw_information must be one of oracle, history, forecast"):
         daily.scenario_params(draw_information="psychic")
     with pytest.raises(ValueError, match="draw_bin_steps \\* dt_s under draw_information 'history' must be 1800 s"):
@@ -29,7 +31,8 @@ def test_information_picks_the_features_that_read_it_and_refuses_what_cannot():
 
 def test_the_weeks_table_says_what_each_controller_knew_and_matches_its_comfort():
     params, tasks = daily.weeks_params(), daily.held_out_households(1)
-    named = {"thermostat": controllers.Thermostat(60.0, 5.0), "just-in-time (oracle)": controllers.JustInTime(),
+    named = {"thermostat": controllers.Thermostat(60.0, 5.0),
+             "just-in-time (oracle)": controllers.Informed(controllers.JustInTime(), "oracle"),
              "just-in-time": controllers.JustInTime()}
     rows, results = score_weeks(named, params, tasks, with_optimum=False)
     row = {r["controller"]: r for r in rows}

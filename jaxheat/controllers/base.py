@@ -58,7 +58,7 @@ from flax import struct
 
 from jaxheat.env import EnvState, observed_draw_forecast, step
 from jaxheat.features import cheaper_shortfall, draw_shortfall
-from jaxheat.params import HeaterParams, batch_axes, task_conditions, validate_params
+from jaxheat.params import DRAW_INFORMATION, HeaterParams, batch_axes, task_conditions, validate_params
 from jaxheat.physics import heat_needed_c, latest_start_on
 from jaxheat.plant import plant_for
 from jaxheat.reward import params_step_cost
@@ -371,8 +371,51 @@ class JustInTime(Stateless):
         return ((short > 0) & (state.time_step < state.deadline_steps)).astype(jnp.int32)
 
 
+class Delegating(ControllerBase):
+    """A controller acting through ``self.controller`` on the params :meth:`acting_params`
+    gives it (the evaluator steps the env with its own): every hook passes through."""
+
+    def acting_params(self, params: HeaterParams) -> HeaterParams:
+        raise NotImplementedError
+
+    @property
+    def stochastic(self) -> bool:
+        return self.controller.stochastic
+
+    @property
+    def blockable(self) -> bool:
+        return self.controller.blockable
+
+    def memory_bytes(self, num_steps: int):
+        return self.controller.memory_bytes(num_steps)
+
+    def signal_memory_bytes(self, num_steps: int, draws_only: bool = False):
+        return self.controller.signal_memory_bytes(num_steps, draws_only)
+
+    def outside_domain(self, params):
+        return self.controller.outside_domain(self.acting_params(params))
+
+    def failure(self):
+        return self.controller.failure()
+
+    def knows(self, params):
+        return self.controller.knows(self.acting_params(params))
+
+    def prepare(self, params: HeaterParams, num_steps: int):
+        return self.replace(controller=self.controller.prepare(self.acting_params(params), num_steps))
+
+    def prepare_episodes(self, params: HeaterParams, states: EnvState, num_steps: int):
+        return self.replace(controller=self.controller.prepare_episodes(self.acting_params(params), states, num_steps))
+
+    def act(self, params, state, key):
+        return self.controller.act(self.acting_params(params), state, key)
+
+    def act_batch(self, params, states, keys):
+        return self.controller.act_batch(self.acting_params(params), states, keys)
+
+
 @struct.dataclass
-class PlanWith(ControllerBase):
+class PlanWith(Delegating):
     """``controller`` acting as if the tank were ``params`` (e.g. identified from a log),
     while the evaluator steps the true tank: how a controller fares on a model that is
     not quite right. ``params`` must be one tank (scalar leaves)."""
@@ -388,42 +431,42 @@ class PlanWith(ControllerBase):
 
     per_params_prepare = False  # prepares with its own params, whatever tank it acts on
 
-    @property
-    def stochastic(self) -> bool:
-        return self.controller.stochastic
-
-    @property
-    def blockable(self) -> bool:
-        return self.controller.blockable
+    def acting_params(self, params):
+        return self.params
 
     @property
     def requires(self) -> tuple:
         """What the inner controller needs and its own planning params do not give."""
         return tuple(need for need in self.controller.requires if not REQUIREMENTS[need][0](self.params))
 
-    def memory_bytes(self, num_steps: int):
-        return self.controller.memory_bytes(num_steps)
 
-    def outside_domain(self, params):
-        return self.controller.outside_domain(self.params)  # it acts on its own params
+@struct.dataclass
+class Informed(Delegating):
+    """``controller`` knowing the draws as ``information`` says (one of
+    :data:`jaxheat.params.DRAW_INFORMATION`), whatever the env's params show: "oracle" the
+    task's own draws ahead, "forecast" (or "history") the forecaster's from the past. The
+    env must keep a history for the past-only modes (params of the weeks scenario, or any
+    with ``draw_information`` "history" or "forecast"). E.g. just-in-time on the oracle
+    beside just-in-time on the forecast, in one table."""
 
-    def failure(self):
-        return self.controller.failure()
+    controller: object
+    information: str = struct.field(pytree_node=False, default="oracle")
 
-    def knows(self, params):
-        return self.controller.knows(self.params)
+    def __post_init__(self):
+        if self.information not in DRAW_INFORMATION:
+            raise ValueError(f"Informed.information must be one of {', '.join(DRAW_INFORMATION)}, "
+                             f"got {self.information!r}")
+        object.__setattr__(self, "controller", as_controller(self.controller))
 
-    def signal_memory_bytes(self, num_steps: int, draws_only: bool = False):
-        return self.controller.signal_memory_bytes(num_steps, draws_only)
+    @property
+    def per_params_prepare(self) -> bool:
+        return self.controller.per_params_prepare
 
-    def prepare(self, params: HeaterParams, num_steps: int) -> "PlanWith":
-        return self.replace(controller=self.controller.prepare(self.params, num_steps))
+    @property
+    def requires(self) -> tuple:
+        return self.controller.requires
 
-    def prepare_episodes(self, params: HeaterParams, states: EnvState, num_steps: int) -> "PlanWith":
-        return self.replace(controller=self.controller.prepare_episodes(self.params, states, num_steps))
-
-    def act(self, params, state, key):
-        return self.controller.act(self.params, state, key)
-
-    def act_batch(self, params, states, keys):
-        return self.controller.act_batch(self.params, states, keys)
+    def acting_params(self, params):
+        if params.draw_information == self.information:
+            return params
+        return params.replace(draw_information=self.information)

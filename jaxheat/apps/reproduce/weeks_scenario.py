@@ -29,7 +29,6 @@ import numpy as np
 
 from jaxheat import controllers, daily, scenarios
 from jaxheat.apps.reproduce.report import stage
-from jaxheat.apps.reproduce.tariff_scenario import score
 from jaxheat.comfort import comfort_matched_thermostat
 from jaxheat.controllers.base import as_controller
 from jaxheat.evaluate import evaluate
@@ -51,27 +50,19 @@ def evaluation_sets(n_households: int | None = None) -> dict:
 def heuristics() -> dict:
     """The controllers that need no training: the 60 degC thermostat, just-in-time on the
     oracle and on the forecaster, and the optimum (known draws)."""
-    return {"thermostat": controllers.Thermostat(60.0, 5.0), "just-in-time (oracle)": controllers.JustInTime(),
-            "just-in-time (forecast)": controllers.JustInTime(), "optimum": controllers.Optimal()}
-
-
-def knows_params(name: str, controller, params):
-    """The params a controller runs with: a heuristic named ``(oracle)`` or ``(forecast)``
-    gets that draw information (a PPO policy sets its own)."""
-    for mode in ("oracle", "forecast"):
-        if name.endswith(f"({mode})"):
-            return params.replace(draw_information=mode)
-    return params
+    return {"thermostat": controllers.Thermostat(60.0, 5.0),
+            "just-in-time (oracle)": controllers.Informed(controllers.JustInTime(), "oracle"),
+            "just-in-time (forecast)": controllers.Informed(controllers.JustInTime(), "forecast"),
+            "optimum": controllers.Optimal()}
 
 
 def score_weeks(named: dict, params, tasks, seed: int = 0, with_optimum: bool = True) -> tuple[list[dict], dict]:
     """Rows (one per controller) on ``tasks`` and the evaluations: each controller against
     one run of the optimum (unless not ``with_optimum``: no regret), with its
     comfort-matched thermostat."""
-    optimum = score({"optimum": controllers.Optimal()}, params, tasks, seed)["optimum"] if with_optimum else None
+    optimum = evaluate(controllers.Optimal(), params, tasks, with_optimum=False) if with_optimum else None
     results = {name: optimum if isinstance(c, controllers.Optimal) else
-               evaluate(c, knows_params(name, c, params), tasks, jax.random.key(seed), optimum=optimum,
-                        with_optimum=with_optimum)
+               evaluate(c, params, tasks, jax.random.key(seed), optimum=optimum, with_optimum=with_optimum)
                for name, c in named.items()}
     thermostat = results.get("thermostat")
     rows = []
@@ -79,7 +70,7 @@ def score_weeks(named: dict, params, tasks, seed: int = 0, with_optimum: bool = 
         cold = float(np.mean(ev["cold_l"]))
         match = comfort_matched_thermostat(params, tasks, cold, key=jax.random.key(seed))
         net = float(np.mean(ev["net_heat_wh"]))
-        knows = as_controller(named[name]).knows(knows_params(name, named[name], params))
+        knows = as_controller(named[name]).knows(params)
         rows.append(dict(
             controller=name, knows=knows, tasks=int(np.size(ev["heat_wh"])),
             net_heat_kwh_day=round(net / 1000 / DAYS_PER_TASK, 3),
