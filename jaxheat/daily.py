@@ -8,9 +8,10 @@ midnight, the heater's cut-out at 85 degC. Draws come from the stochastic
 
 The reward is the energy term (``w_energy = 1``: alpha per J delivered, 0.0064 per on-step)
 minus ``w_comfort = 0.01`` per degree-litre served below 45 degC (about 130 times what the
-missing heat itself costs) and ``w_cold_l = 0.002`` per litre served below it (so that
-10 litres served just below 45 degC weigh as much as heating the whole tank by 1.7 K): a
-controller does not save energy by serving lukewarm water. The observation adds the time of day, the days since the last disinfection and the
+missing heat itself costs) and ``w_cold_l = 0.004`` per litre served below it (so that
+10 litres served just below 45 degC weigh as much as heating the whole tank by 3.4 K; at
+0.002, with tempered draws, one PPO seed in three served more cold litres than the 60 degC
+thermostat): a controller does not save energy by serving lukewarm water. The observation adds the time of day, the days since the last disinfection and the
 litres to be drawn in each half hour of the next 6 hours (a forecast from the task's own
 draws). A
 task's ``target_c`` is set to the comfort minimum, so the observation shows it.
@@ -33,7 +34,7 @@ BIN_STEPS = 15  # ... of 30 minutes
 T0_RANGE_C = (45.0, 60.0)  # the tank at midnight
 EVAL_T0_C = 55.0
 W_COMFORT = 0.01  # reward per degree-litre below t_min_c
-W_COLD_L = 0.002  # and per litre below it: a litre served cold is unmet demand, however little below
+W_COLD_L = 0.004  # and per litre below it: a litre served cold is unmet demand, however little below
 TAP_C = 40.0  # draws are litres at the tap at 40 degC, mixed down by a tempering valve (tap_c)
 
 

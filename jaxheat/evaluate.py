@@ -282,20 +282,32 @@ class MemoryPlan:
 def _controller_memory(controller, num_steps: int, signals: bool | str = False) -> tuple[int, int]:
     """(bytes once per distinct params, bytes per episode) the controller adds; ``signals``:
     the tasks carry signals over time (what planning on them adds, where it says): True or
-    "prices" (prices or carbon vary), "draws" (draws only, at flat prices)."""
+    "prices" (prices or carbon vary), "draws" (continuing days with draws at flat prices)."""
     controller = as_controller(controller)
-    shared, per_episode = (int(x) for x in controller.memory_bytes(num_steps))
+    shared, per_episode = (int(x) for x in controller.memory_bytes(num_steps, continuing=signals == "draws"))
     if signals:
         more_shared, more_episode = controller.signal_memory_bytes(num_steps, draws_only=signals == "draws")
         shared, per_episode = shared + int(more_shared), per_episode + int(more_episode)
     return shared, per_episode
 
 
+def _signal_kind(params, tasks):
+    """What the tasks carry over time, for :func:`memory_plan`: "prices", "draws" (continuing
+    days with draws at flat prices) or False; draws on deadline tasks count as "prices" (the
+    optimum builds its table there too)."""
+    if max(tasks.price.shape[-1], tasks.carbon.shape[-1]) > 1:
+        return "prices"
+    if tasks.draw_l.shape[-1] > 1:
+        return "draws" if params.continuing else "prices"
+    return False
+
+
 def memory_plan(controller, num_episodes: int, num_steps: int, *, trajectory: bool = False,
                 with_optimum: bool = True, chunk_size: int | None = None, signals: bool = False) -> MemoryPlan:
     """The chunking of an evaluation, or ``ValueError`` with the estimate when it cannot fit.
     ``signals``: the tasks' price or carbon vary over time (the optimum plans per task), or
-    "draws": they carry draws at flat prices (its temperature DP plans per task)."""
+    "draws": they are continuing days with draws at flat prices (its temperature DP plans per
+    task, with no value table)."""
     if chunk_size is not None and (int(chunk_size) != chunk_size or chunk_size < 1):
         raise ValueError(f"chunk_size must be an integer >= 1, got {chunk_size}")
     budget, source = _memory_budget()
@@ -525,9 +537,7 @@ def evaluate(
             raise ValueError(f"the regret's reference {err}; evaluate with with_optimum=False "
                              "(jaxheat evaluate --no-optimum) to score without it") from None
     plan = memory_plan(controller, n, num_steps, trajectory=trajectory, with_optimum=reference is not None,
-                       chunk_size=chunk_size, signals=("prices" if max(flat_tasks.price.shape[-1],
-                                                                       flat_tasks.carbon.shape[-1]) > 1 else
-                                                       "draws" if flat_tasks.draw_l.shape[-1] > 1 else False))
+                       chunk_size=chunk_size, signals=_signal_kind(flat_params, flat_tasks))
     keys = np.asarray(jax.random.key_data(jax.random.split(_typed_key(key), n)))
     runs = 1 if reference is None or reference is controller else 2
     with tqdm(total=n * runs, unit="episode", disable=None if progress is None else not progress,

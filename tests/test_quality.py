@@ -41,7 +41,24 @@ def test_a_short_run_of_every_scenario_learns(name):
 
 def test_every_registered_builtin_scenario_has_a_quality_test():
     assert set(scenarios.demo_names()) <= set(LIMITS)
-    assert set(scenarios.names()) <= set(LIMITS) | set(PLANT_LIMITS) | set(TARIFF_PLANT_LIMITS)
+    assert set(scenarios.names()) <= set(LIMITS) | set(PLANT_LIMITS) | set(TARIFF_PLANT_LIMITS) | {"weeks"}
+
+
+def test_a_short_run_on_the_past_alone_learns_to_serve_the_weeks():
+    """weeks: PPO on the history for 100k steps, on 2 held-out households' two weeks, against
+    the 60 C thermostat (no optimum: two weeks of it cost more than the run). Measured: 0.88x
+    the thermostat's net heat and 56.3 L a day below 45 C (the thermostat 5.5 L); never heating
+    serves 99.5 L a day cold, always heating takes 1.25x the net heat."""
+    config = PPOConfig(scenario="weeks", **{**SHORT, "total_timesteps": 100_000})
+    params = scenario_params(config)
+    runner, _ = jax.jit(make_train(config, params, scenario_distribution(config)))(jax.random.key(0))
+    tasks = scenarios.make("weeks").held_out_tasks(2)
+    ev = evaluate(PPOPolicy.from_config(runner.network, config, params), params, tasks, with_optimum=False)
+    thermostat = evaluate(Thermostat(60.0, 5.0), params, tasks, with_optimum=False)
+    days = 14
+    share = float(np.mean(ev["net_heat_wh"])) / float(np.mean(thermostat["net_heat_wh"]))
+    assert share <= 1.0, f"weeks: net heat {share:.2f} of the thermostat's"
+    assert float(np.mean(ev["cold_l"])) / days <= 75.0
 
 
 # plant scenario -> (the energy it saves on: net heat or metered electricity, largest share of

@@ -25,6 +25,7 @@ hook                      meaning                                               
 ``act_batch``             actions of a whole batch (the mctx planner searches all   vmap of act
                           episodes in one call)
 ``memory_bytes``          (bytes once per params, bytes per episode) it needs       (0, 0)
+                          (``continuing``: on continuing days)
 ``signal_memory_bytes``   more of both when the tasks carry signals                 (0, 0)
 ``outside_domain``        why ``params`` lie outside what it was trained on           None
                           (:mod:`jaxheat.domain`), or None
@@ -94,7 +95,7 @@ class ControllerBase:
     def act_batch(self, params: HeaterParams, states: EnvState, keys: jax.Array) -> jax.Array:
         return jax.vmap(self.act, in_axes=(batch_axes(params), 0, 0))(params, states, keys)
 
-    def memory_bytes(self, num_steps: int) -> tuple[int, int]:
+    def memory_bytes(self, num_steps: int, continuing: bool = False) -> tuple[int, int]:
         return (0, 0)
 
     def signal_memory_bytes(self, num_steps: int, draws_only: bool = False) -> tuple[int, int]:
@@ -386,8 +387,8 @@ class Delegating(ControllerBase):
     def blockable(self) -> bool:
         return self.controller.blockable
 
-    def memory_bytes(self, num_steps: int):
-        return self.controller.memory_bytes(num_steps)
+    def memory_bytes(self, num_steps: int, continuing: bool = False):
+        return self.controller.memory_bytes(num_steps, continuing)
 
     def signal_memory_bytes(self, num_steps: int, draws_only: bool = False):
         return self.controller.signal_memory_bytes(num_steps, draws_only)

@@ -270,7 +270,7 @@ class MctsPlanner(ControllerBase):
     def prepare(self, params, num_steps: int):
         return self.replace(horizon=int(num_steps))
 
-    def memory_bytes(self, num_steps: int) -> tuple[int, int]:
+    def memory_bytes(self, num_steps: int, continuing: bool = False) -> tuple[int, int]:
         """(nothing shared, the search tree per episode): about 100 bytes per node (mctx's
         node and child arrays plus the embedded state), counted 4x for XLA's copies."""
         return 0, 400 * (self.config.num_simulations + 1)

@@ -234,6 +234,8 @@ class Optimal(ControllerBase):
     def prepare(self, params: HeaterParams, num_steps: int) -> "Optimal":
         if self.grid_size < 16:
             raise ValueError(f"Optimal.grid_size must be >= 16, got {self.grid_size}")
+        if params.continuing:  # every continuing episode is planned by the temperature DP (prepare_episodes)
+            return self
         values, y_top = value_table(params, int(num_steps), self.grid_size)
         return self.replace(values=values, y_top=y_top)
 
@@ -274,9 +276,10 @@ class Optimal(ControllerBase):
         plan = jax.lax.map(plan_one, per_episode, batch_size=self.signal_batch)
         return self.replace(plan=plan, plan_start=states.time_step)
 
-    def memory_bytes(self, num_steps: int) -> tuple[int, int]:
-        """(bytes of the value table and its build, once per params; nothing per episode)."""
-        return 3 * 4 * (int(num_steps) + 1) * self.grid_size, 0
+    def memory_bytes(self, num_steps: int, continuing: bool = False) -> tuple[int, int]:
+        """(bytes of the value table and its build, once per params, none on continuing days;
+        nothing per episode)."""
+        return (0 if continuing else 3 * 4 * (int(num_steps) + 1) * self.grid_size), 0
 
     def signal_memory_bytes(self, num_steps: int, draws_only: bool = False) -> tuple[int, int]:
         """What planning tasks with signals adds: (the per-task tables being built at once,

@@ -84,8 +84,8 @@ class Scenario:
     * ``features`` and ``shaping``: PPO's default inputs and reward shaping;
     * ``ppo``: its PPO recipe (PPOConfig fields); ``ppo_by_tanks``: more per tank set;
     * ``horizon_steps``: the longest deadline of its tasks; ``signals``: they carry price,
-      carbon or draws over time (True; "draws": draws alone, at flat prices, which the
-      optimum plans with less memory);
+      carbon or draws over time (True; "draws": continuing days with draws alone, at flat
+      prices, which the optimum plans by temperature, with less memory);
     * ``summary_metrics``: what ``evaluate`` prints besides heat, energy and regret;
       ``regret_as_share``: also the regret as a share of the optimum's mean |return|;
     * ``canonical_tasks``: the paper's fixed case (its on-steps are printed after training),
