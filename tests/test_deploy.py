@@ -9,6 +9,7 @@ import pytest
 import jaxheat
 from jaxheat.deploy import FORMAT, NumpyPolicy, export_policy
 from jaxheat.evaluate import evaluate
+from jaxheat.reference import ReferenceHeaterEnv
 
 rng = np.random.default_rng(0)
 
@@ -138,13 +139,17 @@ def test_a_history_policy_keeps_its_own_history_and_acts_as_the_jax_policy_over_
     numpy_policy.reset_history()
     open_loop = [numpy_policy.step(float(temps[t]), float(draws[t - 1]) if t else 0.0) for t in range(draws.size)]
     assert np.array_equal(open_loop, actions)
-    step = jax.jit(jaxheat.step)
-    state, _ = jaxheat.reset(jax.random.key(0), params, task)
+    # closed loop on the NumPy reference tank (float64: the temperatures drift ~1e-4 degC from XLA's)
+    phys = {name: float(getattr(params, name)) for name in ("mass_kg", "h_w_per_m2_k", "area_m2", "power_on_w",
+                                                           "tap_c", "dt_s", "max_temp_c")}
+    tank = ReferenceHeaterEnv(t0_c=55.0, target_c=45.0, deadline_steps=draws.size, draw_l=draws, continuing=True,
+                              **phys)
+    tank.reset(seed=0)
     numpy_policy.reset_history()
     closed = []
     for t in range(draws.size):
-        closed.append(numpy_policy.step(float(state.temp_c[0]), float(draws[t - 1]) if t else 0.0))
-        state, *_ = step(params, state, np.int32([closed[-1]]))
+        closed.append(numpy_policy.step(float(tank.temp), float(draws[t - 1]) if t else 0.0))
+        tank.step(closed[-1])
     assert np.mean(np.asarray(closed) == actions) >= 0.999
     with pytest.raises(ValueError, match="litres_since_last must be >= 0"):
         numpy_policy.step(50.0, -1.0)

@@ -112,12 +112,15 @@ def test_the_forecast_information_is_the_forecasters_own_run():
     import jaxheat
     from jaxheat.env import HISTORY_FORECASTER
 
-    params = daily.scenario_params(draw_information="forecast")
-    draws = np.tile(vdi_week(region=2, season="U"), 2)
+    params = daily.scenario_params(draw_information="forecast", dt_s=600.0, draw_bin_steps=3)  # 10-minute steps
+    draws = np.tile(vdi_week(region=2, season="U"), 2).reshape(-1, 5).sum(1)
     state, obs = jaxheat.reset(jax.random.key(0), params, daily.day_tasks(draws[None]))
     step = jax.jit(jaxheat.step)
-    ahead, _ = forecast_run(HISTORY_FORECASTER, bin_litres(draws, 15).reshape(14, 48), 0, generator_prior(), 12)
-    for t in range(9 * 720):
-        if t % 15 == 0 and (t // 15) % 37 == 0:
-            np.testing.assert_allclose(np.asarray(obs)[0, 7:], ahead[t // 15], rtol=1e-5, atol=1e-5)
+    ahead, _ = forecast_run(HISTORY_FORECASTER, bin_litres(draws, 3).reshape(14, 48), 0, generator_prior(), 12)
+    checked = 0
+    for t in range(9 * 144):
+        if t % 3 == 0 and (t // 3) % 7 == 0:
+            np.testing.assert_allclose(np.asarray(obs)[0, 7:], ahead[t // 3], rtol=1e-5, atol=1e-5)
+            checked += 1
         state, obs, *_ = step(params, state, 0)
+    assert checked > 50 and np.abs(ahead[7 * 48:8 * 48, 0] - generator_prior()).max() > 1.0  # it learned: not the prior
