@@ -9,7 +9,9 @@ same comfort:
 
 If no setpoint up to 80 degC matches, the match is "unmatched" and the 80 degC thermostat
 stands in (issue 23). :func:`comfort_matched_thermostat` finds it with one evaluation per
-grid point (the setpoint is a pytree leaf, so they share one compiled run).
+grid point, all in one evaluation: the tasks are repeated once per setpoint, each copy with
+the setpoint as its ``target_c``, which ``Thermostat(setpoint_c=None)`` heats to (a
+continuing day's reward and cold litres do not read ``target_c``).
 """
 
 from __future__ import annotations
@@ -18,8 +20,11 @@ import dataclasses
 
 import numpy as np
 
+import jax
+
 from jaxheat.controllers.base import Thermostat
 from jaxheat.evaluate import Evaluation, evaluate
+from jaxheat.params import as_task
 
 GRID_C = (45.0, 80.0, 0.5)  # lowest setpoint, highest, step
 
@@ -50,9 +55,36 @@ def comfort_matched_thermostat(params, tasks, cold_l: float, *, deadband_c: floa
     if not (np.isfinite(low) and np.isfinite(high) and step > 0 and low <= high):
         raise ValueError(f"grid_c must be (low, high, step) with low <= high and step > 0, got {grid_c!r}")
     setpoints = low + step * np.arange(int(round((high - low) / step)) + 1)
-    last = None
-    for setpoint in setpoints:
-        last = evaluate(Thermostat(float(setpoint), deadband_c), params, tasks, key, with_optimum=False)
-        if float(np.mean(last["cold_l"])) <= cold_l + 1e-9:
-            return ComfortMatch(float(setpoint), True, last, float(cold_l))
-    return ComfortMatch(float(setpoints[-1]), False, last, float(cold_l))
+    tasks = as_task(tasks)
+    if not params.continuing:
+        raise ValueError("the comfort-matched thermostat serves continuing days (HeaterParams.continuing): a deadline "
+                         "task's target is its own")
+    n = _episodes(tasks)
+    k = len(setpoints)
+    grid = jax.tree.map(lambda x: _repeat(x, n, k), tasks).replace(
+        target_c=np.repeat(setpoints.astype(np.float32), n))
+    every = evaluate(Thermostat(None, deadband_c), jax.tree.map(lambda x: _repeat(x, n, k), params), grid, key,
+                     with_optimum=False)
+    cold = np.asarray(every["cold_l"]).reshape(k, n).mean(axis=1)
+    matched = np.flatnonzero(cold <= cold_l + 1e-9)
+    index = int(matched[0]) if matched.size else k - 1
+    evaluation = Evaluation(metrics={name: np.asarray(v).reshape((k, n) + np.shape(v)[1:])[index]
+                                     for name, v in every.metrics.items()})
+    return ComfortMatch(float(setpoints[index]), bool(matched.size), evaluation, float(cold_l))
+
+
+def _episodes(tasks) -> int:
+    """The number of episodes of a 1-D batch of tasks; ``ValueError`` for another shape."""
+    shape = np.broadcast_shapes(np.shape(tasks.t0_c), np.shape(tasks.target_c), np.shape(tasks.deadline_steps),
+                                *(np.shape(getattr(tasks, f))[:-1] for f in ("draw_l", "price", "carbon")
+                                  if getattr(tasks, f) is not None and np.ndim(getattr(tasks, f)) > 1))
+    if len(shape) != 1:
+        raise ValueError(f"the comfort match takes a 1-D batch of tasks, got batch shape {shape}")
+    return int(shape[0])
+
+
+def _repeat(x, n: int, k: int):
+    """A leaf of the batch (leading axis n) repeated k times along it; other leaves as they are."""
+    if x is None or np.ndim(x) == 0 or np.shape(x)[0] != n:
+        return x
+    return np.concatenate([np.asarray(x)] * k)

@@ -29,6 +29,7 @@ def tiny_run(tmp_path_factory):
     return run
 
 
+@pytest.mark.slow  # test budget: 12 s; the registered daily env's space is checked in test_weeks.py
 def test_the_daily_env_is_registered_truncates_at_midnight_and_passes_the_checker():
     env = gym.make(jaxheat.DAILY_ENV_ID)
     obs, _ = env.reset(seed=0)

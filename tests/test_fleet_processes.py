@@ -52,6 +52,7 @@ def _finish(procs):
     return outputs
 
 
+@pytest.mark.slow  # test budget: 16 s of two processes; the coordinated fleet of one process is in the fast tier
 def test_two_processes_run_the_coordinated_fleet_of_one_bit_for_bit(tmp_path):
     port, saved = _free_port(), tmp_path / "two.npz"
     procs = _launch(lambda i: ["-c", CHILD, f"127.0.0.1:{port}", str(i), str(saved)], tmp_path)
@@ -67,7 +68,7 @@ def test_two_processes_run_the_coordinated_fleet_of_one_bit_for_bit(tmp_path):
         np.testing.assert_allclose(two[name], one.per_home[name], rtol=1e-6, err_msg=name)
 
 
-@pytest.mark.slow  # test budget: the command line's launch on 2 processes (the library's is in the fast tier)
+@pytest.mark.slow  # test budget: the command line's launch on 2 processes (as the library's, above)
 def test_the_fleet_command_on_two_processes_writes_the_files_of_one(tmp_path):
     from jaxheat.apps.cli import main
 

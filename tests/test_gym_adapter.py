@@ -149,6 +149,7 @@ if __name__ == "__main__":
 """
 
 
+@pytest.mark.slow  # test budget: 8 s of spawned processes; the sync vector env is in the fast tier
 def test_async_vector_env_works_with_spawn_and_fork_is_refused_clearly(tmp_path):
     import subprocess
     import sys

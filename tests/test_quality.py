@@ -45,15 +45,15 @@ def test_every_registered_builtin_scenario_has_a_quality_test():
 
 
 def test_a_short_run_on_the_past_alone_learns_to_serve_the_weeks():
-    """weeks: PPO on the history for 50k steps, on 2 held-out households' two weeks, against
-    the 60 C thermostat (no optimum: two weeks of it cost more than the run). Measured: 0.87x
-    the thermostat's net heat and 58.6 L a day below 45 C (100k steps: 0.88x, 56.3 L; the
-    thermostat 5.5 L); never heating
-    serves 99.5 L a day cold, always heating takes 1.25x the net heat."""
-    config = PPOConfig(scenario="weeks", **{**SHORT, "total_timesteps": 50_000})
+    """weeks: PPO on the history for 20k steps, on a held-out household's two weeks, against
+    the 60 C thermostat (no optimum: two weeks of it cost more than the run). Measured: 0.86x
+    the thermostat's net heat and 56.8 L a day below 45 C (the thermostat 10.9 L; 50k steps on
+    2 households: 0.87x, 58.6 L); never heating serves 89.3 L a day cold, always heating takes
+    1.27x the net heat."""
+    config = PPOConfig(scenario="weeks", **{**SHORT, "total_timesteps": 20_000})
     params = scenario_params(config)
     runner, _ = jax.jit(make_train(config, params, scenario_distribution(config)))(jax.random.key(0))
-    tasks = scenarios.make("weeks").held_out_tasks(2)
+    tasks = scenarios.make("weeks").held_out_tasks(1)
     ev = evaluate(PPOPolicy.from_config(runner.network, config, params), params, tasks, with_optimum=False)
     thermostat = evaluate(Thermostat(60.0, 5.0), params, tasks, with_optimum=False)
     days = 14

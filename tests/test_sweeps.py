@@ -64,6 +64,7 @@ for c in (BangBang(), Optimal()):  # bang-bang: trajectories, with the optimum a
 """
 
 
+@pytest.mark.slow  # test budget: 13 s of subprocesses; the sweeps on one device are in the fast tier
 def test_sharded_evaluation_equals_the_single_device_run_bit_for_bit(tmp_path):
     # Including per-episode params (a 41-tank mass sweep, 41 = a block of 32 and a remainder) and per-step trajectories: each
     # device runs whole blocks of episodes, so no episode takes XLA's scalar remainder path.

@@ -325,7 +325,7 @@ class Thermostat(Stateless):
     tank has disinfected (``params.legionella_hold_s`` at >= ``legionella_c``).
     """
 
-    setpoint_c: float = 60.0
+    setpoint_c: float | None = 60.0  # None: each task's own target_c (a grid of setpoints in one batch)
     deadband_c: float = 5.0
     legionella_boost: bool = struct.field(pytree_node=False, default=False)
     boost_lead_s: float = 86400.0
@@ -339,11 +339,12 @@ class Thermostat(Stateless):
             raise ValueError(f"Thermostat.deadband_c must be >= 0, got {self.deadband_c}")
 
     def act(self, params, state, key):
-        setpoint = jnp.asarray(self.setpoint_c, jnp.float32)
+        chosen = state.target_c if self.setpoint_c is None else jnp.asarray(self.setpoint_c, jnp.float32)
+        setpoint = chosen
         if self.legionella_boost:
             due = state.legionella_age_s >= params.legionella_period_s - self.boost_lead_s
             setpoint = jnp.where(due, jnp.maximum(setpoint, params.legionella_c + 1.0), setpoint)
-        low = jnp.where(setpoint > self.setpoint_c, setpoint - 0.5, setpoint - self.deadband_c)
+        low = jnp.where(setpoint > chosen, setpoint - 0.5, setpoint - self.deadband_c)
         on = (state.temp_c < low) | ((state.last_action != 0) & (state.temp_c < setpoint))
         return (on & (state.time_step < state.deadline_steps)).astype(jnp.int32)
 
