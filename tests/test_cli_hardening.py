@@ -56,6 +56,7 @@ def test_chunked_mcts_evaluation_equals_one_batch_bit_for_bit():
     _chunks_equal_one_batch(MctsPlanner.create(MctsConfig(num_simulations=8)), jaxheat.HeaterParams(), tasks, False)
 
 
+@pytest.mark.slow  # test budget: the blocked rollout's equality (test_loop.py) is in the fast tier
 def test_chunked_evaluation_equals_one_batch_bit_for_bit():
     params = jaxheat.HeaterParams()
     tasks = jaxheat.TaskDistribution().sample(jax.random.key(0), (257,))

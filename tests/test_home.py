@@ -465,6 +465,7 @@ def test_cheapest_steps_heats_in_the_cheap_hours_and_meets_the_target(tmp_path):
     assert abs(float(env.temp) - 60.0) < 1.0  # on target at 07:00
 
 
+@pytest.mark.slow  # test budget: the simulated day through the broker is in the fast tier
 def test_a_replayed_vdi_week_equals_evaluate_of_the_same_guarded_policy(tmp_path, capsys):
     """`jaxheat control --replay-week 4:W` with the exported daily policy (oracle: allowed in
     replay) runs the closed loop on the reference env; `evaluate` of the same policy behind

@@ -30,6 +30,7 @@ def brute_force(params: HeaterParams, t0, target, deadline, price, carbon):
     return best
 
 
+@pytest.mark.slow  # test budget: priced brute force stays in the fast tier in test_draws.py and the 14-step case below
 @settings(max_examples=examples(25), deadline=None)
 @given(st.integers(1, 12), st.integers(0, 2**31 - 1))
 def test_optimum_equals_brute_force_on_random_prices_and_carbon(deadline, seed):
@@ -69,6 +70,7 @@ def test_a_batch_of_tasks_with_their_own_signals_and_deadlines_is_planned_per_ta
         assert float(ev["episode_return"][i]) == pytest.approx(expected, abs=2e-5)
 
 
+@pytest.mark.slow  # test budget: test_optimal.py's unpriced version is in the fast tier
 def test_no_controller_beats_the_optimum_on_priced_tasks():
     rng = np.random.default_rng(5)
     params = HeaterParams(mass_kg=150.0, h_w_per_m2_k=2 / 1.5, power_on_w=3000.0, w_energy=0.0, w_cost=1.0,

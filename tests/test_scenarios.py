@@ -119,6 +119,7 @@ def toy():
     scenarios.unregister("toy")
 
 
+@pytest.mark.slow  # test budget: a scenario given as module:NAME reaches the command line in the fast tier
 def test_a_scenario_registered_at_run_time_trains_evaluates_and_reproduces(toy, tmp_path, capsys):
     from train.config import PPOConfig
 
