@@ -388,6 +388,14 @@ class Delegating(ControllerBase):
     def blockable(self) -> bool:
         return self.controller.blockable
 
+    @property
+    def per_params_prepare(self) -> bool:
+        return self.controller.per_params_prepare
+
+    @property
+    def requires(self) -> tuple:
+        return self.controller.requires
+
     def memory_bytes(self, num_steps: int, continuing: bool = False):
         return self.controller.memory_bytes(num_steps, continuing)
 
@@ -459,14 +467,6 @@ class Informed(Delegating):
             raise ValueError(f"Informed.information must be one of {', '.join(DRAW_INFORMATION)}, "
                              f"got {self.information!r}")
         object.__setattr__(self, "controller", as_controller(self.controller))
-
-    @property
-    def per_params_prepare(self) -> bool:
-        return self.controller.per_params_prepare
-
-    @property
-    def requires(self) -> tuple:
-        return self.controller.requires
 
     def acting_params(self, params):
         if params.draw_information == self.information:
