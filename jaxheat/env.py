@@ -267,13 +267,7 @@ def _check_history(params: HeaterParams, state: EnvState) -> None:
                          f"the episode with jaxheat.reset(key, params, task) or init_state(task, params)")
 
 
-HISTORY_DAY_BINS = BINS_PER_DAY  # the history observation's past: the last 24 h ...
-
-
-def history_width(bins: int) -> int:
-    """Width of the "history" observation's draw part: sin, cos(day of the week), the half
-    hour under way, the last 48 half hours and ``bins`` half hours a week ago."""
-    return 3 + HISTORY_DAY_BINS + int(bins)
+HISTORY_DAY_BINS = BINS_PER_DAY  # the history observation's past: the last 24 h of half hours
 
 
 def observe(params: HeaterParams, state: EnvState) -> jax.Array:

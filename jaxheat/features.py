@@ -392,7 +392,7 @@ class ForecastFeatures(DailyFeatures):
                 f"from the history]")
 
 
-HISTORY_PAST_BINS = 48  # the history observation's last 24 h (jaxheat.env.history_width)
+HISTORY_PAST_BINS = 48  # the history observation's last 24 h (jaxheat.env.HISTORY_DAY_BINS; no JAX here)
 
 
 def history_inputs(obs, heat_rise_c: float, constants: Sequence[float], xp=np, clock_only: bool = False):

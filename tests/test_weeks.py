@@ -66,6 +66,10 @@ def test_the_gym_env_shows_the_history_in_a_space_that_holds_it():
 
     import jaxheat  # noqa: F401  (registers the envs)
 
+    from jaxheat.env import HISTORY_DAY_BINS
+    from jaxheat.features import HISTORY_PAST_BINS
+
+    assert HISTORY_PAST_BINS == HISTORY_DAY_BINS  # the features (NumPy alone) read what the env shows
     env = gym.make("jaxheat/DailyHeater-v0", draw_information="history")
     obs, _ = env.reset(seed=0)
     assert env.observation_space.shape == obs.shape == (7 + 3 + 48 + 12,)
