@@ -160,7 +160,8 @@ def test_cli_train_wide_then_evaluate_and_deploy_on_a_given_tank(tmp_path, capsy
     assert main(["export", "--checkpoint", str(runs / "w"), "--out", str(tmp_path / "w.npz")]) == 0
     tank = dict(jaxheat.params.HeaterParams().__dict__)
     action = NumpyPolicy.load(tmp_path / "w.npz").act([20.0, 60.0, 20.0, 30.0],
-                                                      tank={k: float(v) for k, v in tank.items()})
+                                                      tank={k: float(v) for k, v in tank.items()
+                                                            if not isinstance(v, str)})  # not draw_information
     assert action in (0, 1)
 
 
