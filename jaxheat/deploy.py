@@ -91,13 +91,14 @@ def history_spec(policy) -> dict | None:
         return None
     from jaxheat.env import HISTORY_DAY_BINS, WEEK_BINS
     from jaxheat.forecast import generator_prior
+    from jaxheat.params import HISTORY_BIN_S
 
     trained = dict(getattr(policy, "trained_params", None) or ())
     needed = ("dt_s", "legionella_c", "legionella_hold_s", "t_min_c", "ambient_c")
     if any(name not in trained for name in needed):
         raise ValueError(f"a {policy.features!r} policy exports its history with its training params "
                          f"({', '.join(needed)}); this one has none: train it with jaxheat train")
-    return {"dt_s": trained["dt_s"], "bin_steps": int(round(1800.0 / trained["dt_s"])), "week_bins": WEEK_BINS,
+    return {"dt_s": trained["dt_s"], "bin_steps": int(round(HISTORY_BIN_S / trained["dt_s"])), "week_bins": WEEK_BINS,
             "past_bins": HISTORY_DAY_BINS, "prior_l": [float(x) for x in generator_prior()],
             **{name: trained[name] for name in needed[1:]}}
 

@@ -44,7 +44,7 @@ import numpy as np
 from flax import struct
 
 from jaxheat import reward as reward_terms
-from jaxheat.forecast import BINS_PER_DAY, DAYS_PER_WEEK, HistoricalQuantile, generator_prior
+from jaxheat.forecast import BINS_PER_DAY, DAYS_PER_WEEK, HistoricalQuantile, clock_of, generator_prior, predict_from
 from jaxheat.params import (HeaterParams, Task, TaskDistribution, as_task, task_conditions, validate_conditions,
                             validate_draws, validate_params)
 from jaxheat.plant import plant_for
@@ -53,6 +53,7 @@ OBS_SIZE = 4  # [temp_c, target_c, ambient_c, steps_left]; plus 2 * params.forec
 DAY_S = 86400.0
 WEEK_BINS = DAYS_PER_WEEK * BINS_PER_DAY  # the history a home keeps: a week of half hours
 HISTORY_FORECASTER = HistoricalQuantile(quantile=0.5)  # "forecast" information: the median by weekday and half hour
+HISTORY_DAY_BINS = BINS_PER_DAY  # the history observation's past: the last 24 h of half hours
 
 
 @struct.dataclass
@@ -150,7 +151,7 @@ def _per_episode(fn, batch_shape, *args):
 def _clock_bin(params: HeaterParams, time_step):
     """(absolute half hour since the start, its day of the week, its half hour of the day) of step t."""
     b = time_step // params.draw_bin_steps
-    return b, jnp.mod(b // BINS_PER_DAY, DAYS_PER_WEEK), jnp.mod(b, BINS_PER_DAY)
+    return (b, *clock_of(b))
 
 
 def advance_history(params: HeaterParams, history: dict, time_step, draw_l, active) -> dict:
@@ -174,12 +175,10 @@ def history_forecast(params: HeaterParams, state: EnvState) -> jax.Array:
     """The forecaster's litres for the next ``draw_forecast_bins`` half hours of the clock,
     from its history alone: the first is the half hour under way, less what it has drawn so
     far (at least 0), ``(..., bins)``."""
-    b, weekday, bin_ = _clock_bin(params, state.time_step)
-    before_day = jnp.where(bin_ == 0, jnp.mod(weekday - 1, DAYS_PER_WEEK), weekday)
-    predict = lambda f, day, half_hour: HISTORY_FORECASTER.predict(  # noqa: E731
-        f, day, half_hour, params.draw_forecast_bins)
-    ahead = _per_episode(predict, jnp.shape(state.time_step), state.history["forecaster"], before_day,
-                         jnp.mod(bin_ - 1, BINS_PER_DAY))
+    _, weekday, bin_ = _clock_bin(params, state.time_step)
+    predict = lambda f, day, half_hour: predict_from(  # noqa: E731
+        HISTORY_FORECASTER, f, day, half_hour, params.draw_forecast_bins)
+    ahead = _per_episode(predict, jnp.shape(state.time_step), state.history["forecaster"], weekday, bin_)
     first = jnp.maximum(ahead[..., 0] - state.history["bin_l"], 0.0)
     return jnp.concatenate([first[..., None], ahead[..., 1:]], axis=-1)
 
@@ -266,8 +265,6 @@ def _check_history(params: HeaterParams, state: EnvState) -> None:
         raise ValueError(f"HeaterParams.draw_information {params.draw_information!r} needs the state's history: start "
                          f"the episode with jaxheat.reset(key, params, task) or init_state(task, params)")
 
-
-HISTORY_DAY_BINS = BINS_PER_DAY  # the history observation's past: the last 24 h of half hours
 
 
 def observe(params: HeaterParams, state: EnvState) -> jax.Array:

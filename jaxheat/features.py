@@ -95,13 +95,25 @@ def draw_shortfall(temp_c, t_min_c, bins_l, mass_kg, mains_c, heat_rise_c, bin_s
 
 def daily_inputs(obs, heat_rise_c: float, constants: Sequence[float], xp=np):
     """The "daily" network inputs of ``[T, t_min, Ta, steps left, sin, cos, age days, litres per bin...]``."""
-    temp, t_min, ambient = obs[..., 0], obs[..., 1], obs[..., 2]
-    mass, mains, bin_steps = constants[0], constants[1], constants[2]
-    short = draw_shortfall(temp, t_min, obs[..., 7:], mass, mains, heat_rise_c, bin_steps, xp)
-    head = [(temp - 50.0) / 10.0, xp.clip((temp - t_min) / 3.0, -3.0, 3.0), (ambient - 20.0) / 10.0,
-            obs[..., 4], obs[..., 5], xp.minimum(obs[..., 6] / 7.0, 2.0), xp.clip(short / 3.0, -5.0, 5.0),
-            xp.clip(short / 0.3, -3.0, 3.0)]
+    short = draw_shortfall(obs[..., 0], obs[..., 1], obs[..., 7:], constants[0], constants[1], heat_rise_c,
+                           constants[2], xp)
+    head = day_head(obs, xp) + shortfall_inputs(short, xp)
     return xp.concatenate([xp.stack(head, axis=-1), obs[..., 7:] / 30.0], axis=-1).astype(xp.float32)
+
+
+def day_head(obs, xp=np) -> list:
+    """The inputs every continuing day's set begins with, from ``[T, t_min, Ta, steps left, sin,
+    cos, age days, ...]``: ``(T - 50)/10``, the margin ``clip((T - t_min)/3, -3, 3)``,
+    ``(Ta - 20)/10``, the clock and ``min(age/7 days, 2)``."""
+    temp = obs[..., 0]
+    return [(temp - 50.0) / 10.0, xp.clip((temp - obs[..., 1]) / 3.0, -3.0, 3.0), (obs[..., 2] - 20.0) / 10.0,
+            obs[..., 4], obs[..., 5], xp.minimum(obs[..., 6] / 7.0, 2.0)]
+
+
+def shortfall_inputs(short, xp=np) -> list:
+    """A just-in-time shortfall (degC) as two inputs: over 3 degC clipped to [-5, 5], and over
+    0.3 degC clipped to [-3, 3] for its last tenths of a degree."""
+    return [xp.clip(short / 3.0, -5.0, 5.0), xp.clip(short / 0.3, -3.0, 3.0)]
 
 
 def cost_terms(params) -> tuple:
@@ -402,9 +414,8 @@ def history_inputs(obs, heat_rise_c: float, constants: Sequence[float], xp=np, c
     and the just-in-time shortfall (:func:`draw_shortfall`) of two guesses of the draws ahead
     made from the past alone: yesterday's and last week's from the half hour under way on,
     less what it has drawn so far."""
-    temp, t_min, ambient = obs[..., 0], obs[..., 1], obs[..., 2]
-    head = [(temp - 50.0) / 10.0, xp.clip((temp - t_min) / 3.0, -3.0, 3.0), (ambient - 20.0) / 10.0,
-            obs[..., 4], obs[..., 5], xp.minimum(obs[..., 6] / 7.0, 2.0), obs[..., 7], obs[..., 8]]
+    temp, t_min = obs[..., 0], obs[..., 1]
+    head = day_head(obs, xp) + [obs[..., 7], obs[..., 8]]
     if clock_only:
         return xp.stack(head, axis=-1).astype(xp.float32)
     under_way = obs[..., 9]
@@ -416,7 +427,7 @@ def history_inputs(obs, heat_rise_c: float, constants: Sequence[float], xp=np, c
         rest = xp.maximum(guess[..., :1] - under_way[..., None], 0.0)
         short = draw_shortfall(temp, t_min, xp.concatenate([rest, guess[..., 1:]], axis=-1), mass, mains, heat_rise_c,
                                bin_steps, xp)
-        head += [xp.clip(short / 3.0, -5.0, 5.0), xp.clip(short / 0.3, -3.0, 3.0)]
+        head += shortfall_inputs(short, xp)
     head.append(under_way / 30.0)
     return xp.concatenate([xp.stack(head, axis=-1), past / 30.0, week_ago / 30.0], axis=-1).astype(xp.float32)
 

@@ -55,6 +55,19 @@ def bin_litres(draw_l, steps_per_bin: int) -> np.ndarray:
     return draw_l.reshape(draw_l.shape[:-1] + (-1, steps_per_bin)).sum(-1)
 
 
+def clock_of(half_hour, first_weekday: int = 0):
+    """(day of the week, half hour of the day) of the absolute half hour ``half_hour`` (0: the
+    first of a day that is ``first_weekday``)."""
+    return jnp.mod(first_weekday + half_hour // BINS_PER_DAY, DAYS_PER_WEEK), jnp.mod(half_hour, BINS_PER_DAY)
+
+
+def predict_from(forecaster, state, weekday, bin_, n: int):
+    """``forecaster``'s litres for the ``n`` half hours from ``(weekday, bin_)`` on, that one
+    included (its ``predict`` gives those after the one it is given)."""
+    before_day = jnp.where(bin_ == 0, jnp.mod(weekday - 1, DAYS_PER_WEEK), weekday)
+    return forecaster.predict(state, before_day, jnp.mod(bin_ - 1, BINS_PER_DAY), n)
+
+
 def _ahead(weekday, bin_, n: int):
     """(weekday, bin) of the next ``n`` bins after ``(weekday, bin)``."""
     index = bin_ + 1 + jnp.arange(n)
@@ -143,17 +156,12 @@ def forecast_run(forecaster, binned_l, first_weekday: int = 0, prior_l=None, hor
 
 @partial(jax.jit, static_argnames=("forecaster", "first_weekday", "horizon_bins"))
 def _forecast_scan(binned, prior, forecaster, first_weekday: int, horizon_bins: int):
-    days = binned.shape[0]
-    index = jnp.arange(days * BINS_PER_DAY)
-    weekdays = jnp.mod(first_weekday + index // BINS_PER_DAY, DAYS_PER_WEEK)
-    bins = jnp.mod(index, BINS_PER_DAY)
+    weekdays, bins = clock_of(jnp.arange(binned.shape[0] * BINS_PER_DAY), first_weekday)
 
     def body(state, inputs):
         weekday, bin_, litres = inputs
-        # predict from the bin before this one, i.e. this bin on; then see this bin
-        before_day = jnp.where(bin_ == 0, jnp.mod(weekday - 1, DAYS_PER_WEEK), weekday)
-        before_bin = jnp.mod(bin_ - 1, BINS_PER_DAY)
-        ahead = forecaster.predict(state, before_day, before_bin, max(horizon_bins, BINS_PER_DAY))
+        # predict this bin on, then see this bin
+        ahead = predict_from(forecaster, state, weekday, bin_, max(horizon_bins, BINS_PER_DAY))
         return forecaster.update(state, weekday, bin_, litres), (ahead[:horizon_bins], ahead[:BINS_PER_DAY])
 
     _, out = jax.lax.scan(body, forecaster.init(prior), (weekdays, bins, binned.reshape(-1)))

@@ -20,7 +20,7 @@ from jaxheat.apps.reproduce import add_reproduce_parser
 from jaxheat.evaluate import MEMORY_ENV, evaluate, memory_plan
 from jaxheat.identify import identify, read_trace
 from jaxheat.io import atomic_write_text, check_output_path, os_error_text, totals_text, trajectory_text, write_table
-from jaxheat.controllers.base import as_controller
+from jaxheat.controllers.base import KNOWLEDGE, as_controller
 from jaxheat.params import DRAW_INFORMATION, PARAM_FIELDS, Task, load_params, validate_params, validate_task
 from train.cli import HelpFormatter, add_export_parser, add_train_parser
 
@@ -156,10 +156,6 @@ def cmd_simulate(args) -> int:
     return 0
 
 
-KNOWS = {"present": "nothing (the sensor and the clock)", "oracle": "the task's own draws ahead (oracle: a bound)",
-         "history": "the past draws only (history)", "forecast": "a forecast from the past draws only (forecast)"}
-
-
 def cmd_evaluate(args) -> int:
     if getattr(args, "draws", None) is not None:
         if args.tasks is not None:
@@ -220,7 +216,7 @@ def cmd_evaluate(args) -> int:
         print(totals_text(*(float(np.sum(ev.metrics.get(name, 0.0))) for name in ("elec_wh", "heat_wh", "draw_l",
                                                                                  "cold_l"))))
     if params.continuing:
-        print(f"what it knew of the draws: {KNOWS[knows]}")
+        print(f"what it knew of the draws: {KNOWLEDGE[knows]}")
     print(f"{'metric':<16} {'mean':>10} {'median':>10} {'p95':>10}")
     for name in ("heat_wh", "elec_wh", "on_steps", "episode_return", "regret", "excess_heat_wh") + \
             scenario.summary_metrics:

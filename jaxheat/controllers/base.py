@@ -78,6 +78,11 @@ REQUIREMENTS = {
 }
 
 
+# What a controller's ``knows(params)`` means, in the words the tables and the command line print.
+KNOWLEDGE = {"present": "nothing (the sensor and the clock)", "oracle": "the task's own draws ahead (oracle: a bound)",
+             "history": "the past draws only (history)", "forecast": "a forecast from the past draws only (forecast)"}
+
+
 class ControllerBase:
     """The optional hooks of a controller with their defaults (see the module docstring)."""
 

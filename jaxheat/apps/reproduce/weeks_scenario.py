@@ -30,7 +30,7 @@ import numpy as np
 from jaxheat import controllers, daily, scenarios
 from jaxheat.apps.reproduce.report import stage
 from jaxheat.comfort import comfort_matched_thermostat
-from jaxheat.controllers.base import as_controller
+from jaxheat.controllers.base import KNOWLEDGE, as_controller
 from jaxheat.evaluate import evaluate
 from jaxheat.io import atomic_write_text, write_table
 
@@ -38,8 +38,6 @@ DAYS_PER_TASK = 7 * daily.WEEKS
 TARGET_MEAN_PCT, TARGET_WORST_PCT = 8.0, 5.0  # history PPO below the comfort-matched thermostat
 COLUMNS = ("days", "controller", "knows", "tasks", "net_heat_kwh_day", "heat_kwh_day", "cold_l_day", "matched_setpoint_c",
            "saving_vs_matched_pct", "saving_vs_thermostat_pct", "regret_pct")
-KNOWS = {"present": "the sensor and the clock", "oracle": "the draws ahead (oracle)", "history": "the past draws",
-         "forecast": "a forecast from the past"}
 
 
 def evaluation_sets(n_households: int | None = None) -> dict:
@@ -160,7 +158,7 @@ def write_readme(out: Path, rows: list[dict], goal: dict, notes: list[str], wall
              "", "| set | controller | knows | net kWh/day | L/day below 45 °C | matched at °C | saving vs matched | "
              "saving vs 60 °C | regret |", "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['days']} | {r['controller']} | {KNOWS.get(r['knows'], r['knows'])} | "
+        lines.append(f"| {r['days']} | {r['controller']} | {KNOWLEDGE.get(r['knows'], r['knows'])} | "
                      f"{r['net_heat_kwh_day']:.3f} | {r['cold_l_day']:.2f} | {r['matched_setpoint_c']} | "
                      f"{r['saving_vs_matched_pct']:.1f}% | {r['saving_vs_thermostat_pct']}% | {r['regret_pct']:.1f}% |")
     lines += ["", "Targets (history PPO, mean of its seeds >= 8% below the comfort-matched thermostat, worst >= 5%, "
