@@ -128,7 +128,7 @@ class Tank:
                             qos=0)
 
 
-def _until(condition, timeout=10.0):
+def _until(condition, timeout=30.0):  # a bound on the wait: a fresh clone compiles on both cores meanwhile
     deadline = time.time() + timeout
     while not condition():
         if time.time() > deadline:
