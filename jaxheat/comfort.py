@@ -9,7 +9,8 @@ same comfort:
 
 If no setpoint up to 80 degC matches, the match is "unmatched" and the 80 degC thermostat
 stands in (issue 23). :func:`comfort_matched_thermostat` finds it with one evaluation per
-grid point, all in one evaluation: the tasks are repeated once per setpoint, each copy with
+grid point, all in one evaluation (:func:`thermostat_frontier`, which serves many controllers
+on the same tasks): the tasks are repeated once per setpoint, each copy with
 the setpoint as its ``target_c``, which ``Thermostat(setpoint_c=None)`` heats to (a
 continuing day's reward and cold litres do not read ``target_c``).
 """
@@ -45,13 +46,31 @@ class ComfortMatch:
             f"thermostat unmatched (80 degC serves {float(np.mean(self.evaluation['cold_l'])):.2f} L)"
 
 
-def comfort_matched_thermostat(params, tasks, cold_l: float, *, deadband_c: float = 5.0,
-                               grid_c: tuple[float, float, float] = GRID_C, key=None) -> ComfortMatch:
-    """The lowest thermostat setpoint of ``grid_c`` whose mean cold litres on ``tasks`` are at
-    most ``cold_l`` (a controller's mean over the same tasks)."""
+@dataclasses.dataclass(frozen=True)
+class ThermostatFrontier:
+    """The thermostats of a setpoint grid, each evaluated on the same tasks: what
+    :meth:`match` picks from (so one evaluation of the grid serves every controller)."""
+
+    setpoints_c: np.ndarray
+    cold_l: np.ndarray  # the mean litres below t_min_c per task, per setpoint
+    metrics: dict  # name -> [setpoints, tasks, ...]
+
+    def match(self, cold_l: float) -> ComfortMatch:
+        """The lowest setpoint whose mean cold litres are at most ``cold_l``; 80 degC (the
+        grid's top), unmatched, when none is."""
+        if not (np.isfinite(cold_l) and cold_l >= 0):
+            raise ValueError(f"cold_l must be a number of litres >= 0, got {cold_l!r}")
+        matched = np.flatnonzero(self.cold_l <= cold_l + 1e-9)
+        index = int(matched[0]) if matched.size else len(self.setpoints_c) - 1
+        evaluation = Evaluation(metrics={name: v[index] for name, v in self.metrics.items()})
+        return ComfortMatch(float(self.setpoints_c[index]), bool(matched.size), evaluation, float(cold_l))
+
+
+def thermostat_frontier(params, tasks, *, deadband_c: float = 5.0, grid_c: tuple[float, float, float] = GRID_C,
+                        key=None) -> ThermostatFrontier:
+    """Every thermostat of ``grid_c`` (low, high, step in degC; deadband ``deadband_c``) on
+    ``tasks``, in one evaluation."""
     low, high, step = grid_c
-    if not (np.isfinite(cold_l) and cold_l >= 0):
-        raise ValueError(f"cold_l must be a number of litres >= 0, got {cold_l!r}")
     if not (np.isfinite(low) and np.isfinite(high) and step > 0 and low <= high):
         raise ValueError(f"grid_c must be (low, high, step) with low <= high and step > 0, got {grid_c!r}")
     setpoints = low + step * np.arange(int(round((high - low) / step)) + 1)
@@ -66,11 +85,17 @@ def comfort_matched_thermostat(params, tasks, cold_l: float, *, deadband_c: floa
     every = evaluate(Thermostat(None, deadband_c), jax.tree.map(lambda x: _repeat(x, n, k), params), grid, key,
                      with_optimum=False)
     cold = np.asarray(every["cold_l"]).reshape(k, n).mean(axis=1)
-    matched = np.flatnonzero(cold <= cold_l + 1e-9)
-    index = int(matched[0]) if matched.size else k - 1
-    evaluation = Evaluation(metrics={name: np.asarray(v).reshape((k, n) + np.shape(v)[1:])[index]
-                                     for name, v in every.metrics.items()})
-    return ComfortMatch(float(setpoints[index]), bool(matched.size), evaluation, float(cold_l))
+    metrics = {name: np.asarray(v).reshape((k, n) + np.shape(v)[1:]) for name, v in every.metrics.items()}
+    return ThermostatFrontier(setpoints, cold, metrics)
+
+
+def comfort_matched_thermostat(params, tasks, cold_l: float, *, deadband_c: float = 5.0,
+                               grid_c: tuple[float, float, float] = GRID_C, key=None) -> ComfortMatch:
+    """The lowest thermostat setpoint of ``grid_c`` whose mean cold litres on ``tasks`` are at
+    most ``cold_l`` (a controller's mean over the same tasks)."""
+    if not (np.isfinite(cold_l) and cold_l >= 0):
+        raise ValueError(f"cold_l must be a number of litres >= 0, got {cold_l!r}")
+    return thermostat_frontier(params, tasks, deadband_c=deadband_c, grid_c=grid_c, key=key).match(cold_l)
 
 
 def _episodes(tasks) -> int:

@@ -29,7 +29,7 @@ import numpy as np
 
 from jaxheat import controllers, daily, scenarios
 from jaxheat.apps.reproduce.report import stage
-from jaxheat.comfort import comfort_matched_thermostat
+from jaxheat.comfort import thermostat_frontier
 from jaxheat.controllers.base import KNOWLEDGE, as_controller
 from jaxheat.evaluate import evaluate
 from jaxheat.io import atomic_write_text, write_table
@@ -54,29 +54,33 @@ def heuristics() -> dict:
             "optimum": controllers.Optimal()}
 
 
-def score_weeks(named: dict, params, tasks, seed: int = 0, with_optimum: bool = True) -> tuple[list[dict], dict]:
+def score_weeks(named: dict, params, tasks, seed: int = 0, with_optimum: bool = True,
+                measure: str = "net_heat_wh") -> tuple[list[dict], dict]:
     """Rows (one per controller) on ``tasks`` and the evaluations: each controller against
     one run of the optimum (unless not ``with_optimum``: no regret), with its
-    comfort-matched thermostat."""
+    comfort-matched thermostat. The savings are of ``measure`` (an evaluation metric: net
+    heat, or ``cost`` under prices, then also in the rows as ``cost_eur_day``)."""
     optimum = evaluate(controllers.Optimal(), params, tasks, with_optimum=False) if with_optimum else None
     results = {name: optimum if isinstance(c, controllers.Optimal) else
                evaluate(c, params, tasks, jax.random.key(seed), optimum=optimum, with_optimum=with_optimum)
                for name, c in named.items()}
     thermostat = results.get("thermostat")
+    frontier = thermostat_frontier(params, tasks, key=jax.random.key(seed))  # once: every controller matches on it
     rows = []
     for name, ev in results.items():
         cold = float(np.mean(ev["cold_l"]))
-        match = comfort_matched_thermostat(params, tasks, cold, key=jax.random.key(seed))
-        net = float(np.mean(ev["net_heat_wh"]))
+        match = frontier.match(cold)
+        net, spent = float(np.mean(ev["net_heat_wh"])), float(np.mean(ev[measure]))
         knows = as_controller(named[name]).knows(params)
         rows.append(dict(
+            **({"cost_eur_day": round(float(np.mean(ev["cost"])) / DAYS_PER_TASK, 4)} if measure == "cost" else {}),
             controller=name, knows=knows, tasks=int(np.size(ev["heat_wh"])),
             net_heat_kwh_day=round(net / 1000 / DAYS_PER_TASK, 3),
             heat_kwh_day=round(float(np.mean(ev["heat_wh"])) / 1000 / DAYS_PER_TASK, 3),
             cold_l_day=round(cold / DAYS_PER_TASK, 2),
             matched_setpoint_c=match.setpoint_c if match.matched else f"unmatched ({match.setpoint_c:g})",
-            saving_vs_matched_pct=round(100.0 * (1.0 - net / float(np.mean(match.evaluation["net_heat_wh"]))), 2),
-            saving_vs_thermostat_pct=round(100.0 * (1.0 - net / float(np.mean(thermostat["net_heat_wh"]))), 2)
+            saving_vs_matched_pct=round(100.0 * (1.0 - spent / float(np.mean(match.evaluation[measure]))), 2),
+            saving_vs_thermostat_pct=round(100.0 * (1.0 - spent / float(np.mean(thermostat[measure]))), 2)
             if thermostat is not None else "",
             regret_pct=round(100.0 * float(np.mean(ev["regret"])) / abs(float(np.mean(optimum["episode_return"]))), 2)
             if "regret" in ev.metrics else 0.0))
@@ -127,7 +131,7 @@ def run_weeks(args, ppo, ppo_note: str, built: dict | None = None) -> int:
     policies, seeds, notes = trained_policies(args, built, ppo)
     print(f"      done ({time.time() - t:.1f} s)")
     named = {**heuristics(), **policies}
-    rows, n_households = [], getattr(args, "households", None)
+    rows, n_households = [], args.held_out
     for number, (days, tasks) in enumerate(evaluation_sets(n_households).items(), start=3):
         t = stage(number, 5, f"{days}: {int(np.size(tasks.t0_c))} two-week tasks, every controller and its comfort match")
         set_rows, _ = score_weeks(named, params, tasks, args.seed)
@@ -137,7 +141,7 @@ def run_weeks(args, ppo, ppo_note: str, built: dict | None = None) -> int:
     write_table(out / "table.csv", rows, COLUMNS)
     write_table(out / "table.md", rows, COLUMNS)
     goal = targets(rows, seeds)
-    (out / "targets.json").write_text(json.dumps(goal, indent=2) + "\n")
+    atomic_write_text(out / "targets.json", json.dumps(goal, indent=2) + "\n")
     write_readme(out, rows, goal, [ppo_note] + notes, time.time() - start)
     for days, g in goal.items():
         print(f"      {days}: history PPO {g['mean_pct']:.1f}% below its comfort-matched thermostat on the mean of "
