@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxheat.features import DEFAULT_COSTS, TANK_CONSTANTS, feature_set, policy_inputs, tank_constants, tank_observation
+from jaxheat.features import DEFAULT_COSTS, feature_set, policy_inputs, tank_observation
 from jaxheat.domain import FIX, outside_domain
 from jaxheat.io import atomic_write
 
@@ -72,6 +72,7 @@ def policy_spec(policy) -> dict:
                          "obs_scale": [float(x) for x in policy.obs_scale],
                          "forecast_field": features.forecast_field, "forecast_steps": int(policy.forecast_steps),
                          "training_tank": features.training_tank, "episode_tank": features.episode_tank,
+                         "tank_constants": list(features.constant_names) if features.episode_tank else [],
                          "loss_factor": float(policy.loss_factor), "heat_rise_c": float(policy.heat_rise_c),
                          "costs": [float(c) for c in policy.costs]},
         "information": features.information,
@@ -297,19 +298,25 @@ class NumpyPolicy:
     def _history_spec(self) -> dict:
         spec = (self.spec or {}).get("history")
         if spec is None:
-            raise ValueError(f"step() keeps the history of a policy on the past draws (features 'daily-history' or 'clock', "
-                             f"jaxheat train --scenario weeks); this one (features {self.features!r}) reads "
+            raise ValueError(f"step() keeps the history of a policy on the past draws (features 'daily-history', 'clock' "
+                             f"or 'home': jaxheat train --scenario weeks or home); this one (features {self.features!r}) reads "
                              f"{self.feature_set.describe(self.forecast_steps)}: call act(obs)")
         return spec
 
     def step(self, temp_c: float, litres_since_last: float = 0.0, *, ambient_c: float | None = None,
-             t_min_c: float | None = None) -> int:
+             t_min_c: float | None = None, price_ahead=None, carbon_ahead=None, tank=None) -> int:
         """The relay (0 or 1) for now, after the last step drew ``litres_since_last`` litres
         and left the tank at ``temp_c`` (the sensor). Updates the history first: the litres
         join the half hour under way, a half hour that ended goes into the week's record,
         and the legionella hold follows ``temp_c``. ``ambient_c`` and ``t_min_c`` default
-        to the training tank's. The first call (after :meth:`reset_history`) takes no litres."""
+        to the training tank's. The first call (after :meth:`reset_history`) takes no litres.
+
+        A policy that reads prices (features ``home``) takes ``price_ahead``: the price per
+        kWh of each of the next ``forecast_steps`` steps from now (``carbon_ahead`` the same
+        in g/kWh, default 0), and one that serves any tank its ``tank`` (HeaterParams fields,
+        such as the ``params`` of ``jaxheat identify``)."""
         spec = self._history_spec()
+        signals = self._signals_ahead(price_ahead, carbon_ahead)
         if getattr(self, "_history", None) is None:
             self.reset_history()
         h, f32 = self._history, np.float32
@@ -331,7 +338,30 @@ class NumpyPolicy:
         obs = self.history_observation(temp, spec["t_min_c"] if t_min_c is None else t_min_c,
                                        spec["ambient_c"] if ambient_c is None else ambient_c)
         h["t"] += 1
-        return self.act(obs)
+        if signals is not None:
+            obs = np.concatenate([obs, signals])
+        return self.act(obs, tank) if self.feature_set.episode_tank else self.act(obs)
+
+    def _signals_ahead(self, price_ahead, carbon_ahead):
+        """``[price, carbon]`` ahead for a policy that reads them (None for one that does not)."""
+        k = int(self.forecast_steps)
+        if self.feature_set.forecast_field != "forecast_steps":
+            if price_ahead is not None or carbon_ahead is not None:
+                raise ValueError(f"this policy (features {self.features!r}) reads no prices; call step() without "
+                                 f"price_ahead")
+            return None
+        if price_ahead is None:
+            raise ValueError(f"this policy (features {self.features!r}) reads the prices of the next {k} steps: "
+                             f"give step(..., price_ahead=[{k} prices per kWh])")
+        out = []
+        for name, values in (("price_ahead", price_ahead), ("carbon_ahead", np.zeros(k) if carbon_ahead is None
+                                                             else carbon_ahead)):
+            values = np.asarray(values, np.float32)
+            if values.shape != (k,) or not np.all(np.isfinite(values)):
+                raise ValueError(f"{name} must be {k} finite values (one per step from now), got shape "
+                                 f"{values.shape}")
+            out.append(values)
+        return np.concatenate(out)
 
     def history_observation(self, temp_c, t_min_c, ambient_c) -> np.ndarray:
         """The observation :func:`jaxheat.env.observe` shows under ``draw_information =
@@ -344,25 +374,30 @@ class NumpyPolicy:
         week = f32(2.0 * np.pi / (7 * 86400.0)) * np.mod(elapsed, week_s)
         now = t // bin_steps
         past = h["binned_l"][(now - spec["past_bins"] + np.arange(spec["past_bins"])) % week_bins]
-        week_ago = h["binned_l"][(now - week_bins + np.arange(self.forecast_steps)) % week_bins]
+        week_ago = h["binned_l"][(now - week_bins + np.arange(self.feature_set.week_ago_bins(self.forecast_steps)))
+                                 % week_bins]
         head = [temp_c, t_min_c, ambient_c, 0.0, np.sin(phase), np.cos(phase), h["age_s"] / day_s, np.sin(week),
                 np.cos(week), h["bin_l"]]
         return np.concatenate([np.asarray(head, f32), past, week_ago]).astype(f32)
 
     def _tank(self, tank) -> tuple:
         if tank is None:
-            raise ValueError("this policy serves any tank (features 'tank'): give the tank, act(obs, tank=params), "
-                             "with params a dict of HeaterParams fields such as the 'params' of `jaxheat identify`")
+            raise ValueError(f"this policy serves any tank (features {self.features!r}): give the tank, act(obs, "
+                             f"tank=params), with params a dict of HeaterParams fields such as the 'params' of "
+                             f"`jaxheat identify`")
         try:
-            constants = tank_constants(tank)
+            constants = self.feature_set.episode_constants(tank)
         except KeyError as err:
             raise ValueError(f"tank lacks the HeaterParams field {err.args[0]!r}") from None
         except (TypeError, AttributeError, ZeroDivisionError) as err:
             raise ValueError(f"tank must map HeaterParams fields to numbers ({err})") from None
-        values = dict(zip(TANK_CONSTANTS, (np.asarray(c, np.float64) for c in constants)))
-        if not all(np.all(np.isfinite(v)) for v in values.values()) or np.any(values["heat_rise_c"] <= 0) \
-                or np.any(values["step_cost_c"] < 0) or np.any((values["loss_factor"] < 0) | (values["loss_factor"] >= 1)):
-            raise ValueError(f"tank gives {values}: needs a loss_factor in [0, 1), heat_rise_c > 0 and step_cost_c >= 0")
+        values = dict(zip(self.feature_set.constant_names, (np.asarray(c, np.float64) for c in constants)))
+        bad = [name for name, ok in (("heat_rise_c", lambda v: v > 0), ("step_cost_c", lambda v: v >= 0),
+                                     ("loss_factor", lambda v: (v >= 0) & (v < 1)), ("mass_kg", lambda v: v > 0))
+               if name in values and not np.all(np.isfinite(values[name]) & ok(values[name]))]
+        if bad:
+            raise ValueError(f"tank gives {values}: needs a loss_factor in [0, 1), heat_rise_c > 0, step_cost_c >= 0 "
+                             f"and mass_kg > 0 (of what it gives: {', '.join(bad)})")
         return constants
 
     def act(self, obs, tank=None) -> np.ndarray | int:

@@ -282,7 +282,7 @@ class MemoryPlan:
 def _controller_memory(controller, num_steps: int, signals: bool | str = False) -> tuple[int, int]:
     """(bytes once per distinct params, bytes per episode) the controller adds; ``signals``:
     the tasks carry signals over time (what planning on them adds, where it says): True or
-    "prices" (prices or carbon vary), "draws" (continuing days with draws at flat prices)."""
+    "prices" (prices or carbon vary), "draws" (continuing days, which the optimum plans by temperature)."""
     controller = as_controller(controller)
     shared, per_episode = (int(x) for x in controller.memory_bytes(num_steps, continuing=signals == "draws"))
     if signals:
@@ -293,13 +293,12 @@ def _controller_memory(controller, num_steps: int, signals: bool | str = False) 
 
 def _signal_kind(params, tasks):
     """What the tasks carry over time, for :func:`memory_plan`: "prices", "draws" (continuing
-    days with draws at flat prices) or False; draws on deadline tasks count as "prices" (the
-    optimum builds its table there too)."""
-    if max(tasks.price.shape[-1], tasks.carbon.shape[-1]) > 1:
-        return "prices"
-    if tasks.draw_l.shape[-1] > 1:
-        return "draws" if params.continuing else "prices"
-    return False
+    days, with draws or prices: the optimum plans them by temperature) or False; draws on
+    deadline tasks count as "prices" (the optimum builds its table there too)."""
+    varies = max(tasks.price.shape[-1], tasks.carbon.shape[-1], tasks.draw_l.shape[-1]) > 1
+    if not varies:
+        return False
+    return "draws" if params.continuing else "prices"
 
 
 def memory_plan(controller, num_episodes: int, num_steps: int, *, trajectory: bool = False,

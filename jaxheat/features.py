@@ -85,9 +85,12 @@ def draw_shortfall(temp_c, t_min_c, bins_l, mass_kg, mains_c, heat_rise_c, bin_s
     the litres to the end of bin k, less the heat that full power adds before bin k starts
     (``heat_rise_c`` per step, losses neglected). The shortfall is the largest of these over
     the bins with draws, minus T; ``-inf``-like (-100) when nothing is drawn. Positive: heat now.
+    The tank's constants are scalars or arrays of the batch shape.
     """
     cumulative = xp.cumsum(bins_l, axis=-1)
     start_steps = xp.arange(bins_l.shape[-1]) * bin_steps
+    # the tank's constants: scalars, or one per episode of the batch
+    mass_kg, mains_c, heat_rise_c = (xp.asarray(c)[..., None] for c in (mass_kg, mains_c, heat_rise_c))
     need = mains_c + (t_min_c[..., None] - mains_c) * xp.exp(cumulative / mass_kg) - heat_rise_c * start_steps
     need = xp.where(cumulative > 0, need, -1e9)
     return xp.maximum(xp.max(need, axis=-1) - temp_c, -100.0)
@@ -130,14 +133,18 @@ def tank_constants(params) -> tuple:
 
     ``step_cost_c = energy_cost / beta`` (:func:`jaxheat.reward.energy_cost`): the reward cost
     of one on-step, in degC of terminal error; an on-step j steps before the deadline is
-    worth it only while ``heat_rise_c * g^j > step_cost_c``.
+    worth it only while ``heat_rise_c * g^j > step_cost_c``. The first two are what the
+    controller is told: with the params' identification errors (``id_loss_error``,
+    ``id_rise_error``) folded in.
     """
     get = params.__getitem__ if isinstance(params, dict) else lambda name: getattr(params, name)
     heat_capacity = get("mass_kg") * get("cp_j_per_kg_k")
     loss_factor = get("h_w_per_m2_k") * get("area_m2") * get("dt_s") / heat_capacity
     heat_rise_c = get("eta") * get("power_on_w") * get("dt_s") / heat_capacity
     step_cost_c = energy_cost(params) / get("beta_per_c")
-    return loss_factor, heat_rise_c, step_cost_c
+    # The identified constants a controller is told (HeaterParams.id_loss_error, id_rise_error; 0: the truth).
+    told = lambda name: get(name) if not isinstance(params, dict) or name in params else 0.0  # noqa: E731
+    return loss_factor * (1.0 + told("id_loss_error")), heat_rise_c * (1.0 + told("id_rise_error")), step_cost_c
 
 
 def tank_observation(obs, constants, xp=np):
@@ -236,8 +243,24 @@ class FeatureSet:
     information_variants: dict = {}  # draw information -> the registered set that reads it with these inputs
     training_tank = True
     episode_tank = False
+    constant_names: tuple[str, ...] = TANK_CONSTANTS  # what an episode_tank set reads of the tank
     forecast_field: str | None = None
     precompute = False
+
+    @property
+    def forecast_fields(self) -> frozenset:
+        """The HeaterParams fields whose forecasts the observation it reads shows (price and carbon,
+        ``forecast_steps``; draws, ``draw_forecast_bins``)."""
+        return frozenset({self.forecast_field} - {None})
+
+    def week_ago_bins(self, forecast_steps: int = 0) -> int:
+        """Half hours a week ago in the history observation it reads (draw_information "history")."""
+        return int(forecast_steps)
+
+    def episode_constants(self, params) -> tuple:
+        """What an ``episode_tank`` set reads of the episode's tank (:data:`constant_names`), from
+        HeaterParams or a mapping of its fields: :func:`tank_constants`."""
+        return tank_constants(params)
 
     def num_inputs(self, forecast_steps: int = 0) -> int:
         raise NotImplementedError
@@ -249,7 +272,7 @@ class FeatureSet:
     def observation_width(self, forecast_steps: int = 0) -> int:
         """Width of what the network reads: the observation, with the tank constants if
         ``episode_tank``."""
-        return self.sensor_width(forecast_steps) + (len(TANK_CONSTANTS) if self.episode_tank else 0)
+        return self.sensor_width(forecast_steps) + (len(self.constant_names) if self.episode_tank else 0)
 
     def describe(self, forecast_steps: int = 0) -> str:
         """The observation the set reads, in words (for errors)."""
@@ -462,6 +485,98 @@ class ClockFeatures(HistoryFeatures):
     information_variants = {"history": "clock"}
 
 
+HOME_DRAW_BINS = 12  # the home set's half hours a week ago (jaxheat.daily.FORECAST_BINS)
+HOME_PRICE_PARTS = 12  # it averages the price forecast over 12 equal parts (hours, for 12 h at 120 s steps)
+HOME_CONSTANTS = ("loss_factor", "heat_rise_c", "mass_kg")
+
+
+def home_constants(params) -> tuple:
+    """``(loss_factor, heat_rise_c, mass_kg)`` of a tank as a controller is told them: the two
+    identified ratios of :func:`tank_constants` (with the params' identification errors) and
+    the nameplate volume as the mass (litres of water, kg), which a log cannot identify."""
+    loss_factor, heat_rise_c, _ = tank_constants(params)
+    return loss_factor, heat_rise_c, params["mass_kg"] if isinstance(params, dict) else params.mass_kg
+
+
+def price_inputs(price, xp=np) -> list:
+    """Inputs of a forecast of prices ``[..., k]`` (currency per kWh, the first now) for a day
+    without a deadline: the price now against the forecast, ``z = (p0 - mean)/(sd + 0.01)``
+    clipped to [-5, 5] over 2; the share of later steps cheaper than now; the level
+    ``(p0 - 0.25)/0.1``; and the mean of each of :data:`HOME_PRICE_PARTS` equal parts of the
+    forecast less p0, over the same spread, clipped to [-5, 5] over 2."""
+    now = price[..., 0]
+    spread = xp.std(price, axis=-1) + 0.01
+    z = xp.clip((now - xp.mean(price, axis=-1)) / spread, -5.0, 5.0) / 2.0
+    cheaper = xp.mean((price[..., 1:] < now[..., None]).astype(xp.float32), axis=-1)
+    part = price.shape[-1] // HOME_PRICE_PARTS
+    parts = xp.mean(price[..., :part * HOME_PRICE_PARTS].reshape(price.shape[:-1] + (HOME_PRICE_PARTS, part)), axis=-1)
+    ahead = xp.clip((parts - now[..., None]) / spread[..., None], -5.0, 5.0) / 2.0
+    return [xp.stack([z, cheaper, (now - 0.25) / 0.1], axis=-1), ahead]
+
+
+class HomeFeatures(FeatureSet):
+    name = "home"
+    help = ("the history inputs (no oracle), a day-ahead price forecast and the episode's identified tank constants "
+            "(loss factor, heat rise, volume): one policy for any home tank, tariff and household")
+    information = "forecast"  # the prices are published a day ahead; of the draws, the past only
+    draw_information = "history"
+    information_variants = {"history": "home"}
+    training_tank = False
+    episode_tank = True
+    constant_names = HOME_CONSTANTS
+    forecast_field = "forecast_steps"
+    precompute = True  # a 12 h price forecast: computed once per env step
+
+    @property
+    def forecast_fields(self) -> frozenset:
+        return frozenset({"forecast_steps", "draw_forecast_bins"})
+
+    def episode_constants(self, params) -> tuple:
+        return home_constants(params)
+
+    def week_ago_bins(self, forecast_steps=0):
+        return HOME_DRAW_BINS
+
+    def history_width(self) -> int:
+        return 10 + HISTORY_PAST_BINS + HOME_DRAW_BINS
+
+    def num_inputs(self, forecast_steps=0):
+        return 13 + HISTORY_PAST_BINS + HOME_DRAW_BINS + 3 + HOME_PRICE_PARTS + 3
+
+    def sensor_width(self, forecast_steps=0):
+        return self.history_width() + 2 * int(forecast_steps)
+
+    def describe(self, forecast_steps=0):
+        k = int(forecast_steps)
+        return (f"[T, t_min, Ta, steps left, sin, cos, age days, sin, cos (day of the week), litres this half hour, "
+                f"{HISTORY_PAST_BINS} past half hours, {HOME_DRAW_BINS} half hours a week ago, price[t:t+{k}], "
+                f"carbon[t:t+{k}]]")
+
+    def constants(self, params):
+        k = int(params.forecast_steps)
+        if (not params.continuing or params.draw_information != "history"
+                or params.draw_forecast_bins != HOME_DRAW_BINS or k < HOME_PRICE_PARTS):
+            raise ValueError(f"features 'home' need a continuing day under draw_information 'history' with "
+                             f"draw_forecast_bins = {HOME_DRAW_BINS} and a price forecast of forecast_steps >= "
+                             f"{HOME_PRICE_PARTS} (jaxheat.home.scenario_params)")
+        return dict(forecast_steps=k, costs=tuple(float(c) for c in daily_constants(params)))
+
+    def observation_params(self, params, forecast_steps: int):
+        want = dict(forecast_steps=int(forecast_steps), draw_forecast_bins=HOME_DRAW_BINS, draw_information="history")
+        if all(getattr(params, name) == value for name, value in want.items()):
+            return params
+        return params.replace(**want)
+
+    def inputs(self, obs, *, costs, forecast_steps, xp, **_):
+        width, k = self.history_width(), int(forecast_steps)
+        loss_factor, heat_rise_c, mass_kg = obs[..., -3], obs[..., -2], obs[..., -1]
+        history = history_inputs(obs[..., :width], heat_rise_c, (mass_kg, costs[1], costs[2]), xp)
+        scale, ahead = price_inputs(obs[..., width:width + k], xp)
+        tank = xp.stack([xp.log10(xp.maximum(loss_factor, 1e-6)) + 3.5, xp.log(heat_rise_c) + 0.5,
+                         mass_kg / 150.0 - 1.0], axis=-1)
+        return xp.concatenate([history, scale, ahead, tank], axis=-1).astype(xp.float32)
+
+
 _FEATURE_SETS: dict[str, FeatureSet] = {}
 
 
@@ -474,7 +589,7 @@ def register_feature_set(features: FeatureSet) -> FeatureSet:
 
 
 for _set in (RawFeatures(), PhysicsFeatures(), TankFeatures(), TariffFeatures(), DailyFeatures(), ForecastFeatures(),
-             HistoryFeatures(), ClockFeatures()):
+             HistoryFeatures(), ClockFeatures(), HomeFeatures()):
     register_feature_set(_set)
 
 

@@ -8,7 +8,7 @@ import flax.linen as nn
 import jax.numpy as jnp
 import numpy as np
 
-from jaxheat.features import DEFAULT_COSTS, feature_set, observation_width, policy_inputs, tank_constants, tank_observation
+from jaxheat.features import DEFAULT_COSTS, feature_set, observation_width, policy_inputs, tank_observation
 from jaxheat.plant import plant_for
 from jaxheat.params import HeaterParams
 
@@ -82,8 +82,9 @@ NETWORK_FIELDS = ("hidden", "obs_center", "obs_scale", "features", "loss_factor"
 def network_observation(features: str, params: HeaterParams, obs):
     """What the network reads: the observation, and for a set that reads the episode's tank
     ("tank") its :func:`jaxheat.features.tank_constants` beside it (``[..., 7]``)."""
-    if feature_set(features).episode_tank:
-        return tank_observation(obs, tank_constants(params), xp=jnp)
+    found = feature_set(features)
+    if found.episode_tank:
+        return tank_observation(obs, found.episode_constants(params), xp=jnp)
     return obs
 
 

@@ -52,6 +52,11 @@ class HeaterParams:
     legionella_period_s: Any = 7 * 86400.0  # and must do so at least once per this period
     w_legionella: Any = 0.0  # reward units per hour overdue
     max_temp_c: Any = 85.0  # continuing tasks: the heater's safety cut-out (on is ignored at or above it)
+    # What a controller that reads the tank's constants (an episode_tank feature set) is told:
+    # the identified loss_factor*(1 + id_loss_error) and heat_rise_c*(1 + id_rise_error)
+    # (jaxheat.features.tank_constants); 0, the default: the truth. The physics never reads them.
+    id_loss_error: Any = 0.0
+    id_rise_error: Any = 0.0
     # Steps of price and carbon forecast in the observation (static: it sets the shape).
     # 0 keeps the paper's observation [T, T_target, Ta, D - t]; k > 0 appends
     # price[t .. t+k-1] and carbon[t .. t+k-1].
@@ -161,6 +166,7 @@ AMBIENT_C = (-40.0, 60.0)  # where a tank stands, degC (exclusive)
 WATER_C = (0.0, 100.0)  # liquid water: start, target, mains, cut-out and comfort temperatures (exclusive)
 WATER_FIELDS = ("mains_c", "t_min_c", "legionella_c", "max_temp_c")
 MAX_W_PER_LITRE = 500.0  # heater power per litre (kg) of water
+MAX_ID_ERROR = 0.5  # |relative error| of an identified constant a controller is told
 MAX_LOSS_FACTOR = 0.2  # dt_s at most this share of the loss time constant m*cp/(h*A)
 DRAW_INFORMATION = ("oracle", "history", "forecast")
 HISTORY_BIN_S = 1800.0  # the history is kept in half hours (jaxheat.forecast.BINS_PER_DAY)
@@ -268,8 +274,14 @@ class TankDistribution:
     ambient_c: tuple[float, float] = struct.field(pytree_node=False, default=(0.0, 30.0))
     eta: tuple[float, float] = struct.field(pytree_node=False, default=(0.8, 1.0))
     log_uniform: tuple[str, ...] = struct.field(pytree_node=False, default=("loss_w_per_k",))
+    # The standard deviation of the relative error of the identified loss factor and heat rise
+    # a controller is told (HeaterParams.id_loss_error, id_rise_error): normal, cut at 3 sd.
+    identification_error: float = struct.field(pytree_node=False, default=0.0)
 
     def __post_init__(self):
+        if not (np.isfinite(self.identification_error) and 0 <= 3 * self.identification_error < MAX_ID_ERROR):
+            raise ValueError(f"TankDistribution.identification_error must be in [0, {MAX_ID_ERROR / 3:.4g}) (a relative "
+                             f"standard deviation, cut at 3 sd), got {self.identification_error!r}")
         unknown = set(self.log_uniform) - {"mass_kg", "loss_w_per_k", "power_on_w"}
         if unknown:
             raise ValueError(f"TankDistribution.log_uniform may name mass_kg, loss_w_per_k and power_on_w, "
@@ -326,6 +338,10 @@ class TankDistribution:
 
         drawn = dict(mass_kg=draw("mass_kg"), h_w_per_m2_k=draw("loss_w_per_k") / base.area_m2,
                      power_on_w=draw("power_on_w"), ambient_c=draw("ambient_c"), eta=draw("eta"))
+        if self.identification_error > 0:
+            errors = self.identification_error * jax.random.truncated_normal(jax.random.fold_in(key, 7), -3.0, 3.0,
+                                                                             (2, *shape))
+            drawn.update(id_loss_error=errors[0], id_rise_error=errors[1])
         return jax.tree.map(lambda x: jnp.broadcast_to(jnp.asarray(x, jnp.float32), shape), base.replace(**drawn))
 
 
@@ -397,6 +413,9 @@ def validate_params(params: HeaterParams) -> HeaterParams:
         check_range(f"HeaterParams.{name}", v[name] > 0, "> 0", v[name])
     check_range("HeaterParams.tap_c", (v["tap_c"] >= 0) & (v["tap_c"] < WATER_C[1]),
                 f"in [0, {WATER_C[1]:g}) degC (0, or at most mains_c: no tempering valve)", v["tap_c"])
+    for name in ("id_loss_error", "id_rise_error"):
+        check_range(f"HeaterParams.{name}", np.abs(v[name]) < MAX_ID_ERROR, f"in (-{MAX_ID_ERROR:g}, {MAX_ID_ERROR:g}) "
+                    f"(a relative error of an identified constant)", v[name])
     check_range("HeaterParams.eta", (v["eta"] > 0) & (v["eta"] <= 1), "in (0, 1]", v["eta"])
     check_range("HeaterParams.ambient_c", (v["ambient_c"] > AMBIENT_C[0]) & (v["ambient_c"] < AMBIENT_C[1]),
            f"in ({AMBIENT_C[0]:g}, {AMBIENT_C[1]:g}) degC (where a tank stands)", v["ambient_c"])

@@ -39,6 +39,8 @@ DEFAULTS = dict(
     legionella_period_s=7 * 86400.0,
     w_legionella=0.0,
     max_temp_c=85.0,
+    id_loss_error=0.0,
+    id_rise_error=0.0,
 )
 
 

@@ -16,6 +16,7 @@ from jaxheat.controllers import Thermostat
 from jaxheat.controllers.ppo import PPOPolicy
 from jaxheat.evaluate import evaluate
 from train import PPOConfig
+from train.loop import held_out_tanks
 from train.trainer import make_train, scenario_distribution, scenario_params
 
 SHORT = dict(num_envs=64, num_steps=32, num_minibatches=4, chunk_updates=10, total_timesteps=200_000)
@@ -41,7 +42,7 @@ def test_a_short_run_of_every_scenario_learns(name):
 
 def test_every_registered_builtin_scenario_has_a_quality_test():
     assert set(scenarios.demo_names()) <= set(LIMITS)
-    assert set(scenarios.names()) <= set(LIMITS) | set(PLANT_LIMITS) | set(TARIFF_PLANT_LIMITS) | {"weeks"}
+    assert set(scenarios.names()) <= set(LIMITS) | set(PLANT_LIMITS) | set(TARIFF_PLANT_LIMITS) | {"weeks", "home"}
 
 
 def test_a_short_run_on_the_past_alone_learns_to_serve_the_weeks():
@@ -60,6 +61,24 @@ def test_a_short_run_on_the_past_alone_learns_to_serve_the_weeks():
     share = float(np.mean(ev["net_heat_wh"])) / float(np.mean(thermostat["net_heat_wh"]))
     assert share <= 1.0, f"weeks: net heat {share:.2f} of the thermostat's"
     assert float(np.mean(ev["cold_l"])) / days <= 75.0
+
+
+def test_a_short_run_for_any_home_learns_to_keep_the_tank_warm():
+    """home: PPO for 20k steps on held-out home tanks, two pairs, against thermostats (no
+    optimum: two weeks of it cost more than the run). Measured: return -199 EUR per pair (cost
+    15.4 EUR, 941 L below 45 C); the 45 C thermostat (the comfort minimum) -273 (15.1 EUR,
+    1,313 L), the 60 C one -49.5 (18.3 EUR, 90 L), the 80 C one -22.3 (22.3 EUR, 0 L); 50k
+    steps: -187. The full recipe is the home report (README)."""
+    config = PPOConfig(scenario="home", **{**SHORT, "total_timesteps": 20_000})
+    params = scenario_params(config)
+    runner, _ = jax.jit(make_train(config, params, scenario_distribution(config)))(jax.random.key(0))
+    tasks = scenarios.make("home").held_out_tasks(2)
+    tanks = held_out_tanks(config, params, 2)
+    ev = evaluate(PPOPolicy.from_config(runner.network, config, params), tanks, tasks, with_optimum=False)
+    lowest = evaluate(Thermostat(45.0, 5.0), tanks, tasks, with_optimum=False)
+    hottest = evaluate(Thermostat(80.0, 5.0), tanks, tasks, with_optimum=False)
+    assert float(np.mean(ev["episode_return"])) > float(np.mean(lowest["episode_return"])) + 30.0
+    assert float(np.mean(ev["cost"])) < float(np.mean(hottest["cost"]))
 
 
 # plant scenario -> (the energy it saves on: net heat or metered electricity, largest share of

@@ -25,7 +25,7 @@ from jaxheat.features import feature_set, feature_set_names, features_for_inform
 from jaxheat.params import DRAW_INFORMATION
 from jaxheat.networks import OBS_CENTER, OBS_SCALE
 
-SHAPINGS = ("none", "heat", "draws")
+SHAPINGS = ("none", "heat", "draws", "stored")
 
 
 @dataclass(frozen=True)
@@ -95,7 +95,8 @@ SPECS: dict[str, Spec] = {
                          "still needed|, the terminal penalty if nothing more were heated: the same optimal policy, "
                          "a signal at every step on long horizons), or draws (continuing days: add gamma*Phi(s') - "
                          "Phi(s) with Phi = -30 L * w_comfort * the just-in-time shortfall, degC the tank lacks for the "
-                         "draws ahead); auto: the scenario's", choices=("auto",) + SHAPINGS),
+                         "draws ahead), or stored (the same with the shortfall of the heat stored now, no heating "
+                         "counted before the draws); auto: the scenario's", choices=("auto",) + SHAPINGS),
     "tanks": Spec(str, "tank of each episode: paper (the one tank of the params) or wide (a tank drawn per env at "
                        "every reset from jaxheat.TankDistribution()); the scenario's first by default",
                   choices=scenarios.tank_set_names()),
@@ -263,8 +264,8 @@ class PPOConfig:
         if self.shaping == "heat" and params.continuing:
             raise ValueError(f"PPOConfig.shaping 'heat' is for deadline tasks; scenario {scenario.name!r} is a "
                              f"continuing day: use draws or none")
-        if self.shaping == "draws" and not (params.continuing and params.draw_forecast_bins):
-            raise ValueError(f"PPOConfig.shaping 'draws' needs a continuing day with a draw forecast; scenario "
+        if self.shaping in ("draws", "stored") and not (params.continuing and params.draw_forecast_bins):
+            raise ValueError(f"PPOConfig.shaping {self.shaping!r} needs a continuing day with a draw forecast; scenario "
                              f"{scenario.name!r} has none: use heat or none")
         if params.continuing and self.gamma >= 1.0:
             raise ValueError(f"PPOConfig.gamma must be < 1 for scenario {scenario.name!r}: its days are truncated, "

@@ -73,13 +73,17 @@ def heat_potential(params: HeaterParams, state) -> jax.Array:
 SHORTFALL_LITRES = 30.0  # the draw potential weighs each degC of shortfall as this many litres served that much cold
 
 
-def draw_potential(params: HeaterParams, state) -> jax.Array:
+def draw_potential(params: HeaterParams, state, recovery: bool = True) -> jax.Array:
     """Phi(s) = -30 L * w_comfort * max(0, shortfall): the comfort penalty of a typical draw
     served the just-in-time shortfall (:func:`jaxheat.features.draw_shortfall`) too cold.
     Heating while the tank lacks heat for the draws ahead then pays at once; shaping with
-    ``gamma*Phi(s') - Phi(s)`` keeps the optimal policy."""
+    ``gamma*Phi(s') - Phi(s)`` keeps the optimal policy. Without ``recovery`` (shaping
+    "stored") the shortfall counts no heating before the draws: the heat the tank must hold
+    now, so keeping it hot for draws a policy cannot foresee pays before they come (with
+    recovery a tank at the comfort minimum looks short of nothing until the draw is near)."""
+    rise = params.heat_rise_c if recovery else 0.0 * params.heat_rise_c
     short = draw_shortfall(state.temp_c, state.target_c, draw_forecast(params, state), params.mass_kg,
-                           params.mains_c, params.heat_rise_c, params.draw_bin_steps, jnp)
+                           params.mains_c, rise, params.draw_bin_steps, jnp)
     return -SHORTFALL_LITRES * params.w_comfort * jnp.maximum(short, 0.0)
 
 
@@ -213,11 +217,12 @@ def make_trainer(config: PPOConfig, params: HeaterParams = HeaterParams(),
                 after, _ = split_env(s.next_state.env_state)
                 reward = reward + jnp.where(done, 0.0, heat_potential(before_params, after.env_state)) \
                     - heat_potential(before_params, before.env_state)
-            if config.shaping == "draws":  # Phi of the state the step reached (before any reset)
+            if config.shaping in ("draws", "stored"):  # Phi of the state the step reached (before any reset)
                 before, before_params = split_env(s.state.env_state)
                 reached, _ = split_env(s.info["final_state"])
-                reward = reward + config.gamma * draw_potential(before_params, reached.env_state) \
-                    - draw_potential(before_params, before.env_state)
+                recovery = config.shaping == "draws"
+                reward = reward + config.gamma * draw_potential(before_params, reached.env_state, recovery) \
+                    - draw_potential(before_params, before.env_state, recovery)
             reward = reward * config.reward_scale
             if continuing:  # a day cut at its horizon goes on: bootstrap from its last state's value
                 last_value = heads(runner.network, network_obs(s.info["final_state"]))[1]

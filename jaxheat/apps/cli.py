@@ -73,8 +73,9 @@ def add_scenario_args(p: argparse.ArgumentParser) -> None:
                    help="a registered scenario (`jaxheat scenarios` lists them) or package.module:NAME: "
                         + "; ".join(f"{name}: {scenarios.summary(name)}" for name in scenarios.names())
                         + " (--param overrides its params)")
-    p.add_argument("--tanks", choices=scenarios.tank_set_names(), default="paper",
-                   help="; ".join(f"{name}: {scenarios.tank_set(name).help}" for name in scenarios.tank_set_names()))
+    p.add_argument("--tanks", choices=scenarios.tank_set_names(), default=None,
+                   help="default: the scenario's first tank set; "
+                        + "; ".join(f"{name}: {scenarios.tank_set(name).help}" for name in scenarios.tank_set_names()))
 
 
 def cmd_scenarios(args) -> int:
@@ -170,6 +171,7 @@ def cmd_evaluate(args) -> int:
     if args.out:
         check_output_path(args.out)
     scenario = scenarios.make(args.scenario)
+    args.tanks = scenario.tank_sets[0] if args.tanks is None else args.tanks
     tank_set = scenarios.tank_set(args.tanks)
     try:
         scenario.check_tanks(args.tanks)

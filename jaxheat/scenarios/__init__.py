@@ -200,6 +200,9 @@ register("daily", "jaxheat.scenarios.daily:SCENARIO", demo=True, gym_id="jaxheat
 register("weeks", "jaxheat.scenarios.daily:WEEKS",
          summary="the home tank for two weeks of a household in a row, with only the past draws in the observation "
                  "(the last 24 h and a week ago); tempered draws (jaxheat.daily)")
+register("home", "jaxheat.scenarios.home:SCENARIO",
+         summary="a home tank per episode (constants as identified), 2018 day-ahead prices 12 h ahead, two weeks of "
+                 "a household with only the past draws in the observation; reward in EUR (jaxheat.home)")
 register("daily-stratified", "jaxheat.scenarios.daily:STRATIFIED",
          summary="the daily scenario on a 12-node stratified home tank (jaxheat.stratified)")
 register("daily-heat-pump", "jaxheat.scenarios.daily:HEAT_PUMP",
@@ -213,3 +216,6 @@ register_tank_set("paper", "jaxheat.scenarios.tanks:ONE_TANK",
 register_tank_set("wide", "jaxheat.scenarios.tanks:WIDE",
                   summary="a tank per episode from jaxheat.TankDistribution() (mass 30-300 kg, hA 0.5-150 W/K, 1-6 kW, "
                           "ambient 0-30 C)")
+register_tank_set("home", "jaxheat.scenarios.tanks:HOME",
+                  summary="a home tank per episode (80-300 L, h*A 1-4 W/K, 1.5-4.5 kW, indoors at 15-25 C), its constants "
+                          "told with identify's error (jaxheat.home)")

@@ -84,8 +84,8 @@ class Scenario:
     * ``features`` and ``shaping``: PPO's default inputs and reward shaping;
     * ``ppo``: its PPO recipe (PPOConfig fields); ``ppo_by_tanks``: more per tank set;
     * ``horizon_steps``: the longest deadline of its tasks; ``signals``: they carry price,
-      carbon or draws over time (True; "draws": continuing days with draws alone, at flat
-      prices, which the optimum plans by temperature, with less memory);
+      carbon or draws over time (True; "draws": continuing days, with draws and prices
+      or not, which the optimum plans by temperature, with less memory);
     * ``summary_metrics``: what ``evaluate`` prints besides heat, energy and regret;
       ``regret_as_share``: also the regret as a share of the optimum's mean |return|;
     * ``canonical_tasks``: the paper's fixed case (its on-steps are printed after training),
@@ -136,13 +136,14 @@ class Scenario:
 
         found, params = feature_set(features), self.params()
         shown = {name for name in ("forecast_steps", "draw_forecast_bins") if getattr(params, name)}
-        if shown == ({found.forecast_field} - {None}):
+        if shown == found.forecast_fields:
             return features
-        if found.forecast_field is not None and found.forecast_field not in shown:
+        if found.forecast_fields - shown:
             owners = scenarios.with_features(features)
             where = " or ".join(repr(name) for name in owners) or "one that shows it"
             how = f" (train and evaluate it with --scenario {owners[0]})" if owners else ""
-            raise ValueError(f"features {features!r} read a forecast ({found.forecast_field}) that scenario "
+            raise ValueError(f"features {features!r} read a forecast ({', '.join(sorted(found.forecast_fields - shown))}) "
+                             f"that scenario "
                              f"{self.name!r} does not show: they go with scenario {where}{how}")
         raise ValueError(f"features {features!r} do not read the observation of scenario {self.name!r} "
                          f"({', '.join(sorted(shown)) or 'no forecast'}): it needs features {self.features!r}")

@@ -39,3 +39,15 @@ def heat_pump_home(params_type=None):
     from jaxheat.heatpump import HeatPumpParams
 
     return (params_type or HeatPumpParams)(nodes=HOME_NODES, height_m=HOME_HEIGHT_M, dt_s=120.0)
+
+
+def _home_tanks(base):
+    from jaxheat.home import home_tanks
+
+    return home_tanks()
+
+
+# Home tanks (jaxheat.home.HOME_TANKS), their constants told as `jaxheat identify` finds them.
+HOME = TankSet("home", "a home tank per episode (80-300 L, h*A 1-4 W/K, 1.5-4.5 kW, indoors at 15-25 C), its "
+                       "constants told with identify's error (jaxheat.home)",
+               _home_tanks, evaluate_note=" on a home tank each (jaxheat.home.HOME_TANKS)")

@@ -50,6 +50,8 @@ def add_reproduce_parser(sub, formatter_class=None) -> None:
                    help="tariff: held-out nights the mctx planner is scored on (it replans 360 steps a night)")
     p.add_argument("--mcts-days", type=count, default=4,
                    help="daily: real days the mctx planner is scored on (it replans 720 steps a day)")
+    p.add_argument("--held-out", type=count, default=None, metavar="N",
+                   help="weeks and home: score N held-out households per set (default: all 150)")
     p.add_argument("--checkpoint", help="use this trained PPO run instead of training one")
     p.add_argument("--runs-dir", default="runs", help="where the PPO run is trained (and reused)")
     p.add_argument("--ppo-steps", type=count, default=None, help="PPO env steps (default: the scenario's recipe)")

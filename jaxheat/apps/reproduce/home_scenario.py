@@ -1,0 +1,126 @@
+"""``jaxheat reproduce --scenario home``: one policy for any home, knowing what a home knows.
+
+The scenario is :mod:`jaxheat.home`: a home tank per (household, fortnight) pair, its
+constants told as ``jaxheat identify`` finds them, 2018 day-ahead prices 12 hours ahead,
+two weeks of a household with only the past draws in the observation, and the reward in
+EUR. PPO (features ``home``) is trained once; every controller then runs through the one
+evaluator on held-out pairs it never trained on, each on a held-out home tank:
+
+* ``households``: 150 held-out households, each on a held-out fortnight of 2018 prices;
+* ``two-rate``: the same households on the two-rate night tariff (a tariff it never saw).
+
+Each row says what the controller knew of the draws (``knows``). The saving is of the cost
+(EUR), against the comfort-matched thermostat (:mod:`jaxheat.comfort`: the lowest 0.5 degC
+setpoint that serves no more litres below 45 degC), with the 60 degC thermostat beside it;
+the regret is against the optimum that knew the draws (the oracle). Not here: the optimum
+planning on the forecaster's draws, replanned hourly (the MPC baseline of issue 23).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from jaxheat import controllers, home, scenarios
+from jaxheat.apps.reproduce.report import stage
+from jaxheat.apps.reproduce.weeks_scenario import score_weeks
+from jaxheat.controllers.base import KNOWLEDGE
+from jaxheat.io import atomic_write_text, write_table
+from train.loop import held_out_tanks
+
+TARGET_PCT = 10.0  # the cost below the comfort-matched thermostat's, on held-out pairs
+COLUMNS = ("set", "controller", "knows", "tasks", "cost_eur_day", "net_heat_kwh_day", "cold_l_day", "matched_setpoint_c",
+           "saving_vs_matched_pct", "saving_vs_thermostat_pct", "regret_pct")
+
+
+def evaluation_sets(n: int | None = None) -> dict:
+    """The held-out pairs on 2018 prices (``households``, 150 unless ``n``) and on the two-rate tariff."""
+    tasks = home.held_out_tasks(n)
+    return {"households": tasks, home.TWO_RATE: home.two_rate_tasks(int(np.size(tasks.t0_c)))}
+
+
+def heuristics() -> dict:
+    """The 60 degC thermostat, just-in-time on the forecaster's draws, and the optimum (known draws)."""
+    return {"thermostat": controllers.Thermostat(60.0, 5.0),
+            "just-in-time (forecast)": controllers.Informed(controllers.JustInTime(), "forecast"),
+            "optimum": controllers.Optimal()}
+
+
+def targets(rows: list[dict], policy: str) -> dict:
+    """Per set: PPO's cost saving against its comfort-matched thermostat (>= 10%) and its cold
+    litres against the 60 degC thermostat's (no more)."""
+    out = {}
+    for name in sorted({r["set"] for r in rows}):
+        row = {r["controller"]: r for r in rows if r["set"] == name}
+        ppo, thermostat = row[policy], row["thermostat"]
+        out[name] = dict(saving_pct=ppo["saving_vs_matched_pct"], cold_l_day=ppo["cold_l_day"],
+                         thermostat_cold_l_day=thermostat["cold_l_day"], regret_pct=ppo["regret_pct"])
+        out[name]["met"] = bool(out[name]["saving_pct"] >= TARGET_PCT
+                                and out[name]["cold_l_day"] <= out[name]["thermostat_cold_l_day"])
+    return out
+
+
+def run_home(args, ppo, ppo_note: str, built: dict | None = None) -> int:
+    """The scenario's stages after PPO: both held-out sets, the table and a README."""
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.time()
+    config = built["--ppo-steps"]
+    params = scenarios.make(config.scenario).params()
+    named = {**heuristics(), "ppo": ppo}
+    rows = []
+    sets = evaluation_sets(args.held_out)
+    for number, (name, tasks) in enumerate(sets.items(), start=2):
+        n = int(np.size(tasks.t0_c))
+        t = stage(number, 5, f"{name}: {n} held-out (tank, household, fortnight) pairs, every controller and its "
+                             f"comfort match")
+        tanks = held_out_tanks(config, params, n)
+        set_rows, _ = score_weeks(named, tanks, tasks, args.seed, measure="cost")
+        rows += [{"set": name, **r} for r in set_rows]
+        print(f"      done ({time.time() - t:.1f} s)")
+    stage(4, 5, "the targets")
+    goal = targets(rows, "ppo")
+    for name, g in goal.items():
+        print(f"      {name}: PPO {g['saving_pct']:.1f}% below its comfort-matched thermostat's cost, "
+              f"{g['cold_l_day']:.2f} L/day below 45 C against the 60 C thermostat's {g['thermostat_cold_l_day']:.2f}, "
+              f"regret {g['regret_pct']:.1f}% against the oracle optimum: {'met' if g['met'] else 'NOT met'} "
+              f"(targets >= {TARGET_PCT:g}%, no more cold litres)")
+    stage(5, 5, f"table and README -> {out}")
+    write_table(out / "table.csv", rows, COLUMNS)
+    write_table(out / "table.md", rows, COLUMNS)
+    atomic_write_text(out / "targets.json", json.dumps(goal, indent=2) + "\n")
+    write_readme(out, rows, goal, ppo_note, time.time() - start)
+    print(f"wrote {out}/ in {time.time() - start:.1f} s")
+    return 0
+
+
+def write_readme(out: Path, rows: list[dict], goal: dict, note: str, wall_s: float) -> None:
+    lines = ["# Home: one policy for any home tank, tariff and household", "",
+             f"Made by `jaxheat reproduce --scenario home` in {wall_s:.0f} s after training ({note}).", "",
+             "Held-out pairs of a household's two weeks and a home tank (80-300 L, 1-4 W/K, 1.5-4.5 kW, its constants "
+             f"told with identify's error of {100 * home.IDENTIFICATION_ERROR:.1f}%), tempered draws, from 55 °C on a "
+             "Monday midnight; `households`: on held-out fortnights of 2018 day-ahead prices, `two-rate`: on the "
+             "two-rate night tariff. `knows`: what the controller knew of the draws (prices are known a day ahead). "
+             "The saving is of the cost, against the comfort-matched thermostat (the lowest 0.5 °C setpoint serving "
+             "no more litres below 45 °C), matched per controller and set; the 60 °C thermostat beside it. The regret "
+             "is against the optimum that knew the draws.",
+             "", "| set | controller | knows | EUR/day | net kWh/day | L/day below 45 °C | matched at °C | saving vs "
+             "matched | saving vs 60 °C | regret |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['set']} | {r['controller']} | {KNOWLEDGE.get(r['knows'], r['knows'])} | "
+                     f"{r['cost_eur_day']:.3f} | {r['net_heat_kwh_day']:.3f} | {r['cold_l_day']:.2f} | "
+                     f"{r['matched_setpoint_c']} | {r['saving_vs_matched_pct']:.1f}% | {r['saving_vs_thermostat_pct']}% | "
+                     f"{r['regret_pct']:.1f}% |")
+    lines += ["", f"Targets (PPO at least {TARGET_PCT:g}% below the comfort-matched thermostat's cost, no more litres "
+                  "below 45 °C than the 60 °C thermostat):", ""]
+    for name, g in goal.items():
+        lines.append(f"- {name}: {g['saving_pct']:.1f}%, cold {g['cold_l_day']:.2f} L/day against "
+                     f"{g['thermostat_cold_l_day']:.2f}: {'met' if g['met'] else 'NOT met'}")
+    lines += ["", "Not built: the optimum planning on the forecaster's draws, replanned hourly (the MPC baseline)."]
+    atomic_write_text(out / "README.md", "\n".join(lines) + "\n")
+
+
