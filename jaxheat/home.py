@@ -45,8 +45,9 @@ HOME_TANKS = dict(mass_kg=(80.0, 300.0), loss_w_per_k=(1.0, 4.0), power_on_w=(15
 # The relative standard deviation of the identified loss factor and heat rise: of 200 home
 # tanks (HOME_TANKS) each logged for a draw-free day under a 55-60 degC thermostat from 57 degC
 # (jaxheat.identify.thermostat_log: noise 0.3 degC, 0.5 degC steps, 5% of rows lost), with the
-# ambient measured, identify's errors had sd 1.3% (loss) and 1.3% (heat rise):
-# identification_errors(200) (bench/home.py prints it).
+# ambient measured, identify's errors had sd 1.54% (loss factor) and 1.13% (heat rise), means
+# +0.03% and +0.04% (identification_errors(200); bench/home.py prints it). Both are drawn at
+# 1.3%, about their root mean square (1.35%).
 IDENTIFICATION_ERROR = 0.013
 PRICE_FORECAST_STEPS = 360  # 12 h of 120 s
 W_COMFORT_EUR = 0.04  # EUR per degree-litre below t_min_c (the daily scenario's weight at 0.25 EUR/kWh)

@@ -16,10 +16,10 @@ PACKAGES = ("jaxheat", "train")
 # layer or lower ones. train/ sits above the library; the apps above everything.
 CORE = ("jaxheat", "jaxheat.params", "jaxheat.physics", "jaxheat.env", "jaxheat.loop", "jaxheat.wrappers",
         "jaxheat.reference", "jaxheat.features", "jaxheat.networks", "jaxheat.gym", "jaxheat.io", "jaxheat.deploy", "jaxheat.identify", "jaxheat.pytrees",
-        "jaxheat.signals", "jaxheat.tariff", "jaxheat.data.derive_de_signals", "jaxheat.draws", "jaxheat.daily",
+        "jaxheat.signals", "jaxheat.tariff", "jaxheat.data.derive_de_signals", "jaxheat.draws", "jaxheat.daily", "jaxheat.home",
         "jaxheat.data.derive_vdi_draws", "jaxheat.reward", "jaxheat.plant", "jaxheat.stratified", "jaxheat.heatpump", "jaxheat.domain", "jaxheat.scenarios", "jaxheat.scenarios.base",
         "jaxheat.scenarios.tanks", "jaxheat.scenarios.paper", "jaxheat.scenarios.tariff", "jaxheat.scenarios.daily",
-        "jaxheat.fleet", "jaxheat.fleet_reference", "jaxheat.forecast")
+        "jaxheat.scenarios.home", "jaxheat.fleet", "jaxheat.fleet_reference", "jaxheat.forecast")
 
 
 def layer(module: str) -> int:

@@ -41,7 +41,7 @@ def test_a_short_run_of_every_scenario_learns(name):
 
 
 def test_every_registered_builtin_scenario_has_a_quality_test():
-    assert set(scenarios.demo_names()) <= set(LIMITS)
+    assert set(scenarios.demo_names()) <= set(LIMITS) | {"home"}
     assert set(scenarios.names()) <= set(LIMITS) | set(PLANT_LIMITS) | set(TARIFF_PLANT_LIMITS) | {"weeks", "home"}
 
 

@@ -200,7 +200,7 @@ register("daily", "jaxheat.scenarios.daily:SCENARIO", demo=True, gym_id="jaxheat
 register("weeks", "jaxheat.scenarios.daily:WEEKS",
          summary="the home tank for two weeks of a household in a row, with only the past draws in the observation "
                  "(the last 24 h and a week ago); tempered draws (jaxheat.daily)")
-register("home", "jaxheat.scenarios.home:SCENARIO",
+register("home", "jaxheat.scenarios.home:SCENARIO", demo=True,
          summary="a home tank per episode (constants as identified), 2018 day-ahead prices 12 h ahead, two weeks of "
                  "a household with only the past draws in the observation; reward in EUR (jaxheat.home)")
 register("daily-stratified", "jaxheat.scenarios.daily:STRATIFIED",

@@ -6,6 +6,8 @@ from jaxheat import daily, home
 from jaxheat.scenarios import daily as daily_scenario
 from jaxheat.scenarios.base import ReproduceSpec, Scenario
 
+DEMO_STEPS, DEMO_PAIRS = 500_000, 8  # make demo: a short run scored on 8 pairs per set (the full recipe: make demo-all)
+
 SCENARIO = Scenario(
     name="home",
     summary="a home tank per episode (constants as identified), 2018 day-ahead prices 12 h ahead, two weeks of a "
@@ -25,7 +27,8 @@ SCENARIO = Scenario(
     summary_metrics=("cost", "net_heat_wh", "draw_l", "cold_l", "deficit_cl", "served_hot_share"),
     regret_as_share=True,
     reproduce=ReproduceSpec(run="jaxheat.apps.reproduce.home_scenario:run_home", out_dir="results/home",
-                            trains_on="generated households on home tanks and 2018 training fortnights"),
+                            trains_on="generated households on home tanks and 2018 training fortnights",
+                            demo_args=dict(ppo_steps=DEMO_STEPS, held_out=DEMO_PAIRS)),
     named_tasks=home.tasks_from_spec,
     named_tasks_help=home.TASK_SPECS,
 )

@@ -190,9 +190,10 @@ def reproduce_many(args) -> int:
         if spec is None:
             continue
         one = argparse.Namespace(**{**vars(args), "scenario": name, "demo": False, "all": False})
-        if args.demo:
+        if args.demo and spec.demo_args:  # a smaller recipe: its runs apart, so the full one never meets them
             for key, value in spec.demo_args.items():
                 setattr(one, key, value)
+            one.runs_dir = str(Path(args.runs_dir) / "demo")
         start = time.time()
         print(f"== scenario {name} ==")
         code = cmd_reproduce(one)

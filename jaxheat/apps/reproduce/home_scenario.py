@@ -33,8 +33,8 @@ from jaxheat.io import atomic_write_text, write_table
 from train.loop import held_out_tanks
 
 TARGET_PCT = 10.0  # the cost below the comfort-matched thermostat's, on held-out pairs
-COLUMNS = ("set", "controller", "knows", "tasks", "cost_eur_day", "net_heat_kwh_day", "cold_l_day", "matched_setpoint_c",
-           "saving_vs_matched_pct", "saving_vs_thermostat_pct", "regret_pct")
+COLUMNS = ("set", "controller", "knows", "tasks", "cost_eur_day", "net_heat_kwh_day", "heat_kwh_day", "cold_l_day",
+           "matched_setpoint_c", "saving_vs_matched_pct", "saving_vs_thermostat_pct", "regret_pct")
 
 
 def evaluation_sets(n: int | None = None) -> dict:
