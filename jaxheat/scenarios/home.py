@@ -6,7 +6,7 @@ from jaxheat import daily, home
 from jaxheat.scenarios import daily as daily_scenario
 from jaxheat.scenarios.base import ReproduceSpec, Scenario
 
-DEMO_STEPS, DEMO_PAIRS = 500_000, 8  # make demo: a short run scored on 8 pairs per set (the full recipe: make demo-all)
+DEMO_STEPS, DEMO_PAIRS = 163_840, 4  # make demo: one chunk of PPO, scored on 4 pairs a set (the full recipe: make demo-all)
 
 SCENARIO = Scenario(
     name="home",
@@ -20,7 +20,8 @@ SCENARIO = Scenario(
     held_out_label="(tank, household, fortnight) pairs",
     tank_sets=("home",),
     features="home",
-    shaping="stored",  # "draws" (measured, 4M steps): 2.2x the thermostat's cold litres; "stored": as many
+    # measured, 4M steps: with "draws" 2.7x the 60 C thermostat's cold litres (32 held-out pairs), with "stored" 1.06x (24)
+    shaping="stored",
     ppo=dict(total_timesteps=daily_scenario.PPO_STEPS, gamma=daily_scenario.GAMMA, eval_tasks=8),
     horizon_steps=daily.WEEKS * daily.WEEK_STEPS,
     signals="draws",  # continuing days: the optimum plans them by temperature, prices included
