@@ -81,7 +81,7 @@ NETWORK_FIELDS = ("hidden", "obs_center", "obs_scale", "features", "loss_factor"
 
 def network_observation(features: str, params: HeaterParams, obs):
     """What the network reads: the observation, and for a set that reads the episode's tank
-    ("tank") its :func:`jaxheat.features.tank_constants` beside it (``[..., 7]``)."""
+    ("tank", "home") what it reads of that tank (:meth:`FeatureSet.episode_constants`) beside it."""
     found = feature_set(features)
     if found.episode_tank:
         return tank_observation(obs, found.episode_constants(params), xp=jnp)

@@ -184,3 +184,17 @@ def test_the_stored_shaping_asks_the_heat_the_tank_must_hold_now():
     hot, _ = jaxheat.reset(jax.random.key(0), params, jaxheat.Task(t0_c=need_c + 1.0, target_c=45.0, deadline_steps=1440,
                                                                    draw_l=draws))
     assert float(draw_potential(params, hot, recovery=False)[0]) == 0.0
+
+
+@pytest.mark.slow  # about a minute; its fast siblings: the tests above and the home quality test
+def test_the_home_report_writes_every_controller_and_its_targets_from_the_command_line(tmp_path):
+    from jaxheat.apps.cli import main
+
+    out = tmp_path / "home"
+    assert main(["reproduce", "--scenario", "home", "--runs-dir", str(tmp_path / "runs"), "--out", str(out),
+                 "--held-out", "1", "--ppo-steps", "100000"]) == 0
+    rows = (out / "table.csv").read_text().splitlines()
+    assert len(rows) == 1 + 2 * 4 and rows[0].startswith("set,controller,knows")
+    goal = json.loads((out / "targets.json").read_text())
+    assert set(goal) == {"households", "two-rate"} and all(isinstance(g["met"], bool) for g in goal.values())
+    assert "a short run, not the recipe's" in (out / "README.md").read_text()

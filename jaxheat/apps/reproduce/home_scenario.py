@@ -93,6 +93,10 @@ def run_home(args, ppo, ppo_note: str, built: dict | None = None) -> int:
     write_table(out / "table.csv", rows, COLUMNS)
     write_table(out / "table.md", rows, COLUMNS)
     atomic_write_text(out / "targets.json", json.dumps(goal, indent=2) + "\n")
+    recipe = scenarios.make(config.scenario).ppo_defaults(config.tanks)["total_timesteps"]
+    if config.total_timesteps < recipe:  # the demo's size
+        ppo_note += (f"; a short run, not the recipe's {recipe:,} steps (jaxheat reproduce --scenario home, "
+                     f"make demo-all)")
     write_readme(out, rows, goal, ppo_note, time.time() - start)
     print(f"wrote {out}/ in {time.time() - start:.1f} s")
     return 0
