@@ -340,7 +340,7 @@ class NumpyPolicy:
         h["t"] += 1
         if signals is not None:
             obs = np.concatenate([obs, signals])
-        return self.act(obs, tank) if self.feature_set.episode_tank else self.act(obs)
+        return self.act(obs, tank)
 
     def _signals_ahead(self, price_ahead, carbon_ahead):
         """``[price, carbon]`` ahead for a policy that reads them (None for one that does not)."""

@@ -244,6 +244,7 @@ class FeatureSet:
     training_tank = True
     episode_tank = False
     constant_names: tuple[str, ...] = TANK_CONSTANTS  # what an episode_tank set reads of the tank
+    fixed_observation: dict = {}  # static observation fields it reads at a fixed value (besides its forecast)
     forecast_field: str | None = None
     precompute = False
 
@@ -284,7 +285,8 @@ class FeatureSet:
 
     def observation_params(self, params, forecast_steps: int):
         """``params`` with the static observation fields this policy was trained with."""
-        want = {"forecast_steps": 0, "draw_forecast_bins": 0, "draw_information": self.draw_information or "oracle"}
+        want = {"forecast_steps": 0, "draw_forecast_bins": 0, "draw_information": self.draw_information or "oracle",
+                **self.fixed_observation}
         if self.forecast_field is not None:
             want[self.forecast_field] = int(forecast_steps)
         if all(getattr(params, name) == value for name, value in want.items()):
@@ -524,6 +526,7 @@ class HomeFeatures(FeatureSet):
     training_tank = False
     episode_tank = True
     constant_names = HOME_CONSTANTS
+    fixed_observation = {"draw_forecast_bins": HOME_DRAW_BINS}
     forecast_field = "forecast_steps"
     precompute = True  # a 12 h price forecast: computed once per env step
 
@@ -560,12 +563,6 @@ class HomeFeatures(FeatureSet):
                              f"draw_forecast_bins = {HOME_DRAW_BINS} and a price forecast of forecast_steps >= "
                              f"{HOME_PRICE_PARTS} (jaxheat.home.scenario_params)")
         return dict(forecast_steps=k, costs=tuple(float(c) for c in daily_constants(params)))
-
-    def observation_params(self, params, forecast_steps: int):
-        want = dict(forecast_steps=int(forecast_steps), draw_forecast_bins=HOME_DRAW_BINS, draw_information="history")
-        if all(getattr(params, name) == value for name, value in want.items()):
-            return params
-        return params.replace(**want)
 
     def inputs(self, obs, *, costs, forecast_steps, xp, **_):
         width, k = self.history_width(), int(forecast_steps)
