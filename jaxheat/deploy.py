@@ -316,7 +316,9 @@ class NumpyPolicy:
         in g/kWh, default 0), and one that serves any tank its ``tank`` (HeaterParams fields,
         such as the ``params`` of ``jaxheat identify``)."""
         spec = self._history_spec()
-        signals = self._signals_ahead(price_ahead, carbon_ahead)
+        signals = self._signals_ahead(price_ahead, carbon_ahead)  # checked before the history moves on
+        if self.feature_set.episode_tank:
+            self._tank(tank)
         if getattr(self, "_history", None) is None:
             self.reset_history()
         h, f32 = self._history, np.float32

@@ -140,8 +140,10 @@ def test_an_exported_home_policy_steps_on_prices_and_its_tank_as_the_jax_policy(
         numpy_policy.step(50.0, 0.0, tank=tank)
     with pytest.raises(ValueError, match="price_ahead must be 360 finite values"):
         numpy_policy.step(50.0, 0.0, price_ahead=price[:10], tank=tank)
+    steps_before = numpy_policy._history["t"]
     with pytest.raises(ValueError, match="give the tank"):
         numpy_policy.step(50.0, 0.0, price_ahead=price[:k])
+    assert numpy_policy._history["t"] == steps_before  # a refused step leaves the history as it was
 
 
 def test_the_home_tasks_hold_out_their_fortnights_and_name_a_two_rate_tariff():
