@@ -1,6 +1,8 @@
-"""What the scenario benchmarks share: PPO trained the way the reproduction trains it, timed."""
+"""What the scenario benchmarks share: PPO trained the way the reproduction trains it, timed,
+and a scenario's report run from the command line."""
 
 import time
+from pathlib import Path
 
 import jax
 
@@ -18,3 +20,14 @@ def train_timed(config: PPOConfig, params) -> tuple[PPOPolicy, float]:
         runner, _ = trainer.chunk(runner)
     jax.block_until_ready(runner.network)
     return PPOPolicy.from_config(runner.network, config, params), time.time() - start
+
+
+def report(scenario: str, runs_dir: str, out: str) -> int:
+    """``jaxheat reproduce --scenario SCENARIO`` into ``out`` (its PPO trained in, or reused from,
+    ``runs_dir``), then its README printed; the command's exit code."""
+    from jaxheat.apps.cli import main
+
+    code = main(["reproduce", "--scenario", scenario, "--runs-dir", runs_dir, "--out", out])
+    if code == 0:
+        print(Path(out, "README.md").read_text())
+    return code

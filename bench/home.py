@@ -16,10 +16,10 @@ it and no more litres below 45 degC than the 60 degC thermostat. Prints the repo
 import argparse
 import sys
 import time
-from pathlib import Path
+
+from common import report
 
 from jaxheat import home
-from jaxheat.apps.cli import main
 
 
 def run() -> int:
@@ -34,10 +34,7 @@ def run() -> int:
           f"mean {100 * errors[:, 0].mean():+.2f}%, sd {100 * errors[:, 0].std():.2f}%; heat rise mean "
           f"{100 * errors[:, 1].mean():+.2f}%, sd {100 * errors[:, 1].std():.2f}%; the scenario draws sd "
           f"{100 * home.IDENTIFICATION_ERROR:.1f}% ({time.time() - start:.0f} s)")
-    code = main(["reproduce", "--scenario", "home", "--runs-dir", args.runs_dir, "--out", args.out])
-    if code == 0:
-        print(Path(args.out, "README.md").read_text())
-    return code
+    return report("home", args.runs_dir, args.out)
 
 
 if __name__ == "__main__":

@@ -13,9 +13,8 @@ README (``results/weeks/README.md``).
 
 import argparse
 import sys
-from pathlib import Path
 
-from jaxheat.apps.cli import main
+from common import report
 
 
 def run() -> int:
@@ -23,10 +22,7 @@ def run() -> int:
     parser.add_argument("--runs-dir", default="runs")
     parser.add_argument("--out", default="results/weeks")
     args = parser.parse_args()
-    code = main(["reproduce", "--scenario", "weeks", "--runs-dir", args.runs_dir, "--out", args.out])
-    if code == 0:
-        print(Path(args.out, "README.md").read_text())
-    return code
+    return report("weeks", args.runs_dir, args.out)
 
 
 if __name__ == "__main__":
