@@ -71,6 +71,7 @@ def test_the_home_tanks_are_told_with_identifys_error_and_the_physics_never_read
         jaxheat.validate_params(params.replace(id_loss_error=0.7))
 
 
+@pytest.mark.slow  # test budget; its fast sibling: the exported home policy acts as the JAX one, step for step
 def test_the_home_inputs_are_the_same_in_numpy_and_jax():
     params = scenarios.make("home").params()
     tanks = _tanks(3, params, seed=1)

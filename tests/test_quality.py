@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from jaxheat import scenarios
+from jaxheat.comfort import thermostat_frontier
 from jaxheat.controllers import Thermostat
 from jaxheat.controllers.ppo import PPOPolicy
 from jaxheat.evaluate import evaluate
@@ -75,8 +76,8 @@ def test_a_short_run_for_any_home_learns_to_keep_the_tank_warm():
     tasks = scenarios.make("home").held_out_tasks(2)
     tanks = held_out_tanks(config, params, 2)
     ev = evaluate(PPOPolicy.from_config(runner.network, config, params), tanks, tasks, with_optimum=False)
-    lowest = evaluate(Thermostat(45.0, 5.0), tanks, tasks, with_optimum=False)
-    hottest = evaluate(Thermostat(80.0, 5.0), tanks, tasks, with_optimum=False)
+    thermostats = thermostat_frontier(tanks, tasks, grid_c=(45.0, 80.0, 35.0)).metrics  # 45 and 80 C, in one run
+    lowest, hottest = ({name: v[i] for name, v in thermostats.items()} for i in (0, 1))
     assert float(np.mean(ev["episode_return"])) > float(np.mean(lowest["episode_return"])) + 30.0
     assert float(np.mean(ev["cost"])) < float(np.mean(hottest["cost"]))
 
