@@ -136,25 +136,30 @@ def _until(condition, timeout=30.0):  # a bound on the wait: a fresh clone compi
         time.sleep(0.002)
 
 
+def _deliver(send, arrived, every_s=0.5):
+    """``send()``, and again every ``every_s`` until ``arrived()``: a sensor at QoS 0, or one
+    whose reading reached the broker while the service was reconnecting, is read next time."""
+    sent = [time.time()]
+    send()
+
+    def resent():
+        if arrived():
+            return True
+        if time.time() - sent[0] > every_s:
+            sent[0] = time.time()
+            send()
+        return False
+
+    _until(resent)
+
+
 def _lockstep(service, tank, clock, steps):
     """One service step per dt: the tank publishes, the service reads, decides and commands,
     the tank applies the command."""
     relays = []
     for _ in range(steps):
         temp = float(tank.env.temp)
-
-        sent = [time.time()]
-        tank.publish()
-
-        def delivered():  # QoS 0: sent again after half a second without it (a reconnect may drop one)
-            if service.latest.get("temperature", (None, None))[0] == temp:
-                return True
-            if time.time() - sent[0] > 0.5:
-                sent[0] = time.time()
-                tank.publish()
-            return False
-
-        _until(delivered)
+        _deliver(tank.publish, lambda: service.latest.get("temperature", (None, None))[0] == temp)
         before = len(tank.commands)
         decision = service.step()
         if service.connected.is_set():
@@ -256,8 +261,9 @@ def test_tls_and_credentials_connect_and_a_wrong_password_is_refused(tmp_path, c
         tank.loop_start()
         clock = FakeClock(START + 3 * 3600.0)
         service = _connected_service(config, clock)
-        tank.publish(config.topics.temperature, "45.0", qos=1).wait_for_publish(5)
-        _until(lambda: "temperature" in service.latest)
+        # the service may lose its first connection under load and reconnect: the reading is sent again
+        _deliver(lambda: tank.publish(config.topics.temperature, "45.0", qos=1),
+                 lambda: "temperature" in service.latest)
         decision = service.step()
         _until(lambda: commands and commands[-1] == ("ON" if decision.relay else "OFF"))
         service.close()
