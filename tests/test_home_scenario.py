@@ -19,6 +19,18 @@ from jaxheat.networks import network_observation
 STEPS = 2 * 720  # two days of the held-out pairs: enough to see the history and the prices act
 
 
+def _real_days(n: int):
+    """``n`` home tasks on real VDI 4655 weeks (cheap: no households to generate), each on a
+    held-out fortnight of prices in turn, as :func:`jaxheat.home.held_out_tasks` builds them."""
+    from jaxheat import daily
+    from jaxheat.draws import vdi_week
+
+    tasks = daily.day_tasks(np.stack([np.tile(vdi_week(region=1 + i, season="W"), 2) for i in range(n)]))
+    bank = home.price_bank(held_out=True)
+    rows = np.arange(n) % len(bank)
+    return tasks.replace(price=bank.price[rows], carbon=bank.carbon[rows])
+
+
 def _short(tasks, steps=STEPS):
     """The tasks cut to their first ``steps`` (prices kept 12 h beyond, as the observation reads them)."""
     return tasks.replace(deadline_steps=np.full(np.shape(tasks.t0_c), steps, np.int32), draw_l=tasks.draw_l[:, :steps],
@@ -55,12 +67,13 @@ def test_the_home_tanks_are_told_with_identifys_error_and_the_physics_never_read
     # the physics: the same tank told the truth or not heats and cools alike
     one = jax.tree.map(lambda x: x[:2], tanks)
     truth = one.replace(id_loss_error=jnp.zeros(2), id_rise_error=jnp.zeros(2))
-    tasks = _short(home.held_out_tasks(2), 60)
-    temps = []
-    for p in (one, truth):
+    tasks = _short(_real_days(2), 60)
+    @jax.jit
+    def sixty_steps(p):  # one compilation serves both params
         state, _ = jaxheat.reset(jax.random.key(0), p, tasks)
-        state = jax.lax.fori_loop(0, 60, lambda t, s: jaxheat.step(p, s, jnp.full(2, t % 2))[0], state)
-        temps.append(np.asarray(state.temp_c))
+        return jax.lax.fori_loop(0, 60, lambda t, s: jaxheat.step(p, s, jnp.full(2, t % 2))[0], state).temp_c
+
+    temps = [np.asarray(sixty_steps(p)) for p in (one, truth)]
     np.testing.assert_array_equal(*temps)
     # what the policy reads: the told constants
     told = np.asarray(network_observation("home", one, jnp.zeros((2, feature_set("home").sensor_width(360)))))[:, -3:]
@@ -75,7 +88,7 @@ def test_the_home_tanks_are_told_with_identifys_error_and_the_physics_never_read
 def test_the_home_inputs_are_the_same_in_numpy_and_jax():
     params = scenarios.make("home").params()
     tanks = _tanks(3, params, seed=1)
-    state, obs = jaxheat.reset(jax.random.key(0), tanks, _short(home.held_out_tasks(3)))
+    state, obs = jaxheat.reset(jax.random.key(0), tanks, _short(_real_days(3)))
     state = jax.lax.fori_loop(0, 40, lambda t, s: jaxheat.step(tanks, s, jnp.ones(3, jnp.int32))[0], state)
     obs = jaxheat.env.observe(tanks, state)
     full = network_observation("home", tanks, obs)
@@ -91,7 +104,7 @@ def test_the_home_inputs_are_the_same_in_numpy_and_jax():
 def test_a_home_policy_reads_prices_and_the_past_but_never_the_draws_to_come(tmp_path):
     policy, params = _policy()
     assert policy.knows(params) == "history"
-    tasks = _short(home.held_out_tasks(1))
+    tasks = _short(_real_days(1))
     cut = 700
     changed = np.asarray(tasks.draw_l).copy()
     changed[0, cut:] = np.where(np.arange(STEPS - cut) % 9 == 0, 12.0, 0.0)
@@ -123,7 +136,7 @@ def test_an_exported_home_policy_steps_on_prices_and_its_tank_as_the_jax_policy(
     spec = json.loads(str(np.load(tmp_path / "home.npz")["spec"]))
     assert spec["history"]["bin_steps"] == 15 and spec["feature_spec"]["tank_constants"] == [
         "loss_factor", "heat_rise_c", "mass_kg"]
-    tasks = _short(home.held_out_tasks(1))
+    tasks = _short(_real_days(1))
     tank_params = _tanks(1, params, seed=4)
     ev = evaluate(policy, tank_params, tasks, trajectory=True, with_optimum=False)
     temps, actions = np.asarray(ev.trajectory["temp_c"][0]), np.asarray(ev.trajectory["action"][0])
