@@ -27,6 +27,7 @@ BENCHES = [
     ["bench/fleet.py"],
     ["bench/forecasters.py"],
     ["bench/weeks.py", "--runs-dir", "runs/bench"],
+    ["bench/mpc_margin.py"],
     ["bench/home.py", "--runs-dir", "runs/bench"],
 ]
 

@@ -24,8 +24,6 @@ documented prior of a controller that starts with no history.
 
 from __future__ import annotations
 
-from functools import partial
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -141,31 +139,39 @@ class HistoricalQuantile:
 FORECASTERS = {"persistence": Persistence, "mean": HistoricalMean, "quantile": HistoricalQuantile}
 
 
+def forecasts_ahead(forecaster, binned_l, prior_l, horizon_bins: int, first_weekday: int = 0) -> jax.Array:
+    """The forecasts made at the start of every half hour of ``binned_l`` ``[B]`` (consecutive
+    half hours, the first at midnight of a ``first_weekday``): litres of that half hour and
+    the ``horizon_bins - 1`` after it, from the half hours before it alone, ``[B, horizon_bins]``.
+    Pure JAX (``horizon_bins`` and ``first_weekday`` static under ``jit``)."""
+    weekdays, bins = clock_of(jnp.arange(jnp.shape(binned_l)[0]), int(first_weekday))
+
+    def body(state, inputs):
+        weekday, bin_, litres = inputs  # predict this bin on, then see this bin
+        return forecaster.update(state, weekday, bin_, litres), predict_from(forecaster, state, weekday, bin_,
+                                                                             int(horizon_bins))
+
+    _, ahead = jax.lax.scan(body, forecaster.init(jnp.asarray(prior_l, jnp.float32)),
+                            (weekdays, bins, jnp.asarray(binned_l, jnp.float32)))
+    return ahead
+
+
 def forecast_run(forecaster, binned_l, first_weekday: int = 0, prior_l=None, horizon_bins: int = 12):
     """Run ``forecaster`` over consecutive days of binned litres ``[days, 48]`` (day 0 on
     ``first_weekday``): at the start of every half hour it predicts the next
-    ``horizon_bins`` from what it has seen so far, then sees that half hour.
+    ``horizon_bins`` from what it has seen so far, then sees that half hour
+    (:func:`forecasts_ahead`).
 
     Returns ``(ahead [days * 48, horizon_bins], day_ahead [days, 48])``: the forecasts made
     at each half hour, and the forecast of each whole day made at its midnight."""
     prior = generator_prior() if prior_l is None else prior_l
-    ahead, whole_day = _forecast_scan(jnp.asarray(binned_l, jnp.float32), jnp.asarray(prior, jnp.float32), forecaster,
-                                      int(first_weekday), int(horizon_bins))
-    return np.asarray(ahead), np.asarray(whole_day[::BINS_PER_DAY])
+    binned = jnp.asarray(binned_l, jnp.float32).reshape(-1)
+    ahead = np.asarray(_forecasts_jit(forecaster, binned, jnp.asarray(prior, jnp.float32),
+                                      max(int(horizon_bins), BINS_PER_DAY), int(first_weekday)))
+    return ahead[:, :int(horizon_bins)], ahead[::BINS_PER_DAY, :BINS_PER_DAY]
 
 
-@partial(jax.jit, static_argnames=("forecaster", "first_weekday", "horizon_bins"))
-def _forecast_scan(binned, prior, forecaster, first_weekday: int, horizon_bins: int):
-    weekdays, bins = clock_of(jnp.arange(binned.shape[0] * BINS_PER_DAY), first_weekday)
-
-    def body(state, inputs):
-        weekday, bin_, litres = inputs
-        # predict this bin on, then see this bin
-        ahead = predict_from(forecaster, state, weekday, bin_, max(horizon_bins, BINS_PER_DAY))
-        return forecaster.update(state, weekday, bin_, litres), (ahead[:horizon_bins], ahead[:BINS_PER_DAY])
-
-    _, out = jax.lax.scan(body, forecaster.init(prior), (weekdays, bins, binned.reshape(-1)))
-    return out
+_forecasts_jit = jax.jit(forecasts_ahead, static_argnames=("forecaster", "horizon_bins", "first_weekday"))
 
 
 def forecast_errors(binned_l, ahead, day_ahead, skip_days: int = 0, big: int = 3) -> dict[str, float]:

@@ -53,6 +53,13 @@ PRICE_FORECAST_STEPS = 360  # 12 h of 120 s
 W_COMFORT_EUR = 0.04  # EUR per degree-litre below t_min_c (the daily scenario's weight at 0.25 EUR/kWh)
 W_COLD_L_EUR = 0.016  # EUR per litre below it
 WEEK_HOURS = 168
+# The MPC baseline's comfort margin (controllers.ForecastMPC plans as if t_min_c were this much
+# higher): the best of 8, 12, ..., 32 K by the scenario's mean return on 32 training pairs
+# (python bench/mpc_margin.py): -68.06 EUR (+8 K), -49.47, -39.53, -35.45, -33.61, -32.72 and
+# -32.70 (+32 K, 2.18 EUR and 0.50 L below 45 C a day); the 60 degC thermostat -58.51 (1.88 EUR,
+# 9.07 L). The return is flat from about +28 K: a point forecast of bursty draws needs a hot
+# tank to serve the draws it misses.
+MPC_MARGIN_C = 32.0
 HELD_OUT_WEEKS = (5, 15, 25, 35, 45)  # a held-out fortnight starts on each of these weeks of 2018
 EVAL_T0_C = daily.EVAL_T0_C
 TWO_RATE = "two-rate"

@@ -4,7 +4,8 @@ from jaxheat.controllers.base import (ActionSequence, BangBang, CheapestSteps, C
                                      Informed, PlanWith,
                                      Stateless, Thermostat, batched_act)
 from jaxheat.controllers.host import HostPolicy
+from jaxheat.controllers.mpc import ForecastMPC
 from jaxheat.controllers.optimal import Optimal
 
-__all__ = ["ActionSequence", "BangBang", "CheapestSteps", "Constant", "Controller", "HostPolicy", "Informed", "JustInTime", "LatestStart", "Optimal", "PlanWith", "Stateless",
+__all__ = ["ActionSequence", "BangBang", "CheapestSteps", "Constant", "Controller", "ForecastMPC", "HostPolicy", "Informed", "JustInTime", "LatestStart", "Optimal", "PlanWith", "Stateless",
            "Thermostat", "batched_act"]

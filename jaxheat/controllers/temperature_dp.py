@@ -34,6 +34,8 @@ horizons up to 12 steps.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 
@@ -90,45 +92,64 @@ def end_value(params: HeaterParams, state: EnvState, temp_c, num_steps: int):
     return -(mean_cost / params.heat_rise_c) * jnp.maximum(state.temp_c - temp_c, 0.0)
 
 
+class Grid(NamedTuple):
+    """The uniform temperature grid ``lo + i * spacing`` (degC), i < size, of one episode."""
+
+    lo: jax.Array
+    spacing: jax.Array
+    temps: jax.Array  # [size]
+
+
+def temperature_grid(params: HeaterParams, state: EnvState, grid_size: int) -> Grid:
+    """The grid over :func:`temperature_bounds` with ``grid_size`` points."""
+    lo, hi = temperature_bounds(params, state)
+    spacing = (hi - lo) / (grid_size - 1)
+    return Grid(lo, spacing, lo + spacing * jnp.arange(grid_size, dtype=jnp.float32))
+
+
+def step_q_values(params: HeaterParams, grid: Grid, v_next, temp_c, cost, draw_l, comfort_margin_c: float = 0.0):
+    """``(Q_off, Q_on)`` of one step at temperatures ``temp_c``: the step's reward (its on-step
+    ``cost``, the comfort of its ``draw_l`` litres) plus ``V_{t+1}`` (``v_next`` on ``grid``,
+    interpolated) of where each action leads; ``Q_on = -inf`` at or above the cut-out."""
+    comfort_w = params.w_comfort if params.continuing else 0.0
+    cold_w = params.w_cold_l if params.continuing else 0.0
+    t_min = params.t_min_c + comfort_margin_c
+    comfort = draw_l * (comfort_w * jnp.maximum(t_min - temp_c, 0.0) + cold_w * (temp_c < t_min))
+    q = [-cost * on - comfort + _interp(v_next, grid.lo, grid.spacing, lumped_next_temp(params, temp_c, on, draw_l))
+         for on in (0.0, 1.0)]
+    allowed = (temp_c < params.max_temp_c) if params.continuing else jnp.ones_like(temp_c, bool)
+    return q[0], jnp.where(allowed, q[1], -jnp.inf)
+
+
+def backward_values(params: HeaterParams, grid: Grid, cost, draw_l, active, v_end, comfort_margin_c: float = 0.0):
+    """``V_{j+1}`` on ``grid`` for every planned step j (``[n, size]``): the backward DP of the
+    module docstring over the steps' ``cost``, ``draw_l`` and ``active`` ``[n]``, from ``v_end``."""
+    def backup(v_next, xs):
+        cost_j, draw_j, active_j = xs
+        q_off, q_on = step_q_values(params, grid, v_next, grid.temps, cost_j, draw_j, comfort_margin_c)
+        return jnp.where(active_j, jnp.maximum(q_off, q_on), v_next), v_next
+
+    _, v_after = jax.lax.scan(backup, v_end, (cost, draw_l, active), reverse=True)
+    return v_after
+
+
 def temperature_plan(params: HeaterParams, state: EnvState, num_steps: int, grid_size: int,
                      comfort_margin_c: float = 0.0) -> jax.Array:
     """The optimal actions ``[num_steps]`` (int8) of one episode (scalar params and state, its
     signals over their last axis), by the DP of the module docstring."""
-    t_grid = jnp.arange(num_steps)
     cost, draw, active = plan_steps(params, state, num_steps)
-    comfort_w = params.w_comfort if params.continuing else 0.0
-    cold_w = params.w_cold_l if params.continuing else 0.0
-    t_min = params.t_min_c + comfort_margin_c
+    grid = temperature_grid(params, state, grid_size)
+    v_after = backward_values(params, grid, cost, draw, active, end_value(params, state, grid.temps, num_steps),
+                              comfort_margin_c)
 
-    lo, hi = temperature_bounds(params, state)
-    spacing = (hi - lo) / (grid_size - 1)
-    temps = lo + spacing * jnp.arange(grid_size, dtype=jnp.float32)
-    v_end = end_value(params, state, temps, num_steps)
+    def forward(temp, xs):
+        v_next, cost_j, draw_j, active_j = xs
+        q_off, q_on = step_q_values(params, grid, v_next, temp, cost_j, draw_j, comfort_margin_c)
+        on = active_j & (q_on > q_off)
+        nxt = lumped_next_temp(params, temp, on.astype(jnp.float32), draw_j)
+        return jnp.where(active_j, nxt, temp), on.astype(jnp.int8)
 
-    def q_values(v_next, temp, j):
-        """(Q_off, Q_on) at temperatures ``temp`` for plan step j."""
-        comfort = draw[j] * (comfort_w * jnp.maximum(t_min - temp, 0.0) + cold_w * (temp < t_min))
-        q = []
-        for on in (0.0, 1.0):
-            nxt = lumped_next_temp(params, temp, on, draw[j])
-            q.append(-cost[j] * on - comfort + _interp(v_next, lo, spacing, nxt))
-        allowed = (temp < params.max_temp_c) if params.continuing else jnp.ones_like(temp, bool)
-        return q[0], jnp.where(allowed, q[1], -jnp.inf)
-
-    def backup(v_next, j):
-        q_off, q_on = q_values(v_next, temps, j)
-        v = jnp.where(active[j], jnp.maximum(q_off, q_on), v_next)
-        return v, v_next
-
-    _, v_after = jax.lax.scan(backup, v_end, t_grid, reverse=True)  # v_after[j] = V_{j+1}
-
-    def forward(temp, j):
-        q_off, q_on = q_values(v_after[j], temp, j)
-        on = active[j] & (q_on > q_off)
-        nxt = lumped_next_temp(params, temp, on.astype(jnp.float32), draw[j])
-        return jnp.where(active[j], nxt, temp), on.astype(jnp.int8)
-
-    _, plan = jax.lax.scan(forward, state.temp_c, t_grid)
+    _, plan = jax.lax.scan(forward, state.temp_c, (v_after, cost, draw, active))
     return plan
 
 

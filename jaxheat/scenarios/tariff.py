@@ -39,7 +39,8 @@ SCENARIO = Scenario(
     # Its periodic evaluation scores the 73 held-out nights once each, every 10 chunks.
     reproduce=ReproduceSpec(run="jaxheat.apps.reproduce.tariff_scenario:run_tariff", out_dir="results/tariff",
                             mcts_simulations=32, ppo=dict(eval_tasks=HELD_OUT_NIGHTS, eval_every_chunks=10),
-                            check=check_reproduce, trains_on="random 2018 training nights"),
+                            check=check_reproduce, trains_on="random 2018 training nights",
+                            demo_args=dict(ppo_steps=1_500_000, mcts_nights=8)),  # make demo's size
     gym_id="jaxheat/TariffHeater-v0",
 )
 

@@ -126,7 +126,18 @@ def train_or_load_ppo(args, config: PPOConfig, policy=None, params: HeaterParams
     except CheckpointError:
         resume = False
     train_run(config, run_dir, resume=resume, progress=True, params=params)
-    return load_policy(run_dir), f"trained {config.num_updates * config.batch_size:,} steps into {run_dir}"
+    return load_policy(run_dir), (f"trained {config.num_updates * config.batch_size:,} steps into {run_dir}"
+                                  + short_run_note(config))
+
+
+def short_run_note(config: PPOConfig) -> str:
+    """What a report says of a run shorter than its scenario's recipe (``make demo``'s), else ""."""
+    scenario = scenarios.make(config.scenario)
+    recipe = scenario.ppo_defaults(config.tanks)["total_timesteps"]
+    if config.total_timesteps >= recipe:
+        return ""
+    return (f"; a short run, not the recipe's {recipe:,} steps, so its numbers are not the recipe's "
+            f"(jaxheat reproduce --scenario {scenario.name}, make demo-all)")
 
 
 def run_controllers(named: dict, params, tasks, seed: int):

@@ -12,8 +12,10 @@ evaluator on held-out pairs it never trained on, each on a held-out home tank:
 Each row says what the controller knew of the draws (``knows``). The saving is of the cost
 (EUR), against the comfort-matched thermostat (:mod:`jaxheat.comfort`: the lowest 0.5 degC
 setpoint that serves no more litres below 45 degC), with the 60 degC thermostat beside it;
-the regret is against the optimum that knew the draws (the oracle). Not here: the optimum
-planning on the forecaster's draws, replanned hourly (the MPC baseline of issue 23).
+the regret is against the optimum that knew the draws (the oracle), and against the MPC
+baseline (:class:`jaxheat.controllers.ForecastMPC`): the same optimum planning 12 hours on
+the forecaster's draws, replanned hourly, with the comfort margin chosen on training pairs
+(:data:`jaxheat.home.MPC_MARGIN_C`).
 """
 
 from __future__ import annotations
@@ -34,7 +36,9 @@ from train.loop import held_out_tanks
 
 TARGET_PCT = 10.0  # the cost below the comfort-matched thermostat's, on held-out pairs
 COLUMNS = ("set", "controller", "knows", "tasks", "cost_eur_day", "net_heat_kwh_day", "heat_kwh_day", "cold_l_day",
-           "matched_setpoint_c", "saving_vs_matched_pct", "saving_vs_thermostat_pct", "regret_pct")
+           "matched_setpoint_c", "saving_vs_matched_pct", "saving_vs_thermostat_pct", "regret_pct",
+           "regret_vs_baseline_pct")  # the baseline: the MPC
+MPC = "mpc (forecast, hourly)"
 
 
 def evaluation_sets(n: int | None = None) -> dict:
@@ -44,9 +48,11 @@ def evaluation_sets(n: int | None = None) -> dict:
 
 
 def heuristics() -> dict:
-    """The 60 degC thermostat, just-in-time on the forecaster's draws, and the optimum (known draws)."""
+    """The 60 degC thermostat, just-in-time and the MPC on the forecaster's draws, and the
+    optimum (known draws)."""
     return {"thermostat": controllers.Thermostat(60.0, 5.0),
             "just-in-time (forecast)": controllers.Informed(controllers.JustInTime(), "forecast"),
+            MPC: controllers.ForecastMPC(comfort_margin_c=home.MPC_MARGIN_C),
             "optimum": controllers.Optimal()}
 
 
@@ -58,7 +64,8 @@ def targets(rows: list[dict], policy: str) -> dict:
         row = {r["controller"]: r for r in rows if r["set"] == name}
         ppo, thermostat = row[policy], row["thermostat"]
         out[name] = dict(saving_pct=ppo["saving_vs_matched_pct"], cold_l_day=ppo["cold_l_day"],
-                         thermostat_cold_l_day=thermostat["cold_l_day"], regret_pct=ppo["regret_pct"])
+                         thermostat_cold_l_day=thermostat["cold_l_day"], regret_pct=ppo["regret_pct"],
+                         regret_vs_mpc_pct=ppo["regret_vs_baseline_pct"])
         out[name]["met"] = bool(out[name]["saving_pct"] >= TARGET_PCT
                                 and out[name]["cold_l_day"] <= out[name]["thermostat_cold_l_day"])
     return out
@@ -79,7 +86,7 @@ def run_home(args, ppo, ppo_note: str, built: dict | None = None) -> int:
         t = stage(number, 5, f"{name}: {n} held-out (tank, household, fortnight) pairs, every controller and its "
                              f"comfort match")
         tanks = held_out_tanks(config, params, n)
-        set_rows, _ = score_weeks(named, tanks, tasks, args.seed, measure="cost")
+        set_rows, _ = score_weeks(named, tanks, tasks, args.seed, measure="cost", baseline=MPC)
         rows += [{"set": name, **r} for r in set_rows]
         print(f"      done ({time.time() - t:.1f} s)")
     stage(4, 5, "the targets")
@@ -87,16 +94,13 @@ def run_home(args, ppo, ppo_note: str, built: dict | None = None) -> int:
     for name, g in goal.items():
         print(f"      {name}: PPO {g['saving_pct']:.1f}% below its comfort-matched thermostat's cost, "
               f"{g['cold_l_day']:.2f} L/day below 45 C against the 60 C thermostat's {g['thermostat_cold_l_day']:.2f}, "
-              f"regret {g['regret_pct']:.1f}% against the oracle optimum: {'met' if g['met'] else 'NOT met'} "
+              f"regret {g['regret_pct']:.1f}% against the oracle optimum and {g['regret_vs_mpc_pct']:.1f}% against "
+              f"the MPC on the forecast: {'met' if g['met'] else 'NOT met'} "
               f"(targets >= {TARGET_PCT:g}%, no more cold litres)")
     stage(5, 5, f"table and README -> {out}")
     write_table(out / "table.csv", rows, COLUMNS)
     write_table(out / "table.md", rows, COLUMNS)
     atomic_write_text(out / "targets.json", json.dumps(goal, indent=2) + "\n")
-    recipe = scenarios.make(config.scenario).ppo_defaults(config.tanks)["total_timesteps"]
-    if config.total_timesteps < recipe:  # the demo's size
-        ppo_note += (f"; a short run, not the recipe's {recipe:,} steps (jaxheat reproduce --scenario home, "
-                     f"make demo-all)")
     write_readme(out, rows, goal, ppo_note, time.time() - start)
     print(f"wrote {out}/ in {time.time() - start:.1f} s")
     return 0
@@ -111,20 +115,23 @@ def write_readme(out: Path, rows: list[dict], goal: dict, note: str, wall_s: flo
              "two-rate night tariff. `knows`: what the controller knew of the draws (prices are known a day ahead). "
              "The saving is of the cost, against the comfort-matched thermostat (the lowest 0.5 °C setpoint serving "
              "no more litres below 45 °C), matched per controller and set; the 60 °C thermostat beside it. The regret "
-             "is against the optimum that knew the draws.",
+             "is against the optimum that knew the draws, and against the MPC: the same optimum planning 12 h on the "
+             "forecaster's draws, replanned hourly, acting between replans on the plan's values from the sensor, "
+             f"planning {home.MPC_MARGIN_C:g} K above 45 °C (the margin chosen on training pairs, "
+             "`python bench/mpc_margin.py`). Each regret is a share of that reference's mean |return| (negative: "
+             "better than it).",
              "", "| set | controller | knows | EUR/day | net kWh/day | L/day below 45 °C | matched at °C | saving vs "
-             "matched | saving vs 60 °C | regret |", "|---|---|---|---|---|---|---|---|---|---|"]
+             "matched | saving vs 60 °C | regret | regret vs MPC |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['set']} | {r['controller']} | {KNOWLEDGE.get(r['knows'], r['knows'])} | "
                      f"{r['cost_eur_day']:.3f} | {r['net_heat_kwh_day']:.3f} | {r['cold_l_day']:.2f} | "
                      f"{r['matched_setpoint_c']} | {r['saving_vs_matched_pct']:.1f}% | {r['saving_vs_thermostat_pct']}% | "
-                     f"{r['regret_pct']:.1f}% |")
+                     f"{r['regret_pct']:.1f}% | {r['regret_vs_baseline_pct']:.1f}% |")
     lines += ["", f"Targets (PPO at least {TARGET_PCT:g}% below the comfort-matched thermostat's cost, no more litres "
                   "below 45 °C than the 60 °C thermostat):", ""]
     for name, g in goal.items():
         lines.append(f"- {name}: {g['saving_pct']:.1f}%, cold {g['cold_l_day']:.2f} L/day against "
                      f"{g['thermostat_cold_l_day']:.2f}: {'met' if g['met'] else 'NOT met'}")
-    lines += ["", "Not built: the optimum planning on the forecaster's draws, replanned hourly (the MPC baseline)."]
     atomic_write_text(out / "README.md", "\n".join(lines) + "\n")
 
 

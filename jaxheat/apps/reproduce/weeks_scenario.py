@@ -55,11 +55,13 @@ def heuristics() -> dict:
 
 
 def score_weeks(named: dict, params, tasks, seed: int = 0, with_optimum: bool = True,
-                measure: str = "net_heat_wh") -> tuple[list[dict], dict]:
+                measure: str = "net_heat_wh", baseline: str | None = None) -> tuple[list[dict], dict]:
     """Rows (one per controller) on ``tasks`` and the evaluations: each controller against
     one run of the optimum (unless not ``with_optimum``: no regret), with its
     comfort-matched thermostat. The savings are of ``measure`` (an evaluation metric: net
-    heat, or ``cost`` under prices, then also in the rows as ``cost_eur_day``)."""
+    heat, or ``cost`` under prices, then also in the rows as ``cost_eur_day``). With
+    ``baseline`` (a name in ``named``) every row also has ``regret_vs_baseline_pct``: that
+    controller's return minus this one's, episode by episode, as a share of its mean |return|."""
     optimum = evaluate(controllers.Optimal(), params, tasks, with_optimum=False) if with_optimum else None
     results = {name: optimum if isinstance(c, controllers.Optimal) else
                evaluate(c, params, tasks, jax.random.key(seed), optimum=optimum, with_optimum=with_optimum)
@@ -84,6 +86,10 @@ def score_weeks(named: dict, params, tasks, seed: int = 0, with_optimum: bool = 
             if thermostat is not None else "",
             regret_pct=round(100.0 * float(np.mean(ev["regret"])) / abs(float(np.mean(optimum["episode_return"]))), 2)
             if "regret" in ev.metrics else 0.0))
+        if baseline is not None:
+            reference = np.asarray(results[baseline]["episode_return"], np.float64)
+            gap = reference - np.asarray(ev["episode_return"], np.float64)
+            rows[-1]["regret_vs_baseline_pct"] = round(100.0 * float(np.mean(gap)) / abs(float(np.mean(reference))), 2)
     return rows, results
 
 

@@ -1,0 +1,158 @@
+"""Model-predictive control: the optimum's temperature DP planning on a forecaster's draws.
+
+The fair baseline for a controller that knows only the past draws (issue 23): the same
+optimum as :mod:`jaxheat.controllers.temperature_dp`, but planning on what a home could
+know. Every ``replan_steps`` steps (an hour), at step h, it plans the next
+``horizon_steps`` (12 hours: prices are published a day ahead) by that module's backward DP,
+
+    V_j(T) = max_a  r_j(T, a) + V_{j+1}(f_j(T, a)),   h <= j < h + horizon_steps,
+
+on
+
+* the prices and carbon of those steps (known),
+* the draws the ``forecaster`` (:mod:`jaxheat.forecast`; by default the one behind the
+  ``"forecast"`` information, :data:`jaxheat.env.HISTORY_FORECASTER`) predicts at h from the
+  half hours before h alone, each half hour's litres spread evenly over its steps,
+* the optimum's end value at the horizon: heat below the episode's start temperature paid
+  back at the horizon's mean on-step cost (:func:`temperature_dp.end_value`).
+
+Between replans it acts in closed loop on that plan's values from the measured temperature:
+at step t (h <= t < h + replan_steps) it heats iff ``Q_on > Q_off`` with ``V_{t+1}`` of the plan
+made at h and the draw forecast for step t. So a draw the forecast missed is answered at the
+next step, not at the next replan; what the forecast gets wrong is what the plan gets wrong.
+The plans of one episode are all made in :meth:`prepare_episodes` from the task's draws; each
+reads only the half hours before its own start (``tests/test_mpc.py`` checks that changing
+the draws after step t changes no action before t). Replanning every step instead of every
+hour multiplies the planning work by ``replan_steps``.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from jaxheat.controllers.base import ControllerBase
+from jaxheat.controllers.temperature_dp import (Grid, backward_values, end_value, plan_steps, step_q_values,
+                                                temperature_grid)
+from jaxheat.env import HISTORY_FORECASTER, EnvState
+from jaxheat.forecast import BINS_PER_DAY, forecasts_ahead, generator_prior
+from jaxheat.params import HeaterParams, batch_axes
+
+
+def _positive(name: str, value) -> int:
+    if int(value) != value or value < 1:
+        raise ValueError(f"ForecastMPC.{name} must be an integer >= 1, got {value!r}")
+    return int(value)
+
+
+@struct.dataclass
+class ForecastMPC(ControllerBase):
+    """The optimum replanned every ``replan_steps`` over ``horizon_steps`` on a forecaster's
+    draws (module docstring). ``grid_size`` temperatures per plan; ``comfort_margin_c`` as the
+    optimum's; ``episode_batch`` episodes planned at once."""
+
+    stochastic = False
+    requires = ("closed_form",)  # the DP steps the lumped tank
+    horizon_steps: int = struct.field(pytree_node=False, default=360)
+    replan_steps: int = struct.field(pytree_node=False, default=30)
+    grid_size: int = struct.field(pytree_node=False, default=128)
+    comfort_margin_c: float = struct.field(pytree_node=False, default=0.05)
+    episode_batch: int = struct.field(pytree_node=False, default=4)
+    forecaster: object = struct.field(pytree_node=False, default=HISTORY_FORECASTER)
+    prior_l: tuple | None = struct.field(pytree_node=False, default=None)  # [48] L per half hour; None: the generator's mean day
+    values: jax.Array | None = None  # [N, S, grid] V_{t+1} of the plan in force at each step t
+    draws: jax.Array | None = None  # [N, S] the draw forecast for each step, as that plan saw it
+    grid: Grid | None = None  # per episode
+    plan_start: jax.Array | None = None  # [N] the time step values[:, 0] is for
+
+    def __post_init__(self):
+        for name in ("horizon_steps", "replan_steps", "episode_batch"):
+            _positive(name, getattr(self, name))
+        if _positive("grid_size", self.grid_size) < 16:
+            raise ValueError(f"ForecastMPC.grid_size must be >= 16, got {self.grid_size}")
+        if self.prior_l is not None and (len(self.prior_l) != BINS_PER_DAY or min(self.prior_l) < 0):
+            raise ValueError(f"ForecastMPC.prior_l must be {BINS_PER_DAY} litres >= 0 (one per half hour of a day), "
+                             f"got {len(self.prior_l)} values")
+        if self.replan_steps > self.horizon_steps:
+            raise ValueError(f"ForecastMPC.replan_steps ({self.replan_steps}) must be at most horizon_steps "
+                             f"({self.horizon_steps}): a plan is followed only as far as it reaches")
+
+    def knows(self, params: HeaterParams) -> str:
+        return "forecast"
+
+    def _check(self, params: HeaterParams) -> int:
+        bin_steps = int(params.draw_bin_steps)
+        if self.replan_steps % bin_steps or self.horizon_steps % bin_steps:
+            raise ValueError(f"ForecastMPC.replan_steps ({self.replan_steps}) and horizon_steps ({self.horizon_steps}) "
+                             f"must be whole half hours of HeaterParams.draw_bin_steps = {bin_steps} steps (the "
+                             f"forecaster's bins)")
+        if not params.continuing:
+            raise ValueError("ForecastMPC plans continuing days with draws (HeaterParams.continuing = True); a "
+                             "deadline task has no draws to forecast: run controllers.Optimal()")
+        return bin_steps
+
+    def prepare_episodes(self, params: HeaterParams, states: EnvState, num_steps: int) -> "ForecastMPC":
+        """Every plan of every episode (module docstring): ``values`` and ``draws`` for each step."""
+        bin_steps = self._check(params)
+        replans = -(-int(num_steps) // self.replan_steps)
+        steps = replans * self.replan_steps
+        horizon_bins = self.horizon_steps // bin_steps
+        prior = jnp.asarray(generator_prior() if self.prior_l is None else self.prior_l, jnp.float32)
+        batched = any(jax.tree.leaves(jax.tree.map(lambda x: jnp.ndim(x) > 0, params)))
+
+        def plan_episode(xs):
+            p, state = xs if batched else (params, xs)
+            grid = temperature_grid(p, state, self.grid_size)
+            drawn = state.draw_l
+            bins = -(-max(steps + self.horizon_steps, drawn.shape[-1]) // bin_steps)
+            padded = jnp.zeros(bins * bin_steps, jnp.float32).at[:drawn.shape[-1]].set(drawn)
+            ahead = forecasts_ahead(self.forecaster, padded.reshape(bins, bin_steps).sum(-1), prior, horizon_bins)
+            # draws of step j of a plan made at a bin's start: its half hour's forecast, spread over its steps
+            per_step = jnp.repeat(ahead / bin_steps, bin_steps, axis=-1)  # [bins, horizon_steps]
+
+            def plan_at(r):
+                start = state.time_step + r * self.replan_steps
+                at_start = state.replace(time_step=start)
+                cost, _, active = plan_steps(p, at_start, self.horizon_steps)
+                draw = per_step[start // bin_steps]
+                v_end = end_value(p, at_start, grid.temps, self.horizon_steps)
+                keep = self.replan_steps
+                v_far = backward_values(p, grid, cost[keep:], draw[keep:], active[keep:], v_end,
+                                        self.comfort_margin_c)[0] if self.horizon_steps > keep else v_end
+                v_near = backward_values(p, grid, cost[:keep], draw[:keep], active[:keep], v_far,
+                                         self.comfort_margin_c)
+                return v_near, draw[:keep]
+
+            values, draws = jax.vmap(plan_at)(jnp.arange(replans))
+            return values.reshape(steps, self.grid_size), draws.reshape(steps), grid
+
+        per_episode = (params, states) if batched else states
+        values, draws, grid = jax.lax.map(plan_episode, per_episode, batch_size=self.episode_batch)
+        return self.replace(values=values, draws=draws, grid=grid, plan_start=states.time_step)
+
+    def memory_bytes(self, num_steps: int, continuing: bool = False) -> tuple[int, int]:
+        """(the plans being made at once: every replan of ``episode_batch`` episodes, each with
+        its horizon's tables; per episode the values of every step)."""
+        replans = -(-int(num_steps) // self.replan_steps)
+        planning = 3 * 4 * self.episode_batch * replans * (self.horizon_steps + self.grid_size) * 4
+        planning += 2 * 4 * self.episode_batch * replans * self.replan_steps * self.grid_size
+        return planning, 4 * (replans * self.replan_steps + 1) * (self.grid_size + 1)
+
+    def act_batch(self, params: HeaterParams, states: EnvState, keys) -> jax.Array:
+        if self.values is None:
+            raise ValueError("ForecastMPC plans whole episodes: run it through jaxheat.evaluate (it calls "
+                             "prepare_episodes before the first step)")
+        j = jnp.clip(states.time_step - self.plan_start, 0, self.values.shape[1] - 1)
+
+        def act_one(p, state, values, draws, grid, j):
+            cost, _, _ = plan_steps(p, state, 1)
+            q_off, q_on = step_q_values(p, grid, values[j], state.temp_c, cost[0], draws[j], self.comfort_margin_c)
+            return ((state.time_step < state.deadline_steps) & (q_on > q_off)).astype(jnp.int32)
+
+        return jax.vmap(act_one, in_axes=(batch_axes(params), 0, 0, 0, 0, 0))(
+            params, states, self.values, self.draws, self.grid, j)
+
+    def act(self, params, state, key):
+        raise ValueError("ForecastMPC plans whole episodes: run it through jaxheat.evaluate (it calls "
+                         "prepare_episodes before the first step)")
