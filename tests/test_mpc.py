@@ -89,3 +89,14 @@ def test_the_mpc_refuses_what_it_cannot_plan():
                  with_optimum=False)
     with pytest.raises(ValueError, match="run it through jaxheat.evaluate"):
         ForecastMPC().act(tanks, None, None)
+
+
+def test_the_command_line_evaluates_the_mpc(capsys):
+    from jaxheat.apps.cli import main
+
+    assert main(["evaluate", "--scenario", "daily", "--controller", "mpc", "--comfort-margin", "10", "--n-tasks", "2",
+                 "--no-progress"]) == 0
+    assert "regret" in capsys.readouterr().out
+    with pytest.raises(SystemExit, match="replan_steps \\(20\\)"):
+        main(["evaluate", "--scenario", "daily", "--controller", "mpc", "--replan-steps", "20", "--n-tasks", "2",
+              "--no-progress", "--no-optimum"])

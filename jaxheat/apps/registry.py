@@ -19,6 +19,7 @@ from jaxheat.controllers.ucb_mcts import UcbMcts
 from train.checkpoint import load_policy
 
 _MCTS = {f.name: f.default for f in dataclasses.fields(MctsConfig)}
+_MPC = {f.name: f.default for f in dataclasses.fields(controllers.ForecastMPC)}
 
 
 @dataclass(frozen=True)
@@ -59,6 +60,11 @@ OPTIONS = {option.dest: option for option in (
     Option("--leaf", str, _MCTS["leaf"], "MCTS leaf evaluator", LEAVES),
     Option("--rollouts", count, _MCTS["num_rollouts"], "random rollouts per leaf (--leaf random)"),
     Option("--max-depth", count, _MCTS["max_depth"], "MCTS maximum search depth (default: no limit)"),
+    Option("--comfort-margin", float, _MPC["comfort_margin_c"],
+           "for --controller mpc: degC it plans above t_min_c (the home report uses jaxheat.home.MPC_MARGIN_C, "
+           "32, chosen on training pairs)"),
+    Option("--horizon-steps", count, _MPC["horizon_steps"], "for --controller mpc: steps each plan looks ahead"),
+    Option("--replan-steps", count, _MPC["replan_steps"], "for --controller mpc: steps between its plans"),
 )}
 
 
@@ -114,6 +120,10 @@ CONTROLLERS: dict[str, Entry] = {
                         "on below 55 degC, off at 60 degC (what homes run)"),
     "just-in-time": Entry(lambda o: controllers.JustInTime(), (),
                           "heat while the draws ahead need a hotter tank"),
+    "mpc": Entry(lambda o: controllers.ForecastMPC(comfort_margin_c=o["comfort_margin"], horizon_steps=o["horizon_steps"],
+                                                   replan_steps=o["replan_steps"]),
+                 ("comfort_margin", "horizon_steps", "replan_steps"),
+                 "the optimum planning on the forecaster's draws, replanned (continuing days with draws)"),
     "always-on": Entry(lambda o: controllers.Constant(1), (), "heater always on"),
     "always-off": Entry(lambda o: controllers.Constant(0), (), "heater always off"),
     "actions": Entry(_actions, ("actions",), "a fixed open-loop action string"),

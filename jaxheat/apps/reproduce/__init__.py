@@ -132,12 +132,11 @@ def train_or_load_ppo(args, config: PPOConfig, policy=None, params: HeaterParams
 
 def short_run_note(config: PPOConfig) -> str:
     """What a report says of a run shorter than its scenario's recipe (``make demo``'s), else ""."""
-    scenario = scenarios.make(config.scenario)
-    recipe = scenario.ppo_defaults(config.tanks)["total_timesteps"]
-    if config.total_timesteps >= recipe:
+    recipe = PPOConfig(scenario=config.scenario, tanks=config.tanks)
+    if config.num_updates >= recipe.num_updates:
         return ""
-    return (f"; a short run, not the recipe's {recipe:,} steps, so its numbers are not the recipe's "
-            f"(jaxheat reproduce --scenario {scenario.name}, make demo-all)")
+    return (f"; a short run, not the recipe's {recipe.num_updates * recipe.batch_size:,} steps, so its numbers are "
+            f"not the recipe's (jaxheat reproduce --scenario {config.scenario}, make demo-all)")
 
 
 def run_controllers(named: dict, params, tasks, seed: int):
