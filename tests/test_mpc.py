@@ -72,6 +72,7 @@ def test_the_comfort_margin_trades_cost_for_cold_litres():
 @pytest.mark.parametrize("fields, match", [
     (dict(replan_steps=0), "replan_steps must be an integer >= 1"),
     (dict(grid_size=8), "grid_size must be >= 16"),
+    (dict(comfort_margin_c=-1.0), "comfort_margin_c must be in \\[0, 100\\) degC"),
     (dict(replan_steps=400, horizon_steps=360), "must be at most horizon_steps"),
     (dict(prior_l=(1.0,) * 47), "prior_l must be 48 litres"),
 ])
@@ -95,8 +96,8 @@ def test_the_command_line_evaluates_the_mpc(capsys):
     from jaxheat.apps.cli import main
 
     assert main(["evaluate", "--scenario", "daily", "--controller", "mpc", "--comfort-margin", "10", "--n-tasks", "2",
-                 "--no-progress"]) == 0
-    assert "regret" in capsys.readouterr().out
+                 "--no-progress", "--no-optimum"]) == 0
+    assert "cold_l" in capsys.readouterr().out
     with pytest.raises(SystemExit, match="replan_steps \\(20\\)"):
         main(["evaluate", "--scenario", "daily", "--controller", "mpc", "--replan-steps", "20", "--n-tasks", "2",
               "--no-progress", "--no-optimum"])

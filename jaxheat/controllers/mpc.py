@@ -57,7 +57,7 @@ class ForecastMPC(ControllerBase):
     horizon_steps: int = struct.field(pytree_node=False, default=360)
     replan_steps: int = struct.field(pytree_node=False, default=30)
     grid_size: int = struct.field(pytree_node=False, default=128)
-    comfort_margin_c: float = struct.field(pytree_node=False, default=0.05)
+    comfort_margin_c: float = 0.05  # a leaf: a sweep of margins compiles once
     episode_batch: int = struct.field(pytree_node=False, default=4)
     forecaster: object = struct.field(pytree_node=False, default=HISTORY_FORECASTER)
     prior_l: tuple | None = struct.field(pytree_node=False, default=None)  # [48] L per half hour; None: the generator's mean day
@@ -71,6 +71,8 @@ class ForecastMPC(ControllerBase):
             _positive(name, getattr(self, name))
         if _positive("grid_size", self.grid_size) < 16:
             raise ValueError(f"ForecastMPC.grid_size must be >= 16, got {self.grid_size}")
+        if isinstance(self.comfort_margin_c, (int, float)) and not 0.0 <= self.comfort_margin_c < 100.0:
+            raise ValueError(f"ForecastMPC.comfort_margin_c must be in [0, 100) degC, got {self.comfort_margin_c!r}")
         if self.prior_l is not None and (len(self.prior_l) != BINS_PER_DAY or min(self.prior_l) < 0):
             raise ValueError(f"ForecastMPC.prior_l must be {BINS_PER_DAY} litres >= 0 (one per half hour of a day), "
                              f"got {len(self.prior_l)} values")
