@@ -83,6 +83,9 @@ def test_just_in_time_serves_the_draws_with_less_energy_than_the_thermostat():
         evaluate(JustInTime(), jaxheat.home_tank(), tasks, with_optimum=False)
 
 
+# test budget: exported policies act as their JAX checkpoint in the fast tier on the paper (test_train), on the
+# home features with history and prices (test_home_scenario) and through HostPolicy (test_host_policy)
+@pytest.mark.slow
 def test_a_daily_policy_acts_the_same_exported_to_numpy(tiny_run, tmp_path):
     from jaxheat.deploy import NumpyPolicy, export_policy
     from jaxheat.env import init_state, observe, step

@@ -84,7 +84,8 @@ def _daily_policy(information: str):
     return PPOPolicy.from_config(network, config, params), params
 
 
-@pytest.mark.parametrize("information", ["history", "forecast"])
+# test budget: "forecast" reads the forecaster, whose own causality and equality with the env's forecast are fast
+@pytest.mark.parametrize("information", ["history", pytest.param("forecast", marks=pytest.mark.slow)])
 def test_a_policy_on_the_past_alone_never_acts_on_the_draws_to_come(information):
     """Changing the draws after step t changes no action before t (an untrained network
     reads every input, so a leak would show)."""

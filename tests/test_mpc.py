@@ -10,7 +10,6 @@ from jaxheat import controllers, daily, home, scenarios
 from jaxheat.controllers import ForecastMPC, Optimal
 from jaxheat.draws import vdi_week
 from jaxheat.evaluate import evaluate
-from jaxheat.forecast import HistoricalMean
 
 DAY = 720
 
@@ -50,7 +49,7 @@ def test_the_mpc_never_acts_on_the_draws_to_come():
                          **{name: np.concatenate([getattr(tasks, name)] * 2)
                             for name in ("t0_c", "target_c", "deadline_steps", "price", "carbon")})
     tank = jax.tree.map(lambda x: np.concatenate([x, x]) if np.ndim(x) else x, tanks)
-    mpc = ForecastMPC(forecaster=HistoricalMean(0.25))
+    mpc = ForecastMPC()  # the margin test's compiled rollout (the same shapes), on the median forecaster
     assert mpc.knows(tank) == "forecast"
     actions = np.asarray(evaluate(mpc, tank, both, trajectory=True, with_optimum=False).trajectory["action"])
     assert np.array_equal(actions[0, :cut + 1], actions[1, :cut + 1])  # the draw at cut is seen after its step
