@@ -130,6 +130,7 @@ def test_a_precomputed_optimum_gives_the_same_regret():
                  optimum=optimum)
 
 
+@pytest.mark.slow  # test budget: PlanWith planning priced tasks with its own tank is fast in test_optimal_signals
 def test_plan_with_the_true_params_is_the_controller_itself_and_with_wrong_ones_worse():
     true = jaxheat.HeaterParams(mass_kg=120.0, h_w_per_m2_k=2.0, power_on_w=3000.0)
     tasks = held_out_tasks(200)

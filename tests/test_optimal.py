@@ -71,6 +71,7 @@ params_strategy = st.builds(
 )
 
 
+@pytest.mark.slow  # test budget: the optimum's exactness is the brute-force tests' (fast); this property on random tanks runs in make test-all
 @given(params_strategy, st.integers(0, 1000))
 def test_no_controller_beats_the_optimum(params, seed):
     tasks = TaskDistribution(deadline_steps=(1, 40)).sample(jax.random.key(seed), (64,))
