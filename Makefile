@@ -6,10 +6,12 @@ STAMP := $(VENV)/.installed
 
 .PHONY: demo demo-all test test-all bench ochre validate-ochre clean
 
+# --no-compile: pip does not byte-compile every installed package (37 s -> 20 s here); Python
+# compiles what it imports, once.
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/python -m pip install --quiet --no-compile -e '.[dev]'
 	touch $(STAMP)
 
 # The scenarios the registry marks for the demo (jaxheat.scenarios), each with its demo recipe.

@@ -42,7 +42,10 @@ def test_a_blocked_rollout_keeps_every_total_and_record_of_the_unblocked_one():
     _same(whole, blocked)
 
 
-@pytest.mark.parametrize("controller", [BangBang(), CheapestSteps(), Optimal()], ids=lambda c: type(c).__name__)
+# test budget: bit for bit in blocks for BangBang and CheapestSteps in the fast tier; the optimum, which plans
+# each block, in make test-all
+@pytest.mark.parametrize("controller", [BangBang(), CheapestSteps(), pytest.param(Optimal(), marks=pytest.mark.slow)],
+                         ids=lambda c: type(c).__name__)
 def test_evaluate_in_blocks_gives_the_results_of_one_pass(controller):
     n = 24
     rng = np.random.default_rng(0)
