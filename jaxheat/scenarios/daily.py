@@ -36,7 +36,7 @@ SCENARIO = Scenario(
     reproduce=ReproduceSpec(run="jaxheat.apps.reproduce.daily_scenario:run_daily", out_dir="results/daily",
                             mcts_simulations=4, ppo=dict(eval_tasks=REAL_DAYS, eval_every_chunks=10),
                             check=check_reproduce, trains_on="generated draw days",
-                            demo_args=dict(ppo_steps=1_500_000, mcts_days=2)),  # make demo's size
+                            demo_args=dict(ppo_steps=1_000_000, mcts_days=2)),  # make demo's size
     gym_id="jaxheat/DailyHeater-v0",
     named_tasks=daily.tasks_from_spec,
     named_tasks_help=daily.TASK_SPECS,

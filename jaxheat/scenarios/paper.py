@@ -38,7 +38,9 @@ SCENARIO = Scenario(
     ppo_by_tanks={"wide": dict(features="tank", total_timesteps=15_000_000, learning_rate=3e-3)},
     horizon_steps=90,
     canonical_tasks=lambda: CANONICAL,
-    # make demo: half the recipe's PPO (the full one: make demo-all), so the demo stays under 5 minutes
+    # make demo: 40% of the recipe's PPO and 400 UCB1 simulations (the full ones: make demo-all), so the demo
+    # stays under 5 minutes
     reproduce=ReproduceSpec(run="jaxheat.apps.reproduce:run_paper", out_dir="results", mcts_simulations=256,
-                            trains_on="the paper's tasks", demo_args=dict(ppo_steps=2_500_000)),
+                            trains_on="the paper's tasks",
+                            demo_args=dict(ppo_steps=2_000_000, ucb_simulations=400)),
 )

@@ -40,7 +40,7 @@ SCENARIO = Scenario(
     reproduce=ReproduceSpec(run="jaxheat.apps.reproduce.tariff_scenario:run_tariff", out_dir="results/tariff",
                             mcts_simulations=32, ppo=dict(eval_tasks=HELD_OUT_NIGHTS, eval_every_chunks=10),
                             check=check_reproduce, trains_on="random 2018 training nights",
-                            demo_args=dict(ppo_steps=1_500_000, mcts_nights=8)),  # make demo's size
+                            demo_args=dict(ppo_steps=1_000_000, mcts_nights=8)),  # make demo's size
     gym_id="jaxheat/TariffHeater-v0",
 )
 
