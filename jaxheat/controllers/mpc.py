@@ -134,12 +134,12 @@ class ForecastMPC(ControllerBase):
         return self.replace(values=values, draws=draws, grid=grid, plan_start=states.time_step)
 
     def memory_bytes(self, num_steps: int, continuing: bool = False) -> tuple[int, int]:
-        """(the plans being made at once: every replan of ``episode_batch`` episodes, each with
-        its horizon's tables; per episode the values of every step)."""
+        """(float32 bytes of the plans being made at once: every replan of ``episode_batch``
+        episodes, each with its horizon's cost, draws and mask, the values it keeps and two
+        being backed up; per episode the values and draw forecast of every step)."""
         replans = -(-int(num_steps) // self.replan_steps)
-        planning = 3 * 4 * self.episode_batch * replans * (self.horizon_steps + self.grid_size) * 4
-        planning += 2 * 4 * self.episode_batch * replans * self.replan_steps * self.grid_size
-        return planning, 4 * (replans * self.replan_steps + 1) * (self.grid_size + 1)
+        per_plan = 3 * self.horizon_steps + (self.replan_steps + 2) * self.grid_size
+        return 4 * self.episode_batch * replans * per_plan, 4 * replans * self.replan_steps * (self.grid_size + 1)
 
     def act_batch(self, params: HeaterParams, states: EnvState, keys) -> jax.Array:
         if self.values is None:
