@@ -6,7 +6,7 @@ from jaxheat import daily, home
 from jaxheat.scenarios import daily as daily_scenario
 from jaxheat.scenarios.base import ReproduceSpec, Scenario
 
-DEMO_STEPS, DEMO_PAIRS = 163_840, 4  # make demo: one chunk of PPO, scored on 4 pairs a set (the full recipe: make demo-all)
+DEMO_STEPS, DEMO_PAIRS = 163_840, 4  # make demo: one chunk of PPO (its evaluation on 2 pairs), scored on 4 pairs a set (the full recipe: make demo-all)
 
 SCENARIO = Scenario(
     name="home",
@@ -29,7 +29,7 @@ SCENARIO = Scenario(
     regret_as_share=True,
     reproduce=ReproduceSpec(run="jaxheat.apps.reproduce.home_scenario:run_home", out_dir="results/home",
                             trains_on="generated households on home tanks and 2018 training fortnights",
-                            demo_args=dict(ppo_steps=DEMO_STEPS, held_out=DEMO_PAIRS)),
+                            demo_args=dict(ppo_steps=DEMO_STEPS, held_out=DEMO_PAIRS, ppo_eval_tasks=2)),
     named_tasks=home.tasks_from_spec,
     named_tasks_help=home.TASK_SPECS,
 )

@@ -55,6 +55,8 @@ def add_reproduce_parser(sub, formatter_class=None) -> None:
     p.add_argument("--checkpoint", help="use this trained PPO run instead of training one")
     p.add_argument("--runs-dir", default="runs", help="where the PPO run is trained (and reused)")
     p.add_argument("--ppo-steps", type=count, default=None, help="PPO env steps (default: the scenario's recipe)")
+    p.add_argument("--ppo-eval-tasks", type=count, default=None, metavar="N",
+                   help="held-out tasks of the PPO run's periodic evaluation (default: the scenario's recipe)")
     p.add_argument("--ucb-simulations", type=count, default=1000,
                    help="simulations per decision of the paper's UCB1 MCTS (the paper used 25000)")
     p.add_argument("--mcts-simulations", type=count, default=None,
@@ -78,6 +80,8 @@ def check_options(args) -> dict:
     if spec.check is not None:
         spec.check(args)
     steps = {} if args.ppo_steps is None else {"total_timesteps": args.ppo_steps}
+    if getattr(args, "ppo_eval_tasks", None) is not None:
+        steps["eval_tasks"] = args.ppo_eval_tasks
     steps = {**spec.ppo, **steps, "scenario": args.scenario}
     built = {}
     for flag, build in (
@@ -190,9 +194,10 @@ def reproduce_many(args) -> int:
     into its own folder, then how long each took."""
     if args.demo and args.all:
         raise ValueError("--demo and --all: choose one")
-    if args.out is not None or args.checkpoint is not None or args.ppo_steps is not None:
+    if args.out is not None or args.checkpoint is not None or args.ppo_steps is not None \
+            or args.ppo_eval_tasks is not None:
         raise ValueError("--demo and --all run each scenario's own recipe into its own folder: leave out --out, "
-                         "--checkpoint and --ppo-steps")
+                         "--checkpoint, --ppo-steps and --ppo-eval-tasks")
     names = scenarios.demo_names() if args.demo else scenarios.names()
     timings = {}
     for name in names:
