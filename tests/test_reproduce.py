@@ -81,3 +81,9 @@ def test_a_plant_scenario_reproduces_its_table_without_regret(tmp_path, name):
     summary = json.loads((out / "summary.json").read_text())
     assert "regret" not in (out / "table.csv").read_text() and "mismatch" in summary
     assert "No exact optimum solves this plant" in (out / "README.md").read_text()
+
+
+def test_reproduce_refuses_a_ppo_evaluation_of_no_tasks(tmp_path):
+    with pytest.raises(SystemExit, match="--ppo-eval-tasks must be a whole number >= 1"):
+        main(["reproduce", "--scenario", "home", "--ppo-eval-tasks", "0", "--out", str(tmp_path / "r")])
+    assert not (tmp_path / "r").exists()
