@@ -40,6 +40,10 @@ from jaxheat.forecast import BINS_PER_DAY, forecasts_ahead, generator_prior
 from jaxheat.params import HeaterParams, batch_axes
 
 
+NOT_PREPARED = ("ForecastMPC plans whole episodes: run it through jaxheat.evaluate (it calls prepare_episodes "
+                "before the first step)")
+
+
 def _positive(name: str, value) -> int:
     if int(value) != value or value < 1:
         raise ValueError(f"ForecastMPC.{name} must be an integer >= 1, got {value!r}")
@@ -143,8 +147,7 @@ class ForecastMPC(ControllerBase):
 
     def act_batch(self, params: HeaterParams, states: EnvState, keys) -> jax.Array:
         if self.values is None:
-            raise ValueError("ForecastMPC plans whole episodes: run it through jaxheat.evaluate (it calls "
-                             "prepare_episodes before the first step)")
+            raise ValueError(NOT_PREPARED)
         j = jnp.clip(states.time_step - self.plan_start, 0, self.values.shape[1] - 1)
 
         def act_one(p, state, values, draws, grid, j):
@@ -156,5 +159,4 @@ class ForecastMPC(ControllerBase):
             params, states, self.values, self.draws, self.grid, j)
 
     def act(self, params, state, key):
-        raise ValueError("ForecastMPC plans whole episodes: run it through jaxheat.evaluate (it calls "
-                         "prepare_episodes before the first step)")
+        raise ValueError(NOT_PREPARED)

@@ -80,7 +80,7 @@ def check_options(args) -> dict:
     if spec.check is not None:
         spec.check(args)
     steps = {} if args.ppo_steps is None else {"total_timesteps": args.ppo_steps}
-    if getattr(args, "ppo_eval_tasks", None) is not None:
+    if args.ppo_eval_tasks is not None:
         if args.ppo_eval_tasks < 1:
             raise ValueError(f"--ppo-eval-tasks must be a whole number >= 1 (held-out tasks), got {args.ppo_eval_tasks}")
         steps["eval_tasks"] = args.ppo_eval_tasks

@@ -84,13 +84,17 @@ def score_weeks(named: dict, params, tasks, seed: int = 0, with_optimum: bool = 
             saving_vs_matched_pct=round(100.0 * (1.0 - spent / float(np.mean(match.evaluation[measure]))), 2),
             saving_vs_thermostat_pct=round(100.0 * (1.0 - spent / float(np.mean(thermostat[measure]))), 2)
             if thermostat is not None else "",
-            regret_pct=round(100.0 * float(np.mean(ev["regret"])) / abs(float(np.mean(optimum["episode_return"]))), 2)
-            if "regret" in ev.metrics else 0.0))
+            regret_pct=_share_pct(ev["regret"], optimum["episode_return"]) if "regret" in ev.metrics else 0.0))
         if baseline is not None:
             reference = np.asarray(results[baseline]["episode_return"], np.float64)
-            gap = reference - np.asarray(ev["episode_return"], np.float64)
-            rows[-1]["regret_vs_baseline_pct"] = round(100.0 * float(np.mean(gap)) / abs(float(np.mean(reference))), 2)
+            rows[-1]["regret_vs_baseline_pct"] = _share_pct(reference - np.asarray(ev["episode_return"], np.float64),
+                                                            reference)
     return rows, results
+
+
+def _share_pct(regret, reference_return) -> float:
+    """Mean regret as a percentage of the reference's mean |return|, to 2 decimals."""
+    return round(100.0 * float(np.mean(regret)) / abs(float(np.mean(reference_return))), 2)
 
 
 def targets(rows: list[dict], seeds: list[str]) -> dict:
