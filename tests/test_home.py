@@ -115,6 +115,7 @@ class Tank:
         self.client = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2, client_id="tank")
         self.client.on_message = self._message
         self.client.on_connect = lambda c, *a: c.subscribe([(config.topics.relay, 1), ("jaxheat/tank/#", 1)])
+        self.client.reconnect_delay_set(min_delay=1, max_delay=2)  # its loop reconnects by itself, and soon
         self.client.connect("127.0.0.1", port)
         self.client.loop_start()
 
@@ -219,8 +220,8 @@ def test_a_broker_outage_is_survived_and_marked_in_the_trace(tmp_path, broker):
     seen_before = len(tank.seen)
     broker.start()
     _until(service.connected.is_set, timeout=40)
-    if not tank.client.is_connected():
-        tank.client.reconnect()
+    # the tank's loop reconnects by itself: a second connect of its own, with the same client id, raced it under
+    # load (the broker dropped one for the other, and the readings sent on the dropped one were lost)
     _until(tank.client.is_connected, timeout=40)
     time.sleep(0.5)  # its subscriptions, made on connect
     _lockstep(service, tank, clock, 5)
