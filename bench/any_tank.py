@@ -11,7 +11,7 @@
 3. On the paper's tank: general vs specialist on the 1,000 held-out tasks.
 4. Identification: one day (720 steps) of a thermostat (on below 55, off above 60 degC) on
    the reference env per random tank, logged with 0.3 degC noise, 0.5 degC steps and 5%
-   missing rows; jaxheat.identify with the ambient measured and unknown.
+   missing rows; jaxheat.plants.identify with the ambient measured and unknown.
 5. End to end: optimum, latest-start, general PPO and MCTS driven by the identified params
    (controllers.PlanWith) on the true tanks, beside the same driven by the true params.
 """
@@ -27,8 +27,9 @@ import jaxheat
 from jaxheat.controllers import BangBang, LatestStart, Optimal, PlanWith
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner
 from jaxheat.controllers.ppo import PPOPolicy
-from jaxheat.evaluate import evaluate
-from jaxheat.identify import identify, thermostat_log
+from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.episode.reference import thermostat_log
+from jaxheat.plants.identify import identify
 from train import PPOConfig
 from train.loop import Trainer, held_out_tasks
 

@@ -8,7 +8,7 @@
 2. The optimum with known draws (the temperature-grid DP): ``--days`` real VDI 4655 days
    (cycled), timed in one evaluate call after a warm-up; its grid against one 4x finer on
    32 of them.
-3. The targets (jaxheat.daily): PPO trained as ``jaxheat reproduce --scenario daily`` trains
+3. The targets (jaxheat.scenarios.daily): PPO trained as ``jaxheat reproduce --scenario daily`` trains
    it (through train.loop.Trainer), then every controller on the 150 held-out real days:
    PPO's net energy against the thermostat (>= 10% less), with no more litres below 45 degC,
    and its regret against the optimum, whose own saving is the ceiling.
@@ -21,10 +21,11 @@ import jax
 import numpy as np
 
 import jaxheat
-from jaxheat import controllers, daily
+from jaxheat import controllers
+from jaxheat.scenarios import daily
 from jaxheat.apps.reproduce.daily_scenario import baselines, rows_of, targets
 from jaxheat.apps.reproduce.tariff_scenario import score
-from jaxheat.evaluate import evaluate
+from jaxheat.evaluation.evaluator import evaluate
 from common import train_timed
 from train import PPOConfig
 

@@ -23,9 +23,9 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxheat
-from jaxheat.gym import HeaterEnv, HeaterVectorEnv
-from jaxheat.reference import ReferenceHeaterEnv
-from jaxheat.wrappers import tally, tally_step
+from jaxheat.apps.gym import HeaterEnv, HeaterVectorEnv
+from jaxheat.episode.reference import ReferenceHeaterEnv
+from jaxheat.episode.wrappers import tally, tally_step
 
 STEPS, T0, TARGET, BAND = 90, 20.0, 60.0, 1.0
 PARAMS = jaxheat.HeaterParams()

@@ -11,8 +11,8 @@ import numpy as np
 
 import jaxheat
 from jaxheat.controllers import BangBang, LatestStart, Optimal
-from jaxheat.evaluate import evaluate
-from jaxheat.sweeps import grid
+from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.evaluation.sweeps import grid
 
 
 def timed(fn):

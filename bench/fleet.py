@@ -16,8 +16,7 @@ import jax
 import numpy as np
 
 from jaxheat.apps.fleet_cli import limit_schedule
-from jaxheat.fleet import (Thermostats, build_controller, cold_litres_bound, compare_runs, Event, fleet_signals,
-                           make_fleet, run_fleet)
+from jaxheat.fleet.run import (Thermostats, build_controller, cold_litres_bound, compare_runs, Event, fleet_signals, make_fleet, run_fleet)
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "bench"))

@@ -1,5 +1,5 @@
-"""Forecast error of the draw forecasters (jaxheat.forecast) on the real VDI 4655 weeks and on
-generated households whose habits persist (jaxheat.draws.HouseholdGenerator).
+"""Forecast error of the draw forecasters (jaxheat.world.forecast) on the real VDI 4655 weeks and on
+generated households whose habits persist (jaxheat.world.draws.HouseholdGenerator).
 
 Each of the 45 weeks (15 climate regions x winter, transition, summer; 4 persons) runs 4 times
 in a row (28 days, Monday first), binned in half hours. Every forecaster starts from the
@@ -18,9 +18,9 @@ import numpy as np
 
 import jax
 
-from jaxheat.draws import HouseholdGenerator, vdi_week
-from jaxheat.forecast import (BINS_PER_DAY, HistoricalMean, HistoricalQuantile, Persistence, bin_litres,
-                              forecast_errors, forecast_run, generator_prior)
+from jaxheat.world.draws import HouseholdGenerator, vdi_week
+from jaxheat.world.forecast import (BINS_PER_DAY, HistoricalMean, HistoricalQuantile, Persistence, bin_litres, forecast_errors, forecast_run,
+                                    generator_prior)
 
 ROWS = (("persistence (the same half hour yesterday)", Persistence()),
         ("historical mean by weekday and half hour, forgetting 0.25", HistoricalMean(0.25)),

@@ -3,9 +3,9 @@
     python bench/home.py [--runs-dir runs] [--tanks 200]
 
 First measures what the home tanks are told: identify's relative errors of the loss factor
-and the heat rise on ``--tanks`` home tanks (jaxheat.home.identification_errors: a draw-free
+and the heat rise on ``--tanks`` home tanks (jaxheat.scenarios.home.identification_errors: a draw-free
 day of thermostat log each, the ambient measured), against the standard deviation the
-scenario draws (jaxheat.home.IDENTIFICATION_ERROR). Then runs ``jaxheat reproduce --scenario
+scenario draws (jaxheat.scenarios.home.IDENTIFICATION_ERROR). Then runs ``jaxheat reproduce --scenario
 home`` (jaxheat.apps.reproduce.home_scenario): PPO trained once on generated households, home
 tanks and 2018 training fortnights (or reused from ``--runs-dir``), then every controller on
 150 held-out (tank, household, fortnight) pairs and on the same households at the two-rate
@@ -19,7 +19,7 @@ import time
 
 from common import report
 
-from jaxheat import home
+from jaxheat.scenarios import home
 
 
 def run() -> int:

@@ -4,7 +4,7 @@
 
 Writes a logger-style CSV (ISO timestamps with +-1 s jitter, `;` with decimal commas,
 0.3 degC noise, 0.5 degC steps, 5% missing rows) of a thermostat on a 150 L, 3 kW tank
-(jaxheat.identify.thermostat_log), then times `jaxheat identify` on it: reading and
+(jaxheat.episode.reference.thermostat_log), then times `jaxheat identify` on it: reading and
 fitting together. Target (issue "Hardening, round two"): 1M rows in under 60 s. Prints
 the fitted constants against the truth too.
 """
@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from jaxheat.apps.cli import main
-from jaxheat.identify import thermostat_log
-from jaxheat.params import HeaterParams
+from jaxheat.episode.reference import thermostat_log
+from jaxheat.core.params import HeaterParams
 
 TANK = dict(mass_kg=150.0, h_w_per_m2_k=20.0 / 1.5, power_on_w=3000.0, ambient_c=18.0, eta=0.95)
 

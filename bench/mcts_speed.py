@@ -17,7 +17,7 @@ import mctx
 from jaxheat.controllers import mcts
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner
 from jaxheat.controllers.ucb_mcts import UcbMcts
-from jaxheat.evaluate import evaluate
+from jaxheat.evaluation.evaluator import evaluate
 
 
 def main():
@@ -82,7 +82,7 @@ def main():
 
 def study(params, budgets, leaves):
     """Gap to the optimum on the paper's 15 sweep points and on 50 random tasks."""
-    from jaxheat.sweeps import paper_points
+    from jaxheat.evaluation.sweeps import paper_points
 
     points, _ = paper_points()
     random_tasks = jaxheat.TaskDistribution().sample(jax.random.key(7), (50,))

@@ -5,7 +5,7 @@ closely as the forecast allows, and an unforecast draw is then served cold. Its 
 tuning knob is the comfort margin it plans above t_min_c. This scores the margins on
 training (tank, household, fortnight) pairs (training households, training fortnights,
 tanks drawn with a training key: never the held-out ones) and prints each one's mean
-return, cost and cold litres. The home report uses the best (jaxheat.home.MPC_MARGIN_C).
+return, cost and cold litres. The home report uses the best (jaxheat.scenarios.home.MPC_MARGIN_C).
 
     python bench/mpc_margin.py [--pairs 32]
 """
@@ -16,10 +16,11 @@ import time
 import jax
 import numpy as np
 
-from jaxheat import controllers, home, scenarios
-from jaxheat.env import HISTORY_FORECASTER
-from jaxheat.evaluate import evaluate
-from jaxheat.forecast import HistoricalMean
+from jaxheat import controllers, scenarios
+from jaxheat.scenarios import home
+from jaxheat.episode.env import HISTORY_FORECASTER
+from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.world.forecast import HistoricalMean
 
 DAYS = 14
 

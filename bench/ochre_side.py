@@ -1,7 +1,7 @@
 """OCHRE's side of ``bench/validate_ochre.py``; runs in OCHRE's own venv (``make ochre``).
 
 Usage: ``.venv-ochre/bin/python bench/ochre_side.py SPEC.json OUT.npz``. SPEC is
-``jaxheat.versus_ochre.ochre_spec(...)``: one value of litres per minute; hot litres go in
+``jaxheat.evaluation.versus_ochre.ochre_spec(...)``: one value of litres per minute; hot litres go in
 OCHRE's untempered dishwasher column, tempered ones in its "Water Heating" column with the
 mixed delivery temperature. Writes OCHRE's per-minute electric power (kW), hot-water
 outlet temperature (degC), heat delivered by the heater (W) and the tank's mean

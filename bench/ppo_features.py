@@ -1,5 +1,5 @@
 """Why PPO's inputs include physics features: the same default config trained on the raw
-observation and on the physics inputs (jaxheat.features), scored on the 1,000 held-out
+observation and on the physics inputs (jaxheat.policy.features), scored on the 1,000 held-out
 tasks, beside the best policies of the "heat as late as possible" kind, chosen per task
 by brute force with the task known in advance.
 
@@ -16,8 +16,8 @@ import numpy as np
 import jaxheat
 from jaxheat.controllers import Optimal
 from jaxheat.controllers.base import LatestStart
-from jaxheat.evaluate import evaluate
-from jaxheat.physics import heat_needed_c
+from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.plants.physics import heat_needed_c
 from train import PPOConfig
 from train.loop import Trainer, evaluate_policy, held_out_tasks
 

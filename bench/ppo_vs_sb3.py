@@ -15,7 +15,7 @@ import jax
 import numpy as np
 
 import jaxheat
-from jaxheat.evaluate import evaluate
+from jaxheat.evaluation.evaluator import evaluate
 from jaxheat.controllers import Optimal
 from train import PPOConfig
 from train.loop import Trainer, evaluate_policy, held_out_tasks

@@ -14,7 +14,7 @@ VDI 4655 days, with comfort counted at the tank's outlet (litres served below 45
 * MCTS on the true plant (thermostat rollouts), on the first ``--mcts-days`` days, beside
   PPO and the thermostat on those days (MCTS is too slow for 150 days);
 * the one-node MPC: the exact optimum with the day's draws known, planning on the one-node
-  tank that ``jaxheat.identify`` fits to the plant's own thermostat log of a day without
+  tank that ``jaxheat.plants.identify`` fits to the plant's own thermostat log of a day without
   draws (``PlanWith``; the plant's sensor is the one-node model's temperature). Its loss
   against the best stratified-aware controller is the plant-model mismatch.
 
@@ -34,13 +34,14 @@ import jax
 import numpy as np
 
 from common import train_timed
-from jaxheat import controllers, daily, scenarios
+from jaxheat import controllers, scenarios
+from jaxheat.scenarios import daily
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner
-from jaxheat.evaluate import evaluate
-from jaxheat.heatpump import HeatPumpParams
-from jaxheat.identify import identify
-from jaxheat.params import HeaterParams, Task
-from jaxheat.signals import two_rate_night
+from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.plants.heatpump import HeatPumpParams
+from jaxheat.plants.identify import identify
+from jaxheat.core.params import HeaterParams, Task
+from jaxheat.world.signals import two_rate_night
 from train import PPOConfig
 
 SETPOINTS_C = np.arange(45.0, 75.01, 0.5)

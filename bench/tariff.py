@@ -8,7 +8,7 @@
    with the process's peak memory and the evaluator's memory plan.
 2. Its accuracy: the default grid against one 8x finer on 32 of those tasks (the gain of
    the finer grid's plan, as a share of |R*|).
-3. The tariff scenario (jaxheat.tariff): PPO trained as `jaxheat reproduce --scenario
+3. The tariff scenario (jaxheat.scenarios.tariff): PPO trained as `jaxheat reproduce --scenario
    tariff` trains it (4M steps, through train.loop.Trainer), then every controller on the
    73 held-out nights against the optimum, with the savings against bang-bang and
    latest-start in cost and carbon.
@@ -22,11 +22,12 @@ import jax
 import numpy as np
 
 import jaxheat
-from jaxheat import controllers, tariff
+from jaxheat import controllers
+from jaxheat.scenarios import tariff
 from jaxheat.apps.reproduce.tariff_scenario import first_episodes, rows_of, score
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner
-from jaxheat.evaluate import evaluate, memory_plan
-from jaxheat.signals import load_de_2018, windows
+from jaxheat.evaluation.evaluator import evaluate, memory_plan
+from jaxheat.world.signals import load_de_2018, windows
 from common import train_timed
 from train import PPOConfig
 

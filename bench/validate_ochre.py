@@ -10,7 +10,7 @@
 tank's hot water (``--tempered C``: litres at the tap at C degC, as OCHRE takes showers and
 sinks). It prints one row per figure and case, with its target and whether it is met; the
 last line gives the worst figure against its target. Set-up and differences by design:
-:mod:`jaxheat.versus_ochre`. ``--write-reference`` saves OCHRE's outputs on the built-in
+:mod:`jaxheat.evaluation.versus_ochre`. ``--write-reference`` saves OCHRE's outputs on the built-in
 cases, which ``tests/test_versus_ochre.py`` checks our agreement against.
 """
 
@@ -26,8 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxheat import versus_ochre as vs
-from jaxheat.draws import read_draws_csv
+from jaxheat.evaluation import versus_ochre as vs
+from jaxheat.world.draws import read_draws_csv
 
 ROOT = Path(__file__).resolve().parents[1]
 SIDE = ROOT / "bench" / "ochre_side.py"

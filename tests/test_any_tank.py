@@ -11,11 +11,11 @@ import jaxheat
 from jaxheat.apps.cli import main
 from jaxheat.controllers import LatestStart, Optimal, PlanWith
 from jaxheat.controllers.ppo import PPOPolicy
-from jaxheat.deploy import NumpyPolicy, export_policy
-from jaxheat.evaluate import evaluate
-from jaxheat.features import tank_constants
-from jaxheat.networks import init_network, make_network
-from jaxheat.params import TankDistribution, validate_params
+from jaxheat.policy.deploy import NumpyPolicy, export_policy
+from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.policy.features import tank_constants
+from jaxheat.policy.networks import init_network, make_network
+from jaxheat.core.params import TankDistribution, validate_params
 from train import PPOConfig
 from train.checkpoint import load_policy
 from train.loop import held_out_tasks
@@ -102,7 +102,7 @@ def test_numpy_export_acts_like_the_policy_on_every_tank(tmp_path):
     state, obs = jaxheat.reset(jax.random.key(0), tanks, tasks)
     logits = policy.logits(tanks, state)
     exported = NumpyPolicy.load(export_policy(policy, tmp_path / "p.npz"))
-    tank = {name: np.asarray(getattr(tanks, name)) for name in jaxheat.params.PARAM_FIELDS}
+    tank = {name: np.asarray(getattr(tanks, name)) for name in jaxheat.core.params.PARAM_FIELDS}
     np.testing.assert_allclose(exported.logits(np.asarray(obs), tank=tank), np.asarray(logits), atol=2e-5)
     with pytest.raises(ValueError, match="give the tank"):
         exported.act(np.asarray(obs[0]))
@@ -159,7 +159,7 @@ def test_cli_train_wide_then_evaluate_and_deploy_on_a_given_tank(tmp_path, capsy
     policy = load_policy(runs / "w")
     assert policy.features == "tank"
     assert main(["export", "--checkpoint", str(runs / "w"), "--out", str(tmp_path / "w.npz")]) == 0
-    tank = dict(jaxheat.params.HeaterParams().__dict__)
+    tank = dict(jaxheat.core.params.HeaterParams().__dict__)
     action = NumpyPolicy.load(tmp_path / "w.npz").act([20.0, 60.0, 20.0, 30.0],
                                                       tank={k: float(v) for k, v in tank.items()
                                                             if not isinstance(v, str)})  # not draw_information
@@ -188,8 +188,8 @@ def test_the_general_policy_meets_its_targets_on_held_out_tanks(tmp_path):
 
 
 def test_the_vector_env_draws_a_tank_per_episode_and_steps_each_with_its_own():
-    from jaxheat.gym import HeaterVectorEnv
-    from jaxheat.reference import ReferenceHeaterEnv
+    from jaxheat.apps.gym import HeaterVectorEnv
+    from jaxheat.episode.reference import ReferenceHeaterEnv
 
     env = HeaterVectorEnv(num_envs=4, tanks="wide")
     obs, _ = env.reset(seed=1)
@@ -198,7 +198,7 @@ def test_the_vector_env_draws_a_tank_per_episode_and_steps_each_with_its_own():
     refs = []
     for i in range(4):
         ref = ReferenceHeaterEnv()
-        ref.reset(options={"tank": {k: float(getattr(tanks, k)[i]) for k in jaxheat.params.PARAM_FIELDS}})
+        ref.reset(options={"tank": {k: float(getattr(tanks, k)[i]) for k in jaxheat.core.params.PARAM_FIELDS}})
         ref.temp, ref.target, ref.deadline = float(obs[i, 0]), float(obs[i, 1]), int(obs[i, 3])
         refs.append(ref)
     obs, reward, terminated, _, _ = env.step(np.ones(4, int))

@@ -12,8 +12,8 @@ import jaxheat
 from jaxheat.apps.cli import main
 from jaxheat.controllers import BangBang, Optimal
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner
-from jaxheat.evaluate import evaluate, memory_plan
-from jaxheat.io import atomic_write, write_table
+from jaxheat.evaluation.evaluator import evaluate, memory_plan
+from jaxheat.core.io import atomic_write, write_table
 
 
 def _error(argv, capsys) -> str:
@@ -185,7 +185,7 @@ def _limited(kib: int, code: str) -> subprocess.CompletedProcess:
 
 
 def test_the_memory_budget_honours_the_address_space_limit():
-    free = _limited(3_000_000, "from jaxheat.evaluate import memory_limits, memory_budget_bytes; "
+    free = _limited(3_000_000, "from jaxheat.evaluation.evaluator import memory_limits, memory_budget_bytes; "
                                "print(memory_budget_bytes()); print(memory_limits())")
     assert free.returncode == 0, free.stderr
     budget, limits = free.stdout.splitlines()

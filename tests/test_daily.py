@@ -11,10 +11,10 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import jaxheat
-from jaxheat import daily
+from jaxheat.scenarios import daily
 from jaxheat.apps.cli import main
 from jaxheat.controllers import Constant, JustInTime, Optimal, Thermostat
-from jaxheat.evaluate import evaluate
+from jaxheat.evaluation.evaluator import evaluate
 from train.config import PPOConfig
 from train.loop import train_run
 
@@ -88,8 +88,8 @@ def test_just_in_time_serves_the_draws_with_less_energy_than_the_thermostat():
 # home features with history and prices (test_home_scenario) and through HostPolicy (test_host_policy)
 @pytest.mark.slow
 def test_a_daily_policy_acts_the_same_exported_to_numpy(tiny_run, tmp_path):
-    from jaxheat.deploy import NumpyPolicy, export_policy
-    from jaxheat.env import init_state, observe, step
+    from jaxheat.policy.deploy import NumpyPolicy, export_policy
+    from jaxheat.episode.env import init_state, observe, step
     from train.checkpoint import load_policy
 
     policy = load_policy(tiny_run)
@@ -159,7 +159,7 @@ def test_more_days_than_the_real_ones_are_described_as_taken_in_turn(capsys):
 
 
 def test_the_comfort_matched_thermostat_is_the_lowest_setpoint_that_serves_as_little_cold_water():
-    from jaxheat.comfort import comfort_matched_thermostat
+    from jaxheat.evaluation.comfort import comfort_matched_thermostat
 
     params, tasks = daily.scenario_params(mass_kg=100.0, tap_c=0.0), daily.held_out_tasks(12)  # small, untempered: cold at 60
     cold = lambda setpoint: float(np.mean(evaluate(Thermostat(setpoint, 5.0), params, tasks,  # noqa: E731

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 import jaxheat
-from jaxheat.deploy import FORMAT, NumpyPolicy, export_policy
-from jaxheat.evaluate import evaluate
-from jaxheat.reference import ReferenceHeaterEnv
+from jaxheat.policy.deploy import FORMAT, NumpyPolicy, export_policy
+from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.episode.reference import ReferenceHeaterEnv
 
 rng = np.random.default_rng(0)
 
@@ -86,7 +86,7 @@ def test_non_finite_observations_are_refused_not_answered_with_off(tmp_path, obs
 def test_an_export_carries_its_spec_and_older_formats_still_load(tmp_path):
     import json
 
-    from jaxheat.deploy import NumpyPolicy, export_policy
+    from jaxheat.policy.deploy import NumpyPolicy, export_policy
     from tests.corpus.cases import POLICIES
     from train.checkpoint import load_policy
 
@@ -120,10 +120,11 @@ def test_a_history_policy_keeps_its_own_history_and_acts_as_the_jax_policy_over_
     policy driving the tank for the week: at least 99.9% of the JAX policy's own actions."""
     import jax
 
-    from jaxheat import daily, scenarios
+    from jaxheat.scenarios import daily
+    from jaxheat import scenarios
     from jaxheat.controllers.ppo import PPOPolicy
-    from jaxheat.draws import vdi_week
-    from jaxheat.networks import init_network, make_network
+    from jaxheat.world.draws import vdi_week
+    from jaxheat.policy.networks import init_network, make_network
     from train.config import PPOConfig
 
     config = PPOConfig(scenario="weeks", hidden=(32,))

@@ -1,4 +1,4 @@
-"""A policy's training domain (jaxheat.domain): refused outside it with the reason and the fix,
+"""A policy's training domain (jaxheat.policy.domain): refused outside it with the reason and the fix,
 run with a warning and a note when allowed, on the JAX side and in the NumPy deployment."""
 
 import json
@@ -11,10 +11,10 @@ import pytest
 
 from jaxheat import scenarios
 from jaxheat.apps.cli import main
-from jaxheat.deploy import NumpyPolicy, export_policy
-from jaxheat.domain import outside_domain
-from jaxheat.evaluate import evaluate
-from jaxheat.params import PARAM_FIELDS, HeaterParams, TankDistribution, TaskDistribution
+from jaxheat.policy.deploy import NumpyPolicy, export_policy
+from jaxheat.policy.domain import outside_domain
+from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.core.params import PARAM_FIELDS, HeaterParams, TankDistribution, TaskDistribution
 from tests.corpus import cases
 from train.checkpoint import load_policy
 

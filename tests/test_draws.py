@@ -13,14 +13,15 @@ from tests.budget import examples
 from hypothesis import strategies as st
 
 import jaxheat
-from jaxheat import HeaterParams, Task, daily
+from jaxheat import HeaterParams, Task
+from jaxheat.scenarios import daily
 from jaxheat.controllers import Optimal, Thermostat
 from jaxheat.controllers.temperature_dp import end_value
-from jaxheat.draws import DrawBank, DrawGenerator, load_vdi_4655, vdi_week
-from jaxheat.evaluate import evaluate
-from jaxheat.params import as_task
-from jaxheat.reference import ReferenceHeaterEnv
-from jaxheat.wrappers import auto_reset, start_auto_reset
+from jaxheat.world.draws import DrawBank, DrawGenerator, load_vdi_4655, vdi_week
+from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.core.params import as_task
+from jaxheat.episode.reference import ReferenceHeaterEnv
+from jaxheat.episode.wrappers import auto_reset, start_auto_reset
 
 step = jax.jit(jaxheat.step)
 FIELDS = ("mass_kg", "h_w_per_m2_k", "power_on_w", "mains_c", "t_min_c", "w_comfort", "w_legionella",
@@ -232,7 +233,7 @@ def test_the_real_vdi_days_are_whole_days_of_litres():
 
 @pytest.mark.slow  # test budget: compiling the household generator takes about 5 s
 def test_a_household_keeps_its_habits_from_week_to_week():
-    from jaxheat.draws import HouseholdGenerator
+    from jaxheat.world.draws import HouseholdGenerator
 
     weeks = np.asarray(HouseholdGenerator(weeks=2).sample(jax.random.key(0), (24,)))
     assert weeks.shape == (24, 2 * 5040) and weeks.min() >= 0

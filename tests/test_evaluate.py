@@ -4,7 +4,7 @@ import pytest
 
 from jaxheat import HeaterParams, Task, TaskDistribution
 from jaxheat.controllers import ActionSequence, BangBang, Optimal
-from jaxheat.evaluate import evaluate
+from jaxheat.evaluation.evaluator import evaluate
 
 
 def test_any_batch_shape_of_tasks_and_params_broadcasts():
@@ -83,10 +83,10 @@ def test_a_per_step_ambient_is_refused_by_the_closed_form_and_planned_through_a_
 
 def test_controllers_whose_fields_line_up_are_told_apart():
     """jax compares two flax.struct trees with the same fields as equal, whatever their
-    classes; the evaluator passes the classes (jaxheat.pytrees.type_signature) to its jit as
+    classes; the evaluator passes the classes (jaxheat.core.pytrees.type_signature) to its jit as
     a static argument, so that such controllers never share a compiled run."""
     from jaxheat.controllers import CheapestSteps, LatestStart, PlanWith
-    from jaxheat.pytrees import type_signature
+    from jaxheat.core.pytrees import type_signature
 
     assert type_signature(LatestStart()) != type_signature(CheapestSteps())
     params = HeaterParams()

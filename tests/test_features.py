@@ -5,9 +5,9 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 import jaxheat
-import jaxheat.plant
-from jaxheat.deploy import OLD_FORMAT, NumpyPolicy
-from jaxheat.features import num_inputs, policy_inputs, steps_needed
+import jaxheat.plants.base
+from jaxheat.policy.deploy import OLD_FORMAT, NumpyPolicy
+from jaxheat.policy.features import num_inputs, policy_inputs, steps_needed
 from train import PPOConfig, checkpoint
 
 PARAMS = jaxheat.HeaterParams()
@@ -20,7 +20,7 @@ def final_temp_after_full_power(temp, target, ambient, steps_left, on_steps):
     params = PARAMS.replace(ambient_c=ambient)
     t = jnp.float32(temp)
     for k in range(steps_left):
-        t = jaxheat.plant.transition_temp(params, t, jnp.int32(k >= steps_left - on_steps))
+        t = jaxheat.plants.base.transition_temp(params, t, jnp.int32(k >= steps_left - on_steps))
     return float(t)
 
 

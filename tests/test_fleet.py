@@ -8,11 +8,9 @@ import numpy as np
 import pytest
 
 from jaxheat.apps.cli import main
-from jaxheat.fleet import (Coordinated, Event, EventResponse, PriceAware, ShadowPrice, Thermostats, Tracking,
-                           cold_litres_bound,
-                           compare_runs, fleet_signals, make_fleet, shadow_prices,
-                           parse_event, run_fleet)
-from jaxheat.fleet_reference import reference_fleet_run
+from jaxheat.fleet.run import (Coordinated, Event, EventResponse, PriceAware, ShadowPrice, Thermostats, Tracking, cold_litres_bound, compare_runs,
+                               fleet_signals, make_fleet, shadow_prices, parse_event, run_fleet)
+from jaxheat.fleet.reference import reference_fleet_run
 
 
 @pytest.fixture(scope="module")

@@ -3,11 +3,12 @@
 import numpy as np
 import pytest
 
-from jaxheat import daily, scenarios
-from jaxheat.draws import DrawGenerator, vdi_week
-from jaxheat.evaluate import evaluate
-from jaxheat.forecast import (BINS_PER_DAY, HistoricalMean, HistoricalQuantile, Persistence, bin_litres,
-                              forecast_errors, forecast_run, generator_prior)
+from jaxheat.scenarios import daily
+from jaxheat import scenarios
+from jaxheat.world.draws import DrawGenerator, vdi_week
+from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.world.forecast import (BINS_PER_DAY, HistoricalMean, HistoricalQuantile, Persistence, bin_litres, forecast_errors, forecast_run,
+                                    generator_prior)
 
 FORECASTERS = [Persistence(), HistoricalMean(0.25), HistoricalQuantile(0.75)]
 
@@ -75,7 +76,7 @@ def _daily_policy(information: str):
     import jax
 
     from jaxheat.controllers.ppo import PPOPolicy
-    from jaxheat.networks import init_network, make_network
+    from jaxheat.policy.networks import init_network, make_network
     from train.config import PPOConfig
 
     config = PPOConfig(scenario="weeks", information=information, hidden=(16,))
@@ -111,7 +112,7 @@ def test_the_forecast_information_is_the_forecasters_own_run():
     import jax
 
     import jaxheat
-    from jaxheat.env import HISTORY_FORECASTER
+    from jaxheat.episode.env import HISTORY_FORECASTER
 
     params = daily.scenario_params(draw_information="forecast", dt_s=600.0, draw_bin_steps=3)  # 10-minute steps
     draws = np.tile(vdi_week(region=2, season="U"), 2).reshape(-1, 5).sum(1)

@@ -4,8 +4,8 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import jaxheat  # noqa: F401  (registers the env id)
-from jaxheat.gym import HeaterVectorEnv
-from jaxheat.reference import ReferenceHeaterEnv
+from jaxheat.apps.gym import HeaterVectorEnv
+from jaxheat.episode.reference import ReferenceHeaterEnv
 
 
 def test_registered_env_passes_the_gymnasium_checker():

@@ -1,4 +1,4 @@
-"""The heat pump water heater (jaxheat.heatpump): parity with the float64 reference, the
+"""The heat pump water heater (jaxheat.plants.heatpump): parity with the float64 reference, the
 unit's own logic (minimum run time, backup, lockout), COP that depends on the tank, and
 metered energy that the evaluator and the cost follow."""
 
@@ -10,12 +10,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from jaxheat.controllers import LatestStart, Thermostat
-from jaxheat.env import init_state, observe, reset, step
-from jaxheat.evaluate import evaluate
-from jaxheat.heatpump import COMPRESSOR, LOWER, UPPER, HeatPumpModeParams, HeatPumpParams, condenser_weights
-from jaxheat.params import Task, validate_params
-from jaxheat.plant import plant_for
-from jaxheat.reference import ReferenceHeaterEnv, ReferenceHeatPump
+from jaxheat.episode.env import init_state, observe, reset, step
+from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.plants.heatpump import COMPRESSOR, LOWER, UPPER, HeatPumpModeParams, HeatPumpParams, condenser_weights
+from jaxheat.core.params import Task, validate_params
+from jaxheat.plants.base import plant_for
+from jaxheat.episode.reference import ReferenceHeaterEnv, ReferenceHeatPump
 from tests.budget import examples
 
 units = st.fixed_dictionaries(dict(
@@ -131,12 +131,13 @@ def test_in_the_three_action_mode_the_controller_picks_the_device_and_pays_for_i
     state, infos = run(held, [1, 2, 0, 0], 4, t0=50.0)
     assert int(state.plant.device) == COMPRESSOR  # its minimum run, whatever the action
 
-    from jaxheat import daily, scenarios
+    from jaxheat.scenarios import daily
+    from jaxheat import scenarios
     from jaxheat.controllers import HostPolicy
     from jaxheat.controllers.ppo import PPOPolicy
-    from jaxheat.deploy import NumpyPolicy, export_policy
-    from jaxheat.gym import HeaterEnv
-    from jaxheat.networks import init_network, make_network
+    from jaxheat.policy.deploy import NumpyPolicy, export_policy
+    from jaxheat.apps.gym import HeaterEnv
+    from jaxheat.policy.networks import init_network, make_network
     from train import PPOConfig
 
     config = PPOConfig(scenario="jaxheat.scenarios.daily:HEAT_PUMP_MODES")
@@ -195,7 +196,7 @@ def test_a_cold_garage_locks_the_compressor_out_and_the_element_meters_the_heat(
     assert float(observe(params, state)[2]) == pytest.approx(float(garage[0]))  # the observation shows the air
     with pytest.raises(ValueError, match=r"Task.wetbulb_c must be <= the ambient"):
         evaluate(thermostat, params, cold.replace(wetbulb_c=garage + 1.0))
-    from jaxheat.stratified import StratifiedParams
+    from jaxheat.plants.stratified import StratifiedParams
 
     with pytest.raises(ValueError, match=r"Task.wetbulb_c is a condition .* StratifiedParams does not have"):
         evaluate(thermostat, StratifiedParams(continuing=True), cold)

@@ -23,8 +23,8 @@ from jaxheat.apps.home.cli import build_controller, main, replay  # noqa: E402
 from jaxheat.apps.home.config import ConfigError, load_config, parse_config  # noqa: E402
 from jaxheat.apps.home.control import closed_loop  # noqa: E402
 from jaxheat.apps.home.service import ControlService, parse_reading  # noqa: E402
-from jaxheat.params import PARAM_FIELDS, HeaterParams  # noqa: E402
-from jaxheat.reference import ReferenceHeaterEnv  # noqa: E402
+from jaxheat.core.params import PARAM_FIELDS, HeaterParams  # noqa: E402
+from jaxheat.episode.reference import ReferenceHeaterEnv  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 HOME = HeaterParams(mass_kg=150.0, h_w_per_m2_k=2.0 / 1.5, power_on_w=3000.0, ambient_c=18.0)
@@ -199,7 +199,7 @@ def test_a_simulated_day_through_the_broker_equals_the_closed_loop(tmp_path, bro
     assert sum(relays) > 0 and tank.commands[-1] == ("ON" if relays[-1] else "OFF")
     rows = (Path(config.state_dir) / "trace.csv").read_text().splitlines()
     assert rows[0].startswith("time_s,temp_c,relay") and len(rows) == steps + 1
-    from jaxheat.identify import read_trace
+    from jaxheat.plants.identify import read_trace
 
     logged = read_trace(Path(config.state_dir) / "trace.csv")  # the weekly refit reads it as it is
     assert logged["dt_s"] == pytest.approx(DT) and logged["temp_c"].size == steps and logged["missing"] == 0
@@ -375,7 +375,7 @@ def test_config_errors_name_the_key(tmp_path):
 
 def test_an_oracle_policy_is_refused_live_and_runs_in_replay(tmp_path):
     pytest.importorskip("jax")
-    from jaxheat.deploy import export_policy
+    from jaxheat.policy.deploy import export_policy
     from tests.corpus import cases
     from train.checkpoint import load_policy
 
@@ -388,7 +388,7 @@ def test_an_oracle_policy_is_refused_live_and_runs_in_replay(tmp_path):
 
 def test_open_loop_replay_gives_the_policys_own_decisions(tmp_path, capsys):
     pytest.importorskip("jax")
-    from jaxheat.deploy import NumpyPolicy, export_policy
+    from jaxheat.policy.deploy import NumpyPolicy, export_policy
     from tests.corpus import cases
     from train.checkpoint import load_policy
 
@@ -479,12 +479,12 @@ def test_a_replayed_vdi_week_equals_evaluate_of_the_same_guarded_policy(tmp_path
     the same guard (through HostPolicy) on the JAX env's same week meters the same energy
     and serves the same cold litres (to float32's precision)."""
     pytest.importorskip("jax")
-    from jaxheat import daily
+    from jaxheat.scenarios import daily
     from jaxheat.apps.home.cli import replay_week
     from jaxheat.apps.home.control import ControlState
     from jaxheat.controllers import HostPolicy
-    from jaxheat.deploy import export_policy
-    from jaxheat.evaluate import evaluate
+    from jaxheat.policy.deploy import export_policy
+    from jaxheat.evaluation.evaluator import evaluate
     from tests.corpus import cases
     from train.checkpoint import load_policy
 

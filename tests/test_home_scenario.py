@@ -1,4 +1,4 @@
-"""The home scenario (jaxheat.home): any home tank as identified, day-ahead prices, the past draws."""
+"""The home scenario (jaxheat.scenarios.home): any home tank as identified, day-ahead prices, the past draws."""
 
 from __future__ import annotations
 
@@ -10,20 +10,21 @@ import numpy as np
 import pytest
 
 import jaxheat
-from jaxheat import home, scenarios
-from jaxheat.deploy import NumpyPolicy, export_policy
-from jaxheat.evaluate import evaluate
-from jaxheat.features import feature_set, policy_inputs
-from jaxheat.networks import network_observation
+from jaxheat.scenarios import home
+from jaxheat import scenarios
+from jaxheat.policy.deploy import NumpyPolicy, export_policy
+from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.policy.features import feature_set, policy_inputs
+from jaxheat.policy.networks import network_observation
 
 STEPS = 2 * 720  # two days of the held-out pairs: enough to see the history and the prices act
 
 
 def _real_days(n: int):
     """``n`` home tasks on real VDI 4655 weeks (cheap: no households to generate), each on a
-    held-out fortnight of prices in turn, as :func:`jaxheat.home.held_out_tasks` builds them."""
-    from jaxheat import daily
-    from jaxheat.draws import vdi_week
+    held-out fortnight of prices in turn, as :func:`jaxheat.scenarios.home.held_out_tasks` builds them."""
+    from jaxheat.scenarios import daily
+    from jaxheat.world.draws import vdi_week
 
     tasks = daily.day_tasks(np.stack([np.tile(vdi_week(region=1 + i, season="W"), 2) for i in range(n)]))
     bank = home.price_bank(held_out=True)
@@ -40,7 +41,7 @@ def _short(tasks, steps=STEPS):
 
 def _policy(hidden=(16,), seed=3):
     from jaxheat.controllers.ppo import PPOPolicy
-    from jaxheat.networks import init_network, make_network
+    from jaxheat.policy.networks import init_network, make_network
     from train.config import PPOConfig
 
     config = PPOConfig(scenario="home", hidden=hidden)
@@ -90,7 +91,7 @@ def test_the_home_inputs_are_the_same_in_numpy_and_jax():
     tanks = _tanks(3, params, seed=1)
     state, obs = jaxheat.reset(jax.random.key(0), tanks, _short(_real_days(3)))
     state = jax.lax.fori_loop(0, 40, lambda t, s: jaxheat.step(tanks, s, jnp.ones(3, jnp.int32))[0], state)
-    obs = jaxheat.env.observe(tanks, state)
+    obs = jaxheat.episode.env.observe(tanks, state)
     full = network_observation("home", tanks, obs)
     policy, _ = _policy()
     kwargs = dict(features="home", obs_center=policy.obs_center, obs_scale=policy.obs_scale, loss_factor=0.0,
@@ -125,7 +126,7 @@ def test_a_home_policy_reads_prices_and_the_past_but_never_the_draws_to_come(tmp
     cheap_nights = np.asarray(tasks.price) * (1.0 + 0.8 * np.cos(np.arange(np.shape(tasks.price)[-1]) * np.pi / 360))
     _, obs = jaxheat.reset(jax.random.key(0), tank, prices_only.replace(price=np.concatenate([tasks.price, cheap_nights])))
     numpy_policy = NumpyPolicy.load(export_policy(policy, tmp_path / "home.npz"))
-    told = {name: float(np.asarray(getattr(tank, name))[0]) for name in jaxheat.params.PARAM_FIELDS}
+    told = {name: float(np.asarray(getattr(tank, name))[0]) for name in jaxheat.core.params.PARAM_FIELDS}
     logits = numpy_policy.logits(np.asarray(obs), tank=told)
     assert np.abs(logits[0] - logits[1]).max() > 1e-3
 
@@ -141,7 +142,7 @@ def test_an_exported_home_policy_steps_on_prices_and_its_tank_as_the_jax_policy(
     ev = evaluate(policy, tank_params, tasks, trajectory=True, with_optimum=False)
     temps, actions = np.asarray(ev.trajectory["temp_c"][0]), np.asarray(ev.trajectory["action"][0])
     assert 10 < actions.sum() < actions.size - 10  # it switches
-    tank = {name: float(np.asarray(getattr(tank_params, name))[0]) for name in jaxheat.params.PARAM_FIELDS}
+    tank = {name: float(np.asarray(getattr(tank_params, name))[0]) for name in jaxheat.core.params.PARAM_FIELDS}
     draws, price = np.asarray(tasks.draw_l[0]), np.asarray(tasks.price[0])
     carbon = np.asarray(tasks.carbon[0])
     k = home.PRICE_FORECAST_STEPS

@@ -8,7 +8,7 @@ import pytest
 
 import jaxheat
 from jaxheat.controllers import BangBang, HostPolicy
-from jaxheat.evaluate import evaluate
+from jaxheat.evaluation.evaluator import evaluate
 
 
 def numpy_bang_bang(obs):
@@ -104,8 +104,8 @@ class LatestStartNumpy:
 def test_a_host_function_that_fails_mid_run_is_reported_as_its_own_error():
     import jax
 
-    from jaxheat.evaluate import evaluate
-    from jaxheat.params import HeaterParams, TaskDistribution
+    from jaxheat.evaluation.evaluator import evaluate
+    from jaxheat.core.params import HeaterParams, TaskDistribution
 
     calls = []
 
@@ -124,7 +124,7 @@ def test_a_host_function_that_fails_mid_run_is_reported_as_its_own_error():
 def test_an_exported_policy_on_numpy_acts_as_its_jax_checkpoint(tmp_path):
     """``HostPolicy.from_numpy`` (``--controller exported``): the export of a PPO checkpoint
     makes the checkpoint's decisions, and it carries the checkpoint's training domain."""
-    from jaxheat.deploy import NumpyPolicy, export_policy
+    from jaxheat.policy.deploy import NumpyPolicy, export_policy
     from tests.corpus import cases
     from train.checkpoint import load_policy
 

@@ -1,4 +1,4 @@
-"""jaxheat.identify: the tank's constants from its own log, and the CLI round trip."""
+"""jaxheat.plants.identify: the tank's constants from its own log, and the CLI round trip."""
 
 import json
 
@@ -8,8 +8,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from jaxheat.apps.cli import main
-from jaxheat.identify import identify, read_trace, thermostat_log
-from jaxheat.params import HeaterParams
+from jaxheat.episode.reference import thermostat_log
+from jaxheat.plants.identify import identify, read_trace
+from jaxheat.core.params import HeaterParams
 
 DT = 120.0
 

@@ -2,7 +2,7 @@ import os
 
 import pytest
 
-from jaxheat.io import atomic_write, table_text, write_table
+from jaxheat.core.io import atomic_write, table_text, write_table
 
 
 def test_a_failed_write_keeps_the_old_file_and_leaves_no_temp_file(tmp_path):

@@ -9,7 +9,7 @@ from jaxheat import HeaterParams, Task
 from jaxheat.controllers import LatestStart
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner
 from jaxheat.controllers.ucb_mcts import UcbMcts
-from jaxheat.evaluate import evaluate
+from jaxheat.evaluation.evaluator import evaluate
 
 
 @pytest.mark.parametrize("policy, leaf", [("gumbel", "rollout")] + [  # the rest: test budget
@@ -104,7 +104,7 @@ def test_search_builds_exactly_the_tree_and_action_of_the_installed_mctx(policy)
 
     planner = MctsPlanner.create(MctsConfig(num_simulations=48, policy=policy, leaf="rollout",
                                             gumbel_scale=1.0)).prepare(HeaterParams(), 20)
-    states = jaxheat.env.init_state(Task(np.array([20.0, 35.0, 10.0], np.float32), 50.0, np.array([20, 9, 14])))
+    states = jaxheat.episode.env.init_state(Task(np.array([20.0, 35.0, 10.0], np.float32), 50.0, np.array([20, 9, 14])))
     root, recurrent_fn, key = planner.problem(HeaterParams(), states, jax.random.key(1))
     if policy == "gumbel":
         ours = mcts.gumbel_policy(HeaterParams(), key, root, recurrent_fn, 48, gumbel_scale=1.0)

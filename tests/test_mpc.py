@@ -6,10 +6,11 @@ import jax
 import numpy as np
 import pytest
 
-from jaxheat import controllers, daily, home, scenarios
+from jaxheat import controllers, scenarios
+from jaxheat.scenarios import daily, home
 from jaxheat.controllers import ForecastMPC, Optimal
-from jaxheat.draws import vdi_week
-from jaxheat.evaluate import evaluate
+from jaxheat.world.draws import vdi_week
+from jaxheat.evaluation.evaluator import evaluate
 
 DAY = 720
 
@@ -87,7 +88,7 @@ def test_the_mpc_refuses_what_it_cannot_plan():
     with pytest.raises(ValueError, match="plans continuing days"):
         evaluate(ForecastMPC(), scenarios.make("paper").params(), scenarios.make("paper").held_out_tasks(2),
                  with_optimum=False)
-    with pytest.raises(ValueError, match="run it through jaxheat.evaluate"):
+    with pytest.raises(ValueError, match="run it through jaxheat.evaluation.evaluator"):
         ForecastMPC().act(tanks, None, None)
 
 

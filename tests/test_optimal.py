@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 import jaxheat
 from jaxheat import HeaterParams, Task, TaskDistribution
 from jaxheat.controllers import BangBang, Constant, Optimal
-from jaxheat.evaluate import evaluate, optimal_return
+from jaxheat.evaluation.evaluator import evaluate, optimal_return
 
 
 def brute_force_best_return(params: HeaterParams, t0, target, deadline):

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from jaxheat import HeaterParams, Task
 from jaxheat.controllers import ActionSequence, BangBang, LatestStart, Optimal
-from jaxheat.evaluate import evaluate
+from jaxheat.evaluation.evaluator import evaluate
 
 
 def brute_force(params: HeaterParams, t0, target, deadline, price, carbon):

@@ -6,7 +6,7 @@ import pytest
 
 import jaxheat
 from jaxheat import HeaterParams, Task
-from jaxheat.evaluate import evaluate
+from jaxheat.evaluation.evaluator import evaluate
 from jaxheat.controllers import BangBang
 
 
@@ -92,7 +92,7 @@ def test_tasks_outside_liquid_water_or_with_mismatched_signals_are_refused(task,
 
 
 def test_static_fields_are_set_by_override_and_param_file_alike(tmp_path):
-    from jaxheat.params import load_params
+    from jaxheat.core.params import load_params
 
     params = load_params(overrides=["forecast_steps=4", "continuing=true", "draw_forecast_bins=2.0"])
     assert (params.forecast_steps, params.continuing, params.draw_forecast_bins) == (4, True, 2)

@@ -1,4 +1,4 @@
-"""Plant models (jaxheat.plant): the lumped tank is the first part, a new model plugs in
+"""Plant models (jaxheat.plants.base): the lumped tank is the first part, a new model plugs in
 without editing the env, the evaluator sums each model's own energy, and the controllers
 that solve the one-node closed form refuse a model without it, by name."""
 
@@ -13,13 +13,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import jaxheat
-from jaxheat import reward
+from jaxheat.core import reward
 from jaxheat.controllers import BangBang, Constant, LatestStart, Optimal
 from jaxheat.controllers.base import PlanWith, check_requirements
-from jaxheat.env import init_state, step
-from jaxheat.evaluate import evaluate
-from jaxheat.params import HeaterParams, Task
-from jaxheat.plant import LumpedTank, PlantModel, PlantStep, plant_for, register_plant, transition_temp
+from jaxheat.episode.env import init_state, step
+from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.core.params import HeaterParams, Task
+from jaxheat.plants.base import LumpedTank, PlantModel, PlantStep, plant_for, register_plant, transition_temp
 from tests.budget import examples
 
 
@@ -36,7 +36,7 @@ class ConvectiveTank(PlantModel):
     num_actions = 3
 
     def init(self, params, t0_c):
-        return jaxheat.plant.LumpedState(temp_c=jnp.asarray(t0_c, jnp.float32))
+        return jaxheat.plants.base.LumpedState(temp_c=jnp.asarray(t0_c, jnp.float32))
 
     def step(self, params, state, action, draw_l):
         share = jnp.asarray(action, jnp.float32) / 2.0
@@ -47,7 +47,7 @@ class ConvectiveTank(PlantModel):
         elec_wh = params.power_on_w * share * params.dt_s / 3600.0
         out = PlantStep(heat_wh=heat_j / 3600.0, elec_wh=elec_wh, elec_kwh=elec_wh / 1000.0, served_c=state.temp_c,
                         duty=share)
-        return jaxheat.plant.LumpedState(temp_c=temp.astype(jnp.float32)), out
+        return jaxheat.plants.base.LumpedState(temp_c=temp.astype(jnp.float32)), out
 
     def stored_heat_change_wh(self, params, start, end):
         return (end.temp_c - start.temp_c) * params.mass_kg * params.cp_j_per_kg_k / 3600.0
@@ -141,8 +141,8 @@ def test_a_checkpoint_gives_back_the_plant_it_was_trained_on():
 
     import pytest
 
-    from jaxheat.heatpump import HeatPumpModeParams, HeatPumpParams
-    from jaxheat.plant import params_class_name
+    from jaxheat.plants.heatpump import HeatPumpModeParams, HeatPumpParams
+    from jaxheat.plants.base import params_class_name
     from train.checkpoint import CheckpointError, params_of
 
     saved = dataclasses.asdict(HeatPumpModeParams(nodes=6))

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 from jaxheat import scenarios
-from jaxheat.comfort import thermostat_frontier
+from jaxheat.evaluation.comfort import thermostat_frontier
 from jaxheat.controllers import Thermostat
 from jaxheat.controllers.ppo import PPOPolicy
-from jaxheat.evaluate import evaluate
+from jaxheat.evaluation.evaluator import evaluate
 from train import PPOConfig
 from train.loop import held_out_tanks
 from train.trainer import make_train, scenario_distribution, scenario_params
@@ -118,7 +118,7 @@ TARIFF_PLANT_LIMITS = {"tariff-stratified": (3000.0, 0.9), "tariff-heat-pump": (
 def test_a_price_aware_controller_is_cheaper_than_bang_bang_on_each_tariff_plant(name):
     """No optimum solves these plants: cheapest-steps on a one-node model of the plant
     (PlanWith, MPC) is held to bang-bang, on the same nights and targets."""
-    from jaxheat import tariff
+    from jaxheat.scenarios import tariff
     from jaxheat.controllers import BangBang, CheapestSteps, PlanWith
 
     power_w, max_share = TARIFF_PLANT_LIMITS[name]

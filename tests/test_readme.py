@@ -61,8 +61,8 @@ def test_the_deploy_block_runs_as_printed(tmp_path, monkeypatch):
     """'Your own tank' step 5: an exported any-tank policy and an identified tank.json."""
     import json
 
-    from jaxheat.deploy import export_policy
-    from jaxheat.params import PARAM_FIELDS, HeaterParams
+    from jaxheat.policy.deploy import export_policy
+    from jaxheat.core.params import PARAM_FIELDS, HeaterParams
     from tests.corpus import cases
     from train.checkpoint import load_policy
 
@@ -85,7 +85,7 @@ def test_your_own_tank_step_3_scores_a_home_tank_on_home_tasks(tmp_path, capsys)
     import json
 
     from jaxheat.apps.cli import main
-    from jaxheat.params import PARAM_FIELDS, HeaterParams
+    from jaxheat.core.params import PARAM_FIELDS, HeaterParams
 
     home = HeaterParams(mass_kg=150.0, h_w_per_m2_k=2.0 / 1.5, power_on_w=3000.0, ambient_c=18.0)
     (tmp_path / "tank.json").write_text(json.dumps({"params": {n: float(getattr(home, n)) for n in PARAM_FIELDS}}))

@@ -15,9 +15,9 @@ from hypothesis import strategies as st
 
 import jaxheat
 from jaxheat import HeaterParams, Task
-from jaxheat.gym import HeaterEnv
-from jaxheat.params import MAX_LOSS_FACTOR
-from jaxheat.reference import ReferenceHeaterEnv
+from jaxheat.apps.gym import HeaterEnv
+from jaxheat.core.params import MAX_LOSS_FACTOR
+from jaxheat.episode.reference import ReferenceHeaterEnv
 
 physics = st.fixed_dictionaries(
     dict(

@@ -42,8 +42,8 @@ def test_sweep_figures_mark_missed_targets_and_carry_readable_titles(tmp_path):
     from jaxheat import HeaterParams
     from jaxheat.apps.reproduce.figures import figures, fixed_text, heatmaps
     from jaxheat.controllers import Constant, LatestStart, Optimal
-    from jaxheat.evaluate import evaluate
-    from jaxheat.sweeps import TRAJECTORY, paper_points
+    from jaxheat.evaluation.evaluator import evaluate
+    from jaxheat.evaluation.sweeps import TRAJECTORY, paper_points
 
     assert fixed_text({"t0_c": 20.0, "deadline_steps": 60}, 120.0) == "T0 = 20 °C, D = 60 steps (120 min)"
     tasks, labels = paper_points()

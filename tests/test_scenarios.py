@@ -13,8 +13,8 @@ import pytest
 
 from jaxheat import scenarios
 from jaxheat.apps.cli import main
-from jaxheat.features import feature_set_names
-from jaxheat.params import HeaterParams, TaskDistribution
+from jaxheat.policy.features import feature_set_names
+from jaxheat.core.params import HeaterParams, TaskDistribution
 from jaxheat.scenarios import ReproduceSpec, Scenario
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -93,7 +93,7 @@ def toy_held_out(n=None):
 def run_toy(args, ppo, ppo_note, built):
     """The toy scenario's report: the PPO policy and the optimum on its held-out tasks."""
     from jaxheat.controllers import Optimal
-    from jaxheat.evaluate import evaluate
+    from jaxheat.evaluation.evaluator import evaluate
 
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -109,7 +109,7 @@ TOY = Scenario(name="toy", summary="a toy: a 30 L tank, 8-16 steps", params=lamb
                ppo=dict(total_timesteps=20_000, num_envs=32, num_steps=16, num_minibatches=2, chunk_updates=10,
                         eval_tasks=16, hidden=(16, 16)),
                horizon_steps=16,
-               reproduce=ReproduceSpec(run="tests.test_scenarios:run_toy", out_dir="results/toy", mcts_simulations=8))
+               reproduce=ReproduceSpec(report=run_toy, out_dir="results/toy", mcts_simulations=8))
 
 
 @pytest.fixture

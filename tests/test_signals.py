@@ -10,12 +10,12 @@ from tests.budget import examples
 from hypothesis import strategies as st
 
 import jaxheat
-import jaxheat.gym  # noqa: F401  (jaxheat.gym.HeaterVectorEnv below; gymnasium.make imports it only lazily)
+import jaxheat.apps.gym  # noqa: F401  (jaxheat.apps.gym.HeaterVectorEnv below; gymnasium.make imports it only lazily)
 from jaxheat import HeaterParams, Task, TaskDistribution
 from jaxheat.controllers import BangBang, LatestStart, Optimal
-from jaxheat.evaluate import evaluate
-from jaxheat.reference import ReferenceHeaterEnv
-from jaxheat.signals import SignalBank, daily_starts, load_de_2018, peak_window, two_rate_night, windows
+from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.episode.reference import ReferenceHeaterEnv
+from jaxheat.world.signals import SignalBank, daily_starts, load_de_2018, peak_window, two_rate_night, windows
 
 
 def test_flat_signals_give_the_paper_results_bit_for_bit():
@@ -145,7 +145,7 @@ def test_gym_draws_signals_from_a_bank_and_takes_them_as_reset_options():
 
 def test_vector_env_with_signals_matches_single_envs():
     price = np.random.default_rng(0).uniform(0, 1, 30).astype(np.float32)
-    vec = jaxheat.gym.HeaterVectorEnv(num_envs=3, t0_c=20.0, target_c=50.0, deadline_steps=30, price=price,
+    vec = jaxheat.apps.gym.HeaterVectorEnv(num_envs=3, t0_c=20.0, target_c=50.0, deadline_steps=30, price=price,
                                       w_cost=1.0, forecast_steps=1)
     obs, _ = vec.reset(seed=0)
     np.testing.assert_allclose(obs[:, 4], price[0])

@@ -1,4 +1,4 @@
-"""The stratified tank (jaxheat.stratified): one node is the paper's lumped tank bit for bit,
+"""The stratified tank (jaxheat.plants.stratified): one node is the paper's lumped tank bit for bit,
 n nodes agree with the float64 reference step by step, heat is conserved, plug flow and
 inversion mixing do what docs/plants.md says, and bad fields are refused by name."""
 
@@ -10,14 +10,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from jaxheat.controllers import BangBang, Optimal, PlanWith, Thermostat
-from jaxheat.env import init_state, reset, step
-from jaxheat.evaluate import evaluate
-from jaxheat.params import HeaterParams, Task, validate_params
-from jaxheat.reference import ReferenceHeaterEnv, ReferenceStratifiedTank
+from jaxheat.episode.env import init_state, reset, step
+from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.core.params import HeaterParams, Task, validate_params
+from jaxheat.episode.reference import ReferenceHeaterEnv, ReferenceStratifiedTank
 from jaxheat.scenarios import paper
-from jaxheat.plant import plant_for
-from jaxheat.stratified import (StratifiedParams, mix_inversions, node_capacity_j_per_k, node_loss_w_per_k, plug_flow,
-                                served_temp_c)
+from jaxheat.plants.base import plant_for
+from jaxheat.plants.stratified import (StratifiedParams, mix_inversions, node_capacity_j_per_k, node_loss_w_per_k, plug_flow, served_temp_c)
 from tests.budget import examples
 
 

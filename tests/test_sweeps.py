@@ -7,8 +7,8 @@ import pytest
 
 from jaxheat import HeaterParams
 from jaxheat.controllers import BangBang, Optimal
-from jaxheat.evaluate import evaluate
-from jaxheat.sweeps import grid, paper_points, parse_range
+from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.evaluation.sweeps import grid, paper_points, parse_range
 
 
 def test_paper_presets_hold_the_papers_fifteen_points():
@@ -52,7 +52,7 @@ def test_table_figures_equal_design_numbers():
 SHARDED = """
 import jax, numpy as np, jaxheat
 from jaxheat.controllers import BangBang, Optimal
-from jaxheat.evaluate import evaluate
+from jaxheat.evaluation.evaluator import evaluate
 assert jax.device_count() == 2, jax.devices()
 tasks = jaxheat.TaskDistribution().sample(jax.random.key(0), (37,))
 masses = jaxheat.HeaterParams(mass_kg=np.linspace(30, 300, 41).astype(np.float32))  # a tank per episode

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from jaxheat.apps.cli import main
-from jaxheat.deploy import NumpyPolicy
+from jaxheat.policy.deploy import NumpyPolicy
 from train import checkpoint
 
 TINY_FLAGS = ["--total-timesteps", "384", "--num-envs", "32", "--num-steps", "8", "--num-minibatches", "4",

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from jaxheat.apps.cli import main
-from jaxheat.io import FolderInUse, folder_lock
+from jaxheat.core.io import FolderInUse, folder_lock
 from train import checkpoint
 from train.config import PPOConfig
 from train.loop import TrainingDiverged, train_run
@@ -85,7 +85,7 @@ def test_a_locked_run_folder_is_refused_by_another_process(tmp_path):
     run = tmp_path / "runs" / "same"
     holder = subprocess.Popen([sys.executable, "-c", f"""
 import time
-from jaxheat.io import folder_lock
+from jaxheat.core.io import folder_lock
 with folder_lock({str(run)!r}):
     print("locked", flush=True)
     time.sleep(60)

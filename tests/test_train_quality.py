@@ -10,7 +10,7 @@ import pytest
 
 import jaxheat
 from jaxheat.controllers import Optimal
-from jaxheat.evaluate import evaluate
+from jaxheat.evaluation.evaluator import evaluate
 from train import PPOConfig
 from train.loop import held_out_tasks, train_run
 

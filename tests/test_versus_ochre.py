@@ -4,7 +4,7 @@ checked against OCHRE's committed outputs (tests/data/ochre_reference.npz) witho
 import numpy as np
 import pytest
 
-from jaxheat import versus_ochre as vs
+from jaxheat.evaluation import versus_ochre as vs
 
 # (case, model, nodes) -> the figures measured when the reference set was made, 2026-12-16
 MEASURED = {

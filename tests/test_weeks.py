@@ -3,10 +3,11 @@
 import numpy as np
 import pytest
 
-from jaxheat import controllers, daily
+from jaxheat import controllers
+from jaxheat.scenarios import daily
 from jaxheat.apps.cli import main
 from jaxheat.apps.reproduce.weeks_scenario import score_weeks, targets
-from jaxheat.draws import vdi_week
+from jaxheat.world.draws import vdi_week
 from train.config import PPOConfig
 
 
@@ -66,8 +67,8 @@ def test_the_gym_env_shows_the_history_in_a_space_that_holds_it():
 
     import jaxheat  # noqa: F401  (registers the envs)
 
-    from jaxheat.env import HISTORY_DAY_BINS
-    from jaxheat.features import HISTORY_PAST_BINS
+    from jaxheat.episode.env import HISTORY_DAY_BINS
+    from jaxheat.policy.features import HISTORY_PAST_BINS
 
     assert HISTORY_PAST_BINS == HISTORY_DAY_BINS  # the features (NumPy alone) read what the env shows
     env = gym.make("jaxheat/DailyHeater-v0", draw_information="history")

@@ -6,10 +6,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxheat.env import init_state, observe, step
-from jaxheat.params import HeaterParams, Task
-from jaxheat.wrappers import (EpisodeParamsState, auto_reset, episode_params_step, start_auto_reset, tally,
-                              tally_step)
+from jaxheat.episode.env import init_state, observe, step
+from jaxheat.core.params import HeaterParams, Task
+from jaxheat.episode.wrappers import (EpisodeParamsState, auto_reset, episode_params_step, start_auto_reset, tally, tally_step)
 
 PARAMS = HeaterParams()
 

@@ -26,13 +26,13 @@ import numpy as np
 import optax
 from flax import serialization
 
-import jaxheat
+from jaxheat.core.version import __version__
 from jaxheat import scenarios
 from jaxheat.controllers.ppo import PPOPolicy
-from jaxheat.env import upgrade_state_dict
-from jaxheat.io import atomic_write_bytes
-from jaxheat.params import HeaterParams, validate_params
-from jaxheat.plant import params_class
+from jaxheat.episode.env import upgrade_state_dict
+from jaxheat.core.io import atomic_write_bytes
+from jaxheat.core.params import HeaterParams, validate_params
+from jaxheat.plants.base import params_class
 from train.config import PPOConfig
 
 FORMAT = "jaxheat-ppo-checkpoint/2"
@@ -45,7 +45,7 @@ class CheckpointError(ValueError):
 
 
 def versions() -> dict[str, str]:
-    return {"jaxheat": jaxheat.__version__, "jax": jax.__version__, "flax": flax.__version__,
+    return {"jaxheat": __version__, "jax": jax.__version__, "flax": flax.__version__,
             "optax": optax.__version__, "numpy": np.__version__, "python": platform.python_version()}
 
 

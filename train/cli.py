@@ -8,9 +8,9 @@ import sys
 from pathlib import Path
 
 from jaxheat import scenarios
-from jaxheat.deploy import export_policy
-from jaxheat.io import FolderInUse, check_output_path, os_error_text
-from jaxheat.params import params_from_overrides
+from jaxheat.policy.deploy import export_policy
+from jaxheat.core.io import FolderInUse, check_output_path, os_error_text
+from jaxheat.core.params import params_from_overrides
 from train import checkpoint
 from train.checkpoint import CheckpointError, load_policy
 from train.config import BASE_DEFAULTS, SPECS, PPOConfig, parse_field, read_config_file, scenario_defaults
@@ -188,7 +188,7 @@ def cmd_train(args) -> int:
 
 
 def add_export_parser(sub) -> None:
-    p = sub.add_parser("export", help="write a trained policy as plain arrays (.npz) for jaxheat.deploy",
+    p = sub.add_parser("export", help="write a trained policy as plain arrays (.npz) for jaxheat.policy.deploy",
                        formatter_class=HelpFormatter)
     p.add_argument("--checkpoint", required=True, help="run folder or checkpoint file")
     p.add_argument("--out", required=True, help="output .npz path")
@@ -205,7 +205,7 @@ def cmd_export(args) -> int:
         raise SystemExit(f"error: {err}") from None
     except OSError as err:
         raise SystemExit(f"error: {os_error_text(err)}") from None
-    print(f"wrote {path} (actor MLP {list(policy.hidden)}; load with jaxheat.deploy.NumpyPolicy.load)")
+    print(f"wrote {path} (actor MLP {list(policy.hidden)}; load with jaxheat.policy.deploy.NumpyPolicy.load)")
     return 0
 
 

@@ -21,9 +21,9 @@ from pathlib import Path
 from typing import Any
 
 from jaxheat import scenarios
-from jaxheat.features import feature_set, feature_set_names, features_for_information
-from jaxheat.params import DRAW_INFORMATION
-from jaxheat.networks import OBS_CENTER, OBS_SCALE
+from jaxheat.policy.features import feature_set, feature_set_names, features_for_information
+from jaxheat.core.params import DRAW_INFORMATION
+from jaxheat.policy.networks import OBS_CENTER, OBS_SCALE
 
 SHAPINGS = ("none", "heat", "draws", "stored")
 
@@ -83,7 +83,7 @@ SPECS: dict[str, Spec] = {
     "obs_center": Spec((float,), "observation normalisation (obs - center) / scale: center of T, target, Ta, steps left",
                        length=4),
     "obs_scale": Spec((float,), "scale of T, target, Ta, steps left (> 0)", 0, math.inf, open_lo=True, length=4),
-    "features": Spec(str, "network inputs (jaxheat.features); auto: the scenario's (tank with --tanks wide)",
+    "features": Spec(str, "network inputs (jaxheat.policy.features); auto: the scenario's (tank with --tanks wide)",
                      choices=feature_set_names() + ("auto",)),
     "information": Spec(str, "what the policy knows of the draws: oracle (the task's own draws ahead: a bound), history "
                              "(the past only: the last 24 h and a week ago in half hours) or forecast (a forecaster's "

@@ -17,10 +17,10 @@ from jaxheat import scenarios
 from jaxheat.controllers.ppo import PPOPolicy
 from jaxheat.controllers.base import check_requirements
 from jaxheat.controllers.optimal import Optimal
-from jaxheat.evaluate import Evaluation, evaluate
-from jaxheat.params import HeaterParams, Task
-from jaxheat.plant import params_class_name
-from jaxheat.io import atomic_write_text, folder_lock, remove_stale_temp_files, write_table
+from jaxheat.evaluation.evaluator import Evaluation, evaluate
+from jaxheat.core.params import HeaterParams, Task
+from jaxheat.plants.base import params_class_name
+from jaxheat.core.io import atomic_write_text, folder_lock, remove_stale_temp_files, write_table
 from train import checkpoint
 from train.config import BASE_DEFAULTS, PPOConfig
 from train.trainer import METRIC_NAMES, make_trainer, scenario_distribution
@@ -145,7 +145,7 @@ def train_run(config: PPOConfig, run_dir: str | Path, resume: bool = False, prog
               params: HeaterParams = HeaterParams(), stop_after_chunks: int | None = None) -> dict:
     """Train (or continue) the run in ``run_dir``; returns the final evaluation summary.
 
-    The folder is locked for the whole call (:func:`jaxheat.io.folder_lock`): a second
+    The folder is locked for the whole call (:func:`jaxheat.core.io.folder_lock`): a second
     process training into it gets ``FolderInUse``. Training stops with
     :class:`TrainingDiverged` the first time a loss or a parameter is non-finite, before
     that chunk is saved, so the last good checkpoint stays. ``stop_after_chunks`` ends

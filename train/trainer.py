@@ -9,7 +9,7 @@ give identical parameters. The envs are stepped by :func:`jaxheat.rollout` with 
 library's auto-reset and tally wrappers: a new task is drawn wherever an episode ends.
 With a tank set that draws a tank per episode (``config.tanks``, e.g. "wide", or
 ``tanks=``) a new tank is drawn with it, and each env steps with its own params
-(``jaxheat.wrappers.episode_params_step``). The scenario (``config.scenario``, from
+(``jaxheat.episode.wrappers.episode_params_step``). The scenario (``config.scenario``, from
 :mod:`jaxheat.scenarios`) gives the params, the tasks and the tank set; the trainer knows
 none by name.
 """
@@ -24,15 +24,14 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from jaxheat.env import draw_forecast, init_state, observe, step
-from jaxheat.features import draw_shortfall, feature_set
-from jaxheat.networks import ActorCritic, init_network, make_network, network_observation
+from jaxheat.episode.env import draw_forecast, init_state, observe, step
+from jaxheat.policy.features import draw_shortfall, feature_set
+from jaxheat.policy.networks import ActorCritic, init_network, make_network, network_observation
 from jaxheat import scenarios
-from jaxheat.params import HeaterParams, TankDistribution, TaskDistribution, load_params
-from jaxheat.loop import Step, rollout
-from jaxheat.physics import heat_needed_c
-from jaxheat.wrappers import (AutoResetState, EpisodeParamsState, auto_reset, episode_params_step, start_auto_reset,
-                              tally, tally_step)
+from jaxheat.core.params import HeaterParams, TankDistribution, TaskDistribution, load_params
+from jaxheat.episode.loop import Step, rollout
+from jaxheat.plants.physics import heat_needed_c
+from jaxheat.episode.wrappers import (AutoResetState, EpisodeParamsState, auto_reset, episode_params_step, start_auto_reset, tally, tally_step)
 from train.config import PPOConfig
 from train.losses import gae, ppo_loss
 
@@ -75,7 +74,7 @@ SHORTFALL_LITRES = 30.0  # the draw potential weighs each degC of shortfall as t
 
 def draw_potential(params: HeaterParams, state, recovery: bool = True) -> jax.Array:
     """Phi(s) = -30 L * w_comfort * max(0, shortfall): the comfort penalty of a typical draw
-    served the just-in-time shortfall (:func:`jaxheat.features.draw_shortfall`) too cold.
+    served the just-in-time shortfall (:func:`jaxheat.policy.features.draw_shortfall`) too cold.
     Heating while the tank lacks heat for the draws ahead then pays at once; shaping with
     ``gamma*Phi(s') - Phi(s)`` keeps the optimal policy. Without ``recovery`` (shaping
     "stored") the shortfall counts no heating before the draws: the heat the tank must hold

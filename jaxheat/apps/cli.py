@@ -12,16 +12,17 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from jaxheat import __version__, scenarios
+from jaxheat import scenarios
+from jaxheat.core.version import __version__
 from jaxheat.apps import registry
 from jaxheat.apps.fleet_cli import add_fleet_parser
 from jaxheat.apps.registry import count
 from jaxheat.apps.reproduce import add_reproduce_parser
-from jaxheat.evaluate import MEMORY_ENV, evaluate, memory_plan
-from jaxheat.identify import identify, read_trace
-from jaxheat.io import atomic_write_text, check_output_path, os_error_text, totals_text, trajectory_text, write_table
+from jaxheat.evaluation.evaluator import MEMORY_ENV, evaluate, memory_plan
+from jaxheat.plants.identify import identify, read_trace
+from jaxheat.core.io import (atomic_write_text, check_output_path, os_error_text, totals_text, trajectory_text, write_table)
 from jaxheat.controllers.base import KNOWLEDGE, as_controller
-from jaxheat.params import DRAW_INFORMATION, PARAM_FIELDS, Task, load_params, validate_params, validate_task
+from jaxheat.core.params import DRAW_INFORMATION, PARAM_FIELDS, Task, load_params, validate_params, validate_task
 from train.cli import HelpFormatter, add_export_parser, add_train_parser
 
 CONTROLLERS = tuple(registry.CONTROLLERS)
@@ -327,7 +328,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("identify", help="fit a tank's loss factor, heat rise and ambient from a logged trace",
                        description="Fit loss_factor, heat_rise_c and (unless given) ambient_c from a CSV trace of "
-                                   "temperature samples and relay states at a fixed dt (jaxheat.identify), and write "
+                                   "temperature samples and relay states at a fixed dt (jaxheat.plants.identify), and write "
                                    "HeaterParams for --param-file.", formatter_class=HelpFormatter)
     p.add_argument("trace", help="CSV with a header: temp_c, relay (0/1), optional ambient_c and time_s (seconds "
                                  "or ISO 8601 timestamps); separated by , ; or a tab; empty or nan cells are "

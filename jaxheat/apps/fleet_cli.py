@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxheat.fleet import (BANDS, CONTROLLERS, UNIT_W, build_controller, cold_litres_bound, compare_runs,
-                           fleet_signals, make_fleet, parse_event, run_fleet)
-from jaxheat.io import atomic_write, atomic_write_text, check_output_path
+from jaxheat.fleet.run import (BANDS, CONTROLLERS, UNIT_W, build_controller, cold_litres_bound, compare_runs, fleet_signals, make_fleet,
+                               parse_event, run_fleet)
+from jaxheat.core.io import atomic_write, atomic_write_text, check_output_path
 
 
 def _hours(text: str) -> tuple[float, float]:

@@ -61,7 +61,7 @@ OPTIONS = {option.dest: option for option in (
     Option("--rollouts", count, _MCTS["num_rollouts"], "random rollouts per leaf (--leaf random)"),
     Option("--max-depth", count, _MCTS["max_depth"], "MCTS maximum search depth (default: no limit)"),
     Option("--comfort-margin", float, _MPC["comfort_margin_c"],
-           "for --controller mpc: degC it plans above t_min_c (the home report uses jaxheat.home.MPC_MARGIN_C, "
+           "for --controller mpc: degC it plans above t_min_c (the home report uses jaxheat.scenarios.home.MPC_MARGIN_C, "
            "32, chosen on training pairs)"),
     Option("--horizon-steps", count, _MPC["horizon_steps"], "for --controller mpc: steps each plan looks ahead"),
     Option("--replan-steps", count, _MPC["replan_steps"], "for --controller mpc: steps between its plans"),
@@ -84,7 +84,7 @@ def _ppo(options: dict):
 def _exported(options: dict):
     """An exported policy on NumPy, as ``jaxheat control`` runs it (through HostPolicy). One
     that serves any tank reads the evaluated params as its tank (``options["one_tank"]``)."""
-    from jaxheat.deploy import NumpyPolicy
+    from jaxheat.policy.deploy import NumpyPolicy
 
     if not options.get("policy"):
         raise ValueError("--controller exported needs --policy, a policy.npz written by `jaxheat export`")

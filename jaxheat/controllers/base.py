@@ -28,15 +28,15 @@ hook                      meaning                                               
                           (``continuing``: on continuing days)
 ``signal_memory_bytes``   more of both when the tasks carry signals                 (0, 0)
 ``outside_domain``        why ``params`` lie outside what it was trained on           None
-                          (:mod:`jaxheat.domain`), or None
+                          (:mod:`jaxheat.policy.domain`), or None
 ``failure``               the exception its host code raised during a rollout        None
                           (``HostPolicy``), reported instead of XLA's runtime error
 ``knows``                 what it knows of the draws, for the tables:               "oracle"
                           ``knows(params)`` is "present" (none: it reads the
                           sensor), "oracle" (the task's own draws ahead: all an
                           undeclared controller could read), "history" or
-                          "forecast" (:data:`jaxheat.params.DRAW_INFORMATION`)
-``blockable``             its episodes may run in blocks (:mod:`jaxheat.loop`):      True
+                          "forecast" (:data:`jaxheat.core.params.DRAW_INFORMATION`)
+``blockable``             its episodes may run in blocks (:mod:`jaxheat.episode.loop`):      True
                           each episode's actions do not depend on the others'
                           (False: host code, which sees whole steps; the mctx
                           search)
@@ -57,20 +57,20 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxheat.env import EnvState, observed_draw_forecast, step
-from jaxheat.features import cheaper_shortfall, draw_shortfall
-from jaxheat.params import DRAW_INFORMATION, HeaterParams, batch_axes, task_conditions, validate_params
-from jaxheat.physics import heat_needed_c, latest_start_on
-from jaxheat.plant import plant_for
-from jaxheat.reward import params_step_cost
-from jaxheat.loop import map_blocks, resolve_block_size, rollout
-from jaxheat.wrappers import TallyState, tally, tally_step
+from jaxheat.episode.env import EnvState, observed_draw_forecast, step
+from jaxheat.policy.features import cheaper_shortfall, draw_shortfall
+from jaxheat.core.params import DRAW_INFORMATION, HeaterParams, batch_axes, task_conditions, validate_params
+from jaxheat.plants.physics import heat_needed_c, latest_start_on
+from jaxheat.plants.base import plant_for
+from jaxheat.core.reward import params_step_cost
+from jaxheat.episode.loop import map_blocks, resolve_block_size, rollout
+from jaxheat.episode.wrappers import TallyState, tally, tally_step
 
 
 # Capabilities a controller may require of the params: name -> (test, what it means).
 REQUIREMENTS = {
     "closed_form": (lambda params: "closed_form" in plant_for(params).capabilities,
-                    "a plant model with the one-node closed form of jaxheat.physics (the lumped tank, "
+                    "a plant model with the one-node closed form of jaxheat.plants.physics (the lumped tank, "
                     "HeaterParams); this plant is "),
     "draw_forecast": (lambda params: params.draw_forecast_bins >= 1,
                       "a draw forecast in the observation (HeaterParams.draw_forecast_bins >= 1; "
@@ -177,8 +177,8 @@ def rollout_controller(controller, params: HeaterParams, states: EnvState, keys:
     at step t. A deterministic one (``stochastic = False``) gets the keys unchanged, so no
     per-step key is derived (XLA does not remove unused threefry calls, which would cost
     more than the whole step). ``record`` and ``stop`` are passed to the rollout, whose
-    state is a :class:`jaxheat.wrappers.TallyState` (``count_on_steps``: see ``tally_step``).
-    ``block_size`` (:mod:`jaxheat.loop`): episodes run in blocks, each prepared
+    state is a :class:`jaxheat.episode.wrappers.TallyState` (``count_on_steps``: see ``tally_step``).
+    ``block_size`` (:mod:`jaxheat.episode.loop`): episodes run in blocks, each prepared
     (``prepare_episodes``) and rolled out on its own, unless the controller is not
     ``blockable``; the results are the same bit for bit.
     """
@@ -358,11 +358,11 @@ class Thermostat(Stateless):
 class JustInTime(Stateless):
     """Draw-aware heuristic for a day with a draw forecast: heat only while the draws of the
     next hours (the observation's ``draw_forecast_bins``) need a hotter tank than now, by
-    :func:`jaxheat.features.draw_shortfall` (each bin's draws taken at its start; the task's
+    :func:`jaxheat.policy.features.draw_shortfall` (each bin's draws taken at its start; the task's
     ``target_c`` is the temperature they need, ``margin_c`` more). It plans for what it can
     see, so it needs ``params.draw_forecast_bins >= 1``: the task's own draws under
     ``draw_information = "oracle"``, else the forecaster's from the history alone
-    (:func:`jaxheat.env.observed_draw_forecast`).
+    (:func:`jaxheat.episode.env.observed_draw_forecast`).
     """
 
     margin_c: float = 0.5
@@ -458,7 +458,7 @@ class PlanWith(Delegating):
 @struct.dataclass
 class Informed(Delegating):
     """``controller`` knowing the draws as ``information`` says (one of
-    :data:`jaxheat.params.DRAW_INFORMATION`), whatever the env's params show: "oracle" the
+    :data:`jaxheat.core.params.DRAW_INFORMATION`), whatever the env's params show: "oracle" the
     task's own draws ahead, "forecast" (or "history") the forecaster's from the past. The
     env must keep a history for the past-only modes (params of the weeks scenario, or any
     with ``draw_information`` "history" or "forecast"). E.g. just-in-time on the oracle

@@ -22,8 +22,8 @@ import numpy as np
 from flax import struct
 
 from jaxheat.controllers.base import ControllerBase, act_one
-from jaxheat.env import observe
-from jaxheat.plant import actions_text
+from jaxheat.episode.env import observe
+from jaxheat.plants.base import actions_text
 
 PROBE = np.array([[20.0, 60.0, 20.0, 60.0], [55.0, 60.0, 20.0, 5.0]], np.float32)
 
@@ -78,7 +78,7 @@ class HostPolicy(ControllerBase):
 
     @classmethod
     def from_numpy(cls, policy, tank=None) -> "HostPolicy":
-        """An exported policy (:class:`jaxheat.deploy.NumpyPolicy`) on the host, reading the
+        """An exported policy (:class:`jaxheat.policy.deploy.NumpyPolicy`) on the host, reading the
         whole observation it was trained on; ``tank`` (HeaterParams fields) for a policy that
         serves any tank. Its training domain is checked by the evaluator (``outside_domain``)."""
         if policy.feature_set.episode_tank and tank is None:

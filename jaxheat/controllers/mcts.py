@@ -28,11 +28,11 @@ from flax import struct
 from mctx import Tree
 
 from jaxheat.controllers.base import ControllerBase, LatestStart, act_one, as_controller, rollout_controller
-from jaxheat.env import step
-from jaxheat.plant import plant_for
-from jaxheat.params import batch_axes
-from jaxheat.loop import rollout
-from jaxheat.wrappers import tally, tally_step
+from jaxheat.episode.env import step
+from jaxheat.plants.base import plant_for
+from jaxheat.core.params import batch_axes
+from jaxheat.episode.loop import rollout
+from jaxheat.episode.wrappers import tally, tally_step
 
 POLICIES = ("gumbel", "muzero")
 NUM_ACTIONS = 2

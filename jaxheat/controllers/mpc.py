@@ -10,8 +10,8 @@ know. Every ``replan_steps`` steps (an hour), at step h, it plans the next
 on
 
 * the prices and carbon of those steps (known),
-* the draws the ``forecaster`` (:mod:`jaxheat.forecast`; by default the one behind the
-  ``"forecast"`` information, :data:`jaxheat.env.HISTORY_FORECASTER`) predicts at h from the
+* the draws the ``forecaster`` (:mod:`jaxheat.world.forecast`; by default the one behind the
+  ``"forecast"`` information, :data:`jaxheat.episode.env.HISTORY_FORECASTER`) predicts at h from the
   half hours before h alone, each half hour's litres spread evenly over its steps,
 * the optimum's end value at the horizon: heat below the episode's start temperature paid
   back at the horizon's mean on-step cost (:func:`temperature_dp.end_value`).
@@ -35,12 +35,12 @@ from flax import struct
 from jaxheat.controllers.base import ControllerBase
 from jaxheat.controllers.temperature_dp import (Grid, backward_values, end_value, plan_steps, step_q_values,
                                                 temperature_grid)
-from jaxheat.env import HISTORY_FORECASTER, EnvState
-from jaxheat.forecast import BINS_PER_DAY, forecasts_ahead, generator_prior
-from jaxheat.params import HeaterParams, batch_axes
+from jaxheat.episode.env import HISTORY_FORECASTER, EnvState
+from jaxheat.world.forecast import BINS_PER_DAY, forecasts_ahead, generator_prior
+from jaxheat.core.params import HeaterParams, batch_axes
 
 
-NOT_PREPARED = ("ForecastMPC plans whole episodes: run it through jaxheat.evaluate (it calls prepare_episodes "
+NOT_PREPARED = ("ForecastMPC plans whole episodes: run it through jaxheat.evaluation.evaluator (it calls prepare_episodes "
                 "before the first step)")
 
 

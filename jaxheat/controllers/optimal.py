@@ -49,10 +49,10 @@ from flax import struct
 
 from jaxheat.controllers.base import ControllerBase
 from jaxheat.controllers.temperature_dp import plan_memory_bytes, temperature_plan
-from jaxheat.env import EnvState
-from jaxheat.params import HeaterParams, batch_axes
-from jaxheat.physics import heat_needed_c
-from jaxheat.reward import energy_cost, on_step_cost, params_step_cost
+from jaxheat.episode.env import EnvState
+from jaxheat.core.params import HeaterParams, batch_axes
+from jaxheat.plants.physics import heat_needed_c
+from jaxheat.core.reward import energy_cost, on_step_cost, params_step_cost
 
 
 def _lookup(values, row, y, y_top, beta):
@@ -296,7 +296,7 @@ class Optimal(ControllerBase):
     def _require(self):
         if self.values is None:
             raise ValueError("Optimal controller is not prepared: call .prepare(params, num_steps) first "
-                             "(jaxheat.evaluate does this for you)")
+                             "(jaxheat.evaluation.evaluator does this for you)")
 
     def value(self, params, temp_c, target_c, steps_left):
         """Grid value V_s(y) of the state (the best return still obtainable)."""
@@ -316,7 +316,7 @@ class Optimal(ControllerBase):
         self._require()
         if state.price.shape[-1] > 1 or state.carbon.shape[-1] > 1 or state.draw_l.shape[-1] > 0 or params.continuing:
             raise ValueError("Optimal.act plans one episode at a time only for flat signals and no draws; with "
-                             "price, carbon or draw signals, or a continuing task, run it through jaxheat.evaluate "
+                             "price, carbon or draw signals, or a continuing task, run it through jaxheat.evaluation.evaluator "
                              "(it plans each episode)")
         steps_left = jnp.clip(state.deadline_steps - state.time_step, 1, self.values.shape[0] - 1)
         y = heat_needed(params, state.temp_c, state.target_c, steps_left)

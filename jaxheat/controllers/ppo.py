@@ -10,11 +10,11 @@ from flax import struct
 
 from jaxheat.controllers.base import Stateless
 from jaxheat import scenarios
-from jaxheat.domain import RANGE_FIELDS, outside_domain
-from jaxheat.env import observe
-from jaxheat.features import feature_set
-from jaxheat.params import PARAM_FIELDS, HeaterParams
-from jaxheat.networks import NETWORK_FIELDS, OBS_CENTER, OBS_SCALE, ActorCritic, make_network, network_observation
+from jaxheat.policy.domain import RANGE_FIELDS, outside_domain
+from jaxheat.episode.env import observe
+from jaxheat.policy.features import feature_set
+from jaxheat.core.params import PARAM_FIELDS, HeaterParams
+from jaxheat.policy.networks import (NETWORK_FIELDS, OBS_CENTER, OBS_SCALE, ActorCritic, make_network, network_observation)
 
 _DEFAULT = ActorCritic()
 
@@ -26,12 +26,12 @@ class PPOPolicy(Stateless):
     With ``features="physics"``, ``loss_factor`` and ``heat_rise_c`` are those of the tank
     the policy was trained on (its input features use them, whatever tank it acts on).
     With ``features="tank"`` it reads the constants of the params it is given at act time,
-    so one policy serves any tank (per-episode params in :func:`jaxheat.evaluate`).
+    so one policy serves any tank (per-episode params in :func:`jaxheat.evaluation.evaluator`).
     With ``features="tariff"`` it reads a forecast of ``forecast_steps`` of the task's
     signals and weighs them by the ``costs`` of the params it was trained with.
     """
 
-    network: Any  # flax params of jaxheat.networks.ActorCritic
+    network: Any  # flax params of jaxheat.policy.networks.ActorCritic
     hidden: tuple[int, ...] = struct.field(pytree_node=False, default=(64, 64))
     reward_scale: float = struct.field(pytree_node=False, default=1.0)  # the trainer's; undone in value()
     obs_center: tuple[float, ...] = struct.field(pytree_node=False, default=OBS_CENTER)
@@ -50,7 +50,7 @@ class PPOPolicy(Stateless):
 
     @property
     def domain(self) -> dict | None:
-        """What it was trained on (:mod:`jaxheat.domain`): scenario, tank set, the training
+        """What it was trained on (:mod:`jaxheat.policy.domain`): scenario, tank set, the training
         params and, for a tank per episode, the tanks' range; None when it does not say."""
         if self.trained_params is None:
             return None

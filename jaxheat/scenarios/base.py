@@ -2,7 +2,7 @@
 
 A scenario is data and small functions, in the Jumanji way: its task generator (a
 ``TaskDistribution``) and its params (whose reward weights are its reward terms,
-:mod:`jaxheat.reward`) are injected, and everything above the core reads them from here
+:mod:`jaxheat.core.reward`) are injected, and everything above the core reads them from here
 instead of comparing names.
 """
 
@@ -12,7 +12,7 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
 
-from jaxheat.params import HeaterParams, Task, TankDistribution, TaskDistribution
+from jaxheat.core.params import HeaterParams, Task, TankDistribution, TaskDistribution
 
 
 @dataclass(frozen=True)
@@ -56,13 +56,15 @@ class TankSet:
 class ReproduceSpec:
     """What ``jaxheat reproduce --scenario S`` runs after training (or loading) PPO.
 
-    ``run`` is ``"module:function"`` (the apps layer loads it): ``function(args, ppo, note)``
-    writes the report into ``args.out`` and returns the exit code. ``ppo`` adds to the
-    scenario's PPO recipe for the reproduction (e.g. how often to evaluate);
+    ``report`` writes the report: ``report(args, ppo, note, built)`` writes it into
+    ``args.out`` and returns the exit code. It is that function itself (a scenario of your
+    own), or the name of one the apps register (:func:`jaxheat.apps.reproduce.register_report`:
+    the built-in reports sit above the scenarios, which do not import them). ``ppo`` adds to
+    the scenario's PPO recipe for the reproduction (e.g. how often to evaluate);
     ``check(args)`` validates scenario-specific flags before anything runs.
     """
 
-    run: str
+    report: str | Callable[..., int]
     out_dir: str
     mcts_simulations: int = 256
     ppo: Mapping[str, Any] = field(default_factory=dict)
@@ -132,7 +134,7 @@ class Scenario:
         """``ValueError`` unless the feature set ``features`` reads this scenario's observation:
         the forecast it shows (price and carbon, or draws) is the one the set reads, if any."""
         from jaxheat import scenarios
-        from jaxheat.features import feature_set
+        from jaxheat.policy.features import feature_set
 
         found, params = feature_set(features), self.params()
         shown = {name for name in ("forecast_steps", "draw_forecast_bins") if getattr(params, name)}

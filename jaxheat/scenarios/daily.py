@@ -1,12 +1,234 @@
-"""The daily scenario (:mod:`jaxheat.daily`): a home's tank all day, with draws it does not choose."""
+"""The daily scenario: a home's tank run all day, with hot-water draws it does not choose.
+
+A day is 720 steps of 120 s from midnight, on :func:`jaxheat.core.params.home_tank` (150 L,
+h*A 2 W/K, 3 kW), as a continuing task (``HeaterParams.continuing``): truncated at
+midnight, the heater's cut-out at 85 degC. Draws come from the stochastic
+:class:`jaxheat.world.draws.DrawGenerator` for training and from the real VDI 4655 days
+(:func:`jaxheat.world.draws.load_vdi_4655`, 150 days, never trained on) for evaluation.
+
+The reward is the energy term (``w_energy = 1``: alpha per J delivered, 0.0064 per on-step)
+minus ``w_comfort = 0.01`` per degree-litre served below 45 degC (about 130 times what the
+missing heat itself costs) and ``w_cold_l = 0.004`` per litre served below it (so that
+10 litres served just below 45 degC weigh as much as heating the whole tank by 3.4 K; at
+0.002, with tempered draws, one PPO seed in three served more cold litres than the 60 degC
+thermostat): a controller does not save energy by serving lukewarm water. The observation adds the time of day, the days since the last disinfection and the
+litres to be drawn in each half hour of the next 6 hours (a forecast from the task's own
+draws). A
+task's ``target_c`` is set to the comfort minimum, so the observation shows it.
+Legionella is reported (held at >= 60 degC for an hour, once in 7 days) but not rewarded
+(``w_legionella = 0``): a day-long episode starts just disinfected.
+"""
 
 from __future__ import annotations
 
-from jaxheat import daily
+from functools import lru_cache
+
+import numpy as np
+
+from jaxheat.world.draws import DrawBank, DrawGenerator, load_vdi_4655, read_step_csv, vdi_week
+from jaxheat.core.params import HeaterParams, Task, TaskDistribution, home_tank
 from jaxheat.scenarios import tanks
 from jaxheat.scenarios.base import ReproduceSpec, Scenario
 
-PPO_STEPS = 4_000_000  # the recipe (bench/daily.py): the targets met on the held-out real days
+DAY_STEPS = 720  # 24 h of 120 s
+FORECAST_BINS = 12  # bins of draws ahead in the observation: 6 hours ...
+BIN_STEPS = 15  # ... of 30 minutes
+T0_RANGE_C = (45.0, 60.0)  # the tank at midnight
+EVAL_T0_C = 55.0
+W_COMFORT = 0.01  # reward per degree-litre below t_min_c
+W_COLD_L = 0.004  # and per litre below it: a litre served cold is unmet demand, however little below
+TAP_C = 40.0  # draws are litres at the tap at 40 degC, mixed down by a tempering valve (tap_c)
+
+
+def scenario_params(base: HeaterParams | None = None, **overrides) -> HeaterParams:
+    """The home tank as a continuing day: comfort-weighted reward, draw forecast of 6 hours in half
+    hours, tempered draws (litres at a 40 degC tap; ``tap_c=0`` for litres at the tank's temperature)."""
+    settings = dict(continuing=True, draw_forecast_bins=FORECAST_BINS, draw_bin_steps=BIN_STEPS, w_comfort=W_COMFORT,
+                    w_cold_l=W_COLD_L, tap_c=TAP_C)
+    return home_tank(base, **{**settings, **overrides})
+
+
+TRAINING_DAYS = 8192  # generated once (seed TRAINING_SEED) and drawn from at every reset ...
+GENERATED_HELD_OUT = 150  # ... and these days after them, never trained on
+TRAINING_SEED = 0
+
+
+@lru_cache(maxsize=1)
+def _generated_days() -> np.ndarray:
+    import jax
+
+    return np.asarray(DrawGenerator().sample(jax.random.key(TRAINING_SEED), (TRAINING_DAYS + GENERATED_HELD_OUT,)))
+
+
+def training_days() -> DrawBank:
+    """A bank of 8,192 days of the stochastic generator: drawing a row at each reset is far
+    cheaper inside the training loop than generating a day (which resets every step of the
+    batch and keeps the envs that ended)."""
+    return DrawBank(_generated_days()[:TRAINING_DAYS])
+
+
+def training_distribution(draws=None) -> TaskDistribution:
+    """Random days (default: of :func:`training_days`), from a tank at 45-60 degC at midnight."""
+    t_min = float(HeaterParams().t_min_c)
+    return TaskDistribution(t0_c=T0_RANGE_C, target_c=(t_min, t_min), deadline_steps=(DAY_STEPS, DAY_STEPS),
+                            draws=draws if draws is not None else training_days())
+
+
+def day_tasks(draws, t0_c: float = EVAL_T0_C) -> Task:
+    """One continuing task per row of ``draws`` ([N, H] litres per step), from ``t0_c``."""
+    draws = np.asarray(draws, np.float32)
+    n, horizon = draws.shape
+    t_min = float(HeaterParams().t_min_c)
+    return Task(t0_c=np.full(n, t0_c, np.float32), target_c=np.full(n, t_min, np.float32),
+                deadline_steps=np.full(n, horizon, np.int32), draw_l=draws)
+
+
+def held_out_tasks(n: int | None = None) -> Task:
+    """The evaluation days: the 150 real VDI 4655 days (15 regions x 10 day types), or ``n``
+    of them cycling over those days; each from 55 degC at midnight."""
+    draws, _ = load_vdi_4655()
+    if n is not None:
+        if int(n) != n or n < 1:
+            raise ValueError(f"n must be an integer >= 1, got {n}")
+        draws = draws[np.arange(int(n)) % len(draws)]
+    return day_tasks(draws)
+
+
+def generated_tasks(n: int = GENERATED_HELD_OUT) -> Task:
+    """``n`` (<= 150) days of the stochastic generator that training never draws (generated
+    with its bank, after its days), from 55 degC."""
+    if int(n) != n or not 1 <= n <= GENERATED_HELD_OUT:
+        raise ValueError(f"n must be an integer in [1, {GENERATED_HELD_OUT}], got {n}")
+    return day_tasks(_generated_days()[TRAINING_DAYS:TRAINING_DAYS + int(n)])
+
+
+def week_task(region: int = 4, season: str = "W") -> Task:
+    """One real week (Monday to Sunday of :func:`jaxheat.world.draws.vdi_week`) from 55 degC."""
+    return day_tasks(vdi_week(region=region, season=season)[None])
+
+
+TASK_SPECS = ("week:REGION:SEASON (a real VDI 4655 week, Monday to Sunday: region 1-15, season W, U or S, "
+              "e.g. week:4:W)", "draws:FILE.csv (your own draws: a 'litres' column, one row per 120 s step, and "
+              "optionally the air's 'ambient_c' and 'wetbulb_c' in each step)",
+              "minutes:FILE.csv (a household's draws as litres per minute, one row per minute, the format of the "
+              "OCHRE validation; summed into steps of dt_s; jaxheat evaluate --draws FILE.csv)")
+MINUTE_S = 60.0
+
+
+def minutes_to_steps(litres_per_minute, dt_s: float = 120.0) -> np.ndarray:
+    """Litres drawn in each minute as litres in each step of ``dt_s`` (a whole number of
+    minutes): the sum over the step's minutes. ``ValueError`` if the minutes do not fill
+    whole steps."""
+    litres = np.asarray(litres_per_minute, np.float64)
+    per_step = dt_s / MINUTE_S
+    if per_step < 1 or abs(per_step - round(per_step)) > 1e-9:
+        raise ValueError(f"minutes sum into steps of whole minutes: dt_s {dt_s:g} s is not")
+    per_step = int(round(per_step))
+    if litres.size == 0 or litres.size % per_step:
+        raise ValueError(f"{litres.size} minutes of draws are not a whole number of {dt_s:g} s steps "
+                         f"({per_step} minutes each): give whole steps")
+    return litres.reshape(-1, per_step).sum(1).astype(np.float32)
+
+
+def tasks_from_spec(spec: str) -> Task:
+    """One continuing task from 55 degC named by ``spec`` (see :data:`TASK_SPECS`):
+    ``week:4:W`` is :func:`week_task`; ``draws:FILE.csv`` runs the draws of a CSV, as long
+    as it is (a day, a week, a year), with the state carried from step to step, and its
+    ``ambient_c`` and ``wetbulb_c`` columns, where it has them, as the task's conditions;
+    ``minutes:FILE.csv`` a household's litres per minute summed into 120 s steps
+    (:func:`minutes_to_steps`)."""
+    kind, _, rest = str(spec).partition(":")
+    if kind == "week":
+        region, _, season = rest.partition(":")
+        if not region.isdigit() or not 1 <= int(region) <= 15 or season not in ("W", "U", "S"):
+            raise ValueError(f"tasks week:REGION:SEASON need a region 1-15 and a season W, U or S, got {spec!r}")
+        return week_task(int(region), season)
+    if kind == "draws" and rest:
+        columns = read_step_csv(rest)
+        task = day_tasks(columns.pop("litres")[None])
+        return task.replace(**{name: values[None].astype(np.float32) for name, values in columns.items()})
+    if kind == "minutes" and rest:
+        return day_tasks(minutes_to_steps(read_step_csv(rest, optional=())["litres"], float(HeaterParams().dt_s))[None])
+    raise ValueError(f"tasks {spec!r}: give one of {'; '.join(TASK_SPECS)}")
+
+
+# ----------------------------------------------------------------------------------
+# Weeks in a row (the "weeks" scenario): what a controller in a home can know.
+# ----------------------------------------------------------------------------------
+
+WEEKS = 2  # an evaluation runs two weeks back to back, the state and the history carried
+WEEK_STEPS = 7 * DAY_STEPS
+TRAINING_HOUSEHOLDS = 1024  # generated once (seed HOUSEHOLD_SEED), a household's two weeks per row ...
+HELD_OUT_HOUSEHOLDS = 150  # ... and these households after them, never trained on
+HOUSEHOLD_SEED = 1
+
+
+def weeks_params(base: HeaterParams | None = None, **overrides) -> HeaterParams:
+    """The daily scenario's params (tempered draws) under ``draw_information = "history"``:
+    the observation holds the past draws only (:func:`jaxheat.episode.env.observe`)."""
+    return scenario_params(base, **{"draw_information": "history", **overrides})
+
+
+@lru_cache(maxsize=1)
+def _household_weeks() -> np.ndarray:
+    import jax
+
+    from jaxheat.world.draws import HouseholdGenerator
+
+    generator = HouseholdGenerator(weeks=WEEKS)
+    return np.asarray(generator.sample(jax.random.key(HOUSEHOLD_SEED), (TRAINING_HOUSEHOLDS + HELD_OUT_HOUSEHOLDS,)))
+
+
+def household_training_distribution() -> TaskDistribution:
+    """Two weeks of a generated household (:class:`jaxheat.world.draws.HouseholdGenerator`, 1,024
+    of them) from Monday midnight, from a tank at 45-60 degC."""
+    t_min = float(HeaterParams().t_min_c)
+    return TaskDistribution(t0_c=T0_RANGE_C, target_c=(t_min, t_min), deadline_steps=(WEEKS * WEEK_STEPS,) * 2,
+                            draws=DrawBank(_household_weeks()[:TRAINING_HOUSEHOLDS]))
+
+
+def held_out_households(n: int | None = None) -> Task:
+    """Two weeks of each of ``n`` (default all 150) generated households that training never
+    sees (cycled past 150), from 55 degC on a Monday midnight."""
+    rows = _household_weeks()[TRAINING_HOUSEHOLDS:]
+    if n is not None:
+        if int(n) != n or n < 1:
+            raise ValueError(f"n must be an integer >= 1, got {n}")
+        rows = rows[np.arange(int(n)) % len(rows)]
+    return day_tasks(rows)
+
+
+VDI_REGIONS, VDI_SEASONS = range(1, 16), ("W", "U", "S")
+
+
+def vdi_weeks_tasks() -> Task:
+    """The 45 real VDI 4655 weeks (15 regions x 3 seasons, :func:`jaxheat.world.draws.vdi_week`),
+    each run twice back to back, from 55 degC: labelled synthetic, since every week repeats
+    (so "a week ago" is an oracle there)."""
+    weeks = [vdi_week(region=r, season=s) for r in VDI_REGIONS for s in VDI_SEASONS]
+    return day_tasks(np.stack([np.tile(w, WEEKS) for w in weeks]))
+
+
+WEEKS_TASK_SPECS = ("vdi-weeks (the 45 real VDI 4655 weeks, each twice in a row: synthetic, they repeat)",
+                    "households:N (N held-out generated households, two weeks each)") + TASK_SPECS
+
+
+def weeks_tasks_from_spec(spec: str) -> Task:
+    """``vdi-weeks``, ``households:N`` or any of :data:`TASK_SPECS`."""
+    kind, _, rest = str(spec).partition(":")
+    if spec == "vdi-weeks":
+        return vdi_weeks_tasks()
+    if kind == "households":
+        if not rest.isdigit() or int(rest) < 1:
+            raise ValueError(f"tasks households:N need a whole number N >= 1, got {spec!r}")
+        return held_out_households(int(rest))
+    return tasks_from_spec(spec)
+
+
+# ----------------------------------------------------------------------------------
+# The scenario: its registration's parts (jaxheat.scenarios registers it by name).
+# ----------------------------------------------------------------------------------
+PPO_STEPS = 4_000_000  # the recipe (bench/py): the targets met on the held-out real days
 GAMMA = 0.995  # a continuing day is discounted: about 200 steps (6.7 h) ahead, the draw forecast's reach
 REAL_DAYS = 150
 
@@ -19,86 +241,86 @@ def check_reproduce(args) -> None:
 SCENARIO = Scenario(
     name="daily",
     summary="the home tank run all day on hot-water draw days, with the time of day and 6 hours of draws ahead in "
-            "the observation; comfort below 45 C (jaxheat.daily)",
-    params=daily.scenario_params,
-    training_tasks=daily.training_distribution,
-    held_out_tasks=daily.held_out_tasks,
+            "the observation; comfort below 45 C (jaxheat.scenarios.daily)",
+    params=scenario_params,
+    training_tasks=training_distribution,
+    held_out_tasks=held_out_tasks,
     tasks_help="{n} days taken in turn from the 150 real VDI 4655 draw days of the daily scenario (home tank from "
-               "55 C at midnight, 720 steps, comfort below 45 C; jaxheat.daily)",
+               "55 C at midnight, 720 steps, comfort below 45 C; jaxheat.scenarios.daily)",
     held_out_label="real draw days",
     features="daily",
     shaping="draws",
     ppo=dict(total_timesteps=PPO_STEPS, gamma=GAMMA),
-    horizon_steps=daily.DAY_STEPS,
+    horizon_steps=DAY_STEPS,
     signals="draws",
     summary_metrics=("net_heat_wh", "draw_l", "cold_l", "deficit_cl", "served_hot_share"),
     regret_as_share=True,
-    reproduce=ReproduceSpec(run="jaxheat.apps.reproduce.daily_scenario:run_daily", out_dir="results/daily",
+    reproduce=ReproduceSpec(report="daily", out_dir="results/daily",
                             mcts_simulations=4, ppo=dict(eval_tasks=REAL_DAYS, eval_every_chunks=10),
                             check=check_reproduce, trains_on="generated draw days",
                             demo_args=dict(ppo_steps=1_000_000, mcts_days=2)),  # make demo's size
     gym_id="jaxheat/DailyHeater-v0",
-    named_tasks=daily.tasks_from_spec,
-    named_tasks_help=daily.TASK_SPECS,
+    named_tasks=tasks_from_spec,
+    named_tasks_help=TASK_SPECS,
 )
 
 
-WEEKS = Scenario(
+WEEKS_SCENARIO = Scenario(
     name="weeks",
     summary="the home tank for two weeks of a household in a row, tempered draws, and only the past draws in the "
-            "observation (the last 24 h and a week ago): what a controller in a home can know (jaxheat.daily)",
-    params=daily.weeks_params,
-    training_tasks=daily.household_training_distribution,
-    held_out_tasks=daily.held_out_households,
+            "observation (the last 24 h and a week ago): what a controller in a home can know (jaxheat.scenarios.daily)",
+    params=weeks_params,
+    training_tasks=household_training_distribution,
+    held_out_tasks=held_out_households,
     tasks_help="{n} held-out generated households, two weeks each (home tank from 55 C on a Monday midnight, "
-               "tempered draws, the past draws only; jaxheat.daily)",
+               "tempered draws, the past draws only; jaxheat.scenarios.daily)",
     held_out_label="households (two weeks each)",
     features="daily-history",
     shaping="draws",
     ppo=dict(total_timesteps=PPO_STEPS, gamma=GAMMA, eval_tasks=8),
-    horizon_steps=daily.WEEKS * daily.WEEK_STEPS,
+    horizon_steps=WEEKS * WEEK_STEPS,
     signals="draws",
     summary_metrics=SCENARIO.summary_metrics,
     regret_as_share=True,
     gym_id=None,
-    reproduce=ReproduceSpec(run="jaxheat.apps.reproduce.weeks_scenario:run_weeks", out_dir="results/weeks",
+    reproduce=ReproduceSpec(report="weeks", out_dir="results/weeks",
                             ppo=dict(num_seeds=3), trains_on="generated households (3 seeds)"),
-    named_tasks=daily.weeks_tasks_from_spec,
-    named_tasks_help=daily.WEEKS_TASK_SPECS,
+    named_tasks=weeks_tasks_from_spec,
+    named_tasks_help=WEEKS_TASK_SPECS,
 )
 
 
 def stratified_params(base=None, **overrides):
     """The daily scenario's home tank as a 12-node stratified tank, 1.2 m tall, its one 3 kW
-    element near the bottom and its thermostat at a quarter of the height (jaxheat.stratified)."""
-    return daily.scenario_params(base or tanks.stratified_home(), **overrides)
+    element near the bottom and its thermostat at a quarter of the height (jaxheat.plants.stratified)."""
+    return scenario_params(base or tanks.stratified_home(), **overrides)
 
 
 def heat_pump_params(base=None, **overrides):
     """The daily scenario's home tank as a heat pump water heater on that 12-node tank: a
-    500 W compressor at a nominal COP of 3.5, its 3 kW elements as backup (jaxheat.heatpump)."""
-    return daily.scenario_params(base or tanks.heat_pump_home(), **overrides)
+    500 W compressor at a nominal COP of 3.5, its 3 kW elements as backup (jaxheat.plants.heatpump)."""
+    return scenario_params(base or tanks.heat_pump_home(), **overrides)
 
 
 def heat_pump_modes_params(base=None, **overrides):
     """:func:`heat_pump_params` with three actions: the controller picks off, the compressor
-    or the lower element (jaxheat.heatpump.HeatPumpModeParams)."""
-    from jaxheat.heatpump import HeatPumpModeParams
+    or the lower element (jaxheat.plants.heatpump.HeatPumpModeParams)."""
+    from jaxheat.plants.heatpump import HeatPumpModeParams
 
     return heat_pump_params(base or tanks.heat_pump_home(HeatPumpModeParams), **overrides)
 
 
 # The plant scenarios' report (jaxheat reproduce --scenario daily-stratified, ...).
-PLANT_REPORT = ReproduceSpec(run="jaxheat.apps.reproduce.plant_scenario:run_daily_plant", out_dir="results",
+PLANT_REPORT = ReproduceSpec(report="daily-plant", out_dir="results",
                              mcts_simulations=4, ppo=dict(eval_tasks=REAL_DAYS, eval_every_chunks=10),
                              check=check_reproduce, trains_on="generated draw days")
 
 
 STRATIFIED = SCENARIO.on_plant("daily-stratified", "the daily scenario on a 12-node stratified home tank "
-                               "(jaxheat.stratified)", stratified_params, PLANT_REPORT)
-HEAT_PUMP = SCENARIO.on_plant("daily-heat-pump", "the daily scenario on a heat pump water heater (jaxheat.heatpump)",
+                               "(jaxheat.plants.stratified)", stratified_params, PLANT_REPORT)
+HEAT_PUMP = SCENARIO.on_plant("daily-heat-pump", "the daily scenario on a heat pump water heater (jaxheat.plants.heatpump)",
                               heat_pump_params, PLANT_REPORT)
 # Not registered (no short run learns it yet: README "Tanks that stratify, and heat pumps");
 # train it with --scenario jaxheat.scenarios.daily:HEAT_PUMP_MODES.
 HEAT_PUMP_MODES = SCENARIO.on_plant("daily-heat-pump-modes", "the daily heat pump with three actions: off, compressor, "
-                                    "element (jaxheat.heatpump.HeatPumpModeParams)", heat_pump_modes_params, PLANT_REPORT)
+                                    "element (jaxheat.plants.heatpump.HeatPumpModeParams)", heat_pump_modes_params, PLANT_REPORT)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import jax
 import numpy as np
 
-from jaxheat.params import HeaterParams, Task, TaskDistribution
+from jaxheat.core.params import HeaterParams, Task, TaskDistribution
 from jaxheat.scenarios.base import ReproduceSpec, Scenario
 
 EVAL_SEED = 10_007  # held-out tasks: a key the training never uses
@@ -40,7 +40,7 @@ SCENARIO = Scenario(
     canonical_tasks=lambda: CANONICAL,
     # make demo: 40% of the recipe's PPO and 400 UCB1 simulations (the full ones: make demo-all), so the demo
     # stays under 5 minutes
-    reproduce=ReproduceSpec(run="jaxheat.apps.reproduce:run_paper", out_dir="results", mcts_simulations=256,
+    reproduce=ReproduceSpec(report="paper", out_dir="results", mcts_simulations=256,
                             trains_on="the paper's tasks",
                             demo_args=dict(ppo_steps=2_000_000, ucb_simulations=400)),
 )

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from jaxheat.params import TankDistribution
+from jaxheat.core.params import TankDistribution
 from jaxheat.scenarios.base import TankSet
 
 ONE_TANK = TankSet("paper", "every episode on the one tank of the params", lambda base: None)
@@ -27,27 +27,15 @@ HOME_NODES, HOME_HEIGHT_M = 12, 1.2
 
 def stratified_home():
     """A 12-node stratified tank, 1.2 m tall, its one element near the bottom and its
-    thermostat sensor at a quarter of the height (jaxheat.stratified)."""
-    from jaxheat.stratified import StratifiedParams
+    thermostat sensor at a quarter of the height (jaxheat.plants.stratified)."""
+    from jaxheat.plants.stratified import StratifiedParams
 
     return StratifiedParams(nodes=HOME_NODES, height_m=HOME_HEIGHT_M)
 
 
 def heat_pump_home(params_type=None):
     """A heat pump water heater on that tank at 120 s steps, a 500 W compressor at a nominal
-    COP of 3.5 (jaxheat.heatpump); ``params_type``: HeatPumpModeParams for three actions."""
-    from jaxheat.heatpump import HeatPumpParams
+    COP of 3.5 (jaxheat.plants.heatpump); ``params_type``: HeatPumpModeParams for three actions."""
+    from jaxheat.plants.heatpump import HeatPumpParams
 
     return (params_type or HeatPumpParams)(nodes=HOME_NODES, height_m=HOME_HEIGHT_M, dt_s=120.0)
-
-
-def _home_tanks(base):
-    from jaxheat.home import home_tanks
-
-    return home_tanks()
-
-
-# Home tanks (jaxheat.home.HOME_TANKS), their constants told as `jaxheat identify` finds them.
-HOME = TankSet("home", "a home tank per episode (80-300 L, h*A 1-4 W/K, 1.5-4.5 kW, indoors at 15-25 C), its "
-                       "constants told with identify's error (jaxheat.home)",
-               _home_tanks, evaluate_note=" on a home tank each (jaxheat.home.HOME_TANKS)")

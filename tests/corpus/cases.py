@@ -31,8 +31,8 @@ RUNS = {"paper": dict(), "tariff": dict(scenario="tariff"), "daily": dict(scenar
 
 def scenario_setup(name: str):
     """(params, tasks) of a case's scenario: a few of its held-out tasks."""
-    from jaxheat import daily, tariff
-    from jaxheat.params import HeaterParams, TankDistribution, TaskDistribution
+    from jaxheat.scenarios import daily, tariff
+    from jaxheat.core.params import HeaterParams, TankDistribution, TaskDistribution
 
     if name == "paper":
         return HeaterParams(), TaskDistribution().sample(jax.random.key(5), (32,))
@@ -71,7 +71,7 @@ def train_policies(out: Path = POLICIES) -> None:
 
 
 def policy_cases() -> dict:
-    from jaxheat.evaluate import evaluate
+    from jaxheat.evaluation.evaluator import evaluate
     from train.checkpoint import load_policy
 
     out = {}
@@ -86,7 +86,7 @@ def controller_cases() -> dict:
     from jaxheat import controllers
     from jaxheat.controllers.mcts import MctsConfig, MctsPlanner
     from jaxheat.controllers.ucb_mcts import UcbMcts
-    from jaxheat.evaluate import evaluate
+    from jaxheat.evaluation.evaluator import evaluate
 
     per_scenario = {
         "paper": {"bang-bang": controllers.BangBang(), "latest-start": controllers.LatestStart(),

@@ -22,7 +22,7 @@ import numpy as np
 
 from jaxheat.apps.home.config import ConfigError, ServiceConfig, load_config
 from jaxheat.apps.home.control import ControlState, Controller, read_tank
-from jaxheat.io import atomic_write_text, check_output_path, totals_text
+from jaxheat.core.io import atomic_write_text, check_output_path, totals_text
 
 
 def build_controller(config: ServiceConfig, live: bool, simulated: bool = False) -> Controller:
@@ -31,7 +31,7 @@ def build_controller(config: ServiceConfig, live: bool, simulated: bool = False)
     policy = None
     tank = read_tank(config.tank)
     if config.controller == "policy":
-        from jaxheat.deploy import NumpyPolicy
+        from jaxheat.policy.deploy import NumpyPolicy
 
         policy = NumpyPolicy.load(config.policy, allow_outside_domain=config.allow_outside_domain)
         if policy.num_actions != 2:
@@ -99,11 +99,11 @@ def replay_week(config: ServiceConfig, region: int, season: str):
     library's data, so this loads JAX) on the NumPy reference env: the daily scenario's home
     tank from 55 degC with its 6-hour draw forecast, and the tank of ``[controller] tank``
     when given. Returns ``(decisions, totals)``."""
-    from jaxheat import daily
+    from jaxheat.scenarios import daily
     from jaxheat.apps.home.control import closed_loop
-    from jaxheat.draws import vdi_week
-    from jaxheat.params import PARAM_FIELDS
-    from jaxheat.reference import DEFAULTS, ReferenceHeaterEnv
+    from jaxheat.world.draws import vdi_week
+    from jaxheat.core.params import PARAM_FIELDS
+    from jaxheat.episode.reference import DEFAULTS, ReferenceHeaterEnv
 
     params = daily.scenario_params()
     fields = {name: float(getattr(params, name)) for name in PARAM_FIELDS if name in DEFAULTS}

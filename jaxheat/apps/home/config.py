@@ -81,7 +81,7 @@ class ServiceConfig:
     max_setpoint_c: float = 70.0
     command_expiry_s: float = 0.0  # 0: 3 steps of dt
     prices_file: str | None = None  # a CSV of day-ahead prices (time HH:MM, price), optional
-    allow_outside_domain: bool = False  # run a policy on a tank outside what it was trained on (jaxheat.domain)
+    allow_outside_domain: bool = False  # run a policy on a tank outside what it was trained on (jaxheat.policy.domain)
 
     @property
     def expiry_s(self) -> float:

@@ -9,8 +9,8 @@ Every step of ``dt_s`` it takes the latest tank reading and decides the relay:
    counts as none.
 2. **The controller** proposes on or off: an exported policy (``NumpyPolicy`` on the
    observation ``[T, target, Ta, steps to the next ready-by time]``), latest-start on the
-   identified tank's constants (:func:`jaxheat.physics.latest_start_on`), cheapest-steps at
-   the day-ahead prices (:func:`jaxheat.features.cheaper_shortfall`) or the thermostat.
+   identified tank's constants (:func:`jaxheat.plants.physics.latest_start_on`), cheapest-steps at
+   the day-ahead prices (:func:`jaxheat.policy.features.cheaper_shortfall`) or the thermostat.
    Home Assistant's mode picks it: ``eco`` the configured controller, ``performance`` the
    thermostat at the target, ``off`` off.
 3. **The guard**, in this order: when the controller raised, the fallback thermostat on
@@ -37,11 +37,11 @@ from pathlib import Path
 import numpy as np
 
 from jaxheat.apps.home.config import ServiceConfig
-from jaxheat.features import cheaper_shortfall, tank_constants
-from jaxheat.physics import heat_needed_c, latest_start_on
+from jaxheat.policy.features import cheaper_shortfall, tank_constants
+from jaxheat.plants.physics import heat_needed_c, latest_start_on
 
 PLAUSIBLE_C = (-10.0, 100.0)  # a water temperature a sensor can report
-# What the service reads of a tank: its constants (jaxheat.features.tank_constants), ambient and power.
+# What the service reads of a tank: its constants (jaxheat.policy.features.tank_constants), ambient and power.
 TANK_FIELDS = ("mass_kg", "cp_j_per_kg_k", "h_w_per_m2_k", "area_m2", "dt_s", "eta", "power_on_w", "ambient_c",
                "alpha_per_j", "beta_per_c")
 DEFAULT_AMBIENT_C = 20.0
@@ -227,7 +227,7 @@ class Controller:
 
     def _cheapest_steps(self, temp_c: float, target_c: float, steps_left: int, now_s: float) -> bool:
         """Meet the target, heating in the cheapest steps before the deadline: on when the
-        cheaper later steps (:func:`jaxheat.features.cheaper_shortfall`, at the day-ahead
+        cheaper later steps (:func:`jaxheat.policy.features.cheaper_shortfall`, at the day-ahead
         prices) cannot deliver the heat still needed, less half of this step's."""
         loss, rise = self.constants
         j = np.arange(steps_left)
@@ -316,7 +316,7 @@ class Controller:
 def closed_loop(controller: Controller, env, start_s: float, steps: int, *,
                 observed: bool = False) -> tuple[list[Decision], ControlState, dict]:
     """The controller and its guard against a simulated tank, without MQTT: ``env`` is a
-    :class:`jaxheat.reference.ReferenceHeaterEnv` with a fixed task (it is reset here); its
+    :class:`jaxheat.episode.reference.ReferenceHeaterEnv` with a fixed task (it is reset here); its
     temperature is read as the sensor at the start of each step, and with ``observed`` its
     whole observation goes to the policy (a draw forecast, in replay). Returns the
     decisions, the state and the totals ``elec_wh``, ``heat_wh``, ``draw_l``, ``cold_l``

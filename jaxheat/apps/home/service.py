@@ -33,7 +33,7 @@ from pathlib import Path
 from jaxheat.apps.home import discovery
 from jaxheat.apps.home.config import MODES, ServiceConfig
 from jaxheat.apps.home.control import PLAUSIBLE_C, ControlState, Controller, Decision
-from jaxheat.io import atomic_write_text
+from jaxheat.core.io import atomic_write_text
 
 log = logging.getLogger("jaxheat.control")
 TRACE_FIELDS = ("time_s", "temp_c", "relay", "litres", "price", "reason", "note")

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import time
+from typing import Callable
 from pathlib import Path
 
 import jax
@@ -21,9 +22,9 @@ from jaxheat.apps.reproduce.report import stage, write_summary
 from jaxheat.apps.reproduce.tables import table_rows, write_tables
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner
 from jaxheat.controllers.ucb_mcts import UcbMcts
-from jaxheat.evaluate import evaluate
-from jaxheat.params import HeaterParams
-from jaxheat.sweeps import TRAJECTORY, paper_points
+from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.core.params import HeaterParams
+from jaxheat.evaluation.sweeps import TRAJECTORY, paper_points
 from train.checkpoint import CheckpointError, config_of, load_policy, read
 from train.config import BASE_DEFAULTS, PPOConfig
 from train.loop import train_run
@@ -187,8 +188,33 @@ def cmd_reproduce(args) -> int:
                              f"its {err}") from None
     ppo, ppo_note = train_or_load_ppo(args, built["--ppo-steps"], policy, scenario.params())
     print(f"      {ppo_note} ({time.time() - t:.1f} s)")
-    module_name, _, function = spec.run.partition(":")
-    return getattr(importlib.import_module(module_name), function)(args, ppo, ppo_note, built)
+    return report(spec.report)(args, ppo, ppo_note, built)
+
+
+# The built-in reports, by the name a scenario's ReproduceSpec gives: "module:function" here
+# (the reports load when one runs) or the function itself.
+_REPORTS: dict[str, str | Callable[..., int]] = {}
+
+
+def register_report(name: str, run: str | Callable[..., int], *, replace: bool = False) -> None:
+    """Register a report as ``name`` for ``ReproduceSpec(report=name)``: ``run(args, ppo, note,
+    built) -> exit code``, or ``"module:function"`` to load it from when it runs."""
+    if name in _REPORTS and not replace:
+        raise ValueError(f"report {name!r} is registered already (pass replace=True to replace it)")
+    _REPORTS[name] = run
+
+
+def report(found: str | Callable[..., int]) -> Callable[..., int]:
+    """The report function a ReproduceSpec names (or the function it holds)."""
+    if callable(found):
+        return found
+    if found not in _REPORTS:
+        raise ValueError(f"no report is registered as {found!r}; registered: {', '.join(_REPORTS)}")
+    run = _REPORTS[found]
+    if isinstance(run, str):
+        module_name, _, function = run.partition(":")
+        run = getattr(importlib.import_module(module_name), function)
+    return run
 
 
 def reproduce_many(args) -> int:
@@ -268,3 +294,11 @@ def run_paper(args, ppo, ppo_note: str, built: dict) -> int:
     print(f"wrote {out}/ in {time.time() - start:.1f} s")
     return 0
 
+
+register_report("paper", run_paper)
+register_report("tariff", "jaxheat.apps.reproduce.tariff_scenario:run_tariff")
+register_report("tariff-plant", "jaxheat.apps.reproduce.plant_scenario:run_tariff_plant")
+register_report("daily", "jaxheat.apps.reproduce.daily_scenario:run_daily")
+register_report("daily-plant", "jaxheat.apps.reproduce.plant_scenario:run_daily_plant")
+register_report("weeks", "jaxheat.apps.reproduce.weeks_scenario:run_weeks")
+register_report("home", "jaxheat.apps.reproduce.home_scenario:run_home")

@@ -1,6 +1,6 @@
 """``jaxheat reproduce --scenario daily``: a day in a real home, against the thermostat and the optimum.
 
-The scenario is :mod:`jaxheat.daily` (the home tank run from midnight, with hot-water
+The scenario is :mod:`jaxheat.scenarios.daily` (the home tank run from midnight, with hot-water
 draws it does not choose). Every controller runs through the one evaluator on the 150
 real VDI 4655 days (held out: PPO trains on the stochastic generator), on generated
 days (150), and on one real winter week. It writes ``table.md``/``table.csv`` (energy, the
@@ -21,15 +21,16 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from jaxheat import controllers, daily  # noqa: E402
+from jaxheat import controllers  # noqa: E402
+from jaxheat.scenarios import daily
 from jaxheat.apps.reproduce.report import stage  # noqa: E402
 from jaxheat.apps.reproduce.tariff_scenario import first_episodes, score  # noqa: E402
-from jaxheat.comfort import comfort_matched_thermostat  # noqa: E402
+from jaxheat.evaluation.comfort import comfort_matched_thermostat  # noqa: E402
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner  # noqa: E402
-from jaxheat.evaluate import Evaluation, evaluate  # noqa: E402
-from jaxheat.io import atomic_write_text, write_table  # noqa: E402
+from jaxheat.evaluation.evaluator import Evaluation, evaluate  # noqa: E402
+from jaxheat.core.io import atomic_write_text, write_table  # noqa: E402
 
-MATCHED = "thermostat-matched"  # the comfort-matched thermostat's row (jaxheat.comfort)
+MATCHED = "thermostat-matched"  # the comfort-matched thermostat's row (jaxheat.evaluation.comfort)
 STYLE = {"thermostat": "tab:red", "thermostat-50": "tab:orange", "just-in-time": "tab:green", "ppo": "tab:blue",
          "mcts-mctx": "tab:purple", "optimum": "black"}
 COLUMNS = ("days", "controller", "tasks", "heat_kwh", "net_heat_kwh", "elec_kwh", "peak_w", "drawn_l", "cold_l",

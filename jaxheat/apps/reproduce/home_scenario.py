@@ -1,6 +1,6 @@
 """``jaxheat reproduce --scenario home``: one policy for any home, knowing what a home knows.
 
-The scenario is :mod:`jaxheat.home`: a home tank per (household, fortnight) pair, its
+The scenario is :mod:`jaxheat.scenarios.home`: a home tank per (household, fortnight) pair, its
 constants told as ``jaxheat identify`` finds them, 2018 day-ahead prices 12 hours ahead,
 two weeks of a household with only the past draws in the observation, and the reward in
 EUR. PPO (features ``home``) is trained once; every controller then runs through the one
@@ -10,12 +10,12 @@ evaluator on held-out pairs it never trained on, each on a held-out home tank:
 * ``two-rate``: the same households on the two-rate night tariff (a tariff it never saw).
 
 Each row says what the controller knew of the draws (``knows``). The saving is of the cost
-(EUR), against the comfort-matched thermostat (:mod:`jaxheat.comfort`: the lowest 0.5 degC
+(EUR), against the comfort-matched thermostat (:mod:`jaxheat.evaluation.comfort`: the lowest 0.5 degC
 setpoint that serves no more litres below 45 degC), with the 60 degC thermostat beside it;
 the regret is against the optimum that knew the draws (the oracle), and against the MPC
 baseline (:class:`jaxheat.controllers.ForecastMPC`): the same optimum planning 12 hours on
 the forecaster's draws, replanned hourly, with the comfort margin chosen on training pairs
-(:data:`jaxheat.home.MPC_MARGIN_C`).
+(:data:`jaxheat.scenarios.home.MPC_MARGIN_C`).
 """
 
 from __future__ import annotations
@@ -27,11 +27,12 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from jaxheat import controllers, home, scenarios
+from jaxheat import controllers, scenarios
+from jaxheat.scenarios import home
 from jaxheat.apps.reproduce.report import stage
 from jaxheat.apps.reproduce.weeks_scenario import score_weeks
 from jaxheat.controllers.base import KNOWLEDGE
-from jaxheat.io import atomic_write_text, write_table
+from jaxheat.core.io import atomic_write_text, write_table
 from train.loop import held_out_tanks
 
 TARGET_PCT = 10.0  # the cost below the comfort-matched thermostat's, on held-out pairs

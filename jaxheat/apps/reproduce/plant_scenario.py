@@ -7,7 +7,7 @@ real VDI 4655 days, or the 73 held-out 2018 nights), reading the plant's own sen
 * the baseline that homes run (daily: the 60 degC thermostat with a 5 K deadband; tariff:
   bang-bang on the sensor to the target);
 * PPO, trained on the plant with the scenario's recipe;
-* the one-node MPC: the one-node tank that :func:`jaxheat.identify.identify` fits to the
+* the one-node MPC: the one-node tank that :func:`jaxheat.plants.identify.identify` fits to the
   plant's own thermostat log of a day without draws, planned by the exact optimum (daily,
   the day's draws known) or by cheapest-steps (tariff) through ``PlanWith``;
 * MCTS on the true plant (the baseline as its rollout), on the first ``--mcts-days`` days or
@@ -34,10 +34,10 @@ import numpy as np
 from jaxheat import controllers, scenarios
 from jaxheat.apps.reproduce.report import stage
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner
-from jaxheat.evaluate import evaluate
-from jaxheat.identify import identify
-from jaxheat.io import atomic_write_text, write_table
-from jaxheat.params import HeaterParams, Task
+from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.plants.identify import identify
+from jaxheat.core.io import atomic_write_text, write_table
+from jaxheat.core.params import HeaterParams, Task
 
 COLUMNS = ("tasks", "controller", "count", "heat_kwh", "net_heat_kwh", "elec_kwh", "cost", "cold_l", "on_target",
            "net_heat_vs_baseline_pct", "elec_vs_baseline_pct", "cost_vs_baseline_pct")

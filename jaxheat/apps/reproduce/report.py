@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxheat.apps.reproduce.paper import BANG_BANG_WH, PPO_WH, UCB_RANGE_WH, UCB_SIMULATIONS
-from jaxheat.io import atomic_write_text
+from jaxheat.core.io import atomic_write_text
 
 
 def stage(i: int, n: int, text: str) -> float:

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from jaxheat.apps.reproduce.paper import ORDER, PAPER_WH
-from jaxheat.io import write_table
+from jaxheat.core.io import write_table
 
 
 def table_rows(results: dict, labels: list[dict], tasks) -> list[dict]:

@@ -1,6 +1,6 @@
 """``jaxheat reproduce --scenario tariff``: cost and carbon overnight, against the exact optimum.
 
-The scenario is :mod:`jaxheat.tariff` (the home tank, 19:00 to 07:00, German 2018
+The scenario is :mod:`jaxheat.scenarios.tariff` (the home tank, 19:00 to 07:00, German 2018
 day-ahead prices plus a flat retail adder). Every controller runs through the one
 evaluator on the 73 held-out nights (MCTS on the first ``--mcts-nights`` of them), on
 the two synthetic tariffs, and the price-blind and price-aware ones on all 364 nights
@@ -21,13 +21,14 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from jaxheat import controllers, tariff  # noqa: E402
+from jaxheat import controllers  # noqa: E402
+from jaxheat.scenarios import tariff
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner  # noqa: E402
-from jaxheat.evaluate import Evaluation, evaluate  # noqa: E402
+from jaxheat.evaluation.evaluator import Evaluation, evaluate  # noqa: E402
 from jaxheat.apps.reproduce.report import stage  # noqa: E402
-from jaxheat.io import atomic_write_text, write_table  # noqa: E402
-from jaxheat.params import Task  # noqa: E402
-from jaxheat.signals import SignalBank  # noqa: E402
+from jaxheat.core.io import atomic_write_text, write_table  # noqa: E402
+from jaxheat.core.params import Task  # noqa: E402
+from jaxheat.world.signals import SignalBank  # noqa: E402
 
 STYLE = {"bang-bang": "tab:red", "latest-start": "tab:gray", "cheapest-steps": "tab:green", "ppo": "tab:blue",
          "mcts-mctx": "tab:purple", "optimum": "black"}

@@ -1,17 +1,17 @@
 """``jaxheat reproduce --scenario weeks``: what a controller in a home can know, and what it costs.
 
-The scenario is :mod:`jaxheat.daily`'s weeks: the home tank for two weeks of a household
+The scenario is :mod:`jaxheat.scenarios.daily`'s weeks: the home tank for two weeks of a household
 in a row, with tempered draws (litres at a 40 degC tap). Every controller runs through the
 one evaluator on two sets it never trained on:
 
-* ``households``: 150 generated households (:class:`jaxheat.draws.HouseholdGenerator`,
+* ``households``: 150 generated households (:class:`jaxheat.world.draws.HouseholdGenerator`,
   after the training ones), two weeks each: their habits persist, so the past informs;
 * ``vdi-weeks``: the 45 real VDI 4655 weeks, each twice in a row: labelled synthetic, since
   a VDI week repeats (so "a week ago" is an oracle there).
 
 Each row says what the controller knew of the draws (``knows``). Energy is net of the heat
 left in the tank, per day. The baseline of every saving is the comfort-matched thermostat
-(:mod:`jaxheat.comfort`): the lowest 0.5 degC setpoint that serves no more litres below
+(:mod:`jaxheat.evaluation.comfort`): the lowest 0.5 degC setpoint that serves no more litres below
 45 degC than the controller does, matched per controller and per set; the 60 degC
 thermostat is reported beside it. PPO on the history is trained with 3 seeds (mean and
 worst reported); PPO on the clock alone is the ablation that prices the history, PPO with
@@ -27,12 +27,13 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from jaxheat import controllers, daily, scenarios
+from jaxheat import controllers, scenarios
+from jaxheat.scenarios import daily
 from jaxheat.apps.reproduce.report import stage
-from jaxheat.comfort import thermostat_frontier
+from jaxheat.evaluation.comfort import thermostat_frontier
 from jaxheat.controllers.base import KNOWLEDGE, as_controller
-from jaxheat.evaluate import evaluate
-from jaxheat.io import atomic_write_text, write_table
+from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.core.io import atomic_write_text, write_table
 
 DAYS_PER_TASK = 7 * daily.WEEKS
 TARGET_MEAN_PCT, TARGET_WORST_PCT = 8.0, 5.0  # history PPO below the comfort-matched thermostat
