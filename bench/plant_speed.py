@@ -29,7 +29,7 @@ import jaxheat
 from jaxheat.evaluation import versus_ochre as vs
 from jaxheat.world.draws import load_vdi_4655
 from jaxheat.episode.env import init_state
-from jaxheat.core.params import Task
+from jaxheat.core.tasks import Task
 from jaxheat.episode.wrappers import tally, tally_step
 
 ROOT = Path(__file__).resolve().parents[1]

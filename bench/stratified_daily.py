@@ -40,7 +40,8 @@ from jaxheat.controllers.mcts import MctsConfig, MctsPlanner
 from jaxheat.evaluation.evaluator import evaluate
 from jaxheat.plants.heatpump import HeatPumpParams
 from jaxheat.plants.identify import identify
-from jaxheat.core.params import HeaterParams, Task
+from jaxheat.core.params import HeaterParams
+from jaxheat.core.tasks import Task
 from jaxheat.world.signals import two_rate_night
 from train import PPOConfig
 

@@ -14,9 +14,9 @@ from jaxheat.apps.gym_ids import DAILY_ENV_ID, ENV_ID, register_envs
 from jaxheat.core.version import __version__
 
 _LAZY = {
-    "HeaterParams": "jaxheat.core.params", "Task": "jaxheat.core.params", "TaskDistribution": "jaxheat.core.params",
-    "TankDistribution": "jaxheat.core.params", "home_tank": "jaxheat.core.params", "SignalBank": "jaxheat.world.signals",
-    "batch_axes": "jaxheat.core.params", "validate_params": "jaxheat.core.params", "validate_task": "jaxheat.core.params",
+    "HeaterParams": "jaxheat.core.params", "Task": "jaxheat.core.tasks", "TaskDistribution": "jaxheat.core.tasks",
+    "TankDistribution": "jaxheat.core.tasks", "home_tank": "jaxheat.core.params", "SignalBank": "jaxheat.world.signals",
+    "batch_axes": "jaxheat.core.tasks", "validate_params": "jaxheat.core.params", "validate_task": "jaxheat.core.tasks",
     "params_from_overrides": "jaxheat.core.params",
     "EnvState": "jaxheat.episode.env", "reset": "jaxheat.episode.env", "step": "jaxheat.episode.env", "observe": "jaxheat.episode.env",
     "init_state": "jaxheat.episode.env", "rollout": "jaxheat.episode.loop", "Step": "jaxheat.episode.loop",

@@ -19,7 +19,7 @@ from jaxheat.controllers import Optimal, Thermostat
 from jaxheat.controllers.temperature_dp import end_value
 from jaxheat.world.draws import DrawBank, DrawGenerator, load_vdi_4655, vdi_week
 from jaxheat.evaluation.evaluator import evaluate
-from jaxheat.core.params import as_task
+from jaxheat.core.tasks import as_task
 from jaxheat.episode.reference import ReferenceHeaterEnv
 from jaxheat.episode.wrappers import auto_reset, start_auto_reset
 

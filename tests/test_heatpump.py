@@ -13,7 +13,8 @@ from jaxheat.controllers import LatestStart, Thermostat
 from jaxheat.episode.env import init_state, observe, reset, step
 from jaxheat.evaluation.evaluator import evaluate
 from jaxheat.plants.heatpump import COMPRESSOR, LOWER, UPPER, HeatPumpModeParams, HeatPumpParams, condenser_weights
-from jaxheat.core.params import Task, validate_params
+from jaxheat.core.tasks import Task
+from jaxheat.core.params import validate_params
 from jaxheat.plants.base import plant_for
 from jaxheat.episode.reference import ReferenceHeaterEnv, ReferenceHeatPump
 from tests.budget import examples

@@ -18,7 +18,8 @@ from jaxheat.controllers import BangBang, Constant, LatestStart, Optimal
 from jaxheat.controllers.base import PlanWith, check_requirements
 from jaxheat.episode.env import init_state, step
 from jaxheat.evaluation.evaluator import evaluate
-from jaxheat.core.params import HeaterParams, Task
+from jaxheat.core.params import HeaterParams
+from jaxheat.core.tasks import Task
 from jaxheat.plants.base import LumpedTank, PlantModel, PlantStep, plant_for, register_plant, transition_temp
 from tests.budget import examples
 

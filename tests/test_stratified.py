@@ -12,7 +12,8 @@ from hypothesis import strategies as st
 from jaxheat.controllers import BangBang, Optimal, PlanWith, Thermostat
 from jaxheat.episode.env import init_state, reset, step
 from jaxheat.evaluation.evaluator import evaluate
-from jaxheat.core.params import HeaterParams, Task, validate_params
+from jaxheat.core.params import HeaterParams, validate_params
+from jaxheat.core.tasks import Task
 from jaxheat.episode.reference import ReferenceHeaterEnv, ReferenceStratifiedTank
 from jaxheat.scenarios import paper
 from jaxheat.plants.base import plant_for

@@ -7,7 +7,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxheat.episode.env import init_state, observe, step
-from jaxheat.core.params import HeaterParams, Task
+from jaxheat.core.params import HeaterParams
+from jaxheat.core.tasks import Task
 from jaxheat.episode.wrappers import (EpisodeParamsState, auto_reset, episode_params_step, start_auto_reset, tally, tally_step)
 
 PARAMS = HeaterParams()

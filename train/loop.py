@@ -18,7 +18,8 @@ from jaxheat.controllers.ppo import PPOPolicy
 from jaxheat.controllers.base import check_requirements
 from jaxheat.controllers.optimal import Optimal
 from jaxheat.evaluation.evaluator import Evaluation, evaluate
-from jaxheat.core.params import HeaterParams, Task
+from jaxheat.core.params import HeaterParams
+from jaxheat.core.tasks import Task
 from jaxheat.plants.base import params_class_name
 from jaxheat.core.io import atomic_write_text, folder_lock, remove_stale_temp_files, write_table
 from train import checkpoint

@@ -28,7 +28,8 @@ from jaxheat.episode.env import draw_forecast, init_state, observe, step
 from jaxheat.policy.features import draw_shortfall, feature_set
 from jaxheat.policy.networks import ActorCritic, init_network, make_network, network_observation
 from jaxheat import scenarios
-from jaxheat.core.params import HeaterParams, TankDistribution, TaskDistribution, load_params
+from jaxheat.core.params import HeaterParams, load_params
+from jaxheat.core.tasks import TankDistribution, TaskDistribution
 from jaxheat.episode.loop import Step, rollout
 from jaxheat.plants.physics import heat_needed_c
 from jaxheat.episode.wrappers import (AutoResetState, EpisodeParamsState, auto_reset, episode_params_step, start_auto_reset, tally, tally_step)

@@ -22,7 +22,8 @@ from jaxheat.evaluation.evaluator import MEMORY_ENV, evaluate, memory_plan
 from jaxheat.plants.identify import identify, read_trace
 from jaxheat.core.io import (atomic_write_text, check_output_path, os_error_text, totals_text, trajectory_text, write_table)
 from jaxheat.controllers.base import KNOWLEDGE, as_controller
-from jaxheat.core.params import DRAW_INFORMATION, PARAM_FIELDS, Task, load_params, validate_params, validate_task
+from jaxheat.core.params import DRAW_INFORMATION, PARAM_FIELDS, load_params, validate_params
+from jaxheat.core.tasks import Task, validate_task
 from train.cli import HelpFormatter, add_export_parser, add_train_parser
 
 CONTROLLERS = tuple(registry.CONTROLLERS)

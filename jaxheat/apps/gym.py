@@ -37,8 +37,9 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 
 from jaxheat.episode import env as core
 from jaxheat.policy.features import tank_constants, tank_observation
-from jaxheat.core.params import (CONDITION_FIELDS, PARAM_FIELDS, SIGNAL_FIELDS, STATIC_FIELDS, TASK_FIELDS, HeaterParams, Task, TankDistribution,
-                                 TaskDistribution, validate_draws, validate_params, validate_task)
+from jaxheat.core.tasks import (CONDITION_FIELDS, SIGNAL_FIELDS, TASK_FIELDS, Task, TankDistribution, TaskDistribution, validate_draws,
+                                validate_task)
+from jaxheat.core.params import PARAM_FIELDS, STATIC_FIELDS, HeaterParams, validate_params
 from jaxheat.core.io import trajectory_text
 from jaxheat.plants.base import actions_text, plant_for
 from jaxheat.episode.wrappers import EpisodeParamsState, auto_reset, start_auto_reset

@@ -59,7 +59,8 @@ from flax import struct
 
 from jaxheat.episode.env import EnvState, observed_draw_forecast, step
 from jaxheat.policy.features import cheaper_shortfall, draw_shortfall
-from jaxheat.core.params import DRAW_INFORMATION, HeaterParams, batch_axes, task_conditions, validate_params
+from jaxheat.core.params import DRAW_INFORMATION, HeaterParams, validate_params
+from jaxheat.core.tasks import batch_axes, task_conditions
 from jaxheat.plants.physics import heat_needed_c, latest_start_on
 from jaxheat.plants.base import plant_for
 from jaxheat.core.reward import params_step_cost

@@ -30,7 +30,7 @@ from mctx import Tree
 from jaxheat.controllers.base import ControllerBase, LatestStart, act_one, as_controller, rollout_controller
 from jaxheat.episode.env import step
 from jaxheat.plants.base import plant_for
-from jaxheat.core.params import batch_axes
+from jaxheat.core.tasks import batch_axes
 from jaxheat.episode.loop import rollout
 from jaxheat.episode.wrappers import tally, tally_step
 

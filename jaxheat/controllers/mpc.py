@@ -37,7 +37,8 @@ from jaxheat.controllers.temperature_dp import (Grid, backward_values, end_value
                                                 temperature_grid)
 from jaxheat.episode.env import HISTORY_FORECASTER, EnvState
 from jaxheat.world.forecast import BINS_PER_DAY, forecasts_ahead, generator_prior
-from jaxheat.core.params import HeaterParams, batch_axes
+from jaxheat.core.params import HeaterParams
+from jaxheat.core.tasks import batch_axes
 
 
 NOT_PREPARED = ("ForecastMPC plans whole episodes: run it through jaxheat.evaluation.evaluator (it calls prepare_episodes "

@@ -25,7 +25,7 @@ import jax
 
 from jaxheat.controllers.base import Thermostat
 from jaxheat.evaluation.evaluator import Evaluation, evaluate
-from jaxheat.core.params import as_task
+from jaxheat.core.tasks import as_task
 
 GRID_C = (45.0, 80.0, 0.5)  # lowest setpoint, highest, step
 

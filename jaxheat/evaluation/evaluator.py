@@ -29,8 +29,9 @@ from jaxheat.policy.domain import FIX
 from jaxheat.episode.env import init_state
 from jaxheat.plants.base import plant_for
 from jaxheat.core.pytrees import type_signature
-from jaxheat.core.params import (CONDITION_FIELDS, SIGNAL_FIELDS, TASK_FIELDS, HeaterParams, Task, leaf_fields, static_fields, task_conditions,
-                                 validate_conditions, validate_draws, validate_params, validate_task)
+from jaxheat.core.tasks import (CONDITION_FIELDS, SIGNAL_FIELDS, TASK_FIELDS, Task, task_conditions, validate_conditions, validate_draws,
+                                validate_task)
+from jaxheat.core.params import HeaterParams, leaf_fields, static_fields, validate_params
 from jaxheat.episode.loop import Step
 
 @dataclasses.dataclass

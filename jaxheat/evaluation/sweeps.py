@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from jaxheat.core.params import PARAM_FIELDS, TASK_FIELDS, HeaterParams, Task
+from jaxheat.core.params import PARAM_FIELDS, HeaterParams
+from jaxheat.core.tasks import TASK_FIELDS, Task
 
 # name -> (swept field, values, fixed task fields); paper section "Evaluation protocol".
 PAPER_SWEEPS = {

@@ -36,7 +36,8 @@ from jaxheat.controllers.base import rollout_controller
 from jaxheat.world.draws import vdi_week
 from jaxheat.episode.env import init_state
 from jaxheat.plants.heatpump import HeatPumpParams
-from jaxheat.core.params import Task, validate_params
+from jaxheat.core.tasks import Task
+from jaxheat.core.params import validate_params
 from jaxheat.plants.stratified import StratifiedParams
 
 SETPOINT_C = 51.0

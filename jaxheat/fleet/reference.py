@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from jaxheat.fleet.run import (AREA_M2, EVENT_KINDS, PRIORITY_BINS, Coordinated, EventResponse, Fleet, FleetSignals, Thermostats, home_hash)
+from jaxheat.fleet.homes import AREA_M2, Fleet, home_hash
+from jaxheat.fleet.signals import EVENT_KINDS, FleetSignals
+from jaxheat.fleet.controllers import PRIORITY_BINS, Coordinated, Thermostats
 from jaxheat.episode.reference import ReferenceHeaterEnv
 
 

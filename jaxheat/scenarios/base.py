@@ -12,7 +12,8 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
 
-from jaxheat.core.params import HeaterParams, Task, TankDistribution, TaskDistribution
+from jaxheat.core.params import HeaterParams
+from jaxheat.core.tasks import Task, TankDistribution, TaskDistribution
 
 
 @dataclass(frozen=True)

@@ -35,7 +35,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from jaxheat.core.params import HeaterParams, Task, TankDistribution, TaskDistribution
+from jaxheat.core.params import HeaterParams
+from jaxheat.core.tasks import Task, TankDistribution, TaskDistribution
 from jaxheat.scenarios import daily
 from jaxheat.scenarios.base import ReproduceSpec, Scenario, TankSet
 from jaxheat.scenarios.tariff import RETAIL_ADDER_EUR_PER_KWH

@@ -5,7 +5,8 @@ from __future__ import annotations
 import jax
 import numpy as np
 
-from jaxheat.core.params import HeaterParams, Task, TaskDistribution
+from jaxheat.core.params import HeaterParams
+from jaxheat.core.tasks import Task, TaskDistribution
 from jaxheat.scenarios.base import ReproduceSpec, Scenario
 
 EVAL_SEED = 10_007  # held-out tasks: a key the training never uses

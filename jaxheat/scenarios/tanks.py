@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from jaxheat.core.params import TankDistribution
+from jaxheat.core.tasks import TankDistribution
 from jaxheat.scenarios.base import TankSet
 
 ONE_TANK = TankSet("paper", "every episode on the one tank of the params", lambda base: None)

@@ -16,7 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from jaxheat.core.params import HeaterParams, Task, TaskDistribution, home_tank
+from jaxheat.core.params import HeaterParams, home_tank
+from jaxheat.core.tasks import Task, TaskDistribution
 from jaxheat.scenarios import tanks
 from jaxheat.scenarios.base import ReproduceSpec, Scenario
 from jaxheat.world.signals import TARIFF_PRESETS, SignalBank, daily_starts, load_de_2018, windows

@@ -1,0 +1,52 @@
+"""A bound on the cold litres: what no controller of any fleet, under any limit, can avoid."""
+
+from __future__ import annotations
+
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxheat.core.params import HeaterParams
+from jaxheat.fleet.homes import Fleet, draws_at
+
+
+def cold_litres_bound(fleet: Fleet, days: int) -> np.ndarray:
+    """Per home, litres served below ``t_min_c`` over ``days`` that no controller of any fleet,
+    under any limit, can avoid: those of the element on at every step with the cut-out
+    removed (a relaxation), on the home's own draws.
+
+    Why it is a bound (one-node tank): the step is ``T' = g(T + u*q - k*(T - Ta))`` with
+    ``g(x) = x - (V/m)*(x - T_mains)``, ``0 <= k < 1`` and ``V <= m`` (the draws check), so
+    ``T'`` rises with ``T`` and with ``u``. By induction the always-on trajectory ``M`` has
+    ``M_t >= T_t`` at every step for every sequence of actions of the relaxed tank, and every
+    policy of the real one (where the cut-out forces ``u = 0``) is one of those. A draw is
+    cold when the tank is below ``t_min_c`` before its step, so the always-on tank's cold
+    steps are a subset of any policy's, with the same litres. It is the Lagrangian dual at
+    zero price on the feeder limit: it drops the coupling, so it bounds what the limit
+    costs from below by 0, and what the homes' tanks and draws cost by their unavoidable part.
+    """
+    from jaxheat.plants.base import plant_for
+
+    if type(fleet.params) is not HeaterParams:
+        raise ValueError(f"cold_litres_bound holds for the one-node tank (HeaterParams), not {type(fleet.params).__name__}")
+    largest = float(np.max(fleet.bank)) * float(np.max(fleet.homes.volume_scale))
+    if largest > float(np.min(fleet.params.mass_kg)):
+        raise ValueError(f"cold_litres_bound needs every step's draw within its tank (V <= m): a draw of {largest:.1f} L "
+                         f"meets a tank of {float(np.min(fleet.params.mass_kg)):.0f} L")
+    model = plant_for(fleet.params)
+    params, homes, bank = fleet.params, fleet.homes, jnp.asarray(fleet.bank)
+
+    @jax.jit
+    def run(t0):
+        def body(carry, t):
+            plant, cold = carry
+            draw = draws_at(bank, fleet.seed, homes, jnp.full(t0.shape, t, jnp.int32))
+            plant, out = model.step(params, plant, jnp.ones(t0.shape, jnp.int32), draw)
+            return (plant, cold + jnp.where(out.served_c < params.t_min_c, draw, 0.0)), None
+
+        (_, cold), _ = jax.lax.scan(body, (model.init(params, t0), jnp.zeros_like(t0)),
+                                    jnp.arange(int(days) * fleet.steps_per_day))
+        return cold
+
+    return np.asarray(run(jnp.asarray(fleet.t0_c)))
