@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo demo-all test test-all bench ochre validate-ochre clean
+.PHONY: demo demo-all test test-all lint bench ochre validate-ochre clean
 
 # --no-compile: pip does not byte-compile every installed package (37 s -> 20 s here); Python
 # compiles what it imports, once.
@@ -26,6 +26,11 @@ demo-all: $(STAMP)
 # other's, so the run does not end on one long tail (tests/README.md says what is where).
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -n 2 --dist worksteal
+
+# ruff: the rules and line length in pyproject.toml ([tool.ruff]); CI runs this beside make test.
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
 
 test-all: $(STAMP)
 	JAXHEAT_HYPOTHESIS=full $(BIN)/python -m pytest -q -n 2 --dist worksteal -m ""

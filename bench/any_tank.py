@@ -27,8 +27,8 @@ import jaxheat
 from jaxheat.controllers import BangBang, LatestStart, Optimal, PlanWith
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner
 from jaxheat.controllers.ppo import PPOPolicy
-from jaxheat.evaluation.evaluator import evaluate
 from jaxheat.episode.reference import thermostat_log
+from jaxheat.evaluation.evaluator import evaluate
 from jaxheat.plants.identify import identify
 from train import PPOConfig
 from train.loop import Trainer, held_out_tasks

@@ -19,14 +19,14 @@ import time
 
 import jax
 import numpy as np
+from common import train_timed
 
 import jaxheat
 from jaxheat import controllers
-from jaxheat.scenarios import daily
 from jaxheat.apps.reproduce.daily_scenario import baselines, rows_of, targets
 from jaxheat.apps.reproduce.tariff_scenario import score
 from jaxheat.evaluation.evaluator import evaluate
-from common import train_timed
+from jaxheat.scenarios import daily
 from train import PPOConfig
 
 

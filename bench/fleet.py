@@ -16,12 +16,12 @@ import jax
 import numpy as np
 
 from jaxheat.apps.fleet_cli import limit_schedule
-from jaxheat.fleet.controllers import Thermostats
-from jaxheat.fleet.registry import build_controller
 from jaxheat.fleet.bound import cold_litres_bound
+from jaxheat.fleet.controllers import Thermostats
+from jaxheat.fleet.homes import make_fleet
+from jaxheat.fleet.registry import build_controller
 from jaxheat.fleet.run import compare_runs, run_fleet
 from jaxheat.fleet.signals import Event, fleet_signals
-from jaxheat.fleet.homes import make_fleet
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "bench"))

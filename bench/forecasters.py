@@ -14,13 +14,20 @@ days from week to week, with each day's own noise: there history tells, but does
 
 from __future__ import annotations
 
+import jax
 import numpy as np
 
-import jax
-
 from jaxheat.world.draws import HouseholdGenerator, vdi_week
-from jaxheat.world.forecast import (BINS_PER_DAY, HistoricalMean, HistoricalQuantile, Persistence, bin_litres, forecast_errors, forecast_run,
-                                    generator_prior)
+from jaxheat.world.forecast import (
+    BINS_PER_DAY,
+    HistoricalMean,
+    HistoricalQuantile,
+    Persistence,
+    bin_litres,
+    forecast_errors,
+    forecast_run,
+    generator_prior,
+)
 
 ROWS = (("persistence (the same half hour yesterday)", Persistence()),
         ("historical mean by weekday and half hour, forgetting 0.25", HistoricalMean(0.25)),

@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from jaxheat.apps.cli import main
-from jaxheat.episode.reference import thermostat_log
 from jaxheat.core.params import HeaterParams
+from jaxheat.episode.reference import thermostat_log
 
 TANK = dict(mass_kg=150.0, h_w_per_m2_k=20.0 / 1.5, power_on_w=3000.0, ambient_c=18.0, eta=0.95)
 

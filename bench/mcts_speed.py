@@ -9,11 +9,10 @@ import argparse
 import time
 
 import jax
+import mctx
 import numpy as np
 
 import jaxheat
-import mctx
-
 from jaxheat.controllers import mcts
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner
 from jaxheat.controllers.ucb_mcts import UcbMcts

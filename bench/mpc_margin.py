@@ -17,9 +17,9 @@ import jax
 import numpy as np
 
 from jaxheat import controllers, scenarios
-from jaxheat.scenarios import home
 from jaxheat.episode.env import HISTORY_FORECASTER
 from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.scenarios import home
 from jaxheat.world.forecast import HistoricalMean
 
 DAYS = 14

@@ -26,11 +26,11 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxheat
+from jaxheat.core.tasks import Task
+from jaxheat.episode.env import init_state
+from jaxheat.episode.wrappers import tally, tally_step
 from jaxheat.evaluation import versus_ochre as vs
 from jaxheat.world.draws import load_vdi_4655
-from jaxheat.episode.env import init_state
-from jaxheat.core.tasks import Task
-from jaxheat.episode.wrappers import tally, tally_step
 
 ROOT = Path(__file__).resolve().parents[1]
 STEPS_PER_DAY = 1440

@@ -15,8 +15,8 @@ import jax
 import numpy as np
 
 import jaxheat
-from jaxheat.evaluation.evaluator import evaluate
 from jaxheat.controllers import Optimal
+from jaxheat.evaluation.evaluator import evaluate
 from train import PPOConfig
 from train.loop import Trainer, evaluate_policy, held_out_tasks
 

@@ -32,16 +32,16 @@ import time
 
 import jax
 import numpy as np
-
 from common import train_timed
+
 from jaxheat import controllers, scenarios
-from jaxheat.scenarios import daily
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner
+from jaxheat.core.params import HeaterParams
+from jaxheat.core.tasks import Task
 from jaxheat.evaluation.evaluator import evaluate
 from jaxheat.plants.heatpump import HeatPumpParams
 from jaxheat.plants.identify import identify
-from jaxheat.core.params import HeaterParams
-from jaxheat.core.tasks import Task
+from jaxheat.scenarios import daily
 from jaxheat.world.signals import two_rate_night
 from train import PPOConfig
 

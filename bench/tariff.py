@@ -20,15 +20,15 @@ import time
 
 import jax
 import numpy as np
+from common import train_timed
 
 import jaxheat
 from jaxheat import controllers
-from jaxheat.scenarios import tariff
 from jaxheat.apps.reproduce.tariff_scenario import first_episodes, rows_of, score
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner
 from jaxheat.evaluation.evaluator import evaluate, memory_plan
+from jaxheat.scenarios import tariff
 from jaxheat.world.signals import load_de_2018, windows
-from common import train_timed
 from train import PPOConfig
 
 DAY = 720

@@ -11,12 +11,12 @@ import jaxheat
 from jaxheat.apps.cli import main
 from jaxheat.controllers import LatestStart, Optimal, PlanWith
 from jaxheat.controllers.ppo import PPOPolicy
-from jaxheat.policy.deploy import NumpyPolicy, export_policy
+from jaxheat.core.params import validate_params
+from jaxheat.core.tasks import TankDistribution
 from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.policy.deploy import NumpyPolicy, export_policy
 from jaxheat.policy.features import tank_constants
 from jaxheat.policy.networks import init_network, make_network
-from jaxheat.core.tasks import TankDistribution
-from jaxheat.core.params import validate_params
 from train import PPOConfig
 from train.checkpoint import load_policy
 from train.loop import held_out_tasks

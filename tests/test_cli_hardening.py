@@ -12,8 +12,8 @@ import jaxheat
 from jaxheat.apps.cli import main
 from jaxheat.controllers import BangBang, Optimal
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner
-from jaxheat.evaluation.evaluator import evaluate, memory_plan
 from jaxheat.core.io import atomic_write, write_table
+from jaxheat.evaluation.evaluator import evaluate, memory_plan
 
 
 def _error(argv, capsys) -> str:

@@ -11,10 +11,10 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import jaxheat
-from jaxheat.scenarios import daily
 from jaxheat.apps.cli import main
 from jaxheat.controllers import Constant, JustInTime, Optimal, Thermostat
 from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.scenarios import daily
 from train.config import PPOConfig
 from train.loop import train_run
 
@@ -88,8 +88,8 @@ def test_just_in_time_serves_the_draws_with_less_energy_than_the_thermostat():
 # home features with history and prices (test_home_scenario) and through HostPolicy (test_host_policy)
 @pytest.mark.slow
 def test_a_daily_policy_acts_the_same_exported_to_numpy(tiny_run, tmp_path):
-    from jaxheat.policy.deploy import NumpyPolicy, export_policy
     from jaxheat.episode.env import init_state, observe, step
+    from jaxheat.policy.deploy import NumpyPolicy, export_policy
     from train.checkpoint import load_policy
 
     policy = load_policy(tiny_run)

@@ -6,10 +6,9 @@ import json
 import numpy as np
 import pytest
 
-import jaxheat
-from jaxheat.policy.deploy import FORMAT, NumpyPolicy, export_policy
-from jaxheat.evaluation.evaluator import evaluate
 from jaxheat.episode.reference import ReferenceHeaterEnv
+from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.policy.deploy import FORMAT, NumpyPolicy, export_policy
 
 rng = np.random.default_rng(0)
 
@@ -120,11 +119,11 @@ def test_a_history_policy_keeps_its_own_history_and_acts_as_the_jax_policy_over_
     policy driving the tank for the week: at least 99.9% of the JAX policy's own actions."""
     import jax
 
-    from jaxheat.scenarios import daily
     from jaxheat import scenarios
     from jaxheat.controllers.ppo import PPOPolicy
-    from jaxheat.world.draws import vdi_week
     from jaxheat.policy.networks import init_network, make_network
+    from jaxheat.scenarios import daily
+    from jaxheat.world.draws import vdi_week
     from train.config import PPOConfig
 
     config = PPOConfig(scenario="weeks", hidden=(32,))

@@ -11,11 +11,11 @@ import pytest
 
 from jaxheat import scenarios
 from jaxheat.apps.cli import main
-from jaxheat.policy.deploy import NumpyPolicy, export_policy
-from jaxheat.policy.domain import outside_domain
-from jaxheat.evaluation.evaluator import evaluate
 from jaxheat.core.params import PARAM_FIELDS, HeaterParams
 from jaxheat.core.tasks import TankDistribution, TaskDistribution
+from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.policy.deploy import NumpyPolicy, export_policy
+from jaxheat.policy.domain import outside_domain
 from tests.corpus import cases
 from train.checkpoint import load_policy
 

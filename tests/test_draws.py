@@ -8,20 +8,19 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from hypothesis import given, settings
-
-from tests.budget import examples
 from hypothesis import strategies as st
 
 import jaxheat
 from jaxheat import HeaterParams, Task
-from jaxheat.scenarios import daily
 from jaxheat.controllers import Optimal, Thermostat
 from jaxheat.controllers.temperature_dp import end_value
-from jaxheat.world.draws import DrawBank, DrawGenerator, load_vdi_4655, vdi_week
-from jaxheat.evaluation.evaluator import evaluate
 from jaxheat.core.tasks import as_task
 from jaxheat.episode.reference import ReferenceHeaterEnv
 from jaxheat.episode.wrappers import auto_reset, start_auto_reset
+from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.scenarios import daily
+from jaxheat.world.draws import DrawBank, DrawGenerator, load_vdi_4655, vdi_week
+from tests.budget import examples
 
 step = jax.jit(jaxheat.step)
 FIELDS = ("mass_kg", "h_w_per_m2_k", "power_on_w", "mains_c", "t_min_c", "w_comfort", "w_legionella",

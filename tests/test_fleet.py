@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 
 from jaxheat.apps.cli import main
-from jaxheat.fleet.controllers import Coordinated, EventResponse, PriceAware, ShadowPrice, Thermostats, Tracking
-from jaxheat.fleet.signals import Event, fleet_signals, parse_event
 from jaxheat.fleet.bound import cold_litres_bound
-from jaxheat.fleet.run import compare_runs, run_fleet
+from jaxheat.fleet.controllers import Coordinated, EventResponse, PriceAware, ShadowPrice, Thermostats, Tracking
 from jaxheat.fleet.homes import make_fleet
-from jaxheat.fleet.registry import shadow_prices
 from jaxheat.fleet.reference import reference_fleet_run
+from jaxheat.fleet.registry import shadow_prices
+from jaxheat.fleet.run import compare_runs, run_fleet
+from jaxheat.fleet.signals import Event, fleet_signals, parse_event
 
 
 @pytest.fixture(scope="module")

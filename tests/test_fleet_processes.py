@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from jaxheat.fleet.controllers import Coordinated
-from jaxheat.fleet.signals import Event, fleet_signals
 from jaxheat.fleet.homes import make_fleet
 from jaxheat.fleet.run import run_fleet
+from jaxheat.fleet.signals import Event, fleet_signals
 
 # One process's part: the coordinated fleet of 97 homes (shares of 49 and 48) under a limit
 # that binds, with a shed; process 0 saves what every process gets back.

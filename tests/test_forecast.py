@@ -3,12 +3,20 @@
 import numpy as np
 import pytest
 
-from jaxheat.scenarios import daily
 from jaxheat import scenarios
-from jaxheat.world.draws import DrawGenerator, vdi_week
 from jaxheat.evaluation.evaluator import evaluate
-from jaxheat.world.forecast import (BINS_PER_DAY, HistoricalMean, HistoricalQuantile, Persistence, bin_litres, forecast_errors, forecast_run,
-                                    generator_prior)
+from jaxheat.scenarios import daily
+from jaxheat.world.draws import DrawGenerator, vdi_week
+from jaxheat.world.forecast import (
+    BINS_PER_DAY,
+    HistoricalMean,
+    HistoricalQuantile,
+    Persistence,
+    bin_litres,
+    forecast_errors,
+    forecast_run,
+    generator_prior,
+)
 
 FORECASTERS = [Persistence(), HistoricalMean(0.25), HistoricalQuantile(0.75)]
 

@@ -10,13 +10,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from jaxheat.controllers import LatestStart, Thermostat
-from jaxheat.episode.env import init_state, observe, reset, step
-from jaxheat.evaluation.evaluator import evaluate
-from jaxheat.plants.heatpump import COMPRESSOR, LOWER, UPPER, HeatPumpModeParams, HeatPumpParams, condenser_weights
-from jaxheat.core.tasks import Task
 from jaxheat.core.params import validate_params
-from jaxheat.plants.base import plant_for
+from jaxheat.core.tasks import Task
+from jaxheat.episode.env import init_state, observe, reset, step
 from jaxheat.episode.reference import ReferenceHeaterEnv, ReferenceHeatPump
+from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.plants.base import plant_for
+from jaxheat.plants.heatpump import COMPRESSOR, LOWER, UPPER, HeatPumpModeParams, HeatPumpParams, condenser_weights
 from tests.budget import examples
 
 units = st.fixed_dictionaries(dict(
@@ -132,13 +132,13 @@ def test_in_the_three_action_mode_the_controller_picks_the_device_and_pays_for_i
     state, infos = run(held, [1, 2, 0, 0], 4, t0=50.0)
     assert int(state.plant.device) == COMPRESSOR  # its minimum run, whatever the action
 
-    from jaxheat.scenarios import daily
     from jaxheat import scenarios
+    from jaxheat.apps.gym import HeaterEnv
     from jaxheat.controllers import HostPolicy
     from jaxheat.controllers.ppo import PPOPolicy
     from jaxheat.policy.deploy import NumpyPolicy, export_policy
-    from jaxheat.apps.gym import HeaterEnv
     from jaxheat.policy.networks import init_network, make_network
+    from jaxheat.scenarios import daily
     from train import PPOConfig
 
     config = PPOConfig(scenario="jaxheat.scenarios.daily:HEAT_PUMP_MODES")

@@ -479,12 +479,12 @@ def test_a_replayed_vdi_week_equals_evaluate_of_the_same_guarded_policy(tmp_path
     the same guard (through HostPolicy) on the JAX env's same week meters the same energy
     and serves the same cold litres (to float32's precision)."""
     pytest.importorskip("jax")
-    from jaxheat.scenarios import daily
     from jaxheat.apps.home.cli import replay_week
     from jaxheat.apps.home.control import ControlState
     from jaxheat.controllers import HostPolicy
-    from jaxheat.policy.deploy import export_policy
     from jaxheat.evaluation.evaluator import evaluate
+    from jaxheat.policy.deploy import export_policy
+    from jaxheat.scenarios import daily
     from tests.corpus import cases
     from train.checkpoint import load_policy
 

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 import jaxheat
-from jaxheat.scenarios import home
 from jaxheat import scenarios
-from jaxheat.policy.deploy import NumpyPolicy, export_policy
 from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.policy.deploy import NumpyPolicy, export_policy
 from jaxheat.policy.features import feature_set, policy_inputs
 from jaxheat.policy.networks import network_observation
+from jaxheat.scenarios import home
 
 STEPS = 2 * 720  # two days of the held-out pairs: enough to see the history and the prices act
 

@@ -104,9 +104,9 @@ class LatestStartNumpy:
 def test_a_host_function_that_fails_mid_run_is_reported_as_its_own_error():
     import jax
 
-    from jaxheat.evaluation.evaluator import evaluate
     from jaxheat.core.params import HeaterParams
     from jaxheat.core.tasks import TaskDistribution
+    from jaxheat.evaluation.evaluator import evaluate
 
     calls = []
 

@@ -8,9 +8,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from jaxheat.apps.cli import main
+from jaxheat.core.params import HeaterParams
 from jaxheat.episode.reference import thermostat_log
 from jaxheat.plants.identify import identify, read_trace
-from jaxheat.core.params import HeaterParams
 
 DT = 120.0
 

@@ -178,11 +178,12 @@ def test_the_wings_packages_load_no_jax():
 
 
 def test_deploy_runs_with_jax_flax_and_gymnasium_unimportable(tmp_path):
+    import jax
+    import jax.numpy as jnp
+
     from jaxheat.controllers.ppo import PPOPolicy
     from jaxheat.policy.deploy import export_policy
     from jaxheat.policy.networks import ActorCritic
-    import jax
-    import jax.numpy as jnp
 
     net = ActorCritic().init(jax.random.key(0), jnp.zeros((1, 4)))
     path = export_policy(PPOPolicy(network=net), tmp_path / "policy.npz")

@@ -10,12 +10,12 @@ import pytest
 
 import jaxheat
 from jaxheat import Task, TaskDistribution
-from jaxheat.scenarios import tariff
 from jaxheat.apps.cli import main
 from jaxheat.controllers import BangBang, CheapestSteps, LatestStart, Optimal
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner
 from jaxheat.controllers.ppo import PPOPolicy
 from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.scenarios import tariff
 from jaxheat.world.signals import SignalBank, peak_window
 from train.config import PPOConfig
 from train.loop import train_run
@@ -129,11 +129,10 @@ def test_cli_trains_on_the_tariff_scenario(tmp_path, capsys):
 
 
 def test_an_exported_tariff_policy_acts_as_the_jax_policy_with_numpy(tmp_path):
-    from jaxheat.policy.deploy import NumpyPolicy, export_policy
     from jaxheat.episode.env import init_state, observe, step
-    from train.checkpoint import load_policy
-
+    from jaxheat.policy.deploy import NumpyPolicy, export_policy
     from tests.corpus import cases
+    from train.checkpoint import load_policy
 
     policy = load_policy(cases.POLICIES / "tariff.msgpack")  # the corpus's tiny tariff run (its own checkpoint)
     numpy_policy = NumpyPolicy.load(export_policy(policy, tmp_path / "p.npz"))

@@ -7,10 +7,10 @@ import pytest
 
 import jaxheat
 from jaxheat.controllers import BangBang, CheapestSteps, JustInTime, Optimal
-from jaxheat.scenarios.daily import held_out_tasks, scenario_params
-from jaxheat.evaluation.evaluator import evaluate
 from jaxheat.episode.loop import block_size_for, rollout
 from jaxheat.episode.wrappers import tally, tally_step
+from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.scenarios.daily import held_out_tasks, scenario_params
 
 
 def _same(a, b):

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from jaxheat import controllers, scenarios
-from jaxheat.scenarios import daily, home
 from jaxheat.controllers import ForecastMPC, Optimal
-from jaxheat.world.draws import vdi_week
 from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.scenarios import daily, home
+from jaxheat.world.draws import vdi_week
 
 DAY = 720
 

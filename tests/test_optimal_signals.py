@@ -5,13 +5,12 @@ import itertools
 import numpy as np
 import pytest
 from hypothesis import given, settings
-
-from tests.budget import examples
 from hypothesis import strategies as st
 
 from jaxheat import HeaterParams, Task
 from jaxheat.controllers import ActionSequence, BangBang, LatestStart, Optimal
 from jaxheat.evaluation.evaluator import evaluate
+from tests.budget import examples
 
 
 def brute_force(params: HeaterParams, t0, target, deadline, price, carbon):

@@ -6,8 +6,8 @@ import pytest
 
 import jaxheat
 from jaxheat import HeaterParams, Task
-from jaxheat.evaluation.evaluator import evaluate
 from jaxheat.controllers import BangBang
+from jaxheat.evaluation.evaluator import evaluate
 
 
 @pytest.mark.parametrize(

@@ -13,13 +13,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import jaxheat
-from jaxheat.core import reward
 from jaxheat.controllers import BangBang, Constant, LatestStart, Optimal
 from jaxheat.controllers.base import PlanWith, check_requirements
-from jaxheat.episode.env import init_state, step
-from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.core import reward
 from jaxheat.core.params import HeaterParams
 from jaxheat.core.tasks import Task
+from jaxheat.episode.env import init_state, step
+from jaxheat.evaluation.evaluator import evaluate
 from jaxheat.plants.base import LumpedTank, PlantModel, PlantStep, plant_for, register_plant, transition_temp
 from tests.budget import examples
 
@@ -142,8 +142,8 @@ def test_a_checkpoint_gives_back_the_plant_it_was_trained_on():
 
     import pytest
 
-    from jaxheat.plants.heatpump import HeatPumpModeParams, HeatPumpParams
     from jaxheat.plants.base import params_class_name
+    from jaxheat.plants.heatpump import HeatPumpModeParams, HeatPumpParams
     from train.checkpoint import CheckpointError, params_of
 
     saved = dataclasses.asdict(HeatPumpModeParams(nodes=6))

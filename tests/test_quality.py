@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from jaxheat import scenarios
-from jaxheat.evaluation.comfort import thermostat_frontier
 from jaxheat.controllers import Thermostat
 from jaxheat.controllers.ppo import PPOPolicy
+from jaxheat.evaluation.comfort import thermostat_frontier
 from jaxheat.evaluation.evaluator import evaluate
 from train import PPOConfig
 from train.loop import held_out_tanks
@@ -118,8 +118,8 @@ TARIFF_PLANT_LIMITS = {"tariff-stratified": (3000.0, 0.9), "tariff-heat-pump": (
 def test_a_price_aware_controller_is_cheaper_than_bang_bang_on_each_tariff_plant(name):
     """No optimum solves these plants: cheapest-steps on a one-node model of the plant
     (PlanWith, MPC) is held to bang-bang, on the same nights and targets."""
-    from jaxheat.scenarios import tariff
     from jaxheat.controllers import BangBang, CheapestSteps, PlanWith
+    from jaxheat.scenarios import tariff
 
     power_w, max_share = TARIFF_PLANT_LIMITS[name]
     scenario = scenarios.make(name)

@@ -61,8 +61,8 @@ def test_the_deploy_block_runs_as_printed(tmp_path, monkeypatch):
     """'Your own tank' step 5: an exported any-tank policy and an identified tank.json."""
     import json
 
-    from jaxheat.policy.deploy import export_policy
     from jaxheat.core.params import PARAM_FIELDS, HeaterParams
+    from jaxheat.policy.deploy import export_policy
     from tests.corpus import cases
     from train.checkpoint import load_policy
 

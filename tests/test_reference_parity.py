@@ -9,8 +9,6 @@ by (1 - loss factor), so over 90 steps the drift stays well under 1e-4 degC; we 
 import jax
 import numpy as np
 from hypothesis import given, settings
-
-from tests.budget import examples
 from hypothesis import strategies as st
 
 import jaxheat
@@ -18,6 +16,7 @@ from jaxheat import HeaterParams, Task
 from jaxheat.apps.gym import HeaterEnv
 from jaxheat.core.params import MAX_LOSS_FACTOR
 from jaxheat.episode.reference import ReferenceHeaterEnv
+from tests.budget import examples
 
 physics = st.fixed_dictionaries(
     dict(

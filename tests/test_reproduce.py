@@ -4,8 +4,8 @@ import pytest
 
 from jaxheat import scenarios
 from jaxheat.apps.cli import main
-from train.loop import train_run
 from tests.test_train import TINY
+from train.loop import train_run
 
 
 def test_reproduce_writes_the_table_figures_and_summary(tmp_path):
@@ -35,9 +35,7 @@ def test_reproduce_writes_the_table_figures_and_summary(tmp_path):
 
 @pytest.mark.slow  # test budget: the reproduce test writes every figure in the fast tier
 def test_sweep_figures_mark_missed_targets_and_carry_readable_titles(tmp_path):
-    import jax
     import matplotlib.image as mpimg
-    import numpy as np
 
     from jaxheat import HeaterParams
     from jaxheat.apps.reproduce.figures import figures, fixed_text, heatmaps

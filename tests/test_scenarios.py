@@ -13,9 +13,9 @@ import pytest
 
 from jaxheat import scenarios
 from jaxheat.apps.cli import main
-from jaxheat.policy.features import feature_set_names
 from jaxheat.core.params import HeaterParams
 from jaxheat.core.tasks import TaskDistribution
+from jaxheat.policy.features import feature_set_names
 from jaxheat.scenarios import ReproduceSpec, Scenario
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]

@@ -5,17 +5,16 @@ import jax
 import numpy as np
 import pytest
 from hypothesis import given, settings
-
-from tests.budget import examples
 from hypothesis import strategies as st
 
 import jaxheat
 import jaxheat.apps.gym  # noqa: F401  (jaxheat.apps.gym.HeaterVectorEnv below; gymnasium.make imports it only lazily)
 from jaxheat import HeaterParams, Task, TaskDistribution
 from jaxheat.controllers import BangBang, LatestStart, Optimal
-from jaxheat.evaluation.evaluator import evaluate
 from jaxheat.episode.reference import ReferenceHeaterEnv
+from jaxheat.evaluation.evaluator import evaluate
 from jaxheat.world.signals import SignalBank, daily_starts, load_de_2018, peak_window, two_rate_night, windows
+from tests.budget import examples
 
 
 def test_flat_signals_give_the_paper_results_bit_for_bit():

@@ -10,14 +10,21 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from jaxheat.controllers import BangBang, Optimal, PlanWith, Thermostat
-from jaxheat.episode.env import init_state, reset, step
-from jaxheat.evaluation.evaluator import evaluate
 from jaxheat.core.params import HeaterParams, validate_params
 from jaxheat.core.tasks import Task
+from jaxheat.episode.env import init_state, reset, step
 from jaxheat.episode.reference import ReferenceHeaterEnv, ReferenceStratifiedTank
-from jaxheat.scenarios import paper
+from jaxheat.evaluation.evaluator import evaluate
 from jaxheat.plants.base import plant_for
-from jaxheat.plants.stratified import (StratifiedParams, mix_inversions, node_capacity_j_per_k, node_loss_w_per_k, plug_flow, served_temp_c)
+from jaxheat.plants.stratified import (
+    StratifiedParams,
+    mix_inversions,
+    node_capacity_j_per_k,
+    node_loss_w_per_k,
+    plug_flow,
+    served_temp_c,
+)
+from jaxheat.scenarios import paper
 from tests.budget import examples
 
 

@@ -14,9 +14,9 @@ from jaxheat.evaluation.sweeps import grid, paper_points, parse_range
 def test_paper_presets_hold_the_papers_fifteen_points():
     tasks, labels = paper_points()
     assert len(labels) == 15
-    t0 = [float(tasks.t0_c[i]) for i, l in enumerate(labels) if l["sweep"] == "t0"]
-    d = [int(tasks.deadline_steps[i]) for i, l in enumerate(labels) if l["sweep"] == "deadline"]
-    target = [float(tasks.target_c[i]) for i, l in enumerate(labels) if l["sweep"] == "target"]
+    t0 = [float(tasks.t0_c[i]) for i, label in enumerate(labels) if label["sweep"] == "t0"]
+    d = [int(tasks.deadline_steps[i]) for i, label in enumerate(labels) if label["sweep"] == "deadline"]
+    target = [float(tasks.target_c[i]) for i, label in enumerate(labels) if label["sweep"] == "target"]
     assert t0 == [10, 15, 20, 25, 30] and d == [30, 45, 60, 75, 90] and target == [40, 50, 60, 70, 80]
     assert set(tasks.target_c[:5]) == {60.0} and set(tasks.deadline_steps[:5]) == {60}
 
@@ -44,7 +44,7 @@ def test_table_figures_equal_design_numbers():
     tasks, labels = paper_points()
     bb = evaluate(BangBang(), HeaterParams(), tasks)
     opt = evaluate(Optimal(), HeaterParams(), tasks)
-    d = {int(tasks.deadline_steps[i]): i for i, l in enumerate(labels) if l["sweep"] == "deadline"}
+    d = {int(tasks.deadline_steps[i]): i for i, label in enumerate(labels) if label["sweep"] == "deadline"}
     assert bb["heat_wh"][d[30]] == 4370 and bb["heat_wh"][d[90]] == 10450
     assert all(opt["heat_wh"][i] == 3230 for i in d.values())
 

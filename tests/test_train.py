@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 import jaxheat
-from jaxheat.policy.deploy import NumpyPolicy, export_policy
 from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.policy.deploy import NumpyPolicy, export_policy
 from train import PPOConfig, checkpoint, make_train
 from train.loop import train_run
 

@@ -38,10 +38,9 @@ def test_train_export_and_evaluate_from_the_command_line(tmp_path, capsys):
 
 @pytest.mark.slow  # test budget: resuming is tested in the fast tier (test_train.py)
 def test_resume_keeps_the_tank_it_started_with(tmp_path):
+    import jaxheat
     from train.config import PPOConfig
     from train.loop import train_run
-
-    import jaxheat
 
     config = PPOConfig(total_timesteps=384, num_envs=32, num_steps=8, num_minibatches=4, update_epochs=2,
                        chunk_updates=2, eval_tasks=16, eval_every_chunks=2, hidden=(16, 16))

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from jaxheat import controllers
-from jaxheat.scenarios import daily
 from jaxheat.apps.cli import main
 from jaxheat.apps.reproduce.weeks_scenario import score_weeks, targets
+from jaxheat.scenarios import daily
 from jaxheat.world.draws import vdi_week
 from train.config import PPOConfig
 
@@ -66,7 +66,6 @@ def test_the_gym_env_shows_the_history_in_a_space_that_holds_it():
     import gymnasium as gym
 
     import jaxheat  # noqa: F401  (registers the envs)
-
     from jaxheat.episode.env import HISTORY_DAY_BINS
     from jaxheat.policy.features import HISTORY_PAST_BINS
 

@@ -6,10 +6,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxheat.episode.env import init_state, observe, step
 from jaxheat.core.params import HeaterParams
 from jaxheat.core.tasks import Task
-from jaxheat.episode.wrappers import (EpisodeParamsState, auto_reset, episode_params_step, start_auto_reset, tally, tally_step)
+from jaxheat.episode.env import init_state, observe, step
+from jaxheat.episode.wrappers import (
+    EpisodeParamsState,
+    auto_reset,
+    episode_params_step,
+    start_auto_reset,
+    tally,
+    tally_step,
+)
 
 PARAMS = HeaterParams()
 

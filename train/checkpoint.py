@@ -26,12 +26,12 @@ import numpy as np
 import optax
 from flax import serialization
 
-from jaxheat.core.version import __version__
 from jaxheat import scenarios
 from jaxheat.controllers.ppo import PPOPolicy
-from jaxheat.episode.env import upgrade_state_dict
 from jaxheat.core.io import atomic_write_bytes
 from jaxheat.core.params import HeaterParams, validate_params
+from jaxheat.core.version import __version__
+from jaxheat.episode.env import upgrade_state_dict
 from jaxheat.plants.base import params_class
 from train.config import PPOConfig
 

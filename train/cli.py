@@ -8,14 +8,14 @@ import sys
 from pathlib import Path
 
 from jaxheat import scenarios
-from jaxheat.policy.deploy import export_policy
 from jaxheat.core.io import FolderInUse, check_output_path, os_error_text
 from jaxheat.core.params import params_from_overrides
+from jaxheat.policy.deploy import export_policy
 from train import checkpoint
 from train.checkpoint import CheckpointError, load_policy
 from train.config import BASE_DEFAULTS, SPECS, PPOConfig, parse_field, read_config_file, scenario_defaults
-from train.trainer import scenario_params
 from train.loop import train_run
+from train.trainer import scenario_params
 
 
 class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):

@@ -21,8 +21,8 @@ from pathlib import Path
 from typing import Any
 
 from jaxheat import scenarios
-from jaxheat.policy.features import feature_set, feature_set_names, features_for_information
 from jaxheat.core.params import DRAW_INFORMATION
+from jaxheat.policy.features import feature_set, feature_set_names, features_for_information
 from jaxheat.policy.networks import OBS_CENTER, OBS_SCALE
 
 SHAPINGS = ("none", "heat", "draws", "stored")

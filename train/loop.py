@@ -14,14 +14,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxheat import scenarios
-from jaxheat.controllers.ppo import PPOPolicy
 from jaxheat.controllers.base import check_requirements
 from jaxheat.controllers.optimal import Optimal
-from jaxheat.evaluation.evaluator import Evaluation, evaluate
+from jaxheat.controllers.ppo import PPOPolicy
+from jaxheat.core.io import atomic_write_text, folder_lock, remove_stale_temp_files, write_table
 from jaxheat.core.params import HeaterParams
 from jaxheat.core.tasks import Task
+from jaxheat.evaluation.evaluator import Evaluation, evaluate
 from jaxheat.plants.base import params_class_name
-from jaxheat.core.io import atomic_write_text, folder_lock, remove_stale_temp_files, write_table
 from train import checkpoint
 from train.config import BASE_DEFAULTS, PPOConfig
 from train.trainer import METRIC_NAMES, make_trainer, scenario_distribution

@@ -16,7 +16,6 @@ none by name.
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any, NamedTuple
 
 import jax
@@ -24,15 +23,23 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from jaxheat.episode.env import draw_forecast, init_state, observe, step
-from jaxheat.policy.features import draw_shortfall, feature_set
-from jaxheat.policy.networks import ActorCritic, init_network, make_network, network_observation
 from jaxheat import scenarios
 from jaxheat.core.params import HeaterParams, load_params
 from jaxheat.core.tasks import TankDistribution, TaskDistribution
+from jaxheat.episode.env import draw_forecast, init_state, observe, step
 from jaxheat.episode.loop import Step, rollout
+from jaxheat.episode.wrappers import (
+    AutoResetState,
+    EpisodeParamsState,
+    auto_reset,
+    episode_params_step,
+    start_auto_reset,
+    tally,
+    tally_step,
+)
 from jaxheat.plants.physics import heat_needed_c
-from jaxheat.episode.wrappers import (AutoResetState, EpisodeParamsState, auto_reset, episode_params_step, start_auto_reset, tally, tally_step)
+from jaxheat.policy.features import draw_shortfall, feature_set
+from jaxheat.policy.networks import ActorCritic, init_network, make_network, network_observation
 from train.config import PPOConfig
 from train.losses import gae, ppo_loss
 

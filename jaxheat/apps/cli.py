@@ -13,17 +13,24 @@ import jax
 import numpy as np
 
 from jaxheat import scenarios
-from jaxheat.core.version import __version__
 from jaxheat.apps import registry
 from jaxheat.apps.fleet_cli import add_fleet_parser
 from jaxheat.apps.registry import count
 from jaxheat.apps.reproduce import add_reproduce_parser
-from jaxheat.evaluation.evaluator import MEMORY_ENV, evaluate, memory_plan
-from jaxheat.plants.identify import identify, read_trace
-from jaxheat.core.io import (atomic_write_text, check_output_path, os_error_text, totals_text, trajectory_text, write_table)
 from jaxheat.controllers.base import KNOWLEDGE, as_controller
+from jaxheat.core.io import (
+    atomic_write_text,
+    check_output_path,
+    os_error_text,
+    totals_text,
+    trajectory_text,
+    write_table,
+)
 from jaxheat.core.params import DRAW_INFORMATION, PARAM_FIELDS, load_params, validate_params
 from jaxheat.core.tasks import Task, validate_task
+from jaxheat.core.version import __version__
+from jaxheat.evaluation.evaluator import MEMORY_ENV, evaluate, memory_plan
+from jaxheat.plants.identify import identify, read_trace
 from train.cli import HelpFormatter, add_export_parser, add_train_parser
 
 CONTROLLERS = tuple(registry.CONTROLLERS)

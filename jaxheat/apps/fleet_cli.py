@@ -21,12 +21,12 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxheat.fleet.run import BANDS, compare_runs, run_fleet
-from jaxheat.fleet.registry import CONTROLLERS, build_controller
-from jaxheat.fleet.homes import UNIT_W, make_fleet
-from jaxheat.fleet.bound import cold_litres_bound
-from jaxheat.fleet.signals import fleet_signals, parse_event
 from jaxheat.core.io import atomic_write, atomic_write_text, check_output_path
+from jaxheat.fleet.bound import cold_litres_bound
+from jaxheat.fleet.homes import UNIT_W, make_fleet
+from jaxheat.fleet.registry import CONTROLLERS, build_controller
+from jaxheat.fleet.run import BANDS, compare_runs, run_fleet
+from jaxheat.fleet.signals import fleet_signals, parse_event
 
 
 def _hours(text: str) -> tuple[float, float]:

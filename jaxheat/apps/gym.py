@@ -35,15 +35,22 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 
-from jaxheat.episode import env as core
-from jaxheat.policy.features import tank_constants, tank_observation
-from jaxheat.core.tasks import (CONDITION_FIELDS, SIGNAL_FIELDS, TASK_FIELDS, Task, TankDistribution, TaskDistribution, validate_draws,
-                                validate_task)
-from jaxheat.core.params import PARAM_FIELDS, STATIC_FIELDS, HeaterParams, validate_params
 from jaxheat.core.io import trajectory_text
-from jaxheat.plants.base import actions_text, plant_for
+from jaxheat.core.params import PARAM_FIELDS, STATIC_FIELDS, HeaterParams, validate_params
+from jaxheat.core.tasks import (
+    CONDITION_FIELDS,
+    SIGNAL_FIELDS,
+    TASK_FIELDS,
+    TankDistribution,
+    Task,
+    TaskDistribution,
+    validate_draws,
+    validate_task,
+)
+from jaxheat.episode import env as core
 from jaxheat.episode.wrappers import EpisodeParamsState, auto_reset, start_auto_reset
-
+from jaxheat.plants.base import actions_text, plant_for
+from jaxheat.policy.features import tank_constants, tank_observation
 
 # What a keyword or a reset option may fix: the task's fields and signals, but its conditions
 # (Task.ambient_c, wetbulb_c), whose keyword names the params field of a constant ambient here.

@@ -50,23 +50,21 @@ A pytree with ``act`` and ``prepare`` that does not subclass it is wrapped by
 from __future__ import annotations
 
 import math
-
 from typing import Protocol, runtime_checkable
 
 import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxheat.episode.env import EnvState, observed_draw_forecast, step
-from jaxheat.policy.features import cheaper_shortfall, draw_shortfall
 from jaxheat.core.params import DRAW_INFORMATION, HeaterParams, validate_params
-from jaxheat.core.tasks import batch_axes, task_conditions
-from jaxheat.plants.physics import heat_needed_c, latest_start_on
-from jaxheat.plants.base import plant_for
 from jaxheat.core.reward import params_step_cost
+from jaxheat.core.tasks import batch_axes, task_conditions
+from jaxheat.episode.env import EnvState, observed_draw_forecast, step
 from jaxheat.episode.loop import map_blocks, resolve_block_size, rollout
 from jaxheat.episode.wrappers import TallyState, tally, tally_step
-
+from jaxheat.plants.base import plant_for
+from jaxheat.plants.physics import heat_needed_c, latest_start_on
+from jaxheat.policy.features import cheaper_shortfall, draw_shortfall
 
 # Capabilities a controller may require of the params: name -> (test, what it means).
 REQUIREMENTS = {

@@ -28,11 +28,11 @@ from flax import struct
 from mctx import Tree
 
 from jaxheat.controllers.base import ControllerBase, LatestStart, act_one, as_controller, rollout_controller
-from jaxheat.episode.env import step
-from jaxheat.plants.base import plant_for
 from jaxheat.core.tasks import batch_axes
+from jaxheat.episode.env import step
 from jaxheat.episode.loop import rollout
 from jaxheat.episode.wrappers import tally, tally_step
+from jaxheat.plants.base import plant_for
 
 POLICIES = ("gumbel", "muzero")
 NUM_ACTIONS = 2

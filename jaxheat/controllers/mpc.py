@@ -33,13 +33,18 @@ import jax.numpy as jnp
 from flax import struct
 
 from jaxheat.controllers.base import ControllerBase
-from jaxheat.controllers.temperature_dp import (Grid, backward_values, end_value, plan_steps, step_q_values,
-                                                temperature_grid)
-from jaxheat.episode.env import HISTORY_FORECASTER, EnvState
-from jaxheat.world.forecast import BINS_PER_DAY, forecasts_ahead, generator_prior
+from jaxheat.controllers.temperature_dp import (
+    Grid,
+    backward_values,
+    end_value,
+    plan_steps,
+    step_q_values,
+    temperature_grid,
+)
 from jaxheat.core.params import HeaterParams
 from jaxheat.core.tasks import batch_axes
-
+from jaxheat.episode.env import HISTORY_FORECASTER, EnvState
+from jaxheat.world.forecast import BINS_PER_DAY, forecasts_ahead, generator_prior
 
 NOT_PREPARED = ("ForecastMPC plans whole episodes: run it through jaxheat.evaluation.evaluator (it calls prepare_episodes "
                 "before the first step)")

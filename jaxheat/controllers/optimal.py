@@ -49,11 +49,11 @@ from flax import struct
 
 from jaxheat.controllers.base import ControllerBase
 from jaxheat.controllers.temperature_dp import plan_memory_bytes, temperature_plan
-from jaxheat.episode.env import EnvState
 from jaxheat.core.params import HeaterParams
-from jaxheat.core.tasks import batch_axes
-from jaxheat.plants.physics import heat_needed_c
 from jaxheat.core.reward import energy_cost, on_step_cost, params_step_cost
+from jaxheat.core.tasks import batch_axes
+from jaxheat.episode.env import EnvState
+from jaxheat.plants.physics import heat_needed_c
 
 
 def _lookup(values, row, y, y_top, beta):

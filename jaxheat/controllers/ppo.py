@@ -8,13 +8,20 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from jaxheat.controllers.base import Stateless
 from jaxheat import scenarios
-from jaxheat.policy.domain import RANGE_FIELDS, outside_domain
-from jaxheat.episode.env import observe
-from jaxheat.policy.features import feature_set
+from jaxheat.controllers.base import Stateless
 from jaxheat.core.params import PARAM_FIELDS, HeaterParams
-from jaxheat.policy.networks import (NETWORK_FIELDS, OBS_CENTER, OBS_SCALE, ActorCritic, make_network, network_observation)
+from jaxheat.episode.env import observe
+from jaxheat.policy.domain import RANGE_FIELDS, outside_domain
+from jaxheat.policy.features import feature_set
+from jaxheat.policy.networks import (
+    NETWORK_FIELDS,
+    OBS_CENTER,
+    OBS_SCALE,
+    ActorCritic,
+    make_network,
+    network_observation,
+)
 
 _DEFAULT = ActorCritic()
 

@@ -39,10 +39,10 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxheat.episode.env import EnvState
-from jaxheat.plants.base import lumped_next_temp
 from jaxheat.core.params import HeaterParams
 from jaxheat.core.reward import params_step_cost
+from jaxheat.episode.env import EnvState
+from jaxheat.plants.base import lumped_next_temp
 
 
 def temperature_bounds(params: HeaterParams, state: EnvState):

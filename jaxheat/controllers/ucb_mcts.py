@@ -18,8 +18,8 @@ import numpy as np
 from flax import struct
 
 from jaxheat.controllers.base import ControllerBase, act_one
-from jaxheat.episode.env import observe
 from jaxheat.core.params import HeaterParams
+from jaxheat.episode.env import observe
 
 
 @dataclass

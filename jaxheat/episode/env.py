@@ -44,10 +44,17 @@ import numpy as np
 from flax import struct
 
 from jaxheat.core import reward as reward_terms
-from jaxheat.world.forecast import (BINS_PER_DAY, DAYS_PER_WEEK, HistoricalQuantile, clock_of, generator_prior, predict_from)
 from jaxheat.core.params import HeaterParams, validate_params
 from jaxheat.core.tasks import Task, TaskDistribution, as_task, task_conditions, validate_conditions, validate_draws
 from jaxheat.plants.base import plant_for
+from jaxheat.world.forecast import (
+    BINS_PER_DAY,
+    DAYS_PER_WEEK,
+    HistoricalQuantile,
+    clock_of,
+    generator_prior,
+    predict_from,
+)
 
 OBS_SIZE = 4  # [temp_c, target_c, ambient_c, steps_left]; plus 2 * params.forecast_steps with a forecast
 DAY_S = 86400.0

@@ -19,13 +19,12 @@ from __future__ import annotations
 
 import dataclasses
 
+import jax
 import numpy as np
 
-import jax
-
 from jaxheat.controllers.base import Thermostat
-from jaxheat.evaluation.evaluator import Evaluation, evaluate
 from jaxheat.core.tasks import as_task
+from jaxheat.evaluation.evaluator import Evaluation, evaluate
 
 GRID_C = (45.0, 80.0, 0.5)  # lowest setpoint, highest, step
 

@@ -25,14 +25,23 @@ from tqdm.auto import tqdm
 
 from jaxheat.controllers.base import Controller, as_controller, check_requirements, rollout_controller
 from jaxheat.controllers.optimal import Optimal
-from jaxheat.policy.domain import FIX
-from jaxheat.episode.env import init_state
-from jaxheat.plants.base import plant_for
-from jaxheat.core.pytrees import type_signature
-from jaxheat.core.tasks import (CONDITION_FIELDS, SIGNAL_FIELDS, TASK_FIELDS, Task, task_conditions, validate_conditions, validate_draws,
-                                validate_task)
 from jaxheat.core.params import HeaterParams, leaf_fields, static_fields, validate_params
+from jaxheat.core.pytrees import type_signature
+from jaxheat.core.tasks import (
+    CONDITION_FIELDS,
+    SIGNAL_FIELDS,
+    TASK_FIELDS,
+    Task,
+    task_conditions,
+    validate_conditions,
+    validate_draws,
+    validate_task,
+)
+from jaxheat.episode.env import init_state
 from jaxheat.episode.loop import Step
+from jaxheat.plants.base import plant_for
+from jaxheat.policy.domain import FIX
+
 
 @dataclasses.dataclass
 class Evaluation:

@@ -33,12 +33,12 @@ import numpy as np
 
 from jaxheat.controllers import Thermostat
 from jaxheat.controllers.base import rollout_controller
-from jaxheat.world.draws import vdi_week
+from jaxheat.core.params import validate_params
+from jaxheat.core.tasks import Task
 from jaxheat.episode.env import init_state
 from jaxheat.plants.heatpump import HeatPumpParams
-from jaxheat.core.tasks import Task
-from jaxheat.core.params import validate_params
 from jaxheat.plants.stratified import StratifiedParams
+from jaxheat.world.draws import vdi_week
 
 SETPOINT_C = 51.0
 AMBIENT_C, WETBULB_C, MAINS_C = 20.0, 15.0, 7.0

@@ -11,7 +11,6 @@ from flax import struct
 
 from jaxheat.core.params import HeaterParams, validate_params
 
-
 UNIT_W = 10  # the fleet's load is summed in integer units of this many watts
 
 

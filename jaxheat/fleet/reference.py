@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from jaxheat.episode.reference import ReferenceHeaterEnv
+from jaxheat.fleet.controllers import PRIORITY_BINS, Coordinated, Thermostats
 from jaxheat.fleet.homes import AREA_M2, Fleet, home_hash
 from jaxheat.fleet.signals import EVENT_KINDS, FleetSignals
-from jaxheat.fleet.controllers import PRIORITY_BINS, Coordinated, Thermostats
-from jaxheat.episode.reference import ReferenceHeaterEnv
 
 
 def home_draws(fleet: Fleet, home: int, num_steps: int) -> np.ndarray:

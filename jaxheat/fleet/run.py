@@ -19,7 +19,6 @@ from jaxheat.episode.wrappers import TallyState, tally, tally_step
 from jaxheat.fleet.homes import DAY_S, UNIT_W, Fleet, Homes, draws_at
 from jaxheat.fleet.signals import NO_LIMIT_UNITS, Event, FleetSignals, signals_now
 
-
 TEMP_EDGES_C = np.arange(0.0, 100.5, 0.5)  # the per-step histogram of tank temperatures: 200 bins of 0.5 K
 
 

@@ -11,7 +11,6 @@ from flax import struct
 
 from jaxheat.fleet.homes import UNIT_W, Fleet, Homes
 
-
 EVENT_KINDS = ("shed", "load_up", "advanced_load_up")  # event codes 1, 2, 3 (0: no event)
 
 

@@ -32,11 +32,11 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from jaxheat.plants import base as plant_models
 from jaxheat.core import reward as reward_terms
-from jaxheat.plants import stratified
-from jaxheat.core.params import WATER_C
 from jaxheat.core.checks import check_range, finite_values
+from jaxheat.core.params import WATER_C
+from jaxheat.plants import base as plant_models
+from jaxheat.plants import stratified
 
 CAPACITY_COEFFS = (0.563, 0.0437, 0.000039, 0.0055, -0.000148, -0.000145)  # OCHRE 0.9.2, WaterHeater.py
 COP_COEFFS = (1.1332, 0.063, -0.0000979, -0.00972, -0.0000214, -0.000686)

@@ -32,14 +32,14 @@ controller then see exactly the identified dynamics.
 from __future__ import annotations
 
 import csv
-import io
 import dataclasses
+import io
 import math
 from pathlib import Path
 
 import numpy as np
 
-from jaxheat.core.params import AMBIENT_C, PARAM_FIELDS, HeaterParams, validate_params
+from jaxheat.core.params import AMBIENT_C, HeaterParams, validate_params
 
 FILL_RELAY_GAP = 3  # missing relay states between two equal known ones that are filled in
 MIN_SAMPLES = 30  # valid temperature samples a fit needs, at least

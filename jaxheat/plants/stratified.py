@@ -57,9 +57,9 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from jaxheat.plants import base as plant_models
-from jaxheat.core.params import MAX_LOSS_FACTOR, WATER_C, HeaterParams
 from jaxheat.core.checks import check_range, finite_values
+from jaxheat.core.params import MAX_LOSS_FACTOR, WATER_C, HeaterParams
+from jaxheat.plants import base as plant_models
 
 WATER_CONDUCTIVITY_W_PER_M_K = 0.6406  # OCHRE's Models/Water.py
 MAX_NODES = 64

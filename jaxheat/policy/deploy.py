@@ -36,9 +36,9 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxheat.policy.features import DEFAULT_COSTS, feature_set, policy_inputs, tank_observation
-from jaxheat.policy.domain import FIX, outside_domain
 from jaxheat.core.io import atomic_write
+from jaxheat.policy.domain import FIX, outside_domain
+from jaxheat.policy.features import DEFAULT_COSTS, feature_set, policy_inputs, tank_observation
 
 FORMAT = "jaxheat-policy/3"
 OLD_FORMATS = ("jaxheat-policy/2", "jaxheat-policy/1")  # 2: no spec; 1: raw-observation policies, before the features
@@ -90,9 +90,9 @@ def history_spec(policy) -> dict | None:
     comfort minimum and the room the observation shows by default (the training tank's)."""
     if feature_set(policy.features).draw_information != "history":
         return None
+    from jaxheat.core.params import HISTORY_BIN_S
     from jaxheat.episode.env import HISTORY_DAY_BINS, WEEK_BINS
     from jaxheat.world.forecast import generator_prior
-    from jaxheat.core.params import HISTORY_BIN_S
 
     trained = dict(getattr(policy, "trained_params", None) or ())
     needed = ("dt_s", "legionella_c", "legionella_hold_s", "t_min_c", "ambient_c")

@@ -59,8 +59,8 @@ from typing import Sequence
 
 import numpy as np
 
-from jaxheat.plants.physics import heat_needed_c
 from jaxheat.core.reward import energy_cost, on_step_cost
+from jaxheat.plants.physics import heat_needed_c
 
 TANK_CONSTANTS = ("loss_factor", "heat_rise_c", "step_cost_c")
 DEFAULT_COSTS = (0.0, 0.0, 0.0, 1.0)

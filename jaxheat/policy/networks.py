@@ -8,9 +8,9 @@ import flax.linen as nn
 import jax.numpy as jnp
 import numpy as np
 
-from jaxheat.policy.features import DEFAULT_COSTS, feature_set, observation_width, policy_inputs, tank_observation
-from jaxheat.plants.base import plant_for
 from jaxheat.core.params import HeaterParams
+from jaxheat.plants.base import plant_for
+from jaxheat.policy.features import DEFAULT_COSTS, feature_set, observation_width, policy_inputs, tank_observation
 
 _DEFAULT_PARAMS = HeaterParams()
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
 
 from jaxheat.core.params import HeaterParams
-from jaxheat.core.tasks import Task, TankDistribution, TaskDistribution
+from jaxheat.core.tasks import TankDistribution, Task, TaskDistribution
 
 
 @dataclass(frozen=True)

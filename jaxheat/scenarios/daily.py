@@ -25,11 +25,11 @@ from functools import lru_cache
 
 import numpy as np
 
-from jaxheat.world.draws import DrawBank, DrawGenerator, load_vdi_4655, read_step_csv, vdi_week
 from jaxheat.core.params import HeaterParams, home_tank
 from jaxheat.core.tasks import Task, TaskDistribution
 from jaxheat.scenarios import tanks
 from jaxheat.scenarios.base import ReproduceSpec, Scenario
+from jaxheat.world.draws import DrawBank, DrawGenerator, load_vdi_4655, read_step_csv, vdi_week
 
 DAY_STEPS = 720  # 24 h of 120 s
 FORECAST_BINS = 12  # bins of draws ahead in the observation: 6 hours ...

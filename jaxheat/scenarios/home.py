@@ -36,7 +36,7 @@ from functools import lru_cache
 import numpy as np
 
 from jaxheat.core.params import HeaterParams
-from jaxheat.core.tasks import Task, TankDistribution, TaskDistribution
+from jaxheat.core.tasks import TankDistribution, Task, TaskDistribution
 from jaxheat.scenarios import daily
 from jaxheat.scenarios.base import ReproduceSpec, Scenario, TankSet
 from jaxheat.scenarios.tariff import RETAIL_ADDER_EUR_PER_KWH
@@ -151,9 +151,9 @@ def identification_errors(n: int = 200, seed: int = 0) -> np.ndarray:
     """``[n, 2]`` relative errors of identify's loss factor and heat rise on ``n`` home tanks
     (:data:`HOME_TANKS`, drawn with ``seed``), each from a draw-free day of thermostat log
     (55-60 degC, from 57 degC) with the ambient measured (NumPy only; about 0.1 s a tank)."""
+    from jaxheat.core.params import home_tank
     from jaxheat.episode.reference import thermostat_log
     from jaxheat.plants.identify import identify
-    from jaxheat.core.params import home_tank
 
     rng = np.random.default_rng(seed)
     area = float(HeaterParams().area_m2)

@@ -31,9 +31,9 @@ RUNS = {"paper": dict(), "tariff": dict(scenario="tariff"), "daily": dict(scenar
 
 def scenario_setup(name: str):
     """(params, tasks) of a case's scenario: a few of its held-out tasks."""
-    from jaxheat.scenarios import daily, tariff
     from jaxheat.core.params import HeaterParams
     from jaxheat.core.tasks import TankDistribution, TaskDistribution
+    from jaxheat.scenarios import daily, tariff
 
     if name == "paper":
         return HeaterParams(), TaskDistribution().sample(jax.random.key(5), (32,))

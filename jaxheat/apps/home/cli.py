@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxheat.apps.home.config import ConfigError, ServiceConfig, load_config
-from jaxheat.apps.home.control import ControlState, Controller, read_tank
+from jaxheat.apps.home.control import Controller, ControlState, read_tank
 from jaxheat.core.io import atomic_write_text, check_output_path, totals_text
 
 
@@ -99,11 +99,11 @@ def replay_week(config: ServiceConfig, region: int, season: str):
     library's data, so this loads JAX) on the NumPy reference env: the daily scenario's home
     tank from 55 degC with its 6-hour draw forecast, and the tank of ``[controller] tank``
     when given. Returns ``(decisions, totals)``."""
-    from jaxheat.scenarios import daily
     from jaxheat.apps.home.control import closed_loop
-    from jaxheat.world.draws import vdi_week
     from jaxheat.core.params import PARAM_FIELDS
     from jaxheat.episode.reference import DEFAULTS, ReferenceHeaterEnv
+    from jaxheat.scenarios import daily
+    from jaxheat.world.draws import vdi_week
 
     params = daily.scenario_params()
     fields = {name: float(getattr(params, name)) for name in PARAM_FIELDS if name in DEFAULTS}

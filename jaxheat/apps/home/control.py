@@ -37,8 +37,8 @@ from pathlib import Path
 import numpy as np
 
 from jaxheat.apps.home.config import ServiceConfig
-from jaxheat.policy.features import cheaper_shortfall, tank_constants
 from jaxheat.plants.physics import heat_needed_c, latest_start_on
+from jaxheat.policy.features import cheaper_shortfall, tank_constants
 
 PLAUSIBLE_C = (-10.0, 100.0)  # a water temperature a sensor can report
 # What the service reads of a tank: its constants (jaxheat.policy.features.tank_constants), ambient and power.

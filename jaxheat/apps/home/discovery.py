@@ -10,8 +10,8 @@ heating, the controller's name and why it decided as it did (a fallback is annou
 
 from __future__ import annotations
 
-from jaxheat.core.version import __version__
 from jaxheat.apps.home.config import MODES, ServiceConfig
+from jaxheat.core.version import __version__
 
 AVAILABLE, NOT_AVAILABLE = "online", "offline"
 

@@ -32,7 +32,7 @@ from pathlib import Path
 
 from jaxheat.apps.home import discovery
 from jaxheat.apps.home.config import MODES, ServiceConfig
-from jaxheat.apps.home.control import PLAUSIBLE_C, ControlState, Controller, Decision
+from jaxheat.apps.home.control import PLAUSIBLE_C, Controller, ControlState, Decision
 from jaxheat.core.io import atomic_write_text
 
 log = logging.getLogger("jaxheat.control")

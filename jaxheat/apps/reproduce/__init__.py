@@ -10,8 +10,8 @@ from __future__ import annotations
 import argparse
 import importlib
 import time
-from typing import Callable
 from pathlib import Path
+from typing import Callable
 
 import jax
 
@@ -22,8 +22,8 @@ from jaxheat.apps.reproduce.report import stage, write_summary
 from jaxheat.apps.reproduce.tables import table_rows, write_tables
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner
 from jaxheat.controllers.ucb_mcts import UcbMcts
-from jaxheat.evaluation.evaluator import evaluate
 from jaxheat.core.params import HeaterParams
+from jaxheat.evaluation.evaluator import evaluate
 from jaxheat.evaluation.sweeps import TRAJECTORY, paper_points
 from train.checkpoint import CheckpointError, config_of, load_policy, read
 from train.config import BASE_DEFAULTS, PPOConfig

@@ -22,13 +22,13 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from jaxheat import controllers  # noqa: E402
-from jaxheat.scenarios import daily
 from jaxheat.apps.reproduce.report import stage  # noqa: E402
 from jaxheat.apps.reproduce.tariff_scenario import first_episodes, score  # noqa: E402
-from jaxheat.evaluation.comfort import comfort_matched_thermostat  # noqa: E402
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner  # noqa: E402
-from jaxheat.evaluation.evaluator import Evaluation, evaluate  # noqa: E402
 from jaxheat.core.io import atomic_write_text, write_table  # noqa: E402
+from jaxheat.evaluation.comfort import comfort_matched_thermostat  # noqa: E402
+from jaxheat.evaluation.evaluator import evaluate  # noqa: E402
+from jaxheat.scenarios import daily
 
 MATCHED = "thermostat-matched"  # the comfort-matched thermostat's row (jaxheat.evaluation.comfort)
 STYLE = {"thermostat": "tab:red", "thermostat-50": "tab:orange", "just-in-time": "tab:green", "ppo": "tab:blue",

@@ -11,8 +11,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from jaxheat.apps.reproduce.paper import BANG_BANG_WH, ORDER, PPO_WH, UCB_RANGE_WH  # noqa: E402
-from jaxheat.evaluation.evaluator import evaluate  # noqa: E402
 from jaxheat.core.params import HeaterParams  # noqa: E402
+from jaxheat.evaluation.evaluator import evaluate  # noqa: E402
 from jaxheat.evaluation.sweeps import PAPER_SWEEPS, TRAJECTORY, grid  # noqa: E402
 
 STYLE = {"bang-bang": ("tab:red", "o"), "mcts-ucb1": ("tab:orange", "s"), "mcts-mctx": ("tab:purple", "D"),

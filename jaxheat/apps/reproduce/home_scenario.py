@@ -24,15 +24,14 @@ import json
 import time
 from pathlib import Path
 
-import jax
 import numpy as np
 
 from jaxheat import controllers, scenarios
-from jaxheat.scenarios import home
 from jaxheat.apps.reproduce.report import stage
 from jaxheat.apps.reproduce.weeks_scenario import score_weeks
 from jaxheat.controllers.base import KNOWLEDGE
 from jaxheat.core.io import atomic_write_text, write_table
+from jaxheat.scenarios import home
 from train.loop import held_out_tanks
 
 TARGET_PCT = 10.0  # the cost below the comfort-matched thermostat's, on held-out pairs

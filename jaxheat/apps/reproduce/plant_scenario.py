@@ -34,11 +34,11 @@ import numpy as np
 from jaxheat import controllers, scenarios
 from jaxheat.apps.reproduce.report import stage
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner
-from jaxheat.evaluation.evaluator import evaluate
-from jaxheat.plants.identify import identify
 from jaxheat.core.io import atomic_write_text, write_table
 from jaxheat.core.params import HeaterParams
 from jaxheat.core.tasks import Task
+from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.plants.identify import identify
 
 COLUMNS = ("tasks", "controller", "count", "heat_kwh", "net_heat_kwh", "elec_kwh", "cost", "cold_l", "on_target",
            "net_heat_vs_baseline_pct", "elec_vs_baseline_pct", "cost_vs_baseline_pct")

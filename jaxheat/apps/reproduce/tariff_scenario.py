@@ -22,12 +22,12 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from jaxheat import controllers  # noqa: E402
-from jaxheat.scenarios import tariff
-from jaxheat.controllers.mcts import MctsConfig, MctsPlanner  # noqa: E402
-from jaxheat.evaluation.evaluator import Evaluation, evaluate  # noqa: E402
 from jaxheat.apps.reproduce.report import stage  # noqa: E402
+from jaxheat.controllers.mcts import MctsConfig, MctsPlanner  # noqa: E402
 from jaxheat.core.io import atomic_write_text, write_table  # noqa: E402
 from jaxheat.core.tasks import Task  # noqa: E402
+from jaxheat.evaluation.evaluator import Evaluation, evaluate  # noqa: E402
+from jaxheat.scenarios import tariff
 from jaxheat.world.signals import SignalBank  # noqa: E402
 
 STYLE = {"bang-bang": "tab:red", "latest-start": "tab:gray", "cheapest-steps": "tab:green", "ppo": "tab:blue",

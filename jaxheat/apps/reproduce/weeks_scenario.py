@@ -28,12 +28,12 @@ import jax
 import numpy as np
 
 from jaxheat import controllers, scenarios
-from jaxheat.scenarios import daily
 from jaxheat.apps.reproduce.report import stage
-from jaxheat.evaluation.comfort import thermostat_frontier
 from jaxheat.controllers.base import KNOWLEDGE, as_controller
-from jaxheat.evaluation.evaluator import evaluate
 from jaxheat.core.io import atomic_write_text, write_table
+from jaxheat.evaluation.comfort import thermostat_frontier
+from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.scenarios import daily
 
 DAYS_PER_TASK = 7 * daily.WEEKS
 TARGET_MEAN_PCT, TARGET_WORST_PCT = 8.0, 5.0  # history PPO below the comfort-matched thermostat
