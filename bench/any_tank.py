@@ -50,8 +50,11 @@ def train(config):
 def scores(ev, optimum):
     regret = np.asarray(ev["regret"], np.float64)
     best = np.abs(np.asarray(optimum["episode_return"], np.float64))
-    return dict(regret=regret.mean() / best.mean(), p95=np.percentile(regret / np.maximum(best, 1e-9), 95),
-                on_target=float(np.mean(ev["on_target"])))
+    return dict(
+        regret=regret.mean() / best.mean(),
+        p95=np.percentile(regret / np.maximum(best, 1e-9), 95),
+        on_target=float(np.mean(ev["on_target"])),
+    )
 
 
 def main():
@@ -66,29 +69,40 @@ def main():
     specialist_config = PPOConfig(**steps)
     general, general_s = train(general_config)
     specialist, specialist_s = train(specialist_config)
-    print(f"general policy: {general_config.env_steps / 1e6:.1f}M steps in {general_s:.0f} s (target <= 180 s); "
-          f"specialist (paper tank, default config): {specialist_config.env_steps / 1e6:.1f}M steps in "
-          f"{specialist_s:.0f} s", flush=True)
+    print(
+        f"general policy: {general_config.env_steps / 1e6:.1f}M steps in {general_s:.0f} s (target <= 180 s); "
+        f"specialist (paper tank, default config): {specialist_config.env_steps / 1e6:.1f}M steps in "
+        f"{specialist_s:.0f} s",
+        flush=True,
+    )
 
     k_tank, k_task = jax.random.split(jax.random.key(2024))
     tanks = jaxheat.TankDistribution().sample(k_tank, (args.pairs,))
     tasks = jaxheat.TaskDistribution().sample(k_task, (args.pairs,))
     start = time.perf_counter()
     optimum = evaluate(Optimal(), tanks, tasks, with_optimum=False)
-    print(f"\n{args.pairs:,} held-out (tank, task) pairs; optimum in {time.perf_counter() - start:.0f} s, "
-          f"mean |R*| {np.mean(np.abs(optimum['episode_return'])):.4f}, its on_target {np.mean(optimum['on_target']):.3f}")
-    print("targets: regret <= 0.5% of mean |R*| and below latest-start; per-pair p95 <= 3%; on_target within 0.01 "
-          "of the optimum's\n")
+    print(
+        f"\n{args.pairs:,} held-out (tank, task) pairs; optimum in {time.perf_counter() - start:.0f} s, "
+        f"mean |R*| {np.mean(np.abs(optimum['episode_return'])):.4f}, its on_target {np.mean(optimum['on_target']):.3f}"
+    )
+    print(
+        "targets: regret <= 0.5% of mean |R*| and below latest-start; per-pair p95 <= 3%; on_target within 0.01 "
+        "of the optimum's\n"
+    )
     print("| controller | regret / mean abs R* | p95 of regret / abs R* | on_target |")
     print("|---|---|---|---|")
-    controllers = [("general PPO (tank features)", general), ("specialist PPO (paper tank's features)", specialist),
-                   ("latest-start (true constants)", LatestStart()),
-                   ("MCTS 256 (true model)", MctsPlanner.create(MctsConfig(num_simulations=256))),
-                   ("bang-bang", BangBang())]
+    controllers = [
+        ("general PPO (tank features)", general),
+        ("specialist PPO (paper tank's features)", specialist),
+        ("latest-start (true constants)", LatestStart()),
+        ("MCTS 256 (true model)", MctsPlanner.create(MctsConfig(num_simulations=256))),
+        ("bang-bang", BangBang()),
+    ]
     for name, controller in controllers:
         # the specialist runs outside the one tank it was trained on, on purpose: that is its row
-        s = scores(evaluate(controller, tanks, tasks, optimum=optimum, allow_outside_domain=controller is specialist),
-                   optimum)
+        s = scores(
+            evaluate(controller, tanks, tasks, optimum=optimum, allow_outside_domain=controller is specialist), optimum
+        )
         print(f"| {name} | {s['regret']:.2%} | {s['p95']:.2%} | {s['on_target']:.3f} |")
 
     paper_tasks = held_out_tasks(1000)
@@ -117,7 +131,9 @@ def main():
             except ValueError:
                 errors[known].append((np.nan, np.nan))
                 continue
-            errors[known].append((fit.loss_factor / float(true.loss_factor) - 1, fit.heat_rise_c / float(true.heat_rise_c) - 1))
+            errors[known].append(
+                (fit.loss_factor / float(true.loss_factor) - 1, fit.heat_rise_c / float(true.heat_rise_c) - 1)
+            )
             if known:
                 fitted.append((i, fit.params(true)))  # the heater's rated power and eta are known
     print(f"\nIdentification, one day of thermostat per tank, {n} tanks ({time.perf_counter() - start:.0f} s):")
@@ -125,12 +141,16 @@ def main():
         e = np.array(errors[known])
         ok = ~np.isnan(e[:, 0])
         within = ok & (np.abs(e[:, 0]) <= 0.05) & (np.abs(e[:, 1]) <= 0.05)
-        print(f"- {label}: identified {ok.sum()}/{n} (the rest refused with a reason); loss factor and heat rise "
-              f"both within 5% for {within.sum()}/{n}; median |error| loss factor {np.nanmedian(np.abs(e[:, 0])):.1%}, "
-              f"heat rise {np.nanmedian(np.abs(e[:, 1])):.1%}")
+        print(
+            f"- {label}: identified {ok.sum()}/{n} (the rest refused with a reason); loss factor and heat rise "
+            f"both within 5% for {within.sum()}/{n}; median |error| loss factor {np.nanmedian(np.abs(e[:, 0])):.1%}, "
+            f"heat rise {np.nanmedian(np.abs(e[:, 1])):.1%}"
+        )
 
-    print(f"\nEnd to end on the {len(fitted)} tanks identified with the ambient measured (one task each); "
-          f"target: regret with identified params <= 1.5x that with the true ones")
+    print(
+        f"\nEnd to end on the {len(fitted)} tanks identified with the ambient measured (one task each); "
+        f"target: regret with identified params <= 1.5x that with the true ones"
+    )
     print("| controller | regret / mean abs R*, true params | identified params | ratio |")
     print("|---|---|---|---|")
     mcts = MctsPlanner.create(MctsConfig(num_simulations=256))
@@ -141,8 +161,12 @@ def main():
         task = jaxheat.Task(float(id_tasks.t0_c[i]), float(id_tasks.target_c[i]), int(id_tasks.deadline_steps[i]))
         opt = evaluate(Optimal(), true, task, with_optimum=False)
         best.append(abs(float(opt["episode_return"])))
-        for name, controller in (("optimum", Optimal()), ("latest-start", LatestStart()), ("general PPO", general),
-                                 ("MCTS 256", mcts)):
+        for name, controller in (
+            ("optimum", Optimal()),
+            ("latest-start", LatestStart()),
+            ("general PPO", general),
+            ("MCTS 256", mcts),
+        ):
             for k, params in enumerate((true, believed)):
                 ev = evaluate(controller if k == 0 else PlanWith(controller, params), true, task, optimum=opt)
                 rows[name][k].append(float(ev["regret"]))

@@ -36,8 +36,10 @@ def step_throughput(n: int = 4096) -> None:
     plain = jaxheat.Task(real.t0_c, real.target_c, real.deadline_steps)
     thermostat = controllers.Thermostat()
     timings = {}
-    for name, p, tasks in (("deadline task, no draws", jaxheat.home_tank(), plain), ("continuing day, real draws",
-                                                                                     params, real)):
+    for name, p, tasks in (
+        ("deadline task, no draws", jaxheat.home_tank(), plain),
+        ("continuing day, real draws", params, real),
+    ):
         evaluate(thermostat, p, tasks, with_optimum=False)  # compile
         start = time.time()
         evaluate(thermostat, p, tasks, with_optimum=False)
@@ -57,14 +59,18 @@ def optimum_speed(days: int) -> None:
     ev = evaluate(controllers.Optimal(), params, tasks, with_optimum=False)
     wall = time.time() - start
     print(f"## The optimum with known draws: {days:,} real days of {daily.DAY_STEPS} steps\n")
-    print(f"- wall time: {wall:.1f} s ({1e3 * wall / days:.1f} ms per day), grid of "
-          f"{controllers.Optimal().draw_grid_size:,} temperatures")
+    print(
+        f"- wall time: {wall:.1f} s ({1e3 * wall / days:.1f} ms per day), grid of "
+        f"{controllers.Optimal().draw_grid_size:,} temperatures"
+    )
     sub = jax.tree.map(lambda x: x[:32], tasks)
     base = ev["episode_return"][:32]
     fine = evaluate(controllers.Optimal(draw_grid_size=4 * 4096), params, sub, with_optimum=False)["episode_return"]
     gain = (fine - base) / np.abs(fine)
-    print(f"- accuracy on 32 of them: a grid 4x finer finds plans better by at most {100 * gain.max():.3f}% of |R*| "
-          f"(mean {100 * gain.mean():.4f}%; negative: the default grid's plan is better)\n")
+    print(
+        f"- accuracy on 32 of them: a grid 4x finer finds plans better by at most {100 * gain.max():.3f}% of |R*| "
+        f"(mean {100 * gain.mean():.4f}%; negative: the default grid's plan is better)\n"
+    )
 
 
 def scenario(skip_ppo: bool) -> None:
@@ -75,18 +81,24 @@ def scenario(skip_ppo: bool) -> None:
         named["ppo"], seconds = train_timed(config, params)
         print(f"## Daily scenario: PPO trained {config.env_steps:,} steps on generated draw days in {seconds:.0f} s\n")
     rows = rows_of(score(named, params, daily.held_out_tasks(), 0), "vdi-4655-real")
-    print("| controller | net heat kWh/day | heat kWh/day | litres below 45 °C | degree-litres | served hot | "
-          "regret / mean abs(R*) | net saving vs thermostat |")
+    print(
+        "| controller | net heat kWh/day | heat kWh/day | litres below 45 °C | degree-litres | served hot | "
+        "regret / mean abs(R*) | net saving vs thermostat |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['controller']} | {r['net_heat_kwh']:.3f} | {r['heat_kwh']:.3f} | {r['cold_l']:.2f} | "
-              f"{r['deficit_cl']:.2f} | {r['served_hot_pct']:.2f}% | {r['regret_pct']:.1f}% | "
-              f"{r['net_saving_vs_thermostat_pct']:.1f}% |")
+        print(
+            f"| {r['controller']} | {r['net_heat_kwh']:.3f} | {r['heat_kwh']:.3f} | {r['cold_l']:.2f} | "
+            f"{r['deficit_cl']:.2f} | {r['served_hot_pct']:.2f}% | {r['regret_pct']:.1f}% | "
+            f"{r['net_saving_vs_thermostat_pct']:.1f}% |"
+        )
     if not skip_ppo:
         goal = targets(rows)
-        print(f"\nPPO target (net energy >= 10% below the thermostat, no more litres below 45 °C, on the 150 held-out "
-              f"real days): {'met' if goal['met'] else 'NOT met'} ({goal['saving_pct']:.1f}%, {goal['cold_l']:.2f} L "
-              f"against {goal['thermostat_cold_l']:.2f} L); the optimum's ceiling {goal['ceiling_pct']:.1f}%.")
+        print(
+            f"\nPPO target (net energy >= 10% below the thermostat, no more litres below 45 °C, on the 150 held-out "
+            f"real days): {'met' if goal['met'] else 'NOT met'} ({goal['saving_pct']:.1f}%, {goal['cold_l']:.2f} L "
+            f"against {goal['thermostat_cold_l']:.2f} L); the optimum's ceiling {goal['ceiling_pct']:.1f}%."
+        )
 
 
 def main():

@@ -75,8 +75,11 @@ def rollout_path(n: int, unroll: int = 1, block_size="auto"):
         s = state.env_state
         return jnp.where(s.temp_c < s.target_c - BAND, 1, jnp.where(s.temp_c < s.target_c, s.last_action, 0))
 
-    run = jax.jit(lambda s: jaxheat.rollout(PARAMS, tally(s), bang_bang, STEPS, step_fn=tally_step(), unroll=unroll,
-                                            block_size=block_size)[0])
+    run = jax.jit(
+        lambda s: jaxheat.rollout(
+            PARAMS, tally(s), bang_bang, STEPS, step_fn=tally_step(), unroll=unroll, block_size=block_size
+        )[0]
+    )
     return lambda: jax.block_until_ready(run(states))
 
 
@@ -105,6 +108,7 @@ def numpy_path(n: int):
             info = {"heat_wh": on * heat_wh, "elec_wh": on * elec_wh}
             ret += reward.astype(np.float32)
         return obs, info, ret
+
     return run
 
 
@@ -117,6 +121,7 @@ def bare_scan(n: int):
             temp, last = carry
             a = jnp.where(temp < TARGET - BAND, 1, jnp.where(temp < TARGET, last, 0))
             return (temp + q * a - k * (temp - ambient), a), None
+
         return jax.lax.scan(body, (temp, jnp.zeros(n, jnp.int32)), None, length=STEPS)[0]
 
     temp = jnp.full(n, T0)
@@ -134,6 +139,7 @@ def python_loop(make_env, episodes):
                 a = int(bang_bang_np(obs[0], TARGET, last, t))
                 obs, *_ = env.step(a)
                 last = a
+
     return run
 
 
@@ -147,6 +153,7 @@ def vector_env_loop(n):
             a = bang_bang_np(obs[:, 0], TARGET, last, t)
             obs, *_ = env.step(a)
             last = a
+
     return run
 
 
@@ -159,21 +166,30 @@ def main():
     parser.add_argument("--quick", action="store_true", help="only N = 16k (a smoke run)")
     args = parser.parse_args()
     sizes = (16_384,) if args.quick else (16_384, 1_048_576)
-    print(f"machine: {platform.machine()}, {jax.device_count()} x {jax.devices()[0].platform}, jax {jax.__version__}, "
-          f"{os.cpu_count()} cpus; episodes of {STEPS} steps, bang-bang rule in the loop")
+    print(
+        f"machine: {platform.machine()}, {jax.device_count()} x {jax.devices()[0].platform}, jax {jax.__version__}, "
+        f"{os.cpu_count()} cpus; episodes of {STEPS} steps, bang-bang rule in the loop"
+    )
     ref = rate(1, python_loop(lambda: ReferenceHeaterEnv(t0_c=T0, target_c=TARGET, deadline_steps=STEPS), 20))
     print("\n| path | tanks | tank-steps/s | x reference loop | x vectorised NumPy (same N) |")
     print("|---|---:|---:|---:|---:|")
     print(f"| reference env, Python loop | 1 | {ref:.3g} | 1 | |")
-    print(f"| Gymnasium adapter, Python loop | 1 | {rate(1, python_loop(lambda: HeaterEnv(t0_c=T0, target_c=TARGET, deadline_steps=STEPS), 3)):.3g} | | |")
+    print(
+        f"| Gymnasium adapter, Python loop | 1 | {rate(1, python_loop(lambda: HeaterEnv(t0_c=T0, target_c=TARGET, deadline_steps=STEPS), 3)):.3g} | | |"
+    )
     print(f"| vector env (jitted), Python loop | 1,024 | {rate(1024, vector_env_loop(1024)):.3g} | | |")
     found = {}
     for n in sizes:
         vec_np = rate(n, numpy_path(n))
-        rows = [("vectorised NumPy, same work", vec_np), ("README pattern (jaxheat.step in lax.scan)", rate(n, readme_pattern(n)))]
+        rows = [
+            ("vectorised NumPy, same work", vec_np),
+            ("README pattern (jaxheat.step in lax.scan)", rate(n, readme_pattern(n))),
+        ]
         rows += [(f"jaxheat.rollout, unroll {u}", rate(n, rollout_path(n, u))) for u in (1, 4)]
-        rows += [("jaxheat.rollout, block_size=None (plain scan)", rate(n, rollout_path(n, 1, None))),
-                 ("jaxheat.rollout, blocks of 4,096", rate(n, rollout_path(n, 1, 4096)))]
+        rows += [
+            ("jaxheat.rollout, block_size=None (plain scan)", rate(n, rollout_path(n, 1, None))),
+            ("jaxheat.rollout, blocks of 4,096", rate(n, rollout_path(n, 1, 4096))),
+        ]
         rows += [("bare lax.scan, temperature only (ceiling)", rate(n, bare_scan(n)))]
         for name, r in rows:
             print(f"| {name} | {n:,} | {r:.3g} | {r / ref:,.0f} | {r / vec_np:.2f} |", flush=True)
@@ -182,19 +198,28 @@ def main():
     for n, want in ((16_384, 4), (1_048_576, 2)):
         if ("README pattern (jaxheat.step in lax.scan)", n) in found:
             r, x = found["README pattern (jaxheat.step in lax.scan)", n]
-            print(f"- README pattern >= {want}x vectorised NumPy at N = {n:,}: {x:.1f}x ({'met' if x >= want else 'not met'})")
+            print(
+                f"- README pattern >= {want}x vectorised NumPy at N = {n:,}: {x:.1f}x ({'met' if x >= want else 'not met'})"
+            )
     print("\nissue 24 targets (the default blocked rollout against the plain scan, block_size=None):")
     for n, want in ((16_384, 1.2), (1_048_576, 2.0)):
         if ("jaxheat.rollout, unroll 1", n) in found:
-            blocked, plain = found["jaxheat.rollout, unroll 1", n][0], found["jaxheat.rollout, block_size=None (plain scan)", n][0]
+            blocked, plain = (
+                found["jaxheat.rollout, unroll 1", n][0],
+                found["jaxheat.rollout, block_size=None (plain scan)", n][0],
+            )
             bare = found["bare lax.scan, temperature only (ceiling)", n][0]
-            print(f"- default rollout >= {want}x the plain scan at N = {n:,}: {blocked / plain:.2f}x "
-                  f"({'met' if blocked / plain >= want else 'not met'}); blocks of 4,096: "
-                  f"{found['jaxheat.rollout, blocks of 4,096', n][0] / plain:.2f}x; the bare scan is "
-                  f"{bare / blocked:.1f}x the default")
+            print(
+                f"- default rollout >= {want}x the plain scan at N = {n:,}: {blocked / plain:.2f}x "
+                f"({'met' if blocked / plain >= want else 'not met'}); blocks of 4,096: "
+                f"{found['jaxheat.rollout, blocks of 4,096', n][0] / plain:.2f}x; the bare scan is "
+                f"{bare / blocked:.1f}x the default"
+            )
     best = max(found[f"jaxheat.rollout, unroll {u}", 16_384][0] for u in (1, 4))
-    print(f"- rollout >= 2e9 tank-steps/s at N = 16,384: {best:.3g} ({'met' if best >= 2e9 else 'not met'}); "
-          f"ceiling on this machine {found['bare lax.scan, temperature only (ceiling)', 16_384][0]:.3g}")
+    print(
+        f"- rollout >= 2e9 tank-steps/s at N = 16,384: {best:.3g} ({'met' if best >= 2e9 else 'not met'}); "
+        f"ceiling on this machine {found['bare lax.scan, temperature only (ceiling)', 16_384][0]:.3g}"
+    )
 
 
 if __name__ == "__main__":

@@ -52,11 +52,15 @@ def main(argv=None) -> int:
     _, t_again = timed(lambda: run_fleet(fleet, Thermostats(), signals, 1))
     _, t_plain = timed(lambda: run_fleet(fleet, Thermostats(), signals, 1, block_size=None))
     total = t_make + t_first
-    print(f"\n1. {args.homes:,} homes x 720 steps under thermostats: make_fleet {t_make:.1f} s, first run (compile "
-          f"included) {t_first:.1f} s, again {t_again:.1f} s ({args.homes * 720 / t_again / 1e6:.0f} M tank-steps/s; "
-          f"in one pass, block_size=None: {t_plain:.1f} s); target <= 60 s: {total:.1f} s "
-          f"({'met' if total <= 60 else 'NOT met'})")
-    print(f"   {run.summary()['kwh_per_home_day']:.2f} kWh per home and day, peak {run.summary()['peak_kw'] / 1e3:.0f} MW")
+    print(
+        f"\n1. {args.homes:,} homes x 720 steps under thermostats: make_fleet {t_make:.1f} s, first run (compile "
+        f"included) {t_first:.1f} s, again {t_again:.1f} s ({args.homes * 720 / t_again / 1e6:.0f} M tank-steps/s; "
+        f"in one pass, block_size=None: {t_plain:.1f} s); target <= 60 s: {total:.1f} s "
+        f"({'met' if total <= 60 else 'NOT met'})"
+    )
+    print(
+        f"   {run.summary()['kwh_per_home_day']:.2f} kWh per home and day, peak {run.summary()['peak_kw'] / 1e3:.0f} MW"
+    )
 
     # 2. heater-years per second at 60 s steps, against OCHRE's one process
     year_fleet = make_fleet(args.year_homes, seed=1, dt_s=60.0)
@@ -64,13 +68,17 @@ def main(argv=None) -> int:
     run_fleet(year_fleet, Thermostats(), fleet_signals(year_fleet, 1), 1)  # compile the day
     _, t_year = timed(lambda: run_fleet(year_fleet, Thermostats(), year_signals, args.year_days))
     rate = args.year_homes * args.year_days * 1440 / t_year
-    print(f"\n2. one-node homes at 60 s with draws: {rate / 1e6:.0f} M tank-steps/s = {rate / STEPS_PER_YEAR:,.0f} "
-          f"heater-years/s ({args.year_homes:,} homes x {args.year_days} days)")
+    print(
+        f"\n2. one-node homes at 60 s with draws: {rate / 1e6:.0f} M tank-steps/s = {rate / STEPS_PER_YEAR:,.0f} "
+        f"heater-years/s ({args.year_homes:,} homes x {args.year_days} days)"
+    )
     if args.ochre_python.exists():
         ochre_year_s = ochre_seconds_per_year(args.ochre_python, args.ochre_days, day_bank())
         ratio = rate / STEPS_PER_YEAR * ochre_year_s
-        print(f"   OCHRE, one process (12-node resistance tank, {args.ochre_days} days timed): {ochre_year_s:.1f} s per "
-              f"heater-year; ratio {ratio:,.0f}x (target 5,000x: {'met' if ratio >= 5000 else 'NOT met'})")
+        print(
+            f"   OCHRE, one process (12-node resistance tank, {args.ochre_days} days timed): {ochre_year_s:.1f} s per "
+            f"heater-year; ratio {ratio:,.0f}x (target 5,000x: {'met' if ratio >= 5000 else 'NOT met'})"
+        )
     else:
         print(f"   OCHRE: {args.ochre_python} not found (make ochre); no ratio")
 
@@ -80,24 +88,30 @@ def main(argv=None) -> int:
     events = [Event("shed", 41.0, 2.0)]
     signals = fleet_signals(fleet, 2, limit_w=limit_schedule(baseline, 0.6, (16.0, 22.0)), events=events)
     kw = float(np.mean(fleet.params.power_on_w)) / 1e3
-    print(f"\n3. {args.coordinated:,} homes, 2 days, limit 0.6 x the evening peak in 16-22 h (the baseline's peak "
-          f"outside), shed 17-19 h on day 2:")
+    print(
+        f"\n3. {args.coordinated:,} homes, 2 days, limit 0.6 x the evening peak in 16-22 h (the baseline's peak "
+        f"outside), shed 17-19 h on day 2:"
+    )
     for name in ("event", "coordinated", "price-aware", "shadow-price"):
         (controller, run_signals), t_prep = timed(lambda: build_controller(name, fleet, signals, 2))
         run, t = timed(lambda: run_fleet(fleet, controller, run_signals, 2))
         m = compare_runs(run, baseline, events, kw)
-        print(f"   {name}: {t:.1f} s ({args.coordinated * 1440 / t / 1e6:.0f} M tank-steps/s; the baseline in blocks "
-              f"{t_base:.1f} s" + (f"; its dual ascent {t_prep:.1f} s" if t_prep > 0.5 else "") + f"); steps over the "
-              f"limit {m['steps_over_limit']:.0f}; evening peak {m['evening_peak_kw'] / 1e3:.1f} MW vs "
-              f"{m['baseline_evening_peak_kw'] / 1e3:.1f} MW; {m['kwh_per_home_day']:.2f} kWh per home and day vs "
-              f"{baseline.summary()['kwh_per_home_day']:.2f}; cold litres per home and day "
-              f"{m['cold_l_per_home_day_mean']:.2f} (p95 {m['cold_l_per_home_day_p95']:.1f}) vs "
-              f"{m['baseline_cold_l_per_home_day_mean']:.2f}: {m['cold_l_per_home_day_increase']:+.2f} (target <= +0.5); "
-              f"shed {m['event0_shed_kw_per_heater']:.2f} kW per heater (PNNL scaled: {m['pnnl_shed_kw_scaled']:.2f}); "
-              f"rebound {m['event0_rebound_vs_baseline_peak']:.2f} x the baseline's peak (target <= 1.1)")
+        print(
+            f"   {name}: {t:.1f} s ({args.coordinated * 1440 / t / 1e6:.0f} M tank-steps/s; the baseline in blocks "
+            f"{t_base:.1f} s" + (f"; its dual ascent {t_prep:.1f} s" if t_prep > 0.5 else "") + f"); steps over the "
+            f"limit {m['steps_over_limit']:.0f}; evening peak {m['evening_peak_kw'] / 1e3:.1f} MW vs "
+            f"{m['baseline_evening_peak_kw'] / 1e3:.1f} MW; {m['kwh_per_home_day']:.2f} kWh per home and day vs "
+            f"{baseline.summary()['kwh_per_home_day']:.2f}; cold litres per home and day "
+            f"{m['cold_l_per_home_day_mean']:.2f} (p95 {m['cold_l_per_home_day_p95']:.1f}) vs "
+            f"{m['baseline_cold_l_per_home_day_mean']:.2f}: {m['cold_l_per_home_day_increase']:+.2f} (target <= +0.5); "
+            f"shed {m['event0_shed_kw_per_heater']:.2f} kW per heater (PNNL scaled: {m['pnnl_shed_kw_scaled']:.2f}); "
+            f"rebound {m['event0_rebound_vs_baseline_peak']:.2f} x the baseline's peak (target <= 1.1)"
+        )
     bound, t_bound = timed(lambda: cold_litres_bound(fleet, 2))
-    print(f"   bound: no controller under any limit serves fewer than {bound.mean() / 2:.2f} cold litres per home and day "
-          f"(always on, cut-out removed; {t_bound:.1f} s for {args.coordinated:,} homes)")
+    print(
+        f"   bound: no controller under any limit serves fewer than {bound.mean() / 2:.2f} cold litres per home and day "
+        f"(always on, cut-out removed; {t_bound:.1f} s for {args.coordinated:,} homes)"
+    )
     return 0
 
 

@@ -30,10 +30,12 @@ def run() -> int:
     args = parser.parse_args()
     start = time.time()
     errors = home.identification_errors(args.tanks)
-    print(f"identify on {args.tanks} home tanks (a draw-free day each, ambient measured), relative error: loss factor "
-          f"mean {100 * errors[:, 0].mean():+.2f}%, sd {100 * errors[:, 0].std():.2f}%; heat rise mean "
-          f"{100 * errors[:, 1].mean():+.2f}%, sd {100 * errors[:, 1].std():.2f}%; the scenario draws sd "
-          f"{100 * home.IDENTIFICATION_ERROR:.1f}% ({time.time() - start:.0f} s)")
+    print(
+        f"identify on {args.tanks} home tanks (a draw-free day each, ambient measured), relative error: loss factor "
+        f"mean {100 * errors[:, 0].mean():+.2f}%, sd {100 * errors[:, 0].std():.2f}%; heat rise mean "
+        f"{100 * errors[:, 1].mean():+.2f}%, sd {100 * errors[:, 1].std():.2f}%; the scenario draws sd "
+        f"{100 * home.IDENTIFICATION_ERROR:.1f}% ({time.time() - start:.0f} s)"
+    )
     return report("home", args.runs_dir, args.out)
 
 

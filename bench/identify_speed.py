@@ -48,11 +48,15 @@ def run(argv=None) -> int:
         write_log(path, args.rows)
         print(f"wrote {args.rows:,} rows ({path.stat().st_size / 1e6:.1f} MB)")
         t0 = time.perf_counter()
-        code = main(["identify", str(path), "--ambient-c", "18", "--power-w", "3000", "--out", str(Path(tmp) / "tank.json")])
+        code = main(
+            ["identify", str(path), "--ambient-c", "18", "--power-w", "3000", "--out", str(Path(tmp) / "tank.json")]
+        )
         seconds = time.perf_counter() - t0
     truth = HeaterParams(**TANK)
     print(f"true loss_factor {float(truth.loss_factor):.6g}, heat_rise_c {float(truth.heat_rise_c):.6g}")
-    print(f"jaxheat identify on {args.rows:,} rows: {seconds:.1f} s (target < 60 s: {'met' if seconds < 60 else 'NOT met'})")
+    print(
+        f"jaxheat identify on {args.rows:,} rows: {seconds:.1f} s (target < 60 s: {'met' if seconds < 60 else 'NOT met'})"
+    )
     return code
 
 

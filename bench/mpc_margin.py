@@ -36,15 +36,21 @@ def main() -> None:
     tanks = scenarios.tank_set("home").sample(jax.random.key(2), args.pairs, params)
     rows = {"thermostat 60 C": controllers.Thermostat(60.0, 5.0)}
     forecasters = {"median": HISTORY_FORECASTER, "mean": HistoricalMean(0.25)}
-    rows |= {f"mpc {f} +{m} K": controllers.ForecastMPC(comfort_margin_c=float(m), forecaster=forecasters[f])
-             for f in args.forecasters.split(",") for m in args.margins.split(",")}
+    rows |= {
+        f"mpc {f} +{m} K": controllers.ForecastMPC(comfort_margin_c=float(m), forecaster=forecasters[f])
+        for f in args.forecasters.split(",")
+        for m in args.margins.split(",")
+    }
     print(f"{args.pairs} training pairs, the home scenario's reward (EUR, comfort at its weights)")
     print(f"{'controller':18s} {'return':>8s} {'EUR/day':>8s} {'cold L/day':>10s} {'s':>5s}")
     for name, controller in rows.items():
         start = time.time()
         m = evaluate(controller, tanks, tasks, jax.random.key(0), with_optimum=False).metrics
-        print(f"{name:18s} {np.mean(m['episode_return']):8.2f} {np.mean(m['cost']) / DAYS:8.3f} "
-              f"{np.mean(m['cold_l']) / DAYS:10.2f} {time.time() - start:5.1f}", flush=True)
+        print(
+            f"{name:18s} {np.mean(m['episode_return']):8.2f} {np.mean(m['cost']) / DAYS:8.3f} "
+            f"{np.mean(m['cold_l']) / DAYS:10.2f} {time.time() - start:5.1f}",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

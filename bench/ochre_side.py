@@ -23,14 +23,30 @@ def main(spec_path: str, out_path: str) -> None:
     minutes = len(spec["litres"])
     times = pd.date_range(dt.datetime(2018, 1, 1), periods=minutes, freq="1min")
     column = "Water Heating (L/min)" if spec["tempered_c"] else "Dishwasher (L/min)"
-    schedule = pd.DataFrame({column: np.asarray(spec["litres"], float), "Zone Temperature (C)": spec["ambient_c"],
-                             "Mains Temperature (C)": spec["mains_c"],
-                             "Zone Wet Bulb Temperature (C)": spec["wetbulb_c"]}, index=times)
-    args = {"start_time": times[0].to_pydatetime(), "time_res": dt.timedelta(minutes=1),
-            "duration": dt.timedelta(minutes=minutes), "verbosity": 7, "save_results": False,
-            "Setpoint Temperature (C)": spec["setpoint_c"], "Initial Temperature (C)": spec["t0_c"],
-            "Tank Volume (L)": spec["volume_l"], "Tank Height (m)": spec["height_m"], "UA (W/K)": spec["ua_w_per_k"],
-            "Capacity (W)": spec["element_w"], "schedule": schedule, "water_nodes": spec["nodes"]}
+    schedule = pd.DataFrame(
+        {
+            column: np.asarray(spec["litres"], float),
+            "Zone Temperature (C)": spec["ambient_c"],
+            "Mains Temperature (C)": spec["mains_c"],
+            "Zone Wet Bulb Temperature (C)": spec["wetbulb_c"],
+        },
+        index=times,
+    )
+    args = {
+        "start_time": times[0].to_pydatetime(),
+        "time_res": dt.timedelta(minutes=1),
+        "duration": dt.timedelta(minutes=minutes),
+        "verbosity": 7,
+        "save_results": False,
+        "Setpoint Temperature (C)": spec["setpoint_c"],
+        "Initial Temperature (C)": spec["t0_c"],
+        "Tank Volume (L)": spec["volume_l"],
+        "Tank Height (m)": spec["height_m"],
+        "UA (W/K)": spec["ua_w_per_k"],
+        "Capacity (W)": spec["element_w"],
+        "schedule": schedule,
+        "water_nodes": spec["nodes"],
+    }
     if spec["tempered_c"]:
         args["Mixed Delivery Temperature (C)"] = spec["tempered_c"]
     if spec["model"] == "heat-pump":
@@ -38,10 +54,13 @@ def main(spec_path: str, out_path: str) -> None:
     else:
         heater = ElectricResistanceWaterHeater(**args)
     results = heater.simulate()
-    np.savez(out_path, power_kw=results["Water Heating Electric Power (kW)"].to_numpy(float),
-             outlet_c=results["Hot Water Outlet Temperature (C)"].to_numpy(float),
-             delivered_w=results["Water Heating Delivered (W)"].to_numpy(float),
-             mean_c=results["Hot Water Average Temperature (C)"].to_numpy(float))
+    np.savez(
+        out_path,
+        power_kw=results["Water Heating Electric Power (kW)"].to_numpy(float),
+        outlet_c=results["Hot Water Outlet Temperature (C)"].to_numpy(float),
+        delivered_w=results["Water Heating Delivered (W)"].to_numpy(float),
+        mean_c=results["Hot Water Average Temperature (C)"].to_numpy(float),
+    )
 
 
 if __name__ == "__main__":

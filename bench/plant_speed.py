@@ -52,14 +52,25 @@ def throughput(nodes: int, heaters: int, days: int, bank: jax.Array) -> float:
 
     @jax.jit
     def run_day(plant, last_action, day_index):
-        task = Task(t0_c=jnp.full(heaters, vs.SETPOINT_C), target_c=vs.SETPOINT_C, deadline_steps=STEPS_PER_DAY,
-                    draw_l=bank[day_index])
+        task = Task(
+            t0_c=jnp.full(heaters, vs.SETPOINT_C),
+            target_c=vs.SETPOINT_C,
+            deadline_steps=STEPS_PER_DAY,
+            draw_l=bank[day_index],
+        )
         state = init_state(task, params).replace(plant=plant, last_action=last_action)
         final, _ = jaxheat.rollout(params, tally(state), policy, STEPS_PER_DAY, step_fn=tally_step())
         return final.env_state.plant, final.env_state.last_action
 
-    start_state = init_state(Task(t0_c=jnp.full(heaters, vs.SETPOINT_C - 0.5), target_c=vs.SETPOINT_C,
-                                  deadline_steps=STEPS_PER_DAY, draw_l=bank[jnp.zeros(heaters, jnp.int32)]), params)
+    start_state = init_state(
+        Task(
+            t0_c=jnp.full(heaters, vs.SETPOINT_C - 0.5),
+            target_c=vs.SETPOINT_C,
+            deadline_steps=STEPS_PER_DAY,
+            draw_l=bank[jnp.zeros(heaters, jnp.int32)],
+        ),
+        params,
+    )
     rng = np.random.default_rng(0)
     indices = [jnp.asarray(rng.integers(0, bank.shape[0], heaters), jnp.int32) for _ in range(days + 1)]
     plant, last = run_day(start_state.plant, start_state.last_action, indices[0])  # compile
@@ -79,9 +90,11 @@ def ochre_seconds_per_year(python: Path, days: int, bank: np.ndarray) -> float:
     with tempfile.TemporaryDirectory() as tmp:
         spec, out = Path(tmp) / "spec.json", Path(tmp) / "out.npz"
         spec.write_text(json.dumps(vs.ochre_spec(case, "resistance", 12)))
-        code = ("import sys, time; sys.argv = ['ochre_side', sys.argv[1], sys.argv[2]]; "
-                f"sys.path.insert(0, {str(ROOT / 'bench')!r}); import ochre_side; t = time.perf_counter(); "
-                "ochre_side.main(sys.argv[1], sys.argv[2]); print(time.perf_counter() - t)")
+        code = (
+            "import sys, time; sys.argv = ['ochre_side', sys.argv[1], sys.argv[2]]; "
+            f"sys.path.insert(0, {str(ROOT / 'bench')!r}); import ochre_side; t = time.perf_counter(); "
+            "ochre_side.main(sys.argv[1], sys.argv[2]); print(time.perf_counter() - t)"
+        )
         done = subprocess.run([str(python), "-c", code, str(spec), str(out)], capture_output=True, text=True)
         if done.returncode != 0:
             raise SystemExit(f"OCHRE failed:\n{done.stderr[-2000:]}")
@@ -112,7 +125,9 @@ def main(argv=None) -> int:
     ochre_year_s = ochre_seconds_per_year(args.ochre_python, args.ochre_days, bank_np)
     ratio = rates[12] / STEPS_PER_YEAR * ochre_year_s
     print(f"  OCHRE, one process: {ochre_year_s:.1f} s per heater-year ({args.ochre_days} days timed)")
-    print(f"12-node tank vs OCHRE's one process: {ratio:,.0f}x (target 2,000x): {'met' if ratio >= 2000 else 'NOT met'}")
+    print(
+        f"12-node tank vs OCHRE's one process: {ratio:,.0f}x (target 2,000x): {'met' if ratio >= 2000 else 'NOT met'}"
+    )
     return 0
 
 

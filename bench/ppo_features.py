@@ -33,7 +33,7 @@ def best_blocks(params, tasks):
         y = heat_needed_c(T, tgt, ambient, d, float(params.loss_factor))
         n = np.arange(1, d + 1)[:, None]  # block length
         m = np.arange(0, d)[None, :]  # steps between the block's end and the deadline
-        heat = q * g ** m * (1 - g ** n) / (1 - g)
+        heat = q * g**m * (1 - g**n) / (1 - g)
         returns = np.where(n + m <= d, -c * n - beta * np.abs(y - heat), -np.inf)
         none = -beta * abs(y)
         at_deadline.append(max(none, returns[:, 0].max()))
@@ -61,8 +61,10 @@ def main():
     optimum = evaluate(Optimal(), params, tasks, with_optimum=False)
     opt_return = np.asarray(optimum["episode_return"], np.float64)
     target = 0.02 * np.mean(np.abs(opt_return))
-    print(f"held-out tasks: 1,000; optimum mean |return| {np.mean(np.abs(opt_return)):.4f}; "
-          f"regret target (2%) <= {target:.4f}, on_target >= 0.98")
+    print(
+        f"held-out tasks: 1,000; optimum mean |return| {np.mean(np.abs(opt_return)):.4f}; "
+        f"regret target (2%) <= {target:.4f}, on_target >= 0.98"
+    )
     print()
     print("| policy | regret | on_target |")
     print("|---|---|---|")
@@ -75,8 +77,10 @@ def main():
         config = dataclasses.replace(PPOConfig(seed=args.seed), features=features)
         result, wall = train_one(config, params, tasks)
         steps = config.num_updates * config.batch_size
-        print(f"| PPO default config, features={features} (seed {args.seed}, {steps / 1e6:.1f}M steps, {wall:.0f} s) | "
-              f"{result['regret_mean']:.4f} | {result['on_target_rate']:.3f} |")
+        print(
+            f"| PPO default config, features={features} (seed {args.seed}, {steps / 1e6:.1f}M steps, {wall:.0f} s) | "
+            f"{result['regret_mean']:.4f} | {result['on_target_rate']:.3f} |"
+        )
 
 
 if __name__ == "__main__":

@@ -65,11 +65,15 @@ def main():
     args = parser.parse_args()
     config = PPOConfig()
     rate, compile_s, reached, final, optimum = ours(config)
-    print(f"ours: {config.num_chunks * config.chunk_updates * config.batch_size:,} steps, {rate:,.0f} steps/s after "
-          f"{compile_s:.1f} s compile+first chunk; 2.5M steps take {2.5e6 / rate:.1f} s")
-    print(f"ours: final held-out regret {final['regret_mean']:.4f} (target <= {0.02 * optimum:.4f}), "
-          f"on_target {final['on_target_rate']:.3f}; quality target reached: "
-          f"{'at %.1f s wall' % reached if reached else 'no'}")
+    print(
+        f"ours: {config.num_chunks * config.chunk_updates * config.batch_size:,} steps, {rate:,.0f} steps/s after "
+        f"{compile_s:.1f} s compile+first chunk; 2.5M steps take {2.5e6 / rate:.1f} s"
+    )
+    print(
+        f"ours: final held-out regret {final['regret_mean']:.4f} (target <= {0.02 * optimum:.4f}), "
+        f"on_target {final['on_target_rate']:.3f}; quality target reached: "
+        f"{'at %.1f s wall' % reached if reached else 'no'}"
+    )
     try:
         sb3_1 = sb3_rate(args.sb3_steps, 1)
         sb3_8 = sb3_rate(args.sb3_steps, 8)
@@ -78,9 +82,11 @@ def main():
         return
     print(f"SB3 PPO, 1 env: {sb3_1:,.0f} steps/s; 8 envs: {sb3_8:,.0f} steps/s ({args.sb3_steps:,} steps each)")
     print(f"ratio ours / SB3 1 env: {rate / sb3_1:,.0f}x; ours / SB3 8 envs: {rate / sb3_8:,.0f}x")
-    print(f"issue 5 targets: >= 100x SB3's one-env steps/s: {rate / sb3_1:,.0f}x ({'met' if rate >= 100 * sb3_1 else 'not met'}); "
-          f"2.5M steps in < 30 s after compile: {2.5e6 / rate:.1f} s ({'met' if 2.5e6 / rate < 30 else 'not met'}); "
-          f"quality target in < 60 s wall: {'met' if reached and reached < 60 else 'not met'}")
+    print(
+        f"issue 5 targets: >= 100x SB3's one-env steps/s: {rate / sb3_1:,.0f}x ({'met' if rate >= 100 * sb3_1 else 'not met'}); "
+        f"2.5M steps in < 30 s after compile: {2.5e6 / rate:.1f} s ({'met' if 2.5e6 / rate < 30 else 'not met'}); "
+        f"quality target in < 60 s wall: {'met' if reached and reached < 60 else 'not met'}"
+    )
 
 
 if __name__ == "__main__":

@@ -36,10 +36,14 @@ def main():
     root = Path(__file__).resolve().parent.parent
     import jax
 
-    lines = ["# Benchmark results", "",
-             f"Written by `python bench/run_all.py` on {datetime.date.today()}: {platform.machine()}, "
-             f"{os.cpu_count()} CPUs, {jax.devices()[0].platform}, jax {jax.__version__}, Python {platform.python_version()}.",
-             "Each section is one script's output, under the command that produced it.", ""]
+    lines = [
+        "# Benchmark results",
+        "",
+        f"Written by `python bench/run_all.py` on {datetime.date.today()}: {platform.machine()}, "
+        f"{os.cpu_count()} CPUs, {jax.devices()[0].platform}, jax {jax.__version__}, Python {platform.python_version()}.",
+        "Each section is one script's output, under the command that produced it.",
+        "",
+    ]
     for argv in BENCHES:
         command = "python " + " ".join(argv)
         print(f"running {command}", flush=True)

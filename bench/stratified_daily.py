@@ -52,8 +52,12 @@ def means(ev, days: int | None = None) -> dict:
     """Per-day means (kWh, litres) of an evaluation, over its first ``days`` episodes."""
     pick = slice(None) if days is None else slice(0, days)
     m = {k: np.asarray(v)[pick] for k, v in ev.metrics.items()}
-    return dict(net_heat_kwh=m["net_heat_wh"].mean() / 1000, heat_kwh=m["heat_wh"].mean() / 1000,
-                elec_kwh=m["elec_wh"].mean() / 1000, cold_l=m["cold_l"].mean())
+    return dict(
+        net_heat_kwh=m["net_heat_wh"].mean() / 1000,
+        heat_kwh=m["heat_wh"].mean() / 1000,
+        elec_kwh=m["elec_wh"].mean() / 1000,
+        cold_l=m["cold_l"].mean(),
+    )
 
 
 def thermostat_log(params, steps: int = 720) -> tuple[np.ndarray, np.ndarray]:
@@ -95,52 +99,79 @@ def run_plant(name: str, mcts_days: int, mcts_simulations: int) -> None:
     config = PPOConfig(scenario=name)
     ppo, seconds = train_timed(config, params)
     print(f"PPO: {config.env_steps:,} steps in {seconds:.0f} s\n")
-    rows = {"thermostat 60": means(evaluate(controllers.Thermostat(60.0, 5.0), params, tasks, with_optimum=False)),
-            "ppo": means(evaluate(ppo, params, tasks, with_optimum=False))}
+    rows = {
+        "thermostat 60": means(evaluate(controllers.Thermostat(60.0, 5.0), params, tasks, with_optimum=False)),
+        "ppo": means(evaluate(ppo, params, tasks, with_optimum=False)),
+    }
     setpoint, rows["thermostat, comfort-matched"], reached = comfort_matched(params, tasks, rows["ppo"]["cold_l"])
     model, fit = one_node_model(params)
     started = time.time()
-    rows["one-node MPC"] = means(evaluate(controllers.PlanWith(controllers.Optimal(), model), params, tasks,
-                                          with_optimum=False))
+    rows["one-node MPC"] = means(
+        evaluate(controllers.PlanWith(controllers.Optimal(), model), params, tasks, with_optimum=False)
+    )
     mpc_s = time.time() - started
-    print(f"one-node model identified from the plant's thermostat log: {float(model.mass_kg):.1f} kg, "
-          f"UA {float(model.h_w_per_m2_k * model.area_m2):.2f} W/K, ambient {float(model.ambient_c):.1f} C, "
-          f"residual {fit.residual_std_c:.3f} C; "
-          f"the MPC took {mpc_s:.1f} s\n")
-    print(f"comfort-matched thermostat: {setpoint:.1f} C (the lowest setpoint with at most PPO's cold litres)\n"
-          if reached else f"comfort-matched thermostat: NOT reached: no setpoint of {SETPOINTS_C[0]:g}-"
-          f"{SETPOINTS_C[-1]:g} C serves as few cold litres as PPO; the row is the sweep's fewest ({setpoint:.1f} C)\n")
+    print(
+        f"one-node model identified from the plant's thermostat log: {float(model.mass_kg):.1f} kg, "
+        f"UA {float(model.h_w_per_m2_k * model.area_m2):.2f} W/K, ambient {float(model.ambient_c):.1f} C, "
+        f"residual {fit.residual_std_c:.3f} C; "
+        f"the MPC took {mpc_s:.1f} s\n"
+    )
+    print(
+        f"comfort-matched thermostat: {setpoint:.1f} C (the lowest setpoint with at most PPO's cold litres)\n"
+        if reached
+        else f"comfort-matched thermostat: NOT reached: no setpoint of {SETPOINTS_C[0]:g}-"
+        f"{SETPOINTS_C[-1]:g} C serves as few cold litres as PPO; the row is the sweep's fewest ({setpoint:.1f} C)\n"
+    )
     header = f"| controller | net heat kWh/day | heat kWh/day | electricity kWh/day | litres below 45 C | {energy} vs comfort-matched |"
     print(header + "\n|---|---|---|---|---|---|")
     base = rows["thermostat, comfort-matched"][energy]
     for label, r in rows.items():
-        print(f"| {label} | {r['net_heat_kwh']:.3f} | {r['heat_kwh']:.3f} | {r['elec_kwh']:.3f} | {r['cold_l']:.2f} | "
-              f"{100 * (1 - r[energy] / base):+.1f}% |")
+        print(
+            f"| {label} | {r['net_heat_kwh']:.3f} | {r['heat_kwh']:.3f} | {r['elec_kwh']:.3f} | {r['cold_l']:.2f} | "
+            f"{100 * (1 - r[energy] / base):+.1f}% |"
+        )
     subset = jax.tree.map(lambda x: x[:mcts_days], tasks)
-    mcts = MctsPlanner.create(MctsConfig(num_simulations=mcts_simulations),
-                              rollout_controller=controllers.Thermostat(60.0, 5.0))
+    mcts = MctsPlanner.create(
+        MctsConfig(num_simulations=mcts_simulations), rollout_controller=controllers.Thermostat(60.0, 5.0)
+    )
     started = time.time()
-    small = {"mcts (true plant)": means(evaluate(mcts, params, subset, with_optimum=False)),
-             "ppo": means(evaluate(ppo, params, subset, with_optimum=False)),
-             "one-node MPC": means(evaluate(controllers.PlanWith(controllers.Optimal(), model), params, subset,
-                                            with_optimum=False)),
-             "thermostat 60": means(evaluate(controllers.Thermostat(60.0, 5.0), params, subset, with_optimum=False))}
-    print(f"\nOn the first {mcts_days} days (MCTS, {mcts_simulations} simulations a step, {time.time() - started:.0f} s):\n")
+    small = {
+        "mcts (true plant)": means(evaluate(mcts, params, subset, with_optimum=False)),
+        "ppo": means(evaluate(ppo, params, subset, with_optimum=False)),
+        "one-node MPC": means(
+            evaluate(controllers.PlanWith(controllers.Optimal(), model), params, subset, with_optimum=False)
+        ),
+        "thermostat 60": means(evaluate(controllers.Thermostat(60.0, 5.0), params, subset, with_optimum=False)),
+    }
+    print(
+        f"\nOn the first {mcts_days} days (MCTS, {mcts_simulations} simulations a step, {time.time() - started:.0f} s):\n"
+    )
     print("| controller | net heat kWh/day | electricity kWh/day | litres below 45 C |\n|---|---|---|---|")
     for label, r in small.items():
         print(f"| {label} | {r['net_heat_kwh']:.3f} | {r['elec_kwh']:.3f} | {r['cold_l']:.2f} |")
-    aware = min((r for key, r in small.items() if key != "one-node MPC" and r["cold_l"] <= small["one-node MPC"]["cold_l"]
-                 + 0.5), key=lambda r: r[energy], default=None)
+    aware = min(
+        (
+            r
+            for key, r in small.items()
+            if key != "one-node MPC" and r["cold_l"] <= small["one-node MPC"]["cold_l"] + 0.5
+        ),
+        key=lambda r: r[energy],
+        default=None,
+    )
     if aware is not None:
         loss = 100 * (small["one-node MPC"][energy] / aware[energy] - 1)
-        print(f"\nmismatch: the one-node MPC uses {loss:+.1f}% {energy} against the best stratified-aware controller "
-              f"at no more cold litres (+0.5 L) on these days")
+        print(
+            f"\nmismatch: the one-node MPC uses {loss:+.1f}% {energy} against the best stratified-aware controller "
+            f"at no more cold litres (+0.5 L) on these days"
+        )
     goal_saving = 100 * (1 - rows["ppo"][energy] / base)
     met = reached and goal_saving >= 10.0 and rows["ppo"]["cold_l"] <= rows["thermostat 60"]["cold_l"]
     verdict = "met" if met else "NOT met" if reached else "not measured (no comfort-matched thermostat in the sweep)"
-    print(f"\nPPO target ({energy} >= 10% below the comfort-matched thermostat, no more cold litres than the 60 C "
-          f"thermostat): {verdict} ({goal_saving:.1f}% below the {setpoint:.1f} C row, {rows['ppo']['cold_l']:.2f} L "
-          f"against the 60 C thermostat's {rows['thermostat 60']['cold_l']:.2f} L)\n")
+    print(
+        f"\nPPO target ({energy} >= 10% below the comfort-matched thermostat, no more cold litres than the 60 C "
+        f"thermostat): {verdict} ({goal_saving:.1f}% below the {setpoint:.1f} C row, {rows['ppo']['cold_l']:.2f} L "
+        f"against the 60 C thermostat's {rows['thermostat 60']['cold_l']:.2f} L)\n"
+    )
 
 
 def heat_pump_tariff(days: int, simulations: int) -> None:
@@ -152,21 +183,28 @@ def heat_pump_tariff(days: int, simulations: int) -> None:
     price = two_rate_night(daily.DAY_STEPS, float(params.dt_s), start_hour=0)
     tasks = jax.tree.map(lambda x: x[:days], daily.held_out_tasks())
     tasks = tasks.replace(price=np.broadcast_to(price, (days, daily.DAY_STEPS)).astype(np.float32))
-    named = {"thermostat 60": controllers.Thermostat(60.0, 5.0),
-             "thermostat 55": controllers.Thermostat(55.0, 5.0),
-             "mcts (true plant)": MctsPlanner.create(MctsConfig(num_simulations=simulations),
-                                                     rollout_controller=controllers.Thermostat(60.0, 5.0))}
+    named = {
+        "thermostat 60": controllers.Thermostat(60.0, 5.0),
+        "thermostat 55": controllers.Thermostat(55.0, 5.0),
+        "mcts (true plant)": MctsPlanner.create(
+            MctsConfig(num_simulations=simulations), rollout_controller=controllers.Thermostat(60.0, 5.0)
+        ),
+    }
     print(f"## daily-heat-pump on a two-rate tariff: {days} real days\n")
     print("| controller | cost a day | electricity kWh/day | litres below 45 C |\n|---|---|---|---|")
     costs = {}
     for label, controller in named.items():
         ev = evaluate(controller, params, tasks, with_optimum=False)
         costs[label] = float(np.mean(ev["cost"]))
-        print(f"| {label} | {costs[label]:.3f} | {float(np.mean(ev['elec_wh'])) / 1000:.3f} | "
-              f"{float(np.mean(ev['cold_l'])):.2f} |")
+        print(
+            f"| {label} | {costs[label]:.3f} | {float(np.mean(ev['elec_wh'])) / 1000:.3f} | "
+            f"{float(np.mean(ev['cold_l'])):.2f} |"
+        )
     best = min(costs, key=costs.get)
-    print(f"\nthe cheapest ({best}) costs {100 * (1 - costs[best] / costs['thermostat 60']):.1f}% less than the 60 C "
-          f"thermostat\n")
+    print(
+        f"\nthe cheapest ({best}) costs {100 * (1 - costs[best] / costs['thermostat 60']):.1f}% less than the 60 C "
+        f"thermostat\n"
+    )
 
 
 def main() -> None:

@@ -36,71 +36,96 @@ DAY = 720
 
 def day_tasks(n: int):
     data = load_de_2018()
-    starts = (7 + 24 * (np.arange(n) % 364))  # every day from 07:00, cycled
+    starts = 7 + 24 * (np.arange(n) % 364)  # every day from 07:00, cycled
     rng = np.random.default_rng(0)
-    return jaxheat.Task(t0_c=rng.uniform(25, 45, n).astype(np.float32), target_c=rng.uniform(55, 60, n).astype(np.float32),
-                        deadline_steps=np.full(n, DAY, np.int32),
-                        price=windows(data.price, starts, DAY) + tariff.RETAIL_ADDER_EUR_PER_KWH,
-                        carbon=windows(data.carbon, starts, DAY))
+    return jaxheat.Task(
+        t0_c=rng.uniform(25, 45, n).astype(np.float32),
+        target_c=rng.uniform(55, 60, n).astype(np.float32),
+        deadline_steps=np.full(n, DAY, np.int32),
+        price=windows(data.price, starts, DAY) + tariff.RETAIL_ADDER_EUR_PER_KWH,
+        carbon=windows(data.carbon, starts, DAY),
+    )
 
 
 def optimum_speed(n: int) -> None:
     params = tariff.scenario_params()
     tasks = day_tasks(n)
     plan = memory_plan(controllers.Optimal(), n, DAY, with_optimum=False, signals=True)
-    evaluate(controllers.Optimal(), params, jax.tree.map(lambda x: x[:plan.chunk_size], tasks), with_optimum=False)
+    evaluate(controllers.Optimal(), params, jax.tree.map(lambda x: x[: plan.chunk_size], tasks), with_optimum=False)
     rss_before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
     start = time.time()
     ev = evaluate(controllers.Optimal(), params, tasks, with_optimum=False)
     wall = time.time() - start
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
     print(f"## The optimum with time-varying costs: {n:,} tasks of D = {DAY} steps (a day), each with its own prices\n")
-    print(f"- wall time: {wall:.1f} s ({1e3 * wall / n:.1f} ms per task); target < 60 s: "
-          f"{'met' if wall < 60 else 'NOT met'}")
-    print(f"- peak memory of the process: {rss:.2f} GB (before this call: {rss_before:.2f} GB); the evaluator's plan: "
-          f"{plan.peak_bytes / 1e9:.2f} GB, chunks of {plan.chunk_size:,} episodes, "
-          f"{controllers.Optimal().signal_batch} tasks planned at once")
-    print(f"- mean optimal return {ev['episode_return'].mean():.4f}, on target {ev['on_target'].mean():.3f}, "
-          f"mean cost {ev['cost'].mean():.3f} EUR\n")
+    print(
+        f"- wall time: {wall:.1f} s ({1e3 * wall / n:.1f} ms per task); target < 60 s: "
+        f"{'met' if wall < 60 else 'NOT met'}"
+    )
+    print(
+        f"- peak memory of the process: {rss:.2f} GB (before this call: {rss_before:.2f} GB); the evaluator's plan: "
+        f"{plan.peak_bytes / 1e9:.2f} GB, chunks of {plan.chunk_size:,} episodes, "
+        f"{controllers.Optimal().signal_batch} tasks planned at once"
+    )
+    print(
+        f"- mean optimal return {ev['episode_return'].mean():.4f}, on target {ev['on_target'].mean():.3f}, "
+        f"mean cost {ev['cost'].mean():.3f} EUR\n"
+    )
     sub = jax.tree.map(lambda x: x[:32], tasks)
     base = evaluate(controllers.Optimal(), params, sub, with_optimum=False)["episode_return"]
-    fine = evaluate(controllers.Optimal(signal_grid_size=8 * 8192, signal_batch=2), params, sub,
-                    with_optimum=False)["episode_return"]
+    fine = evaluate(controllers.Optimal(signal_grid_size=8 * 8192, signal_batch=2), params, sub, with_optimum=False)[
+        "episode_return"
+    ]
     gain = (fine - base) / np.abs(fine)
-    print(f"- accuracy on 32 of them: a grid 8x finer (65,536 points) finds plans better by at most "
-          f"{100 * gain.max():.4f}% of |R*| (mean {100 * gain.mean():.5f}%; negative: the default grid's plan is better)\n")
+    print(
+        f"- accuracy on 32 of them: a grid 8x finer (65,536 points) finds plans better by at most "
+        f"{100 * gain.max():.4f}% of |R*| (mean {100 * gain.mean():.5f}%; negative: the default grid's plan is better)\n"
+    )
 
 
 def scenario(skip_ppo: bool) -> None:
     params = tariff.scenario_params()
-    named = {"bang-bang": controllers.BangBang(), "latest-start": controllers.LatestStart(),
-             "cheapest-steps": controllers.CheapestSteps(), "optimum": controllers.Optimal()}
+    named = {
+        "bang-bang": controllers.BangBang(),
+        "latest-start": controllers.LatestStart(),
+        "cheapest-steps": controllers.CheapestSteps(),
+        "optimum": controllers.Optimal(),
+    }
     if not skip_ppo:
         config = PPOConfig(scenario="tariff")  # its recipe (jaxheat.scenarios)
         named["ppo"], seconds = train_timed(config, params)
-        print(f"## Tariff scenario: PPO trained {config.env_steps:,} steps on random 2018 training nights in {seconds:.0f} s\n")
+        print(
+            f"## Tariff scenario: PPO trained {config.env_steps:,} steps on random 2018 training nights in {seconds:.0f} s\n"
+        )
     held = tariff.held_out_tasks()
     results = score(named, params, held, 0)
     mcts_tasks = jax.tree.map(lambda x: x[:24], held)
     mcts = MctsPlanner.create(MctsConfig(num_simulations=32), rollout_controller=controllers.CheapestSteps())
     start = time.time()
-    mcts_result = score({"mcts-mctx (24 nights)": mcts}, params, mcts_tasks, 0,
-                        optimum=first_episodes(results["optimum"], 24))["mcts-mctx (24 nights)"]
+    mcts_result = score(
+        {"mcts-mctx (24 nights)": mcts}, params, mcts_tasks, 0, optimum=first_episodes(results["optimum"], 24)
+    )["mcts-mctx (24 nights)"]
     mcts_s = time.time() - start
     rows = rows_of({**results, "mcts-mctx (24 nights)": mcts_result}, "de-2018-held-out", "cost")
-    print("| controller | regret / mean abs(R*) | cost EUR | carbon g | saving vs bang-bang (cost, carbon) | "
-          "saving vs latest-start (cost, carbon) | on target |")
+    print(
+        "| controller | regret / mean abs(R*) | cost EUR | carbon g | saving vs bang-bang (cost, carbon) | "
+        "saving vs latest-start (cost, carbon) | on target |"
+    )
     print("|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['controller']} | {r['regret_pct']:.2f}% | {r['cost_eur']:.4f} | {r['carbon_g']:.0f} | "
-              f"{r['cost_saving_vs_bang_bang_pct']:.1f}%, {r['carbon_saving_vs_bang_bang_pct']:.1f}% | "
-              f"{r['cost_saving_vs_latest_start_pct']:.1f}%, {r['carbon_saving_vs_latest_start_pct']:.1f}% | "
-              f"{r['on_target']:.3f} |")
+        print(
+            f"| {r['controller']} | {r['regret_pct']:.2f}% | {r['cost_eur']:.4f} | {r['carbon_g']:.0f} | "
+            f"{r['cost_saving_vs_bang_bang_pct']:.1f}%, {r['carbon_saving_vs_bang_bang_pct']:.1f}% | "
+            f"{r['cost_saving_vs_latest_start_pct']:.1f}%, {r['carbon_saving_vs_latest_start_pct']:.1f}% | "
+            f"{r['on_target']:.3f} |"
+        )
     print(f"\nMCTS: 32 simulations per decision, cheapest-steps rollouts, {mcts_s:.0f} s for 24 nights.")
     if not skip_ppo:
         ppo = next(r for r in rows if r["controller"] == "ppo")
-        print(f"PPO target (regret <= 2% of |R*| on held-out real price nights): "
-              f"{'met' if ppo['regret_pct'] <= 2 else 'NOT met'} ({ppo['regret_pct']:.2f}%).")
+        print(
+            f"PPO target (regret <= 2% of |R*| on held-out real price nights): "
+            f"{'met' if ppo['regret_pct'] <= 2 else 'NOT met'} ({ppo['regret_pct']:.2f}%)."
+        )
 
 
 def main():

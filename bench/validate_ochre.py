@@ -56,8 +56,10 @@ def draws_or_exit(path: Path) -> np.ndarray:
 
 def standard_day(python: Path) -> vs.Case:
     """OCHRE's own medium-use day, read from the OCHRE install."""
-    code = ("import os, ochre.utils as u; print(os.path.join(u.default_input_path, 'Water Heating', "
-            "'WH Medium UEF Schedule.csv'))")
+    code = (
+        "import os, ochre.utils as u; print(os.path.join(u.default_input_path, 'Water Heating', "
+        "'WH Medium UEF Schedule.csv'))"
+    )
     path = subprocess.run([str(python), "-c", code], capture_output=True, text=True, check=True).stdout.strip()
     with open(path, newline="") as f:
         return vs.standard_day_case([float(row["Water Heating (L/min)"]) for row in csv.DictReader(f)])
@@ -68,11 +70,17 @@ def main(argv=None) -> int:
     parser.add_argument("--draws", type=Path, help="CSV with a 'litres' column, one row per minute")
     parser.add_argument("--nodes", type=int, default=12, help="the stratified tank's nodes (with --draws)")
     parser.add_argument("--model", choices=vs.MODELS, default="resistance", help="with --draws")
-    parser.add_argument("--tempered", type=float, default=None, metavar="C",
-                        help="read --draws as litres at the tap at C degC (OCHRE's showers and sinks)")
+    parser.add_argument(
+        "--tempered",
+        type=float,
+        default=None,
+        metavar="C",
+        help="read --draws as litres at the tap at C degC (OCHRE's showers and sinks)",
+    )
     parser.add_argument("--ochre-python", type=Path, default=DEFAULT_PYTHON, help="the python of OCHRE's venv")
-    parser.add_argument("--write-reference", type=Path, metavar="NPZ",
-                        help="save OCHRE's outputs on the built-in cases (for the tests)")
+    parser.add_argument(
+        "--write-reference", type=Path, metavar="NPZ", help="save OCHRE's outputs on the built-in cases (for the tests)"
+    )
     args = parser.parse_args(argv)
     if not args.ochre_python.exists():
         raise SystemExit(f"{args.ochre_python} not found: run `make ochre` (or pass --ochre-python)")
@@ -81,7 +89,9 @@ def main(argv=None) -> int:
             raise SystemExit(f"--nodes must be >= 1, got {args.nodes}")
         if args.tempered is not None and not 0 < args.tempered < 100:
             raise SystemExit(f"--tempered must be in (0, 100) degC, got {args.tempered}")
-        cases = [(vs.Case(args.draws.name, draws_or_exit(args.draws), tempered_c=args.tempered), args.model, args.nodes)]
+        cases = [
+            (vs.Case(args.draws.name, draws_or_exit(args.draws), tempered_c=args.tempered), args.model, args.nodes)
+        ]
     else:
         built_in = [standard_day(args.ochre_python), vs.vdi_week_case(), vs.bath_day_case()]
         cases = [(case, model, nodes) for case in built_in for model, nodes in RUNS]
@@ -96,15 +106,20 @@ def main(argv=None) -> int:
         figures = vs.agreement(case, vs.run_ours(case, model, nodes), theirs)
         for name, value, target, met in vs.rows(figures, model):
             table.append((case.name, f"{model} {nodes}", name, value, target, met))
-        print(f"{case.name:14s} {model:10s} {nodes:2d} nodes: ours {figures['ours_kwh_per_day']:.3f} "
-              f"OCHRE {figures['ochre_kwh_per_day']:.3f} kWh/day; heat the draws and losses took: "
-              f"{figures['demand_pct']:+.2f}%", file=sys.stderr)
+        print(
+            f"{case.name:14s} {model:10s} {nodes:2d} nodes: ours {figures['ours_kwh_per_day']:.3f} "
+            f"OCHRE {figures['ochre_kwh_per_day']:.3f} kWh/day; heat the draws and losses took: "
+            f"{figures['demand_pct']:+.2f}%",
+            file=sys.stderr,
+        )
     print(f"{'case':14s} {'model':14s} {'figure':18s} {'value':>9s} {'target':>7s}  met")
     for case, model, name, value, target, met in table:
         print(f"{case:14s} {model:14s} {name:18s} {value:9.3f} {target:7.2f}  {'yes' if met else 'NO'}")
     worst = max(table, key=lambda row: abs(row[3]) / row[4])
-    print(f"worst: {worst[2]} {worst[3]:.3f} against {worst[4]:g} ({worst[0]}, {worst[1]}): "
-          f"{'met' if worst[5] else 'NOT met'}")
+    print(
+        f"worst: {worst[2]} {worst[3]:.3f} against {worst[4]:g} ({worst[0]}, {worst[1]}): "
+        f"{'met' if worst[5] else 'NOT met'}"
+    )
     if args.write_reference is not None:
         args.write_reference.parent.mkdir(parents=True, exist_ok=True)
         np.savez_compressed(args.write_reference, **saved)

@@ -14,13 +14,25 @@ from jaxheat.apps.gym_ids import DAILY_ENV_ID, ENV_ID, register_envs
 from jaxheat.core.version import __version__
 
 _LAZY = {
-    "HeaterParams": "jaxheat.core.params", "Task": "jaxheat.core.tasks", "TaskDistribution": "jaxheat.core.tasks",
-    "TankDistribution": "jaxheat.core.tasks", "home_tank": "jaxheat.core.params", "SignalBank": "jaxheat.world.signals",
-    "batch_axes": "jaxheat.core.tasks", "validate_params": "jaxheat.core.params", "validate_task": "jaxheat.core.tasks",
+    "HeaterParams": "jaxheat.core.params",
+    "Task": "jaxheat.core.tasks",
+    "TaskDistribution": "jaxheat.core.tasks",
+    "TankDistribution": "jaxheat.core.tasks",
+    "home_tank": "jaxheat.core.params",
+    "SignalBank": "jaxheat.world.signals",
+    "batch_axes": "jaxheat.core.tasks",
+    "validate_params": "jaxheat.core.params",
+    "validate_task": "jaxheat.core.tasks",
     "params_from_overrides": "jaxheat.core.params",
-    "EnvState": "jaxheat.episode.env", "reset": "jaxheat.episode.env", "step": "jaxheat.episode.env", "observe": "jaxheat.episode.env",
-    "init_state": "jaxheat.episode.env", "rollout": "jaxheat.episode.loop", "Step": "jaxheat.episode.loop",
-    "DrawGenerator": "jaxheat.world.draws", "DrawBank": "jaxheat.world.draws",
+    "EnvState": "jaxheat.episode.env",
+    "reset": "jaxheat.episode.env",
+    "step": "jaxheat.episode.env",
+    "observe": "jaxheat.episode.env",
+    "init_state": "jaxheat.episode.env",
+    "rollout": "jaxheat.episode.loop",
+    "Step": "jaxheat.episode.loop",
+    "DrawGenerator": "jaxheat.world.draws",
+    "DrawBank": "jaxheat.world.draws",
 }
 
 __all__ = [*_LAZY, "ENV_ID", "DAILY_ENV_ID", "__version__"]

@@ -20,8 +20,10 @@ async def serve(port: int, tls: str | None, password_file: str | None) -> None:
         listener.update(ssl=True, certfile=str(Path(tls) / "broker.pem"), keyfile=str(Path(tls) / "broker.key"))
     config = {"listeners": {"default": listener}}
     if password_file:
-        config["plugins"] = {"amqtt.plugins.authentication.AnonymousAuthPlugin": {"allow_anonymous": False},
-                             "amqtt.plugins.authentication.FileAuthPlugin": {"password_file": password_file}}
+        config["plugins"] = {
+            "amqtt.plugins.authentication.AnonymousAuthPlugin": {"allow_anonymous": False},
+            "amqtt.plugins.authentication.FileAuthPlugin": {"password_file": password_file},
+        }
     broker = Broker(config)
     await broker.start()
     print("ready", flush=True)

@@ -29,8 +29,12 @@ def test_wide_tanks_lie_in_their_ranges_and_are_valid():
     loss = np.asarray(tanks.h_w_per_m2_k * tanks.area_m2)
     assert 0.5 <= loss.min() and loss.max() <= 150.0
     assert abs(np.median(loss) - np.sqrt(0.5 * 150.0)) < 1.0  # log-uniform: the median is the geometric mean
-    for name, (lo, hi) in (("mass_kg", (30, 300)), ("power_on_w", (1000, 6000)), ("ambient_c", (0, 30)),
-                           ("eta", (0.8, 1.0))):
+    for name, (lo, hi) in (
+        ("mass_kg", (30, 300)),
+        ("power_on_w", (1000, 6000)),
+        ("ambient_c", (0, 30)),
+        ("eta", (0.8, 1.0)),
+    ):
         values = np.asarray(getattr(tanks, name))
         assert lo <= values.min() and values.max() <= hi and values.std() > 0
     assert np.all(np.asarray(tanks.dt_s) == 120.0)
@@ -49,11 +53,17 @@ def test_the_paper_preset_is_the_paper_tank():
     np.testing.assert_allclose(tank.heat_rise_c, float(jaxheat.HeaterParams().heat_rise_c), rtol=1e-6)
 
 
-@pytest.mark.parametrize("kwargs, field", [
-    (dict(mass_kg=(300.0, 30.0)), "mass_kg"), (dict(loss_w_per_k=(0.0, 5.0)), "loss_w_per_k"),
-    (dict(eta=(0.5, 1.2)), "eta"), (dict(ambient_c=(float("nan"), 3.0)), "ambient_c"), (dict(power_on_w=5), "power_on_w"),
-    (dict(log_uniform=("eta",)), "log_uniform"),
-])
+@pytest.mark.parametrize(
+    "kwargs, field",
+    [
+        (dict(mass_kg=(300.0, 30.0)), "mass_kg"),
+        (dict(loss_w_per_k=(0.0, 5.0)), "loss_w_per_k"),
+        (dict(eta=(0.5, 1.2)), "eta"),
+        (dict(ambient_c=(float("nan"), 3.0)), "ambient_c"),
+        (dict(power_on_w=5), "power_on_w"),
+        (dict(log_uniform=("eta",)), "log_uniform"),
+    ],
+)
 def test_bad_tank_ranges_name_the_field(kwargs, field):
     with pytest.raises(ValueError, match=f"TankDistribution.{field}"):
         TankDistribution(**kwargs)
@@ -71,8 +81,9 @@ def test_the_wide_tanks_lie_inside_the_plausibility_bounds():
         for loss in tanks.loss_w_per_k:
             for power in tanks.power_on_w:
                 for ambient in tanks.ambient_c:
-                    jaxheat.validate_params(jaxheat.HeaterParams(mass_kg=mass, h_w_per_m2_k=loss / 1.5,
-                                                                 power_on_w=power, ambient_c=ambient))
+                    jaxheat.validate_params(
+                        jaxheat.HeaterParams(mass_kg=mass, h_w_per_m2_k=loss / 1.5, power_on_w=power, ambient_c=ambient)
+                    )
 
 
 @pytest.mark.slow  # test budget: the vector env test draws a tank per episode in the fast tier
@@ -127,8 +138,9 @@ def test_a_precomputed_optimum_gives_the_same_regret():
     reused = evaluate(LatestStart(), tanks, tasks, optimum=optimum)
     np.testing.assert_array_equal(direct["regret"], reused["regret"])
     with pytest.raises(ValueError, match="batch shape"):
-        evaluate(LatestStart(), jax.tree.map(lambda x: x[:5], tanks), jax.tree.map(lambda x: x[:5], tasks),
-                 optimum=optimum)
+        evaluate(
+            LatestStart(), jax.tree.map(lambda x: x[:5], tanks), jax.tree.map(lambda x: x[:5], tasks), optimum=optimum
+        )
 
 
 @pytest.mark.slow  # test budget: PlanWith planning priced tasks with its own tank is fast in test_optimal_signals
@@ -147,23 +159,74 @@ def test_plan_with_the_true_params_is_the_controller_itself_and_with_wrong_ones_
 @pytest.mark.slow  # 20 s; the corpus and the wide quality runs cover the path
 def test_cli_train_wide_then_evaluate_and_deploy_on_a_given_tank(tmp_path, capsys):
     runs = tmp_path / "runs"
-    assert main(["train", "--tanks", "wide", "--total-timesteps", "8192", "--chunk-updates", "1",
-                 "--eval-tasks", "20", "--runs-dir", str(runs), "--name", "w", "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "--tanks",
+                "wide",
+                "--total-timesteps",
+                "8192",
+                "--chunk-updates",
+                "1",
+                "--eval-tasks",
+                "20",
+                "--runs-dir",
+                str(runs),
+                "--name",
+                "w",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     assert json.loads((runs / "w" / "config.json").read_text())["features"] == "tank"
     capsys.readouterr()
-    assert main(["evaluate", "--controller", "ppo", "--checkpoint", str(runs / "w"), "--param", "mass_kg=120",
-                 "--param", "h_w_per_m2_k=2", "--n-tasks", "30", "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--controller",
+                "ppo",
+                "--checkpoint",
+                str(runs / "w"),
+                "--param",
+                "mass_kg=120",
+                "--param",
+                "h_w_per_m2_k=2",
+                "--n-tasks",
+                "30",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     assert "regret" in capsys.readouterr().out
-    assert main(["evaluate", "--controller", "latest-start", "--tanks", "wide", "--n-tasks", "30", "--no-progress",
-                 "--out", str(tmp_path / "e.csv")]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--controller",
+                "latest-start",
+                "--tanks",
+                "wide",
+                "--n-tasks",
+                "30",
+                "--no-progress",
+                "--out",
+                str(tmp_path / "e.csv"),
+            ]
+        )
+        == 0
+    )
     assert "mass_kg" in (tmp_path / "e.csv").read_text().splitlines()[0]
     policy = load_policy(runs / "w")
     assert policy.features == "tank"
     assert main(["export", "--checkpoint", str(runs / "w"), "--out", str(tmp_path / "w.npz")]) == 0
     tank = dict(jaxheat.core.params.HeaterParams().__dict__)
-    action = NumpyPolicy.load(tmp_path / "w.npz").act([20.0, 60.0, 20.0, 30.0],
-                                                      tank={k: float(v) for k, v in tank.items()
-                                                            if not isinstance(v, str)})  # not draw_information
+    action = NumpyPolicy.load(tmp_path / "w.npz").act(
+        [20.0, 60.0, 20.0, 30.0], tank={k: float(v) for k, v in tank.items() if not isinstance(v, str)}
+    )  # not draw_information
     assert action in (0, 1)
 
 

@@ -32,21 +32,24 @@ def test_evaluate_writes_csv_and_json(tmp_path, capsys):
     assert summary["episodes"] == 20 and summary["regret_mean"] > 0
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["simulate", "--deadline", "0"], "deadline_steps"),
-    (["simulate", "--param", "eta=2"], "eta"),
-    (["simulate", "--param", "mass=2"], "NAME=VALUE"),
-    (["simulate", "--controller", "mcts", "--simulations", "0"], "num_simulations"),
-    (["simulate", "--controller", "ppo"], "--checkpoint"),
-    (["evaluate", "--n-tasks", "0"], "--n-tasks"),
-    (["evaluate", "--out", "x.txt"], ".csv or .json"),
-    (["evaluate", "--tasks", "week:4:W"], "scenario 'paper' names no tasks"),
-    (["evaluate", "--scenario", "daily", "--tasks", "week:16:W"], "region 1-15"),
-    (["evaluate", "--scenario", "daily", "--tasks", "month:1"], "draws:FILE.csv"),
-    (["evaluate", "--scenario", "daily", "--tasks", "draws:/no/such.csv"], "cannot read draws /no/such.csv"),
-    (["evaluate", "--scenario", "daily", "--tasks", "week:4:W", "--n-tasks", "3"], "not both"),
-    (["evaluate", "--controller", "exported"], "--policy"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["simulate", "--deadline", "0"], "deadline_steps"),
+        (["simulate", "--param", "eta=2"], "eta"),
+        (["simulate", "--param", "mass=2"], "NAME=VALUE"),
+        (["simulate", "--controller", "mcts", "--simulations", "0"], "num_simulations"),
+        (["simulate", "--controller", "ppo"], "--checkpoint"),
+        (["evaluate", "--n-tasks", "0"], "--n-tasks"),
+        (["evaluate", "--out", "x.txt"], ".csv or .json"),
+        (["evaluate", "--tasks", "week:4:W"], "scenario 'paper' names no tasks"),
+        (["evaluate", "--scenario", "daily", "--tasks", "week:16:W"], "region 1-15"),
+        (["evaluate", "--scenario", "daily", "--tasks", "month:1"], "draws:FILE.csv"),
+        (["evaluate", "--scenario", "daily", "--tasks", "draws:/no/such.csv"], "cannot read draws /no/such.csv"),
+        (["evaluate", "--scenario", "daily", "--tasks", "week:4:W", "--n-tasks", "3"], "not both"),
+        (["evaluate", "--controller", "exported"], "--policy"),
+    ],
+)
 def test_bad_command_lines_exit_with_a_clear_error(argv, message):
     with pytest.raises(SystemExit) as exit_info:
         main(argv)
@@ -59,20 +62,61 @@ def test_evaluate_runs_your_own_draws_as_one_continuing_task(tmp_path, capsys):
     litres = [0.0] * 30
     litres[5], litres[20] = 12.0, 30.0
     (tmp_path / "mine.csv").write_text("litres\n" + "".join(f"{v}\n" for v in litres))
-    assert main(["evaluate", "--scenario", "daily", "--controller", "thermostat", "--tasks",
-                 f"draws:{tmp_path / 'mine.csv'}", "--no-optimum", "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--scenario",
+                "daily",
+                "--controller",
+                "thermostat",
+                "--tasks",
+                f"draws:{tmp_path / 'mine.csv'}",
+                "--no-optimum",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     out = capsys.readouterr().out.splitlines()
     assert "1 task(s) of 30 steps" in out[0] and ", 42.0 L drawn, " in out[1]
     cold = "".join(f"{v},-5.0\n" for v in litres)  # an ambient_c column: the task's conditions, step by step
     (tmp_path / "cold.csv").write_text("litres,ambient_c\n" + cold)
     for name in ("mine", "cold"):
-        assert main(["evaluate", "--scenario", "daily", "--controller", "thermostat", "--tasks",
-                     f"draws:{tmp_path / f'{name}.csv'}", "--no-progress", "--no-optimum",
-                     "--out", str(tmp_path / f"{name}.json")]) == 0
-    ends = {name: json.loads((tmp_path / f"{name}.json").read_text())[0]["net_heat_wh_mean"] for name in ("mine", "cold")}
+        assert (
+            main(
+                [
+                    "evaluate",
+                    "--scenario",
+                    "daily",
+                    "--controller",
+                    "thermostat",
+                    "--tasks",
+                    f"draws:{tmp_path / f'{name}.csv'}",
+                    "--no-progress",
+                    "--no-optimum",
+                    "--out",
+                    str(tmp_path / f"{name}.json"),
+                ]
+            )
+            == 0
+        )
+    ends = {
+        name: json.loads((tmp_path / f"{name}.json").read_text())[0]["net_heat_wh_mean"] for name in ("mine", "cold")
+    }
     assert ends["cold"] > ends["mine"]  # at -5 C the tank loses more: less of its heat is still in it
     with pytest.raises(SystemExit, match="its one-node closed form plans with the params' constant ambient_c"):
-        main(["evaluate", "--scenario", "daily", "--controller", "latest-start", "--tasks", f"draws:{tmp_path / 'cold.csv'}"])
+        main(
+            [
+                "evaluate",
+                "--scenario",
+                "daily",
+                "--controller",
+                "latest-start",
+                "--tasks",
+                f"draws:{tmp_path / 'cold.csv'}",
+            ]
+        )
     (tmp_path / "bad.csv").write_text("litres\n1\n-2\n")
     with pytest.raises(SystemExit, match=r"bad.csv:3: litres must be a finite number >= 0"):
         main(["evaluate", "--scenario", "daily", "--tasks", f"draws:{tmp_path / 'bad.csv'}"])

@@ -22,15 +22,21 @@ def _error(argv, capsys) -> str:
     return str(exit_info.value) + capsys.readouterr().err
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["simulate", "--deadline", "100000"], "the optimum's table for 100,000 steps needs 78.6 GB"),
-    (["evaluate", "--n-tasks", str(10**9)], "1,000,000,000 episodes' inputs and results need 256 GB"),
-    (["evaluate", "--n-tasks", str(10**13)], "does not fit in memory"),
-    (["evaluate", "--controller", "mcts", "--simulations", str(10**7)], "MctsConfig.num_simulations must be an integer in [1, 1,000,000]"),
-    (["evaluate", "--controller", "ucb-mcts", "--simulations", "0"], "UcbMcts.num_simulations"),
-    (["simulate", "--band", "nan"], "BangBang.band_c: HeaterParams.band_c must be finite"),
-    (["simulate", "--band", "-1"], "BangBang.band_c: HeaterParams.band_c must be >= 0"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["simulate", "--deadline", "100000"], "the optimum's table for 100,000 steps needs 78.6 GB"),
+        (["evaluate", "--n-tasks", str(10**9)], "1,000,000,000 episodes' inputs and results need 256 GB"),
+        (["evaluate", "--n-tasks", str(10**13)], "does not fit in memory"),
+        (
+            ["evaluate", "--controller", "mcts", "--simulations", str(10**7)],
+            "MctsConfig.num_simulations must be an integer in [1, 1,000,000]",
+        ),
+        (["evaluate", "--controller", "ucb-mcts", "--simulations", "0"], "UcbMcts.num_simulations"),
+        (["simulate", "--band", "nan"], "BangBang.band_c: HeaterParams.band_c must be finite"),
+        (["simulate", "--band", "-1"], "BangBang.band_c: HeaterParams.band_c must be >= 0"),
+    ],
+)
 def test_work_that_cannot_run_is_refused_up_front_with_the_estimate(argv, message, capsys, monkeypatch):
     monkeypatch.setenv("JAXHEAT_MEMORY_BYTES", str(12 * 10**9))  # the same budget on every machine
     text = _error(argv, capsys)
@@ -62,8 +68,11 @@ def test_chunked_evaluation_equals_one_batch_bit_for_bit():
     tasks = jaxheat.TaskDistribution().sample(jax.random.key(0), (257,))
     many_tanks = params.replace(mass_kg=np.round(np.linspace(40, 60, 257) / 2.5).astype(np.float32) * 2.5)  # 9 tanks
     # the regret's reference is chunked with bang-bang's run; MCTS is scored without it
-    for controller, p, optimum in ((BangBang(), params, True), (Optimal(), params, False),
-                                   (Optimal(), many_tanks, False)):
+    for controller, p, optimum in (
+        (BangBang(), params, True),
+        (Optimal(), params, False),
+        (Optimal(), many_tanks, False),
+    ):
         _chunks_equal_one_batch(controller, p, tasks, optimum)
     traj = evaluate(BangBang(), params, tasks, trajectory=True).trajectory
     traj_chunked = evaluate(BangBang(), params, tasks, trajectory=True, chunk_size=100).trajectory
@@ -115,12 +124,21 @@ def test_a_full_disk_keeps_the_old_file_and_names_it(tmp_path):
     assert path.read_text() == "a\n1\n" and list(tmp_path.iterdir()) == [path]
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["reproduce", "--ppo-steps", "0", "--out", "{tmp}/r"], "--ppo-steps: PPOConfig.total_timesteps must be an integer in [1, 10,000,000,000,000], got 0"),
-    (["reproduce", "--mcts-simulations", "0", "--out", "{tmp}/r"], "--mcts-simulations: MctsConfig.num_simulations"),
-    (["reproduce", "--ucb-simulations", "-5", "--out", "{tmp}/r"], "--ucb-simulations: UcbMcts.num_simulations"),
-    (["reproduce", "--checkpoint", "{tmp}/nope", "--out", "{tmp}/r"], "--checkpoint: no checkpoint at"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (
+            ["reproduce", "--ppo-steps", "0", "--out", "{tmp}/r"],
+            "--ppo-steps: PPOConfig.total_timesteps must be an integer in [1, 10,000,000,000,000], got 0",
+        ),
+        (
+            ["reproduce", "--mcts-simulations", "0", "--out", "{tmp}/r"],
+            "--mcts-simulations: MctsConfig.num_simulations",
+        ),
+        (["reproduce", "--ucb-simulations", "-5", "--out", "{tmp}/r"], "--ucb-simulations: UcbMcts.num_simulations"),
+        (["reproduce", "--checkpoint", "{tmp}/nope", "--out", "{tmp}/r"], "--checkpoint: no checkpoint at"),
+    ],
+)
 def test_reproduce_checks_every_option_before_it_starts(argv, message, tmp_path, capsys):
     text = _error([a.replace("{tmp}", str(tmp_path)) for a in argv], capsys)
     assert message in text
@@ -134,9 +152,14 @@ def test_every_flag_has_help_and_shows_its_default(capsys):
         text = capsys.readouterr().out
         assert "show this help message" in text
         if command == "train":
-            for flag, default in (("--num-envs", "256"), ("--anneal-lr", "true"), ("--hidden", "64,64"),
-                                  ("--learning-rate", "0.001"), ("--features", "physics")):
-                line = text[text.index("\n  " + flag + " "):]
+            for flag, default in (
+                ("--num-envs", "256"),
+                ("--anneal-lr", "true"),
+                ("--hidden", "64,64"),
+                ("--learning-rate", "0.001"),
+                ("--features", "physics"),
+            ):
+                line = text[text.index("\n  " + flag + " ") :]
                 assert f"(default {default}" in " ".join(line[:400].split()), flag
         if command == "evaluate":
             assert "(default: 1000)" in text and "(default: bang-bang)" in text and "(default: 0)" in text
@@ -158,8 +181,17 @@ def test_every_flag_of_every_command_has_a_description():
     from jaxheat.apps.cli import build_parser
 
     sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
-    assert set(sub.choices) == {"simulate", "evaluate", "identify", "train", "export", "reproduce", "scenarios",
-                                "control", "fleet"}
+    assert set(sub.choices) == {
+        "simulate",
+        "evaluate",
+        "identify",
+        "train",
+        "export",
+        "reproduce",
+        "scenarios",
+        "control",
+        "fleet",
+    }
     from jaxheat.apps.home.cli import build_parser as control_parser
 
     for command, parser in {**sub.choices, "control": control_parser()}.items():
@@ -169,10 +201,12 @@ def test_every_flag_of_every_command_has_a_description():
 
 def test_an_output_file_in_a_missing_folder_is_an_error_and_no_folder_is_made(tmp_path, capsys):
     missing = tmp_path / "no" / "such"
-    for argv in (["evaluate", "--n-tasks", "4", "--out", str(missing / "e.csv")],
-                 ["simulate", "--out", str(missing / "s.csv")],
-                 ["export", "--checkpoint", str(tmp_path), "--out", str(missing / "p.npz")],
-                 ["identify", str(tmp_path / "trace.csv"), "--out", str(missing / "tank.json")]):
+    for argv in (
+        ["evaluate", "--n-tasks", "4", "--out", str(missing / "e.csv")],
+        ["simulate", "--out", str(missing / "s.csv")],
+        ["export", "--checkpoint", str(tmp_path), "--out", str(missing / "p.npz")],
+        ["identify", str(tmp_path / "trace.csv"), "--out", str(missing / "tank.json")],
+    ):
         text = _error(argv, capsys)
         assert text.startswith(f"error: {missing}") and "does not exist (create it first)" in text, text
     assert not (tmp_path / "no").exists()
@@ -180,20 +214,32 @@ def test_an_output_file_in_a_missing_folder_is_an_error_and_no_folder_is_made(tm
 
 def _limited(kib: int, code: str) -> subprocess.CompletedProcess:
     """``code`` run by this Python under ``ulimit -v kib`` (address space, KiB)."""
-    return subprocess.run(["bash", "-c", f"ulimit -v {kib}; exec {sys.executable} -c \"$0\"", code],
-                          capture_output=True, text=True, timeout=300)
+    return subprocess.run(
+        ["bash", "-c", f'ulimit -v {kib}; exec {sys.executable} -c "$0"', code],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
 
 
 def test_the_memory_budget_honours_the_address_space_limit():
-    free = _limited(3_000_000, "from jaxheat.evaluation.evaluator import memory_limits, memory_budget_bytes; "
-                               "print(memory_budget_bytes()); print(memory_limits())")
+    free = _limited(
+        3_000_000,
+        "from jaxheat.evaluation.evaluator import memory_limits, memory_budget_bytes; "
+        "print(memory_budget_bytes()); print(memory_limits())",
+    )
     assert free.returncode == 0, free.stderr
     budget, limits = free.stdout.splitlines()
     assert int(budget) < 1.5e9 and "ulimit -v" in limits
 
 
 def test_a_limit_too_tight_for_jax_is_one_error_line_before_jax_loads():
-    run = _limited(300_000, "import sys; from jaxheat.apps.launch import main; sys.argv=['jaxheat']; "
-                            "main(['evaluate', '--n-tasks', '4'])")
+    run = _limited(
+        300_000,
+        "import sys; from jaxheat.apps.launch import main; sys.argv=['jaxheat']; main(['evaluate', '--n-tasks', '4'])",
+    )
     assert run.returncode == 1
-    assert run.stderr.strip().startswith("error: the address-space limit (ulimit -v) is 293 MiB") and "Traceback" not in run.stderr
+    assert (
+        run.stderr.strip().startswith("error: the address-space limit (ulimit -v) is 293 MiB")
+        and "Traceback" not in run.stderr
+    )

@@ -18,8 +18,9 @@ def saved():
 
 
 # The saved policies run in the fast tier; every controller and the PPO updates (90 s) in `make test-all`.
-@pytest.mark.parametrize("group", [pytest.param(g, marks=[] if g == "policies" else [pytest.mark.slow])
-                                   for g in sorted(cases.CASES)])
+@pytest.mark.parametrize(
+    "group", [pytest.param(g, marks=[] if g == "policies" else [pytest.mark.slow]) for g in sorted(cases.CASES)]
+)
 def test_results_equal_the_saved_corpus_bit_for_bit(saved, group):
     now = cases.CASES[group]()
     expected = {k: v for k, v in saved.items() if k.split("/")[0].startswith(_prefixes(group))}
@@ -28,13 +29,19 @@ def test_results_equal_the_saved_corpus_bit_for_bit(saved, group):
     differ = []
     for name, want in expected.items():
         got = np.asarray(now[name])
-        equal = (np.array_equal(got, want, equal_nan=True) if same_versions
-                 else np.allclose(got, want, rtol=1e-5, atol=1e-7, equal_nan=True))
+        equal = (
+            np.array_equal(got, want, equal_nan=True)
+            if same_versions
+            else np.allclose(got, want, rtol=1e-5, atol=1e-7, equal_nan=True)
+        )
         if not equal or got.dtype != want.dtype:
             differ.append(name)
     assert not differ, f"{len(differ)} result arrays changed, e.g. {differ[:5]}"
 
 
 def _prefixes(group: str) -> tuple:
-    return {"policies": ("policy-",), "ppo_updates": ("ppo-",),
-            "controllers": ("paper-", "wide-", "tariff-", "daily-")}[group]
+    return {
+        "policies": ("policy-",),
+        "ppo_updates": ("ppo-",),
+        "controllers": ("paper-", "wide-", "tariff-", "daily-"),
+    }[group]

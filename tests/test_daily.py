@@ -18,8 +18,18 @@ from jaxheat.scenarios import daily
 from train.config import PPOConfig
 from train.loop import train_run
 
-TINY_DAILY = PPOConfig(scenario="daily", total_timesteps=2 * 2 * 16 * 8, num_envs=16, num_steps=8, num_minibatches=2,
-                       update_epochs=1, chunk_updates=2, eval_tasks=4, eval_every_chunks=1, hidden=(8, 8))
+TINY_DAILY = PPOConfig(
+    scenario="daily",
+    total_timesteps=2 * 2 * 16 * 8,
+    num_envs=16,
+    num_steps=8,
+    num_minibatches=2,
+    update_epochs=1,
+    chunk_updates=2,
+    eval_tasks=4,
+    eval_every_chunks=1,
+    hidden=(8, 8),
+)
 
 
 @pytest.fixture(scope="module")
@@ -74,8 +84,10 @@ def test_just_in_time_serves_the_draws_with_less_energy_than_the_thermostat():
     params = daily.scenario_params()
     tasks = daily.held_out_tasks(30)
     optimum = evaluate(Optimal(), params, tasks, with_optimum=False)
-    runs = {name: evaluate(c, params, tasks, optimum=optimum) for name, c in
-            (("off", Constant(0)), ("thermostat", Thermostat()), ("jit", JustInTime()))}
+    runs = {
+        name: evaluate(c, params, tasks, optimum=optimum)
+        for name, c in (("off", Constant(0)), ("thermostat", Thermostat()), ("jit", JustInTime()))
+    }
     assert runs["jit"]["cold_l"].mean() < runs["thermostat"]["cold_l"].mean() < runs["off"]["cold_l"].mean()
     assert runs["jit"]["net_heat_wh"].mean() < runs["thermostat"]["net_heat_wh"].mean()
     for ev in runs.values():  # the optimum is the best return of them all
@@ -110,15 +122,56 @@ def test_a_daily_policy_acts_the_same_exported_to_numpy(tiny_run, tmp_path):
 
 @pytest.mark.slow  # test budget: the CLI trains and evaluates in the fast tier on the paper (test_train_cli) and a toy scenario (test_scenarios)
 def test_cli_evaluates_and_trains_on_the_daily_scenario(tiny_run, tmp_path, capsys):
-    assert main(["evaluate", "--scenario", "daily", "--controller", "thermostat", "--n-tasks", "6", "--no-progress",
-                 "--out", str(tmp_path / "t.csv")]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--scenario",
+                "daily",
+                "--controller",
+                "thermostat",
+                "--n-tasks",
+                "6",
+                "--no-progress",
+                "--out",
+                str(tmp_path / "t.csv"),
+            ]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
     assert "VDI 4655" in text and "cold_l" in text and "legionella_ok" in text
     rows = list(csv.DictReader((tmp_path / "t.csv").open()))
     assert len(rows) == 6 and float(rows[0]["draw_l"]) > 0
-    assert main(["train", "--scenario", "daily", "--total-timesteps", "512", "--num-envs", "16", "--num-steps", "8",
-                 "--num-minibatches", "2", "--chunk-updates", "2", "--eval-tasks", "4", "--hidden", "8,8",
-                 "--no-progress", "--runs-dir", str(tmp_path), "--name", "d"]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "--scenario",
+                "daily",
+                "--total-timesteps",
+                "512",
+                "--num-envs",
+                "16",
+                "--num-steps",
+                "8",
+                "--num-minibatches",
+                "2",
+                "--chunk-updates",
+                "2",
+                "--eval-tasks",
+                "4",
+                "--hidden",
+                "8,8",
+                "--no-progress",
+                "--runs-dir",
+                str(tmp_path),
+                "--name",
+                "d",
+            ]
+        )
+        == 0
+    )
     assert "on the held-out real draw days" in capsys.readouterr().out
     with pytest.raises(SystemExit, match="evaluate it with --scenario daily"):
         main(["evaluate", "--controller", "ppo", "--checkpoint", str(tmp_path / "d"), "--n-tasks", "4"])
@@ -135,14 +188,32 @@ def test_daily_training_refuses_what_does_not_fit():
 @pytest.mark.slow
 def test_daily_reproduction_writes_its_table_week_figure_and_readme(tiny_run, tmp_path):
     out = tmp_path / "daily"
-    assert main(["reproduce", "--scenario", "daily", "--checkpoint", str(tiny_run), "--mcts-days", "1",
-                 "--mcts-simulations", "4", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "reproduce",
+                "--scenario",
+                "daily",
+                "--checkpoint",
+                str(tiny_run),
+                "--mcts-days",
+                "1",
+                "--mcts-simulations",
+                "4",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     for name in ("table.md", "table.csv", "README.md", "daily_week.png", "summary.json"):
         assert (out / name).stat().st_size > 0
     rows = list(csv.DictReader((out / "table.csv").open()))
     assert {r["days"] for r in rows} == {"vdi-4655-real", "generated", "vdi-4655-week"}
     real = {r["controller"]: r for r in rows if r["days"] == "vdi-4655-real"}
-    assert {"thermostat", "thermostat-50", "thermostat-matched", "just-in-time", "ppo", "optimum", "mcts-mctx"} <= set(real)
+    assert {"thermostat", "thermostat-50", "thermostat-matched", "just-in-time", "ppo", "optimum", "mcts-mctx"} <= set(
+        real
+    )
     assert float(real["thermostat-matched"]["cold_l"]) <= float(real["ppo"]["cold_l"])  # the comfort-matched baseline
     assert float(real["optimum"]["regret_pct"]) == 0.0 and float(real["thermostat"]["regret_pct"]) > 0
     assert json.loads((out / "summary.json").read_text())["targets"]["ceiling_pct"] > 0
@@ -153,17 +224,42 @@ def test_daily_reproduction_writes_its_table_week_figure_and_readme(tiny_run, tm
 def test_more_days_than_the_real_ones_are_described_as_taken_in_turn(capsys):
     from jaxheat.apps.cli import main
 
-    assert main(["evaluate", "--scenario", "daily", "--controller", "thermostat", "--n-tasks", "300", "--no-optimum",
-                 "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--scenario",
+                "daily",
+                "--controller",
+                "thermostat",
+                "--n-tasks",
+                "300",
+                "--no-optimum",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     assert "300 days taken in turn from the 150 real VDI 4655 draw days" in capsys.readouterr().out
 
 
 def test_the_comfort_matched_thermostat_is_the_lowest_setpoint_that_serves_as_little_cold_water():
     from jaxheat.evaluation.comfort import comfort_matched_thermostat
 
-    params, tasks = daily.scenario_params(mass_kg=100.0, tap_c=0.0), daily.held_out_tasks(12)  # small, untempered: cold at 60
-    cold = lambda setpoint: float(np.mean(evaluate(Thermostat(setpoint, 5.0), params, tasks,  # noqa: E731
-                                                   with_optimum=False)["cold_l"]))
+    params, tasks = (
+        daily.scenario_params(mass_kg=100.0, tap_c=0.0),
+        daily.held_out_tasks(12),
+    )  # small, untempered: cold at 60
+    cold = lambda setpoint: float(  # noqa: E731
+        np.mean(
+            evaluate(
+                Thermostat(setpoint, 5.0),
+                params,
+                tasks,
+                with_optimum=False,
+            )["cold_l"]
+        )
+    )
     target = cold(62.0)  # a controller that serves what the 62 degC thermostat serves
     match = comfort_matched_thermostat(params, tasks, target, grid_c=(55.0, 70.0, 0.5))
     assert match.matched and match.setpoint_c <= 62.0 and cold(match.setpoint_c) <= target
@@ -183,8 +279,24 @@ def test_a_households_draws_per_minute_run_as_one_continuing_task(tmp_path, caps
     steps = daily.minutes_to_steps(minutes)
     assert steps.shape == (720,) and steps[210] == 16.0 and steps[211] == 8.0 and steps.sum() == minutes.sum()
     out = tmp_path / "t.json"
-    assert main(["evaluate", "--scenario", "daily", "--controller", "thermostat", "--draws", str(path), "--no-optimum",
-                 "--no-progress", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--scenario",
+                "daily",
+                "--controller",
+                "thermostat",
+                "--draws",
+                str(path),
+                "--no-optimum",
+                "--no-progress",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert "29.5 L drawn" in capsys.readouterr().out  # the one task's totals line
     assert json.loads(out.read_text())[0]["draw_l_mean"] == pytest.approx(29.5)
     path.write_text("litres\n" + "\n".join(["1"] * 1441) + "\n")

@@ -14,12 +14,18 @@ rng = np.random.default_rng(0)
 
 
 def _arrays(**changes):
-    arrays = {"format": np.array(FORMAT), "features": np.array("physics"),
-              "obs_center": np.array([40.0, 60.0, 20.0, 60.0], np.float32),
-              "obs_scale": np.array([15.0, 15.0, 10.0, 30.0], np.float32),
-              "loss_factor": np.array(0.0574), "heat_rise_c": np.array(3.27),
-              "kernel_0": rng.normal(size=(8, 16)).astype(np.float32), "bias_0": np.zeros(16, np.float32),
-              "kernel_1": rng.normal(size=(16, 2)).astype(np.float32), "bias_1": np.zeros(2, np.float32)}
+    arrays = {
+        "format": np.array(FORMAT),
+        "features": np.array("physics"),
+        "obs_center": np.array([40.0, 60.0, 20.0, 60.0], np.float32),
+        "obs_scale": np.array([15.0, 15.0, 10.0, 30.0], np.float32),
+        "loss_factor": np.array(0.0574),
+        "heat_rise_c": np.array(3.27),
+        "kernel_0": rng.normal(size=(8, 16)).astype(np.float32),
+        "bias_0": np.zeros(16, np.float32),
+        "kernel_1": rng.normal(size=(16, 2)).astype(np.float32),
+        "bias_1": np.zeros(2, np.float32),
+    }
     arrays.update(changes)
     return {k: v for k, v in arrays.items() if v is not None}
 
@@ -36,20 +42,26 @@ def test_a_well_formed_export_loads_and_acts(tmp_path):
     assert policy.act(np.zeros((5, 4)) + [20.0, 60.0, 20.0, 30.0]).shape == (5,)
 
 
-@pytest.mark.parametrize("changes, message", [
-    (dict(kernel_0=np.zeros((4, 16), np.float32)), "kernel_0 of shape (4, 16) and bias_0 of shape (16,) do not follow a layer of width 8"),
-    (dict(bias_1=np.zeros(3, np.float32)), "bias_1 of shape (3,)"),
-    (dict(kernel_1=np.zeros((16, 5), np.float32), bias_1=np.zeros(5, np.float32)), "must give 2 logits"),
-    (dict(kernel_0=np.zeros(8, np.float32)), "kernel_0 must have 2 dimensions"),
-    (dict(obs_scale=np.array([1.0, 0.0, 1.0, 1.0], np.float32)), "obs_scale must be > 0"),
-    (dict(obs_center=np.zeros(3, np.float32)), "obs_center must have shape (4,)"),
-    (dict(kernel_1=np.full((16, 2), np.nan, np.float32)), "kernel_1 must be finite"),
-    (dict(loss_factor=np.array(np.inf)), "loss_factor must be finite"),
-    (dict(bias_1=None), "lacks the array 'bias_1'"),
-    (dict(heat_rise_c=None), "lacks the array 'heat_rise_c'"),
-    (dict(format=np.array("something/else")), "is not a jaxheat policy export"),
-    (dict(features=np.array("fourier")), "features must be one of"),
-])
+@pytest.mark.parametrize(
+    "changes, message",
+    [
+        (
+            dict(kernel_0=np.zeros((4, 16), np.float32)),
+            "kernel_0 of shape (4, 16) and bias_0 of shape (16,) do not follow a layer of width 8",
+        ),
+        (dict(bias_1=np.zeros(3, np.float32)), "bias_1 of shape (3,)"),
+        (dict(kernel_1=np.zeros((16, 5), np.float32), bias_1=np.zeros(5, np.float32)), "must give 2 logits"),
+        (dict(kernel_0=np.zeros(8, np.float32)), "kernel_0 must have 2 dimensions"),
+        (dict(obs_scale=np.array([1.0, 0.0, 1.0, 1.0], np.float32)), "obs_scale must be > 0"),
+        (dict(obs_center=np.zeros(3, np.float32)), "obs_center must have shape (4,)"),
+        (dict(kernel_1=np.full((16, 2), np.nan, np.float32)), "kernel_1 must be finite"),
+        (dict(loss_factor=np.array(np.inf)), "loss_factor must be finite"),
+        (dict(bias_1=None), "lacks the array 'bias_1'"),
+        (dict(heat_rise_c=None), "lacks the array 'heat_rise_c'"),
+        (dict(format=np.array("something/else")), "is not a jaxheat policy export"),
+        (dict(features=np.array("fourier")), "features must be one of"),
+    ],
+)
 def test_damaged_exports_are_refused_at_load_time_naming_the_array(tmp_path, changes, message):
     with pytest.raises(ValueError, match="policy") as err:
         NumpyPolicy.load(_save(tmp_path, **changes))
@@ -140,10 +152,13 @@ def test_a_history_policy_keeps_its_own_history_and_acts_as_the_jax_policy_over_
     open_loop = [numpy_policy.step(float(temps[t]), float(draws[t - 1]) if t else 0.0) for t in range(draws.size)]
     assert np.array_equal(open_loop, actions)
     # closed loop on the NumPy reference tank (float64: the temperatures drift ~1e-4 degC from XLA's)
-    phys = {name: float(getattr(params, name)) for name in ("mass_kg", "h_w_per_m2_k", "area_m2", "power_on_w",
-                                                           "tap_c", "dt_s", "max_temp_c")}
-    tank = ReferenceHeaterEnv(t0_c=55.0, target_c=45.0, deadline_steps=draws.size, draw_l=draws, continuing=True,
-                              **phys)
+    phys = {
+        name: float(getattr(params, name))
+        for name in ("mass_kg", "h_w_per_m2_k", "area_m2", "power_on_w", "tap_c", "dt_s", "max_temp_c")
+    }
+    tank = ReferenceHeaterEnv(
+        t0_c=55.0, target_c=45.0, deadline_steps=draws.size, draw_l=draws, continuing=True, **phys
+    )
     tank.reset(seed=0)
     numpy_policy.reset_history()
     closed = []
@@ -153,5 +168,7 @@ def test_a_history_policy_keeps_its_own_history_and_acts_as_the_jax_policy_over_
     assert np.mean(np.asarray(closed) == actions) >= 0.999
     with pytest.raises(ValueError, match="litres_since_last must be >= 0"):
         numpy_policy.step(50.0, -1.0)
-    assert export_policy(policy, tmp_path / "again.npz") and json.loads(
-        str(np.load(tmp_path / "again.npz")["spec"]))["history"]["bin_steps"] == 15
+    assert (
+        export_policy(policy, tmp_path / "again.npz")
+        and json.loads(str(np.load(tmp_path / "again.npz")["spec"]))["history"]["bin_steps"] == 15
+    )

@@ -35,8 +35,11 @@ def wide_policy():
 def test_a_one_tank_policy_is_refused_on_another_tank_with_the_reason_and_the_fix(paper_policy):
     evaluate(paper_policy, HeaterParams(), TASKS)  # its own tank
     evaluate(paper_policy, HeaterParams(mass_kg=50.5), TASKS)  # within 2%
-    with pytest.raises(ValueError, match=r"loss_factor = 0.04302, here loss_factor = 0.02689 \(more than 2% off\).*"
-                                         r"--tanks wide.*--allow-outside-domain"):
+    with pytest.raises(
+        ValueError,
+        match=r"loss_factor = 0.04302, here loss_factor = 0.02689 \(more than 2% off\).*"
+        r"--tanks wide.*--allow-outside-domain",
+    ):
         evaluate(paper_policy, HeaterParams(mass_kg=80.0), TASKS)
     with pytest.raises(ValueError, match="ambient_c = 20, here 10"):
         evaluate(paper_policy, HeaterParams(ambient_c=10.0), TASKS)
@@ -69,8 +72,18 @@ def test_the_command_line_refuses_and_allows_with_the_flag(tmp_path, capsys):
     run = tmp_path / "run"
     run.mkdir()
     shutil.copy(cases.POLICIES / "paper.msgpack", run / "checkpoint.msgpack")
-    args = ["evaluate", "--controller", "ppo", "--checkpoint", str(run), "--n-tasks", "8", "--no-progress",
-            "--param", "mass_kg=80"]
+    args = [
+        "evaluate",
+        "--controller",
+        "ppo",
+        "--checkpoint",
+        str(run),
+        "--n-tasks",
+        "8",
+        "--no-progress",
+        "--param",
+        "mass_kg=80",
+    ]
     with pytest.raises(SystemExit, match="error: PPOPolicy would act outside its training domain"):
         main(args)
     out = tmp_path / "summary.json"
@@ -105,6 +118,10 @@ def test_loading_a_checkpoint_as_an_export_says_how_to_export_it():
 
 def test_a_domain_that_does_not_say_checks_nothing():
     assert outside_domain(None, HeaterParams(mass_kg=500.0)) is None
-    trained = {"scenario": "paper", "tanks": "paper", "params": {"mass_kg": 50.0, "ambient_c": 20.0, "beta_per_c": 0.03}}
+    trained = {
+        "scenario": "paper",
+        "tanks": "paper",
+        "params": {"mass_kg": 50.0, "ambient_c": 20.0, "beta_per_c": 0.03},
+    }
     assert outside_domain(trained, HeaterParams(mass_kg=500.0)) is None  # no tank_range entry: from before it
     assert "beta_per_c" in outside_domain(trained, HeaterParams(beta_per_c=0.1))

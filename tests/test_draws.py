@@ -23,8 +23,19 @@ from jaxheat.world.draws import DrawBank, DrawGenerator, load_vdi_4655, vdi_week
 from tests.budget import examples
 
 step = jax.jit(jaxheat.step)
-FIELDS = ("mass_kg", "h_w_per_m2_k", "power_on_w", "mains_c", "t_min_c", "w_comfort", "w_legionella",
-          "legionella_c", "legionella_hold_s", "legionella_period_s", "max_temp_c")
+FIELDS = (
+    "mass_kg",
+    "h_w_per_m2_k",
+    "power_on_w",
+    "mains_c",
+    "t_min_c",
+    "w_comfort",
+    "w_legionella",
+    "legionella_c",
+    "legionella_hold_s",
+    "legionella_period_s",
+    "max_temp_c",
+)
 
 
 def _rollout(params, task, actions):
@@ -40,7 +51,9 @@ def test_a_zero_draw_day_steps_exactly_as_the_deadline_task():
     params = jaxheat.home_tank()
     actions = np.random.default_rng(3).uniform(size=720) < 0.1  # stays below the day's 85 degC cut-out
     deadline_state, deadline = _rollout(params, Task(50.0, 60.0, 720), actions)
-    day_state, day = _rollout(daily.scenario_params(w_comfort=0.0), Task(50.0, 60.0, 720, draw_l=np.zeros(720)), actions)
+    day_state, day = _rollout(
+        daily.scenario_params(w_comfort=0.0), Task(50.0, 60.0, 720, draw_l=np.zeros(720)), actions
+    )
     assert np.array_equal([o[0][0] for o in deadline], [o[0][0] for o in day])  # temperature, bit for bit
     assert [o[3]["heat_wh"] for o in deadline] == [o[3]["heat_wh"] for o in day]
     assert [o[1] for o in deadline[:-1]] == [o[1] for o in day[:-1]]  # the same energy reward but the deadline's
@@ -48,12 +61,23 @@ def test_a_zero_draw_day_steps_exactly_as_the_deadline_task():
     assert max(o[0][0] for o in day) < 85.0 and sum(actions) > 50
 
 
-physics = st.fixed_dictionaries(dict(
-    mass_kg=st.floats(30.0, 300.0), h_w_per_m2_k=st.floats(0.5, 40.0), power_on_w=st.floats(1000.0, 6000.0),
-    mains_c=st.floats(2.0, 20.0), t_min_c=st.floats(35.0, 55.0), w_comfort=st.floats(0.0, 0.1),
-    w_cold_l=st.floats(0.0, 0.01), tap_c=st.sampled_from([0.0, 40.0]),
-    w_legionella=st.floats(0.0, 1.0), legionella_c=st.floats(50.0, 65.0), legionella_hold_s=st.floats(120.0, 1200.0),
-    legionella_period_s=st.floats(600.0, 6000.0), max_temp_c=st.floats(55.0, 90.0)))
+physics = st.fixed_dictionaries(
+    dict(
+        mass_kg=st.floats(30.0, 300.0),
+        h_w_per_m2_k=st.floats(0.5, 40.0),
+        power_on_w=st.floats(1000.0, 6000.0),
+        mains_c=st.floats(2.0, 20.0),
+        t_min_c=st.floats(35.0, 55.0),
+        w_comfort=st.floats(0.0, 0.1),
+        w_cold_l=st.floats(0.0, 0.01),
+        tap_c=st.sampled_from([0.0, 40.0]),
+        w_legionella=st.floats(0.0, 1.0),
+        legionella_c=st.floats(50.0, 65.0),
+        legionella_hold_s=st.floats(120.0, 1200.0),
+        legionella_period_s=st.floats(600.0, 6000.0),
+        max_temp_c=st.floats(55.0, 90.0),
+    )
+)
 
 
 @settings(max_examples=examples(25), deadline=None)
@@ -63,8 +87,17 @@ def test_draws_continuing_days_and_their_metrics_agree_with_the_reference(phys, 
     draws = (rng.uniform(0, 25, horizon) * (rng.uniform(size=horizon) < 0.4)).astype(np.float32)
     age = float(rng.uniform(0, 3000))
     params = HeaterParams(**phys, continuing=continuing, draw_forecast_bins=bins, draw_bin_steps=4)
-    ref = ReferenceHeaterEnv(t0_c=t0, target_c=45.0, deadline_steps=horizon, draw_l=draws, legionella_age_s=age,
-                             continuing=continuing, draw_forecast_bins=bins, draw_bin_steps=4, **phys)
+    ref = ReferenceHeaterEnv(
+        t0_c=t0,
+        target_c=45.0,
+        deadline_steps=horizon,
+        draw_l=draws,
+        legionella_age_s=age,
+        continuing=continuing,
+        draw_forecast_bins=bins,
+        draw_bin_steps=4,
+        **phys,
+    )
     r_obs, _ = ref.reset(seed=0)
     state, obs = jaxheat.reset(jax.random.key(0), params, Task(t0, 45.0, horizon, draw_l=draws, legionella_age_s=age))
     np.testing.assert_allclose(obs, r_obs, atol=1e-4)
@@ -89,8 +122,13 @@ def test_the_evaluator_reports_comfort_and_legionella_for_every_controller():
     params = daily.scenario_params(mass_kg=100.0)
     draws = np.zeros(60, np.float32)
     draws[10] = 20.0  # served at the start temperature, 40 degC: 5 K below t_min
-    task = Task(np.float32([40.0]), np.float32([45.0]), np.int32([60]), draw_l=draws[None],
-                legionella_age_s=np.float32([params.legionella_period_s - 1800.0]))
+    task = Task(
+        np.float32([40.0]),
+        np.float32([45.0]),
+        np.int32([60]),
+        draw_l=draws[None],
+        legionella_age_s=np.float32([params.legionella_period_s - 1800.0]),
+    )
     ev = evaluate(jaxheat.controllers.Constant(0), params, task, with_optimum=False)
     assert ev["draw_l"][0] == pytest.approx(20.0)
     assert ev["cold_l"][0] == pytest.approx(20.0)
@@ -156,6 +194,7 @@ def _brute_force_best(params, task, horizon):
         def body(s, a):
             s, _, r, _, _ = jaxheat.step(params, s, a)
             return s, r
+
         s, r = jax.lax.scan(body, s0, seq)
         # a continuing plan also values the heat left in the tank (a deadline's is in the reward)
         return r.sum() + (end_value(params, s0, s.temp_c, horizon) if params.continuing else 0.0)
@@ -167,16 +206,27 @@ def _brute_force_best(params, task, horizon):
 @given(st.integers(0, 2**31 - 1), st.booleans(), st.integers(2, 10))
 def test_the_optimum_with_draws_equals_brute_force_on_short_horizons(seed, continuing, horizon):
     rng = np.random.default_rng(seed)
-    params = HeaterParams(mass_kg=float(rng.uniform(30, 100)), continuing=continuing,
-                          w_comfort=float(rng.uniform(0.001, 0.05)), max_temp_c=float(rng.uniform(50, 70)),
-                          w_cost=float(rng.uniform(0, 0.05)), w_cold_l=float(rng.uniform(0, 0.005)),
-                          tap_c=float(rng.choice([0.0, 40.0])))
+    params = HeaterParams(
+        mass_kg=float(rng.uniform(30, 100)),
+        continuing=continuing,
+        w_comfort=float(rng.uniform(0.001, 0.05)),
+        max_temp_c=float(rng.uniform(50, 70)),
+        w_cost=float(rng.uniform(0, 0.05)),
+        w_cold_l=float(rng.uniform(0, 0.005)),
+        tap_c=float(rng.choice([0.0, 40.0])),
+    )
     draws = (rng.uniform(0, 10, horizon) * (rng.uniform(size=horizon) < 0.5)).astype(np.float32)
-    task = Task(float(rng.uniform(40, 55)), float(rng.uniform(45, 60)), horizon, draw_l=draws,
-                price=rng.uniform(-0.1, 0.5, horizon).astype(np.float32))
+    task = Task(
+        float(rng.uniform(40, 55)),
+        float(rng.uniform(45, 60)),
+        horizon,
+        draw_l=draws,
+        price=rng.uniform(-0.1, 0.5, horizon).astype(np.float32),
+    )
     best, s0 = _brute_force_best(params, task, horizon)
-    ev = evaluate(Optimal(comfort_margin_c=0.0), params, jax.tree.map(lambda x: np.asarray(x)[None], task),
-                  with_optimum=False)
+    ev = evaluate(
+        Optimal(comfort_margin_c=0.0), params, jax.tree.map(lambda x: np.asarray(x)[None], task), with_optimum=False
+    )
     planned = float(ev["episode_return"][0])
     if continuing:
         planned += float(end_value(params, s0, ev["final_temp_c"][0], horizon))
@@ -185,8 +235,13 @@ def test_the_optimum_with_draws_equals_brute_force_on_short_horizons(seed, conti
 
 def test_the_thermostat_keeps_its_deadband():
     params = daily.scenario_params()
-    ev = evaluate(Thermostat(setpoint_c=60.0, deadband_c=5.0), params, daily.held_out_tasks(4), trajectory=True,
-                  with_optimum=False)
+    ev = evaluate(
+        Thermostat(setpoint_c=60.0, deadband_c=5.0),
+        params,
+        daily.held_out_tasks(4),
+        trajectory=True,
+        with_optimum=False,
+    )
     temps, actions = ev.trajectory["temp_c"][:, :-1], ev.trajectory["action"]
     assert np.all(actions[temps < 55.0] == 1)
     assert np.all(actions[temps >= 60.0] == 0)
@@ -257,11 +312,21 @@ def test_the_history_a_controller_sees_agrees_with_the_reference(seed, tap_c):
     horizon = day * 8
     draws = (rng.uniform(0, 30, horizon) * (rng.uniform(size=horizon) < 0.2)).astype(np.float32)
     params = daily.scenario_params(draw_information="history", tap_c=tap_c, dt_s=600.0, draw_bin_steps=3)
-    phys = {name: float(getattr(params, name)) for name in ("mass_kg", "h_w_per_m2_k", "area_m2", "power_on_w",
-                                                           "tap_c", "w_comfort", "w_cold_l", "dt_s")}
-    ref = ReferenceHeaterEnv(t0_c=55.0, target_c=45.0, deadline_steps=horizon, draw_l=draws, continuing=True,
-                             draw_forecast_bins=params.draw_forecast_bins, draw_bin_steps=params.draw_bin_steps,
-                             draw_information="history", **phys)
+    phys = {
+        name: float(getattr(params, name))
+        for name in ("mass_kg", "h_w_per_m2_k", "area_m2", "power_on_w", "tap_c", "w_comfort", "w_cold_l", "dt_s")
+    }
+    ref = ReferenceHeaterEnv(
+        t0_c=55.0,
+        target_c=45.0,
+        deadline_steps=horizon,
+        draw_l=draws,
+        continuing=True,
+        draw_forecast_bins=params.draw_forecast_bins,
+        draw_bin_steps=params.draw_bin_steps,
+        draw_information="history",
+        **phys,
+    )
     r_obs, _ = ref.reset(seed=0)
     state, obs = jaxheat.reset(jax.random.key(0), params, Task(55.0, 45.0, horizon, draw_l=draws))
     assert obs.shape == r_obs.shape == (7 + 3 + 48 + 12,)

@@ -41,7 +41,9 @@ def test_observation_is_temp_target_ambient_and_steps_left():
 
 def test_reset_samples_tasks_inside_the_distribution():
     dist = TaskDistribution()
-    states, obs = jax.vmap(lambda k: jaxheat.reset(k, HeaterParams(), distribution=dist))(jax.random.split(jax.random.key(3), 2000))
+    states, obs = jax.vmap(lambda k: jaxheat.reset(k, HeaterParams(), distribution=dist))(
+        jax.random.split(jax.random.key(3), 2000)
+    )
     assert 10 <= float(obs[:, 0].min()) and float(obs[:, 0].max()) <= 30
     assert 40 <= float(obs[:, 1].min()) and float(obs[:, 1].max()) <= 80
     assert int(states.deadline_steps.min()) == 30 and int(states.deadline_steps.max()) == 90
@@ -51,7 +53,9 @@ def test_vmap_over_tank_mass_matches_one_at_a_time():
     masses = jnp.array([30.0, 50.0, 120.0])
     params = HeaterParams(mass_kg=masses)
     task = Task(20.0, 60.0, 10)
-    batched = jax.vmap(lambda p: run_actions(p, task, np.ones(10, int))[0].temp_c, in_axes=(jaxheat.batch_axes(params),))(params)
+    batched = jax.vmap(
+        lambda p: run_actions(p, task, np.ones(10, int))[0].temp_c, in_axes=(jaxheat.batch_axes(params),)
+    )(params)
     for i, m in enumerate(masses):
         single = run_actions(HeaterParams(mass_kg=m), task, np.ones(10, int))[0].temp_c
         np.testing.assert_allclose(batched[i], single, rtol=1e-6)
@@ -72,8 +76,9 @@ def test_rollout_matches_a_hand_written_scan_and_checks_its_counts():
 
     params = HeaterParams()
     state, _ = jaxheat.reset(jax.random.key(0), params, Task(jnp.array([20.0, 30.0]), 60.0, jnp.array([5, 3])))
-    final, rewards = jaxheat.rollout(params, state, lambda s, k: jnp.ones_like(s.time_step), 6,
-                                     record=lambda step: step.reward)
+    final, rewards = jaxheat.rollout(
+        params, state, lambda s, k: jnp.ones_like(s.time_step), 6, record=lambda step: step.reward
+    )
     manual = state
     for _ in range(6):
         manual, _, reward, _, _ = jaxheat.step(params, manual, jnp.ones(2, jnp.int32))

@@ -18,13 +18,20 @@ def test_mixed_deadlines_in_one_batch_equal_separate_runs():
     tasks = TaskDistribution().sample(jax.random.key(0), (50,))
     batch = evaluate(BangBang(), HeaterParams(), tasks, with_optimum=False)
     for i in range(0, 50, 10):
-        single = evaluate(BangBang(), HeaterParams(), Task(tasks.t0_c[i], tasks.target_c[i], tasks.deadline_steps[i]), with_optimum=False)
+        single = evaluate(
+            BangBang(),
+            HeaterParams(),
+            Task(tasks.t0_c[i], tasks.target_c[i], tasks.deadline_steps[i]),
+            with_optimum=False,
+        )
         for name in ("episode_return", "heat_wh", "final_temp_c", "on_steps"):
             np.testing.assert_allclose(batch[name][i], single[name], rtol=1e-6)
 
 
 def test_trajectory_records_temperatures_actions_and_a_valid_mask():
-    ev = evaluate(ActionSequence.from_string("0011"), HeaterParams(), Task(20.0, 30.0, np.array([3, 4])), trajectory=True)
+    ev = evaluate(
+        ActionSequence.from_string("0011"), HeaterParams(), Task(20.0, 30.0, np.array([3, 4])), trajectory=True
+    )
     traj = ev.trajectory
     assert traj["temp_c"].shape == (2, 5) and traj["action"].shape == (2, 4)
     np.testing.assert_array_equal(traj["valid"], [[1, 1, 1, 0], [1, 1, 1, 1]])
@@ -66,8 +73,11 @@ def test_a_per_step_ambient_is_refused_by_the_closed_form_and_planned_through_a_
     params = HeaterParams()
     tasks = Task(t0_c=20.0, target_c=60.0, deadline_steps=60)
     cold = tasks.replace(ambient_c=np.full(60, 5.0, np.float32))
-    with pytest.raises(ValueError, match=r"LatestStart cannot run here: its one-node closed form plans with the "
-                                         r"params' constant ambient_c"):
+    with pytest.raises(
+        ValueError,
+        match=r"LatestStart cannot run here: its one-node closed form plans with the "
+        r"params' constant ambient_c",
+    ):
         evaluate(LatestStart(), params, cold)
     with pytest.raises(ValueError, match="the regret's reference Optimal cannot run here"):
         evaluate(BangBang(), params, cold, with_optimum=True)
@@ -106,6 +116,7 @@ def test_many_controllers_of_one_shape_each_run_their_own_code():
     def first_steps(i):
         def act(self, params, state, key):
             return jnp.asarray(state.time_step < i, jnp.int32)
+
         return struct.dataclass(type(f"FirstSteps{i}", (Stateless,), {"act": act, "__annotations__": {}}))
 
     tasks = Task(t0_c=20.0, target_c=60.0, deadline_steps=30)

@@ -47,19 +47,26 @@ def test_unreachable_targets_give_finite_inputs():
 
 
 @settings(max_examples=25, deadline=None)
-@given(temp=st.floats(-20, 120), target=st.floats(0, 100), ambient=st.floats(-10, 40), steps_left=st.integers(0, 500),
-       loss_factor=st.sampled_from([0.0, 1e-7, LF, 0.5]))
+@given(
+    temp=st.floats(-20, 120),
+    target=st.floats(0, 100),
+    ambient=st.floats(-10, 40),
+    steps_left=st.integers(0, 500),
+    loss_factor=st.sampled_from([0.0, 1e-7, LF, 0.5]),
+)
 def test_numpy_and_jax_inputs_agree(temp, target, ambient, steps_left, loss_factor):
     obs = np.array([temp, target, ambient, steps_left], np.float32)
     kw = dict(features="physics", loss_factor=loss_factor, heat_rise_c=Q, **SCALES)
-    np.testing.assert_allclose(np.asarray(policy_inputs(jnp.asarray(obs), xp=jnp, **kw)), policy_inputs(obs, **kw),
-                               rtol=2e-5, atol=2e-5)
+    np.testing.assert_allclose(
+        np.asarray(policy_inputs(jnp.asarray(obs), xp=jnp, **kw)), policy_inputs(obs, **kw), rtol=2e-5, atol=2e-5
+    )
 
 
 def test_raw_inputs_are_the_normalised_observation():
     obs = np.array([45.0, 75.0, 10.0, 15.0], np.float32)
-    np.testing.assert_allclose(policy_inputs(obs, features="raw", loss_factor=LF, heat_rise_c=Q, **SCALES),
-                               [0.0, 1.0, -1.0, -1.0])
+    np.testing.assert_allclose(
+        policy_inputs(obs, features="raw", loss_factor=LF, heat_rise_c=Q, **SCALES), [0.0, 1.0, -1.0, -1.0]
+    )
 
 
 def test_unknown_feature_set_is_rejected_by_name():
@@ -80,8 +87,16 @@ def test_old_policy_exports_still_load_and_act_on_the_raw_observation(tmp_path):
     rng = np.random.default_rng(0)
     kernels = [rng.normal(size=(4, 8)).astype(np.float32), rng.normal(size=(8, 2)).astype(np.float32)]
     biases = [np.zeros(8, np.float32), np.zeros(2, np.float32)]
-    np.savez(tmp_path / "old.npz", format=np.array(OLD_FORMAT), obs_center=np.zeros(4, np.float32),
-             obs_scale=np.ones(4, np.float32), kernel_0=kernels[0], bias_0=biases[0], kernel_1=kernels[1], bias_1=biases[1])
+    np.savez(
+        tmp_path / "old.npz",
+        format=np.array(OLD_FORMAT),
+        obs_center=np.zeros(4, np.float32),
+        obs_scale=np.ones(4, np.float32),
+        kernel_0=kernels[0],
+        bias_0=biases[0],
+        kernel_1=kernels[1],
+        bias_1=biases[1],
+    )
     policy = NumpyPolicy.load(tmp_path / "old.npz")
     obs = rng.normal(size=(16, 4)).astype(np.float32)
     np.testing.assert_array_equal(policy.act(obs), np.argmax(np.tanh(obs @ kernels[0]) @ kernels[1], -1))

@@ -93,8 +93,9 @@ def test_bad_fleet_inputs_are_refused_with_the_field_and_range(small_fleet):
 
 def test_the_fleet_command_writes_its_table_figure_and_csv(tmp_path, capsys):
     out = tmp_path / "fleet"
-    assert main(["fleet", "--homes", "64", "--days", "1", "--event", "shed@17:2", "--out", str(out),
-                 "--no-progress"]) == 0
+    assert (
+        main(["fleet", "--homes", "64", "--days", "1", "--event", "shed@17:2", "--out", str(out), "--no-progress"]) == 0
+    )
     text = capsys.readouterr().out
     assert "| coordinated |" in text and "| thermostat |" in text and "rebound / baseline peak" in text
     header = (out / "fleet.csv").read_text().splitlines()[0].split(",")

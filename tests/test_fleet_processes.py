@@ -33,7 +33,9 @@ def coordinated_run():
     fleet = make_fleet(97, seed=3, groups=2)
     limit = np.full(720, np.inf)
     limit[480:660] = 60e3  # 16-22 h: about half of what these homes ask for then
-    return run_fleet(fleet, Coordinated(), fleet_signals(fleet, 1, limit_w=limit, events=[Event("shed", 17.0, 2.0, 1)]), 1)
+    return run_fleet(
+        fleet, Coordinated(), fleet_signals(fleet, 1, limit_w=limit, events=[Event("shed", 17.0, 2.0, 1)]), 1
+    )
 
 
 def _free_port() -> int:
@@ -44,9 +46,17 @@ def _free_port() -> int:
 
 def _launch(args_of, tmp_path):
     env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1", "JAX_PLATFORMS": "cpu"}
-    return [subprocess.Popen([sys.executable, *args_of(i)], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                             text=True, cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-            for i in range(2)]
+    return [
+        subprocess.Popen(
+            [sys.executable, *args_of(i)],
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+        )
+        for i in range(2)
+    ]
 
 
 def _finish(procs):
@@ -75,12 +85,36 @@ def test_two_processes_run_the_coordinated_fleet_of_one_bit_for_bit(tmp_path):
 def test_the_fleet_command_on_two_processes_writes_the_files_of_one(tmp_path):
     from jaxheat.apps.cli import main
 
-    args = ["fleet", "--homes", "97", "--days", "1", "--event", "shed@17:2", "--controllers", "coordinated",
-            "--no-progress"]
+    args = [
+        "fleet",
+        "--homes",
+        "97",
+        "--days",
+        "1",
+        "--event",
+        "shed@17:2",
+        "--controllers",
+        "coordinated",
+        "--no-progress",
+    ]
     port = _free_port()
     code = "import sys; from jaxheat.apps.cli import main; sys.exit(main(sys.argv[1:]))"
-    procs = _launch(lambda i: ["-c", code, *args, "--out", str(tmp_path / "two"), "--coordinator", f"127.0.0.1:{port}",
-                               "--num-processes", "2", "--process-id", str(i)], tmp_path)
+    procs = _launch(
+        lambda i: [
+            "-c",
+            code,
+            *args,
+            "--out",
+            str(tmp_path / "two"),
+            "--coordinator",
+            f"127.0.0.1:{port}",
+            "--num-processes",
+            "2",
+            "--process-id",
+            str(i),
+        ],
+        tmp_path,
+    )
     assert main([*args, "--out", str(tmp_path / "one")]) == 0
     outputs = _finish(procs)
     assert "on 2 processes" in outputs[0]

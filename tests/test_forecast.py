@@ -57,16 +57,19 @@ def test_a_forecast_never_reads_the_draws_after_it_is_made(forecaster):
     t = 9 * 48 + 20
     a, _ = forecast_run(forecaster, week, 0)
     b, _ = forecast_run(forecaster, changed, 0)
-    np.testing.assert_array_equal(a[:t + 1], b[:t + 1])  # made before (or at the start of) the change
-    assert not np.array_equal(a[t + 1:], b[t + 1:])  # and it does read them once they are the past
+    np.testing.assert_array_equal(a[: t + 1], b[: t + 1])  # made before (or at the start of) the change
+    assert not np.array_equal(a[t + 1 :], b[t + 1 :])  # and it does read them once they are the past
 
 
 def test_the_errors_of_a_perfect_forecast_are_zero_and_the_day_ahead_hits():
     week = _week(14)
     ahead, day_ahead = forecast_run(HistoricalMean(1.0), week, 0)  # a week ago: the same week again
     errors = forecast_errors(week, ahead, day_ahead, skip_days=7)
-    assert errors == {"mae_l": pytest.approx(0.0, abs=1e-5), "mae_next_l": pytest.approx(0.0, abs=1e-5),
-                      "big_hit_rate": 1.0}
+    assert errors == {
+        "mae_l": pytest.approx(0.0, abs=1e-5),
+        "mae_next_l": pytest.approx(0.0, abs=1e-5),
+        "big_hit_rate": 1.0,
+    }
     prior_errors = forecast_errors(week, np.zeros_like(ahead), np.zeros_like(day_ahead), skip_days=7)
     assert prior_errors["mae_next_l"] == pytest.approx(week[7:].mean(), rel=1e-5)
 
@@ -107,7 +110,7 @@ def test_a_policy_on_the_past_alone_never_acts_on_the_draws_to_come(information)
     tasks = daily.day_tasks(np.stack([days, changed]))
     ev = evaluate(policy, params, tasks, trajectory=True, with_optimum=False)
     actions = np.asarray(ev.trajectory["action"])
-    assert np.array_equal(actions[0, :cut + 1], actions[1, :cut + 1])  # the draw at cut is seen after its step
+    assert np.array_equal(actions[0, : cut + 1], actions[1, : cut + 1])  # the draw at cut is seen after its step
     assert not np.array_equal(actions[0], actions[1])  # and the policy does read the draws it has seen
     oracle, oracle_params = _daily_policy("oracle")
     ev = evaluate(oracle, oracle_params, tasks, trajectory=True, with_optimum=False)
@@ -133,4 +136,6 @@ def test_the_forecast_information_is_the_forecasters_own_run():
             np.testing.assert_allclose(np.asarray(obs)[0, 7:], ahead[t // 3], rtol=1e-5, atol=1e-5)
             checked += 1
         state, obs, *_ = step(params, state, 0)
-    assert checked > 50 and np.abs(ahead[7 * 48:8 * 48, 0] - generator_prior()).max() > 1.0  # it learned: not the prior
+    assert (
+        checked > 50 and np.abs(ahead[7 * 48 : 8 * 48, 0] - generator_prior()).max() > 1.0
+    )  # it learned: not the prior

@@ -19,14 +19,16 @@ from jaxheat.plants.base import plant_for
 from jaxheat.plants.heatpump import COMPRESSOR, LOWER, UPPER, HeatPumpModeParams, HeatPumpParams, condenser_weights
 from tests.budget import examples
 
-units = st.fixed_dictionaries(dict(
-    nodes=st.sampled_from([4, 6, 12]),
-    ambient_c=st.floats(0.0, 30.0),
-    wetbulb_drop=st.floats(0.0, 8.0),
-    min_on_s=st.sampled_from([0.0, 300.0, 600.0]),
-    cop_nominal=st.floats(2.5, 4.5),
-    tap_c=st.sampled_from([0.0, 40.0]),
-))
+units = st.fixed_dictionaries(
+    dict(
+        nodes=st.sampled_from([4, 6, 12]),
+        ambient_c=st.floats(0.0, 30.0),
+        wetbulb_drop=st.floats(0.0, 8.0),
+        min_on_s=st.sampled_from([0.0, 300.0, 600.0]),
+        cop_nominal=st.floats(2.5, 4.5),
+        tap_c=st.sampled_from([0.0, 40.0]),
+    )
+)
 
 
 @settings(max_examples=examples(12), deadline=None)
@@ -36,13 +38,20 @@ def test_the_heat_pump_agrees_with_the_reference_on_every_step(unit, t0, seed, w
     whose air wanders across the compressor's lockout limits; and in the three-action mode
     (``HeatPumpModeParams``), where the controller picks the device."""
     wetbulb = unit["ambient_c"] - unit["wetbulb_drop"]
-    own = dict(nodes=unit["nodes"], wetbulb_c=wetbulb, min_on_s=unit["min_on_s"], cop_nominal=unit["cop_nominal"],
-               tap_c=unit["tap_c"])
+    own = dict(
+        nodes=unit["nodes"],
+        wetbulb_c=wetbulb,
+        min_on_s=unit["min_on_s"],
+        cop_nominal=unit["cop_nominal"],
+        tap_c=unit["tap_c"],
+    )
     kind = HeatPumpParams if num_actions == 2 else HeatPumpModeParams
     params = validate_params(kind(ambient_c=unit["ambient_c"], continuing=True, **own))
     assert plant_for(params).num_actions == num_actions
-    constants = {k: float(getattr(params, k)) for k in ("mass_kg", "h_w_per_m2_k", "power_on_w", "dt_s", "ambient_c",
-                                                        "mains_c", "eta", "area_m2")}
+    constants = {
+        k: float(getattr(params, k))
+        for k in ("mass_kg", "h_w_per_m2_k", "power_on_w", "dt_s", "ambient_c", "mains_c", "eta", "area_m2")
+    }
     rng = np.random.default_rng(seed)
     horizon = 120
     draws = rng.choice([0.0, 0.0, 0.0, 0.0, 3.0, 12.0], size=horizon)
@@ -50,15 +59,23 @@ def test_the_heat_pump_agrees_with_the_reference_on_every_step(unit, t0, seed, w
     conditions = {}
     if weather:
         ambient = np.clip(unit["ambient_c"] + np.cumsum(rng.normal(0.0, 2.0, horizon)), -5.0, 45.0)
-        conditions = dict(ambient_c=ambient.astype(np.float32),
-                          wetbulb_c=(ambient - unit["wetbulb_drop"]).astype(np.float32))
-    ref = ReferenceHeaterEnv(t0_c=t0, target_c=55.0, deadline_steps=horizon, continuing=True, draw_l=draws,
-                             plant=ReferenceHeatPump(height_m=float(params.height_m), num_actions=num_actions, **own),
-                             conditions=conditions,
-                             **constants)
+        conditions = dict(
+            ambient_c=ambient.astype(np.float32), wetbulb_c=(ambient - unit["wetbulb_drop"]).astype(np.float32)
+        )
+    ref = ReferenceHeaterEnv(
+        t0_c=t0,
+        target_c=55.0,
+        deadline_steps=horizon,
+        continuing=True,
+        draw_l=draws,
+        plant=ReferenceHeatPump(height_m=float(params.height_m), num_actions=num_actions, **own),
+        conditions=conditions,
+        **constants,
+    )
     ref_obs, _ = ref.reset(seed=0)
-    state, obs = reset(jax.random.key(0), params, Task(t0, 55.0, horizon, draw_l=jnp.asarray(draws, jnp.float32),
-                                                       **conditions))
+    state, obs = reset(
+        jax.random.key(0), params, Task(t0, 55.0, horizon, draw_l=jnp.asarray(draws, jnp.float32), **conditions)
+    )
     np.testing.assert_allclose(np.asarray(obs), ref_obs, atol=1e-4)
     jit_step = jax.jit(step)
     devices = {"off": 0, "compressor": COMPRESSOR, "lower": LOWER, "upper": UPPER}
@@ -74,8 +91,9 @@ def test_the_heat_pump_agrees_with_the_reference_on_every_step(unit, t0, seed, w
 
 
 def test_condenser_weights_are_ochres_at_12_nodes_and_sum_to_one():
-    np.testing.assert_allclose(condenser_weights(12), np.array([0, 0, 0, 0, 0, 5, 10, 15, 20, 25, 30, 5]) / 110,
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        condenser_weights(12), np.array([0, 0, 0, 0, 0, 5, 10, 15, 20, 25, 30, 5]) / 110, atol=1e-12
+    )
     for n in (2, 3, 7, 24):
         weights = condenser_weights(n)
         assert weights.sum() == pytest.approx(1.0) and weights[: n // 2].sum() < 0.1  # into the lower half
@@ -203,13 +221,16 @@ def test_a_cold_garage_locks_the_compressor_out_and_the_element_meters_the_heat(
         evaluate(thermostat, StratifiedParams(continuing=True), cold)
 
 
-@pytest.mark.parametrize("field, value, message", [
-    ("nodes", 1, r"HeatPumpParams.nodes must be >= 2"),
-    ("cop_nominal", 0.0, r"HeatPumpParams.cop_nominal must be > 0"),
-    ("wetbulb_c", 30.0, r"HeatPumpParams.wetbulb_c must be <= ambient_c"),
-    ("lockout_high_c", 0.0, r"HeatPumpParams.lockout_high_c must be > lockout_low_c"),
-    ("upper_element_height", None, r"HeatPumpParams.upper_element_height must be a height"),
-])
+@pytest.mark.parametrize(
+    "field, value, message",
+    [
+        ("nodes", 1, r"HeatPumpParams.nodes must be >= 2"),
+        ("cop_nominal", 0.0, r"HeatPumpParams.cop_nominal must be > 0"),
+        ("wetbulb_c", 30.0, r"HeatPumpParams.wetbulb_c must be <= ambient_c"),
+        ("lockout_high_c", 0.0, r"HeatPumpParams.lockout_high_c must be > lockout_low_c"),
+        ("upper_element_height", None, r"HeatPumpParams.upper_element_height must be a height"),
+    ],
+)
 def test_bad_heat_pump_fields_are_refused_by_name(field, value, message):
     with pytest.raises(ValueError, match=message):
         validate_params(HeatPumpParams(**{field: value}))

@@ -45,8 +45,12 @@ class Broker:
         self.port, self.proc, self.options = _free_port(), None, list(options)
 
     def start(self):
-        self.proc = subprocess.Popen([sys.executable, str(HERE / "mqtt_broker.py"), str(self.port), *self.options],
-                                     stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+        self.proc = subprocess.Popen(
+            [sys.executable, str(HERE / "mqtt_broker.py"), str(self.port), *self.options],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+            text=True,
+        )
         assert self.proc.stdout.readline().strip() == "ready"
 
     def kill(self):
@@ -78,7 +82,7 @@ def _config(tmp_path, port, kind="latest-start", mqtt_lines="", **safety):
     tank.write_text(json.dumps({"params": {n: float(getattr(HOME, n)) for n in PARAM_FIELDS}}))
     text = f"""
 name = "Test tank"
-state_dir = "{tmp_path / 'state'}"
+state_dir = "{tmp_path / "state"}"
 [mqtt]
 host = "127.0.0.1"
 port = {port}
@@ -95,7 +99,7 @@ dt_s = {DT}
 ready_by = "07:00"
 target_c = 60
 [safety]
-{chr(10).join(f'{k} = {v}' for k, v in safety.items())}
+{chr(10).join(f"{k} = {v}" for k, v in safety.items())}
 """
     path = tmp_path / "home.toml"
     path.write_text(text)
@@ -107,9 +111,16 @@ class Tank:
     so exactly) and applies the relay commands it receives."""
 
     def __init__(self, port, config):
-        self.env = ReferenceHeaterEnv(t0_c=45.0, target_c=60.0, deadline_steps=10_000,
-                                      **{n: float(getattr(HOME, n)) for n in PARAM_FIELDS if n in
-                                         ("mass_kg", "h_w_per_m2_k", "power_on_w", "ambient_c", "eta", "dt_s")})
+        self.env = ReferenceHeaterEnv(
+            t0_c=45.0,
+            target_c=60.0,
+            deadline_steps=10_000,
+            **{
+                n: float(getattr(HOME, n))
+                for n in PARAM_FIELDS
+                if n in ("mass_kg", "h_w_per_m2_k", "power_on_w", "ambient_c", "eta", "dt_s")
+            },
+        )
         self.env.reset(seed=0)
         self.config, self.commands, self.seen = config, [], []
         self.client = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2, client_id="tank")
@@ -125,8 +136,9 @@ class Tank:
         self.seen.append((message.topic, message.payload.decode()))
 
     def publish(self, payload=None):
-        self.client.publish(self.config.topics.temperature, repr(float(self.env.temp)) if payload is None else payload,
-                            qos=0)
+        self.client.publish(
+            self.config.topics.temperature, repr(float(self.env.temp)) if payload is None else payload, qos=0
+        )
 
 
 def _until(condition, timeout=30.0):  # a bound on the wait: a fresh clone compiles on both cores meanwhile
@@ -178,8 +190,9 @@ def _connected_service(config, clock):
     return service
 
 
-@pytest.mark.parametrize("steps", [pytest.param(720, marks=pytest.mark.slow, id="a day"),
-                                   pytest.param(120, id="four hours")])
+@pytest.mark.parametrize(
+    "steps", [pytest.param(720, marks=pytest.mark.slow, id="a day"), pytest.param(120, id="four hours")]
+)
 def test_a_simulated_day_through_the_broker_equals_the_closed_loop(tmp_path, broker, steps):
     config = _config(tmp_path, broker.port)
     clock = FakeClock(START + 3 * 3600.0)  # from 03:00: latest-start heats for the 07:00 deadline
@@ -188,9 +201,12 @@ def test_a_simulated_day_through_the_broker_equals_the_closed_loop(tmp_path, bro
     time.sleep(0.2)
     relays = _lockstep(service, tank, clock, steps)  # 2-minute steps
     service.close()
-    env = ReferenceHeaterEnv(t0_c=45.0, target_c=60.0, deadline_steps=10_000,
-                             **{n: float(getattr(HOME, n)) for n in ("mass_kg", "h_w_per_m2_k", "power_on_w",
-                                                                      "ambient_c", "eta", "dt_s")})
+    env = ReferenceHeaterEnv(
+        t0_c=45.0,
+        target_c=60.0,
+        deadline_steps=10_000,
+        **{n: float(getattr(HOME, n)) for n in ("mass_kg", "h_w_per_m2_k", "power_on_w", "ambient_c", "eta", "dt_s")},
+    )
     env.reset(seed=0)
     decisions, state, _ = closed_loop(build_controller(config, live=True), env, START + 3 * 3600.0, steps)
     assert relays == [d.relay for d in decisions]
@@ -244,8 +260,10 @@ def test_tls_and_credentials_connect_and_a_wrong_password_is_refused(tmp_path, c
     from pwdlib.hashers.argon2 import Argon2Hasher
 
     certs = HERE / "data" / "tls"
-    (tmp_path / "passwd").write_text(f"jaxheat:{PasswordHash((Argon2Hasher(),)).hash('s3cret')}\n"
-                                     f"tank:{PasswordHash((Argon2Hasher(),)).hash('tank')}\n")
+    (tmp_path / "passwd").write_text(
+        f"jaxheat:{PasswordHash((Argon2Hasher(),)).hash('s3cret')}\n"
+        f"tank:{PasswordHash((Argon2Hasher(),)).hash('tank')}\n"
+    )
     broker = Broker(["--tls", str(certs), "--password-file", str(tmp_path / "passwd")])
     broker.start()
     try:
@@ -263,8 +281,9 @@ def test_tls_and_credentials_connect_and_a_wrong_password_is_refused(tmp_path, c
         clock = FakeClock(START + 3 * 3600.0)
         service = _connected_service(config, clock)
         # the service may lose its first connection under load and reconnect: the reading is sent again
-        _deliver(lambda: tank.publish(config.topics.temperature, "45.0", qos=1),
-                 lambda: "temperature" in service.latest)
+        _deliver(
+            lambda: tank.publish(config.topics.temperature, "45.0", qos=1), lambda: "temperature" in service.latest
+        )
         decision = service.step()
         _until(lambda: commands and commands[-1] == ("ON" if decision.relay else "OFF"))
         service.close()
@@ -282,7 +301,7 @@ def test_tls_and_credentials_connect_and_a_wrong_password_is_refused(tmp_path, c
         broker.kill()
 
 
-@pytest.mark.parametrize("payload", [b"hot", b"nan", b"1e9", b"", b"{\"temp\": ", b"{\"temperature\": \"x\"}"])
+@pytest.mark.parametrize("payload", [b"hot", b"nan", b"1e9", b"", b'{"temp": ', b'{"temperature": "x"}'])
 def test_malformed_payloads_are_ignored(payload, caplog):
     assert parse_reading(payload) is None
     assert "ignored payload" in caplog.text
@@ -311,8 +330,18 @@ def test_persistent_bad_payloads_engage_the_fallback(tmp_path, broker):
 # https://www.home-assistant.io/integrations/sensor.mqtt/, and the shared device/availability keys).
 COMMON_KEYS = {"availability_topic", "payload_available", "payload_not_available", "device", "name", "unique_id"}
 WATER_HEATER_KEYS = COMMON_KEYS | {
-    "current_temperature_topic", "temperature_state_topic", "temperature_command_topic", "mode_state_topic",
-    "mode_command_topic", "modes", "temperature_unit", "precision", "min_temp", "max_temp", "optimistic"}
+    "current_temperature_topic",
+    "temperature_state_topic",
+    "temperature_command_topic",
+    "mode_state_topic",
+    "mode_command_topic",
+    "modes",
+    "temperature_unit",
+    "precision",
+    "min_temp",
+    "max_temp",
+    "optimistic",
+}
 SENSOR_KEYS = COMMON_KEYS | {"state_topic", "unit_of_measurement", "device_class", "state_class"}
 WATER_HEATER_MODES = {"off", "eco", "electric", "gas", "heat_pump", "high_demand", "performance"}
 DEVICE_KEYS = {"identifiers", "name", "manufacturer", "model", "sw_version"}
@@ -324,7 +353,7 @@ def test_discovery_payloads_use_the_documented_keys(tmp_path):
     heaters = {t: p for t, p in messages.items() if t.startswith("homeassistant/water_heater/")}
     sensors = {t: p for t, p in messages.items() if t.startswith("homeassistant/sensor/")}
     assert len(heaters) == 1 and len(sensors) == 5 and len(messages) == 6
-    (topic, heater), = heaters.items()
+    ((topic, heater),) = heaters.items()
     assert topic.endswith("/config") and set(heater) <= WATER_HEATER_KEYS
     assert set(heater["modes"]) <= WATER_HEATER_MODES and heater["modes"] == ["eco", "performance", "off"]
     assert heater["temperature_unit"] == "C" and heater["min_temp"] < heater["max_temp"]
@@ -354,13 +383,18 @@ def test_a_restart_resumes_its_state_and_trace(tmp_path, broker):
 
 
 def test_the_service_imports_no_jax():
-    code = ("import sys; import jaxheat.apps.home.cli, jaxheat.apps.home.service, jaxheat.apps.launch; "
-            "assert not any(m == 'jax' or m.startswith('jax.') for m in sys.modules), 'jax was imported'")
+    code = (
+        "import sys; import jaxheat.apps.home.cli, jaxheat.apps.home.service, jaxheat.apps.launch; "
+        "assert not any(m == 'jax' or m.startswith('jax.') for m in sys.modules), 'jax was imported'"
+    )
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
 def test_config_errors_name_the_key(tmp_path):
-    base = {"controller": {"kind": "latest-start", "tank": "t.json"}, "schedule": [{"ready_by": "07:00", "target_c": 60}]}
+    base = {
+        "controller": {"kind": "latest-start", "tank": "t.json"},
+        "schedule": [{"ready_by": "07:00", "target_c": 60}],
+    }
     for change, message in [
         ({"safety": {"max_temp_c": 120}}, r"\[safety\] max_temp_c must be in \(40, 95\]"),
         ({"controller": {"kind": "magic"}}, r"\[controller\] kind must be one of"),
@@ -395,18 +429,37 @@ def test_open_loop_replay_gives_the_policys_own_decisions(tmp_path, capsys):
     export_policy(load_policy(cases.POLICIES / "wide.msgpack"), tmp_path / "any-tank.npz")
     config_path = tmp_path / "home.toml"
     _config(tmp_path, 1883)
-    text = (tmp_path / "home.toml").read_text().replace('kind = "latest-start"', 'kind = "policy"\npolicy = "any-tank.npz"')
+    text = (
+        (tmp_path / "home.toml")
+        .read_text()
+        .replace('kind = "latest-start"', 'kind = "policy"\npolicy = "any-tank.npz"')
+    )
     text = text.replace("[safety]\n", "[safety]\nmin_on_s = 0\nmin_off_s = 0\nmax_jump_c = 60\n")
     config_path.write_text(text)
     times = START + np.arange(60) * DT
     temps = np.linspace(40.0, 62.0, 60)
-    (tmp_path / "trace.csv").write_text("time_s,temp_c,relay\n" + "".join(f"{t!r},{float(x)!r},0\n" for t, x in zip(times.tolist(), temps.tolist())))
-    assert main(["--config", str(config_path), "--replay", str(tmp_path / "trace.csv"), "--out",
-                 str(tmp_path / "decisions.csv")]) == 0
+    (tmp_path / "trace.csv").write_text(
+        "time_s,temp_c,relay\n" + "".join(f"{t!r},{float(x)!r},0\n" for t, x in zip(times.tolist(), temps.tolist()))
+    )
+    assert (
+        main(
+            [
+                "--config",
+                str(config_path),
+                "--replay",
+                str(tmp_path / "trace.csv"),
+                "--out",
+                str(tmp_path / "decisions.csv"),
+            ]
+        )
+        == 0
+    )
     rows = replay(load_config(config_path), tmp_path / "trace.csv")
     policy = NumpyPolicy.load(tmp_path / "any-tank.npz")
     tank = json.loads((tmp_path / "tank.json").read_text())["params"]
-    expected = [policy.act(np.array([x, 60.0, 18.0, r["steps_left"]], np.float32), tank=tank) for x, r in zip(temps, rows)]
+    expected = [
+        policy.act(np.array([x, 60.0, 18.0, r["steps_left"]], np.float32), tank=tank) for x, r in zip(temps, rows)
+    ]
     assert [r["proposed"] for r in rows] == expected
     assert "replayed 60 step(s)" in capsys.readouterr().out
 
@@ -431,8 +484,13 @@ def test_the_readme_config_and_commands_run_as_printed(tmp_path, broker, capsys,
     assert jaxheat_main(["control", "--config", "home.toml", "--steps", "1", "--log-level", "WARNING"]) == 0
     rows = (tmp_path / "jaxheat-home" / "trace.csv").read_text().splitlines()
     assert len(rows) == 2
-    command = re.search(r"`(jaxheat control --config home.toml --replay\s+jaxheat-home/trace.csv --out decisions.csv)`",
-                        section).group(1).split()
+    command = (
+        re.search(
+            r"`(jaxheat control --config home.toml --replay\s+jaxheat-home/trace.csv --out decisions.csv)`", section
+        )
+        .group(1)
+        .split()
+    )
     assert jaxheat_main(command[1:]) == 0 and "replayed 1 step(s)" in capsys.readouterr().out
     refit = re.search(r"\n    (jaxheat identify jaxheat-home/trace.csv [^\n]+)", section).group(1).split()
     assert refit[2] == "jaxheat-home/trace.csv" and "--out" in refit
@@ -444,8 +502,12 @@ def test_day_ahead_prices_from_a_file_price_each_step_and_todays_cost(tmp_path):
     (tmp_path / "prices.csv").write_text("time,price\n00:00,0.10\n07:00,0.30\n19:00,0.20\n")
     config = _config(tmp_path, 1883)
     config = type(config)(**{**config.__dict__, "prices_file": str(tmp_path / "prices.csv")})
-    service = ControlService(config, build_controller(config, live=True), clock=FakeClock(START), client=mqtt.Client(
-        mqtt.CallbackAPIVersion.VERSION2, client_id="unused"))
+    service = ControlService(
+        config,
+        build_controller(config, live=True),
+        clock=FakeClock(START),
+        client=mqtt.Client(mqtt.CallbackAPIVersion.VERSION2, client_id="unused"),
+    )
     assert read_prices(config.prices_file) == {0: 0.10, 7 * 3600: 0.30, 19 * 3600: 0.20}
     assert service.price_now(START + 3600) == 0.10 and service.price_now(START + 8 * 3600) == 0.30
     state = service.state
@@ -459,11 +521,20 @@ def test_day_ahead_prices_from_a_file_price_each_step_and_todays_cost(tmp_path):
 def test_cheapest_steps_heats_in_the_cheap_hours_and_meets_the_target(tmp_path):
     (tmp_path / "prices.csv").write_text("time,price\n00:00,0.30\n02:00,0.10\n05:00,0.30\n")
     config = _config(tmp_path, 1883)
-    config = type(config)(**{**config.__dict__, "controller": "cheapest-steps", "prices_file": str(tmp_path / "prices.csv"),
-                             "safety": type(config.safety)(**{**config.safety.__dict__, "min_on_s": 0.0, "min_off_s": 0.0})})
-    env = ReferenceHeaterEnv(t0_c=45.0, target_c=60.0, deadline_steps=10_000,
-                             **{n: float(getattr(HOME, n)) for n in ("mass_kg", "h_w_per_m2_k", "power_on_w",
-                                                                      "ambient_c", "eta", "dt_s")})
+    config = type(config)(
+        **{
+            **config.__dict__,
+            "controller": "cheapest-steps",
+            "prices_file": str(tmp_path / "prices.csv"),
+            "safety": type(config.safety)(**{**config.safety.__dict__, "min_on_s": 0.0, "min_off_s": 0.0}),
+        }
+    )
+    env = ReferenceHeaterEnv(
+        t0_c=45.0,
+        target_c=60.0,
+        deadline_steps=10_000,
+        **{n: float(getattr(HOME, n)) for n in ("mass_kg", "h_w_per_m2_k", "power_on_w", "ambient_c", "eta", "dt_s")},
+    )
     env.reset(seed=0)
     decisions, _, _ = closed_loop(build_controller(config, live=True), env, START, 210)  # 00:00 to 07:00
     on = np.array([d.relay for d in decisions])
@@ -489,8 +560,10 @@ def test_a_replayed_vdi_week_equals_evaluate_of_the_same_guarded_policy(tmp_path
     from train.checkpoint import load_policy
 
     export_policy(load_policy(cases.POLICIES / "daily.msgpack"), tmp_path / "daily.npz")
-    (tmp_path / "week.toml").write_text(f'state_dir = "{tmp_path / "st"}"\n[controller]\nkind = "policy"\n'
-                                        f'policy = "daily.npz"\n[[schedule]]\nready_by = "07:00"\ntarget_c = 60\n')
+    (tmp_path / "week.toml").write_text(
+        f'state_dir = "{tmp_path / "st"}"\n[controller]\nkind = "policy"\n'
+        f'policy = "daily.npz"\n[[schedule]]\nready_by = "07:00"\ntarget_c = 60\n'
+    )
     assert main(["--config", str(tmp_path / "week.toml"), "--replay-week", "4:W"]) == 0
     printed = capsys.readouterr().out
     config = load_config(tmp_path / "week.toml")
@@ -513,15 +586,32 @@ def test_a_replayed_vdi_week_equals_evaluate_of_the_same_guarded_policy(tmp_path
 
     # As printed: with a guard that overrides nothing (no hold times, the hard maximum above the
     # policy's), the replay's totals line is `jaxheat evaluate --tasks week:4:W`'s, character for character.
-    (tmp_path / "neutral.toml").write_text((tmp_path / "week.toml").read_text()
-                                           + "[safety]\nmax_temp_c = 90\nmin_on_s = 0\nmin_off_s = 0\n")
+    (tmp_path / "neutral.toml").write_text(
+        (tmp_path / "week.toml").read_text() + "[safety]\nmax_temp_c = 90\nmin_on_s = 0\nmin_off_s = 0\n"
+    )
     assert main(["--config", str(tmp_path / "neutral.toml"), "--replay-week", "4:W"]) == 0
     replayed = capsys.readouterr().out.splitlines()
     assert replayed[-1] == "the guard overrode none of the 5040 decisions"
     from jaxheat.apps.cli import main as jaxheat_main
 
-    assert jaxheat_main(["evaluate", "--scenario", "daily", "--controller", "exported", "--policy",
-                         str(tmp_path / "daily.npz"), "--tasks", "week:4:W", "--no-progress", "--no-optimum"]) == 0
+    assert (
+        jaxheat_main(
+            [
+                "evaluate",
+                "--scenario",
+                "daily",
+                "--controller",
+                "exported",
+                "--policy",
+                str(tmp_path / "daily.npz"),
+                "--tasks",
+                "week:4:W",
+                "--no-progress",
+                "--no-optimum",
+            ]
+        )
+        == 0
+    )
     evaluated = capsys.readouterr().out.splitlines()
     assert "L served below t_min_c" in replayed[1] and evaluated[1] == replayed[1]
 
@@ -533,18 +623,33 @@ def test_kill_9_and_restart_resumes_its_history_and_totals(tmp_path, broker):
     import signal
 
     config = _config(tmp_path, broker.port, min_on_s=0, min_off_s=0)
-    text = (tmp_path / "home.toml").read_text().replace(f"dt_s = {DT}", "dt_s = 1.0").replace(
-        'kind = "latest-start"', 'kind = "thermostat"')
+    text = (
+        (tmp_path / "home.toml")
+        .read_text()
+        .replace(f"dt_s = {DT}", "dt_s = 1.0")
+        .replace('kind = "latest-start"', 'kind = "thermostat"')
+    )
     (tmp_path / "home.toml").write_text(text)
-    (tmp_path / "tank.json").write_text(json.dumps({"params": {**{n: float(getattr(HOME, n)) for n in PARAM_FIELDS},
-                                                               "dt_s": 1.0}}))
+    (tmp_path / "tank.json").write_text(
+        json.dumps({"params": {**{n: float(getattr(HOME, n)) for n in PARAM_FIELDS}, "dt_s": 1.0}})
+    )
     config = load_config(tmp_path / "home.toml")
     publisher = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2, client_id="sensor")
     publisher.connect("127.0.0.1", broker.port)
     publisher.loop_start()
     publisher.publish(config.topics.temperature, "40.5", qos=1, retain=True).wait_for_publish(5)
-    proc = subprocess.Popen([sys.executable, "-m", "jaxheat.apps.launch", "control", "--config", str(tmp_path / "home.toml"),
-                             "--log-level", "ERROR"])
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "jaxheat.apps.launch",
+            "control",
+            "--config",
+            str(tmp_path / "home.toml"),
+            "--log-level",
+            "ERROR",
+        ]
+    )
     state_file = Path(config.state_dir) / "state.json"
     _until(lambda: state_file.exists() and json.loads(state_file.read_text())["steps"] >= 3, timeout=60)
     os.kill(proc.pid, signal.SIGKILL)

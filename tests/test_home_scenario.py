@@ -34,9 +34,12 @@ def _real_days(n: int):
 
 def _short(tasks, steps=STEPS):
     """The tasks cut to their first ``steps`` (prices kept 12 h beyond, as the observation reads them)."""
-    return tasks.replace(deadline_steps=np.full(np.shape(tasks.t0_c), steps, np.int32), draw_l=tasks.draw_l[:, :steps],
-                         price=tasks.price[:, :steps + home.PRICE_FORECAST_STEPS],
-                         carbon=tasks.carbon[:, :steps + home.PRICE_FORECAST_STEPS])
+    return tasks.replace(
+        deadline_steps=np.full(np.shape(tasks.t0_c), steps, np.int32),
+        draw_l=tasks.draw_l[:, :steps],
+        price=tasks.price[:, : steps + home.PRICE_FORECAST_STEPS],
+        carbon=tasks.carbon[:, : steps + home.PRICE_FORECAST_STEPS],
+    )
 
 
 def _policy(hidden=(16,), seed=3):
@@ -69,6 +72,7 @@ def test_the_home_tanks_are_told_with_identifys_error_and_the_physics_never_read
     one = jax.tree.map(lambda x: x[:2], tanks)
     truth = one.replace(id_loss_error=jnp.zeros(2), id_rise_error=jnp.zeros(2))
     tasks = _short(_real_days(2), 60)
+
     @jax.jit
     def sixty_steps(p):  # one compilation serves both params
         state, _ = jaxheat.reset(jax.random.key(0), p, tasks)
@@ -78,8 +82,12 @@ def test_the_home_tanks_are_told_with_identifys_error_and_the_physics_never_read
     np.testing.assert_array_equal(*temps)
     # what the policy reads: the told constants
     told = np.asarray(network_observation("home", one, jnp.zeros((2, feature_set("home").sensor_width(360)))))[:, -3:]
-    np.testing.assert_allclose(told[:, 0], np.asarray(truth.loss_factor) * (1 + np.asarray(one.id_loss_error)), rtol=1e-6)
-    np.testing.assert_allclose(told[:, 1], np.asarray(truth.heat_rise_c) * (1 + np.asarray(one.id_rise_error)), rtol=1e-6)
+    np.testing.assert_allclose(
+        told[:, 0], np.asarray(truth.loss_factor) * (1 + np.asarray(one.id_loss_error)), rtol=1e-6
+    )
+    np.testing.assert_allclose(
+        told[:, 1], np.asarray(truth.heat_rise_c) * (1 + np.asarray(one.id_rise_error)), rtol=1e-6
+    )
     np.testing.assert_allclose(told[:, 2], np.asarray(one.mass_kg), rtol=1e-6)
     with pytest.raises(ValueError, match="HeaterParams.id_loss_error must be in"):
         jaxheat.validate_params(params.replace(id_loss_error=0.7))
@@ -94,8 +102,15 @@ def test_the_home_inputs_are_the_same_in_numpy_and_jax():
     obs = jaxheat.episode.env.observe(tanks, state)
     full = network_observation("home", tanks, obs)
     policy, _ = _policy()
-    kwargs = dict(features="home", obs_center=policy.obs_center, obs_scale=policy.obs_scale, loss_factor=0.0,
-                  heat_rise_c=0.0, forecast_steps=360, costs=policy.costs)
+    kwargs = dict(
+        features="home",
+        obs_center=policy.obs_center,
+        obs_scale=policy.obs_scale,
+        loss_factor=0.0,
+        heat_rise_c=0.0,
+        forecast_steps=360,
+        costs=policy.costs,
+    )
     with_jax = np.asarray(policy_inputs(full, xp=jnp, **kwargs))
     with_numpy = policy_inputs(np.asarray(full), xp=np, **kwargs)
     assert with_jax.shape == (3, feature_set("home").num_inputs(360)) and np.all(np.isfinite(with_numpy))
@@ -111,20 +126,27 @@ def test_a_home_policy_reads_prices_and_the_past_but_never_the_draws_to_come(tmp
     changed[0, cut:] = np.where(np.arange(STEPS - cut) % 9 == 0, 12.0, 0.0)
     dearer = np.asarray(tasks.price).copy()
     dearer[0, cut:] += 0.3  # a price spike from step `cut` on: seen 12 h ahead
-    both = tasks.replace(draw_l=np.concatenate([tasks.draw_l, changed]), price=np.concatenate([tasks.price, dearer]),
-                         carbon=np.concatenate([tasks.carbon, tasks.carbon]), t0_c=np.repeat(tasks.t0_c, 2),
-                         target_c=np.repeat(tasks.target_c, 2), deadline_steps=np.repeat(tasks.deadline_steps, 2))
+    both = tasks.replace(
+        draw_l=np.concatenate([tasks.draw_l, changed]),
+        price=np.concatenate([tasks.price, dearer]),
+        carbon=np.concatenate([tasks.carbon, tasks.carbon]),
+        t0_c=np.repeat(tasks.t0_c, 2),
+        target_c=np.repeat(tasks.target_c, 2),
+        deadline_steps=np.repeat(tasks.deadline_steps, 2),
+    )
     tank = jax.tree.map(lambda x: jnp.repeat(x, 2), _tanks(1, params, seed=2))
     draws_only = both.replace(price=np.concatenate([tasks.price, tasks.price]))
     actions = np.asarray(evaluate(policy, tank, draws_only, trajectory=True, with_optimum=False).trajectory["action"])
-    assert np.array_equal(actions[0, :cut + 1], actions[1, :cut + 1]) and not np.array_equal(actions[0], actions[1])
+    assert np.array_equal(actions[0, : cut + 1], actions[1, : cut + 1]) and not np.array_equal(actions[0], actions[1])
     prices_only = both.replace(draw_l=np.concatenate([tasks.draw_l, tasks.draw_l]))
     actions = np.asarray(evaluate(policy, tank, prices_only, trajectory=True, with_optimum=False).trajectory["action"])
     ahead = cut - home.PRICE_FORECAST_STEPS
-    assert np.array_equal(actions[0, :ahead + 1], actions[1, :ahead + 1])  # the spike enters the forecast 12 h before
+    assert np.array_equal(actions[0, : ahead + 1], actions[1, : ahead + 1])  # the spike enters the forecast 12 h before
     # and what it reads of the prices ahead moves its logits (an untrained network's argmax may not flip)
     cheap_nights = np.asarray(tasks.price) * (1.0 + 0.8 * np.cos(np.arange(np.shape(tasks.price)[-1]) * np.pi / 360))
-    _, obs = jaxheat.reset(jax.random.key(0), tank, prices_only.replace(price=np.concatenate([tasks.price, cheap_nights])))
+    _, obs = jaxheat.reset(
+        jax.random.key(0), tank, prices_only.replace(price=np.concatenate([tasks.price, cheap_nights]))
+    )
     numpy_policy = NumpyPolicy.load(export_policy(policy, tmp_path / "home.npz"))
     told = {name: float(np.asarray(getattr(tank, name))[0]) for name in jaxheat.core.params.PARAM_FIELDS}
     logits = numpy_policy.logits(np.asarray(obs), tank=told)
@@ -136,7 +158,10 @@ def test_an_exported_home_policy_steps_on_prices_and_its_tank_as_the_jax_policy(
     numpy_policy = NumpyPolicy.load(export_policy(policy, tmp_path / "home.npz"))
     spec = json.loads(str(np.load(tmp_path / "home.npz")["spec"]))
     assert spec["history"]["bin_steps"] == 15 and spec["feature_spec"]["tank_constants"] == [
-        "loss_factor", "heat_rise_c", "mass_kg"]
+        "loss_factor",
+        "heat_rise_c",
+        "mass_kg",
+    ]
     tasks = _short(_real_days(1))
     tank_params = _tanks(1, params, seed=4)
     ev = evaluate(policy, tank_params, tasks, trajectory=True, with_optimum=False)
@@ -147,9 +172,17 @@ def test_an_exported_home_policy_steps_on_prices_and_its_tank_as_the_jax_policy(
     carbon = np.asarray(tasks.carbon[0])
     k = home.PRICE_FORECAST_STEPS
     numpy_policy.reset_history()
-    chosen = [numpy_policy.step(float(temps[t]), float(draws[t - 1]) if t else 0.0, ambient_c=tank["ambient_c"],
-                                price_ahead=price[t:t + k], carbon_ahead=carbon[t:t + k], tank=tank)
-              for t in range(STEPS)]
+    chosen = [
+        numpy_policy.step(
+            float(temps[t]),
+            float(draws[t - 1]) if t else 0.0,
+            ambient_c=tank["ambient_c"],
+            price_ahead=price[t : t + k],
+            carbon_ahead=carbon[t : t + k],
+            tank=tank,
+        )
+        for t in range(STEPS)
+    ]
     assert np.array_equal(chosen, actions)
     with pytest.raises(ValueError, match="reads the prices of the next 360 steps"):
         numpy_policy.step(50.0, 0.0, tank=tank)
@@ -188,18 +221,23 @@ def test_the_stored_shaping_asks_the_heat_the_tank_must_hold_now():
     params = scenarios.make("home").params()
     draws = np.zeros((1, 2 * 720), np.float32)
     draws[0, 3 * 15] = 60.0  # 60 L in the fourth half hour from now
-    state, _ = jaxheat.reset(jax.random.key(0), params, jaxheat.Task(t0_c=48.0, target_c=45.0, deadline_steps=1440,
-                                                                     draw_l=draws))
+    state, _ = jaxheat.reset(
+        jax.random.key(0), params, jaxheat.Task(t0_c=48.0, target_c=45.0, deadline_steps=1440, draw_l=draws)
+    )
     assert float(state.temp_c[0]) == 48.0
     mass, mains = float(params.mass_kg), float(params.mains_c)
-    need_c = mains + (45.0 - mains) * np.exp(60.0 / mass)  # the tank's temperature that serves the draw's last litre hot
+    need_c = mains + (45.0 - mains) * np.exp(
+        60.0 / mass
+    )  # the tank's temperature that serves the draw's last litre hot
     scale = -SHORTFALL_LITRES * float(params.w_comfort)
-    np.testing.assert_allclose(float(draw_potential(params, state, recovery=False)[0]), scale * (need_c - 48.0),
-                               rtol=1e-4)
+    np.testing.assert_allclose(
+        float(draw_potential(params, state, recovery=False)[0]), scale * (need_c - 48.0), rtol=1e-4
+    )
     recovered = need_c - 3 * 15 * float(params.heat_rise_c) - 48.0  # full power for three half hours first
     assert recovered < 0 and float(draw_potential(params, state)[0]) == 0.0
-    hot, _ = jaxheat.reset(jax.random.key(0), params, jaxheat.Task(t0_c=need_c + 1.0, target_c=45.0, deadline_steps=1440,
-                                                                   draw_l=draws))
+    hot, _ = jaxheat.reset(
+        jax.random.key(0), params, jaxheat.Task(t0_c=need_c + 1.0, target_c=45.0, deadline_steps=1440, draw_l=draws)
+    )
     assert float(draw_potential(params, hot, recovery=False)[0]) == 0.0
 
 
@@ -208,8 +246,24 @@ def test_the_home_report_writes_every_controller_and_its_targets_from_the_comman
     from jaxheat.apps.cli import main
 
     out = tmp_path / "home"
-    assert main(["reproduce", "--scenario", "home", "--runs-dir", str(tmp_path / "runs"), "--out", str(out),
-                 "--held-out", "1", "--ppo-steps", "100000"]) == 0
+    assert (
+        main(
+            [
+                "reproduce",
+                "--scenario",
+                "home",
+                "--runs-dir",
+                str(tmp_path / "runs"),
+                "--out",
+                str(out),
+                "--held-out",
+                "1",
+                "--ppo-steps",
+                "100000",
+            ]
+        )
+        == 0
+    )
     rows = (out / "table.csv").read_text().splitlines()
     assert len(rows) == 1 + 2 * 4 and rows[0].startswith("set,controller,knows")
     goal = json.loads((out / "targets.json").read_text())

@@ -50,17 +50,22 @@ def test_a_real_sb3_model_if_installed():
     sb3 = pytest.importorskip("stable_baselines3")
     import gymnasium as gym
 
-    model = sb3.PPO("MlpPolicy", gym.make("jaxheat/ImmersionHeater-v0"), n_steps=64, batch_size=32, seed=0, device="cpu")
+    model = sb3.PPO(
+        "MlpPolicy", gym.make("jaxheat/ImmersionHeater-v0"), n_steps=64, batch_size=32, seed=0, device="cpu"
+    )
     model.learn(64)
     ev = evaluate(HostPolicy.from_sb3(model), jaxheat.HeaterParams(), jaxheat.Task(20.0, 60.0, 30))
     assert np.isfinite(ev["regret"]).all()
 
 
-@pytest.mark.parametrize("fn, message", [
-    (lambda obs: np.zeros(3), "one action per observation row"),
-    (lambda obs: np.full(len(obs), 2), "actions 0 (off) or 1 (on)"),
-    (42, "needs a callable"),
-])
+@pytest.mark.parametrize(
+    "fn, message",
+    [
+        (lambda obs: np.zeros(3), "one action per observation row"),
+        (lambda obs: np.full(len(obs), 2), "actions 0 (off) or 1 (on)"),
+        (42, "needs a callable"),
+    ],
+)
 def test_policies_that_return_the_wrong_thing_fail_at_construction(fn, message):
     with pytest.raises((TypeError, ValueError), match=re.escape(message)):
         HostPolicy(fn)
@@ -74,11 +79,14 @@ class PlainObject:
         return self
 
 
-@pytest.mark.parametrize("controller, message", [
-    (PlainObject(), "has act and prepare but is not a JAX pytree"),
-    (FakeSB3Model(), "looks like a Stable-Baselines3 model: wrap it with jaxheat.controllers.HostPolicy.from_sb3"),
-    (numpy_bang_bang, "is not a controller"),
-])
+@pytest.mark.parametrize(
+    "controller, message",
+    [
+        (PlainObject(), "has act and prepare but is not a JAX pytree"),
+        (FakeSB3Model(), "looks like a Stable-Baselines3 model: wrap it with jaxheat.controllers.HostPolicy.from_sb3"),
+        (numpy_bang_bang, "is not a controller"),
+    ],
+)
 def test_things_that_are_not_controllers_get_an_explanation(controller, message):
     with pytest.raises(TypeError, match=message) as err:
         evaluate(controller, jaxheat.HeaterParams(), jaxheat.Task())
@@ -117,8 +125,10 @@ def test_a_host_function_that_fails_mid_run_is_reported_as_its_own_error():
         return (obs[:, 0] < obs[:, 1]).astype(int)
 
     policy = HostPolicy(flaky)
-    with pytest.raises(RuntimeError, match="HostPolicy failed during the rollout: its host code raised "
-                                           "ZeroDivisionError: the sensor bus is gone"):
+    with pytest.raises(
+        RuntimeError,
+        match="HostPolicy failed during the rollout: its host code raised ZeroDivisionError: the sensor bus is gone",
+    ):
         evaluate(policy, HeaterParams(), TaskDistribution().sample(jax.random.key(0), (4,)), with_optimum=False)
 
 

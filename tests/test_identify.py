@@ -25,8 +25,13 @@ def thermostat_trace(tank: dict, seed=0, **sensor):
 
 def random_tank(rng, loss_w_per_k=(5.0, 150.0)):
     loss = float(np.exp(rng.uniform(*np.log(loss_w_per_k))))
-    return dict(mass_kg=float(rng.uniform(30, 300)), h_w_per_m2_k=loss / 1.5, power_on_w=float(rng.uniform(1000, 6000)),
-                ambient_c=float(rng.uniform(0, 30)), eta=float(rng.uniform(0.8, 1.0)))
+    return dict(
+        mass_kg=float(rng.uniform(30, 300)),
+        h_w_per_m2_k=loss / 1.5,
+        power_on_w=float(rng.uniform(1000, 6000)),
+        ambient_c=float(rng.uniform(0, 30)),
+        eta=float(rng.uniform(0.8, 1.0)),
+    )
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -71,17 +76,22 @@ def test_identified_params_reproduce_the_dynamics():
     tank = dict(mass_kg=150.0, h_w_per_m2_k=20.0, power_on_w=3000.0, ambient_c=18.0, eta=0.9)
     y, u, loss_factor, heat_rise = thermostat_trace(tank, noise_c=0.0, quantum_c=0.0, missing=0.0)
     params = identify(y, u, dt_s=DT, ambient_c=18.0).params(HeaterParams(power_on_w=3000.0, eta=0.9))
-    np.testing.assert_allclose([float(params.loss_factor), float(params.heat_rise_c)], [loss_factor, heat_rise], rtol=1e-5)
+    np.testing.assert_allclose(
+        [float(params.loss_factor), float(params.heat_rise_c)], [loss_factor, heat_rise], rtol=1e-5
+    )
     np.testing.assert_allclose(float(params.mass_kg), 150.0, rtol=1e-5)  # power and eta given: the mass itself
 
 
-@pytest.mark.parametrize("case, message", [
-    ("never_on", "relay is never on"),
-    ("always_on", "relay is always on"),
-    ("at_ambient", "never moves more than 2 degC away from ambient"),
-    ("short", "valid temperature samples"),
-    ("bad_relay", "relay must be 0"),
-])
+@pytest.mark.parametrize(
+    "case, message",
+    [
+        ("never_on", "relay is never on"),
+        ("always_on", "relay is always on"),
+        ("at_ambient", "never moves more than 2 degC away from ambient"),
+        ("short", "valid temperature samples"),
+        ("bad_relay", "relay must be 0"),
+    ],
+)
 def test_traces_that_cannot_identify_a_constant_say_why(case, message):
     n = 10 if case == "short" else 200
     temp = 20.0 + np.linspace(0, 30, n)
@@ -101,8 +111,9 @@ def test_cli_identify_writes_params_that_simulate_and_evaluate_accept(tmp_path, 
     tank = dict(mass_kg=150.0, h_w_per_m2_k=20.0, power_on_w=3000.0, ambient_c=18.0, eta=0.95)
     y, u, loss_factor, heat_rise = thermostat_trace(tank)
     trace = tmp_path / "trace.csv"
-    lines = ["time_s,temp_c,relay"] + [f"{i * DT:g},{'' if np.isnan(a) else a},{'' if np.isnan(b) else int(b)}"
-                                       for i, (a, b) in enumerate(zip(y, u))]
+    lines = ["time_s,temp_c,relay"] + [
+        f"{i * DT:g},{'' if np.isnan(a) else a},{'' if np.isnan(b) else int(b)}" for i, (a, b) in enumerate(zip(y, u))
+    ]
     trace.write_text("\n".join(lines) + "\n")
     out = tmp_path / "tank.json"
     assert main(["identify", str(trace), "--power-w", "3000", "--ambient-c", "18", "--out", str(out)]) == 0
@@ -114,8 +125,9 @@ def test_cli_identify_writes_params_that_simulate_and_evaluate_accept(tmp_path, 
     assert abs(float(params.heat_rise_c) / heat_rise - 1) < 0.05
     assert main(["simulate", "--param-file", str(out), "--controller", "optimal", "--deadline", "30"]) == 0
     assert "regret" in capsys.readouterr().out
-    assert main(["evaluate", "--param-file", str(out), "--param", "ambient_c=10", "--n-tasks", "20",
-                 "--no-progress"]) == 0
+    assert (
+        main(["evaluate", "--param-file", str(out), "--param", "ambient_c=10", "--n-tasks", "20", "--no-progress"]) == 0
+    )
 
 
 def test_read_trace_names_the_row_and_column_of_a_bad_cell(tmp_path):
@@ -179,14 +191,18 @@ def test_empty_rows_are_missing_samples_and_blank_lines_are_ignored(tmp_path):
 @pytest.mark.parametrize("unit, convert", [("K", lambda c: c + 273.15), ("F", lambda c: c * 9 / 5 + 32)])
 def test_temperatures_in_another_unit_are_refused_by_name_and_converted_by_flag(tmp_path, unit, convert):
     y, u = _log()
-    path = _write(tmp_path / "t.csv", ["temp_c", "relay"], [[_cell(convert(a)), _cell(b, "{:.0f}")] for a, b in zip(y, u)])
+    path = _write(
+        tmp_path / "t.csv", ["temp_c", "relay"], [[_cell(convert(a)), _cell(b, "{:.0f}")] for a, b in zip(y, u)]
+    )
     with pytest.raises(ValueError, match=f"--temp-unit {unit}"):
         read_trace(path)
     with pytest.raises(ValueError, match="outside the"):
         identify(convert(y), u, dt_s=DT)  # the API checks the same
     converted = read_trace(path, temp_unit=unit)
     np.testing.assert_allclose(converted["temp_c"], y, atol=1e-3)
-    assert _fit_of(converted).loss_factor == pytest.approx(identify(y, u, dt_s=DT, ambient_c=18.0).loss_factor, rel=2e-3)
+    assert _fit_of(converted).loss_factor == pytest.approx(
+        identify(y, u, dt_s=DT, ambient_c=18.0).loss_factor, rel=2e-3
+    )
 
 
 @pytest.mark.parametrize("unit, scale", [("min", 1 / 60), ("ms", 1000.0)])
@@ -215,8 +231,22 @@ def test_an_inverted_relay_is_named_and_the_flag_fixes_it(tmp_path, capsys):
     path = _write(tmp_path / "t.csv", ["temp_c", "relay"], [[_cell(a), _cell(1 - b, "{:.0f}")] for a, b in zip(y, u)])
     with pytest.raises(SystemExit, match="relay looks inverted"):
         main(["identify", str(path), "--ambient-c", "18", "--power-w", "3000", "--out", str(tmp_path / "x.json")])
-    assert main(["identify", str(path), "--ambient-c", "18", "--power-w", "3000", "--invert-relay",
-                 "--out", str(tmp_path / "tank.json")]) == 0
+    assert (
+        main(
+            [
+                "identify",
+                str(path),
+                "--ambient-c",
+                "18",
+                "--power-w",
+                "3000",
+                "--invert-relay",
+                "--out",
+                str(tmp_path / "tank.json"),
+            ]
+        )
+        == 0
+    )
     saved = json.loads((tmp_path / "tank.json").read_text())
     assert saved["params"]["mass_kg"] == pytest.approx(150.0, rel=0.05)
 
@@ -248,8 +278,11 @@ def test_irregular_sampling_is_refused_with_the_row(tmp_path):
     y, u = _log(missing=0.0)
     times = np.arange(y.size) * DT
     times[50:] += 40.0  # the clock jumps by a third of a step
-    path = _write(tmp_path / "t.csv", ["time_s", "temp_c", "relay"],
-                  [[f"{t:g}", _cell(a), _cell(b, "{:.0f}")] for t, a, b in zip(times, y, u)])
+    path = _write(
+        tmp_path / "t.csv",
+        ["time_s", "temp_c", "relay"],
+        [[f"{t:g}", _cell(a), _cell(b, "{:.0f}")] for t, a, b in zip(times, y, u)],
+    )
     with pytest.raises(ValueError, match="not on a fixed interval .*row 52"):
         read_trace(path)
 
@@ -270,4 +303,6 @@ def test_steps_with_a_draw_are_left_out_of_the_fit(tmp_path):
     trace = read_trace(_write(tmp_path / "t.csv", ["time_s", "temp_c", "relay", "litres"], rows))
     assert np.all(np.isnan(trace["relay"][100:110])) and not np.any(np.isnan(trace["relay"][:100]))
     cut = np.where(litres > 0, np.nan, u)
-    assert _fit_of(trace).loss_factor == pytest.approx(identify(np.round(y, 4), cut, dt_s=DT, ambient_c=18.0).loss_factor)
+    assert _fit_of(trace).loss_factor == pytest.approx(
+        identify(np.round(y, 4), cut, dt_s=DT, ambient_c=18.0).loss_factor
+    )

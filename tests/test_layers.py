@@ -33,8 +33,17 @@ TIERS = {
     "jaxheat": 7,  # the package itself: its lazy top-level names and the Gymnasium ids
 }
 # Modules whose own names must not load JAX (NumPy-only deployment and the home service).
-NUMPY_ONLY = ("jaxheat", "jaxheat.core", "jaxheat.plants", "jaxheat.world", "jaxheat.episode", "jaxheat.policy",
-              "jaxheat.controllers", "jaxheat.apps", "jaxheat.apps.home")
+NUMPY_ONLY = (
+    "jaxheat",
+    "jaxheat.core",
+    "jaxheat.plants",
+    "jaxheat.world",
+    "jaxheat.episode",
+    "jaxheat.policy",
+    "jaxheat.controllers",
+    "jaxheat.apps",
+    "jaxheat.apps.home",
+)
 
 
 def tier(module: str) -> int:
@@ -127,8 +136,12 @@ def test_the_entry_points_name_modules_that_exist():
 
 def test_the_library_never_imports_train():
     graph = import_graph()
-    bad = [(a, b) for a, targets in graph.items() for b in targets
-           if a.startswith("jaxheat") and tier(a) < TIERS["train"] and b.split(".")[0] == "train"]
+    bad = [
+        (a, b)
+        for a, targets in graph.items()
+        for b in targets
+        if a.startswith("jaxheat") and tier(a) < TIERS["train"] and b.split(".")[0] == "train"
+    ]
     assert not bad, bad
 
 
@@ -144,7 +157,7 @@ def test_there_is_no_import_cycle():
         state[node] = 1
         for nxt in sorted(edges.get(node, ())):
             if state.get(nxt) == 1:
-                cycles.append(path[path.index(nxt):] + [nxt])
+                cycles.append(path[path.index(nxt) :] + [nxt])
             elif nxt not in state:
                 visit(nxt, path + [nxt])
         state[node] = 2
@@ -170,8 +183,11 @@ def run_python(code: str) -> subprocess.CompletedProcess:
 
 
 def test_the_wings_packages_load_no_jax():
-    code = BLOCK.format(blocked={"jax", "jaxlib", "flax", "optax", "mctx"}) + "\n".join(
-        f"import {name}" for name in NUMPY_ONLY) + "\nprint('ok')"
+    code = (
+        BLOCK.format(blocked={"jax", "jaxlib", "flax", "optax", "mctx"})
+        + "\n".join(f"import {name}" for name in NUMPY_ONLY)
+        + "\nprint('ok')"
+    )
     result = run_python(code)
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == "ok"
@@ -187,11 +203,14 @@ def test_deploy_runs_with_jax_flax_and_gymnasium_unimportable(tmp_path):
 
     net = ActorCritic().init(jax.random.key(0), jnp.zeros((1, 4)))
     path = export_policy(PPOPolicy(network=net), tmp_path / "policy.npz")
-    code = BLOCK.format(blocked={"jax", "jaxlib", "flax", "optax", "mctx", "gymnasium"}) + f"""
+    code = (
+        BLOCK.format(blocked={"jax", "jaxlib", "flax", "optax", "mctx", "gymnasium"})
+        + f"""
 from jaxheat.policy.deploy import NumpyPolicy
 policy = NumpyPolicy.load({str(path)!r})
 print(policy.act([20.0, 60.0, 20.0, 30.0]), sorted(m for m in sys.modules if m.split('.')[0] in ('jax', 'flax')))
 """
+    )
     result = run_python(code)
     assert result.returncode == 0, result.stderr
     action, loaded = result.stdout.rsplit(" [", 1)

@@ -22,17 +22,31 @@ from train.loop import train_run
 from train.trainer import make_train
 
 DAY = 720
-TINY_TARIFF = PPOConfig(scenario="tariff", total_timesteps=2 * 2 * 16 * 8, num_envs=16, num_steps=8,
-                        num_minibatches=2, update_epochs=1, chunk_updates=2, eval_tasks=8, eval_every_chunks=1,
-                        hidden=(8, 8))
+TINY_TARIFF = PPOConfig(
+    scenario="tariff",
+    total_timesteps=2 * 2 * 16 * 8,
+    num_envs=16,
+    num_steps=8,
+    num_minibatches=2,
+    update_epochs=1,
+    chunk_updates=2,
+    eval_tasks=8,
+    eval_every_chunks=1,
+    hidden=(8, 8),
+)
 
 
 @pytest.fixture(scope="module")
 def day_tasks():
     rng = np.random.default_rng(0)
     price = rng.uniform(0.1, 0.5, (6, DAY)).astype(np.float32)
-    return Task(t0_c=rng.uniform(20, 40, 6), target_c=rng.uniform(50, 60, 6), deadline_steps=np.full(6, DAY),
-                price=price, carbon=rng.uniform(100, 700, (6, DAY)).astype(np.float32))
+    return Task(
+        t0_c=rng.uniform(20, 40, 6),
+        target_c=rng.uniform(50, 60, 6),
+        deadline_steps=np.full(6, DAY),
+        price=price,
+        carbon=rng.uniform(100, 700, (6, DAY)).astype(np.float32),
+    )
 
 
 @pytest.mark.slow  # test budget
@@ -75,15 +89,35 @@ def test_ppo_trains_and_acts_on_day_long_priced_episodes():
 def test_tariff_reproduction_writes_its_table_figures_and_readme(tmp_path):
     train_run(TINY_TARIFF, tmp_path / "run", progress=False, params=tariff.scenario_params())
     out = tmp_path / "tariff"
-    assert main(["reproduce", "--scenario", "tariff", "--checkpoint", str(tmp_path / "run"), "--mcts-nights", "1",
-                 "--mcts-simulations", "2", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "reproduce",
+                "--scenario",
+                "tariff",
+                "--checkpoint",
+                str(tmp_path / "run"),
+                "--mcts-nights",
+                "1",
+                "--mcts-simulations",
+                "2",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     for name in ("table.md", "table.csv", "README.md", "tariff_day.png", "tariff_savings.png", "tariff_regret.png"):
         assert (out / name).stat().st_size > 0, name
     rows = list(csv.DictReader((out / "table.csv").open()))
     held = {r["controller"]: r for r in rows if r["tariff"] == "de-2018-held-out" and r["objective"] == "cost"}
     assert set(held) == {"bang-bang", "latest-start", "cheapest-steps", "optimum", "ppo", "mcts-mctx"}
     assert float(held["optimum"]["regret_pct"]) == 0.0 and int(held["ppo"]["tasks"]) == 73
-    assert float(held["optimum"]["cost_eur"]) < float(held["latest-start"]["cost_eur"]) < float(held["bang-bang"]["cost_eur"])
+    assert (
+        float(held["optimum"]["cost_eur"])
+        < float(held["latest-start"]["cost_eur"])
+        < float(held["bang-bang"]["cost_eur"])
+    )
     assert {r["tariff"] for r in rows} == {"de-2018-held-out", "two_rate_night", "peak_window", "de-2018-all-nights"}
     readme = (out / "README.md").read_text()
     assert "PPO on the held-out nights: regret" in readme and "target <= 2%" in readme
@@ -108,21 +142,72 @@ def test_the_tariff_ppo_recipe_meets_two_percent_regret_on_held_out_nights(tmp_p
 def test_cli_evaluates_on_the_tariff_scenario_and_refuses_its_policy_elsewhere(tmp_path, capsys):
     from tests.corpus import cases
 
-    assert main(["evaluate", "--scenario", "tariff", "--controller", "cheapest-steps", "--n-tasks", "8",
-                 "--no-progress", "--out", str(tmp_path / "cs.csv")]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--scenario",
+                "tariff",
+                "--controller",
+                "cheapest-steps",
+                "--n-tasks",
+                "8",
+                "--no-progress",
+                "--out",
+                str(tmp_path / "cs.csv"),
+            ]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
     assert "held-out 2018 nights" in text and "cost" in text and "regret / mean |optimal return|" in text
     rows = list(csv.DictReader((tmp_path / "cs.csv").open()))
     assert len(rows) == 8 and float(rows[0]["cost"]) > 0 and float(rows[0]["carbon_g"]) > 0
     with pytest.raises(SystemExit, match="evaluate it with --scenario tariff"):  # the corpus's tiny tariff run
-        main(["evaluate", "--controller", "ppo", "--checkpoint", str(cases.POLICIES / "tariff.msgpack"), "--n-tasks", "4"])
+        main(
+            [
+                "evaluate",
+                "--controller",
+                "ppo",
+                "--checkpoint",
+                str(cases.POLICIES / "tariff.msgpack"),
+                "--n-tasks",
+                "4",
+            ]
+        )
 
 
 @pytest.mark.slow  # a tariff PPO compiles here; the fast tier trains the tariff recipe in tests/test_quality.py
 def test_cli_trains_on_the_tariff_scenario(tmp_path, capsys):
-    assert main(["train", "--scenario", "tariff", "--total-timesteps", "512", "--num-envs", "16", "--num-steps", "8",
-                 "--num-minibatches", "2", "--chunk-updates", "2", "--eval-tasks", "8", "--hidden", "8,8",
-                 "--no-progress", "--runs-dir", str(tmp_path), "--name", "t"]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "--scenario",
+                "tariff",
+                "--total-timesteps",
+                "512",
+                "--num-envs",
+                "16",
+                "--num-steps",
+                "8",
+                "--num-minibatches",
+                "2",
+                "--chunk-updates",
+                "2",
+                "--eval-tasks",
+                "8",
+                "--hidden",
+                "8,8",
+                "--no-progress",
+                "--runs-dir",
+                str(tmp_path),
+                "--name",
+                "t",
+            ]
+        )
+        == 0
+    )
     assert "of the optimum's mean |return| on the held-out nights" in capsys.readouterr().out
     with pytest.raises(SystemExit, match="evaluate it with --scenario tariff"):
         main(["evaluate", "--controller", "ppo", "--checkpoint", str(tmp_path / "t"), "--n-tasks", "4"])

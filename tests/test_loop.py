@@ -44,14 +44,21 @@ def test_a_blocked_rollout_keeps_every_total_and_record_of_the_unblocked_one():
 
 # test budget: bit for bit in blocks for BangBang and CheapestSteps in the fast tier; the optimum, which plans
 # each block, in make test-all
-@pytest.mark.parametrize("controller", [BangBang(), CheapestSteps(), pytest.param(Optimal(), marks=pytest.mark.slow)],
-                         ids=lambda c: type(c).__name__)
+@pytest.mark.parametrize(
+    "controller",
+    [BangBang(), CheapestSteps(), pytest.param(Optimal(), marks=pytest.mark.slow)],
+    ids=lambda c: type(c).__name__,
+)
 def test_evaluate_in_blocks_gives_the_results_of_one_pass(controller):
     n = 24
     rng = np.random.default_rng(0)
     price = rng.uniform(0.1, 0.4, (n, 40)).astype(np.float32)  # the optimum plans each episode in its block
-    tasks = jaxheat.Task(t0_c=rng.uniform(10, 30, n).astype(np.float32), target_c=60.0,
-                         deadline_steps=rng.integers(20, 41, n).astype(np.int32), price=price)
+    tasks = jaxheat.Task(
+        t0_c=rng.uniform(10, 30, n).astype(np.float32),
+        target_c=60.0,
+        deadline_steps=rng.integers(20, 41, n).astype(np.int32),
+        price=price,
+    )
     params = jaxheat.HeaterParams(w_energy=0.0, w_cost=1.0)
     whole = evaluate(controller, params, tasks, trajectory=True, with_optimum=False, block_size=None)
     blocked = evaluate(controller, params, tasks, trajectory=True, with_optimum=False, block_size=16)

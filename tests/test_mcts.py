@@ -12,10 +12,20 @@ from jaxheat.controllers.ucb_mcts import UcbMcts
 from jaxheat.evaluation.evaluator import evaluate
 
 
-@pytest.mark.parametrize("policy, leaf", [("gumbel", "rollout")] + [  # the rest: test budget
-    pytest.param(p, leaf, marks=pytest.mark.slow) for p, leaf in (("gumbel", "zero"), ("gumbel", "random"),
-                                                                  ("muzero", "zero"), ("muzero", "random"),
-                                                                  ("muzero", "rollout"))])
+@pytest.mark.parametrize(
+    "policy, leaf",
+    [("gumbel", "rollout")]
+    + [  # the rest: test budget
+        pytest.param(p, leaf, marks=pytest.mark.slow)
+        for p, leaf in (
+            ("gumbel", "zero"),
+            ("gumbel", "random"),
+            ("muzero", "zero"),
+            ("muzero", "random"),
+            ("muzero", "rollout"),
+        )
+    ],
+)
 def test_planner_returns_valid_actions_and_never_steps_past_the_deadline(policy, leaf):
     planner = MctsPlanner.create(MctsConfig(num_simulations=8, policy=policy, leaf=leaf, num_rollouts=2))
     tasks = Task(np.array([20.0, 25.0, 15.0]), 40.0, np.array([3, 7, 5]))
@@ -102,8 +112,9 @@ def test_search_builds_exactly_the_tree_and_action_of_the_installed_mctx(policy)
 
     from jaxheat.controllers import mcts
 
-    planner = MctsPlanner.create(MctsConfig(num_simulations=48, policy=policy, leaf="rollout",
-                                            gumbel_scale=1.0)).prepare(HeaterParams(), 20)
+    planner = MctsPlanner.create(
+        MctsConfig(num_simulations=48, policy=policy, leaf="rollout", gumbel_scale=1.0)
+    ).prepare(HeaterParams(), 20)
     states = jaxheat.episode.env.init_state(Task(np.array([20.0, 35.0, 10.0], np.float32), 50.0, np.array([20, 9, 14])))
     root, recurrent_fn, key = planner.problem(HeaterParams(), states, jax.random.key(1))
     if policy == "gumbel":
@@ -111,11 +122,27 @@ def test_search_builds_exactly_the_tree_and_action_of_the_installed_mctx(policy)
         theirs = mctx.gumbel_muzero_policy(HeaterParams(), key, root, recurrent_fn, 48, gumbel_scale=1.0)
     else:
         ours = mcts.muzero_policy(HeaterParams(), key, root, recurrent_fn, 48)
-        theirs = mctx.muzero_policy(HeaterParams(), key, root, recurrent_fn, 48, temperature=0.0, dirichlet_fraction=0.0)
-    for name in ("node_visits", "node_values", "children_visits", "children_values", "children_rewards",
-                 "parents", "children_index", "action_from_parent", "raw_values"):
-        np.testing.assert_allclose(np.asarray(getattr(ours.search_tree, name)), np.asarray(getattr(theirs.search_tree, name)),
-                                   rtol=1e-5, atol=1e-6, err_msg=name)
+        theirs = mctx.muzero_policy(
+            HeaterParams(), key, root, recurrent_fn, 48, temperature=0.0, dirichlet_fraction=0.0
+        )
+    for name in (
+        "node_visits",
+        "node_values",
+        "children_visits",
+        "children_values",
+        "children_rewards",
+        "parents",
+        "children_index",
+        "action_from_parent",
+        "raw_values",
+    ):
+        np.testing.assert_allclose(
+            np.asarray(getattr(ours.search_tree, name)),
+            np.asarray(getattr(theirs.search_tree, name)),
+            rtol=1e-5,
+            atol=1e-6,
+            err_msg=name,
+        )
     np.testing.assert_array_equal(np.asarray(ours.action), np.asarray(theirs.action))
     np.testing.assert_allclose(np.asarray(ours.action_weights), np.asarray(theirs.action_weights), rtol=1e-5, atol=1e-6)
 

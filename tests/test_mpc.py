@@ -17,11 +17,13 @@ DAY = 720
 
 def _home_days(days: int, n: int = 2, seed: int = 0):
     """``n`` home tanks on real VDI weeks cut to ``days`` days, each on a held-out fortnight of prices."""
-    draws = np.stack([np.tile(vdi_week(region=1 + i, season="W"), 2)[:days * DAY] for i in range(n)])
+    draws = np.stack([np.tile(vdi_week(region=1 + i, season="W"), 2)[: days * DAY] for i in range(n)])
     bank = home.price_bank(held_out=True)
     rows = np.arange(n) % len(bank)
-    tasks = daily.day_tasks(draws).replace(price=bank.price[rows, :days * DAY + home.PRICE_FORECAST_STEPS],
-                                           carbon=bank.carbon[rows, :days * DAY + home.PRICE_FORECAST_STEPS])
+    tasks = daily.day_tasks(draws).replace(
+        price=bank.price[rows, : days * DAY + home.PRICE_FORECAST_STEPS],
+        carbon=bank.carbon[rows, : days * DAY + home.PRICE_FORECAST_STEPS],
+    )
     params = scenarios.make("home").params()
     return scenarios.tank_set("home").sample(jax.random.key(seed), n, params), tasks
 
@@ -44,16 +46,21 @@ def test_the_mpc_never_acts_on_the_draws_to_come():
     tanks, tasks = _home_days(2, n=1)
     cut = DAY + 300
     changed = tasks.draw_l.copy()
-    changed[:, cut:] = np.random.default_rng(0).uniform(0, 20, (1, changed.shape[1] - cut)) * \
-        (np.arange(changed.shape[1] - cut) % 7 == 0)
-    both = tasks.replace(draw_l=np.concatenate([tasks.draw_l, changed]),
-                         **{name: np.concatenate([getattr(tasks, name)] * 2)
-                            for name in ("t0_c", "target_c", "deadline_steps", "price", "carbon")})
+    changed[:, cut:] = np.random.default_rng(0).uniform(0, 20, (1, changed.shape[1] - cut)) * (
+        np.arange(changed.shape[1] - cut) % 7 == 0
+    )
+    both = tasks.replace(
+        draw_l=np.concatenate([tasks.draw_l, changed]),
+        **{
+            name: np.concatenate([getattr(tasks, name)] * 2)
+            for name in ("t0_c", "target_c", "deadline_steps", "price", "carbon")
+        },
+    )
     tank = jax.tree.map(lambda x: np.concatenate([x, x]) if np.ndim(x) else x, tanks)
     mpc = ForecastMPC()  # the margin test's compiled rollout (the same shapes), on the median forecaster
     assert mpc.knows(tank) == "forecast"
     actions = np.asarray(evaluate(mpc, tank, both, trajectory=True, with_optimum=False).trajectory["action"])
-    assert np.array_equal(actions[0, :cut + 1], actions[1, :cut + 1])  # the draw at cut is seen after its step
+    assert np.array_equal(actions[0, : cut + 1], actions[1, : cut + 1])  # the draw at cut is seen after its step
     assert not np.array_equal(actions[0], actions[1])
 
 
@@ -69,13 +76,16 @@ def test_the_comfort_margin_trades_cost_for_cold_litres():
     assert margin["cold_l"].sum() < tight["cold_l"].sum() and margin["cold_l"].sum() <= thermostat["cold_l"].sum()
 
 
-@pytest.mark.parametrize("fields, match", [
-    (dict(replan_steps=0), "replan_steps must be an integer >= 1"),
-    (dict(grid_size=8), "grid_size must be >= 16"),
-    (dict(comfort_margin_c=-1.0), "comfort_margin_c must be in \\[0, 100\\) degC"),
-    (dict(replan_steps=400, horizon_steps=360), "must be at most horizon_steps"),
-    (dict(prior_l=(1.0,) * 47), "prior_l must be 48 litres"),
-])
+@pytest.mark.parametrize(
+    "fields, match",
+    [
+        (dict(replan_steps=0), "replan_steps must be an integer >= 1"),
+        (dict(grid_size=8), "grid_size must be >= 16"),
+        (dict(comfort_margin_c=-1.0), "comfort_margin_c must be in \\[0, 100\\) degC"),
+        (dict(replan_steps=400, horizon_steps=360), "must be at most horizon_steps"),
+        (dict(prior_l=(1.0,) * 47), "prior_l must be 48 litres"),
+    ],
+)
 def test_bad_mpc_settings_are_refused_by_name(fields, match):
     with pytest.raises(ValueError, match=match):
         ForecastMPC(**fields)
@@ -86,8 +96,12 @@ def test_the_mpc_refuses_what_it_cannot_plan():
     with pytest.raises(ValueError, match="whole half hours of HeaterParams.draw_bin_steps = 15"):
         evaluate(ForecastMPC(replan_steps=20), tanks, tasks, with_optimum=False)
     with pytest.raises(ValueError, match="plans continuing days"):
-        evaluate(ForecastMPC(), scenarios.make("paper").params(), scenarios.make("paper").held_out_tasks(2),
-                 with_optimum=False)
+        evaluate(
+            ForecastMPC(),
+            scenarios.make("paper").params(),
+            scenarios.make("paper").held_out_tasks(2),
+            with_optimum=False,
+        )
     with pytest.raises(ValueError, match="run it through jaxheat.evaluation.evaluator"):
         ForecastMPC().act(tanks, None, None)
 
@@ -95,9 +109,38 @@ def test_the_mpc_refuses_what_it_cannot_plan():
 def test_the_command_line_evaluates_the_mpc(capsys):
     from jaxheat.apps.cli import main
 
-    assert main(["evaluate", "--scenario", "daily", "--controller", "mpc", "--comfort-margin", "10", "--n-tasks", "2",
-                 "--no-progress", "--no-optimum"]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--scenario",
+                "daily",
+                "--controller",
+                "mpc",
+                "--comfort-margin",
+                "10",
+                "--n-tasks",
+                "2",
+                "--no-progress",
+                "--no-optimum",
+            ]
+        )
+        == 0
+    )
     assert "cold_l" in capsys.readouterr().out
     with pytest.raises(SystemExit, match="replan_steps \\(20\\)"):
-        main(["evaluate", "--scenario", "daily", "--controller", "mpc", "--replan-steps", "20", "--n-tasks", "2",
-              "--no-progress", "--no-optimum"])
+        main(
+            [
+                "evaluate",
+                "--scenario",
+                "daily",
+                "--controller",
+                "mpc",
+                "--replan-steps",
+                "20",
+                "--n-tasks",
+                "2",
+                "--no-progress",
+                "--no-optimum",
+            ]
+        )

@@ -68,24 +68,30 @@ def test_task_distribution_rejects_bad_ranges():
         jaxheat.TaskDistribution(t0_c=(30.0, 10.0))
 
 
-@pytest.mark.parametrize("overrides, message", [
-    (dict(ambient_c=291.5), r"ambient_c must be in \(-40, 60\) degC"),
-    (dict(ambient_c=-45.0), r"ambient_c must be in \(-40, 60\) degC"),
-    (dict(mains_c=120.0), r"mains_c must be in \(0, 100\) degC"),
-    (dict(max_temp_c=105.0), r"max_temp_c must be in \(0, 100\) degC"),
-    (dict(power_on_w=1e12), r"power_on_w per litre .* must be <= 500 W per litre"),
-    (dict(dt_s=600.0), r"loss time constant .* must be <= 0.2"),
-])
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        (dict(ambient_c=291.5), r"ambient_c must be in \(-40, 60\) degC"),
+        (dict(ambient_c=-45.0), r"ambient_c must be in \(-40, 60\) degC"),
+        (dict(mains_c=120.0), r"mains_c must be in \(0, 100\) degC"),
+        (dict(max_temp_c=105.0), r"max_temp_c must be in \(0, 100\) degC"),
+        (dict(power_on_w=1e12), r"power_on_w per litre .* must be <= 500 W per litre"),
+        (dict(dt_s=600.0), r"loss time constant .* must be <= 0.2"),
+    ],
+)
 def test_physically_absurd_params_are_refused_with_the_bound(overrides, message):
     with pytest.raises(ValueError, match=message):
         jaxheat.validate_params(HeaterParams(**overrides))
 
 
-@pytest.mark.parametrize("task, message", [
-    (Task(t0_c=-5.0), r"t0_c must be in \(0, 100\) degC"),
-    (Task(target_c=120.0), r"target_c must be in \(0, 100\) degC"),
-    (Task(price=np.zeros(60), carbon=np.zeros(70)), "price and Task.carbon must cover the same steps"),
-])
+@pytest.mark.parametrize(
+    "task, message",
+    [
+        (Task(t0_c=-5.0), r"t0_c must be in \(0, 100\) degC"),
+        (Task(target_c=120.0), r"target_c must be in \(0, 100\) degC"),
+        (Task(price=np.zeros(60), carbon=np.zeros(70)), "price and Task.carbon must cover the same steps"),
+    ],
+)
 def test_tasks_outside_liquid_water_or_with_mismatched_signals_are_refused(task, message):
     with pytest.raises(ValueError, match=message):
         evaluate(BangBang(), HeaterParams(), task, with_optimum=False)
@@ -99,9 +105,11 @@ def test_static_fields_are_set_by_override_and_param_file_alike(tmp_path):
     path = tmp_path / "p.json"
     path.write_text('{"forecast_steps": 3, "continuing": false, "mass_kg": 80}')
     assert load_params(path).forecast_steps == 3 and load_params(path).mass_kg == 80.0
-    for bad, message in (("forecast_steps=2.5", r"forecast_steps must be an integer in \[0, 10000\], got '2.5'"),
-                         ("continuing=maybe", r"continuing must be true or false \(or 1 or 0\), got 'maybe'"),
-                         ("mass_kg=heavy", "mass_kg must be a number, got 'heavy'")):
+    for bad, message in (
+        ("forecast_steps=2.5", r"forecast_steps must be an integer in \[0, 10000\], got '2.5'"),
+        ("continuing=maybe", r"continuing must be true or false \(or 1 or 0\), got 'maybe'"),
+        ("mass_kg=heavy", "mass_kg must be a number, got 'heavy'"),
+    ):
         with pytest.raises(ValueError, match=message):
             load_params(overrides=[bad])
     path.write_text('{"forecast_steps": 2.5}')

@@ -42,12 +42,13 @@ class ConvectiveTank(PlantModel):
     def step(self, params, state, action, draw_l):
         share = jnp.asarray(action, jnp.float32) / 2.0
         excess = jnp.maximum(state.temp_c - params.ambient_c, 0.0)
-        loss_w = params.h_w_per_m2_k * params.area_m2 * excess ** params.loss_exponent
+        loss_w = params.h_w_per_m2_k * params.area_m2 * excess**params.loss_exponent
         heat_j = params.eta * params.power_on_w * share * params.dt_s
         temp = state.temp_c + (heat_j - loss_w * params.dt_s) / (params.mass_kg * params.cp_j_per_kg_k)
         elec_wh = params.power_on_w * share * params.dt_s / 3600.0
-        out = PlantStep(heat_wh=heat_j / 3600.0, elec_wh=elec_wh, elec_kwh=elec_wh / 1000.0, served_c=state.temp_c,
-                        duty=share)
+        out = PlantStep(
+            heat_wh=heat_j / 3600.0, elec_wh=elec_wh, elec_kwh=elec_wh / 1000.0, served_c=state.temp_c, duty=share
+        )
         return jaxheat.plants.base.LumpedState(temp_c=temp.astype(jnp.float32)), out
 
     def stored_heat_change_wh(self, params, start, end):
@@ -65,13 +66,21 @@ def test_heater_params_step_with_the_lumped_tank():
     assert isinstance(plant_for(HeaterParams()), LumpedTank)
     params, state = HeaterParams(), init_state(TASKS)
     new, *_ = step(params, state, jnp.array([1, 0, 1]))
-    np.testing.assert_array_equal(np.asarray(new.temp_c),
-                                  np.asarray(transition_temp(params, state.temp_c, jnp.array([1.0, 0.0, 1.0]))))
+    np.testing.assert_array_equal(
+        np.asarray(new.temp_c), np.asarray(transition_temp(params, state.temp_c, jnp.array([1.0, 0.0, 1.0])))
+    )
 
 
 @settings(max_examples=examples(60), deadline=None)
-@given(power=st.floats(500.0, 9000.0), eta=st.floats(0.5, 1.0), price=st.floats(-0.5, 2.0),
-       carbon=st.floats(0.0, 800.0), w_cost=st.floats(0.0, 50.0), w_carbon=st.floats(0.0, 0.01), on=st.integers(0, 1))
+@given(
+    power=st.floats(500.0, 9000.0),
+    eta=st.floats(0.5, 1.0),
+    price=st.floats(-0.5, 2.0),
+    carbon=st.floats(0.0, 800.0),
+    w_cost=st.floats(0.0, 50.0),
+    w_carbon=st.floats(0.0, 0.01),
+    on=st.integers(0, 1),
+)
 def test_the_lumped_tanks_factored_cost_is_the_metered_cost(power, eta, price, carbon, w_cost, w_carbon, on):
     params = HeaterParams(power_on_w=power, eta=eta, w_cost=w_cost, w_carbon=w_carbon)
     state = LumpedTank().init(params, 40.0)
@@ -80,7 +89,8 @@ def test_the_lumped_tanks_factored_cost_is_the_metered_cost(power, eta, price, c
     metered = reward.metered_step_cost(params, out.heat_wh, out.elec_kwh, price, carbon)
     np.testing.assert_allclose(float(factored), float(metered), rtol=1e-5, atol=1e-9)
     assert float(PlantModel.step_cost(LumpedTank(), params, state, price, carbon)) == pytest.approx(
-        float(LumpedTank().step_cost(params, state, price, carbon)), rel=1e-5)
+        float(LumpedTank().step_cost(params, state, price, carbon)), rel=1e-5
+    )
 
 
 def test_a_new_plant_model_steps_and_is_scored_without_editing_the_env():
@@ -100,14 +110,20 @@ def test_a_new_plant_model_steps_and_is_scored_without_editing_the_env():
     # its losses and its half power are not the lumped tank's: the same actions end elsewhere
     lumped = evaluate(Constant(action=1), HeaterParams(mass_kg=80.0), TASKS, with_optimum=False)
     assert np.all(ev["final_temp_c"] < lumped["final_temp_c"] - 1.0)
-    np.testing.assert_allclose(ev["net_heat_wh"], ev["heat_wh"] - (ev["final_temp_c"] - np.asarray(TASKS.t0_c))
-                               * 80.0 * params.cp_j_per_kg_k / 3600.0, rtol=1e-4, atol=1e-2)
+    np.testing.assert_allclose(
+        ev["net_heat_wh"],
+        ev["heat_wh"] - (ev["final_temp_c"] - np.asarray(TASKS.t0_c)) * 80.0 * params.cp_j_per_kg_k / 3600.0,
+        rtol=1e-4,
+        atol=1e-2,
+    )
 
 
 def test_closed_form_controllers_refuse_a_plant_without_it_naming_both():
     params = ConvectiveParams()
     for controller in (Optimal(), LatestStart()):
-        with pytest.raises(ValueError, match=f"{type(controller).__name__} cannot run here.*closed form.*ConvectiveTank"):
+        with pytest.raises(
+            ValueError, match=f"{type(controller).__name__} cannot run here.*closed form.*ConvectiveTank"
+        ):
             evaluate(controller, params, TASKS, with_optimum=False)
     with pytest.raises(ValueError, match="regret's reference Optimal.*with_optimum=False"):
         evaluate(BangBang(), params, TASKS, with_optimum=True)
@@ -128,8 +144,9 @@ def test_checkpoints_saved_before_the_plant_models_resume():
     assert "temp_c" in saved["env_state"]["env_state"]["env_state"]  # the old layout
     runner = checkpoint.restore(Trainer(config, scenario_params(config)).init(), saved)
     tally_state = runner.env_state.env_state
-    np.testing.assert_array_equal(np.asarray(tally_state.env_state.temp_c),
-                                  saved["env_state"]["env_state"]["env_state"]["temp_c"])
+    np.testing.assert_array_equal(
+        np.asarray(tally_state.env_state.temp_c), saved["env_state"]["env_state"]["env_state"]["temp_c"]
+    )
     assert np.all(np.asarray(tally_state.heat_wh) == 0)
     assert jax.tree.structure(runner) == jax.tree.structure(Trainer(config, scenario_params(config)).init())
 

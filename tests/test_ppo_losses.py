@@ -34,8 +34,9 @@ def test_ppo_loss_on_a_tiny_batch_matches_hand_computation():
     old_logp = jnp.log(jnp.array([0.25, 0.8]))  # ratio 2.0 (clipped to 1.2) and 1.0
     adv = jnp.array([1.0, -1.0])  # normalised: [1, -1] (std 1)
     values, old_values, returns = jnp.array([1.0, 0.0]), jnp.array([0.0, 0.0]), jnp.array([1.0, 1.0])
-    loss, parts = ppo_loss(logits, values, actions, old_logp, old_values, adv, returns,
-                           clip_eps=0.2, vf_coef=0.5, ent_coef=0.0)
+    loss, parts = ppo_loss(
+        logits, values, actions, old_logp, old_values, adv, returns, clip_eps=0.2, vf_coef=0.5, ent_coef=0.0
+    )
     # surrogate: min(2*1, 1.2*1) = 1.2 ; min(1*-1, 1*-1) = -1 ; mean = 0.1 ; loss = -0.1
     assert float(parts["policy_loss"]) == pytest.approx(-0.1, abs=1e-5)
     # value: v0 clipped to 0.2 -> max(0, 0.64)=0.64 ; v1: max(1, 1)=1 ; 0.5*mean = 0.41

@@ -46,12 +46,19 @@ def test_the_adding_a_scenario_block_registers_a_scenario_the_command_line_evalu
     from jaxheat import scenarios
     from jaxheat.apps.cli import main
 
-    code = re.search(r"## Adding a scenario, a controller, a feature set or a tank model\n.*?```python\n(.*?)```", README.read_text(),
-                     re.S).group(1)
+    code = re.search(
+        r"## Adding a scenario, a controller, a feature set or a tank model\n.*?```python\n(.*?)```",
+        README.read_text(),
+        re.S,
+    ).group(1)
     try:
         exec(compile(code, "README.md", "exec"), {})
-        assert main(["evaluate", "--scenario", "small", "--controller", "latest-start", "--n-tasks", "16",
-                     "--no-progress"]) == 0
+        assert (
+            main(
+                ["evaluate", "--scenario", "small", "--controller", "latest-start", "--n-tasks", "16", "--no-progress"]
+            )
+            == 0
+        )
         assert "16 small-tank tasks" in capsys.readouterr().out
     finally:
         scenarios.unregister("small")
@@ -100,7 +107,9 @@ def test_your_own_tank_step_3_scores_a_home_tank_on_home_tasks(tmp_path, capsys)
 def test_the_stratified_block_runs_and_prints_what_the_readme_says():
     text = README.read_text()
     code = re.search(r"## Tanks that stratify, and heat pumps\n.*?```python\n(.*?)```", text, re.S).group(1)
-    printed = re.search(r"## Tanks that stratify, and heat pumps\n.*?```\n\nprints\n\n((?:    [^\n]*\n)+)", text, re.S).group(1)
+    printed = re.search(
+        r"## Tanks that stratify, and heat pumps\n.*?```\n\nprints\n\n((?:    [^\n]*\n)+)", text, re.S
+    ).group(1)
     with contextlib.redirect_stdout(io.StringIO()) as out:
         exec(compile(code, "README.md", "exec"), {})
     assert out.getvalue().splitlines() == [line[4:] for line in printed.splitlines()]

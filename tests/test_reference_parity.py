@@ -81,8 +81,9 @@ def test_per_episode_tanks_agree_with_the_reference_given_each_tank(seed):
         tank = info["params"]
         ref_obs, _ = ref.reset(options={"tank": tank})
         ref.temp, ref.target, ref.deadline = float(obs[0]), float(obs[1]), int(obs[3])
-        np.testing.assert_allclose(obs[6], float(jaxheat.HeaterParams(**tank).step_energy_cost / tank["beta_per_c"]),
-                                   rtol=1e-5)
+        np.testing.assert_allclose(
+            obs[6], float(jaxheat.HeaterParams(**tank).step_energy_cost / tank["beta_per_c"]), rtol=1e-5
+        )
         actions = rng.integers(0, 2, int(obs[3]))
         temps = []
         for a in actions:
@@ -97,9 +98,15 @@ def test_per_episode_tanks_agree_with_the_reference_given_each_tank(seed):
     # The same three tanks as one batch of per-episode params in the functional core.
     n, longest = len(episodes), max(len(e[3]) for e in episodes)
     params = HeaterParams(**{k: np.array([e[0][k] for e in episodes], np.float32) for k in episodes[0][0]})
-    state, _ = jaxheat.reset(jax.random.key(0), params, Task(np.array([e[1] for e in episodes]),
-                                                             np.array([e[2] for e in episodes]),
-                                                             np.array([len(e[3]) for e in episodes])))
+    state, _ = jaxheat.reset(
+        jax.random.key(0),
+        params,
+        Task(
+            np.array([e[1] for e in episodes]),
+            np.array([e[2] for e in episodes]),
+            np.array([len(e[3]) for e in episodes]),
+        ),
+    )
     for t in range(longest):
         actions = np.array([e[3][t] if t < len(e[3]) else 0 for e in episodes])
         state, _, _, _, _ = jaxheat.step(params, state, actions)
@@ -120,8 +127,9 @@ def test_a_per_step_ambient_agrees_with_the_reference(phys, task, seed):
         return
     rng = np.random.default_rng(seed)
     actions, ambient = rng.integers(0, 2, deadline), rng.uniform(-30.0, 50.0, deadline).astype(np.float32)
-    ref = ReferenceHeaterEnv(t0_c=t0, target_c=target, deadline_steps=deadline, conditions={"ambient_c": ambient},
-                             **phys)
+    ref = ReferenceHeaterEnv(
+        t0_c=t0, target_c=target, deadline_steps=deadline, conditions={"ambient_c": ambient}, **phys
+    )
     r_obs, _ = ref.reset(seed=0)
     state, c_obs = jaxheat.reset(jax.random.key(0), params, Task(t0, target, deadline, ambient_c=ambient))
     step = jax.jit(jaxheat.step)

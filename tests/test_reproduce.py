@@ -11,10 +11,31 @@ from train.loop import train_run
 def test_reproduce_writes_the_table_figures_and_summary(tmp_path):
     train_run(TINY, tmp_path / "run", progress=False)
     out = tmp_path / "results"
-    assert main(["reproduce", "--checkpoint", str(tmp_path / "run"), "--no-ucb", "--mcts-simulations", "8",
-                 "--out", str(out)]) == 0
-    for name in ("table.md", "table.csv", "README.md", "trajectory.png", "energy_vs_t0.png",
-                 "energy_vs_deadline.png", "energy_vs_target.png", "energy_heatmap.png"):
+    assert (
+        main(
+            [
+                "reproduce",
+                "--checkpoint",
+                str(tmp_path / "run"),
+                "--no-ucb",
+                "--mcts-simulations",
+                "8",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    for name in (
+        "table.md",
+        "table.csv",
+        "README.md",
+        "trajectory.png",
+        "energy_vs_t0.png",
+        "energy_vs_deadline.png",
+        "energy_vs_target.png",
+        "energy_heatmap.png",
+    ):
         assert (out / name).stat().st_size > 0, name
     rows = list(csv.DictReader((out / "table.csv").open()))
     assert len(rows) == 15 * 5  # bang-bang, mctx, latest-start, ppo, optimum on the 15 points
@@ -49,8 +70,13 @@ def test_sweep_figures_mark_missed_targets_and_carry_readable_titles(tmp_path):
     results = {k: evaluate(c, HeaterParams(), tasks) for k, c in named.items()}
     trajectories = {k: evaluate(c, HeaterParams(), TRAJECTORY, trajectory=True) for k, c in named.items()}
     written = figures(tmp_path, results, trajectories, labels) + heatmaps(tmp_path, {"always-off": Constant(0)})
-    assert written == ["trajectory.png", "energy_vs_t0.png", "energy_vs_deadline.png", "energy_vs_target.png",
-                       "energy_heatmap.png"]
+    assert written == [
+        "trajectory.png",
+        "energy_vs_t0.png",
+        "energy_vs_deadline.png",
+        "energy_vs_target.png",
+        "energy_heatmap.png",
+    ]
     assert not results["bang-bang"]["on_target"].any()  # every marker of this controller is drawn hollow
     for name in written:
         assert mpimg.imread(tmp_path / name).std() > 0
@@ -65,12 +91,40 @@ def test_a_plant_scenario_reproduces_its_table_without_regret(tmp_path, name):
 
     from train import PPOConfig
 
-    config = PPOConfig(scenario=name, total_timesteps=2 * 16 * 8, num_envs=16, num_steps=8, num_minibatches=2,
-                       update_epochs=1, chunk_updates=1, eval_tasks=4, eval_every_chunks=1, hidden=(8, 8))
+    config = PPOConfig(
+        scenario=name,
+        total_timesteps=2 * 16 * 8,
+        num_envs=16,
+        num_steps=8,
+        num_minibatches=2,
+        update_epochs=1,
+        chunk_updates=1,
+        eval_tasks=4,
+        eval_every_chunks=1,
+        hidden=(8, 8),
+    )
     train_run(config, tmp_path / "run", progress=False, params=scenarios.make(name).params())
     out = tmp_path / "results"
-    assert main(["reproduce", "--scenario", name, "--checkpoint", str(tmp_path / "run"), "--mcts-simulations", "2",
-                 "--mcts-days", "1", "--mcts-nights", "1", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "reproduce",
+                "--scenario",
+                name,
+                "--checkpoint",
+                str(tmp_path / "run"),
+                "--mcts-simulations",
+                "2",
+                "--mcts-days",
+                "1",
+                "--mcts-nights",
+                "1",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     rows = list(csv.DictReader((out / "table.csv").open()))
     held = {r["controller"]: r for r in rows if r["tasks"].startswith("held-out")}
     assert set(held) == {"baseline", "ppo", "one-node MPC"} and held["baseline"]["net_heat_vs_baseline_pct"] == "0.0"

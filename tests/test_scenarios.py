@@ -35,12 +35,19 @@ def switches_in(source: str, names: set) -> list[str]:
     """Comparisons with, dict keys of and ``.get`` calls on a registered name."""
     found = []
     for node in ast.walk(ast.parse(source)):
-        if isinstance(node, ast.Compare) and (_hits(node.left, names) or any(_hits(c, names) for c in node.comparators)):
+        if isinstance(node, ast.Compare) and (
+            _hits(node.left, names) or any(_hits(c, names) for c in node.comparators)
+        ):
             found.append(f"{node.lineno}: {ast.unparse(node)}")
         elif isinstance(node, ast.Dict) and any(k is not None and _hits(k, names) for k in node.keys):
             found.append(f"{node.lineno}: dict keyed by a name")
-        elif (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == "get"
-              and node.args and _hits(node.args[0], names)):
+        elif (
+            isinstance(node, ast.Call)
+            and isinstance(node.func, ast.Attribute)
+            and node.func.attr == "get"
+            and node.args
+            and _hits(node.args[0], names)
+        ):
             found.append(f"{node.lineno}: {ast.unparse(node)}")
     return found
 
@@ -71,8 +78,10 @@ def test_make_refuses_unknown_names_listing_the_registered_ones():
 
 
 def test_importing_jaxheat_and_the_registry_loads_no_scenario_and_no_jax():
-    code = ("import sys, jaxheat, jaxheat.scenarios as s; s.names(); s.demo_names(); "
-            "print('jax' in sys.modules, any(m.startswith('jaxheat.scenarios.') for m in sys.modules))")
+    code = (
+        "import sys, jaxheat, jaxheat.scenarios as s; s.names(); s.demo_names(); "
+        "print('jax' in sys.modules, any(m.startswith('jaxheat.scenarios.') for m in sys.modules))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     assert out == ["False", "False"]
 
@@ -99,18 +108,33 @@ def run_toy(args, ppo, ppo_note, built):
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     tasks = toy_held_out(32)
-    rows = {name: float(evaluate(c, TOY_PARAMS, tasks, with_optimum=False).summary()["heat_wh_mean"])
-            for name, c in (("ppo", ppo), ("optimum", Optimal()))}
+    rows = {
+        name: float(evaluate(c, TOY_PARAMS, tasks, with_optimum=False).summary()["heat_wh_mean"])
+        for name, c in (("ppo", ppo), ("optimum", Optimal()))
+    }
     (out / "toy.json").write_text(json.dumps(rows))
     return 0
 
 
-TOY = Scenario(name="toy", summary="a toy: a 30 L tank, 8-16 steps", params=lambda: TOY_PARAMS,
-               training_tasks=lambda: TOY_TASKS, held_out_tasks=toy_held_out, tasks_help="{n} toy tasks",
-               ppo=dict(total_timesteps=20_000, num_envs=32, num_steps=16, num_minibatches=2, chunk_updates=10,
-                        eval_tasks=16, hidden=(16, 16)),
-               horizon_steps=16,
-               reproduce=ReproduceSpec(report=run_toy, out_dir="results/toy", mcts_simulations=8))
+TOY = Scenario(
+    name="toy",
+    summary="a toy: a 30 L tank, 8-16 steps",
+    params=lambda: TOY_PARAMS,
+    training_tasks=lambda: TOY_TASKS,
+    held_out_tasks=toy_held_out,
+    tasks_help="{n} toy tasks",
+    ppo=dict(
+        total_timesteps=20_000,
+        num_envs=32,
+        num_steps=16,
+        num_minibatches=2,
+        chunk_updates=10,
+        eval_tasks=16,
+        hidden=(16, 16),
+    ),
+    horizon_steps=16,
+    reproduce=ReproduceSpec(report=run_toy, out_dir="results/toy", mcts_simulations=8),
+)
 
 
 @pytest.fixture
@@ -128,8 +152,23 @@ def test_a_scenario_registered_at_run_time_trains_evaluates_and_reproduces(toy, 
     assert (config.total_timesteps, config.hidden, config.features) == (20_000, (16, 16), "physics")
     assert main(["train", "--scenario", "toy", "--runs-dir", str(tmp_path), "--name", "t", "--no-progress"]) == 0
     assert "on-steps" not in capsys.readouterr().out  # the paper's canonical case is the paper's only
-    assert main(["evaluate", "--scenario", "toy", "--controller", "ppo", "--checkpoint", str(tmp_path / "t"),
-                 "--n-tasks", "8", "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--scenario",
+                "toy",
+                "--controller",
+                "ppo",
+                "--checkpoint",
+                str(tmp_path / "t"),
+                "--n-tasks",
+                "8",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     printed = capsys.readouterr().out
     assert "8 toy tasks" in printed and "regret" in printed
     out = tmp_path / "report"
@@ -140,8 +179,21 @@ def test_a_scenario_registered_at_run_time_trains_evaluates_and_reproduces(toy, 
 
 
 def test_a_scenario_given_as_module_and_name_reaches_the_command_line(tmp_path, capsys):
-    assert main(["evaluate", "--scenario", "tests.test_scenarios:TOY", "--n-tasks", "4", "--controller",
-                 "latest-start", "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--scenario",
+                "tests.test_scenarios:TOY",
+                "--n-tasks",
+                "4",
+                "--controller",
+                "latest-start",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     assert "4 toy tasks" in capsys.readouterr().out
 
 
@@ -180,9 +232,23 @@ def test_every_registered_scenario_builds_its_parts():
 def test_a_policy_is_refused_on_a_scenario_whose_observation_it_does_not_read():
     from tests.corpus.cases import POLICIES
 
-    for policy, scenario, says in (("paper", "tariff", "needs features 'tariff'"),
-                                   ("daily", "paper", "go with scenario 'daily'"),
-                                   ("wide", "daily", "needs features 'daily'")):
+    for policy, scenario, says in (
+        ("paper", "tariff", "needs features 'tariff'"),
+        ("daily", "paper", "go with scenario 'daily'"),
+        ("wide", "daily", "needs features 'daily'"),
+    ):
         with pytest.raises(SystemExit, match=f"cannot run on scenario '{scenario}': its .*{says}"):
-            main(["evaluate", "--scenario", scenario, "--controller", "ppo", "--checkpoint",
-                  str(POLICIES / f"{policy}.msgpack"), "--n-tasks", "2", "--no-progress"])
+            main(
+                [
+                    "evaluate",
+                    "--scenario",
+                    scenario,
+                    "--controller",
+                    "ppo",
+                    "--checkpoint",
+                    str(POLICIES / f"{policy}.msgpack"),
+                    "--n-tasks",
+                    "2",
+                    "--no-progress",
+                ]
+            )

@@ -38,8 +38,9 @@ def test_flat_signals_give_the_paper_results_bit_for_bit():
 def test_signal_arrays_of_one_value_plan_as_the_flat_signal():
     tasks = TaskDistribution().sample(jax.random.key(1), (128,))
     flat = evaluate(Optimal(), HeaterParams(w_cost=1.0), tasks.replace(price=0.3), with_optimum=False)
-    arrays = evaluate(Optimal(), HeaterParams(w_cost=1.0), tasks.replace(price=np.full(90, 0.3, np.float32)),
-                      with_optimum=False)
+    arrays = evaluate(
+        Optimal(), HeaterParams(w_cost=1.0), tasks.replace(price=np.full(90, 0.3, np.float32)), with_optimum=False
+    )
     np.testing.assert_allclose(arrays["episode_return"], flat["episode_return"], atol=2e-5)
 
 
@@ -69,12 +70,15 @@ def test_forecast_appends_the_next_k_steps_of_price_and_carbon_repeating_the_las
     assert jaxheat.observe(HeaterParams(), state).shape == (4,)  # k = 0: the paper's observation
 
 
-@pytest.mark.parametrize("bad, match", [
-    (dict(price=np.array([0.1, np.nan, 0.2, 0.3])), "Task.price must be finite"),
-    (dict(carbon=np.array([1.0, np.inf, 2.0, 3.0])), "Task.carbon must be finite"),
-    (dict(price=np.ones(3)), "Task.price must be a scalar or have a last"),
-    (dict(price=np.ones((3, 10)), t0_c=np.ones(4) * 20), "broadcast"),
-])
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        (dict(price=np.array([0.1, np.nan, 0.2, 0.3])), "Task.price must be finite"),
+        (dict(carbon=np.array([1.0, np.inf, 2.0, 3.0])), "Task.carbon must be finite"),
+        (dict(price=np.ones(3)), "Task.price must be a scalar or have a last"),
+        (dict(price=np.ones((3, 10)), t0_c=np.ones(4) * 20), "broadcast"),
+    ],
+)
 def test_bad_signals_raise_value_errors_naming_the_field(bad, match):
     with pytest.raises(ValueError, match=match):
         evaluate(BangBang(), HeaterParams(), Task(**{**dict(t0_c=20.0, target_c=60.0, deadline_steps=4), **bad}))
@@ -87,18 +91,30 @@ def test_negative_prices_are_allowed_and_paid_for():
     assert float(ev["regret"]) == pytest.approx(0.0, abs=1e-6)
 
 
-@pytest.mark.parametrize("field, value, match", [
-    ("w_cost", -1.0, "w_cost must be >= 0"), ("w_carbon", float("nan"), "w_carbon must be finite"),
-    ("forecast_steps", -1, "forecast_steps must be an integer"), ("forecast_steps", 2.5, "forecast_steps"),
-])
+@pytest.mark.parametrize(
+    "field, value, match",
+    [
+        ("w_cost", -1.0, "w_cost must be >= 0"),
+        ("w_carbon", float("nan"), "w_carbon must be finite"),
+        ("forecast_steps", -1, "forecast_steps must be an integer"),
+        ("forecast_steps", 2.5, "forecast_steps"),
+    ],
+)
 def test_bad_weights_and_forecast_raise_naming_the_field(field, value, match):
     with pytest.raises(ValueError, match=match):
         jaxheat.validate_params(HeaterParams(**{field: value}))
 
 
-signal_params = st.fixed_dictionaries(dict(
-    mass_kg=st.floats(30.0, 300.0), h_w_per_m2_k=st.floats(0.5, 60.0), power_on_w=st.floats(1000.0, 6000.0),
-    w_energy=st.floats(0.0, 2.0), w_cost=st.floats(0.0, 3.0), w_carbon=st.floats(0.0, 1e-3)))
+signal_params = st.fixed_dictionaries(
+    dict(
+        mass_kg=st.floats(30.0, 300.0),
+        h_w_per_m2_k=st.floats(0.5, 60.0),
+        power_on_w=st.floats(1000.0, 6000.0),
+        w_energy=st.floats(0.0, 2.0),
+        w_cost=st.floats(0.0, 3.0),
+        w_carbon=st.floats(0.0, 1e-3),
+    )
+)
 
 
 @settings(max_examples=examples(30), deadline=None)
@@ -108,10 +124,19 @@ def test_core_gym_and_reference_agree_with_signals_and_forecast(phys, deadline, 
     price = rng.normal(0.2, 0.3, deadline + 2).astype(np.float32)
     carbon = rng.uniform(0, 800, deadline + 2).astype(np.float32)
     params = HeaterParams(**phys, forecast_steps=k)
-    ref = ReferenceHeaterEnv(t0_c=20.0, target_c=55.0, deadline_steps=deadline, price=price, carbon=carbon,
-                             forecast_steps=k, **phys)
-    adapter = gymnasium.make("jaxheat/ImmersionHeater-v0", t0_c=20.0, target_c=55.0, deadline_steps=deadline,
-                             price=price, carbon=carbon, forecast_steps=k, **phys)
+    ref = ReferenceHeaterEnv(
+        t0_c=20.0, target_c=55.0, deadline_steps=deadline, price=price, carbon=carbon, forecast_steps=k, **phys
+    )
+    adapter = gymnasium.make(
+        "jaxheat/ImmersionHeater-v0",
+        t0_c=20.0,
+        target_c=55.0,
+        deadline_steps=deadline,
+        price=price,
+        carbon=carbon,
+        forecast_steps=k,
+        **phys,
+    )
     r_obs, _ = ref.reset(seed=0)
     a_obs, _ = adapter.reset(seed=0)
     state, c_obs = jaxheat.reset(jax.random.key(0), params, Task(20.0, 55.0, deadline, price=price, carbon=carbon))
@@ -124,15 +149,22 @@ def test_core_gym_and_reference_agree_with_signals_and_forecast(phys, deadline, 
         state, c_obs, c_rew, c_term, c_info = step(params, state, int(a))
         np.testing.assert_allclose([a_rew, float(c_rew)], r_rew, rtol=1e-5, atol=1e-5)
         for info in (a_info, c_info):
-            np.testing.assert_allclose([float(info["cost"]), float(info["carbon_g"])],
-                                       [r_info["cost"], r_info["carbon_g"]], rtol=1e-5, atol=1e-6)
+            np.testing.assert_allclose(
+                [float(info["cost"]), float(info["carbon_g"])],
+                [r_info["cost"], r_info["carbon_g"]],
+                rtol=1e-5,
+                atol=1e-6,
+            )
         assert r_term == a_term == bool(c_term)
 
 
 def test_gym_draws_signals_from_a_bank_and_takes_them_as_reset_options():
     bank = SignalBank(np.arange(3 * 40, dtype=np.float32).reshape(3, 40))
-    env = gymnasium.make("jaxheat/ImmersionHeater-v0", distribution=TaskDistribution(deadline_steps=(10, 40),
-                                                                                     signals=bank), forecast_steps=2)
+    env = gymnasium.make(
+        "jaxheat/ImmersionHeater-v0",
+        distribution=TaskDistribution(deadline_steps=(10, 40), signals=bank),
+        forecast_steps=2,
+    )
     obs, _ = env.reset(seed=1)
     assert obs.shape == (8,) and env.observation_space.contains(obs)
     assert obs[4] in bank.price[:, 0] and obs[5] == obs[4] + 1
@@ -144,8 +176,9 @@ def test_gym_draws_signals_from_a_bank_and_takes_them_as_reset_options():
 
 def test_vector_env_with_signals_matches_single_envs():
     price = np.random.default_rng(0).uniform(0, 1, 30).astype(np.float32)
-    vec = jaxheat.apps.gym.HeaterVectorEnv(num_envs=3, t0_c=20.0, target_c=50.0, deadline_steps=30, price=price,
-                                      w_cost=1.0, forecast_steps=1)
+    vec = jaxheat.apps.gym.HeaterVectorEnv(
+        num_envs=3, t0_c=20.0, target_c=50.0, deadline_steps=30, price=price, w_cost=1.0, forecast_steps=1
+    )
     obs, _ = vec.reset(seed=0)
     np.testing.assert_allclose(obs[:, 4], price[0])
     obs, reward, *_ = vec.step(np.array([1, 0, 1]))
@@ -185,5 +218,7 @@ def test_cheapest_steps_heats_in_the_cheap_hours_and_matches_latest_start_on_fla
     assert np.all(price[np.nonzero(on[0])[0]] == 0.22) and np.all(ev["on_target"])
     assert np.all(ev["regret"] < 0.01 * np.abs(ev["optimal_return"]))
     flat = TaskDistribution().sample(jax.random.key(2), (64,))
-    np.testing.assert_array_equal(evaluate(CheapestSteps(), HeaterParams(), flat, with_optimum=False)["on_steps"],
-                                  evaluate(LatestStart(), HeaterParams(), flat, with_optimum=False)["on_steps"])
+    np.testing.assert_array_equal(
+        evaluate(CheapestSteps(), HeaterParams(), flat, with_optimum=False)["on_steps"],
+        evaluate(LatestStart(), HeaterParams(), flat, with_optimum=False)["on_steps"],
+    )

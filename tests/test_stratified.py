@@ -28,8 +28,9 @@ from jaxheat.scenarios import paper
 from tests.budget import examples
 
 
-@pytest.mark.parametrize("controller", [BangBang(), pytest.param(PlanWith(Optimal(), HeaterParams()),
-                                                                    marks=pytest.mark.slow, id="optimum")])
+@pytest.mark.parametrize(
+    "controller", [BangBang(), pytest.param(PlanWith(Optimal(), HeaterParams()), marks=pytest.mark.slow, id="optimum")]
+)
 def test_one_node_is_the_lumped_tank_bit_for_bit_on_the_papers_tasks(controller):
     tasks = paper.held_out_tasks()
     lumped = evaluate(controller, HeaterParams(), tasks, with_optimum=False)
@@ -55,20 +56,22 @@ def test_one_node_with_draws_steps_as_the_lumped_tank_bit_for_bit():
             np.testing.assert_array_equal(np.asarray(ib[name]), np.asarray(ia[name]), err_msg=name)
 
 
-tanks = st.fixed_dictionaries(dict(
-    nodes=st.integers(2, 16),
-    mass_kg=st.floats(60.0, 300.0),
-    h_w_per_m2_k=st.floats(0.5, 3.0),
-    height_m=st.floats(0.5, 1.8),
-    power_on_w=st.floats(1500.0, 6000.0),
-    dt_s=st.sampled_from([60.0, 120.0]),
-    ambient_c=st.floats(5.0, 25.0),
-    mains_c=st.floats(5.0, 15.0),
-    lower_element_height=st.floats(0.0, 0.3),
-    upper_element_height=st.one_of(st.none(), st.floats(0.6, 1.0)),
-    sensor_height=st.floats(0.0, 1.0),
-    tap_c=st.sampled_from([0.0, 40.0]),
-))
+tanks = st.fixed_dictionaries(
+    dict(
+        nodes=st.integers(2, 16),
+        mass_kg=st.floats(60.0, 300.0),
+        h_w_per_m2_k=st.floats(0.5, 3.0),
+        height_m=st.floats(0.5, 1.8),
+        power_on_w=st.floats(1500.0, 6000.0),
+        dt_s=st.sampled_from([60.0, 120.0]),
+        ambient_c=st.floats(5.0, 25.0),
+        mains_c=st.floats(5.0, 15.0),
+        lower_element_height=st.floats(0.0, 0.3),
+        upper_element_height=st.one_of(st.none(), st.floats(0.6, 1.0)),
+        sensor_height=st.floats(0.0, 1.0),
+        tap_c=st.sampled_from([0.0, 40.0]),
+    )
+)
 
 
 @settings(max_examples=examples(12), deadline=None)
@@ -76,8 +79,10 @@ tanks = st.fixed_dictionaries(dict(
 def test_the_stratified_tank_agrees_with_the_reference_on_every_step(tank, t0, seed, weather):
     """... also with the ambient as a per-step condition (``weather``, Task.ambient_c)."""
     constants = {k: tank[k] for k in ("mass_kg", "h_w_per_m2_k", "power_on_w", "dt_s", "ambient_c", "mains_c")}
-    shape = {k: tank[k] for k in ("nodes", "height_m", "lower_element_height", "upper_element_height",
-                                  "sensor_height", "tap_c")}
+    shape = {
+        k: tank[k]
+        for k in ("nodes", "height_m", "lower_element_height", "upper_element_height", "sensor_height", "tap_c")
+    }
     params = StratifiedParams(**constants, **shape, continuing=True, max_temp_c=95.0)
     try:
         validate_params(params)
@@ -88,11 +93,21 @@ def test_the_stratified_tank_agrees_with_the_reference_on_every_step(tank, t0, s
     draws = rng.choice([0.0, 0.0, 0.0, 2.0, 8.0, 30.0], size=horizon)  # some larger than a node
     actions = rng.integers(0, 2, horizon)
     conditions = {"ambient_c": rng.uniform(-20.0, 40.0, horizon).astype(np.float32)} if weather else {}
-    ref = ReferenceHeaterEnv(t0_c=t0, target_c=60.0, deadline_steps=horizon, continuing=True, max_temp_c=95.0,
-                             draw_l=draws, plant=ReferenceStratifiedTank(**shape), conditions=conditions, **constants)
+    ref = ReferenceHeaterEnv(
+        t0_c=t0,
+        target_c=60.0,
+        deadline_steps=horizon,
+        continuing=True,
+        max_temp_c=95.0,
+        draw_l=draws,
+        plant=ReferenceStratifiedTank(**shape),
+        conditions=conditions,
+        **constants,
+    )
     ref_obs, _ = ref.reset(seed=0)
-    state, obs = reset(jax.random.key(0), params, Task(t0, 60.0, horizon, draw_l=jnp.asarray(draws, jnp.float32),
-                                                       **conditions))
+    state, obs = reset(
+        jax.random.key(0), params, Task(t0, 60.0, horizon, draw_l=jnp.asarray(draws, jnp.float32), **conditions)
+    )
     np.testing.assert_allclose(np.asarray(obs), ref_obs, atol=1e-4)
     jit_step = jax.jit(step)
     for action in actions:
@@ -131,8 +146,11 @@ def test_heat_in_is_heat_stored_plus_losses_and_a_draw_takes_what_it_serves(tank
     for litres in rng.choice([1.0, 7.0, 30.0, 90.0], size=8):  # no losses: a draw takes the heat it serves
         before = np.asarray(state.node_c, np.float64)
         state, out = model.step(sealed, state, 0, jnp.float32(litres))
-        hot = litres if params.tap_c <= params.mains_c or before[0] <= params.tap_c else \
-            litres * (params.tap_c - params.mains_c) / (before[0] - params.mains_c)
+        hot = (
+            litres
+            if params.tap_c <= params.mains_c or before[0] <= params.tap_c
+            else litres * (params.tap_c - params.mains_c) / (before[0] - params.mains_c)
+        )
         drawn_j = hot * params.cp_j_per_kg_k * (float(out.served_c) - params.mains_c)
         stored_j = float(np.sum(np.asarray(state.node_c, np.float64) - before)) * node_j_per_k
         assert abs(stored_j + drawn_j) <= 2e-5 * node_j_per_k * params.nodes + 1e-5 * abs(drawn_j)
@@ -146,8 +164,9 @@ def test_inversion_mixing_conserves_heat_and_leaves_no_inversion():
     np.testing.assert_allclose(mixed.sum(-1), np.asarray(profiles).sum(-1), rtol=1e-5)
     stable = jnp.sort(profiles, axis=-1)[:, ::-1]
     np.testing.assert_allclose(np.asarray(mix_inversions(stable)), np.asarray(stable), rtol=1e-6)
-    np.testing.assert_allclose(np.asarray(mix_inversions(jnp.array([50.0, 40.0, 60.0, 30.0, 35.0]))),
-                               [50.0, 50.0, 50.0, 32.5, 32.5])
+    np.testing.assert_allclose(
+        np.asarray(mix_inversions(jnp.array([50.0, 40.0, 60.0, 30.0, 35.0]))), [50.0, 50.0, 50.0, 32.5, 32.5]
+    )
 
 
 def test_a_draw_of_one_node_moves_the_profile_up_one_node_and_serves_the_top():
@@ -162,8 +181,9 @@ def test_a_draw_of_one_node_moves_the_profile_up_one_node_and_serves_the_top():
 def test_a_cold_front_reaches_the_outlet_only_after_the_tank_has_been_drawn():
     """A hot, stratified tank serves hot water for most of its volume, where the lumped
     tank's outlet cools from the first litre: the reason the models' comfort differs."""
-    params = validate_params(StratifiedParams(mass_kg=150.0, nodes=12, h_w_per_m2_k=2.0 / 1.5, dt_s=60.0,
-                                              continuing=True))
+    params = validate_params(
+        StratifiedParams(mass_kg=150.0, nodes=12, h_w_per_m2_k=2.0 / 1.5, dt_s=60.0, continuing=True)
+    )
     draws = jnp.full(12, 10.0)  # 120 litres, 80% of the tank, at 10 L/min
     task = Task(t0_c=60.0, target_c=60.0, deadline_steps=12, draw_l=draws)
     state = init_state(task, params)
@@ -180,8 +200,9 @@ def test_a_cold_front_reaches_the_outlet_only_after_the_tank_has_been_drawn():
 
 
 def test_the_upper_element_has_priority_when_the_top_is_cold():
-    params = validate_params(StratifiedParams(mass_kg=150.0, nodes=12, upper_element_height=0.8, dt_s=60.0,
-                                              power_on_w=3000.0))
+    params = validate_params(
+        StratifiedParams(mass_kg=150.0, nodes=12, upper_element_height=0.8, dt_s=60.0, power_on_w=3000.0)
+    )
     state = init_state(Task(t0_c=20.0, target_c=60.0, deadline_steps=30), params)
     for _ in range(30):
         state, *_ = step(params, state, 1)
@@ -191,8 +212,9 @@ def test_the_upper_element_has_priority_when_the_top_is_cold():
 
 
 def test_a_thermostat_on_the_stratified_tank_reads_its_sensor():
-    params = validate_params(StratifiedParams(mass_kg=150.0, h_w_per_m2_k=2.0 / 1.5, power_on_w=3000.0, dt_s=60.0,
-                                              continuing=True))
+    params = validate_params(
+        StratifiedParams(mass_kg=150.0, h_w_per_m2_k=2.0 / 1.5, power_on_w=3000.0, dt_s=60.0, continuing=True)
+    )
     draws = jnp.zeros(720).at[420:432].set(10.0)
     tasks = Task(t0_c=55.0, target_c=60.0, deadline_steps=720, draw_l=draws)
     ev = evaluate(Thermostat(setpoint_c=60.0, deadband_c=5.0), params, tasks, with_optimum=False)
@@ -200,13 +222,16 @@ def test_a_thermostat_on_the_stratified_tank_reads_its_sensor():
     assert 50.0 < float(ev.metrics["final_temp_c"]) <= 62.0
 
 
-@pytest.mark.parametrize("field, value, message", [
-    ("nodes", 0, r"StratifiedParams.nodes must be an integer in \[1, 64\]"),
-    ("sensor_height", 1.5, r"StratifiedParams.sensor_height must be a share of the tank's height in \[0, 1\]"),
-    ("height_m", -1.0, r"StratifiedParams.height_m must be > 0 m"),
-    ("upper_element_height", 0.1, r"upper_element_height 0.1 puts the upper element in the lower element's node"),
-    ("upper_off_c", 30.0, r"StratifiedParams.upper_off_c must be >= upper_on_below_c"),
-])
+@pytest.mark.parametrize(
+    "field, value, message",
+    [
+        ("nodes", 0, r"StratifiedParams.nodes must be an integer in \[1, 64\]"),
+        ("sensor_height", 1.5, r"StratifiedParams.sensor_height must be a share of the tank's height in \[0, 1\]"),
+        ("height_m", -1.0, r"StratifiedParams.height_m must be > 0 m"),
+        ("upper_element_height", 0.1, r"upper_element_height 0.1 puts the upper element in the lower element's node"),
+        ("upper_off_c", 30.0, r"StratifiedParams.upper_off_c must be >= upper_on_below_c"),
+    ],
+)
 def test_bad_stratified_fields_are_refused_by_name(field, value, message):
     with pytest.raises(ValueError, match=message):
         validate_params(StratifiedParams(**{field: value}))
@@ -220,6 +245,9 @@ def test_too_many_nodes_for_the_step_is_refused_with_the_remedy():
 def test_mcts_with_a_closed_form_rollout_is_refused_with_what_runs_instead():
     from jaxheat.controllers.mcts import MctsPlanner
 
-    with pytest.raises(ValueError, match=r"MctsPlanner cannot run here.*StratifiedTank \(for its rollout leaf, "
-                                         r"LatestStart\); a 'random' or 'zero' leaf"):
+    with pytest.raises(
+        ValueError,
+        match=r"MctsPlanner cannot run here.*StratifiedTank \(for its rollout leaf, "
+        r"LatestStart\); a 'random' or 'zero' leaf",
+    ):
         evaluate(MctsPlanner.create(), StratifiedParams(), Task(40.0, 60.0, 4), with_optimum=False)

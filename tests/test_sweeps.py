@@ -34,7 +34,9 @@ def test_grid_over_task_and_params_fields_evaluates_in_one_call():
     tasks, params, coords = grid(t0_c="10:30:10", mass_kg=[40.0, 80.0])
     ev = evaluate(Optimal(), params, tasks)
     assert ev["heat_wh"].shape == (3, 2)
-    assert np.all(ev["heat_wh"][0] >= ev["heat_wh"][2]) and ev["heat_wh"][0, 1] > ev["heat_wh"][2, 1]  # colder start: more heat
+    assert (
+        np.all(ev["heat_wh"][0] >= ev["heat_wh"][2]) and ev["heat_wh"][0, 1] > ev["heat_wh"][2, 1]
+    )  # colder start: more heat
     assert np.all(ev["heat_wh"][:, 1] > ev["heat_wh"][:, 0])  # a heavier tank needs more heat
     with pytest.raises(ValueError, match="unknown sweep field"):
         grid(masss=[1.0])

@@ -10,8 +10,17 @@ from jaxheat.policy.deploy import NumpyPolicy, export_policy
 from train import PPOConfig, checkpoint, make_train
 from train.loop import train_run
 
-TINY = PPOConfig(total_timesteps=3 * 2 * 32 * 8, num_envs=32, num_steps=8, num_minibatches=4,
-                 update_epochs=2, chunk_updates=2, eval_tasks=16, eval_every_chunks=2, hidden=(16, 16))
+TINY = PPOConfig(
+    total_timesteps=3 * 2 * 32 * 8,
+    num_envs=32,
+    num_steps=8,
+    num_minibatches=4,
+    update_epochs=2,
+    chunk_updates=2,
+    eval_tasks=16,
+    eval_every_chunks=2,
+    hidden=(16, 16),
+)
 
 
 def leaves(tree):
@@ -100,8 +109,15 @@ def test_exported_numpy_policy_acts_exactly_like_the_jax_policy(tmp_path):
     steps = traj["action"].shape[1]
     temps = traj["temp_c"][:, :steps]
     steps_left = np.asarray(tasks.deadline_steps)[:, None] - np.arange(steps)[None]
-    obs = np.stack([temps, np.broadcast_to(np.asarray(tasks.target_c)[:, None], temps.shape),
-                    np.full(temps.shape, 20.0), steps_left.astype(np.float32)], -1).astype(np.float32)
+    obs = np.stack(
+        [
+            temps,
+            np.broadcast_to(np.asarray(tasks.target_c)[:, None], temps.shape),
+            np.full(temps.shape, 20.0),
+            steps_left.astype(np.float32),
+        ],
+        -1,
+    ).astype(np.float32)
     valid = traj["valid"].astype(bool)
     np.testing.assert_array_equal(numpy_policy.act(obs)[valid], traj["action"][valid])
     assert numpy_policy.act(obs[0, 0]) in (0, 1)
@@ -123,7 +139,9 @@ def test_loaded_critic_is_in_return_units_not_training_units(tmp_path):
     state, _ = jaxheat.reset(jax.random.key(0), jaxheat.HeaterParams(), jaxheat.Task())
     module = policy._module()
     raw = module.apply(policy.network, jaxheat.observe(jaxheat.HeaterParams(), state), method=module.value)
-    np.testing.assert_allclose(float(policy.value(jaxheat.HeaterParams(), state)), float(raw) / TINY.reward_scale, rtol=1e-6)
+    np.testing.assert_allclose(
+        float(policy.value(jaxheat.HeaterParams(), state)), float(raw) / TINY.reward_scale, rtol=1e-6
+    )
 
 
 @pytest.mark.slow  # test budget

@@ -7,15 +7,50 @@ from jaxheat.apps.cli import main
 from jaxheat.policy.deploy import NumpyPolicy
 from train import checkpoint
 
-TINY_FLAGS = ["--total-timesteps", "384", "--num-envs", "32", "--num-steps", "8", "--num-minibatches", "4",
-              "--update-epochs", "2", "--chunk-updates", "2", "--eval-tasks", "16", "--eval-every-chunks", "2",
-              "--hidden", "16,16", "--no-progress"]
+TINY_FLAGS = [
+    "--total-timesteps",
+    "384",
+    "--num-envs",
+    "32",
+    "--num-steps",
+    "8",
+    "--num-minibatches",
+    "4",
+    "--update-epochs",
+    "2",
+    "--chunk-updates",
+    "2",
+    "--eval-tasks",
+    "16",
+    "--eval-every-chunks",
+    "2",
+    "--hidden",
+    "16,16",
+    "--no-progress",
+]
 
 
 def test_train_export_and_evaluate_from_the_command_line(tmp_path, capsys):
     runs = str(tmp_path / "runs")
-    assert main(["train", *TINY_FLAGS, "--runs-dir", runs, "--name", "a", "--seed", "3",
-                 "--param", "mass_kg=80", "--features", "raw"]) == 0
+    assert (
+        main(
+            [
+                "train",
+                *TINY_FLAGS,
+                "--runs-dir",
+                runs,
+                "--name",
+                "a",
+                "--seed",
+                "3",
+                "--param",
+                "mass_kg=80",
+                "--features",
+                "raw",
+            ]
+        )
+        == 0
+    )
     out = capsys.readouterr().out
     assert "seed 3: held-out regret" in out
     meta, _ = checkpoint.read(tmp_path / "runs" / "a")
@@ -42,8 +77,17 @@ def test_resume_keeps_the_tank_it_started_with(tmp_path):
     from train.config import PPOConfig
     from train.loop import train_run
 
-    config = PPOConfig(total_timesteps=384, num_envs=32, num_steps=8, num_minibatches=4, update_epochs=2,
-                       chunk_updates=2, eval_tasks=16, eval_every_chunks=2, hidden=(16, 16))
+    config = PPOConfig(
+        total_timesteps=384,
+        num_envs=32,
+        num_steps=8,
+        num_minibatches=4,
+        update_epochs=2,
+        chunk_updates=2,
+        eval_tasks=16,
+        eval_every_chunks=2,
+        hidden=(16, 16),
+    )
     train_run(config, tmp_path / "run", progress=False, params=jaxheat.HeaterParams(mass_kg=80.0), stop_after_chunks=1)
     assert main(["train", "--resume", str(tmp_path / "run"), "--no-progress"]) == 0
     meta, _ = checkpoint.read(tmp_path / "run")
@@ -52,12 +96,15 @@ def test_resume_keeps_the_tank_it_started_with(tmp_path):
         main(["train", "--resume", str(tmp_path / "run"), "--param", "mass_kg=50"])
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["train", "--features", "fourier"], "--features (PPOConfig.features) must be one of raw, physics"),
-    (["train", "--num-envs", "0"], "num_envs"),
-    (["train", "--param", "eta=2"], "eta"),
-    (["train", "--resume", "no/such/run"], "no/such/run"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["train", "--features", "fourier"], "--features (PPOConfig.features) must be one of raw, physics"),
+        (["train", "--num-envs", "0"], "num_envs"),
+        (["train", "--param", "eta=2"], "eta"),
+        (["train", "--resume", "no/such/run"], "no/such/run"),
+    ],
+)
 def test_bad_train_command_lines_exit_with_a_clear_error(argv, message, capsys):
     with pytest.raises(SystemExit) as exit_info:
         main(argv)

@@ -15,19 +15,62 @@ from train import checkpoint
 from train.config import PPOConfig
 from train.loop import TrainingDiverged, train_run
 
-TINY = PPOConfig(total_timesteps=3 * 2 * 32 * 8, num_envs=32, num_steps=8, num_minibatches=4, update_epochs=2,
-                 chunk_updates=2, eval_tasks=16, eval_every_chunks=2, hidden=(16, 16))
-TINY_FLAGS = ["--total-timesteps", "1536", "--num-envs", "32", "--num-steps", "8", "--num-minibatches", "4",
-              "--update-epochs", "2", "--chunk-updates", "2", "--eval-tasks", "16", "--eval-every-chunks", "2",
-              "--hidden", "16,16", "--no-progress"]
+TINY = PPOConfig(
+    total_timesteps=3 * 2 * 32 * 8,
+    num_envs=32,
+    num_steps=8,
+    num_minibatches=4,
+    update_epochs=2,
+    chunk_updates=2,
+    eval_tasks=16,
+    eval_every_chunks=2,
+    hidden=(16, 16),
+)
+TINY_FLAGS = [
+    "--total-timesteps",
+    "1536",
+    "--num-envs",
+    "32",
+    "--num-steps",
+    "8",
+    "--num-minibatches",
+    "4",
+    "--update-epochs",
+    "2",
+    "--chunk-updates",
+    "2",
+    "--eval-tasks",
+    "16",
+    "--eval-every-chunks",
+    "2",
+    "--hidden",
+    "16,16",
+    "--no-progress",
+]
 
 
-@pytest.mark.parametrize("field, value", [
-    ("ent_coef", float("nan")), ("vf_coef", float("inf")), ("max_grad_norm", -1.0), ("reward_scale", 0.0),
-    ("num_envs", 2.5), ("num_envs", True), ("anneal_lr", "maybe"), ("anneal_lr", 1.5), ("hidden", "64,x"),
-    ("hidden", []), ("obs_scale", (1.0, 0.0, 1.0, 1.0)), ("obs_center", (1.0, 2.0)), ("seed", -1),
-    ("learning_rate", "fast"), ("gae_lambda", 1.5), ("features", 3), ("total_timesteps", [5]),
-])
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("ent_coef", float("nan")),
+        ("vf_coef", float("inf")),
+        ("max_grad_norm", -1.0),
+        ("reward_scale", 0.0),
+        ("num_envs", 2.5),
+        ("num_envs", True),
+        ("anneal_lr", "maybe"),
+        ("anneal_lr", 1.5),
+        ("hidden", "64,x"),
+        ("hidden", []),
+        ("obs_scale", (1.0, 0.0, 1.0, 1.0)),
+        ("obs_center", (1.0, 2.0)),
+        ("seed", -1),
+        ("learning_rate", "fast"),
+        ("gae_lambda", 1.5),
+        ("features", 3),
+        ("total_timesteps", [5]),
+    ],
+)
 def test_config_refuses_values_that_cannot_train_naming_the_field(field, value):
     with pytest.raises(ValueError, match=f"PPOConfig.{field} must be"):
         PPOConfig(**{field: value})
@@ -52,14 +95,17 @@ def test_config_file_values_are_checked_like_flags(tmp_path):
         PPOConfig.from_file(path)
 
 
-@pytest.mark.parametrize("flags, message", [
-    (["--ent-coef", "nan"], "--ent-coef (PPOConfig.ent_coef) must be a finite number >= 0, got 'nan'"),
-    (["--vf-coef", "inf"], "--vf-coef"),
-    (["--max-grad-norm", "-1"], "--max-grad-norm"),
-    (["--reward-scale", "0"], "--reward-scale"),
-    (["--num-envs", "2.5"], "--num-envs (PPOConfig.num_envs) must be an integer"),
-    (["--anneal-lr", "maybe"], "--anneal-lr (PPOConfig.anneal_lr) must be true or false"),
-])
+@pytest.mark.parametrize(
+    "flags, message",
+    [
+        (["--ent-coef", "nan"], "--ent-coef (PPOConfig.ent_coef) must be a finite number >= 0, got 'nan'"),
+        (["--vf-coef", "inf"], "--vf-coef"),
+        (["--max-grad-norm", "-1"], "--max-grad-norm"),
+        (["--reward-scale", "0"], "--reward-scale"),
+        (["--num-envs", "2.5"], "--num-envs (PPOConfig.num_envs) must be an integer"),
+        (["--anneal-lr", "maybe"], "--anneal-lr (PPOConfig.anneal_lr) must be true or false"),
+    ],
+)
 def test_train_flags_that_cannot_train_exit_before_training(tmp_path, flags, message):
     with pytest.raises(SystemExit) as exit_info:
         main(["train", "--runs-dir", str(tmp_path), *flags])
@@ -71,8 +117,11 @@ def test_training_stops_at_the_first_non_finite_loss_and_keeps_the_last_good_che
     # lr 1 with gradients left unclipped and rewards scaled by 1e19: the value loss overflows
     # in the third chunk (deterministic for this seed).
     config = PPOConfig(**{**TINY.to_dict(), "reward_scale": 1e19, "learning_rate": 1.0, "max_grad_norm": 1e30})
-    with pytest.raises(TrainingDiverged, match=r"value_loss \(seed index 0\) became non-finite at update 6; "
-                                               r"the last good checkpoint \(update 4\) is kept"):
+    with pytest.raises(
+        TrainingDiverged,
+        match=r"value_loss \(seed index 0\) became non-finite at update 6; "
+        r"the last good checkpoint \(update 4\) is kept",
+    ):
         train_run(config, tmp_path / "run", progress=False)
     meta, state = checkpoint.read(tmp_path / "run")
     assert meta["update"] == 4 and not meta["finished"]
@@ -83,16 +132,26 @@ def test_training_stops_at_the_first_non_finite_loss_and_keeps_the_last_good_che
 
 def test_a_locked_run_folder_is_refused_by_another_process(tmp_path):
     run = tmp_path / "runs" / "same"
-    holder = subprocess.Popen([sys.executable, "-c", f"""
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            f"""
 import time
 from jaxheat.core.io import folder_lock
 with folder_lock({str(run)!r}):
     print("locked", flush=True)
     time.sleep(60)
-"""], stdout=subprocess.PIPE, text=True)
+""",
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert holder.stdout.readline().strip() == "locked"
-        with pytest.raises(SystemExit, match=f"error: run folder {run} is in use by another process \\(pid {holder.pid}\\)"):
+        with pytest.raises(
+            SystemExit, match=f"error: run folder {run} is in use by another process \\(pid {holder.pid}\\)"
+        ):
             main(["train", *TINY_FLAGS, "--runs-dir", str(tmp_path / "runs"), "--name", "same"])
     finally:
         holder.kill()
@@ -146,7 +205,9 @@ def test_format_1_checkpoints_still_load(tmp_path):
     old = tmp_path / "old.msgpack"
     old.write_bytes(msgpack.packb({"meta": json.dumps(meta), "state": payload["state"]}, use_bin_type=True))
     new_policy, old_policy = checkpoint.load_policy(file), checkpoint.load_policy(old)
-    for x, y in zip(__import__("jax").tree.leaves(new_policy.network), __import__("jax").tree.leaves(old_policy.network)):
+    for x, y in zip(
+        __import__("jax").tree.leaves(new_policy.network), __import__("jax").tree.leaves(old_policy.network)
+    ):
         np.testing.assert_array_equal(x, y)
 
 
@@ -162,7 +223,9 @@ def test_no_temp_files_are_left_and_stale_ones_are_cleared(tmp_path):
 def test_resume_refuses_flags_that_differ_from_the_run_naming_them(tmp_path, capsys):
     run = tmp_path / "runs" / "a"
     train_run(TINY, run, progress=False, stop_after_chunks=1)
-    with pytest.raises(SystemExit, match=r"--num-envs '64' \(the run has 32\).*--learning-rate '0.01' \(the run has 0.001\) differ"):
+    with pytest.raises(
+        SystemExit, match=r"--num-envs '64' \(the run has 32\).*--learning-rate '0.01' \(the run has 0.001\) differ"
+    ):
         main(["train", "--resume", str(run), "--num-envs", "64", "--learning-rate", "0.01"])
     with pytest.raises(SystemExit, match="--param and --param-file cannot change the tank"):
         main(["train", "--resume", str(run), "--param", "mass_kg=80"])
@@ -206,18 +269,37 @@ def test_multi_seed_results_are_labelled_by_seed_index_and_evaluate_picks_one(tm
     assert main(["train", *TINY_FLAGS, "--runs-dir", str(runs), "--name", "m", "--num-seeds", "2"]) == 0
     out = capsys.readouterr().out
     assert "seed 0, seed index 0:" in out and "seed 0, seed index 1:" in out and "--seed-index 0..1" in out
-    assert main(["evaluate", "--controller", "ppo", "--checkpoint", str(runs / "m"), "--seed-index", "1",
-                 "--n-tasks", "4"]) == 0
+    assert (
+        main(
+            ["evaluate", "--controller", "ppo", "--checkpoint", str(runs / "m"), "--seed-index", "1", "--n-tasks", "4"]
+        )
+        == 0
+    )
     with pytest.raises(SystemExit, match="seed_index must be in \\[0, 2\\)"):
-        main(["evaluate", "--controller", "ppo", "--checkpoint", str(runs / "m"), "--seed-index", "2", "--n-tasks", "4"])
+        main(
+            ["evaluate", "--controller", "ppo", "--checkpoint", str(runs / "m"), "--seed-index", "2", "--n-tasks", "4"]
+        )
 
 
 def test_an_absurd_step_count_is_a_range_error_and_leaves_no_run_folder(tmp_path):
     with pytest.raises(SystemExit, match=r"--total-timesteps \(PPOConfig.total_timesteps\) must be an integer in"):
         main(["train", "--runs-dir", str(tmp_path), "--total-timesteps", "1e20"])
     with pytest.raises(SystemExit, match="more than the 2,147,483,647 the optimiser counts"):
-        main(["train", "--runs-dir", str(tmp_path), "--total-timesteps", "1e12", "--num-envs", "1", "--num-steps", "1",
-              "--num-minibatches", "1"])
+        main(
+            [
+                "train",
+                "--runs-dir",
+                str(tmp_path),
+                "--total-timesteps",
+                "1e12",
+                "--num-envs",
+                "1",
+                "--num-steps",
+                "1",
+                "--num-minibatches",
+                "1",
+            ]
+        )
     assert not any(tmp_path.iterdir())
 
 

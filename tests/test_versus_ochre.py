@@ -28,21 +28,27 @@ def reference():
 
 
 def cases(reference):
-    return {"standard day": vs.standard_day_case(reference["standard day|litres"]), "VDI week": vs.vdi_week_case(),
-            "bath": vs.bath_day_case()}
+    return {
+        "standard day": vs.standard_day_case(reference["standard day|litres"]),
+        "VDI week": vs.vdi_week_case(),
+        "bath": vs.bath_day_case(),
+    }
 
 
 # the fast tier: the standard day on the 12-node resistance tank and the heat pump; the rest with -m slow
 FAST = (("standard day", "resistance", 12), ("standard day", "heat-pump", 12))
 
 
-@pytest.mark.parametrize("case_name, model, nodes", [
-    pytest.param(*key, marks=() if key in FAST else pytest.mark.slow) for key in MEASURED])
+@pytest.mark.parametrize(
+    "case_name, model, nodes", [pytest.param(*key, marks=() if key in FAST else pytest.mark.slow) for key in MEASURED]
+)
 def test_agreement_with_ochre_is_as_measured(reference, case_name, model, nodes):
     case = cases(reference)[case_name]
     key = f"{case_name}|{model}|{nodes}"
-    theirs = {field: reference[f"{key}|{field}"].astype(np.float64) for field in
-              ("power_kw", "outlet_c", "delivered_w", "mean_c")}
+    theirs = {
+        field: reference[f"{key}|{field}"].astype(np.float64)
+        for field in ("power_kw", "outlet_c", "delivered_w", "mean_c")
+    }
     assert len(theirs["power_kw"]) == len(case.litres)
     figures = vs.agreement(case, vs.run_ours(case, model, nodes), theirs)
     for name, measured in MEASURED[(case_name, model, nodes)].items():
@@ -51,7 +57,10 @@ def test_agreement_with_ochre_is_as_measured(reference, case_name, model, nodes)
 
 def test_the_targets_met_are_the_ones_reported(reference):
     """Every figure meets its target but the bath day's energy at 12 nodes (docs/plants.md says why)."""
-    unmet = [(case, model, nodes, name) for (case, model, nodes), figures in MEASURED.items()
-             for name, value in figures.items()
-             if abs(value) > vs.target(name, model)]
+    unmet = [
+        (case, model, nodes, name)
+        for (case, model, nodes), figures in MEASURED.items()
+        for name, value in figures.items()
+        if abs(value) > vs.target(name, model)
+    ]
     assert unmet == [("bath", "resistance", 12, "energy_pct")]

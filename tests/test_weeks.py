@@ -32,9 +32,11 @@ def test_information_picks_the_features_that_read_it_and_refuses_what_cannot():
 
 def test_the_weeks_table_says_what_each_controller_knew_and_matches_its_comfort():
     params, tasks = daily.weeks_params(), daily.held_out_households(1)
-    named = {"thermostat": controllers.Thermostat(60.0, 5.0),
-             "just-in-time (oracle)": controllers.Informed(controllers.JustInTime(), "oracle"),
-             "just-in-time": controllers.JustInTime()}
+    named = {
+        "thermostat": controllers.Thermostat(60.0, 5.0),
+        "just-in-time (oracle)": controllers.Informed(controllers.JustInTime(), "oracle"),
+        "just-in-time": controllers.JustInTime(),
+    }
     rows, results = score_weeks(named, params, tasks, with_optimum=False)
     row = {r["controller"]: r for r in rows}
     assert [row[n]["knows"] for n in named] == ["present", "oracle", "history"]
@@ -48,12 +50,42 @@ def test_the_weeks_table_says_what_each_controller_knew_and_matches_its_comfort(
 
 
 def test_evaluate_runs_two_real_weeks_on_the_past_alone_and_refuses_a_policy_of_other_information(tmp_path, capsys):
-    assert main(["evaluate", "--scenario", "weeks", "--controller", "just-in-time", "--tasks", "households:1",
-                 "--no-optimum", "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--scenario",
+                "weeks",
+                "--controller",
+                "just-in-time",
+                "--tasks",
+                "households:1",
+                "--no-optimum",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     out = capsys.readouterr().out
     assert "what it knew of the draws: the past draws only (history)" in out
-    assert main(["evaluate", "--scenario", "weeks", "--controller", "just-in-time", "--information", "oracle",
-                 "--tasks", "week:4:W", "--no-optimum", "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--scenario",
+                "weeks",
+                "--controller",
+                "just-in-time",
+                "--information",
+                "oracle",
+                "--tasks",
+                "week:4:W",
+                "--no-optimum",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     assert "the task's own draws ahead (oracle: a bound)" in capsys.readouterr().out
     with pytest.raises(SystemExit, match="--information history: HeaterParams.draw_information 'history' needs"):
         main(["evaluate", "--scenario", "paper", "--controller", "bang-bang", "--information", "history"])

@@ -45,8 +45,13 @@ def test_tally_without_on_steps_keeps_only_the_return():
 
 def test_auto_reset_restarts_exactly_the_ended_episodes_in_the_same_step():
     def reset(key, params):
-        state = init_state(Task(t0_c=jax.random.uniform(key, (2,), minval=30.0, maxval=40.0), target_c=jnp.full(2, 60.0),
-                                deadline_steps=jnp.array([1, 3], jnp.int32)))
+        state = init_state(
+            Task(
+                t0_c=jax.random.uniform(key, (2,), minval=30.0, maxval=40.0),
+                target_c=jnp.full(2, 60.0),
+                deadline_steps=jnp.array([1, 3], jnp.int32),
+            )
+        )
         return state, observe(params, state)
 
     wrapped = auto_reset(reset, step)

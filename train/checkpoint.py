@@ -45,8 +45,14 @@ class CheckpointError(ValueError):
 
 
 def versions() -> dict[str, str]:
-    return {"jaxheat": __version__, "jax": jax.__version__, "flax": flax.__version__,
-            "optax": optax.__version__, "numpy": np.__version__, "python": platform.python_version()}
+    return {
+        "jaxheat": __version__,
+        "jax": jax.__version__,
+        "flax": flax.__version__,
+        "optax": optax.__version__,
+        "numpy": np.__version__,
+        "python": platform.python_version(),
+    }
 
 
 def checkpoint_file(path: str | Path) -> Path:
@@ -55,8 +61,9 @@ def checkpoint_file(path: str | Path) -> Path:
     if path.is_dir():
         path = path / CHECKPOINT_NAME
     if not path.is_file():
-        raise CheckpointError(f"no checkpoint at {path} (expected a run folder from `jaxheat train` "
-                              f"or its {CHECKPOINT_NAME})")
+        raise CheckpointError(
+            f"no checkpoint at {path} (expected a run folder from `jaxheat train` or its {CHECKPOINT_NAME})"
+        )
     return path
 
 
@@ -64,8 +71,10 @@ def run_folder(path: str | Path) -> Path:
     """The run folder of a run folder or of its ``checkpoint.msgpack`` (what ``--resume`` takes)."""
     file = checkpoint_file(path)
     if file.name != CHECKPOINT_NAME:
-        raise CheckpointError(f"--resume takes a run folder or its {CHECKPOINT_NAME}, got {path}; "
-                              f"a run continues in the folder it was started in")
+        raise CheckpointError(
+            f"--resume takes a run folder or its {CHECKPOINT_NAME}, got {path}; "
+            f"a run continues in the folder it was started in"
+        )
     return file.parent
 
 
@@ -73,8 +82,9 @@ def save(path: str | Path, state: Any, meta: dict) -> None:
     """Serialise ``state`` (a pytree of arrays) with ``meta`` into one file, atomically."""
     state_bytes = serialization.msgpack_serialize(serialization.to_state_dict(jax.device_get(state)))
     meta_text = json.dumps(dict(meta, format=FORMAT, versions=versions()))
-    payload = msgpack.packb({"meta": meta_text, "state": state_bytes, "sha256": _digest(meta_text, state_bytes)},
-                            use_bin_type=True)
+    payload = msgpack.packb(
+        {"meta": meta_text, "state": state_bytes, "sha256": _digest(meta_text, state_bytes)}, use_bin_type=True
+    )
     atomic_write_bytes(Path(path), payload)
 
 
@@ -118,8 +128,10 @@ def restore(template: Any, state_dict: dict, file: str | Path = "checkpoint") ->
         raise CheckpointError(f"checkpoint {file} does not match this config ({type(err).__name__}: {err})") from None
     for saved, want in zip(jax.tree.leaves(restored), jax.tree.leaves(template)):
         if np.shape(saved) != np.shape(want):
-            raise CheckpointError(f"checkpoint {file} does not match this config: array of shape "
-                                  f"{np.shape(saved)} where {np.shape(want)} was expected")
+            raise CheckpointError(
+                f"checkpoint {file} does not match this config: array of shape "
+                f"{np.shape(saved)} where {np.shape(want)} was expected"
+            )
     return restored
 
 

@@ -22,7 +22,12 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
     """Shows each flag's default, except where there is none to show."""
 
     def _get_help_string(self, action):
-        if action.default is None or action.default is False or action.default is argparse.SUPPRESS or "(default" in (action.help or ""):
+        if (
+            action.default is None
+            or action.default is False
+            or action.default is argparse.SUPPRESS
+            or "(default" in (action.help or "")
+        ):
             return action.help
         return super()._get_help_string(action)
 
@@ -32,30 +37,55 @@ def _flag(name: str) -> str:
 
 
 def add_train_parser(sub) -> None:
-    p = sub.add_parser("train", help="train PPO in pure JAX (progress bar, metrics.csv, checkpoints)",
-                       description="Train PPO in pure JAX. Every PPOConfig field is a flag; values are checked "
-                                   "before training starts.", formatter_class=HelpFormatter)
+    p = sub.add_parser(
+        "train",
+        help="train PPO in pure JAX (progress bar, metrics.csv, checkpoints)",
+        description="Train PPO in pure JAX. Every PPOConfig field is a flag; values are checked "
+        "before training starts.",
+        formatter_class=HelpFormatter,
+    )
     p.add_argument("--config", help="JSON file of PPOConfig fields (flags override it)")
     p.add_argument("--name", default=None, help="run name (default: ppo-seed<seed>)")
     p.add_argument("--runs-dir", default="runs", help="parent folder of run folders")
-    p.add_argument("--resume", metavar="RUN_DIR",
-                   help="continue an interrupted run (its folder or its checkpoint.msgpack) with its own config; "
-                        "other flags must be left out or agree with it")
+    p.add_argument(
+        "--resume",
+        metavar="RUN_DIR",
+        help="continue an interrupted run (its folder or its checkpoint.msgpack) with its own config; "
+        "other flags must be left out or agree with it",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--param", action="append", metavar="NAME=VALUE",
-                   help="train for another tank (with --tanks wide: the dt and reward weights of the drawn tanks): "
-                        "override a HeaterParams field (repeatable)")
-    p.add_argument("--param-file", metavar="JSON",
-                   help="HeaterParams fields from a JSON file, e.g. the tank.json of `jaxheat identify` "
-                        "(--param overrides it)")
+    p.add_argument(
+        "--param",
+        action="append",
+        metavar="NAME=VALUE",
+        help="train for another tank (with --tanks wide: the dt and reward weights of the drawn tanks): "
+        "override a HeaterParams field (repeatable)",
+    )
+    p.add_argument(
+        "--param-file",
+        metavar="JSON",
+        help="HeaterParams fields from a JSON file, e.g. the tank.json of `jaxheat identify` (--param overrides it)",
+    )
     recipes = recipe_defaults()
     for field in dataclasses.fields(PPOConfig):
         spec = SPECS[field.name]
-        metavar = ("BOOL" if spec.kind is bool else "A,B,..." if isinstance(spec.kind, tuple)
-                   else "{" + ",".join(spec.choices) + "}" if spec.choices else None)
+        metavar = (
+            "BOOL"
+            if spec.kind is bool
+            else "A,B,..."
+            if isinstance(spec.kind, tuple)
+            else "{" + ",".join(spec.choices) + "}"
+            if spec.choices
+            else None
+        )
         # Strings here; PPOConfig checks and converts every field in one place (train.config.parse_field).
-        p.add_argument(_flag(field.name), type=str, default=None, metavar=metavar,
-                       help=f"{spec.help}; {spec.allowed()} (default {recipes[field.name]})")
+        p.add_argument(
+            _flag(field.name),
+            type=str,
+            default=None,
+            metavar=metavar,
+            help=f"{spec.help}; {spec.allowed()} (default {recipes[field.name]})",
+        )
     p.set_defaults(func=cmd_train)
 
 
@@ -105,7 +135,7 @@ def _with_flag_names(message: str) -> str:
     """``PPOConfig.num_envs must ...`` -> ``--num-envs (PPOConfig.num_envs) must ...``."""
     for name in SPECS:
         if message.startswith(f"PPOConfig.{name} "):
-            return f"{_flag(name)} (PPOConfig.{name}) " + message[len(f"PPOConfig.{name} "):]
+            return f"{_flag(name)} (PPOConfig.{name}) " + message[len(f"PPOConfig.{name} ") :]
     return message
 
 
@@ -121,14 +151,20 @@ def _check_resume_flags(args, config: PPOConfig, params, run_dir: Path) -> None:
         raise ValueError(
             f"--resume continues {run_dir} with its own config, but "
             + ", ".join(f"{_flag(n)} {given[n]!r} (the run has {getattr(config, n)!r})" for n in differ)
-            + " differ; leave those flags out, or start a new run with another --name")
+            + " differ; leave those flags out, or start a new run with another --name"
+        )
     if args.param or args.param_file:
-        asked = (scenario_params(config, args.param_file, args.param) if args.param_file
-                 else params_from_overrides(args.param, base=params))
+        asked = (
+            scenario_params(config, args.param_file, args.param)
+            if args.param_file
+            else params_from_overrides(args.param, base=params)
+        )
         if asked != params:
             given = ", ".join([*(["--param-file " + args.param_file] if args.param_file else []), *(args.param or [])])
-            raise ValueError("--param and --param-file cannot change the tank of a run being resumed; it keeps the one "
-                             f"it started with ({given} differ from {run_dir}'s params)")
+            raise ValueError(
+                "--param and --param-file cannot change the tank of a run being resumed; it keeps the one "
+                f"it started with ({given} differ from {run_dir}'s params)"
+            )
     if args.name is not None:
         raise ValueError("--name names a new run; --resume continues the run in its own folder, so leave --name out")
 
@@ -136,8 +172,10 @@ def _check_resume_flags(args, config: PPOConfig, params, run_dir: Path) -> None:
 def check_run_name(name: str) -> str:
     """A run name is one folder inside --runs-dir: no path separators, not '.' or '..'."""
     if not name or name in (".", "..") or any(sep in name for sep in ("/", "\\")) or name != name.strip():
-        raise ValueError(f"--name must be a plain folder name inside --runs-dir (no '/', '\\', '.' or '..'), "
-                         f"got {name!r}; use --runs-dir to train elsewhere")
+        raise ValueError(
+            f"--name must be a plain folder name inside --runs-dir (no '/', '\\', '.' or '..'), "
+            f"got {name!r}; use --runs-dir to train elsewhere"
+        )
     return name
 
 
@@ -157,8 +195,12 @@ def cmd_train(args) -> int:
             config = config_from_args(args)
             params = scenario_params(config, args.param_file, args.param)
             run_dir = Path(args.runs_dir) / check_run_name(args.name or f"ppo-seed{config.seed}")
-            rounded = (f" ({config.total_timesteps:,} asked, rounded up to whole chunks of "
-                       f"{config.chunk_updates * config.batch_size:,})" if config.env_steps != config.total_timesteps else "")
+            rounded = (
+                f" ({config.total_timesteps:,} asked, rounded up to whole chunks of "
+                f"{config.chunk_updates * config.batch_size:,})"
+                if config.env_steps != config.total_timesteps
+                else ""
+            )
             print(f"training {config.env_steps:,} env steps per seed{rounded} into {run_dir}")
         final = train_run(config, run_dir, resume=bool(args.resume), progress=not args.no_progress, params=params)
     except (ValueError, FileExistsError, FolderInUse) as err:
@@ -170,26 +212,37 @@ def cmd_train(args) -> int:
     for s in final["seeds"]:
         label = f"seed {config.seed}" if config.num_seeds == 1 else f"seed {config.seed}, seed index {s['seed_index']}"
         scenario = scenarios.make(config.scenario)
-        tail = (f"T0=20, target 60, D=30..90 on-steps {s['canonical_on_steps']}" if s["canonical_on_steps"] else
-                f"{100 * s['regret_share']:.2f}% of the optimum's mean |return| on the held-out "
-                f"{scenario.held_out_label}" if s["regret_share"] is not None else
-                f"no regret: the exact optimum does not solve this plant (held-out {scenario.held_out_label})")
+        tail = (
+            f"T0=20, target 60, D=30..90 on-steps {s['canonical_on_steps']}"
+            if s["canonical_on_steps"]
+            else f"{100 * s['regret_share']:.2f}% of the optimum's mean |return| on the held-out "
+            f"{scenario.held_out_label}"
+            if s["regret_share"] is not None
+            else f"no regret: the exact optimum does not solve this plant (held-out {scenario.held_out_label})"
+        )
         regret = "n/a" if s["regret_mean"] is None else f"{s['regret_mean']:.4f}"
-        service = (f"{s['cold_l_mean']:.2f} L below 45 C per task" if scenario.continuing else
-                   f"on_target {s['on_target_rate']:.3f}")  # a continuing day has no target to end on
-        print(f"{label}: held-out regret {regret}, {service}, "
-              f"heat {s['heat_wh_mean']:.0f} Wh; {tail}")
+        service = (
+            f"{s['cold_l_mean']:.2f} L below 45 C per task"
+            if scenario.continuing
+            else f"on_target {s['on_target_rate']:.3f}"
+        )  # a continuing day has no target to end on
+        print(f"{label}: held-out regret {regret}, {service}, heat {s['heat_wh_mean']:.0f} Wh; {tail}")
     if config.num_seeds > 1:
         print(f"evaluate or export one seed with --seed-index 0..{config.num_seeds - 1}")
-    print(f"{final['env_steps']:,} env steps in {final['wall_s']:.1f} s of training (and "
-          f"{final.get('optimum_s', 0.0):.1f} s scoring the exact optimum on the held-out tasks, once); "
-          f"checkpoint and metrics in {run_dir}")
+    print(
+        f"{final['env_steps']:,} env steps in {final['wall_s']:.1f} s of training (and "
+        f"{final.get('optimum_s', 0.0):.1f} s scoring the exact optimum on the held-out tasks, once); "
+        f"checkpoint and metrics in {run_dir}"
+    )
     return 0
 
 
 def add_export_parser(sub) -> None:
-    p = sub.add_parser("export", help="write a trained policy as plain arrays (.npz) for jaxheat.policy.deploy",
-                       formatter_class=HelpFormatter)
+    p = sub.add_parser(
+        "export",
+        help="write a trained policy as plain arrays (.npz) for jaxheat.policy.deploy",
+        formatter_class=HelpFormatter,
+    )
     p.add_argument("--checkpoint", required=True, help="run folder or checkpoint file")
     p.add_argument("--out", required=True, help="output .npz path")
     p.add_argument("--seed-index", type=int, default=0, help="which seed of a multi-seed run")
@@ -211,8 +264,9 @@ def cmd_export(args) -> int:
 
 def main(argv=None) -> int:
     """``python -m train``: the ``jaxheat train`` command on its own."""
-    parser = argparse.ArgumentParser(prog="python -m", description="Train PPO in pure JAX.",
-                                     formatter_class=HelpFormatter)  # usage: python -m train
+    parser = argparse.ArgumentParser(
+        prog="python -m", description="Train PPO in pure JAX.", formatter_class=HelpFormatter
+    )  # usage: python -m train
     sub = parser.add_subparsers(dest="command")
     add_train_parser(sub)
     args = parser.parse_args(["train", *(sys.argv[1:] if argv is None else argv)])

@@ -64,8 +64,9 @@ MAX_TIMESTEPS = 10**13  # env steps per seed (years of this machine's time), bey
 MAX_UPDATES = 2**31 - 1  # the optimiser counts updates in int32
 
 SPECS: dict[str, Spec] = {
-    "total_timesteps": Spec(int, "env steps per seed; run in whole chunks of updates (the real number is printed)", 1,
-                            MAX_TIMESTEPS),
+    "total_timesteps": Spec(
+        int, "env steps per seed; run in whole chunks of updates (the real number is printed)", 1, MAX_TIMESTEPS
+    ),
     "num_envs": Spec(int, "parallel envs", 1, 2**20),
     "num_steps": Spec(int, "rollout length per env per update", 1, 10_000),
     "update_epochs": Spec(int, "passes over each batch", 1, 1_000),
@@ -78,28 +79,46 @@ SPECS: dict[str, Spec] = {
     "clip_eps": Spec(float, "PPO ratio clip", 0, 1, open_lo=True),
     "ent_coef": Spec(float, "entropy bonus weight", 0, math.inf),
     "vf_coef": Spec(float, "value-loss weight", 0, math.inf),
-    "reward_scale": Spec(float, "reward multiplier for the critic (rewards are ~1e-2 per step)", 0, math.inf, open_lo=True),
+    "reward_scale": Spec(
+        float, "reward multiplier for the critic (rewards are ~1e-2 per step)", 0, math.inf, open_lo=True
+    ),
     "hidden": Spec((int,), "hidden layer widths, e.g. 64,64", 1, 65_536),
-    "obs_center": Spec((float,), "observation normalisation (obs - center) / scale: center of T, target, Ta, steps left",
-                       length=4),
+    "obs_center": Spec(
+        (float,), "observation normalisation (obs - center) / scale: center of T, target, Ta, steps left", length=4
+    ),
     "obs_scale": Spec((float,), "scale of T, target, Ta, steps left (> 0)", 0, math.inf, open_lo=True, length=4),
-    "features": Spec(str, "network inputs (jaxheat.policy.features); auto: the scenario's (tank with --tanks wide)",
-                     choices=feature_set_names() + ("auto",)),
-    "information": Spec(str, "what the policy knows of the draws: oracle (the task's own draws ahead: a bound), history "
-                             "(the past only: the last 24 h and a week ago in half hours) or forecast (a forecaster's "
-                             "draws ahead from the past alone); it picks the features' variant that reads it; auto: "
-                             "what the features read", choices=("auto",) + DRAW_INFORMATION),
-    "scenario": Spec(str, "what the run trains on: a registered scenario (`jaxheat scenarios` lists them) or "
-                          "package.module:NAME"),
-    "shaping": Spec(str, "reward shaping for the learner: none, or heat (add Phi(s') - Phi(s) with Phi = -beta*|heat "
-                         "still needed|, the terminal penalty if nothing more were heated: the same optimal policy, "
-                         "a signal at every step on long horizons), or draws (continuing days: add gamma*Phi(s') - "
-                         "Phi(s) with Phi = -30 L * w_comfort * the just-in-time shortfall, degC the tank lacks for the "
-                         "draws ahead), or stored (the same with the shortfall of the heat stored now, no heating "
-                         "counted before the draws); auto: the scenario's", choices=("auto",) + SHAPINGS),
-    "tanks": Spec(str, "tank of each episode: paper (the one tank of the params) or wide (a tank drawn per env at "
-                       "every reset from jaxheat.TankDistribution()); the scenario's first by default",
-                  choices=scenarios.tank_set_names()),
+    "features": Spec(
+        str,
+        "network inputs (jaxheat.policy.features); auto: the scenario's (tank with --tanks wide)",
+        choices=feature_set_names() + ("auto",),
+    ),
+    "information": Spec(
+        str,
+        "what the policy knows of the draws: oracle (the task's own draws ahead: a bound), history "
+        "(the past only: the last 24 h and a week ago in half hours) or forecast (a forecaster's "
+        "draws ahead from the past alone); it picks the features' variant that reads it; auto: "
+        "what the features read",
+        choices=("auto",) + DRAW_INFORMATION,
+    ),
+    "scenario": Spec(
+        str, "what the run trains on: a registered scenario (`jaxheat scenarios` lists them) or package.module:NAME"
+    ),
+    "shaping": Spec(
+        str,
+        "reward shaping for the learner: none, or heat (add Phi(s') - Phi(s) with Phi = -beta*|heat "
+        "still needed|, the terminal penalty if nothing more were heated: the same optimal policy, "
+        "a signal at every step on long horizons), or draws (continuing days: add gamma*Phi(s') - "
+        "Phi(s) with Phi = -30 L * w_comfort * the just-in-time shortfall, degC the tank lacks for the "
+        "draws ahead), or stored (the same with the shortfall of the heat stored now, no heating "
+        "counted before the draws); auto: the scenario's",
+        choices=("auto",) + SHAPINGS,
+    ),
+    "tanks": Spec(
+        str,
+        "tank of each episode: paper (the one tank of the params) or wide (a tank drawn per env at "
+        "every reset from jaxheat.TankDistribution()); the scenario's first by default",
+        choices=scenarios.tank_set_names(),
+    ),
     "chunk_updates": Spec(int, "updates per jitted chunk (progress, checkpoints)", 1),
     "eval_tasks": Spec(int, "held-out tasks of the periodic evaluation", 1, 1_000_000),
     "eval_every_chunks": Spec(int, "evaluate every this many chunks", 1),
@@ -167,10 +186,34 @@ NOT_GIVEN: Any = _NotGiven()
 
 # The recipe when the scenario sets nothing (the paper's: its README numbers come from it).
 BASE_DEFAULTS: dict[str, Any] = dict(
-    total_timesteps=5_000_000, num_envs=256, num_steps=32, update_epochs=4, num_minibatches=8, learning_rate=1e-3,
-    anneal_lr=True, max_grad_norm=0.5, gamma=1.0, gae_lambda=0.99, clip_eps=0.2, ent_coef=0.001, vf_coef=0.5,
-    reward_scale=10.0, hidden=(64, 64), obs_center=OBS_CENTER, obs_scale=OBS_SCALE, features="auto", information="auto", scenario="paper",
-    shaping="auto", tanks=None, chunk_updates=20, eval_tasks=1000, eval_every_chunks=5, seed=0, num_seeds=1)
+    total_timesteps=5_000_000,
+    num_envs=256,
+    num_steps=32,
+    update_epochs=4,
+    num_minibatches=8,
+    learning_rate=1e-3,
+    anneal_lr=True,
+    max_grad_norm=0.5,
+    gamma=1.0,
+    gae_lambda=0.99,
+    clip_eps=0.2,
+    ent_coef=0.001,
+    vf_coef=0.5,
+    reward_scale=10.0,
+    hidden=(64, 64),
+    obs_center=OBS_CENTER,
+    obs_scale=OBS_SCALE,
+    features="auto",
+    information="auto",
+    scenario="paper",
+    shaping="auto",
+    tanks=None,
+    chunk_updates=20,
+    eval_tasks=1000,
+    eval_every_chunks=5,
+    seed=0,
+    num_seeds=1,
+)
 
 
 def scenario_defaults(scenario: str = "paper", tanks: str | None = None) -> dict:
@@ -218,7 +261,9 @@ class PPOConfig:
     num_seeds: int = NOT_GIVEN
 
     def __post_init__(self):
-        given = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if getattr(self, f.name) is not NOT_GIVEN}
+        given = {
+            f.name: getattr(self, f.name) for f in dataclasses.fields(self) if getattr(self, f.name) is not NOT_GIVEN
+        }
         scenario_name = parse_field("scenario", given.get("scenario", BASE_DEFAULTS["scenario"]))
         try:
             scenario = scenarios.make(scenario_name)
@@ -237,12 +282,15 @@ class PPOConfig:
         self._resolve_information()
         self._check_scenario(scenario)
         if self.batch_size % self.num_minibatches:
-            raise ValueError(f"PPOConfig.num_minibatches ({self.num_minibatches}) must divide num_envs*num_steps "
-                             f"({self.batch_size})")
+            raise ValueError(
+                f"PPOConfig.num_minibatches ({self.num_minibatches}) must divide num_envs*num_steps ({self.batch_size})"
+            )
         if self.num_updates * self.update_epochs * self.num_minibatches > MAX_UPDATES:
-            raise ValueError(f"PPOConfig.total_timesteps {self.total_timesteps:,} needs {self.num_updates:,} updates of "
-                             f"{self.batch_size:,} steps, {self.update_epochs * self.num_minibatches} optimiser steps "
-                             f"each: more than the {MAX_UPDATES:,} the optimiser counts; use fewer steps or more envs")
+            raise ValueError(
+                f"PPOConfig.total_timesteps {self.total_timesteps:,} needs {self.num_updates:,} updates of "
+                f"{self.batch_size:,} steps, {self.update_epochs * self.num_minibatches} optimiser steps "
+                f"each: more than the {MAX_UPDATES:,} the optimiser counts; use fewer steps or more envs"
+            )
 
     def _resolve_information(self) -> None:
         """``information`` picks the features' variant that reads it (``daily`` under history:
@@ -262,15 +310,21 @@ class PPOConfig:
             raise ValueError(f"PPOConfig.{err}") from None
         params = scenario.params()
         if self.shaping == "heat" and params.continuing:
-            raise ValueError(f"PPOConfig.shaping 'heat' is for deadline tasks; scenario {scenario.name!r} is a "
-                             f"continuing day: use draws or none")
+            raise ValueError(
+                f"PPOConfig.shaping 'heat' is for deadline tasks; scenario {scenario.name!r} is a "
+                f"continuing day: use draws or none"
+            )
         if self.shaping in ("draws", "stored") and not (params.continuing and params.draw_forecast_bins):
-            raise ValueError(f"PPOConfig.shaping {self.shaping!r} needs a continuing day with a draw forecast; scenario "
-                             f"{scenario.name!r} has none: use heat or none")
+            raise ValueError(
+                f"PPOConfig.shaping {self.shaping!r} needs a continuing day with a draw forecast; scenario "
+                f"{scenario.name!r} has none: use heat or none"
+            )
         if params.continuing and self.gamma >= 1.0:
-            raise ValueError(f"PPOConfig.gamma must be < 1 for scenario {scenario.name!r}: its days are truncated, "
-                             f"not ended, so the return is bootstrapped (its recipe uses "
-                             f"{scenario.ppo_defaults().get('gamma', 'a discount')})")
+            raise ValueError(
+                f"PPOConfig.gamma must be < 1 for scenario {scenario.name!r}: its days are truncated, "
+                f"not ended, so the return is bootstrapped (its recipe uses "
+                f"{scenario.ppo_defaults().get('gamma', 'a discount')})"
+            )
 
     @property
     def batch_size(self) -> int:

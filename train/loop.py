@@ -30,8 +30,17 @@ EVAL_SEED = 10_007  # held-out tanks: a key the training never uses (the +1 of t
 # One row per update and seed. seed_index: which seed of the run (0 unless --num-seeds);
 # wall_s: training seconds at the end of the update's chunk, summed over resumes; the
 # eval_* columns are filled in the last row of every evaluated chunk.
-CSV_FIELDS = ("update", "env_steps", "seed_index", "wall_s", "steps_per_s", *METRIC_NAMES,
-              "eval_regret", "eval_on_target", "eval_heat_wh")
+CSV_FIELDS = (
+    "update",
+    "env_steps",
+    "seed_index",
+    "wall_s",
+    "steps_per_s",
+    *METRIC_NAMES,
+    "eval_regret",
+    "eval_on_target",
+    "eval_heat_wh",
+)
 LOSS_NAMES = ("policy_loss", "value_loss", "entropy")
 
 
@@ -60,27 +69,47 @@ def has_optimum(params: HeaterParams) -> bool:
     return True
 
 
-def evaluate_policy(network, config: PPOConfig, params: HeaterParams, tasks: Task,
-                    eval_params: HeaterParams | None = None, optimum: Evaluation | None = None) -> dict:
+def evaluate_policy(
+    network,
+    config: PPOConfig,
+    params: HeaterParams,
+    tasks: Task,
+    eval_params: HeaterParams | None = None,
+    optimum: Evaluation | None = None,
+) -> dict:
     """Greedy-policy metrics on held-out tasks (on ``eval_params``, default ``params``; against
     ``optimum``, the optimum's Evaluation there, computed if not given) and on the paper's
     canonical case (on ``params``)."""
     policy = PPOPolicy.from_config(network, config, params)
     eval_params = params if eval_params is None else eval_params
-    summary = evaluate(policy, eval_params, tasks, optimum=optimum,
-                       with_optimum=True if optimum is not None else has_optimum(eval_params)).summary()
+    summary = evaluate(
+        policy,
+        eval_params,
+        tasks,
+        optimum=optimum,
+        with_optimum=True if optimum is not None else has_optimum(eval_params),
+    ).summary()
     regret = summary.get("regret_mean")  # None on a plant the optimum cannot solve
     canonical_tasks = scenarios.make(config.scenario).canonical_tasks
     if canonical_tasks is None:  # the paper's canonical case is the paper scenario's
-        return dict(regret_mean=regret, on_target_rate=summary["on_target_rate"],
-                    heat_wh_mean=summary["heat_wh_mean"], excess_heat_wh_mean=summary.get("excess_heat_wh_mean"),
-                    regret_share=regret / max(abs(float(np.mean(optimum["episode_return"]))), 1e-12)
-                    if optimum is not None else None, cold_l_mean=summary["cold_l_mean"],
-                    canonical_on_steps=[], canonical_on_target=[])
+        return dict(
+            regret_mean=regret,
+            on_target_rate=summary["on_target_rate"],
+            heat_wh_mean=summary["heat_wh_mean"],
+            excess_heat_wh_mean=summary.get("excess_heat_wh_mean"),
+            regret_share=regret / max(abs(float(np.mean(optimum["episode_return"]))), 1e-12)
+            if optimum is not None
+            else None,
+            cold_l_mean=summary["cold_l_mean"],
+            canonical_on_steps=[],
+            canonical_on_target=[],
+        )
     canonical = evaluate(policy, params, canonical_tasks(), with_optimum=False)
     return dict(
-        regret_mean=regret, on_target_rate=summary["on_target_rate"],
-        heat_wh_mean=summary["heat_wh_mean"], excess_heat_wh_mean=summary.get("excess_heat_wh_mean"),
+        regret_mean=regret,
+        on_target_rate=summary["on_target_rate"],
+        heat_wh_mean=summary["heat_wh_mean"],
+        excess_heat_wh_mean=summary.get("excess_heat_wh_mean"),
         canonical_on_steps=[int(x) for x in canonical["on_steps"]],
         canonical_on_target=[bool(x) for x in canonical["on_target"]],
     )
@@ -142,8 +171,14 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
     write_table(path, rows, CSV_FIELDS)
 
 
-def train_run(config: PPOConfig, run_dir: str | Path, resume: bool = False, progress: bool = True,
-              params: HeaterParams = HeaterParams(), stop_after_chunks: int | None = None) -> dict:
+def train_run(
+    config: PPOConfig,
+    run_dir: str | Path,
+    resume: bool = False,
+    progress: bool = True,
+    params: HeaterParams = HeaterParams(),
+    stop_after_chunks: int | None = None,
+) -> dict:
     """Train (or continue) the run in ``run_dir``; returns the final evaluation summary.
 
     The folder is locked for the whole call (:func:`jaxheat.core.io.folder_lock`): a second
@@ -166,8 +201,9 @@ def train_run(config: PPOConfig, run_dir: str | Path, resume: bool = False, prog
         raise
 
 
-def _train_locked(config: PPOConfig, run_dir: Path, resume: bool, progress: bool, params: HeaterParams,
-                  stop_after_chunks: int | None) -> dict:
+def _train_locked(
+    config: PPOConfig, run_dir: Path, resume: bool, progress: bool, params: HeaterParams, stop_after_chunks: int | None
+) -> dict:
     from tqdm.auto import tqdm
 
     ckpt = run_dir / checkpoint.CHECKPOINT_NAME
@@ -178,10 +214,14 @@ def _train_locked(config: PPOConfig, run_dir: Path, resume: bool, progress: bool
         meta, state_dict = checkpoint.read(run_dir)
         differ = config.differences(checkpoint.config_of(meta, ckpt))
         if differ:
-            raise ValueError(f"{run_dir} was started with another config ({', '.join(differ)} differ); "
-                             f"resume it with its own config, or start a new run")
+            raise ValueError(
+                f"{run_dir} was started with another config ({', '.join(differ)} differ); "
+                f"resume it with its own config, or start a new run"
+            )
         if checkpoint.params_of(meta, ckpt) != params:
-            raise ValueError(f"{run_dir} was started for another tank (its params differ); resume it with its own params")
+            raise ValueError(
+                f"{run_dir} was started for another tank (its params differ); resume it with its own params"
+            )
         runner = checkpoint.restore(runner, state_dict, ckpt)
         rows = _read_csv(run_dir / "metrics.csv", int(meta["update"]))
     elif ckpt.exists():
@@ -197,15 +237,26 @@ def _train_locked(config: PPOConfig, run_dir: Path, resume: bool, progress: bool
     optimum_s = time.time() - scoring_started
 
     def evaluations():
-        return [evaluate_policy(net, config, params, eval_tasks, eval_params, optimum) for net in trainer.networks(runner)]
+        return [
+            evaluate_policy(net, config, params, eval_tasks, eval_params, optimum) for net in trainer.networks(runner)
+        ]
 
     done_updates = int(np.ravel(jax.device_get(runner.update))[0])
     if done_updates % config.chunk_updates:
-        raise checkpoint.CheckpointError(f"checkpoint at update {done_updates} is not on a chunk boundary of {config.chunk_updates}")
+        raise checkpoint.CheckpointError(
+            f"checkpoint at update {done_updates} is not on a chunk boundary of {config.chunk_updates}"
+        )
     first_chunk = done_updates // config.chunk_updates
     total_updates = config.num_chunks * config.chunk_updates
-    bar = tqdm(total=total_updates * config.batch_size, initial=done_updates * config.batch_size, unit="step",
-               unit_scale=True, disable=not progress, desc=run_dir.name, dynamic_ncols=True)
+    bar = tqdm(
+        total=total_updates * config.batch_size,
+        initial=done_updates * config.batch_size,
+        unit="step",
+        unit_scale=True,
+        disable=not progress,
+        desc=run_dir.name,
+        dynamic_ncols=True,
+    )
     start = time.time()
     chunks_run = 0
     try:
@@ -217,11 +268,14 @@ def _train_locked(config: PPOConfig, run_dir: Path, resume: bool, progress: bool
             update = (chunk + 1) * config.chunk_updates
             bad = _first_non_finite(metrics, trainer.networks(runner), chunk * config.chunk_updates + 1)
             if bad is not None:
-                kept = (f"the last good checkpoint (update {chunk * config.chunk_updates}) is kept in {run_dir}"
-                        if chunk > 0 else "no checkpoint was saved")
+                kept = (
+                    f"the last good checkpoint (update {chunk * config.chunk_updates}) is kept in {run_dir}"
+                    if chunk > 0
+                    else "no checkpoint was saved"
+                )
                 raise TrainingDiverged(
-                    f"training diverged: {bad}; {kept}. "
-                    f"Try a lower --learning-rate, --reward-scale or --max-grad-norm")
+                    f"training diverged: {bad}; {kept}. Try a lower --learning-rate, --reward-scale or --max-grad-norm"
+                )
             evals = None
             if (chunk + 1) % config.eval_every_chunks == 0 or chunk + 1 == config.num_chunks:
                 evals = evaluations()
@@ -231,25 +285,53 @@ def _train_locked(config: PPOConfig, run_dir: Path, resume: bool, progress: bool
                 u = chunk * config.chunk_updates + i + 1
                 for s in range(config.num_seeds):
                     m = {k: np.asarray(v).reshape(config.num_seeds, -1)[s] for k, v in metrics.items()}
-                    row = dict(update=u, env_steps=u * config.batch_size, seed_index=s, wall_s=wall_s,
-                               steps_per_s=steps_per_s, **{k: float(m[k][i]) for k in METRIC_NAMES},
-                               eval_regret="", eval_on_target="", eval_heat_wh="")
+                    row = dict(
+                        update=u,
+                        env_steps=u * config.batch_size,
+                        seed_index=s,
+                        wall_s=wall_s,
+                        steps_per_s=steps_per_s,
+                        **{k: float(m[k][i]) for k in METRIC_NAMES},
+                        eval_regret="",
+                        eval_on_target="",
+                        eval_heat_wh="",
+                    )
                     if evals is not None and u == update:
                         regret = evals[s]["regret_mean"]
-                        row.update(eval_regret="" if regret is None else regret, eval_on_target=evals[s]["on_target_rate"],
-                                   eval_heat_wh=evals[s]["heat_wh_mean"])
+                        row.update(
+                            eval_regret="" if regret is None else regret,
+                            eval_on_target=evals[s]["on_target_rate"],
+                            eval_heat_wh=evals[s]["heat_wh_mean"],
+                        )
                     rows.append(row)
             _write_csv(run_dir / "metrics.csv", rows)
-            checkpoint.save(ckpt, runner, dict(update=update, config=config.to_dict(),
-                                               params=dataclasses.asdict(params), params_class=params_class_name(type(params)),
-                                               finished=chunk + 1 == config.num_chunks))
+            checkpoint.save(
+                ckpt,
+                runner,
+                dict(
+                    update=update,
+                    config=config.to_dict(),
+                    params=dataclasses.asdict(params),
+                    params_class=params_class_name(type(params)),
+                    finished=chunk + 1 == config.num_chunks,
+                ),
+            )
             # The episodes that ended in this chunk (seed index 0): a long episode may end in
             # none of a chunk's single updates, so the last update alone often has none.
-            ended = [r for r in rows[-config.chunk_updates * config.num_seeds:] if r["seed_index"] == 0 and r["episodes"] > 0]
+            ended = [
+                r
+                for r in rows[-config.chunk_updates * config.num_seeds :]
+                if r["seed_index"] == 0 and r["episodes"] > 0
+            ]
             count = sum(r["episodes"] for r in ended)
-            postfix = {} if not count else dict(
-                ret=f"{sum(r['episode_return'] * r['episodes'] for r in ended) / count:.4f}",
-                heat_wh=f"{sum(r['episode_heat_wh'] * r['episodes'] for r in ended) / count:.0f}")
+            postfix = (
+                {}
+                if not count
+                else dict(
+                    ret=f"{sum(r['episode_return'] * r['episodes'] for r in ended) / count:.4f}",
+                    heat_wh=f"{sum(r['episode_heat_wh'] * r['episodes'] for r in ended) / count:.0f}",
+                )
+            )
             postfix["sps"] = f"{rows[-1]['steps_per_s']:.3g}"
             if evals is not None:
                 if evals[0]["regret_mean"] is not None:
@@ -271,8 +353,13 @@ def _train_locked(config: PPOConfig, run_dir: Path, resume: bool, progress: bool
     bar.close()
     if chunks_run == 0:  # resumed a run that had already finished
         evals = evaluations()
-    final = dict(seeds=[dict(seed_index=i, **e) for i, e in enumerate(evals)],
-                 wall_s=wall_before + time.time() - start, optimum_s=optimum_s, env_steps_per_seed=config.env_steps,
-                 env_steps=config.env_steps * config.num_seeds, total_timesteps_asked=config.total_timesteps)
+    final = dict(
+        seeds=[dict(seed_index=i, **e) for i, e in enumerate(evals)],
+        wall_s=wall_before + time.time() - start,
+        optimum_s=optimum_s,
+        env_steps_per_seed=config.env_steps,
+        env_steps=config.env_steps * config.num_seeds,
+        total_timesteps_asked=config.total_timesteps,
+    )
     atomic_write_text(run_dir / "final_eval.json", json.dumps(final, indent=1))
     return final

@@ -21,8 +21,18 @@ def gae(rewards, values, dones, last_value, gamma: float, lam: float):
     return adv, adv + values
 
 
-def ppo_loss(logits, values, actions, old_log_probs, old_values, advantages, returns,
-             clip_eps: float, vf_coef: float, ent_coef: float):
+def ppo_loss(
+    logits,
+    values,
+    actions,
+    old_log_probs,
+    old_values,
+    advantages,
+    returns,
+    clip_eps: float,
+    vf_coef: float,
+    ent_coef: float,
+):
     """Clipped surrogate + clipped value loss - entropy bonus; returns (loss, parts)."""
     log_probs_all = jax.nn.log_softmax(logits)
     log_probs = jnp.take_along_axis(log_probs_all, actions[..., None], axis=-1)[..., 0]

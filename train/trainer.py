@@ -65,7 +65,15 @@ class Transition(NamedTuple):
     done: jax.Array
 
 
-METRIC_NAMES = ("episode_return", "episode_heat_wh", "episodes", "policy_loss", "value_loss", "entropy", "learning_rate")
+METRIC_NAMES = (
+    "episode_return",
+    "episode_heat_wh",
+    "episodes",
+    "policy_loss",
+    "value_loss",
+    "entropy",
+    "learning_rate",
+)
 
 
 def heat_potential(params: HeaterParams, state) -> jax.Array:
@@ -89,8 +97,16 @@ def draw_potential(params: HeaterParams, state, recovery: bool = True) -> jax.Ar
     now, so keeping it hot for draws a policy cannot foresee pays before they come (with
     recovery a tank at the comfort minimum looks short of nothing until the draw is near)."""
     rise = params.heat_rise_c if recovery else 0.0 * params.heat_rise_c
-    short = draw_shortfall(state.temp_c, state.target_c, draw_forecast(params, state), params.mass_kg,
-                           params.mains_c, rise, params.draw_bin_steps, jnp)
+    short = draw_shortfall(
+        state.temp_c,
+        state.target_c,
+        draw_forecast(params, state),
+        params.mass_kg,
+        params.mains_c,
+        rise,
+        params.draw_bin_steps,
+        jnp,
+    )
     return -SHORTFALL_LITRES * params.w_comfort * jnp.maximum(short, 0.0)
 
 
@@ -102,8 +118,12 @@ class TrainerFns(NamedTuple):
     network: ActorCritic
 
 
-def make_train(config: PPOConfig, params: HeaterParams = HeaterParams(), distribution: TaskDistribution = TaskDistribution(),
-               tanks: TankDistribution | None = None):
+def make_train(
+    config: PPOConfig,
+    params: HeaterParams = HeaterParams(),
+    distribution: TaskDistribution = TaskDistribution(),
+    tanks: TankDistribution | None = None,
+):
     """The whole run as a pure function: ``train(key) -> (final runner state, per-update metrics)``."""
     fns = make_trainer(config, params, distribution, tanks)
 
@@ -130,8 +150,12 @@ def training_tanks(config: PPOConfig, params: HeaterParams) -> TankDistribution 
     return scenarios.tank_set(config.tanks).training_distribution(params)
 
 
-def make_trainer(config: PPOConfig, params: HeaterParams = HeaterParams(),
-                 distribution: TaskDistribution = TaskDistribution(), tanks: TankDistribution | None = None) -> TrainerFns:
+def make_trainer(
+    config: PPOConfig,
+    params: HeaterParams = HeaterParams(),
+    distribution: TaskDistribution = TaskDistribution(),
+    tanks: TankDistribution | None = None,
+) -> TrainerFns:
     """``init`` and ``run_chunk`` for this config (what ``make_train``'s ``train`` is made of).
 
     ``params`` is the tank (``config.tanks == "paper"``), or with a tank distribution
@@ -156,12 +180,14 @@ def make_trainer(config: PPOConfig, params: HeaterParams = HeaterParams(),
     n = config.num_envs
 
     if tanks is None:
+
         def reset_envs(key, params):
             state = init_state(distribution.sample(key, (n,)), params)
             return tally(state), observe(params, state)
 
         env_step = auto_reset(reset_envs, tally_step(step))
     else:
+
         def reset_envs(key, params):
             k_task, k_tank = jax.random.split(key)
             tank = tanks.sample(k_tank, (n,), base=params)
@@ -216,20 +242,29 @@ def make_trainer(config: PPOConfig, params: HeaterParams = HeaterParams(),
             truncated = s.info["truncated"]
             done = s.terminated | truncated
             ended, ended_params = split_env(s.info["final_state"])  # totals of the episodes that ended here
-            stats = (jnp.sum(jnp.where(done, ended.episode_return, 0.0)),
-                     jnp.sum(jnp.where(done, ended.heat_wh, 0.0)), jnp.sum(done))
+            stats = (
+                jnp.sum(jnp.where(done, ended.episode_return, 0.0)),
+                jnp.sum(jnp.where(done, ended.heat_wh, 0.0)),
+                jnp.sum(done),
+            )
             reward = s.reward
             if config.shaping == "heat":  # Phi(terminal) = 0: the shaped return is the return + beta*|y0|
                 before, before_params = split_env(s.state.env_state)
                 after, _ = split_env(s.next_state.env_state)
-                reward = reward + jnp.where(done, 0.0, heat_potential(before_params, after.env_state)) \
+                reward = (
+                    reward
+                    + jnp.where(done, 0.0, heat_potential(before_params, after.env_state))
                     - heat_potential(before_params, before.env_state)
+                )
             if config.shaping in ("draws", "stored"):  # Phi of the state the step reached (before any reset)
                 before, before_params = split_env(s.state.env_state)
                 reached, _ = split_env(s.info["final_state"])
                 recovery = config.shaping == "draws"
-                reward = reward + config.gamma * draw_potential(before_params, reached.env_state, recovery) \
+                reward = (
+                    reward
+                    + config.gamma * draw_potential(before_params, reached.env_state, recovery)
                     - draw_potential(before_params, before.env_state, recovery)
+                )
             reward = reward * config.reward_scale
             if continuing:  # a day cut at its horizon goes on: bootstrap from its last state's value
                 last_value = heads(runner.network, network_obs(s.info["final_state"]))[1]
@@ -237,9 +272,9 @@ def make_trainer(config: PPOConfig, params: HeaterParams = HeaterParams(),
             transition = Transition(obs, s.action, log_prob, value, reward, done.astype(jnp.float32))
             return transition, stats
 
-        env_state, (traj, stats) = rollout(params, runner.env_state, policy, config.num_steps, k_roll,
-                                           step_fn=env_step, record=record,
-                                           block_size=None)  # auto-reset draws and samples for the whole batch
+        env_state, (traj, stats) = rollout(
+            params, runner.env_state, policy, config.num_steps, k_roll, step_fn=env_step, record=record, block_size=None
+        )  # auto-reset draws and samples for the whole batch
         runner = runner.replace(env_state=env_state)
         last_value = heads(runner.network, network_obs(env_state.env_state))[1]
         advantages, returns = gae(traj.reward, traj.value, traj.done, last_value, config.gamma, config.gae_lambda)
@@ -249,7 +284,9 @@ def make_trainer(config: PPOConfig, params: HeaterParams = HeaterParams(),
             batch = (traj.obs, traj.action, traj.log_prob, traj.value, advantages, returns)
             batch = jax.tree.map(lambda x: x.reshape((config.batch_size,) + x.shape[2:]), batch)
             perm = jax.random.permutation(k, config.batch_size)
-            batch = jax.tree.map(lambda x: x[perm].reshape((config.num_minibatches, minibatch_size) + x.shape[1:]), batch)
+            batch = jax.tree.map(
+                lambda x: x[perm].reshape((config.num_minibatches, minibatch_size) + x.shape[1:]), batch
+            )
 
             def minibatch(carry, mb):
                 net, opt_state = carry
@@ -257,8 +294,18 @@ def make_trainer(config: PPOConfig, params: HeaterParams = HeaterParams(),
 
                 def loss_fn(net):
                     logits, value = heads(net, obs)
-                    return ppo_loss(logits, value, action, old_logp, old_value, adv, ret,
-                                    config.clip_eps, config.vf_coef, config.ent_coef)
+                    return ppo_loss(
+                        logits,
+                        value,
+                        action,
+                        old_logp,
+                        old_value,
+                        adv,
+                        ret,
+                        config.clip_eps,
+                        config.vf_coef,
+                        config.ent_coef,
+                    )
 
                 (_, parts), grads = jax.value_and_grad(loss_fn, has_aux=True)(net)
                 updates, opt_state = optimizer.update(grads, opt_state, net)
@@ -267,8 +314,9 @@ def make_trainer(config: PPOConfig, params: HeaterParams = HeaterParams(),
             (net, opt_state), parts = jax.lax.scan(minibatch, (net, opt_state), batch)
             return (net, opt_state), parts
 
-        (net, opt_state), parts = jax.lax.scan(epoch, (runner.network, runner.opt_state),
-                                               jax.random.split(k_perm, config.update_epochs))
+        (net, opt_state), parts = jax.lax.scan(
+            epoch, (runner.network, runner.opt_state), jax.random.split(k_perm, config.update_epochs)
+        )
         ret_sum, heat_sum, count = (s.sum() for s in stats)
         safe = jnp.maximum(count, 1.0)
         metrics = dict(
@@ -280,7 +328,9 @@ def make_trainer(config: PPOConfig, params: HeaterParams = HeaterParams(),
             entropy=parts["entropy"].mean(),
             learning_rate=schedule(runner.update * config.update_epochs * config.num_minibatches),
         )
-        runner = runner.replace(network=net, opt_state=opt_state, key=jax.random.key_data(key), update=runner.update + 1)
+        runner = runner.replace(
+            network=net, opt_state=opt_state, key=jax.random.key_data(key), update=runner.update + 1
+        )
         return runner, metrics
 
     def run_chunk(runner: RunnerState, num_updates_in_chunk: int = config.chunk_updates):

@@ -49,8 +49,11 @@ def build_controller(args, tank=None):
     """The controller the command line names, from the registry; bad options exit with their
     error. ``tank``: the one tank evaluated (HeaterParams), for an exported any-tank policy."""
     options = {dest: getattr(args, dest, None) for dest in registry.OPTIONS}
-    options.update(seed=args.seed, allow_outside_domain=args.allow_outside_domain,
-                   one_tank=None if tank is None else {name: float(getattr(tank, name)) for name in PARAM_FIELDS})
+    options.update(
+        seed=args.seed,
+        allow_outside_domain=args.allow_outside_domain,
+        one_tank=None if tank is None else {name: float(getattr(tank, name)) for name in PARAM_FIELDS},
+    )
     try:
         return registry.build(args.controller, options)
     except ValueError as err:
@@ -58,33 +61,57 @@ def build_controller(args, tank=None):
 
 
 def _add_controller_args(p: argparse.ArgumentParser, default: str) -> None:
-    p.add_argument("--controller", choices=CONTROLLERS, default=default,
-                   help="; ".join(registry.describe(name) for name in CONTROLLERS))
+    p.add_argument(
+        "--controller",
+        choices=CONTROLLERS,
+        default=default,
+        help="; ".join(registry.describe(name) for name in CONTROLLERS),
+    )
     for option in registry.OPTIONS.values():
         p.add_argument(option.flag, type=option.type, default=option.default, choices=option.choices, help=option.help)
-    p.add_argument("--param", action="append", metavar="NAME=VALUE",
-                   help=f"override a HeaterParams field (repeatable): {', '.join(PARAM_FIELDS)}")
-    p.add_argument("--param-file", metavar="JSON",
-                   help="HeaterParams fields from a JSON file, e.g. the tank.json of `jaxheat identify` "
-                        "(--param overrides it)")
+    p.add_argument(
+        "--param",
+        action="append",
+        metavar="NAME=VALUE",
+        help=f"override a HeaterParams field (repeatable): {', '.join(PARAM_FIELDS)}",
+    )
+    p.add_argument(
+        "--param-file",
+        metavar="JSON",
+        help="HeaterParams fields from a JSON file, e.g. the tank.json of `jaxheat identify` (--param overrides it)",
+    )
     p.add_argument("--seed", type=count, default=0, help="random seed")
-    p.add_argument("--no-optimum", action="store_true",
-                   help="skip the exact optimum (no regret column); for deadlines too long for its table "
-                        "(on a plant it cannot solve, a stratified tank or a heat pump, it is skipped anyway)")
-    p.add_argument("--allow-outside-domain", action="store_true",
-                   help="run a trained policy on a tank or reward outside what it was trained on (refused "
-                        "otherwise, with the reason); the output says so")
+    p.add_argument(
+        "--no-optimum",
+        action="store_true",
+        help="skip the exact optimum (no regret column); for deadlines too long for its table "
+        "(on a plant it cannot solve, a stratified tank or a heat pump, it is skipped anyway)",
+    )
+    p.add_argument(
+        "--allow-outside-domain",
+        action="store_true",
+        help="run a trained policy on a tank or reward outside what it was trained on (refused "
+        "otherwise, with the reason); the output says so",
+    )
 
 
 def add_scenario_args(p: argparse.ArgumentParser) -> None:
     """``--scenario`` and ``--tanks``, their choices and help from the registry."""
-    p.add_argument("--scenario", default="paper", metavar="NAME",
-                   help="a registered scenario (`jaxheat scenarios` lists them) or package.module:NAME: "
-                        + "; ".join(f"{name}: {scenarios.summary(name)}" for name in scenarios.names())
-                        + " (--param overrides its params)")
-    p.add_argument("--tanks", choices=scenarios.tank_set_names(), default=None,
-                   help="default: the scenario's first tank set; "
-                        + "; ".join(f"{name}: {scenarios.tank_set(name).help}" for name in scenarios.tank_set_names()))
+    p.add_argument(
+        "--scenario",
+        default="paper",
+        metavar="NAME",
+        help="a registered scenario (`jaxheat scenarios` lists them) or package.module:NAME: "
+        + "; ".join(f"{name}: {scenarios.summary(name)}" for name in scenarios.names())
+        + " (--param overrides its params)",
+    )
+    p.add_argument(
+        "--tanks",
+        choices=scenarios.tank_set_names(),
+        default=None,
+        help="default: the scenario's first tank set; "
+        + "; ".join(f"{name}: {scenarios.tank_set(name).help}" for name in scenarios.tank_set_names()),
+    )
 
 
 def cmd_scenarios(args) -> int:
@@ -97,9 +124,11 @@ def cmd_scenarios(args) -> int:
             continue
         demo = " (make demo)" if name in scenarios.demo_names() else ""
         print(f"{name:<10} {scenario.summary}{demo}")
-        print(f"{'':<10} tanks {', '.join(scenario.tank_sets)}; features {scenario.features}; shaping "
-              f"{scenario.shaping}; horizon {scenario.horizon_steps} steps"
-              + (f"; gym id {scenario.gym_id}" if scenario.gym_id else ""))
+        print(
+            f"{'':<10} tanks {', '.join(scenario.tank_sets)}; features {scenario.features}; shaping "
+            f"{scenario.shaping}; horizon {scenario.horizon_steps} steps"
+            + (f"; gym id {scenario.gym_id}" if scenario.gym_id else "")
+        )
         if scenario.named_tasks_help:
             print(f"{'':<10} evaluate --tasks " + "; ".join(scenario.named_tasks_help))
     return 0
@@ -108,8 +137,16 @@ def cmd_scenarios(args) -> int:
 def trajectory_rows(ev, deadline: int) -> list[dict]:
     """One row per step of a single-episode trajectory, and the final temperature."""
     traj = ev.trajectory
-    rows = [dict(step=t, steps_left=deadline - t, temp_c=float(traj["temp_c"][t]), action=int(traj["action"][t]),
-                 reward=float(traj["reward"][t])) for t in range(deadline)]
+    rows = [
+        dict(
+            step=t,
+            steps_left=deadline - t,
+            temp_c=float(traj["temp_c"][t]),
+            action=int(traj["action"][t]),
+            reward=float(traj["reward"][t]),
+        )
+        for t in range(deadline)
+    ]
     rows.append(dict(step=deadline, steps_left=0, temp_c=float(traj["temp_c"][deadline]), action=None, reward=None))
     return rows
 
@@ -119,8 +156,15 @@ def _evaluate_noting_domain(controller, params, tasks, key, args, **kwargs):
     the domain is said on stderr (its output file says it too: ``outside_domain``)."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")  # said once below, not as Python warnings
-        ev = evaluate(controller, params, tasks, key, with_optimum=False if args.no_optimum else None,
-                      allow_outside_domain=args.allow_outside_domain, **kwargs)
+        ev = evaluate(
+            controller,
+            params,
+            tasks,
+            key,
+            with_optimum=False if args.no_optimum else None,
+            allow_outside_domain=args.allow_outside_domain,
+            **kwargs,
+        )
     for warning in caught:
         if str(warning.message).startswith("no regret"):  # the plant has no exact optimum
             print(f"note: {warning.message}", file=sys.stderr)
@@ -142,9 +186,11 @@ def cmd_simulate(args) -> int:
         check_output_path(args.out)
     if args.controller == "actions" and args.actions and len(args.actions) != args.deadline:
         extra = len(args.actions) - args.deadline
-        what = (f"the last {extra} are ignored" if extra > 0 else f"the heater is off for the last {-extra} steps")
-        print(f"warning: --actions has {len(args.actions)} actions but --deadline is {args.deadline}; {what}",
-              file=sys.stderr)
+        what = f"the last {extra} are ignored" if extra > 0 else f"the heater is off for the last {-extra} steps"
+        print(
+            f"warning: --actions has {len(args.actions)} actions but --deadline is {args.deadline}; {what}",
+            file=sys.stderr,
+        )
     controller = build_controller(args)
     ev = _evaluate_noting_domain(controller, params, task, jax.random.key(args.seed), args, trajectory=True)
     m = ev.metrics
@@ -207,9 +253,11 @@ def cmd_evaluate(args) -> int:
             raise SystemExit(f"error: this PPO policy cannot run on scenario {scenario.name!r}: its {err}") from None
     knows = as_controller(controller).knows(params)
     if getattr(args, "information", None) is not None and trained_on is not None and knows != args.information:
-        raise SystemExit(f"error: --information {args.information}: this PPO policy was trained on information "
-                         f"{knows!r} (features {trained_on!r}) and reads only that; train one with "
-                         f"jaxheat train --information {args.information}")
+        raise SystemExit(
+            f"error: --information {args.information}: this PPO policy was trained on information "
+            f"{knows!r} (features {trained_on!r}) and reads only that; train one with "
+            f"jaxheat train --information {args.information}"
+        )
     # Refuse work that cannot fit before drawing a single task (the estimate names what is too big).
     horizon = scenario.horizon_steps if named is None else int(np.max(named.deadline_steps))
     memory_plan(controller, args.n_tasks, horizon, with_optimum=not args.no_optimum, signals=scenario.signals)
@@ -217,25 +265,42 @@ def cmd_evaluate(args) -> int:
     per_task_tanks = tank_set.per_episode
     if per_task_tanks:  # a tank per task, with the given params' dt and reward weights
         params = tank_set.sample(jax.random.fold_in(jax.random.key(args.seed), 1), args.n_tasks, params)
-    ev = _evaluate_noting_domain(controller, params, tasks, jax.random.key(args.seed + 1), args,
-                                 progress=None if not args.no_progress else False)
+    ev = _evaluate_noting_domain(
+        controller, params, tasks, jax.random.key(args.seed + 1), args, progress=None if not args.no_progress else False
+    )
     summary = ev.summary()
-    described = (scenario.tasks_help.format(n=args.n_tasks, seed=args.seed) if named is None else
-                 f"--tasks {args.tasks} of scenario {scenario.name!r}: {args.n_tasks} task(s) of {horizon} steps")
+    described = (
+        scenario.tasks_help.format(n=args.n_tasks, seed=args.seed)
+        if named is None
+        else f"--tasks {args.tasks} of scenario {scenario.name!r}: {args.n_tasks} task(s) of {horizon} steps"
+    )
     print(f"controller {args.controller} on {described}{tank_set.evaluate_note}")
     if named is not None and args.n_tasks == 1:
-        print(totals_text(*(float(np.sum(ev.metrics.get(name, 0.0))) for name in ("elec_wh", "heat_wh", "draw_l",
-                                                                                 "cold_l"))))
+        print(
+            totals_text(
+                *(float(np.sum(ev.metrics.get(name, 0.0))) for name in ("elec_wh", "heat_wh", "draw_l", "cold_l"))
+            )
+        )
     if params.continuing:
         print(f"what it knew of the draws: {KNOWLEDGE[knows]}")
     print(f"{'metric':<16} {'mean':>10} {'median':>10} {'p95':>10}")
-    for name in ("heat_wh", "elec_wh", "on_steps", "episode_return", "regret", "excess_heat_wh") + \
-            scenario.summary_metrics:
+    for name in (
+        "heat_wh",
+        "elec_wh",
+        "on_steps",
+        "episode_return",
+        "regret",
+        "excess_heat_wh",
+    ) + scenario.summary_metrics:
         if name + "_mean" not in summary:
             continue
-        print(f"{name:<16} {summary[name + '_mean']:>10.4g} {summary[name + '_median']:>10.4g} {summary[name + '_p95']:>10.4g}")
+        print(
+            f"{name:<16} {summary[name + '_mean']:>10.4g} {summary[name + '_median']:>10.4g} {summary[name + '_p95']:>10.4g}"
+        )
     if scenario.regret_as_share and "regret_mean" in summary:
-        print(f"regret / mean |optimal return|: {100 * summary['regret_mean'] / abs(float(np.mean(ev['optimal_return']))):.2f}%")
+        print(
+            f"regret / mean |optimal return|: {100 * summary['regret_mean'] / abs(float(np.mean(ev['optimal_return']))):.2f}%"
+        )
     if scenario.continuing:
         print(f"legionella_ok    {summary['legionella_ok_rate']:.3f}")
     else:
@@ -245,12 +310,17 @@ def cmd_evaluate(args) -> int:
             write_table(Path(args.out), [summary])
         else:
             n = args.n_tasks
-            rows = [dict(t0_c=float(tasks.t0_c[i]), target_c=float(tasks.target_c[i]),
-                         deadline_steps=int(tasks.deadline_steps[i]),
-                         **({name: float(getattr(params, name)[i]) for name in TANK_COLUMNS} if per_task_tanks else {}),
-                         **{k: np.asarray(v).reshape(n)[i].item() for k, v in ev.metrics.items()},
-                         **({} if ev.outside_domain is None else {"outside_domain": ev.outside_domain}))
-                    for i in range(n)]
+            rows = [
+                dict(
+                    t0_c=float(tasks.t0_c[i]),
+                    target_c=float(tasks.target_c[i]),
+                    deadline_steps=int(tasks.deadline_steps[i]),
+                    **({name: float(getattr(params, name)[i]) for name in TANK_COLUMNS} if per_task_tanks else {}),
+                    **{k: np.asarray(v).reshape(n)[i].item() for k, v in ev.metrics.items()},
+                    **({} if ev.outside_domain is None else {"outside_domain": ev.outside_domain}),
+                )
+                for i in range(n)
+            ]
             write_table(Path(args.out), rows)
         print(f"wrote {args.out}")
     return 0
@@ -272,19 +342,34 @@ def cmd_identify(args) -> int:
     if args.invert_relay:
         relay = 1.0 - relay
     ambient = args.ambient_c if args.ambient_c is not None else trace["ambient_c"]
-    fit = identify(trace["temp_c"], relay, dt_s=trace["dt_s"], ambient_c=ambient, check_fit=not args.no_fit_check,
-                   progress=rows >= 100_000 and not args.no_progress)
+    fit = identify(
+        trace["temp_c"],
+        relay,
+        dt_s=trace["dt_s"],
+        ambient_c=ambient,
+        check_fit=not args.no_fit_check,
+        progress=rows >= 100_000 and not args.no_progress,
+    )
     params = fit.params(base)
-    print(f"identified from {args.trace}: {fit.samples} valid samples ({trace['missing']} missing) in {fit.segments} "
-          f"stretch(es), dt {fit.dt_s:g} s, residual std {fit.residual_std_c:.3f} C, {time.time() - started:.1f} s")
+    print(
+        f"identified from {args.trace}: {fit.samples} valid samples ({trace['missing']} missing) in {fit.segments} "
+        f"stretch(es), dt {fit.dt_s:g} s, residual std {fit.residual_std_c:.3f} C, {time.time() - started:.1f} s"
+    )
     print(f"loss_factor     {fit.loss_factor:.6g} +- {fit.loss_factor_se:.2g}   (hA*dt/(m*cp) per step)")
     print(f"heat_rise_c     {fit.heat_rise_c:.6g} +- {fit.heat_rise_c_se:.2g}   (C per on-step)")
-    print(f"ambient_c       {fit.ambient_c:.4g}" + ("   (given)" if fit.ambient_given else f" +- {fit.ambient_c_se:.2g}"))
-    print(f"HeaterParams with the rated power {args.power_w:g} W and eta {args.eta:g}: mass_kg {float(params.mass_kg):.4g} "
-          f"(effective), h_w_per_m2_k {float(params.h_w_per_m2_k):.4g} (area {float(params.area_m2):g} m2), "
-          f"time constant {float(params.dt_s) / fit.loss_factor / 3600:.1f} h")
-    out = {"params": {name: float(getattr(params, name)) for name in PARAM_FIELDS}, "fit": fit.summary(),
-           "trace": str(args.trace)}
+    print(
+        f"ambient_c       {fit.ambient_c:.4g}" + ("   (given)" if fit.ambient_given else f" +- {fit.ambient_c_se:.2g}")
+    )
+    print(
+        f"HeaterParams with the rated power {args.power_w:g} W and eta {args.eta:g}: mass_kg {float(params.mass_kg):.4g} "
+        f"(effective), h_w_per_m2_k {float(params.h_w_per_m2_k):.4g} (area {float(params.area_m2):g} m2), "
+        f"time constant {float(params.dt_s) / fit.loss_factor / 3600:.1f} h"
+    )
+    out = {
+        "params": {name: float(getattr(params, name)) for name in PARAM_FIELDS},
+        "fit": fit.summary(),
+        "trace": str(args.trace),
+    }
     atomic_write_text(Path(args.out), json.dumps(out, indent=1) + "\n")
     print(f"wrote {args.out} (use it with --param-file in simulate, evaluate and train)")
     return 0
@@ -304,8 +389,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"jaxheat {__version__}")
     sub = parser.add_subparsers(dest="command")
 
-    p = sub.add_parser("simulate", help="run one episode and print its trajectory and totals",
-                       description="Run one episode and print its trajectory and totals.", formatter_class=HelpFormatter)
+    p = sub.add_parser(
+        "simulate",
+        help="run one episode and print its trajectory and totals",
+        description="Run one episode and print its trajectory and totals.",
+        formatter_class=HelpFormatter,
+    )
     _add_controller_args(p, "bang-bang")
     p.add_argument("--t0", type=float, default=20.0, help="start temperature, degC")
     p.add_argument("--target", type=float, default=60.0, help="target temperature, degC")
@@ -313,60 +402,110 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="write the trajectory (.csv or .json): step, steps_left, temp_c, action, reward")
     p.set_defaults(func=cmd_simulate)
 
-    p = sub.add_parser("evaluate", help="evaluate a controller on random tasks, with the gap to the optimum",
-                       description="Evaluate a controller on random tasks (T0 10-30 degC, target 40-80 degC, "
-                                   "D 30-90 steps) with the gap to the exact optimum.", formatter_class=HelpFormatter)
+    p = sub.add_parser(
+        "evaluate",
+        help="evaluate a controller on random tasks, with the gap to the optimum",
+        description="Evaluate a controller on random tasks (T0 10-30 degC, target 40-80 degC, "
+        "D 30-90 steps) with the gap to the exact optimum.",
+        formatter_class=HelpFormatter,
+    )
     _add_controller_args(p, "bang-bang")
     p.add_argument("--n-tasks", type=count, default=1000, action=_Given, help="number of random tasks")
     add_scenario_args(p)
-    p.add_argument("--tasks", metavar="SPEC", default=None,
-                   help="tasks the scenario names, instead of --n-tasks random ones (`jaxheat scenarios` lists "
-                        "them), e.g. --scenario daily --tasks week:4:W (a real VDI 4655 week) or draws:FILE.csv")
-    p.add_argument("--draws", metavar="FILE.csv", default=None,
-                   help="a household's draws as litres per minute (a 'litres' column, one row per minute, the "
-                        "OCHRE validation's format), summed into the scenario's steps and run as one continuing "
-                        "task: --tasks minutes:FILE.csv (daily scenarios)")
-    p.add_argument("--information", choices=DRAW_INFORMATION, default=None,
-                   help="what the heuristics know of the draws (daily scenarios): oracle (the task's own draws ahead, "
-                        "a bound), history or forecast (a forecaster's draws from the past alone); a PPO policy reads "
-                        "what it was trained on (default: the scenario's)")
+    p.add_argument(
+        "--tasks",
+        metavar="SPEC",
+        default=None,
+        help="tasks the scenario names, instead of --n-tasks random ones (`jaxheat scenarios` lists "
+        "them), e.g. --scenario daily --tasks week:4:W (a real VDI 4655 week) or draws:FILE.csv",
+    )
+    p.add_argument(
+        "--draws",
+        metavar="FILE.csv",
+        default=None,
+        help="a household's draws as litres per minute (a 'litres' column, one row per minute, the "
+        "OCHRE validation's format), summed into the scenario's steps and run as one continuing "
+        "task: --tasks minutes:FILE.csv (daily scenarios)",
+    )
+    p.add_argument(
+        "--information",
+        choices=DRAW_INFORMATION,
+        default=None,
+        help="what the heuristics know of the draws (daily scenarios): oracle (the task's own draws ahead, "
+        "a bound), history or forecast (a forecaster's draws from the past alone); a PPO policy reads "
+        "what it was trained on (default: the scenario's)",
+    )
     p.add_argument("--out", help="write per-task metrics (.csv) or the summary (.json)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (shown on a terminal otherwise)")
     p.set_defaults(func=cmd_evaluate)
 
-    p = sub.add_parser("identify", help="fit a tank's loss factor, heat rise and ambient from a logged trace",
-                       description="Fit loss_factor, heat_rise_c and (unless given) ambient_c from a CSV trace of "
-                                   "temperature samples and relay states at a fixed dt (jaxheat.plants.identify), and write "
-                                   "HeaterParams for --param-file.", formatter_class=HelpFormatter)
-    p.add_argument("trace", help="CSV with a header: temp_c, relay (0/1), optional ambient_c and time_s (seconds "
-                                 "or ISO 8601 timestamps); separated by , ; or a tab; empty or nan cells are "
-                                 "missing samples")
+    p = sub.add_parser(
+        "identify",
+        help="fit a tank's loss factor, heat rise and ambient from a logged trace",
+        description="Fit loss_factor, heat_rise_c and (unless given) ambient_c from a CSV trace of "
+        "temperature samples and relay states at a fixed dt (jaxheat.plants.identify), and write "
+        "HeaterParams for --param-file.",
+        formatter_class=HelpFormatter,
+    )
+    p.add_argument(
+        "trace",
+        help="CSV with a header: temp_c, relay (0/1), optional ambient_c and time_s (seconds "
+        "or ISO 8601 timestamps); separated by , ; or a tab; empty or nan cells are "
+        "missing samples",
+    )
     p.add_argument("--dt-s", type=float, default=None, help="sample interval, s (default: from time_s, else 120)")
-    p.add_argument("--temp-unit", choices=("C", "F", "K"), default=None,
-                   help="unit of temp_c and ambient_c in the file (default C; temperatures outside water's range "
-                        "are refused with the unit they look like)")
-    p.add_argument("--time-unit", choices=("s", "min", "ms"), default=None,
-                   help="unit of a numeric time column (default s; a step under 5 s or over 6 h is refused "
-                        "with the unit it looks like)")
+    p.add_argument(
+        "--temp-unit",
+        choices=("C", "F", "K"),
+        default=None,
+        help="unit of temp_c and ambient_c in the file (default C; temperatures outside water's range "
+        "are refused with the unit they look like)",
+    )
+    p.add_argument(
+        "--time-unit",
+        choices=("s", "min", "ms"),
+        default=None,
+        help="unit of a numeric time column (default s; a step under 5 s or over 6 h is refused "
+        "with the unit it looks like)",
+    )
     p.add_argument("--invert-relay", action="store_true", help="the relay column logs 1 for off and 0 for on")
-    p.add_argument("--no-fit-check", action="store_true",
-                   help="accept a fit whose residual is far above the sensor noise (a log with draws in it)")
+    p.add_argument(
+        "--no-fit-check",
+        action="store_true",
+        help="accept a fit whose residual is far above the sensor noise (a log with draws in it)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress on large traces")
-    p.add_argument("--ambient-c", type=float, default=None,
-                   help="known ambient temperature, degC (default: the ambient_c column, else fitted)")
+    p.add_argument(
+        "--ambient-c",
+        type=float,
+        default=None,
+        help="known ambient temperature, degC (default: the ambient_c column, else fitted)",
+    )
     p.add_argument("--power-w", type=float, default=6000.0, help="the heater's rated power, W (its label)")
     p.add_argument("--eta", type=float, default=0.95, help="share of the power that heats the water")
-    p.add_argument("--param", action="append", metavar="NAME=VALUE",
-                   help="other HeaterParams fields of the written params (reward weights, band)")
+    p.add_argument(
+        "--param",
+        action="append",
+        metavar="NAME=VALUE",
+        help="other HeaterParams fields of the written params (reward weights, band)",
+    )
     p.add_argument("--out", default="tank.json", help="JSON of the fitted HeaterParams and the fit")
     p.set_defaults(func=cmd_identify)
 
-    sub.add_parser("control", help="run a controller in a home: an MQTT service seen by Home Assistant, with a "
-                                   "safety guard (jaxheat control --help; NumPy and paho-mqtt only)", add_help=False)
+    sub.add_parser(
+        "control",
+        help="run a controller in a home: an MQTT service seen by Home Assistant, with a "
+        "safety guard (jaxheat control --help; NumPy and paho-mqtt only)",
+        add_help=False,
+    )
 
-    p = sub.add_parser("scenarios", help="list the registered scenarios (jaxheat.scenarios)",
-                       description="List the registered scenarios: built-in, from entry points in the group "
-                                   "jaxheat.scenarios, or registered at run time.", formatter_class=HelpFormatter)
+    p = sub.add_parser(
+        "scenarios",
+        help="list the registered scenarios (jaxheat.scenarios)",
+        description="List the registered scenarios: built-in, from entry points in the group "
+        "jaxheat.scenarios, or registered at run time.",
+        formatter_class=HelpFormatter,
+    )
     p.set_defaults(func=cmd_scenarios)
 
     add_fleet_parser(sub, HelpFormatter)
@@ -394,9 +533,11 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as err:  # checks of the library's inputs, which name the field and its range
         raise SystemExit(f"error: {err}") from None
     except MemoryError:
-        raise SystemExit(f"error: out of memory: the work did not fit in what this process may use "
-                         f"(ulimit -v, the container's limit, the machine's memory); use fewer tasks, or set "
-                         f"${MEMORY_ENV} lower so the evaluation runs in smaller chunks") from None
+        raise SystemExit(
+            f"error: out of memory: the work did not fit in what this process may use "
+            f"(ulimit -v, the container's limit, the machine's memory); use fewer tasks, or set "
+            f"${MEMORY_ENV} lower so the evaluation runs in smaller chunks"
+        ) from None
 
 
 if __name__ == "__main__":

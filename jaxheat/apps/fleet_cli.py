@@ -35,8 +35,9 @@ def _hours(text: str) -> tuple[float, float]:
         if not 0 <= start < stop <= 24:
             raise ValueError
     except ValueError:
-        raise argparse.ArgumentTypeError(f"hours are START:STOP within a day (0 <= START < STOP <= 24), "
-                                         f"e.g. 16:22, got {text!r}") from None
+        raise argparse.ArgumentTypeError(
+            f"hours are START:STOP within a day (0 <= START < STOP <= 24), e.g. 16:22, got {text!r}"
+        ) from None
     return start, stop
 
 
@@ -61,29 +62,54 @@ def _share(text: str) -> float:
 
 
 def add_fleet_parser(sub, formatter) -> None:
-    p = sub.add_parser("fleet", help="a fleet of homes behind one feeder: its load against a limit and "
-                                     "demand-response events, controllers side by side (jaxheat.fleet)",
-                       description=__doc__, formatter_class=formatter)
+    p = sub.add_parser(
+        "fleet",
+        help="a fleet of homes behind one feeder: its load against a limit and "
+        "demand-response events, controllers side by side (jaxheat.fleet)",
+        description=__doc__,
+        formatter_class=formatter,
+    )
     p.add_argument("--homes", type=_positive_int, default=10_000, help="number of homes")
     p.add_argument("--days", type=_positive_int, default=2, help="continuing days, the tanks' state carried")
     p.add_argument("--seed", type=int, default=0, help="the fleet's seed (its homes, tanks and draws)")
     p.add_argument("--groups", type=_positive_int, default=1, help="event groups the homes are split into")
     p.add_argument("--dt-s", type=float, default=120.0, help="step, s (must divide 120 s or be a multiple)")
-    p.add_argument("--event", action="append", default=[], metavar="KIND@START_H:DURATION_H[:GROUP]",
-                   help="a CTA-2045-style event (repeatable), hours from the first midnight: shed@41:2, "
-                        "load_up@39:2, advanced_load_up@39:2 (kinds: shed, load_up, advanced_load_up)")
-    p.add_argument("--limit-share", type=_share, default=0.6,
-                   help="the feeder limit in --limit-hours, as a share of the baseline's evening peak")
-    p.add_argument("--limit-hours", type=_hours, default=(16.0, 22.0), metavar="START:STOP",
-                   help="the hours of every day the limit applies (outside them: the baseline's own peak)")
-    p.add_argument("--controllers", default="event,coordinated",
-                   help="comma list run after the thermostat baseline, of: "
-                        + "; ".join(f"{name}: {text}" for name, text in CONTROLLERS.items()))
+    p.add_argument(
+        "--event",
+        action="append",
+        default=[],
+        metavar="KIND@START_H:DURATION_H[:GROUP]",
+        help="a CTA-2045-style event (repeatable), hours from the first midnight: shed@41:2, "
+        "load_up@39:2, advanced_load_up@39:2 (kinds: shed, load_up, advanced_load_up)",
+    )
+    p.add_argument(
+        "--limit-share",
+        type=_share,
+        default=0.6,
+        help="the feeder limit in --limit-hours, as a share of the baseline's evening peak",
+    )
+    p.add_argument(
+        "--limit-hours",
+        type=_hours,
+        default=(16.0, 22.0),
+        metavar="START:STOP",
+        help="the hours of every day the limit applies (outside them: the baseline's own peak)",
+    )
+    p.add_argument(
+        "--controllers",
+        default="event,coordinated",
+        help="comma list run after the thermostat baseline, of: "
+        + "; ".join(f"{name}: {text}" for name, text in CONTROLLERS.items()),
+    )
     p.add_argument("--out", default="fleet", help="folder for fleet.csv, fleet.png and summary.json")
     p.add_argument("--no-progress", action="store_true", help="no progress bars (shown on a terminal otherwise)")
-    p.add_argument("--coordinator", metavar="HOST:PORT", default=None,
-                   help="run on several processes or hosts (jax.distributed): the address of process 0; with "
-                        "--num-processes and --process-id (under SLURM all three may be left out)")
+    p.add_argument(
+        "--coordinator",
+        metavar="HOST:PORT",
+        default=None,
+        help="run on several processes or hosts (jax.distributed): the address of process 0; with "
+        "--num-processes and --process-id (under SLURM all three may be left out)",
+    )
     p.add_argument("--num-processes", type=_positive_int, default=None, help="processes in all (jax.distributed)")
     p.add_argument("--process-id", type=int, default=None, help="this process's index, 0 to --num-processes - 1")
     p.add_argument("--slurm", action="store_true", help="take the processes from SLURM's environment (srun)")
@@ -104,8 +130,10 @@ def start_processes(args) -> None:
         jax.distributed.initialize()
         return
     if args.num_processes is None or args.process_id is None or not 0 <= args.process_id < args.num_processes:
-        raise ValueError(f"--coordinator needs --num-processes N and --process-id in [0, N), got "
-                         f"{args.num_processes} and {args.process_id}")
+        raise ValueError(
+            f"--coordinator needs --num-processes N and --process-id in [0, N), got "
+            f"{args.num_processes} and {args.process_id}"
+        )
     jax.distributed.initialize(args.coordinator, num_processes=args.num_processes, process_id=args.process_id)
 
 
@@ -115,7 +143,7 @@ def limit_schedule(baseline, share: float, hours: tuple[float, float]) -> np.nda
     limit = np.full(baseline.load_w.shape, baseline.load_w.max())
     for day in range(baseline.days):
         window = baseline.window(hours[0], hours[1] - hours[0])
-        limit[day * per_day:][window] = share * baseline.evening_peak_w(hours[0], hours[1] - hours[0])
+        limit[day * per_day :][window] = share * baseline.evening_peak_w(hours[0], hours[1] - hours[0])
     return limit
 
 
@@ -135,17 +163,26 @@ class FleetReport:
 
 
 # The fleet report of `jaxheat reproduce` (make demo runs the small one; make demo-all the large one)
-REPRODUCE = FleetReport(homes=100_000, days=2, events=("shed@41:2",),
-                        controllers=("event", "coordinated", "price-aware", "shadow-price"))
+REPRODUCE = FleetReport(
+    homes=100_000, days=2, events=("shed@41:2",), controllers=("event", "coordinated", "price-aware", "shadow-price")
+)
 REPRODUCE_DEMO = dataclasses.replace(REPRODUCE, homes=10_000)
 
 
 def cmd_fleet(args) -> int:
     start_processes(args)
     names = tuple(n.strip() for n in args.controllers.split(",") if n.strip())
-    report = FleetReport(homes=args.homes, days=args.days, seed=args.seed, groups=args.groups, dt_s=args.dt_s,
-                         events=tuple(args.event), limit_share=args.limit_share, limit_hours=tuple(args.limit_hours),
-                         controllers=names)
+    report = FleetReport(
+        homes=args.homes,
+        days=args.days,
+        seed=args.seed,
+        groups=args.groups,
+        dt_s=args.dt_s,
+        events=tuple(args.event),
+        limit_share=args.limit_share,
+        limit_hours=tuple(args.limit_hours),
+        controllers=names,
+    )
     return fleet_report(report, Path(args.out), progress=None if not args.no_progress else False)
 
 
@@ -173,8 +210,10 @@ def fleet_report(report: FleetReport, out: Path, progress: bool | None = None) -
     calm = fleet_signals(fleet, days)
     baseline = run_fleet(fleet, build_controller("thermostat", fleet, calm, days)[0], calm, days, progress=progress)
     say = print if lead else (lambda *a, **k: None)
-    say(f"baseline: {report.homes:,} homes' own thermostats for {days} day(s) in {time.time() - started:.1f} s"
-        + (f" on {jax.process_count()} processes" if jax.process_count() > 1 else ""))
+    say(
+        f"baseline: {report.homes:,} homes' own thermostats for {days} day(s) in {time.time() - started:.1f} s"
+        + (f" on {jax.process_count()} processes" if jax.process_count() > 1 else "")
+    )
     limit = limit_schedule(baseline, report.limit_share, report.limit_hours)
     signals = fleet_signals(fleet, days, limit_w=limit, events=events)
     runs = {"thermostat": baseline}
@@ -195,7 +234,8 @@ def fleet_report(report: FleetReport, out: Path, progress: bool | None = None) -
     text = table_text(rows, events, limit, report) + (
         f"\n\nbound: no controller, under any limit, serves fewer than {bound:.2f} cold litres per home and day "
         f"(the element on at every step, cut-out removed; jaxheat.fleet.cold_litres_bound); gap: "
-        + ", ".join(f"{r['controller']} {r['cold_l_gap_to_bound']:+.2f}" for r in rows))
+        + ", ".join(f"{r['controller']} {r['cold_l_gap_to_bound']:+.2f}" for r in rows)
+    )
     print()
     print(text)
     out.mkdir(exist_ok=True)
@@ -204,37 +244,53 @@ def fleet_report(report: FleetReport, out: Path, progress: bool | None = None) -
     write_figure(out / "fleet.png", runs, limit, last)
     summary = dict(dataclasses.asdict(report), events=[e.__dict__ for e in events], runs=rows)
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=1) + "\n")
-    atomic_write_text(out / "README.md", f"# A fleet of {report.homes:,} homes for {days} day(s)\n\n"
-                      f"Made by `jaxheat fleet` (jaxheat.fleet, docs/fleet.md); the figure is fleet.png, the loads "
-                      f"per step fleet.csv.\n\n{text}\n")
+    atomic_write_text(
+        out / "README.md",
+        f"# A fleet of {report.homes:,} homes for {days} day(s)\n\n"
+        f"Made by `jaxheat fleet` (jaxheat.fleet, docs/fleet.md); the figure is fleet.png, the loads "
+        f"per step fleet.csv.\n\n{text}\n",
+    )
     print(f"\nwrote {out / 'fleet.csv'}, {out / 'fleet.png'}, {out / 'summary.json'} and {out / 'README.md'}")
     return 0
 
 
 def table_text(rows, events, limit, report) -> str:
     """The markdown table of the runs."""
-    lines = [f"feeder limit {report.limit_share:g} x the baseline's evening peak in {report.limit_hours[0]:g}-"
-             f"{report.limit_hours[1]:g} h ({np.min(limit) / 1e3:,.0f} kW), its own peak outside",
-             "", "| controller | peak kW | evening peak kW | reduction | kWh/home/day | cold L/home/day (p95) | "
-             "cold L increase | steps over limit | energy shifted kWh |" + "".join(
-                 f" {e.kind} {e.start_h:g} h: kW/heater | " + ("rebound / baseline peak |" if e.kind == "shed" else "")
-                 for e in events),
-             "|---|---:|---:|---:|---:|---:|---:|---:|---:|" + "".join(
-                 "---:|" + ("---:|" if e.kind == "shed" else "") for e in events)]
+    lines = [
+        f"feeder limit {report.limit_share:g} x the baseline's evening peak in {report.limit_hours[0]:g}-"
+        f"{report.limit_hours[1]:g} h ({np.min(limit) / 1e3:,.0f} kW), its own peak outside",
+        "",
+        "| controller | peak kW | evening peak kW | reduction | kWh/home/day | cold L/home/day (p95) | "
+        "cold L increase | steps over limit | energy shifted kWh |"
+        + "".join(
+            f" {e.kind} {e.start_h:g} h: kW/heater | " + ("rebound / baseline peak |" if e.kind == "shed" else "")
+            for e in events
+        ),
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|"
+        + "".join("---:|" + ("---:|" if e.kind == "shed" else "") for e in events),
+    ]
     for r in rows:
-        cells = [r["controller"], f"{r['peak_kw']:,.0f}", f"{r['evening_peak_kw']:,.0f}",
-                 f"{100 * r['evening_peak_reduction']:.1f}%", f"{r['kwh_per_home_day']:.2f}",
-                 f"{r['cold_l_per_home_day_mean']:.2f} ({r['cold_l_per_home_day_p95']:.1f})",
-                 f"{r['cold_l_per_home_day_increase']:+.2f}", f"{r['steps_over_limit']:.0f}",
-                 f"{r['energy_shifted_kwh']:,.0f}"]
+        cells = [
+            r["controller"],
+            f"{r['peak_kw']:,.0f}",
+            f"{r['evening_peak_kw']:,.0f}",
+            f"{100 * r['evening_peak_reduction']:.1f}%",
+            f"{r['kwh_per_home_day']:.2f}",
+            f"{r['cold_l_per_home_day_mean']:.2f} ({r['cold_l_per_home_day_p95']:.1f})",
+            f"{r['cold_l_per_home_day_increase']:+.2f}",
+            f"{r['steps_over_limit']:.0f}",
+            f"{r['energy_shifted_kwh']:,.0f}",
+        ]
         for i, e in enumerate(events):
             cells.append(f"{r.get(f'event{i}_{e.kind}_kw_per_heater', float('nan')):.2f}")
             if e.kind == "shed":
                 cells.append(f"{r.get(f'event{i}_rebound_vs_baseline_peak', float('nan')):.2f}")
         lines.append("| " + " | ".join(cells) + " |")
     if rows and "pnnl_shed_kw_scaled" in rows[0]:
-        lines.append(f"\nPNNL's 1.64 kW shed per 4.5 kW resistance heater, scaled to these elements "
-                     f"(mean {rows[0]['pnnl_shed_kw_scaled'] * 4.5 / 1.64:.2f} kW): {rows[0]['pnnl_shed_kw_scaled']:.2f} kW")
+        lines.append(
+            f"\nPNNL's 1.64 kW shed per 4.5 kW resistance heater, scaled to these elements "
+            f"(mean {rows[0]['pnnl_shed_kw_scaled'] * 4.5 / 1.64:.2f} kW): {rows[0]['pnnl_shed_kw_scaled']:.2f} kW"
+        )
     return "\n".join(lines)
 
 

@@ -120,7 +120,9 @@ def observation_space(params: HeaterParams, distribution: TaskDistribution, fixe
         if params.draw_information == "history":  # the week's clock, this half hour, the last 24 h
             past = core.HISTORY_DAY_BINS + 1
             low = np.concatenate([low[:-bins], [-1.0, -1.0], np.zeros(past), low[-bins:]]).astype(np.float32)
-            high = np.concatenate([high[:-bins], [1.0, 1.0], np.full(past, litres_max), high[-bins:]]).astype(np.float32)
+            high = np.concatenate([high[:-bins], [1.0, 1.0], np.full(past, litres_max), high[-bins:]]).astype(
+                np.float32
+            )
     if params.forecast_steps:
         sig_low, sig_high = _signal_bounds(params, distribution, fixed)
         low, high = np.concatenate([low, sig_low]), np.concatenate([high, np.maximum(sig_high, sig_low + 1e-6)])
@@ -140,18 +142,26 @@ def _tank_distribution(tanks, params: HeaterParams) -> TankDistribution | None:
     if tanks is not None:
         tanks.check_base(params)
         if params.forecast_steps:
-            raise ValueError("tanks= and forecast_steps > 0 do not go together yet: the observation holds either "
-                             "the tank's constants or the signals' forecast")
+            raise ValueError(
+                "tanks= and forecast_steps > 0 do not go together yet: the observation holds either "
+                "the tank's constants or the signals' forecast"
+            )
     return tanks
 
 
-def tank_observation_space(tanks: TankDistribution, params: HeaterParams, distribution: TaskDistribution,
-                           fixed: dict) -> spaces.Box:
+def tank_observation_space(
+    tanks: TankDistribution, params: HeaterParams, distribution: TaskDistribution, fixed: dict
+) -> spaces.Box:
     """Bounds of ``[T, T_target, Ta, D - t, loss_factor, heat_rise_c, step_cost_c]`` over every tank
     the distribution can draw (``params`` gives dt, cp and the reward weights)."""
     area = float(params.area_m2)
-    extremes = [params.replace(mass_kg=m, h_w_per_m2_k=h / area, power_on_w=p, eta=e)
-                for m in tanks.mass_kg for h in tanks.loss_w_per_k for p in tanks.power_on_w for e in tanks.eta]
+    extremes = [
+        params.replace(mass_kg=m, h_w_per_m2_k=h / area, power_on_w=p, eta=e)
+        for m in tanks.mass_kg
+        for h in tanks.loss_w_per_k
+        for p in tanks.power_on_w
+        for e in tanks.eta
+    ]
     consts = np.array([[float(c) for c in tank_constants(x)] for x in extremes])
     widest = max(extremes, key=lambda x: float(x.heat_rise_c))
     low_amb, high_amb = tanks.ambient_c
@@ -187,8 +197,10 @@ def _reset_options(options: dict | None, fixed: dict, shape=()) -> dict:
     for k, v in values.items():
         if k in SIGNAL_FIELDS:
             if v.ndim and v.shape[:-1] not in ((), shape):
-                raise ValueError(f"reset option {k} must be a scalar, a sequence over the steps or of shape "
-                                 f"{shape} + (steps,), got shape {v.shape}")
+                raise ValueError(
+                    f"reset option {k} must be a scalar, a sequence over the steps or of shape "
+                    f"{shape} + (steps,), got shape {v.shape}"
+                )
         elif v.shape not in ((), shape):
             raise ValueError(f"reset option {k} must be a scalar or of shape {shape}, got shape {v.shape}")
     validate_task(Task(**{**dataclasses.asdict(Task(deadline_steps=1)), **values}))
@@ -212,15 +224,18 @@ def _refuse_forked() -> None:
         raise RuntimeError(
             "jaxheat envs cannot run in a process forked from one that has started JAX (it deadlocks). With "
             "gymnasium.make_vec(..., vectorization_mode='async') pass vector_kwargs={'context': 'spawn'}, or use "
-            "vectorization_mode='vector_entry_point' (jaxheat.apps.gym.HeaterVectorEnv: all tanks in one jitted call)")
+            "vectorization_mode='vector_entry_point' (jaxheat.apps.gym.HeaterVectorEnv: all tanks in one jitted call)"
+        )
 
 
 def _check_actions(actions: np.ndarray, shape: tuple | None = None, num_actions: int = 2) -> np.ndarray:
     actions = np.asarray(actions)
     allowed = actions_text(num_actions)
     if shape == () and actions.shape != ():
-        raise ValueError(f"action must be one int, {allowed} (the Discrete({num_actions}) space), got an array of "
-                         f"shape {actions.shape}")
+        raise ValueError(
+            f"action must be one int, {allowed} (the Discrete({num_actions}) space), got an array of "
+            f"shape {actions.shape}"
+        )
     if not np.all((actions >= 0) & (actions < num_actions) & (actions == np.round(actions))):
         raise ValueError(f"action must be {allowed}, got {actions!r}")
     return actions.astype(np.int32)
@@ -264,8 +279,14 @@ class HeaterEnv(gym.Env):
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 4}
 
-    def __init__(self, params: HeaterParams | None = None, distribution: TaskDistribution = TaskDistribution(),
-                 render_mode: str | None = None, tanks: "str | TankDistribution | None" = None, **overrides):
+    def __init__(
+        self,
+        params: HeaterParams | None = None,
+        distribution: TaskDistribution = TaskDistribution(),
+        render_mode: str | None = None,
+        tanks: "str | TankDistribution | None" = None,
+        **overrides,
+    ):
         _refuse_forked()
         self.render_mode = _check_render_mode(render_mode)
         self.params, self._fixed = split_overrides(params, overrides)
@@ -332,8 +353,10 @@ class HeaterEnv(gym.Env):
             # The table `jaxheat simulate` prints: each row the state, then the action taken in it.
             temps = [h[0] for h in self._history]
             acted = [h[1:] for h in self._history[1:]] + [(None, None)]
-            rows = [dict(step=t, steps_left=deadline - t, temp_c=temp, action=a, reward=r)
-                    for t, (temp, (a, r)) in enumerate(zip(temps, acted))]
+            rows = [
+                dict(step=t, steps_left=deadline - t, temp_c=temp, action=a, reward=r)
+                for t, (temp, (a, r)) in enumerate(zip(temps, acted))
+            ]
             return trajectory_text(rows) + f"target {target:.1f} degC at step {deadline}\n"
         return _trajectory_image(self._history, target, deadline, float(self.params.dt_s))
 
@@ -411,13 +434,21 @@ class HeaterVectorEnv(VectorEnv):
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.SAME_STEP}
 
-    def __init__(self, num_envs: int = 8, params: HeaterParams | None = None,
-                 distribution: TaskDistribution = TaskDistribution(), render_mode: str | None = None,
-                 tanks: "str | TankDistribution | None" = None, **overrides):
+    def __init__(
+        self,
+        num_envs: int = 8,
+        params: HeaterParams | None = None,
+        distribution: TaskDistribution = TaskDistribution(),
+        render_mode: str | None = None,
+        tanks: "str | TankDistribution | None" = None,
+        **overrides,
+    ):
         _refuse_forked()
         if render_mode is not None:
-            raise ValueError(f"HeaterVectorEnv has no render modes (got {render_mode!r}); render a single "
-                             f"jaxheat/ImmersionHeater-v0 with render_mode='ansi' or 'rgb_array'")
+            raise ValueError(
+                f"HeaterVectorEnv has no render modes (got {render_mode!r}); render a single "
+                f"jaxheat/ImmersionHeater-v0 with render_mode='ansi' or 'rgb_array'"
+            )
         self.render_mode = None
         if int(num_envs) < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
@@ -432,8 +463,11 @@ class HeaterVectorEnv(VectorEnv):
             single = tank_observation_space(self.tanks, self.params, distribution, self._fixed)
         self.single_observation_space = single
         self.single_action_space = spaces.Discrete(plant_for(self.params).num_actions)
-        self.observation_space = spaces.Box(np.broadcast_to(single.low, (self.num_envs,) + single.shape),
-                                            np.broadcast_to(single.high, (self.num_envs,) + single.shape), dtype=np.float32)
+        self.observation_space = spaces.Box(
+            np.broadcast_to(single.low, (self.num_envs,) + single.shape),
+            np.broadcast_to(single.high, (self.num_envs,) + single.shape),
+            dtype=np.float32,
+        )
         self.action_space = spaces.MultiDiscrete(np.full(self.num_envs, self.single_action_space.n))
         self._key = None  # set at the first reset: from its seed, or fresh entropy
         self._state = None
@@ -447,6 +481,7 @@ class HeaterVectorEnv(VectorEnv):
                 tank = tank_dist.sample(jax.random.fold_in(key, 1), (n,), base=p)
                 state, obs = core.reset(key, tank, _draw_task(key, dist, fixed_now, (n,)))
                 return EpisodeParamsState(state, tank), tank_observation(obs, tank_constants(tank), xp=jnp)
+
             return reset_tanks
 
         def tank_step(p, state, actions):  # each env with its own tank; observations with its constants

@@ -21,9 +21,14 @@ def register_envs() -> None:
     from jaxheat import scenarios  # the registry alone: no scenario (and no JAX) is loaded
 
     if ENV_ID not in gymnasium.registry:
-        gymnasium.register(id=ENV_ID, entry_point="jaxheat.apps.gym:HeaterEnv",
-                           vector_entry_point="jaxheat.apps.gym:HeaterVectorEnv")
+        gymnasium.register(
+            id=ENV_ID, entry_point="jaxheat.apps.gym:HeaterEnv", vector_entry_point="jaxheat.apps.gym:HeaterVectorEnv"
+        )
     for gym_id, scenario in scenarios.gym_ids().items():
         if gym_id not in gymnasium.registry:
-            gymnasium.register(id=gym_id, entry_point="jaxheat.apps.gym:scenario_env",
-                               vector_entry_point="jaxheat.apps.gym:scenario_vector_env", kwargs={"scenario": scenario})
+            gymnasium.register(
+                id=gym_id,
+                entry_point="jaxheat.apps.gym:scenario_env",
+                vector_entry_point="jaxheat.apps.gym:scenario_vector_env",
+                kwargs={"scenario": scenario},
+            )

@@ -27,13 +27,17 @@ def main(argv: list[str] | None = None) -> int:
         return control_main(argv[1:])
     limit = _address_space_limit()
     if limit is not None and limit < MIN_ADDRESS_SPACE_BYTES:
-        raise SystemExit(f"error: the address-space limit (ulimit -v) is {limit / 2**20:.0f} MiB; JAX needs about "
-                         f"{MIN_ADDRESS_SPACE_BYTES / 2**20:.0f} MiB just to start: raise it (ulimit -v unlimited)")
+        raise SystemExit(
+            f"error: the address-space limit (ulimit -v) is {limit / 2**20:.0f} MiB; JAX needs about "
+            f"{MIN_ADDRESS_SPACE_BYTES / 2**20:.0f} MiB just to start: raise it (ulimit -v unlimited)"
+        )
     try:
         from jaxheat.apps.cli import main as cli_main
     except MemoryError:
-        raise SystemExit("error: out of memory while starting JAX: free some memory or raise the process's "
-                         "limits (ulimit -v, the container's memory limit)") from None
+        raise SystemExit(
+            "error: out of memory while starting JAX: free some memory or raise the process's "
+            "limits (ulimit -v, the container's memory limit)"
+        ) from None
     return cli_main(argv)
 
 

@@ -49,23 +49,30 @@ def count(text: str) -> int:
     return int(value)
 
 
-OPTIONS = {option.dest: option for option in (
-    Option("--actions", str, None, "for --controller actions: a 0/1 string, one action per step"),
-    Option("--band", float, None, "bang-bang dead band in degC (default: the params' band_c)"),
-    Option("--checkpoint", str, None, "PPO run folder or checkpoint file (ppo, and mcts --leaf value)"),
-    Option("--policy", str, None, "for --controller exported: a policy.npz of `jaxheat export`"),
-    Option("--seed-index", count, 0, "which seed of a multi-seed PPO run"),
-    Option("--simulations", count, _MCTS["num_simulations"], "MCTS simulations per decision (mcts, ucb-mcts)"),
-    Option("--mcts-policy", str, _MCTS["policy"], "mctx search policy", POLICIES),
-    Option("--leaf", str, _MCTS["leaf"], "MCTS leaf evaluator", LEAVES),
-    Option("--rollouts", count, _MCTS["num_rollouts"], "random rollouts per leaf (--leaf random)"),
-    Option("--max-depth", count, _MCTS["max_depth"], "MCTS maximum search depth (default: no limit)"),
-    Option("--comfort-margin", float, _MPC["comfort_margin_c"],
-           "for --controller mpc: degC it plans above t_min_c (the home report uses jaxheat.scenarios.home.MPC_MARGIN_C, "
-           "32, chosen on training pairs)"),
-    Option("--horizon-steps", count, _MPC["horizon_steps"], "for --controller mpc: steps each plan looks ahead"),
-    Option("--replan-steps", count, _MPC["replan_steps"], "for --controller mpc: steps between its plans"),
-)}
+OPTIONS = {
+    option.dest: option
+    for option in (
+        Option("--actions", str, None, "for --controller actions: a 0/1 string, one action per step"),
+        Option("--band", float, None, "bang-bang dead band in degC (default: the params' band_c)"),
+        Option("--checkpoint", str, None, "PPO run folder or checkpoint file (ppo, and mcts --leaf value)"),
+        Option("--policy", str, None, "for --controller exported: a policy.npz of `jaxheat export`"),
+        Option("--seed-index", count, 0, "which seed of a multi-seed PPO run"),
+        Option("--simulations", count, _MCTS["num_simulations"], "MCTS simulations per decision (mcts, ucb-mcts)"),
+        Option("--mcts-policy", str, _MCTS["policy"], "mctx search policy", POLICIES),
+        Option("--leaf", str, _MCTS["leaf"], "MCTS leaf evaluator", LEAVES),
+        Option("--rollouts", count, _MCTS["num_rollouts"], "random rollouts per leaf (--leaf random)"),
+        Option("--max-depth", count, _MCTS["max_depth"], "MCTS maximum search depth (default: no limit)"),
+        Option(
+            "--comfort-margin",
+            float,
+            _MPC["comfort_margin_c"],
+            "for --controller mpc: degC it plans above t_min_c (the home report uses jaxheat.scenarios.home.MPC_MARGIN_C, "
+            "32, chosen on training pairs)",
+        ),
+        Option("--horizon-steps", count, _MPC["horizon_steps"], "for --controller mpc: steps each plan looks ahead"),
+        Option("--replan-steps", count, _MPC["replan_steps"], "for --controller mpc: steps between its plans"),
+    )
+}
 
 
 @dataclass(frozen=True)
@@ -91,9 +98,11 @@ def _exported(options: dict):
     policy = NumpyPolicy.load(options["policy"], allow_outside_domain=bool(options.get("allow_outside_domain")))
     tank = options.get("one_tank") if policy.feature_set.episode_tank else None
     if policy.feature_set.episode_tank and tank is None:
-        raise ValueError(f"{options['policy']} serves any tank; on NumPy it reads one tank, so it cannot score a tank "
-                         f"per task (--tanks wide): evaluate it on one tank (without --tanks, or with --param-file "
-                         f"tank.json), or score the tank set with --controller ppo --checkpoint")
+        raise ValueError(
+            f"{options['policy']} serves any tank; on NumPy it reads one tank, so it cannot score a tank "
+            f"per task (--tanks wide): evaluate it on one tank (without --tanks, or with --param-file "
+            f"tank.json), or score the tank set with --controller ppo --checkpoint"
+        )
     return controllers.HostPolicy.from_numpy(policy, tank=tank)
 
 
@@ -104,8 +113,13 @@ def _actions(options: dict):
 
 
 def _mcts(options: dict):
-    config = MctsConfig(num_simulations=options["simulations"], policy=options["mcts_policy"], leaf=options["leaf"],
-                        num_rollouts=options["rollouts"], max_depth=options["max_depth"])
+    config = MctsConfig(
+        num_simulations=options["simulations"],
+        policy=options["mcts_policy"],
+        leaf=options["leaf"],
+        num_rollouts=options["rollouts"],
+        max_depth=options["max_depth"],
+    )
     critic = _ppo(options).critic() if config.leaf == "value" else None
     return MctsPlanner.create(config, value_fn=critic)
 
@@ -114,23 +128,33 @@ CONTROLLERS: dict[str, Entry] = {
     "bang-bang": Entry(lambda o: controllers.BangBang(band_c=o.get("band")), ("band",), "the paper's baseline"),
     "optimal": Entry(lambda o: controllers.Optimal(), (), "the exact optimum (DP)"),
     "latest-start": Entry(lambda o: controllers.LatestStart(), (), "heat as late as full power allows"),
-    "cheapest-steps": Entry(lambda o: controllers.CheapestSteps(), (),
-                            "heat in the cheapest steps left that can still deliver the heat (price-aware)"),
-    "thermostat": Entry(lambda o: controllers.Thermostat(), (),
-                        "on below 55 degC, off at 60 degC (what homes run)"),
-    "just-in-time": Entry(lambda o: controllers.JustInTime(), (),
-                          "heat while the draws ahead need a hotter tank"),
-    "mpc": Entry(lambda o: controllers.ForecastMPC(comfort_margin_c=o["comfort_margin"], horizon_steps=o["horizon_steps"],
-                                                   replan_steps=o["replan_steps"]),
-                 ("comfort_margin", "horizon_steps", "replan_steps"),
-                 "the optimum planning on the forecaster's draws, replanned (continuing days with draws)"),
+    "cheapest-steps": Entry(
+        lambda o: controllers.CheapestSteps(),
+        (),
+        "heat in the cheapest steps left that can still deliver the heat (price-aware)",
+    ),
+    "thermostat": Entry(lambda o: controllers.Thermostat(), (), "on below 55 degC, off at 60 degC (what homes run)"),
+    "just-in-time": Entry(lambda o: controllers.JustInTime(), (), "heat while the draws ahead need a hotter tank"),
+    "mpc": Entry(
+        lambda o: controllers.ForecastMPC(
+            comfort_margin_c=o["comfort_margin"], horizon_steps=o["horizon_steps"], replan_steps=o["replan_steps"]
+        ),
+        ("comfort_margin", "horizon_steps", "replan_steps"),
+        "the optimum planning on the forecaster's draws, replanned (continuing days with draws)",
+    ),
     "always-on": Entry(lambda o: controllers.Constant(1), (), "heater always on"),
     "always-off": Entry(lambda o: controllers.Constant(0), (), "heater always off"),
     "actions": Entry(_actions, ("actions",), "a fixed open-loop action string"),
-    "mcts": Entry(_mcts, ("simulations", "mcts_policy", "leaf", "rollouts", "max_depth", "checkpoint", "seed_index"),
-                  "mctx planner over the exact simulator"),
-    "ucb-mcts": Entry(lambda o: UcbMcts(num_simulations=o["simulations"], seed=o.get("seed", 0)), ("simulations",),
-                      "the paper's plain-Python UCB1 MCTS"),
+    "mcts": Entry(
+        _mcts,
+        ("simulations", "mcts_policy", "leaf", "rollouts", "max_depth", "checkpoint", "seed_index"),
+        "mctx planner over the exact simulator",
+    ),
+    "ucb-mcts": Entry(
+        lambda o: UcbMcts(num_simulations=o["simulations"], seed=o.get("seed", 0)),
+        ("simulations",),
+        "the paper's plain-Python UCB1 MCTS",
+    ),
     "ppo": Entry(_ppo, ("checkpoint", "seed_index"), "a trained PPO policy"),
     "exported": Entry(_exported, ("policy",), "an exported policy.npz run on NumPy, as `jaxheat control` runs it"),
 }

@@ -9,8 +9,23 @@ from __future__ import annotations
 import importlib
 
 _LAZY = {
-    **dict.fromkeys(("ActionSequence", "BangBang", "CheapestSteps", "Constant", "Controller", "JustInTime", "LatestStart",
-                     "Informed", "PlanWith", "Stateless", "Thermostat", "batched_act"), "jaxheat.controllers.base"),
+    **dict.fromkeys(
+        (
+            "ActionSequence",
+            "BangBang",
+            "CheapestSteps",
+            "Constant",
+            "Controller",
+            "JustInTime",
+            "LatestStart",
+            "Informed",
+            "PlanWith",
+            "Stateless",
+            "Thermostat",
+            "batched_act",
+        ),
+        "jaxheat.controllers.base",
+    ),
     "HostPolicy": "jaxheat.controllers.host",
     "ForecastMPC": "jaxheat.controllers.mpc",
     "Optimal": "jaxheat.controllers.optimal",

@@ -68,18 +68,26 @@ from jaxheat.policy.features import cheaper_shortfall, draw_shortfall
 
 # Capabilities a controller may require of the params: name -> (test, what it means).
 REQUIREMENTS = {
-    "closed_form": (lambda params: "closed_form" in plant_for(params).capabilities,
-                    "a plant model with the one-node closed form of jaxheat.plants.physics (the lumped tank, "
-                    "HeaterParams); this plant is "),
-    "draw_forecast": (lambda params: params.draw_forecast_bins >= 1,
-                      "a draw forecast in the observation (HeaterParams.draw_forecast_bins >= 1; "
-                      "the daily scenario's params have 12 bins of 30 min)"),
+    "closed_form": (
+        lambda params: "closed_form" in plant_for(params).capabilities,
+        "a plant model with the one-node closed form of jaxheat.plants.physics (the lumped tank, "
+        "HeaterParams); this plant is ",
+    ),
+    "draw_forecast": (
+        lambda params: params.draw_forecast_bins >= 1,
+        "a draw forecast in the observation (HeaterParams.draw_forecast_bins >= 1; "
+        "the daily scenario's params have 12 bins of 30 min)",
+    ),
 }
 
 
 # What a controller's ``knows(params)`` means, in the words the tables and the command line print.
-KNOWLEDGE = {"present": "nothing (the sensor and the clock)", "oracle": "the task's own draws ahead (oracle: a bound)",
-             "history": "the past draws only (history)", "forecast": "a forecast from the past draws only (forecast)"}
+KNOWLEDGE = {
+    "present": "nothing (the sensor and the clock)",
+    "oracle": "the task's own draws ahead (oracle: a bound)",
+    "history": "the past draws only (history)",
+    "forecast": "a forecast from the past draws only (forecast)",
+}
 
 
 class ControllerBase:
@@ -146,14 +154,17 @@ def check_requirements(controller, params: HeaterParams, tasks=None) -> None:
         if not test(params):
             if meaning.endswith("this plant is "):
                 meaning += type(plant_for(params)).__name__
-            raise ValueError(f"{type(controller).__name__} cannot run here: it needs {meaning}"
-                             f"{adapted.requirement_note(need)}")
+            raise ValueError(
+                f"{type(controller).__name__} cannot run here: it needs {meaning}{adapted.requirement_note(need)}"
+            )
         carried = () if tasks is None else task_conditions(tasks)
         if need == "closed_form" and carried:
-            raise ValueError(f"{type(controller).__name__} cannot run here: its one-node closed form plans with the "
-                             f"params' constant {', '.join(carried)}, and these tasks carry {', '.join(carried)} "
-                             f"per step (Task.{carried[0]}); plan with a model of constant conditions "
-                             f"(PlanWith(controller, params)), or run a controller that reads the sensor")
+            raise ValueError(
+                f"{type(controller).__name__} cannot run here: its one-node closed form plans with the "
+                f"params' constant {', '.join(carried)}, and these tasks carry {', '.join(carried)} "
+                f"per step (Task.{carried[0]}); plan with a model of constant conditions "
+                f"(PlanWith(controller, params)), or run a controller that reads the sensor"
+            )
 
 
 def batched_act(controller, params: HeaterParams, states: EnvState, keys: jax.Array) -> jax.Array:
@@ -167,9 +178,18 @@ def act_one(controller, params: HeaterParams, state: EnvState, key) -> jax.Array
     return controller.act_batch(params, one, None if key is None else key[None])[0]
 
 
-def rollout_controller(controller, params: HeaterParams, states: EnvState, keys: jax.Array, num_steps: int, *,
-                       record=None, stop=None, count_on_steps: bool = True,
-                       block_size: int | str | None = "auto") -> tuple[TallyState, object]:
+def rollout_controller(
+    controller,
+    params: HeaterParams,
+    states: EnvState,
+    keys: jax.Array,
+    num_steps: int,
+    *,
+    record=None,
+    stop=None,
+    count_on_steps: bool = True,
+    block_size: int | str | None = "auto",
+) -> tuple[TallyState, object]:
     """Roll ``controller`` out from a batch of states with running totals (:func:`jaxheat.rollout`).
 
     ``keys`` holds one key per episode; a stochastic controller gets ``fold_in(key, t)``
@@ -182,7 +202,7 @@ def rollout_controller(controller, params: HeaterParams, states: EnvState, keys:
     ``blockable``; the results are the same bit for bit.
     """
     controller = as_controller(controller)
-    block = (resolve_block_size(block_size, (states, keys)) if controller.blockable and stop is None else None)
+    block = resolve_block_size(block_size, (states, keys)) if controller.blockable and stop is None else None
 
     def run(params, batch):
         states, keys = batch
@@ -191,9 +211,17 @@ def rollout_controller(controller, params: HeaterParams, states: EnvState, keys:
         def policy(state, step_keys):
             return prepared.act_batch(params, state.env_state, keys if step_keys is None else step_keys)
 
-        return rollout(params, tally(states), policy, num_steps, keys if prepared.stochastic else None,
-                       step_fn=tally_step(step, count_on_steps=count_on_steps), record=record, stop=stop,
-                       block_size=None)
+        return rollout(
+            params,
+            tally(states),
+            policy,
+            num_steps,
+            keys if prepared.stochastic else None,
+            step_fn=tally_step(step, count_on_steps=count_on_steps),
+            record=record,
+            stop=stop,
+            block_size=None,
+        )
 
     if block is None:
         return run(params, (states, keys))
@@ -283,8 +311,9 @@ class LatestStart(Stateless):
 
     def act(self, params, state, key):
         steps_left = jnp.maximum(state.deadline_steps - state.time_step, 1).astype(jnp.float32)
-        return latest_start_on(state.temp_c, state.target_c, params.ambient_c, steps_left, params.loss_factor,
-                               params.heat_rise_c, jnp).astype(jnp.int32)
+        return latest_start_on(
+            state.temp_c, state.target_c, params.ambient_c, steps_left, params.loss_factor, params.heat_rise_c, jnp
+        ).astype(jnp.int32)
 
 
 @struct.dataclass
@@ -372,8 +401,16 @@ class JustInTime(Stateless):
 
     def act(self, params, state, key):
         check_requirements(self, params)  # static fields: also refused under tracing
-        short = draw_shortfall(state.temp_c, state.target_c + self.margin_c, observed_draw_forecast(params, state),
-                               params.mass_kg, params.mains_c, params.heat_rise_c, params.draw_bin_steps, jnp)
+        short = draw_shortfall(
+            state.temp_c,
+            state.target_c + self.margin_c,
+            observed_draw_forecast(params, state),
+            params.mass_kg,
+            params.mains_c,
+            params.heat_rise_c,
+            params.draw_bin_steps,
+            jnp,
+        )
         return ((short > 0) & (state.time_step < state.deadline_steps)).astype(jnp.int32)
 
 
@@ -468,8 +505,9 @@ class Informed(Delegating):
 
     def __post_init__(self):
         if self.information not in DRAW_INFORMATION:
-            raise ValueError(f"Informed.information must be one of {', '.join(DRAW_INFORMATION)}, "
-                             f"got {self.information!r}")
+            raise ValueError(
+                f"Informed.information must be one of {', '.join(DRAW_INFORMATION)}, got {self.information!r}"
+            )
         object.__setattr__(self, "controller", as_controller(self.controller))
 
     def acting_params(self, params):

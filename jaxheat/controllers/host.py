@@ -31,8 +31,10 @@ PROBE = np.array([[20.0, 60.0, 20.0, 60.0], [55.0, 60.0, 20.0, 5.0]], np.float32
 def _checked_actions(out, rows: int, name: str, width: int = 4, num_actions: int = 2) -> np.ndarray:
     actions = np.asarray(out)
     if actions.shape not in ((rows,), (rows, 1)):
-        raise ValueError(f"{name} must return one action per observation row: shape ({rows},) for "
-                         f"observations of shape ({rows}, {width}), got shape {actions.shape}")
+        raise ValueError(
+            f"{name} must return one action per observation row: shape ({rows},) for "
+            f"observations of shape ({rows}, {width}), got shape {actions.shape}"
+        )
     actions = actions.reshape(rows)
     if not np.all((actions >= 0) & (actions < num_actions) & (actions == np.round(actions))):
         allowed = actions_text(num_actions)
@@ -68,8 +70,9 @@ class HostPolicy(ControllerBase):
         if self.probed:  # JAX rebuilds the pytree while tracing: probe only when a user builds one
             return
         if not callable(self.fn):
-            raise TypeError(f"HostPolicy needs a callable fn(observations [B, 4]) -> actions [B], got "
-                            f"{type(self.fn).__name__}")
+            raise TypeError(
+                f"HostPolicy needs a callable fn(observations [B, 4]) -> actions [B], got {type(self.fn).__name__}"
+            )
         # One probe call now, so a wrong signature or output fails here and not inside a JAX callback.
         probe = np.zeros((len(PROBE), self.obs_width), np.float32)
         probe[:, :4] = PROBE
@@ -82,12 +85,19 @@ class HostPolicy(ControllerBase):
         whole observation it was trained on; ``tank`` (HeaterParams fields) for a policy that
         serves any tank. Its training domain is checked by the evaluator (``outside_domain``)."""
         if policy.feature_set.episode_tank and tank is None:
-            raise ValueError("this exported policy serves any tank: give its tank, HostPolicy.from_numpy(policy, "
-                             "tank=params), with one tank (not a tank per episode)")
+            raise ValueError(
+                "this exported policy serves any tank: give its tank, HostPolicy.from_numpy(policy, "
+                "tank=params), with one tank (not a tank per episode)"
+            )
         tank = None if tank is None else {name: float(np.asarray(value)) for name, value in dict(tank).items()}
         fn = (lambda obs: policy.act(obs, tank=tank)) if tank is not None else policy.act
-        return cls(fn=fn, name=f"NumpyPolicy({policy.features})", source=policy,
-                   obs_width=policy.feature_set.sensor_width(policy.forecast_steps), num_actions=policy.num_actions)
+        return cls(
+            fn=fn,
+            name=f"NumpyPolicy({policy.features})",
+            source=policy,
+            obs_width=policy.feature_set.sensor_width(policy.forecast_steps),
+            num_actions=policy.num_actions,
+        )
 
     @property
     def features(self) -> str | None:
@@ -102,7 +112,9 @@ class HostPolicy(ControllerBase):
         """A Stable-Baselines3 model (anything with ``predict(obs, deterministic=...)``)."""
         if not callable(getattr(model, "predict", None)):
             raise TypeError(f"from_sb3 needs a model with predict(obs, deterministic=...), got {type(model).__name__}")
-        return cls(fn=lambda obs: model.predict(obs, deterministic=deterministic)[0], name=f"{type(model).__name__}.predict")
+        return cls(
+            fn=lambda obs: model.predict(obs, deterministic=deterministic)[0], name=f"{type(model).__name__}.predict"
+        )
 
     def prepare(self, params, num_steps: int) -> "HostPolicy":
         return self
@@ -113,8 +125,9 @@ class HostPolicy(ControllerBase):
         active = obs[:, 3] >= 1  # finished episodes (and the evaluator's padding) are not asked
         if active.any():
             try:
-                actions[active] = _checked_actions(self.fn(obs[active]), int(active.sum()), self.name, obs.shape[1],
-                                                   self.num_actions)
+                actions[active] = _checked_actions(
+                    self.fn(obs[active]), int(active.sum()), self.name, obs.shape[1], self.num_actions
+                )
             except Exception as err:
                 if self.failures.first is None:
                     self.failures.first = err

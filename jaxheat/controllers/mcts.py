@@ -68,8 +68,11 @@ def batched_backward(tree: Tree, leaf_index: jax.Array) -> Tree:
             node_values=tree.node_values.at[rows, parent].set(parent_value),
             node_visits=tree.node_visits.at[rows, parent].set(count + active.astype(count.dtype)),
             children_values=tree.children_values.at[rows, parent, action].set(
-                jnp.where(active, child_value, old_child_value)),
-            children_visits=tree.children_visits.at[rows, parent, action].set(child_visits + active.astype(child_visits.dtype)),
+                jnp.where(active, child_value, old_child_value)
+            ),
+            children_visits=tree.children_visits.at[rows, parent, action].set(
+                child_visits + active.astype(child_visits.dtype)
+            ),
         )
         # The node we climb to is the parent just updated: its value is parent_value, so
         # the next step needs no read of node_values at the child (which made XLA copy it).
@@ -82,6 +85,7 @@ def batched_backward(tree: Tree, leaf_index: jax.Array) -> Tree:
 
 
 # -- the search, on mctx's public API ----------------------------------------------------
+
 
 def _set(x, values, *indices):
     return x.at[indices].set(values)
@@ -97,7 +101,8 @@ def _write_node(tree: Tree, node, prior_logits, value, embedding) -> Tree:
         raw_values=_batch_set(tree.raw_values, value, node),
         node_values=_batch_set(tree.node_values, value, node),
         node_visits=_batch_set(tree.node_visits, tree.node_visits[rows, node] + 1, node),
-        embeddings=jax.tree.map(lambda t, s: _batch_set(t, s, node), tree.embeddings, embedding))
+        embeddings=jax.tree.map(lambda t, s: _batch_set(t, s, node), tree.embeddings, embedding),
+    )
 
 
 def _new_tree(root: mctx.RootFnOutput, num_simulations: int, extra_data) -> Tree:
@@ -106,15 +111,21 @@ def _new_tree(root: mctx.RootFnOutput, num_simulations: int, extra_data) -> Tree
     edges = nodes + (NUM_ACTIONS,)
     dtype = root.value.dtype
     tree = Tree(
-        node_visits=jnp.zeros(nodes, jnp.int32), raw_values=jnp.zeros(nodes, dtype),
-        node_values=jnp.zeros(nodes, dtype), parents=jnp.full(nodes, Tree.NO_PARENT, jnp.int32),
+        node_visits=jnp.zeros(nodes, jnp.int32),
+        raw_values=jnp.zeros(nodes, dtype),
+        node_values=jnp.zeros(nodes, dtype),
+        parents=jnp.full(nodes, Tree.NO_PARENT, jnp.int32),
         action_from_parent=jnp.full(nodes, Tree.NO_PARENT, jnp.int32),
         children_index=jnp.full(edges, Tree.UNVISITED, jnp.int32),
-        children_prior_logits=jnp.zeros(edges, root.prior_logits.dtype), children_values=jnp.zeros(edges, dtype),
-        children_visits=jnp.zeros(edges, jnp.int32), children_rewards=jnp.zeros(edges, dtype),
+        children_prior_logits=jnp.zeros(edges, root.prior_logits.dtype),
+        children_values=jnp.zeros(edges, dtype),
+        children_visits=jnp.zeros(edges, jnp.int32),
+        children_rewards=jnp.zeros(edges, dtype),
         children_discounts=jnp.zeros(edges, dtype),
         embeddings=jax.tree.map(lambda x: jnp.zeros(nodes + x.shape[1:], x.dtype), root.embedding),
-        root_invalid_actions=jnp.zeros_like(root.prior_logits), extra_data=extra_data)
+        root_invalid_actions=jnp.zeros_like(root.prior_logits),
+        extra_data=extra_data,
+    )
     return _write_node(tree, jnp.full([batch], Tree.ROOT_INDEX), root.prior_logits, root.value, root.embedding)
 
 
@@ -129,22 +140,38 @@ def _simulate(key, tree: Tree, select, max_depth: int):
         depth = depth + 1
         return key, node, action, child, depth, (child != Tree.UNVISITED) & (depth < max_depth)
 
-    start = (key, jnp.int32(Tree.NO_PARENT), jnp.int32(Tree.NO_PARENT), jnp.int32(Tree.ROOT_INDEX),
-             jnp.zeros((), tree.children_prior_logits.dtype), jnp.array(True))
+    start = (
+        key,
+        jnp.int32(Tree.NO_PARENT),
+        jnp.int32(Tree.NO_PARENT),
+        jnp.int32(Tree.ROOT_INDEX),
+        jnp.zeros((), tree.children_prior_logits.dtype),
+        jnp.array(True),
+    )
     _, node, action, _, _, _ = jax.lax.while_loop(lambda s: s[-1], body, start)
     return node, action
 
 
-def run_search(params, key, root: mctx.RootFnOutput, recurrent_fn, num_simulations: int, root_select,
-               interior_select, max_depth: int | None = None, extra_data=None) -> Tree:
+def run_search(
+    params,
+    key,
+    root: mctx.RootFnOutput,
+    recurrent_fn,
+    num_simulations: int,
+    root_select,
+    interior_select,
+    max_depth: int | None = None,
+    extra_data=None,
+) -> Tree:
     """mctx's search loop (simulate, expand, back up), with the batched backup."""
     batch = root.value.shape[0]
     rows = jnp.arange(batch)
     max_depth = num_simulations if max_depth is None else max_depth
 
     def select(key, tree, node, depth):
-        return jax.lax.cond(depth == 0, lambda x: root_select(*x[:3]), lambda x: interior_select(*x),
-                            (key, tree, node, depth))
+        return jax.lax.cond(
+            depth == 0, lambda x: root_select(*x[:3]), lambda x: interior_select(*x), (key, tree, node, depth)
+        )
 
     simulate = jax.vmap(_simulate, in_axes=(0, 0, None, None))
 
@@ -162,25 +189,44 @@ def run_search(params, key, root: mctx.RootFnOutput, recurrent_fn, num_simulatio
             children_rewards=_batch_set(tree.children_rewards, out.reward, parent, action),
             children_discounts=_batch_set(tree.children_discounts, out.discount, parent, action),
             parents=_batch_set(tree.parents, parent, child),
-            action_from_parent=_batch_set(tree.action_from_parent, action, child))
+            action_from_parent=_batch_set(tree.action_from_parent, action, child),
+        )
         return key, batched_backward(tree, child)
 
     _, tree = jax.lax.fori_loop(0, num_simulations, body, (key, _new_tree(root, num_simulations, extra_data)))
     return tree
 
 
-def gumbel_policy(params, key, root, recurrent_fn, num_simulations: int, max_depth=None, gumbel_scale=1.0,
-                  max_num_considered_actions: int = 16) -> mctx.PolicyOutput:
+def gumbel_policy(
+    params,
+    key,
+    root,
+    recurrent_fn,
+    num_simulations: int,
+    max_depth=None,
+    gumbel_scale=1.0,
+    max_num_considered_actions: int = 16,
+) -> mctx.PolicyOutput:
     """``mctx.gumbel_muzero_policy`` (no invalid actions) on :func:`run_search`."""
     qtransform = mctx.qtransform_completed_by_mix_value
     key, gumbel_key = jax.random.split(key)
     gumbel = gumbel_scale * jax.random.gumbel(gumbel_key, root.prior_logits.shape, root.prior_logits.dtype)
     tree = run_search(
-        params, key, root, recurrent_fn, num_simulations,
-        functools.partial(mctx.gumbel_muzero_root_action_selection, num_simulations=num_simulations,
-                          max_num_considered_actions=max_num_considered_actions, qtransform=qtransform),
+        params,
+        key,
+        root,
+        recurrent_fn,
+        num_simulations,
+        functools.partial(
+            mctx.gumbel_muzero_root_action_selection,
+            num_simulations=num_simulations,
+            max_num_considered_actions=max_num_considered_actions,
+            qtransform=qtransform,
+        ),
         functools.partial(mctx.gumbel_muzero_interior_action_selection, qtransform=qtransform),
-        max_depth, extra_data=mctx.GumbelMuZeroExtraData(root_gumbel=gumbel))
+        max_depth,
+        extra_data=mctx.GumbelMuZeroExtraData(root_gumbel=gumbel),
+    )
     visits = tree.summary().visit_counts
     qvalues = jax.vmap(qtransform, in_axes=[0, None])(tree, Tree.ROOT_INDEX)
     # Sequential halving's final choice: the best gumbel + logits + q among the most visited.
@@ -188,7 +234,9 @@ def gumbel_policy(params, key, root, recurrent_fn, num_simulations: int, max_dep
     penalty = jnp.where(visits == jnp.max(visits, axis=-1, keepdims=True), 0, -jnp.inf)
     score = jnp.maximum(-1e9, gumbel + logits + qvalues) + penalty
     action = jnp.argmax(score, axis=-1).astype(jnp.int32)
-    return mctx.PolicyOutput(action=action, action_weights=jax.nn.softmax(root.prior_logits + qvalues), search_tree=tree)
+    return mctx.PolicyOutput(
+        action=action, action_weights=jax.nn.softmax(root.prior_logits + qvalues), search_tree=tree
+    )
 
 
 def muzero_policy(params, key, root, recurrent_fn, num_simulations: int, max_depth=None) -> mctx.PolicyOutput:
@@ -197,10 +245,12 @@ def muzero_policy(params, key, root, recurrent_fn, num_simulations: int, max_dep
     del noise_key  # mctx draws its Dirichlet noise here; with fraction 0 it has no effect
     tiny = jnp.finfo(root.prior_logits.dtype).tiny
     root = root.replace(prior_logits=jnp.log(jnp.maximum(jax.nn.softmax(root.prior_logits), tiny)))
-    select = functools.partial(mctx.muzero_action_selection, pb_c_base=19652, pb_c_init=1.25,
-                               qtransform=mctx.qtransform_by_parent_and_siblings)
-    tree = run_search(params, search_key, root, recurrent_fn, num_simulations,
-                      functools.partial(select, depth=0), select, max_depth)
+    select = functools.partial(
+        mctx.muzero_action_selection, pb_c_base=19652, pb_c_init=1.25, qtransform=mctx.qtransform_by_parent_and_siblings
+    )
+    tree = run_search(
+        params, search_key, root, recurrent_fn, num_simulations, functools.partial(select, depth=0), select, max_depth
+    )
     weights = tree.summary().visit_probs
     logits = jnp.log(jnp.maximum(weights, tiny))
     logits = (logits - jnp.max(logits, axis=-1, keepdims=True)) / tiny  # temperature 0
@@ -224,8 +274,9 @@ class MctsConfig:
 
     def __post_init__(self):
         if int(self.num_simulations) != self.num_simulations or not 1 <= self.num_simulations <= MAX_SIMULATIONS:
-            raise ValueError(f"MctsConfig.num_simulations must be an integer in [1, {MAX_SIMULATIONS:,}], "
-                             f"got {self.num_simulations}")
+            raise ValueError(
+                f"MctsConfig.num_simulations must be an integer in [1, {MAX_SIMULATIONS:,}], got {self.num_simulations}"
+            )
         if self.policy not in POLICIES:
             raise ValueError(f"MctsConfig.policy must be one of {POLICIES}, got {self.policy!r}")
         if self.leaf not in LEAVES:
@@ -263,9 +314,11 @@ class MctsPlanner(ControllerBase):
 
     def requirement_note(self, need: str) -> str:
         """Only its rollout leaf needs anything: say which, and what runs on any plant."""
-        return (f" (for its rollout leaf, {type(self.rollout_controller).__name__}); a 'random' or 'zero' leaf "
-                "(jaxheat evaluate --leaf random), or a rollout controller that reads only the sensor such as "
-                "Thermostat, runs on any plant")
+        return (
+            f" (for its rollout leaf, {type(self.rollout_controller).__name__}); a 'random' or 'zero' leaf "
+            "(jaxheat evaluate --leaf random), or a rollout controller that reads only the sensor such as "
+            "Thermostat, runs on any plant"
+        )
 
     def prepare(self, params, num_steps: int):
         return self.replace(horizon=int(num_steps))
@@ -288,14 +341,23 @@ class MctsPlanner(ControllerBase):
             return ~jnp.any(state.env_state.time_step < state.env_state.deadline_steps)
 
         if controller is None:
+
             def uniform(state, step_key):
                 return jax.random.bernoulli(step_key, 0.5, (n,)).astype(jnp.int32)
 
-            final, _ = rollout(params, tally(states), uniform, self.horizon, key,
-                               step_fn=tally_step(step, count_on_steps=False), stop=done)
+            final, _ = rollout(
+                params,
+                tally(states),
+                uniform,
+                self.horizon,
+                key,
+                step_fn=tally_step(step, count_on_steps=False),
+                stop=done,
+            )
         else:
-            final, _ = rollout_controller(controller, params, states, jax.random.split(key, n), self.horizon, stop=done,
-                                          count_on_steps=False)
+            final, _ = rollout_controller(
+                controller, params, states, jax.random.split(key, n), self.horizon, stop=done, count_on_steps=False
+            )
         return final.episode_return
 
     def leaf_value(self, params, states, key):
@@ -324,20 +386,26 @@ class MctsPlanner(ControllerBase):
         price, carbon, draw_l, conditions = states.price, states.carbon, states.draw_l, states.conditions
 
         def node(full):
-            return full.replace(price=full.price[:, :1], carbon=full.carbon[:, :1], draw_l=full.draw_l[:, :1],
-                                conditions={name: c[:, :1] for name, c in full.conditions.items()})
+            return full.replace(
+                price=full.price[:, :1],
+                carbon=full.carbon[:, :1],
+                draw_l=full.draw_l[:, :1],
+                conditions={name: c[:, :1] for name, c in full.conditions.items()},
+            )
 
         def recurrent_fn(params, rng, action, embedding):
             full = embedding.replace(price=price, carbon=carbon, draw_l=draw_l, conditions=conditions)
             new_states, _, reward, terminated, _ = batch_step(params, full, action)
             value = jnp.where(terminated, 0.0, self.leaf_value(params, new_states, rng))
-            out = mctx.RecurrentFnOutput(reward=reward, discount=jnp.where(terminated, 0.0, 1.0),
-                                         prior_logits=uniform, value=value)
+            out = mctx.RecurrentFnOutput(
+                reward=reward, discount=jnp.where(terminated, 0.0, 1.0), prior_logits=uniform, value=value
+            )
             return out, node(new_states)
 
         k_root, k_search = jax.random.split(key)
-        root = mctx.RootFnOutput(prior_logits=uniform, value=self.leaf_value(params, states, k_root),
-                                 embedding=node(states))
+        root = mctx.RootFnOutput(
+            prior_logits=uniform, value=self.leaf_value(params, states, k_root), embedding=node(states)
+        )
         return root, recurrent_fn, k_search
 
     def search(self, params, states, key) -> mctx.PolicyOutput:
@@ -345,8 +413,15 @@ class MctsPlanner(ControllerBase):
         root, recurrent_fn, k_search = self.problem(params, states, key)
         cfg = self.config
         if cfg.policy == "gumbel":
-            return gumbel_policy(params, k_search, root, recurrent_fn, cfg.num_simulations,
-                                 max_depth=cfg.max_depth, gumbel_scale=cfg.gumbel_scale)
+            return gumbel_policy(
+                params,
+                k_search,
+                root,
+                recurrent_fn,
+                cfg.num_simulations,
+                max_depth=cfg.max_depth,
+                gumbel_scale=cfg.gumbel_scale,
+            )
         return muzero_policy(params, k_search, root, recurrent_fn, cfg.num_simulations, max_depth=cfg.max_depth)
 
     def act_batch(self, params, states, keys):

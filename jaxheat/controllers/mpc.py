@@ -46,8 +46,10 @@ from jaxheat.core.tasks import batch_axes
 from jaxheat.episode.env import HISTORY_FORECASTER, EnvState
 from jaxheat.world.forecast import BINS_PER_DAY, forecasts_ahead, generator_prior
 
-NOT_PREPARED = ("ForecastMPC plans whole episodes: run it through jaxheat.evaluation.evaluator (it calls prepare_episodes "
-                "before the first step)")
+NOT_PREPARED = (
+    "ForecastMPC plans whole episodes: run it through jaxheat.evaluation.evaluator (it calls prepare_episodes "
+    "before the first step)"
+)
 
 
 def _positive(name: str, value) -> int:
@@ -70,7 +72,9 @@ class ForecastMPC(ControllerBase):
     comfort_margin_c: float = 0.05  # a leaf: a sweep of margins compiles once
     episode_batch: int = struct.field(pytree_node=False, default=4)
     forecaster: object = struct.field(pytree_node=False, default=HISTORY_FORECASTER)
-    prior_l: tuple | None = struct.field(pytree_node=False, default=None)  # [48] L per half hour; None: the generator's mean day
+    prior_l: tuple | None = struct.field(
+        pytree_node=False, default=None
+    )  # [48] L per half hour; None: the generator's mean day
     values: jax.Array | None = None  # [N, S, grid] V_{t+1} of the plan in force at each step t
     draws: jax.Array | None = None  # [N, S] the draw forecast for each step, as that plan saw it
     grid: Grid | None = None  # per episode
@@ -84,11 +88,15 @@ class ForecastMPC(ControllerBase):
         if isinstance(self.comfort_margin_c, (int, float)) and not 0.0 <= self.comfort_margin_c < 100.0:
             raise ValueError(f"ForecastMPC.comfort_margin_c must be in [0, 100) degC, got {self.comfort_margin_c!r}")
         if self.prior_l is not None and (len(self.prior_l) != BINS_PER_DAY or min(self.prior_l) < 0):
-            raise ValueError(f"ForecastMPC.prior_l must be {BINS_PER_DAY} litres >= 0 (one per half hour of a day), "
-                             f"got {len(self.prior_l)} values")
+            raise ValueError(
+                f"ForecastMPC.prior_l must be {BINS_PER_DAY} litres >= 0 (one per half hour of a day), "
+                f"got {len(self.prior_l)} values"
+            )
         if self.replan_steps > self.horizon_steps:
-            raise ValueError(f"ForecastMPC.replan_steps ({self.replan_steps}) must be at most horizon_steps "
-                             f"({self.horizon_steps}): a plan is followed only as far as it reaches")
+            raise ValueError(
+                f"ForecastMPC.replan_steps ({self.replan_steps}) must be at most horizon_steps "
+                f"({self.horizon_steps}): a plan is followed only as far as it reaches"
+            )
 
     def knows(self, params: HeaterParams) -> str:
         return "forecast"
@@ -96,12 +104,16 @@ class ForecastMPC(ControllerBase):
     def _check(self, params: HeaterParams) -> int:
         bin_steps = int(params.draw_bin_steps)
         if self.replan_steps % bin_steps or self.horizon_steps % bin_steps:
-            raise ValueError(f"ForecastMPC.replan_steps ({self.replan_steps}) and horizon_steps ({self.horizon_steps}) "
-                             f"must be whole half hours of HeaterParams.draw_bin_steps = {bin_steps} steps (the "
-                             f"forecaster's bins)")
+            raise ValueError(
+                f"ForecastMPC.replan_steps ({self.replan_steps}) and horizon_steps ({self.horizon_steps}) "
+                f"must be whole half hours of HeaterParams.draw_bin_steps = {bin_steps} steps (the "
+                f"forecaster's bins)"
+            )
         if not params.continuing:
-            raise ValueError("ForecastMPC plans continuing days with draws (HeaterParams.continuing = True); a "
-                             "deadline task has no draws to forecast: run controllers.Optimal()")
+            raise ValueError(
+                "ForecastMPC plans continuing days with draws (HeaterParams.continuing = True); a "
+                "deadline task has no draws to forecast: run controllers.Optimal()"
+            )
         return bin_steps
 
     def prepare_episodes(self, params: HeaterParams, states: EnvState, num_steps: int) -> "ForecastMPC":
@@ -118,7 +130,7 @@ class ForecastMPC(ControllerBase):
             grid = temperature_grid(p, state, self.grid_size)
             drawn = state.draw_l
             bins = -(-max(steps + self.horizon_steps, drawn.shape[-1]) // bin_steps)
-            padded = jnp.zeros(bins * bin_steps, jnp.float32).at[:drawn.shape[-1]].set(drawn)
+            padded = jnp.zeros(bins * bin_steps, jnp.float32).at[: drawn.shape[-1]].set(drawn)
             ahead = forecasts_ahead(self.forecaster, padded.reshape(bins, bin_steps).sum(-1), prior, horizon_bins)
             # draws of step j of a plan made at a bin's start: its half hour's forecast, spread over its steps
             per_step = jnp.repeat(ahead / bin_steps, bin_steps, axis=-1)  # [bins, horizon_steps]
@@ -130,10 +142,12 @@ class ForecastMPC(ControllerBase):
                 draw = per_step[start // bin_steps]
                 v_end = end_value(p, at_start, grid.temps, self.horizon_steps)
                 keep = self.replan_steps
-                v_far = backward_values(p, grid, cost[keep:], draw[keep:], active[keep:], v_end,
-                                        self.comfort_margin_c)[0] if self.horizon_steps > keep else v_end
-                v_near = backward_values(p, grid, cost[:keep], draw[:keep], active[:keep], v_far,
-                                         self.comfort_margin_c)
+                v_far = (
+                    backward_values(p, grid, cost[keep:], draw[keep:], active[keep:], v_end, self.comfort_margin_c)[0]
+                    if self.horizon_steps > keep
+                    else v_end
+                )
+                v_near = backward_values(p, grid, cost[:keep], draw[:keep], active[:keep], v_far, self.comfort_margin_c)
                 return v_near, draw[:keep]
 
             values, draws = jax.vmap(plan_at)(jnp.arange(replans))
@@ -162,7 +176,8 @@ class ForecastMPC(ControllerBase):
             return ((state.time_step < state.deadline_steps) & (q_on > q_off)).astype(jnp.int32)
 
         return jax.vmap(act_one, in_axes=(batch_axes(params), 0, 0, 0, 0, 0))(
-            params, states, self.values, self.draws, self.grid, j)
+            params, states, self.values, self.draws, self.grid, j
+        )
 
     def act(self, params, state, key):
         raise ValueError(NOT_PREPARED)

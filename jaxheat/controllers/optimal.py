@@ -112,8 +112,9 @@ def signal_plan(params: HeaterParams, state: EnvState, num_steps: int, grid_size
     costs = step_costs(params, state)
     t_start = state.time_step
     steps_left0 = jnp.maximum(state.deadline_steps - t_start, 0)
-    y0 = heat_needed_c(state.temp_c, state.target_c, params.ambient_c, steps_left0.astype(jnp.float32),
-                       params.loss_factor)
+    y0 = heat_needed_c(
+        state.temp_c, state.target_c, params.ambient_c, steps_left0.astype(jnp.float32), params.loss_factor
+    )
     y_top = jnp.maximum(y0, 1e-3)
     delta = y_top / (grid_size - 1)
     grid = jnp.arange(grid_size, dtype=jnp.float32) * delta
@@ -175,7 +176,9 @@ def plan_terms(params: HeaterParams, state: EnvState, num_steps: int):
     costs = step_costs(params, state)
     cost = costs[jnp.clip(t, 0, costs.shape[0] - 1)]
     valid = t < state.deadline_steps
-    heat = jnp.where(valid, params.heat_rise_c * g ** jnp.maximum(state.deadline_steps - 1 - t, 0).astype(jnp.float32), 0.0)
+    heat = jnp.where(
+        valid, params.heat_rise_c * g ** jnp.maximum(state.deadline_steps - 1 - t, 0).astype(jnp.float32), 0.0
+    )
     steps_left0 = jnp.maximum(state.deadline_steps - state.time_step, 0).astype(jnp.float32)
     y0 = heat_needed_c(state.temp_c, state.target_c, params.ambient_c, steps_left0, params.loss_factor)
     return jnp.where(valid, cost, 0.0), heat, valid, y0
@@ -191,11 +194,13 @@ def polish_plan(params: HeaterParams, state: EnvState, plan, num_steps: int, rou
         r = y0 - jnp.sum(jnp.where(a, heat, 0.0))  # heat still missing at the deadline
         on = a & valid
         off = ~a & valid
-        flip = jnp.where(on, cost - beta * (jnp.abs(r + heat) - jnp.abs(r)),
-                         -cost - beta * (jnp.abs(r - heat) - jnp.abs(r)))
+        flip = jnp.where(
+            on, cost - beta * (jnp.abs(r + heat) - jnp.abs(r)), -cost - beta * (jnp.abs(r - heat) - jnp.abs(r))
+        )
         flip = jnp.where(valid, flip, -jnp.inf)
-        swap = (cost[:, None] - cost[None, :]
-                - beta * (jnp.abs(r + heat[:, None] - heat[None, :]) - jnp.abs(r)))  # drop i, add j
+        swap = (
+            cost[:, None] - cost[None, :] - beta * (jnp.abs(r + heat[:, None] - heat[None, :]) - jnp.abs(r))
+        )  # drop i, add j
         swap = jnp.where(on[:, None] & off[None, :], swap, -jnp.inf)
         return flip, swap
 
@@ -252,15 +257,20 @@ class Optimal(ControllerBase):
                 return self
             first = jax.tree.map(lambda x: x if x.size == 0 else x.reshape(-1, x.shape[-1])[0], states)
             flat_cost = jnp.reshape(step_costs(params, first), ())
-            signal_cost = on_step_cost(0.0, params.w_cost, params.w_carbon, params.step_kwh, first.price[0],
-                                       first.carbon[0])  # the signals' part of c
+            signal_cost = on_step_cost(
+                0.0, params.w_cost, params.w_carbon, params.step_kwh, first.price[0], first.carbon[0]
+            )  # the signals' part of c
             values, y_top = jax.lax.cond(  # rebuilt only when the signal costs something (not under vmap: once)
-                signal_cost == 0, lambda: (self.values, self.y_top),
-                lambda: value_table(params, int(self.values.shape[0]) - 1, self.grid_size, flat_cost))
+                signal_cost == 0,
+                lambda: (self.values, self.y_top),
+                lambda: value_table(params, int(self.values.shape[0]) - 1, self.grid_size, flat_cost),
+            )
             return self.replace(values=values, y_top=y_top)
         if self.signal_grid_size < 16 or self.signal_batch < 1:
-            raise ValueError(f"Optimal.signal_grid_size must be >= 16 and signal_batch >= 1, got "
-                             f"{self.signal_grid_size} and {self.signal_batch}")
+            raise ValueError(
+                f"Optimal.signal_grid_size must be >= 16 and signal_batch >= 1, got "
+                f"{self.signal_grid_size} and {self.signal_batch}"
+            )
         batched = jax.tree.map(lambda x: jnp.ndim(x) > 0, params)
         per_episode = (params, states) if any(jax.tree.leaves(batched)) else states
 
@@ -290,14 +300,16 @@ class Optimal(ControllerBase):
         if draws_only:
             return plan_memory_bytes(num_steps, self.draw_grid_size, self.signal_batch), steps
         tables = 2 * 4 * self.signal_batch * steps * self.signal_grid_size
-        moves = 3 * 4 * self.signal_batch * steps ** 2  # the swap gains of the exact-move search
+        moves = 3 * 4 * self.signal_batch * steps**2  # the swap gains of the exact-move search
         draws = plan_memory_bytes(num_steps, self.draw_grid_size, self.signal_batch)
         return max(tables + moves, draws), steps
 
     def _require(self):
         if self.values is None:
-            raise ValueError("Optimal controller is not prepared: call .prepare(params, num_steps) first "
-                             "(jaxheat.evaluation.evaluator does this for you)")
+            raise ValueError(
+                "Optimal controller is not prepared: call .prepare(params, num_steps) first "
+                "(jaxheat.evaluation.evaluator does this for you)"
+            )
 
     def value(self, params, temp_c, target_c, steps_left):
         """Grid value V_s(y) of the state (the best return still obtainable)."""
@@ -316,9 +328,11 @@ class Optimal(ControllerBase):
     def act(self, params, state, key):
         self._require()
         if state.price.shape[-1] > 1 or state.carbon.shape[-1] > 1 or state.draw_l.shape[-1] > 0 or params.continuing:
-            raise ValueError("Optimal.act plans one episode at a time only for flat signals and no draws; with "
-                             "price, carbon or draw signals, or a continuing task, run it through jaxheat.evaluation.evaluator "
-                             "(it plans each episode)")
+            raise ValueError(
+                "Optimal.act plans one episode at a time only for flat signals and no draws; with "
+                "price, carbon or draw signals, or a continuing task, run it through jaxheat.evaluation.evaluator "
+                "(it plans each episode)"
+            )
         steps_left = jnp.clip(state.deadline_steps - state.time_step, 1, self.values.shape[0] - 1)
         y = heat_needed(params, state.temp_c, state.target_c, steps_left)
         g = 1.0 - params.loss_factor

@@ -61,8 +61,12 @@ class PPOPolicy(Stateless):
         params and, for a tank per episode, the tanks' range; None when it does not say."""
         if self.trained_params is None:
             return None
-        return {"scenario": self.scenario, "tanks": self.tanks, "params": dict(self.trained_params),
-                "tank_range": None if self.tank_range is None else {n: [lo, hi] for n, lo, hi in self.tank_range}}
+        return {
+            "scenario": self.scenario,
+            "tanks": self.tanks,
+            "params": dict(self.trained_params),
+            "tank_range": None if self.tank_range is None else {n: [lo, hi] for n, lo, hi in self.tank_range},
+        }
 
     def outside_domain(self, params) -> str | None:
         return outside_domain(self.domain, params)
@@ -75,20 +79,34 @@ class PPOPolicy(Stateless):
     def from_config(cls, network, config, params: HeaterParams = HeaterParams()) -> "PPOPolicy":
         """The policy of a network trained with this PPOConfig on the tank ``params``."""
         module = make_network(config, params)
-        fields = tuple((name, float(np.asarray(getattr(params, name)))) for name in PARAM_FIELDS
-                       if np.ndim(getattr(params, name)) == 0)
+        fields = tuple(
+            (name, float(np.asarray(getattr(params, name))))
+            for name in PARAM_FIELDS
+            if np.ndim(getattr(params, name)) == 0
+        )
         tanks = scenarios.tank_set(str(config.tanks)).distribution(params)
-        tank_range = None if tanks is None else tuple((name, float(getattr(tanks, name)[0]), float(getattr(tanks, name)[1]))
-                                                      for name in RANGE_FIELDS)
-        return cls(network=network, reward_scale=float(config.reward_scale), scenario=str(config.scenario),
-                   tanks=str(config.tanks), trained_params=fields, tank_range=tank_range,
-                   **{name: getattr(module, name) for name in NETWORK_FIELDS})
+        tank_range = (
+            None
+            if tanks is None
+            else tuple((name, float(getattr(tanks, name)[0]), float(getattr(tanks, name)[1])) for name in RANGE_FIELDS)
+        )
+        return cls(
+            network=network,
+            reward_scale=float(config.reward_scale),
+            scenario=str(config.scenario),
+            tanks=str(config.tanks),
+            trained_params=fields,
+            tank_range=tank_range,
+            **{name: getattr(module, name) for name in NETWORK_FIELDS},
+        )
 
     def _module(self):
         return ActorCritic(**{name: getattr(self, name) for name in NETWORK_FIELDS})
 
     def _observation(self, params, state):
-        params = feature_set(self.features).observation_params(params, self.forecast_steps)  # the forecast it was trained with
+        params = feature_set(self.features).observation_params(
+            params, self.forecast_steps
+        )  # the forecast it was trained with
         return network_observation(self.features, params, observe(params, state))
 
     def logits(self, params, state):

@@ -115,8 +115,10 @@ def step_q_values(params: HeaterParams, grid: Grid, v_next, temp_c, cost, draw_l
     cold_w = params.w_cold_l if params.continuing else 0.0
     t_min = params.t_min_c + comfort_margin_c
     comfort = draw_l * (comfort_w * jnp.maximum(t_min - temp_c, 0.0) + cold_w * (temp_c < t_min))
-    q = [-cost * on - comfort + _interp(v_next, grid.lo, grid.spacing, lumped_next_temp(params, temp_c, on, draw_l))
-         for on in (0.0, 1.0)]
+    q = [
+        -cost * on - comfort + _interp(v_next, grid.lo, grid.spacing, lumped_next_temp(params, temp_c, on, draw_l))
+        for on in (0.0, 1.0)
+    ]
     allowed = (temp_c < params.max_temp_c) if params.continuing else jnp.ones_like(temp_c, bool)
     return q[0], jnp.where(allowed, q[1], -jnp.inf)
 
@@ -124,6 +126,7 @@ def step_q_values(params: HeaterParams, grid: Grid, v_next, temp_c, cost, draw_l
 def backward_values(params: HeaterParams, grid: Grid, cost, draw_l, active, v_end, comfort_margin_c: float = 0.0):
     """``V_{j+1}`` on ``grid`` for every planned step j (``[n, size]``): the backward DP of the
     module docstring over the steps' ``cost``, ``draw_l`` and ``active`` ``[n]``, from ``v_end``."""
+
     def backup(v_next, xs):
         cost_j, draw_j, active_j = xs
         q_off, q_on = step_q_values(params, grid, v_next, grid.temps, cost_j, draw_j, comfort_margin_c)
@@ -133,14 +136,16 @@ def backward_values(params: HeaterParams, grid: Grid, cost, draw_l, active, v_en
     return v_after
 
 
-def temperature_plan(params: HeaterParams, state: EnvState, num_steps: int, grid_size: int,
-                     comfort_margin_c: float = 0.0) -> jax.Array:
+def temperature_plan(
+    params: HeaterParams, state: EnvState, num_steps: int, grid_size: int, comfort_margin_c: float = 0.0
+) -> jax.Array:
     """The optimal actions ``[num_steps]`` (int8) of one episode (scalar params and state, its
     signals over their last axis), by the DP of the module docstring."""
     cost, draw, active = plan_steps(params, state, num_steps)
     grid = temperature_grid(params, state, grid_size)
-    v_after = backward_values(params, grid, cost, draw, active, end_value(params, state, grid.temps, num_steps),
-                              comfort_margin_c)
+    v_after = backward_values(
+        params, grid, cost, draw, active, end_value(params, state, grid.temps, num_steps), comfort_margin_c
+    )
 
     def forward(temp, xs):
         v_next, cost_j, draw_j, active_j = xs

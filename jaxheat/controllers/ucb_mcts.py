@@ -48,7 +48,9 @@ class UcbMcts(ControllerBase):
 
     def __post_init__(self):
         if int(self.num_simulations) != self.num_simulations or not 1 <= self.num_simulations <= 10_000_000:
-            raise ValueError(f"UcbMcts.num_simulations must be an integer in [1, 10,000,000], got {self.num_simulations}")
+            raise ValueError(
+                f"UcbMcts.num_simulations must be an integer in [1, 10,000,000], got {self.num_simulations}"
+            )
 
     def prepare(self, params: HeaterParams, num_steps: int) -> "UcbMcts":
         return self
@@ -56,8 +58,13 @@ class UcbMcts(ControllerBase):
     @staticmethod
     def physics(params: HeaterParams) -> tuple:
         """(loss factor, heat rise, energy cost per on-step, ambient, beta) of the tank."""
-        return (params.loss_factor, params.heat_rise_c, params.w_energy * params.step_energy_cost, params.ambient_c,
-                params.beta_per_c)
+        return (
+            params.loss_factor,
+            params.heat_rise_c,
+            params.w_energy * params.step_energy_cost,
+            params.ambient_c,
+            params.beta_per_c,
+        )
 
     def plan(self, physics: tuple, temp_c: float, target_c: float, steps_left: int, rng: random.Random) -> int:
         """Most-visited root action after ``num_simulations`` simulations."""
@@ -74,8 +81,13 @@ class UcbMcts(ControllerBase):
             node, path, temp, steps, ret = root, [root], temp_c, steps_left, 0.0
             while not node.untried and node.children and steps > 0:  # selection
                 log_n = math.log(node.visits)
-                action = max(node.children, key=lambda a: node.children[a].value_sum / node.children[a].visits
-                             + self.c * math.sqrt(log_n / node.children[a].visits))
+                action = max(
+                    node.children,
+                    key=lambda a: (
+                        node.children[a].value_sum / node.children[a].visits
+                        + self.c * math.sqrt(log_n / node.children[a].visits)
+                    ),
+                )
                 temp, r = transition(temp, action, steps)
                 ret, steps, node = ret + r, steps - 1, node.children[action]
                 path.append(node)
@@ -109,8 +121,13 @@ class UcbMcts(ControllerBase):
         """Plans every episode of the batch in plain Python (``jax.pure_callback``), one key each."""
         physics = jnp.stack([jnp.asarray(x, jnp.float32) for x in self.physics(params)])
         obs = observe(params, states)
-        return jax.pure_callback(self.plan_batch, jax.ShapeDtypeStruct(states.temp_c.shape, jnp.int32),
-                                 physics, obs, jax.random.key_data(keys))
+        return jax.pure_callback(
+            self.plan_batch,
+            jax.ShapeDtypeStruct(states.temp_c.shape, jnp.int32),
+            physics,
+            obs,
+            jax.random.key_data(keys),
+        )
 
     def act(self, params, state, key):
         return act_one(self, params, state, key)

@@ -98,8 +98,10 @@ def folder_lock(folder: str | Path, what: str = "folder") -> Iterator[Path]:
         except OSError:
             fh.seek(0)
             holder = fh.read().strip() or "unknown"
-            raise FolderInUse(f"{what} {folder} is in use by another process (pid {holder}); "
-                              f"wait for it to finish or choose another folder") from None
+            raise FolderInUse(
+                f"{what} {folder} is in use by another process (pid {holder}); "
+                f"wait for it to finish or choose another folder"
+            ) from None
         fh.seek(0)
         fh.truncate()
         fh.write(str(os.getpid()))
@@ -114,6 +116,7 @@ def _lock(fh) -> None:
         import fcntl
     except ImportError:  # Windows
         import msvcrt
+
         fh.seek(0)
         msvcrt.locking(fh.fileno(), msvcrt.LK_NBLCK, 1)
         return
@@ -183,5 +186,7 @@ def write_table(path: str | Path, rows: Sequence[dict], columns: Sequence[str] |
 def totals_text(elec_wh: float, heat_wh: float, draw_l: float, cold_l: float) -> str:
     """One run's totals as ``jaxheat evaluate --tasks`` and ``jaxheat control --replay-week``
     both print them, so that the two can be compared as printed."""
-    return (f"{elec_wh / 1000:.3f} kWh metered, {heat_wh / 1000:.3f} kWh delivered, {draw_l:.1f} L drawn, "
-            f"{cold_l:.2f} L served below t_min_c")
+    return (
+        f"{elec_wh / 1000:.3f} kWh metered, {heat_wh / 1000:.3f} kWh delivered, {draw_l:.1f} L drawn, "
+        f"{cold_l:.2f} L served below t_min_c"
+    )

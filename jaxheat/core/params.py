@@ -122,8 +122,9 @@ def home_tank(base: "HeaterParams | None" = None, **overrides) -> "HeaterParams"
     return validate_params((base or HeaterParams()).replace(**{**HOME_TANK, **overrides}))
 
 
-PARAM_FIELDS = tuple(name for name, f in HeaterParams.__dataclass_fields__.items()
-                     if f.metadata.get("pytree_node", True))  # the float leaves; forecast_steps is static
+PARAM_FIELDS = tuple(
+    name for name, f in HeaterParams.__dataclass_fields__.items() if f.metadata.get("pytree_node", True)
+)  # the float leaves; forecast_steps is static
 
 
 STATIC_FIELDS = tuple(name for name in HeaterParams.__dataclass_fields__ if name not in PARAM_FIELDS)
@@ -157,7 +158,11 @@ DRAW_INFORMATION = ("oracle", "history", "forecast")
 HISTORY_BIN_S = 1800.0  # the history is kept in half hours (jaxheat.world.forecast.BINS_PER_DAY)
 
 
-STATIC_RANGES = {"forecast_steps": (0, MAX_FORECAST_STEPS), "draw_forecast_bins": (0, 1000), "draw_bin_steps": (1, 10_000)}
+STATIC_RANGES = {
+    "forecast_steps": (0, MAX_FORECAST_STEPS),
+    "draw_forecast_bins": (0, 1000),
+    "draw_bin_steps": (1, 10_000),
+}
 
 
 def leaf_fields(params: HeaterParams) -> tuple[str, ...]:
@@ -180,11 +185,17 @@ def validate_information(params: HeaterParams, dt_s) -> None:
     if mode == "oracle":
         return
     if not params.continuing or params.draw_forecast_bins < 1:
-        raise ValueError(f"HeaterParams.draw_information {mode!r} needs a continuing day with draw bins: continuing "
-                         f"and draw_forecast_bins >= 1 (jaxheat.scenarios.daily.scenario_params)")
+        raise ValueError(
+            f"HeaterParams.draw_information {mode!r} needs a continuing day with draw bins: continuing "
+            f"and draw_forecast_bins >= 1 (jaxheat.scenarios.daily.scenario_params)"
+        )
     bin_s = np.asarray(dt_s, np.float64) * params.draw_bin_steps
-    check_range(f"HeaterParams.draw_bin_steps * dt_s under draw_information {mode!r}",
-                np.abs(bin_s - HISTORY_BIN_S) < 1e-6, f"{HISTORY_BIN_S:g} s (the history's half hours)", bin_s)
+    check_range(
+        f"HeaterParams.draw_bin_steps * dt_s under draw_information {mode!r}",
+        np.abs(bin_s - HISTORY_BIN_S) < 1e-6,
+        f"{HISTORY_BIN_S:g} s (the history's half hours)",
+        bin_s,
+    )
 
 
 def validate_params(params: HeaterParams) -> HeaterParams:
@@ -203,31 +214,57 @@ def validate_params(params: HeaterParams) -> HeaterParams:
     for name, (lo, hi) in STATIC_RANGES.items():
         k = getattr(params, name)
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not lo <= k <= hi:
-            raise ValueError(f"HeaterParams.{name} must be an integer in [{lo}, {hi}], got {k!r} "
-                             f"(a static field: it sets the observation's shape)")
+            raise ValueError(
+                f"HeaterParams.{name} must be an integer in [{lo}, {hi}], got {k!r} "
+                f"(a static field: it sets the observation's shape)"
+            )
     if not isinstance(params.continuing, (bool, np.bool_)):
         raise ValueError(f"HeaterParams.continuing must be true or false (or 1 or 0), got {params.continuing!r}")
     validate_information(params, v["dt_s"])
     for name in WATER_FIELDS:
-        check_range(f"HeaterParams.{name}", (v[name] > WATER_C[0]) & (v[name] < WATER_C[1]),
-               f"in ({WATER_C[0]:g}, {WATER_C[1]:g}) degC (liquid water in a tank)", v[name])
+        check_range(
+            f"HeaterParams.{name}",
+            (v[name] > WATER_C[0]) & (v[name] < WATER_C[1]),
+            f"in ({WATER_C[0]:g}, {WATER_C[1]:g}) degC (liquid water in a tank)",
+            v[name],
+        )
     for name in ("legionella_hold_s", "legionella_period_s"):
         check_range(f"HeaterParams.{name}", v[name] > 0, "> 0", v[name])
-    check_range("HeaterParams.tap_c", (v["tap_c"] >= 0) & (v["tap_c"] < WATER_C[1]),
-                f"in [0, {WATER_C[1]:g}) degC (0, or at most mains_c: no tempering valve)", v["tap_c"])
+    check_range(
+        "HeaterParams.tap_c",
+        (v["tap_c"] >= 0) & (v["tap_c"] < WATER_C[1]),
+        f"in [0, {WATER_C[1]:g}) degC (0, or at most mains_c: no tempering valve)",
+        v["tap_c"],
+    )
     for name in ("id_loss_error", "id_rise_error"):
-        check_range(f"HeaterParams.{name}", np.abs(v[name]) < MAX_ID_ERROR, f"in (-{MAX_ID_ERROR:g}, {MAX_ID_ERROR:g}) "
-                    f"(a relative error of an identified constant)", v[name])
+        check_range(
+            f"HeaterParams.{name}",
+            np.abs(v[name]) < MAX_ID_ERROR,
+            f"in (-{MAX_ID_ERROR:g}, {MAX_ID_ERROR:g}) (a relative error of an identified constant)",
+            v[name],
+        )
     check_range("HeaterParams.eta", (v["eta"] > 0) & (v["eta"] <= 1), "in (0, 1]", v["eta"])
-    check_range("HeaterParams.ambient_c", (v["ambient_c"] > AMBIENT_C[0]) & (v["ambient_c"] < AMBIENT_C[1]),
-           f"in ({AMBIENT_C[0]:g}, {AMBIENT_C[1]:g}) degC (where a tank stands)", v["ambient_c"])
+    check_range(
+        "HeaterParams.ambient_c",
+        (v["ambient_c"] > AMBIENT_C[0]) & (v["ambient_c"] < AMBIENT_C[1]),
+        f"in ({AMBIENT_C[0]:g}, {AMBIENT_C[1]:g}) degC (where a tank stands)",
+        v["ambient_c"],
+    )
     per_litre = v["power_on_w"] / v["mass_kg"]
-    check_range("HeaterParams.power_on_w per litre (power_on_w / mass_kg)", per_litre <= MAX_W_PER_LITRE,
-           f"<= {MAX_W_PER_LITRE:g} W per litre (1 kg); a heater that strong boils the water in a step", per_litre)
+    check_range(
+        "HeaterParams.power_on_w per litre (power_on_w / mass_kg)",
+        per_litre <= MAX_W_PER_LITRE,
+        f"<= {MAX_W_PER_LITRE:g} W per litre (1 kg); a heater that strong boils the water in a step",
+        per_litre,
+    )
     loss = v["h_w_per_m2_k"] * v["area_m2"] * v["dt_s"] / (v["mass_kg"] * v["cp_j_per_kg_k"])
-    check_range("HeaterParams.dt_s as a share of the loss time constant mass_kg*cp_j_per_kg_k/(h_w_per_m2_k*area_m2) "
-           "(the loss factor)", loss <= MAX_LOSS_FACTOR,
-           f"<= {MAX_LOSS_FACTOR:g} (the explicit step is inaccurate beyond; use a smaller dt_s)", loss)
+    check_range(
+        "HeaterParams.dt_s as a share of the loss time constant mass_kg*cp_j_per_kg_k/(h_w_per_m2_k*area_m2) "
+        "(the loss factor)",
+        loss <= MAX_LOSS_FACTOR,
+        f"<= {MAX_LOSS_FACTOR:g} (the explicit step is inaccurate beyond; use a smaller dt_s)",
+        loss,
+    )
     params.validate_extension()
     return params
 
@@ -242,8 +279,9 @@ def field_value(name: str, value):
     text = value.strip() if isinstance(value, str) else value
     if name == "draw_information":
         if text not in DRAW_INFORMATION:
-            raise ValueError(f"HeaterParams.draw_information must be one of {', '.join(DRAW_INFORMATION)}, "
-                             f"got {value!r}")
+            raise ValueError(
+                f"HeaterParams.draw_information must be one of {', '.join(DRAW_INFORMATION)}, got {value!r}"
+            )
         return text
     if name == "continuing":
         word = str(text).lower() if isinstance(text, (str, bool, int, float)) else None
@@ -276,7 +314,7 @@ def params_from_overrides(items, base: HeaterParams | None = None) -> HeaterPara
     static ones included (:func:`field_value`); ``ValueError`` names the field."""
     fields = [f for f in HeaterParams.__dataclass_fields__]
     pairs = list(items.items()) if isinstance(items, dict) else []
-    for item in ([] if isinstance(items, dict) else (items or [])):
+    for item in [] if isinstance(items, dict) else (items or []):
         name, sep, value = str(item).partition("=")
         if not sep:
             raise ValueError(f"a params override is NAME=VALUE with NAME one of {fields}, got {item!r}")
@@ -320,5 +358,7 @@ def load_params(param_file=None, overrides=None, base: HeaterParams | None = Non
         try:
             base = validate_params(base.replace(**read_param_file(param_file)))
         except ValueError as err:
-            raise ValueError(str(err) if str(err).startswith("param file") else f"param file {param_file}: {err}") from None
+            raise ValueError(
+                str(err) if str(err).startswith("param file") else f"param file {param_file}: {err}"
+            ) from None
     return params_from_overrides(overrides or [], base=base)

@@ -19,10 +19,15 @@ from typing import Any
 def type_signature(tree: Any) -> tuple:
     """The classes of every dataclass node of ``tree``, nested as the tree is (hashable)."""
     if dataclasses.is_dataclass(tree) and not isinstance(tree, type):
-        return (type(tree),) + tuple(type_signature(getattr(tree, f.name)) for f in dataclasses.fields(tree)
-                                     if f.metadata.get("pytree_node", True))
+        return (type(tree),) + tuple(
+            type_signature(getattr(tree, f.name))
+            for f in dataclasses.fields(tree)
+            if f.metadata.get("pytree_node", True)
+        )
     if isinstance(tree, (tuple, list)):
         return (type(tree),) + tuple(type_signature(item) for item in tree)
     if isinstance(tree, dict):
-        return (dict,) + tuple((key, type_signature(value)) for key, value in sorted(tree.items(), key=lambda kv: str(kv[0])))
+        return (dict,) + tuple(
+            (key, type_signature(value)) for key, value in sorted(tree.items(), key=lambda kv: str(kv[0]))
+        )
     return ()

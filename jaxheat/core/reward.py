@@ -39,7 +39,10 @@ def metered_step_cost(params, heat_wh, elec_kwh, price, carbon):
     """The same terms from a step's delivered heat and metered kWh, for any plant:
     ``w_energy*alpha*heat_J + (w_cost*price + w_carbon*carbon) * kWh``; for the lumped tank
     it equals ``c_t * on``."""
-    return params.w_energy * params.alpha_per_j * heat_wh * 3600.0 + (params.w_cost * price + params.w_carbon * carbon) * elec_kwh
+    return (
+        params.w_energy * params.alpha_per_j * heat_wh * 3600.0
+        + (params.w_cost * price + params.w_carbon * carbon) * elec_kwh
+    )
 
 
 def params_step_cost(params, price, carbon):

@@ -54,7 +54,11 @@ TASK_FIELDS = ("t0_c", "target_c", "deadline_steps")  # the scalar fields of a t
 CONDITION_FIELDS = ("ambient_c", "wetbulb_c")  # per-step task fields that replace the params field of their name
 
 
-SIGNAL_FIELDS = ("price", "carbon", "draw_l") + CONDITION_FIELDS  # the per-step fields of a task (time on the last axis)
+SIGNAL_FIELDS = (
+    "price",
+    "carbon",
+    "draw_l",
+) + CONDITION_FIELDS  # the per-step fields of a task (time on the last axis)
 
 
 def task_conditions(task: Task) -> tuple[str, ...]:
@@ -81,12 +85,16 @@ class TaskDistribution:
         for name in ("t0_c", "target_c", "deadline_steps"):
             lo, hi = getattr(self, name)
             if not (np.isfinite(lo) and np.isfinite(hi)) or lo > hi:
-                raise ValueError(f"TaskDistribution.{name} must be a finite (low, high) with low <= high, got {(lo, hi)}")
+                raise ValueError(
+                    f"TaskDistribution.{name} must be a finite (low, high) with low <= high, got {(lo, hi)}"
+                )
         lo, hi = self.deadline_steps
         if int(lo) != lo or int(hi) != hi or lo < 1:
             raise ValueError(f"TaskDistribution.deadline_steps must be integers >= 1, got {(lo, hi)}")
-        for name, kind in (("signals", "a jaxheat.world.signals.SignalBank"),
-                           ("draws", "a jaxheat.world.draws.DrawGenerator or DrawBank")):
+        for name, kind in (
+            ("signals", "a jaxheat.world.signals.SignalBank"),
+            ("draws", "a jaxheat.world.draws.DrawGenerator or DrawBank"),
+        ):
             bank = getattr(self, name)
             if bank is None:
                 continue
@@ -94,12 +102,15 @@ class TaskDistribution:
             if horizon is None or not callable(getattr(bank, "sample", None)):
                 raise TypeError(f"TaskDistribution.{name} must be {kind}, got {type(bank).__name__}")
             if hi > horizon:
-                raise ValueError(f"TaskDistribution.{name} covers {horizon} steps, fewer than the longest "
-                                 f"deadline {int(hi)}")
+                raise ValueError(
+                    f"TaskDistribution.{name} covers {horizon} steps, fewer than the longest deadline {int(hi)}"
+                )
         lo_age, hi_age = self.legionella_age_s
         if not (np.isfinite(lo_age) and np.isfinite(hi_age)) or not 0 <= lo_age <= hi_age:
-            raise ValueError(f"TaskDistribution.legionella_age_s must be a finite (low, high) with 0 <= low <= high, "
-                             f"got {self.legionella_age_s}")
+            raise ValueError(
+                f"TaskDistribution.legionella_age_s must be a finite (low, high) with 0 <= low <= high, "
+                f"got {self.legionella_age_s}"
+            )
 
     def sample(self, key: jax.Array, shape: tuple[int, ...] = ()) -> Task:
         """Draw tasks of the given batch shape."""
@@ -115,8 +126,9 @@ class TaskDistribution:
             task = task.replace(draw_l=self.draws.sample(jax.random.fold_in(key, 4), shape))
         lo_age, hi_age = self.legionella_age_s
         if hi_age > 0:
-            task = task.replace(legionella_age_s=jax.random.uniform(jax.random.fold_in(key, 5), shape,
-                                                                    minval=lo_age, maxval=hi_age))
+            task = task.replace(
+                legionella_age_s=jax.random.uniform(jax.random.fold_in(key, 5), shape, minval=lo_age, maxval=hi_age)
+            )
         return task
 
     @property
@@ -150,43 +162,60 @@ class TankDistribution:
 
     def __post_init__(self):
         if not (np.isfinite(self.identification_error) and 0 <= 3 * self.identification_error < MAX_ID_ERROR):
-            raise ValueError(f"TankDistribution.identification_error must be in [0, {MAX_ID_ERROR / 3:.4g}) (a relative "
-                             f"standard deviation, cut at 3 sd), got {self.identification_error!r}")
+            raise ValueError(
+                f"TankDistribution.identification_error must be in [0, {MAX_ID_ERROR / 3:.4g}) (a relative "
+                f"standard deviation, cut at 3 sd), got {self.identification_error!r}"
+            )
         unknown = set(self.log_uniform) - {"mass_kg", "loss_w_per_k", "power_on_w"}
         if unknown:
-            raise ValueError(f"TankDistribution.log_uniform may name mass_kg, loss_w_per_k and power_on_w, "
-                             f"got {sorted(unknown)}")
+            raise ValueError(
+                f"TankDistribution.log_uniform may name mass_kg, loss_w_per_k and power_on_w, got {sorted(unknown)}"
+            )
         for name in TANK_FIELDS:
             value = getattr(self, name)
             try:
                 lo, hi = (float(v) for v in value)
             except (TypeError, ValueError):
-                raise ValueError(f"TankDistribution.{name} must be a (low, high) pair of numbers, got {value!r}") from None
+                raise ValueError(
+                    f"TankDistribution.{name} must be a (low, high) pair of numbers, got {value!r}"
+                ) from None
             if not (np.isfinite(lo) and np.isfinite(hi)) or lo > hi:
-                raise ValueError(f"TankDistribution.{name} must be a finite (low, high) with low <= high, got {value!r}")
+                raise ValueError(
+                    f"TankDistribution.{name} must be a finite (low, high) with low <= high, got {value!r}"
+                )
         for name in ("mass_kg", "loss_w_per_k", "power_on_w"):
             if getattr(self, name)[0] <= 0:
                 raise ValueError(f"TankDistribution.{name} must have low > 0, got {getattr(self, name)!r}")
         if not (0 < self.eta[0] and self.eta[1] <= 1):
             raise ValueError(f"TankDistribution.eta must lie in (0, 1], got {self.eta!r}")
         if not (AMBIENT_C[0] < self.ambient_c[0] and self.ambient_c[1] < AMBIENT_C[1]):
-            raise ValueError(f"TankDistribution.ambient_c must lie in ({AMBIENT_C[0]:g}, {AMBIENT_C[1]:g}) degC, "
-                             f"got {self.ambient_c!r}")
+            raise ValueError(
+                f"TankDistribution.ambient_c must lie in ({AMBIENT_C[0]:g}, {AMBIENT_C[1]:g}) degC, "
+                f"got {self.ambient_c!r}"
+            )
 
     @classmethod
     def paper(cls, base: "HeaterParams | None" = None) -> "TankDistribution":
         """The one tank of ``base`` (default: the paper's), as a distribution."""
         base = base or HeaterParams()
         one = lambda v: (float(v), float(v))  # noqa: E731
-        return cls(mass_kg=one(base.mass_kg), loss_w_per_k=one(base.h_w_per_m2_k * base.area_m2),
-                   power_on_w=one(base.power_on_w), ambient_c=one(base.ambient_c), eta=one(base.eta))
+        return cls(
+            mass_kg=one(base.mass_kg),
+            loss_w_per_k=one(base.h_w_per_m2_k * base.area_m2),
+            power_on_w=one(base.power_on_w),
+            ambient_c=one(base.ambient_c),
+            eta=one(base.eta),
+        )
 
     def check_base(self, base: HeaterParams) -> HeaterParams:
         """Validate ``base`` and that the extreme tank (lightest, leakiest, strongest) is valid
         with its dt: stable, and at most 500 W per litre."""
         validate_params(base)
-        worst = base.replace(mass_kg=self.mass_kg[0], h_w_per_m2_k=self.loss_w_per_k[1] / float(base.area_m2),
-                             power_on_w=self.power_on_w[1])
+        worst = base.replace(
+            mass_kg=self.mass_kg[0],
+            h_w_per_m2_k=self.loss_w_per_k[1] / float(base.area_m2),
+            power_on_w=self.power_on_w[1],
+        )
         try:
             validate_params(worst)
         except ValueError as err:
@@ -206,11 +235,17 @@ class TankDistribution:
                 return jnp.exp(jax.random.uniform(keys[name], shape, minval=np.log(lo), maxval=np.log(hi)))
             return jax.random.uniform(keys[name], shape, minval=lo, maxval=hi)
 
-        drawn = dict(mass_kg=draw("mass_kg"), h_w_per_m2_k=draw("loss_w_per_k") / base.area_m2,
-                     power_on_w=draw("power_on_w"), ambient_c=draw("ambient_c"), eta=draw("eta"))
+        drawn = dict(
+            mass_kg=draw("mass_kg"),
+            h_w_per_m2_k=draw("loss_w_per_k") / base.area_m2,
+            power_on_w=draw("power_on_w"),
+            ambient_c=draw("ambient_c"),
+            eta=draw("eta"),
+        )
         if self.identification_error > 0:
-            errors = self.identification_error * jax.random.truncated_normal(jax.random.fold_in(key, 7), -3.0, 3.0,
-                                                                             (2, *shape))
+            errors = self.identification_error * jax.random.truncated_normal(
+                jax.random.fold_in(key, 7), -3.0, 3.0, (2, *shape)
+            )
             drawn.update(id_loss_error=errors[0], id_rise_error=errors[1])
         return jax.tree.map(lambda x: jnp.broadcast_to(jnp.asarray(x, jnp.float32), shape), base.replace(**drawn))
 
@@ -239,27 +274,40 @@ def validate_task(task: Task) -> Task:
         if name == "draw_l":
             check_range("Task.draw_l", signal >= 0, ">= 0 litres per step", signal)
         if name in CONDITION_FIELDS:
-            check_range(f"Task.{name}", (signal > AMBIENT_C[0]) & (signal < AMBIENT_C[1]),
-                        f"in ({AMBIENT_C[0]:g}, {AMBIENT_C[1]:g}) degC (the air where a tank stands)", signal)
+            check_range(
+                f"Task.{name}",
+                (signal > AMBIENT_C[0]) & (signal < AMBIENT_C[1]),
+                f"in ({AMBIENT_C[0]:g}, {AMBIENT_C[1]:g}) degC (the air where a tank stands)",
+                signal,
+            )
         if signal.ndim == 0:
             continue
         if signal.shape[-1] < deadline.max():
-            raise ValueError(f"Task.{name} must be a scalar or have a last (time) axis of length >= the deadline "
-                             f"({int(deadline.max())} steps), got shape {signal.shape}")
+            raise ValueError(
+                f"Task.{name} must be a scalar or have a last (time) axis of length >= the deadline "
+                f"({int(deadline.max())} steps), got shape {signal.shape}"
+            )
         shapes.append(signal.shape[:-1])
-    lengths = {name: np.shape(getattr(task, name))[-1] for name in ("price", "carbon")
-               if getattr(task, name) is not None and np.ndim(getattr(task, name)) and np.shape(getattr(task, name))[-1] > 1}
+    lengths = {
+        name: np.shape(getattr(task, name))[-1]
+        for name in ("price", "carbon")
+        if getattr(task, name) is not None and np.ndim(getattr(task, name)) and np.shape(getattr(task, name))[-1] > 1
+    }
     if len(set(lengths.values())) > 1:
-        raise ValueError(f"Task.price and Task.carbon must cover the same steps (one time axis), got "
-                         f"{lengths['price']} and {lengths['carbon']} steps; give both for the same hours")
+        raise ValueError(
+            f"Task.price and Task.carbon must cover the same steps (one time axis), got "
+            f"{lengths['price']} and {lengths['carbon']} steps; give both for the same hours"
+        )
     try:
         np.broadcast_shapes(*shapes)
     except ValueError:
-        raise ValueError(f"Task fields must broadcast to one batch shape (a signal's last axis is time): got "
-                         f"t0_c {shapes[0]}, target_c {shapes[1]}, deadline_steps {shapes[2]}, "
-                         f"legionella_age_s {shapes[3]}, price {np.shape(task.price)}, carbon {np.shape(task.carbon)}, "
-                         f"draw_l {np.shape(task.draw_l)}, ambient_c {np.shape(task.ambient_c)}, "
-                         f"wetbulb_c {np.shape(task.wetbulb_c)}") from None
+        raise ValueError(
+            f"Task fields must broadcast to one batch shape (a signal's last axis is time): got "
+            f"t0_c {shapes[0]}, target_c {shapes[1]}, deadline_steps {shapes[2]}, "
+            f"legionella_age_s {shapes[3]}, price {np.shape(task.price)}, carbon {np.shape(task.carbon)}, "
+            f"draw_l {np.shape(task.draw_l)}, ambient_c {np.shape(task.ambient_c)}, "
+            f"wetbulb_c {np.shape(task.wetbulb_c)}"
+        ) from None
     return task
 
 
@@ -271,16 +319,22 @@ def validate_conditions(params: HeaterParams, task: Task) -> None:
         return
     for name in task_conditions(task):
         if not hasattr(params, name):
-            raise ValueError(f"Task.{name} is a condition of {name} in the params, which "
-                             f"{type(params).__name__} does not have (it is a heat pump's: HeatPumpParams)")
+            raise ValueError(
+                f"Task.{name} is a condition of {name} in the params, which "
+                f"{type(params).__name__} does not have (it is a heat pump's: HeatPumpParams)"
+            )
     if task.wetbulb_c is not None:
         ambient = task.ambient_c if task.ambient_c is not None else params.ambient_c
         try:
             ok = np.asarray(task.wetbulb_c, np.float64) <= np.asarray(ambient, np.float64) + 1e-9
         except ValueError:
             return  # shapes that do not line up are refused by the batch checks
-        check_range("Task.wetbulb_c", ok, "<= the ambient (Task.ambient_c, or HeaterParams.ambient_c) in every step",
-                    task.wetbulb_c)
+        check_range(
+            "Task.wetbulb_c",
+            ok,
+            "<= the ambient (Task.ambient_c, or HeaterParams.ambient_c) in every step",
+            task.wetbulb_c,
+        )
 
 
 def validate_draws(params: HeaterParams, task: Task) -> None:
@@ -295,7 +349,9 @@ def validate_draws(params: HeaterParams, task: Task) -> None:
         ok = draw <= mass
     except ValueError:
         return  # shapes that do not line up are refused by the batch checks
-    check_range("Task.draw_l", ok, f"<= the tank's HeaterParams.mass_kg ({float(np.min(mass)):g} litres) in every step", draw)
+    check_range(
+        "Task.draw_l", ok, f"<= the tank's HeaterParams.mass_kg ({float(np.min(mass)):g} litres) in every step", draw
+    )
 
 
 def as_task(task: Task) -> Task:

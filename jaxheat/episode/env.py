@@ -102,13 +102,20 @@ def init_state(task: Task, params: HeaterParams | None = None) -> EnvState:
     (:func:`jaxheat.plants.base.plant_for`; None: the lumped tank); no validation, jit-friendly. A
     task without draws (``draw_l`` None) gets a ``draw_l`` of no steps, ``[..., 0]``: the step
     then knows statically that there is nothing to mix in."""
-    signals = [jnp.asarray(0.0 if getattr(task, name) is None else getattr(task, name))
-               for name in ("price", "carbon", "draw_l")]
+    signals = [
+        jnp.asarray(0.0 if getattr(task, name) is None else getattr(task, name))
+        for name in ("price", "carbon", "draw_l")
+    ]
     conditions = {name: jnp.asarray(getattr(task, name), jnp.float32) for name in task_conditions(task)}
     age = jnp.asarray(0.0 if task.legionella_age_s is None else task.legionella_age_s, jnp.float32)
-    shape = jnp.broadcast_shapes(jnp.shape(task.t0_c), jnp.shape(task.target_c), jnp.shape(task.deadline_steps),
-                                 age.shape, *(s.shape[:-1] for s in signals if s.ndim),
-                                 *(c.shape[:-1] for c in conditions.values() if c.ndim))
+    shape = jnp.broadcast_shapes(
+        jnp.shape(task.t0_c),
+        jnp.shape(task.target_c),
+        jnp.shape(task.deadline_steps),
+        age.shape,
+        *(s.shape[:-1] for s in signals if s.ndim),
+        *(c.shape[:-1] for c in conditions.values() if c.ndim),
+    )
     horizon = max([1] + [s.shape[-1] for s in signals if s.ndim])
     t0 = jnp.broadcast_to(jnp.asarray(task.t0_c, jnp.float32), shape)
     return EnvState(
@@ -119,8 +126,11 @@ def init_state(task: Task, params: HeaterParams | None = None) -> EnvState:
         last_action=jnp.zeros(shape, jnp.int32),
         price=_time_axis(signals[0], shape, horizon),
         carbon=_time_axis(signals[1], shape, horizon),
-        draw_l=(jnp.zeros(shape + (0,), jnp.float32) if task.draw_l is None
-                else _time_axis(signals[2], shape, signals[2].shape[-1] if signals[2].ndim else horizon)),
+        draw_l=(
+            jnp.zeros(shape + (0,), jnp.float32)
+            if task.draw_l is None
+            else _time_axis(signals[2], shape, signals[2].shape[-1] if signals[2].ndim else horizon)
+        ),
         legionella_age_s=jnp.broadcast_to(age, shape),
         hot_s=jnp.zeros(shape, jnp.float32),
         conditions={name: _time_axis(c, shape, c.shape[-1] if c.ndim else 1) for name, c in conditions.items()},
@@ -143,14 +153,17 @@ def init_history(params: HeaterParams | None, shape) -> dict:
         return {}
     prior = jnp.asarray(generator_prior(), jnp.float32)
     grow = lambda x: jnp.broadcast_to(x, tuple(shape) + x.shape)  # noqa: E731
-    return {"binned_l": grow(jnp.tile(prior, DAYS_PER_WEEK)), "bin_l": jnp.zeros(shape, jnp.float32),
-            "forecaster": jax.tree.map(grow, HISTORY_FORECASTER.init(prior))}
+    return {
+        "binned_l": grow(jnp.tile(prior, DAYS_PER_WEEK)),
+        "bin_l": jnp.zeros(shape, jnp.float32),
+        "forecaster": jax.tree.map(grow, HISTORY_FORECASTER.init(prior)),
+    }
 
 
 def _per_episode(fn, batch_shape, *args):
     """``fn`` of one episode mapped over the batch (leading axes ``batch_shape``) of ``args``."""
     size = int(np.prod(batch_shape, dtype=np.int64))
-    flat = jax.tree.map(lambda x: jnp.reshape(x, (size,) + jnp.shape(x)[len(batch_shape):]), args)
+    flat = jax.tree.map(lambda x: jnp.reshape(x, (size,) + jnp.shape(x)[len(batch_shape) :]), args)
     out = jax.vmap(fn)(*flat)
     return jax.tree.map(lambda x: jnp.reshape(x, tuple(batch_shape) + jnp.shape(x)[1:]), out)
 
@@ -171,8 +184,9 @@ def advance_history(params: HeaterParams, history: dict, time_step, draw_l, acti
     closes = active & (jnp.mod(time_step + 1, params.draw_bin_steps) == 0)
     b, weekday, bin_ = _clock_bin(params, time_step)
     slot = jnp.mod(b, WEEK_BINS)
-    binned = jnp.where(closes[..., None] & (jnp.arange(WEEK_BINS) == slot[..., None]), bin_l[..., None],
-                       history["binned_l"])
+    binned = jnp.where(
+        closes[..., None] & (jnp.arange(WEEK_BINS) == slot[..., None]), bin_l[..., None], history["binned_l"]
+    )
     seen = _per_episode(HISTORY_FORECASTER.update, jnp.shape(time_step), history["forecaster"], weekday, bin_, bin_l)
     forecaster = jax.tree.map(lambda new, old: jnp.where(_along(closes, new), new, old), seen, history["forecaster"])
     return {"binned_l": binned, "bin_l": jnp.where(closes, 0.0, bin_l), "forecaster": forecaster}
@@ -184,7 +198,8 @@ def history_forecast(params: HeaterParams, state: EnvState) -> jax.Array:
     far (at least 0), ``(..., bins)``."""
     _, weekday, bin_ = _clock_bin(params, state.time_step)
     predict = lambda f, day, half_hour: predict_from(  # noqa: E731
-        HISTORY_FORECASTER, f, day, half_hour, params.draw_forecast_bins)
+        HISTORY_FORECASTER, f, day, half_hour, params.draw_forecast_bins
+    )
     ahead = _per_episode(predict, jnp.shape(state.time_step), state.history["forecaster"], weekday, bin_)
     first = jnp.maximum(ahead[..., 0] - state.history["bin_l"], 0.0)
     return jnp.concatenate([first[..., None], ahead[..., 1:]], axis=-1)
@@ -269,9 +284,10 @@ def observed_draw_forecast(params: HeaterParams, state: EnvState) -> jax.Array:
 
 def _check_history(params: HeaterParams, state: EnvState) -> None:
     if not state.history:
-        raise ValueError(f"HeaterParams.draw_information {params.draw_information!r} needs the state's history: start "
-                         f"the episode with jaxheat.reset(key, params, task) or init_state(task, params)")
-
+        raise ValueError(
+            f"HeaterParams.draw_information {params.draw_information!r} needs the state's history: start "
+            f"the episode with jaxheat.reset(key, params, task) or init_state(task, params)"
+        )
 
 
 def observe(params: HeaterParams, state: EnvState) -> jax.Array:
@@ -302,10 +318,14 @@ def observe(params: HeaterParams, state: EnvState) -> jax.Array:
         parts.append(jnp.stack([jnp.sin(phase), jnp.cos(phase), age_days], axis=-1).astype(jnp.float32))
         if params.draw_information == "history":
             _check_history(params, state)
-            week = (2.0 * jnp.pi / (DAYS_PER_WEEK * DAY_S)) * jnp.mod(state.time_step * params.dt_s, DAYS_PER_WEEK * DAY_S)
-            parts += [jnp.stack([jnp.sin(week), jnp.cos(week), state.history["bin_l"]], axis=-1).astype(jnp.float32),
-                      history_window(params, state, -HISTORY_DAY_BINS, HISTORY_DAY_BINS),
-                      history_window(params, state, -WEEK_BINS, params.draw_forecast_bins)]
+            week = (2.0 * jnp.pi / (DAYS_PER_WEEK * DAY_S)) * jnp.mod(
+                state.time_step * params.dt_s, DAYS_PER_WEEK * DAY_S
+            )
+            parts += [
+                jnp.stack([jnp.sin(week), jnp.cos(week), state.history["bin_l"]], axis=-1).astype(jnp.float32),
+                history_window(params, state, -HISTORY_DAY_BINS, HISTORY_DAY_BINS),
+                history_window(params, state, -WEEK_BINS, params.draw_forecast_bins),
+            ]
         else:
             parts.append(observed_draw_forecast(params, state))
     k = params.forecast_steps
@@ -352,8 +372,10 @@ def step(
     action = jnp.asarray(action, jnp.int32)
     batch = jnp.shape(state.time_step)
     if action.shape != () and jnp.broadcast_shapes(action.shape, batch) != batch:  # static: checked while tracing
-        raise ValueError(f"action must be one per episode, of the state's batch shape {batch} (or a scalar for all), "
-                         f"got shape {action.shape}")
+        raise ValueError(
+            f"action must be one per episode, of the state's batch shape {batch} (or a scalar for all), "
+            f"got shape {action.shape}"
+        )
     active = state.time_step < state.deadline_steps
     wants_on = (action != 0) & active
     if params.continuing:

@@ -131,8 +131,9 @@ def map_blocks(fn: Callable, params, batched, block_size: int, *, sum_steps: boo
     final = jax.tree.map(lambda x: x.reshape((blocks * block_size,) + x.shape[2:])[:n], final)
     if sum_steps:
         return final, jax.tree.map(lambda x: jnp.sum(x, axis=0), steps)
-    steps = jax.tree.map(lambda x: jnp.moveaxis(x, 0, 1).reshape((x.shape[1], blocks * block_size) + x.shape[3:])[:, :n],
-                         steps)
+    steps = jax.tree.map(
+        lambda x: jnp.moveaxis(x, 0, 1).reshape((x.shape[1], blocks * block_size) + x.shape[3:])[:, :n], steps
+    )
     return final, steps
 
 
@@ -152,8 +153,10 @@ def resolve_block_size(block_size, batched) -> int | None:
         return block_size_for(n) if uniform else None
     block_size = _count("block_size", block_size, 1)
     if not uniform:
-        raise ValueError("rollout: block_size needs a batch of independent episodes, every state leaf (and key) "
-                         f"with the episode axis first; got leaves of shapes {shapes[:6]}")
+        raise ValueError(
+            "rollout: block_size needs a batch of independent episodes, every state leaf (and key) "
+            f"with the episode axis first; got leaves of shapes {shapes[:6]}"
+        )
     return None if block_size >= n else block_size
 
 
@@ -167,10 +170,19 @@ def _count(name: str, value, low: int) -> int:
     return value
 
 
-def rollout(params, state, policy: Callable, num_steps: int, key: jax.Array | None = None, *,
-            step_fn: Callable = env_step, record: Callable[[Step], Any] | None = None,
-            stop: Callable[[Any], jax.Array] | None = None, unroll: int = 1,
-            block_size: int | str | None = "auto") -> tuple[Any, Any]:
+def rollout(
+    params,
+    state,
+    policy: Callable,
+    num_steps: int,
+    key: jax.Array | None = None,
+    *,
+    step_fn: Callable = env_step,
+    record: Callable[[Step], Any] | None = None,
+    stop: Callable[[Any], jax.Array] | None = None,
+    unroll: int = 1,
+    block_size: int | str | None = "auto",
+) -> tuple[Any, Any]:
     """Step the batch ``num_steps`` times; return ``(final_state, steps)``. ``block_size``:
     see the module docstring (blocks of independent episodes, bit for bit the same)."""
     num_steps, unroll = _count("num_steps", num_steps, 0), _count("unroll", unroll, 1)
@@ -179,10 +191,21 @@ def rollout(params, state, policy: Callable, num_steps: int, key: jax.Array | No
     batched = (state,) if key is None or jnp.ndim(key) == 0 else (state, key)
     block = resolve_block_size(block_size, batched) if stop is None else None
     if block is not None:
+
         def run_block(params_block, inputs):
             key_block = key if len(inputs) == 1 else inputs[1]
-            return rollout(params_block, inputs[0], policy, num_steps, key_block, step_fn=step_fn, record=record,
-                           unroll=unroll, block_size=None)
+            return rollout(
+                params_block,
+                inputs[0],
+                policy,
+                num_steps,
+                key_block,
+                step_fn=step_fn,
+                record=record,
+                unroll=unroll,
+                block_size=None,
+            )
+
         return map_blocks(run_block, params, batched, block)
 
     def advance(state, t):
@@ -192,6 +215,7 @@ def rollout(params, state, policy: Callable, num_steps: int, key: jax.Array | No
         return new_state, Step(state, actions, new_state, reward, terminated, info, extras)
 
     if stop is not None:
+
         def cond(carry):
             state, t = carry
             return (t < num_steps) & ~stop(state)

@@ -100,8 +100,11 @@ class ReferenceHeaterEnv(gym.Env):
         if int(forecast_steps) != forecast_steps or forecast_steps < 0:
             raise ValueError(f"forecast_steps must be an integer >= 0, got {forecast_steps}")
         self.forecast_steps = int(forecast_steps)
-        self.signals = {"price": self._signal("price", price), "carbon": self._signal("carbon", carbon),
-                        "draw_l": self._draws(draw_l)}
+        self.signals = {
+            "price": self._signal("price", price),
+            "carbon": self._signal("carbon", carbon),
+            "draw_l": self._draws(draw_l),
+        }
         # per-step values of params fields ({"ambient_c": [...], "wetbulb_c": [...]}), as Task's conditions
         self.conditions = {name: self._signal(name, values) for name, values in (conditions or {}).items()}
         unknown = set(self.conditions) - {"ambient_c", "wetbulb_c"}
@@ -179,10 +182,14 @@ class ReferenceHeaterEnv(gym.Env):
         base = [self.temp, self.target, self._p_now()["ambient_c"], self.deadline - self.t]
         if self.bins:
             hour_angle = 2 * math.pi * ((self.t * self.p["dt_s"]) % 86400.0) / 86400.0
+
             def drawn(t):  # litres in step t, 0 past the horizon
                 return 0.0 if t >= self.deadline else self._at("draw_l", t)
-            bins = [sum(drawn(t) for t in range(self.t + b * self.bin_steps, self.t + (b + 1) * self.bin_steps))
-                    for b in range(self.bins)]
+
+            bins = [
+                sum(drawn(t) for t in range(self.t + b * self.bin_steps, self.t + (b + 1) * self.bin_steps))
+                for b in range(self.bins)
+            ]
             base += [math.sin(hour_angle), math.cos(hour_angle), self.age / 86400.0]
             base += self._history() if self.information == "history" else bins
         ahead = range(self.t, self.t + self.forecast_steps)
@@ -205,8 +212,11 @@ class ReferenceHeaterEnv(gym.Env):
 
         week_angle = 2 * math.pi * ((self.t * self.p["dt_s"]) % (7 * 86400.0)) / (7 * 86400.0)
         under_way = sum(self._at("draw_l", t) for t in range(now * width, self.t))
-        return ([math.sin(week_angle), math.cos(week_angle), under_way] + [past(now - 48 + k) for k in range(48)]
-                + [past(now - 336 + k) for k in range(self.bins)])
+        return (
+            [math.sin(week_angle), math.cos(week_angle), under_way]
+            + [past(now - 48 + k) for k in range(48)]
+            + [past(now - 336 + k) for k in range(self.bins)]
+        )
 
     def reset(self, *, seed=None, options=None):
         """``options={"tank": {field: value}}`` sets the tank of this episode (any fields of
@@ -234,7 +244,9 @@ class ReferenceHeaterEnv(gym.Env):
         r = self.np_random
         self.temp = float(t0) if t0 is not None else float(r.uniform(*self.ranges[0]))
         self.target = float(target) if target is not None else float(r.uniform(*self.ranges[1]))
-        self.deadline = int(deadline) if deadline is not None else int(r.integers(self.ranges[2][0], self.ranges[2][1] + 1))
+        self.deadline = (
+            int(deadline) if deadline is not None else int(r.integers(self.ranges[2][0], self.ranges[2][1] + 1))
+        )
         for name, values in self.signals.items():
             if len(values) > 1 and len(values) < self.deadline:
                 raise ValueError(f"{name} has {len(values)} steps, fewer than the deadline {self.deadline}")
@@ -281,13 +293,17 @@ class ReferenceHeaterEnv(gym.Env):
         cold_l = litres if served_c < p["t_min_c"] else 0.0
         if self.plant is None:
             heat_wh, elec_wh = p["eta"] * power * p["dt_s"] / 3600.0, power * p["dt_s"] / 3600.0
-            reward = -(p["w_energy"] * p["alpha_per_j"] * p["eta"] * power * p["dt_s"]
-                       + (p["w_cost"] * price + p["w_carbon"] * carbon) * kwh)
+            reward = -(
+                p["w_energy"] * p["alpha_per_j"] * p["eta"] * power * p["dt_s"]
+                + (p["w_cost"] * price + p["w_carbon"] * carbon) * kwh
+            )
         else:  # the plant's own heat and metered energy; standby (metered while not heating) is not in the reward
             kwh = elec_wh / 1000.0
             heating_kwh = kwh if heating else 0.0
-            reward = -(p["w_energy"] * p["alpha_per_j"] * heat_wh * 3600.0
-                       + (p["w_cost"] * price + p["w_carbon"] * carbon) * heating_kwh)
+            reward = -(
+                p["w_energy"] * p["alpha_per_j"] * heat_wh * 3600.0
+                + (p["w_cost"] * price + p["w_carbon"] * carbon) * heating_kwh
+            )
         ended = self.t == self.deadline
         terminated, truncated = ended and not self.continuing, ended and self.continuing
         if terminated:
@@ -322,8 +338,18 @@ class ReferenceStratifiedTank:
     inverted blocks mix (pool adjacent violators, from the top).
     """
 
-    def __init__(self, nodes=12, height_m=0.8, conductivity_w_per_m_k=0.6406, lower_element_height=0.1,
-                 upper_element_height=None, sensor_height=0.25, upper_on_below_c=45.0, upper_off_c=50.0, tap_c=0.0):
+    def __init__(
+        self,
+        nodes=12,
+        height_m=0.8,
+        conductivity_w_per_m_k=0.6406,
+        lower_element_height=0.1,
+        upper_element_height=None,
+        sensor_height=0.25,
+        upper_on_below_c=45.0,
+        upper_off_c=50.0,
+        tap_c=0.0,
+    ):
         self.n = int(nodes)
         self.height_m, self.k = float(height_m), float(conductivity_w_per_m_k)
         self.lower = self._node_at(lower_element_height)
@@ -373,8 +399,12 @@ class ReferenceStratifiedTank:
         heat_w = [p["eta"] * p["power_on_w"] if i == element else 0.0 for i in range(self.n)]
         served = self.advance(p, heat_w, litres)
         heating = element is not None
-        return served, p["eta"] * p["power_on_w"] * p["dt_s"] / 3600.0 * heating, \
-            p["power_on_w"] * p["dt_s"] / 3600.0 * heating, heating
+        return (
+            served,
+            p["eta"] * p["power_on_w"] * p["dt_s"] / 3600.0 * heating,
+            p["power_on_w"] * p["dt_s"] / 3600.0 * heating,
+            heating,
+        )
 
     def advance(self, p, heat_w, litres: float) -> float:
         """One step of the tank with ``heat_w[i]`` W into node i; returns the draw's served temperature."""
@@ -409,6 +439,7 @@ class ReferenceStratifiedTank:
             if i < n - 1:
                 watts += g * (old[i + 1] - old[i])
             new.append(old[i] + p["dt_s"] * watts / cap)
+
         # plug flow: after the step, node i holds what lay between depths (i*v + hot, (i+1)*v + hot)
         # measured from the top before it (the top `hot` litres are gone; below the tank, mains)
         def water_between(top_depth, bottom_depth):
@@ -419,6 +450,7 @@ class ReferenceStratifiedTank:
                 if overlap > 0:
                     heat_l += overlap * (new[j] if j < n else p["mains_c"])
             return heat_l / (bottom_depth - top_depth)
+
         if hot > 0:
             new = [water_between(i * node_l + hot, (i + 1) * node_l + hot) for i in range(n)]
         # inversion mixing: merge from the top any block warmer below than above
@@ -427,8 +459,10 @@ class ReferenceStratifiedTank:
             blocks.append([temp, 1])
             while len(blocks) > 1 and blocks[-1][0] > blocks[-2][0]:
                 mean, count = blocks.pop()
-                blocks[-1] = [(blocks[-1][0] * blocks[-1][1] + mean * count) / (blocks[-1][1] + count),
-                              blocks[-1][1] + count]
+                blocks[-1] = [
+                    (blocks[-1][0] * blocks[-1][1] + mean * count) / (blocks[-1][1] + count),
+                    blocks[-1][1] + count,
+                ]
         self.nodes_c = [mean for mean, count in blocks for _ in range(count)]
         return served
 
@@ -442,20 +476,46 @@ class ReferenceHeatPump(ReferenceStratifiedTank):
     COP = (1.1332, 0.063, -0.0000979, -0.00972, -0.0000214, -0.000686)
     WEIGHTS_12 = (0, 0, 0, 0, 0, 5, 10, 15, 20, 25, 30, 5)  # top first
 
-    def __init__(self, nodes=12, compressor_w=500.0, cop_nominal=3.5, fan_w=35.0, parasitic_w=1.0, wetbulb_c=15.0,
-                 lockout_low_c=7.222, lockout_high_c=43.333, min_on_s=600.0, lower_backup_below_c=40.0,
-                 sensor_upper_weight=0.75, upper_on_below_c=42.0, upper_off_c=55.0, lower_element_height=0.2,
-                 upper_element_height=0.8, num_actions=2, **tank):
+    def __init__(
+        self,
+        nodes=12,
+        compressor_w=500.0,
+        cop_nominal=3.5,
+        fan_w=35.0,
+        parasitic_w=1.0,
+        wetbulb_c=15.0,
+        lockout_low_c=7.222,
+        lockout_high_c=43.333,
+        min_on_s=600.0,
+        lower_backup_below_c=40.0,
+        sensor_upper_weight=0.75,
+        upper_on_below_c=42.0,
+        upper_off_c=55.0,
+        lower_element_height=0.2,
+        upper_element_height=0.8,
+        num_actions=2,
+        **tank,
+    ):
         """``num_actions=3``: the controller picks the device (0 off, 1 compressor, 2 lower
         element), as ``HeatPumpModeParams``; the minimum run and the upper element's own
         thermostat still hold whatever the action."""
         if num_actions not in (2, 3):
             raise ValueError(f"num_actions must be 2 or 3, got {num_actions!r}")
         self.num_actions = num_actions
-        super().__init__(nodes=nodes, lower_element_height=lower_element_height,
-                         upper_element_height=upper_element_height, upper_on_below_c=upper_on_below_c,
-                         upper_off_c=upper_off_c, **tank)
-        self.compressor_w, self.cop_nominal, self.fan_w, self.parasitic_w = compressor_w, cop_nominal, fan_w, parasitic_w
+        super().__init__(
+            nodes=nodes,
+            lower_element_height=lower_element_height,
+            upper_element_height=upper_element_height,
+            upper_on_below_c=upper_on_below_c,
+            upper_off_c=upper_off_c,
+            **tank,
+        )
+        self.compressor_w, self.cop_nominal, self.fan_w, self.parasitic_w = (
+            compressor_w,
+            cop_nominal,
+            fan_w,
+            parasitic_w,
+        )
         self.wetbulb_c, self.lockout = wetbulb_c, (lockout_low_c, lockout_high_c)
         self.min_on_s, self.lower_backup_below_c, self.w_upper = min_on_s, lower_backup_below_c, sensor_upper_weight
         # the 12-node weights are a density over the height: each node gets what lies in its span
@@ -512,15 +572,26 @@ class ReferenceHeatPump(ReferenceStratifiedTank):
             heat, elec = p["eta"] * p["power_on_w"], p["power_on_w"]
         else:
             heat, elec = 0.0, self.parasitic_w
-        self.run_s = (self.run_s + p["dt_s"] if self.device == "compressor" else p["dt_s"]) \
-            if device == "compressor" else 0.0
+        self.run_s = (
+            (self.run_s + p["dt_s"] if self.device == "compressor" else p["dt_s"]) if device == "compressor" else 0.0
+        )
         self.device = device
         served = self.advance(p, heat_w, litres)
         return served, heat * p["dt_s"] / 3600.0, elec * p["dt_s"] / 3600.0, device != "off"
 
 
-def thermostat_log(tank: dict, *, steps: int = 720, t0_c: float = 15.0, low_c: float = 55.0, high_c: float = 60.0,
-                   noise_c: float = 0.3, quantum_c: float = 0.5, missing: float = 0.05, seed: int = 0) -> dict:
+def thermostat_log(
+    tank: dict,
+    *,
+    steps: int = 720,
+    t0_c: float = 15.0,
+    low_c: float = 55.0,
+    high_c: float = 60.0,
+    noise_c: float = 0.3,
+    quantum_c: float = 0.5,
+    missing: float = 0.05,
+    seed: int = 0,
+) -> dict:
     """A synthetic log to try :func:`jaxheat.plants.identify.identify` on: a thermostat (on below ``low_c``, off above
     ``high_c``) run for ``steps`` on the NumPy reference env (:class:`ReferenceHeaterEnv`) with the tank ``tank`` (HeaterParams
     fields), read by a sensor with Gaussian noise ``noise_c``, rounding to ``quantum_c`` and a

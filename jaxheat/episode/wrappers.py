@@ -65,12 +65,20 @@ def tally_step(step_fn: Callable = env_step, *, count_on_steps: bool = True) -> 
         new_inner, obs, reward, terminated, info = step_fn(params, inner, actions)
         new_state = state.replace(env_state=new_inner, episode_return=state.episode_return + reward)
         if count_on_steps:
-            counted = ("heat_wh", "elec_wh", "cost", "carbon_g")  # what a step can have: draws only with draws, legionella only continuing
+            counted = (
+                "heat_wh",
+                "elec_wh",
+                "cost",
+                "carbon_g",
+            )  # what a step can have: draws only with draws, legionella only continuing
             counted += ("draw_l", "cold_l", "deficit_cl") if inner.draw_l.shape[-1] else ()
             counted += ("overdue_s",) if params.continuing else ()
             totals = {name: getattr(state, name) + info[name] for name in counted}
-            new_state = new_state.replace(on_steps=state.on_steps + (info["elec_wh"] > 0),
-                                          peak_elec_wh=jnp.maximum(state.peak_elec_wh, info["elec_wh"]), **totals)
+            new_state = new_state.replace(
+                on_steps=state.on_steps + (info["elec_wh"] > 0),
+                peak_elec_wh=jnp.maximum(state.peak_elec_wh, info["elec_wh"]),
+                **totals,
+            )
         return new_state, obs, reward, terminated, info
 
     return step
@@ -100,6 +108,7 @@ class AutoResetState:
 
 def _where(mask, new, old):
     """Per-episode select over a pytree whose leaves have the batch as their first axis."""
+
     def pick(a, b):
         return jnp.where(jnp.reshape(mask, mask.shape + (1,) * (jnp.ndim(a) - mask.ndim)), a, b)
 

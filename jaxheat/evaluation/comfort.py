@@ -41,8 +41,11 @@ class ComfortMatch:
 
     @property
     def label(self) -> str:
-        return f"thermostat matched at {self.setpoint_c:g} degC" if self.matched else \
-            f"thermostat unmatched (80 degC serves {float(np.mean(self.evaluation['cold_l'])):.2f} L)"
+        return (
+            f"thermostat matched at {self.setpoint_c:g} degC"
+            if self.matched
+            else f"thermostat unmatched (80 degC serves {float(np.mean(self.evaluation['cold_l'])):.2f} L)"
+        )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -65,8 +68,9 @@ class ThermostatFrontier:
         return ComfortMatch(float(self.setpoints_c[index]), bool(matched.size), evaluation, float(cold_l))
 
 
-def thermostat_frontier(params, tasks, *, deadband_c: float = 5.0, grid_c: tuple[float, float, float] = GRID_C,
-                        key=None) -> ThermostatFrontier:
+def thermostat_frontier(
+    params, tasks, *, deadband_c: float = 5.0, grid_c: tuple[float, float, float] = GRID_C, key=None
+) -> ThermostatFrontier:
     """Every thermostat of ``grid_c`` (low, high, step in degC; deadband ``deadband_c``) on
     ``tasks``, in one evaluation."""
     low, high, step = grid_c
@@ -75,21 +79,24 @@ def thermostat_frontier(params, tasks, *, deadband_c: float = 5.0, grid_c: tuple
     setpoints = low + step * np.arange(int(round((high - low) / step)) + 1)
     tasks = as_task(tasks)
     if not params.continuing:
-        raise ValueError("the comfort-matched thermostat serves continuing days (HeaterParams.continuing): a deadline "
-                         "task's target is its own")
+        raise ValueError(
+            "the comfort-matched thermostat serves continuing days (HeaterParams.continuing): a deadline "
+            "task's target is its own"
+        )
     n = _episodes(tasks)
     k = len(setpoints)
-    grid = jax.tree.map(lambda x: _repeat(x, n, k), tasks).replace(
-        target_c=np.repeat(setpoints.astype(np.float32), n))
-    every = evaluate(Thermostat(None, deadband_c), jax.tree.map(lambda x: _repeat(x, n, k), params), grid, key,
-                     with_optimum=False)
+    grid = jax.tree.map(lambda x: _repeat(x, n, k), tasks).replace(target_c=np.repeat(setpoints.astype(np.float32), n))
+    every = evaluate(
+        Thermostat(None, deadband_c), jax.tree.map(lambda x: _repeat(x, n, k), params), grid, key, with_optimum=False
+    )
     cold = np.asarray(every["cold_l"]).reshape(k, n).mean(axis=1)
     metrics = {name: np.asarray(v).reshape((k, n) + np.shape(v)[1:]) for name, v in every.metrics.items()}
     return ThermostatFrontier(setpoints, cold, metrics)
 
 
-def comfort_matched_thermostat(params, tasks, cold_l: float, *, deadband_c: float = 5.0,
-                               grid_c: tuple[float, float, float] = GRID_C, key=None) -> ComfortMatch:
+def comfort_matched_thermostat(
+    params, tasks, cold_l: float, *, deadband_c: float = 5.0, grid_c: tuple[float, float, float] = GRID_C, key=None
+) -> ComfortMatch:
     """The lowest thermostat setpoint of ``grid_c`` whose mean cold litres on ``tasks`` are at
     most ``cold_l`` (a controller's mean over the same tasks)."""
     if not (np.isfinite(cold_l) and cold_l >= 0):
@@ -99,9 +106,16 @@ def comfort_matched_thermostat(params, tasks, cold_l: float, *, deadband_c: floa
 
 def _episodes(tasks) -> int:
     """The number of episodes of a 1-D batch of tasks; ``ValueError`` for another shape."""
-    shape = np.broadcast_shapes(np.shape(tasks.t0_c), np.shape(tasks.target_c), np.shape(tasks.deadline_steps),
-                                *(np.shape(getattr(tasks, f))[:-1] for f in ("draw_l", "price", "carbon")
-                                  if getattr(tasks, f) is not None and np.ndim(getattr(tasks, f)) > 1))
+    shape = np.broadcast_shapes(
+        np.shape(tasks.t0_c),
+        np.shape(tasks.target_c),
+        np.shape(tasks.deadline_steps),
+        *(
+            np.shape(getattr(tasks, f))[:-1]
+            for f in ("draw_l", "price", "carbon")
+            if getattr(tasks, f) is not None and np.ndim(getattr(tasks, f)) > 1
+        ),
+    )
     if len(shape) != 1:
         raise ValueError(f"the comfort match takes a 1-D batch of tasks, got batch shape {shape}")
     return int(shape[0])

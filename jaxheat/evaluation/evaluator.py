@@ -63,8 +63,22 @@ class Evaluation:
         """Mean, median and p95 of heat and regret, and rates, as plain floats (and
         ``outside_domain``, the reason, when the controller ran outside its domain)."""
         out: dict[str, float] = {"episodes": float(np.size(self.metrics["heat_wh"]))}
-        for name in ("heat_wh", "elec_wh", "on_steps", "cost", "carbon_g", "episode_return", "regret", "excess_heat_wh",
-                     "net_heat_wh", "draw_l", "cold_l", "deficit_cl", "served_hot_share", "legionella_overdue_h"):
+        for name in (
+            "heat_wh",
+            "elec_wh",
+            "on_steps",
+            "cost",
+            "carbon_g",
+            "episode_return",
+            "regret",
+            "excess_heat_wh",
+            "net_heat_wh",
+            "draw_l",
+            "cold_l",
+            "deficit_cl",
+            "served_hot_share",
+            "legionella_overdue_h",
+        ):
             if name in self.metrics:
                 values = np.asarray(self.metrics[name], np.float64).ravel()
                 out[f"{name}_mean"] = float(values.mean())
@@ -79,38 +93,73 @@ class Evaluation:
         return out
 
 
-def _run(controller: Controller, params: HeaterParams, tasks: Task, keys: jax.Array, num_steps: int,
-         record: bool, params_batched: bool, kinds: tuple = (), block_size: int | str | None = "auto"):
+def _run(
+    controller: Controller,
+    params: HeaterParams,
+    tasks: Task,
+    keys: jax.Array,
+    num_steps: int,
+    record: bool,
+    params_batched: bool,
+    kinds: tuple = (),
+    block_size: int | str | None = "auto",
+):
     """Roll a batch of episodes out for ``num_steps`` steps; returns (metrics, trajectory or None).
     ``kinds``: :func:`jaxheat.core.pytrees.type_signature` of the controller and params (static),
     so that two classes of the same fields never share a compiled run."""
+
     def trajectory_step(s: Step):
-        return (s.next_state.env_state.temp_c, s.next_state.on_steps - s.state.on_steps, s.reward,
-                s.state.env_state.time_step < s.state.env_state.deadline_steps)
+        return (
+            s.next_state.env_state.temp_c,
+            s.next_state.on_steps - s.state.on_steps,
+            s.reward,
+            s.state.env_state.time_step < s.state.env_state.deadline_steps,
+        )
 
     states0 = init_state(tasks, params)
-    final, ys = rollout_controller(controller, params, states0, jax.vmap(jax.random.wrap_key_data)(keys), num_steps,
-                                   record=trajectory_step if record else None, block_size=block_size)
+    final, ys = rollout_controller(
+        controller,
+        params,
+        states0,
+        jax.vmap(jax.random.wrap_key_data)(keys),
+        num_steps,
+        record=trajectory_step if record else None,
+        block_size=block_size,
+    )
     states, on_steps = final.env_state, final.on_steps
     model = plant_for(params)
     heat, elec = final.heat_wh, final.elec_wh  # the plant's own delivered heat and metered energy, summed
     error = states.temp_c - states.target_c
     stored = model.stored_heat_change_wh(params, states0.plant, states.plant)  # Wh kept in the tank
     metrics = dict(
-        episode_return=final.episode_return, heat_wh=heat, elec_wh=elec, on_steps=on_steps,
-        cost=final.cost, carbon_g=final.carbon_g, peak_w=final.peak_elec_wh * (3600.0 / params.dt_s),
-        final_temp_c=states.temp_c, terminal_error_c=error,
+        episode_return=final.episode_return,
+        heat_wh=heat,
+        elec_wh=elec,
+        on_steps=on_steps,
+        cost=final.cost,
+        carbon_g=final.carbon_g,
+        peak_w=final.peak_elec_wh * (3600.0 / params.dt_s),
+        final_temp_c=states.temp_c,
+        terminal_error_c=error,
         on_target=jnp.abs(error) <= params.band_c,
-        stored_heat_wh=stored, net_heat_wh=heat - stored,
-        draw_l=final.draw_l, cold_l=final.cold_l, deficit_cl=final.deficit_cl,
+        stored_heat_wh=stored,
+        net_heat_wh=heat - stored,
+        draw_l=final.draw_l,
+        cold_l=final.cold_l,
+        deficit_cl=final.deficit_cl,
         served_hot_share=jnp.where(final.draw_l > 0, 1.0 - final.cold_l / jnp.maximum(final.draw_l, 1e-9), 1.0),
-        legionella_overdue_h=final.overdue_s / 3600.0, legionella_ok=final.overdue_s == 0,
+        legionella_overdue_h=final.overdue_s / 3600.0,
+        legionella_ok=final.overdue_s == 0,
     )
     trajectory = None
     if record:
         temps, actions, rewards, valid = (jnp.moveaxis(y, 0, 1) for y in ys)
-        trajectory = dict(temp_c=jnp.concatenate([states0.temp_c[:, None], temps], axis=1),
-                          action=actions, reward=rewards, valid=valid)
+        trajectory = dict(
+            temp_c=jnp.concatenate([states0.temp_c[:, None], temps], axis=1),
+            action=actions,
+            reward=rewards,
+            valid=valid,
+        )
     return metrics, trajectory
 
 
@@ -146,8 +195,9 @@ def _padded(batch: tuple, size: int) -> tuple:
     return (*batch[:-2], tasks.replace(deadline_steps=deadline), batch[-1])
 
 
-def _run_on_devices(controller, params, tasks, keys, num_steps: int, record: bool, params_batched: bool,
-                    block_size="auto"):
+def _run_on_devices(
+    controller, params, tasks, keys, num_steps: int, record: bool, params_batched: bool, block_size="auto"
+):
     """Pad the episode axis to whole blocks of ``BLOCK`` episodes per device, shard it over a
     1-D mesh of all devices, run, and return NumPy results for the real episodes only. On one
     device the rollout runs in cache-sized blocks (``block_size``, :mod:`jaxheat.episode.loop`)."""
@@ -162,13 +212,30 @@ def _run_on_devices(controller, params, tasks, keys, num_steps: int, record: boo
         batch = jax.device_put(batch, NamedSharding(Mesh(np.array(devices), ("batch",)), PartitionSpec("batch")))
     if not params_batched:
         batch = (params, *batch)
-    out = _run(controller, *batch, num_steps, record, params_batched, type_signature((controller, params)),
-               block_size if len(devices) == 1 else None)
+    out = _run(
+        controller,
+        *batch,
+        num_steps,
+        record,
+        params_batched,
+        type_signature((controller, params)),
+        block_size if len(devices) == 1 else None,
+    )
     return jax.tree.map(lambda x: np.asarray(x)[:n], out)
 
 
-def _run_chunked(controller, params, tasks, keys, num_steps: int, record: bool, params_batched: bool,
-                 chunk_size: int, bar, block_size="auto") -> tuple:
+def _run_chunked(
+    controller,
+    params,
+    tasks,
+    keys,
+    num_steps: int,
+    record: bool,
+    params_batched: bool,
+    chunk_size: int,
+    bar,
+    block_size="auto",
+) -> tuple:
     """:func:`_run_on_devices` over chunks of ``chunk_size`` episodes, a shorter one padded to
     that size (with finished episodes, so it compiles once and costs host planners nothing),
     written into preallocated NumPy results."""
@@ -240,9 +307,10 @@ def memory_limits() -> list[tuple[str, int]]:
         except (OSError, StopIteration, ValueError):
             pass
         limits.append(("the address-space limit (ulimit -v) less this process's size", max(soft - size, 0)))
-    for limit_path, usage_path in (("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
-                                   ("/sys/fs/cgroup/memory/memory.limit_in_bytes",
-                                    "/sys/fs/cgroup/memory/memory.usage_in_bytes")):
+    for limit_path, usage_path in (
+        ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
+        ("/sys/fs/cgroup/memory/memory.limit_in_bytes", "/sys/fs/cgroup/memory/memory.usage_in_bytes"),
+    ):
         limit = _read_int(limit_path)
         if limit is not None and limit < 2**60:
             limits.append(("the cgroup's memory limit less its usage", max(limit - (_read_int(usage_path) or 0), 0)))
@@ -311,8 +379,16 @@ def _signal_kind(params, tasks):
     return "draws" if params.continuing else "prices"
 
 
-def memory_plan(controller, num_episodes: int, num_steps: int, *, trajectory: bool = False,
-                with_optimum: bool = True, chunk_size: int | None = None, signals: bool = False) -> MemoryPlan:
+def memory_plan(
+    controller,
+    num_episodes: int,
+    num_steps: int,
+    *,
+    trajectory: bool = False,
+    with_optimum: bool = True,
+    chunk_size: int | None = None,
+    signals: bool = False,
+) -> MemoryPlan:
     """The chunking of an evaluation, or ``ValueError`` with the estimate when it cannot fit.
     ``signals``: the tasks' price or carbon vary over time (the optimum plans per task), or
     "draws": they are continuing days with draws at flat prices (its temperature DP plans per
@@ -328,14 +404,18 @@ def memory_plan(controller, num_episodes: int, num_steps: int, *, trajectory: bo
     result = RESULT_BYTES + (16 * (num_steps + 1) if trajectory else 0)
     fixed = shared + num_episodes * result
     if fixed + per_episode > budget:
-        parts = [(num_episodes * result, f"{num_episodes:,} episodes' inputs and results need {_gb(num_episodes * result)}"),
-                 (shared, f"the optimum's table for {num_steps:,} steps needs {_gb(shared)}"),
-                 (per_episode, f"one episode needs {_gb(per_episode)} while it runs")]
+        parts = [
+            (num_episodes * result, f"{num_episodes:,} episodes' inputs and results need {_gb(num_episodes * result)}"),
+            (shared, f"the optimum's table for {num_steps:,} steps needs {_gb(shared)}"),
+            (per_episode, f"one episode needs {_gb(per_episode)} while it runs"),
+        ]
         parts = [text for size, text in parts if size > budget / 10] or [text for _, text in parts]
-        raise ValueError(f"this evaluation does not fit in memory: {'; '.join(parts)}, against a budget of "
-                         f"{_gb(budget)} ({source}). Use fewer tasks, a "
-                         f"shorter deadline, fewer simulations, or leave out the optimum "
-                         f"(with_optimum=False, --no-optimum)")
+        raise ValueError(
+            f"this evaluation does not fit in memory: {'; '.join(parts)}, against a budget of "
+            f"{_gb(budget)} ({source}). Use fewer tasks, a "
+            f"shorter deadline, fewer simulations, or leave out the optimum "
+            f"(with_optimum=False, --no-optimum)"
+        )
     fits = max(1, (budget - fixed) // per_episode)
     largest = int(min(num_episodes, chunk_size or DEFAULT_CHUNK, fits))
     # Equal chunks (in whole blocks) rather than full ones and a padded remainder: no wasted work.
@@ -351,16 +431,23 @@ def _flatten_batch(params: HeaterParams, tasks: Task):
     with H = 1 when both are scalars: flat)."""
     task_leaves = {name: np.asarray(getattr(tasks, name)) for name in TASK_FIELDS}
     task_leaves["legionella_age_s"] = np.asarray(0.0 if tasks.legionella_age_s is None else tasks.legionella_age_s)
-    signals = {name: np.asarray(0.0 if getattr(tasks, name) is None else getattr(tasks, name), np.float32)
-               for name in SIGNAL_FIELDS if name not in CONDITION_FIELDS}
+    signals = {
+        name: np.asarray(0.0 if getattr(tasks, name) is None else getattr(tasks, name), np.float32)
+        for name in SIGNAL_FIELDS
+        if name not in CONDITION_FIELDS
+    }
     conditions = {name: np.asarray(getattr(tasks, name), np.float32) for name in task_conditions(tasks)}
     param_leaves = {name: np.asarray(getattr(params, name), np.float32) for name in leaf_fields(params)}
     try:
-        shape = np.broadcast_shapes(*(v.shape for v in task_leaves.values()), *(v.shape for v in param_leaves.values()),
-                                    *(v.shape[:-1] for v in (*signals.values(), *conditions.values()) if v.ndim))
+        shape = np.broadcast_shapes(
+            *(v.shape for v in task_leaves.values()),
+            *(v.shape for v in param_leaves.values()),
+            *(v.shape[:-1] for v in (*signals.values(), *conditions.values()) if v.ndim),
+        )
     except ValueError as err:
-        raise ValueError(f"task and params fields must broadcast to one batch shape (a signal's last axis is "
-                         f"time): {err}") from None
+        raise ValueError(
+            f"task and params fields must broadcast to one batch shape (a signal's last axis is time): {err}"
+        ) from None
     # price and carbon share one horizon (H = 1 when both are scalars: flat); draws keep
     # their own, 1 when there are none, else the longest deadline at least (a constant
     # draw is spread over the steps, so the optimum plans it as draws)
@@ -382,28 +469,50 @@ def _flatten_batch(params: HeaterParams, tasks: Task):
         target_c=np.broadcast_to(task_leaves["target_c"], shape).reshape(-1).astype(np.float32),
         deadline_steps=np.broadcast_to(task_leaves["deadline_steps"], shape).reshape(-1).astype(np.int32),
         legionella_age_s=np.broadcast_to(task_leaves["legionella_age_s"], shape).reshape(-1).astype(np.float32),
-        price=flat_signal(signals["price"]), carbon=flat_signal(signals["carbon"]),
+        price=flat_signal(signals["price"]),
+        carbon=flat_signal(signals["carbon"]),
         draw_l=flat_signal(draws, draw_horizon),
         **{name: flat_signal(v, 1) for name, v in conditions.items()},  # each keeps its own steps (1: constant)
     )
     batched = any(v.ndim > 0 for v in param_leaves.values())
     static = static_fields(params)
     if batched:
-        flat_params = type(params)(**{k: np.broadcast_to(v, shape).reshape(-1) for k, v in param_leaves.items()}, **static)
+        flat_params = type(params)(
+            **{k: np.broadcast_to(v, shape).reshape(-1) for k, v in param_leaves.items()}, **static
+        )
     else:
         flat_params = type(params)(**param_leaves, **static)
     return flat_params, flat_task, shape, batched
 
 
-def _run_flat(controller, params, tasks, keys, num_steps, record, batched, chunk_size: int, bar,
-              block_size="auto"):
+def _run_flat(controller, params, tasks, keys, num_steps, record, batched, chunk_size: int, bar, block_size="auto"):
     """Run N episodes in chunks, preparing the controller once per distinct params."""
     if not batched:
-        return _run_chunked(_prepare(controller, params, num_steps), params, tasks, keys, num_steps, record, False,
-                            chunk_size, bar, block_size)
+        return _run_chunked(
+            _prepare(controller, params, num_steps),
+            params,
+            tasks,
+            keys,
+            num_steps,
+            record,
+            False,
+            chunk_size,
+            bar,
+            block_size,
+        )
     if not controller.per_params_prepare:  # one preparation serves every tank
-        return _run_chunked(_prepare(controller, params, num_steps), params, tasks, keys, num_steps, record, True,
-                            chunk_size, bar, block_size)
+        return _run_chunked(
+            _prepare(controller, params, num_steps),
+            params,
+            tasks,
+            keys,
+            num_steps,
+            record,
+            True,
+            chunk_size,
+            bar,
+            block_size,
+        )
     # A controller with per-params preparation (the optimum's table): one prepared
     # controller per distinct params, each run on its episodes in chunks of one size so
     # this compiles once.
@@ -417,8 +526,18 @@ def _run_flat(controller, params, tasks, keys, num_steps, record, batched, chunk
     for u, row in enumerate(unique):
         idx = np.flatnonzero(group == u)
         p = type(params)(**{name: np.float32(v) for name, v in zip(fields, row)}, **static_fields(params))
-        out = _run_chunked(_prepare(controller, p, num_steps), p, jax.tree.map(lambda x: x[idx], tasks),
-                           keys[idx], num_steps, record, False, size, bar, block_size)
+        out = _run_chunked(
+            _prepare(controller, p, num_steps),
+            p,
+            jax.tree.map(lambda x: x[idx], tasks),
+            keys[idx],
+            num_steps,
+            record,
+            False,
+            size,
+            bar,
+            block_size,
+        )
         if result is None:
             result = jax.tree.map(lambda x: np.zeros((n,) + x.shape[1:], x.dtype), out)
         for dst, src in zip(jax.tree.leaves(result), jax.tree.leaves(out)):
@@ -430,7 +549,8 @@ CONTROLLER_HELP = (
     "a controller is a JAX pytree (a flax.struct dataclass) with act(params, state, key) -> int32 action "
     "(0 off, 1 on) and prepare(params, num_steps) -> controller (see jaxheat.controllers.base); to score a "
     "Python function, a NumPy policy or a Stable-Baselines3 model, wrap it: "
-    "jaxheat.controllers.HostPolicy(fn) or HostPolicy.from_sb3(model)")
+    "jaxheat.controllers.HostPolicy(fn) or HostPolicy.from_sb3(model)"
+)
 
 
 def check_controller(controller):
@@ -438,14 +558,17 @@ def check_controller(controller):
     ``TypeError`` that explains what a controller must be, before anything is traced."""
     name = type(controller).__name__
     if callable(getattr(controller, "predict", None)) and not callable(getattr(controller, "act", None)):
-        raise TypeError(f"{name} looks like a Stable-Baselines3 model: wrap it with "
-                        f"jaxheat.controllers.HostPolicy.from_sb3(model); {CONTROLLER_HELP}")
+        raise TypeError(
+            f"{name} looks like a Stable-Baselines3 model: wrap it with "
+            f"jaxheat.controllers.HostPolicy.from_sb3(model); {CONTROLLER_HELP}"
+        )
     if not callable(getattr(controller, "act", None)) or not callable(getattr(controller, "prepare", None)):
         raise TypeError(f"{name} is not a controller: {CONTROLLER_HELP}")
     leaves = jax.tree.leaves(controller)
     if any(not isinstance(leaf, (jax.Array, np.ndarray, np.generic, int, float, bool)) for leaf in leaves):
-        raise TypeError(f"{name} has act and prepare but is not a JAX pytree, so it cannot be traced: "
-                        f"{CONTROLLER_HELP}")
+        raise TypeError(
+            f"{name} has act and prepare but is not a JAX pytree, so it cannot be traced: {CONTROLLER_HELP}"
+        )
     return as_controller(controller)
 
 
@@ -508,8 +631,11 @@ def evaluate(
         if not allow_outside_domain:
             raise ValueError(f"{type(controller).__name__} would act outside its training domain: {outside}; {FIX}")
         warnings.warn(f"{type(controller).__name__} runs outside its training domain: {outside}", stacklevel=2)
-    if not (block_size is None or block_size == "auto" or (isinstance(block_size, (int, np.integer))
-                                                           and not isinstance(block_size, bool) and block_size >= 1)):
+    if not (
+        block_size is None
+        or block_size == "auto"
+        or (isinstance(block_size, (int, np.integer)) and not isinstance(block_size, bool) and block_size >= 1)
+    ):
         raise ValueError(f"block_size must be 'auto', None or an integer >= 1, got {block_size!r}")
     block_size = int(block_size) if isinstance(block_size, (int, np.integer)) else block_size
     key = jax.random.key(0) if key is None else key
@@ -533,8 +659,10 @@ def evaluate(
         if not with_optimum:
             raise ValueError("optimum= is given but with_optimum=False")
         if np.shape(optimum["episode_return"]) != shape:
-            raise ValueError(f"optimum= holds results of batch shape {np.shape(optimum['episode_return'])}, "
-                             f"these params and tasks have {shape}: evaluate the optimum on the same batch")
+            raise ValueError(
+                f"optimum= holds results of batch shape {np.shape(optimum['episode_return'])}, "
+                f"these params and tasks have {shape}: evaluate the optimum on the same batch"
+            )
         best = {name: np.asarray(optimum[name]).reshape(-1) for name in ("episode_return", "heat_wh")}
     elif with_optimum:
         reference = optimum if optimum is not None else (controller if isinstance(controller, Optimal) else Optimal())
@@ -543,26 +671,53 @@ def evaluate(
         try:
             check_requirements(reference, params, tasks)
         except ValueError as err:
-            raise ValueError(f"the regret's reference {err}; evaluate with with_optimum=False "
-                             "(jaxheat evaluate --no-optimum) to score without it") from None
-    plan = memory_plan(controller, n, num_steps, trajectory=trajectory, with_optimum=reference is not None,
-                       chunk_size=chunk_size, signals=_signal_kind(flat_params, flat_tasks))
+            raise ValueError(
+                f"the regret's reference {err}; evaluate with with_optimum=False "
+                "(jaxheat evaluate --no-optimum) to score without it"
+            ) from None
+    plan = memory_plan(
+        controller,
+        n,
+        num_steps,
+        trajectory=trajectory,
+        with_optimum=reference is not None,
+        chunk_size=chunk_size,
+        signals=_signal_kind(flat_params, flat_tasks),
+    )
     keys = np.asarray(jax.random.key_data(jax.random.split(_typed_key(key), n)))
     runs = 1 if reference is None or reference is controller else 2
-    with tqdm(total=n * runs, unit="episode", disable=None if progress is None else not progress,
-              desc=f"evaluate {type(controller).__name__}", leave=False) as bar:
+    with tqdm(
+        total=n * runs,
+        unit="episode",
+        disable=None if progress is None else not progress,
+        desc=f"evaluate {type(controller).__name__}",
+        leave=False,
+    ) as bar:
         try:
-            metrics, traj = _run_flat(controller, flat_params, flat_tasks, keys, num_steps, trajectory, batched,
-                                      plan.chunk_size, bar, block_size)
+            metrics, traj = _run_flat(
+                controller,
+                flat_params,
+                flat_tasks,
+                keys,
+                num_steps,
+                trajectory,
+                batched,
+                plan.chunk_size,
+                bar,
+                block_size,
+            )
         except jax.errors.JaxRuntimeError:
             failed = controller.failure()
             if failed is None:
                 raise
-            raise RuntimeError(f"{type(controller).__name__} failed during the rollout: its host code raised "
-                               f"{type(failed).__name__}: {failed}") from None
+            raise RuntimeError(
+                f"{type(controller).__name__} failed during the rollout: its host code raised "
+                f"{type(failed).__name__}: {failed}"
+            ) from None
         if reference is not None and reference is not controller:
-            best, _ = _run_flat(reference, flat_params, flat_tasks, keys, num_steps, False, batched, plan.chunk_size, bar,
-                                block_size)
+            best, _ = _run_flat(
+                reference, flat_params, flat_tasks, keys, num_steps, False, batched, plan.chunk_size, bar, block_size
+            )
     if with_optimum:
         if reference is controller:
             best = metrics

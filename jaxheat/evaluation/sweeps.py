@@ -35,7 +35,9 @@ def parse_range(spec) -> np.ndarray:
             return start + step * np.arange(int(np.floor((stop - start) / step + 1e-9)) + 1)
         return np.array([float(x) for x in spec.split(",")])
     except ValueError:
-        raise ValueError(f"range must be START:STOP:STEP (STEP > 0, STOP >= START) or a comma list, got {spec!r}") from None
+        raise ValueError(
+            f"range must be START:STOP:STEP (STEP > 0, STOP >= START) or a comma list, got {spec!r}"
+        ) from None
 
 
 def grid(base_task: Task = TRAJECTORY, base_params: HeaterParams = HeaterParams(), **axes):
@@ -60,9 +62,14 @@ def grid(base_task: Task = TRAJECTORY, base_params: HeaterParams = HeaterParams(
         shaped[name] = values.reshape(shape)
     full = tuple(v.size for v in coords.values())
     task_values = {f: np.broadcast_to(shaped.get(f, np.asarray(getattr(base_task, f))), full) for f in TASK_FIELDS}
-    tasks = Task(t0_c=task_values["t0_c"].astype(np.float32), target_c=task_values["target_c"].astype(np.float32),
-                 deadline_steps=task_values["deadline_steps"].astype(np.int32))
-    params = base_params.replace(**{f: np.broadcast_to(shaped[f], full).astype(np.float32) for f in coords if f in PARAM_FIELDS})
+    tasks = Task(
+        t0_c=task_values["t0_c"].astype(np.float32),
+        target_c=task_values["target_c"].astype(np.float32),
+        deadline_steps=task_values["deadline_steps"].astype(np.int32),
+    )
+    params = base_params.replace(
+        **{f: np.broadcast_to(shaped[f], full).astype(np.float32) for f in coords if f in PARAM_FIELDS}
+    )
     return tasks, params, coords
 
 
@@ -74,6 +81,9 @@ def paper_points() -> tuple[Task, list[dict]]:
             point = dict(fixed, **{field: v})
             t0.append(point["t0_c"]), target.append(point["target_c"]), deadline.append(point["deadline_steps"])
             labels.append(dict(sweep=sweep, swept=field, value=v))
-    tasks = Task(t0_c=np.array(t0, np.float32), target_c=np.array(target, np.float32),
-                 deadline_steps=np.array(deadline, np.int32))
+    tasks = Task(
+        t0_c=np.array(t0, np.float32),
+        target_c=np.array(target, np.float32),
+        deadline_steps=np.array(deadline, np.int32),
+    )
     return tasks, labels

@@ -69,7 +69,7 @@ def vdi_week_case() -> Case:
 def bath_day_case() -> Case:
     """A day with one 120 L bath at 12 L/min from 19:00."""
     litres = np.zeros(1440)
-    litres[19 * 60:19 * 60 + 10] = 12.0
+    litres[19 * 60 : 19 * 60 + 10] = 12.0
     return Case("bath", litres, bath_minutes=(19 * 60, 19 * 60 + 10))
 
 
@@ -80,10 +80,22 @@ def standard_day_case(litres) -> Case:
 
 def ochre_spec(case: Case, model: str, nodes: int) -> dict:
     """What ``bench/ochre_side.py`` runs: the shared set-up as OCHRE's inputs."""
-    return dict(litres=[float(x) for x in case.litres], tempered_c=case.tempered_c, model=model, nodes=nodes,
-                ambient_c=AMBIENT_C, wetbulb_c=WETBULB_C, mains_c=MAINS_C, setpoint_c=SETPOINT_C,
-                t0_c=SETPOINT_C - 0.5, volume_l=VOLUME_L, height_m=HEIGHT_M, ua_w_per_k=UA_W_PER_K,
-                element_w=ELEMENT_W, cop=COP)
+    return dict(
+        litres=[float(x) for x in case.litres],
+        tempered_c=case.tempered_c,
+        model=model,
+        nodes=nodes,
+        ambient_c=AMBIENT_C,
+        wetbulb_c=WETBULB_C,
+        mains_c=MAINS_C,
+        setpoint_c=SETPOINT_C,
+        t0_c=SETPOINT_C - 0.5,
+        volume_l=VOLUME_L,
+        height_m=HEIGHT_M,
+        ua_w_per_k=UA_W_PER_K,
+        element_w=ELEMENT_W,
+        cop=COP,
+    )
 
 
 def ochre_layout(nodes: int) -> tuple[float, float | None, float]:
@@ -105,20 +117,46 @@ def our_setup(model: str, nodes: int, tempered_c: float | None):
     """``(params, controller)``: our plant and thermostat for OCHRE's set-up."""
     if model not in MODELS:
         raise ValueError(f"model must be one of {MODELS}, got {model!r}")
-    common = dict(mass_kg=VOLUME_L, cp_j_per_kg_k=4183.0, h_w_per_m2_k=UA_W_PER_K / 1.5, area_m2=1.5, dt_s=60.0,
-                  eta=1.0, power_on_w=ELEMENT_W, ambient_c=AMBIENT_C, mains_c=MAINS_C, continuing=True,
-                  max_temp_c=99.0, tap_c=tempered_c or 0.0, height_m=HEIGHT_M, nodes=nodes)
+    common = dict(
+        mass_kg=VOLUME_L,
+        cp_j_per_kg_k=4183.0,
+        h_w_per_m2_k=UA_W_PER_K / 1.5,
+        area_m2=1.5,
+        dt_s=60.0,
+        eta=1.0,
+        power_on_w=ELEMENT_W,
+        ambient_c=AMBIENT_C,
+        mains_c=MAINS_C,
+        continuing=True,
+        max_temp_c=99.0,
+        tap_c=tempered_c or 0.0,
+        height_m=HEIGHT_M,
+        nodes=nodes,
+    )
     if model == "heat-pump":
         if nodes != 12:
-            raise ValueError(f"OCHRE's heat pump water heater is defined at 12 nodes here (its condenser weights), "
-                             f"got nodes={nodes}")
-        params = HeatPumpParams(**common, compressor_w=500.0, cop_nominal=COP, wetbulb_c=WETBULB_C,
-                                upper_on_below_c=SETPOINT_C - 13.0, upper_off_c=SETPOINT_C,
-                                lower_backup_below_c=SETPOINT_C - 15.0)
+            raise ValueError(
+                f"OCHRE's heat pump water heater is defined at 12 nodes here (its condenser weights), got nodes={nodes}"
+            )
+        params = HeatPumpParams(
+            **common,
+            compressor_w=500.0,
+            cop_nominal=COP,
+            wetbulb_c=WETBULB_C,
+            upper_on_below_c=SETPOINT_C - 13.0,
+            upper_off_c=SETPOINT_C,
+            lower_backup_below_c=SETPOINT_C - 15.0,
+        )
         return validate_params(params), Thermostat(setpoint_c=SETPOINT_C, deadband_c=HEAT_PUMP_DEADBAND_C)
     lower, upper, sensor = ochre_layout(nodes)
-    params = StratifiedParams(**common, lower_element_height=lower, upper_element_height=upper, sensor_height=sensor,
-                              upper_on_below_c=SETPOINT_C - RESISTANCE_DEADBAND_C, upper_off_c=SETPOINT_C)
+    params = StratifiedParams(
+        **common,
+        lower_element_height=lower,
+        upper_element_height=upper,
+        sensor_height=sensor,
+        upper_on_below_c=SETPOINT_C - RESISTANCE_DEADBAND_C,
+        upper_off_c=SETPOINT_C,
+    )
     return validate_params(params), Thermostat(setpoint_c=SETPOINT_C, deadband_c=RESISTANCE_DEADBAND_C)
 
 
@@ -127,18 +165,34 @@ def run_ours(case: Case, model: str, nodes: int) -> dict:
     top node when nothing is drawn), as OCHRE reports them."""
     params, controller = our_setup(model, nodes, case.tempered_c)
     steps = len(case.litres)
-    task = Task(t0_c=SETPOINT_C - 0.5, target_c=SETPOINT_C, deadline_steps=steps,
-                draw_l=jnp.asarray(case.litres, jnp.float32)[None])
+    task = Task(
+        t0_c=SETPOINT_C - 0.5,
+        target_c=SETPOINT_C,
+        deadline_steps=steps,
+        draw_l=jnp.asarray(case.litres, jnp.float32)[None],
+    )
     state = init_state(task, params)
 
     def record(s):
-        return s.info["elec_wh"], s.info["served_c"], s.info["heat_wh"], jnp.mean(s.next_state.env_state.plant.profile_c, -1)
+        return (
+            s.info["elec_wh"],
+            s.info["served_c"],
+            s.info["heat_wh"],
+            jnp.mean(s.next_state.env_state.plant.profile_c, -1),
+        )
 
-    _, (elec_wh, outlet_c, heat_wh, mean_c) = jax.jit(lambda st: rollout_controller(
-        controller, params, st, jax.random.split(jax.random.key(0), 1), steps, record=record))(state)
+    _, (elec_wh, outlet_c, heat_wh, mean_c) = jax.jit(
+        lambda st: rollout_controller(
+            controller, params, st, jax.random.split(jax.random.key(0), 1), steps, record=record
+        )
+    )(state)
     per_minute = 60.0 / params.dt_s
-    return dict(power_kw=np.asarray(elec_wh)[:, 0] * per_minute * 60.0 / 1000.0, outlet_c=np.asarray(outlet_c)[:, 0],
-                delivered_w=np.asarray(heat_wh)[:, 0] * per_minute * 60.0, mean_c=np.asarray(mean_c)[:, 0])
+    return dict(
+        power_kw=np.asarray(elec_wh)[:, 0] * per_minute * 60.0 / 1000.0,
+        outlet_c=np.asarray(outlet_c)[:, 0],
+        delivered_w=np.asarray(heat_wh)[:, 0] * per_minute * 60.0,
+        mean_c=np.asarray(mean_c)[:, 0],
+    )
 
 
 def agreement(case: Case, ours: dict, theirs: dict) -> dict:
@@ -153,10 +207,13 @@ def agreement(case: Case, ours: dict, theirs: dict) -> dict:
     def demand_kwh(run):
         return float(np.sum(run["delivered_w"])) / 60.0 / 1000.0 - (float(run["mean_c"][-1]) - start_c) * kwh_per_k
 
-    out = dict(ours_kwh_per_day=ours_kwh * 1440 / len(case.litres), ochre_kwh_per_day=theirs_kwh * 1440 / len(case.litres),
-               energy_pct=100.0 * (ours_kwh / theirs_kwh - 1.0),
-               demand_pct=100.0 * (demand_kwh(ours) / demand_kwh(theirs) - 1.0),
-               outlet_rmse_c=float(np.sqrt(np.mean((ours["outlet_c"] - theirs["outlet_c"]) ** 2))))
+    out = dict(
+        ours_kwh_per_day=ours_kwh * 1440 / len(case.litres),
+        ochre_kwh_per_day=theirs_kwh * 1440 / len(case.litres),
+        energy_pct=100.0 * (ours_kwh / theirs_kwh - 1.0),
+        demand_pct=100.0 * (demand_kwh(ours) / demand_kwh(theirs) - 1.0),
+        outlet_rmse_c=float(np.sqrt(np.mean((ours["outlet_c"] - theirs["outlet_c"]) ** 2))),
+    )
     if case.bath_minutes is not None:
         first, last = case.bath_minutes
         out["bath_min_outlet_c"] = float(np.min(ours["outlet_c"][first:last]) - np.min(theirs["outlet_c"][first:last]))
@@ -170,5 +227,8 @@ def target(figure: str, model: str) -> float:
 
 def rows(figures: dict, model: str) -> list[tuple[str, float, float, bool]]:
     """``(figure, value, target, met)`` of :func:`agreement`'s figures for one case and model."""
-    return [(name, figures[name], target(name, model), abs(figures[name]) <= target(name, model))
-            for name in ("energy_pct", "outlet_rmse_c", "bath_min_outlet_c") if name in figures]
+    return [
+        (name, figures[name], target(name, model), abs(figures[name]) <= target(name, model))
+        for name in ("energy_pct", "outlet_rmse_c", "bath_min_outlet_c")
+        if name in figures
+    ]

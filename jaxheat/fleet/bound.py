@@ -28,11 +28,15 @@ def cold_litres_bound(fleet: Fleet, days: int) -> np.ndarray:
     from jaxheat.plants.base import plant_for
 
     if type(fleet.params) is not HeaterParams:
-        raise ValueError(f"cold_litres_bound holds for the one-node tank (HeaterParams), not {type(fleet.params).__name__}")
+        raise ValueError(
+            f"cold_litres_bound holds for the one-node tank (HeaterParams), not {type(fleet.params).__name__}"
+        )
     largest = float(np.max(fleet.bank)) * float(np.max(fleet.homes.volume_scale))
     if largest > float(np.min(fleet.params.mass_kg)):
-        raise ValueError(f"cold_litres_bound needs every step's draw within its tank (V <= m): a draw of {largest:.1f} L "
-                         f"meets a tank of {float(np.min(fleet.params.mass_kg)):.0f} L")
+        raise ValueError(
+            f"cold_litres_bound needs every step's draw within its tank (V <= m): a draw of {largest:.1f} L "
+            f"meets a tank of {float(np.min(fleet.params.mass_kg)):.0f} L"
+        )
     model = plant_for(fleet.params)
     params, homes, bank = fleet.params, fleet.homes, jnp.asarray(fleet.bank)
 
@@ -44,8 +48,9 @@ def cold_litres_bound(fleet: Fleet, days: int) -> np.ndarray:
             plant, out = model.step(params, plant, jnp.ones(t0.shape, jnp.int32), draw)
             return (plant, cold + jnp.where(out.served_c < params.t_min_c, draw, 0.0)), None
 
-        (_, cold), _ = jax.lax.scan(body, (model.init(params, t0), jnp.zeros_like(t0)),
-                                    jnp.arange(int(days) * fleet.steps_per_day))
+        (_, cold), _ = jax.lax.scan(
+            body, (model.init(params, t0), jnp.zeros_like(t0)), jnp.arange(int(days) * fleet.steps_per_day)
+        )
         return cold
 
     return np.asarray(run(jnp.asarray(fleet.t0_c)))

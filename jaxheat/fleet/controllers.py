@@ -57,8 +57,9 @@ class EventResponse:
         floor = params.t_min_c + self.shed_floor_band_c
         advanced = jnp.minimum(self.setpoint_c + self.advanced_rise_c, params.max_temp_c - 1.0)
         setpoint = jnp.select([code == 1, code == 3], [floor, advanced], self.setpoint_c)
-        deadband = jnp.select([code == 1, code >= 2], [self.shed_floor_band_c, self.load_up_deadband_c],
-                              self.deadband_c)
+        deadband = jnp.select(
+            [code == 1, code >= 2], [self.shed_floor_band_c, self.load_up_deadband_c], self.deadband_c
+        )
         return setpoint, deadband
 
     def act(self, params, state: FleetState, now: Now):
@@ -163,12 +164,17 @@ class PriceAware:
         clock = jnp.mod(now.time_step - homes.shift_steps, per_day)
         litres = (cumulative[clock + h] - cumulative[clock]) * homes.volume_scale
         temp, dt = env.temp_c, params.dt_s
-        need_j = litres * params.cp_j_per_kg_k * (temp - params.mains_c) + \
-            params.h_w_per_m2_k * params.area_m2 * (temp - params.ambient_c) * h * dt
+        need_j = (
+            litres * params.cp_j_per_kg_k * (temp - params.mains_c)
+            + params.h_w_per_m2_k * params.area_m2 * (temp - params.ambient_c) * h * dt
+        )
         stored_j = params.mass_kg * params.cp_j_per_kg_k * (temp - self.floor_c)
         steps = jnp.clip(jnp.ceil((need_j - stored_j) / (params.eta * params.power_on_w * dt)), 0, h).astype(jnp.int32)
-        window = jax.lax.dynamic_slice(jnp.concatenate([now.price, jnp.full(h, now.price[-1])]),
-                                       (jnp.clip(now.time_step, 0, now.price.shape[0]),), (h,))
+        window = jax.lax.dynamic_slice(
+            jnp.concatenate([now.price, jnp.full(h, now.price[-1])]),
+            (jnp.clip(now.time_step, 0, now.price.shape[0]),),
+            (h,),
+        )
         kth = jnp.sort(window)[jnp.maximum(steps - 1, 0)]
         cheap = (steps > 0) & (window[0] <= kth)
         return ((cheap | (temp < self.floor_c)) & (temp < self.ceiling_c)).astype(jnp.int32)

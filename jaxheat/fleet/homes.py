@@ -80,8 +80,9 @@ class Fleet:
     def slice(self, start: int, stop: int) -> "Fleet":
         """Homes ``start:stop`` (one process's share of a fleet)."""
         cut = lambda x: x[start:stop] if np.ndim(x) else x  # noqa: E731
-        return self.replace(params=jax.tree.map(cut, self.params), t0_c=self.t0_c[start:stop],
-                            homes=jax.tree.map(cut, self.homes))
+        return self.replace(
+            params=jax.tree.map(cut, self.params), t0_c=self.t0_c[start:stop], homes=jax.tree.map(cut, self.homes)
+        )
 
 
 def default_bank(dt_s: float = 120.0) -> np.ndarray:
@@ -103,8 +104,10 @@ def resample_bank(bank, bank_dt_s: float, dt_s: float) -> np.ndarray:
     elif ratio < 1 and abs(1 / ratio - round(1 / ratio)) < 1e-9 and bank.shape[1] % round(1 / ratio) == 0:
         out = bank.reshape(bank.shape[0], -1, round(1 / ratio)).sum(-1)
     else:
-        raise ValueError(f"dt_s must divide the bank's step of {bank_dt_s:g} s or be a whole multiple of it "
-                         f"(that divides its day), got {dt_s:g}")
+        raise ValueError(
+            f"dt_s must divide the bank's step of {bank_dt_s:g} s or be a whole multiple of it "
+            f"(that divides its day), got {dt_s:g}"
+        )
     if abs(out.shape[1] * dt_s - DAY_S) > 1e-6:
         raise ValueError(f"a bank's row must be one day: {out.shape[1]} steps of {dt_s:g} s is not 86400 s")
     return out.astype(np.float32)
@@ -125,38 +128,63 @@ def _check_plant(base) -> None:
         return
     if type(base) is StratifiedParams and base.upper_element_height is None:
         return
-    raise ValueError(f"make_fleet: base must be a HeaterParams (the lumped tank) or a StratifiedParams with one "
-                     f"element (upper_element_height None), got {type(base).__name__}"
-                     + ("" if type(base) is not StratifiedParams else " with an upper element") +
-                     ": its own thermostat heats whatever the fleet's controller says, so a feeder limit could not "
-                     "hold (heat pumps and two-element tanks in fleets are not built yet)")
+    raise ValueError(
+        f"make_fleet: base must be a HeaterParams (the lumped tank) or a StratifiedParams with one "
+        f"element (upper_element_height None), got {type(base).__name__}"
+        + ("" if type(base) is not StratifiedParams else " with an upper element")
+        + ": its own thermostat heats whatever the fleet's controller says, so a feeder limit could not "
+        "hold (heat pumps and two-element tanks in fleets are not built yet)"
+    )
 
 
-def make_fleet(num_homes: int, *, seed: int = 0, first_home: int = 0, groups: int = 1, dt_s: float = 120.0,
-               bank=None, shift_minutes: float = 30.0, volume_scale: tuple[float, float] = (0.7, 1.3),
-               base: HeaterParams | None = None) -> Fleet:
+def make_fleet(
+    num_homes: int,
+    *,
+    seed: int = 0,
+    first_home: int = 0,
+    groups: int = 1,
+    dt_s: float = 120.0,
+    bank=None,
+    shift_minutes: float = 30.0,
+    volume_scale: tuple[float, float] = (0.7, 1.3),
+    base: HeaterParams | None = None,
+) -> Fleet:
     """Homes ``first_home .. first_home + num_homes - 1`` of the fleet ``seed`` (see the module
     docstring for their distribution). ``base``: the fields every tank shares (mains, comfort
     minimum, cut-out; default the paper's with ``continuing=True``; a one-element
     :class:`jaxheat.plants.stratified.StratifiedParams` makes every home a stratified tank). ``bank``: days of litres
     per step of ``dt_s`` ([days, 86400 / dt_s]; default :func:`default_bank`)."""
-    _check("num_homes", isinstance(num_homes, (int, np.integer)) and not isinstance(num_homes, bool)
-           and num_homes >= 1, "an integer >= 1", num_homes)
-    _check("first_home", isinstance(first_home, (int, np.integer)) and 0 <= first_home and
-           first_home + num_homes <= 2**31 - 1, "an integer >= 0 (with num_homes, below 2**31)", first_home)
+    _check(
+        "num_homes",
+        isinstance(num_homes, (int, np.integer)) and not isinstance(num_homes, bool) and num_homes >= 1,
+        "an integer >= 1",
+        num_homes,
+    )
+    _check(
+        "first_home",
+        isinstance(first_home, (int, np.integer)) and 0 <= first_home and first_home + num_homes <= 2**31 - 1,
+        "an integer >= 0 (with num_homes, below 2**31)",
+        first_home,
+    )
     _check("groups", isinstance(groups, (int, np.integer)) and 1 <= groups <= 1024, "an integer in [1, 1024]", groups)
     _check("seed", isinstance(seed, (int, np.integer)) and 0 <= seed < 2**32, "an integer in [0, 2**32)", seed)
-    _check("shift_minutes", np.isfinite(shift_minutes) and 0 <= shift_minutes <= 720, "in [0, 720] minutes",
-           shift_minutes)
+    _check(
+        "shift_minutes", np.isfinite(shift_minutes) and 0 <= shift_minutes <= 720, "in [0, 720] minutes", shift_minutes
+    )
     lo, hi = (float(v) for v in volume_scale)
-    _check("volume_scale", np.isfinite(lo) and np.isfinite(hi) and 0 <= lo <= hi <= 10, "(low, high) with "
-           "0 <= low <= high <= 10", volume_scale)
+    _check(
+        "volume_scale",
+        np.isfinite(lo) and np.isfinite(hi) and 0 <= lo <= hi <= 10,
+        "(low, high) with 0 <= low <= high <= 10",
+        volume_scale,
+    )
     _check("dt_s", np.isfinite(dt_s) and 0 < dt_s <= 3600, "in (0, 3600] s", dt_s)
     bank = default_bank(dt_s) if bank is None else resample_bank(bank, dt_s, dt_s)
     ids = np.arange(first_home, first_home + num_homes, dtype=np.int64)
     u = [home_uniform(seed, ids, k) for k in range(7)]
-    (v_lo, v_hi), (l_lo, l_hi), (p_lo, p_hi), (t_lo, t_hi) = (HOME_RANGES[k] for k in
-                                                              ("volume_l", "loss_w_per_k", "power_w", "t0_c"))
+    (v_lo, v_hi), (l_lo, l_hi), (p_lo, p_hi), (t_lo, t_hi) = (
+        HOME_RANGES[k] for k in ("volume_l", "loss_w_per_k", "power_w", "t0_c")
+    )
     volume = v_lo + (v_hi - v_lo) * u[0]
     loss = l_lo + (l_hi - l_lo) * u[1]
     power = p_lo + 100.0 * np.floor((p_hi - p_lo) / 100.0 * u[2] + 0.5)
@@ -164,14 +192,25 @@ def make_fleet(num_homes: int, *, seed: int = 0, first_home: int = 0, groups: in
     shift = np.round((2.0 * u[4] - 1.0) * shift_minutes * 60.0 / dt_s)
     _check_plant(base)
     base = HeaterParams(continuing=True) if base is None else base.replace(continuing=True)
-    params = base.replace(mass_kg=volume.astype(np.float32), h_w_per_m2_k=(loss / AREA_M2).astype(np.float32),
-                          area_m2=np.float32(AREA_M2), power_on_w=power.astype(np.float32), dt_s=np.float32(dt_s))
+    params = base.replace(
+        mass_kg=volume.astype(np.float32),
+        h_w_per_m2_k=(loss / AREA_M2).astype(np.float32),
+        area_m2=np.float32(AREA_M2),
+        power_on_w=power.astype(np.float32),
+        dt_s=np.float32(dt_s),
+    )
     validate_params(params)
-    homes = Homes(home_id=ids.astype(np.int32), group=np.floor(groups * u[6]).astype(np.int32),
-                  shift_steps=shift.astype(np.int32), volume_scale=(lo + (hi - lo) * u[5]).astype(np.float32),
-                  power_units=(power / UNIT_W).astype(np.int32), weight=np.ones(num_homes, np.int32))
-    return Fleet(params=params, t0_c=t0.astype(np.float32), homes=homes, bank=bank, seed=int(seed),
-                 num_groups=int(groups))
+    homes = Homes(
+        home_id=ids.astype(np.int32),
+        group=np.floor(groups * u[6]).astype(np.int32),
+        shift_steps=shift.astype(np.int32),
+        volume_scale=(lo + (hi - lo) * u[5]).astype(np.float32),
+        power_units=(power / UNIT_W).astype(np.int32),
+        weight=np.ones(num_homes, np.int32),
+    )
+    return Fleet(
+        params=params, t0_c=t0.astype(np.float32), homes=homes, bank=bank, seed=int(seed), num_groups=int(groups)
+    )
 
 
 def draws_at(bank, seed: int, homes: Homes, time_step):

@@ -44,14 +44,24 @@ def reference_fleet_run(fleet: Fleet, controller, signals: FleetSignals, days: i
     """``(load_units [S], actions [S, N], final temps [N], cold litres [N])`` of the fleet."""
     n, steps = fleet.num_homes, days * fleet.steps_per_day
     p = fleet.params
-    shared = {name: float(np.asarray(getattr(p, name))) for name in ("cp_j_per_kg_k", "dt_s", "eta", "ambient_c",
-                                                                      "mains_c", "t_min_c", "max_temp_c")}
+    shared = {
+        name: float(np.asarray(getattr(p, name)))
+        for name in ("cp_j_per_kg_k", "dt_s", "eta", "ambient_c", "mains_c", "t_min_c", "max_temp_c")
+    }
     envs = []
     for h in range(n):
-        env = ReferenceHeaterEnv(t0_c=float(fleet.t0_c[h]), target_c=shared["t_min_c"], deadline_steps=steps,
-                                 continuing=True, draw_l=home_draws(fleet, h, steps), area_m2=AREA_M2,
-                                 mass_kg=float(p.mass_kg[h]), h_w_per_m2_k=float(p.h_w_per_m2_k[h]),
-                                 power_on_w=float(p.power_on_w[h]), **shared)
+        env = ReferenceHeaterEnv(
+            t0_c=float(fleet.t0_c[h]),
+            target_c=shared["t_min_c"],
+            deadline_steps=steps,
+            continuing=True,
+            draw_l=home_draws(fleet, h, steps),
+            area_m2=AREA_M2,
+            mass_kg=float(p.mass_kg[h]),
+            h_w_per_m2_k=float(p.h_w_per_m2_k[h]),
+            power_on_w=float(p.power_on_w[h]),
+            **shared,
+        )
         env.reset()
         envs.append(env)
     inner = controller.inner if isinstance(controller, Coordinated) else controller
@@ -70,7 +80,7 @@ def reference_fleet_run(fleet: Fleet, controller, signals: FleetSignals, days: i
             order = asking[np.lexsort((asking, priority[asking]))]
             fits = np.cumsum(units[order]) <= int(signals.limit_units[t])
             granted = np.zeros(n, np.int64)
-            granted[order[:np.argmin(fits) if not fits.all() else len(order)]] = 1
+            granted[order[: np.argmin(fits) if not fits.all() else len(order)]] = 1
             want = granted
         for h, env in enumerate(envs):
             _, _, _, _, info = env.step(int(want[h]))

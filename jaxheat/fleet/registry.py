@@ -10,8 +10,16 @@ from jaxheat.fleet.run import run_fleet
 from jaxheat.fleet.signals import NO_LIMIT_UNITS, FleetSignals
 
 
-def shadow_prices(fleet: Fleet, homes_controller, signals: FleetSignals, days: int, *, iterations: int = 12,
-                  step_size: float = 0.5, progress: bool | None = False) -> tuple[FleetSignals, list[float]]:
+def shadow_prices(
+    fleet: Fleet,
+    homes_controller,
+    signals: FleetSignals,
+    days: int,
+    *,
+    iterations: int = 12,
+    step_size: float = 0.5,
+    progress: bool | None = False,
+) -> tuple[FleetSignals, list[float]]:
     """Dual ascent on the feeder limit: the price broadcast to the homes rises where their
     load (uncoordinated, so a run in blocks) is over the limit and falls, to 0 at least,
     where it is under: ``lambda_t <- max(0, lambda_t + a_i * (load_t - limit_t) / limit_t)``
@@ -29,20 +37,24 @@ def shadow_prices(fleet: Fleet, homes_controller, signals: FleetSignals, days: i
     for i in range(int(iterations)):
         trial = signals.replace(price=(base_price + shadow).astype(np.float32))
         load = run_fleet(fleet, homes_controller, trial, days, progress=progress).load_units.astype(np.float64)
-        excess = np.where(has_limit[:load.size], (load - limit[:load.size]) / np.maximum(limit[:load.size], 1.0), 0.0)
+        excess = np.where(
+            has_limit[: load.size], (load - limit[: load.size]) / np.maximum(limit[: load.size], 1.0), 0.0
+        )
         over.append(float(np.sum(excess > 0)))
         if over[-1] < best[0]:
             best = (over[-1], shadow.copy())
-        shadow[:load.size] = np.maximum(0.0, shadow[:load.size] + step_size / (1.0 + i) * excess)
+        shadow[: load.size] = np.maximum(0.0, shadow[: load.size] + step_size / (1.0 + i) * excess)
     return signals.replace(price=(base_price + best[1]).astype(np.float32)), over
 
 
-CONTROLLERS = {"thermostat": "every home's own 60 degC thermostat (the baseline)",
-               "event": "CTA-2045-style event response per home (EventResponse)",
-               "coordinated": "event response held under the limit, emptiest tanks first (Coordinated)",
-               "price-aware": "cheapest-steps for continuing days on the broadcast price, from the mean day (PriceAware)",
-               "shadow-price": "price-aware homes on a shadow price from dual ascent on the limit, held under it "
-                               "(shadow_prices, ShadowPrice)"}
+CONTROLLERS = {
+    "thermostat": "every home's own 60 degC thermostat (the baseline)",
+    "event": "CTA-2045-style event response per home (EventResponse)",
+    "coordinated": "event response held under the limit, emptiest tanks first (Coordinated)",
+    "price-aware": "cheapest-steps for continuing days on the broadcast price, from the mean day (PriceAware)",
+    "shadow-price": "price-aware homes on a shadow price from dual ascent on the limit, held under it "
+    "(shadow_prices, ShadowPrice)",
+}
 
 
 def build_controller(name: str, fleet: Fleet, signals: FleetSignals, days: int, progress: bool | None = False):

@@ -40,8 +40,12 @@ class FleetState:
 def init_fleet_state(fleet: Fleet, num_steps: int) -> FleetState:
     """Every home at its ``t0_c`` at the first midnight, as one continuing task of ``num_steps``."""
     n = fleet.num_homes
-    task = Task(t0_c=jnp.asarray(fleet.t0_c), target_c=jnp.asarray(fleet.params.t_min_c, jnp.float32),
-                deadline_steps=jnp.full(n, num_steps, jnp.int32), draw_l=jnp.zeros((n, 1), jnp.float32))
+    task = Task(
+        t0_c=jnp.asarray(fleet.t0_c),
+        target_c=jnp.asarray(fleet.params.t_min_c, jnp.float32),
+        deadline_steps=jnp.full(n, num_steps, jnp.int32),
+        draw_l=jnp.zeros((n, 1), jnp.float32),
+    )
     return FleetState(tally=tally(init_state(task, fleet.params)), homes=fleet.homes)
 
 
@@ -106,15 +110,17 @@ class FleetRun:
     def evening_peak_w(self, start_h: float = 16.0, hours: float = 6.0) -> float:
         """The largest load in the evening window of any day (16:00-22:00 by default)."""
         per_day = int(round(DAY_S / self.dt_s))
-        return float(max(self.load_w[d * per_day:][self.window(start_h, hours)].max() for d in range(self.days)))
+        return float(max(self.load_w[d * per_day :][self.window(start_h, hours)].max() for d in range(self.days)))
 
     def summary(self) -> dict[str, float]:
         load = self.load_w
         cold_per_day = self.per_home["cold_l"] / self.days
         limit = self.limit_w
         return dict(
-            homes=float(self.num_homes), days=float(self.days),
-            peak_kw=float(load.max() / 1e3), evening_peak_kw=self.evening_peak_w() / 1e3,
+            homes=float(self.num_homes),
+            days=float(self.days),
+            peak_kw=float(load.max() / 1e3),
+            evening_peak_kw=self.evening_peak_w() / 1e3,
             energy_kwh=float(load.sum() * self.dt_s / 3.6e6),
             kwh_per_home_day=float(load.sum() * self.dt_s / 3.6e6 / self.num_homes / self.days),
             cold_l_per_home_day_mean=float(cold_per_day.mean()),
@@ -160,13 +166,15 @@ def _day_runner(seed: int, steps: int, block: int | None, axis_name: str | None 
                 load, hist = jax.lax.psum(load, axis_name), jax.lax.psum(hist, axis_name)
             return load, hist
 
-        return rollout(params, state, policy, steps, None, step_fn=fleet_step(bank, seed), record=record,
-                       block_size=None)
+        return rollout(
+            params, state, policy, steps, None, step_fn=fleet_step(bank, seed), record=record, block_size=None
+        )
 
     if block is None:
         return run
     return lambda params, state, controller, signals, bank: map_blocks(
-        lambda p, s: run(p, s, controller, signals, bank), params, state, block, sum_steps=True)
+        lambda p, s: run(p, s, controller, signals, bank), params, state, block, sum_steps=True
+    )
 
 
 @partial(jax.jit, static_argnames=("seed", "steps", "block", "kinds"))
@@ -177,8 +185,15 @@ def _run_day(params, state, controller, signals, bank, seed: int, steps: int, bl
     return _day_runner(seed, steps, block)(params, state, controller, signals, bank)
 
 
-def run_fleet(fleet: Fleet, controller, signals: FleetSignals, days: int, *, block_size: int | str | None = "auto",
-              progress: bool | None = False) -> FleetRun:
+def run_fleet(
+    fleet: Fleet,
+    controller,
+    signals: FleetSignals,
+    days: int,
+    *,
+    block_size: int | str | None = "auto",
+    progress: bool | None = False,
+) -> FleetRun:
     """Run the fleet for ``days`` continuing days under ``controller`` and ``signals``, one
     jitted day at a time (so a long run compiles once and shows progress per day).
 
@@ -192,8 +207,10 @@ def run_fleet(fleet: Fleet, controller, signals: FleetSignals, days: int, *, blo
         raise ValueError(f"days must be an integer >= 1, got {days!r}")
     per_day = fleet.steps_per_day
     if signals.num_steps < days * per_day:
-        raise ValueError(f"signals cover {signals.num_steps} steps, the run needs {days * per_day} "
-                         f"({days} days of {per_day}): make them with fleet_signals(fleet, days={days})")
+        raise ValueError(
+            f"signals cover {signals.num_steps} steps, the run needs {days * per_day} "
+            f"({days} days of {per_day}): make them with fleet_signals(fleet, days={days})"
+        )
     if signals.event.shape[1] != fleet.num_groups:
         raise ValueError(f"signals have events for {signals.event.shape[1]} groups, the fleet has {fleet.num_groups}")
     if jax.process_count() > 1:
@@ -206,8 +223,17 @@ def run_fleet(fleet: Fleet, controller, signals: FleetSignals, days: int, *, blo
     size = _whole_vectors(n) if block is None else -(-n // block) * block
     state, params = _pad_homes(state, params, size)
     kinds = type_signature(controller)
-    day = lambda p, st: _run_day(p, st, controller, signals, jnp.asarray(fleet.bank), fleet.seed, per_day, block,  # noqa: E731
-                                 kinds)
+    day = lambda p, st: _run_day(  # noqa: E731
+        p,
+        st,
+        controller,
+        signals,
+        jnp.asarray(fleet.bank),
+        fleet.seed,
+        per_day,
+        block,
+        kinds,
+    )
     state, loads, hists = _run_days(lambda st: day(params, st), state, days, progress)
     return _fleet_run(fleet, signals, days, loads, hists, jax.tree.map(np.asarray, _per_home_totals(state)))
 
@@ -221,8 +247,9 @@ PNNL_ELEMENT_KW = 4.5
 REBOUND_HOURS = 4.0  # the rebound is the largest load in this many hours after a shed ends
 
 
-def compare_runs(run: FleetRun, baseline: FleetRun, events: Sequence[Event] = (),
-                 mean_element_kw: float | None = None) -> dict[str, float]:
+def compare_runs(
+    run: FleetRun, baseline: FleetRun, events: Sequence[Event] = (), mean_element_kw: float | None = None
+) -> dict[str, float]:
     """A run's fleet metrics against the baseline's on the same homes and days: peak and
     evening peak (kW) and their reduction, the energy shifted (half the summed absolute
     difference of the loads, kWh), cold litres per home and day (mean, p95, and the mean's
@@ -278,10 +305,15 @@ def _fleet_run(fleet: Fleet, signals: FleetSignals, days: int, loads, hists, tot
     real = np.asarray(totals.pop("weight")) > 0
     per_home = {name: np.asarray(values)[real] for name, values in totals.items()}
     per_home["group"] = np.asarray(fleet.homes.group)
-    return FleetRun(load_units=np.concatenate(loads), temp_hist=np.concatenate(hists),
-                    limit_units=np.asarray(signals.limit_units[:days * fleet.steps_per_day], np.int64),
-                    per_home=per_home, dt_s=float(np.asarray(fleet.params.dt_s)), num_homes=fleet.num_homes,
-                    days=int(days))
+    return FleetRun(
+        load_units=np.concatenate(loads),
+        temp_hist=np.concatenate(hists),
+        limit_units=np.asarray(signals.limit_units[: days * fleet.steps_per_day], np.int64),
+        per_home=per_home,
+        dt_s=float(np.asarray(fleet.params.dt_s)),
+        num_homes=fleet.num_homes,
+        days=int(days),
+    )
 
 
 def _run_fleet_processes(fleet: Fleet, controller, signals: FleetSignals, days: int, progress) -> FleetRun:
@@ -309,10 +341,18 @@ def _run_fleet_processes(fleet: Fleet, controller, signals: FleetSignals, days: 
         controller = controller.replace(axis_name="homes")
     day = _day_runner(fleet.seed, per_day, None, axis_name="homes")
     homes = PartitionSpec("homes")
-    run = jax.jit(jax.shard_map(lambda leaves, s: day(rebuild(leaves), s, controller, signals, fleet.bank), mesh=mesh,
-                                in_specs=([homes] * len(home_leaves), homes), out_specs=(homes, PartitionSpec())))
-    state, loads, hists = _run_days(lambda st: run(home_leaves, st), state, days,
-                                    False if jax.process_index() != 0 else progress)
-    gathered = jax.tree.map(lambda x: np.asarray(multihost_utils.process_allgather(x, tiled=True)),
-                            _per_home_totals(state))
+    run = jax.jit(
+        jax.shard_map(
+            lambda leaves, s: day(rebuild(leaves), s, controller, signals, fleet.bank),
+            mesh=mesh,
+            in_specs=([homes] * len(home_leaves), homes),
+            out_specs=(homes, PartitionSpec()),
+        )
+    )
+    state, loads, hists = _run_days(
+        lambda st: run(home_leaves, st), state, days, False if jax.process_index() != 0 else progress
+    )
+    gathered = jax.tree.map(
+        lambda x: np.asarray(multihost_utils.process_allgather(x, tiled=True)), _per_home_totals(state)
+    )
     return _fleet_run(fleet, signals, days, loads, hists, gathered)

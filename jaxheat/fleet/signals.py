@@ -63,13 +63,15 @@ def parse_event(text: str, group: int | None = None) -> Event:
         if len(parts) > 3:
             raise ValueError
     except (ValueError, IndexError):
-        raise ValueError(f"an event is KIND@START_H:DURATION_H[:GROUP] (kind one of {EVENT_KINDS}), "
-                         f"e.g. shed@17:2, got {text!r}") from None
+        raise ValueError(
+            f"an event is KIND@START_H:DURATION_H[:GROUP] (kind one of {EVENT_KINDS}), e.g. shed@17:2, got {text!r}"
+        ) from None
     return Event(kind, start, duration, grp)
 
 
-def fleet_signals(fleet: Fleet, days: int, *, limit_w=None, events: Sequence[Event] = (), price=None,
-                  target_w=None) -> FleetSignals:
+def fleet_signals(
+    fleet: Fleet, days: int, *, limit_w=None, events: Sequence[Event] = (), price=None, target_w=None
+) -> FleetSignals:
     """The fleet's signals over ``days`` days: ``limit_w`` (W: None for none, a number, or one
     per step, ``inf`` where there is none), ``events`` (later events override earlier ones
     where they overlap), ``price`` (per kWh, a number or one per step; default 0) and
@@ -82,8 +84,10 @@ def fleet_signals(fleet: Fleet, days: int, *, limit_w=None, events: Sequence[Eve
     event = np.zeros((steps, fleet.num_groups), np.int32)
     for e in events:
         if e.group is not None and not 0 <= e.group < fleet.num_groups:
-            raise ValueError(f"Event.group must be in [0, {fleet.num_groups}) for a fleet of {fleet.num_groups} "
-                             f"groups (or None: all), got {e.group}")
+            raise ValueError(
+                f"Event.group must be in [0, {fleet.num_groups}) for a fleet of {fleet.num_groups} "
+                f"groups (or None: all), got {e.group}"
+            )
         first = int(round(e.start_h * 3600.0 / dt))
         last = min(steps, first + max(1, int(round(e.duration_h * 3600.0 / dt))))
         cols = slice(None) if e.group is None else slice(e.group, e.group + 1)
@@ -91,8 +95,9 @@ def fleet_signals(fleet: Fleet, days: int, *, limit_w=None, events: Sequence[Eve
     price = np.broadcast_to(np.asarray(0.0 if price is None else price, np.float64), (steps,))
     if not np.all(np.isfinite(price)):
         raise ValueError("price must be finite at every step")
-    return FleetSignals(limit_units=limit.astype(np.int32), event=event, price=price.astype(np.float32),
-                        target_units=target)
+    return FleetSignals(
+        limit_units=limit.astype(np.int32), event=event, price=price.astype(np.float32), target_units=target
+    )
 
 
 def _units_per_step(name: str, watts, steps: int) -> np.ndarray:
@@ -102,12 +107,17 @@ def _units_per_step(name: str, watts, steps: int) -> np.ndarray:
     try:
         watts = np.broadcast_to(np.asarray(watts, np.float64), (steps,))
     except ValueError:
-        raise ValueError(f"{name} must be a number of W or one per step of the {steps}, got shape "
-                         f"{np.shape(watts)}") from None
+        raise ValueError(
+            f"{name} must be a number of W or one per step of the {steps}, got shape {np.shape(watts)}"
+        ) from None
     if np.any(np.isnan(watts)) or np.any(watts < 0):
-        raise ValueError(f"{name} must be a number of W >= 0 (inf: none), or one per step of the {steps}, got "
-                         f"{watts[np.isnan(watts) | (watts < 0)][:3]}")
-    return np.where(np.isinf(watts), NO_LIMIT_UNITS, np.minimum(np.floor(watts / UNIT_W), NO_LIMIT_UNITS)).astype(np.int64)
+        raise ValueError(
+            f"{name} must be a number of W >= 0 (inf: none), or one per step of the {steps}, got "
+            f"{watts[np.isnan(watts) | (watts < 0)][:3]}"
+        )
+    return np.where(np.isinf(watts), NO_LIMIT_UNITS, np.minimum(np.floor(watts / UNIT_W), NO_LIMIT_UNITS)).astype(
+        np.int64
+    )
 
 
 @struct.dataclass
@@ -124,6 +134,11 @@ class Now:
 def signals_now(signals: FleetSignals, homes: Homes, time_step) -> Now:
     t = jnp.clip(time_step, 0, signals.num_steps - 1)
     price = jnp.zeros(signals.num_steps, jnp.float32) if signals.price is None else jnp.asarray(signals.price)
-    target = (jnp.int32(NO_LIMIT_UNITS) if signals.target_units is None else jnp.asarray(signals.target_units)[t])
-    return Now(limit_units=jnp.asarray(signals.limit_units)[t], event=jnp.asarray(signals.event)[t][homes.group],
-               time_step=time_step, price=price, target_units=target)
+    target = jnp.int32(NO_LIMIT_UNITS) if signals.target_units is None else jnp.asarray(signals.target_units)[t]
+    return Now(
+        limit_units=jnp.asarray(signals.limit_units)[t],
+        event=jnp.asarray(signals.event)[t][homes.group],
+        time_step=time_step,
+        price=price,
+        target_units=target,
+    )

@@ -99,7 +99,7 @@ class LumpedState:
 def transition_temp(params: HeaterParams, temp_c, on) -> jax.Array:
     """One forward-Euler step of the lumped tank (``DESIGN.md`` section 1); ``on`` is 0/1 (float):
 
-        T' = T + dt/(m*cp) * (eta*P*on - hA*(T - Ta))
+    T' = T + dt/(m*cp) * (eta*P*on - hA*(T - Ta))
     """
     dt = params.dt_s / (params.mass_kg * params.cp_j_per_kg_k)
     loss_w = params.h_w_per_m2_k * params.area_m2 * (temp_c - params.ambient_c)
@@ -142,11 +142,19 @@ class LumpedTank(PlantModel):
 
     def step(self, params, state: LumpedState, action, draw_l) -> tuple[LumpedState, PlantStep]:
         on = (jnp.asarray(action) != 0).astype(jnp.float32)
-        temp = (transition_temp(params, state.temp_c, on) if draw_l is None
-                else lumped_next_temp(params, state.temp_c, on, draw_l))
+        temp = (
+            transition_temp(params, state.temp_c, on)
+            if draw_l is None
+            else lumped_next_temp(params, state.temp_c, on, draw_l)
+        )
         f32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
-        out = PlantStep(heat_wh=f32(on * params.step_heat_wh), elec_wh=f32(on * params.step_elec_wh),
-                        elec_kwh=on * params.step_kwh, served_c=state.temp_c, duty=on)
+        out = PlantStep(
+            heat_wh=f32(on * params.step_heat_wh),
+            elec_wh=f32(on * params.step_elec_wh),
+            elec_kwh=on * params.step_kwh,
+            served_c=state.temp_c,
+            duty=on,
+        )
         return LumpedState(temp_c=temp.astype(jnp.float32)), out
 
     def stored_heat_change_wh(self, params, start: LumpedState, end: LumpedState):
@@ -184,8 +192,11 @@ def params_class_name(params_type: type) -> str:
 
 # Where the library's params classes lived before the wings (stage four): saved runs and
 # policy files name them so. (Spelled in parts, so that a rename of the modules leaves them be.)
-MOVED_MODULES = {"jaxheat." + "params": "jaxheat.core.params", "jaxheat." + "stratified": "jaxheat.plants.stratified",
-                 "jaxheat." + "heatpump": "jaxheat.plants.heatpump"}
+MOVED_MODULES = {
+    "jaxheat." + "params": "jaxheat.core.params",
+    "jaxheat." + "stratified": "jaxheat.plants.stratified",
+    "jaxheat." + "heatpump": "jaxheat.plants.heatpump",
+}
 
 
 def params_class(name: str) -> type:
@@ -204,8 +215,10 @@ def params_class(name: str) -> type:
     for params_type in _PLANTS:
         if params_class_name(params_type) == name:
             return params_type
-    raise ValueError(f"no plant model is registered for params class {name!r}; import the package that registers it "
-                     f"(jaxheat.plants.base.register_plant) first")
+    raise ValueError(
+        f"no plant model is registered for params class {name!r}; import the package that registers it "
+        f"(jaxheat.plants.base.register_plant) first"
+    )
 
 
 def plant_for(params) -> PlantModel:
@@ -213,8 +226,10 @@ def plant_for(params) -> PlantModel:
     for cls in type(params).__mro__:
         if cls in _PLANTS:
             return _PLANTS[cls]
-    raise TypeError(f"no plant model is registered for params of type {type(params).__name__}; "
-                    "use jaxheat.plants.base.register_plant(ParamsType, model)")
+    raise TypeError(
+        f"no plant model is registered for params of type {type(params).__name__}; "
+        "use jaxheat.plants.base.register_plant(ParamsType, model)"
+    )
 
 
 register_plant(HeaterParams, LumpedTank())

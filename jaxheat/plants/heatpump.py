@@ -77,27 +77,50 @@ class HeatPumpParams(stratified.StratifiedParams):
     def validate_extension(self) -> None:
         name = type(self).__name__
         if isinstance(self.nodes, (int, np.integer)) and self.nodes < 2:
-            raise ValueError(f"{name}.nodes must be >= 2 (the condenser and the backup element sit apart), "
-                             f"got {self.nodes}")
+            raise ValueError(
+                f"{name}.nodes must be >= 2 (the condenser and the backup element sit apart), got {self.nodes}"
+            )
         super().validate_extension()
         if self.upper_element_height is None:
             raise ValueError(f"{name}.upper_element_height must be a height in [0, 1]: the backup element")
         if not 0.0 <= self.sensor_upper_weight <= 1.0:
             raise ValueError(f"{name}.sensor_upper_weight must be in [0, 1], got {self.sensor_upper_weight!r}")
-        values = {f: finite_values(f"{name}.{f}", getattr(self, f)) for f in
-                  ("compressor_w", "cop_nominal", "fan_w", "parasitic_w", "wetbulb_c", "lockout_low_c",
-                   "lockout_high_c", "min_on_s", "lower_backup_below_c")}
+        values = {
+            f: finite_values(f"{name}.{f}", getattr(self, f))
+            for f in (
+                "compressor_w",
+                "cop_nominal",
+                "fan_w",
+                "parasitic_w",
+                "wetbulb_c",
+                "lockout_low_c",
+                "lockout_high_c",
+                "min_on_s",
+                "lower_backup_below_c",
+            )
+        }
         for field in ("compressor_w", "cop_nominal"):
             check_range(f"{name}.{field}", values[field] > 0, "> 0", values[field])
         for field in ("fan_w", "parasitic_w", "min_on_s"):
             check_range(f"{name}.{field}", values[field] >= 0, ">= 0", values[field])
-        check_range(f"{name}.wetbulb_c", values["wetbulb_c"] <= np.asarray(self.ambient_c) + 1e-9,
-                            "<= ambient_c (a wet bulb is never warmer than the dry bulb)", values["wetbulb_c"])
-        check_range(f"{name}.lockout_high_c", values["lockout_high_c"] > values["lockout_low_c"],
-                            "> lockout_low_c", values["lockout_high_c"])
-        check_range(f"{name}.lower_backup_below_c", (values["lower_backup_below_c"] > WATER_C[0]) &
-                            (values["lower_backup_below_c"] < WATER_C[1]), f"in ({WATER_C[0]:g}, {WATER_C[1]:g}) degC",
-                            values["lower_backup_below_c"])
+        check_range(
+            f"{name}.wetbulb_c",
+            values["wetbulb_c"] <= np.asarray(self.ambient_c) + 1e-9,
+            "<= ambient_c (a wet bulb is never warmer than the dry bulb)",
+            values["wetbulb_c"],
+        )
+        check_range(
+            f"{name}.lockout_high_c",
+            values["lockout_high_c"] > values["lockout_low_c"],
+            "> lockout_low_c",
+            values["lockout_high_c"],
+        )
+        check_range(
+            f"{name}.lower_backup_below_c",
+            (values["lower_backup_below_c"] > WATER_C[0]) & (values["lower_backup_below_c"] < WATER_C[1]),
+            f"in ({WATER_C[0]:g}, {WATER_C[1]:g}) degC",
+            values["lower_backup_below_c"],
+        )
 
 
 @struct.dataclass
@@ -132,8 +155,9 @@ def condenser_weights(nodes: int) -> np.ndarray:
 def biquadratic(coeffs, wetbulb_c, water_c):
     """``c0 + c1 Twb + c2 Twb^2 + c3 Tc + c4 Tc^2 + c5 Tc Twb``."""
     c = coeffs
-    return (c[0] + c[1] * wetbulb_c + c[2] * wetbulb_c ** 2 + c[3] * water_c + c[4] * water_c ** 2
-            + c[5] * water_c * wetbulb_c)
+    return (
+        c[0] + c[1] * wetbulb_c + c[2] * wetbulb_c**2 + c[3] * water_c + c[4] * water_c**2 + c[5] * water_c * wetbulb_c
+    )
 
 
 class HeatPumpWaterHeater(plant_models.PlantModel):
@@ -142,8 +166,12 @@ class HeatPumpWaterHeater(plant_models.PlantModel):
     def init(self, params: HeatPumpParams, t0_c) -> HeatPumpState:
         t0 = jnp.asarray(t0_c, jnp.float32)
         nodes = (t0,) * params.nodes
-        return HeatPumpState(node_c=nodes, temp_c=self.sensor(params, nodes), device=jnp.zeros(t0.shape, jnp.int32),
-                             compressor_s=jnp.zeros(t0.shape, jnp.float32))
+        return HeatPumpState(
+            node_c=nodes,
+            temp_c=self.sensor(params, nodes),
+            device=jnp.zeros(t0.shape, jnp.int32),
+            compressor_s=jnp.zeros(t0.shape, jnp.float32),
+        )
 
     def sensor(self, params: HeatPumpParams, node_c):
         """``w T_upper + (1 - w) T_lower`` at the elements' nodes (OCHRE's control temperature)."""
@@ -156,7 +184,9 @@ class HeatPumpWaterHeater(plant_models.PlantModel):
         """``(heat_w, elec_w)`` of the compressor at the tank's condenser temperature."""
         weights = condenser_weights(params.nodes)
         condenser_c = sum(float(weights[i]) * node_c[i] for i in np.flatnonzero(weights))
-        capacity = params.compressor_w * params.cop_nominal * biquadratic(CAPACITY_COEFFS, params.wetbulb_c, condenser_c)
+        capacity = (
+            params.compressor_w * params.cop_nominal * biquadratic(CAPACITY_COEFFS, params.wetbulb_c, condenser_c)
+        )
         cop = params.cop_nominal * biquadratic(COP_COEFFS, params.wetbulb_c, condenser_c)
         return capacity, capacity / cop + params.fan_w
 
@@ -180,9 +210,15 @@ class HeatPumpWaterHeater(plant_models.PlantModel):
         lower_c = state.node_c[stratified.element_node(params, params.lower_element_height)]
         starting = self.min_run_holds(params, state)
         after_element = ((state.device == UPPER) | (state.device == LOWER)) & (lower_c < params.lower_backup_below_c)
-        return jnp.where(starting, COMPRESSOR, jnp.where(self.upper_needed(params, state), UPPER,
-                                                         jnp.where(after_element | self.locked_out(params), LOWER,
-                                                                   COMPRESSOR)))
+        return jnp.where(
+            starting,
+            COMPRESSOR,
+            jnp.where(
+                self.upper_needed(params, state),
+                UPPER,
+                jnp.where(after_element | self.locked_out(params), LOWER, COMPRESSOR),
+            ),
+        )
 
     def _device_energy(self, params, node_c, device):
         """``(heat_w per node (a list), heat_w, elec_w)`` of ``device`` running a whole step."""
@@ -196,8 +232,9 @@ class HeatPumpWaterHeater(plant_models.PlantModel):
         for i, weight in enumerate(weights):
             element = (((device == UPPER) & (i == upper)) | ((device == LOWER) & (i == lower))) * element_w
             per_node.append(jnp.where(device == COMPRESSOR, hp_heat * float(weight), element))
-        elec_w = jnp.where(device == COMPRESSOR, hp_elec, jnp.where(device == OFF, params.parasitic_w,
-                                                                      params.power_on_w))
+        elec_w = jnp.where(
+            device == COMPRESSOR, hp_elec, jnp.where(device == OFF, params.parasitic_w, params.power_on_w)
+        )
         return per_node, heat_w, elec_w
 
     def choose_device(self, params: HeatPumpParams, state: HeatPumpState, action):
@@ -213,15 +250,21 @@ class HeatPumpWaterHeater(plant_models.PlantModel):
         heating = device != OFF
         per_node, heat_w, elec_w = self._device_energy(params, state.node_c, device)
         mixed, served = stratified.advance(params, state.node_c, per_node, draw_l)
-        compressor_s = jnp.where(device == COMPRESSOR, jnp.where(state.device == COMPRESSOR, state.compressor_s, 0.0)
-                                 + params.dt_s, 0.0)
+        compressor_s = jnp.where(
+            device == COMPRESSOR, jnp.where(state.device == COMPRESSOR, state.compressor_s, 0.0) + params.dt_s, 0.0
+        )
         f32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
         elec_wh = elec_w * params.dt_s / 3600.0
-        out = plant_models.PlantStep(heat_wh=f32(heat_w * params.dt_s / 3600.0), elec_wh=f32(elec_wh),
-                                     elec_kwh=f32(elec_wh / 1000.0), served_c=f32(served),
-                                     duty=heating.astype(jnp.float32))
-        new = HeatPumpState(node_c=mixed, temp_c=self.sensor(params, mixed), device=device,
-                            compressor_s=f32(compressor_s))
+        out = plant_models.PlantStep(
+            heat_wh=f32(heat_w * params.dt_s / 3600.0),
+            elec_wh=f32(elec_wh),
+            elec_kwh=f32(elec_wh / 1000.0),
+            served_c=f32(served),
+            duty=heating.astype(jnp.float32),
+        )
+        new = HeatPumpState(
+            node_c=mixed, temp_c=self.sensor(params, mixed), device=device, compressor_s=f32(compressor_s)
+        )
         return new, out
 
     def stored_heat_change_wh(self, params, start, end):
@@ -250,8 +293,10 @@ class HeatPumpModeParams(HeatPumpParams):
     def validate_extension(self) -> None:
         super().validate_extension()
         if self.actions != 3:
-            raise ValueError(f"{type(self).__name__}.actions must be 3 (off, compressor, element), got {self.actions!r}; "
-                             f"for two actions use HeatPumpParams")
+            raise ValueError(
+                f"{type(self).__name__}.actions must be 3 (off, compressor, element), got {self.actions!r}; "
+                f"for two actions use HeatPumpParams"
+            )
 
 
 class HeatPumpModes(HeatPumpWaterHeater):
@@ -265,9 +310,12 @@ class HeatPumpModes(HeatPumpWaterHeater):
     def choose_device(self, params, state, action):
         action = jnp.asarray(action)
         runs_on = self.min_run_holds(params, state)
-        asked = jnp.where(action == 1, jnp.where(self.locked_out(params), OFF, COMPRESSOR),
-                          jnp.where(action == 2, LOWER, OFF))
-        return jnp.where(runs_on, COMPRESSOR, jnp.where(self.upper_needed(params, state), UPPER, asked)).astype(jnp.int32)
+        asked = jnp.where(
+            action == 1, jnp.where(self.locked_out(params), OFF, COMPRESSOR), jnp.where(action == 2, LOWER, OFF)
+        )
+        return jnp.where(runs_on, COMPRESSOR, jnp.where(self.upper_needed(params, state), UPPER, asked)).astype(
+            jnp.int32
+        )
 
     def full_duty(self, params, state: HeatPumpState):
         """The compressor's heat and kWh from ``state`` (what action 1 buys; the step's own

@@ -83,7 +83,7 @@ def _fill_relay(u: np.ndarray, max_gap: int = FILL_RELAY_GAP) -> np.ndarray:
     known = np.flatnonzero(np.isfinite(u))
     for left, right in zip(known[:-1], known[1:]):
         if 1 < right - left <= max_gap + 1 and u[left] == u[right]:
-            u[left + 1:right] = u[left]
+            u[left + 1 : right] = u[left]
     return u
 
 
@@ -139,7 +139,7 @@ class _Model:
 
 
 def _model(g: float, tr: _Trace) -> _Model:
-    start = g ** tr.age
+    start = g**tr.age
     columns = [_decay_sum(g, tr.relay, tr.starts)]
     if tr.fit_ambient:
         columns.append(1.0 - start)  # (1-g) sum g^j over the stretch so far
@@ -225,15 +225,22 @@ def check_temperatures(temp_c, name: str = "temp_c") -> None:
     low, high = AMBIENT_C if name == "ambient_c" else (-10.0, 100.0)
     if lo > low and hi < high:
         return
-    guess = ("kelvin (pass --temp-unit K)" if 230.0 < lo and hi < 400.0 and mid > 250.0 else
-             "degrees Fahrenheit (pass --temp-unit F)" if -10.0 < lo and hi < 215.0 else "no temperature unit: check the column")
+    guess = (
+        "kelvin (pass --temp-unit K)"
+        if 230.0 < lo and hi < 400.0 and mid > 250.0
+        else "degrees Fahrenheit (pass --temp-unit F)"
+        if -10.0 < lo and hi < 215.0
+        else "no temperature unit: check the column"
+    )
     where = "where a tank stands" if name == "ambient_c" else "of water in a tank"
-    raise ValueError(f"{name} ranges from {lo:g} to {hi:g}, outside the ({low:g}, {high:g}) degC {where}: "
-                     f"it looks like {guess}")
+    raise ValueError(
+        f"{name} ranges from {lo:g} to {hi:g}, outside the ({low:g}, {high:g}) degC {where}: it looks like {guess}"
+    )
 
 
-def identify(temp_c, relay, *, dt_s: float = 120.0, ambient_c=None, check_fit: bool = True,
-             progress: bool = False) -> Identification:
+def identify(
+    temp_c, relay, *, dt_s: float = 120.0, ambient_c=None, check_fit: bool = True, progress: bool = False
+) -> Identification:
     """Fit ``loss_factor``, ``heat_rise_c`` and (when ``ambient_c`` is None) the ambient.
 
     ``temp_c[t]`` is the water temperature sampled at the start of step t in degC (NaN:
@@ -262,8 +269,10 @@ def identify(temp_c, relay, *, dt_s: float = 120.0, ambient_c=None, check_fit: b
     fit_ambient = ambient_c is None
     ambient = np.zeros_like(y) if fit_ambient else np.broadcast_to(np.asarray(ambient_c, np.float64), y.shape).copy()
     if not fit_ambient and (np.any(np.isinf(ambient)) or not np.isfinite(ambient).any()):
-        raise ValueError("ambient_c must be finite or NaN (missing) and have a value somewhere, got "
-                         f"{'inf' if np.any(np.isinf(ambient)) else 'no value'}")
+        raise ValueError(
+            "ambient_c must be finite or NaN (missing) and have a value somewhere, got "
+            f"{'inf' if np.any(np.isinf(ambient)) else 'no value'}"
+        )
     if not fit_ambient:
         check_temperatures(ambient, "ambient_c")
     if not fit_ambient and np.isfinite(ambient).any() and not np.isfinite(ambient).all():
@@ -276,17 +285,25 @@ def identify(temp_c, relay, *, dt_s: float = 120.0, ambient_c=None, check_fit: b
     mask = np.isfinite(y)
     samples = int(mask.sum())
     if samples < MIN_SAMPLES:
-        raise ValueError(f"the trace has {samples} valid temperature samples; identification needs at least {MIN_SAMPLES}")
+        raise ValueError(
+            f"the trace has {samples} valid temperature samples; identification needs at least {MIN_SAMPLES}"
+        )
     steps_used = known_inputs[:-1]
     if not np.any(relay0[:-1][steps_used] > 0):
-        raise ValueError("the relay is never on in the trace: heat_rise_c cannot be identified "
-                         "(log a stretch with the heater running)")
+        raise ValueError(
+            "the relay is never on in the trace: heat_rise_c cannot be identified "
+            "(log a stretch with the heater running)"
+        )
     if fit_ambient and np.all(relay0[:-1][steps_used] > 0):
-        raise ValueError("the relay is always on in the trace: the losses cannot be told from the heating "
-                         "with the ambient unknown (log a stretch with the heater off, or give ambient_c)")
+        raise ValueError(
+            "the relay is always on in the trace: the losses cannot be told from the heating "
+            "with the ambient unknown (log a stretch with the heater off, or give ambient_c)"
+        )
     if not fit_ambient and np.nanmax(np.abs(y - ambient)) < 2.0:
-        raise ValueError("the temperature never moves more than 2 degC away from ambient: the loss factor cannot "
-                         "be identified (log a stretch with the tank hot)")
+        raise ValueError(
+            "the temperature never moves more than 2 degC away from ambient: the loss factor cannot "
+            "be identified (log a stretch with the tank hot)"
+        )
     starts = _segment_starts(known_inputs)
     segment = np.cumsum(starts) - 1
     first = np.flatnonzero(starts)
@@ -296,22 +313,33 @@ def identify(temp_c, relay, *, dt_s: float = 120.0, ambient_c=None, check_fit: b
     if fit.heat_rise_c <= 0 and not (np.all(relay0[:-1][steps_used] > 0) or not np.any(relay0[:-1][steps_used] < 1)):
         flipped = _fit(dataclasses.replace(trace, relay=np.where(known_u, 1.0 - relay0, 0.0)), dt_s, samples, False)
         if flipped.heat_rise_c > 0 and flipped.residual_std_c < fit.residual_std_c:
-            raise ValueError(f"the relay looks inverted (1 = off): the tank warms while it reads 0 (heat rise "
-                             f"{flipped.heat_rise_c:.3g} C per step with the relay flipped, {fit.heat_rise_c:.3g} as "
-                             f"logged); flip the column, or pass --invert-relay")
+            raise ValueError(
+                f"the relay looks inverted (1 = off): the tank warms while it reads 0 (heat rise "
+                f"{flipped.heat_rise_c:.3g} C per step with the relay flipped, {fit.heat_rise_c:.3g} as "
+                f"logged); flip the column, or pass --invert-relay"
+            )
     noise = sensor_noise_c(y)
     if check_fit and fit.residual_std_c > 3.0 * noise + 0.05:
-        raise ValueError(f"the model does not fit the trace: the residual std is {fit.residual_std_c:.3g} C against "
-                         f"a sensor noise of {noise:.2g} C read from the trace itself. The relay column is likely not "
-                         f"the heater's state (or the log holds hot-water draws); check it, or pass --no-fit-check "
-                         f"(check_fit=False) to accept the fit")
-    for name, value, err in (("heat_rise_c", fit.heat_rise_c, fit.heat_rise_c_se), ("loss_factor", fit.loss_factor,
-                                                                                   fit.loss_factor_se)):
+        raise ValueError(
+            f"the model does not fit the trace: the residual std is {fit.residual_std_c:.3g} C against "
+            f"a sensor noise of {noise:.2g} C read from the trace itself. The relay column is likely not "
+            f"the heater's state (or the log holds hot-water draws); check it, or pass --no-fit-check "
+            f"(check_fit=False) to accept the fit"
+        )
+    for name, value, err in (
+        ("heat_rise_c", fit.heat_rise_c, fit.heat_rise_c_se),
+        ("loss_factor", fit.loss_factor, fit.loss_factor_se),
+    ):
         if not (value > 0 and np.isfinite(err) and err <= MAX_RELATIVE_ERROR * value):
-            hint = (" with the ambient unknown: give ambient_c (--ambient-c), or log the tank cooling over a wider "
-                    "range of temperatures" if fit_ambient and name == "loss_factor" else
-                    ": log a longer trace with more heating and cooling")
-            raise ValueError(f"the trace cannot identify {name}: fitted {value:.4g} with standard error {err:.2g}{hint}")
+            hint = (
+                " with the ambient unknown: give ambient_c (--ambient-c), or log the tank cooling over a wider "
+                "range of temperatures"
+                if fit_ambient and name == "loss_factor"
+                else ": log a longer trace with more heating and cooling"
+            )
+            raise ValueError(
+                f"the trace cannot identify {name}: fitted {value:.4g} with standard error {err:.2g}{hint}"
+            )
     return fit
 
 
@@ -321,7 +349,10 @@ def _fit(tr: _Trace, dt_s: float, samples: int, progress: bool) -> Identificatio
     from tqdm.auto import tqdm
 
     grid = np.linspace(math.log(1e-7), math.log(0.99), 40)  # loss factors the explicit step allows
-    with tqdm(total=len(grid) + GOLDEN_ITERS + 2, desc="identify", unit="fit", disable=not progress, leave=False) as bar:
+    with tqdm(
+        total=len(grid) + GOLDEN_ITERS + 2, desc="identify", unit="fit", disable=not progress, leave=False
+    ) as bar:
+
         def sse(log_a):
             bar.update(1)
             return _solve(1.0 - math.exp(log_a), tr)[0]
@@ -336,8 +367,10 @@ def _fit(tr: _Trace, dt_s: float, samples: int, progress: bool) -> Identificatio
     unknowns = 1 + len(theta) + used
     dof = samples - unknowns
     if dof < 1:
-        raise ValueError(f"the trace has {samples} valid samples for {unknowns} unknowns (one start temperature "
-                         f"per stretch between missing relay states): log a longer trace or with fewer gaps")
+        raise ValueError(
+            f"the trace has {samples} valid samples for {unknowns} unknowns (one start temperature "
+            f"per stretch between missing relay states): log a longer trace or with fewer gaps"
+        )
     # Jacobian in (a, theta), the start temperatures projected out; d/da by a central difference.
     h = a * 1e-4
     d_a = (_simulate(1.0 - (a + h), theta, starts, tr) - _simulate(1.0 - (a - h), theta, starts, tr)) / (2 * h)
@@ -349,10 +382,18 @@ def _fit(tr: _Trace, dt_s: float, samples: int, progress: bool) -> Identificatio
         cov = np.full((jac.shape[1],) * 2, np.inf)
     se = np.sqrt(np.abs(np.diag(cov)))
     return Identification(
-        loss_factor=a, loss_factor_se=float(se[0]), heat_rise_c=float(theta[0]), heat_rise_c_se=float(se[1]),
+        loss_factor=a,
+        loss_factor_se=float(se[0]),
+        heat_rise_c=float(theta[0]),
+        heat_rise_c_se=float(se[1]),
         ambient_c=float(theta[1]) if tr.fit_ambient else float(np.mean(tr.ambient)),
-        ambient_c_se=float(se[2]) if tr.fit_ambient else 0.0, ambient_given=not tr.fit_ambient, dt_s=float(dt_s),
-        residual_std_c=math.sqrt(s2), samples=samples, segments=used)
+        ambient_c_se=float(se[2]) if tr.fit_ambient else 0.0,
+        ambient_given=not tr.fit_ambient,
+        dt_s=float(dt_s),
+        residual_std_c=math.sqrt(s2),
+        samples=samples,
+        segments=used,
+    )
 
 
 TEMP_UNITS = {"C": lambda t: t, "F": lambda t: (t - 32.0) * (5.0 / 9.0), "K": lambda t: t - 273.15}
@@ -393,8 +434,10 @@ def _timestamps(cells: np.ndarray, path: Path, name: str, lines: np.ndarray, uni
         try:
             stamps.append(datetime.datetime.fromisoformat(cell.replace("Z", "+00:00")) if cell else None)
         except ValueError:
-            raise ValueError(f"trace {path} row {lines[offset]} column {name}: {cell!r} is neither a number "
-                             f"nor an ISO 8601 timestamp") from None
+            raise ValueError(
+                f"trace {path} row {lines[offset]} column {name}: {cell!r} is neither a number "
+                f"nor an ISO 8601 timestamp"
+            ) from None
     known = [t for t in stamps if t is not None]
     if not known:
         return np.full(len(cells), np.nan), True
@@ -410,11 +453,15 @@ def _onto_grid(time_s: np.ndarray, path: Path, dt_s: float | None, lines: np.nda
     point, and no two samples may share one. Returns ``(index, dt_s)``."""
     if np.any(~np.isfinite(time_s)):
         row = lines[int(np.flatnonzero(~np.isfinite(time_s))[0])]
-        raise ValueError(f"trace {path}: the time column must be given in every row (row {row} has none); a missing "
-                         f"sample is a row with its time and empty values, or no row at all")
+        raise ValueError(
+            f"trace {path}: the time column must be given in every row (row {row} has none); a missing "
+            f"sample is a row with its time and empty values, or no row at all"
+        )
     if time_s.size < 2:
-        raise ValueError(f"trace {path} has {time_s.size} sample(s); a trace needs at least two (and identify at "
-                         f"least {MIN_SAMPLES} valid ones)")
+        raise ValueError(
+            f"trace {path} has {time_s.size} sample(s); a trace needs at least two (and identify at "
+            f"least {MIN_SAMPLES} valid ones)"
+        )
     steps = np.diff(time_s)
     if np.any(steps <= 0):
         bad = lines[int(np.flatnonzero(steps <= 0)[0]) + 1] if np.any(steps <= 0) else lines[0] if lines.size else 2
@@ -427,14 +474,17 @@ def _onto_grid(time_s: np.ndarray, path: Path, dt_s: float | None, lines: np.nda
     off = np.abs(time_s - time_s[0] - index * step)
     if np.any(off > MAX_JITTER * step) or np.any(np.diff(index) < 1):
         row = lines[int(np.argmax(off))]
-        raise ValueError(f"trace {path}: the samples are not on a fixed interval (row {row} is {off.max():.3g} s off the "
-                         f"grid of dt {step:g} s; at most {MAX_JITTER:.0%} of dt is snapped): time_s must increase in "
-                         f"equal steps (dt); resample the log to a fixed interval first")
+        raise ValueError(
+            f"trace {path}: the samples are not on a fixed interval (row {row} is {off.max():.3g} s off the "
+            f"grid of dt {step:g} s; at most {MAX_JITTER:.0%} of dt is snapped): time_s must increase in "
+            f"equal steps (dt); resample the log to a fixed interval first"
+        )
     return index.astype(np.int64), step
 
 
-def read_trace(path: str | Path, dt_s: float | None = None, *, temp_unit: str | None = None,
-               time_unit: str | None = None) -> dict:
+def read_trace(
+    path: str | Path, dt_s: float | None = None, *, temp_unit: str | None = None, time_unit: str | None = None
+) -> dict:
     """Read a logged trace: a CSV with a header holding ``temp_c`` and ``relay`` columns, and
     optionally ``ambient_c`` and a time column (``time_s``, ``time``, ``timestamp``: numbers
     or ISO 8601 timestamps). Headers match in any case; the separator is ``,``, ``;`` or a
@@ -470,20 +520,26 @@ def read_trace(path: str | Path, dt_s: float | None = None, *, temp_unit: str | 
     first_line = head.splitlines()[0] if head.strip() else ""
     delimiter = max((";", "\t", ","), key=lambda d: (first_line.count(d), d == ","))
     rows = list(csv.reader(io.StringIO(text), delimiter=delimiter))
-    numbered = [(n, row) for n, row in enumerate(rows, start=1)
-                if row and not (len(row) == 1 and not row[0].strip())]  # a blank line is ignored
+    numbered = [
+        (n, row) for n, row in enumerate(rows, start=1) if row and not (len(row) == 1 and not row[0].strip())
+    ]  # a blank line is ignored
     if not numbered:
         raise ValueError(f"trace {path} is empty; expected a header with temp_c,relay[,ambient_c][,time_s]")
     header = [h.strip().lower() for h in numbered[0][1]]
     missing = [c for c in ("temp_c", "relay") if c not in header]
     if missing:
-        raise ValueError(f"trace {path} lacks the column(s) {missing}; its header is {numbered[0][1]} "
-                         f"(expected temp_c,relay[,ambient_c][,time_s], in any case, separated by , ; or a tab)")
+        raise ValueError(
+            f"trace {path} lacks the column(s) {missing}; its header is {numbered[0][1]} "
+            f"(expected temp_c,relay[,ambient_c][,time_s], in any case, separated by , ; or a tab)"
+        )
     body = [row for _, row in numbered[1:]]  # a row of empty cells stays: it is a missing sample
     first = np.array([n for n, _ in numbered[1:]], np.int64)  # each row's line in the file, for errors
     decimal_comma = delimiter != ","
-    values = {name: _numbers(_cells(body, header.index(name)), path, name, first, decimal_comma)
-              for name in ("temp_c", "relay", "ambient_c", "litres") if name in header}
+    values = {
+        name: _numbers(_cells(body, header.index(name)), path, name, first, decimal_comma)
+        for name in ("temp_c", "relay", "ambient_c", "litres")
+        if name in header
+    }
     if "litres" in values:  # a step with a draw does not follow the model (it has no draw term): not fitted
         drawn = np.nan_to_num(values.pop("litres"), nan=0.0) > 0
         values["relay"] = np.where(drawn, np.nan, values["relay"])
@@ -506,14 +562,20 @@ def read_trace(path: str | Path, dt_s: float | None = None, *, temp_unit: str | 
             raise ValueError(f"trace {path}: {time_name} has steps of {step:g} s, but dt_s {dt_s:g} was given")
         if time_unit is None and not iso and not 5.0 <= step <= 6 * 3600.0:
             guess = "minutes (pass --time-unit min)" if step < 5.0 else "milliseconds (pass --time-unit ms)"
-            raise ValueError(f"trace {path}: {time_name} steps by {step:g}, which as seconds is an unusual sampling "
-                             f"interval: it looks like {guess}; pass --time-unit s if it is seconds")
+            raise ValueError(
+                f"trace {path}: {time_name} steps by {step:g}, which as seconds is an unusual sampling "
+                f"interval: it looks like {guess}; pass --time-unit s if it is seconds"
+            )
         count = int(index[-1]) + 1
         for name, column in values.items():
             full = np.full(count, np.nan)
             full[index] = column
             values[name] = full
         dt_s = step
-    return dict(temp_c=values["temp_c"], relay=values["relay"], ambient_c=values.get("ambient_c"),
-                dt_s=120.0 if dt_s is None else float(dt_s),
-                missing=int(count - np.sum(np.isfinite(values["temp_c"]))))
+    return dict(
+        temp_c=values["temp_c"],
+        relay=values["relay"],
+        ambient_c=values.get("ambient_c"),
+        dt_s=120.0 if dt_s is None else float(dt_s),
+        missing=int(count - np.sum(np.isfinite(values["temp_c"]))),
+    )

@@ -24,8 +24,8 @@ def latest_start_on(temp_c, target_c, ambient_c, steps_left, loss_factor, heat_r
     g = 1.0 - loss_factor
     q = heat_rise_c
     needed = heat_needed_c(temp_c, target_c, ambient_c, steps_left, loss_factor)
-    later = xp.where(loss_factor > 0, q * (1.0 - g ** (steps_left - 1.0)) / xp.maximum(loss_factor, 1e-12),
-                     q * (steps_left - 1.0))
+    later = xp.where(
+        loss_factor > 0, q * (1.0 - g ** (steps_left - 1.0)) / xp.maximum(loss_factor, 1e-12), q * (steps_left - 1.0)
+    )
     this_step = q * g ** (steps_left - 1.0)
     return needed - later > 0.5 * this_step
-

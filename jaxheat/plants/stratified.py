@@ -93,28 +93,52 @@ class StratifiedParams(HeaterParams):
         for field, value in heights.items():
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value <= 1.0:
                 raise ValueError(f"{name}.{field} must be a share of the tank's height in [0, 1], got {value!r}")
-        if self.upper_element_height is not None and element_node(self, self.upper_element_height) == \
-                element_node(self, self.lower_element_height):
-            raise ValueError(f"{name}.upper_element_height {self.upper_element_height} puts the upper element in the "
-                             f"lower element's node at {n} nodes; give it a height above the lower one's node")
-        values = {f: finite_values(f"{name}.{f}", getattr(self, f)) for f in
-                  ("height_m", "conductivity_w_per_m_k", "upper_on_below_c", "upper_off_c")}
+        if self.upper_element_height is not None and element_node(self, self.upper_element_height) == element_node(
+            self, self.lower_element_height
+        ):
+            raise ValueError(
+                f"{name}.upper_element_height {self.upper_element_height} puts the upper element in the "
+                f"lower element's node at {n} nodes; give it a height above the lower one's node"
+            )
+        values = {
+            f: finite_values(f"{name}.{f}", getattr(self, f))
+            for f in ("height_m", "conductivity_w_per_m_k", "upper_on_below_c", "upper_off_c")
+        }
         check_range(f"{name}.height_m", values["height_m"] > 0, "> 0 m", values["height_m"])
-        check_range(f"{name}.conductivity_w_per_m_k", values["conductivity_w_per_m_k"] >= 0, ">= 0",
-                 values["conductivity_w_per_m_k"])
+        check_range(
+            f"{name}.conductivity_w_per_m_k",
+            values["conductivity_w_per_m_k"] >= 0,
+            ">= 0",
+            values["conductivity_w_per_m_k"],
+        )
         for field in ("upper_on_below_c", "upper_off_c"):
-            check_range(f"{name}.{field}", (values[field] > WATER_C[0]) & (values[field] < WATER_C[1]),
-                     f"in ({WATER_C[0]:g}, {WATER_C[1]:g}) degC", values[field])
-        check_range(f"{name}.upper_off_c", values["upper_off_c"] >= values["upper_on_below_c"],
-                 ">= upper_on_below_c", values["upper_off_c"])
+            check_range(
+                f"{name}.{field}",
+                (values[field] > WATER_C[0]) & (values[field] < WATER_C[1]),
+                f"in ({WATER_C[0]:g}, {WATER_C[1]:g}) degC",
+                values[field],
+            )
+        check_range(
+            f"{name}.upper_off_c",
+            values["upper_off_c"] >= values["upper_on_below_c"],
+            ">= upper_on_below_c",
+            values["upper_off_c"],
+        )
         if n > 1:
             conduction = np.asarray(conductance_w_per_k(self) * self.dt_s / node_capacity_j_per_k(self))
-            check_range(f"{name}.dt_s as a share of a node's conduction time constant C/G (G dt / C)",
-                     conduction <= MAX_CONDUCTION_FACTOR, f"<= {MAX_CONDUCTION_FACTOR:g} (use a smaller dt_s or "
-                     "fewer nodes)", conduction)
+            check_range(
+                f"{name}.dt_s as a share of a node's conduction time constant C/G (G dt / C)",
+                conduction <= MAX_CONDUCTION_FACTOR,
+                f"<= {MAX_CONDUCTION_FACTOR:g} (use a smaller dt_s or fewer nodes)",
+                conduction,
+            )
             top_loss = np.asarray(node_loss_w_per_k(self)[0] * self.dt_s / node_capacity_j_per_k(self))
-            check_range(f"{name}.dt_s as a share of the top node's loss time constant C/UA_0", top_loss <= MAX_LOSS_FACTOR,
-                     f"<= {MAX_LOSS_FACTOR:g} (use a smaller dt_s or fewer nodes)", top_loss)
+            check_range(
+                f"{name}.dt_s as a share of the top node's loss time constant C/UA_0",
+                top_loss <= MAX_LOSS_FACTOR,
+                f"<= {MAX_LOSS_FACTOR:g} (use a smaller dt_s or fewer nodes)",
+                top_loss,
+            )
 
 
 @struct.dataclass
@@ -300,8 +324,10 @@ class StratifiedTank(plant_models.PlantModel):
         upper_on = (top < params.upper_on_below_c) | ((state.upper_on != 0) & (top < params.upper_off_c))
         upper = upper_on.astype(jnp.float32)
         heating = jnp.maximum(on, upper)
-        heat_w = [upper * element_w if i == upper_node else (heating - upper) * element_w if i == lower_node else zero
-                  for i in range(n)]
+        heat_w = [
+            upper * element_w if i == upper_node else (heating - upper) * element_w if i == lower_node else zero
+            for i in range(n)
+        ]
         return heat_w, upper_on.astype(jnp.int32), heating
 
     def step(self, params: StratifiedParams, state: StratifiedState, action, draw_l):
@@ -313,8 +339,13 @@ class StratifiedTank(plant_models.PlantModel):
         heat_w, upper_on, on = self.element_heat(params, state, on)
         mixed, served = advance(params, state.node_c, heat_w, draw_l)
         f32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
-        out = plant_models.PlantStep(heat_wh=f32(on * params.step_heat_wh), elec_wh=f32(on * params.step_elec_wh),
-                                     elec_kwh=on * params.step_kwh, served_c=f32(served), duty=on)
+        out = plant_models.PlantStep(
+            heat_wh=f32(on * params.step_heat_wh),
+            elec_wh=f32(on * params.step_elec_wh),
+            elec_kwh=on * params.step_kwh,
+            served_c=f32(served),
+            duty=on,
+        )
         return StratifiedState(node_c=mixed, temp_c=self.sensor(params, mixed), upper_on=upper_on), out
 
     def stored_heat_change_wh(self, params, start: StratifiedState, end: StratifiedState):

@@ -65,21 +65,30 @@ def policy_spec(policy) -> dict:
     trained = getattr(policy, "trained_params", None)
     return {
         "spec_version": SPEC_VERSION,
-        "feature_spec": {"name": features.name, "observation": features.describe(policy.forecast_steps),
-                         "observation_width": features.sensor_width(policy.forecast_steps),
-                         "inputs": features.num_inputs(policy.forecast_steps),
-                         "obs_center": [float(x) for x in policy.obs_center],
-                         "obs_scale": [float(x) for x in policy.obs_scale],
-                         "forecast_field": features.forecast_field, "forecast_steps": int(policy.forecast_steps),
-                         "training_tank": features.training_tank, "episode_tank": features.episode_tank,
-                         "tank_constants": list(features.constant_names) if features.episode_tank else [],
-                         "loss_factor": float(policy.loss_factor), "heat_rise_c": float(policy.heat_rise_c),
-                         "costs": [float(c) for c in policy.costs]},
+        "feature_spec": {
+            "name": features.name,
+            "observation": features.describe(policy.forecast_steps),
+            "observation_width": features.sensor_width(policy.forecast_steps),
+            "inputs": features.num_inputs(policy.forecast_steps),
+            "obs_center": [float(x) for x in policy.obs_center],
+            "obs_scale": [float(x) for x in policy.obs_scale],
+            "forecast_field": features.forecast_field,
+            "forecast_steps": int(policy.forecast_steps),
+            "training_tank": features.training_tank,
+            "episode_tank": features.episode_tank,
+            "tank_constants": list(features.constant_names) if features.episode_tank else [],
+            "loss_factor": float(policy.loss_factor),
+            "heat_rise_c": float(policy.heat_rise_c),
+            "costs": [float(c) for c in policy.costs],
+        },
         "information": features.information,
         "history": history_spec(policy),
-        "domain": getattr(policy, "domain", None) or {"scenario": getattr(policy, "scenario", None),
-                                                       "tanks": getattr(policy, "tanks", None),
-                                                       "params": dict(trained) if trained else None},
+        "domain": getattr(policy, "domain", None)
+        or {
+            "scenario": getattr(policy, "scenario", None),
+            "tanks": getattr(policy, "tanks", None),
+            "params": dict(trained) if trained else None,
+        },
     }
 
 
@@ -97,11 +106,18 @@ def history_spec(policy) -> dict | None:
     trained = dict(getattr(policy, "trained_params", None) or ())
     needed = ("dt_s", "legionella_c", "legionella_hold_s", "t_min_c", "ambient_c")
     if any(name not in trained for name in needed):
-        raise ValueError(f"a {policy.features!r} policy exports its history with its training params "
-                         f"({', '.join(needed)}); this one has none: train it with jaxheat train")
-    return {"dt_s": trained["dt_s"], "bin_steps": int(round(HISTORY_BIN_S / trained["dt_s"])), "week_bins": WEEK_BINS,
-            "past_bins": HISTORY_DAY_BINS, "prior_l": [float(x) for x in generator_prior()],
-            **{name: trained[name] for name in needed[1:]}}
+        raise ValueError(
+            f"a {policy.features!r} policy exports its history with its training params "
+            f"({', '.join(needed)}); this one has none: train it with jaxheat train"
+        )
+    return {
+        "dt_s": trained["dt_s"],
+        "bin_steps": int(round(HISTORY_BIN_S / trained["dt_s"])),
+        "week_bins": WEEK_BINS,
+        "past_bins": HISTORY_DAY_BINS,
+        "prior_l": [float(x) for x in generator_prior()],
+        **{name: trained[name] for name in needed[1:]},
+    }
 
 
 def export_policy(policy, path) -> Path:
@@ -111,14 +127,19 @@ def export_policy(policy, path) -> Path:
         raise ValueError(f"export path must end in .npz, got {path}")
     actor = policy.network["params"]["actor"]
     layers = sorted(actor, key=lambda name: int(name.split("_")[-1]))
-    arrays = {"format": np.array(FORMAT), "spec": np.array(json.dumps(policy_spec(policy))),
-              "obs_center": np.asarray(policy.obs_center, np.float32),
-              "obs_scale": np.asarray(policy.obs_scale, np.float32), "features": np.array(policy.features),
-              "loss_factor": np.array(policy.loss_factor, np.float64),
-              "heat_rise_c": np.array(policy.heat_rise_c, np.float64)}
+    arrays = {
+        "format": np.array(FORMAT),
+        "spec": np.array(json.dumps(policy_spec(policy))),
+        "obs_center": np.asarray(policy.obs_center, np.float32),
+        "obs_scale": np.asarray(policy.obs_scale, np.float32),
+        "features": np.array(policy.features),
+        "loss_factor": np.array(policy.loss_factor, np.float64),
+        "heat_rise_c": np.array(policy.heat_rise_c, np.float64),
+    }
     if feature_set(policy.features).forecast_field is not None:
-        arrays.update(forecast_steps=np.array(int(policy.forecast_steps), np.int64),
-                      costs=np.asarray(policy.costs, np.float64))
+        arrays.update(
+            forecast_steps=np.array(int(policy.forecast_steps), np.int64), costs=np.asarray(policy.costs, np.float64)
+        )
     for i, name in enumerate(layers):
         arrays[f"kernel_{i}"] = np.asarray(actor[name]["kernel"], np.float32)
         arrays[f"bias_{i}"] = np.asarray(actor[name]["bias"], np.float32)
@@ -133,9 +154,18 @@ class NumpyPolicy:
     fails at load time with the array it concerns, not at the first action.
     """
 
-    def __init__(self, kernels: list[np.ndarray], biases: list[np.ndarray], obs_center, obs_scale,
-                 features: str = "raw", loss_factor: float | None = None, heat_rise_c: float | None = None,
-                 forecast_steps: int = 0, costs=DEFAULT_COSTS):
+    def __init__(
+        self,
+        kernels: list[np.ndarray],
+        biases: list[np.ndarray],
+        obs_center,
+        obs_scale,
+        features: str = "raw",
+        loss_factor: float | None = None,
+        heat_rise_c: float | None = None,
+        forecast_steps: int = 0,
+        costs=DEFAULT_COSTS,
+    ):
         self.feature_set = feature_set(str(features))
         self.features = self.feature_set.name
         if self.feature_set.training_tank and (loss_factor is None or heat_rise_c is None):
@@ -148,17 +178,23 @@ class NumpyPolicy:
         self.kernels = [_finite(f"kernel_{i}", k, 2) for i, k in enumerate(kernels)]
         self.biases = [_finite(f"bias_{i}", b, 1) for i, b in enumerate(biases)]
         if not self.kernels or len(self.kernels) != len(self.biases):
-            raise ValueError(f"a policy needs as many biases as kernels (at least one), got {len(self.kernels)} "
-                             f"kernels and {len(self.biases)} biases")
+            raise ValueError(
+                f"a policy needs as many biases as kernels (at least one), got {len(self.kernels)} "
+                f"kernels and {len(self.biases)} biases"
+            )
         width = self.feature_set.num_inputs(self.forecast_steps)
         for i, (kernel, bias) in enumerate(zip(self.kernels, self.biases)):
             if kernel.shape[0] != width or bias.shape != (kernel.shape[1],):
-                raise ValueError(f"kernel_{i} of shape {kernel.shape} and bias_{i} of shape {bias.shape} do not "
-                                 f"follow a layer of width {width} (expected ({width}, k) and (k,))")
+                raise ValueError(
+                    f"kernel_{i} of shape {kernel.shape} and bias_{i} of shape {bias.shape} do not "
+                    f"follow a layer of width {width} (expected ({width}, k) and (k,))"
+                )
             width = kernel.shape[1]
         if width not in (2, 3):
-            raise ValueError(f"the last layer must give 2 logits (off, on) or 3 (off, heat pump, element: "
-                             f"HeatPumpModeParams), got {width}")
+            raise ValueError(
+                f"the last layer must give 2 logits (off, on) or 3 (off, heat pump, element: "
+                f"HeatPumpModeParams), got {width}"
+            )
         self.num_actions = width
         self.obs_center = _finite("obs_center", obs_center, 1, (4,))
         self.obs_scale = _finite("obs_scale", obs_scale, 1, (4,))
@@ -167,8 +203,9 @@ class NumpyPolicy:
         self.loss_factor = 0.0 if loss_factor is None else float(_finite("loss_factor", loss_factor, 0))
         self.heat_rise_c = 1.0 if heat_rise_c is None else float(_finite("heat_rise_c", heat_rise_c, 0))
         if not 0 <= self.loss_factor < 1 or self.heat_rise_c <= 0:
-            raise ValueError(f"loss_factor must be in [0, 1) and heat_rise_c > 0, got {self.loss_factor}, "
-                             f"{self.heat_rise_c}")
+            raise ValueError(
+                f"loss_factor must be in [0, 1) and heat_rise_c > 0, got {self.loss_factor}, {self.heat_rise_c}"
+            )
 
     @classmethod
     def load(cls, path, *, allow_outside_domain: bool = False) -> "NumpyPolicy":
@@ -180,10 +217,14 @@ class NumpyPolicy:
             with open(path, "rb") as fh:
                 magic = fh.read(4)
         except OSError as err:
-            raise ValueError(f"cannot read policy {path}: {err.strerror or err} (expected the .npz of `jaxheat export`)") from None
+            raise ValueError(
+                f"cannot read policy {path}: {err.strerror or err} (expected the .npz of `jaxheat export`)"
+            ) from None
         if magic != b"PK\x03\x04":
-            raise ValueError(f"{path} is not a policy export (an .npz file): a training checkpoint is exported with "
-                             f"`jaxheat export --checkpoint RUN --out policy.npz`")
+            raise ValueError(
+                f"{path} is not a policy export (an .npz file): a training checkpoint is exported with "
+                f"`jaxheat export --checkpoint RUN --out policy.npz`"
+            )
         policy = cls._load(path)
         policy.allow_outside_domain = bool(allow_outside_domain)
         return policy
@@ -202,17 +243,26 @@ class NumpyPolicy:
                 missing = [name for name in required if name not in data.files]
                 if missing:
                     raise KeyError(", ".join(repr(name) for name in missing))
-                extra = (dict(features="raw") if first else
-                         dict(features=str(data["features"]), loss_factor=data["loss_factor"],
-                              heat_rise_c=data["heat_rise_c"]))
+                extra = (
+                    dict(features="raw")
+                    if first
+                    else dict(
+                        features=str(data["features"]), loss_factor=data["loss_factor"], heat_rise_c=data["heat_rise_c"]
+                    )
+                )
                 spec = _read_spec(data["spec"]) if "spec" in data.files else None
                 if feature_set(extra["features"]).forecast_field is not None:
                     for name in ("forecast_steps", "costs"):
                         if name not in data.files:
                             raise KeyError(repr(name))
                     extra.update(forecast_steps=int(data["forecast_steps"]), costs=data["costs"])
-                policy = cls([data[f"kernel_{i}"] for i in range(n)], [data[f"bias_{i}"] for i in range(n)],
-                             data["obs_center"], data["obs_scale"], **extra)
+                policy = cls(
+                    [data[f"kernel_{i}"] for i in range(n)],
+                    [data[f"bias_{i}"] for i in range(n)],
+                    data["obs_center"],
+                    data["obs_scale"],
+                    **extra,
+                )
                 policy.spec = spec
                 return policy
         except ValueError as err:
@@ -220,10 +270,14 @@ class NumpyPolicy:
                 raise
             raise ValueError(f"policy {path}: {err}") from None
         except KeyError as err:
-            raise ValueError(f"policy {path} lacks the array {err.args[0]}; export it again with `jaxheat export`") from None
+            raise ValueError(
+                f"policy {path} lacks the array {err.args[0]}; export it again with `jaxheat export`"
+            ) from None
         except (OSError, EOFError, zipfile.BadZipFile) as err:
-            raise ValueError(f"cannot read policy {path}: {getattr(err, 'strerror', None) or err} "
-                             f"(expected the .npz of `jaxheat export`)") from None
+            raise ValueError(
+                f"cannot read policy {path}: {getattr(err, 'strerror', None) or err} "
+                f"(expected the .npz of `jaxheat export`)"
+            ) from None
 
     spec: dict | None = None  # format 3: the export's spec (policy_spec); None for older files
     allow_outside_domain: bool = False
@@ -239,8 +293,11 @@ class NumpyPolicy:
     def check_tank(self, tank) -> None:
         """``ValueError`` with the reason and the fix when ``tank`` is outside the domain (a
         warning instead with ``allow_outside_domain``); each distinct tank is checked once."""
-        key = tuple(sorted((k, np.asarray(v, np.float64).tobytes()) for k, v in dict(tank).items())) \
-            if isinstance(tank, dict) else id(tank)
+        key = (
+            tuple(sorted((k, np.asarray(v, np.float64).tobytes()) for k, v in dict(tank).items()))
+            if isinstance(tank, dict)
+            else id(tank)
+        )
         if self._checked_tanks is None:
             self._checked_tanks = {}
         if key in self._checked_tanks:
@@ -266,8 +323,10 @@ class NumpyPolicy:
         obs = np.asarray(obs, np.float32)
         width = self.feature_set.sensor_width(self.forecast_steps)
         if obs.shape[-1:] != (width,):
-            raise ValueError(f"an observation is {self.feature_set.describe(self.forecast_steps)} (last axis {width}), "
-                             f"got shape {obs.shape}")
+            raise ValueError(
+                f"an observation is {self.feature_set.describe(self.forecast_steps)} (last axis {width}), "
+                f"got shape {obs.shape}"
+            )
         if not np.all(np.isfinite(obs)):
             raise ValueError(f"observations must be finite (a sensor fault?), got {obs[~np.isfinite(obs).all(-1)][:3]}")
         if self.feature_set.episode_tank:
@@ -276,9 +335,16 @@ class NumpyPolicy:
             obs = tank_observation(obs, constants)
         elif tank is not None:
             raise ValueError(f"this policy was trained on one tank (features {self.features!r}); it takes no tank=")
-        x = policy_inputs(obs, features=self.features, obs_center=self.obs_center, obs_scale=self.obs_scale,
-                          loss_factor=self.loss_factor, heat_rise_c=self.heat_rise_c,
-                          forecast_steps=self.forecast_steps, costs=self.costs)
+        x = policy_inputs(
+            obs,
+            features=self.features,
+            obs_center=self.obs_center,
+            obs_scale=self.obs_scale,
+            loss_factor=self.loss_factor,
+            heat_rise_c=self.heat_rise_c,
+            forecast_steps=self.forecast_steps,
+            costs=self.costs,
+        )
         for kernel, bias in zip(self.kernels[:-1], self.biases[:-1]):
             x = np.tanh(x @ kernel + bias)
         return x @ self.kernels[-1] + self.biases[-1]
@@ -292,19 +358,35 @@ class NumpyPolicy:
         every half hour of the week before), ``age_s`` since the tank last disinfected."""
         spec = self._history_spec()
         f32 = np.float32
-        self._history = {"t": 0, "binned_l": np.tile(np.asarray(spec["prior_l"], f32), 7), "bin_l": f32(0.0),
-                         "hot_s": f32(0.0), "age_s": f32(age_s)}
+        self._history = {
+            "t": 0,
+            "binned_l": np.tile(np.asarray(spec["prior_l"], f32), 7),
+            "bin_l": f32(0.0),
+            "hot_s": f32(0.0),
+            "age_s": f32(age_s),
+        }
 
     def _history_spec(self) -> dict:
         spec = (self.spec or {}).get("history")
         if spec is None:
-            raise ValueError(f"step() keeps the history of a policy on the past draws (features 'daily-history', 'clock' "
-                             f"or 'home': jaxheat train --scenario weeks or home); this one (features {self.features!r}) reads "
-                             f"{self.feature_set.describe(self.forecast_steps)}: call act(obs)")
+            raise ValueError(
+                f"step() keeps the history of a policy on the past draws (features 'daily-history', 'clock' "
+                f"or 'home': jaxheat train --scenario weeks or home); this one (features {self.features!r}) reads "
+                f"{self.feature_set.describe(self.forecast_steps)}: call act(obs)"
+            )
         return spec
 
-    def step(self, temp_c: float, litres_since_last: float = 0.0, *, ambient_c: float | None = None,
-             t_min_c: float | None = None, price_ahead=None, carbon_ahead=None, tank=None) -> int:
+    def step(
+        self,
+        temp_c: float,
+        litres_since_last: float = 0.0,
+        *,
+        ambient_c: float | None = None,
+        t_min_c: float | None = None,
+        price_ahead=None,
+        carbon_ahead=None,
+        tank=None,
+    ) -> int:
         """The relay (0 or 1) for now, after the last step drew ``litres_since_last`` litres
         and left the tank at ``temp_c`` (the sensor). Updates the history first: the litres
         join the half hour under way, a half hour that ended goes into the week's record,
@@ -337,8 +419,9 @@ class NumpyPolicy:
             h["age_s"] = f32(0.0) if h["hot_s"] >= f32(spec["legionella_hold_s"]) else f32(h["age_s"] + dt)
         elif litres_since_last:
             raise ValueError("the first step after reset_history() has no litres since the last one; give 0")
-        obs = self.history_observation(temp, spec["t_min_c"] if t_min_c is None else t_min_c,
-                                       spec["ambient_c"] if ambient_c is None else ambient_c)
+        obs = self.history_observation(
+            temp, spec["t_min_c"] if t_min_c is None else t_min_c, spec["ambient_c"] if ambient_c is None else ambient_c
+        )
         h["t"] += 1
         if signals is not None:
             obs = np.concatenate([obs, signals])
@@ -349,19 +432,23 @@ class NumpyPolicy:
         k = int(self.forecast_steps)
         if self.feature_set.forecast_field != "forecast_steps":
             if price_ahead is not None or carbon_ahead is not None:
-                raise ValueError(f"this policy (features {self.features!r}) reads no prices; call step() without "
-                                 f"price_ahead")
+                raise ValueError(
+                    f"this policy (features {self.features!r}) reads no prices; call step() without price_ahead"
+                )
             return None
         if price_ahead is None:
-            raise ValueError(f"this policy (features {self.features!r}) reads the prices of the next {k} steps: "
-                             f"give step(..., price_ahead=[{k} prices per kWh])")
+            raise ValueError(
+                f"this policy (features {self.features!r}) reads the prices of the next {k} steps: "
+                f"give step(..., price_ahead=[{k} prices per kWh])"
+            )
         out = []
-        for name, values in (("price_ahead", price_ahead), ("carbon_ahead", np.zeros(k) if carbon_ahead is None
-                                                             else carbon_ahead)):
+        for name, values in (
+            ("price_ahead", price_ahead),
+            ("carbon_ahead", np.zeros(k) if carbon_ahead is None else carbon_ahead),
+        ):
             values = np.asarray(values, np.float32)
             if values.shape != (k,) or not np.all(np.isfinite(values)):
-                raise ValueError(f"{name} must be {k} finite values (one per step from now), got shape "
-                                 f"{values.shape}")
+                raise ValueError(f"{name} must be {k} finite values (one per step from now), got shape {values.shape}")
             out.append(values)
         return np.concatenate(out)
 
@@ -376,17 +463,30 @@ class NumpyPolicy:
         week = f32(2.0 * np.pi / (7 * 86400.0)) * np.mod(elapsed, week_s)
         now = t // bin_steps
         past = h["binned_l"][(now - spec["past_bins"] + np.arange(spec["past_bins"])) % week_bins]
-        week_ago = h["binned_l"][(now - week_bins + np.arange(self.feature_set.week_ago_bins(self.forecast_steps)))
-                                 % week_bins]
-        head = [temp_c, t_min_c, ambient_c, 0.0, np.sin(phase), np.cos(phase), h["age_s"] / day_s, np.sin(week),
-                np.cos(week), h["bin_l"]]
+        week_ago = h["binned_l"][
+            (now - week_bins + np.arange(self.feature_set.week_ago_bins(self.forecast_steps))) % week_bins
+        ]
+        head = [
+            temp_c,
+            t_min_c,
+            ambient_c,
+            0.0,
+            np.sin(phase),
+            np.cos(phase),
+            h["age_s"] / day_s,
+            np.sin(week),
+            np.cos(week),
+            h["bin_l"],
+        ]
         return np.concatenate([np.asarray(head, f32), past, week_ago]).astype(f32)
 
     def _tank(self, tank) -> tuple:
         if tank is None:
-            raise ValueError(f"this policy serves any tank (features {self.features!r}): give the tank, act(obs, "
-                             f"tank=params), with params a dict of HeaterParams fields such as the 'params' of "
-                             f"`jaxheat identify`")
+            raise ValueError(
+                f"this policy serves any tank (features {self.features!r}): give the tank, act(obs, "
+                f"tank=params), with params a dict of HeaterParams fields such as the 'params' of "
+                f"`jaxheat identify`"
+            )
         try:
             constants = self.feature_set.episode_constants(tank)
         except KeyError as err:
@@ -394,12 +494,21 @@ class NumpyPolicy:
         except (TypeError, AttributeError, ZeroDivisionError) as err:
             raise ValueError(f"tank must map HeaterParams fields to numbers ({err})") from None
         values = dict(zip(self.feature_set.constant_names, (np.asarray(c, np.float64) for c in constants)))
-        bad = [name for name, ok in (("heat_rise_c", lambda v: v > 0), ("step_cost_c", lambda v: v >= 0),
-                                     ("loss_factor", lambda v: (v >= 0) & (v < 1)), ("mass_kg", lambda v: v > 0))
-               if name in values and not np.all(np.isfinite(values[name]) & ok(values[name]))]
+        bad = [
+            name
+            for name, ok in (
+                ("heat_rise_c", lambda v: v > 0),
+                ("step_cost_c", lambda v: v >= 0),
+                ("loss_factor", lambda v: (v >= 0) & (v < 1)),
+                ("mass_kg", lambda v: v > 0),
+            )
+            if name in values and not np.all(np.isfinite(values[name]) & ok(values[name]))
+        ]
         if bad:
-            raise ValueError(f"tank gives {values}: needs a loss_factor in [0, 1), heat_rise_c > 0, step_cost_c >= 0 "
-                             f"and mass_kg > 0 (of what it gives: {', '.join(bad)})")
+            raise ValueError(
+                f"tank gives {values}: needs a loss_factor in [0, 1), heat_rise_c > 0, step_cost_c >= 0 "
+                f"and mass_kg > 0 (of what it gives: {', '.join(bad)})"
+            )
         return constants
 
     def act(self, obs, tank=None) -> np.ndarray | int:
@@ -425,8 +534,9 @@ def _finite(name: str, value, ndim: int, shape: tuple | None = None) -> np.ndarr
     except (TypeError, ValueError):
         raise ValueError(f"{name} must be numbers, got {type(value).__name__}") from None
     if arr.ndim != ndim or (shape is not None and arr.shape != shape):
-        raise ValueError(f"{name} must have {'shape ' + str(shape) if shape else str(ndim) + ' dimensions'}, "
-                         f"got shape {arr.shape}")
+        raise ValueError(
+            f"{name} must have {'shape ' + str(shape) if shape else str(ndim) + ' dimensions'}, got shape {arr.shape}"
+        )
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite, got non-finite values")
     return arr

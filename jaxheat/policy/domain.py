@@ -29,13 +29,29 @@ TANK_TOLERANCE = 0.02  # share of loss_factor and heat_rise_c (and of a range's 
 AMBIENT_TOLERANCE_C = 2.0
 # Fields that set what the task rewards and how a step is timed: a policy trained on one
 # value of any of them is not trained for another (the tank's own fields are checked apart).
-TASK_DEFINING_FIELDS = ("dt_s", "alpha_per_j", "beta_per_c", "w_energy", "w_cost", "w_carbon", "mains_c", "t_min_c",
-                        "w_comfort", "w_cold_l", "legionella_c", "legionella_hold_s", "legionella_period_s",
-                        "w_legionella", "max_temp_c")
+TASK_DEFINING_FIELDS = (
+    "dt_s",
+    "alpha_per_j",
+    "beta_per_c",
+    "w_energy",
+    "w_cost",
+    "w_carbon",
+    "mains_c",
+    "t_min_c",
+    "w_comfort",
+    "w_cold_l",
+    "legionella_c",
+    "legionella_hold_s",
+    "legionella_period_s",
+    "w_legionella",
+    "max_temp_c",
+)
 RANGE_FIELDS = ("mass_kg", "loss_w_per_k", "power_on_w", "ambient_c", "eta")
-FIX = ("train a policy for it (`jaxheat train --tanks wide` serves any tank, `jaxheat train --param-file "
-       "tank.json` this one, `--scenario S` another reward), or pass --allow-outside-domain "
-       "(allow_outside_domain=True) to run it anyway")
+FIX = (
+    "train a policy for it (`jaxheat train --tanks wide` serves any tank, `jaxheat train --param-file "
+    "tank.json` this one, `--scenario S` another reward), or pass --allow-outside-domain "
+    "(allow_outside_domain=True) to run it anyway"
+)
 
 
 def _get(fields, name: str):
@@ -46,9 +62,11 @@ def _get(fields, name: str):
 def _constants(fields) -> dict[str, np.ndarray]:
     heat_capacity = _get(fields, "mass_kg") * _get(fields, "cp_j_per_kg_k")
     loss_w_per_k = _get(fields, "h_w_per_m2_k") * _get(fields, "area_m2")
-    return {"loss_factor": loss_w_per_k * _get(fields, "dt_s") / heat_capacity,
-            "heat_rise_c": _get(fields, "eta") * _get(fields, "power_on_w") * _get(fields, "dt_s") / heat_capacity,
-            "loss_w_per_k": loss_w_per_k}
+    return {
+        "loss_factor": loss_w_per_k * _get(fields, "dt_s") / heat_capacity,
+        "heat_rise_c": _get(fields, "eta") * _get(fields, "power_on_w") * _get(fields, "dt_s") / heat_capacity,
+        "loss_w_per_k": loss_w_per_k,
+    }
 
 
 def _where(bad: np.ndarray, what: str) -> str:
@@ -74,13 +92,19 @@ def outside_domain(domain: dict | None, fields) -> str | None:
         bad = ~np.isclose(value, float(trained[name]), rtol=1e-6, atol=0.0)
         if np.any(bad):
             shown = float(np.ravel(value)[np.argmax(np.ravel(bad))])
-            return _where(bad, f"it was trained for {trained_for} with {name} = {float(trained[name]):g}, "
-                               f"here {name} = {shown:g}")
+            return _where(
+                bad, f"it was trained for {trained_for} with {name} = {float(trained[name]):g}, here {name} = {shown:g}"
+            )
     here = _constants(fields)
     tank_range = domain.get("tank_range")
     if tank_range:
-        values = {**here, "mass_kg": _get(fields, "mass_kg"), "power_on_w": _get(fields, "power_on_w"),
-                  "ambient_c": _get(fields, "ambient_c"), "eta": _get(fields, "eta")}
+        values = {
+            **here,
+            "mass_kg": _get(fields, "mass_kg"),
+            "power_on_w": _get(fields, "power_on_w"),
+            "ambient_c": _get(fields, "ambient_c"),
+            "eta": _get(fields, "eta"),
+        }
         for name in RANGE_FIELDS:
             if name not in tank_range:
                 continue
@@ -90,7 +114,9 @@ def outside_domain(domain: dict | None, fields) -> str | None:
             bad = (values[name] < low) | (values[name] > high)
             if np.any(bad):
                 shown = float(np.ravel(values[name])[np.argmax(np.ravel(bad))])
-                return _where(bad, f"it was trained on tanks with {name} in [{lo:g}, {hi:g}], here {name} = {shown:.4g}")
+                return _where(
+                    bad, f"it was trained on tanks with {name} in [{lo:g}, {hi:g}], here {name} = {shown:.4g}"
+                )
         return None
     if "tank_range" not in domain:  # an export from before the tank range was recorded: no tank check
         return None
@@ -100,11 +126,17 @@ def outside_domain(domain: dict | None, fields) -> str | None:
         bad = np.abs(here[name] - want) > TANK_TOLERANCE * abs(want)
         if np.any(bad):
             shown = float(np.ravel(here[name])[np.argmax(np.ravel(bad))])
-            return _where(bad, f"it was trained on one tank with {name} = {want:.4g}, here {name} = {shown:.4g} "
-                               f"(more than {TANK_TOLERANCE:.0%} off)")
+            return _where(
+                bad,
+                f"it was trained on one tank with {name} = {want:.4g}, here {name} = {shown:.4g} "
+                f"(more than {TANK_TOLERANCE:.0%} off)",
+            )
     bad = np.abs(_get(fields, "ambient_c") - float(trained["ambient_c"])) > AMBIENT_TOLERANCE_C
     if "ambient_c" in trained and np.any(bad):
         shown = float(np.ravel(_get(fields, "ambient_c"))[np.argmax(np.ravel(bad))])
-        return _where(bad, f"it was trained at ambient_c = {float(trained['ambient_c']):g}, here {shown:g} "
-                           f"(more than {AMBIENT_TOLERANCE_C:g} degC off)")
+        return _where(
+            bad,
+            f"it was trained at ambient_c = {float(trained['ambient_c']):g}, here {shown:g} "
+            f"(more than {AMBIENT_TOLERANCE_C:g} degC off)",
+        )
     return None

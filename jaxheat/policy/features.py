@@ -70,6 +70,7 @@ DEFAULT_COSTS = (0.0, 0.0, 0.0, 1.0)
 # The arithmetic of the inputs (NumPy or JAX through ``xp``).
 # ----------------------------------------------------------------------------------
 
+
 def daily_constants(params) -> tuple:
     """``(mass_kg, mains_c, draw_bin_steps, 0)`` of params: what :func:`draw_shortfall` needs
     besides the observation and the heat rise (a "daily" policy keeps them as its ``costs``)."""
@@ -98,8 +99,9 @@ def draw_shortfall(temp_c, t_min_c, bins_l, mass_kg, mains_c, heat_rise_c, bin_s
 
 def daily_inputs(obs, heat_rise_c: float, constants: Sequence[float], xp=np):
     """The "daily" network inputs of ``[T, t_min, Ta, steps left, sin, cos, age days, litres per bin...]``."""
-    short = draw_shortfall(obs[..., 0], obs[..., 1], obs[..., 7:], constants[0], constants[1], heat_rise_c,
-                           constants[2], xp)
+    short = draw_shortfall(
+        obs[..., 0], obs[..., 1], obs[..., 7:], constants[0], constants[1], heat_rise_c, constants[2], xp
+    )
     head = day_head(obs, xp) + shortfall_inputs(short, xp)
     return xp.concatenate([xp.stack(head, axis=-1), obs[..., 7:] / 30.0], axis=-1).astype(xp.float32)
 
@@ -109,8 +111,14 @@ def day_head(obs, xp=np) -> list:
     cos, age days, ...]``: ``(T - 50)/10``, the margin ``clip((T - t_min)/3, -3, 3)``,
     ``(Ta - 20)/10``, the clock and ``min(age/7 days, 2)``."""
     temp = obs[..., 0]
-    return [(temp - 50.0) / 10.0, xp.clip((temp - obs[..., 1]) / 3.0, -3.0, 3.0), (obs[..., 2] - 20.0) / 10.0,
-            obs[..., 4], obs[..., 5], xp.minimum(obs[..., 6] / 7.0, 2.0)]
+    return [
+        (temp - 50.0) / 10.0,
+        xp.clip((temp - obs[..., 1]) / 3.0, -3.0, 3.0),
+        (obs[..., 2] - 20.0) / 10.0,
+        obs[..., 4],
+        obs[..., 5],
+        xp.minimum(obs[..., 6] / 7.0, 2.0),
+    ]
 
 
 def shortfall_inputs(short, xp=np) -> list:
@@ -185,7 +193,7 @@ def tariff_inputs(obs, forecast_steps: int, loss_factor: float, heat_rise_c: flo
     """The four "tariff" inputs (see the module docstring) for ``[..., 4 + 2k]`` observations."""
     k = int(forecast_steps)
     energy, w_price, w_carbon, beta = (float(c) for c in costs)
-    base, price, carbon = obs[..., :4], obs[..., 4:4 + k], obs[..., 4 + k:4 + 2 * k]
+    base, price, carbon = obs[..., :4], obs[..., 4 : 4 + k], obs[..., 4 + k : 4 + 2 * k]
     steps_left = base[..., 3:4]
     j = xp.arange(k, dtype=xp.float32)
     valid = j < steps_left
@@ -200,8 +208,12 @@ def tariff_inputs(obs, forecast_steps: int, loss_factor: float, heat_rise_c: flo
     spread = xp.sqrt(xp.sum(xp.where(valid, (cost - mean[..., None]) ** 2, 0.0), axis=-1) / count)
     z = (now[..., 0] - mean) / (spread + 1e-6 * (xp.abs(mean) + 1e-6))
     worth = 1.0 - now[..., 0] / xp.maximum(beta * heat_now, 1e-9)
-    return [xp.clip(shortfall, -10.0, 10.0) / 2.0, xp.sum(cheaper, axis=-1) / count,
-            xp.clip(z, -5.0, 5.0) / 2.0, xp.clip(worth, -5.0, 1.0)]
+    return [
+        xp.clip(shortfall, -10.0, 10.0) / 2.0,
+        xp.sum(cheaper, axis=-1) / count,
+        xp.clip(z, -5.0, 5.0) / 2.0,
+        xp.clip(worth, -5.0, 1.0),
+    ]
 
 
 def physics_inputs(obs, loss_factor, heat_rise_c, steps_scale: float, xp=np, clip_n: bool = False) -> list:
@@ -218,6 +230,7 @@ def physics_inputs(obs, loss_factor, heat_rise_c, steps_scale: float, xp=np, cli
 # Feature sets: registered parts. A policy records its set's name and its constants
 # (obs_center, obs_scale, loss_factor, heat_rise_c, forecast_steps, costs).
 # ----------------------------------------------------------------------------------
+
 
 class FeatureSet:
     """What a policy's network reads, and how it is computed from the observation.
@@ -285,8 +298,12 @@ class FeatureSet:
 
     def observation_params(self, params, forecast_steps: int):
         """``params`` with the static observation fields this policy was trained with."""
-        want = {"forecast_steps": 0, "draw_forecast_bins": 0, "draw_information": self.draw_information or "oracle",
-                **self.fixed_observation}
+        want = {
+            "forecast_steps": 0,
+            "draw_forecast_bins": 0,
+            "draw_information": self.draw_information or "oracle",
+            **self.fixed_observation,
+        }
         if self.forecast_field is not None:
             want[self.forecast_field] = int(forecast_steps)
         if all(getattr(params, name) == value for name, value in want.items()):
@@ -309,8 +326,9 @@ class FeatureSet:
     @classmethod
     def with_normalised(cls, obs, extra: list, obs_center, obs_scale, xp):
         """``[normalised observation, extra inputs]`` as one float32 array."""
-        return xp.concatenate([cls.normalised(obs, obs_center, obs_scale, xp), xp.stack(extra, axis=-1).astype(xp.float32)],
-                              axis=-1)
+        return xp.concatenate(
+            [cls.normalised(obs, obs_center, obs_scale, xp), xp.stack(extra, axis=-1).astype(xp.float32)], axis=-1
+        )
 
 
 class RawFeatures(FeatureSet):
@@ -353,8 +371,12 @@ class TankFeatures(FeatureSet):
         # worth = log(q / cost): an on-step j steps before the deadline pays while j < worth / -log(g)
         worth = xp.log(heat_rise_c / xp.maximum(step_cost_c, 1e-9))
         paying_steps = worth / xp.maximum(-xp.log1p(-loss_factor), 1e-9)
-        extra += [xp.log10(xp.maximum(loss_factor, 1e-6)) + 2.0, xp.log(heat_rise_c), worth - 2.0,
-                  xp.clip((obs[..., 3] - paying_steps) / 10.0, -10.0, 10.0)]
+        extra += [
+            xp.log10(xp.maximum(loss_factor, 1e-6)) + 2.0,
+            xp.log(heat_rise_c),
+            worth - 2.0,
+            xp.clip((obs[..., 3] - paying_steps) / 10.0, -10.0, 10.0),
+        ]
         return self.with_normalised(obs, extra, obs_center, obs_scale, xp)
 
 
@@ -409,10 +431,13 @@ class DailyFeatures(FeatureSet):
 
     def constants(self, params):
         if params.draw_forecast_bins < 1 or not params.continuing:
-            raise ValueError("features 'daily' need a continuing day with a draw forecast: HeaterParams.continuing "
-                             "and draw_forecast_bins >= 1 (jaxheat.scenarios.daily.scenario_params)")
-        return dict(forecast_steps=int(params.draw_forecast_bins),
-                    costs=tuple(float(c) for c in daily_constants(params)))
+            raise ValueError(
+                "features 'daily' need a continuing day with a draw forecast: HeaterParams.continuing "
+                "and draw_forecast_bins >= 1 (jaxheat.scenarios.daily.scenario_params)"
+            )
+        return dict(
+            forecast_steps=int(params.draw_forecast_bins), costs=tuple(float(c) for c in daily_constants(params))
+        )
 
     def inputs(self, obs, *, heat_rise_c, costs, xp, **_):
         return daily_inputs(obs, heat_rise_c, costs, xp)
@@ -425,8 +450,10 @@ class ForecastFeatures(DailyFeatures):
     draw_information = "forecast"
 
     def describe(self, forecast_steps=0):
-        return (f"[T, t_min, Ta, steps left, sin, cos, age days, {int(forecast_steps)} half hours of litres forecast "
-                f"from the history]")
+        return (
+            f"[T, t_min, Ta, steps left, sin, cos, age days, {int(forecast_steps)} half hours of litres forecast "
+            f"from the history]"
+        )
 
 
 HISTORY_PAST_BINS = 48  # the history observation's last 24 h (jaxheat.episode.env.HISTORY_DAY_BINS; no JAX here)
@@ -444,14 +471,15 @@ def history_inputs(obs, heat_rise_c: float, constants: Sequence[float], xp=np, c
     if clock_only:
         return xp.stack(head, axis=-1).astype(xp.float32)
     under_way = obs[..., 9]
-    past = obs[..., 10:10 + HISTORY_PAST_BINS]
-    week_ago = obs[..., 10 + HISTORY_PAST_BINS:]
+    past = obs[..., 10 : 10 + HISTORY_PAST_BINS]
+    week_ago = obs[..., 10 + HISTORY_PAST_BINS :]
     bins = week_ago.shape[-1]
     mass, mains, bin_steps = constants[0], constants[1], constants[2]
     for guess in (past[..., :bins], week_ago):
         rest = xp.maximum(guess[..., :1] - under_way[..., None], 0.0)
-        short = draw_shortfall(temp, t_min, xp.concatenate([rest, guess[..., 1:]], axis=-1), mass, mains, heat_rise_c,
-                               bin_steps, xp)
+        short = draw_shortfall(
+            temp, t_min, xp.concatenate([rest, guess[..., 1:]], axis=-1), mass, mains, heat_rise_c, bin_steps, xp
+        )
         head += shortfall_inputs(short, xp)
     head.append(under_way / 30.0)
     return xp.concatenate([xp.stack(head, axis=-1), past / 30.0, week_ago / 30.0], axis=-1).astype(xp.float32)
@@ -459,8 +487,10 @@ def history_inputs(obs, heat_rise_c: float, constants: Sequence[float], xp=np, c
 
 class HistoryFeatures(DailyFeatures):
     name = "daily-history"
-    help = ("the clock, the week's clock and the past draws (the last 24 h and a week ago in half hours), with the "
-            "just-in-time shortfall of yesterday's and last week's draws: no oracle (draw_information history)")
+    help = (
+        "the clock, the week's clock and the past draws (the last 24 h and a week ago in half hours), with the "
+        "just-in-time shortfall of yesterday's and last week's draws: no oracle (draw_information history)"
+    )
     information = "history"  # of the draws: the past only
     draw_information = "history"
     clock_only = False
@@ -472,8 +502,10 @@ class HistoryFeatures(DailyFeatures):
         return 10 + HISTORY_PAST_BINS + int(forecast_steps)
 
     def describe(self, forecast_steps=0):
-        return (f"[T, t_min, Ta, steps left, sin, cos, age days, sin, cos (day of the week), litres this half hour, "
-                f"{HISTORY_PAST_BINS} past half hours, {int(forecast_steps)} half hours a week ago]")
+        return (
+            f"[T, t_min, Ta, steps left, sin, cos, age days, sin, cos (day of the week), litres this half hour, "
+            f"{HISTORY_PAST_BINS} past half hours, {int(forecast_steps)} half hours a week ago]"
+        )
 
     def inputs(self, obs, *, heat_rise_c, costs, xp, **_):
         return history_inputs(obs, heat_rise_c, costs, xp, clock_only=self.clock_only)
@@ -511,15 +543,17 @@ def price_inputs(price, xp=np) -> list:
     z = xp.clip((now - xp.mean(price, axis=-1)) / spread, -5.0, 5.0) / 2.0
     cheaper = xp.mean((price[..., 1:] < now[..., None]).astype(xp.float32), axis=-1)
     part = price.shape[-1] // HOME_PRICE_PARTS
-    parts = xp.mean(price[..., :part * HOME_PRICE_PARTS].reshape(price.shape[:-1] + (HOME_PRICE_PARTS, part)), axis=-1)
+    parts = xp.mean(price[..., : part * HOME_PRICE_PARTS].reshape(price.shape[:-1] + (HOME_PRICE_PARTS, part)), axis=-1)
     ahead = xp.clip((parts - now[..., None]) / spread[..., None], -5.0, 5.0) / 2.0
     return [xp.stack([z, cheaper, (now - 0.25) / 0.1], axis=-1), ahead]
 
 
 class HomeFeatures(FeatureSet):
     name = "home"
-    help = ("the history inputs (no oracle), a day-ahead price forecast and the episode's identified tank constants "
-            "(loss factor, heat rise, volume): one policy for any home tank, tariff and household")
+    help = (
+        "the history inputs (no oracle), a day-ahead price forecast and the episode's identified tank constants "
+        "(loss factor, heat rise, volume): one policy for any home tank, tariff and household"
+    )
     information = "forecast"  # the prices are published a day ahead; of the draws, the past only
     draw_information = "history"
     information_variants = {"history": "home"}
@@ -551,26 +585,35 @@ class HomeFeatures(FeatureSet):
 
     def describe(self, forecast_steps=0):
         k = int(forecast_steps)
-        return (f"[T, t_min, Ta, steps left, sin, cos, age days, sin, cos (day of the week), litres this half hour, "
-                f"{HISTORY_PAST_BINS} past half hours, {HOME_DRAW_BINS} half hours a week ago, price[t:t+{k}], "
-                f"carbon[t:t+{k}]]")
+        return (
+            f"[T, t_min, Ta, steps left, sin, cos, age days, sin, cos (day of the week), litres this half hour, "
+            f"{HISTORY_PAST_BINS} past half hours, {HOME_DRAW_BINS} half hours a week ago, price[t:t+{k}], "
+            f"carbon[t:t+{k}]]"
+        )
 
     def constants(self, params):
         k = int(params.forecast_steps)
-        if (not params.continuing or params.draw_information != "history"
-                or params.draw_forecast_bins != HOME_DRAW_BINS or k < HOME_PRICE_PARTS):
-            raise ValueError(f"features 'home' need a continuing day under draw_information 'history' with "
-                             f"draw_forecast_bins = {HOME_DRAW_BINS} and a price forecast of forecast_steps >= "
-                             f"{HOME_PRICE_PARTS} (jaxheat.scenarios.home.scenario_params)")
+        if (
+            not params.continuing
+            or params.draw_information != "history"
+            or params.draw_forecast_bins != HOME_DRAW_BINS
+            or k < HOME_PRICE_PARTS
+        ):
+            raise ValueError(
+                f"features 'home' need a continuing day under draw_information 'history' with "
+                f"draw_forecast_bins = {HOME_DRAW_BINS} and a price forecast of forecast_steps >= "
+                f"{HOME_PRICE_PARTS} (jaxheat.scenarios.home.scenario_params)"
+            )
         return dict(forecast_steps=k, costs=tuple(float(c) for c in daily_constants(params)))
 
     def inputs(self, obs, *, costs, forecast_steps, xp, **_):
         width, k = self.history_width(), int(forecast_steps)
         loss_factor, heat_rise_c, mass_kg = obs[..., -3], obs[..., -2], obs[..., -1]
         history = history_inputs(obs[..., :width], heat_rise_c, (mass_kg, costs[1], costs[2]), xp)
-        scale, ahead = price_inputs(obs[..., width:width + k], xp)
-        tank = xp.stack([xp.log10(xp.maximum(loss_factor, 1e-6)) + 3.5, xp.log(heat_rise_c) + 0.5,
-                         mass_kg / 150.0 - 1.0], axis=-1)
+        scale, ahead = price_inputs(obs[..., width : width + k], xp)
+        tank = xp.stack(
+            [xp.log10(xp.maximum(loss_factor, 1e-6)) + 3.5, xp.log(heat_rise_c) + 0.5, mass_kg / 150.0 - 1.0], axis=-1
+        )
         return xp.concatenate([history, scale, ahead, tank], axis=-1).astype(xp.float32)
 
 
@@ -585,8 +628,17 @@ def register_feature_set(features: FeatureSet) -> FeatureSet:
     return features
 
 
-for _set in (RawFeatures(), PhysicsFeatures(), TankFeatures(), TariffFeatures(), DailyFeatures(), ForecastFeatures(),
-             HistoryFeatures(), ClockFeatures(), HomeFeatures()):
+for _set in (
+    RawFeatures(),
+    PhysicsFeatures(),
+    TankFeatures(),
+    TariffFeatures(),
+    DailyFeatures(),
+    ForecastFeatures(),
+    HistoryFeatures(),
+    ClockFeatures(),
+    HomeFeatures(),
+):
     register_feature_set(_set)
 
 
@@ -616,8 +668,10 @@ def features_for_information(features: str, information: str) -> str:
     variant = found.information_variants.get(information)
     if variant is None:
         modes = sorted(set(found.information_variants) | {found.draw_information} - {None})
-        raise ValueError(f"features {found.name!r} read no draws under information {information!r}"
-                         + (f"; they serve {', '.join(modes)}" if modes else " (they read no draws at all)"))
+        raise ValueError(
+            f"features {found.name!r} read no draws under information {information!r}"
+            + (f"; they serve {', '.join(modes)}" if modes else " (they read no draws at all)")
+        )
     return variant
 
 
@@ -631,9 +685,18 @@ def observation_width(features: str, forecast_steps: int = 0) -> int:
     return feature_set(features).observation_width(forecast_steps)
 
 
-def policy_inputs(obs, *, features: str, obs_center: Sequence[float], obs_scale: Sequence[float],
-                  loss_factor: float, heat_rise_c: float, xp=np, forecast_steps: int = 0,
-                  costs: Sequence[float] = DEFAULT_COSTS):
+def policy_inputs(
+    obs,
+    *,
+    features: str,
+    obs_center: Sequence[float],
+    obs_scale: Sequence[float],
+    loss_factor: float,
+    heat_rise_c: float,
+    xp=np,
+    forecast_steps: int = 0,
+    costs: Sequence[float] = DEFAULT_COSTS,
+):
     """Network input ``[..., num_inputs(features)]`` for ``[..., observation_width(features)]``.
 
     ``xp`` is ``numpy`` or ``jax.numpy``. For "tariff", ``forecast_steps`` and ``costs``
@@ -643,5 +706,13 @@ def policy_inputs(obs, *, features: str, obs_center: Sequence[float], obs_scale:
     arguments are unused.
     """
     obs = xp.asarray(obs, xp.float32)
-    return feature_set(features).inputs(obs, obs_center=obs_center, obs_scale=obs_scale, loss_factor=loss_factor,
-                                        heat_rise_c=heat_rise_c, forecast_steps=forecast_steps, costs=costs, xp=xp)
+    return feature_set(features).inputs(
+        obs,
+        obs_center=obs_center,
+        obs_scale=obs_scale,
+        loss_factor=loss_factor,
+        heat_rise_c=heat_rise_c,
+        forecast_steps=forecast_steps,
+        costs=costs,
+        xp=xp,
+    )

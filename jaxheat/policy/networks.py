@@ -51,9 +51,17 @@ class ActorCritic(nn.Module):
     num_actions: int = 2  # the plant's action space (jaxheat.plants.base.PlantModel.num_actions)
 
     def normalize(self, obs):
-        return policy_inputs(obs, features=self.features, obs_center=self.obs_center, obs_scale=self.obs_scale,
-                             loss_factor=self.loss_factor, heat_rise_c=self.heat_rise_c, xp=jnp,
-                             forecast_steps=self.forecast_steps, costs=self.costs)
+        return policy_inputs(
+            obs,
+            features=self.features,
+            obs_center=self.obs_center,
+            obs_scale=self.obs_scale,
+            loss_factor=self.loss_factor,
+            heat_rise_c=self.heat_rise_c,
+            xp=jnp,
+            forecast_steps=self.forecast_steps,
+            costs=self.costs,
+        )
 
     def setup(self):
         self.actor = MLP(self.hidden, self.num_actions, out_scale=0.01)
@@ -75,8 +83,17 @@ class ActorCritic(nn.Module):
 
 
 # The module fields that define a trained network's function (stored with a policy).
-NETWORK_FIELDS = ("hidden", "obs_center", "obs_scale", "features", "loss_factor", "heat_rise_c", "forecast_steps",
-                  "costs", "num_actions")
+NETWORK_FIELDS = (
+    "hidden",
+    "obs_center",
+    "obs_scale",
+    "features",
+    "loss_factor",
+    "heat_rise_c",
+    "forecast_steps",
+    "costs",
+    "num_actions",
+)
 
 
 def network_observation(features: str, params: HeaterParams, obs):
@@ -97,12 +114,18 @@ def make_network(config, params: HeaterParams = _DEFAULT_PARAMS) -> ActorCritic:
     """The ActorCritic of a PPOConfig for a tank (whose constants a ``training_tank`` feature
     set uses; an ``episode_tank`` set reads each episode's own, so any params serve, batched or not)."""
     features = feature_set(config.features)
-    common = dict(hidden=tuple(config.hidden), obs_center=tuple(config.obs_center), obs_scale=tuple(config.obs_scale),
-                  features=features.name, num_actions=plant_for(params).num_actions)
+    common = dict(
+        hidden=tuple(config.hidden),
+        obs_center=tuple(config.obs_center),
+        obs_scale=tuple(config.obs_scale),
+        features=features.name,
+        num_actions=plant_for(params).num_actions,
+    )
     if features.episode_tank:
         return ActorCritic(**common, **features.constants(params))
     loss_factor, heat_rise_c = np.asarray(params.loss_factor), np.asarray(params.heat_rise_c)
     if loss_factor.ndim or heat_rise_c.ndim:
         raise ValueError("PPO trains a policy for one tank: HeaterParams fields must be scalars, not batches")
-    return ActorCritic(**common, loss_factor=float(loss_factor), heat_rise_c=float(heat_rise_c),
-                       **features.constants(params))
+    return ActorCritic(
+        **common, loss_factor=float(loss_factor), heat_rise_c=float(heat_rise_c), **features.constants(params)
+    )

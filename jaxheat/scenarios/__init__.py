@@ -46,8 +46,9 @@ _LOADED: dict[str, Any] = {}
 _entry_points_read = False
 
 
-def register(name: str, scenario, *, summary: str = "", demo: bool = False, gym_id: str | None = None,
-             replace: bool = False) -> None:
+def register(
+    name: str, scenario, *, summary: str = "", demo: bool = False, gym_id: str | None = None, replace: bool = False
+) -> None:
     """Register ``scenario`` (a :class:`Scenario`, or ``"module:attribute"`` for a lazy entry)
     under ``name``; ``demo``: ``make demo`` runs it; ``gym_id``: ``import jaxheat`` registers it
     with Gymnasium under that id. ``ValueError`` if the name is taken (unless ``replace``)."""
@@ -188,34 +189,72 @@ def __getattr__(name: str):  # Scenario and TankSet without loading JAX at impor
     raise AttributeError(f"module 'jaxheat.scenarios' has no attribute {name!r}")
 
 
-register("paper", "jaxheat.scenarios.paper:SCENARIO", demo=True,
-         summary="the paper's tasks: heat the paper's tank from T0 10-30 C to a target of 40-80 C by a deadline of "
-                 "30-90 steps")
-register("tariff", "jaxheat.scenarios.tariff:SCENARIO", demo=True, gym_id="jaxheat/TariffHeater-v0",
-         summary="the home tank overnight (19:00 to 07:00) on real 2018 day-ahead prices, with the prices to 07:00 "
-                 "in the observation; reward in EUR (jaxheat.scenarios.tariff)")
-register("daily", "jaxheat.scenarios.daily:SCENARIO", demo=True, gym_id="jaxheat/DailyHeater-v0",
-         summary="the home tank run all day on hot-water draw days, with the time of day and 6 hours of draws "
-                 "ahead in the observation; comfort below 45 C (jaxheat.scenarios.daily)")
-register("weeks", "jaxheat.scenarios.daily:WEEKS_SCENARIO",
-         summary="the home tank for two weeks of a household in a row, with only the past draws in the observation "
-                 "(the last 24 h and a week ago); tempered draws (jaxheat.scenarios.daily)")
-register("home", "jaxheat.scenarios.home:SCENARIO", demo=True,
-         summary="a home tank per episode (constants as identified), 2018 day-ahead prices 12 h ahead, two weeks of "
-                 "a household with only the past draws in the observation; reward in EUR (jaxheat.scenarios.home)")
-register("daily-stratified", "jaxheat.scenarios.daily:STRATIFIED",
-         summary="the daily scenario on a 12-node stratified home tank (jaxheat.plants.stratified)")
-register("daily-heat-pump", "jaxheat.scenarios.daily:HEAT_PUMP",
-         summary="the daily scenario on a heat pump water heater (jaxheat.plants.heatpump)")
-register("tariff-stratified", "jaxheat.scenarios.tariff:STRATIFIED",
-         summary="the tariff scenario on a 12-node stratified home tank (jaxheat.plants.stratified)")
-register("tariff-heat-pump", "jaxheat.scenarios.tariff:HEAT_PUMP",
-         summary="the tariff scenario on a heat pump water heater (jaxheat.plants.heatpump)")
-register_tank_set("paper", "jaxheat.scenarios.tanks:ONE_TANK",
-                  summary="every episode on the one tank of the params")
-register_tank_set("wide", "jaxheat.scenarios.tanks:WIDE",
-                  summary="a tank per episode from jaxheat.TankDistribution() (mass 30-300 kg, hA 0.5-150 W/K, 1-6 kW, "
-                          "ambient 0-30 C)")
-register_tank_set("home", "jaxheat.scenarios.home:HOME_TANK_SET",
-                  summary="a home tank per episode (80-300 L, h*A 1-4 W/K, 1.5-4.5 kW, indoors at 15-25 C), its constants "
-                          "told with identify's error (jaxheat.scenarios.home)")
+register(
+    "paper",
+    "jaxheat.scenarios.paper:SCENARIO",
+    demo=True,
+    summary="the paper's tasks: heat the paper's tank from T0 10-30 C to a target of 40-80 C by a deadline of "
+    "30-90 steps",
+)
+register(
+    "tariff",
+    "jaxheat.scenarios.tariff:SCENARIO",
+    demo=True,
+    gym_id="jaxheat/TariffHeater-v0",
+    summary="the home tank overnight (19:00 to 07:00) on real 2018 day-ahead prices, with the prices to 07:00 "
+    "in the observation; reward in EUR (jaxheat.scenarios.tariff)",
+)
+register(
+    "daily",
+    "jaxheat.scenarios.daily:SCENARIO",
+    demo=True,
+    gym_id="jaxheat/DailyHeater-v0",
+    summary="the home tank run all day on hot-water draw days, with the time of day and 6 hours of draws "
+    "ahead in the observation; comfort below 45 C (jaxheat.scenarios.daily)",
+)
+register(
+    "weeks",
+    "jaxheat.scenarios.daily:WEEKS_SCENARIO",
+    summary="the home tank for two weeks of a household in a row, with only the past draws in the observation "
+    "(the last 24 h and a week ago); tempered draws (jaxheat.scenarios.daily)",
+)
+register(
+    "home",
+    "jaxheat.scenarios.home:SCENARIO",
+    demo=True,
+    summary="a home tank per episode (constants as identified), 2018 day-ahead prices 12 h ahead, two weeks of "
+    "a household with only the past draws in the observation; reward in EUR (jaxheat.scenarios.home)",
+)
+register(
+    "daily-stratified",
+    "jaxheat.scenarios.daily:STRATIFIED",
+    summary="the daily scenario on a 12-node stratified home tank (jaxheat.plants.stratified)",
+)
+register(
+    "daily-heat-pump",
+    "jaxheat.scenarios.daily:HEAT_PUMP",
+    summary="the daily scenario on a heat pump water heater (jaxheat.plants.heatpump)",
+)
+register(
+    "tariff-stratified",
+    "jaxheat.scenarios.tariff:STRATIFIED",
+    summary="the tariff scenario on a 12-node stratified home tank (jaxheat.plants.stratified)",
+)
+register(
+    "tariff-heat-pump",
+    "jaxheat.scenarios.tariff:HEAT_PUMP",
+    summary="the tariff scenario on a heat pump water heater (jaxheat.plants.heatpump)",
+)
+register_tank_set("paper", "jaxheat.scenarios.tanks:ONE_TANK", summary="every episode on the one tank of the params")
+register_tank_set(
+    "wide",
+    "jaxheat.scenarios.tanks:WIDE",
+    summary="a tank per episode from jaxheat.TankDistribution() (mass 30-300 kg, hA 0.5-150 W/K, 1-6 kW, "
+    "ambient 0-30 C)",
+)
+register_tank_set(
+    "home",
+    "jaxheat.scenarios.home:HOME_TANK_SET",
+    summary="a home tank per episode (80-300 L, h*A 1-4 W/K, 1.5-4.5 kW, indoors at 15-25 C), its constants "
+    "told with identify's error (jaxheat.scenarios.home)",
+)

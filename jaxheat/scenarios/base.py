@@ -145,26 +145,33 @@ class Scenario:
             owners = scenarios.with_features(features)
             where = " or ".join(repr(name) for name in owners) or "one that shows it"
             how = f" (train and evaluate it with --scenario {owners[0]})" if owners else ""
-            raise ValueError(f"features {features!r} read a forecast ({', '.join(sorted(found.forecast_fields - shown))}) "
-                             f"that scenario "
-                             f"{self.name!r} does not show: they go with scenario {where}{how}")
-        raise ValueError(f"features {features!r} do not read the observation of scenario {self.name!r} "
-                         f"({', '.join(sorted(shown)) or 'no forecast'}): it needs features {self.features!r}")
+            raise ValueError(
+                f"features {features!r} read a forecast ({', '.join(sorted(found.forecast_fields - shown))}) "
+                f"that scenario "
+                f"{self.name!r} does not show: they go with scenario {where}{how}"
+            )
+        raise ValueError(
+            f"features {features!r} do not read the observation of scenario {self.name!r} "
+            f"({', '.join(sorted(shown)) or 'no forecast'}): it needs features {self.features!r}"
+        )
 
     def check_tanks(self, tanks: str) -> str:
         if tanks not in self.tank_sets:
-            raise ValueError(f"scenario {self.name!r} runs on the tank set(s) {', '.join(self.tank_sets)}, "
-                             f"not {tanks!r}")
+            raise ValueError(
+                f"scenario {self.name!r} runs on the tank set(s) {', '.join(self.tank_sets)}, not {tanks!r}"
+            )
         return tanks
 
-    def on_plant(self, name: str, summary: str, params: Callable[[], HeaterParams],
-                 report: ReproduceSpec | None) -> "Scenario":
+    def on_plant(
+        self, name: str, summary: str, params: Callable[[], HeaterParams], report: ReproduceSpec | None
+    ) -> "Scenario":
         """This scenario on another plant (``params`` makes a plant's params): the same tasks,
         observation, reward and recipe, with ``report`` written to ``results/<name>``. No
         optimum solves such plants, so evaluate scores them without regret."""
         report = None if report is None else dataclasses.replace(report, out_dir=f"results/{name}")
-        return dataclasses.replace(self, name=name, summary=summary, params=params, reproduce=report, gym_id=None,
-                                   regret_as_share=False)
+        return dataclasses.replace(
+            self, name=name, summary=summary, params=params, reproduce=report, gym_id=None, regret_as_share=False
+        )
 
     def tasks_named(self, spec: str) -> Task:
         """The tasks ``spec`` names (``ValueError`` when it names none, or the scenario names none)."""

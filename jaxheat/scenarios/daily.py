@@ -44,8 +44,14 @@ TAP_C = 40.0  # draws are litres at the tap at 40 degC, mixed down by a temperin
 def scenario_params(base: HeaterParams | None = None, **overrides) -> HeaterParams:
     """The home tank as a continuing day: comfort-weighted reward, draw forecast of 6 hours in half
     hours, tempered draws (litres at a 40 degC tap; ``tap_c=0`` for litres at the tank's temperature)."""
-    settings = dict(continuing=True, draw_forecast_bins=FORECAST_BINS, draw_bin_steps=BIN_STEPS, w_comfort=W_COMFORT,
-                    w_cold_l=W_COLD_L, tap_c=TAP_C)
+    settings = dict(
+        continuing=True,
+        draw_forecast_bins=FORECAST_BINS,
+        draw_bin_steps=BIN_STEPS,
+        w_comfort=W_COMFORT,
+        w_cold_l=W_COLD_L,
+        tap_c=TAP_C,
+    )
     return home_tank(base, **{**settings, **overrides})
 
 
@@ -71,8 +77,12 @@ def training_days() -> DrawBank:
 def training_distribution(draws=None) -> TaskDistribution:
     """Random days (default: of :func:`training_days`), from a tank at 45-60 degC at midnight."""
     t_min = float(HeaterParams().t_min_c)
-    return TaskDistribution(t0_c=T0_RANGE_C, target_c=(t_min, t_min), deadline_steps=(DAY_STEPS, DAY_STEPS),
-                            draws=draws if draws is not None else training_days())
+    return TaskDistribution(
+        t0_c=T0_RANGE_C,
+        target_c=(t_min, t_min),
+        deadline_steps=(DAY_STEPS, DAY_STEPS),
+        draws=draws if draws is not None else training_days(),
+    )
 
 
 def day_tasks(draws, t0_c: float = EVAL_T0_C) -> Task:
@@ -80,8 +90,12 @@ def day_tasks(draws, t0_c: float = EVAL_T0_C) -> Task:
     draws = np.asarray(draws, np.float32)
     n, horizon = draws.shape
     t_min = float(HeaterParams().t_min_c)
-    return Task(t0_c=np.full(n, t0_c, np.float32), target_c=np.full(n, t_min, np.float32),
-                deadline_steps=np.full(n, horizon, np.int32), draw_l=draws)
+    return Task(
+        t0_c=np.full(n, t0_c, np.float32),
+        target_c=np.full(n, t_min, np.float32),
+        deadline_steps=np.full(n, horizon, np.int32),
+        draw_l=draws,
+    )
 
 
 def held_out_tasks(n: int | None = None) -> Task:
@@ -100,7 +114,7 @@ def generated_tasks(n: int = GENERATED_HELD_OUT) -> Task:
     with its bank, after its days), from 55 degC."""
     if int(n) != n or not 1 <= n <= GENERATED_HELD_OUT:
         raise ValueError(f"n must be an integer in [1, {GENERATED_HELD_OUT}], got {n}")
-    return day_tasks(_generated_days()[TRAINING_DAYS:TRAINING_DAYS + int(n)])
+    return day_tasks(_generated_days()[TRAINING_DAYS : TRAINING_DAYS + int(n)])
 
 
 def week_task(region: int = 4, season: str = "W") -> Task:
@@ -108,11 +122,13 @@ def week_task(region: int = 4, season: str = "W") -> Task:
     return day_tasks(vdi_week(region=region, season=season)[None])
 
 
-TASK_SPECS = ("week:REGION:SEASON (a real VDI 4655 week, Monday to Sunday: region 1-15, season W, U or S, "
-              "e.g. week:4:W)", "draws:FILE.csv (your own draws: a 'litres' column, one row per 120 s step, and "
-              "optionally the air's 'ambient_c' and 'wetbulb_c' in each step)",
-              "minutes:FILE.csv (a household's draws as litres per minute, one row per minute, the format of the "
-              "OCHRE validation; summed into steps of dt_s; jaxheat evaluate --draws FILE.csv)")
+TASK_SPECS = (
+    "week:REGION:SEASON (a real VDI 4655 week, Monday to Sunday: region 1-15, season W, U or S, e.g. week:4:W)",
+    "draws:FILE.csv (your own draws: a 'litres' column, one row per 120 s step, and "
+    "optionally the air's 'ambient_c' and 'wetbulb_c' in each step)",
+    "minutes:FILE.csv (a household's draws as litres per minute, one row per minute, the format of the "
+    "OCHRE validation; summed into steps of dt_s; jaxheat evaluate --draws FILE.csv)",
+)
 MINUTE_S = 60.0
 
 
@@ -126,8 +142,10 @@ def minutes_to_steps(litres_per_minute, dt_s: float = 120.0) -> np.ndarray:
         raise ValueError(f"minutes sum into steps of whole minutes: dt_s {dt_s:g} s is not")
     per_step = int(round(per_step))
     if litres.size == 0 or litres.size % per_step:
-        raise ValueError(f"{litres.size} minutes of draws are not a whole number of {dt_s:g} s steps "
-                         f"({per_step} minutes each): give whole steps")
+        raise ValueError(
+            f"{litres.size} minutes of draws are not a whole number of {dt_s:g} s steps "
+            f"({per_step} minutes each): give whole steps"
+        )
     return litres.reshape(-1, per_step).sum(1).astype(np.float32)
 
 
@@ -184,8 +202,12 @@ def household_training_distribution() -> TaskDistribution:
     """Two weeks of a generated household (:class:`jaxheat.world.draws.HouseholdGenerator`, 1,024
     of them) from Monday midnight, from a tank at 45-60 degC."""
     t_min = float(HeaterParams().t_min_c)
-    return TaskDistribution(t0_c=T0_RANGE_C, target_c=(t_min, t_min), deadline_steps=(WEEKS * WEEK_STEPS,) * 2,
-                            draws=DrawBank(_household_weeks()[:TRAINING_HOUSEHOLDS]))
+    return TaskDistribution(
+        t0_c=T0_RANGE_C,
+        target_c=(t_min, t_min),
+        deadline_steps=(WEEKS * WEEK_STEPS,) * 2,
+        draws=DrawBank(_household_weeks()[:TRAINING_HOUSEHOLDS]),
+    )
 
 
 def held_out_households(n: int | None = None) -> Task:
@@ -210,8 +232,10 @@ def vdi_weeks_tasks() -> Task:
     return day_tasks(np.stack([np.tile(w, WEEKS) for w in weeks]))
 
 
-WEEKS_TASK_SPECS = ("vdi-weeks (the 45 real VDI 4655 weeks, each twice in a row: synthetic, they repeat)",
-                    "households:N (N held-out generated households, two weeks each)") + TASK_SPECS
+WEEKS_TASK_SPECS = (
+    "vdi-weeks (the 45 real VDI 4655 weeks, each twice in a row: synthetic, they repeat)",
+    "households:N (N held-out generated households, two weeks each)",
+) + TASK_SPECS
 
 
 def weeks_tasks_from_spec(spec: str) -> Task:
@@ -242,12 +266,12 @@ def check_reproduce(args) -> None:
 SCENARIO = Scenario(
     name="daily",
     summary="the home tank run all day on hot-water draw days, with the time of day and 6 hours of draws ahead in "
-            "the observation; comfort below 45 C (jaxheat.scenarios.daily)",
+    "the observation; comfort below 45 C (jaxheat.scenarios.daily)",
     params=scenario_params,
     training_tasks=training_distribution,
     held_out_tasks=held_out_tasks,
     tasks_help="{n} days taken in turn from the 150 real VDI 4655 draw days of the daily scenario (home tank from "
-               "55 C at midnight, 720 steps, comfort below 45 C; jaxheat.scenarios.daily)",
+    "55 C at midnight, 720 steps, comfort below 45 C; jaxheat.scenarios.daily)",
     held_out_label="real draw days",
     features="daily",
     shaping="draws",
@@ -256,10 +280,15 @@ SCENARIO = Scenario(
     signals="draws",
     summary_metrics=("net_heat_wh", "draw_l", "cold_l", "deficit_cl", "served_hot_share"),
     regret_as_share=True,
-    reproduce=ReproduceSpec(report="daily", out_dir="results/daily",
-                            mcts_simulations=4, ppo=dict(eval_tasks=REAL_DAYS, eval_every_chunks=10),
-                            check=check_reproduce, trains_on="generated draw days",
-                            demo_args=dict(ppo_steps=1_000_000, mcts_days=2)),  # make demo's size
+    reproduce=ReproduceSpec(
+        report="daily",
+        out_dir="results/daily",
+        mcts_simulations=4,
+        ppo=dict(eval_tasks=REAL_DAYS, eval_every_chunks=10),
+        check=check_reproduce,
+        trains_on="generated draw days",
+        demo_args=dict(ppo_steps=1_000_000, mcts_days=2),
+    ),  # make demo's size
     gym_id="jaxheat/DailyHeater-v0",
     named_tasks=tasks_from_spec,
     named_tasks_help=TASK_SPECS,
@@ -269,12 +298,12 @@ SCENARIO = Scenario(
 WEEKS_SCENARIO = Scenario(
     name="weeks",
     summary="the home tank for two weeks of a household in a row, tempered draws, and only the past draws in the "
-            "observation (the last 24 h and a week ago): what a controller in a home can know (jaxheat.scenarios.daily)",
+    "observation (the last 24 h and a week ago): what a controller in a home can know (jaxheat.scenarios.daily)",
     params=weeks_params,
     training_tasks=household_training_distribution,
     held_out_tasks=held_out_households,
     tasks_help="{n} held-out generated households, two weeks each (home tank from 55 C on a Monday midnight, "
-               "tempered draws, the past draws only; jaxheat.scenarios.daily)",
+    "tempered draws, the past draws only; jaxheat.scenarios.daily)",
     held_out_label="households (two weeks each)",
     features="daily-history",
     shaping="draws",
@@ -284,8 +313,9 @@ WEEKS_SCENARIO = Scenario(
     summary_metrics=SCENARIO.summary_metrics,
     regret_as_share=True,
     gym_id=None,
-    reproduce=ReproduceSpec(report="weeks", out_dir="results/weeks",
-                            ppo=dict(num_seeds=3), trains_on="generated households (3 seeds)"),
+    reproduce=ReproduceSpec(
+        report="weeks", out_dir="results/weeks", ppo=dict(num_seeds=3), trains_on="generated households (3 seeds)"
+    ),
     named_tasks=weeks_tasks_from_spec,
     named_tasks_help=WEEKS_TASK_SPECS,
 )
@@ -312,16 +342,33 @@ def heat_pump_modes_params(base=None, **overrides):
 
 
 # The plant scenarios' report (jaxheat reproduce --scenario daily-stratified, ...).
-PLANT_REPORT = ReproduceSpec(report="daily-plant", out_dir="results",
-                             mcts_simulations=4, ppo=dict(eval_tasks=REAL_DAYS, eval_every_chunks=10),
-                             check=check_reproduce, trains_on="generated draw days")
+PLANT_REPORT = ReproduceSpec(
+    report="daily-plant",
+    out_dir="results",
+    mcts_simulations=4,
+    ppo=dict(eval_tasks=REAL_DAYS, eval_every_chunks=10),
+    check=check_reproduce,
+    trains_on="generated draw days",
+)
 
 
-STRATIFIED = SCENARIO.on_plant("daily-stratified", "the daily scenario on a 12-node stratified home tank "
-                               "(jaxheat.plants.stratified)", stratified_params, PLANT_REPORT)
-HEAT_PUMP = SCENARIO.on_plant("daily-heat-pump", "the daily scenario on a heat pump water heater (jaxheat.plants.heatpump)",
-                              heat_pump_params, PLANT_REPORT)
+STRATIFIED = SCENARIO.on_plant(
+    "daily-stratified",
+    "the daily scenario on a 12-node stratified home tank (jaxheat.plants.stratified)",
+    stratified_params,
+    PLANT_REPORT,
+)
+HEAT_PUMP = SCENARIO.on_plant(
+    "daily-heat-pump",
+    "the daily scenario on a heat pump water heater (jaxheat.plants.heatpump)",
+    heat_pump_params,
+    PLANT_REPORT,
+)
 # Not registered (no short run learns it yet: README "Tanks that stratify, and heat pumps");
 # train it with --scenario jaxheat.scenarios.daily:HEAT_PUMP_MODES.
-HEAT_PUMP_MODES = SCENARIO.on_plant("daily-heat-pump-modes", "the daily heat pump with three actions: off, compressor, "
-                                    "element (jaxheat.plants.heatpump.HeatPumpModeParams)", heat_pump_modes_params, PLANT_REPORT)
+HEAT_PUMP_MODES = SCENARIO.on_plant(
+    "daily-heat-pump-modes",
+    "the daily heat pump with three actions: off, compressor, element (jaxheat.plants.heatpump.HeatPumpModeParams)",
+    heat_pump_modes_params,
+    PLANT_REPORT,
+)

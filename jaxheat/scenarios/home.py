@@ -42,8 +42,13 @@ from jaxheat.scenarios.base import ReproduceSpec, Scenario, TankSet
 from jaxheat.scenarios.tariff import RETAIL_ADDER_EUR_PER_KWH
 from jaxheat.world.signals import SignalBank, load_de_2018, two_rate_night, windows
 
-HOME_TANKS = dict(mass_kg=(80.0, 300.0), loss_w_per_k=(1.0, 4.0), power_on_w=(1500.0, 4500.0), ambient_c=(15.0, 25.0),
-                  eta=(0.95, 0.95))
+HOME_TANKS = dict(
+    mass_kg=(80.0, 300.0),
+    loss_w_per_k=(1.0, 4.0),
+    power_on_w=(1500.0, 4500.0),
+    ambient_c=(15.0, 25.0),
+    eta=(0.95, 0.95),
+)
 # The relative standard deviation of the identified loss factor and heat rise: of 200 home
 # tanks (HOME_TANKS) each logged for a draw-free day under a 55-60 degC thermostat from 57 degC
 # (jaxheat.episode.reference.thermostat_log: noise 0.3 degC, 0.5 degC steps, 5% of rows lost), with the
@@ -75,8 +80,14 @@ def home_tanks(identification_error: float = IDENTIFICATION_ERROR) -> TankDistri
 def scenario_params(base: HeaterParams | None = None, **overrides) -> HeaterParams:
     """The weeks scenario's params (tempered draws, history) with the reward in EUR and a
     12-hour price forecast in the observation."""
-    settings = dict(w_energy=0.0, w_cost=1.0, w_carbon=0.0, w_comfort=W_COMFORT_EUR, w_cold_l=W_COLD_L_EUR,
-                    forecast_steps=PRICE_FORECAST_STEPS)
+    settings = dict(
+        w_energy=0.0,
+        w_cost=1.0,
+        w_carbon=0.0,
+        w_comfort=W_COMFORT_EUR,
+        w_cold_l=W_COLD_L_EUR,
+        forecast_steps=PRICE_FORECAST_STEPS,
+    )
     return daily.weeks_params(base, **{**settings, **overrides})
 
 
@@ -105,15 +116,21 @@ def price_bank(held_out: bool = False) -> SignalBank:
     data = load_de_2018()
     starts = _held_out_starts() if held_out else _training_starts()
     steps = daily.WEEKS * daily.WEEK_STEPS
-    return SignalBank(windows(data.price, starts, steps) + RETAIL_ADDER_EUR_PER_KWH, windows(data.carbon, starts, steps))
+    return SignalBank(
+        windows(data.price, starts, steps) + RETAIL_ADDER_EUR_PER_KWH, windows(data.carbon, starts, steps)
+    )
 
 
 def training_distribution() -> TaskDistribution:
     """Two weeks of a training household on a training fortnight of prices, from 45-60 degC."""
     households = daily.household_training_distribution()
-    return TaskDistribution(t0_c=households.t0_c, target_c=households.target_c,
-                            deadline_steps=households.deadline_steps, draws=households.draws,
-                            signals=price_bank())
+    return TaskDistribution(
+        t0_c=households.t0_c,
+        target_c=households.target_c,
+        deadline_steps=households.deadline_steps,
+        draws=households.draws,
+        signals=price_bank(),
+    )
 
 
 def held_out_tasks(n: int | None = None) -> Task:
@@ -133,8 +150,10 @@ def two_rate_tasks(n: int) -> Task:
     return tasks.replace(price=np.asarray(price, np.float32), carbon=np.zeros(price.shape, np.float32))
 
 
-TASK_SPECS = ("households:N (N held-out households, each on a held-out fortnight of 2018 prices)",
-              f"{TWO_RATE}:N (N held-out households on the two-rate night tariff)")
+TASK_SPECS = (
+    "households:N (N held-out households, each on a held-out fortnight of 2018 prices)",
+    f"{TWO_RATE}:N (N held-out households on the two-rate night tariff)",
+)
 
 
 def tasks_from_spec(spec: str) -> Task:
@@ -160,37 +179,55 @@ def identification_errors(n: int = 200, seed: int = 0) -> np.ndarray:
     errors = []
     for i in range(int(n)):
         lo, hi = HOME_TANKS["loss_w_per_k"]
-        tank = dict(mass_kg=rng.uniform(*HOME_TANKS["mass_kg"]), power_on_w=rng.uniform(*HOME_TANKS["power_on_w"]),
-                    h_w_per_m2_k=float(np.exp(rng.uniform(np.log(lo), np.log(hi)))) / area,
-                    ambient_c=rng.uniform(*HOME_TANKS["ambient_c"]), eta=HOME_TANKS["eta"][0])
+        tank = dict(
+            mass_kg=rng.uniform(*HOME_TANKS["mass_kg"]),
+            power_on_w=rng.uniform(*HOME_TANKS["power_on_w"]),
+            h_w_per_m2_k=float(np.exp(rng.uniform(np.log(lo), np.log(hi)))) / area,
+            ambient_c=rng.uniform(*HOME_TANKS["ambient_c"]),
+            eta=HOME_TANKS["eta"][0],
+        )
         truth = home_tank(**tank)
         log = thermostat_log(tank, steps=daily.DAY_STEPS, t0_c=57.0, seed=i)
-        fit = identify(log["temp_c"], log["relay"], dt_s=float(truth.dt_s),
-                       ambient_c=np.full(daily.DAY_STEPS, tank["ambient_c"]), check_fit=False)
-        errors.append((fit.loss_factor / float(truth.loss_factor) - 1.0, fit.heat_rise_c / float(truth.heat_rise_c) - 1.0))
+        fit = identify(
+            log["temp_c"],
+            log["relay"],
+            dt_s=float(truth.dt_s),
+            ambient_c=np.full(daily.DAY_STEPS, tank["ambient_c"]),
+            check_fit=False,
+        )
+        errors.append(
+            (fit.loss_factor / float(truth.loss_factor) - 1.0, fit.heat_rise_c / float(truth.heat_rise_c) - 1.0)
+        )
     return np.asarray(errors)
 
 
 # Home tanks (HOME_TANKS), their constants told as `jaxheat identify` finds them.
-HOME_TANK_SET = TankSet("home", "a home tank per episode (80-300 L, h*A 1-4 W/K, 1.5-4.5 kW, indoors at 15-25 C), its "
-                       "constants told with identify's error (jaxheat.scenarios.home)",
-               lambda base: home_tanks(), evaluate_note=" on a home tank each (jaxheat.scenarios.home.HOME_TANKS)")
+HOME_TANK_SET = TankSet(
+    "home",
+    "a home tank per episode (80-300 L, h*A 1-4 W/K, 1.5-4.5 kW, indoors at 15-25 C), its "
+    "constants told with identify's error (jaxheat.scenarios.home)",
+    lambda base: home_tanks(),
+    evaluate_note=" on a home tank each (jaxheat.scenarios.home.HOME_TANKS)",
+)
 
 
 # ----------------------------------------------------------------------------------
 # The scenario: its registration's parts (jaxheat.scenarios registers it by name).
 # ----------------------------------------------------------------------------------
-DEMO_STEPS, DEMO_PAIRS = 163_840, 4  # make demo: one chunk of PPO (its evaluation on 2 pairs), scored on 4 pairs a set (the full recipe: make demo-all)
+DEMO_STEPS, DEMO_PAIRS = (
+    163_840,
+    4,
+)  # make demo: one chunk of PPO (its evaluation on 2 pairs), scored on 4 pairs a set (the full recipe: make demo-all)
 
 SCENARIO = Scenario(
     name="home",
     summary="a home tank per episode (constants as identified), 2018 day-ahead prices 12 h ahead, two weeks of a "
-            "household with only the past draws in the observation; reward in EUR (jaxheat.scenarios.home)",
+    "household with only the past draws in the observation; reward in EUR (jaxheat.scenarios.home)",
     params=scenario_params,
     training_tasks=training_distribution,
     held_out_tasks=held_out_tasks,
     tasks_help="{n} held-out (household, fortnight) pairs, a home tank each (two weeks from 55 C on a Monday "
-               "midnight, 2018 day-ahead prices, the past draws only; jaxheat.scenarios.home)",
+    "midnight, 2018 day-ahead prices, the past draws only; jaxheat.scenarios.home)",
     held_out_label="(tank, household, fortnight) pairs",
     tank_sets=("home",),
     features="home",
@@ -201,9 +238,12 @@ SCENARIO = Scenario(
     signals="draws",  # continuing days: the optimum plans them by temperature, prices included
     summary_metrics=("cost", "net_heat_wh", "draw_l", "cold_l", "deficit_cl", "served_hot_share"),
     regret_as_share=True,
-    reproduce=ReproduceSpec(report="home", out_dir="results/home",
-                            trains_on="generated households on home tanks and 2018 training fortnights",
-                            demo_args=dict(ppo_steps=DEMO_STEPS, held_out=DEMO_PAIRS, ppo_eval_tasks=2)),
+    reproduce=ReproduceSpec(
+        report="home",
+        out_dir="results/home",
+        trains_on="generated households on home tanks and 2018 training fortnights",
+        demo_args=dict(ppo_steps=DEMO_STEPS, held_out=DEMO_PAIRS, ppo_eval_tasks=2),
+    ),
     named_tasks=tasks_from_spec,
     named_tasks_help=TASK_SPECS,
 )

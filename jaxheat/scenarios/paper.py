@@ -26,7 +26,7 @@ def evaluation_tasks(n: int, seed: int) -> Task:
 SCENARIO = Scenario(
     name="paper",
     summary="the paper's tasks: heat the paper's tank from T0 10-30 C to a target of 40-80 C by a deadline of "
-            "30-90 steps",
+    "30-90 steps",
     params=HeaterParams,
     training_tasks=TaskDistribution,
     held_out_tasks=held_out_tasks,
@@ -41,7 +41,11 @@ SCENARIO = Scenario(
     canonical_tasks=lambda: CANONICAL,
     # make demo: 40% of the recipe's PPO and 400 UCB1 simulations (the full ones: make demo-all), so the demo
     # stays under 5 minutes
-    reproduce=ReproduceSpec(report="paper", out_dir="results", mcts_simulations=256,
-                            trains_on="the paper's tasks",
-                            demo_args=dict(ppo_steps=2_000_000, ucb_simulations=400)),
+    reproduce=ReproduceSpec(
+        report="paper",
+        out_dir="results",
+        mcts_simulations=256,
+        trains_on="the paper's tasks",
+        demo_args=dict(ppo_steps=2_000_000, ucb_simulations=400),
+    ),
 )

@@ -14,10 +14,13 @@ ONE_TANK = TankSet("paper", "every episode on the one tank of the params", lambd
 # paper tank 1.75% -> 1.16%. The held-out evaluation stays on TankDistribution() itself.
 TRAINING_LOG_UNIFORM = ("loss_w_per_k", "mass_kg", "power_on_w")
 
-WIDE = TankSet("wide", "a tank per episode from jaxheat.TankDistribution() (mass 30-300 kg, hA 0.5-150 W/K, "
-                       "1-6 kW, ambient 0-30 C)",
-               lambda base: TankDistribution(), training_log_uniform=TRAINING_LOG_UNIFORM,
-               evaluate_note=" on a tank each from jaxheat.TankDistribution()")
+WIDE = TankSet(
+    "wide",
+    "a tank per episode from jaxheat.TankDistribution() (mass 30-300 kg, hA 0.5-150 W/K, 1-6 kW, ambient 0-30 C)",
+    lambda base: TankDistribution(),
+    training_log_uniform=TRAINING_LOG_UNIFORM,
+    evaluate_note=" on a tank each from jaxheat.TankDistribution()",
+)
 
 
 # The home plants of the plant scenarios (daily-* and tariff-*): the home tank's shape. The

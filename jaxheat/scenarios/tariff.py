@@ -33,8 +33,9 @@ HELD_OUT_EVERY = 5
 EVAL_SEED = 20_018
 
 
-def scenario_params(objective: str = "cost", base: HeaterParams | None = None,
-                    forecast_steps: int = FORECAST_STEPS) -> HeaterParams:
+def scenario_params(
+    objective: str = "cost", base: HeaterParams | None = None, forecast_steps: int = FORECAST_STEPS
+) -> HeaterParams:
     """The home tank with the scenario's reward (``objective`` "cost" or "carbon") and forecast."""
     if objective not in OBJECTIVES:
         raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
@@ -46,8 +47,10 @@ def real_nights(dt_s: float = 120.0, num_steps: int = DEADLINE_STEPS) -> SignalB
     """Every night of 2018 from 19:00 (364 rows): retail price (EUR/kWh) and carbon (g/kWh) per step."""
     data = load_de_2018()
     starts = daily_starts(START_HOUR, num_steps, dt_s)
-    return SignalBank(windows(data.price, starts, num_steps, dt_s) + RETAIL_ADDER_EUR_PER_KWH,
-                      windows(data.carbon, starts, num_steps, dt_s))
+    return SignalBank(
+        windows(data.price, starts, num_steps, dt_s) + RETAIL_ADDER_EUR_PER_KWH,
+        windows(data.carbon, starts, num_steps, dt_s),
+    )
 
 
 def night_split(bank: SignalBank | None = None) -> tuple[SignalBank, SignalBank]:
@@ -57,17 +60,25 @@ def night_split(bank: SignalBank | None = None) -> tuple[SignalBank, SignalBank]
 
 def training_distribution(bank: SignalBank | None = None) -> TaskDistribution:
     """Tasks on random training nights: T0 25-45 degC, target 55-60 degC, deadline 07:00."""
-    return TaskDistribution(t0_c=T0_RANGE_C, target_c=TARGET_RANGE_C, deadline_steps=(DEADLINE_STEPS, DEADLINE_STEPS),
-                            signals=night_split(bank)[0])
+    return TaskDistribution(
+        t0_c=T0_RANGE_C,
+        target_c=TARGET_RANGE_C,
+        deadline_steps=(DEADLINE_STEPS, DEADLINE_STEPS),
+        signals=night_split(bank)[0],
+    )
 
 
 def night_tasks(bank: SignalBank, seed: int = EVAL_SEED) -> Task:
     """One task per night of ``bank``, with start and target temperatures drawn by ``seed``."""
     rng = np.random.default_rng(seed)
     n = len(bank)
-    return Task(t0_c=rng.uniform(*T0_RANGE_C, n).astype(np.float32),
-                target_c=rng.uniform(*TARGET_RANGE_C, n).astype(np.float32),
-                deadline_steps=np.full(n, bank.horizon, np.int32), price=bank.price, carbon=bank.carbon)
+    return Task(
+        t0_c=rng.uniform(*T0_RANGE_C, n).astype(np.float32),
+        target_c=rng.uniform(*TARGET_RANGE_C, n).astype(np.float32),
+        deadline_steps=np.full(n, bank.horizon, np.int32),
+        price=bank.price,
+        carbon=bank.carbon,
+    )
 
 
 def held_out_tasks(n: int | None = None) -> Task:
@@ -103,19 +114,20 @@ HELD_OUT_NIGHTS = 73
 
 def check_reproduce(args) -> None:
     if int(args.mcts_nights) != args.mcts_nights or not 1 <= args.mcts_nights <= HELD_OUT_NIGHTS:
-        raise ValueError(f"--mcts-nights must be an integer in [1, {HELD_OUT_NIGHTS}] (the held-out nights), "
-                         f"got {args.mcts_nights}")
+        raise ValueError(
+            f"--mcts-nights must be an integer in [1, {HELD_OUT_NIGHTS}] (the held-out nights), got {args.mcts_nights}"
+        )
 
 
 SCENARIO = Scenario(
     name="tariff",
     summary="the home tank overnight (19:00 to 07:00) on real 2018 day-ahead prices, with the prices to 07:00 in "
-            "the observation; reward in EUR (jaxheat.scenarios.tariff)",
+    "the observation; reward in EUR (jaxheat.scenarios.tariff)",
     params=scenario_params,
     training_tasks=training_distribution,
     held_out_tasks=held_out_tasks,
     tasks_help="{n} tasks on the held-out 2018 nights of the tariff scenario (home tank, 19:00 to 07:00, T0 25-45 C, "
-               "target 55-60 C; jaxheat.scenarios.tariff)",
+    "target 55-60 C; jaxheat.scenarios.tariff)",
     held_out_label="nights",
     features="tariff",
     shaping="heat",
@@ -125,10 +137,15 @@ SCENARIO = Scenario(
     summary_metrics=("cost", "carbon_g"),
     regret_as_share=True,
     # Its periodic evaluation scores the 73 held-out nights once each, every 10 chunks.
-    reproduce=ReproduceSpec(report="tariff", out_dir="results/tariff",
-                            mcts_simulations=32, ppo=dict(eval_tasks=HELD_OUT_NIGHTS, eval_every_chunks=10),
-                            check=check_reproduce, trains_on="random 2018 training nights",
-                            demo_args=dict(ppo_steps=1_000_000, mcts_nights=8)),  # make demo's size
+    reproduce=ReproduceSpec(
+        report="tariff",
+        out_dir="results/tariff",
+        mcts_simulations=32,
+        ppo=dict(eval_tasks=HELD_OUT_NIGHTS, eval_every_chunks=10),
+        check=check_reproduce,
+        trains_on="random 2018 training nights",
+        demo_args=dict(ppo_steps=1_000_000, mcts_nights=8),
+    ),  # make demo's size
     gym_id="jaxheat/TariffHeater-v0",
 )
 
@@ -146,12 +163,25 @@ def heat_pump_params(base=None, **overrides):
 
 
 # The plant scenarios' report (jaxheat reproduce --scenario tariff-stratified, ...).
-PLANT_REPORT = ReproduceSpec(report="tariff-plant", out_dir="results",
-                             mcts_simulations=16, ppo=dict(eval_tasks=HELD_OUT_NIGHTS, eval_every_chunks=10),
-                             check=check_reproduce, trains_on="random 2018 training nights")
+PLANT_REPORT = ReproduceSpec(
+    report="tariff-plant",
+    out_dir="results",
+    mcts_simulations=16,
+    ppo=dict(eval_tasks=HELD_OUT_NIGHTS, eval_every_chunks=10),
+    check=check_reproduce,
+    trains_on="random 2018 training nights",
+)
 
 
-STRATIFIED = SCENARIO.on_plant("tariff-stratified", "the tariff scenario on a 12-node stratified home tank "
-                               "(jaxheat.plants.stratified)", stratified_params, PLANT_REPORT)
-HEAT_PUMP = SCENARIO.on_plant("tariff-heat-pump", "the tariff scenario on a heat pump water heater (jaxheat.plants.heatpump)",
-                              heat_pump_params, PLANT_REPORT)
+STRATIFIED = SCENARIO.on_plant(
+    "tariff-stratified",
+    "the tariff scenario on a 12-node stratified home tank (jaxheat.plants.stratified)",
+    stratified_params,
+    PLANT_REPORT,
+)
+HEAT_PUMP = SCENARIO.on_plant(
+    "tariff-heat-pump",
+    "the tariff scenario on a heat pump water heater (jaxheat.plants.heatpump)",
+    heat_pump_params,
+    PLANT_REPORT,
+)

@@ -34,10 +34,39 @@ VDI_DAY_TYPES = ("UWH", "UWB", "USH", "USB", "SWX", "SSX", "WWH", "WWB", "WSH", 
 
 # Hourly start-time weights from midnight: a morning peak (6-9 h), a smaller midday and an
 # evening peak (18-22 h), the shape of DHWcalc's default single-family profile.
-HOURLY_WEIGHTS = (0.2, 0.1, 0.1, 0.1, 0.2, 1.0, 3.0, 4.0, 3.0, 1.5, 1.0, 1.0,
-                  1.2, 1.0, 0.8, 0.8, 1.0, 1.5, 2.5, 3.0, 2.5, 1.8, 1.0, 0.5)
+HOURLY_WEIGHTS = (
+    0.2,
+    0.1,
+    0.1,
+    0.1,
+    0.2,
+    1.0,
+    3.0,
+    4.0,
+    3.0,
+    1.5,
+    1.0,
+    1.0,
+    1.2,
+    1.0,
+    0.8,
+    0.8,
+    1.0,
+    1.5,
+    2.5,
+    3.0,
+    2.5,
+    1.8,
+    1.0,
+    0.5,
+)
 # (name, draws per day, flow L/min, minutes): about 126 litres a day on average.
-DRAW_TYPES = (("short", 16.0, 1.0, 1.0), ("medium", 8.0, 6.0, 1.0), ("shower", 1.2, 8.0, 5.0), ("bath", 0.1, 14.0, 10.0))
+DRAW_TYPES = (
+    ("short", 16.0, 1.0, 1.0),
+    ("medium", 8.0, 6.0, 1.0),
+    ("shower", 1.2, 8.0, 5.0),
+    ("bath", 0.1, 14.0, 10.0),
+)
 
 
 @struct.dataclass
@@ -63,8 +92,9 @@ class DrawGenerator:
             raise ValueError("DrawGenerator.hourly_weights must be 24 finite weights >= 0, not all 0")
         for item in self.draw_types:
             if len(item) != 4 or not all(np.isfinite(v) and v >= 0 for v in item[1:]):
-                raise ValueError(f"DrawGenerator.draw_types holds (name, per day, L/min, minutes) with numbers >= 0, "
-                                 f"got {item!r}")
+                raise ValueError(
+                    f"DrawGenerator.draw_types holds (name, per day, L/min, minutes) with numbers >= 0, got {item!r}"
+                )
 
     @property
     def steps_per_day(self) -> int:
@@ -169,12 +199,19 @@ class HouseholdGenerator:
                 k_n, k_h, k_u = jax.random.split(jax.random.fold_in(k_types, k), 3)
                 hour = jax.random.categorical(k_h, log_weights, shape=(slots,))
                 start = jnp.mod((hour + jax.random.uniform(k_u, (slots,)) + offset_h) * per_step_h, steps)
-                day = place_draws(day, start.astype(jnp.int32), jnp.arange(slots) < jax.random.poisson(k_n, rate),
-                                  flow, minutes, self.dt_s)
+                day = place_draws(
+                    day,
+                    start.astype(jnp.int32),
+                    jnp.arange(slots) < jax.random.poisson(k_n, rate),
+                    flow,
+                    minutes,
+                    self.dt_s,
+                )
             _, _, bath_flow, bath_minutes = next(t for t in base.draw_types if t[0] == "bath")
             bath_start = jnp.mod((19.0 + offset_h + 0.5 * jax.random.uniform(k_bath_time, (1,))) * per_step_h, steps)
-            return place_draws(day, bath_start.astype(jnp.int32), bath_days[weekday][None], bath_flow, bath_minutes,
-                               self.dt_s)
+            return place_draws(
+                day, bath_start.astype(jnp.int32), bath_days[weekday][None], bath_flow, bath_minutes, self.dt_s
+            )
 
         days = 7 * self.weeks
         return jax.vmap(one_day)(jax.random.split(k_days, days), jnp.arange(days) % 7).reshape(-1)
@@ -201,8 +238,9 @@ class DrawBank:
     def __post_init__(self):
         draws = np.asarray(self.draws, np.float64)
         if draws.ndim != 2 or draws.shape[0] < 1 or not np.all(np.isfinite(draws)) or np.any(draws < 0):
-            raise ValueError(f"DrawBank.draws must be a finite [rows, steps] array of litres >= 0, got shape "
-                             f"{draws.shape}")
+            raise ValueError(
+                f"DrawBank.draws must be a finite [rows, steps] array of litres >= 0, got shape {draws.shape}"
+            )
 
     def sample(self, key: jax.Array, shape: tuple[int, ...] = ()) -> jax.Array:
         rows = jax.random.randint(key, shape, 0, np.shape(self.draws)[0])
@@ -216,8 +254,8 @@ def _vdi_table():
     header, body = rows[0], rows[1:]
     regions = sum(1 for name in header if name.startswith("f_try"))
     day_types = tuple(r[0] for r in body)
-    factors = np.array([[float(x) for x in r[1:1 + regions]] for r in body])  # [day type, region]
-    shares = np.array([[float(x) for x in r[1 + regions:]] for r in body])  # [day type, 720]
+    factors = np.array([[float(x) for x in r[1 : 1 + regions]] for r in body])  # [day type, region]
+    shares = np.array([[float(x) for x in r[1 + regions :]] for r in body])  # [day type, 720]
     return day_types, factors, shares
 
 
@@ -257,8 +295,9 @@ def read_step_csv(path, optional: tuple[str, ...] = ("ambient_c", "wetbulb_c")) 
         with path.open(newline="") as f:
             reader = csv.DictReader(f)
             if reader.fieldnames is None or "litres" not in reader.fieldnames:
-                raise ValueError(f"{path}: needs a header with a 'litres' column (one row per step), "
-                                 f"got {reader.fieldnames}")
+                raise ValueError(
+                    f"{path}: needs a header with a 'litres' column (one row per step), got {reader.fieldnames}"
+                )
             names = ["litres"] + [name for name in optional if name in reader.fieldnames]
             columns = {name: [] for name in names}
             for line, row in enumerate(reader, start=2):
@@ -268,8 +307,10 @@ def read_step_csv(path, optional: tuple[str, ...] = ("ambient_c", "wetbulb_c")) 
                     except (TypeError, ValueError):
                         raise ValueError(f"{path}:{line}: {name} must be a number, got {row[name]!r}") from None
                     if not np.isfinite(value) or (name == "litres" and value < 0):
-                        raise ValueError(f"{path}:{line}: {name} must be a finite number"
-                                         f"{' >= 0' if name == 'litres' else ''}, got {value}")
+                        raise ValueError(
+                            f"{path}:{line}: {name} must be a finite number"
+                            f"{' >= 0' if name == 'litres' else ''}, got {value}"
+                        )
                     columns[name].append(value)
     except OSError as err:
         raise ValueError(f"cannot read draws {path}: {err.strerror or err}") from None

@@ -148,11 +148,13 @@ def forecasts_ahead(forecaster, binned_l, prior_l, horizon_bins: int, first_week
 
     def body(state, inputs):
         weekday, bin_, litres = inputs  # predict this bin on, then see this bin
-        return forecaster.update(state, weekday, bin_, litres), predict_from(forecaster, state, weekday, bin_,
-                                                                             int(horizon_bins))
+        return forecaster.update(state, weekday, bin_, litres), predict_from(
+            forecaster, state, weekday, bin_, int(horizon_bins)
+        )
 
-    _, ahead = jax.lax.scan(body, forecaster.init(jnp.asarray(prior_l, jnp.float32)),
-                            (weekdays, bins, jnp.asarray(binned_l, jnp.float32)))
+    _, ahead = jax.lax.scan(
+        body, forecaster.init(jnp.asarray(prior_l, jnp.float32)), (weekdays, bins, jnp.asarray(binned_l, jnp.float32))
+    )
     return ahead
 
 
@@ -166,9 +168,16 @@ def forecast_run(forecaster, binned_l, first_weekday: int = 0, prior_l=None, hor
     at each half hour, and the forecast of each whole day made at its midnight."""
     prior = generator_prior() if prior_l is None else prior_l
     binned = jnp.asarray(binned_l, jnp.float32).reshape(-1)
-    ahead = np.asarray(_forecasts_jit(forecaster, binned, jnp.asarray(prior, jnp.float32),
-                                      max(int(horizon_bins), BINS_PER_DAY), int(first_weekday)))
-    return ahead[:, :int(horizon_bins)], ahead[::BINS_PER_DAY, :BINS_PER_DAY]
+    ahead = np.asarray(
+        _forecasts_jit(
+            forecaster,
+            binned,
+            jnp.asarray(prior, jnp.float32),
+            max(int(horizon_bins), BINS_PER_DAY),
+            int(first_weekday),
+        )
+    )
+    return ahead[:, : int(horizon_bins)], ahead[::BINS_PER_DAY, :BINS_PER_DAY]
 
 
 _forecasts_jit = jax.jit(forecasts_ahead, static_argnames=("forecaster", "horizon_bins", "first_weekday"))
@@ -194,5 +203,8 @@ def forecast_errors(binned_l, ahead, day_ahead, skip_days: int = 0, big: int = 3
         actual = np.argsort(-binned[d])[:big]
         predicted = np.argsort(-np.asarray(day_ahead[d], np.float64))[:big]
         hits += [bool(np.any(np.abs(predicted - a) <= 1)) for a in actual]
-    return {"mae_l": float(np.nanmean(errors)), "mae_next_l": float(np.mean(errors[:, 0])),
-            "big_hit_rate": float(np.mean(hits))}
+    return {
+        "mae_l": float(np.nanmean(errors)),
+        "mae_next_l": float(np.mean(errors[:, 0])),
+        "big_hit_rate": float(np.mean(hits)),
+    }

@@ -74,8 +74,10 @@ def windows(hourly, start_hours, num_steps: int, dt_s: float = 120.0) -> np.ndar
     hour_of_step = np.floor(np.arange(int(num_steps)) / _steps_per_hour(dt_s)).astype(np.int64)
     index = starts.astype(np.int64)[:, None] + hour_of_step[None, :]
     if index.size and index.max() >= len(hourly):
-        raise ValueError(f"a window of {num_steps} steps of {dt_s:g} s from hour {int(starts.max())} runs past the "
-                         f"series' {len(hourly)} hours")
+        raise ValueError(
+            f"a window of {num_steps} steps of {dt_s:g} s from hour {int(starts.max())} runs past the "
+            f"series' {len(hourly)} hours"
+        )
     return hourly[index].astype(np.float32)
 
 
@@ -111,8 +113,15 @@ def _hours(name: str, first: int, last: int) -> np.ndarray:
     return (hours >= first) & (hours < last) if first <= last else (hours >= first) | (hours < last)
 
 
-def two_rate_night(num_steps: int, dt_s: float = 120.0, start_hour: int = 19, *, day_rate: float = 0.34,
-                   night_rate: float = 0.22, night_hours: tuple[int, int] = (23, 6)) -> np.ndarray:
+def two_rate_night(
+    num_steps: int,
+    dt_s: float = 120.0,
+    start_hour: int = 19,
+    *,
+    day_rate: float = 0.34,
+    night_rate: float = 0.22,
+    night_hours: tuple[int, int] = (23, 6),
+) -> np.ndarray:
     """Two-rate tariff (like the UK's Economy 7): ``night_rate`` for the 7 hours from 23:00 to
     06:00 (``night_hours``), ``day_rate`` otherwise, in currency per kWh; per step from
     ``start_hour`` o'clock."""
@@ -121,8 +130,15 @@ def two_rate_night(num_steps: int, dt_s: float = 120.0, start_hour: int = 19, *,
     return _tariff(np.where(night, night_rate, day_rate), num_steps, dt_s, start_hour)
 
 
-def peak_window(num_steps: int, dt_s: float = 120.0, start_hour: int = 19, *, base_rate: float = 0.28,
-                peak_rate: float = 0.45, peak_hours: tuple[int, int] = (17, 21)) -> np.ndarray:
+def peak_window(
+    num_steps: int,
+    dt_s: float = 120.0,
+    start_hour: int = 19,
+    *,
+    base_rate: float = 0.28,
+    peak_rate: float = 0.45,
+    peak_hours: tuple[int, int] = (17, 21),
+) -> np.ndarray:
     """Peak-window tariff: ``peak_rate`` from 17:00 to 21:00 (``peak_hours``), ``base_rate``
     otherwise, in currency per kWh; per step from ``start_hour`` o'clock."""
     _rates("peak_window", base_rate=base_rate, peak_rate=peak_rate)
@@ -146,8 +162,9 @@ class SignalBank:
         carbon = np.zeros_like(price) if carbon is None else np.asarray(carbon, np.float32)
         for name, value in (("price", price), ("carbon", carbon)):
             if value.ndim != 2 or value.shape[0] < 1 or value.shape[1] < 1:
-                raise ValueError(f"SignalBank.{name} must be [rows, steps] with at least one of each, got shape "
-                                 f"{value.shape}")
+                raise ValueError(
+                    f"SignalBank.{name} must be [rows, steps] with at least one of each, got shape {value.shape}"
+                )
             if not np.all(np.isfinite(value)):
                 raise ValueError(f"SignalBank.{name} must be finite")
         if carbon.shape != price.shape:

@@ -18,15 +18,40 @@ import numpy as np
 HERE = Path(__file__).parent
 POLICIES = HERE / "policies"
 RESULTS = HERE / "results.npz"
-METRICS = ("episode_return", "heat_wh", "elec_wh", "on_steps", "cost", "carbon_g", "final_temp_c", "net_heat_wh",
-           "draw_l", "cold_l", "deficit_cl", "regret", "optimal_return")
+METRICS = (
+    "episode_return",
+    "heat_wh",
+    "elec_wh",
+    "on_steps",
+    "cost",
+    "carbon_g",
+    "final_temp_c",
+    "net_heat_wh",
+    "draw_l",
+    "cold_l",
+    "deficit_cl",
+    "regret",
+    "optimal_return",
+)
 # Tiny trainer settings: the corpus needs fixed numbers, not good policies.
-TINY = dict(num_envs=16, num_steps=8, num_minibatches=2, update_epochs=2, hidden=(16, 16), chunk_updates=3,
-            eval_tasks=8, eval_every_chunks=1)
+TINY = dict(
+    num_envs=16,
+    num_steps=8,
+    num_minibatches=2,
+    update_epochs=2,
+    hidden=(16, 16),
+    chunk_updates=3,
+    eval_tasks=8,
+    eval_every_chunks=1,
+)
 # (name, scenario config fields): the saved policies and the PPO-update cases.
 # "wide" gives its learning rate: the corpus was built when its recipe (3e-3 since) was not the default.
-RUNS = {"paper": dict(), "tariff": dict(scenario="tariff"), "daily": dict(scenario="daily"),
-        "wide": dict(tanks="wide", learning_rate=1e-3)}
+RUNS = {
+    "paper": dict(),
+    "tariff": dict(scenario="tariff"),
+    "daily": dict(scenario="daily"),
+    "wide": dict(tanks="wide", learning_rate=1e-3),
+}
 
 
 def scenario_setup(name: str):
@@ -90,16 +115,29 @@ def controller_cases() -> dict:
     from jaxheat.evaluation.evaluator import evaluate
 
     per_scenario = {
-        "paper": {"bang-bang": controllers.BangBang(), "latest-start": controllers.LatestStart(),
-                  "optimal": controllers.Optimal(), "mcts": MctsPlanner.create(MctsConfig(num_simulations=16))},
-        "wide": {"bang-bang": controllers.BangBang(), "latest-start": controllers.LatestStart(),
-                 "optimal": controllers.Optimal()},
-        "tariff": {"cheapest-steps": controllers.CheapestSteps(), "latest-start": controllers.LatestStart(),
-                   "optimal": controllers.Optimal(),
-                   "mcts": MctsPlanner.create(MctsConfig(num_simulations=4))},
-        "daily": {"thermostat": controllers.Thermostat(), "just-in-time": controllers.JustInTime(),
-                  "optimal": controllers.Optimal(),
-                  "mcts": MctsPlanner.create(MctsConfig(num_simulations=2), rollout_controller=controllers.JustInTime())},
+        "paper": {
+            "bang-bang": controllers.BangBang(),
+            "latest-start": controllers.LatestStart(),
+            "optimal": controllers.Optimal(),
+            "mcts": MctsPlanner.create(MctsConfig(num_simulations=16)),
+        },
+        "wide": {
+            "bang-bang": controllers.BangBang(),
+            "latest-start": controllers.LatestStart(),
+            "optimal": controllers.Optimal(),
+        },
+        "tariff": {
+            "cheapest-steps": controllers.CheapestSteps(),
+            "latest-start": controllers.LatestStart(),
+            "optimal": controllers.Optimal(),
+            "mcts": MctsPlanner.create(MctsConfig(num_simulations=4)),
+        },
+        "daily": {
+            "thermostat": controllers.Thermostat(),
+            "just-in-time": controllers.JustInTime(),
+            "optimal": controllers.Optimal(),
+            "mcts": MctsPlanner.create(MctsConfig(num_simulations=2), rollout_controller=controllers.JustInTime()),
+        },
     }
     out = {}
     for scenario, named in per_scenario.items():
@@ -108,8 +146,14 @@ def controller_cases() -> dict:
             few = jax.tree.map(lambda x: x[:2], tasks)
         for name, controller in named.items():
             use = few if scenario in ("tariff", "daily") and name == "mcts" else tasks
-            ev = evaluate(controller, params, use, jax.random.key(2), with_optimum=name != "optimal",
-                          trajectory=scenario == "paper")
+            ev = evaluate(
+                controller,
+                params,
+                use,
+                jax.random.key(2),
+                with_optimum=name != "optimal",
+                trajectory=scenario == "paper",
+            )
             out.update(_metrics(f"{scenario}-{name}", ev))
             if ev.trajectory is not None:
                 out[f"{scenario}-{name}/trajectory_temp_c"] = ev.trajectory["temp_c"]

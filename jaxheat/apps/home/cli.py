@@ -35,23 +35,31 @@ def build_controller(config: ServiceConfig, live: bool, simulated: bool = False)
 
         policy = NumpyPolicy.load(config.policy, allow_outside_domain=config.allow_outside_domain)
         if policy.num_actions != 2:
-            raise ValueError(f"policy {config.policy} picks one of {policy.num_actions} devices (a heat pump's modes); "
-                             f"the service switches one relay: use a policy with two actions (off, on)")
+            raise ValueError(
+                f"policy {config.policy} picks one of {policy.num_actions} devices (a heat pump's modes); "
+                f"the service switches one relay: use a policy with two actions (off, on)"
+            )
         if live and policy.information == "oracle":
-            raise ValueError(f"policy {config.policy} reads the future of the task itself (information 'oracle': "
-                             f"{policy.feature_set.describe(policy.forecast_steps)}); no home knows that live. It runs "
-                             f"in replay (--replay); live, use a policy that reads the present or a published forecast")
+            raise ValueError(
+                f"policy {config.policy} reads the future of the task itself (information 'oracle': "
+                f"{policy.feature_set.describe(policy.forecast_steps)}); no home knows that live. It runs "
+                f"in replay (--replay); live, use a policy that reads the present or a published forecast"
+            )
         if policy.feature_set.sensor_width(policy.forecast_steps) != 4 and not simulated:
-            raise ValueError(f"policy {config.policy} reads {policy.feature_set.describe(policy.forecast_steps)}; the "
-                             f"service gives [T, target, Ta, steps left] only (no price or draw forecast yet)")
+            raise ValueError(
+                f"policy {config.policy} reads {policy.feature_set.describe(policy.forecast_steps)}; the "
+                f"service gives [T, target, Ta, steps left] only (no price or draw forecast yet)"
+            )
         if tank is not None:
             try:
                 policy.check_tank(dict(tank))
             except ValueError as err:
                 raise ValueError(f"{err} (for the service: [controller] allow_outside_domain = true)") from None
         elif policy.feature_set.episode_tank:
-            raise ValueError(f"policy {config.policy} serves any tank and needs the tank's constants: set [controller] "
-                             f"tank to the tank.json of `jaxheat identify`")
+            raise ValueError(
+                f"policy {config.policy} serves any tank and needs the tank's constants: set [controller] "
+                f"tank to the tank.json of `jaxheat identify`"
+            )
     return Controller(config, policy=policy, tank=tank)
 
 
@@ -73,24 +81,40 @@ def replay(config: ServiceConfig, trace_path: str | Path) -> list[dict]:
         if not math.isfinite(now):
             raise ValueError(f"trace {trace_path} row {number}: time_s must be finite")
         decision = controller.step(state, now, temp, None if temp is None else now)
-        out.append({"time_s": row["time_s"], "temp_c": row["temp_c"], "target_c": decision.target_c,
-                    "steps_left": decision.steps_left, "proposed": "" if decision.proposed is None else decision.proposed,
-                    "relay": decision.relay, "reason": decision.reason})
+        out.append(
+            {
+                "time_s": row["time_s"],
+                "temp_c": row["temp_c"],
+                "target_c": decision.target_c,
+                "steps_left": decision.steps_left,
+                "proposed": "" if decision.proposed is None else decision.proposed,
+                "relay": decision.relay,
+                "reason": decision.reason,
+            }
+        )
     return out
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="jaxheat control", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog="jaxheat control", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--config", required=True, help="the service's TOML file (README: Run it in your home)")
     parser.add_argument("--replay", metavar="TRACE", help="decide on a recorded trace instead of running live")
     parser.add_argument("--out", help="with --replay: write the decisions (.csv)")
-    parser.add_argument("--replay-week", metavar="REGION:SEASON",
-                        help="closed loop over a real VDI 4655 week (region 1-15, season W, U or S, e.g. 4:W) on the "
-                             "reference env: prints the energy and the litres served cold")
+    parser.add_argument(
+        "--replay-week",
+        metavar="REGION:SEASON",
+        help="closed loop over a real VDI 4655 week (region 1-15, season W, U or S, e.g. 4:W) on the "
+        "reference env: prints the energy and the litres served cold",
+    )
     parser.add_argument("--steps", type=int, default=None, help="live: stop after this many steps (default: run on)")
-    parser.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"),
-                        help="what it logs (warnings: ignored payloads, fallbacks, a lost connection)")
+    parser.add_argument(
+        "--log-level",
+        default="INFO",
+        choices=("DEBUG", "INFO", "WARNING", "ERROR"),
+        help="what it logs (warnings: ignored payloads, fallbacks, a lost connection)",
+    )
     return parser
 
 
@@ -109,9 +133,16 @@ def replay_week(config: ServiceConfig, region: int, season: str):
     fields = {name: float(getattr(params, name)) for name in PARAM_FIELDS if name in DEFAULTS}
     fields.update({k: v for k, v in (read_tank(config.tank) or {}).items() if k in DEFAULTS})
     draws = np.asarray(vdi_week(region=region, season=season), np.float64)
-    env = ReferenceHeaterEnv(t0_c=float(daily.EVAL_T0_C), target_c=float(params.t_min_c), deadline_steps=len(draws),
-                             draw_l=draws, continuing=True, draw_forecast_bins=params.draw_forecast_bins,
-                             draw_bin_steps=params.draw_bin_steps, **fields)
+    env = ReferenceHeaterEnv(
+        t0_c=float(daily.EVAL_T0_C),
+        target_c=float(params.t_min_c),
+        deadline_steps=len(draws),
+        draw_l=draws,
+        continuing=True,
+        draw_forecast_bins=params.draw_forecast_bins,
+        draw_bin_steps=params.draw_bin_steps,
+        **fields,
+    )
     controller = build_controller(config, live=False, simulated=True)
     start = time.mktime((2026, 1, 5, 0, 0, 0, 0, 0, -1))  # a Monday, local midnight
     decisions, _, totals = closed_loop(controller, env, start, len(draws), observed=True)
@@ -127,8 +158,9 @@ def guard_summary(decisions) -> str:
             overridden[why] = overridden.get(why, 0) + 1
     if not overridden:
         return f"the guard overrode none of the {len(decisions)} decisions"
-    return (f"the guard overrode {sum(overridden.values())} of {len(decisions)} decisions: "
-            + ", ".join(f"{why} {n}" for why, n in sorted(overridden.items(), key=lambda kv: -kv[1])))
+    return f"the guard overrode {sum(overridden.values())} of {len(decisions)} decisions: " + ", ".join(
+        f"{why} {n}" for why, n in sorted(overridden.items(), key=lambda kv: -kv[1])
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -139,11 +171,15 @@ def main(argv: list[str] | None = None) -> int:
         if args.replay_week:
             region, _, season = args.replay_week.partition(":")
             if not region.isdigit() or not 1 <= int(region) <= 15 or season not in ("W", "U", "S"):
-                raise ValueError(f"--replay-week must be REGION:SEASON with a region 1-15 and a season W, U or S, "
-                                 f"got {args.replay_week!r}")
+                raise ValueError(
+                    f"--replay-week must be REGION:SEASON with a region 1-15 and a season W, U or S, "
+                    f"got {args.replay_week!r}"
+                )
             decisions, totals = replay_week(config, int(region), season)
-            print(f"a VDI 4655 week (region {region}, season {season}), {len(decisions)} steps, closed loop on the "
-                  f"reference env:")
+            print(
+                f"a VDI 4655 week (region {region}, season {season}), {len(decisions)} steps, closed loop on the "
+                f"reference env:"
+            )
             print(totals_text(totals["elec_wh"], totals["heat_wh"], totals["draw_l"], totals["cold_l"]))
             print(guard_summary(decisions))
             return 0
@@ -169,7 +205,10 @@ def main(argv: list[str] | None = None) -> int:
         if not service.connected.wait(5.0):
             logging.getLogger("jaxheat.control").warning(
                 "not connected to the MQTT broker at %s:%s yet; it keeps trying, and until then no command "
-                "reaches the relay (check [mqtt] host, port and credentials)", config.mqtt.host, config.mqtt.port)
+                "reaches the relay (check [mqtt] host, port and credentials)",
+                config.mqtt.host,
+                config.mqtt.port,
+            )
         try:
             service.run(args.steps)
         except KeyboardInterrupt:

@@ -59,7 +59,9 @@ class Safety:
     min_on_s: float = 240.0  # the relay stays on at least this long once switched on (but the hard cut)
     min_off_s: float = 240.0  # and off at least this long once switched off
     stale_steps: int = 3  # no valid reading for this many steps of dt: the thermostat fallback
-    max_rise_c: float = 10.0  # a reading more than this above the last in a step: implausible (no element heats so fast)
+    max_rise_c: float = (
+        10.0  # a reading more than this above the last in a step: implausible (no element heats so fast)
+    )
     max_fall_c: float = 40.0  # more than this below: implausible (a draw does cool a sensor fast, so this is wide)
     fallback_low_c: float = 50.0  # the fallback thermostat: on below this
     fallback_high_c: float = 60.0  # off above this
@@ -131,8 +133,11 @@ def _section(data: dict, name: str) -> dict:
 
 def _no_rest(table: dict, section: str) -> None:
     if table:
-        raise ConfigError(f"unknown key(s) in [{section}]: {sorted(table)}" if section else
-                          f"unknown key(s) or table(s): {sorted(table)}")
+        raise ConfigError(
+            f"unknown key(s) in [{section}]: {sorted(table)}"
+            if section
+            else f"unknown key(s) or table(s): {sorted(table)}"
+        )
 
 
 def parse_config(data: dict[str, Any], base_dir: Path = Path(".")) -> ServiceConfig:
@@ -150,13 +155,18 @@ def parse_config(data: dict[str, Any], base_dir: Path = Path(".")) -> ServiceCon
         client_id=_take(mqtt_table, "mqtt", "client_id", str, "jaxheat-control"),
         base_topic=_take(mqtt_table, "mqtt", "base_topic", str, "jaxheat/tank").rstrip("/"),
         discovery_prefix=_take(mqtt_table, "mqtt", "discovery_prefix", str, "homeassistant").rstrip("/"),
-        keepalive_s=_take(mqtt_table, "mqtt", "keepalive_s", int, 30, (5, False), 3600))
+        keepalive_s=_take(mqtt_table, "mqtt", "keepalive_s", int, 30, (5, False), 3600),
+    )
     _no_rest(mqtt_table, "mqtt")
     if mqtt.password is not None and mqtt.username is None:
         raise ConfigError("[mqtt] password needs [mqtt] username")
     topics_table = _section(data, "topics")
-    topics = Topics(**{name: _take(topics_table, "topics", name, str, getattr(Topics, name))
-                       for name in ("temperature", "relay", "litres", "power", "price")})
+    topics = Topics(
+        **{
+            name: _take(topics_table, "topics", name, str, getattr(Topics, name))
+            for name in ("temperature", "relay", "litres", "power", "price")
+        }
+    )
     _no_rest(topics_table, "topics")
     control = _section(data, "controller")
     kind = _take(control, "controller", "kind", str, "thermostat")
@@ -168,25 +178,27 @@ def parse_config(data: dict[str, Any], base_dir: Path = Path(".")) -> ServiceCon
     allow_outside = _take(control, "controller", "allow_outside_domain", bool, False)
     _no_rest(control, "controller")
     if kind == "policy" and policy is None:
-        raise ConfigError("[controller] policy (the policy.npz of `jaxheat export`) is required with kind = \"policy\"")
+        raise ConfigError('[controller] policy (the policy.npz of `jaxheat export`) is required with kind = "policy"')
     if kind in ("latest-start", "cheapest-steps") and tank is None:
         raise ConfigError(f"[controller] tank (the tank.json of `jaxheat identify`) is required with kind = {kind!r}")
     schedule = []
     entries = data.pop("schedule", [])
     if not isinstance(entries, list):
-        raise ConfigError("[[schedule]] must be an array of tables: ready_by = \"HH:MM\", target_c = 60")
+        raise ConfigError('[[schedule]] must be an array of tables: ready_by = "HH:MM", target_c = 60')
     for i, entry in enumerate(entries):
         entry = dict(entry)
         where = f"schedule {i + 1}"
         time = _take(entry, where, "ready_by", str)
         hours, _, minutes = time.partition(":")
         if not (hours.isdigit() and minutes.isdigit() and int(hours) < 24 and int(minutes) < 60 and len(minutes) == 2):
-            raise ConfigError(f"[{where}] ready_by must be a time of day \"HH:MM\", got {time!r}")
+            raise ConfigError(f'[{where}] ready_by must be a time of day "HH:MM", got {time!r}')
         schedule.append(ReadyBy(time, _take(entry, where, "target_c", float, lo=(30.0, False), hi=90.0)))
         _no_rest(entry, where)
     if kind in ("policy", "latest-start", "cheapest-steps") and not schedule:
-        raise ConfigError(f"[[schedule]] is required with kind = {kind!r}: a deadline controller needs ready-by "
-                          f"times and targets (ready_by = \"07:00\", target_c = 60)")
+        raise ConfigError(
+            f"[[schedule]] is required with kind = {kind!r}: a deadline controller needs ready-by "
+            f'times and targets (ready_by = "07:00", target_c = 60)'
+        )
     safety_table = _section(data, "safety")
     # max_jump_c (before max_rise_c and max_fall_c existed) sets both
     jump = _take(safety_table, "safety", "max_jump_c", float, None, (0.0, True), 100.0)
@@ -195,36 +207,57 @@ def parse_config(data: dict[str, Any], base_dir: Path = Path(".")) -> ServiceCon
         min_on_s=_take(safety_table, "safety", "min_on_s", float, Safety.min_on_s, (0.0, False), 3600.0),
         min_off_s=_take(safety_table, "safety", "min_off_s", float, Safety.min_off_s, (0.0, False), 3600.0),
         stale_steps=_take(safety_table, "safety", "stale_steps", int, Safety.stale_steps, (1, False), 1000),
-        max_rise_c=_take(safety_table, "safety", "max_rise_c", float, Safety.max_rise_c if jump is None else jump,
-                         (0.0, True), 100.0),
-        max_fall_c=_take(safety_table, "safety", "max_fall_c", float, Safety.max_fall_c if jump is None else jump,
-                         (0.0, True), 100.0),
-        fallback_low_c=_take(safety_table, "safety", "fallback_low_c", float, Safety.fallback_low_c, (20.0, False), 90.0),
-        fallback_high_c=_take(safety_table, "safety", "fallback_high_c", float, Safety.fallback_high_c, (20.0, False),
-                              90.0))
+        max_rise_c=_take(
+            safety_table, "safety", "max_rise_c", float, Safety.max_rise_c if jump is None else jump, (0.0, True), 100.0
+        ),
+        max_fall_c=_take(
+            safety_table, "safety", "max_fall_c", float, Safety.max_fall_c if jump is None else jump, (0.0, True), 100.0
+        ),
+        fallback_low_c=_take(
+            safety_table, "safety", "fallback_low_c", float, Safety.fallback_low_c, (20.0, False), 90.0
+        ),
+        fallback_high_c=_take(
+            safety_table, "safety", "fallback_high_c", float, Safety.fallback_high_c, (20.0, False), 90.0
+        ),
+    )
     _no_rest(safety_table, "safety")
     if not safety.fallback_low_c < safety.fallback_high_c < safety.max_temp_c:
-        raise ConfigError(f"[safety] needs fallback_low_c < fallback_high_c < max_temp_c, got {safety.fallback_low_c:g}, "
-                          f"{safety.fallback_high_c:g}, {safety.max_temp_c:g}")
+        raise ConfigError(
+            f"[safety] needs fallback_low_c < fallback_high_c < max_temp_c, got {safety.fallback_low_c:g}, "
+            f"{safety.fallback_high_c:g}, {safety.max_temp_c:g}"
+        )
     for entry in schedule:
         if entry.target_c >= safety.max_temp_c:
-            raise ConfigError(f"[[schedule]] target_c {entry.target_c:g} at {entry.time} must be below [safety] "
-                              f"max_temp_c {safety.max_temp_c:g}")
+            raise ConfigError(
+                f"[[schedule]] target_c {entry.target_c:g} at {entry.time} must be below [safety] "
+                f"max_temp_c {safety.max_temp_c:g}"
+            )
     state_dir = _take(data, "", "state_dir", str, "jaxheat-home")
     name = _take(data, "", "name", str, "Hot water tank")
     expiry = _take(data, "", "command_expiry_s", float, 0.0, (0.0, False), 86400.0)
     prices = _take(data, "", "prices_file", str, None)
     _no_rest(data, "")
     if kind == "cheapest-steps" and prices is None:
-        raise ConfigError("prices_file (a CSV of time HH:MM and price) is required with kind = \"cheapest-steps\"")
+        raise ConfigError('prices_file (a CSV of time HH:MM and price) is required with kind = "cheapest-steps"')
 
     def resolve(path):
         return None if path is None else str(path if Path(path).is_absolute() else base_dir / path)
 
-    return ServiceConfig(mqtt=dataclasses.replace(mqtt, ca_file=resolve(mqtt.ca_file)), topics=topics, controller=kind,
-                         policy=resolve(policy), tank=resolve(tank), dt_s=dt_s, schedule=tuple(schedule), safety=safety,
-                         state_dir=resolve(state_dir), name=name, command_expiry_s=expiry, prices_file=resolve(prices),
-                         allow_outside_domain=allow_outside)
+    return ServiceConfig(
+        mqtt=dataclasses.replace(mqtt, ca_file=resolve(mqtt.ca_file)),
+        topics=topics,
+        controller=kind,
+        policy=resolve(policy),
+        tank=resolve(tank),
+        dt_s=dt_s,
+        schedule=tuple(schedule),
+        safety=safety,
+        state_dir=resolve(state_dir),
+        name=name,
+        command_expiry_s=expiry,
+        prices_file=resolve(prices),
+        allow_outside_domain=allow_outside,
+    )
 
 
 def load_config(path: str | Path) -> ServiceConfig:

@@ -42,8 +42,18 @@ from jaxheat.policy.features import cheaper_shortfall, tank_constants
 
 PLAUSIBLE_C = (-10.0, 100.0)  # a water temperature a sensor can report
 # What the service reads of a tank: its constants (jaxheat.policy.features.tank_constants), ambient and power.
-TANK_FIELDS = ("mass_kg", "cp_j_per_kg_k", "h_w_per_m2_k", "area_m2", "dt_s", "eta", "power_on_w", "ambient_c",
-               "alpha_per_j", "beta_per_c")
+TANK_FIELDS = (
+    "mass_kg",
+    "cp_j_per_kg_k",
+    "h_w_per_m2_k",
+    "area_m2",
+    "dt_s",
+    "eta",
+    "power_on_w",
+    "ambient_c",
+    "alpha_per_j",
+    "beta_per_c",
+)
 DEFAULT_AMBIENT_C = 20.0
 
 
@@ -133,11 +143,15 @@ class Controller:
         if tank is not None:
             missing = [name for name in TANK_FIELDS if name not in tank]
             if missing:
-                raise ValueError(f"the tank ({config.tank}) lacks {missing}: use the tank.json that `jaxheat identify` "
-                                 f"writes, which holds every HeaterParams field")
+                raise ValueError(
+                    f"the tank ({config.tank}) lacks {missing}: use the tank.json that `jaxheat identify` "
+                    f"writes, which holds every HeaterParams field"
+                )
             if abs(self.tank["dt_s"] - config.dt_s) > 1e-9:
-                raise ValueError(f"the tank's dt_s ({self.tank['dt_s']:g} s) is not the service's [controller] dt_s "
-                                 f"({config.dt_s:g} s): identify the tank at the service's step")
+                raise ValueError(
+                    f"the tank's dt_s ({self.tank['dt_s']:g} s) is not the service's [controller] dt_s "
+                    f"({config.dt_s:g} s): identify the tank at the service's step"
+                )
             loss, rise, _ = tank_constants(self.tank)
             self.constants = (float(loss), float(rise))
         if config.controller == "policy" and policy is None:
@@ -202,14 +216,19 @@ class Controller:
             return f"implausible reading {temp_c:g} C"
         before, state.last_reading_c = state.last_reading_c, float(temp_c)
         if state.last_temp_c is not None and not any(
-                -safety.max_fall_c <= temp_c - ref <= safety.max_rise_c for ref in (state.last_temp_c, before)
-                if ref is not None):
-            return (f"implausible jump {state.last_temp_c:g} -> {temp_c:g} C (more than [safety] max_rise_c "
-                    f"{safety.max_rise_c:g} up or max_fall_c {safety.max_fall_c:g} down in a step)")
+            -safety.max_fall_c <= temp_c - ref <= safety.max_rise_c
+            for ref in (state.last_temp_c, before)
+            if ref is not None
+        ):
+            return (
+                f"implausible jump {state.last_temp_c:g} -> {temp_c:g} C (more than [safety] max_rise_c "
+                f"{safety.max_rise_c:g} up or max_fall_c {safety.max_fall_c:g} down in a step)"
+            )
         return None
 
-    def propose(self, temp_c: float, target_c: float, steps_left: int, state: ControlState, now_s: float = 0.0,
-                observation=None) -> int:
+    def propose(
+        self, temp_c: float, target_c: float, steps_left: int, state: ControlState, now_s: float = 0.0, observation=None
+    ) -> int:
         """The configured controller's action for a valid reading (may raise). ``observation``:
         a policy's whole observation where it reads more than ``[T, target, Ta, steps left]``
         (a simulated tank's, in replay: the daily policy's draw forecast)."""
@@ -221,9 +240,14 @@ class Controller:
             return int(latest_start_on(temp_c, target_c, self.ambient_c, float(steps_left), loss, rise, np))
         if kind == "cheapest-steps":
             return int(self._cheapest_steps(temp_c, target_c, steps_left, now_s))
-        obs = (np.array([temp_c, target_c, self.ambient_c, float(steps_left)], np.float32) if observation is None
-               else np.asarray(observation, np.float32))
-        return int(self.policy.act(obs, tank=self.tank) if self.policy.feature_set.episode_tank else self.policy.act(obs))
+        obs = (
+            np.array([temp_c, target_c, self.ambient_c, float(steps_left)], np.float32)
+            if observation is None
+            else np.asarray(observation, np.float32)
+        )
+        return int(
+            self.policy.act(obs, tank=self.tank) if self.policy.feature_set.episode_tank else self.policy.act(obs)
+        )
 
     def _cheapest_steps(self, temp_c: float, target_c: float, steps_left: int, now_s: float) -> bool:
         """Meet the target, heating in the cheapest steps before the deadline: on when the
@@ -267,7 +291,7 @@ class Controller:
                 fallback = True
                 want = int(self._thermostat(temp, safety.fallback_low_c, safety.fallback_high_c, state))
                 reason = f"fallback: the controller raised {type(err).__name__}: {err}"
-        hot = (temp if temp is not None else state.last_temp_c)
+        hot = temp if temp is not None else state.last_temp_c
         if hot is not None and hot >= safety.max_temp_c:
             want, reason = 0, f"hard maximum ({hot:g} >= {safety.max_temp_c:g} C)"
         elif want != state.relay and state.switched_at_s is not None:
@@ -280,8 +304,15 @@ class Controller:
         elif state.switched_at_s is None:
             state.switched_at_s = now_s
         state.steps += 1
-        return Decision(relay=state.relay, proposed=proposed, reason=reason, temp_c=temp, target_c=target,
-                        steps_left=steps_left, fallback=fallback)
+        return Decision(
+            relay=state.relay,
+            proposed=proposed,
+            reason=reason,
+            temp_c=temp,
+            target_c=target,
+            steps_left=steps_left,
+            fallback=fallback,
+        )
 
     def account(self, state: ControlState, now_s: float, relay: int, price: float | None) -> None:
         """Add a step of ``relay`` to today's energy and cost (a new local day starts at 0)."""
@@ -313,8 +344,9 @@ class Controller:
         return None
 
 
-def closed_loop(controller: Controller, env, start_s: float, steps: int, *,
-                observed: bool = False) -> tuple[list[Decision], ControlState, dict]:
+def closed_loop(
+    controller: Controller, env, start_s: float, steps: int, *, observed: bool = False
+) -> tuple[list[Decision], ControlState, dict]:
     """The controller and its guard against a simulated tank, without MQTT: ``env`` is a
     :class:`jaxheat.episode.reference.ReferenceHeaterEnv` with a fixed task (it is reset here); its
     temperature is read as the sensor at the start of each step, and with ``observed`` its

@@ -19,9 +19,23 @@ AVAILABLE, NOT_AVAILABLE = "online", "offline"
 def topics(config: ServiceConfig) -> dict[str, str]:
     """The service's own topics, under ``[mqtt] base_topic``."""
     base = config.mqtt.base_topic
-    return {name: f"{base}/{name}" for name in
-            ("availability", "temperature", "target", "target/set", "mode", "mode/set", "energy_today", "cost_today",
-             "next_heating", "controller", "reason", "command")}
+    return {
+        name: f"{base}/{name}"
+        for name in (
+            "availability",
+            "temperature",
+            "target",
+            "target/set",
+            "mode",
+            "mode/set",
+            "energy_today",
+            "cost_today",
+            "next_heating",
+            "controller",
+            "reason",
+            "command",
+        )
+    }
 
 
 def _object_id(config: ServiceConfig) -> str:
@@ -29,31 +43,59 @@ def _object_id(config: ServiceConfig) -> str:
 
 
 def device(config: ServiceConfig) -> dict:
-    return {"identifiers": [_object_id(config)], "name": config.name, "manufacturer": "jaxheat",
-            "model": "jaxheat control", "sw_version": __version__}
+    return {
+        "identifiers": [_object_id(config)],
+        "name": config.name,
+        "manufacturer": "jaxheat",
+        "model": "jaxheat control",
+        "sw_version": __version__,
+    }
 
 
 def discovery_messages(config: ServiceConfig) -> dict[str, dict]:
     """``{config topic: payload}`` for the water heater and each sensor (published retained)."""
     t, prefix, oid = topics(config), config.mqtt.discovery_prefix, _object_id(config)
-    common = {"availability_topic": t["availability"], "payload_available": AVAILABLE,
-              "payload_not_available": NOT_AVAILABLE, "device": device(config)}
-    messages = {f"{prefix}/water_heater/{oid}/config": {
-        **common, "name": None, "unique_id": f"{oid}_water_heater",
-        "current_temperature_topic": t["temperature"],
-        "temperature_state_topic": t["target"], "temperature_command_topic": t["target/set"],
-        "mode_state_topic": t["mode"], "mode_command_topic": t["mode/set"], "modes": list(MODES),
-        "temperature_unit": "C", "precision": 0.1, "min_temp": config.min_temp_c, "max_temp": config.max_setpoint_c,
-        "optimistic": False}}
+    common = {
+        "availability_topic": t["availability"],
+        "payload_available": AVAILABLE,
+        "payload_not_available": NOT_AVAILABLE,
+        "device": device(config),
+    }
+    messages = {
+        f"{prefix}/water_heater/{oid}/config": {
+            **common,
+            "name": None,
+            "unique_id": f"{oid}_water_heater",
+            "current_temperature_topic": t["temperature"],
+            "temperature_state_topic": t["target"],
+            "temperature_command_topic": t["target/set"],
+            "mode_state_topic": t["mode"],
+            "mode_command_topic": t["mode/set"],
+            "modes": list(MODES),
+            "temperature_unit": "C",
+            "precision": 0.1,
+            "min_temp": config.min_temp_c,
+            "max_temp": config.max_setpoint_c,
+            "optimistic": False,
+        }
+    }
     sensors = {
-        "energy_today": {"name": "Energy today", "unit_of_measurement": "kWh", "device_class": "energy",
-                         "state_class": "total_increasing"},
+        "energy_today": {
+            "name": "Energy today",
+            "unit_of_measurement": "kWh",
+            "device_class": "energy",
+            "state_class": "total_increasing",
+        },
         "cost_today": {"name": "Cost today", "state_class": "total"},
         "next_heating": {"name": "Next planned heating", "device_class": "timestamp"},
         "controller": {"name": "Controller"},
         "reason": {"name": "Decision"},
     }
     for key, fields in sensors.items():
-        messages[f"{prefix}/sensor/{oid}_{key}/config"] = {**common, **fields, "unique_id": f"{oid}_{key}",
-                                                           "state_topic": t[key]}
+        messages[f"{prefix}/sensor/{oid}_{key}/config"] = {
+            **common,
+            **fields,
+            "unique_id": f"{oid}_{key}",
+            "state_topic": t[key],
+        }
     return messages

@@ -142,7 +142,9 @@ class ControlService:
             log.error("MQTT connection refused: %s", reason_code)
             return
         subscriptions = [self.config.topics.temperature, self.topics["mode/set"], self.topics["target/set"]]
-        subscriptions += [t for t in (self.config.topics.litres, self.config.topics.price, self.config.topics.power) if t]
+        subscriptions += [
+            t for t in (self.config.topics.litres, self.config.topics.price, self.config.topics.power) if t
+        ]
         for topic in subscriptions:
             client.subscribe(topic, qos=1)
         for topic, payload in discovery.discovery_messages(self.config).items():
@@ -159,8 +161,11 @@ class ControlService:
 
     def _on_message(self, client, userdata, message):
         topic, payload, now = message.topic, bytes(message.payload), self.clock.now()
-        readings = {self.config.topics.temperature: ("temperature", parse_reading),
-                    self.config.topics.price: ("price", parse_number), self.config.topics.power: ("power", parse_number)}
+        readings = {
+            self.config.topics.temperature: ("temperature", parse_reading),
+            self.config.topics.price: ("price", parse_number),
+            self.config.topics.power: ("power", parse_number),
+        }
         with self._lock:
             if topic in readings:  # the latest value of each, with when it came
                 kind, parse = readings[topic]
@@ -182,7 +187,9 @@ class ControlService:
                 if value is not None and self.config.min_temp_c <= value <= self.config.max_setpoint_c:
                     self.state.target_override_c = value
                 elif value is not None:
-                    _ignored(payload, f"a target outside [{self.config.min_temp_c:g}, {self.config.max_setpoint_c:g}] C")
+                    _ignored(
+                        payload, f"a target outside [{self.config.min_temp_c:g}, {self.config.max_setpoint_c:g}] C"
+                    )
 
     # -- one step ----------------------------------------------------------------------
     def price_now(self, now_s: float) -> float | None:
@@ -203,9 +210,14 @@ class ControlService:
         if self.connected.is_set():
             command = "ON" if decision.relay else "OFF"
             self.client.publish(self.config.topics.relay, command, qos=1, retain=True)
-            self.client.publish(self.topics["command"], json.dumps(
-                {"relay": command, "at": now, "expires_at": now + self.config.expiry_s, "reason": decision.reason}),
-                qos=1, retain=True)
+            self.client.publish(
+                self.topics["command"],
+                json.dumps(
+                    {"relay": command, "at": now, "expires_at": now + self.config.expiry_s, "reason": decision.reason}
+                ),
+                qos=1,
+                retain=True,
+            )
             self.controller.account(self.state, now, decision.relay, price)
         else:
             note = "broker down"
@@ -225,23 +237,38 @@ class ControlService:
                 writer.writerow(TRACE_FIELDS)
             temp = "" if decision.temp_c is None else repr(decision.temp_c)
             relay = "" if note else str(decision.relay)  # a step whose command did not reach the relay: unknown
-            writer.writerow([f"{now:.3f}", temp, relay, f"{litres:g}" if self.config.topics.litres else "",
-                             "" if price is None else f"{price:g}", decision.reason, note])
+            writer.writerow(
+                [
+                    f"{now:.3f}",
+                    temp,
+                    relay,
+                    f"{litres:g}" if self.config.topics.litres else "",
+                    "" if price is None else f"{price:g}",
+                    decision.reason,
+                    note,
+                ]
+            )
 
     def _publish_state(self, decision: Decision | None) -> None:
         if not self.connected.is_set():
             return
         t, s = self.topics, self.state
         target = decision.target_c if decision is not None else self.controller.deadline(self.clock.now(), s)[0]
-        values = {"mode": s.mode, "target": f"{target:g}", "energy_today": f"{s.energy_today_wh / 1000.0:.4f}",
-                  "cost_today": f"{s.cost_today:.4f}", "controller": self.config.controller}
+        values = {
+            "mode": s.mode,
+            "target": f"{target:g}",
+            "energy_today": f"{s.energy_today_wh / 1000.0:.4f}",
+            "cost_today": f"{s.cost_today:.4f}",
+            "controller": self.config.controller,
+        }
         if s.last_temp_c is not None:
             values["temperature"] = repr(s.last_temp_c)
         if decision is not None:
             values["reason"] = decision.reason
             upcoming = self.controller.next_heating_s(s, self.clock.now())
-            values["next_heating"] = ("" if upcoming is None else
-                                      time.strftime("%Y-%m-%dT%H:%M:%S%z", time.localtime(upcoming)))
+            values["next_heating"] = (
+                "" if upcoming is None else time.strftime("%Y-%m-%dT%H:%M:%S%z", time.localtime(upcoming))
+            )
         for key, value in values.items():
             self.client.publish(t[key], value, qos=0, retain=True)
 

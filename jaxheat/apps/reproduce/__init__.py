@@ -31,37 +31,79 @@ from train.loop import train_run
 
 
 def add_reproduce_parser(sub, formatter_class=None) -> None:
-    p = sub.add_parser("reproduce", help="reproduce the paper's table and figures into results/",
-                       description="Reproduce the paper's table and figures: train (or reuse) PPO, run every "
-                                   "controller through the one evaluator, write the table, figures and a report.",
-                       **({"formatter_class": formatter_class} if formatter_class else {}))
-    p.add_argument("--scenario", default="paper", metavar="NAME",
-                   help="a registered scenario (`jaxheat scenarios` lists them) or package.module:NAME: "
-                        + "; ".join(f"{name}: {scenarios.summary(name)}" for name in scenarios.names()))
-    p.add_argument("--demo", action="store_true",
-                   help="run every scenario `make demo` runs (the registry marks them), each with its demo recipe")
-    p.add_argument("--all", action="store_true",
-                   help="run every registered scenario's full recipe, and print how long each took")
-    p.add_argument("--fleet", action="store_true",
-                   help="the fleet report only (jaxheat fleet's baseline, event response, coordinator, price-aware "
-                        "homes and shadow price, with a shed, into results/fleet); --demo and --all include it "
-                        "(10,000 homes in the demo, 100,000 in --all)")
-    p.add_argument("--out", default=None, help="output folder (default: the scenario's, e.g. results or results/tariff)")
-    p.add_argument("--mcts-nights", type=count, default=24,
-                   help="tariff: held-out nights the mctx planner is scored on (it replans 360 steps a night)")
-    p.add_argument("--mcts-days", type=count, default=4,
-                   help="daily: real days the mctx planner is scored on (it replans 720 steps a day)")
-    p.add_argument("--held-out", type=count, default=None, metavar="N",
-                   help="weeks and home: score N held-out households per set (default: all 150)")
+    p = sub.add_parser(
+        "reproduce",
+        help="reproduce the paper's table and figures into results/",
+        description="Reproduce the paper's table and figures: train (or reuse) PPO, run every "
+        "controller through the one evaluator, write the table, figures and a report.",
+        **({"formatter_class": formatter_class} if formatter_class else {}),
+    )
+    p.add_argument(
+        "--scenario",
+        default="paper",
+        metavar="NAME",
+        help="a registered scenario (`jaxheat scenarios` lists them) or package.module:NAME: "
+        + "; ".join(f"{name}: {scenarios.summary(name)}" for name in scenarios.names()),
+    )
+    p.add_argument(
+        "--demo",
+        action="store_true",
+        help="run every scenario `make demo` runs (the registry marks them), each with its demo recipe",
+    )
+    p.add_argument(
+        "--all", action="store_true", help="run every registered scenario's full recipe, and print how long each took"
+    )
+    p.add_argument(
+        "--fleet",
+        action="store_true",
+        help="the fleet report only (jaxheat fleet's baseline, event response, coordinator, price-aware "
+        "homes and shadow price, with a shed, into results/fleet); --demo and --all include it "
+        "(10,000 homes in the demo, 100,000 in --all)",
+    )
+    p.add_argument(
+        "--out", default=None, help="output folder (default: the scenario's, e.g. results or results/tariff)"
+    )
+    p.add_argument(
+        "--mcts-nights",
+        type=count,
+        default=24,
+        help="tariff: held-out nights the mctx planner is scored on (it replans 360 steps a night)",
+    )
+    p.add_argument(
+        "--mcts-days",
+        type=count,
+        default=4,
+        help="daily: real days the mctx planner is scored on (it replans 720 steps a day)",
+    )
+    p.add_argument(
+        "--held-out",
+        type=count,
+        default=None,
+        metavar="N",
+        help="weeks and home: score N held-out households per set (default: all 150)",
+    )
     p.add_argument("--checkpoint", help="use this trained PPO run instead of training one")
     p.add_argument("--runs-dir", default="runs", help="where the PPO run is trained (and reused)")
     p.add_argument("--ppo-steps", type=count, default=None, help="PPO env steps (default: the scenario's recipe)")
-    p.add_argument("--ppo-eval-tasks", type=count, default=None, metavar="N",
-                   help="held-out tasks of the PPO run's periodic evaluation (default: the scenario's recipe)")
-    p.add_argument("--ucb-simulations", type=count, default=1000,
-                   help="simulations per decision of the paper's UCB1 MCTS (the paper used 25000)")
-    p.add_argument("--mcts-simulations", type=count, default=None,
-                   help="simulations per decision of the mctx planner (default: the scenario's, e.g. 256)")
+    p.add_argument(
+        "--ppo-eval-tasks",
+        type=count,
+        default=None,
+        metavar="N",
+        help="held-out tasks of the PPO run's periodic evaluation (default: the scenario's recipe)",
+    )
+    p.add_argument(
+        "--ucb-simulations",
+        type=count,
+        default=1000,
+        help="simulations per decision of the paper's UCB1 MCTS (the paper used 25000)",
+    )
+    p.add_argument(
+        "--mcts-simulations",
+        type=count,
+        default=None,
+        help="simulations per decision of the mctx planner (default: the scenario's, e.g. 256)",
+    )
     p.add_argument("--no-ucb", action="store_true", help="skip the (slow, plain-Python) UCB1 planner")
     p.add_argument("--seed", type=count, default=0, help="seed of the PPO run and of the planners")
     p.set_defaults(func=cmd_reproduce)
@@ -83,15 +125,19 @@ def check_options(args) -> dict:
     steps = {} if args.ppo_steps is None else {"total_timesteps": args.ppo_steps}
     if args.ppo_eval_tasks is not None:
         if args.ppo_eval_tasks < 1:
-            raise ValueError(f"--ppo-eval-tasks must be a whole number >= 1 (held-out tasks), got {args.ppo_eval_tasks}")
+            raise ValueError(
+                f"--ppo-eval-tasks must be a whole number >= 1 (held-out tasks), got {args.ppo_eval_tasks}"
+            )
         steps["eval_tasks"] = args.ppo_eval_tasks
     steps = {**spec.ppo, **steps, "scenario": args.scenario}
     built = {}
     for flag, build in (
         ("--ppo-steps", lambda: PPOConfig(seed=args.seed, **steps)),
         ("--mcts-simulations", lambda: MctsConfig(num_simulations=args.mcts_simulations, leaf="rollout")),
-        ("--ucb-simulations", lambda: None if args.no_ucb else UcbMcts(num_simulations=args.ucb_simulations,
-                                                                          seed=args.seed)),
+        (
+            "--ucb-simulations",
+            lambda: None if args.no_ucb else UcbMcts(num_simulations=args.ucb_simulations, seed=args.seed),
+        ),
         ("--checkpoint", lambda: load_policy(args.checkpoint) if args.checkpoint else None),
     ):
         try:
@@ -133,8 +179,9 @@ def train_or_load_ppo(args, config: PPOConfig, policy=None, params: HeaterParams
     except CheckpointError:
         resume = False
     train_run(config, run_dir, resume=resume, progress=True, params=params)
-    return load_policy(run_dir), (f"trained {config.num_updates * config.batch_size:,} steps into {run_dir}"
-                                  + short_run_note(config))
+    return load_policy(run_dir), (
+        f"trained {config.num_updates * config.batch_size:,} steps into {run_dir}" + short_run_note(config)
+    )
 
 
 def short_run_note(config: PPOConfig) -> str:
@@ -142,8 +189,10 @@ def short_run_note(config: PPOConfig) -> str:
     recipe = PPOConfig(scenario=config.scenario, tanks=config.tanks)
     if config.num_updates >= recipe.num_updates:
         return ""
-    return (f"; a short run, not the recipe's {recipe.num_updates * recipe.batch_size:,} steps, so its numbers are "
-            f"not the recipe's (jaxheat reproduce --scenario {config.scenario}, make demo-all)")
+    return (
+        f"; a short run, not the recipe's {recipe.num_updates * recipe.batch_size:,} steps, so its numbers are "
+        f"not the recipe's (jaxheat reproduce --scenario {config.scenario}, make demo-all)"
+    )
 
 
 def run_controllers(named: dict, params, tasks, seed: int):
@@ -184,8 +233,9 @@ def cmd_reproduce(args) -> int:
         try:
             scenario.check_features(policy.features)
         except ValueError as err:
-            raise SystemExit(f"error: --checkpoint {args.checkpoint} was not trained with --scenario {scenario.name}: "
-                             f"its {err}") from None
+            raise SystemExit(
+                f"error: --checkpoint {args.checkpoint} was not trained with --scenario {scenario.name}: its {err}"
+            ) from None
     ppo, ppo_note = train_or_load_ppo(args, built["--ppo-steps"], policy, scenario.params())
     print(f"      {ppo_note} ({time.time() - t:.1f} s)")
     return report(spec.report)(args, ppo, ppo_note, built)
@@ -222,10 +272,16 @@ def reproduce_many(args) -> int:
     into its own folder, then how long each took."""
     if args.demo and args.all:
         raise ValueError("--demo and --all: choose one")
-    if args.out is not None or args.checkpoint is not None or args.ppo_steps is not None \
-            or args.ppo_eval_tasks is not None:
-        raise ValueError("--demo and --all run each scenario's own recipe into its own folder: leave out --out, "
-                         "--checkpoint, --ppo-steps and --ppo-eval-tasks")
+    if (
+        args.out is not None
+        or args.checkpoint is not None
+        or args.ppo_steps is not None
+        or args.ppo_eval_tasks is not None
+    ):
+        raise ValueError(
+            "--demo and --all run each scenario's own recipe into its own folder: leave out --out, "
+            "--checkpoint, --ppo-steps and --ppo-eval-tasks"
+        )
     names = scenarios.demo_names() if args.demo else scenarios.names()
     timings = {}
     for name in names:
@@ -250,7 +306,9 @@ def reproduce_many(args) -> int:
     if code:
         return code
     total = sum(timings.values())
-    print("took " + ", ".join(f"{name} {seconds:.0f} s" for name, seconds in timings.items()) + f"; {total:.0f} s in all")
+    print(
+        "took " + ", ".join(f"{name} {seconds:.0f} s" for name, seconds in timings.items()) + f"; {total:.0f} s in all"
+    )
     return 0
 
 

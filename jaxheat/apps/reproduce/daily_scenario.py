@@ -31,11 +31,31 @@ from jaxheat.evaluation.evaluator import evaluate  # noqa: E402
 from jaxheat.scenarios import daily
 
 MATCHED = "thermostat-matched"  # the comfort-matched thermostat's row (jaxheat.evaluation.comfort)
-STYLE = {"thermostat": "tab:red", "thermostat-50": "tab:orange", "just-in-time": "tab:green", "ppo": "tab:blue",
-         "mcts-mctx": "tab:purple", "optimum": "black"}
-COLUMNS = ("days", "controller", "tasks", "heat_kwh", "net_heat_kwh", "elec_kwh", "peak_w", "drawn_l", "cold_l",
-           "deficit_cl", "served_hot_pct", "legionella_ok", "regret_pct", "net_saving_vs_thermostat_pct",
-           "heat_saving_vs_thermostat_pct")
+STYLE = {
+    "thermostat": "tab:red",
+    "thermostat-50": "tab:orange",
+    "just-in-time": "tab:green",
+    "ppo": "tab:blue",
+    "mcts-mctx": "tab:purple",
+    "optimum": "black",
+}
+COLUMNS = (
+    "days",
+    "controller",
+    "tasks",
+    "heat_kwh",
+    "net_heat_kwh",
+    "elec_kwh",
+    "peak_w",
+    "drawn_l",
+    "cold_l",
+    "deficit_cl",
+    "served_hot_pct",
+    "legionella_ok",
+    "regret_pct",
+    "net_saving_vs_thermostat_pct",
+    "heat_saving_vs_thermostat_pct",
+)
 TARGET_SAVING_PCT = 10.0
 GENERATED_DAYS = 150  # as many as the real days: the same shapes, so nothing compiles again
 WEEK_CONTROLLERS = ("thermostat", "ppo", "optimum")  # the week's rows and figure
@@ -61,27 +81,39 @@ def rows_of(results: dict, days: str) -> list[dict]:
             return round(100.0 * (1.0 - float(np.mean(ev[metric])) / reference), 2) if reference else ""
 
         drawn = float(np.mean(ev["draw_l"]))
-        rows.append(dict(
-            days=days, controller=name, tasks=int(n),
-            heat_kwh=round(float(np.mean(ev["heat_wh"])) / 1000, 3),
-            net_heat_kwh=round(float(np.mean(ev["net_heat_wh"])) / 1000, 3),
-            elec_kwh=round(float(np.mean(ev["elec_wh"])) / 1000, 3), peak_w=round(float(np.max(ev["peak_w"])), 1),
-            drawn_l=round(drawn, 1), cold_l=round(float(np.mean(ev["cold_l"])), 2),
-            deficit_cl=round(float(np.mean(ev["deficit_cl"])), 2),
-            served_hot_pct=round(100.0 * (1.0 - float(np.mean(ev["cold_l"])) / drawn), 2) if drawn else 100.0,
-            legionella_ok=round(float(np.mean(ev["legionella_ok"])), 3),
-            regret_pct=round(100.0 * float(np.mean(ev["regret"])) / abs(float(np.mean(ev["optimal_return"]))), 2)
-            if "regret" in ev.metrics else 0.0,
-            net_saving_vs_thermostat_pct=saving("net_heat_wh"), heat_saving_vs_thermostat_pct=saving("heat_wh")))
+        rows.append(
+            dict(
+                days=days,
+                controller=name,
+                tasks=int(n),
+                heat_kwh=round(float(np.mean(ev["heat_wh"])) / 1000, 3),
+                net_heat_kwh=round(float(np.mean(ev["net_heat_wh"])) / 1000, 3),
+                elec_kwh=round(float(np.mean(ev["elec_wh"])) / 1000, 3),
+                peak_w=round(float(np.max(ev["peak_w"])), 1),
+                drawn_l=round(drawn, 1),
+                cold_l=round(float(np.mean(ev["cold_l"])), 2),
+                deficit_cl=round(float(np.mean(ev["deficit_cl"])), 2),
+                served_hot_pct=round(100.0 * (1.0 - float(np.mean(ev["cold_l"])) / drawn), 2) if drawn else 100.0,
+                legionella_ok=round(float(np.mean(ev["legionella_ok"])), 3),
+                regret_pct=round(100.0 * float(np.mean(ev["regret"])) / abs(float(np.mean(ev["optimal_return"]))), 2)
+                if "regret" in ev.metrics
+                else 0.0,
+                net_saving_vs_thermostat_pct=saving("net_heat_wh"),
+                heat_saving_vs_thermostat_pct=saving("heat_wh"),
+            )
+        )
     return rows
 
 
 def week_runs(named: dict, params, task, seed: int) -> dict:
     """Every controller on one week, with trajectories, against the optimum's run of it."""
     optimum = evaluate(controllers.Optimal(), params, task, trajectory=True, with_optimum=False)
-    return {name: optimum if isinstance(c, controllers.Optimal) else
-            evaluate(c, params, task, jax.random.key(seed), trajectory=True, optimum=optimum)
-            for name, c in named.items()}
+    return {
+        name: optimum
+        if isinstance(c, controllers.Optimal)
+        else evaluate(c, params, task, jax.random.key(seed), trajectory=True, optimum=optimum)
+        for name, c in named.items()
+    }
 
 
 def week_figure(path: Path, runs: dict, params, task) -> None:
@@ -102,8 +134,12 @@ def week_figure(path: Path, runs: dict, params, task) -> None:
         relay.set_ylim(0, 4)
         relay.set_yticks([])
         ax.set_ylabel("°C")
-        ax.set_title(f"{name}: {float(ev['heat_wh'][0]) / 1000:.1f} kWh, {float(ev['cold_l'][0]):.0f} L below "
-                     f"{float(params.t_min_c):.0f} °C", fontsize=9, loc="left")
+        ax.set_title(
+            f"{name}: {float(ev['heat_wh'][0]) / 1000:.1f} kWh, {float(ev['cold_l'][0]):.0f} L below "
+            f"{float(params.t_min_c):.0f} °C",
+            fontsize=9,
+            loc="left",
+        )
     for day in range(1, 7):
         for ax in axes:
             ax.axvline(24 * day, color="k", lw=0.4, alpha=0.3)
@@ -123,16 +159,25 @@ def run_daily(args, ppo, ppo_note: str, built: dict | None = None) -> int:
     named = {**baselines(), "just-in-time": controllers.JustInTime(), "ppo": ppo, "optimum": controllers.Optimal()}
 
     real = daily.held_out_tasks()
-    t = stage(2, n_stages, f"{len(real.t0_c)} real VDI 4655 days (held out): every controller; MCTS on "
-                            f"{args.mcts_days} of them")
+    t = stage(
+        2,
+        n_stages,
+        f"{len(real.t0_c)} real VDI 4655 days (held out): every controller; MCTS on {args.mcts_days} of them",
+    )
     held = score(named, params, real, args.seed)
-    mcts = MctsPlanner.create(MctsConfig(num_simulations=args.mcts_simulations), rollout_controller=controllers.JustInTime())
-    mcts_tasks = jax.tree.map(lambda x: x[:args.mcts_days], real)
-    held["mcts-mctx"] = score({"mcts-mctx": mcts}, params, mcts_tasks, args.seed,
-                              optimum=first_episodes(held["optimum"], args.mcts_days))["mcts-mctx"]
-    match = comfort_matched_thermostat(params, real, float(np.mean(held["ppo"]["cold_l"])), key=jax.random.key(args.seed))
-    held[MATCHED] = evaluate(controllers.Thermostat(match.setpoint_c, 5.0), params, real, jax.random.key(args.seed),
-                             optimum=held["optimum"])  # the baseline of a fair saving: PPO's comfort, with regret
+    mcts = MctsPlanner.create(
+        MctsConfig(num_simulations=args.mcts_simulations), rollout_controller=controllers.JustInTime()
+    )
+    mcts_tasks = jax.tree.map(lambda x: x[: args.mcts_days], real)
+    held["mcts-mctx"] = score(
+        {"mcts-mctx": mcts}, params, mcts_tasks, args.seed, optimum=first_episodes(held["optimum"], args.mcts_days)
+    )["mcts-mctx"]
+    match = comfort_matched_thermostat(
+        params, real, float(np.mean(held["ppo"]["cold_l"])), key=jax.random.key(args.seed)
+    )
+    held[MATCHED] = evaluate(
+        controllers.Thermostat(match.setpoint_c, 5.0), params, real, jax.random.key(args.seed), optimum=held["optimum"]
+    )  # the baseline of a fair saving: PPO's comfort, with regret
     rows = rows_of(held, "vdi-4655-real")
     print(f"      done ({time.time() - t:.1f} s)")
 
@@ -158,10 +203,14 @@ def targets(rows: list[dict], days: str = "vdi-4655-real") -> dict:
     with no more unmet demand (litres below 45 degC); the optimum's saving as the ceiling."""
     row = {r["controller"]: r for r in rows if r["days"] == days}
     ppo, thermostat, optimum = row["ppo"], row["thermostat"], row["optimum"]
-    return dict(saving_pct=ppo["net_saving_vs_thermostat_pct"], cold_l=ppo["cold_l"],
-                thermostat_cold_l=thermostat["cold_l"], ceiling_pct=optimum["net_saving_vs_thermostat_pct"],
-                regret_pct=ppo["regret_pct"],
-                met=ppo["net_saving_vs_thermostat_pct"] >= TARGET_SAVING_PCT and ppo["cold_l"] <= thermostat["cold_l"])
+    return dict(
+        saving_pct=ppo["net_saving_vs_thermostat_pct"],
+        cold_l=ppo["cold_l"],
+        thermostat_cold_l=thermostat["cold_l"],
+        ceiling_pct=optimum["net_saving_vs_thermostat_pct"],
+        regret_pct=ppo["regret_pct"],
+        met=ppo["net_saving_vs_thermostat_pct"] >= TARGET_SAVING_PCT and ppo["cold_l"] <= thermostat["cold_l"],
+    )
 
 
 def matched_saving(rows: list[dict], days: str = "vdi-4655-real") -> float:
@@ -177,8 +226,10 @@ def write_readme(out: Path, rows: list[dict], ppo_note: str, args, wall_s: float
     mcts = next(r for r in rows if r["days"] == "vdi-4655-real" and r["controller"] == "mcts-mctx")
     week = {r["controller"]: r for r in rows if r["days"] == "vdi-4655-week"}
     lines = [
-        "# Daily scenario: a day in a real home", "",
-        f"Made by `jaxheat reproduce --scenario daily` in {wall_s:.0f} s (after PPO: {ppo_note}).", "",
+        "# Daily scenario: a day in a real home",
+        "",
+        f"Made by `jaxheat reproduce --scenario daily` in {wall_s:.0f} s (after PPO: {ppo_note}).",
+        "",
         "The home tank (150 L, h*A 2 W/K, 3 kW, mains at 10 °C) runs from midnight for a day of 720 steps of "
         "120 s, truncated at midnight. Hot water is drawn at times the controller does not choose; a draw is "
         "served at the tank's temperature and replaced by mains water. The reward is the energy term "
@@ -186,8 +237,10 @@ def write_readme(out: Path, rows: list[dict], ppo_note: str, args, wall_s: float
         "150 VDI 4655 typical days of a single-family house with 4 persons (15 climate regions x 10 day "
         "types; VDI 4655 via demandlib, MIT); PPO trains on the stochastic, DHWcalc-like generator only. "
         "Every day starts at 55 °C. `net_heat` is the heat delivered minus the heat left in the tank "
-        "against its start (a controller that ends the day colder has borrowed that heat).", "",
-        "## Targets", "",
+        "against its start (a controller that ends the day colder has borrowed that heat).",
+        "",
+        "## Targets",
+        "",
         f"- PPO on the held-out real days: net energy {goal['saving_pct']:.1f}% below the thermostat (target >= "
         f"{TARGET_SAVING_PCT:.0f}%), {goal['cold_l']:.2f} L a day below 45 °C against the thermostat's "
         f"{goal['thermostat_cold_l']:.2f} L (target: no more): **{'met' if goal['met'] else 'NOT met'}**. "
@@ -201,6 +254,9 @@ def write_readme(out: Path, rows: list[dict], ppo_note: str, args, wall_s: float
         f"- The winter week: thermostat {week['thermostat']['heat_kwh']:.1f} kWh, PPO {week['ppo']['heat_kwh']:.1f} "
         f"kWh, optimum {week['optimum']['heat_kwh']:.1f} kWh (`daily_week.png`).",
         "- Legionella (>= 60 °C held for an hour once in 7 days) is reported (`legionella_ok`) but not rewarded.",
-        "", "Files: `table.md`, `table.csv`, `daily_week.png`.", ""]
+        "",
+        "Files: `table.md`, `table.csv`, `daily_week.png`.",
+        "",
+    ]
     atomic_write_text(out / "README.md", "\n".join(lines))
     atomic_write_text(out / "summary.json", json.dumps({"rows": rows, "targets": goal}, indent=1))

@@ -15,8 +15,14 @@ from jaxheat.core.params import HeaterParams  # noqa: E402
 from jaxheat.evaluation.evaluator import evaluate  # noqa: E402
 from jaxheat.evaluation.sweeps import PAPER_SWEEPS, TRAJECTORY, grid  # noqa: E402
 
-STYLE = {"bang-bang": ("tab:red", "o"), "mcts-ucb1": ("tab:orange", "s"), "mcts-mctx": ("tab:purple", "D"),
-         "latest-start": ("tab:gray", "v"), "ppo": ("tab:blue", "^"), "optimum": ("black", None)}
+STYLE = {
+    "bang-bang": ("tab:red", "o"),
+    "mcts-ucb1": ("tab:orange", "s"),
+    "mcts-mctx": ("tab:purple", "D"),
+    "latest-start": ("tab:gray", "v"),
+    "ppo": ("tab:blue", "^"),
+    "optimum": ("black", None),
+}
 
 
 FIELD_TEXT = {"t0_c": ("T0", "°C"), "target_c": ("target", "°C"), "deadline_steps": ("D", "steps")}
@@ -36,8 +42,16 @@ def fixed_text(fixed: dict, dt_s: float) -> str:
 
 def _paper_overlay(ax, values) -> None:
     """The paper's own deadline-sweep values: bang-bang at D = 30 and 90, PPO, the MCTS range."""
-    ax.scatter(list(BANG_BANG_WH), list(BANG_BANG_WH.values()), marker="*", s=160, color="tab:red",
-               edgecolor="k", zorder=6, label="paper: bang-bang")
+    ax.scatter(
+        list(BANG_BANG_WH),
+        list(BANG_BANG_WH.values()),
+        marker="*",
+        s=160,
+        color="tab:red",
+        edgecolor="k",
+        zorder=6,
+        label="paper: bang-bang",
+    )
     ax.plot(values, [PPO_WH] * len(values), ls=":", color="tab:blue", lw=2, label="paper: PPO")
     ax.fill_between(values, *UCB_RANGE_WH, color="tab:orange", alpha=0.12, label="paper: MCTS (range)")
 
@@ -57,8 +71,14 @@ def figures(out: Path, results: dict, trajectories: dict, labels: list[dict]) ->
         traj, m = trajectories[name].trajectory, trajectories[name].metrics
         color, _ = STYLE[name]
         minutes = np.arange(traj["temp_c"].shape[-1]) * dt_min
-        ax_t.plot(minutes, traj["temp_c"], color=color, lw=2 if name == "optimum" else 1.5,
-                  ls="--" if name == "optimum" else "-", label=f"{name}: {float(m['heat_wh']):.0f} Wh")
+        ax_t.plot(
+            minutes,
+            traj["temp_c"],
+            color=color,
+            lw=2 if name == "optimum" else 1.5,
+            ls="--" if name == "optimum" else "-",
+            label=f"{name}: {float(m['heat_wh']):.0f} Wh",
+        )
         on = traj["action"].astype(float)
         on = np.append(on, on[-1])  # hold the last step's state until the deadline
         ax_a.step(np.arange(on.size) * dt_min, on * 0.8 + i, where="post", color=color)
@@ -76,8 +96,11 @@ def figures(out: Path, results: dict, trajectories: dict, labels: list[dict]) ->
     plt.close(fig)
     written.append("trajectory.png")
 
-    axis_label = {"t0": "initial temperature T0 (°C)", "deadline": "deadline D (steps of 2 min)",
-                  "target": "target temperature (°C)"}
+    axis_label = {
+        "t0": "initial temperature T0 (°C)",
+        "deadline": "deadline D (steps of 2 min)",
+        "target": "target temperature (°C)",
+    }
     for sweep, (field, values, fixed) in PAPER_SWEEPS.items():
         idx = [i for i, lab in enumerate(labels) if lab["sweep"] == sweep]
         fig, ax = plt.subplots(figsize=(7, 4.5))
@@ -91,14 +114,26 @@ def figures(out: Path, results: dict, trajectories: dict, labels: list[dict]) ->
             ax.plot(values, heat, color=color, lw=1)
             ax.scatter(np.asarray(values)[hit], heat[hit], color=color, marker=marker, label=name, zorder=4)
             if (~hit).any():
-                ax.scatter(np.asarray(values)[~hit], heat[~hit], facecolors="none", edgecolors=color, marker=marker,
-                           s=60, lw=1.5, zorder=4, label=f"{name}: missed the target")
+                ax.scatter(
+                    np.asarray(values)[~hit],
+                    heat[~hit],
+                    facecolors="none",
+                    edgecolors=color,
+                    marker=marker,
+                    s=60,
+                    lw=1.5,
+                    zorder=4,
+                    label=f"{name}: missed the target",
+                )
         if sweep == "deadline":
             _paper_overlay(ax, values)
         ax.set_xlabel(axis_label[sweep])
         ax.set_ylabel("delivered heat (Wh)")
-        ax.set_title(f"Energy vs {axis_label[sweep].split(' (')[0]} ({fixed_text(fixed, dt_min * 60)}); "
-                     "hollow: missed the target", fontsize=9)
+        ax.set_title(
+            f"Energy vs {axis_label[sweep].split(' (')[0]} ({fixed_text(fixed, dt_min * 60)}); "
+            "hollow: missed the target",
+            fontsize=9,
+        )
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, ncol=2)
         fig.tight_layout()
@@ -115,23 +150,34 @@ def heatmaps(out: Path, controllers: dict) -> list[str]:
     t0, deadline = coords["t0_c"], coords["deadline_steps"]
     evals = {name: evaluate(c, params, tasks) for name, c in controllers.items()}
     panels = [("optimum: delivered heat (Wh)", next(iter(evals.values()))["optimal_heat_wh"], "viridis", None)]
-    panels += [(f"{name}: regret (return below the optimum's)", np.maximum(ev["regret"], 0.0), "magma_r", ev["on_target"])
-               for name, ev in evals.items()]
+    panels += [
+        (f"{name}: regret (return below the optimum's)", np.maximum(ev["regret"], 0.0), "magma_r", ev["on_target"])
+        for name, ev in evals.items()
+    ]
     fig, axes = plt.subplots(1, len(panels), figsize=(4.6 * len(panels), 4.4), sharey=True)
     extent = (deadline[0], deadline[-1], t0[0], t0[-1])
     for ax, (title, values, cmap, on_target) in zip(np.atleast_1d(axes), panels):
-        image = ax.imshow(values, origin="lower", aspect="auto", extent=extent, cmap=cmap,
-                          **({"vmin": 0.0} if on_target is not None else {}))
+        image = ax.imshow(
+            values,
+            origin="lower",
+            aspect="auto",
+            extent=extent,
+            cmap=cmap,
+            **({"vmin": 0.0} if on_target is not None else {}),
+        )
         fig.colorbar(image, ax=ax)
         if on_target is not None and not np.all(on_target):
-            ax.contourf(deadline, t0, (~np.asarray(on_target)).astype(float), levels=[0.5, 1.5], colors="none",
-                        hatches=["////"])
+            ax.contourf(
+                deadline, t0, (~np.asarray(on_target)).astype(float), levels=[0.5, 1.5], colors="none", hatches=["////"]
+            )
             title += f"\nhatched: missed the target ({int(np.sum(~np.asarray(on_target)))} tasks)"
         ax.set_title(title, fontsize=9)
         ax.set_xlabel("deadline D (steps of 2 min)")
     np.atleast_1d(axes)[0].set_ylabel("initial temperature T0 (°C)")
-    fig.suptitle(f"T0 x D sweep, target 60 °C ({t0.size} x {deadline.size} tasks, {HeaterParams().mass_kg:.0f} kg tank)",
-                 fontsize=10)
+    fig.suptitle(
+        f"T0 x D sweep, target 60 °C ({t0.size} x {deadline.size} tasks, {HeaterParams().mass_kg:.0f} kg tank)",
+        fontsize=10,
+    )
     fig.tight_layout()
     fig.savefig(out / "energy_heatmap.png", dpi=110)
     plt.close(fig)

@@ -35,9 +35,21 @@ from jaxheat.scenarios import home
 from train.loop import held_out_tanks
 
 TARGET_PCT = 10.0  # the cost below the comfort-matched thermostat's, on held-out pairs
-COLUMNS = ("set", "controller", "knows", "tasks", "cost_eur_day", "net_heat_kwh_day", "heat_kwh_day", "cold_l_day",
-           "matched_setpoint_c", "saving_vs_matched_pct", "saving_vs_thermostat_pct", "regret_pct",
-           "regret_vs_baseline_pct")  # the baseline: the MPC
+COLUMNS = (
+    "set",
+    "controller",
+    "knows",
+    "tasks",
+    "cost_eur_day",
+    "net_heat_kwh_day",
+    "heat_kwh_day",
+    "cold_l_day",
+    "matched_setpoint_c",
+    "saving_vs_matched_pct",
+    "saving_vs_thermostat_pct",
+    "regret_pct",
+    "regret_vs_baseline_pct",
+)  # the baseline: the MPC
 MPC = "mpc (forecast, hourly)"
 
 
@@ -50,10 +62,12 @@ def evaluation_sets(n: int | None = None) -> dict:
 def heuristics() -> dict:
     """The 60 degC thermostat, just-in-time and the MPC on the forecaster's draws, and the
     optimum (known draws)."""
-    return {"thermostat": controllers.Thermostat(60.0, 5.0),
-            "just-in-time (forecast)": controllers.Informed(controllers.JustInTime(), "forecast"),
-            MPC: controllers.ForecastMPC(comfort_margin_c=home.MPC_MARGIN_C),
-            "optimum": controllers.Optimal()}
+    return {
+        "thermostat": controllers.Thermostat(60.0, 5.0),
+        "just-in-time (forecast)": controllers.Informed(controllers.JustInTime(), "forecast"),
+        MPC: controllers.ForecastMPC(comfort_margin_c=home.MPC_MARGIN_C),
+        "optimum": controllers.Optimal(),
+    }
 
 
 def targets(rows: list[dict], policy: str) -> dict:
@@ -63,11 +77,16 @@ def targets(rows: list[dict], policy: str) -> dict:
     for name in sorted({r["set"] for r in rows}):
         row = {r["controller"]: r for r in rows if r["set"] == name}
         ppo, thermostat = row[policy], row["thermostat"]
-        out[name] = dict(saving_pct=ppo["saving_vs_matched_pct"], cold_l_day=ppo["cold_l_day"],
-                         thermostat_cold_l_day=thermostat["cold_l_day"], regret_pct=ppo["regret_pct"],
-                         regret_vs_mpc_pct=ppo["regret_vs_baseline_pct"])
-        out[name]["met"] = bool(out[name]["saving_pct"] >= TARGET_PCT
-                                and out[name]["cold_l_day"] <= out[name]["thermostat_cold_l_day"])
+        out[name] = dict(
+            saving_pct=ppo["saving_vs_matched_pct"],
+            cold_l_day=ppo["cold_l_day"],
+            thermostat_cold_l_day=thermostat["cold_l_day"],
+            regret_pct=ppo["regret_pct"],
+            regret_vs_mpc_pct=ppo["regret_vs_baseline_pct"],
+        )
+        out[name]["met"] = bool(
+            out[name]["saving_pct"] >= TARGET_PCT and out[name]["cold_l_day"] <= out[name]["thermostat_cold_l_day"]
+        )
     return out
 
 
@@ -83,8 +102,11 @@ def run_home(args, ppo, ppo_note: str, built: dict | None = None) -> int:
     sets = evaluation_sets(args.held_out)
     for number, (name, tasks) in enumerate(sets.items(), start=2):
         n = int(np.size(tasks.t0_c))
-        t = stage(number, 5, f"{name}: {n} held-out (tank, household, fortnight) pairs, every controller and its "
-                             f"comfort match")
+        t = stage(
+            number,
+            5,
+            f"{name}: {n} held-out (tank, household, fortnight) pairs, every controller and its comfort match",
+        )
         tanks = held_out_tanks(config, params, n)
         set_rows, _ = score_weeks(named, tanks, tasks, args.seed, measure="cost", baseline=MPC)
         rows += [{"set": name, **r} for r in set_rows]
@@ -92,11 +114,13 @@ def run_home(args, ppo, ppo_note: str, built: dict | None = None) -> int:
     stage(4, 5, "the targets")
     goal = targets(rows, "ppo")
     for name, g in goal.items():
-        print(f"      {name}: PPO {g['saving_pct']:.1f}% below its comfort-matched thermostat's cost, "
-              f"{g['cold_l_day']:.2f} L/day below 45 C against the 60 C thermostat's {g['thermostat_cold_l_day']:.2f}, "
-              f"regret {g['regret_pct']:.1f}% against the oracle optimum and {g['regret_vs_mpc_pct']:.1f}% against "
-              f"the MPC on the forecast: {'met' if g['met'] else 'NOT met'} "
-              f"(targets >= {TARGET_PCT:g}%, no more cold litres)")
+        print(
+            f"      {name}: PPO {g['saving_pct']:.1f}% below its comfort-matched thermostat's cost, "
+            f"{g['cold_l_day']:.2f} L/day below 45 C against the 60 C thermostat's {g['thermostat_cold_l_day']:.2f}, "
+            f"regret {g['regret_pct']:.1f}% against the oracle optimum and {g['regret_vs_mpc_pct']:.1f}% against "
+            f"the MPC on the forecast: {'met' if g['met'] else 'NOT met'} "
+            f"(targets >= {TARGET_PCT:g}%, no more cold litres)"
+        )
     stage(5, 5, f"table and README -> {out}")
     write_table(out / "table.csv", rows, COLUMNS)
     write_table(out / "table.md", rows, COLUMNS)
@@ -107,31 +131,43 @@ def run_home(args, ppo, ppo_note: str, built: dict | None = None) -> int:
 
 
 def write_readme(out: Path, rows: list[dict], goal: dict, note: str, wall_s: float) -> None:
-    lines = ["# Home: one policy for any home tank, tariff and household", "",
-             f"Made by `jaxheat reproduce --scenario home` in {wall_s:.0f} s after training ({note}).", "",
-             "Held-out pairs of a household's two weeks and a home tank (80-300 L, 1-4 W/K, 1.5-4.5 kW, its constants "
-             f"told with identify's error of {100 * home.IDENTIFICATION_ERROR:.1f}%), tempered draws, from 55 °C on a "
-             "Monday midnight; `households`: on held-out fortnights of 2018 day-ahead prices, `two-rate`: on the "
-             "two-rate night tariff. `knows`: what the controller knew of the draws (prices are known a day ahead). "
-             "The saving is of the cost, against the comfort-matched thermostat (the lowest 0.5 °C setpoint serving "
-             "no more litres below 45 °C), matched per controller and set; the 60 °C thermostat beside it. The regret "
-             "is against the optimum that knew the draws, and against the MPC: the same optimum planning 12 h on the "
-             "forecaster's draws, replanned hourly, acting between replans on the plan's values from the sensor, "
-             f"planning {home.MPC_MARGIN_C:g} K above 45 °C (the margin chosen on training pairs, "
-             "`python bench/mpc_margin.py`). Each regret is a share of that reference's mean |return| (negative: "
-             "better than it).",
-             "", "| set | controller | knows | EUR/day | net kWh/day | L/day below 45 °C | matched at °C | saving vs "
-             "matched | saving vs 60 °C | regret | regret vs MPC |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "# Home: one policy for any home tank, tariff and household",
+        "",
+        f"Made by `jaxheat reproduce --scenario home` in {wall_s:.0f} s after training ({note}).",
+        "",
+        "Held-out pairs of a household's two weeks and a home tank (80-300 L, 1-4 W/K, 1.5-4.5 kW, its constants "
+        f"told with identify's error of {100 * home.IDENTIFICATION_ERROR:.1f}%), tempered draws, from 55 °C on a "
+        "Monday midnight; `households`: on held-out fortnights of 2018 day-ahead prices, `two-rate`: on the "
+        "two-rate night tariff. `knows`: what the controller knew of the draws (prices are known a day ahead). "
+        "The saving is of the cost, against the comfort-matched thermostat (the lowest 0.5 °C setpoint serving "
+        "no more litres below 45 °C), matched per controller and set; the 60 °C thermostat beside it. The regret "
+        "is against the optimum that knew the draws, and against the MPC: the same optimum planning 12 h on the "
+        "forecaster's draws, replanned hourly, acting between replans on the plan's values from the sensor, "
+        f"planning {home.MPC_MARGIN_C:g} K above 45 °C (the margin chosen on training pairs, "
+        "`python bench/mpc_margin.py`). Each regret is a share of that reference's mean |return| (negative: "
+        "better than it).",
+        "",
+        "| set | controller | knows | EUR/day | net kWh/day | L/day below 45 °C | matched at °C | saving vs "
+        "matched | saving vs 60 °C | regret | regret vs MPC |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
-        lines.append(f"| {r['set']} | {r['controller']} | {KNOWLEDGE.get(r['knows'], r['knows'])} | "
-                     f"{r['cost_eur_day']:.3f} | {r['net_heat_kwh_day']:.3f} | {r['cold_l_day']:.2f} | "
-                     f"{r['matched_setpoint_c']} | {r['saving_vs_matched_pct']:.1f}% | {r['saving_vs_thermostat_pct']}% | "
-                     f"{r['regret_pct']:.1f}% | {r['regret_vs_baseline_pct']:.1f}% |")
-    lines += ["", f"Targets (PPO at least {TARGET_PCT:g}% below the comfort-matched thermostat's cost, no more litres "
-                  "below 45 °C than the 60 °C thermostat):", ""]
+        lines.append(
+            f"| {r['set']} | {r['controller']} | {KNOWLEDGE.get(r['knows'], r['knows'])} | "
+            f"{r['cost_eur_day']:.3f} | {r['net_heat_kwh_day']:.3f} | {r['cold_l_day']:.2f} | "
+            f"{r['matched_setpoint_c']} | {r['saving_vs_matched_pct']:.1f}% | {r['saving_vs_thermostat_pct']}% | "
+            f"{r['regret_pct']:.1f}% | {r['regret_vs_baseline_pct']:.1f}% |"
+        )
+    lines += [
+        "",
+        f"Targets (PPO at least {TARGET_PCT:g}% below the comfort-matched thermostat's cost, no more litres "
+        "below 45 °C than the 60 °C thermostat):",
+        "",
+    ]
     for name, g in goal.items():
-        lines.append(f"- {name}: {g['saving_pct']:.1f}%, cold {g['cold_l_day']:.2f} L/day against "
-                     f"{g['thermostat_cold_l_day']:.2f}: {'met' if g['met'] else 'NOT met'}")
+        lines.append(
+            f"- {name}: {g['saving_pct']:.1f}%, cold {g['cold_l_day']:.2f} L/day against "
+            f"{g['thermostat_cold_l_day']:.2f}: {'met' if g['met'] else 'NOT met'}"
+        )
     atomic_write_text(out / "README.md", "\n".join(lines) + "\n")
-
-

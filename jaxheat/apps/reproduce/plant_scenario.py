@@ -40,8 +40,20 @@ from jaxheat.core.tasks import Task
 from jaxheat.evaluation.evaluator import evaluate
 from jaxheat.plants.identify import identify
 
-COLUMNS = ("tasks", "controller", "count", "heat_kwh", "net_heat_kwh", "elec_kwh", "cost", "cold_l", "on_target",
-           "net_heat_vs_baseline_pct", "elec_vs_baseline_pct", "cost_vs_baseline_pct")
+COLUMNS = (
+    "tasks",
+    "controller",
+    "count",
+    "heat_kwh",
+    "net_heat_kwh",
+    "elec_kwh",
+    "cost",
+    "cold_l",
+    "on_target",
+    "net_heat_vs_baseline_pct",
+    "elec_vs_baseline_pct",
+    "cost_vs_baseline_pct",
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -60,12 +72,26 @@ class Report:
     shown: tuple[str, ...]  # what the README says of each controller (the table has every column)
 
 
-DAILY = Report(controllers.Thermostat(60.0, 5.0), "the 60 °C thermostat, 5 K deadband", controllers.Optimal(),
-               "mcts_days", ("net_heat_kwh", "elec_kwh"), lambda row, mpc: row["cold_l"] <= mpc["cold_l"] + 0.5,
-               "at no more cold litres than the MPC's + 0.5 L", ("net_heat_kwh", "elec_kwh", "cold_l"))
-TARIFF = Report(controllers.BangBang(), "on until the target", controllers.CheapestSteps(), "mcts_nights", ("cost",),
-                lambda row, mpc: row["on_target"] >= mpc["on_target"], "on target on at least as many nights",
-                ("cost", "elec_kwh", "on_target"))
+DAILY = Report(
+    controllers.Thermostat(60.0, 5.0),
+    "the 60 °C thermostat, 5 K deadband",
+    controllers.Optimal(),
+    "mcts_days",
+    ("net_heat_kwh", "elec_kwh"),
+    lambda row, mpc: row["cold_l"] <= mpc["cold_l"] + 0.5,
+    "at no more cold litres than the MPC's + 0.5 L",
+    ("net_heat_kwh", "elec_kwh", "cold_l"),
+)
+TARIFF = Report(
+    controllers.BangBang(),
+    "on until the target",
+    controllers.CheapestSteps(),
+    "mcts_nights",
+    ("cost",),
+    lambda row, mpc: row["on_target"] >= mpc["on_target"],
+    "on target on at least as many nights",
+    ("cost", "elec_kwh", "on_target"),
+)
 
 
 def lumped_like(params) -> HeaterParams:
@@ -93,10 +119,15 @@ def one_node_model(params):
 def means(ev, n: int | None = None) -> dict:
     """Per-task means (kWh, currency, litres) of an evaluation's first ``n`` tasks."""
     m = {k: np.asarray(v)[slice(None) if n is None else slice(0, n)] for k, v in ev.metrics.items()}
-    return dict(count=int(m["heat_wh"].size), heat_kwh=round(float(m["heat_wh"].mean()) / 1000, 3),
-                net_heat_kwh=round(float(m["net_heat_wh"].mean()) / 1000, 3),
-                elec_kwh=round(float(m["elec_wh"].mean()) / 1000, 3), cost=round(float(m["cost"].mean()), 4),
-                cold_l=round(float(m["cold_l"].mean()), 2), on_target=round(float(m["on_target"].mean()), 3))
+    return dict(
+        count=int(m["heat_wh"].size),
+        heat_kwh=round(float(m["heat_wh"].mean()) / 1000, 3),
+        net_heat_kwh=round(float(m["net_heat_wh"].mean()) / 1000, 3),
+        elec_kwh=round(float(m["elec_wh"].mean()) / 1000, 3),
+        cost=round(float(m["cost"].mean()), 4),
+        cold_l=round(float(m["cold_l"].mean()), 2),
+        on_target=round(float(m["on_target"].mean()), 3),
+    )
 
 
 def rows_of(results: dict, tasks: str) -> list[dict]:
@@ -104,10 +135,20 @@ def rows_of(results: dict, tasks: str) -> list[dict]:
     base = results["baseline"]
     rows = []
     for name, row in results.items():
+
         def change(metric):
             return round(100.0 * (row[metric] / base[metric] - 1.0), 2) if base[metric] else ""
-        rows.append(dict(tasks=tasks, controller=name, **row, net_heat_vs_baseline_pct=change("net_heat_kwh"),
-                         elec_vs_baseline_pct=change("elec_kwh"), cost_vs_baseline_pct=change("cost")))
+
+        rows.append(
+            dict(
+                tasks=tasks,
+                controller=name,
+                **row,
+                net_heat_vs_baseline_pct=change("net_heat_kwh"),
+                elec_vs_baseline_pct=change("elec_kwh"),
+                cost_vs_baseline_pct=change("cost"),
+            )
+        )
     return rows
 
 
@@ -125,18 +166,26 @@ def run_plant(args, ppo, ppo_note: str, built: dict, report: Report) -> int:
     t = stage(2, n_stages, "the one-node model, identified from the plant's own thermostat log")
     model, fit = one_node_model(params)
     mpc = controllers.PlanWith(report.planner, model)
-    print(f"      {float(model.mass_kg):.1f} kg, UA {float(model.h_w_per_m2_k * model.area_m2):.2f} W/K, "
-          f"residual {fit.residual_std_c:.3f} C ({time.time() - t:.1f} s)")
+    print(
+        f"      {float(model.mass_kg):.1f} kg, UA {float(model.h_w_per_m2_k * model.area_m2):.2f} W/K, "
+        f"residual {fit.residual_std_c:.3f} C ({time.time() - t:.1f} s)"
+    )
 
     named = {"baseline": report.baseline, "ppo": ppo, "one-node MPC": mpc}
     count = int(np.size(tasks.t0_c))
     t = stage(3, n_stages, f"{count} held-out tasks: {', '.join(named)}")
-    runs = {name: evaluate(c, params, tasks, jax.random.key(args.seed), with_optimum=False) for name, c in named.items()}
+    runs = {
+        name: evaluate(c, params, tasks, jax.random.key(args.seed), with_optimum=False) for name, c in named.items()
+    }
     rows = rows_of({name: means(ev) for name, ev in runs.items()}, f"held-out ({count})")
     print(f"      done ({time.time() - t:.1f} s)")
 
-    t = stage(4, n_stages, f"MCTS on the true plant ({args.mcts_simulations} simulations, the baseline's "
-                           f"rollouts) on the first {n_mcts} tasks")
+    t = stage(
+        4,
+        n_stages,
+        f"MCTS on the true plant ({args.mcts_simulations} simulations, the baseline's "
+        f"rollouts) on the first {n_mcts} tasks",
+    )
     mcts = MctsPlanner.create(MctsConfig(num_simulations=args.mcts_simulations), rollout_controller=report.baseline)
     subset = jax.tree.map(lambda x: x[:n_mcts], tasks)
     small = {name: means(ev, n_mcts) for name, ev in runs.items()}
@@ -162,38 +211,56 @@ def mismatch(small: dict, report: Report) -> dict:
     if not fair:
         return {"against": None, "note": f"no controller that knows the plant is {report.fairness_text}"}
     best = min(fair, key=lambda n: fair[n][report.metrics[0]])
-    return {"against": best, **{f"{m}_loss_pct": round(100.0 * (mpc[m] / fair[best][m] - 1.0), 2)
-                                for m in report.metrics if fair[best][m]}}
+    return {
+        "against": best,
+        **{f"{m}_loss_pct": round(100.0 * (mpc[m] / fair[best][m] - 1.0), 2) for m in report.metrics if fair[best][m]},
+    }
 
 
 def write_readme(out: Path, rows, summary, report: Report, scenario, ppo_note, model, fit, wall_s) -> None:
     held = {r["controller"]: r for r in rows if r["tasks"].startswith("held-out")}
-    lines = [f"# {scenario.name}: {scenario.summary}", "",
-             f"Made by `jaxheat reproduce --scenario {scenario.name}` in {wall_s:.0f} s (after PPO: {ppo_note}).", "",
-             "No exact optimum solves this plant, so there is no regret. Every controller reads the plant's own "
-             f"sensor. The baseline is {type(report.baseline).__name__} ({report.baseline_text}). "
-             f"The one-node MPC plans with {type(report.planner).__name__} on the one-node tank identified from "
-             f"the plant's own thermostat log ({float(model.mass_kg):.1f} kg, UA "
-             f"{float(model.h_w_per_m2_k * model.area_m2):.2f} W/K, fit residual {fit.residual_std_c:.3f} °C).", "",
-             "## On the held-out tasks", ""]
-    words = {"net_heat_kwh": ("net heat", "{:.3f} kWh", "net_heat_vs_baseline_pct"),
-             "elec_kwh": ("electricity", "{:.3f} kWh", "elec_vs_baseline_pct"),
-             "cost": ("cost", "{:.4f}", "cost_vs_baseline_pct"), "cold_l": ("below t_min_c", "{:.2f} L", None),
-             "on_target": ("on target", "{:.3f}", None)}
+    lines = [
+        f"# {scenario.name}: {scenario.summary}",
+        "",
+        f"Made by `jaxheat reproduce --scenario {scenario.name}` in {wall_s:.0f} s (after PPO: {ppo_note}).",
+        "",
+        "No exact optimum solves this plant, so there is no regret. Every controller reads the plant's own "
+        f"sensor. The baseline is {type(report.baseline).__name__} ({report.baseline_text}). "
+        f"The one-node MPC plans with {type(report.planner).__name__} on the one-node tank identified from "
+        f"the plant's own thermostat log ({float(model.mass_kg):.1f} kg, UA "
+        f"{float(model.h_w_per_m2_k * model.area_m2):.2f} W/K, fit residual {fit.residual_std_c:.3f} °C).",
+        "",
+        "## On the held-out tasks",
+        "",
+    ]
+    words = {
+        "net_heat_kwh": ("net heat", "{:.3f} kWh", "net_heat_vs_baseline_pct"),
+        "elec_kwh": ("electricity", "{:.3f} kWh", "elec_vs_baseline_pct"),
+        "cost": ("cost", "{:.4f}", "cost_vs_baseline_pct"),
+        "cold_l": ("below t_min_c", "{:.2f} L", None),
+        "on_target": ("on target", "{:.3f}", None),
+    }
     for name, r in held.items():
         said = ", ".join(f"{words[m][0]} {words[m][1].format(r[m])}" for m in report.shown)
-        changes = ", ".join(f"{words[m][0]} {r[words[m][2]]:+.1f}%" for m in report.shown
-                            if words[m][2] and r[words[m][2]] != "")
-        lines.append(f"- {name}: {said}" + ("" if name == "baseline" or not changes else
-                                            f" ({changes} against the baseline)"))
+        changes = ", ".join(
+            f"{words[m][0]} {r[words[m][2]]:+.1f}%" for m in report.shown if words[m][2] and r[words[m][2]] != ""
+        )
+        lines.append(
+            f"- {name}: {said}" + ("" if name == "baseline" or not changes else f" ({changes} against the baseline)")
+        )
     lines += ["", "## Plant-model mismatch", ""]
     if summary.get("against") is None:
         lines.append(f"- {summary['note']}, so the mismatch is not measured.")
     else:
-        losses = ", ".join(f"{words[key.removesuffix('_loss_pct')][0]} {value:+.1f}%"
-                           for key, value in summary.items() if key.endswith("_loss_pct"))
-        lines.append(f"- On the MCTS subset, against {summary['against']} ({report.fairness_text}), the one-node "
-                     f"MPC uses: {losses}.")
+        losses = ", ".join(
+            f"{words[key.removesuffix('_loss_pct')][0]} {value:+.1f}%"
+            for key, value in summary.items()
+            if key.endswith("_loss_pct")
+        )
+        lines.append(
+            f"- On the MCTS subset, against {summary['against']} ({report.fairness_text}), the one-node "
+            f"MPC uses: {losses}."
+        )
     lines += ["", "Files: `table.md`, `table.csv`, `summary.json`.", ""]
     atomic_write_text(out / "README.md", "\n".join(lines))
 

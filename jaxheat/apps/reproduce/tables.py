@@ -23,14 +23,23 @@ def table_rows(results: dict, labels: list[dict], tasks) -> list[dict]:
                 lo, hi = (float(x) for x in paper.split("-"))
                 h = float(m["heat_wh"][i])
                 deviation = "within" if lo <= h <= hi else f"{h - (lo if h < lo else hi):+.0f} outside"
-            rows.append(dict(
-                sweep=label["sweep"], t0_c=float(tasks.t0_c[i]), target_c=float(tasks.target_c[i]),
-                deadline_steps=int(tasks.deadline_steps[i]), controller=name,
-                on_steps=int(m["on_steps"][i]), heat_wh=round(float(m["heat_wh"][i]), 1),
-                elec_wh=round(float(m["elec_wh"][i]), 1), final_temp_c=round(float(m["final_temp_c"][i]), 3),
-                on_target=bool(m["on_target"][i]), regret=round(float(m["regret"][i]), 5),
-                paper_heat_wh=paper, deviation_wh=deviation,
-            ))
+            rows.append(
+                dict(
+                    sweep=label["sweep"],
+                    t0_c=float(tasks.t0_c[i]),
+                    target_c=float(tasks.target_c[i]),
+                    deadline_steps=int(tasks.deadline_steps[i]),
+                    controller=name,
+                    on_steps=int(m["on_steps"][i]),
+                    heat_wh=round(float(m["heat_wh"][i]), 1),
+                    elec_wh=round(float(m["elec_wh"][i]), 1),
+                    final_temp_c=round(float(m["final_temp_c"][i]), 3),
+                    on_target=bool(m["on_target"][i]),
+                    regret=round(float(m["regret"][i]), 5),
+                    paper_heat_wh=paper,
+                    deviation_wh=deviation,
+                )
+            )
     return rows
 
 

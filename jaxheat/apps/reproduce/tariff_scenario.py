@@ -30,11 +30,30 @@ from jaxheat.evaluation.evaluator import Evaluation, evaluate  # noqa: E402
 from jaxheat.scenarios import tariff
 from jaxheat.world.signals import SignalBank  # noqa: E402
 
-STYLE = {"bang-bang": "tab:red", "latest-start": "tab:gray", "cheapest-steps": "tab:green", "ppo": "tab:blue",
-         "mcts-mctx": "tab:purple", "optimum": "black"}
-COLUMNS = ("tariff", "objective", "controller", "tasks", "cost_eur", "carbon_g", "elec_wh", "peak_w", "on_target",
-           "regret_pct", "cost_saving_vs_bang_bang_pct", "cost_saving_vs_latest_start_pct",
-           "carbon_saving_vs_bang_bang_pct", "carbon_saving_vs_latest_start_pct")
+STYLE = {
+    "bang-bang": "tab:red",
+    "latest-start": "tab:gray",
+    "cheapest-steps": "tab:green",
+    "ppo": "tab:blue",
+    "mcts-mctx": "tab:purple",
+    "optimum": "black",
+}
+COLUMNS = (
+    "tariff",
+    "objective",
+    "controller",
+    "tasks",
+    "cost_eur",
+    "carbon_g",
+    "elec_wh",
+    "peak_w",
+    "on_target",
+    "regret_pct",
+    "cost_saving_vs_bang_bang_pct",
+    "cost_saving_vs_latest_start_pct",
+    "carbon_saving_vs_bang_bang_pct",
+    "carbon_saving_vs_latest_start_pct",
+)
 
 
 def _rows(tasks: Task, start: int, stop: int) -> Task:
@@ -44,8 +63,14 @@ def _rows(tasks: Task, start: int, stop: int) -> Task:
 def score(named: dict, params, tasks: Task, seed: int, optimum: Evaluation | None = None) -> dict:
     """Every controller on ``tasks`` against one run of the optimum (``optimum``, or computed here)."""
     optimum = optimum or evaluate(controllers.Optimal(), params, tasks, with_optimum=False)
-    return {name: (optimum if isinstance(c, controllers.Optimal) else
-                   evaluate(c, params, tasks, jax.random.key(seed), optimum=optimum)) for name, c in named.items()}
+    return {
+        name: (
+            optimum
+            if isinstance(c, controllers.Optimal)
+            else evaluate(c, params, tasks, jax.random.key(seed), optimum=optimum)
+        )
+        for name, c in named.items()
+    }
 
 
 def first_episodes(ev: Evaluation, n: int) -> Evaluation:
@@ -68,27 +93,43 @@ def rows_of(results: dict, tariff_name: str, objective: str) -> list[dict]:
             reference = float(np.asarray(base[b][metric]).ravel()[:n].mean())
             return round(100.0 * (1.0 - float(np.mean(ev[metric])) / reference), 2) if reference else ""
 
-        rows.append(dict(
-            tariff=tariff_name, objective=objective, controller=name, tasks=int(n),
-            cost_eur=round(float(np.mean(ev["cost"])), 4), carbon_g=round(float(np.mean(ev["carbon_g"])), 1),
-            elec_wh=round(float(np.mean(ev["elec_wh"])), 1), peak_w=round(float(np.max(ev["peak_w"])), 1),
-            on_target=round(float(np.mean(ev["on_target"])), 3),
-            regret_pct=round(100.0 * float(np.mean(ev["regret"])) / abs(float(np.mean(ev["optimal_return"]))), 3)
-            if "regret" in ev.metrics else 0.0,
-            cost_saving_vs_bang_bang_pct=saving("cost", "bang-bang"),
-            cost_saving_vs_latest_start_pct=saving("cost", "latest-start"),
-            carbon_saving_vs_bang_bang_pct=saving("carbon_g", "bang-bang"),
-            carbon_saving_vs_latest_start_pct=saving("carbon_g", "latest-start")))
+        rows.append(
+            dict(
+                tariff=tariff_name,
+                objective=objective,
+                controller=name,
+                tasks=int(n),
+                cost_eur=round(float(np.mean(ev["cost"])), 4),
+                carbon_g=round(float(np.mean(ev["carbon_g"])), 1),
+                elec_wh=round(float(np.mean(ev["elec_wh"])), 1),
+                peak_w=round(float(np.max(ev["peak_w"])), 1),
+                on_target=round(float(np.mean(ev["on_target"])), 3),
+                regret_pct=round(100.0 * float(np.mean(ev["regret"])) / abs(float(np.mean(ev["optimal_return"]))), 3)
+                if "regret" in ev.metrics
+                else 0.0,
+                cost_saving_vs_bang_bang_pct=saving("cost", "bang-bang"),
+                cost_saving_vs_latest_start_pct=saving("cost", "latest-start"),
+                carbon_saving_vs_bang_bang_pct=saving("carbon_g", "bang-bang"),
+                carbon_saving_vs_latest_start_pct=saving("carbon_g", "latest-start"),
+            )
+        )
     return rows
 
 
 def day_figure(path: Path, named: dict, params, task: Task, seed: int) -> None:
     """One night: its price, and each controller's temperature and relay."""
-    runs = {name: evaluate(c, params, task, jax.random.key(seed), trajectory=True, with_optimum=False)
-            for name, c in named.items()}
+    runs = {
+        name: evaluate(c, params, task, jax.random.key(seed), trajectory=True, with_optimum=False)
+        for name, c in named.items()
+    }
     hours = 19 + np.arange(np.shape(task.price)[-1] + 1) * float(params.dt_s) / 3600.0
-    fig, axes = plt.subplots(2 + len(runs), 1, figsize=(9, 2.0 + 1.1 * (2 + len(runs))), sharex=True,
-                             gridspec_kw=dict(height_ratios=[2, 3] + [0.6] * len(runs)))
+    fig, axes = plt.subplots(
+        2 + len(runs),
+        1,
+        figsize=(9, 2.0 + 1.1 * (2 + len(runs))),
+        sharex=True,
+        gridspec_kw=dict(height_ratios=[2, 3] + [0.6] * len(runs)),
+    )
     axes[0].step(hours[:-1], np.ravel(task.price), where="post", color="tab:orange")
     axes[0].set_ylabel("price\n(EUR/kWh)")
     for name, run in runs.items():
@@ -116,12 +157,24 @@ def savings_figure(path: Path, year: dict, held_out: dict) -> None:
     base = np.asarray(year["bang-bang"]["cost"])
     bins = np.linspace(-5, 40, 46)
     for name in ("latest-start", "cheapest-steps", "optimum"):
-        ax.hist(100 * (1 - np.asarray(year[name]["cost"]) / base), bins=bins, histtype="step", lw=1.6,
-                color=STYLE[name], label=f"{name} (364 nights)")
+        ax.hist(
+            100 * (1 - np.asarray(year[name]["cost"]) / base),
+            bins=bins,
+            histtype="step",
+            lw=1.6,
+            color=STYLE[name],
+            label=f"{name} (364 nights)",
+        )
     if "ppo" in held_out:
         ppo = 100 * (1 - np.asarray(held_out["ppo"]["cost"]) / np.asarray(held_out["bang-bang"]["cost"]))
-        ax.hist(ppo, bins=bins, histtype="stepfilled", alpha=0.35, color=STYLE["ppo"],
-                label=f"ppo ({ppo.size} held-out nights)")
+        ax.hist(
+            ppo,
+            bins=bins,
+            histtype="stepfilled",
+            alpha=0.35,
+            color=STYLE["ppo"],
+            label=f"ppo ({ppo.size} held-out nights)",
+        )
     ax.set_xlabel("cost saving against bang-bang, per night (%)")
     ax.set_ylabel("nights")
     ax.legend(fontsize=8)
@@ -134,7 +187,9 @@ def savings_figure(path: Path, year: dict, held_out: dict) -> None:
 def regret_figure(path: Path, held_out: dict) -> None:
     """Regret per night as a share of |R*|, one box per controller."""
     names = [n for n in held_out if n != "optimum"]
-    shares = [100 * np.asarray(held_out[n]["regret"]) / np.abs(np.asarray(held_out[n]["optimal_return"])) for n in names]
+    shares = [
+        100 * np.asarray(held_out[n]["regret"]) / np.abs(np.asarray(held_out[n]["optimal_return"])) for n in names
+    ]
     fig, ax = plt.subplots(figsize=(8, 4))
     box = ax.boxplot(shares, patch_artist=True, showfliers=True)
     ax.set_xticks(range(1, len(names) + 1), names)
@@ -164,28 +219,40 @@ def run_tariff(args, ppo, ppo_note: str, built: dict | None = None) -> int:
     price_blind = {"bang-bang": controllers.BangBang(), "latest-start": controllers.LatestStart()}
     planners = {"cheapest-steps": controllers.CheapestSteps(), "optimum": controllers.Optimal()}
 
-    t = stage(2, n_stages, f"held-out nights ({len(held_tasks.t0_c)}): every controller, cost objective; "
-                            f"MCTS on {args.mcts_nights} of them")
+    t = stage(
+        2,
+        n_stages,
+        f"held-out nights ({len(held_tasks.t0_c)}): every controller, cost objective; "
+        f"MCTS on {args.mcts_nights} of them",
+    )
     held = score({**price_blind, **planners, "ppo": ppo}, params, held_tasks, args.seed)
     mcts_tasks = _rows(held_tasks, 0, args.mcts_nights)
-    mcts = MctsPlanner.create(MctsConfig(num_simulations=args.mcts_simulations),
-                              rollout_controller=controllers.CheapestSteps())
-    mcts_run = score({"mcts-mctx": mcts}, params, mcts_tasks, args.seed,
-                     optimum=first_episodes(held["optimum"], args.mcts_nights))["mcts-mctx"]
+    mcts = MctsPlanner.create(
+        MctsConfig(num_simulations=args.mcts_simulations), rollout_controller=controllers.CheapestSteps()
+    )
+    mcts_run = score(
+        {"mcts-mctx": mcts}, params, mcts_tasks, args.seed, optimum=first_episodes(held["optimum"], args.mcts_nights)
+    )["mcts-mctx"]
     held_with_mcts = {**held, "mcts-mctx": mcts_run}
     rows = rows_of(held_with_mcts, "de-2018-held-out", "cost")
     print(f"      done ({time.time() - t:.1f} s)")
 
-    t = stage(3, n_stages, "carbon objective (100 EUR/t CO2, no price) on the held-out nights; synthetic tariffs; "
-                            "all 364 nights")
+    t = stage(
+        3,
+        n_stages,
+        "carbon objective (100 EUR/t CO2, no price) on the held-out nights; synthetic tariffs; all 364 nights",
+    )
     carbon_params = tariff.scenario_params("carbon")
-    rows += rows_of(score({**price_blind, **planners}, carbon_params, held_tasks, args.seed), "de-2018-held-out",
-                    "carbon")
+    rows += rows_of(
+        score({**price_blind, **planners}, carbon_params, held_tasks, args.seed), "de-2018-held-out", "carbon"
+    )
     for preset in ("two_rate_night", "peak_window"):
-        rows += rows_of(score({**price_blind, **planners}, params, tariff.preset_tasks(preset), args.seed), preset,
-                        "cost")
-    year = score({**price_blind, **planners}, params, tariff.night_tasks(SignalBank(bank.price, bank.carbon)),
-                 args.seed)
+        rows += rows_of(
+            score({**price_blind, **planners}, params, tariff.preset_tasks(preset), args.seed), preset, "cost"
+        )
+    year = score(
+        {**price_blind, **planners}, params, tariff.night_tasks(SignalBank(bank.price, bank.carbon)), args.seed
+    )
     rows += rows_of(year, "de-2018-all-nights", "cost")
     print(f"      done ({time.time() - t:.1f} s)")
 
@@ -194,8 +261,13 @@ def run_tariff(args, ppo, ppo_note: str, built: dict | None = None) -> int:
     write_table(out / "table.md", rows, COLUMNS)
     t = stage(5, n_stages, f"figures -> {out}/*.png")
     day = int(np.argmax(np.ptp(held_tasks.price, axis=1)))  # the held-out night with the widest prices
-    day_figure(out / "tariff_day.png", {**price_blind, "cheapest-steps": planners["cheapest-steps"], "ppo": ppo,
-                                        "optimum": planners["optimum"]}, params, _rows(held_tasks, day, day + 1), args.seed)
+    day_figure(
+        out / "tariff_day.png",
+        {**price_blind, "cheapest-steps": planners["cheapest-steps"], "ppo": ppo, "optimum": planners["optimum"]},
+        params,
+        _rows(held_tasks, day, day + 1),
+        args.seed,
+    )
     savings_figure(out / "tariff_savings.png", year, held)
     regret_figure(out / "tariff_regret.png", held_with_mcts)
     written = ["tariff_day.png", "tariff_savings.png", "tariff_regret.png"]
@@ -206,23 +278,28 @@ def run_tariff(args, ppo, ppo_note: str, built: dict | None = None) -> int:
 
 def write_readme(out: Path, rows: list[dict], ppo_note: str, args, wall_s: float, figures: list[str]) -> None:
     def row(tariff_name, objective, controller):
-        return next(r for r in rows if (r["tariff"], r["objective"], r["controller"]) == (tariff_name, objective,
-                                                                                          controller))
+        return next(
+            r for r in rows if (r["tariff"], r["objective"], r["controller"]) == (tariff_name, objective, controller)
+        )
 
     held = "de-2018-held-out"
     ppo, opt, cheap = (row(held, "cost", c) for c in ("ppo", "optimum", "cheapest-steps"))
     mcts = row(held, "cost", "mcts-mctx")
     met = "met" if ppo["regret_pct"] <= 2.0 else "NOT met"
     lines = [
-        "# Tariff scenario: heating overnight at time-varying prices", "",
-        f"Made by `jaxheat reproduce --scenario tariff` in {wall_s:.0f} s (after PPO: {ppo_note}).", "",
+        "# Tariff scenario: heating overnight at time-varying prices",
+        "",
+        f"Made by `jaxheat reproduce --scenario tariff` in {wall_s:.0f} s (after PPO: {ppo_note}).",
+        "",
         "The home tank (150 L, h*A 2 W/K, 3 kW) is heated from 19:00 to be at its target (55-60 °C, from 25-45 °C) "
         "at 07:00: 360 steps of 120 s. Prices are the German day-ahead prices of 2018 (SMARD, CC BY 4.0) plus "
         f"{tariff.RETAIL_ADDER_EUR_PER_KWH:.2f} EUR/kWh of network charges, levies and taxes; carbon is the grid "
         "mix's intensity (ENTSO-E x Tranberg et al. 2019). The reward is money: -(price x kWh) per step and "
         "-0.1 EUR per °C missed at 07:00. Regret is the exact optimum's return minus the controller's, as a "
-        "share of the optimum's mean |return|. Every 5th night (73) is held out from PPO's training.", "",
-        "## Results", "",
+        "share of the optimum's mean |return|. Every 5th night (73) is held out from PPO's training.",
+        "",
+        "## Results",
+        "",
         f"- PPO on the held-out nights: regret {ppo['regret_pct']:.2f}% (target <= 2%: {met}), cost saving "
         f"{ppo['cost_saving_vs_bang_bang_pct']:.1f}% against bang-bang and {ppo['cost_saving_vs_latest_start_pct']:.1f}% "
         f"against latest-start; carbon {ppo['carbon_saving_vs_bang_bang_pct']:.1f}% and "
@@ -235,13 +312,22 @@ def write_readme(out: Path, rows: list[dict], ppo_note: str, args, wall_s: float
     ]
     for preset in ("two_rate_night", "peak_window"):
         o = row(preset, "cost", "optimum")
-        lines.append(f"- {preset} tariff: the optimum saves {o['cost_saving_vs_bang_bang_pct']:.1f}% of bang-bang's cost "
-                     f"({o['cost_saving_vs_latest_start_pct']:.1f}% of latest-start's).")
+        lines.append(
+            f"- {preset} tariff: the optimum saves {o['cost_saving_vs_bang_bang_pct']:.1f}% of bang-bang's cost "
+            f"({o['cost_saving_vs_latest_start_pct']:.1f}% of latest-start's)."
+        )
     oc = row(held, "carbon", "optimum")
-    lines.append(f"- Carbon objective (100 EUR/t, no price): the optimum cuts carbon by "
-                 f"{oc['carbon_saving_vs_bang_bang_pct']:.1f}% against bang-bang "
-                 f"({oc['carbon_saving_vs_latest_start_pct']:.1f}% against latest-start).")
-    lines += ["", "Files: `table.md`, `table.csv` (every tariff, objective and controller) and "
-              + ", ".join(f"`{f}`" for f in figures) + ".", ""]
+    lines.append(
+        f"- Carbon objective (100 EUR/t, no price): the optimum cuts carbon by "
+        f"{oc['carbon_saving_vs_bang_bang_pct']:.1f}% against bang-bang "
+        f"({oc['carbon_saving_vs_latest_start_pct']:.1f}% against latest-start)."
+    )
+    lines += [
+        "",
+        "Files: `table.md`, `table.csv` (every tariff, objective and controller) and "
+        + ", ".join(f"`{f}`" for f in figures)
+        + ".",
+        "",
+    ]
     atomic_write_text(out / "README.md", "\n".join(lines))
     atomic_write_text(out / "summary.json", json.dumps(rows, indent=1))

@@ -37,8 +37,19 @@ from jaxheat.scenarios import daily
 
 DAYS_PER_TASK = 7 * daily.WEEKS
 TARGET_MEAN_PCT, TARGET_WORST_PCT = 8.0, 5.0  # history PPO below the comfort-matched thermostat
-COLUMNS = ("days", "controller", "knows", "tasks", "net_heat_kwh_day", "heat_kwh_day", "cold_l_day", "matched_setpoint_c",
-           "saving_vs_matched_pct", "saving_vs_thermostat_pct", "regret_pct")
+COLUMNS = (
+    "days",
+    "controller",
+    "knows",
+    "tasks",
+    "net_heat_kwh_day",
+    "heat_kwh_day",
+    "cold_l_day",
+    "matched_setpoint_c",
+    "saving_vs_matched_pct",
+    "saving_vs_thermostat_pct",
+    "regret_pct",
+)
 
 
 def evaluation_sets(n_households: int | None = None) -> dict:
@@ -49,14 +60,23 @@ def evaluation_sets(n_households: int | None = None) -> dict:
 def heuristics() -> dict:
     """The controllers that need no training: the 60 degC thermostat, just-in-time on the
     oracle and on the forecaster, and the optimum (known draws)."""
-    return {"thermostat": controllers.Thermostat(60.0, 5.0),
-            "just-in-time (oracle)": controllers.Informed(controllers.JustInTime(), "oracle"),
-            "just-in-time (forecast)": controllers.Informed(controllers.JustInTime(), "forecast"),
-            "optimum": controllers.Optimal()}
+    return {
+        "thermostat": controllers.Thermostat(60.0, 5.0),
+        "just-in-time (oracle)": controllers.Informed(controllers.JustInTime(), "oracle"),
+        "just-in-time (forecast)": controllers.Informed(controllers.JustInTime(), "forecast"),
+        "optimum": controllers.Optimal(),
+    }
 
 
-def score_weeks(named: dict, params, tasks, seed: int = 0, with_optimum: bool = True,
-                measure: str = "net_heat_wh", baseline: str | None = None) -> tuple[list[dict], dict]:
+def score_weeks(
+    named: dict,
+    params,
+    tasks,
+    seed: int = 0,
+    with_optimum: bool = True,
+    measure: str = "net_heat_wh",
+    baseline: str | None = None,
+) -> tuple[list[dict], dict]:
     """Rows (one per controller) on ``tasks`` and the evaluations: each controller against
     one run of the optimum (unless not ``with_optimum``: no regret), with its
     comfort-matched thermostat. The savings are of ``measure`` (an evaluation metric: net
@@ -64,9 +84,12 @@ def score_weeks(named: dict, params, tasks, seed: int = 0, with_optimum: bool = 
     ``baseline`` (a name in ``named``) every row also has ``regret_vs_baseline_pct``: that
     controller's return minus this one's, episode by episode, as a share of its mean |return|."""
     optimum = evaluate(controllers.Optimal(), params, tasks, with_optimum=False) if with_optimum else None
-    results = {name: optimum if isinstance(c, controllers.Optimal) else
-               evaluate(c, params, tasks, jax.random.key(seed), optimum=optimum, with_optimum=with_optimum)
-               for name, c in named.items()}
+    results = {
+        name: optimum
+        if isinstance(c, controllers.Optimal)
+        else evaluate(c, params, tasks, jax.random.key(seed), optimum=optimum, with_optimum=with_optimum)
+        for name, c in named.items()
+    }
     thermostat = results.get("thermostat")
     frontier = thermostat_frontier(params, tasks, key=jax.random.key(seed))  # once: every controller matches on it
     rows = []
@@ -75,21 +98,28 @@ def score_weeks(named: dict, params, tasks, seed: int = 0, with_optimum: bool = 
         match = frontier.match(cold)
         net, spent = float(np.mean(ev["net_heat_wh"])), float(np.mean(ev[measure]))
         knows = as_controller(named[name]).knows(params)
-        rows.append(dict(
-            **({"cost_eur_day": round(float(np.mean(ev["cost"])) / DAYS_PER_TASK, 4)} if measure == "cost" else {}),
-            controller=name, knows=knows, tasks=int(np.size(ev["heat_wh"])),
-            net_heat_kwh_day=round(net / 1000 / DAYS_PER_TASK, 3),
-            heat_kwh_day=round(float(np.mean(ev["heat_wh"])) / 1000 / DAYS_PER_TASK, 3),
-            cold_l_day=round(cold / DAYS_PER_TASK, 2),
-            matched_setpoint_c=match.setpoint_c if match.matched else f"unmatched ({match.setpoint_c:g})",
-            saving_vs_matched_pct=round(100.0 * (1.0 - spent / float(np.mean(match.evaluation[measure]))), 2),
-            saving_vs_thermostat_pct=round(100.0 * (1.0 - spent / float(np.mean(thermostat[measure]))), 2)
-            if thermostat is not None else "",
-            regret_pct=_share_pct(ev["regret"], optimum["episode_return"]) if "regret" in ev.metrics else 0.0))
+        rows.append(
+            dict(
+                **({"cost_eur_day": round(float(np.mean(ev["cost"])) / DAYS_PER_TASK, 4)} if measure == "cost" else {}),
+                controller=name,
+                knows=knows,
+                tasks=int(np.size(ev["heat_wh"])),
+                net_heat_kwh_day=round(net / 1000 / DAYS_PER_TASK, 3),
+                heat_kwh_day=round(float(np.mean(ev["heat_wh"])) / 1000 / DAYS_PER_TASK, 3),
+                cold_l_day=round(cold / DAYS_PER_TASK, 2),
+                matched_setpoint_c=match.setpoint_c if match.matched else f"unmatched ({match.setpoint_c:g})",
+                saving_vs_matched_pct=round(100.0 * (1.0 - spent / float(np.mean(match.evaluation[measure]))), 2),
+                saving_vs_thermostat_pct=round(100.0 * (1.0 - spent / float(np.mean(thermostat[measure]))), 2)
+                if thermostat is not None
+                else "",
+                regret_pct=_share_pct(ev["regret"], optimum["episode_return"]) if "regret" in ev.metrics else 0.0,
+            )
+        )
         if baseline is not None:
             reference = np.asarray(results[baseline]["episode_return"], np.float64)
-            rows[-1]["regret_vs_baseline_pct"] = _share_pct(reference - np.asarray(ev["episode_return"], np.float64),
-                                                            reference)
+            rows[-1]["regret_vs_baseline_pct"] = _share_pct(
+                reference - np.asarray(ev["episode_return"], np.float64), reference
+            )
     return rows, results
 
 
@@ -106,10 +136,17 @@ def targets(rows: list[dict], seeds: list[str]) -> dict:
         row = {r["controller"]: r for r in rows if r["days"] == days}
         savings = [row[s]["saving_vs_matched_pct"] for s in seeds]
         colds = [row[s]["cold_l_day"] for s in seeds]
-        out[days] = dict(mean_pct=round(float(np.mean(savings)), 2), worst_pct=round(float(np.min(savings)), 2),
-                         cold_l_day_worst=max(colds), thermostat_cold_l_day=row["thermostat"]["cold_l_day"])
-        out[days]["met"] = bool(out[days]["mean_pct"] >= TARGET_MEAN_PCT and out[days]["worst_pct"] >= TARGET_WORST_PCT
-                                and out[days]["cold_l_day_worst"] <= out[days]["thermostat_cold_l_day"])
+        out[days] = dict(
+            mean_pct=round(float(np.mean(savings)), 2),
+            worst_pct=round(float(np.min(savings)), 2),
+            cold_l_day_worst=max(colds),
+            thermostat_cold_l_day=row["thermostat"]["cold_l_day"],
+        )
+        out[days]["met"] = bool(
+            out[days]["mean_pct"] >= TARGET_MEAN_PCT
+            and out[days]["worst_pct"] >= TARGET_WORST_PCT
+            and out[days]["cold_l_day_worst"] <= out[days]["thermostat_cold_l_day"]
+        )
     return out
 
 
@@ -124,12 +161,15 @@ def trained_policies(args, built: dict, ppo) -> tuple[dict, list[str], list[str]
     named = {f"ppo history seed {config.seed + i}": policy for i, policy in enumerate(seeds)}
     notes = []
     for tag, change in (("clock", dict(features="clock")), ("oracle", dict(information="oracle"))):
-        fields = {**{k: v for k, v in config.to_dict().items() if k not in ("features", "information")}, **change,
-                  "num_seeds": 1}
+        fields = {
+            **{k: v for k, v in config.to_dict().items() if k not in ("features", "information")},
+            **change,
+            "num_seeds": 1,
+        }
         policy, note = train_or_load_ppo(args, type(config).from_dict(fields), None, params, tag=tag)
         named[f"ppo {tag}"] = policy
         notes.append(f"{tag}: {note}")
-    return named, list(named)[:len(seeds)], notes
+    return named, list(named)[: len(seeds)], notes
 
 
 def run_weeks(args, ppo, ppo_note: str, built: dict | None = None) -> int:
@@ -144,7 +184,9 @@ def run_weeks(args, ppo, ppo_note: str, built: dict | None = None) -> int:
     named = {**heuristics(), **policies}
     rows, n_households = [], args.held_out
     for number, (days, tasks) in enumerate(evaluation_sets(n_households).items(), start=3):
-        t = stage(number, 5, f"{days}: {int(np.size(tasks.t0_c))} two-week tasks, every controller and its comfort match")
+        t = stage(
+            number, 5, f"{days}: {int(np.size(tasks.t0_c))} two-week tasks, every controller and its comfort match"
+        )
         set_rows, _ = score_weeks(named, params, tasks, args.seed)
         rows += [{"days": days, **r} for r in set_rows]
         print(f"      done ({time.time() - t:.1f} s)")
@@ -155,30 +197,46 @@ def run_weeks(args, ppo, ppo_note: str, built: dict | None = None) -> int:
     atomic_write_text(out / "targets.json", json.dumps(goal, indent=2) + "\n")
     write_readme(out, rows, goal, [ppo_note] + notes, time.time() - start)
     for days, g in goal.items():
-        print(f"      {days}: history PPO {g['mean_pct']:.1f}% below its comfort-matched thermostat on the mean of "
-              f"{len(seeds)} seeds (worst {g['worst_pct']:.1f}%), {g['cold_l_day_worst']:.2f} L/day below 45 C at "
-              f"worst against the 60 C thermostat's {g['thermostat_cold_l_day']:.2f}: "
-              f"{'met' if g['met'] else 'NOT met'} (targets >= 8%, >= 5%, no more cold litres)")
+        print(
+            f"      {days}: history PPO {g['mean_pct']:.1f}% below its comfort-matched thermostat on the mean of "
+            f"{len(seeds)} seeds (worst {g['worst_pct']:.1f}%), {g['cold_l_day_worst']:.2f} L/day below 45 C at "
+            f"worst against the 60 C thermostat's {g['thermostat_cold_l_day']:.2f}: "
+            f"{'met' if g['met'] else 'NOT met'} (targets >= 8%, >= 5%, no more cold litres)"
+        )
     print(f"wrote {out}/ in {time.time() - start:.1f} s")
     return 0
 
 
 def write_readme(out: Path, rows: list[dict], goal: dict, notes: list[str], wall_s: float) -> None:
-    lines = ["# Weeks: what a controller in a home can know", "",
-             f"Made by `jaxheat reproduce --scenario weeks` in {wall_s:.0f} s after training ({'; '.join(notes)}).", "",
-             "Two weeks of a household in a row, tempered draws (litres at a 40 °C tap), the tank from 55 °C on a "
-             "Monday midnight. Energy is net of the heat left in the tank, per day. `knows`: what the controller knew "
-             "of the draws. Every saving is against the comfort-matched thermostat (the lowest 0.5 °C setpoint "
-             "serving no more litres below 45 °C), matched per controller and set; the 60 °C thermostat beside it.",
-             "", "| set | controller | knows | net kWh/day | L/day below 45 °C | matched at °C | saving vs matched | "
-             "saving vs 60 °C | regret |", "|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "# Weeks: what a controller in a home can know",
+        "",
+        f"Made by `jaxheat reproduce --scenario weeks` in {wall_s:.0f} s after training ({'; '.join(notes)}).",
+        "",
+        "Two weeks of a household in a row, tempered draws (litres at a 40 °C tap), the tank from 55 °C on a "
+        "Monday midnight. Energy is net of the heat left in the tank, per day. `knows`: what the controller knew "
+        "of the draws. Every saving is against the comfort-matched thermostat (the lowest 0.5 °C setpoint "
+        "serving no more litres below 45 °C), matched per controller and set; the 60 °C thermostat beside it.",
+        "",
+        "| set | controller | knows | net kWh/day | L/day below 45 °C | matched at °C | saving vs matched | "
+        "saving vs 60 °C | regret |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
-        lines.append(f"| {r['days']} | {r['controller']} | {KNOWLEDGE.get(r['knows'], r['knows'])} | "
-                     f"{r['net_heat_kwh_day']:.3f} | {r['cold_l_day']:.2f} | {r['matched_setpoint_c']} | "
-                     f"{r['saving_vs_matched_pct']:.1f}% | {r['saving_vs_thermostat_pct']}% | {r['regret_pct']:.1f}% |")
-    lines += ["", "Targets (history PPO, mean of its seeds >= 8% below the comfort-matched thermostat, worst >= 5%, "
-                  "no more litres below 45 °C than the 60 °C thermostat):", ""]
+        lines.append(
+            f"| {r['days']} | {r['controller']} | {KNOWLEDGE.get(r['knows'], r['knows'])} | "
+            f"{r['net_heat_kwh_day']:.3f} | {r['cold_l_day']:.2f} | {r['matched_setpoint_c']} | "
+            f"{r['saving_vs_matched_pct']:.1f}% | {r['saving_vs_thermostat_pct']}% | {r['regret_pct']:.1f}% |"
+        )
+    lines += [
+        "",
+        "Targets (history PPO, mean of its seeds >= 8% below the comfort-matched thermostat, worst >= 5%, "
+        "no more litres below 45 °C than the 60 °C thermostat):",
+        "",
+    ]
     for days, g in goal.items():
-        lines.append(f"- {days}: mean {g['mean_pct']:.1f}%, worst {g['worst_pct']:.1f}%, cold {g['cold_l_day_worst']:.2f}"
-                     f" L/day against {g['thermostat_cold_l_day']:.2f}: {'met' if g['met'] else 'NOT met'}")
+        lines.append(
+            f"- {days}: mean {g['mean_pct']:.1f}%, worst {g['worst_pct']:.1f}%, cold {g['cold_l_day_worst']:.2f}"
+            f" L/day against {g['thermostat_cold_l_day']:.2f}: {'met' if g['met'] else 'NOT met'}"
+        )
     atomic_write_text(out / "README.md", "\n".join(lines) + "\n")

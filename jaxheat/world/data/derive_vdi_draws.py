@@ -32,8 +32,9 @@ STEPS = 720  # 2-minute steps per day
 def derive(wheel: str, out: Path) -> None:
     with zipfile.ZipFile(wheel) as z:
         days = list(csv.DictReader(io.TextIOWrapper(z.open("demandlib/vdi/vdi_data/VDI_4655_Typtage.csv"), "utf-8")))
-        factors = list(csv.DictReader(io.TextIOWrapper(z.open("demandlib/vdi/vdi_data/VDI_4655_Typtag-Faktoren.csv"),
-                                                       "utf-8")))
+        factors = list(
+            csv.DictReader(io.TextIOWrapper(z.open("demandlib/vdi/vdi_data/VDI_4655_Typtag-Faktoren.csv"), "utf-8"))
+        )
     shares = {}
     for day in DAY_TYPES:
         minutes = [float(r["F_TWW_n_TT"]) for r in days if r["Haus"] == "EFH" and r["typtag"] == day]
