@@ -36,13 +36,13 @@ def step_throughput(n: int = 4096) -> None:
     plain = jaxheat.Task(real.t0_c, real.target_c, real.deadline_steps)
     thermostat = controllers.Thermostat()
     timings = {}
-    for name, p, tasks in (
-        ("deadline task, no draws", jaxheat.home_tank(), plain),
-        ("continuing day, real draws", params, real),
+    for name, p, tasks, episode in (
+        ("deadline task, no draws", jaxheat.home_tank(), plain, jaxheat.DEADLINE),
+        ("continuing day, real draws", params, real, daily.EPISODE),
     ):
-        evaluate(thermostat, p, tasks, with_optimum=False)  # compile
+        evaluate(thermostat, p, tasks, with_optimum=False, episode=episode)  # compile
         start = time.time()
-        evaluate(thermostat, p, tasks, with_optimum=False)
+        evaluate(thermostat, p, tasks, with_optimum=False, episode=episode)
         timings[name] = time.time() - start
     print(f"## Step throughput: {n:,} home tanks for a day ({daily.DAY_STEPS} steps) under the thermostat\n")
     for name, wall in timings.items():
@@ -54,9 +54,10 @@ def step_throughput(n: int = 4096) -> None:
 def optimum_speed(days: int) -> None:
     params = daily.scenario_params()
     tasks = daily.held_out_tasks(days)
-    evaluate(controllers.Optimal(), params, jax.tree.map(lambda x: x[:16], tasks), with_optimum=False)
+    day = dict(episode=daily.EPISODE)
+    evaluate(controllers.Optimal(), params, jax.tree.map(lambda x: x[:16], tasks), with_optimum=False, **day)
     start = time.time()
-    ev = evaluate(controllers.Optimal(), params, tasks, with_optimum=False)
+    ev = evaluate(controllers.Optimal(), params, tasks, with_optimum=False, **day)
     wall = time.time() - start
     print(f"## The optimum with known draws: {days:,} real days of {daily.DAY_STEPS} steps\n")
     print(
@@ -65,7 +66,9 @@ def optimum_speed(days: int) -> None:
     )
     sub = jax.tree.map(lambda x: x[:32], tasks)
     base = ev["episode_return"][:32]
-    fine = evaluate(controllers.Optimal(draw_grid_size=4 * 4096), params, sub, with_optimum=False)["episode_return"]
+    fine = evaluate(controllers.Optimal(draw_grid_size=4 * 4096), params, sub, with_optimum=False, **day)[
+        "episode_return"
+    ]
     gain = (fine - base) / np.abs(fine)
     print(
         f"- accuracy on 32 of them: a grid 4x finer finds plans better by at most {100 * gain.max():.3f}% of |R*| "
@@ -80,7 +83,8 @@ def scenario(skip_ppo: bool) -> None:
         config = PPOConfig(scenario="daily")  # its recipe (jaxheat.scenarios)
         named["ppo"], seconds = train_timed(config, params)
         print(f"## Daily scenario: PPO trained {config.env_steps:,} steps on generated draw days in {seconds:.0f} s\n")
-    rows = rows_of(score(named, params, daily.held_out_tasks(), 0), "vdi-4655-real")
+    specs = dict(episode=daily.EPISODE, observation=daily.OBSERVATION)
+    rows = rows_of(score(named, params, daily.held_out_tasks(), 0, **specs), "vdi-4655-real")
     print(
         "| controller | net heat kWh/day | heat kWh/day | litres below 45 °C | degree-litres | served hot | "
         "regret / mean abs(R*) | net saving vs thermostat |"

@@ -17,7 +17,7 @@ import jax
 import numpy as np
 
 from jaxheat import controllers, scenarios
-from jaxheat.episode.env import HISTORY_FORECASTER
+from jaxheat.episode.past import HISTORY_FORECASTER
 from jaxheat.evaluation.evaluator import evaluate
 from jaxheat.scenarios import home
 from jaxheat.world.forecast import HistoricalMean
@@ -31,7 +31,8 @@ def main() -> None:
     parser.add_argument("--margins", default="8,12,16,20,24,28,32")
     parser.add_argument("--forecasters", default="median")
     args = parser.parse_args()
-    params = scenarios.make("home").params()
+    scenario = scenarios.make("home")
+    params, home_specs = scenario.params(), scenario.specs
     tasks = home.training_distribution().sample(jax.random.key(1), (args.pairs,))
     tanks = scenarios.tank_set("home").sample(jax.random.key(2), args.pairs, params)
     rows = {"thermostat 60 C": controllers.Thermostat(60.0, 5.0)}
@@ -45,7 +46,7 @@ def main() -> None:
     print(f"{'controller':18s} {'return':>8s} {'EUR/day':>8s} {'cold L/day':>10s} {'s':>5s}")
     for name, controller in rows.items():
         start = time.time()
-        m = evaluate(controller, tanks, tasks, jax.random.key(0), with_optimum=False).metrics
+        m = evaluate(controller, tanks, tasks, jax.random.key(0), with_optimum=False, **home_specs).metrics
         print(
             f"{name:18s} {np.mean(m['episode_return']):8.2f} {np.mean(m['cost']) / DAYS:8.3f} "
             f"{np.mean(m['cold_l']) / DAYS:10.2f} {time.time() - start:5.1f}",

@@ -59,7 +59,9 @@ def throughput(nodes: int, heaters: int, days: int, bank: jax.Array) -> float:
             draw_l=bank[day_index],
         )
         state = init_state(task, params).replace(plant=plant, last_action=last_action)
-        final, _ = jaxheat.rollout(params, tally(state), policy, STEPS_PER_DAY, step_fn=tally_step())
+        final, _ = jaxheat.rollout(
+            params, tally(state), policy, STEPS_PER_DAY, step_fn=tally_step(episode=jaxheat.CONTINUING)
+        )
         return final.env_state.plant, final.env_state.last_action
 
     start_state = init_state(

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from functools import partial
 
 import jax
 import numpy as np
@@ -38,12 +39,15 @@ from jaxheat import controllers, scenarios
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner
 from jaxheat.core.params import HeaterParams
 from jaxheat.core.tasks import Task
-from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.evaluation import evaluator
 from jaxheat.plants.heatpump import HeatPumpParams
 from jaxheat.plants.identify import identify
 from jaxheat.scenarios import daily
 from jaxheat.world.signals import two_rate_night
 from train import PPOConfig
+
+# every run here is a day of the daily scenario on a plant: its episode and observation
+evaluate = partial(evaluator.evaluate, episode=daily.EPISODE, observation=daily.OBSERVATION)
 
 SETPOINTS_C = np.arange(45.0, 75.01, 0.5)
 

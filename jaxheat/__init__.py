@@ -33,6 +33,15 @@ _LAZY = {
     "Step": "jaxheat.episode.loop",
     "DrawGenerator": "jaxheat.world.draws",
     "DrawBank": "jaxheat.world.draws",
+    "EpisodeSpec": "jaxheat.episode.specs",
+    "ObservationSpec": "jaxheat.episode.specs",
+    "DEADLINE": "jaxheat.episode.specs",
+    "CONTINUING": "jaxheat.episode.specs",
+    "ORACLE": "jaxheat.episode.information",
+    "HISTORY": "jaxheat.episode.information",
+    "FORECAST": "jaxheat.episode.information",
+    "evaluate": "jaxheat.evaluation.evaluator",
+    "Evaluation": "jaxheat.evaluation.evaluator",
 }
 
 __all__ = [*_LAZY, "ENV_ID", "DAILY_ENV_ID", "__version__"]

@@ -3,6 +3,7 @@ forecast (trained, exported, run with NumPy), the command line and the reproduct
 
 import csv
 import json
+from functools import partial
 
 import gymnasium as gym
 import jax
@@ -13,10 +14,13 @@ from gymnasium.utils.env_checker import check_env
 import jaxheat
 from jaxheat.apps.cli import main
 from jaxheat.controllers import Constant, JustInTime, Optimal, Thermostat
-from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.evaluation import evaluator
 from jaxheat.scenarios import daily
 from train.config import PPOConfig
 from train.loop import train_run
+
+SPECS = dict(episode=daily.EPISODE, observation=daily.OBSERVATION)  # the daily scenario's
+evaluate = partial(evaluator.evaluate, **SPECS)
 
 TINY_DAILY = PPOConfig(
     scenario="daily",
@@ -69,13 +73,13 @@ def test_the_observation_holds_the_clock_and_the_draws_ahead():
     params = daily.scenario_params()
     draws = np.zeros(daily.DAY_STEPS, np.float32)
     draws[40:45] = 6.0  # 30 litres in the third half hour
-    state, obs = jaxheat.reset(jax.random.key(0), params, daily.day_tasks(draws[None]))
+    state, obs = jaxheat.reset(jax.random.key(0), params, daily.day_tasks(draws[None]), **SPECS)
     obs = np.asarray(obs)[0]
     np.testing.assert_allclose(obs[4:7], [0.0, 1.0, 0.0], atol=1e-6)  # midnight, just disinfected
     np.testing.assert_allclose(obs[7:10], [0.0, 0.0, 30.0])
-    six_hours = jax.jit(lambda s: jax.lax.fori_loop(0, 180, lambda _, s: jaxheat.step(params, s, 0)[0], s))
+    six_hours = jax.jit(lambda s: jax.lax.fori_loop(0, 180, lambda _, s: jaxheat.step(params, s, 0, **SPECS)[0], s))
     state = six_hours(state)
-    obs = jaxheat.observe(params, state)
+    obs = jaxheat.observe(params, state, daily.OBSERVATION)
     np.testing.assert_allclose(np.asarray(obs)[0, 4:6], [1.0, 0.0], atol=1e-5)
 
 
@@ -92,8 +96,8 @@ def test_just_in_time_serves_the_draws_with_less_energy_than_the_thermostat():
     assert runs["jit"]["net_heat_wh"].mean() < runs["thermostat"]["net_heat_wh"].mean()
     for ev in runs.values():  # the optimum is the best return of them all
         assert np.all(ev["regret"] >= -1e-5)
-    with pytest.raises(ValueError, match="draw forecast"):
-        evaluate(JustInTime(), jaxheat.home_tank(), tasks, with_optimum=False)
+    with pytest.raises(ValueError, match="draw forecast"):  # an observation without draw bins
+        evaluator.evaluate(JustInTime(), jaxheat.home_tank(), tasks, with_optimum=False, episode=daily.EPISODE)
 
 
 # test budget: exported policies act as their JAX checkpoint in the fast tier on the paper (test_train), on the
@@ -110,9 +114,9 @@ def test_a_daily_policy_acts_the_same_exported_to_numpy(tiny_run, tmp_path):
     params = daily.scenario_params()
     state = init_state(daily.held_out_tasks(4))
     act = jax.jit(jax.vmap(policy.act, in_axes=(None, 0, None)))
-    nine_steps = jax.jit(lambda s, a: jax.lax.fori_loop(0, 9, lambda _, s: step(params, s, a)[0], s))
+    nine_steps = jax.jit(lambda s, a: jax.lax.fori_loop(0, 9, lambda _, s: step(params, s, a, **SPECS)[0], s))
     for _ in range(0, daily.DAY_STEPS, 9):
-        obs = np.asarray(observe(params, state))
+        obs = np.asarray(observe(params, state, daily.OBSERVATION))
         actions = np.asarray(act(params, state, jax.random.key(0)))
         np.testing.assert_array_equal(numpy_policy.act(obs), actions)
         state = nine_steps(state, actions)

@@ -139,13 +139,16 @@ def test_a_history_policy_keeps_its_own_history_and_acts_as_the_jax_policy_over_
     from train.config import PPOConfig
 
     config = PPOConfig(scenario="weeks", hidden=(32,))
-    params = scenarios.make("weeks").params()
-    policy = PPOPolicy.from_config(init_network(make_network(config, params), jax.random.key(5)), config, params)
+    weeks = scenarios.make("weeks")
+    params = weeks.params()
+    network = make_network(config, params, weeks.observation, weeks.episode)
+    policy = PPOPolicy.from_config(init_network(network, jax.random.key(5)), config, params)
     path = export_policy(policy, tmp_path / "history.npz")
     numpy_policy = NumpyPolicy.load(path)
+    assert numpy_policy.observation == weeks.observation  # the export says what it reads
     draws = vdi_week(region=7, season="U")
     task = daily.day_tasks(draws[None])
-    ev = evaluate(policy, params, task, trajectory=True, with_optimum=False)
+    ev = evaluate(policy, params, task, trajectory=True, with_optimum=False, **weeks.specs)
     temps, actions = np.asarray(ev.trajectory["temp_c"][0]), np.asarray(ev.trajectory["action"][0])
     assert 0.05 < actions.mean() < 0.95  # it acts on what it sees
     numpy_policy.reset_history()

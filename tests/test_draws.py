@@ -2,6 +2,7 @@
 the optimum against brute force, and the draw data."""
 
 import itertools
+from functools import partial
 
 import jax
 import jax.numpy as jnp
@@ -11,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import jaxheat
-from jaxheat import HeaterParams, Task
+from jaxheat import CONTINUING, DEADLINE, EpisodeSpec, HeaterParams, ObservationSpec, Task
 from jaxheat.controllers import Optimal, Thermostat
 from jaxheat.controllers.temperature_dp import end_value
 from jaxheat.core.tasks import as_task
@@ -22,7 +23,7 @@ from jaxheat.scenarios import daily
 from jaxheat.world.draws import DrawBank, DrawGenerator, load_vdi_4655, vdi_week
 from tests.budget import examples
 
-step = jax.jit(jaxheat.step)
+step = jax.jit(jaxheat.step, static_argnames=("episode", "observation"))
 FIELDS = (
     "mass_kg",
     "h_w_per_m2_k",
@@ -38,11 +39,11 @@ FIELDS = (
 )
 
 
-def _rollout(params, task, actions):
+def _rollout(params, task, actions, episode=DEADLINE):
     state = jaxheat.init_state(as_task(task))
     out = []
     for a in actions:
-        state, obs, reward, terminated, info = step(params, state, int(a))
+        state, obs, reward, terminated, info = step(params, state, int(a), episode=episode)
         out.append((np.asarray(obs), float(reward), bool(terminated), jax.device_get(info)))
     return state, out
 
@@ -52,7 +53,7 @@ def test_a_zero_draw_day_steps_exactly_as_the_deadline_task():
     actions = np.random.default_rng(3).uniform(size=720) < 0.1  # stays below the day's 85 degC cut-out
     deadline_state, deadline = _rollout(params, Task(50.0, 60.0, 720), actions)
     day_state, day = _rollout(
-        daily.scenario_params(w_comfort=0.0), Task(50.0, 60.0, 720, draw_l=np.zeros(720)), actions
+        daily.scenario_params(w_comfort=0.0), Task(50.0, 60.0, 720, draw_l=np.zeros(720)), actions, CONTINUING
     )
     assert np.array_equal([o[0][0] for o in deadline], [o[0][0] for o in day])  # temperature, bit for bit
     assert [o[3]["heat_wh"] for o in deadline] == [o[3]["heat_wh"] for o in day]
@@ -86,7 +87,11 @@ def test_draws_continuing_days_and_their_metrics_agree_with_the_reference(phys, 
     rng = np.random.default_rng(seed)
     draws = (rng.uniform(0, 25, horizon) * (rng.uniform(size=horizon) < 0.4)).astype(np.float32)
     age = float(rng.uniform(0, 3000))
-    params = HeaterParams(**phys, continuing=continuing, draw_forecast_bins=bins, draw_bin_steps=4)
+    params = HeaterParams(**phys)
+    specs = dict(
+        episode=EpisodeSpec(continuing=continuing),
+        observation=ObservationSpec(draw_forecast_bins=bins, draw_bin_steps=4),
+    )
     ref = ReferenceHeaterEnv(
         t0_c=t0,
         target_c=45.0,
@@ -99,13 +104,15 @@ def test_draws_continuing_days_and_their_metrics_agree_with_the_reference(phys, 
         **phys,
     )
     r_obs, _ = ref.reset(seed=0)
-    state, obs = jaxheat.reset(jax.random.key(0), params, Task(t0, 45.0, horizon, draw_l=draws, legionella_age_s=age))
+    state, obs = jaxheat.reset(
+        jax.random.key(0), params, Task(t0, 45.0, horizon, draw_l=draws, legionella_age_s=age), **specs
+    )
     np.testing.assert_allclose(obs, r_obs, atol=1e-4)
     for a in rng.integers(0, 2, horizon):
         served = ref.temp  # a draw's temperature: float32 and float64 may fall either side of t_min there
         near_t_min = abs(served - params.t_min_c) < 1e-3
         r_obs, r_rew, r_term, r_trunc, r_info = ref.step(int(a))
-        state, obs, reward, terminated, info = step(params, state, int(a))
+        state, obs, reward, terminated, info = step(params, state, int(a), **specs)
         np.testing.assert_allclose(obs[0], ref.temp, atol=2e-3)
         np.testing.assert_allclose(obs[1:], r_obs[1:], atol=2e-3)
         if not near_t_min:
@@ -129,7 +136,7 @@ def test_the_evaluator_reports_comfort_and_legionella_for_every_controller():
         draw_l=draws[None],
         legionella_age_s=np.float32([params.legionella_period_s - 1800.0]),
     )
-    ev = evaluate(jaxheat.controllers.Constant(0), params, task, with_optimum=False)
+    ev = evaluate(jaxheat.controllers.Constant(0), params, task, with_optimum=False, episode=daily.EPISODE)
     assert ev["draw_l"][0] == pytest.approx(20.0)
     assert ev["cold_l"][0] == pytest.approx(20.0)
     assert ev["deficit_cl"][0] == pytest.approx(20.0 * (45.0 - float(jnp.asarray(40.0))), rel=0.05)
@@ -142,11 +149,11 @@ def test_the_evaluator_reports_comfort_and_legionella_for_every_controller():
 
 
 def test_a_held_hot_tank_disinfects_and_resets_its_age():
-    params = HeaterParams(continuing=True, legionella_hold_s=600.0)
+    params = HeaterParams(legionella_hold_s=600.0)
     state = jaxheat.init_state(as_task(Task(70.0, 45.0, 20, legionella_age_s=5000.0)))
     ages = []
     for _ in range(8):
-        state, *_ = step(params, state, 1)
+        state, *_ = step(params, state, 1, episode=CONTINUING)
         ages.append(float(state.legionella_age_s))
     assert ages[:4] == [5120.0, 5240.0, 5360.0, 5480.0] and ages[4] == 0.0  # 5 steps of 120 s at >= 60 degC
 
@@ -166,8 +173,6 @@ def test_bad_daily_params_are_refused_naming_the_field():
     for field, value in (("legionella_hold_s", 0.0), ("w_comfort", -1.0), ("mains_c", np.nan)):
         with pytest.raises(ValueError, match=f"HeaterParams.{field}"):
             jaxheat.validate_params(HeaterParams(**{field: value}))
-    with pytest.raises(ValueError, match="draw_forecast_bins"):
-        jaxheat.validate_params(HeaterParams(draw_forecast_bins=-1))
 
 
 def test_auto_reset_starts_a_new_day_where_one_was_truncated():
@@ -180,24 +185,25 @@ def test_auto_reset_starts_a_new_day_where_one_was_truncated():
 
     state, _ = start_auto_reset(reset_fn, jax.random.key(0), params)
     state = state.replace(env_state=state.env_state.replace(time_step=jnp.int32([719, 10, 719])))
-    new, obs, reward, terminated, info = auto_reset(reset_fn)(params, state, jnp.zeros(3, jnp.int32))
+    day_step = partial(jaxheat.step, episode=daily.EPISODE)
+    new, obs, reward, terminated, info = auto_reset(reset_fn, day_step)(params, state, jnp.zeros(3, jnp.int32))
     assert not bool(terminated.any())
     assert np.asarray(info["truncated"]).tolist() == [True, False, True]
     assert np.asarray(new.env_state.time_step).tolist() == [0, 11, 0]
 
 
-def _brute_force_best(params, task, horizon):
+def _brute_force_best(params, task, horizon, episode):
     s0 = jaxheat.init_state(as_task(task))
     seqs = jnp.asarray(list(itertools.product([0, 1], repeat=horizon)), jnp.int32)
 
     def value(seq):
         def body(s, a):
-            s, _, r, _, _ = jaxheat.step(params, s, a)
+            s, _, r, _, _ = jaxheat.step(params, s, a, episode=episode)
             return s, r
 
         s, r = jax.lax.scan(body, s0, seq)
         # a continuing plan also values the heat left in the tank (a deadline's is in the reward)
-        return r.sum() + (end_value(params, s0, s.temp_c, horizon) if params.continuing else 0.0)
+        return r.sum() + (end_value(params, s0, s.temp_c, horizon, episode) if episode.continuing else 0.0)
 
     return float(jnp.max(jax.vmap(value)(seqs))), s0
 
@@ -208,7 +214,6 @@ def test_the_optimum_with_draws_equals_brute_force_on_short_horizons(seed, conti
     rng = np.random.default_rng(seed)
     params = HeaterParams(
         mass_kg=float(rng.uniform(30, 100)),
-        continuing=continuing,
         w_comfort=float(rng.uniform(0.001, 0.05)),
         max_temp_c=float(rng.uniform(50, 70)),
         w_cost=float(rng.uniform(0, 0.05)),
@@ -223,13 +228,18 @@ def test_the_optimum_with_draws_equals_brute_force_on_short_horizons(seed, conti
         draw_l=draws,
         price=rng.uniform(-0.1, 0.5, horizon).astype(np.float32),
     )
-    best, s0 = _brute_force_best(params, task, horizon)
+    episode = EpisodeSpec(continuing=continuing)
+    best, s0 = _brute_force_best(params, task, horizon, episode)
     ev = evaluate(
-        Optimal(comfort_margin_c=0.0), params, jax.tree.map(lambda x: np.asarray(x)[None], task), with_optimum=False
+        Optimal(comfort_margin_c=0.0),
+        params,
+        jax.tree.map(lambda x: np.asarray(x)[None], task),
+        with_optimum=False,
+        episode=episode,
     )
     planned = float(ev["episode_return"][0])
     if continuing:
-        planned += float(end_value(params, s0, ev["final_temp_c"][0], horizon))
+        planned += float(end_value(params, s0, ev["final_temp_c"][0], horizon, episode))
     assert planned >= best - 1e-5 * max(1.0, abs(best))
 
 
@@ -241,6 +251,7 @@ def test_the_thermostat_keeps_its_deadband():
         daily.held_out_tasks(4),
         trajectory=True,
         with_optimum=False,
+        episode=daily.EPISODE,
     )
     temps, actions = ev.trajectory["temp_c"][:, :-1], ev.trajectory["action"]
     assert np.all(actions[temps < 55.0] == 1)
@@ -252,8 +263,8 @@ def test_the_thermostat_boost_disinfects_before_it_is_overdue():
     params = daily.scenario_params(tap_c=0.0)  # untempered: the hotter tank costs heat the draws take
     week = daily.week_task()
     week = week.replace(legionella_age_s=np.float32([3 * 86400.0]))
-    plain = evaluate(Thermostat(), params, week, with_optimum=False)
-    boosted = evaluate(Thermostat(legionella_boost=True), params, week, with_optimum=False)
+    plain = evaluate(Thermostat(), params, week, with_optimum=False, episode=daily.EPISODE)
+    boosted = evaluate(Thermostat(legionella_boost=True), params, week, with_optimum=False, episode=daily.EPISODE)
     assert not plain["legionella_ok"][0] and boosted["legionella_ok"][0]
     assert boosted["heat_wh"][0] > plain["heat_wh"][0]
 
@@ -311,7 +322,8 @@ def test_the_history_a_controller_sees_agrees_with_the_reference(seed, tap_c):
     day = 144
     horizon = day * 8
     draws = (rng.uniform(0, 30, horizon) * (rng.uniform(size=horizon) < 0.2)).astype(np.float32)
-    params = daily.scenario_params(draw_information="history", tap_c=tap_c, dt_s=600.0, draw_bin_steps=3)
+    params = daily.scenario_params(tap_c=tap_c, dt_s=600.0)
+    observation = daily.WEEKS_OBSERVATION.replace(draw_bin_steps=3)  # 10-minute steps: 3 to the half hour
     phys = {
         name: float(getattr(params, name))
         for name in ("mass_kg", "h_w_per_m2_k", "area_m2", "power_on_w", "tap_c", "w_comfort", "w_cold_l", "dt_s")
@@ -322,13 +334,14 @@ def test_the_history_a_controller_sees_agrees_with_the_reference(seed, tap_c):
         deadline_steps=horizon,
         draw_l=draws,
         continuing=True,
-        draw_forecast_bins=params.draw_forecast_bins,
-        draw_bin_steps=params.draw_bin_steps,
+        draw_forecast_bins=observation.draw_forecast_bins,
+        draw_bin_steps=observation.draw_bin_steps,
         draw_information="history",
         **phys,
     )
     r_obs, _ = ref.reset(seed=0)
-    state, obs = jaxheat.reset(jax.random.key(0), params, Task(55.0, 45.0, horizon, draw_l=draws))
+    specs = dict(episode=CONTINUING, observation=observation)
+    state, obs = jaxheat.reset(jax.random.key(0), params, Task(55.0, 45.0, horizon, draw_l=draws), **specs)
     assert obs.shape == r_obs.shape == (7 + 3 + 48 + 12,)
     actions = rng.uniform(size=horizon) < 0.3
     week = 7 * day
@@ -338,4 +351,4 @@ def test_the_history_a_controller_sees_agrees_with_the_reference(seed, tap_c):
             np.testing.assert_allclose(np.asarray(obs)[7:], r_obs[7:], atol=2e-3)
             np.testing.assert_allclose(obs[0], ref.temp, atol=2e-3)
         r_obs, *_ = ref.step(int(a))
-        state, obs, *_ = step(params, state, int(a))
+        state, obs, *_ = step(params, state, int(a), **specs)

@@ -1,5 +1,7 @@
 """Draw forecasters from the history alone: what each predicts, causality, and their error measure."""
 
+from functools import partial
+
 import numpy as np
 import pytest
 
@@ -87,13 +89,15 @@ def _daily_policy(information: str):
     import jax
 
     from jaxheat.controllers.ppo import PPOPolicy
+    from jaxheat.episode.information import information as mode
     from jaxheat.policy.networks import init_network, make_network
     from train.config import PPOConfig
 
     config = PPOConfig(scenario="weeks", information=information, hidden=(16,))
-    params = scenarios.make("weeks").params()
-    network = init_network(make_network(config, params), jax.random.key(3))
-    return PPOPolicy.from_config(network, config, params), params
+    scenario = scenarios.make("weeks")
+    params, observation = scenario.params(), scenario.observation.replace(information=mode(information))
+    network = init_network(make_network(config, params, observation, scenario.episode), jax.random.key(3))
+    return PPOPolicy.from_config(network, config, params, observation, scenario.episode), params
 
 
 # test budget: "forecast" reads the forecaster, whose own causality and equality with the env's forecast are fast
@@ -102,18 +106,19 @@ def test_a_policy_on_the_past_alone_never_acts_on_the_draws_to_come(information)
     """Changing the draws after step t changes no action before t (an untrained network
     reads every input, so a leak would show)."""
     policy, params = _daily_policy(information)
-    assert policy.knows(params) == information
+    assert policy.knows(None).name == information
     days = vdi_week(region=4, season="W")[:720]
     cut = 400
     changed = days.copy()
     changed[cut:] = np.random.default_rng(0).uniform(0, 20, days.size - cut) * (np.arange(days.size - cut) % 7 == 0)
     tasks = daily.day_tasks(np.stack([days, changed]))
-    ev = evaluate(policy, params, tasks, trajectory=True, with_optimum=False)
+    specs = dict(episode=daily.EPISODE, observation=daily.WEEKS_OBSERVATION)
+    ev = evaluate(policy, params, tasks, trajectory=True, with_optimum=False, **specs)
     actions = np.asarray(ev.trajectory["action"])
     assert np.array_equal(actions[0, : cut + 1], actions[1, : cut + 1])  # the draw at cut is seen after its step
     assert not np.array_equal(actions[0], actions[1])  # and the policy does read the draws it has seen
     oracle, oracle_params = _daily_policy("oracle")
-    ev = evaluate(oracle, oracle_params, tasks, trajectory=True, with_optimum=False)
+    ev = evaluate(oracle, oracle_params, tasks, trajectory=True, with_optimum=False, **specs)
     assert not np.array_equal(ev.trajectory["action"][0, :cut], ev.trajectory["action"][1, :cut])  # it looks ahead
 
 
@@ -123,12 +128,14 @@ def test_the_forecast_information_is_the_forecasters_own_run():
     import jax
 
     import jaxheat
-    from jaxheat.episode.env import HISTORY_FORECASTER
+    from jaxheat.episode.information import FORECAST
+    from jaxheat.episode.past import HISTORY_FORECASTER
 
-    params = daily.scenario_params(draw_information="forecast", dt_s=600.0, draw_bin_steps=3)  # 10-minute steps
+    params = daily.scenario_params(dt_s=600.0)  # 10-minute steps: 3 to the half hour
+    specs = dict(episode=daily.EPISODE, observation=daily.OBSERVATION.replace(draw_bin_steps=3, information=FORECAST))
     draws = np.tile(vdi_week(region=2, season="U"), 2).reshape(-1, 5).sum(1)
-    state, obs = jaxheat.reset(jax.random.key(0), params, daily.day_tasks(draws[None]))
-    step = jax.jit(jaxheat.step)
+    state, obs = jaxheat.reset(jax.random.key(0), params, daily.day_tasks(draws[None]), **specs)
+    step = jax.jit(partial(jaxheat.step, **specs))
     ahead, _ = forecast_run(HISTORY_FORECASTER, bin_litres(draws, 3).reshape(14, 48), 0, generator_prior(), 12)
     checked = 0
     for t in range(9 * 144):

@@ -2,6 +2,8 @@
 unit's own logic (minimum run time, backup, lockout), COP that depends on the tank, and
 metered energy that the evaluator and the cost follow."""
 
+from functools import partial
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -12,12 +14,19 @@ from hypothesis import strategies as st
 from jaxheat.controllers import LatestStart, Thermostat
 from jaxheat.core.params import validate_params
 from jaxheat.core.tasks import Task
-from jaxheat.episode.env import init_state, observe, reset, step
+from jaxheat.episode import env
+from jaxheat.episode.env import init_state, observe
 from jaxheat.episode.reference import ReferenceHeaterEnv, ReferenceHeatPump
-from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.episode.specs import CONTINUING
+from jaxheat.evaluation import evaluator
 from jaxheat.plants.base import plant_for
 from jaxheat.plants.heatpump import COMPRESSOR, LOWER, UPPER, HeatPumpModeParams, HeatPumpParams, condenser_weights
 from tests.budget import examples
+
+# A heat pump water heater runs continuing days (its own thermostat logic, the cut-out)
+step = partial(env.step, episode=CONTINUING)
+reset = partial(env.reset, episode=CONTINUING)
+evaluate = partial(evaluator.evaluate, episode=CONTINUING)
 
 units = st.fixed_dictionaries(
     dict(
@@ -46,7 +55,7 @@ def test_the_heat_pump_agrees_with_the_reference_on_every_step(unit, t0, seed, w
         tap_c=unit["tap_c"],
     )
     kind = HeatPumpParams if num_actions == 2 else HeatPumpModeParams
-    params = validate_params(kind(ambient_c=unit["ambient_c"], continuing=True, **own))
+    params = validate_params(kind(ambient_c=unit["ambient_c"], **own))
     assert plant_for(params).num_actions == num_actions
     constants = {
         k: float(getattr(params, k))
@@ -111,17 +120,17 @@ def run(params, action, steps, t0=30.0, draws=None):
 
 
 def test_the_compressor_runs_its_minimum_time_whatever_the_action():
-    params = validate_params(HeatPumpParams(continuing=True, min_on_s=600.0))
+    params = validate_params(HeatPumpParams(min_on_s=600.0))
     state, infos = run(params, [1] + [0] * 14, 15, t0=45.0)
     on = [i["heat_wh"] > 0 for i in infos]
     assert on == [True] * 10 + [False] * 5  # 600 s at 60 s steps
 
 
 def test_a_cold_tank_gets_the_backup_element_and_a_locked_out_compressor_the_lower_one():
-    params = validate_params(HeatPumpParams(continuing=True))
+    params = validate_params(HeatPumpParams())
     state, infos = run(params, 1, 3, t0=20.0)  # upper node far below setpoint: the backup element
     assert int(state.plant.device) == UPPER and infos[0]["elec_wh"] == pytest.approx(4500 / 60)
-    cold_room = validate_params(HeatPumpParams(continuing=True, ambient_c=2.0, wetbulb_c=1.0))
+    cold_room = validate_params(HeatPumpParams(ambient_c=2.0, wetbulb_c=1.0))
     state, infos = run(cold_room, 1, 3, t0=50.0)
     assert int(state.plant.device) == LOWER
     state, infos = run(params, 1, 3, t0=50.0)
@@ -134,7 +143,7 @@ def test_in_the_three_action_mode_the_controller_picks_the_device_and_pays_for_i
     nothing; the minimum run holds the compressor; a step's reward is its own device's cost,
     so an element step costs about COP times a compressor step. The policy stack takes three
     actions: PPO's network has three logits, and its export runs on NumPy and in Gymnasium."""
-    params = validate_params(HeatPumpModeParams(continuing=True, min_on_s=0.0))
+    params = validate_params(HeatPumpModeParams(min_on_s=0.0))
     assert plant_for(params).num_actions == 3
     rewards = {}
     for action, device in ((1, COMPRESSOR), (2, LOWER), (0, 0)):
@@ -143,10 +152,10 @@ def test_in_the_three_action_mode_the_controller_picks_the_device_and_pays_for_i
         assert int(state.plant.device) == device
         rewards[action] = float(reward)
     assert rewards[0] == 0.0 and 2.0 < rewards[2] / rewards[1] < 6.0
-    cold = validate_params(HeatPumpModeParams(continuing=True, ambient_c=2.0, wetbulb_c=1.0))
+    cold = validate_params(HeatPumpModeParams(ambient_c=2.0, wetbulb_c=1.0))
     state, infos = run(cold, 1, 2, t0=50.0)
     assert int(state.plant.device) == 0 and infos[0]["heat_wh"] == 0.0  # locked out: the compressor may not run
-    held = validate_params(HeatPumpModeParams(continuing=True, min_on_s=600.0))
+    held = validate_params(HeatPumpModeParams(min_on_s=600.0))
     state, infos = run(held, [1, 2, 0, 0], 4, t0=50.0)
     assert int(state.plant.device) == COMPRESSOR  # its minimum run, whatever the action
 
@@ -162,10 +171,10 @@ def test_in_the_three_action_mode_the_controller_picks_the_device_and_pays_for_i
     config = PPOConfig(scenario="jaxheat.scenarios.daily:HEAT_PUMP_MODES")
     assert type(scenarios.make(config.scenario).params()) is HeatPumpModeParams
     home = daily.scenario_params(HeatPumpModeParams(nodes=4, dt_s=120.0))  # its tank, on 4 nodes (quicker to compile)
-    network = make_network(config, home)
+    network = make_network(config, home, daily.OBSERVATION, daily.EPISODE)
     weights = init_network(network, jax.random.key(0))
     assert network.num_actions == 3 and weights["params"]["actor"]["Dense_2"]["kernel"].shape[-1] == 3
-    policy = PPOPolicy.from_config(weights, config, home)
+    policy = PPOPolicy.from_config(weights, config, home, daily.OBSERVATION, daily.EPISODE)
     exported = NumpyPolicy.load(export_policy(policy, tmp_path / "modes.npz"))
     assert exported.num_actions == 3
     tasks = Task(t0_c=50.0, target_c=45.0, deadline_steps=30, draw_l=jnp.zeros(30))
@@ -176,7 +185,7 @@ def test_in_the_three_action_mode_the_controller_picks_the_device_and_pays_for_i
 
 
 def test_the_cop_falls_as_the_tank_warms_so_an_hour_of_heating_costs_more_when_it_is_hot():
-    params = validate_params(HeatPumpParams(continuing=True, upper_on_below_c=5.0, lower_backup_below_c=5.0))
+    params = validate_params(HeatPumpParams(upper_on_below_c=5.0, lower_backup_below_c=5.0))
     _, cool = run(params, 1, 10, t0=25.0)
     _, hot = run(params, 1, 10, t0=55.0)
     cop = lambda infos: sum(i["heat_wh"] for i in infos) / sum(i["elec_wh"] for i in infos)  # noqa: E731
@@ -185,7 +194,7 @@ def test_the_cop_falls_as_the_tank_warms_so_an_hour_of_heating_costs_more_when_i
 
 
 def test_the_evaluator_meters_the_heat_pumps_own_energy_and_refuses_closed_form_controllers():
-    params = validate_params(HeatPumpParams(continuing=True))
+    params = validate_params(HeatPumpParams())
     draws = jnp.zeros(1440).at[420:430].set(10.0)
     tasks = Task(t0_c=50.0, target_c=55.0, deadline_steps=1440, draw_l=draws)
     ev = evaluate(Thermostat(setpoint_c=55.0, deadband_c=8.0), params, tasks, with_optimum=False)
@@ -201,7 +210,7 @@ def test_a_cold_garage_locks_the_compressor_out_and_the_element_meters_the_heat(
     """Per-step conditions (Task.ambient_c, wetbulb_c): the same day in a 20 C room and in
     a garage that falls to 2 C at night: locked out (below 7.2 C), the unit heats with its
     element, at a COP of about 1, and meters far more electricity."""
-    params = validate_params(HeatPumpParams(continuing=True))
+    params = validate_params(HeatPumpParams())
     draws = jnp.zeros(720).at[200:210].set(10.0).at[560:570].set(10.0)
     hour = np.arange(720) * 120.0 / 3600.0
     garage = (10.0 + 8.0 * np.cos(2 * np.pi * (hour - 15.0) / 24.0)).astype(np.float32)  # 2 C at 03:00, 18 C at 15:00
@@ -218,7 +227,7 @@ def test_a_cold_garage_locks_the_compressor_out_and_the_element_meters_the_heat(
     from jaxheat.plants.stratified import StratifiedParams
 
     with pytest.raises(ValueError, match=r"Task.wetbulb_c is a condition .* StratifiedParams does not have"):
-        evaluate(thermostat, StratifiedParams(continuing=True), cold)
+        evaluate(thermostat, StratifiedParams(), cold)
 
 
 @pytest.mark.parametrize(

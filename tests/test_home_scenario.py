@@ -17,6 +17,7 @@ from jaxheat.policy.features import feature_set, policy_inputs
 from jaxheat.policy.networks import network_observation
 from jaxheat.scenarios import home
 
+SPECS = dict(episode=home.EPISODE, observation=home.OBSERVATION)  # the home scenario's
 STEPS = 2 * 720  # two days of the held-out pairs: enough to see the history and the prices act
 
 
@@ -49,8 +50,8 @@ def _policy(hidden=(16,), seed=3):
 
     config = PPOConfig(scenario="home", hidden=hidden)
     params = scenarios.make("home").params()
-    network = init_network(make_network(config, params), jax.random.key(seed))
-    return PPOPolicy.from_config(network, config, params), params
+    network = init_network(make_network(config, params, home.OBSERVATION, home.EPISODE), jax.random.key(seed))
+    return PPOPolicy.from_config(network, config, params, home.OBSERVATION, home.EPISODE), params
 
 
 def _tanks(n, params, seed=0):
@@ -75,8 +76,8 @@ def test_the_home_tanks_are_told_with_identifys_error_and_the_physics_never_read
 
     @jax.jit
     def sixty_steps(p):  # one compilation serves both params
-        state, _ = jaxheat.reset(jax.random.key(0), p, tasks)
-        return jax.lax.fori_loop(0, 60, lambda t, s: jaxheat.step(p, s, jnp.full(2, t % 2))[0], state).temp_c
+        state, _ = jaxheat.reset(jax.random.key(0), p, tasks, **SPECS)
+        return jax.lax.fori_loop(0, 60, lambda t, s: jaxheat.step(p, s, jnp.full(2, t % 2), **SPECS)[0], state).temp_c
 
     temps = [np.asarray(sixty_steps(p)) for p in (one, truth)]
     np.testing.assert_array_equal(*temps)
@@ -97,9 +98,9 @@ def test_the_home_tanks_are_told_with_identifys_error_and_the_physics_never_read
 def test_the_home_inputs_are_the_same_in_numpy_and_jax():
     params = scenarios.make("home").params()
     tanks = _tanks(3, params, seed=1)
-    state, obs = jaxheat.reset(jax.random.key(0), tanks, _short(_real_days(3)))
-    state = jax.lax.fori_loop(0, 40, lambda t, s: jaxheat.step(tanks, s, jnp.ones(3, jnp.int32))[0], state)
-    obs = jaxheat.episode.env.observe(tanks, state)
+    state, obs = jaxheat.reset(jax.random.key(0), tanks, _short(_real_days(3)), **SPECS)
+    state = jax.lax.fori_loop(0, 40, lambda t, s: jaxheat.step(tanks, s, jnp.ones(3, jnp.int32), **SPECS)[0], state)
+    obs = jaxheat.episode.env.observe(tanks, state, home.OBSERVATION)
     full = network_observation("home", tanks, obs)
     policy, _ = _policy()
     kwargs = dict(
@@ -119,7 +120,7 @@ def test_the_home_inputs_are_the_same_in_numpy_and_jax():
 
 def test_a_home_policy_reads_prices_and_the_past_but_never_the_draws_to_come(tmp_path):
     policy, params = _policy()
-    assert policy.knows(params) == "history"
+    assert policy.knows(home.OBSERVATION) is jaxheat.HISTORY
     tasks = _short(_real_days(1))
     cut = 700
     changed = np.asarray(tasks.draw_l).copy()
@@ -136,16 +137,20 @@ def test_a_home_policy_reads_prices_and_the_past_but_never_the_draws_to_come(tmp
     )
     tank = jax.tree.map(lambda x: jnp.repeat(x, 2), _tanks(1, params, seed=2))
     draws_only = both.replace(price=np.concatenate([tasks.price, tasks.price]))
-    actions = np.asarray(evaluate(policy, tank, draws_only, trajectory=True, with_optimum=False).trajectory["action"])
+    actions = np.asarray(
+        evaluate(policy, tank, draws_only, trajectory=True, with_optimum=False, **SPECS).trajectory["action"]
+    )
     assert np.array_equal(actions[0, : cut + 1], actions[1, : cut + 1]) and not np.array_equal(actions[0], actions[1])
     prices_only = both.replace(draw_l=np.concatenate([tasks.draw_l, tasks.draw_l]))
-    actions = np.asarray(evaluate(policy, tank, prices_only, trajectory=True, with_optimum=False).trajectory["action"])
+    actions = np.asarray(
+        evaluate(policy, tank, prices_only, trajectory=True, with_optimum=False, **SPECS).trajectory["action"]
+    )
     ahead = cut - home.PRICE_FORECAST_STEPS
     assert np.array_equal(actions[0, : ahead + 1], actions[1, : ahead + 1])  # the spike enters the forecast 12 h before
     # and what it reads of the prices ahead moves its logits (an untrained network's argmax may not flip)
     cheap_nights = np.asarray(tasks.price) * (1.0 + 0.8 * np.cos(np.arange(np.shape(tasks.price)[-1]) * np.pi / 360))
     _, obs = jaxheat.reset(
-        jax.random.key(0), tank, prices_only.replace(price=np.concatenate([tasks.price, cheap_nights]))
+        jax.random.key(0), tank, prices_only.replace(price=np.concatenate([tasks.price, cheap_nights])), **SPECS
     )
     numpy_policy = NumpyPolicy.load(export_policy(policy, tmp_path / "home.npz"))
     told = {name: float(np.asarray(getattr(tank, name))[0]) for name in jaxheat.core.params.PARAM_FIELDS}
@@ -164,7 +169,7 @@ def test_an_exported_home_policy_steps_on_prices_and_its_tank_as_the_jax_policy(
     ]
     tasks = _short(_real_days(1))
     tank_params = _tanks(1, params, seed=4)
-    ev = evaluate(policy, tank_params, tasks, trajectory=True, with_optimum=False)
+    ev = evaluate(policy, tank_params, tasks, trajectory=True, with_optimum=False, **SPECS)
     temps, actions = np.asarray(ev.trajectory["temp_c"][0]), np.asarray(ev.trajectory["action"][0])
     assert 10 < actions.sum() < actions.size - 10  # it switches
     tank = {name: float(np.asarray(getattr(tank_params, name))[0]) for name in jaxheat.core.params.PARAM_FIELDS}
@@ -222,7 +227,7 @@ def test_the_stored_shaping_asks_the_heat_the_tank_must_hold_now():
     draws = np.zeros((1, 2 * 720), np.float32)
     draws[0, 3 * 15] = 60.0  # 60 L in the fourth half hour from now
     state, _ = jaxheat.reset(
-        jax.random.key(0), params, jaxheat.Task(t0_c=48.0, target_c=45.0, deadline_steps=1440, draw_l=draws)
+        jax.random.key(0), params, jaxheat.Task(t0_c=48.0, target_c=45.0, deadline_steps=1440, draw_l=draws), **SPECS
     )
     assert float(state.temp_c[0]) == 48.0
     mass, mains = float(params.mass_kg), float(params.mains_c)
@@ -231,14 +236,17 @@ def test_the_stored_shaping_asks_the_heat_the_tank_must_hold_now():
     )  # the tank's temperature that serves the draw's last litre hot
     scale = -SHORTFALL_LITRES * float(params.w_comfort)
     np.testing.assert_allclose(
-        float(draw_potential(params, state, recovery=False)[0]), scale * (need_c - 48.0), rtol=1e-4
+        float(draw_potential(params, state, home.OBSERVATION, recovery=False)[0]), scale * (need_c - 48.0), rtol=1e-4
     )
     recovered = need_c - 3 * 15 * float(params.heat_rise_c) - 48.0  # full power for three half hours first
-    assert recovered < 0 and float(draw_potential(params, state)[0]) == 0.0
+    assert recovered < 0 and float(draw_potential(params, state, home.OBSERVATION)[0]) == 0.0
     hot, _ = jaxheat.reset(
-        jax.random.key(0), params, jaxheat.Task(t0_c=need_c + 1.0, target_c=45.0, deadline_steps=1440, draw_l=draws)
+        jax.random.key(0),
+        params,
+        jaxheat.Task(t0_c=need_c + 1.0, target_c=45.0, deadline_steps=1440, draw_l=draws),
+        **SPECS,
     )
-    assert float(draw_potential(params, hot, recovery=False)[0]) == 0.0
+    assert float(draw_potential(params, hot, home.OBSERVATION, recovery=False)[0]) == 0.0
 
 
 @pytest.mark.slow  # about a minute; its fast siblings: the tests above and the home quality test

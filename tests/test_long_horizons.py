@@ -14,6 +14,7 @@ from jaxheat.apps.cli import main
 from jaxheat.controllers import BangBang, CheapestSteps, LatestStart, Optimal
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner
 from jaxheat.controllers.ppo import PPOPolicy
+from jaxheat.episode.specs import ObservationSpec
 from jaxheat.evaluation.evaluator import evaluate
 from jaxheat.scenarios import tariff
 from jaxheat.world.signals import SignalBank, peak_window
@@ -74,13 +75,14 @@ def test_mcts_plans_a_day_with_prices_in_its_rewards(day_tasks):
 
 @pytest.mark.slow  # test budget: the tariff quality test trains on priced days in the fast tier
 def test_ppo_trains_and_acts_on_day_long_priced_episodes():
-    params = tariff.scenario_params(forecast_steps=DAY)
+    params, observation = tariff.scenario_params(), ObservationSpec(forecast_steps=DAY)
     bank = SignalBank(np.stack([peak_window(DAY, start_hour=h) for h in (0, 6, 12)]))
     distribution = TaskDistribution(t0_c=(25, 45), target_c=(55, 60), deadline_steps=(DAY - 20, DAY), signals=bank)
     config = dataclasses.replace(TINY_TARIFF)
-    runner, metrics = jax.jit(make_train(config, params, distribution))(jax.random.key(0))
+    train = make_train(config, params, distribution, observation=observation)
+    runner, metrics = jax.jit(train)(jax.random.key(0))
     assert all(np.all(np.isfinite(np.asarray(metrics[name]))) for name in ("policy_loss", "value_loss"))
-    policy = PPOPolicy.from_config(runner.network, config, params)
+    policy = PPOPolicy.from_config(runner.network, config, params, observation)
     ev = evaluate(policy, params, distribution.sample(jax.random.key(1), (4,)))
     assert ev["on_steps"].shape == (4,) and np.all(np.isfinite(ev["regret"]))
 
@@ -226,9 +228,10 @@ def test_an_exported_tariff_policy_acts_as_the_jax_policy_with_numpy(tmp_path):
     act = jax.jit(jax.vmap(policy.act, in_axes=(None, 0, None)))
     seven_steps = jax.jit(lambda s, a: jax.lax.fori_loop(0, 7, lambda _, s: step(params, s, a)[0], s))
     for t in range(0, 360, 7):
-        obs = np.asarray(observe(params, state))
+        obs = np.asarray(observe(params, state, tariff.OBSERVATION))
         jax_actions = np.asarray(act(params, state, jax.random.key(0)))
         np.testing.assert_array_equal(numpy_policy.act(obs), jax_actions)
         state = seven_steps(state, jax_actions)
+    assert numpy_policy.observation == tariff.OBSERVATION  # what an export from before the specs reads
     with pytest.raises(ValueError, match="last axis 724"):
         numpy_policy.act(np.zeros(4))

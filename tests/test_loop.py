@@ -10,6 +10,7 @@ from jaxheat.controllers import BangBang, CheapestSteps, JustInTime, Optimal
 from jaxheat.episode.loop import block_size_for, rollout
 from jaxheat.episode.wrappers import tally, tally_step
 from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.scenarios import daily
 from jaxheat.scenarios.daily import held_out_tasks, scenario_params
 
 
@@ -69,8 +70,9 @@ def test_evaluate_in_blocks_gives_the_results_of_one_pass(controller):
 def test_a_day_with_draws_runs_in_blocks_as_in_one_pass():
     params = scenario_params()
     tasks = held_out_tasks(40)
-    whole = evaluate(JustInTime(), params, tasks, with_optimum=False, block_size=None)
-    blocked = evaluate(JustInTime(), params, tasks, with_optimum=False, block_size=16)
+    specs = dict(episode=daily.EPISODE, observation=daily.OBSERVATION)
+    whole = evaluate(JustInTime(), params, tasks, with_optimum=False, block_size=None, **specs)
+    blocked = evaluate(JustInTime(), params, tasks, with_optimum=False, block_size=16, **specs)
     _same(whole.metrics, blocked.metrics)
 
 

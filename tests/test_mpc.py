@@ -2,17 +2,21 @@
 
 from __future__ import annotations
 
+from functools import partial
+
 import jax
 import numpy as np
 import pytest
 
 from jaxheat import controllers, scenarios
 from jaxheat.controllers import ForecastMPC, Optimal
-from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.episode.information import FORECAST
+from jaxheat.evaluation import evaluator
 from jaxheat.scenarios import daily, home
 from jaxheat.world.draws import vdi_week
 
 DAY = 720
+evaluate = partial(evaluator.evaluate, episode=home.EPISODE, observation=home.OBSERVATION)  # the home scenario's
 
 
 def _home_days(days: int, n: int = 2, seed: int = 0):
@@ -58,7 +62,7 @@ def test_the_mpc_never_acts_on_the_draws_to_come():
     )
     tank = jax.tree.map(lambda x: np.concatenate([x, x]) if np.ndim(x) else x, tanks)
     mpc = ForecastMPC()  # the margin test's compiled rollout (the same shapes), on the median forecaster
-    assert mpc.knows(tank) == "forecast"
+    assert mpc.knows(home.OBSERVATION) is FORECAST
     actions = np.asarray(evaluate(mpc, tank, both, trajectory=True, with_optimum=False).trajectory["action"])
     assert np.array_equal(actions[0, : cut + 1], actions[1, : cut + 1])  # the draw at cut is seen after its step
     assert not np.array_equal(actions[0], actions[1])
@@ -93,10 +97,10 @@ def test_bad_mpc_settings_are_refused_by_name(fields, match):
 
 def test_the_mpc_refuses_what_it_cannot_plan():
     tanks, tasks = _home_days(1, n=1)
-    with pytest.raises(ValueError, match="whole half hours of HeaterParams.draw_bin_steps = 15"):
+    with pytest.raises(ValueError, match="whole half hours of ObservationSpec.draw_bin_steps = 15"):
         evaluate(ForecastMPC(replan_steps=20), tanks, tasks, with_optimum=False)
     with pytest.raises(ValueError, match="plans continuing days"):
-        evaluate(
+        evaluator.evaluate(
             ForecastMPC(),
             scenarios.make("paper").params(),
             scenarios.make("paper").held_out_tasks(2),

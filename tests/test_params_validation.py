@@ -97,21 +97,49 @@ def test_tasks_outside_liquid_water_or_with_mismatched_signals_are_refused(task,
         evaluate(BangBang(), HeaterParams(), task, with_optimum=False)
 
 
-def test_static_fields_are_set_by_override_and_param_file_alike(tmp_path):
+def test_the_mode_fields_of_before_are_refused_everywhere_naming_the_spec_that_holds_them(tmp_path):
     from jaxheat.core.params import load_params
+    from jaxheat.scenarios import daily
 
-    params = load_params(overrides=["forecast_steps=4", "continuing=true", "draw_forecast_bins=2.0"])
-    assert (params.forecast_steps, params.continuing, params.draw_forecast_bins) == (4, True, 2)
+    with pytest.raises(TypeError, match=r"no field 'continuing'.*EpisodeSpec\(continuing=True\)"):
+        HeaterParams(continuing=True)
+    with pytest.raises(TypeError, match=r"no field 'forecast_steps'.*ObservationSpec\(forecast_steps=k\)"):
+        HeaterParams().replace(forecast_steps=4)
+    with pytest.raises(TypeError, match=r"no field 'draw_information'.*ObservationSpec\(information="):
+        daily.scenario_params(draw_information="history")
+    with pytest.raises(ValueError, match=r"no field 'draw_forecast_bins'.*ObservationSpec"):
+        load_params(overrides=["draw_forecast_bins=2"])
     path = tmp_path / "p.json"
     path.write_text('{"forecast_steps": 3, "continuing": false, "mass_kg": 80}')
-    assert load_params(path).forecast_steps == 3 and load_params(path).mass_kg == 80.0
+    with pytest.raises(ValueError, match=r"param file .*no field 'continuing', 'forecast_steps'"):
+        load_params(path)
+    path.write_text('{"mass_kg": 80}')
+    assert load_params(path).mass_kg == 80.0
+    with pytest.raises(ValueError, match="mass_kg must be a number, got 'heavy'"):
+        load_params(overrides=["mass_kg=heavy"])
+
+
+def test_specs_refuse_bad_values_by_field_and_read_their_json_form():
+    from jaxheat.episode.information import FORECAST, HISTORY
+    from jaxheat.episode.specs import EpisodeSpec, ObservationSpec
+
     for bad, message in (
-        ("forecast_steps=2.5", r"forecast_steps must be an integer in \[0, 10000\], got '2.5'"),
-        ("continuing=maybe", r"continuing must be true or false \(or 1 or 0\), got 'maybe'"),
-        ("mass_kg=heavy", "mass_kg must be a number, got 'heavy'"),
+        (dict(forecast_steps=2.5), r"ObservationSpec.forecast_steps must be an integer in \[0, 10000\], got 2.5"),
+        (dict(draw_forecast_bins=-1), r"draw_forecast_bins must be an integer in \[0, 1000\], got -1"),
+        (dict(draw_bin_steps=0), r"draw_bin_steps must be an integer in \[1, 10000\], got 0"),
+        (dict(forecast_steps="4"), r"forecast_steps must be an integer in \[0, 10000\], got '4'"),
     ):
         with pytest.raises(ValueError, match=message):
-            load_params(overrides=[bad])
-    path.write_text('{"forecast_steps": 2.5}')
-    with pytest.raises(ValueError, match=r"param file .*forecast_steps must be an integer in \[0, 10000\], got 2.5"):
-        load_params(path)
+            ObservationSpec(**bad)
+    with pytest.raises(TypeError, match="ObservationSpec.information must be an information mode"):
+        ObservationSpec(information="history")
+    with pytest.raises(TypeError, match="EpisodeSpec.continuing must be True or False"):
+        EpisodeSpec(continuing=1)
+    spec = ObservationSpec(forecast_steps=4, draw_forecast_bins=12, draw_bin_steps=15, information=HISTORY)
+    assert ObservationSpec.from_dict(spec.to_dict()) == spec and hash(ObservationSpec.from_dict(spec.to_dict()))
+    assert spec != spec.replace(information=FORECAST)  # modes compare by class
+    assert EpisodeSpec.from_dict({"continuing": True}) == EpisodeSpec(continuing=True)
+    with pytest.raises(ValueError, match="information must be one of oracle, history, forecast, got 'psychic'"):
+        ObservationSpec.from_dict({"information": "psychic"})
+    with pytest.raises(ValueError, match="an episode spec is a JSON object"):
+        EpisodeSpec.from_dict({"continuing": True, "deadline": 3})

@@ -32,7 +32,8 @@ def test_a_short_run_of_every_scenario_learns(name):
     params = scenario_params(config)
     runner, _ = jax.jit(make_train(config, params, scenario_distribution(config)))(jax.random.key(0))
     policy = PPOPolicy.from_config(runner.network, config, params)
-    ev = evaluate(policy, params, scenarios.make(name).held_out_tasks(n_tasks))
+    scenario = scenarios.make(name)
+    ev = evaluate(policy, params, scenario.held_out_tasks(n_tasks), **scenario.specs)
     regret_share = float(np.mean(ev["regret"])) / abs(float(np.mean(ev["optimal_return"])))
     assert regret_share <= max_regret_share, f"{name}: regret {regret_share:.3f} of the optimum's |return|"
     if min_on_target is not None:
@@ -55,9 +56,11 @@ def test_a_short_run_on_the_past_alone_learns_to_serve_the_weeks():
     config = PPOConfig(scenario="weeks", **{**SHORT, "total_timesteps": 20_000})
     params = scenario_params(config)
     runner, _ = jax.jit(make_train(config, params, scenario_distribution(config)))(jax.random.key(0))
-    tasks = scenarios.make("weeks").held_out_tasks(1)
-    ev = evaluate(PPOPolicy.from_config(runner.network, config, params), params, tasks, with_optimum=False)
-    thermostat = evaluate(Thermostat(60.0, 5.0), params, tasks, with_optimum=False)
+    weeks = scenarios.make("weeks")
+    tasks = weeks.held_out_tasks(1)
+    policy = PPOPolicy.from_config(runner.network, config, params)
+    ev = evaluate(policy, params, tasks, with_optimum=False, **weeks.specs)
+    thermostat = evaluate(Thermostat(60.0, 5.0), params, tasks, with_optimum=False, **weeks.specs)
     days = 14
     share = float(np.mean(ev["net_heat_wh"])) / float(np.mean(thermostat["net_heat_wh"]))
     assert share <= 1.0, f"weeks: net heat {share:.2f} of the thermostat's"
@@ -73,9 +76,10 @@ def test_a_short_run_for_any_home_learns_to_keep_the_tank_warm():
     config = PPOConfig(scenario="home", **{**SHORT, "total_timesteps": 20_000})
     params = scenario_params(config)
     runner, _ = jax.jit(make_train(config, params, scenario_distribution(config)))(jax.random.key(0))
-    tasks = scenarios.make("home").held_out_tasks(2)
+    home = scenarios.make("home")
+    tasks = home.held_out_tasks(2)
     tanks = held_out_tanks(config, params, 2)
-    ev = evaluate(PPOPolicy.from_config(runner.network, config, params), tanks, tasks, with_optimum=False)
+    ev = evaluate(PPOPolicy.from_config(runner.network, config, params), tanks, tasks, with_optimum=False, **home.specs)
     thermostats = thermostat_frontier(tanks, tasks, grid_c=(45.0, 80.0, 35.0)).metrics  # 45 and 80 C, in one run
     lowest, hottest = ({name: v[i] for name, v in thermostats.items()} for i in (0, 1))
     assert float(np.mean(ev["episode_return"])) > float(np.mean(lowest["episode_return"])) + 30.0
@@ -97,10 +101,11 @@ def test_a_short_run_learns_on_each_plant_scenario(name):
     config = PPOConfig(scenario=name, **{**SHORT, "total_timesteps": 50_000})  # 100k measured too: see above
     params = scenario_params(config)
     runner, _ = jax.jit(make_train(config, params, scenario_distribution(config)))(jax.random.key(0))
-    tasks = scenarios.make(name).held_out_tasks(4)
+    scenario = scenarios.make(name)
+    tasks = scenario.held_out_tasks(4)
     with pytest.warns(UserWarning, match="no regret in these results"):  # no optimum solves this plant
-        ev = evaluate(PPOPolicy.from_config(runner.network, config, params), params, tasks)
-    thermostat = evaluate(Thermostat(60.0, 5.0), params, tasks, with_optimum=False)
+        ev = evaluate(PPOPolicy.from_config(runner.network, config, params), params, tasks, **scenario.specs)
+    thermostat = evaluate(Thermostat(60.0, 5.0), params, tasks, with_optimum=False, **scenario.specs)
     assert "regret" not in ev.metrics
     share = float(np.mean(ev[energy])) / float(np.mean(thermostat[energy]))
     assert share <= max_share, f"{name}: {energy} {share:.2f} of the thermostat's"

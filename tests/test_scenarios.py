@@ -15,6 +15,7 @@ from jaxheat import scenarios
 from jaxheat.apps.cli import main
 from jaxheat.core.params import HeaterParams
 from jaxheat.core.tasks import TaskDistribution
+from jaxheat.episode.env import check_specs
 from jaxheat.policy.features import feature_set_names
 from jaxheat.scenarios import ReproduceSpec, Scenario
 
@@ -226,7 +227,7 @@ def test_every_registered_scenario_builds_its_parts():
         params, tasks = scenario.params(), scenario.held_out_tasks(3)
         assert int(np.max(tasks.deadline_steps)) <= scenario.horizon_steps
         assert isinstance(scenario.training_tasks(), TaskDistribution)
-        assert scenario.continuing == bool(params.continuing)
+        check_specs(params, scenario.episode, scenario.observation)  # its observation suits its episodes and steps
 
 
 def test_a_policy_is_refused_on_a_scenario_whose_observation_it_does_not_read():

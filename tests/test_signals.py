@@ -1,5 +1,7 @@
 """Price and carbon signals in the task: reward, observation, validation, parity, data."""
 
+from functools import partial
+
 import gymnasium
 import jax
 import numpy as np
@@ -9,7 +11,7 @@ from hypothesis import strategies as st
 
 import jaxheat
 import jaxheat.apps.gym  # noqa: F401  (jaxheat.apps.gym.HeaterVectorEnv below; gymnasium.make imports it only lazily)
-from jaxheat import HeaterParams, Task, TaskDistribution
+from jaxheat import HeaterParams, ObservationSpec, Task, TaskDistribution
 from jaxheat.controllers import BangBang, LatestStart, Optimal
 from jaxheat.episode.reference import ReferenceHeaterEnv
 from jaxheat.evaluation.evaluator import evaluate
@@ -59,13 +61,14 @@ def test_step_reward_weights_energy_cost_and_carbon():
 
 
 def test_forecast_appends_the_next_k_steps_of_price_and_carbon_repeating_the_last():
-    params = HeaterParams(forecast_steps=3)
+    params, observation = HeaterParams(), ObservationSpec(forecast_steps=3)
     price = np.arange(4, dtype=np.float32)
-    state, obs = jaxheat.reset(jax.random.key(0), params, Task(20.0, 60.0, 4, price=price, carbon=10 * price))
+    task = Task(20.0, 60.0, 4, price=price, carbon=10 * price)
+    state, obs = jaxheat.reset(jax.random.key(0), params, task, observation=observation)
     assert obs.shape == (10,)
     np.testing.assert_array_equal(obs[4:], [0, 1, 2, 0, 10, 20])
     for _ in range(2):
-        state, obs, *_ = jaxheat.step(params, state, 0)
+        state, obs, *_ = jaxheat.step(params, state, 0, observation=observation)
     np.testing.assert_array_equal(obs[4:], [2, 3, 3, 20, 30, 30])
     assert jaxheat.observe(HeaterParams(), state).shape == (4,)  # k = 0: the paper's observation
 
@@ -96,13 +99,17 @@ def test_negative_prices_are_allowed_and_paid_for():
     [
         ("w_cost", -1.0, "w_cost must be >= 0"),
         ("w_carbon", float("nan"), "w_carbon must be finite"),
-        ("forecast_steps", -1, "forecast_steps must be an integer"),
-        ("forecast_steps", 2.5, "forecast_steps"),
     ],
 )
-def test_bad_weights_and_forecast_raise_naming_the_field(field, value, match):
+def test_bad_weights_raise_naming_the_field(field, value, match):
     with pytest.raises(ValueError, match=match):
         jaxheat.validate_params(HeaterParams(**{field: value}))
+
+
+@pytest.mark.parametrize("value", [-1, 2.5])
+def test_a_bad_forecast_length_raises_naming_the_field(value):
+    with pytest.raises(ValueError, match="ObservationSpec.forecast_steps must be an integer in"):
+        ObservationSpec(forecast_steps=value)
 
 
 signal_params = st.fixed_dictionaries(
@@ -123,7 +130,7 @@ def test_core_gym_and_reference_agree_with_signals_and_forecast(phys, deadline, 
     rng = np.random.default_rng(seed)
     price = rng.normal(0.2, 0.3, deadline + 2).astype(np.float32)
     carbon = rng.uniform(0, 800, deadline + 2).astype(np.float32)
-    params = HeaterParams(**phys, forecast_steps=k)
+    params, observation = HeaterParams(**phys), ObservationSpec(forecast_steps=k)
     ref = ReferenceHeaterEnv(
         t0_c=20.0, target_c=55.0, deadline_steps=deadline, price=price, carbon=carbon, forecast_steps=k, **phys
     )
@@ -134,13 +141,14 @@ def test_core_gym_and_reference_agree_with_signals_and_forecast(phys, deadline, 
         deadline_steps=deadline,
         price=price,
         carbon=carbon,
-        forecast_steps=k,
+        observation=observation,
         **phys,
     )
     r_obs, _ = ref.reset(seed=0)
     a_obs, _ = adapter.reset(seed=0)
-    state, c_obs = jaxheat.reset(jax.random.key(0), params, Task(20.0, 55.0, deadline, price=price, carbon=carbon))
-    step = jax.jit(jaxheat.step)
+    task = Task(20.0, 55.0, deadline, price=price, carbon=carbon)
+    state, c_obs = jaxheat.reset(jax.random.key(0), params, task, observation=observation)
+    step = jax.jit(partial(jaxheat.step, observation=observation))
     for a in rng.integers(0, 2, deadline):
         for obs in (a_obs, np.asarray(c_obs)):
             np.testing.assert_allclose(obs, r_obs, rtol=1e-5, atol=2e-4)
@@ -163,7 +171,7 @@ def test_gym_draws_signals_from_a_bank_and_takes_them_as_reset_options():
     env = gymnasium.make(
         "jaxheat/ImmersionHeater-v0",
         distribution=TaskDistribution(deadline_steps=(10, 40), signals=bank),
-        forecast_steps=2,
+        observation=ObservationSpec(forecast_steps=2),
     )
     obs, _ = env.reset(seed=1)
     assert obs.shape == (8,) and env.observation_space.contains(obs)
@@ -177,7 +185,13 @@ def test_gym_draws_signals_from_a_bank_and_takes_them_as_reset_options():
 def test_vector_env_with_signals_matches_single_envs():
     price = np.random.default_rng(0).uniform(0, 1, 30).astype(np.float32)
     vec = jaxheat.apps.gym.HeaterVectorEnv(
-        num_envs=3, t0_c=20.0, target_c=50.0, deadline_steps=30, price=price, w_cost=1.0, forecast_steps=1
+        num_envs=3,
+        t0_c=20.0,
+        target_c=50.0,
+        deadline_steps=30,
+        price=price,
+        w_cost=1.0,
+        observation=ObservationSpec(forecast_steps=1),
     )
     obs, _ = vec.reset(seed=0)
     np.testing.assert_allclose(obs[:, 4], price[0])

@@ -2,6 +2,8 @@
 n nodes agree with the float64 reference step by step, heat is conserved, plug flow and
 inversion mixing do what docs/plants.md says, and bad fields are refused by name."""
 
+from functools import partial
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -14,6 +16,7 @@ from jaxheat.core.params import HeaterParams, validate_params
 from jaxheat.core.tasks import Task
 from jaxheat.episode.env import init_state, reset, step
 from jaxheat.episode.reference import ReferenceHeaterEnv, ReferenceStratifiedTank
+from jaxheat.episode.specs import CONTINUING
 from jaxheat.evaluation.evaluator import evaluate
 from jaxheat.plants.base import plant_for
 from jaxheat.plants.stratified import (
@@ -43,10 +46,10 @@ def test_one_node_with_draws_steps_as_the_lumped_tank_bit_for_bit():
     rng = np.random.default_rng(3)
     draws = jnp.asarray(rng.choice([0.0, 0.0, 0.0, 4.0, 12.0], size=(8, 120)), jnp.float32)
     task = Task(t0_c=jnp.linspace(30.0, 70.0, 8), target_c=60.0, deadline_steps=120, draw_l=draws)
-    lumped, one = HeaterParams(continuing=True), StratifiedParams(nodes=1, continuing=True)
+    lumped, one = HeaterParams(), StratifiedParams(nodes=1)
     a, b = init_state(task, lumped), init_state(task, one)
     actions = jnp.asarray(rng.integers(0, 2, (120, 8)))
-    jit_step = jax.jit(step)
+    jit_step = jax.jit(partial(step, episode=CONTINUING))
     for action in actions:
         a, _, ra, _, ia = jit_step(lumped, a, action)
         b, _, rb, _, ib = jit_step(one, b, action)
@@ -83,7 +86,7 @@ def test_the_stratified_tank_agrees_with_the_reference_on_every_step(tank, t0, s
         k: tank[k]
         for k in ("nodes", "height_m", "lower_element_height", "upper_element_height", "sensor_height", "tap_c")
     }
-    params = StratifiedParams(**constants, **shape, continuing=True, max_temp_c=95.0)
+    params = StratifiedParams(**constants, **shape, max_temp_c=95.0)
     try:
         validate_params(params)
     except ValueError:
@@ -109,7 +112,7 @@ def test_the_stratified_tank_agrees_with_the_reference_on_every_step(tank, t0, s
         jax.random.key(0), params, Task(t0, 60.0, horizon, draw_l=jnp.asarray(draws, jnp.float32), **conditions)
     )
     np.testing.assert_allclose(np.asarray(obs), ref_obs, atol=1e-4)
-    jit_step = jax.jit(step)
+    jit_step = jax.jit(partial(step, episode=CONTINUING))
     for action in actions:
         r_obs, r_rew, _, r_trunc, r_info = ref.step(int(action))
         state, obs, reward, _, info = jit_step(params, state, int(action))
@@ -126,7 +129,7 @@ def test_the_stratified_tank_agrees_with_the_reference_on_every_step(tank, t0, s
 @settings(max_examples=examples(12), deadline=None)
 @given(tanks, st.integers(0, 2**31 - 1))
 def test_heat_in_is_heat_stored_plus_losses_and_a_draw_takes_what_it_serves(tank, seed):
-    params = StratifiedParams(**tank, continuing=True, max_temp_c=99.0)
+    params = StratifiedParams(**tank, max_temp_c=99.0)
     try:
         validate_params(params)
     except ValueError:
@@ -181,21 +184,20 @@ def test_a_draw_of_one_node_moves_the_profile_up_one_node_and_serves_the_top():
 def test_a_cold_front_reaches_the_outlet_only_after_the_tank_has_been_drawn():
     """A hot, stratified tank serves hot water for most of its volume, where the lumped
     tank's outlet cools from the first litre: the reason the models' comfort differs."""
-    params = validate_params(
-        StratifiedParams(mass_kg=150.0, nodes=12, h_w_per_m2_k=2.0 / 1.5, dt_s=60.0, continuing=True)
-    )
+    params = validate_params(StratifiedParams(mass_kg=150.0, nodes=12, h_w_per_m2_k=2.0 / 1.5, dt_s=60.0))
     draws = jnp.full(12, 10.0)  # 120 litres, 80% of the tank, at 10 L/min
     task = Task(t0_c=60.0, target_c=60.0, deadline_steps=12, draw_l=draws)
     state = init_state(task, params)
     served = []
     for _ in range(12):
-        state, _, _, _, info = step(params, state, 0)
+        state, _, _, _, info = step(params, state, 0, episode=CONTINUING)
         served.append(float(state.plant.node_c[0]))
     assert min(served[:8]) > 59.0  # 80 litres at full heat; then the front, smeared by the fractional shifts
     assert min(served) > 50.0
-    lumped = init_state(task, HeaterParams(mass_kg=150.0, h_w_per_m2_k=2.0 / 1.5, dt_s=60.0, continuing=True))
+    lumped_params = HeaterParams(mass_kg=150.0, h_w_per_m2_k=2.0 / 1.5, dt_s=60.0)
+    lumped = init_state(task, lumped_params)
     for _ in range(12):
-        lumped, *_ = step(HeaterParams(mass_kg=150.0, h_w_per_m2_k=2.0 / 1.5, dt_s=60.0, continuing=True), lumped, 0)
+        lumped, *_ = step(lumped_params, lumped, 0, episode=CONTINUING)
     assert float(lumped.temp_c) < 35.0  # 10 + 50 (1 - 10/150)^12
 
 
@@ -212,12 +214,10 @@ def test_the_upper_element_has_priority_when_the_top_is_cold():
 
 
 def test_a_thermostat_on_the_stratified_tank_reads_its_sensor():
-    params = validate_params(
-        StratifiedParams(mass_kg=150.0, h_w_per_m2_k=2.0 / 1.5, power_on_w=3000.0, dt_s=60.0, continuing=True)
-    )
+    params = validate_params(StratifiedParams(mass_kg=150.0, h_w_per_m2_k=2.0 / 1.5, power_on_w=3000.0, dt_s=60.0))
     draws = jnp.zeros(720).at[420:432].set(10.0)
     tasks = Task(t0_c=55.0, target_c=60.0, deadline_steps=720, draw_l=draws)
-    ev = evaluate(Thermostat(setpoint_c=60.0, deadband_c=5.0), params, tasks, with_optimum=False)
+    ev = evaluate(Thermostat(setpoint_c=60.0, deadband_c=5.0), params, tasks, with_optimum=False, episode=CONTINUING)
     assert float(ev.metrics["cold_l"]) == 0.0
     assert 50.0 < float(ev.metrics["final_temp_c"]) <= 62.0
 

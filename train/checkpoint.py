@@ -32,7 +32,9 @@ from jaxheat.core.io import atomic_write_bytes
 from jaxheat.core.params import HeaterParams, validate_params
 from jaxheat.core.version import __version__
 from jaxheat.episode.env import upgrade_state_dict
+from jaxheat.episode.specs import EpisodeSpec, ObservationSpec, specs_from_legacy
 from jaxheat.plants.base import params_class
+from jaxheat.policy.features import feature_set
 from train.config import PPOConfig
 
 FORMAT = "jaxheat-ppo-checkpoint/2"
@@ -148,8 +150,9 @@ def params_of(meta: dict, file: str | Path = "checkpoint"):
     """The params of the tank a checkpoint was trained on, of the class it records
     (``params_class``: a stratified tank, a heat pump); a checkpoint from before that was
     recorded has the class of its scenario's params when their fields are the ones it
-    saved, else ``HeaterParams``."""
-    fields = meta.get("params", {})
+    saved, else ``HeaterParams``. A checkpoint from before the specs saved their fields
+    with the params: they are left out here (:func:`specs_of` reads them)."""
+    fields, _, _ = specs_from_legacy(meta.get("params", {}))
     try:
         if meta.get("params_class"):
             kind = params_class(meta["params_class"])
@@ -168,11 +171,25 @@ def params_of(meta: dict, file: str | Path = "checkpoint"):
         raise CheckpointError(f"checkpoint {file} has unusable heater params ({err})") from None
 
 
+def specs_of(meta: dict, config: PPOConfig, file: str | Path = "checkpoint") -> tuple[EpisodeSpec, ObservationSpec]:
+    """``(episode, observation)`` a checkpoint trained on: as it saved them, or for a checkpoint
+    from before the specs, read from the mode fields its params held (the episode), and the
+    observation its feature set reads with its forecast and constants."""
+    try:
+        if "episode" in meta and "observation" in meta:
+            return EpisodeSpec.from_dict(meta["episode"]), ObservationSpec.from_dict(meta["observation"])
+        _, episode, observation = specs_from_legacy(meta.get("params", {}))
+        return episode, feature_set(config.features).with_information(observation)
+    except (TypeError, ValueError) as err:
+        raise CheckpointError(f"checkpoint {file} has unusable specs ({err})") from None
+
+
 def load_policy(path: str | Path, seed_index: int = 0):
     """A :class:`jaxheat.controllers.ppo.PPOPolicy` from a run folder or checkpoint file."""
     meta, state_dict = read(path)
     file = checkpoint_file(path)
     config, params = config_of(meta, file), params_of(meta, file)
+    episode, observation = specs_of(meta, config, file)
     network = state_dict["network"]
     num_seeds = config.num_seeds
     if not 0 <= seed_index < num_seeds:
@@ -180,4 +197,4 @@ def load_policy(path: str | Path, seed_index: int = 0):
     if num_seeds > 1:
         network = jax.tree.map(lambda x: np.asarray(x)[seed_index], network)
     network = jax.tree.map(lambda x: jax.numpy.asarray(x, jax.numpy.float32), network)
-    return PPOPolicy.from_config(network, config, params)
+    return PPOPolicy.from_config(network, config, params, observation, episode)

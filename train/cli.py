@@ -223,7 +223,7 @@ def cmd_train(args) -> int:
         regret = "n/a" if s["regret_mean"] is None else f"{s['regret_mean']:.4f}"
         service = (
             f"{s['cold_l_mean']:.2f} L below 45 C per task"
-            if scenario.continuing
+            if scenario.episode.continuing
             else f"on_target {s['on_target_rate']:.3f}"
         )  # a continuing day has no target to end on
         print(f"{label}: held-out regret {regret}, {service}, heat {s['heat_wh_mean']:.0f} Wh; {tail}")

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from jaxheat import scenarios
-from jaxheat.core.params import DRAW_INFORMATION
+from jaxheat.episode.information import information, information_names
 from jaxheat.policy.features import feature_set, feature_set_names, features_for_information
 from jaxheat.policy.networks import OBS_CENTER, OBS_SCALE
 
@@ -98,7 +98,7 @@ SPECS: dict[str, Spec] = {
         "(the past only: the last 24 h and a week ago in half hours) or forecast (a forecaster's "
         "draws ahead from the past alone); it picks the features' variant that reads it; auto: "
         "what the features read",
-        choices=("auto",) + DRAW_INFORMATION,
+        choices=("auto",) + information_names(),
     ),
     "scenario": Spec(
         str, "what the run trains on: a registered scenario (`jaxheat scenarios` lists them) or package.module:NAME"
@@ -297,10 +297,12 @@ class PPOConfig:
         ``history``), and is then what the features read ("auto" for features that read no draws)."""
         if self.information != "auto":
             try:
-                object.__setattr__(self, "features", features_for_information(self.features, self.information))
+                variant = features_for_information(self.features, information(self.information))
             except ValueError as err:
                 raise ValueError(f"PPOConfig.information: {err}") from None
-        object.__setattr__(self, "information", feature_set(self.features).draw_information or "auto")
+            object.__setattr__(self, "features", variant)
+        mode = feature_set(self.features).draw_information
+        object.__setattr__(self, "information", "auto" if mode is None else mode.name)
 
     def _check_scenario(self, scenario) -> None:
         """The features, shaping and discount must suit the scenario's observation and episodes."""
@@ -308,18 +310,18 @@ class PPOConfig:
             scenario.check_features(self.features)
         except ValueError as err:
             raise ValueError(f"PPOConfig.{err}") from None
-        params = scenario.params()
-        if self.shaping == "heat" and params.continuing:
+        continuing = scenario.episode.continuing
+        if self.shaping == "heat" and continuing:
             raise ValueError(
                 f"PPOConfig.shaping 'heat' is for deadline tasks; scenario {scenario.name!r} is a "
                 f"continuing day: use draws or none"
             )
-        if self.shaping in ("draws", "stored") and not (params.continuing and params.draw_forecast_bins):
+        if self.shaping in ("draws", "stored") and not (continuing and scenario.observation.draw_forecast_bins):
             raise ValueError(
                 f"PPOConfig.shaping {self.shaping!r} needs a continuing day with a draw forecast; scenario "
                 f"{scenario.name!r} has none: use heat or none"
             )
-        if params.continuing and self.gamma >= 1.0:
+        if continuing and self.gamma >= 1.0:
             raise ValueError(
                 f"PPOConfig.gamma must be < 1 for scenario {scenario.name!r}: its days are truncated, "
                 f"not ended, so the return is bootstrapped (its recipe uses "

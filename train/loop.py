@@ -20,8 +20,10 @@ from jaxheat.controllers.ppo import PPOPolicy
 from jaxheat.core.io import atomic_write_text, folder_lock, remove_stale_temp_files, write_table
 from jaxheat.core.params import HeaterParams
 from jaxheat.core.tasks import Task
+from jaxheat.episode.specs import ObservationSpec
 from jaxheat.evaluation.evaluator import Evaluation, evaluate
 from jaxheat.plants.base import params_class_name
+from jaxheat.policy.features import feature_set
 from train import checkpoint
 from train.config import BASE_DEFAULTS, PPOConfig
 from train.trainer import METRIC_NAMES, make_trainer, scenario_distribution
@@ -76,11 +78,16 @@ def evaluate_policy(
     tasks: Task,
     eval_params: HeaterParams | None = None,
     optimum: Evaluation | None = None,
+    observation: ObservationSpec | None = None,
 ) -> dict:
     """Greedy-policy metrics on held-out tasks (on ``eval_params``, default ``params``; against
     ``optimum``, the optimum's Evaluation there, computed if not given) and on the paper's
-    canonical case (on ``params``)."""
-    policy = PPOPolicy.from_config(network, config, params)
+    canonical case (on ``params``); ``observation``: what the policy was trained to see
+    (default: its scenario's, with the information its features read)."""
+    scenario = scenarios.make(config.scenario)
+    if observation is None:
+        observation = feature_set(config.features).with_information(scenario.observation)
+    policy = PPOPolicy.from_config(network, config, params, observation, scenario.episode)
     eval_params = params if eval_params is None else eval_params
     summary = evaluate(
         policy,
@@ -88,9 +95,11 @@ def evaluate_policy(
         tasks,
         optimum=optimum,
         with_optimum=True if optimum is not None else has_optimum(eval_params),
+        episode=scenario.episode,
+        observation=scenario.observation,
     ).summary()
     regret = summary.get("regret_mean")  # None on a plant the optimum cannot solve
-    canonical_tasks = scenarios.make(config.scenario).canonical_tasks
+    canonical_tasks = scenario.canonical_tasks
     if canonical_tasks is None:  # the paper's canonical case is the paper scenario's
         return dict(
             regret_mean=regret,
@@ -104,7 +113,14 @@ def evaluate_policy(
             canonical_on_steps=[],
             canonical_on_target=[],
         )
-    canonical = evaluate(policy, params, canonical_tasks(), with_optimum=False)
+    canonical = evaluate(
+        policy,
+        params,
+        canonical_tasks(),
+        with_optimum=False,
+        episode=scenario.episode,
+        observation=scenario.observation,
+    )
     return dict(
         regret_mean=regret,
         on_target_rate=summary["on_target_rate"],
@@ -120,7 +136,9 @@ class Trainer:
 
     def __init__(self, config: PPOConfig, params: HeaterParams = HeaterParams()):
         self.config, self.params = config, params
-        init, run_chunk, _ = make_trainer(config, params, scenario_distribution(config))
+        fns = make_trainer(config, params, scenario_distribution(config))
+        init, run_chunk = fns.init, fns.run_chunk
+        self.episode, self.observation = fns.episode, fns.observation
         if config.num_seeds > 1:
             # One jitted init per seed, stacked: a vmapped init (orthogonal-init QR next to the
             # task draw) stalls the XLA CPU runtime of jax 0.10 more often than not.
@@ -233,12 +251,18 @@ def _train_locked(
     if progress and eval_params is not params:
         print(f"scoring the exact optimum on the {config.eval_tasks:,} held-out tanks and tasks (once per run)")
     scoring_started = time.time()
-    optimum = evaluate(Optimal(), eval_params, eval_tasks, with_optimum=False) if has_optimum(eval_params) else None
+    episode = trainer.episode
+    optimum = (
+        evaluate(Optimal(), eval_params, eval_tasks, with_optimum=False, episode=episode)
+        if has_optimum(eval_params)
+        else None
+    )
     optimum_s = time.time() - scoring_started
 
     def evaluations():
         return [
-            evaluate_policy(net, config, params, eval_tasks, eval_params, optimum) for net in trainer.networks(runner)
+            evaluate_policy(net, config, params, eval_tasks, eval_params, optimum, trainer.observation)
+            for net in trainer.networks(runner)
         ]
 
     done_updates = int(np.ravel(jax.device_get(runner.update))[0])
@@ -313,6 +337,8 @@ def _train_locked(
                     config=config.to_dict(),
                     params=dataclasses.asdict(params),
                     params_class=params_class_name(type(params)),
+                    episode=trainer.episode.to_dict(),
+                    observation=trainer.observation.to_dict(),
                     finished=chunk + 1 == config.num_chunks,
                 ),
             )

@@ -26,8 +26,10 @@ from flax import struct
 from jaxheat import scenarios
 from jaxheat.core.params import HeaterParams, load_params
 from jaxheat.core.tasks import TankDistribution, TaskDistribution
-from jaxheat.episode.env import draw_forecast, init_state, observe, step
+from jaxheat.episode.env import check_specs, init_state, observe
+from jaxheat.episode.information import draw_forecast
 from jaxheat.episode.loop import Step, rollout
+from jaxheat.episode.specs import EpisodeSpec, ObservationSpec
 from jaxheat.episode.wrappers import (
     AutoResetState,
     EpisodeParamsState,
@@ -88,7 +90,7 @@ def heat_potential(params: HeaterParams, state) -> jax.Array:
 SHORTFALL_LITRES = 30.0  # the draw potential weighs each degC of shortfall as this many litres served that much cold
 
 
-def draw_potential(params: HeaterParams, state, recovery: bool = True) -> jax.Array:
+def draw_potential(params: HeaterParams, state, observation: ObservationSpec, recovery: bool = True) -> jax.Array:
     """Phi(s) = -30 L * w_comfort * max(0, shortfall): the comfort penalty of a typical draw
     served the just-in-time shortfall (:func:`jaxheat.policy.features.draw_shortfall`) too cold.
     Heating while the tank lacks heat for the draws ahead then pays at once; shaping with
@@ -100,11 +102,11 @@ def draw_potential(params: HeaterParams, state, recovery: bool = True) -> jax.Ar
     short = draw_shortfall(
         state.temp_c,
         state.target_c,
-        draw_forecast(params, state),
+        draw_forecast(observation, state),
         params.mass_kg,
         params.mains_c,
         rise,
-        params.draw_bin_steps,
+        observation.draw_bin_steps,
         jnp,
     )
     return -SHORTFALL_LITRES * params.w_comfort * jnp.maximum(short, 0.0)
@@ -116,6 +118,8 @@ class TrainerFns(NamedTuple):
     init: Any
     run_chunk: Any
     network: ActorCritic
+    episode: EpisodeSpec  # how the envs' episodes run
+    observation: ObservationSpec  # what the policy sees (the env's, with the information its features read)
 
 
 def make_train(
@@ -123,9 +127,12 @@ def make_train(
     params: HeaterParams = HeaterParams(),
     distribution: TaskDistribution = TaskDistribution(),
     tanks: TankDistribution | None = None,
+    *,
+    episode: EpisodeSpec | None = None,
+    observation: ObservationSpec | None = None,
 ):
     """The whole run as a pure function: ``train(key) -> (final runner state, per-update metrics)``."""
-    fns = make_trainer(config, params, distribution, tanks)
+    fns = make_trainer(config, params, distribution, tanks, episode=episode, observation=observation)
 
     def train(key: jax.Array):
         return fns.run_chunk(fns.init(key), config.num_updates)
@@ -137,6 +144,12 @@ def scenario_params(config: PPOConfig, param_file=None, overrides=None) -> Heate
     """The params a run trains with: its scenario's (:mod:`jaxheat.scenarios`), then a JSON
     ``param_file``, then ``NAME=VALUE`` overrides."""
     return load_params(param_file, overrides, base=scenarios.make(config.scenario).params())
+
+
+def scenario_specs(config: PPOConfig) -> tuple[EpisodeSpec, ObservationSpec]:
+    """``(episode, observation)`` of the run's scenario: how its episodes run and what its env shows."""
+    scenario = scenarios.make(config.scenario)
+    return scenario.episode, scenario.observation
 
 
 def scenario_distribution(config: PPOConfig) -> TaskDistribution:
@@ -155,18 +168,26 @@ def make_trainer(
     params: HeaterParams = HeaterParams(),
     distribution: TaskDistribution = TaskDistribution(),
     tanks: TankDistribution | None = None,
+    *,
+    episode: EpisodeSpec | None = None,
+    observation: ObservationSpec | None = None,
 ) -> TrainerFns:
     """``init`` and ``run_chunk`` for this config (what ``make_train``'s ``train`` is made of).
 
     ``params`` is the tank (``config.tanks == "paper"``), or with a tank distribution
     (``tanks``, default the config's preset) the base of the drawn tanks: dt, cp and the
-    reward weights.
+    reward weights. ``episode`` and ``observation``: the env's specs (default: the config's
+    scenario's); the policy sees the observation with the information its features read.
     """
-    params = feature_set(config.features).with_information(params)  # what its observation shows of the draws
+    default_episode, default_observation = scenario_specs(config)
+    episode = default_episode if episode is None else episode
+    observation = default_observation if observation is None else observation
+    observation = feature_set(config.features).with_information(observation)  # what it shows of the draws
+    check_specs(params, episode, observation)
     tanks = tanks if tanks is not None else training_tanks(config, params)
     if tanks is not None:
         tanks.check_base(params)
-    network = make_network(config, params)
+    network = make_network(config, params, observation, episode)
     num_updates = config.num_updates
     minibatch_size = config.batch_size // config.num_minibatches
 
@@ -182,32 +203,32 @@ def make_trainer(
     if tanks is None:
 
         def reset_envs(key, params):
-            state = init_state(distribution.sample(key, (n,)), params)
-            return tally(state), observe(params, state)
+            state = init_state(distribution.sample(key, (n,)), params, observation=observation)
+            return tally(state), observe(params, state, observation)
 
-        env_step = auto_reset(reset_envs, tally_step(step))
+        env_step = auto_reset(reset_envs, tally_step(episode=episode, observation=observation))
     else:
 
         def reset_envs(key, params):
             k_task, k_tank = jax.random.split(key)
             tank = tanks.sample(k_tank, (n,), base=params)
-            state = init_state(distribution.sample(k_task, (n,)), tank)
-            return EpisodeParamsState(tally(state), tank), observe(tank, state)
+            state = init_state(distribution.sample(k_task, (n,)), tank, observation=observation)
+            return EpisodeParamsState(tally(state), tank), observe(tank, state, observation)
 
-        env_step = auto_reset(reset_envs, episode_params_step(tally_step(step)))
+        env_step = auto_reset(reset_envs, episode_params_step(tally_step(episode=episode, observation=observation)))
 
     def split_env(state):
         """``(TallyState, params)`` of the envs' episodes."""
         return (state, params) if tanks is None else (state.env_state, state.params)
 
-    continuing = bool(params.continuing)
+    continuing = episode.continuing
     # "tariff" inputs read a 360-step forecast: computed once per env step and kept in the
     # batch (12 numbers, not the 724-wide observation), instead of again in every epoch.
     precompute = feature_set(config.features).precompute
 
     def network_obs(state):
         episodes, env_params = split_env(state)
-        obs = network_observation(network.features, env_params, observe(env_params, episodes.env_state))
+        obs = network_observation(network.features, env_params, observe(env_params, episodes.env_state, observation))
         return network.normalize(obs) if precompute else obs
 
     def heads(net, x):
@@ -262,8 +283,8 @@ def make_trainer(
                 recovery = config.shaping == "draws"
                 reward = (
                     reward
-                    + config.gamma * draw_potential(before_params, reached.env_state, recovery)
-                    - draw_potential(before_params, before.env_state, recovery)
+                    + config.gamma * draw_potential(before_params, reached.env_state, observation, recovery)
+                    - draw_potential(before_params, before.env_state, observation, recovery)
                 )
             reward = reward * config.reward_scale
             if continuing:  # a day cut at its horizon goes on: bootstrap from its last state's value
@@ -337,4 +358,4 @@ def make_trainer(
         """``num_updates_in_chunk`` updates; metrics are one scalar per update."""
         return jax.lax.scan(update, runner, None, num_updates_in_chunk)
 
-    return TrainerFns(init, run_chunk, network)
+    return TrainerFns(init, run_chunk, network, episode, observation)

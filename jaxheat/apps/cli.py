@@ -17,7 +17,7 @@ from jaxheat.apps import registry
 from jaxheat.apps.fleet_cli import add_fleet_parser
 from jaxheat.apps.registry import count
 from jaxheat.apps.reproduce import add_reproduce_parser
-from jaxheat.controllers.base import KNOWLEDGE, as_controller
+from jaxheat.controllers.base import as_controller, knowledge_name, knowledge_text
 from jaxheat.core.io import (
     atomic_write_text,
     check_output_path,
@@ -26,9 +26,11 @@ from jaxheat.core.io import (
     trajectory_text,
     write_table,
 )
-from jaxheat.core.params import DRAW_INFORMATION, PARAM_FIELDS, load_params, validate_params
+from jaxheat.core.params import PARAM_FIELDS, load_params, validate_params
 from jaxheat.core.tasks import Task, validate_task
 from jaxheat.core.version import __version__
+from jaxheat.episode.env import check_specs
+from jaxheat.episode.information import information, information_names
 from jaxheat.evaluation.evaluator import MEMORY_ENV, evaluate, memory_plan
 from jaxheat.plants.identify import identify, read_trace
 from train.cli import HelpFormatter, add_export_parser, add_train_parser
@@ -239,9 +241,11 @@ def cmd_evaluate(args) -> int:
         raise SystemExit(f"error: --tasks: {err}") from None
     if named is not None:
         args.n_tasks = int(np.size(named.t0_c))
+    episode, observation = scenario.episode, scenario.observation
     if getattr(args, "information", None) is not None:
         try:
-            params = validate_params(params.replace(draw_information=args.information))
+            observation = observation.replace(information=information(args.information))
+            check_specs(params, episode, observation)
         except ValueError as err:
             raise SystemExit(f"error: --information {args.information}: {err}") from None
     controller = build_controller(args, tank=None if tank_set.per_episode else params)
@@ -251,7 +255,7 @@ def cmd_evaluate(args) -> int:
             scenario.check_features(trained_on)
         except ValueError as err:
             raise SystemExit(f"error: this PPO policy cannot run on scenario {scenario.name!r}: its {err}") from None
-    knows = as_controller(controller).knows(params)
+    knows = knowledge_name(as_controller(controller).knows(observation))
     if getattr(args, "information", None) is not None and trained_on is not None and knows != args.information:
         raise SystemExit(
             f"error: --information {args.information}: this PPO policy was trained on information "
@@ -260,13 +264,27 @@ def cmd_evaluate(args) -> int:
         )
     # Refuse work that cannot fit before drawing a single task (the estimate names what is too big).
     horizon = scenario.horizon_steps if named is None else int(np.max(named.deadline_steps))
-    memory_plan(controller, args.n_tasks, horizon, with_optimum=not args.no_optimum, signals=scenario.signals)
+    memory_plan(
+        controller,
+        args.n_tasks,
+        horizon,
+        with_optimum=not args.no_optimum,
+        signals=scenario.signals,
+        episode=episode,
+    )
     tasks = scenario.tasks_for_evaluation(args.n_tasks, args.seed) if named is None else named
     per_task_tanks = tank_set.per_episode
     if per_task_tanks:  # a tank per task, with the given params' dt and reward weights
         params = tank_set.sample(jax.random.fold_in(jax.random.key(args.seed), 1), args.n_tasks, params)
     ev = _evaluate_noting_domain(
-        controller, params, tasks, jax.random.key(args.seed + 1), args, progress=None if not args.no_progress else False
+        controller,
+        params,
+        tasks,
+        jax.random.key(args.seed + 1),
+        args,
+        progress=None if not args.no_progress else False,
+        episode=episode,
+        observation=observation,
     )
     summary = ev.summary()
     described = (
@@ -281,8 +299,8 @@ def cmd_evaluate(args) -> int:
                 *(float(np.sum(ev.metrics.get(name, 0.0))) for name in ("elec_wh", "heat_wh", "draw_l", "cold_l"))
             )
         )
-    if params.continuing:
-        print(f"what it knew of the draws: {KNOWLEDGE[knows]}")
+    if episode.continuing:
+        print(f"what it knew of the draws: {knowledge_text(knows)}")
     print(f"{'metric':<16} {'mean':>10} {'median':>10} {'p95':>10}")
     for name in (
         "heat_wh",
@@ -301,7 +319,7 @@ def cmd_evaluate(args) -> int:
         print(
             f"regret / mean |optimal return|: {100 * summary['regret_mean'] / abs(float(np.mean(ev['optimal_return']))):.2f}%"
         )
-    if scenario.continuing:
+    if episode.continuing:
         print(f"legionella_ok    {summary['legionella_ok_rate']:.3f}")
     else:
         print(f"on_target rate   {summary['on_target_rate']:.3f}")
@@ -429,7 +447,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--information",
-        choices=DRAW_INFORMATION,
+        choices=information_names(),
         default=None,
         help="what the heuristics know of the draws (daily scenarios): oracle (the task's own draws ahead, "
         "a bound), history or forecast (a forecaster's draws from the past alone); a PPO policy reads "

@@ -3,9 +3,10 @@
 ``import jaxheat`` registers ``gymnasium.make("jaxheat/ImmersionHeater-v0", **overrides)``,
 where overrides are any :class:`HeaterParams` field (``mass_kg=80``) and any task field
 (``t0_c``, ``target_c``, ``deadline_steps``, ``legionella_age_s``, and the per-step ``price``,
-``carbon`` and ``draw_l``), and the static fields ``forecast_steps`` (price and carbon ahead
-in the observation), ``continuing``, ``draw_forecast_bins`` and ``draw_bin_steps``; task
-fields left out are drawn from the training distribution at every reset.
+``carbon`` and ``draw_l``), and the specs ``episode=`` (:class:`jaxheat.EpisodeSpec`: a
+deadline task or a continuing day) and ``observation=`` (:class:`jaxheat.ObservationSpec`:
+prices and carbon ahead, draw bins and their information); task fields left out are drawn
+from the training distribution at every reset.
 
 ``gymnasium.make("jaxheat/DailyHeater-v0")`` is the daily scenario (:mod:`jaxheat.scenarios.daily`):
 the home tank run from midnight for a day of random draws, ``truncated`` (not terminated)
@@ -25,6 +26,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+from functools import partial
 from typing import Any
 
 import gymnasium as gym
@@ -36,7 +38,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 from jaxheat.core.io import trajectory_text
-from jaxheat.core.params import PARAM_FIELDS, STATIC_FIELDS, HeaterParams, validate_params
+from jaxheat.core.params import MODE_FIELDS, PARAM_FIELDS, HeaterParams, mode_field_message, validate_params
 from jaxheat.core.tasks import (
     CONDITION_FIELDS,
     SIGNAL_FIELDS,
@@ -48,6 +50,8 @@ from jaxheat.core.tasks import (
     validate_task,
 )
 from jaxheat.episode import env as core
+from jaxheat.episode.env import check_specs
+from jaxheat.episode.specs import DEADLINE, EpisodeSpec, ObservationSpec
 from jaxheat.episode.wrappers import EpisodeParamsState, auto_reset, start_auto_reset
 from jaxheat.plants.base import actions_text, plant_for
 from jaxheat.policy.features import tank_constants, tank_observation
@@ -59,13 +63,15 @@ OPTION_FIELDS = TASK_FIELDS + ("legionella_age_s",) + tuple(f for f in SIGNAL_FI
 
 def split_overrides(params: HeaterParams | None, overrides: dict[str, Any]) -> tuple[HeaterParams, dict]:
     """Apply keyword overrides to params; return (params, fixed task fields)."""
-    allowed = PARAM_FIELDS + STATIC_FIELDS + OPTION_FIELDS
+    moved = sorted(set(overrides) & set(MODE_FIELDS))
+    if moved:
+        raise TypeError(mode_field_message("the env", moved))
+    allowed = PARAM_FIELDS + OPTION_FIELDS + ("episode", "observation")
     unknown = set(overrides) - set(allowed)
     if unknown:
         raise TypeError(f"unknown keyword(s) {sorted(unknown)}; allowed: {allowed}")
     params = params if params is not None else HeaterParams()
     params = params.replace(**{k: float(v) for k, v in overrides.items() if k in PARAM_FIELDS})
-    params = params.replace(**{k: v for k, v in overrides.items() if k in STATIC_FIELDS})
     validate_params(params)
     fixed = {k: v for k, v in overrides.items() if k in OPTION_FIELDS and v is not None}
     if fixed:
@@ -84,9 +90,11 @@ def _check_signals(fixed: dict, distribution: TaskDistribution, params: HeaterPa
     return fixed
 
 
-def _signal_bounds(params: HeaterParams, distribution: TaskDistribution, fixed: dict) -> tuple[np.ndarray, np.ndarray]:
+def _signal_bounds(
+    observation: ObservationSpec, distribution: TaskDistribution, fixed: dict
+) -> tuple[np.ndarray, np.ndarray]:
     """Bounds of the forecast part of the observation (``forecast_steps`` of price, then carbon)."""
-    k = params.forecast_steps
+    k = observation.forecast_steps
     bank = distribution.signals
     lows, highs = [], []
     for name in ("price", "carbon"):
@@ -96,9 +104,16 @@ def _signal_bounds(params: HeaterParams, distribution: TaskDistribution, fixed: 
     return np.concatenate(lows), np.concatenate(highs)
 
 
-def observation_space(params: HeaterParams, distribution: TaskDistribution, fixed: dict, shape=()) -> spaces.Box:
+def observation_space(
+    params: HeaterParams,
+    distribution: TaskDistribution,
+    fixed: dict,
+    shape=(),
+    episode: EpisodeSpec = DEADLINE,
+    observation: ObservationSpec = ObservationSpec(),
+) -> spaces.Box:
     """Tight bounds: temperatures stay within [min(T0, Ta), max(T0, Ta) + D * heat_rise]; a
-    forecast lies within the signals' range."""
+    forecast lies within the signals' range; the draws' columns as their information mode says."""
     t0 = (fixed["t0_c"],) * 2 if "t0_c" in fixed else distribution.t0_c
     target = (fixed["target_c"],) * 2 if "target_c" in fixed else distribution.target_c
     d_max = fixed.get("deadline_steps", distribution.deadline_steps[1])
@@ -107,30 +122,24 @@ def observation_space(params: HeaterParams, distribution: TaskDistribution, fixe
     low = np.array([min(t0[0], ambient) - 1.0, target[0], ambient, 0.0], np.float32)
     high = np.array([max(t0[1], ambient) + d_max * rise + 1.0, target[1], ambient, float(d_max)], np.float32)
     high = np.maximum(high, low + 1.0)  # a fixed task or ambient still gets a non-empty box
-    if params.continuing:  # the cut-out bounds the temperature, and draws cool towards the mains
+    if episode.continuing:  # the cut-out bounds the temperature, and draws cool towards the mains
         low[0] = min(low[0], float(params.mains_c) - 1.0)
         high[0] = max(t0[1], ambient, float(params.max_temp_c) + rise) + 1.0
     elif "draw_l" in fixed or distribution.draws is not None:
         low[0] = min(low[0], float(params.mains_c) - 1.0)
-    if params.draw_forecast_bins:  # sin, cos, days since disinfection, litres per bin
-        bins = params.draw_forecast_bins
-        litres_max = float(params.mass_kg) * params.draw_bin_steps
-        low = np.concatenate([low, [-1.0, -1.0, 0.0], np.zeros(bins)]).astype(np.float32)
-        high = np.concatenate([high, [1.0, 1.0, 1000.0], np.full(bins, litres_max)]).astype(np.float32)
-        if params.draw_information == "history":  # the week's clock, this half hour, the last 24 h
-            past = core.HISTORY_DAY_BINS + 1
-            low = np.concatenate([low[:-bins], [-1.0, -1.0], np.zeros(past), low[-bins:]]).astype(np.float32)
-            high = np.concatenate([high[:-bins], [1.0, 1.0], np.full(past, litres_max), high[-bins:]]).astype(
-                np.float32
-            )
-    if params.forecast_steps:
-        sig_low, sig_high = _signal_bounds(params, distribution, fixed)
+    if observation.draw_forecast_bins:  # sin, cos, days since disinfection, then the draws' columns
+        litres_max = float(params.mass_kg) * observation.draw_bin_steps
+        draws_low, draws_high = observation.information.bounds(observation, litres_max)
+        low = np.concatenate([low, [-1.0, -1.0, 0.0], draws_low]).astype(np.float32)
+        high = np.concatenate([high, [1.0, 1.0, 1000.0], draws_high]).astype(np.float32)
+    if observation.forecast_steps:
+        sig_low, sig_high = _signal_bounds(observation, distribution, fixed)
         low, high = np.concatenate([low, sig_low]), np.concatenate([high, np.maximum(sig_high, sig_low + 1e-6)])
     width = low.shape[0]
     return spaces.Box(np.broadcast_to(low, shape + (width,)), np.broadcast_to(high, shape + (width,)), dtype=np.float32)
 
 
-def _tank_distribution(tanks, params: HeaterParams) -> TankDistribution | None:
+def _tank_distribution(tanks, params: HeaterParams, observation: ObservationSpec) -> TankDistribution | None:
     """``tanks`` ("paper", "wide", a TankDistribution or None) as a distribution checked against
     ``params`` (which give dt, cp and the reward weights); None for the one tank ``params``."""
     if isinstance(tanks, str):
@@ -141,16 +150,20 @@ def _tank_distribution(tanks, params: HeaterParams) -> TankDistribution | None:
         raise TypeError(f"tanks must be 'paper', 'wide' or a jaxheat.TankDistribution, got {type(tanks).__name__}")
     if tanks is not None:
         tanks.check_base(params)
-        if params.forecast_steps:
+        if observation.width != 4:
             raise ValueError(
-                "tanks= and forecast_steps > 0 do not go together yet: the observation holds either "
-                "the tank's constants or the signals' forecast"
+                "tanks= and an observation beyond [T, T_target, Ta, D - t] do not go together yet: the "
+                "observation holds either the tank's constants or the forecasts"
             )
     return tanks
 
 
 def tank_observation_space(
-    tanks: TankDistribution, params: HeaterParams, distribution: TaskDistribution, fixed: dict
+    tanks: TankDistribution,
+    params: HeaterParams,
+    distribution: TaskDistribution,
+    fixed: dict,
+    episode: EpisodeSpec = DEADLINE,
 ) -> spaces.Box:
     """Bounds of ``[T, T_target, Ta, D - t, loss_factor, heat_rise_c, step_cost_c]`` over every tank
     the distribution can draw (``params`` gives dt, cp and the reward weights)."""
@@ -165,8 +178,8 @@ def tank_observation_space(
     consts = np.array([[float(c) for c in tank_constants(x)] for x in extremes])
     widest = max(extremes, key=lambda x: float(x.heat_rise_c))
     low_amb, high_amb = tanks.ambient_c
-    box = observation_space(widest.replace(ambient_c=low_amb), distribution, fixed)
-    box_hi = observation_space(widest.replace(ambient_c=high_amb), distribution, fixed)
+    box = observation_space(widest.replace(ambient_c=low_amb), distribution, fixed, episode=episode)
+    box_hi = observation_space(widest.replace(ambient_c=high_amb), distribution, fixed, episode=episode)
     low = np.concatenate([np.minimum(box.low, box_hi.low), consts.min(0)]).astype(np.float32)
     high = np.concatenate([np.maximum(box.high, box_hi.high), consts.max(0)]).astype(np.float32)
     return spaces.Box(low, np.maximum(high, low + 1e-6), dtype=np.float32)
@@ -285,27 +298,35 @@ class HeaterEnv(gym.Env):
         distribution: TaskDistribution = TaskDistribution(),
         render_mode: str | None = None,
         tanks: "str | TankDistribution | None" = None,
+        *,
+        episode: EpisodeSpec = DEADLINE,
+        observation: ObservationSpec = ObservationSpec(),
         **overrides,
     ):
         _refuse_forked()
         self.render_mode = _check_render_mode(render_mode)
         self.params, self._fixed = split_overrides(params, overrides)
+        check_specs(self.params, episode, observation)
+        self.episode, self.observation = episode, observation
         self.distribution = distribution
         _check_signals(self._fixed, distribution, self.params)
-        self.tanks = tanks = _tank_distribution(tanks, self.params)
+        self.tanks = tanks = _tank_distribution(tanks, self.params, observation)
         self._episode_params = self.params
         if tanks is None:
-            self.observation_space = observation_space(self.params, distribution, self._fixed)
+            self.observation_space = observation_space(
+                self.params, distribution, self._fixed, episode=episode, observation=observation
+            )
         else:
-            self.observation_space = tank_observation_space(tanks, self.params, distribution, self._fixed)
+            self.observation_space = tank_observation_space(tanks, self.params, distribution, self._fixed, episode)
             self._draw_tank = jax.jit(lambda key, base: tanks.sample(key, (), base=base))
         self.action_space = spaces.Discrete(plant_for(self.params).num_actions)
         self._key = None  # set at the first reset: from its seed, or fresh entropy
         self._state = None
         self._history: list[tuple] = []  # (temp_c, action, reward) per step, for render()
         dist = distribution
-        self._reset = jax.jit(lambda key, p, fixed: core.reset(key, p, _draw_task(key, dist, fixed, ())))
-        self._step = jax.jit(core.step)
+        specs = dict(episode=episode, observation=observation)
+        self._reset = jax.jit(lambda key, p, fixed: core.reset(key, p, _draw_task(key, dist, fixed, ()), **specs))
+        self._step = jax.jit(partial(core.step, **specs))
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -400,27 +421,29 @@ def _trajectory_image(history, target_c: float, deadline: int, dt_s: float) -> n
     return np.asarray(canvas.buffer_rgba())[..., :3].copy()
 
 
-def _scenario_parts(scenario: str, overrides: dict) -> tuple:
-    """``(params, distribution)`` of a registered scenario, unless ``overrides`` gives them."""
+def _scenario_parts(scenario: str, overrides: dict) -> dict:
+    """The params, task distribution and specs of a registered scenario, unless ``overrides`` gives them."""
     from jaxheat import scenarios
 
     found = scenarios.make(scenario)
-    distribution = overrides.pop("distribution", None) or found.training_tasks()
-    return overrides.pop("params", None) or found.params(), distribution
+    return dict(
+        params=overrides.pop("params", None) or found.params(),
+        distribution=overrides.pop("distribution", None) or found.training_tasks(),
+        episode=overrides.pop("episode", found.episode),
+        observation=overrides.pop("observation", found.observation),
+    )
 
 
 def scenario_env(scenario: str, render_mode: str | None = None, **overrides) -> HeaterEnv:
     """A registered scenario's Gymnasium env (its id, e.g. ``jaxheat/DailyHeater-v0``): its
-    params and random training tasks; any keyword as for :class:`HeaterEnv` (``params=`` and
-    ``distribution=`` replace the scenario's)."""
-    params, distribution = _scenario_parts(scenario, overrides)
-    return HeaterEnv(params=params, distribution=distribution, render_mode=render_mode, **overrides)
+    params, specs and random training tasks; any keyword as for :class:`HeaterEnv` (``params=``,
+    ``distribution=``, ``episode=`` and ``observation=`` replace the scenario's)."""
+    return HeaterEnv(render_mode=render_mode, **_scenario_parts(scenario, overrides), **overrides)
 
 
 def scenario_vector_env(scenario: str, num_envs: int = 8, **overrides) -> "HeaterVectorEnv":
     """The vector form of a scenario's env."""
-    params, distribution = _scenario_parts(scenario, overrides)
-    return HeaterVectorEnv(num_envs=num_envs, params=params, distribution=distribution, **overrides)
+    return HeaterVectorEnv(num_envs=num_envs, **_scenario_parts(scenario, overrides), **overrides)
 
 
 class HeaterVectorEnv(VectorEnv):
@@ -441,6 +464,9 @@ class HeaterVectorEnv(VectorEnv):
         distribution: TaskDistribution = TaskDistribution(),
         render_mode: str | None = None,
         tanks: "str | TankDistribution | None" = None,
+        *,
+        episode: EpisodeSpec = DEADLINE,
+        observation: ObservationSpec = ObservationSpec(),
         **overrides,
     ):
         _refuse_forked()
@@ -454,13 +480,15 @@ class HeaterVectorEnv(VectorEnv):
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         self.num_envs = int(num_envs)
         self.params, self._fixed = split_overrides(params, overrides)
+        check_specs(self.params, episode, observation)
+        self.episode, self.observation = episode, observation
         self.distribution = distribution
         _check_signals(self._fixed, distribution, self.params)
-        self.tanks = _tank_distribution(tanks, self.params)
+        self.tanks = _tank_distribution(tanks, self.params, observation)
         if self.tanks is None:
-            single = observation_space(self.params, distribution, self._fixed)
+            single = observation_space(self.params, distribution, self._fixed, episode=episode, observation=observation)
         else:
-            single = tank_observation_space(self.tanks, self.params, distribution, self._fixed)
+            single = tank_observation_space(self.tanks, self.params, distribution, self._fixed, episode)
         self.single_observation_space = single
         self.single_action_space = spaces.Discrete(plant_for(self.params).num_actions)
         self.observation_space = spaces.Box(
@@ -472,24 +500,25 @@ class HeaterVectorEnv(VectorEnv):
         self._key = None  # set at the first reset: from its seed, or fresh entropy
         self._state = None
         n, fixed, dist, tank_dist = self.num_envs, self._fixed, distribution, self.tanks
+        specs = dict(episode=episode, observation=observation)
 
         def reset_with(fixed_now):
             if tank_dist is None:
-                return lambda key, p: core.reset(key, p, _draw_task(key, dist, fixed_now, (n,)))
+                return lambda key, p: core.reset(key, p, _draw_task(key, dist, fixed_now, (n,)), **specs)
 
             def reset_tanks(key, p):
                 tank = tank_dist.sample(jax.random.fold_in(key, 1), (n,), base=p)
-                state, obs = core.reset(key, tank, _draw_task(key, dist, fixed_now, (n,)))
+                state, obs = core.reset(key, tank, _draw_task(key, dist, fixed_now, (n,)), **specs)
                 return EpisodeParamsState(state, tank), tank_observation(obs, tank_constants(tank), xp=jnp)
 
             return reset_tanks
 
         def tank_step(p, state, actions):  # each env with its own tank; observations with its constants
-            inner, obs, reward, terminated, info = core.step(state.params, state.env_state, actions)
+            inner, obs, reward, terminated, info = core.step(state.params, state.env_state, actions, **specs)
             obs = tank_observation(obs, tank_constants(state.params), xp=jnp)
             return EpisodeParamsState(inner, state.params), obs, reward, terminated, info
 
-        step_fn = core.step if tank_dist is None else tank_step
+        step_fn = partial(core.step, **specs) if tank_dist is None else tank_step
 
         def step_all(p, state, actions):
             state, obs, reward, terminated, info = auto_reset(reset_with(fixed), step_fn)(p, state, actions)

@@ -5,8 +5,11 @@ A controller is a pytree (a ``flax.struct`` dataclass) with
 * ``act(params, state, key) -> action``: one episode's int32 action (0 off, 1 on) from
   the env state (``jaxheat.observe(params, state)`` gives the observation); pure, so
   the evaluator can ``vmap`` it over a batch and ``lax.scan`` it over time;
-* ``prepare(params, num_steps) -> controller``: called once per evaluation (outside the
-  time loop) for work that depends only on params, e.g. the optimum's value table.
+* ``prepare(params, num_steps, *, episode, observation) -> controller``: called once per
+  evaluation (outside the time loop) for work that depends only on params and the env's
+  specs, e.g. the optimum's value table (a controller that plans keeps the
+  :class:`jaxheat.episode.specs.EpisodeSpec` it is given; one that reads the observation,
+  the :class:`jaxheat.episode.specs.ObservationSpec`).
 
 Every other hook is declared by :class:`ControllerBase`, with its meaning and default; a
 controller subclasses it (directly or through :class:`Stateless`) and overrides what it
@@ -31,11 +34,14 @@ hook                      meaning                                               
                           (:mod:`jaxheat.policy.domain`), or None
 ``failure``               the exception its host code raised during a rollout        None
                           (``HostPolicy``), reported instead of XLA's runtime error
-``knows``                 what it knows of the draws, for the tables:               "oracle"
-                          ``knows(params)`` is "present" (none: it reads the
-                          sensor), "oracle" (the task's own draws ahead: all an
-                          undeclared controller could read), "history" or
-                          "forecast" (:data:`jaxheat.core.params.DRAW_INFORMATION`)
+``reads``                 the ObservationSpec it observes when the env shows        the env's
+                          ``observation`` (the state keeps what it needs: a
+                          policy reads the spec it was trained on)
+``knows``                 what it knows of the draws, for the tables:               ORACLE
+                          ``knows(observation)`` is None (nothing: it reads the
+                          sensor), ORACLE (the task's own draws ahead: all an
+                          undeclared controller could read), HISTORY or FORECAST
+                          (:mod:`jaxheat.episode.information`)
 ``blockable``             its episodes may run in blocks (:mod:`jaxheat.episode.loop`):      True
                           each episode's actions do not depend on the others'
                           (False: host code, which sees whole steps; the mctx
@@ -50,44 +56,63 @@ A pytree with ``act`` and ``prepare`` that does not subclass it is wrapped by
 from __future__ import annotations
 
 import math
-from typing import Protocol, runtime_checkable
+from typing import Callable, NamedTuple, Protocol, runtime_checkable
 
 import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxheat.core.params import DRAW_INFORMATION, HeaterParams, validate_params
+from jaxheat.core.params import HeaterParams, validate_params
 from jaxheat.core.reward import params_step_cost
 from jaxheat.core.tasks import batch_axes, task_conditions
-from jaxheat.episode.env import EnvState, observed_draw_forecast, step
+from jaxheat.episode.env import PAPER_OBSERVATION, EnvState
+from jaxheat.episode.information import ORACLE, Information, information
 from jaxheat.episode.loop import map_blocks, resolve_block_size, rollout
+from jaxheat.episode.specs import DEADLINE, EpisodeSpec, ObservationSpec
 from jaxheat.episode.wrappers import TallyState, tally, tally_step
 from jaxheat.plants.base import plant_for
 from jaxheat.plants.physics import heat_needed_c, latest_start_on
 from jaxheat.policy.features import cheaper_shortfall, draw_shortfall
 
-# Capabilities a controller may require of the params: name -> (test, what it means).
+
+class Requirement(NamedTuple):
+    """A capability a controller may require: ``test(params, observation)``, what it means (for
+    the error), and whether it reads the params alone (a PlanWith's own params may give it)."""
+
+    test: Callable
+    meaning: str
+    of_params: bool
+
+    def holds_for_params(self, params) -> bool:
+        return self.of_params and self.test(params, None)
+
+
 REQUIREMENTS = {
-    "closed_form": (
-        lambda params: "closed_form" in plant_for(params).capabilities,
+    "closed_form": Requirement(
+        lambda params, observation: "closed_form" in plant_for(params).capabilities,
         "a plant model with the one-node closed form of jaxheat.plants.physics (the lumped tank, "
         "HeaterParams); this plant is ",
+        of_params=True,
     ),
-    "draw_forecast": (
-        lambda params: params.draw_forecast_bins >= 1,
-        "a draw forecast in the observation (HeaterParams.draw_forecast_bins >= 1; "
-        "the daily scenario's params have 12 bins of 30 min)",
+    "draw_forecast": Requirement(
+        lambda params, observation: observation.draw_forecast_bins >= 1,
+        "a draw forecast in the observation (ObservationSpec.draw_forecast_bins >= 1; "
+        "the daily scenario's observation has 12 bins of 30 min)",
+        of_params=False,
     ),
 }
 
+NOTHING = "present"  # what a controller that knows nothing of the draws is called in the tables
 
-# What a controller's ``knows(params)`` means, in the words the tables and the command line print.
-KNOWLEDGE = {
-    "present": "nothing (the sensor and the clock)",
-    "oracle": "the task's own draws ahead (oracle: a bound)",
-    "history": "the past draws only (history)",
-    "forecast": "a forecast from the past draws only (forecast)",
-}
+
+def knowledge_name(mode: Information | None) -> str:
+    """The tables' name of what a controller knows (:meth:`ControllerBase.knows`): its mode's, or "present"."""
+    return NOTHING if mode is None else mode.name
+
+
+def knowledge_text(name: str) -> str:
+    """What a :func:`knowledge_name` means, in the words the tables and the command line print."""
+    return "nothing (the sensor and the clock)" if name == NOTHING else information(name).knowledge
 
 
 class ControllerBase:
@@ -98,8 +123,18 @@ class ControllerBase:
     blockable = True
     requires: tuple = ()
 
-    def prepare(self, params: HeaterParams, num_steps: int):
+    def prepare(
+        self,
+        params: HeaterParams,
+        num_steps: int,
+        *,
+        episode: EpisodeSpec = DEADLINE,
+        observation: ObservationSpec = PAPER_OBSERVATION,
+    ):
         return self
+
+    def reads(self, observation: ObservationSpec) -> ObservationSpec:
+        return observation
 
     def prepare_episodes(self, params: HeaterParams, states: EnvState, num_steps: int):
         return self
@@ -122,17 +157,18 @@ class ControllerBase:
     def requirement_note(self, need: str) -> str:
         return ""
 
-    def knows(self, params: HeaterParams) -> str:
-        return "oracle"
+    def knows(self, observation: ObservationSpec) -> Information | None:
+        return ORACLE
 
 
 @struct.dataclass
 class _Adapted(ControllerBase):
-    """A controller that only has ``act`` and ``prepare``, with every other hook's default."""
+    """A controller that only has ``act`` and ``prepare(params, num_steps)``, with every other
+    hook's default (the specs it is prepared with are not passed on)."""
 
     inner: object
 
-    def prepare(self, params, num_steps):
+    def prepare(self, params, num_steps, *, episode=DEADLINE, observation=PAPER_OBSERVATION):
         return self.replace(inner=self.inner.prepare(params, num_steps))
 
     def act(self, params, state, key):
@@ -145,13 +181,16 @@ def as_controller(controller) -> ControllerBase:
     return controller if isinstance(controller, ControllerBase) else _Adapted(controller)
 
 
-def check_requirements(controller, params: HeaterParams, tasks=None) -> None:
-    """``ValueError`` naming the controller and the capability it needs that ``params`` (or
-    ``tasks``: the closed form plans with a constant ambient, so no condition signals) lack."""
+def check_requirements(
+    controller, params: HeaterParams, tasks=None, observation: ObservationSpec = PAPER_OBSERVATION
+) -> None:
+    """``ValueError`` naming the controller and the capability it needs that ``params``, the
+    ``observation`` it reads, or ``tasks`` (the closed form plans with a constant ambient, so
+    no condition signals) lack."""
     adapted = as_controller(controller)
     for need in adapted.requires:
-        test, meaning = REQUIREMENTS[need]
-        if not test(params):
+        test, meaning, _ = REQUIREMENTS[need]
+        if not test(params, observation):
             if meaning.endswith("this plant is "):
                 meaning += type(plant_for(params)).__name__
             raise ValueError(
@@ -185,6 +224,7 @@ def rollout_controller(
     keys: jax.Array,
     num_steps: int,
     *,
+    episode: EpisodeSpec = DEADLINE,
     record=None,
     stop=None,
     count_on_steps: bool = True,
@@ -196,7 +236,8 @@ def rollout_controller(
     at step t. A deterministic one (``stochastic = False``) gets the keys unchanged, so no
     per-step key is derived (XLA does not remove unused threefry calls, which would cost
     more than the whole step). ``record`` and ``stop`` are passed to the rollout, whose
-    state is a :class:`jaxheat.episode.wrappers.TallyState` (``count_on_steps``: see ``tally_step``).
+    state is a :class:`jaxheat.episode.wrappers.TallyState` (``count_on_steps``: see ``tally_step``),
+    stepped as ``episode`` says.
     ``block_size`` (:mod:`jaxheat.episode.loop`): episodes run in blocks, each prepared
     (``prepare_episodes``) and rolled out on its own, unless the controller is not
     ``blockable``; the results are the same bit for bit.
@@ -217,7 +258,7 @@ def rollout_controller(
             policy,
             num_steps,
             keys if prepared.stochastic else None,
-            step_fn=tally_step(step, count_on_steps=count_on_steps),
+            step_fn=tally_step(episode=episode, count_on_steps=count_on_steps),
             record=record,
             stop=stop,
             block_size=None,
@@ -244,8 +285,8 @@ class Stateless(ControllerBase):
     stochastic = False
     per_params_prepare = False
 
-    def knows(self, params: HeaterParams) -> str:
-        return "present"
+    def knows(self, observation: ObservationSpec) -> Information | None:
+        return None
 
 
 @struct.dataclass
@@ -388,27 +429,41 @@ class JustInTime(Stateless):
     next hours (the observation's ``draw_forecast_bins``) need a hotter tank than now, by
     :func:`jaxheat.policy.features.draw_shortfall` (each bin's draws taken at its start; the task's
     ``target_c`` is the temperature they need, ``margin_c`` more). It plans for what it can
-    see, so it needs ``params.draw_forecast_bins >= 1``: the task's own draws under
-    ``draw_information = "oracle"``, else the forecaster's from the history alone
-    (:func:`jaxheat.episode.env.observed_draw_forecast`).
+    see, so it needs an observation with draw bins (``ObservationSpec.draw_forecast_bins >=
+    1``): the task's own draws under the oracle, else the forecaster's from the past alone
+    (:meth:`jaxheat.episode.information.Information.draws_ahead`). ``observation``: the spec
+    it reads (None: the env's, given to :meth:`prepare`).
     """
 
     margin_c: float = 0.5
+    observation: ObservationSpec | None = struct.field(pytree_node=False, default=None)
     requires = ("draw_forecast", "closed_form")
 
-    def knows(self, params):
-        return params.draw_information
+    def reads(self, observation):
+        return observation if self.observation is None else self.observation
+
+    def knows(self, observation):
+        return self.reads(observation).information
+
+    def prepare(self, params, num_steps, *, episode=DEADLINE, observation=PAPER_OBSERVATION):
+        return self.replace(observation=self.reads(observation))
 
     def act(self, params, state, key):
-        check_requirements(self, params)  # static fields: also refused under tracing
+        seen = self.observation
+        if seen is None:
+            raise ValueError(
+                "JustInTime reads the observation's draw bins: prepare it with the env's observation "
+                "(jaxheat.evaluation.evaluate does) or give JustInTime(observation=spec)"
+            )
+        check_requirements(self, params, observation=seen)  # static: also refused under tracing
         short = draw_shortfall(
             state.temp_c,
             state.target_c + self.margin_c,
-            observed_draw_forecast(params, state),
+            seen.information.draws_ahead(seen, state),
             params.mass_kg,
             params.mains_c,
             params.heat_rise_c,
-            params.draw_bin_steps,
+            seen.draw_bin_steps,
             jnp,
         )
         return ((short > 0) & (state.time_step < state.deadline_steps)).astype(jnp.int32)
@@ -416,10 +471,14 @@ class JustInTime(Stateless):
 
 class Delegating(ControllerBase):
     """A controller acting through ``self.controller`` on the params :meth:`acting_params`
-    gives it (the evaluator steps the env with its own): every hook passes through."""
+    and the observation :meth:`acting_observation` give it (the evaluator steps the env with
+    its own): every hook passes through."""
 
     def acting_params(self, params: HeaterParams) -> HeaterParams:
-        raise NotImplementedError
+        return params
+
+    def acting_observation(self, observation: ObservationSpec) -> ObservationSpec:
+        return observation
 
     @property
     def stochastic(self) -> bool:
@@ -449,11 +508,17 @@ class Delegating(ControllerBase):
     def failure(self):
         return self.controller.failure()
 
-    def knows(self, params):
-        return self.controller.knows(self.acting_params(params))
+    def reads(self, observation):
+        return self.controller.reads(self.acting_observation(observation))
 
-    def prepare(self, params: HeaterParams, num_steps: int):
-        return self.replace(controller=self.controller.prepare(self.acting_params(params), num_steps))
+    def knows(self, observation):
+        return self.controller.knows(self.acting_observation(observation))
+
+    def prepare(self, params, num_steps, *, episode=DEADLINE, observation=PAPER_OBSERVATION):
+        prepared = self.controller.prepare(
+            self.acting_params(params), num_steps, episode=episode, observation=self.acting_observation(observation)
+        )
+        return self.replace(controller=prepared)
 
     def prepare_episodes(self, params: HeaterParams, states: EnvState, num_steps: int):
         return self.replace(controller=self.controller.prepare_episodes(self.acting_params(params), states, num_steps))
@@ -488,29 +553,27 @@ class PlanWith(Delegating):
     @property
     def requires(self) -> tuple:
         """What the inner controller needs and its own planning params do not give."""
-        return tuple(need for need in self.controller.requires if not REQUIREMENTS[need][0](self.params))
+        return tuple(need for need in self.controller.requires if not REQUIREMENTS[need].holds_for_params(self.params))
 
 
 @struct.dataclass
 class Informed(Delegating):
-    """``controller`` knowing the draws as ``information`` says (one of
-    :data:`jaxheat.core.params.DRAW_INFORMATION`), whatever the env's params show: "oracle" the
-    task's own draws ahead, "forecast" (or "history") the forecaster's from the past. The
-    env must keep a history for the past-only modes (params of the weeks scenario, or any
-    with ``draw_information`` "history" or "forecast"). E.g. just-in-time on the oracle
-    beside just-in-time on the forecast, in one table."""
+    """``controller`` knowing the draws as ``information`` (an information mode,
+    :mod:`jaxheat.episode.information`) says, whatever the env's observation shows: ORACLE the
+    task's own draws ahead, FORECAST (or HISTORY) the forecaster's from the past. It reads
+    the env's observation with that mode, so the state keeps the past for the past-only
+    ones. E.g. just-in-time on the oracle beside just-in-time on the forecast, in one table."""
 
     controller: object
-    information: str = struct.field(pytree_node=False, default="oracle")
+    information: Information = struct.field(pytree_node=False, default=ORACLE)
 
     def __post_init__(self):
-        if self.information not in DRAW_INFORMATION:
-            raise ValueError(
-                f"Informed.information must be one of {', '.join(DRAW_INFORMATION)}, got {self.information!r}"
+        if not isinstance(self.information, Information):
+            raise TypeError(
+                f"Informed.information must be an information mode (jaxheat.ORACLE, HISTORY or FORECAST), "
+                f"got {self.information!r}"
             )
         object.__setattr__(self, "controller", as_controller(self.controller))
 
-    def acting_params(self, params):
-        if params.draw_information == self.information:
-            return params
-        return params.replace(draw_information=self.information)
+    def acting_observation(self, observation):
+        return observation.replace(information=self.information)

@@ -22,7 +22,8 @@ import numpy as np
 from flax import struct
 
 from jaxheat.controllers.base import ControllerBase, act_one
-from jaxheat.episode.env import observe
+from jaxheat.episode.env import PAPER_OBSERVATION, observe
+from jaxheat.episode.specs import DEADLINE, ObservationSpec
 from jaxheat.plants.base import actions_text
 
 PROBE = np.array([[20.0, 60.0, 20.0, 60.0], [55.0, 60.0, 20.0, 5.0]], np.float32)
@@ -62,6 +63,8 @@ class HostPolicy(ControllerBase):
     obs_width: int = struct.field(pytree_node=False, default=4)  # the observation's last axis that fn reads
     source: Any = struct.field(pytree_node=False, default=None)  # the NumpyPolicy behind fn (from_numpy), or None
     num_actions: int = struct.field(pytree_node=False, default=2)  # the actions fn may return: 0 .. num_actions - 1
+    # The observation fn reads (None: the env's, given to prepare; an export's own: from_numpy)
+    observation: ObservationSpec | None = struct.field(pytree_node=False, default=None)
     stochastic = False  # fn gets no key; a random policy draws from its own generator
     per_params_prepare = False  # it sees each episode's observation, whatever its tank
     blockable = False  # its host function sees whole steps of the batch, in order
@@ -97,6 +100,7 @@ class HostPolicy(ControllerBase):
             source=policy,
             obs_width=policy.feature_set.sensor_width(policy.forecast_steps),
             num_actions=policy.num_actions,
+            observation=policy.observation,
         )
 
     @property
@@ -116,8 +120,11 @@ class HostPolicy(ControllerBase):
             fn=lambda obs: model.predict(obs, deterministic=deterministic)[0], name=f"{type(model).__name__}.predict"
         )
 
-    def prepare(self, params, num_steps: int) -> "HostPolicy":
-        return self
+    def reads(self, observation):
+        return observation if self.observation is None else self.observation
+
+    def prepare(self, params, num_steps: int, *, episode=DEADLINE, observation=PAPER_OBSERVATION) -> "HostPolicy":
+        return self.replace(observation=self.reads(observation))
 
     def _host_actions(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, np.float32)
@@ -140,7 +147,7 @@ class HostPolicy(ControllerBase):
         return err
 
     def act_batch(self, params, states, keys):
-        obs = observe(params, states)
+        obs = observe(params, states, self.reads(PAPER_OBSERVATION))
         return jax.pure_callback(self._host_actions, jax.ShapeDtypeStruct(states.temp_c.shape, jnp.int32), obs)
 
     def act(self, params, state, key):

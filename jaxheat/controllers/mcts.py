@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+from functools import partial
 from typing import Any
 
 import jax
@@ -29,8 +30,9 @@ from mctx import Tree
 
 from jaxheat.controllers.base import ControllerBase, LatestStart, act_one, as_controller, rollout_controller
 from jaxheat.core.tasks import batch_axes
-from jaxheat.episode.env import step
+from jaxheat.episode.env import PAPER_OBSERVATION, step
 from jaxheat.episode.loop import rollout
+from jaxheat.episode.specs import DEADLINE, EpisodeSpec
 from jaxheat.episode.wrappers import tally, tally_step
 from jaxheat.plants.base import plant_for
 
@@ -295,6 +297,7 @@ class MctsPlanner(ControllerBase):
     rollout_controller: Any = LatestStart()
     critic: Any = None  # an object with value(params, state), e.g. PPOPolicy
     horizon: int = struct.field(pytree_node=False, default=90)
+    episode: EpisodeSpec = struct.field(pytree_node=False, default=DEADLINE)  # prepare's: how the episodes run
     stochastic = True
     per_params_prepare = False  # prepare sets the horizon only; the search takes per-episode params
     blockable = False  # one mctx search per step serves the whole batch
@@ -320,8 +323,13 @@ class MctsPlanner(ControllerBase):
             "Thermostat, runs on any plant"
         )
 
-    def prepare(self, params, num_steps: int):
-        return self.replace(horizon=int(num_steps))
+    def prepare(self, params, num_steps: int, *, episode=DEADLINE, observation=PAPER_OBSERVATION):
+        """The horizon, the episode spec its simulations step and its rollout leaf, prepared
+        for the env's specs too (a just-in-time leaf reads the observation's draw bins)."""
+        rollout = self.rollout_controller
+        if rollout is not None:
+            rollout = as_controller(rollout).prepare(params, num_steps, episode=episode, observation=observation)
+        return self.replace(horizon=int(num_steps), episode=episode, rollout_controller=rollout)
 
     def memory_bytes(self, num_steps: int, continuing: bool = False) -> tuple[int, int]:
         """(nothing shared, the search tree per episode): about 100 bytes per node (mctx's
@@ -351,12 +359,19 @@ class MctsPlanner(ControllerBase):
                 uniform,
                 self.horizon,
                 key,
-                step_fn=tally_step(step, count_on_steps=False),
+                step_fn=tally_step(episode=self.episode, count_on_steps=False),
                 stop=done,
             )
         else:
             final, _ = rollout_controller(
-                controller, params, states, jax.random.split(key, n), self.horizon, stop=done, count_on_steps=False
+                controller,
+                params,
+                states,
+                jax.random.split(key, n),
+                self.horizon,
+                episode=self.episode,
+                stop=done,
+                count_on_steps=False,
             )
         return final.episode_return
 
@@ -379,7 +394,7 @@ class MctsPlanner(ControllerBase):
     def problem(self, params, states, key):
         """``(root, recurrent_fn, search_key)``: the search problem, as mctx's policies take it."""
         batch = states.temp_c.shape[0]
-        batch_step = jax.vmap(step, in_axes=(batch_axes(params), 0, 0))
+        batch_step = jax.vmap(partial(step, episode=self.episode), in_axes=(batch_axes(params), 0, 0))
         uniform = jnp.zeros((batch, plant_for(params).num_actions))
         # The signals are the same at every node of an episode's tree: kept once per episode
         # here, not in each node's embedding (H floats per node and signal otherwise).

@@ -11,7 +11,7 @@ on
 
 * the prices and carbon of those steps (known),
 * the draws the ``forecaster`` (:mod:`jaxheat.world.forecast`; by default the one behind the
-  ``"forecast"`` information, :data:`jaxheat.episode.env.HISTORY_FORECASTER`) predicts at h from the
+  ``forecast`` information, :data:`jaxheat.episode.past.HISTORY_FORECASTER`) predicts at h from the
   half hours before h alone, each half hour's litres spread evenly over its steps,
 * the optimum's end value at the horizon: heat below the episode's start temperature paid
   back at the horizon's mean on-step cost (:func:`temperature_dp.end_value`).
@@ -43,7 +43,10 @@ from jaxheat.controllers.temperature_dp import (
 )
 from jaxheat.core.params import HeaterParams
 from jaxheat.core.tasks import batch_axes
-from jaxheat.episode.env import HISTORY_FORECASTER, EnvState
+from jaxheat.episode.env import PAPER_OBSERVATION, EnvState
+from jaxheat.episode.information import FORECAST, Information
+from jaxheat.episode.past import HISTORY_FORECASTER
+from jaxheat.episode.specs import DEADLINE, EpisodeSpec
 from jaxheat.world.forecast import BINS_PER_DAY, forecasts_ahead, generator_prior
 
 NOT_PREPARED = (
@@ -79,6 +82,8 @@ class ForecastMPC(ControllerBase):
     draws: jax.Array | None = None  # [N, S] the draw forecast for each step, as that plan saw it
     grid: Grid | None = None  # per episode
     plan_start: jax.Array | None = None  # [N] the time step values[:, 0] is for
+    episode: EpisodeSpec = struct.field(pytree_node=False, default=DEADLINE)  # prepare's: how its episodes run
+    bin_steps: int = struct.field(pytree_node=False, default=0)  # prepare's: steps per half hour (0: not prepared)
 
     def __post_init__(self):
         for name in ("horizon_steps", "replan_steps", "episode_batch"):
@@ -98,27 +103,31 @@ class ForecastMPC(ControllerBase):
                 f"({self.horizon_steps}): a plan is followed only as far as it reaches"
             )
 
-    def knows(self, params: HeaterParams) -> str:
-        return "forecast"
+    def knows(self, observation) -> Information:
+        return FORECAST
 
-    def _check(self, params: HeaterParams) -> int:
-        bin_steps = int(params.draw_bin_steps)
+    def prepare(self, params, num_steps, *, episode=DEADLINE, observation=PAPER_OBSERVATION) -> "ForecastMPC":
+        """Keeps the episode spec and the half hour's steps (``observation.draw_bin_steps``: the
+        forecaster's bins) it plans with; ``ValueError`` unless they suit it."""
+        bin_steps = int(observation.draw_bin_steps)
         if self.replan_steps % bin_steps or self.horizon_steps % bin_steps:
             raise ValueError(
                 f"ForecastMPC.replan_steps ({self.replan_steps}) and horizon_steps ({self.horizon_steps}) "
-                f"must be whole half hours of HeaterParams.draw_bin_steps = {bin_steps} steps (the "
+                f"must be whole half hours of ObservationSpec.draw_bin_steps = {bin_steps} steps (the "
                 f"forecaster's bins)"
             )
-        if not params.continuing:
+        if not episode.continuing:
             raise ValueError(
-                "ForecastMPC plans continuing days with draws (HeaterParams.continuing = True); a "
+                "ForecastMPC plans continuing days with draws (EpisodeSpec(continuing=True)); a "
                 "deadline task has no draws to forecast: run controllers.Optimal()"
             )
-        return bin_steps
+        return self.replace(episode=episode, bin_steps=bin_steps)
 
     def prepare_episodes(self, params: HeaterParams, states: EnvState, num_steps: int) -> "ForecastMPC":
         """Every plan of every episode (module docstring): ``values`` and ``draws`` for each step."""
-        bin_steps = self._check(params)
+        if not self.bin_steps:
+            raise ValueError(NOT_PREPARED)
+        bin_steps, episode = self.bin_steps, self.episode
         replans = -(-int(num_steps) // self.replan_steps)
         steps = replans * self.replan_steps
         horizon_bins = self.horizon_steps // bin_steps
@@ -127,7 +136,7 @@ class ForecastMPC(ControllerBase):
 
         def plan_episode(xs):
             p, state = xs if batched else (params, xs)
-            grid = temperature_grid(p, state, self.grid_size)
+            grid = temperature_grid(p, state, self.grid_size, episode)
             drawn = state.draw_l
             bins = -(-max(steps + self.horizon_steps, drawn.shape[-1]) // bin_steps)
             padded = jnp.zeros(bins * bin_steps, jnp.float32).at[: drawn.shape[-1]].set(drawn)
@@ -140,14 +149,18 @@ class ForecastMPC(ControllerBase):
                 at_start = state.replace(time_step=start)
                 cost, _, active = plan_steps(p, at_start, self.horizon_steps)
                 draw = per_step[start // bin_steps]
-                v_end = end_value(p, at_start, grid.temps, self.horizon_steps)
+                v_end = end_value(p, at_start, grid.temps, self.horizon_steps, episode)
                 keep = self.replan_steps
                 v_far = (
-                    backward_values(p, grid, cost[keep:], draw[keep:], active[keep:], v_end, self.comfort_margin_c)[0]
+                    backward_values(
+                        p, grid, cost[keep:], draw[keep:], active[keep:], v_end, self.comfort_margin_c, episode
+                    )[0]
                     if self.horizon_steps > keep
                     else v_end
                 )
-                v_near = backward_values(p, grid, cost[:keep], draw[:keep], active[:keep], v_far, self.comfort_margin_c)
+                v_near = backward_values(
+                    p, grid, cost[:keep], draw[:keep], active[:keep], v_far, self.comfort_margin_c, episode
+                )
                 return v_near, draw[:keep]
 
             values, draws = jax.vmap(plan_at)(jnp.arange(replans))
@@ -172,7 +185,9 @@ class ForecastMPC(ControllerBase):
 
         def act_one(p, state, values, draws, grid, j):
             cost, _, _ = plan_steps(p, state, 1)
-            q_off, q_on = step_q_values(p, grid, values[j], state.temp_c, cost[0], draws[j], self.comfort_margin_c)
+            q_off, q_on = step_q_values(
+                p, grid, values[j], state.temp_c, cost[0], draws[j], self.comfort_margin_c, self.episode
+            )
             return ((state.time_step < state.deadline_steps) & (q_on > q_off)).astype(jnp.int32)
 
         return jax.vmap(act_one, in_axes=(batch_axes(params), 0, 0, 0, 0, 0))(

@@ -53,6 +53,7 @@ from jaxheat.core.params import HeaterParams
 from jaxheat.core.reward import energy_cost, on_step_cost, params_step_cost
 from jaxheat.core.tasks import batch_axes
 from jaxheat.episode.env import EnvState
+from jaxheat.episode.specs import DEADLINE, EpisodeSpec
 from jaxheat.plants.physics import heat_needed_c
 
 
@@ -236,14 +237,15 @@ class Optimal(ControllerBase):
     y_top: jax.Array | None = None
     plan: jax.Array | None = None  # [N, num_steps] int8 per-episode actions (time-varying costs)
     plan_start: jax.Array | None = None  # [N] the time step plan[:, 0] is for
+    episode: EpisodeSpec = struct.field(pytree_node=False, default=DEADLINE)  # how its episodes run (prepare's)
 
-    def prepare(self, params: HeaterParams, num_steps: int) -> "Optimal":
+    def prepare(self, params: HeaterParams, num_steps: int, *, episode=DEADLINE, observation=None) -> "Optimal":
         if self.grid_size < 16:
             raise ValueError(f"Optimal.grid_size must be >= 16, got {self.grid_size}")
-        if params.continuing:  # every continuing episode is planned by the temperature DP (prepare_episodes)
-            return self
+        if episode.continuing:  # every continuing episode is planned by the temperature DP (prepare_episodes)
+            return self.replace(episode=episode)
         values, y_top = value_table(params, int(num_steps), self.grid_size)
-        return self.replace(values=values, y_top=y_top)
+        return self.replace(values=values, y_top=y_top, episode=episode)
 
     def prepare_episodes(self, params: HeaterParams, states: EnvState, num_steps: int) -> "Optimal":
         """For a batch of states whose signals vary over time (H > 1): plan each episode
@@ -251,7 +253,7 @@ class Optimal(ControllerBase):
         to c, so one params table serves them, built here with that c (with a zero signal, the
         table of :meth:`prepare`, bit for bit). Episodes with draws (or continuing) are
         planned by the temperature DP (:func:`temperature_plan`)."""
-        by_temperature = params.continuing or states.draw_l.shape[-1] > 0
+        by_temperature = self.episode.continuing or states.draw_l.shape[-1] > 0
         if states.price.shape[-1] == 1 and states.carbon.shape[-1] == 1 and not by_temperature:
             if self.values is None:
                 return self
@@ -280,7 +282,9 @@ class Optimal(ControllerBase):
         def plan_one(xs):
             p, state = xs if isinstance(xs, tuple) else (params, xs)
             if by_temperature:
-                return temperature_plan(p, state, int(num_steps), self.draw_grid_size, self.comfort_margin_c)
+                return temperature_plan(
+                    p, state, int(num_steps), self.draw_grid_size, self.comfort_margin_c, self.episode
+                )
             plan = signal_plan(p, state, int(num_steps), self.signal_grid_size)
             return polish_plan(p, state, plan, int(num_steps), self.polish_rounds)
 
@@ -327,7 +331,12 @@ class Optimal(ControllerBase):
 
     def act(self, params, state, key):
         self._require()
-        if state.price.shape[-1] > 1 or state.carbon.shape[-1] > 1 or state.draw_l.shape[-1] > 0 or params.continuing:
+        if (
+            state.price.shape[-1] > 1
+            or state.carbon.shape[-1] > 1
+            or state.draw_l.shape[-1] > 0
+            or self.episode.continuing
+        ):
             raise ValueError(
                 "Optimal.act plans one episode at a time only for flat signals and no draws; with "
                 "price, carbon or draw signals, or a continuing task, run it through jaxheat.evaluation.evaluator "

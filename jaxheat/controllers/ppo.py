@@ -12,6 +12,8 @@ from jaxheat import scenarios
 from jaxheat.controllers.base import Stateless
 from jaxheat.core.params import PARAM_FIELDS, HeaterParams
 from jaxheat.episode.env import observe
+from jaxheat.episode.information import Information
+from jaxheat.episode.specs import EpisodeSpec, ObservationSpec
 from jaxheat.policy.domain import RANGE_FIELDS, outside_domain
 from jaxheat.policy.features import feature_set
 from jaxheat.policy.networks import (
@@ -54,6 +56,9 @@ class PPOPolicy(Stateless):
     tanks: str | None = struct.field(pytree_node=False, default=None)
     trained_params: tuple | None = struct.field(pytree_node=False, default=None)  # ((field, value), ...)
     tank_range: tuple | None = struct.field(pytree_node=False, default=None)  # ((field, low, high), ...): a tank set's
+    # The observation it was trained on (None: the one its feature set reads with its forecast
+    # and constants, as for a policy saved before the specs)
+    observation: ObservationSpec | None = struct.field(pytree_node=False, default=None)
 
     @property
     def domain(self) -> dict | None:
@@ -71,14 +76,32 @@ class PPOPolicy(Stateless):
     def outside_domain(self, params) -> str | None:
         return outside_domain(self.domain, params)
 
-    def knows(self, params) -> str:
-        found = feature_set(self.features)
-        return found.draws_known or found.draw_information or "present"
+    def reads(self, observation=None) -> ObservationSpec:
+        """The observation it was trained on, whatever the env's (``observation``) shows."""
+        if self.observation is not None:
+            return self.observation
+        return feature_set(self.features).legacy_observation(self.forecast_steps, self.costs)
+
+    def knows(self, observation) -> Information | None:
+        return feature_set(self.features).knows()
 
     @classmethod
-    def from_config(cls, network, config, params: HeaterParams = HeaterParams()) -> "PPOPolicy":
-        """The policy of a network trained with this PPOConfig on the tank ``params``."""
-        module = make_network(config, params)
+    def from_config(
+        cls,
+        network,
+        config,
+        params: HeaterParams = HeaterParams(),
+        observation: ObservationSpec | None = None,
+        episode: EpisodeSpec | None = None,
+    ) -> "PPOPolicy":
+        """The policy of a network trained with this PPOConfig on the tank ``params`` and the
+        specs ``observation`` (what the trainer's env showed it) and ``episode``; None: its
+        scenario's (the observation with the information its features read), as the trainer's."""
+        scenario = scenarios.make(str(config.scenario))
+        if observation is None:
+            observation = feature_set(config.features).with_information(scenario.observation)
+        episode = scenario.episode if episode is None else episode
+        module = make_network(config, params, observation, episode)
         fields = tuple(
             (name, float(np.asarray(getattr(params, name))))
             for name in PARAM_FIELDS
@@ -97,6 +120,7 @@ class PPOPolicy(Stateless):
             tanks=str(config.tanks),
             trained_params=fields,
             tank_range=tank_range,
+            observation=observation,
             **{name: getattr(module, name) for name in NETWORK_FIELDS},
         )
 
@@ -104,10 +128,7 @@ class PPOPolicy(Stateless):
         return ActorCritic(**{name: getattr(self, name) for name in NETWORK_FIELDS})
 
     def _observation(self, params, state):
-        params = feature_set(self.features).observation_params(
-            params, self.forecast_steps
-        )  # the forecast it was trained with
-        return network_observation(self.features, params, observe(params, state))
+        return network_observation(self.features, params, observe(params, state, self.reads()))
 
     def logits(self, params, state):
         module = self._module()

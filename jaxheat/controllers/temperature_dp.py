@@ -18,7 +18,7 @@ with ``V_{t+1}`` interpolated linearly (extrapolated past the grid's ends), and 
 or past the episode's deadline a no-op (``V_t = V_{t+1}``). The end value is
 
 * a deadline task: ``V_D(T) = -beta |target - T|``;
-* a continuing task: ``V_H(T) = -(mean_t c_t / q) max(0, T_0 - T)``: heat borrowed from
+* a continuing task (``episode=CONTINUING``, the cut-out and the comfort terms too): ``V_H(T) = -(mean_t c_t / q) max(0, T_0 - T)``: heat borrowed from
   the tank's start is paid back at the horizon's mean on-step cost (q = heat_rise_c), so
   the plan does not drain the tank at the end of the day and call that a saving.
 
@@ -42,10 +42,11 @@ import jax.numpy as jnp
 from jaxheat.core.params import HeaterParams
 from jaxheat.core.reward import params_step_cost
 from jaxheat.episode.env import EnvState
+from jaxheat.episode.specs import DEADLINE, EpisodeSpec
 from jaxheat.plants.base import lumped_next_temp
 
 
-def temperature_bounds(params: HeaterParams, state: EnvState):
+def temperature_bounds(params: HeaterParams, state: EnvState, episode: EpisodeSpec = DEADLINE):
     """``(lo, hi)`` degC holding every temperature an episode can reach.
 
     T never falls below min(T0, Ta, T_mains) (each step mixes towards Ta and T_mains); with
@@ -54,7 +55,7 @@ def temperature_bounds(params: HeaterParams, state: EnvState):
     """
     rise = params.heat_rise_c
     lo = jnp.minimum(jnp.minimum(state.temp_c, params.ambient_c), params.mains_c) - 0.5
-    top = params.max_temp_c if params.continuing else jnp.maximum(state.target_c, state.temp_c) + 3.0 * rise
+    top = params.max_temp_c if episode.continuing else jnp.maximum(state.target_c, state.temp_c) + 3.0 * rise
     hi = jnp.maximum(jnp.maximum(top, state.temp_c), params.ambient_c) + rise + 0.5
     return lo, hi
 
@@ -82,11 +83,11 @@ def plan_steps(params: HeaterParams, state: EnvState, num_steps: int):
     return cost, draw, active
 
 
-def end_value(params: HeaterParams, state: EnvState, temp_c, num_steps: int):
+def end_value(params: HeaterParams, state: EnvState, temp_c, num_steps: int, episode: EpisodeSpec = DEADLINE):
     """The planner's value of ending the horizon at ``temp_c`` (module docstring): the
     deadline penalty, or for a continuing task the heat below the start paid back."""
     cost, _, active = plan_steps(params, state, num_steps)
-    if not params.continuing:
+    if not episode.continuing:
         return -params.beta_per_c * jnp.abs(state.target_c - temp_c)
     mean_cost = jnp.sum(jnp.where(active, cost, 0.0)) / jnp.maximum(jnp.sum(active), 1)
     return -(mean_cost / params.heat_rise_c) * jnp.maximum(state.temp_c - temp_c, 0.0)
@@ -100,36 +101,54 @@ class Grid(NamedTuple):
     temps: jax.Array  # [size]
 
 
-def temperature_grid(params: HeaterParams, state: EnvState, grid_size: int) -> Grid:
+def temperature_grid(params: HeaterParams, state: EnvState, grid_size: int, episode: EpisodeSpec = DEADLINE) -> Grid:
     """The grid over :func:`temperature_bounds` with ``grid_size`` points."""
-    lo, hi = temperature_bounds(params, state)
+    lo, hi = temperature_bounds(params, state, episode)
     spacing = (hi - lo) / (grid_size - 1)
     return Grid(lo, spacing, lo + spacing * jnp.arange(grid_size, dtype=jnp.float32))
 
 
-def step_q_values(params: HeaterParams, grid: Grid, v_next, temp_c, cost, draw_l, comfort_margin_c: float = 0.0):
+def step_q_values(
+    params: HeaterParams,
+    grid: Grid,
+    v_next,
+    temp_c,
+    cost,
+    draw_l,
+    comfort_margin_c: float = 0.0,
+    episode: EpisodeSpec = DEADLINE,
+):
     """``(Q_off, Q_on)`` of one step at temperatures ``temp_c``: the step's reward (its on-step
     ``cost``, the comfort of its ``draw_l`` litres) plus ``V_{t+1}`` (``v_next`` on ``grid``,
     interpolated) of where each action leads; ``Q_on = -inf`` at or above the cut-out."""
-    comfort_w = params.w_comfort if params.continuing else 0.0
-    cold_w = params.w_cold_l if params.continuing else 0.0
+    comfort_w = params.w_comfort if episode.continuing else 0.0
+    cold_w = params.w_cold_l if episode.continuing else 0.0
     t_min = params.t_min_c + comfort_margin_c
     comfort = draw_l * (comfort_w * jnp.maximum(t_min - temp_c, 0.0) + cold_w * (temp_c < t_min))
     q = [
         -cost * on - comfort + _interp(v_next, grid.lo, grid.spacing, lumped_next_temp(params, temp_c, on, draw_l))
         for on in (0.0, 1.0)
     ]
-    allowed = (temp_c < params.max_temp_c) if params.continuing else jnp.ones_like(temp_c, bool)
+    allowed = (temp_c < params.max_temp_c) if episode.continuing else jnp.ones_like(temp_c, bool)
     return q[0], jnp.where(allowed, q[1], -jnp.inf)
 
 
-def backward_values(params: HeaterParams, grid: Grid, cost, draw_l, active, v_end, comfort_margin_c: float = 0.0):
+def backward_values(
+    params: HeaterParams,
+    grid: Grid,
+    cost,
+    draw_l,
+    active,
+    v_end,
+    comfort_margin_c: float = 0.0,
+    episode: EpisodeSpec = DEADLINE,
+):
     """``V_{j+1}`` on ``grid`` for every planned step j (``[n, size]``): the backward DP of the
     module docstring over the steps' ``cost``, ``draw_l`` and ``active`` ``[n]``, from ``v_end``."""
 
     def backup(v_next, xs):
         cost_j, draw_j, active_j = xs
-        q_off, q_on = step_q_values(params, grid, v_next, grid.temps, cost_j, draw_j, comfort_margin_c)
+        q_off, q_on = step_q_values(params, grid, v_next, grid.temps, cost_j, draw_j, comfort_margin_c, episode)
         return jnp.where(active_j, jnp.maximum(q_off, q_on), v_next), v_next
 
     _, v_after = jax.lax.scan(backup, v_end, (cost, draw_l, active), reverse=True)
@@ -137,19 +156,31 @@ def backward_values(params: HeaterParams, grid: Grid, cost, draw_l, active, v_en
 
 
 def temperature_plan(
-    params: HeaterParams, state: EnvState, num_steps: int, grid_size: int, comfort_margin_c: float = 0.0
+    params: HeaterParams,
+    state: EnvState,
+    num_steps: int,
+    grid_size: int,
+    comfort_margin_c: float = 0.0,
+    episode: EpisodeSpec = DEADLINE,
 ) -> jax.Array:
     """The optimal actions ``[num_steps]`` (int8) of one episode (scalar params and state, its
-    signals over their last axis), by the DP of the module docstring."""
+    signals over their last axis) run as ``episode`` says, by the DP of the module docstring."""
     cost, draw, active = plan_steps(params, state, num_steps)
-    grid = temperature_grid(params, state, grid_size)
+    grid = temperature_grid(params, state, grid_size, episode)
     v_after = backward_values(
-        params, grid, cost, draw, active, end_value(params, state, grid.temps, num_steps), comfort_margin_c
+        params,
+        grid,
+        cost,
+        draw,
+        active,
+        end_value(params, state, grid.temps, num_steps, episode),
+        comfort_margin_c,
+        episode,
     )
 
     def forward(temp, xs):
         v_next, cost_j, draw_j, active_j = xs
-        q_off, q_on = step_q_values(params, grid, v_next, temp, cost_j, draw_j, comfort_margin_c)
+        q_off, q_on = step_q_values(params, grid, v_next, temp, cost_j, draw_j, comfort_margin_c, episode)
         on = active_j & (q_on > q_off)
         nxt = lumped_next_temp(params, temp, on.astype(jnp.float32), draw_j)
         return jnp.where(active_j, nxt, temp), on.astype(jnp.int8)

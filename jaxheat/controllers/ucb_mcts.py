@@ -20,6 +20,7 @@ from flax import struct
 from jaxheat.controllers.base import ControllerBase, act_one
 from jaxheat.core.params import HeaterParams
 from jaxheat.episode.env import observe
+from jaxheat.episode.specs import DEADLINE
 
 
 @dataclass
@@ -52,7 +53,12 @@ class UcbMcts(ControllerBase):
                 f"UcbMcts.num_simulations must be an integer in [1, 10,000,000], got {self.num_simulations}"
             )
 
-    def prepare(self, params: HeaterParams, num_steps: int) -> "UcbMcts":
+    def prepare(self, params: HeaterParams, num_steps: int, *, episode=DEADLINE, observation=None) -> "UcbMcts":
+        if episode.continuing:
+            raise ValueError(
+                "UcbMcts plans the paper's deadline tasks (its Python model has no continuing day's cut-out or "
+                "comfort terms): run the mctx planner (controllers.mcts.MctsPlanner) on continuing days"
+            )
         return self
 
     @staticmethod

@@ -6,11 +6,16 @@ Under tracing there are no values to check: :func:`is_traced` tells, and the val
 
 from __future__ import annotations
 
-import jax
+import sys
+
 import numpy as np
 
 
 def is_traced(tree) -> bool:
+    """Whether any leaf of ``tree`` is a JAX tracer (False when JAX is not loaded: NumPy values)."""
+    jax = sys.modules.get("jax")
+    if jax is None:
+        return False
     return any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree.leaves(tree))
 
 

@@ -8,7 +8,6 @@ initial temperature of a task.
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +15,27 @@ import numpy as np
 from flax import struct
 
 from jaxheat.core.checks import check_range, finite_values, is_traced
+
+# Fields HeaterParams held before the specs (stage four), and the spec that holds each now
+# (jaxheat.episode.specs): the params hold physics and reward weights only.
+MODE_FIELDS = {
+    "continuing": "EpisodeSpec(continuing=True)",
+    "forecast_steps": "ObservationSpec(forecast_steps=k)",
+    "draw_forecast_bins": "ObservationSpec(draw_forecast_bins=b)",
+    "draw_bin_steps": "ObservationSpec(draw_bin_steps=n)",
+    "draw_information": "ObservationSpec(information=jaxheat.HISTORY)",
+}
+
+
+def mode_field_message(owner: str, names) -> str:
+    """Why ``owner`` refuses the mode fields ``names``, and the spec to use instead."""
+    where = "; ".join(f"{name}: {MODE_FIELDS[name]}" for name in names)
+    return (
+        f"{owner} has no field {', '.join(repr(n) for n in names)}: how an episode runs and what its observation "
+        f"shows are specs, passed as episode= and observation= to jaxheat.reset, step, observe, evaluate and the "
+        f"Gymnasium envs ({where}; jaxheat.episode.specs; a scenario gives both: scenarios.make(name).episode, "
+        f".observation)"
+    )
 
 
 @struct.dataclass
@@ -57,21 +77,12 @@ class HeaterParams:
     # (jaxheat.policy.features.tank_constants); 0, the default: the truth. The physics never reads them.
     id_loss_error: Any = 0.0
     id_rise_error: Any = 0.0
-    # Steps of price and carbon forecast in the observation (static: it sets the shape).
-    # 0 keeps the paper's observation [T, T_target, Ta, D - t]; k > 0 appends
-    # price[t .. t+k-1] and carbon[t .. t+k-1].
-    forecast_steps: int = struct.field(pytree_node=False, default=0)
-    # Continuing operation (static): no deadline penalty, the episode is truncated at its horizon
-    # (the task's deadline_steps) and the safety cut-out applies. ``draw_forecast_bins = b > 0``
-    # appends [sin, cos of the time of day, days since the last disinfection] and the litres to be
-    # drawn in each of the next b bins of ``draw_bin_steps`` steps to the observation.
-    continuing: bool = struct.field(pytree_node=False, default=False)
-    draw_forecast_bins: int = struct.field(pytree_node=False, default=0)
-    draw_bin_steps: int = struct.field(pytree_node=False, default=30)
-    # What the observation tells of the draws (static; DRAW_INFORMATION, jaxheat.episode.env.observe):
-    # "oracle" the task's own draws ahead, "history" only the past (the last 24 h and a week
-    # ago, in half hours), "forecast" a forecaster's output from the past alone.
-    draw_information: str = struct.field(pytree_node=False, default="oracle")
+
+    def __new__(cls, *args, **fields):
+        moved = sorted(set(fields) & set(MODE_FIELDS))
+        if moved:
+            raise TypeError(mode_field_message(cls.__name__, moved))
+        return super().__new__(cls)
 
     def validate_extension(self) -> None:
         """Checks of a subclass's own fields (a plant model's params), run last by
@@ -122,47 +133,14 @@ def home_tank(base: "HeaterParams | None" = None, **overrides) -> "HeaterParams"
     return validate_params((base or HeaterParams()).replace(**{**HOME_TANK, **overrides}))
 
 
-PARAM_FIELDS = tuple(
-    name for name, f in HeaterParams.__dataclass_fields__.items() if f.metadata.get("pytree_node", True)
-)  # the float leaves; forecast_steps is static
-
-
-STATIC_FIELDS = tuple(name for name in HeaterParams.__dataclass_fields__ if name not in PARAM_FIELDS)
-
-
-MAX_FORECAST_STEPS = 10_000
-
-
+PARAM_FIELDS = tuple(HeaterParams.__dataclass_fields__)  # every field is a float leaf
 # Physical plausibility (README "Inputs, runs and files"): what a domestic tank can be.
 AMBIENT_C = (-40.0, 60.0)  # where a tank stands, degC (exclusive)
-
-
 WATER_C = (0.0, 100.0)  # liquid water: start, target, mains, cut-out and comfort temperatures (exclusive)
-
-
 WATER_FIELDS = ("mains_c", "t_min_c", "legionella_c", "max_temp_c")
-
-
 MAX_W_PER_LITRE = 500.0  # heater power per litre (kg) of water
-
-
 MAX_ID_ERROR = 0.5  # |relative error| of an identified constant a controller is told
-
-
 MAX_LOSS_FACTOR = 0.2  # dt_s at most this share of the loss time constant m*cp/(h*A)
-
-
-DRAW_INFORMATION = ("oracle", "history", "forecast")
-
-
-HISTORY_BIN_S = 1800.0  # the history is kept in half hours (jaxheat.world.forecast.BINS_PER_DAY)
-
-
-STATIC_RANGES = {
-    "forecast_steps": (0, MAX_FORECAST_STEPS),
-    "draw_forecast_bins": (0, 1000),
-    "draw_bin_steps": (1, 10_000),
-}
 
 
 def leaf_fields(params: HeaterParams) -> tuple[str, ...]:
@@ -171,31 +149,10 @@ def leaf_fields(params: HeaterParams) -> tuple[str, ...]:
 
 
 def static_fields(params: HeaterParams) -> dict:
-    """The static (shape-setting) fields of params, as keywords: forecast lengths, continuing."""
+    """The static (shape-setting) fields of a plant model's params, as keywords (a stratified
+    tank's ``nodes``; HeaterParams itself has none)."""
     leaves = leaf_fields(params)
     return {name: getattr(params, name) for name in type(params).__dataclass_fields__ if name not in leaves}
-
-
-def validate_information(params: HeaterParams, dt_s) -> None:
-    """``draw_information`` is one of :data:`DRAW_INFORMATION`; past-only information needs a
-    continuing day with draw bins of half an hour (the history's bins)."""
-    mode = params.draw_information
-    if mode not in DRAW_INFORMATION:
-        raise ValueError(f"HeaterParams.draw_information must be one of {', '.join(DRAW_INFORMATION)}, got {mode!r}")
-    if mode == "oracle":
-        return
-    if not params.continuing or params.draw_forecast_bins < 1:
-        raise ValueError(
-            f"HeaterParams.draw_information {mode!r} needs a continuing day with draw bins: continuing "
-            f"and draw_forecast_bins >= 1 (jaxheat.scenarios.daily.scenario_params)"
-        )
-    bin_s = np.asarray(dt_s, np.float64) * params.draw_bin_steps
-    check_range(
-        f"HeaterParams.draw_bin_steps * dt_s under draw_information {mode!r}",
-        np.abs(bin_s - HISTORY_BIN_S) < 1e-6,
-        f"{HISTORY_BIN_S:g} s (the history's half hours)",
-        bin_s,
-    )
 
 
 def validate_params(params: HeaterParams) -> HeaterParams:
@@ -211,16 +168,6 @@ def validate_params(params: HeaterParams) -> HeaterParams:
         check_range(f"HeaterParams.{name}", v[name] >= 0, ">= 0", v[name])
     for name in ("w_energy", "w_cost", "w_carbon", "w_comfort", "w_cold_l", "w_legionella"):
         check_range(f"HeaterParams.{name}", v[name] >= 0, ">= 0", v[name])
-    for name, (lo, hi) in STATIC_RANGES.items():
-        k = getattr(params, name)
-        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not lo <= k <= hi:
-            raise ValueError(
-                f"HeaterParams.{name} must be an integer in [{lo}, {hi}], got {k!r} "
-                f"(a static field: it sets the observation's shape)"
-            )
-    if not isinstance(params.continuing, (bool, np.bool_)):
-        raise ValueError(f"HeaterParams.continuing must be true or false (or 1 or 0), got {params.continuing!r}")
-    validate_information(params, v["dt_s"])
     for name in WATER_FIELDS:
         check_range(
             f"HeaterParams.{name}",
@@ -269,38 +216,12 @@ def validate_params(params: HeaterParams) -> HeaterParams:
     return params
 
 
-TRUE_WORDS, FALSE_WORDS = ("true", "1", "yes", "on"), ("false", "0", "no", "off")
-
-
 def field_value(name: str, value):
-    """A HeaterParams field's value from text or JSON: a number for the float fields, an
-    integer (``4``, ``"4"``, ``4.0``) for the forecast lengths, true or false (or 1/0) for
-    ``continuing``; ``ValueError`` in one form: the field, what it must be, what it got."""
+    """A HeaterParams field's value from text or JSON: a number; ``ValueError`` in one form: the
+    field, what it must be, what it got (a mode field of before names the spec it moved to)."""
+    if name in MODE_FIELDS:
+        raise ValueError(mode_field_message("HeaterParams", [name]))
     text = value.strip() if isinstance(value, str) else value
-    if name == "draw_information":
-        if text not in DRAW_INFORMATION:
-            raise ValueError(
-                f"HeaterParams.draw_information must be one of {', '.join(DRAW_INFORMATION)}, got {value!r}"
-            )
-        return text
-    if name == "continuing":
-        word = str(text).lower() if isinstance(text, (str, bool, int, float)) else None
-        if isinstance(text, bool):
-            return text
-        if word in TRUE_WORDS or (not isinstance(text, str) and text == 1):
-            return True
-        if word in FALSE_WORDS or (not isinstance(text, str) and text == 0):
-            return False
-        raise ValueError(f"HeaterParams.continuing must be true or false (or 1 or 0), got {value!r}")
-    if name in STATIC_RANGES:
-        lo, hi = STATIC_RANGES[name]
-        try:
-            number = float(text)
-        except (TypeError, ValueError):
-            number = math.nan
-        if isinstance(text, bool) or not (number == round(number) and lo <= number <= hi):
-            raise ValueError(f"HeaterParams.{name} must be an integer in [{lo}, {hi}], got {value!r}")
-        return int(number)
     if isinstance(text, bool):
         raise ValueError(f"HeaterParams.{name} must be a number, got {value!r}")
     try:
@@ -310,8 +231,8 @@ def field_value(name: str, value):
 
 
 def params_from_overrides(items, base: HeaterParams | None = None) -> HeaterParams:
-    """``["mass_kg=80", "forecast_steps=4"]`` (or a dict) -> validated HeaterParams; any field,
-    static ones included (:func:`field_value`); ``ValueError`` names the field."""
+    """``["mass_kg=80", "w_cost=1"]`` (or a dict) -> validated HeaterParams (:func:`field_value`);
+    ``ValueError`` names the field."""
     fields = [f for f in HeaterParams.__dataclass_fields__]
     pairs = list(items.items()) if isinstance(items, dict) else []
     for item in [] if isinstance(items, dict) else (items or []):
@@ -321,6 +242,8 @@ def params_from_overrides(items, base: HeaterParams | None = None) -> HeaterPara
         pairs.append((name.strip(), value.strip()))
     values = {}
     for name, value in pairs:
+        if name in MODE_FIELDS:
+            raise ValueError(mode_field_message("HeaterParams", [name]))
         if name not in fields:
             raise ValueError(f"a params override is NAME=VALUE with NAME one of {fields}, got unknown {name!r}")
         values[name] = field_value(name, value)
@@ -341,6 +264,9 @@ def read_param_file(path) -> dict:
     if not isinstance(data, dict):
         raise ValueError(f"param file {path} must hold a JSON object of HeaterParams fields, got {type(data).__name__}")
     allowed = list(HeaterParams.__dataclass_fields__)
+    moved = sorted(set(data) & set(MODE_FIELDS))
+    if moved:
+        raise ValueError(f"param file {path}: {mode_field_message('HeaterParams', moved)}")
     unknown = sorted(set(data) - set(allowed))
     if unknown:
         raise ValueError(f"param file {path}: unknown field(s) {unknown}; allowed: {allowed}")

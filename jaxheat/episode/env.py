@@ -23,13 +23,15 @@ and are served at the temperature before the step, T[t]: ``V * max(0, t_min - T[
 the step's degree-litre deficit, ``V`` counts as cold litres when ``T[t] < t_min``. The
 tank disinfects when it has stayed at ``T >= legionella_c`` for ``legionella_hold_s``;
 the time since then is ``legionella_age_s``, overdue beyond ``legionella_period_s``.
-A continuing task (``params.continuing``) has no deadline penalty and is truncated,
-not terminated, at its horizon ``deadline_steps``; its heater cuts out at
-``max_temp_c``; its reward adds ``-w_comfort * deficit - w_cold_l * cold litres -
+A continuing task (``episode=CONTINUING``, :class:`jaxheat.episode.specs.EpisodeSpec`) has no
+deadline penalty and is truncated, not terminated, at its horizon ``deadline_steps``; its
+heater cuts out at ``max_temp_c``; its reward adds ``-w_comfort * deficit - w_cold_l * cold litres -
 w_legionella * overdue hours``.
 With no draws a continuing day steps the temperature exactly as the deadline task.
 
-The tank's physics is a plant model (:mod:`jaxheat.plants.base`, chosen by the params' class;
+How the episode runs and what its observation shows are static specs (``episode=``,
+``observation=``; :mod:`jaxheat.episode.specs`), the params hold the physics and the reward's
+weights. The tank's physics is a plant model (:mod:`jaxheat.plants.base`, chosen by the params' class;
 the lumped tank above for :class:`HeaterParams`): this module keeps the episode around it
 (time, deadline, truncation, cut-out, signals and the reward's terms) for any model.
 """
@@ -46,21 +48,12 @@ from flax import struct
 from jaxheat.core import reward as reward_terms
 from jaxheat.core.params import HeaterParams, validate_params
 from jaxheat.core.tasks import Task, TaskDistribution, as_task, task_conditions, validate_conditions, validate_draws
+from jaxheat.episode.information import DAY_S, signal_window
+from jaxheat.episode.past import PastDraws
+from jaxheat.episode.specs import DEADLINE, EpisodeSpec, ObservationSpec
 from jaxheat.plants.base import plant_for
-from jaxheat.world.forecast import (
-    BINS_PER_DAY,
-    DAYS_PER_WEEK,
-    HistoricalQuantile,
-    clock_of,
-    generator_prior,
-    predict_from,
-)
 
-OBS_SIZE = 4  # [temp_c, target_c, ambient_c, steps_left]; plus 2 * params.forecast_steps with a forecast
-DAY_S = 86400.0
-WEEK_BINS = DAYS_PER_WEEK * BINS_PER_DAY  # the history a home keeps: a week of half hours
-HISTORY_FORECASTER = HistoricalQuantile(quantile=0.5)  # "forecast" information: the median by weekday and half hour
-HISTORY_DAY_BINS = BINS_PER_DAY  # the history observation's past: the last 24 h of half hours
+PAPER_OBSERVATION = ObservationSpec()  # [T, T_target, Ta, D - t]
 
 
 @struct.dataclass
@@ -80,8 +73,8 @@ class EnvState:
     # float32 [..., H] per condition the task carries (Task.ambient_c, Task.wetbulb_c): the
     # params field of that name at every step; {} (the default) when it carries none
     conditions: Any = struct.field(default_factory=dict)
-    # What a controller in a home keeps of the draws (params.draw_information "history" or
-    # "forecast"; {} under "oracle"): see init_history
+    # What a controller in a home keeps of the draws: the past (PastDraws) when the observation's
+    # information mode keeps it (history, forecast), else {} (the oracle keeps nothing)
     history: Any = struct.field(default_factory=dict)
 
     @property
@@ -97,11 +90,14 @@ def _time_axis(signal, shape, horizon: int):
     return jnp.broadcast_to(signal, shape + (horizon,))
 
 
-def init_state(task: Task, params: HeaterParams | None = None) -> EnvState:
+def init_state(
+    task: Task, params: HeaterParams | None = None, *, observation: ObservationSpec = PAPER_OBSERVATION
+) -> EnvState:
     """State at t = 0 for a (possibly batched) task, in the plant model of ``params``
     (:func:`jaxheat.plants.base.plant_for`; None: the lumped tank); no validation, jit-friendly. A
     task without draws (``draw_l`` None) gets a ``draw_l`` of no steps, ``[..., 0]``: the step
-    then knows statically that there is nothing to mix in."""
+    then knows statically that there is nothing to mix in. It keeps the past draws
+    (:class:`PastDraws`) when ``observation``'s information mode needs them."""
     signals = [
         jnp.asarray(0.0 if getattr(task, name) is None else getattr(task, name))
         for name in ("price", "carbon", "draw_l")
@@ -134,84 +130,17 @@ def init_state(task: Task, params: HeaterParams | None = None) -> EnvState:
         legionella_age_s=jnp.broadcast_to(age, shape),
         hot_s=jnp.zeros(shape, jnp.float32),
         conditions={name: _time_axis(c, shape, c.shape[-1] if c.ndim else 1) for name, c in conditions.items()},
-        history=init_history(params, shape),
+        history=init_history(observation, shape),
     )
 
 
-def init_history(params: HeaterParams | None, shape) -> dict:
-    """What a home's controller keeps of the draws, before it has seen any (``{}`` under
-    ``draw_information = "oracle"``). An episode starts at midnight on a Monday; its history is
-
-    * ``binned_l`` ``[..., 336]``: litres in each of the last 336 whole half hours, the
-      half hour of absolute index b (from the start) in slot ``b mod 336``;
-    * ``bin_l``: litres drawn so far in the half hour now under way;
-    * ``forecaster``: the state of :data:`HISTORY_FORECASTER` (:mod:`jaxheat.world.forecast`).
-
-    Before the start it is the documented prior: the generator's mean day
-    (:func:`jaxheat.world.forecast.generator_prior`) on every day."""
-    if params is None or params.draw_information == "oracle":
+def init_history(observation: ObservationSpec, shape) -> Any:
+    """What a controller keeps of the draws before it has seen any: the prior past
+    (:meth:`PastDraws.start`, in half hours of ``observation.draw_bin_steps`` steps) when the
+    information mode keeps the past, else ``{}``."""
+    if not observation.information.keeps_past:
         return {}
-    prior = jnp.asarray(generator_prior(), jnp.float32)
-    grow = lambda x: jnp.broadcast_to(x, tuple(shape) + x.shape)  # noqa: E731
-    return {
-        "binned_l": grow(jnp.tile(prior, DAYS_PER_WEEK)),
-        "bin_l": jnp.zeros(shape, jnp.float32),
-        "forecaster": jax.tree.map(grow, HISTORY_FORECASTER.init(prior)),
-    }
-
-
-def _per_episode(fn, batch_shape, *args):
-    """``fn`` of one episode mapped over the batch (leading axes ``batch_shape``) of ``args``."""
-    size = int(np.prod(batch_shape, dtype=np.int64))
-    flat = jax.tree.map(lambda x: jnp.reshape(x, (size,) + jnp.shape(x)[len(batch_shape) :]), args)
-    out = jax.vmap(fn)(*flat)
-    return jax.tree.map(lambda x: jnp.reshape(x, tuple(batch_shape) + jnp.shape(x)[1:]), out)
-
-
-def _clock_bin(params: HeaterParams, time_step):
-    """(absolute half hour since the start, its day of the week, its half hour of the day) of step t."""
-    b = time_step // params.draw_bin_steps
-    return (b, *clock_of(b))
-
-
-def advance_history(params: HeaterParams, history: dict, time_step, draw_l, active) -> dict:
-    """The history after step ``time_step`` drew ``draw_l`` litres: the litres join the half
-    hour under way; when the step ends it, that half hour goes into its slot and the
-    forecaster sees it."""
-    if not history:
-        return history
-    bin_l = history["bin_l"] + jnp.where(active, draw_l, 0.0)
-    closes = active & (jnp.mod(time_step + 1, params.draw_bin_steps) == 0)
-    b, weekday, bin_ = _clock_bin(params, time_step)
-    slot = jnp.mod(b, WEEK_BINS)
-    binned = jnp.where(
-        closes[..., None] & (jnp.arange(WEEK_BINS) == slot[..., None]), bin_l[..., None], history["binned_l"]
-    )
-    seen = _per_episode(HISTORY_FORECASTER.update, jnp.shape(time_step), history["forecaster"], weekday, bin_, bin_l)
-    forecaster = jax.tree.map(lambda new, old: jnp.where(_along(closes, new), new, old), seen, history["forecaster"])
-    return {"binned_l": binned, "bin_l": jnp.where(closes, 0.0, bin_l), "forecaster": forecaster}
-
-
-def history_forecast(params: HeaterParams, state: EnvState) -> jax.Array:
-    """The forecaster's litres for the next ``draw_forecast_bins`` half hours of the clock,
-    from its history alone: the first is the half hour under way, less what it has drawn so
-    far (at least 0), ``(..., bins)``."""
-    _, weekday, bin_ = _clock_bin(params, state.time_step)
-    predict = lambda f, day, half_hour: predict_from(  # noqa: E731
-        HISTORY_FORECASTER, f, day, half_hour, params.draw_forecast_bins
-    )
-    ahead = _per_episode(predict, jnp.shape(state.time_step), state.history["forecaster"], weekday, bin_)
-    first = jnp.maximum(ahead[..., 0] - state.history["bin_l"], 0.0)
-    return jnp.concatenate([first[..., None], ahead[..., 1:]], axis=-1)
-
-
-def history_window(params: HeaterParams, state: EnvState, start: int, num_bins: int) -> jax.Array:
-    """Litres of the whole half hours ``b + start, ..., b + start + num_bins - 1``, oldest
-    first (b: the half hour under way; ``-336 <= start <= -num_bins``, so all are past),
-    ``(..., num_bins)``."""
-    b = state.time_step // params.draw_bin_steps
-    slots = jnp.mod(b[..., None] + start + jnp.arange(num_bins), WEEK_BINS)
-    return jnp.take_along_axis(state.history["binned_l"], slots, axis=-1)
+    return PastDraws.start(shape, observation.draw_bin_steps)
 
 
 def upgrade_state_dict(saved):
@@ -246,12 +175,6 @@ def signal_at(signal, time_step):
     return jnp.take_along_axis(signal, t[..., None], axis=-1)[..., 0]
 
 
-def signal_window(signal, time_step, num_steps: int):
-    """``signal[..., t : t + num_steps]`` per episode, repeating the last value past the end."""
-    t = jnp.clip(time_step[..., None] + jnp.arange(num_steps), 0, signal.shape[-1] - 1)
-    return jnp.take_along_axis(jnp.broadcast_to(signal, t.shape[:-1] + signal.shape[-1:]), t, axis=-1)
-
-
 def params_now(params: HeaterParams, state: EnvState) -> HeaterParams:
     """``params`` with the task's conditions at step t (``Task.ambient_c``, ``wetbulb_c``) in
     place of the fields of their names; ``params`` itself when the task carries none."""
@@ -260,78 +183,47 @@ def params_now(params: HeaterParams, state: EnvState) -> HeaterParams:
     return params.replace(**{name: signal_at(values, state.time_step) for name, values in state.conditions.items()})
 
 
-def draw_forecast(params: HeaterParams, state: EnvState) -> jax.Array:
-    """Litres to be drawn in each of the next ``draw_forecast_bins`` bins of ``draw_bin_steps``
-    steps from t on (0 past the episode's horizon), shape ``(..., bins)``."""
-    bins, width = params.draw_forecast_bins, params.draw_bin_steps
-    if state.draw_l.shape[-1] == 0:
-        return jnp.zeros(state.temp_c.shape + (bins,), jnp.float32)
-    t = state.time_step[..., None] + jnp.arange(bins * width)
-    inside = t < state.deadline_steps[..., None]
-    window = jnp.where(inside, signal_window(state.draw_l, state.time_step, bins * width), 0.0)
-    return window.reshape(window.shape[:-1] + (bins, width)).sum(-1)
+def observe(params: HeaterParams, state: EnvState, observation: ObservationSpec = PAPER_OBSERVATION) -> jax.Array:
+    """Observation ``[T, T_target, Ta, D - t]`` as float32, shape ``(..., 4)``; then, as
+    ``observation`` (:class:`jaxheat.episode.specs.ObservationSpec`) says:
 
+    * with ``draw_forecast_bins = b > 0``: ``sin, cos(2 pi time of day)`` (the episode starts
+      at midnight), the days since the last disinfection, and what its information mode
+      tells of the draws (:mod:`jaxheat.episode.information`):
 
-def observed_draw_forecast(params: HeaterParams, state: EnvState) -> jax.Array:
-    """The draws ahead as the controller knows them: the task's own (:func:`draw_forecast`)
-    under ``draw_information = "oracle"``, else the forecaster's from the history alone
-    (:func:`history_forecast`)."""
-    if params.draw_information == "oracle":
-        return draw_forecast(params, state)
-    _check_history(params, state)
-    return history_forecast(params, state)
-
-
-def _check_history(params: HeaterParams, state: EnvState) -> None:
-    if not state.history:
-        raise ValueError(
-            f"HeaterParams.draw_information {params.draw_information!r} needs the state's history: start "
-            f"the episode with jaxheat.reset(key, params, task) or init_state(task, params)"
-        )
-
-
-def observe(params: HeaterParams, state: EnvState) -> jax.Array:
-    """Observation ``[T, T_target, Ta, D - t]`` as float32, shape ``(..., 4)``; then
-
-    * with ``params.draw_forecast_bins = b > 0``: ``sin, cos(2 pi time of day)`` (the
-      episode starts at midnight), the days since the last disinfection, and what the
-      controller knows of the draws (``params.draw_information``):
-
-      - ``"oracle"``: the litres to be drawn in each of the next b bins
-        (:func:`draw_forecast`), ``3 + b`` more in all;
-      - ``"forecast"``: the forecaster's litres for the next b half hours of the clock
-        (:func:`history_forecast`), ``3 + b``;
-      - ``"history"``: ``sin, cos(2 pi day of the week)`` (the episode starts on a
-        Monday), the litres drawn so far in the half hour under way, in each of the last
-        48 whole half hours (oldest first) and in the b half hours a week before the one
-        under way and after it (:func:`history_window`): ``3 + 3 + 48 + b``;
-    * with ``params.forecast_steps = k > 0``: ``price[t:t+k]`` and ``carbon[t:t+k]``
-      (past the signal's end its last value repeats): ``2k`` more.
+      - oracle: the litres to be drawn in each of the next b bins, ``3 + b`` more in all;
+      - forecast: the forecaster's litres for the next b half hours of the clock, ``3 + b``;
+      - history: ``sin, cos(2 pi day of the week)`` (the episode starts on a Monday), the
+        litres drawn so far in the half hour under way, in each of the last 48 whole half
+        hours (oldest first) and in the b half hours a week before the one under way and
+        after it: ``3 + 3 + 48 + b``;
+    * with ``forecast_steps = k > 0``: ``price[t:t+k]`` and ``carbon[t:t+k]`` (past the
+      signal's end its last value repeats): ``2k`` more.
     """
     temp = state.temp_c
     ambient = jnp.broadcast_to(jnp.asarray(params_now(params, state).ambient_c, jnp.float32), jnp.shape(temp))
     steps_left = (state.deadline_steps - state.time_step).astype(jnp.float32)
     parts = [jnp.stack([temp, state.target_c, ambient, steps_left], axis=-1)]
-    if params.draw_forecast_bins:
+    if observation.draw_forecast_bins:
         phase = (2.0 * jnp.pi / DAY_S) * jnp.mod(state.time_step * params.dt_s, DAY_S)
         age_days = state.legionella_age_s / DAY_S
         parts.append(jnp.stack([jnp.sin(phase), jnp.cos(phase), age_days], axis=-1).astype(jnp.float32))
-        if params.draw_information == "history":
-            _check_history(params, state)
-            week = (2.0 * jnp.pi / (DAYS_PER_WEEK * DAY_S)) * jnp.mod(
-                state.time_step * params.dt_s, DAYS_PER_WEEK * DAY_S
-            )
-            parts += [
-                jnp.stack([jnp.sin(week), jnp.cos(week), state.history["bin_l"]], axis=-1).astype(jnp.float32),
-                history_window(params, state, -HISTORY_DAY_BINS, HISTORY_DAY_BINS),
-                history_window(params, state, -WEEK_BINS, params.draw_forecast_bins),
-            ]
-        else:
-            parts.append(observed_draw_forecast(params, state))
-    k = params.forecast_steps
+        parts += observation.information.observe(params, observation, state)
+    k = observation.forecast_steps
     if k:
         parts += [signal_window(state.price, state.time_step, k), signal_window(state.carbon, state.time_step, k)]
     return parts[0] if len(parts) == 1 else jnp.concatenate(parts, axis=-1)
+
+
+def check_specs(params: HeaterParams, episode: EpisodeSpec, observation: ObservationSpec) -> None:
+    """``TypeError`` unless the specs are specs, ``ValueError`` when ``observation`` cannot be
+    shown on ``episode`` with these params (a past-only mode needs a continuing day kept in
+    half hours). Checks nothing of traced params beyond the specs' types."""
+    if not isinstance(episode, EpisodeSpec):
+        raise TypeError(f"episode must be a jaxheat.EpisodeSpec (DEADLINE or CONTINUING), got {episode!r}")
+    if not isinstance(observation, ObservationSpec):
+        raise TypeError(f"observation must be a jaxheat.ObservationSpec, got {observation!r}")
+    observation.check(episode, None if isinstance(params.dt_s, jax.core.Tracer) else params.dt_s)
 
 
 def reset(
@@ -339,26 +231,37 @@ def reset(
     params: HeaterParams,
     task: Task | None = None,
     distribution: TaskDistribution = TaskDistribution(),
+    *,
+    episode: EpisodeSpec = DEADLINE,
+    observation: ObservationSpec = PAPER_OBSERVATION,
 ) -> tuple[EnvState, jax.Array]:
-    """Start an episode: the given task, or one drawn from ``distribution`` with ``key``.
+    """Start an episode: the given task, or one drawn from ``distribution`` with ``key``. The
+    specs (static) say how it runs and what it shows: step it with the same ones.
 
-    Params and task are validated here when they are concrete (outside jit).
+    Params, task and specs are checked here when they are concrete (outside jit).
     """
     validate_params(params)
+    check_specs(params, episode, observation)
     if task is None:
         task = distribution.sample(key)
     else:
         task = as_task(task)
         validate_draws(params, task)
         validate_conditions(params, task)
-    state = init_state(task, params)
-    return state, observe(params, state)
+    state = init_state(task, params, observation=observation)
+    return state, observe(params, state, observation)
 
 
 def step(
-    params: HeaterParams, state: EnvState, action
+    params: HeaterParams,
+    state: EnvState,
+    action,
+    *,
+    episode: EpisodeSpec = DEADLINE,
+    observation: ObservationSpec = PAPER_OBSERVATION,
 ) -> tuple[EnvState, jax.Array, jax.Array, jax.Array, dict[str, jax.Array]]:
-    """Apply one action. Returns ``(state, obs, reward, terminated, info)``.
+    """Apply one action. Returns ``(state, obs, reward, terminated, info)``, with ``episode``
+    and ``observation`` the episode's static specs (:func:`reset`'s).
 
     ``action`` is 0 (off) or 1 (on); any nonzero value counts as on (a continuing task's
     cut-out ignores it at ``T >= max_temp_c``). ``info`` holds the step's delivered heat
@@ -378,7 +281,7 @@ def step(
         )
     active = state.time_step < state.deadline_steps
     wants_on = (action != 0) & active
-    if params.continuing:
+    if episode.continuing:  # the cut-out (EpisodeSpec): nothing else bounds a day's temperature
         wants_on = wants_on & (state.temp_c < params.max_temp_c)
     has_draws = state.draw_l.shape[-1] > 0  # static: a task without draws steps as the paper's, op for op
     zero = jnp.zeros_like(state.temp_c)
@@ -389,8 +292,8 @@ def step(
     temp = plant.temp_c
     time_step = state.time_step + active.astype(jnp.int32)
     ended = time_step >= state.deadline_steps
-    terminated = ended & (not params.continuing)
-    truncated = ended & bool(params.continuing)
+    terminated = ended & (not episode.continuing)
+    truncated = ended & bool(episode.continuing)
     is_last = active & terminated
     terminal_penalty = jnp.where(is_last, reward_terms.deadline_penalty(params, state.target_c, temp, jnp), 0.0)
     # comfort: the draw is served at the temperature before the step
@@ -398,7 +301,7 @@ def step(
     cold = jnp.where(out.served_c < params.t_min_c, draw, 0.0) if has_draws else zero
     # legionella (continuing tasks): a hold of legionella_hold_s at >= legionella_c resets the age
     hot, age, overdue = state.hot_s, state.legionella_age_s, zero
-    if params.continuing:
+    if episode.continuing:
         dt = jnp.where(active, params.dt_s, 0.0)
         hot = jnp.where(temp >= params.legionella_c, state.hot_s + dt, jnp.where(active, 0.0, state.hot_s))
         age = jnp.where(hot >= params.legionella_hold_s, 0.0, state.legionella_age_s + dt)
@@ -408,7 +311,7 @@ def step(
         reward = -model.heating_cost(now, state.plant, out, price_now, carbon_now) - terminal_penalty
     else:
         reward = -model.step_cost(now, state.plant, price_now, carbon_now) * out.duty - terminal_penalty
-    if params.continuing:
+    if episode.continuing:
         comfort, cold_litres, legionella = reward_terms.continuing_penalties(params, deficit, cold, overdue)
         reward = reward - comfort - cold_litres - legionella
     new_state = state.replace(
@@ -417,7 +320,9 @@ def step(
         last_action=jnp.where(active, (action != 0).astype(jnp.int32), state.last_action),
         legionella_age_s=age.astype(jnp.float32),
         hot_s=hot.astype(jnp.float32),
-        history=advance_history(params, state.history, state.time_step, draw, active),
+        history=state.history.advanced(state.time_step, draw, active)
+        if isinstance(state.history, PastDraws)
+        else state.history,
     )
     kwh = out.elec_kwh
     f32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
@@ -433,4 +338,4 @@ def step(
         "overdue_s": f32(overdue),
         "truncated": truncated,
     }
-    return new_state, observe(params, new_state), reward.astype(jnp.float32), terminated, info
+    return new_state, observe(params, new_state, observation), reward.astype(jnp.float32), terminated, info

@@ -18,14 +18,16 @@ terminated, info)``; the wrapper's state holds the inner one as ``env_state``.
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Any, Callable
 
 import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxheat.episode.env import EnvState
+from jaxheat.episode.env import PAPER_OBSERVATION, EnvState
 from jaxheat.episode.env import step as env_step
+from jaxheat.episode.specs import DEADLINE, EpisodeSpec, ObservationSpec
 
 
 @struct.dataclass
@@ -51,14 +53,24 @@ def tally(state: EnvState) -> TallyState:
     return TallyState(state, zero, jnp.zeros(shape, jnp.int32), zero, zero, zero, zero, zero, zero, zero, zero, zero)
 
 
-def tally_step(step_fn: Callable = env_step, *, count_on_steps: bool = True) -> Callable:
+def tally_step(
+    step_fn: Callable | None = None,
+    *,
+    episode: EpisodeSpec = DEADLINE,
+    observation: ObservationSpec = PAPER_OBSERVATION,
+    count_on_steps: bool = True,
+) -> Callable:
     """``step_fn`` that also adds each step's reward (and on-step, delivered heat, metered
     energy and its peak, cost, carbon, draws, comfort and legionella) to the episode's totals.
 
-    ``count_on_steps=False`` leaves all totals but the return at 0: when only the
-    return is wanted (the MCTS rollout leaf) the loop then carries fewer arrays, which
+    ``episode`` is the spec the episodes run (its legionella hours are counted on continuing
+    days); ``step_fn`` defaults to :func:`jaxheat.step` with it and ``observation`` (the
+    observation it returns; a step of your own must run the same episode spec). ``count_on_steps=False`` leaves all totals but the return at 0: when only
+    the return is wanted (the MCTS rollout leaf) the loop then carries fewer arrays, which
     there is ~30% faster.
     """
+    if step_fn is None:
+        step_fn = partial(env_step, episode=episode, observation=observation)
 
     def step(params, state: TallyState, actions):
         inner = state.env_state
@@ -72,7 +84,7 @@ def tally_step(step_fn: Callable = env_step, *, count_on_steps: bool = True) -> 
                 "carbon_g",
             )  # what a step can have: draws only with draws, legionella only continuing
             counted += ("draw_l", "cold_l", "deficit_cl") if inner.draw_l.shape[-1] else ()
-            counted += ("overdue_s",) if params.continuing else ()
+            counted += ("overdue_s",) if episode.continuing else ()
             totals = {name: getattr(state, name) + info[name] for name in counted}
             new_state = new_state.replace(
                 on_steps=state.on_steps + (info["elec_wh"] > 0),

@@ -24,6 +24,7 @@ import numpy as np
 
 from jaxheat.controllers.base import Thermostat
 from jaxheat.core.tasks import as_task
+from jaxheat.episode.specs import CONTINUING, EpisodeSpec
 from jaxheat.evaluation.evaluator import Evaluation, evaluate
 
 GRID_C = (45.0, 80.0, 0.5)  # lowest setpoint, highest, step
@@ -69,25 +70,36 @@ class ThermostatFrontier:
 
 
 def thermostat_frontier(
-    params, tasks, *, deadband_c: float = 5.0, grid_c: tuple[float, float, float] = GRID_C, key=None
+    params,
+    tasks,
+    *,
+    deadband_c: float = 5.0,
+    grid_c: tuple[float, float, float] = GRID_C,
+    key=None,
+    episode: EpisodeSpec = CONTINUING,
 ) -> ThermostatFrontier:
     """Every thermostat of ``grid_c`` (low, high, step in degC; deadband ``deadband_c``) on
-    ``tasks``, in one evaluation."""
+    ``tasks`` (continuing days: ``episode``), in one evaluation."""
     low, high, step = grid_c
     if not (np.isfinite(low) and np.isfinite(high) and step > 0 and low <= high):
         raise ValueError(f"grid_c must be (low, high, step) with low <= high and step > 0, got {grid_c!r}")
     setpoints = low + step * np.arange(int(round((high - low) / step)) + 1)
     tasks = as_task(tasks)
-    if not params.continuing:
+    if not episode.continuing:
         raise ValueError(
-            "the comfort-matched thermostat serves continuing days (HeaterParams.continuing): a deadline "
+            "the comfort-matched thermostat serves continuing days (EpisodeSpec(continuing=True)): a deadline "
             "task's target is its own"
         )
     n = _episodes(tasks)
     k = len(setpoints)
     grid = jax.tree.map(lambda x: _repeat(x, n, k), tasks).replace(target_c=np.repeat(setpoints.astype(np.float32), n))
     every = evaluate(
-        Thermostat(None, deadband_c), jax.tree.map(lambda x: _repeat(x, n, k), params), grid, key, with_optimum=False
+        Thermostat(None, deadband_c),
+        jax.tree.map(lambda x: _repeat(x, n, k), params),
+        grid,
+        key,
+        with_optimum=False,
+        episode=episode,
     )
     cold = np.asarray(every["cold_l"]).reshape(k, n).mean(axis=1)
     metrics = {name: np.asarray(v).reshape((k, n) + np.shape(v)[1:]) for name, v in every.metrics.items()}
@@ -95,13 +107,22 @@ def thermostat_frontier(
 
 
 def comfort_matched_thermostat(
-    params, tasks, cold_l: float, *, deadband_c: float = 5.0, grid_c: tuple[float, float, float] = GRID_C, key=None
+    params,
+    tasks,
+    cold_l: float,
+    *,
+    deadband_c: float = 5.0,
+    grid_c: tuple[float, float, float] = GRID_C,
+    key=None,
+    episode: EpisodeSpec = CONTINUING,
 ) -> ComfortMatch:
     """The lowest thermostat setpoint of ``grid_c`` whose mean cold litres on ``tasks`` are at
     most ``cold_l`` (a controller's mean over the same tasks)."""
     if not (np.isfinite(cold_l) and cold_l >= 0):
         raise ValueError(f"cold_l must be a number of litres >= 0, got {cold_l!r}")
-    return thermostat_frontier(params, tasks, deadband_c=deadband_c, grid_c=grid_c, key=key).match(cold_l)
+    return thermostat_frontier(params, tasks, deadband_c=deadband_c, grid_c=grid_c, key=key, episode=episode).match(
+        cold_l
+    )
 
 
 def _episodes(tasks) -> int:

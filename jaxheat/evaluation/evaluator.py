@@ -37,8 +37,9 @@ from jaxheat.core.tasks import (
     validate_draws,
     validate_task,
 )
-from jaxheat.episode.env import init_state
+from jaxheat.episode.env import PAPER_OBSERVATION, check_specs, init_state
 from jaxheat.episode.loop import Step
+from jaxheat.episode.specs import DEADLINE, EpisodeSpec, ObservationSpec
 from jaxheat.plants.base import plant_for
 from jaxheat.policy.domain import FIX
 
@@ -103,10 +104,13 @@ def _run(
     params_batched: bool,
     kinds: tuple = (),
     block_size: int | str | None = "auto",
+    specs: tuple = (DEADLINE, PAPER_OBSERVATION),
 ):
     """Roll a batch of episodes out for ``num_steps`` steps; returns (metrics, trajectory or None).
     ``kinds``: :func:`jaxheat.core.pytrees.type_signature` of the controller and params (static),
-    so that two classes of the same fields never share a compiled run."""
+    so that two classes of the same fields never share a compiled run; ``specs``: ``(episode,
+    observation)``, how the episodes run and what their state keeps (static)."""
+    episode, observation = specs
 
     def trajectory_step(s: Step):
         return (
@@ -116,13 +120,14 @@ def _run(
             s.state.env_state.time_step < s.state.env_state.deadline_steps,
         )
 
-    states0 = init_state(tasks, params)
+    states0 = init_state(tasks, params, observation=observation)
     final, ys = rollout_controller(
         controller,
         params,
         states0,
         jax.vmap(jax.random.wrap_key_data)(keys),
         num_steps,
+        episode=episode,
         record=trajectory_step if record else None,
         block_size=block_size,
     )
@@ -163,16 +168,17 @@ def _run(
     return metrics, trajectory
 
 
-_run = partial(jax.jit, static_argnames=("num_steps", "record", "params_batched", "kinds", "block_size"))(_run)
+_run = partial(jax.jit, static_argnames=("num_steps", "record", "params_batched", "kinds", "block_size", "specs"))(_run)
 
 
-@partial(jax.jit, static_argnames=("num_steps", "kinds"))
-def _prepare_jit(controller, params, num_steps: int, kinds: tuple):
-    return controller.prepare(params, num_steps)
+@partial(jax.jit, static_argnames=("num_steps", "kinds", "specs"))
+def _prepare_jit(controller, params, num_steps: int, kinds: tuple, specs: tuple):
+    episode, observation = specs
+    return controller.prepare(params, num_steps, episode=episode, observation=observation)
 
 
-def _prepare(controller, params, num_steps: int):
-    return _prepare_jit(controller, params, num_steps, type_signature((controller, params)))
+def _prepare(controller, params, num_steps: int, specs: tuple):
+    return _prepare_jit(controller, params, num_steps, type_signature((controller, params)), specs)
 
 
 # Episodes are run in whole blocks of BLOCK per device (padded with copies of the last).
@@ -196,7 +202,7 @@ def _padded(batch: tuple, size: int) -> tuple:
 
 
 def _run_on_devices(
-    controller, params, tasks, keys, num_steps: int, record: bool, params_batched: bool, block_size="auto"
+    controller, params, tasks, keys, num_steps: int, record: bool, params_batched: bool, block_size="auto", specs=()
 ):
     """Pad the episode axis to whole blocks of ``BLOCK`` episodes per device, shard it over a
     1-D mesh of all devices, run, and return NumPy results for the real episodes only. On one
@@ -220,6 +226,7 @@ def _run_on_devices(
         params_batched,
         type_signature((controller, params)),
         block_size if len(devices) == 1 else None,
+        specs,
     )
     return jax.tree.map(lambda x: np.asarray(x)[:n], out)
 
@@ -235,6 +242,7 @@ def _run_chunked(
     chunk_size: int,
     bar,
     block_size="auto",
+    specs=(),
 ) -> tuple:
     """:func:`_run_on_devices` over chunks of ``chunk_size`` episodes, a shorter one padded to
     that size (with finished episodes, so it compiles once and costs host planners nothing),
@@ -248,7 +256,7 @@ def _run_chunked(
         if stop - start < chunk_size:
             part = _padded(part, chunk_size)
         part = part if params_batched else (params, *part)
-        out = _run_on_devices(controller, *part, num_steps, record, params_batched, block_size)
+        out = _run_on_devices(controller, *part, num_steps, record, params_batched, block_size, specs)
         if result is None:
             result = jax.tree.map(lambda x: np.empty((n,) + x.shape[1:], x.dtype), out)
         for dst, src in zip(jax.tree.leaves(result), jax.tree.leaves(out)):
@@ -357,26 +365,24 @@ class MemoryPlan:
         return self.shared_bytes + self.chunk_size * self.episode_bytes + self.episodes * self.result_bytes
 
 
-def _controller_memory(controller, num_steps: int, signals: bool | str = False) -> tuple[int, int]:
+def _controller_memory(
+    controller, num_steps: int, signals: bool = False, episode: EpisodeSpec = DEADLINE
+) -> tuple[int, int]:
     """(bytes once per distinct params, bytes per episode) the controller adds; ``signals``:
-    the tasks carry signals over time (what planning on them adds, where it says): True or
-    "prices" (prices or carbon vary), "draws" (continuing days, which the optimum plans by temperature)."""
+    the tasks carry signals over time (what planning on them adds, where it says), on
+    episodes run as ``episode`` (continuing days: the optimum plans them by temperature)."""
     controller = as_controller(controller)
-    shared, per_episode = (int(x) for x in controller.memory_bytes(num_steps, continuing=signals == "draws"))
+    planned = bool(signals) and episode.continuing
+    shared, per_episode = (int(x) for x in controller.memory_bytes(num_steps, continuing=planned))
     if signals:
-        more_shared, more_episode = controller.signal_memory_bytes(num_steps, draws_only=signals == "draws")
+        more_shared, more_episode = controller.signal_memory_bytes(num_steps, draws_only=planned)
         shared, per_episode = shared + int(more_shared), per_episode + int(more_episode)
     return shared, per_episode
 
 
-def _signal_kind(params, tasks):
-    """What the tasks carry over time, for :func:`memory_plan`: "prices", "draws" (continuing
-    days, with draws or prices: the optimum plans them by temperature) or False; draws on
-    deadline tasks count as "prices" (the optimum builds its table there too)."""
-    varies = max(tasks.price.shape[-1], tasks.carbon.shape[-1], tasks.draw_l.shape[-1]) > 1
-    if not varies:
-        return False
-    return "draws" if params.continuing else "prices"
+def _signals_vary(tasks) -> bool:
+    """Whether the tasks carry price, carbon or draws that vary over time (:func:`memory_plan`)."""
+    return max(tasks.price.shape[-1], tasks.carbon.shape[-1], tasks.draw_l.shape[-1]) > 1
 
 
 def memory_plan(
@@ -388,17 +394,18 @@ def memory_plan(
     with_optimum: bool = True,
     chunk_size: int | None = None,
     signals: bool = False,
+    episode: EpisodeSpec = DEADLINE,
 ) -> MemoryPlan:
     """The chunking of an evaluation, or ``ValueError`` with the estimate when it cannot fit.
-    ``signals``: the tasks' price or carbon vary over time (the optimum plans per task), or
-    "draws": they are continuing days with draws at flat prices (its temperature DP plans per
-    task, with no value table)."""
+    ``signals``: the tasks' price, carbon or draws vary over time (the optimum plans per task:
+    by its table search on deadline tasks, by its temperature DP, with no value table, on
+    continuing days: ``episode``)."""
     if chunk_size is not None and (int(chunk_size) != chunk_size or chunk_size < 1):
         raise ValueError(f"chunk_size must be an integer >= 1, got {chunk_size}")
     budget, source = _memory_budget()
-    shared, per_episode = _controller_memory(controller, num_steps, signals)
+    shared, per_episode = _controller_memory(controller, num_steps, signals, episode)
     if with_optimum:
-        opt_shared, opt_episode = _controller_memory(Optimal(), num_steps, signals)
+        opt_shared, opt_episode = _controller_memory(Optimal(), num_steps, signals, episode)
         shared, per_episode = max(shared, opt_shared), max(per_episode, opt_episode)
     per_episode += EPISODE_BYTES + (TRAJECTORY_BYTES_PER_STEP * (num_steps + 1) if trajectory else 0)
     result = RESULT_BYTES + (16 * (num_steps + 1) if trajectory else 0)
@@ -475,7 +482,7 @@ def _flatten_batch(params: HeaterParams, tasks: Task):
         **{name: flat_signal(v, 1) for name, v in conditions.items()},  # each keeps its own steps (1: constant)
     )
     batched = any(v.ndim > 0 for v in param_leaves.values())
-    static = static_fields(params)
+    static = static_fields(params)  # a plant model's shape (a stratified tank's nodes)
     if batched:
         flat_params = type(params)(
             **{k: np.broadcast_to(v, shape).reshape(-1) for k, v in param_leaves.items()}, **static
@@ -485,11 +492,14 @@ def _flatten_batch(params: HeaterParams, tasks: Task):
     return flat_params, flat_task, shape, batched
 
 
-def _run_flat(controller, params, tasks, keys, num_steps, record, batched, chunk_size: int, bar, block_size="auto"):
-    """Run N episodes in chunks, preparing the controller once per distinct params."""
+def _run_flat(
+    controller, params, tasks, keys, num_steps, record, batched, chunk_size: int, bar, block_size="auto", specs=()
+):
+    """Run N episodes in chunks, preparing the controller once per distinct params (and for
+    ``specs``: ``(episode, observation)``)."""
     if not batched:
         return _run_chunked(
-            _prepare(controller, params, num_steps),
+            _prepare(controller, params, num_steps, specs),
             params,
             tasks,
             keys,
@@ -499,10 +509,11 @@ def _run_flat(controller, params, tasks, keys, num_steps, record, batched, chunk
             chunk_size,
             bar,
             block_size,
+            specs,
         )
     if not controller.per_params_prepare:  # one preparation serves every tank
         return _run_chunked(
-            _prepare(controller, params, num_steps),
+            _prepare(controller, params, num_steps, specs),
             params,
             tasks,
             keys,
@@ -512,6 +523,7 @@ def _run_flat(controller, params, tasks, keys, num_steps, record, batched, chunk
             chunk_size,
             bar,
             block_size,
+            specs,
         )
     # A controller with per-params preparation (the optimum's table): one prepared
     # controller per distinct params, each run on its episodes in chunks of one size so
@@ -527,7 +539,7 @@ def _run_flat(controller, params, tasks, keys, num_steps, record, batched, chunk
         idx = np.flatnonzero(group == u)
         p = type(params)(**{name: np.float32(v) for name, v in zip(fields, row)}, **static_fields(params))
         out = _run_chunked(
-            _prepare(controller, p, num_steps),
+            _prepare(controller, p, num_steps, specs),
             p,
             jax.tree.map(lambda x: x[idx], tasks),
             keys[idx],
@@ -537,6 +549,7 @@ def _run_flat(controller, params, tasks, keys, num_steps, record, batched, chunk
             size,
             bar,
             block_size,
+            specs,
         )
         if result is None:
             result = jax.tree.map(lambda x: np.zeros((n,) + x.shape[1:], x.dtype), out)
@@ -593,8 +606,15 @@ def evaluate(
     progress: bool | None = False,
     allow_outside_domain: bool = False,
     block_size: int | str | None = "auto",
+    episode: EpisodeSpec = DEADLINE,
+    observation: ObservationSpec = PAPER_OBSERVATION,
 ) -> Evaluation:
     """Run ``controller`` on every task; return per-episode metrics (and trajectories).
+
+    ``episode`` and ``observation`` (:mod:`jaxheat.episode.specs`) say how the episodes run
+    and what the env shows: a scenario gives both (``Scenario.episode``, ``.observation``).
+    The controller reads what it declares (``reads``: a policy reads what it was trained on),
+    and each episode's state keeps what that needs (the past draws of a past-only mode).
 
     ``tasks`` and ``params`` fields may be scalars or arrays that broadcast together.
     With ``with_optimum`` the metrics also hold ``optimal_return``, ``optimal_heat_wh``,
@@ -625,7 +645,10 @@ def evaluate(
     validate_draws(params, tasks)
     validate_conditions(params, tasks)
     controller = check_controller(controller)
-    check_requirements(controller, params, tasks)
+    check_specs(params, episode, observation)
+    seen = controller.reads(observation)
+    check_specs(params, episode, seen)
+    check_requirements(controller, params, tasks, seen)
     outside = controller.outside_domain(params)
     if outside is not None:
         if not allow_outside_domain:
@@ -651,7 +674,7 @@ def evaluate(
         with_optimum = optimum is not None
         if optimum is None:
             try:
-                check_requirements(Optimal(), params, tasks)
+                check_requirements(Optimal(), params, tasks, observation)
                 with_optimum = True
             except ValueError as err:
                 warnings.warn(f"no regret in these results: the regret's reference {err}", stacklevel=2)
@@ -669,7 +692,7 @@ def evaluate(
         if optimum is not None:
             reference = check_controller(optimum)
         try:
-            check_requirements(reference, params, tasks)
+            check_requirements(reference, params, tasks, reference.reads(observation))
         except ValueError as err:
             raise ValueError(
                 f"the regret's reference {err}; evaluate with with_optimum=False "
@@ -682,7 +705,8 @@ def evaluate(
         trajectory=trajectory,
         with_optimum=reference is not None,
         chunk_size=chunk_size,
-        signals=_signal_kind(flat_params, flat_tasks),
+        signals=_signals_vary(flat_tasks),
+        episode=episode,
     )
     keys = np.asarray(jax.random.key_data(jax.random.split(_typed_key(key), n)))
     runs = 1 if reference is None or reference is controller else 2
@@ -705,6 +729,7 @@ def evaluate(
                 plan.chunk_size,
                 bar,
                 block_size,
+                (episode, seen),
             )
         except jax.errors.JaxRuntimeError:
             failed = controller.failure()
@@ -716,7 +741,17 @@ def evaluate(
             ) from None
         if reference is not None and reference is not controller:
             best, _ = _run_flat(
-                reference, flat_params, flat_tasks, keys, num_steps, False, batched, plan.chunk_size, bar, block_size
+                reference,
+                flat_params,
+                flat_tasks,
+                keys,
+                num_steps,
+                False,
+                batched,
+                plan.chunk_size,
+                bar,
+                block_size,
+                (episode, reference.reads(observation)),
             )
     if with_optimum:
         if reference is controller:
@@ -732,6 +767,6 @@ def evaluate(
     return Evaluation(metrics=metrics, trajectory=traj, outside_domain=outside)
 
 
-def optimal_return(params: HeaterParams, tasks: Task) -> np.ndarray:
+def optimal_return(params: HeaterParams, tasks: Task, episode: EpisodeSpec = DEADLINE) -> np.ndarray:
     """True return of the exact optimum's action sequence for every task."""
-    return evaluate(Optimal(), params, tasks, with_optimum=False)["episode_return"]
+    return evaluate(Optimal(), params, tasks, with_optimum=False, episode=episode)["episode_return"]

@@ -36,6 +36,7 @@ from jaxheat.controllers.base import rollout_controller
 from jaxheat.core.params import validate_params
 from jaxheat.core.tasks import Task
 from jaxheat.episode.env import init_state
+from jaxheat.episode.specs import CONTINUING
 from jaxheat.plants.heatpump import HeatPumpParams
 from jaxheat.plants.stratified import StratifiedParams
 from jaxheat.world.draws import vdi_week
@@ -127,7 +128,6 @@ def our_setup(model: str, nodes: int, tempered_c: float | None):
         power_on_w=ELEMENT_W,
         ambient_c=AMBIENT_C,
         mains_c=MAINS_C,
-        continuing=True,
         max_temp_c=99.0,
         tap_c=tempered_c or 0.0,
         height_m=HEIGHT_M,
@@ -183,7 +183,13 @@ def run_ours(case: Case, model: str, nodes: int) -> dict:
 
     _, (elec_wh, outlet_c, heat_wh, mean_c) = jax.jit(
         lambda st: rollout_controller(
-            controller, params, st, jax.random.split(jax.random.key(0), 1), steps, record=record
+            controller,
+            params,
+            st,
+            jax.random.split(jax.random.key(0), 1),
+            steps,
+            episode=CONTINUING,
+            record=record,
         )
     )(state)
     per_minute = 60.0 / params.dt_s

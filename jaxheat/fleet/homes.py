@@ -151,7 +151,7 @@ def make_fleet(
 ) -> Fleet:
     """Homes ``first_home .. first_home + num_homes - 1`` of the fleet ``seed`` (see the module
     docstring for their distribution). ``base``: the fields every tank shares (mains, comfort
-    minimum, cut-out; default the paper's with ``continuing=True``; a one-element
+    minimum, cut-out; default the paper's; they run as continuing days; a one-element
     :class:`jaxheat.plants.stratified.StratifiedParams` makes every home a stratified tank). ``bank``: days of litres
     per step of ``dt_s`` ([days, 86400 / dt_s]; default :func:`default_bank`)."""
     _check(
@@ -191,7 +191,7 @@ def make_fleet(
     t0 = t_lo + (t_hi - t_lo) * u[3]
     shift = np.round((2.0 * u[4] - 1.0) * shift_minutes * 60.0 / dt_s)
     _check_plant(base)
-    base = HeaterParams(continuing=True) if base is None else base.replace(continuing=True)
+    base = HeaterParams() if base is None else base
     params = base.replace(
         mass_kg=volume.astype(np.float32),
         h_w_per_m2_k=(loss / AREA_M2).astype(np.float32),

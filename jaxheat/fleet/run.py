@@ -15,6 +15,7 @@ from jaxheat.core.pytrees import type_signature
 from jaxheat.core.tasks import Task
 from jaxheat.episode.env import init_state
 from jaxheat.episode.loop import VECTOR_EPISODES, block_size_for, map_blocks, rollout, split_per_episode
+from jaxheat.episode.specs import CONTINUING
 from jaxheat.episode.wrappers import TallyState, tally, tally_step
 from jaxheat.fleet.homes import DAY_S, UNIT_W, Fleet, Homes, draws_at
 from jaxheat.fleet.signals import NO_LIMIT_UNITS, Event, FleetSignals, signals_now
@@ -51,7 +52,7 @@ def init_fleet_state(fleet: Fleet, num_steps: int) -> FleetState:
 
 def fleet_step(bank, seed: int) -> Callable:
     """The step of :func:`jaxheat.episode.wrappers.tally_step` with each home's draw of the step from the bank."""
-    inner = tally_step()
+    inner = tally_step(episode=CONTINUING)
 
     def step(params, state: FleetState, actions):
         env = state.tally.env_state

@@ -37,6 +37,8 @@ from pathlib import Path
 import numpy as np
 
 from jaxheat.core.io import atomic_write
+from jaxheat.episode.information import HISTORY, HISTORY_BIN_S, HISTORY_DAY_BINS, WEEK_BINS
+from jaxheat.episode.specs import ObservationSpec
 from jaxheat.policy.domain import FIX, outside_domain
 from jaxheat.policy.features import DEFAULT_COSTS, feature_set, policy_inputs, tank_observation
 
@@ -54,6 +56,7 @@ def policy_spec(policy) -> dict:
       of ``forecast_field``) and from the training tank (``loss_factor``, ``heat_rise_c``,
       ``costs``);
     * ``information``: what the policy reads of the future (:class:`jaxheat.policy.features.FeatureSet`);
+    * ``observation``: the :class:`jaxheat.episode.specs.ObservationSpec` it reads (its JSON form);
     * ``history``: what a stateful policy keeps between steps (None: it keeps nothing);
     * ``domain``: what it was trained on: the ``scenario``, the tank set (``tanks``), the
       training tank's fields (``params``) and, for a tank per episode, the tanks' range
@@ -82,6 +85,7 @@ def policy_spec(policy) -> dict:
             "costs": [float(c) for c in policy.costs],
         },
         "information": features.information,
+        "observation": policy.reads(None).to_dict(),
         "history": history_spec(policy),
         "domain": getattr(policy, "domain", None)
         or {
@@ -97,10 +101,8 @@ def history_spec(policy) -> dict | None:
     ``dt_s``, the half hour's ``bin_steps``, a week of half hours, the prior it starts from
     (``prior_l``, the generator's mean day) and the legionella hold it tracks, with the
     comfort minimum and the room the observation shows by default (the training tank's)."""
-    if feature_set(policy.features).draw_information != "history":
+    if feature_set(policy.features).draw_information is not HISTORY:
         return None
-    from jaxheat.core.params import HISTORY_BIN_S
-    from jaxheat.episode.env import HISTORY_DAY_BINS, WEEK_BINS
     from jaxheat.world.forecast import generator_prior
 
     trained = dict(getattr(policy, "trained_params", None) or ())
@@ -281,6 +283,16 @@ class NumpyPolicy:
 
     spec: dict | None = None  # format 3: the export's spec (policy_spec); None for older files
     allow_outside_domain: bool = False
+
+    @property
+    def observation(self) -> ObservationSpec:
+        """The observation it reads: its export's (``spec["observation"]``), or for an export
+        from before the specs the one its feature set reads with its forecast and constants."""
+        saved = (self.spec or {}).get("observation")
+        if saved is not None:
+            return ObservationSpec.from_dict(saved)
+        return self.feature_set.legacy_observation(self.forecast_steps, self.costs)
+
     _checked_tanks: dict | None = None  # tank -> why it is outside the domain (or None), per distinct tank
 
     def outside_domain(self, tank) -> str | None:
@@ -453,8 +465,8 @@ class NumpyPolicy:
         return np.concatenate(out)
 
     def history_observation(self, temp_c, t_min_c, ambient_c) -> np.ndarray:
-        """The observation :func:`jaxheat.episode.env.observe` shows under ``draw_information =
-        "history"`` at the history's step (the steps left: 0, which the inputs do not read)."""
+        """The observation :func:`jaxheat.episode.env.observe` shows under the history information
+        at the history's step (the steps left: 0, which the inputs do not read)."""
         spec, h = self._history_spec(), self._history
         f32, t, bin_steps, week_bins = np.float32, h["t"], int(spec["bin_steps"]), int(spec["week_bins"])
         day_s, week_s = f32(86400.0), f32(7 * 86400.0)

@@ -60,6 +60,8 @@ from typing import Sequence
 import numpy as np
 
 from jaxheat.core.reward import energy_cost, on_step_cost
+from jaxheat.episode.information import FORECAST, HISTORY, ORACLE, Information
+from jaxheat.episode.specs import EpisodeSpec, ObservationSpec
 from jaxheat.plants.physics import heat_needed_c
 
 TANK_CONSTANTS = ("loss_factor", "heat_rise_c", "step_cost_c")
@@ -71,10 +73,11 @@ DEFAULT_COSTS = (0.0, 0.0, 0.0, 1.0)
 # ----------------------------------------------------------------------------------
 
 
-def daily_constants(params) -> tuple:
-    """``(mass_kg, mains_c, draw_bin_steps, 0)`` of params: what :func:`draw_shortfall` needs
-    besides the observation and the heat rise (a "daily" policy keeps them as its ``costs``)."""
-    return (params.mass_kg, params.mains_c, float(params.draw_bin_steps), 0.0)
+def daily_constants(params, observation) -> tuple:
+    """``(mass_kg, mains_c, draw_bin_steps, 0)`` of params and the observation spec: what
+    :func:`draw_shortfall` needs besides the observation and the heat rise (a "daily" policy
+    keeps them as its ``costs``)."""
+    return (params.mass_kg, params.mains_c, float(observation.draw_bin_steps), 0.0)
 
 
 def draw_shortfall(temp_c, t_min_c, bins_l, mass_kg, mains_c, heat_rise_c, bin_steps, xp=np):
@@ -239,8 +242,9 @@ class FeatureSet:
       ``heat_rise_c``, kept with the policy;
     * ``episode_tank``: the network reads the episode's :func:`tank_constants` beside the
       observation (one policy for any tank);
-    * ``forecast_field``: the ``HeaterParams`` field whose value is the length of the
-      forecast the observation ends with (kept as the policy's ``forecast_steps``), or None;
+    * ``forecast_field``: the :class:`jaxheat.episode.specs.ObservationSpec` field whose value
+      is the length of the forecast the observation ends with (kept as the policy's
+      ``forecast_steps``), or None;
     * ``precompute``: the trainer computes the inputs once per env step (long forecasts);
     * ``information``: what the observation tells of the future besides the task's own
       target and deadline: ``"present"`` (nothing), ``"forecast"`` (a published forecast,
@@ -251,24 +255,25 @@ class FeatureSet:
     name: str = ""
     help: str = ""
     information = "present"
-    draw_information: str | None = None  # the HeaterParams.draw_information it reads (None: it reads no draws)
-    draws_known: str | None = None  # what it knows of the draws, if not that mode ("present": none)
-    information_variants: dict = {}  # draw information -> the registered set that reads it with these inputs
+    draw_information: Information | None = None  # the information mode it reads (None: it reads no draws)
+    reads_draws = True  # False: it reads a draw observation's clocks, but none of its litres
+    information_variants: dict = {}  # information mode -> the registered set that reads it with these inputs
     training_tank = True
     episode_tank = False
     constant_names: tuple[str, ...] = TANK_CONSTANTS  # what an episode_tank set reads of the tank
-    fixed_observation: dict = {}  # static observation fields it reads at a fixed value (besides its forecast)
+    fixed_observation: dict = {}  # ObservationSpec fields it reads at a fixed value (besides its forecast)
     forecast_field: str | None = None
     precompute = False
+    bins_in_costs = False  # its constants keep the draw bins' steps (costs[2]: daily_constants)
 
     @property
     def forecast_fields(self) -> frozenset:
-        """The HeaterParams fields whose forecasts the observation it reads shows (price and carbon,
+        """The ObservationSpec fields whose forecasts the observation it reads shows (price and carbon,
         ``forecast_steps``; draws, ``draw_forecast_bins``)."""
         return frozenset({self.forecast_field} - {None})
 
     def week_ago_bins(self, forecast_steps: int = 0) -> int:
-        """Half hours a week ago in the history observation it reads (draw_information "history")."""
+        """Half hours a week ago in the history observation it reads (information history)."""
         return int(forecast_steps)
 
     def episode_constants(self, params) -> tuple:
@@ -292,29 +297,40 @@ class FeatureSet:
         """The observation the set reads, in words (for errors)."""
         return "[T, T_target, Ta, D - t]"
 
-    def constants(self, params) -> dict:
-        """What the policy keeps from its training params besides the tank: ``forecast_steps``, ``costs``."""
+    def constants(self, params, observation: ObservationSpec, episode: EpisodeSpec) -> dict:
+        """What the policy keeps from its training params and specs besides the tank:
+        ``forecast_steps``, ``costs``; ``ValueError`` when the specs show it nothing to read."""
         return {}
 
-    def observation_params(self, params, forecast_steps: int):
-        """``params`` with the static observation fields this policy was trained with."""
+    def observation_spec(self, base: ObservationSpec, forecast_steps: int) -> ObservationSpec:
+        """The observation a policy of this set reads, trained with a forecast of
+        ``forecast_steps``: ``base`` (the env's; its ``draw_bin_steps`` stay) with the fields
+        the set reads."""
         want = {
             "forecast_steps": 0,
             "draw_forecast_bins": 0,
-            "draw_information": self.draw_information or "oracle",
+            "information": self.draw_information or ORACLE,
             **self.fixed_observation,
         }
         if self.forecast_field is not None:
             want[self.forecast_field] = int(forecast_steps)
-        if all(getattr(params, name) == value for name, value in want.items()):
-            return params
-        return params.replace(**want)
+        return base.replace(**want)
 
-    def with_information(self, params):
-        """``params`` with the draw information the set reads (itself if it reads no draws)."""
-        if self.draw_information is None or params.draw_information == self.draw_information:
-            return params
-        return params.replace(draw_information=self.draw_information)
+    def legacy_observation(self, forecast_steps: int, costs) -> ObservationSpec:
+        """The observation a policy of this set read before policies saved theirs: its fields
+        with its forecast of ``forecast_steps`` (a draw set kept its bins' steps in ``costs[2]``)."""
+        base = ObservationSpec(draw_bin_steps=int(costs[2])) if self.bins_in_costs else ObservationSpec()
+        return self.observation_spec(base, forecast_steps)
+
+    def with_information(self, observation: ObservationSpec) -> ObservationSpec:
+        """``observation`` with the information mode the set reads (itself if it reads no draws)."""
+        if self.draw_information is None:
+            return observation
+        return observation.replace(information=self.draw_information)
+
+    def knows(self) -> "Information | None":
+        """What a policy of this set knows of the draws (None: nothing)."""
+        return self.draw_information if self.reads_draws else None
 
     def inputs(self, obs, *, obs_center, obs_scale, loss_factor, heat_rise_c, forecast_steps, costs, xp):
         raise NotImplementedError
@@ -397,10 +413,10 @@ class TariffFeatures(FeatureSet):
         k = int(forecast_steps)
         return f"[T, T_target, Ta, D - t, price[t:t+{k}], carbon[t:t+{k}]]"
 
-    def constants(self, params):
-        if params.forecast_steps < 1:
-            raise ValueError("features 'tariff' need a price forecast: HeaterParams.forecast_steps >= 1")
-        return dict(forecast_steps=int(params.forecast_steps), costs=tuple(float(c) for c in cost_terms(params)))
+    def constants(self, params, observation, episode):
+        if observation.forecast_steps < 1:
+            raise ValueError("features 'tariff' need a price forecast: ObservationSpec.forecast_steps >= 1")
+        return dict(forecast_steps=int(observation.forecast_steps), costs=tuple(float(c) for c in cost_terms(params)))
 
     def inputs(self, obs, *, obs_center, obs_scale, loss_factor, heat_rise_c, forecast_steps, costs, xp):
         base = obs[..., :4]
@@ -409,7 +425,7 @@ class TariffFeatures(FeatureSet):
         return self.with_normalised(base, extra, obs_center, obs_scale, xp)
 
 
-DRAW_VARIANTS = {"oracle": "daily", "forecast": "daily-forecast", "history": "daily-history"}
+DRAW_VARIANTS = {ORACLE: "daily", FORECAST: "daily-forecast", HISTORY: "daily-history"}
 
 
 class DailyFeatures(FeatureSet):
@@ -417,7 +433,8 @@ class DailyFeatures(FeatureSet):
     help = "the clock, the draws ahead in bins and the just-in-time shortfall: a continuing day"
     forecast_field = "draw_forecast_bins"
     information = "oracle"  # the litres ahead come from the task's own draws
-    draw_information = "oracle"
+    draw_information = ORACLE
+    bins_in_costs = True
     information_variants = DRAW_VARIANTS
 
     def num_inputs(self, forecast_steps=0):
@@ -429,14 +446,15 @@ class DailyFeatures(FeatureSet):
     def describe(self, forecast_steps=0):
         return f"[T, t_min, Ta, steps left, sin, cos, age days, {int(forecast_steps)} bins of litres]"
 
-    def constants(self, params):
-        if params.draw_forecast_bins < 1 or not params.continuing:
+    def constants(self, params, observation, episode):
+        if observation.draw_forecast_bins < 1 or not episode.continuing:
             raise ValueError(
-                "features 'daily' need a continuing day with a draw forecast: HeaterParams.continuing "
-                "and draw_forecast_bins >= 1 (jaxheat.scenarios.daily.scenario_params)"
+                "features 'daily' need a continuing day with a draw forecast: EpisodeSpec(continuing=True) "
+                "and ObservationSpec.draw_forecast_bins >= 1 (the daily scenario's specs)"
             )
         return dict(
-            forecast_steps=int(params.draw_forecast_bins), costs=tuple(float(c) for c in daily_constants(params))
+            forecast_steps=int(observation.draw_forecast_bins),
+            costs=tuple(float(c) for c in daily_constants(params, observation)),
         )
 
     def inputs(self, obs, *, heat_rise_c, costs, xp, **_):
@@ -447,7 +465,7 @@ class ForecastFeatures(DailyFeatures):
     name = "daily-forecast"
     help = "the daily inputs on a forecaster's draws from the history alone (draw_information forecast)"
     information = "forecast"  # of the draws: computed from the past only
-    draw_information = "forecast"
+    draw_information = FORECAST
 
     def describe(self, forecast_steps=0):
         return (
@@ -492,7 +510,7 @@ class HistoryFeatures(DailyFeatures):
         "just-in-time shortfall of yesterday's and last week's draws: no oracle (draw_information history)"
     )
     information = "history"  # of the draws: the past only
-    draw_information = "history"
+    draw_information = HISTORY
     clock_only = False
 
     def num_inputs(self, forecast_steps=0):
@@ -515,8 +533,8 @@ class ClockFeatures(HistoryFeatures):
     name = "clock"
     help = "the history observation's clocks alone (time of day, day of the week): the ablation of the history"
     clock_only = True
-    draws_known = "present"  # it reads the history's observation, but none of its litres
-    information_variants = {"history": "clock"}
+    reads_draws = False  # it reads the history's observation, but none of its litres
+    information_variants = {HISTORY: "clock"}
 
 
 HOME_DRAW_BINS = 12  # the home set's half hours a week ago (jaxheat.scenarios.daily.FORECAST_BINS)
@@ -555,12 +573,13 @@ class HomeFeatures(FeatureSet):
         "(loss factor, heat rise, volume): one policy for any home tank, tariff and household"
     )
     information = "forecast"  # the prices are published a day ahead; of the draws, the past only
-    draw_information = "history"
-    information_variants = {"history": "home"}
+    draw_information = HISTORY
+    information_variants = {HISTORY: "home"}
     training_tank = False
     episode_tank = True
     constant_names = HOME_CONSTANTS
     fixed_observation = {"draw_forecast_bins": HOME_DRAW_BINS}
+    bins_in_costs = True
     forecast_field = "forecast_steps"
     precompute = True  # a 12 h price forecast: computed once per env step
 
@@ -591,20 +610,20 @@ class HomeFeatures(FeatureSet):
             f"carbon[t:t+{k}]]"
         )
 
-    def constants(self, params):
-        k = int(params.forecast_steps)
+    def constants(self, params, observation, episode):
+        k = int(observation.forecast_steps)
         if (
-            not params.continuing
-            or params.draw_information != "history"
-            or params.draw_forecast_bins != HOME_DRAW_BINS
+            not episode.continuing
+            or observation.information is not self.draw_information
+            or observation.draw_forecast_bins != HOME_DRAW_BINS
             or k < HOME_PRICE_PARTS
         ):
             raise ValueError(
-                f"features 'home' need a continuing day under draw_information 'history' with "
-                f"draw_forecast_bins = {HOME_DRAW_BINS} and a price forecast of forecast_steps >= "
-                f"{HOME_PRICE_PARTS} (jaxheat.scenarios.home.scenario_params)"
+                f"features 'home' need a continuing day under information history with "
+                f"ObservationSpec.draw_forecast_bins = {HOME_DRAW_BINS} and a price forecast of forecast_steps >= "
+                f"{HOME_PRICE_PARTS} (the home scenario's specs)"
             )
-        return dict(forecast_steps=k, costs=tuple(float(c) for c in daily_constants(params)))
+        return dict(forecast_steps=k, costs=tuple(float(c) for c in daily_constants(params, observation)))
 
     def inputs(self, obs, *, costs, forecast_steps, xp, **_):
         width, k = self.history_width(), int(forecast_steps)
@@ -659,17 +678,17 @@ def feature_set(features: "str | FeatureSet") -> FeatureSet:
     return found
 
 
-def features_for_information(features: str, information: str) -> str:
-    """The registered set that reads what ``features`` reads, under ``information`` (a
-    :data:`jaxheat.core.params.DRAW_INFORMATION` mode); ``ValueError`` when it has none."""
+def features_for_information(features: str, information: Information) -> str:
+    """The registered set that reads what ``features`` reads, under the information mode
+    ``information``; ``ValueError`` when it has none."""
     found = feature_set(features)
-    if found.draw_information == information:
+    if found.draw_information is information:
         return found.name
     variant = found.information_variants.get(information)
     if variant is None:
-        modes = sorted(set(found.information_variants) | {found.draw_information} - {None})
+        modes = sorted(mode.name for mode in set(found.information_variants) | {found.draw_information} - {None})
         raise ValueError(
-            f"features {found.name!r} read no draws under information {information!r}"
+            f"features {found.name!r} read no draws under information {information.name!r}"
             + (f"; they serve {', '.join(modes)}" if modes else " (they read no draws at all)")
         )
     return variant

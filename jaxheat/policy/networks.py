@@ -9,6 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxheat.core.params import HeaterParams
+from jaxheat.episode.specs import DEADLINE, EpisodeSpec, ObservationSpec
 from jaxheat.plants.base import plant_for
 from jaxheat.policy.features import DEFAULT_COSTS, feature_set, observation_width, policy_inputs, tank_observation
 
@@ -110,9 +111,15 @@ def init_network(network: ActorCritic, key):
     return network.init(key, jnp.zeros((1, observation_width(network.features, network.forecast_steps)), jnp.float32))
 
 
-def make_network(config, params: HeaterParams = _DEFAULT_PARAMS) -> ActorCritic:
+def make_network(
+    config,
+    params: HeaterParams = _DEFAULT_PARAMS,
+    observation: ObservationSpec = ObservationSpec(),
+    episode: EpisodeSpec = DEADLINE,
+) -> ActorCritic:
     """The ActorCritic of a PPOConfig for a tank (whose constants a ``training_tank`` feature
-    set uses; an ``episode_tank`` set reads each episode's own, so any params serve, batched or not)."""
+    set uses; an ``episode_tank`` set reads each episode's own, so any params serve, batched or
+    not) and the specs it trains on (what a forecast set keeps of them)."""
     features = feature_set(config.features)
     common = dict(
         hidden=tuple(config.hidden),
@@ -122,10 +129,13 @@ def make_network(config, params: HeaterParams = _DEFAULT_PARAMS) -> ActorCritic:
         num_actions=plant_for(params).num_actions,
     )
     if features.episode_tank:
-        return ActorCritic(**common, **features.constants(params))
+        return ActorCritic(**common, **features.constants(params, observation, episode))
     loss_factor, heat_rise_c = np.asarray(params.loss_factor), np.asarray(params.heat_rise_c)
     if loss_factor.ndim or heat_rise_c.ndim:
         raise ValueError("PPO trains a policy for one tank: HeaterParams fields must be scalars, not batches")
     return ActorCritic(
-        **common, loss_factor=float(loss_factor), heat_rise_c=float(heat_rise_c), **features.constants(params)
+        **common,
+        loss_factor=float(loss_factor),
+        heat_rise_c=float(heat_rise_c),
+        **features.constants(params, observation, episode),
     )

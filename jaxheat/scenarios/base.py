@@ -14,6 +14,7 @@ from typing import Any, Callable, Mapping
 
 from jaxheat.core.params import HeaterParams
 from jaxheat.core.tasks import TankDistribution, Task, TaskDistribution
+from jaxheat.episode.specs import DEADLINE, EpisodeSpec, ObservationSpec
 
 
 @dataclass(frozen=True)
@@ -78,7 +79,9 @@ class ReproduceSpec:
 class Scenario:
     """A registered scenario (see :mod:`jaxheat.scenarios`).
 
-    * ``params()``: its HeaterParams (tank, reward weights, observation fields);
+    * ``params()``: its HeaterParams (the tank's physics and the reward's weights);
+    * ``episode`` and ``observation``: its specs (:mod:`jaxheat.episode.specs`): how its episodes
+      run and what its observation shows;
     * ``training_tasks()``: the TaskDistribution PPO trains on;
     * ``held_out_tasks(n)``: the fixed tasks of the periodic evaluation (``n`` of them);
     * ``evaluation_tasks(n, seed)``: what ``jaxheat evaluate`` scores (default: the held-out
@@ -87,8 +90,7 @@ class Scenario:
     * ``features`` and ``shaping``: PPO's default inputs and reward shaping;
     * ``ppo``: its PPO recipe (PPOConfig fields); ``ppo_by_tanks``: more per tank set;
     * ``horizon_steps``: the longest deadline of its tasks; ``signals``: they carry price,
-      carbon or draws over time (True; "draws": continuing days, with draws and prices
-      or not, which the optimum plans by temperature, with less memory);
+      carbon or draws over time (what the optimum's memory plan needs to know before it sees them);
     * ``summary_metrics``: what ``evaluate`` prints besides heat, energy and regret;
       ``regret_as_share``: also the regret as a share of the optimum's mean |return|;
     * ``canonical_tasks``: the paper's fixed case (its on-steps are printed after training),
@@ -112,7 +114,9 @@ class Scenario:
     ppo: Mapping[str, Any] = field(default_factory=dict)
     ppo_by_tanks: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     horizon_steps: int = 90
-    signals: bool | str = False
+    signals: bool = False
+    episode: EpisodeSpec = DEADLINE
+    observation: ObservationSpec = ObservationSpec()
     summary_metrics: tuple[str, ...] = ()
     regret_as_share: bool = False
     canonical_tasks: Callable[[], Task] | None = None
@@ -122,9 +126,10 @@ class Scenario:
     named_tasks_help: tuple[str, ...] = ()
 
     @property
-    def continuing(self) -> bool:
-        """Its episodes are continuing days (truncated, never terminated)."""
-        return bool(self.params().continuing)
+    def specs(self) -> dict:
+        """``{"episode": ..., "observation": ...}``: its specs as the keywords of ``reset``, ``step``,
+        ``evaluate`` and the Gymnasium envs (``evaluate(c, params, tasks, **scenario.specs)``)."""
+        return {"episode": self.episode, "observation": self.observation}
 
     def ppo_defaults(self, tanks: str | None = None) -> dict:
         """Its PPO recipe for a tank set (default: its first): the PPOConfig fields it sets."""
@@ -137,8 +142,8 @@ class Scenario:
         from jaxheat import scenarios
         from jaxheat.policy.features import feature_set
 
-        found, params = feature_set(features), self.params()
-        shown = {name for name in ("forecast_steps", "draw_forecast_bins") if getattr(params, name)}
+        found = feature_set(features)
+        shown = {name for name in ("forecast_steps", "draw_forecast_bins") if getattr(self.observation, name)}
         if shown == found.forecast_fields:
             return features
         if found.forecast_fields - shown:

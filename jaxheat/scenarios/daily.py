@@ -1,7 +1,7 @@
 """The daily scenario: a home's tank run all day, with hot-water draws it does not choose.
 
 A day is 720 steps of 120 s from midnight, on :func:`jaxheat.core.params.home_tank` (150 L,
-h*A 2 W/K, 3 kW), as a continuing task (``HeaterParams.continuing``): truncated at
+h*A 2 W/K, 3 kW), as a continuing task (:data:`EPISODE`): truncated at
 midnight, the heater's cut-out at 85 degC. Draws come from the stochastic
 :class:`jaxheat.world.draws.DrawGenerator` for training and from the real VDI 4655 days
 (:func:`jaxheat.world.draws.load_vdi_4655`, 150 days, never trained on) for evaluation.
@@ -27,6 +27,8 @@ import numpy as np
 
 from jaxheat.core.params import HeaterParams, home_tank
 from jaxheat.core.tasks import Task, TaskDistribution
+from jaxheat.episode.information import HISTORY
+from jaxheat.episode.specs import CONTINUING, ObservationSpec
 from jaxheat.scenarios import tanks
 from jaxheat.scenarios.base import ReproduceSpec, Scenario
 from jaxheat.world.draws import DrawBank, DrawGenerator, load_vdi_4655, read_step_csv, vdi_week
@@ -41,17 +43,15 @@ W_COLD_L = 0.004  # and per litre below it: a litre served cold is unmet demand,
 TAP_C = 40.0  # draws are litres at the tap at 40 degC, mixed down by a tempering valve (tap_c)
 
 
+EPISODE = CONTINUING  # a day truncated at midnight, its heater's cut-out at max_temp_c
+OBSERVATION = ObservationSpec(draw_forecast_bins=FORECAST_BINS, draw_bin_steps=BIN_STEPS)  # 6 h of draws ahead
+WEEKS_OBSERVATION = OBSERVATION.replace(information=HISTORY)  # the past draws only
+
+
 def scenario_params(base: HeaterParams | None = None, **overrides) -> HeaterParams:
-    """The home tank as a continuing day: comfort-weighted reward, draw forecast of 6 hours in half
-    hours, tempered draws (litres at a 40 degC tap; ``tap_c=0`` for litres at the tank's temperature)."""
-    settings = dict(
-        continuing=True,
-        draw_forecast_bins=FORECAST_BINS,
-        draw_bin_steps=BIN_STEPS,
-        w_comfort=W_COMFORT,
-        w_cold_l=W_COLD_L,
-        tap_c=TAP_C,
-    )
+    """The home tank of a continuing day (:data:`EPISODE`): comfort-weighted reward, tempered
+    draws (litres at a 40 degC tap; ``tap_c=0`` for litres at the tank's temperature)."""
+    settings = dict(w_comfort=W_COMFORT, w_cold_l=W_COLD_L, tap_c=TAP_C)
     return home_tank(base, **{**settings, **overrides})
 
 
@@ -182,12 +182,6 @@ HELD_OUT_HOUSEHOLDS = 150  # ... and these households after them, never trained 
 HOUSEHOLD_SEED = 1
 
 
-def weeks_params(base: HeaterParams | None = None, **overrides) -> HeaterParams:
-    """The daily scenario's params (tempered draws) under ``draw_information = "history"``:
-    the observation holds the past draws only (:func:`jaxheat.episode.env.observe`)."""
-    return scenario_params(base, **{"draw_information": "history", **overrides})
-
-
 @lru_cache(maxsize=1)
 def _household_weeks() -> np.ndarray:
     import jax
@@ -268,6 +262,8 @@ SCENARIO = Scenario(
     summary="the home tank run all day on hot-water draw days, with the time of day and 6 hours of draws ahead in "
     "the observation; comfort below 45 C (jaxheat.scenarios.daily)",
     params=scenario_params,
+    episode=EPISODE,
+    observation=OBSERVATION,
     training_tasks=training_distribution,
     held_out_tasks=held_out_tasks,
     tasks_help="{n} days taken in turn from the 150 real VDI 4655 draw days of the daily scenario (home tank from "
@@ -277,7 +273,7 @@ SCENARIO = Scenario(
     shaping="draws",
     ppo=dict(total_timesteps=PPO_STEPS, gamma=GAMMA),
     horizon_steps=DAY_STEPS,
-    signals="draws",
+    signals=True,
     summary_metrics=("net_heat_wh", "draw_l", "cold_l", "deficit_cl", "served_hot_share"),
     regret_as_share=True,
     reproduce=ReproduceSpec(
@@ -299,7 +295,9 @@ WEEKS_SCENARIO = Scenario(
     name="weeks",
     summary="the home tank for two weeks of a household in a row, tempered draws, and only the past draws in the "
     "observation (the last 24 h and a week ago): what a controller in a home can know (jaxheat.scenarios.daily)",
-    params=weeks_params,
+    params=scenario_params,
+    episode=EPISODE,
+    observation=WEEKS_OBSERVATION,
     training_tasks=household_training_distribution,
     held_out_tasks=held_out_households,
     tasks_help="{n} held-out generated households, two weeks each (home tank from 55 C on a Monday midnight, "
@@ -309,7 +307,7 @@ WEEKS_SCENARIO = Scenario(
     shaping="draws",
     ppo=dict(total_timesteps=PPO_STEPS, gamma=GAMMA, eval_tasks=8),
     horizon_steps=WEEKS * WEEK_STEPS,
-    signals="draws",
+    signals=True,
     summary_metrics=SCENARIO.summary_metrics,
     regret_as_share=True,
     gym_id=None,

@@ -77,18 +77,16 @@ def home_tanks(identification_error: float = IDENTIFICATION_ERROR) -> TankDistri
     return TankDistribution(**HOME_TANKS, log_uniform=("loss_w_per_k",), identification_error=identification_error)
 
 
+EPISODE = daily.EPISODE  # continuing days
+# the weeks scenario's observation (the past draws only) with a 12-hour price forecast
+OBSERVATION = daily.WEEKS_OBSERVATION.replace(forecast_steps=PRICE_FORECAST_STEPS)
+
+
 def scenario_params(base: HeaterParams | None = None, **overrides) -> HeaterParams:
-    """The weeks scenario's params (tempered draws, history) with the reward in EUR and a
-    12-hour price forecast in the observation."""
-    settings = dict(
-        w_energy=0.0,
-        w_cost=1.0,
-        w_carbon=0.0,
-        w_comfort=W_COMFORT_EUR,
-        w_cold_l=W_COLD_L_EUR,
-        forecast_steps=PRICE_FORECAST_STEPS,
-    )
-    return daily.weeks_params(base, **{**settings, **overrides})
+    """The weeks scenario's params (tempered draws) with the reward in EUR; its observation is
+    :data:`OBSERVATION`."""
+    settings = dict(w_energy=0.0, w_cost=1.0, w_carbon=0.0, w_comfort=W_COMFORT_EUR, w_cold_l=W_COLD_L_EUR)
+    return daily.scenario_params(base, **{**settings, **overrides})
 
 
 def fortnight_starts() -> np.ndarray:
@@ -224,6 +222,8 @@ SCENARIO = Scenario(
     summary="a home tank per episode (constants as identified), 2018 day-ahead prices 12 h ahead, two weeks of a "
     "household with only the past draws in the observation; reward in EUR (jaxheat.scenarios.home)",
     params=scenario_params,
+    episode=EPISODE,
+    observation=OBSERVATION,
     training_tasks=training_distribution,
     held_out_tasks=held_out_tasks,
     tasks_help="{n} held-out (household, fortnight) pairs, a home tank each (two weeks from 55 C on a Monday "
@@ -235,7 +235,7 @@ SCENARIO = Scenario(
     shaping="stored",
     ppo=dict(total_timesteps=daily.PPO_STEPS, gamma=daily.GAMMA, eval_tasks=8),
     horizon_steps=daily.WEEKS * daily.WEEK_STEPS,
-    signals="draws",  # continuing days: the optimum plans them by temperature, prices included
+    signals=True,  # continuing days: the optimum plans them by temperature, prices included
     summary_metrics=("cost", "net_heat_wh", "draw_l", "cold_l", "deficit_cl", "served_hot_share"),
     regret_as_share=True,
     reproduce=ReproduceSpec(

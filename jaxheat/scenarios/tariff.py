@@ -18,6 +18,7 @@ import numpy as np
 
 from jaxheat.core.params import HeaterParams, home_tank
 from jaxheat.core.tasks import Task, TaskDistribution
+from jaxheat.episode.specs import ObservationSpec
 from jaxheat.scenarios import tanks
 from jaxheat.scenarios.base import ReproduceSpec, Scenario
 from jaxheat.world.signals import TARIFF_PRESETS, SignalBank, daily_starts, load_de_2018, windows
@@ -33,14 +34,16 @@ HELD_OUT_EVERY = 5
 EVAL_SEED = 20_018
 
 
-def scenario_params(
-    objective: str = "cost", base: HeaterParams | None = None, forecast_steps: int = FORECAST_STEPS
-) -> HeaterParams:
-    """The home tank with the scenario's reward (``objective`` "cost" or "carbon") and forecast."""
+OBSERVATION = ObservationSpec(forecast_steps=FORECAST_STEPS)  # the prices and carbon to 07:00
+
+
+def scenario_params(objective: str = "cost", base: HeaterParams | None = None) -> HeaterParams:
+    """The home tank with the scenario's reward (``objective`` "cost" or "carbon"); its
+    observation is :data:`OBSERVATION`."""
     if objective not in OBJECTIVES:
         raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
     weights = dict(w_cost=1.0, w_carbon=0.0) if objective == "cost" else dict(w_cost=0.0, w_carbon=1e-4)
-    return home_tank(base, w_energy=0.0, beta_per_c=0.1, forecast_steps=forecast_steps, **weights)
+    return home_tank(base, w_energy=0.0, beta_per_c=0.1, **weights)
 
 
 def real_nights(dt_s: float = 120.0, num_steps: int = DEADLINE_STEPS) -> SignalBank:
@@ -134,6 +137,7 @@ SCENARIO = Scenario(
     ppo=dict(total_timesteps=PPO_STEPS, obs_center=OBS_CENTER, obs_scale=OBS_SCALE),
     horizon_steps=DEADLINE_STEPS,
     signals=True,
+    observation=OBSERVATION,
     summary_metrics=("cost", "carbon_g"),
     regret_as_share=True,
     # Its periodic evaluation scores the 73 held-out nights once each, every 10 chunks.

@@ -55,19 +55,24 @@ RUNS = {
 
 
 def scenario_setup(name: str):
-    """(params, tasks) of a case's scenario: a few of its held-out tasks."""
+    """(params, tasks, specs) of a case's scenario: a few of its held-out tasks, and its
+    episode and observation specs as evaluate's keywords."""
     from jaxheat.core.params import HeaterParams
     from jaxheat.core.tasks import TankDistribution, TaskDistribution
     from jaxheat.scenarios import daily, tariff
 
     if name == "paper":
-        return HeaterParams(), TaskDistribution().sample(jax.random.key(5), (32,))
+        return HeaterParams(), TaskDistribution().sample(jax.random.key(5), (32,)), {}
     if name == "wide":
         params = TankDistribution().sample(jax.random.key(6), (32,), base=HeaterParams())
-        return params, TaskDistribution().sample(jax.random.key(7), (32,))
+        return params, TaskDistribution().sample(jax.random.key(7), (32,)), {}
     if name == "tariff":
-        return tariff.scenario_params(), tariff.held_out_tasks(6)
-    return daily.scenario_params(), daily.held_out_tasks(3)
+        return tariff.scenario_params(), tariff.held_out_tasks(6), dict(observation=tariff.OBSERVATION)
+    return (
+        daily.scenario_params(),
+        daily.held_out_tasks(3),
+        dict(episode=daily.EPISODE, observation=daily.OBSERVATION),
+    )
 
 
 def _metrics(prefix: str, ev) -> dict:
@@ -103,8 +108,8 @@ def policy_cases() -> dict:
     out = {}
     for name in RUNS:
         policy = load_policy(POLICIES / f"{name}.msgpack")
-        params, tasks = scenario_setup(name)
-        out.update(_metrics(f"policy-{name}", evaluate(policy, params, tasks, jax.random.key(1))))
+        params, tasks, specs = scenario_setup(name)
+        out.update(_metrics(f"policy-{name}", evaluate(policy, params, tasks, jax.random.key(1), **specs)))
     return out
 
 
@@ -141,7 +146,7 @@ def controller_cases() -> dict:
     }
     out = {}
     for scenario, named in per_scenario.items():
-        params, tasks = scenario_setup(scenario)
+        params, tasks, specs = scenario_setup(scenario)
         if scenario in ("tariff", "daily"):  # the planners on the first tasks only
             few = jax.tree.map(lambda x: x[:2], tasks)
         for name, controller in named.items():
@@ -153,11 +158,12 @@ def controller_cases() -> dict:
                 jax.random.key(2),
                 with_optimum=name != "optimal",
                 trajectory=scenario == "paper",
+                **specs,
             )
             out.update(_metrics(f"{scenario}-{name}", ev))
             if ev.trajectory is not None:
                 out[f"{scenario}-{name}/trajectory_temp_c"] = ev.trajectory["temp_c"]
-    params, tasks = scenario_setup("paper")
+    params, tasks, _ = scenario_setup("paper")
     few = jax.tree.map(lambda x: x[:3], tasks)
     out.update(_metrics("paper-ucb1", evaluate(UcbMcts(num_simulations=50, seed=1), params, few, jax.random.key(2))))
     return out

@@ -138,9 +138,9 @@ def replay_week(config: ServiceConfig, region: int, season: str):
         target_c=float(params.t_min_c),
         deadline_steps=len(draws),
         draw_l=draws,
-        continuing=True,
-        draw_forecast_bins=params.draw_forecast_bins,
-        draw_bin_steps=params.draw_bin_steps,
+        continuing=daily.EPISODE.continuing,
+        draw_forecast_bins=daily.OBSERVATION.draw_forecast_bins,
+        draw_bin_steps=daily.OBSERVATION.draw_bin_steps,
         **fields,
     )
     controller = build_controller(config, live=False, simulated=True)

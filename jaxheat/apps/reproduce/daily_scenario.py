@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import time
+from functools import partial
 from pathlib import Path
 
 import jax
@@ -23,12 +24,18 @@ import numpy as np  # noqa: E402
 
 from jaxheat import controllers  # noqa: E402
 from jaxheat.apps.reproduce.report import stage  # noqa: E402
-from jaxheat.apps.reproduce.tariff_scenario import first_episodes, score  # noqa: E402
+from jaxheat.apps.reproduce.tariff_scenario import first_episodes  # noqa: E402
+from jaxheat.apps.reproduce.tariff_scenario import score as score_any  # noqa: E402
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner  # noqa: E402
 from jaxheat.core.io import atomic_write_text, write_table  # noqa: E402
 from jaxheat.evaluation.comfort import comfort_matched_thermostat  # noqa: E402
-from jaxheat.evaluation.evaluator import evaluate  # noqa: E402
-from jaxheat.scenarios import daily
+from jaxheat.evaluation.evaluator import evaluate as evaluate_any  # noqa: E402
+from jaxheat.scenarios import daily  # noqa: E402
+
+# Every run of this report is a day of the daily scenario: its episode and observation.
+SPECS = dict(episode=daily.EPISODE, observation=daily.OBSERVATION)
+evaluate = partial(evaluate_any, **SPECS)
+score = partial(score_any, **SPECS)
 
 MATCHED = "thermostat-matched"  # the comfort-matched thermostat's row (jaxheat.evaluation.comfort)
 STYLE = {

@@ -29,8 +29,9 @@ import numpy as np
 from jaxheat import controllers, scenarios
 from jaxheat.apps.reproduce.report import stage
 from jaxheat.apps.reproduce.weeks_scenario import score_weeks
-from jaxheat.controllers.base import KNOWLEDGE
+from jaxheat.controllers.base import knowledge_text
 from jaxheat.core.io import atomic_write_text, write_table
+from jaxheat.episode.information import FORECAST
 from jaxheat.scenarios import home
 from train.loop import held_out_tanks
 
@@ -64,7 +65,7 @@ def heuristics() -> dict:
     optimum (known draws)."""
     return {
         "thermostat": controllers.Thermostat(60.0, 5.0),
-        "just-in-time (forecast)": controllers.Informed(controllers.JustInTime(), "forecast"),
+        "just-in-time (forecast)": controllers.Informed(controllers.JustInTime(), FORECAST),
         MPC: controllers.ForecastMPC(comfort_margin_c=home.MPC_MARGIN_C),
         "optimum": controllers.Optimal(),
     }
@@ -108,7 +109,16 @@ def run_home(args, ppo, ppo_note: str, built: dict | None = None) -> int:
             f"{name}: {n} held-out (tank, household, fortnight) pairs, every controller and its comfort match",
         )
         tanks = held_out_tanks(config, params, n)
-        set_rows, _ = score_weeks(named, tanks, tasks, args.seed, measure="cost", baseline=MPC)
+        set_rows, _ = score_weeks(
+            named,
+            tanks,
+            tasks,
+            args.seed,
+            measure="cost",
+            baseline=MPC,
+            episode=home.EPISODE,
+            observation=home.OBSERVATION,
+        )
         rows += [{"set": name, **r} for r in set_rows]
         print(f"      done ({time.time() - t:.1f} s)")
     stage(4, 5, "the targets")
@@ -154,7 +164,7 @@ def write_readme(out: Path, rows: list[dict], goal: dict, note: str, wall_s: flo
     ]
     for r in rows:
         lines.append(
-            f"| {r['set']} | {r['controller']} | {KNOWLEDGE.get(r['knows'], r['knows'])} | "
+            f"| {r['set']} | {r['controller']} | {knowledge_text(r['knows'])} | "
             f"{r['cost_eur_day']:.3f} | {r['net_heat_kwh_day']:.3f} | {r['cold_l_day']:.2f} | "
             f"{r['matched_setpoint_c']} | {r['saving_vs_matched_pct']:.1f}% | {r['saving_vs_thermostat_pct']}% | "
             f"{r['regret_pct']:.1f}% | {r['regret_vs_baseline_pct']:.1f}% |"

@@ -37,6 +37,7 @@ from jaxheat.controllers.mcts import MctsConfig, MctsPlanner
 from jaxheat.core.io import atomic_write_text, write_table
 from jaxheat.core.params import HeaterParams
 from jaxheat.core.tasks import Task
+from jaxheat.episode.specs import CONTINUING
 from jaxheat.evaluation.evaluator import evaluate
 from jaxheat.plants.identify import identify
 
@@ -100,18 +101,18 @@ def lumped_like(params) -> HeaterParams:
     return HeaterParams(**{name: getattr(params, name) for name in names})
 
 
-def thermostat_log(params, steps: int = 720) -> tuple[np.ndarray, np.ndarray]:
+def thermostat_log(params, steps: int = 720, episode=CONTINUING) -> tuple[np.ndarray, np.ndarray]:
     """The plant's sensor and relay under a thermostat (55-60 degC) for a day without draws, from 15 degC."""
     task = Task(t0_c=15.0, target_c=60.0, deadline_steps=steps)
-    ev = evaluate(controllers.Thermostat(60.0, 5.0), params, task, trajectory=True, with_optimum=False)
+    ev = evaluate(controllers.Thermostat(60.0, 5.0), params, task, trajectory=True, with_optimum=False, episode=episode)
     return np.asarray(ev.trajectory["temp_c"])[:-1], np.asarray(ev.trajectory["action"], np.float64)
 
 
-def one_node_model(params):
+def one_node_model(params, episode=CONTINUING):
     """``(model, fit)``: the one-node tank identified from the plant's thermostat log, with the
     plant's element, reward and observation. The simulated sensor has no noise, so the fit
     check (which refuses model error) is off: the model error is what the MPC measures."""
-    temp_c, relay = thermostat_log(params)
+    temp_c, relay = thermostat_log(params, episode=episode)
     fit = identify(temp_c, relay, dt_s=float(params.dt_s), ambient_c=float(params.ambient_c), check_fit=False)
     return fit.params(lumped_like(params)), fit
 
@@ -164,7 +165,8 @@ def run_plant(args, ppo, ppo_note: str, built: dict, report: Report) -> int:
     n_stages = 5
 
     t = stage(2, n_stages, "the one-node model, identified from the plant's own thermostat log")
-    model, fit = one_node_model(params)
+    specs = dict(episode=scenario.episode, observation=scenario.observation)
+    model, fit = one_node_model(params, scenario.episode)
     mpc = controllers.PlanWith(report.planner, model)
     print(
         f"      {float(model.mass_kg):.1f} kg, UA {float(model.h_w_per_m2_k * model.area_m2):.2f} W/K, "
@@ -175,7 +177,8 @@ def run_plant(args, ppo, ppo_note: str, built: dict, report: Report) -> int:
     count = int(np.size(tasks.t0_c))
     t = stage(3, n_stages, f"{count} held-out tasks: {', '.join(named)}")
     runs = {
-        name: evaluate(c, params, tasks, jax.random.key(args.seed), with_optimum=False) for name, c in named.items()
+        name: evaluate(c, params, tasks, jax.random.key(args.seed), with_optimum=False, **specs)
+        for name, c in named.items()
     }
     rows = rows_of({name: means(ev) for name, ev in runs.items()}, f"held-out ({count})")
     print(f"      done ({time.time() - t:.1f} s)")
@@ -189,7 +192,9 @@ def run_plant(args, ppo, ppo_note: str, built: dict, report: Report) -> int:
     mcts = MctsPlanner.create(MctsConfig(num_simulations=args.mcts_simulations), rollout_controller=report.baseline)
     subset = jax.tree.map(lambda x: x[:n_mcts], tasks)
     small = {name: means(ev, n_mcts) for name, ev in runs.items()}
-    small["mcts (true plant)"] = means(evaluate(mcts, params, subset, jax.random.key(args.seed), with_optimum=False))
+    small["mcts (true plant)"] = means(
+        evaluate(mcts, params, subset, jax.random.key(args.seed), with_optimum=False, **specs)
+    )
     rows += rows_of(small, f"first {n_mcts}")
     print(f"      done ({time.time() - t:.1f} s)")
 

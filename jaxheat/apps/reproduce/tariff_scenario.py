@@ -60,14 +60,15 @@ def _rows(tasks: Task, start: int, stop: int) -> Task:
     return jax.tree.map(lambda x: x[start:stop], tasks)
 
 
-def score(named: dict, params, tasks: Task, seed: int, optimum: Evaluation | None = None) -> dict:
-    """Every controller on ``tasks`` against one run of the optimum (``optimum``, or computed here)."""
-    optimum = optimum or evaluate(controllers.Optimal(), params, tasks, with_optimum=False)
+def score(named: dict, params, tasks: Task, seed: int, optimum: Evaluation | None = None, **specs) -> dict:
+    """Every controller on ``tasks`` against one run of the optimum (``optimum``, or computed
+    here); ``specs``: the scenario's ``episode`` and ``observation`` (default the paper's)."""
+    optimum = optimum or evaluate(controllers.Optimal(), params, tasks, with_optimum=False, **specs)
     return {
         name: (
             optimum
             if isinstance(c, controllers.Optimal)
-            else evaluate(c, params, tasks, jax.random.key(seed), optimum=optimum)
+            else evaluate(c, params, tasks, jax.random.key(seed), optimum=optimum, **specs)
         )
         for name, c in named.items()
     }

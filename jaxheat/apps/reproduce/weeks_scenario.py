@@ -29,8 +29,10 @@ import numpy as np
 
 from jaxheat import controllers, scenarios
 from jaxheat.apps.reproduce.report import stage
-from jaxheat.controllers.base import KNOWLEDGE, as_controller
+from jaxheat.controllers.base import as_controller, knowledge_name, knowledge_text
 from jaxheat.core.io import atomic_write_text, write_table
+from jaxheat.episode.information import FORECAST, ORACLE
+from jaxheat.episode.specs import EpisodeSpec, ObservationSpec
 from jaxheat.evaluation.comfort import thermostat_frontier
 from jaxheat.evaluation.evaluator import evaluate
 from jaxheat.scenarios import daily
@@ -62,8 +64,8 @@ def heuristics() -> dict:
     oracle and on the forecaster, and the optimum (known draws)."""
     return {
         "thermostat": controllers.Thermostat(60.0, 5.0),
-        "just-in-time (oracle)": controllers.Informed(controllers.JustInTime(), "oracle"),
-        "just-in-time (forecast)": controllers.Informed(controllers.JustInTime(), "forecast"),
+        "just-in-time (oracle)": controllers.Informed(controllers.JustInTime(), ORACLE),
+        "just-in-time (forecast)": controllers.Informed(controllers.JustInTime(), FORECAST),
         "optimum": controllers.Optimal(),
     }
 
@@ -76,28 +78,34 @@ def score_weeks(
     with_optimum: bool = True,
     measure: str = "net_heat_wh",
     baseline: str | None = None,
+    *,
+    episode: EpisodeSpec = daily.EPISODE,
+    observation: ObservationSpec = daily.WEEKS_OBSERVATION,
 ) -> tuple[list[dict], dict]:
     """Rows (one per controller) on ``tasks`` and the evaluations: each controller against
     one run of the optimum (unless not ``with_optimum``: no regret), with its
     comfort-matched thermostat. The savings are of ``measure`` (an evaluation metric: net
     heat, or ``cost`` under prices, then also in the rows as ``cost_eur_day``). With
     ``baseline`` (a name in ``named``) every row also has ``regret_vs_baseline_pct``: that
-    controller's return minus this one's, episode by episode, as a share of its mean |return|."""
-    optimum = evaluate(controllers.Optimal(), params, tasks, with_optimum=False) if with_optimum else None
+    controller's return minus this one's, episode by episode, as a share of its mean |return|.
+    ``episode`` and ``observation``: the scenario's specs (default the weeks scenario's)."""
+    specs = dict(episode=episode, observation=observation)
+    optimum = evaluate(controllers.Optimal(), params, tasks, with_optimum=False, **specs) if with_optimum else None
     results = {
         name: optimum
         if isinstance(c, controllers.Optimal)
-        else evaluate(c, params, tasks, jax.random.key(seed), optimum=optimum, with_optimum=with_optimum)
+        else evaluate(c, params, tasks, jax.random.key(seed), optimum=optimum, with_optimum=with_optimum, **specs)
         for name, c in named.items()
     }
     thermostat = results.get("thermostat")
-    frontier = thermostat_frontier(params, tasks, key=jax.random.key(seed))  # once: every controller matches on it
+    # once: every controller matches on it
+    frontier = thermostat_frontier(params, tasks, key=jax.random.key(seed), episode=episode)
     rows = []
     for name, ev in results.items():
         cold = float(np.mean(ev["cold_l"]))
         match = frontier.match(cold)
         net, spent = float(np.mean(ev["net_heat_wh"])), float(np.mean(ev[measure]))
-        knows = as_controller(named[name]).knows(params)
+        knows = knowledge_name(as_controller(named[name]).knows(observation))
         rows.append(
             dict(
                 **({"cost_eur_day": round(float(np.mean(ev["cost"])) / DAYS_PER_TASK, 4)} if measure == "cost" else {}),
@@ -177,7 +185,7 @@ def run_weeks(args, ppo, ppo_note: str, built: dict | None = None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     start = time.time()
-    params = daily.weeks_params()
+    params = daily.scenario_params()
     t = stage(2, 5, "PPO on the clock alone (the ablation) and on the oracle (the bound)")
     policies, seeds, notes = trained_policies(args, built, ppo)
     print(f"      done ({time.time() - t:.1f} s)")
@@ -224,7 +232,7 @@ def write_readme(out: Path, rows: list[dict], goal: dict, notes: list[str], wall
     ]
     for r in rows:
         lines.append(
-            f"| {r['days']} | {r['controller']} | {KNOWLEDGE.get(r['knows'], r['knows'])} | "
+            f"| {r['days']} | {r['controller']} | {knowledge_text(r['knows'])} | "
             f"{r['net_heat_kwh_day']:.3f} | {r['cold_l_day']:.2f} | {r['matched_setpoint_c']} | "
             f"{r['saving_vs_matched_pct']:.1f}% | {r['saving_vs_thermostat_pct']}% | {r['regret_pct']:.1f}% |"
         )
