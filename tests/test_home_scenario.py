@@ -221,7 +221,7 @@ def test_the_stored_shaping_asks_the_heat_the_tank_must_hold_now():
     """Phi = -30 L * w_comfort * max(0, shortfall): "draws" credits the heating before each
     draw (a tank at the comfort minimum lacks nothing until a draw is near); "stored" does
     not, so it asks for the whole heat the draws ahead take, now."""
-    from train.trainer import SHORTFALL_LITRES, draw_potential
+    from train.shaping import SHORTFALL_LITRES, draw_potential
 
     params = scenarios.make("home").params()
     draws = np.zeros((1, 2 * 720), np.float32)

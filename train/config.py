@@ -24,8 +24,7 @@ from jaxheat import scenarios
 from jaxheat.episode.information import information, information_names
 from jaxheat.policy.features import feature_set, feature_set_names, features_for_information
 from jaxheat.policy.networks import OBS_CENTER, OBS_SCALE
-
-SHAPINGS = ("none", "heat", "draws", "stored")
+from train.shaping import shaping, shaping_names
 
 
 @dataclass(frozen=True)
@@ -111,7 +110,7 @@ SPECS: dict[str, Spec] = {
         "Phi(s) with Phi = -30 L * w_comfort * the just-in-time shortfall, degC the tank lacks for the "
         "draws ahead), or stored (the same with the shortfall of the heat stored now, no heating "
         "counted before the draws); auto: the scenario's",
-        choices=("auto",) + SHAPINGS,
+        choices=("auto",) + shaping_names(),
     ),
     "tanks": Spec(
         str,
@@ -311,16 +310,7 @@ class PPOConfig:
         except ValueError as err:
             raise ValueError(f"PPOConfig.{err}") from None
         continuing = scenario.episode.continuing
-        if self.shaping == "heat" and continuing:
-            raise ValueError(
-                f"PPOConfig.shaping 'heat' is for deadline tasks; scenario {scenario.name!r} is a "
-                f"continuing day: use draws or none"
-            )
-        if self.shaping in ("draws", "stored") and not (continuing and scenario.observation.draw_forecast_bins):
-            raise ValueError(
-                f"PPOConfig.shaping {self.shaping!r} needs a continuing day with a draw forecast; scenario "
-                f"{scenario.name!r} has none: use heat or none"
-            )
+        shaping(self.shaping).check(scenario.episode, scenario.observation, scenario.name)
         if continuing and self.gamma >= 1.0:
             raise ValueError(
                 f"PPOConfig.gamma must be < 1 for scenario {scenario.name!r}: its days are truncated, "

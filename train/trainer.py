@@ -27,7 +27,6 @@ from jaxheat import scenarios
 from jaxheat.core.params import HeaterParams, load_params
 from jaxheat.core.tasks import TankDistribution, TaskDistribution
 from jaxheat.episode.env import check_specs, init_state, observe
-from jaxheat.episode.information import draw_forecast
 from jaxheat.episode.loop import Step, rollout
 from jaxheat.episode.specs import EpisodeSpec, ObservationSpec
 from jaxheat.episode.wrappers import (
@@ -39,11 +38,11 @@ from jaxheat.episode.wrappers import (
     tally,
     tally_step,
 )
-from jaxheat.plants.physics import heat_needed_c
-from jaxheat.policy.features import draw_shortfall, feature_set
+from jaxheat.policy.features import feature_set
 from jaxheat.policy.networks import ActorCritic, init_network, make_network, network_observation
 from train.config import PPOConfig
 from train.losses import gae, ppo_loss
+from train.shaping import shaping
 
 
 @struct.dataclass
@@ -76,40 +75,6 @@ METRIC_NAMES = (
     "entropy",
     "learning_rate",
 )
-
-
-def heat_potential(params: HeaterParams, state) -> jax.Array:
-    """Phi(s) = -beta * |y|: the terminal penalty if nothing more were heated (y, the heat still
-    needed at the deadline, is unchanged by an off-step). Shaping with it adds
-    ``-beta (|y'| - |y|)`` to each step: what the step did to the final error, at once."""
-    steps_left = (state.deadline_steps - state.time_step).astype(jnp.float32)
-    y = heat_needed_c(state.temp_c, state.target_c, params.ambient_c, steps_left, params.loss_factor)
-    return -params.beta_per_c * jnp.abs(y)
-
-
-SHORTFALL_LITRES = 30.0  # the draw potential weighs each degC of shortfall as this many litres served that much cold
-
-
-def draw_potential(params: HeaterParams, state, observation: ObservationSpec, recovery: bool = True) -> jax.Array:
-    """Phi(s) = -30 L * w_comfort * max(0, shortfall): the comfort penalty of a typical draw
-    served the just-in-time shortfall (:func:`jaxheat.policy.features.draw_shortfall`) too cold.
-    Heating while the tank lacks heat for the draws ahead then pays at once; shaping with
-    ``gamma*Phi(s') - Phi(s)`` keeps the optimal policy. Without ``recovery`` (shaping
-    "stored") the shortfall counts no heating before the draws: the heat the tank must hold
-    now, so keeping it hot for draws a policy cannot foresee pays before they come (with
-    recovery a tank at the comfort minimum looks short of nothing until the draw is near)."""
-    rise = params.heat_rise_c if recovery else 0.0 * params.heat_rise_c
-    short = draw_shortfall(
-        state.temp_c,
-        state.target_c,
-        draw_forecast(observation, state),
-        params.mass_kg,
-        params.mains_c,
-        rise,
-        observation.draw_bin_steps,
-        jnp,
-    )
-    return -SHORTFALL_LITRES * params.w_comfort * jnp.maximum(short, 0.0)
 
 
 class TrainerFns(NamedTuple):
@@ -222,6 +187,7 @@ def make_trainer(
         return (state, params) if tanks is None else (state.env_state, state.params)
 
     continuing = episode.continuing
+    shaper = shaping(config.shaping)  # the reward shaping part (train.shaping)
     # "tariff" inputs read a 360-step forecast: computed once per env step and kept in the
     # batch (12 numbers, not the 724-wide observation), instead of again in every epoch.
     precompute = feature_set(config.features).precompute
@@ -268,24 +234,17 @@ def make_trainer(
                 jnp.sum(jnp.where(done, ended.heat_wh, 0.0)),
                 jnp.sum(done),
             )
-            reward = s.reward
-            if config.shaping == "heat":  # Phi(terminal) = 0: the shaped return is the return + beta*|y0|
-                before, before_params = split_env(s.state.env_state)
-                after, _ = split_env(s.next_state.env_state)
-                reward = (
-                    reward
-                    + jnp.where(done, 0.0, heat_potential(before_params, after.env_state))
-                    - heat_potential(before_params, before.env_state)
-                )
-            if config.shaping in ("draws", "stored"):  # Phi of the state the step reached (before any reset)
-                before, before_params = split_env(s.state.env_state)
-                reached, _ = split_env(s.info["final_state"])
-                recovery = config.shaping == "draws"
-                reward = (
-                    reward
-                    + config.gamma * draw_potential(before_params, reached.env_state, observation, recovery)
-                    - draw_potential(before_params, before.env_state, observation, recovery)
-                )
+            before, before_params = split_env(s.state.env_state)
+            reward = shaper.shape(
+                s.reward,
+                gamma=config.gamma,
+                params=before_params,
+                state=before.env_state,
+                next_state=split_env(s.next_state.env_state)[0].env_state,
+                reached=split_env(s.info["final_state"])[0].env_state,
+                done=done,
+                observation=observation,
+            )
             reward = reward * config.reward_scale
             if continuing:  # a day cut at its horizon goes on: bootstrap from its last state's value
                 last_value = heads(runner.network, network_obs(s.info["final_state"]))[1]

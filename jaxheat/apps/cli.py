@@ -17,7 +17,7 @@ from jaxheat.apps import registry
 from jaxheat.apps.fleet_cli import add_fleet_parser
 from jaxheat.apps.registry import count
 from jaxheat.apps.reproduce import add_reproduce_parser
-from jaxheat.controllers.base import as_controller, knowledge_name, knowledge_text
+from jaxheat.controllers.base import ActionSequence, as_controller, knowledge_name, knowledge_text
 from jaxheat.core.io import (
     atomic_write_text,
     check_output_path,
@@ -186,14 +186,14 @@ def cmd_simulate(args) -> int:
         raise SystemExit(f"error: --out must end in .csv or .json, got {args.out}")
     if args.out:
         check_output_path(args.out)
-    if args.controller == "actions" and args.actions and len(args.actions) != args.deadline:
+    controller = build_controller(args)
+    if isinstance(controller, ActionSequence) and len(args.actions) != args.deadline:
         extra = len(args.actions) - args.deadline
         what = f"the last {extra} are ignored" if extra > 0 else f"the heater is off for the last {-extra} steps"
         print(
             f"warning: --actions has {len(args.actions)} actions but --deadline is {args.deadline}; {what}",
             file=sys.stderr,
         )
-    controller = build_controller(args)
     ev = _evaluate_noting_domain(controller, params, task, jax.random.key(args.seed), args, trajectory=True)
     m = ev.metrics
     rows = trajectory_rows(ev, int(args.deadline))
@@ -249,7 +249,7 @@ def cmd_evaluate(args) -> int:
         except ValueError as err:
             raise SystemExit(f"error: --information {args.information}: {err}") from None
     controller = build_controller(args, tank=None if tank_set.per_episode else params)
-    trained_on = getattr(controller, "features", None)  # a PPO policy reads what it was trained on
+    trained_on = as_controller(controller).trained_features()  # a policy reads what it was trained on
     if trained_on is not None:
         try:
             scenario.check_features(trained_on)

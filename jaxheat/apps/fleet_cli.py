@@ -24,7 +24,7 @@ import numpy as np
 from jaxheat.core.io import atomic_write, atomic_write_text, check_output_path
 from jaxheat.fleet.bound import cold_litres_bound
 from jaxheat.fleet.homes import UNIT_W, make_fleet
-from jaxheat.fleet.registry import CONTROLLERS, build_controller
+from jaxheat.fleet.registry import BASELINE, build_controller, fleet_controller_help, fleet_controller_names
 from jaxheat.fleet.run import BANDS, compare_runs, run_fleet
 from jaxheat.fleet.signals import fleet_signals, parse_event
 
@@ -99,7 +99,7 @@ def add_fleet_parser(sub, formatter) -> None:
         "--controllers",
         default="event,coordinated",
         help="comma list run after the thermostat baseline, of: "
-        + "; ".join(f"{name}: {text}" for name, text in CONTROLLERS.items()),
+        + "; ".join(f"{name}: {fleet_controller_help(name)}" for name in fleet_controller_names()),
     )
     p.add_argument("--out", default="fleet", help="folder for fleet.csv, fleet.png and summary.json")
     p.add_argument("--no-progress", action="store_true", help="no progress bars (shown on a terminal otherwise)")
@@ -192,9 +192,9 @@ def fleet_report(report: FleetReport, out: Path, progress: bool | None = None) -
     import jax
 
     lead = jax.process_index() == 0  # the one process that prints and writes
-    unknown = [n for n in report.controllers if n not in CONTROLLERS]
+    unknown = [n for n in report.controllers if n not in fleet_controller_names()]
     if unknown:
-        raise ValueError(f"--controllers: unknown {unknown}; choose from {', '.join(CONTROLLERS)}")
+        raise ValueError(f"--controllers: unknown {unknown}; choose from {', '.join(fleet_controller_names())}")
     events = [parse_event(text) for text in report.events]
     if lead and out.exists() and not out.is_dir():
         raise NotADirectoryError(errno.ENOTDIR, "is a file, not a folder (--out names a folder)", str(out))
@@ -208,7 +208,7 @@ def fleet_report(report: FleetReport, out: Path, progress: bool | None = None) -
     mean_element_kw = float(np.mean(fleet.params.power_on_w)) / 1e3
     started = time.time()
     calm = fleet_signals(fleet, days)
-    baseline = run_fleet(fleet, build_controller("thermostat", fleet, calm, days)[0], calm, days, progress=progress)
+    baseline = run_fleet(fleet, build_controller(BASELINE, fleet, calm, days)[0], calm, days, progress=progress)
     say = print if lead else (lambda *a, **k: None)
     say(
         f"baseline: {report.homes:,} homes' own thermostats for {days} day(s) in {time.time() - started:.1f} s"
@@ -216,8 +216,8 @@ def fleet_report(report: FleetReport, out: Path, progress: bool | None = None) -
     )
     limit = limit_schedule(baseline, report.limit_share, report.limit_hours)
     signals = fleet_signals(fleet, days, limit_w=limit, events=events)
-    runs = {"thermostat": baseline}
-    rows = [dict(controller="thermostat", **compare_runs(baseline, baseline, (), mean_element_kw))]
+    runs = {BASELINE: baseline}
+    rows = [dict(controller=BASELINE, **compare_runs(baseline, baseline, (), mean_element_kw))]
     for name in report.controllers:
         started = time.time()
         controller, run_signals = build_controller(name, fleet, signals, days, progress)
@@ -319,9 +319,9 @@ def write_figure(path: Path, runs, limit, last: str) -> None:
     first = next(iter(runs.values()))
     hours = np.arange(first.load_w.size) * first.dt_s / 3600.0
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(11, 7), sharex=True, gridspec_kw=dict(height_ratios=(3, 2)))
-    top.plot(hours, runs["thermostat"].load_w / 1e6, color="0.55", lw=1.0, label="baseline: own thermostats")
+    top.plot(hours, runs[BASELINE].load_w / 1e6, color="0.55", lw=1.0, label="baseline: own thermostats")
     for name, run in runs.items():
-        if name != "thermostat":
+        if name != BASELINE:
             top.plot(hours, run.load_w / 1e6, lw=1.2, label=name)
     top.step(hours, limit / 1e6, where="post", color="crimson", lw=1.0, ls="--", label="feeder limit")
     top.set_ylabel("fleet load, MW")

@@ -42,6 +42,8 @@ hook                      meaning                                               
                           sensor), ORACLE (the task's own draws ahead: all an
                           undeclared controller could read), HISTORY or FORECAST
                           (:mod:`jaxheat.episode.information`)
+``trained_features``      the feature set a trained policy reads (a scenario        None
+                          checks it can show it), None for any other controller
 ``blockable``             its episodes may run in blocks (:mod:`jaxheat.episode.loop`):      True
                           each episode's actions do not depend on the others'
                           (False: host code, which sees whole steps; the mctx
@@ -89,7 +91,7 @@ class Requirement(NamedTuple):
 
 REQUIREMENTS = {
     "closed_form": Requirement(
-        lambda params, observation: "closed_form" in plant_for(params).capabilities,
+        lambda params, observation: "closed_form" in plant_for(params).capabilities_of(params),
         "a plant model with the one-node closed form of jaxheat.plants.physics (the lumped tank, "
         "HeaterParams); this plant is ",
         of_params=True,
@@ -159,6 +161,9 @@ class ControllerBase:
 
     def knows(self, observation: ObservationSpec) -> Information | None:
         return ORACLE
+
+    def trained_features(self) -> str | None:
+        return None
 
 
 @struct.dataclass
@@ -513,6 +518,9 @@ class Delegating(ControllerBase):
 
     def knows(self, observation):
         return self.controller.knows(self.acting_observation(observation))
+
+    def trained_features(self):
+        return self.controller.trained_features()
 
     def prepare(self, params, num_steps, *, episode=DEADLINE, observation=PAPER_OBSERVATION):
         prepared = self.controller.prepare(

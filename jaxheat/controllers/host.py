@@ -108,6 +108,9 @@ class HostPolicy(ControllerBase):
         """The feature set of an exported policy behind ``fn`` (None for any other callable)."""
         return None if self.source is None else self.source.features
 
+    def trained_features(self) -> str | None:
+        return self.features
+
     def outside_domain(self, params) -> str | None:
         return None if self.source is None else self.source.outside_domain(params)
 

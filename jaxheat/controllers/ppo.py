@@ -85,6 +85,9 @@ class PPOPolicy(Stateless):
     def knows(self, observation) -> Information | None:
         return feature_set(self.features).knows()
 
+    def trained_features(self) -> str:
+        return self.features
+
     @classmethod
     def from_config(
         cls,

@@ -318,7 +318,7 @@ def validate_conditions(params: HeaterParams, task: Task) -> None:
     if is_traced((params, task)):
         return
     for name in task_conditions(task):
-        if not hasattr(params, name):
+        if name not in type(params).__dataclass_fields__:
             raise ValueError(
                 f"Task.{name} is a condition of {name} in the params, which "
                 f"{type(params).__name__} does not have (it is a heat pump's: HeatPumpParams)"

@@ -261,7 +261,7 @@ class ReferenceHeaterEnv(gym.Env):
             raise RuntimeError("call reset() before step()")
         if self.t >= self.deadline:
             raise RuntimeError("episode is over: call reset()")
-        actions = getattr(self.plant, "num_actions", 2)
+        actions = 2 if self.plant is None else self.plant.num_actions
         if np.ndim(action) != 0 or action not in range(actions):
             raise ValueError(f"action must be one int, 0 to {actions - 1}, got {action!r}")
         p = self._p_now()
@@ -337,6 +337,8 @@ class ReferenceStratifiedTank:
     flow (volume bookkeeping over the node boundaries) with mains water entering below; then
     inverted blocks mix (pool adjacent violators, from the top).
     """
+
+    num_actions = 2  # off, heat (ReferenceHeatPump: 3 with its device modes)
 
     def __init__(
         self,

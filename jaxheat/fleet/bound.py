@@ -6,7 +6,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxheat.core.params import HeaterParams
 from jaxheat.fleet.homes import Fleet, draws_at
 
 
@@ -27,7 +26,7 @@ def cold_litres_bound(fleet: Fleet, days: int) -> np.ndarray:
     """
     from jaxheat.plants.base import plant_for
 
-    if type(fleet.params) is not HeaterParams:
+    if "closed_form" not in plant_for(fleet.params).capabilities_of(fleet.params):  # the one-node facts
         raise ValueError(
             f"cold_litres_bound holds for the one-node tank (HeaterParams), not {type(fleet.params).__name__}"
         )

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any, ClassVar
 
 import jax
 import jax.numpy as jnp
@@ -12,8 +12,26 @@ from flax import struct
 from jaxheat.fleet.homes import Fleet
 from jaxheat.fleet.signals import NO_LIMIT_UNITS, Now
 
-if TYPE_CHECKING:
-    from jaxheat.fleet.run import FleetState
+
+class FleetController:
+    """Base of the fleet's controllers: ``act(params, state, now) -> actions`` (int32, per home)
+    for the whole fleet at a step (:class:`jaxheat.fleet.signals.Now`: the limit, the events,
+    the price). What the run needs to know of one it reads here, never by sniffing:
+
+    * ``coupled``: its actions read the whole fleet at every step (a coordinator), so its homes
+      cannot run in blocks and processes must share its sums; False: each home decides alone;
+    * :meth:`across`: the controller whose fleet-wide sums run over the named axis of the
+      processes (:func:`jaxheat.fleet.run.run_fleet` on several); a controller that sums
+      nothing over homes is itself.
+    """
+
+    coupled: ClassVar[bool] = False
+
+    def act(self, params, state, now: Now):
+        raise NotImplementedError
+
+    def across(self, axis_name: str) -> "FleetController":
+        return self
 
 
 def _thermostat(temp, setpoint, deadband, last):
@@ -22,24 +40,23 @@ def _thermostat(temp, setpoint, deadband, last):
 
 
 @struct.dataclass
-class Thermostats:
+class Thermostats(FleetController):
     """Every home's own thermostat, deaf to the fleet's signals: the baseline."""
 
     setpoint_c: float = struct.field(pytree_node=False, default=60.0)
     deadband_c: float = struct.field(pytree_node=False, default=5.0)
-    coupled = False
 
     def setpoints(self, params, now: Now):
         """(setpoint, deadband) per home at this step: its own, whatever the signals."""
         return jnp.full(jnp.shape(now.event), self.setpoint_c), jnp.full(jnp.shape(now.event), self.deadband_c)
 
-    def act(self, params, state: FleetState, now: Now):
+    def act(self, params, state, now: Now):
         env = state.env_state
         return _thermostat(env.temp_c, self.setpoint_c, self.deadband_c, env.last_action)
 
 
 @struct.dataclass
-class EventResponse:
+class EventResponse(FleetController):
     """Each home's CTA-2045-style response to its group's event (see the module docstring):
     shed locks the element out down to the comfort floor, load up closes the deadband,
     advanced load up raises the setpoint by ``advanced_rise_c``."""
@@ -49,7 +66,6 @@ class EventResponse:
     shed_floor_band_c: float = struct.field(pytree_node=False, default=2.0)
     load_up_deadband_c: float = struct.field(pytree_node=False, default=1.0)
     advanced_rise_c: float = struct.field(pytree_node=False, default=10.0)
-    coupled = False
 
     def setpoints(self, params, now: Now):
         """(setpoint, deadband) per home at this step."""
@@ -62,7 +78,7 @@ class EventResponse:
         )
         return setpoint, deadband
 
-    def act(self, params, state: FleetState, now: Now):
+    def act(self, params, state, now: Now):
         env = state.env_state
         setpoint, deadband = self.setpoints(params, now)
         return _thermostat(env.temp_c, setpoint, deadband, env.last_action)
@@ -107,19 +123,22 @@ def project_onto_limit(requests, units, priority_bin, limit_units, axis_name: st
 
 
 @struct.dataclass
-class Coordinated:
+class Coordinated(FleetController):
     """The homes' own requests (``inner``) held under the feeder limit at every step, the
     emptiest tanks first (:func:`project_onto_limit` by :func:`state_of_charge` against
     the home's setpoint of the step)."""
 
     inner: Any = struct.field(pytree_node=False, default_factory=EventResponse)
     axis_name: str | None = struct.field(pytree_node=False, default=None)
-    coupled = True
+    coupled: ClassVar[bool] = True
 
-    def act(self, params, state: FleetState, now: Now):
+    def across(self, axis_name):
+        return self.replace(axis_name=axis_name)
+
+    def act(self, params, state, now: Now):
         return self.granted(params, state, now, now.limit_units)[0]
 
-    def granted(self, params, state: FleetState, now: Now, cap_units):
+    def granted(self, params, state, now: Now, cap_units):
         """``(actions, priority bins, units)``: the requests granted under ``cap_units``."""
         setpoint = self.inner.setpoints(params, now)[0]
         priority = priority_bins(params, state.env_state.temp_c, setpoint)
@@ -129,7 +148,7 @@ class Coordinated:
 
 
 @struct.dataclass
-class PriceAware:
+class PriceAware(FleetController):
     """Cheapest-steps for continuing days: each home heats in the cheapest steps of the next
     ``horizon_steps`` that cover what it expects to need there, from its own mean day.
 
@@ -147,7 +166,6 @@ class PriceAware:
     floor_c: float = struct.field(pytree_node=False, default=50.0)
     ceiling_c: float = struct.field(pytree_node=False, default=70.0)
     horizon_steps: int = struct.field(pytree_node=False, default=180)
-    coupled = False
 
     @classmethod
     def for_fleet(cls, fleet: "Fleet", **options) -> "PriceAware":
@@ -157,7 +175,7 @@ class PriceAware:
     def setpoints(self, params, now: Now):
         return jnp.full(jnp.shape(now.event), self.floor_c), None
 
-    def act(self, params, state: FleetState, now: Now):
+    def act(self, params, state, now: Now):
         env, homes = state.env_state, state.homes
         per_day, h = self.mean_day_l.shape[0], self.horizon_steps
         cumulative = jnp.concatenate([jnp.zeros(1), jnp.cumsum(jnp.tile(self.mean_day_l, 1 + -(-h // per_day) + 1))])
@@ -187,7 +205,7 @@ ShadowPrice = Coordinated
 
 
 @struct.dataclass
-class Tracking:
+class Tracking(FleetController):
     """Follow a target load shape (``signals.target_units``) under the limit: the homes' own
     requests (``inner``) are granted up to ``min(limit, target)``, emptiest first; where they
     fall short of the target, homes that did not ask and sit below ``ceiling_c`` are switched
@@ -197,9 +215,12 @@ class Tracking:
     inner: Any = struct.field(pytree_node=False, default_factory=EventResponse)
     ceiling_c: float = struct.field(pytree_node=False, default=70.0)
     axis_name: str | None = struct.field(pytree_node=False, default=None)
-    coupled = True
+    coupled: ClassVar[bool] = True
 
-    def act(self, params, state: FleetState, now: Now):
+    def across(self, axis_name):
+        return self.replace(axis_name=axis_name)
+
+    def act(self, params, state, now: Now):
         cap = jnp.minimum(now.limit_units, now.target_units)
         granted, priority, units = Coordinated(self.inner, self.axis_name).granted(params, state, now, cap)
         load = jnp.sum(jnp.where(granted != 0, units, 0))

@@ -120,20 +120,18 @@ def _check(name: str, ok: bool, allowed: str, got) -> None:
 
 def _check_plant(base) -> None:
     """The fleet sums each home's element power where it is on: a plant whose metered power is
-    the element's, and that heats only when told to (the lumped tank; a stratified tank with
-    its one element)."""
-    from jaxheat.plants.stratified import StratifiedParams
+    its one element's, and that heats only when told to (the ``one_element`` capability: the
+    lumped tank, a stratified tank with its one element)."""
+    from jaxheat.plants.base import plant_for
 
-    if base is None or type(base) is HeaterParams:
-        return
-    if type(base) is StratifiedParams and base.upper_element_height is None:
+    if base is None or "one_element" in plant_for(base).capabilities_of(base):
         return
     raise ValueError(
-        f"make_fleet: base must be a HeaterParams (the lumped tank) or a StratifiedParams with one "
-        f"element (upper_element_height None), got {type(base).__name__}"
-        + ("" if type(base) is not StratifiedParams else " with an upper element")
-        + ": its own thermostat heats whatever the fleet's controller says, so a feeder limit could not "
-        "hold (heat pumps and two-element tanks in fleets are not built yet)"
+        f"make_fleet: base must be a HeaterParams (the lumped tank) or a StratifiedParams with one element "
+        f"(upper_element_height None): a plant with one switched element, got {type(base).__name__}: its own "
+        f"thermostat heats "
+        f"whatever the fleet's controller says, so a feeder limit could not hold (heat pumps and two-element "
+        f"tanks in fleets are not built yet)"
     )
 
 

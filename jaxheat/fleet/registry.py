@@ -2,9 +2,19 @@
 
 from __future__ import annotations
 
+import dataclasses
+from typing import Callable
+
 import numpy as np
 
-from jaxheat.fleet.controllers import Coordinated, EventResponse, PriceAware, ShadowPrice, Thermostats
+from jaxheat.fleet.controllers import (
+    Coordinated,
+    EventResponse,
+    FleetController,
+    PriceAware,
+    ShadowPrice,
+    Thermostats,
+)
 from jaxheat.fleet.homes import Fleet
 from jaxheat.fleet.run import run_fleet
 from jaxheat.fleet.signals import NO_LIMIT_UNITS, FleetSignals
@@ -47,29 +57,73 @@ def shadow_prices(
     return signals.replace(price=(base_price + best[1]).astype(np.float32)), over
 
 
-CONTROLLERS = {
-    "thermostat": "every home's own 60 degC thermostat (the baseline)",
-    "event": "CTA-2045-style event response per home (EventResponse)",
-    "coordinated": "event response held under the limit, emptiest tanks first (Coordinated)",
-    "price-aware": "cheapest-steps for continuing days on the broadcast price, from the mean day (PriceAware)",
-    "shadow-price": "price-aware homes on a shadow price from dual ascent on the limit, held under it "
-    "(shadow_prices, ShadowPrice)",
-}
+@dataclasses.dataclass(frozen=True)
+class Registration:
+    """A fleet controller by name: ``build(fleet, signals, days, progress) -> (controller, signals)``
+    (a controller that sets prices returns the signals it runs on) and a line of help."""
+
+    build: Callable[..., tuple[FleetController, FleetSignals]]
+    help: str
+
+
+_CONTROLLERS: dict[str, Registration] = {}
+
+
+def register_fleet_controller(name: str, build: Callable, help: str, *, replace: bool = False) -> None:
+    """Register ``build(fleet, signals, days, progress) -> (controller, signals)`` as ``name``
+    (``jaxheat fleet --controllers``)."""
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"a fleet controller's name is a non-empty string, got {name!r}")
+    if name in _CONTROLLERS and not replace:
+        raise ValueError(f"fleet controller {name!r} is registered already (pass replace=True to replace it)")
+    _CONTROLLERS[name] = Registration(build, help)
+
+
+def fleet_controller_names() -> tuple[str, ...]:
+    return tuple(_CONTROLLERS)
+
+
+def fleet_controller_help(name: str) -> str:
+    return _CONTROLLERS[name].help
 
 
 def build_controller(name: str, fleet: Fleet, signals: FleetSignals, days: int, progress: bool | None = False):
-    """``(controller, signals)`` for a name of :data:`CONTROLLERS` (the shadow price's
-    signals carry the prices its dual ascent found)."""
-    if name == "thermostat":
-        return Thermostats(), signals
-    if name == "event":
-        return EventResponse(), signals
-    if name == "coordinated":
-        return Coordinated(), signals
-    if name == "price-aware":
-        return PriceAware.for_fleet(fleet), signals
-    if name == "shadow-price":
-        homes = PriceAware.for_fleet(fleet)
-        priced, _ = shadow_prices(fleet, homes, signals, days, progress=progress)
-        return ShadowPrice(homes), priced
-    raise ValueError(f"unknown fleet controller {name!r}; choose from {', '.join(CONTROLLERS)}")
+    """``(controller, signals)`` of a registered fleet controller (the shadow price's signals
+    carry the prices its dual ascent found); ``ValueError`` lists the names."""
+    if name not in _CONTROLLERS:
+        raise ValueError(f"unknown fleet controller {name!r}; choose from {', '.join(_CONTROLLERS)}")
+    return _CONTROLLERS[name].build(fleet, signals, days, progress)
+
+
+def _shadow_price(fleet, signals, days, progress):
+    homes = PriceAware.for_fleet(fleet)
+    priced, _ = shadow_prices(fleet, homes, signals, days, progress=progress)
+    return ShadowPrice(homes), priced
+
+
+BASELINE = "thermostat"  # what every report measures against
+register_fleet_controller(
+    BASELINE,
+    lambda fleet, signals, days, progress: (Thermostats(), signals),
+    "every home's own 60 degC thermostat (the baseline)",
+)
+register_fleet_controller(
+    "event",
+    lambda fleet, signals, days, progress: (EventResponse(), signals),
+    "CTA-2045-style event response per home (EventResponse)",
+)
+register_fleet_controller(
+    "coordinated",
+    lambda fleet, signals, days, progress: (Coordinated(), signals),
+    "event response held under the limit, emptiest tanks first (Coordinated)",
+)
+register_fleet_controller(
+    "price-aware",
+    lambda fleet, signals, days, progress: (PriceAware.for_fleet(fleet), signals),
+    "cheapest-steps for continuing days on the broadcast price, from the mean day (PriceAware)",
+)
+register_fleet_controller(
+    "shadow-price",
+    _shadow_price,
+    "price-aware homes on a shadow price from dual ascent on the limit, held under it (shadow_prices, ShadowPrice)",
+)

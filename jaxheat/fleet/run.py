@@ -17,6 +17,7 @@ from jaxheat.episode.env import init_state
 from jaxheat.episode.loop import VECTOR_EPISODES, block_size_for, map_blocks, rollout, split_per_episode
 from jaxheat.episode.specs import CONTINUING
 from jaxheat.episode.wrappers import TallyState, tally, tally_step
+from jaxheat.fleet.controllers import FleetController
 from jaxheat.fleet.homes import DAY_S, UNIT_W, Fleet, Homes, draws_at
 from jaxheat.fleet.signals import NO_LIMIT_UNITS, Event, FleetSignals, signals_now
 
@@ -217,7 +218,12 @@ def run_fleet(
     if jax.process_count() > 1:
         return _run_fleet_processes(fleet, controller, signals, days, progress)
     n = fleet.num_homes
-    coupled = bool(getattr(controller, "coupled", True))
+    if not isinstance(controller, FleetController):
+        raise TypeError(
+            f"a fleet controller is a jaxheat.fleet.controllers.FleetController (act(params, state, now) for "
+            f"every home), got {type(controller).__name__}"
+        )
+    coupled = controller.coupled
     block = None if coupled or block_size is None else (block_size_for(n) if block_size == "auto" else int(block_size))
     state = init_fleet_state(fleet, days * per_day)
     params = fleet.params
@@ -338,8 +344,7 @@ def _run_fleet_processes(fleet: Fleet, controller, signals: FleetSignals, days: 
     to_global = lambda x: jax.make_array_from_process_local_data(sharding, np.asarray(x))  # noqa: E731
     home_leaves, rebuild = split_per_episode(params)
     home_leaves, state = [to_global(x) for x in home_leaves], jax.tree.map(to_global, state)
-    if hasattr(controller, "axis_name"):
-        controller = controller.replace(axis_name="homes")
+    controller = controller.across("homes")
     day = _day_runner(fleet.seed, per_day, None, axis_name="homes")
     homes = PartitionSpec("homes")
     run = jax.jit(

@@ -5,8 +5,8 @@ truncation, the reward's weights, the signals, totals) is :mod:`jaxheat.episode.
 wraps any model. A model is an object with
 
 * ``num_actions``: its action space, ``0 .. num_actions - 1`` (0 is off);
-* ``capabilities``: what controllers may rely on (``"closed_form"``: the one-node
-  facts of :mod:`jaxheat.plants.physics` hold, so the optimum and the heuristics solve it);
+* ``capabilities`` (and ``capabilities_of(params)``, where a field takes one away): what
+  controllers and fleets may rely on (:data:`CAPABILITIES`);
 * ``init(params, t0_c) -> state``: its state, a pytree batched like ``t0_c``; the
   state's ``temp_c`` is the one temperature it shows a sensor, the thermostat and the
   observation read and the deadline penalty scores;
@@ -41,6 +41,13 @@ from flax import struct
 from jaxheat.core import reward as reward_terms
 from jaxheat.core.params import HeaterParams
 
+# What a plant may offer, by name (a plant model lists the ones it has).
+CAPABILITIES = {
+    "closed_form": "the one-node facts of jaxheat.plants.physics hold: the optimum and the heuristics solve it",
+    "one_element": "it meters one element's power when on and heats only when told: a fleet sums its load and a "
+    "feeder limit holds",
+}
+
 
 @struct.dataclass
 class PlantStep:
@@ -58,6 +65,12 @@ class PlantModel:
 
     num_actions: ClassVar[int] = 2
     capabilities: ClassVar[frozenset[str]] = frozenset()
+
+    def capabilities_of(self, params) -> frozenset[str]:
+        """What controllers and fleets may rely on for these params (:data:`CAPABILITIES`): the
+        class's ``capabilities``, or fewer where a params field takes one away."""
+        return self.capabilities
+
     # False: a step costs step_cost(state) times its duty (the action only sets how much of
     # it runs); True: the action picks what runs, and heating_cost prices the step itself
     cost_by_step: ClassVar[bool] = False
@@ -135,7 +148,7 @@ class LumpedTank(PlantModel):
     :func:`mix_draw`, served at the temperature before the step.
     An on-step delivers ``eta*P*dt`` and meters ``P*dt``."""
 
-    capabilities = frozenset({"closed_form"})
+    capabilities = frozenset({"closed_form", "one_element"})
 
     def init(self, params, t0_c) -> LumpedState:
         return LumpedState(temp_c=jnp.asarray(t0_c, jnp.float32))

@@ -298,6 +298,13 @@ def advance(params: StratifiedParams, nodes, heat_w, draw_l):
 class StratifiedTank(plant_models.PlantModel):
     """The ``n``-node tank of the module docstring; actions 0 (off) and 1 (heat)."""
 
+    capabilities = frozenset({"one_element"})
+
+    def capabilities_of(self, params):
+        """With an upper element (its own thermostat heats whatever the controller says) it
+        is no longer one switched element."""
+        return self.capabilities if params.upper_element_height is None else frozenset()
+
     def init(self, params: StratifiedParams, t0_c) -> StratifiedState:
         t0 = jnp.asarray(t0_c, jnp.float32)
         nodes = (t0,) * params.nodes

@@ -65,7 +65,7 @@ def policy_spec(policy) -> dict:
     Later versions add fields; readers ignore the ones they do not know.
     """
     features = feature_set(policy.features)
-    trained = getattr(policy, "trained_params", None)
+    trained = policy.trained_params
     return {
         "spec_version": SPEC_VERSION,
         "feature_spec": {
@@ -87,12 +87,8 @@ def policy_spec(policy) -> dict:
         "information": features.information,
         "observation": policy.reads(None).to_dict(),
         "history": history_spec(policy),
-        "domain": getattr(policy, "domain", None)
-        or {
-            "scenario": getattr(policy, "scenario", None),
-            "tanks": getattr(policy, "tanks", None),
-            "params": dict(trained) if trained else None,
-        },
+        "domain": policy.domain
+        or {"scenario": policy.scenario, "tanks": policy.tanks, "params": dict(trained) if trained else None},
     }
 
 
@@ -105,7 +101,7 @@ def history_spec(policy) -> dict | None:
         return None
     from jaxheat.world.forecast import generator_prior
 
-    trained = dict(getattr(policy, "trained_params", None) or ())
+    trained = dict(policy.trained_params or ())
     needed = ("dt_s", "legionella_c", "legionella_hold_s", "t_min_c", "ambient_c")
     if any(name not in trained for name in needed):
         raise ValueError(
@@ -282,6 +278,7 @@ class NumpyPolicy:
             ) from None
 
     spec: dict | None = None  # format 3: the export's spec (policy_spec); None for older files
+    _history: dict | None = None  # what step() keeps (reset_history starts it)
     allow_outside_domain: bool = False
 
     @property
@@ -413,7 +410,7 @@ class NumpyPolicy:
         signals = self._signals_ahead(price_ahead, carbon_ahead)  # checked before the history moves on
         if self.feature_set.episode_tank:
             self._tank(tank)
-        if getattr(self, "_history", None) is None:
+        if self._history is None:
             self.reset_history()
         h, f32 = self._history, np.float32
         for name, value in (("temp_c", temp_c), ("litres_since_last", litres_since_last)):

@@ -267,6 +267,11 @@ class FeatureSet:
     bins_in_costs = False  # its constants keep the draw bins' steps (costs[2]: daily_constants)
 
     @property
+    def known_live(self) -> bool:
+        """Whether a home knows what it reads as the day runs (not the task's own future)."""
+        return self.information != "oracle"
+
+    @property
     def forecast_fields(self) -> frozenset:
         """The ObservationSpec fields whose forecasts the observation it reads shows (price and carbon,
         ``forecast_steps``; draws, ``draw_forecast_bins``)."""

@@ -160,7 +160,7 @@ def register_tank_set(name: str, tank_set, *, summary: str = "", replace: bool =
     """Register a :class:`jaxheat.scenarios.base.TankSet` (or ``"module:attribute"``) as ``name``."""
     if name in _TANK_SETS and not replace:
         raise ValueError(f"tank set {name!r} is registered already (pass replace=True to replace it)")
-    _TANK_SETS[name] = Registration(tank_set, summary or getattr(tank_set, "help", ""))
+    _TANK_SETS[name] = Registration(tank_set, summary or ("" if isinstance(tank_set, str) else tank_set.help))
     _LOADED.pop("tanks:" + name, None)
 
 

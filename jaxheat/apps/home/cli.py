@@ -39,7 +39,7 @@ def build_controller(config: ServiceConfig, live: bool, simulated: bool = False)
                 f"policy {config.policy} picks one of {policy.num_actions} devices (a heat pump's modes); "
                 f"the service switches one relay: use a policy with two actions (off, on)"
             )
-        if live and policy.information == "oracle":
+        if live and not policy.feature_set.known_live:
             raise ValueError(
                 f"policy {config.policy} reads the future of the task itself (information 'oracle': "
                 f"{policy.feature_set.describe(policy.forecast_steps)}); no home knows that live. It runs "
