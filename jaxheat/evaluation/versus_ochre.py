@@ -26,6 +26,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import jax
 import jax.numpy as jnp
@@ -46,7 +47,6 @@ AMBIENT_C, WETBULB_C, MAINS_C = 20.0, 15.0, 7.0
 VOLUME_L, HEIGHT_M, UA_W_PER_K, ELEMENT_W, COP = 189.3, 1.22, 2.17, 4500.0, 3.5
 RESISTANCE_DEADBAND_C, HEAT_PUMP_DEADBAND_C = 5.56, 8.17
 OCHRE_TEMPERED_C = 40.5556  # OCHRE's mixed delivery temperature, 105 F
-MODELS = ("resistance", "heat-pump")
 TARGETS = {"energy_pct": 2.0, "heat_pump_energy_pct": 3.0, "outlet_rmse_c": 1.0, "bath_min_outlet_c": 1.5}
 REFERENCE_FILE = Path(__file__).resolve().parents[2] / "tests" / "data" / "ochre_reference.npz"
 
@@ -114,11 +114,9 @@ def ochre_layout(nodes: int) -> tuple[float, float | None, float]:
     return centre(lower_from_bottom), upper, sensor
 
 
-def our_setup(model: str, nodes: int, tempered_c: float | None):
-    """``(params, controller)``: our plant and thermostat for OCHRE's set-up."""
-    if model not in MODELS:
-        raise ValueError(f"model must be one of {MODELS}, got {model!r}")
-    common = dict(
+def _common(nodes: int, tempered_c: float | None) -> dict:
+    """The tank both set-ups share: OCHRE's volume, height, loss, element and water."""
+    return dict(
         mass_kg=VOLUME_L,
         cp_j_per_kg_k=4183.0,
         h_w_per_m2_k=UA_W_PER_K / 1.5,
@@ -133,24 +131,12 @@ def our_setup(model: str, nodes: int, tempered_c: float | None):
         height_m=HEIGHT_M,
         nodes=nodes,
     )
-    if model == "heat-pump":
-        if nodes != 12:
-            raise ValueError(
-                f"OCHRE's heat pump water heater is defined at 12 nodes here (its condenser weights), got nodes={nodes}"
-            )
-        params = HeatPumpParams(
-            **common,
-            compressor_w=500.0,
-            cop_nominal=COP,
-            wetbulb_c=WETBULB_C,
-            upper_on_below_c=SETPOINT_C - 13.0,
-            upper_off_c=SETPOINT_C,
-            lower_backup_below_c=SETPOINT_C - 15.0,
-        )
-        return validate_params(params), Thermostat(setpoint_c=SETPOINT_C, deadband_c=HEAT_PUMP_DEADBAND_C)
+
+
+def _resistance(nodes: int, tempered_c: float | None):
     lower, upper, sensor = ochre_layout(nodes)
     params = StratifiedParams(
-        **common,
+        **_common(nodes, tempered_c),
         lower_element_height=lower,
         upper_element_height=upper,
         sensor_height=sensor,
@@ -158,6 +144,47 @@ def our_setup(model: str, nodes: int, tempered_c: float | None):
         upper_off_c=SETPOINT_C,
     )
     return validate_params(params), Thermostat(setpoint_c=SETPOINT_C, deadband_c=RESISTANCE_DEADBAND_C)
+
+
+def _heat_pump(nodes: int, tempered_c: float | None):
+    if nodes != 12:
+        raise ValueError(
+            f"OCHRE's heat pump water heater is defined at 12 nodes here (its condenser weights), got nodes={nodes}"
+        )
+    params = HeatPumpParams(
+        **_common(nodes, tempered_c),
+        compressor_w=500.0,
+        cop_nominal=COP,
+        wetbulb_c=WETBULB_C,
+        upper_on_below_c=SETPOINT_C - 13.0,
+        upper_off_c=SETPOINT_C,
+        lower_backup_below_c=SETPOINT_C - 15.0,
+    )
+    return validate_params(params), Thermostat(setpoint_c=SETPOINT_C, deadband_c=HEAT_PUMP_DEADBAND_C)
+
+
+@dataclass(frozen=True)
+class Setup:
+    """One of OCHRE's water heaters as we set it up: ``build(nodes, tempered_c) -> (params,
+    thermostat)``, and the target its daily energy is held to (:data:`TARGETS`)."""
+
+    build: Callable
+    energy_target: str
+
+
+# OCHRE's models, by the name its Equipment table gives them
+SETUPS = {
+    "resistance": Setup(_resistance, "energy_pct"),
+    "heat-pump": Setup(_heat_pump, "heat_pump_energy_pct"),
+}
+MODELS = tuple(SETUPS)
+
+
+def our_setup(model: str, nodes: int, tempered_c: float | None):
+    """``(params, controller)``: our plant and thermostat for OCHRE's set-up."""
+    if model not in SETUPS:
+        raise ValueError(f"model must be one of {MODELS}, got {model!r}")
+    return SETUPS[model].build(nodes, tempered_c)
 
 
 def run_ours(case: Case, model: str, nodes: int) -> dict:
@@ -227,8 +254,8 @@ def agreement(case: Case, ours: dict, theirs: dict) -> dict:
 
 
 def target(figure: str, model: str) -> float:
-    """The target of an agreement figure (:data:`TARGETS`): the heat pump's energy has its own."""
-    return TARGETS["heat_pump_energy_pct" if figure == "energy_pct" and model == "heat-pump" else figure]
+    """The target of an agreement figure (:data:`TARGETS`): each model's energy has its own."""
+    return TARGETS[SETUPS[model].energy_target if figure == "energy_pct" else figure]
 
 
 def rows(figures: dict, model: str) -> list[tuple[str, float, float, bool]]:
