@@ -4,9 +4,11 @@ outage is survived and marked; bad payloads are ignored until the fallback engag
 Home Assistant's discovery payloads use the platforms' documented keys; a restart resumes."""
 
 import json
+import math
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -301,10 +303,43 @@ def test_tls_and_credentials_connect_and_a_wrong_password_is_refused(tmp_path, c
         broker.kill()
 
 
-@pytest.mark.parametrize("payload", [b"hot", b"nan", b"1e9", b"", b'{"temp": ', b'{"temperature": "x"}'])
+@pytest.mark.parametrize(
+    "payload",
+    [
+        b"hot",
+        b"nan",
+        b"",
+        b'{"temp": ',
+        b'{"temperature": "x"}',
+        b'{"temperature": ' + b"1" * 5000 + b"}",  # int() refuses over 4300 digits: over 256 bytes, never parsed
+        b"[" * 100_000,  # json's recursion
+        b"1" * 257,
+        b'{"temperature": [[55]]}',  # nested deeper than 2
+        b"\xff\xfe",
+    ],
+    ids=[
+        "text",
+        "nan",
+        "empty",
+        "bad-json",
+        "no-number",
+        "5000-digits",
+        "100000-brackets",
+        "257-bytes",
+        "deep",
+        "bytes",
+    ],
+)
 def test_malformed_payloads_are_ignored(payload, caplog):
     assert parse_reading(payload) is None
     assert "ignored payload" in caplog.text
+
+
+@pytest.mark.parametrize("payload, value", [(b"1e9", 1e9), (b"101", 101.0), (b"inf", math.inf), (b"-40", -40.0)])
+def test_a_number_that_is_no_water_temperature_reaches_the_guard(payload, value, caplog):
+    """It is invalid for the controller, but the hard maximum reads it (safe_relay's rule 1)."""
+    assert parse_reading(payload) == value
+    assert "no water temperature" in caplog.text
 
 
 def test_persistent_bad_payloads_engage_the_fallback(tmp_path, broker):
@@ -315,7 +350,7 @@ def test_persistent_bad_payloads_engage_the_fallback(tmp_path, broker):
     time.sleep(0.2)
     _lockstep(service, tank, clock, 3)
     reasons = []
-    for payload in (b"hot", b"nan", b"1e9", b"", b"{bad"):
+    for payload in (b"hot", b"nan", b"[[[1]]]", b"", b"{bad"):
         tank.publish(payload)
         time.sleep(0.05)
         reasons.append(service.step().reason)
@@ -343,6 +378,8 @@ WATER_HEATER_KEYS = COMMON_KEYS | {
     "optimistic",
 }
 SENSOR_KEYS = COMMON_KEYS | {"state_topic", "unit_of_measurement", "device_class", "state_class"}
+# https://www.home-assistant.io/integrations/binary_sensor.mqtt/
+BINARY_SENSOR_KEYS = COMMON_KEYS | {"state_topic", "device_class", "payload_on", "payload_off"}
 WATER_HEATER_MODES = {"off", "eco", "electric", "gas", "heat_pump", "high_demand", "performance"}
 DEVICE_KEYS = {"identifiers", "name", "manufacturer", "model", "sw_version"}
 
@@ -352,16 +389,19 @@ def test_discovery_payloads_use_the_documented_keys(tmp_path):
     messages = discovery.discovery_messages(config)
     heaters = {t: p for t, p in messages.items() if t.startswith("homeassistant/water_heater/")}
     sensors = {t: p for t, p in messages.items() if t.startswith("homeassistant/sensor/")}
-    assert len(heaters) == 1 and len(sensors) == 5 and len(messages) == 6
+    binary = {t: p for t, p in messages.items() if t.startswith("homeassistant/binary_sensor/")}
+    assert len(heaters) == 1 and len(sensors) == 5 and len(binary) == 1 and len(messages) == 7
+    ((problem,),) = [list(binary.values())]
+    assert set(problem) <= BINARY_SENSOR_KEYS and problem["device_class"] == "problem"
     ((topic, heater),) = heaters.items()
     assert topic.endswith("/config") and set(heater) <= WATER_HEATER_KEYS
     assert set(heater["modes"]) <= WATER_HEATER_MODES and heater["modes"] == ["eco", "performance", "off"]
     assert heater["temperature_unit"] == "C" and heater["min_temp"] < heater["max_temp"]
-    for payload in [heater, *sensors.values()]:
+    for payload in [heater, *sensors.values(), problem]:
         assert set(payload["device"]) <= DEVICE_KEYS and payload["availability_topic"] == "jaxheat/tank/availability"
     for payload in sensors.values():
         assert set(payload) <= SENSOR_KEYS
-    assert len({p["unique_id"] for p in messages.values()}) == 6
+    assert len({p["unique_id"] for p in messages.values()}) == 7
 
 
 def test_a_restart_resumes_its_state_and_trace(tmp_path, broker):
@@ -465,12 +505,11 @@ def test_open_loop_replay_gives_the_policys_own_decisions(tmp_path, capsys):
 
 
 def test_the_readme_config_and_commands_run_as_printed(tmp_path, broker, capsys, monkeypatch):
-    """'Run it in your home': its home.toml loads, `jaxheat control --config home.toml --steps 1`
-    runs against a local broker, and its replay command replays the trace that wrote."""
+    """docs/home.md: its home.toml loads, `jaxheat control --config home.toml --steps 1` runs
+    against a local broker, and its replay command replays the trace that wrote."""
     import re
 
-    readme = (HERE.parent / "README.md").read_text()
-    section = readme.split("## Run it in your home")[1].split("\n## ")[0]
+    section = (HERE.parent / "docs" / "home.md").read_text()
     toml = re.search(r"```toml\n(.*?)```", section, re.S).group(1)
     (tmp_path / "home.toml").write_text(toml.replace("port = 1883", f"port = {broker.port}"))
     (tmp_path / "tank.json").write_text(json.dumps({"params": {n: float(getattr(HOME, n)) for n in PARAM_FIELDS}}))
@@ -637,7 +676,14 @@ def test_kill_9_and_restart_resumes_its_history_and_totals(tmp_path, broker):
     publisher = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2, client_id="sensor")
     publisher.connect("127.0.0.1", broker.port)
     publisher.loop_start()
-    publisher.publish(config.topics.temperature, "40.5", qos=1, retain=True).wait_for_publish(5)
+    sensing = threading.Event()
+
+    def sensor():  # a sensor that reports every 0.2 s (a retained reading would count as stale)
+        while not sensing.is_set():
+            publisher.publish(config.topics.temperature, "40.5", qos=1)
+            time.sleep(0.2)
+
+    threading.Thread(target=sensor, daemon=True).start()
     proc = subprocess.Popen(
         [
             sys.executable,
@@ -660,6 +706,7 @@ def test_kill_9_and_restart_resumes_its_history_and_totals(tmp_path, broker):
     assert again.state.steps == saved["steps"] and again.state.energy_today_wh == saved["energy_today_wh"]
     rows = (Path(config.state_dir) / "trace.csv").read_text().splitlines()
     assert len(rows) - 1 >= saved["steps"] and all(len(r.split(",")) >= 7 for r in rows)
+    sensing.set()
     publisher.loop_stop()
 
 

@@ -54,6 +54,7 @@ DUCK_TYPED = {
 
 def registered_names() -> set[str]:
     from jaxheat import scenarios
+    from jaxheat.apps.home.controllers import home_controller_names
     from jaxheat.apps.registry import CONTROLLERS
     from jaxheat.episode.information import information_names
     from jaxheat.evaluation.versus_ochre import MODELS
@@ -63,6 +64,7 @@ def registered_names() -> set[str]:
 
     names = set(scenarios.names()) | set(scenarios.tank_set_names()) | set(feature_set_names())
     names |= set(information_names()) | set(shaping_names()) | set(CONTROLLERS) | set(fleet_controller_names())
+    names |= set(home_controller_names())
     names |= set(MODELS) | {"stratified", "heat-pump", "lumped"}  # the plants, as the scenarios and OCHRE name them
     return names
 

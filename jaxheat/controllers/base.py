@@ -64,6 +64,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from jaxheat.controllers.rules import thermostat_on
 from jaxheat.core.params import HeaterParams, validate_params
 from jaxheat.core.reward import params_step_cost
 from jaxheat.core.tasks import batch_axes, task_conditions
@@ -424,7 +425,7 @@ class Thermostat(Stateless):
             due = state.legionella_age_s >= params.legionella_period_s - self.boost_lead_s
             setpoint = jnp.where(due, jnp.maximum(setpoint, params.legionella_c + 1.0), setpoint)
         low = jnp.where(setpoint > chosen, setpoint - 0.5, setpoint - self.deadband_c)
-        on = (state.temp_c < low) | ((state.last_action != 0) & (state.temp_c < setpoint))
+        on = thermostat_on(state.temp_c, low, setpoint, state.last_action != 0)
         return (on & (state.time_step < state.deadline_steps)).astype(jnp.int32)
 
 

@@ -9,6 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
+from jaxheat.controllers.rules import thermostat_on
 from jaxheat.fleet.homes import Fleet
 from jaxheat.fleet.signals import NO_LIMIT_UNITS, Now
 
@@ -35,8 +36,8 @@ class FleetController:
 
 
 def _thermostat(temp, setpoint, deadband, last):
-    """On below ``setpoint - deadband``, off at ``setpoint``, the relay's state between."""
-    return jnp.where(temp < setpoint - deadband, 1, jnp.where(temp < setpoint, last, 0)).astype(jnp.int32)
+    """:func:`jaxheat.controllers.rules.thermostat_on` from ``setpoint - deadband`` to ``setpoint``."""
+    return thermostat_on(temp, setpoint - deadband, setpoint, last != 0).astype(jnp.int32)
 
 
 @struct.dataclass

@@ -152,7 +152,9 @@ def tank_constants(params) -> tuple:
     heat_capacity = get("mass_kg") * get("cp_j_per_kg_k")
     loss_factor = get("h_w_per_m2_k") * get("area_m2") * get("dt_s") / heat_capacity
     heat_rise_c = get("eta") * get("power_on_w") * get("dt_s") / heat_capacity
-    step_cost_c = energy_cost(params) / get("beta_per_c")
+    beta = get("beta_per_c")
+    # beta 0 (no terminal penalty): no on-step is worth its cost; a Python 0.0 would raise
+    step_cost_c = energy_cost(params) / beta if not (isinstance(beta, (int, float)) and beta == 0) else math.inf
     # The identified constants a controller is told (HeaterParams.id_loss_error, id_rise_error; 0: the truth).
     told = lambda name: get(name) if not isinstance(params, dict) or name in params else 0.0  # noqa: E731
     return loss_factor * (1.0 + told("id_loss_error")), heat_rise_c * (1.0 + told("id_rise_error")), step_cost_c

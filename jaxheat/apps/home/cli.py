@@ -22,6 +22,7 @@ import numpy as np
 
 from jaxheat.apps.home.config import ConfigError, ServiceConfig, load_config
 from jaxheat.apps.home.control import Controller, ControlState, read_tank
+from jaxheat.apps.home.controllers import home_controller
 from jaxheat.core.io import atomic_write_text, check_output_path, totals_text
 
 
@@ -30,7 +31,7 @@ def build_controller(config: ServiceConfig, live: bool, simulated: bool = False)
     (``simulated``: a simulated tank's whole observation, in a closed-loop replay)."""
     policy = None
     tank = read_tank(config.tank)
-    if config.controller == "policy":
+    if "policy_file" in home_controller(config.controller).needs:
         from jaxheat.policy.deploy import NumpyPolicy
 
         policy = NumpyPolicy.load(config.policy, allow_outside_domain=config.allow_outside_domain)
@@ -59,6 +60,12 @@ def build_controller(config: ServiceConfig, live: bool, simulated: bool = False)
             raise ValueError(
                 f"policy {config.policy} serves any tank and needs the tank's constants: set [controller] "
                 f"tank to the tank.json of `jaxheat identify`"
+            )
+        elif live:
+            raise ValueError(
+                f"policy {config.policy} was trained for tanks of its domain, and the service checks yours "
+                f"against it and reads its room temperature from [controller] tank: set it to the tank.json "
+                f"of `jaxheat identify` (without it, only --replay and --replay-week run)"
             )
     return Controller(config, policy=policy, tank=tank)
 

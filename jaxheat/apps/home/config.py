@@ -6,13 +6,19 @@ in (40, 95) degC, got 120``). See the README's "Run it in your home" for a full 
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 import tomllib
 from pathlib import Path
 from typing import Any
 
-CONTROLLERS = ("policy", "thermostat", "latest-start", "cheapest-steps")
+from jaxheat.apps.home.controllers import NEEDS, home_controller, home_controller_names
+
+CONTROLLERS = home_controller_names()
 MODES = ("eco", "performance", "off")  # Home Assistant's water_heater modes: jaxheat's control, the thermostat, off
+
+
+log = logging.getLogger("jaxheat.control")
 
 
 class ConfigError(ValueError):
@@ -65,6 +71,8 @@ class Safety:
     max_fall_c: float = 40.0  # more than this below: implausible (a draw does cool a sensor fast, so this is wide)
     fallback_low_c: float = 50.0  # the fallback thermostat: on below this
     fallback_high_c: float = 60.0  # off above this
+    fallback_max_age_s: float = 3600.0  # without a valid reading: on only if the last one is at most this old
+    fallback_margin_c: float = 5.0  # ... and below max_temp_c less this
 
 
 @dataclasses.dataclass(frozen=True)
@@ -124,6 +132,23 @@ def _range(lo, hi) -> str:
     return f" in {'(' if lo[1] else '['}{lo[0]:g}, {hi:g}]"
 
 
+MAX_TOPIC_BYTES = 65535  # MQTT's limit on a topic name (UTF-8)
+
+
+def check_topic(key: str, topic: str) -> str:
+    """A topic the service publishes to or matches exactly: no wildcard (``+``, ``#``), no
+    NUL, not reserved (``$``), at most 65535 bytes of UTF-8 (MQTT 3.1.1, section 4.7)."""
+    if "+" in topic or "#" in topic:
+        raise ConfigError(f"{key} must be a topic without the wildcards + and #, got {topic!r}")
+    if "\x00" in topic:
+        raise ConfigError(f"{key} must not hold a NUL character, got {topic!r}")
+    if topic.startswith("$"):
+        raise ConfigError(f"{key} must not start with $ (the broker's own topics), got {topic!r}")
+    if len(topic.encode("utf-8")) > MAX_TOPIC_BYTES:
+        raise ConfigError(f"{key} must be at most {MAX_TOPIC_BYTES} bytes of UTF-8 (MQTT's limit), got {len(topic)}")
+    return topic
+
+
 def _section(data: dict, name: str) -> dict:
     table = data.pop(name, {})
     if not isinstance(table, dict):
@@ -160,6 +185,13 @@ def parse_config(data: dict[str, Any], base_dir: Path = Path(".")) -> ServiceCon
     _no_rest(mqtt_table, "mqtt")
     if mqtt.password is not None and mqtt.username is None:
         raise ConfigError("[mqtt] password needs [mqtt] username")
+    if mqtt.password is not None and not mqtt.tls:
+        log.warning(
+            "[mqtt] password without [mqtt] tls = true: the password and every command cross the network in "
+            "plain text (set tls = true, or keep the broker on this machine's loopback)"
+        )
+    check_topic("[mqtt] base_topic", mqtt.base_topic)
+    check_topic("[mqtt] discovery_prefix", mqtt.discovery_prefix)
     topics_table = _section(data, "topics")
     topics = Topics(
         **{
@@ -168,19 +200,31 @@ def parse_config(data: dict[str, Any], base_dir: Path = Path(".")) -> ServiceCon
         }
     )
     _no_rest(topics_table, "topics")
+    named = {name: getattr(topics, name) for name in ("temperature", "relay", "litres", "power", "price")}
+    for name, topic in named.items():
+        if topic is not None:
+            check_topic(f"[topics] {name}", topic)
+            if topic.startswith(mqtt.base_topic + "/"):
+                raise ConfigError(
+                    f"[topics] {name} ({topic!r}) is under [mqtt] base_topic {mqtt.base_topic!r}, where the "
+                    f"service publishes its own state: use a topic of the sensor or relay itself"
+                )
+    given = [(name, topic) for name, topic in named.items() if topic is not None]
+    for i, (name, topic) in enumerate(given):
+        for other, again in given[i + 1 :]:
+            if topic == again:
+                raise ConfigError(f"[topics] {name} and [topics] {other} are the same topic {topic!r}")
     control = _section(data, "controller")
     kind = _take(control, "controller", "kind", str, "thermostat")
-    if kind not in CONTROLLERS:
-        raise ConfigError(f"[controller] kind must be one of {list(CONTROLLERS)}, got {kind!r}")
+    try:
+        needs = home_controller(kind).needs
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
     policy = _take(control, "controller", "policy", str, None)
     tank = _take(control, "controller", "tank", str, None)
     dt_s = _take(control, "controller", "dt_s", float, 120.0, (1.0, False), 3600.0)
     allow_outside = _take(control, "controller", "allow_outside_domain", bool, False)
     _no_rest(control, "controller")
-    if kind == "policy" and policy is None:
-        raise ConfigError('[controller] policy (the policy.npz of `jaxheat export`) is required with kind = "policy"')
-    if kind in ("latest-start", "cheapest-steps") and tank is None:
-        raise ConfigError(f"[controller] tank (the tank.json of `jaxheat identify`) is required with kind = {kind!r}")
     schedule = []
     entries = data.pop("schedule", [])
     if not isinstance(entries, list):
@@ -194,11 +238,6 @@ def parse_config(data: dict[str, Any], base_dir: Path = Path(".")) -> ServiceCon
             raise ConfigError(f'[{where}] ready_by must be a time of day "HH:MM", got {time!r}')
         schedule.append(ReadyBy(time, _take(entry, where, "target_c", float, lo=(30.0, False), hi=90.0)))
         _no_rest(entry, where)
-    if kind in ("policy", "latest-start", "cheapest-steps") and not schedule:
-        raise ConfigError(
-            f"[[schedule]] is required with kind = {kind!r}: a deadline controller needs ready-by "
-            f'times and targets (ready_by = "07:00", target_c = 60)'
-        )
     safety_table = _section(data, "safety")
     # max_jump_c (before max_rise_c and max_fall_c existed) sets both
     jump = _take(safety_table, "safety", "max_jump_c", float, None, (0.0, True), 100.0)
@@ -219,6 +258,12 @@ def parse_config(data: dict[str, Any], base_dir: Path = Path(".")) -> ServiceCon
         fallback_high_c=_take(
             safety_table, "safety", "fallback_high_c", float, Safety.fallback_high_c, (20.0, False), 90.0
         ),
+        fallback_max_age_s=_take(
+            safety_table, "safety", "fallback_max_age_s", float, Safety.fallback_max_age_s, (0.0, False), 86400.0
+        ),
+        fallback_margin_c=_take(
+            safety_table, "safety", "fallback_margin_c", float, Safety.fallback_margin_c, (0.0, False), 50.0
+        ),
     )
     _no_rest(safety_table, "safety")
     if not safety.fallback_low_c < safety.fallback_high_c < safety.max_temp_c:
@@ -237,8 +282,15 @@ def parse_config(data: dict[str, Any], base_dir: Path = Path(".")) -> ServiceCon
     expiry = _take(data, "", "command_expiry_s", float, 0.0, (0.0, False), 86400.0)
     prices = _take(data, "", "prices_file", str, None)
     _no_rest(data, "")
-    if kind == "cheapest-steps" and prices is None:
-        raise ConfigError('prices_file (a CSV of time HH:MM and price) is required with kind = "cheapest-steps"')
+    given = {
+        "policy_file": policy is not None,
+        "tank_file": tank is not None,
+        "prices_file": prices is not None,
+        "schedule": bool(schedule),
+    }
+    for need in NEEDS:  # in the order of NEEDS: the policy, the tank, the prices, the schedule
+        if need in needs and not given[need]:
+            raise ConfigError(f"{NEEDS[need]} is required with kind = {kind!r}")
 
     def resolve(path):
         return None if path is None else str(path if Path(path).is_absolute() else base_dir / path)

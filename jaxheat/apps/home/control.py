@@ -5,20 +5,19 @@ Every step of ``dt_s`` it takes the latest tank reading and decides the relay:
 1. **The reading** is valid when it is finite, inside (-10, 100) degC and no more than
    ``max_rise_c`` above nor ``max_fall_c`` below the last valid reading or the reading just
    before it (a step of the sensor's level that the next reading confirms is accepted, so
-   one bad reading never latches the fallback); a reading older than ``stale_steps * dt``
-   counts as none.
-2. **The controller** proposes on or off: an exported policy (``NumpyPolicy`` on the
-   observation ``[T, target, Ta, steps to the next ready-by time]``), latest-start on the
-   identified tank's constants (:func:`jaxheat.plants.physics.latest_start_on`), cheapest-steps at
-   the day-ahead prices (:func:`jaxheat.policy.features.cheaper_shortfall`) or the thermostat.
-   Home Assistant's mode picks it: ``eco`` the configured controller, ``performance`` the
-   thermostat at the target, ``off`` off.
-3. **The guard**, in this order: when the controller raised, the fallback thermostat on
-   the reading (on below ``fallback_low_c``, off above ``fallback_high_c``); with no valid
-   reading the relay is on, so the heater's own thermostat (in series with the relay, as
-   in every immersion heater) regulates the tank; at or above ``max_temp_c`` (the last
-   valid reading) the relay is off, whatever proposed it; then the minimum on and off
-   times hold the relay as it is.
+   one bad reading never latches the fallback); a reading older than ``stale_steps * dt``,
+   or one the broker kept (retained), counts as none.
+2. **The controller** (:mod:`jaxheat.apps.home.controllers`, ``[controller] kind``) proposes
+   on or off for a valid reading: an exported policy, latest-start, cheapest-steps or the
+   thermostat. Home Assistant's mode picks it: ``eco`` the configured controller,
+   ``performance`` the thermostat at the target, ``off`` off. When the controller raises,
+   the fallback thermostat on the reading decides (on below ``fallback_low_c``, off at
+   ``fallback_high_c``); with no valid reading, the fallback asks for heat.
+3. **The guard**, :func:`safe_relay`, has the last word (its rules are stated there): the
+   newest reading at or above ``max_temp_c`` turns the relay off, whether valid or not;
+   without a valid reading the relay is on only while the last valid one is recent and
+   cool; before the first valid reading after a start it is off; the minimum on and off
+   times never hold it on against these.
 
 :class:`ControlState` is everything a restart needs (JSON); :meth:`Controller.step` is
 pure given it, so the service, the open-loop replay and the closed-loop replay share it.
@@ -36,9 +35,10 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxheat.apps.home.config import ServiceConfig
-from jaxheat.plants.physics import heat_needed_c, latest_start_on
-from jaxheat.policy.features import cheaper_shortfall, tank_constants
+from jaxheat.apps.home.config import MODES, Safety, ServiceConfig
+from jaxheat.apps.home.controllers import NEEDS, THERMOSTAT, Ask, home_controller
+from jaxheat.controllers.rules import thermostat_on
+from jaxheat.policy.features import tank_constants
 
 PLAUSIBLE_C = (-10.0, 100.0)  # a water temperature a sensor can report
 # What the service reads of a tank: its constants (jaxheat.policy.features.tank_constants), ambient and power.
@@ -73,15 +73,54 @@ class ControlState:
     energy_today_wh: float = 0.0
     cost_today: float = 0.0
     steps: int = 0
+    newest_c: float | None = None  # the newest reading received, valid or not (safe_relay's rule 1)
+    # Not saved: a valid reading came since this process started (safe_relay's rule 3).
+    valid_since_start: bool = dataclasses.field(default=False, metadata={"saved": False})
 
     def to_json(self) -> str:
-        return json.dumps(dataclasses.asdict(self), indent=1)
+        saved = {f.name for f in dataclasses.fields(self) if f.metadata.get("saved", True)}
+        return json.dumps({k: v for k, v in dataclasses.asdict(self).items() if k in saved}, indent=1)
 
     @classmethod
-    def from_json(cls, text: str) -> "ControlState":
-        data = json.loads(text)
-        fields = {f.name for f in dataclasses.fields(cls)}
-        return cls(**{k: v for k, v in data.items() if k in fields})
+    def from_json(cls, text: str, source: str = "state") -> "ControlState":
+        """The state saved by :meth:`to_json`; a ValueError names ``source`` and what is wrong
+        (unknown keys are ignored: a newer version's state loads)."""
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as err:
+            raise ValueError(
+                f"{source} is not JSON ({err}); it is written whole at every step, so this one was edited or "
+                f"damaged: move it away to start afresh"
+            ) from None
+        if not isinstance(data, dict):
+            raise ValueError(f"{source} must hold a JSON object of the service's state, got {type(data).__name__}")
+        state, kinds = cls(), {"relay": int, "steps": int, "thermostat_on": bool, "mode": str, "day": str}
+        for f in dataclasses.fields(cls):
+            if f.name not in data or not f.metadata.get("saved", True):
+                continue
+            value, kind = data[f.name], kinds.get(f.name, float)
+            optional = f.default is None
+            if value is None and optional:
+                continue
+            if kind is float:
+                ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+            elif kind is int:
+                ok = isinstance(value, int) and not isinstance(value, bool)
+            else:
+                ok = isinstance(value, kind)
+            if not ok:
+                raise ValueError(f"{source}: {f.name} must be {_kind_words(kind, optional)}, got {value!r}")
+            setattr(state, f.name, float(value) if kind is float else value)
+        if state.relay not in (0, 1):
+            raise ValueError(f"{source}: relay must be 0 or 1, got {state.relay!r}")
+        if state.mode not in MODES:
+            raise ValueError(f"{source}: mode must be one of {list(MODES)}, got {state.mode!r}")
+        return state
+
+
+def _kind_words(kind, optional: bool) -> str:
+    words = {int: "a whole number", bool: "true or false", str: "a string", float: "a finite number"}[kind]
+    return f"{words} or null" if optional else words
 
 
 @dataclasses.dataclass(frozen=True)
@@ -132,11 +171,71 @@ def read_tank(path: str | None) -> dict | None:
     return {name: float(value) for name, value in data.items()}
 
 
+def safe_relay(
+    safety: Safety,
+    want: int,
+    relay: int,
+    held_s: float | None,
+    *,
+    newest_c: float | None,
+    valid_c: float | None,
+    last_valid_c: float | None,
+    last_valid_age_s: float | None,
+    valid_since_start: bool,
+) -> tuple[int, str | None]:
+    """The relay for this step after the safety rules, and the rule that changed ``want``
+    (None: it stands). ``relay`` is the relay now, switched ``held_s`` ago (None: never);
+    ``newest_c`` the newest reading received, valid or not; ``valid_c`` this step's valid
+    reading (None: none); ``last_valid_c`` the last valid one, ``last_valid_age_s`` ago.
+
+    1. the newest reading, valid or not, at or above ``max_temp_c`` turns the relay off
+       (so does a last valid reading at or above it);
+    2. without a valid reading the relay may be on only while the last valid one is at most
+       ``fallback_max_age_s`` old, below the fallback band (``fallback_low_c``) and below
+       ``max_temp_c - fallback_margin_c``; otherwise it is off;
+    3. before the first valid reading since the process started, the relay is off;
+    4. (the service) a reading the broker kept (retained) is stale: it is no valid reading;
+    5. the minimum on and off times (``min_on_s``, ``min_off_s``) hold the relay as it is,
+       but never hold it on against rules 1-3.
+    """
+    forbid = None
+    if newest_c is not None and newest_c >= safety.max_temp_c:
+        forbid = f"hard maximum ({newest_c:g} >= {safety.max_temp_c:g} C)"
+    elif last_valid_c is not None and last_valid_c >= safety.max_temp_c:
+        forbid = f"hard maximum (last valid {last_valid_c:g} >= {safety.max_temp_c:g} C)"
+    elif valid_c is None:
+        if not valid_since_start or last_valid_c is None:
+            forbid = "off: no valid reading since the start"
+        elif last_valid_age_s > safety.fallback_max_age_s:
+            forbid = (
+                f"off: the last valid reading is {last_valid_age_s:.0f} s old (more than [safety] "
+                f"fallback_max_age_s {safety.fallback_max_age_s:g})"
+            )
+        elif last_valid_c >= safety.max_temp_c - safety.fallback_margin_c:
+            forbid = (
+                f"off: the last valid reading {last_valid_c:g} C is within [safety] fallback_margin_c "
+                f"{safety.fallback_margin_c:g} K of max_temp_c {safety.max_temp_c:g}"
+            )
+        elif last_valid_c >= safety.fallback_low_c:
+            forbid = (
+                f"off: the last valid reading {last_valid_c:g} C is not below fallback_low_c {safety.fallback_low_c:g}"
+            )
+    reason = None
+    if forbid is not None and want:
+        want, reason = 0, forbid
+    if want != relay and held_s is not None:
+        least = safety.min_on_s if relay else safety.min_off_s
+        if held_s < least and not (relay and forbid is not None):
+            want, reason = relay, f"min {'on' if relay else 'off'} time ({held_s:.0f} of {least:.0f} s)"
+    return want, reason
+
+
 class Controller:
     """The configured controller behind the safety guard (see the module docstring)."""
 
     def __init__(self, config: ServiceConfig, policy=None, tank: dict | None = None):
         self.config = config
+        self.kind = home_controller(config.controller)
         self.policy = policy
         self.tank = tank
         self.constants = None
@@ -154,13 +253,16 @@ class Controller:
                 )
             loss, rise, _ = tank_constants(self.tank)
             self.constants = (float(loss), float(rise))
-        if config.controller == "policy" and policy is None:
-            raise ValueError("the policy controller needs a policy")
-        if config.controller in ("latest-start", "cheapest-steps") and self.constants is None:
-            raise ValueError(f"{config.controller} needs the tank's constants ([controller] tank)")
         self.prices = read_prices(config.prices_file)
-        if config.controller == "cheapest-steps" and self.prices is None:
-            raise ValueError("cheapest-steps needs the day-ahead prices (prices_file)")
+        given = {
+            "policy_file": policy is not None,
+            "tank_file": self.constants is not None,
+            "prices_file": self.prices is not None,
+            "schedule": bool(config.schedule),
+        }
+        lacking = sorted(need for need in self.kind.needs if not given[need])
+        if lacking:
+            raise ValueError(f"the {config.controller} controller needs {', '.join(NEEDS[n] for n in lacking)}")
 
     def price_at(self, at_s: float) -> float | None:
         """The day-ahead file's price at a moment: the last row at or before its local time of day."""
@@ -205,9 +307,12 @@ class Controller:
 
     # -- one step --------------------------------------------------------------------
     def reading_problem(self, state: ControlState, temp_c, at_s: float | None, now_s: float) -> str | None:
+        """Why this step's reading is not valid (None: it is); see the module docstring."""
         safety = self.config.safety
-        if temp_c is None or at_s is None:
+        if temp_c is None:
             return "no reading"
+        if at_s is None:
+            return "stale sensor (a retained reading: the broker kept it, it may be old)"
         if now_s - at_s > safety.stale_steps * self.config.dt_s:
             return f"stale sensor (no reading for {now_s - at_s:.0f} s)"
         if not (isinstance(temp_c, (int, float)) and math.isfinite(temp_c)):
@@ -229,78 +334,57 @@ class Controller:
     def propose(
         self, temp_c: float, target_c: float, steps_left: int, state: ControlState, now_s: float = 0.0, observation=None
     ) -> int:
-        """The configured controller's action for a valid reading (may raise). ``observation``:
-        a policy's whole observation where it reads more than ``[T, target, Ta, steps left]``
-        (a simulated tank's, in replay: the daily policy's draw forecast)."""
-        kind = self.config.controller if state.mode == "eco" else "thermostat"
-        if kind == "thermostat":
-            return int(self._thermostat(temp_c, target_c - 5.0, target_c, state))
-        if kind == "latest-start":
-            loss, rise = self.constants
-            return int(latest_start_on(temp_c, target_c, self.ambient_c, float(steps_left), loss, rise, np))
-        if kind == "cheapest-steps":
-            return int(self._cheapest_steps(temp_c, target_c, steps_left, now_s))
-        obs = (
-            np.array([temp_c, target_c, self.ambient_c, float(steps_left)], np.float32)
-            if observation is None
-            else np.asarray(observation, np.float32)
-        )
-        return int(
-            self.policy.act(obs, tank=self.tank) if self.policy.feature_set.episode_tank else self.policy.act(obs)
-        )
-
-    def _cheapest_steps(self, temp_c: float, target_c: float, steps_left: int, now_s: float) -> bool:
-        """Meet the target, heating in the cheapest steps before the deadline: on when the
-        cheaper later steps (:func:`jaxheat.policy.features.cheaper_shortfall`, at the day-ahead
-        prices) cannot deliver the heat still needed, less half of this step's."""
-        loss, rise = self.constants
-        j = np.arange(steps_left)
-        price = self.prices_ahead(now_s, steps_left)
-        heat = rise * (1.0 - loss) ** (steps_left - 1.0 - j)  # at the deadline
-        needed = heat_needed_c(temp_c, target_c, self.ambient_c, float(steps_left), loss)
-        shortfall, _ = cheaper_shortfall(needed, price, heat, j > 0, price[0], heat[0], np)
-        return bool(shortfall > 0)
-
-    def _thermostat(self, temp_c: float, low_c: float, high_c: float, state: ControlState) -> bool:
-        if temp_c < low_c:
-            state.thermostat_on = True
-        elif temp_c >= high_c:
-            state.thermostat_on = False
-        return state.thermostat_on
+        """The controller's action for a valid reading (may raise): the configured one in
+        ``eco`` mode, the thermostat otherwise. ``observation``: a policy's whole observation
+        where it reads more than ``[T, target, Ta, steps left]`` (a simulated tank's, in
+        replay: the daily policy's draw forecast)."""
+        kind = self.kind if state.mode == "eco" else THERMOSTAT
+        return int(kind.propose(self, state, Ask(temp_c, target_c, steps_left, now_s, observation)))
 
     def step(self, state: ControlState, now_s: float, temp_c, at_s: float | None, observation=None) -> Decision:
         """Decide the relay for the step starting at ``now_s`` from the latest reading
-        (``temp_c`` received at ``at_s``; ``observation`` see :meth:`propose`); updates ``state``."""
+        (``temp_c`` received at ``at_s``, None for a retained one; ``observation`` see
+        :meth:`propose`); updates ``state``."""
         safety = self.config.safety
         target, steps_left = self.deadline(now_s, state)
         problem = self.reading_problem(state, temp_c, at_s, now_s)
         temp = None if problem else float(temp_c)
         if temp is not None:
-            state.last_temp_c, state.last_valid_at_s = temp, at_s
+            state.last_temp_c, state.last_valid_at_s, state.valid_since_start = temp, at_s, True
+        if isinstance(temp_c, (int, float)) and not math.isnan(temp_c):
+            state.newest_c = float(temp_c)
         proposed, fallback = None, False
         if state.mode == "off":
             want, reason = 0, "mode off"
-        elif temp is None:  # nothing to control on: the relay on, so the heater's own thermostat regulates
+        elif temp is None:  # nothing to control on: the fallback asks for heat, safe_relay's rule 2 decides
             fallback = True
-            want, reason = 1, f"fallback: {problem}; the heater's own thermostat regulates"
+            want, reason = 1, f"fallback: {problem}"
         else:
             try:
                 proposed = self.propose(temp, target, steps_left, state, now_s, observation)
                 want, reason = proposed, "controller"
             except Exception as err:  # a policy that fails must not stop the heating
                 fallback = True
-                want = int(self._thermostat(temp, safety.fallback_low_c, safety.fallback_high_c, state))
+                state.thermostat_on = bool(
+                    thermostat_on(temp, safety.fallback_low_c, safety.fallback_high_c, state.thermostat_on)
+                )
+                want = int(state.thermostat_on)
                 reason = f"fallback: the controller raised {type(err).__name__}: {err}"
-        hot = temp if temp is not None else state.last_temp_c
-        if hot is not None and hot >= safety.max_temp_c:
-            want, reason = 0, f"hard maximum ({hot:g} >= {safety.max_temp_c:g} C)"
-        elif want != state.relay and state.switched_at_s is not None:
-            held = now_s - state.switched_at_s
-            least = safety.min_on_s if state.relay else safety.min_off_s
-            if held < least:
-                want, reason = state.relay, f"min {'on' if state.relay else 'off'} time ({held:.0f} of {least:.0f} s)"
-        if want != state.relay:
-            state.relay, state.switched_at_s = want, now_s
+        relay, rule = safe_relay(
+            safety,
+            want,
+            state.relay,
+            None if state.switched_at_s is None else now_s - state.switched_at_s,
+            newest_c=state.newest_c,
+            valid_c=temp,
+            last_valid_c=state.last_temp_c,
+            last_valid_age_s=None if state.last_valid_at_s is None else now_s - state.last_valid_at_s,
+            valid_since_start=state.valid_since_start,
+        )
+        if rule is not None:
+            reason = f"{reason}; {rule}" if fallback and rule.startswith("off:") else rule
+        if relay != state.relay:
+            state.relay, state.switched_at_s = relay, now_s
         elif state.switched_at_s is None:
             state.switched_at_s = now_s
         state.steps += 1
@@ -329,7 +413,7 @@ class Controller:
         (None: it cannot say, or not before the next ready-by time)."""
         if self.constants is None or state.last_temp_c is None or state.mode != "eco":
             return None
-        loss, rise = self.constants
+        loss, _ = self.constants
         target, steps_left = self.deadline(now_s, state)
         temp, ambient = state.last_temp_c, self.ambient_c
         shadow = dataclasses.replace(state)

@@ -5,7 +5,10 @@ Field names follow Home Assistant's MQTT ``water_heater`` and ``sensor`` platfor
 https://www.home-assistant.io/integrations/sensor.mqtt/): the water heater shows the tank's
 temperature, the target and the modes ``eco`` (jaxheat's control), ``performance`` (the
 thermostat) and ``off``; the sensors show the energy and cost today, the next planned
-heating, the controller's name and why it decided as it did (a fallback is announced there).
+heating, the controller's name and why it decided as it did (a fallback is announced there);
+a ``problem`` binary sensor (https://www.home-assistant.io/integrations/binary_sensor.mqtt/)
+is on while the service has no valid reading, so a dead sensor, which leaves the tank
+unheated (:func:`jaxheat.apps.home.control.safe_relay`), shows as a problem.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ def topics(config: ServiceConfig) -> dict[str, str]:
             "next_heating",
             "controller",
             "reason",
+            "sensor_problem",
             "command",
         )
     }
@@ -98,4 +102,13 @@ def discovery_messages(config: ServiceConfig) -> dict[str, dict]:
             "unique_id": f"{oid}_{key}",
             "state_topic": t[key],
         }
+    messages[f"{prefix}/binary_sensor/{oid}_sensor_problem/config"] = {
+        **common,
+        "name": "Sensor problem",
+        "device_class": "problem",
+        "payload_on": "ON",
+        "payload_off": "OFF",
+        "unique_id": f"{oid}_sensor_problem",
+        "state_topic": t["sensor_problem"],
+    }
     return messages

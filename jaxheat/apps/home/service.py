@@ -14,9 +14,15 @@ row to its trace (``trace.csv``, the ``jaxheat identify`` format) and saves its 
   step in the trace (``note`` "broker down", relay empty) and counts no energy for it; it
   reconnects by itself. Commands are published retained on the relay topic, and as JSON with
   ``expires_at`` on ``<base>/command``; a clean stop clears the retained relay command.
+* **The network thread never dies on a payload**: every callback catches what it raises
+  and logs it. Should paho's thread stop anyway, the next step finds it gone, marks the step
+  "broker down", starts it again and reconnects.
 * **Payloads** on the temperature topic are a number (``"55.25"``) or JSON (``55.25`` or
-  ``{"temperature": 55.25}``); anything else (text, NaN, out of range, empty, bad JSON) is
-  ignored with a logged warning, so the reading goes stale and the fallback engages.
+  ``{"temperature": 55.25}``); anything else (text, NaN, empty, bad JSON, over
+  ``MAX_PAYLOAD_BYTES`` or nested deeper than ``MAX_JSON_DEPTH``) is ignored with a logged
+  warning, so the reading goes stale and the fallback decides. A number outside what water
+  can be reaches the guard as an invalid reading, so one at or above ``max_temp_c`` still
+  turns the relay off. A reading the broker kept (retained) counts as stale.
 * **A clock** (``now()``, ``sleep(s)``) is injected, so tests run a day in seconds.
 """
 
@@ -36,8 +42,18 @@ from jaxheat.apps.home.control import PLAUSIBLE_C, Controller, ControlState, Dec
 from jaxheat.core.io import atomic_write_text
 
 log = logging.getLogger("jaxheat.control")
+MAX_PAYLOAD_BYTES = 256  # a reading, a price, litres or a command: anything longer is not one
+MAX_JSON_DEPTH = 2  # {"temperature": 55.2} is 1 deep
+MAX_LITRES = 1000.0  # litres drawn between two readings of a flow sensor: more is no home's draw
 TRACE_FIELDS = ("time_s", "temp_c", "relay", "litres", "price", "reason", "note")
 STATE_NAME, TRACE_NAME = "state.json", "trace.csv"
+
+
+def _read_text(path: Path) -> str:
+    try:
+        return path.read_text()
+    except UnicodeDecodeError:
+        raise ValueError(f"{path} is not UTF-8 text: move it away to start afresh") from None
 
 
 class SystemClock:
@@ -48,12 +64,31 @@ class SystemClock:
         time.sleep(max(seconds, 0.0))
 
 
-def parse_reading(payload: bytes, keys=("temperature", "temp_c", "value")) -> float | None:
-    """A temperature from a payload (see the module docstring), or None with a warning."""
+def _json_depth(value) -> int:
+    if isinstance(value, dict):
+        return 1 + max((_json_depth(v) for v in value.values()), default=0)
+    if isinstance(value, list):
+        return 1 + max((_json_depth(v) for v in value), default=0)
+    return 0
+
+
+def _text(payload: bytes) -> str | None:
+    """The payload as text, or None (with a warning) when it is too long or not UTF-8."""
+    if len(payload) > MAX_PAYLOAD_BYTES:
+        return _ignored(payload, f"{len(payload)} bytes (more than {MAX_PAYLOAD_BYTES})")
     try:
-        text = payload.decode("utf-8").strip()
+        return payload.decode("utf-8").strip()
     except UnicodeDecodeError:
         return _ignored(payload, "not UTF-8")
+
+
+def parse_reading(payload: bytes, keys=("temperature", "temp_c", "value")) -> float | None:
+    """A temperature from a payload (see the module docstring), or None with a warning. A
+    number that is no water temperature is returned (with a warning): the guard treats it as
+    invalid, and as hot at or above ``max_temp_c``."""
+    text = _text(payload)
+    if text is None:
+        return None
     if not text:
         return _ignored(payload, "empty")
     try:
@@ -61,23 +96,30 @@ def parse_reading(payload: bytes, keys=("temperature", "temp_c", "value")) -> fl
     except ValueError:
         try:
             data = json.loads(text)
-        except json.JSONDecodeError:
+        except (ValueError, RecursionError):
             return _ignored(payload, "neither a number nor JSON")
+        if _json_depth(data) > MAX_JSON_DEPTH:
+            return _ignored(payload, f"JSON nested deeper than {MAX_JSON_DEPTH}")
         if isinstance(data, dict):
             data = next((data[k] for k in keys if k in data), None)
         if isinstance(data, bool) or not isinstance(data, (int, float)):
             return _ignored(payload, f"JSON without a number under {list(keys)}")
         value = float(data)
-    if not math.isfinite(value) or not PLAUSIBLE_C[0] < value < PLAUSIBLE_C[1]:
-        return _ignored(payload, f"{value!r} is not a water temperature in {PLAUSIBLE_C} C")
+    if math.isnan(value):
+        return _ignored(payload, "not a number (NaN)")
+    if not PLAUSIBLE_C[0] < value < PLAUSIBLE_C[1]:
+        log.warning("reading %r is no water temperature in %s C: an invalid reading for the guard", value, PLAUSIBLE_C)
     return value
 
 
 def parse_number(payload: bytes) -> float | None:
     """A finite number from a payload (litres, price, power), or None with a warning."""
+    text = _text(payload)
+    if text is None:
+        return None
     try:
-        value = float(payload.decode("utf-8").strip())
-    except (UnicodeDecodeError, ValueError):
+        value = float(text)
+    except ValueError:
         return _ignored(payload, "not a number")
     return value if math.isfinite(value) else _ignored(payload, "not finite")
 
@@ -98,11 +140,16 @@ class ControlService:
         self.state_dir = Path(config.state_dir)
         self.state_dir.mkdir(parents=True, exist_ok=True)
         state_file = self.state_dir / STATE_NAME
-        self.state = ControlState.from_json(state_file.read_text()) if state_file.exists() else ControlState()
-        self._lock = threading.Lock()
-        self.latest: dict[str, tuple[float, float]] = {}  # topic kind -> (value, received at)
+        self.state = (
+            ControlState.from_json(_read_text(state_file), source=str(state_file))
+            if state_file.exists()
+            else ControlState()
+        )
+        self._lock = threading.RLock()  # the state, the latest readings and what is published from them
+        self.latest: dict[str, tuple[float, float | None]] = {}  # kind -> (value, received at; None: retained)
         self.litres = 0.0
         self.connected = threading.Event()
+        self._looping = False  # connect() started paho's network thread, close() has not stopped it
         self.client = client or self._make_client()
         self.client.on_connect = self._on_connect
         self.client.on_disconnect = self._on_disconnect
@@ -122,22 +169,46 @@ class ControlService:
             client.tls_set(ca_certs=m.ca_file)
         client.will_set(self.topics["availability"], discovery.NOT_AVAILABLE, qos=1, retain=True)
         client.reconnect_delay_set(min_delay=1, max_delay=30)
+        client.suppress_exceptions = True  # paho logs what a callback raises instead of ending its thread
         return client
 
     def connect(self) -> None:
         m = self.config.mqtt
         self.client.connect_async(m.host, m.port, keepalive=m.keepalive_s)
         self.client.loop_start()
+        self._looping = True
 
     def close(self) -> None:
         """Say offline, clear the retained relay command, and disconnect."""
+        self._looping = False
         if self.connected.is_set():
             self.client.publish(self.topics["availability"], discovery.NOT_AVAILABLE, qos=1, retain=True)
             self.client.publish(self.config.topics.relay, b"", qos=1, retain=True)
         self.client.disconnect()
         self.client.loop_stop()
 
+    def _network_restarted(self) -> bool:
+        """The watchdog: True when paho's network thread had stopped (it is started again and
+        reconnects). ``loop_start`` starts a thread only where none runs (paho's API)."""
+        import paho.mqtt.client as mqtt
+
+        if not self._looping or self.client.loop_start() != mqtt.MQTT_ERR_SUCCESS:
+            return False
+        log.error("the MQTT network thread had stopped: it is started again, and reconnects")
+        self.connected.clear()
+        try:
+            self.client.reconnect()
+        except Exception as err:  # the broker may be away too: the loop goes on trying
+            log.warning("reconnect failed (%s); the network loop keeps trying", err)
+        return True
+
     def _on_connect(self, client, userdata, flags, reason_code, properties=None):
+        try:
+            self._connected(client, reason_code)
+        except Exception:  # a callback never ends the network thread
+            log.exception("on connect")
+
+    def _connected(self, client, reason_code):
         if getattr(reason_code, "is_failure", False):
             log.error("MQTT connection refused: %s", reason_code)
             return
@@ -160,7 +231,14 @@ class ControlService:
         self.connected.clear()
 
     def _on_message(self, client, userdata, message):
+        try:
+            self._message(message)
+        except Exception:  # a payload never ends the network thread
+            log.exception("ignored a message: handling it raised")
+
+    def _message(self, message):
         topic, payload, now = message.topic, bytes(message.payload), self.clock.now()
+        received = None if message.retain else now  # a retained reading may be old: stale (safe_relay rule 4)
         readings = {
             self.config.topics.temperature: ("temperature", parse_reading),
             self.config.topics.price: ("price", parse_number),
@@ -171,20 +249,26 @@ class ControlService:
                 kind, parse = readings[topic]
                 value = parse(payload)
                 if value is not None:
-                    self.latest[kind] = (value, now)
+                    self.latest[kind] = (value, received)
             elif topic == self.config.topics.litres:
                 value = parse_number(payload)
-                if value is not None and value >= 0:
+                if value is not None and not 0.0 <= value <= MAX_LITRES:
+                    _ignored(payload, f"litres must be in [0, {MAX_LITRES:g}] (drawn since the last reading)")
+                elif value is not None:
                     self.litres += value
             elif topic == self.topics["mode/set"]:
-                mode = payload.decode("utf-8", "replace").strip()
-                if mode in MODES:
+                mode = (_text(payload) or "").strip()
+                if message.retain:
+                    _ignored(payload, "a retained command (it may be old)")
+                elif mode in MODES:
                     self.state.mode = mode
                 else:
                     _ignored(payload, f"not one of the modes {list(MODES)}")
             elif topic == self.topics["target/set"]:
-                value = parse_number(payload)
-                if value is not None and self.config.min_temp_c <= value <= self.config.max_setpoint_c:
+                value = None if message.retain else parse_number(payload)
+                if message.retain:
+                    _ignored(payload, "a retained command (it may be old)")
+                elif value is not None and self.config.min_temp_c <= value <= self.config.max_setpoint_c:
                     self.state.target_override_c = value
                 elif value is not None:
                     _ignored(
@@ -200,14 +284,18 @@ class ControlService:
 
     def step(self) -> Decision:
         """One control step at the clock's time now (see the module docstring)."""
-        now = self.clock.now()
+        restarted = self._network_restarted()
         with self._lock:
-            temp, at = self.latest.get("temperature", (None, None))
-            litres, self.litres = self.litres, 0.0
-            decision = self.controller.step(self.state, now, temp, at)
+            return self._step(restarted)
+
+    def _step(self, restarted: bool) -> Decision:
+        now = self.clock.now()
+        temp, at = self.latest.get("temperature", (None, None))
+        litres, self.litres = self.litres, 0.0
+        decision = self.controller.step(self.state, now, temp, at)
         price = self.price_now(now)
         note = ""
-        if self.connected.is_set():
+        if self.connected.is_set() and not restarted:
             command = "ON" if decision.relay else "OFF"
             self.client.publish(self.config.topics.relay, command, qos=1, retain=True)
             self.client.publish(
@@ -250,6 +338,10 @@ class ControlService:
             )
 
     def _publish_state(self, decision: Decision | None) -> None:
+        with self._lock:  # from the step and from a (re)connect: one at a time, so the newest wins
+            self._publish_values(decision)
+
+    def _publish_values(self, decision: Decision | None) -> None:
         if not self.connected.is_set():
             return
         t, s = self.topics, self.state
@@ -265,6 +357,7 @@ class ControlService:
             values["temperature"] = repr(s.last_temp_c)
         if decision is not None:
             values["reason"] = decision.reason
+            values["sensor_problem"] = "ON" if decision.temp_c is None and s.mode != "off" else "OFF"
             upcoming = self.controller.next_heating_s(s, self.clock.now())
             values["next_heating"] = (
                 "" if upcoming is None else time.strftime("%Y-%m-%dT%H:%M:%S%z", time.localtime(upcoming))
