@@ -85,7 +85,7 @@ def test_bad_fleet_inputs_are_refused_with_the_field_and_range(small_fleet):
         fleet_signals(small_fleet, 1, limit_w=np.nan)
     with pytest.raises(ValueError, match="KIND@START_H:DURATION_H"):
         parse_event("shed17")
-    with pytest.raises(ValueError, match="num_homes must be an integer >= 1"):
+    with pytest.raises(ValueError, match=r"num_homes must be an integer in \[1, 2\*\*31\)"):
         make_fleet(0)
     with pytest.raises(ValueError, match="signals cover 720 steps, the run needs 1440"):
         run_fleet(small_fleet, Thermostats(), fleet_signals(small_fleet, 1), 2)

@@ -306,3 +306,99 @@ def test_steps_with_a_draw_are_left_out_of_the_fit(tmp_path):
     assert _fit_of(trace).loss_factor == pytest.approx(
         identify(np.round(y, 4), cut, dt_s=DT, ambient_c=18.0).loss_factor
     )
+
+
+# -- round three of hardening -------------------------------------------------------------
+def test_a_stuck_sensor_is_refused_naming_it():
+    """A constant 55.0 C log with a switching relay used to give a mass of 1.15e6 kg."""
+    relay = np.tile([1.0] * 5 + [0.0] * 15, 36)
+    with pytest.raises(ValueError, match=r"stays within 0 C .* relay is on for 25% .* sensor looks stuck"):
+        identify(np.full(relay.size, 55.0), relay, dt_s=DT, ambient_c=18.0)
+
+
+def test_an_inverted_relay_on_a_thermostat_day_is_named_before_the_residual():
+    """The inversion check used to run only when the heat rise came out negative; here it
+    comes out positive with a poor residual, and the residual check spoke first."""
+    tank = random_tank(np.random.default_rng(1))
+    log = thermostat_log(tank, seed=1)
+    with pytest.raises(ValueError, match="relay looks inverted .* --invert-relay"):
+        identify(log["temp_c"], 1.0 - log["relay"], dt_s=DT, ambient_c=tank["ambient_c"])
+
+
+def test_a_row_far_in_the_future_is_named_as_a_gap(tmp_path):
+    y, u = _log(missing=0.0)
+    times = np.arange(y.size) * DT
+    times[-1] = 1e12
+    path = _write(
+        tmp_path / "t.csv",
+        ["time_s", "temp_c", "relay"],
+        [[f"{t:.0f}", _cell(a), _cell(b, "{:.0f}")] for t, a, b in zip(times, y, u)],
+    )
+    with pytest.raises(ValueError, match=rf"rows {y.size} and {y.size + 1} are .* apart .* a wrong timestamp"):
+        read_trace(path)
+
+
+def test_a_log_whose_every_row_has_a_draw_says_so(tmp_path):
+    y, u = _log(missing=0.0)
+    path = _write(
+        tmp_path / "t.csv",
+        ["temp_c", "relay", "litres"],
+        [[_cell(a), _cell(b, "{:.0f}"), "2.5"] for a, b in zip(y, u)],
+    )
+    with pytest.raises(ValueError, match=r"720 of its 720 rows with a relay state have a draw"):
+        read_trace(path)
+
+
+def test_a_negative_dt_is_refused_as_such(tmp_path):
+    path = _write(tmp_path / "t.csv", ["temp_c", "relay"], [["50", "1"]] * 40)
+    with pytest.raises(SystemExit, match=r"dt_s \(--dt-s\) must be a finite number of seconds > 0, got -1"):
+        main(["identify", str(path), "--dt-s", "-1", "--out", str(tmp_path / "x.json")])
+
+
+def test_a_byte_order_mark_and_a_duplicated_column(tmp_path):
+    y, u = _log()
+    rows = [[_cell(a), _cell(b, "{:.0f}")] for a, b in zip(y, u)]
+    path = _write(tmp_path / "bom.csv", ["temp_c", "relay"], rows)
+    path.write_bytes(b"\xef\xbb\xbf" + path.read_bytes())  # what spreadsheet programs write
+    assert read_trace(path)["temp_c"].size == y.size
+    dup = _write(tmp_path / "dup.csv", ["temp_c", "relay", "litres", "litres"], [r + ["0", "1"] for r in rows])
+    with pytest.raises(ValueError, match=r"the column litres appears 2 times \(columns \[3, 4\]\)"):
+        read_trace(dup)
+
+
+def test_a_long_log_reads_in_blocks_as_it_was_written(tmp_path):
+    """More rows than a block of the reader (CHUNK), ISO timestamps, blank lines and a gap
+    across block boundaries: the same arrays as the rows written, and the streamed fit
+    equals the fit of the same samples as one array."""
+    import datetime
+
+    from jaxheat.plants import identify as module
+
+    n = module.CHUNK + 5_000
+    log = thermostat_log(TANK, steps=n, seed=4)
+    keep = np.ones(n, bool)
+    keep[module.CHUNK - 2 : module.CHUNK + 3] = False  # a gap across the block boundary
+    start = datetime.datetime(2026, 1, 1)
+    lines = ["Time;Temp_C;Relay"]
+    for i in np.flatnonzero(keep):
+        stamp = (start + datetime.timedelta(seconds=i * DT)).isoformat()
+        lines.append(f"{stamp};{_cell(log['temp_c'][i]).replace('.', ',')};{_cell(log['relay'][i], '{:.0f}')}")
+        if i % 40_000 == 7:
+            lines.append("")
+    (tmp_path / "long.csv").write_text("\n".join(lines) + "\n")
+    trace = read_trace(tmp_path / "long.csv")
+    expected = np.where(keep, np.round(log["temp_c"], 4), np.nan)
+    np.testing.assert_array_equal(trace["temp_c"], expected)
+    np.testing.assert_array_equal(np.isnan(trace["relay"]), ~keep | np.isnan(log["relay"]))
+    assert trace["dt_s"] == DT  # a regular clock's dt, exactly
+    fit = identify(trace["temp_c"], trace["relay"], dt_s=DT, ambient_c=18.0)
+    monkeypatched = module.CHUNK
+    try:
+        module.CHUNK = 1 << 30  # one block: the fit as one array
+        whole = identify(trace["temp_c"], trace["relay"], dt_s=DT, ambient_c=18.0)
+    finally:
+        module.CHUNK = monkeypatched
+    # the blocks only change the order of the sums: far inside the standard errors
+    assert abs(fit.loss_factor - whole.loss_factor) < 1e-3 * whole.loss_factor_se
+    assert abs(fit.heat_rise_c - whole.heat_rise_c) < 1e-3 * whole.heat_rise_c_se
+    assert fit.heat_rise_c_se == pytest.approx(whole.heat_rise_c_se, rel=1e-6)

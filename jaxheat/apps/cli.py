@@ -393,6 +393,31 @@ def cmd_identify(args) -> int:
     return 0
 
 
+# The example log's tank: a 150 L, 3 kW home tank losing 2 W/K in an 18 degC room.
+EXAMPLE_TANK = dict(mass_kg=150.0, h_w_per_m2_k=2.0 / 1.5, power_on_w=3000.0, ambient_c=18.0, eta=0.95)
+
+
+def cmd_example_log(args) -> int:
+    """Write a log to try `jaxheat identify` on: a thermostat (on below 55, off above 60 degC)
+    on EXAMPLE_TANK, read by a sensor with 0.3 degC noise in 0.5 degC steps, 5% rows lost."""
+    from jaxheat.episode.reference import thermostat_log
+
+    check_output_path(args.out)
+    steps = int(round(args.days * 86400.0 / 120.0))
+    if not 1 <= args.days <= 366:
+        raise ValueError(f"--days must be in [1, 366], got {args.days:g}")
+    log = thermostat_log(dict(EXAMPLE_TANK), steps=steps, t0_c=15.0, seed=args.seed)
+    lines = ["time_s,temp_c,relay"]
+    for k, (temp, relay) in enumerate(zip(log["temp_c"], log["relay"])):
+        lines.append(f"{k * 120},{'' if np.isnan(temp) else f'{temp:.1f}'},{'' if np.isnan(relay) else int(relay)}")
+    atomic_write_text(Path(args.out), "\n".join(lines) + "\n")
+    print(
+        f"wrote {args.out}: {steps} rows of 120 s ({args.days:g} day(s)) of a thermostat on a 150 L, 3 kW tank losing "
+        f"2 W/K in an 18 C room; try: jaxheat identify {args.out} --power-w 3000 --ambient-c 18"
+    )
+    return 0
+
+
 class _Given(argparse.Action):
     """Stores the value and notes that it was given (``<dest>_given``), unlike its default."""
 
@@ -510,6 +535,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="tank.json", help="JSON of the fitted HeaterParams and the fit")
     p.set_defaults(func=cmd_identify)
 
+    p = sub.add_parser(
+        "example-log",
+        help="write a log to try identify on: a thermostat on a 150 L, 3 kW tank",
+        description="Write a CSV log (time_s, temp_c, relay every 120 s) of a thermostat (55-60 degC) on a "
+        "150 L, 3 kW tank losing 2 W/K in an 18 degC room, read by a noisy sensor (0.3 degC, in 0.5 degC "
+        "steps, 5%% of rows lost): what `jaxheat identify` reads.",
+        formatter_class=HelpFormatter,
+    )
+    p.add_argument("out", nargs="?", default="trace.csv", help="the CSV to write")
+    p.add_argument("--days", type=float, default=3.0, help="days of logging (1-366)")
+    p.add_argument("--seed", type=int, default=0, help="the sensor's noise and lost rows")
+    p.set_defaults(func=cmd_example_log)
+
     sub.add_parser(
         "control",
         help="run a controller in a home: an MQTT service seen by Home Assistant, with a "
@@ -550,6 +588,9 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit(f"error: {os_error_text(err)}") from None
     except ValueError as err:  # checks of the library's inputs, which name the field and its range
         raise SystemExit(f"error: {err}") from None
+    except KeyboardInterrupt:  # Ctrl-C: one line; what was written atomically is whole, the rest is not written
+        print("interrupted", file=sys.stderr)
+        return 130
     except MemoryError:
         raise SystemExit(
             f"error: out of memory: the work did not fit in what this process may use "

@@ -16,11 +16,13 @@ import argparse
 import dataclasses
 import errno
 import json
+import math
 import time
 from pathlib import Path
 
 import numpy as np
 
+from jaxheat.apps.registry import count
 from jaxheat.core.io import atomic_write, atomic_write_text, check_output_path
 from jaxheat.fleet.bound import cold_litres_bound
 from jaxheat.fleet.homes import UNIT_W, make_fleet
@@ -42,13 +44,22 @@ def _hours(text: str) -> tuple[float, float]:
 
 
 def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-        if value < 1:
-            raise ValueError
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}") from None
+    """A whole number >= 1 in any notation (``1000``, ``1e6``), as counts take it elsewhere."""
+    value = count(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 1, got {text!r}")
     return value
+
+
+def _address(text: str) -> tuple[str, int]:
+    """``HOST:PORT`` of process 0 (``[::1]:PORT`` for an IPv6 address); PORT and PORT + 1 are used."""
+    host, sep, port = text.rpartition(":")
+    host = host[1:-1] if host.startswith("[") and host.endswith("]") else host
+    if not sep or not host or any(c.isspace() for c in host) or not port.isdigit() or not 1 <= int(port) < 65535:
+        raise argparse.ArgumentTypeError(
+            f"must be HOST:PORT, the address of process 0 (a host name or IP address, a port 1-65534), got {text!r}"
+        )
+    return host, int(port)
 
 
 def _share(text: str) -> float:
@@ -106,9 +117,17 @@ def add_fleet_parser(sub, formatter) -> None:
     p.add_argument(
         "--coordinator",
         metavar="HOST:PORT",
+        type=_address,
         default=None,
         help="run on several processes or hosts (jax.distributed): the address of process 0; with "
-        "--num-processes and --process-id (under SLURM all three may be left out)",
+        "--num-processes and --process-id (under SLURM all three may be left out). Process 0 also "
+        "listens on PORT + 1 for the start-up handshake",
+    )
+    p.add_argument(
+        "--timeout",
+        type=float,
+        default=START_TIMEOUT_S,
+        help="seconds the processes wait for each other at start-up before a clear error",
     )
     p.add_argument("--num-processes", type=_positive_int, default=None, help="processes in all (jax.distributed)")
     p.add_argument("--process-id", type=int, default=None, help="this process's index, 0 to --num-processes - 1")
@@ -116,25 +135,102 @@ def add_fleet_parser(sub, formatter) -> None:
     p.set_defaults(func=cmd_fleet)
 
 
+START_TIMEOUT_S = 120.0  # the processes' wait for each other at start-up (--timeout)
+
+
+def handshake(host: str, port: int, num_processes: int, process_id: int, timeout_s: float) -> None:
+    """Wait until every process is up, over plain TCP on ``port + 1`` of process 0, so that a
+    missing process is a clear error after ``timeout_s`` (JAX's own start-up aborts the
+    process with a native stack trace after minutes). Process 0 listens and answers when all
+    ``num_processes - 1`` others have said their id; the others connect until it answers."""
+    import socket
+
+    deadline = time.monotonic() + timeout_s
+    where = f"{host}:{port}"
+    if process_id == 0:
+        with socket.create_server(("", port + 1), reuse_port=False) as server:
+            server.settimeout(0.5)
+            peers: dict[int, socket.socket] = {}
+            try:
+                while len(peers) < num_processes - 1:
+                    if time.monotonic() > deadline:
+                        missing = sorted(set(range(1, num_processes)) - set(peers))
+                        raise TimeoutError(
+                            f"--timeout {timeout_s:g} s: {len(peers)} of the {num_processes - 1} other process(es) "
+                            f"reached the coordinator {where} (port {port + 1}); missing --process-id {missing}"
+                        )
+                    try:
+                        conn, _ = server.accept()
+                    except socket.timeout:
+                        continue
+                    conn.settimeout(5.0)
+                    try:
+                        said = int(conn.recv(16).decode() or "-1")
+                    except (OSError, ValueError):
+                        conn.close()
+                        continue
+                    if not 0 < said < num_processes or said in peers:
+                        conn.close()
+                        continue
+                    peers[said] = conn
+                for conn in peers.values():
+                    conn.sendall(b"go")
+            finally:
+                for conn in peers.values():
+                    conn.close()
+        return
+    last = None
+    while time.monotonic() < deadline:
+        try:
+            with socket.create_connection((host, port + 1), timeout=2.0) as conn:
+                conn.sendall(str(process_id).encode())
+                conn.settimeout(max(deadline - time.monotonic(), 0.1))
+                if conn.recv(2) == b"go":
+                    return
+        except socket.gaierror as err:
+            raise ValueError(f"--coordinator {where}: cannot resolve the host ({err.strerror or err})") from None
+        except OSError as err:
+            last = err
+        time.sleep(0.5)
+    raise TimeoutError(
+        f"--timeout {timeout_s:g} s: the coordinator {where} (process 0, port {port + 1} for the start-up) did not "
+        f"answer with all {num_processes} processes up ({last}): is process 0 running, and is --coordinator right?"
+    )
+
+
 def start_processes(args) -> None:
     """``jax.distributed.initialize`` from the flags (or SLURM's environment), on CPU
-    collectives (gloo), before anything else touches JAX's backends."""
+    collectives (gloo), before anything else touches JAX's backends; with --coordinator,
+    after :func:`handshake`."""
     if args.coordinator is None and not args.slurm:
         if args.num_processes is not None or args.process_id is not None:
             raise ValueError("--num-processes and --process-id need --coordinator HOST:PORT (or --slurm)")
         return
+    if not (math.isfinite(args.timeout) and 1.0 <= args.timeout <= 3600.0):
+        raise ValueError(f"--timeout must be in [1, 3600] s, got {args.timeout:g}")
     import jax
 
-    jax.config.update("jax_cpu_collectives_implementation", "gloo")
     if args.slurm:
-        jax.distributed.initialize()
+        jax.config.update("jax_cpu_collectives_implementation", "gloo")
+        jax.distributed.initialize(initialization_timeout=int(math.ceil(args.timeout)))
         return
     if args.num_processes is None or args.process_id is None or not 0 <= args.process_id < args.num_processes:
         raise ValueError(
             f"--coordinator needs --num-processes N and --process-id in [0, N), got "
             f"{args.num_processes} and {args.process_id}"
         )
-    jax.distributed.initialize(args.coordinator, num_processes=args.num_processes, process_id=args.process_id)
+    host, port = args.coordinator
+    try:
+        handshake(host, port, args.num_processes, args.process_id, args.timeout)
+    except TimeoutError as err:
+        raise ValueError(str(err)) from None
+    jax.config.update("jax_cpu_collectives_implementation", "gloo")
+    jax.distributed.initialize(
+        f"[{host}]:{port}" if ":" in host else f"{host}:{port}",
+        num_processes=args.num_processes,
+        process_id=args.process_id,
+        initialization_timeout=int(math.ceil(args.timeout)),
+    )
 
 
 def limit_schedule(baseline, share: float, hours: tuple[float, float]) -> np.ndarray:
@@ -170,7 +266,6 @@ REPRODUCE_DEMO = dataclasses.replace(REPRODUCE, homes=10_000)
 
 
 def cmd_fleet(args) -> int:
-    start_processes(args)
     names = tuple(n.strip() for n in args.controllers.split(",") if n.strip())
     report = FleetReport(
         homes=args.homes,
@@ -183,7 +278,39 @@ def cmd_fleet(args) -> int:
         limit_hours=tuple(args.limit_hours),
         controllers=names,
     )
+    check_size(report, args.num_processes or 1)  # before the processes wait for each other
+    start_processes(args)
     return fleet_report(report, Path(args.out), progress=None if not args.no_progress else False)
+
+
+MAX_TANK_STEPS = 1e12  # a fleet report asks for at most this many tank-steps (homes x steps x runs)
+# Peak memory a home adds to a fleet run (bytes): bench/fleet_memory.py measured 679 (the slope of the
+# peak RSS between 20,000 and 200,000 homes, two days, coordinated), here with a margin of 2x.
+FLEET_BYTES_PER_HOME = 1_400
+
+
+def check_size(report: FleetReport, processes: int = 1) -> None:
+    """Refuse, before any work, a report of more than MAX_TANK_STEPS tank-steps or whose homes
+    (``processes`` share them) need more memory than this process may use, naming the flags."""
+    from jaxheat.evaluation.evaluator import memory_budget
+
+    steps = report.days * int(round(86400.0 / report.dt_s))
+    runs = 1 + len(report.controllers)
+    tank_steps = float(report.homes) * steps * runs
+    if tank_steps > MAX_TANK_STEPS:
+        raise ValueError(
+            f"--homes {report.homes:,} x --days {report.days:,} ({steps:,} steps of {report.dt_s:g} s) x {runs} runs "
+            f"(the baseline and --controllers) is {tank_steps:.3g} tank-steps, more than {MAX_TANK_STEPS:.0e}: "
+            f"use fewer homes or days"
+        )
+    need = report.homes / processes * FLEET_BYTES_PER_HOME
+    budget, source = memory_budget()
+    if need > budget:
+        raise ValueError(
+            f"--homes {report.homes:,} needs about {need / 1e9:.3g} GB on each of {processes} process(es) "
+            f"({FLEET_BYTES_PER_HOME:,} bytes a home), more than the {budget / 1e9:.3g} GB a process may use "
+            f"({source}): use fewer homes, or more processes (--coordinator)"
+        )
 
 
 def fleet_report(report: FleetReport, out: Path, progress: bool | None = None) -> int:
@@ -195,6 +322,7 @@ def fleet_report(report: FleetReport, out: Path, progress: bool | None = None) -
     unknown = [n for n in report.controllers if n not in fleet_controller_names()]
     if unknown:
         raise ValueError(f"--controllers: unknown {unknown}; choose from {', '.join(fleet_controller_names())}")
+    check_size(report, jax.process_count())
     events = [parse_event(text) for text in report.events]
     if lead and out.exists() and not out.is_dir():
         raise NotADirectoryError(errno.ENOTDIR, "is a file, not a folder (--out names a folder)", str(out))

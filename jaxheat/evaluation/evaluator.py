@@ -329,10 +329,11 @@ def memory_limits() -> list[tuple[str, int]]:
 def memory_budget_bytes() -> int:
     """Bytes an evaluation may use: ``$JAXHEAT_MEMORY_BYTES``, else half of the tightest of
     :func:`memory_limits`."""
-    return _memory_budget()[0]
+    return memory_budget()[0]
 
 
-def _memory_budget() -> tuple[int, str]:
+def memory_budget() -> tuple[int, str]:
+    """``(bytes, where that comes from)``: see :func:`memory_budget_bytes`."""
     if os.environ.get(MEMORY_ENV):
         try:
             return int(float(os.environ[MEMORY_ENV])), f"${MEMORY_ENV}"
@@ -402,7 +403,7 @@ def memory_plan(
     continuing days: ``episode``)."""
     if chunk_size is not None and (int(chunk_size) != chunk_size or chunk_size < 1):
         raise ValueError(f"chunk_size must be an integer >= 1, got {chunk_size}")
-    budget, source = _memory_budget()
+    budget, source = memory_budget()
     shared, per_episode = _controller_memory(controller, num_steps, signals, episode)
     if with_optimum:
         opt_shared, opt_episode = _controller_memory(Optimal(), num_steps, signals, episode)

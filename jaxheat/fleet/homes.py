@@ -154,8 +154,8 @@ def make_fleet(
     per step of ``dt_s`` ([days, 86400 / dt_s]; default :func:`default_bank`)."""
     _check(
         "num_homes",
-        isinstance(num_homes, (int, np.integer)) and not isinstance(num_homes, bool) and num_homes >= 1,
-        "an integer >= 1",
+        isinstance(num_homes, (int, np.integer)) and not isinstance(num_homes, bool) and 1 <= num_homes < 2**31,
+        "an integer in [1, 2**31)",
         num_homes,
     )
     _check(

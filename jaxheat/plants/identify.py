@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import io
 import math
 from pathlib import Path
 
@@ -44,6 +43,9 @@ from jaxheat.core.params import AMBIENT_C, HeaterParams, validate_params
 FILL_RELAY_GAP = 3  # missing relay states between two equal known ones that are filled in
 MIN_SAMPLES = 30  # valid temperature samples a fit needs, at least
 MAX_RELATIVE_ERROR = 0.5  # a constant whose standard error exceeds this share of it is not identified
+# A sensor is stuck when the temperature stays within STUCK_RANGE_C while the relay is on for at least
+# STUCK_ON_SHARE of the steps (no tank's heater runs that much without warming it).
+STUCK_RANGE_C, STUCK_ON_SHARE = 0.5, 0.1
 TRACE_COLUMNS = ("temp_c", "relay", "ambient_c", "time_s")
 GOLDEN_ITERS = 48  # golden-section steps on log(loss_factor) after the grid: the bracket shrinks 0.618^48 ~ 1e-10
 
@@ -97,11 +99,15 @@ def _segment_starts(valid_inputs: np.ndarray) -> np.ndarray:
 
 
 def _decay_sum(g: float, drive: np.ndarray, starts: np.ndarray) -> np.ndarray:
-    """``z[t] = sum_{s <= j < t} g^(t-1-j) drive[j]`` with ``s`` the start of t's stretch:
-    the recursion ``z[t+1] = g z[t] + drive[t]``, ``z[s] = 0``, as a parallel prefix scan
-    (log2(n) passes of array arithmetic; only products with factors <= 1, so it is stable)."""
+    """``z[t] = sum_{s <= j < t} g^(t-1-j) drive[j]`` with ``s`` the start of t's stretch
+    (``starts[0]`` counts as a start): the recursion ``z[t+1] = g z[t] + drive[t]``,
+    ``z[s] = 0``, as a parallel prefix scan (log2(n) passes of array arithmetic; only
+    products with factors <= 1, so it is stable)."""
     mult = np.where(starts, 0.0, g)
-    add = np.where(starts, 0.0, np.concatenate([[0.0], drive[:-1]]))
+    mult[0] = 0.0
+    add = np.concatenate([[0.0], drive[:-1]])
+    add[starts] = 0.0
+    add[0] = 0.0
     k = 1
     while k < len(add):
         add[k:] = add[k:] + mult[k:] * add[:-k]
@@ -110,75 +116,110 @@ def _decay_sum(g: float, drive: np.ndarray, starts: np.ndarray) -> np.ndarray:
     return add
 
 
+CHUNK = 1 << 16  # samples per block of the streamed fit: its memory does not grow with the trace
+
+
 @dataclasses.dataclass(frozen=True)
 class _Trace:
-    """A trace prepared for the fit: valid-sample mask, stretches and the inputs."""
+    """A trace prepared for the fit, compact (about 19 bytes a sample, and 8 more with a
+    per-step ambient): valid-sample mask, stretches and the inputs."""
 
-    y: np.ndarray  # temperatures, 0 where missing
-    mask: np.ndarray  # valid temperature samples
-    relay: np.ndarray  # 0/1, 0 where unknown
-    ambient: np.ndarray  # known per-step ambient (unused when it is fitted)
-    starts: np.ndarray  # first sample of each stretch
-    segment: np.ndarray  # stretch index of each sample
-    age: np.ndarray  # steps since the start of the sample's stretch
+    y: np.ndarray  # float64 temperatures, 0 where missing
+    mask: np.ndarray  # bool: valid temperature samples
+    relay: np.ndarray  # int8 0/1, 0 where unknown
+    ambient: np.ndarray | float  # known per-step ambient, or one value (unused when it is fitted)
+    starts: np.ndarray  # bool: first sample of each stretch
     fit_ambient: bool
-
-    @property
-    def num_segments(self) -> int:
-        return int(self.segment[-1]) + 1
+    num_segments: int
 
 
 @dataclasses.dataclass(frozen=True)
-class _Model:
-    """For one ``g``: the simulated temperature ``T = columns @ theta + offset + start * x``,
+class _Block:
+    """One block of the model for one ``g``: ``T = columns @ theta + offset + start * x[segment]``,
     ``theta = (q, [Ta])`` and ``x`` the start temperature of each stretch."""
 
-    columns: np.ndarray  # [n, 1 or 2]
-    offset: np.ndarray  # [n]
-    start: np.ndarray  # [n]: g^(age), the weight of the stretch's start temperature
+    lo: int
+    hi: int
+    segment: np.ndarray  # [c] stretch index of each sample
+    start: np.ndarray  # [c] g^(age), the weight of the stretch's start temperature
+    columns: np.ndarray  # [c, 1 or 2]
+    offset: np.ndarray  # [c]
 
 
-def _model(g: float, tr: _Trace) -> _Model:
-    start = g**tr.age
-    columns = [_decay_sum(g, tr.relay, tr.starts)]
-    if tr.fit_ambient:
-        columns.append(1.0 - start)  # (1-g) sum g^j over the stretch so far
-        offset = np.zeros_like(start)
-    else:
-        offset = _decay_sum(g, (1.0 - g) * tr.ambient, tr.starts)
-    return _Model(np.column_stack(columns), offset, start)
+def _blocks(g: float, tr: _Trace):
+    """The model for ``g``, block by block (``CHUNK`` samples), carrying the decay sums,
+    the stretch index and each stretch's start across block boundaries."""
+    n = len(tr.y)
+    z_relay = z_ambient = 0.0  # the decay sums at the next block's first sample, had it no start
+    last_start, segment_base = 0, -1
+    for lo in range(0, n, CHUNK):
+        hi = min(lo + CHUNK, n)
+        starts = tr.starts[lo:hi]
+        index = np.arange(lo, hi)
+        since = np.where(starts, index, -1)
+        np.maximum.accumulate(since, out=since)
+        continuing = since < 0  # the stretch that began before this block
+        since[continuing] = last_start
+        start = g ** (index - since).astype(np.float64)
+        carry = np.where(continuing, g ** (index - lo).astype(np.float64), 0.0)
+        segment = segment_base + np.cumsum(starts)
+        relay = tr.relay[lo:hi].astype(np.float64)
+        decayed = _decay_sum(g, relay, starts) + carry * z_relay
+        z_relay = 0.0 if hi == n else g * decayed[-1] + relay[-1]
+        columns = [decayed]
+        if tr.fit_ambient:
+            columns.append(1.0 - start)  # (1-g) sum g^j over the stretch so far
+            offset = np.zeros(hi - lo)
+        else:
+            drive = (1.0 - g) * (
+                tr.ambient[lo:hi] if isinstance(tr.ambient, np.ndarray) else np.full(hi - lo, tr.ambient)
+            )
+            offset = _decay_sum(g, drive, starts) + carry * z_ambient
+            z_ambient = 0.0 if hi == n else g * offset[-1] + drive[-1]
+        last_start, segment_base = int(since[-1]), int(segment[-1])
+        yield _Block(lo, hi, segment, start, np.column_stack(columns), offset)
 
 
-def _project(values: np.ndarray, model: _Model, tr: _Trace) -> np.ndarray:
-    """Columns (or a vector) less their least-squares fit by each stretch's start weight,
-    over the valid samples: what is left once the start temperatures are solved for."""
-    w = np.where(tr.mask, model.start, 0.0)
-    den = np.bincount(tr.segment, weights=w * w, minlength=tr.num_segments)
-    vals = values if values.ndim == 2 else values[:, None]
-    coef = np.stack([np.bincount(tr.segment, weights=w * v, minlength=tr.num_segments) for v in vals.T], axis=1)
-    coef = np.where(den[:, None] > 0, coef / np.where(den > 0, den, 1.0)[:, None], 0.0)
-    out = vals - model.start[:, None] * coef[tr.segment]
-    return out if values.ndim == 2 else out[:, 0]
+def _segment_sums(block: _Block, weights: np.ndarray, values: np.ndarray, out: np.ndarray) -> None:
+    """Add ``sum weights * values`` per stretch of the block into ``out`` (stretches x columns)."""
+    first = int(block.segment[0])
+    local = block.segment - first
+    size = int(local[-1]) + 1
+    for j in range(values.shape[1]):
+        out[first : first + size, j] += np.bincount(local, weights=weights * values[:, j], minlength=size)
+
+
+def _projected_normal(pairs, tr: _Trace):
+    """``(P^T P, p, d)`` for the columns ``v`` of each ``(block, v)`` of ``pairs`` (``v`` a
+    [c, m] array), projected off each stretch's start weight over the valid samples:
+    ``P^T P = sum m v v^T - sum_s p_s p_s^T / d_s`` with ``p_s = sum_s w v``, ``d_s = sum_s w^2``
+    and ``w`` the start weight (0 where missing). That is what least squares on the projected
+    columns reads, in one pass over the blocks."""
+    total, p, d = None, None, np.zeros((tr.num_segments, 1))
+    for block, values in pairs:
+        m = tr.mask[block.lo : block.hi]
+        valid = values[m]
+        total = valid.T @ valid if total is None else total + valid.T @ valid
+        if p is None:
+            p = np.zeros((tr.num_segments, values.shape[1]))
+        w = np.where(m, block.start, 0.0)
+        _segment_sums(block, w, values, p)
+        _segment_sums(block, w, w[:, None], d)
+    ok = d[:, 0] > 0
+    return total - (p[ok] / d[ok]).T @ p[ok], p, d[:, 0]
 
 
 def _solve(g: float, tr: _Trace):
-    """``(sse, theta, starts, model)`` of the least-squares fit for this ``g``."""
-    model = _model(g, tr)
-    target = tr.y - model.offset
-    a = _project(model.columns, model, tr)[tr.mask]
-    b = _project(target, model, tr)[tr.mask]
-    theta, *_ = np.linalg.lstsq(a, b, rcond=None)
-    residual = b - a @ theta
-    rest = np.where(tr.mask, target - model.columns @ theta, 0.0)
-    w = np.where(tr.mask, model.start, 0.0)
-    den = np.bincount(tr.segment, weights=w * w, minlength=tr.num_segments)
-    starts = np.bincount(tr.segment, weights=w * rest, minlength=tr.num_segments) / np.where(den > 0, den, 1.0)
-    return float(residual @ residual), theta, starts, model
-
-
-def _simulate(g: float, theta, starts, tr: _Trace) -> np.ndarray:
-    model = _model(g, tr)
-    return model.columns @ theta + model.offset + model.start * starts[tr.segment]
+    """``(sse, theta, starts)`` of the least-squares fit for this ``g``: ``theta`` from the
+    projected normal equations, the start temperatures from the stretches' sums."""
+    normal, p, d = _projected_normal(
+        ((b, np.column_stack([b.columns, tr.y[b.lo : b.hi] - b.offset])) for b in _blocks(g, tr)), tr
+    )
+    k = normal.shape[0] - 1
+    theta, *_ = np.linalg.lstsq(normal[:k, :k], normal[:k, k], rcond=None)
+    sse = float(normal[k, k] - 2.0 * theta @ normal[:k, k] + theta @ normal[:k, :k] @ theta)
+    starts = np.where(d > 0, (p[:, k] - p[:, :k] @ theta) / np.where(d > 0, d, 1.0), 0.0)
+    return max(sse, 0.0), theta, starts
 
 
 def _golden(f, lo: float, hi: float, iters: int) -> float:
@@ -266,22 +307,28 @@ def identify(
     check_temperatures(y)
     u = _fill_relay(u)
     known_u = np.isfinite(u)
+    relay0 = (u == 1.0).astype(np.int8)  # 0 where unknown
+    del u
     fit_ambient = ambient_c is None
-    ambient = np.zeros_like(y) if fit_ambient else np.broadcast_to(np.asarray(ambient_c, np.float64), y.shape).copy()
-    if not fit_ambient and (np.any(np.isinf(ambient)) or not np.isfinite(ambient).any()):
-        raise ValueError(
-            "ambient_c must be finite or NaN (missing) and have a value somewhere, got "
-            f"{'inf' if np.any(np.isinf(ambient)) else 'no value'}"
-        )
-    if not fit_ambient:
-        check_temperatures(ambient, "ambient_c")
-    if not fit_ambient and np.isfinite(ambient).any() and not np.isfinite(ambient).all():
-        idx = np.arange(len(ambient))
-        ok = np.isfinite(ambient)
-        ambient = np.interp(idx, idx[ok], ambient[ok])
-    known_inputs = known_u & (fit_ambient | np.isfinite(ambient))
-    relay0 = np.where(known_u, u, 0.0)
-    ambient = np.where(np.isfinite(ambient), ambient, 0.0)
+    if fit_ambient:
+        ambient = 0.0
+    else:
+        ambient = np.asarray(ambient_c, np.float64)
+        if ambient.ndim and ambient.shape != y.shape:
+            ambient = np.broadcast_to(ambient, y.shape)
+        if np.any(np.isinf(ambient)) or not np.isfinite(ambient).any():
+            raise ValueError(
+                "ambient_c must be finite or NaN (missing) and have a value somewhere, got "
+                f"{'inf' if np.any(np.isinf(ambient)) else 'no value'}"
+            )
+        check_temperatures(np.atleast_1d(ambient), "ambient_c")
+        if ambient.ndim == 0 or np.all(ambient == ambient.flat[0]):
+            ambient = float(ambient.flat[0])  # one value: no array of it
+        elif not np.isfinite(ambient).all():
+            idx = np.arange(len(ambient))
+            ok = np.isfinite(ambient)
+            ambient = np.interp(idx, idx[ok], ambient[ok])
+    known_inputs = known_u
     mask = np.isfinite(y)
     samples = int(mask.sum())
     if samples < MIN_SAMPLES:
@@ -304,22 +351,41 @@ def identify(
             "the temperature never moves more than 2 degC away from ambient: the loss factor cannot "
             "be identified (log a stretch with the tank hot)"
         )
+    on_share = float(np.mean(relay0[:-1][steps_used] > 0))
+    valid = y[mask]
+    span = float(valid.max() - valid.min())
+    if span < STUCK_RANGE_C and on_share >= STUCK_ON_SHARE:
+        raise ValueError(
+            f"the temperature stays within {span:.2g} C ({valid.min():g} to {valid.max():g} C) while the relay "
+            f"is on for {on_share:.0%} of the steps: the sensor looks stuck (a running heater warms its tank); "
+            f"check the sensor and the temp_c column"
+        )
+    del valid
     starts = _segment_starts(known_inputs)
-    segment = np.cumsum(starts) - 1
-    first = np.flatnonzero(starts)
-    age = np.arange(len(y)) - first[segment]
-    trace = _Trace(np.where(mask, y, 0.0), mask, relay0, ambient, starts, segment, age.astype(np.float64), fit_ambient)
+    trace = _Trace(
+        y=np.where(mask, y, 0.0),
+        mask=mask,
+        relay=relay0,
+        ambient=ambient,
+        starts=starts,
+        fit_ambient=fit_ambient,
+        num_segments=int(np.count_nonzero(starts)),
+    )
+    del relay0, known_inputs, ambient
     fit = _fit(trace, dt_s, samples, progress)
-    if fit.heat_rise_c <= 0 and not (np.all(relay0[:-1][steps_used] > 0) or not np.any(relay0[:-1][steps_used] < 1)):
-        flipped = _fit(dataclasses.replace(trace, relay=np.where(known_u, 1.0 - relay0, 0.0)), dt_s, samples, False)
+    noise = sensor_noise_c(y)
+    misfit = check_fit and fit.residual_std_c > 3.0 * noise + 0.05
+    if (fit.heat_rise_c <= 0 or misfit) and 0.0 < on_share < 1.0:  # an inverted relay, before the residual
+        flipped_relay = np.where(known_u, 1 - trace.relay, 0).astype(np.int8)
+        flipped = _fit(dataclasses.replace(trace, relay=flipped_relay), dt_s, samples, False)
         if flipped.heat_rise_c > 0 and flipped.residual_std_c < fit.residual_std_c:
             raise ValueError(
                 f"the relay looks inverted (1 = off): the tank warms while it reads 0 (heat rise "
-                f"{flipped.heat_rise_c:.3g} C per step with the relay flipped, {fit.heat_rise_c:.3g} as "
-                f"logged); flip the column, or pass --invert-relay"
+                f"{flipped.heat_rise_c:.3g} C per step and residual std {flipped.residual_std_c:.3g} C with the "
+                f"relay flipped, {fit.heat_rise_c:.3g} and {fit.residual_std_c:.3g} as logged); flip the column, "
+                f"or pass --invert-relay"
             )
-    noise = sensor_noise_c(y)
-    if check_fit and fit.residual_std_c > 3.0 * noise + 0.05:
+    if misfit:
         raise ValueError(
             f"the model does not fit the trace: the residual std is {fit.residual_std_c:.3g} C against "
             f"a sensor noise of {noise:.2g} C read from the trace itself. The relay column is likely not "
@@ -362,8 +428,8 @@ def _fit(tr: _Trace, dt_s: float, samples: int, progress: bool) -> Identificatio
         log_a = _golden(sse, grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)], GOLDEN_ITERS)
     a = math.exp(log_a)
     g = 1.0 - a
-    total, theta, starts, model = _solve(g, tr)
-    used = int(np.unique(tr.segment[tr.mask]).size)  # stretches with a valid sample (the others tell nothing)
+    total, theta, starts = _solve(g, tr)
+    used = int(np.count_nonzero(np.bincount(np.cumsum(tr.starts)[tr.mask] - 1)))  # stretches with a valid sample
     unknowns = 1 + len(theta) + used
     dof = samples - unknowns
     if dof < 1:
@@ -373,13 +439,20 @@ def _fit(tr: _Trace, dt_s: float, samples: int, progress: bool) -> Identificatio
         )
     # Jacobian in (a, theta), the start temperatures projected out; d/da by a central difference.
     h = a * 1e-4
-    d_a = (_simulate(1.0 - (a + h), theta, starts, tr) - _simulate(1.0 - (a - h), theta, starts, tr)) / (2 * h)
-    jac = _project(np.column_stack([d_a, model.columns]), model, tr)[tr.mask]
+
+    def simulated(block):
+        return block.columns @ theta + block.offset + block.start * starts[block.segment]
+
+    columns = (
+        (here, np.column_stack([(simulated(up) - simulated(down)) / (2 * h), here.columns]))
+        for here, up, down in zip(_blocks(g, tr), _blocks(1.0 - (a + h), tr), _blocks(1.0 - (a - h), tr))
+    )
+    jac_normal, _, _ = _projected_normal(columns, tr)
     s2 = total / dof
     try:
-        cov = s2 * np.linalg.inv(jac.T @ jac)
+        cov = s2 * np.linalg.inv(jac_normal)
     except np.linalg.LinAlgError:
-        cov = np.full((jac.shape[1],) * 2, np.inf)
+        cov = np.full(jac_normal.shape, np.inf)
     se = np.sqrt(np.abs(np.diag(cov)))
     return Identification(
         loss_factor=a,
@@ -400,10 +473,9 @@ TEMP_UNITS = {"C": lambda t: t, "F": lambda t: (t - 32.0) * (5.0 / 9.0), "K": la
 TIME_UNITS = {"s": 1.0, "min": 60.0, "ms": 1e-3}
 TIME_NAMES = ("time_s", "time", "timestamp", "datetime", "date_time")  # the time column, any of these (any case)
 MAX_JITTER = 0.1  # a timestamp may sit this share of dt off the sampling grid; it is snapped to the grid
-
-
-def _cells(rows: list[list[str]], index: int) -> np.ndarray:
-    return np.array([row[index].strip() if index < len(row) else "" for row in rows], dtype=str)
+# A gap between two rows of more than MAX_GAP_ROWS steps per row of the log (and MAX_GAP_STEPS) is refused:
+# missing samples fill a gap, and a gap of years is a wrong timestamp or two logs in one file.
+MAX_GAP_ROWS, MAX_GAP_STEPS = 10, 100_000
 
 
 def _numbers(cells: np.ndarray, path: Path, name: str, lines: np.ndarray, decimal_comma: bool) -> np.ndarray:
@@ -421,30 +493,28 @@ def _numbers(cells: np.ndarray, path: Path, name: str, lines: np.ndarray, decima
         raise
 
 
-def _timestamps(cells: np.ndarray, path: Path, name: str, lines: np.ndarray, unit_s: float, decimal_comma: bool):
-    """Seconds from the first sample: numbers in ``unit_s`` seconds, or ISO 8601 timestamps."""
+def _iso_seconds(cells: np.ndarray, path: Path, name: str, lines: np.ndarray, origin: list) -> np.ndarray:
+    """ISO 8601 timestamps as seconds from ``origin[0]`` (the first known one, set here when
+    empty); all with a time zone or all without."""
     import datetime
 
-    try:
-        return _numbers(cells, path, name, lines, decimal_comma) * unit_s, False
-    except ValueError:
-        pass
-    stamps = []
+    out = np.full(len(cells), np.nan)
     for offset, cell in enumerate(cells):
+        if not cell:
+            continue
         try:
-            stamps.append(datetime.datetime.fromisoformat(cell.replace("Z", "+00:00")) if cell else None)
+            stamp = datetime.datetime.fromisoformat(cell.replace("Z", "+00:00"))
         except ValueError:
             raise ValueError(
                 f"trace {path} row {lines[offset]} column {name}: {cell!r} is neither a number "
                 f"nor an ISO 8601 timestamp"
             ) from None
-    known = [t for t in stamps if t is not None]
-    if not known:
-        return np.full(len(cells), np.nan), True
-    if len({t.tzinfo is None for t in known}) > 1:
-        raise ValueError(f"trace {path} column {name}: some timestamps have a time zone and some do not")
-    origin = known[0]
-    return np.array([np.nan if t is None else (t - origin).total_seconds() for t in stamps]), True
+        if not origin:
+            origin.append(stamp)
+        if (stamp.tzinfo is None) != (origin[0].tzinfo is None):
+            raise ValueError(f"trace {path} column {name}: some timestamps have a time zone and some do not")
+        out[offset] = (stamp - origin[0]).total_seconds()
+    return out
 
 
 def _onto_grid(time_s: np.ndarray, path: Path, dt_s: float | None, lines: np.ndarray):
@@ -464,14 +534,28 @@ def _onto_grid(time_s: np.ndarray, path: Path, dt_s: float | None, lines: np.nda
         )
     steps = np.diff(time_s)
     if np.any(steps <= 0):
-        bad = lines[int(np.flatnonzero(steps <= 0)[0]) + 1] if np.any(steps <= 0) else lines[0] if lines.size else 2
+        bad = lines[int(np.flatnonzero(steps <= 0)[0]) + 1]
         raise ValueError(f"trace {path}: times must increase from row to row (row {bad} does not)")
     step = float(np.median(steps)) if dt_s is None else float(dt_s)
-    index = np.round((time_s - time_s[0]) / step)
-    if index[-1] > 0:  # the clock's own rate: a least-squares slope of time on index
-        step = float(np.polyfit(index, time_s - time_s[0], 1)[0]) if dt_s is None else step
-        index = np.round((time_s - time_s[0]) / step)
-    off = np.abs(time_s - time_s[0] - index * step)
+    widest = int(np.argmax(steps))
+    if steps[widest] / step > max(MAX_GAP_ROWS * time_s.size, MAX_GAP_STEPS):
+        raise ValueError(
+            f"trace {path}: rows {lines[widest]} and {lines[widest + 1]} are {steps[widest]:.6g} s apart "
+            f"({steps[widest] / step:,.0f} steps of {step:g} s), a gap far longer than the log's {time_s.size:,} "
+            f"rows: a wrong timestamp, or two logs in one file; fix the row or split the file there"
+        )
+    del steps
+    elapsed = time_s - time_s[0]
+    index = np.round(elapsed / step)
+    if index[-1] > 0 and dt_s is None:  # the clock's own rate: the least-squares slope of time on index
+        index_mean, elapsed_mean = float(index.mean()), float(elapsed.mean())
+        spread = index - index_mean
+        step = float(np.dot(spread, elapsed - elapsed_mean) / np.dot(spread, spread))
+        step = float(f"{step:.12g}")  # to 12 digits: a regular clock's dt comes out round, not 119.99999999999997
+        del spread
+        index = np.round(elapsed / step)
+    elapsed -= index * step
+    off = np.abs(elapsed, out=elapsed)
     if np.any(off > MAX_JITTER * step) or np.any(np.diff(index) < 1):
         row = lines[int(np.argmax(off))]
         raise ValueError(
@@ -480,6 +564,80 @@ def _onto_grid(time_s: np.ndarray, path: Path, dt_s: float | None, lines: np.nda
             f"equal steps (dt); resample the log to a fixed interval first"
         )
     return index.astype(np.int64), step
+
+
+READ_COLUMNS = ("temp_c", "relay", "ambient_c", "litres")  # the columns read_trace reads, besides the time
+
+
+def _read_columns(path: Path):
+    """The trace's columns as float64 arrays, read in blocks of ``CHUNK`` rows, so the memory
+    is the arrays' (8 bytes a cell, and 4 for each row's line number) and not the text's.
+    Returns ``(columns, lines, time_name, iso)``: ``{name: array}`` of READ_COLUMNS and the
+    time column present, each row's line in the file, the time column's name (or None) and
+    whether it holds ISO 8601 timestamps (then as seconds from the first)."""
+    with path.open("rb") as fh:  # an upper bound on the rows, to fill arrays in place
+        capacity = 1 + sum(block.count(b"\n") for block in iter(lambda: fh.read(1 << 20), b""))
+    with path.open(newline="", encoding="utf-8-sig") as fh:  # utf-8-sig: a byte-order mark is no part of a name
+        first_line = next((line for line in fh if line.strip()), "")
+        fh.seek(0)
+        delimiter = max((";", "\t", ","), key=lambda d: (first_line.count(d), d == ","))
+        reader = csv.reader(fh, delimiter=delimiter)
+        header_row = next((row for row in reader if row and not (len(row) == 1 and not row[0].strip())), None)
+        if header_row is None:
+            raise ValueError(f"trace {path} is empty; expected a header with temp_c,relay[,ambient_c][,time_s]")
+        header = [h.strip().lower() for h in header_row]
+        missing = [c for c in ("temp_c", "relay") if c not in header]
+        if missing:
+            raise ValueError(
+                f"trace {path} lacks the column(s) {missing}; its header is {header_row} "
+                f"(expected temp_c,relay[,ambient_c][,time_s], in any case, separated by , ; or a tab)"
+            )
+        time_name = next((name for name in TIME_NAMES if name in header), None)
+        wanted = [name for name in (*READ_COLUMNS, time_name) if name in header]
+        for name in wanted:
+            if header.count(name) > 1:
+                where = [i + 1 for i, h in enumerate(header) if h == name]
+                raise ValueError(f"trace {path}: the column {name} appears {len(where)} times (columns {where})")
+        at = {name: header.index(name) for name in wanted}
+        columns = {name: np.empty(capacity) for name in wanted}
+        lines = np.empty(capacity, np.int32)
+        decimal_comma, iso, origin, count = delimiter != ",", False, [], 0
+        block_lines, block = [], {name: [] for name in wanted}
+
+        def flush():
+            nonlocal count, iso
+            if not block_lines:
+                return
+            numbers = np.array(block_lines, np.int32)
+            end = count + len(block_lines)
+            lines[count:end] = numbers
+            for name in wanted:
+                cells = np.array(block[name], dtype=str)
+                if name == time_name and (iso or count == 0):
+                    try:
+                        if iso:
+                            raise ValueError
+                        columns[name][count:end] = _numbers(cells, path, name, numbers, decimal_comma)
+                    except ValueError:
+                        iso = True
+                        columns[name][count:end] = _iso_seconds(cells, path, name, numbers, origin)
+                else:
+                    columns[name][count:end] = _numbers(cells, path, name, numbers, decimal_comma)
+                block[name].clear()
+            block_lines.clear()
+            count = end
+
+        for row in reader:
+            if not row or (len(row) == 1 and not row[0].strip()):
+                continue  # a blank line is ignored; a row of empty cells is a missing sample
+            block_lines.append(reader.line_num)
+            for name in wanted:
+                i = at[name]
+                block[name].append(row[i].strip() if i < len(row) else "")
+            if len(block_lines) == CHUNK:
+                flush()
+        flush()
+    return {name: column[:count] for name, column in columns.items()}, lines[:count], time_name, iso
 
 
 def read_trace(
@@ -509,40 +667,27 @@ def read_trace(
         raise ValueError(f"temp_unit must be one of {sorted(TEMP_UNITS)}, got {temp_unit!r}")
     if time_unit is not None and time_unit not in TIME_UNITS:
         raise ValueError(f"time_unit must be one of {list(TIME_UNITS)}, got {time_unit!r}")
+    if dt_s is not None and not (isinstance(dt_s, (int, float)) and math.isfinite(dt_s) and dt_s > 0):
+        raise ValueError(f"dt_s (--dt-s) must be a finite number of seconds > 0, got {dt_s!r}")
     try:
-        with path.open(newline="") as fh:
-            text = fh.read()
+        values, lines, time_name, iso = _read_columns(path)
     except OSError as err:
         raise ValueError(f"cannot read trace {path}: {err.strerror or err}") from None
     except UnicodeDecodeError:
-        raise ValueError(f"trace {path} is not a text CSV file") from None
-    head = text[:4096]
-    first_line = head.splitlines()[0] if head.strip() else ""
-    delimiter = max((";", "\t", ","), key=lambda d: (first_line.count(d), d == ","))
-    rows = list(csv.reader(io.StringIO(text), delimiter=delimiter))
-    numbered = [
-        (n, row) for n, row in enumerate(rows, start=1) if row and not (len(row) == 1 and not row[0].strip())
-    ]  # a blank line is ignored
-    if not numbered:
-        raise ValueError(f"trace {path} is empty; expected a header with temp_c,relay[,ambient_c][,time_s]")
-    header = [h.strip().lower() for h in numbered[0][1]]
-    missing = [c for c in ("temp_c", "relay") if c not in header]
-    if missing:
-        raise ValueError(
-            f"trace {path} lacks the column(s) {missing}; its header is {numbered[0][1]} "
-            f"(expected temp_c,relay[,ambient_c][,time_s], in any case, separated by , ; or a tab)"
-        )
-    body = [row for _, row in numbered[1:]]  # a row of empty cells stays: it is a missing sample
-    first = np.array([n for n, _ in numbered[1:]], np.int64)  # each row's line in the file, for errors
-    decimal_comma = delimiter != ","
-    values = {
-        name: _numbers(_cells(body, header.index(name)), path, name, first, decimal_comma)
-        for name in ("temp_c", "relay", "ambient_c", "litres")
-        if name in header
-    }
+        raise ValueError(f"trace {path} is not a text CSV file (UTF-8)") from None
+    time_column = values.pop(time_name) if time_name is not None else None
     if "litres" in values:  # a step with a draw does not follow the model (it has no draw term): not fitted
         drawn = np.nan_to_num(values.pop("litres"), nan=0.0) > 0
+        known = np.isfinite(values["relay"])
+        if np.count_nonzero(known & ~drawn) < MIN_SAMPLES and np.any(drawn):
+            raise ValueError(
+                f"trace {path}: {np.count_nonzero(known & drawn):,} of its {np.count_nonzero(known):,} rows with a "
+                f"relay state have a draw (litres > 0), which identify leaves out (the model has no draw term), "
+                f"so {np.count_nonzero(known & ~drawn)} remain and a fit needs {MIN_SAMPLES}: log stretches with no "
+                f"hot water drawn"
+            )
         values["relay"] = np.where(drawn, np.nan, values["relay"])
+        del drawn, known
     to_c = TEMP_UNITS[temp_unit or "C"]
     for name in ("temp_c", "ambient_c"):
         if name in values:
@@ -552,12 +697,11 @@ def read_trace(
                     check_temperatures(values[name], name)
                 except ValueError as err:
                     raise ValueError(f"trace {path}: {err}") from None
-    time_name = next((name for name in TIME_NAMES if name in header), None)
-    count = len(body)
+    count = len(lines)
     if time_name is not None:
-        unit_s = TIME_UNITS[time_unit or "s"]
-        time_s, iso = _timestamps(_cells(body, header.index(time_name)), path, time_name, first, unit_s, decimal_comma)
-        index, step = _onto_grid(time_s, path, dt_s, first)
+        time_column *= 1.0 if iso else TIME_UNITS[time_unit or "s"]
+        index, step = _onto_grid(time_column, path, dt_s, lines)
+        del time_column
         if dt_s is not None and abs(dt_s - step) > 0.01 * dt_s:
             raise ValueError(f"trace {path}: {time_name} has steps of {step:g} s, but dt_s {dt_s:g} was given")
         if time_unit is None and not iso and not 5.0 <= step <= 6 * 3600.0:
