@@ -3,6 +3,8 @@
 import errno
 import subprocess
 import sys
+import time
+from pathlib import Path
 
 import jax
 import numpy as np
@@ -185,6 +187,7 @@ def test_every_flag_of_every_command_has_a_description():
         "simulate",
         "evaluate",
         "identify",
+        "example-log",
         "train",
         "export",
         "reproduce",
@@ -225,7 +228,7 @@ def _limited(kib: int, code: str) -> subprocess.CompletedProcess:
 def test_the_memory_budget_honours_the_address_space_limit():
     free = _limited(
         3_000_000,
-        "from jaxheat.evaluation.evaluator import memory_limits, memory_budget_bytes; "
+        "from jaxheat.core.memory import memory_limits, memory_budget_bytes; "
         "print(memory_budget_bytes()); print(memory_limits())",
     )
     assert free.returncode == 0, free.stderr
@@ -243,3 +246,66 @@ def test_a_limit_too_tight_for_jax_is_one_error_line_before_jax_loads():
         run.stderr.strip().startswith("error: the address-space limit (ulimit -v) is 293 MiB")
         and "Traceback" not in run.stderr
     )
+
+
+# -- round three ------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["evaluate", "--scenario", "os:path"], "scenario 'os:path' is a module, not a jaxheat.scenarios.Scenario"),
+        (["evaluate", "--scenario", "daily", "--tasks", "week:²:W"], "need a region 1-15 and a season W, U or S"),
+        (["evaluate", "--scenario", "home", "--tasks", "two-rate:1000000000"], "is 1.01e+13 task-steps, more than"),
+        (["evaluate", "--scenario", "home", "--tasks", "households:10000000"], "for their arrays alone, more than"),
+    ],
+)
+def test_specs_that_name_no_scenario_or_too_much_work_are_refused_in_words(argv, message, capsys, monkeypatch):
+    monkeypatch.setenv("JAXHEAT_MEMORY_BYTES", str(12 * 10**9))
+    text = _error(argv, capsys)
+    assert text.startswith("error: ") and message in text and "Traceback" not in text
+
+
+def test_a_day_whose_optimum_needs_nothing_has_no_regret_share(tmp_path, capsys):
+    """A one-row draws file: the optimum's mean return is 0 (a ZeroDivisionError before)."""
+    (tmp_path / "one.csv").write_text("litres\n5\n")
+    argv = ["evaluate", "--scenario", "daily", "--controller", "thermostat", "--no-progress"]
+    assert main([*argv, "--tasks", f"draws:{tmp_path / 'one.csv'}"]) == 0
+    assert "regret / mean |optimal return|: n/a (the optimum's mean return is 0)" in capsys.readouterr().out
+
+
+def test_an_export_given_as_a_checkpoint_is_named_as_an_export(tmp_path, capsys):
+    from jaxheat.policy.deploy import export_policy
+    from tests.corpus import cases
+    from train.checkpoint import load_policy
+
+    npz = export_policy(load_policy(cases.POLICIES / "paper.msgpack"), tmp_path / "p.npz")
+    text = _error(["evaluate", "--controller", "ppo", "--checkpoint", str(npz), "--n-tasks", "4"], capsys)
+    assert "is a policy export (the policy.npz of `jaxheat export`), not a training checkpoint" in text
+    assert f"--controller exported --policy {npz}" in text
+
+
+@pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="a folder no one can write: Linux's /proc")
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["evaluate", "--n-tasks", "4", "--out", "/proc/x.csv"],
+        ["identify", "trace.csv", "--out", "/proc/t.json"],
+        ["fleet", "--homes", "10", "--out", "/proc/fleet"],
+        ["reproduce", "--out", "/proc/results"],
+        ["train", "--runs-dir", "/proc/runs"],
+    ],
+    ids=["evaluate", "identify", "fleet", "reproduce", "train"],
+)
+def test_an_output_folder_that_cannot_be_written_is_found_before_the_work(argv, capsys):
+    started = time.monotonic()
+    text = _error(argv, capsys)
+    assert "its folder /proc cannot be written" in text and time.monotonic() - started < 20
+
+
+def test_the_scenarios_list_aligns_its_names_and_says_each_task_spec_once(capsys):
+    assert main(["scenarios"]) == 0
+    out = capsys.readouterr().out
+    names = jaxheat.scenarios.names()
+    width = max(len(n) for n in names)
+    for name in names:
+        assert any(line.startswith(f"{name:<{width}} ") for line in out.splitlines()), name
+    assert out.count("week:REGION:SEASON (a real VDI 4655 week") == 1

@@ -243,3 +243,26 @@ def test_a_cold_garage_locks_the_compressor_out_and_the_element_meters_the_heat(
 def test_bad_heat_pump_fields_are_refused_by_name(field, value, message):
     with pytest.raises(ValueError, match=message):
         validate_params(HeatPumpParams(**{field: value}))
+
+
+def test_a_three_action_policy_is_refused_on_a_two_action_plant_naming_the_action_count(tmp_path):
+    """Its action 2 used to count as on, with --allow-outside-domain, or with a recorded domain
+    edited to cover the tank; the refusal named heat_rise_c, not the action count."""
+    from jaxheat.controllers import HostPolicy
+    from jaxheat.controllers.ppo import PPOPolicy
+    from jaxheat.policy.deploy import NumpyPolicy, export_policy
+    from jaxheat.policy.networks import init_network, make_network
+    from jaxheat.scenarios import daily
+    from train import PPOConfig
+
+    config = PPOConfig(scenario="jaxheat.scenarios.daily:HEAT_PUMP_MODES")
+    home = daily.scenario_params(HeatPumpModeParams(nodes=4, dt_s=120.0))
+    network = make_network(config, home, daily.OBSERVATION, daily.EPISODE)
+    policy = PPOPolicy.from_config(init_network(network, jax.random.key(0)), config, home, daily.OBSERVATION)
+    exported = NumpyPolicy.load(export_policy(policy, tmp_path / "modes.npz"), allow_outside_domain=True)
+    two = daily.scenario_params(HeatPumpParams(nodes=4, dt_s=120.0))
+    assert plant_for(two).num_actions == 2
+    tasks = Task(t0_c=50.0, target_c=45.0, deadline_steps=30, draw_l=jnp.zeros(30))
+    for controller in (policy, HostPolicy.from_numpy(exported)):
+        with pytest.raises(ValueError, match=r"picks one of 3 actions \(0 to 2\), and this plant .* takes 2"):
+            evaluate(controller, two, tasks, allow_outside_domain=True, with_optimum=False)

@@ -109,3 +109,14 @@ def test_bad_train_command_lines_exit_with_a_clear_error(argv, message, capsys):
     with pytest.raises(SystemExit) as exit_info:
         main(argv)
     assert message in str(exit_info.value) + capsys.readouterr().err
+
+
+def test_the_daily_scenario_trains_on_the_history_information_as_the_readme_says(tmp_path, capsys):
+    """`jaxheat train --scenario daily --information history` used to fail with an internal
+    message ("needs the state's history: start the episode with jaxheat.reset")."""
+    runs = tmp_path / "runs"
+    flags = [*TINY_FLAGS, "--scenario", "daily", "--information", "history", "--runs-dir", str(runs), "--name", "h"]
+    assert main(["train", *flags]) == 0
+    assert "seed 0: held-out regret" in capsys.readouterr().out
+    meta, _ = checkpoint.read(runs / "h")
+    assert meta["observation"]["information"] == "history" and meta["finished"]

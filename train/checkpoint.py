@@ -98,13 +98,21 @@ def read(path: str | Path) -> tuple[dict, dict]:
     """Return ``(meta, state_dict)``; raises CheckpointError with the reason."""
     file = checkpoint_file(path)
     try:
-        payload = msgpack.unpackb(file.read_bytes(), raw=False)
+        raw = file.read_bytes()
+        if raw[:4] == b"PK\x03\x04":  # a zip archive: the .npz of `jaxheat export`
+            raise CheckpointError(
+                f"{file} is a policy export (the policy.npz of `jaxheat export`), not a training checkpoint: "
+                f"evaluate it with --controller exported --policy {file}"
+            )
+        payload = msgpack.unpackb(raw, raw=False)
         meta_text, state_bytes = payload["meta"], payload["state"]
         meta = json.loads(meta_text)
         if not isinstance(meta, dict) or not isinstance(state_bytes, bytes):
             raise TypeError("unexpected layout")
     except OSError as err:
         raise CheckpointError(f"cannot read checkpoint {file}: {err.strerror or err}") from None
+    except CheckpointError:
+        raise
     except Exception as err:  # msgpack raises several types on truncated input
         raise CheckpointError(f"checkpoint {file} is truncated or corrupted ({type(err).__name__}: {err})") from None
     if meta.get("format") == FORMAT:

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from jaxheat import scenarios
-from jaxheat.core.io import FolderInUse, check_output_path, os_error_text
+from jaxheat.core.io import FolderInUse, check_output_folder, check_output_path, os_error_text
 from jaxheat.core.params import params_from_overrides
 from jaxheat.policy.deploy import export_policy
 from train import checkpoint
@@ -195,6 +195,7 @@ def cmd_train(args) -> int:
             config = config_from_args(args)
             params = scenario_params(config, args.param_file, args.param)
             run_dir = Path(args.runs_dir) / check_run_name(args.name or f"ppo-seed{config.seed}")
+            check_output_folder(run_dir)  # before the work: a folder that cannot be written is found now
             rounded = (
                 f" ({config.total_timesteps:,} asked, rounded up to whole chunks of "
                 f"{config.chunk_updates * config.batch_size:,})"

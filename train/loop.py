@@ -21,7 +21,7 @@ from jaxheat.core.io import atomic_write_text, folder_lock, remove_stale_temp_fi
 from jaxheat.core.params import HeaterParams
 from jaxheat.core.tasks import Task
 from jaxheat.episode.specs import ObservationSpec
-from jaxheat.evaluation.evaluator import Evaluation, evaluate
+from jaxheat.evaluation.evaluator import Evaluation, evaluate, regret_share
 from jaxheat.plants.base import params_class_name
 from jaxheat.policy.features import feature_set
 from train import checkpoint
@@ -106,9 +106,7 @@ def evaluate_policy(
             on_target_rate=summary["on_target_rate"],
             heat_wh_mean=summary["heat_wh_mean"],
             excess_heat_wh_mean=summary.get("excess_heat_wh_mean"),
-            regret_share=regret / max(abs(float(np.mean(optimum["episode_return"]))), 1e-12)
-            if optimum is not None
-            else None,
+            regret_share=None if optimum is None or regret is None else regret_share(regret, optimum["episode_return"]),
             cold_l_mean=summary["cold_l_mean"],
             canonical_on_steps=[],
             canonical_on_target=[],

@@ -26,12 +26,13 @@ from jaxheat.core.io import (
     trajectory_text,
     write_table,
 )
+from jaxheat.core.memory import MEMORY_ENV
 from jaxheat.core.params import PARAM_FIELDS, load_params, validate_params
 from jaxheat.core.tasks import Task, validate_task
 from jaxheat.core.version import __version__
 from jaxheat.episode.env import check_specs
 from jaxheat.episode.information import information, information_names
-from jaxheat.evaluation.evaluator import MEMORY_ENV, evaluate, memory_plan
+from jaxheat.evaluation.evaluator import evaluate, memory_plan, regret_share
 from jaxheat.plants.identify import identify, read_trace
 from train.cli import HelpFormatter, add_export_parser, add_train_parser
 
@@ -117,22 +118,32 @@ def add_scenario_args(p: argparse.ArgumentParser) -> None:
 
 
 def cmd_scenarios(args) -> int:
-    """``jaxheat scenarios``: the registered scenarios, their tank sets and recipes."""
-    for name in scenarios.names():
+    """``jaxheat scenarios``: the registered scenarios, their tank sets and recipes, and the
+    task specs their ``evaluate --tasks`` takes (each said once)."""
+    names = scenarios.names()
+    width = max(len(name) for name in names)
+    specs: dict[str, None] = {}  # each spec's sentence, in the order first met (a spec may mean two things)
+    for name in names:
         try:
             scenario = scenarios.make(name)
         except (ValueError, TypeError) as err:
-            print(f"{name:<10} cannot be loaded: {err}")
+            print(f"{name:<{width}} cannot be loaded: {err}")
             continue
         demo = " (make demo)" if name in scenarios.demo_names() else ""
-        print(f"{name:<10} {scenario.summary}{demo}")
+        print(f"{name:<{width}} {scenario.summary}{demo}")
         print(
-            f"{'':<10} tanks {', '.join(scenario.tank_sets)}; features {scenario.features}; shaping "
+            f"{'':<{width}} tanks {', '.join(scenario.tank_sets)}; features {scenario.features}; shaping "
             f"{scenario.shaping}; horizon {scenario.horizon_steps} steps"
             + (f"; gym id {scenario.gym_id}" if scenario.gym_id else "")
         )
         if scenario.named_tasks_help:
-            print(f"{'':<10} evaluate --tasks " + "; ".join(scenario.named_tasks_help))
+            specs.update(dict.fromkeys(scenario.named_tasks_help))
+            own = ", ".join(text.split(" (")[0] for text in scenario.named_tasks_help)
+            print(f"{'':<{width}} evaluate --tasks {own}")
+    if specs:
+        print("\ntask specs (jaxheat evaluate --scenario NAME --tasks SPEC):")
+        for text in specs:
+            print(f"  {text}")
     return 0
 
 
@@ -316,8 +327,10 @@ def cmd_evaluate(args) -> int:
             f"{name:<16} {summary[name + '_mean']:>10.4g} {summary[name + '_median']:>10.4g} {summary[name + '_p95']:>10.4g}"
         )
     if scenario.regret_as_share and "regret_mean" in summary:
+        share = regret_share(summary["regret_mean"], ev["optimal_return"])
         print(
-            f"regret / mean |optimal return|: {100 * summary['regret_mean'] / abs(float(np.mean(ev['optimal_return']))):.2f}%"
+            "regret / mean |optimal return|: "
+            + ("n/a (the optimum's mean return is 0)" if share is None else f"{100 * share:.2f}%")
         )
     if episode.continuing:
         print(f"legionella_ok    {summary['legionella_ok_rate']:.3f}")

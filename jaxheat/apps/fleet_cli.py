@@ -292,7 +292,7 @@ FLEET_BYTES_PER_HOME = 1_400
 def check_size(report: FleetReport, processes: int = 1) -> None:
     """Refuse, before any work, a report of more than MAX_TANK_STEPS tank-steps or whose homes
     (``processes`` share them) need more memory than this process may use, naming the flags."""
-    from jaxheat.evaluation.evaluator import memory_budget
+    from jaxheat.core.memory import memory_budget
 
     steps = report.days * int(round(86400.0 / report.dt_s))
     runs = 1 + len(report.controllers)
@@ -327,7 +327,7 @@ def fleet_report(report: FleetReport, out: Path, progress: bool | None = None) -
     if lead and out.exists() and not out.is_dir():
         raise NotADirectoryError(errno.ENOTDIR, "is a file, not a folder (--out names a folder)", str(out))
     if lead:
-        check_output_path(out / "fleet.csv" if out.is_dir() else out)  # its folder's parent must exist
+        check_output_path(out / "fleet.csv" if out.is_dir() else out)  # its folder's parent must exist, writable
     fleet = make_fleet(report.homes, seed=report.seed, groups=report.groups, dt_s=report.dt_s)
     days = report.days
     for e in events:

@@ -154,6 +154,11 @@ class ControllerBase:
     def outside_domain(self, params: HeaterParams) -> str | None:
         return None
 
+    def action_count(self) -> int | None:
+        """How many actions it picks from (0 .. n - 1), where that is fixed (a trained or exported
+        policy's output layer), else None: it acts for any plant."""
+        return None
+
     def failure(self) -> BaseException | None:
         return None
 

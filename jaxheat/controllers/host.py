@@ -114,6 +114,9 @@ class HostPolicy(ControllerBase):
     def outside_domain(self, params) -> str | None:
         return None if self.source is None else self.source.outside_domain(params)
 
+    def action_count(self) -> int | None:
+        return None if self.source is None else self.num_actions  # an export's own; a user's fn: any
+
     @classmethod
     def from_sb3(cls, model, deterministic: bool = True) -> "HostPolicy":
         """A Stable-Baselines3 model (anything with ``predict(obs, deterministic=...)``)."""

@@ -76,6 +76,9 @@ class PPOPolicy(Stateless):
     def outside_domain(self, params) -> str | None:
         return outside_domain(self.domain, params)
 
+    def action_count(self) -> int:
+        return self.num_actions
+
     def reads(self, observation=None) -> ObservationSpec:
         """The observation it was trained on, whatever the env's (``observation``) shows."""
         if self.observation is not None:

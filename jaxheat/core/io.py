@@ -64,7 +64,37 @@ def check_output_path(path: str | Path) -> Path:
         raise FileNotFoundError(errno.ENOENT, f"its folder {parent} does not exist (create it first)", str(path))
     if not parent.is_dir():
         raise NotADirectoryError(errno.ENOTDIR, f"{parent} is a file, not a folder", str(path))
+    _check_writable(parent, path)
     return path
+
+
+def check_output_folder(folder: str | Path) -> Path:
+    """An output folder a user named (``--out``, ``--runs-dir``), checked before any work: it
+    is not a file, and it (or, where it is still to be made, the nearest folder above it)
+    can be written."""
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise NotADirectoryError(errno.ENOTDIR, "is a file, not a folder", str(folder))
+    existing = next((p for p in (folder, *folder.parents) if p.exists()), Path("."))
+    if not existing.is_dir():
+        raise NotADirectoryError(errno.ENOTDIR, f"{existing} is a file, not a folder", str(folder))
+    _check_writable(existing, folder)
+    return folder
+
+
+def _check_writable(folder: Path, named: Path) -> None:
+    """A file can be made in ``folder`` (tried: permissions, read-only mounts and quotas say
+    what os.access does not)."""
+    import tempfile
+
+    try:
+        fd, probe = tempfile.mkstemp(dir=folder, prefix=".jaxheat-probe-")
+    except OSError as err:
+        raise PermissionError(
+            errno.EACCES, f"its folder {folder} cannot be written ({err.strerror or err})", str(named)
+        ) from None
+    os.close(fd)
+    os.unlink(probe)
 
 
 def os_error_text(err: OSError) -> str:

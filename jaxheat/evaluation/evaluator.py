@@ -13,7 +13,6 @@ several.
 from __future__ import annotations
 
 import dataclasses
-import os
 import warnings
 from functools import partial
 
@@ -25,6 +24,7 @@ from tqdm.auto import tqdm
 
 from jaxheat.controllers.base import Controller, as_controller, check_requirements, rollout_controller
 from jaxheat.controllers.optimal import Optimal
+from jaxheat.core.memory import memory_budget
 from jaxheat.core.params import HeaterParams, leaf_fields, static_fields, validate_params
 from jaxheat.core.pytrees import type_signature
 from jaxheat.core.tasks import (
@@ -40,7 +40,7 @@ from jaxheat.core.tasks import (
 from jaxheat.episode.env import PAPER_OBSERVATION, check_specs, init_state
 from jaxheat.episode.loop import Step
 from jaxheat.episode.specs import DEADLINE, EpisodeSpec, ObservationSpec
-from jaxheat.plants.base import plant_for
+from jaxheat.plants.base import actions_text, plant_for
 from jaxheat.policy.domain import FIX
 
 
@@ -273,74 +273,27 @@ EPISODE_BYTES = 1024  # working memory of one episode in the rollout: state, key
 RESULT_BYTES = 256  # inputs and NumPy results of one episode, kept for the whole batch
 TRAJECTORY_BYTES_PER_STEP = 32  # temperature, action, reward, valid (kept) and their scan stacks
 DEFAULT_CHUNK = 65_536  # episodes per jitted call: large enough to keep the CPU busy
-MEMORY_ENV = "JAXHEAT_MEMORY_BYTES"  # overrides the budget (bytes), e.g. for a shared machine
 
 
-def _read_int(path: str) -> int | None:
-    try:
-        with open(path) as fh:
-            text = fh.read().strip()
-    except OSError:
-        return None
-    return int(text) if text.isdigit() else None
+def regret_share(regret, reference_return) -> float | None:
+    """The mean regret as a share of the reference's mean |return| (the optimum's, usually);
+    None where that mean is 0: a day that needs nothing has no share to lose."""
+    scale = abs(float(np.mean(reference_return)))
+    return None if scale == 0.0 else float(np.mean(regret)) / scale
 
 
-def memory_limits() -> list[tuple[str, int]]:
-    """What this process may still allocate, by each limit that applies: the machine's
-    available memory, the address-space limit (``ulimit -v``, RLIMIT_AS) less the process's
-    size now, and its cgroup's ``memory.max`` (v2; ``memory.limit_in_bytes`` in v1) less
-    its usage."""
-    limits = []
-    try:
-        with open("/proc/meminfo") as fh:
-            info = {line.split(":")[0]: line.split()[1] for line in fh}
-        limits.append(("the memory available", int(info["MemAvailable"]) * 1024))
-    except (OSError, KeyError, IndexError, ValueError):
-        try:
-            limits.append(("the machine's memory", os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")))
-        except (AttributeError, ValueError, OSError):
-            limits.append(("an assumed 8 GB", 8 * 2**30))
-    try:
-        import resource
-
-        soft = resource.getrlimit(resource.RLIMIT_AS)[0]
-        soft = None if soft == resource.RLIM_INFINITY else soft
-    except (ImportError, OSError, ValueError):  # not on this platform
-        soft = None
-    if soft is not None and soft > 0:
-        size = 0
-        try:
-            with open("/proc/self/status") as fh:
-                size = next(int(line.split()[1]) * 1024 for line in fh if line.startswith("VmSize:"))
-        except (OSError, StopIteration, ValueError):
-            pass
-        limits.append(("the address-space limit (ulimit -v) less this process's size", max(soft - size, 0)))
-    for limit_path, usage_path in (
-        ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
-        ("/sys/fs/cgroup/memory/memory.limit_in_bytes", "/sys/fs/cgroup/memory/memory.usage_in_bytes"),
-    ):
-        limit = _read_int(limit_path)
-        if limit is not None and limit < 2**60:
-            limits.append(("the cgroup's memory limit less its usage", max(limit - (_read_int(usage_path) or 0), 0)))
-            break
-    return limits
-
-
-def memory_budget_bytes() -> int:
-    """Bytes an evaluation may use: ``$JAXHEAT_MEMORY_BYTES``, else half of the tightest of
-    :func:`memory_limits`."""
-    return memory_budget()[0]
-
-
-def memory_budget() -> tuple[int, str]:
-    """``(bytes, where that comes from)``: see :func:`memory_budget_bytes`."""
-    if os.environ.get(MEMORY_ENV):
-        try:
-            return int(float(os.environ[MEMORY_ENV])), f"${MEMORY_ENV}"
-        except ValueError:
-            raise ValueError(f"${MEMORY_ENV} must be a number of bytes, got {os.environ[MEMORY_ENV]!r}") from None
-    name, free = min(memory_limits(), key=lambda item: item[1])
-    return free // 2, f"half of {name}, or ${MEMORY_ENV}"
+def check_action_count(controller, params) -> None:
+    """A controller with a fixed number of actions (a trained or exported policy) runs only on a
+    plant with as many: on another, its actions would mean other things (``allow_outside_domain``
+    does not lift this)."""
+    picks = controller.action_count()
+    plant = plant_for(params)
+    if picks is not None and picks != plant.num_actions:
+        raise ValueError(
+            f"{type(controller).__name__} picks one of {picks} actions ({actions_text(picks)}), and this plant "
+            f"({type(params).__name__}) takes {plant.num_actions} ({actions_text(plant.num_actions)}): its actions "
+            f"would mean other things here; use a policy trained on this plant"
+        )
 
 
 def _gb(n: float) -> str:
@@ -650,6 +603,7 @@ def evaluate(
     seen = controller.reads(observation)
     check_specs(params, episode, seen)
     check_requirements(controller, params, tasks, seen)
+    check_action_count(controller, params)
     outside = controller.outside_domain(params)
     if outside is not None:
         if not allow_outside_domain:

@@ -121,7 +121,10 @@ def _check_scenario(scenario, name: str):
     from jaxheat.scenarios.base import Scenario
 
     if not isinstance(scenario, Scenario):
-        raise TypeError(f"scenario {name!r} must be a jaxheat.scenarios.Scenario, got {type(scenario).__name__}")
+        raise ValueError(
+            f"scenario {name!r} is a {type(scenario).__name__}, not a jaxheat.scenarios.Scenario "
+            f"('package.module:NAME' imports that module, running its code, and takes its NAME)"
+        )
     return scenario
 
 

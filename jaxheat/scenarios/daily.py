@@ -159,7 +159,7 @@ def tasks_from_spec(spec: str) -> Task:
     kind, _, rest = str(spec).partition(":")
     if kind == "week":
         region, _, season = rest.partition(":")
-        if not region.isdigit() or not 1 <= int(region) <= 15 or season not in ("W", "U", "S"):
+        if not (region.isascii() and region.isdigit()) or not 1 <= int(region) <= 15 or season not in ("W", "U", "S"):
             raise ValueError(f"tasks week:REGION:SEASON need a region 1-15 and a season W, U or S, got {spec!r}")
         return week_task(int(region), season)
     if kind == "draws" and rest:

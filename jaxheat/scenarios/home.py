@@ -35,6 +35,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from jaxheat.core.memory import check_work
 from jaxheat.core.params import HeaterParams
 from jaxheat.core.tasks import TankDistribution, Task, TaskDistribution
 from jaxheat.scenarios import daily
@@ -158,8 +159,10 @@ def tasks_from_spec(spec: str) -> Task:
     """``households:N`` or ``two-rate:N``."""
     kind, _, rest = str(spec).partition(":")
     if kind in ("households", TWO_RATE):
-        if not rest.isdigit() or int(rest) < 1:
+        if not (rest.isascii() and rest.isdigit()) or int(rest) < 1:
             raise ValueError(f"tasks {kind}:N need a whole number N >= 1, got {spec!r}")
+        # draws, price and carbon of each step, float32, and the rollout's own per-step inputs
+        check_work(str(spec), int(rest), daily.WEEKS * daily.WEEK_STEPS, 4 * 4)
         return held_out_tasks(int(rest)) if kind == "households" else two_rate_tasks(int(rest))
     raise ValueError(f"tasks {spec!r}: give one of {'; '.join(TASK_SPECS)}")
 

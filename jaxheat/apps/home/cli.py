@@ -177,7 +177,11 @@ def main(argv: list[str] | None = None) -> int:
         config = load_config(args.config)
         if args.replay_week:
             region, _, season = args.replay_week.partition(":")
-            if not region.isdigit() or not 1 <= int(region) <= 15 or season not in ("W", "U", "S"):
+            if (
+                not (region.isascii() and region.isdigit())
+                or not 1 <= int(region) <= 15
+                or season not in ("W", "U", "S")
+            ):
                 raise ValueError(
                     f"--replay-week must be REGION:SEASON with a region 1-15 and a season W, U or S, "
                     f"got {args.replay_week!r}"

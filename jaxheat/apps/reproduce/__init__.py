@@ -22,6 +22,7 @@ from jaxheat.apps.reproduce.report import stage, write_summary
 from jaxheat.apps.reproduce.tables import table_rows, write_tables
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner
 from jaxheat.controllers.ucb_mcts import UcbMcts
+from jaxheat.core.io import check_output_folder
 from jaxheat.core.params import HeaterParams
 from jaxheat.evaluation.evaluator import evaluate
 from jaxheat.evaluation.sweeps import TRAJECTORY, paper_points
@@ -147,6 +148,7 @@ def check_options(args) -> dict:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out} is a file; give a folder")
+    check_output_folder(out)  # before the work: a folder that cannot be written is found now
     return built
 
 
