@@ -108,3 +108,29 @@ def test_a_physics_policy_needs_its_tank_constants():
         NumpyPolicy(kernels, biases, np.zeros(4), np.ones(4), features="physics")
     with pytest.raises(ValueError, match="features must be one of"):
         NumpyPolicy(kernels, biases, np.zeros(4), np.ones(4), features="fourier")
+
+
+def test_a_tariff_policys_step_cost_is_the_envs_and_saved_folded_costs_are_read_as_stored():
+    """The tariff inputs price each forecast step with jaxheat.core.reward.on_step_cost of the
+    training params' terms (cost_terms), exactly as the env's step does; four costs saved
+    before 0.2.0 hold the kWh folded into the weights, and are read as stored (a kWh of 1)."""
+    from jaxheat.core.reward import params_step_cost
+    from jaxheat.policy.features import cost_terms, forecast_costs, tariff_inputs
+    from jaxheat.scenarios import tariff
+
+    params = tariff.scenario_params()
+    price = np.linspace(0.05, 0.4, 8, dtype=np.float32)
+    carbon = np.linspace(100.0, 400.0, 8, dtype=np.float32)
+    terms = cost_terms(params)
+    np.testing.assert_array_equal(
+        forecast_costs(terms, price, carbon), np.asarray(params_step_cost(params, price, carbon))
+    )
+    energy, w_cost, w_carbon, beta, kwh = terms
+    folded = (energy, w_cost * kwh, w_carbon * kwh, beta)
+    as_trained = energy + (folded[1] * price + folded[2] * carbon) * 1.0
+    np.testing.assert_array_equal(forecast_costs(folded, price, carbon), as_trained)
+    obs = np.concatenate([[40.0, 60.0, 20.0, 8.0], price, carbon]).astype(np.float32)[None]
+    constants = (float(params.loss_factor), float(params.heat_rise_c))
+    np.testing.assert_allclose(
+        tariff_inputs(obs, 8, *constants, terms), tariff_inputs(obs, 8, *constants, folded), rtol=1e-5
+    )

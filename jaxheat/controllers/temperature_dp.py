@@ -39,6 +39,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from jaxheat.core import reward as reward_terms
 from jaxheat.core.params import HeaterParams
 from jaxheat.core.reward import params_step_cost
 from jaxheat.episode.env import EnvState
@@ -121,16 +122,18 @@ def step_q_values(
     """``(Q_off, Q_on)`` of one step at temperatures ``temp_c``: the step's reward (its on-step
     ``cost``, the comfort of its ``draw_l`` litres) plus ``V_{t+1}`` (``v_next`` on ``grid``,
     interpolated) of where each action leads; ``Q_on = -inf`` at or above the cut-out."""
-    comfort_w = params.w_comfort if episode.continuing else 0.0
-    cold_w = params.w_cold_l if episode.continuing else 0.0
-    t_min = params.t_min_c + comfort_margin_c
-    comfort = draw_l * (comfort_w * jnp.maximum(t_min - temp_c, 0.0) + cold_w * (temp_c < t_min))
+    comfort = cold = 0.0  # a deadline task has no comfort terms
+    if episode.continuing:  # the env's terms, in the env's order (reward - comfort - cold litres)
+        deficit_cl, cold_l = reward_terms.draw_comfort(params, draw_l, temp_c, jnp, comfort_margin_c)
+        comfort, cold, _ = reward_terms.continuing_penalties(params, deficit_cl, cold_l, 0.0)
     q = [
-        -cost * on - comfort + _interp(v_next, grid.lo, grid.spacing, lumped_next_temp(params, temp_c, on, draw_l))
+        -cost * on
+        - comfort
+        - cold
+        + _interp(v_next, grid.lo, grid.spacing, lumped_next_temp(params, temp_c, on, draw_l))
         for on in (0.0, 1.0)
     ]
-    allowed = (temp_c < params.max_temp_c) if episode.continuing else jnp.ones_like(temp_c, bool)
-    return q[0], jnp.where(allowed, q[1], -jnp.inf)
+    return q[0], jnp.where(episode.may_heat(params, temp_c), q[1], -jnp.inf)
 
 
 def backward_values(

@@ -15,6 +15,7 @@ import numpy as np
 from flax import struct
 
 from jaxheat.core.checks import check_range, finite_values, is_traced
+from jaxheat.core.tank import tank_ratios
 
 # Fields HeaterParams held before the specs (stage four), and the spec that holds each now
 # (jaxheat.episode.specs): the params hold physics and reward weights only.
@@ -91,13 +92,13 @@ class HeaterParams:
     # Derived quantities (plain functions of the fields, jit-friendly).
     @property
     def loss_factor(self):
-        """hA*dt/(m*cp): fraction of the excess over ambient lost per step."""
-        return self.h_w_per_m2_k * self.area_m2 * self.dt_s / (self.mass_kg * self.cp_j_per_kg_k)
+        """hA*dt/(m*cp): fraction of the excess over ambient lost per step (:func:`tank_ratios`)."""
+        return tank_ratios(lambda name: getattr(self, name))[0]
 
     @property
     def heat_rise_c(self):
-        """Temperature rise from one on-step of delivered heat, eta*P*dt/(m*cp), in degC."""
-        return self.eta * self.power_on_w * self.dt_s / (self.mass_kg * self.cp_j_per_kg_k)
+        """Temperature rise from one on-step of delivered heat, eta*P*dt/(m*cp), in degC (:func:`tank_ratios`)."""
+        return tank_ratios(lambda name: getattr(self, name))[1]
 
     @property
     def step_heat_wh(self):
@@ -121,6 +122,15 @@ class HeaterParams:
 
 
 HOME_TANK = dict(mass_kg=150.0, h_w_per_m2_k=2.0 / 1.5, power_on_w=3000.0)  # h*A = 2 W/K with the 1.5 m2 area
+# The home tanks' ranges (the home scenario's tank set and the fleet's homes): 80-300 L, h*A 1-4 W/K,
+# 1.5-4.5 kW, indoors at 15-25 degC, eta 0.95.
+HOME_TANK_RANGES = dict(
+    mass_kg=(80.0, 300.0),
+    loss_w_per_k=(1.0, 4.0),
+    power_on_w=(1500.0, 4500.0),
+    ambient_c=(15.0, 25.0),
+    eta=(0.95, 0.95),
+)
 
 
 def home_tank(base: "HeaterParams | None" = None, **overrides) -> "HeaterParams":

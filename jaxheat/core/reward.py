@@ -36,12 +36,10 @@ def on_step_cost(energy, w_cost, w_carbon, kwh, price, carbon):
 
 
 def metered_step_cost(params, heat_wh, elec_kwh, price, carbon):
-    """The same terms from a step's delivered heat and metered kWh, for any plant:
-    ``w_energy*alpha*heat_J + (w_cost*price + w_carbon*carbon) * kWh``; for the lumped tank
-    it equals ``c_t * on``."""
-    return (
-        params.w_energy * params.alpha_per_j * heat_wh * 3600.0
-        + (params.w_cost * price + params.w_carbon * carbon) * elec_kwh
+    """:func:`on_step_cost` from a step's delivered heat and metered kWh, for any plant:
+    the energy term ``w_energy*alpha*heat_J``; for the lumped tank it equals ``c_t * on``."""
+    return on_step_cost(
+        params.w_energy * params.alpha_per_j * heat_wh * 3600.0, params.w_cost, params.w_carbon, elec_kwh, price, carbon
     )
 
 
@@ -53,6 +51,14 @@ def params_step_cost(params, price, carbon):
 def deadline_penalty(params, target_c, temp_c, xp):
     """beta * |target - T|: the deadline term, paid on a deadline task's terminal transition."""
     return params.beta_per_c * xp.abs(target_c - temp_c)
+
+
+def draw_comfort(params, draw_l, served_c, xp, margin_c=0.0) -> tuple:
+    """``(deficit_cl, cold_l)`` of ``draw_l`` litres served at ``served_c``: the degree-litres
+    below ``t_min_c`` (plus ``margin_c``), ``draw * max(t_min - served, 0)``, and the litres
+    served below it. What :func:`continuing_penalties` weighs."""
+    t_min = params.t_min_c + margin_c
+    return draw_l * xp.maximum(t_min - served_c, 0.0), xp.where(served_c < t_min, draw_l, 0.0)
 
 
 def continuing_penalties(params, deficit_cl, cold_l, overdue_s) -> tuple:

@@ -281,8 +281,7 @@ def step(
         )
     active = state.time_step < state.deadline_steps
     wants_on = (action != 0) & active
-    if episode.continuing:  # the cut-out (EpisodeSpec): nothing else bounds a day's temperature
-        wants_on = wants_on & (state.temp_c < params.max_temp_c)
+    wants_on = wants_on & episode.may_heat(params, state.temp_c)  # the cut-out of a continuing task
     has_draws = state.draw_l.shape[-1] > 0  # static: a task without draws steps as the paper's, op for op
     zero = jnp.zeros_like(state.temp_c)
     draw = jnp.where(active, signal_at(state.draw_l, state.time_step), 0.0) if has_draws else zero
@@ -297,8 +296,7 @@ def step(
     is_last = active & terminated
     terminal_penalty = jnp.where(is_last, reward_terms.deadline_penalty(params, state.target_c, temp, jnp), 0.0)
     # comfort: the draw is served at the temperature before the step
-    deficit = draw * jnp.maximum(params.t_min_c - out.served_c, 0.0) if has_draws else zero
-    cold = jnp.where(out.served_c < params.t_min_c, draw, 0.0) if has_draws else zero
+    deficit, cold = reward_terms.draw_comfort(params, draw, out.served_c, jnp) if has_draws else (zero, zero)
     # legionella (continuing tasks): a hold of legionella_hold_s at >= legionella_c resets the age
     hot, age, overdue = state.hot_s, state.legionella_age_s, zero
     if episode.continuing:

@@ -48,6 +48,12 @@ class EpisodeSpec:
         if not isinstance(self.continuing, bool):
             raise TypeError(f"EpisodeSpec.continuing must be True or False, got {self.continuing!r}")
 
+    def may_heat(self, params, temp_c):
+        """Whether the element may heat at ``temp_c``: in a continuing episode only below
+        ``max_temp_c`` (its cut-out), in a deadline episode always (True). The env's step and the
+        optimum's DP both ask this."""
+        return temp_c < params.max_temp_c if self.continuing else True
+
     def to_dict(self) -> dict:
         return {"continuing": self.continuing}
 

@@ -6,6 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxheat.core.reward import draw_comfort
 from jaxheat.fleet.homes import Fleet, draws_at
 
 
@@ -45,7 +46,7 @@ def cold_litres_bound(fleet: Fleet, days: int) -> np.ndarray:
             plant, cold = carry
             draw = draws_at(bank, fleet.seed, homes, jnp.full(t0.shape, t, jnp.int32))
             plant, out = model.step(params, plant, jnp.ones(t0.shape, jnp.int32), draw)
-            return (plant, cold + jnp.where(out.served_c < params.t_min_c, draw, 0.0)), None
+            return (plant, cold + draw_comfort(params, draw, out.served_c, jnp)[1]), None
 
         (_, cold), _ = jax.lax.scan(
             body, (model.init(params, t0), jnp.zeros_like(t0)), jnp.arange(int(days) * fleet.steps_per_day)

@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from jaxheat.core.params import HeaterParams, validate_params
+from jaxheat.core.params import HOME_TANK_RANGES, HeaterParams, validate_params
 
 UNIT_W = 10  # the fleet's load is summed in integer units of this many watts
 
@@ -20,7 +20,12 @@ DAY_S = 86400.0
 AREA_M2 = 1.5  # every home tank's loss area; h is set so that h*A is the home's loss in W/K
 
 
-HOME_RANGES = dict(volume_l=(80.0, 300.0), loss_w_per_k=(1.0, 4.0), power_w=(1500.0, 4500.0), t0_c=(55.0, 60.0))
+HOME_RANGES = dict(  # the home tanks' ranges (jaxheat.core.params.HOME_TANK_RANGES), and the start temperature
+    volume_l=HOME_TANK_RANGES["mass_kg"],
+    loss_w_per_k=HOME_TANK_RANGES["loss_w_per_k"],
+    power_w=HOME_TANK_RANGES["power_on_w"],
+    t0_c=(55.0, 60.0),
+)
 
 
 def _mix(x, xp):

@@ -172,7 +172,10 @@ class NumpyPolicy:
         self.forecast_steps = int(forecast_steps) if forecast else 0
         if forecast and self.forecast_steps < 1:
             raise ValueError(f"features {self.features!r} need forecast_steps >= 1, got {forecast_steps}")
-        self.costs = tuple(float(c) for c in _finite("costs", costs, 1, (4,)))
+        costs = _finite("costs", costs, 1)
+        if costs.shape not in ((4,), (5,)):  # five: a tariff policy's since 0.2.0 (features.cost_terms)
+            raise ValueError(f"costs must hold 4 or 5 numbers, got shape {costs.shape}")
+        self.costs = tuple(float(c) for c in costs)
         self.kernels = [_finite(f"kernel_{i}", k, 2) for i, k in enumerate(kernels)]
         self.biases = [_finite(f"bias_{i}", b, 1) for i, b in enumerate(biases)]
         if not self.kernels or len(self.kernels) != len(self.biases):

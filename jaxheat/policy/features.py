@@ -26,8 +26,8 @@ step_cost_c]`` (:func:`tank_observation`), so one trained policy acts on tanks i
 saw, given their constants at act time.
 
 The ``"tariff"`` inputs serve one tank under time-varying prices. The observation then
-ends with a forecast of k steps of price and carbon (``HeaterParams.forecast_steps``);
-with the step costs ``c_j = energy + w_price*price_j + w_carbon*carbon_j`` of the training
+ends with a forecast of k steps of price and carbon (``ObservationSpec.forecast_steps``);
+with the step costs ``c_j = energy + (w_cost*price_j + w_carbon*carbon_j) * kWh`` of the training
 params (:func:`cost_terms`) over the forecast steps before the deadline, the inputs add
 to the "physics" ones what the cheapest-steps rule turns on: the heat still needed that
 the steps cheaper than now cannot deliver, ``(y - sum_{c_j <= c_0, j > 0} q g^(s-1-j)) /
@@ -60,6 +60,7 @@ from typing import Sequence
 import numpy as np
 
 from jaxheat.core.reward import energy_cost, on_step_cost
+from jaxheat.core.tank import tank_ratios
 from jaxheat.episode.information import FORECAST, HISTORY, ORACLE, Information
 from jaxheat.episode.specs import EpisodeSpec, ObservationSpec
 from jaxheat.plants.physics import heat_needed_c
@@ -131,11 +132,12 @@ def shortfall_inputs(short, xp=np) -> list:
 
 
 def cost_terms(params) -> tuple:
-    """``(energy, w_price, w_carbon, beta)`` of params: the reward cost of an on-step is
-    :func:`jaxheat.core.reward.on_step_cost` with ``energy`` its energy term, and the weights per
-    kWh folded in: ``w_price = w_cost * E``, ``w_carbon = w_carbon * E`` (E: kWh per on-step)."""
-    kwh = params.power_on_w * params.dt_s / 3.6e6
-    return (energy_cost(params), params.w_cost * kwh, params.w_carbon * kwh, params.beta_per_c)
+    """``(energy, w_cost, w_carbon, beta, kwh)`` of params: the reward cost of an on-step is
+    :func:`jaxheat.core.reward.on_step_cost` of the energy term, the weights per kWh and the
+    kWh an on-step meters, as the env's step computes it. (Policies saved before 0.2.0 hold four
+    costs, ``(energy, w_cost * kwh, w_carbon * kwh, beta)``, the kWh folded into the weights:
+    :func:`tariff_inputs` reads them as stored, with a kWh of 1.)"""
+    return (energy_cost(params), params.w_cost, params.w_carbon, params.beta_per_c, params.step_kwh)
 
 
 def tank_constants(params) -> tuple:
@@ -149,9 +151,7 @@ def tank_constants(params) -> tuple:
     ``id_rise_error``) folded in.
     """
     get = params.__getitem__ if isinstance(params, dict) else lambda name: getattr(params, name)
-    heat_capacity = get("mass_kg") * get("cp_j_per_kg_k")
-    loss_factor = get("h_w_per_m2_k") * get("area_m2") * get("dt_s") / heat_capacity
-    heat_rise_c = get("eta") * get("power_on_w") * get("dt_s") / heat_capacity
+    loss_factor, heat_rise_c = tank_ratios(get)
     beta = get("beta_per_c")
     # beta 0 (no terminal penalty): no on-step is worth its cost; a Python 0.0 would raise
     step_cost_c = energy_cost(params) / beta if not (isinstance(beta, (int, float)) and beta == 0) else math.inf
@@ -194,16 +194,24 @@ def cheaper_shortfall(needed, cost, heat, later, cost_now, heat_now, xp=np):
     return shortfall, cheaper
 
 
+def forecast_costs(costs: Sequence[float], price, carbon):
+    """The on-step cost of each forecast step, :func:`jaxheat.core.reward.on_step_cost` of a
+    policy's :func:`cost_terms` ``(energy, w_cost, w_carbon, beta, kwh)``; four costs (saved
+    before 0.2.0: the kWh folded into the weights) are read as stored, with a kWh of 1."""
+    energy, w_price, w_carbon, _, *kwh = (float(c) for c in costs)
+    return on_step_cost(energy, w_price, w_carbon, kwh[0] if kwh else 1.0, price, carbon)
+
+
 def tariff_inputs(obs, forecast_steps: int, loss_factor: float, heat_rise_c: float, costs: Sequence[float], xp=np):
     """The four "tariff" inputs (see the module docstring) for ``[..., 4 + 2k]`` observations."""
     k = int(forecast_steps)
-    energy, w_price, w_carbon, beta = (float(c) for c in costs)
+    beta = float(costs[3])
     base, price, carbon = obs[..., :4], obs[..., 4 : 4 + k], obs[..., 4 + k : 4 + 2 * k]
     steps_left = base[..., 3:4]
     j = xp.arange(k, dtype=xp.float32)
     valid = j < steps_left
     heat = heat_rise_c * (1.0 - loss_factor) ** xp.maximum(steps_left - 1.0 - j, 0.0)
-    cost = on_step_cost(energy, w_price, w_carbon, 1.0, price, carbon)  # the kWh is folded into the weights
+    cost = forecast_costs(costs, price, carbon)
     now = cost[..., :1]
     needed = heat_needed_c(base[..., 0], base[..., 1], base[..., 2], base[..., 3], loss_factor)
     heat_now = heat[..., 0]

@@ -36,20 +36,14 @@ from functools import lru_cache
 import numpy as np
 
 from jaxheat.core.memory import check_work
-from jaxheat.core.params import HeaterParams
+from jaxheat.core.params import HOME_TANK_RANGES, HeaterParams
 from jaxheat.core.tasks import TankDistribution, Task, TaskDistribution
 from jaxheat.scenarios import daily
 from jaxheat.scenarios.base import ReproduceSpec, Scenario, TankSet
 from jaxheat.scenarios.tariff import RETAIL_ADDER_EUR_PER_KWH
 from jaxheat.world.signals import SignalBank, load_de_2018, two_rate_night, windows
 
-HOME_TANKS = dict(
-    mass_kg=(80.0, 300.0),
-    loss_w_per_k=(1.0, 4.0),
-    power_on_w=(1500.0, 4500.0),
-    ambient_c=(15.0, 25.0),
-    eta=(0.95, 0.95),
-)
+HOME_TANKS = HOME_TANK_RANGES  # the home tanks' ranges, one place for them and the fleet's homes (jaxheat.core.params)
 # The relative standard deviation of the identified loss factor and heat rise: of 200 home
 # tanks (HOME_TANKS) each logged for a draw-free day under a 55-60 degC thermostat from 57 degC
 # (jaxheat.episode.reference.thermostat_log: noise 0.3 degC, 0.5 degC steps, 5% of rows lost), with the
