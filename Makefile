@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo demo-all test test-all lint bench ochre validate-ochre clean
+.PHONY: demo demo-all test test-all lint docs bench ochre validate-ochre clean
 
 # --no-compile: pip does not byte-compile every installed package (37 s -> 20 s here); Python
 # compiles what it imports, once.
@@ -32,6 +32,15 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
+# The documentation site (docs/, mkdocs.yml) into build/site; --strict: a broken link or reference fails.
+DOCS_STAMP := $(VENV)/.docs-installed
+$(DOCS_STAMP): $(STAMP)
+	$(BIN)/python -m pip install --quiet --no-compile -e '.[docs]'
+	touch $(DOCS_STAMP)
+
+docs: $(DOCS_STAMP)
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict
+
 test-all: $(STAMP)
 	JAXHEAT_HYPOTHESIS=full $(BIN)/python -m pytest -q -n 2 --dist worksteal -m ""
 
@@ -52,4 +61,4 @@ validate-ochre: $(STAMP) ochre
 	$(BIN)/python bench/validate_ochre.py --ochre-python $(OCHRE_VENV)/bin/python
 
 clean:
-	rm -rf $(VENV) $(OCHRE_VENV) results runs .pytest_cache .hypothesis .jax_cache
+	rm -rf $(VENV) $(OCHRE_VENV) results runs build .pytest_cache .hypothesis .jax_cache

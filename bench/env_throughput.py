@@ -3,7 +3,7 @@
 Work: 90-step episodes (T0 = 20, target 60, D = 90), the bang-bang rule with its 1 degC
 band computed every step. Every path does the whole step: the on-mask, the temperature,
 the time step and termination, the reward with its terminal penalty, the relay state,
-and the return. The README pattern (copied below verbatim, as the README shows it) and
+and the return. The quick-start pattern (copied below verbatim, as docs/paper.md shows it) and
 ``jaxheat.rollout`` run beside vectorised NumPy doing the same work, which also builds
 the 4-wide observation and the info values every step. In JAX an observation is built
 where it is read (XLA skips the fields nobody reads); that is the point of the pattern.

@@ -83,7 +83,7 @@ def test_the_observation_holds_the_clock_and_the_draws_ahead():
     np.testing.assert_allclose(np.asarray(obs)[0, 4:6], [1.0, 0.0], atol=1e-5)
 
 
-@pytest.mark.slow  # test budget: the README's daily block (test_readme, fast) holds the same claim on real days
+@pytest.mark.slow  # test budget: docs/daily.md's block (test_docs, fast) holds the same claim on real days
 def test_just_in_time_serves_the_draws_with_less_energy_than_the_thermostat():
     params = daily.scenario_params()
     tasks = daily.held_out_tasks(30)

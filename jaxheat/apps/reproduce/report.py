@@ -32,7 +32,8 @@ def write_summary(out: Path, rows, results, ppo_note, args, timings, wall_s, fig
     lines = [
         "# Reproduction of the paper's results",
         "",
-        f"Made by `jaxheat reproduce` in {wall_s:.0f} s. PPO: {ppo_note}. "
+        f"Made by `jaxheat reproduce` in {wall_s:.0f} s after its PPO stage (the demo's own total, printed as it "
+        f"ends, includes that stage). PPO: {ppo_note}. "
         f"UCB1 MCTS: {'skipped' if args.no_ucb else f'{args.ucb_simulations} simulations per decision (paper: {UCB_SIMULATIONS:,})'}; "
         f"mctx planner: {args.mcts_simulations} simulations, latest-start rollout leaf.",
         "",
