@@ -619,7 +619,14 @@ def test_a_replayed_vdi_week_equals_evaluate_of_the_same_guarded_policy(tmp_path
 
     policy = HostPolicy(guarded)
     run.update(k=0, state=ControlState())  # forget the probe call
-    ev = evaluate(policy, daily.scenario_params(), daily.week_task(4, "W"), with_optimum=False)
+    ev = evaluate(
+        policy,
+        daily.scenario_params(),
+        daily.week_task(4, "W"),
+        with_optimum=False,
+        episode=daily.EPISODE,
+        observation=daily.OBSERVATION,
+    )
     assert float(ev["elec_wh"][0]) == totals["elec_wh"] and int(ev["on_steps"][0]) == sum(d.relay for d in decisions)
     assert float(ev["cold_l"][0]) == pytest.approx(totals["cold_l"], rel=1e-6)
 

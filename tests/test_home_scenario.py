@@ -273,7 +273,7 @@ def test_the_home_report_writes_every_controller_and_its_targets_from_the_comman
         == 0
     )
     rows = (out / "table.csv").read_text().splitlines()
-    assert len(rows) == 1 + 2 * 4 and rows[0].startswith("set,controller,knows")
+    assert len(rows) == 1 + 2 * 5 and rows[0].startswith("set,controller,knows")  # 5 controllers on 2 sets
     goal = json.loads((out / "targets.json").read_text())
     assert set(goal) == {"households", "two-rate"} and all(isinstance(g["met"], bool) for g in goal.values())
     assert "a short run, not the recipe's" in (out / "README.md").read_text()

@@ -251,3 +251,20 @@ def test_mcts_with_a_closed_form_rollout_is_refused_with_what_runs_instead():
         r"LatestStart\); a 'random' or 'zero' leaf",
     ):
         evaluate(MctsPlanner.create(), StratifiedParams(), Task(40.0, 60.0, 4), with_optimum=False)
+
+
+@pytest.mark.parametrize("tap_c", [0.0, 40.0])
+def test_one_node_is_the_lumped_tank_with_draws_through_the_valve_tempered_once(tap_c):
+    """At one node the stratified tank is the lumped tank, bit for bit, with a tempering valve
+    too: its draw used to be tempered twice (once here, once in the lumped step), which took
+    15% off OCHRE's standard day's energy (tests/test_versus_ochre.py, slow tier)."""
+    draws = jnp.zeros(60).at[10:14].set(12.0).at[40].set(30.0)
+    task = Task(t0_c=55.0, target_c=60.0, deadline_steps=60, draw_l=draws)
+    one = validate_params(StratifiedParams(nodes=1, tap_c=tap_c))
+    lumped = validate_params(HeaterParams(**{n: getattr(one, n) for n in HeaterParams.__dataclass_fields__}))
+    thermostat = Thermostat(setpoint_c=60.0, deadband_c=5.0)
+    ours, theirs = (
+        evaluate(thermostat, p, task, trajectory=True, with_optimum=False, episode=CONTINUING) for p in (one, lumped)
+    )
+    np.testing.assert_array_equal(ours.trajectory["temp_c"], theirs.trajectory["temp_c"])
+    assert float(ours["elec_wh"]) == float(theirs["elec_wh"]) > 0

@@ -104,7 +104,8 @@ def add_scenario_args(p: argparse.ArgumentParser) -> None:
         "--scenario",
         default="paper",
         metavar="NAME",
-        help="a registered scenario (`jaxheat scenarios` lists them) or package.module:NAME: "
+        help="a registered scenario (`jaxheat scenarios` lists them) or package.module:NAME (which imports "
+        "that module, running its code, and takes its NAME, a Scenario): "
         + "; ".join(f"{name}: {scenarios.summary(name)}" for name in scenarios.names())
         + " (--param overrides its params)",
     )

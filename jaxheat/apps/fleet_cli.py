@@ -17,6 +17,7 @@ import dataclasses
 import errno
 import json
 import math
+import sys
 import time
 from pathlib import Path
 
@@ -147,6 +148,12 @@ def handshake(host: str, port: int, num_processes: int, process_id: int, timeout
 
     deadline = time.monotonic() + timeout_s
     where = f"{host}:{port}"
+    print(
+        f"process {process_id} of {num_processes}: waiting up to {timeout_s:g} s for the others at {where} "
+        f"(port {port + 1} for the start-up; --timeout)",
+        file=sys.stderr,
+        flush=True,
+    )
     if process_id == 0:
         with socket.create_server(("", port + 1), reuse_port=False) as server:
             server.settimeout(0.5)

@@ -339,9 +339,8 @@ class StratifiedTank(plant_models.PlantModel):
 
     def step(self, params: StratifiedParams, state: StratifiedState, action, draw_l):
         on = (jnp.asarray(action) != 0).astype(jnp.float32)
-        if params.nodes == 1:
-            hot = None if draw_l is None else plant_models.tempered_litres(params, draw_l, state.node_c[0])
-            lumped, out = plant_models.LumpedTank().step(params, plant_models.LumpedState(state.node_c[0]), on, hot)
+        if params.nodes == 1:  # the lumped tank's step, which tempers the draw itself (tempered_litres, once)
+            lumped, out = plant_models.LumpedTank().step(params, plant_models.LumpedState(state.node_c[0]), on, draw_l)
             return StratifiedState(node_c=(lumped.temp_c,), temp_c=lumped.temp_c, upper_on=state.upper_on), out
         heat_w, upper_on, on = self.element_heat(params, state, on)
         mixed, served = advance(params, state.node_c, heat_w, draw_l)
