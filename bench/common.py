@@ -31,3 +31,23 @@ def report(scenario: str, runs_dir: str, out: str) -> int:
     if code == 0:
         print(Path(out, "README.md").read_text())
     return code
+
+
+def peak_rss_of_command(argv: list[str]) -> tuple[float, float]:
+    """``(peak RSS in bytes, seconds)`` of ``jaxheat ARGV`` in a fresh process, JAX included, as a
+    user runs it. The peak is the process's own VmHWM (Linux): ``ru_maxrss`` would carry the
+    parent's over fork and exec."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; from jaxheat.apps.cli import main; "
+        f"code = main({list(argv)!r}); "
+        "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0]; "
+        "print('peak', hwm.split()[1]); sys.exit(code)"
+    )
+    start = time.perf_counter()
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    if done.returncode:
+        raise SystemExit(f"jaxheat {' '.join(argv)} failed:\n{done.stdout}{done.stderr}")
+    return int(done.stdout.split("peak")[-1].split()[0]) * 1024.0, time.perf_counter() - start

@@ -9,25 +9,11 @@ up-front check refuses work that would not fit with it.
 """
 
 import argparse
-import subprocess
-import sys
 import tempfile
 
+from common import peak_rss_of_command
+
 from jaxheat.apps.fleet_cli import FLEET_BYTES_PER_HOME
-
-
-def peak_rss_bytes(homes: int, days: int, out: str) -> float:
-    code = (
-        "import sys; from jaxheat.apps.cli import main; "
-        f"code = main(['fleet', '--homes', '{homes}', '--days', '{days}', '--controllers', 'coordinated', "
-        f"'--no-progress', '--out', {out!r}]); "
-        "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0]; "
-        "print('peak', hwm.split()[1]); sys.exit(code)"
-    )
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
-    if done.returncode:
-        raise SystemExit(f"jaxheat fleet failed:\n{done.stdout}{done.stderr}")
-    return int(done.stdout.split("peak")[-1].split()[0]) * 1024.0
 
 
 def run(argv=None) -> int:
@@ -38,7 +24,8 @@ def run(argv=None) -> int:
     peaks = {}
     with tempfile.TemporaryDirectory() as tmp:
         for homes in sorted(args.homes):
-            peaks[homes] = peak_rss_bytes(homes, args.days, f"{tmp}/fleet-{homes}")
+            argv = ["fleet", "--homes", str(homes), "--days", str(args.days), "--controllers", "coordinated"]
+            peaks[homes], _ = peak_rss_of_command([*argv, "--no-progress", "--out", f"{tmp}/fleet-{homes}"])
             print(f"{homes:>9,} homes, {args.days} days: peak RSS {peaks[homes] / 1e6:8.1f} MB")
     small, large = sorted(peaks)
     slope = (peaks[large] - peaks[small]) / (large - small)

@@ -10,13 +10,11 @@ user runs it) and prints that process's peak RSS (VmHWM, Linux). Targets (issue 
 """
 
 import argparse
-import subprocess
-import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
+from common import peak_rss_of_command
 
 from jaxheat.episode.reference import thermostat_log
 
@@ -38,24 +36,6 @@ def write_log(path: Path, rows: int) -> None:
             fh.writelines(f"{a},{b},{c}\n" for a, b, c in zip(times[start:end], temp[start:end], relay[start:end]))
 
 
-def peak_rss_bytes(path: Path, out: Path) -> tuple[float, float]:
-    """``(peak RSS in bytes, seconds)`` of `jaxheat identify` on ``path`` in a fresh process."""
-    # VmHWM: this process's own peak (ru_maxrss would carry the parent's over fork and exec)
-    code = (
-        "import sys; from jaxheat.apps.cli import main; "
-        f"code = main(['identify', {str(path)!r}, '--ambient-c', '18', '--power-w', '3000', '--no-progress', "
-        f"'--out', {str(out)!r}]); "
-        "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0]; "
-        "print('peak', hwm.split()[1]); sys.exit(code)"
-    )
-    t0 = time.perf_counter()
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
-    if done.returncode:
-        raise SystemExit(f"jaxheat identify failed on {path}:\n{done.stdout}{done.stderr}")
-    peak_kb = int(done.stdout.split("peak")[-1].split()[0])  # kB
-    return peak_kb * 1024.0, time.perf_counter() - t0
-
-
 def run(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--rows", type=int, nargs="+", default=[100_000, 3_000_000])
@@ -65,7 +45,9 @@ def run(argv=None) -> int:
         for rows in sorted(args.rows):
             path = Path(tmp) / f"log-{rows}.csv"
             write_log(path, rows)
-            peak, seconds = peak_rss_bytes(path, Path(tmp) / "tank.json")
+            out = str(Path(tmp) / "tank.json")
+            argv = ["identify", str(path), "--ambient-c", "18", "--power-w", "3000", "--no-progress", "--out", out]
+            peak, seconds = peak_rss_of_command(argv)
             results[rows] = peak
             print(
                 f"{rows:>10,} rows ({path.stat().st_size / 1e6:6.1f} MB): peak RSS {peak / 1e6:7.1f} MB, {seconds:.1f} s"

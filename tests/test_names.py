@@ -24,7 +24,6 @@ ALLOWED = {
     "jaxheat/apps/registry.py": "the command line's controller registry",
     "jaxheat/apps/home/controllers.py": "the home service's controller registry",
     "jaxheat/evaluation/versus_ochre.py": "the OCHRE set-ups' table",
-    "jaxheat/episode/reference.py": "the NumPy reference is independent on purpose: its draw_information is a string",
     "jaxheat/policy/deploy.py": "an export's JSON spec has a 'history' entry (the file format)",
     # The reports label their table rows with the command-line names of the controllers they score.
     "jaxheat/apps/reproduce/__init__.py": "the paper report's rows",

@@ -25,6 +25,7 @@ import numpy as np
 
 from jaxheat.apps.registry import count
 from jaxheat.core.io import atomic_write, atomic_write_text, check_output_path
+from jaxheat.core.memory import MAX_TASK_STEPS, memory_budget
 from jaxheat.fleet.bound import cold_litres_bound
 from jaxheat.fleet.homes import UNIT_W, make_fleet
 from jaxheat.fleet.registry import BASELINE, build_controller, fleet_controller_help, fleet_controller_names
@@ -290,7 +291,7 @@ def cmd_fleet(args) -> int:
     return fleet_report(report, Path(args.out), progress=None if not args.no_progress else False)
 
 
-MAX_TANK_STEPS = 1e12  # a fleet report asks for at most this many tank-steps (homes x steps x runs)
+MAX_TANK_STEPS = MAX_TASK_STEPS  # a fleet report asks for at most this many tank-steps (homes x steps x runs)
 # Peak memory a home adds to a fleet run (bytes): bench/fleet_memory.py measured 679 (the slope of the
 # peak RSS between 20,000 and 200,000 homes, two days, coordinated), here with a margin of 2x.
 FLEET_BYTES_PER_HOME = 1_400
@@ -299,8 +300,6 @@ FLEET_BYTES_PER_HOME = 1_400
 def check_size(report: FleetReport, processes: int = 1) -> None:
     """Refuse, before any work, a report of more than MAX_TANK_STEPS tank-steps or whose homes
     (``processes`` share them) need more memory than this process may use, naming the flags."""
-    from jaxheat.core.memory import memory_budget
-
     steps = report.days * int(round(86400.0 / report.dt_s))
     runs = 1 + len(report.controllers)
     tank_steps = float(report.homes) * steps * runs

@@ -11,6 +11,13 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from jaxheat.episode.information import HISTORY, ORACLE, Information, information
+
+# The information modes this reference implements, each with its own observation (written apart
+# from the modes' JAX observe, as a second opinion): True where it observes the past draws, False
+# where it observes the draws ahead.
+OBSERVES_PAST = {ORACLE: False, HISTORY: True}
+
 TANK_OPTION = "tank"  # reset option: HeaterParams fields of the next episode's tank
 RESET_OPTIONS = (TANK_OPTION, "price", "carbon", "draw_l")
 
@@ -85,7 +92,7 @@ class ReferenceHeaterEnv(gym.Env):
         continuing: bool = False,
         draw_forecast_bins: int = 0,
         draw_bin_steps: int = 30,
-        draw_information: str = "oracle",
+        draw_information: "str | Information" = ORACLE,
         plant=None,
         conditions=None,
         **physics,
@@ -112,9 +119,12 @@ class ReferenceHeaterEnv(gym.Env):
             raise TypeError(f"unknown condition(s): {sorted(unknown)}; allowed: ambient_c, wetbulb_c")
         self.continuing = bool(continuing)
         self.bins, self.bin_steps = int(draw_forecast_bins), int(draw_bin_steps)
-        if draw_information not in ("oracle", "history"):
-            raise ValueError(f"draw_information must be 'oracle' or 'history' here, got {draw_information!r}")
-        self.information = draw_information
+        mode = information(draw_information)
+        if mode not in OBSERVES_PAST:
+            raise ValueError(
+                f"draw_information must be one of {[m.name for m in OBSERVES_PAST]} here, got {mode.name!r}"
+            )
+        self.information, self.observes_past = mode, OBSERVES_PAST[mode]
         self.age0 = float(legionella_age_s)
         self.ranges = (tuple(t0_range_c), tuple(target_range_c), tuple(int(d) for d in deadline_range))
         if deadline_steps is not None and (int(deadline_steps) != deadline_steps or deadline_steps < 1):
@@ -131,7 +141,7 @@ class ReferenceHeaterEnv(gym.Env):
         temp_lo, temp_hi = min(temp_lo, float(np.min(air)) - 1.0), max(temp_hi, float(np.max(air)) + 1.0)
         low = np.array([temp_lo, tg[0], float(np.min(air)), 0.0], np.float32)
         high = np.array([temp_hi, tg[1], float(np.max(air)), float(d_hi)], np.float32)
-        history = 3 + 48 if self.bins and self.information == "history" else 0
+        history = 3 + 48 if self.bins and self.observes_past else 0
         k = self.forecast_steps + (3 + self.bins + history if self.bins else 0) / 2
         low = np.concatenate([low, np.full(int(2 * k), -np.inf, np.float32)])
         high = np.concatenate([high, np.full(int(2 * k), np.inf, np.float32)])
@@ -191,7 +201,7 @@ class ReferenceHeaterEnv(gym.Env):
                 for b in range(self.bins)
             ]
             base += [math.sin(hour_angle), math.cos(hour_angle), self.age / 86400.0]
-            base += self._history() if self.information == "history" else bins
+            base += self._history() if self.observes_past else bins
         ahead = range(self.t, self.t + self.forecast_steps)
         forecast = [self._at("price", t) for t in ahead] + [self._at("carbon", t) for t in ahead]
         return np.array(base + forecast, np.float32)

@@ -278,8 +278,9 @@ class FeatureSet:
 
     @property
     def known_live(self) -> bool:
-        """Whether a home knows what it reads as the day runs (not the task's own future)."""
-        return self.information != "oracle"
+        """Whether a home knows what it reads as the day runs (not the task's own future): the
+        information mode of the draws it reads says (prices are published ahead)."""
+        return self.draw_information is None or self.draw_information.known_live
 
     @property
     def forecast_fields(self) -> frozenset:

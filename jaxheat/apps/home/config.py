@@ -12,7 +12,7 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-from jaxheat.apps.home.controllers import NEEDS, home_controller, home_controller_names
+from jaxheat.apps.home.controllers import home_controller, home_controller_names, lacking
 
 CONTROLLERS = home_controller_names()
 MODES = ("eco", "performance", "off")  # Home Assistant's water_heater modes: jaxheat's control, the thermostat, off
@@ -217,7 +217,7 @@ def parse_config(data: dict[str, Any], base_dir: Path = Path(".")) -> ServiceCon
     control = _section(data, "controller")
     kind = _take(control, "controller", "kind", str, "thermostat")
     try:
-        needs = home_controller(kind).needs
+        needs = home_controller(kind)
     except ValueError as err:
         raise ConfigError(str(err)) from None
     policy = _take(control, "controller", "policy", str, None)
@@ -282,15 +282,15 @@ def parse_config(data: dict[str, Any], base_dir: Path = Path(".")) -> ServiceCon
     expiry = _take(data, "", "command_expiry_s", float, 0.0, (0.0, False), 86400.0)
     prices = _take(data, "", "prices_file", str, None)
     _no_rest(data, "")
-    given = {
-        "policy_file": policy is not None,
-        "tank_file": tank is not None,
-        "prices_file": prices is not None,
-        "schedule": bool(schedule),
-    }
-    for need in NEEDS:  # in the order of NEEDS: the policy, the tank, the prices, the schedule
-        if need in needs and not given[need]:
-            raise ConfigError(f"{NEEDS[need]} is required with kind = {kind!r}")
+    missing = lacking(
+        needs,
+        policy_file=policy is not None,
+        tank_file=tank is not None,
+        prices_file=prices is not None,
+        schedule=bool(schedule),
+    )
+    if missing:  # the first, in the order of NEEDS: the policy, the tank, the prices, the schedule
+        raise ConfigError(f"{missing[0]} is required with kind = {kind!r}")
 
     def resolve(path):
         return None if path is None else str(path if Path(path).is_absolute() else base_dir / path)

@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxheat.apps.home.config import MODES, Safety, ServiceConfig
-from jaxheat.apps.home.controllers import NEEDS, THERMOSTAT, Ask, home_controller
+from jaxheat.apps.home.controllers import THERMOSTAT, Ask, home_controller, lacking
 from jaxheat.controllers.rules import thermostat_on
 from jaxheat.policy.features import tank_constants
 
@@ -254,15 +254,15 @@ class Controller:
             loss, rise, _ = tank_constants(self.tank)
             self.constants = (float(loss), float(rise))
         self.prices = read_prices(config.prices_file)
-        given = {
-            "policy_file": policy is not None,
-            "tank_file": self.constants is not None,
-            "prices_file": self.prices is not None,
-            "schedule": bool(config.schedule),
-        }
-        lacking = sorted(need for need in self.kind.needs if not given[need])
-        if lacking:
-            raise ValueError(f"the {config.controller} controller needs {', '.join(NEEDS[n] for n in lacking)}")
+        missing = lacking(
+            self.kind,
+            policy_file=policy is not None,
+            tank_file=self.constants is not None,
+            prices_file=self.prices is not None,
+            schedule=bool(config.schedule),
+        )
+        if missing:
+            raise ValueError(f"the {config.controller} controller needs {', '.join(missing)}")
 
     def price_at(self, at_s: float) -> float | None:
         """The day-ahead file's price at a moment: the last row at or before its local time of day."""

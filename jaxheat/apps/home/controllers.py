@@ -65,6 +65,12 @@ def register_home_controller(controller: HomeController) -> HomeController:
     return controller
 
 
+def lacking(controller: HomeController, **given: bool) -> list[str]:
+    """The config keys (:data:`NEEDS`' words, in its order) that ``controller`` needs and
+    ``given`` (a NEEDS key -> whether the config has it) lacks."""
+    return [NEEDS[need] for need in NEEDS if need in controller.needs and not given[need]]
+
+
 def home_controller_names() -> tuple[str, ...]:
     return tuple(HOME_CONTROLLERS)
 

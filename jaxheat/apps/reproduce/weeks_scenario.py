@@ -34,7 +34,7 @@ from jaxheat.core.io import atomic_write_text, write_table
 from jaxheat.episode.information import FORECAST, ORACLE
 from jaxheat.episode.specs import EpisodeSpec, ObservationSpec
 from jaxheat.evaluation.comfort import thermostat_frontier
-from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.evaluation.evaluator import evaluate, regret_share
 from jaxheat.scenarios import daily
 
 DAYS_PER_TASK = 7 * daily.WEEKS
@@ -132,8 +132,9 @@ def score_weeks(
 
 
 def _share_pct(regret, reference_return) -> float:
-    """Mean regret as a percentage of the reference's mean |return|, to 2 decimals."""
-    return round(100.0 * float(np.mean(regret)) / abs(float(np.mean(reference_return))), 2)
+    """:func:`jaxheat.evaluation.evaluator.regret_share` as a percentage, to 2 decimals (NaN where it has none)."""
+    share = regret_share(regret, reference_return)
+    return float("nan") if share is None else round(100.0 * share, 2)
 
 
 def targets(rows: list[dict], seeds: list[str]) -> dict:
