@@ -69,6 +69,13 @@ OPTIONS = {
             "for --controller mpc: degC it plans above t_min_c (the home report uses jaxheat.scenarios.home.MPC_MARGIN_C, "
             "32, chosen on training pairs)",
         ),
+        Option(
+            "--comfort-scale",
+            float,
+            1.0,
+            "for --controller causal-optimum: it plans with w_comfort and w_cold_l times this (the weeks report uses "
+            "jaxheat.scenarios.daily.CAUSAL_COMFORT_SCALE, 10, chosen on training households)",
+        ),
         Option("--horizon-steps", count, _MPC["horizon_steps"], "for --controller mpc: steps each plan looks ahead"),
         Option("--replan-steps", count, _MPC["replan_steps"], "for --controller mpc: steps between its plans"),
     )
@@ -141,6 +148,11 @@ CONTROLLERS: dict[str, Entry] = {
         ),
         ("comfort_margin", "horizon_steps", "replan_steps"),
         "the optimum planning on the forecaster's draws, replanned (continuing days with draws)",
+    ),
+    "causal-optimum": Entry(
+        lambda o: controllers.CausalOptimum(comfort_scale=o["comfort_scale"]),
+        ("comfort_scale",),
+        "the optimum in expectation over a draw model learnt from the home's own past (continuing days with draws)",
     ),
     "always-on": Entry(lambda o: controllers.Constant(1), (), "heater always on"),
     "always-off": Entry(lambda o: controllers.Constant(0), (), "heater always off"),

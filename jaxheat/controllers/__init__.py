@@ -26,6 +26,7 @@ _LAZY = {
         ),
         "jaxheat.controllers.base",
     ),
+    "CausalOptimum": "jaxheat.controllers.causal",
     "HostPolicy": "jaxheat.controllers.host",
     "ForecastMPC": "jaxheat.controllers.mpc",
     "Optimal": "jaxheat.controllers.optimal",

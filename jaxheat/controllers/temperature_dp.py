@@ -39,7 +39,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxheat.core import reward as reward_terms
+from jaxheat.controllers import expected_step
 from jaxheat.core.params import HeaterParams
 from jaxheat.core.reward import params_step_cost
 from jaxheat.episode.env import EnvState
@@ -62,13 +62,8 @@ def temperature_bounds(params: HeaterParams, state: EnvState, episode: EpisodeSp
 
 
 def _interp(values, lo, spacing, x):
-    """Linear interpolation of ``values`` on the uniform grid ``lo + i*spacing``, extrapolated
-    with the end segments outside it."""
-    n = values.shape[-1]
-    pos = (x - lo) / spacing
-    i = jnp.clip(jnp.floor(pos).astype(jnp.int32), 0, n - 2)
-    frac = pos - i
-    return values[i] * (1.0 - frac) + values[i + 1] * frac
+    """:func:`jaxheat.controllers.expected_step.interp` on JAX."""
+    return expected_step.interp(values, lo, spacing, x, jnp)
 
 
 def plan_steps(params: HeaterParams, state: EnvState, num_steps: int):
@@ -122,18 +117,21 @@ def step_q_values(
     """``(Q_off, Q_on)`` of one step at temperatures ``temp_c``: the step's reward (its on-step
     ``cost``, the comfort of its ``draw_l`` litres) plus ``V_{t+1}`` (``v_next`` on ``grid``,
     interpolated) of where each action leads; ``Q_on = -inf`` at or above the cut-out."""
-    comfort = cold = 0.0  # a deadline task has no comfort terms
-    if episode.continuing:  # the env's terms, in the env's order (reward - comfort - cold litres)
-        deficit_cl, cold_l = reward_terms.draw_comfort(params, draw_l, temp_c, jnp, comfort_margin_c)
-        comfort, cold, _ = reward_terms.continuing_penalties(params, deficit_cl, cold_l, 0.0)
-    q = [
-        -cost * on
-        - comfort
-        - cold
-        + _interp(v_next, grid.lo, grid.spacing, lumped_next_temp(params, temp_c, on, draw_l))
-        for on in (0.0, 1.0)
-    ]
-    return q[0], jnp.where(episode.may_heat(params, temp_c), q[1], -jnp.inf)
+    one = jnp.ones((1,), jnp.float32)  # the draw known: one outcome of probability 1
+    return expected_step.expected_q(
+        params,
+        grid.lo,
+        grid.spacing,
+        v_next,
+        temp_c,
+        cost,
+        jnp.reshape(draw_l, (1,)),
+        one,
+        episode.may_heat(params, temp_c),
+        jnp,
+        comfort_margin_c,
+        episode.continuing,
+    )
 
 
 def backward_values(

@@ -40,6 +40,7 @@ from flax import struct
 
 from jaxheat.core import reward as reward_terms
 from jaxheat.core.params import HeaterParams
+from jaxheat.plants import physics
 
 # What a plant may offer, by name (a plant model lists the ones it has).
 CAPABILITIES = {
@@ -110,36 +111,23 @@ class LumpedState:
 
 
 def transition_temp(params: HeaterParams, temp_c, on) -> jax.Array:
-    """One forward-Euler step of the lumped tank (``DESIGN.md`` section 1); ``on`` is 0/1 (float):
-
-    T' = T + dt/(m*cp) * (eta*P*on - hA*(T - Ta))
-    """
-    dt = params.dt_s / (params.mass_kg * params.cp_j_per_kg_k)
-    loss_w = params.h_w_per_m2_k * params.area_m2 * (temp_c - params.ambient_c)
-    return temp_c + dt * (params.eta * params.power_on_w * on - loss_w)
+    """:func:`jaxheat.plants.physics.transition_temp`: one forward-Euler step of the lumped tank."""
+    return physics.transition_temp(params, temp_c, on)
 
 
 def mix_draw(params: HeaterParams, temp_c, draw_l) -> jax.Array:
-    """A draw of ``draw_l`` litres replaced by mains water: ``T - (V/m)(T - T_mains)`` (1 L as 1 kg)."""
-    return temp_c - (draw_l / params.mass_kg) * (temp_c - params.mains_c)
+    """:func:`jaxheat.plants.physics.mix_draw`: a draw replaced by mains water."""
+    return physics.mix_draw(params, temp_c, draw_l)
 
 
 def tempered_litres(params, draw_l, outlet_c):
-    """The tank's litres a draw of ``draw_l`` litres at the tap takes through a tempering
-    valve set to ``params.tap_c``: ``V (tap_c - mains_c) / (T_out - mains_c)`` when the
-    outlet ``T_out`` is hotter than the tap (mains water makes up the rest), else all ``V``
-    (OCHRE's rule, with the outlet read before the step). Params without a valve
-    (``tap_c <= mains_c``): ``draw_l`` itself. The one tempering formula of every plant."""
-    tap = params.tap_c
-    valve = (tap > params.mains_c) & (outlet_c > tap)
-    share = (tap - params.mains_c) / jnp.where(valve, outlet_c - params.mains_c, 1.0)
-    return jnp.where(valve, draw_l * share, draw_l)
+    """:func:`jaxheat.plants.physics.tempered_litres` on JAX: the tank's litres a tap draw takes."""
+    return physics.tempered_litres(params, draw_l, outlet_c, jnp)
 
 
 def lumped_next_temp(params, temp_c, on, draw_l):
-    """The lumped tank one step on from ``temp_c``: :func:`transition_temp`, then the draw's
-    tank litres (:func:`tempered_litres`, at the outlet before the step) mixed in."""
-    return mix_draw(params, transition_temp(params, temp_c, on), tempered_litres(params, draw_l, temp_c))
+    """:func:`jaxheat.plants.physics.lumped_next_temp` on JAX: the lumped tank one step on."""
+    return physics.lumped_next_temp(params, temp_c, on, draw_l, jnp)
 
 
 class LumpedTank(PlantModel):

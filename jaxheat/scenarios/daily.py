@@ -31,6 +31,7 @@ from jaxheat.episode.information import HISTORY
 from jaxheat.episode.specs import CONTINUING, ObservationSpec
 from jaxheat.scenarios import tanks
 from jaxheat.scenarios.base import ReproduceSpec, Scenario
+from jaxheat.world.draw_model import SlotDrawModel
 from jaxheat.world.draws import DrawBank, DrawGenerator, load_vdi_4655, read_step_csv, vdi_week
 
 DAY_STEPS = 720  # 24 h of 120 s
@@ -182,13 +183,13 @@ HELD_OUT_HOUSEHOLDS = 150  # ... and these households after them, never trained 
 HOUSEHOLD_SEED = 1
 
 
-@lru_cache(maxsize=1)
-def _household_weeks() -> np.ndarray:
+@lru_cache(maxsize=2)
+def _household_weeks(weeks: int = WEEKS) -> np.ndarray:
     import jax
 
     from jaxheat.world.draws import HouseholdGenerator
 
-    generator = HouseholdGenerator(weeks=WEEKS)
+    generator = HouseholdGenerator(weeks=weeks)
     return np.asarray(generator.sample(jax.random.key(HOUSEHOLD_SEED), (TRAINING_HOUSEHOLDS + HELD_OUT_HOUSEHOLDS,)))
 
 
@@ -204,10 +205,25 @@ def household_training_distribution() -> TaskDistribution:
     )
 
 
-def held_out_households(n: int | None = None) -> Task:
-    """Two weeks of each of ``n`` (default all 150) generated households that training never
-    sees (cycled past 150), from 55 degC on a Monday midnight."""
-    rows = _household_weeks()[TRAINING_HOUSEHOLDS:]
+MAX_HOUSEHOLD_WEEKS = 8
+
+# The causal optimum's draw model and comfort weight on the weeks scenario, chosen on the first 16
+# *training* households for 4 weeks, scored on weeks 3-4 against the comfort-matched thermostat
+# (python bench/causal_settings.py, 2026-12-21): comfort weight x1 0.6%, x3 5.3%, x10 6.5% (0.55
+# L/day below 45 degC); day-type weight 0.3 with decay 0.7 4.8%, one neighbour 4.9% (both at x3).
+CAUSAL_MODEL = SlotDrawModel(weeks=4, neighbours=2, decay=0.9, day_type_weight=0.1, prior_weeks=0.5, outcomes=12)
+CAUSAL_COMFORT_SCALE = 10.0
+LONG_WEEKS = 4  # the longer held-out runs: the same households for 4 weeks, scored on weeks 3-4
+
+
+def held_out_households(n: int | None = None, weeks: int = WEEKS) -> Task:
+    """``weeks`` (default two) weeks of each of ``n`` (default all 150) generated households that
+    training never sees (cycled past 150), from 55 degC on a Monday midnight. Longer runs
+    draw the same households (their habits, the generator's key) for more weeks; their first
+    two weeks are not those of the two-week set (the generator draws each run's days anew)."""
+    if isinstance(weeks, bool) or int(weeks) != weeks or not 1 <= weeks <= MAX_HOUSEHOLD_WEEKS:
+        raise ValueError(f"weeks must be an integer in [1, {MAX_HOUSEHOLD_WEEKS}], got {weeks!r}")
+    rows = _household_weeks(int(weeks))[TRAINING_HOUSEHOLDS:]
     if n is not None:
         if int(n) != n or n < 1:
             raise ValueError(f"n must be an integer >= 1, got {n}")
@@ -229,6 +245,7 @@ def vdi_weeks_tasks() -> Task:
 WEEKS_TASK_SPECS = (
     "vdi-weeks (the 45 real VDI 4655 weeks, each twice in a row: synthetic, they repeat)",
     "households:N (N held-out generated households, two weeks each)",
+    f"households:N:WEEKS (the same households for WEEKS weeks in a row, 1-{MAX_HOUSEHOLD_WEEKS})",
 ) + TASK_SPECS
 
 
@@ -238,9 +255,12 @@ def weeks_tasks_from_spec(spec: str) -> Task:
     if spec == "vdi-weeks":
         return vdi_weeks_tasks()
     if kind == "households":
-        if not rest.isdigit() or int(rest) < 1:
+        count, _, weeks = rest.partition(":")
+        if not count.isdigit() or int(count) < 1:
             raise ValueError(f"tasks households:N need a whole number N >= 1, got {spec!r}")
-        return held_out_households(int(rest))
+        if weeks and (not weeks.isdigit() or not 1 <= int(weeks) <= MAX_HOUSEHOLD_WEEKS):
+            raise ValueError(f"tasks households:N:WEEKS need WEEKS in 1..{MAX_HOUSEHOLD_WEEKS}, got {spec!r}")
+        return held_out_households(int(count), int(weeks) if weeks else WEEKS)
     return tasks_from_spec(spec)
 
 

@@ -33,8 +33,8 @@ from jaxheat.controllers.base import as_controller, knowledge_name, knowledge_te
 from jaxheat.core.io import atomic_write_text, write_table
 from jaxheat.episode.information import FORECAST, ORACLE
 from jaxheat.episode.specs import EpisodeSpec, ObservationSpec
-from jaxheat.evaluation.comfort import thermostat_frontier
-from jaxheat.evaluation.evaluator import evaluate, regret_share
+from jaxheat.evaluation.comfort import ThermostatFrontier, thermostat_frontier
+from jaxheat.evaluation.evaluator import Evaluation, evaluate, regret_share
 from jaxheat.scenarios import daily
 
 DAYS_PER_TASK = 7 * daily.WEEKS
@@ -51,6 +51,7 @@ COLUMNS = (
     "saving_vs_matched_pct",
     "saving_vs_thermostat_pct",
     "regret_pct",
+    "regret_vs_causal_pct",
 )
 
 
@@ -59,13 +60,24 @@ def evaluation_sets(n_households: int | None = None) -> dict:
     return {"households": daily.held_out_households(n_households), "vdi-weeks": daily.vdi_weeks_tasks()}
 
 
+CAUSAL = "causal optimum"
+
+
+def causal_optimum() -> controllers.CausalOptimum:
+    """The causal optimum with the weeks scenario's draw model and comfort weight
+    (:data:`jaxheat.scenarios.daily.CAUSAL_MODEL`, chosen on training households)."""
+    return controllers.CausalOptimum(model=daily.CAUSAL_MODEL, comfort_scale=daily.CAUSAL_COMFORT_SCALE)
+
+
 def heuristics() -> dict:
     """The controllers that need no training: the 60 degC thermostat, just-in-time on the
-    oracle and on the forecaster, and the optimum (known draws)."""
+    oracle and on the forecaster, the causal optimum (the past draws) and the optimum (known
+    draws)."""
     return {
         "thermostat": controllers.Thermostat(60.0, 5.0),
         "just-in-time (oracle)": controllers.Informed(controllers.JustInTime(), ORACLE),
         "just-in-time (forecast)": controllers.Informed(controllers.JustInTime(), FORECAST),
+        CAUSAL: causal_optimum(),
         "optimum": controllers.Optimal(),
     }
 
@@ -97,9 +109,20 @@ def score_weeks(
         else evaluate(c, params, tasks, jax.random.key(seed), optimum=optimum, with_optimum=with_optimum, **specs)
         for name, c in named.items()
     }
-    thermostat = results.get("thermostat")
     # once: every controller matches on it
     frontier = thermostat_frontier(params, tasks, key=jax.random.key(seed), episode=episode)
+    rows = weeks_rows(named, results, frontier, optimum, measure, observation, DAYS_PER_TASK)
+    for row, ev in zip(rows, results.values()):
+        for name, column in ((baseline, "regret_vs_baseline_pct"), (CAUSAL, "regret_vs_causal_pct")):
+            if name is not None and name in results:
+                reference = np.asarray(results[name]["episode_return"], np.float64)
+                row[column] = _share_pct(reference - np.asarray(ev["episode_return"], np.float64), reference)
+    return rows, results
+
+
+def weeks_rows(named, results, frontier, optimum, measure, observation, days_per_task) -> list[dict]:
+    """One row per controller from its evaluation (``results``), matched on ``frontier``."""
+    thermostat = results.get("thermostat")
     rows = []
     for name, ev in results.items():
         cold = float(np.mean(ev["cold_l"]))
@@ -108,26 +131,83 @@ def score_weeks(
         knows = knowledge_name(as_controller(named[name]).knows(observation))
         rows.append(
             dict(
-                **({"cost_eur_day": round(float(np.mean(ev["cost"])) / DAYS_PER_TASK, 4)} if measure == "cost" else {}),
+                **({"cost_eur_day": round(float(np.mean(ev["cost"])) / days_per_task, 4)} if measure == "cost" else {}),
                 controller=name,
                 knows=knows,
                 tasks=int(np.size(ev["heat_wh"])),
-                net_heat_kwh_day=round(net / 1000 / DAYS_PER_TASK, 3),
-                heat_kwh_day=round(float(np.mean(ev["heat_wh"])) / 1000 / DAYS_PER_TASK, 3),
-                cold_l_day=round(cold / DAYS_PER_TASK, 2),
+                net_heat_kwh_day=round(net / 1000 / days_per_task, 3),
+                heat_kwh_day=round(float(np.mean(ev["heat_wh"])) / 1000 / days_per_task, 3),
+                cold_l_day=round(cold / days_per_task, 2),
                 matched_setpoint_c=match.setpoint_c if match.matched else f"unmatched ({match.setpoint_c:g})",
                 saving_vs_matched_pct=round(100.0 * (1.0 - spent / float(np.mean(match.evaluation[measure]))), 2),
                 saving_vs_thermostat_pct=round(100.0 * (1.0 - spent / float(np.mean(thermostat[measure]))), 2)
                 if thermostat is not None
                 else "",
-                regret_pct=_share_pct(ev["regret"], optimum["episode_return"]) if "regret" in ev.metrics else 0.0,
+                regret_pct=float("nan")
+                if optimum is None
+                else _share_pct(ev["regret"], optimum["episode_return"])
+                if "regret" in ev.metrics
+                else 0.0,
             )
         )
-        if baseline is not None:
-            reference = np.asarray(results[baseline]["episode_return"], np.float64)
-            rows[-1]["regret_vs_baseline_pct"] = _share_pct(
-                reference - np.asarray(ev["episode_return"], np.float64), reference
-            )
+    return rows
+
+
+SUMMED = ("net_heat_wh", "heat_wh", "cold_l", "episode_return", "cost")
+
+
+def later_weeks(
+    named: dict,
+    params,
+    tasks,
+    skip_weeks: int = 2,
+    seed: int = 0,
+    *,
+    episode: EpisodeSpec = daily.EPISODE,
+    observation: ObservationSpec = daily.WEEKS_OBSERVATION,
+) -> tuple[list[dict], dict]:
+    """Rows like :func:`score_weeks` for the weeks after the first ``skip_weeks`` of ``tasks``:
+    each controller's run less its run of the first ``skip_weeks`` alone (the heat left in store
+    telescopes, so the net heat is that of the later weeks). Exact for a controller that never
+    reads the draws ahead (each row's ``knows`` says), and so for the thermostats it is matched
+    with; the optimum is not run (its plan of the first weeks reads the later ones)."""
+    skip = int(skip_weeks) * daily.WEEK_STEPS
+    total = int(np.max(tasks.deadline_steps))
+    if not 0 < skip < total:
+        raise ValueError(f"skip_weeks must leave some of the {total // daily.WEEK_STEPS} weeks, got {skip_weeks!r}")
+    first = tasks.replace(draw_l=tasks.draw_l[:, :skip], deadline_steps=np.minimum(tasks.deadline_steps, skip))
+    specs = dict(episode=episode, observation=observation)
+    key = jax.random.key(seed)
+
+    def less(long, short):
+        return Evaluation(
+            metrics={
+                k: np.asarray(long[k], np.float64) - np.asarray(short[k], np.float64)
+                for k in SUMMED
+                if k in long.metrics
+            }
+        )
+
+    results = {
+        name: less(
+            evaluate(c, params, tasks, key, with_optimum=False, **specs),
+            evaluate(c, params, first, key, with_optimum=False, **specs),
+        )
+        for name, c in named.items()
+    }
+    whole = thermostat_frontier(params, tasks, key=key, episode=episode)
+    start = thermostat_frontier(params, first, key=key, episode=episode)
+    frontier = ThermostatFrontier(
+        whole.setpoints_c,
+        whole.cold_l - start.cold_l,
+        {k: whole.metrics[k] - start.metrics[k] for k in SUMMED if k in whole.metrics},
+    )
+    days = (total - skip) // daily.DAY_STEPS
+    rows = weeks_rows(named, results, frontier, None, "net_heat_wh", observation, days)
+    if CAUSAL in results:
+        reference = np.asarray(results[CAUSAL]["episode_return"], np.float64)
+        for row, ev in zip(rows, results.values()):
+            row["regret_vs_causal_pct"] = _share_pct(reference - np.asarray(ev["episode_return"]), reference)
     return rows, results
 
 
@@ -143,6 +223,8 @@ def targets(rows: list[dict], seeds: list[str]) -> dict:
     out = {}
     for days in sorted({r["days"] for r in rows}):
         row = {r["controller"]: r for r in rows if r["days"] == days}
+        if not all(s in row for s in seeds) or "thermostat" not in row:
+            continue
         savings = [row[s]["saving_vs_matched_pct"] for s in seeds]
         colds = [row[s]["cold_l_day"] for s in seeds]
         out[days] = dict(
@@ -187,19 +269,30 @@ def run_weeks(args, ppo, ppo_note: str, built: dict | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     start = time.time()
     params = daily.scenario_params()
-    t = stage(2, 5, "PPO on the clock alone (the ablation) and on the oracle (the bound)")
+    t = stage(2, 6, "PPO on the clock alone (the ablation) and on the oracle (the bound)")
     policies, seeds, notes = trained_policies(args, built, ppo)
     print(f"      done ({time.time() - t:.1f} s)")
     named = {**heuristics(), **policies}
     rows, n_households = [], args.held_out
     for number, (days, tasks) in enumerate(evaluation_sets(n_households).items(), start=3):
         t = stage(
-            number, 5, f"{days}: {int(np.size(tasks.t0_c))} two-week tasks, every controller and its comfort match"
+            number, 6, f"{days}: {int(np.size(tasks.t0_c))} two-week tasks, every controller and its comfort match"
         )
         set_rows, _ = score_weeks(named, params, tasks, args.seed)
         rows += [{"days": days, **r} for r in set_rows]
         print(f"      done ({time.time() - t:.1f} s)")
-    stage(5, 5, f"table and README -> {out}")
+    long_tasks = daily.held_out_households(n_households, daily.LONG_WEEKS)
+    t = stage(
+        5,
+        6,
+        f"{LONG_SET}: the same {int(np.size(long_tasks.t0_c))} households for {daily.LONG_WEEKS} weeks, scored on "
+        f"weeks 3-{daily.LONG_WEEKS} (every causal controller)",
+    )
+    causal_named = {name: c for name, c in named.items() if _causal(c)}
+    set_rows, _ = later_weeks(causal_named, params, long_tasks, skip_weeks=2, seed=args.seed)
+    rows += [{"days": LONG_SET, **r} for r in set_rows]
+    print(f"      done ({time.time() - t:.1f} s)")
+    stage(6, 6, f"table and README -> {out}")
     write_table(out / "table.csv", rows, COLUMNS)
     write_table(out / "table.md", rows, COLUMNS)
     goal = targets(rows, seeds)
@@ -212,8 +305,42 @@ def run_weeks(args, ppo, ppo_note: str, built: dict | None = None) -> int:
             f"worst against the 60 C thermostat's {g['thermostat_cold_l_day']:.2f}: "
             f"{'met' if g['met'] else 'NOT met'} (targets >= 8%, >= 5%, no more cold litres)"
         )
+    for line in information_lines(rows, seeds):
+        print(f"      {line}")
     print(f"wrote {out}/ in {time.time() - start:.1f} s")
     return 0
+
+
+def _causal(controller) -> bool:
+    """Whether a controller knows nothing a home could not know as the weeks run (the sensor,
+    the clock, the past draws): :attr:`jaxheat.episode.information.Information.known_live`."""
+    knows = as_controller(controller).knows(daily.WEEKS_OBSERVATION)
+    return knows is None or knows.known_live
+
+
+LONG_SET = f"households {daily.LONG_WEEKS} weeks (weeks 3-{daily.LONG_WEEKS})"
+
+
+def information_lines(rows: list[dict], seeds: list[str]) -> list[str]:
+    """Per set, in saving against each controller's comfort-matched thermostat: the causal
+    optimum's, the price of information (the oracle optimum's less the causal one's, where the
+    set has the optimum) and what is left to the learner (the causal optimum's less the mean of
+    the history PPO seeds)."""
+    lines = []
+    for days in dict.fromkeys(r["days"] for r in rows):
+        row = {r["controller"]: r for r in rows if r["days"] == days}
+        if CAUSAL not in row:
+            continue
+        causal = row[CAUSAL]["saving_vs_matched_pct"]
+        text = f"{days}: causal optimum {causal:.1f}% below its comfort-matched thermostat"
+        if "optimum" in row:
+            text += f"; price of information {row['optimum']['saving_vs_matched_pct'] - causal:.1f} points"
+        present = [s for s in seeds if s in row]
+        if present:
+            ppo = float(np.mean([row[s]["saving_vs_matched_pct"] for s in present]))
+            text += f"; left to the learner {causal - ppo:.1f} points (history PPO, mean of {len(present)} seeds)"
+        lines.append(text)
+    return lines
 
 
 def write_readme(out: Path, rows: list[dict], goal: dict, notes: list[str], wall_s: float) -> None:
@@ -227,15 +354,26 @@ def write_readme(out: Path, rows: list[dict], goal: dict, notes: list[str], wall
         "of the draws. Every saving is against the comfort-matched thermostat (the lowest 0.5 °C setpoint "
         "serving no more litres below 45 °C), matched per controller and set; the 60 °C thermostat beside it.",
         "",
+        f"The causal optimum plans on a draw model of the home's own past ({daily.CAUSAL_MODEL}, comfort weight "
+        f"x{daily.CAUSAL_COMFORT_SCALE:g}, chosen on training households: `python bench/causal_settings.py`). "
+        f"`{LONG_SET}`: the same households for {daily.LONG_WEEKS} weeks, each controller's run less its run of the "
+        "first two weeks (exact for a controller that knows only the past; the oracle ones are not run there).",
+        "",
+        *[
+            f"- {line}"
+            for line in information_lines(rows, [r["controller"] for r in rows if "ppo history" in r["controller"]])
+        ],
+        "",
         "| set | controller | knows | net kWh/day | L/day below 45 °C | matched at °C | saving vs matched | "
-        "saving vs 60 °C | regret |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "saving vs 60 °C | regret | regret vs causal |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
             f"| {r['days']} | {r['controller']} | {knowledge_text(r['knows'])} | "
             f"{r['net_heat_kwh_day']:.3f} | {r['cold_l_day']:.2f} | {r['matched_setpoint_c']} | "
-            f"{r['saving_vs_matched_pct']:.1f}% | {r['saving_vs_thermostat_pct']}% | {r['regret_pct']:.1f}% |"
+            f"{r['saving_vs_matched_pct']:.1f}% | {r['saving_vs_thermostat_pct']}% | {r['regret_pct']:.1f}% | "
+            f"{r.get('regret_vs_causal_pct', float('nan')):.1f}% |"
         )
     lines += [
         "",

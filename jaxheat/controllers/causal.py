@@ -1,0 +1,385 @@
+"""The causal optimum: the exact stochastic DP on what a home can know, its draw model of the past.
+
+A controller that knows only the past draws cannot do better than plan on a distribution of
+the draws ahead. This one learns that distribution, a :class:`jaxheat.world.draw_model.SlotDrawModel`
+of the home's own past half hours (from the prior alone at the start), and plans on it by the
+optimum's temperature DP in expectation (:mod:`jaxheat.controllers.expected_step`):
+
+    V_t(T) = max_a  E_d[ -c_t a - comfort(T, d) - cold(T, d) + V_{t+1}(f(T, a, d)) ],
+
+d the litres of step t: its half hour's outcome litres spread evenly over the half hour's
+steps, with that outcome's probability (the model's distribution of the half hour).
+
+* Every ``replan_steps`` (a day) at step h it plans ``horizon_steps`` (36 hours) ahead, on the
+  model learnt from the half hours before h, with the optimum's grid over the episode's
+  temperatures (:func:`temperature_dp.temperature_grid`) and its end value (heat below the
+  start paid back at the horizon's mean on-step cost, :func:`temperature_dp.end_value`).
+* Prices and carbon are known to the end of the plan's day (day-ahead publication); a planned
+  step after that assumes the same step of the day before.
+* Between replans it acts in closed loop on that plan's values from the tank's temperature:
+  heat iff ``Q_on > Q_off`` at the measured temperature, the expectation over step t's draw.
+  The evaluator's lumped tank is stepped by the same formula as the planner's
+  (:func:`jaxheat.plants.physics.lumped_next_temp`), so :meth:`CausalOptimum.prepare_episodes` follows
+  each episode's true temperature while it plans and keeps only the actions (as the
+  optimum's plan does): the draws of a step reach the model only when its half hour and its
+  day are over, so changing the draws after step t changes no action before t
+  (``tests/test_causal_optimum.py``).
+* With one outcome of probability 1 on the true draws, the horizon the episode's steps and the
+  optimum's grid, its actions are the optimum's (:func:`temperature_dp.temperature_plan`),
+  step for step (tested).
+
+The home service runs the same backward step on NumPy (:func:`numpy_values`).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+from jaxheat.controllers import expected_step
+from jaxheat.controllers.base import ControllerBase
+from jaxheat.controllers.temperature_dp import Grid, end_value, temperature_grid
+from jaxheat.core.params import HeaterParams
+from jaxheat.core.reward import params_step_cost
+from jaxheat.episode.env import PAPER_OBSERVATION, EnvState
+from jaxheat.episode.information import HISTORY, Information
+from jaxheat.episode.specs import DEADLINE, EpisodeSpec
+from jaxheat.plants.base import lumped_next_temp
+from jaxheat.world.draw_model import SlotDrawModel, generator_days
+from jaxheat.world.forecast import BINS_PER_DAY
+
+NOT_PREPARED = (
+    "CausalOptimum plans whole episodes: run it through jaxheat.evaluation.evaluator (it calls prepare_episodes "
+    "before the first step)"
+)
+
+
+def _positive(name: str, value) -> int:
+    if isinstance(value, bool) or int(value) != value or value < 1:
+        raise ValueError(f"CausalOptimum.{name} must be an integer >= 1, got {value!r}")
+    return int(value)
+
+
+def plan_costs(params, state: EnvState, start, num_steps: int, day_steps: int):
+    """The on-step costs ``[num_steps]`` of the steps ``start + j`` as a plan made at ``start``
+    sees them (module docstring): the task's price and carbon up to the end of ``start``'s day,
+    and after it those of the same step on the last day it knows."""
+    j = jnp.arange(num_steps)
+    known = day_steps - jnp.mod(start, day_steps)  # steps to the end of the plan's day
+    days_back = jnp.where(j >= known, (j - known) // day_steps + 1, 0)
+    steps = start + j - days_back * day_steps
+
+    def at(signal):
+        return signal[jnp.clip(steps, 0, signal.shape[-1] - 1)]
+
+    return params_step_cost(params, at(state.price), at(state.carbon))
+
+
+def backward_values(
+    params,
+    grid: Grid,
+    cost,
+    outcomes_l,
+    probs,
+    active,
+    v_end,
+    margin_c,
+    episode: EpisodeSpec,
+    pieces: int = 1,
+    draw_steps: int = 1,
+):
+    """``V_{j+1}`` on ``grid`` for every planned step j ``[n, G]``: the expected backward step of
+    :mod:`jaxheat.controllers.expected_step` scanned from ``v_end`` over ``cost`` ``[n]``, the
+    draws' ``outcomes_l`` and ``probs`` ``[n, K]`` and ``active`` ``[n]``.
+
+    With ``draw_steps`` > 1 only the first step of each ``draw_steps`` may draw (a half hour's
+    litres at its first step); the others draw nothing for sure, and are backed up with that
+    one outcome (the same values: the other outcomes have probability 0), K times cheaper."""
+
+    def step(v_next, xs, pieces=pieces):
+        cost_j, outcomes_j, probs_j, active_j = xs
+        v = expected_step.backup(
+            params,
+            grid.lo,
+            grid.spacing,
+            grid.temps,
+            v_next,
+            cost_j,
+            outcomes_j,
+            probs_j,
+            active_j,
+            episode.may_heat(params, grid.temps),
+            jnp,
+            margin_c,
+            episode.continuing,
+            pieces,
+        )
+        return v, v_next
+
+    if draw_steps <= 1:
+        _, v_after = jax.lax.scan(step, v_end, (cost, outcomes_l, probs, active), reverse=True)
+        return v_after
+    n, k = outcomes_l.shape
+    bins = n // draw_steps
+    nothing, sure = jnp.zeros((1,), jnp.float32), jnp.ones((1,), jnp.float32)
+
+    def half_hour(v_next, xs):
+        cost_b, active_b, outcomes_b, probs_b = xs
+        quiet = lambda v, ys: step(v, (ys[0], nothing, sure, ys[1]), pieces=1)  # noqa: E731
+        v, later = jax.lax.scan(quiet, v_next, (cost_b[1:], active_b[1:]), reverse=True)
+        v_first, _ = step(v, (cost_b[0], outcomes_b, probs_b, active_b[0]))
+        return v_first, jnp.concatenate([v[None], later])
+
+    first = lambda x: x.reshape((bins, draw_steps) + x.shape[1:])[:, 0]  # noqa: E731
+    by_bin = lambda x: x.reshape(bins, draw_steps)  # noqa: E731
+    _, v_after = jax.lax.scan(
+        half_hour, v_end, (by_bin(cost), by_bin(active), first(outcomes_l), first(probs)), reverse=True
+    )
+    return v_after.reshape(n, -1)
+
+
+def follow(params, grid: Grid, v_after, temp_c, cost, outcomes_l, probs, active, draw_l, margin_c, episode, pieces=1):
+    """Closed loop on a plan: from ``temp_c``, at each step heat iff ``Q_on > Q_off`` (expected
+    over its outcomes, ``V_{j+1}`` = ``v_after[j]``), then step the lumped tank on the true
+    ``draw_l``. Returns ``(temperature after, actions [n] int8)``."""
+
+    def step(temp, xs):
+        v_next, cost_j, outcomes_j, probs_j, active_j, draw_j = xs
+        q_off, q_on = expected_step.expected_q(
+            params,
+            grid.lo,
+            grid.spacing,
+            v_next,
+            temp,
+            cost_j,
+            outcomes_j,
+            probs_j,
+            episode.may_heat(params, temp),
+            jnp,
+            margin_c,
+            episode.continuing,
+            pieces,
+        )
+        on = active_j & (q_on > q_off)
+        nxt = lumped_next_temp(params, temp, on.astype(jnp.float32), draw_j)
+        return jnp.where(active_j, nxt, temp), on.astype(jnp.int8)
+
+    return jax.lax.scan(step, temp_c, (v_after, cost, outcomes_l, probs, active, draw_l))
+
+
+def step_distributions(model: SlotDrawModel, model_state, first_bin, num_bins: int, bin_steps: int, prior_l, spread):
+    """The draw distribution of each step of ``num_bins`` half hours from ``first_bin``:
+    ``(outcomes_l, probs)`` ``[num_bins * bin_steps, K]``. A half hour's litres are drawn at
+    its first step (``spread`` False: one draw, so a shower is the risk it is), or spread
+    evenly over its steps, each step drawn on its own (``spread`` True)."""
+    bins = first_bin + jnp.arange(num_bins)
+    outcomes, probs = jax.vmap(lambda b: model.distribution(model_state, b, prior_l, jnp))(bins)
+    if spread:
+        return jnp.repeat(outcomes / bin_steps, bin_steps, axis=0), jnp.repeat(probs, bin_steps, axis=0)
+    first = (jnp.arange(bin_steps) == 0)[None, :, None]  # [1, steps, 1]
+    none = jnp.zeros_like(probs).at[:, 0].set(1.0)  # the other steps: 0 L for sure
+    outcomes = jnp.where(first, outcomes[:, None, :], 0.0).reshape(-1, outcomes.shape[-1])
+    probs = jnp.where(first, probs[:, None, :], none[:, None, :]).reshape(-1, probs.shape[-1])
+    return outcomes, probs
+
+
+def numpy_values(params, lo, spacing, temps, cost, outcomes_l, probs, active, may_heat, v_end, margin_c=0.0, pieces=1):
+    """:func:`backward_values` on NumPy, a loop of the same backward step: ``V_{j+1}`` ``[n, G]``
+    (``may_heat`` ``[G]``: the cut-out on the grid). The home service plans its day with it."""
+    n = len(cost)
+    v_after = np.empty((n, len(temps)), np.float32)
+    v = np.asarray(v_end, np.float32)
+    for j in range(n - 1, -1, -1):
+        v_after[j] = v
+        v = expected_step.backup(
+            params,
+            lo,
+            spacing,
+            temps,
+            v,
+            cost[j],
+            outcomes_l[j],
+            probs[j],
+            active[j],
+            may_heat,
+            np,
+            margin_c,
+            True,
+            pieces,
+        ).astype(np.float32)
+    return v_after
+
+
+@struct.dataclass
+class CausalOptimum(ControllerBase):
+    """The optimum in expectation over a draw model of the home's own past (module docstring):
+    replanned every ``replan_steps`` over ``horizon_steps`` on ``grid_size`` temperatures;
+    ``comfort_margin_c`` as the optimum's; ``episode_batch`` episodes planned at once."""
+
+    stochastic = False
+    requires = ("closed_form",)  # the DP steps the lumped tank
+    model: SlotDrawModel = struct.field(pytree_node=False, default=SlotDrawModel())
+    horizon_steps: int = struct.field(pytree_node=False, default=1080)
+    replan_steps: int = struct.field(pytree_node=False, default=720)
+    grid_size: int = struct.field(pytree_node=False, default=256)
+    comfort_margin_c: float = 0.05  # a leaf: a sweep of margins compiles once
+    spread: bool = struct.field(pytree_node=False, default=False)  # a half hour's litres over its steps
+    draw_pieces: int = struct.field(pytree_node=False, default=8)  # a half hour's draw served in pieces
+    comfort_scale: float = 1.0  # plans with w_comfort and w_cold_l times this (a leaf, like the margin)
+    episode_batch: int = struct.field(pytree_node=False, default=8)
+    plan: jax.Array | None = None  # [N, S] int8: the actions it took, following each episode's temperature
+    plan_start: jax.Array | None = None  # [N] the time step plan[:, 0] is for
+    episode: EpisodeSpec = struct.field(pytree_node=False, default=DEADLINE)  # prepare's: how its episodes run
+    bin_steps: int = struct.field(pytree_node=False, default=0)  # prepare's: steps per half hour (0: not prepared)
+
+    def __post_init__(self):
+        for name in ("horizon_steps", "replan_steps", "episode_batch"):
+            _positive(name, getattr(self, name))
+        if _positive("grid_size", self.grid_size) < 16:
+            raise ValueError(f"CausalOptimum.grid_size must be >= 16, got {self.grid_size}")
+        if isinstance(self.comfort_margin_c, (int, float)) and not 0.0 <= self.comfort_margin_c < 100.0:
+            raise ValueError(f"CausalOptimum.comfort_margin_c must be in [0, 100) degC, got {self.comfort_margin_c!r}")
+        if isinstance(self.comfort_scale, (int, float)) and not 0.0 < self.comfort_scale <= 1e4:
+            raise ValueError(f"CausalOptimum.comfort_scale must be in (0, 10000], got {self.comfort_scale!r}")
+        if not isinstance(self.model, SlotDrawModel):
+            raise ValueError(
+                f"CausalOptimum.model must be a jaxheat.world.draw_model.SlotDrawModel, got {self.model!r}"
+            )
+        if self.replan_steps > self.horizon_steps:
+            raise ValueError(
+                f"CausalOptimum.replan_steps ({self.replan_steps}) must be at most horizon_steps "
+                f"({self.horizon_steps}): a plan is followed only as far as it reaches"
+            )
+
+    def knows(self, observation) -> Information:
+        return HISTORY
+
+    def prepare(self, params, num_steps, *, episode=DEADLINE, observation=PAPER_OBSERVATION) -> "CausalOptimum":
+        """Keeps the episode spec and the half hour's steps (``observation.draw_bin_steps``)."""
+        bin_steps = int(observation.draw_bin_steps)
+        if self.replan_steps % bin_steps or self.horizon_steps % bin_steps:
+            raise ValueError(
+                f"CausalOptimum.replan_steps ({self.replan_steps}) and horizon_steps ({self.horizon_steps}) "
+                f"must be whole half hours of ObservationSpec.draw_bin_steps = {bin_steps} steps"
+            )
+        if not episode.continuing:
+            raise ValueError(
+                "CausalOptimum plans continuing days with draws (EpisodeSpec(continuing=True)); a deadline "
+                "task has no draws to learn: run controllers.Optimal()"
+            )
+        return self.replace(episode=episode, bin_steps=bin_steps)
+
+    def prepare_episodes(self, params: HeaterParams, states: EnvState, num_steps: int) -> "CausalOptimum":
+        """Plans every episode day by day, following its temperature (module docstring)."""
+        if not self.bin_steps:
+            raise ValueError(NOT_PREPARED)
+        bin_steps, episode, model = self.bin_steps, self.episode, self.model
+        day_steps = bin_steps * BINS_PER_DAY
+        keep, horizon = self.replan_steps, self.horizon_steps
+        replans = -(-int(num_steps) // keep)
+        prior = tuple(jnp.asarray(x) for x in model.prior_from_days(generator_days()))
+        batched = any(jax.tree.leaves(jax.tree.map(lambda x: jnp.ndim(x) > 0, params)))
+        pieces = 1 if self.spread else self.draw_pieces
+        draw_steps = 1 if self.spread else bin_steps
+
+        def plan_episode(xs):
+            p, state = xs if batched else (params, xs)
+            p = p.replace(w_comfort=p.w_comfort * self.comfort_scale, w_cold_l=p.w_cold_l * self.comfort_scale)
+            grid = temperature_grid(p, state, self.grid_size, episode)
+            drawn = state.draw_l
+            length = -(-max(replans * keep + horizon, drawn.shape[-1]) // bin_steps) * bin_steps
+            padded = jnp.zeros(length, jnp.float32).at[: drawn.shape[-1]].set(drawn)
+            binned = padded.reshape(-1, bin_steps).sum(-1)
+
+            def plan_at(carry, r):
+                model_state, temp = carry
+                start = state.time_step + r * keep
+                at_start = state.replace(time_step=start)
+                steps = start + jnp.arange(horizon)
+                active = steps < state.deadline_steps
+                cost = plan_costs(p, state, start, horizon, day_steps)
+                outcomes, probs = step_distributions(
+                    model, model_state, start // bin_steps, horizon // bin_steps, bin_steps, prior, self.spread
+                )
+                outcomes = jnp.where(active[:, None], outcomes, 0.0)
+                v_end = end_value(p, at_start, grid.temps, horizon, episode)
+                v_far = v_end
+                if horizon > keep:
+                    v_far = backward_values(
+                        p,
+                        grid,
+                        cost[keep:],
+                        outcomes[keep:],
+                        probs[keep:],
+                        active[keep:],
+                        v_end,
+                        self.comfort_margin_c,
+                        episode,
+                        pieces,
+                        draw_steps,
+                    )[0]
+                v_near = backward_values(
+                    p,
+                    grid,
+                    cost[:keep],
+                    outcomes[:keep],
+                    probs[:keep],
+                    active[:keep],
+                    v_far,
+                    self.comfort_margin_c,
+                    episode,
+                    pieces,
+                    draw_steps,
+                )
+                true_draw = jax.lax.dynamic_slice(padded, (start,), (keep,))
+                temp, actions = follow(
+                    p,
+                    grid,
+                    v_near,
+                    temp,
+                    cost[:keep],
+                    outcomes[:keep],
+                    probs[:keep],
+                    active[:keep],
+                    true_draw,
+                    self.comfort_margin_c,
+                    episode,
+                    pieces,
+                )
+
+                def learn(k, m):  # the day's half hours, once they are over
+                    b = start // bin_steps + k
+                    return model.update(m, b, binned[b], jnp)
+
+                model_state = jax.lax.fori_loop(0, keep // bin_steps, learn, model_state)
+                return (model_state, temp), actions
+
+            first = model.init(jnp)
+            first = {**first, "seen": jnp.asarray(state.time_step // bin_steps, jnp.int32)}
+            _, plan = jax.lax.scan(plan_at, (first, state.temp_c), jnp.arange(replans))
+            return plan.reshape(-1)
+
+        per_episode = (params, states) if batched else states
+        plan = jax.lax.map(plan_episode, per_episode, batch_size=self.episode_batch)
+        return self.replace(plan=plan, plan_start=states.time_step)
+
+    def memory_bytes(self, num_steps: int, continuing: bool = False) -> tuple[int, int]:
+        """(float32 bytes of the plans being made at once: per episode of ``episode_batch`` the
+        values it keeps, two being backed up and the horizon's distributions and masks; per
+        episode its actions)."""
+        k = self.model.outcomes
+        per_plan = (self.replan_steps + 2) * self.grid_size + self.horizon_steps * (2 * k + 3) + 4 * k * self.grid_size
+        replans = -(-int(num_steps) // self.replan_steps)
+        return 4 * self.episode_batch * per_plan + self.model.state_bytes(), replans * self.replan_steps
+
+    def act_batch(self, params: HeaterParams, states: EnvState, keys) -> jax.Array:
+        if self.plan is None:
+            raise ValueError(NOT_PREPARED)
+        j = jnp.clip(states.time_step - self.plan_start, 0, self.plan.shape[1] - 1)
+        planned = jnp.take_along_axis(self.plan, j[:, None], axis=1)[:, 0].astype(jnp.int32)
+        return jnp.where(states.time_step < states.deadline_steps, planned, 0)
+
+    def act(self, params, state, key):
+        raise ValueError(NOT_PREPARED)
