@@ -73,6 +73,7 @@ class ReproduceSpec:
     check: Callable[[Any], None] | None = None
     trains_on: str = "the training tasks"  # what the stage line says PPO trains on
     demo_args: Mapping[str, Any] = field(default_factory=dict)  # reproduce options of the demo-sized run (make demo)
+    stages: int = 5  # the report's numbered stages, PPO's the first
 
 
 @dataclass(frozen=True)

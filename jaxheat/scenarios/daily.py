@@ -332,7 +332,11 @@ WEEKS_SCENARIO = Scenario(
     regret_as_share=True,
     gym_id=None,
     reproduce=ReproduceSpec(
-        report="weeks", out_dir="results/weeks", ppo=dict(num_seeds=3), trains_on="generated households (3 seeds)"
+        report="weeks",
+        out_dir="results/weeks",
+        ppo=dict(num_seeds=3),
+        trains_on="generated households (3 seeds)",
+        stages=6,
     ),
     named_tasks=weeks_tasks_from_spec,
     named_tasks_help=WEEKS_TASK_SPECS,

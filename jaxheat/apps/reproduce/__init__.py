@@ -229,7 +229,7 @@ def cmd_reproduce(args) -> int:
     built = check_options(args)
     scenario = scenarios.make(args.scenario)
     spec = scenario.reproduce
-    t = stage(1, 5, f"PPO policy on {spec.trains_on} (pure-JAX trainer, scenario {scenario.name})")
+    t = stage(1, spec.stages, f"PPO policy on {spec.trains_on} (pure-JAX trainer, scenario {scenario.name})")
     policy = built["--checkpoint"]
     if policy is not None:
         try:
