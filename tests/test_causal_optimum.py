@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from jaxheat import controllers
-from jaxheat.controllers import causal
+from jaxheat.controllers import causal, temperature_dp
 from jaxheat.controllers.temperature_dp import end_value, plan_steps, temperature_grid, temperature_plan
 from jaxheat.episode.env import reset
 from jaxheat.evaluation import evaluator
@@ -45,8 +45,8 @@ def test_one_sure_outcome_on_the_true_draws_is_the_optimum():
     grid = temperature_grid(params, state, grid_size, daily.EPISODE)
     v_end = end_value(params, state, grid.temps, DAY, daily.EPISODE)
     outcomes, probs = draw[:, None], jnp.ones((DAY, 1))
-    v_after = causal.backward_values(params, grid, cost, outcomes, probs, active, v_end, margin, daily.EPISODE)
-    _, actions = causal.follow(
+    v_after = temperature_dp.expected_values(params, grid, cost, outcomes, probs, active, v_end, margin, daily.EPISODE)
+    _, actions = temperature_dp.follow(
         params, grid, v_after, state.temp_c, cost, outcomes, probs, active, draw, margin, daily.EPISODE
     )
     optimum = temperature_plan(params, state, DAY, grid_size, margin, daily.EPISODE)
@@ -67,8 +67,10 @@ def test_backing_up_only_the_first_step_of_each_half_hour_gives_the_same_values(
     cost = jnp.linspace(0.005, 0.01, steps)
     active = jnp.ones(steps, bool)
     v_end = end_value(params, state, grid.temps, steps, daily.EPISODE)
-    full = causal.backward_values(params, grid, cost, outcomes, probs, active, v_end, 0.05, daily.EPISODE, 4)
-    cheap = causal.backward_values(params, grid, cost, outcomes, probs, active, v_end, 0.05, daily.EPISODE, 4, 15)
+    full = temperature_dp.expected_values(params, grid, cost, outcomes, probs, active, v_end, 0.05, daily.EPISODE, 4)
+    cheap = temperature_dp.expected_values(
+        params, grid, cost, outcomes, probs, active, v_end, 0.05, daily.EPISODE, 4, 15
+    )
     np.testing.assert_allclose(np.asarray(cheap), np.asarray(full), rtol=1e-6, atol=1e-6)
     assert float(jnp.max(outcomes)) > 5.0  # the half hours do hold draws
 
@@ -85,7 +87,7 @@ def test_numpy_plans_the_values_jax_plans():
     cost = jnp.full(steps, 0.0064)
     active = jnp.arange(steps) < steps - 7
     v_end = end_value(params, state, grid.temps, steps, daily.EPISODE)
-    in_jax = causal.backward_values(params, grid, cost, outcomes, probs, active, v_end, 0.05, daily.EPISODE, 4)
+    in_jax = temperature_dp.expected_values(params, grid, cost, outcomes, probs, active, v_end, 0.05, daily.EPISODE, 4)
     on = lambda x: np.asarray(x)  # noqa: E731
     in_numpy = causal.numpy_values(
         params,

@@ -40,13 +40,19 @@ from flax import struct
 
 from jaxheat.controllers import expected_step
 from jaxheat.controllers.base import ControllerBase
-from jaxheat.controllers.temperature_dp import Grid, end_value, temperature_grid
+from jaxheat.controllers.temperature_dp import (
+    check_replanning,
+    end_value,
+    follow,
+    kept_values,
+    replanning_bin_steps,
+    temperature_grid,
+)
 from jaxheat.core.params import HeaterParams
 from jaxheat.core.reward import params_step_cost
 from jaxheat.episode.env import PAPER_OBSERVATION, EnvState
 from jaxheat.episode.information import HISTORY, Information
 from jaxheat.episode.specs import DEADLINE, EpisodeSpec
-from jaxheat.plants.base import lumped_next_temp
 from jaxheat.world.draw_model import SlotDrawModel, generator_days
 from jaxheat.world.forecast import BINS_PER_DAY
 
@@ -54,12 +60,6 @@ NOT_PREPARED = (
     "CausalOptimum plans whole episodes: run it through jaxheat.evaluation.evaluator (it calls prepare_episodes "
     "before the first step)"
 )
-
-
-def _positive(name: str, value) -> int:
-    if isinstance(value, bool) or int(value) != value or value < 1:
-        raise ValueError(f"CausalOptimum.{name} must be an integer >= 1, got {value!r}")
-    return int(value)
 
 
 def plan_costs(params, state: EnvState, start, num_steps: int, day_steps: int):
@@ -75,98 +75,6 @@ def plan_costs(params, state: EnvState, start, num_steps: int, day_steps: int):
         return signal[jnp.clip(steps, 0, signal.shape[-1] - 1)]
 
     return params_step_cost(params, at(state.price), at(state.carbon))
-
-
-def backward_values(
-    params,
-    grid: Grid,
-    cost,
-    outcomes_l,
-    probs,
-    active,
-    v_end,
-    margin_c,
-    episode: EpisodeSpec,
-    pieces: int = 1,
-    draw_steps: int = 1,
-):
-    """``V_{j+1}`` on ``grid`` for every planned step j ``[n, G]``: the expected backward step of
-    :mod:`jaxheat.controllers.expected_step` scanned from ``v_end`` over ``cost`` ``[n]``, the
-    draws' ``outcomes_l`` and ``probs`` ``[n, K]`` and ``active`` ``[n]``.
-
-    With ``draw_steps`` > 1 only the first step of each ``draw_steps`` may draw (a half hour's
-    litres at its first step); the others draw nothing for sure, and are backed up with that
-    one outcome (the same values: the other outcomes have probability 0), K times cheaper."""
-
-    def step(v_next, xs, pieces=pieces):
-        cost_j, outcomes_j, probs_j, active_j = xs
-        v = expected_step.backup(
-            params,
-            grid.lo,
-            grid.spacing,
-            grid.temps,
-            v_next,
-            cost_j,
-            outcomes_j,
-            probs_j,
-            active_j,
-            episode.may_heat(params, grid.temps),
-            jnp,
-            margin_c,
-            episode.continuing,
-            pieces,
-        )
-        return v, v_next
-
-    if draw_steps <= 1:
-        _, v_after = jax.lax.scan(step, v_end, (cost, outcomes_l, probs, active), reverse=True)
-        return v_after
-    n, k = outcomes_l.shape
-    bins = n // draw_steps
-    nothing, sure = jnp.zeros((1,), jnp.float32), jnp.ones((1,), jnp.float32)
-
-    def half_hour(v_next, xs):
-        cost_b, active_b, outcomes_b, probs_b = xs
-        quiet = lambda v, ys: step(v, (ys[0], nothing, sure, ys[1]), pieces=1)  # noqa: E731
-        v, later = jax.lax.scan(quiet, v_next, (cost_b[1:], active_b[1:]), reverse=True)
-        v_first, _ = step(v, (cost_b[0], outcomes_b, probs_b, active_b[0]))
-        return v_first, jnp.concatenate([v[None], later])
-
-    first = lambda x: x.reshape((bins, draw_steps) + x.shape[1:])[:, 0]  # noqa: E731
-    by_bin = lambda x: x.reshape(bins, draw_steps)  # noqa: E731
-    _, v_after = jax.lax.scan(
-        half_hour, v_end, (by_bin(cost), by_bin(active), first(outcomes_l), first(probs)), reverse=True
-    )
-    return v_after.reshape(n, -1)
-
-
-def follow(params, grid: Grid, v_after, temp_c, cost, outcomes_l, probs, active, draw_l, margin_c, episode, pieces=1):
-    """Closed loop on a plan: from ``temp_c``, at each step heat iff ``Q_on > Q_off`` (expected
-    over its outcomes, ``V_{j+1}`` = ``v_after[j]``), then step the lumped tank on the true
-    ``draw_l``. Returns ``(temperature after, actions [n] int8)``."""
-
-    def step(temp, xs):
-        v_next, cost_j, outcomes_j, probs_j, active_j, draw_j = xs
-        q_off, q_on = expected_step.expected_q(
-            params,
-            grid.lo,
-            grid.spacing,
-            v_next,
-            temp,
-            cost_j,
-            outcomes_j,
-            probs_j,
-            episode.may_heat(params, temp),
-            jnp,
-            margin_c,
-            episode.continuing,
-            pieces,
-        )
-        on = active_j & (q_on > q_off)
-        nxt = lumped_next_temp(params, temp, on.astype(jnp.float32), draw_j)
-        return jnp.where(active_j, nxt, temp), on.astype(jnp.int8)
-
-    return jax.lax.scan(step, temp_c, (v_after, cost, outcomes_l, probs, active, draw_l))
 
 
 def step_distributions(model: SlotDrawModel, model_state, first_bin, num_bins: int, bin_steps: int, prior_l, spread):
@@ -186,7 +94,8 @@ def step_distributions(model: SlotDrawModel, model_state, first_bin, num_bins: i
 
 
 def numpy_values(params, lo, spacing, temps, cost, outcomes_l, probs, active, may_heat, v_end, margin_c=0.0, pieces=1):
-    """:func:`backward_values` on NumPy, a loop of the same backward step: ``V_{j+1}`` ``[n, G]``
+    """:func:`jaxheat.controllers.temperature_dp.expected_values` on NumPy, a loop of the same
+    backward step: ``V_{j+1}`` ``[n, G]``
     (``may_heat`` ``[G]``: the cut-out on the grid). The home service plans its day with it."""
     n = len(cost)
     v_after = np.empty((n, len(temps)), np.float32)
@@ -235,40 +144,29 @@ class CausalOptimum(ControllerBase):
     bin_steps: int = struct.field(pytree_node=False, default=0)  # prepare's: steps per half hour (0: not prepared)
 
     def __post_init__(self):
-        for name in ("horizon_steps", "replan_steps", "episode_batch"):
-            _positive(name, getattr(self, name))
-        if _positive("grid_size", self.grid_size) < 16:
-            raise ValueError(f"CausalOptimum.grid_size must be >= 16, got {self.grid_size}")
-        if isinstance(self.comfort_margin_c, (int, float)) and not 0.0 <= self.comfort_margin_c < 100.0:
-            raise ValueError(f"CausalOptimum.comfort_margin_c must be in [0, 100) degC, got {self.comfort_margin_c!r}")
+        check_replanning(
+            "CausalOptimum",
+            self.horizon_steps,
+            self.replan_steps,
+            self.episode_batch,
+            self.grid_size,
+            self.comfort_margin_c,
+        )
         if isinstance(self.comfort_scale, (int, float)) and not 0.0 < self.comfort_scale <= 1e4:
             raise ValueError(f"CausalOptimum.comfort_scale must be in (0, 10000], got {self.comfort_scale!r}")
         if not isinstance(self.model, SlotDrawModel):
             raise ValueError(
                 f"CausalOptimum.model must be a jaxheat.world.draw_model.SlotDrawModel, got {self.model!r}"
             )
-        if self.replan_steps > self.horizon_steps:
-            raise ValueError(
-                f"CausalOptimum.replan_steps ({self.replan_steps}) must be at most horizon_steps "
-                f"({self.horizon_steps}): a plan is followed only as far as it reaches"
-            )
+        if isinstance(self.draw_pieces, bool) or int(self.draw_pieces) != self.draw_pieces or self.draw_pieces < 1:
+            raise ValueError(f"CausalOptimum.draw_pieces must be an integer >= 1, got {self.draw_pieces!r}")
 
     def knows(self, observation) -> Information:
         return HISTORY
 
     def prepare(self, params, num_steps, *, episode=DEADLINE, observation=PAPER_OBSERVATION) -> "CausalOptimum":
         """Keeps the episode spec and the half hour's steps (``observation.draw_bin_steps``)."""
-        bin_steps = int(observation.draw_bin_steps)
-        if self.replan_steps % bin_steps or self.horizon_steps % bin_steps:
-            raise ValueError(
-                f"CausalOptimum.replan_steps ({self.replan_steps}) and horizon_steps ({self.horizon_steps}) "
-                f"must be whole half hours of ObservationSpec.draw_bin_steps = {bin_steps} steps"
-            )
-        if not episode.continuing:
-            raise ValueError(
-                "CausalOptimum plans continuing days with draws (EpisodeSpec(continuing=True)); a deadline "
-                "task has no draws to learn: run controllers.Optimal()"
-            )
+        bin_steps = replanning_bin_steps("CausalOptimum", self.horizon_steps, self.replan_steps, episode, observation)
         return self.replace(episode=episode, bin_steps=bin_steps)
 
     def prepare_episodes(self, params: HeaterParams, states: EnvState, num_steps: int) -> "CausalOptimum":
@@ -305,29 +203,15 @@ class CausalOptimum(ControllerBase):
                 )
                 outcomes = jnp.where(active[:, None], outcomes, 0.0)
                 v_end = end_value(p, at_start, grid.temps, horizon, episode)
-                v_far = v_end
-                if horizon > keep:
-                    v_far = backward_values(
-                        p,
-                        grid,
-                        cost[keep:],
-                        outcomes[keep:],
-                        probs[keep:],
-                        active[keep:],
-                        v_end,
-                        self.comfort_margin_c,
-                        episode,
-                        pieces,
-                        draw_steps,
-                    )[0]
-                v_near = backward_values(
+                v_near = kept_values(
                     p,
                     grid,
-                    cost[:keep],
-                    outcomes[:keep],
-                    probs[:keep],
-                    active[:keep],
-                    v_far,
+                    cost,
+                    outcomes,
+                    probs,
+                    active,
+                    v_end,
+                    keep,
                     self.comfort_margin_c,
                     episode,
                     pieces,

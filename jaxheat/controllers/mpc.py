@@ -35,9 +35,11 @@ from flax import struct
 from jaxheat.controllers.base import ControllerBase
 from jaxheat.controllers.temperature_dp import (
     Grid,
-    backward_values,
+    check_replanning,
     end_value,
+    kept_values,
     plan_steps,
+    replanning_bin_steps,
     step_q_values,
     temperature_grid,
 )
@@ -53,12 +55,6 @@ NOT_PREPARED = (
     "ForecastMPC plans whole episodes: run it through jaxheat.evaluation.evaluator (it calls prepare_episodes "
     "before the first step)"
 )
-
-
-def _positive(name: str, value) -> int:
-    if int(value) != value or value < 1:
-        raise ValueError(f"ForecastMPC.{name} must be an integer >= 1, got {value!r}")
-    return int(value)
 
 
 @struct.dataclass
@@ -86,21 +82,18 @@ class ForecastMPC(ControllerBase):
     bin_steps: int = struct.field(pytree_node=False, default=0)  # prepare's: steps per half hour (0: not prepared)
 
     def __post_init__(self):
-        for name in ("horizon_steps", "replan_steps", "episode_batch"):
-            _positive(name, getattr(self, name))
-        if _positive("grid_size", self.grid_size) < 16:
-            raise ValueError(f"ForecastMPC.grid_size must be >= 16, got {self.grid_size}")
-        if isinstance(self.comfort_margin_c, (int, float)) and not 0.0 <= self.comfort_margin_c < 100.0:
-            raise ValueError(f"ForecastMPC.comfort_margin_c must be in [0, 100) degC, got {self.comfort_margin_c!r}")
+        check_replanning(
+            "ForecastMPC",
+            self.horizon_steps,
+            self.replan_steps,
+            self.episode_batch,
+            self.grid_size,
+            self.comfort_margin_c,
+        )
         if self.prior_l is not None and (len(self.prior_l) != BINS_PER_DAY or min(self.prior_l) < 0):
             raise ValueError(
                 f"ForecastMPC.prior_l must be {BINS_PER_DAY} litres >= 0 (one per half hour of a day), "
                 f"got {len(self.prior_l)} values"
-            )
-        if self.replan_steps > self.horizon_steps:
-            raise ValueError(
-                f"ForecastMPC.replan_steps ({self.replan_steps}) must be at most horizon_steps "
-                f"({self.horizon_steps}): a plan is followed only as far as it reaches"
             )
 
     def knows(self, observation) -> Information:
@@ -109,18 +102,7 @@ class ForecastMPC(ControllerBase):
     def prepare(self, params, num_steps, *, episode=DEADLINE, observation=PAPER_OBSERVATION) -> "ForecastMPC":
         """Keeps the episode spec and the half hour's steps (``observation.draw_bin_steps``: the
         forecaster's bins) it plans with; ``ValueError`` unless they suit it."""
-        bin_steps = int(observation.draw_bin_steps)
-        if self.replan_steps % bin_steps or self.horizon_steps % bin_steps:
-            raise ValueError(
-                f"ForecastMPC.replan_steps ({self.replan_steps}) and horizon_steps ({self.horizon_steps}) "
-                f"must be whole half hours of ObservationSpec.draw_bin_steps = {bin_steps} steps (the "
-                f"forecaster's bins)"
-            )
-        if not episode.continuing:
-            raise ValueError(
-                "ForecastMPC plans continuing days with draws (EpisodeSpec(continuing=True)); a "
-                "deadline task has no draws to forecast: run controllers.Optimal()"
-            )
+        bin_steps = replanning_bin_steps("ForecastMPC", self.horizon_steps, self.replan_steps, episode, observation)
         return self.replace(episode=episode, bin_steps=bin_steps)
 
     def prepare_episodes(self, params: HeaterParams, states: EnvState, num_steps: int) -> "ForecastMPC":
@@ -151,15 +133,9 @@ class ForecastMPC(ControllerBase):
                 draw = per_step[start // bin_steps]
                 v_end = end_value(p, at_start, grid.temps, self.horizon_steps, episode)
                 keep = self.replan_steps
-                v_far = (
-                    backward_values(
-                        p, grid, cost[keep:], draw[keep:], active[keep:], v_end, self.comfort_margin_c, episode
-                    )[0]
-                    if self.horizon_steps > keep
-                    else v_end
-                )
-                v_near = backward_values(
-                    p, grid, cost[:keep], draw[:keep], active[:keep], v_far, self.comfort_margin_c, episode
+                sure = jnp.ones((self.horizon_steps, 1), jnp.float32)
+                v_near = kept_values(
+                    p, grid, cost, draw[:, None], sure, active, v_end, keep, self.comfort_margin_c, episode
                 )
                 return v_near, draw[:keep]
 

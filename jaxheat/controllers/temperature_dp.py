@@ -145,15 +145,182 @@ def backward_values(
     episode: EpisodeSpec = DEADLINE,
 ):
     """``V_{j+1}`` on ``grid`` for every planned step j (``[n, size]``): the backward DP of the
-    module docstring over the steps' ``cost``, ``draw_l`` and ``active`` ``[n]``, from ``v_end``."""
+    module docstring over the steps' ``cost``, ``draw_l`` and ``active`` ``[n]``, from ``v_end``
+    (:func:`expected_values` with each step's draw its one sure outcome)."""
+    sure = jnp.ones(jnp.shape(draw_l) + (1,), jnp.float32)
+    return expected_values(params, grid, cost, draw_l[..., None], sure, active, v_end, comfort_margin_c, episode)
 
-    def backup(v_next, xs):
-        cost_j, draw_j, active_j = xs
-        q_off, q_on = step_q_values(params, grid, v_next, grid.temps, cost_j, draw_j, comfort_margin_c, episode)
-        return jnp.where(active_j, jnp.maximum(q_off, q_on), v_next), v_next
 
-    _, v_after = jax.lax.scan(backup, v_end, (cost, draw_l, active), reverse=True)
-    return v_after
+def expected_values(
+    params,
+    grid: Grid,
+    cost,
+    outcomes_l,
+    probs,
+    active,
+    v_end,
+    margin_c,
+    episode: EpisodeSpec,
+    pieces: int = 1,
+    draw_steps: int = 1,
+):
+    """``V_{j+1}`` on ``grid`` for every planned step j ``[n, G]``: the expected backward step of
+    :mod:`jaxheat.controllers.expected_step` scanned from ``v_end`` over ``cost`` ``[n]``, the
+    draws' ``outcomes_l`` and ``probs`` ``[n, K]`` and ``active`` ``[n]``.
+
+    With ``draw_steps`` > 1 only the first step of each ``draw_steps`` may draw (a half hour's
+    litres at its first step); the others draw nothing for sure, and are backed up with that
+    one outcome (the same values: the other outcomes have probability 0), K times cheaper."""
+
+    def step(v_next, xs, pieces=pieces):
+        cost_j, outcomes_j, probs_j, active_j = xs
+        v = expected_step.backup(
+            params,
+            grid.lo,
+            grid.spacing,
+            grid.temps,
+            v_next,
+            cost_j,
+            outcomes_j,
+            probs_j,
+            active_j,
+            episode.may_heat(params, grid.temps),
+            jnp,
+            margin_c,
+            episode.continuing,
+            pieces,
+        )
+        return v, v_next
+
+    if draw_steps <= 1:
+        _, v_after = jax.lax.scan(step, v_end, (cost, outcomes_l, probs, active), reverse=True)
+        return v_after
+    n, k = outcomes_l.shape
+    bins = n // draw_steps
+    nothing, sure = jnp.zeros((1,), jnp.float32), jnp.ones((1,), jnp.float32)
+
+    def half_hour(v_next, xs):
+        cost_b, active_b, outcomes_b, probs_b = xs
+        quiet = lambda v, ys: step(v, (ys[0], nothing, sure, ys[1]), pieces=1)  # noqa: E731
+        v, later = jax.lax.scan(quiet, v_next, (cost_b[1:], active_b[1:]), reverse=True)
+        v_first, _ = step(v, (cost_b[0], outcomes_b, probs_b, active_b[0]))
+        return v_first, jnp.concatenate([v[None], later])
+
+    first = lambda x: x.reshape((bins, draw_steps) + x.shape[1:])[:, 0]  # noqa: E731
+    by_bin = lambda x: x.reshape(bins, draw_steps)  # noqa: E731
+    _, v_after = jax.lax.scan(
+        half_hour, v_end, (by_bin(cost), by_bin(active), first(outcomes_l), first(probs)), reverse=True
+    )
+    return v_after.reshape(n, -1)
+
+
+def follow(params, grid: Grid, v_after, temp_c, cost, outcomes_l, probs, active, draw_l, margin_c, episode, pieces=1):
+    """Closed loop on a plan: from ``temp_c``, at each step heat iff ``Q_on > Q_off`` (expected
+    over its outcomes, ``V_{j+1}`` = ``v_after[j]``), then step the lumped tank on the true
+    ``draw_l``. Returns ``(temperature after, actions [n] int8)``."""
+
+    def step(temp, xs):
+        v_next, cost_j, outcomes_j, probs_j, active_j, draw_j = xs
+        q_off, q_on = expected_step.expected_q(
+            params,
+            grid.lo,
+            grid.spacing,
+            v_next,
+            temp,
+            cost_j,
+            outcomes_j,
+            probs_j,
+            episode.may_heat(params, temp),
+            jnp,
+            margin_c,
+            episode.continuing,
+            pieces,
+        )
+        on = active_j & (q_on > q_off)
+        nxt = lumped_next_temp(params, temp, on.astype(jnp.float32), draw_j)
+        return jnp.where(active_j, nxt, temp), on.astype(jnp.int8)
+
+    return jax.lax.scan(step, temp_c, (v_after, cost, outcomes_l, probs, active, draw_l))
+
+
+def kept_values(
+    params, grid: Grid, cost, outcomes_l, probs, active, v_end, keep: int, margin_c, episode, pieces=1, draw_steps=1
+):
+    """``V_{j+1}`` ``[keep, G]`` of the first ``keep`` steps of a horizon that a replanning controller
+    follows: the steps after them are backed up (:func:`expected_values`) into the first ones'
+    end value without keeping theirs."""
+    v_far = v_end
+    if cost.shape[0] > keep:
+        later = slice(keep, None)
+        v_far = expected_values(
+            params,
+            grid,
+            cost[later],
+            outcomes_l[later],
+            probs[later],
+            active[later],
+            v_end,
+            margin_c,
+            episode,
+            pieces,
+            draw_steps,
+        )[0]
+    near = slice(None, keep)
+    return expected_values(
+        params,
+        grid,
+        cost[near],
+        outcomes_l[near],
+        probs[near],
+        active[near],
+        v_far,
+        margin_c,
+        episode,
+        pieces,
+        draw_steps,
+    )
+
+
+def check_replanning(name: str, horizon_steps, replan_steps, episode_batch, grid_size, comfort_margin_c) -> None:
+    """The settings of a controller that replans (``name``: its class): ``ValueError`` naming the field."""
+
+    def positive(field, value) -> int:
+        if isinstance(value, bool) or int(value) != value or value < 1:
+            raise ValueError(f"{name}.{field} must be an integer >= 1, got {value!r}")
+        return int(value)
+
+    for field, value in (
+        ("horizon_steps", horizon_steps),
+        ("replan_steps", replan_steps),
+        ("episode_batch", episode_batch),
+    ):
+        positive(field, value)
+    if positive("grid_size", grid_size) < 16:
+        raise ValueError(f"{name}.grid_size must be >= 16, got {grid_size}")
+    if isinstance(comfort_margin_c, (int, float)) and not 0.0 <= comfort_margin_c < 100.0:
+        raise ValueError(f"{name}.comfort_margin_c must be in [0, 100) degC, got {comfort_margin_c!r}")
+    if replan_steps > horizon_steps:
+        raise ValueError(
+            f"{name}.replan_steps ({replan_steps}) must be at most horizon_steps ({horizon_steps}): a plan is "
+            f"followed only as far as it reaches"
+        )
+
+
+def replanning_bin_steps(name: str, horizon_steps: int, replan_steps: int, episode, observation) -> int:
+    """The half hour's steps (``observation.draw_bin_steps``) a replanning controller plans in;
+    ``ValueError`` unless its plans are whole half hours of continuing days."""
+    bin_steps = int(observation.draw_bin_steps)
+    if replan_steps % bin_steps or horizon_steps % bin_steps:
+        raise ValueError(
+            f"{name}.replan_steps ({replan_steps}) and horizon_steps ({horizon_steps}) must be whole half hours "
+            f"of ObservationSpec.draw_bin_steps = {bin_steps} steps"
+        )
+    if not episode.continuing:
+        raise ValueError(
+            f"{name} plans continuing days with draws (EpisodeSpec(continuing=True)); a deadline task has no "
+            f"draws to plan on: run controllers.Optimal()"
+        )
+    return bin_steps
 
 
 def temperature_plan(
@@ -179,14 +346,10 @@ def temperature_plan(
         episode,
     )
 
-    def forward(temp, xs):
-        v_next, cost_j, draw_j, active_j = xs
-        q_off, q_on = step_q_values(params, grid, v_next, temp, cost_j, draw_j, comfort_margin_c, episode)
-        on = active_j & (q_on > q_off)
-        nxt = lumped_next_temp(params, temp, on.astype(jnp.float32), draw_j)
-        return jnp.where(active_j, nxt, temp), on.astype(jnp.int8)
-
-    _, plan = jax.lax.scan(forward, state.temp_c, (v_after, cost, draw, active))
+    sure = jnp.ones((num_steps, 1), jnp.float32)
+    _, plan = follow(
+        params, grid, v_after, state.temp_c, cost, draw[:, None], sure, active, draw, comfort_margin_c, episode
+    )
     return plan
 
 

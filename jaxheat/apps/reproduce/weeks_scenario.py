@@ -223,7 +223,7 @@ def targets(rows: list[dict], seeds: list[str]) -> dict:
     out = {}
     for days in sorted({r["days"] for r in rows}):
         row = {r["controller"]: r for r in rows if r["days"] == days}
-        if not all(s in row for s in seeds) or "thermostat" not in row:
+        if not all(s in row for s in seeds):
             continue
         savings = [row[s]["saving_vs_matched_pct"] for s in seeds]
         colds = [row[s]["cold_l_day"] for s in seeds]
