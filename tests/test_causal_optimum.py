@@ -204,3 +204,16 @@ def test_the_draw_model_is_a_distribution_of_the_past_alone(litres, slot_ahead, 
     later = model.update(state, len(litres), 1234.0, np)  # a half hour not yet seen at `seen - 1` ...
     before = model.distribution(state, len(litres), prior, np)  # ... does not enter its own distribution
     np.testing.assert_array_equal(model.distribution(later, len(litres), prior, np)[1], before[1])
+
+
+def test_a_home_that_starts_later_has_seen_nothing_before_its_start():
+    """A model started at half hour 400 takes the half hours before it for unknown, not for 0 L."""
+    model = SlotDrawModel()
+    prior = model.prior_from_days(generator_days())
+    late = model.init(np, 400)
+    late = model.update(late, 400, 30.0, np)
+    outcomes, probs = model.distribution(late, 448, prior, np)  # a day after its first half hour
+    prior_only = model.distribution(model.init(np), 448, prior, np)
+    assert not np.allclose(probs, prior_only[1])  # it saw half hour 400 ...
+    samples, weights = model.samples(late, 448, np)
+    assert float(weights.sum()) == pytest.approx(float(model.decay ** (1 / 7) * model.day_type_weight))  # ... only

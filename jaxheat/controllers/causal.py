@@ -77,13 +77,13 @@ def plan_costs(params, state: EnvState, start, num_steps: int, day_steps: int):
     return params_step_cost(params, at(state.price), at(state.carbon))
 
 
-def step_distributions(model: SlotDrawModel, model_state, first_bin, num_bins: int, bin_steps: int, prior_l, spread):
+def step_distributions(model: SlotDrawModel, model_state, first_bin, num_bins: int, bin_steps: int, prior, spread):
     """The draw distribution of each step of ``num_bins`` half hours from ``first_bin``:
     ``(outcomes_l, probs)`` ``[num_bins * bin_steps, K]``. A half hour's litres are drawn at
     its first step (``spread`` False: one draw, so a shower is the risk it is), or spread
     evenly over its steps, each step drawn on its own (``spread`` True)."""
     bins = first_bin + jnp.arange(num_bins)
-    outcomes, probs = jax.vmap(lambda b: model.distribution(model_state, b, prior_l, jnp))(bins)
+    outcomes, probs = jax.vmap(lambda b: model.distribution(model_state, b, prior, jnp))(bins)
     if spread:
         return jnp.repeat(outcomes / bin_steps, bin_steps, axis=0), jnp.repeat(probs, bin_steps, axis=0)
     first = (jnp.arange(bin_steps) == 0)[None, :, None]  # [1, steps, 1]
@@ -240,8 +240,7 @@ class CausalOptimum(ControllerBase):
                 model_state = jax.lax.fori_loop(0, keep // bin_steps, learn, model_state)
                 return (model_state, temp), actions
 
-            first = model.init(jnp)
-            first = {**first, "seen": jnp.asarray(state.time_step // bin_steps, jnp.int32)}
+            first = model.init(jnp, state.time_step // bin_steps)
             _, plan = jax.lax.scan(plan_at, (first, state.temp_c), jnp.arange(replans))
             return plan.reshape(-1)
 

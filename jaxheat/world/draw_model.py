@@ -6,7 +6,7 @@ keeps it in its state file. Half hours are counted from a Monday midnight: absol
 
 **State** (at most 8 kB per home): the litres of the last ``weeks`` whole weeks of half hours
 (``binned_l [weeks, 336]``, half hour b in ring slot ``(b // 336) mod weeks, b mod 336``) and
-``seen``, the count of half hours seen so far (they are b < seen).
+``first <= b < seen``, the half hours seen so far.
 
 **Distribution of half hour b.** The samples are the seen half hours ``b' = b - 48 D + e`` of
 the ``D = 1 .. 7 weeks`` days before it, ``|e| <= neighbours`` within the same day, each with
@@ -77,15 +77,16 @@ class SlotDrawModel:
             )
 
     def state_bytes(self) -> int:
-        """Bytes of one home's state: float32 litres of ``weeks`` weeks and the int64 count."""
+        """Bytes of one home's state: float32 litres of ``weeks`` weeks, the first half hour and the count (int32)."""
         return 4 * self.weeks * WEEK_BINS + 8
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
-    def init(self, xp=np) -> dict:
-        """A home that has seen nothing: every distribution is the prior."""
-        return {"binned_l": xp.zeros((self.weeks, WEEK_BINS), xp.float32), "seen": xp.zeros((), xp.int32)}
+    def init(self, xp=np, first_slot=0) -> dict:
+        """A home that has seen nothing before half hour ``first_slot``: every distribution is the prior."""
+        first = xp.asarray(first_slot, xp.int32)
+        return {"binned_l": xp.zeros((self.weeks, WEEK_BINS), xp.float32), "first": first, "seen": first}
 
     def update(self, state: dict, slot, litres, xp=np) -> dict:
         """The state after half hour ``slot`` (absolute, ``== state["seen"]``: half hours are seen in
@@ -95,11 +96,12 @@ class SlotDrawModel:
         )
         return {
             "binned_l": xp.where(ring, xp.asarray(litres, xp.float32), state["binned_l"]),
+            "first": state["first"],
             "seen": xp.maximum(state["seen"], slot + 1).astype(xp.int32),
         }
 
     def _offsets(self):
-        """(days back D, half-hour offsets e, the weight of day D's type factor and age) of every sample."""
+        """(days back D, half-hour offsets e) of every sample, flat."""
         days = np.arange(1, DAYS_PER_WEEK * self.weeks + 1)
         e = np.arange(-self.neighbours, self.neighbours + 1)
         d, e = np.meshgrid(days, e, indexing="ij")
@@ -117,7 +119,8 @@ class SlotDrawModel:
         other_weekday = (day - d) % DAYS_PER_WEEK
         same_type = (weekday >= 5) == (other_weekday >= 5)
         kind = xp.where(d % DAYS_PER_WEEK == 0, 1.0, xp.where(same_type, self.day_type_weight, 0.0))
-        seen = (source >= 0) & (source < state["seen"]) & (source >= state["seen"] - WEEK_BINS * self.weeks)
+        kept = state["seen"] - WEEK_BINS * self.weeks
+        seen = (source >= state["first"]) & (source < state["seen"]) & (source >= kept)
         weight = xp.where(same_day & seen, kind * self.decay ** (d / DAYS_PER_WEEK), 0.0)
         safe = xp.where(seen & same_day, source, 0)
         litres = state["binned_l"][(safe // WEEK_BINS) % self.weeks, safe % WEEK_BINS]
