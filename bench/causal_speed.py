@@ -5,7 +5,7 @@ weeks, 256 temperatures and 12 draw outcomes, compile included, through the one 
 
 Target (issue 37): at most 60 s on 2 cores. A second run of the same shapes (compiled) is
 timed beside it, and the first household's day plan on NumPy alone (the home service's loop of
-the same backward step, ``controllers.causal.numpy_values``), on one core.
+the same backward step, ``controllers.expected_step.values_loop``), on one core.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxheat import controllers
-from jaxheat.controllers import causal
+from jaxheat.controllers import causal, expected_step
 from jaxheat.controllers.temperature_dp import end_value, temperature_grid
 from jaxheat.episode.env import reset
 from jaxheat.evaluation.evaluator import evaluate
@@ -62,7 +62,7 @@ def main() -> None:
     v_end = np.asarray(end_value(params, state, grid.temps, steps, daily.EPISODE))
     temps = np.asarray(grid.temps)
     start = time.time()
-    causal.numpy_values(
+    expected_step.values_loop(
         params,
         float(grid.lo),
         float(grid.spacing),

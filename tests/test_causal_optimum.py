@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from jaxheat import controllers
-from jaxheat.controllers import causal, temperature_dp
+from jaxheat.controllers import causal, expected_step, temperature_dp
 from jaxheat.controllers.temperature_dp import end_value, plan_steps, temperature_grid, temperature_plan
 from jaxheat.episode.env import reset
 from jaxheat.evaluation import evaluator
@@ -89,7 +89,7 @@ def test_numpy_plans_the_values_jax_plans():
     v_end = end_value(params, state, grid.temps, steps, daily.EPISODE)
     in_jax = temperature_dp.expected_values(params, grid, cost, outcomes, probs, active, v_end, 0.05, daily.EPISODE, 4)
     on = lambda x: np.asarray(x)  # noqa: E731
-    in_numpy = causal.numpy_values(
+    in_numpy = expected_step.values_loop(
         params,
         float(grid.lo),
         float(grid.spacing),
@@ -217,3 +217,9 @@ def test_a_home_that_starts_later_has_seen_nothing_before_its_start():
     assert not np.allclose(probs, prior_only[1])  # it saw half hour 400 ...
     samples, weights = model.samples(late, 448, np)
     assert float(weights.sum()) == pytest.approx(float(model.decay ** (1 / 7) * model.day_type_weight))  # ... only
+
+
+def test_the_shipped_generator_days_are_the_generators():
+    from jaxheat.world.draw_model import derive_generator_days
+
+    np.testing.assert_array_equal(generator_days(), derive_generator_days())

@@ -43,6 +43,8 @@ NUMPY_ONLY = (
     "jaxheat.controllers",
     "jaxheat.apps",
     "jaxheat.apps.home",
+    "jaxheat.apps.home.planner",  # the causal optimum of the home service
+    "jaxheat.world.draw_model",
 )
 
 

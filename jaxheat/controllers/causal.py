@@ -28,17 +28,15 @@ steps, with that outcome's probability (the model's distribution of the half hou
   optimum's grid, its actions are the optimum's (:func:`temperature_dp.temperature_plan`),
   step for step (tested).
 
-The home service runs the same backward step on NumPy (:func:`numpy_values`).
+The home service runs the same backward step on NumPy (:func:`jaxheat.controllers.expected_step.values_loop`).
 """
 
 from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 from flax import struct
 
-from jaxheat.controllers import expected_step
 from jaxheat.controllers.base import ControllerBase
 from jaxheat.controllers.temperature_dp import (
     check_replanning,
@@ -93,34 +91,6 @@ def step_distributions(model: SlotDrawModel, model_state, first_bin, num_bins: i
     return outcomes, probs
 
 
-def numpy_values(params, lo, spacing, temps, cost, outcomes_l, probs, active, may_heat, v_end, margin_c=0.0, pieces=1):
-    """:func:`jaxheat.controllers.temperature_dp.expected_values` on NumPy, a loop of the same
-    backward step: ``V_{j+1}`` ``[n, G]``
-    (``may_heat`` ``[G]``: the cut-out on the grid). The home service plans its day with it."""
-    n = len(cost)
-    v_after = np.empty((n, len(temps)), np.float32)
-    v = np.asarray(v_end, np.float32)
-    for j in range(n - 1, -1, -1):
-        v_after[j] = v
-        v = expected_step.backup(
-            params,
-            lo,
-            spacing,
-            temps,
-            v,
-            cost[j],
-            outcomes_l[j],
-            probs[j],
-            active[j],
-            may_heat,
-            np,
-            margin_c,
-            True,
-            pieces,
-        ).astype(np.float32)
-    return v_after
-
-
 @struct.dataclass
 class CausalOptimum(ControllerBase):
     """The optimum in expectation over a draw model of the home's own past (module docstring):
@@ -128,6 +98,7 @@ class CausalOptimum(ControllerBase):
     ``comfort_margin_c`` as the optimum's; ``episode_batch`` episodes planned at once."""
 
     stochastic = False
+    per_params_prepare = False  # prepare keeps the specs; each episode is planned on its own tank
     requires = ("closed_form",)  # the DP steps the lumped tank
     model: SlotDrawModel = struct.field(pytree_node=False, default=SlotDrawModel())
     horizon_steps: int = struct.field(pytree_node=False, default=1080)

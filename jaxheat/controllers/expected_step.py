@@ -12,16 +12,39 @@ step there (linearly interpolated, extrapolated past the ends), a step with on-s
 one outcome of probability 1 this is the optimum's deterministic step, bit for bit
 (:func:`jaxheat.controllers.temperature_dp.step_q_values` calls it so).
 
-Plain arithmetic on an array module ``xp`` (NumPy or ``jax.numpy``), no imports: the JAX
+Plain arithmetic on an array module ``xp`` (NumPy or ``jax.numpy``), without JAX: the JAX
 planners scan it (:mod:`jaxheat.controllers.causal`) and the NumPy-only home service loops
-it (:mod:`jaxheat.apps.home.planner`), so the two plan the same values
+it (:func:`values_loop`, :mod:`jaxheat.apps.home.planner`), so the two plan the same values
 (``tests/test_causal_optimum.py`` holds them together).
 """
 
 from __future__ import annotations
 
+import numpy as np
+
 from jaxheat.core import reward as reward_terms
 from jaxheat.plants.physics import lumped_next_temp, mix_draw, tempered_litres
+
+
+def grid_bounds(params, temp_c, target_c, continuing: bool, xp):
+    """``(lo, hi)`` degC holding every temperature an episode from ``temp_c`` can reach.
+
+    T never falls below min(T0, Ta, T_mains) (each step mixes towards Ta and T_mains); with
+    the cut-out (a ``continuing`` episode) it never rises above max_temp_c + one step's rise. A
+    deadline task has no cut-out: its grid reaches four rises past max(T0, Ta, target) and
+    extrapolates beyond.
+    """
+    rise = params.heat_rise_c
+    lo = xp.minimum(xp.minimum(temp_c, params.ambient_c), params.mains_c) - 0.5
+    top = params.max_temp_c if continuing else xp.maximum(target_c, temp_c) + 3.0 * rise
+    hi = xp.maximum(xp.maximum(top, temp_c), params.ambient_c) + rise + 0.5
+    return lo, hi
+
+
+def continuing_end_value(mean_cost, heat_rise_c, start_c, temps, xp):
+    """A continuing plan's value of ending at ``temps``: the heat below the start ``start_c`` paid
+    back at the horizon's ``mean_cost`` per on-step, ``-(mean_cost / q) max(0, T_0 - T)``."""
+    return -(mean_cost / heat_rise_c) * xp.maximum(start_c - temps, 0.0)
 
 
 def interp(values, lo, spacing, x, xp):
@@ -107,3 +130,31 @@ def backup(
         params, lo, spacing, v_next, temps, cost, outcomes_l, probs, may_heat, xp, margin_c, continuing
     )
     return xp.where(active, xp.maximum(q_off, q_on), v_next)
+
+
+def values_loop(params, lo, spacing, temps, cost, outcomes_l, probs, active, may_heat, v_end, margin_c=0.0, pieces=1):
+    """:func:`jaxheat.controllers.temperature_dp.expected_values` on NumPy, a loop of the same
+    backward step: ``V_{j+1}`` ``[n, G]`` float32 (``may_heat`` ``[G]``: the cut-out on the grid).
+    The home service plans its day with it."""
+    n = len(cost)
+    v_after = np.empty((n, len(temps)), np.float32)
+    v = np.asarray(v_end, np.float32)
+    for j in range(n - 1, -1, -1):
+        v_after[j] = v
+        v = backup(
+            params,
+            lo,
+            spacing,
+            temps,
+            v,
+            cost[j],
+            outcomes_l[j],
+            probs[j],
+            active[j],
+            may_heat,
+            np,
+            margin_c,
+            True,
+            pieces,
+        ).astype(np.float32)
+    return v_after

@@ -48,17 +48,9 @@ from jaxheat.plants.base import lumped_next_temp
 
 
 def temperature_bounds(params: HeaterParams, state: EnvState, episode: EpisodeSpec = DEADLINE):
-    """``(lo, hi)`` degC holding every temperature an episode can reach.
-
-    T never falls below min(T0, Ta, T_mains) (each step mixes towards Ta and T_mains); with
-    the cut-out it never rises above max_temp_c + one step's rise. A deadline task has no
-    cut-out: its grid reaches four rises past max(T0, Ta, target) and extrapolates beyond.
-    """
-    rise = params.heat_rise_c
-    lo = jnp.minimum(jnp.minimum(state.temp_c, params.ambient_c), params.mains_c) - 0.5
-    top = params.max_temp_c if episode.continuing else jnp.maximum(state.target_c, state.temp_c) + 3.0 * rise
-    hi = jnp.maximum(jnp.maximum(top, state.temp_c), params.ambient_c) + rise + 0.5
-    return lo, hi
+    """``(lo, hi)`` degC holding every temperature an episode can reach
+    (:func:`jaxheat.controllers.expected_step.grid_bounds`)."""
+    return expected_step.grid_bounds(params, state.temp_c, state.target_c, episode.continuing, jnp)
 
 
 def _interp(values, lo, spacing, x):
@@ -86,7 +78,7 @@ def end_value(params: HeaterParams, state: EnvState, temp_c, num_steps: int, epi
     if not episode.continuing:
         return -params.beta_per_c * jnp.abs(state.target_c - temp_c)
     mean_cost = jnp.sum(jnp.where(active, cost, 0.0)) / jnp.maximum(jnp.sum(active), 1)
-    return -(mean_cost / params.heat_rise_c) * jnp.maximum(state.temp_c - temp_c, 0.0)
+    return expected_step.continuing_end_value(mean_cost, params.heat_rise_c, state.temp_c, temp_c, jnp)
 
 
 class Grid(NamedTuple):

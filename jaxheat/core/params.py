@@ -15,7 +15,7 @@ import numpy as np
 from flax import struct
 
 from jaxheat.core.checks import check_range, finite_values, is_traced
-from jaxheat.core.tank import tank_ratios
+from jaxheat.core.tank import step_kwh, tank_ratios
 
 # Fields HeaterParams held before the specs (stage four), and the spec that holds each now
 # (jaxheat.episode.specs): the params hold physics and reward weights only.
@@ -117,8 +117,8 @@ class HeaterParams:
 
     @property
     def step_kwh(self):
-        """Metered energy of one on-step, P*dt/3.6e6, in kWh: what price and carbon are per."""
-        return self.power_on_w * self.dt_s / 3.6e6
+        """Metered energy of one on-step, P*dt/3.6e6, in kWh: what price and carbon are per (:func:`step_kwh`)."""
+        return step_kwh(lambda name: getattr(self, name))
 
 
 HOME_TANK = dict(mass_kg=150.0, h_w_per_m2_k=2.0 / 1.5, power_on_w=3000.0)  # h*A = 2 W/K with the 1.5 m2 area

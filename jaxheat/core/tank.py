@@ -13,3 +13,9 @@ def tank_ratios(get) -> tuple:
         get("h_w_per_m2_k") * get("area_m2") * get("dt_s") / heat_capacity,
         get("eta") * get("power_on_w") * get("dt_s") / heat_capacity,
     )
+
+
+def step_kwh(get) -> float:
+    """The kWh one on-step meters, ``P dt / 3.6e6`` (``get(name)`` as for :func:`tank_ratios`):
+    what price and carbon are per."""
+    return get("power_on_w") * get("dt_s") / 3.6e6

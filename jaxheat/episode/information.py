@@ -34,12 +34,10 @@ from typing import ClassVar
 import numpy as np
 
 from jaxheat.core.checks import check_range
+from jaxheat.world.clock import BINS_PER_DAY, DAYS_PER_WEEK, WEEK_BINS
 
 DAY_S = 86400.0
 HISTORY_BIN_S = 1800.0  # the past is kept in half hours (jaxheat.world.forecast.BINS_PER_DAY)
-BINS_PER_DAY = 48  # half hours (jaxheat.world.forecast.BINS_PER_DAY; no JAX here)
-DAYS_PER_WEEK = 7
-WEEK_BINS = DAYS_PER_WEEK * BINS_PER_DAY  # the past a home keeps: a week of half hours
 HISTORY_DAY_BINS = BINS_PER_DAY  # the history observation's past: the last 24 h of half hours
 
 

@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from jaxheat.episode.information import WEEK_BINS
+from jaxheat.world.clock import WEEK_BINS
 from jaxheat.world.forecast import DAYS_PER_WEEK, HistoricalQuantile, clock_of, generator_prior, predict_from
 
 HISTORY_FORECASTER = HistoricalQuantile(quantile=0.5)  # "forecast" information: the median by weekday and half hour

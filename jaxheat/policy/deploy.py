@@ -37,10 +37,11 @@ from pathlib import Path
 import numpy as np
 
 from jaxheat.core.io import atomic_write
-from jaxheat.episode.information import HISTORY, HISTORY_BIN_S, HISTORY_DAY_BINS, WEEK_BINS
+from jaxheat.episode.information import HISTORY, HISTORY_BIN_S, HISTORY_DAY_BINS
 from jaxheat.episode.specs import ObservationSpec
 from jaxheat.policy.domain import FIX, outside_domain
 from jaxheat.policy.features import DEFAULT_COSTS, feature_set, policy_inputs, tank_observation
+from jaxheat.world.clock import WEEK_BINS
 
 FORMAT = "jaxheat-policy/3"
 OLD_FORMATS = ("jaxheat-policy/2", "jaxheat-policy/1")  # 2: no spec; 1: raw-observation policies, before the features

@@ -62,6 +62,13 @@ WEEK_HOURS = 168
 # 9.07 L). The return is flat from about +28 K: a point forecast of bursty draws needs a hot
 # tank to serve the draws it misses.
 MPC_MARGIN_C = 32.0
+# The causal optimum's comfort weight (controllers.CausalOptimum plans with w_comfort and w_cold_l
+# times this): the best of x1, 3, 10, 30, 100 by its cost saving against its comfort-matched
+# thermostat, the mean over day-ahead and two-rate prices, on the 32 training pairs (python
+# bench/causal_home.py, 2026-12-21): 15.75%, 16.42%, 17.69%, 17.41%, 17.66% (day-ahead 6.42-11.56%,
+# two-rate 23.75-25.07%); at x10 1.86 EUR and 1.89 L below 45 C a day on day-ahead prices, 1.98 EUR
+# and 2.94 L on two-rate (the 60 degC thermostat: 1.88 and 2.48 EUR, 9.07 L).
+CAUSAL_COMFORT_SCALE = 10.0
 HELD_OUT_WEEKS = (5, 15, 25, 35, 45)  # a held-out fortnight starts on each of these weeks of 2018
 EVAL_T0_C = daily.EVAL_T0_C
 TWO_RATE = "two-rate"

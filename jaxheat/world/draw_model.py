@@ -34,12 +34,12 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+from pathlib import Path
 
 import numpy as np
 
-from jaxheat.world.forecast import BINS_PER_DAY, DAYS_PER_WEEK
+from jaxheat.world.clock import BINS_PER_DAY, DAYS_PER_WEEK, WEEK_BINS
 
-WEEK_BINS = BINS_PER_DAY * DAYS_PER_WEEK  # 336 half hours
 MAX_STATE_BYTES = 8192  # per home
 
 
@@ -173,17 +173,33 @@ class SlotDrawModel:
         return xp.sum(outcomes * probs)
 
 
-@functools.lru_cache(maxsize=4)
-def generator_days(days: int = 364, seed: int = 0) -> np.ndarray:
+GENERATOR_DAYS_FILE = Path(__file__).resolve().parent / "data" / "generator_days.npy"
+GENERATOR_DAYS, GENERATOR_SEED = 364, 0
+
+
+def derive_generator_days(days: int = GENERATOR_DAYS, seed: int = GENERATOR_SEED) -> np.ndarray:
     """``days`` days of :class:`jaxheat.world.draws.DrawGenerator` (its defaults, the given key
-    seed) as litres per half hour ``[days, 48]``: what a home with no history of its own
-    expects (:meth:`SlotDrawModel.prior_from_days`)."""
+    seed) as litres per half hour ``[days, 48]`` (JAX: it samples them)."""
     import jax
 
     from jaxheat.world.draws import DrawGenerator
 
     with jax.ensure_compile_time_eval():  # a constant, also when asked for under jit
         draws = np.asarray(DrawGenerator(days=days).sample(jax.random.key(seed)), np.float32)
-    out = draws.reshape(days, BINS_PER_DAY, -1).sum(-1)
+    return draws.reshape(days, BINS_PER_DAY, -1).sum(-1)
+
+
+@functools.lru_cache(maxsize=1)
+def generator_days() -> np.ndarray:
+    """What a home with no history of its own expects (:meth:`SlotDrawModel.prior_from_days`):
+    :func:`derive_generator_days` as shipped in ``jaxheat/world/data/generator_days.npy``
+    (NumPy only, so the home service reads it; ``python -m jaxheat.world.draw_model`` writes it,
+    and a test derives it again)."""
+    out = np.load(GENERATOR_DAYS_FILE, allow_pickle=False)
     out.flags.writeable = False  # cached: shared by every caller
     return out
+
+
+if __name__ == "__main__":
+    np.save(GENERATOR_DAYS_FILE, derive_generator_days(), allow_pickle=False)
+    print(f"wrote {GENERATOR_DAYS_FILE}")

@@ -29,8 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-BINS_PER_DAY = 48  # half hours
-DAYS_PER_WEEK = 7
+from jaxheat.world.clock import BINS_PER_DAY, DAYS_PER_WEEK
 
 
 def generator_prior(generator=None) -> np.ndarray:

@@ -92,6 +92,7 @@ class ServiceConfig:
     command_expiry_s: float = 0.0  # 0: 3 steps of dt
     prices_file: str | None = None  # a CSV of day-ahead prices (time HH:MM, price), optional
     allow_outside_domain: bool = False  # run a policy on a tank outside what it was trained on (jaxheat.policy.domain)
+    comfort_scale: float = 1.0  # causal-optimum: it plans with the tank's comfort weights times this
 
     @property
     def expiry_s(self) -> float:
@@ -224,6 +225,7 @@ def parse_config(data: dict[str, Any], base_dir: Path = Path(".")) -> ServiceCon
     tank = _take(control, "controller", "tank", str, None)
     dt_s = _take(control, "controller", "dt_s", float, 120.0, (1.0, False), 3600.0)
     allow_outside = _take(control, "controller", "allow_outside_domain", bool, False)
+    comfort_scale = _take(control, "controller", "comfort_scale", float, 1.0, (0.0, True), 1e4)
     _no_rest(control, "controller")
     schedule = []
     entries = data.pop("schedule", [])
@@ -309,6 +311,7 @@ def parse_config(data: dict[str, Any], base_dir: Path = Path(".")) -> ServiceCon
         command_expiry_s=expiry,
         prices_file=resolve(prices),
         allow_outside_domain=allow_outside,
+        comfort_scale=comfort_scale,
     )
 
 

@@ -74,6 +74,7 @@ class ControlState:
     cost_today: float = 0.0
     steps: int = 0
     newest_c: float | None = None  # the newest reading received, valid or not (safe_relay's rule 1)
+    draw_model: dict | None = None  # what a controller that learns the draws keeps of them (causal-optimum)
     # Not saved: a valid reading came since this process started (safe_relay's rule 3).
     valid_since_start: bool = dataclasses.field(default=False, metadata={"saved": False})
 
@@ -94,7 +95,17 @@ class ControlState:
             ) from None
         if not isinstance(data, dict):
             raise ValueError(f"{source} must hold a JSON object of the service's state, got {type(data).__name__}")
-        state, kinds = cls(), {"relay": int, "steps": int, "thermostat_on": bool, "mode": str, "day": str}
+        state, kinds = (
+            cls(),
+            {
+                "relay": int,
+                "steps": int,
+                "thermostat_on": bool,
+                "mode": str,
+                "day": str,
+                "draw_model": dict,
+            },
+        )
         for f in dataclasses.fields(cls):
             if f.name not in data or not f.metadata.get("saved", True):
                 continue
@@ -119,7 +130,13 @@ class ControlState:
 
 
 def _kind_words(kind, optional: bool) -> str:
-    words = {int: "a whole number", bool: "true or false", str: "a string", float: "a finite number"}[kind]
+    words = {
+        int: "a whole number",
+        bool: "true or false",
+        str: "a string",
+        float: "a finite number",
+        dict: "a JSON object",
+    }[kind]
     return f"{words} or null" if optional else words
 
 
@@ -263,6 +280,15 @@ class Controller:
         )
         if missing:
             raise ValueError(f"the {config.controller} controller needs {', '.join(missing)}")
+        self.part = self.kind.prepare(self) if self.kind.prepare else None  # what the controller keeps (a planner)
+
+    def check_state(self, state: ControlState, source: str = "state") -> None:
+        """A loaded state the controller can run on; ``ValueError`` names ``source`` and what is wrong."""
+        if self.kind.check_state is not None:
+            try:
+                self.kind.check_state(self, state)
+            except ValueError as err:
+                raise ValueError(f"{source}: {err}") from None
 
     def price_at(self, at_s: float) -> float | None:
         """The day-ahead file's price at a moment: the last row at or before its local time of day."""
@@ -341,11 +367,15 @@ class Controller:
         kind = self.kind if state.mode == "eco" else THERMOSTAT
         return int(kind.propose(self, state, Ask(temp_c, target_c, steps_left, now_s, observation)))
 
-    def step(self, state: ControlState, now_s: float, temp_c, at_s: float | None, observation=None) -> Decision:
+    def step(
+        self, state: ControlState, now_s: float, temp_c, at_s: float | None, observation=None, litres: float = 0.0
+    ) -> Decision:
         """Decide the relay for the step starting at ``now_s`` from the latest reading
         (``temp_c`` received at ``at_s``, None for a retained one; ``observation`` see
-        :meth:`propose`); updates ``state``."""
+        :meth:`propose`; ``litres`` drawn since the last step, from the flow sensor); updates ``state``."""
         safety = self.config.safety
+        if self.kind.observe is not None:
+            self.kind.observe(self, state, now_s, litres)
         target, steps_left = self.deadline(now_s, state)
         problem = self.reading_problem(state, temp_c, at_s, now_s)
         temp = None if problem else float(temp_c)
@@ -440,14 +470,16 @@ def closed_loop(
     obs, _ = env.reset(seed=0)
     state, decisions = ControlState(), []
     totals = dict.fromkeys(("elec_wh", "heat_wh", "draw_l", "cold_l", "deficit_cl"), 0.0)
+    litres = 0.0  # drawn in the step before: what a flow sensor reports
     for k in range(steps):
         now = start_s + k * controller.config.dt_s
-        decision = controller.step(state, now, float(env.temp), now, obs if observed else None)
+        decision = controller.step(state, now, float(env.temp), now, obs if observed else None, litres)
         controller.account(state, now, decision.relay, None)
         decisions.append(decision)
         obs, _, terminated, truncated, info = env.step(decision.relay)
         for name in totals:
             totals[name] += float(info.get(name, 0.0))
+        litres = float(info.get("draw_l", 0.0))
         if terminated or truncated:
             break
     return decisions, state, totals

@@ -51,6 +51,12 @@ class HomeController:
     needs: frozenset[str]  # keys of NEEDS
     propose: Callable  # (ctx, state, ask) -> 0 or 1
     help: str
+    # Optional: prepare(ctx) -> its part (ctx.part), made once with the Controller; observe(ctx,
+    # state, now_s, litres) each step before it is asked, whatever the mode (a learner of the
+    # draws); check_state(ctx, state) when a saved state is loaded (ValueError on a bad one).
+    prepare: Callable | None = None
+    observe: Callable | None = None
+    check_state: Callable | None = None
 
 
 HOME_CONTROLLERS: dict[str, HomeController] = {}
@@ -122,6 +128,27 @@ def exported_policy(ctx, state, ask: Ask) -> int:
     return int(policy.act(obs, tank=ctx.tank) if policy.feature_set.episode_tank else policy.act(obs))
 
 
+def causal_planner(ctx):
+    """:class:`jaxheat.apps.home.planner.HomePlanner` on the identified tank."""
+    from jaxheat.apps.home.planner import HomePlanner
+
+    return HomePlanner(ctx.tank, ctx.config.dt_s, comfort_scale=ctx.config.comfort_scale)
+
+
+def causal_observe(ctx, state, now_s: float, litres: float) -> None:
+    state.draw_model = ctx.part.observe(state.draw_model, now_s, litres)
+
+
+def causal_check(ctx, state) -> None:
+    if state.draw_model is not None:
+        ctx.part.load(state.draw_model)
+
+
+def causal_optimum(ctx, state, ask: Ask) -> int:
+    """:meth:`jaxheat.apps.home.planner.HomePlanner.act`: the causal optimum at the reading."""
+    return ctx.part.act(state.draw_model, ask.now_s, ask.temp_c, ctx.prices_ahead)
+
+
 register_home_controller(
     HomeController(
         "policy",
@@ -149,5 +176,16 @@ register_home_controller(
         frozenset({"tank_file", "schedule", "prices_file"}),
         cheapest_steps,
         "the target by the ready-by time, heating in the cheapest steps at the day-ahead prices",
+    )
+)
+register_home_controller(
+    HomeController(
+        "causal-optimum",
+        frozenset({"tank_file", "prices_file"}),
+        causal_optimum,
+        "the optimum in expectation over a draw model it learns from the litres topic, replanned daily",
+        prepare=causal_planner,
+        observe=causal_observe,
+        check_state=causal_check,
     )
 )

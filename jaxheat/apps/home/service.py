@@ -145,6 +145,7 @@ class ControlService:
             if state_file.exists()
             else ControlState()
         )
+        controller.check_state(self.state, str(state_file))
         self._lock = threading.RLock()  # the state, the latest readings and what is published from them
         self.latest: dict[str, tuple[float, float | None]] = {}  # kind -> (value, received at; None: retained)
         self.litres = 0.0
@@ -292,7 +293,7 @@ class ControlService:
         now = self.clock.now()
         temp, at = self.latest.get("temperature", (None, None))
         litres, self.litres = self.litres, 0.0
-        decision = self.controller.step(self.state, now, temp, at)
+        decision = self.controller.step(self.state, now, temp, at, litres=litres)
         price = self.price_now(now)
         note = ""
         if self.connected.is_set() and not restarted:

@@ -28,11 +28,11 @@ import numpy as np
 
 from jaxheat import controllers, scenarios
 from jaxheat.apps.reproduce.report import stage
-from jaxheat.apps.reproduce.weeks_scenario import score_weeks
+from jaxheat.apps.reproduce.weeks_scenario import CAUSAL, information_lines, score_weeks
 from jaxheat.controllers.base import knowledge_text
 from jaxheat.core.io import atomic_write_text, write_table
 from jaxheat.episode.information import FORECAST
-from jaxheat.scenarios import home
+from jaxheat.scenarios import daily, home
 from train.loop import held_out_tanks
 
 TARGET_PCT = 10.0  # the cost below the comfort-matched thermostat's, on held-out pairs
@@ -50,6 +50,7 @@ COLUMNS = (
     "saving_vs_thermostat_pct",
     "regret_pct",
     "regret_vs_baseline_pct",
+    "regret_vs_causal_pct",
 )  # the baseline: the MPC
 MPC = "mpc (forecast, hourly)"
 
@@ -61,12 +62,14 @@ def evaluation_sets(n: int | None = None) -> dict:
 
 
 def heuristics() -> dict:
-    """The 60 degC thermostat, just-in-time and the MPC on the forecaster's draws, and the
+    """The 60 degC thermostat, just-in-time and the MPC on the forecaster's draws, the causal
+    optimum (the past draws, :data:`jaxheat.scenarios.home.CAUSAL_COMFORT_SCALE`) and the
     optimum (known draws)."""
     return {
         "thermostat": controllers.Thermostat(60.0, 5.0),
         "just-in-time (forecast)": controllers.Informed(controllers.JustInTime(), FORECAST),
         MPC: controllers.ForecastMPC(comfort_margin_c=home.MPC_MARGIN_C),
+        CAUSAL: controllers.CausalOptimum(model=daily.CAUSAL_MODEL, comfort_scale=home.CAUSAL_COMFORT_SCALE),
         "optimum": controllers.Optimal(),
     }
 
@@ -131,6 +134,8 @@ def run_home(args, ppo, ppo_note: str, built: dict | None = None) -> int:
             f"the MPC on the forecast: {'met' if g['met'] else 'NOT met'} "
             f"(targets >= {TARGET_PCT:g}%, no more cold litres)"
         )
+    for line in information_lines(rows, ["ppo"], set_key="set"):
+        print(f"      {line}")
     stage(5, 5, f"table and README -> {out}")
     write_table(out / "table.csv", rows, COLUMNS)
     write_table(out / "table.md", rows, COLUMNS)
@@ -158,16 +163,24 @@ def write_readme(out: Path, rows: list[dict], goal: dict, note: str, wall_s: flo
         "`python bench/mpc_margin.py`). Each regret is a share of that reference's mean |return| (negative: "
         "better than it).",
         "",
+        "",
+        f"The causal optimum plans on a draw model of the home's own past ({daily.CAUSAL_MODEL}), with the comfort "
+        f"weights times {home.CAUSAL_COMFORT_SCALE:g} (chosen on training pairs: `python bench/causal_home.py`), "
+        "prices known to the end of each plan's day.",
+        "",
+        *[f"- {line}" for line in information_lines(rows, ["ppo"], set_key="set")],
+        "",
         "| set | controller | knows | EUR/day | net kWh/day | L/day below 45 °C | matched at °C | saving vs "
-        "matched | saving vs 60 °C | regret | regret vs MPC |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "matched | saving vs 60 °C | regret | regret vs MPC | regret vs causal |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
             f"| {r['set']} | {r['controller']} | {knowledge_text(r['knows'])} | "
             f"{r['cost_eur_day']:.3f} | {r['net_heat_kwh_day']:.3f} | {r['cold_l_day']:.2f} | "
             f"{r['matched_setpoint_c']} | {r['saving_vs_matched_pct']:.1f}% | {r['saving_vs_thermostat_pct']}% | "
-            f"{r['regret_pct']:.1f}% | {r['regret_vs_baseline_pct']:.1f}% |"
+            f"{r['regret_pct']:.1f}% | {r['regret_vs_baseline_pct']:.1f}% | "
+            f"{r.get('regret_vs_causal_pct', float('nan')):.1f}% |"
         )
     lines += [
         "",

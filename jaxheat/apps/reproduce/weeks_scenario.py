@@ -297,7 +297,7 @@ def run_weeks(args, ppo, ppo_note: str, built: dict | None = None) -> int:
     write_table(out / "table.md", rows, COLUMNS)
     goal = targets(rows, seeds)
     atomic_write_text(out / "targets.json", json.dumps(goal, indent=2) + "\n")
-    write_readme(out, rows, goal, [ppo_note] + notes, time.time() - start)
+    write_readme(out, rows, goal, [ppo_note] + notes, time.time() - start, seeds)
     for days, g in goal.items():
         print(
             f"      {days}: history PPO {g['mean_pct']:.1f}% below its comfort-matched thermostat on the mean of "
@@ -311,6 +311,10 @@ def run_weeks(args, ppo, ppo_note: str, built: dict | None = None) -> int:
     return 0
 
 
+def _seeds_words(seeds: list[str]) -> str:
+    return f"{seeds[0]}" if len(seeds) == 1 else f"history PPO, mean of {len(seeds)} seeds"
+
+
 def _causal(controller) -> bool:
     """Whether a controller knows nothing a home could not know as the weeks run (the sensor,
     the clock, the past draws): :attr:`jaxheat.episode.information.Information.known_live`."""
@@ -321,14 +325,14 @@ def _causal(controller) -> bool:
 LONG_SET = f"households {daily.LONG_WEEKS} weeks (weeks 3-{daily.LONG_WEEKS})"
 
 
-def information_lines(rows: list[dict], seeds: list[str]) -> list[str]:
+def information_lines(rows: list[dict], seeds: list[str], set_key: str = "days") -> list[str]:
     """Per set, in saving against each controller's comfort-matched thermostat: the causal
     optimum's, the price of information (the oracle optimum's less the causal one's, where the
     set has the optimum) and what is left to the learner (the causal optimum's less the mean of
     the history PPO seeds)."""
     lines = []
-    for days in dict.fromkeys(r["days"] for r in rows):
-        row = {r["controller"]: r for r in rows if r["days"] == days}
+    for days in dict.fromkeys(r[set_key] for r in rows):
+        row = {r["controller"]: r for r in rows if r[set_key] == days}
         if CAUSAL not in row:
             continue
         causal = row[CAUSAL]["saving_vs_matched_pct"]
@@ -338,12 +342,12 @@ def information_lines(rows: list[dict], seeds: list[str]) -> list[str]:
         present = [s for s in seeds if s in row]
         if present:
             ppo = float(np.mean([row[s]["saving_vs_matched_pct"] for s in present]))
-            text += f"; left to the learner {causal - ppo:.1f} points (history PPO, mean of {len(present)} seeds)"
+            text += f"; left to the learner {causal - ppo:.1f} points ({_seeds_words(present)})"
         lines.append(text)
     return lines
 
 
-def write_readme(out: Path, rows: list[dict], goal: dict, notes: list[str], wall_s: float) -> None:
+def write_readme(out: Path, rows: list[dict], goal: dict, notes: list[str], wall_s: float, seeds=()) -> None:
     lines = [
         "# Weeks: what a controller in a home can know",
         "",
@@ -359,10 +363,7 @@ def write_readme(out: Path, rows: list[dict], goal: dict, notes: list[str], wall
         f"`{LONG_SET}`: the same households for {daily.LONG_WEEKS} weeks, each controller's run less its run of the "
         "first two weeks (exact for a controller that knows only the past; the oracle ones are not run there).",
         "",
-        *[
-            f"- {line}"
-            for line in information_lines(rows, [r["controller"] for r in rows if "ppo history" in r["controller"]])
-        ],
+        *[f"- {line}" for line in information_lines(rows, seeds)],
         "",
         "| set | controller | knows | net kWh/day | L/day below 45 °C | matched at °C | saving vs matched | "
         "saving vs 60 °C | regret | regret vs causal |",
