@@ -4,10 +4,13 @@ from the litres topic, keeps its model in state.json, and plans on the identifie
 from __future__ import annotations
 
 import json
+import math
 import time
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from jaxheat.apps.home.config import load_config
 from jaxheat.apps.home.control import Controller, ControlState, closed_loop, read_tank
@@ -117,3 +120,48 @@ def test_it_needs_the_tank_and_the_prices_and_a_sane_comfort_scale(tmp_path):
     (tmp_path / "home.toml").write_text(text.replace("comfort_scale = 10", "comfort_scale = 0"))
     with pytest.raises(ConfigError, match=r"\[controller\] comfort_scale must be"):
         load_config(tmp_path / "home.toml")
+
+
+READING = st.one_of(
+    st.none(),
+    st.floats(-20.0, 130.0, allow_nan=False),
+    st.sampled_from([math.nan, math.inf, 84.99, 85.0, 75.0, 70.0, 45.0, 101.0]),
+)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    steps=st.lists(
+        st.tuples(
+            READING,
+            st.sampled_from([0.0, DT, 3.5 * DT, None]),
+            st.sampled_from(["eco", "eco", "performance"]),
+            st.sampled_from([0.0, 0.0, 3.0, 40.0]),
+        ),
+        max_size=30,
+    ),
+    gap=st.sampled_from([DT, 3600.0, 2 * 86400.0]),
+)
+def test_the_causal_optimum_never_heats_against_the_rules_or_past_its_limit(tmp_path_factory, steps, gap):
+    """Over any sequence of readings (valid or not, stale, retained), litres and modes, with the
+    service away for a while in the middle: the relay is never on while the newest reading is at
+    or above the guard's max_temp_c, nor before the first valid reading; the planner itself
+    never proposes heat at or above the tank's max_temp_c."""
+    tmp_path = tmp_path_factory.mktemp("causal")
+    config, controller = _config(tmp_path, "causal-optimum")
+    limit = float(_tank_fields()["max_temp_c"])
+    state, newest, seen_valid, now = ControlState(), None, False, MONDAY
+    for k, (temp, age, mode, litres) in enumerate(steps):
+        now += gap if k == len(steps) // 2 else DT
+        state.mode = mode
+        at = None if temp is None or age is None else now - age
+        decision = controller.step(state, now, temp, at, litres=litres)
+        if temp is not None and not math.isnan(temp):
+            newest = temp
+        seen_valid |= decision.temp_c is not None
+        if decision.relay:
+            assert newest is None or newest < config.safety.max_temp_c, (k, decision)
+            assert seen_valid
+        if decision.proposed and decision.temp_c is not None:
+            assert decision.temp_c < limit
+        controller.check_state(ControlState.from_json(state.to_json()))  # what it saves loads again

@@ -473,3 +473,17 @@ def test_the_documented_acl_keeps_each_client_to_its_topics(tmp_path):
         for c in clients:
             c.loop_stop()
         broker.kill()
+
+
+def test_a_state_saved_after_an_infinite_reading_loads_and_still_forbids_heat(tmp_path):
+    """An inf reading is the newest (rule 1 keeps the relay off); the state it leaves loads again."""
+    config = _config(tmp_path)
+    controller = Controller(config, tank=dict(TANK))
+    state = ControlState()
+    controller.step(state, START, 50.0, START)
+    controller.step(state, START + DT, math.inf, START + DT)
+    again = ControlState.from_json(state.to_json())
+    assert again.newest_c == math.inf
+    assert controller.step(again, START + 2 * DT, None, None).relay == 0
+    with pytest.raises(ValueError, match="newest_c"):
+        ControlState.from_json(state.to_json().replace("Infinity", "NaN"))

@@ -73,7 +73,8 @@ class ControlState:
     energy_today_wh: float = 0.0
     cost_today: float = 0.0
     steps: int = 0
-    newest_c: float | None = None  # the newest reading received, valid or not (safe_relay's rule 1)
+    # the newest reading received, valid or not (safe_relay's rule 1): any number but NaN, +-inf included
+    newest_c: float | None = dataclasses.field(default=None, metadata={"infinite": True})
     draw_model: dict | None = None  # what a controller that learns the draws keeps of them (causal-optimum)
     # Not saved: a valid reading came since this process started (safe_relay's rule 3).
     valid_since_start: bool = dataclasses.field(default=False, metadata={"saved": False})
@@ -114,7 +115,8 @@ class ControlState:
             if value is None and optional:
                 continue
             if kind is float:
-                ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+                finite = math.isfinite if not f.metadata.get("infinite") else lambda x: not math.isnan(x)
+                ok = isinstance(value, (int, float)) and not isinstance(value, bool) and finite(value)
             elif kind is int:
                 ok = isinstance(value, int) and not isinstance(value, bool)
             else:
