@@ -35,6 +35,7 @@ from jaxheat.episode.information import FORECAST, ORACLE
 from jaxheat.episode.specs import EpisodeSpec, ObservationSpec
 from jaxheat.evaluation.comfort import ThermostatFrontier, thermostat_frontier
 from jaxheat.evaluation.evaluator import Evaluation, evaluate, regret_share
+from jaxheat.evaluation.seeds import SeedSummary, summarize_seeds
 from jaxheat.scenarios import daily
 
 DAYS_PER_TASK = 7 * daily.WEEKS
@@ -225,11 +226,13 @@ def targets(rows: list[dict], seeds: list[str]) -> dict:
         row = {r["controller"]: r for r in rows if r["days"] == days}
         if not all(s in row for s in seeds):
             continue
-        savings = [row[s]["saving_vs_matched_pct"] for s in seeds]
+        savings = summarize_seeds([row[s]["saving_vs_matched_pct"] for s in seeds])
         colds = [row[s]["cold_l_day"] for s in seeds]
         out[days] = dict(
-            mean_pct=round(float(np.mean(savings)), 2),
-            worst_pct=round(float(np.min(savings)), 2),
+            mean_pct=round(savings.mean, 2),
+            ci95_pct=[round(savings.low, 2), round(savings.high, 2)],
+            worst_pct=round(savings.worst, 2),
+            seeds=savings.n,
             cold_l_day_worst=max(colds),
             thermostat_cold_l_day=row["thermostat"]["cold_l_day"],
         )
@@ -239,6 +242,21 @@ def targets(rows: list[dict], seeds: list[str]) -> dict:
             and out[days]["cold_l_day_worst"] <= out[days]["thermostat_cold_l_day"]
         )
     return out
+
+
+def _summary_text(goal: dict) -> str:
+    low, high = goal["ci95_pct"]
+    return SeedSummary(goal["seeds"], goal["mean_pct"], low, high, goal["worst_pct"]).text()
+
+
+SEED_COLUMNS = ("days", "controller", "saving_vs_matched_pct", "cold_l_day", "net_heat_kwh_day", "regret_vs_causal_pct")
+
+
+def write_seed_table(path: Path, rows: list[dict], seeds: list[str]) -> None:
+    """``ppo_seeds.csv``: each PPO seed's row on each set (the per-seed values behind the summaries)."""
+    chosen = set(seeds)
+    kept = [{k: r.get(k, "") for k in SEED_COLUMNS} for r in rows if r["controller"] in chosen]
+    write_table(path, kept, SEED_COLUMNS)
 
 
 def trained_policies(args, built: dict, ppo) -> tuple[dict, list[str], list[str]]:
@@ -297,13 +315,14 @@ def run_weeks(args, ppo, ppo_note: str, built: dict | None = None) -> int:
     write_table(out / "table.md", rows, COLUMNS)
     goal = targets(rows, seeds)
     atomic_write_text(out / "targets.json", json.dumps(goal, indent=2) + "\n")
+    write_seed_table(out / "ppo_seeds.csv", rows, seeds)
     write_readme(out, rows, goal, [ppo_note] + notes, time.time() - start, seeds)
     for days, g in goal.items():
         print(
-            f"      {days}: history PPO {g['mean_pct']:.1f}% below its comfort-matched thermostat on the mean of "
-            f"{len(seeds)} seeds (worst {g['worst_pct']:.1f}%), {g['cold_l_day_worst']:.2f} L/day below 45 C at "
-            f"worst against the 60 C thermostat's {g['thermostat_cold_l_day']:.2f}: "
-            f"{'met' if g['met'] else 'NOT met'} (targets >= 8%, >= 5%, no more cold litres)"
+            f"      {days}: history PPO below its comfort-matched thermostat, the mean over seeds "
+            f"{_summary_text(g)}; {g['cold_l_day_worst']:.2f} L/day below 45 C at worst against the 60 C "
+            f"thermostat's {g['thermostat_cold_l_day']:.2f}: {'met' if g['met'] else 'NOT met'} (targets: the "
+            f"mean >= 8%, the worst seed >= 5%, no seed with more cold litres)"
         )
     for line in information_lines(rows, seeds):
         print(f"      {line}")
@@ -384,7 +403,7 @@ def write_readme(out: Path, rows: list[dict], goal: dict, notes: list[str], wall
     ]
     for days, g in goal.items():
         lines.append(
-            f"- {days}: mean {g['mean_pct']:.1f}%, worst {g['worst_pct']:.1f}%, cold {g['cold_l_day_worst']:.2f}"
-            f" L/day against {g['thermostat_cold_l_day']:.2f}: {'met' if g['met'] else 'NOT met'}"
+            f"- {days}: {_summary_text(g)}, cold {g['cold_l_day_worst']:.2f} L/day at worst against "
+            f"{g['thermostat_cold_l_day']:.2f}: {'met' if g['met'] else 'NOT met'} (per seed: `ppo_seeds.csv`)"
         )
     atomic_write_text(out / "README.md", "\n".join(lines) + "\n")
