@@ -28,6 +28,9 @@ steps, with that outcome's probability (the model's distribution of the half hou
   optimum's grid, its actions are the optimum's (:func:`temperature_dp.temperature_plan`),
   step for step (tested).
 
+Run through :class:`jaxheat.controllers.PlanWith` on another plant, its plan follows the model's
+temperature, not the plant's: :class:`jaxheat.controllers.ForecastMPC` acts from the sensor there.
+
 The home service runs the same backward step on NumPy (:func:`jaxheat.controllers.expected_step.values_loop`).
 """
 
