@@ -83,16 +83,17 @@ def test_bad_checkpoint_paths_give_clear_errors(tmp_path):
     with pytest.raises(checkpoint.CheckpointError, match="no checkpoint"):
         checkpoint.load_policy(tmp_path / "missing")
     train_run(TINY, tmp_path / "run", progress=False)
-    file = tmp_path / "run" / checkpoint.CHECKPOINT_NAME
-    data = file.read_bytes()
-    file.write_bytes(data[: len(data) // 2])
-    with pytest.raises(checkpoint.CheckpointError, match="truncated or corrupted"):
-        checkpoint.load_policy(tmp_path / "run")
-    flipped = bytearray(data)
-    flipped[-100] ^= 0xFF
-    file.write_bytes(bytes(flipped))
-    with pytest.raises(checkpoint.CheckpointError, match="corrupted"):
-        checkpoint.load_policy(tmp_path / "run")
+    for name, which in ((checkpoint.CHECKPOINT_NAME, "last"), (checkpoint.BEST_NAME, "best")):
+        file = tmp_path / "run" / name
+        data = file.read_bytes()
+        file.write_bytes(data[: len(data) // 2])
+        with pytest.raises(checkpoint.CheckpointError, match="truncated or corrupted"):
+            checkpoint.load_policy(tmp_path / "run", which=which)
+        flipped = bytearray(data)
+        flipped[-100] ^= 0xFF
+        file.write_bytes(bytes(flipped))
+        with pytest.raises(checkpoint.CheckpointError, match="corrupted"):
+            checkpoint.load_policy(tmp_path / "run", which=which)
     (tmp_path / "junk.msgpack").write_bytes(b"not a checkpoint")
     with pytest.raises(checkpoint.CheckpointError):
         checkpoint.load_policy(tmp_path / "junk.msgpack")
@@ -178,3 +179,42 @@ def test_multi_seed_run_trains_every_seed_and_each_can_be_loaded(tmp_path):
     rows = (tmp_path / "run" / "metrics.csv").read_text().strip().splitlines()
     assert len(rows) == 1 + 2 * config.num_updates
     assert {r.split(",")[2] for r in rows[1:]} == {"0", "1"}  # seed_index
+
+
+def test_training_keeps_each_seeds_best_validation_checkpoint_beside_the_last(tmp_path):
+    """Every evaluated chunk scores each seed on the validation tasks (never the held-out
+    ones); best.msgpack holds each seed's network at its best mean validation return, says
+    which update that was, survives a resume, and is what a run folder loads by default."""
+    import csv
+
+    from train.loop import validation_tasks
+
+    config = PPOConfig.from_dict(
+        {**TINY.to_dict(), "total_timesteps": 6 * 2 * 32 * 8, "eval_every_chunks": 1, "num_seeds": 2}
+    )
+    run = tmp_path / "run"
+    train_run(config, run, progress=False, stop_after_chunks=3)
+    train_run(config, run, resume=True, progress=False)
+    with (run / "metrics.csv").open() as fh:
+        rows = [r for r in csv.DictReader(fh) if r["eval_return"]]
+    meta, _ = checkpoint.read(run / checkpoint.BEST_NAME)
+    for seed in (0, 1):
+        scored = [(float(r["eval_return"]), int(r["update"])) for r in rows if int(r["seed_index"]) == seed]
+        assert len(scored) == 6
+        best_return, best_update = max(scored, key=lambda x: (x[0], -x[1]))  # the first of equal bests
+        assert meta["best_updates"][seed] == best_update and meta["best_returns"][seed] == pytest.approx(best_return)
+    final = json.loads((run / "final_eval.json").read_text())
+    assert [b["update"] for b in final["best"]] == meta["best_updates"]
+    best, last = checkpoint.load_policy(run, 1), checkpoint.load_policy(run, 1, which="last")
+    if meta["best_updates"][1] != 12:  # the best is not the last: the two networks differ
+        assert not all(
+            np.array_equal(a, b) for a, b in zip(jax.tree.leaves(best.network), jax.tree.leaves(last.network))
+        )
+    held, val = scenario_tasks(config), validation_tasks(config.eval_tasks, config)
+    assert not np.array_equal(np.asarray(held.t0_c), np.asarray(val.t0_c))
+
+
+def scenario_tasks(config):
+    from train.loop import held_out_tasks
+
+    return held_out_tasks(config.eval_tasks, config)

@@ -1,7 +1,8 @@
 """Checkpoints: one msgpack file (no pickle, cannot run code when loaded), written atomically.
 
 Layout of a run folder ``runs/<name>/``: ``checkpoint.msgpack`` (the whole runner state
-plus metadata: config, heater params, versions, update count), ``config.json``,
+plus metadata: config, heater params, versions, update count), ``best.msgpack`` (the same
+with each seed's network at its best validation return, and those updates), ``config.json``,
 ``metrics.csv``, ``final_eval.json`` when the run has finished, and ``.lock`` (held while
 a process trains in the folder).
 
@@ -40,6 +41,7 @@ from train.config import PPOConfig
 FORMAT = "jaxheat-ppo-checkpoint/2"
 OLD_FORMATS = ("jaxheat-ppo-checkpoint/1",)  # digest of the state only, stored inside meta
 CHECKPOINT_NAME = "checkpoint.msgpack"
+BEST_NAME = "best.msgpack"  # beside it: each seed's network at its best mean validation return (train.loop)
 
 
 class CheckpointError(ValueError):
@@ -192,10 +194,23 @@ def specs_of(meta: dict, config: PPOConfig, file: str | Path = "checkpoint") -> 
         raise CheckpointError(f"checkpoint {file} has unusable specs ({err})") from None
 
 
-def load_policy(path: str | Path, seed_index: int = 0):
-    """A :class:`jaxheat.controllers.ppo.PPOPolicy` from a run folder or checkpoint file."""
-    meta, state_dict = read(path)
-    file = checkpoint_file(path)
+def policy_file(path: str | Path, which: str = "best") -> Path:
+    """The checkpoint a policy is loaded from: a file as given; of a run folder, its best
+    (``best.msgpack``, each seed at its best validation return) unless ``which`` is "last" or the
+    run has none (runs from before best checkpoints), else its last (``checkpoint.msgpack``)."""
+    if which not in ("best", "last"):
+        raise ValueError(f"which must be 'best' or 'last', got {which!r}")
+    path = Path(path)
+    if path.is_dir() and which == "best" and (path / BEST_NAME).is_file():
+        return path / BEST_NAME
+    return checkpoint_file(path)
+
+
+def load_policy(path: str | Path, seed_index: int = 0, which: str = "best"):
+    """A :class:`jaxheat.controllers.ppo.PPOPolicy` from a run folder (its best checkpoint by
+    default, :func:`policy_file`) or a checkpoint file."""
+    file = policy_file(path, which)
+    meta, state_dict = read(file)
     config, params = config_of(meta, file), params_of(meta, file)
     episode, observation = specs_of(meta, config, file)
     network = state_dict["network"]

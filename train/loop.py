@@ -29,9 +29,12 @@ from train.config import BASE_DEFAULTS, PPOConfig
 from train.trainer import METRIC_NAMES, make_trainer, scenario_distribution
 
 EVAL_SEED = 10_007  # held-out tanks: a key the training never uses (the +1 of the tasks' key)
+VALIDATION_SEED = 20_011  # the validation tasks (and +1: their tanks), drawn from the training distribution
+BEST_NAME = checkpoint.BEST_NAME
 # One row per update and seed. seed_index: which seed of the run (0 unless --num-seeds);
 # wall_s: training seconds at the end of the update's chunk, summed over resumes; the
-# eval_* columns are filled in the last row of every evaluated chunk.
+# eval_* columns are filled in the last row of every evaluated chunk: the validation tasks'
+# (validation_tasks; before best checkpoints, the held-out tasks').
 CSV_FIELDS = (
     "update",
     "env_steps",
@@ -42,6 +45,7 @@ CSV_FIELDS = (
     "eval_regret",
     "eval_on_target",
     "eval_heat_wh",
+    "eval_return",
 )
 LOSS_NAMES = ("policy_loss", "value_loss", "entropy")
 
@@ -54,6 +58,21 @@ def held_out_tasks(n: int, config: PPOConfig | None = None) -> Task:
     """The tasks of the periodic evaluation: the scenario's held-out tasks (``n`` of them;
     the paper's are drawn with a key the training never uses)."""
     return scenarios.make(BASE_DEFAULTS["scenario"] if config is None else config.scenario).held_out_tasks(n)
+
+
+def validation_tasks(n: int, config: PPOConfig) -> Task:
+    """The tasks of the periodic evaluation that picks the best checkpoint: ``n`` drawn from the
+    scenario's training distribution with a key of their own (:data:`VALIDATION_SEED`), so
+    never the held-out tasks the reports score; for a scenario that trains on a bank (of
+    households, days, fortnights) they are rows of that bank, which training also sees."""
+    distribution = scenarios.make(config.scenario).training_tasks()
+    tasks = distribution.sample(jax.random.key(VALIDATION_SEED), (int(n),))
+    return jax.tree.map(np.asarray, tasks)
+
+
+def validation_tanks(config: PPOConfig, params: HeaterParams, n: int) -> HeaterParams:
+    """The tanks of the validation tasks: ``params``, or one per task of the tank set (their own key)."""
+    return scenarios.tank_set(config.tanks).sample(jax.random.key(VALIDATION_SEED + 1), n, params)
 
 
 def held_out_tanks(config: PPOConfig, params: HeaterParams, n: int) -> HeaterParams:
@@ -102,6 +121,7 @@ def evaluate_policy(
     canonical_tasks = scenario.canonical_tasks
     if canonical_tasks is None:  # the paper's canonical case is the paper scenario's
         return dict(
+            return_mean=summary["episode_return_mean"],
             regret_mean=regret,
             on_target_rate=summary["on_target_rate"],
             heat_wh_mean=summary["heat_wh_mean"],
@@ -120,6 +140,7 @@ def evaluate_policy(
         observation=scenario.observation,
     )
     return dict(
+        return_mean=summary["episode_return_mean"],
         regret_mean=regret,
         on_target_rate=summary["on_target_rate"],
         heat_wh_mean=summary["heat_wh_mean"],
@@ -127,6 +148,67 @@ def evaluate_policy(
         canonical_on_steps=[int(x) for x in canonical["on_steps"]],
         canonical_on_target=[bool(x) for x in canonical["on_target"]],
     )
+
+
+@dataclasses.dataclass
+class Best:
+    """Each seed's network at its best mean validation return so far, with that update."""
+
+    num_seeds: int
+    network: object = None  # the runner's network pytree (seeds stacked when num_seeds > 1)
+    updates: list = dataclasses.field(default_factory=list)
+    returns: list = dataclasses.field(default_factory=list)
+    runner: object = None
+
+    @classmethod
+    def empty(cls, num_seeds: int) -> "Best":
+        return cls(num_seeds, None, [0] * num_seeds, [-np.inf] * num_seeds)
+
+    @classmethod
+    def load(cls, path: Path, num_seeds: int, runner) -> "Best":
+        """The best of a run being resumed (none yet: empty; a run from before best checkpoints);
+        ``runner``: the run's state, the template it is read into."""
+        if not path.exists():
+            return cls.empty(num_seeds)
+        meta, state_dict = checkpoint.read(path)
+        saved = checkpoint.restore(runner, state_dict, path)
+        return cls(
+            num_seeds,
+            jax.device_get(saved.network),
+            [int(u) for u in meta["best_updates"]],
+            [float(r) for r in meta["best_returns"]],
+            saved,
+        )
+
+    def improve(self, runner, returns: list, update: int) -> bool:
+        """Keep each seed's network where its validation return beats its best; whether any did."""
+        better = [r > b for r, b in zip(returns, self.returns)]
+        if not any(better):
+            return False
+        network = jax.device_get(runner.network)
+        if self.network is None or self.num_seeds == 1:  # the first evaluation improves every seed (from -inf)
+            self.network = network
+        else:
+            mask = np.asarray(better)
+            self.network = jax.tree.map(
+                lambda new, old: np.where(mask.reshape((-1,) + (1,) * (np.ndim(new) - 1)), new, old),
+                network,
+                jax.tree.map(np.asarray, self.network),
+            )
+        self.updates = [update if b else u for b, u in zip(better, self.updates)]
+        self.returns = [float(r) if b else o for b, r, o in zip(better, returns, self.returns)]
+        self.runner = runner
+        return True
+
+    def save(self, path: Path, meta: dict) -> None:
+        """``best.msgpack``: the run's state with each seed's best network, and which updates they are."""
+        state = self.runner.replace(network=jax.tree.map(jnp.asarray, self.network))
+        checkpoint.save(path, state, dict(meta, best_updates=self.updates, best_returns=self.returns))
+
+    def networks(self) -> list:
+        if self.num_seeds == 1:
+            return [jax.tree.map(jnp.asarray, self.network)]
+        return [jax.tree.map(lambda x: jnp.asarray(x[i]), self.network) for i in range(self.num_seeds)]
 
 
 class Trainer:
@@ -256,12 +338,20 @@ def _train_locked(
         else None
     )
     optimum_s = time.time() - scoring_started
+    val_tasks = validation_tasks(config.eval_tasks, config)
+    val_params = validation_tanks(config, params, config.eval_tasks)
+    val_optimum = (
+        evaluate(Optimal(), val_params, val_tasks, with_optimum=False, episode=episode)
+        if has_optimum(val_params)
+        else None
+    )
+    best = Best.load(run_dir / BEST_NAME, config.num_seeds, runner) if resume else Best.empty(config.num_seeds)
 
-    def evaluations():
-        return [
-            evaluate_policy(net, config, params, eval_tasks, eval_params, optimum, trainer.observation)
-            for net in trainer.networks(runner)
-        ]
+    def evaluations(networks, on_validation: bool):
+        tasks, tanks, opt = (
+            (val_tasks, val_params, val_optimum) if on_validation else (eval_tasks, eval_params, optimum)
+        )
+        return [evaluate_policy(net, config, params, tasks, tanks, opt, trainer.observation) for net in networks]
 
     done_updates = int(np.ravel(jax.device_get(runner.update))[0])
     if done_updates % config.chunk_updates:
@@ -300,7 +390,7 @@ def _train_locked(
                 )
             evals = None
             if (chunk + 1) % config.eval_every_chunks == 0 or chunk + 1 == config.num_chunks:
-                evals = evaluations()
+                evals = evaluations(trainer.networks(runner), on_validation=True)
             wall_s = round(wall_before + time.time() - start, 3)
             steps_per_s = round(config.chunk_updates * config.batch_size * config.num_seeds / elapsed, 1)
             for i in range(config.chunk_updates):
@@ -317,6 +407,7 @@ def _train_locked(
                         eval_regret="",
                         eval_on_target="",
                         eval_heat_wh="",
+                        eval_return="",
                     )
                     if evals is not None and u == update:
                         regret = evals[s]["regret_mean"]
@@ -324,22 +415,22 @@ def _train_locked(
                             eval_regret="" if regret is None else regret,
                             eval_on_target=evals[s]["on_target_rate"],
                             eval_heat_wh=evals[s]["heat_wh_mean"],
+                            eval_return=evals[s]["return_mean"],
                         )
                     rows.append(row)
             _write_csv(run_dir / "metrics.csv", rows)
-            checkpoint.save(
-                ckpt,
-                runner,
-                dict(
-                    update=update,
-                    config=config.to_dict(),
-                    params=dataclasses.asdict(params),
-                    params_class=params_class_name(type(params)),
-                    episode=trainer.episode.to_dict(),
-                    observation=trainer.observation.to_dict(),
-                    finished=chunk + 1 == config.num_chunks,
-                ),
+            meta = dict(
+                update=update,
+                config=config.to_dict(),
+                params=dataclasses.asdict(params),
+                params_class=params_class_name(type(params)),
+                episode=trainer.episode.to_dict(),
+                observation=trainer.observation.to_dict(),
+                finished=chunk + 1 == config.num_chunks,
             )
+            if evals is not None and best.improve(runner, [e["return_mean"] for e in evals], update):
+                best.save(run_dir / BEST_NAME, meta)
+            checkpoint.save(ckpt, runner, meta)
             # The episodes that ended in this chunk (seed index 0): a long episode may end in
             # none of a chunk's single updates, so the last update alone often has none.
             ended = [
@@ -375,10 +466,22 @@ def _train_locked(
             print("\ninterrupted before the first chunk was saved: there is nothing to resume; start the run again")
         raise
     bar.close()
-    if chunks_run == 0:  # resumed a run that had already finished
-        evals = evaluations()
+    held_out = evaluations(trainer.networks(runner), on_validation=False)  # the last networks, on held-out tasks
+    best_held_out = evaluations(best.networks(), on_validation=False) if best.network is not None else None
+    if progress and best.network is not None:
+        print(
+            "best checkpoint (by the mean validation return): "
+            + ", ".join(f"seed {i} update {u} ({r:.4g})" for i, (u, r) in enumerate(zip(best.updates, best.returns)))
+            + f", in {run_dir / BEST_NAME}"
+        )
     final = dict(
-        seeds=[dict(seed_index=i, **e) for i, e in enumerate(evals)],
+        seeds=[dict(seed_index=i, **e) for i, e in enumerate(held_out)],
+        best=None
+        if best_held_out is None
+        else [
+            dict(seed_index=i, update=u, validation_return=r, **e)
+            for i, (u, r, e) in enumerate(zip(best.updates, best.returns, best_held_out))
+        ],
         wall_s=wall_before + time.time() - start,
         optimum_s=optimum_s,
         env_steps_per_seed=config.env_steps,
