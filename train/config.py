@@ -119,7 +119,9 @@ SPECS: dict[str, Spec] = {
         choices=scenarios.tank_set_names(),
     ),
     "chunk_updates": Spec(int, "updates per jitted chunk (progress, checkpoints)", 1),
-    "eval_tasks": Spec(int, "held-out tasks of the periodic evaluation", 1, 1_000_000),
+    "eval_tasks": Spec(
+        int, "validation tasks of the periodic evaluation (and held-out tasks of the final one)", 1, 1_000_000
+    ),
     "eval_every_chunks": Spec(int, "evaluate every this many chunks", 1),
     "seed": Spec(int, "random seed", 0, 2**32 - 1),
     "num_seeds": Spec(int, "seeds trained at once (vmapped)", 1, 1_024),

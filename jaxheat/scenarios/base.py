@@ -84,7 +84,7 @@ class Scenario:
     * ``episode`` and ``observation``: its specs (:mod:`jaxheat.episode.specs`): how its episodes
       run and what its observation shows;
     * ``training_tasks()``: the TaskDistribution PPO trains on;
-    * ``held_out_tasks(n)``: the fixed tasks of the periodic evaluation (``n`` of them);
+    * ``held_out_tasks(n)``: the fixed held-out tasks (``n`` of them): the reports' and PPO's final evaluation;
     * ``evaluation_tasks(n, seed)``: what ``jaxheat evaluate`` scores (default: the held-out
       tasks);
     * ``tank_sets``: the tank sets it allows (the first is its default);
