@@ -28,7 +28,7 @@ import numpy as np
 
 from jaxheat import controllers, scenarios
 from jaxheat.apps.reproduce.report import stage
-from jaxheat.apps.reproduce.weeks_scenario import CAUSAL, information_lines, score_weeks
+from jaxheat.apps.reproduce.weeks_scenario import CAUSAL, OPTIMUM, information_lines, score_weeks
 from jaxheat.controllers.base import knowledge_text
 from jaxheat.core.io import atomic_write_text, write_table
 from jaxheat.episode.information import FORECAST
@@ -70,7 +70,7 @@ def heuristics() -> dict:
         "just-in-time (forecast)": controllers.Informed(controllers.JustInTime(), FORECAST),
         MPC: controllers.ForecastMPC(comfort_margin_c=home.MPC_MARGIN_C),
         CAUSAL: controllers.CausalOptimum(model=daily.CAUSAL_MODEL, comfort_scale=home.CAUSAL_COMFORT_SCALE),
-        "optimum": controllers.Optimal(),
+        OPTIMUM: controllers.Optimal(),
     }
 
 

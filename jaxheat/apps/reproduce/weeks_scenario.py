@@ -62,6 +62,7 @@ def evaluation_sets(n_households: int | None = None) -> dict:
 
 
 CAUSAL = "causal optimum"
+OPTIMUM = "optimum"  # the oracle optimum's row
 
 
 def causal_optimum() -> controllers.CausalOptimum:
@@ -79,7 +80,7 @@ def heuristics() -> dict:
         "just-in-time (oracle)": controllers.Informed(controllers.JustInTime(), ORACLE),
         "just-in-time (forecast)": controllers.Informed(controllers.JustInTime(), FORECAST),
         CAUSAL: causal_optimum(),
-        "optimum": controllers.Optimal(),
+        OPTIMUM: controllers.Optimal(),
     }
 
 
@@ -356,8 +357,8 @@ def information_lines(rows: list[dict], seeds: list[str], set_key: str = "days")
             continue
         causal = row[CAUSAL]["saving_vs_matched_pct"]
         text = f"{days}: causal optimum {causal:.1f}% below its comfort-matched thermostat"
-        if "optimum" in row:
-            text += f"; price of information {row['optimum']['saving_vs_matched_pct'] - causal:.1f} points"
+        if OPTIMUM in row:
+            text += f"; price of information {row[OPTIMUM]['saving_vs_matched_pct'] - causal:.1f} points"
         present = [s for s in seeds if s in row]
         if present:
             ppo = float(np.mean([row[s]["saving_vs_matched_pct"] for s in present]))
