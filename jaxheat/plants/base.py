@@ -32,6 +32,7 @@ Which model steps a params pytree is registered by its type (:func:`register_pla
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, ClassVar
 
 import jax
@@ -123,6 +124,11 @@ def mix_draw(params: HeaterParams, temp_c, draw_l) -> jax.Array:
 def tempered_litres(params, draw_l, outlet_c):
     """:func:`jaxheat.plants.physics.tempered_litres` on JAX: the tank's litres a tap draw takes."""
     return physics.tempered_litres(params, draw_l, outlet_c, jnp)
+
+
+def one_node_params(params) -> HeaterParams:
+    """The lumped tank with every :class:`HeaterParams` field of ``params`` (its tank, reward and day)."""
+    return HeaterParams(**{f.name: getattr(params, f.name) for f in dataclasses.fields(HeaterParams)})
 
 
 def lumped_next_temp(params, temp_c, on, draw_l):

@@ -35,10 +35,10 @@ from jaxheat import controllers, scenarios
 from jaxheat.apps.reproduce.report import stage
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner
 from jaxheat.core.io import atomic_write_text, write_table
-from jaxheat.core.params import HeaterParams
 from jaxheat.core.tasks import Task
 from jaxheat.episode.specs import CONTINUING
 from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.plants.base import one_node_params
 from jaxheat.plants.identify import identify
 
 COLUMNS = (
@@ -95,12 +95,6 @@ TARIFF = Report(
 )
 
 
-def lumped_like(params) -> HeaterParams:
-    """The one-node tank with every HeaterParams field of ``params`` (its tank, reward, day)."""
-    names = [f.name for f in dataclasses.fields(HeaterParams)]
-    return HeaterParams(**{name: getattr(params, name) for name in names})
-
-
 def thermostat_log(params, steps: int = 720, episode=CONTINUING) -> tuple[np.ndarray, np.ndarray]:
     """The plant's sensor and relay under a thermostat (55-60 degC) for a day without draws, from 15 degC."""
     task = Task(t0_c=15.0, target_c=60.0, deadline_steps=steps)
@@ -114,7 +108,7 @@ def one_node_model(params, episode=CONTINUING):
     check (which refuses model error) is off: the model error is what the MPC measures."""
     temp_c, relay = thermostat_log(params, episode=episode)
     fit = identify(temp_c, relay, dt_s=float(params.dt_s), ambient_c=float(params.ambient_c), check_fit=False)
-    return fit.params(lumped_like(params)), fit
+    return fit.params(one_node_params(params)), fit
 
 
 def means(ev, n: int | None = None) -> dict:
