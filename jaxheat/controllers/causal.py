@@ -143,8 +143,13 @@ class CausalOptimum(ControllerBase):
         bin_steps = replanning_bin_steps("CausalOptimum", self.horizon_steps, self.replan_steps, episode, observation)
         return self.replace(episode=episode, bin_steps=bin_steps)
 
-    def prepare_episodes(self, params: HeaterParams, states: EnvState, num_steps: int) -> "CausalOptimum":
-        """Plans every episode day by day, following its temperature (module docstring)."""
+    def plan_days(self, params: HeaterParams, states: EnvState, num_steps: int, on_day):
+        """Each episode's days, planned on the model learnt from its half hours before each
+        day (module docstring): ``on_day(p, grid, day, temp) -> (temp, out)`` is called with
+        the day's ``p`` (the params the plan weighs), ``grid``, ``day`` (a dict of the first
+        ``replan_steps`` steps' ``v_after`` ``[keep, G]`` (``V_{j+1}``), ``cost``, ``outcomes``,
+        ``probs``, ``active`` and the task's true ``draw``) and the temperature it carries.
+        Returns ``(grids, outs)``, per episode: the grid, and ``out`` stacked over the days."""
         if not self.bin_steps:
             raise ValueError(NOT_PREPARED)
         bin_steps, episode, model = self.bin_steps, self.episode, self.model
@@ -191,36 +196,52 @@ class CausalOptimum(ControllerBase):
                     pieces,
                     draw_steps,
                 )
-                true_draw = jax.lax.dynamic_slice(padded, (start,), (keep,))
-                temp, actions = follow(
-                    p,
-                    grid,
-                    v_near,
-                    temp,
-                    cost[:keep],
-                    outcomes[:keep],
-                    probs[:keep],
-                    active[:keep],
-                    true_draw,
-                    self.comfort_margin_c,
-                    episode,
-                    pieces,
+                day = dict(
+                    v_after=v_near,
+                    cost=cost[:keep],
+                    outcomes=outcomes[:keep],
+                    probs=probs[:keep],
+                    active=active[:keep],
+                    draw=jax.lax.dynamic_slice(padded, (start,), (keep,)),
                 )
+                temp, out = on_day(p, grid, day, temp)
 
                 def learn(k, m):  # the day's half hours, once they are over
                     b = start // bin_steps + k
                     return model.update(m, b, binned[b], jnp)
 
                 model_state = jax.lax.fori_loop(0, keep // bin_steps, learn, model_state)
-                return (model_state, temp), actions
+                return (model_state, temp), out
 
             first = model.init(jnp, state.time_step // bin_steps)
-            _, plan = jax.lax.scan(plan_at, (first, state.temp_c), jnp.arange(replans))
-            return plan.reshape(-1)
+            _, outs = jax.lax.scan(plan_at, (first, state.temp_c), jnp.arange(replans))
+            return grid, outs
 
         per_episode = (params, states) if batched else states
-        plan = jax.lax.map(plan_episode, per_episode, batch_size=self.episode_batch)
-        return self.replace(plan=plan, plan_start=states.time_step)
+        return jax.lax.map(plan_episode, per_episode, batch_size=self.episode_batch)
+
+    def prepare_episodes(self, params: HeaterParams, states: EnvState, num_steps: int) -> "CausalOptimum":
+        """Plans every episode day by day, following its temperature (module docstring)."""
+        episode, pieces = self.episode, 1 if self.spread else self.draw_pieces
+
+        def follow_day(p, grid, day, temp):
+            return follow(
+                p,
+                grid,
+                day["v_after"],
+                temp,
+                day["cost"],
+                day["outcomes"],
+                day["probs"],
+                day["active"],
+                day["draw"],
+                self.comfort_margin_c,
+                episode,
+                pieces,
+            )
+
+        _, plan = self.plan_days(params, states, num_steps, follow_day)
+        return self.replace(plan=plan.reshape(plan.shape[0], -1), plan_start=states.time_step)
 
     def memory_bytes(self, num_steps: int, continuing: bool = False) -> tuple[int, int]:
         """(float32 bytes of the plans being made at once: per episode of ``episode_batch`` the
