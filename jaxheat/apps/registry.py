@@ -154,6 +154,15 @@ CONTROLLERS: dict[str, Entry] = {
         ("comfort_scale",),
         "the optimum in expectation over a draw model learnt from the home's own past (continuing days with draws)",
     ),
+    "chance-mcts": Entry(
+        lambda o: controllers.ChanceMcts(
+            num_simulations=o["simulations"],
+            planner=controllers.CausalOptimum(grid_size=128, comfort_scale=o["comfort_scale"]),
+        ),
+        ("simulations", "comfort_scale"),
+        "mctx's Stochastic MuZero search on the true plant, the draws as chance from a draw model of the past, "
+        "leaves valued by the causal optimum's one-node DP (any plant; bench/chance_mcts.py runs 16 simulations)",
+    ),
     "always-on": Entry(lambda o: controllers.Constant(1), (), "heater always on"),
     "always-off": Entry(lambda o: controllers.Constant(0), (), "heater always off"),
     "actions": Entry(_actions, ("actions",), "a fixed open-loop action string"),

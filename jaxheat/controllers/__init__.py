@@ -27,6 +27,7 @@ _LAZY = {
         "jaxheat.controllers.base",
     ),
     "CausalOptimum": "jaxheat.controllers.causal",
+    "ChanceMcts": "jaxheat.controllers.chance_mcts",
     "HostPolicy": "jaxheat.controllers.host",
     "ForecastMPC": "jaxheat.controllers.mpc",
     "Optimal": "jaxheat.controllers.optimal",
