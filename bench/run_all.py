@@ -39,6 +39,8 @@ BENCHES = [
     ["bench/causal_weeks.py"],
     ["bench/causal_home.py"],
     ["bench/causal_home_sets.py"],
+    ["bench/chance_mcts.py"],
+    ["bench/versus_commit.py", "--case", "mcts"],
 ]
 SECTION = "## `python "
 NOTES_HEADER = "## Notes (hand-written"

@@ -73,8 +73,9 @@ OPTIONS = {
             "--comfort-scale",
             float,
             1.0,
-            "for --controller causal-optimum: it plans with w_comfort and w_cold_l times this (the weeks report uses "
-            "jaxheat.scenarios.daily.CAUSAL_COMFORT_SCALE, 10, chosen on training households)",
+            "for --controller causal-optimum and chance-mcts: it plans with w_comfort and w_cold_l times this (the weeks "
+            "report uses jaxheat.scenarios.daily.CAUSAL_COMFORT_SCALE, 10, chosen on training households; the home report "
+            "jaxheat.scenarios.home.CAUSAL_COMFORT_SCALE, 3, chosen on training pairs)",
         ),
         Option("--horizon-steps", count, _MPC["horizon_steps"], "for --controller mpc: steps each plan looks ahead"),
         Option("--replan-steps", count, _MPC["replan_steps"], "for --controller mpc: steps between its plans"),

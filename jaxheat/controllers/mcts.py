@@ -130,25 +130,26 @@ def _new_tree(root: mctx.RootFnOutput, num_simulations: int, extra_data) -> Tree
     return _write_node(tree, jnp.full([batch], Tree.ROOT_INDEX), root.prior_logits, root.value, root.embedding)
 
 
-def _simulate(key, tree: Tree, select, max_depth: int):
-    """Walk one episode's tree from the root to an unexpanded edge (or ``max_depth``)."""
+def _simulate(key, tree: Tree, root_select, interior_select, max_depth: int):
+    """Walk one episode's tree from the root to an unexpanded edge (or ``max_depth``).
+
+    The root's choice is made once, before the loop: under ``vmap`` a ``cond`` on the depth
+    runs both branches at every level, and the gumbel root selection is the costly one."""
 
     def body(state):
         key, _, _, node, depth, _ = state
         key, select_key = jax.random.split(key)
-        action = select(select_key, tree, node, depth)
+        action = interior_select(select_key, tree, node, depth)
         child = tree.children_index[node, action]
         depth = depth + 1
         return key, node, action, child, depth, (child != Tree.UNVISITED) & (depth < max_depth)
 
-    start = (
-        key,
-        jnp.int32(Tree.NO_PARENT),
-        jnp.int32(Tree.NO_PARENT),
-        jnp.int32(Tree.ROOT_INDEX),
-        jnp.zeros((), tree.children_prior_logits.dtype),
-        jnp.array(True),
-    )
+    root = jnp.int32(Tree.ROOT_INDEX)
+    key, select_key = jax.random.split(key)
+    action = root_select(select_key, tree, root)
+    child = tree.children_index[root, action]
+    depth = jnp.ones((), tree.children_prior_logits.dtype)
+    start = (key, root, action, child, depth, (child != Tree.UNVISITED) & (depth < max_depth))
     _, node, action, _, _, _ = jax.lax.while_loop(lambda s: s[-1], body, start)
     return node, action
 
@@ -169,17 +170,12 @@ def run_search(
     rows = jnp.arange(batch)
     max_depth = num_simulations if max_depth is None else max_depth
 
-    def select(key, tree, node, depth):
-        return jax.lax.cond(
-            depth == 0, lambda x: root_select(*x[:3]), lambda x: interior_select(*x), (key, tree, node, depth)
-        )
-
-    simulate = jax.vmap(_simulate, in_axes=(0, 0, None, None))
+    simulate = jax.vmap(_simulate, in_axes=(0, 0, None, None, None))
 
     def body(sim, carry):
         key, tree = carry
         key, simulate_key, expand_key = jax.random.split(key, 3)
-        parent, action = simulate(jax.random.split(simulate_key, batch), tree, select, max_depth)
+        parent, action = simulate(jax.random.split(simulate_key, batch), tree, root_select, interior_select, max_depth)
         child = tree.children_index[rows, parent, action]
         child = jnp.where(child == Tree.UNVISITED, sim + 1, child)
         embedding = jax.tree.map(lambda x: x[rows, parent], tree.embeddings)

@@ -63,12 +63,15 @@ WEEK_HOURS = 168
 # tank to serve the draws it misses.
 MPC_MARGIN_C = 32.0
 # The causal optimum's comfort weight (controllers.CausalOptimum plans with w_comfort and w_cold_l
-# times this): the best of x1, 3, 10, 30, 100 by its cost saving against its comfort-matched
-# thermostat, the mean over day-ahead and two-rate prices, on the 32 training pairs (python
-# bench/causal_home.py, 2026-12-21): 15.75%, 16.42%, 17.69%, 17.41%, 17.66% (day-ahead 6.42-11.56%,
-# two-rate 23.75-25.07%); at x10 1.86 EUR and 1.89 L below 45 C a day on day-ahead prices, 1.98 EUR
-# and 2.94 L on two-rate (the 60 degC thermostat: 1.88 and 2.48 EUR, 9.07 L).
-CAUSAL_COMFORT_SCALE = 10.0
+# times this): of x1, 3, 10, 30, 100, the cheapest (the mean EUR a day over day-ahead and
+# two-rate prices) among those that serve no more cold litres than the 60 degC thermostat on
+# either, on the 32 training pairs (python bench/causal_home.py, 2026-12-21): x3, 1.791 EUR and
+# 5.40 L below 45 C a day on day-ahead prices, 1.896 EUR and 6.58 L on two-rate (the 60 degC
+# thermostat: 1.880 and 2.481 EUR, 9.07 L; x1 is cheaper but serves 13.21 and 11.42 L). The
+# rule asks what a home pays at the comfort it has now. The earlier rule, the best saving
+# against the comfort-matched thermostat, chose x10 (17.69% against x3's 16.42%, the mean of
+# the two tariffs).
+CAUSAL_COMFORT_SCALE = 3.0
 HELD_OUT_WEEKS = (5, 15, 25, 35, 45)  # a held-out fortnight starts on each of these weeks of 2018
 EVAL_T0_C = daily.EVAL_T0_C
 TWO_RATE = "two-rate"
