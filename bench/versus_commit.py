@@ -67,7 +67,11 @@ def unpack(commit: str, into: Path) -> Path:
 def run_case(case: str, path: Path, argument: str) -> dict:
     env = {**os.environ, "PYTHONPATH": str(path)}
     done = subprocess.run(
-        [sys.executable, "-c", CASES[case], argument], env=env, cwd=tempfile.gettempdir(), capture_output=True, text=True
+        [sys.executable, "-c", CASES[case], argument],
+        env=env,
+        cwd=tempfile.gettempdir(),
+        capture_output=True,
+        text=True,
     )
     if done.returncode:
         raise SystemExit(f"the {case} case failed on {path}:\n{done.stderr[-3000:]}")
