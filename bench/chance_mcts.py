@@ -12,7 +12,9 @@ this scores
   thermostat log, as the plant report does) through ``PlanWith``: its plan follows the
   model's temperature, so on the plant it runs open loop;
 * :class:`jaxheat.controllers.ChanceMcts`: mctx's Stochastic MuZero search on the true plant,
-  the draws as chance from the same draw model, its leaves valued by the same one-node DP.
+  the draws as chance from the same draw model, its leaves valued by the same one-node DP;
+* the causal optimum on the identified one-node tank itself (the world its plan believes
+  in): the saving it expects, against which the plant's rows show what the mismatch costs.
 
 Each is held against its own comfort-matched thermostat on the same plant and households
 (``saving_vs_matched_pct``: net heat on the stratified tank, metered electricity on the heat
@@ -52,16 +54,20 @@ def rows_for(name: str, households: int, weeks: int, simulations: int) -> list[d
             num_simulations=simulations, leaf_params=identified
         ),
     }
-    frontier = thermostat_frontier(params, tasks, key=jax.random.key(0), episode=daily.EPISODE)
+    worlds = {label: (params, controller) for label, controller in named.items()}
+    worlds["causal optimum on the one-node tank itself"] = (identified, controllers.CausalOptimum())
+    frontiers = {
+        id(p): thermostat_frontier(p, tasks, key=jax.random.key(0), episode=daily.EPISODE) for p in (params, identified)
+    }
     days = 7 * weeks
     rows = []
-    for label, controller in named.items():
+    for label, (world, controller) in worlds.items():
         t = time.time()
-        ev = evaluate(controller, params, tasks, jax.random.key(0), with_optimum=False, **specs)
+        ev = evaluate(controller, world, tasks, jax.random.key(0), with_optimum=False, **specs)
         seconds = time.time() - t
         used = float(np.mean(ev[measure]))
         cold = float(np.mean(ev["cold_l"]))
-        match = frontier.match(cold)
+        match = frontiers[id(world)].match(cold)
         matched = float(np.mean(match.evaluation[measure]))
         rows.append(
             dict(
@@ -81,7 +87,7 @@ def rows_for(name: str, households: int, weeks: int, simulations: int) -> list[d
 def print_row(r: dict, measure: str) -> None:
     what = "net heat" if measure == "net_heat_wh" else "metered"
     print(
-        f"  {r['plant']:17s} {r['controller']:38s} {what} {r['kwh_day']:6.3f} kWh/day  cold {r['cold_l_day']:5.2f} "
+        f"  {r['plant']:17s} {r['controller']:44s} {what} {r['kwh_day']:6.3f} kWh/day  cold {r['cold_l_day']:5.2f} "
         f"L/day  matched {str(r['matched_setpoint_c']):>5s}  saving vs matched {r['saving_vs_matched_pct']:6.2f}%  "
         f"({r['seconds']:.0f} s)",
         flush=True,
