@@ -109,7 +109,16 @@ def test_tariff_reproduction_writes_its_table_figures_and_readme(tmp_path):
         )
         == 0
     )
-    for name in ("table.md", "table.csv", "README.md", "tariff_day.png", "tariff_savings.png", "tariff_regret.png"):
+    for name in (
+        "table.md",
+        "table.csv",
+        "README.md",
+        "tariff_day.png",
+        "tariff_savings.png",
+        "tariff_regret.png",
+        "ppo_seeds.csv",
+        "targets.json",
+    ):
         assert (out / name).stat().st_size > 0, name
     rows = list(csv.DictReader((out / "table.csv").open()))
     held = {r["controller"]: r for r in rows if r["tariff"] == "de-2018-held-out" and r["objective"] == "cost"}
@@ -122,7 +131,7 @@ def test_tariff_reproduction_writes_its_table_figures_and_readme(tmp_path):
     )
     assert {r["tariff"] for r in rows} == {"de-2018-held-out", "two_rate_night", "peak_window", "de-2018-all-nights"}
     readme = (out / "README.md").read_text()
-    assert "PPO on the held-out nights: regret" in readme and "target <= 2%" in readme
+    assert "PPO (its first seed) on the held-out nights: regret" in readme and "One PPO policy here" in readme
 
 
 def test_reproduce_refuses_a_paper_checkpoint_for_the_tariff_scenario(tmp_path, capsys):

@@ -37,3 +37,21 @@ def test_one_seed_says_it_has_no_interval_and_bad_values_are_refused():
         summarize_seeds([1.0, float("nan")])
     with pytest.raises(ValueError, match="resamples"):
         summarize_seeds([1.0, 2.0], resamples=0)
+
+
+def test_the_tariff_target_holds_the_worst_seed_to_2pct_and_below_cheapest_steps():
+    """The tariff report's target reads the worst seed's regret, not the mean's."""
+    from jaxheat.apps.reproduce.tariff_scenario import PPO, seed_target
+
+    def rows(regrets, cheapest):
+        named = {PPO: regrets[0], **{f"ppo seed {i}": r for i, r in enumerate(regrets[1:], 1)}}
+        held = [
+            dict(tariff="de-2018-held-out", objective="cost", controller=name, regret_pct=r)
+            for name, r in {**named, "cheapest-steps": cheapest}.items()
+        ]
+        return held + [dict(tariff="two_rate_night", objective="cost", controller=PPO, regret_pct=9.0)], list(named)
+
+    met = seed_target(*rows([1.5, 1.6, 1.7, 1.8, 1.9], 1.97))
+    assert met["met"] and met["worst_pct"] == 1.9 and met["seeds"] == 5 and met["ci95_pct"][0] >= 1.5
+    assert not seed_target(*rows([1.5, 1.6, 1.7, 1.8, 2.05], 2.5))["met"]  # the worst seed over 2%
+    assert not seed_target(*rows([1.0, 1.1, 1.2, 1.3, 1.9], 1.8))["met"]  # the worst above cheapest-steps

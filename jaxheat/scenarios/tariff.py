@@ -140,15 +140,16 @@ SCENARIO = Scenario(
     observation=OBSERVATION,
     summary_metrics=("cost", "carbon_g"),
     regret_as_share=True,
-    # Its periodic evaluation scores the 73 held-out nights once each, every 10 chunks.
+    # Its periodic evaluation scores 73 validation nights once each, every 10 chunks; 5 seeds are
+    # trained together (a learned result is a distribution), the demo trains one and says so.
     reproduce=ReproduceSpec(
         report="tariff",
         out_dir="results/tariff",
         mcts_simulations=32,
-        ppo=dict(eval_tasks=HELD_OUT_NIGHTS, eval_every_chunks=10),
+        ppo=dict(eval_tasks=HELD_OUT_NIGHTS, eval_every_chunks=10, num_seeds=5),
         check=check_reproduce,
-        trains_on="random 2018 training nights",
-        demo_args=dict(ppo_steps=1_000_000, mcts_nights=8),
+        trains_on="random 2018 training nights (5 seeds)",
+        demo_args=dict(ppo_steps=1_000_000, mcts_nights=8, num_seeds=1),
     ),  # make demo's size
     gym_id="jaxheat/TariffHeater-v0",
 )

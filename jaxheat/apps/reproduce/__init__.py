@@ -87,6 +87,14 @@ def add_reproduce_parser(sub, formatter_class=None) -> None:
     p.add_argument("--runs-dir", default="runs", help="where the PPO run is trained (and reused)")
     p.add_argument("--ppo-steps", type=count, default=None, help="PPO env steps (default: the scenario's recipe)")
     p.add_argument(
+        "--num-seeds",
+        type=count,
+        default=None,
+        metavar="N",
+        help="PPO seeds trained together (vmapped) and reported as a distribution (default: the scenario's "
+        "recipe, e.g. 5 for tariff and weeks)",
+    )
+    p.add_argument(
         "--ppo-eval-tasks",
         type=count,
         default=None,
@@ -130,6 +138,10 @@ def check_options(args) -> dict:
                 f"--ppo-eval-tasks must be a whole number >= 1 (held-out tasks), got {args.ppo_eval_tasks}"
             )
         steps["eval_tasks"] = args.ppo_eval_tasks
+    if getattr(args, "num_seeds", None) is not None:
+        if args.num_seeds < 1:
+            raise ValueError(f"--num-seeds must be a whole number >= 1, got {args.num_seeds}")
+        steps["num_seeds"] = args.num_seeds
     steps = {**spec.ppo, **steps, "scenario": args.scenario}
     built = {}
     for flag, build in (
@@ -279,10 +291,11 @@ def reproduce_many(args) -> int:
         or args.checkpoint is not None
         or args.ppo_steps is not None
         or args.ppo_eval_tasks is not None
+        or getattr(args, "num_seeds", None) is not None
     ):
         raise ValueError(
             "--demo and --all run each scenario's own recipe into its own folder: leave out --out, "
-            "--checkpoint, --ppo-steps and --ppo-eval-tasks"
+            "--checkpoint, --ppo-steps, --num-seeds and --ppo-eval-tasks"
         )
     names = scenarios.demo_names() if args.demo else scenarios.names()
     timings = {}

@@ -27,14 +27,16 @@ from jaxheat.controllers.mcts import MctsConfig, MctsPlanner  # noqa: E402
 from jaxheat.core.io import atomic_write_text, write_table  # noqa: E402
 from jaxheat.core.tasks import Task  # noqa: E402
 from jaxheat.evaluation.evaluator import Evaluation, evaluate  # noqa: E402
+from jaxheat.evaluation.seeds import summarize_seeds  # noqa: E402
 from jaxheat.scenarios import tariff
 from jaxheat.world.signals import SignalBank  # noqa: E402
 
+PPO = "ppo"  # PPO's row (its first seed's, when it has several): the figures draw it
 STYLE = {
     "bang-bang": "tab:red",
     "latest-start": "tab:gray",
     "cheapest-steps": "tab:green",
-    "ppo": "tab:blue",
+    PPO: "tab:blue",
     "mcts-mctx": "tab:purple",
     "optimum": "black",
 }
@@ -166,14 +168,14 @@ def savings_figure(path: Path, year: dict, held_out: dict) -> None:
             color=STYLE[name],
             label=f"{name} (364 nights)",
         )
-    if "ppo" in held_out:
-        ppo = 100 * (1 - np.asarray(held_out["ppo"]["cost"]) / np.asarray(held_out["bang-bang"]["cost"]))
+    if PPO in held_out:
+        ppo = 100 * (1 - np.asarray(held_out[PPO]["cost"]) / np.asarray(held_out["bang-bang"]["cost"]))
         ax.hist(
             ppo,
             bins=bins,
             histtype="stepfilled",
             alpha=0.35,
-            color=STYLE["ppo"],
+            color=STYLE[PPO],
             label=f"ppo ({ppo.size} held-out nights)",
         )
     ax.set_xlabel("cost saving against bang-bang, per night (%)")
@@ -208,6 +210,41 @@ def regret_figure(path: Path, held_out: dict) -> None:
     plt.close(fig)
 
 
+TARGET_REGRET_PCT = 2.0  # the worst seed's regret on the held-out nights, and below cheapest-steps'
+
+
+def seed_policies(args, built: dict | None, ppo) -> dict:
+    """Every seed of the reproduction's PPO run, by row name (the first is :data:`PPO`); the
+    one given policy for a ``--checkpoint`` or a one-seed run."""
+    from jaxheat.apps.reproduce import load_seeds
+
+    config = None if built is None else built["--ppo-steps"]
+    if config is None or built.get("--checkpoint") is not None or config.num_seeds == 1:
+        return {PPO: ppo}
+    seeds = load_seeds(args, config, tariff.scenario_params())
+    return {PPO if i == 0 else f"ppo seed {config.seed + i}": policy for i, policy in enumerate(seeds)}
+
+
+def seed_target(rows: list[dict], seeds: list[str]) -> dict:
+    """PPO's regret on the held-out nights over its seeds (lower is better), against
+    cheapest-steps' on the same nights: met when the worst seed is at most 2% and below it."""
+    held = {r["controller"]: r for r in rows if (r["tariff"], r["objective"]) == ("de-2018-held-out", "cost")}
+    summary = summarize_seeds([held[s]["regret_pct"] for s in seeds], higher_is_better=False)
+    cheapest = held["cheapest-steps"]["regret_pct"]
+    return dict(
+        seeds=summary.n,
+        mean_pct=round(summary.mean, 3),
+        ci95_pct=[round(summary.low, 3), round(summary.high, 3)],
+        worst_pct=round(summary.worst, 3),
+        cheapest_steps_pct=cheapest,
+        met=bool(summary.worst <= TARGET_REGRET_PCT and summary.worst < cheapest),
+        text=summary.text(digits=2),
+    )
+
+
+SEED_COLUMNS = ("controller", "regret_pct", "cost_eur", "on_target", "cost_saving_vs_bang_bang_pct")
+
+
 def run_tariff(args, ppo, ppo_note: str, built: dict | None = None) -> int:
     """The scenario's stages after PPO: score, tables, figures, README (into ``args.out``)."""
     out = Path(args.out)
@@ -219,14 +256,16 @@ def run_tariff(args, ppo, ppo_note: str, built: dict | None = None) -> int:
     n_stages = 5
     price_blind = {"bang-bang": controllers.BangBang(), "latest-start": controllers.LatestStart()}
     planners = {"cheapest-steps": controllers.CheapestSteps(), "optimum": controllers.Optimal()}
+    policies = seed_policies(args, built, ppo)
+    seeds = list(policies)
 
     t = stage(
         2,
         n_stages,
-        f"held-out nights ({len(held_tasks.t0_c)}): every controller, cost objective; "
-        f"MCTS on {args.mcts_nights} of them",
+        f"held-out nights ({len(held_tasks.t0_c)}): every controller ({len(seeds)} PPO seed"
+        f"{'s' if len(seeds) > 1 else ''}), cost objective; MCTS on {args.mcts_nights} of them",
     )
-    held = score({**price_blind, **planners, "ppo": ppo}, params, held_tasks, args.seed)
+    held = score({**price_blind, **planners, **policies}, params, held_tasks, args.seed)
     mcts_tasks = _rows(held_tasks, 0, args.mcts_nights)
     mcts = MctsPlanner.create(
         MctsConfig(num_simulations=args.mcts_simulations), rollout_controller=controllers.CheapestSteps()
@@ -260,33 +299,51 @@ def run_tariff(args, ppo, ppo_note: str, built: dict | None = None) -> int:
     t = stage(4, n_stages, f"table -> {out / 'table.md'}, {out / 'table.csv'}")
     write_table(out / "table.csv", rows, COLUMNS)
     write_table(out / "table.md", rows, COLUMNS)
+    goal = seed_target(rows, seeds)
+    held_rows = [r for r in rows if (r["tariff"], r["objective"]) == ("de-2018-held-out", "cost")]
+    write_table(
+        out / "ppo_seeds.csv",
+        [{k: r[k] for k in SEED_COLUMNS} for r in held_rows if r["controller"] in seeds],
+        SEED_COLUMNS,
+    )
     t = stage(5, n_stages, f"figures -> {out}/*.png")
     day = int(np.argmax(np.ptp(held_tasks.price, axis=1)))  # the held-out night with the widest prices
     day_figure(
         out / "tariff_day.png",
-        {**price_blind, "cheapest-steps": planners["cheapest-steps"], "ppo": ppo, "optimum": planners["optimum"]},
+        {**price_blind, "cheapest-steps": planners["cheapest-steps"], PPO: ppo, "optimum": planners["optimum"]},
         params,
         _rows(held_tasks, day, day + 1),
         args.seed,
     )
     savings_figure(out / "tariff_savings.png", year, held)
-    regret_figure(out / "tariff_regret.png", held_with_mcts)
+    regret_figure(out / "tariff_regret.png", {k: v for k, v in held_with_mcts.items() if k == PPO or k not in seeds})
     written = ["tariff_day.png", "tariff_savings.png", "tariff_regret.png"]
-    write_readme(out, rows, ppo_note, args, time.time() - start, written)
+    write_readme(out, rows, ppo_note, args, time.time() - start, written, goal)
     print(f"wrote {out}/ in {time.time() - start:.1f} s")
     return 0
 
 
-def write_readme(out: Path, rows: list[dict], ppo_note: str, args, wall_s: float, figures: list[str]) -> None:
+def write_readme(
+    out: Path, rows: list[dict], ppo_note: str, args, wall_s: float, figures: list[str], goal: dict
+) -> None:
     def row(tariff_name, objective, controller):
         return next(
             r for r in rows if (r["tariff"], r["objective"], r["controller"]) == (tariff_name, objective, controller)
         )
 
     held = "de-2018-held-out"
-    ppo, opt, cheap = (row(held, "cost", c) for c in ("ppo", "optimum", "cheapest-steps"))
+    ppo, opt, cheap = (row(held, "cost", c) for c in (PPO, "optimum", "cheapest-steps"))
     mcts = row(held, "cost", "mcts-mctx")
-    met = "met" if ppo["regret_pct"] <= 2.0 else "NOT met"
+    met = "met" if goal["met"] else "NOT met"
+    seeds_line = (
+        f"- PPO's regret on the held-out nights over its seeds: {goal['text']}; the target is the worst seed at "
+        f"most {TARGET_REGRET_PCT:g}% and below cheapest-steps' {goal['cheapest_steps_pct']:.2f}%: {met}. Per seed: "
+        "`ppo_seeds.csv`."
+        if goal["seeds"] > 1
+        else f"- One PPO policy here (a demo-size run, or a --checkpoint): its regret is a sample, not a "
+        f"distribution (the target: the worst of 5 seeds at most {TARGET_REGRET_PCT:g}% and below cheapest-steps; "
+        f"{met} for this one)."
+    )
     lines = [
         "# Tariff scenario: heating overnight at time-varying prices",
         "",
@@ -301,7 +358,8 @@ def write_readme(out: Path, rows: list[dict], ppo_note: str, args, wall_s: float
         "",
         "## Results",
         "",
-        f"- PPO on the held-out nights: regret {ppo['regret_pct']:.2f}% (target <= 2%: {met}), cost saving "
+        seeds_line,
+        f"- PPO (its first seed) on the held-out nights: regret {ppo['regret_pct']:.2f}%, cost saving "
         f"{ppo['cost_saving_vs_bang_bang_pct']:.1f}% against bang-bang and {ppo['cost_saving_vs_latest_start_pct']:.1f}% "
         f"against latest-start; carbon {ppo['carbon_saving_vs_bang_bang_pct']:.1f}% and "
         f"{ppo['carbon_saving_vs_latest_start_pct']:.1f}%.",
@@ -332,3 +390,4 @@ def write_readme(out: Path, rows: list[dict], ppo_note: str, args, wall_s: float
     ]
     atomic_write_text(out / "README.md", "\n".join(lines))
     atomic_write_text(out / "summary.json", json.dumps(rows, indent=1))
+    atomic_write_text(out / "targets.json", json.dumps(goal, indent=1))
