@@ -24,7 +24,7 @@ BENCHES = [
     ["bench/ppo_vs_sb3.py", "--sb3-steps", "10000"],
     ["bench/ppo_features.py"],
     ["bench/any_tank.py"],
-    ["bench/tariff.py"],
+    ["bench/tariff.py", "--runs-dir", "runs/bench"],
     ["bench/daily.py"],
     ["bench/validate_ochre.py"],
     ["bench/plant_speed.py"],

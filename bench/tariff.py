@@ -1,6 +1,6 @@
 """Cost and carbon: the exact optimum on priced days, and every controller on real price nights.
 
-    python bench/tariff.py [--tasks 1000] [--skip-ppo]
+    python bench/tariff.py [--tasks 1000] [--runs-dir runs/bench] [--skip-report]
 
 1. The optimum with time-varying costs: 1,000 tasks of a day (D = 720 steps of 120 s) on
    the home tank, each with its own real 24-hour window of 2018 prices (every day of the
@@ -8,28 +8,27 @@
    with the process's peak memory and the evaluator's memory plan.
 2. Its accuracy: the default grid against one 8x finer on 32 of those tasks (the gain of
    the finer grid's plan, as a share of |R*|).
-3. The tariff scenario (jaxheat.scenarios.tariff): PPO trained as `jaxheat reproduce --scenario
-   tariff` trains it (4M steps, through train.loop.Trainer), then every controller on the
-   73 held-out nights against the optimum, with the savings against bang-bang and
-   latest-start in cost and carbon.
+3. The tariff scenario (jaxheat.scenarios.tariff): `jaxheat reproduce --scenario tariff`, its
+   PPO recipe (5 seeds of 4M steps, trained together, in ``--runs-dir``, or reused from it),
+   then every controller on the 73 held-out nights against the optimum, with the savings
+   against bang-bang and latest-start in cost and carbon; its table, its seeds and its README.
 """
 
 import argparse
+import csv
 import resource
 import time
+from pathlib import Path
 
 import jax
 import numpy as np
-from common import train_timed
+from common import report
 
 import jaxheat
 from jaxheat import controllers
-from jaxheat.apps.reproduce.tariff_scenario import first_episodes, rows_of, score
-from jaxheat.controllers.mcts import MctsConfig, MctsPlanner
 from jaxheat.evaluation.evaluator import evaluate, memory_plan
 from jaxheat.scenarios import tariff
 from jaxheat.world.signals import load_de_2018, windows
-from train import PPOConfig
 
 DAY = 720
 
@@ -83,59 +82,39 @@ def optimum_speed(n: int) -> None:
     )
 
 
-def scenario(skip_ppo: bool) -> None:
-    params = tariff.scenario_params()
-    named = {
-        "bang-bang": controllers.BangBang(),
-        "latest-start": controllers.LatestStart(),
-        "cheapest-steps": controllers.CheapestSteps(),
-        "optimum": controllers.Optimal(),
-    }
-    if not skip_ppo:
-        config = PPOConfig(scenario="tariff")  # its recipe (jaxheat.scenarios)
-        named["ppo"], seconds = train_timed(config, params)
-        print(
-            f"## Tariff scenario: PPO trained {config.env_steps:,} steps on random 2018 training nights in {seconds:.0f} s\n"
-        )
-    held = tariff.held_out_tasks()
-    results = score(named, params, held, 0)
-    mcts_tasks = jax.tree.map(lambda x: x[:24], held)
-    mcts = MctsPlanner.create(MctsConfig(num_simulations=32), rollout_controller=controllers.CheapestSteps())
-    start = time.time()
-    mcts_result = score(
-        {"mcts-mctx (24 nights)": mcts}, params, mcts_tasks, 0, optimum=first_episodes(results["optimum"], 24)
-    )["mcts-mctx (24 nights)"]
-    mcts_s = time.time() - start
-    rows = rows_of({**results, "mcts-mctx (24 nights)": mcts_result}, "de-2018-held-out", "cost")
+def scenario(runs_dir: str) -> int:
+    out = Path("results/bench-tariff")
+    code = report("tariff", runs_dir, str(out))
+    if code:
+        return code
+    rows = list(csv.DictReader((out / "table.csv").open()))
+    print("\nThe held-out nights (`table.csv`), cost objective:\n")
     print(
         "| controller | regret / mean abs(R*) | cost EUR | carbon g | saving vs bang-bang (cost, carbon) | "
         "saving vs latest-start (cost, carbon) | on target |"
     )
     print("|---|---|---|---|---|---|---|")
     for r in rows:
+        if (r["tariff"], r["objective"]) != ("de-2018-held-out", "cost"):
+            continue
         print(
-            f"| {r['controller']} | {r['regret_pct']:.2f}% | {r['cost_eur']:.4f} | {r['carbon_g']:.0f} | "
-            f"{r['cost_saving_vs_bang_bang_pct']:.1f}%, {r['carbon_saving_vs_bang_bang_pct']:.1f}% | "
-            f"{r['cost_saving_vs_latest_start_pct']:.1f}%, {r['carbon_saving_vs_latest_start_pct']:.1f}% | "
-            f"{r['on_target']:.3f} |"
+            f"| {r['controller']} | {float(r['regret_pct']):.2f}% | {float(r['cost_eur']):.4f} | "
+            f"{float(r['carbon_g']):.0f} | {r['cost_saving_vs_bang_bang_pct']}%, {r['carbon_saving_vs_bang_bang_pct']}% "
+            f"| {r['cost_saving_vs_latest_start_pct']}%, {r['carbon_saving_vs_latest_start_pct']}% | {r['on_target']} |"
         )
-    print(f"\nMCTS: 32 simulations per decision, cheapest-steps rollouts, {mcts_s:.0f} s for 24 nights.")
-    if not skip_ppo:
-        ppo = next(r for r in rows if r["controller"] == "ppo")
-        print(
-            f"PPO target (regret <= 2% of |R*| on held-out real price nights): "
-            f"{'met' if ppo['regret_pct'] <= 2 else 'NOT met'} ({ppo['regret_pct']:.2f}%)."
-        )
+    print(f"\n`targets.json`: {(out / 'targets.json').read_text()}")
+    return 0
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--tasks", type=int, default=1000)
-    parser.add_argument("--skip-ppo", action="store_true")
+    parser.add_argument("--runs-dir", default="runs/bench", help="where the report's PPO is trained (and reused)")
+    parser.add_argument("--skip-report", action="store_true", help="sections 1-2 only")
     args = parser.parse_args()
     optimum_speed(args.tasks)
-    scenario(args.skip_ppo)
+    return 0 if args.skip_report else scenario(args.runs_dir)
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())
