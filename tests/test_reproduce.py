@@ -1,9 +1,12 @@
+import argparse
 import csv
 
 import pytest
 
 from jaxheat import scenarios
 from jaxheat.apps.cli import main
+from jaxheat.apps.reproduce import add_reproduce_parser, check_options
+from jaxheat.apps.reproduce.plant_scenario import CAUSAL, CHANCE
 from tests.test_train import TINY
 from train.loop import train_run
 
@@ -127,11 +130,18 @@ def test_a_plant_scenario_reproduces_its_table_without_regret(tmp_path, name):
     )
     rows = list(csv.DictReader((out / "table.csv").open()))
     held = {r["controller"]: r for r in rows if r["tasks"].startswith("held-out")}
-    assert set(held) == {"baseline", "ppo", "one-node MPC"} and held["baseline"]["net_heat_vs_baseline_pct"] == "0.0"
+    causal = name.startswith("daily")  # continuing days with draws: the causal rows
+    extra = {CAUSAL} if causal else set()
+    assert set(held) == {"baseline", "ppo", "one-node MPC"} | extra
+    assert held["baseline"]["net_heat_vs_baseline_pct"] == "0.0"
     first = {r["controller"] for r in rows if r["tasks"] == "first 1"}
-    assert "mcts (true plant)" in first and len(first) == 4
+    assert "mcts (true plant)" in first and len(first) == 4 + 2 * causal
+    if causal:
+        assert CHANCE in first and float(held[CAUSAL]["regret_vs_causal_pct"]) == 0.0
+    else:
+        assert all(r["regret_vs_causal_pct"] == "" for r in rows)
     summary = json.loads((out / "summary.json").read_text())
-    assert "regret" not in (out / "table.csv").read_text() and "mismatch" in summary
+    assert "regret_pct" not in (out / "table.csv").read_text() and "mismatch" in summary  # no optimum: no regret
     assert "No exact optimum solves this plant" in (out / "README.md").read_text()
 
 
@@ -139,3 +149,19 @@ def test_reproduce_refuses_a_ppo_evaluation_of_no_tasks(tmp_path):
     with pytest.raises(SystemExit, match="--ppo-eval-tasks must be a whole number >= 1"):
         main(["reproduce", "--scenario", "home", "--ppo-eval-tasks", "0", "--out", str(tmp_path / "r")])
     assert not (tmp_path / "r").exists()
+
+
+def test_reproduce_takes_a_number_of_seeds_and_the_demo_keeps_its_own(tmp_path):
+    """``--num-seeds`` sets the recipe's seeds (checked before any work); ``--demo`` runs each
+    scenario's demo recipe (one tariff seed) and refuses it."""
+    with pytest.raises(SystemExit, match="--num-seeds must be a whole number >= 1"):
+        main(["reproduce", "--scenario", "tariff", "--num-seeds", "0", "--out", str(tmp_path / "r")])
+    with pytest.raises(SystemExit, match="leave out .*--num-seeds"):
+        main(["reproduce", "--demo", "--num-seeds", "2"])
+    assert not (tmp_path / "r").exists()
+    spec = scenarios.make("tariff").reproduce
+    assert spec.ppo["num_seeds"] == 5 and spec.demo_args["num_seeds"] == 1
+    parser = argparse.ArgumentParser()
+    add_reproduce_parser(parser.add_subparsers(), argparse.HelpFormatter)
+    args = parser.parse_args(["reproduce", "--scenario", "tariff", "--num-seeds", "3", "--out", str(tmp_path / "t")])
+    assert check_options(args)["--ppo-steps"].num_seeds == 3

@@ -54,7 +54,12 @@ COLUMNS = (
     "net_heat_vs_baseline_pct",
     "elec_vs_baseline_pct",
     "cost_vs_baseline_pct",
+    "episode_return",
+    "regret_vs_causal_pct",
 )
+CAUSAL = "causal optimum (one-node)"  # the row every controller's regret is measured against
+CHANCE = "chance mcts (true plant)"
+CHANCE_SIMULATIONS = 16  # bench/chance_mcts.py's budget
 
 
 @dataclasses.dataclass(frozen=True)
@@ -71,6 +76,7 @@ class Report:
     serves_as_well: Callable[[dict, dict], bool]
     fairness_text: str
     shown: tuple[str, ...]  # what the README says of each controller (the table has every column)
+    causal: bool = False  # continuing days with draws: the causal optimum and the chance MCTS run there
 
 
 DAILY = Report(
@@ -82,6 +88,7 @@ DAILY = Report(
     lambda row, mpc: row["cold_l"] <= mpc["cold_l"] + 0.5,
     "at no more cold litres than the MPC's + 0.5 L",
     ("net_heat_kwh", "elec_kwh", "cold_l"),
+    causal=True,
 )
 TARIFF = Report(
     controllers.BangBang(),
@@ -122,17 +129,24 @@ def means(ev, n: int | None = None) -> dict:
         cost=round(float(m["cost"].mean()), 4),
         cold_l=round(float(m["cold_l"].mean()), 2),
         on_target=round(float(m["on_target"].mean()), 3),
+        episode_return=round(float(m["episode_return"].mean()), 4),
     )
 
 
 def rows_of(results: dict, tasks: str) -> list[dict]:
-    """One row per controller, with its change in % against the baseline's on the same tasks."""
+    """One row per controller, with its change in % against the baseline's on the same tasks,
+    and its regret against the causal optimum's mean return, as a share of its size (where
+    the causal optimum ran: ``(R_causal - R) / |R_causal|``)."""
     base = results["baseline"]
+    causal = results.get(CAUSAL)
     rows = []
     for name, row in results.items():
 
         def change(metric):
             return round(100.0 * (row[metric] / base[metric] - 1.0), 2) if base[metric] else ""
+
+        reference = None if causal is None else causal["episode_return"]
+        regret = round(100.0 * (reference - row["episode_return"]) / abs(reference), 2) if reference else ""
 
         rows.append(
             dict(
@@ -142,6 +156,7 @@ def rows_of(results: dict, tasks: str) -> list[dict]:
                 net_heat_vs_baseline_pct=change("net_heat_kwh"),
                 elec_vs_baseline_pct=change("elec_kwh"),
                 cost_vs_baseline_pct=change("cost"),
+                regret_vs_causal_pct=regret,
             )
         )
     return rows
@@ -168,6 +183,8 @@ def run_plant(args, ppo, ppo_note: str, built: dict, report: Report) -> int:
     )
 
     named = {"baseline": report.baseline, "ppo": ppo, "one-node MPC": mpc}
+    if report.causal:  # the past draws alone, planned on the same one-node tank (history: a day from the prior)
+        named[CAUSAL] = controllers.PlanWith(controllers.CausalOptimum(), model)
     count = int(np.size(tasks.t0_c))
     t = stage(3, n_stages, f"{count} held-out tasks: {', '.join(named)}")
     runs = {
@@ -189,6 +206,9 @@ def run_plant(args, ppo, ppo_note: str, built: dict, report: Report) -> int:
     small["mcts (true plant)"] = means(
         evaluate(mcts, params, subset, jax.random.key(args.seed), with_optimum=False, **specs)
     )
+    if report.causal:  # mctx's Stochastic MuZero on the plant, the draws as chance from the past alone
+        chance = controllers.ChanceMcts(num_simulations=CHANCE_SIMULATIONS, leaf_params=model)
+        small[CHANCE] = means(evaluate(chance, params, subset, jax.random.key(args.seed), with_optimum=False, **specs))
     rows += rows_of(small, f"first {n_mcts}")
     print(f"      done ({time.time() - t:.1f} s)")
 
@@ -232,6 +252,15 @@ def write_readme(out: Path, rows, summary, report: Report, scenario, ppo_note, m
         "## On the held-out tasks",
         "",
     ]
+    if report.causal:
+        lines[-2:-2] = [
+            f"The {CAUSAL} plans on the past draws alone (controllers.CausalOptimum through PlanWith on the "
+            "identified tank; a task is one day, so its draw model is the prior), and "
+            f"`regret_vs_causal_pct` is each controller's mean return below its, as a share of its size; "
+            f"the {CHANCE} (controllers.ChanceMcts, {CHANCE_SIMULATIONS} simulations) searches the plant with "
+            "the same draw model's outcomes as chance, on the MCTS subset. PPO and the MPC read the draws ahead.",
+            "",
+        ]
     words = {
         "net_heat_kwh": ("net heat", "{:.3f} kWh", "net_heat_vs_baseline_pct"),
         "elec_kwh": ("electricity", "{:.3f} kWh", "elec_vs_baseline_pct"),
