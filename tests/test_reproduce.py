@@ -130,7 +130,7 @@ def test_a_plant_scenario_reproduces_its_table_without_regret(tmp_path, name):
     )
     rows = list(csv.DictReader((out / "table.csv").open()))
     held = {r["controller"]: r for r in rows if r["tasks"].startswith("held-out")}
-    causal = name.startswith("daily")  # continuing days with draws: the causal rows
+    causal = scenarios.make(name).episode.continuing  # continuing days with draws: the causal rows
     extra = {CAUSAL} if causal else set()
     assert set(held) == {"baseline", "ppo", "one-node MPC"} | extra
     assert held["baseline"]["net_heat_vs_baseline_pct"] == "0.0"
