@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import re
 import time
 
 import jax
@@ -65,6 +66,37 @@ def readme_pattern(n: int):
     return lambda: jax.block_until_ready(run(states))
 
 
+def totals_loop(n: int):
+    """The README's loop with every running total ``jaxheat.rollout`` keeps: ``tally_step``
+    in a hand-written ``lax.scan``, the bang-bang rule computed from the carried state (the
+    loop ``rollout`` was before it carried each step's actions)."""
+    states = jaxheat.init_state(jaxheat.Task(jnp.full(n, T0), TARGET, STEPS))
+    step = tally_step()
+
+    def body(state, _):
+        s = state.env_state
+        on = jnp.where(s.temp_c < s.target_c - BAND, 1, jnp.where(s.temp_c < s.target_c, s.last_action, 0))
+        return step(PARAMS, state, on)[0], None
+
+    run = jax.jit(lambda s: jax.lax.scan(body, tally(s), None, length=STEPS)[0])
+    return lambda: jax.block_until_ready(run(states)), run, states
+
+
+def loop_fusions(run, *args) -> int:
+    """The loop fusions XLA compiled into the body of ``run``'s loop: one per array the body
+    writes (``fusion`` ops in the while body of ``jit(...).lower(...).compile().as_text()``)."""
+    text = run.lower(*args).compile().as_text()
+    bodies = set(re.findall(r"body=%?([\w.\-]+)", text))
+    count, current = 0, None
+    for line in text.splitlines():
+        head = re.match(r"^%?([\w.\-]+) .*\{$", line)
+        if head:
+            current = head.group(1)
+        elif current in bodies and re.search(r"= \S+ fusion\(", line):
+            count += 1
+    return count
+
+
 def rollout_path(n: int, unroll: int = 1, block_size="auto"):
     """``jaxheat.rollout`` with running totals (the loop ``evaluate`` runs); ``block_size``
     "auto" (the default: blocks that stay in cache at large N), None (one pass over the
@@ -80,7 +112,7 @@ def rollout_path(n: int, unroll: int = 1, block_size="auto"):
             PARAMS, tally(s), bang_bang, STEPS, step_fn=tally_step(), unroll=unroll, block_size=block_size
         )[0]
     )
-    return lambda: jax.block_until_ready(run(states))
+    return lambda: jax.block_until_ready(run(states)), run, states
 
 
 def numpy_path(n: int):
@@ -185,15 +217,24 @@ def main():
             ("vectorised NumPy, same work", vec_np),
             ("README pattern (jaxheat.step in lax.scan)", rate(n, readme_pattern(n))),
         ]
-        rows += [(f"jaxheat.rollout, unroll {u}", rate(n, rollout_path(n, u))) for u in (1, 4)]
+        rows += [("the same loop with rollout's totals (tally_step in lax.scan)", rate(n, totals_loop(n)[0]))]
+        rows += [(f"jaxheat.rollout, unroll {u}", rate(n, rollout_path(n, u)[0])) for u in (1, 4)]
         rows += [
-            ("jaxheat.rollout, block_size=None (plain scan)", rate(n, rollout_path(n, 1, None))),
-            ("jaxheat.rollout, blocks of 4,096", rate(n, rollout_path(n, 1, 4096))),
+            ("jaxheat.rollout, block_size=None (plain scan)", rate(n, rollout_path(n, 1, None)[0])),
+            ("jaxheat.rollout, blocks of 4,096", rate(n, rollout_path(n, 1, 4096)[0])),
         ]
         rows += [("bare lax.scan, temperature only (ceiling)", rate(n, bare_scan(n)))]
         for name, r in rows:
             print(f"| {name} | {n:,} | {r:.3g} | {r / ref:,.0f} | {r / vec_np:.2f} |", flush=True)
             found[name, n] = (r, r / vec_np)
+    n = 16_384
+    _, hand, states = totals_loop(n)
+    _, default, _ = rollout_path(n, 1, None)
+    print(
+        f"\nloop fusions per step at N = {n:,} (one per array the step writes): the hand-written loop with "
+        f"rollout's totals {loop_fusions(hand, states)}, jaxheat.rollout {loop_fusions(default, states)} "
+        "(its actions carried from the step before: the rule is computed once a step, not in every fusion)"
+    )
     print("\nissue 10 targets:")
     for n, want in ((16_384, 4), (1_048_576, 2)):
         if ("README pattern (jaxheat.step in lax.scan)", n) in found:
@@ -201,7 +242,7 @@ def main():
             print(
                 f"- README pattern >= {want}x vectorised NumPy at N = {n:,}: {x:.1f}x ({'met' if x >= want else 'not met'})"
             )
-    print("\nissue 24 targets (the default blocked rollout against the plain scan, block_size=None):")
+    print("\nissue 24 and 40 targets (the default blocked rollout against the plain scan, block_size=None):")
     for n, want in ((16_384, 1.2), (1_048_576, 2.0)):
         if ("jaxheat.rollout, unroll 1", n) in found:
             blocked, plain = (
@@ -215,6 +256,21 @@ def main():
                 f"{found['jaxheat.rollout, blocks of 4,096', n][0] / plain:.2f}x; the bare scan is "
                 f"{bare / blocked:.1f}x the default"
             )
+    print("\nissue 40 targets (the default rollout, unroll 1; against bc56f37: bench/versus_commit.py --case rollout):")
+    default, readme, hand = (
+        found[name, 16_384][0]
+        for name in (
+            "jaxheat.rollout, unroll 1",
+            "README pattern (jaxheat.step in lax.scan)",
+            "the same loop with rollout's totals (tally_step in lax.scan)",
+        )
+    )
+    for what, other in (
+        ("the README pattern (its return only)", readme),
+        ("the same loop with rollout's totals", hand),
+    ):
+        x = default / other
+        print(f"- default rollout >= 1.2x {what} at N = 16,384: {x:.2f}x ({'met' if x >= 1.2 else 'not met'})")
     best = max(found[f"jaxheat.rollout, unroll {u}", 16_384][0] for u in (1, 4))
     print(
         f"- rollout >= 2e9 tank-steps/s at N = 16,384: {best:.3g} ({'met' if best >= 2e9 else 'not met'}); "

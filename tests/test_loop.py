@@ -1,4 +1,4 @@
-"""The rollout's blocks: independent episodes run block after block give the same results, bit for bit."""
+"""The one rollout loop: blocks of independent episodes, and a rule carried from the step before, give the same results bit for bit."""
 
 import jax
 import jax.numpy as jnp
@@ -7,7 +7,7 @@ import pytest
 
 import jaxheat
 from jaxheat.controllers import BangBang, CheapestSteps, JustInTime, Optimal
-from jaxheat.episode.loop import block_size_for, rollout
+from jaxheat.episode.loop import Step, block_size_for, pipelined, rollout
 from jaxheat.episode.wrappers import tally, tally_step
 from jaxheat.evaluation.evaluator import evaluate
 from jaxheat.scenarios import daily
@@ -90,3 +90,45 @@ def test_a_bad_block_size_is_refused_with_the_allowed_values():
         rollout(jaxheat.HeaterParams(), state, _bang_bang, 5, step_fn=tally_step(), block_size=0)
     with pytest.raises(ValueError, match="block_size must be 'auto', None or an integer"):
         evaluate(BangBang(), jaxheat.HeaterParams(), jaxheat.Task(20.0, 60.0, 5), block_size="big")
+
+
+def _step_by_step(params, state, policy, num_steps, keys, record):
+    """The rollout as it was before it carried the actions: the policy asked at each step."""
+    step = tally_step()
+
+    def body(state, t):
+        actions = policy(state, jax.vmap(jax.random.fold_in, in_axes=(0, None))(keys, t))
+        new_state, _, reward, terminated, info = step(params, state, actions)
+        return new_state, record(Step(state, actions, new_state, reward, terminated, info, None))
+
+    return jax.lax.scan(body, state, jnp.arange(num_steps))
+
+
+@pytest.mark.parametrize("jitted", [False, True], ids=["eager", "jit"])
+def test_a_rule_is_carried_from_the_step_before_with_every_result_bit_for_bit(jitted):
+    n, steps = 37, 30
+    rng = np.random.default_rng(5)
+    params = jaxheat.HeaterParams(mass_kg=jnp.asarray(rng.uniform(30.0, 90.0, n), jnp.float32))
+    state = tally(jaxheat.init_state(jaxheat.Task(jnp.asarray(rng.uniform(10.0, 58.0, n)), 60.0, steps), params))
+    keys = jax.random.split(jax.random.key(7), n)
+
+    def noisy(state, key):
+        return jnp.where(jax.vmap(jax.random.uniform)(key) < 0.3, 1, _bang_bang(state, key))
+
+    def record(step):
+        return step.next_state.env_state.temp_c, step.action, step.reward
+
+    assert pipelined(noisy, state, keys)
+    run = lambda s: rollout(params, s, noisy, steps, keys, step_fn=tally_step(), record=record)  # noqa: E731
+    carried = jax.jit(run)(state) if jitted else run(state)
+    _same(carried, jax.jit(lambda s: _step_by_step(params, s, noisy, steps, keys, record))(state))
+    stopped = rollout(params, state, noisy, steps, keys, step_fn=tally_step(), stop=lambda s: jnp.array(False))[0]
+    _same(stopped, carried[0])
+
+
+def test_a_policy_with_a_loop_or_a_matrix_product_is_asked_at_each_step():
+    state = jnp.zeros(4)
+    assert pipelined(lambda s, k: (s > 1.0).astype(jnp.int32), state, None)
+    assert not pipelined(lambda s, k: (jnp.ones((4, 4)) @ s > 1.0).astype(jnp.int32), state, None)
+    assert not pipelined(lambda s, k: jax.lax.fori_loop(0, 3, lambda i, x: x + 1.0, s) > 1.0, state, None)
+    assert not pipelined(lambda s, k: jax.lax.cond(s[0] > 0, lambda: s, lambda: -s) > 0, state, None)

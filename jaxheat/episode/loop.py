@@ -19,7 +19,11 @@ bool`` the loop ends as soon as it is true (a ``while_loop``; no records then).
 
 This is the loop behind ``evaluate``, the sweeps, the MCTS rollout leaf and the PPO
 trainer. It carries the state only: leaves that never change (target, deadline) are
-hoisted out of the loop by JAX, and an observation nobody reads is never built.
+hoisted out of the loop by JAX, and an observation nobody reads is never built. An
+elementwise policy (a rule) is asked for step t's actions at the end of step t - 1 and
+its answer carried (:func:`pipelined`): XLA:CPU would otherwise compute it again in the
+loop fusion of every array the step writes. The results are the same bit for bit
+(``tests/test_loop.py``); the policy is asked once more after the last step, unread.
 ``unroll`` unrolls the scan, which helps large batches (``bench/env_throughput.py``).
 
 Blocks. With ``block_size = B`` the batch runs as consecutive blocks of B episodes, each
@@ -42,6 +46,7 @@ from typing import Any, Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
+from jax.extend.core import jaxprs_in_params
 
 from jaxheat.episode.env import step as env_step
 
@@ -160,6 +165,34 @@ def resolve_block_size(block_size, batched) -> int | None:
     return None if block_size >= n else block_size
 
 
+_OPAQUE = ("dot_general", "conv_general_dilated", "while", "scan", "cond", "sort", "custom_call")
+
+
+def _elementwise(jaxpr) -> bool:
+    """True when ``jaxpr`` holds no loop, branch, sort or matrix product (nested jits and
+    custom derivatives are looked into)."""
+    for eqn in jaxpr.eqns:
+        if eqn.primitive.name in _OPAQUE:
+            return False
+        for sub in jaxprs_in_params(eqn.params):
+            if not _elementwise(sub):
+                return False
+    return True
+
+
+def pipelined(policy: Callable, state, key) -> bool:
+    """Whether :func:`rollout` carries each step's actions from the step before.
+
+    XLA:CPU gives every array a step writes (the temperature, the relay, the time step, each
+    running total) its own loop fusion, and copies cheap producers into each: an elementwise
+    policy (a rule) is then computed once per output, a dozen times a step. Computed at the
+    end of the step before and carried, the actions are one array read from memory (1.4x at
+    16,384 episodes, ``bench/env_throughput.py``), with the same results bit for bit. A policy
+    with a loop, a branch, a sort or a matrix product (a search, a network) is computed once
+    by XLA anyway, and carrying it would only compile it twice: it runs step by step."""
+    return _elementwise(jax.make_jaxpr(policy)(state, key).jaxpr)
+
+
 def _count(name: str, value, low: int) -> int:
     try:
         value = operator.index(value)
@@ -208,27 +241,43 @@ def rollout(
 
         return map_blocks(run_block, params, batched, block)
 
-    def advance(state, t):
+    def act(state, t):
         out = policy(state, step_keys(key, t))
-        actions, extras = out if isinstance(out, tuple) else (out, None)
+        return out if isinstance(out, tuple) else (out, None)
+
+    def advance(state, t, acted):
+        actions, extras = acted
         new_state, _, reward, terminated, info = step_fn(params, state, actions)
         return new_state, Step(state, actions, new_state, reward, terminated, info, extras)
+
+    # Pipelined (see ``pipelined``): step t's actions are computed at the end of step t - 1
+    # and carried, so every output of the step reads them from memory. The loop then asks the
+    # policy once more after its last step, and drops that answer.
+    carried = num_steps > 0 and pipelined(policy, state, step_keys(key, 0))
+    first = act(state, 0) if carried else None
+
+    def next_step(state, t, acted):
+        new_state, transition = advance(state, t, acted if carried else act(state, t))
+        return new_state, (act(new_state, t + 1) if carried else None), transition
 
     if stop is not None:
 
         def cond(carry):
-            state, t = carry
+            state, _, t = carry
             return (t < num_steps) & ~stop(state)
 
         def body(carry):
-            state, t = carry
-            return advance(state, t)[0], t + 1
+            state, acted, t = carry
+            state, acted, _ = next_step(state, t, acted)
+            return state, acted, t + 1
 
-        state, _ = jax.lax.while_loop(cond, body, (state, jnp.zeros((), jnp.int32)))
+        state, _, _ = jax.lax.while_loop(cond, body, (state, first, jnp.zeros((), jnp.int32)))
         return state, None
 
-    def scan_body(state, t):
-        new_state, transition = advance(state, t)
-        return new_state, (None if record is None else record(transition))
+    def scan_body(carry, t):
+        state, acted = carry
+        state, acted, transition = next_step(state, t, acted)
+        return (state, acted), (None if record is None else record(transition))
 
-    return jax.lax.scan(scan_body, state, jnp.arange(num_steps), unroll=unroll)
+    (state, _), steps = jax.lax.scan(scan_body, (state, first), jnp.arange(num_steps), unroll=unroll)
+    return state, steps
