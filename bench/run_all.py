@@ -41,6 +41,7 @@ BENCHES = [
     ["bench/causal_home_sets.py"],
     ["bench/chance_mcts.py"],
     ["bench/versus_commit.py", "--case", "mcts"],
+    ["bench/versus_commit.py", "--case", "rollout"],
 ]
 SECTION = "## `python "
 NOTES_HEADER = "## Notes (hand-written"
