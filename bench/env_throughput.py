@@ -82,19 +82,26 @@ def totals_loop(n: int):
     return lambda: jax.block_until_ready(run(states)), run, states
 
 
-def loop_fusions(run, *args) -> int:
-    """The loop fusions XLA compiled into the body of ``run``'s loop: one per array the body
-    writes (``fusion`` ops in the while body of ``jit(...).lower(...).compile().as_text()``)."""
+def loop_fusions(run, *args) -> tuple[int, int]:
+    """``(fusions, operations)`` XLA compiled into the body of ``run``'s loop: the ``fusion`` ops
+    in the while body of ``jit(...).lower(...).compile().as_text()`` (one per array the body
+    writes) and the operations inside them (what each fusion recomputes counts every time)."""
     text = run.lower(*args).compile().as_text()
-    bodies = set(re.findall(r"body=%?([\w.\-]+)", text))
-    count, current = 0, None
+    computations, current = {}, None
     for line in text.splitlines():
-        head = re.match(r"^%?([\w.\-]+) .*\{$", line)
+        head = re.match(r"^(?:ENTRY )?%?([\w.\-]+) .*\{$", line)
         if head:
-            current = head.group(1)
-        elif current in bodies and re.search(r"= \S+ fusion\(", line):
-            count += 1
-    return count
+            current = computations.setdefault(head.group(1), [])
+        elif current is not None and line.strip() and line.strip() != "}":
+            current.append(line)
+    fusions = operations = 0
+    for body in set(re.findall(r"body=%?([\w.\-]+)", text)):
+        for line in computations.get(body, []):
+            called = re.search(r"= \S+ fusion\(.*calls=%?([\w.\-]+)", line)
+            if called:
+                fusions += 1
+                operations += sum(" parameter(" not in op for op in computations.get(called.group(1), []))
+    return fusions, operations
 
 
 def rollout_path(n: int, unroll: int = 1, block_size="auto"):
@@ -230,10 +237,12 @@ def main():
     n = 16_384
     _, hand, states = totals_loop(n)
     _, default, _ = rollout_path(n, 1, None)
+    (hand_fusions, hand_ops), (fusions, ops) = loop_fusions(hand, states), loop_fusions(default, states)
     print(
-        f"\nloop fusions per step at N = {n:,} (one per array the step writes): the hand-written loop with "
-        f"rollout's totals {loop_fusions(hand, states)}, jaxheat.rollout {loop_fusions(default, states)} "
-        "(its actions carried from the step before: the rule is computed once a step, not in every fusion)"
+        f"\nper step at N = {n:,}, in the loop body XLA compiled: the hand-written loop with rollout's totals "
+        f"{hand_fusions} fusions of {hand_ops} operations in all, jaxheat.rollout {fusions} fusions of {ops} "
+        "operations (one fusion per array the step writes; the rollout carries its actions from the step "
+        "before, so the rule is computed once a step, not again in every fusion)"
     )
     print("\nissue 10 targets:")
     for n, want in ((16_384, 4), (1_048_576, 2)):
