@@ -20,7 +20,11 @@ from train import PPOConfig
 from train.loop import held_out_tanks
 from train.trainer import make_train, scenario_distribution, scenario_params
 
-SHORT = dict(num_envs=64, num_steps=32, num_minibatches=4, chunk_updates=10, total_timesteps=200_000)
+# A short run learns at the base rate: the tariff recipe's 5e-4 is for its 8M steps (at 200k it left
+# 23% regret, where 1e-3 leaves 8.7%).
+SHORT = dict(
+    num_envs=64, num_steps=32, num_minibatches=4, chunk_updates=10, total_timesteps=200_000, learning_rate=1e-3
+)
 # scenario -> (held-out tasks scored, largest regret share, smallest on_target rate or None, most cold litres a day)
 LIMITS = {"paper": (64, 0.15, 0.7, None), "tariff": (16, 0.15, None, None), "daily": (8, 0.4, None, 5.0)}
 

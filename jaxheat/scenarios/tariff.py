@@ -14,6 +14,8 @@ for evaluation (73 nights), PPO trains on the other 291.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from jaxheat.core.params import HeaterParams, home_tank
@@ -111,7 +113,12 @@ def preset_tasks(name: str, n: int = 64, seed: int = EVAL_SEED) -> Task:
 # Normalisation of [T, T_target, Ta, D - t] for its tasks (T0 25-45, target 55-60, D 360).
 OBS_CENTER = (40.0, 57.5, 20.0, 180.0)
 OBS_SCALE = (12.0, 2.5, 10.0, 180.0)
-PPO_STEPS = 4_000_000  # the recipe: 1.84% regret on the held-out nights (bench/py)
+# The recipe: 8M steps at half the base learning rate, 5 seeds held to the worst one
+# (bench/tariff.py). 4M at 1e-3 left the worst seed at 2.29%, 8M at 1e-3 at 1.97% (cheapest-steps':
+# 1.97%), 12M at 1e-3 collapsed one seed to 3.01% (docs/prices.md).
+PPO_STEPS = 8_000_000
+PPO_LEARNING_RATE = 5e-4
+PLANT_PPO = dict(total_timesteps=4_000_000, obs_center=OBS_CENTER, obs_scale=OBS_SCALE)  # the plant reports' recipe
 HELD_OUT_NIGHTS = 73
 
 
@@ -134,7 +141,7 @@ SCENARIO = Scenario(
     held_out_label="nights",
     features="tariff",
     shaping="heat",
-    ppo=dict(total_timesteps=PPO_STEPS, obs_center=OBS_CENTER, obs_scale=OBS_SCALE),
+    ppo=dict(total_timesteps=PPO_STEPS, learning_rate=PPO_LEARNING_RATE, obs_center=OBS_CENTER, obs_scale=OBS_SCALE),
     horizon_steps=DEADLINE_STEPS,
     signals=True,
     observation=OBSERVATION,
@@ -178,15 +185,21 @@ PLANT_REPORT = ReproduceSpec(
 )
 
 
-STRATIFIED = SCENARIO.on_plant(
-    "tariff-stratified",
-    "the tariff scenario on a 12-node stratified home tank (jaxheat.plants.stratified)",
-    stratified_params,
-    PLANT_REPORT,
+STRATIFIED = dataclasses.replace(
+    SCENARIO.on_plant(
+        "tariff-stratified",
+        "the tariff scenario on a 12-node stratified home tank (jaxheat.plants.stratified)",
+        stratified_params,
+        PLANT_REPORT,
+    ),
+    ppo=PLANT_PPO,
 )
-HEAT_PUMP = SCENARIO.on_plant(
-    "tariff-heat-pump",
-    "the tariff scenario on a heat pump water heater (jaxheat.plants.heatpump)",
-    heat_pump_params,
-    PLANT_REPORT,
+HEAT_PUMP = dataclasses.replace(
+    SCENARIO.on_plant(
+        "tariff-heat-pump",
+        "the tariff scenario on a heat pump water heater (jaxheat.plants.heatpump)",
+        heat_pump_params,
+        PLANT_REPORT,
+    ),
+    ppo=PLANT_PPO,
 )
