@@ -126,9 +126,11 @@ def test_a_rule_is_carried_from_the_step_before_with_every_result_bit_for_bit(ji
     _same(stopped, carried[0])
 
 
-def test_a_policy_with_a_loop_or_a_matrix_product_is_asked_at_each_step():
+def test_a_policy_with_a_loop_a_matrix_product_or_a_host_callback_is_asked_at_each_step():
     state = jnp.zeros(4)
     assert pipelined(lambda s, k: (s > 1.0).astype(jnp.int32), state, None)
     assert not pipelined(lambda s, k: (jnp.ones((4, 4)) @ s > 1.0).astype(jnp.int32), state, None)
     assert not pipelined(lambda s, k: jax.lax.fori_loop(0, 3, lambda i, x: x + 1.0, s) > 1.0, state, None)
     assert not pipelined(lambda s, k: jax.lax.cond(s[0] > 0, lambda: s, lambda: -s) > 0, state, None)
+    host = lambda s: jax.pure_callback(lambda x: x, jax.ShapeDtypeStruct(s.shape, s.dtype), s)  # noqa: E731
+    assert not pipelined(lambda s, k: host(s) > 1.0, state, None)  # asked exactly once a step

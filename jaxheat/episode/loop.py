@@ -165,12 +165,14 @@ def resolve_block_size(block_size, batched) -> int | None:
     return None if block_size >= n else block_size
 
 
+# What XLA computes once anyway, or what must run exactly once a step (a callback to the host)
 _OPAQUE = ("dot_general", "conv_general_dilated", "while", "scan", "cond", "sort", "custom_call")
+_OPAQUE += ("io_callback", "pure_callback", "debug_callback")
 
 
 def _elementwise(jaxpr) -> bool:
-    """True when ``jaxpr`` holds no loop, branch, sort or matrix product (nested jits and
-    custom derivatives are looked into)."""
+    """True when ``jaxpr`` holds no loop, branch, sort, matrix product or host callback
+    (nested jits and custom derivatives are looked into)."""
     for eqn in jaxpr.eqns:
         if eqn.primitive.name in _OPAQUE:
             return False
@@ -189,7 +191,8 @@ def pipelined(policy: Callable, state, key) -> bool:
     end of the step before and carried, the actions are one array read from memory (1.4x at
     16,384 episodes, ``bench/env_throughput.py``), with the same results bit for bit. A policy
     with a loop, a branch, a sort or a matrix product (a search, a network) is computed once
-    by XLA anyway, and carrying it would only compile it twice: it runs step by step."""
+    by XLA anyway, and carrying it would only compile it twice: it runs step by step, as does
+    one that calls back to the host (it is then asked exactly once a step)."""
     return _elementwise(jax.make_jaxpr(policy)(state, key).jaxpr)
 
 
