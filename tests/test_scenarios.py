@@ -202,7 +202,8 @@ def test_train_help_shows_each_scenarios_recipe(capsys):
     with pytest.raises(SystemExit):
         main(["train", "--help"])
     text = " ".join(capsys.readouterr().out.split())
-    assert "tariff: 4000000" in text and "paper --tanks wide: 15000000" in text and "daily: 0.995" in text
+    assert "tariff: 8000000" in text and "paper --tanks wide: 15000000" in text and "daily: 0.995" in text
+    assert "tariff: 0.0005" in text and "tariff-stratified: 4000000" in text
 
 
 def test_a_given_value_always_wins_and_a_continuing_day_refuses_no_discount():
