@@ -31,6 +31,7 @@ the past. So changing the draws after step t changes no action before t
 from __future__ import annotations
 
 import dataclasses
+from functools import partial
 
 import jax
 import jax.numpy as jnp
@@ -194,7 +195,7 @@ class ChanceMcts(ControllerBase):
         batch = states.temp_c.shape[0]
         rows = jnp.arange(batch)
         num_actions = plant_for(params).num_actions
-        batch_step = jax.vmap(partial_step(self.episode), in_axes=(batch_axes(params), 0, 0))
+        batch_step = jax.vmap(partial(step, episode=self.episode), in_axes=(batch_axes(params), 0, 0))
         price, carbon, conditions = states.price, states.carbon, states.conditions
         tiny = jnp.finfo(jnp.float32).tiny
 
@@ -224,7 +225,9 @@ class ChanceMcts(ControllerBase):
             litres = tables.outcomes[rows, j, jnp.clip(outcome, 0, tables.outcomes.shape[-1] - 1)]
             full = embedding.replace(price=price, carbon=carbon, conditions=conditions, draw_l=litres[:, None])
             new, _, reward, _, _ = batch_step(params, full, action)
-            value = jax.vmap(interp)(tables.v_after[rows, j], tables.lo, tables.spacing, new.temp_c)
+            value = jax.vmap(partial(expected_step.interp, xp=jnp))(
+                tables.v_after[rows, j], tables.lo, tables.spacing, new.temp_c
+            )
             out = mctx.ChanceRecurrentFnOutput(
                 action_logits=jnp.zeros((batch, num_actions)),
                 value=value,
@@ -254,17 +257,3 @@ class ChanceMcts(ControllerBase):
 
     def act(self, params, state, key):
         return act_one(self, params, state, key)
-
-
-def partial_step(episode: EpisodeSpec):
-    """:func:`jaxheat.episode.env.step` with the episode spec bound."""
-
-    def stepped(params, state, action):
-        return step(params, state, action, episode=episode)
-
-    return stepped
-
-
-def interp(values, lo, spacing, temp_c):
-    """:func:`jaxheat.controllers.expected_step.interp` of one episode's values, on JAX."""
-    return expected_step.interp(values, lo, spacing, temp_c, jnp)

@@ -138,14 +138,13 @@ def rows_of(results: dict, tasks: str) -> list[dict]:
     and its regret against the causal optimum's mean return, as a share of its size (where
     the causal optimum ran: ``(R_causal - R) / |R_causal|``)."""
     base = results["baseline"]
-    causal = results.get(CAUSAL)
+    reference = results[CAUSAL]["episode_return"] if CAUSAL in results else None
     rows = []
     for name, row in results.items():
 
         def change(metric):
             return round(100.0 * (row[metric] / base[metric] - 1.0), 2) if base[metric] else ""
 
-        reference = None if causal is None else causal["episode_return"]
         regret = round(100.0 * (reference - row["episode_return"]) / abs(reference), 2) if reference else ""
 
         rows.append(

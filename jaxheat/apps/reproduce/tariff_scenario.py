@@ -225,10 +225,15 @@ def seed_policies(args, built: dict | None, ppo) -> dict:
     return {PPO if i == 0 else f"ppo seed {config.seed + i}": policy for i, policy in enumerate(seeds)}
 
 
+def held_out_cost_rows(rows: list[dict]) -> list[dict]:
+    """The table's rows of the held-out nights under the cost objective."""
+    return [r for r in rows if (r["tariff"], r["objective"]) == ("de-2018-held-out", "cost")]
+
+
 def seed_target(rows: list[dict], seeds: list[str]) -> dict:
     """PPO's regret on the held-out nights over its seeds (lower is better), against
     cheapest-steps' on the same nights: met when the worst seed is at most 2% and below it."""
-    held = {r["controller"]: r for r in rows if (r["tariff"], r["objective"]) == ("de-2018-held-out", "cost")}
+    held = {r["controller"]: r for r in held_out_cost_rows(rows)}
     summary = summarize_seeds([held[s]["regret_pct"] for s in seeds], higher_is_better=False)
     cheapest = held["cheapest-steps"]["regret_pct"]
     return dict(
@@ -300,10 +305,9 @@ def run_tariff(args, ppo, ppo_note: str, built: dict | None = None) -> int:
     write_table(out / "table.csv", rows, COLUMNS)
     write_table(out / "table.md", rows, COLUMNS)
     goal = seed_target(rows, seeds)
-    held_rows = [r for r in rows if (r["tariff"], r["objective"]) == ("de-2018-held-out", "cost")]
     write_table(
         out / "ppo_seeds.csv",
-        [{k: r[k] for k in SEED_COLUMNS} for r in held_rows if r["controller"] in seeds],
+        [{k: r[k] for k in SEED_COLUMNS} for r in held_out_cost_rows(rows) if r["controller"] in seeds],
         SEED_COLUMNS,
     )
     t = stage(5, n_stages, f"figures -> {out}/*.png")
