@@ -218,3 +218,49 @@ def scenario_tasks(config):
     from train.loop import held_out_tasks
 
     return held_out_tasks(config.eval_tasks, config)
+
+
+def test_comfort_scale_weighs_the_learners_comfort_and_keeps_the_policys_domain(tmp_path):
+    """``comfort_scale`` rewards the learner with the comfort weights times it (what
+    ``CausalOptimum.comfort_scale`` plans with); the run still records the scenario's params,
+    so the policy is scored on the scenario's own reward without leaving its domain. A
+    scenario without comfort terms (the paper's deadline tasks) trains bit for bit as before."""
+    from jaxheat.scenarios import daily
+    from train.loop import Trainer
+
+    sizes = ("total_timesteps", "num_envs", "num_steps", "num_minibatches", "update_epochs", "chunk_updates")
+    small = {**{k: getattr(TINY, k) for k in sizes}, "hidden": TINY.hidden, "scenario": "daily", "eval_tasks": 4}
+    params = daily.scenario_params()
+    plain = Trainer(PPOConfig.from_dict(small), params)
+    heavy = Trainer(PPOConfig.from_dict({**small, "comfort_scale": 4.0}), params)
+    assert plain.learner_params is params
+    assert heavy.learner_params.w_comfort == pytest.approx(4 * params.w_comfort)
+    assert heavy.learner_params.w_cold_l == pytest.approx(4 * params.w_cold_l)
+    assert heavy.learner_params.replace(w_comfort=params.w_comfort, w_cold_l=params.w_cold_l) == params
+    first = [leaves(t.chunk(t.init())[0].network) for t in (plain, heavy)]
+    assert any(not np.array_equal(a, b) for a, b in zip(*first))  # the comfort terms pay 4 times as much
+
+    run = tmp_path / "run"
+    train_run(PPOConfig.from_dict({**small, "comfort_scale": 4.0}), run, progress=False, params=params)
+    assert checkpoint.params_of(*checkpoint.read(run)[:1], run) == params
+    policy = checkpoint.load_policy(run)
+    tasks = daily.held_out_tasks(2)
+    assert policy.outside_domain(params) is None
+    assert np.isfinite(evaluate(policy, params, tasks, episode=daily.EPISODE).summary()["episode_return_mean"])
+
+    paper = {**TINY.to_dict(), "hidden": TINY.hidden}
+    for a, b in zip(
+        *[
+            leaves(
+                jax.jit(make_train(PPOConfig.from_dict({**paper, "comfort_scale": s})))(jax.random.key(0))[0].network
+            )
+            for s in (1.0, 5.0)
+        ]
+    ):
+        np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, 2e4, float("nan"), "x"])
+def test_comfort_scale_out_of_range_is_refused_naming_the_field(bad):
+    with pytest.raises(ValueError, match="comfort_scale"):
+        PPOConfig(comfort_scale=bad)

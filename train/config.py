@@ -81,6 +81,14 @@ SPECS: dict[str, Spec] = {
     "reward_scale": Spec(
         float, "reward multiplier for the critic (rewards are ~1e-2 per step)", 0, math.inf, open_lo=True
     ),
+    "comfort_scale": Spec(
+        float,
+        "the learner's reward weighs comfort (w_comfort, w_cold_l) times this, as the causal optimum's "
+        "comfort_scale plans; the policy is still scored on the scenario's own reward and metrics",
+        0,
+        1e4,
+        open_lo=True,
+    ),
     "hidden": Spec((int,), "hidden layer widths, e.g. 64,64", 1, 65_536),
     "obs_center": Spec(
         (float,), "observation normalisation (obs - center) / scale: center of T, target, Ta, steps left", length=4
@@ -201,6 +209,7 @@ BASE_DEFAULTS: dict[str, Any] = dict(
     ent_coef=0.001,
     vf_coef=0.5,
     reward_scale=10.0,
+    comfort_scale=1.0,
     hidden=(64, 64),
     obs_center=OBS_CENTER,
     obs_scale=OBS_SCALE,
@@ -247,6 +256,7 @@ class PPOConfig:
     ent_coef: float = NOT_GIVEN
     vf_coef: float = NOT_GIVEN
     reward_scale: float = NOT_GIVEN
+    comfort_scale: float = NOT_GIVEN
     hidden: tuple[int, ...] = NOT_GIVEN
     obs_center: tuple[float, ...] = NOT_GIVEN
     obs_scale: tuple[float, ...] = NOT_GIVEN

@@ -19,6 +19,7 @@ from jaxheat.controllers.optimal import Optimal
 from jaxheat.controllers.ppo import PPOPolicy
 from jaxheat.core.io import atomic_write_text, folder_lock, remove_stale_temp_files, write_table
 from jaxheat.core.params import HeaterParams
+from jaxheat.core.reward import comfort_scaled
 from jaxheat.core.tasks import Task
 from jaxheat.episode.specs import ObservationSpec
 from jaxheat.evaluation.evaluator import Evaluation, evaluate, regret_share
@@ -215,6 +216,8 @@ class Trainer:
 
     def __init__(self, config: PPOConfig, params: HeaterParams = HeaterParams()):
         self.config, self.params = config, params
+        # what the learner is rewarded on (make_trainer scales it too): comfort weighed comfort_scale times
+        self.learner_params = comfort_scaled(params, config.comfort_scale)
         fns = make_trainer(config, params, scenario_distribution(config))
         init, run_chunk = fns.init, fns.run_chunk
         self.episode, self.observation = fns.episode, fns.observation
@@ -326,8 +329,11 @@ def _train_locked(
     atomic_write_text(run_dir / "config.json", json.dumps(config.to_dict(), indent=1))
     wall_before = max((float(row["wall_s"]) for row in rows), default=0.0)  # earlier sessions of this run
     eval_tasks = held_out_tasks(config.eval_tasks, config)
-    eval_params = held_out_tanks(config, params, config.eval_tasks)
-    if progress and eval_params is not params:
+    # Scored during training on the learner's reward (the checkpoint records the scenario's params:
+    # the policy's domain, what it is judged on)
+    learner_params = trainer.learner_params
+    eval_params = held_out_tanks(config, learner_params, config.eval_tasks)
+    if progress and eval_params is not learner_params:
         print(f"scoring the exact optimum on the {config.eval_tasks:,} held-out tanks and tasks (once per run)")
     scoring_started = time.time()
     episode = trainer.episode
@@ -338,7 +344,7 @@ def _train_locked(
     )
     optimum_s = time.time() - scoring_started
     val_tasks = validation_tasks(config.eval_tasks, config)
-    val_params = validation_tanks(config, params, config.eval_tasks)
+    val_params = validation_tanks(config, learner_params, config.eval_tasks)
     val_optimum = (
         evaluate(Optimal(), val_params, val_tasks, with_optimum=False, episode=episode)
         if has_optimum(val_params)
@@ -352,7 +358,9 @@ def _train_locked(
         tasks, tanks, opt = (
             (val_tasks, val_params, val_optimum) if on_validation else (eval_tasks, eval_params, optimum)
         )
-        return [evaluate_policy(net, config, params, tasks, tanks, opt, trainer.observation) for net in networks]
+        return [
+            evaluate_policy(net, config, learner_params, tasks, tanks, opt, trainer.observation) for net in networks
+        ]
 
     done_updates = int(np.ravel(jax.device_get(runner.update))[0])
     if done_updates % config.chunk_updates:

@@ -25,6 +25,7 @@ from flax import struct
 
 from jaxheat import scenarios
 from jaxheat.core.params import HeaterParams, load_params
+from jaxheat.core.reward import comfort_scaled
 from jaxheat.core.tasks import TankDistribution, TaskDistribution
 from jaxheat.episode.env import check_specs, init_state, observe
 from jaxheat.episode.loop import Step, rollout
@@ -143,7 +144,9 @@ def make_trainer(
     (``tanks``, default the config's preset) the base of the drawn tanks: dt, cp and the
     reward weights. ``episode`` and ``observation``: the env's specs (default: the config's
     scenario's); the policy sees the observation with the information its features read.
+    The learner is rewarded with the comfort weights times ``config.comfort_scale``.
     """
+    params = comfort_scaled(params, config.comfort_scale)
     default_episode, default_observation = scenario_specs(config)
     episode = default_episode if episode is None else episode
     observation = default_observation if observation is None else observation

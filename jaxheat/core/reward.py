@@ -75,3 +75,14 @@ def continuing_penalties(params, deficit_cl, cold_l, overdue_s) -> tuple:
     """The comfort, cold-litre and legionella terms of a continuing task's step (each >= 0,
     subtracted from the reward in this order)."""
     return params.w_comfort * deficit_cl, params.w_cold_l * cold_l, params.w_legionella * overdue_s / 3600.0
+
+
+def comfort_scaled(params, scale):
+    """``params`` with the comfort terms' weights ``w_comfort`` and ``w_cold_l`` times ``scale``:
+    what a planner plans with, or a learner learns on, to weigh comfort more than the task's
+    own reward does (``scale`` 1 returns ``params`` itself). ``params``: a HeaterParams or a
+    mapping of its fields (then a new dict)."""
+    if isinstance(scale, (int, float)) and scale == 1:
+        return params
+    scaled = dict(w_comfort=_field(params, "w_comfort") * scale, w_cold_l=_field(params, "w_cold_l") * scale)
+    return {**params, **scaled} if isinstance(params, dict) else params.replace(**scaled)

@@ -27,7 +27,7 @@ import datetime
 import numpy as np
 
 from jaxheat.controllers import expected_step
-from jaxheat.core.reward import params_step_cost
+from jaxheat.core.reward import comfort_scaled, params_step_cost
 from jaxheat.core.tank import step_kwh, tank_ratios
 from jaxheat.world.clock import BINS_PER_DAY, WEEK_BINS
 from jaxheat.world.draw_model import SlotDrawModel, generator_days
@@ -123,13 +123,7 @@ class HomePlanner:
         self.bin_steps = int(self.bin_steps)
         self.dt_s = float(dt_s)
         self.params = TankFields(tank)
-        self.plan_params = TankFields(
-            {
-                **self.params.__dict__,
-                "w_comfort": self.params.w_comfort * comfort_scale,
-                "w_cold_l": self.params.w_cold_l * comfort_scale,
-            }
-        )
+        self.plan_params = TankFields(comfort_scaled(dict(self.params.__dict__), comfort_scale))
         self.model = model
         self.prior = model.prior_from_days(generator_days())
         self.horizon_steps = int(round(horizon_s / dt_s))
