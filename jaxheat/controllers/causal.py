@@ -40,6 +40,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from jaxheat.controllers import expected_step
 from jaxheat.controllers.base import ControllerBase
 from jaxheat.controllers.temperature_dp import (
     check_replanning,
@@ -50,7 +51,7 @@ from jaxheat.controllers.temperature_dp import (
     temperature_grid,
 )
 from jaxheat.core.params import HeaterParams
-from jaxheat.core.reward import params_step_cost
+from jaxheat.core.reward import comfort_scaled, params_step_cost
 from jaxheat.episode.env import PAPER_OBSERVATION, EnvState
 from jaxheat.episode.information import HISTORY, Information
 from jaxheat.episode.specs import DEADLINE, EpisodeSpec
@@ -163,7 +164,7 @@ class CausalOptimum(ControllerBase):
 
         def plan_episode(xs):
             p, state = xs if batched else (params, xs)
-            p = p.replace(w_comfort=p.w_comfort * self.comfort_scale, w_cold_l=p.w_cold_l * self.comfort_scale)
+            p = comfort_scaled(p, self.comfort_scale)
             grid = temperature_grid(p, state, self.grid_size, episode)
             drawn = state.draw_l
             length = -(-max(replans * keep + horizon, drawn.shape[-1]) // bin_steps) * bin_steps
@@ -242,6 +243,55 @@ class CausalOptimum(ControllerBase):
 
         _, plan = self.plan_days(params, states, num_steps, follow_day)
         return self.replace(plan=plan.reshape(plan.shape[0], -1), plan_start=states.time_step)
+
+    def heat_below_c(self, params: HeaterParams, states: EnvState, num_steps: int, bisections: int = 16) -> jax.Array:
+        """``[N, num_steps]`` degC: per episode and step, the temperature below which the plan
+        heats, wherever the tank is then. Its action at temperature T is ``Q_on(T) > Q_off(T)``
+        (:func:`temperature_dp.follow`), which holds below one crossing: found by ``bisections``
+        halvings of the plan's grid range (70 K / 2**16 = 0.001 K on the weeks' tank). ``+inf``:
+        it heats at the top of the grid; ``-inf``: not at its bottom (and after the deadline).
+        Where ``Q_on - Q_off`` crosses more than once (0.06% of the steps of 8 held-out
+        households, on the grid) the bisection finds one crossing. A teacher's label at any state
+        a learner reaches (:mod:`train.distill`). Needs :meth:`prepare`."""
+        episode, pieces, margin = self.episode, 1 if self.spread else self.draw_pieces, self.comfort_margin_c
+
+        def day_thresholds(p, grid, day, temp):
+            def gain(temps):  # Q_on - Q_off at one temperature per kept step
+                q_off, q_on = jax.vmap(
+                    lambda v_next, t, cost_j, outcomes_j, probs_j: expected_step.expected_q(
+                        p,
+                        grid.lo,
+                        grid.spacing,
+                        v_next,
+                        t,
+                        cost_j,
+                        outcomes_j,
+                        probs_j,
+                        episode.may_heat(p, t),
+                        jnp,
+                        margin,
+                        episode.continuing,
+                        pieces,
+                    )
+                )(day["v_after"], temps, day["cost"], day["outcomes"], day["probs"])
+                return jnp.where(day["active"], q_on - q_off, -jnp.inf)
+
+            keep = day["active"].shape[0]
+            lo = jnp.full(keep, grid.temps[0])
+            hi = jnp.full(keep, grid.temps[-1])
+
+            def halve(_, bounds):
+                lo, hi = bounds
+                mid = 0.5 * (lo + hi)
+                heats = gain(mid) > 0
+                return jnp.where(heats, mid, lo), jnp.where(heats, hi, mid)
+
+            below, _ = jax.lax.fori_loop(0, bisections, halve, (lo, hi))
+            below = jnp.where(gain(hi) > 0, jnp.inf, below)
+            return temp, jnp.where(gain(lo) > 0, below, -jnp.inf).astype(jnp.float32)
+
+        _, below = self.plan_days(params, states, num_steps, day_thresholds)
+        return below.reshape(below.shape[0], -1)[:, : int(num_steps)]
 
     def memory_bytes(self, num_steps: int, continuing: bool = False) -> tuple[int, int]:
         """(float32 bytes of the plans being made at once: per episode of ``episode_batch`` the

@@ -90,6 +90,9 @@ class Scenario:
     * ``tank_sets``: the tank sets it allows (the first is its default);
     * ``features`` and ``shaping``: PPO's default inputs and reward shaping;
     * ``ppo``: its PPO recipe (PPOConfig fields); ``ppo_by_tanks``: more per tank set;
+    * ``causal``: the causal optimum's settings chosen for it (``CausalOptimum`` fields: its
+      draw model, its comfort weight), as the reports and the distilled learner
+      (:mod:`train.distill`) use it; empty: the defaults;
     * ``horizon_steps``: the longest deadline of its tasks; ``signals``: they carry price,
       carbon or draws over time (what the optimum's memory plan needs to know before it sees them);
     * ``summary_metrics``: what ``evaluate`` prints besides heat, energy and regret;
@@ -114,6 +117,7 @@ class Scenario:
     shaping: str = "none"
     ppo: Mapping[str, Any] = field(default_factory=dict)
     ppo_by_tanks: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    causal: Mapping[str, Any] = field(default_factory=dict)
     horizon_steps: int = 90
     signals: bool = False
     episode: EpisodeSpec = DEADLINE

@@ -327,6 +327,7 @@ WEEKS_SCENARIO = Scenario(
     features="daily-history",
     shaping="draws",
     ppo=dict(total_timesteps=PPO_STEPS, gamma=GAMMA, eval_tasks=8),
+    causal=dict(model=CAUSAL_MODEL, comfort_scale=CAUSAL_COMFORT_SCALE),
     horizon_steps=WEEKS * WEEK_STEPS,
     signals=True,
     summary_metrics=SCENARIO.summary_metrics,

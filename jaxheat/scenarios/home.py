@@ -241,6 +241,7 @@ SCENARIO = Scenario(
     # measured, 4M steps: with "draws" 2.7x the 60 C thermostat's cold litres (32 held-out pairs), with "stored" 1.06x (24)
     shaping="stored",
     ppo=dict(total_timesteps=daily.PPO_STEPS, gamma=daily.GAMMA, eval_tasks=8),
+    causal=dict(model=daily.CAUSAL_MODEL, comfort_scale=CAUSAL_COMFORT_SCALE),
     horizon_steps=daily.WEEKS * daily.WEEK_STEPS,
     signals=True,  # continuing days: the optimum plans them by temperature, prices included
     summary_metrics=("cost", "net_heat_wh", "draw_l", "cold_l", "deficit_cl", "served_hot_share"),

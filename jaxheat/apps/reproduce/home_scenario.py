@@ -69,7 +69,7 @@ def heuristics() -> dict:
         "thermostat": controllers.Thermostat(60.0, 5.0),
         "just-in-time (forecast)": controllers.Informed(controllers.JustInTime(), FORECAST),
         MPC: controllers.ForecastMPC(comfort_margin_c=home.MPC_MARGIN_C),
-        CAUSAL: controllers.CausalOptimum(model=daily.CAUSAL_MODEL, comfort_scale=home.CAUSAL_COMFORT_SCALE),
+        CAUSAL: controllers.CausalOptimum(**home.SCENARIO.causal),
         OPTIMUM: controllers.Optimal(),
     }
 
