@@ -55,6 +55,13 @@ def add_train_parser(sub) -> None:
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument(
+        "--distill",
+        action="store_true",
+        help="instead of PPO, distil the scenario's causal optimum into the same network by DAgger "
+        "(train.distill, with its DistillSpec; the flags give the network, features and seeds): a scenario "
+        "with the causal optimum's settings, e.g. weeks",
+    )
+    p.add_argument(
         "--param",
         action="append",
         metavar="NAME=VALUE",
@@ -181,6 +188,8 @@ def check_run_name(name: str) -> str:
 
 def cmd_train(args) -> int:
     try:
+        if args.resume and args.distill:
+            raise ValueError("--distill starts a new run; a distilled run is not resumed (distil it again)")
         if args.resume:
             run_dir = checkpoint.run_folder(args.resume)
             meta, _ = checkpoint.read(run_dir)
@@ -194,8 +203,12 @@ def cmd_train(args) -> int:
         else:
             config = config_from_args(args)
             params = scenario_params(config, args.param_file, args.param)
-            run_dir = Path(args.runs_dir) / check_run_name(args.name or f"ppo-seed{config.seed}")
+            default_name = f"{'distilled' if args.distill else 'ppo'}-seed{config.seed}"
+            run_dir = Path(args.runs_dir) / check_run_name(args.name or default_name)
             check_output_folder(run_dir)  # before the work: a folder that cannot be written is found now
+            if args.distill:
+                print(f"distilling the causal optimum of scenario {config.scenario!r} into {run_dir}")
+                return _distill(args, config, params, run_dir)
             rounded = (
                 f" ({config.total_timesteps:,} asked, rounded up to whole chunks of "
                 f"{config.chunk_updates * config.batch_size:,})"
@@ -234,6 +247,21 @@ def cmd_train(args) -> int:
         f"{final['env_steps']:,} env steps in {final['wall_s']:.1f} s of training (and "
         f"{final.get('optimum_s', 0.0):.1f} s scoring the exact optimum on the held-out tasks, once); "
         f"checkpoint and metrics in {run_dir}"
+    )
+    return 0
+
+
+def _distill(args, config: PPOConfig, params, run_dir: Path) -> int:
+    """``jaxheat train --distill``: the scenario's causal optimum distilled into ``run_dir``."""
+    from train.distill import DistillSpec, distill_run
+
+    spec = DistillSpec(hidden=None) if args.hidden is not None else DistillSpec()  # --hidden: these layers
+    summary = distill_run(config, run_dir, spec=spec, params=params, progress=not args.no_progress)
+    for i, (update, value) in enumerate(zip(summary["best_iterations"], summary["best_val_returns"])):
+        print(f"seed index {i}: best at iteration {update} (mean validation return {value:.3f})")
+    print(
+        f"evaluate it with `jaxheat evaluate --scenario {config.scenario} --controller ppo --checkpoint {run_dir}`"
+        + (f" --seed-index 0..{config.num_seeds - 1}" if config.num_seeds > 1 else "")
     )
     return 0
 

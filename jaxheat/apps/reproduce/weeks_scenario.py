@@ -40,6 +40,8 @@ from jaxheat.scenarios import daily
 
 DAYS_PER_TASK = 7 * daily.WEEKS
 TARGET_MEAN_PCT, TARGET_WORST_PCT = 8.0, 5.0  # history PPO below the comfort-matched thermostat
+# and against the causal optimum (issue 38): the mean seed's saving within 1 point of its, the worst within 2
+CAUSAL_GAP_MEAN_POINTS, CAUSAL_GAP_WORST_POINTS = 1.0, 2.0
 COLUMNS = (
     "days",
     "controller",
@@ -69,7 +71,7 @@ THERMOSTAT = "thermostat"  # the 60 degC thermostat's row: the bar of cold litre
 def causal_optimum() -> controllers.CausalOptimum:
     """The causal optimum with the weeks scenario's draw model and comfort weight
     (:data:`jaxheat.scenarios.daily.CAUSAL_MODEL`, chosen on training households)."""
-    return controllers.CausalOptimum(model=daily.CAUSAL_MODEL, comfort_scale=daily.CAUSAL_COMFORT_SCALE)
+    return controllers.CausalOptimum(**daily.WEEKS_SCENARIO.causal)
 
 
 def heuristics() -> dict:
@@ -221,8 +223,10 @@ def _share_pct(regret, reference_return) -> float:
 
 
 def targets(rows: list[dict], seeds: list[str]) -> dict:
-    """Per set: history PPO's saving against its comfort-matched thermostat, mean and worst
-    of ``seeds`` (>= 8% and >= 5%), and its cold litres against the 60 degC thermostat's."""
+    """Per set: a learner's saving against its comfort-matched thermostat, mean and worst of
+    ``seeds`` (``met``: >= 8% and >= 5%), and its cold litres against the 60 degC thermostat's;
+    where the set has the causal optimum, the gaps to its saving (``met_vs_causal``: the mean
+    within 1 point, the worst within 2, no more cold litres)."""
     out = {}
     for days in sorted({r["days"] for r in rows}):
         row = {r["controller"]: r for r in rows if r["days"] == days}
@@ -238,12 +242,34 @@ def targets(rows: list[dict], seeds: list[str]) -> dict:
             cold_l_day_worst=max(colds),
             thermostat_cold_l_day=row[THERMOSTAT]["cold_l_day"],
         )
+        served = out[days]["cold_l_day_worst"] <= out[days]["thermostat_cold_l_day"]
         out[days]["met"] = bool(
-            out[days]["mean_pct"] >= TARGET_MEAN_PCT
-            and out[days]["worst_pct"] >= TARGET_WORST_PCT
-            and out[days]["cold_l_day_worst"] <= out[days]["thermostat_cold_l_day"]
+            out[days]["mean_pct"] >= TARGET_MEAN_PCT and out[days]["worst_pct"] >= TARGET_WORST_PCT and served
         )
+        if CAUSAL in row:
+            causal = row[CAUSAL]["saving_vs_matched_pct"]
+            gap_mean, gap_worst = round(causal - savings.mean, 2), round(causal - savings.worst, 2)
+            out[days].update(causal_pct=causal, gap_mean_points=gap_mean, gap_worst_points=gap_worst)
+            out[days]["met_vs_causal"] = bool(
+                gap_mean <= CAUSAL_GAP_MEAN_POINTS and gap_worst <= CAUSAL_GAP_WORST_POINTS and served
+            )
     return out
+
+
+def target_text(g: dict) -> str:
+    """One set's targets of one learner (:func:`targets`), as the report prints them."""
+    text = (
+        f"{_summary_text(g)}; {g['cold_l_day_worst']:.2f} L/day below 45 C at worst against the 60 C "
+        f"thermostat's {g['thermostat_cold_l_day']:.2f}; >= 8% (mean) and 5% (worst): "
+        f"{'met' if g['met'] else 'NOT met'}"
+    )
+    if "causal_pct" in g:
+        text += (
+            f"; within {CAUSAL_GAP_MEAN_POINTS:g} point (mean) and {CAUSAL_GAP_WORST_POINTS:g} (worst) of the "
+            f"causal optimum's {g['causal_pct']:.2f}%: {g['gap_mean_points']:+.2f} and {g['gap_worst_points']:+.2f} "
+            f"points below it, {'met' if g['met_vs_causal'] else 'NOT met'}"
+        )
+    return text
 
 
 def _summary_text(goal: dict) -> str:
@@ -261,10 +287,14 @@ def write_seed_table(path: Path, rows: list[dict], seeds: list[str]) -> None:
     write_table(path, kept, SEED_COLUMNS)
 
 
+DISTILLED = "distilled"  # the rows of the learner distilled from the causal optimum: "distilled seed i"
+
+
 def trained_policies(args, built: dict, ppo) -> tuple[dict, list[str], list[str]]:
     """PPO on the history (every seed of the reproduction's run), on the clock alone and on
-    the oracle, each trained (or reused) like the first."""
-    from jaxheat.apps.reproduce import load_seeds, train_or_load_ppo
+    the oracle, each trained (or reused) like the first, and the same network distilled from
+    the causal optimum with as many seeds (:mod:`train.distill`)."""
+    from jaxheat.apps.reproduce import distill_or_load, load_seeds, train_or_load_ppo
 
     config = built["--ppo-steps"]
     params = scenarios.make(config.scenario).params()
@@ -280,7 +310,19 @@ def trained_policies(args, built: dict, ppo) -> tuple[dict, list[str], list[str]
         policy, note = train_or_load_ppo(args, type(config).from_dict(fields), None, params, tag=tag)
         named[f"ppo {tag}"] = policy
         notes.append(f"{tag}: {note}")
+    distilled, note = distill_or_load(args, config, params)
+    named.update({f"{DISTILLED} seed {config.seed + i}": policy for i, policy in enumerate(distilled)})
+    notes.append(f"{DISTILLED}: {note}")
     return named, list(named)[: len(seeds)], notes
+
+
+def learners(seeds: list[str], named) -> dict[str, list[str]]:
+    """The seeds' row names of each learner: history PPO, and the distilled one where it ran."""
+    out = {"history PPO": list(seeds)}
+    distilled = [name for name in named if name.startswith(f"{DISTILLED} seed ")]
+    if distilled:
+        out["distilled from the causal optimum"] = distilled
+    return out
 
 
 def run_weeks(args, ppo, ppo_note: str, built: dict | None = None) -> int:
@@ -315,17 +357,14 @@ def run_weeks(args, ppo, ppo_note: str, built: dict | None = None) -> int:
     stage(6, 6, f"table and README -> {out}")
     write_table(out / "table.csv", rows, COLUMNS)
     write_table(out / "table.md", rows, COLUMNS)
-    goal = targets(rows, seeds)
+    seeds_of = learners(seeds, policies)
+    goal = {learner: targets(rows, names) for learner, names in seeds_of.items()}
     atomic_write_text(out / "targets.json", json.dumps(goal, indent=2) + "\n")
-    write_seed_table(out / "ppo_seeds.csv", rows, seeds)
+    write_seed_table(out / "ppo_seeds.csv", rows, [name for names in seeds_of.values() for name in names])
     write_readme(out, rows, goal, [ppo_note] + notes, time.time() - start, seeds)
-    for days, g in goal.items():
-        print(
-            f"      {days}: history PPO below its comfort-matched thermostat, the mean over seeds "
-            f"{_summary_text(g)}; {g['cold_l_day_worst']:.2f} L/day below 45 C at worst against the 60 C "
-            f"thermostat's {g['thermostat_cold_l_day']:.2f}: {'met' if g['met'] else 'NOT met'} (targets: the "
-            f"mean >= 8%, the worst seed >= 5%, no seed with more cold litres)"
-        )
+    for learner, sets in goal.items():
+        for days, g in sets.items():
+            print(f"      {days}: {learner} below its comfort-matched thermostat, the mean over seeds {target_text(g)}")
     for line in information_lines(rows, seeds):
         print(f"      {line}")
     print(f"wrote {out}/ in {time.time() - start:.1f} s")
@@ -399,13 +438,13 @@ def write_readme(out: Path, rows: list[dict], goal: dict, notes: list[str], wall
         )
     lines += [
         "",
-        "Targets (history PPO, mean of its seeds >= 8% below the comfort-matched thermostat, worst >= 5%, "
-        "no more litres below 45 °C than the 60 °C thermostat):",
+        "Targets of each learner, over its seeds (per seed: `ppo_seeds.csv`): the mean >= 8% below the "
+        "comfort-matched thermostat and the worst >= 5%; and the mean within 1 point of the causal optimum's "
+        "saving, the worst within 2; both with no seed serving more litres below 45 °C than the 60 °C "
+        f"thermostat. `{DISTILLED} seed i`: the PPO network distilled from the causal optimum by DAgger "
+        "(`train.distill`), one run per seed.",
         "",
     ]
-    for days, g in goal.items():
-        lines.append(
-            f"- {days}: {_summary_text(g)}, cold {g['cold_l_day_worst']:.2f} L/day at worst against "
-            f"{g['thermostat_cold_l_day']:.2f}: {'met' if g['met'] else 'NOT met'} (per seed: `ppo_seeds.csv`)"
-        )
+    for learner, sets in goal.items():
+        lines += [f"- {days}, {learner}: {target_text(g)}" for days, g in sets.items()]
     atomic_write_text(out / "README.md", "\n".join(lines) + "\n")

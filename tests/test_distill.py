@@ -1,0 +1,108 @@
+"""The causal optimum's thresholds, and the learner distilled from them (train.distill)."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from jaxheat import controllers
+from jaxheat.episode.env import init_state
+from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.scenarios import daily
+from train import PPOConfig, checkpoint
+from train.distill import DistillSpec, distill_run, teacher_thresholds
+
+
+def test_the_causal_optimum_heats_exactly_where_the_tank_is_below_its_threshold():
+    """``heat_below_c`` is the plan's action at any temperature: on the planner's own
+    trajectory, heating iff the tank is below it reproduces its actions (up to the steps where
+    the tank sits between a grid point and the interpolated crossing)."""
+    params, tasks = daily.scenario_params(), daily.held_out_tasks(4)
+    spec = dict(episode=daily.EPISODE, observation=daily.WEEKS_OBSERVATION)
+    teacher = controllers.CausalOptimum(grid_size=128)
+    steps = int(np.max(tasks.deadline_steps))
+    below = teacher_thresholds(teacher, params, tasks, num_steps=steps, **spec)
+    run = evaluate(teacher, params, tasks, trajectory=True, with_optimum=False, **spec)
+    temps, actions = run.trajectory["temp_c"][:, :-1], run.trajectory["action"]
+    assert below.shape == temps.shape and not np.isnan(below).any()
+    assert actions.sum() > 0 and np.mean((temps < below) == (actions > 0)) >= 0.995
+
+
+def test_a_prepared_planner_is_needed_for_its_thresholds():
+    params, tasks = daily.scenario_params(), daily.held_out_tasks(1)
+    states = init_state(tasks, params, observation=daily.WEEKS_OBSERVATION)
+    with pytest.raises(ValueError, match="prepare"):
+        controllers.CausalOptimum().heat_below_c(params, states, 720)
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("iterations", 0),
+        ("episodes", 2.5),
+        ("pool", True),
+        ("learning_rate", 0.0),
+        ("beta_decay", 1.5),
+        ("hidden", (64, 0)),
+        ("validation", 0),
+    ],
+)
+def test_bad_distill_settings_are_refused_naming_the_field(field, value):
+    with pytest.raises(ValueError, match=f"DistillSpec.{field}"):
+        DistillSpec(**{field: value})
+
+
+def test_more_episodes_than_the_pool_are_refused():
+    with pytest.raises(ValueError, match="at most its pool"):
+        DistillSpec(episodes=9, pool=8)
+
+
+def test_a_distilled_run_learns_the_teachers_actions_and_loads_as_a_policy(tmp_path):
+    """A tiny run on the daily scenario with the teacher acting at every step (``beta_decay``
+    1: the data are the teacher's own states): each seed's cross-entropy to the teacher's
+    labels falls, below the entropy of their base rate (it reads the state, not only how often
+    the teacher heats). The folder holds the last and the best networks, the metrics and the
+    config (its comfort_scale the teacher's), and each seed loads as a PPO policy that is
+    scored on the scenario's own reward inside its domain."""
+    teacher = controllers.CausalOptimum(grid_size=128, comfort_scale=3.0)
+    spec = DistillSpec(
+        iterations=3,
+        episodes=8,
+        pool=8,
+        epochs=20,
+        minibatch=256,
+        learning_rate=3e-3,
+        beta_decay=1.0,
+        validation=4,
+        hidden=None,
+    )
+    config = PPOConfig(scenario="daily", num_seeds=2, hidden=(32, 32))
+    run = tmp_path / "run"
+    summary = distill_run(config, run, teacher, spec, progress=False)
+    with (run / "metrics.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert [(int(r["seed_index"]), int(r["iteration"])) for r in rows] == [(s, i) for s in (0, 1) for i in (1, 2, 3)]
+    for seed in (0, 1):
+        mine = [r for r in rows if int(r["seed_index"]) == seed]
+        loss = [float(r["loss"]) for r in mine]
+        share = float(mine[-1]["teacher_heat_share"])
+        base_rate = -(share * np.log(share) + (1 - share) * np.log(1 - share))
+        assert loss[-1] < loss[0] and loss[-1] < 0.8 * base_rate
+    assert json.loads((run / "config.json").read_text())["comfort_scale"] == 3.0
+    meta, _ = checkpoint.read(run / checkpoint.BEST_NAME)
+    assert meta["best_updates"] == summary["best_iterations"] and meta["distilled"]["spec"]["iterations"] == 3
+    params = daily.scenario_params()
+    for seed in (0, 1):
+        policy = checkpoint.load_policy(run, seed)
+        assert policy.outside_domain(params) is None
+        result = evaluate(policy, params, daily.held_out_tasks(2), episode=daily.EPISODE, with_optimum=False)
+        assert np.isfinite(result.summary()["episode_return_mean"])
+    with pytest.raises(FileExistsError, match="already holds a run"):
+        distill_run(config, run, teacher, spec, progress=False)
+
+
+def test_only_a_causal_optimum_teaches(tmp_path):
+    with pytest.raises(TypeError, match="CausalOptimum"):
+        distill_run(PPOConfig(scenario="daily"), tmp_path / "run", controllers.Thermostat(60.0, 5.0))
+    assert not (tmp_path / "run").exists()
