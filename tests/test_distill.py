@@ -106,3 +106,20 @@ def test_only_a_causal_optimum_teaches(tmp_path):
     with pytest.raises(TypeError, match="CausalOptimum"):
         distill_run(PPOConfig(scenario="daily"), tmp_path / "run", controllers.Thermostat(60.0, 5.0))
     assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.slow  # about 4 minutes: the recipe's one seed on the weeks scenario
+def test_the_distilled_learner_saves_against_its_comfort_matched_thermostat_on_unseen_households(tmp_path):
+    """One seed of the recipe (DistillSpec's defaults, the weeks scenario's causal optimum as
+    the teacher) on 32 held-out households: below its comfort-matched thermostat by at least
+    2% (the causal optimum: 3.4% on all 150), serving fewer litres below 45 degC than the
+    60 degC thermostat."""
+    from jaxheat.apps.reproduce.weeks_scenario import THERMOSTAT, score_weeks
+
+    run = tmp_path / "run"
+    distill_run(PPOConfig(scenario="weeks"), run, progress=False)
+    named = {THERMOSTAT: controllers.Thermostat(60.0, 5.0), "distilled": checkpoint.load_policy(run)}
+    rows, _ = score_weeks(named, daily.scenario_params(), daily.held_out_households(32), with_optimum=False)
+    row = {r["controller"]: r for r in rows}
+    assert row["distilled"]["saving_vs_matched_pct"] >= 2.0
+    assert row["distilled"]["cold_l_day"] < row[THERMOSTAT]["cold_l_day"]

@@ -103,6 +103,8 @@ def test_resume_keeps_the_tank_it_started_with(tmp_path):
         (["train", "--num-envs", "0"], "num_envs"),
         (["train", "--param", "eta=2"], "eta"),
         (["train", "--resume", "no/such/run"], "no/such/run"),
+        (["train", "--distill", "--resume", "no/such/run"], "a distilled run is not resumed"),
+        (["train", "--distill", "--comfort-scale", "0"], "--comfort-scale (PPOConfig.comfort_scale) must be a finite"),
     ],
 )
 def test_bad_train_command_lines_exit_with_a_clear_error(argv, message, capsys):
@@ -120,3 +122,9 @@ def test_the_daily_scenario_trains_on_the_history_information_as_the_readme_says
     assert "seed 0: held-out regret" in capsys.readouterr().out
     meta, _ = checkpoint.read(runs / "h")
     assert meta["observation"]["information"] == "history" and meta["finished"]
+
+
+def test_a_distillation_on_drawn_tanks_is_refused_before_any_work(tmp_path):
+    with pytest.raises(SystemExit, match="trains on one tank"):
+        main(["train", "--distill", "--scenario", "home", "--runs-dir", str(tmp_path)])
+    assert not any(tmp_path.iterdir())
