@@ -3,6 +3,7 @@
 import csv
 import json
 
+import jax
 import numpy as np
 import pytest
 
@@ -123,3 +124,23 @@ def test_the_distilled_learner_saves_against_its_comfort_matched_thermostat_on_u
     row = {r["controller"]: r for r in rows}
     assert row["distilled"]["saving_vs_matched_pct"] >= 2.0
     assert row["distilled"]["cold_l_day"] < row[THERMOSTAT]["cold_l_day"]
+
+
+def test_a_report_reuses_a_finished_distillation_and_refuses_one_of_other_settings(tmp_path):
+    """``distill_or_load`` (the weeks report's) distils once, then reads the finished run back
+    (its settings from the checkpoint's JSON equal the spec); other settings are refused."""
+    from types import SimpleNamespace
+
+    from jaxheat.apps.reproduce import distill_or_load
+
+    args = SimpleNamespace(runs_dir=str(tmp_path), seed=0)
+    teacher = controllers.CausalOptimum(grid_size=64)
+    spec = DistillSpec(iterations=1, episodes=2, pool=2, epochs=1, minibatch=256, validation=2, hidden=(8, 8))
+    config, params = PPOConfig(scenario="daily"), daily.scenario_params()
+    first, note = distill_or_load(args, config, params, spec, teacher)
+    assert note.startswith("distilled 1 seed into")
+    again, note = distill_or_load(args, config, params, spec, teacher)
+    assert note.startswith("reused the distilled run")
+    assert all(np.array_equal(a, b) for a, b in zip(*(jax.tree.leaves(p.network) for p in (first[0], again[0]))))
+    with pytest.raises(SystemExit, match="holds another distillation"):
+        distill_or_load(args, config, params, DistillSpec(**{**spec.__dict__, "epochs": 2}), teacher)

@@ -34,7 +34,7 @@ from jaxheat.core.params import HeaterParams, validate_params
 from jaxheat.core.version import __version__
 from jaxheat.episode.env import upgrade_state_dict
 from jaxheat.episode.specs import EpisodeSpec, ObservationSpec, specs_from_legacy
-from jaxheat.plants.base import params_class
+from jaxheat.plants.base import params_class, params_class_name
 from jaxheat.policy.features import feature_set
 from train.config import PPOConfig
 
@@ -145,6 +145,19 @@ def restore(template: Any, state_dict: dict, file: str | Path = "checkpoint") ->
                 f"{np.shape(saved)} where {np.shape(want)} was expected"
             )
     return restored
+
+
+def run_meta(config: PPOConfig, params, episode: EpisodeSpec, observation: ObservationSpec, **more) -> dict:
+    """A run checkpoint's meta: what :func:`config_of`, :func:`params_of` and :func:`specs_of`
+    read back (``more``: the update, whether the run finished, ...)."""
+    return dict(
+        config=config.to_dict(),
+        params=dataclasses.asdict(params),
+        params_class=params_class_name(type(params)),
+        episode=episode.to_dict(),
+        observation=observation.to_dict(),
+        **more,
+    )
 
 
 def config_of(meta: dict, file: str | Path = "checkpoint"):

@@ -46,7 +46,6 @@ from jaxheat.episode.env import init_state, observe
 from jaxheat.episode.env import step as env_step
 from jaxheat.episode.loop import rollout
 from jaxheat.evaluation.evaluator import evaluate
-from jaxheat.plants.base import params_class_name
 from jaxheat.policy.features import feature_set
 from jaxheat.policy.networks import init_network, make_network, network_observation
 from train import checkpoint
@@ -279,13 +278,12 @@ def _distill_locked(config, run_dir, teacher, spec, params, scenario, progress) 
     stack = (
         (lambda nets: nets[0]) if config.num_seeds == 1 else (lambda nets: jax.tree.map(lambda *x: jnp.stack(x), *nets))
     )
-    meta = dict(
+    meta = checkpoint.run_meta(
+        config,
+        params,
+        episode,
+        observation,
         update=spec.iterations,
-        config=config.to_dict(),
-        params=dataclasses.asdict(params),
-        params_class=params_class_name(type(params)),
-        episode=episode.to_dict(),
-        observation=observation.to_dict(),
         finished=True,
         distilled=dict(spec=dataclasses.asdict(spec), teacher=repr(teacher)),
     )

@@ -19,11 +19,9 @@ from jaxheat.controllers.optimal import Optimal
 from jaxheat.controllers.ppo import PPOPolicy
 from jaxheat.core.io import atomic_write_text, folder_lock, remove_stale_temp_files, write_table
 from jaxheat.core.params import HeaterParams
-from jaxheat.core.reward import comfort_scaled
 from jaxheat.core.tasks import Task
 from jaxheat.episode.specs import ObservationSpec
 from jaxheat.evaluation.evaluator import Evaluation, evaluate, regret_share
-from jaxheat.plants.base import params_class_name
 from jaxheat.policy.features import feature_set
 from train import checkpoint
 from train.config import BASE_DEFAULTS, PPOConfig
@@ -216,11 +214,9 @@ class Trainer:
 
     def __init__(self, config: PPOConfig, params: HeaterParams = HeaterParams()):
         self.config, self.params = config, params
-        # what the learner is rewarded on (make_trainer scales it too): comfort weighed comfort_scale times
-        self.learner_params = comfort_scaled(params, config.comfort_scale)
         fns = make_trainer(config, params, scenario_distribution(config))
         init, run_chunk = fns.init, fns.run_chunk
-        self.episode, self.observation = fns.episode, fns.observation
+        self.episode, self.observation, self.learner_params = fns.episode, fns.observation, fns.params
         if config.num_seeds > 1:
             # One jitted init per seed, stacked: a vmapped init (orthogonal-init QR next to the
             # task draw) stalls the XLA CPU runtime of jax 0.10 more often than not.
@@ -428,13 +424,12 @@ def _train_locked(
                         )
                     rows.append(row)
             _write_csv(run_dir / "metrics.csv", rows)
-            meta = dict(
+            meta = checkpoint.run_meta(
+                config,
+                params,
+                trainer.episode,
+                trainer.observation,
                 update=update,
-                config=config.to_dict(),
-                params=dataclasses.asdict(params),
-                params_class=params_class_name(type(params)),
-                episode=trainer.episode.to_dict(),
-                observation=trainer.observation.to_dict(),
                 finished=chunk + 1 == config.num_chunks,
             )
             if evals is not None and best.improve(runner, [e["return_mean"] for e in evals], update):

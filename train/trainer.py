@@ -86,6 +86,7 @@ class TrainerFns(NamedTuple):
     network: ActorCritic
     episode: EpisodeSpec  # how the envs' episodes run
     observation: ObservationSpec  # what the policy sees (the env's, with the information its features read)
+    params: HeaterParams  # what the learner is rewarded on: the comfort weights times config.comfort_scale
 
 
 def make_train(
@@ -320,4 +321,4 @@ def make_trainer(
         """``num_updates_in_chunk`` updates; metrics are one scalar per update."""
         return jax.lax.scan(update, runner, None, num_updates_in_chunk)
 
-    return TrainerFns(init, run_chunk, network, episode, observation)
+    return TrainerFns(init, run_chunk, network, episode, observation, params)

@@ -179,22 +179,30 @@ def load_seeds(args, config: PPOConfig, params: HeaterParams, tag: str = "") -> 
 def distill_or_load(args, config: PPOConfig, params: HeaterParams, spec=None, teacher=None):
     """Every seed's policy distilled from the scenario's causal optimum (:mod:`train.distill`):
     a finished run of the same config, settings and teacher is reused; otherwise distilled."""
-    import dataclasses
-
     from train.distill import DistillSpec, distill_run, distilled_config, scenario_teacher
 
     spec = DistillSpec() if spec is None else spec
     teacher = scenario_teacher(config.scenario) if teacher is None else teacher
     config = distilled_config(config, teacher, spec)
     run_dir = run_dir_of(args, config, "distilled")
-    wanted = dict(spec=dataclasses.asdict(spec), teacher=repr(teacher))
     try:
         meta, _ = read(run_dir)
     except CheckpointError:
         distill_run(config, run_dir, teacher, spec, params)
-        note = f"distilled {config.num_seeds} seeds into {run_dir}"
+        note = f"distilled {config.num_seeds} seed{'s' if config.num_seeds > 1 else ''} into {run_dir}"
     else:
-        if not (meta.get("finished") and config_of(meta, run_dir) == config and meta.get("distilled") == wanted):
+        saved = meta.get("distilled") or {}
+        try:
+            saved_spec = DistillSpec(**saved.get("spec", {}))  # its JSON's lists read back as the spec's tuples
+        except (TypeError, ValueError):  # not a distilled run, or one of other settings' fields
+            saved_spec = None
+        same = (
+            meta.get("finished")
+            and config_of(meta, run_dir) == config
+            and saved_spec == spec
+            and saved.get("teacher") == repr(teacher)
+        )
+        if not same:
             raise SystemExit(f"error: {run_dir} holds another distillation; remove it to distil again")
         note = f"reused the distilled run {run_dir}"
     return [load_policy(run_dir, i) for i in range(config.num_seeds)], note

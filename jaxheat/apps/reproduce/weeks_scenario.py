@@ -288,12 +288,14 @@ def write_seed_table(path: Path, rows: list[dict], seeds: list[str]) -> None:
 
 
 DISTILLED = "distilled"  # the rows of the learner distilled from the causal optimum: "distilled seed i"
+LEARNERS = ("history PPO", "distilled from the causal optimum")  # the learners whose seeds the targets summarise
 
 
-def trained_policies(args, built: dict, ppo) -> tuple[dict, list[str], list[str]]:
+def trained_policies(args, built: dict, ppo) -> tuple[dict, dict[str, list[str]], list[str]]:
     """PPO on the history (every seed of the reproduction's run), on the clock alone and on
     the oracle, each trained (or reused) like the first, and the same network distilled from
-    the causal optimum with as many seeds (:mod:`train.distill`)."""
+    the causal optimum with as many seeds (:mod:`train.distill`). Returns the policies by row
+    name, each learner's seed rows (history PPO's first) and the notes."""
     from jaxheat.apps.reproduce import distill_or_load, load_seeds, train_or_load_ppo
 
     config = built["--ppo-steps"]
@@ -311,18 +313,11 @@ def trained_policies(args, built: dict, ppo) -> tuple[dict, list[str], list[str]
         named[f"ppo {tag}"] = policy
         notes.append(f"{tag}: {note}")
     distilled, note = distill_or_load(args, config, params)
-    named.update({f"{DISTILLED} seed {config.seed + i}": policy for i, policy in enumerate(distilled)})
+    distilled_rows = {f"{DISTILLED} seed {config.seed + i}": policy for i, policy in enumerate(distilled)}
+    named.update(distilled_rows)
     notes.append(f"{DISTILLED}: {note}")
-    return named, list(named)[: len(seeds)], notes
-
-
-def learners(seeds: list[str], named) -> dict[str, list[str]]:
-    """The seeds' row names of each learner: history PPO, and the distilled one where it ran."""
-    out = {"history PPO": list(seeds)}
-    distilled = [name for name in named if name.startswith(f"{DISTILLED} seed ")]
-    if distilled:
-        out["distilled from the causal optimum"] = distilled
-    return out
+    seeds_of = dict(zip(LEARNERS, (list(named)[: len(seeds)], list(distilled_rows))))
+    return named, seeds_of, notes
 
 
 def run_weeks(args, ppo, ppo_note: str, built: dict | None = None) -> int:
@@ -332,7 +327,8 @@ def run_weeks(args, ppo, ppo_note: str, built: dict | None = None) -> int:
     start = time.time()
     params = daily.scenario_params()
     t = stage(2, 6, "PPO on the clock alone (the ablation) and on the oracle (the bound)")
-    policies, seeds, notes = trained_policies(args, built, ppo)
+    policies, seeds_of, notes = trained_policies(args, built, ppo)
+    seeds = seeds_of[LEARNERS[0]]
     print(f"      done ({time.time() - t:.1f} s)")
     named = {**heuristics(), **policies}
     rows, n_households = [], args.held_out
@@ -357,7 +353,6 @@ def run_weeks(args, ppo, ppo_note: str, built: dict | None = None) -> int:
     stage(6, 6, f"table and README -> {out}")
     write_table(out / "table.csv", rows, COLUMNS)
     write_table(out / "table.md", rows, COLUMNS)
-    seeds_of = learners(seeds, policies)
     goal = {learner: targets(rows, names) for learner, names in seeds_of.items()}
     atomic_write_text(out / "targets.json", json.dumps(goal, indent=2) + "\n")
     write_seed_table(out / "ppo_seeds.csv", rows, [name for names in seeds_of.values() for name in names])
