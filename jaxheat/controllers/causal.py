@@ -248,7 +248,7 @@ class CausalOptimum(ControllerBase):
         """``[N, num_steps]`` degC: per episode and step, the temperature below which the plan
         heats, wherever the tank is then. Its action at temperature T is ``Q_on(T) > Q_off(T)``
         (:func:`temperature_dp.follow`), which holds below one crossing: found by ``bisections``
-        halvings of the plan's grid range (70 K / 2**16 = 0.001 K on the weeks' tank). ``+inf``:
+        halvings of the plan's grid range (77 K / 2**16 = 0.0012 K on the weeks' tank). ``+inf``:
         it heats at the top of the grid; ``-inf``: not at its bottom (and after the deadline).
         Where ``Q_on - Q_off`` crosses more than once (0.06% of the steps of 8 held-out
         households, on the grid) the bisection finds one crossing. A teacher's label at any state
