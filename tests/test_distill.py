@@ -30,6 +30,34 @@ def test_the_causal_optimum_heats_exactly_where_the_tank_is_below_its_threshold(
     assert actions.sum() > 0 and np.mean((temps < below) == (actions > 0)) >= 0.995
 
 
+def test_each_task_is_labelled_on_its_own_tank_when_tanks_are_drawn():
+    """With a tank per task (the home scenario's tank set), each row of a batch's thresholds is
+    its task planned on its own tank alone: the same steps heat at all and never, and the
+    thresholds agree to 0.01 K on at least 95% of the steps (the batched plan rounds
+    differently, and where Q_on - Q_off is flat a rounding moves its crossing), where the plan
+    of the next task's tank agrees on fewer than half."""
+    from jaxheat.scenarios import home
+
+    tasks = daily.held_out_tasks(3)
+    tanks = jax.tree.map(np.asarray, home.home_tanks().sample(jax.random.key(3), (3,), base=daily.scenario_params()))
+    spec = dict(episode=daily.EPISODE, observation=daily.WEEKS_OBSERVATION)
+    teacher = controllers.CausalOptimum(grid_size=64, episode_batch=2)
+    steps = int(np.max(tasks.deadline_steps))
+    together = teacher_thresholds(teacher, tanks, tasks, num_steps=steps, **spec)
+
+    def alone(task, tank):
+        row = jax.tree.map(lambda x: x[task : task + 1], tasks)
+        return teacher_thresholds(teacher, jax.tree.map(lambda x: x[tank], tanks), row, num_steps=steps, **spec)[0]
+
+    for i in range(3):
+        own, other = alone(i, i), alone(i, (i + 1) % 3)
+        finite = np.isfinite(together[i])
+        assert (np.isfinite(own) == finite).all() and (np.isinf(own) == np.isinf(together[i])).all()
+        assert np.mean(np.abs(own - together[i])[finite] < 0.01) >= 0.95
+        both = finite & np.isfinite(other)
+        assert np.mean(np.abs(other - together[i])[both] < 0.01) < 0.5
+
+
 def test_a_prepared_planner_is_needed_for_its_thresholds():
     params, tasks = daily.scenario_params(), daily.held_out_tasks(1)
     states = init_state(tasks, params, observation=daily.WEEKS_OBSERVATION)

@@ -122,9 +122,3 @@ def test_the_daily_scenario_trains_on_the_history_information_as_the_readme_says
     assert "seed 0: held-out regret" in capsys.readouterr().out
     meta, _ = checkpoint.read(runs / "h")
     assert meta["observation"]["information"] == "history" and meta["finished"]
-
-
-def test_a_distillation_on_drawn_tanks_is_refused_before_any_work(tmp_path):
-    with pytest.raises(SystemExit, match="trains on one tank"):
-        main(["train", "--distill", "--scenario", "home", "--runs-dir", str(tmp_path)])
-    assert not any(tmp_path.iterdir())

@@ -51,7 +51,6 @@ from jaxheat.policy.networks import init_network, make_network, network_observat
 from train import checkpoint
 from train.config import PPOConfig
 from train.loop import validation_tanks, validation_tasks
-from train.trainer import training_tanks
 
 METRICS = ("iteration", "seed_index", "beta", "loss", "agreement", "teacher_heat_share", "val_return", "wall_s")
 
@@ -113,28 +112,27 @@ def distilled_config(config: PPOConfig, teacher: CausalOptimum, spec: DistillSpe
 
 
 def teacher_thresholds(teacher: CausalOptimum, params: HeaterParams, tasks, episode, observation, num_steps: int):
-    """``[N, num_steps]`` degC: the teacher heats iff the tank is below it (its ``heat_below_c``)."""
+    """``[N, num_steps]`` degC: the teacher heats iff the tank is below it (its ``heat_below_c``);
+    ``params``: the one tank, or batched params of each task's own."""
     prepared = teacher.prepare(params, num_steps, episode=episode, observation=observation)
     states = init_state(tasks, params, observation=observation)
-    return np.asarray(jax.jit(lambda s: prepared.heat_below_c(params, s, num_steps))(states))
+    return np.asarray(jax.jit(lambda p, s: prepared.heat_below_c(p, s, num_steps))(params, states))
 
 
 def make_iteration(config: PPOConfig, params: HeaterParams, episode, observation, spec: DistillSpec, num_steps: int):
-    """``iteration(net, opt_state, tasks, below_c, beta, key) -> (net, opt_state, metrics)``: one
-    DAgger round on a batch of tasks and their teacher thresholds, and the optimiser."""
+    """``iteration(net, opt_state, tasks, tanks, below_c, beta, key) -> (net, opt_state, metrics)``:
+    one DAgger round on a batch of tasks, their tanks (``params`` itself, or batched params of
+    one tank per task) and their teacher thresholds, and the optimiser."""
     network = make_network(config, params, observation, episode)
     optimizer = optax.chain(optax.clip_by_global_norm(config.max_grad_norm), optax.adam(spec.learning_rate, eps=1e-5))
     step_fn = partial(env_step, episode=episode, observation=observation)
 
-    def inputs(state):
-        return network_observation(network.features, params, observe(params, state, observation))
-
-    def iteration(net, opt_state, tasks, below_c, beta, key):
+    def iteration(net, opt_state, tasks, tanks, below_c, beta, key):
         k_roll, k_perm = jax.random.split(key)
-        states = init_state(tasks, params, observation=observation)
+        states = init_state(tasks, tanks, observation=observation)
 
         def policy(state, k):
-            x = inputs(state)
+            x = network_observation(network.features, tanks, observe(tanks, state, observation))
             student = jnp.argmax(network.apply(net, x)[0], axis=-1).astype(jnp.int32)
             t = jnp.clip(state.time_step, 0, num_steps - 1)
             teacher = (state.temp_c < jnp.take_along_axis(below_c, t[:, None], axis=1)[:, 0]).astype(jnp.int32)
@@ -142,7 +140,7 @@ def make_iteration(config: PPOConfig, params: HeaterParams, episode, observation
             return jnp.where(acts_as_teacher, teacher, student), (x, teacher, student)
 
         _, (x, label, student) = rollout(
-            params, states, policy, num_steps, k_roll, step_fn=step_fn, record=lambda s: s.extras, block_size=None
+            tanks, states, policy, num_steps, k_roll, step_fn=step_fn, record=lambda s: s.extras, block_size=None
         )
         agreement = jnp.mean(label == student)
         x, label = x[:: spec.keep_every], label[:: spec.keep_every]
@@ -191,11 +189,6 @@ def distill_run(
         raise TypeError(f"distill_run's spec must be a train.distill.DistillSpec, got {type(spec).__name__}")
     scenario = scenarios.make(config.scenario)
     params = scenario.params() if params is None else params
-    if training_tanks(config, params) is not None:
-        raise ValueError(
-            f"distill_run trains on one tank (the teacher plans on it): PPOConfig.tanks {config.tanks!r} draws a "
-            f"tank per episode; use the scenario's one-tank set"
-        )
     teacher = scenario_teacher(config.scenario) if teacher is None else teacher
     if not isinstance(teacher, CausalOptimum):
         raise TypeError(
@@ -223,12 +216,15 @@ def _distill_locked(config, run_dir, teacher, spec, params, scenario, progress) 
     distribution = scenario.training_tasks()
     key = jax.random.key(config.seed)
     k_pool, k_seeds = jax.random.split(key)
+    k_tanks = jax.random.fold_in(k_pool, 1)  # a key of their own, so a one-tank run's tasks are unchanged
     pool = jax.tree.map(np.asarray, distribution.sample(k_pool, (spec.pool,)))
+    # the pool's tanks: the one tank, or one per task of the run's tank set (as training draws them)
+    pool_tanks = jax.tree.map(np.asarray, scenarios.tank_set(config.tanks).sample(k_tanks, spec.pool, params))
     num_steps = int(np.max(pool.deadline_steps))
     say = print if progress else (lambda *a, **k: None)
     started = time.time()
     say(f"the teacher's thresholds on {spec.pool} training tasks of {num_steps} steps ...", flush=True)
-    below_c = teacher_thresholds(teacher, params, pool, episode, observation, num_steps)
+    below_c = teacher_thresholds(teacher, pool_tanks, pool, episode, observation, num_steps)
     say(f"      done ({time.time() - started:.1f} s)", flush=True)
     network, optimizer, iteration = make_iteration(config, params, episode, observation, spec, num_steps)
     val_tasks = validation_tasks(spec.validation, config)
@@ -250,9 +246,9 @@ def _distill_locked(config, run_dir, teacher, spec, params, scenario, progress) 
         for i in range(spec.iterations):
             k_run, k_pick, k_it = jax.random.split(k_run, 3)
             pick = np.asarray(jax.random.choice(k_pick, spec.pool, (spec.episodes,), replace=False))
-            tasks = jax.tree.map(lambda x: x[pick] if np.ndim(x) else x, pool)
+            tasks, tanks = jax.tree.map(lambda x: x[pick] if np.ndim(x) else x, (pool, pool_tanks))
             beta = spec.beta_decay**i
-            net, opt_state, m = iteration(net, opt_state, tasks, jnp.asarray(below_c[pick]), beta, k_it)
+            net, opt_state, m = iteration(net, opt_state, tasks, tanks, jnp.asarray(below_c[pick]), beta, k_it)
             score = val_return(net)
             if score > best_return:
                 best, best_return, best_iteration = net, score, i + 1

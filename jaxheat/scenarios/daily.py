@@ -337,7 +337,7 @@ WEEKS_SCENARIO = Scenario(
         report="weeks",
         out_dir="results/weeks",
         ppo=dict(num_seeds=5),  # a learned result is a distribution: the mean, a 95% interval, the worst
-        trains_on="generated households (5 seeds)",
+        trains_on="generated households",
         stages=6,
     ),
     named_tasks=weeks_tasks_from_spec,

@@ -249,8 +249,11 @@ SCENARIO = Scenario(
     reproduce=ReproduceSpec(
         report="home",
         out_dir="results/home",
+        ppo=dict(num_seeds=5),  # a learned result is a distribution: the mean, a 95% interval, the worst
         trains_on="generated households on home tanks and 2018 training fortnights",
-        demo_args=dict(ppo_steps=DEMO_STEPS, held_out=DEMO_PAIRS, ppo_eval_tasks=2),
+        stages=6,
+        # one PPO seed and no distilled learner (about 200 s a seed): `make demo-all` runs them
+        demo_args=dict(ppo_steps=DEMO_STEPS, held_out=DEMO_PAIRS, ppo_eval_tasks=2, num_seeds=1, distill_iterations=0),
     ),
     named_tasks=tasks_from_spec,
     named_tasks_help=TASK_SPECS,

@@ -155,7 +155,7 @@ SCENARIO = Scenario(
         mcts_simulations=32,
         ppo=dict(eval_tasks=HELD_OUT_NIGHTS, eval_every_chunks=10, num_seeds=5),
         check=check_reproduce,
-        trains_on="random 2018 training nights (5 seeds)",
+        trains_on="random 2018 training nights",
         demo_args=dict(ppo_steps=1_000_000, mcts_nights=8, num_seeds=1),
     ),  # make demo's size
     gym_id="jaxheat/TariffHeater-v0",

@@ -83,6 +83,14 @@ def add_reproduce_parser(sub, formatter_class=None) -> None:
         metavar="N",
         help="weeks and home: score N held-out households per set (default: all 150)",
     )
+    p.add_argument(
+        "--distill-iterations",
+        type=count,
+        default=None,
+        metavar="N",
+        help="weeks and home: DAgger iterations of the learner distilled from the causal optimum, with as many "
+        "seeds as PPO (train.distill; default: its DistillSpec's 12; 0: no distilled learner)",
+    )
     p.add_argument("--checkpoint", help="use this trained PPO run instead of training one")
     p.add_argument("--runs-dir", default="runs", help="where the PPO run is trained (and reused)")
     p.add_argument("--ppo-steps", type=count, default=None, help="PPO env steps (default: the scenario's recipe)")
@@ -142,6 +150,8 @@ def check_options(args) -> dict:
         if args.num_seeds < 1:
             raise ValueError(f"--num-seeds must be a whole number >= 1, got {args.num_seeds}")
         steps["num_seeds"] = args.num_seeds
+    if getattr(args, "distill_iterations", None) is not None and args.distill_iterations < 0:
+        raise ValueError(f"--distill-iterations must be a whole number >= 0, got {args.distill_iterations}")
     steps = {**spec.ppo, **steps, "scenario": args.scenario}
     built = {}
     for flag, build in (
@@ -273,7 +283,13 @@ def cmd_reproduce(args) -> int:
     built = check_options(args)
     scenario = scenarios.make(args.scenario)
     spec = scenario.reproduce
-    t = stage(1, spec.stages, f"PPO policy on {spec.trains_on} (pure-JAX trainer, scenario {scenario.name})")
+    seeds = built["--ppo-steps"].num_seeds
+    t = stage(
+        1,
+        spec.stages,
+        f"PPO policy on {spec.trains_on} ({f'{seeds} seeds, ' if seeds > 1 else ''}pure-JAX trainer, "
+        f"scenario {scenario.name})",
+    )
     policy = built["--checkpoint"]
     if policy is not None:
         try:
@@ -324,10 +340,11 @@ def reproduce_many(args) -> int:
         or args.ppo_steps is not None
         or args.ppo_eval_tasks is not None
         or getattr(args, "num_seeds", None) is not None
+        or getattr(args, "distill_iterations", None) is not None
     ):
         raise ValueError(
             "--demo and --all run each scenario's own recipe into its own folder: leave out --out, "
-            "--checkpoint, --ppo-steps, --num-seeds and --ppo-eval-tasks"
+            "--checkpoint, --ppo-steps, --num-seeds, --ppo-eval-tasks and --distill-iterations"
         )
     names = scenarios.demo_names() if args.demo else scenarios.names()
     timings = {}

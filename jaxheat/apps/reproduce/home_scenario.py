@@ -28,7 +28,20 @@ import numpy as np
 
 from jaxheat import controllers, scenarios
 from jaxheat.apps.reproduce.report import stage
-from jaxheat.apps.reproduce.weeks_scenario import CAUSAL, OPTIMUM, information_lines, score_weeks
+from jaxheat.apps.reproduce.weeks_scenario import (
+    CAUSAL,
+    DISTILLED,
+    LEARNERS,
+    OPTIMUM,
+    PPO_ROWS,
+    LearnerTargets,
+    information_lines,
+    learner_policies,
+    score_weeks,
+    target_text,
+    targets,
+    write_seed_table,
+)
 from jaxheat.controllers.base import knowledge_text
 from jaxheat.core.io import atomic_write_text, write_table
 from jaxheat.episode.information import FORECAST
@@ -74,41 +87,38 @@ def heuristics() -> dict:
     }
 
 
-def targets(rows: list[dict], policy: str) -> dict:
-    """Per set: PPO's cost saving against its comfort-matched thermostat (>= 10%) and its cold
-    litres against the 60 degC thermostat's (no more)."""
-    out = {}
-    for name in sorted({r["set"] for r in rows}):
-        row = {r["controller"]: r for r in rows if r["set"] == name}
-        ppo, thermostat = row[policy], row["thermostat"]
-        out[name] = dict(
-            saving_pct=ppo["saving_vs_matched_pct"],
-            cold_l_day=ppo["cold_l_day"],
-            thermostat_cold_l_day=thermostat["cold_l_day"],
-            regret_pct=ppo["regret_pct"],
-            regret_vs_mpc_pct=ppo["regret_vs_baseline_pct"],
-        )
-        out[name]["met"] = bool(
-            out[name]["saving_pct"] >= TARGET_PCT and out[name]["cold_l_day"] <= out[name]["thermostat_cold_l_day"]
-        )
-    return out
+# Issue 38: each learner's mean saving within 2 points of the causal optimum's on day-ahead
+# prices and within 3 on the two-rate tariff; the worst seed within one point more (the weeks' rule).
+CAUSAL_GAPS = {"households": (2.0, 3.0), home.TWO_RATE: (3.0, 4.0)}
+
+
+def set_targets() -> dict:
+    """Each set's :class:`LearnerTargets`: the mean seed >= 10% below its comfort-matched
+    thermostat's cost (no floor on the worst), and the gaps to the causal optimum (:data:`CAUSAL_GAPS`)."""
+    return {
+        name: LearnerTargets(mean_pct=TARGET_PCT, worst_pct=None, gap_mean_points=mean, gap_worst_points=worst)
+        for name, (mean, worst) in CAUSAL_GAPS.items()
+    }
 
 
 def run_home(args, ppo, ppo_note: str, built: dict | None = None) -> int:
-    """The scenario's stages after PPO: both held-out sets, the table and a README."""
+    """The scenario's stages after PPO: the learners, both held-out sets, the table and a README."""
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     start = time.time()
     config = built["--ppo-steps"]
     params = scenarios.make(config.scenario).params()
-    named = {**heuristics(), "ppo": ppo}
+    t = stage(2, 6, "the learners: every PPO seed, and the PPO network distilled from the causal optimum")
+    policies, seeds_of, notes = learner_policies(args, built, ppo)
+    print(f"      done ({time.time() - t:.1f} s)")
+    named = {**heuristics(), **policies}
     rows = []
     sets = evaluation_sets(args.held_out)
-    for number, (name, tasks) in enumerate(sets.items(), start=2):
+    for number, (name, tasks) in enumerate(sets.items(), start=3):
         n = int(np.size(tasks.t0_c))
         t = stage(
             number,
-            5,
+            6,
             f"{name}: {n} held-out (tank, household, fortnight) pairs, every controller and its comfort match",
         )
         tanks = held_out_tanks(config, params, n)
@@ -124,32 +134,29 @@ def run_home(args, ppo, ppo_note: str, built: dict | None = None) -> int:
         )
         rows += [{"set": name, **r} for r in set_rows]
         print(f"      done ({time.time() - t:.1f} s)")
-    stage(4, 5, "the targets")
-    goal = targets(rows, "ppo")
-    for name, g in goal.items():
-        print(
-            f"      {name}: PPO {g['saving_pct']:.1f}% below its comfort-matched thermostat's cost, "
-            f"{g['cold_l_day']:.2f} L/day below 45 C against the 60 C thermostat's {g['thermostat_cold_l_day']:.2f}, "
-            f"regret {g['regret_pct']:.1f}% against the oracle optimum and {g['regret_vs_mpc_pct']:.1f}% against "
-            f"the MPC on the forecast: {'met' if g['met'] else 'NOT met'} "
-            f"(targets >= {TARGET_PCT:g}%, no more cold litres)"
-        )
-    for line in information_lines(rows, ["ppo"], set_key="set"):
+    stage(5, 6, "the targets")
+    goals = set_targets()
+    goal = {learner: targets(rows, names, set_key="set", goals=goals) for learner, names in seeds_of.items()}
+    for learner, per_set in goal.items():
+        for name, g in per_set.items():
+            print(f"      {name}: {learner} below its comfort-matched thermostat's cost, {target_text(g)}")
+    for line in information_lines(rows, seeds_of[LEARNERS[0]], set_key="set"):
         print(f"      {line}")
-    stage(5, 5, f"table and README -> {out}")
+    stage(6, 6, f"table and README -> {out}")
     write_table(out / "table.csv", rows, COLUMNS)
     write_table(out / "table.md", rows, COLUMNS)
     atomic_write_text(out / "targets.json", json.dumps(goal, indent=2) + "\n")
-    write_readme(out, rows, goal, ppo_note, time.time() - start)
+    write_seed_table(out / "ppo_seeds.csv", rows, [name for names in seeds_of.values() for name in names], "set")
+    write_readme(out, rows, goal, [ppo_note] + notes, time.time() - start, seeds_of[LEARNERS[0]])
     print(f"wrote {out}/ in {time.time() - start:.1f} s")
     return 0
 
 
-def write_readme(out: Path, rows: list[dict], goal: dict, note: str, wall_s: float) -> None:
+def write_readme(out: Path, rows: list[dict], goal: dict, notes: list[str], wall_s: float, seeds=()) -> None:
     lines = [
         "# Home: one policy for any home tank, tariff and household",
         "",
-        f"Made by `jaxheat reproduce --scenario home` in {wall_s:.0f} s after training ({note}).",
+        f"Made by `jaxheat reproduce --scenario home` in {wall_s:.0f} s after training ({'; '.join(notes)}).",
         "",
         "Held-out pairs of a household's two weeks and a home tank (80-300 L, 1-4 W/K, 1.5-4.5 kW, its constants "
         f"told with identify's error of {100 * home.IDENTIFICATION_ERROR:.1f}%), tempered draws, from 55 °C on a "
@@ -163,12 +170,13 @@ def write_readme(out: Path, rows: list[dict], goal: dict, note: str, wall_s: flo
         "`python bench/mpc_margin.py`). Each regret is a share of that reference's mean |return| (negative: "
         "better than it).",
         "",
-        "",
         f"The causal optimum plans on a draw model of the home's own past ({daily.CAUSAL_MODEL}), with the comfort "
         f"weights times {home.CAUSAL_COMFORT_SCALE:g} (chosen on training pairs: `python bench/causal_home.py`), "
-        "prices known to the end of each plan's day.",
+        f"prices known to the end of each plan's day. `{PPO_ROWS} seed i`: PPO on the `home` features; "
+        f"`{DISTILLED} seed i`: the same network distilled from the causal optimum by DAgger (`train.distill`), "
+        "trained on drawn home tanks.",
         "",
-        *[f"- {line}" for line in information_lines(rows, ["ppo"], set_key="set")],
+        *[f"- {line}" for line in information_lines(rows, list(seeds), set_key="set")],
         "",
         "| set | controller | knows | EUR/day | net kWh/day | L/day below 45 °C | matched at °C | saving vs "
         "matched | saving vs 60 °C | regret | regret vs MPC | regret vs causal |",
@@ -182,15 +190,15 @@ def write_readme(out: Path, rows: list[dict], goal: dict, note: str, wall_s: flo
             f"{r['regret_pct']:.1f}% | {r['regret_vs_baseline_pct']:.1f}% | "
             f"{r.get('regret_vs_causal_pct', float('nan')):.1f}% |"
         )
+    gaps = "; ".join(f"{name}: {mean:g} and {worst:g} points" for name, (mean, worst) in CAUSAL_GAPS.items())
     lines += [
         "",
-        f"Targets (PPO at least {TARGET_PCT:g}% below the comfort-matched thermostat's cost, no more litres "
-        "below 45 °C than the 60 °C thermostat):",
+        f"Targets of each learner, over its seeds (per seed: `ppo_seeds.csv`): the mean at least {TARGET_PCT:g}% "
+        "below the comfort-matched thermostat's cost; the mean and the worst seed within so many points of the "
+        f"causal optimum's saving ({gaps}); both with no seed serving more litres below 45 °C than the 60 °C "
+        "thermostat.",
         "",
     ]
-    for name, g in goal.items():
-        lines.append(
-            f"- {name}: {g['saving_pct']:.1f}%, cold {g['cold_l_day']:.2f} L/day against "
-            f"{g['thermostat_cold_l_day']:.2f}: {'met' if g['met'] else 'NOT met'}"
-        )
+    for learner, sets in goal.items():
+        lines += [f"- {name}, {learner}: {target_text(g)}" for name, g in sets.items()]
     atomic_write_text(out / "README.md", "\n".join(lines) + "\n")

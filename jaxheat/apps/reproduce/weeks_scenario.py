@@ -20,6 +20,7 @@ the oracle and the optimum (known draws) price not knowing.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from pathlib import Path
@@ -222,15 +223,31 @@ def _share_pct(regret, reference_return) -> float:
     return float("nan") if share is None else round(100.0 * share, 2)
 
 
-def targets(rows: list[dict], seeds: list[str]) -> dict:
-    """Per set: a learner's saving against its comfort-matched thermostat, mean and worst of
-    ``seeds`` (``met``: >= 8% and >= 5%), and its cold litres against the 60 degC thermostat's;
-    where the set has the causal optimum, the gaps to its saving (``met_vs_causal``: the mean
-    within 1 point, the worst within 2, no more cold litres)."""
+@dataclasses.dataclass(frozen=True)
+class LearnerTargets:
+    """What a learner's seeds must reach on a set, in saving against each one's comfort-matched
+    thermostat: the mean at least ``mean_pct`` and the worst at least ``worst_pct`` (None: no
+    floor), and where the set has the causal optimum, the mean within ``gap_mean_points`` of
+    its saving and the worst within ``gap_worst_points``; both with no seed serving more
+    litres below 45 degC than the 60 degC thermostat."""
+
+    mean_pct: float = TARGET_MEAN_PCT
+    worst_pct: float | None = TARGET_WORST_PCT
+    gap_mean_points: float = CAUSAL_GAP_MEAN_POINTS
+    gap_worst_points: float = CAUSAL_GAP_WORST_POINTS
+
+
+def targets(rows: list[dict], seeds: list[str], set_key: str = "days", goals=None) -> dict:
+    """Per set (``set_key`` of the rows): a learner's saving against its comfort-matched
+    thermostat, the mean, 95% interval and worst of ``seeds`` (``met``: the floors of the set's
+    :class:`LearnerTargets`, ``goals[set]`` or the weeks' default), and its cold litres against
+    the 60 degC thermostat's; where the set has the causal optimum, the gaps to its saving
+    (``met_vs_causal``)."""
     out = {}
-    for days in sorted({r["days"] for r in rows}):
-        row = {r["controller"]: r for r in rows if r["days"] == days}
-        if not all(s in row for s in seeds) or THERMOSTAT not in row:
+    for days in sorted({r[set_key] for r in rows}):
+        goal = (goals or {}).get(days, LearnerTargets())
+        row = {r["controller"]: r for r in rows if r[set_key] == days}
+        if not seeds or not all(s in row for s in seeds) or THERMOSTAT not in row:
             continue
         savings = summarize_seeds([row[s]["saving_vs_matched_pct"] for s in seeds])
         colds = [row[s]["cold_l_day"] for s in seeds]
@@ -241,33 +258,45 @@ def targets(rows: list[dict], seeds: list[str]) -> dict:
             seeds=savings.n,
             cold_l_day_worst=max(colds),
             thermostat_cold_l_day=row[THERMOSTAT]["cold_l_day"],
+            target_mean_pct=goal.mean_pct,
+            target_worst_pct=goal.worst_pct,
         )
         served = out[days]["cold_l_day_worst"] <= out[days]["thermostat_cold_l_day"]
-        out[days]["met"] = bool(
-            out[days]["mean_pct"] >= TARGET_MEAN_PCT and out[days]["worst_pct"] >= TARGET_WORST_PCT and served
-        )
+        floor_met = out[days]["mean_pct"] >= goal.mean_pct
+        if goal.worst_pct is not None:
+            floor_met = floor_met and out[days]["worst_pct"] >= goal.worst_pct
+        out[days]["met"] = bool(floor_met and served)
         if CAUSAL in row:
             causal = row[CAUSAL]["saving_vs_matched_pct"]
             gap_mean, gap_worst = round(causal - savings.mean, 2), round(causal - savings.worst, 2)
-            out[days].update(causal_pct=causal, gap_mean_points=gap_mean, gap_worst_points=gap_worst)
+            out[days].update(
+                causal_pct=causal,
+                gap_mean_points=gap_mean,
+                gap_worst_points=gap_worst,
+                gap_mean_limit=goal.gap_mean_points,
+                gap_worst_limit=goal.gap_worst_points,
+            )
             out[days]["met_vs_causal"] = bool(
-                gap_mean <= CAUSAL_GAP_MEAN_POINTS and gap_worst <= CAUSAL_GAP_WORST_POINTS and served
+                gap_mean <= goal.gap_mean_points and gap_worst <= goal.gap_worst_points and served
             )
     return out
 
 
 def target_text(g: dict) -> str:
     """One set's targets of one learner (:func:`targets`), as the report prints them."""
+    floor = f">= {g['target_mean_pct']:g}% (mean)"
+    if g.get("target_worst_pct") is not None:
+        floor += f" and {g['target_worst_pct']:g}% (worst)"
     text = (
         f"{_summary_text(g)}; {g['cold_l_day_worst']:.2f} L/day below 45 C at worst against the 60 C "
-        f"thermostat's {g['thermostat_cold_l_day']:.2f}; >= 8% (mean) and 5% (worst): "
-        f"{'met' if g['met'] else 'NOT met'}"
+        f"thermostat's {g['thermostat_cold_l_day']:.2f}; {floor}: {'met' if g['met'] else 'NOT met'}"
     )
     if "causal_pct" in g:
         text += (
-            f"; within {CAUSAL_GAP_MEAN_POINTS:g} point (mean) and {CAUSAL_GAP_WORST_POINTS:g} (worst) of the "
-            f"causal optimum's {g['causal_pct']:.2f}%: {g['gap_mean_points']:+.2f} and {g['gap_worst_points']:+.2f} "
-            f"points below it, {'met' if g['met_vs_causal'] else 'NOT met'}"
+            f"; within {g['gap_mean_limit']:g} point{'s' if g['gap_mean_limit'] != 1 else ''} (mean) and "
+            f"{g['gap_worst_limit']:g} (worst) of the causal optimum's {g['causal_pct']:.2f}%: "
+            f"{g['gap_mean_points']:+.2f} and {g['gap_worst_points']:+.2f} points below it, "
+            f"{'met' if g['met_vs_causal'] else 'NOT met'}"
         )
     return text
 
@@ -280,29 +309,56 @@ def _summary_text(goal: dict) -> str:
 SEED_COLUMNS = ("days", "controller", "saving_vs_matched_pct", "cold_l_day", "net_heat_kwh_day", "regret_vs_causal_pct")
 
 
-def write_seed_table(path: Path, rows: list[dict], seeds: list[str]) -> None:
-    """``ppo_seeds.csv``: each PPO seed's row on each set (the per-seed values behind the summaries)."""
+def write_seed_table(path: Path, rows: list[dict], seeds: list[str], set_key: str = "days") -> None:
+    """``ppo_seeds.csv``: each learner seed's row on each set (the per-seed values behind the summaries)."""
     chosen = set(seeds)
-    kept = [{k: r.get(k, "") for k in SEED_COLUMNS} for r in rows if r["controller"] in chosen]
-    write_table(path, kept, SEED_COLUMNS)
+    columns = (set_key, *SEED_COLUMNS[1:])
+    kept = [{k: r.get(k, "") for k in columns} for r in rows if r["controller"] in chosen]
+    write_table(path, kept, columns)
 
 
 DISTILLED = "distilled"  # the rows of the learner distilled from the causal optimum: "distilled seed i"
+PPO_ROWS = "ppo history"  # the rows of the reproduction's PPO: "ppo history seed i"
 LEARNERS = ("history PPO", "distilled from the causal optimum")  # the learners whose seeds the targets summarise
 
 
-def trained_policies(args, built: dict, ppo) -> tuple[dict, dict[str, list[str]], list[str]]:
-    """PPO on the history (every seed of the reproduction's run), on the clock alone and on
-    the oracle, each trained (or reused) like the first, and the same network distilled from
-    the causal optimum with as many seeds (:mod:`train.distill`). Returns the policies by row
-    name, each learner's seed rows (history PPO's first) and the notes."""
-    from jaxheat.apps.reproduce import distill_or_load, load_seeds, train_or_load_ppo
+def learner_policies(args, built: dict, ppo) -> tuple[dict, dict[str, list[str]], list[str]]:
+    """Every seed of the reproduction's PPO run (``ppo`` alone for a loaded --checkpoint or one
+    seed) and the same network distilled from the scenario's causal optimum with as many seeds
+    (:mod:`train.distill`; none with ``--distill-iterations 0``). Returns the policies by row
+    name (``ppo seed i``, ``distilled seed i``), each learner's rows (:data:`LEARNERS`) and notes."""
+    from jaxheat.apps.reproduce import distill_or_load, load_seeds
+    from train.distill import DistillSpec
 
     config = built["--ppo-steps"]
     params = scenarios.make(config.scenario).params()
-    seeds = load_seeds(args, config, params) if config.num_seeds > 1 else [ppo]
-    named = {f"ppo history seed {config.seed + i}": policy for i, policy in enumerate(seeds)}
-    notes = []
+    loaded = built.get("--checkpoint") is not None
+    seeds = load_seeds(args, config, params) if config.num_seeds > 1 and not loaded else [ppo]
+    named = {f"{PPO_ROWS} seed {config.seed + i}": policy for i, policy in enumerate(seeds)}
+    seeds_of, notes = {LEARNERS[0]: list(named)}, []
+    iterations = getattr(args, "distill_iterations", None)
+    if iterations == 0:
+        notes.append(f"{DISTILLED}: not run (--distill-iterations 0)")
+        return named, seeds_of, notes
+    spec = DistillSpec() if iterations is None else DistillSpec(iterations=iterations)
+    distilled, note = distill_or_load(args, config, params, spec)
+    distilled_rows = {f"{DISTILLED} seed {config.seed + i}": policy for i, policy in enumerate(distilled)}
+    named.update(distilled_rows)
+    seeds_of[LEARNERS[1]] = list(distilled_rows)
+    notes.append(f"{DISTILLED}: {note}")
+    return named, seeds_of, notes
+
+
+def trained_policies(args, built: dict, ppo) -> tuple[dict, dict[str, list[str]], list[str]]:
+    """The learners (:func:`learner_policies`), and PPO on the clock alone and on the oracle,
+    each trained (or reused) like the first with one seed. Returns the policies by row name,
+    each learner's seed rows (history PPO's first) and the notes."""
+    from jaxheat.apps.reproduce import train_or_load_ppo
+
+    config = built["--ppo-steps"]
+    params = scenarios.make(config.scenario).params()
+    learners, seeds_of, learner_notes = learner_policies(args, built, ppo)
+    named, notes = dict(learners), []
     for tag, change in (("clock", dict(features="clock")), ("oracle", dict(information="oracle"))):
         fields = {
             **{k: v for k, v in config.to_dict().items() if k not in ("features", "information")},
@@ -312,12 +368,7 @@ def trained_policies(args, built: dict, ppo) -> tuple[dict, dict[str, list[str]]
         policy, note = train_or_load_ppo(args, type(config).from_dict(fields), None, params, tag=tag)
         named[f"ppo {tag}"] = policy
         notes.append(f"{tag}: {note}")
-    distilled, note = distill_or_load(args, config, params)
-    distilled_rows = {f"{DISTILLED} seed {config.seed + i}": policy for i, policy in enumerate(distilled)}
-    named.update(distilled_rows)
-    notes.append(f"{DISTILLED}: {note}")
-    seeds_of = dict(zip(LEARNERS, (list(named)[: len(seeds)], list(distilled_rows))))
-    return named, seeds_of, notes
+    return named, seeds_of, notes + learner_notes
 
 
 def run_weeks(args, ppo, ppo_note: str, built: dict | None = None) -> int:
