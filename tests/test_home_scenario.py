@@ -249,7 +249,7 @@ def test_the_stored_shaping_asks_the_heat_the_tank_must_hold_now():
     assert float(draw_potential(params, hot, home.OBSERVATION, recovery=False)[0]) == 0.0
 
 
-@pytest.mark.slow  # about a minute; its fast siblings: the tests above and the home quality test
+@pytest.mark.slow  # about 3 minutes; its fast siblings: the tests above and the home quality test
 def test_the_home_report_writes_every_controller_and_its_targets_from_the_command_line(tmp_path):
     from jaxheat.apps.cli import main
 
@@ -268,12 +268,25 @@ def test_the_home_report_writes_every_controller_and_its_targets_from_the_comman
                 "1",
                 "--ppo-steps",
                 "100000",
+                "--num-seeds",
+                "2",
+                "--distill-iterations",
+                "1",
             ]
         )
         == 0
     )
     rows = (out / "table.csv").read_text().splitlines()
-    assert len(rows) == 1 + 2 * 5 and rows[0].startswith("set,controller,knows")  # 5 controllers on 2 sets
+    assert len(rows) == 1 + 2 * (5 + 2 + 2) and rows[0].startswith("set,controller,knows")  # 5 + 2 learners x 2
     goal = json.loads((out / "targets.json").read_text())
-    assert set(goal) == {"households", "two-rate"} and all(isinstance(g["met"], bool) for g in goal.values())
+    assert set(goal) == {"history PPO", "distilled from the causal optimum"}
+    for per_set in goal.values():
+        assert set(per_set) == {"households", "two-rate"}
+        assert all(g["seeds"] == 2 and isinstance(g["met_vs_causal"], bool) for g in per_set.values())
+    assert {g["gap_mean_limit"] for g in (goal["history PPO"]["households"], goal["history PPO"]["two-rate"])} == {
+        2.0,
+        3.0,
+    }
+    seeds = (out / "ppo_seeds.csv").read_text().splitlines()
+    assert len(seeds) == 1 + 2 * 4 and seeds[0].startswith("set,controller")
     assert "a short run, not the recipe's" in (out / "README.md").read_text()

@@ -59,7 +59,7 @@ def add_train_parser(sub) -> None:
         action="store_true",
         help="instead of PPO, distil the scenario's causal optimum into the same network by DAgger "
         "(train.distill, with its DistillSpec; the flags give the network, features and seeds): a scenario "
-        "with the causal optimum's settings, e.g. weeks",
+        "with the causal optimum's settings, e.g. weeks or home",
     )
     p.add_argument(
         "--param",

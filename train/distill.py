@@ -10,7 +10,11 @@ The teacher is the causal optimum (:class:`jaxheat.controllers.CausalOptimum`). 
 the past draws, as the learner does, and its plan heats at step t iff the tank is below
 ``heat_below_c[t]`` (:meth:`CausalOptimum.heat_below_c`) whatever happened before: so the label
 of any state the learner reaches is a comparison. The thresholds are computed once, for a
-pool of training tasks that every seed and iteration draws its episodes from.
+pool of training tasks that every seed and iteration draws its episodes from. Where the run's
+tank set draws a tank per episode (the home scenario's), each pool task has its own tank, drawn
+as training draws them: the teacher plans it on that tank's true constants (as the reports'
+causal optimum does), and the learner runs it there, reading the constants it is told (with
+the set's identification error).
 
 The result is a run folder as ``jaxheat train`` writes it (the same network, config and
 files): ``checkpoint.msgpack`` holds each seed's network after the last iteration, and
