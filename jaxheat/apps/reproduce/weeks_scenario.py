@@ -326,7 +326,7 @@ def learner_policies(args, built: dict, ppo) -> tuple[dict, dict[str, list[str]]
     """Every seed of the reproduction's PPO run (``ppo`` alone for a loaded --checkpoint or one
     seed) and the same network distilled from the scenario's causal optimum with as many seeds
     (:mod:`train.distill`; none with ``--distill-iterations 0``). Returns the policies by row
-    name (``ppo seed i``, ``distilled seed i``), each learner's rows (:data:`LEARNERS`) and notes."""
+    name (``ppo history seed i``, ``distilled seed i``), each learner's rows (:data:`LEARNERS`) and notes."""
     from jaxheat.apps.reproduce import distill_or_load, load_seeds
     from train.distill import DistillSpec
 
