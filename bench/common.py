@@ -11,15 +11,25 @@ from train import PPOConfig
 from train.loop import Trainer
 
 
-def train_timed(config: PPOConfig, params) -> tuple[PPOPolicy, float]:
-    """``(greedy policy, training seconds)``: ``config`` run through train.loop.Trainer, chunk by chunk."""
+def train_seeds_timed(config: PPOConfig, params) -> tuple[list[PPOPolicy], float]:
+    """``(each seed's greedy policy, training seconds)``: ``config`` run through
+    train.loop.Trainer, chunk by chunk, its ``num_seeds`` seeds together (vmapped); the last networks."""
     trainer = Trainer(config, params)
     runner = trainer.init()
     start = time.time()
     for _ in range(config.num_chunks):
         runner, _ = trainer.chunk(runner)
     jax.block_until_ready(runner.network)
-    return PPOPolicy.from_config(runner.network, config, params), time.time() - start
+    seconds = time.time() - start
+    return [PPOPolicy.from_config(net, config, params) for net in trainer.networks(runner)], seconds
+
+
+def train_timed(config: PPOConfig, params) -> tuple[PPOPolicy, float]:
+    """``(greedy policy, training seconds)`` of a one-seed ``config`` (:func:`train_seeds_timed`)."""
+    if config.num_seeds != 1:
+        raise ValueError(f"train_timed trains one seed, got num_seeds={config.num_seeds}; use train_seeds_timed")
+    policies, seconds = train_seeds_timed(config, params)
+    return policies[0], seconds
 
 
 def report(scenario: str, runs_dir: str, out: str) -> int:

@@ -8,10 +8,11 @@
 2. The optimum with known draws (the temperature-grid DP): ``--days`` real VDI 4655 days
    (cycled), timed in one evaluate call after a warm-up; its grid against one 4x finer on
    32 of them.
-3. The targets (jaxheat.scenarios.daily): PPO trained as ``jaxheat reproduce --scenario daily`` trains
-   it (through train.loop.Trainer), then every controller on the 150 held-out real days:
-   PPO's net energy against the thermostat (>= 10% less), with no more litres below 45 degC,
-   and its regret against the optimum, whose own saving is the ceiling.
+3. The targets (jaxheat.scenarios.daily): PPO trained with the scenario's recipe, 5 seeds
+   together (through train.loop.Trainer; each seed's last network), then every controller on
+   the 150 held-out real days: PPO's net energy against the thermostat (>= 10% less; the mean
+   over seeds, its 95% interval and the worst seed), with no seed serving more litres below
+   45 degC, and its regret against the optimum, whose own saving is the ceiling.
 """
 
 import argparse
@@ -19,15 +20,19 @@ import time
 
 import jax
 import numpy as np
-from common import train_timed
+from common import train_seeds_timed
 
 import jaxheat
 from jaxheat import controllers
-from jaxheat.apps.reproduce.daily_scenario import baselines, rows_of, targets
+from jaxheat.apps.reproduce.daily_scenario import TARGET_SAVING_PCT, baselines, rows_of
 from jaxheat.apps.reproduce.tariff_scenario import score
 from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.evaluation.seeds import summarize_seeds
 from jaxheat.scenarios import daily
 from train import PPOConfig
+
+
+SEEDS = 5  # a learned result is a distribution
 
 
 def step_throughput(n: int = 4096) -> None:
@@ -79,10 +84,16 @@ def optimum_speed(days: int) -> None:
 def scenario(skip_ppo: bool) -> None:
     params = daily.scenario_params()
     named = {**baselines(), "just-in-time": controllers.JustInTime(), "optimum": controllers.Optimal()}
+    seeds = []
     if not skip_ppo:
-        config = PPOConfig(scenario="daily")  # its recipe (jaxheat.scenarios)
-        named["ppo"], seconds = train_timed(config, params)
-        print(f"## Daily scenario: PPO trained {config.env_steps:,} steps on generated draw days in {seconds:.0f} s\n")
+        config = PPOConfig(scenario="daily", num_seeds=SEEDS)  # its recipe (jaxheat.scenarios), 5 seeds
+        policies, seconds = train_seeds_timed(config, params)
+        seeds = [f"ppo seed {i}" for i in range(SEEDS)]
+        named.update(zip(seeds, policies))
+        print(
+            f"## Daily scenario: PPO trained {config.env_steps:,} steps on generated draw days, {SEEDS} seeds "
+            f"together in {seconds:.0f} s\n"
+        )
     specs = dict(episode=daily.EPISODE, observation=daily.OBSERVATION)
     rows = rows_of(score(named, params, daily.held_out_tasks(), 0, **specs), "vdi-4655-real")
     print(
@@ -96,12 +107,17 @@ def scenario(skip_ppo: bool) -> None:
             f"{r['deficit_cl']:.2f} | {r['served_hot_pct']:.2f}% | {r['regret_pct']:.1f}% | "
             f"{r['net_saving_vs_thermostat_pct']:.1f}% |"
         )
-    if not skip_ppo:
-        goal = targets(rows)
+    if seeds:
+        row = {r["controller"]: r for r in rows}
+        saving = summarize_seeds([row[s]["net_saving_vs_thermostat_pct"] for s in seeds])
+        cold = max(row[s]["cold_l"] for s in seeds)
+        thermostat_cold = row["thermostat"]["cold_l"]
+        met = saving.mean >= TARGET_SAVING_PCT and cold <= thermostat_cold
         print(
-            f"\nPPO target (net energy >= 10% below the thermostat, no more litres below 45 °C, on the 150 held-out "
-            f"real days): {'met' if goal['met'] else 'NOT met'} ({goal['saving_pct']:.1f}%, {goal['cold_l']:.2f} L "
-            f"against {goal['thermostat_cold_l']:.2f} L); the optimum's ceiling {goal['ceiling_pct']:.1f}%."
+            f"\nPPO target (net energy >= {TARGET_SAVING_PCT:g}% below the thermostat, the mean over seeds, no seed "
+            f"serving more litres below 45 °C, on the 150 held-out real days): {'met' if met else 'NOT met'} "
+            f"({saving.text()}; {cold:.2f} L at worst against {thermostat_cold:.2f} L); the optimum's ceiling "
+            f"{row['optimum']['net_saving_vs_thermostat_pct']:.1f}%."
         )
 
 
