@@ -31,7 +31,6 @@ from jaxheat.evaluation.seeds import summarize_seeds
 from jaxheat.scenarios import daily
 from train import PPOConfig
 
-
 SEEDS = 5  # a learned result is a distribution
 
 
