@@ -336,7 +336,7 @@ def learner_policies(args, built: dict, ppo) -> tuple[dict, dict[str, list[str]]
     seeds = load_seeds(args, config, params) if config.num_seeds > 1 and not loaded else [ppo]
     named = {f"{PPO_ROWS} seed {config.seed + i}": policy for i, policy in enumerate(seeds)}
     seeds_of, notes = {LEARNERS[0]: list(named)}, []
-    iterations = getattr(args, "distill_iterations", None)
+    iterations = args.distill_iterations
     if iterations == 0:
         notes.append(f"{DISTILLED}: not run (--distill-iterations 0)")
         return named, seeds_of, notes
