@@ -151,6 +151,14 @@ def test_reproduce_refuses_a_ppo_evaluation_of_no_tasks(tmp_path):
     assert not (tmp_path / "r").exists()
 
 
+def test_reproduce_refuses_a_negative_distillation_and_the_demo_keeps_its_own(tmp_path):
+    with pytest.raises(SystemExit, match="--distill-iterations must be a whole number >= 0, got -1"):
+        main(["reproduce", "--scenario", "home", "--distill-iterations", "-1", "--out", str(tmp_path / "r")])
+    assert not (tmp_path / "r").exists()
+    with pytest.raises(SystemExit, match="leave out .*--distill-iterations"):
+        main(["reproduce", "--demo", "--distill-iterations", "2"])
+
+
 def test_reproduce_takes_a_number_of_seeds_and_the_demo_keeps_its_own(tmp_path):
     """``--num-seeds`` sets the recipe's seeds (checked before any work); ``--demo`` runs each
     scenario's demo recipe (one tariff seed) and refuses it."""

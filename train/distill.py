@@ -120,7 +120,14 @@ def teacher_thresholds(teacher: CausalOptimum, params: HeaterParams, tasks, epis
     ``params``: the one tank, or batched params of each task's own."""
     prepared = teacher.prepare(params, num_steps, episode=episode, observation=observation)
     states = init_state(tasks, params, observation=observation)
-    return np.asarray(jax.jit(lambda p, s: prepared.heat_below_c(p, s, num_steps))(params, states))
+    return np.asarray(_heat_below_c(prepared, params, states, int(num_steps)))
+
+
+@partial(jax.jit, static_argnames="num_steps")
+def _heat_below_c(prepared: CausalOptimum, params, states, num_steps: int):
+    """One compiled threshold plan per teacher's settings and shapes (a jit of a new closure
+    per call would compile again each time)."""
+    return prepared.heat_below_c(params, states, num_steps)
 
 
 def make_iteration(config: PPOConfig, params: HeaterParams, episode, observation, spec: DistillSpec, num_steps: int):

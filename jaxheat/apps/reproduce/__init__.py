@@ -283,7 +283,7 @@ def cmd_reproduce(args) -> int:
     built = check_options(args)
     scenario = scenarios.make(args.scenario)
     spec = scenario.reproduce
-    seeds = built["--ppo-steps"].num_seeds
+    seeds = 1 if built["--checkpoint"] is not None else built["--ppo-steps"].num_seeds  # a loaded run is one policy
     t = stage(
         1,
         spec.stages,
