@@ -24,10 +24,9 @@ from common import train_seeds_timed
 
 import jaxheat
 from jaxheat import controllers
-from jaxheat.apps.reproduce.daily_scenario import TARGET_SAVING_PCT, baselines, rows_of
+from jaxheat.apps.reproduce.daily_scenario import TARGET_SAVING_PCT, baselines, rows_of, targets
 from jaxheat.apps.reproduce.tariff_scenario import score
 from jaxheat.evaluation.evaluator import evaluate
-from jaxheat.evaluation.seeds import summarize_seeds
 from jaxheat.scenarios import daily
 from train import PPOConfig
 
@@ -107,16 +106,12 @@ def scenario(skip_ppo: bool) -> None:
             f"{r['net_saving_vs_thermostat_pct']:.1f}% |"
         )
     if seeds:
-        row = {r["controller"]: r for r in rows}
-        saving = summarize_seeds([row[s]["net_saving_vs_thermostat_pct"] for s in seeds])
-        cold = max(row[s]["cold_l"] for s in seeds)
-        thermostat_cold = row["thermostat"]["cold_l"]
-        met = saving.mean >= TARGET_SAVING_PCT and cold <= thermostat_cold
+        goal = targets(rows, seeds)
         print(
             f"\nPPO target (net energy >= {TARGET_SAVING_PCT:g}% below the thermostat, the mean over seeds, no seed "
-            f"serving more litres below 45 °C, on the 150 held-out real days): {'met' if met else 'NOT met'} "
-            f"({saving.text()}; {cold:.2f} L at worst against {thermostat_cold:.2f} L); the optimum's ceiling "
-            f"{row['optimum']['net_saving_vs_thermostat_pct']:.1f}%."
+            f"serving more litres below 45 °C, on the 150 held-out real days): {'met' if goal['met'] else 'NOT met'} "
+            f"({goal['text']}; {goal['cold_l']:.2f} L at worst against {goal['thermostat_cold_l']:.2f} L); the "
+            f"optimum's ceiling {goal['ceiling_pct']:.1f}%."
         )
 
 

@@ -301,11 +301,12 @@ SCENARIO = Scenario(
         report="daily",
         out_dir="results/daily",
         mcts_simulations=4,
-        ppo=dict(eval_tasks=REAL_DAYS, eval_every_chunks=10),
+        # a learned result is a distribution: the mean, a 95% interval, the worst (5 seeds trained together)
+        ppo=dict(eval_tasks=REAL_DAYS, eval_every_chunks=10, num_seeds=5),
         check=check_reproduce,
         trains_on="generated draw days",
-        demo_args=dict(ppo_steps=1_000_000, mcts_days=2),
-    ),  # make demo's size
+        demo_args=dict(ppo_steps=1_000_000, mcts_days=2, num_seeds=1),
+    ),  # make demo's size: one seed
     gym_id="jaxheat/DailyHeater-v0",
     named_tasks=tasks_from_spec,
     named_tasks_help=TASK_SPECS,

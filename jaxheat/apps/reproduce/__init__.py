@@ -186,6 +186,17 @@ def load_seeds(args, config: PPOConfig, params: HeaterParams, tag: str = "") -> 
     return [load_policy(run_dir_of(args, config, tag), i) for i in range(config.num_seeds)]
 
 
+def seed_policies(args, built: dict | None, ppo, params: HeaterParams, first: str = "ppo") -> dict:
+    """Every seed of a reproduction's PPO run by row name: ``first`` for its first seed, then
+    ``"ppo seed N"`` (N the seed number); ``{first: ppo}`` alone for a loaded ``--checkpoint``
+    or a one-seed run."""
+    config = None if built is None else built["--ppo-steps"]
+    if config is None or built.get("--checkpoint") is not None or config.num_seeds == 1:
+        return {first: ppo}
+    seeds = load_seeds(args, config, params)
+    return {first if i == 0 else f"ppo seed {config.seed + i}": policy for i, policy in enumerate(seeds)}
+
+
 def distill_or_load(args, config: PPOConfig, params: HeaterParams, spec=None, teacher=None):
     """Every seed's policy distilled from the scenario's causal optimum (:mod:`train.distill`):
     a finished run of the same config, settings and teacher is reused; otherwise distilled."""

@@ -23,13 +23,15 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from jaxheat import controllers  # noqa: E402
+from jaxheat.apps.reproduce import seed_policies  # noqa: E402
 from jaxheat.apps.reproduce.report import stage  # noqa: E402
 from jaxheat.apps.reproduce.tariff_scenario import first_episodes  # noqa: E402
 from jaxheat.apps.reproduce.tariff_scenario import score as score_any  # noqa: E402
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner  # noqa: E402
 from jaxheat.core.io import atomic_write_text, write_table  # noqa: E402
-from jaxheat.evaluation.comfort import comfort_matched_thermostat  # noqa: E402
+from jaxheat.evaluation.comfort import thermostat_frontier  # noqa: E402
 from jaxheat.evaluation.evaluator import evaluate as evaluate_any  # noqa: E402
+from jaxheat.evaluation.seeds import summarize_seeds  # noqa: E402
 from jaxheat.scenarios import daily  # noqa: E402
 
 # Every run of this report is a day of the daily scenario: its episode and observation.
@@ -157,19 +159,22 @@ def week_figure(path: Path, runs: dict, params, task) -> None:
 
 
 def run_daily(args, ppo, ppo_note: str, built: dict | None = None) -> int:
-    """The scenario's stages after PPO: score, tables, figure, README (into ``args.out``)."""
+    """The scenario's stages after PPO: score, tables, figure, README (into ``args.out``).
+    Every PPO seed of the run is scored; the week and its figure show the first."""
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     start = time.time()
     params = daily.scenario_params()
     n_stages = 5
-    named = {**baselines(), "just-in-time": controllers.JustInTime(), "ppo": ppo, "optimum": controllers.Optimal()}
+    seeds = seed_policies(args, built, ppo, params)
+    named = {**baselines(), "just-in-time": controllers.JustInTime(), **seeds, "optimum": controllers.Optimal()}
 
     real = daily.held_out_tasks()
     t = stage(
         2,
         n_stages,
-        f"{len(real.t0_c)} real VDI 4655 days (held out): every controller; MCTS on {args.mcts_days} of them",
+        f"{len(real.t0_c)} real VDI 4655 days (held out): every controller ({len(seeds)} PPO seed"
+        f"{'s' if len(seeds) > 1 else ''}); MCTS on {args.mcts_days} of them",
     )
     held = score(named, params, real, args.seed)
     mcts = MctsPlanner.create(
@@ -179,12 +184,12 @@ def run_daily(args, ppo, ppo_note: str, built: dict | None = None) -> int:
     held["mcts-mctx"] = score(
         {"mcts-mctx": mcts}, params, mcts_tasks, args.seed, optimum=first_episodes(held["optimum"], args.mcts_days)
     )["mcts-mctx"]
-    match = comfort_matched_thermostat(
-        params, real, float(np.mean(held["ppo"]["cold_l"])), key=jax.random.key(args.seed)
-    )
+    frontier = thermostat_frontier(params, real, key=jax.random.key(args.seed), episode=daily.EPISODE)
+    matches = {name: frontier.match(float(np.mean(held[name]["cold_l"]))) for name in seeds}
+    match = matches[PPO]
     held[MATCHED] = evaluate(
         controllers.Thermostat(match.setpoint_c, 5.0), params, real, jax.random.key(args.seed), optimum=held["optimum"]
-    )  # the baseline of a fair saving: PPO's comfort, with regret
+    )  # the baseline of a fair saving: PPO's (first seed's) comfort, with regret
     rows = rows_of(held, "vdi-4655-real")
     print(f"      done ({time.time() - t:.1f} s)")
 
@@ -195,43 +200,78 @@ def run_daily(args, ppo, ppo_note: str, built: dict | None = None) -> int:
     rows += rows_of(week, "vdi-4655-week")
     print(f"      done ({time.time() - t:.1f} s)")
 
-    t = stage(4, n_stages, f"table -> {out / 'table.md'}, {out / 'table.csv'}")
+    t = stage(4, n_stages, f"table -> {out / 'table.md'}, {out / 'table.csv'}, {out / 'ppo_seeds.csv'}")
     write_table(out / "table.csv", rows, COLUMNS)
     write_table(out / "table.md", rows, COLUMNS)
+    seed_rows = seed_table(rows, matches)
+    write_table(out / "ppo_seeds.csv", seed_rows, SEED_COLUMNS)
     t = stage(5, n_stages, f"figure -> {out}/daily_week.png")
     week_figure(out / "daily_week.png", week, params, week_task)
-    write_readme(out, rows, ppo_note, args, time.time() - start, match)
+    write_readme(out, rows, seed_rows, ppo_note, args, time.time() - start, match)
     print(f"wrote {out}/ in {time.time() - start:.1f} s")
     return 0
 
 
-def targets(rows: list[dict], days: str = "vdi-4655-real") -> dict:
-    """The issue's targets on ``days``: PPO's net-energy saving against the thermostat (>= 10%)
-    with no more unmet demand (litres below 45 degC); the optimum's saving as the ceiling."""
+PPO = "ppo"  # PPO's row (its first seed's, when it has several): the week and its figure show it
+SEED_COLUMNS = (
+    "controller",
+    "net_heat_kwh",
+    "cold_l",
+    "regret_pct",
+    "net_saving_vs_thermostat_pct",
+    "matched_setpoint_c",
+    "net_saving_vs_matched_pct",
+)
+
+
+def seed_table(rows: list[dict], matches: dict, days: str = "vdi-4655-real") -> list[dict]:
+    """``ppo_seeds.csv``: each PPO seed on ``days``, with its own comfort-matched thermostat
+    (``matches``: seed row name -> :class:`~jaxheat.evaluation.comfort.ComfortMatch`)."""
     row = {r["controller"]: r for r in rows if r["days"] == days}
-    ppo, thermostat, optimum = row["ppo"], row["thermostat"], row["optimum"]
+    table = []
+    for name, match in matches.items():
+        matched_kwh = float(np.mean(match.evaluation["net_heat_wh"])) / 1000
+        table.append(
+            {
+                **{k: row[name][k] for k in SEED_COLUMNS if k in row[name]},
+                "matched_setpoint_c": match.setpoint_c,
+                "net_saving_vs_matched_pct": round(100.0 * (1.0 - row[name]["net_heat_kwh"] / matched_kwh), 2),
+            }
+        )
+    return table
+
+
+def targets(rows: list[dict], seeds: list[str], days: str = "vdi-4655-real") -> dict:
+    """The issue's targets on ``days`` over PPO's ``seeds`` (row names): the mean seed's
+    net-energy saving against the thermostat (>= 10%), with no seed serving more litres below
+    45 degC; the optimum's saving as the ceiling."""
+    row = {r["controller"]: r for r in rows if r["days"] == days}
+    thermostat, optimum = row["thermostat"], row["optimum"]
+    saving = summarize_seeds([row[s]["net_saving_vs_thermostat_pct"] for s in seeds])
+    cold = max(row[s]["cold_l"] for s in seeds)
     return dict(
-        saving_pct=ppo["net_saving_vs_thermostat_pct"],
-        cold_l=ppo["cold_l"],
+        seeds=saving.n,
+        saving_pct=round(saving.mean, 3),
+        ci95_pct=[round(saving.low, 3), round(saving.high, 3)],
+        worst_saving_pct=round(saving.worst, 3),
+        text=saving.text(),
+        cold_l=cold,
         thermostat_cold_l=thermostat["cold_l"],
         ceiling_pct=optimum["net_saving_vs_thermostat_pct"],
-        regret_pct=ppo["regret_pct"],
-        met=ppo["net_saving_vs_thermostat_pct"] >= TARGET_SAVING_PCT and ppo["cold_l"] <= thermostat["cold_l"],
+        regret_pct=round(float(np.mean([row[s]["regret_pct"] for s in seeds])), 2),
+        met=bool(saving.mean >= TARGET_SAVING_PCT and cold <= thermostat["cold_l"]),
     )
 
 
-def matched_saving(rows: list[dict], days: str = "vdi-4655-real") -> float:
-    """PPO's net-energy saving in % of the comfort-matched thermostat's, on ``days``."""
-    row = {r["controller"]: r for r in rows if r["days"] == days}
-    return round(100.0 * (1.0 - row["ppo"]["net_heat_kwh"] / row[MATCHED]["net_heat_kwh"]), 2)
-
-
-def write_readme(out: Path, rows: list[dict], ppo_note: str, args, wall_s: float, match) -> None:
-    goal = targets(rows)
+def write_readme(out: Path, rows: list[dict], seed_rows: list[dict], ppo_note: str, args, wall_s: float, match) -> None:
+    seeds = [r["controller"] for r in seed_rows]
+    goal = targets(rows, seeds)
     goal["matched_setpoint_c"], goal["matched"] = match.setpoint_c, match.matched
-    goal["saving_vs_matched_pct"] = matched_saving(rows)
+    matched = summarize_seeds([r["net_saving_vs_matched_pct"] for r in seed_rows])
+    goal["saving_vs_matched_pct"] = round(matched.mean, 3)
     mcts = next(r for r in rows if r["days"] == "vdi-4655-real" and r["controller"] == "mcts-mctx")
     week = {r["controller"]: r for r in rows if r["days"] == "vdi-4655-week"}
+    over = "" if len(seeds) > 1 else " (one seed: a demo-size or loaded run)"
     lines = [
         "# Daily scenario: a day in a real home",
         "",
@@ -248,13 +288,15 @@ def write_readme(out: Path, rows: list[dict], ppo_note: str, args, wall_s: float
         "",
         "## Targets",
         "",
-        f"- PPO on the held-out real days: net energy {goal['saving_pct']:.1f}% below the thermostat (target >= "
-        f"{TARGET_SAVING_PCT:.0f}%), {goal['cold_l']:.2f} L a day below 45 °C against the thermostat's "
-        f"{goal['thermostat_cold_l']:.2f} L (target: no more): **{'met' if goal['met'] else 'NOT met'}**. "
-        f"Regret against the optimum: {goal['regret_pct']:.1f}% of its mean |return|.",
-        f"- Against the comfort-matched thermostat (the lowest setpoint on a 0.5 °C grid, deadband 5 K, that "
-        f"serves no more litres below 45 °C than PPO; `{MATCHED}`, {match.label}): PPO's net energy is "
-        f"{goal['saving_vs_matched_pct']:.1f}% below it. PPO reads the day's own draws ahead (a perfect forecast).",
+        f"- PPO on the held-out real days{over}: net energy {goal['text']} below the thermostat (target: the "
+        f"mean >= {TARGET_SAVING_PCT:.0f}%); at worst a seed serves {goal['cold_l']:.2f} L a day below 45 °C "
+        f"against the thermostat's {goal['thermostat_cold_l']:.2f} L (target: no seed more): "
+        f"**{'met' if goal['met'] else 'NOT met'}**. Regret against the optimum, the mean seed: "
+        f"{goal['regret_pct']:.1f}% of its mean |return|. Per seed: `ppo_seeds.csv`.",
+        f"- Against each seed's comfort-matched thermostat (the lowest setpoint on a 0.5 °C grid, deadband 5 K, "
+        f"that serves no more litres below 45 °C than the seed; the table's `{MATCHED}` row is the first seed's, "
+        f"{match.label}): PPO's net energy is {matched.text()} below it. PPO reads the day's own draws ahead (a "
+        "perfect forecast).",
         f"- The optimum (known draws; the ceiling): {goal['ceiling_pct']:.1f}% below the thermostat.",
         f"- mctx MCTS on the known model ({args.mcts_simulations} simulations, just-in-time rollouts, {mcts['tasks']} days): "
         f"regret {mcts['regret_pct']:.1f}%, {mcts['cold_l']:.2f} L below 45 °C.",
@@ -262,7 +304,7 @@ def write_readme(out: Path, rows: list[dict], ppo_note: str, args, wall_s: float
         f"kWh, optimum {week['optimum']['heat_kwh']:.1f} kWh (`daily_week.png`).",
         "- Legionella (>= 60 °C held for an hour once in 7 days) is reported (`legionella_ok`) but not rewarded.",
         "",
-        "Files: `table.md`, `table.csv`, `daily_week.png`.",
+        "Files: `table.md`, `table.csv`, `ppo_seeds.csv`, `daily_week.png`.",
         "",
     ]
     atomic_write_text(out / "README.md", "\n".join(lines))

@@ -22,6 +22,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from jaxheat import controllers  # noqa: E402
+from jaxheat.apps.reproduce import seed_policies  # noqa: E402
 from jaxheat.apps.reproduce.report import stage  # noqa: E402
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner  # noqa: E402
 from jaxheat.core.io import atomic_write_text, write_table  # noqa: E402
@@ -213,18 +214,6 @@ def regret_figure(path: Path, held_out: dict) -> None:
 TARGET_REGRET_PCT = 2.0  # the worst seed's regret on the held-out nights, and below cheapest-steps'
 
 
-def seed_policies(args, built: dict | None, ppo) -> dict:
-    """Every seed of the reproduction's PPO run, by row name (the first is :data:`PPO`); the
-    one given policy for a ``--checkpoint`` or a one-seed run."""
-    from jaxheat.apps.reproduce import load_seeds
-
-    config = None if built is None else built["--ppo-steps"]
-    if config is None or built.get("--checkpoint") is not None or config.num_seeds == 1:
-        return {PPO: ppo}
-    seeds = load_seeds(args, config, tariff.scenario_params())
-    return {PPO if i == 0 else f"ppo seed {config.seed + i}": policy for i, policy in enumerate(seeds)}
-
-
 def held_out_cost_rows(rows: list[dict]) -> list[dict]:
     """The table's rows of the held-out nights under the cost objective."""
     return [r for r in rows if (r["tariff"], r["objective"]) == ("de-2018-held-out", "cost")]
@@ -261,7 +250,7 @@ def run_tariff(args, ppo, ppo_note: str, built: dict | None = None) -> int:
     n_stages = 5
     price_blind = {"bang-bang": controllers.BangBang(), "latest-start": controllers.LatestStart()}
     planners = {"cheapest-steps": controllers.CheapestSteps(), "optimum": controllers.Optimal()}
-    policies = seed_policies(args, built, ppo)
+    policies = seed_policies(args, built, ppo, tariff.scenario_params(), PPO)
     seeds = list(policies)
 
     t = stage(
