@@ -1,10 +1,12 @@
 """Any tank: one general PPO policy on tanks it never saw, and controllers on identified params.
 
-    python bench/any_tank.py [--pairs 2000] [--identify-tanks 40]
+    python bench/any_tank.py [--pairs 2000] [--identify-tanks 40] [--num-seeds 5]
 
 1. Trains the general policy as the README shows (`jaxheat train --tanks wide`: the tank
    set's recipe, 15M steps at lr 3e-3, here through train.loop.Trainer) and the
-   paper-tank specialist (the default config), timing each.
+   paper-tank specialist (the default config), ``--num-seeds`` (5) seeds of each trained
+   together, timing each. Every PPO row is over the seeds: the mean, its 95% interval and
+   the worst seed (jaxheat.evaluation.seeds), then each seed.
 2. Scores on held-out (tank, task) pairs from jaxheat.TankDistribution() (a key neither
    training uses): general PPO, the specialist, latest-start, MCTS 256 and bang-bang,
    against the exact optimum (computed once, `evaluate(..., optimum=...)`).
@@ -22,29 +24,20 @@ import time
 
 import jax
 import numpy as np
+from common import train_seeds_timed
 
 import jaxheat
 from jaxheat.controllers import BangBang, LatestStart, Optimal, PlanWith
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner
-from jaxheat.controllers.ppo import PPOPolicy
 from jaxheat.episode.reference import thermostat_log
 from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.evaluation.seeds import summarize_seeds
 from jaxheat.plants.identify import identify
 from train import PPOConfig
-from train.loop import Trainer, held_out_tasks
+from train.loop import held_out_tasks
 
 GENERAL = PPOConfig(tanks="wide")  # the tank set's recipe (15M steps, lr 3e-3): what `jaxheat train --tanks wide` runs
 TANK_FIELDS = ("mass_kg", "h_w_per_m2_k", "power_on_w", "ambient_c", "eta")
-
-
-def train(config):
-    trainer = Trainer(config, jaxheat.HeaterParams())
-    start = time.perf_counter()
-    runner = trainer.init()
-    for _ in range(config.num_chunks):
-        runner, _ = trainer.chunk(runner)
-    jax.block_until_ready(runner)
-    return PPOPolicy.from_config(runner.network, config), time.perf_counter() - start
 
 
 def scores(ev, optimum):
@@ -57,22 +50,30 @@ def scores(ev, optimum):
     )
 
 
+def seed_cells(values: list[float], higher_is_better: bool = False, percent: bool = True) -> str:
+    """A table cell over seeds: the mean (95% CI, worst) of ``values`` (shares, printed in %)."""
+    scale, unit, digits = (100.0, "%", 2) if percent else (1.0, "", 3)
+    return summarize_seeds([scale * v for v in values], higher_is_better).text(unit, digits)
+
+
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--pairs", type=int, default=2000)
     parser.add_argument("--identify-tanks", type=int, default=40)
+    parser.add_argument("--num-seeds", type=int, default=5, help="seeds of each PPO, trained together")
     parser.add_argument("--total-timesteps", type=int, default=None, help="both trainings (a smoke test)")
     args = parser.parse_args()
 
     steps = {} if args.total_timesteps is None else dict(total_timesteps=args.total_timesteps)
-    general_config = dataclasses.replace(GENERAL, **steps)
-    specialist_config = PPOConfig(**steps)
-    general, general_s = train(general_config)
-    specialist, specialist_s = train(specialist_config)
+    general_config = dataclasses.replace(GENERAL, num_seeds=args.num_seeds, **steps)
+    specialist_config = PPOConfig(num_seeds=args.num_seeds, **steps)
+    paper = jaxheat.HeaterParams()
+    generals, general_s = train_seeds_timed(general_config, paper)
+    specialists, specialist_s = train_seeds_timed(specialist_config, paper)
     print(
-        f"general policy: {general_config.env_steps / 1e6:.1f}M steps in {general_s:.0f} s (target <= 180 s); "
-        f"specialist (paper tank, default config): {specialist_config.env_steps / 1e6:.1f}M steps in "
-        f"{specialist_s:.0f} s",
+        f"general policy: {args.num_seeds} seeds of {general_config.env_steps / 1e6:.1f}M steps in {general_s:.0f} s "
+        f"together (target for one seed <= 180 s); specialist (paper tank, default config): {args.num_seeds} seeds "
+        f"of {specialist_config.env_steps / 1e6:.1f}M steps in {specialist_s:.0f} s",
         flush=True,
     )
 
@@ -87,32 +88,44 @@ def main():
     )
     print(
         "targets: regret <= 0.5% of mean |R*| and below latest-start; per-pair p95 <= 3%; on_target within 0.01 "
-        "of the optimum's\n"
+        f"of the optimum's. PPO rows: over {args.num_seeds} seeds, the mean (95% CI, worst)\n"
     )
     print("| controller | regret / mean abs R* | p95 of regret / abs R* | on_target |")
     print("|---|---|---|---|")
-    controllers = [
-        ("general PPO (tank features)", general),
-        ("specialist PPO (paper tank's features)", specialist),
+    per_seed = []
+    for name, policies in (
+        ("general PPO (tank features)", generals),
+        ("specialist PPO (paper tank's features)", specialists),
+    ):
+        # the specialist runs outside the one tank it was trained on, on purpose: that is its row
+        s = [
+            scores(evaluate(p, tanks, tasks, optimum=optimum, allow_outside_domain=policies is specialists), optimum)
+            for p in policies
+        ]
+        print(
+            f"| {name} | {seed_cells([x['regret'] for x in s])} | {seed_cells([x['p95'] for x in s])} | "
+            f"{seed_cells([x['on_target'] for x in s], True, False)} |"
+        )
+        per_seed.append(f"- {name}, regret per seed: " + ", ".join(f"{x['regret']:.2%}" for x in s))
+    for name, controller in (
         ("latest-start (true constants)", LatestStart()),
         ("MCTS 256 (true model)", MctsPlanner.create(MctsConfig(num_simulations=256))),
         ("bang-bang", BangBang()),
-    ]
-    for name, controller in controllers:
-        # the specialist runs outside the one tank it was trained on, on purpose: that is its row
-        s = scores(
-            evaluate(controller, tanks, tasks, optimum=optimum, allow_outside_domain=controller is specialist), optimum
-        )
+    ):
+        s = scores(evaluate(controller, tanks, tasks, optimum=optimum), optimum)
         print(f"| {name} | {s['regret']:.2%} | {s['p95']:.2%} | {s['on_target']:.3f} |")
+    print("\n" + "\n".join(per_seed))
 
     paper_tasks = held_out_tasks(1000)
-    paper = jaxheat.HeaterParams()
     paper_opt = evaluate(Optimal(), paper, paper_tasks, with_optimum=False)
     print("\nOn the paper's tank (1,000 held-out tasks; target: general <= 0.3% and no worse than the specialist):")
-    for name, controller in (("general", general), ("specialist", specialist)):
-        s = scores(evaluate(controller, paper, paper_tasks, optimum=paper_opt), paper_opt)
-        print(f"- {name}: regret {s['regret']:.3%} of mean |R*|, on_target {s['on_target']:.3f}")
-
+    for name, policies in (("general", generals), ("specialist", specialists)):
+        s = [scores(evaluate(p, paper, paper_tasks, optimum=paper_opt), paper_opt) for p in policies]
+        print(
+            f"- {name}: regret {seed_cells([x['regret'] for x in s])} of mean |R*| (per seed "
+            + ", ".join(f"{x['regret']:.3%}" for x in s)
+            + f"), on_target {seed_cells([x['on_target'] for x in s], True, False)}"
+        )
     # Identification on random tanks, then controllers driven by the identified params.
     n = args.identify_tanks
     id_tanks = jaxheat.TankDistribution().sample(jax.random.key(99), (n,))
@@ -154,27 +167,33 @@ def main():
     print("| controller | regret / mean abs R*, true params | identified params | ratio |")
     print("|---|---|---|---|")
     mcts = MctsPlanner.create(MctsConfig(num_simulations=256))
-    rows = {name: ([], []) for name in ("optimum", "latest-start", "general PPO", "MCTS 256")}
+    named = {
+        "optimum": Optimal(),
+        "latest-start": LatestStart(),
+        **{f"general PPO seed {i}": p for i, p in enumerate(generals)},
+        "MCTS 256": mcts,
+    }
+    rows = {name: ([], []) for name in named}
     best = []
     for i, believed in fitted:
         true = jax.tree.map(lambda x: x[i], id_tanks)
         task = jaxheat.Task(float(id_tasks.t0_c[i]), float(id_tasks.target_c[i]), int(id_tasks.deadline_steps[i]))
         opt = evaluate(Optimal(), true, task, with_optimum=False)
         best.append(abs(float(opt["episode_return"])))
-        for name, controller in (
-            ("optimum", Optimal()),
-            ("latest-start", LatestStart()),
-            ("general PPO", general),
-            ("MCTS 256", mcts),
-        ):
+        for name, controller in named.items():
             for k, params in enumerate((true, believed)):
                 ev = evaluate(controller if k == 0 else PlanWith(controller, params), true, task, optimum=opt)
                 rows[name][k].append(float(ev["regret"]))
     mean_best = np.mean(best)
+    ratios = []
     for name, (with_true, with_fit) in rows.items():
         a, b = np.mean(with_true) / mean_best, np.mean(with_fit) / mean_best
         ratio = "-" if a == 0 else f"{b / a:.2f}x"
+        if name.startswith("general PPO") and a > 0:
+            ratios.append(b / a)
         print(f"| {name} | {a:.3%} | {b:.3%} | {ratio} |")
+    if ratios:
+        print(f"\ngeneral PPO's ratio over its seeds: {summarize_seeds(ratios, False).text('x', 2)}")
 
 
 if __name__ == "__main__":

@@ -1,25 +1,26 @@
 """Why PPO's inputs include physics features: the same default config trained on the raw
-observation and on the physics inputs (jaxheat.policy.features), scored on the 1,000 held-out
-tasks, beside the best policies of the "heat as late as possible" kind, chosen per task
-by brute force with the task known in advance.
+observation and on the physics inputs (jaxheat.policy.features), 5 seeds of each trained
+together (vmapped), scored on the 1,000 held-out tasks (the mean over seeds, its 95% interval
+and the worst seed), beside the best policies of the "heat as late as possible" kind, chosen
+per task by brute force with the task known in advance.
 
-    python bench/ppo_features.py [--seed 0]
+    python bench/ppo_features.py [--seed 0] [--num-seeds 5]
 """
 
 import argparse
 import dataclasses
-import time
 
-import jax
 import numpy as np
+from common import train_seeds_timed
 
 import jaxheat
 from jaxheat.controllers import Optimal
 from jaxheat.controllers.base import LatestStart
 from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.evaluation.seeds import summarize_seeds
 from jaxheat.plants.physics import heat_needed_c
 from train import PPOConfig
-from train.loop import Trainer, evaluate_policy, held_out_tasks
+from train.loop import held_out_tasks
 
 
 def best_blocks(params, tasks):
@@ -41,20 +42,10 @@ def best_blocks(params, tasks):
     return np.array(at_deadline), np.array(anywhere)
 
 
-def train_one(config, params, tasks):
-    trainer = Trainer(config, params)
-    start = time.perf_counter()
-    runner = trainer.init()
-    for _ in range(config.num_chunks):
-        runner, _ = trainer.chunk(runner)
-    jax.block_until_ready(runner)
-    wall = time.perf_counter() - start
-    return evaluate_policy(runner.network, config, params, tasks), wall
-
-
 def main():
     parser = argparse.ArgumentParser()
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=0, help="the first seed")
+    parser.add_argument("--num-seeds", type=int, default=5, help="seeds trained together per input kind")
     args = parser.parse_args()
     params = jaxheat.HeaterParams()
     tasks = held_out_tasks(1000)
@@ -74,13 +65,19 @@ def main():
     latest = evaluate(LatestStart(), params, tasks).summary()
     print(f"| latest-start heuristic | {latest['regret_mean']:.4f} | {latest['on_target_rate']:.3f} |")
     for features in ("raw", "physics"):
-        config = dataclasses.replace(PPOConfig(seed=args.seed), features=features)
-        result, wall = train_one(config, params, tasks)
-        steps = config.num_updates * config.batch_size
+        config = dataclasses.replace(PPOConfig(seed=args.seed, num_seeds=args.num_seeds), features=features)
+        policies, wall = train_seeds_timed(config, params)
+        results = [evaluate(p, params, tasks, optimum=optimum).summary() for p in policies]
+        regret = summarize_seeds([r["regret_mean"] for r in results], higher_is_better=False)
+        on_target = summarize_seeds([r["on_target_rate"] for r in results])
         print(
-            f"| PPO default config, features={features} (seed {args.seed}, {steps / 1e6:.1f}M steps, {wall:.0f} s) | "
-            f"{result['regret_mean']:.4f} | {result['on_target_rate']:.3f} |"
+            f"| PPO default config, features={features} (seeds {args.seed}-{args.seed + args.num_seeds - 1}, "
+            f"{config.env_steps / 1e6:.1f}M steps each, {wall:.0f} s together) | {regret.text('', 4)} | "
+            f"{on_target.text('', 3)} |"
         )
+        per_regret = ", ".join(f"{r['regret_mean']:.4f}" for r in results)
+        per_on_target = ", ".join(f"{r['on_target_rate']:.3f}" for r in results)
+        print(f"| per seed, features={features} | {per_regret} | {per_on_target} |")
 
 
 if __name__ == "__main__":

@@ -1,16 +1,18 @@
 """The daily scenario on a stratified tank and on a heat pump: what a controller that knows
 the plant saves, and what a one-node model of it loses.
 
-    python bench/stratified_daily.py [--plants daily-stratified daily-heat-pump] [--mcts-days 8]
+    python bench/stratified_daily.py [--plants daily-stratified daily-heat-pump] [--mcts-days 8] [--num-seeds 5]
 
 For each plant (a registered scenario, ``jaxheat.scenarios.daily``), on the 150 held-out real
 VDI 4655 days, with comfort counted at the tank's outlet (litres served below 45 degC):
 
 * the 60 degC thermostat (5 K deadband), reading the plant's own sensor;
-* the comfort-matched thermostat: the lowest setpoint (a sweep in 0.5 K) whose cold litres
-  are at most PPO's;
 * PPO, trained on the plant with the daily recipe (train.loop.Trainer, as ``jaxheat train
-  --scenario daily-stratified`` trains it);
+  --scenario daily-stratified --num-seeds 5`` trains it): ``--num-seeds`` (5) seeds together,
+  each scored on its own, and the target read over them (the mean, its 95% interval and the
+  worst seed: jaxheat.evaluation.seeds);
+* each seed's comfort-matched thermostat: the lowest setpoint (45-80 degC in 0.5 K,
+  jaxheat.evaluation.comfort) whose cold litres are at most that seed's;
 * MCTS on the true plant (thermostat rollouts), on the first ``--mcts-days`` days, beside
   PPO and the thermostat on those days (MCTS is too slow for 150 days);
 * the one-node MPC: the exact optimum with the day's draws known, planning on the one-node
@@ -33,13 +35,15 @@ from functools import partial
 
 import jax
 import numpy as np
-from common import train_timed
+from common import train_seeds_timed
 
 from jaxheat import controllers, scenarios
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner
 from jaxheat.core.params import HeaterParams
 from jaxheat.core.tasks import Task
 from jaxheat.evaluation import evaluator
+from jaxheat.evaluation.comfort import thermostat_frontier
+from jaxheat.evaluation.seeds import summarize_seeds
 from jaxheat.plants.heatpump import HeatPumpParams
 from jaxheat.plants.identify import identify
 from jaxheat.scenarios import daily
@@ -48,8 +52,6 @@ from train import PPOConfig
 
 # every run here is a day of the daily scenario on a plant: its episode and observation
 evaluate = partial(evaluator.evaluate, episode=daily.EPISODE, observation=daily.OBSERVATION)
-
-SETPOINTS_C = np.arange(45.0, 75.01, 0.5)
 
 
 def means(ev, days: int | None = None) -> dict:
@@ -81,33 +83,23 @@ def one_node_model(params) -> HeaterParams:
     return fit.params(lumped.replace(power_on_w=params.power_on_w, eta=params.eta, dt_s=params.dt_s)), fit
 
 
-def comfort_matched(params, tasks, cold_l_target: float) -> tuple[float, dict, bool]:
-    """The lowest thermostat setpoint whose cold litres a day are at most ``cold_l_target``;
-    ``(setpoint, row, reached)``, the sweep's fewest cold litres when none reaches it."""
-    best = None
-    for setpoint in SETPOINTS_C:
-        row = means(evaluate(controllers.Thermostat(float(setpoint), 5.0), params, tasks, with_optimum=False))
-        if row["cold_l"] <= cold_l_target:
-            return float(setpoint), row, True
-        if best is None or row["cold_l"] < best[1]["cold_l"]:
-            best = (float(setpoint), row)
-    return best[0], best[1], False
-
-
-def run_plant(name: str, mcts_days: int, mcts_simulations: int) -> None:
+def run_plant(name: str, mcts_days: int, mcts_simulations: int, num_seeds: int, steps: dict) -> dict:
+    """The plant's section; returns each PPO seed's row on the held-out days (by seed label)."""
     scenario = scenarios.make(name)
     params = scenario.params()
     tasks = daily.held_out_tasks()
     energy = "elec_kwh" if isinstance(params, HeatPumpParams) else "net_heat_kwh"
     print(f"## {name}: {type(params).__name__}, {params.nodes} nodes, on {len(tasks.t0_c)} real days\n")
-    config = PPOConfig(scenario=name)
-    ppo, seconds = train_timed(config, params)
-    print(f"PPO: {config.env_steps:,} steps in {seconds:.0f} s\n")
+    config = PPOConfig(scenario=name, num_seeds=num_seeds, **steps)
+    policies, seconds = train_seeds_timed(config, params)
+    seeds = {f"ppo seed {i}": p for i, p in enumerate(policies)}
+    print(f"PPO: {num_seeds} seeds of {config.env_steps:,} steps in {seconds:.0f} s together\n")
     rows = {
         "thermostat 60": means(evaluate(controllers.Thermostat(60.0, 5.0), params, tasks, with_optimum=False)),
-        "ppo": means(evaluate(ppo, params, tasks, with_optimum=False)),
+        **{label: means(evaluate(p, params, tasks, with_optimum=False)) for label, p in seeds.items()},
     }
-    setpoint, rows["thermostat, comfort-matched"], reached = comfort_matched(params, tasks, rows["ppo"]["cold_l"])
+    frontier = thermostat_frontier(params, tasks, episode=daily.EPISODE)
+    matches = {label: frontier.match(float(rows[label]["cold_l"])) for label in seeds}
     model, fit = one_node_model(params)
     started = time.time()
     rows["one-node MPC"] = means(
@@ -121,18 +113,25 @@ def run_plant(name: str, mcts_days: int, mcts_simulations: int) -> None:
         f"the MPC took {mpc_s:.1f} s\n"
     )
     print(
-        f"comfort-matched thermostat: {setpoint:.1f} C (the lowest setpoint with at most PPO's cold litres)\n"
-        if reached
-        else f"comfort-matched thermostat: NOT reached: no setpoint of {SETPOINTS_C[0]:g}-"
-        f"{SETPOINTS_C[-1]:g} C serves as few cold litres as PPO; the row is the sweep's fewest ({setpoint:.1f} C)\n"
+        "each seed's comfort-matched thermostat (the lowest setpoint with at most its cold litres): "
+        + ", ".join(f"{label} {m.label}" for label, m in matches.items())
+        + "\n"
     )
-    header = f"| controller | net heat kWh/day | heat kWh/day | electricity kWh/day | litres below 45 C | {energy} vs comfort-matched |"
+    header = (
+        f"| controller | net heat kWh/day | heat kWh/day | electricity kWh/day | litres below 45 C | "
+        f"{energy} vs its comfort-matched thermostat |"
+    )
     print(header + "\n|---|---|---|---|---|---|")
-    base = rows["thermostat, comfort-matched"][energy]
+    savings = {}
     for label, r in rows.items():
+        cell = ""
+        if label in matches:
+            base = float(np.mean(matches[label].evaluation[energy.replace("_kwh", "_wh")])) / 1000
+            savings[label] = 100 * (1 - r[energy] / base)
+            cell = f"{savings[label]:+.1f}% ({matches[label].setpoint_c:g} C: {base:.3f})"
         print(
             f"| {label} | {r['net_heat_kwh']:.3f} | {r['heat_kwh']:.3f} | {r['elec_kwh']:.3f} | {r['cold_l']:.2f} | "
-            f"{100 * (1 - r[energy] / base):+.1f}% |"
+            f"{cell} |"
         )
     subset = jax.tree.map(lambda x: x[:mcts_days], tasks)
     mcts = MctsPlanner.create(
@@ -141,7 +140,7 @@ def run_plant(name: str, mcts_days: int, mcts_simulations: int) -> None:
     started = time.time()
     small = {
         "mcts (true plant)": means(evaluate(mcts, params, subset, with_optimum=False)),
-        "ppo": means(evaluate(ppo, params, subset, with_optimum=False)),
+        **{label: means(evaluate(p, params, subset, with_optimum=False)) for label, p in seeds.items()},
         "one-node MPC": means(
             evaluate(controllers.PlanWith(controllers.Optimal(), model), params, subset, with_optimum=False)
         ),
@@ -155,27 +154,30 @@ def run_plant(name: str, mcts_days: int, mcts_simulations: int) -> None:
         print(f"| {label} | {r['net_heat_kwh']:.3f} | {r['elec_kwh']:.3f} | {r['cold_l']:.2f} |")
     aware = min(
         (
-            r
+            (key, r)
             for key, r in small.items()
             if key != "one-node MPC" and r["cold_l"] <= small["one-node MPC"]["cold_l"] + 0.5
         ),
-        key=lambda r: r[energy],
+        key=lambda item: item[1][energy],
         default=None,
     )
     if aware is not None:
-        loss = 100 * (small["one-node MPC"][energy] / aware[energy] - 1)
+        loss = 100 * (small["one-node MPC"][energy] / aware[1][energy] - 1)
         print(
             f"\nmismatch: the one-node MPC uses {loss:+.1f}% {energy} against the best stratified-aware controller "
-            f"at no more cold litres (+0.5 L) on these days"
+            f"({aware[0]}) at no more cold litres (+0.5 L) on these days"
         )
-    goal_saving = 100 * (1 - rows["ppo"][energy] / base)
-    met = reached and goal_saving >= 10.0 and rows["ppo"]["cold_l"] <= rows["thermostat 60"]["cold_l"]
-    verdict = "met" if met else "NOT met" if reached else "not measured (no comfort-matched thermostat in the sweep)"
+    reached = all(m.matched for m in matches.values())
+    saving = summarize_seeds(list(savings.values()))
+    cold = max(rows[label]["cold_l"] for label in seeds)
+    met = reached and saving.mean >= 10.0 and cold <= rows["thermostat 60"]["cold_l"]
+    verdict = "met" if met else "NOT met" if reached else "not measured (a seed has no comfort-matched thermostat)"
     print(
-        f"\nPPO target ({energy} >= 10% below the comfort-matched thermostat, no more cold litres than the 60 C "
-        f"thermostat): {verdict} ({goal_saving:.1f}% below the {setpoint:.1f} C row, {rows['ppo']['cold_l']:.2f} L "
+        f"\nPPO target ({energy} >= 10% below each seed's comfort-matched thermostat, the mean over seeds; no seed "
+        f"serving more cold litres than the 60 C thermostat): {verdict} ({saving.text()}; {cold:.2f} L at worst "
         f"against the 60 C thermostat's {rows['thermostat 60']['cold_l']:.2f} L)\n"
     )
+    return {label: rows[label] for label in seeds}
 
 
 def heat_pump_tariff(days: int, simulations: int) -> None:
@@ -211,14 +213,35 @@ def heat_pump_tariff(days: int, simulations: int) -> None:
     )
 
 
+def three_actions(three: dict, two: dict) -> None:
+    """The three-action heat pump's target: its mean seed meters less than the two-action
+    PPO's mean seed, and no three-action seed serves more cold litres than the two-action's worst."""
+    elec = {n: summarize_seeds([r["elec_kwh"] for r in rows.values()], False) for n, rows in (("3", three), ("2", two))}
+    cold3, cold2 = (max(r["cold_l"] for r in rows.values()) for rows in (three, two))
+    met = elec["3"].mean < elec["2"].mean and cold3 <= cold2
+    print(
+        "## The heat pump's three actions against its two (the same recipe, the 150 held-out days)\n\n"
+        f"- three actions (daily-heat-pump-modes): {elec['3'].text(' kWh', 3)} a day, at most {cold3:.2f} L cold\n"
+        f"- two actions (daily-heat-pump): {elec['2'].text(' kWh', 3)} a day, at most {cold2:.2f} L cold\n\n"
+        f"target (the mean seed meters less, at no more cold litres): {'met' if met else 'NOT met'} "
+        f"({elec['3'].mean - elec['2'].mean:+.3f} kWh a day)\n"
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--plants", nargs="+", default=["daily-stratified", "daily-heat-pump"])
+    parser.add_argument("--plants", nargs="+", default=["daily-stratified", "daily-heat-pump", "daily-heat-pump-modes"])
     parser.add_argument("--mcts-days", type=int, default=8)
     parser.add_argument("--mcts-simulations", type=int, default=16)
+    parser.add_argument("--num-seeds", type=int, default=5, help="PPO seeds trained together per plant")
+    parser.add_argument("--total-timesteps", type=int, default=None, help="each PPO's steps (a smoke test)")
     args = parser.parse_args()
-    for name in args.plants:
-        run_plant(name, args.mcts_days, args.mcts_simulations)
+    steps = {} if args.total_timesteps is None else dict(total_timesteps=args.total_timesteps)
+    seeds = {
+        name: run_plant(name, args.mcts_days, args.mcts_simulations, args.num_seeds, steps) for name in args.plants
+    }
+    if {"daily-heat-pump", "daily-heat-pump-modes"} <= set(seeds):
+        three_actions(seeds["daily-heat-pump-modes"], seeds["daily-heat-pump"])
     heat_pump_tariff(args.mcts_days, args.mcts_simulations)
 
 
