@@ -119,7 +119,7 @@ def run_plant(name: str, mcts_days: int, mcts_simulations: int, num_seeds: int, 
     )
     header = (
         f"| controller | net heat kWh/day | heat kWh/day | electricity kWh/day | litres below 45 C | "
-        f"{energy} vs its comfort-matched thermostat |"
+        f"{energy} saved against its comfort-matched thermostat |"
     )
     print(header + "\n|---|---|---|---|---|---|")
     savings = {}

@@ -210,8 +210,14 @@ def test_daily_reproduction_writes_its_table_week_figure_and_readme(tiny_run, tm
         )
         == 0
     )
-    for name in ("table.md", "table.csv", "README.md", "daily_week.png", "summary.json"):
+    for name in ("table.md", "table.csv", "README.md", "daily_week.png", "summary.json", "ppo_seeds.csv"):
         assert (out / name).stat().st_size > 0
+    (seed,) = csv.DictReader((out / "ppo_seeds.csv").open())  # a loaded --checkpoint is one policy
+    real_rows = {r["controller"]: r for r in csv.DictReader((out / "table.csv").open()) if r["days"] == "vdi-4655-real"}
+    matched_kwh, ppo_kwh = (float(real_rows[n]["net_heat_kwh"]) for n in ("thermostat-matched", "ppo"))
+    assert seed["controller"] == "ppo" and float(seed["net_saving_vs_matched_pct"]) == pytest.approx(
+        100 * (1 - ppo_kwh / matched_kwh), abs=0.05
+    )  # the first seed's match is the table's thermostat-matched row
     rows = list(csv.DictReader((out / "table.csv").open()))
     assert {r["days"] for r in rows} == {"vdi-4655-real", "generated", "vdi-4655-week"}
     real = {r["controller"]: r for r in rows if r["days"] == "vdi-4655-real"}

@@ -1,5 +1,6 @@
 import argparse
 import csv
+import json
 
 import pytest
 
@@ -90,8 +91,6 @@ def test_sweep_figures_mark_missed_targets_and_carry_readable_titles(tmp_path):
 def test_a_plant_scenario_reproduces_its_table_without_regret(tmp_path, name):
     """`jaxheat reproduce --scenario <plant>`: the baseline, PPO, the one-node MPC and MCTS on
     the true plant, with their changes against the baseline and the MPC's mismatch loss."""
-    import json
-
     from train import PPOConfig
 
     config = PPOConfig(
@@ -143,6 +142,35 @@ def test_a_plant_scenario_reproduces_its_table_without_regret(tmp_path, name):
     summary = json.loads((out / "summary.json").read_text())
     assert "regret_pct" not in (out / "table.csv").read_text() and "mismatch" in summary  # no optimum: no regret
     assert "No exact optimum solves this plant" in (out / "README.md").read_text()
+
+
+@pytest.mark.slow
+def test_a_plant_report_scores_every_seed_and_summarises_them(tmp_path):
+    """`jaxheat reproduce --scenario daily-stratified --num-seeds 2`: each seed is a row, and
+    the README gives the change against the baseline over the seeds."""
+    out = tmp_path / "results"
+    argv = ["reproduce", "--scenario", "daily-stratified", "--ppo-steps", "1", "--num-seeds", "2", "--ppo-eval-tasks"]
+    argv += [
+        "2",
+        "--mcts-days",
+        "1",
+        "--mcts-simulations",
+        "2",
+        "--runs-dir",
+        str(tmp_path / "runs"),
+        "--out",
+        str(out),
+    ]
+    assert main(argv) == 0
+    seeds = list(csv.DictReader((out / "ppo_seeds.csv").open()))
+    assert [r["controller"] for r in seeds] == ["ppo", "ppo seed 1"]
+    held = {r["controller"] for r in csv.DictReader((out / "table.csv").open()) if r["tasks"].startswith("held-out")}
+    assert {"ppo", "ppo seed 1", "baseline"} <= held
+    summary = json.loads((out / "summary.json").read_text())["ppo_seeds"]
+    assert summary["elec_kwh"]["n"] == 2 and summary["elec_kwh"]["worst"] == max(
+        float(r["elec_vs_baseline_pct"]) for r in seeds
+    )
+    assert "PPO over its 2 seeds" in (out / "README.md").read_text()
 
 
 def test_reproduce_refuses_a_ppo_evaluation_of_no_tasks(tmp_path):

@@ -55,3 +55,55 @@ def test_the_tariff_target_holds_the_worst_seed_to_2pct_and_below_cheapest_steps
     assert met["met"] and met["worst_pct"] == 1.9 and met["seeds"] == 5 and met["ci95_pct"][0] >= 1.5
     assert not seed_target(*rows([1.5, 1.6, 1.7, 1.8, 2.05], 2.5))["met"]  # the worst seed over 2%
     assert not seed_target(*rows([1.0, 1.1, 1.2, 1.3, 1.9], 1.8))["met"]  # the worst above cheapest-steps
+
+
+def test_the_daily_target_is_the_mean_seed_and_no_seed_colder_than_the_thermostat():
+    """The daily report's target reads the mean seed's saving, and every seed's cold litres."""
+    from jaxheat.apps.reproduce.daily_scenario import targets
+
+    def rows(savings, colds, thermostat_cold=8.0):
+        seeds = {"ppo": 0, **{f"ppo seed {i}": i for i in range(1, len(savings))}}
+        held = [
+            dict(
+                days="vdi-4655-real",
+                controller=name,
+                net_saving_vs_thermostat_pct=savings[i],
+                cold_l=colds[i],
+                regret_pct=5.0,
+            )
+            for name, i in seeds.items()
+        ]
+        held += [
+            dict(
+                days="vdi-4655-real",
+                controller="thermostat",
+                net_saving_vs_thermostat_pct=0.0,
+                cold_l=thermostat_cold,
+                regret_pct=200.0,
+            ),
+            dict(
+                days="vdi-4655-real",
+                controller="optimum",
+                net_saving_vs_thermostat_pct=12.0,
+                cold_l=0.0,
+                regret_pct=0.0,
+            ),
+            dict(days="generated", controller="ppo", net_saving_vs_thermostat_pct=50.0, cold_l=99.0, regret_pct=1.0),
+        ]
+        return held, list(seeds)
+
+    met = targets(*rows([9.0, 10.0, 11.0, 10.5, 10.0], [1.0, 2.0, 3.0, 0.0, 7.9]))
+    assert met["met"] and met["seeds"] == 5 and met["worst_saving_pct"] == 9.0 and met["cold_l"] == 7.9
+    assert met["ci95_pct"][0] <= met["saving_pct"] <= met["ci95_pct"][1] and met["ceiling_pct"] == 12.0
+    assert not targets(*rows([9.0, 10.0, 11.0, 10.5, 10.0], [1.0, 2.0, 3.0, 0.0, 8.1]))["met"]  # one seed colder
+    assert not targets(*rows([9.0, 9.5, 11.0, 10.5, 9.0], [1.0, 2.0, 3.0, 0.0, 1.0]))["met"]  # the mean below 10%
+    one = targets(*rows([10.0], [0.0]))
+    assert one["met"] and one["seeds"] == 1 and "one seed" in one["text"]
+
+
+def test_a_report_without_a_run_of_seeds_scores_the_one_policy_under_its_first_name():
+    from jaxheat.apps.reproduce import seed_policies
+
+    ppo = object()
+    assert seed_policies(None, None, ppo, None) == {"ppo": ppo}
+    assert seed_policies(None, None, ppo, None, first="policy") == {"policy": ppo}

@@ -371,7 +371,7 @@ PLANT_REPORT = ReproduceSpec(
     report="daily-plant",
     out_dir="results",
     mcts_simulations=4,
-    ppo=dict(eval_tasks=REAL_DAYS, eval_every_chunks=10),
+    ppo=dict(eval_tasks=REAL_DAYS, eval_every_chunks=10, num_seeds=5),  # a learned result is a distribution
     check=check_reproduce,
     trains_on="generated draw days",
 )
@@ -389,6 +389,14 @@ HEAT_PUMP = SCENARIO.on_plant(
     heat_pump_params,
     PLANT_REPORT,
 )
+# The learner's comfort weight on the three-action heat pump (PPOConfig.comfort_scale): about one
+# over the compressor's COP (3.5 nominal, less at a hot tank). The metered reward pays a joule the
+# compressor delivers at 1/COP of what the two-action reward (on delivered heat) pays, so at x1 the
+# learner weighs comfort about 3x as much against energy, and keeps the tank hotter. 5 seeds, best
+# checkpoints, 150 real days: x1 0.784 kWh a day, x0.5 0.752, x0.3 0.711, x0.15 0.712; 0 L cold on
+# every seed of each (the two-action PPO: 0.776; docs/plants.md).
+MODES_COMFORT_SCALE = 0.3
+
 # The controller picks the device, and the reward weighs the kWh it meters (HeatPumpModes).
 # No shaping: the draws' potential (the degrees the tank lacks for the draws ahead) pays a
 # quick heat-up, which only the element gives, and PPO with it ran the element (docs/plants.md).
@@ -401,4 +409,5 @@ HEAT_PUMP_MODES = dataclasses.replace(
         PLANT_REPORT,
     ),
     shaping="none",
+    ppo={**SCENARIO.ppo, "comfort_scale": MODES_COMFORT_SCALE},
 )

@@ -179,7 +179,7 @@ PLANT_REPORT = ReproduceSpec(
     report="tariff-plant",
     out_dir="results",
     mcts_simulations=16,
-    ppo=dict(eval_tasks=HELD_OUT_NIGHTS, eval_every_chunks=10),
+    ppo=dict(eval_tasks=HELD_OUT_NIGHTS, eval_every_chunks=10, num_seeds=5),  # a learned result is a distribution
     check=check_reproduce,
     trains_on="random 2018 training nights",
 )

@@ -6,7 +6,8 @@ real VDI 4655 days, or the 73 held-out 2018 nights), reading the plant's own sen
 
 * the baseline that homes run (daily: the 60 degC thermostat with a 5 K deadband; tariff:
   bang-bang on the sensor to the target);
-* PPO, trained on the plant with the scenario's recipe;
+* PPO, trained on the plant with the scenario's recipe, 5 seeds together (each seed a row; the
+  README gives the mean over seeds, its 95% interval and the worst seed, ``ppo_seeds.csv`` each);
 * the one-node MPC: the one-node tank that :func:`jaxheat.plants.identify.identify` fits to the
   plant's own thermostat log of a day without draws, planned by the exact optimum (daily,
   the day's draws known) or by cheapest-steps (tariff) through ``PlanWith``;
@@ -16,8 +17,8 @@ real VDI 4655 days, or the 73 held-out 2018 nights), reading the plant's own sen
 There is no regret (no optimum solves these plants): the table gives each controller's net
 heat, metered electricity, cost and cold litres (at the outlet), its change against the
 baseline, and the one-node MPC's mismatch loss against the best controller that knows the
-plant (PPO or MCTS) on the MCTS subset. It writes ``table.md``/``table.csv``, ``summary.json``
-and a README.
+plant (PPO or MCTS) on the MCTS subset. It writes ``table.md``/``table.csv``, ``ppo_seeds.csv``,
+``summary.json`` and a README.
 """
 
 from __future__ import annotations
@@ -32,12 +33,14 @@ import jax
 import numpy as np
 
 from jaxheat import controllers, scenarios
+from jaxheat.apps.reproduce import seed_policies
 from jaxheat.apps.reproduce.report import stage
 from jaxheat.controllers.mcts import MctsConfig, MctsPlanner
 from jaxheat.core.io import atomic_write_text, write_table
 from jaxheat.core.tasks import Task
 from jaxheat.episode.specs import CONTINUING
 from jaxheat.evaluation.evaluator import evaluate
+from jaxheat.evaluation.seeds import summarize_seeds
 from jaxheat.plants.base import one_node_params
 from jaxheat.plants.identify import identify
 
@@ -100,6 +103,16 @@ TARIFF = Report(
     "on target on at least as many nights",
     ("cost", "elec_kwh", "on_target"),
 )
+
+
+# Each metric's words in the README: its name, its format and its change column against the baseline.
+WORDS = {
+    "net_heat_kwh": ("net heat", "{:.3f} kWh", "net_heat_vs_baseline_pct"),
+    "elec_kwh": ("electricity", "{:.3f} kWh", "elec_vs_baseline_pct"),
+    "cost": ("cost", "{:.4f}", "cost_vs_baseline_pct"),
+    "cold_l": ("below t_min_c", "{:.2f} L", None),
+    "on_target": ("on target", "{:.3f}", None),
+}
 
 
 def thermostat_log(params, steps: int = 720, episode=CONTINUING) -> tuple[np.ndarray, np.ndarray]:
@@ -181,7 +194,8 @@ def run_plant(args, ppo, ppo_note: str, built: dict, report: Report) -> int:
         f"residual {fit.residual_std_c:.3f} C ({time.time() - t:.1f} s)"
     )
 
-    named = {"baseline": report.baseline, "ppo": ppo, "one-node MPC": mpc}
+    seeds = seed_policies(args, built, ppo, params)
+    named = {"baseline": report.baseline, **seeds, "one-node MPC": mpc}
     if report.causal:  # the past draws alone, planned on the same one-node tank (history: a day from the prior)
         named[CAUSAL] = controllers.PlanWith(controllers.CausalOptimum(), model)
     count = int(np.size(tasks.t0_c))
@@ -211,21 +225,38 @@ def run_plant(args, ppo, ppo_note: str, built: dict, report: Report) -> int:
     rows += rows_of(small, f"first {n_mcts}")
     print(f"      done ({time.time() - t:.1f} s)")
 
-    stage(5, n_stages, f"table -> {out / 'table.md'}, {out / 'table.csv'}; README")
+    stage(5, n_stages, f"table -> {out / 'table.md'}, {out / 'table.csv'}, {out / 'ppo_seeds.csv'}; README")
     write_table(out / "table.csv", rows, COLUMNS)
     write_table(out / "table.md", rows, COLUMNS)
-    summary = mismatch(small, report)
-    write_readme(out, rows, summary, report, scenario, ppo_note, model, fit, time.time() - start)
-    atomic_write_text(out / "summary.json", json.dumps({"rows": rows, "mismatch": summary}, indent=1))
+    summary = mismatch(small, report, list(seeds))
+    held_rows = [r for r in rows if r["tasks"].startswith("held-out") and r["controller"] in seeds]
+    write_table(out / "ppo_seeds.csv", held_rows, COLUMNS)
+    over_seeds = seed_summaries(held_rows, report)
+    write_readme(out, rows, summary, report, scenario, ppo_note, model, fit, time.time() - start, over_seeds)
+    atomic_write_text(
+        out / "summary.json",
+        json.dumps(
+            {"rows": rows, "mismatch": summary, "ppo_seeds": {k: v.to_dict() for k, v in over_seeds.items()}}, indent=1
+        ),
+    )
     print(f"wrote {out}/ in {time.time() - start:.1f} s")
     return 0
 
 
-def mismatch(small: dict, report: Report) -> dict:
-    """The one-node MPC against the best controller that knows the plant (PPO or MCTS) on the
-    MCTS subset, in the report's ``metrics``, among those that serve as well as the MPC."""
+def seed_summaries(seed_rows: list[dict], report: Report) -> dict:
+    """PPO's change against the baseline over its seeds (lower is better), per metric of the report."""
+    return {
+        m: summarize_seeds([r[WORDS[m][2]] for r in seed_rows], higher_is_better=False)
+        for m in report.metrics
+        if all(r[WORDS[m][2]] != "" for r in seed_rows)
+    }
+
+
+def mismatch(small: dict, report: Report, seeds: list[str] = ("ppo",)) -> dict:
+    """The one-node MPC against the best controller that knows the plant (a PPO seed or MCTS)
+    on the MCTS subset, in the report's ``metrics``, among those that serve as well as the MPC."""
     mpc = small["one-node MPC"]
-    fair = {name: small[name] for name in ("ppo", "mcts (true plant)") if report.serves_as_well(small[name], mpc)}
+    fair = {name: small[name] for name in (*seeds, "mcts (true plant)") if report.serves_as_well(small[name], mpc)}
     if not fair:
         return {"against": None, "note": f"no controller that knows the plant is {report.fairness_text}"}
     best = min(fair, key=lambda n: fair[n][report.metrics[0]])
@@ -235,7 +266,7 @@ def mismatch(small: dict, report: Report) -> dict:
     }
 
 
-def write_readme(out: Path, rows, summary, report: Report, scenario, ppo_note, model, fit, wall_s) -> None:
+def write_readme(out: Path, rows, summary, report: Report, scenario, ppo_note, model, fit, wall_s, over_seeds) -> None:
     held = {r["controller"]: r for r in rows if r["tasks"].startswith("held-out")}
     lines = [
         f"# {scenario.name}: {scenario.summary}",
@@ -260,27 +291,25 @@ def write_readme(out: Path, rows, summary, report: Report, scenario, ppo_note, m
             "the same draw model's outcomes as chance, on the MCTS subset. PPO and the MPC read the draws ahead.",
             "",
         ]
-    words = {
-        "net_heat_kwh": ("net heat", "{:.3f} kWh", "net_heat_vs_baseline_pct"),
-        "elec_kwh": ("electricity", "{:.3f} kWh", "elec_vs_baseline_pct"),
-        "cost": ("cost", "{:.4f}", "cost_vs_baseline_pct"),
-        "cold_l": ("below t_min_c", "{:.2f} L", None),
-        "on_target": ("on target", "{:.3f}", None),
-    }
     for name, r in held.items():
-        said = ", ".join(f"{words[m][0]} {words[m][1].format(r[m])}" for m in report.shown)
+        said = ", ".join(f"{WORDS[m][0]} {WORDS[m][1].format(r[m])}" for m in report.shown)
         changes = ", ".join(
-            f"{words[m][0]} {r[words[m][2]]:+.1f}%" for m in report.shown if words[m][2] and r[words[m][2]] != ""
+            f"{WORDS[m][0]} {r[WORDS[m][2]]:+.1f}%" for m in report.shown if WORDS[m][2] and r[WORDS[m][2]] != ""
         )
         lines.append(
             f"- {name}: {said}" + ("" if name == "baseline" or not changes else f" ({changes} against the baseline)")
         )
+    n_seeds = next(iter(over_seeds.values())).n if over_seeds else 1
+    if n_seeds > 1:
+        lines += ["", f"PPO over its {n_seeds} seeds (per seed: `ppo_seeds.csv`), against the baseline:"] + [
+            f"- {WORDS[m][0]}: {s.text()}" for m, s in over_seeds.items()
+        ]
     lines += ["", "## Plant-model mismatch", ""]
     if summary.get("against") is None:
         lines.append(f"- {summary['note']}, so the mismatch is not measured.")
     else:
         losses = ", ".join(
-            f"{words[key.removesuffix('_loss_pct')][0]} {value:+.1f}%"
+            f"{WORDS[key.removesuffix('_loss_pct')][0]} {value:+.1f}%"
             for key, value in summary.items()
             if key.endswith("_loss_pct")
         )
@@ -288,7 +317,7 @@ def write_readme(out: Path, rows, summary, report: Report, scenario, ppo_note, m
             f"- On the MCTS subset, against {summary['against']} ({report.fairness_text}), the one-node "
             f"MPC uses: {losses}."
         )
-    lines += ["", "Files: `table.md`, `table.csv`, `summary.json`.", ""]
+    lines += ["", "Files: `table.md`, `table.csv`, `ppo_seeds.csv`, `summary.json`.", ""]
     atomic_write_text(out / "README.md", "\n".join(lines))
 
 
