@@ -201,3 +201,29 @@ def test_reproduce_takes_a_number_of_seeds_and_the_demo_keeps_its_own(tmp_path):
     add_reproduce_parser(parser.add_subparsers(), argparse.HelpFormatter)
     args = parser.parse_args(["reproduce", "--scenario", "tariff", "--num-seeds", "3", "--out", str(tmp_path / "t")])
     assert check_options(args)["--ppo-steps"].num_seeds == 3
+
+
+def test_reports_run_at_once_each_log_whole_and_in_order_and_a_failure_lets_the_others_end(tmp_path, capsys):
+    """`jaxheat reproduce --demo --jobs 2`'s runner: every report runs to its end in a process
+    of its own; each one's output is printed whole, in the listed order; the first failure's
+    exit code is returned."""
+    from jaxheat.apps.reproduce import _run_in_processes
+
+    parser = argparse.ArgumentParser()
+    add_reproduce_parser(parser.add_subparsers())
+    bad = parser.parse_args(["reproduce", "--scenario", "paper", "--ppo-eval-tasks", "0", "--out", str(tmp_path / "a")])
+    worse = parser.parse_args(["reproduce", "--scenario", "no-such-scenario", "--out", str(tmp_path / "b")])
+    assert _run_in_processes({"paper": bad, "weeks": worse}, jobs=2) == 1
+    out = capsys.readouterr().out
+    first, second = out.index("== scenario paper =="), out.index("== scenario weeks ==")
+    assert first < out.index("--ppo-eval-tasks must be a whole number >= 1") < second
+    assert second < out.index("no-such-scenario")
+    assert "error: the paper report failed" in out and "error: the weeks report failed" not in out
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+def test_jobs_go_with_the_demo_or_all(tmp_path):
+    with pytest.raises(SystemExit, match="--jobs runs the reports of --demo or --all"):
+        main(["reproduce", "--scenario", "paper", "--jobs", "2", "--out", str(tmp_path / "r")])
+    with pytest.raises(SystemExit, match="--jobs must be a whole number >= 1"):
+        main(["reproduce", "--demo", "--jobs", "0"])

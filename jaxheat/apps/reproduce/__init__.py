@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import time
 from pathlib import Path
 from typing import Callable
@@ -120,6 +121,14 @@ def add_reproduce_parser(sub, formatter_class=None) -> None:
         type=count,
         default=None,
         help="simulations per decision of the mctx planner (default: the scenario's, e.g. 256)",
+    )
+    p.add_argument(
+        "--jobs",
+        type=count,
+        default=None,
+        metavar="N",
+        help="--demo and --all: run N reports at once, each in its own process, its output printed when it ends "
+        "(default: 2 for --demo, or the CPUs if fewer; 1 for --all)",
     )
     p.add_argument("--no-ucb", action="store_true", help="skip the (slow, plain-Python) UCB1 planner")
     p.add_argument("--seed", type=count, default=0, help="seed of the PPO run and of the planners")
@@ -285,6 +294,8 @@ def reproduce_fleet(args, demo: bool = False) -> int:
 def cmd_reproduce(args) -> int:
     """One scenario's report, or with ``--demo`` / ``--all`` every one the registry names and
     the fleet report; ``--fleet``: the fleet report alone."""
+    if args.jobs is not None and not (args.demo or args.all):
+        raise ValueError("--jobs runs the reports of --demo or --all at once; one report runs in one process")
     if args.fleet:
         if args.demo or args.all:
             raise ValueError("--fleet runs the fleet report alone; --demo and --all include it")
@@ -342,7 +353,10 @@ def report(found: str | Callable[..., int]) -> Callable[..., int]:
 
 def reproduce_many(args) -> int:
     """``--demo``: the scenarios marked for ``make demo``; ``--all``: every registered one, each
-    into its own folder, then how long each took."""
+    into its own folder, then how long each took. With ``--jobs N`` (the demo's default: 2, or
+    the CPUs if fewer) N reports run at once, each in a process of its own, and each report's
+    output is printed whole when it ends, in the order they were listed (much of a demo report
+    is compiling, which one process does on one core)."""
     if args.demo and args.all:
         raise ValueError("--demo and --all: choose one")
     if (
@@ -357,34 +371,110 @@ def reproduce_many(args) -> int:
             "--demo and --all run each scenario's own recipe into its own folder: leave out --out, "
             "--checkpoint, --ppo-steps, --num-seeds, --ppo-eval-tasks and --distill-iterations"
         )
-    names = scenarios.demo_names() if args.demo else scenarios.names()
-    timings = {}
-    for name in names:
+    jobs = args.jobs if args.jobs is not None else (min(2, os.cpu_count() or 1) if args.demo else 1)
+    if jobs < 1:
+        raise ValueError(f"--jobs must be a whole number >= 1, got {jobs}")
+    runs = {}
+    for name in scenarios.demo_names() if args.demo else scenarios.names():
         spec = scenarios.make(name).reproduce
         if spec is None:
             continue
-        one = argparse.Namespace(**{**vars(args), "scenario": name, "demo": False, "all": False})
+        one = argparse.Namespace(**{**vars(args), "scenario": name, "demo": False, "all": False, "jobs": None})
         if args.demo and spec.demo_args:  # a smaller recipe: its runs apart, so the full one never meets them
             for key, value in spec.demo_args.items():
                 setattr(one, key, value)
             one.runs_dir = str(Path(args.runs_dir) / "demo")
+        runs[name] = one
+    runs[FLEET] = argparse.Namespace(**{**vars(args), "fleet_demo": bool(args.demo)})
+    start = time.time()
+    timings = _run_in_processes(runs, jobs) if jobs > 1 else _run_here(runs)
+    if isinstance(timings, int):
+        return timings
+    total = sum(timings.values())
+    print(
+        "took "
+        + ", ".join(f"{name} {seconds:.0f} s" for name, seconds in timings.items())
+        + f"; {total:.0f} s in all"
+        + (f", {time.time() - start:.0f} s of wall time on {jobs} processes" if jobs > 1 else "")
+    )
+    return 0
+
+
+FLEET = "fleet"  # the name of the fleet report among --demo's and --all's runs
+
+
+def _run_one(name: str, args) -> int:
+    """One report of ``--demo`` or ``--all`` (``name``: a scenario's, or :data:`FLEET`)."""
+    if name == FLEET:
+        return reproduce_fleet(args, demo=args.fleet_demo)
+    return cmd_reproduce(args)
+
+
+def _run_here(runs: dict) -> dict | int:
+    """Each report in turn in this process: its seconds by name, or the first failing exit code."""
+    timings = {}
+    for name, one in runs.items():
         start = time.time()
-        print(f"== scenario {name} ==")
-        code = cmd_reproduce(one)
+        print(f"== {'scenario ' if name != FLEET else ''}{name} ==")
+        code = _run_one(name, one)
         timings[name] = time.time() - start
         if code:
             return code
+    return timings
+
+
+def _run_logged(name: str, args, log_path: str) -> tuple[int, float]:
+    """:func:`_run_one` in a worker process, everything it prints (Python's and the native
+    libraries') into ``log_path``: ``(exit code, seconds)``. An error is logged, not raised."""
+    import sys
+    import traceback
+
     start = time.time()
-    print("== fleet ==")
-    code = reproduce_fleet(args, demo=bool(args.demo))
-    timings["fleet"] = time.time() - start
-    if code:
-        return code
-    total = sum(timings.values())
-    print(
-        "took " + ", ".join(f"{name} {seconds:.0f} s" for name, seconds in timings.items()) + f"; {total:.0f} s in all"
-    )
-    return 0
+    with open(log_path, "w", buffering=1) as log:
+        os.dup2(log.fileno(), 1)
+        os.dup2(log.fileno(), 2)
+        sys.stdout = sys.stderr = log
+        try:
+            code = _run_one(name, args)
+        except SystemExit as err:
+            code = err.code if isinstance(err.code, int) else 1
+            if not isinstance(err.code, int):
+                print(err.code)
+        except ValueError as err:  # a check of an input, which names the field (as jaxheat's main says it)
+            print(f"error: {err}")
+            code = 1
+        except Exception:  # a report's own error: its log says what, and the other reports go on
+            traceback.print_exc()
+            code = 1
+        log.flush()
+    return int(code or 0), time.time() - start
+
+
+def _run_in_processes(runs: dict, jobs: int) -> dict | int:
+    """The reports ``jobs`` at a time, each in a fresh (spawned) process; each one's log is
+    printed whole, in order, when it has ended. Every report runs to its end; the first failing
+    one's exit code is returned after all have."""
+    import multiprocessing
+    import tempfile
+    from concurrent.futures import ProcessPoolExecutor
+
+    timings, failed = {}, 0
+    print(f"{len(runs)} reports, {jobs} at a time: {', '.join(runs)} (each one's output when it ends)", flush=True)
+    with tempfile.TemporaryDirectory(prefix="jaxheat-reproduce-") as logs:
+        context = multiprocessing.get_context("spawn")  # no forked JAX runtime
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=context) as pool:
+            futures = {
+                name: pool.submit(_run_logged, name, one, str(Path(logs) / f"{name}.log")) for name, one in runs.items()
+            }
+            for name, future in futures.items():
+                code, seconds = future.result()
+                print(f"== {'scenario ' if name != FLEET else ''}{name} ==")
+                print((Path(logs) / f"{name}.log").read_text(errors="replace"), end="", flush=True)
+                timings[name] = seconds
+                if code and not failed:
+                    print(f"error: the {name} report failed (exit code {code}); the others run to their end")
+                    failed = code
+    return failed or timings
 
 
 def run_paper(args, ppo, ppo_note: str, built: dict) -> int:
