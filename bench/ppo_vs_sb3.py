@@ -72,7 +72,8 @@ def main():
     print(
         f"ours: final held-out regret {final['regret_mean']:.4f} (target <= {0.02 * optimum:.4f}), "
         f"on_target {final['on_target_rate']:.3f}; quality target reached: "
-        f"{'at %.1f s wall' % reached if reached else 'no'}"
+        f"{'at %.1f s wall' % reached if reached else 'no'} (one seed, timed: a speed run; the same config "
+        "over 5 seeds is in bench/ppo_features.py)"
     )
     try:
         sb3_1 = sb3_rate(args.sb3_steps, 1)
