@@ -467,9 +467,14 @@ def _run_in_processes(runs: dict, jobs: int) -> dict | int:
                 name: pool.submit(_run_logged, name, one, str(Path(logs) / f"{name}.log")) for name, one in runs.items()
             }
             for name, future in futures.items():
-                code, seconds = future.result()
+                try:
+                    code, seconds = future.result()
+                except Exception as err:  # the process itself died (killed, out of memory): its log so far
+                    code, seconds = 1, 0.0
+                    print(f"error: the {name} report's process ended without a result: {err!r}")
                 print(f"== {'scenario ' if name != FLEET else ''}{name} ==")
-                print((Path(logs) / f"{name}.log").read_text(errors="replace"), end="", flush=True)
+                log = Path(logs) / f"{name}.log"
+                print(log.read_text(errors="replace") if log.exists() else "", end="", flush=True)
                 timings[name] = seconds
                 if code and not failed:
                     print(f"error: the {name} report failed (exit code {code}); the others run to their end")
