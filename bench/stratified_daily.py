@@ -126,7 +126,7 @@ def run_plant(name: str, mcts_days: int, mcts_simulations: int, num_seeds: int, 
     for label, r in rows.items():
         cell = ""
         if label in matches:
-            base = float(np.mean(matches[label].evaluation[energy.replace("_kwh", "_wh")])) / 1000
+            base = means(matches[label].evaluation)[energy]
             savings[label] = 100 * (1 - r[energy] / base)
             cell = f"{savings[label]:+.1f}% ({matches[label].setpoint_c:g} C: {base:.3f})"
         print(

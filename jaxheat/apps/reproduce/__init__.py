@@ -403,6 +403,11 @@ def reproduce_many(args) -> int:
 FLEET = "fleet"  # the name of the fleet report among --demo's and --all's runs
 
 
+def _header(name: str) -> str:
+    """The line that opens a report's output under ``--demo`` and ``--all``."""
+    return f"== {name} ==" if name == FLEET else f"== scenario {name} =="
+
+
 def _run_one(name: str, args) -> int:
     """One report of ``--demo`` or ``--all`` (``name``: a scenario's, or :data:`FLEET`)."""
     if name == FLEET:
@@ -415,7 +420,7 @@ def _run_here(runs: dict) -> dict | int:
     timings = {}
     for name, one in runs.items():
         start = time.time()
-        print(f"== {'scenario ' if name != FLEET else ''}{name} ==")
+        print(_header(name))
         code = _run_one(name, one)
         timings[name] = time.time() - start
         if code:
@@ -472,7 +477,7 @@ def _run_in_processes(runs: dict, jobs: int) -> dict | int:
                 except Exception as err:  # the process itself died (killed, out of memory): its log so far
                     code, seconds = 1, 0.0
                     print(f"error: the {name} report's process ended without a result: {err!r}")
-                print(f"== {'scenario ' if name != FLEET else ''}{name} ==")
+                print(_header(name))
                 log = Path(logs) / f"{name}.log"
                 print(log.read_text(errors="replace") if log.exists() else "", end="", flush=True)
                 timings[name] = seconds
