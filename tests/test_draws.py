@@ -313,6 +313,28 @@ def test_a_household_keeps_its_habits_from_week_to_week():
         HouseholdGenerator(weeks=0)
 
 
+@pytest.mark.slow  # test budget: two compiles of the household generator, about 5 s each
+def test_a_household_on_a_routine_repeats_its_first_week_and_the_others_are_unchanged():
+    from jaxheat.world.draws import HouseholdGenerator
+
+    key = jax.random.key(3)
+    plain = np.asarray(HouseholdGenerator(weeks=3).sample(key, (64,))).reshape(64, 3, -1)
+    mixed = np.asarray(HouseholdGenerator(weeks=3, routine_share=0.5).sample(key, (64,))).reshape(64, 3, -1)
+    routine = np.all(mixed[:, 1:] == mixed[:, :1], axis=(1, 2))
+    assert 16 <= routine.sum() <= 48  # about half of them
+    np.testing.assert_array_equal(mixed[~routine], plain[~routine])  # the others: bit for bit as at share 0
+    np.testing.assert_array_equal(mixed[routine][:, 0], plain[routine][:, 0])  # the same households, week 1
+    assert not np.any(np.all(plain[:, 1:] == plain[:, :1], axis=(1, 2)))  # at share 0 no week repeats
+
+
+@pytest.mark.parametrize("share", [-0.1, 1.5, float("nan"), True, "half"])
+def test_a_routine_share_outside_0_to_1_is_refused_by_name(share):
+    from jaxheat.world.draws import HouseholdGenerator
+
+    with pytest.raises(ValueError, match="HouseholdGenerator.routine_share must be a number in \\[0, 1\\]"):
+        HouseholdGenerator(weeks=2, routine_share=share)
+
+
 @settings(max_examples=examples(8), deadline=None)
 @given(st.integers(0, 2**31 - 1), st.sampled_from([0.0, 40.0]))
 def test_the_history_a_controller_sees_agrees_with_the_reference(seed, tap_c):

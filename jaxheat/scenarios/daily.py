@@ -184,26 +184,39 @@ HELD_OUT_HOUSEHOLDS = 150  # ... and these households after them, never trained 
 HOUSEHOLD_SEED = 1
 
 
-@lru_cache(maxsize=2)
-def _household_weeks(weeks: int = WEEKS) -> np.ndarray:
+# The weeks scenario trains on households of which this share keeps a strict weekly routine
+# (each week a copy of its first, as the VDI weeks are): in the others a week ago tells less, and
+# a learner trained on them alone learns to discount it (docs/information.md, "Routines").
+WEEKS_ROUTINE_SHARE = 0.5
+
+
+@lru_cache(maxsize=4)
+def _household_weeks(weeks: int = WEEKS, routine_share: float = 0.0) -> np.ndarray:
     import jax
 
     from jaxheat.world.draws import HouseholdGenerator
 
-    generator = HouseholdGenerator(weeks=weeks)
+    generator = HouseholdGenerator(weeks=weeks, routine_share=routine_share)
     return np.asarray(generator.sample(jax.random.key(HOUSEHOLD_SEED), (TRAINING_HOUSEHOLDS + HELD_OUT_HOUSEHOLDS,)))
 
 
-def household_training_distribution() -> TaskDistribution:
+def household_training_distribution(routine_share: float = 0.0) -> TaskDistribution:
     """Two weeks of a generated household (:class:`jaxheat.world.draws.HouseholdGenerator`, 1,024
-    of them) from Monday midnight, from a tank at 45-60 degC."""
+    of them, ``routine_share`` of them on a weekly routine) from Monday midnight, from a tank at
+    45-60 degC."""
     t_min = float(HeaterParams().t_min_c)
     return TaskDistribution(
         t0_c=T0_RANGE_C,
         target_c=(t_min, t_min),
         deadline_steps=(WEEKS * WEEK_STEPS,) * 2,
-        draws=DrawBank(_household_weeks()[:TRAINING_HOUSEHOLDS]),
+        draws=DrawBank(_household_weeks(WEEKS, float(routine_share))[:TRAINING_HOUSEHOLDS]),
     )
+
+
+def weeks_training_distribution() -> TaskDistribution:
+    """The weeks scenario's training households: :func:`household_training_distribution` with
+    :data:`WEEKS_ROUTINE_SHARE` of them on a weekly routine (the held-out ones keep none)."""
+    return household_training_distribution(WEEKS_ROUTINE_SHARE)
 
 
 MAX_HOUSEHOLD_WEEKS = 8
@@ -224,7 +237,7 @@ def held_out_households(n: int | None = None, weeks: int = WEEKS) -> Task:
     two weeks are not those of the two-week set (the generator draws each run's days anew)."""
     if isinstance(weeks, bool) or int(weeks) != weeks or not 1 <= weeks <= MAX_HOUSEHOLD_WEEKS:
         raise ValueError(f"weeks must be an integer in [1, {MAX_HOUSEHOLD_WEEKS}], got {weeks!r}")
-    rows = _household_weeks(int(weeks))[TRAINING_HOUSEHOLDS:]
+    rows = _household_weeks(int(weeks), 0.0)[TRAINING_HOUSEHOLDS:]
     if n is not None:
         if int(n) != n or n < 1:
             raise ValueError(f"n must be an integer >= 1, got {n}")
@@ -320,7 +333,7 @@ WEEKS_SCENARIO = Scenario(
     params=scenario_params,
     episode=EPISODE,
     observation=WEEKS_OBSERVATION,
-    training_tasks=household_training_distribution,
+    training_tasks=weeks_training_distribution,
     held_out_tasks=held_out_households,
     tasks_help="{n} held-out generated households, two weeks each (home tank from 55 C on a Monday midnight, "
     "tempered draws, the past draws only; jaxheat.scenarios.daily)",

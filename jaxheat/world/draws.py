@@ -148,6 +148,9 @@ def _sample(generator: DrawGenerator, key: jax.Array, shape: tuple[int, ...]) ->
     return days.reshape(shape + (generator.horizon,))
 
 
+ROUTINE_KEY = 1_000  # folded into a household's key: whether it keeps a weekly routine
+
+
 @struct.dataclass
 class HouseholdGenerator:
     """Weeks of households whose habits persist, so that a home's history tells about its
@@ -161,16 +164,24 @@ class HouseholdGenerator:
     those counts (Poisson), at times from the generator's hourly profile moved by the
     household's shift, plus that day's own noise (normal, 0.25 h, the same for the day's
     draws). ``sample(key, shape) -> [*shape, weeks * 7 * 86400 / dt_s]``; week 1 starts on
-    a Monday."""
+    a Monday.
+
+    ``routine_share`` (0-1, default 0): the chance that a household keeps a strict weekly
+    routine, every week a copy of its first, day for day, as the VDI weeks are. At 0 every
+    household is what it was without it, bit for bit."""
 
     weeks: int = struct.field(pytree_node=False, default=1)
     dt_s: float = struct.field(pytree_node=False, default=120.0)
+    routine_share: float = struct.field(pytree_node=False, default=0.0)
 
     def __post_init__(self):
         if isinstance(self.weeks, bool) or not isinstance(self.weeks, (int, np.integer)) or not 1 <= self.weeks <= 52:
             raise ValueError(f"HouseholdGenerator.weeks must be an integer in [1, 52], got {self.weeks!r}")
         if not (np.isfinite(self.dt_s) and self.dt_s > 0 and (DAY_S / self.dt_s).is_integer()):
             raise ValueError(f"HouseholdGenerator.dt_s must divide a day (86400 s) into whole steps, got {self.dt_s!r}")
+        share = self.routine_share
+        if isinstance(share, bool) or not isinstance(share, (int, float, np.integer, np.floating)) or not 0 <= share <= 1:
+            raise ValueError(f"HouseholdGenerator.routine_share must be a number in [0, 1], got {share!r}")
 
     def sample(self, key: jax.Array, shape: tuple[int, ...] = ()) -> jax.Array:
         return _households(self, key, tuple(int(n) for n in shape))
@@ -214,7 +225,10 @@ class HouseholdGenerator:
             )
 
         days = 7 * self.weeks
-        return jax.vmap(one_day)(jax.random.split(k_days, days), jnp.arange(days) % 7).reshape(-1)
+        litres = jax.vmap(one_day)(jax.random.split(k_days, days), jnp.arange(days) % 7)
+        # its own key (folded, so the five above, and every household at share 0, stay as they were)
+        routine = jax.random.bernoulli(jax.random.fold_in(key, ROUTINE_KEY), float(self.routine_share))
+        return jnp.where(routine, litres[jnp.arange(days) % 7], litres).reshape(-1)
 
 
 @partial(jax.jit, static_argnames=("shape",))
