@@ -185,8 +185,9 @@ HOUSEHOLD_SEED = 1
 
 
 # The weeks scenario trains on households of which this share keeps a strict weekly routine
-# (each week a copy of its first, as the VDI weeks are): in the others a week ago tells less, and
-# a learner trained on them alone learns to discount it (docs/information.md, "Routines").
+# (each week a copy of its first, as the VDI weeks are): in the others a week ago tells less,
+# and a learner trained on them alone learns to discount it (docs/information.md, "Routines in
+# the training households").
 WEEKS_ROUTINE_SHARE = 0.5
 
 

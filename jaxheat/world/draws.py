@@ -180,7 +180,11 @@ class HouseholdGenerator:
         if not (np.isfinite(self.dt_s) and self.dt_s > 0 and (DAY_S / self.dt_s).is_integer()):
             raise ValueError(f"HouseholdGenerator.dt_s must divide a day (86400 s) into whole steps, got {self.dt_s!r}")
         share = self.routine_share
-        if isinstance(share, bool) or not isinstance(share, (int, float, np.integer, np.floating)) or not 0 <= share <= 1:
+        if (
+            isinstance(share, bool)
+            or not isinstance(share, (int, float, np.integer, np.floating))
+            or not 0 <= share <= 1
+        ):
             raise ValueError(f"HouseholdGenerator.routine_share must be a number in [0, 1], got {share!r}")
 
     def sample(self, key: jax.Array, shape: tuple[int, ...] = ()) -> jax.Array:
