@@ -96,8 +96,9 @@ def test_a_short_run_for_any_home_learns_to_keep_the_tank_warm():
 # the heat pump; the test's 50k-step run measured 0.86x and 0 L, 0.44x and 0 L on its 4 days;
 # never heating serves 14.6 L and 3.1 L cold a day, always heating 1.6x and 4x the energy.
 # The three-action heat pump's 50k-step run measured 0.52x, 0.68x and 0.65x (seeds 0-2) and
-# 0 L, with the learner's comfort x1 and x0.3 (its recipe) alike; rewarded on delivered heat instead of metered kWh, PPO ran the element and metered
-# 1.04x the thermostat's electricity (4M steps).
+# 0 L, with the learner's comfort x1 and x0.3 (its recipe) alike; rewarded on delivered heat
+# instead of metered kWh, PPO ran the element and metered 1.04x the thermostat's electricity
+# (4M steps).
 PLANT_LIMITS = {
     "daily-stratified": ("net_heat_wh", 0.95, 2.0),
     "daily-heat-pump": ("elec_wh", 0.8, 1.5),

@@ -15,18 +15,16 @@ import numpy as np
 from jaxheat import scenarios
 from jaxheat.apps import registry
 from jaxheat.apps.fleet_cli import add_fleet_parser
-from jaxheat.apps.registry import count
+from jaxheat.apps.registry import count, error_line
 from jaxheat.apps.reproduce import add_reproduce_parser
 from jaxheat.controllers.base import ActionSequence, as_controller, knowledge_name, knowledge_text
 from jaxheat.core.io import (
     atomic_write_text,
     check_output_path,
-    os_error_text,
     totals_text,
     trajectory_text,
     write_table,
 )
-from jaxheat.core.memory import MEMORY_ENV
 from jaxheat.core.params import PARAM_FIELDS, load_params, validate_params
 from jaxheat.core.tasks import Task, validate_task
 from jaxheat.core.version import __version__
@@ -598,19 +596,11 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     try:
         return int(args.func(args) or 0)
-    except OSError as err:  # unreadable or unwritable paths, a full disk: one line naming the path
-        raise SystemExit(f"error: {os_error_text(err)}") from None
-    except ValueError as err:  # checks of the library's inputs, which name the field and its range
-        raise SystemExit(f"error: {err}") from None
     except KeyboardInterrupt:  # Ctrl-C: one line; what was written atomically is whole, the rest is not written
         print("interrupted", file=sys.stderr)
         return 130
-    except MemoryError:
-        raise SystemExit(
-            f"error: out of memory: the work did not fit in what this process may use "
-            f"(ulimit -v, the container's limit, the machine's memory); use fewer tasks, or set "
-            f"${MEMORY_ENV} lower so the evaluation runs in smaller chunks"
-        ) from None
+    except (OSError, ValueError, MemoryError) as err:  # one line a user can act on (error_line)
+        raise SystemExit(error_line(err)) from None
 
 
 if __name__ == "__main__":

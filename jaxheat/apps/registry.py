@@ -16,6 +16,8 @@ from typing import Any, Callable
 from jaxheat import controllers
 from jaxheat.controllers.mcts import LEAVES, POLICIES, MctsConfig, MctsPlanner
 from jaxheat.controllers.ucb_mcts import UcbMcts
+from jaxheat.core.io import os_error_text
+from jaxheat.core.memory import MEMORY_ENV
 from train.checkpoint import load_policy
 
 _MCTS = {f.name: f.default for f in dataclasses.fields(MctsConfig)}
@@ -35,6 +37,22 @@ class Option:
     @property
     def dest(self) -> str:
         return self.flag.lstrip("-").replace("-", "_")
+
+
+def error_line(err: BaseException) -> str | None:
+    """The one line the command line prints for an error a user can act on (a path, an input
+    outside its range, memory), or None for a bug, whose traceback says more."""
+    if isinstance(err, OSError):  # unreadable or unwritable paths, a full disk: naming the path
+        return f"error: {os_error_text(err)}"
+    if isinstance(err, ValueError):  # checks of the library's inputs, which name the field and its range
+        return f"error: {err}"
+    if isinstance(err, MemoryError):
+        return (
+            f"error: out of memory: the work did not fit in what this process may use "
+            f"(ulimit -v, the container's limit, the machine's memory); use fewer tasks, or set "
+            f"${MEMORY_ENV} lower so the evaluation runs in smaller chunks"
+        )
+    return None
 
 
 def count(text: str) -> int:

@@ -17,7 +17,7 @@ from typing import Callable
 import jax
 
 from jaxheat import controllers, scenarios
-from jaxheat.apps.registry import count
+from jaxheat.apps.registry import count, error_line
 from jaxheat.apps.reproduce.figures import figures, heatmaps
 from jaxheat.apps.reproduce.report import stage, write_summary
 from jaxheat.apps.reproduce.tables import table_rows, write_tables
@@ -445,11 +445,12 @@ def _run_logged(name: str, args, log_path: str) -> tuple[int, float]:
             code = err.code if isinstance(err.code, int) else 1
             if not isinstance(err.code, int):
                 print(err.code)
-        except ValueError as err:  # a check of an input, which names the field (as jaxheat's main says it)
-            print(f"error: {err}")
-            code = 1
-        except Exception:  # a report's own error: its log says what, and the other reports go on
-            traceback.print_exc()
+        except Exception as err:  # the line jaxheat's main prints, or a bug's traceback; the others go on
+            line = error_line(err)
+            if line:
+                print(line)
+            else:
+                traceback.print_exc()
             code = 1
         log.flush()
     return int(code or 0), time.time() - start
