@@ -221,10 +221,11 @@ register(
     summary="the home tank for two weeks of a household in a row, with only the past draws in the observation "
     "(the last 24 h and a week ago); tempered draws (jaxheat.scenarios.daily)",
 )
+# Not in make demo: a demo-sized home run (one PPO seed of 164k steps of its 4M) learns nothing a
+# newcomer should read, and it was the demo's longest report (docs/results.md).
 register(
     "home",
     "jaxheat.scenarios.home:SCENARIO",
-    demo=True,
     summary="a home tank per episode (constants as identified), 2018 day-ahead prices 12 h ahead, two weeks of "
     "a household with only the past draws in the observation; reward in EUR (jaxheat.scenarios.home)",
 )

@@ -219,11 +219,6 @@ HOME_TANK_SET = TankSet(
 # ----------------------------------------------------------------------------------
 # The scenario: its registration's parts (jaxheat.scenarios registers it by name).
 # ----------------------------------------------------------------------------------
-DEMO_STEPS, DEMO_PAIRS = (
-    163_840,
-    4,
-)  # make demo: one chunk of PPO (its evaluation on 2 pairs), scored on 4 pairs a set (the full recipe: make demo-all)
-
 SCENARIO = Scenario(
     name="home",
     summary="a home tank per episode (constants as identified), 2018 day-ahead prices 12 h ahead, two weeks of a "
@@ -252,8 +247,6 @@ SCENARIO = Scenario(
         ppo=dict(num_seeds=5),  # a learned result is a distribution: the mean, a 95% interval, the worst
         trains_on="generated households on home tanks and 2018 training fortnights",
         stages=6,
-        # one PPO seed and no distilled learner (about 200 s a seed): `make demo-all` runs them
-        demo_args=dict(ppo_steps=DEMO_STEPS, held_out=DEMO_PAIRS, ppo_eval_tasks=2, num_seeds=1, distill_iterations=0),
     ),
     named_tasks=tasks_from_spec,
     named_tasks_help=TASK_SPECS,
