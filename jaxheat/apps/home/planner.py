@@ -55,6 +55,7 @@ PLAN_FIELDS = (
     "w_carbon",
     "w_comfort",
     "w_cold_l",
+    "w_legionella",  # the planner tracks no disinfection (its term is 0), but the reward reads the weight
 )
 
 
