@@ -28,7 +28,7 @@ def _tank_fields():
     return {n: float(getattr(params, n)) for n in PARAM_FIELDS}
 
 
-def _config(tmp_path, kind):
+def _config(tmp_path, kind, comfort_scale=10):
     (tmp_path / "tank.json").write_text(json.dumps({"params": _tank_fields()}))
     (tmp_path / "prices.csv").write_text("time,price\n00:00,0.20\n06:00,0.30\n22:00,0.20\n")
     (tmp_path / "home.toml").write_text(
@@ -45,7 +45,7 @@ litres = "home/tank/litres"
 kind = "{kind}"
 tank = "tank.json"
 dt_s = {DT}
-comfort_scale = 10
+comfort_scale = {comfort_scale}
 [safety]
 min_on_s = 0
 min_off_s = 0
@@ -71,30 +71,58 @@ def _week_env(days: int):
     )
 
 
-def test_the_home_causal_optimum_plans_learns_the_draws_and_keeps_the_water_hot(tmp_path):
-    """Over four days of a real VDI week in closed loop on the reference tank, every decision is
-    the planner's own (no fallback: a planner that raises leaves the heating to the guard's
-    thermostat, which once hid a tank field it lacked); it serves no more litres below 45 degC
-    than the thermostat at 60 degC, it learnt the draws (its model has seen every half hour), and
-    it never heats at or above max_temp_c. Measured: 0 L below 45 degC for both, 27.3 kWh
-    against the thermostat's 24.2 (its comfort weighed x10 here; x3: 26.4 kWh, x1: 23.0 kWh and
-    67.6 L below 45 degC). It is not held to meter less: the 60 degC thermostat serves this week
-    without a cold litre, and the planner hedges for draws its young model cannot rule out."""
+def _cost_eur(controller, decisions) -> float:
+    """What the relay's steps cost at the config's prices (EUR)."""
+    prices = controller.prices_ahead(MONDAY, len(decisions))
+    on = np.array([d.relay for d in decisions], np.float64)
+    return float(np.sum(on * prices) * float(_tank_fields()["power_on_w"]) * DT / 3.6e6)
+
+
+def test_the_home_causal_optimum_plans_learns_the_draws_and_heats_for_less(tmp_path):
+    """Over four days of a real VDI week in closed loop on the reference tank, at the home
+    scenario's comfort weight (x3): every decision is the planner's own (no fallback: a planner
+    that raises leaves the heating to the guard's thermostat, which once hid a tank field it
+    lacked); it serves no more litres below 45 degC than the thermostat at 60 degC and pays at
+    least 10% less at the two-rate prices; it learnt the draws (its model has seen every half
+    hour), and it never heats at or above max_temp_c. Measured: 0 L below 45 degC for both,
+    5.12 EUR and 23.5 kWh against the thermostat's 6.66 EUR and 24.2 kWh (comfort x1: 4.51 EUR,
+    22.2 kWh; x10: 6.58 EUR, 26.8 kWh; all at 0 L)."""
     days = 4
-    config, causal = _config(tmp_path, "causal-optimum")
+    config, causal = _config(tmp_path, "causal-optimum", comfort_scale=3)
     env = _week_env(days)
     decisions, state, totals = closed_loop(causal, env, MONDAY, days * 720)
     _, thermostat = _config(tmp_path, "thermostat")
     env_t = _week_env(days)
-    _, _, base = closed_loop(thermostat, env_t, MONDAY, days * 720)
+    base_decisions, _, base = closed_loop(thermostat, env_t, MONDAY, days * 720)
     raised = [d.reason for d in decisions if d.fallback]
     assert not raised, raised[0]
     assert totals["cold_l"] <= base["cold_l"] + 1.0
+    assert _cost_eur(causal, decisions) < 0.9 * _cost_eur(thermostat, base_decisions)
     assert state.draw_model["seen"] - state.draw_model["first"] == days * 48  # from the half hour before the start
     assert sum(np.asarray(state.draw_model["binned_l"]).reshape(-1)) == pytest.approx(totals["draw_l"], rel=0.05)
     assert all(
         d.relay == 0 for d in decisions if d.temp_c is not None and d.temp_c >= float(_tank_fields()["max_temp_c"])
     )
+
+
+def test_a_tank_file_of_identify_is_planned_on_the_homes_reward_not_its_own_weights(tmp_path):
+    """A tank.json of ``jaxheat identify`` holds the paper's weights (energy alone, no comfort):
+    the planner reads its physics only and plans on the home's reward in EUR, so from a cold
+    tank with draws to come it heats, and a tank file with other weights plans the same."""
+    from jaxheat.core.params import HeaterParams
+
+    _config(tmp_path, "causal-optimum", comfort_scale=3)
+    paper_weights = {name: float(getattr(HeaterParams(), name)) for name in ("w_energy", "w_cost", "w_comfort")}
+    assert paper_weights == {"w_energy": 1.0, "w_cost": 0.0, "w_comfort": 0.0}  # what identify writes
+    plans = []
+    for weights in (paper_weights, {"w_energy": 0.0, "w_cost": 5.0, "w_comfort": 9.0}):
+        (tmp_path / "tank.json").write_text(json.dumps({"params": {**_tank_fields(), **weights}}))
+        config = load_config(tmp_path / "home.toml")
+        controller = Controller(config, tank=read_tank(config.tank))
+        decision = controller.step(ControlState(), MONDAY + 6 * 3600, 20.0, MONDAY + 6 * 3600)
+        assert decision.reason == "controller" and decision.relay == 1, decision
+        plans.append(controller.part.plan.values)
+    np.testing.assert_array_equal(plans[0], plans[1])
 
 
 def test_its_draw_model_survives_a_restart_and_a_damaged_one_is_named(tmp_path):

@@ -71,6 +71,20 @@ def draw_comfort(params, draw_l, served_c, xp, margin_c=0.0) -> tuple:
     return draw_l * xp.maximum(t_min - served_c, 0.0), xp.where(served_c < t_min, draw_l, 0.0)
 
 
+# The home's reward in EUR: the home scenario's (jaxheat.scenarios.home) and the home service's
+# causal optimum's. The cost of the electricity at the prices, and the comfort terms in EUR
+# (the daily scenario's weights at 0.25 EUR/kWh: 0.04 EUR per degree-litre below t_min_c,
+# 0.016 EUR per litre below it).
+HOME_REWARD_EUR = {
+    "w_energy": 0.0,
+    "w_cost": 1.0,
+    "w_carbon": 0.0,
+    "w_comfort": 0.04,
+    "w_cold_l": 0.016,
+    "w_legionella": 0.0,
+}
+
+
 def continuing_penalties(params, deficit_cl, cold_l, overdue_s) -> tuple:
     """The comfort, cold-litre and legionella terms of a continuing task's step (each >= 0,
     subtracted from the reward in this order)."""

@@ -1,7 +1,10 @@
 """The causal optimum in the home service, NumPy only: ``[controller] kind = "causal-optimum"``.
 
-The service's version of :class:`jaxheat.controllers.CausalOptimum`, on the identified tank
-(``[controller] tank``) and the day-ahead prices (``prices_file``):
+The service's version of :class:`jaxheat.controllers.CausalOptimum`, on the identified tank's
+physics (``[controller] tank``) and the day-ahead prices (``prices_file``), rewarded as the home
+scenario is (:data:`jaxheat.core.reward.HOME_REWARD_EUR`: the cost at the prices and the comfort
+terms in EUR, those times ``[controller] comfort_scale``), whatever weights the tank file holds
+(one of ``jaxheat identify`` holds the paper's, energy alone, on which it would never heat):
 
 * **It learns** a :class:`jaxheat.world.draw_model.SlotDrawModel` from the ``litres`` topic (a
   flow sensor's litres since the last reading): each step's litres go to the half hour they
@@ -27,7 +30,7 @@ import datetime
 import numpy as np
 
 from jaxheat.controllers import expected_step
-from jaxheat.core.reward import comfort_scaled, params_step_cost
+from jaxheat.core.reward import HOME_REWARD_EUR, comfort_scaled, params_step_cost
 from jaxheat.core.tank import step_kwh, tank_ratios
 from jaxheat.world.clock import BINS_PER_DAY, WEEK_BINS
 from jaxheat.world.draw_model import SlotDrawModel, generator_days
@@ -35,7 +38,8 @@ from jaxheat.world.draw_model import SlotDrawModel, generator_days
 A_MONDAY = datetime.date(2024, 1, 1)  # half hours are counted from a Monday midnight (local time)
 HALF_HOUR_S = 1800.0
 DAY_S = 86400.0
-# The fields of a tank the planner reads (a tank.json of `jaxheat identify` holds every HeaterParams field).
+# The physics the planner reads from the tank (a tank.json of `jaxheat identify` holds every
+# HeaterParams field); it plans on the home's reward (HOME_REWARD_EUR), not the tank file's weights.
 PLAN_FIELDS = (
     "mass_kg",
     "cp_j_per_kg_k",
@@ -50,26 +54,22 @@ PLAN_FIELDS = (
     "t_min_c",
     "max_temp_c",
     "alpha_per_j",
-    "w_energy",
-    "w_cost",
-    "w_carbon",
-    "w_comfort",
-    "w_cold_l",
-    "w_legionella",  # the planner tracks no disinfection (its term is 0), but the reward reads the weight
 )
 
 
 class TankFields:
-    """A tank.json's HeaterParams fields read as attributes, with its two derived constants (the
+    """A tank.json's physics (:data:`PLAN_FIELDS`) and a reward's weights (``weights``: the
+    HeaterParams ``w_*`` fields) read as attributes, with the tank's two derived constants (the
     formulas of :mod:`jaxheat.core.tank`): what the plain-arithmetic physics reads."""
 
-    def __init__(self, fields: dict):
+    def __init__(self, fields: dict, weights: dict = HOME_REWARD_EUR):
         missing = [name for name in PLAN_FIELDS if name not in fields]
         if missing:
             raise ValueError(
                 f"the tank lacks {missing}: the causal optimum plans on the tank.json of `jaxheat identify`"
             )
         self.__dict__.update({name: float(fields[name]) for name in PLAN_FIELDS})
+        self.__dict__.update({name: float(value) for name, value in weights.items()})
 
     @property
     def heat_rise_c(self) -> float:
@@ -123,8 +123,8 @@ class HomePlanner:
             raise ValueError(f"[controller] comfort_scale must be in (0, 10000], got {comfort_scale!r}")
         self.bin_steps = int(self.bin_steps)
         self.dt_s = float(dt_s)
-        self.params = TankFields(tank)
-        self.plan_params = TankFields(comfort_scaled(dict(self.params.__dict__), comfort_scale))
+        self.params = TankFields(tank)  # the tank, rewarded as the home is (HOME_REWARD_EUR)
+        self.plan_params = TankFields(tank, comfort_scaled(dict(HOME_REWARD_EUR), comfort_scale))
         self.model = model
         self.prior = model.prior_from_days(generator_days())
         self.horizon_steps = int(round(horizon_s / dt_s))
