@@ -199,3 +199,24 @@ def test_the_causal_optimum_never_heats_against_the_rules_or_past_its_limit(tmp_
             assert decision.temp_c < limit
         assert not decision.reason.startswith("fallback: the controller raised"), (k, decision.reason)  # it planned
         controller.check_state(ControlState.from_json(state.to_json()))  # what it saves loads again
+
+
+def test_asking_when_it_heats_next_leaves_its_plan_for_the_real_readings(tmp_path):
+    """``next_heating_s`` (the "next heating" the service publishes) asks the controller about
+    later steps on a model of the tank; late in the plan's day that question runs past the plan,
+    and the planner plans again from a hypothetical reading. That plan stays in the question:
+    the controller's own is the one it made from the real readings."""
+    _config(tmp_path, "thermostat")
+    text = (tmp_path / "home.toml").read_text().replace('kind = "thermostat"', 'kind = "causal-optimum"')
+    text = text.replace("[controller]", '[[schedule]]\nready_by = "07:00"\ntarget_c = 60\n\n[controller]')
+    (tmp_path / "home.toml").write_text(text)
+    config = load_config(tmp_path / "home.toml")
+    controller = Controller(config, tank=read_tank(config.tank))
+    state, start = ControlState(), MONDAY + 8 * 3600
+    for k in range(701):  # 75 degC: it need not heat for a while
+        controller.step(state, start + k * DT, 75.0, start + k * DT)
+    plan = controller.part.plan
+    assert plan.start_s == start
+    upcoming = controller.next_heating_s(state, start + 700 * DT)
+    assert upcoming is not None and upcoming > start + 720 * DT  # the question did run past the plan's day
+    assert controller.part.plan is plan

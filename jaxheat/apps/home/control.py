@@ -25,6 +25,7 @@ pure given it, so the service, the open-loop replay and the closed-loop replay s
 
 from __future__ import annotations
 
+import copy
 import csv
 import dataclasses
 import datetime
@@ -449,15 +450,21 @@ class Controller:
         target, steps_left = self.deadline(now_s, state)
         temp, ambient = state.last_temp_c, self.ambient_c
         shadow = dataclasses.replace(state)
-        for k in range(steps_left):
-            try:
-                on = self.propose(temp, target, steps_left - k, shadow, now_s + k * self.config.dt_s)
-            except Exception:
-                return None
-            if on:
-                return now_s + k * self.config.dt_s
-            temp = ambient + (1.0 - loss) * (temp - ambient)
-        return None
+        # What the controller keeps (a planner's plan) is asked on a copy: a question about a
+        # later step must not leave a plan made from a hypothetical reading for the real one.
+        part, self.part = self.part, copy.copy(self.part)
+        try:
+            for k in range(steps_left):
+                try:
+                    on = self.propose(temp, target, steps_left - k, shadow, now_s + k * self.config.dt_s)
+                except Exception:
+                    return None
+                if on:
+                    return now_s + k * self.config.dt_s
+                temp = ambient + (1.0 - loss) * (temp - ambient)
+            return None
+        finally:
+            self.part = part
 
 
 def closed_loop(
