@@ -53,8 +53,6 @@ HOME_TANKS = HOME_TANK_RANGES  # the home tanks' ranges, one place for them and 
 # 1.3%, about their root mean square (1.35%).
 IDENTIFICATION_ERROR = 0.013
 PRICE_FORECAST_STEPS = 360  # 12 h of 120 s
-W_COMFORT_EUR = HOME_REWARD_EUR["w_comfort"]  # EUR per degree-litre below t_min_c (jaxheat.core.reward)
-W_COLD_L_EUR = HOME_REWARD_EUR["w_cold_l"]  # EUR per litre below it
 WEEK_HOURS = 168
 # The MPC baseline's comfort margin (controllers.ForecastMPC plans as if t_min_c were this much
 # higher): the best of 8, 12, ..., 32 K by the scenario's mean return on 32 training pairs
@@ -89,10 +87,9 @@ OBSERVATION = daily.WEEKS_OBSERVATION.replace(forecast_steps=PRICE_FORECAST_STEP
 
 
 def scenario_params(base: HeaterParams | None = None, **overrides) -> HeaterParams:
-    """The weeks scenario's params (tempered draws) with the reward in EUR; its observation is
-    :data:`OBSERVATION`."""
-    settings = {name: HOME_REWARD_EUR[name] for name in ("w_energy", "w_cost", "w_carbon", "w_comfort", "w_cold_l")}
-    return daily.scenario_params(base, **{**settings, **overrides})
+    """The weeks scenario's params (tempered draws) with the reward in EUR
+    (:data:`jaxheat.core.reward.HOME_REWARD_EUR`); its observation is :data:`OBSERVATION`."""
+    return daily.scenario_params(base, **{**HOME_REWARD_EUR, **overrides})
 
 
 def fortnight_starts() -> np.ndarray:

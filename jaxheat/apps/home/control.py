@@ -450,21 +450,19 @@ class Controller:
         target, steps_left = self.deadline(now_s, state)
         temp, ambient = state.last_temp_c, self.ambient_c
         shadow = dataclasses.replace(state)
-        # What the controller keeps (a planner's plan) is asked on a copy: a question about a
-        # later step must not leave a plan made from a hypothetical reading for the real one.
-        part, self.part = self.part, copy.copy(self.part)
-        try:
-            for k in range(steps_left):
-                try:
-                    on = self.propose(temp, target, steps_left - k, shadow, now_s + k * self.config.dt_s)
-                except Exception:
-                    return None
-                if on:
-                    return now_s + k * self.config.dt_s
-                temp = ambient + (1.0 - loss) * (temp - ambient)
-            return None
-        finally:
-            self.part = part
+        # Asked of a copy with a copy of what it keeps: a question about a later step must not
+        # leave a planner's plan made from a hypothetical reading for the real ones.
+        asked = copy.copy(self)
+        asked.part = copy.copy(self.part)
+        for k in range(steps_left):
+            try:
+                on = asked.propose(temp, target, steps_left - k, shadow, now_s + k * self.config.dt_s)
+            except Exception:
+                return None
+            if on:
+                return now_s + k * self.config.dt_s
+            temp = ambient + (1.0 - loss) * (temp - ambient)
+        return None
 
 
 def closed_loop(

@@ -62,7 +62,7 @@ class TankFields:
     HeaterParams ``w_*`` fields) read as attributes, with the tank's two derived constants (the
     formulas of :mod:`jaxheat.core.tank`): what the plain-arithmetic physics reads."""
 
-    def __init__(self, fields: dict, weights: dict = HOME_REWARD_EUR):
+    def __init__(self, fields: dict, weights: dict):
         missing = [name for name in PLAN_FIELDS if name not in fields]
         if missing:
             raise ValueError(
@@ -123,7 +123,6 @@ class HomePlanner:
             raise ValueError(f"[controller] comfort_scale must be in (0, 10000], got {comfort_scale!r}")
         self.bin_steps = int(self.bin_steps)
         self.dt_s = float(dt_s)
-        self.params = TankFields(tank)  # the tank, rewarded as the home is (HOME_REWARD_EUR)
         self.plan_params = TankFields(tank, comfort_scaled(dict(HOME_REWARD_EUR), comfort_scale))
         self.model = model
         self.prior = model.prior_from_days(generator_days())

@@ -397,8 +397,8 @@ def reproduce_many(args) -> int:
         + f"; {total:.0f} s in all"
         + (f", {time.time() - start:.0f} s of wall time on {jobs} processes" if jobs > 1 else "")
     )
-    left_out = [name for name in scenarios.names() if name not in runs]
-    if args.demo and left_out:
+    left_out = [name for name in scenarios.names() if name not in runs] if args.demo else []
+    if left_out:
         print(
             f"not in the demo: {', '.join(left_out)}; run one with jaxheat reproduce --scenario NAME, "
             "or every full recipe with make demo-all"
